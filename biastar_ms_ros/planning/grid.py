@@ -1,0 +1,334 @@
+"""Grid map model: occupancy classification, world <-> cell transforms, inflation.
+
+Conventions (used by every stage of the planner):
+
+* Arrays have shape ``(height, width)`` and are indexed ``[row, col]``.
+  Row 0 is at the map origin, i.e. the lowest ``y`` of the map frame for a
+  ``nav_msgs/OccupancyGrid`` or a map_server map (the same row-major layout as
+  ``OccupancyGrid.data``). For a Moving AI map row 0 is the first text line and
+  ``y == row``.
+* A *cell* is ``(row, col)``. Continuous *grid coordinates* ``(row_f, col_f)``
+  are in cell units: cell ``(r, c)`` covers ``[r, r+1) x [c, c+1)`` and its
+  centre is ``(r + 0.5, c + 0.5)``.
+* World points are metres in the map frame (REP 103), arrays ``(N, 2)`` of
+  ``(x, y)``. The map origin is the pose of the outer corner of cell ``(0, 0)``
+  (``OccupancyGrid.info.origin``); its yaw rotates the grid about that corner.
+* The movement rule lives here (:data:`MOVES`, :func:`step_allowed`):
+  8-connected moves of cost 1 (straight) and sqrt(2) (diagonal), with no corner
+  cutting: a diagonal move needs both side cells free.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage
+
+#: Occupancy value above or at which a known cell counts as an obstacle
+#: (the usual costmap default: 65 %, like map_server's occupied_thresh 0.65).
+DEFAULT_OCCUPIED_THRESHOLD = 65
+
+SQRT2 = math.sqrt(2.0)
+
+#: The 8 moves as (d_row, d_col, cost_in_cells).
+MOVES: tuple[tuple[int, int, float], ...] = (
+    (0, 1, 1.0), (1, 0, 1.0), (0, -1, 1.0), (-1, 0, 1.0),
+    (1, 1, SQRT2), (1, -1, SQRT2), (-1, 1, SQRT2), (-1, -1, SQRT2),
+)
+
+
+def step_allowed(blocked: np.ndarray, a: tuple[int, int], b: tuple[int, int]) -> bool:
+    """Whether one move from cell ``a`` to the neighbouring cell ``b`` is legal.
+
+    The single statement of the movement rule: both cells inside the grid and
+    free, ``b`` one of the 8 neighbours of ``a``, and for a diagonal move both
+    side cells ``(a_row, b_col)`` and ``(b_row, a_col)`` free (no corner cutting).
+    """
+    h, w = blocked.shape
+    (r0, c0), (r1, c1) = a, b
+    dr, dc = r1 - r0, c1 - c0
+    if max(abs(dr), abs(dc)) != 1:
+        return False
+    for r, c in ((r0, c0), (r1, c1)):
+        if not (0 <= r < h and 0 <= c < w) or blocked[r, c]:
+            return False
+    if dr and dc:
+        return not blocked[r0, c1] and not blocked[r1, c0]
+    return True
+
+
+def path_is_valid(blocked: np.ndarray, path: np.ndarray) -> bool:
+    """Whether a cell path ``(N, 2)`` of ``(row, col)`` obeys the movement rule."""
+    path = np.asarray(path)
+    if path.ndim != 2 or path.shape[0] == 0 or path.shape[1] != 2:
+        return False
+    h, w = blocked.shape
+    r, c = path[0]
+    if not (0 <= r < h and 0 <= c < w) or blocked[r, c]:
+        return False
+    return all(step_allowed(blocked, tuple(path[i]), tuple(path[i + 1]))
+               for i in range(len(path) - 1))
+
+
+def cell_path_length(path: np.ndarray) -> float:
+    """Length of a polyline of cells or points ``(N, 2)``, in the input's units."""
+    path = np.asarray(path, dtype=float)
+    if len(path) < 2:
+        return 0.0
+    return float(np.hypot(*np.diff(path, axis=0).T).sum())
+
+
+@dataclass
+class GridMap:
+    """An occupancy grid with the fields of ``nav_msgs/OccupancyGrid``.
+
+    Attributes:
+        width, height: size in cells.
+        resolution: metres per cell (> 0).
+        origin_x, origin_y, origin_yaw: pose of the outer corner of cell
+            ``(0, 0)`` in the map frame (metres, radians).
+        data: int8 array ``(height, width)``: -1 unknown, 0..100 occupancy
+            probability in percent; row 0 at the origin.
+        frame_id: the frame the map is expressed in (REP 105: ``map``).
+    """
+
+    width: int
+    height: int
+    resolution: float
+    origin_x: float = 0.0
+    origin_y: float = 0.0
+    origin_yaw: float = 0.0
+    data: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
+    frame_id: str = "map"
+
+    def __post_init__(self) -> None:
+        self.width = int(self.width)
+        self.height = int(self.height)
+        self.resolution = float(self.resolution)
+        if self.width <= 0 or self.height <= 0:
+            raise ValueError(f"map size must be positive, got {self.width} x {self.height}")
+        if not math.isfinite(self.resolution) or self.resolution <= 0.0:
+            raise ValueError(f"map resolution must be finite and > 0, got {self.resolution}")
+        for name in ("origin_x", "origin_y", "origin_yaw"):
+            value = float(getattr(self, name))
+            if not math.isfinite(value):
+                raise ValueError(f"map {name} must be finite, got {value}")
+            setattr(self, name, value)
+        if self.data is None:
+            self.data = np.zeros((self.height, self.width), dtype=np.int8)
+        data = np.asarray(self.data)
+        if data.size != self.width * self.height:
+            raise ValueError(
+                f"map data has {data.size} cells, expected width*height = "
+                f"{self.width}*{self.height} = {self.width * self.height}")
+        if data.size and (data.min() < -1 or data.max() > 100):
+            raise ValueError("map values must lie in -1..100 "
+                             f"(got {int(data.min())}..{int(data.max())})")
+        self.data = data.reshape(self.height, self.width).astype(np.int8, copy=False)
+        self._cos = math.cos(self.origin_yaw)
+        self._sin = math.sin(self.origin_yaw)
+
+    # ----------------------------------------------------------- classification
+    def occupied(self, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD,
+                 unknown_is_obstacle: bool = True) -> np.ndarray:
+        """Bool ``(H, W)``: obstacle cells (value >= threshold, or unknown per policy)."""
+        occ = self.data >= occupied_threshold
+        if unknown_is_obstacle:
+            occ |= self.data < 0
+        return occ
+
+    def counts(self, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> dict[str, int]:
+        """Numbers of free, occupied and unknown cells (unknown counted apart)."""
+        unknown = int((self.data < 0).sum())
+        occupied = int((self.data >= occupied_threshold).sum())
+        return {"free": self.data.size - unknown - occupied, "occupied": occupied,
+                "unknown": unknown}
+
+    # --------------------------------------------------------------- transforms
+    def world_to_grid(self, xy: np.ndarray) -> np.ndarray:
+        """World points ``(N, 2)`` (metres, map frame) -> grid coords ``(row_f, col_f)``."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        dx = xy[:, 0] - self.origin_x
+        dy = xy[:, 1] - self.origin_y
+        # Rotate by -yaw into the grid's axes, then scale to cells.
+        gx = (self._cos * dx + self._sin * dy) / self.resolution
+        gy = (-self._sin * dx + self._cos * dy) / self.resolution
+        return np.stack([gy, gx], axis=1)
+
+    def grid_to_world(self, rc: np.ndarray) -> np.ndarray:
+        """Grid coords ``(N, 2)`` ``(row_f, col_f)`` -> world points ``(x, y)`` in metres."""
+        rc = np.asarray(rc, dtype=float).reshape(-1, 2)
+        gx = rc[:, 1] * self.resolution
+        gy = rc[:, 0] * self.resolution
+        x = self.origin_x + self._cos * gx - self._sin * gy
+        y = self.origin_y + self._sin * gx + self._cos * gy
+        return np.stack([x, y], axis=1)
+
+    def cells_to_world(self, cells: np.ndarray) -> np.ndarray:
+        """Cells ``(N, 2)`` ``(row, col)`` -> world points of their centres, metres."""
+        return self.grid_to_world(np.asarray(cells, dtype=float).reshape(-1, 2) + 0.5)
+
+    def cell_to_world(self, row: int, col: int) -> tuple[float, float]:
+        """Centre of cell ``(row, col)`` in the map frame, metres."""
+        x, y = self.cells_to_world(np.array([[row, col]]))[0]
+        return float(x), float(y)
+
+    def world_to_cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World points ``(N, 2)`` -> (cells ``(N, 2)`` int, inside ``(N,)`` bool).
+
+        Points outside the map are flagged ``inside=False`` (their cell is
+        clipped only so it can be used as an index; never rely on it).
+        """
+        rc = np.floor(self.world_to_grid(xy))
+        finite = np.isfinite(rc).all(axis=1)
+        rc = np.where(finite[:, None], rc, -1.0)
+        inside = (finite & (rc[:, 0] >= 0) & (rc[:, 0] < self.height)
+                  & (rc[:, 1] >= 0) & (rc[:, 1] < self.width))
+        cells = np.stack([np.clip(rc[:, 0], 0, self.height - 1),
+                          np.clip(rc[:, 1], 0, self.width - 1)], axis=1).astype(np.int64)
+        return cells, inside
+
+    def world_to_cell(self, x: float, y: float) -> tuple[int, int] | None:
+        """Cell ``(row, col)`` containing the world point, or None outside the map."""
+        cells, inside = self.world_to_cells(np.array([[x, y]], dtype=float))
+        if not inside[0]:
+            return None
+        return int(cells[0, 0]), int(cells[0, 1])
+
+
+def _disk(radius_cells: float) -> np.ndarray:
+    """Footprint of all cell centres within ``radius_cells`` of a cell centre."""
+    r = int(math.floor(radius_cells + 1e-9))
+    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
+    return (yy * yy + xx * xx) <= radius_cells * radius_cells + 1e-9
+
+
+@dataclass
+class InflatedGrid:
+    """A map with obstacles inflated by the robot's protection radius.
+
+    Attributes:
+        grid: the source map.
+        radius_m: protection radius, metres.
+        occupied: bool ``(H, W)``, the raw obstacles (unknown included per policy).
+        blocked: bool ``(H, W)``, obstacles plus every cell whose centre lies
+            within ``radius_m`` of an obstacle cell's centre.
+        labels: int32 ``(H, W)``, connected components of the free cells under
+            the movement rule (0 on blocked cells). Without corner cutting a
+            diagonal move needs both side cells free, so 8-connectivity without
+            corner cutting has exactly the components of 4-connectivity.
+        distance_m: (property, computed once on first use and cached) float
+            ``(H, W)``, distance from each cell centre to the nearest obstacle
+            cell centre in metres; 0 on obstacles, ``inf`` when the map has none.
+    """
+
+    grid: GridMap
+    radius_m: float
+    occupied: np.ndarray
+    blocked: np.ndarray
+    labels: np.ndarray
+    occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD
+    unknown_is_obstacle: bool = True
+    _distance_m: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def distance_m(self) -> np.ndarray:
+        """Clearance field in metres (exact Euclidean distance transform, cached)."""
+        if self._distance_m is None:
+            self._distance_m = _distance_field_cells(self.occupied) * self.grid.resolution
+        return self._distance_m
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.blocked.shape  # type: ignore[return-value]
+
+    @property
+    def free(self) -> np.ndarray:
+        return ~self.blocked
+
+    def reachable(self, a: tuple[int, int], b: tuple[int, int]) -> bool:
+        """Whether free cells ``a`` and ``b`` are connected under the movement rule."""
+        la = self.labels[a[0], a[1]]
+        return bool(la != 0 and la == self.labels[b[0], b[1]])
+
+    def points_free(self, xy: np.ndarray) -> np.ndarray:
+        """World points ``(N, 2)`` metres -> bool ``(N,)``: inside the map and not blocked."""
+        cells, inside = self.grid.world_to_cells(xy)
+        return inside & ~self.blocked[cells[:, 0], cells[:, 1]]
+
+    def clearance_m(self, xy: np.ndarray) -> np.ndarray:
+        """Distance (metres) from the cell of each world point to the nearest obstacle
+        cell centre; 0 outside the map."""
+        cells, inside = self.grid.world_to_cells(xy)
+        return np.where(inside, self.distance_m[cells[:, 0], cells[:, 1]], 0.0)
+
+    def nearest_free(self, cell: tuple[int, int], max_distance_m: float,
+                     label: int | None = None) -> tuple[int, int] | None:
+        """Nearest free cell (by centre distance) within ``max_distance_m``.
+
+        If ``label`` is given only cells of that connected component count, so
+        a moved start or goal stays reachable from the other end.
+        """
+        r0, c0 = cell
+        rad = int(math.ceil(max_distance_m / self.grid.resolution))
+        h, w = self.blocked.shape
+        r_lo, r_hi = max(0, r0 - rad), min(h, r0 + rad + 1)
+        c_lo, c_hi = max(0, c0 - rad), min(w, c0 + rad + 1)
+        if r_lo >= r_hi or c_lo >= c_hi:
+            return None
+        window = self.labels[r_lo:r_hi, c_lo:c_hi]
+        ok = window != 0 if label is None else window == label
+        rr, cc = np.nonzero(ok)
+        if rr.size == 0:
+            return None
+        d2 = (rr + r_lo - r0) ** 2 + (cc + c_lo - c0) ** 2
+        limit = (max_distance_m / self.grid.resolution) ** 2 + 1e-9
+        i = int(np.argmin(d2))
+        if d2[i] > limit:
+            return None
+        return int(rr[i] + r_lo), int(cc[i] + c_lo)
+
+
+def _distance_field_cells(occupied: np.ndarray) -> np.ndarray:
+    """Euclidean distance (cells) from each cell centre to the nearest obstacle centre."""
+    if not occupied.any():
+        return np.full(occupied.shape, np.inf)
+    if occupied.all():
+        return np.zeros(occupied.shape)
+    return ndimage.distance_transform_edt(~occupied)
+
+
+#: Up to this radius (cells) a disk dilation is faster than a distance transform.
+_DILATION_MAX_RADIUS_CELLS = 10.0
+
+
+def inflate(grid: GridMap, radius_m: float,
+            occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD,
+            unknown_is_obstacle: bool = True) -> InflatedGrid:
+    """Inflate the obstacles of ``grid`` by ``radius_m`` (metres, >= 0).
+
+    A cell is blocked when its centre lies within ``radius_m`` of the centre of
+    an obstacle cell (Euclidean disk). Small radii use a binary dilation with a
+    disk (scipy.ndimage, C speed); large ones the exact Euclidean distance
+    transform, which is then kept as the clearance field. Reachability labels
+    use 4-connectivity, which equals 8-connectivity without corner cutting (see
+    :class:`InflatedGrid`).
+    """
+    radius_m = float(radius_m)
+    if not math.isfinite(radius_m) or radius_m < 0.0:
+        raise ValueError(f"protection radius must be finite and >= 0, got {radius_m}")
+    occupied = grid.occupied(occupied_threshold, unknown_is_obstacle)
+    radius_cells = radius_m / grid.resolution
+    distance_m = None
+    if radius_cells < 1.0 or not occupied.any():
+        blocked = occupied.copy()  # no neighbour centre is closer than 1 cell
+    elif radius_cells <= _DILATION_MAX_RADIUS_CELLS:
+        blocked = ndimage.binary_dilation(occupied, structure=_disk(radius_cells))
+    else:
+        distance_m = _distance_field_cells(occupied) * grid.resolution
+        blocked = distance_m <= radius_m + 1e-9 * grid.resolution
+    labels, _ = ndimage.label(~blocked)  # default structure: 4-connectivity
+    return InflatedGrid(grid=grid, radius_m=radius_m, occupied=occupied, blocked=blocked,
+                        labels=labels.astype(np.int32), occupied_threshold=occupied_threshold,
+                        unknown_is_obstacle=unknown_is_obstacle, _distance_m=distance_m)

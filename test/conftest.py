@@ -1,0 +1,78 @@
+"""Shared test fixtures.
+
+DDS is forced onto loopback and onto a domain of this test run's own *before*
+rclpy is imported anywhere, so tests never talk to other machines or to other
+ROS processes on this one.
+"""
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Callable, Iterator
+
+import pytest
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.pop("ROS_STATIC_PEERS", None)
+# A per-run domain (1..200): parallel runs on one machine stay apart too.
+os.environ["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 200)
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+#: Third-party maps shared with the project (read in place, never copied).
+SHARED_MAPS = Path(os.environ.get("BIASTAR_SHARED_MAPS", REPO_ROOT.parent / "shared" / "maps"))
+
+
+@pytest.fixture(scope="session")
+def shared_maps() -> Path:
+    """Folder of the real maps (``../shared/maps``); skips where it is absent."""
+    if not (SHARED_MAPS / "movingai").is_dir() or not (SHARED_MAPS / "ros").is_dir():
+        pytest.skip(f"real maps not found at {SHARED_MAPS} (a fresh clone without ../shared)")
+    return SHARED_MAPS
+
+
+@pytest.fixture
+def rclpy_context() -> Iterator[object]:
+    """A fresh rclpy context for one test, shut down afterwards."""
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        yield context
+    finally:
+        if context.ok():
+            rclpy.shutdown(context=context)
+
+
+@pytest.fixture
+def executor(rclpy_context) -> Iterator[object]:
+    """An in-process multi-threaded executor on the test's context (no launch_testing)."""
+    from rclpy.executors import MultiThreadedExecutor
+
+    ex = MultiThreadedExecutor(num_threads=4, context=rclpy_context)
+    try:
+        yield ex
+    finally:
+        for node in list(ex.get_nodes()):
+            ex.remove_node(node)
+            node.destroy_node()
+        ex.shutdown(timeout_sec=2.0)
+
+
+def spin_until(executor, predicate: Callable[[], bool], timeout_s: float = 5.0) -> bool:
+    """Spin ``executor`` until ``predicate()`` is true or ``timeout_s`` passes."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        executor.spin_once(timeout_sec=0.02)
+    return predicate()
+
+
+@pytest.fixture
+def spin() -> Callable[..., bool]:
+    """``spin(executor, predicate, timeout_s)``: see :func:`spin_until`."""
+    return spin_until

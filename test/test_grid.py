@@ -1,0 +1,169 @@
+"""Map model: classification, world <-> cell transforms, inflation, reachability."""
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from biastar_ms_ros.planning.grid import (GridMap, inflate, path_is_valid, step_allowed,
+                                          cell_path_length)
+
+
+def make_grid(data, resolution=1.0, origin=(0.0, 0.0, 0.0)) -> GridMap:
+    data = np.asarray(data, dtype=np.int8)
+    return GridMap(width=data.shape[1], height=data.shape[0], resolution=resolution,
+                   origin_x=origin[0], origin_y=origin[1], origin_yaw=origin[2], data=data)
+
+
+def test_classification_threshold_and_unknown_policy():
+    g = make_grid([[0, 64, 65, 100, -1]])
+    assert g.occupied(65, True).tolist() == [[False, False, True, True, True]]
+    assert g.occupied(65, False).tolist() == [[False, False, True, True, False]]
+    assert g.occupied(50, False).tolist() == [[False, True, True, True, False]]
+    assert g.counts() == {"free": 2, "occupied": 2, "unknown": 1}
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(width=2, height=2, resolution=0.0), "resolution"),
+    (dict(width=2, height=2, resolution=-1.0), "resolution"),
+    (dict(width=2, height=2, resolution=float("nan")), "resolution"),
+    (dict(width=0, height=2, resolution=1.0), "size"),
+    (dict(width=2, height=2, resolution=1.0, origin_x=float("inf")), "origin_x"),
+    (dict(width=2, height=2, resolution=1.0, data=np.zeros(3, np.int8)), "width\\*height"),
+    (dict(width=2, height=1, resolution=1.0, data=np.array([0, 101])), "-1..100"),
+])
+def test_bad_maps_are_rejected_with_a_reason(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        GridMap(**kwargs)
+
+
+def test_world_to_cell_honours_origin_and_resolution():
+    g = make_grid(np.zeros((4, 5)), resolution=0.5, origin=(-1.0, 2.0, 0.0))
+    assert g.world_to_cell(-1.0 + 0.01, 2.0 + 0.01) == (0, 0)
+    assert g.world_to_cell(-1.0 + 4 * 0.5 + 0.1, 2.0 + 3 * 0.5 + 0.1) == (3, 4)
+    assert g.cell_to_world(3, 4) == pytest.approx((-1.0 + 4.5 * 0.5, 2.0 + 3.5 * 0.5))
+    # Outside points are reported, never wrapped or clipped.
+    assert g.world_to_cell(-1.01, 2.1) is None
+    assert g.world_to_cell(-1.0 + 2.5, 2.1) is None  # x == width edge
+    assert g.world_to_cell(0.0, 4.0) is None         # y == height edge
+    assert g.world_to_cell(float("nan"), 2.1) is None
+
+
+def test_rotated_origin_round_trip():
+    yaw = 1.0
+    g = make_grid(np.zeros((10, 10)), resolution=0.1, origin=(2.0, 3.0, yaw))
+    # The centre of cell (row 0, col 0) lies half a cell along both rotated grid axes.
+    x, y = g.cell_to_world(0, 0)
+    ex = 2.0 + 0.05 * math.cos(yaw) - 0.05 * math.sin(yaw)
+    ey = 3.0 + 0.05 * math.sin(yaw) + 0.05 * math.cos(yaw)
+    assert (x, y) == pytest.approx((ex, ey))
+    # Moving along +col goes along the rotated x axis.
+    x1, y1 = g.cell_to_world(0, 1)
+    assert (x1 - x, y1 - y) == pytest.approx((0.1 * math.cos(yaw), 0.1 * math.sin(yaw)))
+    cells = np.array([[r, c] for r in range(10) for c in range(10)])
+    back, inside = g.world_to_cells(g.cells_to_world(cells))
+    assert inside.all() and (back == cells).all()
+    # The unrotated position of the far corner is outside this rotated map.
+    assert g.world_to_cell(2.0 + 0.95, 3.0 + 0.05) is None
+
+
+def brute_inflate(occ: np.ndarray, radius_cells: float) -> np.ndarray:
+    out = np.zeros_like(occ)
+    obs = np.argwhere(occ)
+    for r in range(occ.shape[0]):
+        for c in range(occ.shape[1]):
+            if len(obs) and (((obs - [r, c]) ** 2).sum(1) <= radius_cells ** 2 + 1e-9).any():
+                out[r, c] = True
+    return out
+
+
+@pytest.mark.parametrize("radius_m", [0.0, 0.05, 0.1, 0.15, 0.2, 0.35, 0.8])
+def test_inflation_is_the_euclidean_disk(radius_m):
+    rng = np.random.default_rng(7)
+    data = np.where(rng.random((25, 30)) < 0.04, 100, 0)
+    data[3, 4] = -1
+    g = make_grid(data, resolution=0.05)
+    ig = inflate(g, radius_m)
+    assert (ig.blocked == brute_inflate(g.occupied(), radius_m / 0.05)).all()
+    # The distance field agrees with the blocked mask.
+    assert ((ig.distance_m <= radius_m + 1e-12) == ig.blocked).all()
+
+
+def test_unknown_policy_controls_inflation():
+    data = np.zeros((5, 5), np.int8)
+    data[2, 2] = -1
+    assert inflate(make_grid(data), 1.0).blocked.sum() == 5
+    assert inflate(make_grid(data), 1.0, unknown_is_obstacle=False).blocked.sum() == 0
+
+
+def test_invalid_radius():
+    g = make_grid(np.zeros((2, 2)))
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="radius"):
+            inflate(g, bad)
+
+
+def test_no_obstacle_map_has_infinite_clearance():
+    ig = inflate(make_grid(np.zeros((3, 3))), 0.5)
+    assert not ig.blocked.any() and np.isinf(ig.distance_m).all()
+    assert ig.labels.max() == 1
+
+
+def test_step_rule_forbids_corner_cutting():
+    blocked = np.zeros((3, 3), bool)
+    blocked[0, 1] = True
+    assert not step_allowed(blocked, (0, 0), (1, 1))   # side (0,1) blocked
+    assert step_allowed(blocked, (1, 0), (2, 1))
+    assert not step_allowed(blocked, (0, 0), (2, 2))   # not a neighbour
+    assert not step_allowed(blocked, (0, 0), (0, 1))   # into an obstacle
+    assert not step_allowed(blocked, (0, 0), (-1, 0))  # outside
+    assert path_is_valid(blocked, np.array([[0, 0], [1, 0], [2, 1], [2, 2]]))
+    assert not path_is_valid(blocked, np.array([[0, 0], [1, 1]]))
+    assert cell_path_length(np.array([[0, 0], [1, 0], [2, 1]])) == pytest.approx(1 + math.sqrt(2))
+
+
+def bfs_component(blocked: np.ndarray, start) -> set:
+    seen = {start}
+    q = deque([start])
+    while q:
+        r, c = q.popleft()
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                n = (r + dr, c + dc)
+                if n not in seen and step_allowed(blocked, (r, c), n):
+                    seen.add(n)
+                    q.append(n)
+    return seen
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), density=st.floats(0.1, 0.5))
+def test_labels_match_8_connected_no_corner_cut_reachability(seed, density):
+    rng = np.random.default_rng(seed)
+    data = np.where(rng.random((12, 14)) < density, 100, 0)
+    ig = inflate(make_grid(data), 0.0)
+    free = np.argwhere(~ig.blocked)
+    if len(free) == 0:
+        return
+    a = tuple(int(v) for v in free[rng.integers(len(free))])
+    comp = bfs_component(ig.blocked, a)
+    for cell in map(tuple, free):
+        assert ig.reachable(a, cell) == (cell in comp)
+
+
+def test_points_free_and_nearest_free():
+    data = np.zeros((10, 10), np.int8)
+    data[:, 5] = 100
+    g = make_grid(data, resolution=0.1)
+    ig = inflate(g, 0.1)  # columns 4..6 blocked
+    assert ig.points_free(np.array([[0.05, 0.05], [0.55, 0.05], [-0.1, 0.0]])).tolist() == \
+        [True, False, False]
+    assert ig.nearest_free((5, 5), 0.1) is None
+    assert ig.nearest_free((5, 5), 0.2) in {(5, 3), (5, 7)}
+    right = ig.labels[5, 8]
+    assert ig.nearest_free((5, 5), 0.2, label=right) == (5, 7)
+    assert ig.nearest_free((5, 4), 0.15, label=right) is None
