@@ -1,0 +1,200 @@
+"""``biastar-plan``: run the BiA*-MS planner on a map file from the command line.
+
+    biastar-plan MAP --start X Y --goal X Y [--algorithm astar|bidirectional|optimized|balanced]
+                 [--robot-radius M] [--tolerance M] [--smoother minimum_snap|bezier|none]
+                 [--max-velocity V] [--max-acceleration A] [--png FILE] [--json]
+    biastar-plan MAP --scen FILE [--first N] [--algorithm ...] --json
+
+MAP is a map_server YAML (coordinates in metres in the map frame) or a Moving AI
+``.map`` (coordinates are cells: x = column, y = row, as in ``.scen`` files;
+lengths in cells; the robot radius defaults to 0 there). With ``--json`` every
+plan prints one JSON object on its own line. The exit code is 0 when every plan
+ran, whatever its status, and 2 for bad arguments or files (one-line error).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .planning import map_io
+from .planning.grid import GridMap
+from .planning.planner import (ALGORITHMS, CRITICAL_METHODS, HEURISTIC_TARGETS, HEURISTICS,
+                               SMOOTHERS, STOP_RULES, PlanResult, Planner, PlannerConfig,
+                               result_to_dict)
+
+
+class CliError(Exception):
+    """A bad argument or file: reported as one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit code 2)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        raise CliError(message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="biastar-plan", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("map", help="map_server YAML or Moving AI .map")
+    p.add_argument("--start", nargs=2, type=float, metavar=("X", "Y"))
+    p.add_argument("--goal", nargs=2, type=float, metavar=("X", "Y"))
+    p.add_argument("--scen", help="Moving AI .map.scen file: plan every scenario in it")
+    p.add_argument("--first", type=int, help="only the first N scenarios")
+    p.add_argument("--algorithm", default="optimized", choices=ALGORITHMS)
+    p.add_argument("--heuristic", default="exp", choices=HEURISTICS)
+    p.add_argument("--heuristic-target", default="current", choices=HEURISTIC_TARGETS)
+    p.add_argument("--weight", type=float, default=1.5, help="weight of --heuristic weighted")
+    p.add_argument("--stop-rule", default="paper", choices=STOP_RULES)
+    p.add_argument("--critical-method", default="paper", choices=CRITICAL_METHODS)
+    p.add_argument("--robot-radius", type=float, default=None,
+                   help="protection radius, metres (default 0.2; 0 on Moving AI maps)")
+    p.add_argument("--tolerance", type=float, default=0.0,
+                   help="move an occupied start/goal up to this far (metres)")
+    p.add_argument("--smoother", default="minimum_snap", choices=SMOOTHERS)
+    p.add_argument("--extra-control-points", action="store_true",
+                   help="add quarter points and midpoints of each critical segment")
+    p.add_argument("--max-velocity", type=float, default=0.5, help="m/s")
+    p.add_argument("--max-acceleration", type=float, default=1.0, help="m/s^2")
+    p.add_argument("--sample-period", type=float, default=0.1, help="trajectory sample period, s")
+    p.add_argument("--time-limit", type=float, default=30.0, help="per plan, s")
+    p.add_argument("--unknown-is-free", action="store_true", help="treat unknown cells as free")
+    p.add_argument("--png", help="write a figure of the (last) plan to this PNG file")
+    p.add_argument("--json", action="store_true", help="one JSON object per plan and line")
+    p.add_argument("--no-trajectory", action="store_true",
+                   help="leave the sampled trajectory out of the JSON")
+    return p
+
+
+def _load(path: str) -> tuple[GridMap, bool]:
+    """Load MAP; returns (grid, is_movingai)."""
+    try:
+        grid = map_io.load_map(path)
+    except (map_io.MapLoadError, OSError, ValueError) as exc:
+        raise CliError(str(exc)) from None
+    return grid, Path(path).suffix.lower() == ".map"
+
+
+def _to_world(grid: GridMap, movingai: bool, x: float, y: float) -> tuple[float, float]:
+    # Moving AI coordinates are cells (x = column, y = row); their centre in world units.
+    return (x + 0.5, y + 0.5) if movingai else (x, y)
+
+
+def _points_out(movingai: bool, pts: np.ndarray) -> list:
+    pts = np.asarray(pts, dtype=float)
+    if movingai and len(pts):
+        pts = pts[:, :2] - 0.5
+    return np.round(pts, 6).tolist()
+
+
+def _line(result: PlanResult, movingai: bool, include_trajectory: bool) -> dict[str, Any]:
+    d = result_to_dict(result, include_trajectory=include_trajectory)
+    d["raw"] = _points_out(movingai, result.raw)
+    d["critical"] = _points_out(movingai, result.critical)
+    if include_trajectory and result.trajectory is not None and movingai:
+        d["trajectory"]["x"] = (np.asarray(result.trajectory.x) - 0.5).tolist()
+        d["trajectory"]["y"] = (np.asarray(result.trajectory.y) - 0.5).tolist()
+    d["units"] = "cells" if movingai else "m"
+    return d
+
+
+def _config(args: argparse.Namespace, movingai: bool) -> PlannerConfig:
+    radius = args.robot_radius if args.robot_radius is not None else (0.0 if movingai else 0.2)
+    cfg = PlannerConfig(algorithm=args.algorithm, heuristic=args.heuristic,
+                        heuristic_target=args.heuristic_target, weight=args.weight,
+                        stop_rule=args.stop_rule, critical_method=args.critical_method,
+                        robot_radius_m=radius, tolerance_m=args.tolerance,
+                        smoother=args.smoother, extra_control_points=args.extra_control_points,
+                        max_velocity=args.max_velocity, max_acceleration=args.max_acceleration,
+                        sample_period_s=args.sample_period, time_limit_s=args.time_limit,
+                        unknown_is_obstacle=not args.unknown_is_free)
+    errors = cfg.validate()
+    if errors:
+        raise CliError("; ".join(errors))
+    return cfg
+
+
+def _human(result: PlanResult, units: str) -> str:
+    m, t = result.metrics, result.times_ms
+    if not result.ok:
+        return f"status: {result.status} ({result.message})"
+    return (f"status: ok  algorithm: {result.algorithm}  expanded: {m.get('expanded')}\n"
+            f"raw: {m.get('raw_nodes')} nodes, {m.get('raw_length_m', 0):.3f} {units}  "
+            f"critical: {m.get('critical_nodes')} nodes, {m.get('critical_length_m', 0):.3f} {units}  "
+            f"smoothed: {m.get('smoothed_length_m', 0):.3f} {units}, "
+            f"{m.get('duration_s', 0):.2f} s\n"
+            f"times (ms): search {t.get('search', 0):.1f}, critical {t.get('critical', 0):.1f}, "
+            f"smooth {t.get('smooth', 0):.1f}, total {t.get('total', 0):.1f}"
+            + (f"\nnote: {result.message}" if result.message else ""))
+
+
+def run(argv: Sequence[str] | None = None, out=sys.stdout) -> int:
+    args = build_parser().parse_args(argv)
+    if args.scen is None and (args.start is None or args.goal is None):
+        raise CliError("give --start X Y and --goal X Y, or --scen FILE")
+    if args.first is not None and args.first < 0:
+        raise CliError("--first must be >= 0")
+    for name in ("start", "goal"):
+        v = getattr(args, name)
+        if v is not None and not all(math.isfinite(c) for c in v):
+            raise CliError(f"--{name} must be finite numbers")
+    grid, movingai = _load(args.map)
+    cfg = _config(args, movingai)
+    planner = Planner(cfg)
+    units = "cells" if movingai else "m"
+    include_traj = not args.no_trajectory
+
+    if args.scen is not None:
+        try:
+            scenarios = map_io.load_movingai_scen(args.scen)
+        except (map_io.MapLoadError, OSError, ValueError) as exc:
+            raise CliError(str(exc)) from None
+        if args.first is not None:
+            scenarios = scenarios[: args.first]
+        result = None
+        for sc in scenarios:
+            start = _to_world(grid, movingai, sc.start_x, sc.start_y)
+            goal = _to_world(grid, movingai, sc.goal_x, sc.goal_y)
+            result = planner.plan(grid, start, goal)
+            line = _line(result, movingai, include_traj)
+            line.update(optimal=sc.optimal, bucket=sc.bucket,
+                        start=[sc.start_x, sc.start_y], goal=[sc.goal_x, sc.goal_y])
+            if args.json:
+                print(json.dumps(line), file=out)
+            else:
+                print(f"[{sc.bucket}] ({sc.start_x},{sc.start_y})->({sc.goal_x},{sc.goal_y}) "
+                      f"optimal {sc.optimal:.3f}: {result.status} raw "
+                      f"{line['raw_length']:.3f} critical {line['critical_length']:.3f}", file=out)
+    else:
+        start = _to_world(grid, movingai, *args.start)
+        goal = _to_world(grid, movingai, *args.goal)
+        result = planner.plan(grid, start, goal)
+        if args.json:
+            print(json.dumps(_line(result, movingai, include_traj)), file=out)
+        else:
+            print(_human(result, units), file=out)
+    if args.png and result is not None:
+        from .plotting import save_plan_png
+        save_plan_png(args.png, planner.prepare(grid), result,
+                      title=f"{Path(args.map).name}: {cfg.algorithm} / {cfg.smoother} "
+                            f"({result.status})")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        return run(argv)
+    except CliError as exc:
+        print(f"biastar-plan: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
