@@ -33,6 +33,7 @@ import numpy as np
 from biastar_ms_ros.planning.grid import GridMap
 
 __all__ = [
+    "Image",
     "MapLoadError",
     "MapServerParams",
     "Scenario",
