@@ -1,0 +1,405 @@
+"""Conversions between ROS 2 messages and the planning core's numpy types.
+
+Everything here is a small pure function (no node, no executor), so it is unit
+tested without DDS. Conventions (REP 103 / REP 105):
+
+* Positions are metres, angles radians, counter-clockwise about +z; the map
+  frame is ``map`` unless a parameter says otherwise.
+* ``GridMap.data`` is int8 ``(height, width)`` with row 0 at the map origin,
+  which is exactly the row-major layout of ``nav_msgs/OccupancyGrid.data``, so
+  the conversion is one ``np.frombuffer`` (no Python loop per cell).
+* Poses handed to the planner are ``(x, y, yaw)`` tuples of floats.
+
+Quaternion policy: a quaternion is normalised before its yaw is read (the yaw
+of ``q`` and ``k*q`` is the same for any ``k > 0``); a quaternion whose norm is
+below :data:`MIN_QUATERNION_NORM` or that holds NaN/inf is rejected with
+:class:`PoseError`. Roll and pitch are ignored (2D planning).
+"""
+from __future__ import annotations
+
+import array
+import math
+from typing import Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import (Point, Pose, PoseStamped, Quaternion, Transform, Twist,
+                               Vector3)
+from nav_msgs.msg import OccupancyGrid, Path
+from std_msgs.msg import ColorRGBA, Header
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+from visualization_msgs.msg import Marker
+
+from biastar_ms_ros.planning.grid import GridMap
+
+#: Quaternions shorter than this are considered "not a rotation" and rejected.
+MIN_QUATERNION_NORM = 1e-6
+
+_NS_PER_S = 1_000_000_000
+
+
+class PoseError(ValueError):
+    """A pose message cannot be used: wrong frame, NaN/inf, or a zero quaternion."""
+
+
+class MapError(ValueError):
+    """An ``OccupancyGrid`` is malformed (sizes, resolution, origin, values, frame)."""
+
+
+# =============================================================================
+# Quaternions and yaw
+# =============================================================================
+def quaternion_from_yaw(yaw: float) -> Quaternion:
+    """Unit quaternion of a rotation by ``yaw`` radians about +z."""
+    half = 0.5 * float(yaw)
+    return Quaternion(x=0.0, y=0.0, z=math.sin(half), w=math.cos(half))
+
+
+def normalized_quaternion(q: Quaternion) -> tuple[float, float, float, float]:
+    """``(x, y, z, w)`` of ``q`` scaled to unit length.
+
+    Raises:
+        PoseError: a component is NaN/inf or the norm is below
+            :data:`MIN_QUATERNION_NORM` (e.g. the all-zero quaternion).
+    """
+    comps = (float(q.x), float(q.y), float(q.z), float(q.w))
+    if not all(math.isfinite(c) for c in comps):
+        raise PoseError(f"orientation is not finite: {comps}")
+    norm = math.sqrt(sum(c * c for c in comps))
+    if norm < MIN_QUATERNION_NORM:
+        raise PoseError(f"orientation quaternion has (near) zero length {norm:.3g}")
+    return tuple(c / norm for c in comps)  # type: ignore[return-value]
+
+
+def yaw_from_quaternion(q: Quaternion) -> float:
+    """Yaw (rad, in (-pi, pi]) of a quaternion; normalised first (see module docstring)."""
+    x, y, z, w = normalized_quaternion(q)
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+# =============================================================================
+# Poses
+# =============================================================================
+def pose_to_xyyaw(pose: Pose) -> tuple[float, float, float]:
+    """``(x, y, yaw)`` in metres / radians of a ``geometry_msgs/Pose``.
+
+    Raises:
+        PoseError: position not finite, or orientation unusable.
+    """
+    x, y, z = float(pose.position.x), float(pose.position.y), float(pose.position.z)
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        raise PoseError(f"position is not finite: ({x}, {y}, {z})")
+    return x, y, yaw_from_quaternion(pose.orientation)
+
+
+def check_frame(frame_id: str, map_frame: str, what: str = "pose") -> None:
+    """Raise :class:`PoseError` unless ``frame_id == map_frame`` (there is no TF here)."""
+    if frame_id != map_frame:
+        raise PoseError(f"{what} frame '{frame_id}' is not the map frame '{map_frame}' "
+                        "(this planner does no TF transforms)")
+
+
+def stamped_pose_to_xyyaw(header: Header, pose: Pose, map_frame: str,
+                          what: str = "pose") -> tuple[float, float, float]:
+    """Frame check plus :func:`pose_to_xyyaw` for a stamped pose (``header`` + ``pose``)."""
+    check_frame(header.frame_id, map_frame, what)
+    try:
+        return pose_to_xyyaw(pose)
+    except PoseError as exc:
+        raise PoseError(f"{what}: {exc}") from None
+
+
+def xyyaw_to_pose(x: float, y: float, yaw: float) -> Pose:
+    """A ``geometry_msgs/Pose`` at ``(x, y, 0)`` with heading ``yaw``."""
+    return Pose(position=Point(x=float(x), y=float(y), z=0.0),
+                orientation=quaternion_from_yaw(yaw))
+
+
+# =============================================================================
+# Time
+# =============================================================================
+def time_to_ns(stamp: Time) -> int:
+    """Nanoseconds of a ``builtin_interfaces/Time``."""
+    return int(stamp.sec) * _NS_PER_S + int(stamp.nanosec)
+
+
+def ns_to_time(ns: int) -> Time:
+    """``builtin_interfaces/Time`` of a (non-negative) nanosecond count."""
+    ns = max(0, int(ns))
+    return Time(sec=ns // _NS_PER_S, nanosec=ns % _NS_PER_S)
+
+
+def seconds_to_duration(seconds: float) -> Duration:
+    """``builtin_interfaces/Duration`` of a non-negative time in seconds."""
+    ns = max(0, int(round(float(seconds) * _NS_PER_S)))
+    return Duration(sec=ns // _NS_PER_S, nanosec=ns % _NS_PER_S)
+
+
+def stamp_key(stamp: Time) -> str:
+    """``"sec.nanosec"`` text of a stamp (used to pair diagnostics with paths)."""
+    return f"{int(stamp.sec)}.{int(stamp.nanosec):09d}"
+
+
+# =============================================================================
+# Maps
+# =============================================================================
+def validate_occupancy_grid(msg: OccupancyGrid) -> str | None:
+    """Why ``msg`` cannot be used as a map, or None when it is fine.
+
+    Checks: non-empty frame, width and height > 0, ``width * height ==
+    len(data)``, resolution finite and > 0, finite origin and a usable origin
+    quaternion, every value in -1..100. Vectorised over ``data`` (C speed).
+    """
+    info = msg.info
+    if not msg.header.frame_id:
+        return "map header.frame_id is empty"
+    w, h = int(info.width), int(info.height)
+    if w <= 0 or h <= 0:
+        return f"map size {w} x {h} is not positive"
+    if w * h != len(msg.data):
+        return f"map has {len(msg.data)} cells but width*height = {w}*{h} = {w * h}"
+    res = float(info.resolution)
+    if not math.isfinite(res) or res <= 0.0:
+        return f"map resolution must be finite and > 0, got {res}"
+    p = info.origin.position
+    if not all(math.isfinite(float(v)) for v in (p.x, p.y, p.z)):
+        return f"map origin is not finite: ({p.x}, {p.y}, {p.z})"
+    try:
+        normalized_quaternion(info.origin.orientation)
+    except PoseError as exc:
+        return f"map origin {exc}"
+    data = np.frombuffer(msg.data, dtype=np.int8) if isinstance(msg.data, array.array) \
+        else np.asarray(msg.data)
+    lo, hi = int(data.min()), int(data.max())
+    if lo < -1 or hi > 100:
+        return f"map values must lie in -1..100, got {lo}..{hi}"
+    return None
+
+
+def occupancy_grid_to_grid_map(msg: OccupancyGrid) -> GridMap:
+    """Convert a validated ``nav_msgs/OccupancyGrid`` to a :class:`GridMap`.
+
+    The data is copied once with ``np.frombuffer`` (no per-cell Python loop);
+    the origin yaw is read from ``info.origin.orientation``; origin z is ignored.
+
+    Raises:
+        MapError: when :func:`validate_occupancy_grid` finds a problem.
+    """
+    problem = validate_occupancy_grid(msg)
+    if problem is not None:
+        raise MapError(problem)
+    info = msg.info
+    if isinstance(msg.data, array.array):
+        data = np.frombuffer(msg.data, dtype=np.int8).copy()
+    else:
+        data = np.asarray(msg.data, dtype=np.int8)
+    return GridMap(width=int(info.width), height=int(info.height),
+                   resolution=float(info.resolution),
+                   origin_x=float(info.origin.position.x), origin_y=float(info.origin.position.y),
+                   origin_yaw=yaw_from_quaternion(info.origin.orientation),
+                   data=data.reshape(int(info.height), int(info.width)),
+                   frame_id=msg.header.frame_id)
+
+
+def grid_map_to_occupancy_grid(grid: GridMap, stamp: Time | None = None,
+                               frame_id: str | None = None) -> OccupancyGrid:
+    """Convert a :class:`GridMap` to a ``nav_msgs/OccupancyGrid`` (one buffer copy).
+
+    ``frame_id`` defaults to ``grid.frame_id``; ``stamp`` (header stamp and
+    ``info.map_load_time``) defaults to zero.
+    """
+    msg = OccupancyGrid()
+    msg.header.frame_id = frame_id if frame_id is not None else grid.frame_id
+    if stamp is not None:
+        msg.header.stamp = stamp
+        msg.info.map_load_time = stamp
+    msg.info.width = int(grid.width)
+    msg.info.height = int(grid.height)
+    msg.info.resolution = float(grid.resolution)
+    msg.info.origin = xyyaw_to_pose(grid.origin_x, grid.origin_y, grid.origin_yaw)
+    msg.data = array.array("b", np.ascontiguousarray(grid.data, dtype=np.int8).tobytes())
+    return msg
+
+
+# =============================================================================
+# Paths and trajectories
+# =============================================================================
+def headings_along(points: np.ndarray, goal_yaw: float | None = None,
+                   start_yaw: float = 0.0) -> np.ndarray:
+    """Yaw (rad) of each point of a polyline ``(N, 2)``: the direction to the next
+    point; the last point gets ``goal_yaw`` (or the last segment's direction
+    when None). Zero-length segments keep the previous direction (``start_yaw``
+    before the first real segment)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    n = len(pts)
+    if n == 0:
+        return np.zeros(0)
+    yaw = np.full(n, float(start_yaw))
+    if n >= 2:
+        d = np.diff(pts, axis=0)
+        seg = np.arctan2(d[:, 1], d[:, 0])
+        moving = np.hypot(d[:, 0], d[:, 1]) > 1e-12
+        if moving.any():
+            # Forward-fill the last moving segment's direction over zero-length ones.
+            idx = np.where(moving, np.arange(n - 1), -1)
+            idx = np.maximum.accumulate(idx)
+            first = int(np.argmax(moving))
+            idx[:first] = first  # before the first move: look ahead to it
+            yaw[:-1] = seg[idx]
+            yaw[-1] = seg[idx[-1]]
+    if goal_yaw is not None:
+        yaw[-1] = float(goal_yaw)
+    return yaw
+
+
+def make_path(points: np.ndarray, frame_id: str, stamp: Time,
+              yaw: np.ndarray | None = None, goal_yaw: float | None = None,
+              times_s: np.ndarray | None = None) -> Path:
+    """A ``nav_msgs/Path`` through ``points`` ``(N, 2)`` metres.
+
+    Args:
+        points: ``(N, 2)`` or ``(N, 3)`` (a third column is taken as yaw).
+        frame_id, stamp: header of the path and of every pose.
+        yaw: per-point yaw; default :func:`headings_along` with ``goal_yaw``.
+        goal_yaw: yaw of the last pose (overrides ``yaw[-1]``) when given.
+        times_s: per-point seconds after ``stamp``; each pose is stamped
+            ``stamp + times_s[i]`` (the smoothed path's timing).
+    """
+    pts = np.asarray(points, dtype=float)
+    pts = pts.reshape(-1, pts.shape[-1] if pts.ndim == 2 and pts.size else 2)
+    if yaw is None and pts.shape[1] >= 3:
+        yaw = pts[:, 2]
+    if yaw is None:
+        yaw = headings_along(pts[:, :2], goal_yaw)
+    yaw = np.asarray(yaw, dtype=float).copy()
+    if goal_yaw is not None and len(yaw):
+        yaw[-1] = float(goal_yaw)
+    path = Path()
+    path.header.frame_id = frame_id
+    path.header.stamp = stamp
+    base_ns = time_to_ns(stamp)
+    half = 0.5 * yaw
+    sz, cz = np.sin(half), np.cos(half)
+    poses = []
+    for i in range(len(pts)):
+        ps = PoseStamped()
+        ps.header.frame_id = frame_id
+        ps.header.stamp = stamp if times_s is None else ns_to_time(
+            base_ns + int(round(float(times_s[i]) * _NS_PER_S)))
+        ps.pose.position.x = float(pts[i, 0])
+        ps.pose.position.y = float(pts[i, 1])
+        ps.pose.orientation.z = float(sz[i])
+        ps.pose.orientation.w = float(cz[i])
+        poses.append(ps)
+    path.poses = poses
+    return path
+
+
+def path_to_array(path: Path) -> np.ndarray:
+    """``(N, 3)`` array of ``(x, y, yaw)`` of a ``nav_msgs/Path``."""
+    out = np.zeros((len(path.poses), 3))
+    for i, ps in enumerate(path.poses):
+        out[i, 0] = ps.pose.position.x
+        out[i, 1] = ps.pose.position.y
+        out[i, 2] = yaw_from_quaternion(ps.pose.orientation)
+    return out
+
+
+def make_trajectory_msg(traj, frame_id: str, stamp: Time, joint_name: str = "base_link",
+                        yaw: np.ndarray | None = None) -> MultiDOFJointTrajectory:
+    """A one-joint ``trajectory_msgs/MultiDOFJointTrajectory`` of a planner trajectory.
+
+    Args:
+        traj: a :class:`~biastar_ms_ros.planning.trajectory.Trajectory` (fields
+            ``t, x, y, vx, vy, ax, ay, heading``; seconds, metres, m/s, m/s^2).
+        frame_id, stamp: header; ``time_from_start`` of each point is ``t[i] - t[0]``.
+        joint_name: the single joint (the robot base).
+        yaw: per-sample yaw (default ``traj.heading``), e.g. with the goal's yaw last.
+
+    Each point holds one transform (translation x, y and the yaw quaternion),
+    one velocity and one acceleration ``Twist`` (linear x, y in the map frame;
+    ``angular.z`` of the velocity is the heading rate ``(vx*ay - vy*ax) / |v|^2``,
+    0 where the robot is at rest).
+    """
+    msg = MultiDOFJointTrajectory()
+    msg.header.frame_id = frame_id
+    msg.header.stamp = stamp
+    msg.joint_names = [joint_name]
+    t = np.asarray(traj.t, dtype=float)
+    if len(t) == 0:
+        return msg
+    vx, vy = np.asarray(traj.vx, float), np.asarray(traj.vy, float)
+    ax, ay = np.asarray(traj.ax, float), np.asarray(traj.ay, float)
+    yaw = np.asarray(traj.heading if yaw is None else yaw, dtype=float)
+    speed2 = vx * vx + vy * vy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        omega = np.where(speed2 > 1e-12, (vx * ay - vy * ax) / speed2, 0.0)
+    half = 0.5 * yaw
+    sz, cz = np.sin(half), np.cos(half)
+    t0 = float(t[0])
+    points = []
+    for i in range(len(t)):
+        p = MultiDOFJointTrajectoryPoint()
+        p.transforms = [Transform(translation=Vector3(x=float(traj.x[i]), y=float(traj.y[i]),
+                                                      z=0.0),
+                                  rotation=Quaternion(z=float(sz[i]), w=float(cz[i])))]
+        p.velocities = [Twist(linear=Vector3(x=float(vx[i]), y=float(vy[i])),
+                              angular=Vector3(z=float(omega[i])))]
+        p.accelerations = [Twist(linear=Vector3(x=float(ax[i]), y=float(ay[i])))]
+        p.time_from_start = seconds_to_duration(float(t[i]) - t0)
+        points.append(p)
+    msg.points = points
+    return msg
+
+
+# =============================================================================
+# Markers
+# =============================================================================
+def points_marker(points: np.ndarray, frame_id: str, stamp: Time, ns: str, marker_id: int,
+                  marker_type: int, scale: float, rgba: Sequence[float],
+                  z: float = 0.0) -> Marker:
+    """A list marker (``SPHERE_LIST``, ``CUBE_LIST``, ``POINTS``, ``LINE_STRIP``) through
+    ``points`` ``(N, 2)`` metres at height ``z``."""
+    m = Marker()
+    m.header.frame_id = frame_id
+    m.header.stamp = stamp
+    m.ns = ns
+    m.id = int(marker_id)
+    m.type = int(marker_type)
+    m.action = Marker.ADD
+    m.pose.orientation.w = 1.0
+    m.scale.x = m.scale.y = m.scale.z = float(scale)
+    m.color = ColorRGBA(r=float(rgba[0]), g=float(rgba[1]), b=float(rgba[2]), a=float(rgba[3]))
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    m.points = [Point(x=float(x), y=float(y), z=float(z)) for x, y in pts]
+    return m
+
+
+def delete_all_marker(frame_id: str, stamp: Time) -> Marker:
+    """A ``DELETEALL`` marker (clears the previous plan's markers in RViz)."""
+    m = Marker()
+    m.header.frame_id = frame_id
+    m.header.stamp = stamp
+    m.action = Marker.DELETEALL
+    return m
+
+
+def subsample_cells(cells: np.ndarray, max_count: int) -> np.ndarray:
+    """At most ``max_count`` rows of ``cells`` (a uniform stride), order kept."""
+    cells = np.asarray(cells)
+    if max_count <= 0:
+        return cells[:0]
+    if len(cells) <= max_count:
+        return cells
+    stride = int(math.ceil(len(cells) / max_count))
+    return cells[::stride]
+
+
+__all__ = [
+    "MIN_QUATERNION_NORM", "MapError", "PoseError", "check_frame", "delete_all_marker",
+    "grid_map_to_occupancy_grid", "headings_along", "make_path", "make_trajectory_msg",
+    "normalized_quaternion", "ns_to_time", "occupancy_grid_to_grid_map", "path_to_array",
+    "points_marker", "pose_to_xyyaw", "quaternion_from_yaw", "seconds_to_duration",
+    "stamp_key", "stamped_pose_to_xyyaw", "subsample_cells", "time_to_ns",
+    "validate_occupancy_grid", "xyyaw_to_pose",
+]
