@@ -1,0 +1,699 @@
+"""Grid search stage of BiA*-MS: A*, bidirectional A* and the paper's optimized bidirectional A*.
+
+Everything here works in CELL units on a boolean ``blocked`` grid of shape (H, W) indexed
+``[row, col]`` (True = not traversable).  There is no notion of metres or frames in this module.
+
+Movement rule (same as ``grid.py`` and the Moving AI benchmarks): 8-connected, cost 1 for a
+straight step and sqrt(2) for a diagonal step, NO corner cutting -- a diagonal step needs both
+side cells free.
+
+Implementation notes (pure Python + numpy, tuned for CPython):
+
+* :class:`SearchGrid` is built once per map.  Cells are flat indices into a grid PADDED with a
+  one-cell blocked border, so the inner loop never checks bounds.  For every cell a byte holds
+  the 8-bit set of legal moves (neighbour free, and for a diagonal both side cells free); a
+  256-entry table maps that byte to a tuple of ``(index_delta, cost, d_row, d_col)`` so the
+  inner loop touches no blocked mask at all and never tests corner cutting.
+* Per-search state is flat: ``g`` values in a Python list (pooled and reset per search),
+  ``closed`` in a ``bytearray``; heap entries are ``(key, index)`` tuples in ``heapq`` with lazy
+  deletion.  There are no per-node objects and no parent arrays: a path is rebuilt by walking
+  from a node to a neighbour ``w`` with ``g[w] + cost(w, v) == g[v]`` (bit-exact, because ``g[v]``
+  was computed as exactly that sum by a closed node whose ``g`` never changes again).
+
+Algorithms (``algorithm=``):
+
+* ``astar``: forward A*, Euclidean heuristic toward the goal; optimal with ``heuristic='none'``.
+* ``bidirectional``: forward from S and backward from T, one expansion each in turn, Euclidean
+  heuristic toward the far end (T for forward, S for backward) by default.
+* ``optimized`` (default): the paper's Algorithm 1 with eq. 9-10, f = g + e^h * h, where h is
+  the Euclidean distance in cells to the CURRENT node of the opposite search (the node it
+  expanded most recently, eq. 5 and 7); ``target='end'`` gives the front-to-end variant.
+
+Stop rules for the two bidirectional algorithms (``stop_rule=``):
+
+* ``paper``: stop when a node just closed by one search is already closed by the other
+  (Algorithm 1 lines 7 and 24); the path is S -> meeting node -> T.
+* ``exact``: keep the best meeting cost ``mu = min g_F(v) + g_B(v)`` over nodes reached by both
+  searches and stop once ``mu <= min key`` of either open list.  With an admissible key
+  (``heuristic='none'`` and ``target='end'``) this returns an optimal path (Goldberg &
+  Harrelson's symmetric bidirectional A* criterion).  With inflated keys or
+  ``target='current'`` the keys are not lower bounds, so the rule is only "do not stop at the
+  first touch"; there is no optimality guarantee.
+
+Deviation from Algorithm 1, on purpose: lines 11-20 / 28-37 overwrite g and the parent of every
+not-yet-closed neighbour even when the new g is WORSE, and re-insert closed nodes.  We do what
+the pseudo-code means: a neighbour's g (and implicitly its parent) is updated, and it is pushed
+with a new key, only when its g strictly improves; closed nodes are final (never reopened).
+"""
+from __future__ import annotations
+
+import heapq
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+__all__ = [
+    "ALGORITHMS",
+    "HEURISTICS",
+    "TARGETS",
+    "STOP_RULES",
+    "KeyRule",
+    "SearchGrid",
+    "SearchResult",
+    "path_length_cells",
+    "search",
+]
+
+ALGORITHMS: tuple[str, ...] = ("astar", "bidirectional", "optimized")
+HEURISTICS: tuple[str, ...] = ("exp", "weighted", "normalized_exp", "none", "plain")
+TARGETS: tuple[str, ...] = ("current", "end")
+STOP_RULES: tuple[str, ...] = ("paper", "exact")
+
+SQRT2 = math.sqrt(2.0)
+_INF = math.inf
+# exp(709.78) overflows a double; above this exponent the g term is far below one ulp.
+_EXP_LIMIT = 700.0
+
+# The 8 moves (d_row, d_col); bit k of a cell's move byte says move k is legal from it.
+_MOVES: tuple[tuple[int, int], ...] = (
+    (-1, 0), (1, 0), (0, -1), (0, 1),  # straight, cost 1
+    (-1, -1), (-1, 1), (1, -1), (1, 1),  # diagonal, cost sqrt(2)
+)
+
+
+# --------------------------------------------------------------------------------------------
+# Keys (heuristic weighting)
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class KeyRule:
+    """Priority key of an open node from its cost-so-far ``g`` and heuristic ``h`` (both cells).
+
+    Two families share one search loop:
+
+    * linear (``kind='linear'``): ``key = f = g + weight * h``.  ``heuristic='none'``/``'plain'``
+      is weight 1 (admissible and consistent: A* is optimal).  ``heuristic='weighted'`` uses a
+      constant ``weight = w``; for unidirectional A* (front-to-end) with this consistent
+      Euclidean h, weighted A* without re-expansions returns a path of length <= w * optimal
+      (w >= 1).  No such bound is claimed for the bidirectional algorithms with the paper stop
+      rule (the first meeting node need not lie on a w-bounded path).
+    * exponential (``kind='exp'``): ``f = g + h * exp(h * scale)``.  ``heuristic='exp'`` is the
+      paper's eq. 9-10 (scale 1).  ``heuristic='normalized_exp'`` uses scale = 1 / h0 with
+      h0 = start-goal Euclidean distance, so the weight exp(h / h0) is e at the start's
+      distance and tends to 1 near the target.  It is NOT bounded in general: nodes farther than
+      h0 from their target get weights above e (up to exp(diagonal / h0)), and there are no
+      re-expansions, so no suboptimality bound is claimed; in practice it is much closer to
+      optimal than ``exp``, whose weight e^h makes the search greedy best-first for h >~ 5.
+
+    Finite, order-preserving keys for the exponential family: e^h overflows a double for
+    h > 709 (a 20000-cell corridor has h up to 2e4), so the stored key is ``log f`` -- log is
+    strictly increasing, so the heap order is the order of f.  It is computed as
+    ``log(g + h * exp(h * scale))`` while the exponent is below 700, and as
+    ``h * scale + log(h)`` above, which is the same number in double precision (the omitted
+    ``log1p(g * exp(-h * scale) / h)`` is < 1e-290 for any g on a real map).  ``g = 0`` and
+    ``h = 0`` (only a search root can have g = 0) gives ``f = 0`` and key ``-inf``; ``h = 0``
+    alone gives ``log g``.  Resolution: the key is a double near ``h``, so at h = 28300 nodes
+    whose f differ by less than ~4e-12 relative tie -- they would tie in f as doubles as well.
+    """
+
+    kind: str  # 'linear' or 'exp'
+    weight: float = 1.0  # linear: f = g + weight * h
+    scale: float = 1.0  # exp: f = g + h * exp(scale * h)
+
+    def key(self, g: float, h: float) -> float:
+        """Heap key for cost-so-far ``g`` and heuristic ``h`` (cells); smaller = expanded first."""
+        if self.kind == "linear":
+            return g + self.weight * h
+        e = h * self.scale
+        if e < _EXP_LIMIT:
+            x = g + h * math.exp(e)
+            return math.log(x) if x > 0.0 else -_INF
+        return e + math.log(h)
+
+    def key_of_cost(self, f: float) -> float:
+        """Map a plain cost value ``f`` (cells) into the key domain (identity or log)."""
+        if self.kind == "linear":
+            return f
+        if f == _INF:
+            return _INF
+        return math.log(f) if f > 0.0 else -_INF
+
+    @staticmethod
+    def make(heuristic: str, weight: float = 1.0, h0: float = 1.0) -> "KeyRule":
+        """Build the rule for a heuristic name; ``h0`` is the start-goal distance in cells."""
+        if heuristic in ("none", "plain"):
+            return KeyRule("linear", 1.0, 1.0)
+        if heuristic == "weighted":
+            return KeyRule("linear", float(weight), 1.0)
+        if heuristic == "exp":
+            return KeyRule("exp", 1.0, 1.0)
+        if heuristic == "normalized_exp":
+            return KeyRule("exp", 1.0, 1.0 / max(float(h0), 1e-12))
+        raise ValueError(f"unknown heuristic {heuristic!r}; expected one of {HEURISTICS}")
+
+
+# --------------------------------------------------------------------------------------------
+# Reusable per-map search structure
+# --------------------------------------------------------------------------------------------
+class SearchGrid:
+    """Per-map precomputation for :func:`search` (build once, reuse for many queries).
+
+    Attributes:
+        height, width: map size in cells.
+        padded_width: ``width + 2``; flat index of cell (row, col) is
+            ``(row + 1) * padded_width + (col + 1)``.
+        size: number of padded cells ``(height + 2) * (width + 2)``.
+        blocked: read-only bool (H, W) copy of the input mask.
+        move_bits: ``bytes`` of length ``size``; bit k set = move k legal from that cell.
+        move_table: 256 tuples of ``(index_delta, cost, d_row, d_col)`` per move byte.
+
+    Thread safety: instances are read-only during searches except for a small pool of
+    g-value buffers, which is used through atomic list operations; concurrent searches on one
+    instance are safe (each takes its own buffers).
+    """
+
+    __slots__ = ("height", "width", "padded_width", "size", "blocked", "move_bits",
+                 "move_table", "_pool")
+
+    def __init__(self, blocked: np.ndarray) -> None:
+        blocked = np.asarray(blocked)
+        if blocked.ndim != 2 or blocked.shape[0] < 1 or blocked.shape[1] < 1:
+            raise ValueError(f"blocked must be a non-empty 2-D array, got shape {blocked.shape}")
+        b = np.array(blocked, dtype=bool, copy=True)
+        b.setflags(write=False)
+        h, w = b.shape
+        self.height = int(h)
+        self.width = int(w)
+        self.padded_width = int(w + 2)
+        self.size = int((h + 2) * (w + 2))
+        self.blocked = b
+        self.move_bits = self._move_bits(b)
+        self.move_table = self._move_table(self.padded_width)
+        self._pool: list[list[float]] = []
+
+    @classmethod
+    def from_blocked(cls, blocked: np.ndarray) -> "SearchGrid":
+        """Build from a bool (H, W) array, True = not traversable."""
+        return cls(blocked)
+
+    @staticmethod
+    def _move_bits(b: np.ndarray) -> bytes:
+        """Legal-move byte per padded cell (0 on the border and on blocked cells)."""
+        h, w = b.shape
+        free = np.zeros((h + 2, w + 2), dtype=bool)
+        free[1:-1, 1:-1] = ~b
+
+        def shifted(dr: int, dc: int) -> np.ndarray:
+            return free[1 + dr:h + 1 + dr, 1 + dc:w + 1 + dc]
+
+        centre = free[1:-1, 1:-1]
+        bits = np.zeros((h, w), dtype=np.uint8)
+        for k, (dr, dc) in enumerate(_MOVES):
+            legal = centre & shifted(dr, dc)
+            if dr and dc:  # diagonal: no corner cutting, both side cells must be free
+                legal &= shifted(dr, 0) & shifted(0, dc)
+            bits |= legal.astype(np.uint8) << np.uint8(k)
+        out = np.zeros((h + 2, w + 2), dtype=np.uint8)
+        out[1:-1, 1:-1] = bits
+        return out.tobytes()
+
+    @staticmethod
+    def _move_table(wp: int) -> tuple[tuple[tuple[int, float, int, int], ...], ...]:
+        table = []
+        for m in range(256):
+            entry = []
+            for k, (dr, dc) in enumerate(_MOVES):
+                if m >> k & 1:
+                    entry.append((dr * wp + dc, SQRT2 if (dr and dc) else 1.0, dr, dc))
+            table.append(tuple(entry))
+        return tuple(table)
+
+    # -- index helpers -----------------------------------------------------------------------
+    def index(self, row: int, col: int) -> int:
+        """Flat padded index of in-map cell (row, col)."""
+        return (row + 1) * self.padded_width + (col + 1)
+
+    def cell(self, idx: int) -> tuple[int, int]:
+        """Cell (row, col) of a flat padded index."""
+        r, c = divmod(idx, self.padded_width)
+        return r - 1, c - 1
+
+    def cells_of(self, idxs: Sequence[int]) -> np.ndarray:
+        """(N, 2) int64 array of (row, col) for flat padded indices."""
+        a = np.asarray(idxs, dtype=np.int64)
+        out = np.empty((a.size, 2), dtype=np.int64)
+        out[:, 0] = a // self.padded_width - 1
+        out[:, 1] = a % self.padded_width - 1
+        return out
+
+    # -- g buffer pool -------------------------------------------------------------------------
+    def _acquire(self) -> list[float]:
+        try:
+            return self._pool.pop()
+        except IndexError:
+            return [_INF] * self.size
+
+    def _release(self, g: list[float], touched: list[int]) -> None:
+        """Reset the entries a search wrote and return the buffer (at most 4 kept)."""
+        if len(touched) > self.size // 8 or len(self._pool) >= 4:
+            return  # cheaper to reallocate than to reset entry by entry
+        for i in touched:
+            g[i] = _INF
+        self._pool.append(g)
+
+
+# --------------------------------------------------------------------------------------------
+# Result
+# --------------------------------------------------------------------------------------------
+def _empty_path() -> np.ndarray:
+    return np.zeros((0, 2), dtype=np.int64)
+
+
+@dataclass
+class SearchResult:
+    """Outcome of :func:`search`.
+
+    Attributes:
+        status: 'ok', 'no_path', 'timeout', 'cancelled' or 'invalid_input'.
+        path: int (N, 2) array of (row, col), start..goal inclusive; (0, 2) when no path.
+        length_cells: path length in cells (sum of 1 / sqrt(2) steps); inf when no path.
+        expanded: nodes closed by both searches together (a node closed by both counts twice).
+        expanded_forward, expanded_backward: per direction (backward is 0 for ``astar``).
+        expanded_mask: bool (H, W), True where any search closed the cell.
+        meeting_cell: (row, col) where the half-paths join (bidirectional), else None.
+        message: human-readable detail.
+        elapsed_s: wall time of the search in seconds.
+    """
+
+    status: str
+    path: np.ndarray = field(default_factory=_empty_path)
+    length_cells: float = _INF
+    expanded: int = 0
+    expanded_forward: int = 0
+    expanded_backward: int = 0
+    expanded_mask: np.ndarray | None = None
+    meeting_cell: tuple[int, int] | None = None
+    message: str = ""
+    elapsed_s: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+def path_length_cells(path: np.ndarray) -> float:
+    """Length in cells of an (N, 2) cell path: sum of Euclidean step lengths (1 or sqrt(2))."""
+    p = np.asarray(path, dtype=np.float64)
+    if p.shape[0] < 2:
+        return 0.0
+    return float(np.hypot(*np.diff(p, axis=0).T).sum())
+
+
+# --------------------------------------------------------------------------------------------
+# Search
+# --------------------------------------------------------------------------------------------
+def _as_cell(x: object) -> tuple[int, int] | None:
+    try:
+        r, c = x  # type: ignore[misc]
+        if isinstance(r, (bool, np.bool_)) or isinstance(c, (bool, np.bool_)):
+            return None
+        if int(r) != r or int(c) != c:
+            return None
+        return int(r), int(c)
+    except (TypeError, ValueError):
+        return None
+
+
+def _cancel_fn(cancel: object) -> Callable[[], bool] | None:
+    if cancel is None:
+        return None
+    if hasattr(cancel, "is_set"):
+        return cancel.is_set  # threading.Event
+    if callable(cancel):
+        return cancel  # type: ignore[return-value]
+    raise TypeError("cancel must be a callable returning bool or a threading.Event")
+
+
+def _walk_back(sg: SearchGrid, g: list[float], node: int) -> list[int]:
+    """Flat indices from ``node`` back to the root of the search that owns ``g``.
+
+    Closed nodes store ``-g`` (see :func:`_astar_loop`), hence ``abs``.  From ``v`` we step to
+    any neighbour ``w`` with ``|g[w]| + cost == |g[v]|``: the node that last lowered ``g[v]``
+    satisfies it bit-exactly (it was closed then, so its g never changed), and any other ``w``
+    that satisfies it is an equally long legal predecessor.  g strictly decreases, so the walk
+    ends at the root (the only node with g == 0).
+    """
+    bits, table = sg.move_bits, sg.move_table
+    out = [node]
+    v, gv = node, abs(g[node])
+    while gv > 0.0:
+        for d, cost, _dr, _dc in table[bits[v]]:
+            w = v + d
+            gw = abs(g[w])
+            if gw + cost == gv:
+                break
+        else:  # pragma: no cover - would mean a broken g invariant
+            raise RuntimeError("path reconstruction failed: no predecessor")
+        v, gv = w, gw
+        out.append(v)
+    return out
+
+
+def search(
+    sgrid: SearchGrid,
+    start: tuple[int, int],
+    goal: tuple[int, int],
+    algorithm: str = "optimized",
+    heuristic: str | None = None,
+    weight: float = 1.0,
+    target: str | None = None,
+    stop_rule: str = "paper",
+    time_limit_s: float | None = None,
+    cancel: Callable[[], bool] | threading.Event | None = None,
+    labels: np.ndarray | None = None,
+) -> SearchResult:
+    """Plan a cell path from ``start`` to ``goal`` (both (row, col)) on ``sgrid``.
+
+    Args:
+        sgrid: precomputed :class:`SearchGrid` of the map.
+        start, goal: cells (row, col).  Outside the map or blocked -> status 'invalid_input'
+            (the planner reports the specific reason before calling this).
+        algorithm: 'astar', 'bidirectional' or 'optimized' (default, the paper's).
+        heuristic: key weighting, see :class:`KeyRule`: 'exp' (paper), 'weighted' (constant
+            ``weight``), 'normalized_exp' (h0 = start-goal distance), 'none' / 'plain'.
+            None = the algorithm's default: 'exp' for optimized, 'none' otherwise.
+        weight: w for heuristic='weighted' (>= 0; w >= 1 inflates).
+        target: heuristic target of the bidirectional searches: 'current' = the opposite
+            search's most recently expanded node (paper eq. 5/7), 'end' = T for forward and S
+            for backward.  None = 'current' for optimized, 'end' for bidirectional.  astar
+            always aims at the goal.
+        stop_rule: 'paper' or 'exact' (see module docstring); ignored by astar, which stops when
+            the goal is expanded.
+        time_limit_s: wall-clock budget in seconds; checked before the first expansion and
+            every 1024 expansions -> status 'timeout'.
+        cancel: callable returning True, or a threading.Event, checked at the same points ->
+            status 'cancelled'.
+        labels: optional int (H, W) connected-component labels (0 = blocked); different labels
+            of start and goal -> 'no_path' without searching.
+
+    Returns:
+        :class:`SearchResult`.  start == goal returns a one-node path immediately.
+    """
+    t0 = time.perf_counter()
+
+    def fail(status: str, message: str) -> SearchResult:
+        return SearchResult(status=status, message=message,
+                            expanded_mask=np.zeros((sgrid.height, sgrid.width), dtype=bool),
+                            elapsed_s=time.perf_counter() - t0)
+
+    # ---- parameters ----------------------------------------------------------------------
+    if algorithm not in ALGORITHMS:
+        return fail("invalid_input", f"unknown algorithm {algorithm!r}; expected one of {ALGORITHMS}")
+    if heuristic is None:
+        heuristic = "exp" if algorithm == "optimized" else "none"
+    if heuristic not in HEURISTICS:
+        return fail("invalid_input", f"unknown heuristic {heuristic!r}; expected one of {HEURISTICS}")
+    if target is None:
+        target = "current" if algorithm == "optimized" else "end"
+    if target not in TARGETS:
+        return fail("invalid_input", f"unknown target {target!r}; expected one of {TARGETS}")
+    if stop_rule not in STOP_RULES:
+        return fail("invalid_input", f"unknown stop_rule {stop_rule!r}; expected one of {STOP_RULES}")
+    try:
+        weight = float(weight)
+    except (TypeError, ValueError):
+        return fail("invalid_input", f"weight must be a number, got {weight!r}")
+    if not (math.isfinite(weight) and weight >= 0.0):
+        return fail("invalid_input", f"weight must be finite and >= 0, got {weight}")
+    try:
+        cancel_fn = _cancel_fn(cancel)
+    except TypeError as exc:
+        return fail("invalid_input", str(exc))
+
+    # ---- cells ---------------------------------------------------------------------------
+    s_cell, t_cell = _as_cell(start), _as_cell(goal)
+    for name, cell in (("start", s_cell), ("goal", t_cell)):
+        raw = start if name == "start" else goal
+        if cell is None:
+            return fail("invalid_input", f"{name} must be a (row, col) pair of ints, got {raw!r}")
+        r, c = cell
+        if not (0 <= r < sgrid.height and 0 <= c < sgrid.width):
+            return fail("invalid_input", f"{name} {cell} is outside the {sgrid.height}x{sgrid.width} grid")
+        if sgrid.blocked[r, c]:
+            return fail("invalid_input", f"{name} {cell} is blocked")
+    assert s_cell is not None and t_cell is not None
+    if s_cell == t_cell:
+        return SearchResult(status="ok", path=np.array([s_cell], dtype=np.int64), length_cells=0.0,
+                            expanded_mask=np.zeros((sgrid.height, sgrid.width), dtype=bool),
+                            meeting_cell=s_cell if algorithm != "astar" else None,
+                            message="start == goal", elapsed_s=time.perf_counter() - t0)
+    if labels is not None:
+        lab = np.asarray(labels)
+        if lab.shape != (sgrid.height, sgrid.width):
+            return fail("invalid_input", f"labels shape {lab.shape} != grid shape {(sgrid.height, sgrid.width)}")
+        ls, lt = lab[s_cell], lab[t_cell]
+        if ls != lt or ls == 0:
+            return fail("no_path", "start and goal are in different connected components")
+
+    h0 = math.hypot(s_cell[0] - t_cell[0], s_cell[1] - t_cell[1])
+    rule = KeyRule.make(heuristic, weight, h0)
+    deadline = None if time_limit_s is None else t0 + max(0.0, float(time_limit_s))
+    bidir = algorithm != "astar"
+
+    res = _run(sgrid, sgrid.index(*s_cell), sgrid.index(*t_cell), rule, bidir,
+               current=bidir and target == "current",
+               exact=bidir and stop_rule == "exact",
+               deadline=deadline, cancel_fn=cancel_fn)
+    res.elapsed_s = time.perf_counter() - t0
+    return res
+
+
+def _interrupted(total: int, deadline: float | None,
+                 cancel_fn: Callable[[], bool] | None) -> tuple[str, str] | None:
+    """(status, message) if the time budget is spent or cancellation was requested."""
+    if deadline is not None and time.perf_counter() >= deadline:
+        return "timeout", f"time limit reached after {total} expansions"
+    if cancel_fn is not None and cancel_fn():
+        return "cancelled", f"cancelled after {total} expansions"
+    return None
+
+
+def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bool,
+         exact: bool, deadline: float | None,
+         cancel_fn: Callable[[], bool] | None) -> SearchResult:
+    """Allocate per-search state, run the A* or bidirectional loop, build the result."""
+    g_f = sg._acquire()
+    g_b = sg._acquire() if bidir else None
+    closed_f = bytearray(sg.size)
+    closed_b = bytearray(sg.size) if bidir else None
+    heaps: tuple[list, ...] = ()
+    try:
+        if bidir:
+            assert g_b is not None and closed_b is not None
+            status, message, meet, n_f, n_b, heaps = _bidir_loop(
+                sg, s, t, rule, current, exact, g_f, g_b, closed_f, closed_b, deadline, cancel_fn)
+        else:
+            status, message, n_f, heaps = _astar_loop(sg, s, t, rule, g_f, closed_f,
+                                                       deadline, cancel_fn)
+            meet, n_b = t, 0
+
+        if status == "ok":
+            fwd = _walk_back(sg, g_f, meet)
+            fwd.reverse()
+            bwd = _walk_back(sg, g_b, meet) if g_b is not None else [meet]
+            path = sg.cells_of(fwd + bwd[1:])
+            length = path_length_cells(path)
+            message = message or f"path of {len(path)} cells, length {length:.4f} cells"
+            meeting_cell = sg.cell(meet) if bidir else None
+        else:
+            path, length, meeting_cell = _empty_path(), _INF, None
+
+        shape = (sg.height + 2, sg.padded_width)
+        mask = np.frombuffer(closed_f, dtype=bool).reshape(shape)[1:-1, 1:-1].copy()
+        if closed_b is not None:
+            mask |= np.frombuffer(closed_b, dtype=bool).reshape(shape)[1:-1, 1:-1]
+        return SearchResult(status=status, path=path, length_cells=length,
+                            expanded=n_f + n_b, expanded_forward=n_f, expanded_backward=n_b,
+                            expanded_mask=mask, meeting_cell=meeting_cell, message=message)
+    finally:
+        # Return g buffers to the pool, resetting only what this search wrote: every node with
+        # a finite g was pushed, so it is either closed or still in a heap.
+        for i, (g, closed) in enumerate(((g_f, closed_f), (g_b, closed_b))):
+            if g is None or closed is None:
+                continue
+            touched = np.flatnonzero(np.frombuffer(closed, dtype=bool)).tolist()
+            if i < len(heaps):
+                touched.extend(v for _k, v in heaps[i])
+            touched.append(s)
+            touched.append(t)
+            sg._release(g, touched)
+
+
+def _astar_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, g: list[float],
+                closed: bytearray, deadline: float | None,
+                cancel_fn: Callable[[], bool] | None) -> tuple[str, str, int, tuple[list, ...]]:
+    """Unidirectional A* from flat index ``s`` to ``t`` with key ``rule`` (h toward t, cells).
+
+    State: ``g[v]`` cost-so-far (cells), stored NEGATED once v is closed so that the
+    relaxation test ``ng < g[v]`` also rejects closed nodes (ng > 0 > -g) without a second
+    lookup; ``closed`` bytearray for pops and the expanded mask.  Heap entries ``(key, v)``;
+    stale entries (v already closed) are skipped when popped.
+
+    Returns (status, message, expansions, (heap,)).
+    """
+    heappush, heappop, hypot, log, exp = heapq.heappush, heapq.heappop, math.hypot, math.log, math.exp
+    wp = sg.padded_width
+    bits, table = sg.move_bits, sg.move_table
+    linear = rule.kind == "linear"
+    w, scale = rule.weight, rule.scale
+    tr, tc = divmod(t, wp)
+    sr, sc = divmod(s, wp)
+    g[s] = 0.0
+    heap = [(rule.key(0.0, hypot(sr - tr, sc - tc)), s)]
+    n = 0
+    next_check = 0
+    while heap:
+        if n >= next_check:
+            next_check += 1024
+            stop = _interrupted(n, deadline, cancel_fn)
+            if stop:
+                return stop[0], stop[1], n, (heap,)
+        k, u = heappop(heap)
+        if closed[u]:
+            continue
+        closed[u] = 1
+        n += 1
+        gu = g[u]
+        g[u] = -gu
+        if u == t:
+            return "ok", "", n, (heap,)
+        r, c = divmod(u, wp)
+        ar = r - tr
+        ac = c - tc
+        for d, cost, dr, dc in table[bits[u]]:
+            v = u + d
+            ng = gu + cost
+            if ng < g[v]:  # strict improvement only (closed nodes hold -g and never pass)
+                g[v] = ng
+                h = hypot(ar + dr, ac + dc)
+                if linear:
+                    k = ng + w * h
+                else:  # log(g + h e^(h*scale)), overflow-free; see KeyRule
+                    e = h * scale
+                    k = log(ng + h * exp(e)) if e < _EXP_LIMIT else e + log(h)
+                heappush(heap, (k, v))
+    return "no_path", "search space exhausted", n, (heap,)
+
+
+def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, exact: bool,
+                g_f: list[float], g_b: list[float], closed_f: bytearray, closed_b: bytearray,
+                deadline: float | None, cancel_fn: Callable[[], bool] | None,
+                ) -> tuple[str, str, int, int, int, tuple[list, ...]]:
+    """Bidirectional search (Algorithm 1): forward from ``s``, backward from ``t``, in turn.
+
+    Same state conventions as :func:`_astar_loop`, once per direction.  ``current`` aims each
+    side's heuristic at the node the other side expanded most recently (initially the other
+    side's root); keys are computed when a node is pushed, as in Algorithm 1 lines 13/30.
+    ``exact`` selects the mu-based stop rule, else the paper's 'closed by both' rule.
+
+    Returns (status, message, meeting index or -1, forward expansions, backward expansions,
+    (forward heap, backward heap)).
+    """
+    heappush, heappop, hypot, log, exp = heapq.heappush, heapq.heappop, math.hypot, math.log, math.exp
+    INF = _INF
+    wp = sg.padded_width
+    bits, table = sg.move_bits, sg.move_table
+    linear = rule.kind == "linear"
+    w, scale = rule.weight, rule.scale
+    sr, sc = divmod(s, wp)
+    tr, tc = divmod(t, wp)
+    k0 = rule.key(0.0, hypot(sr - tr, sc - tc))
+    g_f[s] = 0.0
+    g_b[t] = 0.0
+    heap_f: list[tuple[float, int]] = [(k0, s)]
+    heap_b: list[tuple[float, int]] = [(k0, t)]
+    # target='current': a node pushed twice may get a LARGER key the second time (the target
+    # moved).  Algorithm 1 line 18 updates the node's f in the open list, so only the latest
+    # key is valid; older entries are skipped on pop.
+    keys_f: dict[int, float] | None = {s: k0} if current else None
+    keys_b: dict[int, float] | None = {t: k0} if current else None
+    tgt_f = [tr, tc]  # forward heuristic target (padded row, col)
+    tgt_b = [sr, sc]
+    sides = (
+        (heap_f, g_f, closed_f, g_b, closed_b, keys_f, tgt_f, tgt_b),
+        (heap_b, g_b, closed_b, g_f, closed_f, keys_b, tgt_b, tgt_f),
+    )
+    n_exp = [0, 0]
+    total = 0
+    next_check = 0
+    mu = INF  # exact rule: best g_F(v) + g_B(v) seen, at node `meet`
+    mu_key = INF
+    meet = -1
+    side = 0
+    heaps = (heap_f, heap_b)
+
+    while True:
+        if total >= next_check:
+            next_check += 1024
+            stop = _interrupted(total, deadline, cancel_fn)
+            if stop:
+                return stop[0], stop[1], -1, n_exp[0], n_exp[1], heaps
+        if exact:
+            # Drop stale tops so both min keys are real, then test mu against them.
+            for hp, cl, ks in ((heap_f, closed_f, keys_f), (heap_b, closed_b, keys_b)):
+                while hp and (cl[hp[0][1]] or (ks is not None and ks[hp[0][1]] != hp[0][0])):
+                    heappop(hp)
+            if not heap_f or not heap_b:
+                if meet >= 0:
+                    return "ok", "", meet, n_exp[0], n_exp[1], heaps
+                return "no_path", "search space exhausted", -1, n_exp[0], n_exp[1], heaps
+            if mu_key <= heap_f[0][0] or mu_key <= heap_b[0][0]:
+                return "ok", "", meet, n_exp[0], n_exp[1], heaps
+
+        heap, g, closed, og, oclosed, ks, my_tgt, other_tgt = sides[side]
+        u = -1
+        while heap:
+            k, u = heappop(heap)
+            if closed[u] or (ks is not None and ks[u] != k):
+                u = -1
+                continue
+            break
+        if u < 0:  # this side exhausted its component (paper rule: the sides never met)
+            return "no_path", "search space exhausted", -1, n_exp[0], n_exp[1], heaps
+        closed[u] = 1
+        gu = g[u]
+        g[u] = -gu
+        n_exp[side] += 1
+        total += 1
+        if not exact and oclosed[u]:  # Algorithm 1 lines 7 / 24
+            return "ok", "", u, n_exp[0], n_exp[1], heaps
+
+        r, c = divmod(u, wp)
+        ar = r - my_tgt[0]
+        ac = c - my_tgt[1]
+        for d, cost, dr, dc in table[bits[u]]:
+            v = u + d
+            ng = gu + cost
+            if ng < g[v]:  # strict improvement only; closed nodes hold -g and never pass
+                g[v] = ng
+                h = hypot(ar + dr, ac + dc)
+                if linear:
+                    k = ng + w * h
+                else:  # log(g + h e^(h*scale)), overflow-free; see KeyRule
+                    e = h * scale
+                    k = log(ng + h * exp(e)) if e < _EXP_LIMIT else e + log(h)
+                heappush(heap, (k, v))
+                if ks is not None:
+                    ks[v] = k
+                if exact:
+                    m = ng + abs(og[v])
+                    if m < mu:
+                        mu, meet = m, v
+                        mu_key = rule.key_of_cost(m)
+        if current:
+            other_tgt[0] = r
+            other_tgt[1] = c
+        side ^= 1
