@@ -143,6 +143,17 @@ def stamp_key(stamp: Time) -> str:
 # =============================================================================
 # Maps
 # =============================================================================
+def float32_to_decimal(value: float) -> float:
+    """The shortest decimal that rounds to the same float32 as ``value``.
+
+    ``OccupancyGrid.info.resolution`` is a float32, so 0.05 arrives as
+    0.05000000074505806. Inflation by a radius that is a whole number of cells
+    (0.2 m = 4 cells) would then lose its outer ring (3.99999994 cells), so the
+    map's resolution is read back as the decimal the publisher meant.
+    """
+    return float(np.format_float_positional(np.float32(value), unique=True, trim="0"))
+
+
 def validate_occupancy_grid(msg: OccupancyGrid) -> str | None:
     """Why ``msg`` cannot be used as a map, or None when it is fine.
 
@@ -180,7 +191,8 @@ def occupancy_grid_to_grid_map(msg: OccupancyGrid) -> GridMap:
     """Convert a validated ``nav_msgs/OccupancyGrid`` to a :class:`GridMap`.
 
     The data is copied once with ``np.frombuffer`` (no per-cell Python loop);
-    the origin yaw is read from ``info.origin.orientation``; origin z is ignored.
+    the origin yaw is read from ``info.origin.orientation``; origin z is ignored;
+    the float32 resolution is read with :func:`float32_to_decimal`.
 
     Raises:
         MapError: when :func:`validate_occupancy_grid` finds a problem.
@@ -194,7 +206,7 @@ def occupancy_grid_to_grid_map(msg: OccupancyGrid) -> GridMap:
     else:
         data = np.asarray(msg.data, dtype=np.int8)
     return GridMap(width=int(info.width), height=int(info.height),
-                   resolution=float(info.resolution),
+                   resolution=float32_to_decimal(info.resolution),
                    origin_x=float(info.origin.position.x), origin_y=float(info.origin.position.y),
                    origin_yaw=yaw_from_quaternion(info.origin.orientation),
                    data=data.reshape(int(info.height), int(info.width)),
@@ -396,7 +408,7 @@ def subsample_cells(cells: np.ndarray, max_count: int) -> np.ndarray:
 
 
 __all__ = [
-    "MIN_QUATERNION_NORM", "MapError", "PoseError", "check_frame", "delete_all_marker",
+    "MIN_QUATERNION_NORM", "MapError", "PoseError", "check_frame", "delete_all_marker", "float32_to_decimal",
     "grid_map_to_occupancy_grid", "headings_along", "make_path", "make_trajectory_msg",
     "normalized_quaternion", "ns_to_time", "occupancy_grid_to_grid_map", "path_to_array",
     "points_marker", "pose_to_xyyaw", "quaternion_from_yaw", "seconds_to_duration",

@@ -1,0 +1,44 @@
+# Parameters of the BiA*-MS planner node (ros2 run biastar_ms_ros planner --ros-args
+# --params-file <this file>). Values here are the node's built-in defaults; units are in the
+# comments (metres, seconds, radians; REP 103). Read-only parameters can only be set at start.
+planner:
+  ros__parameters:
+    # --- topics and frame (read-only) ---
+    map_topic: map                    # nav_msgs/OccupancyGrid, reliable + transient_local
+    goal_topic: goal_pose             # geometry_msgs/PoseStamped (RViz "2D Goal Pose"); plans
+    start_topic: start_pose           # geometry_msgs/PoseStamped start
+    initialpose_topic: initialpose    # geometry_msgs/PoseWithCovarianceStamped (RViz "2D Pose Estimate")
+    odom_topic: ""                    # nav_msgs/Odometry start (only if in map_frame); "" = off
+    map_frame: map                    # maps / poses in other frames are rejected (no TF); "" = the map's
+
+    # --- map and robot ---
+    robot_radius: 0.2                 # protection radius around obstacles, m (>= 0)
+    occupied_threshold: 65            # occupancy % counted as obstacle (1..100)
+    unknown_is_obstacle: true         # unknown (-1) cells are obstacles
+
+    # --- search (stage 1) ---
+    algorithm: optimized              # astar | bidirectional | optimized (the paper) | balanced
+    heuristic: exp                    # exp (paper: e^h * h) | weighted | normalized_exp | euclidean
+    heuristic_target: current         # current (paper) | end
+    weight: 1.5                       # weight of the 'weighted' heuristic (>= 1)
+    stop_rule: paper                  # paper | exact
+    tolerance: 0.0                    # m: an occupied start/goal may move to a free cell this close
+
+    # --- critical nodes (stage 2) and smoothing (stage 3) ---
+    critical_method: paper            # paper | farthest | fixed_point | theta | none
+    smoother: minimum_snap            # minimum_snap (paper) | bezier | none
+    extra_control_points: false       # the paper's quarter and mid points as control points
+    qp_solver: osqp                   # osqp | kkt
+    max_velocity: 0.5                 # m/s (> 0)
+    max_acceleration: 1.0             # m/s^2 (> 0)
+    sample_period: 0.1                # s, trajectory sample period (> 0)
+    max_collision_fixes: 20           # repairs of the smoothed curve before a fallback (0..1000)
+    max_planning_time: 5.0            # s; longer plans end with status 'timeout'
+
+    # --- outputs ---
+    publish_expanded: false           # expanded search cells in plan/markers
+    max_expanded_markers: 20000       # cap on expanded cells drawn
+    trajectory_joint_name: base_link  # joint of plan/trajectory (MultiDOFJointTrajectory)
+
+    # Fallback start [x, y, yaw] (m, m, rad) until a start message arrives; unset = none.
+    # start: [0.35, 0.35, 0.785]
