@@ -69,7 +69,7 @@ __all__ = [
 ]
 
 ALGORITHMS: tuple[str, ...] = ("astar", "bidirectional", "optimized")
-HEURISTICS: tuple[str, ...] = ("exp", "weighted", "normalized_exp", "none", "plain")
+HEURISTICS: tuple[str, ...] = ("exp", "weighted", "normalized_exp", "none", "plain", "euclidean")
 TARGETS: tuple[str, ...] = ("current", "end")
 STOP_RULES: tuple[str, ...] = ("paper", "exact")
 
@@ -144,7 +144,7 @@ class KeyRule:
     @staticmethod
     def make(heuristic: str, weight: float = 1.0, h0: float = 1.0) -> "KeyRule":
         """Build the rule for a heuristic name; ``h0`` is the start-goal distance in cells."""
-        if heuristic in ("none", "plain"):
+        if heuristic in ("none", "plain", "euclidean"):
             return KeyRule("linear", 1.0, 1.0)
         if heuristic == "weighted":
             return KeyRule("linear", float(weight), 1.0)
@@ -668,8 +668,13 @@ def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, ex
         g[u] = -gu
         n_exp[side] += 1
         total += 1
-        if not exact and oclosed[u]:  # Algorithm 1 lines 7 / 24
-            return "ok", "", u, n_exp[0], n_exp[1], heaps
+        if oclosed[u]:
+            if not exact:  # Algorithm 1 lines 7 / 24
+                return "ok", "", u, n_exp[0], n_exp[1], heaps
+            # Exact rule, 'nipping' (Kwa's BS*): u is closed on the other side too, so any
+            # path through u costs >= g(u) + g_other(u) >= mu; its neighbours need no visit.
+            side ^= 1
+            continue
 
         r, c = divmod(u, wp)
         ar = r - my_tgt[0]
