@@ -451,3 +451,55 @@ def test_declared_parameters_match_config_file():
         assert value == table[name], name
     for name, _, desc in parameter_table():
         assert desc.description, name
+
+
+# ============================================================================ companions
+def test_map_publisher_and_goal_sender_with_the_bundled_map(rclpy_context, executor, spin):
+    from biastar_ms_ros.planning.paper_maps import demo_scenario
+    from biastar_ms_ros.ros.goal_sender import GoalSender
+    from biastar_ms_ros.ros.map_publisher import MapPublisher
+
+    grid, start, goal = demo_scenario()
+    map_node = MapPublisher(context=rclpy_context)  # empty yaml_filename: the bundled map
+    executor.add_node(map_node)
+    assert np.array_equal(map_node.grid.data, grid.data)
+    planner = PlannerNode(context=rclpy_context)
+    executor.add_node(planner)
+    second = (grid.cell_to_world(40, 3)[0], grid.cell_to_world(40, 3)[1], 0.0)
+    sender = GoalSender(start=start, goals=[goal, (100.0, 100.0, 0.0), second],
+                        context=rclpy_context)
+    executor.add_node(sender)
+    assert spin(executor, sender.done.done, 15.0)
+    assert sender.done.result() is False  # the goal outside the map failed
+    first, outside, third = sender.outcomes
+    assert first.ok and third.ok
+    assert outside.status == "goal_outside_map" and not outside.ok
+    for o, g in ((first, goal), (third, second)):
+        for path in (o.raw, o.critical, o.smoothed):
+            assert_path_ok(path, start, g, grid)  # the start was sent once, for every goal
+        assert o.raw.header.stamp == o.smoothed.header.stamp
+    assert "ok | nodes raw" in first.summary()
+
+    # A map that does not load is rejected at run time and the old one stays.
+    res = map_node.set_parameters([Parameter("yaml_filename", value="/nonexistent/map.yaml")])
+    assert not res[0].successful and "not found" in res[0].reason
+    assert np.array_equal(map_node.grid.data, grid.data)
+
+
+def test_goal_sender_arguments():
+    from biastar_ms_ros.ros.goal_sender import parse_args
+
+    a = parse_args(["--start", "1", "2", "0.5", "--goal", "3", "4", "0", "--goal", "5", "6", "1"])
+    assert a.start == [1.0, 2.0, 0.5] and a.goal == [[3.0, 4.0, 0.0], [5.0, 6.0, 1.0]]
+
+
+def test_demo_runs_and_writes_png(tmp_path):
+    from biastar_ms_ros import demo
+    from biastar_ms_ros.planning.paper_maps import DEMO_MAP_YAML
+
+    out = tmp_path / "demo.png"
+    assert demo.main(["--out", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # A goal in the border wall: the demo reports the failure with a non-zero status.
+    assert demo.main(["--out", str(tmp_path / "bad.png"), "--map", str(DEMO_MAP_YAML),
+                      "--start", "0.35", "0.35", "0", "--goal", "0.05", "0.05", "0"]) == 1
