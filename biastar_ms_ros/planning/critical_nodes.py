@@ -1,0 +1,413 @@
+"""Critical node retention (paper Sec. III.B) and an exact grid line-of-sight test.
+
+All coordinates here are in CELLS of one grid: a cell is ``(row, col)`` (ints), its square covers
+``[row, row+1] x [col, col+1]`` and its centre is ``(row + 0.5, col + 0.5)``. A cell path is an int
+array ``(N, 2)`` of ``(row, col)``. Lengths returned by :func:`path_length` are in the units of the
+input (cells here; metres if you pass metres). ``blocked`` is a bool ``(H, W)`` array, True = not
+traversable (see ``grid.inflate``). No ROS imports.
+
+Line of sight
+-------------
+:func:`line_of_sight` tests the straight segment between two CELL CENTRES. It is free only if every
+cell whose CLOSED square the segment meets is free: cells it passes through, cells it touches at a
+corner (where the segment goes exactly through a grid vertex, all 4 cells around that vertex count)
+and cells beside an edge it runs along (impossible between two cell centres, which sit at
+half-integer coordinates, but the maths below would include both). This is the "supercover" of the
+segment and is exactly consistent with the 8-connected no-corner-cutting movement rule: a straight
+step touches its 2 cells, a diagonal step from (r, c) to (r+1, c+1) passes through the vertex
+(r+1, c+1) and therefore needs (r, c+1) and (r+1, c) free as well. All crossing parameters are
+handled in exact integer arithmetic (no floating point tolerance).
+
+Critical node methods (``critical_nodes(..., method=...)``)
+-----------------------------------------------------------
+``paper``         Steps 1-4 of the paper: walk from the anchor along the path while the straight
+                  segment anchor->node is free; at the first blocked node the PREVIOUS node becomes
+                  critical and the new anchor.
+``paper_literal`` The paper's Step 2/3 read word by word: both the previous and the current node are
+                  marked critical and the current node becomes the new anchor (kept only to reproduce
+                  the paper's node counts; it keeps one redundant raw step per turn).
+``farthest``      From each anchor jump to the farthest LATER path node that is visible (all later
+                  nodes are tested, visibility is not monotone along a path).
+``fixed_point``   ``farthest`` forward, then backward over the reversed result, repeated until no node
+                  can be dropped.
+``theta``         Any-angle string pulling: ``fixed_point`` first, then nodes may move OFF the raw
+                  path (to other free cell centres) while every segment stays line-of-sight free:
+                  corner cutting (replace a node B by two points on its neighbouring segments),
+                  sliding a node to a neighbouring cell and dropping nodes whose neighbours see each
+                  other, until the length stops decreasing.
+
+Every segment of every method's output is line-of-sight free on ``blocked`` provided each raw step
+of the input path is (true for any legal 8-connected path on the same grid). If some raw step is not
+free (illegal input), the methods keep that raw step rather than invent a new one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+Cell = tuple[int, int]
+
+METHODS = ("paper", "paper_literal", "farthest", "fixed_point", "theta")
+
+# Segments whose Chebyshev length is at most this use the pure Python walk (early exit, no numpy
+# call overhead); longer ones use the vectorised version. Chosen from benchmarks/bench_critical_nodes.py.
+_PY_WALK_MAX = 24
+
+
+# ----------------------------------------------------------------------------------------------
+# Line of sight
+# ----------------------------------------------------------------------------------------------
+def _inside(shape: tuple[int, int], r: int, c: int) -> bool:
+    return 0 <= r < shape[0] and 0 <= c < shape[1]
+
+
+def _los_walk(blocked: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> bool:
+    """Exact supercover walk in pure Python (early exit). Endpoints must be inside the grid.
+
+    Crossing parameters are compared as integers: along the segment from centre a to centre b,
+    the k-th row line is crossed at t = (2k-1) / (2|dr|) and the m-th column line at
+    t = (2m-1) / (2|dc|); multiplying by 2|dr||dc| gives the keys (2k-1)|dc| and (2m-1)|dr|.
+    Equal keys mean the segment goes through a grid vertex (all 4 cells around it count).
+    """
+    if blocked[r0, c0]:
+        return False
+    dr, dc = r1 - r0, c1 - c0
+    sr = 1 if dr > 0 else -1
+    sc = 1 if dc > 0 else -1
+    nr, nc = abs(dr), abs(dc)
+    key_r, key_c = nc, nr  # keys of the first row / column crossing
+    step_r, step_c = 2 * nc, 2 * nr
+    r, c = r0, c0
+    while nr or nc:
+        if nr and (not nc or key_r < key_c):
+            r += sr
+            key_r += step_r
+            nr -= 1
+        elif nc and (not nr or key_c < key_r):
+            c += sc
+            key_c += step_c
+            nc -= 1
+        else:  # through a grid vertex: both side cells are touched
+            if blocked[r + sr, c] or blocked[r, c + sc]:
+                return False
+            r += sr
+            c += sc
+            key_r += step_r
+            key_c += step_c
+            nr -= 1
+            nc -= 1
+        if blocked[r, c]:
+            return False
+    return True
+
+
+def _crossing_cells(r0: int, c0: int, dr: np.ndarray, dc: np.ndarray, k: np.ndarray):
+    """Cells touched where segments from centre (r0, c0) cross their k-th ROW grid line.
+
+    ``dr``, ``dc`` (A, 1) int offsets to the target cells, ``k`` (K,) or (A, K) crossing indices
+    (1 based, caller masks k > |dr|). The crossing point lies between rows rb and ra; its column
+    coordinate is x = Nx / (2|dr|) with Nx = (2 c0 + 1)|dr| + dc (2k - 1). If x is an integer the
+    point is a grid vertex and columns x-1 and x are both touched. Returns (rb, ra, col, exact).
+    For column crossings call with rows and columns swapped.
+    """
+    adr = np.abs(dr)
+    sr = np.where(dr > 0, 1, -1)
+    den = np.maximum(2 * adr, 1)
+    num = (2 * c0 + 1) * adr + dc * (2 * k - 1)
+    col = num // den
+    exact = (num % den) == 0
+    rb = r0 + sr * (k - 1)
+    ra = rb + sr
+    return rb, ra, col, exact
+
+
+def _los_numpy(blocked: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> bool:
+    """Vectorised exact test for one segment (all crossing cells at once)."""
+    if blocked[r0, c0] or blocked[r1, c1]:
+        return False
+    dr, dc = r1 - r0, c1 - c0
+    if dr:
+        k = np.arange(1, abs(dr) + 1)
+        rb, ra, col, ex = _crossing_cells(r0, c0, np.int64(dr), np.int64(dc), k)
+        if blocked[rb, col].any() or blocked[ra, col].any():
+            return False
+        if ex.any() and (blocked[rb[ex], col[ex] - 1].any() or blocked[ra[ex], col[ex] - 1].any()):
+            return False
+    if dc:
+        k = np.arange(1, abs(dc) + 1)
+        cb, ca, row, ex = _crossing_cells(c0, r0, np.int64(dc), np.int64(dr), k)
+        if blocked[row, cb].any() or blocked[row, ca].any():
+            return False
+        if ex.any() and (blocked[row[ex] - 1, cb[ex]].any() or blocked[row[ex] - 1, ca[ex]].any()):
+            return False
+    return True
+
+
+def line_of_sight(blocked: np.ndarray, a: Cell, b: Cell) -> bool:
+    """True if the straight segment between the centres of cells ``a`` and ``b`` is free.
+
+    ``a``, ``b``: ``(row, col)`` cells. ``blocked``: bool (H, W), True = not traversable. Free means
+    every cell whose closed square the segment meets (passes through, touches at a vertex, or runs
+    along an edge of) is free, see the module docstring. Endpoints outside the grid give False;
+    ``a == b`` is free iff that cell is free.
+    """
+    r0, c0 = int(a[0]), int(a[1])
+    r1, c1 = int(b[0]), int(b[1])
+    shape = blocked.shape
+    if not (_inside(shape, r0, c0) and _inside(shape, r1, c1)):
+        return False
+    if max(abs(r1 - r0), abs(c1 - c0)) <= _PY_WALK_MAX:
+        return _los_walk(blocked, r0, c0, r1, c1)
+    return _los_numpy(blocked, r0, c0, r1, c1)
+
+
+def segment_cells(a: Cell, b: Cell) -> np.ndarray:
+    """All cells whose closed square the segment between the centres of ``a`` and ``b`` meets.
+
+    Returns an int array (K, 2) of ``(row, col)``, without duplicates, ordered from ``a`` to ``b``
+    along the segment (the two side cells of a vertex crossing come right after each other).
+    ``K = 1 + |dr| + |dc| + (number of vertex crossings)``. May contain cells outside a grid if
+    ``a``/``b`` are outside it. ``line_of_sight(blocked, a, b)`` equals
+    ``not blocked[cells[:, 0], cells[:, 1]].any()`` for endpoints inside the grid.
+    """
+    r0, c0 = int(a[0]), int(a[1])
+    dr, dc = int(b[0]) - r0, int(b[1]) - c0
+    nr, nc = abs(dr), abs(dc)
+    sr = 1 if dr > 0 else -1
+    sc = 1 if dc > 0 else -1
+    keys = np.concatenate([(2 * np.arange(1, nr + 1) - 1) * nc, (2 * np.arange(1, nc + 1) - 1) * nr])
+    is_row = np.concatenate([np.ones(nr, dtype=np.int64), np.zeros(nc, dtype=np.int64)])
+    order = np.lexsort((1 - is_row, keys))  # by key, row crossing first at a vertex
+    keys, is_row = keys[order], is_row[order]
+    steps = np.stack([is_row * sr, (1 - is_row) * sc], axis=1)
+    cells = np.vstack([np.array([[r0, c0]], dtype=np.int64), np.array([[r0, c0]]) + np.cumsum(steps, axis=0)])
+    # a row event i and a column event i+1 at the same parameter: the segment meets a grid vertex
+    vertex = np.nonzero((keys[:-1] == keys[1:]) & (is_row[:-1] == 1) & (is_row[1:] == 0))[0]
+    if vertex.size:
+        other_side = cells[vertex] + np.array([0, sc])
+        cells = np.insert(cells, vertex + 2, other_side, axis=0)
+    return cells.astype(np.int64)
+
+
+def visible_from(blocked: np.ndarray, anchor: Cell, targets: np.ndarray) -> np.ndarray:
+    """Line of sight from one cell centre to many: bool (M,) for ``targets`` int (M, 2).
+
+    Same exact test as :func:`line_of_sight`, vectorised over targets. The crossings of all targets
+    are examined in growing chunks (8, 16, 32, ... crossings), and a target drops out at the first
+    chunk that touches a blocked cell, so blocked segments cost little even when they are long.
+    """
+    targets = np.asarray(targets, dtype=np.int64).reshape(-1, 2)
+    out = np.zeros(len(targets), dtype=bool)
+    h, w = blocked.shape
+    r0, c0 = int(anchor[0]), int(anchor[1])
+    if not _inside(blocked.shape, r0, c0) or blocked[r0, c0] or len(targets) == 0:
+        return out
+    tr, tc = targets[:, 0], targets[:, 1]
+    ok = (tr >= 0) & (tr < h) & (tc >= 0) & (tc < w)
+    idx = np.nonzero(ok)[0]
+    idx = idx[~blocked[tr[idx], tc[idx]]]
+    dr = (tr[idx] - r0)[:, None]
+    dc = (tc[idx] - c0)[:, None]
+    adr, adc = np.abs(dr), np.abs(dc)
+    nmax = np.maximum(adr, adc)[:, 0]
+    k0, chunk = 1, 8
+    while idx.size:
+        k = np.arange(k0, k0 + chunk)[None, :]
+        hit = np.zeros(idx.size, dtype=bool)
+        # row crossings
+        valid = k <= adr
+        rb, ra, col, ex = _crossing_cells(r0, c0, dr, dc, k)
+        rb, ra = np.clip(rb, 0, h - 1), np.clip(ra, 0, h - 1)
+        col = np.clip(col, 0, w - 1)
+        colm = np.clip(col - 1, 0, w - 1)
+        t = blocked[rb, col] | blocked[ra, col] | (ex & (blocked[rb, colm] | blocked[ra, colm]))
+        hit |= (t & valid).any(axis=1)
+        # column crossings
+        valid = k <= adc
+        cb, ca, row, ex = _crossing_cells(c0, r0, dc, dr, k)
+        cb, ca = np.clip(cb, 0, w - 1), np.clip(ca, 0, w - 1)
+        row = np.clip(row, 0, h - 1)
+        rowm = np.clip(row - 1, 0, h - 1)
+        t = blocked[row, cb] | blocked[row, ca] | (ex & (blocked[rowm, cb] | blocked[rowm, ca]))
+        hit |= (t & valid).any(axis=1)
+        done = ~hit & (nmax < k0 + chunk)
+        out[idx[done]] = True
+        keep = ~hit & ~done
+        idx, dr, dc, adr, adc, nmax = idx[keep], dr[keep], dc[keep], adr[keep], adc[keep], nmax[keep]
+        k0 += chunk
+        chunk *= 2
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# Metrics
+# ----------------------------------------------------------------------------------------------
+def path_length(points: np.ndarray) -> float:
+    """Sum of straight segment lengths of a polyline (N, 2), in the units of ``points``."""
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    if len(p) < 2:
+        return 0.0
+    return float(np.hypot(*np.diff(p, axis=0).T).sum())
+
+
+def count_turns(path: np.ndarray, tol: float = 1e-9) -> int:
+    """Number of direction changes along a polyline (N, 2) (cells or metres).
+
+    Repeated points are ignored; a turn is any interior vertex where the direction of travel
+    changes (including a reversal). ``tol`` is the tolerance on the normalised cross product.
+    """
+    p = np.asarray(path, dtype=float).reshape(-1, 2)
+    d = np.diff(p, axis=0)
+    n = np.hypot(d[:, 0], d[:, 1])
+    d = d[n > tol] / n[n > tol, None]
+    if len(d) < 2:
+        return 0
+    cross = d[:-1, 0] * d[1:, 1] - d[:-1, 1] * d[1:, 0]
+    dot = (d[:-1] * d[1:]).sum(axis=1)
+    return int(np.count_nonzero((np.abs(cross) > tol) | (dot < 0)))
+
+
+@dataclass(frozen=True)
+class CriticalStats:
+    """Paper Fig. 6 style metrics of a path before (raw) and after critical node retention."""
+
+    method: str
+    raw_nodes: int
+    critical_nodes: int
+    raw_length: float  # same units as the paths (cells here)
+    critical_length: float
+    raw_turns: int
+    critical_turns: int
+
+    @property
+    def length_ratio(self) -> float:
+        """critical_length / raw_length (1.0 for a zero-length raw path)."""
+        return self.critical_length / self.raw_length if self.raw_length > 0 else 1.0
+
+
+def critical_stats(raw: np.ndarray, critical: np.ndarray, method: str = "") -> CriticalStats:
+    """Node counts, lengths and turn counts of ``raw`` and ``critical`` paths (N, 2)."""
+    raw = np.asarray(raw).reshape(-1, 2)
+    critical = np.asarray(critical).reshape(-1, 2)
+    return CriticalStats(method, len(raw), len(critical), path_length(raw), path_length(critical),
+                         count_turns(raw), count_turns(critical))
+
+
+# ----------------------------------------------------------------------------------------------
+# Critical node retention
+# ----------------------------------------------------------------------------------------------
+def _first_blocked(blocked: np.ndarray, anchor: Cell, targets: np.ndarray) -> int:
+    """Index of the first target NOT visible from ``anchor`` (len(targets) if all are visible).
+
+    Checks growing windows (16, 32, ...) with :func:`visible_from`, so cost stays proportional
+    to the part of the path actually walked.
+    """
+    start, win = 0, 16
+    n = len(targets)
+    while start < n:
+        vis = visible_from(blocked, anchor, targets[start:start + win])
+        bad = np.nonzero(~vis)[0]
+        if bad.size:
+            return start + int(bad[0])
+        start += win
+        win *= 2
+    return n
+
+
+def _paper_indices(blocked: np.ndarray, path: np.ndarray, literal: bool) -> list[int]:
+    """Indices of critical nodes by the paper's Steps 1-4.
+
+    Step 1 walks from the anchor to the following nodes while anchor->node is free. Step 2/3 say
+    "mark the previous node critical" and then "mark the current node critical, treat it as the new
+    start node". We read the turning point as the PREVIOUS node: it becomes critical and the new
+    anchor (the segment anchor->previous is free, anchor->current is not). Also marking the
+    current node (``literal=True``) would retain a redundant node per turn and force the raw step
+    previous->current into the path, so the result can be longer than necessary; that reading is
+    kept only as ``paper_literal``.
+    """
+    n = len(path)
+    keep = [0]
+    anchor = 0
+    while anchor < n - 1:
+        j = anchor + 1 + _first_blocked(blocked, tuple(path[anchor]), path[anchor + 1:])
+        if j >= n:  # goal visible from the anchor (Step 4)
+            break
+        prev = j - 1
+        if prev == anchor:  # raw step itself not free (illegal input): keep it as it is
+            prev = j
+        keep.append(prev)
+        if literal and prev != j and j != n - 1:
+            keep.append(j)
+            prev = j
+        anchor = prev
+    if keep[-1] != n - 1:
+        keep.append(n - 1)
+    return keep
+
+
+def _farthest_indices(blocked: np.ndarray, path: np.ndarray) -> list[int]:
+    """From each anchor, jump to the farthest later node visible from it (all are tested)."""
+    n = len(path)
+    keep = [0]
+    anchor = 0
+    while anchor < n - 1:
+        vis = visible_from(blocked, tuple(path[anchor]), path[anchor + 1:])
+        hits = np.nonzero(vis)[0]
+        j = anchor + 1 + int(hits[-1]) if hits.size else anchor + 1
+        keep.append(j)
+        anchor = j
+    return keep
+
+
+def _fixed_point(blocked: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """Alternate forward and backward ``farthest`` passes until no node is dropped."""
+    cur = path[_farthest_indices(blocked, path)]
+    while True:
+        back = cur[::-1]
+        back = back[_farthest_indices(blocked, back)][::-1]
+        fwd = back[_farthest_indices(blocked, back)]
+        if len(fwd) >= len(cur):
+            return cur if path_length(cur) <= path_length(fwd) else fwd
+        cur = fwd
+
+
+def critical_nodes(blocked: np.ndarray, path: np.ndarray, method: str = "paper") -> np.ndarray:
+    """Critical nodes of a cell path (paper Sec. III.B and better variants).
+
+    ``blocked``: bool (H, W). ``path``: int (N, 2) ``(row, col)`` cells, start first. Returns an int
+    array (K, 2) starting with the start and ending with the goal. For ``paper``,
+    ``paper_literal``, ``farthest`` and ``fixed_point`` the rows are a subsequence of ``path``;
+    ``theta`` may return free cells off the raw path. See the module docstring for the methods.
+    Raises ValueError for an unknown method or a path that is not (N, 2).
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; expected one of {METHODS}")
+    path = np.asarray(path)
+    if path.ndim != 2 or path.shape[1] != 2:
+        raise ValueError(f"path must have shape (N, 2), got {path.shape}")
+    path = path.astype(np.int64)
+    if len(path) <= 2:
+        return path.copy()
+    if method == "paper":
+        return path[_paper_indices(blocked, path, literal=False)]
+    if method == "paper_literal":
+        return path[_paper_indices(blocked, path, literal=True)]
+    if method == "farthest":
+        return path[_farthest_indices(blocked, path)]
+    if method == "fixed_point":
+        return _fixed_point(blocked, path)
+    return theta_pull(blocked, _fixed_point(blocked, path))
+
+
+# ----------------------------------------------------------------------------------------------
+# Any-angle string pulling ("theta")
+# ----------------------------------------------------------------------------------------------
+def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_rounds: int = 50) -> np.ndarray:
+    """Shorten a line-of-sight-free polyline of cell centres by moving nodes within free space.
+
+    Placeholder; replaced below.
+    """
+    return nodes
