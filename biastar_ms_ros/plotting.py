@@ -22,14 +22,28 @@ def _pyplot():
 
 def map_image(inflated: InflatedGrid, expanded_mask: np.ndarray | None = None) -> np.ndarray:
     """RGB image ``(H, W, 3)`` (row 0 = map origin): free white, inflation zone grey,
-    obstacles black, expanded cells light blue (the paper's colours)."""
+    obstacles black, unknown (counted as obstacle) slate, expanded cells light blue
+    (the paper's colours)."""
     h, w = inflated.blocked.shape
     img = np.ones((h, w, 3))
     if expanded_mask is not None and expanded_mask.shape == (h, w):
         img[expanded_mask & ~inflated.blocked] = (0.70, 0.85, 1.0)
     img[inflated.blocked] = (0.72, 0.72, 0.72)
     img[inflated.occupied] = (0.0, 0.0, 0.0)
+    img[inflated.occupied & (inflated.grid.data < 0)] = (0.35, 0.38, 0.45)  # unknown
     return img
+
+
+def known_extent(grid: GridMap, margin_cells: int = 5) -> tuple[tuple[int, int], tuple[int, int]]:
+    """Row and column ranges (cells) of the known part of the map, plus a margin, so
+    figures of maps that are mostly unknown (SLAM maps) show the interesting part."""
+    known = grid.data >= 0
+    if not known.any():
+        return (0, grid.height), (0, grid.width)
+    rows = np.flatnonzero(known.any(axis=1))
+    cols = np.flatnonzero(known.any(axis=0))
+    return ((max(0, rows[0] - margin_cells), min(grid.height, rows[-1] + 1 + margin_cells)),
+            (max(0, cols[0] - margin_cells), min(grid.width, cols[-1] + 1 + margin_cells)))
 
 
 def draw_plan(ax: Any, inflated: InflatedGrid, result: Any, title: str = "",
@@ -63,8 +77,9 @@ def draw_plan(ax: Any, inflated: InflatedGrid, result: Any, title: str = "",
     if getattr(result, "goal_cell", None) is not None:
         ax.plot(result.goal_cell[1] + 0.5, result.goal_cell[0] + 0.5, "s", color="#ff0000",
                 ms=7, label="goal")
-    ax.set_xlim(0, grid.width)
-    ax.set_ylim(0, grid.height)
+    (r0, r1), (c0, c1) = known_extent(grid)
+    ax.set_xlim(c0, c1)
+    ax.set_ylim(r0, r1)
     ax.set_aspect("equal")
     ax.set_xlabel("column (cells)")
     ax.set_ylabel("row (cells)")
@@ -78,10 +93,12 @@ def save_plan_png(path: str | Path, inflated: InflatedGrid, result: Any, title: 
     plt = _pyplot()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    aspect = inflated.grid.height / max(inflated.grid.width, 1)
+    (r0, r1), (c0, c1) = known_extent(inflated.grid)
+    aspect = (r1 - r0) / max(c1 - c0, 1)
     fig, ax = plt.subplots(figsize=(7.5, max(3.0, min(7.5 * aspect, 12.0)) + 0.6))
     draw_plan(ax, inflated, result, title=title)
-    ax.legend(loc="upper left", fontsize=7, framealpha=0.85)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper left", fontsize=7, framealpha=0.85)
     fig.tight_layout()
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
