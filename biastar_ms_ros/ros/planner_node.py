@@ -542,14 +542,18 @@ class PlannerNode(Node):
         else:
             result = planner.plan(grid, req.start, req.goal, cancel=req.cancel,
                                   tolerance_m=req.tolerance_m, config=cfg)
-        messages = self._plan_messages(req, result, grid) \
+        # The smoothed path (the product) is built and published first; its companions
+        # (raw, critical, trajectory, markers) follow with the same stamp.
+        smoothed = self._smoothed_message(result) \
             if result.ok and not req.cancel.is_set() else None
         with self._lock:  # check and publish atomically w.r.t. _submit
             newest = req.id == self._latest_id and not req.cancel.is_set()
-            if newest and messages is not None:
-                self._publish(messages)
-                req.smoothed_path = messages["smoothed"]
-                req.plan_stamp = messages["stamp_key"]
+            if newest and smoothed is not None:
+                self._pub_smoothed.publish(smoothed)
+                req.smoothed_path = smoothed
+                req.plan_stamp = conv.stamp_key(smoothed.header.stamp)
+        if newest and smoothed is not None:
+            self._publish_companions(req, result, grid, smoothed.header.stamp)
         if result.ok and not newest:
             result = replace(result, status="cancelled",
                              message="finished but superseded by a newer request; not published")
@@ -559,35 +563,29 @@ class PlannerNode(Node):
         self._report(req, result)
 
     # ================================================================ outputs
-    def _plan_messages(self, req: PlanRequest, result: PlanResult, grid: GridMap
-                       ) -> dict[str, Any]:
-        """Every output message of a successful plan, stamped now."""
+    def _smoothed_message(self, result: PlanResult) -> Path:
+        """``plan/smoothed``, stamped now; pose ``i`` is stamped ``now + t[i]``."""
         stamp = self.get_clock().now().to_msg()
-        frame = self.map_frame()
-        goal_yaw = req.goal[2]
-        out: dict[str, Any] = dict(stamp_key=conv.stamp_key(stamp))
-        out["raw"] = conv.make_path(result.raw, frame, stamp, goal_yaw=goal_yaw)
-        out["critical"] = conv.make_path(result.critical, frame, stamp, goal_yaw=goal_yaw)
         traj = result.trajectory
         times = None
         if traj is not None and len(traj.t) == len(result.smoothed) and len(traj.t):
             times = np.asarray(traj.t, float) - float(traj.t[0])
-        out["smoothed"] = conv.make_path(result.smoothed, frame, stamp, times_s=times)
-        out["trajectory"] = None
+        return conv.make_path(result.smoothed, self.map_frame(), stamp, times_s=times)
+
+    def _publish_companions(self, req: PlanRequest, result: PlanResult, grid: GridMap,
+                            stamp) -> None:
+        """``plan/raw``, ``plan/critical``, ``plan/trajectory`` and ``plan/markers``."""
+        frame = self.map_frame()
+        goal_yaw = req.goal[2]
+        traj = result.trajectory
         if traj is not None:
             yaw = result.smoothed[:, 2] if len(result.smoothed) == len(traj.t) else None
-            out["trajectory"] = conv.make_trajectory_msg(
-                traj, frame, stamp, self._str("trajectory_joint_name"), yaw=yaw)
-        out["markers"] = self._markers(result, grid, frame, stamp)
-        return out
-
-    def _publish(self, messages: dict[str, Any]) -> None:
-        self._pub_raw.publish(messages["raw"])
-        self._pub_critical.publish(messages["critical"])
-        self._pub_smoothed.publish(messages["smoothed"])
-        if messages["trajectory"] is not None:
-            self._pub_traj.publish(messages["trajectory"])
-        self._pub_markers.publish(messages["markers"])
+            self._pub_traj.publish(conv.make_trajectory_msg(
+                traj, frame, stamp, self._str("trajectory_joint_name"), yaw=yaw))
+        self._pub_raw.publish(conv.make_path(result.raw, frame, stamp, goal_yaw=goal_yaw))
+        self._pub_critical.publish(conv.make_path(result.critical, frame, stamp,
+                                                  goal_yaw=goal_yaw))
+        self._pub_markers.publish(self._markers(result, grid, frame, stamp))
 
     def _markers(self, result: PlanResult, grid: GridMap, frame: str, stamp) -> MarkerArray:
         res = grid.resolution

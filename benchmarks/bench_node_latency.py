@@ -1,0 +1,214 @@
+"""Planner node latency: goal message in -> smoothed path message out.
+
+Runs the planner node and a benchmark node in one process (MultiThreadedExecutor
+spinning in a background thread; messages still go through DDS on loopback),
+publishes the map tb3_sandbox (``../shared/maps/ros/tb3_sandbox.yaml``, robot
+radius 0.2 m), then for each of N seeded random start/goal pairs (free after
+inflation and connected, at least ``--min-distance`` apart) publishes the start
+on ``initialpose`` and the goal on ``goal_pose`` and times the arrival of
+``plan/smoothed``. Prints median / p90 / max latency, the planner's own time
+(from ``/diagnostics``) and the node overhead. Target: median < 100 ms.
+
+    python benchmarks/bench_node_latency.py [--goals 50] [--seed 0] [--map PATH]
+"""
+from __future__ import annotations
+
+import os
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # before rclpy is imported
+os.environ.pop("ROS_STATIC_PEERS", None)
+os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 200))
+
+import argparse  # noqa: E402
+import math  # noqa: E402
+import sys  # noqa: E402
+import threading  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped  # noqa: E402
+from nav_msgs.msg import OccupancyGrid, Path as PathMsg  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+
+from biastar_ms_ros.planning.grid import inflate  # noqa: E402
+from biastar_ms_ros.planning.map_io import load_map_server_yaml  # noqa: E402
+from biastar_ms_ros.ros import conversions as conv  # noqa: E402
+from biastar_ms_ros.ros.planner_node import LATCHED_QOS, POSE_QOS, PlannerNode  # noqa: E402
+
+DEFAULT_MAP = REPO.parent / "shared" / "maps" / "ros" / "tb3_sandbox.yaml"
+
+
+def sample_pairs(grid, radius_m: float, n: int, seed: int, min_distance_m: float):
+    """``n`` (start, goal) pairs of free, mutually reachable cell centres (metres, yaw)."""
+    inflated = inflate(grid, radius_m)
+    labels = inflated.labels
+    biggest = np.bincount(labels[labels > 0]).argmax()
+    cells = np.argwhere(labels == biggest)
+    rng = np.random.default_rng(seed)
+    pairs = []
+    while len(pairs) < n:
+        a, b = cells[rng.integers(len(cells), size=2)]
+        sa, sb = grid.cell_to_world(*a), grid.cell_to_world(*b)
+        if math.dist(sa, sb) < min_distance_m:
+            continue
+        pairs.append(((*sa, float(rng.uniform(-math.pi, math.pi))),
+                      (*sb, float(rng.uniform(-math.pi, math.pi)))))
+    return pairs
+
+
+class Bench(Node):
+    def __init__(self, context):
+        super().__init__("latency_bench", context=context)
+        self.map_pub = self.create_publisher(OccupancyGrid, "map", LATCHED_QOS)
+        self.init_pub = self.create_publisher(PoseWithCovarianceStamped, "initialpose", POSE_QOS)
+        self.goal_pub = self.create_publisher(PoseStamped, "goal_pose", POSE_QOS)
+        self.lock = threading.Lock()
+        self.event = threading.Event()
+        self.smoothed: list[tuple[float, PathMsg]] = []
+        self.diags: list[dict[str, str]] = []
+        self.create_subscription(PathMsg, "plan/smoothed", self.on_path, LATCHED_QOS)
+        self.create_subscription(DiagnosticArray, "/diagnostics", self.on_diag, 50)
+
+    def on_path(self, msg: PathMsg) -> None:
+        t = time.perf_counter()
+        with self.lock:
+            self.smoothed.append((t, msg))
+        self.event.set()
+
+    def on_diag(self, msg: DiagnosticArray) -> None:
+        with self.lock:
+            for st in msg.status:
+                values = {kv.key: kv.value for kv in st.values}
+                values["_name"] = st.name
+                self.diags.append(values)
+        self.event.set()
+
+    def wait(self, predicate, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            with self.lock:
+                if predicate():
+                    return True
+            self.event.wait(0.01)
+            self.event.clear()
+        with self.lock:
+            return predicate()
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--map", default=str(DEFAULT_MAP))
+    ap.add_argument("--radius", type=float, default=0.2)
+    ap.add_argument("--goals", type=int, default=50)
+    ap.add_argument("--warmup", type=int, default=3, help="extra goals first, not counted")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--min-distance", type=float, default=1.0, help="metres between start/goal")
+    ap.add_argument("--algorithm", default="optimized")
+    args = ap.parse_args(argv)
+    if not Path(args.map).is_file():
+        print(f"map not found: {args.map}")
+        return 2
+    grid = load_map_server_yaml(args.map)
+    pairs = sample_pairs(grid, args.radius, args.goals + args.warmup, args.seed,
+                         args.min_distance)
+
+    context = Context()
+    rclpy.init(context=context, args=[])
+    planner = PlannerNode(context=context, parameter_overrides=[
+        Parameter("robot_radius", value=args.radius),
+        Parameter("algorithm", value=args.algorithm)])
+    planner.get_logger().set_level(rclpy.logging.LoggingSeverity.WARN)
+    bench = Bench(context)
+    executor = MultiThreadedExecutor(num_threads=4, context=context)
+    executor.add_node(planner)
+    executor.add_node(bench)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    latencies, plan_ms, internal_ms = [], [], []
+    stages, statuses = {"search": [], "critical": [], "smooth": []}, {}
+    try:
+        ok = bench.wait(lambda: bench.goal_pub.get_subscription_count() > 0
+                        and bench.init_pub.get_subscription_count() > 0
+                        and bench.map_pub.get_subscription_count() > 0, 10.0)
+        if not ok:
+            print("planner not discovered")
+            return 1
+        bench.map_pub.publish(conv.grid_map_to_occupancy_grid(grid))
+        if not bench.wait(lambda: any(d["_name"].endswith(": map") for d in bench.diags), 10.0):
+            print("map not accepted")
+            return 1
+        for i, (start, goal) in enumerate(pairs):
+            msg = PoseWithCovarianceStamped()
+            msg.header.frame_id = "map"
+            msg.pose.pose = conv.xyyaw_to_pose(*start)
+            bench.init_pub.publish(msg)
+            time.sleep(0.05)  # start and goal are separate topics; let the start land first
+            with bench.lock:
+                n_paths, n_diags = len(bench.smoothed), len(bench.diags)
+            g = PoseStamped()
+            g.header.frame_id = "map"
+            g.pose = conv.xyyaw_to_pose(*goal)
+            t0 = time.perf_counter()
+            bench.goal_pub.publish(g)
+            plans = lambda: [d for d in bench.diags[n_diags:] if d["_name"].endswith(": plan")]  # noqa
+            if not bench.wait(lambda: plans(), 30.0):
+                print(f"goal {i}: no diagnostics")
+                continue
+            d = plans()[0]
+            status = d["status"]
+            if status == "ok":
+                if not bench.wait(lambda: len(bench.smoothed) > n_paths, 5.0):
+                    print(f"goal {i}: ok but no path")
+                    continue
+                t1 = bench.smoothed[n_paths][0]
+            if i < args.warmup:
+                continue
+            statuses[status] = statuses.get(status, 0) + 1
+            if status != "ok":
+                print(f"goal {i}: {status}: {d.get('message')}")
+                continue
+            latencies.append((t1 - t0) * 1e3)
+            plan_ms.append(float(d["time_total_ms"]))
+            internal_ms.append(float(d["latency_ms"]))
+            for k in stages:
+                stages[k].append(float(d.get(f"time_{k}_ms", "nan")))
+    finally:
+        executor.shutdown(timeout_sec=2.0)
+        spinner.join(timeout=5.0)
+        planner.destroy_node()
+        bench.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+    lat = np.array(latencies)
+    pm = np.array(plan_ms)
+    print(f"node latency on {Path(args.map).name} ({grid.width}x{grid.height}, "
+          f"{grid.resolution} m), radius {args.radius} m, algorithm {args.algorithm}, "
+          f"seed {args.seed}: {len(lat)}/{args.goals} goals ok {statuses}")
+    if len(lat):
+        print(f"  goal -> plan/smoothed latency ms: median {np.median(lat):.1f}  "
+              f"p90 {np.percentile(lat, 90):.1f}  max {lat.max():.1f}  mean {lat.mean():.1f}")
+        print(f"  planner total ms:               median {np.median(pm):.1f}  "
+              f"p90 {np.percentile(pm, 90):.1f}  max {pm.max():.1f}")
+        print(f"  node overhead ms (latency - planner): median {np.median(lat - pm):.1f}  "
+              f"p90 {np.percentile(lat - pm, 90):.1f}")
+        im = np.array(internal_ms)
+        print(f"  inside the node, goal callback -> every output and diagnostics published, "
+              f"ms: median {np.median(im):.1f}  p90 {np.percentile(im, 90):.1f}")
+        print("  stage medians ms: " + ", ".join(f"{k} {np.nanmedian(v):.1f}"
+                                                 for k, v in stages.items()))
+        print(f"  target median < 100 ms: {'met' if np.median(lat) < 100 else 'NOT met'}")
+    return 0 if len(lat) == args.goals else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
