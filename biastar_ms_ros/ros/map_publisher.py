@@ -11,6 +11,8 @@ old map stays published).
 """
 from __future__ import annotations
 
+import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +22,7 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.utilities import remove_ros_args
 
 from biastar_ms_ros.planning.grid import GridMap
 from biastar_ms_ros.planning.map_io import MapLoadError, load_map_server_yaml
@@ -79,7 +82,12 @@ class MapPublisher(Node):
 
 def main(args: list[str] | None = None) -> int:
     """``ros2 run biastar_ms_ros map_publisher --ros-args -p yaml_filename:=<map.yaml>``."""
-    rclpy.init(args=args)
+    argv = sys.argv if args is None else list(args)
+    argparse.ArgumentParser(
+        prog="map_publisher", description="Publish a map_server YAML map, latched, on 'map'. "
+        "--ros-args -p yaml_filename:=<map.yaml> (default: the bundled demo map)"
+    ).parse_args(remove_ros_args(args=argv)[1:])
+    rclpy.init(args=argv)
     node = None
     code = 0
     try:

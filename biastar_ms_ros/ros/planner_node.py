@@ -35,7 +35,9 @@ a zero-length or non-finite one is rejected. In ``plan_path`` an empty
 """
 from __future__ import annotations
 
+import argparse
 import math
+import sys
 import threading
 import time
 from dataclasses import dataclass, field, fields, replace
@@ -54,6 +56,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.utilities import remove_ros_args
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -694,7 +697,12 @@ def _fmt(v: Any) -> str:
 
 def main(args: list[str] | None = None) -> int:
     """``ros2 run biastar_ms_ros planner [--ros-args ...]``."""
-    rclpy.init(args=args)
+    argv = sys.argv if args is None else list(args)
+    argparse.ArgumentParser(
+        prog="planner", description="BiA*-MS global planner node. Parameters: see "
+        "config/planner.yaml; e.g. --ros-args --params-file config/planner.yaml "
+        "-p robot_radius:=0.2").parse_args(remove_ros_args(args=argv)[1:])
+    rclpy.init(args=argv)
     node = None
     code = 0
     try:
