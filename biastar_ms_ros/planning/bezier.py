@@ -3,8 +3,8 @@
     B(u) = sum_{i=0}^{n} C(n, i) (1 - u)^(n - i) u^i P_i,   u in [0, 1],  n = K - 1
 
 (the paper writes the same sum with 1-based indices).  The Bernstein weights are computed
-in log space, log C(n, i) + i log u + (n - i) log(1 - u) with ``gammaln``/``xlogy``/
-``xlog1py``, so 500+ control points neither overflow nor lose the endpoints (B(0) = P_0 and
+in log space, log C(n, i) + i log u + (n - i) log(1 - u) with ``gammaln``, so 500+
+control points neither overflow nor lose the endpoints (B(0) = P_0 and
 B(1) = P_n exactly).  Points in metres (map frame), times in seconds.
 
 The curve only *approximates* the control polygon: it passes through the first and last
@@ -19,7 +19,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.special import gammaln, xlog1py, xlogy
+import scipy.sparse as sp
+from scipy.special import gammaln
 
 from .trajectory import (
     Limits,
@@ -34,6 +35,23 @@ from .trajectory import (
 _CHUNK_ENTRIES = 2_000_000
 
 
+def _log_binomials(n: int) -> np.ndarray:
+    i = np.arange(n + 1, dtype=float)
+    return gammaln(n + 1.0) - gammaln(i + 1.0) - gammaln(n - i + 1.0)
+
+
+def _log_weights(n: int, u: np.ndarray, idx: np.ndarray, log_binom: np.ndarray) -> np.ndarray:
+    """log b_{i,n}(u) for parameters u (N,) and indices idx (N, W); -inf where zero."""
+    inner = (u > 0.0) & (u < 1.0)
+    lu = np.log(np.where(inner, u, 0.5))
+    l1u = np.log1p(-np.where(inner, u, 0.5))
+    out = log_binom[idx] + idx * lu[:, None] + (n - idx) * l1u[:, None]
+    # u = 0 or 1: the basis is one-hot (b_0 = 1 at u = 0, b_n = 1 at u = 1)
+    out[u <= 0.0] = np.where(idx[u <= 0.0] == 0, 0.0, -np.inf)
+    out[u >= 1.0] = np.where(idx[u >= 1.0] == n, 0.0, -np.inf)
+    return out
+
+
 def bernstein_basis(degree: int, u: np.ndarray) -> np.ndarray:
     """Bernstein weights b_{i,n}(u) for i = 0..n at parameters u (N,) -> (N, n+1).
 
@@ -43,11 +61,8 @@ def bernstein_basis(degree: int, u: np.ndarray) -> np.ndarray:
     u = np.clip(np.asarray(u, dtype=float).reshape(-1), 0.0, 1.0)
     if n == 0:
         return np.ones((u.shape[0], 1))
-    i = np.arange(n + 1, dtype=float)
-    log_binom = gammaln(n + 1.0) - gammaln(i + 1.0) - gammaln(n - i + 1.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        log_b = log_binom[None, :] + xlogy(i[None, :], u[:, None]) + xlog1py(n - i[None, :], -u[:, None])
-    return np.exp(log_b)
+    idx = np.broadcast_to(np.arange(n + 1), (u.shape[0], n + 1))
+    return np.exp(_log_weights(n, u, idx, _log_binomials(n)))
 
 
 def _hodograph(points: np.ndarray, order: int) -> np.ndarray:
@@ -64,15 +79,31 @@ def _hodograph(points: np.ndarray, order: int) -> np.ndarray:
 def bezier_evaluate(points: np.ndarray, u: np.ndarray, derivative: int = 0) -> np.ndarray:
     """B^(derivative)(u) for control points (K, 2) metres at u (N,) in [0, 1] -> (N, 2).
 
-    Derivatives are with respect to u (metres per unit parameter).
+    Derivatives are with respect to u (metres per unit parameter).  For high degrees
+    only the Bernstein weights with |i - n u| <= 5 sqrt(n) are summed: by Hoeffding's
+    inequality the neglected weights sum to < 2 exp(-50) ~ 4e-22, and 2000 control
+    points stay cheap.
     """
     ctrl = _hodograph(as_points(points), int(derivative))
-    u = np.asarray(u, dtype=float).reshape(-1)
+    u = np.clip(np.asarray(u, dtype=float).reshape(-1), 0.0, 1.0)
     n = ctrl.shape[0] - 1
     out = np.empty((u.shape[0], 2))
-    step = max(1, _CHUNK_ENTRIES // (n + 1))
+    if n == 0:
+        out[:] = ctrl[0]
+        return out
+    log_binom = _log_binomials(n)
+    half = int(math.ceil(5.0 * math.sqrt(n))) + 1  # Hoeffding: tail mass < 2 exp(-50)
+    width = min(n + 1, 2 * half + 1)
+    step = max(1, _CHUNK_ENTRIES // width)
     for a in range(0, u.shape[0], step):
-        out[a:a + step] = bernstein_basis(n, u[a:a + step]) @ ctrl
+        uc = u[a:a + step]
+        start = np.clip(np.round(n * uc).astype(np.int64) - half, 0, n + 1 - width)
+        idx = start[:, None] + np.arange(width)[None, :]
+        w = np.exp(_log_weights(n, uc, idx, log_binom))
+        rows = uc.shape[0]
+        mat = sp.csr_matrix((w.ravel(), idx.ravel(), np.arange(0, rows * width + 1, width)),
+                            shape=(rows, n + 1))
+        out[a:a + step] = mat @ ctrl
     if derivative == 0 and u.shape[0]:
         ends = as_points(points)
         out[u <= 0.0] = ends[0]
@@ -108,28 +139,88 @@ def bezier_samples_by_spacing(points: np.ndarray, max_spacing_m: float) -> np.nd
     return bezier_curve(ctrl, n_int + 1)
 
 
+#: Rest-to-rest septic easing u(tau) = 35 tau^4 - 84 tau^5 + 70 tau^6 - 20 tau^7 (ascending).
+_EASE = np.array([0.0, 0.0, 0.0, 0.0, 35.0, -84.0, 70.0, -20.0])
+
+
+def _ease(tau: np.ndarray, order: int) -> np.ndarray:
+    """d^order u / dtau^order of the septic easing at tau (N,)."""
+    c = _EASE.copy()
+    for _ in range(order):
+        c = c[1:] * np.arange(1, c.shape[0])
+    return np.polynomial.polynomial.polyval(np.asarray(tau, dtype=float), c)
+
+
+def _chain(ctrl: np.ndarray, tau: np.ndarray, duration: float, orders: int = 3) -> list[np.ndarray]:
+    """Position and time derivatives 1..orders of B(u(t/T)) at tau (N,) -> list of (N, 2)."""
+    u = np.clip(_ease(tau, 0), 0.0, 1.0)
+    b = [bezier_evaluate(ctrl, u, r) for r in range(orders + 1)]
+    u1, u2, u3 = (_ease(tau, r) / duration ** r for r in (1, 2, 3))
+    out = [b[0]]
+    if orders >= 1:
+        out.append(b[1] * u1[:, None])
+    if orders >= 2:
+        out.append(b[2] * (u1 ** 2)[:, None] + b[1] * u2[:, None])
+    if orders >= 3:
+        out.append(b[3] * (u1 ** 3)[:, None] + b[2] * (3.0 * u1 * u2)[:, None] + b[1] * u3[:, None])
+    return out
+
+
+def _max_norm_dense(fn, m: int) -> float:
+    """max over tau in [0, 1] of |fn(tau)| (rows), grid of m points + local refinement."""
+    tau = np.linspace(0.0, 1.0, m)
+    val = np.hypot(*fn(tau).T)
+    best = float(val.max())
+    h = 1.0 / (m - 1)
+    for i in np.argsort(val)[-3:]:  # refine around the three largest grid values
+        fine = np.clip(np.linspace(tau[i] - h, tau[i] + h, 129), 0.0, 1.0)
+        best = max(best, float(np.hypot(*fn(fine).T).max()))
+    return best
+
+
 def bezier_trajectory(
     points: np.ndarray,
     limits: Limits = Limits(),
     sample_period_s: float = 0.05,
+    timing: str = "smooth",
     num_stations: int | None = None,
 ) -> Trajectory:
     """Timed global Bezier curve over control points (K, 2) metres.
 
-    The curve is reparametrised by arc length and timed with a rest-to-rest,
-    curvature-limited speed profile (:func:`curvature_limited_speed_profile`): speed
-    <= v_max and tangential/centripetal acceleration each <= a_max / sqrt(2), so |a| <=
-    a_max up to the discretisation of the ``num_stations`` stations (default
-    max(2000, 4 K)).  Velocity and acceleration samples are analytic from the curve and
-    the profile; jerk is a finite difference of the acceleration samples, so the
-    trajectory carries no exact jerk/snap integrals.  Consecutive duplicate control
-    points are removed; one distinct point gives a one-sample trajectory at rest.
+    ``timing='smooth'`` (default): B(u(t / T)) with the rest-to-rest septic easing
+    u(tau) = 35 tau^4 - 84 tau^5 + 70 tau^6 - 20 tau^7, so velocity, acceleration and jerk
+    are zero at both ends and every derivative is continuous (jerk and snap are finite
+    and comparable with minimum snap).  T is the smallest duration with speed <= v_max
+    and |a| <= a_max (maxima found on a dense grid of ``num_stations`` points, default
+    max(2000, 4 K), refined locally; speed scales 1/T and acceleration 1/T^2).
+    Velocity, acceleration and jerk samples are analytic (chain rule).
+
+    ``timing='speed_profile'``: arc-length reparametrisation with the curvature-limited
+    rest-to-rest speed profile of :func:`curvature_limited_speed_profile` (faster, but the
+    tangential acceleration jumps, so jerk is a finite difference and its integral
+    depends on the sample period).
+
+    Consecutive duplicate control points are removed; one distinct point gives a
+    one-sample trajectory at rest.
     """
     limits.validate()
+    if timing not in ("smooth", "speed_profile"):
+        raise ValueError(f"unknown timing {timing!r}")
     ctrl = remove_duplicate_points(as_points(points))
     if ctrl.shape[0] < 2:
         return Trajectory.at_rest(ctrl[0])
     m = int(num_stations) if num_stations else max(2000, 4 * ctrl.shape[0])
+    if timing == "smooth":
+        v1 = _max_norm_dense(lambda tau: _chain(ctrl, tau, 1.0, 1)[1], m)
+        a1 = _max_norm_dense(lambda tau: _chain(ctrl, tau, 1.0, 2)[2], m)
+        duration = max(v1 / limits.max_velocity, math.sqrt(a1 / limits.max_acceleration))
+        if not (duration > 0.0 and math.isfinite(duration)):
+            return Trajectory.at_rest(ctrl[0])
+        t = sample_times(duration, sample_period_s)
+        pos, vel, acc, jerk = _chain(ctrl, t / duration, duration, 3)
+        pos[0], pos[-1] = ctrl[0], ctrl[-1]
+        return Trajectory.from_derivatives(t, pos, vel, acc, jerk)
+
     u = np.linspace(0.0, 1.0, m)
     pos = bezier_evaluate(ctrl, u, 0)
     s = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(pos, axis=0).T))))

@@ -35,8 +35,11 @@ Numerics
 Time allocation
 ---------------
 ``time_allocation='trapezoid'`` (default): T_i = duration of a rest-to-rest trapezoidal
-profile over the segment length with the given limits.  Alternatives: ``'proportional'``
-(T_i proportional to length) and ``'uniform'``.  After solving, the maximum speed and
+profile over the segment length with the given limits, then no segment shorter than
+1/``max_time_ratio`` (default 5) of a neighbour -- without that limit a very short segment
+next to a long one (typical: the first critical node one cell from the start) makes the
+optimum swing metres off the polyline.  Alternatives: ``'proportional'`` (T_i
+proportional to length) and ``'uniform'``.  After solving, the maximum speed and
 acceleration are found exactly (real roots of the derivative of |v|^2 and |a|^2 per
 segment) and all times are scaled by one factor k = max(v_max/v_lim, sqrt(a_max/a_lim)) so
 both limits hold with one of them active (``allow_speedup=False`` only ever slows down).
@@ -253,6 +256,8 @@ class PiecewisePolynomial:
         solver_used: 'osqp' or 'kkt'.
         message: human-readable notes (solver status, fallbacks, time scale).
         info: extra diagnostics (time_scale, osqp_status, cross_check_max_diff, ...).
+        points: optional (S+1, 2) exact control points (metres); when given, samples at
+            t = 0 and t = duration are exactly the first and last point.
     """
 
     coefficients: np.ndarray
@@ -260,6 +265,7 @@ class PiecewisePolynomial:
     solver_used: str = "kkt"
     message: str = ""
     info: dict = field(default_factory=dict)
+    points: Optional[np.ndarray] = None
 
     def __post_init__(self) -> None:
         self.coefficients = np.asarray(self.coefficients, dtype=float)
@@ -268,6 +274,10 @@ class PiecewisePolynomial:
             raise ValueError("coefficients must be (S, n, 2) and durations (S,)")
         if self.durations.shape[0] == 0 or np.any(~(self.durations > 0)):
             raise ValueError("need at least one segment and strictly positive durations")
+        if self.points is not None:
+            self.points = np.asarray(self.points, dtype=float).reshape(-1, 2)
+            if self.points.shape[0] != self.durations.shape[0] + 1:
+                raise ValueError("points must have one row more than durations")
 
     # ---- basic properties ------------------------------------------------------------
     @property
@@ -285,7 +295,9 @@ class PiecewisePolynomial:
 
     @property
     def control_points(self) -> np.ndarray:
-        """(S+1, 2) positions (metres) at the knots."""
+        """(S+1, 2) positions (metres) at the knots (the exact ``points`` when known)."""
+        if self.points is not None:
+            return self.points.copy()
         ends = np.sum(self.coefficients[-1], axis=0)
         return np.vstack((self.coefficients[:, 0, :], ends[None, :]))
 
@@ -294,7 +306,7 @@ class PiecewisePolynomial:
         info = dict(self.info)
         info["time_scale"] = float(info.get("time_scale", 1.0)) * float(k)
         return PiecewisePolynomial(self.coefficients.copy(), self.durations * float(k),
-                                   self.solver_used, self.message, info)
+                                   self.solver_used, self.message, info, self.points)
 
     # ---- evaluation ------------------------------------------------------------------
     def _locate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -327,7 +339,9 @@ class PiecewisePolynomial:
         """Uniform samples every ``sample_period_s`` seconds plus the final time."""
         t = sample_times(self.duration_s, sample_period_s)
         pos = self.evaluate(t, 0)
-        pos[-1] = self.control_points[-1]
+        if self.points is not None:
+            pos[0] = self.points[0]
+            pos[-1] = self.points[-1]
         return Trajectory.from_derivatives(
             t, pos, self.evaluate(t, 1), self.evaluate(t, 2), self.evaluate(t, 3),
             jerk_squared_integral=self.jerk_cost(), snap_squared_integral=self.snap_cost(),
@@ -406,13 +420,37 @@ def add_extra_control_points(points: np.ndarray) -> np.ndarray:
     return np.vstack((inner.reshape(-1, 2), pts[-1:]))
 
 
-def allocate_segment_times(points: np.ndarray, limits: Limits, method: str = "trapezoid") -> np.ndarray:
+def limit_neighbour_ratio(durations: np.ndarray, max_ratio: float) -> np.ndarray:
+    """Raise durations (s) so no segment is shorter than its neighbour / ``max_ratio``.
+
+    Equivalent to T_i = max_j T_j / max_ratio^|i - j| (one forward, one backward pass).
+    Only ever lengthens segments.
+    """
+    t = np.asarray(durations, dtype=float).copy()
+    r = float(max_ratio)
+    if not (r >= 1.0) or t.shape[0] < 2:
+        return t
+    for i in range(1, t.shape[0]):
+        t[i] = max(t[i], t[i - 1] / r)
+    for i in range(t.shape[0] - 2, -1, -1):
+        t[i] = max(t[i], t[i + 1] / r)
+    return t
+
+
+def allocate_segment_times(
+    points: np.ndarray, limits: Limits, method: str = "trapezoid", max_ratio: Optional[float] = 5.0
+) -> np.ndarray:
     """Initial segment durations (S,) in seconds for control points (S+1, 2) metres.
 
     ``'trapezoid'``: rest-to-rest trapezoidal profile per segment (see
     :func:`~biastar_ms_ros.planning.trajectory.rest_to_rest_time`); ``'proportional'``:
-    length / v_max; ``'uniform'``: equal times.  Only ratios matter for the shape; the
-    final times are scaled afterwards so the limits hold.
+    length / v_max; ``'uniform'``: equal times.  Then, unless ``max_ratio`` is None, no
+    segment may be more than ``max_ratio`` times shorter than a neighbour
+    (:func:`limit_neighbour_ratio`): a tiny segment next to a long one otherwise gets a
+    duration so short that the optimum swings far off the polyline (e.g. a 0.07 m then
+    a 5 m segment from rest: 15 m off with pure trapezoid times, 1.3 m with the limit)
+    and the QP becomes badly conditioned.  Only ratios matter for the shape; the final
+    times are scaled afterwards so the limits hold.
     """
     pts = as_points(points)
     lengths = np.hypot(*np.diff(pts, axis=0).T)
@@ -424,7 +462,8 @@ def allocate_segment_times(points: np.ndarray, limits: Limits, method: str = "tr
         t = np.full(lengths.shape, max(float(np.mean(lengths)), 1e-9) / limits.max_velocity)
     else:
         raise ValueError(f"unknown time allocation {method!r}")
-    return np.maximum(t, 1e-9)
+    t = np.maximum(t, 1e-9)
+    return t if max_ratio is None else limit_neighbour_ratio(t, max_ratio)
 
 
 # --------------------------------------------------------------------------------------
@@ -736,6 +775,7 @@ def minimum_snap(
     extra_control_points: bool = False,
     solver: str = "osqp",
     time_allocation: str = "trapezoid",
+    max_time_ratio: Optional[float] = 5.0,
     durations: Optional[np.ndarray] = None,
     allow_speedup: bool = True,
     osqp_settings: Optional[dict] = None,
@@ -746,7 +786,8 @@ def minimum_snap(
     Consecutive duplicates (closer than ``MIN_SEGMENT_LENGTH_M``) are removed first;
     ``extra_control_points`` adds the 1/4, 1/2, 3/4 points of every segment.  Segment
     times come from ``durations`` (seconds, one per segment after cleaning) or
-    ``time_allocation``; they are then scaled so the limits hold (see
+    ``time_allocation`` with the neighbour ratio limit ``max_time_ratio`` (see
+    :func:`allocate_segment_times`); they are then scaled so the limits hold (see
     :func:`limit_time_scale`).  Raises ``ValueError`` for fewer than two distinct points
     and :class:`MinSnapError` if no solver succeeded.
     """
@@ -757,7 +798,7 @@ def minimum_snap(
     if extra_control_points:
         pts = add_extra_control_points(pts)
     if durations is None:
-        t = allocate_segment_times(pts, limits, time_allocation)
+        t = allocate_segment_times(pts, limits, time_allocation, max_time_ratio)
     else:
         t = np.asarray(durations, dtype=float).reshape(-1)
         if t.shape[0] != pts.shape[0] - 1:
@@ -766,7 +807,7 @@ def minimum_snap(
     msg = [f"solver={used}"]
     if "osqp_error" in info:
         msg.append(f"OSQP failed ({info['osqp_error']}); used exact KKT")
-    poly = PiecewisePolynomial(coeffs, t, used, "", info)
+    poly = PiecewisePolynomial(coeffs, t, used, "", info, pts)
     k = limit_time_scale(poly, limits, allow_speedup)
     poly = poly.time_scaled(k)
     msg.append(f"time scale {k:.4g}")
@@ -831,6 +872,7 @@ def smooth_safe(
     max_iterations: int = 20,
     time_allocation: str = "trapezoid",
     osqp_settings: Optional[dict] = None,
+    max_time_ratio: Optional[float] = 5.0,
 ) -> SmoothResult:
     """Smooth a collision-free polyline into a timed trajectory that stays collision free.
 
@@ -849,7 +891,7 @@ def smooth_safe(
         solver: 'osqp' or 'kkt' (see :func:`solve_coefficients`).
         sample_period_s: period of the returned trajectory samples (s).
         max_iterations: maximum re-solves of the collision loop.
-        time_allocation: see :func:`allocate_segment_times`.
+        time_allocation, max_time_ratio: see :func:`allocate_segment_times`.
         osqp_settings: OSQP overrides (tests use ``{'max_iter': 1}`` to force a failure).
 
     Never raises for bad geometry; invalid input gives ``status='invalid_input'``.
@@ -900,7 +942,7 @@ def smooth_safe(
         ctrl = remove_duplicate_points(ctrl, MIN_SEGMENT_LENGTH_M)  # keeps indices aligned
         try:
             poly = minimum_snap(ctrl, limits, solver=current, time_allocation=time_allocation,
-                                osqp_settings=osqp_settings)
+                                max_time_ratio=max_time_ratio, osqp_settings=osqp_settings)
         except (MinSnapError, ValueError) as exc:
             return stop_and_turn(f"minimum snap failed ({exc}); fell back to stop-and-turn",
                                  fixes, iteration, "stop_and_turn")

@@ -1,0 +1,438 @@
+"""Tests for biastar_ms_ros.planning.min_snap (paper eq. 11-18 and the safety wrapper)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from biastar_ms_ros.planning import min_snap as ms
+from biastar_ms_ros.planning.min_snap import (
+    MinimumSnapSolver,
+    MinSnapError,
+    PiecewisePolynomial,
+    add_extra_control_points,
+    allocate_segment_times,
+    constraint_errors,
+    max_norm_on_unit_interval,
+    minimum_snap,
+    minimum_snap_qp,
+    osqp_settings,
+    smooth_safe,
+    solve_coefficients,
+)
+from biastar_ms_ros.planning.trajectory import Limits, densify_polyline, trajectory_metrics
+
+LIM = Limits(max_velocity=0.5, max_acceleration=1.0)
+ZIGZAG = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [2.0, 1.5], [3.0, 0.0], [4.5, 0.2]])
+
+
+def _random_walk(n: int, seed: int = 0, step: float = 1.0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return np.cumsum(rng.uniform(-step, step, (n, 2)), axis=0) + np.array([12.0, -7.0])
+
+
+def _assert_constraints(poly: PiecewisePolynomial, points: np.ndarray, rel: float = 1e-6) -> None:
+    err = constraint_errors(poly.coefficients, poly.durations, points)
+    span = max(1.0, float(np.max(np.abs(points - points[0]))))
+    assert err["position"] <= 1e-9 * span
+    for r in range(3):
+        assert err["continuity"][r] <= rel * err["scale"][r] + 1e-12, (r, err)
+        assert err["ends"][r] <= rel * err["scale"][r] + 1e-12, (r, err)
+
+
+# ---------------------------------------------------------------------------------------
+# Solver agreement and constraints
+# ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize("points", [ZIGZAG, _random_walk(31, seed=3)], ids=["zigzag", "walk30"])
+def test_osqp_and_kkt_agree(points):
+    t = allocate_segment_times(points, LIM)
+    c_osqp, used_o, info = solve_coefficients(points, t, "osqp")
+    c_kkt, used_k, _ = solve_coefficients(points, t, "kkt")
+    assert used_o == "osqp", info  # well-conditioned problem: OSQP must really succeed
+    assert used_k == "kkt"
+    scale = np.max(np.abs(c_kkt))
+    assert np.max(np.abs(c_osqp - c_kkt)) <= 1e-6 * scale
+    po = PiecewisePolynomial(c_osqp, t)
+    pk = PiecewisePolynomial(c_kkt, t)
+    tt = np.linspace(0.0, po.duration_s, 777)
+    span = np.max(np.abs(points - points[0]))
+    assert np.max(np.abs(po.evaluate(tt) - pk.evaluate(tt))) <= 1e-6 * span
+
+
+@pytest.mark.parametrize("solver", ["osqp", "kkt"])
+def test_continuity_ends_and_control_points(solver):
+    pts = _random_walk(21, seed=1)
+    poly = minimum_snap(pts, LIM, solver=solver)
+    assert poly.solver_used == solver
+    _assert_constraints(poly, pts)
+    # direct evaluation: continuity of p, v, a, j from both sides of every interior knot
+    s = poly.num_segments
+    for r in range(4):
+        left = poly.evaluate_segment(np.arange(s - 1), np.ones(s - 1), r)
+        right = poly.evaluate_segment(np.arange(1, s), np.zeros(s - 1), r)
+        scale = max(1.0, float(np.max(np.abs(poly.evaluate(np.linspace(0, poly.duration_s, 500), r)))))
+        assert np.max(np.abs(left - right)) <= 1e-6 * scale
+    assert np.allclose(poly.evaluate(poly.knot_times), pts, atol=1e-9)
+    for r in (1, 2, 3):
+        assert np.max(np.abs(poly.evaluate(0.0, r))) <= 1e-7
+        assert np.max(np.abs(poly.evaluate(poly.duration_s, r))) <= 1e-7
+
+
+def test_extra_control_points_are_quarter_points_and_used():
+    pts = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 2.0]])
+    ext = add_extra_control_points(pts)
+    assert ext.shape == (9, 2)
+    assert np.allclose(ext[:5, 0], [0, 1, 2, 3, 4]) and np.allclose(ext[4:, 1], [0, 0.5, 1, 1.5, 2])
+    poly = minimum_snap(pts, LIM, extra_control_points=True)
+    assert poly.num_segments == 8
+    assert np.allclose(poly.evaluate(poly.knot_times), ext, atol=1e-9)
+
+
+# ---------------------------------------------------------------------------------------
+# Time allocation and scaling
+# ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize("limits", [Limits(0.5, 1.0), Limits(2.0, 0.2), Limits(0.1, 5.0)])
+def test_time_scaling_respects_limits_and_one_is_active(limits):
+    poly = minimum_snap(ZIGZAG, limits)
+    traj = poly.sample(0.002)
+    assert traj.speeds().max() <= limits.max_velocity * (1 + 1e-6)
+    assert np.hypot(traj.ax, traj.ay).max() <= limits.max_acceleration * (1 + 1e-6)
+    v_ratio = poly.max_speed() / limits.max_velocity
+    a_ratio = poly.max_acceleration() / limits.max_acceleration
+    assert max(v_ratio, a_ratio) == pytest.approx(1.0, abs=1e-9)
+    assert v_ratio <= 1 + 1e-9 and a_ratio <= 1 + 1e-9
+
+
+def test_no_speedup_only_slows_down():
+    d = allocate_segment_times(ZIGZAG, LIM)
+    generous = Limits(100.0, 100.0)  # the LIM times are far slower than these limits
+    poly = minimum_snap(ZIGZAG, generous, durations=d, allow_speedup=False)
+    assert poly.info["time_scale"] == pytest.approx(1.0)
+    assert np.allclose(poly.durations, d)
+
+
+def test_coefficients_invariant_under_global_time_scaling():
+    t = allocate_segment_times(ZIGZAG, LIM)
+    c1, _, _ = solve_coefficients(ZIGZAG, t, "kkt")
+    c2, _, _ = solve_coefficients(ZIGZAG, 3.7 * t, "kkt")
+    assert np.allclose(c1, c2, rtol=0, atol=1e-9 * np.max(np.abs(c1)))
+    p1 = PiecewisePolynomial(c1, t)
+    p2 = p1.time_scaled(2.0)
+    assert p2.max_speed() == pytest.approx(p1.max_speed() / 2.0)
+    assert p2.max_acceleration() == pytest.approx(p1.max_acceleration() / 4.0)
+
+
+@pytest.mark.parametrize("method", ["trapezoid", "proportional", "uniform"])
+def test_time_allocation_variants(method):
+    t = allocate_segment_times(ZIGZAG, LIM, method)
+    assert t.shape == (ZIGZAG.shape[0] - 1,) and np.all(t > 0)
+    poly = minimum_snap(ZIGZAG, LIM, time_allocation=method)
+    _assert_constraints(poly, ZIGZAG)
+    with pytest.raises(ValueError):
+        allocate_segment_times(ZIGZAG, LIM, "bogus")
+
+
+def test_neighbour_ratio_limit():
+    t = ms.limit_neighbour_ratio(np.array([10.0, 0.01, 0.01, 10.0, 1.0]), 5.0)
+    assert np.allclose(t, [10.0, 2.0, 2.0, 10.0, 2.0])
+    assert np.all(t[1:] >= t[:-1] / 5.0 - 1e-12) and np.all(t[:-1] >= t[1:] / 5.0 - 1e-12)
+    same = np.array([1.0, 2.0, 3.0])
+    assert np.array_equal(ms.limit_neighbour_ratio(same, 5.0), same)
+
+
+def test_short_first_segment_stays_near_the_polyline():
+    # first critical node one cell (diagonal) from the start, then a long straight
+    from scipy.spatial import cKDTree
+
+    pts = np.array([[0.0, 0.0], [0.05, 0.05], [5.0, 0.05], [5.0, 3.0]])
+    tree = cKDTree(densify_polyline(pts, 0.005))
+
+    def deviation(poly):
+        xy, _ = poly.sample_by_spacing(0.01)
+        return float(tree.query(xy)[0].max())
+
+    assert deviation(minimum_snap(pts, LIM)) < 1.5
+    # documents why the limit exists: raw trapezoid times swing the curve metres away
+    assert deviation(minimum_snap(pts, LIM, max_time_ratio=None)) > 5.0
+
+
+def test_root_found_maxima_match_dense_sampling():
+    poly = minimum_snap(_random_walk(15, seed=5), LIM)
+    tt = np.linspace(0.0, poly.duration_s, 200001)
+    v = np.hypot(*poly.evaluate(tt, 1).T).max()
+    a = np.hypot(*poly.evaluate(tt, 2).T).max()
+    assert poly.max_speed() >= v - 1e-12 and poly.max_speed() == pytest.approx(v, rel=1e-6)
+    assert poly.max_acceleration() >= a - 1e-12 and poly.max_acceleration() == pytest.approx(a, rel=1e-6)
+    # degenerate polynomials (leading coefficient 0, constant, zero) are handled
+    c = np.zeros((3, 4, 2))
+    c[0, 1, 0] = 1.0  # p = tau (x)   -> max 1
+    c[1, 0, 1] = -2.0  # constant      -> max 2
+    assert np.allclose(max_norm_on_unit_interval(c), [1.0, 2.0, 0.0])
+
+
+# ---------------------------------------------------------------------------------------
+# Optimality
+# ---------------------------------------------------------------------------------------
+def test_kkt_solution_is_optimal_in_the_nullspace():
+    pts = ZIGZAG
+    t = allocate_segment_times(pts, LIM)
+    c, _, _ = solve_coefficients(pts, t, "kkt")
+    h, a, b = minimum_snap_qp(pts, t)
+    h, a = h.toarray(), a.toarray()
+    x = c[:, :, 0].reshape(-1)
+    assert np.allclose(a @ x, b[:, 0], atol=1e-9)
+    null = scipy.linalg.null_space(a)
+    assert null.shape[1] == 3 * (pts.shape[0] - 2)  # v, a, j free at each interior knot
+    # stationarity: the gradient has no component in the feasible directions
+    g = 2 * h @ x
+    assert np.max(np.abs(null.T @ g)) <= 1e-8 * max(1.0, np.max(np.abs(g)))
+    cost = x @ h @ x
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        d = null @ rng.normal(size=null.shape[1])
+        for eps in (1e-3, 1e-1):
+            y = x + eps * d / np.linalg.norm(d)
+            assert np.allclose(a @ y, b[:, 0], atol=1e-8)
+            assert y @ h @ y > cost
+
+
+def test_snap_cost_exact_and_lower_than_stopping_at_every_point():
+    pts = ZIGZAG
+    t = allocate_segment_times(pts, LIM)
+    c, _, _ = solve_coefficients(pts, t, "kkt")
+    poly = PiecewisePolynomial(c, t)
+    # exact cost equals a fine numerical quadrature of |snap|^2
+    tt = np.linspace(0.0, poly.duration_s, 400001)
+    snap2 = np.sum(poly.evaluate(tt, 4) ** 2, axis=1)
+    numeric = float(np.sum(0.5 * (snap2[1:] + snap2[:-1]) * np.diff(tt)))
+    assert poly.snap_cost() == pytest.approx(numeric, rel=1e-5)
+    _, _, b = minimum_snap_qp(pts, t)
+    h, _, _ = minimum_snap_qp(pts, t)
+    assert poly.snap_cost() == pytest.approx(sum(c[:, :, k].ravel() @ h @ c[:, :, k].ravel() for k in (0, 1)))
+    # naive feasible alternative: rest-to-rest septic on every segment (stop at each point)
+    basis = np.array([0, 0, 0, 0, 35, -84, 70, -20], float)
+    naive = np.zeros_like(c)
+    for i in range(pts.shape[0] - 1):
+        naive[i] = np.outer(basis, pts[i + 1] - pts[i])
+        naive[i, 0] += pts[i]
+    naive_poly = PiecewisePolynomial(naive, t)
+    _assert_constraints(naive_poly, pts)  # it is feasible ...
+    assert poly.snap_cost() < 0.9 * naive_poly.snap_cost()  # ... but clearly worse
+
+
+def test_two_points_is_the_closed_form_septic():
+    pts = np.array([[1.0, 2.0], [4.0, 6.0]])
+    for solver in ("osqp", "kkt"):
+        poly = minimum_snap(pts, LIM, solver=solver)
+        expected = np.outer([0, 0, 0, 0, 35, -84, 70, -20], pts[1] - pts[0])
+        expected[0] += pts[0]
+        assert np.allclose(poly.coefficients[0], expected, atol=1e-5)
+        assert poly.max_speed() <= LIM.max_velocity * (1 + 1e-9)
+
+
+# ---------------------------------------------------------------------------------------
+# Degenerate inputs
+# ---------------------------------------------------------------------------------------
+DEGENERATE = {
+    "duplicates": np.array([[0, 0], [0, 0], [1, 0], [1, 0], [1, 1], [1, 1]], float),
+    "collinear": np.array([[0, 0], [1, 1], [2, 2], [5, 5]], float),
+    "tiny_segment": np.array([[0, 0], [1, 0], [1, 1e-5], [2, 1]], float),
+    "tiny_at_ends": np.array([[0, 0], [2e-6, 0], [3, 0], [3, 4], [3, 4 + 2e-6]], float),
+    "long_and_short": np.array([[0, 0], [100, 0], [100, 0.1], [0, 0.1]], float),
+    "reversal": np.array([[0, 0], [2, 0], [0, 0]], float),
+}
+
+
+@pytest.mark.parametrize("name", sorted(DEGENERATE))
+@pytest.mark.parametrize("solver", ["osqp", "kkt"])
+def test_degenerate_inputs_are_finite(name, solver):
+    pts = DEGENERATE[name]
+    poly = minimum_snap(pts, LIM, solver=solver)
+    traj = poly.sample(0.05)
+    for k in ("t", "x", "y", "vx", "vy", "ax", "ay", "jx", "jy", "heading"):
+        assert np.all(np.isfinite(getattr(traj, k))), k
+    assert poly.solver_used in ("osqp", "kkt")
+    cleaned = ms.remove_duplicate_points(pts, ms.MIN_SEGMENT_LENGTH_M)
+    assert np.allclose(poly.control_points, cleaned, atol=1e-8)
+    assert np.array_equal(traj.positions()[-1], cleaned[-1])
+    assert traj.speeds().max() <= LIM.max_velocity * (1 + 1e-6)
+    m = trajectory_metrics(traj, polynomial=poly)
+    assert all(math.isfinite(v) for v in m.values() if isinstance(v, float))
+    assert poly.arc_length() <= 1.2 * float(np.sum(np.hypot(*np.diff(cleaned, axis=0).T)))
+    if name == "collinear":
+        assert np.max(np.abs(traj.x - traj.y)) < 1e-9  # stays on the line
+    if name == "duplicates":
+        assert poly.num_segments == 2
+
+
+def test_single_point_and_start_equals_goal():
+    with pytest.raises(ValueError):
+        minimum_snap(np.array([[1.0, 1.0], [1.0, 1.0]]), LIM)
+    res = smooth_safe(np.array([[1.0, 1.0], [1.0, 1.0]]), LIM, lambda xy: np.ones(len(xy), bool), 0.05)
+    assert res.status == "ok" and res.collision_free and len(res.trajectory) == 1
+    assert res.trajectory.duration_s == 0.0 and res.trajectory.vx[0] == 0.0
+    assert res.polynomial is None and res.solver_used == "none"
+
+
+def test_invalid_input_is_a_status_not_an_exception():
+    res = smooth_safe(np.array([[0.0, np.nan], [1.0, 1.0]]), LIM, lambda xy: np.ones(len(xy), bool), 0.05)
+    assert res.status == "invalid_input" and not res.collision_free and len(res.trajectory) == 0
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(st.floats(-20, 20), st.floats(-20, 20)), min_size=2, max_size=12))
+def test_random_polylines_give_finite_constrained_trajectories(raw):
+    pts = np.array(raw, dtype=float)
+    cleaned = ms.remove_duplicate_points(pts, ms.MIN_SEGMENT_LENGTH_M)
+    if cleaned.shape[0] < 2:
+        with pytest.raises(ValueError):
+            minimum_snap(pts, LIM, solver="kkt")
+        return
+    poly = minimum_snap(pts, LIM, solver="kkt")
+    assert np.all(np.isfinite(poly.coefficients)) and np.all(poly.durations > 0)
+    assert np.allclose(poly.control_points, cleaned, atol=1e-6 * max(1.0, np.abs(cleaned).max()))
+    assert poly.max_speed() <= LIM.max_velocity * (1 + 1e-9)
+
+
+# ---------------------------------------------------------------------------------------
+# Solver plumbing
+# ---------------------------------------------------------------------------------------
+def test_solver_object_is_reused_with_update():
+    pts = _random_walk(11, seed=7)
+    solver = MinimumSnapSolver(10)
+    t = allocate_segment_times(pts, LIM)
+    c1, _ = solver.solve_osqp(pts, t)
+    t2 = t * np.linspace(0.7, 1.4, t.shape[0])  # new time ratios, same sparsity
+    c2, _ = solver.solve_osqp(pts + 0.5, t2)
+    assert solver.osqp_setups == 1 and solver.osqp_updates == 1
+    ref = solver.solve_kkt(pts + 0.5, t2)
+    assert np.max(np.abs(c2 - ref)) <= 1e-6 * np.max(np.abs(ref))
+    assert not np.allclose(c1, c2)
+
+
+def test_osqp_settings_translate_between_versions():
+    new = osqp_settings({"polish": False, "max_iter": 7}, legacy=False)
+    assert new["polishing"] is False and "polish" not in new and new["max_iter"] == 7
+    old = osqp_settings({"polishing": False}, legacy=True)
+    assert old["polish"] is False and "polishing" not in old and "warm_start" in old
+
+
+def test_forced_osqp_failure_falls_back_to_kkt():
+    pts = ZIGZAG
+    poly = minimum_snap(pts, LIM, solver="osqp", osqp_settings={"max_iter": 1, "polishing": False})
+    assert poly.solver_used == "kkt" and "osqp_error" in poly.info and "OSQP failed" in poly.message
+    _assert_constraints(poly, pts)
+    res = smooth_safe(pts, LIM, lambda xy: np.ones(len(xy), bool), 0.05,
+                      osqp_settings={"max_iter": 1, "polishing": False})
+    assert res.solver_used == "kkt" and res.fallback == "kkt" and res.collision_free
+    assert res.polynomial is not None and "OSQP failed" in res.message
+
+
+def test_forced_total_solver_failure_falls_back_to_stop_and_turn(monkeypatch):
+    def boom(*args, **kwargs):
+        raise MinSnapError("forced failure")
+
+    monkeypatch.setattr(ms, "_solve_osqp", boom)
+    monkeypatch.setattr(ms, "_solve_kkt", boom)
+    res = smooth_safe(ZIGZAG, LIM, lambda xy: np.ones(len(xy), bool), 0.05)
+    assert res.fallback == "stop_and_turn" and res.polynomial is None and res.solver_used == "none"
+    assert res.collision_free and "forced failure" in res.message
+    assert np.array_equal(res.trajectory.positions()[-1], ZIGZAG[-1])
+
+
+def test_cross_check_reports_difference():
+    poly = minimum_snap(ZIGZAG, LIM, solver="osqp", cross_check=True)
+    assert poly.info["cross_check_max_diff"] <= 1e-6 * np.max(np.abs(poly.coefficients))
+
+
+# ---------------------------------------------------------------------------------------
+# Collision loop on a synthetic grid
+# ---------------------------------------------------------------------------------------
+RES = 0.1
+
+
+def _l_corridor():
+    """30 x 30 cells of 0.1 m; free: bottom rows 0-2 (y < 0.3) and right cols 27-29."""
+    blocked = np.ones((30, 30), bool)
+    blocked[0:3, :] = False
+    blocked[:, 27:30] = False
+
+    def is_free(xy):
+        xy = np.asarray(xy, dtype=float)
+        col = np.floor(xy[:, 0] / RES).astype(int)
+        row = np.floor(xy[:, 1] / RES).astype(int)
+        ok = (row >= 0) & (row < 30) & (col >= 0) & (col < 30)
+        out = np.zeros(xy.shape[0], bool)
+        out[ok] = ~blocked[row[ok], col[ok]]
+        return out
+
+    return is_free, np.array([[0.15, 0.15], [2.85, 0.15], [2.85, 2.85]])
+
+
+def test_plain_minimum_snap_cuts_the_corner_and_the_loop_fixes_it():
+    is_free, pts = _l_corridor()
+    plain = minimum_snap(pts, LIM)
+    xy, _ = plain.sample_by_spacing(RES / 2)
+    assert not np.all(is_free(xy))  # the test is meaningful: plain min-snap collides
+    res = smooth_safe(pts, LIM, is_free, RES / 2)
+    assert res.status == "ok" and res.method == "minimum_snap"
+    if res.fallback == "stop_and_turn":
+        assert res.polynomial is None and "stop-and-turn" in res.message
+    else:
+        assert res.collision_fixes > 0 and res.collision_free and res.polynomial is not None
+        assert res.control_points.shape[0] == pts.shape[0] + res.collision_fixes
+        dense = res.polynomial.evaluate(np.linspace(0.0, res.polynomial.duration_s, 50001))
+        assert np.all(is_free(dense))  # independent, much denser check
+        assert np.all(is_free(res.trajectory.positions()))
+        assert res.trajectory.speeds().max() <= LIM.max_velocity * (1 + 1e-6)
+
+
+def test_collision_loop_without_budget_falls_back_to_stop_and_turn():
+    is_free, pts = _l_corridor()
+    res = smooth_safe(pts, LIM, is_free, RES / 2, max_insertions=0)
+    assert res.fallback == "stop_and_turn" and res.polynomial is None
+    assert res.collision_free and "stop-and-turn" in res.message
+    assert np.all(is_free(res.trajectory.positions()))
+
+
+def test_sample_by_spacing_bound_holds():
+    poly = minimum_snap(_random_walk(10, seed=2), LIM)
+    xy, seg = poly.sample_by_spacing(0.03)
+    same = seg[1:] == seg[:-1]
+    steps = np.hypot(*np.diff(xy, axis=0).T)[same]
+    assert steps.max() <= 0.03 + 1e-12
+    assert poly.arc_length() == pytest.approx(float(np.hypot(*np.diff(xy, axis=0).T).sum()), rel=1e-3)
+
+
+def test_input_polyline_in_collision_is_reported():
+    is_free, _ = _l_corridor()
+    bad = np.array([[0.15, 0.15], [2.85, 2.85]])  # straight through the wall
+    res = smooth_safe(bad, LIM, is_free, RES / 2)
+    assert not res.collision_free and "not collision free" in res.message
+
+
+def test_method_aliases_and_bezier_is_not_repaired():
+    is_free, pts = _l_corridor()
+    none = smooth_safe(pts, LIM, is_free, RES / 2, method="none")
+    assert none.method == "stop_and_turn" and none.collision_free and none.fallback is None
+    bez = smooth_safe(pts, LIM, is_free, RES / 2, method="bezier")
+    assert bez.method == "bezier" and not bez.collision_free and bez.collision_fixes == 0
+    assert bez.fallback is None and "collide" in bez.message
+    with pytest.raises(ValueError):
+        smooth_safe(pts, LIM, is_free, RES / 2, method="spline")
+
+
+def test_smooth_safe_trajectory_matches_polyline_when_free():
+    pts = ZIGZAG
+    res = smooth_safe(pts, LIM, lambda xy: np.ones(len(xy), bool), 0.05, extra_control_points=True)
+    assert res.collision_fixes == 0 and res.fallback is None and res.collision_free
+    assert res.control_points.shape[0] == 4 * pts.shape[0] - 3
+    assert np.array_equal(res.trajectory.positions()[-1], pts[-1])
+    assert res.trajectory.positions()[0] == pytest.approx(pts[0])
+    d = densify_polyline(pts, 0.05)
+    assert d.shape[0] > 0
