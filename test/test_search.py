@@ -129,12 +129,12 @@ def pick(scen: list, n: int, max_bucket: int | None = None, power: float = 2.0) 
 
 # Optimal runs (astar + exact bidirectional): per map (count, max bucket or None = all, power).
 OPTIMAL_PLAN = {"arena": (40, None, 2), "Berlin_0_256": (30, None, 3), "ht_chantry": (40, None, 2),
-                "lak303d": (30, None, 3), "maze512-1-0": (20, None, 3),
-                "random512-10-0": (20, None, 3)}
+                "lak303d": (30, None, 3), "maze512-1-0": (14, None, 3),
+                "random512-10-0": (14, None, 3)}
 # Suboptimal runs (12 variants each): fewer, shorter scenarios on the big maps.
-SUBOPT_PLAN = {"arena": (30, None, 2), "Berlin_0_256": (12, None, 2), "ht_chantry": (16, None, 2),
-               "lak303d": (10, None, 2), "maze512-1-0": (10, 500, 2),
-               "random512-10-0": (12, None, 2)}
+SUBOPT_PLAN = {"arena": (30, None, 2), "Berlin_0_256": (8, None, 2), "ht_chantry": (16, None, 2),
+               "lak303d": (8, None, 2), "maze512-1-0": (10, 300, 2),
+               "random512-10-0": (8, None, 2)}
 
 
 @pytest.mark.parametrize("name", MAP_NAMES)

@@ -14,8 +14,9 @@ Implementation notes (pure Python + numpy, tuned for CPython):
   the 8-bit set of legal moves (neighbour free, and for a diagonal both side cells free); a
   256-entry table maps that byte to a tuple of ``(index_delta, cost, d_row, d_col)`` so the
   inner loop touches no blocked mask at all and never tests corner cutting.
-* Per-search state is flat: ``g`` values in a Python list (pooled and reset per search),
-  ``closed`` in a ``bytearray``; heap entries are ``(key, index)`` tuples in ``heapq`` with lazy
+* Per-search state is flat: ``g`` values in an ``array('d')`` (pooled and reset per search;
+  not a list: a list of millions of pointers is traversed by every cyclic-GC pass that sees
+  it, which cost ~0.3 s on a 4000 x 4000 map), ``closed`` in a ``bytearray``; heap entries are ``(key, index)`` tuples in ``heapq`` with lazy
   deletion.  There are no per-node objects and no parent arrays: a path is rebuilt by walking
   from a node to a neighbour ``w`` with ``g[w] + cost(w, v) == g[v]`` (bit-exact, because ``g[v]``
   was computed as exactly that sum by a closed node whose ``g`` never changes again).
@@ -49,6 +50,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from array import array
 import threading
 import time
 from dataclasses import dataclass, field
@@ -171,8 +173,9 @@ class SearchGrid:
         move_table: 256 tuples of ``(index_delta, cost, d_row, d_col)`` per move byte.
 
     Thread safety: instances are read-only during searches except for a small pool of
-    g-value buffers, which is used through atomic list operations; concurrent searches on one
-    instance are safe (each takes its own buffers).
+    g-value buffers (``array('d')``, 8 bytes per padded cell, at most 4 kept), used through
+    atomic list operations; concurrent searches on one instance are safe (each takes its own
+    buffers).
     """
 
     __slots__ = ("height", "width", "padded_width", "size", "blocked", "move_bits",
@@ -192,7 +195,7 @@ class SearchGrid:
         self.blocked = b
         self.move_bits = self._move_bits(b)
         self.move_table = self._move_table(self.padded_width)
-        self._pool: list[list[float]] = []
+        self._pool: list[array] = []
 
     @classmethod
     def from_blocked(cls, blocked: np.ndarray) -> "SearchGrid":
@@ -250,13 +253,14 @@ class SearchGrid:
         return out
 
     # -- g buffer pool -------------------------------------------------------------------------
-    def _acquire(self) -> list[float]:
+    def _acquire(self) -> array:
+        """A g buffer (``array('d')`` of ``size`` entries, all inf)."""
         try:
             return self._pool.pop()
         except IndexError:
-            return [_INF] * self.size
+            return array("d", [_INF]) * self.size
 
-    def _release(self, g: list[float], touched: list[int]) -> None:
+    def _release(self, g: array, touched: list[int]) -> None:
         """Reset the entries a search wrote and return the buffer (at most 4 kept)."""
         if len(touched) > self.size // 8 or len(self._pool) >= 4:
             return  # cheaper to reallocate than to reset entry by entry
@@ -337,22 +341,21 @@ def _cancel_fn(cancel: object) -> Callable[[], bool] | None:
     raise TypeError("cancel must be a callable returning bool or a threading.Event")
 
 
-def _walk_back(sg: SearchGrid, g: list[float], node: int) -> list[int]:
+def _walk_back(sg: SearchGrid, g: array, node: int) -> list[int]:
     """Flat indices from ``node`` back to the root of the search that owns ``g``.
 
-    Closed nodes store ``-g`` (see :func:`_astar_loop`), hence ``abs``.  From ``v`` we step to
-    any neighbour ``w`` with ``|g[w]| + cost == |g[v]|``: the node that last lowered ``g[v]``
+    From ``v`` we step to any neighbour ``w`` with ``|g[w]| + cost == |g[v]|``: the node that last lowered ``g[v]``
     satisfies it bit-exactly (it was closed then, so its g never changed), and any other ``w``
     that satisfies it is an equally long legal predecessor.  g strictly decreases, so the walk
     ends at the root (the only node with g == 0).
     """
     bits, table = sg.move_bits, sg.move_table
     out = [node]
-    v, gv = node, abs(g[node])
+    v, gv = node, g[node]
     while gv > 0.0:
         for d, cost, _dr, _dc in table[bits[v]]:
             w = v + d
-            gw = abs(g[w])
+            gw = g[w]
             if gw + cost == gv:
                 break
         else:  # pragma: no cover - would mean a broken g invariant
@@ -532,14 +535,13 @@ def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bo
             sg._release(g, touched)
 
 
-def _astar_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, g: list[float],
+def _astar_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, g: array,
                 closed: bytearray, deadline: float | None,
                 cancel_fn: Callable[[], bool] | None) -> tuple[str, str, int, tuple[list, ...]]:
     """Unidirectional A* from flat index ``s`` to ``t`` with key ``rule`` (h toward t, cells).
 
-    State: ``g[v]`` cost-so-far (cells), stored NEGATED once v is closed so that the
-    relaxation test ``ng < g[v]`` also rejects closed nodes (ng > 0 > -g) without a second
-    lookup; ``closed`` bytearray for pops and the expanded mask.  Heap entries ``(key, v)``;
+    State: ``g[v]`` cost-so-far (cells, inf = not reached), ``closed`` bytearray (closed nodes
+    are final: their g never changes again, which :func:`_walk_back` relies on).  Heap entries ``(key, v)``;
     stale entries (v already closed) are skipped when popped.
 
     Returns (status, message, expansions, (heap,)).
@@ -566,17 +568,18 @@ def _astar_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, g: list[float],
             continue
         closed[u] = 1
         n += 1
-        gu = g[u]
-        g[u] = -gu
         if u == t:
             return "ok", "", n, (heap,)
+        gu = g[u]
         r, c = divmod(u, wp)
         ar = r - tr
         ac = c - tc
         for d, cost, dr, dc in table[bits[u]]:
             v = u + d
+            if closed[v]:  # closed nodes are never reopened
+                continue
             ng = gu + cost
-            if ng < g[v]:  # strict improvement only (closed nodes hold -g and never pass)
+            if ng < g[v]:  # strict improvement only
                 g[v] = ng
                 h = hypot(ar + dr, ac + dc)
                 if linear:
@@ -589,7 +592,7 @@ def _astar_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, g: list[float],
 
 
 def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, exact: bool,
-                g_f: list[float], g_b: list[float], closed_f: bytearray, closed_b: bytearray,
+                g_f: array, g_b: array, closed_f: bytearray, closed_b: bytearray,
                 deadline: float | None, cancel_fn: Callable[[], bool] | None,
                 ) -> tuple[str, str, int, int, int, tuple[list, ...]]:
     """Bidirectional search (Algorithm 1): forward from ``s``, backward from ``t``, in turn.
@@ -664,8 +667,6 @@ def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, ex
         if u < 0:  # this side exhausted its component (paper rule: the sides never met)
             return "no_path", "search space exhausted", -1, n_exp[0], n_exp[1], heaps
         closed[u] = 1
-        gu = g[u]
-        g[u] = -gu
         n_exp[side] += 1
         total += 1
         if oclosed[u]:
@@ -676,13 +677,16 @@ def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, ex
             side ^= 1
             continue
 
+        gu = g[u]
         r, c = divmod(u, wp)
         ar = r - my_tgt[0]
         ac = c - my_tgt[1]
         for d, cost, dr, dc in table[bits[u]]:
             v = u + d
+            if closed[v]:  # closed nodes are never reopened
+                continue
             ng = gu + cost
-            if ng < g[v]:  # strict improvement only; closed nodes hold -g and never pass
+            if ng < g[v]:  # strict improvement only
                 g[v] = ng
                 h = hypot(ar + dr, ac + dc)
                 if linear:
@@ -694,7 +698,7 @@ def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, ex
                 if ks is not None:
                     ks[v] = k
                 if exact:
-                    m = ng + abs(og[v])
+                    m = ng + og[v]
                     if m < mu:
                         mu, meet = m, v
                         mu_key = rule.key_of_cost(m)
