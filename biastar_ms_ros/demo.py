@@ -22,7 +22,6 @@ os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 200))
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 import argparse  # noqa: E402
-import math  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -171,7 +170,8 @@ def run(map_yaml: str | Path | None = None, out_png: str | Path = "out/demo.png"
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m biastar_ms_ros.demo",
                                      description=__doc__.split("\n\n")[0])
-    parser.add_argument("--map", help=f"map_server YAML (default: the bundled {DEMO_MAP_YAML.name})")
+    parser.add_argument("--map",
+                        help=f"map_server YAML (default: the bundled {DEMO_MAP_YAML.name})")
     parser.add_argument("--start", nargs=3, type=float, metavar=("X", "Y", "YAW"))
     parser.add_argument("--goal", nargs=3, type=float, action="append", metavar=("X", "Y", "YAW"))
     parser.add_argument("--radius", type=float, help="robot radius, m (default 0.2)")

@@ -7,7 +7,6 @@ what comes back on the output topics and ``/diagnostics``.
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -74,8 +73,9 @@ class Harness:
 
     def wait_diags(self, n: int, component: str = "plan", timeout_s: float = 5.0
                    ) -> list[DiagnosticStatus]:
-        assert self.spin(lambda: len(self.diags(component)) >= n, timeout_s), \
-            f"expected {n} '{component}' diagnostics, got {[d.message for d in self.diags(component)]}"
+        got = self.spin(lambda: len(self.diags(component)) >= n, timeout_s)
+        assert got, f"expected {n} '{component}' diagnostics, got " \
+                    f"{[d.message for d in self.diags(component)]}"
         return self.diags(component)
 
     def wait_matched(self, node: PlannerNode) -> None:

@@ -408,7 +408,8 @@ def subsample_cells(cells: np.ndarray, max_count: int) -> np.ndarray:
 
 
 __all__ = [
-    "MIN_QUATERNION_NORM", "MapError", "PoseError", "check_frame", "delete_all_marker", "float32_to_decimal",
+    "MIN_QUATERNION_NORM", "MapError", "PoseError", "check_frame", "delete_all_marker",
+    "float32_to_decimal",
     "grid_map_to_occupancy_grid", "headings_along", "make_path", "make_trajectory_msg",
     "normalized_quaternion", "ns_to_time", "occupancy_grid_to_grid_map", "path_to_array",
     "points_marker", "pose_to_xyyaw", "quaternion_from_yaw", "seconds_to_duration",

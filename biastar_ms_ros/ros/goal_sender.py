@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import ParameterDescriptor
@@ -67,11 +67,13 @@ class GoalOutcome:
                 return format(float(v[key]), fmt)
             except (KeyError, ValueError):
                 return "?"
-        return (f"goal ({self.goal[0]:.2f}, {self.goal[1]:.2f}): ok | nodes raw {v.get('raw_nodes', '?')}"
-                f" critical {v.get('critical_nodes', '?')} smoothed {v.get('smoothed_points', '?')}"
+        return (f"goal ({self.goal[0]:.2f}, {self.goal[1]:.2f}): ok"
+                f" | nodes raw {v.get('raw_nodes', '?')} critical {v.get('critical_nodes', '?')}"
+                f" smoothed {v.get('smoothed_points', '?')}"
                 f" | length m raw {num('raw_length_m')} critical {num('critical_length_m')}"
                 f" smoothed {num('smoothed_length_m')} | expanded {v.get('expanded', '?')}"
-                f" | ms search {num('time_search_ms', '.1f')} critical {num('time_critical_ms', '.1f')}"
+                f" | ms search {num('time_search_ms', '.1f')}"
+                f" critical {num('time_critical_ms', '.1f')}"
                 f" smooth {num('time_smooth_ms', '.1f')} total {num('time_total_ms', '.1f')}"
                 f" | duration {num('duration_s', '.1f')} s"
                 + (f" | fallback {v['smoother_fallback']}" if v.get("smoother_fallback") else ""))

@@ -40,7 +40,7 @@ import math
 import sys
 import threading
 import time
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -129,7 +129,8 @@ def parameter_table() -> list[tuple[str, Any, ParameterDescriptor]]:
             description="frame of maps, poses and outputs; a map or pose in another frame is "
                         "rejected. Empty = the frame of the received map", **ro)),
         ("robot_radius", d.robot_radius_m, ParameterDescriptor(
-            description="protection radius around obstacles, metres", floating_point_range=_frange(0.0, 10.0))),
+            description="protection radius around obstacles, metres",
+            floating_point_range=_frange(0.0, 10.0))),
         ("occupied_threshold", d.occupied_threshold, ParameterDescriptor(
             description="occupancy (percent) at or above which a cell is an obstacle",
             integer_range=_irange(1, 100))),
@@ -602,7 +603,8 @@ class PlannerNode(Node):
                                               (1.0, 0.1, 0.6, 0.8), z=0.02))
         if self.get_parameter("publish_expanded").value and result.expanded_mask is not None:
             cells = np.argwhere(result.expanded_mask)
-            cells = conv.subsample_cells(cells, int(self.get_parameter("max_expanded_markers").value))
+            cap = int(self.get_parameter("max_expanded_markers").value)
+            cells = conv.subsample_cells(cells, cap)
             arr.markers.append(conv.points_marker(grid.cells_to_world(cells), frame, stamp,
                                                   "expanded", 2, Marker.CUBE_LIST, res,
                                                   (0.2, 0.5, 1.0, 0.35)))
