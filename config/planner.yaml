@@ -18,8 +18,8 @@ planner:
 
     # --- search (stage 1) ---
     algorithm: optimized              # astar | bidirectional | optimized (the paper) | balanced
-    heuristic: exp                    # exp (paper: e^h * h) | weighted | normalized_exp | euclidean
-    heuristic_target: current         # current (paper) | end
+    heuristic: auto                   # auto (per algorithm, as in the paper) | exp (e^h * h) | weighted | normalized_exp | euclidean
+    heuristic_target: auto            # auto (optimized: current, bidirectional: end) | current (paper) | end
     weight: 1.5                       # weight of the 'weighted' heuristic (>= 1)
     stop_rule: paper                  # paper | exact
     tolerance: 0.0                    # m: an occupied start/goal may move to a free cell this close

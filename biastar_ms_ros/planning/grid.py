@@ -199,9 +199,17 @@ class GridMap:
 
 def _disk(radius_cells: float) -> np.ndarray:
     """Footprint of all cell centres within ``radius_cells`` of a cell centre."""
-    r = int(math.floor(radius_cells + 1e-9))
+    limit = _with_tolerance(radius_cells)
+    r = int(math.floor(limit))
     yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
-    return (yy * yy + xx * xx) <= radius_cells * radius_cells + 1e-9
+    return (yy * yy + xx * xx) <= limit * limit
+
+
+def _with_tolerance(radius_cells: float) -> float:
+    """The radius in cells with a relative tolerance of 1e-6: OccupancyGrid carries its
+    resolution as float32 (0.05 arrives as 0.0500000007), which must not drop a ring
+    of inflation when the radius is a whole number of cells."""
+    return radius_cells * (1.0 + 1e-6) + 1e-9
 
 
 @dataclass
@@ -321,13 +329,13 @@ def inflate(grid: GridMap, radius_m: float,
     occupied = grid.occupied(occupied_threshold, unknown_is_obstacle)
     radius_cells = radius_m / grid.resolution
     distance_m = None
-    if radius_cells < 1.0 or not occupied.any():
+    if _with_tolerance(radius_cells) < 1.0 or not occupied.any():
         blocked = occupied.copy()  # no neighbour centre is closer than 1 cell
     elif radius_cells <= _DILATION_MAX_RADIUS_CELLS:
         blocked = ndimage.binary_dilation(occupied, structure=_disk(radius_cells))
     else:
         distance_m = _distance_field_cells(occupied) * grid.resolution
-        blocked = distance_m <= radius_m + 1e-9 * grid.resolution
+        blocked = distance_m <= _with_tolerance(radius_cells) * grid.resolution
     labels, _ = ndimage.label(~blocked)  # default structure: 4-connectivity
     return InflatedGrid(grid=grid, radius_m=radius_m, occupied=occupied, blocked=blocked,
                         labels=labels.astype(np.int32), occupied_threshold=occupied_threshold,

@@ -24,8 +24,8 @@ from .min_snap import smooth_safe
 from .trajectory import Limits, Trajectory, trajectory_metrics
 
 ALGORITHMS = ("astar", "bidirectional", "optimized", "balanced")
-HEURISTICS = ("exp", "weighted", "normalized_exp", "euclidean")
-HEURISTIC_TARGETS = ("current", "end")
+HEURISTICS = ("auto", "exp", "weighted", "normalized_exp", "euclidean")
+HEURISTIC_TARGETS = ("auto", "current", "end")
 STOP_RULES = ("paper", "exact")
 CRITICAL_METHODS = ("paper", "farthest", "fixed_point", "theta", "none")
 SMOOTHERS = ("minimum_snap", "bezier", "none")
@@ -47,15 +47,19 @@ class PlannerConfig:
 
     ``algorithm``: ``astar`` | ``bidirectional`` | ``optimized`` (the paper's,
     default) | ``balanced`` (a preset, see :data:`BALANCED_PRESET`).
-    ``heuristic``: weighting of h for the bidirectional searches: ``exp`` (the
-    paper's ``e^h * h``), ``weighted`` (``weight * h``), ``normalized_exp``
-    (``e^(h/h0) * h``) or ``euclidean`` (plain h). ``heuristic_target``:
-    ``current`` (toward the other search's current node, the paper) or ``end``.
+    ``heuristic``: weighting of h: ``auto`` (each algorithm as in the paper:
+    plain Euclidean h for ``astar`` and ``bidirectional``, ``e^h * h`` for
+    ``optimized``), ``exp`` (the paper's ``e^h * h``), ``weighted``
+    (``weight * h``), ``normalized_exp`` (``e^(h/h0) * h``, h0 = start-goal
+    distance) or ``euclidean`` (plain h). ``heuristic_target`` of the
+    bidirectional searches: ``auto`` (``current`` for ``optimized``, ``end``
+    for ``bidirectional``), ``current`` (toward the other search's current
+    node, eq. 5 and 7) or ``end`` (toward T / S).
     """
 
     algorithm: str = "optimized"
-    heuristic: str = "exp"
-    heuristic_target: str = "current"
+    heuristic: str = "auto"
+    heuristic_target: str = "auto"
     weight: float = 1.5
     stop_rule: str = "paper"
     robot_radius_m: float = 0.2
@@ -251,8 +255,10 @@ class Planner:
         if remaining <= 0:
             return replace(res, status="timeout", message="time limit reached before the search")
         algorithm = cfg.algorithm
-        sres = srch.search(sgrid, s, g, algorithm=algorithm, heuristic=cfg.heuristic,
-                           weight=cfg.weight, target=cfg.heuristic_target,
+        sres = srch.search(sgrid, s, g, algorithm=algorithm,
+                           heuristic=None if cfg.heuristic == "auto" else cfg.heuristic,
+                           weight=cfg.weight,
+                           target=None if cfg.heuristic_target == "auto" else cfg.heuristic_target,
                            stop_rule=cfg.stop_rule, time_limit_s=remaining, cancel=cancel,
                            labels=inflated.labels)
         res.times_ms["search"] = (time.perf_counter() - t) * 1e3
