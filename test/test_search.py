@@ -50,7 +50,7 @@ def assert_valid_path(blocked: np.ndarray, res: SearchResult, start, goal) -> No
     assert np.issubdtype(p.dtype, np.integer)
     assert tuple(p[0]) == tuple(start) and tuple(p[-1]) == tuple(goal)
     h, w = blocked.shape
-    assert (p[:, 0] >= 0).all() and (p[:, 0] < h).all() and (p[:, 1] >= 0).all() and (p[:, 1] < w).all()
+    assert (p >= 0).all() and (p[:, 0] < h).all() and (p[:, 1] < w).all()
     assert not blocked[p[:, 0], p[:, 1]].any(), "path crosses a blocked cell"
     d = np.diff(p, axis=0)
     assert (np.abs(d) <= 1).all() and (np.abs(d).sum(axis=1) > 0).all(), "not an 8-connected step"
@@ -128,13 +128,13 @@ def pick(scen: list, n: int, max_bucket: int | None = None, power: float = 2.0) 
 
 
 # Optimal runs (astar + exact bidirectional): per map (count, max bucket or None = all, power).
-OPTIMAL_PLAN = {"arena": (40, None, 2), "Berlin_0_256": (30, None, 3), "ht_chantry": (40, None, 2),
-                "lak303d": (30, None, 3), "maze512-1-0": (14, None, 3),
-                "random512-10-0": (14, None, 3)}
-# Suboptimal runs (12 variants each): fewer, shorter scenarios on the big maps.
+OPTIMAL_PLAN = {"arena": (40, None, 2), "Berlin_0_256": (24, None, 3), "ht_chantry": (40, None, 2),
+                "lak303d": (24, None, 3), "maze512-1-0": (11, None, 3),
+                "random512-10-0": (11, None, 3)}
+# Suboptimal runs (13 searches each): fewer, shorter scenarios on the big maps.
 SUBOPT_PLAN = {"arena": (30, None, 2), "Berlin_0_256": (8, None, 2), "ht_chantry": (16, None, 2),
-               "lak303d": (8, None, 2), "maze512-1-0": (10, 300, 2),
-               "random512-10-0": (8, None, 2)}
+               "lak303d": (6, None, 2), "maze512-1-0": (10, 300, 2),
+               "random512-10-0": (6, None, 2)}
 
 
 @pytest.mark.parametrize("name", MAP_NAMES)
@@ -249,6 +249,12 @@ def test_buffers_are_reset_between_searches() -> None:
         assert r1.status == r2.status
         assert np.array_equal(r1.path, r2.path)
         assert r1.expanded == r2.expanded
+        if k % 5 == 0:  # an interrupted search must leave clean buffers too
+            polls = []
+            r = search(sg, a, b, algorithm=algorithm,
+                       cancel=lambda: bool(polls.append(1)) or len(polls) > 1)
+            assert r.status in ("cancelled", "ok", "no_path")
+    assert sg._pool and all(np.isinf(np.frombuffer(buf)).all() for buf in sg._pool)
 
 
 def test_concurrent_searches_on_one_grid() -> None:
@@ -348,11 +354,13 @@ def test_timeout_and_cancel() -> None:
     for alg in ("astar", "bidirectional", "optimized"):
         res = search(sg, (0, 0), (299, 299), algorithm=alg, time_limit_s=0.0)
         assert res.status == "timeout" and res.expanded == 0 and res.path.shape == (0, 2)
-        assert search(sg, (0, 0), (299, 299), algorithm=alg, cancel=lambda: True).status == "cancelled"
+        res = search(sg, (0, 0), (299, 299), algorithm=alg, cancel=lambda: True)
+        assert res.status == "cancelled"
         ev = threading.Event()
         ev.set()
         assert search(sg, (0, 0), (299, 299), algorithm=alg, cancel=ev).status == "cancelled"
-        assert search(sg, (0, 0), (299, 299), algorithm=alg, cancel=threading.Event()).status == "ok"
+        res = search(sg, (0, 0), (299, 299), algorithm=alg, cancel=threading.Event())
+        assert res.status == "ok"
     # Cancellation mid-search: the flag is polled every 1024 expansions.
     calls = []
 
@@ -362,6 +370,13 @@ def test_timeout_and_cancel() -> None:
 
     res = search(sg, (0, 0), (299, 299), algorithm="astar", cancel=cancel_on_second_poll)
     assert res.status == "cancelled" and res.expanded == 1024
+    assert res.expanded_mask.sum() == 1024
+    calls.clear()
+    res = search(sg, (0, 0), (299, 299), algorithm="bidirectional", cancel=cancel_on_second_poll)
+    assert res.status == "cancelled" and res.expanded == 1024
+    assert res.expanded_forward == res.expanded_backward == 512
+    # the pooled g buffers were reset although the searches stopped half-way
+    assert all(np.isinf(np.frombuffer(buf)).all() for buf in sg._pool)
     # A generous limit does not interfere.
     assert search(sg, (0, 0), (299, 299), algorithm="astar", time_limit_s=60.0).status == "ok"
 

@@ -14,12 +14,13 @@ Implementation notes (pure Python + numpy, tuned for CPython):
   the 8-bit set of legal moves (neighbour free, and for a diagonal both side cells free); a
   256-entry table maps that byte to a tuple of ``(index_delta, cost, d_row, d_col)`` so the
   inner loop touches no blocked mask at all and never tests corner cutting.
-* Per-search state is flat: ``g`` values in an ``array('d')`` (pooled and reset per search;
-  not a list: a list of millions of pointers is traversed by every cyclic-GC pass that sees
-  it, which cost ~0.3 s on a 4000 x 4000 map), ``closed`` in a ``bytearray``; heap entries are ``(key, index)`` tuples in ``heapq`` with lazy
+* Per-search state is flat: ``g`` values in an ``array('d')`` (pooled per SearchGrid and
+  reset after each search; not a list: a list of millions of pointers is traversed by every
+  cyclic-GC pass that sees it, which cost ~0.3 s per search on a 4000 x 4000 map), ``closed``
+  in a ``bytearray``; heap entries are ``(key, index)`` tuples in ``heapq`` with lazy
   deletion.  There are no per-node objects and no parent arrays: a path is rebuilt by walking
-  from a node to a neighbour ``w`` with ``g[w] + cost(w, v) == g[v]`` (bit-exact, because ``g[v]``
-  was computed as exactly that sum by a closed node whose ``g`` never changes again).
+  from a node to a neighbour ``w`` with ``g[w] + cost(w, v) == g[v]`` (bit-exact, because
+  ``g[v]`` was computed as exactly that sum by a closed node whose g never changes again).
 
 Algorithms (``algorithm=``):
 
@@ -50,9 +51,9 @@ from __future__ import annotations
 
 import heapq
 import math
-from array import array
 import threading
 import time
+from array import array
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -260,12 +261,16 @@ class SearchGrid:
         except IndexError:
             return array("d", [_INF]) * self.size
 
-    def _release(self, g: array, touched: list[int]) -> None:
-        """Reset the entries a search wrote and return the buffer (at most 4 kept)."""
-        if len(touched) > self.size // 8 or len(self._pool) >= 4:
-            return  # cheaper to reallocate than to reset entry by entry
-        for i in touched:
-            g[i] = _INF
+    def _release(self, g: array, closed: bytearray, heap: list[tuple[float, int]],
+                 extra: Sequence[int]) -> None:
+        """Reset the g entries a search wrote (closed nodes, heap entries, ``extra``) to inf
+        with one vectorised store and return the buffer to the pool (at most 4 kept)."""
+        if len(self._pool) >= 4:
+            return
+        idx = np.concatenate((np.flatnonzero(np.frombuffer(closed, dtype=bool)),
+                              np.fromiter((v for _k, v in heap), dtype=np.intp, count=len(heap)),
+                              np.asarray(extra, dtype=np.intp)))
+        np.frombuffer(g, dtype=np.float64)[idx] = _INF
         self._pool.append(g)
 
 
@@ -284,7 +289,8 @@ class SearchResult:
         status: 'ok', 'no_path', 'timeout', 'cancelled' or 'invalid_input'.
         path: int (N, 2) array of (row, col), start..goal inclusive; (0, 2) when no path.
         length_cells: path length in cells (sum of 1 / sqrt(2) steps); inf when no path.
-        expanded: nodes closed by both searches together (a node closed by both counts twice).
+        expanded: expansions (closed nodes) of both searches together; a node closed by both
+            directions counts twice.
         expanded_forward, expanded_backward: per direction (backward is 0 for ``astar``).
         expanded_mask: bool (H, W), True where any search closed the cell.
         meeting_cell: (row, col) where the half-paths join (bidirectional), else None.
@@ -344,10 +350,11 @@ def _cancel_fn(cancel: object) -> Callable[[], bool] | None:
 def _walk_back(sg: SearchGrid, g: array, node: int) -> list[int]:
     """Flat indices from ``node`` back to the root of the search that owns ``g``.
 
-    From ``v`` we step to any neighbour ``w`` with ``|g[w]| + cost == |g[v]|``: the node that last lowered ``g[v]``
-    satisfies it bit-exactly (it was closed then, so its g never changed), and any other ``w``
-    that satisfies it is an equally long legal predecessor.  g strictly decreases, so the walk
-    ends at the root (the only node with g == 0).
+    From ``v`` we step to any neighbour ``w`` with ``g[w] + cost == g[v]``: the node that last
+    lowered ``g[v]`` satisfies it bit-exactly (it was closed at that moment, and closed nodes
+    never change g), and any other ``w`` that satisfies it is an equally long legal
+    predecessor whose own g was set the same way.  g strictly decreases, so the walk ends at
+    the root (the only node with g == 0).
     """
     bits, table = sg.move_bits, sg.move_table
     out = [node]
@@ -386,8 +393,11 @@ def search(
             (the planner reports the specific reason before calling this).
         algorithm: 'astar', 'bidirectional' or 'optimized' (default, the paper's).
         heuristic: key weighting, see :class:`KeyRule`: 'exp' (paper), 'weighted' (constant
-            ``weight``), 'normalized_exp' (h0 = start-goal distance), 'none' / 'plain'.
-            None = the algorithm's default: 'exp' for optimized, 'none' otherwise.
+            ``weight``), 'normalized_exp' (h0 = start-goal distance), 'none' (aliases 'plain',
+            'euclidean': f = g + h).  None = the algorithm's default: 'exp' for optimized,
+            'none' for astar and bidirectional.  An explicit value is honoured by every
+            algorithm (e.g. astar + 'weighted' = weighted A*, astar + 'exp' = the paper's
+            weighting in a unidirectional search).
         weight: w for heuristic='weighted' (>= 0; w >= 1 inflates).
         target: heuristic target of the bidirectional searches: 'current' = the opposite
             search's most recently expanded node (paper eq. 5/7), 'end' = T for forward and S
@@ -414,17 +424,20 @@ def search(
 
     # ---- parameters ----------------------------------------------------------------------
     if algorithm not in ALGORITHMS:
-        return fail("invalid_input", f"unknown algorithm {algorithm!r}; expected one of {ALGORITHMS}")
+        return fail("invalid_input",
+                    f"unknown algorithm {algorithm!r}; expected one of {ALGORITHMS}")
     if heuristic is None:
         heuristic = "exp" if algorithm == "optimized" else "none"
     if heuristic not in HEURISTICS:
-        return fail("invalid_input", f"unknown heuristic {heuristic!r}; expected one of {HEURISTICS}")
+        return fail("invalid_input",
+                    f"unknown heuristic {heuristic!r}; expected one of {HEURISTICS}")
     if target is None:
         target = "current" if algorithm == "optimized" else "end"
     if target not in TARGETS:
         return fail("invalid_input", f"unknown target {target!r}; expected one of {TARGETS}")
     if stop_rule not in STOP_RULES:
-        return fail("invalid_input", f"unknown stop_rule {stop_rule!r}; expected one of {STOP_RULES}")
+        return fail("invalid_input",
+                    f"unknown stop_rule {stop_rule!r}; expected one of {STOP_RULES}")
     try:
         weight = float(weight)
     except (TypeError, ValueError):
@@ -444,7 +457,8 @@ def search(
             return fail("invalid_input", f"{name} must be a (row, col) pair of ints, got {raw!r}")
         r, c = cell
         if not (0 <= r < sgrid.height and 0 <= c < sgrid.width):
-            return fail("invalid_input", f"{name} {cell} is outside the {sgrid.height}x{sgrid.width} grid")
+            return fail("invalid_input",
+                        f"{name} {cell} is outside the {sgrid.height} x {sgrid.width} grid")
         if sgrid.blocked[r, c]:
             return fail("invalid_input", f"{name} {cell} is blocked")
     assert s_cell is not None and t_cell is not None
@@ -456,7 +470,8 @@ def search(
     if labels is not None:
         lab = np.asarray(labels)
         if lab.shape != (sgrid.height, sgrid.width):
-            return fail("invalid_input", f"labels shape {lab.shape} != grid shape {(sgrid.height, sgrid.width)}")
+            return fail("invalid_input", f"labels shape {lab.shape} != grid shape "
+                                         f"{(sgrid.height, sgrid.width)}")
         ls, lt = lab[s_cell], lab[t_cell]
         if ls != lt or ls == 0:
             return fail("no_path", "start and goal are in different connected components")
@@ -492,16 +507,20 @@ def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bo
     g_b = sg._acquire() if bidir else None
     closed_f = bytearray(sg.size)
     closed_b = bytearray(sg.size) if bidir else None
-    heaps: tuple[list, ...] = ()
+    heap_f: list[tuple[float, int]] = []
+    heap_b: list[tuple[float, int]] = []
+    finished = False
     try:
         if bidir:
             assert g_b is not None and closed_b is not None
-            status, message, meet, n_f, n_b, heaps = _bidir_loop(
-                sg, s, t, rule, current, exact, g_f, g_b, closed_f, closed_b, deadline, cancel_fn)
+            status, message, meet, n_f, n_b = _bidir_loop(
+                sg, s, t, rule, current, exact, g_f, g_b, closed_f, closed_b, heap_f, heap_b,
+                deadline, cancel_fn)
         else:
-            status, message, n_f, heaps = _astar_loop(sg, s, t, rule, g_f, closed_f,
-                                                       deadline, cancel_fn)
+            status, message, n_f = _astar_loop(sg, s, t, rule, g_f, closed_f, heap_f,
+                                               deadline, cancel_fn)
             meet, n_b = t, 0
+        finished = True
 
         if status == "ok":
             fwd = _walk_back(sg, g_f, meet)
@@ -522,31 +541,28 @@ def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bo
                             expanded=n_f + n_b, expanded_forward=n_f, expanded_backward=n_b,
                             expanded_mask=mask, meeting_cell=meeting_cell, message=message)
     finally:
-        # Return g buffers to the pool, resetting only what this search wrote: every node with
-        # a finite g was pushed, so it is either closed or still in a heap.
-        for i, (g, closed) in enumerate(((g_f, closed_f), (g_b, closed_b))):
-            if g is None or closed is None:
-                continue
-            touched = np.flatnonzero(np.frombuffer(closed, dtype=bool)).tolist()
-            if i < len(heaps):
-                touched.extend(v for _k, v in heaps[i])
-            touched.append(s)
-            touched.append(t)
-            sg._release(g, touched)
+        # Back to the pool, resetting only what this search wrote: every node with a finite g
+        # was pushed, so it is closed or still in the heap.  After an exception (e.g.
+        # KeyboardInterrupt mid-loop) the buffers are simply dropped.
+        if finished:
+            for g, closed, heap in ((g_f, closed_f, heap_f), (g_b, closed_b, heap_b)):
+                if g is not None and closed is not None:
+                    sg._release(g, closed, heap, (s, t))
 
 
-def _astar_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, g: array,
-                closed: bytearray, deadline: float | None,
-                cancel_fn: Callable[[], bool] | None) -> tuple[str, str, int, tuple[list, ...]]:
+def _astar_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, g: array, closed: bytearray,
+                heap: list[tuple[float, int]], deadline: float | None,
+                cancel_fn: Callable[[], bool] | None) -> tuple[str, str, int]:
     """Unidirectional A* from flat index ``s`` to ``t`` with key ``rule`` (h toward t, cells).
 
     State: ``g[v]`` cost-so-far (cells, inf = not reached), ``closed`` bytearray (closed nodes
-    are final: their g never changes again, which :func:`_walk_back` relies on).  Heap entries ``(key, v)``;
-    stale entries (v already closed) are skipped when popped.
+    are final: their g never changes again, which :func:`_walk_back` relies on).  ``heap``
+    (empty on entry) gets entries ``(key, v)``; stale ones (v already closed) are skipped.
 
-    Returns (status, message, expansions, (heap,)).
+    Returns (status, message, expansions).
     """
-    heappush, heappop, hypot, log, exp = heapq.heappush, heapq.heappop, math.hypot, math.log, math.exp
+    heappush, heappop = heapq.heappush, heapq.heappop
+    hypot, log, exp = math.hypot, math.log, math.exp
     wp = sg.padded_width
     bits, table = sg.move_bits, sg.move_table
     linear = rule.kind == "linear"
@@ -554,7 +570,7 @@ def _astar_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, g: array,
     tr, tc = divmod(t, wp)
     sr, sc = divmod(s, wp)
     g[s] = 0.0
-    heap = [(rule.key(0.0, hypot(sr - tr, sc - tc)), s)]
+    heap.append((rule.key(0.0, hypot(sr - tr, sc - tc)), s))
     n = 0
     next_check = 0
     while heap:
@@ -562,14 +578,14 @@ def _astar_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, g: array,
             next_check += 1024
             stop = _interrupted(n, deadline, cancel_fn)
             if stop:
-                return stop[0], stop[1], n, (heap,)
+                return stop[0], stop[1], n
         k, u = heappop(heap)
         if closed[u]:
             continue
         closed[u] = 1
         n += 1
         if u == t:
-            return "ok", "", n, (heap,)
+            return "ok", "", n
         gu = g[u]
         r, c = divmod(u, wp)
         ar = r - tr
@@ -588,13 +604,14 @@ def _astar_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, g: array,
                     e = h * scale
                     k = log(ng + h * exp(e)) if e < _EXP_LIMIT else e + log(h)
                 heappush(heap, (k, v))
-    return "no_path", "search space exhausted", n, (heap,)
+    return "no_path", "search space exhausted", n
 
 
 def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, exact: bool,
                 g_f: array, g_b: array, closed_f: bytearray, closed_b: bytearray,
+                heap_f: list[tuple[float, int]], heap_b: list[tuple[float, int]],
                 deadline: float | None, cancel_fn: Callable[[], bool] | None,
-                ) -> tuple[str, str, int, int, int, tuple[list, ...]]:
+                ) -> tuple[str, str, int, int, int]:
     """Bidirectional search (Algorithm 1): forward from ``s``, backward from ``t``, in turn.
 
     Same state conventions as :func:`_astar_loop`, once per direction.  ``current`` aims each
@@ -602,10 +619,10 @@ def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, ex
     side's root); keys are computed when a node is pushed, as in Algorithm 1 lines 13/30.
     ``exact`` selects the mu-based stop rule, else the paper's 'closed by both' rule.
 
-    Returns (status, message, meeting index or -1, forward expansions, backward expansions,
-    (forward heap, backward heap)).
+    Returns (status, message, meeting index or -1, forward expansions, backward expansions).
     """
-    heappush, heappop, hypot, log, exp = heapq.heappush, heapq.heappop, math.hypot, math.log, math.exp
+    heappush, heappop = heapq.heappush, heapq.heappop
+    hypot, log, exp = math.hypot, math.log, math.exp
     INF = _INF
     wp = sg.padded_width
     bits, table = sg.move_bits, sg.move_table
@@ -616,8 +633,8 @@ def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, ex
     k0 = rule.key(0.0, hypot(sr - tr, sc - tc))
     g_f[s] = 0.0
     g_b[t] = 0.0
-    heap_f: list[tuple[float, int]] = [(k0, s)]
-    heap_b: list[tuple[float, int]] = [(k0, t)]
+    heap_f.append((k0, s))
+    heap_b.append((k0, t))
     # target='current': a node pushed twice may get a LARGER key the second time (the target
     # moved).  Algorithm 1 line 18 updates the node's f in the open list, so only the latest
     # key is valid; older entries are skipped on pop.
@@ -636,14 +653,13 @@ def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, ex
     mu_key = INF
     meet = -1
     side = 0
-    heaps = (heap_f, heap_b)
 
     while True:
         if total >= next_check:
             next_check += 1024
             stop = _interrupted(total, deadline, cancel_fn)
             if stop:
-                return stop[0], stop[1], -1, n_exp[0], n_exp[1], heaps
+                return stop[0], stop[1], -1, n_exp[0], n_exp[1]
         if exact:
             # Drop stale tops so both min keys are real, then test mu against them.
             for hp, cl, ks in ((heap_f, closed_f, keys_f), (heap_b, closed_b, keys_b)):
@@ -651,10 +667,10 @@ def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, ex
                     heappop(hp)
             if not heap_f or not heap_b:
                 if meet >= 0:
-                    return "ok", "", meet, n_exp[0], n_exp[1], heaps
-                return "no_path", "search space exhausted", -1, n_exp[0], n_exp[1], heaps
+                    return "ok", "", meet, n_exp[0], n_exp[1]
+                return "no_path", "search space exhausted", -1, n_exp[0], n_exp[1]
             if mu_key <= heap_f[0][0] or mu_key <= heap_b[0][0]:
-                return "ok", "", meet, n_exp[0], n_exp[1], heaps
+                return "ok", "", meet, n_exp[0], n_exp[1]
 
         heap, g, closed, og, oclosed, ks, my_tgt, other_tgt = sides[side]
         u = -1
@@ -665,13 +681,13 @@ def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, ex
                 continue
             break
         if u < 0:  # this side exhausted its component (paper rule: the sides never met)
-            return "no_path", "search space exhausted", -1, n_exp[0], n_exp[1], heaps
+            return "no_path", "search space exhausted", -1, n_exp[0], n_exp[1]
         closed[u] = 1
         n_exp[side] += 1
         total += 1
         if oclosed[u]:
             if not exact:  # Algorithm 1 lines 7 / 24
-                return "ok", "", u, n_exp[0], n_exp[1], heaps
+                return "ok", "", u, n_exp[0], n_exp[1]
             # Exact rule, 'nipping' (Kwa's BS*): u is closed on the other side too, so any
             # path through u costs >= g(u) + g_other(u) >= mu; its neighbours need no visit.
             side ^= 1
