@@ -436,3 +436,19 @@ def test_smooth_safe_trajectory_matches_polyline_when_free():
     assert res.trajectory.positions()[0] == pytest.approx(pts[0])
     d = densify_polyline(pts, 0.05)
     assert d.shape[0] > 0
+
+
+def test_heading_starts_in_the_direction_of_motion():
+    pts = np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 1.0]])
+    traj = minimum_snap(pts, LIM).sample(0.05)
+    assert traj.speeds()[0] == pytest.approx(0.0, abs=1e-12)
+    assert traj.heading[0] == pytest.approx(traj.heading[1])
+    assert abs(traj.heading[1] - math.atan2(traj.vy[1], traj.vx[1])) < 1e-12
+    assert np.all(np.isfinite(traj.heading))
+
+
+def test_osqp_failure_then_collision_fallback_keeps_the_solver_note():
+    is_free, pts = _l_corridor()
+    res = smooth_safe(pts, LIM, is_free, RES / 2, max_insertions=0,
+                      osqp_settings={"max_iter": 1, "polishing": False})
+    assert res.fallback == "stop_and_turn" and "OSQP failed" in res.message

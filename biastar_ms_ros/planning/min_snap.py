@@ -23,11 +23,18 @@ Numerics
   acceleration by 1/k^2.  Time scaling therefore needs no re-solve.  Internally the times
   are normalised by their mean and the variables are scaled (c_i = Tn_i^3.5 z_i) so the
   cost matrix is the constant block-diagonal Q; constraint rows are equilibrated.
-* ``solver='osqp'``: OSQP on the sparse QP (tight tolerances, polishing on); the OSQP
-  object is reused for the second axis (only l/u change) and, through
-  :class:`MinimumSnapSolver`, across re-solves with new times (``update(Ax=...)``).
-  Supports osqp 0.6.x and 1.x.  The answer is verified (status and constraint residual);
-  on failure the exact KKT solve is used (``solver_used='kkt'``).
+* ``solver='osqp'``: OSQP on the sparse QP (all constraints l = u).  ADMM runs to
+  eps_abs = eps_rel = 1e-6, then polishing solves the reduced KKT system, which for this
+  equality-constrained problem gives the solution to ~1e-10 relative (tighter ADMM
+  tolerances only cost iterations: at 1e-10 a 400-segment problem took 3 s and ended
+  'solved inaccurate').  The answer is verified: status 'solved' and physical constraint
+  violations (position vs path span, derivative jumps vs the largest derivative) below
+  ``ACCEPT_TOL`` = 1e-7; otherwise the exact KKT solve is used (``solver_used='kkt'``).
+  The OSQP object is reused for the second axis (only l/u change) and, through
+  :class:`MinimumSnapSolver`, across re-solves with new times or points
+  (``update(Ax=..., l=..., u=...)``; P is constant).  Supports osqp 0.6.x and 1.x
+  (setting names ``polish``/``polishing``, ``warm_start``/``warm_starting``; ``solve()``
+  with or without ``raise_error``; status via ``status_val == 1``).
 * ``solver='kkt'``: the KKT system [[2H, A^T], [A, 0]] [c; lambda] = [0; b] solved with a
   sparse LU (scipy ``splu``), both axes as two right-hand sides of one factorisation.
   No dense inverse anywhere.
@@ -108,8 +115,8 @@ def constraint_errors(coeffs: np.ndarray, durations: np.ndarray, points: np.ndar
 
     Returns a dict with ``position`` (max |p(knot) - P| in m), ``continuity`` (list of the
     max |jump| of derivative r = 1, 2, 3 at interior knots, SI units), ``ends`` (list of
-    max |d^r p/dt^r| at start and goal, r = 1..3) and ``scale`` (list of the maximum of
-    |d^r p/dt^r| over the whole trajectory, r = 1..3, for relative tests).
+    max |d^r p/dt^r| at start and goal, r = 1..3) and ``scale`` (list of the largest
+    |d^r p/dt^r| on a 9-point grid per segment, r = 1..3, for relative tests).
     """
     c = np.asarray(coeffs, dtype=float)
     t = np.asarray(durations, dtype=float)
@@ -124,7 +131,9 @@ def constraint_errors(coeffs: np.ndarray, durations: np.ndarray, points: np.ndar
         d1 = np.sum(dc, axis=1) / t[:, None] ** r
         cont.append(float(np.max(np.abs(d1[:-1] - d0[1:]))) if t.shape[0] > 1 else 0.0)
         ends.append(float(max(np.max(np.abs(d0[0])), np.max(np.abs(d1[-1])))))
-        scale.append(float(np.max(max_norm_on_unit_interval(dc) / t ** r)))
+        grid = np.linspace(0.0, 1.0, 9)  # a scale for relative tests, no need for exact maxima
+        vals = np.stack([_horner(dc, np.full(t.shape[0], g)) for g in grid], axis=0)
+        scale.append(float(np.max(np.hypot(vals[..., 0], vals[..., 1]) / t[None, :] ** r)))
     return {"position": position, "continuity": cont, "ends": ends, "scale": scale}
 
 
@@ -915,9 +924,12 @@ def smooth_safe(
     poly_note = "" if polyline_free else "; WARNING: the input polyline itself is not collision free"
     ctrl = add_extra_control_points(pts) if extra_control_points else pts
 
+    notes: list[str] = []
+
     def stop_and_turn(reason: str, fixes: int, iterations: int, fallback: Optional[str]) -> SmoothResult:
         traj = stop_and_turn_trajectory(pts, limits, sample_period_s)
-        return SmoothResult(traj, None, pts, fixes, "none", fallback, reason + poly_note,
+        msg = "; ".join([reason] + notes) + poly_note
+        return SmoothResult(traj, None, pts, fixes, "none", fallback, msg,
                             polyline_free, method, "ok", iterations)
 
     if method == "stop_and_turn":
@@ -937,7 +949,6 @@ def smooth_safe(
     current = solver
     fallback: Optional[str] = None
     fixes = 0
-    notes = []
     for iteration in range(1, max_iterations + 2):
         ctrl = remove_duplicate_points(ctrl, MIN_SEGMENT_LENGTH_M)  # keeps indices aligned
         try:

@@ -1,0 +1,151 @@
+#!/usr/bin/env python3
+"""Benchmark of stage 3 (minimum snap, Bezier baseline, sampling + collision check).
+
+Prints wall-clock times (median of ``--repeats`` runs, milliseconds) for
+
+* the QP solve alone (fixed segment times) with OSQP and with the exact sparse KKT
+  system, for 10, 50, 100 and 500 segments (and 2000 = 500 with the paper's extra
+  control points),
+* an OSQP re-solve through a reused :class:`MinimumSnapSolver` (new times, ``update``),
+* the full :func:`minimum_snap` (time allocation + solve + root-found time scaling),
+* sampling with spacing <= half a cell (0.025 m) plus the grid collision test,
+* :func:`smooth_safe` end to end, and the Bezier baseline curve / trajectory.
+
+Usage: ``python benchmarks/bench_min_snap.py [--repeats 5]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from biastar_ms_ros.planning.bezier import bezier_curve, bezier_trajectory  # noqa: E402
+from biastar_ms_ros.planning.min_snap import (  # noqa: E402
+    MinimumSnapSolver,
+    add_extra_control_points,
+    allocate_segment_times,
+    minimum_snap,
+    smooth_safe,
+    solve_coefficients,
+)
+from biastar_ms_ros.planning.trajectory import Limits  # noqa: E402
+
+LIM = Limits(0.5, 1.0)
+RES = 0.05  # m per cell of the synthetic grid
+
+
+def timed(fn, repeats: int) -> tuple[float, object]:
+    """Median wall time (ms) of ``fn()`` over ``repeats`` runs, and the last result."""
+    times = []
+    out = None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append((time.perf_counter() - t0) * 1e3)
+    return statistics.median(times), out
+
+
+def grid_path(segments: int, seed: int = 0) -> np.ndarray:
+    """A grid-like polyline: 45-degree multiples, lengths 0.1 .. 3 m (metres)."""
+    rng = np.random.default_rng(seed)
+    ang = rng.integers(0, 8, segments) * np.pi / 4
+    length = rng.uniform(0.1, 3.0, segments)
+    steps = np.column_stack((np.cos(ang) * length, np.sin(ang) * length))
+    return np.vstack(([0.0, 0.0], np.cumsum(steps, axis=0)))
+
+
+def free_checker(points: np.ndarray):
+    """``is_free`` on an all-free grid covering the points (a real array lookup)."""
+    lo = points.min(axis=0) - 50.0
+    shape = (int((points[:, 1].max() + 50 - lo[1]) / RES) + 1, int((points[:, 0].max() + 50 - lo[0]) / RES) + 1)
+    blocked = np.zeros(shape, dtype=bool)
+
+    def is_free(xy: np.ndarray) -> np.ndarray:
+        col = np.floor((xy[:, 0] - lo[0]) / RES).astype(int)
+        row = np.floor((xy[:, 1] - lo[1]) / RES).astype(int)
+        ok = (row >= 0) & (row < shape[0]) & (col >= 0) & (col < shape[1])
+        out = np.zeros(xy.shape[0], dtype=bool)
+        out[ok] = ~blocked[row[ok], col[ok]]
+        return out
+
+    return is_free
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args(argv)
+    r = max(1, args.repeats)
+    try:
+        import osqp
+
+        print(f"osqp {osqp.__version__}, numpy {np.__version__}")
+    except ImportError:
+        print("osqp not installed: OSQP rows fall back to KKT")
+
+    print("\n== QP solve only (fixed times, both axes) ==")
+    print(f"{'segments':>8} {'osqp ms':>9} {'kkt ms':>8} {'osqp re-solve ms':>17} {'max |c_osqp - c_kkt| / max|c|':>31}")
+    for segments, extra in ((10, False), (50, False), (100, False), (500, False), (500, True)):
+        pts = grid_path(segments, seed=segments)
+        if extra:
+            pts = add_extra_control_points(pts)
+        s = pts.shape[0] - 1
+        t = allocate_segment_times(pts, LIM)
+        t_osqp, (c_o, used, info) = timed(lambda: solve_coefficients(pts, t, "osqp"), r)
+        t_kkt, (c_k, _, _) = timed(lambda: solve_coefficients(pts, t, "kkt"), r)
+        solver = MinimumSnapSolver(s)
+        solver.solve_osqp(pts, t)
+        t2 = t * np.linspace(0.8, 1.25, s)
+
+        def resolve():
+            return solver.solve_osqp(pts, t2)
+
+        try:
+            t_re, _ = timed(resolve, r)
+            re = f"{t_re:17.1f}"
+        except Exception as exc:  # noqa: BLE001 - benchmark prints what happened
+            re = f"{'failed':>17} ({exc})"
+        diff = float(np.max(np.abs(c_o - c_k)) / np.max(np.abs(c_k)))
+        note = "" if used == "osqp" else f"  (OSQP failed -> {used}: {info.get('osqp_error')})"
+        print(f"{s:8d} {t_osqp:9.1f} {t_kkt:8.1f} {re} {diff:31.2e}{note}")
+
+    print("\n== minimum_snap(): allocation + solve + root-found time scaling ==")
+    print(f"{'segments':>8} {'osqp ms':>9} {'kkt ms':>8}")
+    for segments in (10, 50, 100, 500):
+        pts = grid_path(segments, seed=segments)
+        t_o, _ = timed(lambda: minimum_snap(pts, LIM, solver="osqp"), r)
+        t_k, _ = timed(lambda: minimum_snap(pts, LIM, solver="kkt"), r)
+        print(f"{segments:8d} {t_o:9.1f} {t_k:8.1f}")
+
+    print(f"\n== sampling (spacing <= {RES / 2} m) + collision check, and smooth_safe ==")
+    print(f"{'segments':>8} {'samples':>8} {'sample ms':>10} {'check ms':>9} {'smooth_safe kkt ms':>19} {'traj 0.1 s ms':>14}")
+    for segments in (10, 50, 100, 500):
+        pts = grid_path(segments, seed=segments)
+        poly = minimum_snap(pts, LIM, solver="kkt")
+        is_free = free_checker(pts)
+        t_s, (xy, _) = timed(lambda: poly.sample_by_spacing(RES / 2), r)
+        t_c, _ = timed(lambda: is_free(xy), r)
+        t_ss, res = timed(lambda: smooth_safe(pts, LIM, is_free, RES / 2, solver="kkt"), r)
+        t_tr, _ = timed(lambda: poly.sample(0.1), r)
+        assert res.collision_free
+        print(f"{segments:8d} {xy.shape[0]:8d} {t_s:10.1f} {t_c:9.1f} {t_ss:19.1f} {t_tr:14.1f}")
+
+    print("\n== Bezier baseline ==")
+    print(f"{'control pts':>11} {'curve 2000 ms':>14} {'trajectory 0.1 s ms':>20}")
+    for k in (11, 101, 501, 2001):
+        pts = grid_path(k - 1, seed=k)
+        t_c, _ = timed(lambda: bezier_curve(pts, 2000), r)
+        t_t, _ = timed(lambda: bezier_trajectory(pts, LIM, 0.1), max(1, r // 2))
+        print(f"{k:11d} {t_c:14.1f} {t_t:20.1f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
