@@ -211,7 +211,6 @@ def test_snap_cost_exact_and_lower_than_stopping_at_every_point():
     snap2 = np.sum(poly.evaluate(tt, 4) ** 2, axis=1)
     numeric = float(np.sum(0.5 * (snap2[1:] + snap2[:-1]) * np.diff(tt)))
     assert poly.snap_cost() == pytest.approx(numeric, rel=1e-5)
-    _, _, b = minimum_snap_qp(pts, t)
     h, _, _ = minimum_snap_qp(pts, t)
     assert poly.snap_cost() == pytest.approx(sum(c[:, :, k].ravel() @ h @ c[:, :, k].ravel() for k in (0, 1)))
     # naive feasible alternative: rest-to-rest septic on every segment (stop at each point)
@@ -434,8 +433,8 @@ def test_smooth_safe_trajectory_matches_polyline_when_free():
     assert res.control_points.shape[0] == 4 * pts.shape[0] - 3
     assert np.array_equal(res.trajectory.positions()[-1], pts[-1])
     assert res.trajectory.positions()[0] == pytest.approx(pts[0])
-    d = densify_polyline(pts, 0.05)
-    assert d.shape[0] > 0
+    # the control points of the curve are the polyline's quarter points
+    assert np.allclose(res.polynomial.control_points, add_extra_control_points(pts))
 
 
 def test_heading_starts_in_the_direction_of_motion():
