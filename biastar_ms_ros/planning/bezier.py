@@ -211,8 +211,18 @@ def bezier_trajectory(
         return Trajectory.at_rest(ctrl[0])
     m = int(num_stations) if num_stations else max(2000, 4 * ctrl.shape[0])
     if timing == "smooth":
-        v1 = _max_norm_dense(lambda tau: _chain(ctrl, tau, 1.0, 1)[1], m)
-        a1 = _max_norm_dense(lambda tau: _chain(ctrl, tau, 1.0, 2)[2], m)
+        h1, h2 = _hodograph(ctrl, 1), _hodograph(ctrl, 2)
+
+        def speed1(tau: np.ndarray) -> np.ndarray:  # |dB/dt| for T = 1
+            return bezier_evaluate(h1, _ease(tau, 0)) * _ease(tau, 1)[:, None]
+
+        def accel1(tau: np.ndarray) -> np.ndarray:  # |d2B/dt2| for T = 1
+            u = _ease(tau, 0)
+            return (bezier_evaluate(h2, u) * (_ease(tau, 1) ** 2)[:, None]
+                    + bezier_evaluate(h1, u) * _ease(tau, 2)[:, None])
+
+        v1 = _max_norm_dense(speed1, m)
+        a1 = _max_norm_dense(accel1, m)
         duration = max(v1 / limits.max_velocity, math.sqrt(a1 / limits.max_acceleration))
         if not (duration > 0.0 and math.isfinite(duration)):
             return Trajectory.at_rest(ctrl[0])
