@@ -379,6 +379,16 @@ def _resolve_endpoints(inflated: InflatedGrid, s: tuple[int, int], g: tuple[int,
     return s, g, "ok", ""
 
 
+def _json_value(v: Any) -> Any:
+    """Plain JSON value: numpy scalars unwrapped, non-finite floats (e.g. the infinite
+    snap integral of a stop-and-turn trajectory) as None, since strict JSON has no inf."""
+    if isinstance(v, (np.floating, np.integer, np.bool_)):
+        v = v.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
 def result_to_dict(result: PlanResult, grid: GridMap | None = None,
                    include_trajectory: bool = True) -> dict[str, Any]:
     """A JSON-ready summary of a result (the CLI's line format)."""
@@ -388,8 +398,7 @@ def result_to_dict(result: PlanResult, grid: GridMap | None = None,
         "raw": result.raw.tolist(), "raw_length": float(result.metrics.get("raw_length_m", 0.0)),
         "critical": result.critical.tolist(),
         "critical_length": float(result.metrics.get("critical_length_m", 0.0)),
-        "metrics": {k: (v if not isinstance(v, (np.floating, np.integer)) else v.item())
-                    for k, v in result.metrics.items()},
+        "metrics": {k: _json_value(v) for k, v in result.metrics.items()},
         "times_ms": {k: round(float(v), 3) for k, v in result.times_ms.items()},
     }
     if include_trajectory and result.trajectory is not None:
