@@ -49,8 +49,23 @@ VARIANTS: dict[str, dict] = {
 
 
 def rss_mb() -> float:
-    """Peak resident set size of this process in MiB (Linux reports KiB)."""
+    """Peak resident set size of this process in MiB: ``resource.getrusage`` (KiB on Linux).
+
+    Caveat: on Linux ru_maxrss survives exec, so in a subprocess it starts at the parent's RSS
+    at fork time; :func:`hwm_mb` does not have that problem."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def hwm_mb() -> float:
+    """Peak RSS of this process image in MiB from /proc/self/status VmHWM (nan elsewhere)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return math.nan
 
 
 # ---------------------------------------------------------------------------------------------
@@ -190,25 +205,27 @@ def rss_child(variant: str, n: int) -> None:
     """Run in a subprocess: one n x n corner-to-corner plan, print peak RSS."""
     import gc
 
-    base = rss_mb()
+    base = hwm_mb()
     blocked = random_grid(n, seed=2)
     gc.collect()
-    after_map = rss_mb()
+    after_map = hwm_mb()
     t = time.perf_counter()
     sg = SearchGrid.from_blocked(blocked)
     build = time.perf_counter() - t
-    after_build = rss_mb()
+    after_build = hwm_mb()
     t = time.perf_counter()
     res = search(sg, (0, 0), (n - 1, n - 1), **VARIANTS[variant])
     dt = time.perf_counter() - t
     print(f"{variant:<16}{n:>6}{res.status:>8}{res.expanded:>10}{dt:>9.2f}{build:>9.2f}"
-          f"{base:>10.0f}{after_map:>10.0f}{after_build:>10.0f}{rss_mb():>10.0f}")
+          f"{base:>9.0f}{after_map:>9.0f}{after_build:>9.0f}{hwm_mb():>9.0f}{rss_mb():>12.0f}")
 
 
 def rss_report(variants: list[str], n: int) -> None:
     print(f"\n## peak RSS of one {n} x {n} corner-to-corner plan (fresh process each, MiB)")
+    print("VmHWM after interpreter start / map generation / SearchGrid build / search; last "
+          "column getrusage ru_maxrss,\nwhich on Linux also covers the parent's RSS at fork")
     print(f"{'variant':<16}{'n':>6}{'status':>8}{'expanded':>10}{'search s':>9}{'build s':>9}"
-          f"{'start':>10}{'+map':>10}{'+sgrid':>10}{'peak':>10}")
+          f"{'start':>9}{'+map':>9}{'+sgrid':>9}{'peak':>9}{'ru_maxrss':>12}")
     for v in variants:
         out = subprocess.run([sys.executable, __file__, "--rss-child", v, "--rss-size", str(n)],
                              capture_output=True, text=True, check=False)

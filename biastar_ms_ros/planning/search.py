@@ -702,7 +702,9 @@ def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, ex
             if closed[v]:  # closed nodes are never reopened
                 continue
             ng = gu + cost
-            if ng < g[v]:  # strict improvement only
+            # Algorithm 1 lines 11-20 / 28-37 as meant, not as written: g (and so the parent
+            # implied by g) changes only on strict improvement; closed nodes stay closed.
+            if ng < g[v]:
                 g[v] = ng
                 h = hypot(ar + dr, ac + dc)
                 if linear:
