@@ -55,6 +55,8 @@ METHODS = ("paper", "paper_literal", "farthest", "fixed_point", "theta")
 # Segments whose Chebyshev length is at most this use the pure Python walk (early exit, no numpy
 # call overhead); longer ones use the vectorised version. Chosen from benchmarks/bench_critical_nodes.py.
 _PY_WALK_MAX = 24
+# Box radii (cells) of the extra shadow filters in the exact farthest-visible search.
+_SHADOW_RADII = (3, 8, 20, 48)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -114,7 +116,7 @@ def _crossing_cells(r0: int, c0: int, dr: np.ndarray, dc: np.ndarray, k: np.ndar
     For column crossings call with rows and columns swapped.
     """
     adr = np.abs(dr)
-    sr = np.where(dr > 0, 1, -1)
+    sr = np.where(dr >= 0, 1, -1)  # dr == 0: keeps masked garbage indices in range
     den = np.maximum(2 * adr, 1)
     num = (2 * c0 + 1) * adr + dc * (2 * k - 1)
     col = num // den
@@ -196,7 +198,7 @@ def visible_from(blocked: np.ndarray, anchor: Cell, targets: np.ndarray) -> np.n
     """Line of sight from one cell centre to many: bool (M,) for ``targets`` int (M, 2).
 
     Same exact test as :func:`line_of_sight`, vectorised over targets. The crossings of all targets
-    are examined in growing chunks (8, 16, 32, ... crossings), and a target drops out at the first
+    are examined in growing chunks (2, 4, 8, ... crossings), and a target drops out at the first
     chunk that touches a blocked cell, so blocked segments cost little even when they are long.
     """
     targets = np.asarray(targets, dtype=np.int64).reshape(-1, 2)
@@ -213,30 +215,26 @@ def visible_from(blocked: np.ndarray, anchor: Cell, targets: np.ndarray) -> np.n
     dc = (tc[idx] - c0)[:, None]
     adr, adc = np.abs(dr), np.abs(dc)
     nmax = np.maximum(adr, adc)[:, 0]
-    k0, chunk = 1, 8
+    k0, chunk = 1, 2
+    has_r, has_c = (adr > 0)[:, 0], (adc > 0)[:, 0]
     while idx.size:
         k = np.arange(k0, k0 + chunk)[None, :]
-        hit = np.zeros(idx.size, dtype=bool)
-        # row crossings
-        valid = k <= adr
-        rb, ra, col, ex = _crossing_cells(r0, c0, dr, dc, k)
-        rb, ra = np.clip(rb, 0, h - 1), np.clip(ra, 0, h - 1)
-        col = np.clip(col, 0, w - 1)
-        colm = np.clip(col - 1, 0, w - 1)
-        t = blocked[rb, col] | blocked[ra, col] | (ex & (blocked[rb, colm] | blocked[ra, colm]))
-        hit |= (t & valid).any(axis=1)
-        # column crossings
-        valid = k <= adc
-        cb, ca, row, ex = _crossing_cells(c0, r0, dc, dr, k)
-        cb, ca = np.clip(cb, 0, w - 1), np.clip(ca, 0, w - 1)
-        row = np.clip(row, 0, h - 1)
-        rowm = np.clip(row - 1, 0, h - 1)
-        t = blocked[row, cb] | blocked[row, ca] | (ex & (blocked[rowm, cb] | blocked[rowm, ca]))
-        hit |= (t & valid).any(axis=1)
+        # Row crossings k..k+chunk-1, clamped to the last real crossing (repeats are harmless).
+        # Targets without row crossings get in-range garbage indices and are masked by has_r.
+        rb, ra, col, ex = _crossing_cells(r0, c0, dr, dc, np.minimum(k, adr))
+        colm = col - (ex & has_r[:, None])
+        t = blocked[rb, col] | blocked[ra, col] | blocked[rb, colm] | blocked[ra, colm]
+        hit = t.any(axis=1) & has_r
+        cb, ca, row, ex = _crossing_cells(c0, r0, dc, dr, np.minimum(k, adc))
+        rowm = row - (ex & has_c[:, None])
+        t = blocked[row, cb] | blocked[row, ca] | blocked[rowm, cb] | blocked[rowm, ca]
+        hit |= t.any(axis=1) & has_c
         done = ~hit & (nmax < k0 + chunk)
         out[idx[done]] = True
         keep = ~hit & ~done
-        idx, dr, dc, adr, adc, nmax = idx[keep], dr[keep], dc[keep], adr[keep], adc[keep], nmax[keep]
+        if not keep.all():
+            idx, dr, dc, adr, adc = idx[keep], dr[keep], dc[keep], adr[keep], adc[keep]
+            nmax, has_r, has_c = nmax[keep], has_r[keep], has_c[keep]
         k0 += chunk
         chunk *= 2
     return out
@@ -302,19 +300,177 @@ def critical_stats(raw: np.ndarray, critical: np.ndarray, method: str = "") -> C
 def _first_blocked(blocked: np.ndarray, anchor: Cell, targets: np.ndarray) -> int:
     """Index of the first target NOT visible from ``anchor`` (len(targets) if all are visible).
 
-    Checks growing windows (16, 32, ...) with :func:`visible_from`, so cost stays proportional
-    to the part of the path actually walked.
+    The first few targets are tested one by one with the early-exit walk (cheap when the path turns
+    soon, e.g. in corridors), then growing windows (16, 32, ...) with :func:`visible_from`, so the
+    cost stays proportional to the part of the path actually walked.
     """
-    start, win = 0, 16
     n = len(targets)
+    a = (int(anchor[0]), int(anchor[1]))
+    start = 0
+    while start < min(n, 8):
+        if not line_of_sight(blocked, a, (int(targets[start][0]), int(targets[start][1]))):
+            return start
+        start += 1
+    win = 16
     while start < n:
-        vis = visible_from(blocked, anchor, targets[start:start + win])
+        vis = visible_from(blocked, a, targets[start:start + win])
         bad = np.nonzero(~vis)[0]
         if bad.size:
             return start + int(bad[0])
         start += win
         win *= 2
     return n
+
+
+def _cone_table(radius: int) -> tuple[np.ndarray, np.ndarray]:
+    """Shadow cones of every cell offset (d_row, d_col) within ``radius``, seen from a centre.
+
+    A cell's shadow is the closed cone of directions (angles atan2(d_row, d_col), radians) spanned
+    by its 4 corners; every ray in it meets that closed square. Returns ``lo, hi`` arrays of shape
+    (2 radius + 1, 2 radius + 1) indexed ``[d_row + radius, d_col + radius]``. Cells straight
+    behind (d_row == 0, d_col < 0) have cones across the +-pi cut: they are stored as the part
+    below +pi, ``[lo, pi]``, and :func:`_shadows` adds the mirrored part ``[-pi, -lo]``.
+    """
+    d = np.arange(-radius, radius + 1, dtype=float)
+    y = d[:, None, None] + np.array([-0.5, -0.5, 0.5, 0.5])
+    x = d[None, :, None] + np.array([-0.5, 0.5, -0.5, 0.5])
+    ang = np.arctan2(np.broadcast_to(y, (len(d), len(d), 4)), np.broadcast_to(x, (len(d), len(d), 4)))
+    lo, hi = ang.min(axis=2), ang.max(axis=2)
+    behind = np.abs(hi - lo) > math.pi
+    lo[behind] = np.abs(ang[behind]).min(axis=1)  # corners at +-(pi - a): keep [pi - a, pi]
+    hi[behind] = math.pi
+    lo[radius, radius], hi[radius, radius] = -math.pi, math.pi  # the anchor cell itself
+    return lo, hi
+
+
+_CONE_RADIUS = 48  # >= max(_SHADOW_RADII)
+_CONE_LO, _CONE_HI = _cone_table(_CONE_RADIUS)
+
+
+def _shadows(blocked: np.ndarray, anchor: Cell, radius: int) -> tuple[np.ndarray, np.ndarray]:
+    """Angular shadows cast on the centre of ``anchor`` by the blocked cells within ``radius``.
+
+    Uses the cones of :func:`_cone_table` (``radius <= _CONE_RADIUS``). Returns ``(lo, hi)``: cone
+    starts sorted ascending and the RUNNING MAXIMUM of the cone ends in that order, so ``theta``
+    is in the union iff ``theta <= hi[i]`` for the last ``i`` with ``lo[i] <= theta``. A target
+    at Chebyshev distance > ``radius`` whose direction is in a shadow is not visible: the segment
+    meets that closed square (at L-inf distance <= radius + 1/2 from the anchor centre) before it
+    reaches the target centre.
+    """
+    r0, c0 = int(anchor[0]), int(anchor[1])
+    r_lo, c_lo = max(r0 - radius, 0), max(c0 - radius, 0)
+    br, bc = np.nonzero(blocked[r_lo:r0 + radius + 1, c_lo:c0 + radius + 1])
+    br += r_lo - r0 + _CONE_RADIUS
+    bc += c_lo - c0 + _CONE_RADIUS
+    los, his = _CONE_LO[br, bc], _CONE_HI[br, bc]
+    behind = (br == _CONE_RADIUS) & (bc < _CONE_RADIUS)
+    if behind.any():  # the mirrored half of cones across the +-pi cut
+        los = np.concatenate([los, np.full(int(behind.sum()), -math.pi)])
+        his = np.concatenate([his, -_CONE_LO[br[behind], bc[behind]]])
+    order = np.argsort(los)
+    return los[order], np.maximum.accumulate(his[order])
+
+
+# Angle tolerances (radians) of the shadow filters. Two distinct directions from a cell centre to
+# cell centres / cell corners on grids up to ~10^4 cells across differ by more than ~1e-8 rad, so
+# shrinking cones by _SHADOW_EPS never hides a visible target, and gaps narrower than _COVER_TOL
+# in a union of cones are float noise of touching cones, not real openings.
+_SHADOW_EPS = 1e-9
+_COVER_TOL = 1e-12
+
+
+def _in_shadow(los: np.ndarray, his: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """bool: ``theta`` (radians) inside the union of the cones, each shrunk by _SHADOW_EPS."""
+    if los.size == 0:
+        return np.zeros(theta.shape, dtype=bool)
+    i = np.searchsorted(los, theta - _SHADOW_EPS, side="right") - 1
+    return (i >= 0) & (theta <= his[np.maximum(i, 0)] - _SHADOW_EPS)
+
+
+def _all_shadowed(los: np.ndarray, his: np.ndarray) -> bool:
+    """True if the cones cover every direction (then nothing outside their box is visible)."""
+    if los.size == 0:
+        return False
+    return bool(los[0] <= -math.pi + _COVER_TOL and his[-1] >= math.pi - _COVER_TOL
+                and np.all(los[1:] <= his[:-1] + _COVER_TOL))
+
+
+class _PathBuckets:
+    """Spatial index of a cell path: which path indices lie within a box (squares of ``size``)."""
+
+    def __init__(self, path: np.ndarray, size: int = 16) -> None:
+        self.path = path
+        self.size = size
+        self.ncols = int(path[:, 1].max()) // size + 1 if len(path) else 1
+        key = (path[:, 0] // size) * self.ncols + path[:, 1] // size
+        self.order = np.argsort(key, kind="stable")  # path indices grouped by square, ascending
+        self.keys = key[self.order]
+
+    def near(self, r0: int, c0: int, radius: int, after: int) -> np.ndarray:
+        """Ascending indices j > ``after`` with Chebyshev distance <= ``radius`` from (r0, c0)."""
+        s = self.size
+        rows = np.arange(max(r0 - radius, 0) // s, (r0 + radius) // s + 1)
+        cols = np.arange(max(c0 - radius, 0) // s, min((c0 + radius) // s, self.ncols - 1) + 1)
+        want = (rows[:, None] * self.ncols + cols[None, :]).ravel()
+        lo = np.searchsorted(self.keys, want, side="left")
+        hi = np.searchsorted(self.keys, want, side="right")
+        idx = np.concatenate([self.order[a:b] for a, b in zip(lo.tolist(), hi.tolist()) if b > a]
+                             or [np.zeros(0, dtype=np.int64)])
+        idx = idx[idx > after]
+        p = self.path[idx]
+        ok = np.maximum(np.abs(p[:, 0] - r0), np.abs(p[:, 1] - c0)) <= radius
+        return np.sort(idx[ok])
+
+
+def _farthest_visible(blocked: np.ndarray, path: np.ndarray, i: int, buckets: _PathBuckets) -> int:
+    """Largest index j > i of a path node visible from node i, or -1 if none is.
+
+    Exact: every later node is considered (visibility is not monotone along a path). Cheap
+    angular filters first drop nodes that are certainly hidden: for growing boxes around the anchor
+    (radius 3, 8, 20, 48 cells) the shadows of the blocked cells in the box rule out farther nodes
+    in their directions, and once the shadows cover the full circle nothing outside the box can be
+    visible, so only the path nodes inside it (from ``buckets``) remain. The rest are tested exactly
+    (early-exit walks from the far end when few, else :func:`visible_from` in batches of 32, 64, ...
+    from the far end, stopping at the first batch with a visible node).
+    """
+    anchor = (int(path[i, 0]), int(path[i, 1]))
+    r0, c0 = anchor
+    shadows = []
+    cand = None
+    for radius in _SHADOW_RADII:
+        los, his = _shadows(blocked, anchor, radius)
+        if _all_shadowed(los, his):
+            cand = buckets.near(r0, c0, radius, i)
+            break
+        shadows.append((radius, los, his))
+        if len(path) - i - 1 <= 32:
+            break
+    if cand is None:
+        cand = np.arange(i + 1, len(path))
+    if len(cand) > 12 and shadows:
+        dr = path[cand, 0] - r0
+        dc = path[cand, 1] - c0
+        cheb = np.maximum(np.abs(dr), np.abs(dc))
+        theta = np.arctan2(dr, dc)
+        hidden = np.zeros(len(cand), dtype=bool)
+        for radius, los, his in shadows:
+            hidden |= (cheb > radius) & _in_shadow(los, his, theta)
+        cand = cand[~hidden]
+    if len(cand) <= 12:  # few left: one early-exit test each beats the vectorised call overhead
+        for j in cand[::-1].tolist():
+            if line_of_sight(blocked, anchor, (int(path[j, 0]), int(path[j, 1]))):
+                return j
+        return -1
+    end, size = len(cand), 32
+    while end > 0:
+        batch = cand[max(0, end - size):end]
+        vis = visible_from(blocked, anchor, path[batch])
+        hits = np.nonzero(vis)[0]
+        if hits.size:
+            return int(batch[hits[-1]])
+        end -= size
+        size *= 2
+    return -1
 
 
 def _paper_indices(blocked: np.ndarray, path: np.ndarray, literal: bool) -> list[int]:
@@ -351,12 +507,12 @@ def _paper_indices(blocked: np.ndarray, path: np.ndarray, literal: bool) -> list
 def _farthest_indices(blocked: np.ndarray, path: np.ndarray) -> list[int]:
     """From each anchor, jump to the farthest later node visible from it (all are tested)."""
     n = len(path)
+    buckets = _PathBuckets(path)
     keep = [0]
     anchor = 0
     while anchor < n - 1:
-        vis = visible_from(blocked, tuple(path[anchor]), path[anchor + 1:])
-        hits = np.nonzero(vis)[0]
-        j = anchor + 1 + int(hits[-1]) if hits.size else anchor + 1
+        far = _farthest_visible(blocked, path, anchor, buckets)
+        j = max(far, anchor + 1)  # far == -1: raw step not free (illegal input), keep it
         keep.append(j)
         anchor = j
     return keep
