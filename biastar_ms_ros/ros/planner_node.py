@@ -80,6 +80,9 @@ POSE_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
 
 _OK, _WARN, _ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
+#: Times a request is planned again when the map or the parameters change while it runs.
+MAX_REPLANS = 3
+
 #: ROS parameter -> PlannerConfig field.
 CONFIG_PARAMS: dict[str, str] = {
     "algorithm": "algorithm", "heuristic": "heuristic", "heuristic_target": "heuristic_target",
@@ -227,6 +230,7 @@ class PlanRequest:
     result: PlanResult | None = None
     smoothed_path: Path | None = None
     plan_stamp: str = ""
+    replans: int = 0
 
 
 class PlannerNode(Node):
@@ -541,21 +545,37 @@ class PlannerNode(Node):
 
     def _run(self, req: PlanRequest, grid: GridMap | None, planner: Planner,
              cfg: PlannerConfig) -> None:
-        if req.cancel.is_set():
-            result = PlanResult(status="cancelled", message="cancelled before it started")
-        else:
-            result = planner.plan(grid, req.start, req.goal, cancel=req.cancel,
-                                  tolerance_m=req.tolerance_m, config=cfg)
-        # The smoothed path (the product) is built and published first; its companions
-        # (raw, critical, trajectory, markers) follow with the same stamp.
-        smoothed = self._smoothed_message(result) \
-            if result.ok and not req.cancel.is_set() else None
-        with self._lock:  # check and publish atomically w.r.t. _submit
-            newest = req.id == self._latest_id and not req.cancel.is_set()
-            if newest and smoothed is not None:
-                self._pub_smoothed.publish(smoothed)
-                req.smoothed_path = smoothed
-                req.plan_stamp = conv.stamp_key(smoothed.header.stamp)
+        while True:
+            if req.cancel.is_set():
+                result = PlanResult(status="cancelled", message="cancelled before it started")
+            else:
+                result = planner.plan(grid, req.start, req.goal, cancel=req.cancel,
+                                      tolerance_m=req.tolerance_m, config=cfg)
+            # The smoothed path (the product) is built and published first; its companions
+            # (raw, critical, trajectory, markers) follow with the same stamp.
+            smoothed = self._smoothed_message(result) \
+                if result.ok and not req.cancel.is_set() else None
+            with self._lock:  # check and publish atomically w.r.t. _submit and _on_map
+                # A result computed on a map or settings replaced meanwhile is never
+                # published (it may cross the new map's obstacles): plan again on the current.
+                stale = self._config != cfg or not _same_map(self._grid, grid)
+                newest = req.id == self._latest_id and not req.cancel.is_set() and not stale
+                if newest and smoothed is not None:
+                    self._pub_smoothed.publish(smoothed)
+                    req.smoothed_path = smoothed
+                    req.plan_stamp = conv.stamp_key(smoothed.header.stamp)
+                replan = stale and not req.cancel.is_set() and req.replans < MAX_REPLANS
+                if replan:
+                    grid, planner, cfg = self._grid, self._planner, self._config
+            if not replan:
+                break
+            req.replans += 1
+            self.get_logger().info(f"plan {req.id}: the map or the parameters changed while "
+                                   "planning; re-planning on the current map")
+        if stale and not req.cancel.is_set():
+            result = replace(result, status="cancelled", message=(
+                f"the map or the parameters changed while planning ({req.replans} re-plans); "
+                "not published"))
         if newest and smoothed is not None:
             self._publish_companions(req, result, grid, smoothed.header.stamp)
         if result.ok and not newest:
@@ -650,6 +670,8 @@ class PlannerNode(Node):
             values["superseded_by"] = req.superseded_by
         if req.plan_stamp:
             values["plan_stamp"] = req.plan_stamp
+        if req.replans:
+            values["replans"] = req.replans
         what = f"plan {req.id} ({req.source})"
         log = self.get_logger()
         if result.ok:
@@ -683,6 +705,17 @@ class PlannerNode(Node):
             self._lock.notify_all()
         self._worker.join(timeout=5.0)
         super().destroy_node()
+
+
+def _same_map(a: GridMap | None, b: GridMap | None) -> bool:
+    """Whether two maps are the same object or have the same geometry and cells."""
+    if a is b:
+        return True
+    if a is None or b is None:
+        return False
+    return ((a.width, a.height, a.resolution, a.origin_x, a.origin_y, a.origin_yaw, a.frame_id)
+            == (b.width, b.height, b.resolution, b.origin_x, b.origin_y, b.origin_yaw, b.frame_id)
+            and np.array_equal(a.data, b.data))
 
 
 def _fmt(v: Any) -> str:

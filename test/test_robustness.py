@@ -1,0 +1,497 @@
+"""Bad input, row by row: every row of the table in ``docs/robustness.md`` has a test here.
+
+Each test starts a planner node and the test harness of ``test_planner_node.py`` on the
+fixture executor, feeds one bad input and checks
+
+* the documented status (``/diagnostics`` message and level, the ``status`` key),
+* one clear log line (read back from ``/rosout``, where rclpy logging also goes),
+* that the node keeps working: a valid goal afterwards is planned and published.
+"""
+from __future__ import annotations
+
+import math
+import threading
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from nav_msgs.msg import OccupancyGrid
+from nav_msgs.srv import GetPlan
+from rcl_interfaces.msg import Log
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from biastar_ms_ros.planning.grid import GridMap, inflate
+from biastar_ms_ros.planning.planner import Planner
+from biastar_ms_ros.ros import conversions as conv
+from test_planner_node import RADIUS, Harness, assert_path_ok, cell_xy, kv, room_map
+from test_planner_node import setup  # noqa: F401  (pytest fixture)
+
+NAN, INF = float("nan"), float("inf")
+OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+#: /rosout is transient_local: a subscriber created after the node still gets its log lines.
+ROSOUT_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+# ============================================================================ helpers
+class Rig:
+    """A planner node, the harness of test_planner_node and the planner's log lines."""
+
+    def __init__(self, node, h: Harness):
+        self.node, self.h = node, h
+        self.logs: list[Log] = []
+        h.node.create_subscription(Log, "/rosout", self.logs.append, ROSOUT_QOS)
+        self.grid = room_map()
+        self.start = (*cell_xy(self.grid, 3, 3), 0.0)
+        self.goal = (*cell_xy(self.grid, 25, 35), 0.5)  # behind the inner wall
+
+    def log(self, text: str, level: int | None = None, timeout_s: float = 3.0) -> Log:
+        """The planner's first log line containing ``text`` (and of ``level``)."""
+        def find():
+            return next((m for m in self.logs if m.name == self.node.get_name()
+                         and text in m.msg and (level is None or m.level == level)), None)
+        assert self.h.spin(lambda: find() is not None, timeout_s), \
+            f"no log line with {text!r}: {[m.msg for m in self.logs]}"
+        return find()
+
+    def expect(self, diag: DiagnosticStatus, status: str, level: int, text: str = "") -> dict:
+        """Check a diagnostics status (status, level, ``text`` in its message) and the log
+        line of the same event; returns the diagnostics key/values."""
+        values = kv(diag)
+        assert diag.message == status and values["status"] == status, values
+        assert diag.level == level, (diag.level, values)
+        assert text in values["message"], values
+        if diag.name.endswith(": plan"):  # "plan <id> (<source>) ok: ..." / "failed: ..."
+            head = f"plan {values['request_id']} ({values['source']}) "
+            head += "ok: " if status == "ok" else f"failed: {status}: "
+            line = self.log(head, Log.ERROR if level == ERROR else None)
+        else:  # "rejected map: ..." / "rejected start on '...': ..."
+            line = self.log(text, Log.ERROR)
+        assert text in line.msg, line.msg
+        return values
+
+    def post_goal(self, x, y, q=None, frame="map", z=0.0) -> DiagnosticStatus:
+        """Publish a goal (``q`` = (x, y, z, w), default yaw 0) and return its diagnostics."""
+        msg = PoseStamped()
+        msg.header.frame_id = frame
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = x, y, z
+        o = msg.pose.orientation
+        o.x, o.y, o.z, o.w = q if q is not None else (0.0, 0.0, 0.0, 1.0)
+        n = len(self.h.diags())
+        self.h.goal_pub.publish(msg)
+        return self.h.wait_diags(n + 1)[n]
+
+    def set_start(self, x: float, y: float, yaw: float = 0.0) -> None:
+        """Publish a start on ``initialpose`` and wait until the node uses it."""
+        msg = PoseWithCovarianceStamped()
+        msg.header.frame_id = "map"
+        msg.pose.pose = conv.xyyaw_to_pose(x, y, yaw)
+        self.h.init_pub.publish(msg)
+        assert self.h.spin(lambda: self.node.current_start()[0] == pytest.approx((x, y, yaw)))
+
+    def map_diag(self, msg: OccupancyGrid) -> DiagnosticStatus:
+        self.h.send_map(msg)
+        return self.h.diags("map")[-1]
+
+    def still_plans(self, grid: GridMap | None = None) -> None:
+        """The node keeps working: a valid goal is planned and its path published."""
+        grid = grid or self.grid
+        n_pub = len(self.h.got["smoothed"])
+        d = self.h.goal_result(*self.goal)
+        assert d.message == "ok", kv(d)
+        assert self.h.spin(lambda: len(self.h.got["smoothed"]) > n_pub)
+        assert_path_ok(self.h.got["smoothed"][-1], self.start, self.goal, grid)
+
+
+@pytest.fixture
+def rig(setup):  # noqa: F811
+    """Planner (radius 0.1 m) with the room map and a start already received."""
+    node, h = setup()
+    r = Rig(node, h)
+    h.send_map(r.grid)
+    r.set_start(*r.start)
+    return r
+
+
+def map_msg(grid: GridMap) -> OccupancyGrid:
+    return conv.grid_map_to_occupancy_grid(grid)
+
+
+def open_map() -> GridMap:
+    """16 x 12 free cells of 0.25 m (exact in binary), origin (-2, -1.5): no walls, so the
+    map's own border cells are free."""
+    return GridMap(width=16, height=12, resolution=0.25, origin_x=-2.0, origin_y=-1.5)
+
+
+def pocket_map() -> GridMap:
+    """The room map plus a closed box (rows 10..17, cols 27..34) with free cells inside."""
+    g = room_map()
+    data = g.data.copy()
+    data[10:18, 27:35] = 100
+    data[12:16, 29:33] = 0
+    return GridMap(width=g.width, height=g.height, resolution=g.resolution,
+                   origin_x=g.origin_x, origin_y=g.origin_y, data=data)
+
+
+def yaw_quaternion(yaw: float, scale: float = 1.0) -> tuple[float, float, float, float]:
+    return 0.0, 0.0, scale * math.sin(0.5 * yaw), scale * math.cos(0.5 * yaw)
+
+
+# ============================================================================ maps rejected
+def _shorter_data(m):
+    m.data = m.data[:-1]
+
+
+def _zero_width(m):
+    m.info.width = 0
+    m.data = []
+
+
+def _value(v):
+    def mutate(m):
+        m.data[37] = v
+    return mutate
+
+
+def _set_info(field_name, value):
+    return lambda m: setattr(m.info, field_name, value)
+
+
+BAD_MAPS = [
+    ("map_data_length", _shorter_data, "width*height"),
+    ("map_zero_width", _zero_width, "is not positive"),
+    ("map_resolution_zero", _set_info("resolution", 0.0), "resolution must be finite and > 0"),
+    ("map_resolution_negative", _set_info("resolution", -0.05), "resolution must be finite"),
+    ("map_resolution_nan", _set_info("resolution", NAN), "resolution must be finite"),
+    ("map_value_above_100", _value(101), "values must lie in -1..100"),
+    ("map_value_below_minus_1", _value(-2), "values must lie in -1..100"),
+    ("map_other_frame", lambda m: setattr(m.header, "frame_id", "odom"), "is not map_frame"),
+]
+
+
+@pytest.mark.parametrize("mutate, text", [r[1:] for r in BAD_MAPS], ids=[r[0] for r in BAD_MAPS])
+def test_bad_map_rejected_previous_kept(rig, mutate, text):
+    msg = map_msg(rig.grid)
+    mutate(msg)
+    d = rig.map_diag(msg)
+    values = rig.expect(d, "invalid_input", ERROR, text)
+    assert values["kept_previous"] == "true"
+    assert "the previous map is kept" in rig.log(text).msg
+    rig.still_plans()  # on the previous map: through the gap of the inner wall
+    rows = rig.grid.world_to_grid(conv.path_to_array(rig.h.got["raw"][-1])[:, :2])[:, 0]
+    assert rows.max() >= 22
+
+
+# ============================================================================ odd maps accepted
+def test_map_1x1(rig):
+    g = GridMap(width=1, height=1, resolution=0.1, origin_x=0.0, origin_y=0.0)
+    d = rig.map_diag(map_msg(g))
+    assert d.message == "ok" and kv(d)["free_cells"] == "1"
+    rig.set_start(0.05, 0.05)
+    d = rig.post_goal(0.05, 0.05)  # the only cell: start == goal
+    rig.expect(d, "ok", OK, "")
+    assert kv(d)["smoothed_points"] == "1"
+    d = rig.post_goal(0.15, 0.05)
+    rig.expect(d, "goal_outside_map", ERROR, "is outside the map")
+    rig.h.send_map(rig.grid)
+    rig.set_start(*rig.start)
+    rig.still_plans()
+
+
+@pytest.mark.parametrize("value", [100, -1], ids=["map_all_obstacle", "map_all_unknown"])
+def test_map_without_free_cells(rig, value):
+    g = rig.grid
+    full = GridMap(width=g.width, height=g.height, resolution=g.resolution,
+                   origin_x=g.origin_x, origin_y=g.origin_y,
+                   data=np.full((g.height, g.width), value, np.int8))
+    d = rig.map_diag(map_msg(full))
+    assert d.message == "ok" and kv(d)["free_cells"] == "0"
+    rig.log("0 free cells after inflation")
+    d = rig.post_goal(*rig.goal[:2])
+    rig.expect(d, "start_occupied", ERROR, "start cell (3, 3) is inside an obstacle")
+    if value == -1:  # unknown cells are free when unknown_is_obstacle is false
+        assert rig.node.set_parameters([Parameter("unknown_is_obstacle", value=False)])[0] \
+            .successful
+        assert rig.post_goal(*rig.goal[:2]).message == "ok"
+        assert rig.node.set_parameters([Parameter("unknown_is_obstacle", value=True)])[0] \
+            .successful
+    rig.h.send_map(rig.grid)
+    rig.still_plans()
+
+
+# ============================================================================ goals
+def _goal_rows():
+    g = room_map()
+    x, y = cell_xy(g, 25, 35)
+    return [
+        ("goal_nan_x", dict(x=NAN, y=y), "invalid_input", "position is not finite"),
+        ("goal_inf_y", dict(x=x, y=INF), "invalid_input", "position is not finite"),
+        ("goal_nan_z", dict(x=x, y=y, z=NAN), "invalid_input", "position is not finite"),
+        ("goal_nan_quaternion", dict(x=x, y=y, q=(0.0, 0.0, NAN, 1.0)), "invalid_input",
+         "orientation is not finite"),
+        ("goal_zero_quaternion", dict(x=x, y=y, q=(0.0, 0.0, 0.0, 0.0)), "invalid_input",
+         "zero length"),
+        ("goal_other_frame", dict(x=x, y=y, frame="odom"), "invalid_input",
+         "goal frame 'odom' is not the map frame 'map'"),
+        ("goal_empty_frame", dict(x=x, y=y, frame=""), "invalid_input",
+         "is not the map frame"),
+        ("goal_outside_map", dict(x=5.0, y=5.0), "goal_outside_map", "is outside the map"),
+        ("goal_in_wall", dict(x=cell_xy(g, 10, 20)[0], y=cell_xy(g, 10, 20)[1]),
+         "goal_occupied", "inside an obstacle or its inflation zone"),
+        ("goal_in_inflation_zone", dict(x=cell_xy(g, 10, 21)[0], y=cell_xy(g, 10, 21)[1]),
+         "goal_occupied", "goal cell (10, 21) is inside an obstacle or its inflation zone"),
+        ("goal_in_unknown", dict(x=cell_xy(g, 6, 6)[0], y=cell_xy(g, 6, 6)[1]),
+         "goal_occupied", "inside an obstacle"),
+    ]
+
+
+GOAL_ROWS = _goal_rows()
+
+
+@pytest.mark.parametrize("pose, status, text", [r[1:] for r in GOAL_ROWS],
+                         ids=[r[0] for r in GOAL_ROWS])
+def test_bad_goal(rig, pose, status, text):
+    assert not rig.h.got["smoothed"]
+    d = rig.post_goal(**pose)
+    rig.expect(d, status, ERROR, text)
+    assert not rig.h.got["smoothed"]  # nothing published for a failed request
+    rig.still_plans()
+
+
+def test_goal_in_inflation_zone_with_tolerance_moves_to_nearest_free_cell(rig):
+    x, y = cell_xy(rig.grid, 10, 21)
+    assert rig.node.set_parameters([Parameter("tolerance", value=0.25)])[0].successful
+    rig.expect(rig.post_goal(x, y), "ok", OK, "")
+    assert rig.h.spin(lambda: bool(rig.h.got["smoothed"]))
+    end = conv.path_to_array(rig.h.got["smoothed"][-1])[-1, :2]
+    assert math.dist(end, (x, y)) <= 0.25 + 1e-9
+    assert inflate(rig.grid, RADIUS).points_free(end[None, :]).all()
+
+
+def test_goal_in_enclosed_pocket(rig):
+    grid = pocket_map()
+    rig.h.send_map(grid)
+    x, y = cell_xy(grid, 13, 30)
+    assert not inflate(grid, RADIUS).blocked[13, 30]  # free, but walled in
+    rig.expect(rig.post_goal(x, y), "no_path", ERROR, "goal cell (13, 30) is not reachable")
+    rig.still_plans(grid)
+
+
+def test_goal_with_non_normalised_quaternion(rig):
+    yaw = 0.7
+    d = rig.post_goal(*rig.goal[:2], q=yaw_quaternion(yaw, scale=3.5))
+    rig.expect(d, "ok", OK, "")
+    assert rig.h.spin(lambda: bool(rig.h.got["smoothed"]))
+    assert conv.path_to_array(rig.h.got["smoothed"][-1])[-1, 2] == pytest.approx(yaw)
+
+
+BORDER_ROWS = [
+    # (id, point relative to the map: fraction of width/height or an exact edge)
+    ("goal_on_lower_left_corner", (-2.0, -1.5), "ok", (0, 0)),
+    ("goal_on_left_edge", (-2.0, 0.0), "ok", (6, 0)),
+    ("goal_on_right_edge", (2.0, 0.0), "goal_outside_map", None),
+    ("goal_on_top_edge", (0.0, 1.5), "goal_outside_map", None),
+    ("goal_just_inside_top_right", (2.0 - 1e-9, 1.5 - 1e-9), "ok", (11, 15)),
+]
+
+
+@pytest.mark.parametrize("xy, status, cell", [r[1:] for r in BORDER_ROWS],
+                         ids=[r[0] for r in BORDER_ROWS])
+def test_goal_on_map_border(rig, xy, status, cell):
+    """Cells are half-open: the edge at the origin belongs to the map, the far edge
+    (origin + width * resolution) does not."""
+    grid = open_map()
+    rig.h.send_map(grid)
+    rig.set_start(0.125, 0.125)
+    d = rig.post_goal(*xy)
+    if status == "ok":
+        values = rig.expect(d, "ok", OK, "")
+        assert values["goal_cell"] == f"[{cell[0]}, {cell[1]}]"
+        assert rig.h.spin(lambda: bool(rig.h.got["smoothed"]))
+        end = conv.path_to_array(rig.h.got["smoothed"][-1])[-1, :2]
+        assert end == pytest.approx(grid.cell_to_world(*cell))  # the centre of that cell
+    else:
+        rig.expect(d, status, ERROR, "is outside the map")
+    rig.h.send_map(rig.grid)
+    rig.set_start(*rig.start)
+    rig.still_plans()
+
+
+def test_start_equals_goal(rig):
+    d = rig.post_goal(*rig.start[:2], q=yaw_quaternion(1.0))
+    values = rig.expect(d, "ok", OK, "")
+    assert values["start_cell"] == values["goal_cell"] == "[3, 3]"
+    assert values["smoothed_points"] == "1" and values["smoothed_length_m"] == "0"
+    assert rig.h.spin(lambda: bool(rig.h.got["smoothed"]) and bool(rig.h.got["trajectory"]))
+    path = conv.path_to_array(rig.h.got["smoothed"][-1])
+    assert path.shape == (1, 3) and path[0, 2] == pytest.approx(1.0)
+    assert len(rig.h.got["trajectory"][-1].points) == 1
+    rig.still_plans()
+
+
+def test_goal_before_any_map(setup):  # noqa: F811
+    node, h = setup(start=[-0.65, -1.65, 0.0])
+    r = Rig(node, h)
+    r.expect(r.post_goal(*r.goal[:2]), "invalid_input", ERROR, "no map received yet on 'map'")
+    h.send_map(r.grid)
+    r.still_plans()
+
+
+# ============================================================================ starts
+START_ROWS = [
+    ("start_nan_x", dict(x=NAN, y=0.0), "position is not finite"),
+    ("start_inf_y", dict(x=0.0, y=-INF), "position is not finite"),
+    ("start_zero_quaternion", dict(x=0.0, y=0.0, q=(0.0, 0.0, 0.0, 0.0)), "zero length"),
+    ("start_other_frame", dict(x=0.0, y=0.0, frame="odom"), "is not the map frame"),
+    ("start_pose_nan", dict(x=NAN, y=0.0, topic="start_pose"), "position is not finite"),
+]
+
+
+@pytest.mark.parametrize("pose, text", [r[1:] for r in START_ROWS],
+                         ids=[r[0] for r in START_ROWS])
+def test_bad_start_rejected_previous_kept(rig, pose, text):
+    topic = pose.pop("topic", "initialpose")
+    frame = pose.pop("frame", "map")
+    q = pose.pop("q", (0.0, 0.0, 0.0, 1.0))
+    msg = PoseWithCovarianceStamped() if topic == "initialpose" else PoseStamped()
+    msg.header.frame_id = frame
+    p = msg.pose.pose if topic == "initialpose" else msg.pose
+    p.position.x, p.position.y = pose["x"], pose["y"]
+    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = q
+    (rig.h.init_pub if topic == "initialpose" else rig.h.start_pub).publish(msg)
+    d = rig.h.wait_diags(1, "start")[0]
+    rig.expect(d, "invalid_input", ERROR, text)
+    assert rig.log(f"rejected start on '{topic}'", Log.ERROR)
+    assert rig.node.current_start() == (pytest.approx(rig.start), "initialpose")
+    rig.still_plans()
+
+
+@pytest.mark.parametrize("where, status, text", [
+    ("outside", "start_outside_map", "start (9.000, 9.000) is outside the map"),
+    ("wall", "start_occupied", "start cell (10, 20) is inside an obstacle"),
+], ids=["start_outside_map", "start_in_wall"])
+def test_start_that_cannot_be_planned_from(rig, where, status, text):
+    xy = (9.0, 9.0) if where == "outside" else cell_xy(rig.grid, 10, 20)
+    rig.set_start(*xy)
+    rig.expect(rig.post_goal(*rig.goal[:2]), status, ERROR, text)
+    rig.set_start(*rig.start)
+    rig.still_plans()
+
+
+@pytest.mark.parametrize("start, tolerance, text", [
+    ((NAN, 0.0, 0.0), 0.0, "start: position is not finite"),
+    ((0.0, INF, 0.0), 0.0, "start: position is not finite"),
+    (None, NAN, "tolerance must be finite and >= 0"),
+    (None, -1.0, "tolerance must be finite and >= 0"),
+], ids=["service_start_nan", "service_start_inf", "service_tolerance_nan",
+        "service_tolerance_negative"])
+def test_bad_plan_path_request(rig, start, tolerance, text):
+    req = GetPlan.Request()
+    req.start.header.frame_id = "map"
+    req.start.pose = conv.xyyaw_to_pose(*rig.start)
+    if start is not None:
+        req.start.pose.position.x, req.start.pose.position.y = start[:2]
+    req.goal.header.frame_id = "map"
+    req.goal.pose = conv.xyyaw_to_pose(*rig.goal)
+    req.tolerance = tolerance
+    fut = rig.h.client.call_async(req)
+    assert rig.h.spin(fut.done)
+    assert len(fut.result().plan.poses) == 0
+    rig.expect(rig.h.wait_diags(1)[0], "invalid_input", ERROR, text)
+    assert rig.log("(plan_path) failed: invalid_input", Log.ERROR)
+    rig.still_plans()
+
+
+# ============================================================================ map replaced
+def test_map_replaced_while_a_plan_runs(rig, monkeypatch):
+    """A plan that started on map A finishes after map B arrived: the result computed on A
+    is not published; the request is planned again on B and that plan is published."""
+    entered, release = threading.Event(), threading.Event()
+    real_plan = Planner.plan
+
+    def slow_first_plan(self, grid, *args, **kwargs):
+        if not entered.is_set():
+            entered.set()
+            release.wait(5.0)  # stands in for a long search
+        return real_plan(self, grid, *args, **kwargs)
+
+    monkeypatch.setattr(Planner, "plan", slow_first_plan)
+    n = rig.h.send_goal(*rig.goal)
+    assert rig.h.spin(entered.is_set)
+    # Map B: the gap of the inner wall moves from the top (rows >= 22) to the bottom.
+    data = rig.grid.data.copy()
+    data[1:29, 20] = 100
+    data[1:8, 20] = 0
+    g = rig.grid
+    map_b = GridMap(width=g.width, height=g.height, resolution=g.resolution,
+                    origin_x=g.origin_x, origin_y=g.origin_y, data=data)
+    rig.h.send_map(map_b)
+    release.set()
+    d = rig.h.wait_diags(n + 1)[n]
+    values = rig.expect(d, "ok", OK, "")
+    assert rig.h.spin(lambda: bool(rig.h.got["smoothed"]))
+    rig.h.spin(lambda: False, 0.2)
+    smoothed = conv.path_to_array(rig.h.got["smoothed"][0])[:, :2]
+    assert inflate(map_b, RADIUS).points_free(smoothed).all(), "published path crosses map B"
+    assert len(rig.h.got["smoothed"]) == 1  # the plan on map A was never published
+    rows = map_b.world_to_grid(conv.path_to_array(rig.h.got["raw"][-1])[:, :2])[:, 0]
+    assert rows.min() < 8  # through the new gap
+    assert values["replans"] == "1", values
+    rig.log("re-planning on the current map", Log.INFO)
+    rig.still_plans(map_b)
+
+
+def test_same_map_republished_while_a_plan_runs_does_not_replan(rig, monkeypatch):
+    entered, release = threading.Event(), threading.Event()
+    real_plan = Planner.plan
+
+    def slow_first_plan(self, grid, *args, **kwargs):
+        if not entered.is_set():
+            entered.set()
+            release.wait(5.0)
+        return real_plan(self, grid, *args, **kwargs)
+
+    monkeypatch.setattr(Planner, "plan", slow_first_plan)
+    n = rig.h.send_goal(*rig.goal)
+    assert rig.h.spin(entered.is_set)
+    rig.h.send_map(rig.grid)  # a periodic map server: same content, new message
+    release.set()
+    values = rig.expect(rig.h.wait_diags(n + 1)[n], "ok", OK, "")
+    assert "replans" not in values
+    assert rig.h.spin(lambda: bool(rig.h.got["smoothed"]))
+
+
+# ============================================================================ parameters
+PARAM_ROWS = [
+    # (id, parameters, reason text, logged by the node)
+    ("param_radius_negative", [("robot_radius", -0.1)], "out of range", False),
+    ("param_velocity_nan", [("max_velocity", NAN)], "out of range", False),
+    ("param_radius_wrong_type", [("robot_radius", "big")], "Wrong parameter type", False),
+    ("param_read_only_topic", [("map_topic", "other")], "read-only", False),
+    ("param_unknown_algorithm", [("algorithm", "dijkstra")], "algorithm must be one of", True),
+    ("param_unknown_smoother", [("smoother", "spline")], "smoother must be one of", True),
+    ("param_velocity_zero", [("max_velocity", 0.0)], "max_velocity must be a finite number > 0",
+     True),
+    ("param_start_short", [("start", [1.0])], "start must be [x, y] or [x, y, yaw]", True),
+    ("param_start_nan", [("start", [NAN, 0.0])], "start must be finite", True),
+    ("param_atomic_mixed", [("max_velocity", 0.3), ("heuristic", "manhattan")],
+     "heuristic must be one of", True),
+]
+
+
+@pytest.mark.parametrize("params, text, logged", [r[1:] for r in PARAM_ROWS],
+                         ids=[r[0] for r in PARAM_ROWS])
+def test_invalid_parameter_rejected_old_value_kept(rig, params, text, logged):
+    before = {name: rig.node.get_parameter(name).value for name, _ in params}
+    config = rig.node._config
+    result = rig.node.set_parameters_atomically([Parameter(n, value=v) for n, v in params])
+    assert not result.successful and text in result.reason, result.reason
+    for name, value in before.items():
+        assert rig.node.get_parameter(name).value == value, name
+    assert rig.node._config == config
+    if logged:  # rclpy itself rejects range / type / read-only violations without a log line
+        rig.log(f"rejected parameter change: {text}", Log.WARN)
+    rig.still_plans()
+    assert kv(rig.h.diags()[-1])["algorithm"] == "optimized"
