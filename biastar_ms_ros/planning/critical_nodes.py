@@ -110,7 +110,7 @@ def _crossing_cells(r0: int, c0: int, dr: np.ndarray, dc: np.ndarray, k: np.ndar
     """Cells touched where segments from centre (r0, c0) cross their k-th ROW grid line.
 
     ``dr``, ``dc`` (A, 1) int offsets to the target cells, ``k`` (K,) or (A, K) crossing indices
-    (1 based, caller masks k > |dr|). The crossing point lies between rows rb and ra; its column
+    (1 based, <= |dr|; callers clamp or mask the rest). The crossing point lies between rows rb and ra; its column
     coordinate is x = Nx / (2|dr|) with Nx = (2 c0 + 1)|dr| + dc (2k - 1). If x is an integer the
     point is a grid vertex and columns x-1 and x are both touched. Returns (rb, ra, col, exact).
     For column crossings call with rows and columns swapped.
@@ -140,10 +140,9 @@ def _los_numpy(blocked: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> bool:
             return False
     if dc:
         k = np.arange(1, abs(dc) + 1)
-        cb, ca, row, ex = _crossing_cells(c0, r0, np.int64(dc), np.int64(dr), k)
+        # A grid vertex is a row AND a column crossing: its 4 cells were checked above.
+        cb, ca, row, _ = _crossing_cells(c0, r0, np.int64(dc), np.int64(dr), k)
         if blocked[row, cb].any() or blocked[row, ca].any():
-            return False
-        if ex.any() and (blocked[row[ex] - 1, cb[ex]].any() or blocked[row[ex] - 1, ca[ex]].any()):
             return False
     return True
 
@@ -225,9 +224,9 @@ def visible_from(blocked: np.ndarray, anchor: Cell, targets: np.ndarray) -> np.n
         colm = col - (ex & has_r[:, None])
         t = blocked[rb, col] | blocked[ra, col] | blocked[rb, colm] | blocked[ra, colm]
         hit = t.any(axis=1) & has_r
-        cb, ca, row, ex = _crossing_cells(c0, r0, dc, dr, np.minimum(k, adc))
-        rowm = row - (ex & has_c[:, None])
-        t = blocked[row, cb] | blocked[row, ca] | blocked[rowm, cb] | blocked[rowm, ca]
+        # Column crossings; a grid vertex is also a row crossing, so its 4 cells are done above.
+        cb, ca, row, _ = _crossing_cells(c0, r0, dc, dr, np.minimum(k, adc))
+        t = blocked[row, cb] | blocked[row, ca]
         hit |= t.any(axis=1) & has_c
         done = ~hit & (nmax < k0 + chunk)
         out[idx[done]] = True
