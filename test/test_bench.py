@@ -118,8 +118,8 @@ def test_paper_tables_are_internally_consistent(quick):
     assert len(smooth) >= 3
     for r in smooth:
         bad, samples = fraction(r["in inflation zone"])
-        assert 0 <= int(r["in obstacle"]) <= bad <= samples and samples > 0
-        assert num(r["duration s"]) > 0
+        assert 0 <= int(r["in obstacle"]) <= bad <= samples
+        assert (samples > 0 and num(r["duration s"]) > 0) or r["note"].startswith("FAILED")
 
 
 def test_scenario_tables_are_internally_consistent(quick):

@@ -59,6 +59,9 @@ def plan_panels(path: Path, panels: Sequence[tuple[InflatedGrid, Any, str]], nco
         handles += [Patch(color=(0.70, 0.85, 1.0)), Patch(color=(0.72, 0.72, 0.72)),
                     Patch(color="black")]
         labels += ["expanded nodes", "inflation zone", "obstacle"]
+        if np.any(panels[0][0].grid.data < 0):
+            handles.append(Patch(color=(0.35, 0.38, 0.45)))
+            labels.append("unknown (= obstacle)")
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 7), fontsize=7,
                frameon=False)
     if suptitle:

@@ -18,7 +18,7 @@ import numpy as np
 from ..planning import map_io
 from ..planning.planner import PlannerConfig
 from . import figures
-from .common import ALGORITHM_LABELS, BenchContext, Section, fmt, md_table, median
+from .common import ALGORITHM_LABELS, BenchContext, Section, fmt, md_table, median, pct
 from .scenarios import (Pair, add_ratios, bench_algorithms, grouped_table, overall, range_groups,
                         range_index, run_pairs)
 
@@ -134,11 +134,11 @@ def _body(ctx, files, per_range, records, algos, groups, fig) -> str:
         o = overall(records, a)
         rows.append([ALGORITHM_LABELS[a], o["n"], o["ok"], o["optimal"], o["raw_ratio"],
                      o["raw_ratio_p90"], o["raw_ratio_max"], o["critical_ratio"],
-                     o["exp_ratio"], fmt(o["search_ms"], 2)])
+                     o["exp_ratio"], fmt(o["search_ms"], 2), pct(o["smooth_ok"], o["ok"])])
     out += ["### Overall", "",
             md_table(["algorithm", "n", "ok", "raw path optimal", "raw / opt median",
                       "raw / opt p90", "raw / opt max", "critical / opt median",
-                      "expansions / A* median", "search ms median"], rows),
+                      "expansions / A* median", "search ms median", "min snap used"], rows),
             ctx.link(fig, "Moving AI medians by optimal length") + "\n"]
     return "\n".join(out)
 

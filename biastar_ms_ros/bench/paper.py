@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from ..planning.grid import InflatedGrid
-from ..planning.min_snap import add_extra_control_points, minimum_snap
+from ..planning.min_snap import MinSnapError, add_extra_control_points, minimum_snap
 from ..planning.paper_maps import PAPER_SIZES, paper_scenario
 from ..planning.planner import Planner, PlannerConfig, PlanResult
 from ..planning.trajectory import Limits, Trajectory, trajectory_metrics
@@ -72,7 +72,17 @@ def _smoother_row(name: str, traj: Trajectory, metrics: dict[str, Any], inflated
                 note=note, xy=pts, bad_mask=bad)
 
 
+def _failed_row(name: str, control_points: int, why: str) -> dict[str, Any]:
+    """A smoother that produced no trajectory (shown as FAILED, never hidden)."""
+    return dict(smoother=name, control_points=control_points, samples=0, bad=0, in_obstacle=0,
+                min_clearance=math.nan, max_curvature=math.nan, jerk=math.nan, snap=math.nan,
+                duration=math.nan, length=math.nan, note=f"FAILED: {why[:100]}",
+                xy=np.zeros((0, 2)), bad_mask=np.zeros(0, bool), failed=True)
+
+
 def _planner_smoother_row(name: str, res: PlanResult, inflated: InflatedGrid) -> dict[str, Any]:
+    if not res.ok or res.trajectory is None:
+        return _failed_row(name, 0, f"{res.status}: {res.message}")
     m = res.metrics
     metrics = dict(max_curvature=m.get("max_curvature"), integrated_jerk_sq=m.get(
         "integrated_jerk_sq"), integrated_snap_sq=m.get("integrated_snap_sq"),
@@ -101,12 +111,18 @@ def smoothing_rows(grid, start, goal, limits: Limits, period_s: float
     rows = []
     repaired = planner.plan(grid, start, goal, config=replace(cfg, extra_control_points=True))
     crit = repaired.critical
+    if not repaired.ok:
+        raise RuntimeError(f"paper map: optimized BiA* plan failed: {repaired.status} "
+                           f"({repaired.message})")
     # 1. minimum snap as solved (no collision repair).
-    poly = minimum_snap(crit, limits, extra_control_points=True)
-    traj = poly.sample(period_s)
-    rows.append(_smoother_row("minimum snap, no repair (`minimum_snap`)", traj,
-                              trajectory_metrics(traj, polynomial=poly), inflated,
-                              poly.num_segments + 1, "raw QP solution"))
+    name = "minimum snap, no repair (`minimum_snap`)"
+    try:
+        poly = minimum_snap(crit, limits, extra_control_points=True)
+        traj = poly.sample(period_s)
+        rows.append(_smoother_row(name, traj, trajectory_metrics(traj, polynomial=poly),
+                                  inflated, poly.num_segments + 1, "raw QP solution"))
+    except (MinSnapError, ValueError) as exc:  # reported, not fatal: the planner falls back
+        rows.append(_failed_row(name, 4 * len(crit) - 3, f"{type(exc).__name__}: {exc}"))
     # 2. minimum snap with the planner's collision repair loop.
     rows.append(_planner_smoother_row("minimum snap + repair (planner, `smooth_safe`)",
                                       repaired, inflated))

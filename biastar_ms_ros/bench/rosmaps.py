@@ -18,7 +18,7 @@ from ..planning import map_io
 from ..planning.grid import InflatedGrid
 from ..planning.planner import Planner, PlannerConfig
 from . import figures
-from .common import ALGORITHM_LABELS, BenchContext, Section, fmt, md_table
+from .common import ALGORITHM_LABELS, BenchContext, Section, fmt, md_table, pct
 from .scenarios import (Pair, add_ratios, bench_algorithms, grouped_table, overall, range_groups,
                         range_index, run_pairs)
 
@@ -99,11 +99,11 @@ def run(ctx: BenchContext) -> list[Section]:
         o = overall(records, a)
         rows.append([ALGORITHM_LABELS[a], o["n"], o["ok"], o["raw_ratio"], o["raw_ratio_max"],
                      o["critical_ratio"], o["exp_ratio"], fmt(o["search_ms"], 2),
-                     fmt(o["total_ms"], 1)])
+                     fmt(o["total_ms"], 1), pct(o["smooth_ok"], o["ok"])])
     out += ["### Overall", "",
             md_table(["algorithm", "n", "ok", "raw / A* median", "raw / A* max",
                       "critical / A* median", "expansions / A* median", "search ms median",
-                      "total ms median"], rows)]
+                      "total ms median", "min snap used"], rows)]
     out += [ctx.link(f, f"example plans on {n}") + "\n" for f, n in zip(figs, found)]
     return [Section(KEY, TITLE, "\n".join(out), figs)]
 

@@ -83,18 +83,19 @@ def claims(ctx: BenchContext) -> list[list[str]]:
         bez = [smoothing[s][2] for s in sizes]
         raw = [smoothing[s][0] for s in sizes]
         rep = [smoothing[s][1] for s in sizes]
-        k, n = _count(lambda r: r["bad"] > 0, bez)
+        k, n = _count(lambda r: r["bad"] > 0 and not r.get("failed"), bez)
         rows.append(["Bézier over the same control points hits obstacles / inflation zones "
                      "(Fig. 7)",
                      "Bézier samples in inflation zone: " + per_map(
                          lambda s: f"{smoothing[s][2]['bad']}/{smoothing[s][2]['samples']}"),
                      _verdict(k, n)])
-        k, n = _count(lambda r: r["bad"] == 0, raw)
+        k, n = _count(lambda r: r["bad"] == 0 and not r.get("failed"), raw)
         rows.append(["Minimum snap avoids obstacles by itself (Fig. 7)",
                      "minimum snap (no repair) samples in inflation zone: " + per_map(
                          lambda s: f"{smoothing[s][0]['bad']}/{smoothing[s][0]['samples']}"),
                      _verdict(k, n)])
-        k, n = _count(lambda r: r["bad"] == 0 and "fell back" not in r["note"], rep)
+        k, n = _count(lambda r: r["bad"] == 0 and "fell back" not in r["note"]
+                      and not r.get("failed"), rep)
         rows.append(["(ours) Minimum snap with the collision repair loop is collision free "
                      "without falling back",
                      "repaired samples in inflation zone: " + per_map(
@@ -129,6 +130,16 @@ def claims(ctx: BenchContext) -> list[list[str]]:
                      f"A* {a['smooth_ok']}/{a['ok']}, optimized {o['smooth_ok']}/{o['ok']}",
                      "agrees" if o["smooth_ok"] == o["ok"] else "**partly**: radius 0 paths "
                                                                  "hug walls"])
+    ros = ctx.data.get("rosmaps")
+    if ros is not None:
+        recs = ros["records"]
+        o, a = overall(recs, "optimized"), overall(recs, "astar")
+        rows.append(["(beyond the paper) ROS maps, 0.2 m radius: optimized BiA* vs A*",
+                     f"expansions / A* median {o['exp_ratio']:.3f}; raw length / A* median "
+                     f"{o['raw_ratio']:.3f}, max {o['raw_ratio_max']:.3f}; minimum snap used "
+                     f"A* {a['smooth_ok']}/{a['ok']}, optimized {o['smooth_ok']}/{o['ok']}",
+                     "fewer expansions, longer paths" if o["exp_ratio"] < 1
+                     and o["raw_ratio_max"] > 1 + 1e-6 else "see table"])
     return rows
 
 
