@@ -279,11 +279,28 @@ def test_same_cell_and_outside_grid():
 
 
 def test_blocked_endpoints_are_not_visible():
-    blocked = np.zeros((4, 40), dtype=bool)
-    blocked[0, 39] = True
-    assert not line_of_sight(blocked, (0, 0), (0, 39))  # long segment (vectorised branch)
-    assert not line_of_sight(blocked, (0, 39), (0, 0))
-    assert not visible_from(blocked, (0, 39), np.array([[0, 0]]))[0]
+    blocked = np.zeros((4, 200), dtype=bool)
+    blocked[0, 199] = True
+    assert not line_of_sight(blocked, (0, 0), (0, 199))  # long segment (vectorised branch)
+    assert not line_of_sight(blocked, (0, 199), (0, 0))
+    assert not visible_from(blocked, (0, 199), np.array([[0, 0]]))[0]
+    assert line_of_sight(blocked, (3, 0), (3, 199))
+
+
+def test_long_segments_match_the_exact_checker():
+    # Long segments take the vectorised branch of line_of_sight.
+    rng = np.random.default_rng(21)
+    for density in (0.0005, 0.002, 0.01):
+        blocked = rng.random((300, 300)) < density
+        for _ in range(60):
+            a = (int(rng.integers(300)), int(rng.integers(300)))
+            d = int(rng.integers(cn._PY_WALK_MAX + 1, 300))
+            b = (int(rng.integers(300)), int(rng.choice([max(a[1] - d, 0), min(a[1] + d, 299)])))
+            if rng.random() < 0.3:  # exact diagonals, through many vertices
+                d = min(299 - a[0], 299 - a[1], d)
+                b = (a[0] + d, a[1] + d)
+            assert line_of_sight(blocked, a, b) == exact_free(blocked, a, b), (a, b)
+            assert cn._los_numpy(blocked, *a, *b) == cn._los_walk(blocked, *a, *b)
 
 
 def test_segment_cells_are_an_ordered_connected_supercover():

@@ -30,11 +30,13 @@ Critical node methods (``critical_nodes(..., method=...)``)
                   nodes are tested, visibility is not monotone along a path).
 ``fixed_point``   ``farthest`` forward, then backward over the reversed result, repeated until no node
                   can be dropped.
-``theta``         Any-angle string pulling: ``fixed_point`` first, then nodes may move OFF the raw
-                  path (to other free cell centres) while every segment stays line-of-sight free:
-                  corner cutting (replace a node B by two points on its neighbouring segments),
-                  sliding a node to a neighbouring cell and dropping nodes whose neighbours see each
-                  other, until the length stops decreasing.
+``theta``         Any-angle string pulling (:func:`theta_pull`): ``farthest`` first, then nodes may
+                  move OFF the raw path (to other free cell centres) while every segment stays
+                  line-of-sight free: dropping nodes whose neighbours see each other, corner cutting
+                  (replace a node B by two points on its neighbouring segments), sliding a node to
+                  a neighbouring cell, and flipping a node to the other side of a small obstacle,
+                  until no move shortens the path. Output nodes are free cells, not necessarily on
+                  the raw path.
 
 Every segment of every method's output is line-of-sight free on ``blocked`` provided each raw step
 of the input path is (true for any legal 8-connected path on the same grid). If some raw step is not
@@ -53,8 +55,9 @@ Cell = tuple[int, int]
 METHODS = ("paper", "paper_literal", "farthest", "fixed_point", "theta")
 
 # Segments whose Chebyshev length is at most this use the pure Python walk (early exit, no numpy
-# call overhead); longer ones use the vectorised version. Chosen from benchmarks/bench_critical_nodes.py.
-_PY_WALK_MAX = 24
+# call overhead); longer ones use the vectorised version, whose fixed cost (~20 numpy calls) equals
+# a walk of roughly 100-150 cells (measured with benchmarks/bench_critical_nodes.py).
+_PY_WALK_MAX = 96
 # Box radii (cells) of the extra shadow filters in the exact farthest-visible search.
 _SHADOW_RADII = (3, 8, 20, 48)
 
@@ -127,22 +130,32 @@ def _crossing_cells(r0: int, c0: int, dr: np.ndarray, dc: np.ndarray, k: np.ndar
 
 
 def _los_numpy(blocked: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> bool:
-    """Vectorised exact test for one segment (all crossing cells at once)."""
+    """Vectorised exact test for one segment (all crossing cells at once), Python int inputs.
+
+    Row line k (k = 1..|dr|) is crossed between rows r0 + sr (k-1) and r0 + sr k at column
+    coordinate x = ((2 c0 + 1)|dr| + dc (2k - 1)) / (2|dr|); an integer x is a grid vertex, whose
+    4 cells are checked here (a vertex is also a column crossing, so the column pass below only
+    needs the 2 cells beside each crossing).
+    """
     if blocked[r0, c0] or blocked[r1, c1]:
         return False
     dr, dc = r1 - r0, c1 - c0
     if dr:
-        k = np.arange(1, abs(dr) + 1)
-        rb, ra, col, ex = _crossing_cells(r0, c0, np.int64(dr), np.int64(dc), k)
-        if blocked[rb, col].any() or blocked[ra, col].any():
+        adr, sr = abs(dr), (1 if dr > 0 else -1)
+        col, rem = np.divmod((2 * c0 + 1) * adr + dc * np.arange(1, 2 * adr, 2), 2 * adr)
+        rows = np.arange(r0, r0 + sr * (adr + 1), sr)  # rows r0 .. r1
+        if blocked[rows[:-1], col].any() or blocked[rows[1:], col].any():
             return False
-        if ex.any() and (blocked[rb[ex], col[ex] - 1].any() or blocked[ra[ex], col[ex] - 1].any()):
-            return False
+        ex = rem == 0
+        if ex.any():
+            cm = col[ex] - 1
+            if blocked[rows[:-1][ex], cm].any() or blocked[rows[1:][ex], cm].any():
+                return False
     if dc:
-        k = np.arange(1, abs(dc) + 1)
-        # A grid vertex is a row AND a column crossing: its 4 cells were checked above.
-        cb, ca, row, _ = _crossing_cells(c0, r0, np.int64(dc), np.int64(dr), k)
-        if blocked[row, cb].any() or blocked[row, ca].any():
+        adc, sc = abs(dc), (1 if dc > 0 else -1)
+        row = ((2 * r0 + 1) * adc + dr * np.arange(1, 2 * adc, 2)) // (2 * adc)
+        cols = np.arange(c0, c0 + sc * (adc + 1), sc)
+        if blocked[row, cols[:-1]].any() or blocked[row, cols[1:]].any():
             return False
     return True
 

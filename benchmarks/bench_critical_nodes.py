@@ -1,0 +1,129 @@
+#!/usr/bin/env python3
+"""Benchmark of stage 2 (critical node retention) and the grid line-of-sight test.
+
+Prints
+
+* microseconds per :func:`line_of_sight` call for segment lengths (Chebyshev, cells) 1 (one
+  move), 2-8, 9-24, 25-100 and 101-250, free and blocked separately, on Berlin_0_256, and
+  microseconds per target of :func:`visible_from` (1000 targets from one anchor);
+* milliseconds per :func:`critical_nodes` call (median of ``--repeats``) for every method, on raw
+  paths of about 100 and 1000 cells from Moving AI scenarios: the optimal A* path and the paper's
+  greedy optimized bidirectional A* path, with node counts and length / 8-connected optimum.
+
+Needs the shared maps (``../shared/maps`` or ``--maps``). Usage:
+
+    python benchmarks/bench_critical_nodes.py [--repeats 3] [--maps PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from biastar_ms_ros.planning.critical_nodes import (  # noqa: E402
+    METHODS,
+    critical_nodes,
+    line_of_sight,
+    path_length,
+    visible_from,
+)
+from biastar_ms_ros.planning.map_io import load_movingai_map, load_movingai_scen  # noqa: E402
+from biastar_ms_ros.planning.search import SearchGrid, search  # noqa: E402
+
+BUCKETS = ((1, 1), (2, 8), (9, 24), (25, 100), (101, 250))
+
+
+def blocked_of(maps: Path, name: str) -> np.ndarray:
+    return load_movingai_map(maps / "movingai" / f"{name}.map").occupied()
+
+
+def bench_line_of_sight(blocked: np.ndarray, rng: np.random.Generator, calls: int = 2000) -> None:
+    free = np.argwhere(~blocked)
+    h, w = blocked.shape
+    print(f"line_of_sight on Berlin_0_256 ({h}x{w}), {calls} random segments per bucket")
+    print(f"{'length':>10} {'free us':>9} {'blocked us':>11} {'free %':>7}")
+    for lo, hi in BUCKETS:
+        pairs = []
+        while len(pairs) < calls:
+            a = free[rng.integers(len(free))]
+            d = rng.integers(lo, hi + 1)
+            off = rng.integers(-d, d + 1, 2)
+            off[rng.integers(2)] = d * rng.choice([-1, 1])  # Chebyshev length exactly d
+            b = a + off
+            if 0 <= b[0] < h and 0 <= b[1] < w:
+                pairs.append(((int(a[0]), int(a[1])), (int(b[0]), int(b[1]))))
+        res, times = [], []
+        for a, b in pairs:
+            t0 = time.perf_counter()
+            r = line_of_sight(blocked, a, b)
+            times.append(time.perf_counter() - t0)
+            res.append(r)
+        res, times = np.array(res), np.array(times) * 1e6
+        f = f"{np.median(times[res]):9.1f}" if res.any() else f"{'-':>9}"
+        bl = f"{np.median(times[~res]):11.1f}" if (~res).any() else f"{'-':>11}"
+        print(f"{f'{lo}-{hi}':>10} {f} {bl} {100 * res.mean():6.1f}%")
+    a = tuple(int(v) for v in free[rng.integers(len(free))])
+    targets = free[rng.integers(len(free), size=1000)]
+    t0 = time.perf_counter()
+    vis = visible_from(blocked, a, targets)
+    dt = time.perf_counter() - t0
+    print(f"visible_from: {1e6 * dt / len(targets):.2f} us per target (1000 random targets, "
+          f"{int(vis.sum())} visible)\n")
+
+
+def pick_scenario(maps: Path, name: str, length: float):
+    scens = load_movingai_scen(maps / "movingai" / f"{name}.map.scen")
+    return min(scens, key=lambda s: abs(s.optimal - length))
+
+
+def bench_methods(maps: Path, repeats: int) -> None:
+    cases = [("lak303d", 100), ("random512-10-0", 100), ("Berlin_0_256", 350),
+             ("random512-10-0", 1000), ("maze512-1-0", 1000)]
+    print(f"critical_nodes, median of {repeats} runs; len = length / 8-connected optimum")
+    print(f"{'map':>15} {'raw':>8} {'nodes':>6} {'len':>6} | " +
+          " | ".join(f"{m:>19}" for m in METHODS))
+    print(f"{'':>15} {'':>8} {'':>6} {'':>6} | " + " | ".join(f"{'ms  nodes   len':>19}" for _ in METHODS))
+    for name, length in cases:
+        blocked = blocked_of(maps, name)
+        sg = SearchGrid(blocked)
+        sc = pick_scenario(maps, name, length)
+        for label, kw in (("astar", dict(algorithm="astar")), ("greedy", dict(algorithm="optimized"))):
+            res = search(sg, sc.start_cell, sc.goal_cell, **kw)
+            raw = np.asarray(res.path)
+            cols = []
+            for m in METHODS:
+                times = []
+                for _ in range(repeats):
+                    t0 = time.perf_counter()
+                    out = critical_nodes(blocked, raw, m)
+                    times.append(time.perf_counter() - t0)
+                cols.append(f"{1e3 * statistics.median(times):7.1f} {len(out):5d} "
+                            f"{path_length(out) / sc.optimal:5.3f}")
+            print(f"{name:>15} {label:>8} {len(raw):6d} {path_length(raw) / sc.optimal:6.3f} | "
+                  + " | ".join(cols), flush=True)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--maps", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "maps")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    if not (args.maps / "movingai").is_dir():
+        print(f"shared maps not found at {args.maps} (use --maps)", file=sys.stderr)
+        return 1
+    rng = np.random.default_rng(args.seed)
+    bench_line_of_sight(blocked_of(args.maps, "Berlin_0_256"), rng)
+    bench_methods(args.maps, args.repeats)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
