@@ -1,0 +1,251 @@
+"""Faults: publishers and subscribers that vanish and come back, and a smoother that fails.
+
+* The map publisher is destroyed (the planner keeps planning on its map) and a new one
+  starts with a different map: the planner takes the new map.
+* The planner is restarted next to a running map publisher: it gets the latched map.
+* An RViz-like subscriber joining late gets the latched map and the LAST plan on every
+  ``plan/*`` topic (transient_local, depth 1).
+* OSQP not converging (forced through its iteration limit) falls back to the exact KKT
+  solve; KKT failing too falls back to the timed critical path (stop-and-turn). The
+  result, the diagnostics and the log line say so.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
+from nav_msgs.msg import OccupancyGrid, Path
+from rcl_interfaces.msg import Log
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+from visualization_msgs.msg import MarkerArray
+
+from biastar_ms_ros.planning import min_snap as ms
+from biastar_ms_ros.planning.grid import GridMap, inflate
+from biastar_ms_ros.planning.map_io import save_map_server_yaml
+from biastar_ms_ros.planning.paper_maps import demo_scenario
+from biastar_ms_ros.planning.planner import Planner, PlannerConfig
+from biastar_ms_ros.ros import conversions as conv
+from biastar_ms_ros.ros.map_publisher import MapPublisher
+from biastar_ms_ros.ros.planner_node import LATCHED_QOS, PlannerNode
+from test_planner_node import Harness, kv, room_map
+
+PLAN_TOPICS = {"raw": Path, "critical": Path, "smoothed": Path,
+               "trajectory": MultiDOFJointTrajectory, "markers": MarkerArray}
+
+
+def map_b() -> GridMap:
+    """A different map than the bundled demo map: 60 x 30 cells of 0.2 m, one wall."""
+    data = np.zeros((30, 60), np.int8)
+    data[:20, 30] = 100
+    return GridMap(width=60, height=30, resolution=0.2, data=data)
+
+
+def start_nodes(context, executor, spin, **params):
+    planner = PlannerNode(context=context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in params.items()])
+    executor.add_node(planner)
+    h = Harness(context, executor, spin)
+    h.wait_matched(planner)
+    return planner, h
+
+
+def destroy(executor, node) -> None:
+    executor.remove_node(node)
+    node.destroy_node()
+
+
+def plan_ok(h: Harness, start, goal) -> DiagnosticStatus:
+    h.send_start(*start)
+    d = h.goal_result(*goal)
+    assert d.message == "ok", kv(d)
+    return d
+
+
+# ============================================================================ map publisher
+def test_map_publisher_restarted_with_a_different_map(rclpy_context, executor, spin, tmp_path):
+    demo, start, goal = demo_scenario()
+    pub_a = MapPublisher(context=rclpy_context)  # the bundled demo map
+    executor.add_node(pub_a)
+    planner, h = start_nodes(rclpy_context, executor, spin)
+    d = h.wait_diags(1, "map")[0]
+    assert kv(d)["width"] == str(demo.width) and kv(d)["resolution"] == str(demo.resolution)
+    plan_ok(h, start, goal)
+
+    destroy(executor, pub_a)  # the map server goes away: the planner keeps its map
+    h.spin(lambda: False, 0.2)
+    plan_ok(h, start, goal)
+    assert len(h.diags("map")) == 1
+
+    b = map_b()
+    yaml_b = tmp_path / "b.yaml"
+    save_map_server_yaml(b, yaml_b)
+    pub_b = MapPublisher(context=rclpy_context,
+                         parameter_overrides=[Parameter("yaml_filename", value=str(yaml_b))])
+    executor.add_node(pub_b)
+    d = h.wait_diags(2, "map")[1]
+    assert d.message == "ok"
+    assert (kv(d)["width"], kv(d)["height"], kv(d)["resolution"]) == ("60", "30", "0.2")
+    assert np.array_equal(planner._grid.data, b.data)
+    # (11, 2) m is outside the 8 x 8 m demo map but inside map B, behind its wall.
+    s_b, g_b = b.cell_to_world(2, 5), b.cell_to_world(2, 55)
+    assert demo.world_to_cell(*g_b) is None
+    plan_ok(h, (*s_b, 0.0), (*g_b, 0.0))
+    pts = conv.path_to_array(h.got["smoothed"][-1])[:, :2]
+    assert inflate(b, planner._config.robot_radius_m).points_free(pts).all()
+    assert b.world_to_grid(pts)[:, 0].max() > 20  # around the top of B's wall
+
+
+def test_planner_restarted_gets_the_latched_map(rclpy_context, executor, spin):
+    demo, start, goal = demo_scenario()
+    executor.add_node(MapPublisher(context=rclpy_context))
+    first, h = start_nodes(rclpy_context, executor, spin)
+    h.wait_diags(1, "map")
+    destroy(executor, first)
+    executor.remove_node(h.node)
+    h.node.destroy_node()
+    second, h2 = start_nodes(rclpy_context, executor, spin)  # the map is not re-published
+    assert h2.spin(lambda: second._grid is not None)
+    assert np.array_equal(second._grid.data, demo.data)
+    plan_ok(h2, start, goal)
+
+
+# ============================================================================ late subscriber
+class LateJoiner:
+    """An RViz-like display: the map and every plan topic with transient_local QoS."""
+
+    def __init__(self, context, executor, name: str):
+        self.node = Node(name, context=context)
+        executor.add_node(self.node)
+        self.got: dict[str, list] = {k: [] for k in ("map", *PLAN_TOPICS)}
+        self.node.create_subscription(OccupancyGrid, "map", self.got["map"].append,
+                                      LATCHED_QOS)
+        for key, typ in PLAN_TOPICS.items():
+            self.node.create_subscription(typ, f"plan/{key}", self.got[key].append,
+                                          LATCHED_QOS)
+
+    def complete(self) -> bool:
+        return all(self.got.values())
+
+
+def stamp_of(key: str, msg) -> str:
+    header = msg.markers[-1].header if key == "markers" else msg.header
+    return conv.stamp_key(header.stamp)
+
+
+def test_late_subscriber_gets_latched_map_and_last_plan(rclpy_context, executor, spin):
+    demo, start, goal = demo_scenario()
+    executor.add_node(MapPublisher(context=rclpy_context))
+    planner, h = start_nodes(rclpy_context, executor, spin)
+    h.wait_diags(1, "map")
+    plan_ok(h, start, goal)
+    second_goal = (*demo.cell_to_world(40, 3), 0.0)
+    last = kv(plan_ok(h, start, second_goal))["plan_stamp"]
+
+    late = LateJoiner(rclpy_context, executor, "rviz_like")
+    assert late.node.count_publishers("plan/smoothed") == 1
+    assert spin(executor, late.complete, 5.0), {k: len(v) for k, v in late.got.items()}
+    spin(executor, lambda: False, 0.2)
+    got = conv.occupancy_grid_to_grid_map(late.got["map"][0])
+    assert np.array_equal(got.data, demo.data)
+    for key in PLAN_TOPICS:  # exactly one message: the last plan, not the first
+        assert len(late.got[key]) == 1, key
+        assert stamp_of(key, late.got[key][0]) == last, key
+    end = conv.path_to_array(late.got["smoothed"][0])[-1, :2]
+    assert math.dist(end, second_goal[:2]) <= demo.resolution
+
+    # The late joiner then follows live plans like any subscriber.
+    newest = kv(plan_ok(h, start, goal))["plan_stamp"]
+    assert spin(executor, lambda: len(late.got["smoothed"]) == 2, 5.0)
+    assert stamp_of("smoothed", late.got["smoothed"][-1]) == newest
+
+
+# ============================================================================ smoother faults
+@pytest.fixture
+def osqp_not_converging(monkeypatch):
+    """OSQP stops after one ADMM iteration without polishing: status 'maximum iterations
+    reached', which the minimum snap solver must not accept."""
+    monkeypatch.setitem(ms._DEFAULT_OSQP_SETTINGS, "max_iter", 1)
+    monkeypatch.setitem(ms._DEFAULT_OSQP_SETTINGS, "polishing", False)
+
+
+@pytest.fixture
+def kkt_failing(monkeypatch):
+    def singular(*args, **kwargs):
+        raise ms.MinSnapError("KKT solve failed: forced singular matrix (test)")
+
+    monkeypatch.setattr(ms, "_solve_kkt", singular)
+
+
+def room_plan() -> tuple:
+    grid = room_map()
+    return grid, (*grid.cell_to_world(3, 3), 0.0), (*grid.cell_to_world(25, 35), 0.0)
+
+
+def on_polyline(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
+    """Distance (m) of each point to a polyline."""
+    a, b = polyline[:-1], polyline[1:]
+    ab = b - a
+    t = np.einsum("nkd,kd->nk", points[:, None, :] - a[None], ab) / np.einsum("kd,kd->k", ab, ab)
+    closest = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]
+    return np.linalg.norm(points[:, None, :] - closest, axis=2).min(axis=1)
+
+
+def test_osqp_not_converging_falls_back_to_exact_kkt(osqp_not_converging):
+    grid, start, goal = room_plan()
+    r = Planner(PlannerConfig(robot_radius_m=0.1)).plan(grid, start, goal)
+    assert r.ok and r.smoother_info["fallback"] == "kkt" and r.smoother_info["solver"] == "kkt"
+    assert "OSQP failed" in r.smoother_info["message"]
+    assert "maximum iterations" in r.smoother_info["message"].lower()
+    assert r.message.startswith("smoother fell back to kkt")
+    assert r.metrics["smoother_fallback"] == "kkt" and r.metrics["collision_free"] is True
+    assert np.isfinite(r.metrics["integrated_snap_sq"])  # still a minimum snap polynomial
+    assert inflate(grid, 0.1).points_free(r.smoothed[:, :2]).all()
+
+
+def test_osqp_and_kkt_failing_fall_back_to_timed_critical_path(osqp_not_converging, kkt_failing):
+    grid, start, goal = room_plan()
+    cfg = PlannerConfig(robot_radius_m=0.1, max_velocity=0.4, max_acceleration=0.8)
+    r = Planner(cfg).plan(grid, start, goal)
+    assert r.ok and r.smoother_info["fallback"] == "stop_and_turn"
+    assert r.smoother_info["solver"] == "none"
+    assert "forced singular" in r.smoother_info["message"]
+    assert "stop-and-turn" in r.message and r.message.startswith("smoother fell back to")
+    assert r.metrics["collision_free"] is True
+    pts = r.smoothed[:, :2]
+    assert on_polyline(pts, r.critical).max() < 1e-9  # exactly on the critical path,
+    assert np.allclose(pts[[0, -1]], r.critical[[0, -1]])  # from start to goal,
+    assert r.metrics["max_speed"] <= 0.4 + 1e-9  # timed within the limits
+    assert r.metrics["max_acceleration"] <= 0.8 + 1e-9
+    assert math.isinf(r.metrics["integrated_jerk_sq"])  # it stops and turns at each node
+
+
+@pytest.mark.parametrize("faults, fallback, solver", [
+    (("osqp_not_converging",), "kkt", "kkt"),
+    (("osqp_not_converging", "kkt_failing"), "stop_and_turn", "none"),
+], ids=["osqp_fails", "osqp_and_kkt_fail"])
+def test_node_reports_smoother_fallback(request, rclpy_context, executor, spin, faults,
+                                        fallback, solver):
+    for name in faults:
+        request.getfixturevalue(name)
+    planner, h = start_nodes(rclpy_context, executor, spin, robot_radius=0.1)
+    logs: list[Log] = []
+    h.node.create_subscription(Log, "/rosout", logs.append, QoSProfile(
+        depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    grid, start, goal = room_plan()
+    h.send_map(grid)
+    d = plan_ok(h, start, goal)
+    values = kv(d)
+    assert d.level == DiagnosticStatus.WARN  # ok, but degraded
+    assert values["smoother_fallback"] == fallback and values["smoother_solver"] == solver
+    assert f"smoother fell back to {fallback}" in values["message"]
+    line = f"plan {values['request_id']} (goal_pose) ok: "
+    assert h.spin(lambda: any(m.msg.startswith(line) and m.level == Log.WARN for m in logs))
+    assert h.spin(lambda: bool(h.got["smoothed"]))
+    pts = conv.path_to_array(h.got["smoothed"][-1])[:, :2]
+    assert inflate(grid, 0.1).points_free(pts).all()
