@@ -214,6 +214,7 @@ def visible_from(blocked: np.ndarray, anchor: Cell, targets: np.ndarray) -> np.n
     chunk that touches a blocked cell, so blocked segments cost little even when they are long.
     """
     targets = np.asarray(targets, dtype=np.int64).reshape(-1, 2)
+    blocked = np.asarray(blocked, dtype=bool)
     out = np.zeros(len(targets), dtype=bool)
     h, w = blocked.shape
     r0, c0 = int(anchor[0]), int(anchor[1])
@@ -559,6 +560,7 @@ def critical_nodes(blocked: np.ndarray, path: np.ndarray, method: str = "paper")
     path = path.astype(np.int64)
     if len(path) <= 2:
         return path.copy()
+    blocked = np.asarray(blocked, dtype=bool)
     if method == "paper":
         return path[_paper_indices(blocked, path, literal=False)]
     if method == "paper_literal":
@@ -687,6 +689,7 @@ def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_passes: int = 100) ->
 
     The best shortening move (shortest a..c) is applied. ``max_passes`` bounds the sweeps.
     """
+    blocked = np.asarray(blocked, dtype=bool)
     pts = [(int(r), int(c)) for r, c in np.asarray(nodes).reshape(-1, 2)]
     if len(pts) <= 2:
         return np.array(pts, dtype=np.int64).reshape(-1, 2)
