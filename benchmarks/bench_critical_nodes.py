@@ -89,12 +89,14 @@ def bench_methods(maps: Path, repeats: int) -> None:
     print(f"critical_nodes, median of {repeats} runs; len = length / 8-connected optimum")
     print(f"{'map':>15} {'raw':>8} {'nodes':>6} {'len':>6} | " +
           " | ".join(f"{m:>19}" for m in METHODS))
-    print(f"{'':>15} {'':>8} {'':>6} {'':>6} | " + " | ".join(f"{'ms  nodes   len':>19}" for _ in METHODS))
+    print(f"{'':>15} {'':>8} {'':>6} {'':>6} | "
+          + " | ".join(f"{'ms  nodes   len':>19}" for _ in METHODS))
     for name, length in cases:
         blocked = blocked_of(maps, name)
         sg = SearchGrid(blocked)
         sc = pick_scenario(maps, name, length)
-        for label, kw in (("astar", dict(algorithm="astar")), ("greedy", dict(algorithm="optimized"))):
+        for label, kw in (("astar", dict(algorithm="astar")),
+                          ("greedy", dict(algorithm="optimized"))):
             res = search(sg, sc.start_cell, sc.goal_cell, **kw)
             raw = np.asarray(res.path)
             cols = []
@@ -113,7 +115,8 @@ def bench_methods(maps: Path, repeats: int) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--maps", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "maps")
+    ap.add_argument("--maps", type=Path,
+                    default=Path(__file__).resolve().parents[2] / "shared" / "maps")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     if not (args.maps / "movingai").is_dir():

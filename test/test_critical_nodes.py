@@ -195,7 +195,8 @@ def naive_farthest(blocked, path) -> list[int]:
     """Reference: from each anchor the last later node that is visible (brute force)."""
     keep, anchor = [0], 0
     while anchor < len(path) - 1:
-        vis = [j for j in range(anchor + 1, len(path)) if line_of_sight(blocked, path[anchor], path[j])]
+        vis = [j for j in range(anchor + 1, len(path))
+               if line_of_sight(blocked, path[anchor], path[j])]
         anchor = vis[-1] if vis else anchor + 1
         keep.append(anchor)
     return keep
@@ -232,7 +233,7 @@ def test_long_diagonal_touches_cells_at_every_vertex():
     blocked = np.zeros((5, 5), dtype=bool)
     blocked[1, 2] = True  # touches the segment only at the grid vertex (2, 2)
     assert not line_of_sight(blocked, (0, 0), (3, 3))
-    assert line_of_sight(blocked, (0, 0), (1, 1))  # stops at vertex (1, 1), which (1, 2) does not touch
+    assert line_of_sight(blocked, (0, 0), (1, 1))  # ends before vertex (2, 2)
     assert line_of_sight(blocked, (2, 0), (4, 2))  # parallel diagonal one row lower passes by
 
 
@@ -275,7 +276,8 @@ def test_same_cell_and_outside_grid():
     assert segment_cells((2, 2), (2, 2)).tolist() == [[2, 2]]
     assert not line_of_sight(blocked, (0, 0), (0, 3))
     assert not line_of_sight(blocked, (-1, 0), (0, 0))
-    assert visible_from(blocked, (0, 0), np.array([[0, 3], [-1, 0], [0, 2]])).tolist() == [False, False, True]
+    targets = np.array([[0, 3], [-1, 0], [0, 2]])
+    assert visible_from(blocked, (0, 0), targets).tolist() == [False, False, True]
 
 
 def test_blocked_endpoints_are_not_visible():
@@ -319,7 +321,8 @@ def test_segment_cells_are_an_ordered_connected_supercover():
         # are both odd, none otherwise
         vertices = g if (dr and dc and (dr // g) % 2 == 1 and (dc // g) % 2 == 1) else 0
         assert len(cells) == 1 + dr + dc + vertices
-        assert {tuple(c) for c in cells.tolist()} == {tuple(c) for c in exact_touched(a, b).tolist()}
+        exact = {tuple(c) for c in exact_touched(a, b).tolist()}
+        assert {tuple(c) for c in cells.tolist()} == exact
 
 
 # ------------------------------------------------------------------------------------------
@@ -334,7 +337,8 @@ def test_line_of_sight_matches_dense_sampling_on_random_grids():
         b = (int(rng.integers(h)), int(rng.integers(w)))
         if it % 4 == 0:  # exactly diagonal segments, the vertex-heavy case
             d = int(rng.integers(-24, 25))
-            b = (int(np.clip(a[0] + d, 0, h - 1)), int(np.clip(a[1] + d * rng.choice([-1, 1]), 0, w - 1)))
+            b = (int(np.clip(a[0] + d, 0, h - 1)),
+                 int(np.clip(a[1] + d * rng.choice([-1, 1]), 0, w - 1)))
         expected = dense_free(blocked, a, b)
         assert line_of_sight(blocked, a, b) == expected, (a, b)
         assert cn._los_walk(blocked, *a, *b) == expected
@@ -429,7 +433,8 @@ def l_shaped_room():
     """7x7 room with a wall in the lower left: the L path turns once at (1, 1)."""
     blocked = np.zeros((7, 7), dtype=bool)
     blocked[2:, :5] = True
-    path = np.array([[6, 5], [5, 5], [4, 5], [3, 5], [2, 5], [1, 5], [1, 4], [1, 3], [1, 2], [1, 1]])
+    path = np.array([[6, 5], [5, 5], [4, 5], [3, 5], [2, 5], [1, 5],
+                     [1, 4], [1, 3], [1, 2], [1, 1]])
     return blocked, path
 
 
@@ -471,7 +476,8 @@ def test_theta_leaves_the_raw_path_to_hug_the_obstacle():
     on_path = {tuple(p) for p in path.tolist()}
     assert any(tuple(p) not in on_path for p in th.tolist())
     # it reaches the any-angle optimum over cell centres (brute force over all free centres)
-    assert path_length(th) == pytest.approx(visibility_graph_optimum(blocked, (4, 0), (4, 8)), abs=1e-9)
+    best = visibility_graph_optimum(blocked, (4, 0), (4, 8))
+    assert path_length(th) == pytest.approx(best, abs=1e-9)
     assert path_length(th) < path_length(fp) - 1.0
 
 
@@ -524,8 +530,10 @@ def test_all_methods_on_random_grids(case):
         out = critical_nodes(blocked, path, method)
         assert_valid_output(blocked, path, out, method)
     if len(path) > 2:
-        assert critical_nodes(blocked, path, "paper").tolist() == path[naive_paper(blocked, path)].tolist()
-        assert critical_nodes(blocked, path, "farthest").tolist() == path[naive_farthest(blocked, path)].tolist()
+        paper = critical_nodes(blocked, path, "paper")
+        assert paper.tolist() == path[naive_paper(blocked, path)].tolist()
+        far = critical_nodes(blocked, path, "farthest")
+        assert far.tolist() == path[naive_farthest(blocked, path)].tolist()
         th = critical_nodes(blocked, path, "theta")
         assert path_length(th) <= path_length(critical_nodes(blocked, path, "farthest")) + 1e-9
 

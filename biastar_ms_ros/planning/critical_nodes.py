@@ -23,13 +23,13 @@ Critical node methods (``critical_nodes(..., method=...)``)
 ``paper``         Steps 1-4 of the paper: walk from the anchor along the path while the straight
                   segment anchor->node is free; at the first blocked node the PREVIOUS node becomes
                   critical and the new anchor.
-``paper_literal`` The paper's Step 2/3 read word by word: both the previous and the current node are
-                  marked critical and the current node becomes the new anchor (kept only to reproduce
-                  the paper's node counts; it keeps one redundant raw step per turn).
+``paper_literal`` The paper's Step 2/3 read word by word: both the previous and the current node
+                  are marked critical and the current node becomes the new anchor (kept only to
+                  reproduce the paper's node counts; it keeps one redundant raw step per turn).
 ``farthest``      From each anchor jump to the farthest LATER path node that is visible (all later
                   nodes are tested, visibility is not monotone along a path).
-``fixed_point``   ``farthest`` forward, then backward over the reversed result, repeated until no node
-                  can be dropped.
+``fixed_point``   ``farthest`` forward, then backward over the reversed result, repeated until no
+                  node can be dropped.
 ``theta``         Any-angle string pulling (:func:`theta_pull`): ``farthest`` first, then nodes may
                   move OFF the raw path (to other free cell centres) while every segment stays
                   line-of-sight free: dropping nodes whose neighbours see each other, corner cutting
@@ -113,10 +113,10 @@ def _crossing_cells(r0: int, c0: int, dr: np.ndarray, dc: np.ndarray, k: np.ndar
     """Cells touched where segments from centre (r0, c0) cross their k-th ROW grid line.
 
     ``dr``, ``dc`` (A, 1) int offsets to the target cells, ``k`` (K,) or (A, K) crossing indices
-    (1 based, <= |dr|; callers clamp or mask the rest). The crossing point lies between rows rb and ra; its column
-    coordinate is x = Nx / (2|dr|) with Nx = (2 c0 + 1)|dr| + dc (2k - 1). If x is an integer the
-    point is a grid vertex and columns x-1 and x are both touched. Returns (rb, ra, col, exact).
-    For column crossings call with rows and columns swapped.
+    (1 based, <= |dr|; callers clamp or mask the rest). The crossing point lies between rows rb
+    and ra; its column coordinate is x = Nx / (2|dr|) with Nx = (2 c0 + 1)|dr| + dc (2k - 1).
+    If x is an integer the point is a grid vertex and columns x-1 and x are both touched.
+    Returns (rb, ra, col, exact). For column crossings call with rows and columns swapped.
     """
     adr = np.abs(dr)
     sr = np.where(dr >= 0, 1, -1)  # dr == 0: keeps masked garbage indices in range
@@ -192,12 +192,13 @@ def segment_cells(a: Cell, b: Cell) -> np.ndarray:
     nr, nc = abs(dr), abs(dc)
     sr = 1 if dr > 0 else -1
     sc = 1 if dc > 0 else -1
-    keys = np.concatenate([(2 * np.arange(1, nr + 1) - 1) * nc, (2 * np.arange(1, nc + 1) - 1) * nr])
+    keys = np.concatenate([np.arange(1, 2 * nr, 2) * nc, np.arange(1, 2 * nc, 2) * nr])
     is_row = np.concatenate([np.ones(nr, dtype=np.int64), np.zeros(nc, dtype=np.int64)])
     order = np.lexsort((1 - is_row, keys))  # by key, row crossing first at a vertex
     keys, is_row = keys[order], is_row[order]
     steps = np.stack([is_row * sr, (1 - is_row) * sc], axis=1)
-    cells = np.vstack([np.array([[r0, c0]], dtype=np.int64), np.array([[r0, c0]]) + np.cumsum(steps, axis=0)])
+    start = np.array([[r0, c0]], dtype=np.int64)
+    cells = np.vstack([start, start + np.cumsum(steps, axis=0)])
     # a row event i and a column event i+1 at the same parameter: the segment meets a grid vertex
     vertex = np.nonzero((keys[:-1] == keys[1:]) & (is_row[:-1] == 1) & (is_row[1:] == 0))[0]
     if vertex.size:
@@ -347,7 +348,8 @@ def _cone_table(radius: int) -> tuple[np.ndarray, np.ndarray]:
     d = np.arange(-radius, radius + 1, dtype=float)
     y = d[:, None, None] + np.array([-0.5, -0.5, 0.5, 0.5])
     x = d[None, :, None] + np.array([-0.5, 0.5, -0.5, 0.5])
-    ang = np.arctan2(np.broadcast_to(y, (len(d), len(d), 4)), np.broadcast_to(x, (len(d), len(d), 4)))
+    shape = (len(d), len(d), 4)
+    ang = np.arctan2(np.broadcast_to(y, shape), np.broadcast_to(x, shape))
     lo, hi = ang.min(axis=2), ang.max(axis=2)
     behind = np.abs(hi - lo) > math.pi
     lo[behind] = np.abs(ang[behind]).min(axis=1)  # corners at +-(pi - a): keep [pi - a, pi]
@@ -588,7 +590,8 @@ def _cell_at(b: Cell, a: Cell, s: float) -> Cell:
 
     It is one of the cells the segment b->a passes through, so it is free if that segment is.
     """
-    return (int(math.floor(b[0] + 0.5 + s * (a[0] - b[0]))), int(math.floor(b[1] + 0.5 + s * (a[1] - b[1]))))
+    return (int(math.floor(b[0] + 0.5 + s * (a[0] - b[0]))),
+            int(math.floor(b[1] + 0.5 + s * (a[1] - b[1]))))
 
 
 def _cut_corner(blocked: np.ndarray, a: Cell, b: Cell, c: Cell) -> tuple[float, list[Cell]] | None:
@@ -632,7 +635,8 @@ def _slide(blocked: np.ndarray, a: Cell, b: Cell, c: Cell) -> tuple[float, list[
     return None
 
 
-def _flip(blocked: np.ndarray, a: Cell, b: Cell, c: Cell, reach: int = 8) -> tuple[float, list[Cell]] | None:
+def _flip(blocked: np.ndarray, a: Cell, b: Cell, c: Cell,
+          reach: int = 8) -> tuple[float, list[Cell]] | None:
     """Move ``b`` to the other side of an obstacle that blocks a->c (a change of homotopy).
 
     Samples a->c twice per cell; for each run of blocked samples, tries free cells 1..``reach``
