@@ -25,15 +25,37 @@ from biastar_ms_ros.planning.min_snap import (
     smooth_safe,
     solve_coefficients,
 )
-from biastar_ms_ros.planning.trajectory import Limits, densify_polyline, trajectory_metrics
+from biastar_ms_ros.planning.trajectory import (
+    Limits,
+    densify_polyline,
+    stop_and_turn_trajectory,
+    trajectory_metrics,
+)
 
 LIM = Limits(max_velocity=0.5, max_acceleration=1.0)
+#: The old pipeline: no splitting of long segments (keeps the knots == the input points).
+NO_SPLIT = {"max_segment_length_m": None}
 ZIGZAG = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [2.0, 1.5], [3.0, 0.0], [4.5, 0.2]])
 
 
 def _random_walk(n: int, seed: int = 0, step: float = 1.0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     return np.cumsum(rng.uniform(-step, step, (n, 2)), axis=0) + np.array([12.0, -7.0])
+
+
+def _knots(points: np.ndarray, limits: Limits = LIM) -> np.ndarray:
+    """The control points minimum_snap uses by default: cleaned, long segments split."""
+    cleaned = ms.remove_duplicate_points(points, ms.MIN_SEGMENT_LENGTH_M)
+    return ms.split_long_segments(cleaned, ms.auto_segment_length(cleaned, limits))
+
+
+def _assert_contains_in_order(knots: np.ndarray, points: np.ndarray) -> None:
+    """Every point of ``points`` is (exactly) one of ``knots``, in the same order."""
+    j = 0
+    for p in points:
+        while j < len(knots) and not np.array_equal(knots[j], p):
+            j += 1
+        assert j < len(knots), f"{p} missing from the knots"
 
 
 def _assert_constraints(poly: PiecewisePolynomial, points: np.ndarray, rel: float = 1e-6) -> None:
@@ -66,8 +88,10 @@ def test_osqp_and_kkt_agree(points):
 
 @pytest.mark.parametrize("solver", ["osqp", "kkt"])
 def test_continuity_ends_and_control_points(solver):
-    pts = _random_walk(21, seed=1)
-    poly = minimum_snap(pts, LIM, solver=solver)
+    raw = _random_walk(21, seed=1)
+    poly = minimum_snap(raw, LIM, solver=solver)
+    pts = _knots(raw)  # the input points plus the pieces of the long segments
+    _assert_contains_in_order(pts, raw)
     assert poly.solver_used == solver
     _assert_constraints(poly, pts)
     # direct evaluation: continuity of p, v, a, j from both sides of every interior knot
@@ -88,9 +112,12 @@ def test_extra_control_points_are_quarter_points_and_used():
     ext = add_extra_control_points(pts)
     assert ext.shape == (9, 2)
     assert np.allclose(ext[:5, 0], [0, 1, 2, 3, 4]) and np.allclose(ext[4:, 1], [0, 0.5, 1, 1.5, 2])
-    poly = minimum_snap(pts, LIM, extra_control_points=True)
+    poly = minimum_snap(pts, LIM, extra_control_points=True, **NO_SPLIT)
     assert poly.num_segments == 8
     assert np.allclose(poly.evaluate(poly.knot_times), ext, atol=1e-9)
+    split = minimum_snap(pts, LIM, extra_control_points=True)  # default: 1 m pieces split further
+    assert split.num_segments == 24
+    _assert_contains_in_order(split.control_points, ext)
 
 
 # ---------------------------------------------------------------------------------------
@@ -127,12 +154,12 @@ def test_coefficients_invariant_under_global_time_scaling():
     assert p2.max_acceleration() == pytest.approx(p1.max_acceleration() / 4.0)
 
 
-@pytest.mark.parametrize("method", ["trapezoid", "proportional", "uniform"])
+@pytest.mark.parametrize("method", ["profile", "trapezoid", "proportional", "uniform"])
 def test_time_allocation_variants(method):
     t = allocate_segment_times(ZIGZAG, LIM, method)
     assert t.shape == (ZIGZAG.shape[0] - 1,) and np.all(t > 0)
     poly = minimum_snap(ZIGZAG, LIM, time_allocation=method)
-    _assert_constraints(poly, ZIGZAG)
+    _assert_constraints(poly, _knots(ZIGZAG))
     with pytest.raises(ValueError):
         allocate_segment_times(ZIGZAG, LIM, "bogus")
 
@@ -156,9 +183,11 @@ def test_short_first_segment_stays_near_the_polyline():
         xy, _ = poly.sample_by_spacing(0.01)
         return float(tree.query(xy)[0].max())
 
-    assert deviation(minimum_snap(pts, LIM)) < 1.5
+    assert deviation(minimum_snap(pts, LIM)) < 0.1  # default: split + profile + refinement
+    old = {"time_allocation": "trapezoid", "refine_iterations": 0, **NO_SPLIT}
+    assert deviation(minimum_snap(pts, LIM, **old)) < 1.5
     # documents why the limit exists: raw trapezoid times swing the curve metres away
-    assert deviation(minimum_snap(pts, LIM, max_time_ratio=None)) > 5.0
+    assert deviation(minimum_snap(pts, LIM, max_time_ratio=None, **old)) > 5.0
 
 
 def test_root_found_maxima_match_dense_sampling():
@@ -227,7 +256,7 @@ def test_snap_cost_exact_and_lower_than_stopping_at_every_point():
 def test_two_points_is_the_closed_form_septic():
     pts = np.array([[1.0, 2.0], [4.0, 6.0]])
     for solver in ("osqp", "kkt"):
-        poly = minimum_snap(pts, LIM, solver=solver)
+        poly = minimum_snap(pts, LIM, solver=solver, **NO_SPLIT)
         expected = np.outer([0, 0, 0, 0, 35, -84, 70, -20], pts[1] - pts[0])
         expected[0] += pts[0]
         assert np.allclose(poly.coefficients[0], expected, atol=1e-5)
@@ -247,17 +276,18 @@ DEGENERATE = {
 }
 
 
+@pytest.mark.parametrize("split", [False, True], ids=["no_split", "split"])
 @pytest.mark.parametrize("name", sorted(DEGENERATE))
 @pytest.mark.parametrize("solver", ["osqp", "kkt"])
-def test_degenerate_inputs_are_finite(name, solver):
+def test_degenerate_inputs_are_finite(name, solver, split):
     pts = DEGENERATE[name]
-    poly = minimum_snap(pts, LIM, solver=solver)
+    poly = minimum_snap(pts, LIM, solver=solver, **({} if split else NO_SPLIT))
     traj = poly.sample(0.05)
     for k in ("t", "x", "y", "vx", "vy", "ax", "ay", "jx", "jy", "heading"):
         assert np.all(np.isfinite(getattr(traj, k))), k
     assert poly.solver_used in ("osqp", "kkt")
     cleaned = ms.remove_duplicate_points(pts, ms.MIN_SEGMENT_LENGTH_M)
-    assert np.allclose(poly.control_points, cleaned, atol=1e-8)
+    assert np.allclose(poly.control_points, _knots(pts) if split else cleaned, atol=1e-8)
     assert np.array_equal(traj.positions()[-1], cleaned[-1])
     assert traj.speeds().max() <= LIM.max_velocity * (1 + 1e-6)
     m = trajectory_metrics(traj, polynomial=poly)
@@ -266,7 +296,7 @@ def test_degenerate_inputs_are_finite(name, solver):
     if name == "collinear":
         assert np.max(np.abs(traj.x - traj.y)) < 1e-9  # stays on the line
     if name == "duplicates":
-        assert poly.num_segments == 2
+        assert poly.num_segments == (8 if split else 2)
 
 
 def test_single_point_and_start_equals_goal():
@@ -294,7 +324,7 @@ def test_random_polylines_give_finite_constrained_trajectories(raw):
         return
     poly = minimum_snap(pts, LIM, solver="kkt")
     assert np.all(np.isfinite(poly.coefficients)) and np.all(poly.durations > 0)
-    assert np.allclose(poly.control_points, cleaned, atol=1e-6 * max(1.0, np.abs(cleaned).max()))
+    assert np.allclose(poly.control_points, _knots(pts), atol=1e-6 * max(1.0, np.abs(cleaned).max()))
     assert poly.max_speed() <= LIM.max_velocity * (1 + 1e-9)
 
 
@@ -325,7 +355,7 @@ def test_forced_osqp_failure_falls_back_to_kkt():
     pts = ZIGZAG
     poly = minimum_snap(pts, LIM, solver="osqp", osqp_settings={"max_iter": 1, "polishing": False})
     assert poly.solver_used == "kkt" and "osqp_error" in poly.info and "OSQP failed" in poly.message
-    _assert_constraints(poly, pts)
+    _assert_constraints(poly, _knots(pts))
     res = smooth_safe(pts, LIM, lambda xy: np.ones(len(xy), bool), 0.05,
                       osqp_settings={"max_iter": 1, "polishing": False})
     assert res.solver_used == "kkt" and res.fallback == "kkt" and res.collision_free
@@ -374,11 +404,12 @@ def _l_corridor():
 
 
 def test_plain_minimum_snap_cuts_the_corner_and_the_loop_fixes_it():
+    # without splitting the two 2.7 m segments the curve cuts the corner
     is_free, pts = _l_corridor()
-    plain = minimum_snap(pts, LIM)
+    plain = minimum_snap(pts, LIM, **NO_SPLIT)
     xy, _ = plain.sample_by_spacing(RES / 2)
     assert not np.all(is_free(xy))  # the test is meaningful: plain min-snap collides
-    res = smooth_safe(pts, LIM, is_free, RES / 2)
+    res = smooth_safe(pts, LIM, is_free, RES / 2, **NO_SPLIT)
     assert res.status == "ok" and res.method == "minimum_snap"
     if res.fallback == "stop_and_turn":
         assert res.polynomial is None and "stop-and-turn" in res.message
@@ -393,7 +424,7 @@ def test_plain_minimum_snap_cuts_the_corner_and_the_loop_fixes_it():
 
 def test_collision_loop_without_budget_falls_back_to_stop_and_turn():
     is_free, pts = _l_corridor()
-    res = smooth_safe(pts, LIM, is_free, RES / 2, max_insertions=0)
+    res = smooth_safe(pts, LIM, is_free, RES / 2, max_insertions=0, **NO_SPLIT)
     assert res.fallback == "stop_and_turn" and res.polynomial is None
     assert res.collision_free and "stop-and-turn" in res.message
     assert np.all(is_free(res.trajectory.positions()))
@@ -428,7 +459,8 @@ def test_method_aliases_and_bezier_is_not_repaired():
 
 def test_smooth_safe_trajectory_matches_polyline_when_free():
     pts = ZIGZAG
-    res = smooth_safe(pts, LIM, lambda xy: np.ones(len(xy), bool), 0.05, extra_control_points=True)
+    res = smooth_safe(pts, LIM, lambda xy: np.ones(len(xy), bool), 0.05, extra_control_points=True,
+                      **NO_SPLIT)
     assert res.collision_fixes == 0 and res.fallback is None and res.collision_free
     assert res.control_points.shape[0] == 4 * pts.shape[0] - 3
     assert np.array_equal(res.trajectory.positions()[-1], pts[-1])
@@ -449,5 +481,5 @@ def test_heading_starts_in_the_direction_of_motion():
 def test_osqp_failure_then_collision_fallback_keeps_the_solver_note():
     is_free, pts = _l_corridor()
     res = smooth_safe(pts, LIM, is_free, RES / 2, max_insertions=0,
-                      osqp_settings={"max_iter": 1, "polishing": False})
+                      osqp_settings={"max_iter": 1, "polishing": False}, **NO_SPLIT)
     assert res.fallback == "stop_and_turn" and "OSQP failed" in res.message

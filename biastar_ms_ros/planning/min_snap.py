@@ -63,6 +63,7 @@ polyline and say so.  Solver fallback chain: OSQP -> KKT -> stop-and-turn.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Callable, Optional
@@ -75,7 +76,9 @@ from .trajectory import (
     Limits,
     Trajectory,
     as_points,
+    cornering_knot_speeds,
     densify_polyline,
+    profile_segment_times,
     remove_duplicate_points,
     rest_to_rest_time,
     sample_times,
@@ -131,9 +134,9 @@ def constraint_errors(coeffs: np.ndarray, durations: np.ndarray, points: np.ndar
         d1 = np.sum(dc, axis=1) / t[:, None] ** r
         cont.append(float(np.max(np.abs(d1[:-1] - d0[1:]))) if t.shape[0] > 1 else 0.0)
         ends.append(float(max(np.max(np.abs(d0[0])), np.max(np.abs(d1[-1])))))
-        grid = np.linspace(0.0, 1.0, 9)  # a scale for relative tests, no need for exact maxima
-        vals = np.stack([_horner(dc, np.full(t.shape[0], g)) for g in grid], axis=0)
-        scale.append(float(np.max(np.hypot(vals[..., 0], vals[..., 1]) / t[None, :] ** r)))
+        # a scale for relative tests on a 9-point grid, no need for exact maxima
+        vals = np.matmul(_derivative_basis(9, r), c)  # (S, 9, 2)
+        scale.append(float(np.max(np.hypot(vals[..., 0], vals[..., 1]) / t[:, None] ** r)))
     return {"position": position, "continuity": cont, "ends": ends, "scale": scale}
 
 
@@ -162,6 +165,45 @@ def _falling(j: int, r: int) -> float:
     for k in range(j - r + 1, j + 1):
         out *= k
     return out
+
+
+@functools.lru_cache(maxsize=16)
+def _derivative_basis(num_points: int, order: int) -> np.ndarray:
+    """(G, 8) matrix B with (B @ c)[g] = d^order p / dtau^order at tau_g = g / (G - 1).
+
+    ``np.matmul(B, coeffs)`` evaluates (S, 8, D) coefficients on the grid -> (S, G, D).
+    """
+    tau = np.linspace(0.0, 1.0, num_points)
+    out = np.zeros((num_points, N_COEF))
+    for j in range(order, N_COEF):
+        out[:, j] = _falling(j, order) * tau ** (j - order)
+    out.setflags(write=False)
+    return out
+
+
+@functools.lru_cache(maxsize=16)
+def _bernstein_matrix(degree: int) -> np.ndarray:
+    """(n+1, n+1) matrix M with Bernstein coefficients b = M @ a of the power-basis
+    coefficients a (ascending) of a degree-n polynomial on [0, 1]: b_k = sum_{j<=k}
+    C(k, j) / C(n, j) a_j."""
+    n = int(degree)
+    m = np.zeros((n + 1, n + 1))
+    for k in range(n + 1):
+        for j in range(k + 1):
+            m[k, j] = math.comb(k, j) / math.comb(n, j)
+    m.setflags(write=False)
+    return m
+
+
+def norm_upper_bound_on_unit_interval(coeffs: np.ndarray) -> np.ndarray:
+    """(S,) upper bound of max over tau in [0, 1] of |p_i(tau)| (Euclidean over axes).
+
+    The curve lies in the convex hull of its Bernstein control points and the norm is
+    convex, so the largest control-point norm bounds it (typically within ~10-30 %).
+    ``coeffs`` (S, n, D) ascending power basis.
+    """
+    b = np.matmul(_bernstein_matrix(coeffs.shape[1] - 1), coeffs)
+    return np.sqrt(np.max(np.sum(b * b, axis=2), axis=1))
 
 
 def cost_matrix(order: int) -> np.ndarray:
@@ -314,8 +356,10 @@ class PiecewisePolynomial:
         """Same path with every duration multiplied by ``k`` (> 0): v / k, a / k^2."""
         info = dict(self.info)
         info["time_scale"] = float(info.get("time_scale", 1.0)) * float(k)
-        return PiecewisePolynomial(self.coefficients.copy(), self.durations * float(k),
-                                   self.solver_used, self.message, info, self.points)
+        out = PiecewisePolynomial(self.coefficients.copy(), self.durations * float(k),
+                                  self.solver_used, self.message, info, self.points)
+        out.__dict__["_unit_max_cache"] = dict(self.__dict__.get("_unit_max_cache", {}))
+        return out
 
     # ---- evaluation ------------------------------------------------------------------
     def _locate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -347,30 +391,64 @@ class PiecewisePolynomial:
     def sample(self, sample_period_s: float) -> Trajectory:
         """Uniform samples every ``sample_period_s`` seconds plus the final time."""
         t = sample_times(self.duration_s, sample_period_s)
-        pos = self.evaluate(t, 0)
+        idx, tau = self._locate(t)
+        c = self.coefficients[idx]
+        d = [_horner(derivative_coefficients(c, r), tau) / (self.durations[idx] ** r)[:, None]
+             for r in range(4)]
         if self.points is not None:
-            pos[0] = self.points[0]
-            pos[-1] = self.points[-1]
+            d[0][0] = self.points[0]
+            d[0][-1] = self.points[-1]
         return Trajectory.from_derivatives(
-            t, pos, self.evaluate(t, 1), self.evaluate(t, 2), self.evaluate(t, 3),
+            t, d[0], d[1], d[2], d[3],
             jerk_squared_integral=self.jerk_cost(), snap_squared_integral=self.snap_cost(),
         )
 
+    def _unit_maxima(self, order: int) -> np.ndarray:
+        """(S,) max over tau of |d^order p / dtau^order| (root-found).
+
+        Independent of the durations, so it is computed once per coefficient array and
+        shared with :meth:`time_scaled` copies (do not modify ``coefficients`` in place).
+        """
+        cache = self.__dict__.setdefault("_unit_max_cache", {})
+        if order not in cache:
+            cache[order] = max_norm_on_unit_interval(derivative_coefficients(self.coefficients, order))
+        return cache[order]
+
     def segment_max_speed(self) -> np.ndarray:
         """(S,) maximum speed (m/s) on each segment (root-found)."""
-        return max_norm_on_unit_interval(derivative_coefficients(self.coefficients, 1)) / self.durations
+        return self._unit_maxima(1) / self.durations
 
     def segment_max_acceleration(self) -> np.ndarray:
         """(S,) maximum acceleration magnitude (m/s^2) on each segment (root-found)."""
-        return max_norm_on_unit_interval(derivative_coefficients(self.coefficients, 2)) / self.durations ** 2
+        return self._unit_maxima(2) / self.durations ** 2
+
+    def _global_max(self, order: int) -> float:
+        """max over the trajectory of |d^order p / dt^order| (SI), root-found.
+
+        Exact like ``max(segment_max_...)`` but root-finds only the segments whose
+        Bernstein upper bound reaches the largest sampled value (usually a few).
+        """
+        cache = self.__dict__.setdefault("_unit_max_cache", {})
+        scale = self.durations ** order
+        if order in cache:
+            return float(np.max(cache[order] / scale))
+        dc = derivative_coefficients(self.coefficients, order)
+        if self.coefficients.shape[1] != N_COEF:  # pragma: no cover - another degree
+            return float(np.max(self._unit_maxima(order) / scale))
+        grid = np.matmul(_derivative_basis(PEAK_GRID, order), self.coefficients)
+        sampled = np.sqrt(np.max(np.sum(grid * grid, axis=2), axis=1)) / scale
+        bound = norm_upper_bound_on_unit_interval(dc) / scale
+        cand = np.nonzero(bound >= np.max(sampled))[0]
+        exact = max_norm_on_unit_interval(dc[cand]) / scale[cand]
+        return float(max(np.max(exact), np.max(sampled)))
 
     def max_speed(self) -> float:
-        """Maximum speed (m/s) over the whole trajectory."""
-        return float(np.max(self.segment_max_speed()))
+        """Maximum speed (m/s) over the whole trajectory (root-found)."""
+        return self._global_max(1)
 
     def max_acceleration(self) -> float:
-        """Maximum acceleration magnitude (m/s^2) over the whole trajectory."""
-        return float(np.max(self.segment_max_acceleration()))
+        """Maximum acceleration magnitude (m/s^2) over the whole trajectory (root-found)."""
+        return self._global_max(2)
 
     def _cost(self, order: int) -> float:
         q = cost_matrix(order)
@@ -396,15 +474,25 @@ class PiecewisePolynomial:
         speed = np.hypot(v[:, 0], v[:, 1]).reshape(s, nodes)
         return float(np.sum(speed @ (0.5 * w)))
 
-    def sample_by_spacing(self, max_spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
+    def sample_by_spacing(self, max_spacing_m: float,
+                          max_samples: float = 5e6) -> tuple[np.ndarray, np.ndarray]:
         """Positions along the curve with arc length <= ``max_spacing_m`` between samples.
 
-        Per segment n_i = ceil(max_speed_i * T_i / spacing) equal steps in tau (both ends
-        included).  Returns (positions (M, 2) metres, segment index (M,) int).
+        Per segment n_i = ceil(B_i / spacing) equal steps in tau (both ends included),
+        B_i >= max over tau of |dp/dtau| (Bernstein bound, so B_i / n_i bounds the arc
+        length of a step).  Returns (positions (M, 2) metres, segment index (M,) int).
+        Raises ``ValueError`` if that would take more than ``max_samples`` samples (a
+        curve swinging absurdly far; callers treat it as a failed solve).
         """
         if not (max_spacing_m > 0.0 and math.isfinite(max_spacing_m)):
             raise ValueError("max_spacing_m must be finite and > 0")
-        bound = self.segment_max_speed() * self.durations  # >= arc length of segment
+        cache = self.__dict__.setdefault("_unit_max_cache", {})
+        # >= arc length of each segment: exact maxima when known, else the cheap bound
+        bound = cache[1] if 1 in cache else norm_upper_bound_on_unit_interval(
+            derivative_coefficients(self.coefficients, 1))
+        total = float(np.sum(np.ceil(bound / max_spacing_m)))
+        if not (total <= max_samples):
+            raise ValueError(f"sampling at {max_spacing_m} m would need {total:.3g} samples")
         n_int = np.maximum(1, np.ceil(bound / max_spacing_m).astype(np.int64))
         seg = np.repeat(np.arange(self.num_segments), n_int + 1)
         starts = np.concatenate(([0], np.cumsum(n_int + 1)[:-1]))
@@ -447,23 +535,33 @@ def limit_neighbour_ratio(durations: np.ndarray, max_ratio: float) -> np.ndarray
 
 
 def allocate_segment_times(
-    points: np.ndarray, limits: Limits, method: str = "trapezoid", max_ratio: Optional[float] = 5.0
+    points: np.ndarray, limits: Limits, method: str = "profile", max_ratio: Optional[float] = 5.0
 ) -> np.ndarray:
     """Initial segment durations (S,) in seconds for control points (S+1, 2) metres.
 
+    ``'profile'`` (default): one trapezoidal speed profile over the whole polyline that
+    does *not* stop at the control points: every vertex is passed at a cornering speed
+    from its turn angle (straight-on vertices, e.g. inserted midpoints or the extra
+    quarter points, at full speed), with acceleration only where the speed has to change
+    (:func:`~biastar_ms_ros.planning.trajectory.cornering_knot_speeds`,
+    :func:`~biastar_ms_ros.planning.trajectory.profile_segment_times`).
     ``'trapezoid'``: rest-to-rest trapezoidal profile per segment (see
-    :func:`~biastar_ms_ros.planning.trajectory.rest_to_rest_time`); ``'proportional'``:
-    length / v_max; ``'uniform'``: equal times.  Then, unless ``max_ratio`` is None, no
-    segment may be more than ``max_ratio`` times shorter than a neighbour
-    (:func:`limit_neighbour_ratio`): a tiny segment next to a long one otherwise gets a
-    duration so short that the optimum swings far off the polyline (e.g. a 0.07 m then
-    a 5 m segment from rest: 15 m off with pure trapezoid times, 1.3 m with the limit)
-    and the QP becomes badly conditioned.  Only ratios matter for the shape; the final
-    times are scaled afterwards so the limits hold.
+    :func:`~biastar_ms_ros.planning.trajectory.rest_to_rest_time`; the old default: it
+    plans a stop at every point, so long segments get relatively too little time and
+    the one global limit scale then slows down every other segment too);
+    ``'proportional'``: length / v_max; ``'uniform'``: equal times.  Then, unless
+    ``max_ratio`` is None, no segment may be more than ``max_ratio`` times shorter than
+    a neighbour (:func:`limit_neighbour_ratio`): a tiny segment next to a long one
+    otherwise gets a duration so short that the optimum swings far off the polyline
+    (e.g. a 0.07 m then a 5 m segment from rest: 15 m off with pure trapezoid times,
+    1.3 m with the limit) and the QP becomes badly conditioned.  Only ratios matter for
+    the shape; the final times are refined and scaled afterwards so the limits hold.
     """
     pts = as_points(points)
     lengths = np.hypot(*np.diff(pts, axis=0).T)
-    if method == "trapezoid":
+    if method == "profile":
+        t = profile_segment_times(lengths, cornering_knot_speeds(pts, limits), limits)
+    elif method == "trapezoid":
         t = rest_to_rest_time(lengths, limits)
     elif method == "proportional":
         t = lengths / limits.max_velocity
@@ -475,44 +573,316 @@ def allocate_segment_times(
     return t if max_ratio is None else limit_neighbour_ratio(t, max_ratio)
 
 
+def _hermite_matrices() -> tuple[np.ndarray, np.ndarray]:
+    """(M^-1, K) for degree 7: c = M^-1 D with D = (p, dp, d2p, d3p) (tau derivatives) at
+    tau = 0 and at tau = 1, and c^T Q_4 c = D^T K D.  M is a constant 8 x 8 matrix."""
+    m = np.zeros((N_COEF, N_COEF))
+    for r in range(4):
+        m[r, r] = _falling(r, r)
+        m[4 + r, :] = [_falling(j, r) for j in range(N_COEF)]
+    m_inv = np.linalg.solve(m, np.eye(N_COEF))  # constant 8 x 8, not the problem size
+    return m_inv, m_inv.T @ cost_matrix(4) @ m_inv
+
+
+_HERMITE_INV, _HERMITE_COST = _hermite_matrices()
+_F0, _F1, _POS = [1, 2, 3], [5, 6, 7], [0, 4]  # rows of D: start / end (v, a, j), positions
+_K00 = _HERMITE_COST[np.ix_(_F0, _F0)]
+_K11 = _HERMITE_COST[np.ix_(_F1, _F1)]
+_K01 = _HERMITE_COST[np.ix_(_F0, _F1)]
+_K0P = _HERMITE_COST[np.ix_(_F0, _POS)]
+_K1P = _HERMITE_COST[np.ix_(_F1, _POS)]
+_BAND_U = 5  # upper bandwidth of a 3 x 3 block-tridiagonal matrix
+_TRIU3 = np.triu_indices(3)
+_FULL3 = tuple(a.ravel() for a in np.meshgrid(np.arange(3), np.arange(3), indexing="ij"))
+
+
+def solve_coefficients_banded(points: np.ndarray, durations: np.ndarray) -> np.ndarray:
+    """Exact minimum-snap coefficients by eliminating the equality constraints.
+
+    Every segment is the Hermite septic of its end derivatives (p, v, a, j), so fixing
+    the positions and the zero end derivatives leaves the velocity, acceleration and
+    jerk at the S-1 interior knots as the free unknowns (continuity then holds by
+    construction).  The snap cost is a block-tridiagonal (3 x 3 blocks) positive
+    definite quadratic in them; it is Jacobi-equilibrated and solved with a banded
+    Cholesky (``scipy.linalg.solveh_banded``) in O(S).  Same optimum as the KKT / OSQP
+    solves (the tests compare them); used for the cheap re-solves of the time
+    refinement (:func:`refine_segment_times`).
+
+    Args: points (S+1, 2) metres without consecutive duplicates; durations (S,) s > 0.
+    Returns (S, 8, 2) tau-coefficients.  Raises :class:`MinSnapError` on failure.
+    """
+    import scipy.linalg as sla
+
+    pts = as_points(points)
+    t = np.asarray(durations, dtype=float).reshape(-1)
+    s = t.shape[0]
+    if pts.shape[0] != s + 1 or s < 1:
+        raise MinSnapError("need len(points) == len(durations) + 1 >= 2")
+    if np.any(~(t > 0)) or not np.all(np.isfinite(t)):
+        raise MinSnapError("durations must be finite and > 0")
+    origin = pts[0]
+    p = pts - origin
+    tn = t / np.mean(t)
+    sc = tn[:, None] ** np.arange(1, 4)[None, :]  # (S, 3): tn, tn^2, tn^3
+    w = tn ** -7.0
+    x = np.zeros((s + 1, 3, 2))  # (v, a, j) per knot in normalised time, ends stay 0
+    if s > 1:
+        n_free = 3 * (s - 1)
+        # per-segment blocks w * diag(sc) K diag(sc) in the (v, a, j) of its two knots
+        outer = w[:, None, None] * sc[:, :, None] * sc[:, None, :]  # (S, 3, 3)
+        pp = np.stack((p[:-1], p[1:]), axis=1)  # (S, 2 positions, 2 axes)
+        wsc = (w[:, None] * sc)[:, :, None]
+        # knot k = 1..S-1 collects the end of segment k-1 and the start of segment k
+        diag = outer[:-1] * _K11 + outer[1:] * _K00
+        grad = (wsc[:-1] * np.matmul(_K1P, pp[:-1]) + wsc[1:] * np.matmul(_K0P, pp[1:])).reshape(n_free, 2)
+        scale = 1.0 / np.sqrt(np.diagonal(diag, axis1=1, axis2=2).reshape(-1))
+        u = _BAND_U
+        ab = np.zeros((u + 1, n_free))  # upper form: ab[u + i - j, j] = H[i, j], i <= j
+        base = 3 * np.arange(s - 1)
+        rr, cc = _TRIU3
+        j = (base[:, None] + cc[None, :]).ravel()
+        ab[(u + rr - cc)[None, :].repeat(s - 1, axis=0).ravel(), j] = diag[:, rr, cc].ravel()
+        if s > 2:  # coupling of knot k (start of segment k) and knot k+1 (its end)
+            rr, cc = _FULL3
+            j = (base[:-1, None] + 3 + cc[None, :]).ravel()
+            ab[(u + rr - cc - 3)[None, :].repeat(s - 2, axis=0).ravel(), j] = \
+                (outer[1:-1] * _K01)[:, rr, cc].ravel()
+        rows = np.arange(n_free)[None, :] - (u - np.arange(u + 1))[:, None]  # row of ab[d, j]
+        ab *= scale[None, :] * np.where(rows >= 0, scale[np.clip(rows, 0, None)], 0.0)
+        try:
+            sol = sla.solveh_banded(ab, -grad * scale[:, None], lower=False, check_finite=False)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise MinSnapError(f"banded solve failed: {exc}") from exc
+        x[1:-1] = (sol * scale[:, None]).reshape(s - 1, 3, 2)
+    d = np.zeros((s, N_COEF, 2))
+    d[:, 0] = p[:-1]
+    d[:, 4] = p[1:]
+    d[:, 1:4] = sc[:, :, None] * x[:-1]
+    d[:, 5:8] = sc[:, :, None] * x[1:]
+    c = np.matmul(_HERMITE_INV, d)
+    c[:, 0, :] += origin
+    if not np.all(np.isfinite(c)):
+        raise MinSnapError("banded solve produced non-finite values")
+    return c
+
+
+#: Grid size of the sampled peak estimate used by the time refinement.
+PEAK_GRID = 17
+
+
+def sampled_segment_peaks(coeffs: np.ndarray, durations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-segment max speed (m/s) and acceleration (m/s^2) on a 17-point tau grid.
+
+    A cheap (slightly low) estimate of the root-found maxima
+    (``PiecewisePolynomial.segment_max_speed`` / ``segment_max_acceleration``), good
+    enough to steer the time refinement; the final limit check always uses exact maxima.
+    """
+    t = np.asarray(durations, dtype=float)
+    v = np.matmul(_derivative_basis(PEAK_GRID, 1), coeffs)  # (S, 17, 2) tau derivatives
+    a = np.matmul(_derivative_basis(PEAK_GRID, 2), coeffs)
+    vmax = np.sqrt(np.max(np.sum(v * v, axis=2), axis=1)) / t
+    amax = np.sqrt(np.max(np.sum(a * a, axis=2), axis=1)) / t ** 2
+    return vmax, amax
+
+
+def segment_limit_factors(coeffs: np.ndarray, durations: np.ndarray, limits: Limits) -> np.ndarray:
+    """(S,) factor f_i = max(v_peak / v_max, sqrt(a_peak / a_max)) per segment (sampled
+    peaks): segment i alone would meet the limits with its time times f_i; > 1 = violating."""
+    vpk, apk = sampled_segment_peaks(coeffs, durations)
+    return np.maximum(vpk / limits.max_velocity, np.sqrt(apk / limits.max_acceleration))
+
+
+def _refine_objective(points: np.ndarray, t: np.ndarray, limits: Limits) -> tuple[float, np.ndarray]:
+    """(duration after one global limit scale, per-segment factors f) for segment times
+    t (s)."""
+    c = solve_coefficients_banded(points, t)
+    f = segment_limit_factors(c, t, limits)
+    if not np.all(np.isfinite(f)) or not np.all(f > 0):
+        raise MinSnapError("non-finite or zero peaks")
+    return float(np.sum(t) * np.max(f)), f
+
+
+def refine_segment_times(
+    points: np.ndarray,
+    durations: np.ndarray,
+    limits: Limits,
+    iterations: int = 4,
+    max_ratio: Optional[float] = 5.0,
+) -> tuple[np.ndarray, int]:
+    """Per-segment time scaling: stretch the segments that break the limits, shrink the
+    ones that do not use them, re-solve, repeat.
+
+    A single global scale (the old allocation) slows every segment down as much as the
+    worst one needs.  Here each solve (exact, :func:`solve_coefficients_banded`, a few
+    tenths of a millisecond) gives per-segment factors f_i = max(v_i / v_max,
+    sqrt(a_i / a_max)) (:func:`segment_limit_factors`; > 1 = segment i violates) and
+    the update is T_i <- T_i * f_i^gamma (then the neighbour ratio limit): violating
+    segments get longer, segments below the limits shorter, a segment exactly at its
+    limit keeps its time, so no segment within the limits is ever stretched.  A step is
+    kept only if it lowers the duration the trajectory would have after one global
+    limit scale, sum(T) * max(f); otherwise gamma is halved.  ``iterations`` bounds the
+    trial solves.  The caller then applies the global scale with the exact (root-found)
+    maxima, which guarantees the limits.
+
+    Args: points (S+1, 2) metres; durations (S,) s; limits.
+    Returns (durations (S,) s, number of accepted steps).
+    """
+    t = np.asarray(durations, dtype=float).copy()
+    try:
+        best, f = _refine_objective(points, t, limits)
+    except MinSnapError:
+        return t, 0
+    gamma, accepted = 1.0, 0
+    for _ in range(max(0, int(iterations))):
+        trial = t * f ** gamma
+        if max_ratio is not None:
+            trial = limit_neighbour_ratio(trial, max_ratio)
+        try:
+            value, f_trial = _refine_objective(points, trial, limits)
+        except MinSnapError:
+            break
+        if value < best:
+            t, f, best = trial, f_trial, value
+            accepted += 1
+        else:
+            gamma *= 0.5
+    return t, accepted
+
+
+def split_long_segments(points: np.ndarray, max_length_m: float) -> np.ndarray:
+    """Split every segment longer than ``max_length_m`` into equal pieces (metres).
+
+    The new points lie on the polyline (collision free wherever the polyline is) and are
+    straight-on vertices, so the profile allocation passes them at full speed.  They let
+    the curve cruise along long segments: one degree-7 piece per long segment cannot
+    (a single rest-to-rest septic peaks at 35/16 of its mean speed) and its optimum
+    swings off the line next to short segments.  (K, 2) -> (K', 2), originals kept.
+    """
+    pts = as_points(points)
+    if pts.shape[0] < 2 or not (max_length_m > 0.0 and math.isfinite(max_length_m)):
+        return pts.copy()
+    seg = np.diff(pts, axis=0)
+    n = np.maximum(1, np.ceil(np.hypot(seg[:, 0], seg[:, 1]) / max_length_m - 1e-9)).astype(np.int64)
+    idx = np.repeat(np.arange(seg.shape[0]), n)
+    starts = np.concatenate(([0], np.cumsum(n)[:-1]))
+    frac = (np.arange(idx.shape[0]) - starts[idx]) / n[idx]
+    out = pts[idx] + frac[:, None] * seg[idx]
+    out[starts] = pts[:-1]  # originals bit-exact
+    return np.vstack((out, pts[-1:]))
+
+
+#: Auto splitting never makes more than this many pieces out of one path.
+MAX_SPLIT_SEGMENTS = 128
+
+
+def auto_segment_length(points: np.ndarray, limits: Limits) -> float:
+    """Piece length (m) for :func:`split_long_segments` when ``'auto'``: v_max^2 / a_max
+    (0.25 m at 0.5 m/s, 1 m/s^2 -- a piece then lasts about as long as a speed ramp),
+    but never shorter than path length / ``MAX_SPLIT_SEGMENTS`` (bounds the QP size)."""
+    length = float(np.sum(np.hypot(*np.diff(as_points(points), axis=0).T)))
+    return max(limits.max_velocity ** 2 / limits.max_acceleration, length / MAX_SPLIT_SEGMENTS)
+
+
+def _resolve_segment_length(points: np.ndarray, limits: Limits, value) -> Optional[float]:
+    if value is None:
+        return None
+    if isinstance(value, str):
+        if value != "auto":
+            raise ValueError(f"max_segment_length_m must be a number, 'auto' or None, got {value!r}")
+        return auto_segment_length(points, limits)
+    value = float(value)
+    if not (value > 0.0 and math.isfinite(value)):
+        raise ValueError("max_segment_length_m must be finite and > 0")
+    return value
+
+
 # --------------------------------------------------------------------------------------
 # QP structure
 # --------------------------------------------------------------------------------------
+def _continuity_template() -> np.ndarray:
+    """Entries (row, col, base, seg, expo) of the 3 continuity rows at knot 0 (one block)."""
+    out = []
+    for r in (1, 2, 3):
+        for j in range(r, N_COEF):
+            out.append((r - 1, j, _falling(j, r), 0, 3.5 - r))
+        out.append((r - 1, N_COEF + r, -_falling(r, r), 1, 3.5 - r))
+    return np.array(out, dtype=float)
+
+
+_CONTINUITY = _continuity_template()
+
+
+@functools.lru_cache(maxsize=32)
 def _constraint_entries(num_segments: int):
     """Sparsity pattern of the constraints for S segments (independent of the times).
 
     Returns (rows, cols, base, seg, expo, num_rows, pos_rows): entry value in the scaled
     variables z (c_i = Tn_i^3.5 z_i) is ``base * Tn[seg] ** expo`` before row scaling.
     ``pos_rows`` = (start-position rows, end-position rows) to fill the right-hand side.
+    Row order: start positions (S), end positions (S), zero v/a/j at the start (3) and
+    at the goal (3), then v/a/j continuity at every interior knot (3 per knot).
+    Vectorised and cached per S (the arrays are read-only).
     """
-    s = num_segments
-    rows, cols, base, seg, expo = [], [], [], [], []
-
-    def add(r, c, b, sg, e):
-        rows.append(r); cols.append(c); base.append(b); seg.append(sg); expo.append(e)
-
-    for i in range(s):  # position at the start of every segment
-        add(i, N_COEF * i, 1.0, i, 3.5)
-    for i in range(s):  # position at the end of every segment
-        for j in range(N_COEF):
-            add(s + i, N_COEF * i + j, 1.0, i, 3.5)
+    s = int(num_segments)
+    i = np.arange(s)
+    parts = [
+        np.column_stack((i, N_COEF * i, np.ones(s), i, np.full(s, 3.5))),  # start positions
+        np.column_stack((np.repeat(s + i, N_COEF), np.arange(N_COEF * s), np.ones(N_COEF * s),
+                         np.repeat(i, N_COEF), np.full(N_COEF * s, 3.5))),  # end positions
+    ]
     row = 2 * s
-    for r in (1, 2, 3):  # zero velocity / acceleration / jerk at the start
-        add(row, r, _falling(r, r), 0, 3.5 - r)
-        row += 1
-    for r in (1, 2, 3):  # ... and at the goal
-        for j in range(r, N_COEF):
-            add(row, N_COEF * (s - 1) + j, _falling(j, r), s - 1, 3.5 - r)
-        row += 1
-    for k in range(s - 1):  # continuity of derivatives 1..3 at interior knots
-        for r in (1, 2, 3):
-            for j in range(r, N_COEF):
-                add(row, N_COEF * k + j, _falling(j, r), k, 3.5 - r)
-            add(row, N_COEF * (k + 1) + r, -_falling(r, r), k + 1, 3.5 - r)
-            row += 1
+    parts.append(np.array([(row + r - 1, r, _falling(r, r), 0, 3.5 - r) for r in (1, 2, 3)]))
+    row += 3
+    parts.append(np.array([(row + r - 1, N_COEF * (s - 1) + j, _falling(j, r), s - 1, 3.5 - r)
+                           for r in (1, 2, 3) for j in range(r, N_COEF)]))
+    row += 3
+    if s > 1:
+        k = np.repeat(np.arange(s - 1), _CONTINUITY.shape[0])
+        block = np.tile(_CONTINUITY, (s - 1, 1))
+        block[:, 0] += row + 3 * k
+        block[:, 1] += N_COEF * k
+        block[:, 3] += k
+        parts.append(block)
+        row += 3 * (s - 1)
+    e = np.vstack(parts)
+    rows, cols, seg = (e[:, c].astype(np.int64) for c in (0, 1, 3))
+    base, expo = e[:, 2].copy(), e[:, 4].copy()
     pos_rows = (np.arange(s), s + np.arange(s))
-    return (np.array(rows), np.array(cols), np.array(base), np.array(seg), np.array(expo),
-            row, pos_rows)
+    for arr in (rows, cols, base, seg, expo) + pos_rows:
+        arr.setflags(write=False)
+    return rows, cols, base, seg, expo, row, pos_rows
+
+
+def _block_diagonal_csc(block: np.ndarray, count: int) -> sp.csc_matrix:
+    """``count`` copies of the dense square ``block`` on the diagonal, as CSC (only the
+    block's nonzero entries are stored)."""
+    n = block.shape[0]
+    bi, bj = np.nonzero(block.T)  # column-major order of the block: bi = col, bj = row
+    cols = (n * np.arange(count)[:, None] + bi[None, :]).ravel()
+    rows = (n * np.arange(count)[:, None] + bj[None, :]).ravel()
+    data = np.tile(block.T[bi, bj], count)
+    indptr = np.concatenate(([0], np.cumsum(np.bincount(cols, minlength=n * count))))
+    return sp.csc_matrix((data, rows, indptr), shape=(n * count, n * count))
+
+
+@functools.lru_cache(maxsize=32)
+def _solver_structure(num_segments: int):
+    """Cached per S: (CSC permutation, A indices, A indptr, P full, P upper triangle)."""
+    rows, cols, _, _, _, num_rows, _ = _constraint_entries(num_segments)
+    n = N_COEF * num_segments
+    perm = np.lexsort((rows, cols))  # CSC data order (by column, then row) -> entry index
+    indices = rows[perm]
+    indptr = np.concatenate(([0], np.cumsum(np.bincount(cols, minlength=n))))
+    # The cost is normalised to a largest entry of 1 (same minimiser): with the raw
+    # 2 Q_4 (entries up to 2e5) OSQP needed thousands of iterations on 50+ segments
+    # and often ended 'solved inaccurate'; normalised it stops after ~75.
+    q = 2.0 * cost_matrix(4)
+    q = q / np.max(np.abs(q))
+    p_full = _block_diagonal_csc(q, num_segments)
+    p_triu = _block_diagonal_csc(np.triu(q), num_segments)
+    for arr in (perm, indices, indptr):
+        arr.setflags(write=False)
+    return perm, indices, indptr, p_full, p_triu
 
 
 def minimum_snap_qp(points: np.ndarray, durations: np.ndarray) -> tuple[sp.csr_matrix, sp.csr_matrix, np.ndarray]:
@@ -602,14 +972,8 @@ class MinimumSnapSolver:
          self.num_rows, self._pos_rows) = _constraint_entries(self.num_segments)
         n = N_COEF * self.num_segments
         self.num_vars = n
-        codes = np.arange(1, self._rows.shape[0] + 1, dtype=float)
-        pattern = sp.coo_matrix((codes, (self._rows, self._cols)), shape=(self.num_rows, n)).tocsc()
-        pattern.sort_indices()
-        self._perm = pattern.data.astype(np.int64) - 1  # CSC data order -> entry index
-        self._a_indices = pattern.indices.copy()
-        self._a_indptr = pattern.indptr.copy()
-        self._p_full = sp.block_diag([2.0 * cost_matrix(4)] * self.num_segments, format="csc")
-        self._p_triu = sp.triu(self._p_full, format="csc")
+        (self._perm, self._a_indices, self._a_indptr,
+         self._p_full, self._p_triu) = _solver_structure(self.num_segments)
         self._osqp = None
         self.osqp_setups = 0
         self.osqp_updates = 0
@@ -783,22 +1147,29 @@ def minimum_snap(
     *,
     extra_control_points: bool = False,
     solver: str = "osqp",
-    time_allocation: str = "trapezoid",
+    time_allocation: str = "profile",
     max_time_ratio: Optional[float] = 5.0,
     durations: Optional[np.ndarray] = None,
     allow_speedup: bool = True,
     osqp_settings: Optional[dict] = None,
     cross_check: bool = False,
+    refine_iterations: int = 4,
+    max_segment_length_m="auto",
 ) -> PiecewisePolynomial:
     """Minimum-snap trajectory through ``points`` (K, 2) metres, respecting ``limits``.
 
     Consecutive duplicates (closer than ``MIN_SEGMENT_LENGTH_M``) are removed first;
-    ``extra_control_points`` adds the 1/4, 1/2, 3/4 points of every segment.  Segment
-    times come from ``durations`` (seconds, one per segment after cleaning) or
-    ``time_allocation`` with the neighbour ratio limit ``max_time_ratio`` (see
-    :func:`allocate_segment_times`); they are then scaled so the limits hold (see
-    :func:`limit_time_scale`).  Raises ``ValueError`` for fewer than two distinct points
-    and :class:`MinSnapError` if no solver succeeded.
+    ``extra_control_points`` adds the 1/4, 1/2, 3/4 points of every segment; then
+    segments longer than ``max_segment_length_m`` (metres; ``'auto'`` =
+    :func:`auto_segment_length`, None = never) are split into equal pieces
+    (:func:`split_long_segments`).  Segment times come from ``durations`` (seconds, one
+    per segment after cleaning and splitting; used as given) or ``time_allocation``
+    with the neighbour ratio limit ``max_time_ratio`` (see
+    :func:`allocate_segment_times`) refined per segment by ``refine_iterations``
+    re-solves (:func:`refine_segment_times`); finally all times are scaled by one
+    factor so the limits hold exactly (see :func:`limit_time_scale`).  Raises
+    ``ValueError`` for fewer than two distinct points and :class:`MinSnapError` if no
+    solver succeeded.
     """
     limits.validate()
     pts = remove_duplicate_points(as_points(points), MIN_SEGMENT_LENGTH_M)
@@ -806,13 +1177,20 @@ def minimum_snap(
         raise ValueError("minimum_snap needs at least two distinct points")
     if extra_control_points:
         pts = add_extra_control_points(pts)
+    piece = _resolve_segment_length(pts, limits, max_segment_length_m)
+    if piece is not None:
+        pts = split_long_segments(pts, piece)
+    refined = 0
     if durations is None:
         t = allocate_segment_times(pts, limits, time_allocation, max_time_ratio)
     else:
         t = np.asarray(durations, dtype=float).reshape(-1)
         if t.shape[0] != pts.shape[0] - 1:
             raise ValueError(f"expected {pts.shape[0] - 1} durations, got {t.shape[0]}")
+    if durations is None and refine_iterations > 0 and pts.shape[0] > 2:
+        t, refined = refine_segment_times(pts, t, limits, refine_iterations, max_time_ratio)
     coeffs, used, info = solve_coefficients(pts, t, solver, osqp_settings, cross_check)
+    info["refine_iterations"] = refined
     msg = [f"solver={used}"]
     if "osqp_error" in info:
         msg.append(f"OSQP failed ({info['osqp_error']}); used exact KKT")
@@ -879,9 +1257,11 @@ def smooth_safe(
     solver: str = "osqp",
     sample_period_s: float = 0.05,
     max_iterations: int = 20,
-    time_allocation: str = "trapezoid",
+    time_allocation: str = "profile",
     osqp_settings: Optional[dict] = None,
     max_time_ratio: Optional[float] = 5.0,
+    refine_iterations: int = 4,
+    max_segment_length_m="auto",
 ) -> SmoothResult:
     """Smooth a collision-free polyline into a timed trajectory that stays collision free.
 
@@ -901,6 +1281,11 @@ def smooth_safe(
         sample_period_s: period of the returned trajectory samples (s).
         max_iterations: maximum re-solves of the collision loop.
         time_allocation, max_time_ratio: see :func:`allocate_segment_times`.
+        refine_iterations: re-solves of :func:`refine_segment_times` per minimum-snap
+            solve (0 = one global time scale only, the old behaviour).
+        max_segment_length_m: minimum snap only: split longer polyline segments into
+            equal pieces first (metres, ``'auto'`` or None; see :func:`minimum_snap`).
+            The pieces are on the polyline and are part of ``control_points``.
         osqp_settings: OSQP overrides (tests use ``{'max_iter': 1}`` to force a failure).
 
     Never raises for bad geometry; invalid input gives ``status='invalid_input'``.
@@ -923,6 +1308,10 @@ def smooth_safe(
     polyline_free = bool(np.all(_all_free(is_free, densify_polyline(pts, max_spacing_m))))
     poly_note = "" if polyline_free else "; WARNING: the input polyline itself is not collision free"
     ctrl = add_extra_control_points(pts) if extra_control_points else pts
+    if method == "minimum_snap":
+        piece = _resolve_segment_length(ctrl, limits, max_segment_length_m)
+        if piece is not None:
+            ctrl = split_long_segments(ctrl, piece)
 
     notes: list[str] = []
 
@@ -953,7 +1342,8 @@ def smooth_safe(
         ctrl = remove_duplicate_points(ctrl, MIN_SEGMENT_LENGTH_M)  # keeps indices aligned
         try:
             poly = minimum_snap(ctrl, limits, solver=current, time_allocation=time_allocation,
-                                max_time_ratio=max_time_ratio, osqp_settings=osqp_settings)
+                                max_time_ratio=max_time_ratio, osqp_settings=osqp_settings,
+                                refine_iterations=refine_iterations, max_segment_length_m=None)
         except (MinSnapError, ValueError) as exc:
             return stop_and_turn(f"minimum snap failed ({exc}); fell back to stop-and-turn",
                                  fixes, iteration, "stop_and_turn")
@@ -964,7 +1354,11 @@ def smooth_safe(
         if not np.all(np.isfinite(poly.coefficients)):
             return stop_and_turn("minimum snap produced non-finite values; stop-and-turn",
                                  fixes, iteration, "stop_and_turn")
-        xy, seg = poly.sample_by_spacing(max_spacing_m)
+        try:
+            xy, seg = poly.sample_by_spacing(max_spacing_m)
+        except ValueError as exc:
+            return stop_and_turn(f"minimum snap curve unusable ({exc}); fell back to stop-and-turn",
+                                 fixes, iteration, "stop_and_turn")
         free = _all_free(is_free, xy)
         if np.all(free):
             traj = poly.sample(sample_period_s)

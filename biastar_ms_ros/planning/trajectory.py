@@ -211,6 +211,8 @@ def remove_duplicate_points(points: np.ndarray, eps_m: float = DUPLICATE_EPS_M) 
     unless that point is the first one), so start and goal are preserved exactly.
     """
     pts = as_points(points)
+    if pts.shape[0] > 1 and np.all(np.hypot(*np.diff(pts, axis=0).T) > eps_m):
+        return pts.copy()  # fast path: no duplicates at all
     kept = [pts[0]]
     for p in pts[1:]:
         if float(np.hypot(*(p - kept[-1]))) > eps_m:
@@ -315,6 +317,80 @@ def rest_to_rest_time(length_m: np.ndarray, limits: Limits) -> np.ndarray:
     trap = length / v + v / a
     tri = 2.0 * np.sqrt(length / a)
     return np.where(length >= v * v / a, trap, tri)
+
+
+def turn_angles(points: np.ndarray) -> np.ndarray:
+    """Heading change (rad, in [0, pi]) at every interior vertex of a polyline (K, 2) m.
+
+    Returns (K-2,) angles; 0 = straight on, pi = reversal.  Input must be free of
+    consecutive duplicates.
+    """
+    pts = as_points(points)
+    if pts.shape[0] < 3:
+        return np.zeros(0)
+    d = np.diff(pts, axis=0)
+    d = d / np.hypot(d[:, 0], d[:, 1])[:, None]
+    cos = np.clip(np.sum(d[:-1] * d[1:], axis=1), -1.0, 1.0)
+    return np.arccos(cos)
+
+
+def cornering_knot_speeds(
+    points: np.ndarray, limits: Limits, turn_fraction: float = 0.5
+) -> np.ndarray:
+    """Speeds (m/s) at the vertices of a polyline for a profile that does not stop there.
+
+    A vertex with turn angle theta is passed at most at
+    ``min(v_max, sqrt(a_max * d / theta), v_max * cos^2(theta / 2))``: the heading turns
+    by theta over a distance d = ``turn_fraction`` * (shorter adjacent segment) with
+    lateral acceleration v^2 theta / d <= a_max, and the cos^2 factor slows sharp turns
+    down to a stop at a reversal.  Straight-on vertices keep v_max.  Start and goal are
+    0 (rest).  Then forward / backward passes with a_max make the speeds reachable
+    along the segments (|v_{k+1}^2 - v_k^2| <= 2 a_max L_k).
+
+    Returns (K,) speeds; (K, 2) input in metres, free of consecutive duplicates.
+    """
+    limits.validate()
+    pts = as_points(points)
+    k = pts.shape[0]
+    v = np.zeros(k)
+    if k < 3:
+        return v
+    vmax, amax = float(limits.max_velocity), float(limits.max_acceleration)
+    lengths = np.hypot(*np.diff(pts, axis=0).T)
+    theta = turn_angles(pts)
+    d = float(turn_fraction) * np.minimum(lengths[:-1], lengths[1:])
+    with np.errstate(divide="ignore"):
+        lateral = np.sqrt(amax * d / np.maximum(theta, 1e-12))
+    v[1:-1] = np.minimum(np.minimum(vmax, lateral), vmax * np.cos(0.5 * theta) ** 2)
+    for i in range(k - 1):  # forward: reachable from the previous vertex
+        v[i + 1] = min(v[i + 1], math.sqrt(v[i] * v[i] + 2.0 * amax * lengths[i]))
+    for i in range(k - 2, -1, -1):  # backward: can still slow down for the next one
+        v[i] = min(v[i], math.sqrt(v[i + 1] * v[i + 1] + 2.0 * amax * lengths[i]))
+    return v
+
+
+def profile_segment_times(
+    lengths_m: np.ndarray, knot_speeds: np.ndarray, limits: Limits
+) -> np.ndarray:
+    """Segment durations (s) of a trapezoidal speed profile through given vertex speeds.
+
+    Segment i (``lengths_m[i]`` metres) starts at ``knot_speeds[i]`` and ends at
+    ``knot_speeds[i + 1]`` (m/s, assumed reachable, see :func:`cornering_knot_speeds`);
+    in between it accelerates at a_max up to v_peak = min(v_max,
+    sqrt(a_max L + (v0^2 + v1^2) / 2)), cruises and decelerates.  With all speeds 0
+    this is :func:`rest_to_rest_time`.  Vectorised; returns (S,).
+    """
+    limits.validate()
+    vmax, amax = float(limits.max_velocity), float(limits.max_acceleration)
+    length = np.maximum(np.asarray(lengths_m, dtype=float), 0.0)
+    v = np.asarray(knot_speeds, dtype=float)
+    v0, v1 = v[:-1], v[1:]
+    peak = np.minimum(vmax, np.sqrt(amax * length + 0.5 * (v0 * v0 + v1 * v1)))
+    peak = np.maximum(peak, np.maximum(v0, v1))
+    ramp = (peak * peak - 0.5 * (v0 * v0 + v1 * v1)) / amax  # distance spent ramping
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cruise = np.where(peak > 0.0, np.maximum(length - ramp, 0.0) / np.where(peak > 0, peak, 1.0), 0.0)
+    return (2.0 * peak - v0 - v1) / amax + cruise
 
 
 # --------------------------------------------------------------------------------------
