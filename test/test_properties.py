@@ -1,0 +1,315 @@
+"""Property-based fuzzing of the whole planning core (``Planner.plan``), no ROS.
+
+Hypothesis draws small occupancy grids (free, occupied, sub-threshold and unknown cells,
+rotated origins), resolutions, protection radii, kinematic limits and start / goal points
+(inside, outside, in walls), and runs EVERY algorithm with EVERY smoother. Properties:
+
+* the status is the one an independent oracle predicts (own inflation by a Euclidean
+  distance transform, own flood fill): ``*_outside_map``, ``*_occupied``, ``no_path`` or
+  ``ok``; a failure carries a message and no path;
+* an ``ok`` result: the raw path starts in the start cell, ends in the goal cell, obeys the
+  movement rule on free cells (and is optimal for ``astar``); the critical nodes are raw
+  nodes in order with line of sight between neighbours; the trajectory starts and ends at
+  rest on the start / goal cell centres, its samples (at most 0.45 cells apart, because the
+  sample period is chosen so) never enter a blocked cell -- for the Bezier baseline
+  collisions are reported, not repaired, so there the ``collision_free`` flag and message
+  must say what the samples show; speed and acceleration stay within the limits; minimum
+  snap has continuous position, velocity, acceleration and jerk (checked on the
+  polynomial at every knot and by finite differences on a fine resample); no NaN anywhere.
+
+Examples per test: a small, derandomised number in CI; more (random) with
+``BIASTAR_FUZZ_EXAMPLES=2000 bash scripts/test.sh test/test_properties.py``.
+"""
+from __future__ import annotations
+
+import math
+import os
+from collections import deque
+from unittest import mock
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, event, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+from scipy import ndimage
+
+from biastar_ms_ros.planning import planner as planner_mod
+from biastar_ms_ros.planning.bezier import bezier_evaluate
+from biastar_ms_ros.planning.critical_nodes import line_of_sight
+from biastar_ms_ros.planning.grid import SQRT2, GridMap, inflate
+from biastar_ms_ros.planning.planner import ALGORITHMS, SMOOTHERS, STATUSES, Planner, PlannerConfig
+
+FUZZ_EXAMPLES = int(os.environ.get("BIASTAR_FUZZ_EXAMPLES", "0") or 0)
+_COMMON = dict(deadline=None, print_blob=True,
+               suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+settings.register_profile("biastar-ci", max_examples=30, derandomize=True, **_COMMON)
+settings.register_profile("biastar-fuzz", max_examples=max(FUZZ_EXAMPLES, 1), **_COMMON)
+#: Applied per test (never loaded globally, so other test files keep their own settings).
+FUZZ = settings(settings.get_profile("biastar-fuzz" if FUZZ_EXAMPLES else "biastar-ci"))
+
+OCCUPIED_THRESHOLD = 65
+#: Relative tolerance of the kinematic limits (exact maxima for minimum snap / stop-and-turn,
+#: dense-grid maxima for the Bezier timing).
+LIMIT_TOL = {"minimum_snap": 1e-6, "none": 1e-9, "bezier": 1e-3}
+
+
+# ============================================================================ scenarios
+@st.composite
+def scenarios(draw):
+    h = draw(st.integers(3, 20))
+    w = draw(st.integers(3, 20))
+    data = draw(arrays(np.int8, (h, w), elements=st.sampled_from(
+        [0] * 12 + [30, 64, 65, 100, 100, -1])))
+    res = draw(st.sampled_from([0.05, 0.1, 0.25, 1.0]))
+    grid = GridMap(width=w, height=h, resolution=res,
+                   origin_x=draw(st.sampled_from([0.0, -1.3, 2.05])),
+                   origin_y=draw(st.sampled_from([0.0, 0.7, -4.0])),
+                   origin_yaw=draw(st.sampled_from([0.0, 0.0, 0.4, -math.pi / 2])), data=data)
+    radius_cells = draw(st.sampled_from([0.0, 0.0, 0.5, 1.0, 1.5, 2.0]))
+
+    def point():
+        # Grid coordinates (row_f, col_f), now and then one cell beyond the map; never
+        # within 0.05 cells of a cell edge so the oracle's cell is unambiguous.
+        outside = draw(st.sampled_from([False] * 11 + [True]))
+        r = draw(st.sampled_from([-1, h]) if outside else st.integers(0, h - 1))
+        c = draw(st.integers(-1, w) if outside else st.integers(0, w - 1))
+        fr = draw(st.sampled_from([0.5, 0.5, 0.05, 0.95, 0.3]))
+        fc = draw(st.sampled_from([0.5, 0.5, 0.05, 0.95, 0.7]))
+        return (r, c), (r + fr, c + fc)
+
+    start_cell, start_rc = point()
+    goal_cell, goal_rc = point()
+    if draw(st.sampled_from([False] * 11 + [True])):
+        goal_cell, goal_rc = start_cell, start_rc  # start == goal now and then
+    xy = grid.grid_to_world(np.array([start_rc, goal_rc]))
+    return dict(
+        grid=grid, radius_m=radius_cells * res, unknown_is_obstacle=draw(st.booleans()),
+        start=(float(xy[0, 0]), float(xy[0, 1]), draw(st.sampled_from([0.0, 1.0, -2.5]))),
+        goal=(float(xy[1, 0]), float(xy[1, 1]), draw(st.sampled_from([0.0, 0.5, 3.0]))),
+        start_cell=start_cell, goal_cell=goal_cell,
+        v_max=draw(st.sampled_from([0.3, 0.5, 1.0, 2.0])),
+        a_max=draw(st.sampled_from([0.5, 1.0, 3.0])),
+    )
+
+
+# ============================================================================ oracle
+def oracle_blocked(grid: GridMap, radius_m: float, unknown_is_obstacle: bool) -> np.ndarray:
+    """Obstacles (>= threshold, unknown per policy) plus every cell whose centre is within
+    the radius of an obstacle centre (exact Euclidean distance transform; the same 1e-6
+    relative tolerance as grid.inflate, because OccupancyGrid resolutions are float32)."""
+    occ = grid.data >= OCCUPIED_THRESHOLD
+    if unknown_is_obstacle:
+        occ |= grid.data < 0
+    if not occ.any():
+        return occ
+    dist = ndimage.distance_transform_edt(~occ)
+    return dist <= (radius_m / grid.resolution) * (1 + 1e-6) + 1e-9
+
+
+def connected(blocked: np.ndarray, a, b) -> bool:
+    """Flood fill (4-neighbours = 8-neighbours without corner cutting) from a to b."""
+    h, w = blocked.shape
+    seen = np.zeros_like(blocked)
+    seen[a] = True
+    todo = deque([a])
+    while todo:
+        r, c = todo.popleft()
+        if (r, c) == b:
+            return True
+        for nr, nc in ((r + 1, c), (r - 1, c), (r, c + 1), (r, c - 1)):
+            if 0 <= nr < h and 0 <= nc < w and not blocked[nr, nc] and not seen[nr, nc]:
+                seen[nr, nc] = True
+                todo.append((nr, nc))
+    return False
+
+
+def expected_status(sc: dict, blocked: np.ndarray) -> str:
+    h, w = blocked.shape
+    cells = {}
+    for name in ("start", "goal"):
+        r, c = sc[f"{name}_cell"]
+        if not (0 <= r < h and 0 <= c < w):
+            return f"{name}_outside_map"
+        cells[name] = (r, c)
+    for name in ("start", "goal"):
+        if blocked[cells[name]]:
+            return f"{name}_occupied"
+    return "ok" if connected(blocked, cells["start"], cells["goal"]) else "no_path"
+
+
+def dijkstra_length(blocked: np.ndarray, a, b) -> float:
+    """Optimal 8-connected length (cells) without corner cutting."""
+    import heapq
+
+    h, w = blocked.shape
+    best = {a: 0.0}
+    heap = [(0.0, a)]
+    while heap:
+        d, (r, c) = heapq.heappop(heap)
+        if (r, c) == b:
+            return d
+        if d > best[(r, c)]:
+            continue
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                nr, nc = r + dr, c + dc
+                if (dr, dc) == (0, 0) or not (0 <= nr < h and 0 <= nc < w) or blocked[nr, nc]:
+                    continue
+                if dr and dc and (blocked[r, nc] or blocked[nr, c]):
+                    continue
+                nd = d + (SQRT2 if dr and dc else 1.0)
+                if nd < best.get((nr, nc), math.inf) - 1e-12:
+                    best[(nr, nc)] = nd
+                    heapq.heappush(heap, (nd, (nr, nc)))
+    return math.inf
+
+
+# ============================================================================ checks
+def assert_no_nan(result) -> None:
+    arrays_ = [result.raw, result.critical, result.smoothed]
+    tr = result.trajectory
+    if tr is not None:
+        arrays_ += [tr.t, tr.x, tr.y, tr.vx, tr.vy, tr.ax, tr.ay, tr.jx, tr.jy, tr.heading]
+    for a in arrays_:
+        assert np.isfinite(np.asarray(a, float)).all(), "NaN/inf in the result"
+    for k, v in result.metrics.items():
+        if isinstance(v, (float, int, np.floating)) and not isinstance(v, bool):
+            assert not math.isnan(float(v)), k
+
+
+def assert_raw_path(result, blocked, sc, algorithm) -> None:
+    cells = result.raw_cells
+    s, g = tuple(sc["start_cell"]), tuple(sc["goal_cell"])
+    assert result.start_cell == s and result.goal_cell == g
+    assert tuple(cells[0]) == s and tuple(cells[-1]) == g
+    assert not blocked[cells[:, 0], cells[:, 1]].any(), "raw path on a blocked cell"
+    d = np.diff(cells, axis=0)
+    if len(d):
+        assert (np.abs(d).max(axis=1) == 1).all(), "raw step is not to a neighbour"
+    diag = (d[:, 0] != 0) & (d[:, 1] != 0)
+    a = cells[:-1][diag]
+    assert not blocked[a[:, 0] + d[diag, 0], a[:, 1]].any(), "corner cut"
+    assert not blocked[a[:, 0], a[:, 1] + d[diag, 1]].any(), "corner cut"
+    grid = sc["grid"]
+    assert np.allclose(result.raw, grid.cells_to_world(cells))
+    length = float(np.hypot(*d.T).sum()) if len(d) else 0.0
+    optimum = dijkstra_length(blocked, s, g)
+    assert length >= optimum - 1e-9
+    if algorithm == "astar":
+        assert length == pytest.approx(optimum, abs=1e-9)
+
+
+def assert_critical(result, blocked) -> None:
+    crit = result.critical_cells
+    assert tuple(crit[0]) == tuple(result.raw_cells[0])
+    assert tuple(crit[-1]) == tuple(result.raw_cells[-1])
+    for a, b in zip(crit[:-1], crit[1:]):
+        assert line_of_sight(blocked, tuple(a), tuple(b)), f"critical segment {a}->{b} blocked"
+
+
+def assert_trajectory(result, sc, smoother, inflated, smooth) -> None:
+    grid, tr = sc["grid"], result.trajectory
+    pos = tr.positions()
+    res = grid.resolution
+    assert np.allclose(result.smoothed[:, :2], pos)
+    # At rest on the start and goal cell centres.
+    assert np.allclose(pos[0], result.critical[0], atol=1e-9)
+    assert np.allclose(pos[-1], result.critical[-1], atol=1e-9)
+    assert np.allclose(tr.velocities()[[0, -1]], 0.0, atol=1e-6 * sc["v_max"])
+    if smooth.method != "stop_and_turn" and smooth.solver_used != "none" or smoother == "bezier":
+        # minimum snap and the eased Bezier also start and stop with zero acceleration
+        assert np.allclose(tr.accelerations()[[0, -1]], 0.0, atol=1e-6 * sc["a_max"])
+    # Limits (the sample spacing <= 0.45 cells follows from the speed limit).
+    tol = LIMIT_TOL[smoother]
+    v_lim, a_lim = sc["v_max"] * (1 + tol) + 1e-9, sc["a_max"] * (1 + tol) + 1e-9
+    assert tr.speeds().max() <= v_lim
+    assert np.hypot(tr.ax, tr.ay).max() <= a_lim
+    assert result.metrics["max_speed"] <= v_lim
+    assert result.metrics["max_acceleration"] <= a_lim
+    if len(pos) > 1:
+        assert np.hypot(*np.diff(pos, axis=0).T).max() <= 0.5 * res
+    # Collisions: every sample of the trajectory in a free cell of the inflated map.
+    free = inflated.points_free(pos)
+    flag = result.metrics["collision_free"]
+    if smoother == "bezier":  # reported, not repaired: the flag must tell the truth
+        if not free.all():
+            assert flag is False, "Bezier samples collide but the result says collision free"
+            assert "NOT collision-free" in result.message and "collide" in result.message
+        if flag is False:
+            dense = bezier_evaluate(smooth.control_points, np.linspace(0.0, 1.0, 20001))
+            assert not inflated.points_free(dense).all(), "flag says collision but none found"
+    else:
+        assert flag is True and free.all(), "smoothed trajectory enters a blocked cell"
+    # Continuity: position and velocity Lipschitz on the samples (|dp| <= v dt, |dv| <= a dt).
+    dt = np.diff(tr.t)
+    if len(dt):
+        assert (np.hypot(*np.diff(pos, axis=0).T) <= v_lim * dt + 1e-9).all()
+        assert (np.hypot(*np.diff(tr.velocities(), axis=0).T) <= a_lim * dt + 1e-9).all()
+    if smoother == "minimum_snap" and smooth.polynomial is not None:
+        assert_min_snap_continuity(smooth.polynomial)
+
+
+def assert_min_snap_continuity(poly) -> None:
+    """Derivatives 0..3 equal on both sides of every knot, 1..3 zero at the ends, and a
+    fine resample has bounded differences of velocity, acceleration and jerk."""
+    s = poly.num_segments
+    for r in range(4):
+        left = poly.evaluate_segment(np.arange(s - 1), np.ones(s - 1), r)
+        right = poly.evaluate_segment(np.arange(1, s), np.zeros(s - 1), r)
+        t = np.linspace(0.0, poly.duration_s, 4001)
+        scale = np.hypot(*poly.evaluate(t, r).T).max() + 1e-12
+        assert np.abs(left - right).max(initial=0.0) <= 1e-6 * scale, f"derivative {r} jumps"
+        if r:
+            ends = poly.evaluate(np.array([0.0, poly.duration_s]), r)
+            assert np.abs(ends).max() <= 1e-6 * scale, f"derivative {r} not 0 at the ends"
+    t = np.linspace(0.0, poly.duration_s, 4001)
+    dt = t[1] - t[0]
+    for r in (1, 2, 3):
+        bound = np.hypot(*poly.evaluate(t, r + 1).T).max() * dt  # mean value theorem
+        steps = np.hypot(*np.diff(poly.evaluate(t, r), axis=0).T)
+        assert steps.max() <= bound * (1 + 1e-3) + 1e-12, f"derivative {r} not continuous"
+
+
+# ============================================================================ the property
+def plan_and_capture(sc: dict, algorithm: str, smoother: str):
+    cfg = PlannerConfig(algorithm=algorithm, smoother=smoother, robot_radius_m=sc["radius_m"],
+                        unknown_is_obstacle=sc["unknown_is_obstacle"], max_velocity=sc["v_max"],
+                        max_acceleration=sc["a_max"],
+                        sample_period_s=0.45 * sc["grid"].resolution / sc["v_max"])
+    captured = []
+    real = planner_mod.smooth_safe
+
+    def spy(*args, **kwargs):
+        captured.append(real(*args, **kwargs))
+        return captured[-1]
+
+    with mock.patch.object(planner_mod, "smooth_safe", spy):
+        result = Planner(cfg).plan(sc["grid"], sc["start"], sc["goal"])
+    return result, (captured[0] if captured else None)
+
+
+@pytest.mark.parametrize("smoother", SMOOTHERS)
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+@FUZZ
+@given(sc=scenarios())
+def test_plan_is_a_documented_failure_or_a_safe_valid_path(sc, algorithm, smoother):
+    blocked = oracle_blocked(sc["grid"], sc["radius_m"], sc["unknown_is_obstacle"])
+    inflated = inflate(sc["grid"], sc["radius_m"], OCCUPIED_THRESHOLD, sc["unknown_is_obstacle"])
+    assert np.array_equal(inflated.blocked, blocked)
+    result, smooth = plan_and_capture(sc, algorithm, smoother)
+    assert result.status in STATUSES
+    event(result.status)
+    assert result.status == expected_status(sc, blocked), result.message
+    assert_no_nan(result)
+    if not result.ok:
+        assert result.message
+        assert len(result.raw) == 0 and len(result.smoothed) == 0 and result.trajectory is None
+        return
+    assert_raw_path(result, blocked, sc, algorithm)
+    assert_critical(result, blocked)
+    assert smooth is not None
+    assert_trajectory(result, sc, smoother, inflated, smooth)
+    if smooth.fallback:  # a fallback is said, not hidden
+        assert result.smoother_info["fallback"] == smooth.fallback
+        assert smooth.fallback in result.message
