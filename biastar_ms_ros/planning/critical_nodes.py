@@ -601,6 +601,12 @@ def _cut_corner(blocked: np.ndarray, a: Cell, b: Cell, c: Cell) -> tuple[float, 
     largest cut that keeps a->p, p->q and q->c free. Returns ``(new length of a..c, [p, q])`` for
     the best shortening cut found, or None.
     """
+    # A tight corner (b touches the obstacle it wraps) cannot be cut: try the smallest cut (about
+    # one cell along the shorter segment) first and give up if even that is blocked.
+    s0 = 1.0 / max(1, min(max(abs(a[0] - b[0]), abs(a[1] - b[1])),
+                          max(abs(c[0] - b[0]), abs(c[1] - b[1]))))
+    if not line_of_sight(blocked, _cell_at(b, a, s0), _cell_at(b, c, s0)):
+        return None
     base = _dist(a, b) + _dist(b, c)
     best = None
     lo, hi = 0.0, 1.0
