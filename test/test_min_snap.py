@@ -483,3 +483,131 @@ def test_osqp_failure_then_collision_fallback_keeps_the_solver_note():
     res = smooth_safe(pts, LIM, is_free, RES / 2, max_insertions=0,
                       osqp_settings={"max_iter": 1, "polishing": False}, **NO_SPLIT)
     assert res.fallback == "stop_and_turn" and "OSQP failed" in res.message
+
+
+# ---------------------------------------------------------------------------------------
+# Time allocation without stops, per-segment refinement, splitting of long segments
+# ---------------------------------------------------------------------------------------
+def _straightish(length: float = 8.0, n: int = 9) -> np.ndarray:
+    """A long, gently bending polyline (a few degrees at every vertex)."""
+    x = np.linspace(0.0, length, n)
+    return np.column_stack((x, 0.15 * np.sin(x / length * np.pi)))
+
+
+def test_banded_solver_matches_kkt():
+    for pts in (ZIGZAG, _random_walk(31, seed=3), _knots(_random_walk(8, seed=4)), ZIGZAG[:2]):
+        t = allocate_segment_times(pts, LIM) * np.random.default_rng(1).uniform(0.5, 2.0, pts.shape[0] - 1)
+        t = ms.limit_neighbour_ratio(t, 5.0)
+        ref, _, _ = solve_coefficients(pts, t, "kkt")
+        c = ms.solve_coefficients_banded(pts, t)
+        assert np.max(np.abs(c - ref)) <= 1e-7 * np.max(np.abs(ref))
+        _assert_constraints(PiecewisePolynomial(c, t), pts)
+    with pytest.raises(MinSnapError):
+        ms.solve_coefficients_banded(ZIGZAG, np.ones(2))
+
+
+def test_straightish_polyline_is_faster_than_stop_and_turn():
+    pts = _straightish()
+    length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
+    stop = stop_and_turn_trajectory(pts, LIM).duration_s
+    poly = minimum_snap(pts, LIM)
+    # cruise at v_max plus one smooth speed ramp at each end (~ 2 v/a in total)
+    ramp = LIM.max_velocity / LIM.max_acceleration
+    assert length / LIM.max_velocity < poly.duration_s < length / LIM.max_velocity + 2.5 * ramp
+    assert poly.duration_s < 0.85 * stop  # stop-and-turn stops at all 7 bends
+    traj = poly.sample(0.002)
+    assert traj.speeds().max() <= LIM.max_velocity * (1 + 1e-6)
+    assert np.hypot(traj.ax, traj.ay).max() <= LIM.max_acceleration * (1 + 1e-6)
+    # the old allocation (rest-to-rest per segment, one global scale) is far slower
+    old = minimum_snap(pts, LIM, time_allocation="trapezoid", refine_iterations=0, **NO_SPLIT)
+    assert old.duration_s > 1.3 * stop
+
+
+def test_refinement_stretches_only_violating_segments():
+    pts = _knots(ZIGZAG)
+    t0 = allocate_segment_times(pts, LIM)
+    c0 = ms.solve_coefficients_banded(pts, t0)
+    t0 = t0 * np.median(ms.segment_limit_factors(c0, t0, LIM))  # same shape, half violate
+    f0 = ms.segment_limit_factors(c0, t0, LIM)
+    assert np.any(f0 > 1.0) and np.any(f0 < 1.0)  # a meaningful start
+    t1, accepted = ms.refine_segment_times(pts, t0, LIM, iterations=1, max_ratio=None)
+    assert accepted == 1
+    assert np.allclose(t1, t0 * f0)  # full step: T_i * f_i
+    assert np.all(t1[f0 <= 1.0] <= t0[f0 <= 1.0])  # segments within the limits never grow
+    assert np.all(t1[f0 > 1.0] > t0[f0 > 1.0])
+    # a step is only kept if the duration after one global scale goes down
+    def scaled_duration(t):
+        poly = PiecewisePolynomial(ms.solve_coefficients_banded(pts, t), t)
+        return poly.duration_s * ms.limit_time_scale(poly, LIM)
+    t3, _ = ms.refine_segment_times(pts, t0, LIM, iterations=3)
+    assert scaled_duration(t3) < 0.95 * scaled_duration(t0)
+
+
+def test_refined_trajectory_respects_limits_exactly():
+    for pts in (ZIGZAG, _random_walk(12, seed=8), DEGENERATE["long_and_short"]):
+        poly = minimum_snap(pts, LIM)
+        assert poly.info["refine_iterations"] >= 0
+        v_ratio = poly.max_speed() / LIM.max_velocity
+        a_ratio = poly.max_acceleration() / LIM.max_acceleration
+        assert max(v_ratio, a_ratio) == pytest.approx(1.0, abs=1e-9)
+        tt = np.linspace(0.0, poly.duration_s, 100001)
+        assert np.hypot(*poly.evaluate(tt, 1).T).max() <= LIM.max_velocity * (1 + 1e-9)
+        assert np.hypot(*poly.evaluate(tt, 2).T).max() <= LIM.max_acceleration * (1 + 1e-9)
+
+
+def test_given_durations_are_only_scaled_globally():
+    pts = _knots(ZIGZAG)
+    d = allocate_segment_times(pts, LIM) * np.linspace(1.0, 2.0, pts.shape[0] - 1)
+    poly = minimum_snap(pts, LIM, durations=d, **NO_SPLIT)
+    assert np.allclose(poly.durations / d, poly.info["time_scale"])
+    with pytest.raises(ValueError):
+        minimum_snap(ZIGZAG, LIM, durations=np.ones(ZIGZAG.shape[0] - 1))  # split: more segments
+
+
+def test_split_long_segments_and_auto_length():
+    pts = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.1], [1.0, 0.3]])
+    out = ms.split_long_segments(pts, 0.25)
+    assert out.shape == (4 + 3 + 0 + 0, 2)  # 1 m -> 4 pieces, 0.1 and 0.2 m unchanged
+    _assert_contains_in_order(out, pts)
+    assert np.max(np.hypot(*np.diff(out, axis=0).T)) <= 0.25 + 1e-12
+    assert np.array_equal(ms.split_long_segments(pts, math.inf), pts)
+    assert ms.auto_segment_length(pts, LIM) == pytest.approx(0.25)  # v^2 / a
+    long_path = np.array([[0.0, 0.0], [1000.0, 0.0]])
+    assert ms.auto_segment_length(long_path, LIM) == pytest.approx(1000.0 / ms.MAX_SPLIT_SEGMENTS)
+    with pytest.raises(ValueError):
+        minimum_snap(pts, LIM, max_segment_length_m="bogus")
+    with pytest.raises(ValueError):
+        minimum_snap(pts, LIM, max_segment_length_m=-1.0)
+
+
+def test_two_points_with_split_cruise_faster_than_one_septic():
+    pts = np.array([[1.0, 2.0], [4.0, 6.0]])  # 5 m straight
+    septic = minimum_snap(pts, LIM, **NO_SPLIT)
+    split = minimum_snap(pts, LIM)
+    assert septic.duration_s == pytest.approx(35 / 16 * 5.0 / LIM.max_velocity, rel=1e-6)
+    assert split.duration_s < 0.6 * septic.duration_s
+    xy, _ = split.sample_by_spacing(0.01)
+    d = pts[1] - pts[0]
+    lateral = np.abs((xy[:, 0] - pts[0, 0]) * d[1] - (xy[:, 1] - pts[0, 1]) * d[0]) / np.hypot(*d)
+    assert lateral.max() < 1e-9  # stays on the segment
+
+
+def test_default_smoothing_of_the_l_corridor_needs_no_fix_and_beats_stop_and_turn():
+    is_free, pts = _l_corridor()
+    res = smooth_safe(pts, LIM, is_free, RES / 2)
+    assert res.fallback is None and res.collision_free and res.collision_fixes == 0
+    assert res.polynomial is not None and res.iterations == 1
+    _assert_contains_in_order(res.control_points, pts)
+    dense = res.polynomial.evaluate(np.linspace(0.0, res.polynomial.duration_s, 50001))
+    assert np.all(is_free(dense))
+    # one corner only: stop-and-turn stops once; the smooth ramps cost about as much
+    stop = smooth_safe(pts, LIM, is_free, RES / 2, method="none").trajectory.duration_s
+    assert res.trajectory.duration_s < 1.1 * stop
+    old = smooth_safe(pts, LIM, is_free, RES / 2, time_allocation="trapezoid", refine_iterations=0, **NO_SPLIT)
+    assert old.trajectory.duration_s > 1.5 * stop and old.collision_fixes > 0
+
+
+def test_sampling_an_absurd_curve_is_refused():
+    poly = minimum_snap(ZIGZAG, LIM)
+    with pytest.raises(ValueError):
+        poly.sample_by_spacing(1e-9, max_samples=1e6)

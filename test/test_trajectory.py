@@ -10,17 +10,20 @@ import pytest
 from biastar_ms_ros.planning.trajectory import (
     Limits,
     Trajectory,
+    cornering_knot_speeds,
     curvature_limited_speed_profile,
     densify_polyline,
     heading_from_velocity,
     merge_collinear_points,
     path_length,
+    profile_segment_times,
     remove_duplicate_points,
     rest_to_rest_time,
     sample_times,
     stop_and_turn_trajectory,
     time_step_for_spacing,
     trajectory_metrics,
+    turn_angles,
 )
 
 LIM = Limits(max_velocity=0.5, max_acceleration=1.0)
@@ -173,3 +176,35 @@ def test_curvature_limited_profile_respects_lateral_limit():
     kappa = np.full_like(s, 10.0)  # tight arc: v <= sqrt(a / sqrt2 / kappa)
     v, _, _ = curvature_limited_speed_profile(s, kappa, LIM)
     assert np.max(v ** 2 * 10.0) <= LIM.max_acceleration / math.sqrt(2.0) + 1e-12
+
+
+def test_turn_angles():
+    pts = np.array([[0, 0], [1, 0], [2, 0], [2, 1], [1, 0]], float)
+    assert np.allclose(turn_angles(pts), [0.0, math.pi / 2, 3 * math.pi / 4])
+    assert turn_angles(pts[:2]).shape == (0,)
+
+
+def test_cornering_knot_speeds_stop_only_where_needed():
+    pts = np.array([[0, 0], [1, 0], [2, 0], [2, 1], [2, 0.5], [4, 0.5]], float)
+    v = cornering_knot_speeds(pts, LIM)
+    assert v[0] == 0.0 and v[-1] == 0.0
+    assert v[1] == pytest.approx(LIM.max_velocity)  # straight on
+    assert 0.0 < v[2] < LIM.max_velocity  # 90 degree turn: slower
+    assert v[3] == pytest.approx(0.0, abs=1e-12)  # reversal: stop
+    assert np.all(v <= LIM.max_velocity + 1e-12)
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    assert np.all(np.abs(np.diff(v ** 2)) <= 2 * LIM.max_acceleration * seg + 1e-12)  # reachable
+
+
+def test_profile_segment_times():
+    # all vertex speeds 0: the rest-to-rest trapezoid / triangle
+    lengths = np.array([1.0, 0.1, 2.0])
+    assert np.allclose(profile_segment_times(lengths, np.zeros(4), LIM), rest_to_rest_time(lengths, LIM))
+    # cruising through: length / v_max
+    assert profile_segment_times(np.array([2.0]), np.full(2, 0.5), LIM)[0] == pytest.approx(4.0)
+    # accelerate 0 -> 0.5 (0.5 s over 0.125 m), then cruise 0.875 m (1.75 s)
+    assert profile_segment_times(np.array([1.0]), np.array([0.0, 0.5]), LIM)[0] == pytest.approx(2.25)
+    # a straight polyline timed through its vertices equals one trapezoid over the whole
+    pts = np.column_stack((np.linspace(0.0, 3.0, 7), np.zeros(7)))
+    t = profile_segment_times(np.hypot(*np.diff(pts, axis=0).T), cornering_knot_speeds(pts, LIM), LIM)
+    assert t.sum() == pytest.approx(float(rest_to_rest_time(np.array([3.0]), LIM)[0]))

@@ -706,7 +706,7 @@ def refine_segment_times(
     points: np.ndarray,
     durations: np.ndarray,
     limits: Limits,
-    iterations: int = 4,
+    iterations: int = 3,
     max_ratio: Optional[float] = 5.0,
 ) -> tuple[np.ndarray, int]:
     """Per-segment time scaling: stretch the segments that break the limits, shrink the
@@ -1153,7 +1153,7 @@ def minimum_snap(
     allow_speedup: bool = True,
     osqp_settings: Optional[dict] = None,
     cross_check: bool = False,
-    refine_iterations: int = 4,
+    refine_iterations: int = 3,
     max_segment_length_m="auto",
 ) -> PiecewisePolynomial:
     """Minimum-snap trajectory through ``points`` (K, 2) metres, respecting ``limits``.
@@ -1260,7 +1260,7 @@ def smooth_safe(
     time_allocation: str = "profile",
     osqp_settings: Optional[dict] = None,
     max_time_ratio: Optional[float] = 5.0,
-    refine_iterations: int = 4,
+    refine_iterations: int = 3,
     max_segment_length_m="auto",
 ) -> SmoothResult:
     """Smooth a collision-free polyline into a timed trajectory that stays collision free.
