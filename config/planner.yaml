@@ -25,7 +25,7 @@ planner:
     tolerance: 0.0                    # m: an occupied start/goal may move to a free cell this close
 
     # --- critical nodes (stage 2) and smoothing (stage 3) ---
-    critical_method: paper            # paper | farthest | fixed_point | theta | none
+    critical_method: paper            # paper | paper_literal | farthest | fixed_point | theta | none
     smoother: minimum_snap            # minimum_snap (paper) | bezier | none
     extra_control_points: false       # the paper's quarter and mid points as control points
     qp_solver: osqp                   # osqp | kkt

@@ -27,7 +27,7 @@ ALGORITHMS = ("astar", "bidirectional", "optimized", "balanced")
 HEURISTICS = ("auto", "exp", "weighted", "normalized_exp", "euclidean")
 HEURISTIC_TARGETS = ("auto", "current", "end")
 STOP_RULES = ("paper", "exact")
-CRITICAL_METHODS = ("paper", "farthest", "fixed_point", "theta", "none")
+CRITICAL_METHODS = ("paper", "paper_literal", "farthest", "fixed_point", "theta", "none")
 SMOOTHERS = ("minimum_snap", "bezier", "none")
 QP_SOLVERS = ("osqp", "kkt")
 
