@@ -61,7 +61,8 @@ def _smoother_row(name: str, traj: Trajectory, metrics: dict[str, Any], inflated
     pts = traj.positions()
     bad, obst = _samples_in_collision(inflated, pts)
     clearance = inflated.clearance_m(pts) if len(pts) else np.zeros(0)
-    return dict(smoother=name, control_points=control_points, samples=len(pts),
+    return dict(smoother=name, control_points=control_points, knots=control_points,
+                samples=len(pts),
                 bad=int(bad.sum()), in_obstacle=int(obst.sum()),
                 min_clearance=float(clearance.min()) if clearance.size else math.nan,
                 max_curvature=float(metrics.get("max_curvature", math.nan)),
@@ -74,7 +75,8 @@ def _smoother_row(name: str, traj: Trajectory, metrics: dict[str, Any], inflated
 
 def _failed_row(name: str, control_points: int, why: str) -> dict[str, Any]:
     """A smoother that produced no trajectory (shown as FAILED, never hidden)."""
-    return dict(smoother=name, control_points=control_points, samples=0, bad=0, in_obstacle=0,
+    return dict(smoother=name, control_points=control_points, knots=0, samples=0, bad=0,
+                in_obstacle=0,
                 min_clearance=math.nan, max_curvature=math.nan, jerk=math.nan, snap=math.nan,
                 duration=math.nan, length=math.nan, note=f"FAILED: {why[:100]}",
                 xy=np.zeros((0, 2)), bad_mask=np.zeros(0, bool), failed=True)
@@ -95,8 +97,12 @@ def _planner_smoother_row(name: str, res: PlanResult, inflated: InflatedGrid) ->
         note.append(f"fell back to {info['fallback']}")
     if not info.get("collision_free", True):
         note.append("reported NOT collision free")
-    return _smoother_row(name, res.trajectory, metrics, inflated,
-                         int(info.get("control_points", 0)), "; ".join(note) or "–")
+    row = _smoother_row(name, res.trajectory, metrics, inflated, 0, "; ".join(note) or "–")
+    row["knots"] = int(info.get("control_points", 0))
+    if info.get("collision_free") and row["bad"] > 0:
+        row["note"] = ("; ".join(note + ["the planner's own check (curve samples <= 0.5 cell "
+                                         "apart) passed; these trajectory samples did not"]))
+    return row
 
 
 def smoothing_rows(grid, start, goal, limits: Limits, period_s: float
@@ -111,6 +117,7 @@ def smoothing_rows(grid, start, goal, limits: Limits, period_s: float
     rows = []
     repaired = planner.plan(grid, start, goal, config=replace(cfg, extra_control_points=True))
     crit = repaired.critical
+    n_extra = len(add_extra_control_points(crit))
     if not repaired.ok:
         raise RuntimeError(f"paper map: optimized BiA* plan failed: {repaired.status} "
                            f"({repaired.message})")
@@ -120,20 +127,24 @@ def smoothing_rows(grid, start, goal, limits: Limits, period_s: float
         poly = minimum_snap(crit, limits, extra_control_points=True)
         traj = poly.sample(period_s)
         rows.append(_smoother_row(name, traj, trajectory_metrics(traj, polynomial=poly),
-                                  inflated, poly.num_segments + 1, "raw QP solution"))
+                                  inflated, n_extra, "raw QP solution"))
+        rows[-1]["knots"] = poly.num_segments + 1
     except (MinSnapError, ValueError) as exc:  # reported, not fatal: the planner falls back
-        rows.append(_failed_row(name, 4 * len(crit) - 3, f"{type(exc).__name__}: {exc}"))
+        rows.append(_failed_row(name, n_extra, f"{type(exc).__name__}: {exc}"))
     # 2. minimum snap with the planner's collision repair loop.
     rows.append(_planner_smoother_row("minimum snap + repair (planner, `smooth_safe`)",
                                       repaired, inflated))
+    rows[-1]["control_points"] = n_extra
     # 3. the paper's Bezier baseline.
     bez = planner.plan(grid, start, goal, config=replace(cfg, extra_control_points=True,
                                                          smoother="bezier"))
     rows.append(_planner_smoother_row("Bézier (paper baseline, planner)", bez, inflated))
+    rows[-1]["control_points"] = n_extra
     # 4. the planner's default: minimum snap + repair over the critical nodes only.
     default = planner.plan(grid, start, goal)
     rows.append(_planner_smoother_row("minimum snap + repair, critical nodes only "
                                       "(planner default)", default, inflated))
+    rows[-1]["control_points"] = len(default.critical)
     return rows, repaired, inflated
 
 
@@ -287,25 +298,31 @@ def _body(ctx, sizes, algos, recs, smoothing, figs, repeats) -> str:
     out.append(
         "Control points: the critical nodes of the optimized BiA* path plus the quarter points "
         "and midpoints of every segment (`extra_control_points=True`), as in the paper's "
-        "comparison; the last row is the planner's default (critical nodes only). Limits "
+        "comparison; the last row is the planner's default (critical nodes only). `curve "
+        "knots` are the points the curve is actually built on: minimum snap splits long "
+        "segments into pieces (`split_long_segments`) and the repair loop inserts midpoints; "
+        "the Bézier curve uses the control points as they are (degree = count - 1). Limits "
         f"v ≤ {PlannerConfig.max_velocity} m/s, a ≤ {PlannerConfig.max_acceleration} m/s², "
         f"samples every {PlannerConfig.sample_period_s} s. `in inflation zone` counts "
         "trajectory samples whose cell is blocked in the inflated map (obstacle or within one "
         "cell of it), `in obstacle` those inside an obstacle cell. Clearance is the distance "
         "from a sample's cell centre to the nearest obstacle cell centre (a free cell has "
-        "clearance > 1 cell here). ∫jerk² / ∫snap² are exact for polynomials; for Bézier they "
-        "come from the sampled trajectory; the stop-and-turn fallback has infinite jerk.\n")
+        "clearance > 1 cell here). Curvature is evaluated where the speed exceeds 5 % of its "
+        "maximum (minimum snap slows down at sharp corners, which is where its maximum "
+        "occurs). ∫jerk² / ∫snap² are exact for polynomials; for Bézier they come from the "
+        "sampled trajectory; the stop-and-turn fallback has infinite jerk.\n")
     rows = []
     for s in sizes:
         for r in smoothing[s]:
-            rows.append([f"{s} x {s}", r["smoother"], r["control_points"],
+            rows.append([f"{s} x {s}", r["smoother"], r["control_points"], r["knots"],
                          f"{r['bad']}/{r['samples']}", r["in_obstacle"],
                          fmt(r["min_clearance"], 2), fmt(r["max_curvature"], 3),
                          _g(r["jerk"]), _g(r["snap"]), fmt(r["duration"], 1),
                          fmt(r["length"], 1), r["note"]])
-    out.append(md_table(["map", "smoother", "control points", "in inflation zone", "in obstacle",
+    out.append(md_table(["map", "smoother", "control points", "curve knots", "in inflation zone",
+                         "in obstacle",
                          "min clearance", "max curvature (1/m)", "∫jerk²", "∫snap²",
                          "duration s", "length", "note"], rows,
-                        ["l", "l"] + ["r"] * 9 + ["l"]))
+                        ["l", "l"] + ["r"] * 10 + ["l"]))
     out.append(ctx.link(figs["fig7"], "Fig. 7 equivalent") + "\n")
     return "\n".join(out)
