@@ -9,9 +9,15 @@ Prints wall-clock times (median of ``--repeats`` runs, milliseconds) for
 * an OSQP re-solve through a reused :class:`MinimumSnapSolver` (new times, ``update``),
 * the full :func:`minimum_snap` (time allocation + solve + root-found time scaling),
 * sampling with spacing <= half a cell (0.025 m) plus the grid collision test,
-* :func:`smooth_safe` end to end, and the Bezier baseline curve / trajectory.
+* :func:`smooth_safe` end to end, and the Bezier baseline curve / trajectory,
+* on real maps (the bundled demo map, ``../shared/maps/ros`` tb3_sandbox and depot with a
+  0.2 m robot, 50 seeded pairs from ``grid.sample_free_pairs``): minimum-snap duration /
+  stop-and-turn duration of the same critical path, max lateral deviation from that
+  polyline, collision fixes, fallbacks and the smoothing time -- for the default time
+  allocation and for the old one (rest-to-rest trapezoid per segment, one global scale,
+  no splitting) side by side.
 
-Usage: ``python benchmarks/bench_min_snap.py [--repeats 5]``
+Usage: ``python benchmarks/bench_min_snap.py [--repeats 5] [--pairs 50] [--skip-maps]``
 """
 
 from __future__ import annotations
@@ -35,10 +41,18 @@ from biastar_ms_ros.planning.min_snap import (  # noqa: E402
     smooth_safe,
     solve_coefficients,
 )
-from biastar_ms_ros.planning.trajectory import Limits  # noqa: E402
+from biastar_ms_ros.planning.trajectory import Limits, densify_polyline  # noqa: E402
 
 LIM = Limits(0.5, 1.0)
 RES = 0.05  # m per cell of the synthetic grid
+REPO = Path(__file__).resolve().parents[1]
+ROS_MAPS = REPO.parent / "shared" / "maps" / "ros"
+#: smooth_safe keyword sets compared on the real maps
+VARIANTS = {
+    "default": {},
+    "old (trapezoid, 1 scale)": {"time_allocation": "trapezoid", "refine_iterations": 0,
+                                 "max_segment_length_m": None},
+}
 
 
 def timed(fn, repeats: int) -> tuple[float, object]:
@@ -78,9 +92,68 @@ def free_checker(points: np.ndarray):
     return is_free
 
 
+def map_cases(pairs: int) -> list[tuple[str, object, list[np.ndarray]]]:
+    """(name, inflated grid, critical paths) for the demo map and the ROS maps found."""
+    from biastar_ms_ros.planning.grid import sample_free_pairs
+    from biastar_ms_ros.planning.map_io import load_map_server_yaml
+    from biastar_ms_ros.planning.planner import Planner, PlannerConfig
+
+    out = []
+    demo = load_map_server_yaml(REPO / "biastar_ms_ros" / "data" / "maps" / "demo.yaml")
+    planner = Planner(PlannerConfig(smoother="none"))
+    res = planner.plan(demo, (0.35, 0.35), (7.65, 7.65))
+    out.append(("demo", planner.prepare(demo), [res.critical] if res.ok else []))
+    for name in ("tb3_sandbox", "depot"):
+        path = ROS_MAPS / f"{name}.yaml"
+        if not path.exists():
+            print(f"({path} not found: skipped)")
+            continue
+        grid = load_map_server_yaml(path)
+        planner = Planner(PlannerConfig(robot_radius_m=0.2, smoother="none"))
+        inflated = planner.prepare(grid)
+        crit = [r.critical for r in (planner.plan(grid, s, g)
+                                     for s, g in sample_free_pairs(inflated, pairs, 0, 1.0)) if r.ok]
+        out.append((name, inflated, crit))
+    return out
+
+
+def map_table(pairs: int, repeats: int) -> None:
+    """Duration ratio vs stop-and-turn, lateral deviation, fixes and time on real maps."""
+    from scipy.spatial import cKDTree
+
+    print("\n== real maps: minimum snap vs stop-and-turn of the same critical path ==")
+    print(f"{'map':12s} {'allocation':25s} {'n':>3s} {'ratio med':>9s} {'p90':>6s} {'max':>6s} "
+          f"{'dev med m':>9s} {'max':>6s} {'fixes':>5s} {'s&t fb':>6s} {'smooth ms med':>13s} {'p90':>6s}")
+    for name, inflated, crits in map_cases(pairs):
+        spacing = 0.5 * inflated.grid.resolution
+        for label, kwargs in VARIANTS.items():
+            ratio, dev, fixes, ms, fallbacks = [], [], 0, [], 0
+            for crit in crits:
+                t_ms, res = timed(lambda: smooth_safe(crit, LIM, inflated.points_free, spacing,
+                                                      max_insertions=20, sample_period_s=0.1,
+                                                      **kwargs), repeats)
+                stop = smooth_safe(crit, LIM, inflated.points_free, spacing, method="none")
+                poly = res.polynomial
+                xy = poly.sample_by_spacing(0.01)[0] if poly is not None else res.trajectory.positions()
+                duration = poly.duration_s if poly is not None else res.trajectory.duration_s
+                ratio.append(duration / max(stop.trajectory.duration_s, 1e-9))
+                dev.append(float(cKDTree(densify_polyline(crit, 0.005)).query(xy)[0].max()))
+                fixes += res.collision_fixes
+                fallbacks += res.fallback == "stop_and_turn"
+                ms.append(t_ms)
+            if not crits:
+                continue
+            print(f"{name:12s} {label:25s} {len(crits):3d} {np.median(ratio):9.3f} "
+                  f"{np.percentile(ratio, 90):6.3f} {np.max(ratio):6.3f} {np.median(dev):9.3f} "
+                  f"{np.max(dev):6.3f} {fixes:5d} {fallbacks:6d} {np.median(ms):13.1f} "
+                  f"{np.percentile(ms, 90):6.1f}")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--pairs", type=int, default=50, help="seeded start/goal pairs per real map")
+    ap.add_argument("--skip-maps", action="store_true", help="skip the real-map table")
     args = ap.parse_args(argv)
     r = max(1, args.repeats)
     try:
@@ -136,6 +209,9 @@ def main(argv: list[str] | None = None) -> int:
         t_tr, _ = timed(lambda: poly.sample(0.1), r)
         assert res.collision_free
         print(f"{segments:8d} {xy.shape[0]:8d} {t_s:10.1f} {t_c:9.1f} {t_ss:19.1f} {t_tr:14.1f}")
+
+    if not args.skip_maps:
+        map_table(args.pairs, r)
 
     print("\n== Bezier baseline ==")
     print(f"{'control pts':>11} {'curve 2000 ms':>14} {'trajectory 0.1 s ms':>20}")

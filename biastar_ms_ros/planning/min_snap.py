@@ -22,7 +22,9 @@ Numerics
   scaling all times by k leaves every c_ij unchanged and scales velocity by 1/k and
   acceleration by 1/k^2.  Time scaling therefore needs no re-solve.  Internally the times
   are normalised by their mean and the variables are scaled (c_i = Tn_i^3.5 z_i) so the
-  cost matrix is the constant block-diagonal Q; constraint rows are equilibrated.
+  cost matrix is the constant block-diagonal Q (normalised to a largest entry of 1: with
+  the raw 2 Q_4, entries up to 2e5, OSQP needed thousands of iterations on 50+ segments);
+  constraint rows are equilibrated.  The pattern and P are cached per segment count.
 * ``solver='osqp'``: OSQP on the sparse QP (all constraints l = u).  ADMM runs to
   eps_abs = eps_rel = 1e-6, then polishing solves the reduced KKT system, which for this
   equality-constrained problem gives the solution to ~1e-10 relative (tighter ADMM
@@ -38,23 +40,49 @@ Numerics
 * ``solver='kkt'``: the KKT system [[2H, A^T], [A, 0]] [c; lambda] = [0; b] solved with a
   sparse LU (scipy ``splu``), both axes as two right-hand sides of one factorisation.
   No dense inverse anywhere.
+* :func:`solve_coefficients_banded`: the same optimum by eliminating the constraints (free
+  v, a, j at the interior knots, block-tridiagonal normal equations, banded Cholesky);
+  O(S) and the cheapest, used for the re-solves of the time refinement.
 
 Time allocation
 ---------------
-``time_allocation='trapezoid'`` (default): T_i = duration of a rest-to-rest trapezoidal
-profile over the segment length with the given limits, then no segment shorter than
-1/``max_time_ratio`` (default 5) of a neighbour -- without that limit a very short segment
-next to a long one (typical: the first critical node one cell from the start) makes the
-optimum swing metres off the polyline.  Alternatives: ``'proportional'`` (T_i
-proportional to length) and ``'uniform'``.  After solving, the maximum speed and
-acceleration are found exactly (real roots of the derivative of |v|^2 and |a|^2 per
-segment) and all times are scaled by one factor k = max(v_max/v_lim, sqrt(a_max/a_lim)) so
-both limits hold with one of them active (``allow_speedup=False`` only ever slows down).
+The old scheme (rest-to-rest trapezoid per segment, then ONE global scale so the worst
+segment meets the limits) planned a stop at every control point and then slowed every
+segment down as much as the worst one needed: on the demo map 80 s for what stop-and-turn
+drives in 37 s.  Now, by default:
+
+1. Split: segments longer than ``max_segment_length_m`` ('auto' = v_max^2 / a_max, 0.25 m
+   at 0.5 m/s, 1 m/s^2, at most ``MAX_SPLIT_SEGMENTS`` pieces per path) are cut into
+   equal pieces on the polyline (:func:`split_long_segments`).  One septic per long
+   segment cannot cruise (a rest-to-rest septic peaks at 35/16 of its mean speed) and its
+   optimum swings off the line next to short segments; with the pieces the curve cruises
+   and hugs the polyline (max deviation on tb3_sandbox / depot a few cm instead of
+   0.5-2 m), so the collision loop rarely has anything to fix.
+2. ``time_allocation='profile'``: one trapezoidal speed profile over the whole polyline
+   that does not stop at the control points; vertices are passed at a cornering speed
+   from the turn angle (:func:`~biastar_ms_ros.planning.trajectory.cornering_knot_speeds`).
+3. Per-segment refinement (:func:`refine_segment_times`, ``refine_iterations``, default
+   3): solve exactly with the O(S) banded elimination (:func:`solve_coefficients_banded`),
+   multiply each T_i by its limit factor f_i = max(v_i/v_max, sqrt(a_i/a_max)) (sampled
+   peaks: violating segments stretch, segments below the limits shrink), keep the step
+   only if the duration after one global scale drops.
+4. The neighbour ratio limit (no segment shorter than 1/``max_time_ratio``, default 5, of
+   a neighbour -- a very short segment next to a long one otherwise makes the optimum
+   swing metres off the polyline) after every step.
+5. One final global scale with the exact maxima (real roots of the derivative of |v|^2
+   and |a|^2, root-finding only the segments whose Bernstein bound can reach the
+   maximum): k = max(v_max/v_lim, sqrt(a_max/a_lim)) so both limits hold with one of them
+   active (may also speed up; ``allow_speedup=False`` only ever slows down).
+
+``time_allocation='trapezoid'`` with ``refine_iterations=0`` and
+``max_segment_length_m=None`` is the old behaviour; ``'proportional'`` (T_i proportional
+to length) and ``'uniform'`` remain available.  Given ``durations`` are only scaled
+globally.
 
 Collision safety (:func:`smooth_safe`)
 --------------------------------------
-Sample the curve with spacing <= ``max_spacing_m`` (per segment, using the root-found
-maximum speed), test samples with ``is_free``; for every colliding segment insert the
+Sample the curve with spacing <= ``max_spacing_m`` (per segment, using a Bernstein upper
+bound of the speed), test samples with ``is_free``; for every colliding segment insert the
 midpoint of its chord as a new control point and re-solve (Richter, Bry & Roy 2016).
 Bounded by ``max_insertions`` / ``max_iterations``; if still colliding, fall back to
 :func:`~biastar_ms_ros.planning.trajectory.stop_and_turn_trajectory` of the input
@@ -525,13 +553,15 @@ def limit_neighbour_ratio(durations: np.ndarray, max_ratio: float) -> np.ndarray
     """
     t = np.asarray(durations, dtype=float).copy()
     r = float(max_ratio)
-    if not (r >= 1.0) or t.shape[0] < 2:
+    if not (r >= 1.0) or t.shape[0] < 2 or not np.all(t > 0):
         return t
-    for i in range(1, t.shape[0]):
-        t[i] = max(t[i], t[i - 1] / r)
-    for i in range(t.shape[0] - 2, -1, -1):
-        t[i] = max(t[i], t[i + 1] / r)
-    return t
+    # in log space: log T_i = max_j (log T_j - |i - j| log r), two running maxima
+    lr = math.log(r) * np.arange(t.shape[0])
+    lt = np.log(t)
+    fwd = np.maximum.accumulate(lt + lr) - lr
+    bwd = (np.maximum.accumulate((lt - lr)[::-1]) + lr[::-1])[::-1]
+    need = np.exp(np.maximum(fwd, bwd))
+    return np.where(need > t * (1.0 + 1e-12), need, t)
 
 
 def allocate_segment_times(
