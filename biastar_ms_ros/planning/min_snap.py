@@ -970,6 +970,24 @@ def _osqp_solve_call(solver):
         return solver.solve()
 
 
+#: OSQP's default initial rho (same in 0.6 and 1.x).
+_OSQP_DEFAULT_RHO = 0.1
+
+
+def _osqp_reset_rho(solver, rho: float) -> None:
+    """Set rho back to its initial value before a re-solve.
+
+    Adaptive rho ends a solve at whatever suited that problem (1e-6 after one axis of a
+    2000-segment problem); starting the other axis or new times from there took 20-30x
+    more iterations.  Best effort: older interfaces without ``update_settings(rho=...)``
+    keep the adapted value.
+    """
+    try:
+        solver.update_settings(rho=float(rho))
+    except Exception:  # noqa: BLE001 - only a speed hint
+        pass
+
+
 def _osqp_status(res) -> tuple[bool, str]:
     info = res.info
     status = str(getattr(info, "status", "unknown"))
@@ -1075,9 +1093,12 @@ class MinimumSnapSolver:
                 self.osqp_updates += 1
             z = np.zeros((self.num_vars, 2))
             statuses = []
+            rho = float(osqp_settings(self.user_osqp_settings, False).get("rho", _OSQP_DEFAULT_RHO))
             for axis in (0, 1):
                 if axis == 1:
                     self._osqp.update(l=b[:, 1].copy(), u=b[:, 1].copy())
+                if axis == 1 or self.osqp_updates:
+                    _osqp_reset_rho(self._osqp, rho)
                 res = _osqp_solve_call(self._osqp)
                 ok, status = _osqp_status(res)
                 statuses.append(status)
