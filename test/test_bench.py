@@ -203,11 +203,14 @@ def test_only_keeps_the_other_sections(tmp_path):
     path = tmp_path / "results.md"
     a, b = common.Section("paper", "Paper", "old paper\n"), common.Section("peers", "P", "x\n")
     common.assemble(path, "# head", [a, b], REPORT_ORDER)
-    common.assemble(path, "# head 2", [common.Section("peers", "P", "new peers\n")],
-                    REPORT_ORDER, keep_others=True)
-    secs = sections_of(path.read_text())
+    for note in ("first re-run", "second re-run"):
+        common.assemble(path, "# head 2", [common.Section("peers", "P", "new peers\n")],
+                        REPORT_ORDER, keep_others=True, rerun_note=note)
+    text = path.read_text()
+    secs = sections_of(text)
     assert "old paper" in secs["paper"] and "new peers" in secs["peers"]
-    assert path.read_text().startswith("# head 2")
+    assert "# head\n" in text and "# head 2" not in text  # the full run's header is kept
+    assert "Partly re-run: second re-run" in text and "first re-run" not in text
     with pytest.raises(SystemExit):
         run_bench(["--only", "nonsense", "--out", str(tmp_path)])
 

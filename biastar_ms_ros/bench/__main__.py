@@ -154,8 +154,11 @@ def run_bench(argv: Sequence[str] | None = None) -> tuple[BenchContext, Path]:
     if not only or "discussion" in only:
         sections.append(discussion.section(ctx))
     report = ctx.out_dir / "results.md"
+    info = machine_info()
+    note = (f"sections {', '.join(only)} by `python -m biastar_ms_ros.bench "
+            f"{' '.join(argv)}` on {info['date (UTC)']} UTC (revision {info['revision']})")
     assemble(report, _header(ctx, argv, timings, skipped), sections, REPORT_ORDER,
-             keep_others=bool(only))
+             keep_others=bool(only), rerun_note=note if only else "")
     ctx.data["timings"] = timings
     print(f"wrote {report} ({sum(len(s.figures) for s in sections)} figures in "
           f"{ctx.figures_dir}) in {sum(timings.values()):.0f} s", file=sys.stderr)

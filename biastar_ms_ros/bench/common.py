@@ -279,11 +279,19 @@ def existing_sections(path: Path) -> dict[str, str]:
     return {m.group(1): m.group(0) for m in _SECTION_RE.finditer(text)}
 
 
+_HEADER_RE = re.compile(r"<!-- header -->\n(.*?)<!-- /header -->\n", re.S)
+_RERUN_RE = re.compile(r"^Partly re-run: .*\n", re.M)
+
+
 def assemble(path: Path, header: str, sections: Sequence[Section], order: Sequence[str],
-             keep_others: bool = False) -> Path:
+             keep_others: bool = False, rerun_note: str = "") -> Path:
     """Write the report: ``header``, a table of contents, then the sections in ``order``
-    (keys not in ``order`` last). With ``keep_others``, sections of the existing file
-    that were not re-run this time are kept as they were."""
+    (keys not in ``order`` last).
+
+    With ``keep_others`` (a partial re-run), the sections of the existing file that were
+    not re-run are kept as they were, and so is its header (machine, date and run time
+    of the full run), with ``rerun_note`` added as a ``Partly re-run: ...`` line.
+    """
     fresh = {s.key: s.markdown() for s in sections}
     titles = {s.key: s.title for s in sections}
     merged: dict[str, str] = {}
@@ -292,10 +300,15 @@ def assemble(path: Path, header: str, sections: Sequence[Section], order: Sequen
             merged[key] = text
             m = re.search(r"^## (.+)$", text, re.M)
             titles.setdefault(key, m.group(1) if m else key)
+        old = _HEADER_RE.search(path.read_text(encoding="utf-8")) if path.is_file() else None
+        if old is not None:
+            header = _RERUN_RE.sub("", old.group(1)).rstrip() + "\n\n" \
+                + (f"Partly re-run: {rerun_note}\n" if rerun_note else "")
     merged.update(fresh)
     keys = [k for k in order if k in merged] + [k for k in merged if k not in order]
     toc = "\n".join(f"- [{titles[k]}](#{_anchor(titles[k])})" for k in keys)
-    text = header.rstrip() + "\n\n" + toc + "\n\n" + "\n".join(merged[k] for k in keys)
+    text = ("<!-- header -->\n" + header.rstrip() + "\n<!-- /header -->\n\n" + toc + "\n\n"
+            + "\n".join(merged[k] for k in keys))
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(text, encoding="utf-8")
     return path

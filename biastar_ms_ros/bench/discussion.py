@@ -11,7 +11,60 @@ KEY = "discussion"
 TITLE = "Discussion (hand-written)"
 
 TEXT = """\
-(to be written from the final numbers)
+**Search.** The paper's weighting f = g + e^h * h (eq. 9-10, h in cells) is, in effect, a
+greedy best-first search: e^h is already about 150 at h = 5 cells, so beyond a few cells
+from the target the cost so far g no longer influences the order of expansion. That
+explains both halves of the Fig. 4 rows. The paper is right that the optimized BiA*
+expands far fewer nodes than A* and bidirectional A* and searches faster: on every paper
+map, and overall on the Moving AI and ROS maps (not in the maze, where there is only one
+corridor to follow and it saves least). But its raw paths are longer than A*'s
+optimal ones on the larger maps and have more turns, not fewer: the paper's claim of "a
+more concise path" with fewer turns does not hold here. The Moving AI tables show the
+same pattern: the median detour is modest, the tail (p90, maximum) is large. Aiming at
+the opposite search's *current* node (eq. 5 and 7) makes the target move, which adds
+zig-zags (see the Fig. 4 and ROS figures). Plain bidirectional A* with the paper's stop
+rule (stop at the first node closed by both searches) is not guaranteed optimal; in
+this run it was optimal on most queries, with occasional small detours (the `max`
+columns), and on the two largest paper maps it saves few expansions over A*.
+
+**Critical nodes.** Retention always removed most nodes and never lengthened a path, as
+the paper says (Fig. 5, 6). It cannot undo the greedy search's detours, though: after
+retention the optimized BiA* path is still longer than A*'s critical path on most paper
+maps, and on the Moving AI maps its median critical length is about the optimal grid
+length, while A*'s critical path is shorter than that (segments between critical nodes
+are any-angle). So retention narrows the gap the paper says it fixes, but does not
+close it.
+
+**Smoothing (Fig. 7).** With the quarter points and midpoints as control points, the
+global Bézier curve (degree = number of control points - 1) passes through only the
+first and last point and cuts corners: many of its samples lie in the inflation zone and,
+on most maps, inside obstacles, as the paper reports. It is, however, smoother than
+minimum snap by every measure here (integrated squared jerk and snap, maximum
+curvature): a high-degree global Bézier curve is close to an average of its control
+polygon. So "minimum snap is smoother" is not what we measure; minimum snap's advantage
+is that it interpolates the control points, which is what keeps it out of the
+obstacles. Minimum snap is not collision free by construction either: the planner checks
+the curve and inserts midpoints where it collides (Richter, Bry & Roy), falling back to
+stop-and-turn if that fails. The check uses curve samples at most half a cell apart; where
+the repaired row still counts trajectory samples in the inflation zone, its note says
+that check passed, i.e. a short incursion into the inflation zone (not into an
+obstacle) slipped between its samples.
+
+**Beyond the paper.** The Moving AI optima are for the bare grid, so those plans use radius
+0: paths touch obstacle corners, and on long queries, above all in the maze with its
+one-cell corridors, minimum snap often cannot be repaired within its budget and the
+planner falls back to a stop-and-turn trajectory (the `min snap used` column). With a
+real protection radius (the ROS maps, 0.2 m) smoothing worked on every query of this run.
+The peers use exactly our movement rule (checked on small grids that tell the rules
+apart) and return the same lengths as our A* on every pair, which cross-checks our A*.
+nano-astar (C++) is several times faster than our pure-Python A* and still faster than
+our optimized BiA*; python-pathfinding (pure Python, resets every node per query) is
+several times slower.
+
+**Caveats.** Timings come from a shared two-core machine while other jobs ran; compare
+ratios, not milliseconds, and not with the paper's MATLAB times. The paper's maps are not
+published; ours are seeded look-alikes, so only the qualitative comparisons transfer.
+The `balanced` preset (issue 8) is listed for reference and is tuned elsewhere.
 """
 
 
