@@ -35,10 +35,12 @@ from hypothesis.extra.numpy import arrays
 from scipy import ndimage
 
 from biastar_ms_ros.planning import planner as planner_mod
-from biastar_ms_ros.planning.bezier import bezier_evaluate
+from biastar_ms_ros.planning.bezier import bezier_evaluate, bezier_samples_by_spacing
 from biastar_ms_ros.planning.critical_nodes import line_of_sight
 from biastar_ms_ros.planning.grid import SQRT2, GridMap, inflate
+from biastar_ms_ros.planning.min_snap import smooth_safe
 from biastar_ms_ros.planning.planner import ALGORITHMS, SMOOTHERS, STATUSES, Planner, PlannerConfig
+from biastar_ms_ros.planning.trajectory import Limits, densify_polyline
 
 FUZZ_EXAMPLES = int(os.environ.get("BIASTAR_FUZZ_EXAMPLES", "0") or 0)
 _COMMON = dict(deadline=None, print_blob=True,
@@ -263,10 +265,14 @@ def assert_min_snap_continuity(poly) -> None:
         if r:
             ends = poly.evaluate(np.array([0.0, poly.duration_s]), r)
             assert np.abs(ends).max() <= 1e-6 * scale, f"derivative {r} not 0 at the ends"
-    t = np.linspace(0.0, poly.duration_s, 4001)
+    t = np.linspace(0.0, poly.duration_s, 8001)
     dt = t[1] - t[0]
     for r in (1, 2, 3):
-        bound = np.hypot(*poly.evaluate(t, r + 1).T).max() * dt  # mean value theorem
+        # Mean value theorem; the dt * (next derivative) slack covers the peak of the
+        # derivative falling between two samples.
+        peak = np.hypot(*poly.evaluate(t, r + 1).T).max() \
+            + dt * np.hypot(*poly.evaluate(t, r + 2).T).max()
+        bound = peak * dt
         steps = np.hypot(*np.diff(poly.evaluate(t, r), axis=0).T)
         assert steps.max() <= bound * (1 + 1e-3) + 1e-12, f"derivative {r} not continuous"
 
@@ -313,3 +319,33 @@ def test_plan_is_a_documented_failure_or_a_safe_valid_path(sc, algorithm, smooth
     if smooth.fallback:  # a fallback is said, not hidden
         assert result.smoother_info["fallback"] == smooth.fallback
         assert smooth.fallback in result.message
+
+
+# ============================================================================ smoother contract
+@pytest.mark.parametrize("method", ["minimum_snap", "bezier", "none"])
+def test_collision_free_flag_covers_every_returned_sample(method):
+    """``SmoothResult.collision_free`` must hold for the samples handed out, not only for
+    the smoother's own check samples: an obstacle the size of a speck, placed on one
+    returned sample and between the check samples, must be found (regression: minimum
+    snap returned that sample and said collision free; the node published it)."""
+    pts = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.8]])
+    lim, spacing, period = Limits(0.5, 1.0), 0.05, 0.07
+    clear = smooth_safe(pts, lim, lambda xy: np.ones(len(xy), bool), spacing, method=method,
+                        sample_period_s=period)
+    if method == "minimum_snap":
+        checked = clear.polynomial.sample_by_spacing(spacing)[0]
+    elif method == "bezier":
+        checked = bezier_samples_by_spacing(clear.control_points, spacing)
+    else:
+        checked = densify_polyline(pts, spacing)
+    samples = clear.trajectory.positions()[1:-1]
+    gap = np.min(np.linalg.norm(samples[:, None] - checked[None], axis=2), axis=1)
+    speck, radius = samples[int(np.argmax(gap))], 0.5 * float(gap.max())
+    assert radius > 1e-6
+
+    def is_free(xy):
+        return np.linalg.norm(np.asarray(xy, float).reshape(-1, 2) - speck, axis=1) > radius
+
+    sm = smooth_safe(pts, lim, is_free, spacing, method=method, sample_period_s=period)
+    if sm.collision_free:
+        assert is_free(sm.trajectory.positions()).all(), "collision_free but a sample collides"

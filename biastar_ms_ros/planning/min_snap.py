@@ -1369,8 +1369,9 @@ def smooth_safe(
     def stop_and_turn(reason: str, fixes: int, iterations: int, fallback: Optional[str]) -> SmoothResult:
         traj = stop_and_turn_trajectory(pts, limits, sample_period_s)
         msg = "; ".join([reason] + notes) + poly_note
+        free = polyline_free and bool(np.all(_all_free(is_free, traj.positions())))
         return SmoothResult(traj, None, pts, fixes, "none", fallback, msg,
-                            polyline_free, method, "ok", iterations)
+                            free, method, "ok", iterations)
 
     if method == "stop_and_turn":
         return stop_and_turn("stop-and-turn along the polyline", 0, 0, None)
@@ -1379,7 +1380,7 @@ def smooth_safe(
         from .bezier import bezier_samples_by_spacing, bezier_trajectory
 
         traj = bezier_trajectory(ctrl, limits, sample_period_s)
-        dense = bezier_samples_by_spacing(ctrl, max_spacing_m)
+        dense = np.vstack((bezier_samples_by_spacing(ctrl, max_spacing_m), traj.positions()))
         n_bad = int(np.count_nonzero(~_all_free(is_free, dense)))
         free = n_bad == 0
         msg = ("Bezier baseline: collision free" if free else
@@ -1410,9 +1411,11 @@ def smooth_safe(
         except ValueError as exc:
             return stop_and_turn(f"minimum snap curve unusable ({exc}); fell back to stop-and-turn",
                                  fixes, iteration, "stop_and_turn")
+        traj = poly.sample(sample_period_s)  # the samples handed out are checked too
+        xy = np.vstack((xy, traj.positions()))
+        seg = np.concatenate((seg, poly._locate(traj.t)[0]))
         free = _all_free(is_free, xy)
         if np.all(free):
-            traj = poly.sample(sample_period_s)
             msg = f"minimum snap ok after {fixes} insertion(s), {iteration} solve(s); {poly.message}"
             if notes:
                 msg += "; " + "; ".join(notes)
