@@ -1269,7 +1269,8 @@ class SmoothResult:
         solver_used: 'osqp' | 'kkt' | 'none'.
         fallback: None | 'kkt' (OSQP failed, exact KKT used) | 'stop_and_turn'.
         message: human-readable explanation.
-        collision_free: every dense sample (spacing <= max_spacing_m) passed ``is_free``.
+        collision_free: every dense sample (spacing <= max_spacing_m) and every sample of
+            ``trajectory`` passed ``is_free``.
         method: 'minimum_snap' | 'bezier' | 'stop_and_turn'.
         status: 'ok' or 'invalid_input'.
         iterations: solves performed by the collision loop.
