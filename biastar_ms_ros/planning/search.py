@@ -31,6 +31,17 @@ Algorithms (``algorithm=``):
   the Euclidean distance in cells to the CURRENT node of the opposite search (the node it
   expanded most recently, eq. 5 and 7); ``target='end'`` gives the front-to-end variant.
 
+Base heuristic (``landmarks=``): the Euclidean distance in cells by default.  With
+``landmarks=K > 0`` it is the differential ("landmark", ALT) heuristic
+``h(v, t) = max(euclid(v, t), max_L |d(L, v) - d(L, t)|)`` over K landmark cells L whose
+exact grid distances d(L, .) are computed once per :class:`SearchGrid` (see
+:meth:`SearchGrid.landmark_distances`).  Each term is a lower bound on the grid distance and
+consistent (triangle inequality), so the maximum is admissible and consistent too: A* with
+``heuristic='none'`` stays optimal and weighted A* keeps its bound w.  It knows about walls
+(the far side of a lake, a maze's dead ends) where the Euclidean distance does not, so the
+inflated keys stop filling those heuristic depressions.  The weighting (``heuristic=``) is
+applied on top of it in the same loops.
+
 Stop rules for the two bidirectional algorithms (``stop_rule=``):
 
 * ``paper``: stop when a node just closed by one search is already closed by the other
@@ -180,7 +191,7 @@ class SearchGrid:
     """
 
     __slots__ = ("height", "width", "padded_width", "size", "blocked", "move_bits",
-                 "move_table", "_pool")
+                 "move_table", "_pool", "_landmarks", "_lm_lock")
 
     def __init__(self, blocked: np.ndarray) -> None:
         blocked = np.asarray(blocked)
@@ -197,6 +208,8 @@ class SearchGrid:
         self.move_bits = self._move_bits(b)
         self.move_table = self._move_table(self.padded_width)
         self._pool: list[array] = []
+        self._landmarks: tuple[array, ...] = ()
+        self._lm_lock = threading.Lock()
 
     @classmethod
     def from_blocked(cls, blocked: np.ndarray) -> "SearchGrid":
@@ -253,6 +266,26 @@ class SearchGrid:
         out[:, 1] = a % self.padded_width - 1
         return out
 
+    # -- landmarks (differential heuristic) ---------------------------------------------------
+    def landmark_distances(self, k: int) -> tuple[array, ...]:
+        """Exact grid distances (cells) from ``k`` landmark cells, one ``array('d')`` per
+        landmark indexed by flat padded index; 0.0 at cells the landmark cannot reach.
+
+        Landmarks are placed by farthest-point selection inside the largest connected
+        component (the first is the cell farthest from an arbitrary cell of it, each next one
+        maximises the distance to the nearest chosen one), so in other components the
+        differential term is 0 and the heuristic is plain Euclidean there.  Computed with
+        ``scipy.sparse.csgraph.dijkstra`` on the movement graph (one Dijkstra per landmark)
+        the first time and cached; a later call with a larger ``k`` extends the set.
+        Memory: 8 bytes per padded cell and landmark.
+        """
+        k = int(k)
+        with self._lm_lock:
+            if len(self._landmarks) < k:
+                self._landmarks = self._landmarks + _select_landmarks(self, k,
+                                                                      self._landmarks)
+            return self._landmarks[:k]
+
     # -- g buffer pool -------------------------------------------------------------------------
     def _acquire(self) -> array:
         """A g buffer (``array('d')`` of ``size`` entries, all inf)."""
@@ -272,6 +305,45 @@ class SearchGrid:
                               np.asarray(extra, dtype=np.intp)))
         np.frombuffer(g, dtype=np.float64)[idx] = _INF
         self._pool.append(g)
+
+
+def _select_landmarks(sg: SearchGrid, k: int, have: tuple[array, ...]) -> tuple[array, ...]:
+    """``k - len(have)`` more landmark distance tables (see :meth:`SearchGrid.landmark_distances`)."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components, dijkstra
+
+    bits = np.frombuffer(sg.move_bits, dtype=np.uint8)
+    nodes = np.flatnonzero(bits)  # cells with at least one legal move
+    if nodes.size == 0:
+        return have + tuple(array("d", bytes(8 * sg.size)) for _ in range(k - len(have)))
+    local = np.full(sg.size, -1, dtype=np.int64)
+    local[nodes] = np.arange(nodes.size)
+    src, dst, cost = [], [], []
+    for m, (dr, dc) in enumerate(_MOVES):
+        i = nodes[(bits[nodes] >> m) & 1 == 1]
+        src.append(local[i])
+        dst.append(local[i + dr * sg.padded_width + dc])
+        cost.append(np.full(i.size, SQRT2 if (dr and dc) else 1.0))
+    n = nodes.size
+    graph = csr_matrix((np.concatenate(cost), (np.concatenate(src), np.concatenate(dst))),
+                       shape=(n, n))
+    _n, comp = connected_components(graph, directed=False)
+    largest = np.bincount(comp).argmax()
+    in_largest = comp == largest
+    dists = [np.frombuffer(d, dtype=np.float64)[nodes] for d in have]
+    if dists:
+        nearest = np.min(dists, axis=0)
+    else:  # seed: farthest from the largest component's first cell
+        nearest = dijkstra(graph, indices=int(np.flatnonzero(in_largest)[0]))
+    out = list(have)
+    for _ in range(k - len(have)):
+        score = np.where(in_largest & np.isfinite(nearest), nearest, -1.0)
+        d = dijkstra(graph, indices=int(score.argmax()))
+        full = np.zeros(sg.size, dtype=np.float64)
+        full[nodes] = np.where(np.isfinite(d), d, 0.0)
+        out.append(array("d", full.tobytes()))
+        nearest = np.minimum(nearest, d) if have or len(out) > 1 else d
+    return tuple(out)
 
 
 # --------------------------------------------------------------------------------------------
@@ -384,6 +456,7 @@ def search(
     time_limit_s: float | None = None,
     cancel: Callable[[], bool] | threading.Event | None = None,
     labels: np.ndarray | None = None,
+    landmarks: int = 0,
 ) -> SearchResult:
     """Plan a cell path from ``start`` to ``goal`` (both (row, col)) on ``sgrid``.
 
@@ -411,6 +484,9 @@ def search(
             status 'cancelled'.
         labels: optional int (H, W) connected-component labels (0 = blocked); different labels
             of start and goal -> 'no_path' without searching.
+        landmarks: 0 (default) = Euclidean heuristic; K > 0 = differential heuristic over K
+            landmarks (see the module docstring; the first call on a ``sgrid`` pays for K
+            Dijkstra passes over the map, later calls reuse them).
 
     Returns:
         :class:`SearchResult`.  start == goal returns a one-node path immediately.
@@ -444,6 +520,9 @@ def search(
         return fail("invalid_input", f"weight must be a number, got {weight!r}")
     if not (math.isfinite(weight) and weight >= 0.0):
         return fail("invalid_input", f"weight must be finite and >= 0, got {weight}")
+    if isinstance(landmarks, (bool, np.bool_)) or not isinstance(landmarks, (int, np.integer)) \
+            or not 0 <= landmarks <= 64:
+        return fail("invalid_input", f"landmarks must be an int in 0..64, got {landmarks!r}")
     try:
         cancel_fn = _cancel_fn(cancel)
     except TypeError as exc:
@@ -480,11 +559,12 @@ def search(
     rule = KeyRule.make(heuristic, weight, h0)
     deadline = None if time_limit_s is None else t0 + max(0.0, float(time_limit_s))
     bidir = algorithm != "astar"
+    lm = sgrid.landmark_distances(landmarks) if landmarks else ()
 
     res = _run(sgrid, sgrid.index(*s_cell), sgrid.index(*t_cell), rule, bidir,
                current=bidir and target == "current",
                exact=bidir and stop_rule == "exact",
-               deadline=deadline, cancel_fn=cancel_fn)
+               deadline=deadline, cancel_fn=cancel_fn, lm=lm)
     res.elapsed_s = time.perf_counter() - t0
     return res
 
@@ -499,9 +579,18 @@ def _interrupted(total: int, deadline: float | None,
     return None
 
 
+def _lm_h(lm: Sequence[array], v: int, t: int, h: float) -> float:
+    """max(h, max_L |d(L, v) - d(L, t)|): the differential heuristic on top of ``h``."""
+    for d in lm:
+        x = abs(d[v] - d[t])
+        if x > h:
+            h = x
+    return h
+
+
 def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bool,
          exact: bool, deadline: float | None,
-         cancel_fn: Callable[[], bool] | None) -> SearchResult:
+         cancel_fn: Callable[[], bool] | None, lm: Sequence[array] = ()) -> SearchResult:
     """Allocate per-search state, run the A* or bidirectional loop, build the result."""
     g_f = sg._acquire()
     g_b = sg._acquire() if bidir else None
@@ -515,10 +604,10 @@ def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bo
             assert g_b is not None and closed_b is not None
             status, message, meet, n_f, n_b = _bidir_loop(
                 sg, s, t, rule, current, exact, g_f, g_b, closed_f, closed_b, heap_f, heap_b,
-                deadline, cancel_fn)
+                deadline, cancel_fn, lm)
         else:
             status, message, n_f = _astar_loop(sg, s, t, rule, g_f, closed_f, heap_f,
-                                               deadline, cancel_fn)
+                                               deadline, cancel_fn, lm)
             meet, n_b = t, 0
         finished = True
 
@@ -552,8 +641,10 @@ def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bo
 
 def _astar_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, g: array, closed: bytearray,
                 heap: list[tuple[float, int]], deadline: float | None,
-                cancel_fn: Callable[[], bool] | None) -> tuple[str, str, int]:
-    """Unidirectional A* from flat index ``s`` to ``t`` with key ``rule`` (h toward t, cells).
+                cancel_fn: Callable[[], bool] | None, lm: Sequence[array] = (),
+                ) -> tuple[str, str, int]:
+    """Unidirectional A* from flat index ``s`` to ``t`` with key ``rule`` (h toward t, cells;
+    Euclidean, or differential over the landmark tables ``lm`` when given).
 
     State: ``g[v]`` cost-so-far (cells, inf = not reached), ``closed`` bytearray (closed nodes
     are final: their g never changes again, which :func:`_walk_back` relies on).  ``heap``
@@ -570,7 +661,8 @@ def _astar_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, g: array, closed:
     tr, tc = divmod(t, wp)
     sr, sc = divmod(s, wp)
     g[s] = 0.0
-    heap.append((rule.key(0.0, hypot(sr - tr, sc - tc)), s))
+    heap.append((rule.key(0.0, _lm_h(lm, s, t, hypot(sr - tr, sc - tc))), s))
+    lm_t = [(d, d[t]) for d in lm]
     n = 0
     next_check = 0
     while heap:
@@ -598,6 +690,11 @@ def _astar_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, g: array, closed:
             if ng < g[v]:  # strict improvement only
                 g[v] = ng
                 h = hypot(ar + dr, ac + dc)
+                if lm_t:  # differential heuristic (landmarks=K)
+                    for dl, dt in lm_t:
+                        x = abs(dl[v] - dt)
+                        if x > h:
+                            h = x
                 if linear:
                     k = ng + w * h
                 else:  # log(g + h e^(h*scale)), overflow-free; see KeyRule
@@ -611,6 +708,7 @@ def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, ex
                 g_f: array, g_b: array, closed_f: bytearray, closed_b: bytearray,
                 heap_f: list[tuple[float, int]], heap_b: list[tuple[float, int]],
                 deadline: float | None, cancel_fn: Callable[[], bool] | None,
+                lm: Sequence[array] = (),
                 ) -> tuple[str, str, int, int, int]:
     """Bidirectional search (Algorithm 1): forward from ``s``, backward from ``t``, in turn.
 
@@ -618,6 +716,7 @@ def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, ex
     side's heuristic at the node the other side expanded most recently (initially the other
     side's root); keys are computed when a node is pushed, as in Algorithm 1 lines 13/30.
     ``exact`` selects the mu-based stop rule, else the paper's 'closed by both' rule.
+    ``lm``: landmark distance tables (differential heuristic toward each side's target).
 
     Returns (status, message, meeting index or -1, forward expansions, backward expansions).
     """
@@ -630,7 +729,7 @@ def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, ex
     w, scale = rule.weight, rule.scale
     sr, sc = divmod(s, wp)
     tr, tc = divmod(t, wp)
-    k0 = rule.key(0.0, hypot(sr - tr, sc - tc))
+    k0 = rule.key(0.0, _lm_h(lm, s, t, hypot(sr - tr, sc - tc)))
     g_f[s] = 0.0
     g_b[t] = 0.0
     heap_f.append((k0, s))
@@ -697,6 +796,9 @@ def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, ex
         r, c = divmod(u, wp)
         ar = r - my_tgt[0]
         ac = c - my_tgt[1]
+        if lm:  # landmark distances of this side's current target
+            ti = my_tgt[0] * wp + my_tgt[1]
+            lm_t = [(dl, dl[ti]) for dl in lm]
         for d, cost, dr, dc in table[bits[u]]:
             v = u + d
             if closed[v]:  # closed nodes are never reopened
@@ -707,6 +809,11 @@ def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, ex
             if ng < g[v]:
                 g[v] = ng
                 h = hypot(ar + dr, ac + dc)
+                if lm:  # differential heuristic (landmarks=K)
+                    for dl, dt in lm_t:
+                        x = abs(dl[v] - dt)
+                        if x > h:
+                            h = x
                 if linear:
                     k = ng + w * h
                 else:  # log(g + h e^(h*scale)), overflow-free; see KeyRule
