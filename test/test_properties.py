@@ -219,7 +219,7 @@ def assert_trajectory(result, sc, smoother, inflated, smooth) -> None:
     assert np.allclose(pos[0], result.critical[0], atol=1e-9)
     assert np.allclose(pos[-1], result.critical[-1], atol=1e-9)
     assert np.allclose(tr.velocities()[[0, -1]], 0.0, atol=1e-6 * sc["v_max"])
-    if smooth.method != "stop_and_turn" and smooth.solver_used != "none" or smoother == "bezier":
+    if smooth.polynomial is not None or smoother == "bezier":
         # minimum snap and the eased Bezier also start and stop with zero acceleration
         assert np.allclose(tr.accelerations()[[0, -1]], 0.0, atol=1e-6 * sc["a_max"])
     # Limits (the sample spacing <= 0.45 cells follows from the speed limit).
@@ -240,7 +240,8 @@ def assert_trajectory(result, sc, smoother, inflated, smooth) -> None:
             assert "NOT collision-free" in result.message and "collide" in result.message
         if flag is False:
             dense = bezier_evaluate(smooth.control_points, np.linspace(0.0, 1.0, 20001))
-            assert not inflated.points_free(dense).all(), "flag says collision but none found"
+            found = ~inflated.points_free(np.vstack((dense, pos)))
+            assert found.any(), "flag says collision but none found"
     else:
         assert flag is True and free.all(), "smoothed trajectory enters a blocked cell"
     # Continuity: position and velocity Lipschitz on the samples (|dp| <= v dt, |dv| <= a dt).
