@@ -611,3 +611,11 @@ def test_sampling_an_absurd_curve_is_refused():
     poly = minimum_snap(ZIGZAG, LIM)
     with pytest.raises(ValueError):
         poly.sample_by_spacing(1e-9, max_samples=1e6)
+
+
+def test_auto_pieces_are_not_shorter_than_two_cells():
+    fast = Limits(max_velocity=0.1, max_acceleration=5.0)  # v^2 / a = 2 mm
+    pts = np.array([[0.0, 0.0], [1.0, 0.0]])
+    res = smooth_safe(pts, fast, lambda xy: np.ones(len(xy), bool), 0.025)
+    assert res.control_points.shape[0] == 11  # 0.1 m pieces, not 2 mm
+    assert res.trajectory.speeds().max() <= fast.max_velocity * (1 + 1e-6)

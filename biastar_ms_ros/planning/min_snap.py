@@ -1336,8 +1336,9 @@ def smooth_safe(
         refine_iterations: re-solves of :func:`refine_segment_times` per minimum-snap
             solve (0 = one global time scale only, the old behaviour).
         max_segment_length_m: minimum snap only: split longer polyline segments into
-            equal pieces first (metres, ``'auto'`` or None; see :func:`minimum_snap`).
-            The pieces are on the polyline and are part of ``control_points``.
+            equal pieces first (metres, ``'auto'`` or None; see :func:`minimum_snap`;
+            'auto' here is at least 4 * ``max_spacing_m``, about two cells).  The pieces
+            are on the polyline and are part of ``control_points``.
         osqp_settings: OSQP overrides (tests use ``{'max_iter': 1}`` to force a failure).
 
     Never raises for bad geometry; invalid input gives ``status='invalid_input'``.
@@ -1362,6 +1363,8 @@ def smooth_safe(
     ctrl = add_extra_control_points(pts) if extra_control_points else pts
     if method == "minimum_snap":
         piece = _resolve_segment_length(ctrl, limits, max_segment_length_m)
+        if piece is not None and max_segment_length_m == "auto":
+            piece = max(piece, 4.0 * max_spacing_m)  # pieces under ~2 cells only cost time
         if piece is not None:
             ctrl = split_long_segments(ctrl, piece)
 
