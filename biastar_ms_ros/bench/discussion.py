@@ -16,8 +16,8 @@ greedy best-first search: e^h is already about 150 at h = 5 cells, so beyond a f
 from the target the cost so far g no longer influences the order of expansion. That
 explains both halves of the Fig. 4 rows. The paper is right that the optimized BiA*
 expands far fewer nodes than A* and bidirectional A* and searches faster: on every paper
-map, and overall on the Moving AI and ROS maps (not in the maze, where there is only one
-corridor to follow and it saves least). But its raw paths are longer than A*'s
+map, and overall on the Moving AI and ROS maps (least in the maze, where there is only one
+corridor to follow). But its raw paths are longer than A*'s
 optimal ones on the larger maps and have more turns, not fewer: the paper's claim of "a
 more concise path" with fewer turns does not hold here. The Moving AI tables show the
 same pattern: the median detour is modest, the tail (p90, maximum) is large. Aiming at
@@ -45,10 +45,10 @@ polygon. So "minimum snap is smoother" is not what we measure; minimum snap's ad
 is that it interpolates the control points, which is what keeps it out of the
 obstacles. Minimum snap is not collision free by construction either: the planner checks
 the curve and inserts midpoints where it collides (Richter, Bry & Roy), falling back to
-stop-and-turn if that fails. The check uses curve samples at most half a cell apart; where
-the repaired row still counts trajectory samples in the inflation zone, its note says
-that check passed, i.e. a short incursion into the inflation zone (not into an
-obstacle) slipped between its samples.
+stop-and-turn if that fails. That check uses curve samples about half a cell apart, so a
+short incursion into the inflation zone could slip between them; the table counts the
+denser trajectory samples independently, and its note flags any repaired row where the
+two disagree.
 
 **Beyond the paper.** The Moving AI optima are for the bare grid, so those plans use radius
 0: paths touch obstacle corners, and on long queries, above all in the maze with its
