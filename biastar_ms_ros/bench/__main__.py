@@ -6,7 +6,7 @@
     python -m biastar_ms_ros.bench --write-paper-maps      # regenerate data/maps/paper_*.yaml
 
 Sections (``--only`` keys, in report order): ``summary`` (claims vs
-measurements, rebuilt whenever ``paper`` or ``movingai`` runs), ``paper``,
+measurements, rebuilt when ``paper``, ``movingai`` and ``rosmaps`` all ran), ``paper``,
 ``movingai``, ``rosmaps``, ``peers``, then OPTIONAL modules -- any module
 named in :data:`OPTIONAL_SECTIONS` that exists in this package (e.g.
 ``biastar_ms_ros/bench/study.py`` for issue 8) is run after the built-in
@@ -15,6 +15,21 @@ ones -- and the hand-written ``discussion`` (:mod:`.discussion`).
 A section module exposes ``KEY`` (str), ``TITLE`` (str) and
 ``run(ctx: BenchContext) -> list[Section]``; it may read what earlier
 sections left in ``ctx.data`` (e.g. ``ctx.data['movingai']['records']``).
+For example ``biastar_ms_ros/bench/study.py``::
+
+    from .common import BenchContext, Section, md_table
+
+    KEY, TITLE = "study", "Trade-off study (issue 8)"
+
+    def run(ctx: BenchContext) -> list[Section]:
+        ...                                    # ctx.quick: keep it to a few seconds
+        png = ctx.figure("study_tradeoff.png")  # docs/figures/study_tradeoff.png
+        ...
+        return [Section(KEY, TITLE, md_table(headers, rows) + ctx.link(png, "trade-off"),
+                        [png])]
+
+and ``python -m biastar_ms_ros.bench --only study`` re-runs just that section
+(the other sections and the header of the last full run are kept).
 """
 from __future__ import annotations
 
@@ -149,7 +164,9 @@ def run_bench(argv: Sequence[str] | None = None) -> tuple[BenchContext, Path]:
         sections += mod.run(ctx)
         timings[key] = time.perf_counter() - t
     from . import discussion, summary
-    if not only or "summary" in only or {"paper", "movingai"} & set(only):
+    # The summary needs the paper, Moving AI and ROS data of this run; a partial re-run
+    # without them keeps the summary of the last full run.
+    if all(k in ctx.data for k in ("paper", "movingai", "rosmaps")) or not only:
         sections = summary.run(ctx) + sections
     if not only or "discussion" in only:
         sections.append(discussion.section(ctx))

@@ -42,7 +42,7 @@ def plan_panels(path: Path, panels: Sequence[tuple[InflatedGrid, Any, str]], nco
     nrows = int(math.ceil(n / ncols))
     (r0, r1), (c0, c1) = known_extent(panels[0][0].grid)
     aspect = min(1.5, max(0.3, (r1 - r0) / max(c1 - c0, 1)))
-    title_in, legend_in = 0.45, 0.45
+    title_in, legend_in = 0.6, 0.45
     fig_w = panel_inches * ncols
     fig_h = (panel_inches * aspect + title_in) * nrows + legend_in + (0.35 if suptitle else 0)
     fig, axes = plt.subplots(nrows, ncols, figsize=(fig_w, fig_h), squeeze=False)
@@ -66,7 +66,8 @@ def plan_panels(path: Path, panels: Sequence[tuple[InflatedGrid, Any, str]], nco
                frameon=False)
     if suptitle:
         fig.suptitle(suptitle, fontsize=10)
-    fig.tight_layout(rect=(0, legend_in / fig_h, 1, 1 - (0.35 / fig_h if suptitle else 0)))
+    fig.tight_layout(rect=(0, legend_in / fig_h, 1, 1 - (0.35 / fig_h if suptitle else 0)),
+                     h_pad=1.2)
     return _save(fig, path)
 
 

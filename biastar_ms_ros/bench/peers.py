@@ -68,7 +68,6 @@ class PythonPathfinding:
     module = "pathfinding"
 
     def __init__(self) -> None:
-        import pathfinding
         from pathfinding.core.diagonal_movement import DiagonalMovement
         from pathfinding.core.grid import Grid
         from pathfinding.finder.a_star import AStarFinder
@@ -76,7 +75,6 @@ class PythonPathfinding:
         self._grid, self._finder = Grid, AStarFinder
         self._diag = DiagonalMovement.only_when_no_obstacle
         self._runs = 0
-        del pathfinding
 
     def prepare(self, blocked: np.ndarray) -> Any:
         return self._grid(matrix=(~blocked).astype(np.int8).tolist())  # >0 = walkable
@@ -278,7 +276,10 @@ def run(ctx: BenchContext) -> list[Section]:
               "Times are one call each (ms); ratios are per pair, then the median. "
               "`peer / our A*` > 1 means the peer is slower. Our A* uses the Euclidean "
               "heuristic, the peers octile (both admissible, so all lengths should be optimal "
-              "and equal; expansions differ with the heuristic and tie-breaking).", ""]
+              "and equal; expansions differ with the heuristic and tie-breaking). "
+              "python-pathfinding's time includes the reset of every node that its "
+              "`find_path` does before each search; nano-astar's expansions come from a "
+              "second, untimed call with `return_history=True`.", ""]
     rows = []
     for p in peers:
         recs = stats[p.name]
