@@ -35,10 +35,18 @@ QP_SOLVERS = ("osqp", "kkt")
 STATUSES = ("ok", "start_outside_map", "goal_outside_map", "start_occupied", "goal_occupied",
             "no_path", "timeout", "cancelled", "invalid_input")
 
-#: The ``balanced`` preset (issue 8): the paper's bidirectional search with a bounded
-#: (normalised) exponential weight, then an any-angle critical node pass.
-BALANCED_PRESET = dict(algorithm="optimized", heuristic="normalized_exp",
-                       heuristic_target="end", critical_method="theta")
+#: The ``balanced`` preset (issue 8): the paper's optimized bidirectional search (e^h * h
+#: toward the other search's current node, eq. 5/7) followed by the any-angle ``theta``
+#: critical node pass, which recovers the search's detours. Chosen by
+#: ``python -m biastar_ms_ros.bench.study`` as the best setting reachable with the Euclidean
+#: heuristic: on the long half of the Moving AI maps median critical length <= 0.99 x optimal
+#: everywhere and median expansions <= 20 % of A*'s on 4 of 6 maps (not on lak303d, whose
+#: lake is a heuristic depression every Euclidean-guided search fills, and not quite on the
+#: 1-cell maze, ~0.21). With the search's differential heuristic (``landmarks=4``, not yet a
+#: PlannerConfig field) the study's PROPOSED_PRESET -- weighted w=1.5, target current,
+#: landmarks=4, theta -- meets both bounds on all 6 maps (see docs/results.md, section study).
+BALANCED_PRESET = dict(algorithm="optimized", heuristic="exp",
+                       heuristic_target="current", critical_method="theta")
 
 
 @dataclass
