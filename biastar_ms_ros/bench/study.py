@@ -409,7 +409,8 @@ def objective_table(result: StudyResult) -> str:
         row: list[Any] = [name, fmt(per[keys[0]][i]["median_optimal"], 1), per[keys[0]][i]["n"]]
         for k in keys:
             o = per[k][i]
-            row += [fmt(o["critical"], 3), fmt(o["expansions"], 3), "yes" if o["meets"] else "**no**"]
+            row += [fmt(o["critical"], 3), fmt(o["expansions"], 3),
+                    "yes" if o["meets"] else "**no**"]
         rows.append(row)
     return md_table(headers, rows, ["l"] + ["r"] * (len(headers) - 1))
 
