@@ -199,6 +199,11 @@ class Planner:
     # ------------------------------------------------------------------ maps
     def prepare(self, grid: GridMap) -> InflatedGrid:
         """Inflate ``grid`` for this configuration (cached per map and settings)."""
+        return self._prepared(grid)[0]
+
+    def _prepared(self, grid: GridMap) -> tuple[InflatedGrid, Any]:
+        """The cached (inflated grid, search grid) pair of ``grid``, read under one lock so a
+        map swapped in by another thread never pairs one map's grid with another's."""
         c = self.config
         key = (id(grid), grid.data.ctypes.data, c.robot_radius_m, c.occupied_threshold,
                c.unknown_is_obstacle)
@@ -209,7 +214,7 @@ class Planner:
                 self._sgrid = srch.SearchGrid.from_blocked(inflated.blocked)
                 self._inflated = inflated
                 self._cache_key = key
-            return self._inflated
+            return self._inflated, self._sgrid
 
     # ------------------------------------------------------------------ plan
     def plan(self, grid: GridMap, start: Sequence[float], goal: Sequence[float],
@@ -239,10 +244,12 @@ class Planner:
         tol = cfg.tolerance_m if tolerance_m is None else float(tolerance_m)
         if not math.isfinite(tol) or tol < 0:
             return replace(res, status="invalid_input", message=f"tolerance must be >= 0, got {tol}")
-        inflated = self.prepare(grid) if config_matches(self.config, cfg) \
-            else inflate(grid, cfg.robot_radius_m, cfg.occupied_threshold, cfg.unknown_is_obstacle)
-        sgrid = self._sgrid if inflated is self._inflated else srch.SearchGrid.from_blocked(
-            inflated.blocked)
+        if config_matches(self.config, cfg):
+            inflated, sgrid = self._prepared(grid)
+        else:  # a per-call configuration with other inflation settings: not cached
+            inflated = inflate(grid, cfg.robot_radius_m, cfg.occupied_threshold,
+                               cfg.unknown_is_obstacle)
+            sgrid = srch.SearchGrid.from_blocked(inflated.blocked)
 
         cells = {}
         for name, pose in (("start", start), ("goal", goal)):
