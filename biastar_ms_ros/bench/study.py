@@ -476,7 +476,7 @@ def tradeoff_figure(result: StudyResult, path: Path) -> Path:
                              squeeze=False)
     from matplotlib.ticker import NullFormatter
 
-    colors = list(plt.get_cmap("tab10").colors) + ["#000000", "#e6b800"]
+    colors = list(plt.get_cmap("tab10").colors) + ["#000000", "#ff00ff"]
     markers = {"astar": "s", "astar_lm": "s", "bidirectional": "^", "balanced": "*",
                "balanced_lm": "D"}
     for ax, name in zip(axes.flat, panels):
