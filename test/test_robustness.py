@@ -465,19 +465,25 @@ def test_same_map_republished_while_a_plan_runs_does_not_replan(rig, monkeypatch
 
 # ============================================================================ parameters
 PARAM_ROWS = [
-    # (id, parameters, reason text, logged by the node)
-    ("param_radius_negative", [("robot_radius", -0.1)], "out of range", False),
-    ("param_velocity_nan", [("max_velocity", NAN)], "out of range", False),
-    ("param_radius_wrong_type", [("robot_radius", "big")], "Wrong parameter type", False),
-    ("param_read_only_topic", [("map_topic", "other")], "read-only", False),
-    ("param_unknown_algorithm", [("algorithm", "dijkstra")], "algorithm must be one of", True),
-    ("param_unknown_smoother", [("smoother", "spline")], "smoother must be one of", True),
+    # (id, parameters, reason text, the node's log / diagnostics text or None)
+    # rclpy itself rejects range, type and read-only violations before the node's own
+    # validation; the node's pre-set check still logs and diagnoses the range violations.
+    ("param_radius_negative", [("robot_radius", -0.1)], "out of range",
+     "robot_radius must lie in"),
+    ("param_velocity_nan", [("max_velocity", NAN)], "out of range", "max_velocity must lie in"),
+    ("param_radius_wrong_type", [("robot_radius", "big")], "Wrong parameter type", None),
+    ("param_read_only_topic", [("map_topic", "other")], "read-only", None),
+    ("param_unknown_algorithm", [("algorithm", "dijkstra")], "algorithm must be one of",
+     "algorithm must be one of"),
+    ("param_unknown_smoother", [("smoother", "spline")], "smoother must be one of",
+     "smoother must be one of"),
     ("param_velocity_zero", [("max_velocity", 0.0)], "max_velocity must be a finite number > 0",
-     True),
-    ("param_start_short", [("start", [1.0])], "start must be [x, y] or [x, y, yaw]", True),
-    ("param_start_nan", [("start", [NAN, 0.0])], "start must be finite", True),
+     "max_velocity must be a finite number > 0"),
+    ("param_start_short", [("start", [1.0])], "start must be [x, y] or [x, y, yaw]",
+     "start must be [x, y] or [x, y, yaw]"),
+    ("param_start_nan", [("start", [NAN, 0.0])], "start must be finite", "start must be finite"),
     ("param_atomic_mixed", [("max_velocity", 0.3), ("heuristic", "manhattan")],
-     "heuristic must be one of", True),
+     "heuristic must be one of", "heuristic must be one of"),
 ]
 
 
@@ -491,7 +497,10 @@ def test_invalid_parameter_rejected_old_value_kept(rig, params, text, logged):
     for name, value in before.items():
         assert rig.node.get_parameter(name).value == value, name
     assert rig.node._config == config
-    if logged:  # rclpy itself rejects range / type / read-only violations without a log line
-        rig.log(f"rejected parameter change: {text}", Log.WARN)
+    if logged:
+        rig.log(f"rejected parameter change: {logged}", Log.WARN)
+        diag = rig.h.wait_diags(1, "parameters")[-1]
+        assert diag.message == "invalid_input" and diag.level == ERROR, kv(diag)
+        assert logged in kv(diag)["message"]
     rig.still_plans()
     assert kv(rig.h.diags()[-1])["algorithm"] == "optimized"

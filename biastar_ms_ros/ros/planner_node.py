@@ -262,6 +262,7 @@ class PlannerNode(Node):
         self._stopping = False
         self._odom_frames_warned: set[str] = set()
 
+        self.add_pre_set_parameters_callback(self._check_ranges)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
@@ -324,9 +325,33 @@ class PlannerNode(Node):
             problems.append(str(exc))
         if problems:
             reason = "; ".join(problems)
-            self.get_logger().warning(f"rejected parameter change: {reason}")
+            self._reject_parameters(params, reason)
             return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
+
+    def _reject_parameters(self, params: list[Parameter], reason: str) -> None:
+        """One log line and diagnostics for a rejected parameter change (old values kept)."""
+        names = ", ".join(f"{p.name}={p.value!r}" for p in params)
+        self.get_logger().warning(f"rejected parameter change: {reason} ({names})")
+        self._diagnose("parameters", _ERROR, "invalid_input",
+                       f"rejected parameter change: {reason}", {"parameters": names})
+
+    def _check_ranges(self, params: list[Parameter]) -> list[Parameter]:
+        """Pre-set callback: rclpy rejects values outside a descriptor's range before the
+        node's own validation runs and says so only to the caller; report them here too."""
+        for prm in params:
+            try:
+                desc = self.describe_parameter(prm.name)
+            except Exception:  # undeclared: rclpy reports it
+                continue
+            value = prm.value
+            ranges = list(desc.floating_point_range) + list(desc.integer_range)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not ranges:
+                continue
+            lo, hi = ranges[0].from_value, ranges[0].to_value
+            if not (math.isfinite(float(value)) and lo <= value <= hi):
+                self._reject_parameters([prm], f"{prm.name} must lie in [{lo}, {hi}]")
+        return params
 
     def _after_set_parameters(self, params: list[Parameter]) -> None:
         """Apply an accepted change: rebuild the planner config (and the inflation if needed)."""
