@@ -108,8 +108,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-optional", action="store_true",
                    help=f"skip the optional sections ({', '.join(OPTIONAL_SECTIONS)})")
     p.add_argument("--seed", type=int, default=0, help="seed of the random ROS map pairs")
-    p.add_argument("--per-range", type=int, default=12,
-                   help="Moving AI scenarios per map and optimal-length range (default 12)")
+    p.add_argument("--per-range", type=int, default=10,
+                   help="Moving AI scenarios per map and optimal-length range (default 10)")
     p.add_argument("--ros-pairs", type=int, default=40,
                    help="random start/goal pairs per ROS map (default 40)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")

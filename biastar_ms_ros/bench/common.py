@@ -79,7 +79,7 @@ class BenchContext:
     quick: bool = False
     seed: int = 0
     progress: bool = True
-    per_range: int = 12
+    per_range: int = 10
     ros_pairs: int = 40
     data: dict[str, Any] = field(default_factory=dict)
 
