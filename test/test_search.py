@@ -254,7 +254,7 @@ def test_buffers_are_reset_between_searches() -> None:
             r = search(sg, a, b, algorithm=algorithm,
                        cancel=lambda: bool(polls.append(1)) or len(polls) > 1)
             assert r.status in ("cancelled", "ok", "no_path")
-    assert sg._pool and all(np.isinf(np.frombuffer(buf)).all() for buf in sg._pool)
+    assert sg._pool and all(np.isinf(np.asarray(buf, dtype=float)).all() for buf in sg._pool)
 
 
 def test_concurrent_searches_on_one_grid() -> None:
@@ -376,7 +376,7 @@ def test_timeout_and_cancel() -> None:
     assert res.status == "cancelled" and res.expanded == 1024
     assert res.expanded_forward == res.expanded_backward == 512
     # the pooled g buffers were reset although the searches stopped half-way
-    assert all(np.isinf(np.frombuffer(buf)).all() for buf in sg._pool)
+    assert all(np.isinf(np.asarray(buf, dtype=float)).all() for buf in sg._pool)
     # A generous limit does not interfere.
     assert search(sg, (0, 0), (299, 299), algorithm="astar", time_limit_s=60.0).status == "ok"
 

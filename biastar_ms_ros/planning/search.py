@@ -14,13 +14,27 @@ Implementation notes (pure Python + numpy, tuned for CPython):
   the 8-bit set of legal moves (neighbour free, and for a diagonal both side cells free); a
   256-entry table maps that byte to a tuple of ``(index_delta, cost, d_row, d_col)`` so the
   inner loop touches no blocked mask at all and never tests corner cutting.
-* Per-search state is flat: ``g`` values in an ``array('d')`` (pooled per SearchGrid and
-  reset after each search; not a list: a list of millions of pointers is traversed by every
-  cyclic-GC pass that sees it, which cost ~0.3 s per search on a 4000 x 4000 map), ``closed``
-  in a ``bytearray``; heap entries are ``(key, index)`` tuples in ``heapq`` with lazy
-  deletion.  There are no per-node objects and no parent arrays: a path is rebuilt by walking
-  from a node to a neighbour ``w`` with ``g[w] + cost(w, v) == g[v]`` (bit-exact, because
-  ``g[v]`` was computed as exactly that sum by a closed node whose g never changes again).
+* Per-search state is flat, one ``g`` buffer per direction (pooled per SearchGrid and reset
+  after each search in O(nodes touched)): ``g[v]`` is the cost-so-far in cells, +inf = not
+  reached, and it is NEGATED when v is closed, so "closed" needs no separate array and a
+  closed node never passes the relaxation test ``g(u) + cost < g[v]`` (a search root starts
+  at g = 5e-324, not 0, so that its negation is negative too; 5e-324 + cost == cost).  The
+  buffer is a Python list up to 2^22 padded cells (a list subscript costs a fraction of an
+  ``array('d')`` one), ``array('d')`` above: a huge list is traversed by every full cyclic-GC
+  pass (~0.3 s for a 4000 x 4000 map here) and holds a float object per touched cell.  The
+  search loops allocate no GC-tracked objects, so they never trigger a collection
+  themselves.  Closed nodes are also recorded in expansion order (for the mask and the reset).
+* Heap entries are Python ints ``floor(key * 2^32) << key_shift | index`` in ``heapq`` with
+  lazy deletion: one int comparison per heap step instead of a tuple comparison.  Only the
+  PRIORITY is quantised (to 2^-32 in key units: cells for the linear keys, log-cells for the
+  exponential ones); g stays an exact double, and ties within a quantum are broken by the
+  smaller index.  Two keys closer than 2^-32 may pop in either order, so A* lengths can
+  exceed the optimum by such amounts only (the tests check 1e-9 against an independent
+  Dijkstra and the Moving AI optima to their printed precision).
+* There are no per-node objects and no parent arrays: a path is rebuilt by walking
+  from a node to a closed neighbour ``w`` with ``g(w) + cost(w, v) == g(v)`` (bit-exact,
+  because ``g(v)`` was computed as exactly that sum by a closed node whose g never changes
+  again).
 
 Algorithms (``algorithm=``):
 
@@ -66,7 +80,7 @@ import threading
 import time
 from array import array
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import Callable, MutableSequence, Sequence
 
 import numpy as np
 
@@ -91,6 +105,14 @@ SQRT2 = math.sqrt(2.0)
 _INF = math.inf
 # exp(709.78) overflows a double; above this exponent the g term is far below one ulp.
 _EXP_LIMIT = 700.0
+# Heap entries are ints ``floor(key * _KEY_SCALE) << key_shift | index`` (see the module notes).
+_KEY_SCALE = 2.0 ** 32
+# g of a search root: the smallest positive double, so that a closed root (negated g) is
+# negative like every other closed node, while root_g + cost == cost exactly.
+_ROOT_G = 5e-324
+# g buffers are Python lists (fast subscripts) up to this many padded cells (a 2000 x 2000
+# map), array('d') above it (no per-element GC traversal, no float object per touched cell).
+_LIST_MAX = 1 << 22
 
 # The 8 moves (d_row, d_col); bit k of a cell's move byte says move k is legal from it.
 _MOVES: tuple[tuple[int, int], ...] = (
@@ -183,15 +205,17 @@ class SearchGrid:
         blocked: read-only bool (H, W) copy of the input mask.
         move_bits: ``bytes`` of length ``size``; bit k set = move k legal from that cell.
         move_table: 256 tuples of ``(index_delta, cost, d_row, d_col)`` per move byte.
+        key_shift: bits reserved for the flat index in the packed heap entries
+            (``size.bit_length()``).
 
     Thread safety: instances are read-only during searches except for a small pool of
-    g-value buffers (``array('d')``, 8 bytes per padded cell, at most 4 kept), used through
-    atomic list operations; concurrent searches on one instance are safe (each takes its own
-    buffers).
+    g-value buffers (8 bytes per padded cell: a list of floats up to ``_LIST_MAX`` cells, at
+    most 2 kept, else ``array('d')``, at most 4 kept), used through atomic list operations;
+    concurrent searches on one instance are safe (each takes its own buffers).
     """
 
     __slots__ = ("height", "width", "padded_width", "size", "blocked", "move_bits",
-                 "move_table", "_pool", "_landmarks", "_lm_lock")
+                 "move_table", "key_shift", "_pool", "_landmarks", "_lm_lock")
 
     def __init__(self, blocked: np.ndarray) -> None:
         blocked = np.asarray(blocked)
@@ -207,7 +231,8 @@ class SearchGrid:
         self.blocked = b
         self.move_bits = self._move_bits(b)
         self.move_table = self._move_table(self.padded_width)
-        self._pool: list[array] = []
+        self.key_shift = self.size.bit_length()
+        self._pool: list[MutableSequence[float]] = []
         self._landmarks: tuple[array, ...] = ()
         self._lm_lock = threading.Lock()
 
@@ -287,24 +312,65 @@ class SearchGrid:
             return self._landmarks[:k]
 
     # -- g buffer pool -------------------------------------------------------------------------
-    def _acquire(self) -> array:
-        """A g buffer (``array('d')`` of ``size`` entries, all inf)."""
+    def _acquire(self) -> MutableSequence[float]:
+        """A g buffer of ``size`` entries, all +inf: a list (fast subscripts) for maps up to
+        ``_LIST_MAX`` padded cells, ``array('d')`` above (compact, invisible to the GC)."""
         try:
             return self._pool.pop()
         except IndexError:
+            if self.size <= _LIST_MAX:
+                return [_INF] * self.size
             return array("d", [_INF]) * self.size
 
-    def _release(self, g: array, closed: bytearray, heap: list[tuple[float, int]],
+    def _release(self, g: MutableSequence[float], closed: "_Closed", heap: list[int],
                  extra: Sequence[int]) -> None:
         """Reset the g entries a search wrote (closed nodes, heap entries, ``extra``) to inf
-        with one vectorised store and return the buffer to the pool (at most 4 kept)."""
-        if len(self._pool) >= 4:
+        and return the buffer to the pool (at most 2 lists or 4 arrays kept).  Cost
+        O(nodes touched), not O(map)."""
+        is_list = isinstance(g, list)
+        if len(self._pool) >= (2 if is_list else 4):
             return
-        idx = np.concatenate((np.flatnonzero(np.frombuffer(closed, dtype=bool)),
-                              np.fromiter((v for _k, v in heap), dtype=np.intp, count=len(heap)),
-                              np.asarray(extra, dtype=np.intp)))
-        np.frombuffer(g, dtype=np.float64)[idx] = _INF
+        imask = (1 << self.key_shift) - 1
+        idx = closed.indices()
+        inf = _INF
+        if is_list:
+            for v in idx.tolist():
+                g[v] = inf
+            for e in heap:
+                g[e & imask] = inf
+            for v in extra:
+                g[v] = inf
+        else:
+            gn = np.frombuffer(g, dtype=np.float64)
+            gn[idx] = inf
+            gn[np.array([e & imask for e in heap], dtype=np.intp)] = inf
+            gn[np.asarray(extra, dtype=np.intp)] = inf
         self._pool.append(g)
+
+
+class _Closed:
+    """Closed nodes of one search side, in expansion order.
+
+    ``append`` goes to a plain list (cheap in the loop); :meth:`flush` (called every 1024
+    expansions) moves them into an ``array('q')``, so a million closed nodes cost 8 MB rather
+    than a Python int apiece."""
+
+    __slots__ = ("recent", "done", "append")
+
+    def __init__(self, size: int) -> None:
+        self.recent: list[int] = []
+        self.done = array("q")
+        self.append = self.recent.append
+
+    def flush(self) -> None:
+        if self.recent:
+            self.done.extend(self.recent)
+            self.recent.clear()
+
+    def indices(self) -> np.ndarray:
+        """int64 array of the flat indices closed so far."""
+        self.flush()
+        return np.array(self.done, dtype=np.int64)
 
 
 def _select_landmarks(sg: SearchGrid, k: int, have: tuple[array, ...]) -> tuple[array, ...]:
@@ -419,29 +485,35 @@ def _cancel_fn(cancel: object) -> Callable[[], bool] | None:
     raise TypeError("cancel must be a callable returning bool or a threading.Event")
 
 
-def _walk_back(sg: SearchGrid, g: array, node: int) -> list[int]:
-    """Flat indices from ``node`` back to the root of the search that owns ``g``.
+def _walk_back(sg: SearchGrid, g: MutableSequence[float], node: int,
+               root: int) -> tuple[list[int], int]:
+    """Flat indices from ``node`` back to ``root``, the root of the search that owns ``g``,
+    and the number of diagonal steps among them.
 
-    From ``v`` we step to any neighbour ``w`` with ``g[w] + cost == g[v]``: the node that last
-    lowered ``g[v]`` satisfies it bit-exactly (it was closed at that moment, and closed nodes
-    never change g), and any other ``w`` that satisfies it is an equally long legal
-    predecessor whose own g was set the same way.  g strictly decreases, so the walk ends at
-    the root (the only node with g == 0).
+    Closed nodes hold ``-g`` (see the module docstring).  From ``v`` we step to any closed
+    neighbour ``w`` with ``cost - g[w] == g(v)``, i.e. ``g(w) + cost == g(v)``: the node that
+    last lowered ``g(v)`` satisfies it bit-exactly (it was closed at that moment, closed nodes
+    never change g, and negation and addition order are exact), and any other ``w`` that
+    satisfies it is an equally long legal predecessor whose own g was set the same way.
+    g strictly decreases, so the walk ends at the root.
     """
     bits, table = sg.move_bits, sg.move_table
     out = [node]
-    v, gv = node, g[node]
-    while gv > 0.0:
+    v, gv = node, abs(g[node])
+    diag = 0
+    while v != root:
         for d, cost, _dr, _dc in table[bits[v]]:
             w = v + d
             gw = g[w]
-            if gw + cost == gv:
+            if gw < 0.0 and cost - gw == gv:
                 break
         else:  # pragma: no cover - would mean a broken g invariant
             raise RuntimeError("path reconstruction failed: no predecessor")
-        v, gv = w, gw
+        if cost != 1.0:
+            diag += 1
+        v, gv = w, -gw
         out.append(v)
-    return out
+    return out, diag
 
 
 def search(
@@ -594,100 +666,105 @@ def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bo
     """Allocate per-search state, run the A* or bidirectional loop, build the result."""
     g_f = sg._acquire()
     g_b = sg._acquire() if bidir else None
-    closed_f = bytearray(sg.size)
-    closed_b = bytearray(sg.size) if bidir else None
-    heap_f: list[tuple[float, int]] = []
-    heap_b: list[tuple[float, int]] = []
+    rec_f, rec_b = _Closed(sg.size), _Closed(sg.size)
+    heap_f: list[int] = []
+    heap_b: list[int] = []
     finished = False
     try:
         if bidir:
-            assert g_b is not None and closed_b is not None
+            assert g_b is not None
             status, message, meet, n_f, n_b = _bidir_loop(
-                sg, s, t, rule, current, exact, g_f, g_b, closed_f, closed_b, heap_f, heap_b,
+                sg, s, t, rule, current, exact, g_f, g_b, rec_f, rec_b, heap_f, heap_b,
                 deadline, cancel_fn, lm)
         else:
-            status, message, n_f = _astar_loop(sg, s, t, rule, g_f, closed_f, heap_f,
+            status, message, n_f = _astar_loop(sg, s, t, rule, g_f, rec_f, heap_f,
                                                deadline, cancel_fn, lm)
             meet, n_b = t, 0
         finished = True
 
         if status == "ok":
-            fwd = _walk_back(sg, g_f, meet)
+            fwd, diag_f = _walk_back(sg, g_f, meet, s)
             fwd.reverse()
-            bwd = _walk_back(sg, g_b, meet) if g_b is not None else [meet]
-            path = sg.cells_of(fwd + bwd[1:])
-            length = path_length_cells(path)
+            bwd, diag_b = _walk_back(sg, g_b, meet, t) if g_b is not None else ([meet], 0)
+            nodes = fwd + bwd[1:]
+            path = sg.cells_of(nodes)
+            diag = diag_f + diag_b
+            length = (len(nodes) - 1 - diag) + diag * SQRT2
             message = message or f"path of {len(path)} cells, length {length:.4f} cells"
             meeting_cell = sg.cell(meet) if bidir else None
         else:
             path, length, meeting_cell = _empty_path(), _INF, None
 
-        shape = (sg.height + 2, sg.padded_width)
-        mask = np.frombuffer(closed_f, dtype=bool).reshape(shape)[1:-1, 1:-1].copy()
-        if closed_b is not None:
-            mask |= np.frombuffer(closed_b, dtype=bool).reshape(shape)[1:-1, 1:-1]
+        mask = np.zeros((sg.height, sg.width), dtype=bool)
+        for rec in (rec_f, rec_b):
+            idx = rec.indices()
+            mask[idx // sg.padded_width - 1, idx % sg.padded_width - 1] = True
         return SearchResult(status=status, path=path, length_cells=length,
                             expanded=n_f + n_b, expanded_forward=n_f, expanded_backward=n_b,
                             expanded_mask=mask, meeting_cell=meeting_cell, message=message)
     finally:
         # Back to the pool, resetting only what this search wrote: every node with a finite g
-        # was pushed, so it is closed or still in the heap.  After an exception (e.g.
-        # KeyboardInterrupt mid-loop) the buffers are simply dropped.
+        # was pushed, so it is closed (recorded) or still in the heap.  After an exception
+        # (e.g. KeyboardInterrupt mid-loop) the buffers are simply dropped.
         if finished:
-            for g, closed, heap in ((g_f, closed_f, heap_f), (g_b, closed_b, heap_b)):
-                if g is not None and closed is not None:
-                    sg._release(g, closed, heap, (s, t))
+            for g, rec, heap in ((g_f, rec_f, heap_f), (g_b, rec_b, heap_b)):
+                if g is not None:
+                    sg._release(g, rec, heap, (s, t))
 
 
-def _astar_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, g: array, closed: bytearray,
-                heap: list[tuple[float, int]], deadline: float | None,
+def _astar_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, g: MutableSequence[float],
+                rec: "_Closed", heap: list[int], deadline: float | None,
                 cancel_fn: Callable[[], bool] | None, lm: Sequence[array] = (),
                 ) -> tuple[str, str, int]:
     """Unidirectional A* from flat index ``s`` to ``t`` with key ``rule`` (h toward t, cells;
     Euclidean, or differential over the landmark tables ``lm`` when given).
 
-    State: ``g[v]`` cost-so-far (cells, inf = not reached), ``closed`` bytearray (closed nodes
-    are final: their g never changes again, which :func:`_walk_back` relies on).  ``heap``
-    (empty on entry) gets entries ``(key, v)``; stale ones (v already closed) are skipped.
+    State (see the module docstring): ``g[v]`` cost-so-far in cells, +inf = not reached,
+    NEGATED once v is closed (closed nodes are final: :func:`_walk_back` relies on it);
+    ``rec`` records the closed nodes in order; ``heap`` (empty on entry) gets packed int
+    entries ``floor(key * 2^32) << shift | v``; stale ones (v already closed) are skipped.
 
     Returns (status, message, expansions).
     """
     heappush, heappop = heapq.heappush, heapq.heappop
-    hypot, log, exp = math.hypot, math.log, math.exp
+    hypot, log, exp, floor = math.hypot, math.log, math.exp, math.floor
+    Q = _KEY_SCALE
     wp = sg.padded_width
     bits, table = sg.move_bits, sg.move_table
+    shift = sg.key_shift
+    imask = (1 << shift) - 1
     linear = rule.kind == "linear"
     w, scale = rule.weight, rule.scale
     tr, tc = divmod(t, wp)
-    sr, sc = divmod(s, wp)
-    g[s] = 0.0
-    heap.append((rule.key(0.0, _lm_h(lm, s, t, hypot(sr - tr, sc - tc))), s))
     lm_t = [(d, d[t]) for d in lm]
+    g[s] = _ROOT_G
+    heap.append(s)  # alone in the heap: its key does not matter
+    closed_append = rec.append
     n = 0
     next_check = 0
     while heap:
         if n >= next_check:
             next_check += 1024
+            rec.flush()
             stop = _interrupted(n, deadline, cancel_fn)
             if stop:
                 return stop[0], stop[1], n
-        k, u = heappop(heap)
-        if closed[u]:
+        u = heappop(heap) & imask
+        gu = g[u]
+        if gu < 0.0:  # stale entry: u is closed already
             continue
-        closed[u] = 1
+        g[u] = -gu
+        closed_append(u)
         n += 1
         if u == t:
             return "ok", "", n
-        gu = g[u]
         r, c = divmod(u, wp)
         ar = r - tr
         ac = c - tc
         for d, cost, dr, dc in table[bits[u]]:
             v = u + d
-            if closed[v]:  # closed nodes are never reopened
-                continue
             ng = gu + cost
-            if ng < g[v]:  # strict improvement only
+            if ng < g[v]:
                 g[v] = ng
                 h = hypot(ar + dr, ac + dc)
                 if lm_t:  # differential heuristic (landmarks=K)
@@ -700,91 +777,104 @@ def _astar_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, g: array, closed:
                 else:  # log(g + h e^(h*scale)), overflow-free; see KeyRule
                     e = h * scale
                     k = log(ng + h * exp(e)) if e < _EXP_LIMIT else e + log(h)
-                heappush(heap, (k, v))
+                heappush(heap, floor(k * Q) << shift | v)
     return "no_path", "search space exhausted", n
 
 
 def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, exact: bool,
-                g_f: array, g_b: array, closed_f: bytearray, closed_b: bytearray,
-                heap_f: list[tuple[float, int]], heap_b: list[tuple[float, int]],
+                g_f: MutableSequence[float], g_b: MutableSequence[float],
+                rec_f: "_Closed", rec_b: "_Closed", heap_f: list[int], heap_b: list[int],
                 deadline: float | None, cancel_fn: Callable[[], bool] | None,
                 lm: Sequence[array] = (),
                 ) -> tuple[str, str, int, int, int]:
     """Bidirectional search (Algorithm 1): forward from ``s``, backward from ``t``, in turn.
 
-    Same state conventions as :func:`_astar_loop`, once per direction.  ``current`` aims each
-    side's heuristic at the node the other side expanded most recently (initially the other
-    side's root); keys are computed when a node is pushed, as in Algorithm 1 lines 13/30.
-    ``exact`` selects the mu-based stop rule, else the paper's 'closed by both' rule.
-    ``lm``: landmark distance tables (differential heuristic toward each side's target).
+    Same state conventions as :func:`_astar_loop`, once per direction (a node is closed by a
+    side when its g in that side's buffer is negative).  ``current`` aims each side's
+    heuristic at the node the other side expanded most recently (initially the other side's
+    root); keys are computed when a node is pushed, as in Algorithm 1 lines 13/30.  ``exact``
+    selects the mu-based stop rule, else the paper's 'closed by both' rule.  ``lm``: landmark
+    distance tables (differential heuristic toward each side's target).
 
     Returns (status, message, meeting index or -1, forward expansions, backward expansions).
     """
     heappush, heappop = heapq.heappush, heapq.heappop
-    hypot, log, exp = math.hypot, math.log, math.exp
+    hypot, log, exp, floor, ceil = math.hypot, math.log, math.exp, math.floor, math.ceil
+    Q = _KEY_SCALE
     INF = _INF
     wp = sg.padded_width
     bits, table = sg.move_bits, sg.move_table
+    shift = sg.key_shift
+    imask = (1 << shift) - 1
     linear = rule.kind == "linear"
     w, scale = rule.weight, rule.scale
     sr, sc = divmod(s, wp)
     tr, tc = divmod(t, wp)
-    k0 = rule.key(0.0, _lm_h(lm, s, t, hypot(sr - tr, sc - tc)))
-    g_f[s] = 0.0
-    g_b[t] = 0.0
-    heap_f.append((k0, s))
-    heap_b.append((k0, t))
+    g_f[s] = _ROOT_G
+    g_b[t] = _ROOT_G
+    heap_f.append(s)  # each root alone in its heap: its key does not matter
+    heap_b.append(t)
     # target='current': a node pushed twice may get a LARGER key the second time (the target
     # moved).  Algorithm 1 line 18 updates the node's f in the open list, so only the latest
-    # key is valid; older entries are skipped on pop.
-    keys_f: dict[int, float] | None = {s: k0} if current else None
-    keys_b: dict[int, float] | None = {t: k0} if current else None
+    # entry is valid; older entries are skipped on pop.
+    keys_f: dict[int, int] | None = {s: s} if current else None
+    keys_b: dict[int, int] | None = {t: t} if current else None
     tgt_f = [tr, tc]  # forward heuristic target (padded row, col)
     tgt_b = [sr, sc]
     sides = (
-        (heap_f, g_f, closed_f, g_b, closed_b, keys_f, tgt_f, tgt_b),
-        (heap_b, g_b, closed_b, g_f, closed_f, keys_b, tgt_b, tgt_f),
+        (heap_f, g_f, rec_f, g_b, keys_f, tgt_f, tgt_b),
+        (heap_b, g_b, rec_b, g_f, keys_b, tgt_b, tgt_f),
     )
     n_exp = [0, 0]
     total = 0
     next_check = 0
     mu = INF  # exact rule: best g_F(v) + g_B(v) seen, at node `meet`
-    mu_key = INF
+    mu_entry: float | int = INF  # ceil(key_of_cost(mu) * 2^32) << shift: compared to heap tops
     meet = -1
     side = 0
 
     while True:
         if total >= next_check:
             next_check += 1024
+            rec_f.flush()
+            rec_b.flush()
             stop = _interrupted(total, deadline, cancel_fn)
             if stop:
                 return stop[0], stop[1], -1, n_exp[0], n_exp[1]
         if exact:
             # Drop stale tops so both min keys are real, then test mu against them.
-            for hp, cl, ks in ((heap_f, closed_f, keys_f), (heap_b, closed_b, keys_b)):
-                while hp and (cl[hp[0][1]] or (ks is not None and ks[hp[0][1]] != hp[0][0])):
-                    heappop(hp)
+            for hp, gg, ks in ((heap_f, g_f, keys_f), (heap_b, g_b, keys_b)):
+                while hp:
+                    e = hp[0]
+                    u = e & imask
+                    if gg[u] < 0.0 or (ks is not None and ks[u] != e):
+                        heappop(hp)
+                    else:
+                        break
             if not heap_f or not heap_b:
                 if meet >= 0:
                     return "ok", "", meet, n_exp[0], n_exp[1]
                 return "no_path", "search space exhausted", -1, n_exp[0], n_exp[1]
-            if mu_key <= heap_f[0][0] or mu_key <= heap_b[0][0]:
+            if mu_entry <= heap_f[0] or mu_entry <= heap_b[0]:
                 return "ok", "", meet, n_exp[0], n_exp[1]
 
-        heap, g, closed, og, oclosed, ks, my_tgt, other_tgt = sides[side]
+        heap, g, rec, og, ks, my_tgt, other_tgt = sides[side]
         u = -1
         while heap:
-            k, u = heappop(heap)
-            if closed[u] or (ks is not None and ks[u] != k):
+            e = heappop(heap)
+            u = e & imask
+            if g[u] < 0.0 or (ks is not None and ks[u] != e):
                 u = -1
                 continue
             break
         if u < 0:  # this side exhausted its component (paper rule: the sides never met)
             return "no_path", "search space exhausted", -1, n_exp[0], n_exp[1]
-        closed[u] = 1
+        gu = g[u]
+        g[u] = -gu
+        rec.append(u)
         n_exp[side] += 1
         total += 1
-        if oclosed[u]:
+        if og[u] < 0.0:  # closed by the other side too
             if not exact:  # Algorithm 1 lines 7 / 24
                 return "ok", "", u, n_exp[0], n_exp[1]
             # Exact rule, 'nipping' (Kwa's BS*): u is closed on the other side too, so any
@@ -792,7 +882,6 @@ def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, ex
             side ^= 1
             continue
 
-        gu = g[u]
         r, c = divmod(u, wp)
         ar = r - my_tgt[0]
         ac = c - my_tgt[1]
@@ -801,11 +890,10 @@ def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, ex
             lm_t = [(dl, dl[ti]) for dl in lm]
         for d, cost, dr, dc in table[bits[u]]:
             v = u + d
-            if closed[v]:  # closed nodes are never reopened
-                continue
             ng = gu + cost
             # Algorithm 1 lines 11-20 / 28-37 as meant, not as written: g (and so the parent
-            # implied by g) changes only on strict improvement; closed nodes stay closed.
+            # implied by g) changes only on strict improvement; closed nodes (negative g)
+            # stay closed.
             if ng < g[v]:
                 g[v] = ng
                 h = hypot(ar + dr, ac + dc)
@@ -819,14 +907,16 @@ def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, ex
                 else:  # log(g + h e^(h*scale)), overflow-free; see KeyRule
                     e = h * scale
                     k = log(ng + h * exp(e)) if e < _EXP_LIMIT else e + log(h)
-                heappush(heap, (k, v))
+                e = floor(k * Q) << shift | v
+                heappush(heap, e)
                 if ks is not None:
-                    ks[v] = k
+                    ks[v] = e
                 if exact:
-                    m = ng + og[v]
+                    ogv = og[v]
+                    m = ng + (-ogv if ogv < 0.0 else ogv)
                     if m < mu:
                         mu, meet = m, v
-                        mu_key = rule.key_of_cost(m)
+                        mu_entry = ceil(rule.key_of_cost(m) * Q) << shift
         if current:
             other_tgt[0] = r
             other_tgt[1] = c
