@@ -43,12 +43,15 @@ minimum snap by every measure here (integrated squared jerk and snap, maximum
 curvature): a high-degree global Bézier curve is close to an average of its control
 polygon. So "minimum snap is smoother" is not what we measure; minimum snap's advantage
 is that it interpolates the control points, which is what keeps it out of the
-obstacles. Minimum snap is not collision free by construction either: the planner checks
-the curve and inserts midpoints where it collides (Richter, Bry & Roy), falling back to
-stop-and-turn if that fails. That check uses curve samples about half a cell apart, so a
-short incursion into the inflation zone could slip between them; the table counts the
-denser trajectory samples independently, and its note flags any repaired row where the
-two disagree.
+obstacles. Nothing in the minimum snap QP keeps the curve *between* the points out of
+obstacles, though; the `no repair` rows show what the QP alone gives on these maps (the
+summary counts where it stayed clear). The planner therefore checks the curve and inserts
+midpoints where it collides (Richter, Bry & Roy), falling back to stop-and-turn if that
+fails. Its check uses curve samples about half a cell apart, so the table counts the
+denser trajectory samples independently and flags any repaired row where the two
+disagree. The `minimum_snap` and planner rows are built on different knots (column
+`curve knots`: both split long segments, with different piece lengths), so they differ
+even where the repair loop inserted nothing.
 
 **Beyond the paper.** The Moving AI optima are for the bare grid, so those plans use radius
 0: paths touch obstacle corners, and on long queries, above all in the maze with its
