@@ -50,6 +50,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .grid import cell_path_length
+
 Cell = tuple[int, int]
 
 METHODS = ("paper", "paper_literal", "farthest", "fixed_point", "theta")
@@ -257,12 +259,7 @@ def visible_from(blocked: np.ndarray, anchor: Cell, targets: np.ndarray) -> np.n
 # ----------------------------------------------------------------------------------------------
 # Metrics
 # ----------------------------------------------------------------------------------------------
-def path_length(points: np.ndarray) -> float:
-    """Sum of straight segment lengths of a polyline (N, 2), in the units of ``points``."""
-    p = np.asarray(points, dtype=float).reshape(-1, 2)
-    if len(p) < 2:
-        return 0.0
-    return float(np.hypot(*np.diff(p, axis=0).T).sum())
+path_length = cell_path_length  # one polyline length for every stage (grid.py)
 
 
 def count_turns(path: np.ndarray, tol: float = 1e-9) -> int:

@@ -73,7 +73,7 @@ def path_is_valid(blocked: np.ndarray, path: np.ndarray) -> bool:
 
 def cell_path_length(path: np.ndarray) -> float:
     """Length of a polyline of cells or points ``(N, 2)``, in the input's units."""
-    path = np.asarray(path, dtype=float)
+    path = np.asarray(path, dtype=float).reshape(-1, 2)
     if len(path) < 2:
         return 0.0
     return float(np.hypot(*np.diff(path, axis=0).T).sum())

@@ -28,6 +28,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from .grid import cell_path_length
+
 #: Speeds (m/s) at or below this are treated as "at rest" for the heading.
 SPEED_EPS = 1e-6
 
@@ -250,12 +252,7 @@ def merge_collinear_points(points: np.ndarray, angle_eps_rad: float = 1e-9) -> n
     return np.array(kept, dtype=float)
 
 
-def path_length(points: np.ndarray) -> float:
-    """Length in metres of the polyline through ``points`` (K, 2)."""
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    if pts.shape[0] < 2:
-        return 0.0
-    return float(np.sum(np.hypot(*np.diff(pts, axis=0).T)))
+path_length = cell_path_length  # one polyline length for every stage (grid.py)
 
 
 def densify_polyline(points: np.ndarray, max_spacing_m: float) -> np.ndarray:
