@@ -21,6 +21,7 @@ planner:
     heuristic: auto                   # auto (per algorithm, as in the paper) | exp (e^h * h) | weighted | normalized_exp | euclidean
     heuristic_target: auto            # auto (optimized: current, bidirectional: end) | current (paper) | end
     weight: 1.5                       # weight of the 'weighted' heuristic (>= 1)
+    landmarks: 0                      # 0 = Euclidean h; K > 0 = landmark (differential) h, once per map
     stop_rule: paper                  # paper | exact
     tolerance: 0.0                    # m: an occupied start/goal may move to a free cell this close
 

@@ -35,18 +35,15 @@ QP_SOLVERS = ("osqp", "kkt")
 STATUSES = ("ok", "start_outside_map", "goal_outside_map", "start_occupied", "goal_occupied",
             "no_path", "timeout", "cancelled", "invalid_input")
 
-#: The ``balanced`` preset (issue 8): the paper's optimized bidirectional search (e^h * h
-#: toward the other search's current node, eq. 5/7) followed by the any-angle ``theta``
-#: critical node pass, which recovers the search's detours. Chosen by
-#: ``python -m biastar_ms_ros.bench.study`` as the best setting reachable with the Euclidean
-#: heuristic: on the long half of the Moving AI maps median critical length <= 0.99 x optimal
-#: everywhere and median expansions <= 20 % of A*'s on 4 of 6 maps (not on lak303d, whose
-#: lake is a heuristic depression every Euclidean-guided search fills, and not quite on the
-#: 1-cell maze, ~0.21). With the search's differential heuristic (``landmarks=4``, not yet a
-#: PlannerConfig field) the study's PROPOSED_PRESET -- weighted w=1.5, target current,
-#: landmarks=4, theta -- meets both bounds on all 6 maps (see docs/results.md, section study).
-BALANCED_PRESET = dict(algorithm="optimized", heuristic="exp",
-                       heuristic_target="current", critical_method="theta")
+#: The ``balanced`` preset (issue 8), chosen by ``python -m biastar_ms_ros.bench.study``:
+#: the paper's optimized bidirectional loop aiming at the other search's current node
+#: (eq. 5/7), the constant weight 1.5 instead of e^h, the differential heuristic over 4
+#: landmarks (exact distances, so the keys know about walls: no filling of the heuristic
+#: depressions behind lakes and in mazes) and the any-angle ``theta`` critical node pass. On
+#: the long half of every shared Moving AI map: median critical length <= 1.00 x optimal and
+#: median expansions <= 20 % of A*'s (docs/results.md, section study).
+BALANCED_PRESET = dict(algorithm="optimized", heuristic="weighted", weight=1.5,
+                       heuristic_target="current", landmarks=4, critical_method="theta")
 
 
 @dataclass
@@ -62,7 +59,10 @@ class PlannerConfig:
     distance) or ``euclidean`` (plain h). ``heuristic_target`` of the
     bidirectional searches: ``auto`` (``current`` for ``optimized``, ``end``
     for ``bidirectional``), ``current`` (toward the other search's current
-    node, eq. 5 and 7) or ``end`` (toward T / S).
+    node, eq. 5 and 7) or ``end`` (toward T / S). ``landmarks``: 0 = Euclidean
+    h; K > 0 = the differential heuristic over K landmarks (exact distances,
+    computed once per inflated map: K Dijkstra passes, 8 bytes per cell and
+    landmark), see :func:`~.search.search`.
     """
 
     algorithm: str = "optimized"
@@ -70,6 +70,7 @@ class PlannerConfig:
     heuristic_target: str = "auto"
     weight: float = 1.5
     stop_rule: str = "paper"
+    landmarks: int = 0
     robot_radius_m: float = 0.2
     tolerance_m: float = 0.0
     occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD
@@ -110,6 +111,9 @@ class PlannerConfig:
         if not (isinstance(self.weight, (int, float)) and math.isfinite(self.weight)
                 and self.weight >= 1.0):
             errors.append(f"weight must be a finite number >= 1, got {self.weight!r}")
+        if not (isinstance(self.landmarks, int) and not isinstance(self.landmarks, bool)
+                and 0 <= self.landmarks <= 64):
+            errors.append(f"landmarks must be an integer in 0..64, got {self.landmarks!r}")
         if not (isinstance(self.occupied_threshold, int) and 1 <= self.occupied_threshold <= 100):
             errors.append(f"occupied_threshold must be an integer in 1..100, "
                           f"got {self.occupied_threshold!r}")
@@ -211,7 +215,11 @@ class Planner:
             if key != self._cache_key or self._inflated is None or self._inflated.grid is not grid:
                 inflated = inflate(grid, c.robot_radius_m, c.occupied_threshold,
                                    c.unknown_is_obstacle)
-                self._sgrid = srch.SearchGrid.from_blocked(inflated.blocked)
+                sgrid = srch.SearchGrid.from_blocked(inflated.blocked)
+                landmarks = c.resolved().landmarks
+                if landmarks:  # per-map set-up, not per goal: K Dijkstra passes, cached
+                    sgrid.landmark_distances(landmarks)
+                self._sgrid = sgrid
                 self._inflated = inflated
                 self._cache_key = key
             return self._inflated, self._sgrid
@@ -275,7 +283,7 @@ class Planner:
                            weight=cfg.weight,
                            target=None if cfg.heuristic_target == "auto" else cfg.heuristic_target,
                            stop_rule=cfg.stop_rule, time_limit_s=remaining, cancel=cancel,
-                           labels=inflated.labels)
+                           labels=inflated.labels, landmarks=cfg.landmarks)
         res.times_ms["search"] = (time.perf_counter() - t) * 1e3
         res.expanded_mask = sres.expanded_mask
         res.metrics.update(expanded=int(sres.expanded), expanded_forward=int(sres.expanded_forward),

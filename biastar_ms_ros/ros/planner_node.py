@@ -86,7 +86,8 @@ MAX_REPLANS = 3
 #: ROS parameter -> PlannerConfig field.
 CONFIG_PARAMS: dict[str, str] = {
     "algorithm": "algorithm", "heuristic": "heuristic", "heuristic_target": "heuristic_target",
-    "weight": "weight", "stop_rule": "stop_rule", "robot_radius": "robot_radius_m",
+    "weight": "weight", "stop_rule": "stop_rule", "landmarks": "landmarks",
+    "robot_radius": "robot_radius_m",
     "tolerance": "tolerance_m", "occupied_threshold": "occupied_threshold",
     "unknown_is_obstacle": "unknown_is_obstacle", "critical_method": "critical_method",
     "smoother": "smoother", "extra_control_points": "extra_control_points",
@@ -152,6 +153,10 @@ def parameter_table() -> list[tuple[str, Any, ParameterDescriptor]]:
             floating_point_range=_frange(1.0, 100.0))),
         ("stop_rule", d.stop_rule, ParameterDescriptor(
             description="bidirectional stop rule", additional_constraints=_choices(STOP_RULES))),
+        ("landmarks", d.landmarks, ParameterDescriptor(
+            description="0 = Euclidean heuristic; K > 0 = differential heuristic over K "
+                        "landmarks (computed once per map; 'balanced' uses 4)",
+            integer_range=_irange(0, 64))),
         ("tolerance", d.tolerance_m, ParameterDescriptor(
             description="an occupied start/goal may move to the nearest free cell within "
                         "this distance, metres (goal_pose requests)",
