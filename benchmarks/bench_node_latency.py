@@ -20,7 +20,6 @@ os.environ.pop("ROS_STATIC_PEERS", None)
 os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 200))
 
 import argparse  # noqa: E402
-import math  # noqa: E402
 import sys  # noqa: E402
 import threading  # noqa: E402
 import time  # noqa: E402
@@ -40,7 +39,7 @@ from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
-from biastar_ms_ros.planning.grid import inflate  # noqa: E402
+from biastar_ms_ros.planning.grid import inflate, sample_free_pairs  # noqa: E402
 from biastar_ms_ros.planning.map_io import load_map_server_yaml  # noqa: E402
 from biastar_ms_ros.ros import conversions as conv  # noqa: E402
 from biastar_ms_ros.ros.planner_node import LATCHED_QOS, POSE_QOS, PlannerNode  # noqa: E402
@@ -50,20 +49,7 @@ DEFAULT_MAP = REPO.parent / "shared" / "maps" / "ros" / "tb3_sandbox.yaml"
 
 def sample_pairs(grid, radius_m: float, n: int, seed: int, min_distance_m: float):
     """``n`` (start, goal) pairs of free, mutually reachable cell centres (metres, yaw)."""
-    inflated = inflate(grid, radius_m)
-    labels = inflated.labels
-    biggest = np.bincount(labels[labels > 0]).argmax()
-    cells = np.argwhere(labels == biggest)
-    rng = np.random.default_rng(seed)
-    pairs = []
-    while len(pairs) < n:
-        a, b = cells[rng.integers(len(cells), size=2)]
-        sa, sb = grid.cell_to_world(*a), grid.cell_to_world(*b)
-        if math.dist(sa, sb) < min_distance_m:
-            continue
-        pairs.append(((*sa, float(rng.uniform(-math.pi, math.pi))),
-                      (*sb, float(rng.uniform(-math.pi, math.pi)))))
-    return pairs
+    return sample_free_pairs(inflate(grid, radius_m), n, seed, min_distance_m)
 
 
 class Bench(Node):
