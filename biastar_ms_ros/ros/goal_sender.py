@@ -23,12 +23,11 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.task import Future
 from rclpy.utilities import remove_ros_args
@@ -36,6 +35,7 @@ from visualization_msgs.msg import MarkerArray
 
 from biastar_ms_ros.ros import conversions as conv
 from biastar_ms_ros.ros.planner_node import LATCHED_QOS, POSE_QOS
+from biastar_ms_ros.ros.entry import run_node
 
 Pose3 = tuple[float, float, float]
 
@@ -301,28 +301,21 @@ def main(args: list[str] | None = None) -> int:
 
     argv = sys.argv if args is None else args
     opts = parse_args(remove_ros_args(args=argv)[1:])
-    rclpy.init(args=argv)
-    node = None
-    ok = False
-    try:
-        node = GoalSender(start=tuple(opts.start) if opts.start else None,
-                          goals=[tuple(g) for g in opts.goal] if opts.goal else None)
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
+
+    def until_done(node: GoalSender, executor) -> int:
         executor.spin_until_future_complete(node.done)
-        ok = bool(node.done.result())
         print(f"goal_sender: {sum(o.ok for o in node.outcomes)}/{len(node.goals)} goals planned")
         for o in node.outcomes:
             print("  " + o.summary())
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as exc:
-        print(f"goal_sender: {exc}")
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0 if ok else 1
+        return 0 if node.done.result() else 1
+
+    def make() -> GoalSender:
+        return GoalSender(start=tuple(opts.start) if opts.start else None,
+                          goals=[tuple(g) for g in opts.goal] if opts.goal else None)
+
+    code = run_node(argv, make, SingleThreadedExecutor, "goal_sender", (ValueError,),
+                    until=until_done)
+    return code
 
 
 if __name__ == "__main__":

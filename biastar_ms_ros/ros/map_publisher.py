@@ -16,10 +16,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import rclpy
 from nav_msgs.msg import OccupancyGrid
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
@@ -29,6 +28,7 @@ from biastar_ms_ros.planning.map_io import MapLoadError, load_map_server_yaml
 from biastar_ms_ros.planning.paper_maps import DEMO_MAP_YAML
 from biastar_ms_ros.ros.conversions import grid_map_to_occupancy_grid
 from biastar_ms_ros.ros.planner_node import LATCHED_QOS
+from biastar_ms_ros.ros.entry import run_node
 
 
 def resolve_map_path(yaml_filename: str) -> Path:
@@ -87,24 +87,8 @@ def main(args: list[str] | None = None) -> int:
         prog="map_publisher", description="Publish a map_server YAML map, latched, on 'map'. "
         "--ros-args -p yaml_filename:=<map.yaml> (default: the bundled demo map)"
     ).parse_args(remove_ros_args(args=argv)[1:])
-    rclpy.init(args=argv)
-    node = None
-    code = 0
-    try:
-        node = MapPublisher()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (MapLoadError, OSError) as exc:
-        print(f"map_publisher: {exc}")
-        code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(argv, MapPublisher, SingleThreadedExecutor, "map_publisher",
+                    (MapLoadError, OSError))
 
 
 if __name__ == "__main__":

@@ -44,7 +44,6 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
@@ -53,7 +52,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
@@ -68,6 +67,7 @@ from biastar_ms_ros.planning.planner import (ALGORITHMS, CRITICAL_METHODS, HEURI
                                              PlannerConfig, PlanResult, Planner,
                                              config_matches)
 from biastar_ms_ros.ros import conversions as conv
+from biastar_ms_ros.ros.entry import run_node
 
 #: Reliable + transient_local, depth 1: a late subscriber still gets the last message.
 LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
@@ -278,7 +278,8 @@ class PlannerNode(Node):
         self._pub_traj = self.create_publisher(MultiDOFJointTrajectory, "plan/trajectory",
                                                LATCHED_QOS)
         self._pub_markers = self.create_publisher(MarkerArray, "plan/markers", LATCHED_QOS)
-        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        # Deep enough for a burst of superseded requests: each one gets its diagnostics.
+        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 100)
 
         # Inputs: the map in its own group (conversion + inflation), poses serialised.
         p = self._str
@@ -767,24 +768,8 @@ def main(args: list[str] | None = None) -> int:
         prog="planner", description="BiA*-MS global planner node. Parameters: see "
         "config/planner.yaml; e.g. --ros-args --params-file config/planner.yaml "
         "-p robot_radius:=0.2").parse_args(remove_ros_args(args=argv)[1:])
-    rclpy.init(args=argv)
-    node = None
-    code = 0
-    try:
-        node = PlannerNode()
-        executor = MultiThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, ParameterException) as exc:
-        print(f"planner: {exc}")
-        code = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(argv, PlannerNode, MultiThreadedExecutor, "planner",
+                    (ValueError, ParameterException))
 
 
 if __name__ == "__main__":
