@@ -80,6 +80,10 @@ POSE_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
 
 _OK, _WARN, _ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
+#: GIL switch interval (s) set for the process, so the planning thread does not starve the
+#: executor threads (CPython's default is 5 ms).
+GIL_SWITCH_INTERVAL_S = 0.001
+
 #: Times a request is planned again when the map or the parameters change while it runs.
 MAX_REPLANS = 3
 
@@ -300,6 +304,11 @@ class PlannerNode(Node):
         self.create_service(GetPlan, "plan_path", self._on_plan_path,
                             callback_group=self._service_group)
 
+        # The worker is CPU-bound pure Python; with the default 5 ms GIL switch interval every
+        # executor thread that waits (rcl wait, take, publish) needs up to 5 ms to get the GIL
+        # back, so under a goal stream the executor falls behind and the reader queues overflow.
+        if sys.getswitchinterval() > GIL_SWITCH_INTERVAL_S:
+            sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         self._worker = threading.Thread(target=self._worker_loop, name="biastar_planner",
                                         daemon=True)
         self._worker.start()
