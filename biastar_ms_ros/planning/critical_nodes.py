@@ -623,19 +623,8 @@ def _cut_corner(blocked: np.ndarray, a: Cell, b: Cell, c: Cell) -> tuple[float, 
 
 def _slide(blocked: np.ndarray, a: Cell, b: Cell, c: Cell) -> tuple[float, list[Cell]] | None:
     """Move ``b`` to the free neighbouring cell that shortens a->b->c most (both segments free)."""
-    h, w = blocked.shape
     base = _dist(a, b) + _dist(b, c)
-    cands = []
-    for dr, dc in _NEIGHBOURS:
-        x = (b[0] + dr, b[1] + dc)
-        if 0 <= x[0] < h and 0 <= x[1] < w and not blocked[x]:
-            length = _dist(a, x) + _dist(x, c)
-            if length < base - _GAIN:
-                cands.append((length, x))
-    for length, x in sorted(cands):
-        if line_of_sight(blocked, a, x) and line_of_sight(blocked, x, c):
-            return length, [x]
-    return None
+    return _best_via(blocked, a, c, base, ((b[0] + dr, b[1] + dc) for dr, dc in _NEIGHBOURS))
 
 
 def _flip(blocked: np.ndarray, a: Cell, b: Cell, c: Cell,
@@ -657,20 +646,31 @@ def _flip(blocked: np.ndarray, a: Cell, b: Cell, c: Cell,
         return None
     edges = np.diff(np.concatenate([[0], hit.view(np.int8), [0]]))
     mids = ((np.nonzero(edges == 1)[0] + np.nonzero(edges == -1)[0] - 1) // 2).tolist()
-    h, w = blocked.shape
     norm = math.hypot(vr, vc)
     nr, nc = -vc / norm, vr / norm
     base = _dist(a, b) + _dist(b, c)
+
+    def probes():
+        for m in mids:
+            mr, mc = a[0] + 0.5 + t[m] * vr, a[1] + 0.5 + t[m] * vc  # continuous grid coords
+            for k in range(1, reach + 1):
+                for sk in (k, -k):
+                    yield int(math.floor(mr + sk * nr)), int(math.floor(mc + sk * nc))
+
+    return _best_via(blocked, a, c, base, probes())
+
+
+def _best_via(blocked: np.ndarray, a: Cell, c: Cell, base: float, cells) -> tuple | None:
+    """Among free candidate cells x inside the grid, the one with the shortest a->x->c
+    (shorter than ``base`` by more than the minimum gain) whose two segments are both free:
+    ``(length, [x])``, or None."""
+    h, w = blocked.shape
     cands = []
-    for m in mids:
-        mr, mc = a[0] + 0.5 + t[m] * vr, a[1] + 0.5 + t[m] * vc  # continuous grid coordinates
-        for k in range(1, reach + 1):
-            for sk in (k, -k):
-                x = (int(math.floor(mr + sk * nr)), int(math.floor(mc + sk * nc)))
-                if 0 <= x[0] < h and 0 <= x[1] < w and not blocked[x]:
-                    length = _dist(a, x) + _dist(x, c)
-                    if length < base - _GAIN:
-                        cands.append((length, x))
+    for x in cells:
+        if 0 <= x[0] < h and 0 <= x[1] < w and not blocked[x]:
+            length = _dist(a, x) + _dist(x, c)
+            if length < base - _GAIN:
+                cands.append((length, x))
     for length, x in sorted(cands):
         if line_of_sight(blocked, a, x) and line_of_sight(blocked, x, c):
             return length, [x]
