@@ -107,6 +107,11 @@ def bfs_path(blocked: np.ndarray, start, goal) -> np.ndarray | None:
             if v not in parent:
                 parent[v] = u
                 queue.append(v)
+    return tree_path(parent, goal)
+
+
+def tree_path(parent: dict, goal) -> np.ndarray | None:
+    """The start -> goal path of a search tree given as child -> parent (start -> None)."""
     if goal not in parent:
         return None
     out = [goal]
@@ -129,12 +134,7 @@ def dfs_path(blocked: np.ndarray, start, goal, rng) -> np.ndarray | None:
             if v not in parent:
                 parent[v] = u
                 stack.append(v)
-    if goal not in parent:
-        return None
-    out = [goal]
-    while parent[out[-1]] is not None:
-        out.append(parent[out[-1]])
-    return np.array(out[::-1], dtype=np.int64)
+    return tree_path(parent, goal)
 
 
 def random_case(seed: int, h: int, w: int, density: float, twisty: bool):

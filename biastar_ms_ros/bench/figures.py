@@ -48,12 +48,7 @@ def plan_panels(path: Path, panels: Sequence[tuple[InflatedGrid, Any, str]], nco
     fig, axes = plt.subplots(nrows, ncols, figsize=(fig_w, fig_h), squeeze=False)
     for ax, (inflated, result, title) in zip(axes.flat, panels):
         draw_plan(ax, inflated, result, title=title, show_expanded=show_expanded, show=show)
-        ax.set_xlabel("")
-        ax.set_ylabel("")
-        ax.tick_params(labelsize=6)
-    for ax in list(axes.flat)[n:]:
-        ax.axis("off")
-    handles, labels = axes.flat[0].get_legend_handles_labels()
+    handles, labels = _tidy_panels(axes, n)
     if show_expanded:
         from matplotlib.patches import Patch
         handles += [Patch(color=(0.70, 0.85, 1.0)), Patch(color=(0.72, 0.72, 0.72)),
@@ -140,12 +135,7 @@ def smoothing_panels(path: Path, panels: Sequence[dict[str, Any]], ncols: int = 
             ax.plot(rc[:, 1], rc[:, 0], style, color=color, lw=1.5, label=label, zorder=5)
             if np.any(bad):
                 ax.plot(rc[bad, 1], rc[bad, 0], "x", color=color, ms=3, mew=0.8, zorder=6)
-        ax.set_xlabel("")
-        ax.set_ylabel("")
-        ax.tick_params(labelsize=6)
-    for ax in list(axes.flat)[n:]:
-        ax.axis("off")
-    handles, labels = axes.flat[0].get_legend_handles_labels()
+    handles, labels = _tidy_panels(axes, n)
     from matplotlib.lines import Line2D
     handles.append(Line2D([], [], ls="", marker="x", color="k"))
     labels.append("sample in inflation zone / obstacle")
@@ -153,6 +143,18 @@ def smoothing_panels(path: Path, panels: Sequence[dict[str, Any]], ncols: int = 
                frameon=False)
     fig.tight_layout(rect=(0, 0.07 if ncols > 1 else 0.1, 1, 1))
     return _save(fig, path)
+
+
+def _tidy_panels(axes, n: int) -> tuple[list, list]:
+    """Small ticks and no axis labels on the first ``n`` panels, unused panels hidden;
+    returns the first panel's legend handles and labels for a figure legend."""
+    for ax in list(axes.flat)[:n]:
+        ax.set_xlabel("")
+        ax.set_ylabel("")
+        ax.tick_params(labelsize=6)
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    return axes.flat[0].get_legend_handles_labels()
 
 
 def ratio_lines(path: Path, groups: Sequence[str], algorithms: Sequence[str],
