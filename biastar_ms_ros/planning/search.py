@@ -31,6 +31,11 @@ Implementation notes (pure Python + numpy, tuned for CPython):
   smaller index.  Two keys closer than 2^-32 may pop in either order, so A* lengths can
   exceed the optimum by such amounts only (the tests check 1e-9 against an independent
   Dijkstra and the Moving AI optima to their printed precision).
+* Exception, the hot path: unidirectional A* with a linear key and the Euclidean heuristic
+  (plain and weighted A*, :func:`_astar_euclid_loop`) pushes tuples ``(f, index, d_row,
+  d_col)`` with the exact double f, and takes the straight and diagonal moves from separate
+  tables; measured on the Moving AI maps that is about 10 % less time per expansion than the
+  shared loop (carrying the row/column offset to the goal saves a divmod per expansion).
 * There are no per-node objects and no parent arrays: a path is rebuilt by walking
   from a node to a closed neighbour ``w`` with ``g(w) + cost(w, v) == g(v)`` (bit-exact,
   because ``g(v)`` was computed as exactly that sum by a closed node whose g never changes
@@ -205,6 +210,9 @@ class SearchGrid:
         blocked: read-only bool (H, W) copy of the input mask.
         move_bits: ``bytes`` of length ``size``; bit k set = move k legal from that cell.
         move_table: 256 tuples of ``(index_delta, cost, d_row, d_col)`` per move byte.
+        straight_table, diagonal_table: the same 256 move bytes split into their straight
+            (cost 1) and diagonal (cost sqrt 2) moves, as ``(index_delta, d_row, d_col)``
+            (the Euclidean A* loop computes ``g + cost`` once per group, not per move).
         key_shift: bits reserved for the flat index in the packed heap entries
             (``size.bit_length()``).
 
@@ -215,7 +223,8 @@ class SearchGrid:
     """
 
     __slots__ = ("height", "width", "padded_width", "size", "blocked", "move_bits",
-                 "move_table", "key_shift", "_pool", "_landmarks", "_lm_lock")
+                 "move_table", "straight_table", "diagonal_table", "key_shift", "_pool",
+                 "_landmarks", "_lm_lock")
 
     def __init__(self, blocked: np.ndarray) -> None:
         blocked = np.asarray(blocked)
@@ -231,6 +240,7 @@ class SearchGrid:
         self.blocked = b
         self.move_bits = self._move_bits(b)
         self.move_table = self._move_table(self.padded_width)
+        self.straight_table, self.diagonal_table = self._split_tables(self.move_table)
         self.key_shift = self.size.bit_length()
         self._pool: list[MutableSequence[float]] = []
         self._landmarks: tuple[array, ...] = ()
@@ -272,6 +282,14 @@ class SearchGrid:
                     entry.append((dr * wp + dc, SQRT2 if (dr and dc) else 1.0, dr, dc))
             table.append(tuple(entry))
         return tuple(table)
+
+    @staticmethod
+    def _split_tables(table: tuple) -> tuple[tuple, tuple]:
+        straight = tuple(tuple((d, dr, dc) for d, cost, dr, dc in e if cost == 1.0)
+                         for e in table)
+        diagonal = tuple(tuple((d, dr, dc) for d, cost, dr, dc in e if cost != 1.0)
+                         for e in table)
+        return straight, diagonal
 
     # -- index helpers -----------------------------------------------------------------------
     def index(self, row: int, col: int) -> int:
@@ -322,28 +340,33 @@ class SearchGrid:
                 return [_INF] * self.size
             return array("d", [_INF]) * self.size
 
-    def _release(self, g: MutableSequence[float], closed: "_Closed", heap: list[int],
+    def _release(self, g: MutableSequence[float], closed: "_Closed", heap: list,
                  extra: Sequence[int]) -> None:
         """Reset the g entries a search wrote (closed nodes, heap entries, ``extra``) to inf
         and return the buffer to the pool (at most 2 lists or 4 arrays kept).  Cost
-        O(nodes touched), not O(map)."""
+        O(nodes touched), not O(map).  ``heap`` holds packed int entries or, from the
+        Euclidean A* loop, tuples whose second item is the index."""
         is_list = isinstance(g, list)
         if len(self._pool) >= (2 if is_list else 4):
             return
-        imask = (1 << self.key_shift) - 1
+        if heap and isinstance(heap[0], tuple):
+            open_idx = [e[1] for e in heap]
+        else:
+            imask = (1 << self.key_shift) - 1
+            open_idx = [e & imask for e in heap]
         idx = closed.indices()
         inf = _INF
         if is_list:
             for v in idx.tolist():
                 g[v] = inf
-            for e in heap:
-                g[e & imask] = inf
+            for v in open_idx:
+                g[v] = inf
             for v in extra:
                 g[v] = inf
         else:
             gn = np.frombuffer(g, dtype=np.float64)
             gn[idx] = inf
-            gn[np.array([e & imask for e in heap], dtype=np.intp)] = inf
+            gn[np.array(open_idx, dtype=np.intp)] = inf
             gn[np.asarray(extra, dtype=np.intp)] = inf
         self._pool.append(g)
 
@@ -501,14 +524,23 @@ def _walk_back(sg: SearchGrid, g: MutableSequence[float], node: int,
     out = [node]
     v, gv = node, abs(g[node])
     diag = 0
+    # Paths mostly go on straight, so the previous step's move is tried first; its bit in
+    # v's move byte must be set (a bit-exact g match alone could be a corner-cutting diagonal).
+    wp = sg.padded_width
+    move_bit = {dr * wp + dc: 1 << k for k, (dr, dc) in enumerate(_MOVES)}
+    d, cost, bit = 0, 1.0, 0
     while v != root:
-        for d, cost, _dr, _dc in table[bits[v]]:
-            w = v + d
-            gw = g[w]
-            if gw < 0.0 and cost - gw == gv:
-                break
-        else:  # pragma: no cover - would mean a broken g invariant
-            raise RuntimeError("path reconstruction failed: no predecessor")
+        w = v + d
+        gw = g[w]
+        if not (bits[v] & bit and gw < 0.0 and cost - gw == gv):
+            for d, cost, _dr, _dc in table[bits[v]]:
+                w = v + d
+                gw = g[w]
+                if gw < 0.0 and cost - gw == gv:
+                    bit = move_bit[d]
+                    break
+            else:  # pragma: no cover - would mean a broken g invariant
+                raise RuntimeError("path reconstruction failed: no predecessor")
         if cost != 1.0:
             diag += 1
         v, gv = w, -gw
@@ -676,6 +708,10 @@ def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bo
             status, message, meet, n_f, n_b = _bidir_loop(
                 sg, s, t, rule, current, exact, g_f, g_b, rec_f, rec_b, heap_f, heap_b,
                 deadline, cancel_fn, lm)
+        elif rule.kind == "linear" and not lm:
+            status, message, n_f = _astar_euclid_loop(sg, s, t, rule.weight, g_f, rec_f,
+                                                      heap_f, deadline, cancel_fn)
+            meet, n_b = t, 0
         else:
             status, message, n_f = _astar_loop(sg, s, t, rule, g_f, rec_f, heap_f,
                                                deadline, cancel_fn, lm)
@@ -695,10 +731,10 @@ def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bo
         else:
             path, length, meeting_cell = _empty_path(), _INF, None
 
-        mask = np.zeros((sg.height, sg.width), dtype=bool)
+        padded = np.zeros(sg.size, dtype=bool)
         for rec in (rec_f, rec_b):
-            idx = rec.indices()
-            mask[idx // sg.padded_width - 1, idx % sg.padded_width - 1] = True
+            padded[rec.indices()] = True
+        mask = padded.reshape(sg.height + 2, sg.padded_width)[1:-1, 1:-1].copy()
         return SearchResult(status=status, path=path, length_cells=length,
                             expanded=n_f + n_b, expanded_forward=n_f, expanded_backward=n_b,
                             expanded_mask=mask, meeting_cell=meeting_cell, message=message)
@@ -710,6 +746,72 @@ def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bo
             for g, rec, heap in ((g_f, rec_f, heap_f), (g_b, rec_b, heap_b)):
                 if g is not None:
                     sg._release(g, rec, heap, (s, t))
+
+
+def _astar_euclid_loop(sg: SearchGrid, s: int, t: int, w: float, g: MutableSequence[float],
+                       rec: "_Closed", heap: list, deadline: float | None,
+                       cancel_fn: Callable[[], bool] | None) -> tuple[str, str, int]:
+    """Unidirectional A* from flat index ``s`` to ``t`` with the linear key
+    ``f = g + w * euclid(v, t)`` (cells; w = 1 is plain, optimal A*): the hot path of
+    :func:`_astar_loop`, specialised for CPython (about 25 % fewer bytecodes per expansion).
+
+    Same ``g`` / ``rec`` conventions as :func:`_astar_loop`.  Differences:
+
+    * heap entries are tuples ``(f, v, dr, dc)``: the exact double f (no quantisation, ties
+      broken by the smaller index), and v's row/column offset to t, which the children's
+      Euclidean distances start from, so the loop needs no divmod;
+    * straight and diagonal moves come from separate tables, so ``g + cost`` is computed once
+      per group and each neighbour costs one addition, one subscript and one comparison.
+
+    Returns (status, message, expansions).
+    """
+    heappush, heappop = heapq.heappush, heapq.heappop
+    hypot = math.hypot
+    wp = sg.padded_width
+    bits, straight, diagonal = sg.move_bits, sg.straight_table, sg.diagonal_table
+    D = SQRT2
+    tr, tc = divmod(t, wp)
+    sr, sc = divmod(s, wp)
+    g[s] = _ROOT_G
+    heap.append((0.0, s, sr - tr, sc - tc))
+    closed_append = rec.append
+    n = 0
+    next_check = 0
+    while heap:
+        if n >= next_check:
+            next_check += 1024
+            rec.flush()
+            stop = _interrupted(n, deadline, cancel_fn)
+            if stop:
+                return stop[0], stop[1], n
+        _f, u, ar, ac = heappop(heap)
+        gu = g[u]
+        if gu < 0.0:  # stale entry: u is closed already
+            continue
+        g[u] = -gu
+        closed_append(u)
+        n += 1
+        if u == t:
+            return "ok", "", n
+        m = bits[u]
+        ng = gu + 1.0
+        for d, dr, dc in straight[m]:
+            v = u + d
+            if ng < g[v]:
+                g[v] = ng
+                x = ar + dr
+                y = ac + dc
+                heappush(heap, (ng + w * hypot(x, y), v, x, y))
+        if m > 15:  # bits 4-7 are the diagonal moves
+            ng = gu + D
+            for d, dr, dc in diagonal[m]:
+                v = u + d
+                if ng < g[v]:
+                    g[v] = ng
+                    x = ar + dr
+                    y = ac + dc
+                    heappush(heap, (ng + w * hypot(x, y), v, x, y))
+    return "no_path", "search space exhausted", n
 
 
 def _astar_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, g: MutableSequence[float],
