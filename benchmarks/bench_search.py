@@ -68,6 +68,19 @@ def hwm_mb() -> float:
     return math.nan
 
 
+def interpreter() -> str:
+    """The interpreter build, which moves these numbers by ~25 %: e.g. Debian 12's
+    /usr/bin/python3.11 (static, PGO + LTO) vs a default pyenv build (shared libpython,
+    neither)."""
+    try:
+        with open("/proc/self/maps") as fh:
+            shared = "libpython.so" if "libpython" in fh.read() else "libpython linked in"
+    except OSError:
+        shared = "libpython: unknown"
+    return (f"python {sys.version.split()[0]} ({sys.executable} -> "
+            f"{Path(sys.executable).resolve()}, {shared})")
+
+
 # ---------------------------------------------------------------------------------------------
 # Maps and queries
 # ---------------------------------------------------------------------------------------------
@@ -245,8 +258,7 @@ def main(argv: list[str] | None = None) -> int:
     t_all = time.perf_counter()
     variants = list(VARIANTS)
     summary: dict[str, list] = {}
-    print(f"python {sys.version.split()[0]}, numpy {np.__version__}; "
-          f"{'quick' if args.quick else 'full'} run")
+    print(f"{interpreter()}, numpy {np.__version__}; {'quick' if args.quick else 'full'} run")
 
     for name, blocked, queries in movingai_cases(per_map=6 if args.quick else 20):
         bench_map(f"movingai/{name}", blocked, queries, variants, summary)

@@ -4,12 +4,31 @@
 set -euo pipefail
 REPO_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="$REPO_ROOT/.venv"
-PYTHON_BIN="${PYTHON:-python3}"
 REQ_FILES=("$REPO_ROOT/requirements.txt" "$REPO_ROOT/requirements-dev.txt")
 
+# Interpreter: $PYTHON if set; else the distribution's /usr/bin/python3 (what an apt install of
+# ROS uses, and built with PGO + LTO: the search loops run ~25 % faster on Debian 12's 3.11.2
+# than on a default pyenv build, see benchmarks/bench_search.py) when it is 3.11-3.13 and can
+# make a venv; else python3 on PATH.
+pick_python() {
+  if [ -n "${PYTHON:-}" ]; then echo "$PYTHON"; return; fi
+  if [ -x /usr/bin/python3 ] && /usr/bin/python3 -c \
+      'import sys, ensurepip, venv; sys.exit(not (3, 11) <= sys.version_info[:2] <= (3, 13))' \
+      2>/dev/null; then
+    echo /usr/bin/python3; return
+  fi
+  echo python3
+}
+PYTHON_BIN="$(pick_python)"
+BASE_ID="$("$PYTHON_BIN" -c 'import sys; print(sys.executable, sys.version.split()[0])')"
+if [ -x "$VENV/bin/python" ] && [ "$(cat "$VENV/.base-python" 2>/dev/null)" != "$BASE_ID" ]; then
+  echo "[biastar] $VENV was made by another interpreter; recreating it with $BASE_ID" >&2
+  rm -rf "$VENV"
+fi
 if [ ! -x "$VENV/bin/python" ]; then
-  echo "[biastar] creating virtual environment in $VENV" >&2
+  echo "[biastar] creating virtual environment in $VENV ($BASE_ID)" >&2
   "$PYTHON_BIN" -m venv "$VENV"
+  echo "$BASE_ID" > "$VENV/.base-python"
 fi
 stamp="$VENV/.requirements.sha256"
 want="$(cat "${REQ_FILES[@]}" | sha256sum | cut -d' ' -f1)"
