@@ -658,3 +658,94 @@ def test_real_moving_ai_paths(shared_maps, name):
             assert path_length(outs["theta"]) <= path_length(outs["farthest"]) + 1e-9
         # any-angle beats the 8-connected optimum on these long scenarios
         assert path_length(critical_nodes(blocked, path, "theta")) < dist
+
+
+# ----------------------------------------------------------------------------------------------
+# Interruption (cancellation and the planner's time limit reach the critical node stage)
+# ----------------------------------------------------------------------------------------------
+def serpentine(n_rows: int = 9, width: int = 12) -> tuple[np.ndarray, np.ndarray]:
+    """A 1-cell corridor snaking down a grid, and the raw path along it (many turns)."""
+    h = 2 * n_rows - 1
+    blocked = np.ones((h, width), dtype=bool)
+    path = []
+    for k in range(n_rows):
+        r = 2 * k
+        cols = range(width) if k % 2 == 0 else range(width - 1, -1, -1)
+        blocked[r, :] = False
+        path.extend((r, c) for c in cols)
+        if k < n_rows - 1:
+            end = width - 1 if k % 2 == 0 else 0
+            blocked[r + 1, end] = False
+            path.append((r + 1, end))
+    return blocked, np.array(path, dtype=np.int64)
+
+
+@pytest.mark.parametrize("method", cn.METHODS)
+def test_should_stop_interrupts_every_method(method):
+    blocked, path = serpentine()
+    calls = []
+
+    def stop_at_third_poll() -> bool:
+        calls.append(1)
+        return len(calls) >= 3
+
+    with pytest.raises(cn.Interrupted):
+        critical_nodes(blocked, path, method, should_stop=stop_at_third_poll)
+    assert len(calls) == 3  # polled repeatedly, and nothing ran on after it said stop
+    never = critical_nodes(blocked, path, method, should_stop=lambda: False)
+    assert never.tolist() == critical_nodes(blocked, path, method).tolist()
+    assert len(never) > 2
+
+
+def _serpentine_grid():
+    from biastar_ms_ros.planning.grid import GridMap
+
+    blocked, path = serpentine()
+    data = np.where(blocked, 100, 0).astype(np.int8)
+    grid = GridMap(width=blocked.shape[1], height=blocked.shape[0], resolution=1.0, data=data)
+    start = (path[0, 1] + 0.5, path[0, 0] + 0.5)  # world x = col, y = row (origin 0, yaw 0)
+    goal = (path[-1, 1] + 0.5, path[-1, 0] + 0.5)
+    return grid, start, goal
+
+
+@pytest.mark.parametrize("method", ["paper", "theta"])
+def test_planner_cancel_reaches_the_critical_node_stage(monkeypatch, method):
+    import threading
+
+    from biastar_ms_ros.planning.planner import Planner, PlannerConfig
+
+    grid, start, goal = _serpentine_grid()
+    planner = Planner(PlannerConfig(robot_radius_m=0.0, critical_method=method))
+    assert planner.plan(grid, start, goal).status == "ok"
+    flag = threading.Event()
+    original = cn.critical_nodes
+
+    def cancel_once_started(*args, **kwargs):
+        flag.set()  # the search is over; cancellation arrives while stage 2 runs
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(cn, "critical_nodes", cancel_once_started)
+    res = planner.plan(grid, start, goal, cancel=flag)
+    assert res.status == "cancelled"
+    assert "critical node" in res.message
+    assert res.critical_cells is None or len(res.critical_cells) == 0
+
+
+def test_planner_time_limit_covers_the_critical_node_stage(monkeypatch):
+    import time
+
+    from biastar_ms_ros.planning.planner import Planner, PlannerConfig
+
+    grid, start, goal = _serpentine_grid()
+    planner = Planner(PlannerConfig(robot_radius_m=0.0, critical_method="theta",
+                                    time_limit_s=0.5))
+    original = cn.critical_nodes
+
+    def slow_start(*args, **kwargs):
+        time.sleep(0.6)  # the budget runs out inside stage 2
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(cn, "critical_nodes", slow_start)
+    res = planner.plan(grid, start, goal)
+    assert res.status == "timeout"
+    assert "critical node" in res.message

@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -55,6 +56,20 @@ from .grid import cell_path_length
 Cell = tuple[int, int]
 
 METHODS = ("paper", "paper_literal", "farthest", "fixed_point", "theta")
+
+#: ``should_stop`` callback of the passes: returns True to abandon the pass (cancellation or
+#: time limit); checked once per anchor / per string-pulling move, i.e. every few microseconds
+#: to a few milliseconds of work.
+StopFn = Callable[[], bool] | None
+
+
+class Interrupted(Exception):
+    """Raised by :func:`critical_nodes` / :func:`theta_pull` when ``should_stop()`` is True."""
+
+
+def _check(should_stop: StopFn) -> None:
+    if should_stop is not None and should_stop():
+        raise Interrupted("critical node retention interrupted")
 
 # Segments whose Chebyshev length is at most this use the pure Python walk (early exit, no numpy
 # call overhead); longer ones use the vectorised version, whose fixed cost (~20 numpy calls) equals
@@ -485,7 +500,8 @@ def _farthest_visible(blocked: np.ndarray, path: np.ndarray, i: int, buckets: _P
     return -1
 
 
-def _paper_indices(blocked: np.ndarray, path: np.ndarray, literal: bool) -> list[int]:
+def _paper_indices(blocked: np.ndarray, path: np.ndarray, literal: bool,
+                   should_stop: StopFn = None) -> list[int]:
     """Indices of critical nodes by the paper's Steps 1-4.
 
     Step 1 walks from the anchor to the following nodes while anchor->node is free. Step 2/3 say
@@ -500,6 +516,7 @@ def _paper_indices(blocked: np.ndarray, path: np.ndarray, literal: bool) -> list
     keep = [0]
     anchor = 0
     while anchor < n - 1:
+        _check(should_stop)
         j = anchor + 1 + _first_blocked(blocked, tuple(path[anchor]), path[anchor + 1:])
         if j >= n:  # goal visible from the anchor (Step 4)
             break
@@ -516,13 +533,15 @@ def _paper_indices(blocked: np.ndarray, path: np.ndarray, literal: bool) -> list
     return keep
 
 
-def _farthest_indices(blocked: np.ndarray, path: np.ndarray) -> list[int]:
+def _farthest_indices(blocked: np.ndarray, path: np.ndarray,
+                      should_stop: StopFn = None) -> list[int]:
     """From each anchor, jump to the farthest later node visible from it (all are tested)."""
     n = len(path)
     buckets = _PathBuckets(path)
     keep = [0]
     anchor = 0
     while anchor < n - 1:
+        _check(should_stop)
         far = _farthest_visible(blocked, path, anchor, buckets)
         j = max(far, anchor + 1)  # far == -1: raw step not free (illegal input), keep it
         keep.append(j)
@@ -530,25 +549,29 @@ def _farthest_indices(blocked: np.ndarray, path: np.ndarray) -> list[int]:
     return keep
 
 
-def _fixed_point(blocked: np.ndarray, path: np.ndarray) -> np.ndarray:
+def _fixed_point(blocked: np.ndarray, path: np.ndarray, should_stop: StopFn = None) -> np.ndarray:
     """Alternate forward and backward ``farthest`` passes until no node is dropped."""
-    cur = path[_farthest_indices(blocked, path)]
+    cur = path[_farthest_indices(blocked, path, should_stop)]
     while True:
         back = cur[::-1]
-        back = back[_farthest_indices(blocked, back)][::-1]
-        fwd = back[_farthest_indices(blocked, back)]
+        back = back[_farthest_indices(blocked, back, should_stop)][::-1]
+        fwd = back[_farthest_indices(blocked, back, should_stop)]
         if len(fwd) >= len(cur):
             return cur if path_length(cur) <= path_length(fwd) else fwd
         cur = fwd
 
 
-def critical_nodes(blocked: np.ndarray, path: np.ndarray, method: str = "paper") -> np.ndarray:
+def critical_nodes(blocked: np.ndarray, path: np.ndarray, method: str = "paper",
+                   should_stop: StopFn = None) -> np.ndarray:
     """Critical nodes of a cell path (paper Sec. III.B and better variants).
 
     ``blocked``: bool (H, W). ``path``: int (N, 2) ``(row, col)`` cells, start first. Returns an int
     array (K, 2) starting with the start and ending with the goal. For ``paper``,
     ``paper_literal``, ``farthest`` and ``fixed_point`` the rows are a subsequence of ``path``;
     ``theta`` may return free cells off the raw path. See the module docstring for the methods.
+    ``should_stop``: optional callable polled once per anchor / string-pulling move; when it
+    returns True the pass stops by raising :class:`Interrupted` (the planner's cancellation
+    and time limit: a long maze path takes ~1 s with ``farthest`` / ``theta``).
     Raises ValueError for an unknown method or a path that is not (N, 2).
     """
     if method not in METHODS:
@@ -561,14 +584,15 @@ def critical_nodes(blocked: np.ndarray, path: np.ndarray, method: str = "paper")
         return path.copy()
     blocked = np.asarray(blocked, dtype=bool)
     if method == "paper":
-        return path[_paper_indices(blocked, path, literal=False)]
+        return path[_paper_indices(blocked, path, literal=False, should_stop=should_stop)]
     if method == "paper_literal":
-        return path[_paper_indices(blocked, path, literal=True)]
+        return path[_paper_indices(blocked, path, literal=True, should_stop=should_stop)]
     if method == "farthest":
-        return path[_farthest_indices(blocked, path)]
+        return path[_farthest_indices(blocked, path, should_stop)]
     if method == "fixed_point":
-        return _fixed_point(blocked, path)
-    return theta_pull(blocked, path[_farthest_indices(blocked, path)])
+        return _fixed_point(blocked, path, should_stop)
+    return theta_pull(blocked, path[_farthest_indices(blocked, path, should_stop)],
+                      should_stop=should_stop)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -677,7 +701,8 @@ def _best_via(blocked: np.ndarray, a: Cell, c: Cell, base: float, cells) -> tupl
     return None
 
 
-def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_passes: int = 100) -> np.ndarray:
+def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_passes: int = 100,
+               should_stop: StopFn = None) -> np.ndarray:
     """Any-angle string pulling of a polyline of cell centres (cells in, cells out).
 
     ``nodes``: int (K, 2) cells whose consecutive segments are line-of-sight free, e.g. the output
@@ -695,6 +720,7 @@ def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_passes: int = 100) ->
     * flip b to the other side of an obstacle on a->c (:func:`_flip`).
 
     The best shortening move (shortest a..c) is applied. ``max_passes`` bounds the sweeps.
+    ``should_stop``: see :func:`critical_nodes` (polled before each node is examined).
     """
     blocked = np.asarray(blocked, dtype=bool)
     pts = [(int(r), int(c)) for r, c in np.asarray(nodes).reshape(-1, 2)]
@@ -710,6 +736,7 @@ def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_passes: int = 100) ->
             if not dirty[i]:
                 i += 1
                 continue
+            _check(should_stop)
             a, b, c = pts[i - 1], pts[i], pts[i + 1]
             if line_of_sight(blocked, a, c):
                 del pts[i], dirty[i]

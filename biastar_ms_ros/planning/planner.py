@@ -294,13 +294,29 @@ class Planner:
         res.raw_cells = raw_cells
         res.raw = grid.cells_to_world(raw_cells)
 
-        # Stage 2: critical node retention.
+        # Stage 2: critical node retention (interruptible: cancellation and the time limit are
+        # polled once per anchor / string-pulling move).
         t = time.perf_counter()
+        deadline = t0 + cfg.time_limit_s
+
+        def should_stop() -> bool:
+            return _cancelled(cancel) or time.perf_counter() >= deadline
+
         if cfg.critical_method == "none":
             crit_cells = raw_cells
         else:
-            crit_cells = np.asarray(cn.critical_nodes(inflated.blocked, raw_cells,
-                                                      method=cfg.critical_method), dtype=np.int64)
+            try:
+                crit_cells = np.asarray(cn.critical_nodes(inflated.blocked, raw_cells,
+                                                          method=cfg.critical_method,
+                                                          should_stop=should_stop),
+                                        dtype=np.int64)
+            except cn.Interrupted:
+                res.times_ms["critical"] = (time.perf_counter() - t) * 1e3
+                if _cancelled(cancel):
+                    return replace(res, status="cancelled",
+                                   message="cancelled during critical node retention")
+                return replace(res, status="timeout",
+                               message="time limit reached during critical node retention")
         res.critical_cells = crit_cells
         res.critical = grid.cells_to_world(crit_cells)
         res.times_ms["critical"] = (time.perf_counter() - t) * 1e3
@@ -310,6 +326,8 @@ class Planner:
             raw_turns=int(cn.count_turns(raw_cells)), critical_turns=int(cn.count_turns(crit_cells)))
         if _cancelled(cancel):
             return replace(res, status="cancelled", message="cancelled after critical nodes")
+        if time.perf_counter() >= deadline:
+            return replace(res, status="timeout", message="time limit reached before smoothing")
 
         # Stage 3: smoothing into a timed trajectory.
         t = time.perf_counter()
