@@ -233,6 +233,44 @@ def test_random_grids_properties(case) -> None:
         assert res.length_cells <= w * ref + 1e-9
 
 
+def _unpruned(sg: SearchGrid) -> SearchGrid:
+    """The same grid with the parent-move pruning of the Euclidean A* loop switched off."""
+    out = SearchGrid.from_blocked(sg.blocked)
+    every = (255,) * 256
+    out.straight_table = tuple(tuple((d, dr, dc, every) for d, dr, dc, _k in e)
+                               for e in sg.straight_table)
+    out.diagonal_table = tuple(tuple((d, dr, dc, every) for d, dr, dc, _k in e)
+                               for e in sg.diagonal_table)
+    return out
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(grid_case(), st.sampled_from([1.0, 1.5, 3.0]))
+def test_parent_move_pruning_changes_nothing_but_time(case, weight) -> None:
+    """Skipping the moves to cells the parent reached in one move (search._KEEP) gives the very
+    same search: expansions, expanded cells and path, for plain and weighted A*."""
+    blocked, start, goal = case
+    sg = SearchGrid.from_blocked(blocked)
+    kw = dict(algorithm="astar", heuristic="weighted", weight=weight)
+    a = search(sg, start, goal, **kw)
+    b = search(_unpruned(sg), start, goal, **kw)
+    assert a.status == b.status
+    assert a.expanded == b.expanded
+    assert np.array_equal(a.expanded_mask, b.expanded_mask)
+    assert np.array_equal(a.path, b.path)
+
+
+def test_parent_move_pruning_on_movingai(shared_maps: Path) -> None:
+    for name in ("Berlin_0_256", "random512-10-0", "maze512-1-0"):
+        blocked, sg, scen = load_case(shared_maps, name)
+        plain = _unpruned(sg)
+        for sc in pick(scen, 5, max_bucket=60):
+            a = search(sg, sc.start_cell, sc.goal_cell, algorithm="astar")
+            b = search(plain, sc.start_cell, sc.goal_cell, algorithm="astar")
+            assert (a.expanded, a.path.tolist()) == (b.expanded, b.path.tolist()), name
+            assert a.length_cells == pytest.approx(sc.optimal, rel=1e-4)
+
+
 def test_buffers_are_reset_between_searches() -> None:
     """Reusing a SearchGrid (pooled g buffers) gives the same answers as a fresh one."""
     rng = np.random.default_rng(7)
