@@ -619,3 +619,50 @@ def test_auto_pieces_are_not_shorter_than_two_cells():
     res = smooth_safe(pts, fast, lambda xy: np.ones(len(xy), bool), 0.025)
     assert res.control_points.shape[0] == 11  # 0.1 m pieces, not 2 mm
     assert res.trajectory.speeds().max() <= fast.max_velocity * (1 + 1e-6)
+
+
+def test_global_maxima_cache_is_shared_with_time_scaled_copies():
+    """max_speed / max_acceleration keep their root-found tau-maxima per coefficient
+    array; a time-scaled copy reuses them and still gives the exact scaled maxima."""
+    poly = minimum_snap(ZIGZAG, LIM, refine_iterations=0, allow_speedup=False)
+    base = PiecewisePolynomial(poly.coefficients, poly.durations, points=poly.points)
+    v, a = base.max_speed(), base.max_acceleration()
+    assert v == pytest.approx(float(np.max(base.segment_max_speed())), rel=1e-12)
+    assert a == pytest.approx(float(np.max(base.segment_max_acceleration())), rel=1e-12)
+    fresh = PiecewisePolynomial(poly.coefficients, poly.durations, points=poly.points)
+    assert fresh.max_speed() == v and fresh.max_acceleration() == a  # same values, no cache
+    for k in (0.5, 1.0, 3.0):
+        scaled = fresh.time_scaled(k)
+        assert scaled.__dict__["_unit_peak_cache"][1][0] is fresh.__dict__["_unit_peak_cache"][1][0]
+        other = PiecewisePolynomial(poly.coefficients, poly.durations * k, points=poly.points)
+        assert scaled.max_speed() == pytest.approx(other.max_speed(), rel=1e-12)
+        assert scaled.max_acceleration() == pytest.approx(other.max_acceleration(), rel=1e-12)
+        assert scaled.max_speed() == pytest.approx(v / k, rel=1e-12)
+        assert scaled.max_acceleration() == pytest.approx(a / k ** 2, rel=1e-12)
+
+
+def test_cached_tables_are_not_shared_mutable_state():
+    q = ms.cost_matrix(4)
+    q[:] = 0.0  # the caller's copy
+    assert np.max(ms.cost_matrix(4)) > 0.0
+    poly = minimum_snap(ZIGZAG, LIM)
+    assert poly.snap_cost() > 0.0
+    c = np.arange(16.0).reshape(1, 8, 2)
+    d = ms.derivative_coefficients(c, 2)
+    d[:] = 0.0
+    assert np.array_equal(ms.derivative_coefficients(c, 2)[0, :, 0],
+                          [ms._falling(j, 2) * 2 * j for j in range(2, 8)])
+    assert poly.arc_length() == pytest.approx(poly.arc_length(16), rel=0)
+    tau, w = ms._gauss_legendre_unit(16)
+    assert not tau.flags.writeable and not w.flags.writeable
+    assert np.sum(w) == pytest.approx(1.0)
+
+
+def test_osqp_is_created_with_its_own_default_algebra():
+    osqp = pytest.importorskip("osqp")
+    if ms._osqp_legacy(osqp):
+        pytest.skip("osqp 0.6 has no algebra selection")
+    from osqp import interface
+
+    assert ms._osqp_algebra() == interface.default_algebra()
+    assert ms._new_osqp(osqp).algebra == interface.default_algebra()

@@ -234,13 +234,28 @@ def norm_upper_bound_on_unit_interval(coeffs: np.ndarray) -> np.ndarray:
     return np.sqrt(np.max(np.sum(b * b, axis=2), axis=1))
 
 
-def cost_matrix(order: int) -> np.ndarray:
-    """(8, 8) matrix Q_r with c^T Q_r c = int_0^1 (d^r p / dtau^r)^2 dtau, degree 7."""
+@functools.lru_cache(maxsize=16)
+def _cost_matrix_cached(order: int) -> np.ndarray:
+    """Read-only :func:`cost_matrix` (a constant table, built once per order)."""
     q = np.zeros((N_COEF, N_COEF))
     for j in range(order, N_COEF):
         for k in range(order, N_COEF):
             q[j, k] = _falling(j, order) * _falling(k, order) / (j + k - 2 * order + 1)
+    q.setflags(write=False)
     return q
+
+
+def cost_matrix(order: int) -> np.ndarray:
+    """(8, 8) matrix Q_r with c^T Q_r c = int_0^1 (d^r p / dtau^r)^2 dtau, degree 7."""
+    return _cost_matrix_cached(int(order)).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _derivative_factors(n: int, order: int) -> np.ndarray:
+    """(n - order, 1) read-only column of j! / (j - order)! for j = order .. n - 1."""
+    fac = np.array([_falling(j, order) for j in range(order, n)])[:, None]
+    fac.setflags(write=False)
+    return fac
 
 
 def derivative_coefficients(coeffs: np.ndarray, order: int) -> np.ndarray:
@@ -250,8 +265,7 @@ def derivative_coefficients(coeffs: np.ndarray, order: int) -> np.ndarray:
         return coeffs.copy()
     if order >= n:
         return np.zeros(coeffs.shape[:-2] + (1, coeffs.shape[-1]))
-    fac = np.array([_falling(j, order) for j in range(order, n)])
-    return coeffs[..., order:, :] * fac[:, None]
+    return coeffs[..., order:, :] * _derivative_factors(int(n), int(order))
 
 
 def _horner(coeffs: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -323,6 +337,18 @@ def max_norm_on_unit_interval(coeffs: np.ndarray, grid: int = 17) -> np.ndarray:
 # --------------------------------------------------------------------------------------
 # Piecewise polynomial result
 # --------------------------------------------------------------------------------------
+@functools.lru_cache(maxsize=8)
+def _gauss_legendre_unit(nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Legendre nodes mapped to tau in [0, 1] and the half weights (read-only;
+    ``leggauss`` recomputes them with an eigen-solve on every call)."""
+    x, w = np.polynomial.legendre.leggauss(nodes)
+    tau = 0.5 * (x + 1.0)
+    half = 0.5 * w
+    tau.setflags(write=False)
+    half.setflags(write=False)
+    return tau, half
+
+
 @dataclass
 class PiecewisePolynomial:
     """Piecewise degree-7 trajectory.
@@ -387,6 +413,7 @@ class PiecewisePolynomial:
         out = PiecewisePolynomial(self.coefficients.copy(), self.durations * float(k),
                                   self.solver_used, self.message, info, self.points)
         out.__dict__["_unit_max_cache"] = dict(self.__dict__.get("_unit_max_cache", {}))
+        out.__dict__["_unit_peak_cache"] = dict(self.__dict__.get("_unit_peak_cache", {}))
         return out
 
     # ---- evaluation ------------------------------------------------------------------
@@ -420,9 +447,9 @@ class PiecewisePolynomial:
         """Uniform samples every ``sample_period_s`` seconds plus the final time."""
         t = sample_times(self.duration_s, sample_period_s)
         idx, tau = self._locate(t)
-        c = self.coefficients[idx]
-        d = [_horner(derivative_coefficients(c, r), tau) / (self.durations[idx] ** r)[:, None]
-             for r in range(4)]
+        # derivative coefficients per segment first (same products), then per sample
+        d = [_horner(derivative_coefficients(self.coefficients, r)[idx], tau)
+             / (self.durations[idx] ** r)[:, None] for r in range(4)]
         if self.points is not None:
             d[0][0] = self.points[0]
             d[0][-1] = self.points[-1]
@@ -460,14 +487,26 @@ class PiecewisePolynomial:
         scale = self.durations ** order
         if order in cache:
             return float(np.max(cache[order] / scale))
-        dc = derivative_coefficients(self.coefficients, order)
         if self.coefficients.shape[1] != N_COEF:  # pragma: no cover - another degree
             return float(np.max(self._unit_maxima(order) / scale))
-        grid = np.matmul(_derivative_basis(PEAK_GRID, order), self.coefficients)
-        sampled = np.sqrt(np.max(np.sum(grid * grid, axis=2), axis=1)) / scale
-        bound = norm_upper_bound_on_unit_interval(dc) / scale
+        # The tau-quantities (sampled peaks, Bernstein bounds, root-found maxima of the
+        # segments found so far) do not depend on the durations: kept per coefficient
+        # array and shared with time_scaled() copies like ``_unit_max_cache``.
+        peaks = self.__dict__.setdefault("_unit_peak_cache", {})
+        if order not in peaks:
+            dc = derivative_coefficients(self.coefficients, order)
+            grid = np.matmul(_derivative_basis(PEAK_GRID, order), self.coefficients)
+            peaks[order] = (dc, np.sqrt(np.max(np.sum(grid * grid, axis=2), axis=1)),
+                            norm_upper_bound_on_unit_interval(dc),
+                            np.full(self.num_segments, np.nan))
+        dc, sampled_unit, bound_unit, exact_unit = peaks[order]
+        sampled = sampled_unit / scale
+        bound = bound_unit / scale
         cand = np.nonzero(bound >= np.max(sampled))[0]
-        exact = max_norm_on_unit_interval(dc[cand]) / scale[cand]
+        todo = cand[np.isnan(exact_unit[cand])]
+        if todo.size:
+            exact_unit[todo] = max_norm_on_unit_interval(dc[todo])
+        exact = exact_unit[cand] / scale[cand]
         return float(max(np.max(exact), np.max(sampled)))
 
     def max_speed(self) -> float:
@@ -479,7 +518,7 @@ class PiecewisePolynomial:
         return self._global_max(2)
 
     def _cost(self, order: int) -> float:
-        q = cost_matrix(order)
+        q = _cost_matrix_cached(order)
         per = np.einsum("sjd,jk,skd->s", self.coefficients, q, self.coefficients)
         return float(np.sum(per * self.durations ** (1 - 2 * order)))
 
@@ -493,14 +532,13 @@ class PiecewisePolynomial:
 
     def arc_length(self, nodes: int = 16) -> float:
         """Path length (m) by Gauss-Legendre quadrature of the speed on every segment."""
-        x, w = np.polynomial.legendre.leggauss(nodes)
-        tau = 0.5 * (x + 1.0)
+        tau, w = _gauss_legendre_unit(int(nodes))
         s = self.num_segments
         seg = np.repeat(np.arange(s), nodes)
         dc = derivative_coefficients(self.coefficients, 1)  # d/dtau
         v = _horner(dc[seg], np.tile(tau, s))
         speed = np.hypot(v[:, 0], v[:, 1]).reshape(s, nodes)
-        return float(np.sum(speed @ (0.5 * w)))
+        return float(np.sum(speed @ w))
 
     def sample_by_spacing(self, max_spacing_m: float,
                           max_samples: float = 5e6) -> tuple[np.ndarray, np.ndarray]:
@@ -947,6 +985,34 @@ def _osqp_module():
     return osqp
 
 
+@functools.lru_cache(maxsize=1)
+def _osqp_algebra() -> Optional[str]:
+    """The algebra osqp 1.x would pick by default (None: 0.6 / not selectable).
+
+    ``osqp.OSQP()`` without ``algebra`` looks the default up on every construction by
+    trying to import the 'cuda' and 'mkl' extension modules; failed imports are not
+    cached, so that search of ``sys.path`` cost ~0.5 ms per setup.  Resolved once per
+    process with osqp's own ``default_algebra()`` (same choice, including the
+    ``OSQP_ALGEBRA_BACKEND`` environment variable) and passed explicitly.
+    """
+    try:
+        from osqp import interface
+        return str(interface.default_algebra())
+    except Exception:  # noqa: BLE001 - osqp 0.6 or an unusual build: let osqp decide
+        return None
+
+
+def _new_osqp(osqp):
+    """``osqp.OSQP()`` with the cached default algebra when the interface accepts it."""
+    algebra = None if _osqp_legacy(osqp) else _osqp_algebra()
+    if algebra is not None:
+        try:
+            return osqp.OSQP(algebra=algebra)
+        except TypeError:  # pragma: no cover - an interface without the keyword
+            pass
+    return osqp.OSQP()
+
+
 def _osqp_legacy(osqp) -> bool:
     version = str(getattr(osqp, "__version__", "1"))
     return version.split(".")[0] == "0"
@@ -1082,7 +1148,7 @@ class MinimumSnapSolver:
         legacy = _osqp_legacy(osqp)
         try:
             if self._osqp is None:
-                solver = osqp.OSQP()
+                solver = _new_osqp(osqp)
                 solver.setup(self._p_triu, np.zeros(self.num_vars), a, b[:, 0], b[:, 0].copy(),
                              **osqp_settings(self.user_osqp_settings, legacy))
                 self._osqp = solver
