@@ -135,10 +135,17 @@ def _keep_masks() -> tuple[tuple[int, ...], ...]:
     move k and u's legal-move byte is b (bit j = move j of v is kept).
 
     Dropped are the moves from v to u itself and to every cell w that u reaches by ONE legal
-    move: u relaxed w while it was expanded, so g(w) <= g(u) + c(u, w), and a single move is
-    shorter than two by at least 2 - sqrt(2) ~ 0.59 cells (c(u, w) <= c(u, v) + c(v, w) - 0.59
-    for any moves), so g(v) + c(v, w) > g(w): that relaxation can never succeed.  Skipping it
-    changes nothing but the time (on the Moving AI maps about half of the neighbour tests).
+    move.  Once u is expanded, such a w is closed (the relaxation test fails on a closed node
+    anyway) or has g(w) <= g(u) + c(u, w): u relaxed it, or u skipped it because u's own
+    parent p had already given it g(w) <= g(p) + c(p, w) < g(u) + c(u, w) (induction over
+    the expansion order).  A single move is shorter than two by at least 2 - sqrt(2) ~ 0.59
+    cells (c(u, w) <= c(u, v) + c(v, w) - 0.59 for any moves), so g(v) + c(v, w) > g(w): the
+    relaxation v -> w can never succeed, whatever the key.  Skipping it changes nothing but
+    the time (on the Moving AI maps about half of the neighbour tests).
+
+    Used by the Euclidean A* loop only: in the shared A* loop and the bidirectional loop the
+    same pruning (mask packed into the int heap entries) measured 3 % slower for the paper's
+    optimized search and 12 % faster with landmarks, so they were left simple.
     """
     index = {m: k for k, m in enumerate(_MOVES)}
     out = []
