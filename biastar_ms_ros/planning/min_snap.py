@@ -294,14 +294,12 @@ def _real_roots_unit(h: np.ndarray) -> np.ndarray:
     scale = np.max(np.abs(h), axis=1)
     lead = h[:, -1]
     full = np.abs(lead) > 1e-9 * scale
-    roots = np.full((s, m), np.nan, dtype=complex)
-    if np.any(full):
-        a = h[full, :-1] / lead[full, None]
-        comp = np.zeros((a.shape[0], m, m))
-        if m > 1:
-            comp[:, 1:, :-1] = np.eye(m - 1)
-        comp[:, :, -1] = -a
-        roots[full] = np.linalg.eigvals(comp)
+    if np.all(full):  # the usual case: one batched eigen-solve, no masking
+        roots = np.linalg.eigvals(_companion_batch(h[:, :-1] / lead[:, None]))
+    else:
+        roots = np.full((s, m), np.nan, dtype=complex)
+        if np.any(full):
+            roots[full] = np.linalg.eigvals(_companion_batch(h[full, :-1] / lead[full, None]))
     for i in np.nonzero((~full) & (scale > 0))[0]:
         nz = np.nonzero(np.abs(h[i]) > 1e-9 * scale[i])[0]
         deg = int(nz[-1]) if nz.size else 0
@@ -310,8 +308,34 @@ def _real_roots_unit(h: np.ndarray) -> np.ndarray:
             roots[i, : r.shape[0]] = r
     re = roots.real
     ok = np.isfinite(re) & (np.abs(roots.imag) <= 1e-6) & (re >= -1e-9) & (re <= 1.0 + 1e-9)
-    out[:, :m] = np.where(ok, np.clip(re, 0.0, 1.0), np.nan)
+    out[:, :m] = np.where(ok, np.minimum(np.maximum(re, 0.0), 1.0), np.nan)
     return out
+
+
+@functools.lru_cache(maxsize=16)
+def _companion_template(m: int) -> np.ndarray:
+    """(m, m) read-only companion matrix with ones on the subdiagonal, last column 0."""
+    comp = np.zeros((m, m))
+    if m > 1:
+        comp[1:, :-1] = np.eye(m - 1)
+    comp.setflags(write=False)
+    return comp
+
+
+def _companion_batch(a: np.ndarray) -> np.ndarray:
+    """(K, m, m) companion matrices of the monic polynomials with lower coefficients a (K, m)."""
+    m = a.shape[1]
+    comp = np.empty((a.shape[0], m, m))
+    comp[:] = _companion_template(m)
+    comp[:, :, -1] = -a
+    return comp
+
+
+@functools.lru_cache(maxsize=16)
+def _unit_grid(num_points: int) -> np.ndarray:
+    grid = np.linspace(0.0, 1.0, num_points)
+    grid.setflags(write=False)
+    return grid
 
 
 def max_norm_on_unit_interval(coeffs: np.ndarray, grid: int = 17) -> np.ndarray:
@@ -321,16 +345,23 @@ def max_norm_on_unit_interval(coeffs: np.ndarray, grid: int = 17) -> np.ndarray:
     roots of d|p|^2/dtau (batched companion-matrix eigenvalues) plus a safety grid.
     """
     s, n, d = coeffs.shape
+    # g = |p|^2: all products p_i . p_j at once, then summed into g[i + j] in the same
+    # order (i ascending) as one product row at a time
+    prod = np.einsum("sid,sjd->sij", coeffs, coeffs)
     g = np.zeros((s, 2 * n - 1))
     for i in range(n):
-        g[:, i:i + n] += np.einsum("sd,sjd->sj", coeffs[:, i, :], coeffs)
-    cand = np.repeat(np.linspace(0.0, 1.0, grid)[None, :], s, axis=0)
+        g[:, i:i + n] += prod[:, i, :]
     if g.shape[1] > 1:
         h = g[:, 1:] * np.arange(1, g.shape[1])[None, :]
         roots = _real_roots_unit(h)
-        cand = np.concatenate((cand, roots), axis=1)
-    vals = _polyval_rows(g, np.nan_to_num(cand, nan=0.0))
-    vals = np.where(np.isnan(cand), -np.inf, vals)
+        cand = np.empty((s, grid + roots.shape[1]))
+        cand[:, grid:] = roots
+    else:
+        cand = np.empty((s, grid))
+    cand[:, :grid] = _unit_grid(grid)
+    missing = np.isnan(cand)
+    vals = _polyval_rows(g, np.where(missing, 0.0, cand))
+    vals[missing] = -np.inf
     return np.sqrt(np.maximum(np.max(vals, axis=1), 0.0))
 
 
@@ -414,6 +445,7 @@ class PiecewisePolynomial:
                                   self.solver_used, self.message, info, self.points)
         out.__dict__["_unit_max_cache"] = dict(self.__dict__.get("_unit_max_cache", {}))
         out.__dict__["_unit_peak_cache"] = dict(self.__dict__.get("_unit_peak_cache", {}))
+        out.__dict__["_unit_cost_cache"] = dict(self.__dict__.get("_unit_cost_cache", {}))
         return out
 
     # ---- evaluation ------------------------------------------------------------------
@@ -447,9 +479,22 @@ class PiecewisePolynomial:
         """Uniform samples every ``sample_period_s`` seconds plus the final time."""
         t = sample_times(self.duration_s, sample_period_s)
         idx, tau = self._locate(t)
-        # derivative coefficients per segment first (same products), then per sample
-        d = [_horner(derivative_coefficients(self.coefficients, r)[idx], tau)
-             / (self.durations[idx] ** r)[:, None] for r in range(4)]
+        # Derivatives 0..3 in one Horner pass: the table holds the derivative
+        # coefficients of every segment padded with leading zeros (0 * tau + c == c,
+        # so the values are the same as four separate evaluations).
+        c = self.coefficients
+        n = c.shape[1]
+        table = np.zeros((c.shape[0], 4, n, c.shape[2]))
+        for r in range(min(4, n)):
+            table[:, r, : n - r, :] = derivative_coefficients(c, r)
+        per = table[idx]  # (N, 4, n, 2)
+        out = per[:, :, -1, :].copy()
+        tt = tau[:, None, None]
+        for k in range(n - 2, -1, -1):
+            out = out * tt + per[:, :, k, :]
+        dur = self.durations[idx]
+        out /= np.stack([dur ** r for r in range(4)], axis=1)[:, :, None]
+        d = [out[:, r, :] for r in range(4)]
         if self.points is not None:
             d[0][0] = self.points[0]
             d[0][-1] = self.points[-1]
@@ -518,8 +563,13 @@ class PiecewisePolynomial:
         return self._global_max(2)
 
     def _cost(self, order: int) -> float:
-        q = _cost_matrix_cached(order)
-        per = np.einsum("sjd,jk,skd->s", self.coefficients, q, self.coefficients)
+        # c_i^T Q c_i per segment does not depend on the durations: kept per coefficient
+        # array (shared with time_scaled() copies); only the T_i^(1 - 2r) weights change.
+        cache = self.__dict__.setdefault("_unit_cost_cache", {})
+        per = cache.get(order)
+        if per is None:
+            q = _cost_matrix_cached(order)
+            per = cache[order] = np.einsum("sjd,jk,skd->s", self.coefficients, q, self.coefficients)
         return float(np.sum(per * self.durations ** (1 - 2 * order)))
 
     def snap_cost(self) -> float:
@@ -533,11 +583,13 @@ class PiecewisePolynomial:
     def arc_length(self, nodes: int = 16) -> float:
         """Path length (m) by Gauss-Legendre quadrature of the speed on every segment."""
         tau, w = _gauss_legendre_unit(int(nodes))
-        s = self.num_segments
-        seg = np.repeat(np.arange(s), nodes)
         dc = derivative_coefficients(self.coefficients, 1)  # d/dtau
-        v = _horner(dc[seg], np.tile(tau, s))
-        speed = np.hypot(v[:, 0], v[:, 1]).reshape(s, nodes)
+        # Horner on the (S, nodes, 2) grid by broadcasting (same operations per node)
+        v = np.repeat(dc[:, -1:, :], tau.shape[0], axis=1)
+        tt = tau[None, :, None]
+        for k in range(dc.shape[1] - 2, -1, -1):
+            v = v * tt + dc[:, k:k + 1, :]
+        speed = np.hypot(v[..., 0], v[..., 1])
         return float(np.sum(speed @ w))
 
     def sample_by_spacing(self, max_spacing_m: float,
@@ -664,6 +716,43 @@ _TRIU3 = np.triu_indices(3)
 _FULL3 = tuple(a.ravel() for a in np.meshgrid(np.arange(3), np.arange(3), indexing="ij"))
 
 
+@functools.lru_cache(maxsize=64)
+def _banded_structure(num_segments: int):
+    """Index tables of :func:`solve_coefficients_banded` for S >= 2 segments (read-only).
+
+    Returns (flat positions in the (u + 1, n) upper-form band of the diagonal-block
+    entries then the coupling-block entries, their flat indices in a 3 x 3 block, the
+    row of H each band entry belongs to clipped at 0, and whether that row exists).
+    """
+    s = int(num_segments)
+    u = _BAND_U
+    n_free = 3 * (s - 1)
+    base = 3 * np.arange(s - 1)
+    rr, cc = _TRIU3
+    rows = [(u + rr - cc)[None, :].repeat(s - 1, axis=0).ravel()]
+    cols = [(base[:, None] + cc[None, :]).ravel()]
+    src_diag = 3 * rr + cc
+    rr, cc = _FULL3
+    src_off = 3 * rr + cc
+    if s > 2:  # coupling of knot k (start of segment k) and knot k+1 (its end)
+        rows.append((u + rr - cc - 3)[None, :].repeat(s - 2, axis=0).ravel())
+        cols.append((base[:-1, None] + 3 + cc[None, :]).ravel())
+    flat = np.concatenate(rows) * n_free + np.concatenate(cols)
+    band_rows = np.arange(n_free)[None, :] - (u - np.arange(u + 1))[:, None]  # row of ab[d, j]
+    valid = band_rows >= 0
+    band_rows = np.clip(band_rows, 0, None)
+    out = (flat, src_diag, src_off, band_rows, valid)
+    for arr in out:
+        arr.setflags(write=False)
+    return out
+
+
+def _lapack_pbsv():
+    from scipy.linalg import lapack
+
+    return lapack.dpbsv
+
+
 def solve_coefficients_banded(points: np.ndarray, durations: np.ndarray) -> np.ndarray:
     """Exact minimum-snap coefficients by eliminating the equality constraints.
 
@@ -679,8 +768,6 @@ def solve_coefficients_banded(points: np.ndarray, durations: np.ndarray) -> np.n
     Args: points (S+1, 2) metres without consecutive duplicates; durations (S,) s > 0.
     Returns (S, 8, 2) tau-coefficients.  Raises :class:`MinSnapError` on failure.
     """
-    import scipy.linalg as sla
-
     pts = as_points(points)
     t = np.asarray(durations, dtype=float).reshape(-1)
     s = t.shape[0]
@@ -704,23 +791,20 @@ def solve_coefficients_banded(points: np.ndarray, durations: np.ndarray) -> np.n
         diag = outer[:-1] * _K11 + outer[1:] * _K00
         grad = (wsc[:-1] * np.matmul(_K1P, pp[:-1]) + wsc[1:] * np.matmul(_K0P, pp[1:])).reshape(n_free, 2)
         scale = 1.0 / np.sqrt(np.diagonal(diag, axis1=1, axis2=2).reshape(-1))
-        u = _BAND_U
-        ab = np.zeros((u + 1, n_free))  # upper form: ab[u + i - j, j] = H[i, j], i <= j
-        base = 3 * np.arange(s - 1)
-        rr, cc = _TRIU3
-        j = (base[:, None] + cc[None, :]).ravel()
-        ab[(u + rr - cc)[None, :].repeat(s - 1, axis=0).ravel(), j] = diag[:, rr, cc].ravel()
+        flat, src_diag, src_off, band_rows, valid = _banded_structure(s)
+        ab = np.zeros((_BAND_U + 1, n_free))  # upper form: ab[u + i - j, j] = H[i, j], i <= j
+        vals = diag.reshape(s - 1, 9)[:, src_diag].ravel()
         if s > 2:  # coupling of knot k (start of segment k) and knot k+1 (its end)
-            rr, cc = _FULL3
-            j = (base[:-1, None] + 3 + cc[None, :]).ravel()
-            ab[(u + rr - cc - 3)[None, :].repeat(s - 2, axis=0).ravel(), j] = \
-                (outer[1:-1] * _K01)[:, rr, cc].ravel()
-        rows = np.arange(n_free)[None, :] - (u - np.arange(u + 1))[:, None]  # row of ab[d, j]
-        ab *= scale[None, :] * np.where(rows >= 0, scale[np.clip(rows, 0, None)], 0.0)
-        try:
-            sol = sla.solveh_banded(ab, -grad * scale[:, None], lower=False, check_finite=False)
-        except (np.linalg.LinAlgError, ValueError) as exc:
-            raise MinSnapError(f"banded solve failed: {exc}") from exc
+            vals = np.concatenate((vals, (outer[1:-1] * _K01).reshape(s - 2, 9)[:, src_off].ravel()))
+        ab.reshape(-1)[flat] = vals
+        ab *= scale[None, :] * np.where(valid, scale[band_rows], 0.0)
+        # LAPACK pbsv directly: what scipy.linalg.solveh_banded(lower=False) calls for
+        # a band of more than two rows, without its per-call validation
+        _, sol, info = _lapack_pbsv()(ab, -grad * scale[:, None], lower=0)
+        if info > 0:
+            raise MinSnapError(f"banded solve failed: {info}th leading minor not positive definite")
+        if info < 0:
+            raise MinSnapError(f"banded solve failed: illegal value in {-info}th argument of pbsv")
         x[1:-1] = (sol * scale[:, None]).reshape(s - 1, 3, 2)
     d = np.zeros((s, N_COEF, 2))
     d[:, 0] = p[:-1]
