@@ -666,3 +666,17 @@ def test_osqp_is_created_with_its_own_default_algebra():
 
     assert ms._osqp_algebra() == interface.default_algebra()
     assert ms._new_osqp(osqp).algebra == interface.default_algebra()
+
+
+def test_sample_matches_evaluate_for_every_derivative():
+    """sample() evaluates derivatives 0..3 in one pass; same values as evaluate()."""
+    poly = minimum_snap(ZIGZAG, LIM)
+    traj = poly.sample(0.05)
+    cols = [traj.positions(), traj.velocities(), traj.accelerations(), traj.jerks()]
+    for r, got in enumerate(cols):
+        want = poly.evaluate(traj.t, r)
+        if r == 0:  # the ends are the exact control points
+            want[0], want[-1] = poly.points[0], poly.points[-1]
+        assert np.array_equal(got, want), r
+    assert traj.snap_squared_integral == poly.snap_cost()
+    assert traj.jerk_squared_integral == poly.jerk_cost()

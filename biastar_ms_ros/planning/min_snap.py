@@ -153,27 +153,28 @@ def constraint_errors(coeffs: np.ndarray, durations: np.ndarray, points: np.ndar
     t = np.asarray(durations, dtype=float)
     pts = np.asarray(points, dtype=float)
     start = c[:, 0, :]
-    end = np.sum(c, axis=1)
-    position = float(max(np.max(np.abs(start - pts[:-1])), np.max(np.abs(end - pts[1:]))))
+    end = c.sum(axis=1)
+    position = float(max(np.abs(start - pts[:-1]).max(), np.abs(end - pts[1:]).max()))
     cont, ends, scale = [], [], []
     for r in (1, 2, 3):
         dc = derivative_coefficients(c, r)
-        d0 = dc[:, 0, :] / t[:, None] ** r
-        d1 = np.sum(dc, axis=1) / t[:, None] ** r
-        cont.append(float(np.max(np.abs(d1[:-1] - d0[1:]))) if t.shape[0] > 1 else 0.0)
-        ends.append(float(max(np.max(np.abs(d0[0])), np.max(np.abs(d1[-1])))))
+        tr = t[:, None] ** r
+        d0 = dc[:, 0, :] / tr
+        d1 = dc.sum(axis=1) / tr
+        cont.append(float(np.abs(d1[:-1] - d0[1:]).max()) if t.shape[0] > 1 else 0.0)
+        ends.append(float(max(np.abs(d0[0]).max(), np.abs(d1[-1]).max())))
         # a scale for relative tests on a 9-point grid, no need for exact maxima
         vals = np.matmul(_derivative_basis(9, r), c)  # (S, 9, 2)
-        scale.append(float(np.max(np.hypot(vals[..., 0], vals[..., 1]) / t[:, None] ** r)))
+        scale.append(float((np.hypot(vals[..., 0], vals[..., 1]) / tr).max()))
     return {"position": position, "continuity": cont, "ends": ends, "scale": scale}
 
 
 def _check_solution(coeffs: np.ndarray, durations: np.ndarray, points: np.ndarray, who: str) -> None:
     """Raise :class:`MinSnapError` unless the constraints hold to ``ACCEPT_TOL`` (relative)."""
-    if not np.all(np.isfinite(coeffs)):
+    if not np.isfinite(coeffs).all():
         raise MinSnapError(f"{who} produced non-finite coefficients")
     err = constraint_errors(coeffs, durations, points)
-    span = max(1.0, float(np.max(np.abs(points - points[0]))))
+    span = max(1.0, float(np.abs(points - points[0]).max()))
     bad = err["position"] > ACCEPT_TOL * span
     for r in range(3):
         tol = ACCEPT_TOL * err["scale"][r] + 1e-12
@@ -231,7 +232,7 @@ def norm_upper_bound_on_unit_interval(coeffs: np.ndarray) -> np.ndarray:
     ``coeffs`` (S, n, D) ascending power basis.
     """
     b = np.matmul(_bernstein_matrix(coeffs.shape[1] - 1), coeffs)
-    return np.sqrt(np.max(np.sum(b * b, axis=2), axis=1))
+    return np.sqrt((b * b).sum(axis=2).max(axis=1))
 
 
 @functools.lru_cache(maxsize=16)
@@ -291,14 +292,14 @@ def _real_roots_unit(h: np.ndarray) -> np.ndarray:
     out = np.full((s, max(m, 1)), np.nan)
     if m < 1:
         return out
-    scale = np.max(np.abs(h), axis=1)
+    scale = np.abs(h).max(axis=1)
     lead = h[:, -1]
     full = np.abs(lead) > 1e-9 * scale
-    if np.all(full):  # the usual case: one batched eigen-solve, no masking
+    if full.all():  # the usual case: one batched eigen-solve, no masking
         roots = np.linalg.eigvals(_companion_batch(h[:, :-1] / lead[:, None]))
     else:
         roots = np.full((s, m), np.nan, dtype=complex)
-        if np.any(full):
+        if full.any():
             roots[full] = np.linalg.eigvals(_companion_batch(h[full, :-1] / lead[full, None]))
     for i in np.nonzero((~full) & (scale > 0))[0]:
         nz = np.nonzero(np.abs(h[i]) > 1e-9 * scale[i])[0]
@@ -362,7 +363,7 @@ def max_norm_on_unit_interval(coeffs: np.ndarray, grid: int = 17) -> np.ndarray:
     missing = np.isnan(cand)
     vals = _polyval_rows(g, np.where(missing, 0.0, cand))
     vals[missing] = -np.inf
-    return np.sqrt(np.maximum(np.max(vals, axis=1), 0.0))
+    return np.sqrt(np.maximum(vals.max(axis=1), 0.0))
 
 
 # --------------------------------------------------------------------------------------
@@ -408,7 +409,7 @@ class PiecewisePolynomial:
         self.durations = np.asarray(self.durations, dtype=float).reshape(-1)
         if self.coefficients.ndim != 3 or self.coefficients.shape[0] != self.durations.shape[0]:
             raise ValueError("coefficients must be (S, n, 2) and durations (S,)")
-        if self.durations.shape[0] == 0 or np.any(~(self.durations > 0)):
+        if self.durations.shape[0] == 0 or not (self.durations > 0).all():
             raise ValueError("need at least one segment and strictly positive durations")
         if self.points is not None:
             self.points = np.asarray(self.points, dtype=float).reshape(-1, 2)
@@ -427,7 +428,7 @@ class PiecewisePolynomial:
 
     @property
     def duration_s(self) -> float:
-        return float(np.sum(self.durations))
+        return float(self.durations.sum())
 
     @property
     def control_points(self) -> np.ndarray:
@@ -477,6 +478,10 @@ class PiecewisePolynomial:
 
     def sample(self, sample_period_s: float) -> Trajectory:
         """Uniform samples every ``sample_period_s`` seconds plus the final time."""
+        return self._sample_located(sample_period_s)[0]
+
+    def _sample_located(self, sample_period_s: float) -> tuple[Trajectory, np.ndarray]:
+        """:meth:`sample` and the segment index (N,) of every sample."""
         t = sample_times(self.duration_s, sample_period_s)
         idx, tau = self._locate(t)
         # Derivatives 0..3 in one Horner pass: the table holds the derivative
@@ -484,24 +489,26 @@ class PiecewisePolynomial:
         # so the values are the same as four separate evaluations).
         c = self.coefficients
         n = c.shape[1]
-        table = np.zeros((c.shape[0], 4, n, c.shape[2]))
+        table = np.zeros((n, c.shape[0], 4, c.shape[2]))  # (power, segment, r, axis)
         for r in range(min(4, n)):
-            table[:, r, : n - r, :] = derivative_coefficients(c, r)
-        per = table[idx]  # (N, 4, n, 2)
-        out = per[:, :, -1, :].copy()
+            table[: n - r, :, r, :] = derivative_coefficients(c, r).transpose(1, 0, 2)
+        per = table[:, idx]  # (n, N, 4, 2)
+        out = per[-1].copy()
         tt = tau[:, None, None]
         for k in range(n - 2, -1, -1):
-            out = out * tt + per[:, :, k, :]
+            out *= tt
+            out += per[k]
         dur = self.durations[idx]
         out /= np.stack([dur ** r for r in range(4)], axis=1)[:, :, None]
         d = [out[:, r, :] for r in range(4)]
         if self.points is not None:
             d[0][0] = self.points[0]
             d[0][-1] = self.points[-1]
-        return Trajectory.from_derivatives(
+        traj = Trajectory.from_derivatives(
             t, d[0], d[1], d[2], d[3],
             jerk_squared_integral=self.jerk_cost(), snap_squared_integral=self.snap_cost(),
         )
+        return traj, idx
 
     def _unit_maxima(self, order: int) -> np.ndarray:
         """(S,) max over tau of |d^order p / dtau^order| (root-found).
@@ -531,7 +538,7 @@ class PiecewisePolynomial:
         cache = self.__dict__.setdefault("_unit_max_cache", {})
         scale = self.durations ** order
         if order in cache:
-            return float(np.max(cache[order] / scale))
+            return float((cache[order] / scale).max())
         if self.coefficients.shape[1] != N_COEF:  # pragma: no cover - another degree
             return float(np.max(self._unit_maxima(order) / scale))
         # The tau-quantities (sampled peaks, Bernstein bounds, root-found maxima of the
@@ -541,18 +548,19 @@ class PiecewisePolynomial:
         if order not in peaks:
             dc = derivative_coefficients(self.coefficients, order)
             grid = np.matmul(_derivative_basis(PEAK_GRID, order), self.coefficients)
-            peaks[order] = (dc, np.sqrt(np.max(np.sum(grid * grid, axis=2), axis=1)),
+            peaks[order] = (dc, np.sqrt((grid * grid).sum(axis=2).max(axis=1)),
                             norm_upper_bound_on_unit_interval(dc),
                             np.full(self.num_segments, np.nan))
         dc, sampled_unit, bound_unit, exact_unit = peaks[order]
         sampled = sampled_unit / scale
         bound = bound_unit / scale
-        cand = np.nonzero(bound >= np.max(sampled))[0]
+        top = sampled.max()
+        cand = np.nonzero(bound >= top)[0]
         todo = cand[np.isnan(exact_unit[cand])]
         if todo.size:
             exact_unit[todo] = max_norm_on_unit_interval(dc[todo])
         exact = exact_unit[cand] / scale[cand]
-        return float(max(np.max(exact), np.max(sampled)))
+        return float(max(exact.max(), top))
 
     def max_speed(self) -> float:
         """Maximum speed (m/s) over the whole trajectory (root-found)."""
@@ -570,7 +578,7 @@ class PiecewisePolynomial:
         if per is None:
             q = _cost_matrix_cached(order)
             per = cache[order] = np.einsum("sjd,jk,skd->s", self.coefficients, q, self.coefficients)
-        return float(np.sum(per * self.durations ** (1 - 2 * order)))
+        return float((per * self.durations ** (1 - 2 * order)).sum())
 
     def snap_cost(self) -> float:
         """Exact int_0^T |d^4 p/dt^4|^2 dt (m^2 / s^7), both axes."""
@@ -590,7 +598,7 @@ class PiecewisePolynomial:
         for k in range(dc.shape[1] - 2, -1, -1):
             v = v * tt + dc[:, k:k + 1, :]
         speed = np.hypot(v[..., 0], v[..., 1])
-        return float(np.sum(speed @ w))
+        return float((speed @ w).sum())
 
     def sample_by_spacing(self, max_spacing_m: float,
                           max_samples: float = 5e6) -> tuple[np.ndarray, np.ndarray]:
@@ -608,7 +616,7 @@ class PiecewisePolynomial:
         # >= arc length of each segment: exact maxima when known, else the cheap bound
         bound = cache[1] if 1 in cache else norm_upper_bound_on_unit_interval(
             derivative_coefficients(self.coefficients, 1))
-        total = float(np.sum(np.ceil(bound / max_spacing_m)))
+        total = float(np.ceil(bound / max_spacing_m).sum())
         if not (total <= max_samples):
             raise ValueError(f"sampling at {max_spacing_m} m would need {total:.3g} samples")
         n_int = np.maximum(1, np.ceil(bound / max_spacing_m).astype(np.int64))
@@ -643,7 +651,7 @@ def limit_neighbour_ratio(durations: np.ndarray, max_ratio: float) -> np.ndarray
     """
     t = np.asarray(durations, dtype=float).copy()
     r = float(max_ratio)
-    if not (r >= 1.0) or t.shape[0] < 2 or not np.all(t > 0):
+    if not (r >= 1.0) or t.shape[0] < 2 or not (t > 0).all():
         return t
     # in log space: log T_i = max_j (log T_j - |i - j| log r), two running maxima
     lr = math.log(r) * np.arange(t.shape[0])
@@ -768,16 +776,33 @@ def solve_coefficients_banded(points: np.ndarray, durations: np.ndarray) -> np.n
     Args: points (S+1, 2) metres without consecutive duplicates; durations (S,) s > 0.
     Returns (S, 8, 2) tau-coefficients.  Raises :class:`MinSnapError` on failure.
     """
+    return _solve_banded_prepared(_banded_points(points), durations)
+
+
+def _banded_points(points: np.ndarray) -> tuple:
+    """The duration-independent part of :func:`solve_coefficients_banded` for one set of
+    control points (the time refinement re-solves the same points several times):
+    (points, origin, points - origin, K1P @ (P_i, P_i+1) of segments 0..S-2,
+    K0P @ (P_i, P_i+1) of segments 1..S-1, Hermite data template with the positions)."""
     pts = as_points(points)
+    origin = pts[0]
+    p = pts - origin
+    pp = np.stack((p[:-1], p[1:]), axis=1)  # (S, 2 positions, 2 axes)
+    d = np.zeros((pts.shape[0] - 1, N_COEF, 2))
+    d[:, 0] = p[:-1]
+    d[:, 4] = p[1:]
+    return pts, origin, p, np.matmul(_K1P, pp[:-1]), np.matmul(_K0P, pp[1:]), d
+
+
+def _solve_banded_prepared(prep: tuple, durations: np.ndarray) -> np.ndarray:
+    pts, origin, p, k1p, k0p, d_template = prep
     t = np.asarray(durations, dtype=float).reshape(-1)
     s = t.shape[0]
     if pts.shape[0] != s + 1 or s < 1:
         raise MinSnapError("need len(points) == len(durations) + 1 >= 2")
-    if np.any(~(t > 0)) or not np.all(np.isfinite(t)):
+    if not (t > 0).all() or not np.isfinite(t).all():
         raise MinSnapError("durations must be finite and > 0")
-    origin = pts[0]
-    p = pts - origin
-    tn = t / np.mean(t)
+    tn = t / t.mean()
     sc = tn[:, None] ** np.arange(1, 4)[None, :]  # (S, 3): tn, tn^2, tn^3
     w = tn ** -7.0
     x = np.zeros((s + 1, 3, 2))  # (v, a, j) per knot in normalised time, ends stay 0
@@ -785,11 +810,10 @@ def solve_coefficients_banded(points: np.ndarray, durations: np.ndarray) -> np.n
         n_free = 3 * (s - 1)
         # per-segment blocks w * diag(sc) K diag(sc) in the (v, a, j) of its two knots
         outer = w[:, None, None] * sc[:, :, None] * sc[:, None, :]  # (S, 3, 3)
-        pp = np.stack((p[:-1], p[1:]), axis=1)  # (S, 2 positions, 2 axes)
         wsc = (w[:, None] * sc)[:, :, None]
         # knot k = 1..S-1 collects the end of segment k-1 and the start of segment k
         diag = outer[:-1] * _K11 + outer[1:] * _K00
-        grad = (wsc[:-1] * np.matmul(_K1P, pp[:-1]) + wsc[1:] * np.matmul(_K0P, pp[1:])).reshape(n_free, 2)
+        grad = (wsc[:-1] * k1p + wsc[1:] * k0p).reshape(n_free, 2)
         scale = 1.0 / np.sqrt(np.diagonal(diag, axis1=1, axis2=2).reshape(-1))
         flat, src_diag, src_off, band_rows, valid = _banded_structure(s)
         ab = np.zeros((_BAND_U + 1, n_free))  # upper form: ab[u + i - j, j] = H[i, j], i <= j
@@ -806,14 +830,12 @@ def solve_coefficients_banded(points: np.ndarray, durations: np.ndarray) -> np.n
         if info < 0:
             raise MinSnapError(f"banded solve failed: illegal value in {-info}th argument of pbsv")
         x[1:-1] = (sol * scale[:, None]).reshape(s - 1, 3, 2)
-    d = np.zeros((s, N_COEF, 2))
-    d[:, 0] = p[:-1]
-    d[:, 4] = p[1:]
+    d = d_template.copy()
     d[:, 1:4] = sc[:, :, None] * x[:-1]
     d[:, 5:8] = sc[:, :, None] * x[1:]
     c = np.matmul(_HERMITE_INV, d)
     c[:, 0, :] += origin
-    if not np.all(np.isfinite(c)):
+    if not np.isfinite(c).all():
         raise MinSnapError("banded solve produced non-finite values")
     return c
 
@@ -832,8 +854,8 @@ def sampled_segment_peaks(coeffs: np.ndarray, durations: np.ndarray) -> tuple[np
     t = np.asarray(durations, dtype=float)
     v = np.matmul(_derivative_basis(PEAK_GRID, 1), coeffs)  # (S, 17, 2) tau derivatives
     a = np.matmul(_derivative_basis(PEAK_GRID, 2), coeffs)
-    vmax = np.sqrt(np.max(np.sum(v * v, axis=2), axis=1)) / t
-    amax = np.sqrt(np.max(np.sum(a * a, axis=2), axis=1)) / t ** 2
+    vmax = np.sqrt((v * v).sum(axis=2).max(axis=1)) / t
+    amax = np.sqrt((a * a).sum(axis=2).max(axis=1)) / t ** 2
     return vmax, amax
 
 
@@ -844,14 +866,15 @@ def segment_limit_factors(coeffs: np.ndarray, durations: np.ndarray, limits: Lim
     return np.maximum(vpk / limits.max_velocity, np.sqrt(apk / limits.max_acceleration))
 
 
-def _refine_objective(points: np.ndarray, t: np.ndarray, limits: Limits) -> tuple[float, np.ndarray]:
+def _refine_objective(points: np.ndarray, t: np.ndarray, limits: Limits,
+                      prep: Optional[tuple] = None) -> tuple[float, np.ndarray]:
     """(duration after one global limit scale, per-segment factors f) for segment times
-    t (s)."""
-    c = solve_coefficients_banded(points, t)
+    t (s); ``prep`` = :func:`_banded_points` of ``points`` when already known."""
+    c = _solve_banded_prepared(_banded_points(points) if prep is None else prep, t)
     f = segment_limit_factors(c, t, limits)
-    if not np.all(np.isfinite(f)) or not np.all(f > 0):
+    if not np.isfinite(f).all() or not (f > 0).all():
         raise MinSnapError("non-finite or zero peaks")
-    return float(np.sum(t) * np.max(f)), f
+    return float(t.sum() * f.max()), f
 
 
 def refine_segment_times(
@@ -881,7 +904,8 @@ def refine_segment_times(
     """
     t = np.asarray(durations, dtype=float).copy()
     try:
-        best, f = _refine_objective(points, t, limits)
+        prep = _banded_points(points)
+        best, f = _refine_objective(points, t, limits, prep)
     except MinSnapError:
         return t, 0
     gamma, accepted = 1.0, 0
@@ -890,7 +914,7 @@ def refine_segment_times(
         if max_ratio is not None:
             trial = limit_neighbour_ratio(trial, max_ratio)
         try:
-            value, f_trial = _refine_objective(points, trial, limits)
+            value, f_trial = _refine_objective(points, trial, limits, prep)
         except MinSnapError:
             break
         if value < best:
@@ -1179,9 +1203,9 @@ class MinimumSnapSolver:
     # ---- scaled problem --------------------------------------------------------------
     def _scaled(self, points: np.ndarray, durations: np.ndarray):
         t = np.asarray(durations, dtype=float)
-        if t.shape != (self.num_segments,) or np.any(~(t > 0)) or not np.all(np.isfinite(t)):
+        if t.shape != (self.num_segments,) or not (t > 0).all() or not np.isfinite(t).all():
             raise MinSnapError("durations must be finite, > 0 and one per segment")
-        tn = t / np.mean(t)
+        tn = t / t.mean()
         vals = self._base * tn[self._seg] ** self._expo
         row_scale = np.zeros(self.num_rows)
         np.maximum.at(row_scale, self._rows, np.abs(vals))
@@ -1255,7 +1279,7 @@ class MinimumSnapSolver:
                 if not ok:
                     raise MinSnapError(f"OSQP status '{status}' (axis {'xy'[axis]})")
                 x = np.asarray(res.x, dtype=float)
-                if x.shape != (self.num_vars,) or not np.all(np.isfinite(x)):
+                if x.shape != (self.num_vars,) or not np.isfinite(x).all():
                     raise MinSnapError("OSQP returned no finite solution")
                 z[:, axis] = x
         except MinSnapError:
@@ -1508,7 +1532,7 @@ def smooth_safe(
         return SmoothResult(Trajectory.at_rest(pts[0]), None, pts, 0, "none", None,
                             "start == goal: trajectory at rest", free, method, "ok", 0)
 
-    polyline_free = bool(np.all(_all_free(is_free, densify_polyline(pts, max_spacing_m))))
+    polyline_free = bool(_all_free(is_free, densify_polyline(pts, max_spacing_m)).all())
     poly_note = "" if polyline_free else "; WARNING: the input polyline itself is not collision free"
     ctrl = add_extra_control_points(pts) if extra_control_points else pts
     if method == "minimum_snap":
@@ -1523,7 +1547,7 @@ def smooth_safe(
     def stop_and_turn(reason: str, fixes: int, iterations: int, fallback: Optional[str]) -> SmoothResult:
         traj = stop_and_turn_trajectory(pts, limits, sample_period_s)
         msg = "; ".join([reason] + notes) + poly_note
-        free = polyline_free and bool(np.all(_all_free(is_free, traj.positions())))
+        free = polyline_free and bool(_all_free(is_free, traj.positions()).all())
         return SmoothResult(traj, None, pts, fixes, "none", fallback, msg,
                             free, method, "ok", iterations)
 
@@ -1557,7 +1581,7 @@ def smooth_safe(
             notes.append(poly.message)
             fallback = "kkt"
             current = poly.solver_used
-        if not np.all(np.isfinite(poly.coefficients)):
+        if not np.isfinite(poly.coefficients).all():
             return stop_and_turn("minimum snap produced non-finite values; stop-and-turn",
                                  fixes, iteration, "stop_and_turn")
         try:
@@ -1565,11 +1589,11 @@ def smooth_safe(
         except ValueError as exc:
             return stop_and_turn(f"minimum snap curve unusable ({exc}); fell back to stop-and-turn",
                                  fixes, iteration, "stop_and_turn")
-        traj = poly.sample(sample_period_s)  # the samples handed out are checked too
+        traj, traj_seg = poly._sample_located(sample_period_s)  # handed out: checked too
         xy = np.vstack((xy, traj.positions()))
-        seg = np.concatenate((seg, poly._locate(traj.t)[0]))
+        seg = np.concatenate((seg, traj_seg))
         free = _all_free(is_free, xy)
-        if np.all(free):
+        if free.all():
             msg = f"minimum snap ok after {fixes} insertion(s), {iteration} solve(s); {poly.message}"
             if notes:
                 msg += "; " + "; ".join(notes)

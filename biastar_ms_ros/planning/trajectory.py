@@ -200,7 +200,7 @@ def as_points(points: np.ndarray) -> np.ndarray:
         arr = arr.reshape(1, 2)
     if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] == 0:
         raise ValueError(f"points must have shape (K, 2) with K >= 1, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError("points contain NaN or inf")
     return arr
 
@@ -213,7 +213,7 @@ def remove_duplicate_points(points: np.ndarray, eps_m: float = DUPLICATE_EPS_M) 
     unless that point is the first one), so start and goal are preserved exactly.
     """
     pts = as_points(points)
-    if pts.shape[0] > 1 and np.all(np.hypot(*np.diff(pts, axis=0).T) > eps_m):
+    if pts.shape[0] > 1 and (np.hypot(*np.diff(pts, axis=0).T) > eps_m).all():
         return pts.copy()  # fast path: no duplicates at all
     kept = [pts[0]]
     for p in pts[1:]:
@@ -359,11 +359,14 @@ def cornering_knot_speeds(
     with np.errstate(divide="ignore"):
         lateral = np.sqrt(amax * d / np.maximum(theta, 1e-12))
     v[1:-1] = np.minimum(np.minimum(vmax, lateral), vmax * np.cos(0.5 * theta) ** 2)
+    # the two passes on Python floats (the same double arithmetic as numpy scalars,
+    # without the per-element indexing overhead)
+    vl, ll = v.tolist(), lengths.tolist()
     for i in range(k - 1):  # forward: reachable from the previous vertex
-        v[i + 1] = min(v[i + 1], math.sqrt(v[i] * v[i] + 2.0 * amax * lengths[i]))
+        vl[i + 1] = min(vl[i + 1], math.sqrt(vl[i] * vl[i] + 2.0 * amax * ll[i]))
     for i in range(k - 2, -1, -1):  # backward: can still slow down for the next one
-        v[i] = min(v[i], math.sqrt(v[i + 1] * v[i + 1] + 2.0 * amax * lengths[i]))
-    return v
+        vl[i] = min(vl[i], math.sqrt(vl[i + 1] * vl[i + 1] + 2.0 * amax * ll[i]))
+    return np.array(vl, dtype=float)
 
 
 def profile_segment_times(
@@ -496,10 +499,12 @@ def curvature_limited_speed_profile(
     v = cap.copy()
     v[0] = 0.0
     v[-1] = 0.0
+    vl, dl = v.tolist(), ds.tolist()  # Python floats: same arithmetic, no indexing overhead
     for i in range(m - 1):  # forward pass
-        v[i + 1] = min(v[i + 1], math.sqrt(v[i] * v[i] + 2.0 * a_t * ds[i]))
+        vl[i + 1] = min(vl[i + 1], math.sqrt(vl[i] * vl[i] + 2.0 * a_t * dl[i]))
     for i in range(m - 2, -1, -1):  # backward pass
-        v[i] = min(v[i], math.sqrt(v[i + 1] * v[i + 1] + 2.0 * a_t * ds[i]))
+        vl[i] = min(vl[i], math.sqrt(vl[i + 1] * vl[i + 1] + 2.0 * a_t * dl[i]))
+    v = np.array(vl, dtype=float).reshape(v.shape)
     vsum = v[:-1] + v[1:]
     with np.errstate(divide="ignore", invalid="ignore"):
         dt = np.where(vsum > 0.0, 2.0 * ds / np.where(vsum > 0.0, vsum, 1.0), 0.0)
