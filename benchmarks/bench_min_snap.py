@@ -15,7 +15,10 @@ Prints wall-clock times (median of ``--repeats`` runs, milliseconds) for
   stop-and-turn duration of the same critical path, max lateral deviation from that
   polyline, collision fixes, fallbacks and the smoothing time -- for the default time
   allocation and for the old one (rest-to-rest trapezoid per segment, one global scale,
-  no splitting) side by side.
+  no splitting) side by side; then the fixed per-plan cost of stage 3 with the planner's
+  settings: smooth_safe + trajectory_metrics, and the parts of one minimum-snap solve
+  (time allocation, refinement, QP solve, root-found limit scale, sampling) re-run on
+  each result's control points (medians over the paths, ms).
 
 Usage: ``python benchmarks/bench_min_snap.py [--repeats 5] [--pairs 50] [--skip-maps]``
 """
@@ -149,6 +152,50 @@ def map_table(pairs: int, repeats: int) -> None:
                   f"{np.percentile(ms, 90):6.1f}")
 
 
+def stage_table(pairs: int, repeats: int) -> None:
+    """Per-plan cost of stage 3 on the real maps, planner settings (0.1 s samples)."""
+    from biastar_ms_ros.planning.min_snap import (
+        PiecewisePolynomial,
+        limit_time_scale,
+        refine_segment_times,
+    )
+    from biastar_ms_ros.planning.trajectory import trajectory_metrics
+
+    cols = ("smooth+metrics", "smooth_safe", "metrics", "allocate", "refine", "qp solve",
+            "limit scale", "sample")
+    print("\n== stage 3 per plan (planner settings), median ms over the paths ==")
+    print(f"{'map':12s} {'n':>3s} {'segs':>4s} " + " ".join(f"{c:>14s}" for c in cols))
+    for name, inflated, crits in map_cases(pairs):
+        spacing = 0.5 * inflated.grid.resolution
+        rows, segs = [], []
+        for crit in crits:
+            def smooth():
+                return smooth_safe(crit, LIM, inflated.points_free, spacing, max_insertions=20,
+                                   sample_period_s=0.1)
+
+            t_sm, res = timed(smooth, repeats)
+            t_me, _ = timed(lambda: trajectory_metrics(res.trajectory, polynomial=res.polynomial),
+                            repeats)
+            row = [t_sm + t_me, t_sm, t_me]
+            if res.polynomial is not None:
+                pts = res.control_points
+                segs.append(pts.shape[0] - 1)
+                t_al, t0 = timed(lambda: allocate_segment_times(pts, LIM), repeats)
+                t_re, (t1, _) = timed(lambda: refine_segment_times(pts, t0, LIM), repeats)
+                t_qp, (c, used, _) = timed(lambda: solve_coefficients(pts, t1), repeats)
+                t_ls, _ = timed(lambda: limit_time_scale(PiecewisePolynomial(c, t1, used, points=pts),
+                                                         LIM), repeats)
+                t_sa, _ = timed(lambda: res.polynomial.sample(0.1), repeats)
+                row += [t_al, t_re, t_qp, t_ls, t_sa]
+            rows.append(row)
+        if not rows:
+            continue
+        med = [float(np.median([r[i] for r in rows if len(r) > i])) if any(len(r) > i for r in rows)
+               else float("nan") for i in range(len(cols))]
+        print(f"{name:12s} {len(rows):3d} {np.median(segs) if segs else float('nan'):4.0f} "
+              + " ".join(f"{m:14.2f}" for m in med))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -212,6 +259,7 @@ def main(argv: list[str] | None = None) -> int:
 
     if not args.skip_maps:
         map_table(args.pairs, r)
+        stage_table(args.pairs, r)
 
     print("\n== Bezier baseline ==")
     print(f"{'control pts':>11} {'curve 2000 ms':>14} {'trajectory 0.1 s ms':>20}")

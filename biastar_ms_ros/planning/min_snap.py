@@ -272,8 +272,10 @@ def derivative_coefficients(coeffs: np.ndarray, order: int) -> np.ndarray:
 def _horner(coeffs: np.ndarray, tau: np.ndarray) -> np.ndarray:
     """Evaluate per-sample polynomials coeffs (N, n, D) at tau (N,) -> (N, D)."""
     out = coeffs[:, -1, :].copy()
+    tt = tau[:, None]
     for k in range(coeffs.shape[1] - 2, -1, -1):
-        out = out * tau[:, None] + coeffs[:, k, :]
+        out *= tt
+        out += coeffs[:, k, :]
     return out
 
 
@@ -281,7 +283,8 @@ def _polyval_rows(coef: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Evaluate scalar polynomials coef (S, m+1) at x (S, K) -> (S, K)."""
     out = np.repeat(coef[:, -1:], x.shape[1], axis=1)
     for k in range(coef.shape[1] - 2, -1, -1):
-        out = out * x + coef[:, k:k + 1]
+        out *= x
+        out += coef[:, k:k + 1]
     return out
 
 
@@ -596,7 +599,8 @@ class PiecewisePolynomial:
         v = np.repeat(dc[:, -1:, :], tau.shape[0], axis=1)
         tt = tau[None, :, None]
         for k in range(dc.shape[1] - 2, -1, -1):
-            v = v * tt + dc[:, k:k + 1, :]
+            v *= tt
+            v += dc[:, k:k + 1, :]
         speed = np.hypot(v[..., 0], v[..., 1])
         return float((speed @ w).sum())
 
@@ -613,13 +617,20 @@ class PiecewisePolynomial:
         if not (max_spacing_m > 0.0 and math.isfinite(max_spacing_m)):
             raise ValueError("max_spacing_m must be finite and > 0")
         cache = self.__dict__.setdefault("_unit_max_cache", {})
+        peaks = self.__dict__.get("_unit_peak_cache", {})
         # >= arc length of each segment: exact maxima when known, else the cheap bound
-        bound = cache[1] if 1 in cache else norm_upper_bound_on_unit_interval(
-            derivative_coefficients(self.coefficients, 1))
-        total = float(np.ceil(bound / max_spacing_m).sum())
+        # (already computed by max_speed() when that ran first)
+        if 1 in cache:
+            bound = cache[1]
+        elif 1 in peaks:
+            bound = peaks[1][2]
+        else:
+            bound = norm_upper_bound_on_unit_interval(derivative_coefficients(self.coefficients, 1))
+        steps = np.ceil(bound / max_spacing_m)
+        total = float(steps.sum())
         if not (total <= max_samples):
             raise ValueError(f"sampling at {max_spacing_m} m would need {total:.3g} samples")
-        n_int = np.maximum(1, np.ceil(bound / max_spacing_m).astype(np.int64))
+        n_int = np.maximum(1, steps.astype(np.int64))
         seg = np.repeat(np.arange(self.num_segments), n_int + 1)
         starts = np.concatenate(([0], np.cumsum(n_int + 1)[:-1]))
         tau = (np.arange(seg.shape[0]) - starts[seg]) / n_int[seg]
@@ -755,10 +766,15 @@ def _banded_structure(num_segments: int):
     return out
 
 
+@functools.lru_cache(maxsize=1)
 def _lapack_pbsv():
     from scipy.linalg import lapack
 
     return lapack.dpbsv
+
+
+_POWERS_123 = np.arange(1, 4)[None, :]
+_POWERS_123.setflags(write=False)
 
 
 def solve_coefficients_banded(points: np.ndarray, durations: np.ndarray) -> np.ndarray:
@@ -803,18 +819,18 @@ def _solve_banded_prepared(prep: tuple, durations: np.ndarray) -> np.ndarray:
     if not (t > 0).all() or not np.isfinite(t).all():
         raise MinSnapError("durations must be finite and > 0")
     tn = t / t.mean()
-    sc = tn[:, None] ** np.arange(1, 4)[None, :]  # (S, 3): tn, tn^2, tn^3
+    sc = tn[:, None] ** _POWERS_123  # (S, 3): tn, tn^2, tn^3
     w = tn ** -7.0
     x = np.zeros((s + 1, 3, 2))  # (v, a, j) per knot in normalised time, ends stay 0
     if s > 1:
         n_free = 3 * (s - 1)
         # per-segment blocks w * diag(sc) K diag(sc) in the (v, a, j) of its two knots
-        outer = w[:, None, None] * sc[:, :, None] * sc[:, None, :]  # (S, 3, 3)
-        wsc = (w[:, None] * sc)[:, :, None]
+        wsc = w[:, None, None] * sc[:, :, None]  # (S, 3, 1)
+        outer = wsc * sc[:, None, :]  # (S, 3, 3)
         # knot k = 1..S-1 collects the end of segment k-1 and the start of segment k
         diag = outer[:-1] * _K11 + outer[1:] * _K00
         grad = (wsc[:-1] * k1p + wsc[1:] * k0p).reshape(n_free, 2)
-        scale = 1.0 / np.sqrt(np.diagonal(diag, axis1=1, axis2=2).reshape(-1))
+        scale = 1.0 / np.sqrt(diag.reshape(s - 1, 9)[:, ::4].reshape(-1))  # the diagonals
         flat, src_diag, src_off, band_rows, valid = _banded_structure(s)
         ab = np.zeros((_BAND_U + 1, n_free))  # upper form: ab[u + i - j, j] = H[i, j], i <= j
         vals = diag.reshape(s - 1, 9)[:, src_diag].ravel()
@@ -831,8 +847,9 @@ def _solve_banded_prepared(prep: tuple, durations: np.ndarray) -> np.ndarray:
             raise MinSnapError(f"banded solve failed: illegal value in {-info}th argument of pbsv")
         x[1:-1] = (sol * scale[:, None]).reshape(s - 1, 3, 2)
     d = d_template.copy()
-    d[:, 1:4] = sc[:, :, None] * x[:-1]
-    d[:, 5:8] = sc[:, :, None] * x[1:]
+    sc3 = sc[:, :, None]
+    d[:, 1:4] = sc3 * x[:-1]
+    d[:, 5:8] = sc3 * x[1:]
     c = np.matmul(_HERMITE_INV, d)
     c[:, 0, :] += origin
     if not np.isfinite(c).all():
