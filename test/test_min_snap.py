@@ -680,3 +680,22 @@ def test_sample_matches_evaluate_for_every_derivative():
         assert np.array_equal(got, want), r
     assert traj.snap_squared_integral == poly.snap_cost()
     assert traj.jerk_squared_integral == poly.jerk_cost()
+
+
+def test_real_roots_unit_batched_and_degenerate_rows():
+    """Rows with a usable leading coefficient share one eigen-solve; rows whose leading
+    coefficients vanish (lower degree) or that are all zero are handled one by one."""
+    rng = np.random.default_rng(3)
+    roots = rng.uniform(-0.5, 1.5, (4, 5))
+    rows = np.array([np.polynomial.polynomial.polyfromroots(r) for r in roots])  # degree 5
+    low = np.zeros(6)
+    low[:3] = np.polynomial.polynomial.polyfromroots([0.25, 0.75])  # degree 2, lead 0
+    h = np.vstack((rows, low, np.zeros(6)))
+    got = ms._real_roots_unit(h)
+    assert got.shape == (6, 5)
+    for i, r in enumerate(roots):
+        want = np.sort(r[(r >= 0.0) & (r <= 1.0)])
+        assert np.allclose(np.sort(got[i][~np.isnan(got[i])]), want, atol=1e-9)
+    assert np.allclose(np.sort(got[4][~np.isnan(got[4])]), [0.25, 0.75])
+    assert np.all(np.isnan(got[5]))
+    assert ms._real_roots_unit(np.ones((3, 1))).shape == (3, 1)

@@ -292,9 +292,8 @@ def _real_roots_unit(h: np.ndarray) -> np.ndarray:
     """Real roots in [0, 1] of polynomials h (S, m+1) ascending; (S, m) padded with NaN."""
     s, mp1 = h.shape
     m = mp1 - 1
-    out = np.full((s, max(m, 1)), np.nan)
     if m < 1:
-        return out
+        return np.full((s, 1), np.nan)
     scale = np.abs(h).max(axis=1)
     lead = h[:, -1]
     full = np.abs(lead) > 1e-9 * scale
@@ -304,16 +303,16 @@ def _real_roots_unit(h: np.ndarray) -> np.ndarray:
         roots = np.full((s, m), np.nan, dtype=complex)
         if full.any():
             roots[full] = np.linalg.eigvals(_companion_batch(h[full, :-1] / lead[full, None]))
-    for i in np.nonzero((~full) & (scale > 0))[0]:
-        nz = np.nonzero(np.abs(h[i]) > 1e-9 * scale[i])[0]
-        deg = int(nz[-1]) if nz.size else 0
-        if deg >= 1:
-            r = np.polynomial.polynomial.polyroots(h[i, : deg + 1])
-            roots[i, : r.shape[0]] = r
+        for i in np.nonzero((~full) & (scale > 0))[0]:
+            nz = np.nonzero(np.abs(h[i]) > 1e-9 * scale[i])[0]
+            deg = int(nz[-1]) if nz.size else 0
+            if deg >= 1:
+                r = np.polynomial.polynomial.polyroots(h[i, : deg + 1])
+                roots[i, : r.shape[0]] = r
     re = roots.real
-    ok = np.isfinite(re) & (np.abs(roots.imag) <= 1e-6) & (re >= -1e-9) & (re <= 1.0 + 1e-9)
-    out[:, :m] = np.where(ok, np.minimum(np.maximum(re, 0.0), 1.0), np.nan)
-    return out
+    # NaN (no root) and +-inf real parts fail the range tests
+    ok = (np.abs(roots.imag) <= 1e-6) & (re >= -1e-9) & (re <= 1.0 + 1e-9)
+    return np.where(ok, np.minimum(np.maximum(re, 0.0), 1.0), np.nan)
 
 
 @functools.lru_cache(maxsize=16)
