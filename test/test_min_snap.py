@@ -699,3 +699,80 @@ def test_real_roots_unit_batched_and_degenerate_rows():
     assert np.allclose(np.sort(got[4][~np.isnan(got[4])]), [0.25, 0.75])
     assert np.all(np.isnan(got[5]))
     assert ms._real_roots_unit(np.ones((3, 1))).shape == (3, 1)
+
+
+# ---------------------------------------------------------------------------------------
+# Last resort before stop-and-turn: stops at the segments that still collide
+# ---------------------------------------------------------------------------------------
+def test_rest_to_rest_segment_is_the_two_point_minimum_snap():
+    a, b = np.array([1.0, 2.0]), np.array([4.0, 6.0])
+    for limits in (LIM, Limits(max_velocity=5.0, max_acceleration=0.2)):
+        seg = ms.rest_to_rest_segment(a, b, limits)
+        ref = minimum_snap(np.vstack((a, b)), limits, **NO_SPLIT)
+        assert seg.durations[0] == pytest.approx(ref.durations[0], rel=1e-9)
+        assert np.allclose(seg.coefficients, ref.coefficients, atol=1e-9)
+        assert seg.max_speed() <= limits.max_velocity
+        assert seg.max_acceleration() <= limits.max_acceleration
+        active = max(seg.max_speed() / limits.max_velocity,
+                     seg.max_acceleration() / limits.max_acceleration)
+        assert active == pytest.approx(1.0, rel=1e-9)  # the shortest such duration
+
+
+def _thin_l_corridor():
+    """60 x 60 cells of 0.1 m, free only in row 0 (y < 0.1) and column 59 (x >= 5.9): a
+    one-cell L corridor, and its centreline with a control point every 0.8 m (17 points)."""
+    n = 60
+    blocked = np.ones((n, n), bool)
+    blocked[0, :] = False
+    blocked[:, n - 1] = False
+
+    def is_free(xy):
+        xy = np.asarray(xy, dtype=float)
+        col = np.floor(xy[:, 0] / RES).astype(int)
+        row = np.floor(xy[:, 1] / RES).astype(int)
+        ok = (row >= 0) & (row < n) & (col >= 0) & (col < n)
+        out = np.zeros(xy.shape[0], bool)
+        out[ok] = ~blocked[row[ok], col[ok]]
+        return out
+
+    c, end = RES / 2, n * RES - RES / 2
+    leg = np.append(np.arange(c, end - 1e-9, 0.8), end)
+    pts = np.vstack([np.column_stack([leg, np.full(len(leg), c)]),
+                     np.column_stack([np.full(len(leg) - 1, end), leg[1:]])])
+    return is_free, pts
+
+
+def test_stops_at_the_colliding_segments_instead_of_stop_and_turn():
+    is_free, pts = _thin_l_corridor()
+    plain = minimum_snap(pts, LIM, **NO_SPLIT)
+    xy, seg = plain.sample_by_spacing(RES / 2)
+    bad = np.unique(seg[~is_free(xy)])
+    assert 0 < bad.size < 4  # meaningful: plain minimum snap cuts the corner, near it only
+    res = smooth_safe(pts, LIM, is_free, RES / 2, max_insertions=0, **NO_SPLIT)
+    assert res.status == "ok" and res.fallback == "stops" and res.collision_free
+    assert "stops at" in res.message
+    poly = res.polynomial
+    assert poly is not None and np.allclose(poly.control_points, pts)
+    dense = poly.evaluate(np.linspace(0.0, poly.duration_s, 50001))
+    assert np.all(is_free(dense)) and np.all(is_free(res.trajectory.positions()))
+    assert res.trajectory.speeds().max() <= LIM.max_velocity * (1 + 1e-9)
+    # C3 everywhere: at every knot the left and right limits of v, a, j agree, and the
+    # robot is at rest (v = a = j = 0) exactly at the stop knots, which surround the corner
+    knots = poly.knot_times
+    eps = 1e-9
+    stopped = []
+    for i in range(1, len(knots) - 1):
+        left = [poly.evaluate_segment([i - 1], [1.0], r)[0] for r in (1, 2, 3)]
+        right = [poly.evaluate_segment([i], [0.0], r)[0] for r in (1, 2, 3)]
+        for lv, rv in zip(left, right):
+            assert np.allclose(lv, rv, atol=1e-6 * (1 + np.abs(lv).max()))
+        if all(np.abs(v).max() < eps for v in left):
+            stopped.append(i)
+    assert stopped and set(stopped) <= set(range(int(bad.min()), int(bad.max()) + 2))
+    assert len(stopped) < len(pts) - 2  # not stop-and-turn in disguise
+
+
+def test_too_many_stops_fall_back_to_stop_and_turn():
+    is_free, pts = _l_corridor()  # 3 points: the one interior knot would have to be a stop
+    res = smooth_safe(pts, LIM, is_free, RES / 2, max_insertions=0, **NO_SPLIT)
+    assert res.fallback == "stop_and_turn" and "half of the knots" in res.message

@@ -1457,7 +1457,9 @@ class SmoothResult:
         control_points: (K, 2) control points used (metres) including inserted ones.
         collision_fixes: number of midpoints inserted by the collision loop.
         solver_used: 'osqp' | 'kkt' | 'none'.
-        fallback: None | 'kkt' (OSQP failed, exact KKT used) | 'stop_and_turn'.
+        fallback: None | 'kkt' (OSQP failed, exact KKT used) | 'stops' (the repair loop
+            ran out: the robot stops at both ends of the segments that still collided, see
+            :func:`_minimum_snap_with_stops`) | 'stop_and_turn'.
         message: human-readable explanation.
         collision_free: every dense sample (spacing <= max_spacing_m) and every sample of
             ``trajectory`` passed ``is_free``.
@@ -1486,6 +1488,134 @@ def _empty_trajectory() -> Trajectory:
 
 def _all_free(is_free: Callable[[np.ndarray], np.ndarray], xy: np.ndarray) -> np.ndarray:
     return np.asarray(is_free(np.asarray(xy, dtype=float).reshape(-1, 2)), dtype=bool).reshape(-1)
+
+
+def _rest_to_rest_peaks() -> tuple[float, float]:
+    """Peak speed and acceleration factors of the rest-to-rest smoothstep
+    s(tau) = 35 tau^4 - 84 tau^5 + 70 tau^6 - 20 tau^7 on [0, 1]: max ds/dtau (at tau = 1/2)
+    and max |d2s/dtau2| (where the third derivative vanishes), both from exact roots."""
+    ds = np.polynomial.Polynomial([0, 0, 0, 140, -420, 420, -140])
+    d2 = ds.deriv()
+    crit = [r.real for r in d2.deriv().roots() if abs(r.imag) < 1e-12 and 0 <= r.real <= 1]
+    return float(ds(0.5)), float(max(abs(d2(t)) for t in crit + [0.0, 1.0]))
+
+
+_S1_MAX, _S2_MAX = _rest_to_rest_peaks()
+
+
+def rest_to_rest_segment(a: np.ndarray, b: np.ndarray, limits: Limits) -> "PiecewisePolynomial":
+    """The one-segment minimum snap trajectory from rest at ``a`` to rest at ``b`` (metres).
+
+    With the positions given and velocity, acceleration and jerk zero at both ends, the 8
+    conditions fix the degree-7 polynomial: ``a + (b - a) s(tau)`` with the smoothstep ``s``
+    of :func:`_rest_to_rest_peaks`, on the straight segment.  Its duration (seconds) is the
+    shortest that keeps the peak speed ``L s'(1/2) / T`` and the peak acceleration
+    ``L max|s''| / T^2`` within ``limits`` (L = segment length).
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    d = b - a
+    length = float(np.hypot(d[0], d[1]))
+    coeffs = np.zeros((1, 8, 2))
+    coeffs[0, 0] = a
+    coeffs[0, 4:] = np.outer([35.0, -84.0, 70.0, -20.0], d)
+    duration = max(length * _S1_MAX / limits.max_velocity,
+                   math.sqrt(length * _S2_MAX / limits.max_acceleration), 1e-9)
+    duration *= 1.0 + 1e-12  # keep the peaks at or below the limits after rounding
+    return PiecewisePolynomial(coeffs, np.array([duration]), solver_used="none",
+                               message="rest-to-rest segment", points=np.vstack((a, b)))
+
+
+def _minimum_snap_with_stops(
+    ctrl: np.ndarray,
+    bad: np.ndarray,
+    limits: Limits,
+    is_free: Callable[[np.ndarray], np.ndarray],
+    max_spacing_m: float,
+    sample_period_s: float,
+    solver: str,
+    options: dict,
+    max_stop_fraction: float = 0.5,
+) -> Optional[tuple["PiecewisePolynomial", Trajectory, int, int]]:
+    """Last resort of :func:`smooth_safe` before stop-and-turn: stop at some knots.
+
+    The robot comes to rest (velocity, acceleration and jerk zero) at both ends of every
+    segment that still collides, and the pieces between stops are solved as independent
+    rest-to-rest minimum snap problems, so the whole curve stays C3 (every derivative is zero
+    on both sides of a stop).  A piece of one segment between two stops moves along the
+    straight segment (a rest-to-rest degree-7 polynomial is monotone and, with the data of
+    both coordinates on one line, stays on it), which is collision free when the polyline is:
+    so collisions left in the new curve add stops at their segments, until the curve is free.
+
+    ``ctrl``: (K, 2) control points (metres); ``bad``: indices of the colliding segments.
+    Returns (polynomial, trajectory, number of interior stops, solves), or None when the
+    pieces cannot be solved, the stops cannot clear a collision (e.g. the polyline itself
+    collides) or more than ``max_stop_fraction`` of the interior knots would be stops: the
+    caller then falls back to stop-and-turn, which for that many stops is as good (it stops
+    at every vertex but merges straight-on ones, and its trapezoidal profile is faster than
+    the rest-to-rest polynomials) and far cheaper to compute.
+    """
+    k = len(ctrl)
+    stops = {0, k - 1}
+    bad = np.asarray(bad, dtype=int)
+    stops.update(bad.tolist())
+    stops.update((bad + 1).tolist())
+    solves = 0
+    # (a, b) -> (piece, its colliding segments as ctrl segment indices); a piece is an
+    # independent rest-to-rest curve, so both survive the later rounds unchanged.
+    cache: dict[tuple[int, int], tuple[PiecewisePolynomial, np.ndarray]] = {}
+    for _ in range(k + 1):  # each round adds a stop or returns
+        if len(stops) - 2 > max_stop_fraction * max(k - 2, 1):
+            return None
+        knots = sorted(stops)
+        spans = list(zip(knots[:-1], knots[1:]))
+        new = [ab for ab in spans if ab not in cache]
+        samples, owners = [], []
+        for a, b in new:
+            if b == a + 1:  # one segment: the rest-to-rest polynomial is fixed
+                p = rest_to_rest_segment(ctrl[a], ctrl[b], limits)
+            else:
+                solves += 1
+                try:
+                    p = minimum_snap(ctrl[a:b + 1], limits, solver=solver,
+                                     max_segment_length_m=None, **options)
+                except (MinSnapError, ValueError):
+                    return None
+                if not np.isfinite(p.coefficients).all():
+                    return None
+            try:
+                xy, seg = p.sample_by_spacing(max_spacing_m)
+            except ValueError:
+                return None
+            cache[(a, b)] = (p, np.zeros(0, dtype=int))
+            samples.append(xy)
+            owners.append(seg + a)
+        if samples:  # one collision query for every new piece
+            seg_all = np.concatenate(owners)
+            hit_all = seg_all[~_all_free(is_free, np.vstack(samples))]
+            for a, b in new:
+                hit = np.unique(hit_all[(hit_all >= a) & (hit_all < b)])
+                if hit.size:
+                    cache[(a, b)] = (cache[(a, b)][0], hit)
+        hit = np.concatenate([cache[ab][1] for ab in spans])
+        if not hit.size:
+            pieces = [cache[ab][0] for ab in spans]
+            poly = PiecewisePolynomial(
+                np.concatenate([p.coefficients for p in pieces]),
+                np.concatenate([p.durations for p in pieces]),
+                solver_used=solver, points=ctrl,
+                message=f"rest-to-rest minimum snap over {len(pieces)} piece(s)",
+                info=dict(stops=len(knots) - 2))
+            traj, traj_seg = poly._sample_located(sample_period_s)  # handed out: checked too
+            free = _all_free(is_free, traj.positions())
+            if free.all():
+                return poly, traj, len(knots) - 2, solves
+            hit = traj_seg[~free]
+        more = (set(hit.tolist()) | set((hit + 1).tolist())) - stops
+        if not more:  # a collision the stops cannot clear (the polyline itself collides)
+            return None
+        stops |= more
+    return None  # pragma: no cover - k rounds add every knot
 
 
 def smooth_safe(
@@ -1618,9 +1748,24 @@ def smooth_safe(
         bad = np.unique(seg[~free])
         budget = max_insertions - fixes
         if budget <= 0 or iteration > max_iterations:
+            with_stops = _minimum_snap_with_stops(
+                ctrl, bad, limits, is_free, max_spacing_m, sample_period_s, current,
+                dict(time_allocation=time_allocation, max_time_ratio=max_time_ratio,
+                     osqp_settings=osqp_settings, refine_iterations=refine_iterations))
+            if with_stops is not None:
+                poly, traj, n_stops, solves = with_stops
+                msg = (f"minimum snap still collided in {bad.size} segment(s) after {fixes} "
+                       f"insertion(s), {iteration} solve(s); fell back to minimum snap with "
+                       f"stops at {n_stops} of {len(ctrl) - 2} interior knots ({solves} "
+                       "more solve(s))")
+                if notes:
+                    msg += "; " + "; ".join(notes)
+                return SmoothResult(traj, poly, ctrl, fixes, current, "stops",
+                                    msg + poly_note, True, method, "ok", iteration + solves)
             return stop_and_turn(
                 f"minimum snap still collides in {bad.size} segment(s) after {fixes} insertion(s); "
-                "fell back to stop-and-turn", fixes, iteration, "stop_and_turn")
+                "stops at those segments did not clear it within half of the knots; fell back "
+                "to stop-and-turn", fixes, iteration, "stop_and_turn")
         bad = bad[:budget]
         mids = 0.5 * (ctrl[bad] + ctrl[bad + 1])
         ctrl = np.insert(ctrl, bad + 1, mids, axis=0)
