@@ -46,8 +46,10 @@ is that it interpolates the control points, which is what keeps it out of the
 obstacles. Nothing in the minimum snap QP keeps the curve *between* the points out of
 obstacles, though; the `no repair` rows show what the QP alone gives on these maps (the
 summary counts where it stayed clear). The planner therefore checks the curve and inserts
-midpoints where it collides (Richter, Bry & Roy), falling back to stop-and-turn if that
-fails. Its check uses curve samples about half a cell apart, so the table counts the
+midpoints where it collides (Richter, Bry & Roy); if that runs out, it stops only at the
+segments that still collide (rest-to-rest minimum snap between the stops, still C3), and
+only if that would take more than half of the knots does it fall back to stop-and-turn.
+Its check uses curve samples about half a cell apart, so the table counts the
 denser trajectory samples independently and flags any repaired row where the two
 disagree. The `minimum_snap` and planner rows are built on different knots (column
 `curve knots`: both split long segments, with different piece lengths), so they differ
@@ -55,8 +57,11 @@ even where the repair loop inserted nothing.
 
 **Beyond the paper.** The Moving AI optima are for the bare grid, so those plans use radius
 0: paths touch obstacle corners, and on long queries, above all in the maze with its
-one-cell corridors, minimum snap often cannot be repaired within its budget and the
-planner falls back to a stop-and-turn trajectory (the `min snap used` column). With a
+one-cell corridors, minimum snap often cannot be repaired within its budget; the planner
+then stops at the segments that still collide (the `with stops` column; those trajectories
+took 1.2-2.2 x the stop-and-turn timing in a trial on random512, which itself stops at
+every vertex and turns in place in no time) or, in the maze, mostly falls back to
+stop-and-turn (the rest of the `min snap used` column). With a
 real protection radius (the ROS maps, 0.2 m) smoothing worked on every query of this run.
 The peers use exactly our movement rule (checked on small grids that tell the rules
 apart) and return the same lengths as our A* on every pair, which cross-checks our A*.

@@ -117,9 +117,11 @@ def _body(ctx, files, per_range, records, algos, groups, fig) -> str:
         "scenario's optimal length, `critical / ref` = critical path length / optimal (below "
         "1 is possible: straight segments between critical nodes are any-angle); "
         "`expansions / A*` = per-scenario ratio to A*'s expansions, then the median; `min snap "
-        "used` = plans whose minimum snap trajectory was collision free without the "
-        "stop-and-turn fallback (radius 0 means the paths hug walls, so the curve often cuts "
-        "a corner and is repaired or replaced).",
+        "used` = plans whose minimum snap trajectory was collision free without a fallback, "
+        "`with stops` = plans that needed the last resort before stop-and-turn: stops at the "
+        "segments the midpoint repair could not clear, rest-to-rest minimum snap between them "
+        "(radius 0 means the paths hug walls, so the curve often cuts a corner and is "
+        "repaired or replaced); the rest fell back to stop-and-turn.",
         "",
         "### By optimal length (all maps)",
         "",
@@ -134,11 +136,13 @@ def _body(ctx, files, per_range, records, algos, groups, fig) -> str:
         o = overall(records, a)
         rows.append([ALGORITHM_LABELS[a], o["n"], o["ok"], o["optimal"], o["raw_ratio"],
                      o["raw_ratio_p90"], o["raw_ratio_max"], o["critical_ratio"],
-                     o["exp_ratio"], fmt(o["search_ms"], 2), pct(o["smooth_ok"], o["ok"])])
+                     o["exp_ratio"], fmt(o["search_ms"], 2), pct(o["smooth_ok"], o["ok"]),
+                     pct(o["smooth_stops"], o["ok"])])
     out += ["### Overall", "",
             md_table(["algorithm", "n", "ok", "raw path optimal", "raw / opt median",
                       "raw / opt p90", "raw / opt max", "critical / opt median",
-                      "expansions / A* median", "search ms median", "min snap used"], rows),
+                      "expansions / A* median", "search ms median", "min snap used",
+                      "with stops"], rows),
             ctx.link(fig, "Moving AI medians by optimal length") + "\n"]
     return "\n".join(out)
 

@@ -99,11 +99,12 @@ def run(ctx: BenchContext) -> list[Section]:
         o = overall(records, a)
         rows.append([ALGORITHM_LABELS[a], o["n"], o["ok"], o["raw_ratio"], o["raw_ratio_max"],
                      o["critical_ratio"], o["exp_ratio"], fmt(o["search_ms"], 2),
-                     fmt(o["total_ms"], 1), pct(o["smooth_ok"], o["ok"])])
+                     fmt(o["total_ms"], 1), pct(o["smooth_ok"], o["ok"]),
+                     pct(o["smooth_stops"], o["ok"])])
     out += ["### Overall", "",
             md_table(["algorithm", "n", "ok", "raw / A* median", "raw / A* max",
                       "critical / A* median", "expansions / A* median", "search ms median",
-                      "total ms median", "min snap used"], rows)]
+                      "total ms median", "min snap used", "with stops"], rows)]
     out += [ctx.link(f, f"example plans on {n}") + "\n" for f, n in zip(figs, found)]
     return [Section(KEY, TITLE, "\n".join(out), figs)]
 

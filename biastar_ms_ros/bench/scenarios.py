@@ -54,8 +54,14 @@ def record(result: PlanResult) -> dict[str, Any]:
 
 
 def smooth_ok(rec: dict[str, Any]) -> bool:
-    """The minimum snap trajectory itself was used: collision free, no stop-and-turn fallback."""
-    return rec["status"] == "ok" and rec["collision_free"] and rec["fallback"] != "stop_and_turn"
+    """The minimum snap trajectory itself was used: collision free, no stops, no stop-and-turn."""
+    return (rec["status"] == "ok" and rec["collision_free"]
+            and rec["fallback"] not in ("stops", "stop_and_turn"))
+
+
+def smooth_stops(rec: dict[str, Any]) -> bool:
+    """Minimum snap with stops at the segments the repair could not clear (fallback 'stops')."""
+    return rec["status"] == "ok" and rec["collision_free"] and rec["fallback"] == "stops"
 
 
 @dataclass
@@ -124,7 +130,7 @@ def range_index(length: float, edges: Sequence[float]) -> int:
 
 SUMMARY_HEADERS = ["algorithm", "n", "success", "raw / ref (median)", "raw / ref (p90)",
                    "critical / ref (median)", "expansions / A* (median)", "search ms (median)",
-                   "total ms (median)", "min snap used"]
+                   "total ms (median)", "min snap used", "with stops"]
 
 
 def summary_row(recs: Sequence[dict[str, Any]], algorithm: str) -> list[Any]:
@@ -134,7 +140,8 @@ def summary_row(recs: Sequence[dict[str, Any]], algorithm: str) -> list[Any]:
             median(r["raw_ratio"] for r in ok), quantile((r["raw_ratio"] for r in ok), 0.9),
             median(r["critical_ratio"] for r in ok), median(r["exp_ratio"] for r in ok),
             fmt(median(r["search_ms"] for r in ok), 2), fmt(median(r["total_ms"] for r in ok), 1),
-            pct(sum(smooth_ok(r) for r in ok), len(ok))]
+            pct(sum(smooth_ok(r) for r in ok), len(ok)),
+            pct(sum(smooth_stops(r) for r in ok), len(ok))]
 
 
 def grouped_table(records: Sequence[dict[str, Any]], group: Callable[[dict[str, Any]], Any],
@@ -150,7 +157,7 @@ def grouped_table(records: Sequence[dict[str, Any]], group: Callable[[dict[str, 
             recs = [r for r in sel if r["algorithm"] == a]
             if recs:
                 rows.append([label] + summary_row(recs, a))
-    return md_table([group_header] + SUMMARY_HEADERS, rows, ["l", "l"] + ["r"] * 10)
+    return md_table([group_header] + SUMMARY_HEADERS, rows, ["l", "l"] + ["r"] * 11)
 
 
 def range_groups(edges: Sequence[float], unit: str = "") -> list[tuple[int, str]]:
@@ -173,4 +180,5 @@ def overall(records: Sequence[dict[str, Any]], algorithm: str) -> dict[str, floa
                 search_ms=median(r["search_ms"] for r in ok),
                 total_ms=median(r["total_ms"] for r in ok),
                 smooth_ok=sum(smooth_ok(r) for r in ok),
+                smooth_stops=sum(smooth_stops(r) for r in ok),
                 optimal=sum(1 for r in ok if r["raw_ratio"] <= 1.0 + 1e-4))

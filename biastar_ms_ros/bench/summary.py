@@ -126,8 +126,10 @@ def claims(ctx: BenchContext) -> list[list[str]]:
                      "(median)", "critical nodes shrink but do not close the gap"
                      if o["critical_ratio"] > a["critical_ratio"] + 1e-3 else "gap closed"])
         rows.append(["(beyond the paper) Moving AI: minimum snap trajectory usable "
-                     "(collision free without stop-and-turn fallback)",
-                     f"A* {a['smooth_ok']}/{a['ok']}, optimized {o['smooth_ok']}/{o['ok']}",
+                     "(collision free without a fallback; in brackets: with stops at some "
+                     "knots)",
+                     f"A* {a['smooth_ok']}/{a['ok']} (+{a['smooth_stops']}), optimized "
+                     f"{o['smooth_ok']}/{o['ok']} (+{o['smooth_stops']})",
                      "agrees" if o["smooth_ok"] == o["ok"] else "**partly**: radius 0 paths "
                                                                  "hug walls"])
     ros = ctx.data.get("rosmaps")
