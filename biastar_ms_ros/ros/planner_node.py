@@ -352,12 +352,24 @@ class PlannerNode(Node):
                        f"rejected parameter change: {reason}", {"parameters": names})
 
     def _check_ranges(self, params: list[Parameter]) -> list[Parameter]:
-        """Pre-set callback: rclpy rejects values outside a descriptor's range before the
-        node's own validation runs and says so only to the caller; report them here too."""
+        """Pre-set callback: rclpy rejects read-only parameters, values of the wrong type and
+        values outside a descriptor's range before the node's own validation runs, and says
+        so only to the caller; report them here too (log line + diagnostics).  The list is
+        returned unchanged: rclpy still does the rejecting."""
         for prm in params:
             try:
                 desc = self.describe_parameter(prm.name)
             except Exception:  # undeclared: rclpy reports it
+                continue
+            if desc.read_only:
+                self._reject_parameters([prm], f"{prm.name} is read-only (set it at start-up)")
+                continue
+            given = prm.type_
+            if (not desc.dynamic_typing and desc.type != Parameter.Type.NOT_SET.value
+                    and given != Parameter.Type.NOT_SET and given.value != desc.type):
+                self._reject_parameters(
+                    [prm], f"{prm.name} must be of type {Parameter.Type(desc.type).name}, "
+                           f"got {given.name}")
                 continue
             value = prm.value
             ranges = list(desc.floating_point_range) + list(desc.integer_range)
