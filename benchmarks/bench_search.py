@@ -284,7 +284,12 @@ def main(argv: list[str] | None = None) -> int:
             agg = sum(r[0] for r in rows) / max(sum(r[1] for r in rows), 1) * 1e6
             print(f"  {v:<16} median us/exp {np.median(us):6.2f}   aggregate us/exp {agg:6.2f}"
                   f"   ({len(rows)} queries)")
-    print("all maps:")
+    print("all maps (every query above: Moving AI, random and maze grids):")
+    for v, rows in summary.items():
+        us = [r[0] / max(r[1], 1) * 1e6 for r in rows]
+        agg = sum(r[0] for r in rows) / max(sum(r[1] for r in rows), 1) * 1e6
+        print(f"  {v:<16} median us/exp {np.median(us):6.2f}   aggregate us/exp {agg:6.2f}"
+              f"   ({len(rows)} queries)")
     for v, rows in summary.items():
         big = [r[0] / r[1] * 1e6 for r in rows if r[1] >= 1000]
         print(f"  {v:<16} median us/exp over queries with >= 1000 expansions: "
