@@ -1581,8 +1581,8 @@ def _minimum_snap_with_stops(
                                      max_segment_length_m=None, **options)
                 except (MinSnapError, ValueError):
                     return None
-                if not np.isfinite(p.coefficients).all():
-                    return None
+                if not np.isfinite(p.coefficients).all() or p.num_segments != b - a:
+                    return None  # (the pieces must keep ctrl's segments one to one)
             try:
                 xy, seg = p.sample_by_spacing(max_spacing_m)
             except ValueError:
@@ -1600,10 +1600,12 @@ def _minimum_snap_with_stops(
         hit = np.concatenate([cache[ab][1] for ab in spans])
         if not hit.size:
             pieces = [cache[ab][0] for ab in spans]
+            used = {p.solver_used for p in pieces}
             poly = PiecewisePolynomial(
                 np.concatenate([p.coefficients for p in pieces]),
                 np.concatenate([p.durations for p in pieces]),
-                solver_used=solver, points=ctrl,
+                solver_used="kkt" if "kkt" in used else solver if used - {"none"} else "none",
+                points=ctrl,
                 message=f"rest-to-rest minimum snap over {len(pieces)} piece(s)",
                 info=dict(stops=len(knots) - 2))
             traj, traj_seg = poly._sample_located(sample_period_s)  # handed out: checked too
@@ -1760,7 +1762,7 @@ def smooth_safe(
                        "more solve(s))")
                 if notes:
                     msg += "; " + "; ".join(notes)
-                return SmoothResult(traj, poly, ctrl, fixes, current, "stops",
+                return SmoothResult(traj, poly, ctrl, fixes, poly.solver_used, "stops",
                                     msg + poly_note, True, method, "ok", iteration + solves)
             return stop_and_turn(
                 f"minimum snap still collides in {bad.size} segment(s) after {fixes} insertion(s); "
