@@ -245,6 +245,16 @@ def rss_report(variants: list[str], n: int) -> None:
         print(out.stdout.rstrip() or f"{v}: failed: {out.stderr.strip()[-300:]}")
 
 
+def print_us_per_expansion(summary: dict[str, list]) -> None:
+    """Per variant: median over queries of (time / expansions) and total time / total
+    expansions, in microseconds; ``summary`` maps a variant to (seconds, expansions, ...) rows."""
+    for v, rows in summary.items():
+        us = [r[0] / max(r[1], 1) * 1e6 for r in rows]
+        agg = sum(r[0] for r in rows) / max(sum(r[1] for r in rows), 1) * 1e6
+        print(f"  {v:<16} median us/exp {np.median(us):6.2f}   aggregate us/exp {agg:6.2f}"
+              f"   ({len(rows)} queries)")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer queries, sizes 100 and 500 only")
@@ -279,17 +289,9 @@ def main(argv: list[str] | None = None) -> int:
     print("\n## summary over all queries above")
     if movingai_summary:
         print("Moving AI maps:")
-        for v, rows in movingai_summary.items():
-            us = [r[0] / max(r[1], 1) * 1e6 for r in rows]
-            agg = sum(r[0] for r in rows) / max(sum(r[1] for r in rows), 1) * 1e6
-            print(f"  {v:<16} median us/exp {np.median(us):6.2f}   aggregate us/exp {agg:6.2f}"
-                  f"   ({len(rows)} queries)")
+        print_us_per_expansion(movingai_summary)
     print("all maps (every query above: Moving AI, random and maze grids):")
-    for v, rows in summary.items():
-        us = [r[0] / max(r[1], 1) * 1e6 for r in rows]
-        agg = sum(r[0] for r in rows) / max(sum(r[1] for r in rows), 1) * 1e6
-        print(f"  {v:<16} median us/exp {np.median(us):6.2f}   aggregate us/exp {agg:6.2f}"
-              f"   ({len(rows)} queries)")
+    print_us_per_expansion(summary)
     for v, rows in summary.items():
         big = [r[0] / r[1] * 1e6 for r in rows if r[1] >= 1000]
         print(f"  {v:<16} median us/exp over queries with >= 1000 expansions: "
