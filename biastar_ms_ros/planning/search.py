@@ -22,8 +22,11 @@ Implementation notes (pure Python + numpy, tuned for CPython):
   buffer is a Python list up to 2^22 padded cells (a list subscript costs a fraction of an
   ``array('d')`` one), ``array('d')`` above: a huge list is traversed by every full cyclic-GC
   pass (~0.3 s for a 4000 x 4000 map here) and holds a float object per touched cell.  The
-  search loops allocate no GC-tracked objects, so they never trigger a collection
-  themselves.  Closed nodes are also recorded in expansion order (for the mask and the reset).
+  shared and bidirectional loops allocate no GC-tracked objects; the Euclidean A* loop's
+  tuple entries are tracked but hold only numbers, so the collector untracks them on its
+  first young-generation pass (with ``gc.disable()`` the Moving AI timings did not change
+  measurably).  Closed nodes are also recorded in expansion order (for the mask and the
+  reset).
 * Heap entries are Python ints ``floor(key * 2^32) << key_shift | index`` in ``heapq`` with
   lazy deletion: one int comparison per heap step instead of a tuple comparison.  Only the
   PRIORITY is quantised (to 2^-32 in key units: cells for the linear keys, log-cells for the
