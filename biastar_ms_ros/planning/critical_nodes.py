@@ -75,6 +75,13 @@ def _check(should_stop: StopFn) -> None:
 # call overhead); longer ones use the vectorised version, whose fixed cost (~20 numpy calls) equals
 # a walk of roughly 100-150 cells (measured with benchmarks/bench_critical_nodes.py).
 _PY_WALK_MAX = 96
+# The paper pass tests this many targets per anchor one by one before switching to windows of
+# visible_from: a window's numpy set-up costs more than the early-exit walks on real paths.
+# 8 -> 128 took benchmarks/bench_critical_nodes.py's 'paper' column from 3.0-3.4 to 0.5-0.7 ms
+# on the ~100-cell paths, 8.7-12.0 to 5.7-5.8 ms on Berlin (282-356 cells), 15-18 to 3.3 ms on
+# random512 (~520 cells) and 14.3 to 5 ms on the 1001-cell maze paths; the mean over 30
+# tb3_sandbox plans (0.2 m radius) went from 1.6 to 0.34 ms.
+_FIRST_WALKS = 128
 # Box radii (cells) of the extra shadow filters in the exact farthest-visible search.
 _SHADOW_RADII = (3, 8, 20, 48)
 
@@ -326,14 +333,15 @@ def critical_stats(raw: np.ndarray, critical: np.ndarray, method: str = "") -> C
 def _first_blocked(blocked: np.ndarray, anchor: Cell, targets: np.ndarray) -> int:
     """Index of the first target NOT visible from ``anchor`` (len(targets) if all are visible).
 
-    The first few targets are tested one by one with the early-exit walk (cheap when the path turns
-    soon, e.g. in corridors), then growing windows (16, 32, ...) with :func:`visible_from`, so the
-    cost stays proportional to the part of the path actually walked.
+    The first ``_FIRST_WALKS`` targets are tested one by one with the early-exit test of
+    :func:`line_of_sight` (a pure Python walk up to ``_PY_WALK_MAX`` cells), then growing
+    windows (16, 32, ...) with :func:`visible_from`, so the cost stays proportional to the
+    part of the path actually walked.
     """
     n = len(targets)
     a = (int(anchor[0]), int(anchor[1]))
     start = 0
-    while start < min(n, 8):
+    while start < min(n, _FIRST_WALKS):
         if not line_of_sight(blocked, a, (int(targets[start][0]), int(targets[start][1]))):
             return start
         start += 1
