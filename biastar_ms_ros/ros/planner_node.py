@@ -81,8 +81,11 @@ POSE_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
 _OK, _WARN, _ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
 #: GIL switch interval (s) set for the process, so the planning thread does not starve the
-#: executor threads (CPython's default is 5 ms).
-GIL_SWITCH_INTERVAL_S = 0.001
+#: executor threads (CPython's default is 5 ms).  1 ms was enough on a pyenv 3.11.7 build, but
+#: on Debian's 3.11.2 (the interpreter scripts/env.sh now picks) soak_node at 20 Hz had 8-10 %
+#: of goals superseded by bursts and goal -> path p90 27-100 ms; at 0.2 ms: none superseded in
+#: 1000 goals, latency median 15.7 ms, p90 19 ms, planning time unchanged (7.1 ms median).
+GIL_SWITCH_INTERVAL_S = 0.0002
 
 #: Times a request is planned again when the map or the parameters change while it runs.
 MAX_REPLANS = 3
