@@ -267,8 +267,8 @@ class SearchGrid:
     """
 
     __slots__ = ("height", "width", "padded_width", "size", "blocked", "move_bits",
-                 "move_table", "straight_table", "diagonal_table", "key_shift", "_pool",
-                 "_landmarks", "_lm_lock")
+                 "move_table", "straight_table", "diagonal_table", "move_bit", "key_shift",
+                 "_pool", "_landmarks", "_lm_lock")
 
     def __init__(self, blocked: np.ndarray) -> None:
         blocked = np.asarray(blocked)
@@ -285,6 +285,7 @@ class SearchGrid:
         self.move_bits = self._move_bits(b)
         self.move_table = self._move_table(self.padded_width)
         self.straight_table, self.diagonal_table = self._split_tables(self.move_table)
+        self.move_bit = {dr * self.padded_width + dc: 1 << k for k, (dr, dc) in enumerate(_MOVES)}
         self.key_shift = self.size.bit_length()
         self._pool: list[MutableSequence[float]] = []
         self._landmarks: tuple[array, ...] = ()
@@ -423,12 +424,13 @@ class _Closed:
     expansions) moves them into an ``array('q')``, so a million closed nodes cost 8 MB rather
     than a Python int apiece."""
 
-    __slots__ = ("recent", "done", "append")
+    __slots__ = ("recent", "done", "append", "_array")
 
     def __init__(self, size: int) -> None:
         self.recent: list[int] = []
         self.done = array("q")
         self.append = self.recent.append
+        self._array: np.ndarray | None = None
 
     def flush(self) -> None:
         if self.recent:
@@ -436,9 +438,13 @@ class _Closed:
             self.recent.clear()
 
     def indices(self) -> np.ndarray:
-        """int64 array of the flat indices closed so far."""
+        """int64 array of the flat indices closed so far (kept until more are closed; do not
+        modify it)."""
         self.flush()
-        return np.array(self.done, dtype=np.int64)
+        if self._array is None or len(self._array) != len(self.done):
+            self._array = np.frombuffer(self.done, dtype=np.int64).copy() if self.done \
+                else np.zeros(0, dtype=np.int64)
+        return self._array
 
 
 def _select_landmarks(sg: SearchGrid, k: int, have: tuple[array, ...]) -> tuple[array, ...]:
@@ -571,8 +577,7 @@ def _walk_back(sg: SearchGrid, g: MutableSequence[float], node: int,
     diag = 0
     # Paths mostly go on straight, so the previous step's move is tried first; its bit in
     # v's move byte must be set (a bit-exact g match alone could be a corner-cutting diagonal).
-    wp = sg.padded_width
-    move_bit = {dr * wp + dc: 1 << k for k, (dr, dc) in enumerate(_MOVES)}
+    move_bit = sg.move_bit
     d, cost, bit = 0, 1.0, 0
     while v != root:
         w = v + d
@@ -778,8 +783,9 @@ def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bo
 
         padded = np.zeros(sg.size, dtype=bool)
         for rec in (rec_f, rec_b):
-            padded[rec.indices()] = True
-        mask = padded.reshape(sg.height + 2, sg.padded_width)[1:-1, 1:-1].copy()
+            if rec.done or rec.recent:
+                padded[rec.indices()] = True
+        mask = padded.reshape(sg.height + 2, sg.padded_width)[1:-1, 1:-1]  # a view, no copy
         return SearchResult(status=status, path=path, length_cells=length,
                             expanded=n_f + n_b, expanded_forward=n_f, expanded_backward=n_b,
                             expanded_mask=mask, meeting_cell=meeting_cell, message=message)
