@@ -659,13 +659,28 @@ def test_cached_tables_are_not_shared_mutable_state():
 
 
 def test_osqp_is_created_with_its_own_default_algebra():
-    osqp = pytest.importorskip("osqp")
-    if ms._osqp_legacy(osqp):
-        pytest.skip("osqp 0.6 has no algebra selection")
+    import osqp  # a hard dependency (requirements.txt pins 1.x)
     from osqp import interface
 
+    assert not ms._osqp_legacy(osqp)
     assert ms._osqp_algebra() == interface.default_algebra()
     assert ms._new_osqp(osqp).algebra == interface.default_algebra()
+
+
+def test_legacy_osqp_is_created_without_an_algebra():
+    """osqp 0.6 (e.g. a distribution package) has no ``algebra`` keyword: not passed."""
+    calls = []
+
+    class Legacy:  # stands in for the osqp 0.6 module
+        __version__ = "0.6.7"
+
+        @staticmethod
+        def OSQP(**kwargs):
+            calls.append(kwargs)
+            return "solver"
+
+    assert ms._osqp_legacy(Legacy)
+    assert ms._new_osqp(Legacy) == "solver" and calls == [{}]
 
 
 def test_sample_matches_evaluate_for_every_derivative():
