@@ -884,19 +884,21 @@ def _astar_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, g: MutableSequenc
     ``rec`` records the closed nodes in order; ``heap`` (empty on entry) gets packed int
     entries ``floor(key * 2^32) << shift | v``; stale ones (v already closed) are skipped.
 
+    Used for the keys the Euclidean hot path does not take (A* with landmarks or with the
+    exponential weighting, study variants), so it calls :meth:`KeyRule.key` and
+    :func:`_lm_h` rather than inlining them as the bidirectional loop does.
+
     Returns (status, message, expansions).
     """
     heappush, heappop = heapq.heappush, heapq.heappop
-    hypot, log, exp, floor = math.hypot, math.log, math.exp, math.floor
+    hypot, floor = math.hypot, math.floor
+    key = rule.key
     Q = _KEY_SCALE
     wp = sg.padded_width
     bits, table = sg.move_bits, sg.move_table
     shift = sg.key_shift
     imask = (1 << shift) - 1
-    linear = rule.kind == "linear"
-    w, scale = rule.weight, rule.scale
     tr, tc = divmod(t, wp)
-    lm_t = [(d, d[t]) for d in lm]
     g[s] = _ROOT_G
     heap.append(s)  # alone in the heap: its key does not matter
     closed_append = rec.append
@@ -927,17 +929,9 @@ def _astar_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, g: MutableSequenc
             if ng < g[v]:
                 g[v] = ng
                 h = hypot(ar + dr, ac + dc)
-                if lm_t:  # differential heuristic (landmarks=K)
-                    for dl, dt in lm_t:
-                        x = abs(dl[v] - dt)
-                        if x > h:
-                            h = x
-                if linear:
-                    k = ng + w * h
-                else:  # log(g + h e^(h*scale)), overflow-free; see KeyRule
-                    e = h * scale
-                    k = log(ng + h * exp(e)) if e < _EXP_LIMIT else e + log(h)
-                heappush(heap, floor(k * Q) << shift | v)
+                if lm:  # differential heuristic (landmarks=K)
+                    h = _lm_h(lm, v, t, h)
+                heappush(heap, floor(key(ng, h) * Q) << shift | v)
     return "no_path", "search space exhausted", n
 
 
@@ -1062,6 +1056,7 @@ def _bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, ex
                         x = abs(dl[v] - dt)
                         if x > h:
                             h = x
+                # KeyRule.key and _lm_h inlined (this is the paper's search, the hot path)
                 if linear:
                     k = ng + w * h
                 else:  # log(g + h e^(h*scale)), overflow-free; see KeyRule
