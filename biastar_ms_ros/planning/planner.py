@@ -274,7 +274,8 @@ class Planner:
 
         # Stage 1: search.
         t = time.perf_counter()
-        remaining = cfg.time_limit_s - (t - t0)
+        deadline = t0 + cfg.time_limit_s  # the whole plan's budget (search + critical nodes)
+        remaining = deadline - t
         if remaining <= 0:
             return replace(res, status="timeout", message="time limit reached before the search")
         algorithm = cfg.algorithm
@@ -297,7 +298,6 @@ class Planner:
         # Stage 2: critical node retention (interruptible: cancellation and the time limit are
         # polled once per anchor / string-pulling move).
         t = time.perf_counter()
-        deadline = t0 + cfg.time_limit_s
 
         def should_stop() -> bool:
             return _cancelled(cancel) or time.perf_counter() >= deadline
