@@ -274,7 +274,7 @@ class PlannerNode(Node):
         self._stopping = False
         self._odom_frames_warned: set[str] = set()
 
-        self.add_pre_set_parameters_callback(self._check_ranges)
+        self.add_pre_set_parameters_callback(self._report_rclpy_rejections)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
@@ -354,7 +354,7 @@ class PlannerNode(Node):
         self._diagnose("parameters", _ERROR, "invalid_input",
                        f"rejected parameter change: {reason}", {"parameters": names})
 
-    def _check_ranges(self, params: list[Parameter]) -> list[Parameter]:
+    def _report_rclpy_rejections(self, params: list[Parameter]) -> list[Parameter]:
         """Pre-set callback: rclpy rejects read-only parameters, values of the wrong type and
         values outside a descriptor's range before the node's own validation runs, and says
         so only to the caller; report them here too (log line + diagnostics).  The list is
