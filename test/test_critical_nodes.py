@@ -14,6 +14,8 @@ arithmetic:
 from __future__ import annotations
 
 import math
+import threading
+import time
 from collections import deque
 
 import numpy as np
@@ -34,7 +36,8 @@ from biastar_ms_ros.planning.critical_nodes import (
     theta_pull,
     visible_from,
 )
-from biastar_ms_ros.planning.grid import step_allowed
+from biastar_ms_ros.planning.grid import GridMap, step_allowed
+from biastar_ms_ros.planning.planner import Planner, PlannerConfig
 
 SUBSEQUENCE_METHODS = ("paper", "paper_literal", "farthest", "fixed_point")
 MOVES = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if dr or dc]
@@ -698,8 +701,6 @@ def test_should_stop_interrupts_every_method(method):
 
 
 def _serpentine_grid():
-    from biastar_ms_ros.planning.grid import GridMap
-
     blocked, path = serpentine()
     data = np.where(blocked, 100, 0).astype(np.int8)
     grid = GridMap(width=blocked.shape[1], height=blocked.shape[0], resolution=1.0, data=data)
@@ -710,10 +711,6 @@ def _serpentine_grid():
 
 @pytest.mark.parametrize("method", ["paper", "theta"])
 def test_planner_cancel_reaches_the_critical_node_stage(monkeypatch, method):
-    import threading
-
-    from biastar_ms_ros.planning.planner import Planner, PlannerConfig
-
     grid, start, goal = _serpentine_grid()
     planner = Planner(PlannerConfig(robot_radius_m=0.0, critical_method=method))
     assert planner.plan(grid, start, goal).status == "ok"
@@ -732,10 +729,6 @@ def test_planner_cancel_reaches_the_critical_node_stage(monkeypatch, method):
 
 
 def test_planner_time_limit_covers_the_critical_node_stage(monkeypatch):
-    import time
-
-    from biastar_ms_ros.planning.planner import Planner, PlannerConfig
-
     grid, start, goal = _serpentine_grid()
     planner = Planner(PlannerConfig(robot_radius_m=0.0, critical_method="theta",
                                     time_limit_s=0.5))
