@@ -21,6 +21,8 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- Compiled hot loops (numba nopython kernels). -->
+  <exec_depend>python3-numba</exec_depend>
   <!-- Figures: the demo PNG, the PNG option of biastar-plan, the benchmark report. -->
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- rosdep key from rosdistro's python.yaml (pip: osqp); Ubuntu 24.04 has no apt package. -->

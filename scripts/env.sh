@@ -4,7 +4,7 @@
 set -euo pipefail
 REPO_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="$REPO_ROOT/.venv"
-REQ_FILES=("$REPO_ROOT/requirements.txt" "$REPO_ROOT/requirements-dev.txt")
+REQ_FILES=("$REPO_ROOT/requirements.txt" "$REPO_ROOT/requirements-bench.txt" "$REPO_ROOT/requirements-dev.txt")
 
 # Interpreter: $PYTHON if set; else the distribution's /usr/bin/python3 (what an apt install of
 # ROS uses, and built with PGO + LTO: the search loops run ~25 % faster on Debian 12's 3.11.2
