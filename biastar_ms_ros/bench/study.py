@@ -550,7 +550,7 @@ def body(result: StudyResult, figure: Path | None = None, ctx: BenchContext | No
         f"cells; {n_sc} scenarios: per map up to {result.n_long} of the LONG HALF (optimal "
         f"length ≥ the map's median) and up to {result.per_range} per optimal-length range, "
         "evenly spaced in the `.scen` file (deterministic). Each scenario is searched by every "
-        "variant (one search loop, `planning/search.py`) and its raw path reduced by both "
+        "variant (one search loop, `planning/search/`) and its raw path reduced by both "
         "critical node methods (`paper`, `theta`); no smoothing. Ratios are per scenario, then "
         "the median: `expansions / A*` = expansions of both directions / optimal A*'s, "
         "`critical / opt` = critical polyline length / the `.scen` optimal 8-connected length "

@@ -31,10 +31,13 @@ DEFAULT_OCCUPIED_THRESHOLD = 65
 
 SQRT2 = math.sqrt(2.0)
 
-#: The 8 moves as (d_row, d_col, cost_in_cells).
+#: The 8 moves as (d_row, d_col, cost_in_cells): the four straight moves, then the four
+#: diagonal ones. The search uses this table (bit k of a cell's legal-move byte is move k)
+#: and this order: it tries predecessors and relaxes neighbours in it, so the order is part
+#: of its tie-breaking.
 MOVES: tuple[tuple[int, int, float], ...] = (
-    (0, 1, 1.0), (1, 0, 1.0), (0, -1, 1.0), (-1, 0, 1.0),
-    (1, 1, SQRT2), (1, -1, SQRT2), (-1, 1, SQRT2), (-1, -1, SQRT2),
+    (-1, 0, 1.0), (1, 0, 1.0), (0, -1, 1.0), (0, 1, 1.0),
+    (-1, -1, SQRT2), (-1, 1, SQRT2), (1, -1, SQRT2), (1, 1, SQRT2),
 )
 
 

@@ -23,10 +23,11 @@ from .grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap, InflatedGrid, cell_path_l
 from .min_snap import smooth_safe
 from .trajectory import Limits, Trajectory, trajectory_metrics
 
-ALGORITHMS = ("astar", "bidirectional", "optimized", "balanced")
-HEURISTICS = ("auto", "exp", "weighted", "normalized_exp", "euclidean")
-HEURISTIC_TARGETS = ("auto", "current", "end")
-STOP_RULES = ("paper", "exact")
+# The search's names (one list, in search/__init__.py) plus the planner's preset and 'auto'.
+ALGORITHMS = srch.ALGORITHMS + ("balanced",)
+HEURISTICS = ("auto",) + srch.HEURISTICS
+HEURISTIC_TARGETS = ("auto",) + srch.TARGETS
+STOP_RULES = srch.STOP_RULES
 CRITICAL_METHODS = ("paper", "paper_literal", "farthest", "fixed_point", "theta", "none")
 SMOOTHERS = ("minimum_snap", "bezier", "none")
 QP_SOLVERS = ("osqp", "kkt")
@@ -108,12 +109,8 @@ class PlannerConfig:
             positive(name)
         for name in ("robot_radius_m", "tolerance_m"):
             positive(name, allow_zero=True)
-        if not (isinstance(self.weight, (int, float)) and math.isfinite(self.weight)
-                and self.weight >= 1.0):
-            errors.append(f"weight must be a finite number >= 1, got {self.weight!r}")
-        if not (isinstance(self.landmarks, int) and not isinstance(self.landmarks, bool)
-                and 0 <= self.landmarks <= 64):
-            errors.append(f"landmarks must be an integer in 0..64, got {self.landmarks!r}")
+        errors += [e for e in (srch.weight_error(self.weight),
+                               srch.landmarks_error(self.landmarks)) if e]
         if not (isinstance(self.occupied_threshold, int) and 1 <= self.occupied_threshold <= 100):
             errors.append(f"occupied_threshold must be an integer in 1..100, "
                           f"got {self.occupied_threshold!r}")

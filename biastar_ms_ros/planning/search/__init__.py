@@ -1,0 +1,389 @@
+"""Grid search stage of BiA*-MS: A*, bidirectional A* and the paper's optimized bidirectional A*.
+
+Everything here works in CELL units on a boolean ``blocked`` grid of shape (H, W) indexed
+``[row, col]`` (True = not traversable).  There is no notion of metres or frames in this module.
+
+Movement rule (same as ``grid.py`` and the Moving AI benchmarks): 8-connected, cost 1 for a
+straight step and sqrt(2) for a diagonal step, NO corner cutting -- a diagonal step needs both
+side cells free.
+
+Implementation notes (pure Python + numpy, tuned for CPython):
+
+* :class:`SearchGrid` is built once per map.  Cells are flat indices into a grid PADDED with a
+  one-cell blocked border, so the inner loop never checks bounds.  For every cell a byte holds
+  the 8-bit set of legal moves (neighbour free, and for a diagonal both side cells free); a
+  256-entry table maps that byte to a tuple of ``(index_delta, cost, d_row, d_col)`` so the
+  inner loop touches no blocked mask at all and never tests corner cutting.
+* Per-search state is flat, one ``g`` buffer per direction (pooled per SearchGrid and reset
+  after each search in O(nodes touched)): ``g[v]`` is the cost-so-far in cells, +inf = not
+  reached, and it is NEGATED when v is closed, so "closed" needs no separate array and a
+  closed node never passes the relaxation test ``g(u) + cost < g[v]`` (a search root starts
+  at g = 5e-324, not 0, so that its negation is negative too; 5e-324 + cost == cost).  The
+  buffer is a Python list up to 2^22 padded cells (a list subscript costs a fraction of an
+  ``array('d')`` one), ``array('d')`` above: a huge list is traversed by every full cyclic-GC
+  pass (~0.3 s for a 4000 x 4000 map here) and holds a float object per touched cell.  The
+  shared and bidirectional loops allocate no GC-tracked objects; the Euclidean A* loop's
+  tuple entries are tracked but hold only numbers, so the collector untracks them on its
+  first young-generation pass (with ``gc.disable()`` the Moving AI timings did not change
+  measurably).  Closed nodes are also recorded in expansion order (for the mask and the
+  reset).
+* Heap entries are Python ints ``floor(key * 2^32) << key_shift | index`` in ``heapq`` with
+  lazy deletion: one int comparison per heap step instead of a tuple comparison.  Only the
+  PRIORITY is quantised (to 2^-32 in key units: cells for the linear keys, log-cells for the
+  exponential ones); g stays an exact double, and ties within a quantum are broken by the
+  smaller index.  Two keys closer than 2^-32 may pop in either order, so A* lengths can
+  exceed the optimum by such amounts only (the tests check 1e-9 against an independent
+  Dijkstra and the Moving AI optima to their printed precision).
+* Exception, the hot path: unidirectional A* with a linear key and the Euclidean heuristic
+  (plain and weighted A*, :func:`_astar_euclid_loop`) pushes tuples ``(f, index, d_row,
+  d_col)`` with the exact double f, and takes the straight and diagonal moves from separate
+  tables, and each entry carries the moves worth relaxing given the node's parent
+  (:data:`_KEEP`: a move to a cell the parent reached in one move can never improve it, which
+  is about half of them).  Measured on the Moving AI maps that is about 20 % less time per
+  expansion than the shared loop, with the same expansions up to tie order.
+* There are no per-node objects and no parent arrays: a path is rebuilt by walking
+  from a node to a closed neighbour ``w`` with ``g(w) + cost(w, v) == g(v)`` (bit-exact,
+  because ``g(v)`` was computed as exactly that sum by a closed node whose g never changes
+  again).
+
+Algorithms (``algorithm=``):
+
+* ``astar``: forward A*, Euclidean heuristic toward the goal; optimal with ``heuristic='none'``.
+* ``bidirectional``: forward from S and backward from T, one expansion each in turn, Euclidean
+  heuristic toward the far end (T for forward, S for backward) by default.
+* ``optimized`` (default): the paper's Algorithm 1 with eq. 9-10, f = g + e^h * h, where h is
+  the Euclidean distance in cells to the CURRENT node of the opposite search (the node it
+  expanded most recently, eq. 5 and 7); ``target='end'`` gives the front-to-end variant.
+
+Base heuristic (``landmarks=``): the Euclidean distance in cells by default.  With
+``landmarks=K > 0`` it is the differential ("landmark", ALT) heuristic
+``h(v, t) = max(euclid(v, t), max_L |d(L, v) - d(L, t)|)`` over K landmark cells L whose
+exact grid distances d(L, .) are computed once per :class:`SearchGrid` (see
+:meth:`SearchGrid.landmark_distances`).  Each term is a lower bound on the grid distance and
+consistent (triangle inequality), so the maximum is admissible and consistent too: A* with
+``heuristic='none'`` stays optimal and weighted A* keeps its bound w.  It knows about walls
+(the far side of a lake, a maze's dead ends) where the Euclidean distance does not, so the
+inflated keys stop filling those heuristic depressions.  The weighting (``heuristic=``) is
+applied on top of it in the same loops.
+
+Stop rules for the two bidirectional algorithms (``stop_rule=``):
+
+* ``paper``: stop when a node just closed by one search is already closed by the other
+  (Algorithm 1 lines 7 and 24); the path is S -> meeting node -> T.
+* ``exact``: keep the best meeting cost ``mu = min g_F(v) + g_B(v)`` over nodes reached by both
+  searches and stop once ``mu <= min key`` of either open list.  With an admissible key
+  (``heuristic='none'`` and ``target='end'``) this returns an optimal path (Goldberg &
+  Harrelson's symmetric bidirectional A* criterion).  With inflated keys or
+  ``target='current'`` the keys are not lower bounds, so the rule is only "do not stop at the
+  first touch"; there is no optimality guarantee.
+
+Deviation from Algorithm 1, on purpose: lines 11-20 / 28-37 overwrite g and the parent of every
+not-yet-closed neighbour even when the new g is WORSE, and re-insert closed nodes.  We do what
+the pseudo-code means: a neighbour's g (and implicitly its parent) is updated, and it is pushed
+with a new key, only when its g strictly improves; closed nodes are final (never reopened).
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from array import array
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+__all__ = [
+    "ALGORITHMS",
+    "HEURISTICS",
+    "HEURISTIC_ALIASES",
+    "MAX_LANDMARKS",
+    "TARGETS",
+    "STOP_RULES",
+    "KeyRule",
+    "SearchGrid",
+    "SearchResult",
+    "path_length_cells",
+    "landmarks_error",
+    "search",
+    "weight_error",
+]
+
+# THE lists of names (the planner, the CLI and the node import them from here; the planner
+# adds its presets and 'auto' on top).
+ALGORITHMS: tuple[str, ...] = ("astar", "bidirectional", "optimized")
+HEURISTICS: tuple[str, ...] = ("exp", "weighted", "normalized_exp", "euclidean")
+#: Other spellings :func:`search` accepts for ``heuristic='euclidean'`` (f = g + h).
+HEURISTIC_ALIASES: dict[str, str] = {"none": "euclidean", "plain": "euclidean"}
+TARGETS: tuple[str, ...] = ("current", "end")
+STOP_RULES: tuple[str, ...] = ("paper", "exact")
+#: Largest number of landmarks (differential heuristic) a search grid sets up.
+MAX_LANDMARKS = 64
+
+
+def weight_error(weight: object) -> str:
+    """Why ``weight`` (the constant w of ``heuristic='weighted'``, f = g + w h) is not valid,
+    or "" when it is: a finite number >= 1 (w < 1 would deflate h, for which no search here
+    is meant; w = 1 is plain A*)."""
+    if isinstance(weight, bool) or not isinstance(weight, (int, float, np.integer, np.floating)):
+        return f"weight must be a finite number >= 1, got {weight!r}"
+    if not (math.isfinite(float(weight)) and float(weight) >= 1.0):
+        return f"weight must be a finite number >= 1, got {weight!r}"
+    return ""
+
+
+def landmarks_error(landmarks: object) -> str:
+    """Why ``landmarks`` (K of the differential heuristic) is not valid, or "" when it is: an
+    integer in 0..MAX_LANDMARKS."""
+    if isinstance(landmarks, (bool, np.bool_)) or not isinstance(landmarks, (int, np.integer)) \
+            or not 0 <= landmarks <= MAX_LANDMARKS:
+        return f"landmarks must be an integer in 0..{MAX_LANDMARKS}, got {landmarks!r}"
+    return ""
+
+
+from ..grid import cell_path_length  # noqa: E402  (after the names: keys.py imports them)
+from .astar import astar_euclid_loop, astar_loop  # noqa: E402
+from .bidirectional import bidir_loop  # noqa: E402
+from .budget import cancel_fn  # noqa: E402
+from .keys import KeyRule  # noqa: E402
+from .search_grid import SQRT2, SearchGrid, _Closed, _walk_back  # noqa: E402
+
+_INF = math.inf
+
+
+def _empty_path() -> np.ndarray:
+    return np.zeros((0, 2), dtype=np.int64)
+
+
+@dataclass
+class SearchResult:
+    """Outcome of :func:`search`.
+
+    Attributes:
+        status: 'ok', 'no_path', 'timeout', 'cancelled' or 'invalid_input'.
+        path: int (N, 2) array of (row, col), start..goal inclusive; (0, 2) when no path.
+        length_cells: path length in cells (sum of 1 / sqrt(2) steps); inf when no path.
+        expanded: expansions (closed nodes) of both searches together; a node closed by both
+            directions counts twice.
+        expanded_forward, expanded_backward: per direction (backward is 0 for ``astar``).
+        expanded_mask: bool (H, W), True where any search closed the cell.
+        meeting_cell: (row, col) where the half-paths join (bidirectional), else None.
+        message: human-readable detail.
+        elapsed_s: wall time of the search in seconds.
+    """
+
+    status: str
+    path: np.ndarray = field(default_factory=_empty_path)
+    length_cells: float = _INF
+    expanded: int = 0
+    expanded_forward: int = 0
+    expanded_backward: int = 0
+    expanded_mask: np.ndarray | None = None
+    meeting_cell: tuple[int, int] | None = None
+    message: str = ""
+    elapsed_s: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+def path_length_cells(path: np.ndarray) -> float:
+    """Length in cells of an (N, 2) cell path: sum of Euclidean step lengths (1 or sqrt(2)).
+    The same function as :func:`~biastar_ms_ros.planning.grid.cell_path_length`."""
+    return cell_path_length(path)
+
+
+
+def _as_cell(x: object) -> tuple[int, int] | None:
+    try:
+        r, c = x  # type: ignore[misc]
+        if isinstance(r, (bool, np.bool_)) or isinstance(c, (bool, np.bool_)):
+            return None
+        if int(r) != r or int(c) != c:
+            return None
+        return int(r), int(c)
+    except (TypeError, ValueError):
+        return None
+
+
+
+def search(
+    sgrid: SearchGrid,
+    start: tuple[int, int],
+    goal: tuple[int, int],
+    algorithm: str = "optimized",
+    heuristic: str | None = None,
+    weight: float = 1.0,
+    target: str | None = None,
+    stop_rule: str = "paper",
+    time_limit_s: float | None = None,
+    cancel: Callable[[], bool] | threading.Event | None = None,
+    labels: np.ndarray | None = None,
+    landmarks: int = 0,
+) -> SearchResult:
+    """Plan a cell path from ``start`` to ``goal`` (both (row, col)) on ``sgrid``.
+
+    Args:
+        sgrid: precomputed :class:`SearchGrid` of the map.
+        start, goal: cells (row, col).  Outside the map or blocked -> status 'invalid_input'
+            (the planner reports the specific reason before calling this).
+        algorithm: 'astar', 'bidirectional' or 'optimized' (default, the paper's).
+        heuristic: key weighting, see :class:`KeyRule`: 'exp' (paper), 'weighted' (constant
+            ``weight``), 'normalized_exp' (h0 = start-goal distance), 'euclidean' (aliases
+            'none', 'plain': f = g + h).  None = the algorithm's default: 'exp' for optimized,
+            'euclidean' for astar and bidirectional.  An explicit value is honoured by every
+            algorithm (e.g. astar + 'weighted' = weighted A*, astar + 'exp' = the paper's
+            weighting in a unidirectional search).
+        weight: w for heuristic='weighted', a finite number >= 1 (:func:`weight_error`).
+        target: heuristic target of the bidirectional searches: 'current' = the opposite
+            search's most recently expanded node (paper eq. 5/7), 'end' = T for forward and S
+            for backward.  None = 'current' for optimized, 'end' for bidirectional.  astar
+            always aims at the goal.
+        stop_rule: 'paper' or 'exact' (see module docstring); ignored by astar, which stops when
+            the goal is expanded.
+        time_limit_s: wall-clock budget in seconds; checked before the first expansion and
+            every 1024 expansions -> status 'timeout'.
+        cancel: callable returning True, or a threading.Event, checked at the same points ->
+            status 'cancelled'.
+        labels: optional int (H, W) connected-component labels (0 = blocked); different labels
+            of start and goal -> 'no_path' without searching.
+        landmarks: 0 (default) = Euclidean heuristic; K in 1..MAX_LANDMARKS = differential
+            heuristic over K
+            landmarks (see the module docstring; the first call on a ``sgrid`` pays for K
+            Dijkstra passes over the map, later calls reuse them).
+
+    Returns:
+        :class:`SearchResult`.  start == goal returns a one-node path immediately.
+    """
+    t0 = time.perf_counter()
+
+    def fail(status: str, message: str) -> SearchResult:
+        return SearchResult(status=status, message=message,
+                            expanded_mask=np.zeros((sgrid.height, sgrid.width), dtype=bool),
+                            elapsed_s=time.perf_counter() - t0)
+
+    # ---- parameters ----------------------------------------------------------------------
+    if algorithm not in ALGORITHMS:
+        return fail("invalid_input",
+                    f"unknown algorithm {algorithm!r}; expected one of {ALGORITHMS}")
+    if heuristic is None:
+        heuristic = "exp" if algorithm == "optimized" else "euclidean"
+    heuristic = HEURISTIC_ALIASES.get(heuristic, heuristic)
+    if heuristic not in HEURISTICS:
+        return fail("invalid_input",
+                    f"unknown heuristic {heuristic!r}; expected one of {HEURISTICS}")
+    if target is None:
+        target = "current" if algorithm == "optimized" else "end"
+    if target not in TARGETS:
+        return fail("invalid_input", f"unknown target {target!r}; expected one of {TARGETS}")
+    if stop_rule not in STOP_RULES:
+        return fail("invalid_input",
+                    f"unknown stop_rule {stop_rule!r}; expected one of {STOP_RULES}")
+    problem = weight_error(weight) or landmarks_error(landmarks)
+    if problem:
+        return fail("invalid_input", problem)
+    weight = float(weight)
+    try:
+        poll = cancel_fn(cancel)
+    except TypeError as exc:
+        return fail("invalid_input", str(exc))
+
+    # ---- cells ---------------------------------------------------------------------------
+    s_cell, t_cell = _as_cell(start), _as_cell(goal)
+    for name, cell in (("start", s_cell), ("goal", t_cell)):
+        raw = start if name == "start" else goal
+        if cell is None:
+            return fail("invalid_input", f"{name} must be a (row, col) pair of ints, got {raw!r}")
+        r, c = cell
+        if not (0 <= r < sgrid.height and 0 <= c < sgrid.width):
+            return fail("invalid_input",
+                        f"{name} {cell} is outside the {sgrid.height} x {sgrid.width} grid")
+        if sgrid.blocked[r, c]:
+            return fail("invalid_input", f"{name} {cell} is blocked")
+    assert s_cell is not None and t_cell is not None
+    if s_cell == t_cell:
+        return SearchResult(status="ok", path=np.array([s_cell], dtype=np.int64), length_cells=0.0,
+                            expanded_mask=np.zeros((sgrid.height, sgrid.width), dtype=bool),
+                            meeting_cell=s_cell if algorithm != "astar" else None,
+                            message="start == goal", elapsed_s=time.perf_counter() - t0)
+    if labels is not None:
+        lab = np.asarray(labels)
+        if lab.shape != (sgrid.height, sgrid.width):
+            return fail("invalid_input", f"labels shape {lab.shape} != grid shape "
+                                         f"{(sgrid.height, sgrid.width)}")
+        ls, lt = lab[s_cell], lab[t_cell]
+        if ls != lt or ls == 0:
+            return fail("no_path", "start and goal are in different connected components")
+
+    h0 = math.hypot(s_cell[0] - t_cell[0], s_cell[1] - t_cell[1])
+    rule = KeyRule.make(heuristic, weight, h0)
+    deadline = None if time_limit_s is None else t0 + max(0.0, float(time_limit_s))
+    bidir = algorithm != "astar"
+    lm = sgrid.landmark_distances(landmarks) if landmarks else ()
+
+    res = _run(sgrid, sgrid.index(*s_cell), sgrid.index(*t_cell), rule, bidir,
+               current=bidir and target == "current",
+               exact=bidir and stop_rule == "exact",
+               deadline=deadline, cancel_fn=poll, lm=lm)
+    res.elapsed_s = time.perf_counter() - t0
+    return res
+
+
+
+def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bool,
+         exact: bool, deadline: float | None,
+         cancel_fn: Callable[[], bool] | None, lm: Sequence[array] = ()) -> SearchResult:
+    """Allocate per-search state, run the A* or bidirectional loop, build the result."""
+    g_f = sg._acquire()
+    g_b = sg._acquire() if bidir else None
+    rec_f, rec_b = _Closed(sg.size), _Closed(sg.size)
+    heap_f: list[int] = []
+    heap_b: list[int] = []
+    finished = False
+    try:
+        if bidir:
+            assert g_b is not None
+            status, message, meet, n_f, n_b = bidir_loop(
+                sg, s, t, rule, current, exact, g_f, g_b, rec_f, rec_b, heap_f, heap_b,
+                deadline, cancel_fn, lm)
+        elif rule.kind == "linear" and not lm:
+            status, message, n_f = astar_euclid_loop(sg, s, t, rule.weight, g_f, rec_f,
+                                                      heap_f, deadline, cancel_fn)
+            meet, n_b = t, 0
+        else:
+            status, message, n_f = astar_loop(sg, s, t, rule, g_f, rec_f, heap_f,
+                                               deadline, cancel_fn, lm)
+            meet, n_b = t, 0
+        finished = True
+
+        if status == "ok":
+            fwd, diag_f = _walk_back(sg, g_f, meet, s)
+            fwd.reverse()
+            bwd, diag_b = _walk_back(sg, g_b, meet, t) if g_b is not None else ([meet], 0)
+            nodes = fwd + bwd[1:]
+            path = sg.cells_of(nodes)
+            diag = diag_f + diag_b
+            length = (len(nodes) - 1 - diag) + diag * SQRT2
+            message = message or f"path of {len(path)} cells, length {length:.4f} cells"
+            meeting_cell = sg.cell(meet) if bidir else None
+        else:
+            path, length, meeting_cell = _empty_path(), _INF, None
+
+        padded = np.zeros(sg.size, dtype=bool)
+        for rec in (rec_f, rec_b):
+            if rec.done or rec.recent:
+                padded[rec.indices()] = True
+        mask = padded.reshape(sg.height + 2, sg.padded_width)[1:-1, 1:-1]  # a view, no copy
+        return SearchResult(status=status, path=path, length_cells=length,
+                            expanded=n_f + n_b, expanded_forward=n_f, expanded_backward=n_b,
+                            expanded_mask=mask, meeting_cell=meeting_cell, message=message)
+    finally:
+        # Back to the pool, resetting only what this search wrote: every node with a finite g
+        # was pushed, so it is closed (recorded) or still in the heap.  After an exception
+        # (e.g. KeyboardInterrupt mid-loop) the buffers are simply dropped.
+        if finished:
+            for g, rec, heap in ((g_f, rec_f, heap_f), (g_b, rec_b, heap_b)):
+                if g is not None:
+                    sg._release(g, rec, heap, (s, t))
+

@@ -1,0 +1,87 @@
+"""Priority keys of the search loops: f = g + w * h (linear) and the paper's f = g + e^h * h
+(eq. 9-10) with its normalised variant, as overflow-free, order-preserving heap keys.
+
+Units: g and h in cells (cost units when a cost grid is given).  The loops in
+:mod:`.astar` and :mod:`.bidirectional` take a :class:`KeyRule`; nothing else here.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+__all__ = ["KeyRule"]
+
+_INF = math.inf
+# exp(709.78) overflows a double; above this exponent the g term is far below one ulp.
+_EXP_LIMIT = 700.0
+# Heap entries are ints ``floor(key * _KEY_SCALE) << key_shift | index`` (see the package notes).
+_KEY_SCALE = 2.0 ** 32
+
+
+@dataclass(frozen=True)
+class KeyRule:
+    """Priority key of an open node from its cost-so-far ``g`` and heuristic ``h`` (both cells).
+
+    Two families share one search loop:
+
+    * linear (``kind='linear'``): ``key = f = g + weight * h``.  ``heuristic='none'``/``'plain'``
+      is weight 1 (admissible and consistent: A* is optimal).  ``heuristic='weighted'`` uses a
+      constant ``weight = w``; for unidirectional A* (front-to-end) with this consistent
+      Euclidean h, weighted A* without re-expansions returns a path of length <= w * optimal
+      (w >= 1).  No such bound is claimed for the bidirectional algorithms with the paper stop
+      rule (the first meeting node need not lie on a w-bounded path).
+    * exponential (``kind='exp'``): ``f = g + h * exp(h * scale)``.  ``heuristic='exp'`` is the
+      paper's eq. 9-10 (scale 1).  ``heuristic='normalized_exp'`` uses scale = 1 / h0 with
+      h0 = start-goal Euclidean distance, so the weight exp(h / h0) is e at the start's
+      distance and tends to 1 near the target.  It is NOT bounded in general: nodes farther than
+      h0 from their target get weights above e (up to exp(diagonal / h0)), and there are no
+      re-expansions, so no suboptimality bound is claimed; in practice it is much closer to
+      optimal than ``exp``, whose weight e^h makes the search greedy best-first for h >~ 5.
+
+    Finite, order-preserving keys for the exponential family: e^h overflows a double for
+    h > 709 (a 20000-cell corridor has h up to 2e4), so the stored key is ``log f`` -- log is
+    strictly increasing, so the heap order is the order of f.  It is computed as
+    ``log(g + h * exp(h * scale))`` while the exponent is below 700, and as
+    ``h * scale + log(h)`` above, which is the same number in double precision (the omitted
+    ``log1p(g * exp(-h * scale) / h)`` is < 1e-290 for any g on a real map).  ``g = 0`` and
+    ``h = 0`` (only a search root can have g = 0) gives ``f = 0`` and key ``-inf``; ``h = 0``
+    alone gives ``log g``.  Resolution: the key is a double near ``h``, so at h = 28300 nodes
+    whose f differ by less than ~4e-12 relative tie -- they would tie in f as doubles as well.
+    """
+
+    kind: str  # 'linear' or 'exp'
+    weight: float = 1.0  # linear: f = g + weight * h
+    scale: float = 1.0  # exp: f = g + h * exp(scale * h)
+
+    def key(self, g: float, h: float) -> float:
+        """Heap key for cost-so-far ``g`` and heuristic ``h`` (cells); smaller = expanded first."""
+        if self.kind == "linear":
+            return g + self.weight * h
+        e = h * self.scale
+        if e < _EXP_LIMIT:
+            x = g + h * math.exp(e)
+            return math.log(x) if x > 0.0 else -_INF
+        return e + math.log(h)
+
+    def key_of_cost(self, f: float) -> float:
+        """Map a plain cost value ``f`` (cells) into the key domain (identity or log)."""
+        if self.kind == "linear":
+            return f
+        if f == _INF:
+            return _INF
+        return math.log(f) if f > 0.0 else -_INF
+
+    @staticmethod
+    def make(heuristic: str, weight: float = 1.0, h0: float = 1.0) -> "KeyRule":
+        """Build the rule for a heuristic name; ``h0`` is the start-goal distance in cells."""
+        if heuristic in ("euclidean", "none", "plain"):
+            return KeyRule("linear", 1.0, 1.0)
+        if heuristic == "weighted":
+            return KeyRule("linear", float(weight), 1.0)
+        if heuristic == "exp":
+            return KeyRule("exp", 1.0, 1.0)
+        if heuristic == "normalized_exp":
+            return KeyRule("exp", 1.0, 1.0 / max(float(h0), 1e-12))
+        from . import HEURISTICS
+        raise ValueError(f"unknown heuristic {heuristic!r}; expected one of {HEURISTICS}")
+
