@@ -27,15 +27,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from biastar_ms_ros.planning.critical_nodes import (  # noqa: E402
-    METHODS,
-    critical_nodes,
-    line_of_sight,
-    path_length,
-    visible_from,
-)
+from biastar_ms_ros.planning.critical_nodes import METHODS, critical_nodes  # noqa: E402
+from biastar_ms_ros.planning.grid import cell_path_length  # noqa: E402
 from biastar_ms_ros.planning.map_io import load_movingai_map, load_movingai_scen  # noqa: E402
 from biastar_ms_ros.planning.search import SearchGrid, search  # noqa: E402
+from biastar_ms_ros.planning.visibility import line_of_sight, visible_from  # noqa: E402
 
 BUCKETS = ((1, 1), (2, 8), (9, 24), (25, 100), (101, 250))
 
@@ -107,8 +103,8 @@ def bench_methods(maps: Path, repeats: int) -> None:
                     out = critical_nodes(blocked, raw, m)
                     times.append(time.perf_counter() - t0)
                 cols.append(f"{1e3 * statistics.median(times):7.1f} {len(out):5d} "
-                            f"{path_length(out) / sc.optimal:5.3f}")
-            print(f"{name:>15} {label:>8} {len(raw):6d} {path_length(raw) / sc.optimal:6.3f} | "
+                            f"{cell_path_length(out) / sc.optimal:5.3f}")
+            print(f"{name:>15} {label:>8} {len(raw):6d} {cell_path_length(raw) / sc.optimal:6.3f} | "
                   + " | ".join(cols), flush=True)
 
 

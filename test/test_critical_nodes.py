@@ -1,15 +1,6 @@
-"""Tests of critical node retention and the grid line-of-sight test (planning/critical_nodes.py).
+"""Tests of critical node retention (planning/critical_nodes.py, planning/string_pulling.py).
 
-Line of sight is checked against two checkers written here, independent of the module's crossing
-arithmetic:
-
-* ``dense_touched``: samples the segment every ``EPS`` cells and marks every cell within an
-  ``EPS`` square of a sample. Exact on grids up to 24 cells across: a touched cell has a segment
-  point on its closed square, so some sample lies within EPS/2 of it; a cell the segment misses
-  is at least 0.5 / (length * sqrt 2) > 0.0104 away from it in L-inf (segments between cell
-  centres pass grid vertices at multiples of 1/2 in the cross product), far more than EPS.
-* ``exact_touched``: separating-axis test of the segment against every closed cell square in its
-  bounding box, in integer arithmetic (coordinates doubled), for long segments on real maps.
+Segments are checked with the independent line-of-sight checkers of test_visibility.py.
 """
 from __future__ import annotations
 
@@ -22,6 +13,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from test_visibility import MOVES, dense_free, exact_free
 
 from biastar_ms_ros.planning import critical_nodes as cn
 from biastar_ms_ros.planning.critical_nodes import (
@@ -30,62 +22,18 @@ from biastar_ms_ros.planning.critical_nodes import (
     count_turns,
     critical_nodes,
     critical_stats,
-    line_of_sight,
-    path_length,
-    segment_cells,
-    theta_pull,
-    visible_from,
 )
-from biastar_ms_ros.planning.grid import GridMap, step_allowed
+from biastar_ms_ros.planning.grid import GridMap, cell_path_length
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig
+from biastar_ms_ros.planning.string_pulling import theta_pull
+from biastar_ms_ros.planning.visibility import line_of_sight, visible_from
 
 SUBSEQUENCE_METHODS = ("paper", "paper_literal", "farthest", "fixed_point")
-MOVES = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if dr or dc]
-EPS = 2e-3
 
 
 # ------------------------------------------------------------------------------------------
-# Independent checkers and helpers
+# Helpers
 # ------------------------------------------------------------------------------------------
-def dense_touched(a, b, eps: float = EPS) -> set[tuple[int, int]]:
-    """Cells within an eps square of dense samples of the segment between centres a and b."""
-    p = np.array([a[0] + 0.5, a[1] + 0.5])
-    q = np.array([b[0] + 0.5, b[1] + 0.5])
-    n = max(2, int(np.hypot(*(q - p)) / eps) + 2)
-    pts = p + np.linspace(0.0, 1.0, n)[:, None] * (q - p)
-    codes = []
-    for dy in (-eps, eps):
-        for dx in (-eps, eps):
-            c = np.floor(pts + [dy, dx]).astype(np.int64)
-            codes.append(c[:, 0] * 100_000 + c[:, 1])
-    u = np.unique(np.concatenate(codes))
-    return set(zip((u // 100_000).tolist(), (u % 100_000).tolist()))
-
-
-def dense_free(blocked: np.ndarray, a, b) -> bool:
-    h, w = blocked.shape
-    return all(0 <= r < h and 0 <= c < w and not blocked[r, c] for r, c in dense_touched(a, b))
-
-
-def exact_touched(a, b) -> np.ndarray:
-    """(K, 2) cells whose closed square meets the segment, by a separating-axis test."""
-    (r0, c0), (r1, c1) = (int(a[0]), int(a[1])), (int(b[0]), int(b[1]))
-    rows = np.arange(min(r0, r1), max(r0, r1) + 1)
-    cols = np.arange(min(c0, c1), max(c0, c1) + 1)
-    rr, cc = (m.ravel() for m in np.meshgrid(rows, cols, indexing="ij"))
-    # doubled coordinates: centres are odd, cell corners even
-    py, px, qy, qx = 2 * r0 + 1, 2 * c0 + 1, 2 * r1 + 1, 2 * c1 + 1
-    side = np.stack([(qy - py) * (2 * (cc + dx) - px) - (qx - px) * (2 * (rr + dy) - py)
-                     for dy in (0, 1) for dx in (0, 1)])
-    touch = (side.min(axis=0) <= 0) & (side.max(axis=0) >= 0)  # the line meets the square
-    return np.stack([rr[touch], cc[touch]], axis=1)  # bounding boxes overlap by construction
-
-
-def exact_free(blocked: np.ndarray, a, b) -> bool:
-    cells = exact_touched(a, b)
-    return not blocked[cells[:, 0], cells[:, 1]].any()
-
-
 def neighbours(blocked: np.ndarray, r: int, c: int):
     """Legal 8-connected moves without corner cutting (written here, not taken from grid.py)."""
     h, w = blocked.shape
@@ -211,7 +159,7 @@ def assert_valid_output(blocked, path, out, method, checker=dense_free):
     assert tuple(out[0]) == tuple(path[0]) and tuple(out[-1]) == tuple(path[-1])
     for a, b in zip(out[:-1], out[1:]):
         assert checker(blocked, tuple(a), tuple(b)), (method, tuple(a), tuple(b))
-    assert path_length(out) <= path_length(path) + 1e-9
+    assert cell_path_length(out) <= cell_path_length(path) + 1e-9
     if method in SUBSEQUENCE_METHODS:
         assert is_subsequence(out, path)
     h, w = blocked.shape
@@ -220,176 +168,13 @@ def assert_valid_output(blocked, path, out, method, checker=dense_free):
 
 
 # ------------------------------------------------------------------------------------------
-# Line of sight: hand-made cases
-# ------------------------------------------------------------------------------------------
-def test_diagonal_step_through_a_vertex_needs_both_side_cells():
-    blocked = np.zeros((2, 2), dtype=bool)
-    assert line_of_sight(blocked, (0, 0), (1, 1))
-    for side in ((0, 1), (1, 0)):
-        b = blocked.copy()
-        b[side] = True
-        assert not line_of_sight(b, (0, 0), (1, 1)), side
-        assert not line_of_sight(b, (1, 1), (0, 0)), side
-
-
-def test_long_diagonal_touches_cells_at_every_vertex():
-    blocked = np.zeros((5, 5), dtype=bool)
-    blocked[1, 2] = True  # touches the segment only at the grid vertex (2, 2)
-    assert not line_of_sight(blocked, (0, 0), (3, 3))
-    assert line_of_sight(blocked, (0, 0), (1, 1))  # ends before vertex (2, 2)
-    assert line_of_sight(blocked, (2, 0), (4, 2))  # parallel diagonal one row lower passes by
-
-
-def test_shallow_segment_through_a_vertex():
-    # (0.5, 0.5) -> (2.5, 6.5) passes exactly through the vertex (1, 2): cells (0,1), (0,2),
-    # (1,1), (1,2) all count; (0, 3) and (2, 2) are near but not touched.
-    cells = {tuple(c) for c in segment_cells((0, 0), (2, 6)).tolist()}
-    assert {(0, 1), (0, 2), (1, 1), (1, 2)} <= cells
-    assert (0, 3) not in cells and (2, 2) not in cells
-    for cell in ((0, 2), (1, 1)):
-        blocked = np.zeros((3, 7), dtype=bool)
-        blocked[cell] = True
-        assert not line_of_sight(blocked, (0, 0), (2, 6)), cell
-    blocked = np.zeros((3, 7), dtype=bool)
-    blocked[0, 3] = blocked[2, 2] = True
-    assert line_of_sight(blocked, (0, 0), (2, 6))
-
-
-def test_horizontal_and_vertical_segments_only_touch_their_row_or_column():
-    # A segment between centres runs along the middle of a row, never along a cell edge, so the
-    # cells beside it (rows above and below) are not touched.
-    blocked = np.zeros((5, 8), dtype=bool)
-    blocked[1, :] = blocked[3, :] = True
-    assert line_of_sight(blocked, (2, 0), (2, 7))
-    assert segment_cells((2, 0), (2, 7)).tolist() == [[2, c] for c in range(8)]
-    blocked[2, 4] = True
-    assert not line_of_sight(blocked, (2, 0), (2, 7))
-    assert line_of_sight(blocked, (2, 0), (2, 3))
-    blocked_t = np.ascontiguousarray(blocked.T)
-    assert not line_of_sight(blocked_t, (0, 2), (7, 2))
-    assert line_of_sight(blocked_t, (5, 2), (7, 2))
-    assert segment_cells((7, 2), (0, 2)).tolist() == [[r, 2] for r in range(7, -1, -1)]
-
-
-def test_same_cell_and_outside_grid():
-    blocked = np.zeros((3, 3), dtype=bool)
-    blocked[1, 1] = True
-    assert line_of_sight(blocked, (0, 0), (0, 0))
-    assert not line_of_sight(blocked, (1, 1), (1, 1))
-    assert segment_cells((2, 2), (2, 2)).tolist() == [[2, 2]]
-    assert not line_of_sight(blocked, (0, 0), (0, 3))
-    assert not line_of_sight(blocked, (-1, 0), (0, 0))
-    targets = np.array([[0, 3], [-1, 0], [0, 2]])
-    assert visible_from(blocked, (0, 0), targets).tolist() == [False, False, True]
-
-
-def test_blocked_endpoints_are_not_visible():
-    blocked = np.zeros((4, 200), dtype=bool)
-    blocked[0, 199] = True
-    assert not line_of_sight(blocked, (0, 0), (0, 199))  # long segment (vectorised branch)
-    assert not line_of_sight(blocked, (0, 199), (0, 0))
-    assert not visible_from(blocked, (0, 199), np.array([[0, 0]]))[0]
-    assert line_of_sight(blocked, (3, 0), (3, 199))
-
-
-def test_long_segments_match_the_exact_checker():
-    # Long segments take the vectorised branch of line_of_sight.
-    rng = np.random.default_rng(21)
-    for density in (0.0005, 0.002, 0.01):
-        blocked = rng.random((300, 300)) < density
-        for _ in range(60):
-            a = (int(rng.integers(300)), int(rng.integers(300)))
-            d = int(rng.integers(cn._PY_WALK_MAX + 1, 300))
-            b = (int(rng.integers(300)), int(rng.choice([max(a[1] - d, 0), min(a[1] + d, 299)])))
-            if rng.random() < 0.3:  # exact diagonals, through many vertices
-                d = min(299 - a[0], 299 - a[1], d)
-                b = (a[0] + d, a[1] + d)
-            assert line_of_sight(blocked, a, b) == exact_free(blocked, a, b), (a, b)
-            assert cn._los_numpy(blocked, *a, *b) == cn._los_walk(blocked, *a, *b)
-
-
-def test_segment_cells_are_an_ordered_connected_supercover():
-    rng = np.random.default_rng(3)
-    for _ in range(300):
-        a = tuple(int(v) for v in rng.integers(-30, 30, 2))
-        b = tuple(int(v) for v in rng.integers(-30, 30, 2))
-        cells = segment_cells(a, b)
-        assert tuple(cells[0]) == a and tuple(cells[-1]) == b
-        assert len({tuple(c) for c in cells.tolist()}) == len(cells)
-        steps = np.abs(np.diff(cells, axis=0))
-        assert steps.max(initial=0) <= 1  # every cell is 8-adjacent to the previous one
-        dr, dc = abs(b[0] - a[0]), abs(b[1] - a[1])
-        g = math.gcd(dr, dc)
-        # vertex crossings happen where (2k-1)|dc| == (2m-1)|dr|: g of them when dr/g and dc/g
-        # are both odd, none otherwise
-        vertices = g if (dr and dc and (dr // g) % 2 == 1 and (dc // g) % 2 == 1) else 0
-        assert len(cells) == 1 + dr + dc + vertices
-        exact = {tuple(c) for c in exact_touched(a, b).tolist()}
-        assert {tuple(c) for c in cells.tolist()} == exact
-
-
-# ------------------------------------------------------------------------------------------
-# Line of sight against the independent checkers
-# ------------------------------------------------------------------------------------------
-def test_line_of_sight_matches_dense_sampling_on_random_grids():
-    rng = np.random.default_rng(11)
-    for it in range(250):
-        h, w = (int(v) for v in rng.integers(2, 25, 2))
-        blocked = rng.random((h, w)) < rng.choice([0.02, 0.1, 0.3])
-        a = (int(rng.integers(h)), int(rng.integers(w)))
-        b = (int(rng.integers(h)), int(rng.integers(w)))
-        if it % 4 == 0:  # exactly diagonal segments, the vertex-heavy case
-            d = int(rng.integers(-24, 25))
-            b = (int(np.clip(a[0] + d, 0, h - 1)),
-                 int(np.clip(a[1] + d * rng.choice([-1, 1]), 0, w - 1)))
-        expected = dense_free(blocked, a, b)
-        assert line_of_sight(blocked, a, b) == expected, (a, b)
-        assert cn._los_walk(blocked, *a, *b) == expected
-        assert cn._los_numpy(blocked, *a, *b) == expected
-        assert {tuple(c) for c in segment_cells(a, b).tolist()} == dense_touched(a, b)
-
-
-def test_visible_from_matches_line_of_sight_including_long_segments():
-    rng = np.random.default_rng(5)
-    for density in (0.0, 0.01, 0.05, 0.2):
-        blocked = rng.random((90, 70)) < density
-        for _ in range(6):
-            a = (int(rng.integers(90)), int(rng.integers(70)))
-            targets = np.stack([rng.integers(0, 90, 150), rng.integers(0, 70, 150)], axis=1)
-            targets[:4] = [[0, 0], [89, 69], [a[0], 0], [89, a[1]]]  # grid edges, straight lines
-            vis = visible_from(blocked, a, targets)
-            ref = [exact_free(blocked, a, tuple(t)) for t in targets.tolist()]
-            assert vis.tolist() == ref
-            assert [line_of_sight(blocked, a, tuple(t)) for t in targets.tolist()] == ref
-
-
-def test_every_legal_step_is_visible_and_every_corner_cut_is_not():
-    rng = np.random.default_rng(7)
-    blocked = rng.random((30, 30)) < 0.3
-    legal = corner_cuts = 0
-    for r in range(30):
-        for c in range(30):
-            if blocked[r, c]:
-                continue
-            for dr, dc in MOVES:
-                b = (r + dr, c + dc)
-                if not (0 <= b[0] < 30 and 0 <= b[1] < 30) or blocked[b]:
-                    continue
-                allowed = step_allowed(blocked, (r, c), b)
-                assert line_of_sight(blocked, (r, c), b) == allowed, ((r, c), b)
-                legal += allowed
-                corner_cuts += not allowed
-    assert legal > 500 and corner_cuts > 100  # both kinds really occurred
-
-
-# ------------------------------------------------------------------------------------------
 # Metrics
 # ------------------------------------------------------------------------------------------
 def test_path_length_and_turns():
-    assert path_length(np.zeros((0, 2))) == 0.0
-    assert path_length(np.array([[3, 4]])) == 0.0
-    assert path_length(np.array([[0, 0], [3, 4], [3, 5]])) == pytest.approx(6.0)
-    assert path_length(np.array([[0.0, 0.0], [0.3, 0.4]])) == pytest.approx(0.5)
+    assert cell_path_length(np.zeros((0, 2))) == 0.0
+    assert cell_path_length(np.array([[3, 4]])) == 0.0
+    assert cell_path_length(np.array([[0, 0], [3, 4], [3, 5]])) == pytest.approx(6.0)
+    assert cell_path_length(np.array([[0.0, 0.0], [0.3, 0.4]])) == pytest.approx(0.5)
     straight = np.array([[0, 0], [0, 1], [0, 2], [0, 3]])
     assert count_turns(straight) == 0
     assert count_turns(np.array([[0, 0], [0, 1], [0, 1], [0, 2]])) == 0  # repeats ignored
@@ -449,7 +234,7 @@ def test_paper_keeps_the_turning_point_only():
     assert out.tolist() == [[6, 5], [1, 5], [1, 1]]
     lit = critical_nodes(blocked, path, "paper_literal")
     assert lit.tolist() == [[6, 5], [1, 5], [1, 4], [1, 1]]
-    assert path_length(out) <= path_length(lit)
+    assert cell_path_length(out) <= cell_path_length(lit)
 
 
 def test_farthest_finds_a_node_visible_again_after_a_blocked_stretch():
@@ -463,7 +248,7 @@ def test_farthest_finds_a_node_visible_again_after_a_blocked_stretch():
     far = critical_nodes(blocked, path, "farthest")
     assert far.tolist() == [[2, 0], [2, 8]]
     assert len(paper) > 2
-    assert path_length(far) < path_length(paper)
+    assert cell_path_length(far) < cell_path_length(paper)
 
 
 def test_theta_leaves_the_raw_path_to_hug_the_obstacle():
@@ -480,8 +265,8 @@ def test_theta_leaves_the_raw_path_to_hug_the_obstacle():
     assert any(tuple(p) not in on_path for p in th.tolist())
     # it reaches the any-angle optimum over cell centres (brute force over all free centres)
     best = visibility_graph_optimum(blocked, (4, 0), (4, 8))
-    assert path_length(th) == pytest.approx(best, abs=1e-9)
-    assert path_length(th) < path_length(fp) - 1.0
+    assert cell_path_length(th) == pytest.approx(best, abs=1e-9)
+    assert cell_path_length(th) < cell_path_length(fp) - 1.0
 
 
 def visibility_graph_optimum(blocked: np.ndarray, start, goal) -> float:
@@ -538,7 +323,7 @@ def test_all_methods_on_random_grids(case):
         far = critical_nodes(blocked, path, "farthest")
         assert far.tolist() == path[naive_farthest(blocked, path)].tolist()
         th = critical_nodes(blocked, path, "theta")
-        assert path_length(th) <= path_length(critical_nodes(blocked, path, "farthest")) + 1e-9
+        assert cell_path_length(th) <= cell_path_length(critical_nodes(blocked, path, "farthest")) + 1e-9
 
 
 def test_farthest_is_exact_on_larger_grids():
@@ -651,16 +436,16 @@ def test_real_moving_ai_paths(shared_maps, name):
         start, goal = (int(s[5]), int(s[4])), (int(s[7]), int(s[6]))
         path, dist = dijkstra_path(blocked, start, goal)
         assert dist == pytest.approx(float(s[8]), abs=1e-3)  # same movement rule as Moving AI
-        assert path_length(path) == pytest.approx(dist, abs=1e-6)
+        assert cell_path_length(path) == pytest.approx(dist, abs=1e-6)
         wiggly, _ = dijkstra_path(blocked, start, goal, weight)
-        assert path_length(wiggly) > dist + 1.0
+        assert cell_path_length(wiggly) > dist + 1.0
         for raw in (path, wiggly):
             outs = {m: critical_nodes(blocked, raw, m) for m in METHODS}
             for method, out in outs.items():
                 assert_valid_output(blocked, raw, out, method, checker=exact_free)
-            assert path_length(outs["theta"]) <= path_length(outs["farthest"]) + 1e-9
+            assert cell_path_length(outs["theta"]) <= cell_path_length(outs["farthest"]) + 1e-9
         # any-angle beats the 8-connected optimum on these long scenarios
-        assert path_length(critical_nodes(blocked, path, "theta")) < dist
+        assert cell_path_length(critical_nodes(blocked, path, "theta")) < dist
 
 
 # ----------------------------------------------------------------------------------------------

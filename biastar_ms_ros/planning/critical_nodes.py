@@ -1,22 +1,10 @@
-"""Critical node retention (paper Sec. III.B) and an exact grid line-of-sight test.
+"""Critical node retention (paper Sec. III.B): which nodes of a raw cell path to keep.
 
 All coordinates here are in CELLS of one grid: a cell is ``(row, col)`` (ints), its square covers
 ``[row, row+1] x [col, col+1]`` and its centre is ``(row + 0.5, col + 0.5)``. A cell path is an int
-array ``(N, 2)`` of ``(row, col)``. Lengths returned by :func:`path_length` are in the units of the
-input (cells here; metres if you pass metres). ``blocked`` is a bool ``(H, W)`` array, True = not
-traversable (see ``grid.inflate``). No ROS imports.
-
-Line of sight
--------------
-:func:`line_of_sight` tests the straight segment between two CELL CENTRES. It is free only if every
-cell whose CLOSED square the segment meets is free: cells it passes through, cells it touches at a
-corner (where the segment goes exactly through a grid vertex, all 4 cells around that vertex count)
-and cells beside an edge it runs along (impossible between two cell centres, which sit at
-half-integer coordinates, but the maths below would include both). This is the "supercover" of the
-segment and is exactly consistent with the 8-connected no-corner-cutting movement rule: a straight
-step touches its 2 cells, a diagonal step from (r, c) to (r+1, c+1) passes through the vertex
-(r+1, c+1) and therefore needs (r, c+1) and (r+1, c) free as well. All crossing parameters are
-handled in exact integer arithmetic (no floating point tolerance).
+array ``(N, 2)`` of ``(row, col)``; lengths are in cells (``grid.cell_path_length``). ``blocked`` is
+a bool ``(H, W)`` array, True = not traversable (see ``grid.inflate``). Line of sight is the exact
+supercover test of :mod:`.visibility`. No ROS imports.
 
 Critical node methods (``critical_nodes(..., method=...)``)
 -----------------------------------------------------------
@@ -30,7 +18,7 @@ Critical node methods (``critical_nodes(..., method=...)``)
                   nodes are tested, visibility is not monotone along a path).
 ``fixed_point``   ``farthest`` forward, then backward over the reversed result, repeated until no
                   node can be dropped.
-``theta``         Any-angle string pulling (:func:`theta_pull`): ``farthest`` first, then nodes may
+``theta``         Any-angle string pulling (:func:`.string_pulling.theta_pull`): ``farthest`` first, then nodes may
                   move OFF the raw path (to other free cell centres) while every segment stays
                   line-of-sight free: dropping nodes whose neighbours see each other, corner cutting
                   (replace a node B by two points on its neighbouring segments), sliding a node to
@@ -42,39 +30,23 @@ Every segment of every method's output is line-of-sight free on ``blocked`` prov
 of the input path is (true for any legal 8-connected path on the same grid). If some raw step is not
 free (illegal input), the methods keep that raw step rather than invent a new one.
 """
-
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
 from .grid import cell_path_length
+from .interrupt import Interrupted, StopFn, check_stop
+from .string_pulling import theta_pull
+from .visibility import Cell, line_of_sight, visible_from
 
-Cell = tuple[int, int]
+__all__ = ["METHODS", "CriticalStats", "Interrupted", "StopFn", "count_turns", "critical_nodes",
+           "critical_stats", "theta_pull"]
 
 METHODS = ("paper", "paper_literal", "farthest", "fixed_point", "theta")
 
-#: ``should_stop`` callback of the passes: returns True to abandon the pass (cancellation or
-#: time limit); checked once per anchor / per string-pulling move, i.e. every few microseconds
-#: to a few milliseconds of work.
-StopFn = Callable[[], bool] | None
-
-
-class Interrupted(Exception):
-    """Raised by :func:`critical_nodes` / :func:`theta_pull` when ``should_stop()`` is True."""
-
-
-def _check(should_stop: StopFn) -> None:
-    if should_stop is not None and should_stop():
-        raise Interrupted("critical node retention interrupted")
-
-# Segments whose Chebyshev length is at most this use the pure Python walk (early exit, no numpy
-# call overhead); longer ones use the vectorised version, whose fixed cost (~20 numpy calls) equals
-# a walk of roughly 100-150 cells (measured with benchmarks/bench_critical_nodes.py).
-_PY_WALK_MAX = 96
 # The paper pass tests this many targets per anchor one by one before switching to windows of
 # visible_from: a window's numpy set-up costs more than the early-exit walks on real paths.
 # 8 -> 128 took benchmarks/bench_critical_nodes.py's 'paper' column from 3.0-3.4 to 0.5-0.7 ms
@@ -84,204 +56,6 @@ _PY_WALK_MAX = 96
 _FIRST_WALKS = 128
 # Box radii (cells) of the extra shadow filters in the exact farthest-visible search.
 _SHADOW_RADII = (3, 8, 20, 48)
-
-
-# ----------------------------------------------------------------------------------------------
-# Line of sight
-# ----------------------------------------------------------------------------------------------
-def _inside(shape: tuple[int, int], r: int, c: int) -> bool:
-    return 0 <= r < shape[0] and 0 <= c < shape[1]
-
-
-def _los_walk(blocked: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> bool:
-    """Exact supercover walk in pure Python (early exit). Endpoints must be inside the grid.
-
-    Crossing parameters are compared as integers: along the segment from centre a to centre b,
-    the k-th row line is crossed at t = (2k-1) / (2|dr|) and the m-th column line at
-    t = (2m-1) / (2|dc|); multiplying by 2|dr||dc| gives the keys (2k-1)|dc| and (2m-1)|dr|.
-    Equal keys mean the segment goes through a grid vertex (all 4 cells around it count).
-    """
-    if blocked[r0, c0]:
-        return False
-    dr, dc = r1 - r0, c1 - c0
-    sr = 1 if dr > 0 else -1
-    sc = 1 if dc > 0 else -1
-    nr, nc = abs(dr), abs(dc)
-    key_r, key_c = nc, nr  # keys of the first row / column crossing
-    step_r, step_c = 2 * nc, 2 * nr
-    r, c = r0, c0
-    while nr or nc:
-        if nr and (not nc or key_r < key_c):
-            r += sr
-            key_r += step_r
-            nr -= 1
-        elif nc and (not nr or key_c < key_r):
-            c += sc
-            key_c += step_c
-            nc -= 1
-        else:  # through a grid vertex: both side cells are touched
-            if blocked[r + sr, c] or blocked[r, c + sc]:
-                return False
-            r += sr
-            c += sc
-            key_r += step_r
-            key_c += step_c
-            nr -= 1
-            nc -= 1
-        if blocked[r, c]:
-            return False
-    return True
-
-
-def _crossing_cells(r0: int, c0: int, dr: np.ndarray, dc: np.ndarray, k: np.ndarray):
-    """Cells touched where segments from centre (r0, c0) cross their k-th ROW grid line.
-
-    ``dr``, ``dc`` (A, 1) int offsets to the target cells, ``k`` (K,) or (A, K) crossing indices
-    (1 based, <= |dr|; callers clamp or mask the rest). The crossing point lies between rows rb
-    and ra; its column coordinate is x = Nx / (2|dr|) with Nx = (2 c0 + 1)|dr| + dc (2k - 1).
-    If x is an integer the point is a grid vertex and columns x-1 and x are both touched.
-    Returns (rb, ra, col, exact). For column crossings call with rows and columns swapped.
-    """
-    adr = np.abs(dr)
-    sr = np.where(dr >= 0, 1, -1)  # dr == 0: keeps masked garbage indices in range
-    den = np.maximum(2 * adr, 1)
-    num = (2 * c0 + 1) * adr + dc * (2 * k - 1)
-    col = num // den
-    exact = (num % den) == 0
-    rb = r0 + sr * (k - 1)
-    ra = rb + sr
-    return rb, ra, col, exact
-
-
-def _los_numpy(blocked: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> bool:
-    """Vectorised exact test for one segment (all crossing cells at once), Python int inputs.
-
-    Row line k (k = 1..|dr|) is crossed between rows r0 + sr (k-1) and r0 + sr k at column
-    coordinate x = ((2 c0 + 1)|dr| + dc (2k - 1)) / (2|dr|); an integer x is a grid vertex, whose
-    4 cells are checked here (a vertex is also a column crossing, so the column pass below only
-    needs the 2 cells beside each crossing).
-    """
-    if blocked[r0, c0] or blocked[r1, c1]:
-        return False
-    dr, dc = r1 - r0, c1 - c0
-    if dr:
-        adr, sr = abs(dr), (1 if dr > 0 else -1)
-        col, rem = np.divmod((2 * c0 + 1) * adr + dc * np.arange(1, 2 * adr, 2), 2 * adr)
-        rows = np.arange(r0, r0 + sr * (adr + 1), sr)  # rows r0 .. r1
-        if blocked[rows[:-1], col].any() or blocked[rows[1:], col].any():
-            return False
-        ex = rem == 0
-        if ex.any():
-            cm = col[ex] - 1
-            if blocked[rows[:-1][ex], cm].any() or blocked[rows[1:][ex], cm].any():
-                return False
-    if dc:
-        adc, sc = abs(dc), (1 if dc > 0 else -1)
-        row = ((2 * r0 + 1) * adc + dr * np.arange(1, 2 * adc, 2)) // (2 * adc)
-        cols = np.arange(c0, c0 + sc * (adc + 1), sc)
-        if blocked[row, cols[:-1]].any() or blocked[row, cols[1:]].any():
-            return False
-    return True
-
-
-def line_of_sight(blocked: np.ndarray, a: Cell, b: Cell) -> bool:
-    """True if the straight segment between the centres of cells ``a`` and ``b`` is free.
-
-    ``a``, ``b``: ``(row, col)`` cells. ``blocked``: bool (H, W), True = not traversable. Free means
-    every cell whose closed square the segment meets (passes through, touches at a vertex, or runs
-    along an edge of) is free, see the module docstring. Endpoints outside the grid give False;
-    ``a == b`` is free iff that cell is free.
-    """
-    r0, c0 = int(a[0]), int(a[1])
-    r1, c1 = int(b[0]), int(b[1])
-    shape = blocked.shape
-    if not (_inside(shape, r0, c0) and _inside(shape, r1, c1)):
-        return False
-    if max(abs(r1 - r0), abs(c1 - c0)) <= _PY_WALK_MAX:
-        return _los_walk(blocked, r0, c0, r1, c1)
-    return _los_numpy(blocked, r0, c0, r1, c1)
-
-
-def segment_cells(a: Cell, b: Cell) -> np.ndarray:
-    """All cells whose closed square the segment between the centres of ``a`` and ``b`` meets.
-
-    Returns an int array (K, 2) of ``(row, col)``, without duplicates, ordered from ``a`` to ``b``
-    along the segment (the two side cells of a vertex crossing come right after each other).
-    ``K = 1 + |dr| + |dc| + (number of vertex crossings)``. May contain cells outside a grid if
-    ``a``/``b`` are outside it. ``line_of_sight(blocked, a, b)`` equals
-    ``not blocked[cells[:, 0], cells[:, 1]].any()`` for endpoints inside the grid.
-    """
-    r0, c0 = int(a[0]), int(a[1])
-    dr, dc = int(b[0]) - r0, int(b[1]) - c0
-    nr, nc = abs(dr), abs(dc)
-    sr = 1 if dr > 0 else -1
-    sc = 1 if dc > 0 else -1
-    keys = np.concatenate([np.arange(1, 2 * nr, 2) * nc, np.arange(1, 2 * nc, 2) * nr])
-    is_row = np.concatenate([np.ones(nr, dtype=np.int64), np.zeros(nc, dtype=np.int64)])
-    order = np.lexsort((1 - is_row, keys))  # by key, row crossing first at a vertex
-    keys, is_row = keys[order], is_row[order]
-    steps = np.stack([is_row * sr, (1 - is_row) * sc], axis=1)
-    start = np.array([[r0, c0]], dtype=np.int64)
-    cells = np.vstack([start, start + np.cumsum(steps, axis=0)])
-    # a row event i and a column event i+1 at the same parameter: the segment meets a grid vertex
-    vertex = np.nonzero((keys[:-1] == keys[1:]) & (is_row[:-1] == 1) & (is_row[1:] == 0))[0]
-    if vertex.size:
-        other_side = cells[vertex] + np.array([0, sc])
-        cells = np.insert(cells, vertex + 2, other_side, axis=0)
-    return cells.astype(np.int64)
-
-
-def visible_from(blocked: np.ndarray, anchor: Cell, targets: np.ndarray) -> np.ndarray:
-    """Line of sight from one cell centre to many: bool (M,) for ``targets`` int (M, 2).
-
-    Same exact test as :func:`line_of_sight`, vectorised over targets. The crossings of all targets
-    are examined in growing chunks (2, 4, 8, ... crossings), and a target drops out at the first
-    chunk that touches a blocked cell, so blocked segments cost little even when they are long.
-    """
-    targets = np.asarray(targets, dtype=np.int64).reshape(-1, 2)
-    blocked = np.asarray(blocked, dtype=bool)
-    out = np.zeros(len(targets), dtype=bool)
-    h, w = blocked.shape
-    r0, c0 = int(anchor[0]), int(anchor[1])
-    if not _inside(blocked.shape, r0, c0) or blocked[r0, c0] or len(targets) == 0:
-        return out
-    tr, tc = targets[:, 0], targets[:, 1]
-    ok = (tr >= 0) & (tr < h) & (tc >= 0) & (tc < w)
-    idx = np.nonzero(ok)[0]
-    idx = idx[~blocked[tr[idx], tc[idx]]]
-    dr = (tr[idx] - r0)[:, None]
-    dc = (tc[idx] - c0)[:, None]
-    adr, adc = np.abs(dr), np.abs(dc)
-    nmax = np.maximum(adr, adc)[:, 0]
-    k0, chunk = 1, 2
-    has_r, has_c = (adr > 0)[:, 0], (adc > 0)[:, 0]
-    while idx.size:
-        k = np.arange(k0, k0 + chunk)[None, :]
-        # Row crossings k..k+chunk-1, clamped to the last real crossing (repeats are harmless).
-        # Targets without row crossings get in-range garbage indices and are masked by has_r.
-        rb, ra, col, ex = _crossing_cells(r0, c0, dr, dc, np.minimum(k, adr))
-        colm = col - (ex & has_r[:, None])
-        t = blocked[rb, col] | blocked[ra, col] | blocked[rb, colm] | blocked[ra, colm]
-        hit = t.any(axis=1) & has_r
-        # Column crossings; a grid vertex is also a row crossing, so its 4 cells are done above.
-        cb, ca, row, _ = _crossing_cells(c0, r0, dc, dr, np.minimum(k, adc))
-        t = blocked[row, cb] | blocked[row, ca]
-        hit |= t.any(axis=1) & has_c
-        done = ~hit & (nmax < k0 + chunk)
-        out[idx[done]] = True
-        keep = ~hit & ~done
-        if not keep.all():
-            idx, dr, dc, adr, adc = idx[keep], dr[keep], dc[keep], adr[keep], adc[keep]
-            nmax, has_r, has_c = nmax[keep], has_r[keep], has_c[keep]
-        k0 += chunk
-        chunk *= 2
-    return out
-
-
-# ----------------------------------------------------------------------------------------------
-# Metrics
-# ----------------------------------------------------------------------------------------------
-path_length = cell_path_length  # one polyline length for every stage (grid.py)
 
 
 def count_turns(path: np.ndarray, tol: float = 1e-9) -> int:
@@ -323,7 +97,7 @@ def critical_stats(raw: np.ndarray, critical: np.ndarray, method: str = "") -> C
     """Node counts, lengths and turn counts of ``raw`` and ``critical`` paths (N, 2)."""
     raw = np.asarray(raw).reshape(-1, 2)
     critical = np.asarray(critical).reshape(-1, 2)
-    return CriticalStats(method, len(raw), len(critical), path_length(raw), path_length(critical),
+    return CriticalStats(method, len(raw), len(critical), cell_path_length(raw), cell_path_length(critical),
                          count_turns(raw), count_turns(critical))
 
 
@@ -524,7 +298,7 @@ def _paper_indices(blocked: np.ndarray, path: np.ndarray, literal: bool,
     keep = [0]
     anchor = 0
     while anchor < n - 1:
-        _check(should_stop)
+        check_stop(should_stop)
         j = anchor + 1 + _first_blocked(blocked, tuple(path[anchor]), path[anchor + 1:])
         if j >= n:  # goal visible from the anchor (Step 4)
             break
@@ -549,7 +323,7 @@ def _farthest_indices(blocked: np.ndarray, path: np.ndarray,
     keep = [0]
     anchor = 0
     while anchor < n - 1:
-        _check(should_stop)
+        check_stop(should_stop)
         far = _farthest_visible(blocked, path, anchor, buckets)
         j = max(far, anchor + 1)  # far == -1: raw step not free (illegal input), keep it
         keep.append(j)
@@ -565,7 +339,7 @@ def _fixed_point(blocked: np.ndarray, path: np.ndarray, should_stop: StopFn = No
         back = back[_farthest_indices(blocked, back, should_stop)][::-1]
         fwd = back[_farthest_indices(blocked, back, should_stop)]
         if len(fwd) >= len(cur):
-            return cur if path_length(cur) <= path_length(fwd) else fwd
+            return cur if cell_path_length(cur) <= cell_path_length(fwd) else fwd
         cur = fwd
 
 
@@ -601,169 +375,3 @@ def critical_nodes(blocked: np.ndarray, path: np.ndarray, method: str = "paper",
         return _fixed_point(blocked, path, should_stop)
     return theta_pull(blocked, path[_farthest_indices(blocked, path, should_stop)],
                       should_stop=should_stop)
-
-
-# ----------------------------------------------------------------------------------------------
-# Any-angle string pulling ("theta")
-# ----------------------------------------------------------------------------------------------
-def _dist(a: Cell, b: Cell) -> float:
-    return math.hypot(a[0] - b[0], a[1] - b[1])
-
-
-_NEIGHBOURS = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
-_GAIN = 1e-9  # a move must shorten the path by more than this (cells) to be taken
-
-
-def _cell_at(b: Cell, a: Cell, s: float) -> Cell:
-    """The cell containing the point at fraction ``s`` of the way from centre b to centre a.
-
-    It is one of the cells the segment b->a passes through, so it is free if that segment is.
-    """
-    return (int(math.floor(b[0] + 0.5 + s * (a[0] - b[0]))),
-            int(math.floor(b[1] + 0.5 + s * (a[1] - b[1]))))
-
-
-def _cut_corner(blocked: np.ndarray, a: Cell, b: Cell, c: Cell) -> tuple[float, list[Cell]] | None:
-    """Replace corner ``b`` by ``p`` on segment b->a and ``q`` on b->c with p->q free.
-
-    ``p`` and ``q`` are the cells at the same fraction s of both segments; s is bisected for the
-    largest cut that keeps a->p, p->q and q->c free. Returns ``(new length of a..c, [p, q])`` for
-    the best shortening cut found, or None.
-    """
-    # A tight corner (b touches the obstacle it wraps) cannot be cut: try the smallest cut (about
-    # one cell along the shorter segment) first and give up if even that is blocked.
-    s0 = 1.0 / max(1, min(max(abs(a[0] - b[0]), abs(a[1] - b[1])),
-                          max(abs(c[0] - b[0]), abs(c[1] - b[1]))))
-    if not line_of_sight(blocked, _cell_at(b, a, s0), _cell_at(b, c, s0)):
-        return None
-    base = _dist(a, b) + _dist(b, c)
-    best = None
-    lo, hi = 0.0, 1.0
-    for _ in range(7):
-        s = 0.5 * (lo + hi)
-        p, q = _cell_at(b, a, s), _cell_at(b, c, s)
-        if (p != a and q != c and p != b and q != b and line_of_sight(blocked, p, q)
-                and line_of_sight(blocked, a, p) and line_of_sight(blocked, q, c)):
-            length = _dist(a, p) + _dist(p, q) + _dist(q, c)
-            if length < base - _GAIN and (best is None or length < best[0]):
-                best = (length, [p, q])
-            lo = s
-        else:
-            hi = s
-    return best
-
-
-def _slide(blocked: np.ndarray, a: Cell, b: Cell, c: Cell) -> tuple[float, list[Cell]] | None:
-    """Move ``b`` to the free neighbouring cell that shortens a->b->c most (both segments free)."""
-    base = _dist(a, b) + _dist(b, c)
-    return _best_via(blocked, a, c, base, ((b[0] + dr, b[1] + dc) for dr, dc in _NEIGHBOURS))
-
-
-def _flip(blocked: np.ndarray, a: Cell, b: Cell, c: Cell,
-          reach: int = 8) -> tuple[float, list[Cell]] | None:
-    """Move ``b`` to the other side of an obstacle that blocks a->c (a change of homotopy).
-
-    Samples a->c twice per cell; for each run of blocked samples, tries free cells 1..``reach``
-    cells from the run's middle, perpendicular to a->c on both sides, and returns the shortest
-    free a->x->c that beats a->b->c as ``(length, [x])`` (or None). This lets the path switch
-    sides of small obstacles, which no continuous pull can do.
-    """
-    vr, vc = c[0] - a[0], c[1] - a[1]
-    n = 2 * max(abs(vr), abs(vc))
-    t = np.arange(1, n) / n
-    rows = np.floor(a[0] + 0.5 + t * vr).astype(np.int64)
-    cols = np.floor(a[1] + 0.5 + t * vc).astype(np.int64)
-    hit = blocked[rows, cols]
-    if not hit.any():
-        return None
-    edges = np.diff(np.concatenate([[0], hit.view(np.int8), [0]]))
-    mids = ((np.nonzero(edges == 1)[0] + np.nonzero(edges == -1)[0] - 1) // 2).tolist()
-    norm = math.hypot(vr, vc)
-    nr, nc = -vc / norm, vr / norm
-    base = _dist(a, b) + _dist(b, c)
-
-    def probes():
-        for m in mids:
-            mr, mc = a[0] + 0.5 + t[m] * vr, a[1] + 0.5 + t[m] * vc  # continuous grid coords
-            for k in range(1, reach + 1):
-                for sk in (k, -k):
-                    yield int(math.floor(mr + sk * nr)), int(math.floor(mc + sk * nc))
-
-    return _best_via(blocked, a, c, base, probes())
-
-
-def _best_via(blocked: np.ndarray, a: Cell, c: Cell, base: float, cells) -> tuple | None:
-    """Among free candidate cells x inside the grid, the one with the shortest a->x->c
-    (shorter than ``base`` by more than the minimum gain) whose two segments are both free:
-    ``(length, [x])``, or None."""
-    h, w = blocked.shape
-    cands = []
-    for x in cells:
-        if 0 <= x[0] < h and 0 <= x[1] < w and not blocked[x]:
-            length = _dist(a, x) + _dist(x, c)
-            if length < base - _GAIN:
-                cands.append((length, x))
-    for length, x in sorted(cands):
-        if line_of_sight(blocked, a, x) and line_of_sight(blocked, x, c):
-            return length, [x]
-    return None
-
-
-def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_passes: int = 100,
-               should_stop: StopFn = None) -> np.ndarray:
-    """Any-angle string pulling of a polyline of cell centres (cells in, cells out).
-
-    ``nodes``: int (K, 2) cells whose consecutive segments are line-of-sight free, e.g. the output
-    of ``critical_nodes(..., 'farthest')``. Returns a polyline with the same first and last cell,
-    every segment line-of-sight free, every node a free cell of the grid, and a length that is not
-    longer (it never increases: only moves that shorten the path by > 1e-9 cells are taken).
-
-    Local moves at an interior node b between a and c, repeated until no node changes (nodes whose
-    neighbourhood did not change are not re-examined):
-
-    * drop b if a->c is free;
-    * cut the corner: replace b by two points on its neighbouring segments (:func:`_cut_corner`),
-      which pulls the path towards the obstacle corner it wraps;
-    * slide b to a free 8-neighbour (:func:`_slide`), which settles it next to that corner;
-    * flip b to the other side of an obstacle on a->c (:func:`_flip`).
-
-    The best shortening move (shortest a..c) is applied. ``max_passes`` bounds the sweeps.
-    ``should_stop``: see :func:`critical_nodes` (polled before each node is examined).
-    """
-    blocked = np.asarray(blocked, dtype=bool)
-    pts = [(int(r), int(c)) for r, c in np.asarray(nodes).reshape(-1, 2)]
-    if len(pts) <= 2:
-        return np.array(pts, dtype=np.int64).reshape(-1, 2)
-    dirty = [True] * len(pts)
-    budget = 200 * len(pts) + 1000  # moves; each shortens the path, this only guards run time
-    for _ in range(max_passes):
-        if not any(dirty[1:-1]):
-            break
-        i = 1
-        while i < len(pts) - 1 and budget > 0:
-            if not dirty[i]:
-                i += 1
-                continue
-            _check(should_stop)
-            a, b, c = pts[i - 1], pts[i], pts[i + 1]
-            if line_of_sight(blocked, a, c):
-                del pts[i], dirty[i]
-                dirty[i - 1] = True
-                dirty[i] = True
-                i = max(i - 1, 1)
-                budget -= 1
-                continue
-            moves = [m for m in (_cut_corner(blocked, a, b, c), _slide(blocked, a, b, c),
-                                 _flip(blocked, a, b, c)) if m is not None]
-            if not moves:
-                dirty[i] = False
-                i += 1
-                continue
-            new = min(moves, key=lambda m: m[0])[1]
-            pts[i:i + 1] = new
-            dirty[i:i + 1] = [True] * len(new)
-            dirty[i - 1] = True
-            dirty[i + len(new)] = True
-            i = max(i - 1, 1)
-            budget -= 1
-    return np.array(pts, dtype=np.int64)

@@ -1,0 +1,179 @@
+"""Any-angle string pulling of a polyline of cell centres (the ``theta`` critical node method).
+
+Cells in, cells out: a cell is ``(row, col)``, its centre ``(row + 0.5, col + 0.5)``; lengths are
+in cells. Every segment of the output is line-of-sight free (:mod:`.visibility`) on ``blocked``
+(bool ``(H, W)``, True = not traversable). See :func:`theta_pull`. No ROS imports.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .interrupt import StopFn, check_stop
+from .visibility import Cell, line_of_sight
+
+
+def _dist(a: Cell, b: Cell) -> float:
+    return math.hypot(a[0] - b[0], a[1] - b[1])
+
+
+_NEIGHBOURS = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
+_GAIN = 1e-9  # a move must shorten the path by more than this (cells) to be taken
+
+
+def _cell_at(b: Cell, a: Cell, s: float) -> Cell:
+    """The cell containing the point at fraction ``s`` of the way from centre b to centre a.
+
+    It is one of the cells the segment b->a passes through, so it is free if that segment is.
+    """
+    return (int(math.floor(b[0] + 0.5 + s * (a[0] - b[0]))),
+            int(math.floor(b[1] + 0.5 + s * (a[1] - b[1]))))
+
+
+def _cut_corner(blocked: np.ndarray, a: Cell, b: Cell, c: Cell) -> tuple[float, list[Cell]] | None:
+    """Replace corner ``b`` by ``p`` on segment b->a and ``q`` on b->c with p->q free.
+
+    ``p`` and ``q`` are the cells at the same fraction s of both segments; s is bisected for the
+    largest cut that keeps a->p, p->q and q->c free. Returns ``(new length of a..c, [p, q])`` for
+    the best shortening cut found, or None.
+    """
+    # A tight corner (b touches the obstacle it wraps) cannot be cut: try the smallest cut (about
+    # one cell along the shorter segment) first and give up if even that is blocked.
+    s0 = 1.0 / max(1, min(max(abs(a[0] - b[0]), abs(a[1] - b[1])),
+                          max(abs(c[0] - b[0]), abs(c[1] - b[1]))))
+    if not line_of_sight(blocked, _cell_at(b, a, s0), _cell_at(b, c, s0)):
+        return None
+    base = _dist(a, b) + _dist(b, c)
+    best = None
+    lo, hi = 0.0, 1.0
+    for _ in range(7):
+        s = 0.5 * (lo + hi)
+        p, q = _cell_at(b, a, s), _cell_at(b, c, s)
+        if (p != a and q != c and p != b and q != b and line_of_sight(blocked, p, q)
+                and line_of_sight(blocked, a, p) and line_of_sight(blocked, q, c)):
+            length = _dist(a, p) + _dist(p, q) + _dist(q, c)
+            if length < base - _GAIN and (best is None or length < best[0]):
+                best = (length, [p, q])
+            lo = s
+        else:
+            hi = s
+    return best
+
+
+def _slide(blocked: np.ndarray, a: Cell, b: Cell, c: Cell) -> tuple[float, list[Cell]] | None:
+    """Move ``b`` to the free neighbouring cell that shortens a->b->c most (both segments free)."""
+    base = _dist(a, b) + _dist(b, c)
+    return _best_via(blocked, a, c, base, ((b[0] + dr, b[1] + dc) for dr, dc in _NEIGHBOURS))
+
+
+def _flip(blocked: np.ndarray, a: Cell, b: Cell, c: Cell,
+          reach: int = 8) -> tuple[float, list[Cell]] | None:
+    """Move ``b`` to the other side of an obstacle that blocks a->c (a change of homotopy).
+
+    Samples a->c twice per cell; for each run of blocked samples, tries free cells 1..``reach``
+    cells from the run's middle, perpendicular to a->c on both sides, and returns the shortest
+    free a->x->c that beats a->b->c as ``(length, [x])`` (or None). This lets the path switch
+    sides of small obstacles, which no continuous pull can do.
+    """
+    vr, vc = c[0] - a[0], c[1] - a[1]
+    n = 2 * max(abs(vr), abs(vc))
+    t = np.arange(1, n) / n
+    rows = np.floor(a[0] + 0.5 + t * vr).astype(np.int64)
+    cols = np.floor(a[1] + 0.5 + t * vc).astype(np.int64)
+    hit = blocked[rows, cols]
+    if not hit.any():
+        return None
+    edges = np.diff(np.concatenate([[0], hit.view(np.int8), [0]]))
+    mids = ((np.nonzero(edges == 1)[0] + np.nonzero(edges == -1)[0] - 1) // 2).tolist()
+    norm = math.hypot(vr, vc)
+    nr, nc = -vc / norm, vr / norm
+    base = _dist(a, b) + _dist(b, c)
+
+    def probes():
+        for m in mids:
+            mr, mc = a[0] + 0.5 + t[m] * vr, a[1] + 0.5 + t[m] * vc  # continuous grid coords
+            for k in range(1, reach + 1):
+                for sk in (k, -k):
+                    yield int(math.floor(mr + sk * nr)), int(math.floor(mc + sk * nc))
+
+    return _best_via(blocked, a, c, base, probes())
+
+
+def _best_via(blocked: np.ndarray, a: Cell, c: Cell, base: float, cells) -> tuple | None:
+    """Among free candidate cells x inside the grid, the one with the shortest a->x->c
+    (shorter than ``base`` by more than the minimum gain) whose two segments are both free:
+    ``(length, [x])``, or None."""
+    h, w = blocked.shape
+    cands = []
+    for x in cells:
+        if 0 <= x[0] < h and 0 <= x[1] < w and not blocked[x]:
+            length = _dist(a, x) + _dist(x, c)
+            if length < base - _GAIN:
+                cands.append((length, x))
+    for length, x in sorted(cands):
+        if line_of_sight(blocked, a, x) and line_of_sight(blocked, x, c):
+            return length, [x]
+    return None
+
+
+def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_passes: int = 100,
+               should_stop: StopFn = None) -> np.ndarray:
+    """Any-angle string pulling of a polyline of cell centres (cells in, cells out).
+
+    ``nodes``: int (K, 2) cells whose consecutive segments are line-of-sight free, e.g. the output
+    of ``critical_nodes(..., 'farthest')``. Returns a polyline with the same first and last cell,
+    every segment line-of-sight free, every node a free cell of the grid, and a length that is not
+    longer (it never increases: only moves that shorten the path by > 1e-9 cells are taken).
+
+    Local moves at an interior node b between a and c, repeated until no node changes (nodes whose
+    neighbourhood did not change are not re-examined):
+
+    * drop b if a->c is free;
+    * cut the corner: replace b by two points on its neighbouring segments (:func:`_cut_corner`),
+      which pulls the path towards the obstacle corner it wraps;
+    * slide b to a free 8-neighbour (:func:`_slide`), which settles it next to that corner;
+    * flip b to the other side of an obstacle on a->c (:func:`_flip`).
+
+    The best shortening move (shortest a..c) is applied. ``max_passes`` bounds the sweeps.
+    ``should_stop``: see :mod:`.interrupt` (polled before each node is examined);
+    raises :class:`~.interrupt.Interrupted` when it returns True.
+    """
+    blocked = np.asarray(blocked, dtype=bool)
+    pts = [(int(r), int(c)) for r, c in np.asarray(nodes).reshape(-1, 2)]
+    if len(pts) <= 2:
+        return np.array(pts, dtype=np.int64).reshape(-1, 2)
+    dirty = [True] * len(pts)
+    budget = 200 * len(pts) + 1000  # moves; each shortens the path, this only guards run time
+    for _ in range(max_passes):
+        if not any(dirty[1:-1]):
+            break
+        i = 1
+        while i < len(pts) - 1 and budget > 0:
+            if not dirty[i]:
+                i += 1
+                continue
+            check_stop(should_stop)
+            a, b, c = pts[i - 1], pts[i], pts[i + 1]
+            if line_of_sight(blocked, a, c):
+                del pts[i], dirty[i]
+                dirty[i - 1] = True
+                dirty[i] = True
+                i = max(i - 1, 1)
+                budget -= 1
+                continue
+            moves = [m for m in (_cut_corner(blocked, a, b, c), _slide(blocked, a, b, c),
+                                 _flip(blocked, a, b, c)) if m is not None]
+            if not moves:
+                dirty[i] = False
+                i += 1
+                continue
+            new = min(moves, key=lambda m: m[0])[1]
+            pts[i:i + 1] = new
+            dirty[i:i + 1] = [True] * len(new)
+            dirty[i - 1] = True
+            dirty[i + len(new)] = True
+            i = max(i - 1, 1)
+            budget -= 1
+    return np.array(pts, dtype=np.int64)
