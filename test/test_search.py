@@ -25,6 +25,7 @@ from biastar_ms_ros.planning.search import (
     path_length_cells,
     search,
 )
+from biastar_ms_ros.planning.search.search_grid import KEEP_ALL
 
 SQRT2 = math.sqrt(2.0)
 
@@ -234,21 +235,17 @@ def test_random_grids_properties(case) -> None:
 
 
 def _unpruned(sg: SearchGrid) -> SearchGrid:
-    """The same grid with the parent-move pruning of the Euclidean A* loop switched off."""
+    """The same grid with the parent-move pruning of the loops switched off."""
     out = SearchGrid.from_blocked(sg.blocked)
-    every = (255,) * 256
-    out.straight_table = tuple(tuple((d, dr, dc, every) for d, dr, dc, _k in e)
-                               for e in sg.straight_table)
-    out.diagonal_table = tuple(tuple((d, dr, dc, every) for d, dr, dc, _k in e)
-                               for e in sg.diagonal_table)
+    out.keep_table = KEEP_ALL
     return out
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(grid_case(), st.sampled_from([1.0, 1.5, 3.0]))
 def test_parent_move_pruning_changes_nothing_but_time(case, weight) -> None:
-    """Skipping the moves to cells the parent reached in one move (search._KEEP) gives the very
-    same search: expansions, expanded cells and path, for plain and weighted A*."""
+    """Skipping the moves to cells the parent reached in one move (search_grid.KEEP) gives the
+    very same search: expansions, expanded cells and path, for plain and weighted A*."""
     blocked, start, goal = case
     sg = SearchGrid.from_blocked(blocked)
     kw = dict(algorithm="astar", heuristic="weighted", weight=weight)
@@ -292,7 +289,7 @@ def test_buffers_are_reset_between_searches() -> None:
             r = search(sg, a, b, algorithm=algorithm,
                        cancel=lambda: bool(polls.append(1)) or len(polls) > 1)
             assert r.status in ("cancelled", "ok", "no_path")
-    assert sg._pool and all(np.isinf(np.asarray(buf, dtype=float)).all() for buf in sg._pool)
+    assert sg._pool and all(np.isinf(ws.g).all() for ws in sg._pool)
 
 
 def test_concurrent_searches_on_one_grid() -> None:
@@ -414,7 +411,7 @@ def test_timeout_and_cancel() -> None:
     assert res.status == "cancelled" and res.expanded == 1024
     assert res.expanded_forward == res.expanded_backward == 512
     # the pooled g buffers were reset although the searches stopped half-way
-    assert all(np.isinf(np.asarray(buf, dtype=float)).all() for buf in sg._pool)
+    assert all(np.isinf(ws.g).all() for ws in sg._pool)
     # A generous limit does not interfere.
     assert search(sg, (0, 0), (299, 299), algorithm="astar", time_limit_s=60.0).status == "ok"
 
@@ -501,3 +498,105 @@ def test_defaults() -> None:
     # optimized expands far fewer nodes than A* here (the point of the paper) but is longer
     assert default.expanded < astar.expanded / 5
     assert default.length_cells >= astar.length_cells
+
+
+# ---------------------------------------------------------------------------------------------
+# Per-cell traversal cost (multipliers m >= 1, move u -> v costs step * (m[u] + m[v]) / 2)
+# ---------------------------------------------------------------------------------------------
+def cost_dijkstra(blocked: np.ndarray, mult: np.ndarray, start, goal) -> float:
+    """Reference least cost with per-cell multipliers, written without the module under test."""
+    h, w = blocked.shape
+    dist = {tuple(start): 0.0}
+    heap = [(0.0, tuple(start))]
+    done = set()
+    while heap:
+        d, (r, c) = heapq.heappop(heap)
+        if (r, c) in done:
+            continue
+        done.add((r, c))
+        if (r, c) == tuple(goal):
+            return d
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                rr, cc = r + dr, c + dc
+                if (dr == 0 and dc == 0) or not (0 <= rr < h and 0 <= cc < w) or blocked[rr, cc]:
+                    continue
+                if dr and dc and (blocked[r + dr, c] or blocked[r, c + dc]):
+                    continue
+                nd = d + (SQRT2 if dr and dc else 1.0) * (mult[r, c] + mult[rr, cc]) / 2.0
+                if nd < dist.get((rr, cc), math.inf):
+                    dist[(rr, cc)] = nd
+                    heapq.heappush(heap, (nd, (rr, cc)))
+    return math.inf
+
+
+def path_cost(mult: np.ndarray, path: np.ndarray) -> float:
+    d = np.abs(np.diff(path, axis=0)).sum(axis=1)
+    step = np.where(d == 2, SQRT2, 1.0)
+    m = mult[path[:, 0], path[:, 1]]
+    return float(np.sum(step * (m[:-1] + m[1:]) / 2.0))
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(grid_case(), st.integers(0, 2**32 - 1), st.sampled_from([1.5, 4.0, 20.0]))
+def test_cost_grid_against_dijkstra(case, seed, spread) -> None:
+    blocked, start, goal = case
+    mult = 1.0 + (spread - 1.0) * np.random.default_rng(seed).random(blocked.shape)
+    sg = SearchGrid.from_blocked(blocked, cost=mult)
+    ref = cost_dijkstra(blocked, mult, start, goal)
+    for kw in [dict(algorithm="astar"), dict(algorithm="bidirectional", stop_rule="exact")]:
+        res = search(sg, start, goal, **kw)
+        if math.isinf(ref):
+            assert res.status == "no_path" and math.isinf(res.cost)
+            continue
+        assert_valid_path(blocked, res, start, goal)
+        assert res.cost == pytest.approx(ref, rel=1e-9, abs=1e-9), kw  # optimal for the cost
+        assert res.cost == pytest.approx(path_cost(mult, res.path), rel=1e-12, abs=1e-12)
+    if math.isinf(ref):
+        return
+    for kw in SUBOPTIMAL_VARIANTS + [dict(algorithm="astar", landmarks=2)]:
+        res = search(sg, start, goal, **kw)
+        assert_valid_path(blocked, res, start, goal)
+        assert res.cost >= ref - 1e-9, kw
+        assert res.cost == pytest.approx(path_cost(mult, res.path), rel=1e-12, abs=1e-12)
+    lm = search(sg, start, goal, algorithm="astar", landmarks=3)  # weighted distances: admissible
+    assert lm.cost == pytest.approx(ref, rel=1e-9, abs=1e-9)
+
+
+def test_unit_cost_grid_is_the_plain_search() -> None:
+    """cost = all ones gives the very same searches as no cost grid (pruning off changes
+    nothing but the time)."""
+    rng = np.random.default_rng(4)
+    blocked = rng.random((70, 60)) < 0.25
+    free = [tuple(map(int, c)) for c in np.argwhere(~blocked)]
+    plain, ones = SearchGrid.from_blocked(blocked), SearchGrid.from_blocked(blocked, np.ones((70, 60)))
+    for k in range(12):
+        a, b = free[rng.integers(len(free))], free[rng.integers(len(free))]
+        for kw in [dict(algorithm="astar"), dict(algorithm="optimized"),
+                   dict(algorithm="bidirectional", stop_rule="exact")]:
+            r1, r2 = search(plain, a, b, **kw), search(ones, a, b, **kw)
+            assert (r1.status, r1.expanded, r1.path.tolist()) == (r2.status, r2.expanded,
+                                                                  r2.path.tolist())
+            if r1.status == "ok":  # the sum of the unit costs, in another order
+                assert r1.cost == r1.length_cells == pytest.approx(r2.cost, rel=1e-12)
+
+
+@pytest.mark.parametrize("cost", [np.zeros((4, 5)), np.full((4, 5), 0.5), np.ones((5, 4)),
+                                  np.full((4, 5), np.nan), np.full((4, 5), np.inf),
+                                  np.full((4, 5), 1 + 1j), np.array([["a"] * 5] * 4)])
+def test_cost_grid_rejects_bad_multipliers(cost) -> None:
+    with pytest.raises(ValueError):
+        SearchGrid.from_blocked(np.zeros((4, 5), bool), cost=cost)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(grid_case())
+def test_parent_move_pruning_changes_nothing_in_bidirectional_searches(case) -> None:
+    blocked, start, goal = case
+    sg = SearchGrid.from_blocked(blocked)
+    plain = _unpruned(sg)
+    for kw in SUBOPTIMAL_VARIANTS + [dict(algorithm="bidirectional", stop_rule="exact"),
+                                     dict(algorithm="optimized", landmarks=2)]:
+        a, b = search(sg, start, goal, **kw), search(plain, start, goal, **kw)
+        assert (a.status, a.expanded, a.meeting_cell, a.path.tolist()) == \
+            (b.status, b.expanded, b.meeting_cell, b.path.tolist()), kw

@@ -244,15 +244,21 @@ def test_landmarks_keep_astar_optimal_and_help(seed):
     assert fewer > 0
 
 
-def test_landmark_distances_are_exact_lower_bounds_and_cached():
+def test_landmark_distances_are_exact_lower_bounds_and_cached(monkeypatch):
+    from biastar_ms_ros.planning.search import landmarks as lmod
+    dijkstras = []
+    real = lmod._distances
+    monkeypatch.setattr(lmod, "_distances", lambda *a: dijkstras.append(a[1]) or real(*a))
     blocked = _random_grid(5)
     blocked[:, 40] = True  # cut off a second component (cols 41..49)
     sg = srch.SearchGrid(blocked)
     two = sg.landmark_distances(2)
+    assert len(dijkstras) == 3  # the seed and two landmarks
     four = sg.landmark_distances(4)
     assert len(two) == 2 and len(four) == 4
-    assert four[0] is two[0] and four[1] is two[1]  # extended, not recomputed
-    assert sg.landmark_distances(2)[0] is two[0]
+    # extended, not recomputed: two more Dijkstras, the first two tables unchanged
+    assert len(dijkstras) == 5 and np.array_equal(four[:2], two)
+    assert np.array_equal(sg.landmark_distances(2), two) and len(dijkstras) == 5
     # Each table holds exact grid distances from its landmark (a cell of the largest
     # component): A* from the landmark to other cells agrees.
     for d in four:

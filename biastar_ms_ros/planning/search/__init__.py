@@ -7,44 +7,38 @@ Movement rule (same as ``grid.py`` and the Moving AI benchmarks): 8-connected, c
 straight step and sqrt(2) for a diagonal step, NO corner cutting -- a diagonal step needs both
 side cells free.
 
-Implementation notes (pure Python + numpy, tuned for CPython):
+Implementation notes (compiled with numba, ``@njit(cache=True, nogil=True)``; the Python
+wrappers validate every array and index before a kernel runs):
 
 * :class:`SearchGrid` is built once per map.  Cells are flat indices into a grid PADDED with a
-  one-cell blocked border, so the inner loop never checks bounds.  For every cell a byte holds
-  the 8-bit set of legal moves (neighbour free, and for a diagonal both side cells free); a
-  256-entry table maps that byte to a tuple of ``(index_delta, cost, d_row, d_col)`` so the
-  inner loop touches no blocked mask at all and never tests corner cutting.
-* Per-search state is flat, one ``g`` buffer per direction (pooled per SearchGrid and reset
-  after each search in O(nodes touched)): ``g[v]`` is the cost-so-far in cells, +inf = not
-  reached, and it is NEGATED when v is closed, so "closed" needs no separate array and a
-  closed node never passes the relaxation test ``g(u) + cost < g[v]`` (a search root starts
-  at g = 5e-324, not 0, so that its negation is negative too; 5e-324 + cost == cost).  The
-  buffer is a Python list up to 2^22 padded cells (a list subscript costs a fraction of an
-  ``array('d')`` one), ``array('d')`` above: a huge list is traversed by every full cyclic-GC
-  pass (~0.3 s for a 4000 x 4000 map here) and holds a float object per touched cell.  The
-  shared and bidirectional loops allocate no GC-tracked objects; the Euclidean A* loop's
-  tuple entries are tracked but hold only numbers, so the collector untracks them on its
-  first young-generation pass (with ``gc.disable()`` the Moving AI timings did not change
-  measurably).  Closed nodes are also recorded in expansion order (for the mask and the
-  reset).
-* Heap entries are Python ints ``floor(key * 2^32) << key_shift | index`` in ``heapq`` with
-  lazy deletion: one int comparison per heap step instead of a tuple comparison.  Only the
-  PRIORITY is quantised (to 2^-32 in key units: cells for the linear keys, log-cells for the
-  exponential ones); g stays an exact double, and ties within a quantum are broken by the
+  one-cell blocked border, so the loops never check bounds.  For every cell a byte holds the
+  8-bit set of legal moves of ``grid.MOVES`` (neighbour free, and for a diagonal both side
+  cells free), so the loops touch no blocked mask and never test corner cutting.  An optional
+  per-cell cost (multipliers m >= 1) makes a move u -> v cost ``step * (m[u] + m[v]) / 2``.
+* Per-search state is flat, one :class:`~.search_grid.Workspace` per direction (pooled per
+  SearchGrid and reset after each search in O(nodes touched), no per-query whole-map
+  allocation but the result's ``expanded_mask``): ``g[v]`` is the cost-so-far in cells, +inf
+  = not reached, NEGATED when v is closed, so "closed" needs no separate array and a closed
+  node never passes the relaxation test ``g(u) + cost < g[v]`` (a search root starts at
+  g = 5e-324, not 0, so that its negation is negative too; 5e-324 + cost == cost).  Closed
+  nodes are recorded in expansion order (for the mask and the reset).
+* The open list is an array binary heap (:mod:`.heap`) with lazy deletion, ordered by
+  (key, flat index).  Keys are quantised, ``floor(key * 2^32)`` (in key units: cells for the
+  linear keys, log-cells for the exponential ones), except on the hot path: unidirectional
+  A* with a linear key and the Euclidean heuristic (plain and weighted A*) keeps the exact
+  double f.  g stays an exact double everywhere; ties within a quantum are broken by the
   smaller index.  Two keys closer than 2^-32 may pop in either order, so A* lengths can
   exceed the optimum by such amounts only (the tests check 1e-9 against an independent
   Dijkstra and the Moving AI optima to their printed precision).
-* Exception, the hot path: unidirectional A* with a linear key and the Euclidean heuristic
-  (plain and weighted A*, :func:`_astar_euclid_loop`) pushes tuples ``(f, index, d_row,
-  d_col)`` with the exact double f, and takes the straight and diagonal moves from separate
-  tables, and each entry carries the moves worth relaxing given the node's parent
-  (:data:`_KEEP`: a move to a cell the parent reached in one move can never improve it, which
-  is about half of them).  Measured on the Moving AI maps that is about 20 % less time per
-  expansion than the shared loop, with the same expansions up to tie order.
+* Each heap entry carries the moves worth relaxing given the node's parent
+  (:func:`~.search_grid.keep_masks`: a move to a cell the parent reached in one move can never
+  improve it, about half of them); it changes nothing but the time, and is off on a cost grid.
+* The loops run in bounded chunks of expansions (:mod:`.budget`): between chunks Python polls
+  the deadline and the cancel flag, so both stop a search within a few milliseconds.
 * There are no per-node objects and no parent arrays: a path is rebuilt by walking
   from a node to a closed neighbour ``w`` with ``g(w) + cost(w, v) == g(v)`` (bit-exact,
   because ``g(v)`` was computed as exactly that sum by a closed node whose g never changes
-  again).
+  again; :func:`~.search_grid.walk_back`).
 
 Algorithms (``algorithm=``):
 
@@ -142,11 +136,12 @@ def landmarks_error(landmarks: object) -> str:
 
 
 from ..grid import cell_path_length  # noqa: E402  (after the names: keys.py imports them)
-from .astar import astar_euclid_loop, astar_loop  # noqa: E402
-from .bidirectional import bidir_loop  # noqa: E402
-from .budget import cancel_fn  # noqa: E402
+from .astar import run_astar  # noqa: E402
+from .bidirectional import run_bidirectional  # noqa: E402
+from .budget import EXHAUSTED, FOUND, cancel_fn  # noqa: E402
 from .keys import KeyRule  # noqa: E402
-from .search_grid import SQRT2, SearchGrid, _Closed, _walk_back  # noqa: E402
+from .landmarks import SetupInterrupted, landmarks_memory_error  # noqa: E402
+from .search_grid import SQRT2, SearchGrid, Workspace, walk_back  # noqa: E402
 
 _INF = math.inf
 
@@ -170,6 +165,8 @@ class SearchResult:
         meeting_cell: (row, col) where the half-paths join (bidirectional), else None.
         message: human-readable detail.
         elapsed_s: wall time of the search in seconds.
+        cost: path cost: ``length_cells`` without a cost grid, else the sum of
+            ``step * (m[u] + m[v]) / 2`` over the path's moves; inf when no path.
     """
 
     status: str
@@ -182,6 +179,7 @@ class SearchResult:
     meeting_cell: tuple[int, int] | None = None
     message: str = ""
     elapsed_s: float = 0.0
+    cost: float = _INF
 
     @property
     def ok(self) -> bool:
@@ -304,6 +302,7 @@ def search(
     assert s_cell is not None and t_cell is not None
     if s_cell == t_cell:
         return SearchResult(status="ok", path=np.array([s_cell], dtype=np.int64), length_cells=0.0,
+                            cost=0.0,
                             expanded_mask=np.zeros((sgrid.height, sgrid.width), dtype=bool),
                             meeting_cell=s_cell if algorithm != "astar" else None,
                             message="start == goal", elapsed_s=time.perf_counter() - t0)
@@ -320,7 +319,16 @@ def search(
     rule = KeyRule.make(heuristic, weight, h0)
     deadline = None if time_limit_s is None else t0 + max(0.0, float(time_limit_s))
     bidir = algorithm != "astar"
-    lm = sgrid.landmark_distances(landmarks) if landmarks else ()
+    if landmarks:
+        problem = landmarks_memory_error(landmarks, sgrid.size)
+        if problem:
+            return fail("invalid_input", problem)
+        try:  # the first search with K landmarks on this grid pays for their set-up
+            lm = sgrid.landmark_distances(landmarks, deadline=deadline, cancel=poll)
+        except SetupInterrupted as exc:
+            return fail(exc.status, str(exc))
+    else:
+        lm = _NO_LANDMARKS
 
     res = _run(sgrid, sgrid.index(*s_cell), sgrid.index(*t_cell), rule, bidir,
                current=bidir and target == "current",
@@ -333,57 +341,80 @@ def search(
 
 def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bool,
          exact: bool, deadline: float | None,
-         cancel_fn: Callable[[], bool] | None, lm: Sequence[array] = ()) -> SearchResult:
-    """Allocate per-search state, run the A* or bidirectional loop, build the result."""
-    g_f = sg._acquire()
-    g_b = sg._acquire() if bidir else None
-    rec_f, rec_b = _Closed(sg.size), _Closed(sg.size)
-    heap_f: list[int] = []
-    heap_b: list[int] = []
+         cancel_fn: Callable[[], bool] | None, lm: np.ndarray) -> SearchResult:
+    """Take workspaces, run the A* or bidirectional loop, build the result, reset."""
+    ws_f = sg._acquire()
+    ws_b = sg._acquire() if bidir else None
     finished = False
     try:
         if bidir:
-            assert g_b is not None
-            status, message, meet, n_f, n_b = bidir_loop(
-                sg, s, t, rule, current, exact, g_f, g_b, rec_f, rec_b, heap_f, heap_b,
-                deadline, cancel_fn, lm)
-        elif rule.kind == "linear" and not lm:
-            status, message, n_f = astar_euclid_loop(sg, s, t, rule.weight, g_f, rec_f,
-                                                      heap_f, deadline, cancel_fn)
-            meet, n_b = t, 0
+            assert ws_b is not None
+            kind, w, scale = rule.codes(quantised=True)
+            code, status, message, meet = run_bidirectional(
+                sg, ws_f, ws_b, s, t, kind, w, scale, current, exact, lm, deadline, cancel_fn)
         else:
-            status, message, n_f = astar_loop(sg, s, t, rule, g_f, rec_f, heap_f,
-                                               deadline, cancel_fn, lm)
-            meet, n_b = t, 0
+            # the exact double f on the hot path (linear key, Euclidean h), else quantised
+            kind, w, scale = rule.codes(quantised=bool(lm.shape[0]))
+            code, status, message = run_astar(sg, ws_f, s, t, kind, w, scale, lm, deadline,
+                                              cancel_fn)
+            meet = t
         finished = True
+        if code == FOUND:
+            status = "ok"
+        elif code == EXHAUSTED:
+            status, message = "no_path", "search space exhausted"
 
         if status == "ok":
-            fwd, diag_f = _walk_back(sg, g_f, meet, s)
-            fwd.reverse()
-            bwd, diag_b = _walk_back(sg, g_b, meet, t) if g_b is not None else ([meet], 0)
-            nodes = fwd + bwd[1:]
+            fwd = _walk(sg, ws_f, meet, s)[::-1]
+            bwd = _walk(sg, ws_b, meet, t) if ws_b is not None else fwd[-1:]
+            nodes = np.concatenate([fwd, bwd[1:]])
             path = sg.cells_of(nodes)
-            diag = diag_f + diag_b
+            d = np.abs(np.diff(path, axis=0)).sum(axis=1)
+            diag = int((d == 2).sum())
             length = (len(nodes) - 1 - diag) + diag * SQRT2
+            cost = length if not sg.has_cost else _path_cost(sg, nodes)
             message = message or f"path of {len(path)} cells, length {length:.4f} cells"
             meeting_cell = sg.cell(meet) if bidir else None
         else:
-            path, length, meeting_cell = _empty_path(), _INF, None
+            path, length, cost, meeting_cell = _empty_path(), _INF, _INF, None
 
         padded = np.zeros(sg.size, dtype=bool)
-        for rec in (rec_f, rec_b):
-            if rec.done or rec.recent:
-                padded[rec.indices()] = True
+        padded[ws_f.closed_indices()] = True
+        n_f, n_b = ws_f.n, 0
+        if ws_b is not None:
+            padded[ws_b.closed_indices()] = True
+            n_b = ws_b.n
         mask = padded.reshape(sg.height + 2, sg.padded_width)[1:-1, 1:-1]  # a view, no copy
-        return SearchResult(status=status, path=path, length_cells=length,
+        return SearchResult(status=status, path=path, length_cells=length, cost=cost,
                             expanded=n_f + n_b, expanded_forward=n_f, expanded_backward=n_b,
                             expanded_mask=mask, meeting_cell=meeting_cell, message=message)
     finally:
-        # Back to the pool, resetting only what this search wrote: every node with a finite g
-        # was pushed, so it is closed (recorded) or still in the heap.  After an exception
+        # Back to the pool, resetting only what this search wrote.  After an exception
         # (e.g. KeyboardInterrupt mid-loop) the buffers are simply dropped.
         if finished:
-            for g, rec, heap in ((g_f, rec_f, heap_f), (g_b, rec_b, heap_b)):
-                if g is not None:
-                    sg._release(g, rec, heap, (s, t))
+            for ws in (ws_f, ws_b):
+                if ws is not None:
+                    sg._release(ws)
 
+
+_NO_LANDMARKS = np.zeros((0, 1), dtype=np.float64)
+
+
+def _walk(sg: SearchGrid, ws: Workspace, node: int, root: int) -> np.ndarray:
+    """int64 flat indices from ``node`` back to ``root`` over ``ws``'s closed nodes."""
+    out = np.empty(ws.nc + 2, dtype=np.int64)
+    if not (0 <= node < sg.size and 0 <= root < sg.size and ws.g[node] != _INF):
+        raise RuntimeError("path reconstruction: the node was not reached")
+    n, _diag = walk_back(sg.bits, sg.offsets, sg.steps, sg.mult, sg.has_cost, ws.g,
+                         int(node), int(root), out)
+    if n < 0:  # pragma: no cover - would mean a broken g invariant
+        raise RuntimeError("path reconstruction failed: no predecessor")
+    return out[:n]
+
+
+def _path_cost(sg: SearchGrid, nodes: np.ndarray) -> float:
+    """Sum of ``step * (m[u] + m[v]) / 2`` over consecutive flat indices (cost grid)."""
+    m = sg.mult[nodes]
+    diag = np.abs(np.diff(nodes)) % sg.padded_width
+    step = np.where((diag != 0) & (np.abs(np.diff(nodes)) > 1), SQRT2, 1.0)
+    return float(np.sum(step * (0.5 * (m[:-1] + m[1:]))))

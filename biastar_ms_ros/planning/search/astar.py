@@ -1,159 +1,160 @@
-"""The unidirectional A* loops (cells): the Euclidean hot path for the linear keys and the
-shared loop with a pluggable :class:`~.keys.KeyRule` (exponential keys, landmarks).
+"""The unidirectional A* loop (compiled): one loop for every key rule, heuristic and cost.
 
-Both follow the state conventions of the package notes: ``g[v]`` cost-so-far, +inf = not
-reached, negated once v is closed; closed nodes recorded in expansion order.
+Key codes (:mod:`.keys`): the exact double ``f = g + w h`` for linear keys on the Euclidean
+heuristic (plain and weighted A*, ties broken by the smaller flat index), else the quantised
+key ``floor(key * 2^32)`` (exponential keys, landmarks; ties to the smaller index).  The
+heuristic is the Euclidean distance in cells to the target, raised to the differential
+(landmark) bound over the rows of ``lm`` when it has any.  ``target = -1`` with ``w = 0``
+is Dijkstra's algorithm over everything reachable (the landmark set-up).
+
+State conventions (package notes): ``g[v]`` cost-so-far, +inf = not reached, NEGATED once v
+is closed; closed nodes are final and recorded in expansion order; a heap entry is the
+node's latest when its ``g_at_push`` equals ``g[v]`` (older ones are skipped).
 """
 from __future__ import annotations
 
-import heapq
 import math
-from array import array
-from typing import TYPE_CHECKING, Callable, MutableSequence, Sequence
+from typing import Callable
 
-from .budget import interrupted
-from .keys import _KEY_SCALE, KeyRule
-from .landmarks import lm_h
-from .search_grid import _ROOT_G, SQRT2
+import numpy as np
+from numba import njit
 
-if TYPE_CHECKING:
-    from .search_grid import SearchGrid, _Closed
+from .budget import CONTINUE, EXHAUSTED, FOUND, GROW, run_chunked
+from .heap import heap_pop, heap_push
+from .keys import heap_key
+from .search_grid import SearchGrid, Workspace
 
-__all__ = ["astar_euclid_loop", "astar_loop"]
+__all__ = ["astar_chunk", "run_astar"]
 
 
-def astar_euclid_loop(sg: SearchGrid, s: int, t: int, w: float, g: MutableSequence[float],
-                       rec: "_Closed", heap: list, deadline: float | None,
-                       cancel_fn: Callable[[], bool] | None) -> tuple[str, str, int]:
-    """Unidirectional A* from flat index ``s`` to ``t`` with the linear key
-    ``f = g + w * euclid(v, t)`` (cells; w = 1 is plain, optimal A*): the hot path of
-    :func:`astar_loop`, specialised for CPython (about 20 % less time per expansion, same
-    expansions up to tie order).
-
-    Same ``g`` / ``rec`` conventions as :func:`astar_loop`.  Differences:
-
-    * heap entries are tuples ``(f, v, dr, dc, keep)``: the exact double f (no quantisation,
-      ties broken by the smaller index), v's row/column offset to t, which the children's
-      Euclidean distances start from (no divmod per expansion), and the moves of v worth
-      relaxing given its parent (:data:`_KEEP`: moves to cells the parent reached in one move
-      can never improve, so about half of the neighbour tests are skipped).  The first entry
-      of v to be popped is its latest (its g is the lowest, h the same); were two entries'
-      f equal by rounding, their parents' g differ by rounding only, far inside the 0.59-cell
-      margin that justifies the mask;
-    * straight and diagonal moves come from separate tables, so ``g + cost`` is computed once
-      per group and each neighbour costs one addition, one subscript and one comparison.
-
-    Returns (status, message, expansions).
-    """
-    heappush, heappop = heapq.heappush, heapq.heappop
-    hypot = math.hypot
-    wp = sg.padded_width
-    bits, straight, diagonal = sg.move_bits, sg.straight_table, sg.diagonal_table
-    D = SQRT2
-    tr, tc = divmod(t, wp)
-    sr, sc = divmod(s, wp)
-    g[s] = _ROOT_G
-    heap.append((0.0, s, sr - tr, sc - tc, 255))  # the root relaxes every legal move
-    closed_append = rec.append
-    n = 0
-    next_check = 0
-    while heap:
-        if n >= next_check:
-            next_check += 1024
-            rec.flush()
-            stop = interrupted(n, deadline, cancel_fn)
-            if stop:
-                return stop[0], stop[1], n
-        _f, u, ar, ac, keep = heappop(heap)
+@njit(cache=True, nogil=True)
+def astar_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost, lm,
+                target, t_row, t_col, wp, kind, w, scale,
+                g, hk, hv, hg, hm, closed, state, stop_at):
+    """Run A* until ``state[2]`` (expansions) reaches ``stop_at``; ``state`` = [heap size,
+    closed count, expansions] in and out.  Returns :data:`~.budget.CONTINUE`, ``FOUND``
+    (target closed), ``EXHAUSTED`` (open list empty) or ``GROW`` (fewer than 8 free heap
+    slots or a full closed list, nothing changed).  Indices are not checked: the caller
+    validates every array (see :func:`run_astar`)."""
+    size = state[0]
+    nc = state[1]
+    n = state[2]
+    cap = hk.shape[0]
+    ccap = closed.shape[0]
+    n_lm = lm.shape[0]
+    code = CONTINUE
+    while True:
+        if n >= stop_at:
+            break
+        if size == 0:
+            code = EXHAUSTED
+            break
+        if size + 8 > cap or nc >= ccap:
+            code = GROW
+            break
+        _key, u, gp, km, size = heap_pop(hk, hv, hg, hm, size)
         gu = g[u]
-        if gu < 0.0:  # stale entry: u is closed already
+        if gu < 0.0 or gp != gu:  # closed already, or not its latest entry
             continue
+        # 1) close u
         g[u] = -gu
-        closed_append(u)
+        closed[nc] = u
+        nc += 1
         n += 1
-        if u == t:
-            return "ok", "", n
+        if u == target:
+            code = FOUND
+            break
+        # 2) relax the legal moves worth relaxing (parent-move pruning: keep_table)
         b = bits[u]
-        m = b & keep
-        ng = gu + 1.0
-        for d, dr, dc, kt in straight[m]:
-            v = u + d
-            if ng < g[v]:
-                g[v] = ng
-                x = ar + dr
-                y = ac + dc
-                heappush(heap, (ng + w * hypot(x, y), v, x, y, kt[b]))
-        if m > 15:  # bits 4-7 are the diagonal moves
-            ng = gu + D
-            for d, dr, dc, kt in diagonal[m]:
-                v = u + d
+        m = b & km
+        ur = u // wp
+        uc = u - ur * wp
+        mu = mult[u] if has_cost else 1.0
+        for k in range(8):
+            if m & (1 << k):
+                v = u + offsets[k]
+                if has_cost:
+                    ng = gu + steps[k] * (0.5 * (mu + mult[v]))
+                else:
+                    ng = gu + steps[k]
                 if ng < g[v]:
                     g[v] = ng
-                    x = ar + dr
-                    y = ac + dc
-                    heappush(heap, (ng + w * hypot(x, y), v, x, y, kt[b]))
-    return "no_path", "search space exhausted", n
+                    # 3) heuristic toward the target (cells) and the key
+                    if w == 0.0 and n_lm == 0:
+                        h = 0.0
+                    else:
+                        x = ur + d_rows[k] - t_row
+                        y = uc + d_cols[k] - t_col
+                        h = math.sqrt(x * x + y * y)
+                        for j in range(n_lm):
+                            d = abs(lm[j, v] - lm[j, target])
+                            if d > h:
+                                h = d
+                    size = heap_push(hk, hv, hg, hm, size, heap_key(kind, ng, h, w, scale),
+                                     v, ng, keep_table[k, b])
+    state[0] = size
+    state[1] = nc
+    state[2] = n
+    return code
 
 
-def astar_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, g: MutableSequence[float],
-                rec: "_Closed", heap: list[int], deadline: float | None,
-                cancel_fn: Callable[[], bool] | None, lm: Sequence[array] = (),
-                ) -> tuple[str, str, int]:
-    """Unidirectional A* from flat index ``s`` to ``t`` with key ``rule`` (h toward t, cells;
-    Euclidean, or differential over the landmark tables ``lm`` when given).
+def check_workspace(sg: SearchGrid, ws: Workspace, lm: np.ndarray) -> None:
+    """The compiled loops' array contract (raises ValueError): every array 1-D C-contiguous
+    of its dtype and length, landmark rows of the grid's size."""
+    for name, a, dtype, n in (("bits", sg.bits, np.uint8, sg.size), ("g", ws.g, np.float64, sg.size),
+                              ("mult", sg.mult, np.float64, sg.size if sg.has_cost else 1)):
+        if a.dtype != dtype or a.ndim != 1 or a.shape[0] != n or not a.flags.c_contiguous:
+            raise ValueError(f"search array {name}: expected C-contiguous {np.dtype(dtype)} "
+                             f"({n},), got {a.dtype} {a.shape}")
+    if lm.dtype != np.float64 or lm.ndim != 2 or not lm.flags.c_contiguous \
+            or (lm.shape[0] and lm.shape[1] != sg.size):
+        raise ValueError(f"landmark table: expected C-contiguous float64 (K, {sg.size}), "
+                         f"got {lm.dtype} {lm.shape}")
+    if not (len(ws.hk) == len(ws.hv) == len(ws.hg) == len(ws.hm)) or len(ws.closed) < 1:
+        raise ValueError("search heap arrays of different lengths")
 
-    State (see the module docstring): ``g[v]`` cost-so-far in cells, +inf = not reached,
-    NEGATED once v is closed (closed nodes are final: :func:`_walk_back` relies on it);
-    ``rec`` records the closed nodes in order; ``heap`` (empty on entry) gets packed int
-    entries ``floor(key * 2^32) << shift | v``; stale ones (v already closed) are skipped.
 
-    Used for the keys the Euclidean hot path does not take (A* with landmarks or with the
-    exponential weighting, study variants), so it calls :meth:`KeyRule.key` and
-    :func:`~.landmarks.lm_h` rather than inlining them as the bidirectional loop does.
+def run_astar(sg: SearchGrid, ws: Workspace, s: int, t: int, kind: int, w: float,
+              scale: float, lm: np.ndarray, deadline: float | None,
+              cancel: Callable[[], bool] | None) -> tuple[int, str, str]:
+    """A* from flat index ``s`` to ``t`` (``t = -1``: no target, Dijkstra with ``w = 0``
+    and no landmarks) in workspace ``ws`` (all g at +inf on entry; the caller resets it).
 
-    Returns (status, message, expansions).
+    Contract checked here: ``s`` (and ``t`` unless -1) is an in-map index of a free cell,
+    the arrays match the grid (:func:`check_workspace`), ``t = -1`` only without
+    landmarks and with ``w = 0``.  Returns (code, status, message) of
+    :func:`~.budget.run_chunked`.
     """
-    heappush, heappop = heapq.heappush, heapq.heappop
-    hypot, floor = math.hypot, math.floor
-    key = rule.key
-    Q = _KEY_SCALE
-    wp = sg.padded_width
-    bits, table = sg.move_bits, sg.move_table
-    shift = sg.key_shift
-    imask = (1 << shift) - 1
-    tr, tc = divmod(t, wp)
-    g[s] = _ROOT_G
-    heap.append(s)  # alone in the heap: its key does not matter
-    closed_append = rec.append
-    n = 0
-    next_check = 0
-    while heap:
-        if n >= next_check:
-            next_check += 1024
-            rec.flush()
-            stop = interrupted(n, deadline, cancel_fn)
-            if stop:
-                return stop[0], stop[1], n
-        u = heappop(heap) & imask
-        gu = g[u]
-        if gu < 0.0:  # stale entry: u is closed already
+    check_workspace(sg, ws, lm)
+    for name, i in (("start", s), ("target", t)):
+        if i == -1 and name == "target":
+            if lm.shape[0] or w != 0.0:
+                raise ValueError("a search without target takes w = 0 and no landmarks")
             continue
-        g[u] = -gu
-        closed_append(u)
-        n += 1
-        if u == t:
-            return "ok", "", n
-        r, c = divmod(u, wp)
-        ar = r - tr
-        ac = c - tc
-        for d, cost, dr, dc in table[bits[u]]:
-            v = u + d
-            ng = gu + cost
-            if ng < g[v]:
-                g[v] = ng
-                h = hypot(ar + dr, ac + dc)
-                if lm:  # differential heuristic (landmarks=K)
-                    h = lm_h(lm, v, t, h)
-                heappush(heap, floor(key(ng, h) * Q) << shift | v)
-    return "no_path", "search space exhausted", n
+        if not (0 <= i < sg.size and _free(sg, i)):
+            raise ValueError(f"{name} index {i} is not a free cell of the grid")
+    t_row, t_col = divmod(t, sg.padded_width) if t >= 0 else (0, 0)
+    ws.start(s)
+    state = np.zeros(3, dtype=np.int64)
+    state[0] = 1
+    has_cost = sg.has_cost
+    args = (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, sg.keep_table, sg.mult,
+            has_cost, lm, int(t), int(t_row), int(t_col), int(sg.padded_width), int(kind),
+            float(w), float(scale))
 
+    def chunk(stop_at: int) -> int:
+        code = astar_chunk(*args, ws.g, ws.hk, ws.hv, ws.hg, ws.hm, ws.closed, state,
+                           int(stop_at))
+        ws.size, ws.nc, ws.n = int(state[0]), int(state[1]), int(state[2])
+        return code
+
+    def grow() -> None:
+        ws.grow()
+
+    return run_chunked(chunk, grow, lambda: ws.n, deadline, cancel)
+
+
+def _free(sg: SearchGrid, i: int) -> bool:
+    """Whether flat index ``i`` is an in-map free cell (a free cell may have no legal move)."""
+    r, c = divmod(i, sg.padded_width)
+    return 1 <= r <= sg.height and 1 <= c <= sg.width and not sg.blocked[r - 1, c - 1]

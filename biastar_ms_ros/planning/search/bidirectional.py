@@ -1,164 +1,229 @@
-"""The bidirectional loop (the paper's Algorithm 1 with eq. 5-10), both stop rules: ``paper``
-(a node closed by both searches) and ``exact`` (mu <= min key), heuristic target ``current``
-(the other search's most recently expanded node) or ``end``.  Cells throughout.
+"""The bidirectional loop (compiled): the paper's Algorithm 1 with eq. 5-10, both stop rules.
+
+Forward from S and backward from T, one expansion each in turn.  Stop rules: ``paper`` (a
+node just closed by one search is closed by the other, Algorithm 1 lines 7 / 24) and
+``exact`` (the best meeting cost mu = min g_F(v) + g_B(v) is <= the smaller quantised min key
+of the two open lists).  Heuristic target: ``current`` (each side aims at the node the
+other side expanded most recently, initially its root, eq. 5 and 7) or ``end`` (T for
+forward, S for backward).  Keys are quantised (``floor(key * 2^32)``, ties to the smaller
+flat index), computed when a node is pushed (Algorithm 1 lines 13 / 30).  Cells throughout
+(cost units on a cost grid).
+
+Deviation from Algorithm 1, on purpose: a neighbour's g (and so its implied parent) changes
+only on strict improvement, and closed nodes stay closed (see the package notes).
 """
 from __future__ import annotations
 
-import heapq
 import math
-from array import array
-from typing import TYPE_CHECKING, Callable, MutableSequence, Sequence
+from typing import Callable
 
-from .budget import interrupted
-from .keys import _EXP_LIMIT, _KEY_SCALE, KeyRule
-from .search_grid import _ROOT_G
+import numpy as np
+from numba import njit
 
-if TYPE_CHECKING:
-    from .search_grid import SearchGrid, _Closed
+from .astar import check_workspace
+from .budget import CONTINUE, EXHAUSTED, FOUND, GROW, run_chunked
+from .heap import heap_pop, heap_push
+from .keys import heap_key, key_of_cost
+from .search_grid import SearchGrid, Workspace
 
-__all__ = ["bidir_loop"]
+__all__ = ["bidir_chunk", "run_bidirectional"]
 
-_INF = math.inf
+# _side_step outcomes
+_EXPANDED = 0
+_MET = 1  # paper rule: the node just closed is closed by the other side too
+_EMPTY = 2  # this side's open list ran out
+_NIPPED = 3  # exact rule: closed by the other side, neighbours not visited
 
 
-def bidir_loop(sg: SearchGrid, s: int, t: int, rule: KeyRule, current: bool, exact: bool,
-                g_f: MutableSequence[float], g_b: MutableSequence[float],
-                rec_f: "_Closed", rec_b: "_Closed", heap_f: list[int], heap_b: list[int],
-                deadline: float | None, cancel_fn: Callable[[], bool] | None,
-                lm: Sequence[array] = (),
-                ) -> tuple[str, str, int, int, int]:
-    """Bidirectional search (Algorithm 1): forward from ``s``, backward from ``t``, in turn.
-
-    Same state conventions as :func:`~.astar.astar_loop`, once per direction (a node is closed by a
-    side when its g in that side's buffer is negative).  ``current`` aims each side's
-    heuristic at the node the other side expanded most recently (initially the other side's
-    root); keys are computed when a node is pushed, as in Algorithm 1 lines 13/30.  ``exact``
-    selects the mu-based stop rule, else the paper's 'closed by both' rule.  ``lm``: landmark
-    distance tables (differential heuristic toward each side's target).
-
-    Returns (status, message, meeting index or -1, forward expansions, backward expansions).
-    """
-    heappush, heappop = heapq.heappush, heapq.heappop
-    hypot, log, exp, floor, ceil = math.hypot, math.log, math.exp, math.floor, math.ceil
-    Q = _KEY_SCALE
-    INF = _INF
-    wp = sg.padded_width
-    bits, table = sg.move_bits, sg.move_table
-    shift = sg.key_shift
-    imask = (1 << shift) - 1
-    linear = rule.kind == "linear"
-    w, scale = rule.weight, rule.scale
-    sr, sc = divmod(s, wp)
-    tr, tc = divmod(t, wp)
-    g_f[s] = _ROOT_G
-    g_b[t] = _ROOT_G
-    heap_f.append(s)  # each root alone in its heap: its key does not matter
-    heap_b.append(t)
-    # target='current': a node pushed twice may get a LARGER key the second time (the target
-    # moved).  Algorithm 1 line 18 updates the node's f in the open list, so only the latest
-    # entry is valid; older entries are skipped on pop.
-    keys_f: dict[int, int] | None = {s: s} if current else None
-    keys_b: dict[int, int] | None = {t: t} if current else None
-    tgt_f = [tr, tc]  # forward heuristic target (padded row, col)
-    tgt_b = [sr, sc]
-    sides = (
-        (heap_f, g_f, rec_f, g_b, keys_f, tgt_f, tgt_b),
-        (heap_b, g_b, rec_b, g_f, keys_b, tgt_b, tgt_f),
-    )
-    n_exp = [0, 0]
-    total = 0
-    next_check = 0
-    mu = INF  # exact rule: best g_F(v) + g_B(v) seen, at node `meet`
-    mu_entry: float | int = INF  # ceil(key_of_cost(mu) * 2^32) << shift: compared to heap tops
-    meet = -1
-    side = 0
-
-    while True:
-        if total >= next_check:
-            next_check += 1024
-            rec_f.flush()
-            rec_b.flush()
-            stop = interrupted(total, deadline, cancel_fn)
-            if stop:
-                return stop[0], stop[1], -1, n_exp[0], n_exp[1]
-        if exact:
-            # Drop stale tops so both min keys are real, then test mu against them.
-            for hp, gg, ks in ((heap_f, g_f, keys_f), (heap_b, g_b, keys_b)):
-                while hp:
-                    e = hp[0]
-                    u = e & imask
-                    if gg[u] < 0.0 or (ks is not None and ks[u] != e):
-                        heappop(hp)
-                    else:
-                        break
-            if not heap_f or not heap_b:
-                if meet >= 0:
-                    return "ok", "", meet, n_exp[0], n_exp[1]
-                return "no_path", "search space exhausted", -1, n_exp[0], n_exp[1]
-            if mu_entry <= heap_f[0] or mu_entry <= heap_b[0]:
-                return "ok", "", meet, n_exp[0], n_exp[1]
-
-        heap, g, rec, og, ks, my_tgt, other_tgt = sides[side]
-        u = -1
-        while heap:
-            e = heappop(heap)
-            u = e & imask
-            if g[u] < 0.0 or (ks is not None and ks[u] != e):
-                u = -1
-                continue
+@njit(cache=True, nogil=True)
+def _drop_stale(g, hk, hv, hg, hm, size):
+    """Pop entries off the top while the top node is closed or the entry not its latest;
+    returns the new size."""
+    while size > 0:
+        u = hv[0]
+        if g[u] < 0.0 or hg[0] != g[u]:
+            _k, _u, _g, _m, size = heap_pop(hk, hv, hg, hm, size)
+        else:
             break
-        if u < 0:  # this side exhausted its component (paper rule: the sides never met)
-            return "no_path", "search space exhausted", -1, n_exp[0], n_exp[1]
-        gu = g[u]
-        g[u] = -gu
-        rec.append(u)
-        n_exp[side] += 1
-        total += 1
-        if og[u] < 0.0:  # closed by the other side too
-            if not exact:  # Algorithm 1 lines 7 / 24
-                return "ok", "", u, n_exp[0], n_exp[1]
-            # Exact rule, 'nipping' (Kwa's BS*): u is closed on the other side too, so any
-            # path through u costs >= g(u) + g_other(u) >= mu; its neighbours need no visit.
-            side ^= 1
-            continue
+    return size
 
-        r, c = divmod(u, wp)
-        ar = r - my_tgt[0]
-        ac = c - my_tgt[1]
-        if lm:  # landmark distances of this side's current target
-            ti = my_tgt[0] * wp + my_tgt[1]
-            lm_t = [(dl, dl[ti]) for dl in lm]
-        for d, cost, dr, dc in table[bits[u]]:
-            v = u + d
-            ng = gu + cost
-            # Algorithm 1 lines 11-20 / 28-37 as meant, not as written: g (and so the parent
-            # implied by g) changes only on strict improvement; closed nodes (negative g)
-            # stay closed.
+
+@njit(cache=True, nogil=True)
+def _side_step(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost, lm, wp,
+               kind, w, scale, exact, g, hk, hv, hg, hm, closed, size, nc, og,
+               tgt_row, tgt_col, mu, mu_key, meet):
+    """One expansion of one side (``g`` its buffer, ``og`` the other side's); returns
+    (outcome, u, size, nc, mu, mu_key, meet)."""
+    u = -1
+    while size > 0:
+        _key, x, gp, km, size = heap_pop(hk, hv, hg, hm, size)
+        if g[x] < 0.0 or gp != g[x]:  # closed already, or not its latest entry
+            continue
+        u = x
+        break
+    if u < 0:
+        return _EMPTY, u, size, nc, mu, mu_key, meet
+    gu = g[u]
+    g[u] = -gu
+    closed[nc] = u
+    nc += 1
+    if og[u] < 0.0:  # closed by the other side too
+        if not exact:  # Algorithm 1 lines 7 / 24
+            return _MET, u, size, nc, mu, mu_key, meet
+        # Exact rule, 'nipping' (Kwa's BS*): any path through u costs >= g(u) + g_other(u)
+        # >= mu; its neighbours need no visit.
+        return _NIPPED, u, size, nc, mu, mu_key, meet
+    b = bits[u]
+    m = b & km
+    ur = u // wp
+    uc = u - ur * wp
+    ti = tgt_row * wp + tgt_col
+    n_lm = lm.shape[0]
+    mu_u = mult[u] if has_cost else 1.0
+    for k in range(8):
+        if m & (1 << k):
+            v = u + offsets[k]
+            if has_cost:
+                ng = gu + steps[k] * (0.5 * (mu_u + mult[v]))
+            else:
+                ng = gu + steps[k]
+            # Algorithm 1 lines 11-20 / 28-37 as meant: g changes only on strict
+            # improvement; closed nodes (negative g) stay closed.
             if ng < g[v]:
                 g[v] = ng
-                h = hypot(ar + dr, ac + dc)
-                if lm:  # differential heuristic (landmarks=K)
-                    for dl, dt in lm_t:
-                        x = abs(dl[v] - dt)
-                        if x > h:
-                            h = x
-                # KeyRule.key and _lm_h inlined (this is the paper's search, the hot path)
-                if linear:
-                    k = ng + w * h
-                else:  # log(g + h e^(h*scale)), overflow-free; see KeyRule
-                    e = h * scale
-                    k = log(ng + h * exp(e)) if e < _EXP_LIMIT else e + log(h)
-                e = floor(k * Q) << shift | v
-                heappush(heap, e)
-                if ks is not None:
-                    ks[v] = e
+                x = ur + d_rows[k] - tgt_row
+                y = uc + d_cols[k] - tgt_col
+                h = math.sqrt(x * x + y * y)
+                for j in range(n_lm):  # differential heuristic (landmarks=K)
+                    d = abs(lm[j, v] - lm[j, ti])
+                    if d > h:
+                        h = d
+                size = heap_push(hk, hv, hg, hm, size, heap_key(kind, ng, h, w, scale), v,
+                                 ng, keep_table[k, b])
                 if exact:
                     ogv = og[v]
-                    m = ng + (-ogv if ogv < 0.0 else ogv)
-                    if m < mu:
-                        mu, meet = m, v
-                        mu_entry = ceil(rule.key_of_cost(m) * Q) << shift
-        if current:
-            other_tgt[0] = r
-            other_tgt[1] = c
+                    mm = ng + (-ogv if ogv < 0.0 else ogv)
+                    if mm < mu:
+                        mu = mm
+                        meet = v
+                        mu_key = key_of_cost(kind, mm)
+    return _EXPANDED, u, size, nc, mu, mu_key, meet
+
+
+@njit(cache=True, nogil=True)
+def bidir_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost, lm, wp,
+                kind, w, scale, current, exact,
+                g0, hk0, hv0, hg0, hm0, cl0, g1, hk1, hv1, hg1, hm1, cl1,
+                ist, fst, stop_at):
+    """Run the bidirectional loop until ``ist[12]`` (total expansions) reaches ``stop_at``.
+
+    ``ist`` (int64, in and out): [heap size F, heap size B, closed F, closed B, expansions
+    F, expansions B, side to expand, meeting node or -1, forward target row, col, backward
+    target row, col, total]; ``fst`` (float64): [mu, quantised key of mu].  Side 0 is
+    forward (``g0`` ...), 1 backward.  Returns :data:`~.budget.CONTINUE`, ``FOUND``
+    (``ist[7]`` is the meeting node), ``EXHAUSTED`` or ``GROW``.  Indices are not checked:
+    the caller validates every array (see :func:`run_bidirectional`).
+    """
+    size0, size1, nc0, nc1 = ist[0], ist[1], ist[2], ist[3]
+    n0, n1, side, meet = ist[4], ist[5], ist[6], ist[7]
+    t0r, t0c, t1r, t1c, total = ist[8], ist[9], ist[10], ist[11], ist[12]
+    mu, mu_key = fst[0], fst[1]
+    code = CONTINUE
+    while True:
+        if total >= stop_at:
+            break
+        if exact:
+            # Drop stale tops so both min keys are real, then test mu against them.
+            size0 = _drop_stale(g0, hk0, hv0, hg0, hm0, size0)
+            size1 = _drop_stale(g1, hk1, hv1, hg1, hm1, size1)
+            if size0 == 0 or size1 == 0:
+                code = FOUND if meet >= 0 else EXHAUSTED
+                break
+            if mu_key <= hk0[0] or mu_key <= hk1[0]:
+                code = FOUND
+                break
+        if side == 0:
+            if size0 + 8 > hk0.shape[0] or nc0 >= cl0.shape[0]:
+                code = GROW
+                break
+            out, u, size0, nc0, mu, mu_key, meet = _side_step(
+                bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost, lm, wp,
+                kind, w, scale, exact, g0, hk0, hv0, hg0, hm0, cl0, size0, nc0, g1,
+                t0r, t0c, mu, mu_key, meet)
+        else:
+            if size1 + 8 > hk1.shape[0] or nc1 >= cl1.shape[0]:
+                code = GROW
+                break
+            out, u, size1, nc1, mu, mu_key, meet = _side_step(
+                bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost, lm, wp,
+                kind, w, scale, exact, g1, hk1, hv1, hg1, hm1, cl1, size1, nc1, g0,
+                t1r, t1c, mu, mu_key, meet)
+        if out == _EMPTY:  # this side exhausted its component (paper rule: never met)
+            code = EXHAUSTED
+            break
+        if side == 0:
+            n0 += 1
+        else:
+            n1 += 1
+        total += 1
+        if out == _MET:
+            meet = u
+            code = FOUND
+            break
+        if out == _EXPANDED and current:  # the other side now aims at u (eq. 5 / 7)
+            if side == 0:
+                t1r = u // wp
+                t1c = u - t1r * wp
+            else:
+                t0r = u // wp
+                t0c = u - t0r * wp
         side ^= 1
+    ist[0], ist[1], ist[2], ist[3] = size0, size1, nc0, nc1
+    ist[4], ist[5], ist[6], ist[7] = n0, n1, side, meet
+    ist[8], ist[9], ist[10], ist[11], ist[12] = t0r, t0c, t1r, t1c, total
+    fst[0], fst[1] = mu, mu_key
+    return code
+
+
+def run_bidirectional(sg: SearchGrid, ws_f: Workspace, ws_b: Workspace, s: int, t: int,
+                      kind: int, w: float, scale: float, current: bool, exact: bool,
+                      lm: np.ndarray, deadline: float | None,
+                      cancel: Callable[[], bool] | None) -> tuple[int, str, str, int]:
+    """Bidirectional search between flat indices ``s`` and ``t`` (distinct free in-map
+    cells, checked here with the arrays: :func:`~.astar.check_workspace`) in two workspaces
+    with every g at +inf (the caller resets them).  ``kind``: a quantised key code.
+
+    Returns (code, status, message, meeting index or -1) of :func:`~.budget.run_chunked`.
+    """
+    from .astar import _free
+    for ws in (ws_f, ws_b):
+        check_workspace(sg, ws, lm)
+    for name, i in (("start", s), ("goal", t)):
+        if not (0 <= i < sg.size and _free(sg, i)):
+            raise ValueError(f"{name} index {i} is not a free cell of the grid")
+    if s == t or ws_f is ws_b or kind not in (1, 2):
+        raise ValueError("bidirectional search: distinct ends, two workspaces, a quantised key")
+    sr, sc = divmod(s, sg.padded_width)
+    tr, tc = divmod(t, sg.padded_width)
+    ws_f.start(s)
+    ws_b.start(t)
+    ist = np.array([1, 1, 0, 0, 0, 0, 0, -1, tr, tc, sr, sc, 0], dtype=np.int64)
+    fst = np.array([np.inf, np.inf], dtype=np.float64)
+    args = (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, sg.keep_table, sg.mult,
+            sg.has_cost, lm, int(sg.padded_width), int(kind), float(w), float(scale),
+            bool(current), bool(exact))
+
+    def chunk(stop_at: int) -> int:
+        code = bidir_chunk(*args, ws_f.g, ws_f.hk, ws_f.hv, ws_f.hg, ws_f.hm, ws_f.closed,
+                           ws_b.g, ws_b.hk, ws_b.hv, ws_b.hg, ws_b.hm, ws_b.closed,
+                           ist, fst, int(stop_at))
+        ws_f.size, ws_b.size, ws_f.nc, ws_b.nc = (int(x) for x in ist[:4])
+        ws_f.n, ws_b.n = int(ist[4]), int(ist[5])
+        return code
+
+    def grow() -> None:
+        ws_f.grow()
+        ws_b.grow()
+
+    code, status, message = run_chunked(chunk, grow, lambda: int(ist[12]), deadline, cancel)
+    return code, status, message, int(ist[7])

@@ -1,10 +1,30 @@
-"""Time budget and cancellation polling shared by the search loops (seconds, wall clock)."""
+"""Time budget and cancellation of the compiled search loops (seconds, wall clock).
+
+A compiled loop runs in bounded chunks of expansions and returns to Python between them,
+where :func:`run_chunked` polls the deadline and the cancel flag: before the first expansion,
+after 1024 expansions, then after chunks that double up to ``MAX_CHUNK`` expansions (a few
+milliseconds at the loops' speed), so ``cancel`` and ``time_limit_s`` stop a search within
+about that.  The loop keeps its whole state in arrays, so a chunk resumes where the last
+one stopped.
+"""
 from __future__ import annotations
 
 import time
 from typing import Callable
 
-__all__ = ["cancel_fn", "interrupted"]
+__all__ = ["FIRST_CHUNK", "MAX_CHUNK", "cancel_fn", "interrupted", "run_chunked",
+           "CONTINUE", "FOUND", "EXHAUSTED", "GROW"]
+
+#: Expansions before the second poll.
+FIRST_CHUNK = 1024
+#: Largest chunk of expansions between two polls.
+MAX_CHUNK = 1 << 15
+
+# Return codes of the compiled loops.
+CONTINUE = 0  # chunk done, poll and resume
+FOUND = 1  # the search stopped with a result
+EXHAUSTED = 2  # open list empty: no path
+GROW = 3  # the heap or the closed list needs more room: grow, then resume
 
 
 def cancel_fn(cancel: object) -> Callable[[], bool] | None:
@@ -20,11 +40,35 @@ def cancel_fn(cancel: object) -> Callable[[], bool] | None:
 
 
 def interrupted(total: int, deadline: float | None,
-                 cancel_fn: Callable[[], bool] | None) -> tuple[str, str] | None:
+                cancel: Callable[[], bool] | None) -> tuple[str, str] | None:
     """(status, message) if the time budget is spent or cancellation was requested."""
     if deadline is not None and time.perf_counter() >= deadline:
         return "timeout", f"time limit reached after {total} expansions"
-    if cancel_fn is not None and cancel_fn():
+    if cancel is not None and cancel():
         return "cancelled", f"cancelled after {total} expansions"
     return None
 
+
+def run_chunked(chunk: Callable[[int], int], grow: Callable[[], None],
+                expansions: Callable[[], int], deadline: float | None,
+                cancel: Callable[[], bool] | None) -> tuple[int, str, str]:
+    """Drive a compiled loop: ``chunk(stop_at)`` runs until ``expansions() == stop_at`` or it
+    returns another code; ``grow()`` makes room after :data:`GROW`.
+
+    Returns (code, status, message): (:data:`FOUND` | :data:`EXHAUSTED`, "", "") when the
+    loop ended, (:data:`CONTINUE`, 'timeout' | 'cancelled', message) when interrupted.
+    """
+    size = FIRST_CHUNK
+    while True:
+        n = expansions()
+        stop = interrupted(n, deadline, cancel)
+        if stop:
+            return CONTINUE, stop[0], stop[1]
+        stop_at = n + size
+        size = min(2 * size, MAX_CHUNK)
+        code = chunk(stop_at)
+        while code == GROW:
+            grow()
+            code = chunk(stop_at)
+        if code != CONTINUE:
+            return code, "", ""

@@ -9,13 +9,24 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["KeyRule"]
+import numpy as np
+from numba import njit
+
+__all__ = ["KIND_EXACT", "KIND_EXP", "KIND_LINEAR", "KeyRule", "heap_key", "key_of_cost"]
 
 _INF = math.inf
 # exp(709.78) overflows a double; above this exponent the g term is far below one ulp.
 _EXP_LIMIT = 700.0
-# Heap entries are ints ``floor(key * _KEY_SCALE) << key_shift | index`` (see the package notes).
+# Quantised heap keys are ``floor(key * _KEY_SCALE)`` (see the package notes).
 _KEY_SCALE = 2.0 ** 32
+
+# Key codes of the compiled loops (:func:`heap_key`).
+#: f = g + w * h as the exact double (the Euclidean A* hot path).
+KIND_EXACT = 0
+#: floor((g + w * h) * 2^32).
+KIND_LINEAR = 1
+#: floor(log(g + h * exp(h * scale)) * 2^32), overflow-free (see :class:`KeyRule`).
+KIND_EXP = 2
 
 
 @dataclass(frozen=True)
@@ -71,6 +82,13 @@ class KeyRule:
             return _INF
         return math.log(f) if f > 0.0 else -_INF
 
+    def codes(self, quantised: bool = True) -> tuple[int, float, float]:
+        """(key code, weight, scale) for the compiled loops; ``quantised=False`` gives the
+        exact-double code for a linear rule."""
+        if self.kind == "linear":
+            return (KIND_LINEAR if quantised else KIND_EXACT), float(self.weight), 1.0
+        return KIND_EXP, 1.0, float(self.scale)
+
     @staticmethod
     def make(heuristic: str, weight: float = 1.0, h0: float = 1.0) -> "KeyRule":
         """Build the rule for a heuristic name; ``h0`` is the start-goal distance in cells."""
@@ -85,3 +103,36 @@ class KeyRule:
         from . import HEURISTICS
         raise ValueError(f"unknown heuristic {heuristic!r}; expected one of {HEURISTICS}")
 
+
+
+@njit(cache=True, nogil=True)
+def heap_key(kind: int, g: float, h: float, w: float, scale: float) -> float:
+    """Heap key of cost-so-far ``g`` and heuristic ``h`` (cells) under key code ``kind``
+    (:data:`KIND_EXACT`, :data:`KIND_LINEAR`, :data:`KIND_EXP`): the compiled
+    :meth:`KeyRule.key`, quantised to 2^-32 for the two last codes (an integer-valued
+    double, so ties fall to the node index)."""
+    if kind == KIND_EXACT:
+        return g + w * h
+    if kind == KIND_LINEAR:
+        k = g + w * h
+    else:
+        e = h * scale
+        if e < _EXP_LIMIT:
+            x = g + h * math.exp(e)
+            k = math.log(x) if x > 0.0 else -np.inf
+        else:
+            k = e + math.log(h)
+    return np.floor(k * _KEY_SCALE)
+
+
+@njit(cache=True, nogil=True)
+def key_of_cost(kind: int, f: float) -> float:
+    """The quantised key of a plain cost ``f`` (cells), rounded UP: compared with heap keys
+    by the exact stop rule (``mu <= min key``)."""
+    if kind == KIND_EXP:
+        if f == np.inf:
+            return np.inf
+        k = math.log(f) if f > 0.0 else -np.inf
+    else:
+        k = f
+    return np.ceil(k * _KEY_SCALE)

@@ -1,39 +1,45 @@
-"""The per-map search structure: padded flat cell indices, legal-move bytes, the neighbour
-tables of the loops and the pooled g buffers (reset after each search in O(nodes touched)).
+"""The per-map search structure: padded flat cell indices, legal-move bytes, the movement
+table and the per-cell cost of the compiled loops, and their pooled, reusable buffers.
 
 Cells are ``(row, col)`` of a boolean ``blocked`` grid (H, W); flat indices address the grid
 PADDED with a one-cell blocked border, so the loops never check bounds.  The movement rule is
-:data:`biastar_ms_ros.planning.grid.MOVES` (8-connected, 1 and sqrt 2, no corner cutting).
+:data:`biastar_ms_ros.planning.grid.MOVES` (8-connected, 1 and sqrt 2, no corner cutting): bit
+k of a cell's move byte says move k is legal from it.
+
+Optional traversal cost: ``cost`` (H, W) of multipliers m >= 1; the cost of a move u -> v is
+``step * (m[u] + m[v]) / 2`` (step = 1 or sqrt 2, in cells), symmetric, so the backward search
+sees the same edges.  Without it every move costs its step length.
 """
 from __future__ import annotations
 
 import math
 import threading
-from array import array
-from typing import MutableSequence, Sequence
 
 import numpy as np
+from numba import njit
 
 from ..grid import MOVES
+from .heap import new_heap
 
-__all__ = ["SearchGrid"]
+__all__ = ["SearchGrid", "Workspace", "keep_masks", "walk_back"]
 
 SQRT2 = math.sqrt(2.0)
 _INF = math.inf
 # g of a search root: the smallest positive double, so that a closed root (negated g) is
 # negative like every other closed node, while root_g + cost == cost exactly.
 _ROOT_G = 5e-324
-# g buffers are Python lists (fast subscripts) up to this many padded cells (a 2000 x 2000
-# map), array('d') above it (no per-element GC traversal, no float object per touched cell).
-_LIST_MAX = 1 << 22
+# Flat indices are int32 in the heaps and closed lists.
+_MAX_SIZE = 2 ** 31 - 1
+# Pooled workspaces kept per SearchGrid (8 bytes per padded cell each; a bidirectional search
+# takes two).
+_POOL_MAX = 2
 
-# The 8 moves (d_row, d_col) in the order of grid.MOVES; bit k of a cell's move byte says
-# move k is legal from it.
+# The 8 moves (d_row, d_col) in the order of grid.MOVES.
 _MOVES: tuple[tuple[int, int], ...] = tuple((dr, dc) for dr, dc, _cost in MOVES)
 
 
-def _keep_masks() -> tuple[tuple[int, ...], ...]:
-    """``_KEEP[k][b]``: the moves of a node v worth relaxing when v got its g from parent u by
+def keep_masks() -> np.ndarray:
+    """``KEEP[k, b]`` (uint8 (8, 256)): the moves of a node v worth relaxing when v got its g from parent u by
     move k and u's legal-move byte is b (bit j = move j of v is kept).
 
     Dropped are the moves from v to u itself and to every cell w that u reaches by ONE legal
@@ -45,9 +51,9 @@ def _keep_masks() -> tuple[tuple[int, ...], ...]:
     relaxation v -> w can never succeed, whatever the key.  Skipping it changes nothing but
     the time (on the Moving AI maps about half of the neighbour tests).
 
-    Used by the Euclidean A* loop only: in the shared A* loop and the bidirectional loop the
-    same pruning (mask packed into the int heap entries) measured 3 % slower for the paper's
-    optimized search and 12 % faster with landmarks, so they were left simple.
+    The argument is about g only, so it holds for every key rule, heuristic target and stop
+    rule (a skipped relaxation is one that would have failed); every loop uses it, except on
+    a cost grid (multipliers: a single move need not be cheaper than two).
     """
     index = {m: k for k, m in enumerate(_MOVES)}
     out = []
@@ -61,69 +67,153 @@ def _keep_masks() -> tuple[tuple[int, ...], ...]:
                     continue
                 keep |= 1 << j
             row.append(keep)
-        out.append(tuple(row))
-    return tuple(out)
+        out.append(row)
+    return np.array(out, dtype=np.uint8)
 
 
-_KEEP: tuple[tuple[int, ...], ...] = _keep_masks()
+
+KEEP: np.ndarray = keep_masks()
+#: Every move kept (no pruning): the table used on cost grids.
+KEEP_ALL: np.ndarray = np.full((8, 256), 255, dtype=np.uint8)
+
+
+class Workspace:
+    """Per-search state of one search side, reused across searches on one map.
+
+    ``g`` float64 (size,): cost-so-far, +inf = not reached, NEGATED once closed (closed nodes
+    are final; a root starts at ``_ROOT_G``).  ``heap``: the open list (see :mod:`.heap`),
+    ``closed`` int32: closed nodes in expansion order.  The heap and closed arrays grow on
+    demand (doubling) and keep their size for the next search.  :meth:`reset` puts every
+    written g back to +inf in O(nodes touched).
+    """
+
+    __slots__ = ("g", "hk", "hv", "hg", "hm", "closed", "size", "nc", "n")
+
+    def __init__(self, size: int) -> None:
+        self.g = np.full(size, _INF, dtype=np.float64)
+        self.hk, self.hv, self.hg, self.hm = new_heap(1024)
+        self.closed = np.empty(1024, dtype=np.int32)
+        self.size = 0  # heap entries
+        self.nc = 0  # closed nodes
+        self.n = 0  # expansions
+
+    def start(self, root: int) -> None:
+        """Open ``root`` (flat index) as the only entry (key 0, every move kept)."""
+        self.g[root] = _ROOT_G
+        self.hk[0], self.hv[0], self.hg[0], self.hm[0] = 0.0, root, _ROOT_G, 255
+        self.size, self.nc, self.n = 1, 0, 0
+
+    def grow(self) -> None:
+        """Double the heap when fewer than 8 free slots remain, the closed list when full."""
+        if self.size + 8 > len(self.hk):
+            cap = 2 * len(self.hk)
+            for name in ("hk", "hv", "hg", "hm"):
+                a = getattr(self, name)
+                b = np.empty(cap, dtype=a.dtype)
+                b[:self.size] = a[:self.size]
+                setattr(self, name, b)
+        if self.nc >= len(self.closed):
+            b = np.empty(2 * len(self.closed), dtype=np.int32)
+            b[:self.nc] = self.closed[:self.nc]
+            self.closed = b
+
+    def closed_indices(self) -> np.ndarray:
+        """int32 flat indices closed so far, in order (a view: do not modify)."""
+        return self.closed[:self.nc]
+
+    def reset(self) -> None:
+        """+inf at every node this search wrote (closed or in the heap); every node with a
+        finite g was pushed, so it is in one of the two lists."""
+        self.g[self.closed[:self.nc]] = _INF
+        self.g[self.hv[:self.size]] = _INF
+        self.size = self.nc = self.n = 0
 
 
 class SearchGrid:
-    """Per-map precomputation for :func:`search` (build once, reuse for many queries).
+    """Per-map precomputation for :func:`~biastar_ms_ros.planning.search.search` (build once,
+    reuse for many queries).
 
     Attributes:
         height, width: map size in cells.
         padded_width: ``width + 2``; flat index of cell (row, col) is
             ``(row + 1) * padded_width + (col + 1)``.
-        size: number of padded cells ``(height + 2) * (width + 2)``.
+        size: number of padded cells ``(height + 2) * (width + 2)`` (< 2^31).
         blocked: read-only bool (H, W) copy of the input mask.
-        move_bits: ``bytes`` of length ``size``; bit k set = move k legal from that cell.
-        move_table: 256 tuples of ``(index_delta, cost, d_row, d_col)`` per move byte.
-        straight_table, diagonal_table: the same 256 move bytes split into their straight
-            (cost 1) and diagonal (cost sqrt 2) moves, as ``(index_delta, d_row, d_col,
-            keep)`` (the Euclidean A* loop computes ``g + cost`` once per group, not per
-            move); ``keep`` is the move's row of :data:`_KEEP`.
-        key_shift: bits reserved for the flat index in the packed heap entries
-            (``size.bit_length()``).
+        bits: uint8 (size,): bit k set = move k of grid.MOVES legal from that cell.
+        offsets, d_rows, d_cols: int64 (8,): flat index delta, row and column step of each move.
+        steps: float64 (8,): step length of each move (1 or sqrt 2 cells).
+        keep_table: uint8 (8, 256): the parent-move pruning table (:func:`keep_masks`;
+            :data:`KEEP_ALL` on a cost grid).
+        cost: read-only float64 (H, W) multipliers, or None (every move costs its step).
+        mult: float64 padded multipliers (size,), or a 1-element array when ``cost`` is None.
 
-    Thread safety: instances are read-only during searches except for a small pool of
-    g-value buffers (8 bytes per padded cell: a list of floats up to ``_LIST_MAX`` cells, at
-    most 2 kept, else ``array('d')``, at most 4 kept), used through atomic list operations;
-    concurrent searches on one instance are safe (each takes its own buffers).
+    Thread safety: read-only during searches except for a small pool of
+    :class:`Workspace` buffers taken and returned through atomic list operations; concurrent
+    searches on one instance are safe (each takes its own).
     """
 
-    __slots__ = ("height", "width", "padded_width", "size", "blocked", "move_bits",
-                 "move_table", "straight_table", "diagonal_table", "move_bit", "key_shift",
-                 "_pool", "_landmarks", "_lm_lock")
+    __slots__ = ("height", "width", "padded_width", "size", "blocked", "bits", "offsets",
+                 "d_rows", "d_cols", "steps", "keep_table", "cost", "mult", "_pool",
+                 "_landmarks", "_lm_lock")
 
-    def __init__(self, blocked: np.ndarray) -> None:
+    def __init__(self, blocked: np.ndarray, cost: np.ndarray | None = None) -> None:
         blocked = np.asarray(blocked)
         if blocked.ndim != 2 or blocked.shape[0] < 1 or blocked.shape[1] < 1:
             raise ValueError(f"blocked must be a non-empty 2-D array, got shape {blocked.shape}")
+        h, w = blocked.shape
+        if (h + 2) * (w + 2) > _MAX_SIZE:
+            raise ValueError(f"grid of {h} x {w} cells is too large for the search "
+                             f"(at most {_MAX_SIZE} padded cells)")
         b = np.array(blocked, dtype=bool, copy=True)
         b.setflags(write=False)
-        h, w = b.shape
         self.height = int(h)
         self.width = int(w)
-        self.padded_width = int(w + 2)
+        self.padded_width = wp = int(w + 2)
         self.size = int((h + 2) * (w + 2))
         self.blocked = b
-        self.move_bits = self._move_bits(b)
-        self.move_table = self._move_table(self.padded_width)
-        self.straight_table, self.diagonal_table = self._split_tables(self.move_table)
-        self.move_bit = {dr * self.padded_width + dc: 1 << k for k, (dr, dc) in enumerate(_MOVES)}
-        self.key_shift = self.size.bit_length()
-        self._pool: list[MutableSequence[float]] = []
-        self._landmarks: tuple[array, ...] = ()
+        self.bits = self._move_bits(b)
+        self.d_rows = np.array([dr for dr, _dc in _MOVES], dtype=np.int64)
+        self.d_cols = np.array([dc for _dr, dc in _MOVES], dtype=np.int64)
+        self.offsets = self.d_rows * wp + self.d_cols
+        self.steps = np.array([c for _dr, _dc, c in MOVES], dtype=np.float64)
+        if cost is None:
+            self.cost = None
+            self.mult = np.ones(1, dtype=np.float64)
+            self.keep_table = KEEP
+        else:
+            c = np.asarray(cost)
+            if c.shape != b.shape or not np.issubdtype(c.dtype, np.number) \
+                    or np.issubdtype(c.dtype, np.complexfloating):
+                raise ValueError(f"cost must be a real (H, W) = {b.shape} array of multipliers, "
+                                 f"got {c.dtype} {c.shape}")
+            c = np.array(c, dtype=np.float64, copy=True)
+            free = ~b
+            if not np.isfinite(c[free]).all() or (c[free] < 1.0).any():
+                raise ValueError("cost multipliers must be finite and >= 1 on free cells")
+            c[b] = 1.0  # never read: blocked cells have no moves
+            c.setflags(write=False)
+            self.cost = c
+            m = np.ones((h + 2, w + 2), dtype=np.float64)
+            m[1:-1, 1:-1] = c
+            self.mult = m.reshape(-1)
+            self.keep_table = KEEP_ALL
+        self._pool: list[Workspace] = []
+        self._landmarks = np.zeros((0, 1), dtype=np.float64)
         self._lm_lock = threading.Lock()
 
     @classmethod
-    def from_blocked(cls, blocked: np.ndarray) -> "SearchGrid":
-        """Build from a bool (H, W) array, True = not traversable."""
-        return cls(blocked)
+    def from_blocked(cls, blocked: np.ndarray, cost: np.ndarray | None = None) -> "SearchGrid":
+        """Build from a bool (H, W) array, True = not traversable, and optional (H, W)
+        traversal cost multipliers >= 1 (see the module notes)."""
+        return cls(blocked, cost)
+
+    @property
+    def has_cost(self) -> bool:
+        """Whether moves cost more than their step length (a cost grid was given)."""
+        return self.cost is not None
 
     @staticmethod
-    def _move_bits(b: np.ndarray) -> bytes:
+    def _move_bits(b: np.ndarray) -> np.ndarray:
         """Legal-move byte per padded cell (0 on the border and on blocked cells)."""
         h, w = b.shape
         free = np.zeros((h + 2, w + 2), dtype=bool)
@@ -133,35 +223,14 @@ class SearchGrid:
             return free[1 + dr:h + 1 + dr, 1 + dc:w + 1 + dc]
 
         centre = free[1:-1, 1:-1]
-        bits = np.zeros((h, w), dtype=np.uint8)
+        bits = np.zeros((h + 2, w + 2), dtype=np.uint8)
+        inner = bits[1:-1, 1:-1]
         for k, (dr, dc) in enumerate(_MOVES):
             legal = centre & shifted(dr, dc)
             if dr and dc:  # diagonal: no corner cutting, both side cells must be free
                 legal &= shifted(dr, 0) & shifted(0, dc)
-            bits |= legal.astype(np.uint8) << np.uint8(k)
-        out = np.zeros((h + 2, w + 2), dtype=np.uint8)
-        out[1:-1, 1:-1] = bits
-        return out.tobytes()
-
-    @staticmethod
-    def _move_table(wp: int) -> tuple[tuple[tuple[int, float, int, int], ...], ...]:
-        table = []
-        for m in range(256):
-            entry = []
-            for k, (dr, dc) in enumerate(_MOVES):
-                if m >> k & 1:
-                    entry.append((dr * wp + dc, SQRT2 if (dr and dc) else 1.0, dr, dc))
-            table.append(tuple(entry))
-        return tuple(table)
-
-    @staticmethod
-    def _split_tables(table: tuple) -> tuple[tuple, tuple]:
-        keep = {_MOVES.index((dr, dc)): _KEEP[_MOVES.index((dr, dc))] for dr, dc in _MOVES}
-        straight = tuple(tuple((d, dr, dc, keep[_MOVES.index((dr, dc))])
-                               for d, cost, dr, dc in e if cost == 1.0) for e in table)
-        diagonal = tuple(tuple((d, dr, dc, keep[_MOVES.index((dr, dc))])
-                               for d, cost, dr, dc in e if cost != 1.0) for e in table)
-        return straight, diagonal
+            inner |= legal.astype(np.uint8) << np.uint8(k)
+        return bits.reshape(-1)
 
     # -- index helpers -----------------------------------------------------------------------
     def index(self, row: int, col: int) -> int:
@@ -170,10 +239,10 @@ class SearchGrid:
 
     def cell(self, idx: int) -> tuple[int, int]:
         """Cell (row, col) of a flat padded index."""
-        r, c = divmod(idx, self.padded_width)
+        r, c = divmod(int(idx), self.padded_width)
         return r - 1, c - 1
 
-    def cells_of(self, idxs: Sequence[int]) -> np.ndarray:
+    def cells_of(self, idxs) -> np.ndarray:
         """(N, 2) int64 array of (row, col) for flat padded indices."""
         a = np.asarray(idxs, dtype=np.int64)
         out = np.empty((a.size, 2), dtype=np.int64)
@@ -182,133 +251,90 @@ class SearchGrid:
         return out
 
     # -- landmarks (differential heuristic) ---------------------------------------------------
-    def landmark_distances(self, k: int) -> tuple[array, ...]:
-        """Exact grid distances (cells) from ``k`` landmark cells, one ``array('d')`` per
-        landmark indexed by flat padded index; 0.0 at cells the landmark cannot reach.
+    def landmark_distances(self, k: int, deadline: float | None = None,
+                           cancel=None) -> np.ndarray:
+        """Exact grid distances (cells, or cost units on a cost grid) from ``k`` landmark
+        cells: float64 (k, size) indexed by flat padded index; 0.0 at cells the landmark cannot
+        reach.  See :func:`~.landmarks.select_landmarks` for the placement, the memory cap
+        (:func:`~.landmarks.landmarks_memory_error`) and ``deadline`` / ``cancel``.
 
-        Landmarks are placed by farthest-point selection inside the largest connected
-        component (the first is the cell farthest from an arbitrary cell of it, each next one
-        maximises the distance to the nearest chosen one), so in other components the
-        differential term is 0 and the heuristic is plain Euclidean there.  Computed with
-        ``scipy.sparse.csgraph.dijkstra`` on the movement graph (one Dijkstra per landmark)
-        the first time and cached; a later call with a larger ``k`` extends the set.
-        Memory: 8 bytes per padded cell and landmark.
+        Computed the first time and cached; a later call with a larger ``k`` extends the set.
+        Raises ValueError above the memory cap, :class:`~.landmarks.SetupInterrupted` when
+        the deadline passes or ``cancel`` fires (the landmarks finished so far are kept).
         """
+        from .landmarks import landmarks_memory_error, select_landmarks
         k = int(k)
+        problem = landmarks_memory_error(k, self.size)
+        if problem:
+            raise ValueError(problem)
         with self._lm_lock:
             if len(self._landmarks) < k:
-                from .landmarks import select_landmarks
-                self._landmarks = self._landmarks + select_landmarks(self, k, self._landmarks)
+                self._landmarks = select_landmarks(self, k, self._landmarks, deadline, cancel)
             return self._landmarks[:k]
 
-    # -- g buffer pool -------------------------------------------------------------------------
-    def _acquire(self) -> MutableSequence[float]:
-        """A g buffer of ``size`` entries, all +inf: a list (fast subscripts) for maps up to
-        ``_LIST_MAX`` padded cells, ``array('d')`` above (compact, invisible to the GC)."""
+    # -- workspace pool ------------------------------------------------------------------------
+    def _acquire(self) -> Workspace:
+        """A workspace with every g at +inf (from the pool, else new)."""
         try:
             return self._pool.pop()
         except IndexError:
-            if self.size <= _LIST_MAX:
-                return [_INF] * self.size
-            return array("d", [_INF]) * self.size
+            return Workspace(self.size)
 
-    def _release(self, g: MutableSequence[float], closed: "_Closed", heap: list,
-                 extra: Sequence[int]) -> None:
-        """Reset the g entries a search wrote (closed nodes, heap entries, ``extra``) to inf
-        and return the buffer to the pool (at most 2 lists or 4 arrays kept).  Cost
-        O(nodes touched), not O(map).  ``heap`` holds packed int entries or, from the
-        Euclidean A* loop, tuples whose second item is the index."""
-        is_list = isinstance(g, list)
-        if len(self._pool) >= (2 if is_list else 4):
-            return
-        if heap and isinstance(heap[0], tuple):
-            open_idx = [e[1] for e in heap]
-        else:
-            imask = (1 << self.key_shift) - 1
-            open_idx = [e & imask for e in heap]
-        idx = closed.indices()
-        inf = _INF
-        if is_list:
-            for v in idx.tolist():
-                g[v] = inf
-            for v in open_idx:
-                g[v] = inf
-            for v in extra:
-                g[v] = inf
-        else:
-            gn = np.frombuffer(g, dtype=np.float64)
-            gn[idx] = inf
-            gn[np.array(open_idx, dtype=np.intp)] = inf
-            gn[np.asarray(extra, dtype=np.intp)] = inf
-        self._pool.append(g)
+    def _release(self, ws: Workspace) -> None:
+        """Reset what the search wrote and return ``ws`` to the pool (at most ``_POOL_MAX``
+        kept).  Cost O(nodes touched), not O(map)."""
+        ws.reset()
+        if len(self._pool) < _POOL_MAX:
+            self._pool.append(ws)
 
 
-class _Closed:
-    """Closed nodes of one search side, in expansion order.
+@njit(cache=True, nogil=True)
+def walk_back(bits, offsets, steps, mult, has_cost, g, node, root, out):
+    """Flat indices from ``node`` back to ``root`` (the root of the search that owns ``g``)
+    written to ``out`` (capacity >= closed nodes + 2); returns (count, diagonal steps), or
+    (-1, 0) if no predecessor is found (a broken g invariant).
 
-    ``append`` goes to a plain list (cheap in the loop); :meth:`flush` (called every 1024
-    expansions) moves them into an ``array('q')``, so a million closed nodes cost 8 MB rather
-    than a Python int apiece."""
-
-    __slots__ = ("recent", "done", "append", "_array")
-
-    def __init__(self, size: int) -> None:
-        self.recent: list[int] = []
-        self.done = array("q")
-        self.append = self.recent.append
-        self._array: np.ndarray | None = None
-
-    def flush(self) -> None:
-        if self.recent:
-            self.done.extend(self.recent)
-            self.recent.clear()
-
-    def indices(self) -> np.ndarray:
-        """int64 array of the flat indices closed so far (kept until more are closed; do not
-        modify it)."""
-        self.flush()
-        if self._array is None or len(self._array) != len(self.done):
-            self._array = np.frombuffer(self.done, dtype=np.int64).copy() if self.done \
-                else np.zeros(0, dtype=np.int64)
-        return self._array
-
-
-def _walk_back(sg: SearchGrid, g: MutableSequence[float], node: int,
-               root: int) -> tuple[list[int], int]:
-    """Flat indices from ``node`` back to ``root``, the root of the search that owns ``g``,
-    and the number of diagonal steps among them.
-
-    Closed nodes hold ``-g`` (see the module docstring).  From ``v`` we step to any closed
-    neighbour ``w`` with ``cost - g[w] == g(v)``, i.e. ``g(w) + cost == g(v)``: the node that
-    last lowered ``g(v)`` satisfies it bit-exactly (it was closed at that moment, closed nodes
-    never change g, and negation and addition order are exact), and any other ``w`` that
-    satisfies it is an equally long legal predecessor whose own g was set the same way.
-    g strictly decreases, so the walk ends at the root.
+    Closed nodes hold ``-g``.  From ``v`` we step to a closed neighbour ``w`` with
+    ``cost - g[w] == g(v)``, i.e. ``g(w) + cost(w, v) == g(v)``: the node that last lowered
+    ``g(v)`` satisfies it bit-exactly (closed nodes never change g; negation, the commutative
+    addition and the symmetric cost are exact), and any other ``w`` that does is an equally
+    cheap legal predecessor whose own g was set the same way.  g strictly decreases, so the
+    walk ends at the root.  The previous step's move is tried first (paths mostly go on
+    straight), then the moves in table order; a move's bit in v's byte must be set (a
+    bit-exact g match alone could be a corner-cutting diagonal).
     """
-    bits, table = sg.move_bits, sg.move_table
-    out = [node]
-    v, gv = node, abs(g[node])
+    out[0] = node
+    n = 1
+    v = node
+    gv = abs(g[node])
     diag = 0
-    # Paths mostly go on straight, so the previous step's move is tried first; its bit in
-    # v's move byte must be set (a bit-exact g match alone could be a corner-cutting diagonal).
-    move_bit = sg.move_bit
-    d, cost, bit = 0, 1.0, 0
+    pk = -1
     while v != root:
-        w = v + d
-        gw = g[w]
-        if not (bits[v] & bit and gw < 0.0 and cost - gw == gv):
-            for d, cost, _dr, _dc in table[bits[v]]:
-                w = v + d
-                gw = g[w]
-                if gw < 0.0 and cost - gw == gv:
-                    bit = move_bit[d]
-                    break
-            else:  # pragma: no cover - would mean a broken g invariant
-                raise RuntimeError("path reconstruction failed: no predecessor")
-        if cost != 1.0:
+        found = -1
+        b = bits[v]
+        if pk >= 0 and b & (1 << pk):
+            w = v + offsets[pk]
+            gw = g[w]
+            cost = steps[pk] * (0.5 * (mult[w] + mult[v])) if has_cost else steps[pk]
+            if gw < 0.0 and cost - gw == gv:
+                found = pk
+        if found < 0:
+            for k in range(8):
+                if b & (1 << k):
+                    w = v + offsets[k]
+                    gw = g[w]
+                    cost = steps[k] * (0.5 * (mult[w] + mult[v])) if has_cost else steps[k]
+                    if gw < 0.0 and cost - gw == gv:
+                        found = k
+                        break
+            if found < 0:
+                return -1, 0
+        pk = found
+        w = v + offsets[found]
+        if found >= 4:
             diag += 1
-        v, gv = w, -gw
-        out.append(v)
-    return out, diag
-
-
+        v = w
+        gv = -g[w]
+        out[n] = v
+        n += 1
+    return n, diag
