@@ -8,14 +8,19 @@
 MAP is a map_server YAML (coordinates in metres in the map frame) or a Moving AI
 ``.map`` (coordinates are cells: x = column, y = row, as in ``.scen`` files;
 lengths in cells; the robot radius defaults to 0 there). With ``--json`` every
-plan prints one JSON object on its own line. The exit code is 0 when every plan
-ran, whatever its status, and 2 for bad arguments or files (one-line error).
+plan prints one strict JSON object on its own line (non-finite numbers as
+``null``); nothing else is written to stdout (libraries that print, such as
+OSQP's C code, go to stderr). The exit code is 0 when every plan ran, whatever
+its status, and 2 for bad arguments or files (one-line error on stderr).
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
+import ctypes
 import json
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Any, Sequence
@@ -70,16 +75,75 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="one JSON object per plan and line")
     p.add_argument("--no-trajectory", action="store_true",
                    help="leave the sampled trajectory out of the JSON")
+    p.add_argument("--max-map-cells", type=int, default=map_io.MAX_MAP_CELLS,
+                   help="refuse maps declaring more cells than this (default %(default)s)")
     return p
 
 
-def _load(path: str) -> tuple[GridMap, bool]:
+#: Ranges of the numeric options (argparse reads them as floats; these keep them out of the
+#: values that overflow downstream: --weight 1e300, --max-velocity 1e300).
+OPTION_RANGES: dict[str, tuple[float, float]] = {
+    "weight": (1.0, 1e6), "tolerance": (0.0, 1e9), "robot_radius": (0.0, 1e3),
+    "max_velocity": (1e-9, 1e3), "max_acceleration": (1e-9, 1e4),
+    "sample_period": (1e-9, 1e3), "time_limit": (1e-9, 1e6),
+}
+
+
+def _load(path: str, max_cells: int) -> tuple[GridMap, bool]:
     """Load MAP; returns (grid, is_movingai)."""
     try:
-        grid = map_io.load_map(path)
+        grid = map_io.load_map(path, max_cells=max_cells)
     except (map_io.MapLoadError, OSError, ValueError) as exc:
         raise CliError(str(exc)) from None
+    except MemoryError:
+        raise CliError(f"{path}: not enough memory to load this map") from None
     return grid, Path(path).suffix.lower() == ".map"
+
+
+@contextlib.contextmanager
+def _library_output_to_stderr():
+    """While planning, send anything written to stdout (fd 1 or ``sys.stdout``) to stderr:
+    OSQP's C code prints ``ERROR in validate_data`` with printf, which would break the
+    ``--json`` lines. Our own lines are printed outside this block."""
+    for stream in (sys.stdout, sys.__stdout__):
+        with contextlib.suppress(AttributeError, OSError, ValueError):
+            stream.flush()  # what is already printed stays on stdout
+    with contextlib.redirect_stdout(sys.stderr):
+        try:
+            saved = os.dup(1)
+        except (AttributeError, OSError, ValueError):  # no usable fd 1: nothing to guard
+            yield
+            return
+        try:
+            os.dup2(2, 1)
+            yield
+        finally:
+            _flush_c_stdio()
+            os.dup2(saved, 1)
+            os.close(saved)
+
+
+def _flush_c_stdio() -> None:
+    """fflush(NULL): push what C code printf'ed into its buffer while fd 1 was stderr."""
+    try:
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError):
+        pass
+
+
+def _strict(v: Any) -> Any:
+    """``v`` with every non-finite float replaced by None (strict JSON has no NaN / inf)."""
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, dict):
+        return {k: _strict(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_strict(x) for x in v]
+    return v
+
+
+def _dumps(line: dict[str, Any]) -> str:
+    return json.dumps(_strict(line), allow_nan=False)
 
 
 def _to_world(grid: GridMap, movingai: bool, x: float, y: float) -> tuple[float, float]:
@@ -103,6 +167,33 @@ def _line(result: PlanResult, movingai: bool, include_trajectory: bool) -> dict[
         d["trajectory"]["y"] = (np.asarray(result.trajectory.y) - 0.5).tolist()
     d["units"] = "cells" if movingai else "m"
     return d
+
+
+def _check_ranges(args: argparse.Namespace) -> None:
+    """One-line errors for options outside :data:`OPTION_RANGES` and for coordinates that
+    are not finite (a finite one far outside the map plans to ``*_outside_map``)."""
+    for name, (lo, hi) in OPTION_RANGES.items():
+        v = getattr(args, name)
+        if v is not None and not (math.isfinite(v) and lo <= v <= hi):
+            raise CliError(f"--{name.replace('_', '-')} must be a number in [{lo:g}, {hi:g}], "
+                           f"got {v:.6g}")
+    for name in ("start", "goal"):
+        v = getattr(args, name)
+        if v is not None and not all(math.isfinite(c) for c in v):
+            raise CliError(f"--{name} must be finite numbers")
+    if args.max_map_cells <= 0:
+        raise CliError("--max-map-cells must be > 0")
+
+
+def _warn_scen_size(scen: str, scenarios: list, grid: GridMap, err) -> None:
+    """Warn (stderr) when the .scen's declared map size differs from the loaded map's."""
+    sizes = sorted({(sc.width, sc.height) for sc in scenarios} - {(grid.width, grid.height)})
+    if sizes:
+        declared = ", ".join(f"{w} x {h}" for w, h in sizes[:3]) + (", ..." if len(sizes) > 3
+                                                                     else "")
+        print(f"biastar-plan: warning: {scen} declares map size {declared} but the map is "
+              f"{grid.width} x {grid.height}; its scenarios may not belong to this map",
+              file=err)
 
 
 def _config(args: argparse.Namespace, movingai: bool) -> PlannerConfig:
@@ -135,17 +226,18 @@ def _human(result: PlanResult, units: str) -> str:
             + (f"\nnote: {result.message}" if result.message else ""))
 
 
-def run(argv: Sequence[str] | None = None, out=sys.stdout) -> int:
+def run(argv: Sequence[str] | None = None, out=None, err=None) -> int:
+    """Parse ``argv``, plan, print to ``out`` (default ``sys.stdout``, warnings to ``err``);
+    returns the exit code; raises :class:`CliError` for bad arguments or files."""
+    out = sys.stdout if out is None else out
+    err = sys.stderr if err is None else err
     args = build_parser().parse_args(argv)
     if args.scen is None and (args.start is None or args.goal is None):
         raise CliError("give --start X Y and --goal X Y, or --scen FILE")
     if args.first is not None and args.first < 0:
         raise CliError("--first must be >= 0")
-    for name in ("start", "goal"):
-        v = getattr(args, name)
-        if v is not None and not all(math.isfinite(c) for c in v):
-            raise CliError(f"--{name} must be finite numbers")
-    grid, movingai = _load(args.map)
+    _check_ranges(args)
+    grid, movingai = _load(args.map, args.max_map_cells)
     cfg = _config(args, movingai)
     planner = Planner(cfg)
     units = "cells" if movingai else "m"
@@ -158,16 +250,18 @@ def run(argv: Sequence[str] | None = None, out=sys.stdout) -> int:
             raise CliError(str(exc)) from None
         if args.first is not None:
             scenarios = scenarios[: args.first]
+        _warn_scen_size(args.scen, scenarios, grid, err)
         result = None
         for sc in scenarios:
             start = _to_world(grid, movingai, sc.start_x, sc.start_y)
             goal = _to_world(grid, movingai, sc.goal_x, sc.goal_y)
-            result = planner.plan(grid, start, goal)
+            with _library_output_to_stderr():
+                result = planner.plan(grid, start, goal)
             line = _line(result, movingai, include_traj)
             line.update(optimal=sc.optimal, bucket=sc.bucket,
                         start=[sc.start_x, sc.start_y], goal=[sc.goal_x, sc.goal_y])
             if args.json:
-                print(json.dumps(line), file=out)
+                print(_dumps(line), file=out)
             else:
                 print(f"[{sc.bucket}] ({sc.start_x},{sc.start_y})->({sc.goal_x},{sc.goal_y}) "
                       f"optimal {sc.optimal:.3f}: {result.status} raw "
@@ -175,9 +269,10 @@ def run(argv: Sequence[str] | None = None, out=sys.stdout) -> int:
     else:
         start = _to_world(grid, movingai, *args.start)
         goal = _to_world(grid, movingai, *args.goal)
-        result = planner.plan(grid, start, goal)
+        with _library_output_to_stderr():
+            result = planner.plan(grid, start, goal)
         if args.json:
-            print(json.dumps(_line(result, movingai, include_traj)), file=out)
+            print(_dumps(_line(result, movingai, include_traj)), file=out)
         else:
             print(_human(result, units), file=out)
     if args.png and result is not None:

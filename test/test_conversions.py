@@ -42,6 +42,22 @@ def test_unnormalised_quaternion_is_normalised_and_zero_rejected():
         conv.yaw_from_quaternion(Quaternion(x=0.0, y=0.0, z=float("nan"), w=1.0))
 
 
+@pytest.mark.parametrize("q, yaw", [
+    ((0.0, 0.0, 1e200, 1e200), math.pi / 2),     # the squares overflow without scaling
+    ((0.0, 0.0, 1e-170, 1e-170), math.pi / 2),   # the squares underflow to 0 without it
+    ((0.0, 0.0, 0.0, 5e-324), 0.0),              # the smallest float is still a rotation
+    ((0.0, 0.0, -1e308, 1e308), -math.pi / 2),
+    ((0.0, 0.0, 1.0, 0.0), math.pi),
+])
+def test_quaternion_is_normalised_by_its_largest_component(q, yaw):
+    quat = Quaternion(x=q[0], y=q[1], z=q[2], w=q[3])
+    assert math.isclose(abs(conv.yaw_from_quaternion(quat)), abs(yaw), abs_tol=1e-12)
+    if yaw not in (0.0, math.pi):
+        assert math.copysign(1.0, conv.yaw_from_quaternion(quat)) == math.copysign(1.0, yaw)
+    n = conv.normalized_quaternion(quat)
+    assert math.isclose(math.fsum(c * c for c in n), 1.0, rel_tol=1e-15)
+
+
 def test_yaw_of_a_rolled_quaternion_ignores_roll():
     # Rotation: yaw 0.5 then roll 0.4 (intrinsic z-y-x); the yaw is still 0.5.
     cy, sy, cr, sr = math.cos(0.25), math.sin(0.25), math.cos(0.2), math.sin(0.2)
@@ -130,6 +146,64 @@ def test_malformed_maps_are_rejected(msg, text):
     assert text in conv.validate_occupancy_grid(msg)
     with pytest.raises(conv.MapError, match=text.replace("*", r"\*").replace(".", r"\.")):
         conv.occupancy_grid_to_grid_map(msg)
+
+
+def _origin_quaternion(roll: float = 0.0, pitch: float = 0.0, yaw: float = 0.0) -> Quaternion:
+    """Quaternion of intrinsic z-y-x (yaw, pitch, roll), the closed form."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return Quaternion(w=cr * cp * cy + sr * sp * sy, x=sr * cp * cy - cr * sp * sy,
+                      y=cr * sp * cy + sr * cp * sy, z=cr * cp * sy - sr * sp * cy)
+
+
+@pytest.mark.parametrize("roll, pitch, degrees", [
+    (math.pi, 0.0, 180.0),        # a mirrored map
+    (0.0, math.pi / 2, 90.0),     # a map standing on its edge
+    (0.01, 0.0, 0.572958),
+    (0.0, -0.3, 17.1887),
+])
+def test_map_origin_that_is_not_a_pure_yaw_is_rejected(roll, pitch, degrees):
+    msg = conv.grid_map_to_occupancy_grid(sample_grid())
+    msg.info.origin.orientation = _origin_quaternion(roll, pitch, 0.7)
+    problem = conv.validate_occupancy_grid(msg)
+    assert problem.startswith("map origin orientation (") and "is not a pure yaw" in problem
+    assert f"tilted {degrees:.6g} degrees" in problem
+    with pytest.raises(conv.MapError, match="not a pure yaw"):
+        conv.occupancy_grid_to_grid_map(msg)
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.7, -2.5, math.pi])
+def test_pure_yaw_map_origins_are_accepted(yaw):
+    msg = conv.grid_map_to_occupancy_grid(sample_grid())
+    q = _origin_quaternion(0.0, 0.0, yaw)
+    msg.info.origin.orientation = Quaternion(x=q.x * 1e200, y=q.y * 1e200, z=q.z * 1e200,
+                                             w=q.w * 1e200)  # and not normalised
+    assert conv.validate_occupancy_grid(msg) is None
+    grid = conv.occupancy_grid_to_grid_map(msg)
+    assert math.isclose(math.cos(grid.origin_yaw), math.cos(yaw), abs_tol=1e-12)
+    assert math.isclose(math.sin(grid.origin_yaw), math.sin(yaw), abs_tol=1e-12)
+    assert conv.map_origin_tilt_rad(_origin_quaternion(1e-9, 0.0, yaw)) < conv.MAX_MAP_TILT_RAD
+
+
+@pytest.mark.parametrize("field, value, text", [
+    ("resolution", 1e30, "outside the supported range"),  # float32 on the wire
+    ("resolution", 1e-30, "outside the supported range"),
+    ("origin_x", 1e308, "origin_x 1e+308 m is beyond"),
+])
+def test_map_fields_the_planner_cannot_handle_are_a_map_error(field, value, text):
+    msg = conv.grid_map_to_occupancy_grid(sample_grid())
+    if field == "resolution":
+        msg.info.resolution = value
+    else:
+        msg.info.origin.position.x = value
+    with pytest.raises(conv.MapError, match=text.replace("+", r"\+")):
+        conv.occupancy_grid_to_grid_map(msg)
+
+
+def test_converted_map_is_read_only():
+    grid = conv.occupancy_grid_to_grid_map(conv.grid_map_to_occupancy_grid(sample_grid()))
+    assert not grid.data.flags.writeable
 
 
 def test_map_conversion_is_vectorised_on_a_big_map():

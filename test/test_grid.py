@@ -1,16 +1,20 @@
 """Map model: classification, world <-> cell transforms, inflation, reachability."""
 from __future__ import annotations
 
+import dataclasses
 import math
+import warnings
 from collections import deque
+from decimal import Decimal
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from biastar_ms_ros.planning.grid import (GridMap, inflate, path_is_valid, step_allowed,
-                                          cell_path_length)
+from biastar_ms_ros.planning.grid import (MAX_ABS_ORIGIN_M, MAX_RESOLUTION_M, MIN_RESOLUTION_M,
+                                          GridMap, cell_path_length, inflate, path_is_valid,
+                                          step_allowed)
 
 
 def make_grid(data, resolution=1.0, origin=(0.0, 0.0, 0.0)) -> GridMap:
@@ -35,10 +39,42 @@ def test_classification_threshold_and_unknown_policy():
     (dict(width=2, height=2, resolution=1.0, origin_x=float("inf")), "origin_x"),
     (dict(width=2, height=2, resolution=1.0, data=np.zeros(3, np.int8)), "width\\*height"),
     (dict(width=2, height=1, resolution=1.0, data=np.array([0, 101])), "-1..100"),
+    (dict(width=2, height=2, resolution=1e300), "outside the supported range"),
+    (dict(width=2, height=2, resolution=1e-320), "outside the supported range"),
+    (dict(width=2, height=2, resolution=MAX_RESOLUTION_M * 1.01), "outside the supported"),
+    (dict(width=2, height=2, resolution=MIN_RESOLUTION_M * 0.99), "outside the supported"),
+    (dict(width=2, height=2, resolution=1.0, origin_x=1e308), "origin_x 1e\\+308 m is beyond"),
+    (dict(width=2, height=2, resolution=1.0, origin_y=-MAX_ABS_ORIGIN_M * 1.01), "origin_y"),
 ])
 def test_bad_maps_are_rejected_with_a_reason(kwargs, match):
     with pytest.raises(ValueError, match=match):
         GridMap(**kwargs)
+
+
+def test_supported_extremes_are_accepted():
+    for res in (MIN_RESOLUTION_M, MAX_RESOLUTION_M):
+        assert GridMap(width=2, height=2, resolution=res).resolution == res
+    g = GridMap(width=2, height=2, resolution=1.0, origin_x=-MAX_ABS_ORIGIN_M,
+                origin_y=MAX_ABS_ORIGIN_M)
+    assert g.world_to_cell(-MAX_ABS_ORIGIN_M + 1.5, MAX_ABS_ORIGIN_M + 0.5) == (0, 1)
+
+
+def test_map_is_immutable_and_owns_its_cells():
+    cells = np.zeros((2, 3), dtype=np.int64)
+    g = GridMap(width=3, height=2, resolution=1.0, data=cells)
+    assert g.data.dtype == np.int8 and not g.data.flags.writeable
+    cells[0, 0] = 100  # the caller's array is not the map's
+    assert g.data[0, 0] == 0
+    with pytest.raises(ValueError, match="read-only"):
+        g.data[0, 0] = 100
+    with pytest.raises(ValueError, match="read-only"):
+        np.copyto(g.data, 100)
+    for name, value in (("data", np.ones((2, 3), np.int8)), ("width", 4), ("origin_x", 1.0)):
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(g, name, value)
+    edited = dataclasses.replace(g, data=np.full((2, 3), 100, np.int8))
+    assert (edited.data == 100).all() and (g.data == 0).all() and edited is not g
+    assert edited != g and g == g  # identity equality (arrays do not compare as one bool)
 
 
 def test_world_to_cell_honours_origin_and_resolution():
@@ -126,6 +162,30 @@ def test_step_rule_forbids_corner_cutting():
     assert cell_path_length(np.array([[0, 0], [1, 0], [2, 1]])) == pytest.approx(1 + math.sqrt(2))
 
 
+def legal_move(blocked: np.ndarray, a, b) -> bool:
+    """The movement rule written out for the tests (independent of grid.step_allowed): the
+    8 neighbours, both cells free and inside, a diagonal needs both side cells free."""
+    h, w = blocked.shape
+    inside_free = [0 <= r < h and 0 <= c < w and not blocked[r, c] for r, c in (a, b)]
+    (r0, c0), (r1, c1) = a, b
+    if (r0, c0) == (r1, c1) or abs(r1 - r0) > 1 or abs(c1 - c0) > 1 or not all(inside_free):
+        return False
+    if r0 != r1 and c0 != c1:
+        return not blocked[r0, c1] and not blocked[r1, c0]
+    return True
+
+
+def test_step_allowed_is_the_written_out_rule_on_every_pair():
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        blocked = rng.random((5, 6)) < 0.35
+        cells = [(r, c) for r in range(-1, 6) for c in range(-1, 7)]
+        for a in cells:
+            for b in cells:
+                if abs(a[0] - b[0]) <= 2 and abs(a[1] - b[1]) <= 2:
+                    assert step_allowed(blocked, a, b) == legal_move(blocked, a, b), (a, b)
+
+
 def bfs_component(blocked: np.ndarray, start) -> set:
     seen = {start}
     q = deque([start])
@@ -134,7 +194,7 @@ def bfs_component(blocked: np.ndarray, start) -> set:
         for dr in (-1, 0, 1):
             for dc in (-1, 0, 1):
                 n = (r + dr, c + dc)
-                if n not in seen and step_allowed(blocked, (r, c), n):
+                if n not in seen and legal_move(blocked, (r, c), n):
                     seen.add(n)
                     q.append(n)
     return seen
@@ -145,10 +205,10 @@ def bfs_component(blocked: np.ndarray, start) -> set:
 def test_labels_match_8_connected_no_corner_cut_reachability(seed, density):
     rng = np.random.default_rng(seed)
     data = np.where(rng.random((12, 14)) < density, 100, 0)
+    data[0, 0] = 0  # at least one free cell, so every draw checks something
     ig = inflate(make_grid(data), 0.0)
     free = np.argwhere(~ig.blocked)
-    if len(free) == 0:
-        return
+    assert len(free) >= 1
     a = tuple(int(v) for v in free[rng.integers(len(free))])
     comp = bfs_component(ig.blocked, a)
     for cell in map(tuple, free):
@@ -167,3 +227,46 @@ def test_points_free_and_nearest_free():
     right = ig.labels[5, 8]
     assert ig.nearest_free((5, 5), 0.2, label=right) == (5, 7)
     assert ig.nearest_free((5, 4), 0.15, label=right) is None
+
+
+# ============================================================ half-open cells, decimal borders
+def _dec(v) -> Decimal:
+    return Decimal(repr(float(v)))
+
+
+@pytest.mark.parametrize("resolution", [0.05, 0.1, 0.03, 0.025, 0.2, 0.07, 1.0])
+@pytest.mark.parametrize("origin", [0.0, -10.0, -12.35, 3.7, -0.15])
+def test_half_open_rule_at_every_decimal_border(resolution, origin):
+    """The border between cells k-1 and k, at the decimal ``origin + k * resolution`` (what a
+    user types, computed in exact decimal arithmetic and then read as a float), belongs to
+    cell k; the far edge (k = size) is outside. With plain float division 1113 of 3591 far
+    edges of such maps landed inside the map (0.15 / 0.05 = 2.9999999999999996)."""
+    n = 120
+    g = GridMap(width=n, height=n, resolution=resolution, origin_x=origin, origin_y=origin)
+    borders = np.array([float(_dec(origin) + k * _dec(resolution)) for k in range(n + 1)])
+    interior = np.full(n + 1, origin + 0.5 * resolution)  # the other coordinate: a cell centre
+    for axis in (0, 1):  # x borders (columns), then y borders (rows)
+        xy = np.column_stack([borders, interior] if axis == 0 else [interior, borders])
+        cells, inside = g.world_to_cells(xy)
+        assert inside[:n].all() and not inside[n]
+        assert (cells[:n, 1 - axis] == np.arange(n)).all()
+    # Just inside the far edges and just below each interior border (1e-9 m) stays below.
+    below = borders[1:] - 1e-9
+    cells, inside = g.world_to_cells(np.column_stack([below, interior[1:]]))
+    assert inside.all() and (cells[:, 1] == np.arange(n)).all()
+
+
+def test_three_cell_map_far_edge_is_outside():
+    # The example of the issue: 3 cells at 0.05 m, x = 0.15 is the far edge.
+    g = GridMap(width=3, height=1, resolution=0.05)
+    assert g.world_to_cell(0.15, 0.01) is None
+    assert g.world_to_cell(0.1, 0.01) == (0, 2)
+    assert g.world_to_cell(0.15 - 1e-9, 0.01) == (0, 2)
+
+
+def test_huge_and_non_finite_points_are_outside_without_warnings():
+    g = GridMap(width=4, height=4, resolution=MIN_RESOLUTION_M, origin_x=-MAX_ABS_ORIGIN_M)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for x, y in ((1e308, 0.0), (-1e308, 1e308), (math.inf, 0.0), (math.nan, 0.0)):
+            assert g.world_to_cell(x, y) is None

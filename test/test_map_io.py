@@ -19,13 +19,16 @@ import yaml
 
 from biastar_ms_ros.planning.grid import GridMap
 from biastar_ms_ros.planning.map_io import (
+    MAX_MAP_CELLS,
     MapLoadError,
     Scenario,
     load_map,
     load_map_server_yaml,
     load_movingai_map,
     load_movingai_scen,
+    read_image,
     read_png,
+    read_pnm,
     save_map_server_yaml,
 )
 
@@ -345,6 +348,14 @@ def test_pgm_header_lies_about_size(tmp_path):
     ({"free_thresh": 0.7}, "free_thresh.*smaller"),
     ({"negate": "maybe"}, "negate"),
     ({"image": ""}, "image"),
+    ({"occupied_thresh": 5}, r"'occupied_thresh' must be a number in \[0, 1\], got 5"),
+    ({"free_thresh": -3}, r"'free_thresh' must be a number in \[0, 1\], got -3"),
+    ({"free_thresh": float("nan")}, "'free_thresh' must be a number in"),
+    ({"resolution": 1e300}, r"'resolution' 1e\+300 m is outside the supported range"),
+    ({"resolution": 1e-320}, "outside the supported range"),
+    ({"resolution": 1e-5}, "outside the supported range"),
+    ({"origin": [1e308, 0.0, 0.0]}, r"origin \(1e\+308, 0\) is beyond the supported"),
+    ({"origin": [0.0, -2e6, 0.0]}, "is beyond the supported"),
 ])
 def test_bad_yaml_values(tmp_path, good_pgm, override, fragment):
     y = _write_yaml(tmp_path / "bad.yaml", good_pgm.name, **override)
@@ -391,6 +402,128 @@ def test_bad_scen_lines(tmp_path, body, fragment):
     path = tmp_path / "bad.scen"
     path.write_text(body)
     _expect_error(fragment, "bad.scen", load_movingai_scen, path)
+
+
+def test_thresholds_at_the_ends_of_0_1_are_accepted(tmp_path, good_pgm):
+    y = _write_yaml(tmp_path / "ends.yaml", good_pgm.name, occupied_thresh=1.0, free_thresh=0.0)
+    assert load_map_server_yaml(y).data.shape == (3, 4)
+
+
+@pytest.mark.parametrize("make, fragment", [
+    (lambda d: Path("/dev/zero"), "image file is a character device, not a regular file"),
+    (lambda d: d, "image file is a directory, not a file"),
+    (lambda d: d / "nothing.pgm", "not found"),
+])
+def test_image_that_is_not_a_regular_file_says_what_it_is(tmp_path, make, fragment):
+    y = _write_yaml(tmp_path / "m.yaml", str(make(tmp_path)))
+    _expect_error(fragment, "m.yaml", load_map_server_yaml, y)
+    if make(tmp_path).exists():
+        with pytest.raises(MapLoadError, match=fragment):
+            read_image(make(tmp_path))
+
+
+def _png_declaring(width: int, height: int, payload: bytes) -> bytes:
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        return struct.pack(">I", len(body)) + kind + body + struct.pack(
+            ">I", zlib.crc32(kind + body))
+    return (b"\x89PNG\r\n\x1a\n"
+            + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0))
+            + chunk(b"IDAT", zlib.compress(payload, 9)) + chunk(b"IEND", b""))
+
+
+def test_png_decompression_bomb_is_refused_before_decoding():
+    # 15000 x 15000 declared, a few hundred bytes of file: refused from the header alone.
+    bomb = _png_declaring(15000, 15000, bytes(15001 * 200))
+    assert len(bomb) < 4000
+    with pytest.raises(MapLoadError, match="declares 15000 x 15000 = 225000000 cells, more "
+                                           "than the maximum 100000000"):
+        read_png(bomb, name="bomb.png")
+    assert MAX_MAP_CELLS == 10 ** 8
+
+
+def test_max_cells_caps_and_raises_the_declared_size():
+    rows = (b"\x00" + bytes(range(30))) * 30
+    png = _png_declaring(30, 30, rows)
+    with pytest.raises(MapLoadError, match="30 x 30 = 900 cells, more than the maximum 899"):
+        read_png(png, max_cells=899)
+    image = read_png(png, max_cells=900)
+    assert image.samples.shape == (30, 30, 1) and image.samples[3, 7, 0] == 7
+    pgm = b"P5\n30 30\n255\n" + bytes(900)
+    with pytest.raises(MapLoadError, match="more than the maximum 899"):
+        read_pnm(pgm, max_cells=899)
+    assert read_pnm(pgm, max_cells=900).samples.shape == (30, 30, 1)
+
+
+def test_png_with_more_data_than_declared_inflates_only_the_declared_rows():
+    # A 4 x 2 image followed by a megabyte of zeros in the same stream: the loader stops at
+    # the 2 * (1 + 4) bytes the header needs.
+    png = _png_declaring(4, 2, b"\x00\x01\x02\x03\x04" * 2 + bytes(1 << 20))
+    assert read_png(png).samples[:, :, 0].tolist() == [[1, 2, 3, 4], [1, 2, 3, 4]]
+
+
+def test_huge_declared_sizes_of_pgm_and_movingai_are_refused(tmp_path):
+    with pytest.raises(MapLoadError, match="declares 20000 x 20000"):
+        read_pnm(b"P5\n20000 20000\n255\n" + bytes(10))
+    path = tmp_path / "huge.map"
+    path.write_text("type octile\nheight 20000\nwidth 20000\nmap\n....\n")
+    _expect_error("declares 20000 x 20000", "huge.map", load_movingai_map, path)
+
+
+def test_8_bit_images_decode_to_one_byte_samples(tmp_path):
+    _write_pgm(tmp_path / "g.pgm", np.arange(256, dtype=np.uint8).reshape(16, 16))
+    assert read_image(tmp_path / "g.pgm").samples.dtype == np.uint8
+    png = read_png(_encode_png(np.arange(256, dtype=np.uint8).reshape(16, 16, 1), 0, 8))
+    assert png.samples.dtype == np.uint8
+    _write_pgm(tmp_path / "w.pgm", np.array([[0, 1000]]), maxval=1000)
+    assert read_image(tmp_path / "w.pgm").samples.dtype == np.uint16
+
+
+@pytest.mark.parametrize("mode", ["trinary", "scale", "raw"])
+@pytest.mark.parametrize("negate", [False, True])
+def test_every_gray_level_against_the_nav2_formula(tmp_path, mode, negate):
+    """All 256 levels of an 8-bit gray image, against nav2's formula written per pixel."""
+    _write_pgm(tmp_path / "all.pgm", np.arange(256).reshape(1, 256))
+    y = _write_yaml(tmp_path / "all.yaml", "all.pgm", mode=mode, negate=int(negate),
+                    occupied_thresh=0.65, free_thresh=0.25)
+    got = load_map_server_yaml(y).data[0].tolist()
+    expected = []
+    for v in range(256):
+        shade = v / 255.0
+        occ = shade if negate else 1.0 - shade
+        if mode == "raw":
+            p = math.floor(shade * 255.0 + 0.5)
+            expected.append(p if p <= 100 else -1)
+        elif occ > 0.65:
+            expected.append(100)
+        elif occ < 0.25:
+            expected.append(0)
+        elif mode == "scale":
+            expected.append(int(np.rint((occ - 0.25) / (0.65 - 0.25) * 100.0)))
+        else:
+            expected.append(-1)
+    assert got == expected
+
+
+@pytest.mark.parametrize("byte", [0x1C, 0x1D, 0x1E, 0x0B, 0x0C, 0x00, 0x7F])
+def test_movingai_control_bytes_are_rejected_not_split(tmp_path, byte):
+    # str.splitlines() splits on 0x1c-0x1e, 0x0b, 0x0c (and a lone CR): the row would
+    # become two rows and load as another map.
+    path = tmp_path / "ctrl.map"
+    path.write_bytes(b"type octile\nheight 2\nwidth 4\nmap\n..@." + bytes([byte])
+                     + b"\n....\n")
+    _expect_error(f"line 5: control byte 0x{byte:02x} at column 5", "ctrl.map",
+                  load_movingai_map, path)
+
+
+def test_movingai_splits_on_newline_and_crlf_only(tmp_path):
+    path = tmp_path / "nl.map"
+    path.write_bytes(b"type octile\r\nheight 2\nwidth 3\r\nmap\n.@.\r\n@..")
+    assert load_movingai_map(path).data.tolist() == [[0, 100, 0], [100, 0, 0]]
+    path.write_bytes(b"type octile\nheight 2\nwidth 3\nmap\n.\r@.\n@..\n")  # a lone CR
+    _expect_error("line 5: control byte 0x0d at column 2", "nl.map", load_movingai_map, path)
+    scen = tmp_path / "s.scen"
+    scen.write_bytes(b"version 1\n0\tm.map\t4\t4\t0\t0\t1\x1c\t1\t1.4\n")
+    _expect_error("control byte 0x1c", "s.scen", load_movingai_scen, scen)
 
 
 def test_missing_movingai_files(tmp_path):

@@ -79,18 +79,53 @@ def cell_path_length(path: np.ndarray) -> float:
     return float(np.hypot(*np.diff(path, axis=0).T).sum())
 
 
-@dataclass
+#: Map resolutions the pipeline handles (metres per cell). Finer cells fall below the
+#: smoother's and the border rule's fixed tolerances; coarser ones overflow sample counts and
+#: the QP's scaling (OSQP rejects the problem at 1e300).
+MIN_RESOLUTION_M = 1e-4
+MAX_RESOLUTION_M = 1e3
+#: Largest map origin coordinate (metres): 1000 km, where a float64 still resolves 1e-10 m,
+#: so world <-> cell transforms and :data:`BORDER_TOLERANCE_M` stay exact enough.
+MAX_ABS_ORIGIN_M = 1e6
+#: A world point closer than this to a cell border (metres) belongs to the cell the
+#: half-open rule names: the one on the far side from the origin. It absorbs the rounding of
+#: decimal resolutions and origins (0.15 / 0.05 = 2.9999999999999996, which would otherwise
+#: put the far edge of a 3-cell map inside it); a point 1e-9 m inside the far edge is inside.
+BORDER_TOLERANCE_M = 5e-10
+
+
+def _read_only_int8(data: object, height: int, width: int) -> np.ndarray:
+    """``data`` as a read-only int8 ``(height, width)`` array that nothing else can write:
+    a copy, unless ``data`` already is such an array owning its memory."""
+    arr = np.asarray(data)
+    if not (arr.dtype == np.int8 and arr.base is None and not arr.flags.writeable):
+        arr = np.array(arr, dtype=np.int8, copy=True)
+    arr = arr.reshape(height, width)
+    arr.flags.writeable = False
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
 class GridMap:
-    """An occupancy grid with the fields of ``nav_msgs/OccupancyGrid``.
+    """An occupancy grid with the fields of ``nav_msgs/OccupancyGrid``; immutable.
 
     Attributes:
         width, height: size in cells.
-        resolution: metres per cell (> 0).
+        resolution: metres per cell, in [:data:`MIN_RESOLUTION_M`, :data:`MAX_RESOLUTION_M`].
         origin_x, origin_y, origin_yaw: pose of the outer corner of cell
-            ``(0, 0)`` in the map frame (metres, radians).
+            ``(0, 0)`` in the map frame (metres, radians); ``|origin_x|, |origin_y| <=``
+            :data:`MAX_ABS_ORIGIN_M`.
         data: int8 array ``(height, width)``: -1 unknown, 0..100 occupancy
-            probability in percent; row 0 at the origin.
+            probability in percent; row 0 at the origin. Read-only, and never shared
+            with the caller's array (it is copied), so a map cannot change under a
+            planner's cache: a changed map is a new ``GridMap``
+            (``dataclasses.replace(grid, data=new)``).
         frame_id: the frame the map is expressed in (REP 105: ``map``).
+
+    Fields cannot be reassigned (a frozen dataclass); equality is identity.
+
+    Raises:
+        ValueError: a field is out of range (the message names it and its value).
     """
 
     width: int
@@ -103,31 +138,38 @@ class GridMap:
     frame_id: str = "map"
 
     def __post_init__(self) -> None:
-        self.width = int(self.width)
-        self.height = int(self.height)
-        self.resolution = float(self.resolution)
-        if self.width <= 0 or self.height <= 0:
-            raise ValueError(f"map size must be positive, got {self.width} x {self.height}")
-        if not math.isfinite(self.resolution) or self.resolution <= 0.0:
-            raise ValueError(f"map resolution must be finite and > 0, got {self.resolution}")
+        put = object.__setattr__  # frozen: fields are set once, here
+        width, height, resolution = int(self.width), int(self.height), float(self.resolution)
+        if width <= 0 or height <= 0:
+            raise ValueError(f"map size must be positive, got {width} x {height}")
+        if not (math.isfinite(resolution) and resolution > 0.0):
+            raise ValueError(f"map resolution must be finite and > 0, got {resolution}")
+        if not MIN_RESOLUTION_M <= resolution <= MAX_RESOLUTION_M:
+            raise ValueError(f"map resolution {resolution:.6g} m is outside the supported "
+                             f"range [{MIN_RESOLUTION_M:g}, {MAX_RESOLUTION_M:g}] m")
+        put(self, "width", width)
+        put(self, "height", height)
+        put(self, "resolution", resolution)
         for name in ("origin_x", "origin_y", "origin_yaw"):
             value = float(getattr(self, name))
             if not math.isfinite(value):
                 raise ValueError(f"map {name} must be finite, got {value}")
-            setattr(self, name, value)
-        if self.data is None:
-            self.data = np.zeros((self.height, self.width), dtype=np.int8)
-        data = np.asarray(self.data)
-        if data.size != self.width * self.height:
+            if name != "origin_yaw" and abs(value) > MAX_ABS_ORIGIN_M:
+                raise ValueError(f"map {name} {value:.6g} m is beyond the supported "
+                                 f"+-{MAX_ABS_ORIGIN_M:g} m")
+            put(self, name, value)
+        data = np.zeros((height, width), np.int8) if self.data is None else np.asarray(self.data)
+        if data.size != width * height:
             raise ValueError(
                 f"map data has {data.size} cells, expected width*height = "
-                f"{self.width}*{self.height} = {self.width * self.height}")
+                f"{width}*{height} = {width * height}")
         if data.size and (data.min() < -1 or data.max() > 100):
             raise ValueError("map values must lie in -1..100 "
                              f"(got {int(data.min())}..{int(data.max())})")
-        self.data = data.reshape(self.height, self.width).astype(np.int8, copy=False)
-        self._cos = math.cos(self.origin_yaw)
-        self._sin = math.sin(self.origin_yaw)
+        put(self, "data", _read_only_int8(data, height, width))
+        put(self, "frame_id", str(self.frame_id))
+        put(self, "_cos", math.cos(self.origin_yaw))
+        put(self, "_sin", math.sin(self.origin_yaw))
 
     # ----------------------------------------------------------- classification
     def occupied(self, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD,
@@ -149,11 +191,12 @@ class GridMap:
     def world_to_grid(self, xy: np.ndarray) -> np.ndarray:
         """World points ``(N, 2)`` (metres, map frame) -> grid coords ``(row_f, col_f)``."""
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-        dx = xy[:, 0] - self.origin_x
-        dy = xy[:, 1] - self.origin_y
-        # Rotate by -yaw into the grid's axes, then scale to cells.
-        gx = (self._cos * dx + self._sin * dy) / self.resolution
-        gy = (-self._sin * dx + self._cos * dy) / self.resolution
+        with np.errstate(over="ignore", invalid="ignore"):  # huge points: inf, not a warning
+            dx = xy[:, 0] - self.origin_x
+            dy = xy[:, 1] - self.origin_y
+            # Rotate by -yaw into the grid's axes, then scale to cells.
+            gx = (self._cos * dx + self._sin * dy) / self.resolution
+            gy = (-self._sin * dx + self._cos * dy) / self.resolution
         return np.stack([gy, gx], axis=1)
 
     def grid_to_world(self, rc: np.ndarray) -> np.ndarray:
@@ -177,10 +220,15 @@ class GridMap:
     def world_to_cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World points ``(N, 2)`` -> (cells ``(N, 2)`` int, inside ``(N,)`` bool).
 
-        Points outside the map are flagged ``inside=False`` (their cell is
-        clipped only so it can be used as an index; never rely on it).
+        Cells are half-open (``[r, r+1) x [c, c+1)``), decided with
+        :data:`BORDER_TOLERANCE_M`: a point that close to a border counts as on it, so
+        the origin edge is inside and the far edge (``origin + size * resolution``) is
+        outside whatever the rounding of a decimal resolution or origin. Points outside
+        the map (or not finite) are flagged ``inside=False`` (their cell is clipped only
+        so it can be used as an index; never rely on it).
         """
-        rc = np.floor(self.world_to_grid(xy))
+        with np.errstate(over="ignore", invalid="ignore"):
+            rc = np.floor(self.world_to_grid(xy) + BORDER_TOLERANCE_M / self.resolution)
         finite = np.isfinite(rc).all(axis=1)
         rc = np.where(finite[:, None], rc, -1.0)
         inside = (finite & (rc[:, 0] >= 0) & (rc[:, 0] < self.height)

@@ -21,7 +21,9 @@ Every problem with an input file raises :class:`MapLoadError` (a
 from __future__ import annotations
 
 import math
+import os
 import re
+import stat
 import struct
 import zlib
 from dataclasses import dataclass
@@ -30,10 +32,12 @@ from typing import Any
 
 import numpy as np
 
-from biastar_ms_ros.planning.grid import GridMap
+from biastar_ms_ros.planning.grid import (MAX_ABS_ORIGIN_M, MAX_RESOLUTION_M, MIN_RESOLUTION_M,
+                                          GridMap)
 
 __all__ = [
     "Image",
+    "MAX_MAP_CELLS",
     "MapLoadError",
     "MapServerParams",
     "Scenario",
@@ -59,6 +63,12 @@ _QUANTUM_MAX = 65535.0
 #: Pixel values nav2's map_saver writes in trinary mode.
 _PGM_FREE, _PGM_OCCUPIED, _PGM_UNKNOWN = 254, 0, 205
 
+#: Largest map a loader decodes by default (width x height, cells): 10^8 = 10000 x 10000.
+#: The size an image or ``.map`` declares is checked against it before anything is decoded or
+#: allocated (a 252 KB PNG can declare 15000 x 15000 pixels). Every loader takes
+#: ``max_cells`` to raise it (the CLI's ``--max-map-cells``).
+MAX_MAP_CELLS = 10 ** 8
+
 _MOVINGAI_PASSABLE = frozenset(".G")
 _MOVINGAI_BLOCKED = frozenset("@OTSW")
 
@@ -75,7 +85,8 @@ class Image:
     """A decoded raster image.
 
     Attributes:
-        samples: uint16 ``(H, W, C)``; row 0 is the top of the picture. ``C`` is
+        samples: ``(H, W, C)``, uint8 when ``maxval <= 255`` (one byte per sample),
+            else uint16; row 0 is the top of the picture. ``C`` is
             1 (gray), 2 (gray + alpha), 3 (RGB) or 4 (RGBA).
         maxval: the value of a full-intensity sample (255 for 8-bit images).
     """
@@ -101,19 +112,65 @@ _PNM_CHANNELS = {b"P2": 1, b"P5": 1, b"P3": 3, b"P6": 3}
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
-def read_image(path: str | Path) -> Image:
-    """Read a PGM/PPM or PNG image, recognised by its first bytes (not its name)."""
-    path = Path(path)
+def _check_cells(name: str, width: int, height: int, max_cells: int | None) -> None:
+    """Raise :class:`MapLoadError` when a declared size exceeds ``max_cells``."""
+    cap = MAX_MAP_CELLS if max_cells is None else int(max_cells)
+    if width * height > cap:
+        raise MapLoadError(
+            f"{name}: declares {width} x {height} = {width * height} cells, more than the "
+            f"maximum {cap} (raise it with max_cells / --max-map-cells if this map is real)")
+
+
+def _regular_file(path: Path, what: str) -> int:
+    """Size in bytes of ``path``; :class:`MapLoadError` saying what it is when it is
+    missing or not a regular file (a directory, ``/dev/zero``, a FIFO)."""
     try:
-        raw = path.read_bytes()
+        st = path.stat()
     except FileNotFoundError:
-        raise MapLoadError(f"{path}: image file not found") from None
+        raise MapLoadError(f"{path}: {what} file not found") from None
     except OSError as exc:
-        raise MapLoadError(f"{path}: cannot read image file ({exc})") from None
+        raise MapLoadError(f"{path}: cannot read {what} file ({exc})") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise MapLoadError(f"{path}: {what} file is a directory, not a file")
+    if not stat.S_ISREG(st.st_mode):
+        kind = ("a character device" if stat.S_ISCHR(st.st_mode) else
+                "a block device" if stat.S_ISBLK(st.st_mode) else
+                "a FIFO" if stat.S_ISFIFO(st.st_mode) else
+                "a socket" if stat.S_ISSOCK(st.st_mode) else "not a regular file")
+        raise MapLoadError(f"{path}: {what} file is {kind}, not a regular file")
+    return int(st.st_size)
+
+
+def _read_regular(path: Path, what: str, max_bytes: int) -> bytes:
+    """The bytes of a regular file of at most ``max_bytes`` (else :class:`MapLoadError`)."""
+    size = _regular_file(path, what)
+    if size > max_bytes:
+        raise MapLoadError(f"{path}: {what} file has {size} bytes, more than the {max_bytes} "
+                           "a map of the maximum size can take")
+    try:
+        with open(path, "rb") as f:
+            return f.read(max_bytes + 1)
+    except OSError as exc:
+        raise MapLoadError(f"{path}: cannot read {what} file ({exc})") from None
+
+
+def _max_file_bytes(max_cells: int | None) -> int:
+    """Largest map file worth reading for a cap of ``max_cells`` cells: a plain-text PGM
+    takes up to 6 bytes a sample, an RGBA image 8, plus headers."""
+    return 8 * (MAX_MAP_CELLS if max_cells is None else int(max_cells)) + (1 << 20)
+
+
+def read_image(path: str | Path, max_cells: int | None = None) -> Image:
+    """Read a PGM/PPM or PNG image, recognised by its first bytes (not its name).
+
+    ``max_cells`` caps the declared width x height (default :data:`MAX_MAP_CELLS`).
+    """
+    path = Path(path)
+    raw = _read_regular(path, "image", _max_file_bytes(max_cells))
     if raw.startswith(_PNG_SIGNATURE):
-        return read_png(raw, name=str(path))
+        return read_png(raw, name=str(path), max_cells=max_cells)
     if raw[:2] in _PNM_CHANNELS:
-        return read_pnm(raw, name=str(path))
+        return read_pnm(raw, name=str(path), max_cells=max_cells)
     raise MapLoadError(
         f"{path}: unsupported image format (first bytes {raw[:8]!r}); "
         "only PGM/PPM (P2, P3, P5, P6) and PNG are supported")
@@ -124,7 +181,7 @@ _PNM_TOKEN = re.compile(rb"\s*(?:#[^\n\r]*[\n\r]\s*)*(\S+)")
 _PNM_COMMENT = re.compile(rb"#[^\n\r]*")
 
 
-def read_pnm(raw: bytes, name: str = "<bytes>") -> Image:
+def read_pnm(raw: bytes, name: str = "<bytes>", max_cells: int | None = None) -> Image:
     """Decode a netpbm gray (``P2``/``P5``) or colour (``P3``/``P6``) image.
 
     Supports maxval 1..65535 (2 bytes per sample, big-endian, above 255) and
@@ -153,6 +210,7 @@ def read_pnm(raw: bytes, name: str = "<bytes>") -> Image:
         raise MapLoadError(f"{name}: image size {width} x {height} must be positive")
     if not 0 < maxval < 65536:
         raise MapLoadError(f"{name}: maxval {maxval} outside 1..65535")
+    _check_cells(name, width, height, max_cells)
     count = width * height * channels
 
     if magic in (b"P5", b"P6"):
@@ -180,7 +238,7 @@ def read_pnm(raw: bytes, name: str = "<bytes>") -> Image:
             raise MapLoadError(f"{name}: non-numeric sample in plain {magic.decode()} data") from None
     if flat.size and (flat.min() < 0 or flat.max() > maxval):
         raise MapLoadError(f"{name}: sample value {int(flat.max())} exceeds maxval {maxval}")
-    samples = flat.astype(np.uint16).reshape(height, width, channels)
+    samples = flat.astype(np.uint8 if maxval < 256 else np.uint16).reshape(height, width, channels)
     return Image(samples=samples, maxval=maxval)
 
 
@@ -190,14 +248,16 @@ _PNG_DEPTHS = {0: (1, 2, 4, 8, 16), 2: (8, 16), 3: (1, 2, 4, 8), 4: (8, 16), 6: 
 _PNG_CHANNELS = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
 
 
-def read_png(raw: bytes, name: str = "<bytes>") -> Image:
+def read_png(raw: bytes, name: str = "<bytes>", max_cells: int | None = None) -> Image:
     """Decode a non-interlaced PNG with zlib + numpy.
 
     Supported: colour types gray, gray+alpha, RGB, RGBA and palette; every bit
     depth the PNG spec allows for them (1/2/4/8/16); the five row filters;
     ``tRNS`` transparency (turned into an alpha channel). Palette images are
     expanded to RGB(A) with maxval 255. Interlaced (Adam7) images are rejected
-    with a clear :class:`MapLoadError`. ``name`` is used in error messages.
+    with a clear :class:`MapLoadError`. ``name`` is used in error messages. The declared
+    size is checked against ``max_cells`` (default :data:`MAX_MAP_CELLS`) before the
+    image data is inflated, and inflation stops at the size the header declares.
     """
     if not raw.startswith(_PNG_SIGNATURE):
         raise MapLoadError(f"{name}: not a PNG file")
@@ -249,11 +309,12 @@ def read_png(raw: bytes, name: str = "<bytes>") -> Image:
     if interlace != 0:
         raise MapLoadError(
             f"{name}: interlaced (Adam7) PNG is not supported; re-save it non-interlaced")
+    _check_cells(name, width, height, max_cells)
     channels = _PNG_CHANNELS[ctype_]
     stride = (width * channels * depth + 7) // 8
     bpp = max(1, channels * depth // 8)
-    try:
-        data = zlib.decompress(b"".join(idat))
+    try:  # never inflate more than the declared size needs
+        data = zlib.decompressobj().decompress(b"".join(idat), height * (stride + 1))
     except zlib.error as exc:
         raise MapLoadError(f"{name}: corrupt PNG image data ({exc})") from None
     if len(data) < height * (stride + 1):
@@ -268,17 +329,17 @@ def read_png(raw: bytes, name: str = "<bytes>") -> Image:
         values = rows.reshape(height, width, channels)
     else:  # 1, 2 or 4 bits, one channel (gray or palette index)
         bits = np.unpackbits(rows, axis=1)[:, :width * depth].reshape(height, width, depth)
-        weights = (1 << np.arange(depth - 1, -1, -1)).astype(np.uint16)
-        values = (bits.astype(np.uint16) * weights).sum(axis=2, dtype=np.uint16)[..., None]
-    values = values.astype(np.uint16)
+        weights = (1 << np.arange(depth - 1, -1, -1)).astype(np.uint8)
+        values = (bits * weights).sum(axis=2, dtype=np.uint8)[..., None]
+    values = values.astype(np.uint8 if depth <= 8 else np.uint16)
     maxval = (1 << depth) - 1
 
     if ctype_ == 3:
         if palette is None or len(palette) % 3 or not palette:
             raise MapLoadError(f"{name}: palette PNG without a valid PLTE chunk")
-        table = np.frombuffer(palette, dtype=np.uint8).reshape(-1, 3).astype(np.uint16)
+        table = np.frombuffer(palette, dtype=np.uint8).reshape(-1, 3)
         if trns is not None:
-            alpha = np.full(len(table), 255, dtype=np.uint16)
+            alpha = np.full(len(table), 255, dtype=np.uint8)
             n = min(len(trns), len(table))
             alpha[:n] = np.frombuffer(trns[:n], dtype=np.uint8)
             table = np.concatenate([table, alpha[:, None]], axis=1)
@@ -291,8 +352,9 @@ def read_png(raw: bytes, name: str = "<bytes>") -> Image:
         key = np.frombuffer(trns, dtype=">u2")
         if key.size != channels:
             raise MapLoadError(f"{name}: bad tRNS chunk length {len(trns)}")
-        opaque = ~np.all(values == key.astype(np.uint16), axis=2)
-        alpha = np.where(opaque, maxval, 0).astype(np.uint16)
+        opaque = (~np.all(values == key.astype(values.dtype), axis=2) if key.max() <= maxval
+                  else np.ones(values.shape[:2], dtype=bool))  # a key no sample can match
+        alpha = np.where(opaque, maxval, 0).astype(values.dtype)
         values = np.concatenate([values, alpha[..., None]], axis=2)
     return Image(samples=values, maxval=maxval)
 
@@ -394,17 +456,17 @@ def read_map_server_yaml(path: str | Path) -> MapServerParams:
     like nav2). A relative ``image`` is relative to the YAML file's folder.
 
     Stricter than nav2 (which would load garbage silently): ``resolution`` must
-    be finite and > 0, origin values finite, thresholds finite with
+    lie in the range the pipeline handles (``grid.MIN_RESOLUTION_M`` ..
+    ``grid.MAX_RESOLUTION_M``), origin values finite and within
+    ``grid.MAX_ABS_ORIGIN_M``, thresholds in [0, 1] with
     ``free_thresh < occupied_thresh``.
     """
     import yaml  # PyYAML: python3-yaml on apt, shipped with the ROS wheels
 
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MapLoadError(f"{path}: map YAML file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
+        text = _read_regular(path, "map YAML", 1 << 20).decode("utf-8")
+    except UnicodeDecodeError as exc:
         raise MapLoadError(f"{path}: cannot read map YAML file ({exc})") from None
     try:
         doc = yaml.safe_load(text)
@@ -430,12 +492,20 @@ def read_map_server_yaml(path: str | Path) -> MapServerParams:
         raise MapLoadError(
             f"{path}: 'resolution' must be a finite number > 0 (metres per cell), "
             f"got {doc['resolution']!r}")
+    if not MIN_RESOLUTION_M <= resolution <= MAX_RESOLUTION_M:
+        raise MapLoadError(
+            f"{path}: 'resolution' {resolution:.6g} m is outside the supported range "
+            f"[{MIN_RESOLUTION_M:g}, {MAX_RESOLUTION_M:g}] m per cell")
 
     origin = doc["origin"]
     values = [_number(v) for v in origin] if isinstance(origin, (list, tuple)) else []
     if len(values) != 3 or any(v is None or not math.isfinite(v) for v in values):
         raise MapLoadError(
             f"{path}: bad origin {origin!r}: must be a list of 3 finite numbers [x, y, yaw]")
+    if max(abs(values[0]), abs(values[1])) > MAX_ABS_ORIGIN_M:  # type: ignore[arg-type]
+        raise MapLoadError(
+            f"{path}: origin ({values[0]:.6g}, {values[1]:.6g}) is beyond the supported "
+            f"+-{MAX_ABS_ORIGIN_M:g} m")
 
     negate = doc["negate"]
     if isinstance(negate, bool):
@@ -448,8 +518,8 @@ def read_map_server_yaml(path: str | Path) -> MapServerParams:
     thresholds = {}
     for key in ("occupied_thresh", "free_thresh"):
         value = _number(doc[key])
-        if value is None or not math.isfinite(value):
-            raise MapLoadError(f"{path}: '{key}' must be a finite number, got {doc[key]!r}")
+        if value is None or not 0.0 <= value <= 1.0:  # NaN fails the comparison too
+            raise MapLoadError(f"{path}: '{key}' must be a number in [0, 1], got {doc[key]!r}")
         thresholds[key] = value
     if not thresholds["free_thresh"] < thresholds["occupied_thresh"]:
         raise MapLoadError(
@@ -489,63 +559,80 @@ def occupancy_from_image(image: Image, mode: str = "trinary", negate: bool = Fal
     """
     if mode not in MAP_MODES:
         raise ValueError(f"unknown map mode {mode!r}")
+    # The formula depends on a pixel only through one integer, its key: the colour sum
+    # (gray counts as R = G = B), plus the alpha where trinary averages it in. It is
+    # evaluated once per possible key (a lookup table) and the table is indexed with the
+    # keys, so a map costs one byte per pixel for gray images (the usual case) instead of
+    # float64 temporaries.
     samples = image.samples
     scale_q = _QUANTUM_MAX / image.maxval  # 257 for 8-bit, 1 for 16-bit (GraphicsMagick Q16)
     n_colour = 1 if samples.shape[2] <= 2 else 3
-    colour = samples[..., :n_colour].astype(np.float64) * scale_q
-    rgb_sum = colour.sum(axis=2) * (3.0 / n_colour)  # gray counts as R = G = B
-    alpha = samples[..., -1].astype(np.float64) * scale_q if image.has_alpha else None
-
-    if mode == "trinary" and alpha is not None:
-        shade = ((rgb_sum + alpha) / 4.0) / _QUANTUM_MAX
+    with_alpha = mode == "trinary" and image.has_alpha
+    if n_colour == 1 and not with_alpha:
+        key, weight = samples[..., 0], 3  # the key is the gray sample itself
     else:
-        shade = (rgb_sum / 3.0) / _QUANTUM_MAX
+        wide = np.uint16 if image.maxval <= 255 else np.uint32
+        key = samples[..., 0].astype(wide) * (3 // n_colour)
+        for ch in range(1, n_colour):
+            key += samples[..., ch]
+        if with_alpha:
+            key += samples[..., -1]
+        weight = 1
+    n_keys = (3 * image.maxval + (image.maxval if with_alpha else 0)) // weight + 1
+    keys = np.arange(n_keys, dtype=np.float64) * weight * scale_q
+    shade = (keys / 4.0 if with_alpha else keys / 3.0) / _QUANTUM_MAX
     occ = shade if negate else 1.0 - shade
 
-    out = np.full(shade.shape, -1, dtype=np.int8)
+    table = np.full(n_keys, -1, dtype=np.int8)
     if mode == "raw":
         percent = np.floor(shade * 255.0 + 0.5)
         ok = (percent >= 0) & (percent <= 100)
-        out[ok] = percent[ok].astype(np.int8)
-        return out
+        table[ok] = percent[ok].astype(np.int8)
+        return table[key]
     occupied = occ > occupied_thresh
     free = ~occupied & (occ < free_thresh)
-    out[occupied] = 100
-    out[free] = 0
+    table[occupied] = 100
+    table[free] = 0
     if mode == "scale":
         middle = ~occupied & ~free
-        out[middle] = np.rint((occ[middle] - free_thresh)
-                              / (occupied_thresh - free_thresh) * 100.0).astype(np.int8)
-        if alpha is not None:
-            out[alpha < _QUANTUM_MAX] = -1
+        table[middle] = np.rint((occ[middle] - free_thresh)
+                                / (occupied_thresh - free_thresh) * 100.0).astype(np.int8)
+    out = table[key]
+    if mode == "scale" and image.has_alpha:
+        out[samples[..., -1] < image.maxval] = -1
     return out
 
 
-def load_map_server_yaml(path: str | Path) -> GridMap:
+def load_map_server_yaml(path: str | Path, max_cells: int | None = None) -> GridMap:
     """Load a ROS map_server map (YAML + PGM/PNG image) into a :class:`GridMap`.
 
     Semantics are nav2_map_server's (``map_io.cpp``): see
     :func:`read_map_server_yaml` for the keys and :func:`occupancy_from_image`
     for the pixel -> occupancy rule. Grid row ``height - 1 - r`` holds image row
     ``r`` (image top = highest ``y``). The origin ``(x, y, yaw)`` is copied from
-    the YAML (metres, radians); ``frame_id`` is ``map``.
+    the YAML (metres, radians); ``frame_id`` is ``map``. ``max_cells`` caps the
+    image's declared size (default :data:`MAX_MAP_CELLS`).
     """
     path = Path(path)
     params = read_map_server_yaml(path)
-    if not params.image.is_file():
+    if not params.image.exists():
         raise MapLoadError(
             f"{path}: image file {params.image} not found "
             "(a relative 'image' is relative to the YAML's folder)")
     try:
-        image = read_image(params.image)
+        image = read_image(params.image, max_cells=max_cells)
     except MapLoadError as exc:
         raise MapLoadError(f"{path}: bad image: {exc}") from None
     occ = occupancy_from_image(image, params.mode, params.negate,
                                params.occupied_thresh, params.free_thresh)
+    width, height = image.width, image.height
+    del image
     data = np.ascontiguousarray(occ[::-1])
+    del occ
+    data.flags.writeable = False  # GridMap takes a read-only array it owns without a copy
     x, y, yaw = params.origin
     try:
-        return GridMap(width=image.width, height=image.height, resolution=params.resolution,
+        return GridMap(width=width, height=height, resolution=params.resolution,
                        origin_x=x, origin_y=y, origin_yaw=yaw, data=data, frame_id="map")
     except ValueError as exc:
         raise MapLoadError(f"{path}: {exc}") from None
@@ -645,16 +732,33 @@ class Scenario:
         return (self.goal_y, self.goal_x)
 
 
-def _read_text(path: Path, what: str) -> str:
+def _read_text(path: Path, what: str, max_bytes: int) -> str:
     try:
-        return path.read_bytes().decode("utf-8")
-    except FileNotFoundError:
-        raise MapLoadError(f"{path}: {what} file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
+        return _read_regular(path, what, max_bytes).decode("utf-8")
+    except UnicodeDecodeError as exc:
         raise MapLoadError(f"{path}: cannot read {what} file ({exc})") from None
 
 
-def load_movingai_map(path: str | Path) -> GridMap:
+_CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f]")
+
+
+def _text_lines(path: Path, text: str) -> list[str]:
+    """Lines split on ``\\n`` or ``\\r\\n`` only (``str.splitlines`` also splits on
+    0x1c-0x1e, 0x85, ...). A control byte other than tab raises :class:`MapLoadError`."""
+    lines = text.split("\n")
+    for number, line in enumerate(lines, start=1):
+        if line.endswith("\r"):
+            line = lines[number - 1] = line[:-1]
+        bad = _CONTROL.search(line)
+        if bad:
+            raise MapLoadError(f"{path}: line {number}: control byte "
+                               f"0x{ord(bad.group()):02x} at column {bad.start() + 1}")
+    if lines and lines[-1] == "":
+        lines.pop()  # the text ended with a newline
+    return lines
+
+
+def load_movingai_map(path: str | Path, max_cells: int | None = None) -> GridMap:
     """Load a Moving AI ``.map`` grid benchmark into a :class:`GridMap`.
 
     Header lines ``type octile``, ``height H``, ``width W`` (either order),
@@ -662,10 +766,12 @@ def load_movingai_map(path: str | Path) -> GridMap:
     ``@ O T S W`` -> 100. Row 0 is the first grid line (``y == row``,
     ``x == column``); resolution 1.0, origin ``(0, 0, 0)``. CRLF line endings
     and a missing final newline are accepted; blank lines after the grid are
-    ignored.
+    ignored. Lines end at ``\\n`` / ``\\r\\n`` only; other control bytes are an error.
+    ``max_cells`` caps the declared size (default :data:`MAX_MAP_CELLS`).
     """
     path = Path(path)
-    lines = _read_text(path, "Moving AI map").splitlines()
+    cap = MAX_MAP_CELLS if max_cells is None else int(max_cells)
+    lines = _text_lines(path, _read_text(path, "Moving AI map", 2 * cap + (1 << 20)))
     header: dict[str, str] = {}
     i = 0
     while True:
@@ -694,6 +800,7 @@ def load_movingai_map(path: str | Path) -> GridMap:
         if size[key] <= 0:
             raise MapLoadError(f"{path}: {key} must be positive, got {size[key]}")
     height, width = size["height"], size["width"]
+    _check_cells(str(path), width, height, max_cells)
 
     rows = lines[i:]
     while rows and not rows[-1].strip():
@@ -726,7 +833,7 @@ def load_movingai_scen(path: str | Path) -> list[Scenario]:
     space-separated. Start and goal must lie inside the stated map size.
     """
     path = Path(path)
-    lines = _read_text(path, "Moving AI scenario").splitlines()
+    lines = _text_lines(path, _read_text(path, "Moving AI scenario", 1 << 30))
     if not lines or not re.fullmatch(r"version\s+1(\.0+)?", lines[0].strip()):
         first = lines[0].strip()[:40] if lines else ""
         raise MapLoadError(f"{path}: line 1: expected 'version 1' or 'version 1.0', "
@@ -759,13 +866,15 @@ def load_movingai_scen(path: str | Path) -> list[Scenario]:
 
 
 # =============================================================================
-def load_map(path: str | Path) -> GridMap:
-    """Load a map by extension: ``.yaml``/``.yml`` (map_server) or ``.map`` (Moving AI)."""
+def load_map(path: str | Path, max_cells: int | None = None) -> GridMap:
+    """Load a map by extension: ``.yaml``/``.yml`` (map_server) or ``.map`` (Moving AI).
+
+    ``max_cells`` caps the declared map size (default :data:`MAX_MAP_CELLS`)."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix in (".yaml", ".yml"):
-        return load_map_server_yaml(path)
+        return load_map_server_yaml(path, max_cells=max_cells)
     if suffix == ".map":
-        return load_movingai_map(path)
+        return load_movingai_map(path, max_cells=max_cells)
     raise MapLoadError(f"{path}: unknown map file type {suffix!r} "
                        "(expected .yaml/.yml map_server or .map Moving AI)")

@@ -31,6 +31,10 @@ CRITICAL_METHODS = ("paper", "paper_literal", "farthest", "fixed_point", "theta"
 SMOOTHERS = ("minimum_snap", "bezier", "none")
 QP_SOLVERS = ("osqp", "kkt")
 
+#: Largest heuristic weight: the search's integer keys overflow near 1e300 (a weight of 1e6
+#: already makes the search greedy).
+MAX_WEIGHT = 1e6
+
 #: Every status a plan can end with (the CLI's ``status``, the node's diagnostics).
 STATUSES = ("ok", "start_outside_map", "goal_outside_map", "start_occupied", "goal_occupied",
             "no_path", "timeout", "cancelled", "invalid_input")
@@ -109,8 +113,9 @@ class PlannerConfig:
         for name in ("robot_radius_m", "tolerance_m"):
             positive(name, allow_zero=True)
         if not (isinstance(self.weight, (int, float)) and math.isfinite(self.weight)
-                and self.weight >= 1.0):
-            errors.append(f"weight must be a finite number >= 1, got {self.weight!r}")
+                and 1.0 <= self.weight <= MAX_WEIGHT):
+            errors.append(f"weight must be a finite number >= 1 and <= {MAX_WEIGHT:g}, "
+                          f"got {self.weight!r}")
         if not (isinstance(self.landmarks, int) and not isinstance(self.landmarks, bool)
                 and 0 <= self.landmarks <= 64):
             errors.append(f"landmarks must be an integer in 0..64, got {self.landmarks!r}")
@@ -209,8 +214,9 @@ class Planner:
         """The cached (inflated grid, search grid) pair of ``grid``, read under one lock so a
         map swapped in by another thread never pairs one map's grid with another's."""
         c = self.config
-        key = (id(grid), grid.data.ctypes.data, c.robot_radius_m, c.occupied_threshold,
-               c.unknown_is_obstacle)
+        # A GridMap is immutable (read-only data, frozen fields), so the map's identity is its
+        # content; the identity check below keeps a recycled id() from matching.
+        key = (id(grid), c.robot_radius_m, c.occupied_threshold, c.unknown_is_obstacle)
         with self._lock:
             if key != self._cache_key or self._inflated is None or self._inflated.grid is not grid:
                 inflated = inflate(grid, c.robot_radius_m, c.occupied_threshold,
@@ -249,9 +255,13 @@ class Planner:
             if not _finite_pose(pose):
                 return replace(res, status="invalid_input",
                                message=f"{name} pose is not finite: {pose!r}")
-        tol = cfg.tolerance_m if tolerance_m is None else float(tolerance_m)
+        try:
+            tol = float(cfg.tolerance_m if tolerance_m is None else tolerance_m)
+        except (TypeError, ValueError):
+            tol = math.nan
         if not math.isfinite(tol) or tol < 0:
-            return replace(res, status="invalid_input", message=f"tolerance must be >= 0, got {tol}")
+            return replace(res, status="invalid_input",
+                           message=f"tolerance must be finite and >= 0, got {tol}")
         if config_matches(self.config, cfg):
             inflated, sgrid = self._prepared(grid)
         else:  # a per-call configuration with other inflation settings: not cached
@@ -264,7 +274,8 @@ class Planner:
             cell = grid.world_to_cell(float(pose[0]), float(pose[1]))
             if cell is None:
                 return replace(res, status=f"{name}_outside_map",
-                               message=f"{name} ({pose[0]:.3f}, {pose[1]:.3f}) is outside the map")
+                               message=f"{name} ({_fmt_m(pose[0])}, {_fmt_m(pose[1])}) is "
+                                       "outside the map")
             cells[name] = cell
         s, g = cells["start"], cells["goal"]
         s, g, status, msg = _resolve_endpoints(inflated, s, g, tol)
@@ -387,11 +398,22 @@ def _cancelled(cancel: CancelFlag) -> bool:
     return bool(cancel())
 
 
+def _fmt_m(v: float) -> str:
+    """A coordinate for a message: 3 decimals, or 6 significant digits when huge (1e308
+    would otherwise print 309 digits)."""
+    v = float(v)
+    return f"{v:.3f}" if abs(v) < 1e9 else f"{v:.6g}"
+
+
 def _resolve_endpoints(inflated: InflatedGrid, s: tuple[int, int], g: tuple[int, int],
                        tol_m: float) -> tuple[tuple[int, int], tuple[int, int], str, str]:
-    """Validate start and goal cells; move an occupied one to the nearest free cell
-    within ``tol_m`` that is reachable from the other end."""
+    """Validate start and goal cells ``(row, col)``; move an occupied one to the nearest
+    free cell (by centre distance) within ``tol_m`` metres that is reachable from the other
+    end. Both occupied: the start moves to its nearest free cell, the goal into that cell's
+    component. A tolerance beyond the map's diagonal means the same as the diagonal."""
     blocked = inflated.blocked
+    grid = inflated.grid
+    tol_m = min(tol_m, math.hypot(grid.width, grid.height) * grid.resolution)
     s_free, g_free = not blocked[s], not blocked[g]
     if not s_free and not g_free and tol_m > 0:
         # Both occupied: move the start anywhere free, then the goal into its component.

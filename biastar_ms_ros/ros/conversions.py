@@ -11,9 +11,12 @@ tested without DDS. Conventions (REP 103 / REP 105):
 * Poses handed to the planner are ``(x, y, yaw)`` tuples of floats.
 
 Quaternion policy: a quaternion is normalised before its yaw is read (the yaw
-of ``q`` and ``k*q`` is the same for any ``k > 0``); a quaternion whose norm is
-below :data:`MIN_QUATERNION_NORM` or that holds NaN/inf is rejected with
-:class:`PoseError`. Roll and pitch are ignored (2D planning).
+of ``q`` and ``k*q`` is the same for any ``k > 0``), dividing by its largest
+component first so that neither huge (1e200) nor tiny (1e-170) components
+overflow or underflow; the all-zero quaternion, or one that holds NaN/inf, is
+rejected with :class:`PoseError`. Roll and pitch of a goal or start are ignored
+(2D planning); a map origin must be a pure yaw (:data:`MAX_MAP_TILT_RAD`): a
+rolled or pitched origin would be a mirrored or tilted map.
 """
 from __future__ import annotations
 
@@ -32,8 +35,12 @@ from visualization_msgs.msg import Marker
 
 from biastar_ms_ros.planning.grid import GridMap
 
-#: Quaternions shorter than this are considered "not a rotation" and rejected.
-MIN_QUATERNION_NORM = 1e-6
+#: Kept for callers: quaternions are now rejected only when every component is 0 (a
+#: quaternion is scaled by its largest component, so any non-zero length is usable).
+MIN_QUATERNION_NORM = 0.0
+
+#: Largest roll / pitch of a map origin (radians) still taken as a pure yaw.
+MAX_MAP_TILT_RAD = 1e-6
 
 _NS_PER_S = 1_000_000_000
 
@@ -56,19 +63,29 @@ def quaternion_from_yaw(yaw: float) -> Quaternion:
 
 
 def normalized_quaternion(q: Quaternion) -> tuple[float, float, float, float]:
-    """``(x, y, z, w)`` of ``q`` scaled to unit length.
+    """``(x, y, z, w)`` of ``q`` scaled to unit length (first by its largest component,
+    so the squares neither overflow nor underflow).
 
     Raises:
-        PoseError: a component is NaN/inf or the norm is below
-            :data:`MIN_QUATERNION_NORM` (e.g. the all-zero quaternion).
+        PoseError: a component is NaN/inf, or every component is 0.
     """
     comps = (float(q.x), float(q.y), float(q.z), float(q.w))
     if not all(math.isfinite(c) for c in comps):
         raise PoseError(f"orientation is not finite: {comps}")
-    norm = math.sqrt(sum(c * c for c in comps))
-    if norm < MIN_QUATERNION_NORM:
-        raise PoseError(f"orientation quaternion has (near) zero length {norm:.3g}")
-    return tuple(c / norm for c in comps)  # type: ignore[return-value]
+    biggest = max(abs(c) for c in comps)
+    if biggest == 0.0:
+        raise PoseError("orientation quaternion has (near) zero length 0")
+    scaled = [c / biggest for c in comps]
+    norm = math.sqrt(sum(c * c for c in scaled))  # in [1, 2]
+    return tuple(c / norm for c in scaled)  # type: ignore[return-value]
+
+
+def map_origin_tilt_rad(q: Quaternion) -> float:
+    """Angle (rad) between the rotated z axis of ``q`` and +z: 0 for a pure yaw, pi for a
+    180 degree roll (a mirrored map). Raises :class:`PoseError` like
+    :func:`normalized_quaternion`."""
+    x, y, _z, _w = normalized_quaternion(q)
+    return 2.0 * math.asin(min(1.0, math.hypot(x, y)))
 
 
 def yaw_from_quaternion(q: Quaternion) -> float:
@@ -159,7 +176,10 @@ def validate_occupancy_grid(msg: OccupancyGrid) -> str | None:
 
     Checks: non-empty frame, width and height > 0, ``width * height ==
     len(data)``, resolution finite and > 0, finite origin and a usable origin
-    quaternion, every value in -1..100. Vectorised over ``data`` (C speed).
+    quaternion that is a pure yaw (tilt at most :data:`MAX_MAP_TILT_RAD`), every value in
+    -1..100. Vectorised over ``data`` (C speed). Field ranges the planner cannot handle
+    (``grid.MIN_RESOLUTION_M`` ...) are :class:`~.grid.GridMap`'s, raised as
+    :class:`MapError` by :func:`occupancy_grid_to_grid_map`.
     """
     info = msg.info
     if not msg.header.frame_id:
@@ -176,9 +196,14 @@ def validate_occupancy_grid(msg: OccupancyGrid) -> str | None:
     if not all(math.isfinite(float(v)) for v in (p.x, p.y, p.z)):
         return f"map origin is not finite: ({p.x}, {p.y}, {p.z})"
     try:
-        normalized_quaternion(info.origin.orientation)
+        tilt = map_origin_tilt_rad(info.origin.orientation)
     except PoseError as exc:
         return f"map origin {exc}"
+    if tilt > MAX_MAP_TILT_RAD:
+        o = info.origin.orientation
+        return (f"map origin orientation ({o.x:.6g}, {o.y:.6g}, {o.z:.6g}, {o.w:.6g}) is not a "
+                f"pure yaw: tilted {math.degrees(tilt):.6g} degrees out of the plane (a rolled "
+                "or pitched origin is a mirrored or tilted map; a 2D planner cannot use it)")
     data = np.frombuffer(msg.data, dtype=np.int8) if isinstance(msg.data, array.array) \
         else np.asarray(msg.data)
     lo, hi = int(data.min()), int(data.max())
@@ -205,12 +230,17 @@ def occupancy_grid_to_grid_map(msg: OccupancyGrid) -> GridMap:
         data = np.frombuffer(msg.data, dtype=np.int8).copy()
     else:
         data = np.asarray(msg.data, dtype=np.int8)
-    return GridMap(width=int(info.width), height=int(info.height),
-                   resolution=float32_to_decimal(info.resolution),
-                   origin_x=float(info.origin.position.x), origin_y=float(info.origin.position.y),
-                   origin_yaw=yaw_from_quaternion(info.origin.orientation),
-                   data=data.reshape(int(info.height), int(info.width)),
-                   frame_id=msg.header.frame_id)
+    data.flags.writeable = False  # GridMap keeps this read-only array without a second copy
+    try:
+        return GridMap(width=int(info.width), height=int(info.height),
+                       resolution=float32_to_decimal(info.resolution),
+                       origin_x=float(info.origin.position.x),
+                       origin_y=float(info.origin.position.y),
+                       origin_yaw=yaw_from_quaternion(info.origin.orientation),
+                       data=data.reshape(int(info.height), int(info.width)),
+                       frame_id=msg.header.frame_id)
+    except ValueError as exc:  # a range GridMap does not support (resolution, origin)
+        raise MapError(str(exc)) from None
 
 
 def grid_map_to_occupancy_grid(grid: GridMap, stamp: Time | None = None,
@@ -408,10 +438,10 @@ def subsample_cells(cells: np.ndarray, max_count: int) -> np.ndarray:
 
 
 __all__ = [
-    "MIN_QUATERNION_NORM", "MapError", "PoseError", "check_frame", "delete_all_marker",
-    "float32_to_decimal",
+    "MAX_MAP_TILT_RAD", "MIN_QUATERNION_NORM", "MapError", "PoseError", "check_frame",
+    "delete_all_marker", "float32_to_decimal",
     "grid_map_to_occupancy_grid", "headings_along", "make_path", "make_trajectory_msg",
-    "normalized_quaternion", "ns_to_time", "occupancy_grid_to_grid_map", "path_to_array",
+    "map_origin_tilt_rad", "normalized_quaternion", "ns_to_time", "occupancy_grid_to_grid_map", "path_to_array",
     "points_marker", "pose_to_xyyaw", "quaternion_from_yaw", "seconds_to_duration",
     "stamp_key", "stamped_pose_to_xyyaw", "subsample_cells", "time_to_ns",
     "validate_occupancy_grid", "xyyaw_to_pose",

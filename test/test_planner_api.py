@@ -1,0 +1,246 @@
+"""The planner API, status by status: ``Planner(PlannerConfig).plan(grid, start, goal)``.
+
+Every expected cell below is worked out by hand on small maps (1 m cells, origin 0, so the
+centre of cell ``(row, col)`` is ``(col + 0.5, row + 0.5)``), never with the planner's own
+helpers. docs/robustness.md (status table) names these tests.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import threading
+
+import numpy as np
+import pytest
+
+from biastar_ms_ros.planning.grid import GridMap
+from biastar_ms_ros.planning.planner import ALGORITHMS, STATUSES, Planner, PlannerConfig
+
+
+def grid_of(rows: list[str], resolution: float = 1.0) -> GridMap:
+    """Rows as text, top line = row 0 (``#`` obstacle, ``.`` free)."""
+    data = np.array([[100 if ch == "#" else 0 for ch in row] for row in rows], dtype=np.int8)
+    return GridMap(width=data.shape[1], height=data.shape[0], resolution=resolution, data=data)
+
+
+def centre(row: int, col: int) -> tuple[float, float]:
+    return (col + 0.5, row + 0.5)
+
+
+def plan(grid, start, goal, **cfg):
+    cfg.setdefault("robot_radius_m", 0.0)
+    cfg.setdefault("smoother", "none")
+    return Planner(PlannerConfig(**cfg)).plan(grid, start, goal)
+
+
+# A wall two cells thick (cols 3-4) splits the map: left component cols 0-2, right 5-8.
+SPLIT = grid_of(["...##....",
+                 "...##....",
+                 "...##....",
+                 "...##....",
+                 "...##...."])
+# Two obstacle blocks in an open map: rows 3-5 x cols 4-5 and rows 3-5 x cols 7-8.
+BLOCKS = grid_of(["..........",
+                  "..........",
+                  "..........",
+                  "....##.##.",
+                  "....##.##.",
+                  "....##.##.",
+                  "..........",
+                  ".........."])
+
+
+# ===================================================================== occupied endpoints
+def test_occupied_start_moves_to_the_nearest_free_cell_within_tolerance():
+    # Start in cell (4, 4) of the left block: (4, 3) is 1 cell away, every other free cell
+    # at least 2 (the block is 3 rows high, (4, 6) lies beyond col 5).
+    res = plan(BLOCKS, centre(4, 4), centre(0, 0), tolerance_m=1.0)
+    assert res.status == "ok", res.message
+    assert res.start_cell == (4, 3) and res.goal_cell == (0, 0)
+    assert tuple(res.raw_cells[0]) == (4, 3) and tuple(res.raw_cells[-1]) == (0, 0)
+
+
+def test_occupied_start_is_not_moved_beyond_the_tolerance():
+    res = plan(BLOCKS, centre(4, 4), centre(0, 0), tolerance_m=0.99)
+    assert res.status == "start_occupied"
+    assert "(4, 4)" in res.message and "0.99 m" in res.message
+    assert len(res.raw_cells) == 0
+    assert plan(BLOCKS, centre(4, 4), centre(0, 0)).status == "start_occupied"  # default 0
+
+
+def test_occupied_goal_moves_within_tolerance_and_not_beyond():
+    # Goal in (4, 8) of the right block: (4, 9) is 1 away, (4, 6) 2, (2, 8) 2.
+    ok = plan(BLOCKS, centre(0, 0), centre(4, 8), tolerance_m=1.0)
+    assert ok.status == "ok" and ok.goal_cell == (4, 9) and ok.start_cell == (0, 0)
+    assert tuple(ok.raw_cells[-1]) == (4, 9)
+    far = plan(BLOCKS, centre(0, 0), centre(4, 8), tolerance_m=0.5)
+    assert far.status == "goal_occupied" and "(4, 8)" in far.message
+
+
+def test_both_endpoints_occupied_move_within_tolerance():
+    both = plan(BLOCKS, centre(4, 4), centre(4, 8), tolerance_m=1.0)
+    assert both.status == "ok", both.message
+    assert (both.start_cell, both.goal_cell) == ((4, 3), (4, 9))
+    assert plan(BLOCKS, centre(4, 4), centre(4, 8), tolerance_m=0.5).status == "start_occupied"
+
+
+def test_both_occupied_goal_cannot_move_far_enough():
+    # Start (4, 4) moves 1 cell; goal (4, 5) (same block) needs 1 cell too: (4, 6).
+    # Goal in the middle of a 3 x 2 block needs its own nearest cell within 1 m.
+    res = plan(BLOCKS, centre(4, 4), centre(4, 7), tolerance_m=1.0)
+    assert res.status == "ok" and res.goal_cell == (4, 6)
+    deep = grid_of([".....", ".###.", ".###.", ".###.", "....."])
+    res = plan(deep, centre(0, 0), centre(2, 2), tolerance_m=1.9)  # free cells 2 away
+    assert res.status == "goal_occupied"
+    assert plan(deep, centre(0, 0), centre(2, 2), tolerance_m=2.0).status == "ok"
+
+
+def test_occupied_start_moves_only_into_the_goals_component():
+    # Start in (2, 3): (2, 2) is 1 cell away but on the left of the wall, (2, 5) is 2 away on
+    # the goal's side. The start must go to (2, 5), not to the nearer unreachable cell.
+    res = plan(SPLIT, centre(2, 3), centre(2, 7), tolerance_m=2.0)
+    assert res.status == "ok", res.message
+    assert res.start_cell == (2, 5)
+    # Within 1.5 m only the wrong side has a free cell.
+    res = plan(SPLIT, centre(2, 3), centre(2, 7), tolerance_m=1.5)
+    assert res.status == "start_occupied" and "reachable" in res.message
+
+
+def test_occupied_goal_moves_only_into_the_starts_component():
+    # Goal in (2, 4): (2, 5) is 1 away on the far side, (2, 2) 2 away on the start's side.
+    res = plan(SPLIT, centre(2, 0), centre(2, 4), tolerance_m=2.0)
+    assert res.status == "ok" and res.goal_cell == (2, 2)
+    res = plan(SPLIT, centre(2, 0), centre(2, 4), tolerance_m=1.5)
+    assert res.status == "goal_occupied" and "reachable" in res.message
+
+
+def test_huge_tolerance_means_anywhere_on_the_map():
+    # 1e308 m: no overflow; the nearest free cell of the goal's component is used.
+    res = plan(BLOCKS, centre(4, 4), centre(0, 0), tolerance_m=1e308)
+    assert res.status == "ok" and res.start_cell == (4, 3)
+
+
+def test_tolerance_is_measured_in_metres_not_cells():
+    fine = grid_of(["....##...."] * 3, resolution=0.1)
+    # Cell (1, 4) (obstacle) -> (1, 3) is 0.1 m away, every other free cell 0.2 m or more.
+    start = (4.5 * 0.1, 1.5 * 0.1)
+    assert plan(fine, start, (0.05, 0.05), tolerance_m=0.1).start_cell == (1, 3)
+    assert plan(fine, start, (0.05, 0.05), tolerance_m=0.09).status == "start_occupied"
+
+
+# ===================================================================== invalid input
+@pytest.mark.parametrize("start, goal, kwargs, fragment", [
+    ((math.nan, 0.5), (2.5, 2.5), {}, "start pose is not finite"),
+    ((0.5, 0.5), (2.5, math.inf), {}, "goal pose is not finite"),
+    ((0.5, 0.5, math.nan), (2.5, 2.5), {}, "start pose is not finite"),
+    ((0.5,), (2.5, 2.5), {}, "start pose is not finite"),
+    (("a", 0.5), (2.5, 2.5), {}, "start pose is not finite"),
+    (None, (2.5, 2.5), {}, "start pose is not finite"),
+    ((0.5, 0.5), (2.5, 2.5), dict(tolerance_m=-0.1), "tolerance must be finite and >= 0"),
+    ((0.5, 0.5), (2.5, 2.5), dict(tolerance_m=math.nan), "tolerance must be finite and >= 0"),
+], ids=["start_nan", "goal_inf", "start_yaw_nan", "start_short", "start_text", "start_none",
+        "tolerance_negative", "tolerance_nan"])
+def test_invalid_input(start, goal, kwargs, fragment):
+    res = Planner(PlannerConfig(robot_radius_m=0.0)).plan(BLOCKS, start, goal, **kwargs)
+    assert res.status == "invalid_input" and fragment in res.message
+    assert len(res.raw_cells) == 0 and res.trajectory is None
+
+
+@pytest.mark.parametrize("grid", [None, "map.yaml", np.zeros((3, 3))], ids=["none", "str", "array"])
+def test_no_map_is_invalid_input(grid):
+    res = Planner().plan(grid, (0.5, 0.5), (1.5, 1.5))
+    assert res.status == "invalid_input" and res.message == "no map"
+
+
+def test_negative_tolerance_in_the_config_is_rejected_at_construction():
+    with pytest.raises(ValueError, match="tolerance_m must be a finite number >= 0"):
+        Planner(PlannerConfig(tolerance_m=-1.0))
+
+
+@pytest.mark.parametrize("weight", [1e300, math.inf, 0.5])
+def test_weight_out_of_range_is_rejected_at_construction(weight):
+    with pytest.raises(ValueError, match="weight must be a finite number >= 1 and <= 1e"):
+        Planner(PlannerConfig(weight=weight, heuristic="weighted"))
+
+
+# ===================================================================== outside / no path
+@pytest.mark.parametrize("start, goal, status", [
+    ((-0.5, 0.5), (2.5, 2.5), "start_outside_map"),
+    ((0.5, 0.5), (10.0, 2.5), "goal_outside_map"),       # x == width: the far edge is out
+    ((0.5, 0.5), (2.5, 8.0), "goal_outside_map"),        # y == height
+    ((1e308, 0.5), (2.5, 2.5), "start_outside_map"),
+])
+def test_outside_the_map(start, goal, status):
+    res = plan(BLOCKS, start, goal)
+    assert res.status == status
+    assert len(res.message) < 80  # 1e308 printed short, not as 309 digits
+    assert ("1e+308" in res.message) == (start[0] == 1e308)
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_a_wall_between_start_and_goal_is_no_path_for_every_algorithm(algorithm):
+    res = plan(SPLIT, centre(2, 0), centre(2, 8), algorithm=algorithm)
+    assert res.status == "no_path"
+    assert res.message == "goal cell (2, 8) is not reachable from start cell (2, 0)"
+    assert len(res.raw_cells) == 0
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_a_wall_with_a_gap_is_planned_through_the_gap(algorithm):
+    gap = grid_of(["...##....", "...##....", ".........", "...##....", "...##...."])
+    res = plan(gap, centre(0, 0), centre(0, 8), algorithm=algorithm)
+    assert res.status == "ok"
+    assert any(tuple(c) == (2, 3) for c in res.raw_cells)  # the only way through
+
+
+def test_timeout_and_cancelled():
+    big = GridMap(width=300, height=300, resolution=1.0)
+    p = Planner(PlannerConfig(robot_radius_m=0.0, time_limit_s=1e-9, smoother="none"))
+    assert p.plan(big, (0.5, 0.5), (299.5, 299.5)).status == "timeout"
+    cancel = threading.Event()
+    cancel.set()
+    res = Planner(PlannerConfig(robot_radius_m=0.0)).plan(big, (0.5, 0.5), (299.5, 299.5),
+                                                         cancel=cancel)
+    assert res.status == "cancelled"
+
+
+def test_every_status_is_documented():
+    assert set(STATUSES) == {"ok", "start_outside_map", "goal_outside_map", "start_occupied",
+                             "goal_occupied", "no_path", "timeout", "cancelled",
+                             "invalid_input"}
+
+
+# ===================================================================== the map cache
+def test_a_map_cannot_be_changed_in_place():
+    grid = grid_of(["....", "....", "...."])
+    with pytest.raises(ValueError, match="read-only"):
+        grid.data[1, :] = 100
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        grid.resolution = 0.5  # type: ignore[misc]
+    assert (grid.data == 0).all()
+
+
+def test_a_map_does_not_share_the_callers_array():
+    cells = np.zeros((3, 6), dtype=np.int8)
+    grid = GridMap(width=6, height=3, resolution=1.0, data=cells)
+    planner = Planner(PlannerConfig(robot_radius_m=0.0, smoother="none"))
+    assert planner.plan(grid, centre(1, 0), centre(1, 5)).status == "ok"
+    cells[:, 3] = 100  # the caller edits its own array: the map must not change under the cache
+    assert (grid.data == 0).all()
+    assert planner.plan(grid, centre(1, 0), centre(1, 5)).status == "ok"
+
+
+def test_cache_after_a_map_edit_plans_on_the_new_map():
+    open_map = grid_of(["......", "......", "......"])
+    planner = Planner(PlannerConfig(robot_radius_m=0.0, smoother="none"))
+    assert planner.plan(open_map, centre(1, 0), centre(1, 5)).status == "ok"
+    walled = np.array(open_map.data)
+    walled[:, 3] = 100
+    edited = dataclasses.replace(open_map, data=walled)  # a changed map is a new GridMap
+    res = planner.plan(edited, centre(1, 0), centre(1, 5))
+    assert res.status == "no_path"  # not the cached open map
+    fresh = Planner(PlannerConfig(robot_radius_m=0.0, smoother="none"))
+    assert fresh.plan(edited, centre(1, 0), centre(1, 5)).status == "no_path"
+    # ... and back: the first map is planned on again, with its own (open) cells.
+    assert planner.plan(open_map, centre(1, 0), centre(1, 5)).status == "ok"
+    assert planner.prepare(open_map).grid is open_map
