@@ -35,15 +35,15 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from biastar_ms_ros.planning.bezier import bezier_curve, bezier_trajectory  # noqa: E402
-from biastar_ms_ros.planning.min_snap import (  # noqa: E402
-    MinimumSnapSolver,
+from biastar_ms_ros.planning.smoothing.bezier import bezier_curve, bezier_trajectory  # noqa: E402
+from biastar_ms_ros.planning.smoothing.min_snap import (  # noqa: E402
     add_extra_control_points,
-    allocate_segment_times,
     minimum_snap,
-    smooth_safe,
     solve_coefficients,
 )
+from biastar_ms_ros.planning.smoothing.qp import MinimumSnapSolver  # noqa: E402
+from biastar_ms_ros.planning.smoothing.safe import smooth_safe  # noqa: E402
+from biastar_ms_ros.planning.smoothing.time_allocation import allocate_segment_times  # noqa: E402
 from biastar_ms_ros.planning.trajectory import Limits, densify_polyline  # noqa: E402
 
 LIM = Limits(0.5, 1.0)
@@ -154,12 +154,9 @@ def map_table(pairs: int, repeats: int) -> None:
 
 def stage_table(pairs: int, repeats: int) -> None:
     """Per-plan cost of stage 3 on the real maps, planner settings (0.1 s samples)."""
-    from biastar_ms_ros.planning.min_snap import (
-        PiecewisePolynomial,
-        limit_time_scale,
-        refine_segment_times,
-    )
-    from biastar_ms_ros.planning.trajectory import trajectory_metrics
+    from biastar_ms_ros.planning.metrics import trajectory_metrics
+    from biastar_ms_ros.planning.smoothing.polynomial import PiecewisePolynomial
+    from biastar_ms_ros.planning.smoothing.time_allocation import limit_time_scale, refine_segment_times
 
     cols = ("smooth+metrics", "smooth_safe", "metrics", "allocate", "refine", "qp solve",
             "limit scale", "sample")

@@ -1,4 +1,4 @@
-"""Tests for biastar_ms_ros.planning.bezier (paper eq. 19 baseline)."""
+"""Tests for biastar_ms_ros.planning.smoothing.bezier (paper eq. 19 baseline)."""
 
 from __future__ import annotations
 
@@ -7,15 +7,17 @@ import math
 import numpy as np
 import pytest
 
-from biastar_ms_ros.planning.bezier import (
+from biastar_ms_ros.planning.smoothing.bezier import (
     bernstein_basis,
     bezier_curve,
     bezier_evaluate,
     bezier_samples_by_spacing,
     bezier_trajectory,
 )
-from biastar_ms_ros.planning.min_snap import add_extra_control_points, smooth_safe
-from biastar_ms_ros.planning.trajectory import Limits, path_length, trajectory_metrics
+from biastar_ms_ros.planning.metrics import trajectory_metrics
+from biastar_ms_ros.planning.smoothing.min_snap import add_extra_control_points
+from biastar_ms_ros.planning.smoothing.safe import smooth_safe
+from biastar_ms_ros.planning.trajectory import Limits, path_length
 
 LIM = Limits(max_velocity=0.5, max_acceleration=1.0)
 

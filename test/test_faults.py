@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -24,11 +25,12 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from biastar_ms_ros.planning import min_snap as ms
 from biastar_ms_ros.planning.grid import GridMap, inflate
 from biastar_ms_ros.planning.map_io import save_map_server_yaml
 from biastar_ms_ros.planning.paper_maps import demo_scenario
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig
+from biastar_ms_ros.planning.smoothing.osqp_backend import QpBackend, default_backend, using_backend
+from biastar_ms_ros.planning.smoothing.qp import MinSnapError
 from biastar_ms_ros.ros import conversions as conv
 from biastar_ms_ros.ros.map_publisher import MapPublisher
 from biastar_ms_ros.ros.planner_node import LATCHED_QOS, PlannerNode
@@ -166,19 +168,27 @@ def test_late_subscriber_gets_latched_map_and_last_plan(rclpy_context, executor,
 
 # ============================================================================ smoother faults
 @pytest.fixture
-def osqp_not_converging(monkeypatch):
+def osqp_not_converging():
     """OSQP stops after one ADMM iteration without polishing: status 'maximum iterations
-    reached', which the minimum snap solver must not accept."""
-    monkeypatch.setitem(ms._DEFAULT_OSQP_SETTINGS, "max_iter", 1)
-    monkeypatch.setitem(ms._DEFAULT_OSQP_SETTINGS, "polishing", False)
+    reached', which the minimum snap solver must not accept.  Installed as the default
+    solver backend (the node builds its own planner)."""
+    settings = dict(default_backend().osqp_defaults, max_iter=1, polishing=False)
+    with using_backend(replace(default_backend(), osqp_defaults=settings)) as backend:
+        yield backend
+
+
+class KktFailing(QpBackend):
+    """The backend with a KKT solve that always fails."""
+
+    def solve_kkt(self, problem, points, durations):
+        raise MinSnapError("KKT solve failed: forced singular matrix (test)")
 
 
 @pytest.fixture
-def kkt_failing(monkeypatch):
-    def singular(*args, **kwargs):
-        raise ms.MinSnapError("KKT solve failed: forced singular matrix (test)")
-
-    monkeypatch.setattr(ms, "_solve_kkt", singular)
+def kkt_failing():
+    """The default backend (with the OSQP settings a fixture before set) whose KKT fails."""
+    with using_backend(KktFailing(osqp_defaults=dict(default_backend().osqp_defaults))) as backend:
+        yield backend
 
 
 def room_plan() -> tuple:

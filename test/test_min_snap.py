@@ -1,4 +1,5 @@
-"""Tests for biastar_ms_ros.planning.min_snap (paper eq. 11-18 and the safety wrapper)."""
+"""Tests for biastar_ms_ros.planning.smoothing: the paper's minimum snap (eq. 11-18), its QP,
+backend, banded solve and time allocation, and the safety wrapper (smooth_safe)."""
 
 from __future__ import annotations
 
@@ -10,27 +11,30 @@ import scipy.linalg
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from biastar_ms_ros.planning import min_snap as ms
-from biastar_ms_ros.planning.min_snap import (
-    MinimumSnapSolver,
-    MinSnapError,
-    PiecewisePolynomial,
+from biastar_ms_ros.planning import trajectory as traj_
+from biastar_ms_ros.planning.metrics import trajectory_metrics
+from biastar_ms_ros.planning.smoothing import banded as banded_
+from biastar_ms_ros.planning.smoothing import min_snap as min_snap_
+from biastar_ms_ros.planning.smoothing import osqp_backend as backend_
+from biastar_ms_ros.planning.smoothing import polynomial as poly_
+from biastar_ms_ros.planning.smoothing import time_allocation as ta_
+from biastar_ms_ros.planning.smoothing.min_snap import (
     add_extra_control_points,
-    allocate_segment_times,
-    constraint_errors,
-    max_norm_on_unit_interval,
     minimum_snap,
-    minimum_snap_qp,
-    osqp_settings,
-    smooth_safe,
     solve_coefficients,
 )
-from biastar_ms_ros.planning.trajectory import (
-    Limits,
-    densify_polyline,
-    stop_and_turn_trajectory,
-    trajectory_metrics,
+from biastar_ms_ros.planning.smoothing.osqp_backend import QpBackend, osqp_settings
+from biastar_ms_ros.planning.smoothing.polynomial import PiecewisePolynomial, max_norm_on_unit_interval
+from biastar_ms_ros.planning.smoothing.qp import (
+    MinimumSnapSolver,
+    MinSnapError,
+    constraint_errors,
+    minimum_snap_qp,
 )
+from biastar_ms_ros.planning.smoothing.safe import smooth_safe
+from biastar_ms_ros.planning.smoothing.stop_and_turn import stop_and_turn_trajectory
+from biastar_ms_ros.planning.smoothing.time_allocation import allocate_segment_times
+from biastar_ms_ros.planning.trajectory import Limits, densify_polyline
 
 LIM = Limits(max_velocity=0.5, max_acceleration=1.0)
 #: The old pipeline: no splitting of long segments (keeps the knots == the input points).
@@ -45,8 +49,8 @@ def _random_walk(n: int, seed: int = 0, step: float = 1.0) -> np.ndarray:
 
 def _knots(points: np.ndarray, limits: Limits = LIM) -> np.ndarray:
     """The control points minimum_snap uses by default: cleaned, long segments split."""
-    cleaned = ms.remove_duplicate_points(points, ms.MIN_SEGMENT_LENGTH_M)
-    return ms.split_long_segments(cleaned, ms.auto_segment_length(cleaned, limits))
+    cleaned = traj_.remove_duplicate_points(points, min_snap_.MIN_SEGMENT_LENGTH_M)
+    return min_snap_.split_long_segments(cleaned, min_snap_.auto_segment_length(cleaned, limits))
 
 
 def _assert_contains_in_order(knots: np.ndarray, points: np.ndarray) -> None:
@@ -165,11 +169,11 @@ def test_time_allocation_variants(method):
 
 
 def test_neighbour_ratio_limit():
-    t = ms.limit_neighbour_ratio(np.array([10.0, 0.01, 0.01, 10.0, 1.0]), 5.0)
+    t = ta_.limit_neighbour_ratio(np.array([10.0, 0.01, 0.01, 10.0, 1.0]), 5.0)
     assert np.allclose(t, [10.0, 2.0, 2.0, 10.0, 2.0])
     assert np.all(t[1:] >= t[:-1] / 5.0 - 1e-12) and np.all(t[:-1] >= t[1:] / 5.0 - 1e-12)
     same = np.array([1.0, 2.0, 3.0])
-    assert np.array_equal(ms.limit_neighbour_ratio(same, 5.0), same)
+    assert np.array_equal(ta_.limit_neighbour_ratio(same, 5.0), same)
 
 
 def test_short_first_segment_stays_near_the_polyline():
@@ -286,7 +290,7 @@ def test_degenerate_inputs_are_finite(name, solver, split):
     for k in ("t", "x", "y", "vx", "vy", "ax", "ay", "jx", "jy", "heading"):
         assert np.all(np.isfinite(getattr(traj, k))), k
     assert poly.solver_used in ("osqp", "kkt")
-    cleaned = ms.remove_duplicate_points(pts, ms.MIN_SEGMENT_LENGTH_M)
+    cleaned = traj_.remove_duplicate_points(pts, min_snap_.MIN_SEGMENT_LENGTH_M)
     assert np.allclose(poly.control_points, _knots(pts) if split else cleaned, atol=1e-8)
     assert np.array_equal(traj.positions()[-1], cleaned[-1])
     assert traj.speeds().max() <= LIM.max_velocity * (1 + 1e-6)
@@ -317,7 +321,7 @@ def test_invalid_input_is_a_status_not_an_exception():
 @given(st.lists(st.tuples(st.floats(-20, 20), st.floats(-20, 20)), min_size=2, max_size=12))
 def test_random_polylines_give_finite_constrained_trajectories(raw):
     pts = np.array(raw, dtype=float)
-    cleaned = ms.remove_duplicate_points(pts, ms.MIN_SEGMENT_LENGTH_M)
+    cleaned = traj_.remove_duplicate_points(pts, min_snap_.MIN_SEGMENT_LENGTH_M)
     if cleaned.shape[0] < 2:
         with pytest.raises(ValueError):
             minimum_snap(pts, LIM, solver="kkt")
@@ -362,13 +366,19 @@ def test_forced_osqp_failure_falls_back_to_kkt():
     assert res.polynomial is not None and "OSQP failed" in res.message
 
 
-def test_forced_total_solver_failure_falls_back_to_stop_and_turn(monkeypatch):
-    def boom(*args, **kwargs):
+class FailingBackend(QpBackend):
+    """A backend whose OSQP and KKT solves both fail (injected, no monkeypatching)."""
+
+    def solve_osqp(self, problem, points, durations):
         raise MinSnapError("forced failure")
 
-    monkeypatch.setattr(ms, "_solve_osqp", boom)
-    monkeypatch.setattr(ms, "_solve_kkt", boom)
-    res = smooth_safe(ZIGZAG, LIM, lambda xy: np.ones(len(xy), bool), 0.05)
+    def solve_kkt(self, problem, points, durations):
+        raise MinSnapError("forced failure")
+
+
+def test_forced_total_solver_failure_falls_back_to_stop_and_turn():
+    res = smooth_safe(ZIGZAG, LIM, lambda xy: np.ones(len(xy), bool), 0.05,
+                      backend=FailingBackend())
     assert res.fallback == "stop_and_turn" and res.polynomial is None and res.solver_used == "none"
     assert res.collision_free and "forced failure" in res.message
     assert np.array_equal(res.trajectory.positions()[-1], ZIGZAG[-1])
@@ -497,13 +507,13 @@ def _straightish(length: float = 8.0, n: int = 9) -> np.ndarray:
 def test_banded_solver_matches_kkt():
     for pts in (ZIGZAG, _random_walk(31, seed=3), _knots(_random_walk(8, seed=4)), ZIGZAG[:2]):
         t = allocate_segment_times(pts, LIM) * np.random.default_rng(1).uniform(0.5, 2.0, pts.shape[0] - 1)
-        t = ms.limit_neighbour_ratio(t, 5.0)
+        t = ta_.limit_neighbour_ratio(t, 5.0)
         ref, _, _ = solve_coefficients(pts, t, "kkt")
-        c = ms.solve_coefficients_banded(pts, t)
+        c = banded_.solve_coefficients_banded(pts, t)
         assert np.max(np.abs(c - ref)) <= 1e-7 * np.max(np.abs(ref))
         _assert_constraints(PiecewisePolynomial(c, t), pts)
     with pytest.raises(MinSnapError):
-        ms.solve_coefficients_banded(ZIGZAG, np.ones(2))
+        banded_.solve_coefficients_banded(ZIGZAG, np.ones(2))
 
 
 def test_straightish_polyline_is_faster_than_stop_and_turn():
@@ -526,20 +536,20 @@ def test_straightish_polyline_is_faster_than_stop_and_turn():
 def test_refinement_stretches_only_violating_segments():
     pts = _knots(ZIGZAG)
     t0 = allocate_segment_times(pts, LIM)
-    c0 = ms.solve_coefficients_banded(pts, t0)
-    t0 = t0 * np.median(ms.segment_limit_factors(c0, t0, LIM))  # same shape, half violate
-    f0 = ms.segment_limit_factors(c0, t0, LIM)
+    c0 = banded_.solve_coefficients_banded(pts, t0)
+    t0 = t0 * np.median(ta_.segment_limit_factors(c0, t0, LIM))  # same shape, half violate
+    f0 = ta_.segment_limit_factors(c0, t0, LIM)
     assert np.any(f0 > 1.0) and np.any(f0 < 1.0)  # a meaningful start
-    t1, accepted = ms.refine_segment_times(pts, t0, LIM, iterations=1, max_ratio=None)
+    t1, accepted = ta_.refine_segment_times(pts, t0, LIM, iterations=1, max_ratio=None)
     assert accepted == 1
     assert np.allclose(t1, t0 * f0)  # full step: T_i * f_i
     assert np.all(t1[f0 <= 1.0] <= t0[f0 <= 1.0])  # segments within the limits never grow
     assert np.all(t1[f0 > 1.0] > t0[f0 > 1.0])
     # a step is only kept if the duration after one global scale goes down
     def scaled_duration(t):
-        poly = PiecewisePolynomial(ms.solve_coefficients_banded(pts, t), t)
-        return poly.duration_s * ms.limit_time_scale(poly, LIM)
-    t3, _ = ms.refine_segment_times(pts, t0, LIM, iterations=3)
+        poly = PiecewisePolynomial(banded_.solve_coefficients_banded(pts, t), t)
+        return poly.duration_s * ta_.limit_time_scale(poly, LIM)
+    t3, _ = ta_.refine_segment_times(pts, t0, LIM, iterations=3)
     assert scaled_duration(t3) < 0.95 * scaled_duration(t0)
 
 
@@ -566,14 +576,14 @@ def test_given_durations_are_only_scaled_globally():
 
 def test_split_long_segments_and_auto_length():
     pts = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.1], [1.0, 0.3]])
-    out = ms.split_long_segments(pts, 0.25)
+    out = min_snap_.split_long_segments(pts, 0.25)
     assert out.shape == (4 + 3 + 0 + 0, 2)  # 1 m -> 4 pieces, 0.1 and 0.2 m unchanged
     _assert_contains_in_order(out, pts)
     assert np.max(np.hypot(*np.diff(out, axis=0).T)) <= 0.25 + 1e-12
-    assert np.array_equal(ms.split_long_segments(pts, math.inf), pts)
-    assert ms.auto_segment_length(pts, LIM) == pytest.approx(0.25)  # v^2 / a
+    assert np.array_equal(min_snap_.split_long_segments(pts, math.inf), pts)
+    assert min_snap_.auto_segment_length(pts, LIM) == pytest.approx(0.25)  # v^2 / a
     long_path = np.array([[0.0, 0.0], [1000.0, 0.0]])
-    assert ms.auto_segment_length(long_path, LIM) == pytest.approx(1000.0 / ms.MAX_SPLIT_SEGMENTS)
+    assert min_snap_.auto_segment_length(long_path, LIM) == pytest.approx(1000.0 / min_snap_.MAX_SPLIT_SEGMENTS)
     with pytest.raises(ValueError):
         minimum_snap(pts, LIM, max_segment_length_m="bogus")
     with pytest.raises(ValueError):
@@ -642,18 +652,18 @@ def test_global_maxima_cache_is_shared_with_time_scaled_copies():
 
 
 def test_cached_tables_are_not_shared_mutable_state():
-    q = ms.cost_matrix(4)
+    q = poly_.cost_matrix(4)
     q[:] = 0.0  # the caller's copy
-    assert np.max(ms.cost_matrix(4)) > 0.0
+    assert np.max(poly_.cost_matrix(4)) > 0.0
     poly = minimum_snap(ZIGZAG, LIM)
     assert poly.snap_cost() > 0.0
     c = np.arange(16.0).reshape(1, 8, 2)
-    d = ms.derivative_coefficients(c, 2)
+    d = poly_.derivative_coefficients(c, 2)
     d[:] = 0.0
-    assert np.array_equal(ms.derivative_coefficients(c, 2)[0, :, 0],
-                          [ms._falling(j, 2) * 2 * j for j in range(2, 8)])
+    assert np.array_equal(poly_.derivative_coefficients(c, 2)[0, :, 0],
+                          [poly_._falling(j, 2) * 2 * j for j in range(2, 8)])
     assert poly.arc_length() == pytest.approx(poly.arc_length(16), rel=0)
-    tau, w = ms._gauss_legendre_unit(16)
+    tau, w = poly_._gauss_legendre_unit(16)
     assert not tau.flags.writeable and not w.flags.writeable
     assert np.sum(w) == pytest.approx(1.0)
 
@@ -662,9 +672,9 @@ def test_osqp_is_created_with_its_own_default_algebra():
     import osqp  # a hard dependency (requirements.txt pins 1.x)
     from osqp import interface
 
-    assert not ms._osqp_legacy(osqp)
-    assert ms._osqp_algebra() == interface.default_algebra()
-    assert ms._new_osqp(osqp).algebra == interface.default_algebra()
+    assert not backend_._osqp_legacy(osqp)
+    assert backend_._osqp_algebra() == interface.default_algebra()
+    assert backend_._new_osqp(osqp).algebra == interface.default_algebra()
 
 
 def test_legacy_osqp_is_created_without_an_algebra():
@@ -679,8 +689,8 @@ def test_legacy_osqp_is_created_without_an_algebra():
             calls.append(kwargs)
             return "solver"
 
-    assert ms._osqp_legacy(Legacy)
-    assert ms._new_osqp(Legacy) == "solver" and calls == [{}]
+    assert backend_._osqp_legacy(Legacy)
+    assert backend_._new_osqp(Legacy) == "solver" and calls == [{}]
 
 
 def test_sample_matches_evaluate_for_every_derivative():
@@ -706,14 +716,14 @@ def test_real_roots_unit_batched_and_degenerate_rows():
     low = np.zeros(6)
     low[:3] = np.polynomial.polynomial.polyfromroots([0.25, 0.75])  # degree 2, lead 0
     h = np.vstack((rows, low, np.zeros(6)))
-    got = ms._real_roots_unit(h)
+    got = poly_._real_roots_unit(h)
     assert got.shape == (6, 5)
     for i, r in enumerate(roots):
         want = np.sort(r[(r >= 0.0) & (r <= 1.0)])
         assert np.allclose(np.sort(got[i][~np.isnan(got[i])]), want, atol=1e-9)
     assert np.allclose(np.sort(got[4][~np.isnan(got[4])]), [0.25, 0.75])
     assert np.all(np.isnan(got[5]))
-    assert ms._real_roots_unit(np.ones((3, 1))).shape == (3, 1)
+    assert poly_._real_roots_unit(np.ones((3, 1))).shape == (3, 1)
 
 
 # ---------------------------------------------------------------------------------------
@@ -722,7 +732,7 @@ def test_real_roots_unit_batched_and_degenerate_rows():
 def test_rest_to_rest_segment_is_the_two_point_minimum_snap():
     a, b = np.array([1.0, 2.0]), np.array([4.0, 6.0])
     for limits in (LIM, Limits(max_velocity=5.0, max_acceleration=0.2)):
-        seg = ms.rest_to_rest_segment(a, b, limits)
+        seg = min_snap_.rest_to_rest_segment(a, b, limits)
         ref = minimum_snap(np.vstack((a, b)), limits, **NO_SPLIT)
         assert seg.durations[0] == pytest.approx(ref.durations[0], rel=1e-9)
         assert np.allclose(seg.coefficients, ref.coefficients, atol=1e-9)

@@ -35,10 +35,10 @@ from hypothesis.extra.numpy import arrays
 from scipy import ndimage
 
 from biastar_ms_ros.planning import planner as planner_mod
-from biastar_ms_ros.planning.bezier import bezier_evaluate, bezier_samples_by_spacing
+from biastar_ms_ros.planning.smoothing.bezier import bezier_evaluate, bezier_samples_by_spacing
 from biastar_ms_ros.planning.critical_nodes import line_of_sight
 from biastar_ms_ros.planning.grid import SQRT2, GridMap, inflate
-from biastar_ms_ros.planning.min_snap import smooth_safe
+from biastar_ms_ros.planning.smoothing.safe import smooth_safe
 from biastar_ms_ros.planning.planner import ALGORITHMS, SMOOTHERS, STATUSES, Planner, PlannerConfig
 from biastar_ms_ros.planning.trajectory import Limits, densify_polyline
 

@@ -7,23 +7,25 @@ import math
 import numpy as np
 import pytest
 
+from biastar_ms_ros.planning.metrics import trajectory_metrics
+from biastar_ms_ros.planning.smoothing.stop_and_turn import stop_and_turn_trajectory
+from biastar_ms_ros.planning.smoothing.time_allocation import (
+    cornering_knot_speeds,
+    curvature_limited_speed_profile,
+    profile_segment_times,
+    rest_to_rest_time,
+    turn_angles,
+)
 from biastar_ms_ros.planning.trajectory import (
     Limits,
     Trajectory,
-    cornering_knot_speeds,
-    curvature_limited_speed_profile,
     densify_polyline,
     heading_from_velocity,
     merge_collinear_points,
     path_length,
-    profile_segment_times,
     remove_duplicate_points,
-    rest_to_rest_time,
     sample_times,
-    stop_and_turn_trajectory,
     time_step_for_spacing,
-    trajectory_metrics,
-    turn_angles,
 )
 
 LIM = Limits(max_velocity=0.5, max_acceleration=1.0)

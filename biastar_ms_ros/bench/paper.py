@@ -14,7 +14,7 @@ cell (0, 0), goal near the opposite corner.
   before / after.
 * Fig. 7: over the critical nodes of the optimized BiA* path plus their
   quarter points and midpoints (``extra_control_points=True``): minimum snap
-  as solved (:func:`~..planning.min_snap.minimum_snap`, no collision repair),
+  as solved (:func:`~..planning.smoothing.min_snap.minimum_snap`, no collision repair),
   minimum snap with the planner's collision repair loop (``smooth_safe``),
   and the paper's global Bézier curve, whose collisions are only reported.
 """
@@ -27,10 +27,12 @@ from typing import Any
 import numpy as np
 
 from ..planning.grid import InflatedGrid
-from ..planning.min_snap import MinSnapError, add_extra_control_points, minimum_snap
+from ..planning.metrics import trajectory_metrics
+from ..planning.smoothing.min_snap import add_extra_control_points, minimum_snap
+from ..planning.smoothing.qp import MinSnapError
 from ..planning.paper_maps import PAPER_SIZES, paper_scenario
 from ..planning.planner import Planner, PlannerConfig, PlanResult
-from ..planning.trajectory import Limits, Trajectory, trajectory_metrics
+from ..planning.trajectory import Limits, Trajectory
 from . import figures
 from .common import ALGORITHM_LABELS, BenchContext, Section, fmt, md_table, median
 from .scenarios import bench_algorithms, record

@@ -20,15 +20,15 @@ import numpy as np
 from . import critical_nodes as cn
 from . import search as srch
 from .grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap, InflatedGrid, cell_path_length, inflate
-from .min_snap import smooth_safe
-from .trajectory import Limits, Trajectory, trajectory_metrics
+from .metrics import trajectory_metrics
+from .smoothing.safe import SMOOTHERS, smooth_safe
+from .trajectory import Limits, Trajectory
 
 ALGORITHMS = ("astar", "bidirectional", "optimized", "balanced")
 HEURISTICS = ("auto", "exp", "weighted", "normalized_exp", "euclidean")
 HEURISTIC_TARGETS = ("auto", "current", "end")
 STOP_RULES = ("paper", "exact")
 CRITICAL_METHODS = ("paper", "paper_literal", "farthest", "fixed_point", "theta", "none")
-SMOOTHERS = ("minimum_snap", "bezier", "none")
 QP_SOLVERS = ("osqp", "kkt")
 
 #: Every status a plan can end with (the CLI's ``status``, the node's diagnostics).

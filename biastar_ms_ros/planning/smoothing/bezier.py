@@ -10,7 +10,7 @@ B(1) = P_n exactly).  Points in metres (map frame), times in seconds.
 The curve only *approximates* the control polygon: it passes through the first and last
 control point but generally not through the others, so it can cut corners and hit
 obstacles -- the paper reports exactly that for its BiA*-Bezier baseline.  Nothing here
-repairs collisions; :func:`biastar_ms_ros.planning.min_snap.smooth_safe` with
+repairs collisions; :func:`biastar_ms_ros.planning.smoothing.safe.smooth_safe` with
 ``method='bezier'`` reports them honestly (``collision_free=False``).
 """
 
@@ -22,14 +22,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.special import gammaln
 
-from .trajectory import (
-    Limits,
-    Trajectory,
-    as_points,
-    curvature_limited_speed_profile,
-    remove_duplicate_points,
-    sample_times,
-)
+from ..trajectory import Limits, Trajectory, as_points, remove_duplicate_points, sample_times
+from .time_allocation import curvature_limited_speed_profile
 
 #: Maximum number of Bernstein matrix entries evaluated at once (memory bound).
 _CHUNK_ENTRIES = 2_000_000

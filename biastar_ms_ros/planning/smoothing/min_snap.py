@@ -1,0 +1,244 @@
+"""Minimum snap through a sequence of control points: the paper's smoother (sec. III.C).
+
+For control points P_0 .. P_S (metres, map frame) build S degree-7 segments that pass
+exactly through every point with v, a, j continuous and zero at both ends, minimising
+the integral of squared snap (eq. 11-18, :mod:`.qp`), solved by the backend
+(:mod:`.osqp_backend`: OSQP -> exact KKT).  Before solving, segments longer than
+``max_segment_length_m`` ('auto' = v_max^2 / a_max, at most ``MAX_SPLIT_SEGMENTS``
+pieces per path) are cut into equal pieces on the polyline
+(:func:`split_long_segments`): one septic per long segment cannot cruise and its
+optimum swings off the line next to short segments; with the pieces the curve hugs the
+polyline.  Times: :mod:`.time_allocation`.  Collision safety is the caller's
+(:mod:`.safe`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+
+from ..trajectory import Limits, as_points, remove_duplicate_points
+from .osqp_backend import QpBackend
+from .polynomial import PiecewisePolynomial
+from .qp import MinimumSnapSolver, MinSnapError
+from .time_allocation import allocate_segment_times, limit_time_scale, refine_segment_times
+
+
+#: Control points closer than this (metres) are merged before solving.
+MIN_SEGMENT_LENGTH_M = 1e-6
+
+
+def add_extra_control_points(points: np.ndarray) -> np.ndarray:
+    """Insert the 1/4, 1/2 and 3/4 points of every segment (paper experiment, sec. IV.C).
+
+    (K, 2) -> (4K - 3, 2) metres; the original points are kept.
+    """
+    pts = as_points(points)
+    if pts.shape[0] < 2:
+        return pts.copy()
+    a, b = pts[:-1], pts[1:]
+    fr = np.array([0.0, 0.25, 0.5, 0.75])
+    inner = a[:, None, :] + fr[None, :, None] * (b - a)[:, None, :]
+    return np.vstack((inner.reshape(-1, 2), pts[-1:]))
+
+
+def split_long_segments(points: np.ndarray, max_length_m: float) -> np.ndarray:
+    """Split every segment longer than ``max_length_m`` into equal pieces (metres).
+
+    The new points lie on the polyline (collision free wherever the polyline is) and are
+    straight-on vertices, so the profile allocation passes them at full speed.  They let
+    the curve cruise along long segments: one degree-7 piece per long segment cannot
+    (a single rest-to-rest septic peaks at 35/16 of its mean speed) and its optimum
+    swings off the line next to short segments.  (K, 2) -> (K', 2), originals kept.
+    """
+    pts = as_points(points)
+    if pts.shape[0] < 2 or not (max_length_m > 0.0 and math.isfinite(max_length_m)):
+        return pts.copy()
+    seg = np.diff(pts, axis=0)
+    n = np.maximum(1, np.ceil(np.hypot(seg[:, 0], seg[:, 1]) / max_length_m - 1e-9)).astype(np.int64)
+    idx = np.repeat(np.arange(seg.shape[0]), n)
+    starts = np.concatenate(([0], np.cumsum(n)[:-1]))
+    frac = (np.arange(idx.shape[0]) - starts[idx]) / n[idx]
+    out = pts[idx] + frac[:, None] * seg[idx]
+    out[starts] = pts[:-1]  # originals bit-exact
+    return np.vstack((out, pts[-1:]))
+
+
+#: Auto splitting never makes more than this many pieces out of one path.
+MAX_SPLIT_SEGMENTS = 128
+
+
+def auto_segment_length(points: np.ndarray, limits: Limits) -> float:
+    """Piece length (m) for :func:`split_long_segments` when ``'auto'``: v_max^2 / a_max
+    (0.25 m at 0.5 m/s, 1 m/s^2 -- a piece then lasts about as long as a speed ramp),
+    but never shorter than path length / ``MAX_SPLIT_SEGMENTS`` (bounds the QP size)."""
+    length = float(np.sum(np.hypot(*np.diff(as_points(points), axis=0).T)))
+    return max(limits.max_velocity ** 2 / limits.max_acceleration, length / MAX_SPLIT_SEGMENTS)
+
+
+def _resolve_segment_length(points: np.ndarray, limits: Limits, value) -> Optional[float]:
+    if value is None:
+        return None
+    if isinstance(value, str):
+        if value != "auto":
+            raise ValueError(f"max_segment_length_m must be a number, 'auto' or None, got {value!r}")
+        return auto_segment_length(points, limits)
+    value = float(value)
+    if not (value > 0.0 and math.isfinite(value)):
+        raise ValueError("max_segment_length_m must be finite and > 0")
+    return value
+
+
+def solve_coefficients(
+    points: np.ndarray,
+    durations: np.ndarray,
+    solver: str = "osqp",
+    osqp_settings: Optional[dict] = None,
+    cross_check: bool = False,
+    solver_obj: Optional[MinimumSnapSolver] = None,
+    backend: Optional[QpBackend] = None,
+) -> tuple[np.ndarray, str, dict]:
+    """Solve the minimum-snap QP for fixed durations.
+
+    Args:
+        points: (S+1, 2) control points, metres, no consecutive duplicates.
+        durations: (S,) segment durations in seconds.
+        solver: 'osqp' (falls back to 'kkt' on failure) or 'kkt'.
+        osqp_settings: OSQP setting overrides (e.g. ``{'max_iter': 1}`` to force failure).
+        cross_check: also solve with the other method and report the max coefficient
+            difference in ``info['cross_check_max_diff']``.
+        solver_obj: a :class:`MinimumSnapSolver` with S segments to reuse.
+        backend: the solver backend (None: :func:`~.osqp_backend.default_backend`).
+
+    Returns (coefficients (S, 8, 2), solver_used, info).  Raises :class:`MinSnapError` if
+    every solver failed.
+    """
+    pts = as_points(points)
+    s = pts.shape[0] - 1
+    if s < 1:
+        raise MinSnapError("need at least two control points")
+    if solver not in ("osqp", "kkt"):
+        raise ValueError(f"unknown solver {solver!r}")
+    if solver_obj is None or solver_obj.num_segments != s:
+        solver_obj = MinimumSnapSolver(s, osqp_settings, backend)
+    info: dict = {}
+    coeffs = None
+    used = solver
+    if solver == "osqp":
+        try:
+            coeffs, status = solver_obj.solve_osqp(pts, durations)
+            info["osqp_status"] = status
+        except MinSnapError as exc:
+            info["osqp_error"] = str(exc)
+            used = "kkt"
+    if coeffs is None:
+        coeffs = solver_obj.solve_kkt(pts, durations)
+    if cross_check:
+        try:
+            other = (solver_obj.solve_kkt(pts, durations) if used == "osqp"
+                     else MinimumSnapSolver(s, osqp_settings, backend).solve_osqp(pts, durations)[0])
+            info["cross_check_max_diff"] = float(np.max(np.abs(other - coeffs)))
+        except MinSnapError as exc:
+            info["cross_check_error"] = str(exc)
+    return coeffs, used, info
+
+
+def minimum_snap(
+    points: np.ndarray,
+    limits: Limits = Limits(),
+    *,
+    extra_control_points: bool = False,
+    solver: str = "osqp",
+    time_allocation: str = "profile",
+    max_time_ratio: Optional[float] = 5.0,
+    durations: Optional[np.ndarray] = None,
+    allow_speedup: bool = True,
+    osqp_settings: Optional[dict] = None,
+    cross_check: bool = False,
+    refine_iterations: int = 3,
+    max_segment_length_m="auto",
+    backend: Optional[QpBackend] = None,
+) -> PiecewisePolynomial:
+    """Minimum-snap trajectory through ``points`` (K, 2) metres, respecting ``limits``.
+
+    Consecutive duplicates (closer than ``MIN_SEGMENT_LENGTH_M``) are removed first;
+    ``extra_control_points`` adds the 1/4, 1/2, 3/4 points of every segment; then
+    segments longer than ``max_segment_length_m`` (metres; ``'auto'`` =
+    :func:`auto_segment_length`, None = never) are split into equal pieces
+    (:func:`split_long_segments`).  Segment times come from ``durations`` (seconds, one
+    per segment after cleaning and splitting; used as given) or ``time_allocation``
+    with the neighbour ratio limit ``max_time_ratio`` (see
+    :func:`allocate_segment_times`) refined per segment by ``refine_iterations``
+    re-solves (:func:`refine_segment_times`); finally all times are scaled by one
+    factor so the limits hold exactly (see :func:`limit_time_scale`).  ``backend``:
+    the QP solver backend (None: the default).  Raises
+    ``ValueError`` for fewer than two distinct points and :class:`MinSnapError` if no
+    solver succeeded.
+    """
+    limits.validate()
+    pts = remove_duplicate_points(as_points(points), MIN_SEGMENT_LENGTH_M)
+    if pts.shape[0] < 2:
+        raise ValueError("minimum_snap needs at least two distinct points")
+    if extra_control_points:
+        pts = add_extra_control_points(pts)
+    piece = _resolve_segment_length(pts, limits, max_segment_length_m)
+    if piece is not None:
+        pts = split_long_segments(pts, piece)
+    refined = 0
+    if durations is None:
+        t = allocate_segment_times(pts, limits, time_allocation, max_time_ratio)
+    else:
+        t = np.asarray(durations, dtype=float).reshape(-1)
+        if t.shape[0] != pts.shape[0] - 1:
+            raise ValueError(f"expected {pts.shape[0] - 1} durations, got {t.shape[0]}")
+    if durations is None and refine_iterations > 0 and pts.shape[0] > 2:
+        t, refined = refine_segment_times(pts, t, limits, refine_iterations, max_time_ratio)
+    coeffs, used, info = solve_coefficients(pts, t, solver, osqp_settings, cross_check, backend=backend)
+    info["refine_iterations"] = refined
+    msg = [f"solver={used}"]
+    if "osqp_error" in info:
+        msg.append(f"OSQP failed ({info['osqp_error']}); used exact KKT")
+    poly = PiecewisePolynomial(coeffs, t, used, "", info, pts)
+    k = limit_time_scale(poly, limits, allow_speedup)
+    poly = poly.time_scaled(k)
+    msg.append(f"time scale {k:.4g}")
+    poly.message = "; ".join(msg)
+    return poly
+
+
+def _rest_to_rest_peaks() -> tuple[float, float]:
+    """Peak speed and acceleration factors of the rest-to-rest smoothstep
+    s(tau) = 35 tau^4 - 84 tau^5 + 70 tau^6 - 20 tau^7 on [0, 1]: max ds/dtau (at tau = 1/2)
+    and max |d2s/dtau2| (where the third derivative vanishes), both from exact roots."""
+    ds = np.polynomial.Polynomial([0, 0, 0, 140, -420, 420, -140])
+    d2 = ds.deriv()
+    crit = [r.real for r in d2.deriv().roots() if abs(r.imag) < 1e-12 and 0 <= r.real <= 1]
+    return float(ds(0.5)), float(max(abs(d2(t)) for t in crit + [0.0, 1.0]))
+
+
+_S1_MAX, _S2_MAX = _rest_to_rest_peaks()
+
+
+def rest_to_rest_segment(a: np.ndarray, b: np.ndarray, limits: Limits) -> "PiecewisePolynomial":
+    """The one-segment minimum snap trajectory from rest at ``a`` to rest at ``b`` (metres).
+
+    With the positions given and velocity, acceleration and jerk zero at both ends, the 8
+    conditions fix the degree-7 polynomial: ``a + (b - a) s(tau)`` with the smoothstep ``s``
+    of :func:`_rest_to_rest_peaks`, on the straight segment.  Its duration (seconds) is the
+    shortest that keeps the peak speed ``L s'(1/2) / T`` and the peak acceleration
+    ``L max|s''| / T^2`` within ``limits`` (L = segment length).
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    d = b - a
+    length = float(np.hypot(d[0], d[1]))
+    coeffs = np.zeros((1, 8, 2))
+    coeffs[0, 0] = a
+    coeffs[0, 4:] = np.outer([35.0, -84.0, 70.0, -20.0], d)
+    duration = max(length * _S1_MAX / limits.max_velocity,
+                   math.sqrt(length * _S2_MAX / limits.max_acceleration), 1e-9)
+    duration *= 1.0 + 1e-12  # keep the peaks at or below the limits after rounding
+    return PiecewisePolynomial(coeffs, np.array([duration]), solver_used="none",
+                               message="rest-to-rest segment", points=np.vstack((a, b)))

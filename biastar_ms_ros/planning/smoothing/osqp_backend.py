@@ -1,0 +1,235 @@
+"""The solver backend of the minimum snap QP: OSQP, with the exact KKT solve behind it.
+
+* :meth:`QpBackend.solve_osqp`: OSQP on the sparse QP (all constraints l = u).  ADMM runs
+  to eps_abs = eps_rel = 1e-6, then polishing solves the reduced KKT system, which for this
+  equality-constrained problem gives the solution to ~1e-10 relative (tighter ADMM
+  tolerances only cost iterations).  The answer is verified: status 'solved' and physical
+  constraint violations below ``qp.ACCEPT_TOL``.  The OSQP object is reused for the second
+  axis (only l/u change) and across re-solves with new times or points of the same
+  :class:`~.qp.MinimumSnapSolver` (``update(Ax=..., l=..., u=...)``; P is constant).
+  Supports osqp 0.6.x and 1.x (setting names ``polish``/``polishing``,
+  ``warm_start``/``warm_starting``; ``solve()`` with or without ``raise_error``; status via
+  ``status_val == 1``).
+* :meth:`QpBackend.solve_kkt`: the KKT system [[2H, A^T], [A, 0]] [c; lambda] = [0; b]
+  solved with a sparse LU (scipy ``splu``), both axes as two right-hand sides of one
+  factorisation.  No dense inverse anywhere.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+from dataclasses import dataclass, field
+from typing import Iterator, Optional
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from ..trajectory import as_points
+from .qp import MinimumSnapSolver, MinSnapError, _check_solution
+
+#: OSQP settings of every minimum snap solve (osqp 1.x names).
+DEFAULT_OSQP_SETTINGS = {
+    "eps_abs": 1e-6,
+    "eps_rel": 1e-6,
+    "max_iter": 4000,
+    "polishing": True,
+    "polish_refine_iter": 10,
+    "warm_starting": True,
+    "verbose": False,
+}
+
+
+_RENAMED_OSQP_SETTINGS = {"polishing": "polish", "warm_starting": "warm_start"}  # 1.x -> 0.6
+
+
+def _osqp_module():
+    try:
+        import osqp  # noqa: F401
+    except Exception as exc:  # pragma: no cover - depends on the installation
+        raise MinSnapError(f"osqp not available: {exc}") from exc
+    return osqp
+
+
+@functools.lru_cache(maxsize=1)
+def _osqp_algebra() -> Optional[str]:
+    """The algebra osqp 1.x would pick by default (None: 0.6 / not selectable).
+
+    ``osqp.OSQP()`` without ``algebra`` looks the default up on every construction by
+    trying to import the 'cuda' and 'mkl' extension modules; failed imports are not
+    cached, so that search of ``sys.path`` cost ~0.5 ms per setup.  Resolved once per
+    process with osqp's own ``default_algebra()`` (same choice, including the
+    ``OSQP_ALGEBRA_BACKEND`` environment variable) and passed explicitly.
+    """
+    try:
+        from osqp import interface
+        return str(interface.default_algebra())
+    except Exception:  # noqa: BLE001 - osqp 0.6 or an unusual build: let osqp decide
+        return None
+
+
+def _new_osqp(osqp):
+    """``osqp.OSQP()`` with the cached default algebra when the interface accepts it."""
+    algebra = None if _osqp_legacy(osqp) else _osqp_algebra()
+    if algebra is not None:
+        try:
+            return osqp.OSQP(algebra=algebra)
+        except TypeError:  # pragma: no cover - an interface without the keyword
+            pass
+    return osqp.OSQP()
+
+
+def _osqp_legacy(osqp) -> bool:
+    version = str(getattr(osqp, "__version__", "1"))
+    return version.split(".")[0] == "0"
+
+
+def osqp_settings(user: Optional[dict], legacy: bool,
+                  defaults: Optional[dict] = None) -> dict:
+    """``defaults`` (None: :data:`DEFAULT_OSQP_SETTINGS`) merged with ``user``; names
+    translated for osqp 0.6 / 1.x."""
+    merged = dict(DEFAULT_OSQP_SETTINGS if defaults is None else defaults)
+    for k, v in (user or {}).items():
+        new = {old: new for new, old in _RENAMED_OSQP_SETTINGS.items()}.get(k, k)
+        merged[new] = v
+    if legacy:
+        merged = {_RENAMED_OSQP_SETTINGS.get(k, k): v for k, v in merged.items()}
+    return merged
+
+
+def _osqp_solve_call(solver):
+    try:
+        return solver.solve(raise_error=False)
+    except TypeError:  # osqp 0.6: no raise_error argument
+        return solver.solve()
+
+
+#: OSQP's default initial rho (same in 0.6 and 1.x).
+_OSQP_DEFAULT_RHO = 0.1
+
+
+def _osqp_reset_rho(solver, rho: float) -> None:
+    """Set rho back to its initial value before a re-solve.
+
+    Adaptive rho ends a solve at whatever suited that problem (1e-6 after one axis of a
+    2000-segment problem); starting the other axis or new times from there took 20-30x
+    more iterations.  Best effort: older interfaces without ``update_settings(rho=...)``
+    keep the adapted value.
+    """
+    try:
+        solver.update_settings(rho=float(rho))
+    except Exception:  # noqa: BLE001 - only a speed hint
+        pass
+
+
+def _osqp_status(res) -> tuple[bool, str]:
+    info = res.info
+    status = str(getattr(info, "status", "unknown"))
+    val = getattr(info, "status_val", None)
+    try:
+        ok = int(val) == 1
+    except (TypeError, ValueError):
+        ok = status.strip().lower() == "solved"
+    return ok, status
+
+
+@dataclass
+class QpBackend:
+    """The solvers of the minimum snap QP: OSQP, then the exact KKT solve.
+
+    A value passed to the smoothers (``SmoothingOptions.backend``,
+    ``Planner(qp_backend=...)``) instead of module state, so a test injects a failing or
+    non-converging solver by passing another backend (e.g. a subclass whose
+    ``solve_kkt`` raises, or ``QpBackend(osqp_defaults={..., 'max_iter': 1})``).
+
+    Attributes:
+        osqp_defaults: OSQP settings before the per-problem overrides (osqp 1.x names;
+            translated for 0.6).
+    """
+
+    osqp_defaults: dict = field(default_factory=lambda: dict(DEFAULT_OSQP_SETTINGS))
+
+    def solve_kkt(self, problem: MinimumSnapSolver, points: np.ndarray, durations: np.ndarray) -> np.ndarray:
+        """Exact solve of the KKT system (sparse LU, both axes at once) -> (S, 8, 2)."""
+        pts = as_points(points)
+        a, b, zscale, origin = problem._scaled(pts, durations)
+        kkt = sp.bmat([[problem._p_full, a.T], [a, None]], format="csc")
+        rhs = np.vstack((np.zeros((problem.num_vars, 2)), b))
+        try:
+            lu = spla.splu(kkt)
+            sol = lu.solve(rhs)
+        except Exception as exc:  # singular matrix etc.
+            raise MinSnapError(f"KKT solve failed: {exc}") from exc
+        if not np.all(np.isfinite(sol)):
+            raise MinSnapError("KKT solve produced non-finite values")
+        coeffs = problem._unscale(sol[: problem.num_vars], zscale, origin)
+        _check_solution(coeffs, durations, pts, "KKT")
+        return coeffs
+
+    def solve_osqp(self, problem: MinimumSnapSolver, points: np.ndarray, durations: np.ndarray) -> tuple[np.ndarray, str]:
+        """OSQP solve of both axes (solver object reused) -> ((S, 8, 2), status string).
+
+        Raises :class:`MinSnapError` if OSQP is unavailable, does not report 'solved', or
+        the returned point violates the equality constraints.
+        """
+        osqp = _osqp_module()
+        pts = as_points(points)
+        a, b, zscale, origin = problem._scaled(pts, durations)
+        legacy = _osqp_legacy(osqp)
+        try:
+            if problem._osqp is None:
+                solver = _new_osqp(osqp)
+                solver.setup(problem._p_triu, np.zeros(problem.num_vars), a, b[:, 0], b[:, 0].copy(),
+                             **osqp_settings(problem.user_osqp_settings, legacy, self.osqp_defaults))
+                problem._osqp = solver
+                problem.osqp_setups += 1
+            else:
+                problem._osqp.update(Ax=a.data.copy())
+                problem._osqp.update(l=b[:, 0].copy(), u=b[:, 0].copy())
+                problem.osqp_updates += 1
+            z = np.zeros((problem.num_vars, 2))
+            statuses = []
+            rho = float(osqp_settings(problem.user_osqp_settings, False, self.osqp_defaults).get("rho", _OSQP_DEFAULT_RHO))
+            for axis in (0, 1):
+                if axis == 1:
+                    problem._osqp.update(l=b[:, 1].copy(), u=b[:, 1].copy())
+                if axis == 1 or problem.osqp_updates:
+                    _osqp_reset_rho(problem._osqp, rho)
+                res = _osqp_solve_call(problem._osqp)
+                ok, status = _osqp_status(res)
+                statuses.append(status)
+                if not ok:
+                    raise MinSnapError(f"OSQP status '{status}' (axis {'xy'[axis]})")
+                x = np.asarray(res.x, dtype=float)
+                if x.shape != (problem.num_vars,) or not np.isfinite(x).all():
+                    raise MinSnapError("OSQP returned no finite solution")
+                z[:, axis] = x
+        except MinSnapError:
+            raise
+        except Exception as exc:
+            problem._osqp = None
+            raise MinSnapError(f"OSQP error: {exc}") from exc
+        coeffs = problem._unscale(z, zscale, origin)
+        _check_solution(coeffs, durations, pts, "OSQP")
+        return coeffs, statuses[-1]
+
+
+_DEFAULT_BACKEND = QpBackend()
+
+
+def default_backend() -> QpBackend:
+    """The backend used where none is passed (the one set by :func:`using_backend`)."""
+    return _DEFAULT_BACKEND
+
+
+@contextlib.contextmanager
+def using_backend(backend: QpBackend) -> Iterator[QpBackend]:
+    """Within the ``with`` block, :func:`default_backend` is ``backend`` (process-wide:
+    for code that builds its own planner, e.g. the ROS node under test)."""
+    global _DEFAULT_BACKEND
+    previous, _DEFAULT_BACKEND = _DEFAULT_BACKEND, backend
+    try:
+        yield backend
+    finally:
+        _DEFAULT_BACKEND = previous

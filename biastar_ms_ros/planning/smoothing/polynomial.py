@@ -1,0 +1,482 @@
+"""Degree-7 polynomial algebra and the piecewise polynomial trajectory (paper eq. 11-14).
+
+Each segment i is a degree-7 polynomial per axis in the normalised segment time
+tau = (t - t_i) / T_i in [0, 1]:
+
+    p_i(tau) = sum_{j=0}^{7} c_ij tau^j          (coefficients c_ij in metres, map frame)
+    d^r p / dt^r = T_i^{-r} d^r p / dtau^r
+
+Here: the power-basis helpers (derivatives, Horner evaluation, the Bernstein conversion
+and its convex-hull bounds, the cost matrices Q_r with c^T Q_r c = int_0^1 (d^r p /
+dtau^r)^2 dtau, exact maxima of |d^r p| from real roots) and
+:class:`PiecewisePolynomial`, the result every polynomial smoother returns (evaluation,
+sampling in time and by arc length, exact maxima, exact jerk and snap integrals).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from ..trajectory import Trajectory, sample_times
+
+
+DEGREE = 7
+
+
+N_COEF = DEGREE + 1
+
+
+#: Grid size of the sampled peak estimate used by the time refinement.
+PEAK_GRID = 17
+
+
+def _falling(j: int, r: int) -> float:
+    """j! / (j - r)!  (0 if j < r): coefficient of tau^(j-r) in d^r/dtau^r tau^j."""
+    if j < r:
+        return 0.0
+    out = 1.0
+    for k in range(j - r + 1, j + 1):
+        out *= k
+    return out
+
+
+@functools.lru_cache(maxsize=16)
+def _derivative_basis(num_points: int, order: int) -> np.ndarray:
+    """(G, 8) matrix B with (B @ c)[g] = d^order p / dtau^order at tau_g = g / (G - 1).
+
+    ``np.matmul(B, coeffs)`` evaluates (S, 8, D) coefficients on the grid -> (S, G, D).
+    """
+    tau = np.linspace(0.0, 1.0, num_points)
+    out = np.zeros((num_points, N_COEF))
+    for j in range(order, N_COEF):
+        out[:, j] = _falling(j, order) * tau ** (j - order)
+    out.setflags(write=False)
+    return out
+
+
+@functools.lru_cache(maxsize=16)
+def _bernstein_matrix(degree: int) -> np.ndarray:
+    """(n+1, n+1) matrix M with Bernstein coefficients b = M @ a of the power-basis
+    coefficients a (ascending) of a degree-n polynomial on [0, 1]: b_k = sum_{j<=k}
+    C(k, j) / C(n, j) a_j."""
+    n = int(degree)
+    m = np.zeros((n + 1, n + 1))
+    for k in range(n + 1):
+        for j in range(k + 1):
+            m[k, j] = math.comb(k, j) / math.comb(n, j)
+    m.setflags(write=False)
+    return m
+
+
+def norm_upper_bound_on_unit_interval(coeffs: np.ndarray) -> np.ndarray:
+    """(S,) upper bound of max over tau in [0, 1] of |p_i(tau)| (Euclidean over axes).
+
+    The curve lies in the convex hull of its Bernstein control points and the norm is
+    convex, so the largest control-point norm bounds it (typically within ~10-30 %).
+    ``coeffs`` (S, n, D) ascending power basis.
+    """
+    b = np.matmul(_bernstein_matrix(coeffs.shape[1] - 1), coeffs)
+    return np.sqrt((b * b).sum(axis=2).max(axis=1))
+
+
+@functools.lru_cache(maxsize=16)
+def _cost_matrix_cached(order: int) -> np.ndarray:
+    """Read-only :func:`cost_matrix` (a constant table, built once per order)."""
+    q = np.zeros((N_COEF, N_COEF))
+    for j in range(order, N_COEF):
+        for k in range(order, N_COEF):
+            q[j, k] = _falling(j, order) * _falling(k, order) / (j + k - 2 * order + 1)
+    q.setflags(write=False)
+    return q
+
+
+def cost_matrix(order: int) -> np.ndarray:
+    """(8, 8) matrix Q_r with c^T Q_r c = int_0^1 (d^r p / dtau^r)^2 dtau, degree 7."""
+    return _cost_matrix_cached(int(order)).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _derivative_factors(n: int, order: int) -> np.ndarray:
+    """(n - order, 1) read-only column of j! / (j - order)! for j = order .. n - 1."""
+    fac = np.array([_falling(j, order) for j in range(order, n)])[:, None]
+    fac.setflags(write=False)
+    return fac
+
+
+def derivative_coefficients(coeffs: np.ndarray, order: int) -> np.ndarray:
+    """d^order/dtau^order of polynomials (..., n, D) ascending -> (..., n - order, D)."""
+    n = coeffs.shape[-2]
+    if order == 0:
+        return coeffs.copy()
+    if order >= n:
+        return np.zeros(coeffs.shape[:-2] + (1, coeffs.shape[-1]))
+    return coeffs[..., order:, :] * _derivative_factors(int(n), int(order))
+
+
+def _horner(coeffs: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """Evaluate per-sample polynomials coeffs (N, n, D) at tau (N,) -> (N, D)."""
+    out = coeffs[:, -1, :].copy()
+    tt = tau[:, None]
+    for k in range(coeffs.shape[1] - 2, -1, -1):
+        out *= tt
+        out += coeffs[:, k, :]
+    return out
+
+
+def _polyval_rows(coef: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Evaluate scalar polynomials coef (S, m+1) at x (S, K) -> (S, K)."""
+    out = np.repeat(coef[:, -1:], x.shape[1], axis=1)
+    for k in range(coef.shape[1] - 2, -1, -1):
+        out *= x
+        out += coef[:, k:k + 1]
+    return out
+
+
+def _real_roots_unit(h: np.ndarray) -> np.ndarray:
+    """Real roots in [0, 1] of polynomials h (S, m+1) ascending; (S, m) padded with NaN."""
+    s, mp1 = h.shape
+    m = mp1 - 1
+    if m < 1:
+        return np.full((s, 1), np.nan)
+    scale = np.abs(h).max(axis=1)
+    lead = h[:, -1]
+    full = np.abs(lead) > 1e-9 * scale
+    if full.all():  # the usual case: one batched eigen-solve, no masking
+        roots = np.linalg.eigvals(_companion_batch(h[:, :-1] / lead[:, None]))
+    else:
+        roots = np.full((s, m), np.nan, dtype=complex)
+        if full.any():
+            roots[full] = np.linalg.eigvals(_companion_batch(h[full, :-1] / lead[full, None]))
+        for i in np.nonzero((~full) & (scale > 0))[0]:
+            nz = np.nonzero(np.abs(h[i]) > 1e-9 * scale[i])[0]
+            deg = int(nz[-1]) if nz.size else 0
+            if deg >= 1:
+                r = np.polynomial.polynomial.polyroots(h[i, : deg + 1])
+                roots[i, : r.shape[0]] = r
+    re = roots.real
+    # NaN (no root) and +-inf real parts fail the range tests
+    ok = (np.abs(roots.imag) <= 1e-6) & (re >= -1e-9) & (re <= 1.0 + 1e-9)
+    return np.where(ok, np.minimum(np.maximum(re, 0.0), 1.0), np.nan)
+
+
+@functools.lru_cache(maxsize=16)
+def _companion_template(m: int) -> np.ndarray:
+    """(m, m) read-only companion matrix with ones on the subdiagonal, last column 0."""
+    comp = np.zeros((m, m))
+    if m > 1:
+        comp[1:, :-1] = np.eye(m - 1)
+    comp.setflags(write=False)
+    return comp
+
+
+def _companion_batch(a: np.ndarray) -> np.ndarray:
+    """(K, m, m) companion matrices of the monic polynomials with lower coefficients a (K, m)."""
+    m = a.shape[1]
+    comp = np.empty((a.shape[0], m, m))
+    comp[:] = _companion_template(m)
+    comp[:, :, -1] = -a
+    return comp
+
+
+@functools.lru_cache(maxsize=16)
+def _unit_grid(num_points: int) -> np.ndarray:
+    grid = np.linspace(0.0, 1.0, num_points)
+    grid.setflags(write=False)
+    return grid
+
+
+def max_norm_on_unit_interval(coeffs: np.ndarray, grid: int = 17) -> np.ndarray:
+    """max over tau in [0, 1] of |p_i(tau)| (Euclidean norm over axes) per segment.
+
+    ``coeffs`` (S, n, D) ascending.  Exact up to root accuracy: candidates are the real
+    roots of d|p|^2/dtau (batched companion-matrix eigenvalues) plus a safety grid.
+    """
+    s, n, d = coeffs.shape
+    # g = |p|^2: all products p_i . p_j at once, then summed into g[i + j] in the same
+    # order (i ascending) as one product row at a time
+    prod = np.einsum("sid,sjd->sij", coeffs, coeffs)
+    g = np.zeros((s, 2 * n - 1))
+    for i in range(n):
+        g[:, i:i + n] += prod[:, i, :]
+    if g.shape[1] > 1:
+        h = g[:, 1:] * np.arange(1, g.shape[1])[None, :]
+        roots = _real_roots_unit(h)
+        cand = np.empty((s, grid + roots.shape[1]))
+        cand[:, grid:] = roots
+    else:
+        cand = np.empty((s, grid))
+    cand[:, :grid] = _unit_grid(grid)
+    missing = np.isnan(cand)
+    vals = _polyval_rows(g, np.where(missing, 0.0, cand))
+    vals[missing] = -np.inf
+    return np.sqrt(np.maximum(vals.max(axis=1), 0.0))
+
+
+@functools.lru_cache(maxsize=8)
+def _gauss_legendre_unit(nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Legendre nodes mapped to tau in [0, 1] and the half weights (read-only;
+    ``leggauss`` recomputes them with an eigen-solve on every call)."""
+    x, w = np.polynomial.legendre.leggauss(nodes)
+    tau = 0.5 * (x + 1.0)
+    half = 0.5 * w
+    tau.setflags(write=False)
+    half.setflags(write=False)
+    return tau, half
+
+
+@dataclass
+class PiecewisePolynomial:
+    """Piecewise degree-7 trajectory.
+
+    Attributes:
+        coefficients: (S, 8, 2) polynomial coefficients (metres) in the normalised segment
+            time tau in [0, 1], ascending powers, columns (x, y).
+        durations: (S,) segment durations T_i in seconds (> 0).  Trajectory time t runs
+            from 0 to sum(durations).
+        solver_used: 'osqp' or 'kkt'.
+        message: human-readable notes (solver status, fallbacks, time scale).
+        info: extra diagnostics (time_scale, osqp_status, cross_check_max_diff, ...).
+        points: optional (S+1, 2) exact control points (metres); when given, samples at
+            t = 0 and t = duration are exactly the first and last point.
+    """
+
+    coefficients: np.ndarray
+    durations: np.ndarray
+    solver_used: str = "kkt"
+    message: str = ""
+    info: dict = field(default_factory=dict)
+    points: Optional[np.ndarray] = None
+
+    def __post_init__(self) -> None:
+        self.coefficients = np.asarray(self.coefficients, dtype=float)
+        self.durations = np.asarray(self.durations, dtype=float).reshape(-1)
+        if self.coefficients.ndim != 3 or self.coefficients.shape[0] != self.durations.shape[0]:
+            raise ValueError("coefficients must be (S, n, 2) and durations (S,)")
+        if self.durations.shape[0] == 0 or not (self.durations > 0).all():
+            raise ValueError("need at least one segment and strictly positive durations")
+        if self.points is not None:
+            self.points = np.asarray(self.points, dtype=float).reshape(-1, 2)
+            if self.points.shape[0] != self.durations.shape[0] + 1:
+                raise ValueError("points must have one row more than durations")
+
+    # ---- basic properties ------------------------------------------------------------
+    @property
+    def num_segments(self) -> int:
+        return int(self.durations.shape[0])
+
+    @property
+    def knot_times(self) -> np.ndarray:
+        """(S+1,) times (s) of the control points, starting at 0."""
+        return np.concatenate(([0.0], np.cumsum(self.durations)))
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.durations.sum())
+
+    @property
+    def control_points(self) -> np.ndarray:
+        """(S+1, 2) positions (metres) at the knots (the exact ``points`` when known)."""
+        if self.points is not None:
+            return self.points.copy()
+        ends = np.sum(self.coefficients[-1], axis=0)
+        return np.vstack((self.coefficients[:, 0, :], ends[None, :]))
+
+    def time_scaled(self, k: float) -> "PiecewisePolynomial":
+        """Same path with every duration multiplied by ``k`` (> 0): v / k, a / k^2."""
+        info = dict(self.info)
+        info["time_scale"] = float(info.get("time_scale", 1.0)) * float(k)
+        out = PiecewisePolynomial(self.coefficients.copy(), self.durations * float(k),
+                                  self.solver_used, self.message, info, self.points)
+        out.__dict__["_unit_max_cache"] = dict(self.__dict__.get("_unit_max_cache", {}))
+        out.__dict__["_unit_peak_cache"] = dict(self.__dict__.get("_unit_peak_cache", {}))
+        out.__dict__["_unit_cost_cache"] = dict(self.__dict__.get("_unit_cost_cache", {}))
+        return out
+
+    # ---- evaluation ------------------------------------------------------------------
+    def _locate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        knots = self.knot_times
+        t = np.clip(t, 0.0, knots[-1])
+        idx = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, self.num_segments - 1)
+        tau = np.clip((t - knots[idx]) / self.durations[idx], 0.0, 1.0)
+        return idx, tau
+
+    def evaluate(self, t, derivative: int = 0) -> np.ndarray:
+        """Derivative ``derivative`` (0 = position m, 1 = velocity m/s, ...) at times t (s).
+
+        ``t`` scalar -> (2,), array (N,) -> (N, 2).  Times outside [0, duration] are clamped.
+        """
+        scalar = np.ndim(t) == 0
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        idx, tau = self._locate(tt)
+        dc = derivative_coefficients(self.coefficients, int(derivative))
+        val = _horner(dc[idx], tau) / (self.durations[idx] ** int(derivative))[:, None]
+        return val[0] if scalar else val
+
+    def evaluate_segment(self, segment: np.ndarray, tau: np.ndarray, derivative: int = 0) -> np.ndarray:
+        """Physical derivative on given segments (N,) at normalised times tau (N,) -> (N, 2)."""
+        segment = np.asarray(segment, dtype=int)
+        dc = derivative_coefficients(self.coefficients, int(derivative))
+        return _horner(dc[segment], np.asarray(tau, dtype=float)) / (
+            self.durations[segment] ** int(derivative))[:, None]
+
+    def sample(self, sample_period_s: float) -> Trajectory:
+        """Uniform samples every ``sample_period_s`` seconds plus the final time."""
+        return self._sample_located(sample_period_s)[0]
+
+    def _sample_located(self, sample_period_s: float) -> tuple[Trajectory, np.ndarray]:
+        """:meth:`sample` and the segment index (N,) of every sample."""
+        t = sample_times(self.duration_s, sample_period_s)
+        idx, tau = self._locate(t)
+        # Derivatives 0..3 in one Horner pass: the table holds the derivative
+        # coefficients of every segment padded with leading zeros (0 * tau + c == c,
+        # so the values are the same as four separate evaluations).
+        c = self.coefficients
+        n = c.shape[1]
+        table = np.zeros((n, c.shape[0], 4, c.shape[2]))  # (power, segment, r, axis)
+        for r in range(min(4, n)):
+            table[: n - r, :, r, :] = derivative_coefficients(c, r).transpose(1, 0, 2)
+        per = table[:, idx]  # (n, N, 4, 2)
+        out = per[-1].copy()
+        tt = tau[:, None, None]
+        for k in range(n - 2, -1, -1):
+            out *= tt
+            out += per[k]
+        dur = self.durations[idx]
+        out /= np.stack([dur ** r for r in range(4)], axis=1)[:, :, None]
+        d = [out[:, r, :] for r in range(4)]
+        if self.points is not None:
+            d[0][0] = self.points[0]
+            d[0][-1] = self.points[-1]
+        traj = Trajectory.from_derivatives(
+            t, d[0], d[1], d[2], d[3],
+            jerk_squared_integral=self.jerk_cost(), snap_squared_integral=self.snap_cost(),
+        )
+        return traj, idx
+
+    def _unit_maxima(self, order: int) -> np.ndarray:
+        """(S,) max over tau of |d^order p / dtau^order| (root-found).
+
+        Independent of the durations, so it is computed once per coefficient array and
+        shared with :meth:`time_scaled` copies (do not modify ``coefficients`` in place).
+        """
+        cache = self.__dict__.setdefault("_unit_max_cache", {})
+        if order not in cache:
+            cache[order] = max_norm_on_unit_interval(derivative_coefficients(self.coefficients, order))
+        return cache[order]
+
+    def segment_max_speed(self) -> np.ndarray:
+        """(S,) maximum speed (m/s) on each segment (root-found)."""
+        return self._unit_maxima(1) / self.durations
+
+    def segment_max_acceleration(self) -> np.ndarray:
+        """(S,) maximum acceleration magnitude (m/s^2) on each segment (root-found)."""
+        return self._unit_maxima(2) / self.durations ** 2
+
+    def _global_max(self, order: int) -> float:
+        """max over the trajectory of |d^order p / dt^order| (SI), root-found.
+
+        Exact like ``max(segment_max_...)`` but root-finds only the segments whose
+        Bernstein upper bound reaches the largest sampled value (usually a few).
+        """
+        cache = self.__dict__.setdefault("_unit_max_cache", {})
+        scale = self.durations ** order
+        if order in cache:
+            return float((cache[order] / scale).max())
+        if self.coefficients.shape[1] != N_COEF:  # pragma: no cover - another degree
+            return float(np.max(self._unit_maxima(order) / scale))
+        # The tau-quantities (sampled peaks, Bernstein bounds, root-found maxima of the
+        # segments found so far) do not depend on the durations: kept per coefficient
+        # array and shared with time_scaled() copies like ``_unit_max_cache``.
+        peaks = self.__dict__.setdefault("_unit_peak_cache", {})
+        if order not in peaks:
+            dc = derivative_coefficients(self.coefficients, order)
+            grid = np.matmul(_derivative_basis(PEAK_GRID, order), self.coefficients)
+            peaks[order] = (dc, np.sqrt((grid * grid).sum(axis=2).max(axis=1)),
+                            norm_upper_bound_on_unit_interval(dc),
+                            np.full(self.num_segments, np.nan))
+        dc, sampled_unit, bound_unit, exact_unit = peaks[order]
+        sampled = sampled_unit / scale
+        bound = bound_unit / scale
+        top = sampled.max()
+        cand = np.nonzero(bound >= top)[0]
+        todo = cand[np.isnan(exact_unit[cand])]
+        if todo.size:
+            exact_unit[todo] = max_norm_on_unit_interval(dc[todo])
+        exact = exact_unit[cand] / scale[cand]
+        return float(max(exact.max(), top))
+
+    def max_speed(self) -> float:
+        """Maximum speed (m/s) over the whole trajectory (root-found)."""
+        return self._global_max(1)
+
+    def max_acceleration(self) -> float:
+        """Maximum acceleration magnitude (m/s^2) over the whole trajectory (root-found)."""
+        return self._global_max(2)
+
+    def _cost(self, order: int) -> float:
+        # c_i^T Q c_i per segment does not depend on the durations: kept per coefficient
+        # array (shared with time_scaled() copies); only the T_i^(1 - 2r) weights change.
+        cache = self.__dict__.setdefault("_unit_cost_cache", {})
+        per = cache.get(order)
+        if per is None:
+            q = _cost_matrix_cached(order)
+            per = cache[order] = np.einsum("sjd,jk,skd->s", self.coefficients, q, self.coefficients)
+        return float((per * self.durations ** (1 - 2 * order)).sum())
+
+    def snap_cost(self) -> float:
+        """Exact int_0^T |d^4 p/dt^4|^2 dt (m^2 / s^7), both axes."""
+        return self._cost(4)
+
+    def jerk_cost(self) -> float:
+        """Exact int_0^T |d^3 p/dt^3|^2 dt (m^2 / s^5), both axes."""
+        return self._cost(3)
+
+    def arc_length(self, nodes: int = 16) -> float:
+        """Path length (m) by Gauss-Legendre quadrature of the speed on every segment."""
+        tau, w = _gauss_legendre_unit(int(nodes))
+        dc = derivative_coefficients(self.coefficients, 1)  # d/dtau
+        # Horner on the (S, nodes, 2) grid by broadcasting (same operations per node)
+        v = np.repeat(dc[:, -1:, :], tau.shape[0], axis=1)
+        tt = tau[None, :, None]
+        for k in range(dc.shape[1] - 2, -1, -1):
+            v *= tt
+            v += dc[:, k:k + 1, :]
+        speed = np.hypot(v[..., 0], v[..., 1])
+        return float((speed @ w).sum())
+
+    def sample_by_spacing(self, max_spacing_m: float,
+                          max_samples: float = 5e6) -> tuple[np.ndarray, np.ndarray]:
+        """Positions along the curve with arc length <= ``max_spacing_m`` between samples.
+
+        Per segment n_i = ceil(B_i / spacing) equal steps in tau (both ends included),
+        B_i >= max over tau of |dp/dtau| (Bernstein bound, so B_i / n_i bounds the arc
+        length of a step).  Returns (positions (M, 2) metres, segment index (M,) int).
+        Raises ``ValueError`` if that would take more than ``max_samples`` samples (a
+        curve swinging absurdly far; callers treat it as a failed solve).
+        """
+        if not (max_spacing_m > 0.0 and math.isfinite(max_spacing_m)):
+            raise ValueError("max_spacing_m must be finite and > 0")
+        cache = self.__dict__.setdefault("_unit_max_cache", {})
+        peaks = self.__dict__.get("_unit_peak_cache", {})
+        # >= arc length of each segment: exact maxima when known, else the cheap bound
+        # (already computed by max_speed() when that ran first)
+        if 1 in cache:
+            bound = cache[1]
+        elif 1 in peaks:
+            bound = peaks[1][2]
+        else:
+            bound = norm_upper_bound_on_unit_interval(derivative_coefficients(self.coefficients, 1))
+        steps = np.ceil(bound / max_spacing_m)
+        total = float(steps.sum())
+        if not (total <= max_samples):
+            raise ValueError(f"sampling at {max_spacing_m} m would need {total:.3g} samples")
+        n_int = np.maximum(1, steps.astype(np.int64))
+        seg = np.repeat(np.arange(self.num_segments), n_int + 1)
+        starts = np.concatenate(([0], np.cumsum(n_int + 1)[:-1]))
+        tau = (np.arange(seg.shape[0]) - starts[seg]) / n_int[seg]
+        return _horner(self.coefficients[seg], tau), seg

@@ -1,0 +1,276 @@
+"""The minimum snap QP of the paper (eq. 14-18): matrices, constraints, scaling.
+
+Minimise the physical integral of squared snap
+
+    J = sum_i int_0^{T_i} |d^4 p_i / dt^4|^2 dt = sum_i T_i^{1-2*4} c_i^T Q c_i      (eq. 14)
+
+subject to (eq. 15-17): position fixed at every control point; velocity, acceleration and
+jerk continuous at interior control points; zero velocity, acceleration and jerk at start
+and goal.  This is an equality-constrained QP (eq. 18).  The two axes share the matrices
+(only the right-hand side differs).
+
+Numerics: the solution in tau-coefficients depends only on the *ratios* of the segment
+times (scaling all times by k leaves every c_ij unchanged, velocity scales by 1/k and
+acceleration by 1/k^2), so time scaling needs no re-solve.  Internally the times are
+normalised by their mean and the variables scaled (c_i = Tn_i^3.5 z_i) so the cost matrix
+is the constant block-diagonal Q (normalised to a largest entry of 1); constraint rows are
+equilibrated.  The pattern and P are cached per segment count.  A solution is accepted
+when the physical constraint violations are below ``ACCEPT_TOL`` (relative).
+
+:class:`MinimumSnapSolver` is the problem for a fixed segment count; the solving is done
+by its backend (:mod:`.osqp_backend`), an object that tests swap.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import TYPE_CHECKING, Optional
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..trajectory import as_points
+from .polynomial import N_COEF, _derivative_basis, _falling, cost_matrix, derivative_coefficients
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .osqp_backend import QpBackend
+
+
+#: Relative constraint violation (position vs path span, derivative jumps vs the
+#: largest derivative at the knots) above which a solution is rejected.
+ACCEPT_TOL = 1e-7
+
+
+class MinSnapError(RuntimeError):
+    """Raised when a minimum-snap solve fails (caught by :func:`smooth_safe`)."""
+
+
+def constraint_errors(coeffs: np.ndarray, durations: np.ndarray, points: np.ndarray) -> dict:
+    """Physical violations of the minimum-snap constraints (eq. 15-17).
+
+    Args:
+        coeffs: (S, 8, 2) tau-coefficients (metres); durations: (S,) seconds;
+        points: (S+1, 2) control points (metres).
+
+    Returns a dict with ``position`` (max |p(knot) - P| in m), ``continuity`` (list of the
+    max |jump| of derivative r = 1, 2, 3 at interior knots, SI units), ``ends`` (list of
+    max |d^r p/dt^r| at start and goal, r = 1..3) and ``scale`` (list of the largest
+    |d^r p/dt^r| on a 9-point grid per segment, r = 1..3, for relative tests).
+    """
+    c = np.asarray(coeffs, dtype=float)
+    t = np.asarray(durations, dtype=float)
+    pts = np.asarray(points, dtype=float)
+    start = c[:, 0, :]
+    end = c.sum(axis=1)
+    position = float(max(np.abs(start - pts[:-1]).max(), np.abs(end - pts[1:]).max()))
+    cont, ends, scale = [], [], []
+    for r in (1, 2, 3):
+        dc = derivative_coefficients(c, r)
+        tr = t[:, None] ** r
+        d0 = dc[:, 0, :] / tr
+        d1 = dc.sum(axis=1) / tr
+        cont.append(float(np.abs(d1[:-1] - d0[1:]).max()) if t.shape[0] > 1 else 0.0)
+        ends.append(float(max(np.abs(d0[0]).max(), np.abs(d1[-1]).max())))
+        # a scale for relative tests on a 9-point grid, no need for exact maxima
+        vals = np.matmul(_derivative_basis(9, r), c)  # (S, 9, 2)
+        scale.append(float((np.hypot(vals[..., 0], vals[..., 1]) / tr).max()))
+    return {"position": position, "continuity": cont, "ends": ends, "scale": scale}
+
+
+def _check_solution(coeffs: np.ndarray, durations: np.ndarray, points: np.ndarray, who: str) -> None:
+    """Raise :class:`MinSnapError` unless the constraints hold to ``ACCEPT_TOL`` (relative)."""
+    if not np.isfinite(coeffs).all():
+        raise MinSnapError(f"{who} produced non-finite coefficients")
+    err = constraint_errors(coeffs, durations, points)
+    span = max(1.0, float(np.abs(points - points[0]).max()))
+    bad = err["position"] > ACCEPT_TOL * span
+    for r in range(3):
+        tol = ACCEPT_TOL * err["scale"][r] + 1e-12
+        bad |= err["continuity"][r] > tol or err["ends"][r] > tol
+    if bad:
+        raise MinSnapError(f"{who} solution violates the constraints: {err}")
+
+
+def _continuity_template() -> np.ndarray:
+    """Entries (row, col, base, seg, expo) of the 3 continuity rows at knot 0 (one block)."""
+    out = []
+    for r in (1, 2, 3):
+        for j in range(r, N_COEF):
+            out.append((r - 1, j, _falling(j, r), 0, 3.5 - r))
+        out.append((r - 1, N_COEF + r, -_falling(r, r), 1, 3.5 - r))
+    return np.array(out, dtype=float)
+
+
+_CONTINUITY = _continuity_template()
+
+
+@functools.lru_cache(maxsize=32)
+def _constraint_entries(num_segments: int):
+    """Sparsity pattern of the constraints for S segments (independent of the times).
+
+    Returns (rows, cols, base, seg, expo, num_rows, pos_rows): entry value in the scaled
+    variables z (c_i = Tn_i^3.5 z_i) is ``base * Tn[seg] ** expo`` before row scaling.
+    ``pos_rows`` = (start-position rows, end-position rows) to fill the right-hand side.
+    Row order: start positions (S), end positions (S), zero v/a/j at the start (3) and
+    at the goal (3), then v/a/j continuity at every interior knot (3 per knot).
+    Vectorised and cached per S (the arrays are read-only).
+    """
+    s = int(num_segments)
+    i = np.arange(s)
+    parts = [
+        np.column_stack((i, N_COEF * i, np.ones(s), i, np.full(s, 3.5))),  # start positions
+        np.column_stack((np.repeat(s + i, N_COEF), np.arange(N_COEF * s), np.ones(N_COEF * s),
+                         np.repeat(i, N_COEF), np.full(N_COEF * s, 3.5))),  # end positions
+    ]
+    row = 2 * s
+    parts.append(np.array([(row + r - 1, r, _falling(r, r), 0, 3.5 - r) for r in (1, 2, 3)]))
+    row += 3
+    parts.append(np.array([(row + r - 1, N_COEF * (s - 1) + j, _falling(j, r), s - 1, 3.5 - r)
+                           for r in (1, 2, 3) for j in range(r, N_COEF)]))
+    row += 3
+    if s > 1:
+        k = np.repeat(np.arange(s - 1), _CONTINUITY.shape[0])
+        block = np.tile(_CONTINUITY, (s - 1, 1))
+        block[:, 0] += row + 3 * k
+        block[:, 1] += N_COEF * k
+        block[:, 3] += k
+        parts.append(block)
+        row += 3 * (s - 1)
+    e = np.vstack(parts)
+    rows, cols, seg = (e[:, c].astype(np.int64) for c in (0, 1, 3))
+    base, expo = e[:, 2].copy(), e[:, 4].copy()
+    pos_rows = (np.arange(s), s + np.arange(s))
+    for arr in (rows, cols, base, seg, expo) + pos_rows:
+        arr.setflags(write=False)
+    return rows, cols, base, seg, expo, row, pos_rows
+
+
+def _block_diagonal_csc(block: np.ndarray, count: int) -> sp.csc_matrix:
+    """``count`` copies of the dense square ``block`` on the diagonal, as CSC (only the
+    block's nonzero entries are stored)."""
+    n = block.shape[0]
+    bi, bj = np.nonzero(block.T)  # column-major order of the block: bi = col, bj = row
+    cols = (n * np.arange(count)[:, None] + bi[None, :]).ravel()
+    rows = (n * np.arange(count)[:, None] + bj[None, :]).ravel()
+    data = np.tile(block.T[bi, bj], count)
+    indptr = np.concatenate(([0], np.cumsum(np.bincount(cols, minlength=n * count))))
+    return sp.csc_matrix((data, rows, indptr), shape=(n * count, n * count))
+
+
+@functools.lru_cache(maxsize=32)
+def _solver_structure(num_segments: int):
+    """Cached per S: (CSC permutation, A indices, A indptr, P full, P upper triangle)."""
+    rows, cols, _, _, _, num_rows, _ = _constraint_entries(num_segments)
+    n = N_COEF * num_segments
+    perm = np.lexsort((rows, cols))  # CSC data order (by column, then row) -> entry index
+    indices = rows[perm]
+    indptr = np.concatenate(([0], np.cumsum(np.bincount(cols, minlength=n))))
+    # The cost is normalised to a largest entry of 1 (same minimiser): with the raw
+    # 2 Q_4 (entries up to 2e5) OSQP needed thousands of iterations on 50+ segments
+    # and often ended 'solved inaccurate'; normalised it stops after ~75.
+    q = 2.0 * cost_matrix(4)
+    q = q / np.max(np.abs(q))
+    p_full = _block_diagonal_csc(q, num_segments)
+    p_triu = _block_diagonal_csc(np.triu(q), num_segments)
+    for arr in (perm, indices, indptr):
+        arr.setflags(write=False)
+    return perm, indices, indptr, p_full, p_triu
+
+
+def minimum_snap_qp(points: np.ndarray, durations: np.ndarray) -> tuple[sp.csr_matrix, sp.csr_matrix, np.ndarray]:
+    """The unscaled QP of eq. 18 in the tau-coefficients, for inspection and tests.
+
+    Variables: c = (c_0, ..., c_{S-1}), c_i = 8 tau-coefficients of segment i (one axis).
+    Returns (H (8S, 8S), A (m, 8S), b (m, 2)) with physical snap cost
+    J = sum_axes c^T H c and constraints A c = b (rows as in :func:`_constraint_entries`,
+    derivative rows in physical units with the given durations in seconds).
+    """
+    pts = as_points(points)
+    t = np.asarray(durations, dtype=float)
+    s = t.shape[0]
+    if pts.shape[0] != s + 1:
+        raise ValueError("need len(points) == len(durations) + 1")
+    q = cost_matrix(4)
+    h = sp.block_diag([q * ti ** (-7) for ti in t], format="csr")
+    rows, cols, base, seg, expo, m, (r0, r1) = _constraint_entries(s)
+    vals = base * t[seg] ** (expo - 3.5)  # physical: derivative r carries T^-r
+    a = sp.csr_matrix((vals, (rows, cols)), shape=(m, N_COEF * s))
+    b = np.zeros((m, 2))
+    b[r0] = pts[:-1]
+    b[r1] = pts[1:]
+    return h, a, b
+
+
+class MinimumSnapSolver:
+    """Reusable minimum-snap solver for a fixed number of segments.
+
+    The constraint sparsity pattern and the (constant, scaled) cost matrix depend only on
+    the number of segments, so repeated solves with new durations or new control points
+    reuse the OSQP object (``update(Ax=..., l=..., u=...)``) instead of setting it up again.
+
+    Args:
+        num_segments: S >= 1.
+        osqp_settings: overrides of the OSQP settings (either naming convention).
+        backend: the :class:`~.osqp_backend.QpBackend` that solves it (None: the
+            process default, :func:`~.osqp_backend.default_backend`).
+    """
+
+    def __init__(self, num_segments: int, osqp_settings: Optional[dict] = None,
+                 backend: Optional["QpBackend"] = None):
+        if num_segments < 1:
+            raise ValueError("num_segments must be >= 1")
+        self.num_segments = int(num_segments)
+        self.user_osqp_settings = dict(osqp_settings or {})
+        (self._rows, self._cols, self._base, self._seg, self._expo,
+         self.num_rows, self._pos_rows) = _constraint_entries(self.num_segments)
+        n = N_COEF * self.num_segments
+        self.num_vars = n
+        (self._perm, self._a_indices, self._a_indptr,
+         self._p_full, self._p_triu) = _solver_structure(self.num_segments)
+        if backend is None:
+            from .osqp_backend import default_backend  # (osqp_backend imports this module)
+
+            backend = default_backend()
+        self.backend = backend
+        self._osqp = None  # the backend's OSQP object, kept for warm re-solves
+        self.osqp_setups = 0
+        self.osqp_updates = 0
+
+    # ---- scaled problem --------------------------------------------------------------
+    def _scaled(self, points: np.ndarray, durations: np.ndarray):
+        t = np.asarray(durations, dtype=float)
+        if t.shape != (self.num_segments,) or not (t > 0).all() or not np.isfinite(t).all():
+            raise MinSnapError("durations must be finite, > 0 and one per segment")
+        tn = t / t.mean()
+        vals = self._base * tn[self._seg] ** self._expo
+        row_scale = np.zeros(self.num_rows)
+        np.maximum.at(row_scale, self._rows, np.abs(vals))
+        vals = vals / row_scale[self._rows]
+        a = sp.csc_matrix((vals[self._perm], self._a_indices, self._a_indptr),
+                          shape=(self.num_rows, self.num_vars))
+        origin = points[0]
+        b = np.zeros((self.num_rows, 2))
+        r0, r1 = self._pos_rows
+        b[r0] = points[:-1] - origin
+        b[r1] = points[1:] - origin
+        b /= row_scale[:, None]
+        zscale = np.repeat(tn ** 3.5, N_COEF)  # c = zscale * z
+        return a, b, zscale, origin
+
+    def _unscale(self, z: np.ndarray, zscale: np.ndarray, origin: np.ndarray) -> np.ndarray:
+        c = (z * zscale[:, None]).reshape(self.num_segments, N_COEF, 2)
+        c[:, 0, :] += origin
+        return c
+
+    # ---- solvers (the backend's) -----------------------------------------------------
+    def solve_kkt(self, points: np.ndarray, durations: np.ndarray) -> np.ndarray:
+        """Exact solve of the KKT system (sparse LU, both axes at once) -> (S, 8, 2)."""
+        return self.backend.solve_kkt(self, points, durations)
+
+    def solve_osqp(self, points: np.ndarray, durations: np.ndarray) -> tuple[np.ndarray, str]:
+        """OSQP solve of both axes (solver object reused) -> ((S, 8, 2), status string).
+
+        Raises :class:`MinSnapError` if OSQP is unavailable, does not report 'solved', or
+        the returned point violates the equality constraints.
+        """
+        return self.backend.solve_osqp(self, points, durations)

@@ -1,0 +1,85 @@
+"""Stop-and-turn: the polyline itself, timed with a rest-to-rest trapezoid per segment.
+
+The safe fallback of every smoother: it is exactly on the polyline, so it is collision
+free whenever the polyline is.  Metres, seconds, map frame.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..trajectory import (Limits, Trajectory, merge_collinear_points, remove_duplicate_points,
+                          sample_times)
+from .time_allocation import rest_to_rest_time
+
+
+def _trapezoid_state(
+    tau: np.ndarray, length: np.ndarray, limits: Limits
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distance (m), speed (m/s), acceleration (m/s^2) at local time ``tau`` (s) of a
+    rest-to-rest trapezoid over ``length`` metres (``tau`` and ``length`` same shape)."""
+    v, a = float(limits.max_velocity), float(limits.max_acceleration)
+    v_peak = np.minimum(v, np.sqrt(np.maximum(length, 0.0) * a))
+    t_acc = v_peak / a
+    d_acc = 0.5 * a * t_acc * t_acc
+    t_cruise = np.where(v_peak >= v, np.maximum(length - 2.0 * d_acc, 0.0) / v, 0.0)
+    total = 2.0 * t_acc + t_cruise
+    tau = np.clip(tau, 0.0, total)
+    s = np.empty_like(tau)
+    spd = np.empty_like(tau)
+    acc = np.empty_like(tau)
+    ph1 = tau < t_acc
+    ph2 = (~ph1) & (tau < t_acc + t_cruise)
+    ph3 = ~(ph1 | ph2)
+    s[ph1] = 0.5 * a * tau[ph1] ** 2
+    spd[ph1] = a * tau[ph1]
+    acc[ph1] = a
+    s[ph2] = d_acc[ph2] + v_peak[ph2] * (tau[ph2] - t_acc[ph2])
+    spd[ph2] = v_peak[ph2]
+    acc[ph2] = 0.0
+    rem = total[ph3] - tau[ph3]
+    s[ph3] = length[ph3] - 0.5 * a * rem ** 2
+    spd[ph3] = a * rem
+    acc[ph3] = np.where(rem > 0.0, -a, 0.0)
+    return np.clip(s, 0.0, length), spd, acc
+
+
+def stop_and_turn_trajectory(
+    points: np.ndarray, limits: Limits = Limits(), sample_period_s: float = 0.05
+) -> Trajectory:
+    """Time the polyline through ``points`` (K, 2, metres) stopping at every vertex.
+
+    Each segment gets a rest-to-rest trapezoidal (triangular if short) speed profile
+    bounded by ``limits``; the robot turns in place (instantaneously -- no angular limit
+    is modelled) at every vertex.  Consecutive duplicates are removed and straight-on
+    interior vertices are merged (the path is the same, so no stop is needed there).
+    Positions are exactly on the polyline, so the result is collision free whenever the
+    polyline is.  Jerk samples are the almost-everywhere derivative (0); the exact
+    ``jerk_squared_integral``/``snap_squared_integral`` are ``inf`` because acceleration
+    jumps.  A single point (or start == goal) gives a one-sample trajectory at rest.
+    """
+    limits.validate()
+    pts = merge_collinear_points(remove_duplicate_points(points))
+    if pts.shape[0] < 2:
+        return Trajectory.at_rest(pts[0])
+    seg = np.diff(pts, axis=0)
+    lengths = np.hypot(seg[:, 0], seg[:, 1])
+    dirs = seg / lengths[:, None]
+    seg_t = rest_to_rest_time(lengths, limits)
+    knots = np.concatenate(([0.0], np.cumsum(seg_t)))
+    t = sample_times(float(knots[-1]), sample_period_s)
+    idx = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, lengths.shape[0] - 1)
+    s, spd, acc = _trapezoid_state(t - knots[idx], lengths[idx], limits)
+    pos = pts[idx] + s[:, None] * dirs[idx]
+    pos[-1] = pts[-1]
+    vel = spd[:, None] * dirs[idx]
+    accel = acc[:, None] * dirs[idx]
+    traj = Trajectory.from_derivatives(
+        t, pos, vel, accel, np.zeros_like(pos),
+        jerk_squared_integral=math.inf, snap_squared_integral=math.inf,
+    )
+    # Heading: direction of the segment being driven (robot rotates at the vertex).
+    traj.heading = np.arctan2(dirs[idx, 1], dirs[idx, 0])
+    return traj

@@ -1,0 +1,318 @@
+"""Time allocation: segment durations (seconds) for the polynomial smoothers.
+
+1. ``time_allocation='profile'`` (default): one trapezoidal speed profile over the whole
+   polyline that does not stop at the control points; vertices are passed at a cornering
+   speed from the turn angle (:func:`cornering_knot_speeds`, :func:`profile_segment_times`).
+   ``'trapezoid'``: rest-to-rest per segment (:func:`rest_to_rest_time`);
+   ``'proportional'``: length / v_max; ``'uniform'``: equal times.
+2. Per-segment refinement (:func:`refine_segment_times`): solve exactly (O(S) banded
+   elimination), multiply each T_i by its limit factor f_i = max(v_i/v_max,
+   sqrt(a_i/a_max)) (sampled peaks), keep the step only if the duration after one global
+   scale drops.
+3. The neighbour ratio limit (:func:`limit_neighbour_ratio`) after every step.
+4. One final global scale with the exact maxima (:func:`limit_time_scale`).
+
+Also the speed profiles used elsewhere: :func:`rest_to_rest_time` (stop-and-turn) and
+:func:`curvature_limited_speed_profile` (the Bezier baseline).  SI units throughout.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+
+from ..trajectory import Limits, as_points
+from .banded import _banded_points, _solve_banded_prepared
+from .polynomial import PEAK_GRID, PiecewisePolynomial, _derivative_basis
+from .qp import MinSnapError
+
+
+def rest_to_rest_time(length_m: np.ndarray, limits: Limits) -> np.ndarray:
+    """Duration (s) of a rest-to-rest trapezoidal speed profile over ``length_m`` metres.
+
+    Trapezoid (accelerate at a_max, cruise at v_max, decelerate) when the segment is long
+    enough to reach v_max (L >= v_max^2 / a_max), else triangular: T = 2 sqrt(L / a_max).
+    Vectorised; length 0 gives 0.
+    """
+    limits.validate()
+    v, a = float(limits.max_velocity), float(limits.max_acceleration)
+    length = np.maximum(np.asarray(length_m, dtype=float), 0.0)
+    trap = length / v + v / a
+    tri = 2.0 * np.sqrt(length / a)
+    return np.where(length >= v * v / a, trap, tri)
+
+
+def turn_angles(points: np.ndarray) -> np.ndarray:
+    """Heading change (rad, in [0, pi]) at every interior vertex of a polyline (K, 2) m.
+
+    Returns (K-2,) angles; 0 = straight on, pi = reversal.  Input must be free of
+    consecutive duplicates.
+    """
+    pts = as_points(points)
+    if pts.shape[0] < 3:
+        return np.zeros(0)
+    d = np.diff(pts, axis=0)
+    d = d / np.hypot(d[:, 0], d[:, 1])[:, None]
+    cos = np.clip(np.sum(d[:-1] * d[1:], axis=1), -1.0, 1.0)
+    return np.arccos(cos)
+
+
+def cornering_knot_speeds(
+    points: np.ndarray, limits: Limits, turn_fraction: float = 0.5
+) -> np.ndarray:
+    """Speeds (m/s) at the vertices of a polyline for a profile that does not stop there.
+
+    A vertex with turn angle theta is passed at most at
+    ``min(v_max, sqrt(a_max * d / theta), v_max * cos^2(theta / 2))``: the heading turns
+    by theta over a distance d = ``turn_fraction`` * (shorter adjacent segment) with
+    lateral acceleration v^2 theta / d <= a_max, and the cos^2 factor slows sharp turns
+    down to a stop at a reversal.  Straight-on vertices keep v_max.  Start and goal are
+    0 (rest).  Then forward / backward passes with a_max make the speeds reachable
+    along the segments (|v_{k+1}^2 - v_k^2| <= 2 a_max L_k).
+
+    Returns (K,) speeds; (K, 2) input in metres, free of consecutive duplicates.
+    """
+    limits.validate()
+    pts = as_points(points)
+    k = pts.shape[0]
+    v = np.zeros(k)
+    if k < 3:
+        return v
+    vmax, amax = float(limits.max_velocity), float(limits.max_acceleration)
+    lengths = np.hypot(*np.diff(pts, axis=0).T)
+    theta = turn_angles(pts)
+    d = float(turn_fraction) * np.minimum(lengths[:-1], lengths[1:])
+    with np.errstate(divide="ignore"):
+        lateral = np.sqrt(amax * d / np.maximum(theta, 1e-12))
+    v[1:-1] = np.minimum(np.minimum(vmax, lateral), vmax * np.cos(0.5 * theta) ** 2)
+    # the two passes on Python floats (the same double arithmetic as numpy scalars,
+    # without the per-element indexing overhead)
+    vl, ll = v.tolist(), lengths.tolist()
+    for i in range(k - 1):  # forward: reachable from the previous vertex
+        vl[i + 1] = min(vl[i + 1], math.sqrt(vl[i] * vl[i] + 2.0 * amax * ll[i]))
+    for i in range(k - 2, -1, -1):  # backward: can still slow down for the next one
+        vl[i] = min(vl[i], math.sqrt(vl[i + 1] * vl[i + 1] + 2.0 * amax * ll[i]))
+    return np.array(vl, dtype=float)
+
+
+def profile_segment_times(
+    lengths_m: np.ndarray, knot_speeds: np.ndarray, limits: Limits
+) -> np.ndarray:
+    """Segment durations (s) of a trapezoidal speed profile through given vertex speeds.
+
+    Segment i (``lengths_m[i]`` metres) starts at ``knot_speeds[i]`` and ends at
+    ``knot_speeds[i + 1]`` (m/s, assumed reachable, see :func:`cornering_knot_speeds`);
+    in between it accelerates at a_max up to v_peak = min(v_max,
+    sqrt(a_max L + (v0^2 + v1^2) / 2)), cruises and decelerates.  With all speeds 0
+    this is :func:`rest_to_rest_time`.  Vectorised; returns (S,).
+    """
+    limits.validate()
+    vmax, amax = float(limits.max_velocity), float(limits.max_acceleration)
+    length = np.maximum(np.asarray(lengths_m, dtype=float), 0.0)
+    v = np.asarray(knot_speeds, dtype=float)
+    v0, v1 = v[:-1], v[1:]
+    peak = np.minimum(vmax, np.sqrt(amax * length + 0.5 * (v0 * v0 + v1 * v1)))
+    peak = np.maximum(peak, np.maximum(v0, v1))
+    ramp = (peak * peak - 0.5 * (v0 * v0 + v1 * v1)) / amax  # distance spent ramping
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cruise = np.where(peak > 0.0, np.maximum(length - ramp, 0.0) / np.where(peak > 0, peak, 1.0), 0.0)
+    return (2.0 * peak - v0 - v1) / amax + cruise
+
+
+def curvature_limited_speed_profile(
+    s: np.ndarray, curvature: np.ndarray, limits: Limits
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rest-to-rest speed profile along a curve sampled at arc lengths ``s`` (M,) metres.
+
+    The acceleration budget is split evenly: tangential |a_t| <= a_max / sqrt(2) and
+    centripetal v^2 |kappa| <= a_max / sqrt(2), so |a| <= a_max (up to the discretisation
+    of the stations); speed <= v_max.  Classic forward/backward pass.
+
+    Args:
+        s: (M,) non-decreasing arc lengths in metres (s[0] = 0).
+        curvature: (M,) curvature (1/m) at the stations (sign ignored).
+        limits: kinematic limits.
+
+    Returns:
+        (v, a_t, t): speed (M,) m/s at the stations, constant tangential acceleration
+        (M-1,) m/s^2 on each interval, and the time (M,) s at each station.
+    """
+    limits.validate()
+    s = np.asarray(s, dtype=float)
+    kappa = np.abs(np.asarray(curvature, dtype=float))
+    m = s.shape[0]
+    a_t = limits.max_acceleration / math.sqrt(2.0)
+    a_lat = limits.max_acceleration / math.sqrt(2.0)
+    with np.errstate(divide="ignore"):
+        cap = np.minimum(limits.max_velocity, np.sqrt(a_lat / np.maximum(kappa, 1e-300)))
+    ds = np.maximum(np.diff(s), 0.0)
+    v = cap.copy()
+    v[0] = 0.0
+    v[-1] = 0.0
+    vl, dl = v.tolist(), ds.tolist()  # Python floats: same arithmetic, no indexing overhead
+    for i in range(m - 1):  # forward pass
+        vl[i + 1] = min(vl[i + 1], math.sqrt(vl[i] * vl[i] + 2.0 * a_t * dl[i]))
+    for i in range(m - 2, -1, -1):  # backward pass
+        vl[i] = min(vl[i], math.sqrt(vl[i + 1] * vl[i + 1] + 2.0 * a_t * dl[i]))
+    v = np.array(vl, dtype=float).reshape(v.shape)
+    vsum = v[:-1] + v[1:]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dt = np.where(vsum > 0.0, 2.0 * ds / np.where(vsum > 0.0, vsum, 1.0), 0.0)
+        acc = np.where(ds > 0.0, (v[1:] ** 2 - v[:-1] ** 2) / (2.0 * np.where(ds > 0.0, ds, 1.0)), 0.0)
+    t = np.concatenate(([0.0], np.cumsum(dt)))
+    return v, acc, t
+
+
+def limit_neighbour_ratio(durations: np.ndarray, max_ratio: float) -> np.ndarray:
+    """Raise durations (s) so no segment is shorter than its neighbour / ``max_ratio``.
+
+    Equivalent to T_i = max_j T_j / max_ratio^|i - j| (one forward, one backward pass).
+    Only ever lengthens segments.
+    """
+    t = np.asarray(durations, dtype=float).copy()
+    r = float(max_ratio)
+    if not (r >= 1.0) or t.shape[0] < 2 or not (t > 0).all():
+        return t
+    # in log space: log T_i = max_j (log T_j - |i - j| log r), two running maxima
+    lr = math.log(r) * np.arange(t.shape[0])
+    lt = np.log(t)
+    fwd = np.maximum.accumulate(lt + lr) - lr
+    bwd = (np.maximum.accumulate((lt - lr)[::-1]) + lr[::-1])[::-1]
+    need = np.exp(np.maximum(fwd, bwd))
+    return np.where(need > t * (1.0 + 1e-12), need, t)
+
+
+def allocate_segment_times(
+    points: np.ndarray, limits: Limits, method: str = "profile", max_ratio: Optional[float] = 5.0
+) -> np.ndarray:
+    """Initial segment durations (S,) in seconds for control points (S+1, 2) metres.
+
+    ``'profile'`` (default): one trapezoidal speed profile over the whole polyline that
+    does *not* stop at the control points: every vertex is passed at a cornering speed
+    from its turn angle (straight-on vertices, e.g. inserted midpoints or the extra
+    quarter points, at full speed), with acceleration only where the speed has to change
+    (:func:`~biastar_ms_ros.planning.trajectory.cornering_knot_speeds`,
+    :func:`~biastar_ms_ros.planning.trajectory.profile_segment_times`).
+    ``'trapezoid'``: rest-to-rest trapezoidal profile per segment (see
+    :func:`~biastar_ms_ros.planning.trajectory.rest_to_rest_time`; the old default: it
+    plans a stop at every point, so long segments get relatively too little time and
+    the one global limit scale then slows down every other segment too);
+    ``'proportional'``: length / v_max; ``'uniform'``: equal times.  Then, unless
+    ``max_ratio`` is None, no segment may be more than ``max_ratio`` times shorter than
+    a neighbour (:func:`limit_neighbour_ratio`): a tiny segment next to a long one
+    otherwise gets a duration so short that the optimum swings far off the polyline
+    (e.g. a 0.07 m then a 5 m segment from rest: 15 m off with pure trapezoid times,
+    1.3 m with the limit) and the QP becomes badly conditioned.  Only ratios matter for
+    the shape; the final times are refined and scaled afterwards so the limits hold.
+    """
+    pts = as_points(points)
+    lengths = np.hypot(*np.diff(pts, axis=0).T)
+    if method == "profile":
+        t = profile_segment_times(lengths, cornering_knot_speeds(pts, limits), limits)
+    elif method == "trapezoid":
+        t = rest_to_rest_time(lengths, limits)
+    elif method == "proportional":
+        t = lengths / limits.max_velocity
+    elif method == "uniform":
+        t = np.full(lengths.shape, max(float(np.mean(lengths)), 1e-9) / limits.max_velocity)
+    else:
+        raise ValueError(f"unknown time allocation {method!r}")
+    t = np.maximum(t, 1e-9)
+    return t if max_ratio is None else limit_neighbour_ratio(t, max_ratio)
+
+
+def sampled_segment_peaks(coeffs: np.ndarray, durations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-segment max speed (m/s) and acceleration (m/s^2) on a 17-point tau grid.
+
+    A cheap (slightly low) estimate of the root-found maxima
+    (``PiecewisePolynomial.segment_max_speed`` / ``segment_max_acceleration``), good
+    enough to steer the time refinement; the final limit check always uses exact maxima.
+    """
+    t = np.asarray(durations, dtype=float)
+    v = np.matmul(_derivative_basis(PEAK_GRID, 1), coeffs)  # (S, 17, 2) tau derivatives
+    a = np.matmul(_derivative_basis(PEAK_GRID, 2), coeffs)
+    vmax = np.sqrt((v * v).sum(axis=2).max(axis=1)) / t
+    amax = np.sqrt((a * a).sum(axis=2).max(axis=1)) / t ** 2
+    return vmax, amax
+
+
+def segment_limit_factors(coeffs: np.ndarray, durations: np.ndarray, limits: Limits) -> np.ndarray:
+    """(S,) factor f_i = max(v_peak / v_max, sqrt(a_peak / a_max)) per segment (sampled
+    peaks): segment i alone would meet the limits with its time times f_i; > 1 = violating."""
+    vpk, apk = sampled_segment_peaks(coeffs, durations)
+    return np.maximum(vpk / limits.max_velocity, np.sqrt(apk / limits.max_acceleration))
+
+
+def _refine_objective(points: np.ndarray, t: np.ndarray, limits: Limits,
+                      prep: Optional[tuple] = None) -> tuple[float, np.ndarray]:
+    """(duration after one global limit scale, per-segment factors f) for segment times
+    t (s); ``prep`` = :func:`_banded_points` of ``points`` when already known."""
+    c = _solve_banded_prepared(_banded_points(points) if prep is None else prep, t)
+    f = segment_limit_factors(c, t, limits)
+    if not np.isfinite(f).all() or not (f > 0).all():
+        raise MinSnapError("non-finite or zero peaks")
+    return float(t.sum() * f.max()), f
+
+
+def refine_segment_times(
+    points: np.ndarray,
+    durations: np.ndarray,
+    limits: Limits,
+    iterations: int = 3,
+    max_ratio: Optional[float] = 5.0,
+) -> tuple[np.ndarray, int]:
+    """Per-segment time scaling: stretch the segments that break the limits, shrink the
+    ones that do not use them, re-solve, repeat.
+
+    A single global scale (the old allocation) slows every segment down as much as the
+    worst one needs.  Here each solve (exact, :func:`solve_coefficients_banded`, a few
+    tenths of a millisecond) gives per-segment factors f_i = max(v_i / v_max,
+    sqrt(a_i / a_max)) (:func:`segment_limit_factors`; > 1 = segment i violates) and
+    the update is T_i <- T_i * f_i^gamma (then the neighbour ratio limit): violating
+    segments get longer, segments below the limits shorter, a segment exactly at its
+    limit keeps its time, so no segment within the limits is ever stretched.  A step is
+    kept only if it lowers the duration the trajectory would have after one global
+    limit scale, sum(T) * max(f); otherwise gamma is halved.  ``iterations`` bounds the
+    trial solves.  The caller then applies the global scale with the exact (root-found)
+    maxima, which guarantees the limits.
+
+    Args: points (S+1, 2) metres; durations (S,) s; limits.
+    Returns (durations (S,) s, number of accepted steps).
+    """
+    t = np.asarray(durations, dtype=float).copy()
+    try:
+        prep = _banded_points(points)
+        best, f = _refine_objective(points, t, limits, prep)
+    except MinSnapError:
+        return t, 0
+    gamma, accepted = 1.0, 0
+    for _ in range(max(0, int(iterations))):
+        trial = t * f ** gamma
+        if max_ratio is not None:
+            trial = limit_neighbour_ratio(trial, max_ratio)
+        try:
+            value, f_trial = _refine_objective(points, trial, limits, prep)
+        except MinSnapError:
+            break
+        if value < best:
+            t, f, best = trial, f_trial, value
+            accepted += 1
+        else:
+            gamma *= 0.5
+    return t, accepted
+
+
+def limit_time_scale(poly: PiecewisePolynomial, limits: Limits, allow_speedup: bool = True) -> float:
+    """Factor k for all durations so max speed <= v_max and max |a| <= a_max (one active).
+
+    Speed scales with 1/k and acceleration with 1/k^2, so
+    k = max(v_peak / v_max, sqrt(a_peak / a_max)); clamped to >= 1 unless allow_speedup.
+    """
+    limits.validate()
+    k = max(poly.max_speed() / limits.max_velocity,
+            math.sqrt(poly.max_acceleration() / limits.max_acceleration))
+    if not (k > 0 and math.isfinite(k)):
+        k = 1.0
+    return max(k, 1.0) if not allow_speedup else k
