@@ -42,7 +42,9 @@ from rclpy.parameter import Parameter  # noqa: E402
 from biastar_ms_ros.planning.grid import inflate, sample_free_pairs  # noqa: E402
 from biastar_ms_ros.planning.map_io import load_map_server_yaml  # noqa: E402
 from biastar_ms_ros.ros import conversions as conv  # noqa: E402
-from biastar_ms_ros.ros.planner_node import LATCHED_QOS, POSE_QOS, PlannerNode  # noqa: E402
+from biastar_ms_ros.ros.entry import set_switch_interval  # noqa: E402
+from biastar_ms_ros.ros.planner_node import PlannerNode  # noqa: E402
+from biastar_ms_ros.ros.qos import LATCHED_QOS, POSE_QOS  # noqa: E402
 
 DEFAULT_MAP = REPO.parent / "shared" / "maps" / "ros" / "tb3_sandbox.yaml"
 
@@ -108,6 +110,7 @@ def main(argv=None) -> int:
     pairs = sample_pairs(grid, args.radius, args.goals + args.warmup, args.seed,
                          args.min_distance)
 
+    set_switch_interval()  # as the planner's entry point does
     context = Context()
     rclpy.init(context=context, args=[])
     planner = PlannerNode(context=context, parameter_overrides=[

@@ -61,7 +61,9 @@ from biastar_ms_ros.planning.grid import inflate, sample_free_pairs  # noqa: E40
 from biastar_ms_ros.planning.map_io import load_map_server_yaml  # noqa: E402
 from biastar_ms_ros.planning.planner import STATUSES  # noqa: E402
 from biastar_ms_ros.ros import conversions as conv  # noqa: E402
-from biastar_ms_ros.ros.planner_node import LATCHED_QOS, POSE_QOS, PlannerNode  # noqa: E402
+from biastar_ms_ros.ros.entry import set_switch_interval  # noqa: E402
+from biastar_ms_ros.ros.planner_node import PlannerNode  # noqa: E402
+from biastar_ms_ros.ros.qos import LATCHED_QOS, POSE_QOS  # noqa: E402
 
 DEFAULT_MAP = REPO.parent / "shared" / "maps" / "ros" / "tb3_sandbox.yaml"
 #: Goal i has yaw YAW0 + i * step (step = YAW_SPAN / goals): unique, within (-pi, pi).
@@ -174,6 +176,7 @@ def main(argv=None) -> int:
         if args.bad_every and i % args.bad_every == args.bad_every - 1:
             goals[i] = outside
 
+    set_switch_interval()  # as the planner's entry point does
     context = Context()
     rclpy.init(context=context)
     executor = MultiThreadedExecutor(num_threads=4, context=context)
@@ -190,7 +193,7 @@ def main(argv=None) -> int:
                           and soak.map_pub.get_subscription_count() > 0
                           and soak.init_pub.get_subscription_count() > 0, 10.0), "discovery"
         soak.map_pub.publish(conv.grid_map_to_occupancy_grid(grid))
-        assert wait_until(lambda: planner._grid is not None, 10.0), "map not accepted"
+        assert wait_until(lambda: planner.grid is not None, 10.0), "map not accepted"
         msg = PoseWithCovarianceStamped()
         msg.header.frame_id = "map"
         msg.pose.pose = conv.xyyaw_to_pose(*start)
@@ -295,8 +298,8 @@ def main(argv=None) -> int:
         req.goal.pose = conv.xyyaw_to_pose(*goals[-1], 0.0)
         future = soak.client.call_async(req)
         served = wait_until(future.done, 10.0) and len(future.result().plan.poses) > 0
-        alive = planner._worker.is_alive() and spinner.is_alive() and served
-        print(f"node alive: worker thread {planner._worker.is_alive()}, executor "
+        alive = planner.worker_alive() and spinner.is_alive() and served
+        print(f"node alive: worker thread {planner.worker_alive()}, executor "
               f"{spinner.is_alive()}, plan_path served a plan: {served}")
         if not alive:
             failures.append("the node is not alive")

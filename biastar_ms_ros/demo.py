@@ -143,7 +143,7 @@ def run(map_yaml: str | Path | None = None, out_png: str | Path = "out/demo.png"
         all_ok = sender.done.done() and bool(sender.done.result())
 
         grid = map_node.grid
-        cfg = planner._config
+        cfg = planner.config
         print(f"BiA*-MS demo: map {map_node.map_path} ({grid.width} x {grid.height} cells, "
               f"{grid.resolution} m/cell), robot radius {cfg.robot_radius_m} m, "
               f"algorithm {cfg.algorithm}, smoother {cfg.smoother}")
@@ -184,6 +184,9 @@ def main(argv: list[str] | None = None) -> int:
         params["robot_radius"] = float(args.radius)
     if args.algorithm:
         params["algorithm"] = args.algorithm
+    from biastar_ms_ros.ros.entry import set_switch_interval
+
+    set_switch_interval()  # the entry point's job, as in the planner's main()
     return run(args.map, args.out, args.start, args.goal, args.timeout, params)
 
 

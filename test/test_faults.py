@@ -31,7 +31,8 @@ from biastar_ms_ros.planning.paper_maps import demo_scenario
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig
 from biastar_ms_ros.ros import conversions as conv
 from biastar_ms_ros.ros.map_publisher import MapPublisher
-from biastar_ms_ros.ros.planner_node import LATCHED_QOS, PlannerNode
+from biastar_ms_ros.ros.planner_node import PlannerNode
+from biastar_ms_ros.ros.qos import LATCHED_QOS
 from test_planner_node import Harness, kv, room_map
 
 PLAN_TOPICS = {"raw": Path, "critical": Path, "smoothed": Path,
@@ -77,7 +78,7 @@ def test_map_publisher_restarted_with_a_different_map(rclpy_context, executor, s
     plan_ok(h, start, goal)
 
     destroy(executor, pub_a)  # the map server goes away: the planner keeps its map
-    h.spin(lambda: False, 0.2)
+    assert h.spin(lambda: planner.count_publishers("map") == 1)  # only the harness's left
     plan_ok(h, start, goal)
     assert len(h.diags("map")) == 1
 
@@ -90,13 +91,13 @@ def test_map_publisher_restarted_with_a_different_map(rclpy_context, executor, s
     d = h.wait_diags(2, "map")[1]
     assert d.message == "ok"
     assert (kv(d)["width"], kv(d)["height"], kv(d)["resolution"]) == ("60", "30", "0.2")
-    assert np.array_equal(planner._grid.data, b.data)
+    assert np.array_equal(planner.grid.data, b.data)
     # (11, 2) m is outside the 8 x 8 m demo map but inside map B, behind its wall.
     s_b, g_b = b.cell_to_world(2, 5), b.cell_to_world(2, 55)
     assert demo.world_to_cell(*g_b) is None
     plan_ok(h, (*s_b, 0.0), (*g_b, 0.0))
     pts = conv.path_to_array(h.got["smoothed"][-1])[:, :2]
-    assert inflate(b, planner._config.robot_radius_m).points_free(pts).all()
+    assert inflate(b, planner.config.robot_radius_m).points_free(pts).all()
     assert b.world_to_grid(pts)[:, 0].max() > 20  # around the top of B's wall
 
 
@@ -109,8 +110,8 @@ def test_planner_restarted_gets_the_latched_map(rclpy_context, executor, spin):
     executor.remove_node(h.node)
     h.node.destroy_node()
     second, h2 = start_nodes(rclpy_context, executor, spin)  # the map is not re-published
-    assert h2.spin(lambda: second._grid is not None)
-    assert np.array_equal(second._grid.data, demo.data)
+    assert h2.spin(lambda: second.grid is not None)
+    assert np.array_equal(second.grid.data, demo.data)
     plan_ok(h2, start, goal)
 
 

@@ -7,6 +7,7 @@ what comes back on the output topics and ``/diagnostics``.
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 import pytest
@@ -20,8 +21,10 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from biastar_ms_ros.planning.grid import GridMap, inflate
+from biastar_ms_ros.planning.planner import Planner
 from biastar_ms_ros.ros import conversions as conv
-from biastar_ms_ros.ros.planner_node import LATCHED_QOS, POSE_QOS, PlannerNode
+from biastar_ms_ros.ros.planner_node import PlannerNode
+from biastar_ms_ros.ros.qos import LATCHED_QOS, POSE_QOS
 
 RES = 0.1
 RADIUS = 0.1
@@ -60,6 +63,7 @@ class Harness:
             n.create_subscription(typ, f"plan/{key}", self.got[key].append, LATCHED_QOS)
         n.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 50)
         self.client = n.create_client(GetPlan, "plan_path")
+        self.planner: PlannerNode | None = None
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for st in msg.status:
@@ -80,6 +84,7 @@ class Harness:
 
     def wait_matched(self, node: PlannerNode) -> None:
         """Wait until the planner's subscriptions see our publishers (DDS discovery)."""
+        self.planner = node
         pubs = (self.map_pub, self.init_pub, self.start_pub, self.goal_pub)
         assert self.spin(lambda: all(p.get_subscription_count() > 0 for p in pubs)
                          and self.client.service_is_ready()
@@ -103,8 +108,17 @@ class Harness:
             msg.header.frame_id = frame
             msg.pose = conv.xyyaw_to_pose(x, y, yaw)
             self.start_pub.publish(msg)
-        # Let the start arrive before the goal (separate topics are not ordered).
-        self.spin(lambda: False, 0.15)
+        # Separate topics are not ordered: wait until the planner took this start, or
+        # reported it rejected (a 'start' diagnostics), before anything else is sent.
+        want = (x, y, yaw)
+        n = len(self.diags("start"))
+
+        def arrived() -> bool:
+            got = self.planner.current_start()[0]
+            return len(self.diags("start")) > n or (
+                got is not None and all(math.isclose(a, b, abs_tol=1e-9)
+                                        for a, b in zip(got, want)))
+        assert self.spin(arrived), f"start {want} neither used nor rejected"
 
     def send_goal(self, x, y, yaw=0.0, frame="map") -> int:
         msg = PoseStamped()
@@ -223,13 +237,15 @@ def test_start_sources_start_pose_parameter_and_odometry(setup):
     odom_pub = h.node.create_publisher(Odometry, "odom", 10)
     assert h.spin(lambda: odom_pub.get_subscription_count() > 0)
     s3 = cell_xy(grid, 15, 4)
-    for frame, xy in (("map", s3), ("odom", cell_xy(grid, 20, 30))):
+    # One publisher, one subscription: delivered in order. Once the map-frame message is
+    # the start, the "odom"-frame one before it was seen and ignored.
+    for frame, xy in (("odom", cell_xy(grid, 20, 30)), ("map", s3)):
         msg = Odometry()
         msg.header.frame_id = frame
         msg.pose.pose = conv.xyyaw_to_pose(*xy, 0.0)
         odom_pub.publish(msg)
-        h.spin(lambda: False, 0.15)
-    assert node.current_start()[1] == "odometry"
+    assert h.spin(lambda: node.current_start()[1] == "odometry")
+    assert node.current_start()[0] == pytest.approx((*s3, 0.0))
     assert h.goal_result(*goal).message == "ok"
     assert math.dist(conv.path_to_array(h.got["raw"][-1])[0, :2], s3) < RES
 
@@ -291,7 +307,20 @@ def serpentine_map(size: int = 700, resolution: float = 0.05) -> GridMap:
     return GridMap(width=size, height=size, resolution=resolution, data=data)
 
 
-def test_new_goal_preempts_running_plan(setup):
+def test_new_goal_preempts_running_plan(setup, monkeypatch):
+    """A new goal cancels the plan in progress: the first plan is held (an event) until its
+    cancel flag is set, then runs the real search, which must notice the flag."""
+    entered, cancel_seen = threading.Event(), threading.Event()
+    real_plan = Planner.plan
+
+    def held_first_plan(self, grid, *args, cancel=None, **kwargs):
+        if not entered.is_set():
+            entered.set()
+            if cancel.wait(10.0):  # set by the second goal's arrival
+                cancel_seen.set()
+        return real_plan(self, grid, *args, cancel=cancel, **kwargs)
+
+    monkeypatch.setattr(Planner, "plan", held_first_plan)
     node, h = setup(algorithm="astar", robot_radius=0.0, max_planning_time=60.0)
     grid = serpentine_map()
     h.send_map(grid)
@@ -300,19 +329,22 @@ def test_new_goal_preempts_running_plan(setup):
     near = (*cell_xy(grid, 2, 30), 0.0)
     h.send_start(*start)
     n = h.send_goal(*far)
-    h.spin(lambda: False, 0.4)  # the far plan is now running
-    assert len(h.diags()) == n, "the long plan finished too early to be preempted"
+    assert h.spin(entered.is_set)  # the far plan is now running
+    assert len(h.diags()) == n
     h.send_goal(*near)
     diags = h.wait_diags(n + 2, timeout_s=10.0)
+    assert cancel_seen.is_set()
     first, second = diags[n], diags[n + 1]
     assert first.message == "cancelled", kv(first)
     assert first.level == DiagnosticStatus.WARN
     assert kv(first)["superseded_by"] == kv(second)["request_id"]
     assert second.message == "ok"
-    assert h.spin(lambda: bool(h.got["smoothed"]))
-    h.spin(lambda: False, 0.2)
-    # Only the newest plan was published.
-    assert len(h.got["smoothed"]) == 1
+    # Only the newest plan was published: one publisher, delivered in order, so once the
+    # second plan's path is here an earlier one would have arrived before it.
+    stamp = kv(second)["plan_stamp"]
+    assert h.spin(lambda: any(conv.stamp_key(p.header.stamp) == stamp
+                              for p in h.got["smoothed"]))
+    assert [conv.stamp_key(p.header.stamp) for p in h.got["smoothed"]] == [stamp]
     end = conv.path_to_array(h.got["smoothed"][0])[-1, :2]
     assert math.dist(end, near[:2]) <= grid.resolution
 
@@ -440,7 +472,7 @@ def test_parameter_validation_and_rebuild(setup):
 def test_declared_parameters_match_config_file():
     import yaml
 
-    from biastar_ms_ros.ros.planner_node import parameter_table
+    from biastar_ms_ros.ros.parameters import parameter_table
 
     cfg = yaml.safe_load(open(__import__("pathlib").Path(__file__).resolve().parents[1]
                               / "config" / "planner.yaml"))

@@ -431,11 +431,14 @@ def test_map_replaced_while_a_plan_runs(rig, monkeypatch):
     release.set()
     d = rig.h.wait_diags(n + 1)[n]
     values = rig.expect(d, "ok", OK, "")
-    assert rig.h.spin(lambda: bool(rig.h.got["smoothed"]))
-    rig.h.spin(lambda: False, 0.2)
+    # One publisher, delivered in order: once the re-plan's path is here, a path planned on
+    # map A would have arrived before it.
+    stamp = values["plan_stamp"]
+    assert rig.h.spin(lambda: any(conv.stamp_key(p.header.stamp) == stamp
+                                  for p in rig.h.got["smoothed"]))
+    assert [conv.stamp_key(p.header.stamp) for p in rig.h.got["smoothed"]] == [stamp]
     smoothed = conv.path_to_array(rig.h.got["smoothed"][0])[:, :2]
     assert inflate(map_b, RADIUS).points_free(smoothed).all(), "published path crosses map B"
-    assert len(rig.h.got["smoothed"]) == 1  # the plan on map A was never published
     rows = map_b.world_to_grid(conv.path_to_array(rig.h.got["raw"][-1])[:, :2])[:, 0]
     assert rows.min() < 8  # through the new gap
     assert values["replans"] == "1", values
@@ -493,12 +496,12 @@ PARAM_ROWS = [
                          ids=[r[0] for r in PARAM_ROWS])
 def test_invalid_parameter_rejected_old_value_kept(rig, params, text, logged):
     before = {name: rig.node.get_parameter(name).value for name, _ in params}
-    config = rig.node._config
+    config = rig.node.config
     result = rig.node.set_parameters_atomically([Parameter(n, value=v) for n, v in params])
     assert not result.successful and text in result.reason, result.reason
     for name, value in before.items():
         assert rig.node.get_parameter(name).value == value, name
-    assert rig.node._config == config
+    assert rig.node.config == config
     if logged:
         rig.log(f"rejected parameter change: {logged}", Log.WARN)
         diag = rig.h.wait_diags(1, "parameters")[-1]

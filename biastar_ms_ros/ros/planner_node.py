@@ -32,6 +32,11 @@ diagnostics, and the node serves the next request.
 Quaternions: a non-normalised quaternion is normalised (its yaw is unchanged);
 a zero-length or non-finite one is rejected. In ``plan_path`` an empty
 ``start.header.frame_id`` means "use the node's current start".
+
+Code: the parameters are one table (:mod:`.parameters`), the request queue is
+:mod:`.request_worker`, the QoS profiles are :mod:`.qos`; this module keeps the
+wiring (:class:`PlannerWiring`, shared with the managed node) and the node.
+The process-wide GIL switch interval is set by :func:`main`, not by the node.
 """
 from __future__ import annotations
 
@@ -40,7 +45,7 @@ import math
 import sys
 import threading
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -48,347 +53,153 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from nav_msgs.srv import GetPlan
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.exceptions import ParameterException
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
-                       qos_profile_sensor_data)
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from biastar_ms_ros.planning.grid import GridMap
-from biastar_ms_ros.planning.planner import (ALGORITHMS, CRITICAL_METHODS, HEURISTIC_TARGETS,
-                                             HEURISTICS, QP_SOLVERS, SMOOTHERS, STOP_RULES,
-                                             PlannerConfig, PlanResult, Planner,
-                                             config_matches)
+from biastar_ms_ros.planning.planner import PlannerConfig, PlanResult, Planner, config_matches
 from biastar_ms_ros.ros import conversions as conv
-from biastar_ms_ros.ros.entry import run_node
-
-#: Reliable + transient_local, depth 1: a late subscriber still gets the last message.
-LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-#: Goals and start poses (RViz publishes reliable, volatile).
-POSE_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+from biastar_ms_ros.ros.entry import GIL_SWITCH_INTERVAL_S, run_node
+from biastar_ms_ros.ros.parameters import (ParameterGuard, declare_parameters,
+                                           describe_change, parameter_table,
+                                           parameter_values, parse_start_parameter, problems,
+                                           config_from)
+from biastar_ms_ros.ros.qos import DIAGNOSTICS_DEPTH, LATCHED_QOS, ODOM_QOS, POSE_QOS
+from biastar_ms_ros.ros.request_worker import PlanRequest, RequestWorker
 
 _OK, _WARN, _ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
-
-#: GIL switch interval (s) set for the process, so the planning thread does not starve the
-#: executor threads (CPython's default is 5 ms).  1 ms was enough on a pyenv 3.11.7 build, but
-#: on Debian's 3.11.2 (the interpreter scripts/env.sh now picks) soak_node at 20 Hz had 8-10 %
-#: of goals superseded by bursts and goal -> path p90 27-100 ms; at 0.2 ms: none superseded in
-#: 1000 goals, latency median 15.7 ms, p90 19 ms, planning time unchanged (7.1 ms median).
-GIL_SWITCH_INTERVAL_S = 0.0002
 
 #: Times a request is planned again when the map or the parameters change while it runs.
 MAX_REPLANS = 3
 
-#: ROS parameter -> PlannerConfig field.
-CONFIG_PARAMS: dict[str, str] = {
-    "algorithm": "algorithm", "heuristic": "heuristic", "heuristic_target": "heuristic_target",
-    "weight": "weight", "stop_rule": "stop_rule", "landmarks": "landmarks",
-    "robot_radius": "robot_radius_m",
-    "tolerance": "tolerance_m", "occupied_threshold": "occupied_threshold",
-    "unknown_is_obstacle": "unknown_is_obstacle", "critical_method": "critical_method",
-    "smoother": "smoother", "extra_control_points": "extra_control_points",
-    "max_velocity": "max_velocity", "max_acceleration": "max_acceleration",
-    "sample_period": "sample_period_s", "max_planning_time": "time_limit_s",
-    "max_collision_fixes": "max_collision_fixes", "qp_solver": "qp_solver",
-}
 
-
-def _frange(lo: float, hi: float) -> list[FloatingPointRange]:
-    return [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
-
-
-def _irange(lo: int, hi: int) -> list[IntegerRange]:
-    return [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
-
-
-def _choices(values: tuple[str, ...]) -> str:
-    return "one of: " + ", ".join(values)
-
-
-def parameter_table() -> list[tuple[str, Any, ParameterDescriptor]]:
-    """Every parameter of the node: ``(name, default, descriptor)``.
-
-    Planning defaults are :class:`PlannerConfig`'s, so the two cannot drift;
-    ``config/planner.yaml`` repeats them for users.
-    """
-    d = PlannerConfig()
-    ro = dict(read_only=True)
-    return [
-        ("map_topic", "map", ParameterDescriptor(
-            description="nav_msgs/OccupancyGrid input (reliable, transient_local)", **ro)),
-        ("goal_topic", "goal_pose", ParameterDescriptor(
-            description="geometry_msgs/PoseStamped goals; each one triggers a plan", **ro)),
-        ("start_topic", "start_pose", ParameterDescriptor(
-            description="geometry_msgs/PoseStamped start poses", **ro)),
-        ("initialpose_topic", "initialpose", ParameterDescriptor(
-            description="geometry_msgs/PoseWithCovarianceStamped start poses (RViz)", **ro)),
-        ("odom_topic", "", ParameterDescriptor(
-            description="nav_msgs/Odometry used as the start when its frame is the map "
-                        "frame; empty = not subscribed", **ro)),
-        ("map_frame", "map", ParameterDescriptor(
-            description="frame of maps, poses and outputs; a map or pose in another frame is "
-                        "rejected. Empty = the frame of the received map", **ro)),
-        ("robot_radius", d.robot_radius_m, ParameterDescriptor(
-            description="protection radius around obstacles, metres",
-            floating_point_range=_frange(0.0, 10.0))),
-        ("occupied_threshold", d.occupied_threshold, ParameterDescriptor(
-            description="occupancy (percent) at or above which a cell is an obstacle",
-            integer_range=_irange(1, 100))),
-        ("unknown_is_obstacle", d.unknown_is_obstacle, ParameterDescriptor(
-            description="treat unknown (-1) cells as obstacles")),
-        ("algorithm", d.algorithm, ParameterDescriptor(
-            description="search algorithm", additional_constraints=_choices(ALGORITHMS))),
-        ("heuristic", d.heuristic, ParameterDescriptor(
-            description="heuristic weighting of the bidirectional searches",
-            additional_constraints=_choices(HEURISTICS))),
-        ("heuristic_target", d.heuristic_target, ParameterDescriptor(
-            description="heuristic aims at the other search's current node or at its end",
-            additional_constraints=_choices(HEURISTIC_TARGETS))),
-        ("weight", d.weight, ParameterDescriptor(
-            description="weight of the 'weighted' heuristic (>= 1)",
-            floating_point_range=_frange(1.0, 100.0))),
-        ("stop_rule", d.stop_rule, ParameterDescriptor(
-            description="bidirectional stop rule", additional_constraints=_choices(STOP_RULES))),
-        ("landmarks", d.landmarks, ParameterDescriptor(
-            description="0 = Euclidean heuristic; K > 0 = differential heuristic over K "
-                        "landmarks (computed once per map; 'balanced' uses 4)",
-            integer_range=_irange(0, 64))),
-        ("tolerance", d.tolerance_m, ParameterDescriptor(
-            description="an occupied start/goal may move to the nearest free cell within "
-                        "this distance, metres (goal_pose requests)",
-            floating_point_range=_frange(0.0, 100.0))),
-        ("critical_method", d.critical_method, ParameterDescriptor(
-            description="critical node retention method",
-            additional_constraints=_choices(CRITICAL_METHODS))),
-        ("smoother", d.smoother, ParameterDescriptor(
-            description="trajectory smoother", additional_constraints=_choices(SMOOTHERS))),
-        ("extra_control_points", d.extra_control_points, ParameterDescriptor(
-            description="add the paper's quarter and mid points between critical nodes")),
-        ("qp_solver", d.qp_solver, ParameterDescriptor(
-            description="minimum snap QP solver", additional_constraints=_choices(QP_SOLVERS))),
-        ("max_velocity", d.max_velocity, ParameterDescriptor(
-            description="maximum speed, m/s (> 0)", floating_point_range=_frange(0.0, 100.0))),
-        ("max_acceleration", d.max_acceleration, ParameterDescriptor(
-            description="maximum acceleration, m/s^2 (> 0)",
-            floating_point_range=_frange(0.0, 100.0))),
-        ("sample_period", d.sample_period_s, ParameterDescriptor(
-            description="trajectory sample period, seconds (> 0)",
-            floating_point_range=_frange(0.0, 10.0))),
-        ("max_planning_time", d.time_limit_s, ParameterDescriptor(
-            description="a plan taking longer ends with status 'timeout', seconds (> 0)",
-            floating_point_range=_frange(0.0, 3600.0))),
-        ("max_collision_fixes", d.max_collision_fixes, ParameterDescriptor(
-            description="collision repairs of the smoothed trajectory before falling back",
-            integer_range=_irange(0, 1000))),
-        ("publish_expanded", False, ParameterDescriptor(
-            description="add the search's expanded cells to plan/markers")),
-        ("max_expanded_markers", 20000, ParameterDescriptor(
-            description="cap on expanded cells drawn (uniformly subsampled above it)",
-            integer_range=_irange(0, 1_000_000))),
-        ("trajectory_joint_name", "base_link", ParameterDescriptor(
-            description="joint name of plan/trajectory")),
-        ("start", None, ParameterDescriptor(
-            description="fallback start [x, y] or [x, y, yaw] (metres, radians, map frame) "
-                        "used until a start message arrives; unset or [] = none",
-            dynamic_typing=True)),
-    ]
-
-
-def parse_start_parameter(value: Any) -> tuple[float, float, float] | None:
-    """The ``start`` parameter as ``(x, y, yaw)``; None when unset or empty.
+def checked_config(node: Node) -> PlannerConfig:
+    """The :class:`PlannerConfig` of ``node``'s declared parameters.
 
     Raises:
-        ValueError: not a list of 2 or 3 finite numbers.
+        ValueError: the parameters are invalid (every problem named).
     """
-    if value is None:
-        return None
-    if isinstance(value, (str, bytes, bool)) or not hasattr(value, "__len__"):
-        raise ValueError(f"start must be [x, y] or [x, y, yaw], got {value!r}")
-    vals = list(value)
-    if len(vals) == 0:
-        return None
-    if len(vals) not in (2, 3) or any(isinstance(v, (bool, str, bytes)) for v in vals):
-        raise ValueError(f"start must be [x, y] or [x, y, yaw], got {vals!r}")
-    nums = [float(v) for v in vals]
-    if not all(math.isfinite(v) for v in nums):
-        raise ValueError(f"start must be finite, got {nums!r}")
-    return nums[0], nums[1], nums[2] if len(nums) == 3 else 0.0
+    values = parameter_values(node)
+    found = problems(values)
+    if found:
+        raise ValueError("invalid planner parameters: " + "; ".join(found))
+    return config_from(values)
 
 
-@dataclass
-class PlanRequest:
-    """One planning request (a goal message or a service call)."""
+class PlannerWiring:
+    """What both planner nodes (``planner`` and ``managed_planner``) share: the map, the
+    start, the request worker, the input callbacks, the outputs and the diagnostics.
 
-    id: int
-    source: str
-    start: tuple[float, float, float]
-    goal: tuple[float, float, float]
-    tolerance_m: float
-    received: float = field(default_factory=time.perf_counter)
-    cancel: threading.Event = field(default_factory=threading.Event)
-    done: threading.Event = field(default_factory=threading.Event)
-    superseded_by: int | None = None
-    result: PlanResult | None = None
-    smoothed_path: Path | None = None
-    plan_stamp: str = ""
-    replans: int = 0
+    The node declares the parameters (:func:`declare_parameters`) and owns the
+    lifecycle; this object owns everything else. :meth:`create_interfaces` creates
+    the publishers, subscriptions and the service (``make_publisher`` lets a managed
+    node make lifecycle publishers); requests are planned only while :attr:`active`.
+    ``/diagnostics`` and the parameter callbacks exist from construction on.
+    """
 
-
-class PlannerNode(Node):
-    """BiA*-MS global planner: map + start + goal in, paths, trajectory, markers out."""
-
-    def __init__(self, node_name: str = "planner", **kwargs: Any) -> None:
-        super().__init__(node_name, **kwargs)
-        for name, default, desc in parameter_table():
-            if default is None:
-                self.declare_parameter(name, None, desc)
-            else:
-                self.declare_parameter(name, default, desc)
-        cfg = self._config_from(self._param_values())
-        errors = cfg.validate()
-        if errors:
-            raise ValueError("invalid planner parameters: " + "; ".join(errors))
-        parse_start_parameter(self.get_parameter("start").value)
-
+    def __init__(self, node: Node, config: PlannerConfig) -> None:
+        self.node = node
         self._lock = threading.Condition()
-        self._config = cfg
-        self._planner = Planner(cfg)
+        self._config = config
+        self._planner = Planner(config)
         self._grid: GridMap | None = None
         self._start: tuple[float, float, float] | None = None
         self._start_source = ""
-        self._next_id = 0
-        self._latest_id = 0
-        self._pending: PlanRequest | None = None
-        self._active: PlanRequest | None = None
-        self._stopping = False
         self._odom_frames_warned: set[str] = set()
-
-        self.add_pre_set_parameters_callback(self._report_rclpy_rejections)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.add_post_set_parameters_callback(self._after_set_parameters)
-
-        # Outputs.
-        self._pub_raw = self.create_publisher(Path, "plan/raw", LATCHED_QOS)
-        self._pub_critical = self.create_publisher(Path, "plan/critical", LATCHED_QOS)
-        self._pub_smoothed = self.create_publisher(Path, "plan/smoothed", LATCHED_QOS)
-        self._pub_traj = self.create_publisher(MultiDOFJointTrajectory, "plan/trajectory",
-                                               LATCHED_QOS)
-        self._pub_markers = self.create_publisher(MarkerArray, "plan/markers", LATCHED_QOS)
+        self.active = False
         # Deep enough for a burst of superseded requests: each one gets its diagnostics.
-        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 100)
+        self._pub_diag = node.create_publisher(DiagnosticArray, "/diagnostics",
+                                               DIAGNOSTICS_DEPTH)
+        self.guard = ParameterGuard(node, self._reject_parameters, self._apply_config)
+        self.worker = RequestWorker(self._execute, self._report_dropped,
+                                    self._report_internal_error, lock=self._lock)
+        self._interfaces: list[Any] = []
+
+    # ================================================================ accessors
+    @property
+    def grid(self) -> GridMap | None:
+        """The map requests are planned on (None before the first valid map)."""
+        with self._lock:
+            return self._grid
+
+    @property
+    def config(self) -> PlannerConfig:
+        """The planner configuration the parameters set now."""
+        with self._lock:
+            return self._config
+
+    # ================================================================ interfaces
+    def create_interfaces(self, make_publisher=None) -> None:
+        """Create the output publishers, the input subscriptions and ``plan_path``."""
+        node = self.node
+        make_publisher = make_publisher or node.create_publisher
+        self._pub_raw = make_publisher(Path, "plan/raw", LATCHED_QOS)
+        self._pub_critical = make_publisher(Path, "plan/critical", LATCHED_QOS)
+        self._pub_smoothed = make_publisher(Path, "plan/smoothed", LATCHED_QOS)
+        self._pub_traj = make_publisher(MultiDOFJointTrajectory, "plan/trajectory", LATCHED_QOS)
+        self._pub_markers = make_publisher(MarkerArray, "plan/markers", LATCHED_QOS)
+        pubs = [self._pub_raw, self._pub_critical, self._pub_smoothed, self._pub_traj,
+                self._pub_markers]
 
         # Inputs: the map in its own group (conversion + inflation), poses serialised.
         p = self._str
-        self._map_group = MutuallyExclusiveCallbackGroup()
-        self._pose_group = MutuallyExclusiveCallbackGroup()
-        self._service_group = ReentrantCallbackGroup()
-        self.create_subscription(OccupancyGrid, p("map_topic"), self._on_map, LATCHED_QOS,
-                                 callback_group=self._map_group)
-        self.create_subscription(PoseWithCovarianceStamped, p("initialpose_topic"),
-                                 self._on_initialpose, POSE_QOS, callback_group=self._pose_group)
-        self.create_subscription(PoseStamped, p("start_topic"), self._on_start_pose, POSE_QOS,
-                                 callback_group=self._pose_group)
+        map_group = MutuallyExclusiveCallbackGroup()
+        pose_group = MutuallyExclusiveCallbackGroup()
+        service_group = ReentrantCallbackGroup()
+        subs = [
+            node.create_subscription(OccupancyGrid, p("map_topic"), self._on_map, LATCHED_QOS,
+                                     callback_group=map_group),
+            node.create_subscription(PoseWithCovarianceStamped, p("initialpose_topic"),
+                                     self._on_initialpose, POSE_QOS, callback_group=pose_group),
+            node.create_subscription(PoseStamped, p("start_topic"), self._on_start_pose,
+                                     POSE_QOS, callback_group=pose_group),
+        ]
         if p("odom_topic"):
-            self.create_subscription(Odometry, p("odom_topic"), self._on_odom,
-                                     qos_profile_sensor_data, callback_group=self._pose_group)
-        self.create_subscription(PoseStamped, p("goal_topic"), self._on_goal, POSE_QOS,
-                                 callback_group=self._pose_group)
-        self.create_service(GetPlan, "plan_path", self._on_plan_path,
-                            callback_group=self._service_group)
+            subs.append(node.create_subscription(Odometry, p("odom_topic"), self._on_odom,
+                                                 ODOM_QOS, callback_group=pose_group))
+        subs.append(node.create_subscription(PoseStamped, p("goal_topic"), self._on_goal,
+                                             POSE_QOS, callback_group=pose_group))
+        service = node.create_service(GetPlan, "plan_path", self._on_plan_path,
+                                      callback_group=service_group)
+        self._interfaces = [("publisher", x) for x in pubs] + \
+            [("subscription", x) for x in subs] + [("service", service)]
 
-        # The worker is CPU-bound pure Python; with the default 5 ms GIL switch interval every
-        # executor thread that waits (rcl wait, take, publish) needs up to 5 ms to get the GIL
-        # back, so under a goal stream the executor falls behind and the reader queues overflow.
-        if sys.getswitchinterval() > GIL_SWITCH_INTERVAL_S:
-            sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
-        self._worker = threading.Thread(target=self._worker_loop, name="biastar_planner",
-                                        daemon=True)
-        self._worker.start()
-        self.get_logger().info(
-            f"BiA*-MS planner ready: map on '{p('map_topic')}', goals on '{p('goal_topic')}', "
-            f"algorithm {cfg.algorithm}, robot radius {cfg.robot_radius_m} m")
+    def destroy_interfaces(self) -> None:
+        """Destroy what :meth:`create_interfaces` created (the managed node's cleanup)."""
+        for kind, obj in self._interfaces:
+            getattr(self.node, f"destroy_{kind}")(obj)
+        self._interfaces = []
+
+    def ready_message(self) -> str:
+        p, cfg = self._str, self.config
+        return (f"BiA*-MS planner ready: map on '{p('map_topic')}', goals on "
+                f"'{p('goal_topic')}', algorithm {cfg.algorithm}, robot radius "
+                f"{cfg.robot_radius_m} m")
+
+    def shutdown(self) -> None:
+        """Stop the worker (cancels what runs and waits for it)."""
+        self.worker.stop()
 
     # ================================================================ parameters
     def _str(self, name: str) -> str:
-        return str(self.get_parameter(name).value)
-
-    def _param_values(self) -> dict[str, Any]:
-        return {name: self.get_parameter(name).value for name, _, _ in parameter_table()}
-
-    @staticmethod
-    def _config_from(values: dict[str, Any]) -> PlannerConfig:
-        kwargs = {f: values[p] for p, f in CONFIG_PARAMS.items() if p in values}
-        return PlannerConfig(**kwargs)
-
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        """Validate a parameter change as a whole (ranges are checked by rclpy)."""
-        values = self._param_values()
-        for prm in params:
-            values[prm.name] = prm.value
-        problems = self._config_from(values).validate()
-        try:
-            parse_start_parameter(values.get("start"))
-        except ValueError as exc:
-            problems.append(str(exc))
-        if problems:
-            reason = "; ".join(problems)
-            self._reject_parameters(params, reason)
-            return SetParametersResult(successful=False, reason=reason)
-        return SetParametersResult(successful=True)
+        return str(self.node.get_parameter(name).value)
 
     def _reject_parameters(self, params: list[Parameter], reason: str) -> None:
         """One log line and diagnostics for a rejected parameter change (old values kept)."""
-        names = ", ".join(f"{p.name}={p.value!r}" for p in params)
-        self.get_logger().warning(f"rejected parameter change: {reason} ({names})")
+        names = describe_change(params)
+        self.node.get_logger().warning(f"rejected parameter change: {reason} ({names})")
         self._diagnose("parameters", _ERROR, "invalid_input",
                        f"rejected parameter change: {reason}", {"parameters": names})
 
-    def _report_rclpy_rejections(self, params: list[Parameter]) -> list[Parameter]:
-        """Pre-set callback: rclpy rejects read-only parameters, values of the wrong type and
-        values outside a descriptor's range before the node's own validation runs, and says
-        so only to the caller; report them here too (log line + diagnostics).  The list is
-        returned unchanged: rclpy still does the rejecting."""
-        for prm in params:
-            try:
-                desc = self.describe_parameter(prm.name)
-            except Exception:  # undeclared: rclpy reports it
-                continue
-            if desc.read_only:
-                self._reject_parameters([prm], f"{prm.name} is read-only (set it at start-up)")
-                continue
-            given = prm.type_
-            if (not desc.dynamic_typing and desc.type != Parameter.Type.NOT_SET.value
-                    and given != Parameter.Type.NOT_SET and given.value != desc.type):
-                self._reject_parameters(
-                    [prm], f"{prm.name} must be of type {Parameter.Type(desc.type).name}, "
-                           f"got {given.name}")
-                continue
-            value = prm.value
-            ranges = list(desc.floating_point_range) + list(desc.integer_range)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not ranges:
-                continue
-            lo, hi = ranges[0].from_value, ranges[0].to_value
-            if not (math.isfinite(float(value)) and lo <= value <= hi):
-                self._reject_parameters([prm], f"{prm.name} must lie in [{lo}, {hi}]")
-        return params
-
-    def _after_set_parameters(self, params: list[Parameter]) -> None:
-        """Apply an accepted change: rebuild the planner config (and the inflation if needed)."""
-        if not any(p.name in CONFIG_PARAMS for p in params):
-            return
+    def _apply_config(self, cfg: PlannerConfig, params: list[Parameter]) -> None:
+        """Apply an accepted change: the new config (and the inflation if it changed)."""
         try:
-            cfg = self._config_from(self._param_values())
             with self._lock:
                 old_planner, grid = self._planner, self._grid
             if config_matches(old_planner.config, cfg):
@@ -399,10 +210,10 @@ class PlannerNode(Node):
                     planner.prepare(grid)
             with self._lock:
                 self._planner, self._config = planner, cfg
-            changed = ", ".join(f"{p.name}={p.value!r}" for p in params)
-            self.get_logger().info(f"planner parameters updated: {changed}")
+            self.node.get_logger().info(f"planner parameters updated: {describe_change(params)}")
         except Exception as exc:  # never out of a callback
-            self.get_logger().error(f"applying parameters failed: {type(exc).__name__}: {exc}")
+            self.node.get_logger().error(
+                f"applying parameters failed: {type(exc).__name__}: {exc}")
 
     # ================================================================ frames
     def map_frame(self) -> str:
@@ -431,7 +242,7 @@ class PlannerNode(Node):
                 latest.prepare(grid)
             ms = (time.perf_counter() - t0) * 1e3
             free = int((~inflated.blocked).sum())
-            self.get_logger().info(
+            self.node.get_logger().info(
                 f"map accepted: {grid.width} x {grid.height} cells at {grid.resolution} m, "
                 f"frame '{grid.frame_id}', {free} free cells after inflation, {ms:.1f} ms")
             self._diagnose("map", _OK, "ok", "map accepted",
@@ -440,7 +251,7 @@ class PlannerNode(Node):
         except Exception as exc:
             kept = "the previous map is kept" if self._grid is not None else "no map yet"
             reason = str(exc) if isinstance(exc, ValueError) else f"{type(exc).__name__}: {exc}"
-            self.get_logger().error(f"rejected map: {reason}; {kept}")
+            self.node.get_logger().error(f"rejected map: {reason}; {kept}")
             self._diagnose("map", _ERROR, "invalid_input", f"rejected map: {reason}",
                            dict(kept_previous=self._grid is not None))
 
@@ -448,14 +259,14 @@ class PlannerNode(Node):
         try:
             start = conv.stamped_pose_to_xyyaw(header, pose, self.map_frame(), source)
         except Exception as exc:
-            self.get_logger().error(f"rejected start on '{source}': {exc}")
+            self.node.get_logger().error(f"rejected start on '{source}': {exc}")
             self._diagnose("start", _ERROR, "invalid_input", f"rejected start: {exc}",
                            dict(source=source))
             return
         with self._lock:
             self._start, self._start_source = start, source
         if source != "odometry":
-            self.get_logger().info(
+            self.node.get_logger().info(
                 f"start set from {source}: ({start[0]:.3f}, {start[1]:.3f}, {start[2]:.3f})")
 
     def _on_initialpose(self, msg: PoseWithCovarianceStamped) -> None:
@@ -469,14 +280,14 @@ class PlannerNode(Node):
         if msg.header.frame_id != frame:
             if msg.header.frame_id not in self._odom_frames_warned:
                 self._odom_frames_warned.add(msg.header.frame_id)
-                self.get_logger().warning(
+                self.node.get_logger().warning(
                     f"ignoring odometry in frame '{msg.header.frame_id}': only odometry in the "
                     f"map frame '{frame}' is used as the start (no TF here)")
             return
         try:
             start = conv.pose_to_xyyaw(msg.pose.pose)
         except conv.PoseError as exc:
-            self.get_logger().warning(f"ignoring odometry: {exc}", throttle_duration_sec=10.0)
+            self.node.get_logger().warning(f"ignoring odometry: {exc}", throttle_duration_sec=10.0)
             return
         with self._lock:
             self._start, self._start_source = start, "odometry"
@@ -487,21 +298,16 @@ class PlannerNode(Node):
             if self._start is not None:
                 return self._start, self._start_source
         try:
-            s = parse_start_parameter(self.get_parameter("start").value)
+            s = parse_start_parameter(self.node.get_parameter("start").value)
         except ValueError:
             s = None
         return s, ("parameter" if s is not None else "")
-
-    def _new_id(self) -> int:
-        with self._lock:
-            self._next_id += 1
-            return self._next_id
 
     def _prepare_request(self, source: str, goal_header, goal_pose, start_override=None,
                          tolerance_m: float | None = None) -> PlanRequest | None:
         """Check a request before it is queued; None (after a log line and diagnostics)
         when it is rejected."""
-        rid = self._new_id()
+        rid = self.worker.new_id()
         frame = self.map_frame()
         try:
             goal = conv.stamped_pose_to_xyyaw(goal_header, goal_pose, frame, "goal")
@@ -530,13 +336,13 @@ class PlannerNode(Node):
     def _on_goal(self, msg: PoseStamped) -> None:
         req = self._prepare_request("goal_pose", msg.header, msg.pose)
         if req is not None:
-            self._submit(req)
+            self.worker.submit(req)
 
     def _on_plan_path(self, request: GetPlan.Request, response: GetPlan.Response
                       ) -> GetPlan.Response:
         response.plan = Path()
         response.plan.header.frame_id = self.map_frame()
-        response.plan.header.stamp = self.get_clock().now().to_msg()
+        response.plan.header.stamp = self.node.get_clock().now().to_msg()
         try:
             start = None
             if request.start.header.frame_id:
@@ -545,58 +351,32 @@ class PlannerNode(Node):
                                         start_override=start, tolerance_m=request.tolerance)
             if req is None:
                 return response
-            self._submit(req)
+            self.worker.submit(req)
             wait_s = self._config.time_limit_s + 30.0
             if not req.done.wait(wait_s):
-                self.get_logger().error(f"plan_path request {req.id}: no result after {wait_s} s")
+                self.node.get_logger().error(
+                    f"plan_path request {req.id}: no result after {wait_s} s")
                 return response
             if req.smoothed_path is not None:
                 response.plan = req.smoothed_path
         except Exception as exc:
-            self.get_logger().error(f"plan_path failed: {type(exc).__name__}: {exc}")
+            self.node.get_logger().error(f"plan_path failed: {type(exc).__name__}: {exc}")
         return response
 
     # ================================================================ worker
-    def _submit(self, req: PlanRequest) -> None:
-        """Queue ``req`` as the newest request; cancel the running and the waiting one."""
-        with self._lock:
-            self._latest_id = req.id
-            dropped = self._pending
-            if self._active is not None:
-                self._active.superseded_by = req.id
-                self._active.cancel.set()
-            self._pending = req
-            self._lock.notify_all()
-        if dropped is not None:
-            dropped.superseded_by = req.id
-            dropped.cancel.set()
-            self._report(dropped, PlanResult(status="cancelled",
-                                             message=f"superseded by request {req.id} "
-                                                     "before it started"))
+    def _report_dropped(self, req: PlanRequest, by_id: int) -> None:
+        self._report(req, PlanResult(status="cancelled",
+                                     message=f"superseded by request {by_id} before it started"))
 
-    def _worker_loop(self) -> None:
-        while True:
-            with self._lock:
-                while self._pending is None and not self._stopping:
-                    self._lock.wait()
-                if self._stopping:
-                    return
-                req, self._pending = self._pending, None
-                self._active = req
-                grid, planner, cfg = self._grid, self._planner, self._config
-            try:
-                self._run(req, grid, planner, cfg)
-            except Exception as exc:  # the worker must survive anything
-                try:
-                    self._report(req, PlanResult(
-                        status="invalid_input",
-                        message=f"internal error {type(exc).__name__}: {exc}"))
-                except Exception:
-                    pass
-                req.done.set()
-            finally:
-                with self._lock:
-                    self._active = None
+    def _report_internal_error(self, req: PlanRequest, exc: BaseException) -> None:
+        self._report(req, PlanResult(status="invalid_input",
+                                     message=f"internal error {type(exc).__name__}: {exc}"))
+
+    def _execute(self, req: PlanRequest) -> None:
+        """Run one request on the worker thread (the map and settings of the moment)."""
+        with self._lock:
+            grid, planner, cfg = self._grid, self._planner, self._config
+        self._run(req, grid, planner, cfg)
 
     def _run(self, req: PlanRequest, grid: GridMap | None, planner: Planner,
              cfg: PlannerConfig) -> None:
@@ -614,7 +394,7 @@ class PlannerNode(Node):
                 # A result computed on a map or settings replaced meanwhile is never
                 # published (it may cross the new map's obstacles): plan again on the current.
                 stale = self._config != cfg or not _same_map(self._grid, grid)
-                newest = req.id == self._latest_id and not req.cancel.is_set() and not stale
+                newest = self.worker.is_latest(req) and not stale
                 if newest and smoothed is not None:
                     self._pub_smoothed.publish(smoothed)
                     req.smoothed_path = smoothed
@@ -625,8 +405,8 @@ class PlannerNode(Node):
             if not replan:
                 break
             req.replans += 1
-            self.get_logger().info(f"plan {req.id}: the map or the parameters changed while "
-                                   "planning; re-planning on the current map")
+            self.node.get_logger().info(f"plan {req.id}: the map or the parameters changed "
+                                        "while planning; re-planning on the current map")
         if stale and not req.cancel.is_set():
             result = replace(result, status="cancelled", message=(
                 f"the map or the parameters changed while planning ({req.replans} re-plans); "
@@ -644,7 +424,7 @@ class PlannerNode(Node):
     # ================================================================ outputs
     def _smoothed_message(self, result: PlanResult) -> Path:
         """``plan/smoothed``, stamped now; pose ``i`` is stamped ``now + t[i]``."""
-        stamp = self.get_clock().now().to_msg()
+        stamp = self.node.get_clock().now().to_msg()
         traj = result.trajectory
         times = None
         if traj is not None and len(traj.t) == len(result.smoothed) and len(traj.t):
@@ -676,9 +456,9 @@ class PlannerNode(Node):
         arr.markers.append(conv.points_marker(result.critical, frame, stamp, "critical_path", 1,
                                               Marker.LINE_STRIP, max(0.5 * res, 0.01),
                                               (1.0, 0.1, 0.6, 0.8), z=0.02))
-        if self.get_parameter("publish_expanded").value and result.expanded_mask is not None:
+        if self.node.get_parameter("publish_expanded").value and result.expanded_mask is not None:
             cells = np.argwhere(result.expanded_mask)
-            cap = int(self.get_parameter("max_expanded_markers").value)
+            cap = int(self.node.get_parameter("max_expanded_markers").value)
             cells = conv.subsample_cells(cells, cap)
             arr.markers.append(conv.points_marker(grid.cells_to_world(cells), frame, stamp,
                                                   "expanded", 2, Marker.CUBE_LIST, res,
@@ -689,16 +469,16 @@ class PlannerNode(Node):
                   values: dict[str, Any]) -> None:
         try:
             arr = DiagnosticArray()
-            arr.header.stamp = self.get_clock().now().to_msg()
-            st = DiagnosticStatus(level=level, name=f"{self.get_name()}: {component}",
-                                  message=status, hardware_id=self.get_fully_qualified_name())
+            arr.header.stamp = self.node.get_clock().now().to_msg()
+            st = DiagnosticStatus(level=level, name=f"{self.node.get_name()}: {component}",
+                                  message=status, hardware_id=self.node.get_fully_qualified_name())
             kv = [KeyValue(key="status", value=status), KeyValue(key="message", value=message)]
             kv += [KeyValue(key=str(k), value=_fmt(v)) for k, v in values.items()]
             st.values = kv
             arr.status = [st]
             self._pub_diag.publish(arr)
         except Exception as exc:  # e.g. during shutdown
-            self.get_logger().debug(f"diagnostics not published: {exc}")
+            self.node.get_logger().debug(f"diagnostics not published: {exc}")
 
     def _report(self, req: PlanRequest, result: PlanResult) -> None:
         """One log line and one diagnostics message for a finished request."""
@@ -728,7 +508,7 @@ class PlannerNode(Node):
         if req.replans:
             values["replans"] = req.replans
         what = f"plan {req.id} ({req.source})"
-        log = self.get_logger()
+        log = self.node.get_logger()
         if result.ok:
             warn = bool(fallback) or not m.get("collision_free", True)
             level = _WARN if warn else _OK
@@ -749,17 +529,6 @@ class PlannerNode(Node):
             log.error(f"{what} failed: {result.status}: {result.message}")
         self._diagnose("plan", level, result.status, result.message, values)
         req.done.set()
-
-    # ================================================================ shutdown
-    def destroy_node(self) -> None:
-        with self._lock:
-            self._stopping = True
-            for r in (self._active, self._pending):
-                if r is not None:
-                    r.cancel.set()
-            self._lock.notify_all()
-        self._worker.join(timeout=5.0)
-        super().destroy_node()
 
 
 def _same_map(a: GridMap | None, b: GridMap | None) -> bool:
@@ -785,6 +554,50 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
+class PlannerNode(Node):
+    """BiA*-MS global planner: map + start + goal in, paths, trajectory, markers out.
+
+    Plans from construction on (see :class:`~.managed_planner.ManagedPlannerNode` for
+    the lifecycle version). Raises ValueError for invalid parameters.
+    """
+
+    def __init__(self, node_name: str = "planner", **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        declare_parameters(self)
+        cfg = checked_config(self)
+        self.wiring = PlannerWiring(self, cfg)
+        self.wiring.create_interfaces()
+        self.wiring.active = True
+        self.get_logger().info(self.wiring.ready_message())
+
+    # Public accessors (benchmarks, the demo and tests read these).
+    @property
+    def grid(self) -> GridMap | None:
+        """The map requests are planned on (None before the first valid map)."""
+        return self.wiring.grid
+
+    @property
+    def config(self) -> PlannerConfig:
+        """The planner configuration the parameters set now."""
+        return self.wiring.config
+
+    def current_start(self) -> tuple[tuple[float, float, float] | None, str]:
+        """The start the next plan would use and where it came from."""
+        return self.wiring.current_start()
+
+    def map_frame(self) -> str:
+        """The frame everything must be in."""
+        return self.wiring.map_frame()
+
+    def worker_alive(self) -> bool:
+        """Whether the planning thread runs."""
+        return self.wiring.worker.is_alive()
+
+    def destroy_node(self) -> None:
+        self.wiring.shutdown()
+        super().destroy_node()
+
+
 def main(args: list[str] | None = None) -> int:
     """``ros2 run biastar_ms_ros planner [--ros-args ...]``."""
     argv = sys.argv if args is None else list(args)
@@ -793,7 +606,11 @@ def main(args: list[str] | None = None) -> int:
         "config/planner.yaml; e.g. --ros-args --params-file config/planner.yaml "
         "-p robot_radius:=0.2").parse_args(remove_ros_args(args=argv)[1:])
     return run_node(argv, PlannerNode, MultiThreadedExecutor, "planner",
-                    (ValueError, ParameterException))
+                    (ValueError, ParameterException), switch_interval_s=GIL_SWITCH_INTERVAL_S)
+
+
+__all__ = ["LATCHED_QOS", "POSE_QOS", "PlanRequest", "PlannerNode", "PlannerWiring",
+           "checked_config", "main", "parameter_table", "parse_start_parameter"]
 
 
 if __name__ == "__main__":

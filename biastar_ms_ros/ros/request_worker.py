@@ -1,0 +1,158 @@
+"""The planning request queue: one worker thread, the newest request wins.
+
+A node hands every checked request (a goal message or a ``plan_path`` call) to
+:meth:`RequestWorker.submit`. The worker thread runs one request at a time through
+the ``execute`` callable it was given. A new request
+
+* cancels the running one (its ``cancel`` event is set; the planner polls it and
+  ends ``cancelled``; ``superseded_by`` names the new request), and
+* replaces the one still waiting, which is reported at once through ``drop``
+  (status ``cancelled``, "superseded by request N before it started").
+
+So at most one request runs and at most one waits. :meth:`is_latest` tells
+``execute`` whether its request is still the newest, under the same lock the
+node holds while it publishes, so a superseded result is never published.
+No ROS imports: the node supplies ``execute`` and ``drop``.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+from biastar_ms_ros.planning.planner import PlanResult
+
+
+@dataclass
+class PlanRequest:
+    """One planning request (a goal message or a service call).
+
+    ``start`` / ``goal`` are ``(x, y, yaw)`` in metres and radians, map frame;
+    ``received`` is ``time.perf_counter()`` when the request arrived (seconds).
+    ``done`` is set once the request has its ``result`` (published or not).
+    """
+
+    id: int
+    source: str
+    start: tuple[float, float, float]
+    goal: tuple[float, float, float]
+    tolerance_m: float
+    received: float = field(default_factory=time.perf_counter)
+    cancel: threading.Event = field(default_factory=threading.Event)
+    done: threading.Event = field(default_factory=threading.Event)
+    superseded_by: int | None = None
+    result: PlanResult | None = None
+    smoothed_path: Any = None  # the published nav_msgs/Path, when there was one
+    plan_stamp: str = ""
+    replans: int = 0
+
+
+class RequestWorker:
+    """One thread that plans the newest request; see the module docstring.
+
+    ``lock`` is shared with the node: the node holds it while it swaps its map or
+    configuration and while it publishes, so those are atomic with respect to
+    :meth:`submit`. ``execute(req)`` must set ``req.done`` (through its report);
+    an exception out of it is reported by ``fail(req, exc)``.
+    """
+
+    def __init__(self, execute: Callable[[PlanRequest], None],
+                 drop: Callable[[PlanRequest, int], None],
+                 fail: Callable[[PlanRequest, BaseException], None],
+                 lock: threading.Condition | None = None,
+                 name: str = "biastar_planner") -> None:
+        self.lock = lock if lock is not None else threading.Condition()
+        self._execute, self._drop, self._fail = execute, drop, fail
+        self._next_id = 0
+        self._latest_id = 0
+        self._pending: PlanRequest | None = None
+        self._active: PlanRequest | None = None
+        self._stopping = False
+        self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
+        self._thread.start()
+
+    # ------------------------------------------------------------------ state
+    def new_id(self) -> int:
+        """A fresh request id (1, 2, ...)."""
+        with self.lock:
+            self._next_id += 1
+            return self._next_id
+
+    def is_latest(self, req: PlanRequest) -> bool:
+        """Whether ``req`` is the newest request and not cancelled (call under ``lock``
+        to make the answer hold while publishing)."""
+        return req.id == self._latest_id and not req.cancel.is_set()
+
+    def is_alive(self) -> bool:
+        """Whether the worker thread runs."""
+        return self._thread.is_alive()
+
+    def busy(self) -> bool:
+        """Whether a request is running or waiting."""
+        with self.lock:
+            return self._active is not None or self._pending is not None
+
+    # ------------------------------------------------------------------ queue
+    def submit(self, req: PlanRequest) -> None:
+        """Queue ``req`` as the newest request; cancel the running and the waiting one."""
+        with self.lock:
+            if self._stopping:
+                dropped, req = req, None
+            else:
+                self._latest_id = req.id
+                dropped = self._pending
+                if self._active is not None:
+                    self._active.superseded_by = req.id
+                    self._active.cancel.set()
+                self._pending = req
+                self.lock.notify_all()
+        if dropped is not None and req is not None:
+            dropped.superseded_by = req.id
+            dropped.cancel.set()
+            self._drop(dropped, req.id)
+        elif dropped is not None:  # submitted during shutdown
+            dropped.cancel.set()
+            dropped.done.set()
+
+    def cancel_all(self) -> None:
+        """Cancel the running and the waiting request (e.g. on deactivation)."""
+        with self.lock:
+            for r in (self._active, self._pending):
+                if r is not None:
+                    r.cancel.set()
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """Cancel everything and end the thread (waits up to ``timeout_s`` seconds)."""
+        with self.lock:
+            self._stopping = True
+            for r in (self._active, self._pending):
+                if r is not None:
+                    r.cancel.set()
+            self.lock.notify_all()
+        if self._thread is not threading.current_thread():
+            self._thread.join(timeout=timeout_s)
+
+    def _loop(self) -> None:
+        while True:
+            with self.lock:
+                while self._pending is None and not self._stopping:
+                    self.lock.wait()
+                if self._stopping:
+                    return
+                req, self._pending = self._pending, None
+                self._active = req
+            try:
+                self._execute(req)
+            except Exception as exc:  # the worker must survive anything
+                try:
+                    self._fail(req, exc)
+                except Exception:
+                    pass
+                req.done.set()
+            finally:
+                with self.lock:
+                    self._active = None
+
+
+__all__ = ["PlanRequest", "RequestWorker"]
