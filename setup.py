@@ -26,6 +26,7 @@ setup(
     entry_points={
         "console_scripts": [
             "planner = biastar_ms_ros.ros.planner_node:main",
+            "managed_planner = biastar_ms_ros.ros.managed_planner:main",
             "map_publisher = biastar_ms_ros.ros.map_publisher:main",
             "goal_sender = biastar_ms_ros.ros.goal_sender:main",
             "biastar-plan = biastar_ms_ros.cli:main",

@@ -13,7 +13,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 PKG = "biastar_ms_ros"
-SCRIPTS = ("planner", "map_publisher", "goal_sender", "biastar-plan")
+SCRIPTS = ("planner", "managed_planner", "map_publisher", "goal_sender", "biastar-plan")
 
 
 def test_package_xml_declares_the_dependencies():

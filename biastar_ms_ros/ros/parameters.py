@@ -209,12 +209,15 @@ class ParameterGuard:
     """The parameter callbacks of a planner node (see the module docstring).
 
     ``reject(params, reason)`` reports a rejected change (the node logs and diagnoses
-    it); ``on_config(config, params)`` applies an accepted change of config fields.
+    it); ``on_config(config, params)`` applies an accepted change of config fields;
+    ``enforce()`` says whether the whole-set validation applies now.
     """
 
     def __init__(self, node: Node, reject: Callable[[list[Parameter], str], None],
-                 on_config: Callable[[PlannerConfig, list[Parameter]], None]) -> None:
+                 on_config: Callable[[PlannerConfig, list[Parameter]], None],
+                 enforce: Callable[[], bool] = lambda: True) -> None:
         self._node, self._reject, self._on_config = node, reject, on_config
+        self._enforce = enforce
         node.add_pre_set_parameters_callback(self.report_rclpy_rejections)
         node.add_on_set_parameters_callback(self.validate_change)
         node.add_post_set_parameters_callback(self.apply_change)
@@ -246,7 +249,11 @@ class ParameterGuard:
         return params
 
     def validate_change(self, params: list[Parameter]) -> SetParametersResult:
-        """On-set callback: validate a change as a whole (ranges are checked by rclpy)."""
+        """On-set callback: validate a change as a whole (ranges are checked by rclpy).
+        While ``enforce()`` is false (a managed node not configured yet) any change is
+        accepted: ``configure`` validates the whole set."""
+        if not self._enforce():
+            return SetParametersResult(successful=True)
         values = parameter_values(self._node)
         for prm in params:
             values[prm.name] = prm.value

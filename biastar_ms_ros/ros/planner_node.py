@@ -97,17 +97,20 @@ class PlannerWiring:
     start, the request worker, the input callbacks, the outputs and the diagnostics.
 
     The node declares the parameters (:func:`declare_parameters`) and owns the
-    lifecycle; this object owns everything else. :meth:`create_interfaces` creates
-    the publishers, subscriptions and the service (``make_publisher`` lets a managed
-    node make lifecycle publishers); requests are planned only while :attr:`active`.
-    ``/diagnostics`` and the parameter callbacks exist from construction on.
+    lifecycle; this object owns everything else: :meth:`configure` takes the
+    validated configuration, :meth:`create_interfaces` creates the publishers,
+    subscriptions and the service (``make_publisher`` / ``destroy_publisher`` let a
+    managed node use lifecycle publishers), :meth:`cleanup` drops them with the map
+    and the caches. Requests are planned only while :attr:`active`; others get the
+    status ``inactive``. ``/diagnostics``, the parameter callbacks and the worker
+    thread exist from construction on.
     """
 
-    def __init__(self, node: Node, config: PlannerConfig) -> None:
+    def __init__(self, node: Node) -> None:
         self.node = node
         self._lock = threading.Condition()
-        self._config = config
-        self._planner = Planner(config)
+        self._config: PlannerConfig = PlannerConfig()
+        self._planner: Planner | None = None  # None while unconfigured
         self._grid: GridMap | None = None
         self._start: tuple[float, float, float] | None = None
         self._start_source = ""
@@ -116,10 +119,32 @@ class PlannerWiring:
         # Deep enough for a burst of superseded requests: each one gets its diagnostics.
         self._pub_diag = node.create_publisher(DiagnosticArray, "/diagnostics",
                                                DIAGNOSTICS_DEPTH)
-        self.guard = ParameterGuard(node, self._reject_parameters, self._apply_config)
+        self.guard = ParameterGuard(node, self._reject_parameters, self._apply_config,
+                                    enforce=self.configured)
         self.worker = RequestWorker(self._execute, self._report_dropped,
                                     self._report_internal_error, lock=self._lock)
-        self._interfaces: list[Any] = []
+        self._interfaces: list[tuple[Any, Any]] = []
+        self.state_label = "unconfigured"  # for the 'inactive' message
+
+    def configure(self, config: PlannerConfig) -> None:
+        """Take a validated configuration (a fresh planner: no map prepared yet)."""
+        with self._lock:
+            self._config, self._planner = config, Planner(config)
+
+    def configured(self) -> bool:
+        """Whether :meth:`configure` ran (and :meth:`cleanup` did not since)."""
+        with self._lock:
+            return self._planner is not None
+
+    def cleanup(self) -> None:
+        """Back to unconfigured: cancel requests, destroy the interfaces, drop the map, the
+        start and the planner's caches."""
+        self.active = False
+        self.worker.cancel_all()
+        self.destroy_interfaces()
+        with self._lock:
+            self._planner, self._grid = None, None
+            self._start, self._start_source = None, ""
 
     # ================================================================ accessors
     @property
@@ -135,10 +160,11 @@ class PlannerWiring:
             return self._config
 
     # ================================================================ interfaces
-    def create_interfaces(self, make_publisher=None) -> None:
+    def create_interfaces(self, make_publisher=None, destroy_publisher=None) -> None:
         """Create the output publishers, the input subscriptions and ``plan_path``."""
         node = self.node
         make_publisher = make_publisher or node.create_publisher
+        destroy_publisher = destroy_publisher or node.destroy_publisher
         self._pub_raw = make_publisher(Path, "plan/raw", LATCHED_QOS)
         self._pub_critical = make_publisher(Path, "plan/critical", LATCHED_QOS)
         self._pub_smoothed = make_publisher(Path, "plan/smoothed", LATCHED_QOS)
@@ -167,13 +193,13 @@ class PlannerWiring:
                                              POSE_QOS, callback_group=pose_group))
         service = node.create_service(GetPlan, "plan_path", self._on_plan_path,
                                       callback_group=service_group)
-        self._interfaces = [("publisher", x) for x in pubs] + \
-            [("subscription", x) for x in subs] + [("service", service)]
+        self._interfaces = [(destroy_publisher, x) for x in pubs] + \
+            [(node.destroy_subscription, x) for x in subs] + [(node.destroy_service, service)]
 
     def destroy_interfaces(self) -> None:
         """Destroy what :meth:`create_interfaces` created (the managed node's cleanup)."""
-        for kind, obj in self._interfaces:
-            getattr(self.node, f"destroy_{kind}")(obj)
+        for destroy, obj in self._interfaces:
+            destroy(obj)
         self._interfaces = []
 
     def ready_message(self) -> str:
@@ -194,7 +220,7 @@ class PlannerWiring:
         """One log line and diagnostics for a rejected parameter change (old values kept)."""
         names = describe_change(params)
         self.node.get_logger().warning(f"rejected parameter change: {reason} ({names})")
-        self._diagnose("parameters", _ERROR, "invalid_input",
+        self.diagnose("parameters", _ERROR, "invalid_input",
                        f"rejected parameter change: {reason}", {"parameters": names})
 
     def _apply_config(self, cfg: PlannerConfig, params: list[Parameter]) -> None:
@@ -202,6 +228,8 @@ class PlannerWiring:
         try:
             with self._lock:
                 old_planner, grid = self._planner, self._grid
+            if old_planner is None:  # unconfigured: configure reads the parameters
+                return
             if config_matches(old_planner.config, cfg):
                 planner = old_planner  # same inflation: keep the prepared map
             else:
@@ -234,25 +262,27 @@ class PlannerWiring:
                 raise conv.MapError(f"map frame '{grid.frame_id}' is not map_frame '{want}'")
             with self._lock:
                 planner = self._planner
+            if planner is None:
+                raise conv.MapError("the planner is unconfigured")
             inflated = planner.prepare(grid)  # inflation + reachability, once per map
             with self._lock:
                 self._grid = grid
                 latest = self._planner
-            if latest is not planner:  # parameters changed meanwhile
+            if latest is not planner and latest is not None:  # parameters changed meanwhile
                 latest.prepare(grid)
             ms = (time.perf_counter() - t0) * 1e3
             free = int((~inflated.blocked).sum())
             self.node.get_logger().info(
                 f"map accepted: {grid.width} x {grid.height} cells at {grid.resolution} m, "
                 f"frame '{grid.frame_id}', {free} free cells after inflation, {ms:.1f} ms")
-            self._diagnose("map", _OK, "ok", "map accepted",
+            self.diagnose("map", _OK, "ok", "map accepted",
                            dict(width=grid.width, height=grid.height, resolution=grid.resolution,
                                 frame=grid.frame_id, free_cells=free, prepare_ms=round(ms, 3)))
         except Exception as exc:
             kept = "the previous map is kept" if self._grid is not None else "no map yet"
             reason = str(exc) if isinstance(exc, ValueError) else f"{type(exc).__name__}: {exc}"
             self.node.get_logger().error(f"rejected map: {reason}; {kept}")
-            self._diagnose("map", _ERROR, "invalid_input", f"rejected map: {reason}",
+            self.diagnose("map", _ERROR, "invalid_input", f"rejected map: {reason}",
                            dict(kept_previous=self._grid is not None))
 
     def _set_start(self, header, pose, source: str) -> None:
@@ -260,7 +290,7 @@ class PlannerWiring:
             start = conv.stamped_pose_to_xyyaw(header, pose, self.map_frame(), source)
         except Exception as exc:
             self.node.get_logger().error(f"rejected start on '{source}': {exc}")
-            self._diagnose("start", _ERROR, "invalid_input", f"rejected start: {exc}",
+            self.diagnose("start", _ERROR, "invalid_input", f"rejected start: {exc}",
                            dict(source=source))
             return
         with self._lock:
@@ -309,6 +339,13 @@ class PlannerWiring:
         when it is rejected."""
         rid = self.worker.new_id()
         frame = self.map_frame()
+        if not self.active:
+            self._report(PlanRequest(id=rid, source=source, start=(math.nan,) * 3,
+                                     goal=(math.nan,) * 3, tolerance_m=0.0),
+                         PlanResult(status="inactive", message=(
+                             f"the planner is not active (lifecycle state "
+                             f"'{self.state_label}'): activate it to plan")))
+            return None
         try:
             goal = conv.stamped_pose_to_xyyaw(goal_header, goal_pose, frame, "goal")
             if start_override is not None:
@@ -465,7 +502,7 @@ class PlannerWiring:
                                                   (0.2, 0.5, 1.0, 0.35)))
         return arr
 
-    def _diagnose(self, component: str, level: bytes, status: str, message: str,
+    def diagnose(self, component: str, level: bytes, status: str, message: str,
                   values: dict[str, Any]) -> None:
         try:
             arr = DiagnosticArray()
@@ -527,7 +564,7 @@ class PlannerWiring:
         else:
             level = _ERROR
             log.error(f"{what} failed: {result.status}: {result.message}")
-        self._diagnose("plan", level, result.status, result.message, values)
+        self.diagnose("plan", level, result.status, result.message, values)
         req.done.set()
 
 
@@ -565,9 +602,10 @@ class PlannerNode(Node):
         super().__init__(node_name, **kwargs)
         declare_parameters(self)
         cfg = checked_config(self)
-        self.wiring = PlannerWiring(self, cfg)
+        self.wiring = PlannerWiring(self)
+        self.wiring.configure(cfg)
         self.wiring.create_interfaces()
-        self.wiring.active = True
+        self.wiring.active, self.wiring.state_label = True, "active"
         self.get_logger().info(self.wiring.ready_message())
 
     # Public accessors (benchmarks, the demo and tests read these).
