@@ -365,12 +365,14 @@ def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bo
             status, message = "no_path", "search space exhausted"
 
         if status == "ok":
-            fwd = _walk(sg, ws_f, meet, s)[::-1]
-            bwd = _walk(sg, ws_b, meet, t) if ws_b is not None else fwd[-1:]
-            nodes = np.concatenate([fwd, bwd[1:]])
+            fwd, diag_f = _walk(sg, ws_f, meet, s)
+            if ws_b is not None:
+                bwd, diag_b = _walk(sg, ws_b, meet, t)
+                nodes = np.concatenate([fwd[::-1], bwd[1:]])
+            else:
+                nodes, diag_b = fwd[::-1], 0
             path = sg.cells_of(nodes)
-            d = np.abs(np.diff(path, axis=0)).sum(axis=1)
-            diag = int((d == 2).sum())
+            diag = diag_f + diag_b
             length = (len(nodes) - 1 - diag) + diag * SQRT2
             cost = length if not sg.has_cost else _path_cost(sg, nodes)
             message = message or f"path of {len(path)} cells, length {length:.4f} cells"
@@ -400,16 +402,17 @@ def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bo
 _NO_LANDMARKS = np.zeros((0, 1), dtype=np.float64)
 
 
-def _walk(sg: SearchGrid, ws: Workspace, node: int, root: int) -> np.ndarray:
-    """int64 flat indices from ``node`` back to ``root`` over ``ws``'s closed nodes."""
+def _walk(sg: SearchGrid, ws: Workspace, node: int, root: int) -> tuple[np.ndarray, int]:
+    """int64 flat indices from ``node`` back to ``root`` over ``ws``'s closed nodes, and the
+    number of diagonal steps among them."""
     out = np.empty(ws.nc + 2, dtype=np.int64)
     if not (0 <= node < sg.size and 0 <= root < sg.size and ws.g[node] != _INF):
         raise RuntimeError("path reconstruction: the node was not reached")
-    n, _diag = walk_back(sg.bits, sg.offsets, sg.steps, sg.mult, sg.has_cost, ws.g,
-                         int(node), int(root), out)
+    n, diag = walk_back(sg.bits, sg.offsets, sg.steps, sg.mult, sg.has_cost, ws.g,
+                        int(node), int(root), out)
     if n < 0:  # pragma: no cover - would mean a broken g invariant
         raise RuntimeError("path reconstruction failed: no predecessor")
-    return out[:n]
+    return out[:n], int(diag)
 
 
 def _path_cost(sg: SearchGrid, nodes: np.ndarray) -> float:

@@ -30,7 +30,7 @@ __all__ = ["astar_chunk", "run_astar"]
 @njit(cache=True, nogil=True)
 def astar_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost, lm,
                 target, t_row, t_col, wp, kind, w, scale,
-                g, hk, hv, hg, hm, closed, state, stop_at):
+                g, hk, hp, hg, closed, state, stop_at):
     """Run A* until ``state[2]`` (expansions) reaches ``stop_at``; ``state`` = [heap size,
     closed count, expansions] in and out.  Returns :data:`~.budget.CONTINUE`, ``FOUND``
     (target closed), ``EXHAUSTED`` (open list empty) or ``GROW`` (fewer than 8 free heap
@@ -52,7 +52,7 @@ def astar_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
         if size + 8 > cap or nc >= ccap:
             code = GROW
             break
-        _key, u, gp, km, size = heap_pop(hk, hv, hg, hm, size)
+        _key, u, gp, km, size = heap_pop(hk, hp, hg, size)
         gu = g[u]
         if gu < 0.0 or gp != gu:  # closed already, or not its latest entry
             continue
@@ -90,7 +90,7 @@ def astar_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
                             d = abs(lm[j, v] - lm[j, target])
                             if d > h:
                                 h = d
-                    size = heap_push(hk, hv, hg, hm, size, heap_key(kind, ng, h, w, scale),
+                    size = heap_push(hk, hp, hg, size, heap_key(kind, ng, h, w, scale),
                                      v, ng, keep_table[k, b])
     state[0] = size
     state[1] = nc
@@ -100,18 +100,26 @@ def astar_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
 
 def check_workspace(sg: SearchGrid, ws: Workspace, lm: np.ndarray) -> None:
     """The compiled loops' array contract (raises ValueError): every array 1-D C-contiguous
-    of its dtype and length, landmark rows of the grid's size."""
+    of its dtype and length, landmark rows of the grid's size.  The workspace part is checked
+    once per new or grown workspace, the landmark table on every call."""
+    if lm.dtype != np.float64 or lm.ndim != 2 or not lm.flags.c_contiguous \
+            or (lm.shape[0] and lm.shape[1] != sg.size):
+        raise ValueError(f"landmark table: expected C-contiguous float64 (K, {sg.size}), "
+                         f"got {lm.dtype} {lm.shape}")
+    if ws.checked:
+        return
     for name, a, dtype, n in (("bits", sg.bits, np.uint8, sg.size), ("g", ws.g, np.float64, sg.size),
                               ("mult", sg.mult, np.float64, sg.size if sg.has_cost else 1)):
         if a.dtype != dtype or a.ndim != 1 or a.shape[0] != n or not a.flags.c_contiguous:
             raise ValueError(f"search array {name}: expected C-contiguous {np.dtype(dtype)} "
                              f"({n},), got {a.dtype} {a.shape}")
-    if lm.dtype != np.float64 or lm.ndim != 2 or not lm.flags.c_contiguous \
-            or (lm.shape[0] and lm.shape[1] != sg.size):
-        raise ValueError(f"landmark table: expected C-contiguous float64 (K, {sg.size}), "
-                         f"got {lm.dtype} {lm.shape}")
-    if not (len(ws.hk) == len(ws.hv) == len(ws.hg) == len(ws.hm)) or len(ws.closed) < 1:
-        raise ValueError("search heap arrays of different lengths")
+    if not (len(ws.hk) == len(ws.hp) == len(ws.hg)) or len(ws.closed) < 1 \
+            or ws.hk.dtype != np.float64 or ws.hp.dtype != np.int64 or ws.hg.dtype != np.float64 \
+            or ws.closed.dtype != np.int32:
+        raise ValueError("search heap or closed arrays of the wrong length or dtype")
+    if sg.keep_table.shape != (8, 256) or sg.keep_table.dtype != np.uint8:
+        raise ValueError("keep table must be uint8 (8, 256)")
+    ws.checked = True
 
 
 def run_astar(sg: SearchGrid, ws: Workspace, s: int, t: int, kind: int, w: float,
@@ -143,13 +151,14 @@ def run_astar(sg: SearchGrid, ws: Workspace, s: int, t: int, kind: int, w: float
             float(w), float(scale))
 
     def chunk(stop_at: int) -> int:
-        code = astar_chunk(*args, ws.g, ws.hk, ws.hv, ws.hg, ws.hm, ws.closed, state,
+        code = astar_chunk(*args, ws.g, ws.hk, ws.hp, ws.hg, ws.closed, state,
                            int(stop_at))
         ws.size, ws.nc, ws.n = int(state[0]), int(state[1]), int(state[2])
         return code
 
     def grow() -> None:
         ws.grow()
+        check_workspace(sg, ws, lm)
 
     return run_chunked(chunk, grow, lambda: ws.n, deadline, cancel)
 

@@ -36,13 +36,13 @@ _NIPPED = 3  # exact rule: closed by the other side, neighbours not visited
 
 
 @njit(cache=True, nogil=True)
-def _drop_stale(g, hk, hv, hg, hm, size):
+def _drop_stale(g, hk, hp, hg, size):
     """Pop entries off the top while the top node is closed or the entry not its latest;
     returns the new size."""
     while size > 0:
-        u = hv[0]
+        u = hp[0] >> 8
         if g[u] < 0.0 or hg[0] != g[u]:
-            _k, _u, _g, _m, size = heap_pop(hk, hv, hg, hm, size)
+            _k, _u, _g, _m, size = heap_pop(hk, hp, hg, size)
         else:
             break
     return size
@@ -50,13 +50,13 @@ def _drop_stale(g, hk, hv, hg, hm, size):
 
 @njit(cache=True, nogil=True)
 def _side_step(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost, lm, wp,
-               kind, w, scale, exact, g, hk, hv, hg, hm, closed, size, nc, og,
+               kind, w, scale, exact, g, hk, hp, hg, closed, size, nc, og,
                tgt_row, tgt_col, mu, mu_key, meet):
     """One expansion of one side (``g`` its buffer, ``og`` the other side's); returns
     (outcome, u, size, nc, mu, mu_key, meet)."""
     u = -1
     while size > 0:
-        _key, x, gp, km, size = heap_pop(hk, hv, hg, hm, size)
+        _key, x, gp, km, size = heap_pop(hk, hp, hg, size)
         if g[x] < 0.0 or gp != g[x]:  # closed already, or not its latest entry
             continue
         u = x
@@ -98,7 +98,7 @@ def _side_step(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost,
                     d = abs(lm[j, v] - lm[j, ti])
                     if d > h:
                         h = d
-                size = heap_push(hk, hv, hg, hm, size, heap_key(kind, ng, h, w, scale), v,
+                size = heap_push(hk, hp, hg, size, heap_key(kind, ng, h, w, scale), v,
                                  ng, keep_table[k, b])
                 if exact:
                     ogv = og[v]
@@ -113,7 +113,7 @@ def _side_step(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost,
 @njit(cache=True, nogil=True)
 def bidir_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost, lm, wp,
                 kind, w, scale, current, exact,
-                g0, hk0, hv0, hg0, hm0, cl0, g1, hk1, hv1, hg1, hm1, cl1,
+                g0, hk0, hp0, hg0, cl0, g1, hk1, hp1, hg1, cl1,
                 ist, fst, stop_at):
     """Run the bidirectional loop until ``ist[12]`` (total expansions) reaches ``stop_at``.
 
@@ -134,8 +134,8 @@ def bidir_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
             break
         if exact:
             # Drop stale tops so both min keys are real, then test mu against them.
-            size0 = _drop_stale(g0, hk0, hv0, hg0, hm0, size0)
-            size1 = _drop_stale(g1, hk1, hv1, hg1, hm1, size1)
+            size0 = _drop_stale(g0, hk0, hp0, hg0, size0)
+            size1 = _drop_stale(g1, hk1, hp1, hg1, size1)
             if size0 == 0 or size1 == 0:
                 code = FOUND if meet >= 0 else EXHAUSTED
                 break
@@ -148,7 +148,7 @@ def bidir_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
                 break
             out, u, size0, nc0, mu, mu_key, meet = _side_step(
                 bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost, lm, wp,
-                kind, w, scale, exact, g0, hk0, hv0, hg0, hm0, cl0, size0, nc0, g1,
+                kind, w, scale, exact, g0, hk0, hp0, hg0, cl0, size0, nc0, g1,
                 t0r, t0c, mu, mu_key, meet)
         else:
             if size1 + 8 > hk1.shape[0] or nc1 >= cl1.shape[0]:
@@ -156,7 +156,7 @@ def bidir_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
                 break
             out, u, size1, nc1, mu, mu_key, meet = _side_step(
                 bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost, lm, wp,
-                kind, w, scale, exact, g1, hk1, hv1, hg1, hm1, cl1, size1, nc1, g0,
+                kind, w, scale, exact, g1, hk1, hp1, hg1, cl1, size1, nc1, g0,
                 t1r, t1c, mu, mu_key, meet)
         if out == _EMPTY:  # this side exhausted its component (paper rule: never met)
             code = EXHAUSTED
@@ -214,16 +214,17 @@ def run_bidirectional(sg: SearchGrid, ws_f: Workspace, ws_b: Workspace, s: int, 
             bool(current), bool(exact))
 
     def chunk(stop_at: int) -> int:
-        code = bidir_chunk(*args, ws_f.g, ws_f.hk, ws_f.hv, ws_f.hg, ws_f.hm, ws_f.closed,
-                           ws_b.g, ws_b.hk, ws_b.hv, ws_b.hg, ws_b.hm, ws_b.closed,
+        code = bidir_chunk(*args, ws_f.g, ws_f.hk, ws_f.hp, ws_f.hg, ws_f.closed,
+                           ws_b.g, ws_b.hk, ws_b.hp, ws_b.hg, ws_b.closed,
                            ist, fst, int(stop_at))
         ws_f.size, ws_b.size, ws_f.nc, ws_b.nc = (int(x) for x in ist[:4])
         ws_f.n, ws_b.n = int(ist[4]), int(ist[5])
         return code
 
     def grow() -> None:
-        ws_f.grow()
-        ws_b.grow()
+        for ws in (ws_f, ws_b):
+            ws.grow()
+            check_workspace(sg, ws, lm)
 
     code, status, message = run_chunked(chunk, grow, lambda: int(ist[12]), deadline, cancel)
     return code, status, message, int(ist[7])

@@ -1,12 +1,13 @@
-"""A binary min-heap over parallel arrays, for the compiled search loops.
+"""A 4-ary min-heap over parallel arrays, for the compiled search loops.
 
-An entry ``i`` is ``(key[i], node[i], g_at_push[i], keep[i])``; entries are ordered by
-``(key, node)`` lexicographically (the smaller flat index wins a tie of keys), which is
-the order the loops' tie-breaking is defined in.  ``g_at_push`` is the node's g when the
-entry was pushed: since a node is pushed only when its g strictly drops, the entry with
-``g_at_push == g[node]`` is the node's latest (lazy deletion: older entries are skipped
-when popped).  ``keep`` is the 8-bit set of moves worth relaxing from the node (see
-:func:`~.search_grid.keep_masks`).
+An entry ``i`` is ``(key[i], payload[i], g_at_push[i])`` with ``payload = node << 8 | keep``:
+entries are ordered by ``(key, payload)`` lexicographically, i.e. by key, then by the smaller
+flat node index (the loops' tie-breaking), then by the keep byte.  ``g_at_push`` is the
+node's g when the entry was pushed: since a node is pushed only when its g strictly drops,
+the entry with ``g_at_push == g[node]`` is the node's latest (lazy deletion: older entries
+are skipped when popped).  ``keep`` is the 8-bit set of moves worth relaxing from the node
+(see :func:`~.search_grid.keep_masks`).  Four children per node: half the depth of a
+binary heap, and the children share a cache line.
 
 The functions take the arrays and the current size and return the new size; the caller
 guarantees capacity (``size < len(key)`` before a push) -- they do not check bounds.
@@ -19,59 +20,62 @@ from numba import njit
 __all__ = ["heap_pop", "heap_push", "new_heap"]
 
 
-def new_heap(capacity: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Empty heap arrays (key float64, node int32, g_at_push float64, keep uint8)."""
-    return (np.empty(capacity, np.float64), np.empty(capacity, np.int32),
-            np.empty(capacity, np.float64), np.empty(capacity, np.uint8))
+def new_heap(capacity: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Empty heap arrays (key float64, payload int64, g_at_push float64)."""
+    return (np.empty(capacity, np.float64), np.empty(capacity, np.int64),
+            np.empty(capacity, np.float64))
 
 
-@njit(cache=True)
-def heap_push(hk, hv, hg, hm, size, key, node, g, keep):
+@njit(cache=True, nogil=True)
+def heap_push(hk, hp, hg, size, key, node, g, keep):
     """Insert an entry; returns the new size (``size + 1``)."""
+    p = (np.int64(node) << 8) | keep
     i = size
     while i > 0:
-        p = (i - 1) >> 1
-        pk = hk[p]
-        if pk < key or (pk == key and hv[p] < node):
+        q = (i - 1) >> 2
+        qk = hk[q]
+        if qk < key or (qk == key and hp[q] < p):
             break
-        hk[i] = pk
-        hv[i] = hv[p]
-        hg[i] = hg[p]
-        hm[i] = hm[p]
-        i = p
+        hk[i] = qk
+        hp[i] = hp[q]
+        hg[i] = hg[q]
+        i = q
     hk[i] = key
-    hv[i] = node
+    hp[i] = p
     hg[i] = g
-    hm[i] = keep
     return size + 1
 
 
-@njit(cache=True)
-def heap_pop(hk, hv, hg, hm, size):
+@njit(cache=True, nogil=True)
+def heap_pop(hk, hp, hg, size):
     """Remove the smallest entry (``size > 0``); returns (key, node, g_at_push, keep,
     new size)."""
-    key, node, g, keep = hk[0], hv[0], hg[0], hm[0]
+    key, p, g = hk[0], hp[0], hg[0]
     size -= 1
     if size > 0:
-        lk, lv, lg, lm = hk[size], hv[size], hg[size], hm[size]
+        lk, lp, lg = hk[size], hp[size], hg[size]
         i = 0
         while True:
-            c = 2 * i + 1
+            c = 4 * i + 1
             if c >= size:
                 break
-            r = c + 1
-            if r < size and (hk[r] < hk[c] or (hk[r] == hk[c] and hv[r] < hv[c])):
-                c = r
-            ck = hk[c]
-            if lk < ck or (lk == ck and lv < hv[c]):
+            end = c + 4 if c + 4 <= size else size
+            best = c
+            bk = hk[c]
+            bp = hp[c]
+            for j in range(c + 1, end):
+                jk = hk[j]
+                if jk < bk or (jk == bk and hp[j] < bp):
+                    best = j
+                    bk = jk
+                    bp = hp[j]
+            if lk < bk or (lk == bk and lp < bp):
                 break
-            hk[i] = ck
-            hv[i] = hv[c]
-            hg[i] = hg[c]
-            hm[i] = hm[c]
-            i = c
+            hk[i] = bk
+            hp[i] = bp
+            hg[i] = hg[best]
+            i = best
         hk[i] = lk
-        hv[i] = lv
+        hp[i] = lp
         hg[i] = lg
-        hm[i] = lm
-    return key, node, g, keep, size
+    return key, p >> 8, g, p & 255, size

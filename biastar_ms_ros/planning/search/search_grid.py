@@ -87,27 +87,28 @@ class Workspace:
     written g back to +inf in O(nodes touched).
     """
 
-    __slots__ = ("g", "hk", "hv", "hg", "hm", "closed", "size", "nc", "n")
+    __slots__ = ("g", "hk", "hp", "hg", "closed", "size", "nc", "n", "checked")
 
     def __init__(self, size: int) -> None:
         self.g = np.full(size, _INF, dtype=np.float64)
-        self.hk, self.hv, self.hg, self.hm = new_heap(1024)
+        self.hk, self.hp, self.hg = new_heap(1024)
         self.closed = np.empty(1024, dtype=np.int32)
         self.size = 0  # heap entries
         self.nc = 0  # closed nodes
         self.n = 0  # expansions
+        self.checked = False  # arrays validated for the kernels since the last change
 
     def start(self, root: int) -> None:
         """Open ``root`` (flat index) as the only entry (key 0, every move kept)."""
         self.g[root] = _ROOT_G
-        self.hk[0], self.hv[0], self.hg[0], self.hm[0] = 0.0, root, _ROOT_G, 255
+        self.hk[0], self.hp[0], self.hg[0] = 0.0, root << 8 | 255, _ROOT_G
         self.size, self.nc, self.n = 1, 0, 0
 
     def grow(self) -> None:
         """Double the heap when fewer than 8 free slots remain, the closed list when full."""
         if self.size + 8 > len(self.hk):
             cap = 2 * len(self.hk)
-            for name in ("hk", "hv", "hg", "hm"):
+            for name in ("hk", "hp", "hg"):
                 a = getattr(self, name)
                 b = np.empty(cap, dtype=a.dtype)
                 b[:self.size] = a[:self.size]
@@ -116,6 +117,7 @@ class Workspace:
             b = np.empty(2 * len(self.closed), dtype=np.int32)
             b[:self.nc] = self.closed[:self.nc]
             self.closed = b
+        self.checked = False
 
     def closed_indices(self) -> np.ndarray:
         """int32 flat indices closed so far, in order (a view: do not modify)."""
@@ -125,7 +127,7 @@ class Workspace:
         """+inf at every node this search wrote (closed or in the heap); every node with a
         finite g was pushed, so it is in one of the two lists."""
         self.g[self.closed[:self.nc]] = _INF
-        self.g[self.hv[:self.size]] = _INF
+        self.g[self.hp[:self.size] >> 8] = _INF
         self.size = self.nc = self.n = 0
 
 
