@@ -217,6 +217,26 @@ def test_invalid_arguments():
         critical_nodes(blocked, np.array([0, 0, 0]), "paper")
 
 
+@pytest.mark.parametrize("method", METHODS)
+def test_inputs_the_kernels_cannot_take_are_rejected(method):
+    # Compiled code does not check bounds: a cell outside the grid must never reach it.
+    blocked = np.zeros((3, 3), dtype=bool)
+    for bad in ([[0, 0], [0, 1], [0, 3]], [[0, 0], [-1, 0], [0, 1]],
+                [[0, 0], [2**40, 0], [0, 1]]):
+        with pytest.raises(ValueError, match="leaves the grid"):
+            critical_nodes(blocked, np.array(bad), method)
+    with pytest.raises(ValueError, match="integer"):
+        critical_nodes(blocked, np.array([[0, 0], [0.5, 1], [1, 2]]), method)
+    with pytest.raises(ValueError, match="integer"):
+        critical_nodes(blocked, np.array([[0, 0], [np.nan, 1], [1, 2]]), method)
+    with pytest.raises(ValueError, match="2-D"):
+        critical_nodes(np.zeros(9, dtype=bool), np.array([[0, 0], [0, 1], [0, 2]]), method)
+    # float cells with integer values and a non-contiguous grid are accepted as they are
+    view = np.zeros((3, 6), dtype=bool)[:, ::2]
+    out = critical_nodes(view, np.array([[0.0, 0.0], [0.0, 1.0], [1.0, 2.0]]), method)
+    assert out.tolist() == [[0, 0], [1, 2]]
+
+
 def l_shaped_room():
     """7x7 room with a wall in the lower left: the L path turns once at (1, 1)."""
     blocked = np.zeros((7, 7), dtype=bool)
@@ -341,38 +361,42 @@ def test_farthest_is_exact_on_larger_grids():
         assert out.tolist() == path[naive_farthest(blocked, path)].tolist(), seed
 
 
-def test_shadow_filters_never_hide_a_visible_cell():
-    # The angular pre-filters of the farthest search must only drop hidden targets; many random
-    # far targets graze shadow edges at tiny angles, which catches over-wide shadows.
+def closed(blocked, anchor, radius) -> bool:
+    work = np.zeros(1, dtype=np.int64)
+    return bool(cn._closed_radius(blocked, anchor[0], anchor[1], int(radius), cn._CONE_LO,
+                                  cn._CONE_HI, work))
+
+
+def test_shadow_cutoff_never_hides_a_visible_cell():
+    # The farthest search skips every node beyond a box whose blocked cells shadow all
+    # directions: nothing out there may be visible. Many random far targets graze shadow edges
+    # at tiny angles, which catches over-wide shadows.
     rng = np.random.default_rng(8)
-    for density in (0.005, 0.02, 0.08):
+    closures = 0
+    for density in (0.005, 0.02, 0.08, 0.2, 0.3, 0.4):
         blocked = rng.random((260, 260)) < density
         for _ in range(3):
             anchor = (int(rng.integers(100, 160)), int(rng.integers(100, 160)))
             blocked[anchor] = False
             targets = np.stack([rng.integers(0, 260, 4000), rng.integers(0, 260, 4000)], axis=1)
             vis = visible_from(blocked, anchor, targets)
-            dr, dc = targets[:, 0] - anchor[0], targets[:, 1] - anchor[1]
-            cheb = np.maximum(np.abs(dr), np.abs(dc))
-            theta = np.arctan2(dr, dc)
-            for radius in cn._SHADOW_RADII:
-                los, his = cn._shadows(blocked, anchor, radius)
-                hidden = (cheb > radius) & cn._in_shadow(los, his, theta)
-                assert not (hidden & vis).any(), (density, anchor, radius)
-                assert hidden.any() or not blocked[anchor[0] - radius:anchor[0] + radius + 1,
-                                                   anchor[1] - radius:anchor[1] + radius + 1].any()
-                if cn._all_shadowed(los, his):
-                    assert not vis[cheb > radius].any()
+            cheb = np.maximum(np.abs(targets[:, 0] - anchor[0]), np.abs(targets[:, 1] - anchor[1]))
+            for radius in cn.SHADOW_RADII:
+                if closed(blocked, anchor, radius):
+                    closures += 1
+                    assert not vis[cheb > radius].any(), (density, anchor, radius)
+    assert closures >= 10  # the cut-off really happened
     # a walled-in anchor: the shadows close the circle, nothing outside the box is visible
     blocked = np.zeros((40, 40), dtype=bool)
     blocked[17:24, 17] = blocked[17:24, 23] = blocked[17, 17:24] = blocked[23, 17:24] = True
-    los, his = cn._shadows(blocked, (20, 20), 3)
-    assert cn._all_shadowed(los, his)
+    assert closed(blocked, (20, 20), 3)
     blocked[17, 20] = False  # a one-cell gap opens a cone
-    los, his = cn._shadows(blocked, (20, 20), 3)
-    assert not cn._all_shadowed(los, his)
+    assert not closed(blocked, (20, 20), 3)
     assert line_of_sight(blocked, (20, 20), (0, 20))
-    assert not cn._in_shadow(los, his, np.array([math.atan2(-20, 0)]))[0]
+    blocked[17, 20] = True
+    blocked[20, 17] = False  # a gap straight behind (the cones across the +-pi cut)
+    assert not closed(blocked, (20, 20), 3)
+    assert line_of_sight(blocked, (20, 20), (20, 0))
 
 
 # ------------------------------------------------------------------------------------------
@@ -448,6 +472,36 @@ def test_real_moving_ai_paths(shared_maps, name):
         assert cell_path_length(critical_nodes(blocked, path, "theta")) < dist
 
 
+@pytest.mark.parametrize("name", ["maze512-1-0", "ht_chantry", "random512-10-0"])
+def test_real_map_paths_match_the_naive_references(shared_maps, name):
+    # The compiled passes (doubling along rays, shadow cut-off) against the plain definitions.
+    folder = shared_maps / "movingai"
+    blocked = load_movingai_blocked(folder / f"{name}.map")
+    lines = (folder / f"{name}.map.scen").read_text().splitlines()[1:]
+    scens = sorted((line.split("\t") for line in lines if line.strip()), key=lambda s: float(s[8]))
+    for s in (scens[len(scens) // 3], scens[(2 * len(scens)) // 3]):
+        start, goal = (int(s[5]), int(s[4])), (int(s[7]), int(s[6]))
+        path, _ = dijkstra_path(blocked, start, goal)
+        assert critical_nodes(blocked, path, "paper").tolist() == \
+            path[naive_paper(blocked, path)].tolist()
+        assert critical_nodes(blocked, path, "farthest").tolist() == \
+            path[naive_farthest(blocked, path)].tolist()
+
+
+def test_ros_map_paths_match_the_naive_references(shared_maps):
+    from biastar_ms_ros.planning.grid import inflate, sample_free_pairs
+    from biastar_ms_ros.planning.map_io import load_map_server_yaml
+
+    grid = load_map_server_yaml(shared_maps / "ros" / "tb3_sandbox.yaml")
+    inflated = inflate(grid, 0.2)
+    for s, g in sample_free_pairs(inflated, 3, seed=4, min_distance_m=3.0):
+        start, goal = grid.world_to_cell(*s[:2]), grid.world_to_cell(*g[:2])
+        path, _ = dijkstra_path(inflated.blocked, start, goal)
+        for method, naive in (("paper", naive_paper), ("farthest", naive_farthest)):
+            assert critical_nodes(inflated.blocked, path, method).tolist() == \
+                path[naive(inflated.blocked, path)].tolist(), method
+
+
 # ----------------------------------------------------------------------------------------------
 # Interruption (cancellation and the planner's time limit reach the critical node stage)
 # ----------------------------------------------------------------------------------------------
@@ -483,6 +537,51 @@ def test_should_stop_interrupts_every_method(method):
     never = critical_nodes(blocked, path, method, should_stop=lambda: False)
     assert never.tolist() == critical_nodes(blocked, path, method).tolist()
     assert len(never) > 2
+
+
+def open_l_path(side: int) -> tuple[np.ndarray, np.ndarray]:
+    """An empty square and an L along two of its sides: the start sees every node, so one
+    anchor holds all the work of the paper's walk (the second leg is not on one ray)."""
+    blocked = np.zeros((side, side), dtype=bool)
+    path = [(0, c) for c in range(side)] + [(r, side - 1) for r in range(1, side)]
+    return blocked, np.array(path, dtype=np.int64)
+
+
+@pytest.mark.parametrize("method", ["paper", "paper_literal"])
+def test_should_stop_is_polled_inside_one_anchor(method):
+    # Issue 16: the deadline was polled only between anchors, and one anchor can hold all the
+    # work (about 1.5e6 cells examined here).
+    blocked, path = open_l_path(1000)
+    calls = []
+
+    def stop_at_third_poll() -> bool:
+        calls.append(1)
+        return len(calls) >= 3
+
+    with pytest.raises(cn.Interrupted):
+        critical_nodes(blocked, path, method, should_stop=stop_at_third_poll)
+    assert len(calls) == 3
+    assert critical_nodes(blocked, path, method).tolist() == [[0, 0], [999, 999]]
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("shape", [(1, 20000), (20, 8000)])
+def test_long_straight_paths_take_memory_linear_in_their_length(method, shape):
+    # Issue 16: a 1 x 20000 corridor asked `paper` for (8192, 8192) int64 arrays (> 5 GB).
+    import tracemalloc
+
+    h, w = shape
+    blocked = np.zeros(shape, dtype=bool)
+    path = np.stack([np.full(w, h // 2), np.arange(w)], axis=1)
+    critical_nodes(blocked, path[:3], method)  # compiled code loaded before measuring
+    tracemalloc.start()
+    try:
+        out = critical_nodes(blocked, path, method)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert out.tolist() == [[h // 2, 0], [h // 2, w - 1]]
+    assert peak < 40 * path.nbytes, peak  # a few copies of the path, nothing quadratic
 
 
 def _serpentine_grid():

@@ -135,26 +135,26 @@ def test_same_cell_and_outside_grid():
 def test_blocked_endpoints_are_not_visible():
     blocked = np.zeros((4, 200), dtype=bool)
     blocked[0, 199] = True
-    assert not line_of_sight(blocked, (0, 0), (0, 199))  # long segment (vectorised branch)
+    assert not line_of_sight(blocked, (0, 0), (0, 199))  # long segment
     assert not line_of_sight(blocked, (0, 199), (0, 0))
     assert not visible_from(blocked, (0, 199), np.array([[0, 0]]))[0]
     assert line_of_sight(blocked, (3, 0), (3, 199))
 
 
 def test_long_segments_match_the_exact_checker():
-    # Long segments take the vectorised branch of line_of_sight.
+    # Long segments (97..299 cells), many through grid vertices.
     rng = np.random.default_rng(21)
     for density in (0.0005, 0.002, 0.01):
         blocked = rng.random((300, 300)) < density
         for _ in range(60):
             a = (int(rng.integers(300)), int(rng.integers(300)))
-            d = int(rng.integers(vis._PY_WALK_MAX + 1, 300))
+            d = int(rng.integers(97, 300))
             b = (int(rng.integers(300)), int(rng.choice([max(a[1] - d, 0), min(a[1] + d, 299)])))
             if rng.random() < 0.3:  # exact diagonals, through many vertices
                 d = min(299 - a[0], 299 - a[1], d)
                 b = (a[0] + d, a[1] + d)
             assert line_of_sight(blocked, a, b) == exact_free(blocked, a, b), (a, b)
-            assert vis._los_numpy(blocked, *a, *b) == vis._los_walk(blocked, *a, *b)
+            assert (vis.walk(blocked, *a, *b) > 0) == exact_free(blocked, a, b)  # the kernel
 
 
 def test_segment_cells_are_an_ordered_connected_supercover():
@@ -193,8 +193,7 @@ def test_line_of_sight_matches_dense_sampling_on_random_grids():
                  int(np.clip(a[1] + d * rng.choice([-1, 1]), 0, w - 1)))
         expected = dense_free(blocked, a, b)
         assert line_of_sight(blocked, a, b) == expected, (a, b)
-        assert vis._los_walk(blocked, *a, *b) == expected
-        assert vis._los_numpy(blocked, *a, *b) == expected
+        assert (vis.walk(blocked, *a, *b) > 0) == expected  # the kernel itself
         assert {tuple(c) for c in segment_cells(a, b).tolist()} == dense_touched(a, b)
 
 

@@ -32,30 +32,30 @@ free (illegal input), the methods keep that raw step rather than invent a new on
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
+from numba import njit
 
 from .grid import cell_path_length
 from .interrupt import Interrupted, StopFn, check_stop
 from .string_pulling import theta_pull
-from .visibility import Cell, line_of_sight, visible_from
+from .visibility import (_weighted_length_kernel, as_blocked, as_cells, as_cost, cells_inside,
+                         walk)
 
 __all__ = ["METHODS", "CriticalStats", "Interrupted", "StopFn", "count_turns", "critical_nodes",
            "critical_stats", "theta_pull"]
 
 METHODS = ("paper", "paper_literal", "farthest", "fixed_point", "theta")
 
-# The paper pass tests this many targets per anchor one by one before switching to windows of
-# visible_from: a window's numpy set-up costs more than the early-exit walks on real paths.
-# 8 -> 128 took benchmarks/bench_critical_nodes.py's 'paper' column from 3.0-3.4 to 0.5-0.7 ms
-# on the ~100-cell paths, 8.7-12.0 to 5.7-5.8 ms on Berlin (282-356 cells), 15-18 to 3.3 ms on
-# random512 (~520 cells) and 14.3 to 5 ms on the 1001-cell maze paths; the mean over 30
-# tb3_sandbox plans (0.2 m radius) went from 1.6 to 0.34 ms.
-_FIRST_WALKS = 128
-# Box radii (cells) of the extra shadow filters in the exact farthest-visible search.
-_SHADOW_RADII = (3, 8, 20, 48)
+#: Work units (cells examined by the walks) a kernel call may spend before it returns to poll
+#: ``should_stop``: a few hundred microseconds of compiled work.
+WORK_BUDGET = 250_000
+#: Relative tolerance of the weighted-length comparison (float noise of two sums of the same
+#: terms); a shortcut within it counts as "not above" the path part it replaces.
+COST_RTOL = 1e-9
 
 
 def count_turns(path: np.ndarray, tol: float = 1e-9) -> int:
@@ -97,37 +97,22 @@ def critical_stats(raw: np.ndarray, critical: np.ndarray, method: str = "") -> C
     """Node counts, lengths and turn counts of ``raw`` and ``critical`` paths (N, 2)."""
     raw = np.asarray(raw).reshape(-1, 2)
     critical = np.asarray(critical).reshape(-1, 2)
-    return CriticalStats(method, len(raw), len(critical), cell_path_length(raw), cell_path_length(critical),
-                         count_turns(raw), count_turns(critical))
+    return CriticalStats(method, len(raw), len(critical), cell_path_length(raw),
+                         cell_path_length(critical), count_turns(raw), count_turns(critical))
+
+
 
 
 # ----------------------------------------------------------------------------------------------
-# Critical node retention
+# Shadow cut-off of the farthest search: when the blocked cells near an anchor cast shadows over
+# every direction, no node beyond that box can be visible from it.
 # ----------------------------------------------------------------------------------------------
-def _first_blocked(blocked: np.ndarray, anchor: Cell, targets: np.ndarray) -> int:
-    """Index of the first target NOT visible from ``anchor`` (len(targets) if all are visible).
-
-    The first ``_FIRST_WALKS`` targets are tested one by one with the early-exit test of
-    :func:`line_of_sight` (a pure Python walk up to ``_PY_WALK_MAX`` cells), then growing
-    windows (16, 32, ...) with :func:`visible_from`, so the cost stays proportional to the
-    part of the path actually walked.
-    """
-    n = len(targets)
-    a = (int(anchor[0]), int(anchor[1]))
-    start = 0
-    while start < min(n, _FIRST_WALKS):
-        if not line_of_sight(blocked, a, (int(targets[start][0]), int(targets[start][1]))):
-            return start
-        start += 1
-    win = 16
-    while start < n:
-        vis = visible_from(blocked, a, targets[start:start + win])
-        bad = np.nonzero(~vis)[0]
-        if bad.size:
-            return start + int(bad[0])
-        start += win
-        win *= 2
-    return n
+#: Box radii (cells, Chebyshev) tried in turn around each anchor.
+SHADOW_RADII = np.array([3, 8, 20, 48], dtype=np.int64)
+#: Gaps narrower than this (radians) in a union of cones are float noise of touching cones, not
+#: real openings: two distinct directions from a cell centre to cell corners on grids up to ~10^4
+#: cells across differ by more than ~1e-8 rad.
+_COVER_TOL = 1e-12
 
 
 def _cone_table(radius: int) -> tuple[np.ndarray, np.ndarray]:
@@ -152,138 +137,252 @@ def _cone_table(radius: int) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-_CONE_RADIUS = 48  # >= max(_SHADOW_RADII)
+_CONE_RADIUS = 48  # >= max(SHADOW_RADII)
 _CONE_LO, _CONE_HI = _cone_table(_CONE_RADIUS)
 
 
-def _shadows(blocked: np.ndarray, anchor: Cell, radius: int) -> tuple[np.ndarray, np.ndarray]:
-    """Angular shadows cast on the centre of ``anchor`` by the blocked cells within ``radius``.
-
-    Uses the cones of :func:`_cone_table` (``radius <= _CONE_RADIUS``). Returns ``(lo, hi)``: cone
-    starts sorted ascending and the RUNNING MAXIMUM of the cone ends in that order, so ``theta``
-    is in the union iff ``theta <= hi[i]`` for the last ``i`` with ``lo[i] <= theta``. A target
-    at Chebyshev distance > ``radius`` whose direction is in a shadow is not visible: the segment
-    meets that closed square (at L-inf distance <= radius + 1/2 from the anchor centre) before it
-    reaches the target centre.
-    """
-    r0, c0 = int(anchor[0]), int(anchor[1])
-    r_lo, c_lo = max(r0 - radius, 0), max(c0 - radius, 0)
-    br, bc = np.nonzero(blocked[r_lo:r0 + radius + 1, c_lo:c0 + radius + 1])
-    br += r_lo - r0 + _CONE_RADIUS
-    bc += c_lo - c0 + _CONE_RADIUS
-    los, his = _CONE_LO[br, bc], _CONE_HI[br, bc]
-    behind = (br == _CONE_RADIUS) & (bc < _CONE_RADIUS)
-    if behind.any():  # the mirrored half of cones across the +-pi cut
-        los = np.concatenate([los, np.full(int(behind.sum()), -math.pi)])
-        his = np.concatenate([his, -_CONE_LO[br[behind], bc[behind]]])
-    order = np.argsort(los)
-    return los[order], np.maximum.accumulate(his[order])
-
-
-# Angle tolerances (radians) of the shadow filters. Two distinct directions from a cell centre to
-# cell centres / cell corners on grids up to ~10^4 cells across differ by more than ~1e-8 rad, so
-# shrinking cones by _SHADOW_EPS never hides a visible target, and gaps narrower than _COVER_TOL
-# in a union of cones are float noise of touching cones, not real openings.
-_SHADOW_EPS = 1e-9
-_COVER_TOL = 1e-12
-
-
-def _in_shadow(los: np.ndarray, his: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    """bool: ``theta`` (radians) inside the union of the cones, each shrunk by _SHADOW_EPS."""
-    if los.size == 0:
-        return np.zeros(theta.shape, dtype=bool)
-    i = np.searchsorted(los, theta - _SHADOW_EPS, side="right") - 1
-    return (i >= 0) & (theta <= his[np.maximum(i, 0)] - _SHADOW_EPS)
-
-
-def _all_shadowed(los: np.ndarray, his: np.ndarray) -> bool:
-    """True if the cones cover every direction (then nothing outside their box is visible)."""
-    if los.size == 0:
+@njit(cache=True, nogil=True)
+def _closed_radius(blocked, r0, c0, radius, cone_lo, cone_hi, work):
+    """True if the blocked cells within Chebyshev ``radius`` of the anchor (r0, c0) shadow every
+    direction (the cones of :func:`_cone_table` cover [-pi, pi]); then a segment from the anchor
+    centre to any cell farther than ``radius`` meets a blocked closed square before it ends.
+    Contract: anchor inside ``blocked``, radius <= _CONE_RADIUS. work[0] += cells scanned."""
+    h, w = blocked.shape
+    rc = cone_lo.shape[0] // 2
+    r_lo, r_hi = max(r0 - radius, 0), min(r0 + radius + 1, h)
+    c_lo, c_hi = max(c0 - radius, 0), min(c0 + radius + 1, w)
+    work[0] += (r_hi - r_lo) * (c_hi - c_lo)
+    m = 0
+    for r in range(r_lo, r_hi):
+        for c in range(c_lo, c_hi):
+            if blocked[r, c]:
+                m += 1 + (r == r0 and c < c0)
+    if m == 0:
         return False
-    return bool(los[0] <= -math.pi + _COVER_TOL and his[-1] >= math.pi - _COVER_TOL
-                and np.all(los[1:] <= his[:-1] + _COVER_TOL))
+    los = np.empty(m)
+    his = np.empty(m)
+    k = 0
+    for r in range(r_lo, r_hi):
+        for c in range(c_lo, c_hi):
+            if blocked[r, c]:
+                i, j = r - r0 + rc, c - c0 + rc
+                los[k] = cone_lo[i, j]
+                his[k] = cone_hi[i, j]
+                k += 1
+                if r == r0 and c < c0:  # straight behind: the mirrored half of the cone
+                    los[k] = -np.pi
+                    his[k] = -cone_lo[i, j]
+                    k += 1
+    order = np.argsort(los)
+    if los[order[0]] > -np.pi + _COVER_TOL:
+        return False
+    reach = his[order[0]]
+    for q in range(1, m):
+        if los[order[q]] > reach + _COVER_TOL:
+            return False
+        reach = max(reach, his[order[q]])
+    return reach >= np.pi - _COVER_TOL
 
 
-class _PathBuckets:
-    """Spatial index of a cell path: which path indices lie within a box (squares of ``size``)."""
-
-    def __init__(self, path: np.ndarray, size: int = 16) -> None:
-        self.path = path
-        self.size = size
-        self.ncols = int(path[:, 1].max()) // size + 1 if len(path) else 1
-        key = (path[:, 0] // size) * self.ncols + path[:, 1] // size
-        self.order = np.argsort(key, kind="stable")  # path indices grouped by square, ascending
-        self.keys = key[self.order]
-
-    def near(self, r0: int, c0: int, radius: int, after: int) -> np.ndarray:
-        """Ascending indices j > ``after`` with Chebyshev distance <= ``radius`` from (r0, c0)."""
-        s = self.size
-        rows = np.arange(max(r0 - radius, 0) // s, (r0 + radius) // s + 1)
-        cols = np.arange(max(c0 - radius, 0) // s, min((c0 + radius) // s, self.ncols - 1) + 1)
-        want = (rows[:, None] * self.ncols + cols[None, :]).ravel()
-        lo = np.searchsorted(self.keys, want, side="left")
-        hi = np.searchsorted(self.keys, want, side="right")
-        idx = np.concatenate([self.order[a:b] for a, b in zip(lo.tolist(), hi.tolist()) if b > a]
-                             or [np.zeros(0, dtype=np.int64)])
-        idx = idx[idx > after]
-        p = self.path[idx]
-        ok = np.maximum(np.abs(p[:, 0] - r0), np.abs(p[:, 1] - c0)) <= radius
-        return np.sort(idx[ok])
-
-
-def _farthest_visible(blocked: np.ndarray, path: np.ndarray, i: int, buckets: _PathBuckets) -> int:
-    """Largest index j > i of a path node visible from node i, or -1 if none is.
-
-    Exact: every later node is considered (visibility is not monotone along a path). Cheap
-    angular filters first drop nodes that are certainly hidden: for growing boxes around the anchor
-    (radius 3, 8, 20, 48 cells) the shadows of the blocked cells in the box rule out farther nodes
-    in their directions, and once the shadows cover the full circle nothing outside the box can be
-    visible, so only the path nodes inside it (from ``buckets``) remain. The rest are tested exactly
-    (early-exit walks from the far end when few, else :func:`visible_from` in batches of 32, 64, ...
-    from the far end, stopping at the first batch with a visible node).
-    """
-    anchor = (int(path[i, 0]), int(path[i, 1]))
-    r0, c0 = anchor
-    shadows = []
-    cand = None
-    for radius in _SHADOW_RADII:
-        los, his = _shadows(blocked, anchor, radius)
-        if _all_shadowed(los, his):
-            cand = buckets.near(r0, c0, radius, i)
-            break
-        shadows.append((radius, los, his))
-        if len(path) - i - 1 <= 32:
-            break
-    if cand is None:
-        cand = np.arange(i + 1, len(path))
-    if len(cand) > 12 and shadows:
-        dr = path[cand, 0] - r0
-        dc = path[cand, 1] - c0
-        cheb = np.maximum(np.abs(dr), np.abs(dc))
-        theta = np.arctan2(dr, dc)
-        hidden = np.zeros(len(cand), dtype=bool)
-        for radius, los, his in shadows:
-            hidden |= (cheb > radius) & _in_shadow(los, his, theta)
-        cand = cand[~hidden]
-    if len(cand) <= 12:  # few left: one early-exit test each beats the vectorised call overhead
-        for j in cand[::-1].tolist():
-            if line_of_sight(blocked, anchor, (int(path[j, 0]), int(path[j, 1]))):
-                return j
-        return -1
-    end, size = len(cand), 32
-    while end > 0:
-        batch = cand[max(0, end - size):end]
-        vis = visible_from(blocked, anchor, path[batch])
-        hits = np.nonzero(vis)[0]
-        if hits.size:
-            return int(batch[hits[-1]])
-        end -= size
-        size *= 2
+@njit(cache=True, nogil=True)
+def _visibility_bound(blocked, r0, c0, radii, cone_lo, cone_hi, work):
+    """Smallest radius of ``radii`` whose box shadows every direction from the anchor, or -1."""
+    for q in range(radii.shape[0]):
+        if _closed_radius(blocked, r0, c0, radii[q], cone_lo, cone_hi, work):
+            return radii[q]
     return -1
 
 
+# ----------------------------------------------------------------------------------------------
+# Kernels. Contract of each (checked by critical_nodes): blocked C-contiguous bool (H, W); path
+# C-contiguous int64 (N, 2), N >= 2, every cell inside blocked; keep int64 (N,); state int64 (4,);
+# with use_cost, cost float64 (H, W) >= 1 and prefix float64 (N,) the weighted length of the path
+# up to each node (prefix[0] = 0). A kernel runs until it is done (returns True) or has spent
+# ``budget`` work units or finished ``max_anchors`` anchors (returns False, state saved).
+# ----------------------------------------------------------------------------------------------
+@njit(cache=True, nogil=True)
+def _shortcut_ok(blocked, path, use_cost, cost, prefix, a, j, work):
+    """Whether the segment path[a] -> path[j] may replace the path part a..j: free, and with a
+    cost grid its weighted length not above that part's. work[0] += the cells examined."""
+    res = walk(blocked, path[a, 0], path[a, 1], path[j, 0], path[j, 1])
+    work[0] += abs(res) + 1
+    if res < 0:
+        return False
+    if not use_cost:
+        return True
+    w = _weighted_length_kernel(cost, path[a, 0], path[a, 1], path[j, 0], path[j, 1])
+    work[0] += abs(path[j, 0] - path[a, 0]) + abs(path[j, 1] - path[a, 1])
+    ref = prefix[j] - prefix[a]
+    return w <= ref + COST_RTOL * max(1.0, ref)
+
+
+@njit(cache=True, nogil=True)
+def _same_step_end(path, a):
+    """Last index e >= a + 1 with path[k] - path[a] == (k - a) * (path[a + 1] - path[a]) for
+    every k in a..e: the nodes on one ray from path[a] at growing distance."""
+    n = path.shape[0]
+    sr = path[a + 1, 0] - path[a, 0]
+    sc = path[a + 1, 1] - path[a, 1]
+    e = a + 1
+    while e + 1 < n and path[e + 1, 0] - path[e, 0] == sr and path[e + 1, 1] - path[e, 1] == sc:
+        e += 1
+    return e
+
+
+@njit(cache=True, nogil=True)
+def _paper_kernel(blocked, path, literal, use_cost, cost, prefix, keep, state, budget,
+                  max_anchors):
+    """The paper's Steps 1-4 (see _paper_indices). state = [anchor, next j, kept, 0].
+
+    Invariant: every node after the anchor and before ``next j`` passes the shortcut test. On a
+    run of nodes along one ray from the anchor the test is monotone (a segment's supercover
+    contains that of any part of it; along a straight run the shortcut and the path part have the
+    same weighted length), so that run is searched by doubling and bisection; the rest one node
+    at a time, as the paper walks.
+    """
+    n = path.shape[0]
+    anchor, j, nk = state[0], state[1], state[2]
+    work = np.zeros(1, dtype=np.int64)
+    anchors = 0
+    while anchor < n - 1:
+        if work[0] >= budget or anchors >= max_anchors:
+            state[0], state[1], state[2] = anchor, j, nk
+            return False
+        ray_end = _same_step_end(path, anchor)
+        found = -1
+        if j <= ray_end:
+            step = 1
+            while j <= ray_end:
+                k = min(j + step - 1, ray_end)
+                if _shortcut_ok(blocked, path, use_cost, cost, prefix, anchor, k, work):
+                    j = k + 1
+                    step *= 2
+                    continue
+                hi = k  # fails; the first failure lies in j..k
+                while j < hi:
+                    mid = (j + hi) // 2
+                    if _shortcut_ok(blocked, path, use_cost, cost, prefix, anchor, mid, work):
+                        j = mid + 1
+                    else:
+                        hi = mid
+                found = hi
+                break
+        while found < 0 and j < n:
+            if _shortcut_ok(blocked, path, use_cost, cost, prefix, anchor, j, work):
+                j += 1
+            else:
+                found = j
+            if found < 0 and work[0] >= budget:
+                state[0], state[1], state[2] = anchor, j, nk
+                return False
+        if found < 0:  # the goal passes from the anchor (Step 4)
+            break
+        prev = found - 1
+        if prev == anchor:  # raw step itself not free (illegal input): keep it as it is
+            prev = found
+        keep[nk] = prev
+        nk += 1
+        if literal and prev != found and found != n - 1:
+            keep[nk] = found
+            nk += 1
+            prev = found
+        anchor = prev
+        j = anchor + 1
+        anchors += 1
+    if keep[nk - 1] != n - 1:
+        keep[nk] = n - 1
+        nk += 1
+    state[0], state[1], state[2] = anchor, j, nk
+    return True
+
+
+@njit(cache=True, nogil=True)
+def _farthest_kernel(blocked, path, use_cost, cost, prefix, max_step, radii, cone_lo, cone_hi,
+                     keep, state, budget, max_anchors):
+    """From each anchor the largest later index whose shortcut passes (all are tested, from the
+    far end: visibility is not monotone along a path). state = [anchor, next j, kept, 0];
+    invariant: every node after ``next j`` fails the test from the anchor.
+
+    Nodes beyond the anchor's shadow bound (:func:`_visibility_bound`) are skipped without a
+    walk; ``max_step`` (the largest Chebyshev step of the path, >= 1) lets the scan jump over
+    the nodes that cannot be back inside the bound yet.
+    """
+    n = path.shape[0]
+    anchor, j, nk = state[0], state[1], state[2]
+    work = np.zeros(1, dtype=np.int64)
+    anchors = 0
+    while anchor < n - 1:
+        if work[0] >= budget or anchors >= max_anchors:
+            state[0], state[1], state[2] = anchor, j, nk
+            return False
+        r0, c0 = path[anchor, 0], path[anchor, 1]
+        bound = _visibility_bound(blocked, r0, c0, radii, cone_lo, cone_hi, work)
+        nxt = -1
+        while j > anchor:
+            if bound >= 0:
+                d = max(abs(path[j, 0] - r0), abs(path[j, 1] - c0))
+                if d > bound:
+                    j -= (d - bound + max_step - 1) // max_step
+                    work[0] += 1
+                    continue
+            if _shortcut_ok(blocked, path, use_cost, cost, prefix, anchor, j, work):
+                nxt = j
+                break
+            j -= 1
+            if work[0] >= budget:
+                state[0], state[1], state[2] = anchor, j, nk
+                return False
+        if nxt < 0:  # no later node passes: the raw step is not free (illegal input), keep it
+            nxt = anchor + 1
+        keep[nk] = nxt
+        nk += 1
+        anchor = nxt
+        j = n - 1
+        anchors += 1
+    state[0], state[1], state[2] = anchor, j, nk
+    return True
+
+
+@njit(cache=True, nogil=True)
+def _polyline_prefix(cost, path, out):
+    """out[k] = weighted length of path[0..k] (segment by segment); contract as the kernels."""
+    out[0] = 0.0
+    for k in range(1, path.shape[0]):
+        out[k] = out[k - 1] + _weighted_length_kernel(cost, path[k - 1, 0], path[k - 1, 1],
+                                                      path[k, 0], path[k, 1])
+
+
+# ----------------------------------------------------------------------------------------------
+# Drivers: validated inputs in, polls between bounded kernel calls
+# ----------------------------------------------------------------------------------------------
+_NO_COST = np.ones((1, 1))
+
+
+def _prefix(cost: np.ndarray | None, path: np.ndarray) -> np.ndarray:
+    """Weighted length of ``path`` up to each node (cells), or a dummy without a cost grid."""
+    if cost is None:
+        return np.zeros(1)
+    out = np.empty(len(path))
+    _polyline_prefix(cost, path, out)
+    return out
+
+
+def _run(kernel, args: tuple, n: int, first_j: int, should_stop: StopFn) -> list[int]:
+    """Drive a resumable kernel: poll ``should_stop`` before each call; calls are bounded by
+    WORK_BUDGET and by an anchor count that doubles from 1 (so a short pass still polls a few
+    times, a long one about once per budget). Returns the kept indices."""
+    keep = np.zeros(n + 1, dtype=np.int64)
+    state = np.array([0, first_j, 1, 0], dtype=np.int64)  # anchor 0, keep[0] = 0
+    max_anchors = 1
+    while True:
+        check_stop(should_stop)
+        if kernel(*args, keep, state, WORK_BUDGET, max_anchors):
+            return keep[:state[2]].tolist()
+        max_anchors = min(2 * max_anchors, 1 << 30)
+
+
 def _paper_indices(blocked: np.ndarray, path: np.ndarray, literal: bool,
-                   should_stop: StopFn = None) -> list[int]:
+                   should_stop: StopFn = None, cost: np.ndarray | None = None) -> list[int]:
     """Indices of critical nodes by the paper's Steps 1-4.
 
     Step 1 walks from the anchor to the following nodes while anchor->node is free. Step 2/3 say
@@ -292,86 +391,94 @@ def _paper_indices(blocked: np.ndarray, path: np.ndarray, literal: bool,
     anchor (the segment anchor->previous is free, anchor->current is not). Also marking the
     current node (``literal=True``) would retain a redundant node per turn and force the raw step
     previous->current into the path, so the result can be longer than necessary; that reading is
-    kept only as ``paper_literal``.
+    kept only as ``paper_literal``. With ``cost``, "free" also requires the segment's weighted
+    length not above that of the path part it replaces.
     """
-    n = len(path)
-    keep = [0]
-    anchor = 0
-    while anchor < n - 1:
-        check_stop(should_stop)
-        j = anchor + 1 + _first_blocked(blocked, tuple(path[anchor]), path[anchor + 1:])
-        if j >= n:  # goal visible from the anchor (Step 4)
-            break
-        prev = j - 1
-        if prev == anchor:  # raw step itself not free (illegal input): keep it as it is
-            prev = j
-        keep.append(prev)
-        if literal and prev != j and j != n - 1:
-            keep.append(j)
-            prev = j
-        anchor = prev
-    if keep[-1] != n - 1:
-        keep.append(n - 1)
-    return keep
+    args = (blocked, path, literal, cost is not None, _NO_COST if cost is None else cost,
+            _prefix(cost, path))
+    return _run(_paper_kernel, args, len(path), 1, should_stop)
 
 
-def _farthest_indices(blocked: np.ndarray, path: np.ndarray,
-                      should_stop: StopFn = None) -> list[int]:
+def _farthest_indices(blocked: np.ndarray, path: np.ndarray, should_stop: StopFn = None,
+                      cost: np.ndarray | None = None) -> list[int]:
     """From each anchor, jump to the farthest later node visible from it (all are tested)."""
-    n = len(path)
-    buckets = _PathBuckets(path)
-    keep = [0]
-    anchor = 0
-    while anchor < n - 1:
-        check_stop(should_stop)
-        far = _farthest_visible(blocked, path, anchor, buckets)
-        j = max(far, anchor + 1)  # far == -1: raw step not free (illegal input), keep it
-        keep.append(j)
-        anchor = j
-    return keep
+    path = np.ascontiguousarray(path)
+    steps = np.abs(np.diff(path, axis=0)).max(initial=1)
+    args = (blocked, path, cost is not None, _NO_COST if cost is None else cost,
+            _prefix(cost, path), max(int(steps), 1), SHADOW_RADII, _CONE_LO, _CONE_HI)
+    return _run(_farthest_kernel, args, len(path), len(path) - 1, should_stop)
 
 
-def _fixed_point(blocked: np.ndarray, path: np.ndarray, should_stop: StopFn = None) -> np.ndarray:
+def _fixed_point(blocked: np.ndarray, path: np.ndarray, should_stop: StopFn = None,
+                 cost: np.ndarray | None = None) -> np.ndarray:
     """Alternate forward and backward ``farthest`` passes until no node is dropped."""
-    cur = path[_farthest_indices(blocked, path, should_stop)]
+    cur = path[_farthest_indices(blocked, path, should_stop, cost)]
     while True:
-        back = cur[::-1]
-        back = back[_farthest_indices(blocked, back, should_stop)][::-1]
-        fwd = back[_farthest_indices(blocked, back, should_stop)]
+        back = np.ascontiguousarray(cur[::-1])
+        back = back[_farthest_indices(blocked, back, should_stop, cost)][::-1]
+        back = np.ascontiguousarray(back)
+        fwd = back[_farthest_indices(blocked, back, should_stop, cost)]
         if len(fwd) >= len(cur):
             return cur if cell_path_length(cur) <= cell_path_length(fwd) else fwd
         cur = fwd
 
 
 def critical_nodes(blocked: np.ndarray, path: np.ndarray, method: str = "paper",
-                   should_stop: StopFn = None) -> np.ndarray:
+                   should_stop: StopFn = None, cost: np.ndarray | None = None) -> np.ndarray:
     """Critical nodes of a cell path (paper Sec. III.B and better variants).
 
-    ``blocked``: bool (H, W). ``path``: int (N, 2) ``(row, col)`` cells, start first. Returns an int
-    array (K, 2) starting with the start and ending with the goal. For ``paper``,
-    ``paper_literal``, ``farthest`` and ``fixed_point`` the rows are a subsequence of ``path``;
-    ``theta`` may return free cells off the raw path. See the module docstring for the methods.
-    ``should_stop``: optional callable polled once per anchor / string-pulling move; when it
-    returns True the pass stops by raising :class:`Interrupted` (the planner's cancellation
-    and time limit: a long maze path takes ~1 s with ``farthest`` / ``theta``).
-    Raises ValueError for an unknown method or a path that is not (N, 2).
+    ``blocked``: bool (H, W). ``path``: int (N, 2) ``(row, col)`` cells inside the grid, start
+    first (consecutive cells are normally 8-neighbours; other steps are kept as they are when
+    they are not free). Returns an int array (K, 2) starting with the start and ending with the
+    goal. For ``paper``, ``paper_literal``, ``farthest`` and ``fixed_point`` the rows are a
+    subsequence of ``path``; ``theta`` may return free cells off the raw path. See the module
+    docstring for the methods.
+
+    ``cost``: optional float (H, W) per-cell cost multipliers m >= 1 (a costmap; None = plain
+    lengths). A shortcut is then taken only where its weighted length
+    (:func:`.visibility.weighted_length`) is not above the weighted length of the path part it
+    replaces (for raw steps, the search's edge cost step_length * (m[u] + m[v]) / 2), so the
+    result is never weighted-longer than the input.
+
+    ``should_stop``: optional callable, polled between bounded units of work (at most
+    ``WORK_BUDGET`` cells examined, a few hundred microseconds); when it returns True the pass
+    stops by raising :class:`Interrupted` (the planner's cancellation and time limit). Memory is
+    linear in the path length.
+
+    Raises ValueError for an unknown method, a path that is not (N, 2) integer cells, a cell
+    outside the grid, or a cost grid of another shape or with values below 1.
     """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; expected one of {METHODS}")
-    path = np.asarray(path)
-    if path.ndim != 2 or path.shape[1] != 2:
-        raise ValueError(f"path must have shape (N, 2), got {path.shape}")
-    path = path.astype(np.int64)
+    arr = np.asarray(path)
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f"path must have shape (N, 2), got {arr.shape}")
+    path = as_cells(arr, "path")
     if len(path) <= 2:
         return path.copy()
-    blocked = np.asarray(blocked, dtype=bool)
+    blocked = as_blocked(blocked)
+    if not cells_inside(blocked.shape, path).all():
+        raise ValueError(f"path leaves the grid {blocked.shape}")
+    if cost is not None:
+        cost = as_cost(cost, blocked.shape)
     if method == "paper":
-        return path[_paper_indices(blocked, path, literal=False, should_stop=should_stop)]
+        return path[_paper_indices(blocked, path, False, should_stop, cost)]
     if method == "paper_literal":
-        return path[_paper_indices(blocked, path, literal=True, should_stop=should_stop)]
+        return path[_paper_indices(blocked, path, True, should_stop, cost)]
     if method == "farthest":
-        return path[_farthest_indices(blocked, path, should_stop)]
+        return path[_farthest_indices(blocked, path, should_stop, cost)]
     if method == "fixed_point":
-        return _fixed_point(blocked, path, should_stop)
-    return theta_pull(blocked, path[_farthest_indices(blocked, path, should_stop)],
-                      should_stop=should_stop)
+        return _fixed_point(blocked, path, should_stop, cost)
+    return theta_pull(blocked, path[_farthest_indices(blocked, path, should_stop, cost)],
+                      should_stop=should_stop, cost=cost)
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel of this stage on a tiny input, with and
+    without a cost grid, so that no plan pays for it. Takes ~0.1-0.3 s with a warm cache."""
+    blocked = np.zeros((4, 4), dtype=bool)
+    blocked[1, 2] = True
+    path = np.array([[0, 0], [0, 1], [1, 1], [2, 2], [2, 3]], dtype=np.int64)
+    for cost in (None, np.ones((4, 4))):
+        for method in METHODS:
+            critical_nodes(blocked, path, method, cost=cost)

@@ -2,17 +2,46 @@
 
 Cells in, cells out: a cell is ``(row, col)``, its centre ``(row + 0.5, col + 0.5)``; lengths are
 in cells. Every segment of the output is line-of-sight free (:mod:`.visibility`) on ``blocked``
-(bool ``(H, W)``, True = not traversable). See :func:`theta_pull`. No ROS imports.
+(bool ``(H, W)``, True = not traversable); with a cost grid no move makes the polyline
+weighted-longer (:func:`.visibility.weighted_length`). See :func:`theta_pull`. No ROS imports.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import numpy as np
 
 from .interrupt import StopFn, check_stop
-from .visibility import Cell, line_of_sight
+from .visibility import _weighted_length_kernel, as_blocked, as_cells, as_cost, cells_inside, walk
+
+Cell = tuple[int, int]
+#: ``ok(old, new)``: whether the polyline ``new`` may replace ``old`` (same end points) under a
+#: cost grid; None without one.
+CostCheck = Callable[[list[Cell], list[Cell]], bool] | None
+
+
+def line_of_sight(blocked: np.ndarray, a: Cell, b: Cell) -> bool:
+    """Exact line of sight on a grid already validated by :func:`theta_pull` (cells inside it
+    by construction: on free segments or checked by the caller)."""
+    return walk(blocked, a[0], a[1], b[0], b[1]) > 0
+
+
+def _cost_check(cost: np.ndarray | None) -> CostCheck:
+    """The weighted-length test of a move on ``cost`` (validated float64 grid), or None."""
+    if cost is None:
+        return None
+
+    def wlen(pts: list[Cell]) -> float:
+        return sum(_weighted_length_kernel(cost, p[0], p[1], q[0], q[1])
+                   for p, q in zip(pts[:-1], pts[1:]))
+
+    def ok(old: list[Cell], new: list[Cell]) -> bool:
+        ref = wlen(old)
+        return wlen(new) <= ref + 1e-9 * max(1.0, ref)
+
+    return ok
 
 
 def _dist(a: Cell, b: Cell) -> float:
@@ -32,12 +61,13 @@ def _cell_at(b: Cell, a: Cell, s: float) -> Cell:
             int(math.floor(b[1] + 0.5 + s * (a[1] - b[1]))))
 
 
-def _cut_corner(blocked: np.ndarray, a: Cell, b: Cell, c: Cell) -> tuple[float, list[Cell]] | None:
+def _cut_corner(blocked: np.ndarray, a: Cell, b: Cell, c: Cell,
+                cost_ok: CostCheck = None) -> tuple[float, list[Cell]] | None:
     """Replace corner ``b`` by ``p`` on segment b->a and ``q`` on b->c with p->q free.
 
     ``p`` and ``q`` are the cells at the same fraction s of both segments; s is bisected for the
     largest cut that keeps a->p, p->q and q->c free. Returns ``(new length of a..c, [p, q])`` for
-    the best shortening cut found, or None.
+    the best shortening cut found (with ``cost_ok``, among cuts it accepts), or None.
     """
     # A tight corner (b touches the obstacle it wraps) cannot be cut: try the smallest cut (about
     # one cell along the shorter segment) first and give up if even that is blocked.
@@ -54,7 +84,8 @@ def _cut_corner(blocked: np.ndarray, a: Cell, b: Cell, c: Cell) -> tuple[float, 
         if (p != a and q != c and p != b and q != b and line_of_sight(blocked, p, q)
                 and line_of_sight(blocked, a, p) and line_of_sight(blocked, q, c)):
             length = _dist(a, p) + _dist(p, q) + _dist(q, c)
-            if length < base - _GAIN and (best is None or length < best[0]):
+            if (length < base - _GAIN and (best is None or length < best[0])
+                    and (cost_ok is None or cost_ok([a, b, c], [a, p, q, c]))):
                 best = (length, [p, q])
             lo = s
         else:
@@ -62,13 +93,15 @@ def _cut_corner(blocked: np.ndarray, a: Cell, b: Cell, c: Cell) -> tuple[float, 
     return best
 
 
-def _slide(blocked: np.ndarray, a: Cell, b: Cell, c: Cell) -> tuple[float, list[Cell]] | None:
+def _slide(blocked: np.ndarray, a: Cell, b: Cell, c: Cell,
+           cost_ok: CostCheck = None) -> tuple[float, list[Cell]] | None:
     """Move ``b`` to the free neighbouring cell that shortens a->b->c most (both segments free)."""
     base = _dist(a, b) + _dist(b, c)
-    return _best_via(blocked, a, c, base, ((b[0] + dr, b[1] + dc) for dr, dc in _NEIGHBOURS))
+    return _best_via(blocked, a, b, c, base, ((b[0] + dr, b[1] + dc) for dr, dc in _NEIGHBOURS),
+                     cost_ok)
 
 
-def _flip(blocked: np.ndarray, a: Cell, b: Cell, c: Cell,
+def _flip(blocked: np.ndarray, a: Cell, b: Cell, c: Cell, cost_ok: CostCheck = None,
           reach: int = 8) -> tuple[float, list[Cell]] | None:
     """Move ``b`` to the other side of an obstacle that blocks a->c (a change of homotopy).
 
@@ -98,13 +131,14 @@ def _flip(blocked: np.ndarray, a: Cell, b: Cell, c: Cell,
                 for sk in (k, -k):
                     yield int(math.floor(mr + sk * nr)), int(math.floor(mc + sk * nc))
 
-    return _best_via(blocked, a, c, base, probes())
+    return _best_via(blocked, a, b, c, base, probes(), cost_ok)
 
 
-def _best_via(blocked: np.ndarray, a: Cell, c: Cell, base: float, cells) -> tuple | None:
+def _best_via(blocked: np.ndarray, a: Cell, b: Cell, c: Cell, base: float, cells,
+              cost_ok: CostCheck = None) -> tuple | None:
     """Among free candidate cells x inside the grid, the one with the shortest a->x->c
-    (shorter than ``base`` by more than the minimum gain) whose two segments are both free:
-    ``(length, [x])``, or None."""
+    (shorter than ``base`` by more than the minimum gain) whose two segments are both free
+    (and that ``cost_ok`` accepts in place of a->b->c): ``(length, [x])``, or None."""
     h, w = blocked.shape
     cands = []
     for x in cells:
@@ -113,13 +147,14 @@ def _best_via(blocked: np.ndarray, a: Cell, c: Cell, base: float, cells) -> tupl
             if length < base - _GAIN:
                 cands.append((length, x))
     for length, x in sorted(cands):
-        if line_of_sight(blocked, a, x) and line_of_sight(blocked, x, c):
+        if (line_of_sight(blocked, a, x) and line_of_sight(blocked, x, c)
+                and (cost_ok is None or cost_ok([a, b, c], [a, x, c]))):
             return length, [x]
     return None
 
 
 def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_passes: int = 100,
-               should_stop: StopFn = None) -> np.ndarray:
+               should_stop: StopFn = None, cost: np.ndarray | None = None) -> np.ndarray:
     """Any-angle string pulling of a polyline of cell centres (cells in, cells out).
 
     ``nodes``: int (K, 2) cells whose consecutive segments are line-of-sight free, e.g. the output
@@ -139,9 +174,16 @@ def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_passes: int = 100,
     The best shortening move (shortest a..c) is applied. ``max_passes`` bounds the sweeps.
     ``should_stop``: see :mod:`.interrupt` (polled before each node is examined);
     raises :class:`~.interrupt.Interrupted` when it returns True.
+    ``cost``: optional float (H, W) cost multipliers >= 1; a move (or a drop) is then taken only
+    if it does not make a..c weighted-longer. Raises ValueError for nodes outside the grid or a
+    cost grid of another shape.
     """
-    blocked = np.asarray(blocked, dtype=bool)
-    pts = [(int(r), int(c)) for r, c in np.asarray(nodes).reshape(-1, 2)]
+    blocked = as_blocked(blocked)
+    nodes = as_cells(np.asarray(nodes).reshape(-1, 2), "nodes")
+    if not cells_inside(blocked.shape, nodes).all():
+        raise ValueError(f"nodes leave the grid {blocked.shape}")
+    cost_ok = _cost_check(None if cost is None else as_cost(cost, blocked.shape))
+    pts = [(int(r), int(c)) for r, c in nodes]
     if len(pts) <= 2:
         return np.array(pts, dtype=np.int64).reshape(-1, 2)
     dirty = [True] * len(pts)
@@ -156,15 +198,16 @@ def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_passes: int = 100,
                 continue
             check_stop(should_stop)
             a, b, c = pts[i - 1], pts[i], pts[i + 1]
-            if line_of_sight(blocked, a, c):
+            if line_of_sight(blocked, a, c) and (cost_ok is None or cost_ok([a, b, c], [a, c])):
                 del pts[i], dirty[i]
                 dirty[i - 1] = True
                 dirty[i] = True
                 i = max(i - 1, 1)
                 budget -= 1
                 continue
-            moves = [m for m in (_cut_corner(blocked, a, b, c), _slide(blocked, a, b, c),
-                                 _flip(blocked, a, b, c)) if m is not None]
+            moves = [m for m in (_cut_corner(blocked, a, b, c, cost_ok),
+                                 _slide(blocked, a, b, c, cost_ok),
+                                 _flip(blocked, a, b, c, cost_ok)) if m is not None]
             if not moves:
                 dirty[i] = False
                 i += 1

@@ -15,27 +15,73 @@ step touches its 2 cells, a diagonal step from (r, c) to (r+1, c+1) passes throu
 handled in exact integer arithmetic (no floating point tolerance).
 
 :func:`segment_cells` lists that supercover, :func:`visible_from` tests one anchor against many
-targets.
+targets, :func:`weighted_length` integrates a per-cell cost multiplier along a segment.
+
+Compiled kernels (numba, nopython) do the walks; they do not check array bounds, so the Python
+wrappers here validate their inputs first (:func:`as_blocked`, endpoints inside the grid). Other
+modules' kernels call :func:`walk` directly on arrays they have validated the same way.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 Cell = tuple[int, int]
 
-# Segments whose Chebyshev length is at most this use the pure Python walk (early exit, no numpy
-# call overhead); longer ones use the vectorised version, whose fixed cost (~20 numpy calls) equals
-# a walk of roughly 100-150 cells (measured with benchmarks/bench_critical_nodes.py).
-_PY_WALK_MAX = 96
+
+# ----------------------------------------------------------------------------------------------
+# Input validation (the contract of every kernel below)
+# ----------------------------------------------------------------------------------------------
+def as_blocked(blocked: np.ndarray) -> np.ndarray:
+    """``blocked`` as a C-contiguous bool (H, W) array (no copy when it already is one).
+
+    Raises ValueError for anything that is not two-dimensional.
+    """
+    arr = np.ascontiguousarray(blocked, dtype=np.bool_)
+    if arr.ndim != 2:
+        raise ValueError(f"blocked must be a 2-D grid, got shape {arr.shape}")
+    return arr
+
+
+def as_cells(cells: np.ndarray, what: str = "cells") -> np.ndarray:
+    """``cells`` as a C-contiguous int64 (N, 2) array of ``(row, col)``.
+
+    Raises ValueError for another shape or for non-integer values.
+    """
+    arr = np.asarray(cells)
+    if arr.size == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f"{what} must have shape (N, 2), got {arr.shape}")
+    if not np.issubdtype(arr.dtype, np.integer):
+        if not np.isfinite(arr).all() or (arr != np.round(arr)).any():
+            raise ValueError(f"{what} must be integer cells")
+    return np.ascontiguousarray(arr, dtype=np.int64)
+
+
+def cells_inside(shape: tuple[int, int], cells: np.ndarray) -> np.ndarray:
+    """bool (N,): which ``(row, col)`` of ``cells`` (N, 2) lie inside a grid of ``shape``."""
+    return ((cells[:, 0] >= 0) & (cells[:, 0] < shape[0])
+            & (cells[:, 1] >= 0) & (cells[:, 1] < shape[1]))
 
 
 def _inside(shape: tuple[int, int], r: int, c: int) -> bool:
     return 0 <= r < shape[0] and 0 <= c < shape[1]
 
 
-def _los_walk(blocked: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> bool:
-    """Exact supercover walk in pure Python (early exit). Endpoints must be inside the grid.
+# ----------------------------------------------------------------------------------------------
+# Kernels
+# ----------------------------------------------------------------------------------------------
+@njit(cache=True, nogil=True)
+def walk(blocked: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> int:
+    """Exact supercover walk from centre (r0, c0) to centre (r1, c1), early exit.
+
+    Contract: ``blocked`` C-contiguous bool (H, W); both endpoints inside it (not checked).
+    Returns the number k >= 1 of cells examined, positive if the segment is free and negative
+    (-k) at the first blocked cell: the sign is the answer, the magnitude the work done.
 
     Crossing parameters are compared as integers: along the segment from centre a to centre b,
     the k-th row line is crossed at t = (2k-1) / (2|dr|) and the m-th column line at
@@ -43,88 +89,103 @@ def _los_walk(blocked: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> bool:
     Equal keys mean the segment goes through a grid vertex (all 4 cells around it count).
     """
     if blocked[r0, c0]:
-        return False
-    dr, dc = r1 - r0, c1 - c0
+        return -1
+    dr = r1 - r0
+    dc = c1 - c0
     sr = 1 if dr > 0 else -1
     sc = 1 if dc > 0 else -1
-    nr, nc = abs(dr), abs(dc)
-    key_r, key_c = nc, nr  # keys of the first row / column crossing
-    step_r, step_c = 2 * nc, 2 * nr
-    r, c = r0, c0
-    while nr or nc:
-        if nr and (not nc or key_r < key_c):
+    nr = abs(dr)
+    nc = abs(dc)
+    key_r = nc  # keys of the first row / column crossing
+    key_c = nr
+    step_r = 2 * nc
+    step_c = 2 * nr
+    r = r0
+    c = c0
+    k = 1
+    while nr > 0 or nc > 0:
+        if nr > 0 and (nc == 0 or key_r < key_c):
             r += sr
             key_r += step_r
             nr -= 1
-        elif nc and (not nr or key_c < key_r):
+        elif nc > 0 and (nr == 0 or key_c < key_r):
             c += sc
             key_c += step_c
             nc -= 1
         else:  # through a grid vertex: both side cells are touched
+            k += 2
             if blocked[r + sr, c] or blocked[r, c + sc]:
-                return False
+                return -k
             r += sr
             c += sc
             key_r += step_r
             key_c += step_c
             nr -= 1
             nc -= 1
+        k += 1
         if blocked[r, c]:
-            return False
-    return True
+            return -k
+    return k
 
 
-def _crossing_cells(r0: int, c0: int, dr: np.ndarray, dc: np.ndarray, k: np.ndarray):
-    """Cells touched where segments from centre (r0, c0) cross their k-th ROW grid line.
+@njit(cache=True, nogil=True)
+def _visible_from_kernel(blocked: np.ndarray, r0: int, c0: int, targets: np.ndarray,
+                         out: np.ndarray) -> None:
+    """out[i] = segment (r0, c0) -> targets[i] is free. Contract: every cell inside ``blocked``."""
+    for i in range(targets.shape[0]):
+        out[i] = walk(blocked, r0, c0, targets[i, 0], targets[i, 1]) > 0
 
-    ``dr``, ``dc`` (A, 1) int offsets to the target cells, ``k`` (K,) or (A, K) crossing indices
-    (1 based, <= |dr|; callers clamp or mask the rest). The crossing point lies between rows rb
-    and ra; its column coordinate is x = Nx / (2|dr|) with Nx = (2 c0 + 1)|dr| + dc (2k - 1).
-    If x is an integer the point is a grid vertex and columns x-1 and x are both touched.
-    Returns (rb, ra, col, exact). For column crossings call with rows and columns swapped.
+
+@njit(cache=True, nogil=True)
+def _weighted_length_kernel(cost: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> float:
+    """Integral of ``cost`` along the segment between the centres (r0, c0) and (r1, c1), cells.
+
+    Contract: ``cost`` C-contiguous float64 (H, W); both endpoints inside it. The segment is cut
+    at every grid line it crosses; each piece lies in one cell (a piece's midpoint decides which),
+    and contributes its length times that cell's cost. Cells touched only at a vertex hold a
+    piece of length zero and contribute nothing.
     """
-    adr = np.abs(dr)
-    sr = np.where(dr >= 0, 1, -1)  # dr == 0: keeps masked garbage indices in range
-    den = np.maximum(2 * adr, 1)
-    num = (2 * c0 + 1) * adr + dc * (2 * k - 1)
-    col = num // den
-    exact = (num % den) == 0
-    rb = r0 + sr * (k - 1)
-    ra = rb + sr
-    return rb, ra, col, exact
+    dr = float(r1 - r0)
+    dc = float(c1 - c0)
+    length = math.sqrt(dr * dr + dc * dc)
+    if length == 0.0:
+        return 0.0
+    nr = abs(r1 - r0)
+    nc = abs(c1 - c0)
+    # crossing parameters t = (2k - 1) / (2 n) of the row and column lines, merged in order
+    total = 0.0
+    t_prev = 0.0
+    i = 1
+    j = 1
+    while True:
+        tr = (2.0 * i - 1.0) / (2.0 * nr) if i <= nr else 2.0
+        tc = (2.0 * j - 1.0) / (2.0 * nc) if j <= nc else 2.0
+        # exact integer comparison of the two crossing parameters
+        if i <= nr and (j > nc or (2 * i - 1) * nc <= (2 * j - 1) * nr):
+            t = tr
+            if j <= nc and (2 * i - 1) * nc == (2 * j - 1) * nr:
+                j += 1  # a vertex: both lines at once
+            i += 1
+        elif j <= nc:
+            t = tc
+            j += 1
+        else:
+            t = 1.0
+        if t > 1.0:
+            t = 1.0
+        tm = 0.5 * (t_prev + t)
+        rr = int(math.floor(r0 + 0.5 + tm * dr))
+        cc = int(math.floor(c0 + 0.5 + tm * dc))
+        total += (t - t_prev) * length * cost[rr, cc]
+        t_prev = t
+        if t >= 1.0:
+            break
+    return total
 
 
-def _los_numpy(blocked: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> bool:
-    """Vectorised exact test for one segment (all crossing cells at once), Python int inputs.
-
-    Row line k (k = 1..|dr|) is crossed between rows r0 + sr (k-1) and r0 + sr k at column
-    coordinate x = ((2 c0 + 1)|dr| + dc (2k - 1)) / (2|dr|); an integer x is a grid vertex, whose
-    4 cells are checked here (a vertex is also a column crossing, so the column pass below only
-    needs the 2 cells beside each crossing).
-    """
-    if blocked[r0, c0] or blocked[r1, c1]:
-        return False
-    dr, dc = r1 - r0, c1 - c0
-    if dr:
-        adr, sr = abs(dr), (1 if dr > 0 else -1)
-        col, rem = np.divmod((2 * c0 + 1) * adr + dc * np.arange(1, 2 * adr, 2), 2 * adr)
-        rows = np.arange(r0, r0 + sr * (adr + 1), sr)  # rows r0 .. r1
-        if blocked[rows[:-1], col].any() or blocked[rows[1:], col].any():
-            return False
-        ex = rem == 0
-        if ex.any():
-            cm = col[ex] - 1
-            if blocked[rows[:-1][ex], cm].any() or blocked[rows[1:][ex], cm].any():
-                return False
-    if dc:
-        adc, sc = abs(dc), (1 if dc > 0 else -1)
-        row = ((2 * r0 + 1) * adc + dr * np.arange(1, 2 * adc, 2)) // (2 * adc)
-        cols = np.arange(c0, c0 + sc * (adc + 1), sc)
-        if blocked[row, cols[:-1]].any() or blocked[row, cols[1:]].any():
-            return False
-    return True
-
-
+# ----------------------------------------------------------------------------------------------
+# Public API
+# ----------------------------------------------------------------------------------------------
 def line_of_sight(blocked: np.ndarray, a: Cell, b: Cell) -> bool:
     """True if the straight segment between the centres of cells ``a`` and ``b`` is free.
 
@@ -133,14 +194,13 @@ def line_of_sight(blocked: np.ndarray, a: Cell, b: Cell) -> bool:
     along an edge of) is free, see the module docstring. Endpoints outside the grid give False;
     ``a == b`` is free iff that cell is free.
     """
+    blocked = as_blocked(blocked)
     r0, c0 = int(a[0]), int(a[1])
     r1, c1 = int(b[0]), int(b[1])
     shape = blocked.shape
     if not (_inside(shape, r0, c0) and _inside(shape, r1, c1)):
         return False
-    if max(abs(r1 - r0), abs(c1 - c0)) <= _PY_WALK_MAX:
-        return _los_walk(blocked, r0, c0, r1, c1)
-    return _los_numpy(blocked, r0, c0, r1, c1)
+    return walk(blocked, r0, c0, r1, c1) > 0
 
 
 def segment_cells(a: Cell, b: Cell) -> np.ndarray:
@@ -175,45 +235,51 @@ def segment_cells(a: Cell, b: Cell) -> np.ndarray:
 def visible_from(blocked: np.ndarray, anchor: Cell, targets: np.ndarray) -> np.ndarray:
     """Line of sight from one cell centre to many: bool (M,) for ``targets`` int (M, 2).
 
-    Same exact test as :func:`line_of_sight`, vectorised over targets. The crossings of all targets
-    are examined in growing chunks (2, 4, 8, ... crossings), and a target drops out at the first
-    chunk that touches a blocked cell, so blocked segments cost little even when they are long.
+    Same exact test as :func:`line_of_sight` for each target (targets outside the grid, or an
+    anchor outside it or blocked, give False). Work is one early-exit walk per target.
     """
-    targets = np.asarray(targets, dtype=np.int64).reshape(-1, 2)
-    blocked = np.asarray(blocked, dtype=bool)
-    out = np.zeros(len(targets), dtype=bool)
-    h, w = blocked.shape
+    blocked = as_blocked(blocked)
+    targets = as_cells(np.asarray(targets).reshape(-1, 2), "targets")
+    out = np.zeros(len(targets), dtype=np.bool_)
     r0, c0 = int(anchor[0]), int(anchor[1])
     if not _inside(blocked.shape, r0, c0) or blocked[r0, c0] or len(targets) == 0:
         return out
-    tr, tc = targets[:, 0], targets[:, 1]
-    ok = (tr >= 0) & (tr < h) & (tc >= 0) & (tc < w)
-    idx = np.nonzero(ok)[0]
-    idx = idx[~blocked[tr[idx], tc[idx]]]
-    dr = (tr[idx] - r0)[:, None]
-    dc = (tc[idx] - c0)[:, None]
-    adr, adc = np.abs(dr), np.abs(dc)
-    nmax = np.maximum(adr, adc)[:, 0]
-    k0, chunk = 1, 2
-    has_r, has_c = (adr > 0)[:, 0], (adc > 0)[:, 0]
-    while idx.size:
-        k = np.arange(k0, k0 + chunk)[None, :]
-        # Row crossings k..k+chunk-1, clamped to the last real crossing (repeats are harmless).
-        # Targets without row crossings get in-range garbage indices and are masked by has_r.
-        rb, ra, col, ex = _crossing_cells(r0, c0, dr, dc, np.minimum(k, adr))
-        colm = col - (ex & has_r[:, None])
-        t = blocked[rb, col] | blocked[ra, col] | blocked[rb, colm] | blocked[ra, colm]
-        hit = t.any(axis=1) & has_r
-        # Column crossings; a grid vertex is also a row crossing, so its 4 cells are done above.
-        cb, ca, row, _ = _crossing_cells(c0, r0, dc, dr, np.minimum(k, adc))
-        t = blocked[row, cb] | blocked[row, ca]
-        hit |= t.any(axis=1) & has_c
-        done = ~hit & (nmax < k0 + chunk)
-        out[idx[done]] = True
-        keep = ~hit & ~done
-        if not keep.all():
-            idx, dr, dc, adr, adc = idx[keep], dr[keep], dc[keep], adr[keep], adc[keep]
-            nmax, has_r, has_c = nmax[keep], has_r[keep], has_c[keep]
-        k0 += chunk
-        chunk *= 2
+    ok = cells_inside(blocked.shape, targets)
+    if ok.all():
+        _visible_from_kernel(blocked, r0, c0, targets, out)
+        return out
+    inner = np.zeros(int(ok.sum()), dtype=np.bool_)
+    _visible_from_kernel(blocked, r0, c0, np.ascontiguousarray(targets[ok]), inner)
+    out[ok] = inner
     return out
+
+
+def as_cost(cost: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """A cost multiplier grid as C-contiguous float64 of ``shape``, every value finite and >= 1.
+
+    Raises ValueError otherwise (a multiplier below 1 would make shortcuts look cheaper than
+    the search's own edges and break the length bound of critical node retention).
+    """
+    arr = np.ascontiguousarray(cost, dtype=np.float64)
+    if arr.shape != tuple(shape):
+        raise ValueError(f"cost must have the grid's shape {tuple(shape)}, got {arr.shape}")
+    if arr.size and not (np.isfinite(arr).all() and arr.min() >= 1.0):
+        raise ValueError("cost multipliers must be finite and >= 1")
+    return arr
+
+
+def weighted_length(cost: np.ndarray, a: Cell, b: Cell) -> float:
+    """Weighted length (cells) of the segment between the centres of ``a`` and ``b``.
+
+    ``cost``: float (H, W) per-cell multipliers m >= 1. The weighted length is the integral of m
+    along the segment: the length of the segment inside each cell of its supercover times m of
+    that cell (cells touched only at a grid vertex contain none of its length). With m = 1
+    everywhere it is the Euclidean length. For one 8-connected step it is
+    ``step_length * (m[a] + m[b]) / 2``, the search's edge cost. Raises ValueError for an
+    endpoint outside the grid.
+    """
+    cost = as_cost(cost, np.shape(cost))
+    r0, c0, r1, c1 = int(a[0]), int(a[1]), int(b[0]), int(b[1])
+    if not (_inside(cost.shape, r0, c0) and _inside(cost.shape, r1, c1)):
+        raise ValueError(f"segment {a} -> {b} leaves the grid {cost.shape}")
+    return float(_weighted_length_kernel(cost, r0, c0, r1, c1))
