@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -24,14 +25,16 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from biastar_ms_ros.planning import min_snap as ms
 from biastar_ms_ros.planning.grid import GridMap, inflate
 from biastar_ms_ros.planning.map_io import save_map_server_yaml
 from biastar_ms_ros.planning.paper_maps import demo_scenario
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig
+from biastar_ms_ros.planning.smoothing.osqp_backend import QpBackend, default_backend, using_backend
+from biastar_ms_ros.planning.smoothing.qp import MinSnapError
 from biastar_ms_ros.ros import conversions as conv
 from biastar_ms_ros.ros.map_publisher import MapPublisher
-from biastar_ms_ros.ros.planner_node import LATCHED_QOS, PlannerNode
+from biastar_ms_ros.ros.planner_node import PlannerNode
+from biastar_ms_ros.ros.qos import LATCHED_QOS
 from test_planner_node import Harness, kv, room_map
 
 PLAN_TOPICS = {"raw": Path, "critical": Path, "smoothed": Path,
@@ -77,7 +80,7 @@ def test_map_publisher_restarted_with_a_different_map(rclpy_context, executor, s
     plan_ok(h, start, goal)
 
     destroy(executor, pub_a)  # the map server goes away: the planner keeps its map
-    h.spin(lambda: False, 0.2)
+    assert h.spin(lambda: planner.count_publishers("map") == 1)  # only the harness's left
     plan_ok(h, start, goal)
     assert len(h.diags("map")) == 1
 
@@ -90,13 +93,13 @@ def test_map_publisher_restarted_with_a_different_map(rclpy_context, executor, s
     d = h.wait_diags(2, "map")[1]
     assert d.message == "ok"
     assert (kv(d)["width"], kv(d)["height"], kv(d)["resolution"]) == ("60", "30", "0.2")
-    assert np.array_equal(planner._grid.data, b.data)
+    assert np.array_equal(planner.grid.data, b.data)
     # (11, 2) m is outside the 8 x 8 m demo map but inside map B, behind its wall.
     s_b, g_b = b.cell_to_world(2, 5), b.cell_to_world(2, 55)
     assert demo.world_to_cell(*g_b) is None
     plan_ok(h, (*s_b, 0.0), (*g_b, 0.0))
     pts = conv.path_to_array(h.got["smoothed"][-1])[:, :2]
-    assert inflate(b, planner._config.robot_radius_m).points_free(pts).all()
+    assert inflate(b, planner.config.robot_radius_m).points_free(pts).all()
     assert b.world_to_grid(pts)[:, 0].max() > 20  # around the top of B's wall
 
 
@@ -109,8 +112,8 @@ def test_planner_restarted_gets_the_latched_map(rclpy_context, executor, spin):
     executor.remove_node(h.node)
     h.node.destroy_node()
     second, h2 = start_nodes(rclpy_context, executor, spin)  # the map is not re-published
-    assert h2.spin(lambda: second._grid is not None)
-    assert np.array_equal(second._grid.data, demo.data)
+    assert h2.spin(lambda: second.grid is not None)
+    assert np.array_equal(second.grid.data, demo.data)
     plan_ok(h2, start, goal)
 
 
@@ -166,19 +169,27 @@ def test_late_subscriber_gets_latched_map_and_last_plan(rclpy_context, executor,
 
 # ============================================================================ smoother faults
 @pytest.fixture
-def osqp_not_converging(monkeypatch):
+def osqp_not_converging():
     """OSQP stops after one ADMM iteration without polishing: status 'maximum iterations
-    reached', which the minimum snap solver must not accept."""
-    monkeypatch.setitem(ms._DEFAULT_OSQP_SETTINGS, "max_iter", 1)
-    monkeypatch.setitem(ms._DEFAULT_OSQP_SETTINGS, "polishing", False)
+    reached', which the minimum snap solver must not accept.  Installed as the default
+    solver backend (the node builds its own planner)."""
+    settings = dict(default_backend().osqp_defaults, max_iter=1, polishing=False)
+    with using_backend(replace(default_backend(), osqp_defaults=settings)) as backend:
+        yield backend
+
+
+class KktFailing(QpBackend):
+    """The backend with a KKT solve that always fails."""
+
+    def solve_kkt(self, problem, points, durations):
+        raise MinSnapError("KKT solve failed: forced singular matrix (test)")
 
 
 @pytest.fixture
-def kkt_failing(monkeypatch):
-    def singular(*args, **kwargs):
-        raise ms.MinSnapError("KKT solve failed: forced singular matrix (test)")
-
-    monkeypatch.setattr(ms, "_solve_kkt", singular)
+def kkt_failing():
+    """The default backend (with the OSQP settings a fixture before set) whose KKT fails."""
+    with using_backend(KktFailing(osqp_defaults=dict(default_backend().osqp_defaults))) as backend:
+        yield backend
 
 
 def room_plan() -> tuple:
