@@ -14,7 +14,8 @@ from typing import Callable
 import numpy as np
 
 from .interrupt import StopFn, check_stop
-from .visibility import _weighted_length_kernel, as_blocked, as_cells, as_cost, cells_inside, walk
+from .visibility import (_weighted_length_kernel, as_blocked, as_cells, as_cost, cells_inside,
+                         walk)
 
 Cell = tuple[int, int]
 #: ``ok(old, new)``: whether the polyline ``new`` may replace ``old`` (same end points) under a
