@@ -24,6 +24,15 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED_MAPS = Path(os.environ.get("BIASTAR_SHARED_MAPS", REPO_ROOT.parent / "shared" / "maps"))
 
 
+@pytest.fixture(scope="session", autouse=True)
+def compiled_kernels() -> float:
+    """Compile (or load from numba's cache) every kernel once before the first test, as the
+    node and the CLI do before they say ready: otherwise the first plan of a cold run (a
+    fresh clone, the NUMBA_BOUNDSCHECK pass) spends its time limit compiling."""
+    from biastar_ms_ros.planning.warmup import warm_up
+    return warm_up()
+
+
 @pytest.fixture(scope="session")
 def shared_maps() -> Path:
     """Folder of the real maps (``../shared/maps``); skips where it is absent."""

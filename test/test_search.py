@@ -600,3 +600,34 @@ def test_parent_move_pruning_changes_nothing_in_bidirectional_searches(case) -> 
         a, b = search(sg, start, goal, **kw), search(plain, start, goal, **kw)
         assert (a.status, a.expanded, a.meeting_cell, a.path.tolist()) == \
             (b.status, b.expanded, b.meeting_cell, b.path.tolist()), kw
+
+
+# ---------------------------------------------------------------------------------------------
+# Landmark set-up bounds (issue 16: landmarks=64 on a 1000 x 1000 map took 19 s and 788 MB)
+# ---------------------------------------------------------------------------------------------
+def test_landmarks_above_the_memory_cap_are_invalid_input() -> None:
+    from biastar_ms_ros.planning.grid import GridMap
+    from biastar_ms_ros.planning.planner import Planner, PlannerConfig
+    from biastar_ms_ros.planning.search.landmarks import LANDMARK_MEMORY_CAP_BYTES
+    sg = SearchGrid.from_blocked(np.zeros((1000, 1000), bool))
+    res = search(sg, (0, 0), (999, 999), landmarks=64)
+    assert res.status == "invalid_input"
+    assert "landmarks=64" in res.message and "MiB" in res.message and "at most 33" in res.message
+    assert len(sg._landmarks) == 0  # rejected before any set-up
+    assert 33 * 8 * sg.size <= LANDMARK_MEMORY_CAP_BYTES < 34 * 8 * sg.size
+    with pytest.raises(ValueError, match="landmarks=64"):
+        sg.landmark_distances(64)
+    grid = GridMap(width=1000, height=1000, resolution=0.05)
+    plan = Planner(PlannerConfig(landmarks=64, robot_radius_m=0.0)).plan(grid, (1, 1), (40, 40))
+    assert plan.status == "invalid_input" and "landmarks=64" in plan.message
+
+
+def test_landmark_setup_honours_the_time_limit_and_cancel() -> None:
+    sg = SearchGrid.from_blocked(np.zeros((600, 600), bool))
+    res = search(sg, (0, 0), (599, 599), landmarks=8, time_limit_s=0.001)
+    assert res.status == "timeout" and "landmark set-up" in res.message
+    res = search(sg, (0, 0), (599, 599), landmarks=8, cancel=lambda: True)
+    assert res.status == "cancelled" and "landmark set-up" in res.message
+    assert all(np.isinf(ws.g).all() for ws in sg._pool)  # buffers reset after the interruption
+    res = search(sg, (0, 0), (599, 599), algorithm="astar", heuristic="none", landmarks=2)
+    assert res.status == "ok" and res.length_cells == pytest.approx(599 * SQRT2)
