@@ -270,3 +270,68 @@ def test_huge_and_non_finite_points_are_outside_without_warnings():
         warnings.simplefilter("error")
         for x, y in ((1e308, 0.0), (-1e308, 1e308), (math.inf, 0.0), (math.nan, 0.0)):
             assert g.world_to_cell(x, y) is None
+
+
+# ============================================================ compiled collision check, clearance
+@pytest.mark.parametrize("resolution, origin", [(0.05, (-12.35, -10.0, 0.0)), (0.1, (2.0, 3.0, 1.0)),
+                                                (0.03, (0.0, 0.0, -2.5)), (1.0, (0.0, 0.0, 0.0))])
+def test_points_free_is_world_to_cells_and_blocked(resolution, origin):
+    # The compiled check against the definition: the cell world_to_cells gives, inside and free;
+    # decimal borders, points just off them, far outside and non-finite points included.
+    rng = np.random.default_rng(2)
+    data = np.where(rng.random((40, 30)) < 0.3, 100, 0).astype(np.int8)
+    g = make_grid(data, resolution, origin)
+    ig = inflate(g, 0.0)
+    k = np.arange(-2, 33)
+    borders = g.grid_to_world(np.stack([np.repeat(np.arange(-2, 43), len(k)),
+                                        np.tile(k, 45)], axis=1))
+    pts = np.vstack([borders, borders + 1e-9, borders - 1e-9,
+                     g.grid_to_world(rng.uniform(-3, 43, (3000, 2))),
+                     [[np.nan, 0.0], [0.0, np.inf], [-np.inf, np.nan], [1e308, -1e308]]])
+    cells, inside = g.world_to_cells(pts)
+    expected = inside & ~ig.blocked[cells[:, 0], cells[:, 1]]
+    assert ig.points_free(pts).tolist() == expected.tolist()
+    assert expected.any() and (~expected).any()
+    assert ig.points_free(np.zeros((0, 2))).shape == (0,)
+    with pytest.raises(ValueError):
+        ig.points_free(np.zeros((3, 3)))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_local_clearance_equals_the_full_distance_transform(seed, monkeypatch):
+    from scipy import ndimage
+
+    from biastar_ms_ros.planning import grid as grid_mod
+
+    # small tiles and margins, so windows grow and tiles meet on these small maps
+    monkeypatch.setattr(grid_mod, "_CLEARANCE_TILE", 5)
+    monkeypatch.setattr(grid_mod, "_CLEARANCE_MARGIN", 1)
+    rng = np.random.default_rng(seed)
+    h, w = int(rng.integers(1, 50)), int(rng.integers(1, 50))
+    density = [0.0005, 0.01, 0.1, 0.5, 1.0, 0.002][seed]
+    occ = rng.random((h, w)) < density
+    if seed == 5:
+        occ[:] = False
+        occ[h - 1, w - 1] = True  # one far obstacle: windows grow up to the whole map
+    cells = np.argwhere(np.ones((h, w), dtype=bool))
+    got = grid_mod.local_clearance_cells(occ, cells).reshape(h, w)
+    if not occ.any():
+        assert np.isinf(got).all()
+    else:
+        assert np.array_equal(got, ndimage.distance_transform_edt(~occ))
+    some = cells[rng.integers(len(cells), size=7)]  # a few scattered cells
+    assert np.array_equal(grid_mod.local_clearance_cells(occ, some), got[some[:, 0], some[:, 1]])
+
+
+def test_clearance_m_is_local_and_matches_distance_m():
+    rng = np.random.default_rng(4)
+    data = np.where(rng.random((60, 80)) < 0.02, 100, 0).astype(np.int8)
+    g = make_grid(data, 0.05, (-1.0, 2.0, 0.3))
+    pts = g.grid_to_world(rng.uniform(-2, 82, (500, 2)))
+    local = inflate(g, 0.1)
+    got = local.clearance_m(pts)
+    assert local._distance_m is None  # the full field was not computed
+    full = inflate(g, 0.1).distance_m  # the full-map transform, as before
+    cells, inside = g.world_to_cells(pts)
+    assert np.array_equal(got, np.where(inside, full[cells[:, 0], cells[:, 1]], 0.0))
+    assert inside.any() and (~inside).any()

@@ -23,6 +23,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 
 #: Occupancy value above or at which a known cell counts as an obstacle
@@ -312,15 +313,38 @@ class InflatedGrid:
         return bool(la != 0 and la == self.labels[b[0], b[1]])
 
     def points_free(self, xy: np.ndarray) -> np.ndarray:
-        """World points ``(N, 2)`` metres -> bool ``(N,)``: inside the map and not blocked."""
-        cells, inside = self.grid.world_to_cells(xy)
-        return inside & ~self.blocked[cells[:, 0], cells[:, 1]]
+        """World points ``(N, 2)`` metres -> bool ``(N,)``: inside the map and not blocked.
+
+        The cell of a point is :meth:`GridMap.world_to_cells`'s (same arithmetic, with
+        :data:`BORDER_TOLERANCE_M`), computed in one compiled pass; NaN or infinite points are
+        not free.
+        """
+        xy = _as_points(xy)
+        out = np.empty(len(xy), dtype=np.bool_)
+        g = self.grid
+        _points_free_kernel(_c_bool(self.blocked), xy, g.origin_x, g.origin_y, g._cos, g._sin,
+                            g.resolution, BORDER_TOLERANCE_M / g.resolution, out)
+        return out
 
     def clearance_m(self, xy: np.ndarray) -> np.ndarray:
         """Distance (metres) from the cell of each world point to the nearest obstacle
-        cell centre; 0 outside the map."""
+        cell centre; 0 outside the map, ``inf`` on a map without obstacles.
+
+        Exact, and local: the distance field of :attr:`distance_m` is used when it already
+        exists, else a distance transform of windows around the query cells only
+        (:func:`local_clearance_cells`), so a metric on a large map costs about the area
+        around the path, not the map.
+        """
         cells, inside = self.grid.world_to_cells(xy)
-        return np.where(inside, self.distance_m[cells[:, 0], cells[:, 1]], 0.0)
+        out = np.zeros(len(cells))
+        if not inside.any():
+            return out
+        if self._distance_m is not None:
+            d = self._distance_m[cells[inside, 0], cells[inside, 1]]
+        else:
+            d = local_clearance_cells(self.occupied, cells[inside]) * self.grid.resolution
+        out[inside] = d
+        return out
 
     def nearest_free(self, cell: tuple[int, int], max_distance_m: float,
                      label: int | None = None) -> tuple[int, int] | None:
@@ -347,6 +371,102 @@ class InflatedGrid:
         if d2[i] > limit:
             return None
         return int(rr[i] + r_lo), int(cc[i] + c_lo)
+
+
+def _as_points(xy: np.ndarray) -> np.ndarray:
+    """World points as C-contiguous float64 (N, 2); ValueError for another shape."""
+    arr = np.asarray(xy, dtype=np.float64)
+    if arr.size == 0:
+        return np.zeros((0, 2))
+    if arr.ndim == 1 and arr.shape[0] == 2:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f"points must have shape (N, 2), got {arr.shape}")
+    return np.ascontiguousarray(arr)
+
+
+def _c_bool(arr: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(arr, dtype=np.bool_)
+
+
+@njit(cache=True, nogil=True)
+def _points_free_kernel(blocked, xy, ox, oy, cs, sn, res, tol_cells, out):
+    """out[i] = world point xy[i] lies in a free cell of ``blocked``. Contract: blocked
+    C-contiguous bool (H, W), xy float64 (N, 2), out bool (N,); the transform is the map's
+    (origin, cos / sin of its yaw, resolution) and ``tol_cells`` its border tolerance in
+    cells, as in ``GridMap.world_to_cells``."""
+    h, w = blocked.shape
+    for i in range(xy.shape[0]):
+        dx = xy[i, 0] - ox
+        dy = xy[i, 1] - oy
+        gx = (cs * dx + sn * dy) / res
+        gy = (-sn * dx + cs * dy) / res
+        r = math.floor(gy + tol_cells)
+        c = math.floor(gx + tol_cells)
+        if r >= 0 and r < h and c >= 0 and c < w:  # False for NaN
+            out[i] = not blocked[int(r), int(c)]
+        else:
+            out[i] = False
+
+
+#: Side (cells) of the tiles :func:`local_clearance_cells` groups query cells into, and the
+#: first margin (cells) of a tile's window.
+_CLEARANCE_TILE = 128
+_CLEARANCE_MARGIN = 16
+
+
+def local_clearance_cells(occupied: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """Exact distance (cells) from each cell centre of ``cells`` (N, 2), inside the grid, to the
+    nearest obstacle cell centre of ``occupied`` (bool (H, W)); 0 on obstacles, inf without any.
+
+    Equal to the full-map Euclidean distance transform at those cells, at the cost of windows
+    around them: the cells are grouped into tiles of ``_CLEARANCE_TILE``; each tile's window
+    (the tile's cells' bounding box plus a margin, clipped to the map) gets its own distance
+    transform. An obstacle outside the window is farther from a cell than the window's edge,
+    so a distance found that is not above the cell's distance to the nearest edge that is not
+    a map border is the true one; otherwise the margin doubles and the tile is redone.
+    """
+    cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    h, w = occupied.shape
+    out = np.empty(len(cells))
+    if len(cells) == 0:
+        return out
+    key = (cells[:, 0] // _CLEARANCE_TILE) * (w // _CLEARANCE_TILE + 1) + cells[:, 1] // _CLEARANCE_TILE
+    order = np.argsort(key, kind="stable")
+    bounds = np.flatnonzero(np.diff(key[order])) + 1
+    for idx in np.split(order, bounds):
+        rc = cells[idx]
+        r_min, c_min = rc.min(axis=0)
+        r_max, c_max = rc.max(axis=0)
+        margin = _CLEARANCE_MARGIN
+        while True:
+            r0, r1 = max(r_min - margin, 0), min(r_max + margin + 1, h)
+            c0, c1 = max(c_min - margin, 0), min(c_max + margin + 1, w)
+            window = occupied[r0:r1, c0:c1]
+            whole = r0 == 0 and c0 == 0 and r1 == h and c1 == w
+            if not window.any():
+                if whole:
+                    out[idx] = np.inf
+                    break
+                margin *= 2
+                continue
+            d = _distance_field_cells(window)[rc[:, 0] - r0, rc[:, 1] - c0]
+            # distance from each cell centre to the nearest cell centre outside the window,
+            # over the window edges that are not map borders
+            edge = np.full(len(rc), np.inf)
+            if r0 > 0:
+                edge = np.minimum(edge, rc[:, 0] - r0 + 1)
+            if r1 < h:
+                edge = np.minimum(edge, r1 - rc[:, 0])
+            if c0 > 0:
+                edge = np.minimum(edge, rc[:, 1] - c0 + 1)
+            if c1 < w:
+                edge = np.minimum(edge, c1 - rc[:, 1])
+            if whole or (d <= edge).all():
+                out[idx] = d
+                break
+            margin *= 2
+    return out
 
 
 def _distance_field_cells(occupied: np.ndarray) -> np.ndarray:
