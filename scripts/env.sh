@@ -1,6 +1,6 @@
 # Sourced by scripts/demo.sh and scripts/test.sh: creates ./.venv (ignored by git) on first
-# use, installs the pinned requirements into it when they change, activates it, and keeps DDS
-# traffic on loopback.
+# use, installs the pinned requirements into it when they change and this package (editable)
+# once, activates it, and keeps DDS traffic on loopback.
 set -euo pipefail
 REPO_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="$REPO_ROOT/.venv"
@@ -37,6 +37,19 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --upgrade pip >&2
   "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r "$REPO_ROOT/requirements-dev.txt" >&2
   echo "$want" > "$stamp"
+fi
+# The package itself, editable (the console scripts README names: planner, map_publisher,
+# goal_sender, biastar-plan, biastar-demo, biastar-bench), once per checkout: redone only when
+# this checkout's root is not the one installed or a script is missing. A .venv that is a
+# symlink belongs to the checkout it points into (helper worktrees share one): left alone.
+# Imports still come from this checkout first: PYTHONPATH (below) precedes site-packages.
+editable_stamp="$VENV/.editable-root"
+if [ ! -L "$VENV" ] && { [ "$(cat "$editable_stamp" 2>/dev/null)" != "$REPO_ROOT" ] \
+    || [ ! -x "$VENV/bin/biastar-plan" ]; }; then
+  echo "[biastar] installing biastar_ms_ros (editable) from $REPO_ROOT" >&2
+  "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps \
+    -e "$REPO_ROOT" >&2
+  echo "$REPO_ROOT" > "$editable_stamp"
 fi
 # shellcheck disable=SC1091
 source "$VENV/bin/activate"
