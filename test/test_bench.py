@@ -161,14 +161,16 @@ def test_records_are_internally_consistent(quick):
         assert size in PAPER_SIZES and r["status"] == "ok"
 
 
-def test_peers_section_checks_movement_rules_or_says_not_installed(quick):
+def test_peers_section_checks_movement_rules(quick):
+    """The peers are dev requirements (requirements-bench.txt via requirements-dev.txt), so
+    both must be installed and compared here; the 'not installed' report has its own test
+    (test_missing_peers_and_missing_maps_are_reported)."""
     _ctx, _report, text = quick
     sec = sections_of(text)["peers"]
     status = table_with(sec, "peer", "status")
     assert {r["peer"] for r in status} == {"nano-astar", "python-pathfinding"}
-    if all(r["status"].startswith("not installed") for r in status):
-        assert "nothing to compare" in sec
-        return
+    assert all(r["status"].startswith("installed") for r in status), status
+    assert "nothing to compare" not in sec
     rules = table_with(sec, "case", "our rule", "same")
     assert {r["peer"] for r in rules} == {r["peer"] for r in status
                                           if r["status"].startswith("installed")}

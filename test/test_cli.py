@@ -220,7 +220,7 @@ def test_scen_of_the_right_size_does_not_warn(capsys, split_map):
 
 
 # ===================================================================== exit code 2
-@pytest.mark.parametrize("args, fragment", [
+BAD_ARGUMENTS = [
     (["--start", "0", "2"], "give --start X Y and --goal X Y, or --scen FILE"),
     (["--start", "0", "2", "--goal", "1"], "expected 2 arguments"),
     (["--start", "nan", "2", "--goal", "1", "1"], "--start must be finite numbers"),
@@ -240,7 +240,13 @@ def test_scen_of_the_right_size_does_not_warn(capsys, split_map):
     (["--scen", "s.scen", "--first", "-1"], "--first must be >= 0"),
     (["--start", "0", "2", "--goal", "1", "1", "--max-map-cells", "0"],
      "--max-map-cells must be > 0"),
-])
+]
+
+
+@pytest.mark.parametrize("args, fragment", BAD_ARGUMENTS, ids=[
+    "no_goal", "goal_one_value", "start_nan", "goal_inf", "unknown_algorithm", "unknown_option",
+    "tolerance_1e308", "weight_1e300", "max_velocity_1e300", "max_acceleration_nan",
+    "time_limit_negative", "weight_text", "first_negative", "max_map_cells_0"])
 def test_bad_arguments_exit_2_with_one_line(capsys, split_map, args, fragment):
     assert fragment in run_error(capsys, [str(split_map), *args])
 
@@ -249,7 +255,7 @@ def test_no_arguments_at_all(capsys):
     assert "the following arguments are required: map" in run_error(capsys, [])
 
 
-@pytest.mark.parametrize("case, fragment", [
+BAD_FILES = [
     ("missing_map", "Moving AI map file not found"),
     ("missing_yaml", "map YAML file not found"),
     ("map_is_a_directory", "Moving AI map file is a directory, not a file"),
@@ -267,7 +273,10 @@ def test_no_arguments_at_all(capsys):
     ("free_thresh_-3", "'free_thresh' must be a number in [0, 1], got -3"),
     ("png_bomb", "declares 15000 x 15000 = 225000000 cells, more than the maximum 100000000"),
     ("missing_scen", "Moving AI scenario file not found"),
-])
+]
+
+
+@pytest.mark.parametrize("case, fragment", BAD_FILES, ids=[c for c, _ in BAD_FILES])
 def test_bad_files_exit_2_with_one_line(capsys, tmp_path, split_map, case, fragment):
     png = write_png(tmp_path / "ok.png", 10, 10)
     argv_tail = ["--start", "0.05", "0.05", "--goal", "0.55", "0.55"]

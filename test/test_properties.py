@@ -17,6 +17,13 @@ rotated origins), resolutions, protection radii, kinematic limits and start / go
   snap has continuous position, velocity, acceleration and jerk (checked on the
   polynomial at every knot and by finite differences on a fine resample); no NaN anywhere.
 
+The draws also explore the failure paths: now and then a wall (a full row or column)
+between start and goal, a tolerance that moves an occupied start / goal (the oracle finds the
+nearest free cells of the right component by brute force; ties are the planner's choice, any
+tied cell is accepted), a time limit of 1 ns (``timeout`` wherever the rules allow a plan), a
+cancel flag set before the call (``cancelled``) or during it (``ok`` or ``cancelled``), and
+invalid input (a NaN coordinate, a negative tolerance: ``invalid_input``).
+
 Examples per test: a small, derandomised number in CI; more (random) with
 ``BIASTAR_FUZZ_EXAMPLES=2000 bash scripts/test.sh test/test_properties.py``.
 """
@@ -24,6 +31,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from collections import deque
 from unittest import mock
 
@@ -45,7 +53,7 @@ from biastar_ms_ros.planning.visibility import line_of_sight
 FUZZ_EXAMPLES = int(os.environ.get("BIASTAR_FUZZ_EXAMPLES", "0") or 0)
 _COMMON = dict(deadline=None, print_blob=True,
                suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-settings.register_profile("biastar-ci", max_examples=30, derandomize=True, **_COMMON)
+settings.register_profile("biastar-ci", max_examples=40, derandomize=True, **_COMMON)
 settings.register_profile("biastar-fuzz", max_examples=max(FUZZ_EXAMPLES, 1), **_COMMON)
 #: Applied per test (never loaded globally, so other test files keep their own settings).
 FUZZ = settings(settings.get_profile("biastar-fuzz" if FUZZ_EXAMPLES else "biastar-ci"))
@@ -63,6 +71,11 @@ def scenarios(draw):
     w = draw(st.integers(3, 20))
     data = draw(arrays(np.int8, (h, w), elements=st.sampled_from(
         [0] * 12 + [30, 64, 65, 100, 100, -1])))
+    wall = draw(st.sampled_from([None] * 5 + ["row", "col"]))
+    if wall == "row":  # a full wall: start and goal on either side are apart (no_path)
+        data[draw(st.integers(1, h - 2)), :] = 100
+    elif wall == "col":
+        data[:, draw(st.integers(1, w - 2))] = 100
     res = draw(st.sampled_from([0.05, 0.1, 0.25, 1.0]))
     grid = GridMap(width=w, height=h, resolution=res,
                    origin_x=draw(st.sampled_from([0.0, -1.3, 2.05])),
@@ -85,11 +98,22 @@ def scenarios(draw):
     if draw(st.sampled_from([False] * 11 + [True])):
         goal_cell, goal_rc = start_cell, start_rc  # start == goal now and then
     xy = grid.grid_to_world(np.array([start_rc, goal_rc]))
+    start = [float(xy[0, 0]), float(xy[0, 1]), draw(st.sampled_from([0.0, 1.0, -2.5]))]
+    goal = [float(xy[1, 0]), float(xy[1, 1]), draw(st.sampled_from([0.0, 0.5, 3.0]))]
+    # Tolerance in cells (0 most of the time), then the unusual requests.
+    tolerance_cells = draw(st.sampled_from([0.0] * 4 + [0.9, 1.0, 1.5, 2.3, 4.0]))
+    invalid = draw(st.sampled_from([None] * 14 + ["nan_start", "nan_goal", "negative_tol"]))
+    if invalid == "nan_start":
+        start[draw(st.integers(0, 2))] = math.nan
+    elif invalid == "nan_goal":
+        goal[draw(st.integers(0, 1))] = math.nan
     return dict(
         grid=grid, radius_m=radius_cells * res, unknown_is_obstacle=draw(st.booleans()),
-        start=(float(xy[0, 0]), float(xy[0, 1]), draw(st.sampled_from([0.0, 1.0, -2.5]))),
-        goal=(float(xy[1, 0]), float(xy[1, 1]), draw(st.sampled_from([0.0, 0.5, 3.0]))),
-        start_cell=start_cell, goal_cell=goal_cell,
+        start=tuple(start), goal=tuple(goal), start_cell=start_cell, goal_cell=goal_cell,
+        tolerance_m=-0.5 if invalid == "negative_tol" else tolerance_cells * res,
+        invalid=invalid,
+        time_limit_s=draw(st.sampled_from([5.0] * 11 + [1e-9])),
+        cancel=draw(st.sampled_from([None] * 11 + ["before", "during"])),
         v_max=draw(st.sampled_from([0.3, 0.5, 1.0, 2.0])),
         a_max=draw(st.sampled_from([0.5, 1.0, 3.0])),
     )
@@ -126,18 +150,63 @@ def connected(blocked: np.ndarray, a, b) -> bool:
     return False
 
 
-def expected_status(sc: dict, blocked: np.ndarray) -> str:
+def component(blocked: np.ndarray, a) -> set:
+    """Free cells 4-connected to the free cell ``a`` (flood fill)."""
+    h, w = blocked.shape
+    seen, todo = {a}, deque([a])
+    while todo:
+        r, c = todo.popleft()
+        for n in ((r + 1, c), (r - 1, c), (r, c + 1), (r, c - 1)):
+            if 0 <= n[0] < h and 0 <= n[1] < w and not blocked[n] and n not in seen:
+                seen.add(n)
+                todo.append(n)
+    return seen
+
+
+def nearest_cells(blocked: np.ndarray, cell, tol_cells: float, allowed: set | None) -> list:
+    """Brute force: the free cells (of ``allowed`` when given) whose centres are nearest to
+    ``cell``'s and at most ``tol_cells`` away; several when tied, [] when none."""
+    if tol_cells <= 0:
+        return []
+    free = [tuple(c) for c in np.argwhere(~blocked)]
+    cands = [(float((r - cell[0]) ** 2 + (c - cell[1]) ** 2), (r, c)) for r, c in free
+             if allowed is None or (r, c) in allowed]
+    cands = [(d2, c) for d2, c in cands if d2 <= tol_cells ** 2 + 1e-9]
+    if not cands:
+        return []
+    best = min(d2 for d2, _ in cands)
+    return [c for d2, c in cands if d2 <= best + 1e-9]
+
+
+def expected_outcomes(sc: dict, blocked: np.ndarray) -> list[tuple]:
+    """Every ``(status, start_cell, goal_cell)`` the endpoint rules allow (cells None for a
+    failure): outside, occupied (moved within the tolerance into the other end's component;
+    both occupied: the start to its nearest free cell, the goal into that cell's component),
+    reachable or not. Ties between equally near cells give several outcomes."""
     h, w = blocked.shape
     cells = {}
     for name in ("start", "goal"):
         r, c = sc[f"{name}_cell"]
         if not (0 <= r < h and 0 <= c < w):
-            return f"{name}_outside_map"
-        cells[name] = (r, c)
-    for name in ("start", "goal"):
-        if blocked[cells[name]]:
-            return f"{name}_occupied"
-    return "ok" if connected(blocked, cells["start"], cells["goal"]) else "no_path"
+            return [(f"{name}_outside_map", None, None)]
+        cells[name] = (int(r), int(c))
+    s, g = cells["start"], cells["goal"]
+    tol = max(sc["tolerance_m"], 0.0) / sc["grid"].resolution
+    starts = [s]
+    if blocked[s]:
+        allowed = None if blocked[g] else component(blocked, g)
+        starts = nearest_cells(blocked, s, tol, allowed)
+        if not starts:
+            return [("start_occupied", None, None)]
+    out = []
+    for s2 in starts:
+        comp = component(blocked, s2)
+        goals = nearest_cells(blocked, g, tol, comp) if blocked[g] else [g]
+        if not goals:
+            out.append(("goal_occupied", None, None))
+        for g2 in goals:
+            out.append(("ok", s2, g2) if g2 in comp else ("no_path", None, None))
+    return out
 
 
 def dijkstra_length(blocked: np.ndarray, a, b) -> float:
@@ -180,9 +249,8 @@ def assert_no_nan(result) -> None:
             assert not math.isnan(float(v)), k
 
 
-def assert_raw_path(result, blocked, sc, algorithm) -> None:
+def assert_raw_path(result, blocked, sc, algorithm, s, g) -> None:
     cells = result.raw_cells
-    s, g = tuple(sc["start_cell"]), tuple(sc["goal_cell"])
     assert result.start_cell == s and result.goal_cell == g
     assert tuple(cells[0]) == s and tuple(cells[-1]) == g
     assert not blocked[cells[:, 0], cells[:, 1]].any(), "raw path on a blocked cell"
@@ -216,6 +284,8 @@ def assert_trajectory(result, sc, smoother, inflated, smooth) -> None:
     res = grid.resolution
     assert np.allclose(result.smoothed[:, :2], pos)
     # At rest on the start and goal cell centres.
+    assert np.allclose(pos[0], grid.cells_to_world([result.start_cell])[0], atol=1e-9)
+    assert np.allclose(pos[-1], grid.cells_to_world([result.goal_cell])[0], atol=1e-9)
     assert np.allclose(pos[0], result.critical[0], atol=1e-9)
     assert np.allclose(pos[-1], result.critical[-1], atol=1e-9)
     assert np.allclose(tr.velocities()[[0, -1]], 0.0, atol=1e-6 * sc["v_max"])
@@ -282,7 +352,7 @@ def assert_min_snap_continuity(poly) -> None:
 def plan_and_capture(sc: dict, algorithm: str, smoother: str):
     cfg = PlannerConfig(algorithm=algorithm, smoother=smoother, robot_radius_m=sc["radius_m"],
                         unknown_is_obstacle=sc["unknown_is_obstacle"], max_velocity=sc["v_max"],
-                        max_acceleration=sc["a_max"],
+                        max_acceleration=sc["a_max"], time_limit_s=sc["time_limit_s"],
                         sample_period_s=0.45 * sc["grid"].resolution / sc["v_max"])
     captured = []
     real = planner_mod.smooth_safe
@@ -291,8 +361,20 @@ def plan_and_capture(sc: dict, algorithm: str, smoother: str):
         captured.append(real(*args, **kwargs))
         return captured[-1]
 
+    cancel = None
+    if sc["cancel"] == "before":
+        cancel = threading.Event()
+        cancel.set()
+    elif sc["cancel"] == "during":  # true from the third poll on
+        polls = []
+
+        def cancel():
+            polls.append(1)
+            return len(polls) >= 3
+
     with mock.patch.object(planner_mod, "smooth_safe", spy):
-        result = Planner(cfg).plan(sc["grid"], sc["start"], sc["goal"])
+        result = Planner(cfg).plan(sc["grid"], sc["start"], sc["goal"], cancel=cancel,
+                                   tolerance_m=sc["tolerance_m"])
     return result, (captured[0] if captured else None)
 
 
@@ -307,13 +389,30 @@ def test_plan_is_a_documented_failure_or_a_safe_valid_path(sc, algorithm, smooth
     result, smooth = plan_and_capture(sc, algorithm, smoother)
     assert result.status in STATUSES
     event(result.status)
-    assert result.status == expected_status(sc, blocked), result.message
+    outcomes = expected_outcomes(sc, blocked)
+    statuses = {o[0] for o in outcomes}
+    if sc["invalid"]:
+        assert result.status == "invalid_input", result.message
+    elif "ok" in statuses and sc["time_limit_s"] < 1e-6:  # the budget is gone before the search
+        assert result.status == "timeout" and statuses == {"ok"}, result.message
+    elif "ok" in statuses and sc["cancel"] == "before":
+        assert result.status == "cancelled" and statuses == {"ok"}, result.message
+    elif "ok" in statuses and sc["cancel"] == "during":
+        assert result.status in ("ok", "cancelled") and statuses == {"ok"}, result.message
+    else:
+        assert result.status in statuses, (result.status, outcomes, result.message)
     assert_no_nan(result)
     if not result.ok:
         assert result.message
-        assert len(result.raw) == 0 and len(result.smoothed) == 0 and result.trajectory is None
+        assert len(result.smoothed) == 0 and result.trajectory is None
+        if result.status not in ("timeout", "cancelled"):  # those may keep finished stages
+            assert len(result.raw) == 0
         return
-    assert_raw_path(result, blocked, sc, algorithm)
+    assert ("ok", result.start_cell, result.goal_cell) in outcomes, (result.start_cell,
+                                                                    result.goal_cell, outcomes)
+    if result.start_cell != tuple(sc["start_cell"]) or result.goal_cell != tuple(sc["goal_cell"]):
+        event("endpoint moved within the tolerance")
+    assert_raw_path(result, blocked, sc, algorithm, result.start_cell, result.goal_cell)
     assert_critical(result, blocked)
     assert smooth is not None
     assert_trajectory(result, sc, smoother, inflated, smooth)
@@ -348,5 +447,7 @@ def test_collision_free_flag_covers_every_returned_sample(method):
         return np.linalg.norm(np.asarray(xy, float).reshape(-1, 2) - speck, axis=1) > radius
 
     sm = smooth_safe(pts, lim, is_free, spacing, method=method, sample_period_s=period)
-    if sm.collision_free:
-        assert is_free(sm.trajectory.positions()).all(), "collision_free but a sample collides"
+    # The flag is the truth about the returned samples, both ways.
+    assert sm.collision_free == bool(is_free(sm.trajectory.positions()).all())
+    if method in ("bezier", "none"):  # no repair: the speck lies on a returned sample
+        assert not sm.collision_free
