@@ -350,7 +350,7 @@ def test_new_goal_preempts_running_plan(setup, monkeypatch):
 
 
 def test_max_planning_time_gives_timeout(setup):
-    node, h = setup(algorithm="astar", robot_radius=0.0, max_planning_time=0.2)
+    node, h = setup(algorithm="astar", robot_radius=0.0, max_planning_time=0.01)
     grid = serpentine_map()
     h.send_map(grid)
     h.send_start(*cell_xy(grid, 1, 1))
