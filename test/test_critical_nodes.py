@@ -26,7 +26,7 @@ from biastar_ms_ros.planning.critical_nodes import (
 from biastar_ms_ros.planning.grid import GridMap, cell_path_length
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig
 from biastar_ms_ros.planning.string_pulling import theta_pull
-from biastar_ms_ros.planning.visibility import line_of_sight, visible_from
+from biastar_ms_ros.planning.visibility import line_of_sight, visible_from, weighted_length
 
 SUBSEQUENCE_METHODS = ("paper", "paper_literal", "farthest", "fixed_point")
 
@@ -397,6 +397,99 @@ def test_shadow_cutoff_never_hides_a_visible_cell():
     blocked[20, 17] = False  # a gap straight behind (the cones across the +-pi cut)
     assert not closed(blocked, (20, 20), 3)
     assert line_of_sight(blocked, (20, 20), (20, 0))
+
+
+# ------------------------------------------------------------------------------------------
+# Cost grids (Nav2 costmaps): a shortcut must not be weighted-longer than what it replaces
+# ------------------------------------------------------------------------------------------
+def polyline_weighted_length(cost, pts) -> float:
+    return sum(weighted_length(cost, tuple(a), tuple(b)) for a, b in zip(pts[:-1], pts[1:]))
+
+
+def u_corridor(cheap: float = 1.0, band: float = 10.0):
+    """An open 9 x 13 room whose cells cost ``band`` except a cheap U along the left column,
+    the top row and the right column; the raw path follows the U from bottom left to bottom
+    right. Every shortcut across the room is free of obstacles but crosses the costly band."""
+    blocked = np.zeros((9, 13), dtype=bool)
+    cost = np.full(blocked.shape, band)
+    cost[:, 0] = cost[0, :] = cost[:, 12] = cheap
+    path = ([(r, 0) for r in range(8, 0, -1)] + [(0, c) for c in range(13)]
+            + [(r, 12) for r in range(1, 9)])
+    return blocked, cost, np.array(path, dtype=np.int64)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_shortcuts_do_not_cut_across_a_costly_band(method):
+    blocked, cost, path = u_corridor()
+    plain = critical_nodes(blocked, path, method)
+    assert plain.tolist() == [[8, 0], [8, 12]]  # without costs: straight across the room
+    out = critical_nodes(blocked, path, method, cost=cost)
+    assert_valid_output(blocked, path, out, method)
+    # the result keeps to the cheap U: its corners, and every segment runs along it
+    assert [0, 0] in out.tolist() and [0, 12] in out.tolist(), out.tolist()
+    for a, b in zip(out[:-1], out[1:]):
+        assert a[0] == b[0] or a[1] == b[1], (a, b)
+        assert (cost[tuple(a)] == 1.0) and (cost[tuple(b)] == 1.0)
+    assert polyline_weighted_length(cost, out) <= polyline_weighted_length(cost, path) + 1e-9
+
+
+def test_a_cheap_enough_band_is_still_cut():
+    # The same room with a band of 1.2: crossing it (12 cells) is cheaper than the U (28 cells).
+    blocked, cost, path = u_corridor(band=1.2)
+    for method in METHODS:
+        out = critical_nodes(blocked, path, method, cost=cost)
+        assert out.tolist() == [[8, 0], [8, 12]], method
+
+
+def naive_paper_cost(blocked, cost, path) -> list[int]:
+    """Reference: the paper's walk, a node passing when it is visible and the shortcut's
+    weighted length is not above the raw path part's (sum of the edge costs)."""
+    edge = [weighted_length(cost, tuple(a), tuple(b)) for a, b in zip(path[:-1], path[1:])]
+    pref = np.concatenate([[0.0], np.cumsum(edge)])
+
+    def ok(i, j):
+        ref = pref[j] - pref[i]
+        return (line_of_sight(blocked, path[i], path[j])
+                and weighted_length(cost, tuple(path[i]), tuple(path[j])) <= ref + 1e-9 * max(1, ref))
+
+    keep, anchor, j = [0], 0, 1
+    while j < len(path):
+        if not ok(anchor, j):
+            prev = j - 1 if j - 1 > anchor else j
+            keep.append(prev)
+            anchor, j = prev, prev + 1
+            continue
+        j += 1
+    if keep[-1] != len(path) - 1:
+        keep.append(len(path) - 1)
+    return keep
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(CASES, st.sampled_from([1.5, 4.0, 20.0]))
+def test_all_methods_with_random_cost_grids(case, spread):
+    blocked, path = random_case(*case)
+    rng = np.random.default_rng(case[0])
+    cost = 1.0 + (spread - 1.0) * rng.random(blocked.shape) ** 3
+    raw_w = polyline_weighted_length(cost, path)
+    for method in METHODS:
+        out = critical_nodes(blocked, path, method, cost=cost)
+        assert_valid_output(blocked, path, out, method)
+        assert polyline_weighted_length(cost, out) <= raw_w * (1 + 1e-9) + 1e-9, method
+        # a cost grid of ones is the plain problem
+        assert critical_nodes(blocked, path, method, cost=np.ones(blocked.shape)).tolist() == \
+            critical_nodes(blocked, path, method).tolist(), method
+    if len(path) > 2:
+        assert critical_nodes(blocked, path, "paper", cost=cost).tolist() == \
+            path[naive_paper_cost(blocked, cost, path)].tolist()
+
+
+def test_bad_cost_grids_are_rejected():
+    blocked, cost, path = u_corridor()
+    for bad, match in ((np.ones((3, 3)), "shape"), (np.full(blocked.shape, 0.9), ">= 1"),
+                       (np.full(blocked.shape, np.nan), ">= 1")):
+        with pytest.raises(ValueError, match=match):
+            critical_nodes(blocked, path, "paper", cost=bad)
 
 
 # ------------------------------------------------------------------------------------------

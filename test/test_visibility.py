@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from biastar_ms_ros.planning import visibility as vis
 from biastar_ms_ros.planning.grid import step_allowed
@@ -228,3 +229,52 @@ def test_every_legal_step_is_visible_and_every_corner_cut_is_not():
                 legal += allowed
                 corner_cuts += not allowed
     assert legal > 500 and corner_cuts > 100  # both kinds really occurred
+
+
+# ------------------------------------------------------------------------------------------
+# Weighted length (costmaps)
+# ------------------------------------------------------------------------------------------
+def sampled_weighted_length(cost: np.ndarray, a, b, n: int = 200_000) -> float:
+    """Midpoint rule over n pieces: each piece's length times the cost of the cell of its
+    midpoint (independent of the module's crossing arithmetic)."""
+    p = np.array([a[0] + 0.5, a[1] + 0.5])
+    q = np.array([b[0] + 0.5, b[1] + 0.5])
+    t = (np.arange(n) + 0.5) / n
+    pts = p + t[:, None] * (q - p)
+    cells = np.floor(pts).astype(np.int64)
+    return float(cost[cells[:, 0], cells[:, 1]].sum() * np.hypot(*(q - p)) / n)
+
+
+def test_weighted_length_hand_made_cases():
+    cost = np.ones((3, 5))
+    cost[1, 2] = 3.0
+    assert vis.weighted_length(cost, (1, 0), (1, 4)) == pytest.approx(4 + 2)  # 3 in cell (1,2)
+    assert vis.weighted_length(cost, (1, 0), (1, 2)) == pytest.approx(0.5 + 1 + 1.5)
+    assert vis.weighted_length(cost, (0, 0), (2, 4)) == pytest.approx(math.hypot(2, 4) * 1.5)  # a quarter in (1, 2)
+    assert vis.weighted_length(cost, (0, 0), (0, 4)) == pytest.approx(4.0)  # misses (1, 2)
+    assert vis.weighted_length(cost, (1, 1), (1, 1)) == 0.0
+    # one 8-connected step: the search's edge cost step * (m[u] + m[v]) / 2, a vertex crossing
+    # (the side cells hold none of the segment's length) included
+    cost = np.array([[1.0, 7.0], [9.0, 2.0]])
+    assert vis.weighted_length(cost, (0, 0), (1, 1)) == pytest.approx(math.sqrt(2) * 1.5)
+    assert vis.weighted_length(cost, (0, 1), (1, 0)) == pytest.approx(math.sqrt(2) * 8.0)
+    assert vis.weighted_length(cost, (0, 0), (0, 1)) == pytest.approx(4.0)
+    with pytest.raises(ValueError, match=">= 1"):
+        vis.weighted_length(np.full((2, 2), 0.5), (0, 0), (1, 1))
+    with pytest.raises(ValueError, match="leaves the grid"):
+        vis.weighted_length(np.ones((2, 2)), (0, 0), (2, 1))
+
+
+def test_weighted_length_matches_the_midpoint_rule():
+    rng = np.random.default_rng(13)
+    cost = 1.0 + 9.0 * rng.random((30, 40))
+    for it in range(60):
+        a = (int(rng.integers(30)), int(rng.integers(40)))
+        b = (int(rng.integers(30)), int(rng.integers(40)))
+        if it % 5 == 0:  # exact diagonals through vertices
+            d = int(min(29 - a[0], 39 - a[1]))
+            b = (a[0] + d, a[1] + d)
+        got = vis.weighted_length(cost, a, b)
+        assert got == pytest.approx(sampled_weighted_length(cost, a, b), rel=1e-3, abs=1e-9)
+    ones = np.ones((30, 40))
+    assert vis.weighted_length(ones, (0, 0), (29, 17)) == pytest.approx(math.hypot(29, 17))

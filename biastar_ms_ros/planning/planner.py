@@ -299,7 +299,7 @@ class Planner:
         res.raw = grid.cells_to_world(raw_cells)
 
         # Stage 2: critical node retention (interruptible: cancellation and the time limit are
-        # polled once per anchor / string-pulling move).
+        # polled between bounded units of compiled work and per string-pulling move).
         t = time.perf_counter()
 
         def should_stop() -> bool:
