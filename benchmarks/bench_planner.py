@@ -1,40 +1,93 @@
-"""Whole-pipeline planning time (search + critical nodes + smoothing) on real ROS maps.
+"""Whole-pipeline planning time (search + critical nodes + smoothing) on real and large maps.
 
-For ``tb3_sandbox`` and ``depot`` (``../shared/maps/ros``) with a 0.2 m robot radius,
-plans 50 seeded random start/goal pairs (free, connected, >= 1 m apart) with the
-planning class (no ROS) and prints, per map, algorithm and smoother, the median and
-p90 of the total plan time and of each stage, plus median expansions. Targets
-(issue 4): median total < 50 ms and smoothing < 20 ms for the default pipeline.
+Default run (issue 4): for ``tb3_sandbox`` and ``depot`` (``../shared/maps/ros``) with a
+0.2 m robot radius, plans 50 seeded random start/goal pairs (free, connected, >= 1 m apart)
+with the planning class (no ROS) and prints, per map, algorithm and smoother, the median
+and p90 of the total plan time and of each stage, plus median expansions.
+
+``--targets`` (issue 12), against nano-astar's A* in the same run on the same inflated grid
+(it is a peer, ``requirements-bench.txt``; skipped with a note when not installed):
+
+2. the default pipeline (optimized BiA*, ``paper`` critical nodes, minimum snap; radius
+   0.2 m, v = a = 0.5) on long pairs (> 15 m) of tb3_sandbox, depot, depot resampled to
+   3 cm cells and a seeded 1500 x 1500 office map at 3 cm: median of (search + critical) /
+   nano-astar (target <= 0.2), median of total / nano-astar (<= 0.5), p90 of total
+   (<= 50 ms);
+3. the ``balanced`` preset's landmark set-up (4 landmarks) on the 1500 x 1500 office map
+   (target <= 0.5 s);
+5. peak RSS of a fresh process that builds a planner on a 4000 x 4000 office map and
+   plans across it (target <= 400 MiB).
 
     python benchmarks/bench_planner.py [--pairs 50] [--seed 0] [--algorithms optimized,astar]
+    python benchmarks/bench_planner.py --targets [--pairs 20]
 """
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
+from scipy import ndimage
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from biastar_ms_ros.planning.grid import sample_free_pairs  # noqa: E402
+from biastar_ms_ros.planning.grid import GridMap, sample_free_pairs  # noqa: E402
 from biastar_ms_ros.planning.map_io import load_map_server_yaml  # noqa: E402
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig  # noqa: E402
+from biastar_ms_ros.planning.warmup import warm_up  # noqa: E402
 
-MAPS = REPO.parent / "shared" / "maps" / "ros"
+MAPS = Path(os.environ.get("BIASTAR_SHARED_MAPS", REPO.parent / "shared" / "maps")) / "ros"
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--pairs", type=int, default=50)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--maps", default="tb3_sandbox,depot")
-    ap.add_argument("--algorithms", default="optimized,astar,balanced")
-    ap.add_argument("--smoothers", default="minimum_snap")
-    ap.add_argument("--qp-solver", default="osqp", choices=("osqp", "kkt"))
-    args = ap.parse_args()
+def office_map(n: int, resolution: float = 0.03, seed: int = 0) -> GridMap:
+    """A seeded n x n office floor: 5 m rooms, 0.15 m walls with 1 m doors (one to the right
+    and one down per room, so every room is reachable), random desks (0.6-1.6 m) inside."""
+    rng = np.random.default_rng(seed)
+    data = np.zeros((n, n), dtype=np.int8)
+    room = int(round(5.0 / resolution))
+    wall = max(1, int(round(0.15 / resolution)))
+    door = int(round(1.0 / resolution))
+    for r0 in range(0, n, room):
+        data[r0:r0 + wall, :] = 100
+    for c0 in range(0, n, room):
+        data[:, c0:c0 + wall] = 100
+    for r0 in range(0, n, room):
+        for c0 in range(0, n, room):
+            dr = r0 + wall + int(rng.integers(0, max(1, room - wall - door)))
+            dc = c0 + wall + int(rng.integers(0, max(1, room - wall - door)))
+            if c0 + room < n:  # door in the wall to the right
+                data[dr:dr + door, c0 + room:c0 + room + wall] = 0
+            if r0 + room < n:  # door in the wall below
+                data[r0 + room:r0 + room + wall, dc:dc + door] = 0
+            for _ in range(int(rng.integers(1, 4))):  # desks, away from the doors' lines
+                h, w = (int(x / resolution) for x in rng.uniform(0.6, 1.6, 2))
+                rr = r0 + wall + int(rng.integers(door // 2, max(door // 2 + 1, room - h - door)))
+                cc = c0 + wall + int(rng.integers(door // 2, max(door // 2 + 1, room - w - door)))
+                data[rr:rr + h, cc:cc + w] = 100
+    data[:wall, :] = data[-wall:, :] = 100
+    data[:, :wall] = data[:, -wall:] = 100
+    return GridMap(width=n, height=n, resolution=resolution, data=data)
+
+
+def resampled(grid: GridMap, resolution: float) -> GridMap:
+    """``grid`` at another cell size (nearest neighbour), same origin."""
+    f = grid.resolution / resolution
+    data = ndimage.zoom(np.asarray(grid.data), f, order=0)
+    return GridMap(width=data.shape[1], height=data.shape[0], resolution=resolution,
+                   origin_x=grid.origin_x, origin_y=grid.origin_y, origin_yaw=grid.origin_yaw,
+                   data=data)
+
+
+def pct(v: list[float], q: float) -> float:
+    return float(np.percentile(v, q)) if v else float("nan")
+
+
+def stage_table(args: argparse.Namespace) -> None:
     header = (f"{'map':12s} {'algorithm':10s} {'smoother':12s} {'ok':>5s} {'total ms':>9s} "
               f"{'p90':>7s} {'search':>7s} {'critical':>8s} {'smooth':>7s} {'expanded':>9s}")
     print(header)
@@ -58,11 +111,149 @@ def main() -> int:
                         times[k].append(r.times_ms.get(k, 0.0))
                     expanded.append(r.metrics["expanded"])
                 med = {k: float(np.median(v)) if v else float("nan") for k, v in times.items()}
-                p90 = float(np.percentile(times["total"], 90)) if times["total"] else float("nan")
                 print(f"{name:12s} {algorithm:10s} {smoother:12s} {ok:>2d}/{len(pairs):<2d} "
-                      f"{med['total']:9.1f} {p90:7.1f} {med['search']:7.1f} "
+                      f"{med['total']:9.1f} {pct(times['total'], 90):7.1f} {med['search']:7.1f} "
                       f"{med['critical']:8.1f} {med['smooth']:7.1f} "
                       f"{np.median(expanded) if expanded else float('nan'):9.0f}")
+
+
+def target_maps(quick: bool) -> list[tuple[str, GridMap]]:
+    out = []
+    if MAPS.is_dir():
+        depot = load_map_server_yaml(MAPS / "depot.yaml")
+        out += [("tb3_sandbox", load_map_server_yaml(MAPS / "tb3_sandbox.yaml")),
+                ("depot", depot), ("depot@3cm", resampled(depot, 0.03))]
+    if not quick:
+        out.append(("office1500@3cm", office_map(1500)))
+    return out
+
+
+def pipeline_targets(args: argparse.Namespace) -> None:
+    """Target 2: default pipeline vs nano-astar's A* on the same inflated grid and pairs."""
+    try:
+        import nano_astar
+    except ImportError:
+        nano_astar = None
+        print("nano-astar not installed (pip install -r requirements-bench.txt): "
+              "pipeline times only")
+    cfg = PlannerConfig(robot_radius_m=0.2, max_velocity=0.5, max_acceleration=0.5)
+    print("\nTarget 2: default pipeline (optimized, paper critical nodes, minimum snap), "
+          "pairs > 15 m, radius 0.2 m, v = a = 0.5")
+    head = (f"{'map':15s} {'cells':>11s} {'pairs':>5s} {'nano ms':>8s} {'search':>7s} "
+            f"{'critical':>8s} {'smooth':>7s} {'total':>7s} {'p90':>6s} {'(s+c)/nano':>10s} "
+            f"{'total/nano':>10s}")
+    print(head)
+    print("-" * len(head))
+    for name, grid in target_maps(args.quick):
+        planner = Planner(cfg)
+        inflated = planner.prepare(grid)
+        blocked = np.ascontiguousarray(inflated.blocked.astype(np.uint8))
+        pairs = sample_free_pairs(inflated, args.pairs, args.seed, 15.0)
+        if not pairs:
+            print(f"{name:15s} no pairs > 15 m")
+            continue
+        rows = {k: [] for k in ("nano", "search", "critical", "smooth", "total", "sc_ratio",
+                                "total_ratio")}
+        for start, goal in pairs:
+            r = planner.plan(grid, start, goal)
+            if not r.ok:
+                continue
+            for k in ("search", "critical", "smooth", "total"):
+                rows[k].append(r.times_ms.get(k, 0.0))
+            if nano_astar is not None:
+                t = time.perf_counter()
+                p = nano_astar.astar(blocked, r.start_cell, r.goal_cell, heuristic="octile",
+                                     diagonal=True)
+                nano_ms = (time.perf_counter() - t) * 1e3
+                if p is None:
+                    continue
+                rows["nano"].append(nano_ms)
+                rows["sc_ratio"].append((r.times_ms["search"] + r.times_ms["critical"]) / nano_ms)
+                rows["total_ratio"].append(r.times_ms["total"] / nano_ms)
+        med = {k: float(np.median(v)) if v else float("nan") for k, v in rows.items()}
+        print(f"{name:15s} {grid.width:5d}x{grid.height:<5d} {len(rows['total']):5d} "
+              f"{med['nano']:8.2f} {med['search']:7.2f} {med['critical']:8.2f} "
+              f"{med['smooth']:7.2f} {med['total']:7.2f} {pct(rows['total'], 90):6.1f} "
+              f"{med['sc_ratio']:10.3f} {med['total_ratio']:10.3f}", flush=True)
+    print("targets: (s+c)/nano <= 0.2, total/nano <= 0.5, p90 total <= 50 ms")
+
+
+def landmark_target() -> None:
+    """Target 3: the balanced preset's landmark set-up on a 1500 x 1500 map."""
+    from biastar_ms_ros.planning.search import SearchGrid
+    from biastar_ms_ros.planning.grid import inflate
+    grid = office_map(1500)
+    inflated = inflate(grid, 0.2)
+    times = []
+    for _ in range(3):
+        sg = SearchGrid.from_blocked(inflated.blocked)
+        t = time.perf_counter()
+        sg.landmark_distances(4)
+        times.append(time.perf_counter() - t)
+    t = time.perf_counter()
+    Planner(PlannerConfig(algorithm="balanced")).prepare(grid)
+    prep = time.perf_counter() - t
+    print(f"\nTarget 3: balanced landmark set-up (4 landmarks + 1 seed Dijkstra) on the "
+          f"1500 x 1500 office map: min {min(times):.3f} s, median {np.median(times):.3f} s "
+          f"(target <= 0.5 s); whole prepare (inflation + search grid + landmarks) {prep:.3f} s")
+
+
+def rss_child(n: int) -> None:
+    """Build a planner on an n x n office map, plan across it, print VmHWM (MiB)."""
+    def hwm() -> float:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+        return float("nan")
+
+    warm_up()
+    base = hwm()
+    grid = office_map(n)
+    after_map = hwm()
+    planner = Planner(PlannerConfig(robot_radius_m=0.2, max_velocity=0.5, max_acceleration=0.5))
+    inflated = planner.prepare(grid)
+    after_prepare = hwm()
+    pairs = sample_free_pairs(inflated, 3, 0, 0.6 * n * grid.resolution)
+    statuses = []
+    for start, goal in pairs:
+        statuses.append(planner.plan(grid, start, goal).status)
+    print(f"{hwm():.0f} {base:.0f} {after_map:.0f} {after_prepare:.0f} {','.join(statuses)}")
+
+
+def rss_target(n: int) -> None:
+    out = subprocess.run([sys.executable, __file__, "--rss-child", str(n)], capture_output=True,
+                         text=True, check=False)
+    if out.returncode != 0:
+        print(f"\nTarget 5: child failed: {out.stderr[-500:]}")
+        return
+    peak, base, after_map, after_prepare, statuses = out.stdout.split()
+    print(f"\nTarget 5: planner on a {n} x {n} office map, fresh process: peak RSS {peak} MiB "
+          f"(target <= 400); after warm-up {base}, map {after_map}, prepare {after_prepare}; "
+          f"plans: {statuses}")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--pairs", type=int, default=50)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--maps", default="tb3_sandbox,depot")
+    ap.add_argument("--algorithms", default="optimized,astar,balanced")
+    ap.add_argument("--smoothers", default="minimum_snap")
+    ap.add_argument("--qp-solver", default="osqp", choices=("osqp", "kkt"))
+    ap.add_argument("--targets", action="store_true", help="issue 12 targets 2, 3 and 5")
+    ap.add_argument("--quick", action="store_true", help="with --targets: the ROS maps only")
+    ap.add_argument("--rss-child", type=int, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.rss_child:
+        rss_child(args.rss_child)
+        return 0
+    print(f"warm-up (compile or load the kernels): {warm_up():.2f} s")
+    if not args.targets:
+        stage_table(args)
+        return 0
+    pipeline_targets(args)
+    landmark_target()
+    rss_target(4000)
     return 0
 
 

@@ -8,13 +8,15 @@ cell and landmark, capped at :data:`LANDMARK_MEMORY_CAP_BYTES`.
 """
 from __future__ import annotations
 
+import math
 import time
 from typing import TYPE_CHECKING, Callable
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 
-from .budget import CONTINUE, cancel_fn
+from .budget import CONTINUE, EXHAUSTED, GROW, cancel_fn, run_chunked
 
 if TYPE_CHECKING:
     from .search_grid import SearchGrid
@@ -46,22 +48,170 @@ def landmarks_memory_error(k: int, size: int) -> str:
             f"{LANDMARK_MEMORY_CAP_BYTES // 2 ** 20} MiB: at most {most} landmarks here")
 
 
+#: Bucket queue (Dial) for the set-up Dijkstras when a move costs at most this much (cells):
+#: ceil(max cost) + 2 buckets; above it (a cost grid with large multipliers) the heap loop.
+_DIAL_MAX_COST = 30.0
+
+
+@njit(cache=True, nogil=True)
+def dial_chunk(bits, offsets, steps, keep_table, mult, has_cost, g, bk, bkm, bn, state,
+               stop_at):
+    """Dijkstra from the root already in bucket 0 over everything reachable, with a bucket
+    queue of width 1 cell: bucket b holds nodes with floor(g) == b (``bk[b % NB, :bn[b % NB]]``,
+    their keep bytes in ``bkm``).  Every move costs >= 1, so no node of the current bucket
+    can lower another one's g: a bucket's nodes are final in any order, and each g is the
+    same minimum over the same closed neighbours as in a heap Dijkstra (bit-identical).
+    A move costs < NB - 1, so the live buckets fit in the NB slots.
+
+    ``state`` = [current bucket, expansions] in and out.  Returns CONTINUE (``stop_at``
+    expansions reached), EXHAUSTED (done) or GROW (a bucket needs more room; nothing
+    changed).  Indices are not checked: the caller validates the arrays.
+    """
+    nb = bk.shape[0]
+    cap = bk.shape[1]
+    b = state[0]
+    n = state[1]
+    code = CONTINUE
+    while True:
+        if n >= stop_at:
+            break
+        slot = b % nb
+        if bn[slot] == 0:
+            nxt = -1
+            for j in range(1, nb):
+                if bn[(b + j) % nb] > 0:
+                    nxt = b + j
+                    break
+            if nxt < 0:
+                code = EXHAUSTED
+                break
+            b = nxt
+            continue
+        full = False
+        for j in range(nb):
+            if bn[j] + 8 > cap:
+                full = True
+        if full:
+            code = GROW
+            break
+        bn[slot] -= 1
+        i = bn[slot]
+        u = bk[slot, i]
+        gu = g[u]
+        if gu < 0.0:  # closed already (an older entry)
+            continue
+        g[u] = -gu
+        n += 1
+        bu = bits[u]
+        m = bu & bkm[slot, i]
+        mu = mult[u] if has_cost else 1.0
+        for k in range(8):
+            if m & (1 << k):
+                v = u + offsets[k]
+                if has_cost:
+                    ng = gu + steps[k] * (0.5 * (mu + mult[v]))
+                else:
+                    ng = gu + steps[k]
+                if ng < g[v]:
+                    g[v] = ng
+                    s2 = np.int64(ng) % nb
+                    bk[s2, bn[s2]] = v
+                    bkm[s2, bn[s2]] = keep_table[k, bu]
+                    bn[s2] += 1
+    state[0] = b
+    state[1] = n
+    return code
+
+
+def _dial_distances(sg: "SearchGrid", ws, source: int, max_cost: float,
+                    deadline: float | None,
+                    cancel: Callable[[], bool] | None) -> tuple[int, str, str]:
+    """Run :func:`dial_chunk` from ``source`` in workspace ``ws``; returns run_chunked's
+    (code, status, message)."""
+    nb = int(math.ceil(max_cost)) + 2
+    bk = np.empty((nb, 4096), dtype=np.int32)
+    bkm = np.empty((nb, 4096), dtype=np.uint8)
+    bn = np.zeros(nb, dtype=np.int64)
+    ws.g[source] = 5e-324  # the search roots' g (see search_grid._ROOT_G)
+    bk[0, 0], bkm[0, 0], bn[0] = source, 255, 1
+    state = np.zeros(2, dtype=np.int64)
+    box = [bk, bkm]
+    if ws.g.shape != (sg.size,) or ws.g.dtype != np.float64 or sg.bits.shape != (sg.size,):
+        raise ValueError("landmark set-up: arrays do not match the grid")
+
+    def chunk(stop_at: int) -> int:
+        return dial_chunk(sg.bits, sg.offsets, sg.steps, sg.keep_table, sg.mult, sg.has_cost,
+                          ws.g, box[0], box[1], bn, state, int(stop_at))
+
+    def grow() -> None:
+        for i, a in enumerate(box):
+            b = np.empty((nb, 2 * a.shape[1]), dtype=a.dtype)
+            b[:, :a.shape[1]] = a
+            box[i] = b
+
+    code, status, message = run_chunked(chunk, grow, lambda: int(state[1]), deadline, cancel)
+    ws.n = int(state[1])
+    return code, status, message
+
+
+@njit(cache=True, nogil=True)
+def absorb(g, source, row, nearest, in_largest, first):
+    """Fold one finished Dijkstra (``g``: closed nodes negated) into the set-up, in one pass:
+    ``row`` = its distances (0.0 where unreachable, at the source too), ``nearest`` = the
+    distance to the nearest landmark so far (this one's distances if ``first``; +inf where
+    unreachable), ``g`` back to +inf.  Returns the next landmark: the first cell of the
+    largest component with the largest finite ``nearest`` (0 if there is none)."""
+    best = -1.0
+    best_i = 0
+    for i in range(g.shape[0]):
+        gi = g[i]
+        d = -gi if gi < 0.0 else np.inf
+        if i == source:
+            d = 0.0
+        row[i] = d if d != np.inf else 0.0
+        ne = d if first else min(nearest[i], d)
+        nearest[i] = ne
+        if in_largest[i] and ne != np.inf and ne > best:
+            best = ne
+            best_i = i
+        g[i] = np.inf
+    return best_i
+
+
 def _distances(sg: "SearchGrid", source: int, deadline: float | None,
-               cancel: Callable[[], bool] | None) -> np.ndarray:
-    """float64 (size,) exact distances from flat index ``source`` (compiled Dijkstra), +inf
-    where unreachable."""
+               cancel: Callable[[], bool] | None, row: np.ndarray, nearest: np.ndarray,
+               in_largest: np.ndarray, first: bool) -> int:
+    """Exact distances from flat index ``source`` (compiled Dijkstra: a bucket queue, or the
+    heap loop on a cost grid with large multipliers) folded into ``row`` / ``nearest`` by
+    :func:`absorb`; returns the next landmark's index."""
     from .astar import run_astar
     from .keys import KIND_EXACT
+    max_cost = math.sqrt(2.0) * (float(sg.mult.max()) if sg.has_cost else 1.0)
+    if not (0 <= source < sg.size and sg.bits[source]):
+        raise ValueError(f"landmark index {source} is not a cell with a legal move")
+    for a, dtype in ((row, np.float64), (nearest, np.float64), (in_largest, np.bool_)):
+        if a.shape != (sg.size,) or a.dtype != dtype or not a.flags.c_contiguous:
+            raise ValueError("landmark set-up: arrays do not match the grid")
     ws = sg._acquire()
+    finished = False
     try:
-        code, status, message = run_astar(sg, ws, source, -1, KIND_EXACT, 0.0, 1.0,
-                                          np.zeros((0, 1), dtype=np.float64), deadline, cancel)
+        if max_cost <= _DIAL_MAX_COST:
+            code, status, message = _dial_distances(sg, ws, source, max_cost, deadline, cancel)
+        else:
+            code, status, message = run_astar(sg, ws, source, -1, KIND_EXACT, 0.0, 1.0,
+                                              np.zeros((0, 1), dtype=np.float64), deadline,
+                                              cancel)
         if code == CONTINUE:
             raise SetupInterrupted(status, f"landmark set-up: {message}")
-        d = np.where(ws.g < 0.0, -ws.g, np.inf)
-        d[source] = 0.0
-        return d
+        if code == GROW:  # pragma: no cover - run_chunked grows and resumes
+            raise RuntimeError("landmark set-up did not finish")
+        nxt = int(absorb(ws.g, int(source), row, nearest, in_largest, bool(first)))
+        finished = True
+        return nxt
     finally:
+        if not finished:  # the whole component may be touched: a full reset is the cheap one
+            ws.g.fill(np.inf)
+        ws.size = ws.nc = ws.n = 0
         sg._release(ws)
 
 
@@ -75,9 +225,7 @@ def select_landmarks(sg: "SearchGrid", k: int, have: np.ndarray, deadline: float
     in flat order, each next one maximises the distance to the nearest chosen one; the
     first of equal candidates in flat order), so in other components the differential term
     is 0 and the heuristic is plain Euclidean there.  ``deadline`` (``time.perf_counter``
-    seconds) and ``cancel`` stop it (:class:`SetupInterrupted`); the landmarks done by
-    then are kept in the grid's cache by the caller only when complete (this returns them
-    only on success).
+    seconds) and ``cancel`` stop it (:class:`SetupInterrupted`; nothing is kept then).
     """
     poll = cancel_fn(cancel)
     have = np.asarray(have, dtype=np.float64)
@@ -92,25 +240,18 @@ def select_landmarks(sg: "SearchGrid", k: int, have: np.ndarray, deadline: float
     labels = labels.reshape(-1)
     counts = np.bincount(labels)
     counts[0] = 0
-    in_largest = labels == int(counts.argmax())
+    in_largest = np.ascontiguousarray(labels == int(counts.argmax()))
     out = np.empty((k, sg.size), dtype=np.float64)
     out[:len(have)] = have
+    nearest = np.empty(sg.size, dtype=np.float64)
     if len(have):
-        nearest = np.where(in_largest, have.min(axis=0), -1.0)
+        nearest[:] = have.min(axis=0)
+        nxt = int(np.where(in_largest & np.isfinite(nearest), nearest, -1.0).argmax())
     else:  # seed: farthest from the largest component's first cell
-        nearest = _distances(sg, int(np.flatnonzero(in_largest)[0]), deadline, poll)
+        scratch = np.empty(sg.size, dtype=np.float64)
+        nxt = _distances(sg, int(np.flatnonzero(in_largest)[0]), deadline, poll, scratch,
+                         nearest, in_largest, True)
     for i in range(len(have), k):
-        score = np.where(in_largest & np.isfinite(nearest), nearest, -1.0)
-        d = _distances(sg, int(score.argmax()), deadline, poll)
-        out[i] = np.where(np.isfinite(d), d, 0.0)
-        nearest = np.minimum(nearest, d) if (len(have) or i > 0) else d
+        nxt = _distances(sg, nxt, deadline, poll, out[i], nearest, in_largest,
+                         not len(have) and i == 0)
     return out
-
-
-def landmark_setup_seconds(sg: "SearchGrid", k: int) -> float:
-    """Wall time of a fresh ``k``-landmark set-up on ``sg`` (benchmarks)."""
-    t0 = time.perf_counter()
-    select_landmarks(sg, k, np.zeros((0, sg.size)))
-    return time.perf_counter() - t0
-
-
