@@ -7,17 +7,27 @@ Prints
   move), 2-8, 9-24, 25-100 and 101-250, free and blocked separately, on Berlin_0_256, and
   microseconds per target of :func:`visible_from` (1000 targets from one anchor);
 * milliseconds per :func:`critical_nodes` call (median of ``--repeats``) for every method, on raw
-  paths of about 100 and 1000 cells from Moving AI scenarios: the optimal A* path and the paper's
-  greedy optimized bidirectional A* path, with node counts and length / 8-connected optimum.
+  paths of about 100, 1000 and 4000 cells from Moving AI scenarios: the optimal A* path and the
+  paper's greedy optimized bidirectional A* path, with node counts and length / 8-connected
+  optimum (compiled code is loaded before timing);
+* with ``--limits``: issue 16's hostile stage-2 cases, each in a fresh process: the whole
+  ``Planner.plan`` on an empty 20 x 8000 map and a 1 x 20000 corridor (5 cm, radius 0, limit
+  2 s, start and goal at the two ends), stage 2 alone on an open 3000-cell L, and the
+  ``min_clearance_m`` metric on an 8000 x 8000 map; per case the limit, status, time and
+  peak RSS.
 
-Needs the shared maps (``../shared/maps`` or ``--maps``). Usage:
+Needs the shared maps (``$BIASTAR_SHARED_MAPS``, ``../shared/maps`` or ``--maps``). Usage:
 
-    python benchmarks/bench_critical_nodes.py [--repeats 3] [--maps PATH]
+    python benchmarks/bench_critical_nodes.py [--repeats 3] [--maps PATH] [--limits]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import resource
+import subprocess
 import statistics
 import sys
 import time
@@ -27,7 +37,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from biastar_ms_ros.planning.critical_nodes import METHODS, critical_nodes  # noqa: E402
+from biastar_ms_ros.planning.critical_nodes import METHODS, critical_nodes, warm_up  # noqa: E402
 from biastar_ms_ros.planning.grid import cell_path_length  # noqa: E402
 from biastar_ms_ros.planning.map_io import load_movingai_map, load_movingai_scen  # noqa: E402
 from biastar_ms_ros.planning.search import SearchGrid, search  # noqa: E402
@@ -62,8 +72,8 @@ def bench_line_of_sight(blocked: np.ndarray, rng: np.random.Generator, calls: in
             times.append(time.perf_counter() - t0)
             res.append(r)
         res, times = np.array(res), np.array(times) * 1e6
-        f = f"{np.median(times[res]):9.1f}" if res.any() else f"{'-':>9}"
-        bl = f"{np.median(times[~res]):11.1f}" if (~res).any() else f"{'-':>11}"
+        f = f"{np.median(times[res]):9.2f}" if res.any() else f"{'-':>9}"
+        bl = f"{np.median(times[~res]):11.2f}" if (~res).any() else f"{'-':>11}"
         print(f"{f'{lo}-{hi}':>10} {f} {bl} {100 * res.mean():6.1f}%")
     a = tuple(int(v) for v in free[rng.integers(len(free))])
     targets = free[rng.integers(len(free), size=1000)]
@@ -81,7 +91,7 @@ def pick_scenario(maps: Path, name: str, length: float):
 
 def bench_methods(maps: Path, repeats: int) -> None:
     cases = [("lak303d", 100), ("random512-10-0", 100), ("Berlin_0_256", 350),
-             ("random512-10-0", 1000), ("maze512-1-0", 1000)]
+             ("random512-10-0", 1000), ("maze512-1-0", 1000), ("maze512-1-0", 4000)]
     print(f"critical_nodes, median of {repeats} runs; len = length / 8-connected optimum")
     print(f"{'map':>15} {'raw':>8} {'nodes':>6} {'len':>6} | " +
           " | ".join(f"{m:>19}" for m in METHODS))
@@ -102,25 +112,93 @@ def bench_methods(maps: Path, repeats: int) -> None:
                     t0 = time.perf_counter()
                     out = critical_nodes(blocked, raw, m)
                     times.append(time.perf_counter() - t0)
-                cols.append(f"{1e3 * statistics.median(times):7.1f} {len(out):5d} "
+                cols.append(f"{1e3 * statistics.median(times):7.2f} {len(out):5d} "
                             f"{cell_path_length(out) / sc.optimal:5.3f}")
             print(f"{name:>15} {label:>8} {len(raw):6d} {cell_path_length(raw) / sc.optimal:6.3f} | "
                   + " | ".join(cols), flush=True)
 
 
+LIMIT_CASES = ("plan_empty_20x8000", "plan_corridor_1x20000", "paper_open_L_3000",
+               "clearance_8000x8000")
+
+
+def run_limit_case(name: str) -> dict:
+    """One hostile case in this process; returns status, seconds and peak RSS (MiB)."""
+    from biastar_ms_ros.planning.grid import GridMap, inflate
+    from biastar_ms_ros.planning.planner import Planner, PlannerConfig
+
+    out: dict = {"case": name}
+    if name.startswith("plan_"):
+        h, w = (20, 8000) if "20x8000" in name else (1, 20000)
+        res = 0.05
+        grid = GridMap(width=w, height=h, resolution=res, data=np.zeros((h, w), np.int8))
+        y = (h // 2 + 0.5) * res
+        cfg = PlannerConfig(robot_radius_m=0.0, critical_method="paper", time_limit_s=2.0)
+        t0 = time.perf_counter()
+        plan = Planner(cfg).plan(grid, (0.5 * res, y), ((w - 0.5) * res, y))
+        out.update(limit_s=2.0, status=plan.status, seconds=time.perf_counter() - t0,
+                   critical_ms=plan.times_ms.get("critical", float("nan")))
+    elif name == "paper_open_L_3000":
+        warm_up()
+        blocked = np.zeros((1500, 1500), dtype=bool)
+        path = np.array([(0, c) for c in range(1500)] + [(r, 1499) for r in range(1, 1500)])
+        t0 = time.perf_counter()
+        nodes = critical_nodes(blocked, path, "paper")
+        out.update(limit_s=None, status=f"{len(nodes)} nodes", seconds=time.perf_counter() - t0)
+    else:
+        n = 8000
+        data = np.zeros((n, n), np.int8)
+        data[0, :] = data[-1, :] = data[:, 0] = data[:, -1] = 100
+        for r, c in np.random.default_rng(0).integers(10, n - 10, (2000, 2)):
+            data[r:r + 5, c:c + 5] = 100
+        inflated = inflate(GridMap(width=n, height=n, resolution=0.05, data=data), 0.2)
+        pts = np.stack([np.linspace(100, 104, 400), np.full(400, 100.0)], axis=1)
+        t0 = time.perf_counter()
+        clearance = inflated.clearance_m(pts)
+        out.update(limit_s=None, status=f"min {clearance.min():.3f} m",
+                   seconds=time.perf_counter() - t0)
+    out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return out
+
+
+def bench_limits() -> None:
+    print("issue 16 stage-2 cases, one fresh process each (peak RSS of that process)")
+    print(f"{'case':>24} {'limit s':>8} {'status':>16} {'time s':>8} {'peak RSS MiB':>13}")
+    for name in LIMIT_CASES:
+        proc = subprocess.run([sys.executable, __file__, "--case", name], capture_output=True,
+                              text=True, check=False)
+        lines = [line for line in proc.stdout.splitlines() if line.startswith("{")]
+        if proc.returncode != 0 or not lines:
+            print(f"{name:>24} failed: {proc.stderr.strip().splitlines()[-1:]}")
+            continue
+        r = json.loads(lines[-1])
+        limit = "-" if r["limit_s"] is None else f"{r['limit_s']:.1f}"
+        print(f"{name:>24} {limit:>8} {r['status']:>16} {r['seconds']:8.3f} "
+              f"{r['peak_rss_mib']:13.0f}", flush=True)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--maps", type=Path,
-                    default=Path(__file__).resolve().parents[2] / "shared" / "maps")
+    default_maps = Path(os.environ.get("BIASTAR_SHARED_MAPS",
+                                       Path(__file__).resolve().parents[2] / "shared" / "maps"))
+    ap.add_argument("--maps", type=Path, default=default_maps)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--limits", action="store_true", help="also run issue 16's hostile cases")
+    ap.add_argument("--case", choices=LIMIT_CASES, help=argparse.SUPPRESS)  # child process
     args = ap.parse_args()
+    if args.case:
+        print(json.dumps(run_limit_case(args.case)))
+        return 0
+    warm_up()
     if not (args.maps / "movingai").is_dir():
         print(f"shared maps not found at {args.maps} (use --maps)", file=sys.stderr)
         return 1
     rng = np.random.default_rng(args.seed)
     bench_line_of_sight(blocked_of(args.maps, "Berlin_0_256"), rng)
     bench_methods(args.maps, args.repeats)
+    if args.limits:
+        bench_limits()
     return 0
 
 

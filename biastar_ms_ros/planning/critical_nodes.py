@@ -107,7 +107,7 @@ def critical_stats(raw: np.ndarray, critical: np.ndarray, method: str = "") -> C
 # Shadow cut-off of the farthest search: when the blocked cells near an anchor cast shadows over
 # every direction, no node beyond that box can be visible from it.
 # ----------------------------------------------------------------------------------------------
-#: Box radii (cells, Chebyshev) tried in turn around each anchor.
+#: Box radii (cells, Chebyshev) tried in turn around each anchor (see _farthest_kernel).
 SHADOW_RADII = np.array([3, 8, 20, 48], dtype=np.int64)
 #: Gaps narrower than this (radians) in a union of cones are float noise of touching cones, not
 #: real openings: two distinct directions from a cell centre to cell corners on grids up to ~10^4
@@ -142,6 +142,16 @@ _CONE_LO, _CONE_HI = _cone_table(_CONE_RADIUS)
 
 
 @njit(cache=True, nogil=True)
+def _inner(blocked, r, c, r_lo, r_hi, c_lo, c_hi):
+    """Whether the 4 neighbours of (r, c) are blocked cells inside the box. Such a cell's shadow
+    lies inside theirs (each of its corners is a corner of two of them, and their union is
+    connected), so leaving it out does not change the union of the shadows."""
+    return (r - 1 >= r_lo and r + 1 < r_hi and c - 1 >= c_lo and c + 1 < c_hi
+            and blocked[r - 1, c] and blocked[r + 1, c] and blocked[r, c - 1]
+            and blocked[r, c + 1])
+
+
+@njit(cache=True, nogil=True)
 def _closed_radius(blocked, r0, c0, radius, cone_lo, cone_hi, work):
     """True if the blocked cells within Chebyshev ``radius`` of the anchor (r0, c0) shadow every
     direction (the cones of :func:`_cone_table` cover [-pi, pi]); then a segment from the anchor
@@ -155,7 +165,7 @@ def _closed_radius(blocked, r0, c0, radius, cone_lo, cone_hi, work):
     m = 0
     for r in range(r_lo, r_hi):
         for c in range(c_lo, c_hi):
-            if blocked[r, c]:
+            if blocked[r, c] and not _inner(blocked, r, c, r_lo, r_hi, c_lo, c_hi):
                 m += 1 + (r == r0 and c < c0)
     if m == 0:
         return False
@@ -164,7 +174,7 @@ def _closed_radius(blocked, r0, c0, radius, cone_lo, cone_hi, work):
     k = 0
     for r in range(r_lo, r_hi):
         for c in range(c_lo, c_hi):
-            if blocked[r, c]:
+            if blocked[r, c] and not _inner(blocked, r, c, r_lo, r_hi, c_lo, c_hi):
                 i, j = r - r0 + rc, c - c0 + rc
                 los[k] = cone_lo[i, j]
                 his[k] = cone_hi[i, j]
@@ -182,15 +192,6 @@ def _closed_radius(blocked, r0, c0, radius, cone_lo, cone_hi, work):
             return False
         reach = max(reach, his[order[q]])
     return reach >= np.pi - _COVER_TOL
-
-
-@njit(cache=True, nogil=True)
-def _visibility_bound(blocked, r0, c0, radii, cone_lo, cone_hi, work):
-    """Smallest radius of ``radii`` whose box shadows every direction from the anchor, or -1."""
-    for q in range(radii.shape[0]):
-        if _closed_radius(blocked, r0, c0, radii[q], cone_lo, cone_hi, work):
-            return radii[q]
-    return -1
 
 
 # ----------------------------------------------------------------------------------------------
@@ -303,9 +304,12 @@ def _farthest_kernel(blocked, path, use_cost, cost, prefix, max_step, radii, con
     far end: visibility is not monotone along a path). state = [anchor, next j, kept, 0];
     invariant: every node after ``next j`` fails the test from the anchor.
 
-    Nodes beyond the anchor's shadow bound (:func:`_visibility_bound`) are skipped without a
-    walk; ``max_step`` (the largest Chebyshev step of the path, >= 1) lets the scan jump over
-    the nodes that cannot be back inside the bound yet.
+    Nodes beyond the anchor's shadow bound (:func:`_closed_radius` for the radii in turn) are
+    skipped without a walk; ``max_step`` (the largest Chebyshev step of the path, >= 1) lets the
+    scan jump over the nodes that cannot be back inside the bound yet. A radius is tried only
+    when the nodes still to scan, at the average walk cost from this anchor so far, would cost
+    more than its box, so the cut-off costs little on open maps and saves most of the scan in
+    mazes.
     """
     n = path.shape[0]
     anchor, j, nk = state[0], state[1], state[2]
@@ -316,15 +320,26 @@ def _farthest_kernel(blocked, path, use_cost, cost, prefix, max_step, radii, con
             state[0], state[1], state[2] = anchor, j, nk
             return False
         r0, c0 = path[anchor, 0], path[anchor, 1]
-        bound = _visibility_bound(blocked, r0, c0, radii, cone_lo, cone_hi, work)
+        bound = -1
+        q = 0  # next radius to try
+        start = work[0]
+        walks = 0
         nxt = -1
         while j > anchor:
+            if bound < 0 and q < radii.shape[0] and walks >= 4:
+                side = 2 * radii[q] + 1
+                # try it when the scan still ahead is likely to cost more than the box
+                if (j - anchor) * (work[0] - start) >= walks * side * side:
+                    if _closed_radius(blocked, r0, c0, radii[q], cone_lo, cone_hi, work):
+                        bound = radii[q]
+                    q += 1
             if bound >= 0:
                 d = max(abs(path[j, 0] - r0), abs(path[j, 1] - c0))
                 if d > bound:
                     j -= (d - bound + max_step - 1) // max_step
                     work[0] += 1
                     continue
+            walks += 1
             if _shortcut_ok(blocked, path, use_cost, cost, prefix, anchor, j, work):
                 nxt = j
                 break
