@@ -15,6 +15,9 @@ planner:
     robot_radius: 0.2                 # protection radius around obstacles, m (>= 0)
     occupied_threshold: 65            # occupancy % counted as obstacle (1..100)
     unknown_is_obstacle: true         # unknown (-1) cells are obstacles
+    map_kind: occupancy               # occupancy (threshold + robot_radius inflation) | costmap (a Nav2 costmap, no inflation)
+    lethal_cost: 99                   # costmap: cells >= this are blocked (99 inscribed, 100 lethal)
+    cost_weight: 2.0                  # costmap: edge cost = length x (1 + cost_weight x value / 100)
 
     # --- search (stage 1) ---
     algorithm: optimized              # astar | bidirectional | optimized (the paper) | balanced

@@ -16,9 +16,11 @@ from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Callable, Sequence
 
 import numpy as np
+from scipy import ndimage
 
 from . import critical_nodes as cn
 from . import search as srch
+from .costmap import CostLayers, cost_layers
 from .grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap, InflatedGrid, cell_path_length, inflate
 from .metrics import trajectory_metrics
 from .smoothing.safe import SMOOTHERS, smooth_safe
@@ -31,6 +33,9 @@ HEURISTIC_TARGETS = ("auto",) + srch.TARGETS
 STOP_RULES = srch.STOP_RULES
 CRITICAL_METHODS = ("paper", "paper_literal", "farthest", "fixed_point", "theta", "none")
 QP_SOLVERS = ("osqp", "kkt")
+#: ``occupancy``: threshold + inflation by the robot radius; ``costmap``: a Nav2 costmap
+#: (no inflation of ours; cells >= lethal_cost blocked, the others cost more, see costmap.py).
+MAP_KINDS = ("occupancy", "costmap")
 
 #: Every status a plan can end with (the CLI's ``status``, the node's diagnostics).
 STATUSES = ("ok", "start_outside_map", "goal_outside_map", "start_occupied", "goal_occupied",
@@ -64,6 +69,11 @@ class PlannerConfig:
     h; K > 0 = the differential heuristic over K landmarks (exact distances,
     computed once per inflated map: K Dijkstra passes, 8 bytes per cell and
     landmark), see :func:`~.search.search`.
+    ``map_kind``: ``occupancy`` (cells >= ``occupied_threshold`` are obstacles, inflated
+    by ``robot_radius_m``) or ``costmap`` (the map is a Nav2 costmap: no inflation; cells
+    >= ``lethal_cost`` are blocked; a move of length L between cells u and v costs
+    ``L * (m[u] + m[v]) / 2`` with ``m = 1 + cost_weight * value / 100``), see
+    :mod:`~.costmap`.
     """
 
     algorithm: str = "optimized"
@@ -85,6 +95,9 @@ class PlannerConfig:
     time_limit_s: float = 5.0
     max_collision_fixes: int = 20
     qp_solver: str = "osqp"
+    map_kind: str = "occupancy"
+    lethal_cost: int = 99
+    cost_weight: float = 2.0
 
     def validate(self) -> list[str]:
         """Problems with this configuration (empty when it is valid)."""
@@ -92,7 +105,7 @@ class PlannerConfig:
         choices = dict(algorithm=ALGORITHMS, heuristic=HEURISTICS,
                        heuristic_target=HEURISTIC_TARGETS, stop_rule=STOP_RULES,
                        critical_method=CRITICAL_METHODS, smoother=SMOOTHERS,
-                       qp_solver=QP_SOLVERS)
+                       qp_solver=QP_SOLVERS, map_kind=MAP_KINDS)
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
                 errors.append(f"{name} must be one of {', '.join(allowed)}, "
@@ -116,6 +129,13 @@ class PlannerConfig:
                           f"got {self.occupied_threshold!r}")
         if not (isinstance(self.max_collision_fixes, int) and 0 <= self.max_collision_fixes <= 1000):
             errors.append("max_collision_fixes must be an integer in 0..1000")
+        if isinstance(self.lethal_cost, bool) or not (isinstance(self.lethal_cost, int)
+                                                      and 1 <= self.lethal_cost <= 100):
+            errors.append(f"lethal_cost must be an integer in 1..100, got {self.lethal_cost!r}")
+        if not (isinstance(self.cost_weight, (int, float)) and not isinstance(self.cost_weight, bool)
+                and math.isfinite(self.cost_weight) and 0.0 <= self.cost_weight <= 100.0):
+            errors.append(f"cost_weight must be a finite number in [0, 100], "
+                          f"got {self.cost_weight!r}")
         return errors
 
     def resolved(self) -> "PlannerConfig":
@@ -192,35 +212,51 @@ class Planner:
         errors = self.config.validate()
         if errors:
             raise ValueError("invalid planner configuration: " + "; ".join(errors))
-        self._cache_key: tuple | None = None
-        self._inflated: InflatedGrid | None = None
-        self._sgrid: Any = None
+        self._entry: _Prepared | None = None
+        self._spare: CostLayers | None = None  # costmap buffers no plan uses: reused
         self._lock = threading.Lock()
 
     # ------------------------------------------------------------------ maps
     def prepare(self, grid: GridMap) -> InflatedGrid:
-        """Inflate ``grid`` for this configuration (cached per map and settings)."""
-        return self._prepared(grid)[0]
+        """Inflate ``grid`` for this configuration (cached per map and settings); in
+        ``costmap`` mode the blocked cells are the lethal ones (no inflation). The result is
+        valid while ``grid`` is this planner's map or a plan runs on it."""
+        return self._prepared(grid).inflated
 
-    def _prepared(self, grid: GridMap) -> tuple[InflatedGrid, Any]:
-        """The cached (inflated grid, search grid) pair of ``grid``, read under one lock so a
-        map swapped in by another thread never pairs one map's grid with another's."""
+    def _prepared(self, grid: GridMap) -> "_Prepared":
+        """The cached preparation of ``grid`` (inflated grid, search grid, cost), read under
+        one lock so a map swapped in by another thread never pairs one map's grid with
+        another's."""
         c = self.config
         # A GridMap is immutable (read-only data, frozen fields), so the map's identity is its
         # content; the identity check below keeps a recycled id() from matching.
-        key = (id(grid), c.robot_radius_m, c.occupied_threshold, c.unknown_is_obstacle)
+        key = (id(grid),) + _prepare_key(c)
         with self._lock:
-            if key != self._cache_key or self._inflated is None or self._inflated.grid is not grid:
-                inflated = inflate(grid, c.robot_radius_m, c.occupied_threshold,
-                                   c.unknown_is_obstacle)
-                sgrid = srch.SearchGrid.from_blocked(inflated.blocked)
-                landmarks = c.resolved().landmarks
-                if landmarks:  # per-map set-up, not per goal: K Dijkstra passes, cached
-                    sgrid.landmark_distances(landmarks)
-                self._sgrid = sgrid
-                self._inflated = inflated
-                self._cache_key = key
-            return self._inflated, self._sgrid
+            entry = self._entry
+            if entry is None or entry.key != key or entry.inflated.grid is not grid:
+                spare, self._spare = self._spare, None
+                if entry is not None and entry.users == 0 and entry.layers is not None:
+                    spare = entry.layers  # the old map's buffers: nobody plans on them
+                self._entry = _build(grid, c, key, reuse=spare)
+            return self._entry
+
+    def _acquire(self, grid: GridMap, cfg: "PlannerConfig") -> "_Prepared":
+        """The preparation a plan uses, marked in use until :meth:`_release` (its buffers are
+        not recycled meanwhile: a plan finishes on the grid it started with)."""
+        if config_matches(self.config, cfg):
+            entry = self._prepared(grid)
+        else:  # a per-call configuration with other map settings: not cached
+            entry = _build(grid, cfg, None)
+        with self._lock:
+            entry.users += 1
+        return entry
+
+    def _release(self, entry: "_Prepared") -> None:
+        with self._lock:
+            entry.users -= 1
+            if entry.users == 0 and entry is not self._entry and entry.layers is not None \
+                    and entry.key is not None:
+                self._spare = entry.layers
 
     # ------------------------------------------------------------------ plan
     def plan(self, grid: GridMap, start: Sequence[float], goal: Sequence[float],
@@ -230,16 +266,22 @@ class Planner:
         radians in the map frame. Never raises for bad input: see ``PlanResult.status``."""
         t0 = time.perf_counter()
         cfg = (config or self.config).resolved()
+        entry = None
         try:
-            result = self._plan(grid, start, goal, cancel, tolerance_m, cfg, t0)
+            if isinstance(grid, GridMap):
+                entry = self._acquire(grid, cfg)
+            result = self._plan(grid, entry, start, goal, cancel, tolerance_m, cfg, t0)
         except Exception as exc:  # the planner boundary: report, never raise
             result = PlanResult(status="invalid_input", algorithm=cfg.algorithm,
                                 message=f"planning failed: {type(exc).__name__}: {exc}")
+        finally:
+            if entry is not None:
+                self._release(entry)
         result.times_ms["total"] = (time.perf_counter() - t0) * 1e3
         return result
 
-    def _plan(self, grid, start, goal, cancel, tolerance_m, cfg: PlannerConfig,
-              t0: float) -> PlanResult:
+    def _plan(self, grid, entry: "_Prepared | None", start, goal, cancel, tolerance_m,
+              cfg: PlannerConfig, t0: float) -> PlanResult:
         res = PlanResult(status="ok", algorithm=cfg.algorithm)
         if not isinstance(grid, GridMap):
             return replace(res, status="invalid_input", message="no map")
@@ -254,12 +296,7 @@ class Planner:
         if not math.isfinite(tol) or tol < 0:
             return replace(res, status="invalid_input",
                            message=f"tolerance must be finite and >= 0, got {tol}")
-        if config_matches(self.config, cfg):
-            inflated, sgrid = self._prepared(grid)
-        else:  # a per-call configuration with other inflation settings: not cached
-            inflated = inflate(grid, cfg.robot_radius_m, cfg.occupied_threshold,
-                               cfg.unknown_is_obstacle)
-            sgrid = srch.SearchGrid.from_blocked(inflated.blocked)
+        inflated, sgrid = entry.inflated, entry.sgrid
 
         cells = {}
         for name, pose in (("start", start), ("goal", goal)):
@@ -291,7 +328,8 @@ class Planner:
         res.times_ms["search"] = (time.perf_counter() - t) * 1e3
         res.expanded_mask = sres.expanded_mask
         res.metrics.update(expanded=int(sres.expanded), expanded_forward=int(sres.expanded_forward),
-                           expanded_backward=int(sres.expanded_backward))
+                           expanded_backward=int(sres.expanded_backward),
+                           raw_cost=float(sres.cost))
         if sres.status != "ok":
             return replace(res, status=sres.status, message=sres.message or sres.status)
         raw_cells = np.asarray(sres.path, dtype=np.int64)
@@ -309,9 +347,11 @@ class Planner:
             crit_cells = raw_cells
         else:
             try:
+                # On a costmap a shortcut must not cost more than the path part it replaces.
+                weighted = {} if entry.cost is None else {"cost": entry.cost}
                 crit_cells = np.asarray(cn.critical_nodes(inflated.blocked, raw_cells,
                                                           method=cfg.critical_method,
-                                                          should_stop=should_stop),
+                                                          should_stop=should_stop, **weighted),
                                         dtype=np.int64)
             except cn.Interrupted:
                 res.times_ms["critical"] = (time.perf_counter() - t) * 1e3
@@ -376,10 +416,56 @@ class Planner:
         return res
 
 
+def _prepare_key(c: PlannerConfig) -> tuple:
+    """The settings a map's preparation depends on."""
+    if c.map_kind == "costmap":
+        return ("costmap", c.lethal_cost, float(c.cost_weight), c.unknown_is_obstacle,
+                c.resolved().landmarks)
+    return ("occupancy", c.robot_radius_m, c.occupied_threshold, c.unknown_is_obstacle,
+            c.resolved().landmarks)
+
+
 def config_matches(a: PlannerConfig, b: PlannerConfig) -> bool:
-    """Whether two configurations share an inflated grid."""
-    return (a.robot_radius_m, a.occupied_threshold, a.unknown_is_obstacle) == \
-        (b.robot_radius_m, b.occupied_threshold, b.unknown_is_obstacle)
+    """Whether two configurations share a prepared map (inflation or cost layers)."""
+    return _prepare_key(a) == _prepare_key(b)
+
+
+@dataclass(eq=False)
+class _Prepared:
+    """One map prepared for planning: the blocked cells (``inflated``), the search grid,
+    the per-cell cost multiplier (costmap mode, else None) and the buffers behind them
+    (``layers``, reusable once ``users`` is 0 and the map was replaced)."""
+
+    key: tuple | None
+    inflated: InflatedGrid
+    sgrid: Any
+    cost: np.ndarray | None = None
+    layers: CostLayers | None = None
+    users: int = 0
+
+
+def _build(grid: GridMap, c: PlannerConfig, key: tuple | None,
+           reuse: CostLayers | None = None) -> _Prepared:
+    """Prepare ``grid`` for configuration ``c`` (``reuse``: costmap buffers of a replaced
+    map of any size; used when the size matches)."""
+    if c.map_kind == "costmap":
+        layers = cost_layers(grid, c.lethal_cost, float(c.cost_weight),
+                             c.unknown_is_obstacle, reuse=reuse)
+        ndimage.label(~layers.blocked, output=layers.labels)  # 4-connectivity, as inflate()
+        inflated = InflatedGrid(grid=grid, radius_m=0.0, occupied=layers.blocked,
+                                blocked=layers.blocked, labels=layers.labels,
+                                occupied_threshold=c.lethal_cost,
+                                unknown_is_obstacle=c.unknown_is_obstacle)
+        cost = layers.multiplier
+        sgrid = srch.SearchGrid.from_blocked(layers.blocked, cost=cost)
+    else:
+        layers, cost = None, None
+        inflated = inflate(grid, c.robot_radius_m, c.occupied_threshold, c.unknown_is_obstacle)
+        sgrid = srch.SearchGrid.from_blocked(inflated.blocked)
+    landmarks = c.resolved().landmarks
+    if landmarks:  # per-map set-up, not per goal: K Dijkstra passes, cached
+        sgrid.landmark_distances(landmarks)
+    return _Prepared(key=key, inflated=inflated, sgrid=sgrid, cost=cost, layers=layers)
 
 
 def _cancelled(cancel: CancelFlag) -> bool:

@@ -28,8 +28,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from biastar_ms_ros.planning.planner import (ALGORITHMS, CRITICAL_METHODS, HEURISTIC_TARGETS,
-                                             HEURISTICS, QP_SOLVERS, SMOOTHERS, STOP_RULES,
-                                             PlannerConfig)
+                                             HEURISTICS, MAP_KINDS, QP_SOLVERS, SMOOTHERS,
+                                             STOP_RULES, PlannerConfig)
 
 
 @dataclass(frozen=True)
@@ -91,6 +91,14 @@ def _table() -> tuple[ParamSpec, ...]:
           field="occupied_threshold", int_range=(1, 100)),
         P("unknown_is_obstacle", d.unknown_is_obstacle, "treat unknown (-1) cells as obstacles",
           field="unknown_is_obstacle"),
+        P("map_kind", d.map_kind, "occupancy: threshold + inflation by robot_radius; costmap: "
+          "the map is a Nav2 costmap (0 free, 1-98 cost, 99 inscribed, 100 lethal, -1 "
+          "unknown), no inflation of ours", field="map_kind", choices=MAP_KINDS),
+        P("lethal_cost", d.lethal_cost, "costmap mode: cells with this value or more are "
+          "blocked", field="lethal_cost", int_range=(1, 100)),
+        P("cost_weight", d.cost_weight, "costmap mode: a move of length L costs "
+          "L * (1 + cost_weight * value / 100), averaged over its two cells (like Smac's "
+          "cost_travel_multiplier)", field="cost_weight", float_range=(0.0, 100.0)),
         # --- search ---
         P("algorithm", d.algorithm, "search algorithm", field="algorithm", choices=ALGORITHMS),
         P("heuristic", d.heuristic, "heuristic weighting of the bidirectional searches",

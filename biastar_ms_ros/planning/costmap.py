@@ -1,0 +1,204 @@
+"""Nav2-style costmaps: make one from a map_server map, and read one for planning.
+
+Values are those of a Nav2 costmap published as ``nav_msgs/OccupancyGrid``
+(nav2_costmap_2d's publisher translation of its 0..255 costs):
+
+* ``0`` free, ``1..98`` a cost, ``99`` inscribed (the robot's footprint would touch an
+  obstacle), ``100`` lethal (an obstacle), ``-1`` unknown.
+
+:func:`inflate_to_costmap` is the inflation layer's rule (exponential decay):
+a cell at distance ``d`` (metres, cell centre to the nearest obstacle cell centre) gets
+lethal at ``d = 0``, inscribed for ``d <= inscribed_radius_m``, and for
+``inscribed_radius_m < d <= inflation_radius_m`` the cost
+``floor(252 * exp(-cost_scaling_factor * (d - inscribed_radius_m)))`` on Nav2's
+0..252 scale, translated to 1..98 as the costmap publisher does
+(``1 + 97 * (c - 1) // 251``; 0 stays free). Unknown cells stay unknown unless they
+are inscribed or lethal (Nav2's ``inflate_unknown: false``).
+
+:func:`cost_layers` is what the planner reads in ``map_kind: costmap`` mode: cells
+``>= lethal_cost`` (and unknown ones, per policy) are blocked; every other cell has the
+edge-cost multiplier ``m = 1 + cost_weight * value / 100`` (unknown traversable
+cells count as 0), so a move of length ``L`` cells between cells ``u`` and ``v``
+costs ``L * (m[u] + m[v]) / 2`` (like Smac's ``cost_travel_multiplier``).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+from scipy import ndimage
+
+from .grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap
+
+#: OccupancyGrid values of a Nav2 costmap.
+FREE, INSCRIBED, LETHAL, UNKNOWN = 0, 99, 100, -1
+#: Nav2's internal scale: the largest cost that is not an obstacle (253 = inscribed).
+_NAV2_MAX_NON_OBSTACLE = 252
+#: nav2_bringup's inflation parameters (metres, 1/metre).
+DEFAULT_INFLATION_RADIUS_M = 0.55
+DEFAULT_COST_SCALING_FACTOR = 3.0
+
+
+def inflation_costs(distance_m: np.ndarray, inscribed_radius_m: float,
+                    inflation_radius_m: float, cost_scaling_factor: float) -> np.ndarray:
+    """Costmap values (int8, OccupancyGrid scale) of cells at ``distance_m`` metres from the
+    nearest obstacle cell centre (0 = the obstacle itself; ``inf`` = no obstacle)."""
+    d = np.asarray(distance_m, dtype=np.float64)
+    out = np.zeros(d.shape, np.int8)
+    decay = (d > inscribed_radius_m) & (d <= inflation_radius_m)
+    nav2 = np.floor(_NAV2_MAX_NON_OBSTACLE
+                    * np.exp(-cost_scaling_factor * (d[decay] - inscribed_radius_m)))
+    nav2 = nav2.astype(np.int64)
+    out[decay] = np.where(nav2 > 0, 1 + (97 * (nav2 - 1)) // 251, 0)
+    out[d <= inscribed_radius_m] = INSCRIBED
+    out[d == 0.0] = LETHAL
+    return out
+
+
+def inflate_to_costmap(grid: GridMap, inscribed_radius_m: float,
+                       inflation_radius_m: float = DEFAULT_INFLATION_RADIUS_M,
+                       cost_scaling_factor: float = DEFAULT_COST_SCALING_FACTOR,
+                       occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> GridMap:
+    """The Nav2-style costmap of a map_server map (see the module docstring).
+
+    Obstacles are cells ``>= occupied_threshold``; unknown cells are not obstacles and
+    stay unknown unless within ``inscribed_radius_m``. Same geometry and frame as ``grid``.
+
+    Raises:
+        ValueError: a radius is negative or not finite, the inflation radius is below the
+            inscribed radius, or the scaling factor is not finite and > 0.
+    """
+    for name, v in (("inscribed_radius_m", inscribed_radius_m),
+                    ("inflation_radius_m", inflation_radius_m)):
+        if not (math.isfinite(v) and v >= 0.0):
+            raise ValueError(f"{name} must be finite and >= 0, got {v}")
+    if inflation_radius_m < inscribed_radius_m:
+        raise ValueError(f"inflation_radius_m {inflation_radius_m} is below the inscribed "
+                         f"radius {inscribed_radius_m}")
+    if not (math.isfinite(cost_scaling_factor) and cost_scaling_factor > 0.0):
+        raise ValueError(f"cost_scaling_factor must be finite and > 0, "
+                         f"got {cost_scaling_factor}")
+    obstacle = grid.data >= occupied_threshold
+    if obstacle.any():
+        distance_m = ndimage.distance_transform_edt(~obstacle) * grid.resolution
+    else:
+        distance_m = np.full(obstacle.shape, np.inf)
+    costs = inflation_costs(distance_m, inscribed_radius_m, inflation_radius_m,
+                            cost_scaling_factor)
+    unknown = (grid.data < 0) & (costs < INSCRIBED)
+    costs[unknown] = UNKNOWN
+    return GridMap(width=grid.width, height=grid.height, resolution=grid.resolution,
+                   origin_x=grid.origin_x, origin_y=grid.origin_y, origin_yaw=grid.origin_yaw,
+                   data=costs, frame_id=grid.frame_id)
+
+
+class CostLayers:
+    """The blocked mask and the edge-cost multiplier of one costmap (``(H, W)`` arrays).
+
+    ``blocked`` (bool), ``multiplier`` (float64, >= 1; 1 on blocked cells) and ``labels``
+    (int32, a buffer the caller fills with the connected components) are owned by this
+    object and rewritten in place by :func:`cost_layers` when it is passed as ``reuse``.
+    """
+
+    def __init__(self, shape: tuple[int, int]) -> None:
+        self.blocked = np.empty(shape, np.bool_)
+        self.multiplier = np.empty(shape, np.float64)
+        self.labels = np.empty(shape, np.int32)
+        self._unknown = np.empty(shape, np.bool_)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.blocked.shape  # type: ignore[return-value]
+
+
+def cost_layers(grid: GridMap, lethal_cost: int, cost_weight: float,
+                unknown_is_obstacle: bool = True, reuse: CostLayers | None = None
+                ) -> CostLayers:
+    """Blocked mask and multiplier ``m = 1 + cost_weight * value / 100`` of a costmap.
+
+    ``reuse``: layers of a map of the same size whose arrays may be overwritten (no
+    allocation then); otherwise new ones are made.
+
+    Raises:
+        ValueError: ``lethal_cost`` not in 1..100 or ``cost_weight`` not finite and >= 0.
+    """
+    if isinstance(lethal_cost, bool) or not (isinstance(lethal_cost, (int, np.integer))
+                                             and 1 <= lethal_cost <= 100):
+        raise ValueError(f"lethal_cost must be an integer in 1..100, got {lethal_cost!r}")
+    if not (math.isfinite(cost_weight) and cost_weight >= 0.0):
+        raise ValueError(f"cost_weight must be finite and >= 0, got {cost_weight!r}")
+    shape = (grid.height, grid.width)
+    out = reuse if reuse is not None and reuse.shape == shape else CostLayers(shape)
+    data = grid.data
+    np.less(data, 0, out=out._unknown)
+    np.greater_equal(data, lethal_cost, out=out.blocked)
+    if unknown_is_obstacle:
+        np.logical_or(out.blocked, out._unknown, out=out.blocked)
+    m = out.multiplier
+    np.multiply(data, cost_weight / 100.0, out=m)
+    m += 1.0
+    m[out._unknown | out.blocked] = 1.0  # unknown traversable = cost 0; blocked unused
+    return out
+
+
+def save_costmap_yaml(costmap: GridMap, yaml_path: str | Path) -> Path:
+    """Write a costmap as a map_server map in ``mode: raw`` (pixel = value, 255 = unknown),
+    which :func:`~.map_io.load_map_server_yaml` (and nav2_map_server) read back exactly.
+    Returns the path of the PGM written next to the YAML."""
+    yaml_path = Path(yaml_path)
+    image_path = yaml_path.with_suffix(".pgm")
+    data = np.asarray(costmap.data).reshape(costmap.height, costmap.width)
+    pixels = np.where(data < 0, 255, data).astype(np.uint8)
+    header = (f"P5\n# biastar_ms_ros costmap\n{costmap.width} {costmap.height}\n255\n"
+              .encode("ascii"))
+    image_path.write_bytes(header + np.ascontiguousarray(pixels[::-1]).tobytes())
+    yaml_path.write_text("\n".join([
+        f"image: {image_path.name}", "mode: raw", f"resolution: {costmap.resolution!r}",
+        f"origin: [{costmap.origin_x!r}, {costmap.origin_y!r}, {costmap.origin_yaw!r}]",
+        "negate: 0", "occupied_thresh: 0.65", "free_thresh: 0.196"]) + "\n", encoding="utf-8")
+    return image_path
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``biastar-costmap MAP.yaml OUT.yaml``: a map_server map -> a Nav2-style costmap."""
+    from .map_io import MapLoadError, load_map_server_yaml
+
+    ap = argparse.ArgumentParser(prog="biastar-costmap", description=(
+        "Turn a map_server map into a Nav2-style costmap (inflation layer with exponential "
+        "decay), written as a map_server YAML in raw mode; plan on it with the node's "
+        "map_kind:=costmap"))
+    ap.add_argument("map", help="map_server YAML to read")
+    ap.add_argument("out", help="YAML to write (the PGM goes next to it)")
+    ap.add_argument("--robot-radius", type=float, default=0.2,
+                    help="inscribed radius, m (default 0.2, the node's robot_radius)")
+    ap.add_argument("--inflation-radius", type=float, default=DEFAULT_INFLATION_RADIUS_M,
+                    help=f"m (default {DEFAULT_INFLATION_RADIUS_M}, as nav2_bringup)")
+    ap.add_argument("--cost-scaling-factor", type=float, default=DEFAULT_COST_SCALING_FACTOR,
+                    help=f"1/m (default {DEFAULT_COST_SCALING_FACTOR}, as nav2_bringup)")
+    args = ap.parse_args(argv)
+    try:
+        grid = load_map_server_yaml(args.map)
+        cm = inflate_to_costmap(grid, args.robot_radius, args.inflation_radius,
+                                args.cost_scaling_factor)
+        save_costmap_yaml(cm, args.out)
+    except (MapLoadError, ValueError, OSError) as exc:
+        print(f"biastar-costmap: {exc}", file=sys.stderr)
+        return 2
+    counts = {k: int(np.count_nonzero(v)) for k, v in (
+        ("lethal", cm.data == LETHAL), ("inscribed", cm.data == INSCRIBED),
+        ("cost", (cm.data > 0) & (cm.data < INSCRIBED)), ("unknown", cm.data < 0))}
+    print(f"wrote {args.out}: {cm.width} x {cm.height} cells, " +
+          ", ".join(f"{k} {v}" for k, v in counts.items()))
+    return 0
+
+
+__all__ = ["CostLayers", "DEFAULT_COST_SCALING_FACTOR", "DEFAULT_INFLATION_RADIUS_M",
+           "INSCRIBED", "LETHAL", "cost_layers", "inflate_to_costmap", "inflation_costs",
+           "main", "save_costmap_yaml"]
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,219 @@
+"""Costmaps: the Nav2-style inflation tool, the cost layers and the planner's costmap mode.
+
+Oracles: the inflation layer's formula evaluated cell by cell with ``math`` (no numpy
+distance transform), and a plain Dijkstra over the 8-connected, no-corner-cutting moves
+with the weighted edge cost ``L * (m[u] + m[v]) / 2``.
+"""
+from __future__ import annotations
+
+import heapq
+import math
+
+import numpy as np
+import pytest
+
+from biastar_ms_ros.planning import costmap as cm
+from biastar_ms_ros.planning.grid import GridMap
+from biastar_ms_ros.planning.map_io import load_map_server_yaml
+from biastar_ms_ros.planning.planner import Planner, PlannerConfig
+
+
+def nav2_value(d_m: float, inscribed: float, inflation: float, k: float) -> int:
+    """The inflation layer's cost (OccupancyGrid scale) at distance d, by hand."""
+    if d_m == 0.0:
+        return 100
+    if d_m <= inscribed:
+        return 99
+    if d_m > inflation:
+        return 0
+    c = int(math.floor(252 * math.exp(-k * (d_m - inscribed))))
+    return 0 if c == 0 else 1 + (97 * (c - 1)) // 251
+
+
+def test_inflate_to_costmap_matches_the_inflation_formula():
+    data = np.zeros((15, 20), np.int8)
+    data[7, 9] = 100
+    data[0, 0] = 100
+    data[12, 3:6] = -1  # unknown cells, not obstacles
+    grid = GridMap(width=20, height=15, resolution=0.1, origin_x=-1.0, data=data)
+    out = cm.inflate_to_costmap(grid, inscribed_radius_m=0.2, inflation_radius_m=0.55,
+                                cost_scaling_factor=3.0)
+    assert (out.width, out.height, out.resolution, out.origin_x) == (20, 15, 0.1, -1.0)
+    obstacles = [(7, 9), (0, 0)]
+    for r in range(15):
+        for c in range(20):
+            d = min(math.hypot(r - a, c - b) for a, b in obstacles) * 0.1
+            want = nav2_value(d, 0.2, 0.55, 3.0)
+            if data[r, c] < 0 and want < 99:
+                want = -1
+            assert out.data[r, c] == want, (r, c, d)
+    values = set(np.unique(out.data).tolist())
+    assert {100, 99, 0, -1} <= values and any(1 <= v <= 98 for v in values)
+
+
+def test_inflation_costs_decay_monotonically():
+    d = np.linspace(0.0, 1.0, 201)
+    v = cm.inflation_costs(d, 0.2, 0.8, 2.0)
+    assert v[0] == 100 and (v[1:41] == 99).all()  # d <= 0.2
+    assert (np.diff(v[41:].astype(int)) <= 0).all() and v[-1] == 0
+    assert v.tolist() == [nav2_value(float(x), 0.2, 0.8, 2.0) for x in d]
+
+
+@pytest.mark.parametrize("kwargs, text", [
+    (dict(inscribed_radius_m=-0.1), "inscribed_radius_m must be finite"),
+    (dict(inscribed_radius_m=0.5, inflation_radius_m=0.3), "is below the inscribed radius"),
+    (dict(inscribed_radius_m=0.2, cost_scaling_factor=0.0), "cost_scaling_factor must be"),
+    (dict(inscribed_radius_m=0.2, cost_scaling_factor=float("nan")), "cost_scaling_factor"),
+])
+def test_inflate_to_costmap_rejects_bad_settings(kwargs, text):
+    with pytest.raises(ValueError, match=text):
+        cm.inflate_to_costmap(GridMap(width=3, height=3, resolution=0.1), **kwargs)
+
+
+def test_cost_layers_and_buffer_reuse():
+    data = np.array([[0, 50, 98, 99, 100, -1]], np.int8)
+    grid = GridMap(width=6, height=1, resolution=1.0, data=data)
+    layers = cm.cost_layers(grid, lethal_cost=99, cost_weight=2.0, unknown_is_obstacle=False)
+    assert layers.blocked.tolist() == [[False, False, False, True, True, False]]
+    assert layers.multiplier[0, :3].tolist() == pytest.approx([1.0, 2.0, 2.96])
+    assert layers.multiplier[0, 5] == 1.0  # unknown traversable: cost 0
+    again = cm.cost_layers(grid, 100, 1.0, unknown_is_obstacle=True, reuse=layers)
+    assert again is layers and layers.blocked.tolist() == [[0, 0, 0, 0, 1, 1]]
+    other = cm.cost_layers(GridMap(width=2, height=1, resolution=1.0), 99, 2.0, reuse=layers)
+    assert other is not layers  # another size: new buffers
+    for bad in (dict(lethal_cost=0), dict(lethal_cost=101), dict(lethal_cost=True)):
+        with pytest.raises(ValueError, match="lethal_cost"):
+            cm.cost_layers(grid, cost_weight=1.0, **bad)
+    with pytest.raises(ValueError, match="cost_weight"):
+        cm.cost_layers(grid, 99, float("inf"))
+
+
+def test_costmap_yaml_round_trip_and_console_script(tmp_path, capsys):
+    from biastar_ms_ros.planning.paper_maps import DEMO_MAP_YAML
+
+    out = tmp_path / "demo_costmap.yaml"
+    assert cm.main([str(DEMO_MAP_YAML), str(out), "--robot-radius", "0.15"]) == 0
+    assert "lethal" in capsys.readouterr().out
+    want = cm.inflate_to_costmap(load_map_server_yaml(DEMO_MAP_YAML), 0.15)
+    got = load_map_server_yaml(out)
+    assert np.array_equal(got.data, want.data)
+    assert (got.resolution, got.origin_x, got.origin_y) == \
+        (want.resolution, want.origin_x, want.origin_y)
+    assert cm.main([str(tmp_path / "missing.yaml"), str(out)]) == 2
+    assert cm.main([str(DEMO_MAP_YAML), str(out), "--inflation-radius", "0.01"]) == 2
+    assert "below the inscribed radius" in capsys.readouterr().err
+
+
+def dijkstra_cost(blocked: np.ndarray, mult: np.ndarray, s, g) -> float:
+    """Independent oracle: weighted 8-connected Dijkstra without corner cutting."""
+    h, w = blocked.shape
+    dist = {s: 0.0}
+    heap = [(0.0, s)]
+    while heap:
+        d, u = heapq.heappop(heap)
+        if u == g:
+            return d
+        if d > dist[u]:
+            continue
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                v = (u[0] + dr, u[1] + dc)
+                if (dr, dc) == (0, 0) or not (0 <= v[0] < h and 0 <= v[1] < w) or blocked[v]:
+                    continue
+                if dr and dc and (blocked[u[0], v[1]] or blocked[v[0], u[1]]):
+                    continue
+                nd = d + math.hypot(dr, dc) * (mult[u] + mult[v]) / 2.0
+                if nd < dist.get(v, math.inf):
+                    dist[v] = nd
+                    heapq.heappush(heap, (nd, v))
+    return math.inf
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("algorithm", ["astar", "optimized"])
+def test_costmap_mode_raw_path_cost(seed, algorithm):
+    """A* plans the minimum weighted cost (Dijkstra); the paper's search is not exact but
+    never beats the optimum and avoids blocked cells."""
+    rng = np.random.default_rng(seed)
+    data = rng.integers(0, 99, size=(18, 22)).astype(np.int8)
+    data[rng.random((18, 22)) < 0.15] = 100
+    data[1, 1] = data[16, 20] = 0
+    grid = GridMap(width=22, height=18, resolution=0.5, data=data)
+    cfg = PlannerConfig(map_kind="costmap", algorithm=algorithm, critical_method="none",
+                        smoother="none", cost_weight=3.0)
+    res = Planner(cfg).plan(grid, grid.cell_to_world(1, 1), grid.cell_to_world(16, 20))
+    blocked = data >= 99
+    mult = 1.0 + 3.0 * np.clip(data, 0, None) / 100.0
+    best = dijkstra_cost(blocked, mult, (1, 1), (16, 20))
+    if not math.isfinite(best):
+        assert res.status == "no_path"
+        return
+    assert res.status == "ok", res.message
+    cells = [tuple(c) for c in res.raw_cells]
+    assert not any(blocked[c] for c in cells)
+    cost = sum(math.hypot(b[0] - a[0], b[1] - a[1]) * (mult[a] + mult[b]) / 2
+               for a, b in zip(cells, cells[1:]))
+    assert res.metrics["raw_cost"] == pytest.approx(cost)
+    if algorithm == "astar":
+        assert cost == pytest.approx(best)
+    else:
+        assert cost >= best - 1e-9
+
+
+def test_costmap_mode_blocks_lethal_cells_and_has_no_inflation():
+    data = np.zeros((10, 10), np.int8)
+    data[:, 5] = 99  # an inscribed wall: blocked at lethal_cost 99, passable at 100
+    data[4, 5] = 60
+    grid = GridMap(width=10, height=10, resolution=0.1, data=data)
+    start, goal = grid.cell_to_world(4, 1), grid.cell_to_world(4, 8)
+    cfg = PlannerConfig(map_kind="costmap", robot_radius_m=0.3, smoother="none")
+    res = Planner(cfg).plan(grid, start, goal)
+    assert res.status == "ok"  # robot_radius does not inflate: the gap of one cell is open
+    assert (4, 5) in {tuple(c) for c in res.raw_cells}
+    res = Planner(PlannerConfig(map_kind="costmap", lethal_cost=60)).plan(grid, start, goal)
+    assert res.status == "no_path"
+    res = Planner(PlannerConfig(map_kind="costmap")).plan(grid, grid.cell_to_world(2, 5), goal)
+    assert res.status == "start_occupied"
+
+
+def serpentine(size: int, wall_value: int = 100) -> GridMap:
+    data = np.zeros((size, size), np.int8)
+    for i, r in enumerate(range(3, size - 3, 4)):
+        data[r, :] = wall_value
+        if i % 2:
+            data[r, :2] = 0
+        else:
+            data[r, -2:] = 0
+    return GridMap(width=size, height=size, resolution=0.05, data=data)
+
+
+def test_new_map_reuses_buffers_but_a_running_plan_keeps_its_grid():
+    """A new costmap of the same size reuses the buffers of one no plan uses; a plan in
+    progress finishes on the grid it started with."""
+    planner = Planner(PlannerConfig(map_kind="costmap", algorithm="astar",
+                                    critical_method="none", smoother="none"))
+    a = serpentine(160)
+    b_data = np.array(a.data)
+    b_data[:, 80] = 100  # map B: a wall across every corridor -> no path on B
+    b = GridMap(width=160, height=160, resolution=0.05, data=b_data)
+    start, goal = a.cell_to_world(1, 1), a.cell_to_world(158, 1)
+    ia = planner.prepare(a)
+    blocked_a = ia.blocked.copy()
+    seen = []
+
+    def cancel_hook() -> bool:  # polled by the search while it runs on A
+        if not seen:
+            seen.append(planner.prepare(b))  # the node accepts map B meanwhile
+        return False
+
+    res = planner.plan(a, start, goal, cancel=cancel_hook)
+    assert seen, "the search never polled"
+    assert res.status == "ok"  # planned on A, although B arrived during the plan
+    assert not np.shares_memory(seen[0].blocked, ia.blocked)  # A's buffers were in use
+    assert np.array_equal(ia.blocked, blocked_a)
+    assert not blocked_a[tuple(res.raw_cells.T)].any()
+    # A is no longer used: the next map of this size gets A's buffers.
+    c = GridMap(width=160, height=160, resolution=0.05, data=np.zeros((160, 160), np.int8))
+    ic = planner.prepare(c)
+    assert np.shares_memory(ic.blocked, ia.blocked) and not ic.blocked.any()
+    assert planner.plan(b, start, goal).status == "no_path"
