@@ -212,8 +212,10 @@ def test_new_map_reuses_buffers_but_a_running_plan_keeps_its_grid():
     assert not np.shares_memory(seen[0].blocked, ia.blocked)  # A's buffers were in use
     assert np.array_equal(ia.blocked, blocked_a)
     assert not blocked_a[tuple(res.raw_cells.T)].any()
-    # A is no longer used: the next map of this size gets A's buffers.
+    # No plan runs now: the next map of this size reuses buffers (A's or B's).
     c = GridMap(width=160, height=160, resolution=0.05, data=np.zeros((160, 160), np.int8))
     ic = planner.prepare(c)
-    assert np.shares_memory(ic.blocked, ia.blocked) and not ic.blocked.any()
+    assert any(np.shares_memory(ic.blocked, x.blocked) for x in (ia, seen[0]))
+    assert not ic.blocked.any()
+    b = GridMap(width=160, height=160, resolution=0.05, data=b_data)  # B again, fresh
     assert planner.plan(b, start, goal).status == "no_path"

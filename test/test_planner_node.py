@@ -535,3 +535,33 @@ def test_demo_runs_and_writes_png(tmp_path):
     # A goal in the border wall: the demo reports the failure with a non-zero status.
     assert demo.main(["--out", str(tmp_path / "bad.png"), "--map", str(DEMO_MAP_YAML),
                       "--start", "0.35", "0.35", "0", "--goal", "0.05", "0.05", "0"]) == 1
+
+
+def test_costmap_mode_with_the_map_publishers_costmap(rclpy_context, executor, spin):
+    """map_publisher costmap:=true publishes the Nav2-style costmap of the bundled map; the
+    planner in map_kind costmap plans on it without inflation of its own."""
+    from biastar_ms_ros.planning.costmap import inflate_to_costmap
+    from biastar_ms_ros.planning.paper_maps import demo_scenario
+    from biastar_ms_ros.ros.map_publisher import MapPublisher
+
+    grid, start, goal = demo_scenario()
+    map_node = MapPublisher(context=rclpy_context, parameter_overrides=[
+        Parameter("costmap", value=True), Parameter("inscribed_radius", value=0.15)])
+    executor.add_node(map_node)
+    costmap = inflate_to_costmap(grid, 0.15)
+    assert np.array_equal(map_node.grid.data, costmap.data)
+    node = PlannerNode(context=rclpy_context, parameter_overrides=[
+        Parameter("map_kind", value="costmap"), Parameter("robot_radius", value=0.0)])
+    executor.add_node(node)
+    h = Harness(rclpy_context, executor, spin)
+    h.wait_matched(node)
+    assert h.spin(lambda: node.grid is not None)
+    assert np.array_equal(node.grid.data, costmap.data)
+    h.send_start(*start)
+    d = h.goal_result(*goal)
+    assert d.message == "ok", kv(d)
+    assert h.spin(lambda: bool(h.got["smoothed"]))
+    pts = conv.path_to_array(h.got["smoothed"][-1])[:, :2]
+    cells = costmap.world_to_grid(pts).astype(int)
+    assert (costmap.data[cells[:, 0], cells[:, 1]] < 99).all()  # never through inscribed
+    assert_path_ok(h.got["smoothed"][-1], start, goal, grid)

@@ -487,6 +487,12 @@ PARAM_ROWS = [
     ("param_start_short", [("start", [1.0])], "start must be [x, y] or [x, y, yaw]",
      "start must be [x, y] or [x, y, yaw]"),
     ("param_start_nan", [("start", [NAN, 0.0])], "start must be finite", "start must be finite"),
+    ("param_map_kind_unknown", [("map_kind", "nav2")], "map_kind must be one of",
+     "map_kind must be one of"),
+    ("param_lethal_cost_zero", [("lethal_cost", 0)], "out of range", "lethal_cost must lie in"),
+    ("param_cost_weight_nan", [("cost_weight", NAN)], "out of range", "cost_weight must lie in"),
+    ("param_cost_weight_negative", [("cost_weight", -1.0)], "out of range",
+     "cost_weight must lie in"),
     ("param_atomic_mixed", [("max_velocity", 0.3), ("heuristic", "manhattan")],
      "heuristic must be one of", "heuristic must be one of"),
 ]
@@ -509,3 +515,35 @@ def test_invalid_parameter_rejected_old_value_kept(rig, params, text, logged):
         assert logged in kv(diag)["message"]
     rig.still_plans()
     assert kv(rig.h.diags()[-1])["algorithm"] == "optimized"
+
+
+# ============================================================================ costmaps
+def test_costmap_mode_with_bad_costmaps(setup):  # noqa: F811
+    """map_kind costmap: values outside -1..100 are rejected (the previous costmap kept);
+    start or goal on a cell >= lethal_cost ends start_occupied / goal_occupied; a costmap
+    without traversable cells is accepted and every goal fails start_occupied."""
+    node, h = setup(map_kind="costmap")
+    r = Rig(node, h)
+    g = r.grid
+    data = np.where(g.data == 100, 100, 0).astype(np.int8)
+    data[:22, 19] = data[:22, 21] = 99  # inscribed cells beside the inner wall
+    data[1:29, 1:19][::3] = 50  # costs
+    costmap = GridMap(width=g.width, height=g.height, resolution=g.resolution,
+                      origin_x=g.origin_x, origin_y=g.origin_y, data=data)
+    assert r.map_diag(map_msg(costmap)).message == "ok"
+    r.set_start(*r.start)
+    r.expect(r.post_goal(*r.goal[:2]), "ok", OK, "")
+    bad = map_msg(costmap)
+    bad.data[40] = 120
+    r.expect(r.map_diag(bad), "invalid_input", ERROR, "values must lie in -1..100")
+    x, y = cell_xy(g, 10, 19)  # inscribed
+    r.expect(r.post_goal(x, y), "goal_occupied", ERROR, "goal cell (10, 19) is inside")
+    r.set_start(x, y)
+    r.expect(r.post_goal(*r.goal[:2]), "start_occupied", ERROR, "start cell (10, 19) is inside")
+    full = GridMap(width=g.width, height=g.height, resolution=g.resolution,
+                   origin_x=g.origin_x, origin_y=g.origin_y,
+                   data=np.full((g.height, g.width), 99, np.int8))
+    d = r.map_diag(map_msg(full))
+    assert d.message == "ok" and kv(d)["free_cells"] == "0"
+    r.set_start(*r.start)
+    r.expect(r.post_goal(*r.goal[:2]), "start_occupied", ERROR, "start cell (3, 3) is inside")

@@ -1,0 +1,155 @@
+"""Costmap mode: how fast a new costmap is accepted, and what it does to the paths.
+
+Part 1 (``accept``): a seeded 1674 x 1006 costmap (random obstacles inflated by
+:func:`inflate_to_costmap`), republished N times with changing obstacles as Nav2 does;
+each time it is converted from an ``OccupancyGrid`` message (what the node's map callback
+does) and prepared by the planner (blocked mask, multipliers, labels, search grid).
+Prints median / max milliseconds per accepted grid for ``costmap`` and ``occupancy``
+mode. Target: <= 50 ms in costmap mode.
+
+Part 2 (``compare``): on the shared ROS maps (``../shared/maps/ros``), the same seeded
+start/goal pairs planned in ``occupancy`` mode (radius 0.2 m) and in ``costmap`` mode on
+the map's Nav2-style costmap (inscribed radius 0.2 m, inflation radius 0.55 m, cost
+scaling factor 3.0, lethal_cost 99, cost_weight 2.0): per mode the median over pairs of
+the median and of the minimum clearance along the smoothed path (distance to the nearest
+obstacle of the map_server map, metres), the smoothed length and the planning time.
+
+    python benchmarks/bench_costmap.py [accept|compare|all] [--pairs 30] [--repeat 20]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy import ndimage
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from biastar_ms_ros.planning.costmap import inflate_to_costmap  # noqa: E402
+from biastar_ms_ros.planning.grid import GridMap, inflate, sample_free_pairs  # noqa: E402
+from biastar_ms_ros.planning.map_io import load_map_server_yaml  # noqa: E402
+from biastar_ms_ros.planning.planner import Planner, PlannerConfig  # noqa: E402
+
+MAPS = Path(os.environ.get("BIASTAR_SHARED_MAPS", REPO.parent / "shared" / "maps")) / "ros"
+RADIUS_M = 0.2
+
+
+def accept(repeat: int, seed: int) -> None:
+    from biastar_ms_ros.ros import conversions as conv
+
+    rng = np.random.default_rng(seed)
+    h, w = 1006, 1674
+    base = np.zeros((h, w), np.int8)
+    base[rng.random((h, w)) < 0.01] = 100
+    grid0 = GridMap(width=w, height=h, resolution=0.05, data=base)
+    costmap0 = inflate_to_costmap(grid0, RADIUS_M)
+    msgs = []
+    for i in range(repeat):  # a moving obstacle block, as a rolling costmap would change
+        data = np.array(costmap0.data)
+        r, c = (37 * i) % (h - 20), (53 * i) % (w - 20)
+        data[r:r + 20, c:c + 20] = 100
+        msgs.append(conv.grid_map_to_occupancy_grid(GridMap(
+            width=w, height=h, resolution=0.05, data=data)))
+    for kind in ("costmap", "occupancy"):
+        planner = Planner(PlannerConfig(map_kind=kind, robot_radius_m=RADIUS_M))
+        times = []
+        for msg in msgs:
+            t0 = time.perf_counter()
+            grid = conv.occupancy_grid_to_grid_map(msg)
+            planner.prepare(grid)
+            times.append((time.perf_counter() - t0) * 1e3)
+        warm = times[1:] or times
+        print(f"accept {w} x {h} in {kind} mode (message -> GridMap -> prepared), "
+              f"{len(warm)} grids after the first: min {min(warm):.1f} ms, median "
+              f"{statistics.median(warm):.1f} ms, max {max(warm):.1f} ms (first {times[0]:.1f} ms)"
+              + ("; target <= 50 ms: " + ("met" if statistics.median(warm) <= 50 else "NOT met")
+                 if kind == "costmap" else ""))
+
+
+def clearance_along(dist_m: np.ndarray, grid: GridMap, pts: np.ndarray) -> np.ndarray:
+    cells, inside = grid.world_to_cells(pts)
+    return np.where(inside, dist_m[cells[:, 0], cells[:, 1]], 0.0)
+
+
+def compare(n_pairs: int, seed: int, algorithm: str) -> int:
+    if not MAPS.is_dir():
+        print(f"shared maps not found at {MAPS}")
+        return 2
+    header = (f"{'map':<12} {'mode':<10} {'ok':>5} {'median clr m':>13} {'min clr m':>10} "
+              f"{'length m':>9} {'plan ms':>8} {'raw med clr':>12}")
+    print(f"algorithm {algorithm}, {n_pairs} seeded pairs per map (seed {seed})")
+    print(header)
+    worse = []
+    for yaml in sorted(MAPS.glob("*.yaml")):
+        grid = load_map_server_yaml(yaml)
+        inflated = inflate(grid, RADIUS_M)
+        if (inflated.labels > 0).sum() < 100:
+            continue
+        pairs = sample_free_pairs(inflated, n_pairs, seed, min_distance_m=2.0)
+        if not pairs:
+            continue
+        obstacles = grid.data >= 65
+        dist_m = ndimage.distance_transform_edt(~obstacles) * grid.resolution
+        costmap = inflate_to_costmap(grid, RADIUS_M)
+        rows = {}
+        for kind, g in (("occupancy", grid), ("costmap", costmap)):
+            planner = Planner(PlannerConfig(map_kind=kind, robot_radius_m=RADIUS_M,
+                                            algorithm=algorithm))
+            planner.prepare(g)
+            med, mins, lengths, ms, raw_med, ok, failed = [], [], [], [], [], 0, []
+            for start, goal in pairs:
+                res = planner.plan(g, start, goal)
+                if not res.ok:
+                    failed.append(res.status)
+                    continue
+                ok += 1
+                clr = clearance_along(dist_m, grid, res.smoothed[:, :2])
+                raw_med.append(float(np.median(clearance_along(dist_m, grid, res.raw))))
+                med.append(float(np.median(clr)))
+                mins.append(float(clr.min()))
+                lengths.append(res.metrics["smoothed_length_m"])
+                ms.append(res.times_ms["total"])
+            rows[kind] = med
+            if ok:
+                print(f"{yaml.stem:<12} {kind:<10} {ok:>2}/{len(pairs):<2} "
+                      f"{statistics.median(med):>13.3f} {statistics.median(mins):>10.3f} "
+                      f"{statistics.median(lengths):>9.2f} {statistics.median(ms):>8.1f} "
+                      f"{statistics.median(raw_med):>12.3f}"
+                      + (f"  failed: {', '.join(failed)}" if failed else ""))
+        if rows.get("costmap") and rows.get("occupancy") and \
+                statistics.median(rows["costmap"]) <= statistics.median(rows["occupancy"]):
+            worse.append(yaml.stem)
+    print("(medians over the pairs; clearance = distance from the smoothed path's samples to "
+          "the nearest obstacle cell centre of the map_server map)")
+    print("costmap mode keeps a larger median clearance on every map" if not worse else
+          f"costmap mode does NOT keep a larger median clearance on: {', '.join(worse)}")
+    return 1 if worse else 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("part", nargs="?", default="all", choices=("accept", "compare", "all"))
+    ap.add_argument("--pairs", type=int, default=30)
+    ap.add_argument("--repeat", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--algorithm", action="append",
+                    help="compare with this algorithm (repeatable; default: astar, optimized, "
+                         "balanced)")
+    args = ap.parse_args(argv)
+    code = 0
+    if args.part in ("accept", "all"):
+        accept(args.repeat, args.seed)
+    if args.part in ("compare", "all"):
+        for algorithm in args.algorithm or ["astar", "optimized", "balanced"]:
+            code |= compare(args.pairs, args.seed, algorithm)
+    return code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
