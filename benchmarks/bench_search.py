@@ -13,6 +13,14 @@ wide).  Then the 1000 x 1000 corner-to-corner timing of the default optimized se
 random obstacles; target < 30 ms) and the peak RSS of 4000 x 4000 plans, each in a fresh
 subprocess (``resource.getrusage``; target < 1 GiB).
 
+``--target1`` (issue 12, target 1): plain A* against nano-astar (a C++ A*, a peer from
+requirements-bench.txt) in the same run on the same grids: per shared Moving AI map, the
+median time over the long queries (top decile by optimal length), each query timed as the
+best of 3 for both, lengths checked identical.  nano-astar runs twice: with its octile
+heuristic (the peer as the report runs it; fewer expansions than our Euclidean h, which is
+the paper's) and with its Euclidean one (the same expansions as ours, so the ratio is the
+time per expansion).  Target: ours / nano-astar octile <= 1.25 on every map.
+
     python benchmarks/bench_search.py            # full run, a few minutes on 2 cores
     python benchmarks/bench_search.py --quick    # about a minute
 """
@@ -20,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import resource
 import subprocess
 import sys
@@ -34,7 +43,7 @@ sys.path.insert(0, str(REPO))
 
 from biastar_ms_ros.planning.search import SearchGrid, search  # noqa: E402
 
-MOVINGAI = REPO.parent / "shared" / "maps" / "movingai"
+MOVINGAI = Path(os.environ.get("BIASTAR_SHARED_MAPS", REPO.parent / "shared" / "maps")) / "movingai"
 
 #: name -> keyword arguments of search()
 VARIANTS: dict[str, dict] = {
@@ -255,14 +264,65 @@ def print_us_per_expansion(summary: dict[str, list]) -> None:
               f"   ({len(rows)} queries)")
 
 
+def target1(repeats: int = 3) -> None:
+    """Issue 12 target 1: plain A* vs nano-astar on the long Moving AI queries."""
+    try:
+        import nano_astar
+    except ImportError:
+        print("nano-astar not installed (pip install -r requirements-bench.txt)")
+        return
+    from biastar_ms_ros.planning import map_io
+    from biastar_ms_ros.planning.warmup import warm_up
+    print(f"warm-up {warm_up():.2f} s; nano-astar {getattr(nano_astar, '__version__', '?')}")
+    head = (f"{'map':16s} {'queries':>7s} {'ours ms':>8s} {'octile ms':>9s} {'euclid ms':>9s} "
+            f"{'/octile':>7s} {'/euclid':>7s} {'exp ours':>8s} {'ns/exp':>7s}")
+    print(head)
+    print("-" * len(head))
+    worst = 0.0
+    for path in sorted(MOVINGAI.glob("*.map")):
+        grid = map_io.load_movingai_map(path)
+        scen = map_io.load_movingai_scen(str(path) + ".scen")
+        blocked = np.asarray(grid.data) != 0
+        sg = SearchGrid.from_blocked(blocked)
+        u8 = np.ascontiguousarray(blocked.astype(np.uint8))
+        long = sorted(scen, key=lambda s: s.optimal)[-max(1, len(scen) // 10):]
+        rows = []
+        for s in long:
+            best = [math.inf] * 3
+            for _ in range(repeats):
+                t = time.perf_counter()
+                r = search(sg, s.start_cell, s.goal_cell, algorithm="astar")
+                best[0] = min(best[0], time.perf_counter() - t)
+                for j, h in ((1, "octile"), (2, "euclidean")):
+                    t = time.perf_counter()
+                    p = nano_astar.astar(u8, s.start_cell, s.goal_cell, heuristic=h,
+                                         diagonal=True)
+                    best[j] = min(best[j], time.perf_counter() - t)
+                    if p is None or abs(p[1] - r.length_cells) > 1e-6 * max(1.0, p[1]):
+                        raise SystemExit(f"length differs on {path.stem} {s}: {r.length_cells} "
+                                         f"vs nano-astar {h} {p and p[1]}")
+            rows.append((*best, r.expanded))
+        a = np.array(rows)
+        med = np.median(a, axis=0)
+        worst = max(worst, med[0] / med[1])
+        print(f"{path.stem:16s} {len(rows):7d} {med[0] * 1e3:8.3f} {med[1] * 1e3:9.3f} "
+              f"{med[2] * 1e3:9.3f} {med[0] / med[1]:7.2f} {med[0] / med[2]:7.2f} "
+              f"{med[3]:8.0f} {a[:, 0].sum() / a[:, 3].sum() * 1e9:7.0f}", flush=True)
+    print(f"worst ours / nano-astar octile: {worst:.2f} (target <= 1.25); lengths identical")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer queries, sizes 100 and 500 only")
+    ap.add_argument("--target1", action="store_true", help="only issue 12 target 1 (nano-astar)")
     ap.add_argument("--rss-child", metavar="VARIANT", help=argparse.SUPPRESS)
     ap.add_argument("--rss-size", type=int, default=4000, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.rss_child:
         rss_child(args.rss_child, args.rss_size)
+        return 0
+    if args.target1:
+        target1()
         return 0
 
     t_all = time.perf_counter()
