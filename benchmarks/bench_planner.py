@@ -31,7 +31,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy import ndimage
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
@@ -40,47 +39,9 @@ from biastar_ms_ros.planning.grid import GridMap, sample_free_pairs  # noqa: E40
 from biastar_ms_ros.planning.map_io import load_map_server_yaml  # noqa: E402
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig  # noqa: E402
 from biastar_ms_ros.planning.warmup import warm_up  # noqa: E402
+from biastar_ms_ros.bench.speed import office_map, resampled  # noqa: E402
 
 MAPS = Path(os.environ.get("BIASTAR_SHARED_MAPS", REPO.parent / "shared" / "maps")) / "ros"
-
-
-def office_map(n: int, resolution: float = 0.03, seed: int = 0) -> GridMap:
-    """A seeded n x n office floor: 5 m rooms, 0.15 m walls with 1 m doors (one to the right
-    and one down per room, so every room is reachable), random desks (0.6-1.6 m) inside."""
-    rng = np.random.default_rng(seed)
-    data = np.zeros((n, n), dtype=np.int8)
-    room = int(round(5.0 / resolution))
-    wall = max(1, int(round(0.15 / resolution)))
-    door = int(round(1.0 / resolution))
-    for r0 in range(0, n, room):
-        data[r0:r0 + wall, :] = 100
-    for c0 in range(0, n, room):
-        data[:, c0:c0 + wall] = 100
-    for r0 in range(0, n, room):
-        for c0 in range(0, n, room):
-            dr = r0 + wall + int(rng.integers(0, max(1, room - wall - door)))
-            dc = c0 + wall + int(rng.integers(0, max(1, room - wall - door)))
-            if c0 + room < n:  # door in the wall to the right
-                data[dr:dr + door, c0 + room:c0 + room + wall] = 0
-            if r0 + room < n:  # door in the wall below
-                data[r0 + room:r0 + room + wall, dc:dc + door] = 0
-            for _ in range(int(rng.integers(1, 4))):  # desks, away from the doors' lines
-                h, w = (int(x / resolution) for x in rng.uniform(0.6, 1.6, 2))
-                rr = r0 + wall + int(rng.integers(door // 2, max(door // 2 + 1, room - h - door)))
-                cc = c0 + wall + int(rng.integers(door // 2, max(door // 2 + 1, room - w - door)))
-                data[rr:rr + h, cc:cc + w] = 100
-    data[:wall, :] = data[-wall:, :] = 100
-    data[:, :wall] = data[:, -wall:] = 100
-    return GridMap(width=n, height=n, resolution=resolution, data=data)
-
-
-def resampled(grid: GridMap, resolution: float) -> GridMap:
-    """``grid`` at another cell size (nearest neighbour), same origin."""
-    f = grid.resolution / resolution
-    data = ndimage.zoom(np.asarray(grid.data), f, order=0)
-    return GridMap(width=data.shape[1], height=data.shape[0], resolution=resolution,
-                   origin_x=grid.origin_x, origin_y=grid.origin_y, origin_yaw=grid.origin_yaw,
-                   data=data)
 
 
 def pct(v: list[float], q: float) -> float:

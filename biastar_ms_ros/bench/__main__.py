@@ -9,7 +9,7 @@ Sections (``--only`` keys, in report order): ``summary`` (claims vs
 measurements, rebuilt when ``paper``, ``movingai`` and ``rosmaps`` all ran), ``paper``,
 ``movingai``, ``rosmaps``, ``peers``, then OPTIONAL modules -- any module
 named in :data:`OPTIONAL_SECTIONS` that exists in this package (e.g.
-``biastar_ms_ros/bench/study.py`` for issue 8) is run after the built-in
+``biastar_ms_ros/bench/study.py``, the trade-off study) is run after the built-in
 ones -- and the hand-written ``discussion`` (:mod:`.discussion`).
 
 A section module exposes ``KEY`` (str), ``TITLE`` (str) and
@@ -19,7 +19,7 @@ For example ``biastar_ms_ros/bench/study.py``::
 
     from .common import BenchContext, Section, md_table
 
-    KEY, TITLE = "study", "Trade-off study (issue 8)"
+    KEY, TITLE = "study", "Trade-off study"
 
     def run(ctx: BenchContext) -> list[Section]:
         ...                                    # ctx.quick: keep it to a few seconds
@@ -46,7 +46,7 @@ from .common import (DEFAULT_SHARED_MAPS, REPO_ROOT, BenchContext, Section, asse
 #: Built-in sections, in run order (the summary is built after them).
 BUILTIN_SECTIONS = ("paper", "movingai", "rosmaps", "peers")
 #: Modules of this package that are included when present (``run(ctx)``, ``KEY``, ``TITLE``).
-OPTIONAL_SECTIONS = ("study",)
+OPTIONAL_SECTIONS = ("study", "speed")
 #: Order of the sections in the report.
 REPORT_ORDER = ("summary",) + BUILTIN_SECTIONS + OPTIONAL_SECTIONS + ("discussion",)
 

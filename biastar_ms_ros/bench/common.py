@@ -33,7 +33,7 @@ ALGORITHM_LABELS = {
     "astar": "A*",
     "bidirectional": "bidirectional A*",
     "optimized": "optimized BiA* (paper)",
-    "balanced": "balanced (issue 8)",
+    "balanced": "balanced (weighted BiA* + landmarks + theta)",
 }
 
 
@@ -194,6 +194,9 @@ def md_table(headers: Sequence[str], rows: Sequence[Sequence[Any]],
              align: Sequence[str] | None = None) -> str:
     """A markdown table; cells go through :func:`fmt` unless they are strings already."""
     align = align or ["l"] + ["r"] * (len(headers) - 1)
+    if len(align) != len(headers) or any(len(r) != len(headers) for r in rows):
+        raise ValueError(f"markdown table: {len(headers)} headers, {len(align)} alignments, "
+                         f"rows of {sorted({len(r) for r in rows})} cells")
     marks = {"l": "---", "r": "---:", "c": ":---:"}
     out = ["| " + " | ".join(headers) + " |",
            "|" + "|".join(marks[a] for a in align) + "|"]

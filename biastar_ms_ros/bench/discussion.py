@@ -72,7 +72,7 @@ several times slower.
 **Caveats.** Timings come from a shared two-core machine while other jobs ran; compare
 ratios, not milliseconds, and not with the paper's MATLAB times. The paper's maps are not
 published; ours are seeded look-alikes, so only the qualitative comparisons transfer.
-The `balanced` preset (issue 8: weight 1.5 instead of e^h, a landmark heuristic over 4
+The `balanced` preset (weighted BiA* with landmarks and theta: weight 1.5 instead of e^h, a landmark heuristic over 4
 landmarks computed once per map, and the any-angle `theta` critical node pass) is chosen by
 the trade-off study below; it is not the paper's method, which stays the default.
 """

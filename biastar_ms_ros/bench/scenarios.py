@@ -19,7 +19,7 @@ from .common import ALGORITHM_LABELS, fmt, length_range_label, md_table, median,
 
 def bench_algorithms() -> list[str]:
     """The compared algorithms: the paper's three and, where the planner has it, the
-    ``balanced`` preset (issue 8)."""
+    ``balanced`` preset (weighted BiA* with landmarks and the theta critical nodes)."""
     algos = ["astar", "bidirectional", "optimized"]
     if "balanced" in ALGORITHMS:
         algos.append("balanced")
@@ -157,7 +157,8 @@ def grouped_table(records: Sequence[dict[str, Any]], group: Callable[[dict[str, 
             recs = [r for r in sel if r["algorithm"] == a]
             if recs:
                 rows.append([label] + summary_row(recs, a))
-    return md_table([group_header] + SUMMARY_HEADERS, rows, ["l", "l"] + ["r"] * 11)
+    return md_table([group_header] + SUMMARY_HEADERS, rows,
+                    ["l", "l"] + ["r"] * (len(SUMMARY_HEADERS) - 1))
 
 
 def range_groups(edges: Sequence[float], unit: str = "") -> list[tuple[int, str]]:

@@ -1,4 +1,4 @@
-"""Issue 8 trade-off study: search weighting x critical node method vs expansions and length.
+"""Trade-off study behind the ``balanced`` preset: search weighting x critical node method vs expansions and length.
 
 ``python -m biastar_ms_ros.bench.study`` prints the tables; ``python -m biastar_ms_ros.bench``
 puts them, with the trade-off figure, into ``docs/results.md`` (section ``study``).
@@ -8,7 +8,7 @@ Every Moving AI map of ``../shared/maps/movingai`` with its ``.scen`` file is us
 subsamples of the scenarios are planned (evenly spaced in file order):
 
 * the LONG HALF: up to :data:`N_LONG` of the scenarios whose optimal length is >= the map's
-  median optimal length -- the set of the issue 8 objective;
+  median optimal length -- the set of the trade-off objective (median critical length <= 1.00 x optimal, median expansions <= 20 % of A*'s);
 * per optimal-length range of :data:`RANGE_EDGES` (the Moving AI section's ranges) up to
   :data:`PER_RANGE` more scenarios, so that short queries are represented in the by-length
   table.
@@ -51,7 +51,7 @@ from .common import (DEFAULT_SHARED_MAPS, BenchContext, Progress, Section, fmt,
                      length_range_label, md_table, median, quantile)
 
 KEY = "study"
-TITLE = "Beyond the paper: the expansions / path length trade-off (issue 8)"
+TITLE = "Beyond the paper: the expansions / path length trade-off"
 
 #: Lower edges (cells) of the optimal-length ranges (same as the Moving AI section).
 RANGE_EDGES = (0.0, 16.0, 32.0, 64.0, 128.0, 256.0, 512.0, 1024.0)
@@ -67,7 +67,7 @@ QUICK_PER_RANGE = 1
 TIME_LIMIT_S = 60.0
 #: Critical node methods applied to every raw path.
 CRITICAL_METHODS = ("paper", "theta")
-#: Issue 8 objective on the long half of every map.
+#: The trade-off objective on the long half of every map.
 OBJECTIVE_CRITICAL = 1.00  # median critical length / optimal <=
 OBJECTIVE_EXPANSIONS = 0.20  # median expansions / A*'s <=
 #: The preset this study recommends once the planner passes ``landmarks`` to the search:
@@ -466,7 +466,7 @@ def range_table(result: StudyResult) -> str:
 def tradeoff_figure(result: StudyResult, path: Path) -> Path:
     """Expansions / A* (log x) vs critical length / optimal (y), one point per variant and
     critical method (hollow = paper, filled = theta, joined by a line), long half; the first
-    panel pools all maps, then one panel per map. The dashed box is the issue 8 objective."""
+    panel pools all maps, then one panel per map. The dashed box is the trade-off objective."""
     from ..plotting import _pyplot
 
     plt = _pyplot()
@@ -603,7 +603,7 @@ def run(ctx: BenchContext) -> list[Section]:
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m biastar_ms_ros.bench.study",
-                                description="Issue 8 trade-off study over the Moving AI maps "
+                                description="Trade-off study (the balanced preset) over the Moving AI maps "
                                             "(prints the tables).")
     p.add_argument("--maps", type=Path, default=DEFAULT_SHARED_MAPS / "movingai",
                    help="folder of the Moving AI .map/.scen files "

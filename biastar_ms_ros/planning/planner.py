@@ -41,7 +41,8 @@ MAP_KINDS = ("occupancy", "costmap")
 STATUSES = ("ok", "start_outside_map", "goal_outside_map", "start_occupied", "goal_occupied",
             "no_path", "timeout", "cancelled", "invalid_input")
 
-#: The ``balanced`` preset (issue 8), chosen by ``python -m biastar_ms_ros.bench.study``:
+#: The ``balanced`` preset (weighted bidirectional A* with landmarks and the any-angle
+#: ``theta`` critical nodes), chosen by ``python -m biastar_ms_ros.bench.study``:
 #: the paper's optimized bidirectional loop aiming at the other search's current node
 #: (eq. 5/7), the constant weight 1.5 instead of e^h, the differential heuristic over 4
 #: landmarks (exact distances, so the keys know about walls: no filling of the heuristic
