@@ -203,11 +203,13 @@ def test_goal_produces_paths_trajectory_markers_and_diagnostics(setup):
 
     traj = h.got["trajectory"][-1]
     assert traj.header.frame_id == "map" and traj.joint_names == ["robot_base"]
-    assert len(traj.points) == len(smooth.poses)
     tfs = np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec
                     for p in traj.points])
     assert tfs[0] == 0.0 and (np.diff(tfs) > 0).all()
-    assert np.allclose(tfs, (t_pose - t_pose[0]) * 1e-9, atol=1e-6)
+    # the path is sampled by arc length (poses at most a cell apart), each pose stamped when
+    # the trajectory passes it: from 0 to the trajectory's duration
+    assert np.hypot(*np.diff(pts, axis=0).T).max() <= grid.resolution * (1 + 1e-9)
+    assert math.isclose((t_pose[-1] - t_pose[0]) * 1e-9, tfs[-1], abs_tol=1e-6)
     first, last = traj.points[0], traj.points[-1]
     assert math.isclose(first.transforms[0].translation.x, start[0], abs_tol=RES)
     assert math.isclose(last.transforms[0].translation.y, goal[1], abs_tol=RES)

@@ -53,7 +53,7 @@ FUZZ = settings(settings.get_profile("biastar-fuzz" if FUZZ_EXAMPLES else "biast
 OCCUPIED_THRESHOLD = 65
 #: Relative tolerance of the kinematic limits (exact maxima for minimum snap / stop-and-turn,
 #: dense-grid maxima for the Bezier timing).
-LIMIT_TOL = {"minimum_snap": 1e-6, "none": 1e-9, "bezier": 1e-3}
+LIMIT_TOL = {"minimum_snap": 1e-6, "corridor": 1e-6, "none": 1e-9, "bezier": 1e-3}
 
 
 # ============================================================================ scenarios
@@ -214,7 +214,15 @@ def assert_trajectory(result, sc, smoother, inflated, smooth) -> None:
     grid, tr = sc["grid"], result.trajectory
     pos = tr.positions()
     res = grid.resolution
-    assert np.allclose(result.smoothed[:, :2], pos)
+    # The published path: sampled by arc length along the trajectory's curve (issue 16),
+    # from its first to its last sample, poses at most one cell apart, every chord free.
+    path = result.smoothed[:, :2]
+    assert np.allclose(path[[0, -1]], pos[[0, -1]], atol=1e-12)
+    if len(path) > 1:
+        assert np.hypot(*np.diff(path, axis=0).T).max() <= res * (1 + 1e-9)
+        assert on_polyline(path, densify_polyline(pos, 0.05 * res)).max() <= 0.1 * res
+        if smoother != "bezier" or result.metrics["collision_free"]:
+            assert inflated.points_free(densify_polyline(path, 0.25 * res)).all()
     # At rest on the start and goal cell centres.
     assert np.allclose(pos[0], result.critical[0], atol=1e-9)
     assert np.allclose(pos[-1], result.critical[-1], atol=1e-9)
@@ -251,6 +259,20 @@ def assert_trajectory(result, sc, smoother, inflated, smooth) -> None:
         assert (np.hypot(*np.diff(tr.velocities(), axis=0).T) <= a_lim * dt + 1e-9).all()
     if smoother == "minimum_snap" and smooth.polynomial is not None:
         assert_min_snap_continuity(smooth.polynomial)
+
+
+def on_polyline(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
+    """Distance of each point (N, 2) to a polyline (K, 2), brute force."""
+    if len(polyline) == 1:
+        return np.hypot(*(points - polyline[0]).T)
+    a, b = polyline[:-1], polyline[1:]
+    ab = b - a
+    den = np.maximum(np.einsum("kd,kd->k", ab, ab), 1e-300)
+    out = np.empty(len(points))
+    for i, p in enumerate(points):
+        t = np.clip(np.einsum("kd,kd->k", p - a, ab) / den, 0.0, 1.0)
+        out[i] = np.hypot(*(a + t[:, None] * ab - p).T).min()
+    return out
 
 
 def assert_min_snap_continuity(poly) -> None:

@@ -21,7 +21,7 @@ from . import critical_nodes as cn
 from . import search as srch
 from .grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap, InflatedGrid, cell_path_length, inflate
 from .metrics import trajectory_metrics
-from .smoothing.safe import SMOOTHERS, smooth_safe
+from .smoothing.safe import SMOOTHERS, Interrupted, SmoothingOptions, SmoothResult, smooth_safe
 from .trajectory import Limits, Trajectory
 
 # The search's names (one list, in search/__init__.py) plus the planner's preset and 'auto'.
@@ -31,6 +31,12 @@ HEURISTIC_TARGETS = ("auto",) + srch.TARGETS
 STOP_RULES = srch.STOP_RULES
 CRITICAL_METHODS = ("paper", "paper_literal", "farthest", "fixed_point", "theta", "none")
 QP_SOLVERS = ("osqp", "kkt")
+
+#: Ranges of the smoothing parameters (units in the names): outside them a plan would need
+#: absurd sample counts (a 10 m path at 1e-6 m/s is 1e7 s) or no longer models a ground
+#: robot; every trajectory is also capped at 1e6 samples (``trajectory.MAX_SAMPLES``).
+SMOOTHING_RANGES = {"sample_period_s": (1e-3, 10.0), "max_velocity": (1e-3, 100.0),
+                    "max_acceleration": (1e-3, 1000.0)}
 
 #: Every status a plan can end with (the CLI's ``status``, the node's diagnostics).
 STATUSES = ("ok", "start_outside_map", "goal_outside_map", "start_occupied", "goal_occupied",
@@ -107,6 +113,10 @@ class PlannerConfig:
 
         for name in ("max_velocity", "max_acceleration", "sample_period_s", "time_limit_s"):
             positive(name)
+        for name, (lo, hi) in SMOOTHING_RANGES.items():  # absurd values cost unbounded samples
+            v = getattr(self, name)
+            if isinstance(v, (int, float)) and math.isfinite(v) and v > 0 and not lo <= v <= hi:
+                errors.append(f"{name} must be in [{lo:g}, {hi:g}], got {v!r}")
         for name in ("robot_radius_m", "tolerance_m"):
             positive(name, allow_zero=True)
         errors += [e for e in (srch.weight_error(self.weight),
@@ -130,7 +140,9 @@ class PlanResult:
     """Everything one planning request produced.
 
     World arrays are metres in the map frame. ``smoothed`` is ``(M, 3)``
-    ``(x, y, yaw)``; ``trajectory`` is the timed trajectory (seconds from the
+    ``(x, y, yaw)``, the trajectory's path sampled by arc length (poses at most one cell
+    apart, every chord between them free), ``smoothed_times_s`` ``(M,)`` when the
+    trajectory passes each pose; ``trajectory`` is the timed trajectory (seconds from the
     start of motion) or None. ``metrics`` holds expanded nodes, node counts,
     lengths (metres), clearance (metres), speed and acceleration maxima,
     integrated squared jerk and snap, collision fixes. ``times_ms`` holds
@@ -147,6 +159,7 @@ class PlanResult:
     critical_cells: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
     critical: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     smoothed: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    smoothed_times_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
     trajectory: Trajectory | None = None
     expanded_mask: np.ndarray | None = None
     metrics: dict[str, Any] = field(default_factory=dict)
@@ -326,48 +339,80 @@ class Planner:
         if time.perf_counter() >= deadline:
             return replace(res, status="timeout", message="time limit reached before smoothing")
 
-        # Stage 3: smoothing into a timed trajectory.
+        # Stage 3: smoothing into a timed trajectory (interruptible: cancellation and the
+        # time limit are polled between QP solves).
+        return self._smooth(res, cfg, grid, inflated, start, goal, should_stop, cancel)
+
+    def _smooth(self, res: PlanResult, cfg: PlannerConfig, grid: GridMap, inflated: InflatedGrid,
+                start: Sequence[float], goal: Sequence[float], should_stop: Callable[[], bool],
+                cancel: CancelFlag) -> PlanResult:
+        """Stage 3: ``res.critical`` -> ``res.trajectory`` (timed), ``res.smoothed`` (the
+        path by arc length, poses at most one cell apart, chords free) and its metrics."""
         t = time.perf_counter()
         start_yaw = float(start[2]) if len(start) > 2 else 0.0
         goal_yaw = float(goal[2]) if len(goal) > 2 else None
         limits = Limits(max_velocity=cfg.max_velocity, max_acceleration=cfg.max_acceleration)
-        sm = smooth_safe(res.critical, limits, inflated.points_free,
-                         max_spacing_m=0.5 * grid.resolution, method=cfg.smoother,
-                         max_insertions=cfg.max_collision_fixes,
-                         extra_control_points=cfg.extra_control_points,
-                         solver=cfg.qp_solver, sample_period_s=cfg.sample_period_s)
+        options = SmoothingOptions(method=cfg.smoother, max_insertions=cfg.max_collision_fixes,
+                                   extra_control_points=cfg.extra_control_points,
+                                   solver=cfg.qp_solver, sample_period_s=cfg.sample_period_s,
+                                   should_stop=should_stop)
+        try:
+            sm = smooth_safe(res.critical, limits, inflated.points_free, 0.5 * grid.resolution,
+                             options, inflated=inflated)
+        except Interrupted:
+            res.times_ms["smooth"] = (time.perf_counter() - t) * 1e3
+            if _cancelled(cancel):
+                return replace(res, status="cancelled", message="cancelled during smoothing")
+            return replace(res, status="timeout", message="time limit reached during smoothing")
         res.times_ms["smooth"] = (time.perf_counter() - t) * 1e3
+        if sm.status != "ok":
+            return replace(res, status="invalid_input", message=f"smoothing: {sm.message}")
         traj = sm.trajectory
         res.trajectory = traj
-        pts = traj.positions()
+        path = sm.path if sm.path is not None else traj.positions()
         if goal_yaw is None:
             goal_yaw = float(traj.heading[-1]) if len(traj.t) else start_yaw
-        yaw = np.array(traj.heading, dtype=float).copy()
-        if len(yaw):
-            yaw[-1] = goal_yaw
-        res.smoothed = np.column_stack([pts, yaw]) if len(pts) else np.zeros((0, 3))
+        res.smoothed = (np.column_stack([path, _headings(path, goal_yaw, start_yaw)])
+                        if len(path) else np.zeros((0, 3)))
+        res.smoothed_times_s = (np.asarray(sm.path_times_s, dtype=float)
+                                if sm.path_times_s is not None else np.asarray(traj.t, float))
         res.smoother_info = dict(solver=sm.solver_used, fallback=sm.fallback,
                                  collision_free=bool(sm.collision_free), message=sm.message,
-                                 control_points=int(len(sm.control_points)))
-        m = trajectory_metrics(traj, polynomial=sm.polynomial)
-        clearance = inflated.clearance_m(pts) if len(pts) else np.zeros(0)
-        res.metrics.update(
-            smoothed_length_m=float(m.get("length", cell_path_length(pts))),
-            duration_s=float(m.get("duration", traj.duration_s)),
-            max_speed=float(m.get("max_speed", 0.0)),
-            max_acceleration=float(m.get("max_acceleration", 0.0)),
-            max_curvature=float(m.get("max_curvature", 0.0)),
-            integrated_jerk_sq=float(m.get("integrated_jerk_sq", 0.0)),
-            integrated_snap_sq=float(m.get("integrated_snap_sq", 0.0)),
-            min_clearance_m=float(clearance.min()) if len(clearance) else float("inf"),
-            collision_fixes=int(sm.collision_fixes), smoother_fallback=sm.fallback,
-            collision_free=bool(sm.collision_free))
+                                 control_points=int(len(sm.control_points)),
+                                 corridor_boxes=int(len(sm.corridor.boxes)) if sm.corridor else 0)
+        res.metrics.update(stage3_metrics(traj, sm, inflated, limits,
+                                          float(res.metrics.get("critical_length_m", 0.0))))
         if not sm.collision_free:
             res.message = (f"{cfg.smoother} trajectory is NOT collision-free "
                            f"({sm.message})")
         elif sm.fallback:
             res.message = f"smoother fell back to {sm.fallback}: {sm.message}"
         return res
+
+
+def stage3_metrics(traj: Trajectory, sm: SmoothResult, inflated: InflatedGrid, limits: Limits,
+                   critical_length_m: float) -> dict[str, Any]:
+    """The metrics of stage 3, the same for every smoother: duration (s) and its ratio to
+    the trapezoid bound critical length / v_max + v_max / a_max, length (m), maxima,
+    max curvature (1/m), min clearance (m, exact: ``inflated.clearance_m`` of the samples),
+    integrated squared jerk and snap, QP solves, fallback."""
+    m = trajectory_metrics(traj, polynomial=sm.polynomial)
+    pts = traj.positions()
+    clearance = inflated.clearance_m(pts) if len(pts) else np.zeros(0)
+    bound = critical_length_m / limits.max_velocity + limits.max_velocity / limits.max_acceleration
+    duration = float(m.get("duration", traj.duration_s))
+    return dict(
+        smoothed_length_m=float(m.get("length", cell_path_length(pts))),
+        duration_s=duration,
+        duration_ratio=duration / bound if critical_length_m > 0 else 1.0,
+        max_speed=float(m.get("max_speed", 0.0)),
+        max_acceleration=float(m.get("max_acceleration", 0.0)),
+        max_curvature=float(m.get("max_curvature", 0.0)),
+        integrated_jerk_sq=float(m.get("integrated_jerk_sq", 0.0)),
+        integrated_snap_sq=float(m.get("integrated_snap_sq", 0.0)),
+        min_clearance_m=float(clearance.min()) if len(clearance) else float("inf"),
+        collision_fixes=int(sm.collision_fixes), smoother_fallback=sm.fallback,
+        smoother_solves=int(sm.iterations), collision_free=bool(sm.collision_free))
 
 
 def config_matches(a: PlannerConfig, b: PlannerConfig) -> bool:

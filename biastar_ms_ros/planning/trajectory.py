@@ -272,13 +272,31 @@ def densify_polyline(points: np.ndarray, max_spacing_m: float) -> np.ndarray:
     return np.vstack((out, pts[-1:]))
 
 
+#: Most samples one trajectory may have (:func:`sample_times` raises
+#: :class:`SampleCountError` beyond it: memory stays bounded on absurd limits or periods).
+MAX_SAMPLES = 1_000_000
+
+
+class SampleCountError(ValueError):
+    """A trajectory would need more than :data:`MAX_SAMPLES` samples (the message says how
+    many, from which duration and period)."""
+
+
 def sample_times(duration_s: float, sample_period_s: float) -> np.ndarray:
-    """Times 0, dt, 2 dt, ... < duration, plus the final time ``duration_s`` (seconds)."""
+    """Times 0, dt, 2 dt, ... < duration, plus the final time ``duration_s`` (seconds).
+
+    Raises :class:`SampleCountError` if that is more than :data:`MAX_SAMPLES` samples
+    (or the duration is not finite)."""
     if not (sample_period_s > 0.0 and math.isfinite(sample_period_s)):
         raise ValueError("sample_period_s must be finite and > 0")
     duration_s = float(duration_s)
     if not (duration_s > 0.0):
         return np.zeros(1)
+    count = duration_s / sample_period_s
+    if not (count <= MAX_SAMPLES):
+        raise SampleCountError(
+            f"a trajectory of {duration_s:.6g} s sampled every {sample_period_s:.6g} s needs "
+            f"{count:.3g} samples, more than the cap of {MAX_SAMPLES:.0e}")
     n = int(math.floor(duration_s / sample_period_s + 1e-9))
     t = np.arange(n + 1) * sample_period_s
     t = t[t < duration_s * (1.0 - 1e-12)]

@@ -423,12 +423,12 @@ class PlannerWiring:
 
     # ================================================================ outputs
     def _smoothed_message(self, result: PlanResult) -> Path:
-        """``plan/smoothed``, stamped now; pose ``i`` is stamped ``now + t[i]``."""
+        """``plan/smoothed``, stamped now; pose ``i`` (the path by arc length) is stamped
+        ``now + t[i]``, when the trajectory passes it."""
         stamp = self.node.get_clock().now().to_msg()
-        traj = result.trajectory
         times = None
-        if traj is not None and len(traj.t) == len(result.smoothed) and len(traj.t):
-            times = np.asarray(traj.t, float) - float(traj.t[0])
+        if len(result.smoothed_times_s) == len(result.smoothed) and len(result.smoothed):
+            times = result.smoothed_times_s - float(result.smoothed_times_s[0])
         return conv.make_path(result.smoothed, self.map_frame(), stamp, times_s=times)
 
     def _publish_companions(self, req: PlanRequest, result: PlanResult, grid: GridMap,

@@ -160,10 +160,12 @@ def minimum_snap(
     refine_iterations: int = 3,
     max_segment_length_m="auto",
     backend: Optional[QpBackend] = None,
+    min_segment_length_m: float = MIN_SEGMENT_LENGTH_M,
 ) -> PiecewisePolynomial:
     """Minimum-snap trajectory through ``points`` (K, 2) metres, respecting ``limits``.
 
-    Consecutive duplicates (closer than ``MIN_SEGMENT_LENGTH_M``) are removed first;
+    Consecutive duplicates (closer than ``min_segment_length_m``, metres; the caller
+    scales it with the map resolution) are removed first;
     ``extra_control_points`` adds the 1/4, 1/2, 3/4 points of every segment; then
     segments longer than ``max_segment_length_m`` (metres; ``'auto'`` =
     :func:`auto_segment_length`, None = never) are split into equal pieces
@@ -178,7 +180,7 @@ def minimum_snap(
     solver succeeded.
     """
     limits.validate()
-    pts = remove_duplicate_points(as_points(points), MIN_SEGMENT_LENGTH_M)
+    pts = remove_duplicate_points(as_points(points), min_segment_length_m)
     if pts.shape[0] < 2:
         raise ValueError("minimum_snap needs at least two distinct points")
     if extra_control_points:

@@ -138,8 +138,9 @@ def _osqp_status(res) -> tuple[bool, str]:
 class QpBackend:
     """The solvers of the minimum snap QP: OSQP, then the exact KKT solve.
 
-    A value passed to the smoothers (``SmoothingOptions.backend``,
-    ``Planner(qp_backend=...)``) instead of module state, so a test injects a failing or
+    A value passed to the smoothers (``SmoothingOptions.backend``; code that builds its
+    own planner, like the ROS node, uses :func:`using_backend`) instead of module state,
+    so a test injects a failing or
     non-converging solver by passing another backend (e.g. a subclass whose
     ``solve_kkt`` raises, or ``QpBackend(osqp_defaults={..., 'max_iter': 1})``).
 
@@ -213,6 +214,70 @@ class QpBackend:
         coeffs = problem._unscale(z, zscale, origin)
         _check_solution(coeffs, durations, pts, "OSQP")
         return coeffs, statuses[-1]
+
+
+    def open_qp(self, p_triu: sp.csc_matrix, q: np.ndarray, a: sp.csc_matrix, lower: np.ndarray,
+                upper: np.ndarray, overrides: Optional[dict] = None) -> "OsqpProblem":
+        """A general QP  min 1/2 x'Px + q'x  s.t.  l <= Ax <= u  (the corridor's), set up in
+        OSQP and kept for warm-started re-solves (:class:`OsqpProblem`).  Raises
+        :class:`MinSnapError` if OSQP is unavailable or rejects the data."""
+        return OsqpProblem(p_triu, q, a, lower, upper,
+                           dict(self.osqp_defaults, **(overrides or {})))
+
+
+class OsqpProblem:
+    """One OSQP problem of a fixed sparsity, re-solved with new values (warm started).
+
+    ``update(px=..., ax=..., lower=..., upper=...)`` changes the data (same sparsity: the
+    ``data`` arrays of matrices built the same way); ``solve()`` returns
+    (ok, status, x).  Works with osqp 0.6 and 1.x.
+    """
+
+    def __init__(self, p_triu, q, a, lower, upper, settings: dict):
+        osqp = _osqp_module()
+        legacy = _osqp_legacy(osqp)
+        self.solves = 0
+        try:
+            self._solver = _new_osqp(osqp)
+            self._solver.setup(p_triu, q, a, lower, upper, **osqp_settings(settings, legacy))
+        except Exception as exc:  # noqa: BLE001 - OSQP's own validation errors
+            raise MinSnapError(f"OSQP setup failed: {exc}") from exc
+
+    def update(self, px: Optional[np.ndarray] = None, ax: Optional[np.ndarray] = None,
+               lower: Optional[np.ndarray] = None, upper: Optional[np.ndarray] = None,
+               q: Optional[np.ndarray] = None) -> None:
+        try:
+            if q is not None:
+                self._solver.update(q=np.asarray(q, dtype=float).copy())
+            if px is not None or ax is not None:
+                kw = {}
+                if px is not None:
+                    kw["Px"] = np.asarray(px, dtype=float).copy()
+                if ax is not None:
+                    kw["Ax"] = np.asarray(ax, dtype=float).copy()
+                self._solver.update(**kw)
+            if lower is not None or upper is not None:
+                kw = {}
+                if lower is not None:
+                    kw["l"] = np.asarray(lower, dtype=float).copy()
+                if upper is not None:
+                    kw["u"] = np.asarray(upper, dtype=float).copy()
+                self._solver.update(**kw)
+        except Exception as exc:  # noqa: BLE001
+            raise MinSnapError(f"OSQP update failed: {exc}") from exc
+
+    def solve(self) -> tuple[bool, str, Optional[np.ndarray]]:
+        """(solved, OSQP status, x or None)."""
+        self.solves += 1
+        try:
+            res = _osqp_solve_call(self._solver)
+        except Exception as exc:  # noqa: BLE001
+            return False, f"OSQP error: {exc}", None
+        ok, status = _osqp_status(res)
+        x = getattr(res, "x", None)
+        if ok and (x is None or not np.isfinite(np.asarray(x, dtype=float)).all()):
+            return False, "OSQP returned no finite solution", None
+        return ok, status, (np.asarray(x, dtype=float) if ok else None)
 
 
 _DEFAULT_BACKEND = QpBackend()

@@ -403,7 +403,7 @@ class PiecewisePolynomial:
         sampled = sampled_unit / scale
         bound = bound_unit / scale
         top = sampled.max()
-        cand = np.nonzero(bound >= top)[0]
+        cand = np.nonzero(bound >= top * (1.0 - 1e-9))[0]  # (a tight hull rounds below the samples)
         todo = cand[np.isnan(exact_unit[cand])]
         if todo.size:
             exact_unit[todo] = max_norm_on_unit_interval(dc[todo])
@@ -449,13 +449,14 @@ class PiecewisePolynomial:
         speed = np.hypot(v[..., 0], v[..., 1])
         return float((speed @ w).sum())
 
-    def sample_by_spacing(self, max_spacing_m: float,
-                          max_samples: float = 5e6) -> tuple[np.ndarray, np.ndarray]:
+    def sample_by_spacing(self, max_spacing_m: float, max_samples: float = 5e6,
+                          with_parameters: bool = False):
         """Positions along the curve with arc length <= ``max_spacing_m`` between samples.
 
         Per segment n_i = ceil(B_i / spacing) equal steps in tau (both ends included),
         B_i >= max over tau of |dp/dtau| (Bernstein bound, so B_i / n_i bounds the arc
-        length of a step).  Returns (positions (M, 2) metres, segment index (M,) int).
+        length of a step).  Returns (positions (M, 2) metres, segment index (M,) int), and
+        with ``with_parameters`` also tau (M,) of every sample.
         Raises ``ValueError`` if that would take more than ``max_samples`` samples (a
         curve swinging absurdly far; callers treat it as a failed solve).
         """
@@ -479,4 +480,6 @@ class PiecewisePolynomial:
         seg = np.repeat(np.arange(self.num_segments), n_int + 1)
         starts = np.concatenate(([0], np.cumsum(n_int + 1)[:-1]))
         tau = (np.arange(seg.shape[0]) - starts[seg]) / n_int[seg]
+        if with_parameters:
+            return _horner(self.coefficients[seg], tau), seg, tau
         return _horner(self.coefficients[seg], tau), seg

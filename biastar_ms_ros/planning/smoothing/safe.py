@@ -13,6 +13,10 @@ into a timed trajectory with one of the smoothers of :data:`SMOOTHERS`:
   stop-and-turn.
 * ``bezier`` (the paper's baseline, :mod:`.bezier`): collisions are reported, never
   repaired.
+* ``corridor`` (:mod:`.corridor`): minimum snap over Bezier pieces whose control points
+  stay in boxes of free cells along the polyline, with the limits by construction: collision
+  free without a repair loop.  Checked like the others; if the corridor or its QP fails
+  (the message says why) it falls back to ``minimum_snap`` (``fallback='minimum_snap'``).
 * ``stop_and_turn`` (alias ``none``, :mod:`.stop_and_turn`): no smoothing.
 
 Options of a smoother are one :class:`SmoothingOptions` value.
@@ -25,8 +29,10 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from ..trajectory import Limits, Trajectory, as_points, densify_polyline, remove_duplicate_points
+from ..trajectory import (MAX_SAMPLES, Limits, SampleCountError, Trajectory, as_points,
+                          densify_polyline, remove_duplicate_points)
 from .bezier import bezier_samples_by_spacing, bezier_trajectory
+from .corridor import Corridor, CorridorFailure, CorridorOptions, corridor_trajectory
 from .min_snap import (MIN_SEGMENT_LENGTH_M, _resolve_segment_length, add_extra_control_points,
                        minimum_snap, rest_to_rest_segment, split_long_segments)
 from .osqp_backend import QpBackend
@@ -36,9 +42,17 @@ from .stop_and_turn import stop_and_turn_trajectory
 
 #: The smoother names the planner, the CLI and the node accept (one list; ``none`` is
 #: stop-and-turn: the polyline timed, no smoothing).
-SMOOTHERS = ("minimum_snap", "bezier", "none")
+SMOOTHERS = ("minimum_snap", "corridor", "bezier", "none")
 #: Other spellings accepted by :func:`smooth_safe` -> the registry name.
 _ALIASES = {"none": "stop_and_turn"}
+#: Tolerances that scale with the map: control points closer than this fraction of the
+#: collision-check spacing (half a cell) are merged (capped at ``MIN_SEGMENT_LENGTH_M``).
+MERGE_FRACTION = 1e-5
+
+
+class Interrupted(RuntimeError):
+    """``should_stop`` returned True during smoothing (the planner maps it to ``timeout``
+    or ``cancelled``)."""
 
 
 @dataclass(frozen=True)
@@ -62,6 +76,11 @@ class SmoothingOptions:
             part of ``control_points``.
         osqp_settings: OSQP overrides (e.g. ``{'max_iter': 1}`` forces a failure).
         backend: the QP solver backend (None: :func:`~.osqp_backend.default_backend`).
+        corridor: the ``corridor`` smoother's settings (:class:`~.corridor.CorridorOptions`).
+        should_stop: polled between bounded units of work (every QP solve of the repair
+            loop, of the stops and of the corridor); True raises :class:`Interrupted`.
+        path_spacing_m: largest arc length between the poses of ``SmoothResult.path``
+            (metres; None = 2 * max_spacing_m, one cell).
     """
 
     method: str = "minimum_snap"
@@ -76,13 +95,24 @@ class SmoothingOptions:
     refine_iterations: int = 3
     max_segment_length_m: object = "auto"
     backend: Optional[QpBackend] = None
+    corridor: CorridorOptions = CorridorOptions()
+    should_stop: Optional[Callable[[], bool]] = None
+    path_spacing_m: Optional[float] = None
 
     def min_snap_kwargs(self) -> dict:
         """The keyword arguments of :func:`~.min_snap.minimum_snap` these options set
         (besides the solver and the segment length)."""
         return dict(time_allocation=self.time_allocation, max_time_ratio=self.max_time_ratio,
                     osqp_settings=self.osqp_settings, refine_iterations=self.refine_iterations,
-                    backend=self.backend)
+                    backend=self.backend, min_segment_length_m=self.merge_eps_m)
+
+    #: set by :func:`smooth_safe` from the collision-check spacing (metres)
+    merge_eps_m: float = MIN_SEGMENT_LENGTH_M
+
+    def poll(self) -> None:
+        """Raise :class:`Interrupted` if ``should_stop`` says so."""
+        if self.should_stop is not None and self.should_stop():
+            raise Interrupted("stopped during smoothing")
 
 
 @dataclass
@@ -96,15 +126,22 @@ class SmoothResult:
         control_points: (K, 2) control points used (metres) including inserted ones.
         collision_fixes: number of midpoints inserted by the collision loop.
         solver_used: 'osqp' | 'kkt' | 'none'.
-        fallback: None | 'kkt' (OSQP failed, exact KKT used) | 'stops' (the repair loop
+        fallback: None | 'minimum_snap' (the corridor failed, see the message) | 'kkt'
+            (OSQP failed, exact KKT used) | 'stops' (the repair loop
             ran out: the robot stops at both ends of the segments that still collided, see
             :func:`_minimum_snap_with_stops`) | 'stop_and_turn'.
         message: human-readable explanation.
         collision_free: every dense sample (spacing <= max_spacing_m) and every sample of
             ``trajectory`` passed ``is_free``.
-        method: 'minimum_snap' | 'bezier' | 'stop_and_turn'.
+        method: 'minimum_snap' | 'corridor' | 'bezier' | 'stop_and_turn'.
         status: 'ok' or 'invalid_input'.
-        iterations: solves performed by the collision loop.
+        iterations: QP solves performed (the collision loop's, or the corridor's).
+        corridor: the boxes of the ``corridor`` smoother (None for the others).
+        path: (P, 2) the geometric path of ``trajectory`` sampled by ARC LENGTH (metres):
+            consecutive poses at most ``path_spacing_m`` apart along the curve, every
+            chord between them checked free (see :func:`arc_length_path`); None when
+            ``status='invalid_input'``.
+        path_times_s: (P,) seconds: when the trajectory passes each point of ``path``.
     """
 
     trajectory: Trajectory
@@ -118,6 +155,9 @@ class SmoothResult:
     method: str = "minimum_snap"
     status: str = "ok"
     iterations: int = 0
+    corridor: Optional[Corridor] = None
+    path: Optional[np.ndarray] = None
+    path_times_s: Optional[np.ndarray] = None
 
 
 def _empty_trajectory() -> Trajectory:
@@ -139,6 +179,7 @@ def _minimum_snap_with_stops(
     solver: str,
     options: dict,
     max_stop_fraction: float = 0.5,
+    poll: Optional[Callable[[], None]] = None,
 ) -> Optional[tuple["PiecewisePolynomial", Trajectory, int, int]]:
     """Last resort of :func:`smooth_safe` before stop-and-turn: stop at some knots.
 
@@ -168,6 +209,8 @@ def _minimum_snap_with_stops(
     # independent rest-to-rest curve, so both survive the later rounds unchanged.
     cache: dict[tuple[int, int], tuple[PiecewisePolynomial, np.ndarray]] = {}
     for _ in range(k + 1):  # each round adds a stop or returns
+        if poll is not None:
+            poll()
         if len(stops) - 2 > max_stop_fraction * max(k - 2, 1):
             return None
         knots = sorted(stops)
@@ -236,6 +279,7 @@ class _Input:
     method: str
     polyline_free: bool
     poly_note: str
+    inflated: object = None  # the InflatedGrid (the corridor smoother needs it)
 
     def stop_and_turn(self, reason: str, fixes: int, iterations: int, fallback: Optional[str],
                       notes: tuple = ()) -> SmoothResult:
@@ -285,12 +329,13 @@ def _smooth_minimum_snap(inp: _Input) -> SmoothResult:
     fallback: Optional[str] = None
     fixes = 0
     for iteration in range(1, opt.max_iterations + 2):
-        ctrl = remove_duplicate_points(ctrl, MIN_SEGMENT_LENGTH_M)  # keeps indices aligned
+        opt.poll()
+        ctrl = remove_duplicate_points(ctrl, opt.merge_eps_m)  # keeps indices aligned
         try:
             poly = minimum_snap(ctrl, limits, solver=current, time_allocation=opt.time_allocation,
                                 max_time_ratio=opt.max_time_ratio, osqp_settings=opt.osqp_settings,
                                 refine_iterations=opt.refine_iterations, max_segment_length_m=None,
-                                backend=opt.backend)
+                                backend=opt.backend, min_segment_length_m=opt.merge_eps_m)
         except (MinSnapError, ValueError) as exc:
             return stop_and_turn(f"minimum snap failed ({exc}); fell back to stop-and-turn",
                                  fixes, iteration, "stop_and_turn")
@@ -323,7 +368,7 @@ def _smooth_minimum_snap(inp: _Input) -> SmoothResult:
         if budget <= 0 or iteration > opt.max_iterations:
             with_stops = _minimum_snap_with_stops(
                 ctrl, bad, limits, is_free, max_spacing_m, opt.sample_period_s, current,
-                opt.min_snap_kwargs())
+                opt.min_snap_kwargs(), poll=opt.poll)
             if with_stops is not None:
                 poly, traj, n_stops, solves = with_stops
                 msg = (f"minimum snap still collided in {bad.size} segment(s) after {fixes} "
@@ -348,12 +393,113 @@ def _smooth_minimum_snap(inp: _Input) -> SmoothResult:
     raise AssertionError("unreachable")  # pragma: no cover
 
 
+def _smooth_corridor(inp: _Input) -> SmoothResult:
+    """Corridor minimum snap (see :mod:`.corridor`); minimum snap when it fails."""
+    opt = inp.options
+    reason = None
+    if inp.inflated is None:
+        reason = "the corridor smoother needs the inflated grid"
+    else:
+        try:
+            cres = corridor_trajectory(inp.pts, inp.inflated, inp.limits, opt.corridor,
+                                       backend=opt.backend, should_stop=opt.should_stop)
+        except CorridorFailure as exc:
+            opt.poll()  # a stop request is not a corridor failure
+            reason = str(exc)
+        else:
+            poly = cres.polynomial
+            try:
+                xy, _seg = poly.sample_by_spacing(inp.max_spacing_m)
+            except ValueError as exc:
+                xy, reason = None, f"corridor curve unusable ({exc})"
+            if xy is not None:
+                traj = poly.sample(opt.sample_period_s)
+                dense = np.vstack((xy, traj.positions()))
+                bad = int(np.count_nonzero(~_all_free(inp.is_free, dense)))
+                if bad == 0:
+                    return SmoothResult(trajectory=traj, polynomial=poly, control_points=inp.pts,
+                                        collision_fixes=0, solver_used="osqp", fallback=None,
+                                        message=cres.message + inp.poly_note, collision_free=True,
+                                        method=inp.method, status="ok", iterations=cres.solves,
+                                        corridor=cres.corridor)
+                reason = f"corridor trajectory has {bad} of {dense.shape[0]} samples in blocked cells"
+    res = _smooth_minimum_snap(inp)
+    return replace(res, fallback="minimum_snap",
+                   message=f"corridor failed ({reason}); fell back to minimum snap"
+                           + (f" (itself with fallback {res.fallback})" if res.fallback else "")
+                           + f": {res.message}")
+
+
 #: The ONE smoother registry: name -> smoother of the cleaned input.
 _REGISTRY: dict[str, Callable[[_Input], SmoothResult]] = {
     "minimum_snap": _smooth_minimum_snap,
+    "corridor": _smooth_corridor,
     "bezier": _smooth_bezier,
     "stop_and_turn": _smooth_stop_and_turn,
 }
+
+
+def arc_length_path(result: SmoothResult, is_free: Callable[[np.ndarray], np.ndarray],
+                    spacing_m: float, check_spacing_m: float,
+                    max_rounds: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """The geometric path of ``result`` (P, 2) metres, sampled by arc length, and the time
+    (P,) seconds at which the trajectory passes each point.
+
+    Consecutive points are at most ``spacing_m`` apart along the curve: the polynomial by
+    its Bernstein speed bound (:meth:`~.polynomial.PiecewisePolynomial.sample_by_spacing`),
+    the Bezier baseline by its hodograph bound, stop-and-turn is the polyline itself.  A
+    controller drawing the chords between consecutive points must stay free too: every
+    chord is checked every ``check_spacing_m``; while one is not, the spacing is halved
+    (at most ``max_rounds`` times).  Raises :class:`SampleCountError` beyond
+    :data:`~biastar_ms_ros.planning.trajectory.MAX_SAMPLES` points.  Times: exact on a
+    polynomial (segment and parameter of every point), else from the arc length along the
+    trajectory's samples (stop-and-turn: the same polyline, so exact up to rounding).
+    """
+    traj = result.trajectory
+    traj_pos = traj.positions()
+    step = float(spacing_m)
+    path, times = traj_pos, None
+    for _ in range(max(1, int(max_rounds))):
+        times = None
+        if result.polynomial is not None:
+            poly = result.polynomial
+            try:
+                path, seg, tau = poly.sample_by_spacing(step, max_samples=MAX_SAMPLES,
+                                                        with_parameters=True)
+            except ValueError as exc:
+                raise SampleCountError(str(exc)) from exc
+            inner = ~((tau == 0.0) & (seg > 0))  # a knot once, not as end and start
+            path, seg, tau = path[inner], seg[inner], tau[inner]
+            path[0], path[-1] = traj_pos[0], traj_pos[-1]
+            times = poly.knot_times[seg] + tau * poly.durations[seg]
+        elif result.method == "bezier":
+            path = bezier_samples_by_spacing(result.control_points, step)
+        else:  # stop-and-turn (or at rest): the polyline, densified
+            pts = result.control_points if len(result.control_points) else traj_pos
+            path = densify_polyline(pts, step)
+        if path.shape[0] > MAX_SAMPLES:
+            raise SampleCountError(f"the path would need {path.shape[0]} poses at {step:.3g} m, "
+                                   f"more than the cap of {MAX_SAMPLES:.0e}")
+        if path.shape[0] < 2 or _all_free(is_free, densify_polyline(path, check_spacing_m)).all():
+            break
+        step *= 0.5
+    if times is None:
+        times = _times_by_arc_length(path, traj_pos, np.asarray(traj.t, dtype=float))
+    return path, times
+
+
+def _times_by_arc_length(path: np.ndarray, traj_pos: np.ndarray, traj_t: np.ndarray) -> np.ndarray:
+    """Times (s) of path points (P, 2) by their arc length along the path, interpolated in
+    the arc length of the trajectory samples (both from start to goal); non-decreasing."""
+    def arc(p: np.ndarray) -> np.ndarray:
+        return np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))))
+    s_path, s_traj = arc(path), arc(traj_pos)
+    if s_traj[-1] > 0 and s_path[-1] > 0:
+        s_path = s_path * (s_traj[-1] / s_path[-1])
+    keep = np.concatenate(([True], np.diff(s_traj) > 0))
+    out = np.interp(s_path, s_traj[keep], traj_t[keep]) if keep.sum() > 1 else np.zeros(len(path))
+    out[-1] = traj_t[-1]
+    return np.maximum.accumulate(out)
 
 
 def smooth_safe(
@@ -362,6 +508,8 @@ def smooth_safe(
     is_free: Callable[[np.ndarray], np.ndarray],
     max_spacing_m: float,
     options: Optional[SmoothingOptions] = None,
+    *,
+    inflated=None,
     **overrides,
 ) -> SmoothResult:
     """Smooth a collision-free polyline into a timed trajectory that stays collision free.
@@ -374,8 +522,12 @@ def smooth_safe(
         max_spacing_m: maximum distance between collision-check samples (pass half a cell).
         options: the smoother and its settings (:class:`SmoothingOptions`); ``overrides``
             replace single fields of it (``method='bezier'``, ...).
+        inflated: the :class:`~biastar_ms_ros.planning.grid.InflatedGrid` ``is_free`` comes
+            from (the ``corridor`` smoother builds its boxes in it; without it, it falls
+            back to minimum snap).
 
-    ``method`` 'minimum_snap' (repair loop + fallbacks), 'bezier' (paper baseline: one
+    ``method`` 'minimum_snap' (repair loop + fallbacks), 'corridor' (boxes + Bezier control
+    points inside them, falls back to minimum snap), 'bezier' (paper baseline: one
     global Bezier curve; collisions are only *reported*, never repaired, so
     ``collision_free`` may be False) or 'stop_and_turn' (alias 'none': no smoothing, the
     polyline timed with stop-and-turn).  Raises ``ValueError`` for an unknown method;
@@ -386,23 +538,38 @@ def smooth_safe(
     method = _ALIASES.get(opt.method, opt.method)
     if method not in _REGISTRY:
         raise ValueError(f"unknown method {opt.method!r}")
-    try:
-        pts = remove_duplicate_points(as_points(points), MIN_SEGMENT_LENGTH_M)
-    except ValueError as exc:
+    if not (max_spacing_m > 0.0 and np.isfinite(max_spacing_m)):
+        raise ValueError(f"max_spacing_m must be finite and > 0, got {max_spacing_m!r}")
+    opt = replace(opt, merge_eps_m=min(MIN_SEGMENT_LENGTH_M, MERGE_FRACTION * max_spacing_m))
+
+    def invalid(message: str) -> SmoothResult:
         return SmoothResult(trajectory=_empty_trajectory(), polynomial=None,
                             control_points=np.zeros((0, 2)), collision_fixes=0, solver_used="none",
-                            fallback=None, message=f"invalid input: {exc}", collision_free=False,
+                            fallback=None, message=message, collision_free=False,
                             method=method, status="invalid_input", iterations=0)
+
+    try:
+        pts = remove_duplicate_points(as_points(points), opt.merge_eps_m)
+    except ValueError as exc:
+        return invalid(f"invalid input: {exc}")
     if pts.shape[0] == 1:
         free = bool(_all_free(is_free, pts)[0])
         return SmoothResult(trajectory=Trajectory.at_rest(pts[0]), polynomial=None,
                             control_points=pts, collision_fixes=0, solver_used="none",
                             fallback=None, message="start == goal: trajectory at rest",
-                            collision_free=free, method=method, status="ok", iterations=0)
+                            collision_free=free, method=method, status="ok", iterations=0,
+                            path=pts.copy(), path_times_s=np.zeros(1))
 
-    polyline_free = bool(_all_free(is_free, densify_polyline(pts, max_spacing_m)).all())
-    poly_note = "" if polyline_free else "; WARNING: the input polyline itself is not collision free"
-    ctrl = add_extra_control_points(pts) if opt.extra_control_points else pts
-    return _REGISTRY[method](_Input(pts=pts, ctrl=ctrl, limits=limits, is_free=is_free,
-                                    max_spacing_m=max_spacing_m, options=opt, method=method,
-                                    polyline_free=polyline_free, poly_note=poly_note))
+    try:
+        polyline_free = bool(_all_free(is_free, densify_polyline(pts, max_spacing_m)).all())
+        poly_note = "" if polyline_free else "; WARNING: the input polyline itself is not collision free"
+        ctrl = add_extra_control_points(pts) if opt.extra_control_points else pts
+        result = _REGISTRY[method](_Input(pts=pts, ctrl=ctrl, limits=limits, is_free=is_free,
+                                          max_spacing_m=max_spacing_m, options=opt, method=method,
+                                          polyline_free=polyline_free, poly_note=poly_note,
+                                          inflated=inflated))
+        spacing = 2.0 * max_spacing_m if opt.path_spacing_m is None else float(opt.path_spacing_m)
+        path, times = arc_length_path(result, is_free, spacing, max_spacing_m)
+        return replace(result, path=path, path_times_s=times)
+    except SampleCountError as exc:
+        return invalid(f"invalid input: {exc}")

@@ -1,0 +1,140 @@
+"""Tests for the corridor smoother (planning/smoothing/corridor_boxes.py, corridor.py, its
+registry entry in safe.py) and the planner's stage 3 with it (issue 13)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from biastar_ms_ros.planning.grid import GridMap, inflate
+from biastar_ms_ros.planning.planner import SMOOTHERS, Planner, PlannerConfig
+from biastar_ms_ros.planning.smoothing import corridor as corr
+from biastar_ms_ros.planning.smoothing.corridor_boxes import CorridorError, corridor_boxes
+from biastar_ms_ros.planning.smoothing.osqp_backend import QpBackend
+from biastar_ms_ros.planning.smoothing.qp import MinSnapError
+from biastar_ms_ros.planning.smoothing.safe import smooth_safe
+from biastar_ms_ros.planning.trajectory import Limits, densify_polyline
+
+RES = 0.05
+LIM = Limits(0.5, 0.5)
+
+
+def room(height: int = 60, width: int = 80) -> GridMap:
+    """A walled room with a block in the middle and a pillar (cells, 5 cm)."""
+    data = np.zeros((height, width), dtype=np.int8)
+    data[0, :] = data[-1, :] = data[:, 0] = data[:, -1] = 100
+    data[20:40, 30:45] = 100
+    data[10:14, 60:64] = 100
+    return GridMap(width=width, height=height, resolution=RES, data=data)
+
+
+def _in_box_rc(p: np.ndarray, box: np.ndarray) -> np.ndarray:
+    r0, r1, c0, c1 = box
+    return (p[:, 0] >= r0) & (p[:, 0] <= r1 + 1) & (p[:, 1] >= c0) & (p[:, 1] <= c1 + 1)
+
+
+def test_boxes_are_free_overlap_and_cover_the_polyline():
+    blocked = np.zeros((40, 40), bool)
+    blocked[10:20, 12:30] = True
+    blocked[30:36, 12:20] = True  # beside the diagonal, inside its bounding box
+    pts = np.array([[5.5, 5.5], [5.5, 35.5], [35.5, 35.5], [22.5, 10.5], [35.5, 2.5]])
+    boxes, joints, owner = corridor_boxes(blocked, pts, max_growth_cells=6)
+    for r0, r1, c0, c1 in boxes:  # brute force: every cell of every box free
+        assert not blocked[r0:r1 + 1, c0:c1 + 1].any()
+    for a, b in zip(boxes[:-1], boxes[1:]):  # consecutive boxes share a cell
+        assert max(a[0], b[0]) <= min(a[1], b[1]) and max(a[2], b[2]) <= min(a[3], b[3])
+    # every point of the polyline is in the box of its stretch (start -> joint 0 -> ...)
+    stretch = np.vstack((pts[:1], joints))
+    for i, box in enumerate(boxes):
+        dense = densify_polyline(stretch[i:i + 2], 0.05)
+        assert _in_box_rc(dense, box).all()
+    assert np.allclose(joints[-1], pts[-1]) and list(owner) == sorted(owner)
+    # the diagonal segment (35.5, 35.5) -> (22.5, 10.5) past the block needs several boxes
+    assert np.count_nonzero(owner == 2) >= 2
+
+
+def test_boxes_grow_within_the_cap():
+    blocked = np.zeros((50, 50), bool)
+    boxes, _, _ = corridor_boxes(blocked, np.array([[25.5, 25.5], [25.5, 30.5]]), max_growth_cells=3)
+    assert boxes.tolist() == [[22, 28, 22, 33]]
+
+
+@pytest.mark.parametrize("pts, why", [
+    (np.array([[1.5, 1.5], [15.5, 1.5]]), "blocked cell"),  # crosses the wall
+    (np.array([[1.5, 1.5], [99.5, 1.5]]), "outside"),
+    (np.array([[1.5, 1.5], [np.nan, 1.5]]), "finite"),
+    (np.array([[1.5, 1.5]]), "K >= 2"),
+])
+def test_bad_corridor_input_is_rejected_before_the_kernel(pts, why):
+    blocked = np.zeros((20, 20), bool)
+    blocked[10, :] = True
+    with pytest.raises(CorridorError, match=why):
+        corridor_boxes(blocked, pts)
+
+
+def _plan(smoother: str, **cfg):
+    grid = room()
+    planner = Planner(PlannerConfig(robot_radius_m=0.1, smoother=smoother, max_velocity=0.5,
+                                    max_acceleration=0.5, sample_period_s=0.05, **cfg))
+    return grid, planner, planner.plan(grid, grid.cell_to_world(50, 10), grid.cell_to_world(8, 70))
+
+
+def test_corridor_is_registered_everywhere():
+    assert "corridor" in SMOOTHERS and "minimum_snap" in SMOOTHERS
+    assert PlannerConfig(smoother="corridor").validate() == []
+
+
+def test_corridor_plan_is_safe_within_limits_and_at_rest():
+    grid, planner, r = _plan("corridor")
+    assert r.ok and r.smoother_info["fallback"] is None, r.message
+    assert r.smoother_info["corridor_boxes"] >= 2
+    inflated = planner.prepare(grid)
+    tr = r.trajectory
+    # independent dense check: the curve at 1 ms steps (<= 0.5 mm at 0.5 m/s), every point free
+    t = np.linspace(0.0, tr.duration_s, int(tr.duration_s / 1e-3) + 2)
+    cells = np.floor(grid.world_to_grid(np.column_stack((np.interp(t, tr.t, tr.x),
+                                                         np.interp(t, tr.t, tr.y))))).astype(int)
+    assert not inflated.blocked[cells[:, 0], cells[:, 1]].any()
+    assert np.hypot(tr.vx, tr.vy).max() <= 0.5 * (1 + 1e-6)
+    assert np.hypot(tr.ax, tr.ay).max() <= 0.5 * (1 + 1e-6)
+    assert r.metrics["max_speed"] <= 0.5 * (1 + 1e-6) and r.metrics["max_acceleration"] <= 0.5 * (1 + 1e-6)
+    assert np.allclose([tr.vx[[0, -1]], tr.vy[[0, -1]], tr.ax[[0, -1]], tr.ay[[0, -1]]], 0.0, atol=1e-9)
+    assert np.allclose(r.smoothed[[0, -1], :2], r.critical[[0, -1]], atol=1e-12)
+    for key in ("duration_s", "duration_ratio", "max_curvature", "min_clearance_m",
+                "integrated_jerk_sq", "integrated_snap_sq", "smoother_solves", "smoother_fallback"):
+        assert key in r.metrics
+    assert r.metrics["smoother_solves"] >= 1 and r.metrics["min_clearance_m"] > 0.1
+    bound = r.metrics["critical_length_m"] / 0.5 + 0.5 / 0.5
+    assert r.metrics["duration_ratio"] == pytest.approx(r.metrics["duration_s"] / bound)
+
+
+def test_every_piece_stays_in_its_box():
+    grid = room()
+    inflated = inflate(grid, 0.1)
+    pts = np.array([grid.cell_to_world(50, 10), grid.cell_to_world(50, 50),
+                    grid.cell_to_world(5, 50), grid.cell_to_world(5, 70)])
+    res = corr.corridor_trajectory(pts, inflated, LIM)
+    poly, c = res.polynomial, res.corridor
+    tau = np.linspace(0.0, 1.0, 201)
+    for i in range(poly.num_segments):
+        xy = poly.evaluate_segment(np.full(tau.shape, i), tau)
+        assert _in_box_rc(grid.world_to_grid(xy), c.boxes[c.piece_box[i]]).all(), i
+
+
+class NoQp(QpBackend):
+    """A backend whose general QPs cannot be set up (minimum snap's solves still work)."""
+
+    def open_qp(self, *args, **kwargs):
+        raise MinSnapError("forced: no QP solver (test)")
+
+
+def test_failed_corridor_falls_back_to_minimum_snap_and_says_why():
+    grid = room()
+    inflated = inflate(grid, 0.1)
+    pts = np.array([grid.cell_to_world(50, 10), grid.cell_to_world(50, 50), grid.cell_to_world(5, 70)])
+    r = smooth_safe(pts, LIM, inflated.points_free, RES / 2, method="corridor", inflated=inflated,
+                    backend=NoQp())
+    assert r.fallback == "minimum_snap" and r.polynomial is not None and r.collision_free
+    assert "forced: no QP solver" in r.message and r.method == "corridor"
+    none = smooth_safe(pts, LIM, inflated.points_free, RES / 2, method="corridor")  # no grid
+    assert none.fallback == "minimum_snap" and "needs the inflated grid" in none.message

@@ -1,0 +1,116 @@
+"""Issue 16 in stage 3 (smoothing): the time limit and cancel flag, sample caps, parameter
+ranges, the published path sampled by arc length, tolerances that scale with the map."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from biastar_ms_ros.planning.grid import GridMap, inflate
+from biastar_ms_ros.planning.paper_maps import demo_scenario
+from biastar_ms_ros.planning.planner import Planner, PlannerConfig
+from biastar_ms_ros.planning.smoothing.safe import Interrupted, smooth_safe
+from biastar_ms_ros.planning.trajectory import MAX_SAMPLES, Limits, densify_polyline
+
+ZIGZAG = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [2.0, 1.5], [3.0, 0.0], [4.5, 0.2]])
+
+
+def always_free(xy: np.ndarray) -> np.ndarray:
+    return np.ones(len(xy), bool)
+
+
+@pytest.mark.parametrize("method", ["minimum_snap", "corridor"])
+def test_smoothing_polls_should_stop(method):
+    calls = []
+
+    def stop() -> bool:
+        calls.append(1)
+        return True
+
+    with pytest.raises(Interrupted):
+        smooth_safe(ZIGZAG, Limits(), always_free, 0.025, method=method, should_stop=stop)
+    assert calls
+
+
+class CountingCancel:
+    """A cancel flag that says True at its ``fire_at``-th call (never when 0)."""
+
+    def __init__(self, fire_at: int = 0):
+        self.calls, self.fire_at = 0, fire_at
+
+    def __call__(self) -> bool:
+        self.calls += 1
+        return self.fire_at > 0 and self.calls >= self.fire_at
+
+
+@pytest.mark.parametrize("smoother", ["minimum_snap", "corridor"])
+def test_cancel_during_smoothing_is_reported_as_cancelled(smoother):
+    grid, start, goal = demo_scenario()
+    planner = Planner(PlannerConfig(smoother=smoother))
+    dry = CountingCancel()
+    assert planner.plan(grid, start, goal, cancel=dry).ok
+    # the last poll of a plan is in its last stage: cancelling there must stop the smoothing
+    r = planner.plan(grid, start, goal, cancel=CountingCancel(dry.calls))
+    assert r.status == "cancelled" and r.message == "cancelled during smoothing"
+    assert r.trajectory is None and len(r.smoothed) == 0
+
+
+@pytest.mark.parametrize("field, value", [
+    ("sample_period_s", 1e-5), ("sample_period_s", 11.0), ("max_velocity", 1e-6),
+    ("max_velocity", 1e300), ("max_acceleration", 1e-9), ("max_acceleration", 1e4)])
+def test_absurd_smoothing_parameters_are_rejected(field, value):
+    errors = PlannerConfig(**{field: value}).validate()
+    assert any(e.startswith(f"{field} must be in [") for e in errors), errors
+    with pytest.raises(ValueError, match=field):
+        Planner(PlannerConfig(**{field: value}))
+
+
+def test_sample_count_is_capped_with_a_clear_reason():
+    line = np.array([[0.0, 0.0], [500.0, 0.0]])
+    # 500 m at 1e-3 m/s: 5e5 s; every 0.1 s = 5e6 samples > the cap
+    for method in ("minimum_snap", "corridor", "bezier", "none"):
+        r = smooth_safe(line, Limits(1e-3, 1e-3), always_free, 0.25, method=method,
+                        sample_period_s=0.1)
+        assert r.status == "invalid_input", method
+        assert "samples" in r.message and f"{MAX_SAMPLES:.0e}" in r.message, r.message
+
+
+def test_planner_maps_the_sample_cap_to_invalid_input():
+    grid, start, goal = demo_scenario()
+    # in range, but 14 m at 1 mm/s sampled every 1 ms is 1.4e7 samples
+    r = Planner(PlannerConfig(max_velocity=1e-3, max_acceleration=1e-3,
+                              sample_period_s=1e-3)).plan(grid, start, goal)
+    assert r.status == "invalid_input" and "samples" in r.message
+
+
+@pytest.mark.parametrize("smoother", ["minimum_snap", "corridor", "bezier", "none"])
+@pytest.mark.parametrize("period, v", [(1.0, 0.5), (10.0, 0.5), (0.1, 20.0)])
+def test_published_path_is_sampled_by_arc_length_and_its_chords_are_free(smoother, period, v):
+    grid, start, goal = demo_scenario()
+    planner = Planner(PlannerConfig(smoother=smoother, sample_period_s=period, max_velocity=v))
+    r = planner.plan(grid, start, goal)
+    assert r.ok, r.message
+    path = r.smoothed[:, :2]
+    gaps = np.hypot(*np.diff(path, axis=0).T)
+    assert gaps.max() <= grid.resolution * (1 + 1e-9)
+    if r.metrics["collision_free"]:
+        inflated = planner.prepare(grid)
+        assert inflated.points_free(densify_polyline(path, 0.25 * grid.resolution)).all()
+    # the trajectory stays timed at the period asked for
+    assert np.allclose(np.diff(r.trajectory.t)[:-1], period)
+
+
+@pytest.mark.parametrize("smoother", ["minimum_snap", "corridor", "none"])
+def test_tiny_resolution_plans_stay_collision_free(smoother):
+    """The demo map at 1e-7 m per cell: the smoother's length tolerances scale with the map
+    (with a fixed 1e-6 m, the critical nodes merged and the trajectory crossed obstacles)."""
+    demo, start, goal = demo_scenario()
+    k = 1e-7 / demo.resolution
+    grid = GridMap(width=demo.width, height=demo.height, resolution=1e-7, data=demo.data)
+    planner = Planner(PlannerConfig(robot_radius_m=0.0, smoother=smoother))
+    r = planner.plan(grid, (start[0] * k, start[1] * k, start[2]), (goal[0] * k, goal[1] * k))
+    assert r.ok, r.message
+    inflated = inflate(grid, 0.0)
+    assert r.metrics["collision_free"] is True, r.message
+    assert inflated.points_free(r.trajectory.positions()).all()
+    assert inflated.points_free(densify_polyline(r.smoothed[:, :2], 0.25e-7)).all()
