@@ -23,6 +23,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 
 #: Occupancy value above or at which a known cell counts as an obstacle
@@ -82,18 +83,53 @@ def cell_path_length(path: np.ndarray) -> float:
     return float(np.hypot(*np.diff(path, axis=0).T).sum())
 
 
-@dataclass
+#: Map resolutions the pipeline handles (metres per cell). Finer cells fall below the
+#: smoother's and the border rule's fixed tolerances; coarser ones overflow sample counts and
+#: the QP's scaling (OSQP rejects the problem at 1e300).
+MIN_RESOLUTION_M = 1e-4
+MAX_RESOLUTION_M = 1e3
+#: Largest map origin coordinate (metres): 1000 km, where a float64 still resolves 1e-10 m,
+#: so world <-> cell transforms and :data:`BORDER_TOLERANCE_M` stay exact enough.
+MAX_ABS_ORIGIN_M = 1e6
+#: A world point closer than this to a cell border (metres) belongs to the cell the
+#: half-open rule names: the one on the far side from the origin. It absorbs the rounding of
+#: decimal resolutions and origins (0.15 / 0.05 = 2.9999999999999996, which would otherwise
+#: put the far edge of a 3-cell map inside it); a point 1e-9 m inside the far edge is inside.
+BORDER_TOLERANCE_M = 5e-10
+
+
+def _read_only_int8(data: object, height: int, width: int) -> np.ndarray:
+    """``data`` as a read-only int8 ``(height, width)`` array that nothing else can write:
+    a copy, unless ``data`` already is such an array owning its memory."""
+    arr = np.asarray(data)
+    if not (arr.dtype == np.int8 and arr.base is None and not arr.flags.writeable):
+        arr = np.array(arr, dtype=np.int8, copy=True)
+    arr = arr.reshape(height, width)
+    arr.flags.writeable = False
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
 class GridMap:
-    """An occupancy grid with the fields of ``nav_msgs/OccupancyGrid``.
+    """An occupancy grid with the fields of ``nav_msgs/OccupancyGrid``; immutable.
 
     Attributes:
         width, height: size in cells.
-        resolution: metres per cell (> 0).
+        resolution: metres per cell, in [:data:`MIN_RESOLUTION_M`, :data:`MAX_RESOLUTION_M`].
         origin_x, origin_y, origin_yaw: pose of the outer corner of cell
-            ``(0, 0)`` in the map frame (metres, radians).
+            ``(0, 0)`` in the map frame (metres, radians); ``|origin_x|, |origin_y| <=``
+            :data:`MAX_ABS_ORIGIN_M`.
         data: int8 array ``(height, width)``: -1 unknown, 0..100 occupancy
-            probability in percent; row 0 at the origin.
+            probability in percent; row 0 at the origin. Read-only, and never shared
+            with the caller's array (it is copied), so a map cannot change under a
+            planner's cache: a changed map is a new ``GridMap``
+            (``dataclasses.replace(grid, data=new)``).
         frame_id: the frame the map is expressed in (REP 105: ``map``).
+
+    Fields cannot be reassigned (a frozen dataclass); equality is identity.
+
+    Raises:
+        ValueError: a field is out of range (the message names it and its value).
     """
 
     width: int
@@ -106,31 +142,38 @@ class GridMap:
     frame_id: str = "map"
 
     def __post_init__(self) -> None:
-        self.width = int(self.width)
-        self.height = int(self.height)
-        self.resolution = float(self.resolution)
-        if self.width <= 0 or self.height <= 0:
-            raise ValueError(f"map size must be positive, got {self.width} x {self.height}")
-        if not math.isfinite(self.resolution) or self.resolution <= 0.0:
-            raise ValueError(f"map resolution must be finite and > 0, got {self.resolution}")
+        put = object.__setattr__  # frozen: fields are set once, here
+        width, height, resolution = int(self.width), int(self.height), float(self.resolution)
+        if width <= 0 or height <= 0:
+            raise ValueError(f"map size must be positive, got {width} x {height}")
+        if not (math.isfinite(resolution) and resolution > 0.0):
+            raise ValueError(f"map resolution must be finite and > 0, got {resolution}")
+        if not MIN_RESOLUTION_M <= resolution <= MAX_RESOLUTION_M:
+            raise ValueError(f"map resolution {resolution:.6g} m is outside the supported "
+                             f"range [{MIN_RESOLUTION_M:g}, {MAX_RESOLUTION_M:g}] m")
+        put(self, "width", width)
+        put(self, "height", height)
+        put(self, "resolution", resolution)
         for name in ("origin_x", "origin_y", "origin_yaw"):
             value = float(getattr(self, name))
             if not math.isfinite(value):
                 raise ValueError(f"map {name} must be finite, got {value}")
-            setattr(self, name, value)
-        if self.data is None:
-            self.data = np.zeros((self.height, self.width), dtype=np.int8)
-        data = np.asarray(self.data)
-        if data.size != self.width * self.height:
+            if name != "origin_yaw" and abs(value) > MAX_ABS_ORIGIN_M:
+                raise ValueError(f"map {name} {value:.6g} m is beyond the supported "
+                                 f"+-{MAX_ABS_ORIGIN_M:g} m")
+            put(self, name, value)
+        data = np.zeros((height, width), np.int8) if self.data is None else np.asarray(self.data)
+        if data.size != width * height:
             raise ValueError(
                 f"map data has {data.size} cells, expected width*height = "
-                f"{self.width}*{self.height} = {self.width * self.height}")
+                f"{width}*{height} = {width * height}")
         if data.size and (data.min() < -1 or data.max() > 100):
             raise ValueError("map values must lie in -1..100 "
                              f"(got {int(data.min())}..{int(data.max())})")
-        self.data = data.reshape(self.height, self.width).astype(np.int8, copy=False)
-        self._cos = math.cos(self.origin_yaw)
-        self._sin = math.sin(self.origin_yaw)
+        put(self, "data", _read_only_int8(data, height, width))
+        put(self, "frame_id", str(self.frame_id))
+        put(self, "_cos", math.cos(self.origin_yaw))
+        put(self, "_sin", math.sin(self.origin_yaw))
 
     # ----------------------------------------------------------- classification
     def occupied(self, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD,
@@ -152,11 +195,12 @@ class GridMap:
     def world_to_grid(self, xy: np.ndarray) -> np.ndarray:
         """World points ``(N, 2)`` (metres, map frame) -> grid coords ``(row_f, col_f)``."""
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-        dx = xy[:, 0] - self.origin_x
-        dy = xy[:, 1] - self.origin_y
-        # Rotate by -yaw into the grid's axes, then scale to cells.
-        gx = (self._cos * dx + self._sin * dy) / self.resolution
-        gy = (-self._sin * dx + self._cos * dy) / self.resolution
+        with np.errstate(over="ignore", invalid="ignore"):  # huge points: inf, not a warning
+            dx = xy[:, 0] - self.origin_x
+            dy = xy[:, 1] - self.origin_y
+            # Rotate by -yaw into the grid's axes, then scale to cells.
+            gx = (self._cos * dx + self._sin * dy) / self.resolution
+            gy = (-self._sin * dx + self._cos * dy) / self.resolution
         return np.stack([gy, gx], axis=1)
 
     def grid_to_world(self, rc: np.ndarray) -> np.ndarray:
@@ -180,10 +224,15 @@ class GridMap:
     def world_to_cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World points ``(N, 2)`` -> (cells ``(N, 2)`` int, inside ``(N,)`` bool).
 
-        Points outside the map are flagged ``inside=False`` (their cell is
-        clipped only so it can be used as an index; never rely on it).
+        Cells are half-open (``[r, r+1) x [c, c+1)``), decided with
+        :data:`BORDER_TOLERANCE_M`: a point that close to a border counts as on it, so
+        the origin edge is inside and the far edge (``origin + size * resolution``) is
+        outside whatever the rounding of a decimal resolution or origin. Points outside
+        the map (or not finite) are flagged ``inside=False`` (their cell is clipped only
+        so it can be used as an index; never rely on it).
         """
-        rc = np.floor(self.world_to_grid(xy))
+        with np.errstate(over="ignore", invalid="ignore"):
+            rc = np.floor(self.world_to_grid(xy) + BORDER_TOLERANCE_M / self.resolution)
         finite = np.isfinite(rc).all(axis=1)
         rc = np.where(finite[:, None], rc, -1.0)
         inside = (finite & (rc[:, 0] >= 0) & (rc[:, 0] < self.height)
@@ -264,15 +313,38 @@ class InflatedGrid:
         return bool(la != 0 and la == self.labels[b[0], b[1]])
 
     def points_free(self, xy: np.ndarray) -> np.ndarray:
-        """World points ``(N, 2)`` metres -> bool ``(N,)``: inside the map and not blocked."""
-        cells, inside = self.grid.world_to_cells(xy)
-        return inside & ~self.blocked[cells[:, 0], cells[:, 1]]
+        """World points ``(N, 2)`` metres -> bool ``(N,)``: inside the map and not blocked.
+
+        The cell of a point is :meth:`GridMap.world_to_cells`'s (same arithmetic, with
+        :data:`BORDER_TOLERANCE_M`), computed in one compiled pass; NaN or infinite points are
+        not free.
+        """
+        xy = _as_points(xy)
+        out = np.empty(len(xy), dtype=np.bool_)
+        g = self.grid
+        _points_free_kernel(_c_bool(self.blocked), xy, g.origin_x, g.origin_y, g._cos, g._sin,
+                            g.resolution, BORDER_TOLERANCE_M / g.resolution, out)
+        return out
 
     def clearance_m(self, xy: np.ndarray) -> np.ndarray:
         """Distance (metres) from the cell of each world point to the nearest obstacle
-        cell centre; 0 outside the map."""
+        cell centre; 0 outside the map, ``inf`` on a map without obstacles.
+
+        Exact, and local: the distance field of :attr:`distance_m` is used when it already
+        exists, else a distance transform of windows around the query cells only
+        (:func:`local_clearance_cells`), so a metric on a large map costs about the area
+        around the path, not the map.
+        """
         cells, inside = self.grid.world_to_cells(xy)
-        return np.where(inside, self.distance_m[cells[:, 0], cells[:, 1]], 0.0)
+        out = np.zeros(len(cells))
+        if not inside.any():
+            return out
+        if self._distance_m is not None:
+            d = self._distance_m[cells[inside, 0], cells[inside, 1]]
+        else:
+            d = local_clearance_cells(self.occupied, cells[inside]) * self.grid.resolution
+        out[inside] = d
+        return out
 
     def nearest_free(self, cell: tuple[int, int], max_distance_m: float,
                      label: int | None = None) -> tuple[int, int] | None:
@@ -299,6 +371,102 @@ class InflatedGrid:
         if d2[i] > limit:
             return None
         return int(rr[i] + r_lo), int(cc[i] + c_lo)
+
+
+def _as_points(xy: np.ndarray) -> np.ndarray:
+    """World points as C-contiguous float64 (N, 2); ValueError for another shape."""
+    arr = np.asarray(xy, dtype=np.float64)
+    if arr.size == 0:
+        return np.zeros((0, 2))
+    if arr.ndim == 1 and arr.shape[0] == 2:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f"points must have shape (N, 2), got {arr.shape}")
+    return np.ascontiguousarray(arr)
+
+
+def _c_bool(arr: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(arr, dtype=np.bool_)
+
+
+@njit(cache=True, nogil=True)
+def _points_free_kernel(blocked, xy, ox, oy, cs, sn, res, tol_cells, out):
+    """out[i] = world point xy[i] lies in a free cell of ``blocked``. Contract: blocked
+    C-contiguous bool (H, W), xy float64 (N, 2), out bool (N,); the transform is the map's
+    (origin, cos / sin of its yaw, resolution) and ``tol_cells`` its border tolerance in
+    cells, as in ``GridMap.world_to_cells``."""
+    h, w = blocked.shape
+    for i in range(xy.shape[0]):
+        dx = xy[i, 0] - ox
+        dy = xy[i, 1] - oy
+        gx = (cs * dx + sn * dy) / res
+        gy = (-sn * dx + cs * dy) / res
+        r = math.floor(gy + tol_cells)
+        c = math.floor(gx + tol_cells)
+        if r >= 0 and r < h and c >= 0 and c < w:  # False for NaN
+            out[i] = not blocked[int(r), int(c)]
+        else:
+            out[i] = False
+
+
+#: Side (cells) of the tiles :func:`local_clearance_cells` groups query cells into, and the
+#: first margin (cells) of a tile's window.
+_CLEARANCE_TILE = 128
+_CLEARANCE_MARGIN = 16
+
+
+def local_clearance_cells(occupied: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """Exact distance (cells) from each cell centre of ``cells`` (N, 2), inside the grid, to the
+    nearest obstacle cell centre of ``occupied`` (bool (H, W)); 0 on obstacles, inf without any.
+
+    Equal to the full-map Euclidean distance transform at those cells, at the cost of windows
+    around them: the cells are grouped into tiles of ``_CLEARANCE_TILE``; each tile's window
+    (the tile's cells' bounding box plus a margin, clipped to the map) gets its own distance
+    transform. An obstacle outside the window is farther from a cell than the window's edge,
+    so a distance found that is not above the cell's distance to the nearest edge that is not
+    a map border is the true one; otherwise the margin doubles and the tile is redone.
+    """
+    cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    h, w = occupied.shape
+    out = np.empty(len(cells))
+    if len(cells) == 0:
+        return out
+    key = (cells[:, 0] // _CLEARANCE_TILE) * (w // _CLEARANCE_TILE + 1) + cells[:, 1] // _CLEARANCE_TILE
+    order = np.argsort(key, kind="stable")
+    bounds = np.flatnonzero(np.diff(key[order])) + 1
+    for idx in np.split(order, bounds):
+        rc = cells[idx]
+        r_min, c_min = rc.min(axis=0)
+        r_max, c_max = rc.max(axis=0)
+        margin = _CLEARANCE_MARGIN
+        while True:
+            r0, r1 = max(r_min - margin, 0), min(r_max + margin + 1, h)
+            c0, c1 = max(c_min - margin, 0), min(c_max + margin + 1, w)
+            window = occupied[r0:r1, c0:c1]
+            whole = r0 == 0 and c0 == 0 and r1 == h and c1 == w
+            if not window.any():
+                if whole:
+                    out[idx] = np.inf
+                    break
+                margin *= 2
+                continue
+            d = _distance_field_cells(window)[rc[:, 0] - r0, rc[:, 1] - c0]
+            # distance from each cell centre to the nearest cell centre outside the window,
+            # over the window edges that are not map borders
+            edge = np.full(len(rc), np.inf)
+            if r0 > 0:
+                edge = np.minimum(edge, rc[:, 0] - r0 + 1)
+            if r1 < h:
+                edge = np.minimum(edge, r1 - rc[:, 0])
+            if c0 > 0:
+                edge = np.minimum(edge, rc[:, 1] - c0 + 1)
+            if c1 < w:
+                edge = np.minimum(edge, c1 - rc[:, 1])
+            if whole or (d <= edge).all():
+                out[idx] = d
+                break
+            margin *= 2
+    return out
 
 
 def _distance_field_cells(occupied: np.ndarray) -> np.ndarray:

@@ -28,8 +28,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from biastar_ms_ros.planning.planner import (ALGORITHMS, CRITICAL_METHODS, HEURISTIC_TARGETS,
-                                             HEURISTICS, QP_SOLVERS, SMOOTHERS, STOP_RULES,
-                                             PlannerConfig)
+                                             HEURISTICS, MAP_KINDS, QP_SOLVERS, SMOOTHERS,
+                                             STOP_RULES, PlannerConfig)
 
 
 @dataclass(frozen=True)
@@ -91,6 +91,14 @@ def _table() -> tuple[ParamSpec, ...]:
           field="occupied_threshold", int_range=(1, 100)),
         P("unknown_is_obstacle", d.unknown_is_obstacle, "treat unknown (-1) cells as obstacles",
           field="unknown_is_obstacle"),
+        P("map_kind", d.map_kind, "occupancy: threshold + inflation by robot_radius; costmap: "
+          "the map is a Nav2 costmap (0 free, 1-98 cost, 99 inscribed, 100 lethal, -1 "
+          "unknown), no inflation of ours", field="map_kind", choices=MAP_KINDS),
+        P("lethal_cost", d.lethal_cost, "costmap mode: cells with this value or more are "
+          "blocked", field="lethal_cost", int_range=(1, 100)),
+        P("cost_weight", d.cost_weight, "costmap mode: a move of length L costs "
+          "L * (1 + cost_weight * value / 100), averaged over its two cells (like Smac's "
+          "cost_travel_multiplier)", field="cost_weight", float_range=(0.0, 100.0)),
         # --- search ---
         P("algorithm", d.algorithm, "search algorithm", field="algorithm", choices=ALGORITHMS),
         P("heuristic", d.heuristic, "heuristic weighting of the bidirectional searches",
@@ -209,12 +217,15 @@ class ParameterGuard:
     """The parameter callbacks of a planner node (see the module docstring).
 
     ``reject(params, reason)`` reports a rejected change (the node logs and diagnoses
-    it); ``on_config(config, params)`` applies an accepted change of config fields.
+    it); ``on_config(config, params)`` applies an accepted change of config fields;
+    ``enforce()`` says whether the whole-set validation applies now.
     """
 
     def __init__(self, node: Node, reject: Callable[[list[Parameter], str], None],
-                 on_config: Callable[[PlannerConfig, list[Parameter]], None]) -> None:
+                 on_config: Callable[[PlannerConfig, list[Parameter]], None],
+                 enforce: Callable[[], bool] = lambda: True) -> None:
         self._node, self._reject, self._on_config = node, reject, on_config
+        self._enforce = enforce
         node.add_pre_set_parameters_callback(self.report_rclpy_rejections)
         node.add_on_set_parameters_callback(self.validate_change)
         node.add_post_set_parameters_callback(self.apply_change)
@@ -246,7 +257,11 @@ class ParameterGuard:
         return params
 
     def validate_change(self, params: list[Parameter]) -> SetParametersResult:
-        """On-set callback: validate a change as a whole (ranges are checked by rclpy)."""
+        """On-set callback: validate a change as a whole (ranges are checked by rclpy).
+        While ``enforce()`` is false (a managed node not configured yet) any change is
+        accepted: ``configure`` validates the whole set."""
+        if not self._enforce():
+            return SetParametersResult(successful=True)
         values = parameter_values(self._node)
         for prm in params:
             values[prm.name] = prm.value
