@@ -100,17 +100,13 @@ def test_published_path_is_sampled_by_arc_length_and_its_chords_are_free(smoothe
     assert np.allclose(np.diff(r.trajectory.t)[:-1], period)
 
 
-@pytest.mark.parametrize("smoother", ["minimum_snap", "corridor", "none"])
-def test_tiny_resolution_plans_stay_collision_free(smoother):
-    """The demo map at 1e-7 m per cell: the smoother's length tolerances scale with the map
-    (with a fixed 1e-6 m, the critical nodes merged and the trajectory crossed obstacles)."""
-    demo, start, goal = demo_scenario()
-    k = 1e-7 / demo.resolution
-    grid = GridMap(width=demo.width, height=demo.height, resolution=1e-7, data=demo.data)
-    planner = Planner(PlannerConfig(robot_radius_m=0.0, smoother=smoother))
-    r = planner.plan(grid, (start[0] * k, start[1] * k, start[2]), (goal[0] * k, goal[1] * k))
-    assert r.ok, r.message
-    inflated = inflate(grid, 0.0)
-    assert r.metrics["collision_free"] is True, r.message
-    assert inflated.points_free(r.trajectory.positions()).all()
-    assert inflated.points_free(densify_polyline(r.smoothed[:, :2], 0.25e-7)).all()
+@pytest.mark.parametrize("method", ["minimum_snap", "none"])
+def test_merge_tolerance_scales_with_the_cell_size(method):
+    """A polyline on a 1e-7 m grid (GridMap now rejects such maps, the smoother must still
+    not merge their nodes): with the old fixed 1e-6 m tolerance every point merged into
+    the start and the 'trajectory' stayed there."""
+    pts = ZIGZAG * 1e-7
+    r = smooth_safe(pts, Limits(), always_free, 0.25e-7, method=method, sample_period_s=1e-3)
+    assert r.status == "ok" and len(r.control_points) >= len(pts)
+    assert np.allclose(r.trajectory.positions()[-1], pts[-1], rtol=0, atol=1e-15)
+    assert r.path.shape[0] > len(pts) and np.hypot(*np.diff(r.path, axis=0).T).max() <= 0.5e-7 * (1 + 1e-9)
