@@ -249,3 +249,18 @@ def test_shipped_paper_maps_equal_the_generator_output(tmp_path):
         grid, _s, _g = paper_scenario(size)
         assert np.array_equal(loaded.data, grid.data)
         assert (loaded.resolution, loaded.origin_x, loaded.origin_y) == (1.0, 0.0, 0.0)
+
+
+def test_smoothing_section_compares_the_smoothers_on_the_same_paths(quick):
+    _ctx, _report, text = quick
+    sec = sections_of(text)["smoothing"]
+    rows = tables_of(sec)[0][1]
+    names = {r[1] for r in rows}
+    assert {"corridor", "minimum snap", "Bézier", "stop-and-turn"} <= names
+    per_group = {}
+    for r in rows:  # every smoother smoothed the same number of plans in a group
+        per_group.setdefault(r[0], set()).add(r[2])
+    assert all(len(v) == 1 for v in per_group.values()), per_group
+    assert "corridor_boxes" not in sec and "smoothing_corridor.png" in sec
+    for n in ("1. smooth", "2. duration", "3. smoothing time", "4. max curvature"):
+        assert n in sec
