@@ -335,3 +335,17 @@ def test_clearance_m_is_local_and_matches_distance_m():
     cells, inside = g.world_to_cells(pts)
     assert np.array_equal(got, np.where(inside, full[cells[:, 0], cells[:, 1]], 0.0))
     assert inside.any() and (~inside).any()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_disk_dilation_equals_scipy_binary_dilation(seed):
+    from scipy import ndimage
+
+    from biastar_ms_ros.planning import grid as grid_mod
+
+    rng = np.random.default_rng(seed)
+    for radius in (1.0, 1.5, 2.0, 2.9999999, 3.0, 4.0, 4.2, 7.5, 10.0, 40.0):
+        h, w = int(rng.integers(1, 70)), int(rng.integers(1, 70))
+        occ = rng.random((h, w)) < [0.001, 0.02, 0.2, 0.6][seed]
+        expected = ndimage.binary_dilation(occ, structure=grid_mod._disk(radius))
+        assert np.array_equal(grid_mod.disk_dilation(occ, radius), expected), (radius, h, w)

@@ -478,6 +478,62 @@ def _distance_field_cells(occupied: np.ndarray) -> np.ndarray:
     return ndimage.distance_transform_edt(~occupied)
 
 
+def disk_dilation(occupied: np.ndarray, radius_cells: float) -> np.ndarray:
+    """Binary dilation of ``occupied`` (bool (H, W)) by the disk footprint :func:`_disk` of
+    ``radius_cells`` (<= 254), cells outside the map counting as free: the same cells as
+    ``scipy.ndimage.binary_dilation(occupied, structure=_disk(radius_cells))``, computed row by
+    row (each disk row is an interval of half-width w(dy)): one pass for each cell's distance to
+    the nearest obstacle in its row, one for the OR over the disk's rows."""
+    disk = _disk(radius_cells)
+    r = disk.shape[0] // 2
+    if r > 254:
+        raise ValueError(f"disk_dilation supports radii up to 254 cells, got {radius_cells}")
+    half = (np.abs(np.arange(-r, r + 1))[None, :] * disk - (~disk)).max(axis=1)  # w(dy), -1 none
+    occ = np.ascontiguousarray(occupied, dtype=np.bool_)
+    near = np.empty(occ.shape, dtype=np.uint8)
+    _row_distance_kernel(occ, r + 1, near)
+    out = np.empty(occ.shape, dtype=np.bool_)
+    _disk_or_kernel(near, half.astype(np.int64), out)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _row_distance_kernel(occ, cap, near):
+    """near[r, c] = min(cap, |c - c'|) over obstacles (r, c') of the same row (cap if none).
+    Contract: occ C-contiguous bool (H, W), near uint8 (H, W), cap <= 255."""
+    h, w = occ.shape
+    for r in range(h):
+        d = cap
+        for c in range(w):
+            d = 0 if occ[r, c] else min(d + 1, cap)
+            near[r, c] = d
+        d = cap
+        for c in range(w - 1, -1, -1):
+            d = 0 if occ[r, c] else min(d + 1, cap)
+            if d < near[r, c]:
+                near[r, c] = d
+
+
+@njit(cache=True, nogil=True)
+def _disk_or_kernel(near, half, out):
+    """out[r, c] = any over dy of near[r + dy, c] <= half[dy + R] (rows inside the map), where
+    half (2R + 1,) holds the disk's half-width per row (-1: empty row). Contract: near uint8
+    (H, W), out bool (H, W)."""
+    h, w = near.shape
+    rr = half.shape[0] // 2
+    for r in range(h):
+        for c in range(w):
+            out[r, c] = False
+        for k in range(half.shape[0]):
+            q = r + k - rr
+            if q < 0 or q >= h or half[k] < 0:
+                continue
+            lim = half[k]
+            for c in range(w):
+                if near[q, c] <= lim:
+                    out[r, c] = True
+
+
 #: Up to this radius (cells) a disk dilation is faster than a distance transform.
 _DILATION_MAX_RADIUS_CELLS = 10.0
 
@@ -489,7 +545,7 @@ def inflate(grid: GridMap, radius_m: float,
 
     A cell is blocked when its centre lies within ``radius_m`` of the centre of
     an obstacle cell (Euclidean disk). Small radii use a binary dilation with a
-    disk (scipy.ndimage, C speed); large ones the exact Euclidean distance
+    disk (:func:`disk_dilation`, compiled); large ones the exact Euclidean distance
     transform, which is then kept as the clearance field. Reachability labels
     use 4-connectivity, which equals 8-connectivity without corner cutting (see
     :class:`InflatedGrid`).
@@ -503,13 +559,14 @@ def inflate(grid: GridMap, radius_m: float,
     if _with_tolerance(radius_cells) < 1.0 or not occupied.any():
         blocked = occupied.copy()  # no neighbour centre is closer than 1 cell
     elif radius_cells <= _DILATION_MAX_RADIUS_CELLS:
-        blocked = ndimage.binary_dilation(occupied, structure=_disk(radius_cells))
+        blocked = disk_dilation(occupied, radius_cells)
     else:
         distance_m = _distance_field_cells(occupied) * grid.resolution
         blocked = distance_m <= _with_tolerance(radius_cells) * grid.resolution
-    labels, _ = ndimage.label(~blocked)  # default structure: 4-connectivity
+    labels = np.empty(blocked.shape, dtype=np.int32)
+    ndimage.label(~blocked, output=labels)  # default structure: 4-connectivity
     return InflatedGrid(grid=grid, radius_m=radius_m, occupied=occupied, blocked=blocked,
-                        labels=labels.astype(np.int32), occupied_threshold=occupied_threshold,
+                        labels=labels, occupied_threshold=occupied_threshold,
                         unknown_is_obstacle=unknown_is_obstacle, _distance_m=distance_m)
 
 
