@@ -18,6 +18,11 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
+  <!-- managed_planner (lifecycle services) and the launch file. -->
+  <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
@@ -25,7 +30,8 @@
   <exec_depend>python3-numba</exec_depend>
   <!-- Figures: the demo PNG, the PNG option of biastar-plan, the benchmark report. -->
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- rosdep key from rosdistro's python.yaml (pip: osqp); Ubuntu 24.04 has no apt package. -->
+  <!-- pip: osqp. rosdistro has no such key: it is defined in rosdep/biastar_ms_ros.yaml of this
+       repository (register it as README says); Ubuntu 24.04 has no apt package. -->
   <exec_depend>python3-osqp-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -14,9 +14,8 @@ Checks (exit status 1 if one fails):
 2. every goal got exactly one result in ``/diagnostics`` with a documented status:
    ``ok`` (then its path was published: ``plan_stamp`` equals the stamp of a received
    ``plan/smoothed``), ``cancelled`` (superseded, ``superseded_by`` names a later request)
-   or another failure status (a goal outside the map: ``goal_outside_map``, or
-   ``cancelled`` when superseded before it started); no path was published for a request
-   that did not end ``ok``;
+   or another failure status (a goal outside the map: always ``goal_outside_map``, decided
+   on arrival); no path was published for a request that did not end ``ok``;
 3. the last goal's plan is the one published: the last ``plan/smoothed`` received, and
    the one a late (transient_local) subscriber gets, has the last goal's ``plan_stamp``
    and ends at the last goal;
@@ -237,17 +236,16 @@ def main(argv=None) -> int:
                 statuses[r["status"]] += 1
                 if r["status"] not in STATUSES:
                     problems.append(f"goal {i}: undocumented status {r['status']!r}")
-                if r["status"] == "ok":
+                if goals[i] == outside:  # rejected on arrival, never queued or cancelled
+                    if r["status"] != "goal_outside_map":
+                        problems.append(f"goal {i}: outside the map but {r['status']}")
+                elif r["status"] == "ok":
                     ok_stamps.add(r["plan_stamp"])
                     if r["plan_stamp"] not in stamps:
                         problems.append(f"goal {i}: ok but its path was not received")
-                    if goals[i] == outside:
-                        problems.append(f"goal {i}: outside the map but ok")
                 elif r["status"] == "cancelled":  # superseded, possibly before it started
                     if not r["superseded_by"]:
                         problems.append(f"goal {i}: cancelled without superseded_by")
-                elif goals[i] == outside and r["status"] != "goal_outside_map":
-                    problems.append(f"goal {i}: outside the map but {r['status']}")
         orphans = stamps - ok_stamps
         latencies = np.array([float(r["latency_ms"]) for i in range(args.goals)
                               for r in results.get(i, []) if r["status"] == "ok"])

@@ -29,6 +29,28 @@ def test_package_xml_declares_the_dependencies():
     assert (REPO / "resource" / PKG).is_file()
 
 
+#: package.xml keys that are ROS packages (released in rosdistro's jazzy/distribution.yaml)
+#: and system keys defined by rosdistro's rosdep/python.yaml, both checked at ros/rosdistro
+#: commit 8468e88c (2026-08-22). python3-osqp-pip is not there: our rosdep file defines it.
+ROS_PACKAGES = {"rclpy", "std_msgs", "nav_msgs", "geometry_msgs", "trajectory_msgs",
+                "visualization_msgs", "diagnostic_msgs", "builtin_interfaces", "lifecycle_msgs",
+                "ament_index_python", "launch", "launch_ros"}
+UPSTREAM_ROSDEP_KEYS = {"python3-numpy", "python3-scipy", "python3-yaml", "python3-numba",
+                        "python3-matplotlib", "python3-pytest", "python3-hypothesis"}
+
+
+def test_every_dependency_key_resolves_upstream_or_in_our_rosdep_file():
+    import yaml
+
+    root = ET.parse(REPO / "package.xml").getroot()
+    keys = {e.text for tag in ("depend", "exec_depend", "build_depend", "test_depend")
+            for e in root.findall(tag)}
+    ours = yaml.safe_load((REPO / "rosdep" / "biastar_ms_ros.yaml").read_text())
+    assert keys - ROS_PACKAGES - UPSTREAM_ROSDEP_KEYS == set(ours) == {"python3-osqp-pip"}
+    for os_name in ("ubuntu", "debian"):
+        assert ours["python3-osqp-pip"][os_name] == {"pip": {"packages": ["osqp"]}}
+
+
 @pytest.fixture(scope="module")
 def colcon_install(tmp_path_factory) -> Path:
     colcon = shutil.which("colcon") or str(Path(sys.executable).with_name("colcon"))
@@ -48,6 +70,8 @@ def test_colcon_installs_marker_share_files_and_executables(colcon_install):
     assert (prefix / "share/ament_index/resource_index/packages" / PKG).is_file()
     assert (prefix / "share" / PKG / "package.xml").is_file()
     assert (prefix / "share" / PKG / "config" / "planner.yaml").is_file()
+    assert (prefix / "share" / PKG / "launch" / "planner.launch.py").is_file()
+    assert (prefix / "share" / PKG / "rviz" / "biastar.rviz").is_file()
     for script in SCRIPTS:
         exe = prefix / "lib" / PKG / script
         assert exe.is_file() and os.access(exe, os.X_OK), script
@@ -86,3 +110,87 @@ def test_share_directory_is_found_and_executable_runs_from_install(colcon_instal
     proc = subprocess.run([str(exe), "--help"], env=env, cwd=tmp_path, capture_output=True,
                           text=True, timeout=60)
     assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+# ============================================================================ RViz, launch
+def _rviz_topics(node) -> list[tuple[str, str, dict]]:
+    """(where, topic, qos) of every display and tool with a topic, walking the YAML."""
+    found = []
+
+    def walk(obj, where):
+        if isinstance(obj, dict):
+            if isinstance(obj.get("Topic"), dict):
+                found.append((where + "/" + str(obj.get("Class")), obj["Topic"]["Value"],
+                              obj["Topic"]))
+            for k, v in obj.items():
+                walk(v, f"{where}/{k}")
+        elif isinstance(obj, list):
+            for i, v in enumerate(obj):
+                walk(v, f"{where}[{i}]")
+    walk(node, "")
+    return found
+
+
+def test_rviz_config_topics_are_the_nodes_topics():
+    import yaml
+
+    from biastar_ms_ros.ros.parameters import PARAMETERS
+    from biastar_ms_ros.ros.planner_node import OUTPUT_TOPICS
+
+    cfg = yaml.safe_load((REPO / "rviz" / "biastar.rviz").read_text())
+    vm = cfg["Visualization Manager"]
+    assert vm["Global Options"]["Fixed Frame"] == "map"
+    params = {p.name: p.default for p in PARAMETERS}
+    inputs = {params["map_topic"]: "map", params["goal_topic"]: "goal",
+              params["initialpose_topic"]: "initialpose"}
+    latched = {params["map_topic"], *OUTPUT_TOPICS.values()}
+    topics = _rviz_topics(cfg)
+    by_topic = {t.lstrip("/"): (where, qos) for where, t, qos in topics}
+    assert len(by_topic) == len(topics), "a topic shown twice"
+    for topic, (where, qos) in by_topic.items():
+        assert topic in inputs or topic in OUTPUT_TOPICS.values(), (where, topic)
+        if topic in latched:  # the node publishes these transient_local: RViz must ask so
+            assert qos["Durability Policy"] == "Transient Local", where
+            assert qos["Reliability Policy"] == "Reliable", where
+    # Everything the issue asks for is there.
+    want = {params["map_topic"], params["goal_topic"], params["initialpose_topic"],
+            OUTPUT_TOPICS["raw"], OUTPUT_TOPICS["critical"], OUTPUT_TOPICS["smoothed"],
+            OUTPUT_TOPICS["markers"]}
+    assert want <= set(by_topic)
+    classes = {where.split("/rviz_default_plugins/")[-1]: t.lstrip("/")
+               for where, t, _ in topics}
+    assert classes["SetGoal"] == params["goal_topic"]
+    assert classes["SetInitialPose"] == params["initialpose_topic"]
+    colours = [d["Color"] for d in vm["Displays"] if d["Class"] == "rviz_default_plugins/Path"]
+    assert len(colours) == 3 and len(set(colours)) == 3  # three paths, distinct colours
+
+
+def test_launch_file_parses_and_declares_its_arguments():
+    """Runs everywhere (no launch import): the file is valid Python and declares the
+    arguments README documents."""
+    import ast
+
+    tree = ast.parse((REPO / "launch" / "planner.launch.py").read_text())
+    declared = {n.args[0].value for n in ast.walk(tree) if isinstance(n, ast.Call)
+                and getattr(n.func, "attr", "") == "DeclareLaunchArgument"}
+    assert declared == {"map", "managed", "autostart", "params_file", "costmap", "rviz"}
+
+
+def test_launch_file_description():
+    pytest.importorskip("launch_ros", reason="launch_ros is not installed here (no ROS "
+                        "launch packages on this machine); the launch file is checked where "
+                        "it is importable")
+    import importlib.util
+
+    from launch.actions import DeclareLaunchArgument
+
+    spec = importlib.util.spec_from_file_location("planner_launch",
+                                                  REPO / "launch" / "planner.launch.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    desc = mod.generate_launch_description()
+    args = {a.name: a for a in desc.entities if isinstance(a, DeclareLaunchArgument)}
+    assert {"map", "managed", "params_file", "rviz", "costmap", "autostart"} <= set(args)
+    assert args["params_file"].default_value[0].text.endswith("config/planner.yaml")
+    executables = {getattr(e, "node_executable", None) for e in desc.entities}
+    assert {"map_publisher", "planner", "managed_planner", "rviz2"} <= executables

@@ -547,3 +547,33 @@ def test_costmap_mode_with_bad_costmaps(setup):  # noqa: F811
     assert d.message == "ok" and kv(d)["free_cells"] == "0"
     r.set_start(*r.start)
     r.expect(r.post_goal(*r.goal[:2]), "start_occupied", ERROR, "start cell (3, 3) is inside")
+
+
+# ============================================================================ checked on arrival
+def test_bad_goal_under_load_is_rejected_on_arrival(rig, monkeypatch):
+    """While a plan runs, a goal outside the map and one in a wall end goal_outside_map /
+    goal_occupied at once (checked in the callback, before queueing), with their own log
+    lines, and do not cancel the running plan."""
+    entered, release = threading.Event(), threading.Event()
+    real_plan = Planner.plan
+
+    def held_first_plan(self, grid, *args, **kwargs):
+        if not entered.is_set():
+            entered.set()
+            release.wait(10.0)
+        return real_plan(self, grid, *args, **kwargs)
+
+    monkeypatch.setattr(Planner, "plan", held_first_plan)
+    n = rig.h.send_goal(*rig.goal)
+    assert rig.h.spin(entered.is_set)
+    d = rig.post_goal(5.0, 5.0)  # arrives while the first plan is held
+    rig.expect(d, "goal_outside_map", ERROR, "goal (5.000, 5.000) is outside the map")
+    assert "(on arrival)" in kv(d)["message"]
+    wall = cell_xy(rig.grid, 10, 20)
+    d = rig.post_goal(*wall)
+    rig.expect(d, "goal_occupied", ERROR, "goal cell (10, 20) is inside an obstacle")
+    assert not release.is_set()
+    release.set()
+    first = rig.h.wait_diags(n + 3)[n + 2]
+    values = rig.expect(first, "ok", OK, "")  # not cancelled by the rejected goals
+    assert "superseded_by" not in values

@@ -240,6 +240,26 @@ class Planner:
                 self._entry = _build(grid, c, key, reuse=spare)
             return self._entry
 
+    def check_endpoints(self, grid: GridMap, start: Sequence[float], goal: Sequence[float],
+                        tolerance_m: float = 0.0) -> tuple[str, str] | None:
+        """What :meth:`plan` would say about ``start`` and ``goal`` (``(x, y[, yaw])``, metres,
+        map frame) before any search, in its order: ``start_outside_map``,
+        ``goal_outside_map``, then, when ``tolerance_m`` is 0 (with a tolerance an occupied
+        end may move), ``start_occupied`` and ``goal_occupied``; as ``(status, message)``
+        with :meth:`plan`'s messages. None when those checks pass. Prepares the map."""
+        cells = []
+        for name, pose in (("start", start), ("goal", goal)):
+            cell = grid.world_to_cell(float(pose[0]), float(pose[1]))
+            if cell is None:
+                return f"{name}_outside_map", _outside_message(name, pose)
+            cells.append(cell)
+        if tolerance_m <= 0:
+            blocked = self.prepare(grid).blocked
+            for name, cell in zip(("start", "goal"), cells):
+                if blocked[cell]:
+                    return f"{name}_occupied", _occupied_message(name, cell)
+        return None
+
     def _acquire(self, grid: GridMap, cfg: "PlannerConfig") -> "_Prepared":
         """The preparation a plan uses, marked in use until :meth:`_release` (its buffers are
         not recycled meanwhile: a plan finishes on the grid it started with)."""
@@ -303,8 +323,7 @@ class Planner:
             cell = grid.world_to_cell(float(pose[0]), float(pose[1]))
             if cell is None:
                 return replace(res, status=f"{name}_outside_map",
-                               message=f"{name} ({_fmt_m(pose[0])}, {_fmt_m(pose[1])}) is "
-                                       "outside the map")
+                               message=_outside_message(name, pose))
             cells[name] = cell
         s, g = cells["start"], cells["goal"]
         s, g, status, msg = _resolve_endpoints(inflated, s, g, tol)
@@ -483,6 +502,14 @@ def _fmt_m(v: float) -> str:
     return f"{v:.3f}" if abs(v) < 1e9 else f"{v:.6g}"
 
 
+def _outside_message(name: str, pose: Sequence[float]) -> str:
+    return f"{name} ({_fmt_m(pose[0])}, {_fmt_m(pose[1])}) is outside the map"
+
+
+def _occupied_message(name: str, cell: tuple[int, int]) -> str:
+    return f"{name} cell {cell} is inside an obstacle or its inflation zone"
+
+
 def _resolve_endpoints(inflated: InflatedGrid, s: tuple[int, int], g: tuple[int, int],
                        tol_m: float) -> tuple[tuple[int, int], tuple[int, int], str, str]:
     """Validate start and goal cells ``(row, col)``; move an occupied one to the nearest
@@ -505,14 +532,14 @@ def _resolve_endpoints(inflated: InflatedGrid, s: tuple[int, int], g: tuple[int,
         s2 = inflated.nearest_free(s, tol_m, label=label) if tol_m > 0 else None
         if s2 is None:
             return s, g, "start_occupied", (
-                f"start cell {s} is inside an obstacle or its inflation zone"
+                _occupied_message("start", s)
                 + (f" and no reachable free cell is within {tol_m} m" if tol_m > 0 else ""))
         s = s2
     if not g_free:
         g2 = inflated.nearest_free(g, tol_m, label=inflated.labels[s]) if tol_m > 0 else None
         if g2 is None:
             return s, g, "goal_occupied", (
-                f"goal cell {g} is inside an obstacle or its inflation zone"
+                _occupied_message("goal", g)
                 + (f" and no reachable free cell is within {tol_m} m" if tol_m > 0 else ""))
         g = g2
     if not inflated.reachable(s, g):

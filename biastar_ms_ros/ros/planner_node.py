@@ -77,6 +77,9 @@ _OK, _WARN, _ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatu
 
 #: Times a request is planned again when the map or the parameters change while it runs.
 MAX_REPLANS = 3
+#: The fixed output topics (relative names; latched): what RViz shows (rviz/biastar.rviz).
+OUTPUT_TOPICS = {"raw": "plan/raw", "critical": "plan/critical", "smoothed": "plan/smoothed",
+                 "trajectory": "plan/trajectory", "markers": "plan/markers"}
 
 
 def checked_config(node: Node) -> PlannerConfig:
@@ -165,11 +168,12 @@ class PlannerWiring:
         node = self.node
         make_publisher = make_publisher or node.create_publisher
         destroy_publisher = destroy_publisher or node.destroy_publisher
-        self._pub_raw = make_publisher(Path, "plan/raw", LATCHED_QOS)
-        self._pub_critical = make_publisher(Path, "plan/critical", LATCHED_QOS)
-        self._pub_smoothed = make_publisher(Path, "plan/smoothed", LATCHED_QOS)
-        self._pub_traj = make_publisher(MultiDOFJointTrajectory, "plan/trajectory", LATCHED_QOS)
-        self._pub_markers = make_publisher(MarkerArray, "plan/markers", LATCHED_QOS)
+        out = OUTPUT_TOPICS
+        self._pub_raw = make_publisher(Path, out["raw"], LATCHED_QOS)
+        self._pub_critical = make_publisher(Path, out["critical"], LATCHED_QOS)
+        self._pub_smoothed = make_publisher(Path, out["smoothed"], LATCHED_QOS)
+        self._pub_traj = make_publisher(MultiDOFJointTrajectory, out["trajectory"], LATCHED_QOS)
+        self._pub_markers = make_publisher(MarkerArray, out["markers"], LATCHED_QOS)
         pubs = [self._pub_raw, self._pub_critical, self._pub_smoothed, self._pub_traj,
                 self._pub_markers]
 
@@ -368,7 +372,19 @@ class PlannerWiring:
             self._report(PlanRequest(id=rid, source=source, start=(math.nan,) * 3,
                                      goal=(math.nan,) * 3, tolerance_m=0.0), result)
             return None
-        return PlanRequest(id=rid, source=source, start=start, goal=goal, tolerance_m=tol)
+        req = PlanRequest(id=rid, source=source, start=start, goal=goal, tolerance_m=tol)
+        # A goal (or start) outside the map or in an obstacle is decided now, before it is
+        # queued, so under load it ends with its own status, not 'cancelled' by the next goal.
+        with self._lock:
+            grid, planner = self._grid, self._planner
+        verdict = planner.check_endpoints(grid, start, goal, tol) if planner is not None \
+            else None
+        if verdict is not None:
+            status, message = verdict
+            self._report(req, PlanResult(status=status, message=message + " (on arrival)",
+                                         algorithm=self._config.algorithm))
+            return None
+        return req
 
     def _on_goal(self, msg: PoseStamped) -> None:
         req = self._prepare_request("goal_pose", msg.header, msg.pose)
