@@ -1,0 +1,247 @@
+"""Time-limit and memory cases of issue 16: does the whole plan return within its limit?
+
+Each case runs ``Planner(PlannerConfig(...)).plan`` once, in a subprocess of its own (a cold
+process: the first plan on a map pays for its inflation, as in the issue), and the parent
+prints per case the limit, the wall time of the plan, its status and the peak RSS of the
+process. The parent polls the child's RSS every 20 ms and kills it above ``--rss-cap-gib``
+(default 6) or after ``--wall-cap-s`` (default: 10 x the limit + 30 s), so a runaway case
+cannot take the machine; such a row says ``killed (...)``. The goal of the issue: every
+plan returns within ``limit + 10 % + 50 ms`` or says ``timeout`` / ``invalid_input`` with
+a reason, and the peak memory stays within a stated multiple of the map size.
+
+    python benchmarks/bench_limits.py [--cases corridor_20x8000,...] [--rss-cap-gib 6]
+
+Cases (5 cm cells, radius 0 unless said):
+
+The process's wall time (with imports and map building) is printed too.
+
+* ``corridor_20x8000``: empty 20 x 8000 map (400 m), start and goal at the two ends of the
+  middle row, ``paper`` critical nodes, limit 2 s (issue: timeout after 12 s, 1.5 GB).
+* ``corridor_1x20000``: a 1 x 20000 corridor, the same (issue: 50 s, > 5 GB, then a
+  MemoryError).
+* ``ring_maze``: concentric square walls 2 cells apart, one gap each on alternating sides
+  (one-cell corridors, ~1000 cells across), A*, minimum snap, ``critical_method: none``,
+  limit 5 s (issue: ok after 74 s, 71 s of it smoothing, 2.7 GB).
+* ``sample_period_1e-5``: tb3_sandbox (radius 0.2 m), (-2, -0.5) to (1.6, 0),
+  ``sample_period_s = 1e-5``, limit 5 s (issue, in the node: 17 s, 2.6 GB).
+* ``max_velocity_1e-6``: the same with ``max_velocity = 1e-6``, the CLI's limit 30 s (issue:
+  31 s, 9 GB, then a MemoryError asking for 111 GiB).
+* ``max_velocity_1e-4``: ``max_velocity = 1e-4``, limit 1 s (issue: ok after 10 s).
+* ``max_acceleration_1e-9``: ``max_acceleration = 1e-9``, limit 30 s (issue: still running
+  after 60 s at 6 GB).
+* ``map_8000x8000``: the first plan on an 8000 x 8000 map with a border wall and 400 square
+  obstacles, radius 0.2 m, a 4 m path, limit 5 s (issue: 16.6 s, 3.6 GB, 14.5 s of it a
+  full-map distance transform for ``min_clearance_m``).
+* ``landmarks_64``: ``landmarks = 64`` on a 1000 x 1000 map with 200 square obstacles,
+  corner to corner, limit 5 s (issue: timeout after 19 s, 788 MB).
+
+Benchmark numbers depend on the machine's load; run it alone for numbers to compare.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from biastar_ms_ros.planning.grid import GridMap  # noqa: E402
+from biastar_ms_ros.planning.planner import Planner, PlannerConfig  # noqa: E402
+
+SHARED_MAPS = Path(os.environ.get("BIASTAR_SHARED_MAPS", REPO.parent / "shared" / "maps"))
+RES = 0.05
+
+
+def _centre(row: int, col: int, res: float = RES) -> tuple[float, float]:
+    return ((col + 0.5) * res, (row + 0.5) * res)
+
+
+def _grid(data: np.ndarray, res: float = RES) -> GridMap:
+    return GridMap(width=data.shape[1], height=data.shape[0], resolution=res, data=data)
+
+
+def corridor(height: int, width: int) -> dict:
+    grid = _grid(np.zeros((height, width), np.int8))
+    mid = height // 2
+    return dict(grid=grid, start=_centre(mid, 0), goal=_centre(mid, width - 1),
+                config=dict(robot_radius_m=0.0, critical_method="paper"))
+
+
+def ring_maze(size: int = 1001) -> dict:
+    """Square walls on every second ring, each with one gap, alternating sides."""
+    data = np.zeros((size, size), np.int8)
+    rings = (size - 1) // 4
+    for k in range(rings):
+        lo, hi = 2 * k + 1, size - 2 - 2 * k
+        if hi - lo < 2:
+            break
+        data[lo, lo:hi + 1] = data[hi, lo:hi + 1] = 100
+        data[lo:hi + 1, lo] = data[lo:hi + 1, hi] = 100
+        mid = (lo + hi) // 2
+        if k % 2:
+            data[lo, mid] = 0  # gap at the top
+        else:
+            data[hi, mid] = 0  # gap at the bottom
+    centre = size // 2
+    while data[centre, centre]:
+        centre += 1
+    return dict(grid=_grid(data), start=_centre(0, 0), goal=_centre(centre, centre),
+                config=dict(robot_radius_m=0.0, algorithm="astar", smoother="minimum_snap",
+                            critical_method="none"))
+
+
+def tb3(**config) -> dict:
+    from biastar_ms_ros.planning.map_io import load_map_server_yaml
+    grid = load_map_server_yaml(SHARED_MAPS / "ros" / "tb3_sandbox.yaml")
+    return dict(grid=grid, start=(-2.0, -0.5), goal=(1.6, 0.0),
+                config=dict(robot_radius_m=0.2, **config))
+
+
+def blocks_map(size: int, n_blocks: int, block: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    data = np.zeros((size, size), np.int8)
+    data[0, :] = data[-1, :] = data[:, 0] = data[:, -1] = 100
+    for r, c in rng.integers(2, size - block - 2, size=(n_blocks, 2)):
+        data[r:r + block, c:c + block] = 100
+    return data
+
+
+def map_8000() -> dict:
+    data = blocks_map(8000, 400, 40, seed=1)
+    data[3900:4100, 3900:4100] = 0  # keep the 4 m path in the middle free
+    grid = _grid(data)
+    return dict(grid=grid, start=_centre(4000, 3960), goal=_centre(4000, 4040),
+                config=dict(robot_radius_m=0.2))
+
+
+def landmarks_64() -> dict:
+    data = blocks_map(1000, 200, 12, seed=2)
+    data[1:20, 1:20] = 0
+    data[-20:-1, -20:-1] = 0
+    grid = _grid(data)
+    return dict(grid=grid, start=_centre(5, 5), goal=_centre(994, 994),
+                config=dict(robot_radius_m=0.0, landmarks=64))
+
+
+#: name -> (time limit s, builder of the grid, start, goal and config).
+CASES: dict[str, tuple[float, Callable[[], dict]]] = {
+    "corridor_20x8000": (2.0, lambda: corridor(20, 8000)),
+    "corridor_1x20000": (2.0, lambda: corridor(1, 20000)),
+    "ring_maze": (5.0, ring_maze),
+    "sample_period_1e-5": (5.0, lambda: tb3(sample_period_s=1e-5)),
+    "max_velocity_1e-6": (30.0, lambda: tb3(max_velocity=1e-6)),
+    "max_velocity_1e-4": (1.0, lambda: tb3(max_velocity=1e-4)),
+    "max_acceleration_1e-9": (30.0, lambda: tb3(max_acceleration=1e-9)),
+    "map_8000x8000": (5.0, map_8000),
+    "landmarks_64": (5.0, landmarks_64),
+}
+
+
+def run_case(name: str) -> dict:
+    """In the child: build the case, plan once, return what happened."""
+    limit_s, build = CASES[name]
+    case = build()
+    cfg = dict(case["config"], time_limit_s=limit_s)
+    try:
+        planner = Planner(PlannerConfig(**cfg))
+    except ValueError as exc:  # a configuration rejected up front is an answer too
+        return dict(status="invalid_config", message=str(exc), plan_s=0.0,
+                    limit_s=limit_s)
+    t = time.perf_counter()
+    res = planner.plan(case["grid"], case["start"], case["goal"])
+    plan_s = time.perf_counter() - t
+    return dict(status=res.status, message=res.message[:160], plan_s=plan_s,
+                limit_s=planner.config.time_limit_s,
+                stages_ms={k: round(v, 1) for k, v in res.times_ms.items()},
+                cells=case["grid"].width * case["grid"].height)
+
+
+def _rss_kib(pid: int) -> int:
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1])
+    except OSError:
+        pass
+    return 0
+
+
+def supervise(name: str, rss_cap_gib: float, wall_cap_s: float | None) -> dict:
+    """Run one case in a child process; poll its RSS; kill it above the caps."""
+    proc = subprocess.Popen([sys.executable, __file__, "--child", name],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t0, peak, killed = time.perf_counter(), 0, ""
+    limit_s = CASES[name][0]
+    cap_s = wall_cap_s if wall_cap_s is not None else max(120.0, 10 * limit_s + 30)
+    while proc.poll() is None:
+        peak = max(peak, _rss_kib(proc.pid))
+        elapsed = time.perf_counter() - t0
+        if peak > rss_cap_gib * 2 ** 20:
+            killed = f"killed (RSS > {rss_cap_gib:g} GiB after {elapsed:.1f} s)"
+        elif elapsed > cap_s:
+            killed = f"killed (wall > {cap_s:g} s)"
+        if killed:
+            proc.kill()
+            break
+        time.sleep(0.02)
+    out, err = proc.communicate()
+    wall = time.perf_counter() - t0
+    if killed:
+        return dict(case=name, status=killed, plan_s=float("nan"), wall_s=wall,
+                    peak_mib=peak / 1024, limit_s=limit_s, message="")
+    try:
+        row = json.loads(out.strip().splitlines()[-1])
+    except (ValueError, IndexError):
+        tail = (err.strip().splitlines() or ["no output"])[-1]
+        return dict(case=name, status=f"crashed (exit {proc.returncode})", plan_s=float("nan"),
+                    wall_s=wall, peak_mib=peak / 1024, limit_s=limit_s, message=tail[:160])
+    row.update(case=name, wall_s=wall, peak_mib=max(peak, row.pop("maxrss_kib", 0)) / 1024)
+    return row
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--cases", default=",".join(CASES))
+    ap.add_argument("--rss-cap-gib", type=float, default=6.0)
+    ap.add_argument("--wall-cap-s", type=float, default=None)
+    ap.add_argument("--child", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:
+        row = run_case(args.child)
+        row["maxrss_kib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        print(json.dumps(row))
+        return 0
+    names = [n for n in args.cases.split(",") if n]
+    unknown = [n for n in names if n not in CASES]
+    if unknown:
+        ap.error(f"unknown case(s) {', '.join(unknown)}; known: {', '.join(CASES)}")
+    header = (f"{'case':22s} {'limit s':>8s} {'plan s':>8s} {'within':>7s} {'proc s':>7s} "
+              f"{'peak MiB':>9s}  status / message")
+    print(header)
+    print("-" * len(header))
+    for name in names:
+        r = supervise(name, args.rss_cap_gib, args.wall_cap_s)
+        limit, plan_s = r["limit_s"], r["plan_s"]
+        within = ("yes" if plan_s <= limit * 1.1 + 0.05 else "NO") if np.isfinite(plan_s) \
+            else "-"
+        msg = f"{r['status']}" + (f": {r['message']}" if r.get("message") else "")
+        print(f"{name:22s} {limit:8.2f} {plan_s:8.2f} {within:>7s} {r['wall_s']:7.1f} "
+              f"{r['peak_mib']:9.0f}  {msg[:110]}", flush=True)
+        if r.get("stages_ms"):
+            stages = ", ".join(f"{k} {v / 1e3:.2f} s" for k, v in r["stages_ms"].items())
+            print(f"{'':22s} stages: {stages}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
