@@ -56,7 +56,7 @@ MAX_PIECES = 400
 MAX_BOXES = 200
 
 #: OSQP settings of the corridor QP (over the backend's defaults).
-CORRIDOR_OSQP = {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 8000, "polishing": True,
+CORRIDOR_OSQP = {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iter": 8000, "polishing": True,
                  "polish_refine_iter": 10, "warm_starting": True, "verbose": False}
 
 
@@ -80,6 +80,8 @@ class CorridorOptions:
         junction_weight: weight of the pull of every junction toward its point on the
             polyline (relative to the snap cost; keeps the pieces' progress even so the
             curve cruises instead of one rest-to-rest swing; 0 = pure minimum snap).
+        intersection_weight: the same pull (times junction_weight) toward the centre of the
+            intersection of two boxes for the junctions between boxes.
         time_allocation: 'path' = one rest-to-rest trapezoid over the whole piece polyline
             (the boxes let the curve round the corners, so no slowing down is planned at
             them; the refinement stretches what the limits need), or 'profile' (cornering
@@ -94,6 +96,7 @@ class CorridorOptions:
     velocity_edges: int = 0
     acceleration_edges: int = 0
     junction_weight: float = 1e-3
+    intersection_weight: float = 0.0
     time_allocation: str = "path"
     refine_iterations: int = 3
     max_infeasible_retries: int = 3
@@ -262,6 +265,7 @@ class _CorridorQp:
         for axis in (0, 1):
             blo[:4, axis] = bhi[:4, axis] = start[axis]
             blo[-4:, axis] = bhi[-4:, axis] = goal[axis]
+        self.start, self.goal = np.asarray(start, float), np.asarray(goal, float)
         self.box_lo = np.concatenate((blo[:, 0], blo[:, 1]))
         self.box_hi = np.concatenate((bhi[:, 0], bhi[:, 1]))
         self._build_structure()
@@ -320,6 +324,7 @@ class _CorridorQp:
         self._kind = np.concatenate(kind)
         # the junction of an entry of kind r + 1 (continuity rows): row - start of block
         self._junction = np.where(self._kind > 0, (r - self.r_cont) % max(m - 1, 1), 0)
+        self._entry_col = c
         self._perm = np.lexsort((r, c))
         self._a_indices = r[self._perm]
         self._a_indptr = np.concatenate(([0], np.cumsum(np.bincount(c, minlength=self.n))))
@@ -337,22 +342,29 @@ class _CorridorQp:
         pos[pattern.col[diag]] = np.nonzero(diag)[0]
         self._junction_diag = pos[jv]
 
+    def _column_scale(self, tn: np.ndarray) -> np.ndarray:
+        """x = scale * z: piece i's variables scaled by tn_i^3.5, so the snap cost
+        tn_i^-7 P'GP is the constant z'Gz (as in :mod:`.qp`; OSQP needed 10x the
+        iterations on the unscaled weights)."""
+        return np.tile(np.repeat(tn ** 3.5, N_COEF), 2)
+
     def _matrices(self, tn: np.ndarray):
+        cs = self._column_scale(tn)
         vals = self._base.copy()
         cont = self._kind > 0
         ratio = tn[self._junction[cont]] / tn[self._junction[cont] + 1]
         vals[cont] *= ratio ** (self._kind[cont] - 1)
+        vals *= cs[self._entry_col]
         a = sp.csc_matrix((vals[self._perm], self._a_indices, self._a_indptr),
                           shape=(self.num_rows, self.n))
-        w = tn ** -7.0
-        w = w / w.max()
         p = self._p_pattern.copy()
-        p.data = p.data * w[self._p_piece]
         q = np.zeros(self.n)
         if self.junction_weight > 0 and self.m > 1:
-            pull = self.junction_weight * float(w.mean()) * np.tile(self.seed_weights, 2)
-            p.data[self._junction_diag] += pull
-            q[self._junction_vars] = -pull * np.concatenate((self.seeds[:, 0], self.seeds[:, 1]))
+            jv = self._junction_vars
+            pull = (self.junction_weight * float(np.mean(tn ** -7.0))
+                    * np.tile(self.seed_weights, 2))
+            p.data[self._junction_diag] += pull * cs[jv] ** 2
+            q[jv] = -pull * cs[jv] * np.concatenate((self.seeds[:, 0], self.seeds[:, 1]))
         lower = np.full(self.num_rows, -np.inf)
         upper = np.full(self.num_rows, np.inf)
         lower[:self.n], upper[:self.n] = self.box_lo, self.box_hi
@@ -374,8 +386,15 @@ class _CorridorQp:
         ok, status, x = self._problem.solve()
         if not ok:
             return False, status, None
+        x = x * self._column_scale(tn)
         ctrl = np.stack((x[:N_COEF * self.m].reshape(self.m, N_COEF),
                          x[N_COEF * self.m:].reshape(self.m, N_COEF)), axis=2)
+        # ADMM holds the equalities to its tolerance: make the ends exactly at rest and the
+        # junctions exactly continuous in position (a shift of ~1e-5 cells, inside the margin)
+        ctrl[0, :4] = self.start
+        ctrl[-1, 4:] = self.goal
+        mid = 0.5 * (ctrl[:-1, -1] + ctrl[1:, 0])
+        ctrl[:-1, -1] = ctrl[1:, 0] = mid
         return True, status, ctrl
 
     @property
@@ -444,7 +463,7 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
     seeds = path[1:-1, ::-1] - origin
     # the pull keeps the progress along a box's stretch even (the split points); the
     # junctions between boxes are free in the boxes' intersection
-    weights = (piece_box[1:] == piece_box[:-1]).astype(float)
+    weights = np.where(piece_box[1:] == piece_box[:-1], 1.0, options.intersection_weight)
     qp = _CorridorQp(lo, hi, start, goal, vb, ab, options, backend, seeds, weights)
 
     def stop_check() -> None:
