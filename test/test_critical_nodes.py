@@ -615,9 +615,8 @@ def serpentine(n_rows: int = 9, width: int = 12) -> tuple[np.ndarray, np.ndarray
     return blocked, np.array(path, dtype=np.int64)
 
 
-@pytest.mark.parametrize("method", cn.METHODS)
-def test_should_stop_interrupts_every_method(method):
-    blocked, path = serpentine()
+def assert_stops_at_third_poll(blocked, path, method) -> None:
+    """A should_stop that says stop at its third call interrupts the pass right there."""
     calls = []
 
     def stop_at_third_poll() -> bool:
@@ -627,6 +626,12 @@ def test_should_stop_interrupts_every_method(method):
     with pytest.raises(cn.Interrupted):
         critical_nodes(blocked, path, method, should_stop=stop_at_third_poll)
     assert len(calls) == 3  # polled repeatedly, and nothing ran on after it said stop
+
+
+@pytest.mark.parametrize("method", cn.METHODS)
+def test_should_stop_interrupts_every_method(method):
+    blocked, path = serpentine()
+    assert_stops_at_third_poll(blocked, path, method)
     never = critical_nodes(blocked, path, method, should_stop=lambda: False)
     assert never.tolist() == critical_nodes(blocked, path, method).tolist()
     assert len(never) > 2
@@ -645,15 +650,7 @@ def test_should_stop_is_polled_inside_one_anchor(method):
     # Issue 16: the deadline was polled only between anchors, and one anchor can hold all the
     # work (about 1.5e6 cells examined here).
     blocked, path = open_l_path(1000)
-    calls = []
-
-    def stop_at_third_poll() -> bool:
-        calls.append(1)
-        return len(calls) >= 3
-
-    with pytest.raises(cn.Interrupted):
-        critical_nodes(blocked, path, method, should_stop=stop_at_third_poll)
-    assert len(calls) == 3
+    assert_stops_at_third_poll(blocked, path, method)
     assert critical_nodes(blocked, path, method).tolist() == [[0, 0], [999, 999]]
 
 
