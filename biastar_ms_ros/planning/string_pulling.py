@@ -12,6 +12,7 @@ import math
 from typing import Callable
 
 import numpy as np
+from numba import njit
 
 from .interrupt import StopFn, check_stop
 from .visibility import (_weighted_length_kernel, as_blocked, as_cells, as_cost, cells_inside,
@@ -49,7 +50,8 @@ def _dist(a: Cell, b: Cell) -> float:
     return math.hypot(a[0] - b[0], a[1] - b[1])
 
 
-_NEIGHBOURS = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
+_NEIGHBOURS = np.array([(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)],
+                       dtype=np.int64)
 _GAIN = 1e-9  # a move must shorten the path by more than this (cells) to be taken
 
 
@@ -98,8 +100,9 @@ def _slide(blocked: np.ndarray, a: Cell, b: Cell, c: Cell,
            cost_ok: CostCheck = None) -> tuple[float, list[Cell]] | None:
     """Move ``b`` to the free neighbouring cell that shortens a->b->c most (both segments free)."""
     base = _dist(a, b) + _dist(b, c)
-    return _best_via(blocked, a, b, c, base, ((b[0] + dr, b[1] + dc) for dr, dc in _NEIGHBOURS),
-                     cost_ok)
+    probes = np.array(b, dtype=np.int64) + _NEIGHBOURS
+    return _pick(blocked, a, b, c, _best_via_kernel(blocked, a[0], a[1], c[0], c[1], base, probes),
+                 cost_ok)
 
 
 def _flip(blocked: np.ndarray, a: Cell, b: Cell, c: Cell, cost_ok: CostCheck = None,
@@ -109,48 +112,111 @@ def _flip(blocked: np.ndarray, a: Cell, b: Cell, c: Cell, cost_ok: CostCheck = N
     Samples a->c twice per cell; for each run of blocked samples, tries free cells 1..``reach``
     cells from the run's middle, perpendicular to a->c on both sides, and returns the shortest
     free a->x->c that beats a->b->c as ``(length, [x])`` (or None). This lets the path switch
-    sides of small obstacles, which no continuous pull can do.
+    sides of small obstacles, which no continuous pull can do. The probes and the first free
+    candidate are found by :func:`_flip_kernel`.
     """
-    vr, vc = c[0] - a[0], c[1] - a[1]
-    n = 2 * max(abs(vr), abs(vc))
-    t = np.arange(1, n) / n
-    rows = np.floor(a[0] + 0.5 + t * vr).astype(np.int64)
-    cols = np.floor(a[1] + 0.5 + t * vc).astype(np.int64)
-    hit = blocked[rows, cols]
-    if not hit.any():
-        return None
-    edges = np.diff(np.concatenate([[0], hit.view(np.int8), [0]]))
-    mids = ((np.nonzero(edges == 1)[0] + np.nonzero(edges == -1)[0] - 1) // 2).tolist()
-    norm = math.hypot(vr, vc)
-    nr, nc = -vc / norm, vr / norm
     base = _dist(a, b) + _dist(b, c)
-
-    def probes():
-        for m in mids:
-            mr, mc = a[0] + 0.5 + t[m] * vr, a[1] + 0.5 + t[m] * vc  # continuous grid coords
-            for k in range(1, reach + 1):
-                for sk in (k, -k):
-                    yield int(math.floor(mr + sk * nr)), int(math.floor(mc + sk * nc))
-
-    return _best_via(blocked, a, b, c, base, probes(), cost_ok)
+    return _pick(blocked, a, b, c, _flip_kernel(blocked, a[0], a[1], c[0], c[1], base, reach),
+                 cost_ok)
 
 
-def _best_via(blocked: np.ndarray, a: Cell, b: Cell, c: Cell, base: float, cells,
-              cost_ok: CostCheck = None) -> tuple | None:
-    """Among free candidate cells x inside the grid, the one with the shortest a->x->c
-    (shorter than ``base`` by more than the minimum gain) whose two segments are both free
-    (and that ``cost_ok`` accepts in place of a->b->c): ``(length, [x])``, or None."""
+@njit(cache=True, nogil=True)
+def _flip_kernel(blocked, a0, a1, c0, c1, base, reach):
+    """Candidates of :func:`_flip`: (lengths (K,), cells (K, 2), first). The K probe cells that
+    are inside the grid, free and make a->x->c shorter than ``base - _GAIN``, sorted by
+    (length, row, col); ``first`` is the first whose segments a->x and x->c are both free, or -1.
+    Contract: blocked C-contiguous bool (H, W); a and c inside it. Lengths are sums of
+    sqrt(dr^2 + dc^2) of integer offsets (what math.hypot gives for them)."""
     h, w = blocked.shape
-    cands = []
-    for x in cells:
-        if 0 <= x[0] < h and 0 <= x[1] < w and not blocked[x]:
-            length = _dist(a, x) + _dist(x, c)
+    vr, vc = c0 - a0, c1 - a1
+    n = 2 * max(abs(vr), abs(vc))
+    m_count = max(n - 1, 0)
+    hit = np.zeros(m_count, dtype=np.bool_)
+    any_hit = False
+    for i in range(m_count):
+        t = (i + 1) / n
+        r = int(math.floor(a0 + 0.5 + t * vr))
+        cc = int(math.floor(a1 + 0.5 + t * vc))
+        hit[i] = blocked[r, cc]
+        any_hit = any_hit or hit[i]
+    if not any_hit:
+        return np.empty(0), np.empty((0, 2), dtype=np.int64), -1
+    mids = np.empty(m_count, dtype=np.int64)
+    nm = 0
+    i = 0
+    while i < m_count:
+        if hit[i]:
+            j = i
+            while j + 1 < m_count and hit[j + 1]:
+                j += 1
+            mids[nm] = (i + j) // 2
+            nm += 1
+            i = j + 1
+        else:
+            i += 1
+    norm = math.sqrt(float(vr * vr + vc * vc))
+    nr, nc = -vc / norm, vr / norm
+    probes = np.empty((nm * 2 * reach, 2), dtype=np.int64)
+    k = 0
+    for q in range(nm):
+        t = (mids[q] + 1) / n
+        mr, mc = a0 + 0.5 + t * vr, a1 + 0.5 + t * vc  # continuous grid coords
+        for step in range(1, reach + 1):
+            for sk in (step, -step):
+                probes[k, 0] = int(math.floor(mr + sk * nr))
+                probes[k, 1] = int(math.floor(mc + sk * nc))
+                k += 1
+    return _best_via_kernel(blocked, a0, a1, c0, c1, base, probes)
+
+
+@njit(cache=True, nogil=True)
+def _best_via_kernel(blocked, a0, a1, c0, c1, base, probes):
+    """Candidate cells x among ``probes`` (K, 2) for a->x->c: (lengths, cells, first). Those
+    inside the grid, free, and making a->x->c shorter than ``base - _GAIN``, sorted by
+    (length, row, col); ``first`` is the first whose segments a->x and x->c are both free, or
+    -1. Contract: blocked C-contiguous bool (H, W); a and c inside it. Lengths are sums of
+    sqrt(dr^2 + dc^2) of integer offsets (what math.hypot gives for them)."""
+    h, w = blocked.shape
+    lengths = np.empty(probes.shape[0])
+    cells = np.empty(probes.shape, dtype=np.int64)
+    k = 0
+    for q in range(probes.shape[0]):
+        xr, xc = probes[q, 0], probes[q, 1]
+        if 0 <= xr < h and 0 <= xc < w and not blocked[xr, xc]:
+            length = (math.sqrt(float((a0 - xr) ** 2 + (a1 - xc) ** 2))
+                      + math.sqrt(float((xr - c0) ** 2 + (xc - c1) ** 2)))
             if length < base - _GAIN:
-                cands.append((length, x))
-    for length, x in sorted(cands):
+                lengths[k] = length
+                cells[k, 0] = xr
+                cells[k, 1] = xc
+                k += 1
+    lengths, cells = lengths[:k], cells[:k]
+    # lexicographic (length, row, col): stable sorts from the last key to the first
+    order = np.argsort(cells[:, 1], kind="mergesort")
+    order = order[np.argsort(cells[order, 0], kind="mergesort")]
+    order = order[np.argsort(lengths[order], kind="mergesort")]
+    lengths, cells = lengths[order], cells[order]
+    for q in range(k):
+        if (walk(blocked, a0, a1, cells[q, 0], cells[q, 1]) > 0
+                and walk(blocked, cells[q, 0], cells[q, 1], c0, c1) > 0):
+            return lengths, cells, q
+    return lengths, cells, -1
+
+
+def _pick(blocked: np.ndarray, a: Cell, b: Cell, c: Cell, found: tuple,
+          cost_ok: CostCheck) -> tuple[float, list[Cell]] | None:
+    """The move from a candidate kernel's ``(lengths, cells, first)``: the first candidate
+    with free segments, or with a cost grid the first from there that ``cost_ok`` accepts."""
+    lengths, cells, first = found
+    if first < 0:
+        return None
+    if cost_ok is None:
+        return float(lengths[first]), [(int(cells[first, 0]), int(cells[first, 1]))]
+    for k in range(first, len(lengths)):
+        x = (int(cells[k, 0]), int(cells[k, 1]))
         if (line_of_sight(blocked, a, x) and line_of_sight(blocked, x, c)
-                and (cost_ok is None or cost_ok([a, b, c], [a, x, c]))):
-            return length, [x]
+                and cost_ok([a, b, c], [a, x, c])):
+            return float(lengths[k]), [x]
     return None
 
 
