@@ -33,9 +33,9 @@ planner:
     smoother: minimum_snap            # minimum_snap (paper) | bezier | none
     extra_control_points: false       # the paper's quarter and mid points as control points
     qp_solver: osqp                   # osqp | kkt
-    max_velocity: 0.5                 # m/s (> 0)
-    max_acceleration: 1.0             # m/s^2 (> 0)
-    sample_period: 0.1                # s, trajectory sample period (> 0)
+    max_velocity: 0.5                 # m/s (0.001..100)
+    max_acceleration: 1.0             # m/s^2 (0.001..1000)
+    sample_period: 0.1                # s, trajectory sample period (0.001..10)
     max_collision_fixes: 20           # repairs of the smoothed curve before a fallback (0..1000)
     max_planning_time: 5.0            # s; longer plans end with status 'timeout'
 

@@ -260,3 +260,44 @@ def test_node_reports_smoother_fallback(request, rclpy_context, executor, spin, 
     assert h.spin(lambda: bool(h.got["smoothed"]))
     pts = conv.path_to_array(h.got["smoothed"][-1])[:, :2]
     assert inflate(grid, 0.1).points_free(pts).all()
+
+
+# ============================================================================ Ctrl-C
+@pytest.mark.parametrize("executable", ["planner_node", "managed_planner"])
+def test_two_sigints_during_shutdown_print_no_traceback(executable):
+    """Issue 16: Ctrl-C twice (the second while the node winds down) ends the process with
+    code 0 and without a KeyboardInterrupt traceback."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path as FsPath
+
+    repo = FsPath(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=str(repo), PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([sys.executable, "-m", f"biastar_ms_ros.ros.{executable}"],
+                            cwd=repo, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    lines = []
+    try:
+        ready = "planner ready" if executable == "planner_node" else "(unconfigured)"
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if ready in line:
+                break
+        assert any(ready in x for x in lines), "".join(lines)
+        proc.send_signal(signal.SIGINT)
+        time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    text = "".join(lines) + out
+    assert proc.returncode == 0, text
+    assert "Traceback" not in text and "KeyboardInterrupt" not in text, text

@@ -567,3 +567,19 @@ def test_costmap_mode_with_the_map_publishers_costmap(rclpy_context, executor, s
     cells = costmap.world_to_grid(pts).astype(int)
     assert (costmap.data[cells[:, 0], cells[:, 1]] < 99).all()  # never through inscribed
     assert_path_ok(h.got["smoothed"][-1], start, goal, grid)
+
+
+def test_every_planner_config_field_is_a_parameter():
+    """Every PlannerConfig field (including ones added later) is reachable as a node
+    parameter, with PlannerConfig's default."""
+    import dataclasses
+
+    from biastar_ms_ros.planning.planner import PlannerConfig
+    from biastar_ms_ros.ros.parameters import CONFIG_PARAMS, PARAMETERS
+
+    fields = {f.name for f in dataclasses.fields(PlannerConfig)}
+    assert set(CONFIG_PARAMS.values()) == fields
+    d = PlannerConfig()
+    for p in PARAMETERS:
+        if p.field:
+            assert p.default == getattr(d, p.field), p.name

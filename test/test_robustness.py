@@ -482,8 +482,15 @@ PARAM_ROWS = [
      "algorithm must be one of"),
     ("param_unknown_smoother", [("smoother", "spline")], "smoother must be one of",
      "smoother must be one of"),
-    ("param_velocity_zero", [("max_velocity", 0.0)], "max_velocity must be a finite number > 0",
-     "max_velocity must be a finite number > 0"),
+    ("param_velocity_zero", [("max_velocity", 0.0)], "out of range",
+     "max_velocity must lie in [0.001, 100.0]"),
+    # issue 16: absurd values that cost unbounded samples (PlannerConfig's ranges).
+    ("param_sample_period_tiny", [("sample_period", 1e-5)], "out of range",
+     "sample_period must lie in [0.001, 10.0]"),
+    ("param_velocity_tiny", [("max_velocity", 1e-6)], "out of range",
+     "max_velocity must lie in [0.001, 100.0]"),
+    ("param_acceleration_tiny", [("max_acceleration", 1e-9)], "out of range",
+     "max_acceleration must lie in [0.001, 1000.0]"),
     ("param_start_short", [("start", [1.0])], "start must be [x, y] or [x, y, yaw]",
      "start must be [x, y] or [x, y, yaw]"),
     ("param_start_nan", [("start", [NAN, 0.0])], "start must be finite", "start must be finite"),
@@ -577,3 +584,84 @@ def test_bad_goal_under_load_is_rejected_on_arrival(rig, monkeypatch):
     first = rig.h.wait_diags(n + 3)[n + 2]
     values = rig.expect(first, "ok", OK, "")  # not cancelled by the rejected goals
     assert "superseded_by" not in values
+
+
+# ============================================================================ responsiveness
+def _get_plan_request(start, goal) -> GetPlan.Request:
+    req = GetPlan.Request()
+    req.start.header.frame_id = req.goal.header.frame_id = "map"
+    req.start.pose = conv.xyyaw_to_pose(*start)
+    req.goal.pose = conv.xyyaw_to_pose(*goal)
+    return req
+
+
+def test_concurrent_plan_path_calls_do_not_starve_the_executor(rig, monkeypatch):
+    """Issue 16: during a long plan, 4 concurrent GetPlan calls must not hold every executor
+    thread: a set_parameters call (parameter service) and a goal on goal_pose are answered
+    while the plan is still held, i.e. before any GetPlan returns (order of events, not
+    timing). Afterwards every GetPlan call gets its own plan."""
+    from rcl_interfaces.srv import SetParameters
+
+    entered, release = threading.Event(), threading.Event()
+    real_plan = Planner.plan
+
+    def held_first_plan(self, grid, *args, **kwargs):
+        if not entered.is_set():
+            entered.set()
+            release.wait(20.0)
+        return real_plan(self, grid, *args, **kwargs)
+
+    monkeypatch.setattr(Planner, "plan", held_first_plan)
+    h = rig.h
+    events: list[str] = []
+    n = h.send_goal(*rig.goal)
+    assert h.spin(entered.is_set)
+    calls = [h.client.call_async(_get_plan_request(rig.start, rig.goal)) for _ in range(4)]
+    for i, fut in enumerate(calls):
+        fut.add_done_callback(lambda f, i=i: events.append(f"plan_path {i}"))
+    params = h.node.create_client(SetParameters, "planner/set_parameters")
+    assert h.spin(params.service_is_ready)
+    req = SetParameters.Request()
+    req.parameters = [Parameter("tolerance", value=0.05).to_parameter_msg()]
+    pfut = params.call_async(req)
+    pfut.add_done_callback(lambda f: events.append("set_parameters"))
+    assert h.spin(pfut.done, 10.0), "set_parameters starved"
+    assert pfut.result().results[0].successful
+    assert rig.node.get_parameter("tolerance").value == 0.05
+    d = rig.post_goal(5.0, 5.0)  # a goal is still served (rejected on arrival)
+    events.append("goal_pose " + d.message)
+    assert not release.is_set()
+    assert events[:2] == ["set_parameters", "goal_pose goal_outside_map"], events
+    release.set()
+    assert h.spin(lambda: all(f.done() for f in calls), 20.0)
+    assert all(len(f.result().plan.poses) > 0 for f in calls)  # served one after another
+    first = next(d for d in h.diags() if kv(d)["request_id"] == "1")
+    assert first.message == "cancelled" and kv(first)["superseded_by"]
+
+
+def test_superseded_plan_path_call_is_logged_and_diagnosed(rig, monkeypatch):
+    """A plan_path call superseded by a newer goal returns an empty path; the node says
+    'superseded' (log line + plan_path diagnostics), not a failure."""
+    entered, release = threading.Event(), threading.Event()
+    real_plan = Planner.plan
+
+    def held_first_plan(self, grid, *args, **kwargs):
+        if not entered.is_set():
+            entered.set()
+            release.wait(10.0)
+        return real_plan(self, grid, *args, **kwargs)
+
+    monkeypatch.setattr(Planner, "plan", held_first_plan)
+    fut = rig.h.client.call_async(_get_plan_request(rig.start, rig.goal))
+    assert rig.h.spin(entered.is_set)
+    rig.h.send_goal(*rig.goal)  # supersedes the call
+    # Same publisher, in order: once this goal's rejection is back, the one before was queued.
+    rig.expect(rig.post_goal(5.0, 5.0), "goal_outside_map", ERROR, "outside the map")
+    release.set()
+    assert rig.h.spin(fut.done, 10.0)
+    assert len(fut.result().plan.poses) == 0
+    line = rig.log("superseded by request", Log.WARN)
+    assert "plan_path request 1 superseded by request 2: returning an empty path" in line.msg
+    d = rig.h.wait_diags(1, "plan_path")[0]
+    assert d.message == "superseded" and d.level == WARN
+    assert kv(d)["superseded_by"] == "2"

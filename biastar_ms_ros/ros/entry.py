@@ -1,12 +1,15 @@
 """The one ``main()`` shape of this package's nodes (ros2/examples style)."""
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 from typing import Callable
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 #: GIL switch interval (s) the planner's entry points set for their process, so the planning
 #: thread (CPU-bound Python and numba) does not starve the executor threads: with CPython's
@@ -14,6 +17,10 @@ from rclpy.node import Node
 #: get the GIL back, and under a goal stream the reader queues overflow. Measured in the
 #: soak section of docs/robustness.md.
 GIL_SWITCH_INTERVAL_S = 0.0002
+
+
+#: Longest wait of one spin_once of a spinning entry point (s): how late a Ctrl-C is seen.
+_SPIN_WAIT_S = 0.1
 
 
 def set_switch_interval(seconds: float = GIL_SWITCH_INTERVAL_S) -> None:
@@ -39,15 +46,22 @@ def run_node(argv: list[str] | None, make_node: Callable[[], Node],
     argv = sys.argv if argv is None else list(argv)
     if switch_interval_s is not None:
         set_switch_interval(switch_interval_s)
-    rclpy.init(args=argv)
+    # Spinning nodes: Ctrl-C is handled here, not by rclpy's handler (which ends the spin but
+    # leaves a second Ctrl-C to the default action, mid-shutdown): the executor is spun in
+    # short waits so that Python delivers KeyboardInterrupt to this thread; further
+    # interrupts are ignored while the node winds down (the finally clause).
+    own_sigint = until is None
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO if own_sigint
+               else SignalHandlerOptions.ALL)
     node = None
     code = 0
     try:
+        executor = make_executor()  # first: an interrupt in the node's set-up finds it whole
         node = make_node()
-        executor = make_executor()
         executor.add_node(node)
         if until is None:
-            executor.spin()
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=_SPIN_WAIT_S)
         else:
             code = until(node, executor)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -56,6 +70,11 @@ def run_node(argv: list[str] | None, make_node: Callable[[], Node],
         print(f"{prog}: {exc}")
         code = 1
     finally:
+        # A second Ctrl-C while the node winds down (the worker is joined, the executor
+        # stopped) must not print a KeyboardInterrupt traceback: the shutdown is bounded,
+        # so further interrupts are ignored until it is done.
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -35,7 +35,6 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticStatus
 from lifecycle_msgs.srv import ChangeState
 from rclpy.exceptions import ParameterException
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.utilities import remove_ros_args
 
@@ -43,7 +42,7 @@ from biastar_ms_ros.planning.grid import GridMap
 from biastar_ms_ros.planning.planner import PlannerConfig
 from biastar_ms_ros.ros.entry import GIL_SWITCH_INTERVAL_S, run_node
 from biastar_ms_ros.ros.parameters import declare_parameters
-from biastar_ms_ros.ros.planner_node import PlannerWiring, checked_config
+from biastar_ms_ros.ros.planner_node import PlannerWiring, checked_config, make_executor
 
 _SUCCESS, _FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 _OK, _ERROR = DiagnosticStatus.OK, DiagnosticStatus.ERROR
@@ -171,7 +170,7 @@ def main(args: list[str] | None = None) -> int:
         "node: starts unconfigured; drive it with planner/change_state (e.g. Nav2's "
         "lifecycle_manager with bond_timeout: 0.0). Parameters: see config/planner.yaml"
     ).parse_args(remove_ros_args(args=argv)[1:])
-    return run_node(argv, ManagedPlannerNode, MultiThreadedExecutor, "managed_planner",
+    return run_node(argv, ManagedPlannerNode, make_executor, "managed_planner",
                     (ValueError, ParameterException), switch_interval_s=GIL_SWITCH_INTERVAL_S)
 
 

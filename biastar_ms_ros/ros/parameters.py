@@ -29,7 +29,7 @@ from rclpy.parameter import Parameter
 
 from biastar_ms_ros.planning.planner import (ALGORITHMS, CRITICAL_METHODS, HEURISTIC_TARGETS,
                                              HEURISTICS, MAP_KINDS, QP_SOLVERS, SMOOTHERS,
-                                             STOP_RULES, PlannerConfig)
+                                             SMOOTHING_RANGES, STOP_RULES, PlannerConfig)
 
 
 @dataclass(frozen=True)
@@ -70,6 +70,7 @@ class ParamSpec:
 def _table() -> tuple[ParamSpec, ...]:
     d = PlannerConfig()
     P = ParamSpec
+    rng = SMOOTHING_RANGES  # PlannerConfig.validate's ranges: one rule, also in the descriptors
     return (
         # --- topics and frame (read-only: set at start-up) ---
         P("map_topic", "map", "nav_msgs/OccupancyGrid input (reliable, transient_local)",
@@ -125,12 +126,12 @@ def _table() -> tuple[ParamSpec, ...]:
           field="extra_control_points"),
         P("qp_solver", d.qp_solver, "minimum snap QP solver", field="qp_solver",
           choices=QP_SOLVERS),
-        P("max_velocity", d.max_velocity, "maximum speed, m/s (> 0)", field="max_velocity",
-          float_range=(0.0, 100.0)),
-        P("max_acceleration", d.max_acceleration, "maximum acceleration, m/s^2 (> 0)",
-          field="max_acceleration", float_range=(0.0, 100.0)),
-        P("sample_period", d.sample_period_s, "trajectory sample period, seconds (> 0)",
-          field="sample_period_s", float_range=(0.0, 10.0)),
+        P("max_velocity", d.max_velocity, "maximum speed, m/s", field="max_velocity",
+          float_range=rng["max_velocity"]),
+        P("max_acceleration", d.max_acceleration, "maximum acceleration, m/s^2",
+          field="max_acceleration", float_range=rng["max_acceleration"]),
+        P("sample_period", d.sample_period_s, "trajectory sample period, seconds",
+          field="sample_period_s", float_range=rng["sample_period_s"]),
         P("max_planning_time", d.time_limit_s,
           "a plan taking longer ends with status 'timeout', seconds (> 0)",
           field="time_limit_s", float_range=(0.0, 3600.0)),

@@ -53,7 +53,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from nav_msgs.srv import GetPlan
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.exceptions import ParameterException
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
@@ -74,6 +74,10 @@ from biastar_ms_ros.ros.qos import DIAGNOSTICS_DEPTH, LATCHED_QOS, ODOM_QOS, POS
 from biastar_ms_ros.ros.request_worker import PlanRequest, RequestWorker
 
 _OK, _WARN, _ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+
+#: Executor threads of the planner's entry points: at least one per callback group that may
+#: run at once (default: parameters and lifecycle; map; poses and goals; plan_path).
+EXECUTOR_THREADS = 4
 
 #: Times a request is planned again when the map or the parameters change while it runs.
 MAX_REPLANS = 3
@@ -181,7 +185,11 @@ class PlannerWiring:
         p = self._str
         map_group = MutuallyExclusiveCallbackGroup()
         pose_group = MutuallyExclusiveCallbackGroup()
-        service_group = ReentrantCallbackGroup()
+        # plan_path waits for its result in the callback: one call at a time (its own
+        # mutually exclusive group), so waiting calls hold one executor thread, never all of
+        # them; with EXECUTOR_THREADS >= the number of groups, parameters (the node's default
+        # group), maps and poses always find a thread. Further calls queue in DDS.
+        service_group = MutuallyExclusiveCallbackGroup()
         subs = [
             node.create_subscription(OccupancyGrid, p("map_topic"), self._on_map, LATCHED_QOS,
                                      callback_group=map_group),
@@ -412,9 +420,20 @@ class PlannerWiring:
                 return response
             if req.smoothed_path is not None:
                 response.plan = req.smoothed_path
+            elif req.superseded_by is not None:
+                self._report_superseded_call(req)
         except Exception as exc:
             self.node.get_logger().error(f"plan_path failed: {type(exc).__name__}: {exc}")
         return response
+
+    def _report_superseded_call(self, req: PlanRequest) -> None:
+        """A plan_path call whose request was superseded (by a goal, or cancelled by a
+        deactivation) returns an empty path: say so apart from a failure."""
+        msg = (f"plan_path request {req.id} superseded by request {req.superseded_by}: "
+               "returning an empty path (the newer request's plan is published)")
+        self.node.get_logger().warning(msg)
+        self.diagnose("plan_path", _WARN, "superseded", msg,
+                      dict(request_id=req.id, superseded_by=req.superseded_by))
 
     # ================================================================ worker
     def _report_dropped(self, req: PlanRequest, by_id: int) -> None:
@@ -652,6 +671,11 @@ class PlannerNode(Node):
         super().destroy_node()
 
 
+def make_executor() -> MultiThreadedExecutor:
+    """The entry points' executor (:data:`EXECUTOR_THREADS` threads)."""
+    return MultiThreadedExecutor(num_threads=EXECUTOR_THREADS)
+
+
 def main(args: list[str] | None = None) -> int:
     """``ros2 run biastar_ms_ros planner [--ros-args ...]``."""
     argv = sys.argv if args is None else list(args)
@@ -659,7 +683,7 @@ def main(args: list[str] | None = None) -> int:
         prog="planner", description="BiA*-MS global planner node. Parameters: see "
         "config/planner.yaml; e.g. --ros-args --params-file config/planner.yaml "
         "-p robot_radius:=0.2").parse_args(remove_ros_args(args=argv)[1:])
-    return run_node(argv, PlannerNode, MultiThreadedExecutor, "planner",
+    return run_node(argv, PlannerNode, make_executor, "planner",
                     (ValueError, ParameterException), switch_interval_s=GIL_SWITCH_INTERVAL_S)
 
 
