@@ -77,6 +77,7 @@ def bench_line_of_sight(blocked: np.ndarray, rng: np.random.Generator, calls: in
         print(f"{f'{lo}-{hi}':>10} {f} {bl} {100 * res.mean():6.1f}%")
     a = tuple(int(v) for v in free[rng.integers(len(free))])
     targets = free[rng.integers(len(free), size=1000)]
+    visible_from(blocked, a, targets[:2])  # compiled code loaded before timing
     t0 = time.perf_counter()
     vis = visible_from(blocked, a, targets)
     dt = time.perf_counter() - t0
