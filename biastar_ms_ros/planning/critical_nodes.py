@@ -18,8 +18,8 @@ Critical node methods (``critical_nodes(..., method=...)``)
                   nodes are tested, visibility is not monotone along a path).
 ``fixed_point``   ``farthest`` forward, then backward over the reversed result, repeated until no
                   node can be dropped.
-``theta``         Any-angle string pulling (:func:`.string_pulling.theta_pull`): ``farthest`` first, then nodes may
-                  move OFF the raw path (to other free cell centres) while every segment stays
+``theta``         Any-angle string pulling (:func:`.string_pulling.theta_pull`): ``farthest``
+                  first, then nodes may move OFF the raw path (to other free cell centres) while every segment stays
                   line-of-sight free: dropping nodes whose neighbours see each other, corner cutting
                   (replace a node B by two points on its neighbouring segments), sliding a node to
                   a neighbouring cell, and flipping a node to the other side of a small obstacle,
@@ -29,12 +29,19 @@ Critical node methods (``critical_nodes(..., method=...)``)
 Every segment of every method's output is line-of-sight free on ``blocked`` provided each raw step
 of the input path is (true for any legal 8-connected path on the same grid). If some raw step is not
 free (illegal input), the methods keep that raw step rather than invent a new one.
+
+With a cost grid (``cost=``, per-cell multipliers m >= 1, e.g. a Nav2 costmap), a shortcut also
+needs a weighted length (:func:`.visibility.weighted_length`) not above that of the path part it
+replaces, so no method makes the path weighted-longer.
+
+The passes are compiled kernels (numba) that resume from a small state array: they return to
+Python to poll ``should_stop`` after a bounded amount of work (:data:`WORK_BUDGET`), and their
+memory is linear in the path length. :func:`critical_nodes` validates every input first.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
