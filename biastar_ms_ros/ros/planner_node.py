@@ -53,7 +53,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from nav_msgs.srv import GetPlan
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.exceptions import ParameterException
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
@@ -75,8 +75,15 @@ from biastar_ms_ros.ros.request_worker import PlanRequest, RequestWorker
 
 _OK, _WARN, _ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
+#: Executor threads of the planner's entry points: at least one per callback group that may
+#: run at once (default: parameters and lifecycle; map; poses and goals; plan_path).
+EXECUTOR_THREADS = 4
+
 #: Times a request is planned again when the map or the parameters change while it runs.
 MAX_REPLANS = 3
+#: The fixed output topics (relative names; latched): what RViz shows (rviz/biastar.rviz).
+OUTPUT_TOPICS = {"raw": "plan/raw", "critical": "plan/critical", "smoothed": "plan/smoothed",
+                 "trajectory": "plan/trajectory", "markers": "plan/markers"}
 
 
 def checked_config(node: Node) -> PlannerConfig:
@@ -165,11 +172,12 @@ class PlannerWiring:
         node = self.node
         make_publisher = make_publisher or node.create_publisher
         destroy_publisher = destroy_publisher or node.destroy_publisher
-        self._pub_raw = make_publisher(Path, "plan/raw", LATCHED_QOS)
-        self._pub_critical = make_publisher(Path, "plan/critical", LATCHED_QOS)
-        self._pub_smoothed = make_publisher(Path, "plan/smoothed", LATCHED_QOS)
-        self._pub_traj = make_publisher(MultiDOFJointTrajectory, "plan/trajectory", LATCHED_QOS)
-        self._pub_markers = make_publisher(MarkerArray, "plan/markers", LATCHED_QOS)
+        out = OUTPUT_TOPICS
+        self._pub_raw = make_publisher(Path, out["raw"], LATCHED_QOS)
+        self._pub_critical = make_publisher(Path, out["critical"], LATCHED_QOS)
+        self._pub_smoothed = make_publisher(Path, out["smoothed"], LATCHED_QOS)
+        self._pub_traj = make_publisher(MultiDOFJointTrajectory, out["trajectory"], LATCHED_QOS)
+        self._pub_markers = make_publisher(MarkerArray, out["markers"], LATCHED_QOS)
         pubs = [self._pub_raw, self._pub_critical, self._pub_smoothed, self._pub_traj,
                 self._pub_markers]
 
@@ -177,7 +185,11 @@ class PlannerWiring:
         p = self._str
         map_group = MutuallyExclusiveCallbackGroup()
         pose_group = MutuallyExclusiveCallbackGroup()
-        service_group = ReentrantCallbackGroup()
+        # plan_path waits for its result in the callback: one call at a time (its own
+        # mutually exclusive group), so waiting calls hold one executor thread, never all of
+        # them; with EXECUTOR_THREADS >= the number of groups, parameters (the node's default
+        # group), maps and poses always find a thread. Further calls queue in DDS.
+        service_group = MutuallyExclusiveCallbackGroup()
         subs = [
             node.create_subscription(OccupancyGrid, p("map_topic"), self._on_map, LATCHED_QOS,
                                      callback_group=map_group),
@@ -368,7 +380,19 @@ class PlannerWiring:
             self._report(PlanRequest(id=rid, source=source, start=(math.nan,) * 3,
                                      goal=(math.nan,) * 3, tolerance_m=0.0), result)
             return None
-        return PlanRequest(id=rid, source=source, start=start, goal=goal, tolerance_m=tol)
+        req = PlanRequest(id=rid, source=source, start=start, goal=goal, tolerance_m=tol)
+        # A goal (or start) outside the map or in an obstacle is decided now, before it is
+        # queued, so under load it ends with its own status, not 'cancelled' by the next goal.
+        with self._lock:
+            grid, planner = self._grid, self._planner
+        verdict = planner.check_endpoints(grid, start, goal, tol) if planner is not None \
+            else None
+        if verdict is not None:
+            status, message = verdict
+            self._report(req, PlanResult(status=status, message=message + " (on arrival)",
+                                         algorithm=self._config.algorithm))
+            return None
+        return req
 
     def _on_goal(self, msg: PoseStamped) -> None:
         req = self._prepare_request("goal_pose", msg.header, msg.pose)
@@ -396,9 +420,20 @@ class PlannerWiring:
                 return response
             if req.smoothed_path is not None:
                 response.plan = req.smoothed_path
+            elif req.superseded_by is not None:
+                self._report_superseded_call(req)
         except Exception as exc:
             self.node.get_logger().error(f"plan_path failed: {type(exc).__name__}: {exc}")
         return response
+
+    def _report_superseded_call(self, req: PlanRequest) -> None:
+        """A plan_path call whose request was superseded (by a goal, or cancelled by a
+        deactivation) returns an empty path: say so apart from a failure."""
+        msg = (f"plan_path request {req.id} superseded by request {req.superseded_by}: "
+               "returning an empty path (the newer request's plan is published)")
+        self.node.get_logger().warning(msg)
+        self.diagnose("plan_path", _WARN, "superseded", msg,
+                      dict(request_id=req.id, superseded_by=req.superseded_by))
 
     # ================================================================ worker
     def _report_dropped(self, req: PlanRequest, by_id: int) -> None:
@@ -460,12 +495,12 @@ class PlannerWiring:
 
     # ================================================================ outputs
     def _smoothed_message(self, result: PlanResult) -> Path:
-        """``plan/smoothed``, stamped now; pose ``i`` is stamped ``now + t[i]``."""
+        """``plan/smoothed``, stamped now; pose ``i`` (the path by arc length) is stamped
+        ``now + t[i]``, when the trajectory passes it."""
         stamp = self.node.get_clock().now().to_msg()
-        traj = result.trajectory
         times = None
-        if traj is not None and len(traj.t) == len(result.smoothed) and len(traj.t):
-            times = np.asarray(traj.t, float) - float(traj.t[0])
+        if len(result.smoothed_times_s) == len(result.smoothed) and len(result.smoothed):
+            times = result.smoothed_times_s - float(result.smoothed_times_s[0])
         return conv.make_path(result.smoothed, self.map_frame(), stamp, times_s=times)
 
     def _publish_companions(self, req: PlanRequest, result: PlanResult, grid: GridMap,
@@ -636,6 +671,11 @@ class PlannerNode(Node):
         super().destroy_node()
 
 
+def make_executor() -> MultiThreadedExecutor:
+    """The entry points' executor (:data:`EXECUTOR_THREADS` threads)."""
+    return MultiThreadedExecutor(num_threads=EXECUTOR_THREADS)
+
+
 def main(args: list[str] | None = None) -> int:
     """``ros2 run biastar_ms_ros planner [--ros-args ...]``."""
     argv = sys.argv if args is None else list(args)
@@ -643,7 +683,7 @@ def main(args: list[str] | None = None) -> int:
         prog="planner", description="BiA*-MS global planner node. Parameters: see "
         "config/planner.yaml; e.g. --ros-args --params-file config/planner.yaml "
         "-p robot_radius:=0.2").parse_args(remove_ros_args(args=argv)[1:])
-    return run_node(argv, PlannerNode, MultiThreadedExecutor, "planner",
+    return run_node(argv, PlannerNode, make_executor, "planner",
                     (ValueError, ParameterException), switch_interval_s=GIL_SWITCH_INTERVAL_S)
 
 
