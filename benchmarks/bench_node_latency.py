@@ -9,7 +9,14 @@ on ``initialpose`` and the goal on ``goal_pose`` and times the arrival of
 ``plan/smoothed``. Prints median / p90 / max latency, the planner's own time
 (from ``/diagnostics``) and the node overhead. Target: median < 100 ms.
 
+``--synthetic N --resolution R`` uses a seeded N x N map instead (rectangular obstacles,
+about 10 % of the cells; issue 12: 1500 x 1500 at 3 cm, p90 <= 60 ms). The resident set
+size of this process (planner node + benchmark node) is printed after the map was
+accepted and at the end (issue 12: <= 400 MiB on a 4000 x 4000 map).
+
     python benchmarks/bench_node_latency.py [--goals 50] [--seed 0] [--map PATH]
+    python benchmarks/bench_node_latency.py --synthetic 1500 --resolution 0.03 --goals 50
+    python benchmarks/bench_node_latency.py --synthetic 4000 --resolution 0.05 --goals 10
 """
 from __future__ import annotations
 
@@ -39,7 +46,7 @@ from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
-from biastar_ms_ros.planning.grid import inflate, sample_free_pairs  # noqa: E402
+from biastar_ms_ros.planning.grid import GridMap, inflate, sample_free_pairs  # noqa: E402
 from biastar_ms_ros.planning.map_io import load_map_server_yaml  # noqa: E402
 from biastar_ms_ros.ros import conversions as conv  # noqa: E402
 from biastar_ms_ros.ros.entry import set_switch_interval  # noqa: E402
@@ -47,6 +54,28 @@ from biastar_ms_ros.ros.planner_node import PlannerNode  # noqa: E402
 from biastar_ms_ros.ros.qos import LATCHED_QOS, POSE_QOS  # noqa: E402
 
 DEFAULT_MAP = REPO.parent / "shared" / "maps" / "ros" / "tb3_sandbox.yaml"
+
+
+def synthetic_map(size: int, resolution: float, seed: int) -> GridMap:
+    """A seeded size x size map: a border wall and random axis-aligned boxes (1-4 % of the
+    side each) until about 10 % of the cells are obstacles."""
+    rng = np.random.default_rng(seed)
+    data = np.zeros((size, size), np.int8)
+    data[0, :] = data[-1, :] = data[:, 0] = data[:, -1] = 100
+    target = 0.10 * size * size
+    while (data == 100).sum() < target:
+        h, w = rng.integers(max(2, size // 100), max(3, size // 25), size=2)
+        r, c = rng.integers(1, size - h - 1), rng.integers(1, size - w - 1)
+        data[r:r + h, c:c + w] = 100
+    return GridMap(width=size, height=size, resolution=resolution, data=data)
+
+
+def rss_mib() -> float:
+    """Resident set size of this process (``VmRSS``), MiB."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+    return float("nan")
 
 
 def sample_pairs(grid, radius_m: float, n: int, seed: int, min_distance_m: float):
@@ -102,11 +131,19 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--min-distance", type=float, default=1.0, help="metres between start/goal")
     ap.add_argument("--algorithm", default="optimized")
+    ap.add_argument("--synthetic", type=int, default=0, metavar="N",
+                    help="a seeded N x N map instead of --map")
+    ap.add_argument("--resolution", type=float, default=0.03, help="of --synthetic, m")
     args = ap.parse_args(argv)
-    if not Path(args.map).is_file():
+    if args.synthetic:
+        grid = synthetic_map(args.synthetic, args.resolution, args.seed)
+        map_name = f"synthetic {args.synthetic} x {args.synthetic} (seed {args.seed})"
+    elif not Path(args.map).is_file():
         print(f"map not found: {args.map}")
         return 2
-    grid = load_map_server_yaml(args.map)
+    else:
+        grid = load_map_server_yaml(args.map)
+        map_name = Path(args.map).name
     pairs = sample_pairs(grid, args.radius, args.goals + args.warmup, args.seed,
                          args.min_distance)
 
@@ -133,15 +170,22 @@ def main(argv=None) -> int:
             print("planner not discovered")
             return 1
         bench.map_pub.publish(conv.grid_map_to_occupancy_grid(grid))
-        if not bench.wait(lambda: any(d["_name"].endswith(": map") for d in bench.diags), 10.0):
+        if not bench.wait(lambda: any(d["_name"].endswith(": map") for d in bench.diags), 120.0):
             print("map not accepted")
             return 1
+        rss_map = rss_mib()
         for i, (start, goal) in enumerate(pairs):
             msg = PoseWithCovarianceStamped()
             msg.header.frame_id = "map"
             msg.pose.pose = conv.xyyaw_to_pose(*start)
             bench.init_pub.publish(msg)
-            time.sleep(0.05)  # start and goal are separate topics; let the start land first
+            # Start and goal are separate topics: wait until the planner uses this start.
+            def start_taken(want=start) -> bool:
+                got = planner.current_start()[0]
+                return got is not None and all(abs(a - b) < 1e-6 for a, b in zip(got, want))
+            if not bench.wait(start_taken, 5.0):
+                print(f"goal {i}: start not taken")
+                continue
             with bench.lock:
                 n_paths, n_diags = len(bench.smoothed), len(bench.diags)
             g = PoseStamped()
@@ -180,7 +224,8 @@ def main(argv=None) -> int:
 
     lat = np.array(latencies)
     pm = np.array(plan_ms)
-    print(f"node latency on {Path(args.map).name} ({grid.width}x{grid.height}, "
+    rss_end = rss_mib()
+    print(f"node latency on {map_name} ({grid.width}x{grid.height}, "
           f"{grid.resolution} m), radius {args.radius} m, algorithm {args.algorithm}, "
           f"seed {args.seed}: {len(lat)}/{args.goals} goals ok {statuses}")
     if len(lat):
@@ -196,6 +241,8 @@ def main(argv=None) -> int:
         print("  stage medians ms: " + ", ".join(f"{k} {np.nanmedian(v):.1f}"
                                                  for k, v in stages.items()))
         print(f"  target median < 100 ms: {'met' if np.median(lat) < 100 else 'NOT met'}")
+    print(f"  VmRSS of this process (planner + bench node): {rss_map:.0f} MiB after the map was "
+          f"accepted, {rss_end:.0f} MiB at the end")
     return 0 if len(lat) == args.goals else 1
 
 
