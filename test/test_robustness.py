@@ -105,6 +105,22 @@ class Rig:
         assert_path_ok(self.h.got["smoothed"][-1], self.start, self.goal, grid)
 
 
+def hold_first_plan(monkeypatch, timeout_s: float) -> tuple[threading.Event, threading.Event]:
+    """Make the node's first plan wait (up to ``timeout_s``) until ``release`` is set; it
+    sets ``entered`` when it starts. Stands in for a long search, deterministically."""
+    entered, release = threading.Event(), threading.Event()
+    real_plan = Planner.plan
+
+    def held_first_plan(self, grid, *args, **kwargs):
+        if not entered.is_set():
+            entered.set()
+            release.wait(timeout_s)
+        return real_plan(self, grid, *args, **kwargs)
+
+    monkeypatch.setattr(Planner, "plan", held_first_plan)
+    return entered, release
+
+
 @pytest.fixture
 def rig(setup):  # noqa: F811
     """Planner (radius 0.1 m) with the room map and a start already received."""
@@ -408,16 +424,7 @@ def test_bad_plan_path_request(rig, start, tolerance, text):
 def test_map_replaced_while_a_plan_runs(rig, monkeypatch):
     """A plan that started on map A finishes after map B arrived: the result computed on A
     is not published; the request is planned again on B and that plan is published."""
-    entered, release = threading.Event(), threading.Event()
-    real_plan = Planner.plan
-
-    def slow_first_plan(self, grid, *args, **kwargs):
-        if not entered.is_set():
-            entered.set()
-            release.wait(5.0)  # stands in for a long search
-        return real_plan(self, grid, *args, **kwargs)
-
-    monkeypatch.setattr(Planner, "plan", slow_first_plan)
+    entered, release = hold_first_plan(monkeypatch, 5.0)
     n = rig.h.send_goal(*rig.goal)
     assert rig.h.spin(entered.is_set)
     # Map B: the gap of the inner wall moves from the top (rows >= 22) to the bottom.
@@ -447,16 +454,7 @@ def test_map_replaced_while_a_plan_runs(rig, monkeypatch):
 
 
 def test_same_map_republished_while_a_plan_runs_does_not_replan(rig, monkeypatch):
-    entered, release = threading.Event(), threading.Event()
-    real_plan = Planner.plan
-
-    def slow_first_plan(self, grid, *args, **kwargs):
-        if not entered.is_set():
-            entered.set()
-            release.wait(5.0)
-        return real_plan(self, grid, *args, **kwargs)
-
-    monkeypatch.setattr(Planner, "plan", slow_first_plan)
+    entered, release = hold_first_plan(monkeypatch, 5.0)
     n = rig.h.send_goal(*rig.goal)
     assert rig.h.spin(entered.is_set)
     rig.h.send_map(rig.grid)  # a periodic map server: same content, new message
@@ -561,16 +559,7 @@ def test_bad_goal_under_load_is_rejected_on_arrival(rig, monkeypatch):
     """While a plan runs, a goal outside the map and one in a wall end goal_outside_map /
     goal_occupied at once (checked in the callback, before queueing), with their own log
     lines, and do not cancel the running plan."""
-    entered, release = threading.Event(), threading.Event()
-    real_plan = Planner.plan
-
-    def held_first_plan(self, grid, *args, **kwargs):
-        if not entered.is_set():
-            entered.set()
-            release.wait(10.0)
-        return real_plan(self, grid, *args, **kwargs)
-
-    monkeypatch.setattr(Planner, "plan", held_first_plan)
+    entered, release = hold_first_plan(monkeypatch, 10.0)
     n = rig.h.send_goal(*rig.goal)
     assert rig.h.spin(entered.is_set)
     d = rig.post_goal(5.0, 5.0)  # arrives while the first plan is held
@@ -602,16 +591,7 @@ def test_concurrent_plan_path_calls_do_not_starve_the_executor(rig, monkeypatch)
     timing). Afterwards every GetPlan call gets its own plan."""
     from rcl_interfaces.srv import SetParameters
 
-    entered, release = threading.Event(), threading.Event()
-    real_plan = Planner.plan
-
-    def held_first_plan(self, grid, *args, **kwargs):
-        if not entered.is_set():
-            entered.set()
-            release.wait(20.0)
-        return real_plan(self, grid, *args, **kwargs)
-
-    monkeypatch.setattr(Planner, "plan", held_first_plan)
+    entered, release = hold_first_plan(monkeypatch, 20.0)
     h = rig.h
     events: list[str] = []
     n = h.send_goal(*rig.goal)
@@ -642,16 +622,7 @@ def test_concurrent_plan_path_calls_do_not_starve_the_executor(rig, monkeypatch)
 def test_superseded_plan_path_call_is_logged_and_diagnosed(rig, monkeypatch):
     """A plan_path call superseded by a newer goal returns an empty path; the node says
     'superseded' (log line + plan_path diagnostics), not a failure."""
-    entered, release = threading.Event(), threading.Event()
-    real_plan = Planner.plan
-
-    def held_first_plan(self, grid, *args, **kwargs):
-        if not entered.is_set():
-            entered.set()
-            release.wait(10.0)
-        return real_plan(self, grid, *args, **kwargs)
-
-    monkeypatch.setattr(Planner, "plan", held_first_plan)
+    entered, release = hold_first_plan(monkeypatch, 10.0)
     fut = rig.h.client.call_async(_get_plan_request(rig.start, rig.goal))
     assert rig.h.spin(entered.is_set)
     rig.h.send_goal(*rig.goal)  # supersedes the call

@@ -38,17 +38,16 @@ from rclpy.exceptions import ParameterException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.utilities import remove_ros_args
 
-from biastar_ms_ros.planning.grid import GridMap
-from biastar_ms_ros.planning.planner import PlannerConfig
 from biastar_ms_ros.ros.entry import GIL_SWITCH_INTERVAL_S, run_node
 from biastar_ms_ros.ros.parameters import declare_parameters
-from biastar_ms_ros.ros.planner_node import PlannerWiring, checked_config, make_executor
+from biastar_ms_ros.ros.planner_node import (PlannerAccessors, PlannerWiring, checked_config,
+                                             make_executor)
 
 _SUCCESS, _FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 _OK, _ERROR = DiagnosticStatus.OK, DiagnosticStatus.ERROR
 
 
-class ManagedPlannerNode(LifecycleNode):
+class ManagedPlannerNode(PlannerAccessors, LifecycleNode):
     """The planner as a managed node; see the module docstring for the transitions."""
 
     def __init__(self, node_name: str = "planner", **kwargs: Any) -> None:
@@ -59,31 +58,10 @@ class ManagedPlannerNode(LifecycleNode):
         svc.callback = self._guard_change_state(svc.callback)
         self.get_logger().info("BiA*-MS managed planner created (unconfigured)")
 
-    # ------------------------------------------------------------ accessors
-    @property
-    def grid(self) -> GridMap | None:
-        """The map requests are planned on (None before the first valid map)."""
-        return self.wiring.grid
-
-    @property
-    def config(self) -> PlannerConfig:
-        """The planner configuration of the last successful ``configure``."""
-        return self.wiring.config
-
     @property
     def state(self) -> str:
         """The lifecycle state label (``unconfigured``, ``inactive``, ``active``, ...)."""
         return self._state_machine.current_state[1]
-
-    def current_start(self) -> tuple[tuple[float, float, float] | None, str]:
-        """The start the next plan would use and where it came from."""
-        return self.wiring.current_start()
-
-    def map_frame(self) -> str:
-        return self.wiring.map_frame()
-
-    def worker_alive(self) -> bool:
-        return self.wiring.worker.is_alive()
 
     # ------------------------------------------------------------ transitions
     def _lifecycle(self, transition: str, level: bytes, status: str, message: str) -> None:

@@ -626,7 +626,36 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-class PlannerNode(Node):
+class PlannerAccessors:
+    """What benchmarks, the demo and tests read from either planner node (``self.wiring``
+    is the node's :class:`PlannerWiring`)."""
+
+    wiring: PlannerWiring
+
+    @property
+    def grid(self) -> GridMap | None:
+        """The map requests are planned on (None before the first valid map)."""
+        return self.wiring.grid
+
+    @property
+    def config(self) -> PlannerConfig:
+        """The planner configuration in use (the last one the parameters set)."""
+        return self.wiring.config
+
+    def current_start(self) -> tuple[tuple[float, float, float] | None, str]:
+        """The start the next plan would use and where it came from."""
+        return self.wiring.current_start()
+
+    def map_frame(self) -> str:
+        """The frame everything must be in."""
+        return self.wiring.map_frame()
+
+    def worker_alive(self) -> bool:
+        """Whether the planning thread runs."""
+        return self.wiring.worker.is_alive()
+
+
+class PlannerNode(PlannerAccessors, Node):
     """BiA*-MS global planner: map + start + goal in, paths, trajectory, markers out.
 
     Plans from construction on (see :class:`~.managed_planner.ManagedPlannerNode` for
@@ -642,29 +671,6 @@ class PlannerNode(Node):
         self.wiring.create_interfaces()
         self.wiring.active, self.wiring.state_label = True, "active"
         self.get_logger().info(self.wiring.ready_message())
-
-    # Public accessors (benchmarks, the demo and tests read these).
-    @property
-    def grid(self) -> GridMap | None:
-        """The map requests are planned on (None before the first valid map)."""
-        return self.wiring.grid
-
-    @property
-    def config(self) -> PlannerConfig:
-        """The planner configuration the parameters set now."""
-        return self.wiring.config
-
-    def current_start(self) -> tuple[tuple[float, float, float] | None, str]:
-        """The start the next plan would use and where it came from."""
-        return self.wiring.current_start()
-
-    def map_frame(self) -> str:
-        """The frame everything must be in."""
-        return self.wiring.map_frame()
-
-    def worker_alive(self) -> bool:
-        """Whether the planning thread runs."""
-        return self.wiring.worker.is_alive()
 
     def destroy_node(self) -> None:
         self.wiring.shutdown()
