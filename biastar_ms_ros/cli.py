@@ -3,6 +3,7 @@
     biastar-plan MAP --start X Y --goal X Y [--algorithm astar|bidirectional|optimized|balanced]
                  [--robot-radius M] [--tolerance M] [--smoother minimum_snap|bezier|none]
                  [--max-velocity V] [--max-acceleration A] [--png FILE] [--json]
+                 [--max-map-cells N]
     biastar-plan MAP --scen FILE [--first N] [--algorithm ...] --json
 
 MAP is a map_server YAML (coordinates in metres in the map frame) or a Moving AI
