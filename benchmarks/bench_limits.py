@@ -29,6 +29,9 @@ The process's wall time (with imports and map building) is printed too.
 * ``max_velocity_1e-4``: ``max_velocity = 1e-4``, limit 1 s (issue: ok after 10 s).
 * ``max_acceleration_1e-9``: ``max_acceleration = 1e-9``, limit 30 s (issue: still running
   after 60 s at 6 GB).
+* ``slowest_allowed``: the smallest velocity, acceleration and sample period the planner
+  accepts (1e-3 each; the three cases above are outside its ranges now), limit 5 s: a
+  4 m path of about an hour, ~3.6e6 samples.
 * ``map_8000x8000``: the first plan on an 8000 x 8000 map with a border wall and 400 square
   obstacles, radius 0.2 m, a 4 m path, limit 5 s (issue: 16.6 s, 3.6 GB, 14.5 s of it a
   full-map distance transform for ``min_clearance_m``).
@@ -141,6 +144,8 @@ CASES: dict[str, tuple[float, Callable[[], dict]]] = {
     "max_velocity_1e-6": (30.0, lambda: tb3(max_velocity=1e-6)),
     "max_velocity_1e-4": (1.0, lambda: tb3(max_velocity=1e-4)),
     "max_acceleration_1e-9": (30.0, lambda: tb3(max_acceleration=1e-9)),
+    "slowest_allowed": (5.0, lambda: tb3(max_velocity=1e-3, max_acceleration=1e-3,
+                                         sample_period_s=1e-3)),
     "map_8000x8000": (5.0, map_8000),
     "landmarks_64": (5.0, landmarks_64),
 }

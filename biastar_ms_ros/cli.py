@@ -31,8 +31,8 @@ import numpy as np
 from .planning import map_io
 from .planning.grid import GridMap
 from .planning.planner import (ALGORITHMS, CRITICAL_METHODS, HEURISTIC_TARGETS, HEURISTICS,
-                               SMOOTHERS, STOP_RULES, PlanResult, Planner, PlannerConfig,
-                               result_to_dict)
+                               SMOOTHERS, SMOOTHING_RANGES, STOP_RULES, PlanResult, Planner,
+                               PlannerConfig, result_to_dict)
 
 
 class CliError(Exception):
@@ -82,11 +82,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 #: Ranges of the numeric options (argparse reads them as floats; these keep them out of the
-#: values that overflow downstream: --weight 1e300, --max-velocity 1e300).
+#: values that overflow downstream: --weight 1e300, --max-velocity 1e300). The smoothing
+#: options take the planner's own ranges (``planner.SMOOTHING_RANGES``).
 OPTION_RANGES: dict[str, tuple[float, float]] = {
     "weight": (1.0, 1e6), "tolerance": (0.0, 1e9), "robot_radius": (0.0, 1e3),
-    "max_velocity": (1e-9, 1e3), "max_acceleration": (1e-9, 1e4),
-    "sample_period": (1e-9, 1e3), "time_limit": (1e-9, 1e6),
+    "time_limit": (1e-9, 1e6),
+    "max_velocity": SMOOTHING_RANGES["max_velocity"],
+    "max_acceleration": SMOOTHING_RANGES["max_acceleration"],
+    "sample_period": SMOOTHING_RANGES["sample_period_s"],
 }
 
 

@@ -232,7 +232,7 @@ BAD_ARGUMENTS = [
     (["--start", "0", "2", "--goal", "1", "1", "--weight", "1e300"],
      "--weight must be a number in [1, 1e+06], got 1e+300"),
     (["--start", "0", "2", "--goal", "1", "1", "--max-velocity", "1e300"],
-     "--max-velocity must be a number in [1e-09, 1000], got 1e+300"),
+     "--max-velocity must be a number in [0.001, 100], got 1e+300"),
     (["--start", "0", "2", "--goal", "1", "1", "--max-acceleration", "nan"],
      "--max-acceleration must be a number in"),
     (["--start", "0", "2", "--goal", "1", "1", "--time-limit", "-1"], "--time-limit must be"),
