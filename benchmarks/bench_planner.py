@@ -159,6 +159,24 @@ def landmark_target() -> None:
           f"(target <= 0.5 s); whole prepare (inflation + search grid + landmarks) {prep:.3f} s")
 
 
+def far_pairs(inflated, count: int, min_distance_m: float, seed: int = 0) -> list:
+    """``count`` seeded (start, goal) poses on free cells of one component, at least
+    ``min_distance_m`` apart, by rejection sampling (grid.sample_free_pairs lists every free
+    cell first: a 200 MB temporary on a 4000 x 4000 map, which would dominate the peak)."""
+    rng = np.random.default_rng(seed)
+    h, w = inflated.blocked.shape
+    out = []
+    while len(out) < count:
+        a, b = rng.integers(0, (h, w), size=(2, 2))
+        la, lb = inflated.labels[tuple(a)], inflated.labels[tuple(b)]
+        if la == 0 or la != lb:
+            continue
+        pa, pb = inflated.grid.cell_to_world(*a), inflated.grid.cell_to_world(*b)
+        if np.hypot(pa[0] - pb[0], pa[1] - pb[1]) >= min_distance_m:
+            out.append(((*pa, 0.0), (*pb, 0.0)))
+    return out
+
+
 def rss_child(n: int) -> None:
     """Build a planner on an n x n office map, plan across it, print VmHWM (MiB)."""
     def hwm() -> float:
@@ -174,7 +192,7 @@ def rss_child(n: int) -> None:
     planner = Planner(PlannerConfig(robot_radius_m=0.2, max_velocity=0.5, max_acceleration=0.5))
     inflated = planner.prepare(grid)
     after_prepare = hwm()
-    pairs = sample_free_pairs(inflated, 3, 0, 0.6 * n * grid.resolution)
+    pairs = far_pairs(inflated, 3, 0.6 * n * grid.resolution)
     statuses = []
     for start, goal in pairs:
         statuses.append(planner.plan(grid, start, goal).status)

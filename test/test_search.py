@@ -289,7 +289,7 @@ def test_buffers_are_reset_between_searches() -> None:
             r = search(sg, a, b, algorithm=algorithm,
                        cancel=lambda: bool(polls.append(1)) or len(polls) > 1)
             assert r.status in ("cancelled", "ok", "no_path")
-    assert sg._pool and all(np.isinf(ws.g).all() for ws in sg._pool)
+    assert sg._pool and all(not ws.g.any() for ws in sg._pool)
 
 
 def test_concurrent_searches_on_one_grid() -> None:
@@ -411,7 +411,7 @@ def test_timeout_and_cancel() -> None:
     assert res.status == "cancelled" and res.expanded == 1024
     assert res.expanded_forward == res.expanded_backward == 512
     # the pooled g buffers were reset although the searches stopped half-way
-    assert all(np.isinf(ws.g).all() for ws in sg._pool)
+    assert all(not ws.g.any() for ws in sg._pool)
     # A generous limit does not interfere.
     assert search(sg, (0, 0), (299, 299), algorithm="astar", time_limit_s=60.0).status == "ok"
 
@@ -628,6 +628,6 @@ def test_landmark_setup_honours_the_time_limit_and_cancel() -> None:
     assert res.status == "timeout" and "landmark set-up" in res.message
     res = search(sg, (0, 0), (599, 599), landmarks=8, cancel=lambda: True)
     assert res.status == "cancelled" and "landmark set-up" in res.message
-    assert all(np.isinf(ws.g).all() for ws in sg._pool)  # buffers reset after the interruption
+    assert all(not ws.g.any() for ws in sg._pool)  # buffers reset after the interruption
     res = search(sg, (0, 0), (599, 599), algorithm="astar", heuristic="none", landmarks=2)
     assert res.status == "ok" and res.length_cells == pytest.approx(599 * SQRT2)

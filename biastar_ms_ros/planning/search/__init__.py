@@ -17,12 +17,14 @@ wrappers validate every array and index before a kernel runs):
   per-cell cost (multipliers m >= 1) makes a move u -> v cost ``step * (m[u] + m[v]) / 2``.
 * Per-search state is flat, one :class:`~.search_grid.Workspace` per direction (pooled per
   SearchGrid and reset after each search in O(nodes touched), no per-query whole-map
-  allocation but the result's ``expanded_mask``): ``g[v]`` is the cost-so-far in cells, +inf
-  = not reached, NEGATED when v is closed, so "closed" needs no separate array and a closed
-  node never passes the relaxation test ``g(u) + cost < g[v]`` (a search root starts at
-  g = 5e-324, not 0, so that its negation is negative too; 5e-324 + cost == cost).  Closed
-  nodes are recorded in expansion order (for the mask and the reset).
-* The open list is an array binary heap (:mod:`.heap`) with lazy deletion, ordered by
+  allocation but the result's ``expanded_mask``): ``g[v]`` is the cost-so-far in cells, 0 =
+  not reached (a new buffer is zero pages: only the pages a search touches take memory),
+  NEGATED when v is closed, so "closed" needs no separate array and a closed node never
+  passes the relaxation test ``g[v] == 0 or g(u) + cost < g[v]`` (a search root starts at
+  g = 5e-324, not 0, so that it reads as reached and its negation is negative too;
+  5e-324 + cost == cost).  Closed nodes are recorded in expansion order (for the mask and
+  the reset).
+* The open list is an array 4-ary heap (:mod:`.heap`) with lazy deletion, ordered by
   (key, flat index).  Keys are quantised, ``floor(key * 2^32)`` (in key units: cells for the
   linear keys, log-cells for the exponential ones), except on the hot path: unidirectional
   A* with a linear key and the Euclidean heuristic (plain and weighted A*) keeps the exact
@@ -406,7 +408,7 @@ def _walk(sg: SearchGrid, ws: Workspace, node: int, root: int) -> tuple[np.ndarr
     """int64 flat indices from ``node`` back to ``root`` over ``ws``'s closed nodes, and the
     number of diagonal steps among them."""
     out = np.empty(ws.nc + 2, dtype=np.int64)
-    if not (0 <= node < sg.size and 0 <= root < sg.size and ws.g[node] != _INF):
+    if not (0 <= node < sg.size and 0 <= root < sg.size and ws.g[node] != 0.0):
         raise RuntimeError("path reconstruction: the node was not reached")
     n, diag = walk_back(sg.bits, sg.offsets, sg.steps, sg.mult, sg.has_cost, ws.g,
                         int(node), int(root), out)

@@ -7,7 +7,7 @@ heuristic is the Euclidean distance in cells to the target, raised to the differ
 (landmark) bound over the rows of ``lm`` when it has any.  ``target = -1`` with ``w = 0``
 is Dijkstra's algorithm over everything reachable (the landmark set-up).
 
-State conventions (package notes): ``g[v]`` cost-so-far, +inf = not reached, NEGATED once v
+State conventions (package notes): ``g[v]`` cost-so-far, 0 = not reached, NEGATED once v
 is closed; closed nodes are final and recorded in expansion order; a heap entry is the
 node's latest when its ``g_at_push`` equals ``g[v]`` (older ones are skipped).
 """
@@ -77,7 +77,8 @@ def astar_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
                     ng = gu + steps[k] * (0.5 * (mu + mult[v]))
                 else:
                     ng = gu + steps[k]
-                if ng < g[v]:
+                gv = g[v]
+                if gv == 0.0 or ng < gv:  # not reached yet, or a strictly lower g
                     g[v] = ng
                     # 3) heuristic toward the target (cells) and the key
                     if w == 0.0 and n_lm == 0:
@@ -126,7 +127,7 @@ def run_astar(sg: SearchGrid, ws: Workspace, s: int, t: int, kind: int, w: float
               scale: float, lm: np.ndarray, deadline: float | None,
               cancel: Callable[[], bool] | None) -> tuple[int, str, str]:
     """A* from flat index ``s`` to ``t`` (``t = -1``: no target, Dijkstra with ``w = 0``
-    and no landmarks) in workspace ``ws`` (all g at +inf on entry; the caller resets it).
+    and no landmarks) in workspace ``ws`` (all g at 0 = not reached on entry; the caller resets it).
 
     Contract checked here: ``s`` (and ``t`` unless -1) is an in-map index of a free cell,
     the arrays match the grid (:func:`check_workspace`), ``t = -1`` only without

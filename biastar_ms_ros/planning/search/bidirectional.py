@@ -89,7 +89,8 @@ def _side_step(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost,
                 ng = gu + steps[k]
             # Algorithm 1 lines 11-20 / 28-37 as meant: g changes only on strict
             # improvement; closed nodes (negative g) stay closed.
-            if ng < g[v]:
+            gv = g[v]
+            if gv == 0.0 or ng < gv:
                 g[v] = ng
                 x = ur + d_rows[k] - tgt_row
                 y = uc + d_cols[k] - tgt_col
@@ -100,8 +101,8 @@ def _side_step(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost,
                         h = d
                 size = heap_push(hk, hp, hg, size, heap_key(kind, ng, h, w, scale), v,
                                  ng, keep_table[k, b])
-                if exact:
-                    ogv = og[v]
+                ogv = og[v]  # 0: not reached by the other side, no meeting through v
+                if exact and ogv != 0.0:
                     mm = ng + (-ogv if ogv < 0.0 else ogv)
                     if mm < mu:
                         mu = mm
@@ -191,7 +192,7 @@ def run_bidirectional(sg: SearchGrid, ws_f: Workspace, ws_b: Workspace, s: int, 
                       cancel: Callable[[], bool] | None) -> tuple[int, str, str, int]:
     """Bidirectional search between flat indices ``s`` and ``t`` (distinct free in-map
     cells, checked here with the arrays: :func:`~.astar.check_workspace`) in two workspaces
-    with every g at +inf (the caller resets them).  ``kind``: a quantised key code.
+    with every g at 0 = not reached (the caller resets them).  ``kind``: a quantised key code.
 
     Returns (code, status, message, meeting index or -1) of :func:`~.budget.run_chunked`.
     """

@@ -112,7 +112,8 @@ def dial_chunk(bits, offsets, steps, keep_table, mult, has_cost, g, bk, bkm, bn,
                     ng = gu + steps[k] * (0.5 * (mu + mult[v]))
                 else:
                     ng = gu + steps[k]
-                if ng < g[v]:
+                gv = g[v]
+                if gv == 0.0 or ng < gv:
                     g[v] = ng
                     s2 = np.int64(ng) % nb
                     bk[s2, bn[s2]] = v
@@ -159,7 +160,7 @@ def absorb(g, source, row, nearest, in_largest, first):
     """Fold one finished Dijkstra (``g``: closed nodes negated) into the set-up, in one pass:
     ``row`` = its distances (0.0 where unreachable, at the source too), ``nearest`` = the
     distance to the nearest landmark so far (this one's distances if ``first``; +inf where
-    unreachable), ``g`` back to +inf.  Returns the next landmark: the first cell of the
+    unreachable), ``g`` back to 0 (not reached).  Returns the next landmark: the first cell of the
     largest component with the largest finite ``nearest`` (0 if there is none)."""
     best = -1.0
     best_i = 0
@@ -174,7 +175,7 @@ def absorb(g, source, row, nearest, in_largest, first):
         if in_largest[i] and ne != np.inf and ne > best:
             best = ne
             best_i = i
-        g[i] = np.inf
+        g[i] = 0.0
     return best_i
 
 
@@ -210,7 +211,7 @@ def _distances(sg: "SearchGrid", source: int, deadline: float | None,
         return nxt
     finally:
         if not finished:  # the whole component may be touched: a full reset is the cheap one
-            ws.g.fill(np.inf)
+            ws.g.fill(0.0)
         ws.size = ws.nc = ws.n = 0
         sg._release(ws)
 

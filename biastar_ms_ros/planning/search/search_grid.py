@@ -80,17 +80,18 @@ KEEP_ALL: np.ndarray = np.full((8, 256), 255, dtype=np.uint8)
 class Workspace:
     """Per-search state of one search side, reused across searches on one map.
 
-    ``g`` float64 (size,): cost-so-far, +inf = not reached, NEGATED once closed (closed nodes
+    ``g`` float64 (size,): cost-so-far, 0 = not reached, NEGATED once closed (closed nodes
     are final; a root starts at ``_ROOT_G``).  ``heap``: the open list (see :mod:`.heap`),
     ``closed`` int32: closed nodes in expansion order.  The heap and closed arrays grow on
     demand (doubling) and keep their size for the next search.  :meth:`reset` puts every
-    written g back to +inf in O(nodes touched).
+    written g back to 0 in O(nodes touched).  0, not +inf, marks "not reached" so that a
+    fresh buffer is calloc'd zero pages: only the pages a search touches take memory.
     """
 
     __slots__ = ("g", "hk", "hp", "hg", "closed", "size", "nc", "n", "checked")
 
     def __init__(self, size: int) -> None:
-        self.g = np.full(size, _INF, dtype=np.float64)
+        self.g = np.zeros(size, dtype=np.float64)
         self.hk, self.hp, self.hg = new_heap(1024)
         self.closed = np.empty(1024, dtype=np.int32)
         self.size = 0  # heap entries
@@ -124,10 +125,10 @@ class Workspace:
         return self.closed[:self.nc]
 
     def reset(self) -> None:
-        """+inf at every node this search wrote (closed or in the heap); every node with a
+        """0 at every node this search wrote (closed or in the heap); every node with a
         finite g was pushed, so it is in one of the two lists."""
-        self.g[self.closed[:self.nc]] = _INF
-        self.g[self.hp[:self.size] >> 8] = _INF
+        self.g[self.closed[:self.nc]] = 0.0
+        self.g[self.hp[:self.size] >> 8] = 0.0
         self.size = self.nc = self.n = 0
 
 
@@ -276,7 +277,7 @@ class SearchGrid:
 
     # -- workspace pool ------------------------------------------------------------------------
     def _acquire(self) -> Workspace:
-        """A workspace with every g at +inf (from the pool, else new)."""
+        """A workspace with every g at 0 = not reached (from the pool, else new)."""
         try:
             return self._pool.pop()
         except IndexError:
