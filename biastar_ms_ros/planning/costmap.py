@@ -98,16 +98,17 @@ def inflate_to_costmap(grid: GridMap, inscribed_radius_m: float,
 class CostLayers:
     """The blocked mask and the edge-cost multiplier of one costmap (``(H, W)`` arrays).
 
-    ``blocked`` (bool), ``multiplier`` (float64, >= 1; 1 on blocked cells) and ``labels``
-    (int32, a buffer the caller fills with the connected components) are owned by this
-    object and rewritten in place by :func:`cost_layers` when it is passed as ``reuse``.
+    ``blocked`` (bool), ``multiplier`` (float64, >= 1; 1 on blocked cells), ``labels``
+    (int32, a buffer the caller fills with the connected components) and ``free`` (a bool
+    scratch buffer) are owned by this object and rewritten in place by :func:`cost_layers`
+    when it is passed as ``reuse``.
     """
 
     def __init__(self, shape: tuple[int, int]) -> None:
         self.blocked = np.empty(shape, np.bool_)
         self.multiplier = np.empty(shape, np.float64)
         self.labels = np.empty(shape, np.int32)
-        self._unknown = np.empty(shape, np.bool_)
+        self.free = np.empty(shape, np.bool_)  # scratch: ~blocked, for the labelling
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -132,15 +133,16 @@ def cost_layers(grid: GridMap, lethal_cost: int, cost_weight: float,
         raise ValueError(f"cost_weight must be finite and >= 0, got {cost_weight!r}")
     shape = (grid.height, grid.width)
     out = reuse if reuse is not None and reuse.shape == shape else CostLayers(shape)
-    data = grid.data
-    np.less(data, 0, out=out._unknown)
-    np.greater_equal(data, lethal_cost, out=out.blocked)
-    if unknown_is_obstacle:
-        np.logical_or(out.blocked, out._unknown, out=out.blocked)
-    m = out.multiplier
-    np.multiply(data, cost_weight / 100.0, out=m)
-    m += 1.0
-    m[out._unknown | out.blocked] = 1.0  # unknown traversable = cost 0; blocked unused
+    # One pass per layer: lookup tables indexed by the cell's byte (-1 is byte 255).
+    values = np.arange(256, dtype=np.int64)
+    values[values > 127] -= 256  # the int8 value of each byte
+    lethal = values >= lethal_cost
+    unknown = values < 0
+    blocked_table = lethal | unknown if unknown_is_obstacle else lethal
+    mult_table = np.where(blocked_table | unknown, 1.0, 1.0 + cost_weight * values / 100.0)
+    codes = grid.data.view(np.uint8)
+    np.take(blocked_table, codes, out=out.blocked, mode="clip")  # codes are 0..255: in range
+    np.take(mult_table, codes, out=out.multiplier, mode="clip")
     return out
 
 

@@ -515,7 +515,8 @@ def _build(grid: GridMap, c: PlannerConfig, key: tuple | None,
     if c.map_kind == "costmap":
         layers = cost_layers(grid, c.lethal_cost, float(c.cost_weight),
                              c.unknown_is_obstacle, reuse=reuse)
-        ndimage.label(~layers.blocked, output=layers.labels)  # 4-connectivity, as inflate()
+        np.logical_not(layers.blocked, out=layers.free)
+        ndimage.label(layers.free, output=layers.labels)  # 4-connectivity, as inflate()
         inflated = InflatedGrid(grid=grid, radius_m=0.0, occupied=layers.blocked,
                                 blocked=layers.blocked, labels=layers.labels,
                                 occupied_threshold=c.lethal_cost,
