@@ -534,6 +534,83 @@ def _disk_or_kernel(near, half, out):
                     out[r, c] = True
 
 
+def free_labels(blocked: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """int32 (H, W) labels of the 4-connected components of the free cells of ``blocked`` (bool
+    (H, W)), 0 on blocked cells, numbered 1, 2, ... in the raster order of each component's first
+    cell: the same array as ``scipy.ndimage.label(~blocked)`` (4-connectivity), by a compiled
+    two-pass union-find. ``out``: an int32 (H, W) C-contiguous array to fill (a reused buffer)."""
+    blocked = np.ascontiguousarray(blocked, dtype=np.bool_)
+    if blocked.ndim != 2:
+        raise ValueError(f"blocked must be a 2-D grid, got shape {blocked.shape}")
+    h, w = blocked.shape
+    if out is None:
+        out = np.empty((h, w), dtype=np.int32)
+    elif out.shape != (h, w) or out.dtype != np.int32 or not out.flags.c_contiguous:
+        raise ValueError("out must be a C-contiguous int32 array of the grid's shape")
+    # a cell opens a provisional label only if its left neighbour is blocked (or it is in
+    # column 0), so there are at most #blocked + H + 1 of them
+    parent = np.empty(min(h * w, (h * w + h) // 2) + 2, dtype=np.int32)
+    _label_kernel(blocked, out, parent)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _find(parent, x):
+    while parent[x] != x:
+        parent[x] = parent[parent[x]]  # path halving
+        x = parent[x]
+    return x
+
+
+@njit(cache=True, nogil=True)
+def _label_kernel(blocked, out, parent):
+    """Two-pass 4-connected labelling (see free_labels). Provisional labels grow in raster
+    order and a union keeps the smaller root, so a component's root is the label of its first
+    cell and roots numbered in increasing order give scipy's numbering. Contract: blocked bool
+    (H, W), out int32 (H, W), parent int32 with room for every provisional label + 1."""
+    h, w = blocked.shape
+    nxt = 1
+    for r in range(h):
+        for c in range(w):
+            if blocked[r, c]:
+                out[r, c] = 0
+                continue
+            up = out[r - 1, c] if r > 0 else 0
+            left = out[r, c - 1] if c > 0 else 0
+            if up == 0 and left == 0:
+                parent[nxt] = nxt
+                out[r, c] = nxt
+                nxt += 1
+            elif up == 0:
+                out[r, c] = left
+            elif left == 0:
+                out[r, c] = up
+            else:
+                a = _find(parent, up)
+                b = _find(parent, left)
+                if a < b:
+                    parent[b] = a
+                elif b < a:
+                    parent[a] = b
+                out[r, c] = min(a, b)
+    # parent[k] <= k: flattening in increasing order resolves every root, and roots in
+    # increasing order are the components in the raster order of their first cells
+    count = 0
+    for k in range(1, nxt):
+        p = parent[k]
+        if p == k:
+            count += 1
+            parent[k] = count
+        else:
+            parent[k] = parent[p]  # p < k: already the final label of its root
+    for r in range(h):
+        for c in range(w):
+            v = out[r, c]
+            if v:
+                out[r, c] = parent[v]
+    return count
+
+
 #: Up to this radius (cells) a disk dilation is faster than a distance transform.
 _DILATION_MAX_RADIUS_CELLS = 10.0
 
@@ -563,8 +640,7 @@ def inflate(grid: GridMap, radius_m: float,
     else:
         distance_m = _distance_field_cells(occupied) * grid.resolution
         blocked = distance_m <= _with_tolerance(radius_cells) * grid.resolution
-    labels = np.empty(blocked.shape, dtype=np.int32)
-    ndimage.label(~blocked, output=labels)  # default structure: 4-connectivity
+    labels = free_labels(blocked)
     return InflatedGrid(grid=grid, radius_m=radius_m, occupied=occupied, blocked=blocked,
                         labels=labels, occupied_threshold=occupied_threshold,
                         unknown_is_obstacle=unknown_is_obstacle, _distance_m=distance_m)
