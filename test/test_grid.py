@@ -374,3 +374,12 @@ def test_free_labels_equal_scipy_label(density):
     blocked = rng.random((64, 64)) < 0.5
     assert free_labels(blocked, out=buf) is buf
     assert np.array_equal(buf, ndimage.label(~blocked)[0])
+
+
+def test_occupied_is_the_threshold_rule_on_every_value():
+    data = np.tile(np.arange(-1, 101, dtype=np.int8), (3, 1))
+    g = make_grid(data)
+    for threshold in (-5, 0, 1, 50, 65, 99, 100, 101, 300):
+        for unknown in (True, False):
+            expected = (data >= threshold) | (unknown & (data < 0))
+            assert np.array_equal(g.occupied(threshold, unknown), expected), (threshold, unknown)

@@ -179,10 +179,10 @@ class GridMap:
     def occupied(self, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD,
                  unknown_is_obstacle: bool = True) -> np.ndarray:
         """Bool ``(H, W)``: obstacle cells (value >= threshold, or unknown per policy)."""
-        occ = self.data >= occupied_threshold
-        if unknown_is_obstacle:
-            occ |= self.data < 0
-        return occ
+        out = np.empty(self.data.shape, dtype=np.bool_)
+        _occupied_kernel(np.ascontiguousarray(self.data), int(occupied_threshold),
+                         bool(unknown_is_obstacle), out)
+        return out
 
     def counts(self, occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD) -> dict[str, int]:
         """Numbers of free, occupied and unknown cells (unknown counted apart)."""
@@ -371,6 +371,17 @@ class InflatedGrid:
         if d2[i] > limit:
             return None
         return int(rr[i] + r_lo), int(cc[i] + c_lo)
+
+
+@njit(cache=True, nogil=True)
+def _occupied_kernel(data, threshold, unknown_is_obstacle, out):
+    """out = (data >= threshold) | (unknown_is_obstacle & (data < 0)), one pass. Contract:
+    data int8 (H, W) C-contiguous, out bool (H, W)."""
+    h, w = data.shape
+    for r in range(h):
+        for c in range(w):
+            v = data[r, c]
+            out[r, c] = v >= threshold or (unknown_is_obstacle and v < 0)
 
 
 def _as_points(xy: np.ndarray) -> np.ndarray:
