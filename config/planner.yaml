@@ -12,7 +12,7 @@ planner:
     map_frame: map                    # maps / poses in other frames are rejected (no TF); "" = the map's
 
     # --- map and robot ---
-    robot_radius: 0.2                 # protection radius around obstacles, m (>= 0)
+    robot_radius: 0.2                 # protection radius around obstacles, m (>= 0; occupancy mode only)
     occupied_threshold: 65            # occupancy % counted as obstacle (1..100)
     unknown_is_obstacle: true         # unknown (-1) cells are obstacles
     map_kind: occupancy               # occupancy (threshold + robot_radius inflation) | costmap (a Nav2 costmap, no inflation)

@@ -85,7 +85,8 @@ def _table() -> tuple[ParamSpec, ...]:
         P("map_frame", "map", "frame of maps, poses and outputs; a map or pose in another frame "
           "is rejected. Empty = the frame of the received map", read_only=True),
         # --- map and robot ---
-        P("robot_radius", d.robot_radius_m, "protection radius around obstacles, metres",
+        P("robot_radius", d.robot_radius_m, "protection radius around obstacles, metres "
+          "(map_kind occupancy; a costmap is already inflated)",
           field="robot_radius_m", float_range=(0.0, 10.0)),
         P("occupied_threshold", d.occupied_threshold,
           "occupancy (percent) at or above which a cell is an obstacle",
