@@ -75,6 +75,18 @@ def test_sample_count_is_capped_with_a_clear_reason():
         assert "samples" in r.message and f"{MAX_SAMPLES:.0e}" in r.message, r.message
 
 
+@pytest.mark.parametrize("method", ["minimum_snap", "corridor", "bezier"])
+def test_control_point_count_is_capped(method):
+    from biastar_ms_ros.planning.smoothing import safe
+
+    n = (safe.MAX_BEZIER_CONTROL_POINTS if method == "bezier" else safe.MAX_CONTROL_POINTS) + 1
+    zigzag = np.column_stack((np.arange(n) * 0.1, 0.1 * (np.arange(n) % 2)))
+    r = smooth_safe(zigzag, Limits(), always_free, 0.025, method=method)
+    assert r.status == "invalid_input" and f"{n} control points" in r.message
+    ok = smooth_safe(zigzag, Limits(), always_free, 0.025, method="none")  # O(K): no cap
+    assert ok.status == "ok"
+
+
 def test_planner_maps_the_sample_cap_to_invalid_input():
     grid, start, goal = demo_scenario()
     # in range, but 14 m at 1 mm/s sampled every 1 ms is 1.4e7 samples

@@ -50,6 +50,16 @@ _ALIASES = {"none": "stop_and_turn"}
 MERGE_FRACTION = 1e-5
 
 
+#: Most control points a QP smoother (minimum snap, corridor) or the Bezier baseline takes
+#: in one plan: the QP's size, its memory and its single solve (which no poll can cut
+#: short) grow with them.  More -> ``invalid_input`` (a raw path without critical nodes on a
+#: long maze; stop-and-turn has no such cap).  About 1.4 s for minimum snap at the cap,
+#: 1 s for the Bezier baseline at its own (measured in docs/robustness.md's rows).
+MAX_CONTROL_POINTS = 5000
+#: The Bezier baseline's cap (one global curve: its cost grows faster than linearly).
+MAX_BEZIER_CONTROL_POINTS = 1000
+
+
 class Interrupted(RuntimeError):
     """``should_stop`` returned True during smoothing (the planner maps it to ``timeout``
     or ``cancelled``)."""
@@ -564,6 +574,11 @@ def smooth_safe(
         polyline_free = bool(_all_free(is_free, densify_polyline(pts, max_spacing_m)).all())
         poly_note = "" if polyline_free else "; WARNING: the input polyline itself is not collision free"
         ctrl = add_extra_control_points(pts) if opt.extra_control_points else pts
+        cap = MAX_BEZIER_CONTROL_POINTS if method == "bezier" else MAX_CONTROL_POINTS
+        if method != "stop_and_turn" and ctrl.shape[0] > cap:
+            return invalid(f"invalid input: {ctrl.shape[0]} control points, more than the "
+                           f"{cap} the {method} smoother takes in one plan "
+                           "(use critical nodes, or smoother none)")
         result = _REGISTRY[method](_Input(pts=pts, ctrl=ctrl, limits=limits, is_free=is_free,
                                           max_spacing_m=max_spacing_m, options=opt, method=method,
                                           polyline_free=polyline_free, poly_note=poly_note,
