@@ -1,7 +1,7 @@
 """``biastar-plan``: run the BiA*-MS planner on a map file from the command line.
 
     biastar-plan MAP --start X Y --goal X Y [--algorithm astar|bidirectional|optimized|balanced]
-                 [--robot-radius M] [--tolerance M] [--smoother minimum_snap|bezier|none]
+                 [--robot-radius M] [--tolerance M] [--smoother minimum_snap|corridor|bezier|none]
                  [--max-velocity V] [--max-acceleration A] [--png FILE] [--json]
     biastar-plan MAP --scen FILE [--first N] [--algorithm ...] --json
 

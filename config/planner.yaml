@@ -30,7 +30,7 @@ planner:
 
     # --- critical nodes (stage 2) and smoothing (stage 3) ---
     critical_method: paper            # paper | paper_literal | farthest | fixed_point | theta | none
-    smoother: minimum_snap            # minimum_snap (paper) | bezier | none
+    smoother: minimum_snap            # minimum_snap (paper) | corridor | bezier | none
     extra_control_points: false       # the paper's quarter and mid points as control points
     qp_solver: osqp                   # osqp | kkt
     max_velocity: 0.5                 # m/s (0.001..100)
