@@ -9,7 +9,7 @@ and p90 of the total plan time and of each stage, plus median expansions.
 (it is a peer, ``requirements-bench.txt``; skipped with a note when not installed):
 
 2. the default pipeline (optimized BiA*, ``paper`` critical nodes, minimum snap; radius
-   0.2 m, v = a = 0.5) on long pairs (> 15 m) of tb3_sandbox, depot, depot resampled to
+   0.2 m, v = a = 0.5) on long pairs (> 15 m) of tb3_sandbox (none), depot, depot resampled to
    3 cm cells and a seeded 1500 x 1500 office map at 3 cm: median of (search + critical) /
    nano-astar (target <= 0.2), median of total / nano-astar (<= 0.5), p90 of total
    (<= 50 ms);
@@ -35,11 +35,11 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from biastar_ms_ros.planning.grid import GridMap, sample_free_pairs  # noqa: E402
+from biastar_ms_ros.planning.grid import sample_free_pairs  # noqa: E402
 from biastar_ms_ros.planning.map_io import load_map_server_yaml  # noqa: E402
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig  # noqa: E402
 from biastar_ms_ros.planning.warmup import warm_up  # noqa: E402
-from biastar_ms_ros.bench.speed import office_map, resampled  # noqa: E402
+from biastar_ms_ros.bench.speed import office_map  # noqa: E402
 
 MAPS = Path(os.environ.get("BIASTAR_SHARED_MAPS", REPO.parent / "shared" / "maps")) / "ros"
 
@@ -78,65 +78,23 @@ def stage_table(args: argparse.Namespace) -> None:
                       f"{np.median(expanded) if expanded else float('nan'):9.0f}")
 
 
-def target_maps(quick: bool) -> list[tuple[str, GridMap]]:
-    out = []
-    if MAPS.is_dir():
-        depot = load_map_server_yaml(MAPS / "depot.yaml")
-        out += [("tb3_sandbox", load_map_server_yaml(MAPS / "tb3_sandbox.yaml")),
-                ("depot", depot), ("depot@3cm", resampled(depot, 0.03))]
-    if not quick:
-        out.append(("office1500@3cm", office_map(1500)))
-    return out
-
-
 def pipeline_targets(args: argparse.Namespace) -> None:
-    """Target 2: default pipeline vs nano-astar's A* on the same inflated grid and pairs."""
-    try:
-        import nano_astar
-    except ImportError:
-        nano_astar = None
+    """Target 2: default pipeline vs nano-astar's A* on the same inflated grid and pairs (the
+    report's speed table, :func:`biastar_ms_ros.bench.speed.pipeline_table`)."""
+    from biastar_ms_ros.bench import speed
+    from biastar_ms_ros.bench.common import BenchContext
+    nano = speed._nano()
+    if nano is None:
         print("nano-astar not installed (pip install -r requirements-bench.txt): "
               "pipeline times only")
-    cfg = PlannerConfig(robot_radius_m=0.2, max_velocity=0.5, max_acceleration=0.5)
+    speed.PIPELINE_PAIRS = args.pairs
+    ctx = BenchContext(out_dir=REPO / "docs", maps_dir=MAPS.parent, quick=args.quick,
+                       seed=args.seed, progress=False)
+    table, _office = speed.pipeline_table(ctx, nano)
     print("\nTarget 2: default pipeline (optimized, paper critical nodes, minimum snap), "
-          "pairs > 15 m, radius 0.2 m, v = a = 0.5")
-    head = (f"{'map':15s} {'cells':>11s} {'pairs':>5s} {'nano ms':>8s} {'search':>7s} "
-            f"{'critical':>8s} {'smooth':>7s} {'total':>7s} {'p90':>6s} {'(s+c)/nano':>10s} "
-            f"{'total/nano':>10s}")
-    print(head)
-    print("-" * len(head))
-    for name, grid in target_maps(args.quick):
-        planner = Planner(cfg)
-        inflated = planner.prepare(grid)
-        blocked = np.ascontiguousarray(inflated.blocked.astype(np.uint8))
-        pairs = sample_free_pairs(inflated, args.pairs, args.seed, 15.0)
-        if not pairs:
-            print(f"{name:15s} no pairs > 15 m")
-            continue
-        rows = {k: [] for k in ("nano", "search", "critical", "smooth", "total", "sc_ratio",
-                                "total_ratio")}
-        for start, goal in pairs:
-            r = planner.plan(grid, start, goal)
-            if not r.ok:
-                continue
-            for k in ("search", "critical", "smooth", "total"):
-                rows[k].append(r.times_ms.get(k, 0.0))
-            if nano_astar is not None:
-                t = time.perf_counter()
-                p = nano_astar.astar(blocked, r.start_cell, r.goal_cell, heuristic="octile",
-                                     diagonal=True)
-                nano_ms = (time.perf_counter() - t) * 1e3
-                if p is None:
-                    continue
-                rows["nano"].append(nano_ms)
-                rows["sc_ratio"].append((r.times_ms["search"] + r.times_ms["critical"]) / nano_ms)
-                rows["total_ratio"].append(r.times_ms["total"] / nano_ms)
-        med = {k: float(np.median(v)) if v else float("nan") for k, v in rows.items()}
-        print(f"{name:15s} {grid.width:5d}x{grid.height:<5d} {len(rows['total']):5d} "
-              f"{med['nano']:8.2f} {med['search']:7.2f} {med['critical']:8.2f} "
-              f"{med['smooth']:7.2f} {med['total']:7.2f} {pct(rows['total'], 90):6.1f} "
-              f"{med['sc_ratio']:10.3f} {med['total_ratio']:10.3f}", flush=True)
-    print("targets: (s+c)/nano <= 0.2, total/nano <= 0.5, p90 total <= 50 ms")
+          "pairs > 15 m, radius 0.2 m, v = a = 0.5 (medians, ms)")
+    print(table)
+    print("targets: (search + critical) / nano <= 0.2, total / nano <= 0.5, p90 total <= 50 ms")
 
 
 def landmark_target() -> None:

@@ -65,32 +65,9 @@ def assert_valid_path(blocked: np.ndarray, res: SearchResult, start, goal) -> No
 
 
 def dijkstra(blocked: np.ndarray, start, goal) -> float:
-    """Reference shortest length (inf if unreachable), written without the module under test."""
-    h, w = blocked.shape
-    dist = {tuple(start): 0.0}
-    heap = [(0.0, tuple(start))]
-    done = set()
-    while heap:
-        d, (r, c) = heapq.heappop(heap)
-        if (r, c) in done:
-            continue
-        done.add((r, c))
-        if (r, c) == tuple(goal):
-            return d
-        for dr in (-1, 0, 1):
-            for dc in (-1, 0, 1):
-                if dr == 0 and dc == 0:
-                    continue
-                rr, cc = r + dr, c + dc
-                if not (0 <= rr < h and 0 <= cc < w) or blocked[rr, cc]:
-                    continue
-                if dr and dc and (blocked[r + dr, c] or blocked[r, c + dc]):
-                    continue
-                nd = d + (SQRT2 if dr and dc else 1.0)
-                if nd < dist.get((rr, cc), math.inf):
-                    dist[(rr, cc)] = nd
-                    heapq.heappush(heap, (nd, (rr, cc)))
-    return math.inf
+    """Reference shortest length (inf if unreachable), written without the module under test:
+    :func:`cost_dijkstra` with every multiplier 1 (a move then costs exactly its step)."""
+    return cost_dijkstra(blocked, np.ones(blocked.shape), start, goal)
 
 
 def check_accounting(res: SearchResult, shape) -> None:

@@ -22,7 +22,7 @@ from numba import njit
 from .budget import CONTINUE, EXHAUSTED, FOUND, GROW, run_chunked
 from .heap import heap_pop, heap_push
 from .keys import heap_key
-from .search_grid import SearchGrid, Workspace
+from .search_grid import SearchGrid, Workspace, move_cost
 
 __all__ = ["astar_chunk", "run_astar"]
 
@@ -73,10 +73,7 @@ def astar_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
         for k in range(8):
             if m & (1 << k):
                 v = u + offsets[k]
-                if has_cost:
-                    ng = gu + steps[k] * (0.5 * (mu + mult[v]))
-                else:
-                    ng = gu + steps[k]
+                ng = gu + move_cost(steps, mult, has_cost, k, mu, v)
                 gv = g[v]
                 if gv == 0.0 or ng < gv:  # not reached yet, or a strictly lower g
                     g[v] = ng

@@ -24,7 +24,7 @@ from .astar import check_workspace
 from .budget import CONTINUE, EXHAUSTED, FOUND, GROW, run_chunked
 from .heap import heap_pop, heap_push
 from .keys import heap_key, key_of_cost
-from .search_grid import SearchGrid, Workspace
+from .search_grid import SearchGrid, Workspace, move_cost
 
 __all__ = ["bidir_chunk", "run_bidirectional"]
 
@@ -83,10 +83,7 @@ def _side_step(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost,
     for k in range(8):
         if m & (1 << k):
             v = u + offsets[k]
-            if has_cost:
-                ng = gu + steps[k] * (0.5 * (mu_u + mult[v]))
-            else:
-                ng = gu + steps[k]
+            ng = gu + move_cost(steps, mult, has_cost, k, mu_u, v)
             # Algorithm 1 lines 11-20 / 28-37 as meant: g changes only on strict
             # improvement; closed nodes (negative g) stay closed.
             gv = g[v]

@@ -17,6 +17,7 @@ from numba import njit
 from scipy import ndimage
 
 from .budget import CONTINUE, EXHAUSTED, GROW, cancel_fn, run_chunked
+from .search_grid import move_cost
 
 if TYPE_CHECKING:
     from .search_grid import SearchGrid
@@ -108,10 +109,7 @@ def dial_chunk(bits, offsets, steps, keep_table, mult, has_cost, g, bk, bkm, bn,
         for k in range(8):
             if m & (1 << k):
                 v = u + offsets[k]
-                if has_cost:
-                    ng = gu + steps[k] * (0.5 * (mu + mult[v]))
-                else:
-                    ng = gu + steps[k]
+                ng = gu + move_cost(steps, mult, has_cost, k, mu, v)
                 gv = g[v]
                 if gv == 0.0 or ng < gv:
                     g[v] = ng

@@ -291,6 +291,17 @@ class SearchGrid:
             self._pool.append(ws)
 
 
+@njit(cache=True, nogil=True, inline="always")
+def move_cost(steps, mult, has_cost, k, m_from, v):
+    """Cost of move ``k`` into cell ``v`` from a cell of multiplier ``m_from``: the step
+    length (1 or sqrt 2 cells), times the mean multiplier of the two cells on a cost grid
+    (``(m_from + mult[v]) / 2``, in that order in every loop and in the walk-back, so that
+    the bit-exact predecessor test holds).  ``mult`` is not read without a cost grid."""
+    if has_cost:
+        return steps[k] * (0.5 * (m_from + mult[v]))
+    return steps[k]
+
+
 @njit(cache=True, nogil=True)
 def walk_back(bits, offsets, steps, mult, has_cost, g, node, root, out):
     """Flat indices from ``node`` back to ``root`` (the root of the search that owns ``g``)
@@ -318,7 +329,7 @@ def walk_back(bits, offsets, steps, mult, has_cost, g, node, root, out):
         if pk >= 0 and b & (1 << pk):
             w = v + offsets[pk]
             gw = g[w]
-            cost = steps[pk] * (0.5 * (mult[w] + mult[v])) if has_cost else steps[pk]
+            cost = move_cost(steps, mult, has_cost, pk, mult[w] if has_cost else 1.0, v)
             if gw < 0.0 and cost - gw == gv:
                 found = pk
         if found < 0:
@@ -326,7 +337,7 @@ def walk_back(bits, offsets, steps, mult, has_cost, g, node, root, out):
                 if b & (1 << k):
                     w = v + offsets[k]
                     gw = g[w]
-                    cost = steps[k] * (0.5 * (mult[w] + mult[v])) if has_cost else steps[k]
+                    cost = move_cost(steps, mult, has_cost, k, mult[w] if has_cost else 1.0, v)
                     if gw < 0.0 and cost - gw == gv:
                         found = k
                         break
