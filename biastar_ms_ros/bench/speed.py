@@ -178,7 +178,9 @@ def pipeline_table(ctx: BenchContext, nano: Any) -> tuple[str, GridMap | None]:
                     acc["nano"].append(t * 1e3)
                     acc["sc"].append((r.times_ms["search"] + r.times_ms["critical"]) / (t * 1e3))
                     acc["tot"].append(r.times_ms["total"] / (t * 1e3))
-        p90 = float(np.percentile(acc["total"], 90)) if acc["total"] else math.nan
+        if not acc["total"]:  # no (long enough) pair on this map: said in the text
+            continue
+        p90 = float(np.percentile(acc["total"], 90))
         rows.append([name, f"{grid.width} x {grid.height}", len(acc["total"]),
                      _med(acc["search"]), _med(acc["critical"]), _med(acc["smooth"]),
                      _med(acc["total"]), p90,
@@ -216,8 +218,8 @@ def run(ctx: BenchContext) -> list[Section]:
              "with other jobs: compare the ratios.", "",
              "### Search, long Moving AI queries", "", search_table(ctx, nano),
              "### Whole pipeline per stage, long pairs (> 15 m; 1 m in quick mode)", "",
-             "tb3_sandbox has no free pair more than 15 m apart in its largest region (0 pairs)."
-             " The targets of issue 12: (search + critical) / nano-astar <= 0.2, total / "
+             "tb3_sandbox has no free pair more than 15 m apart in its largest region, so it is"
+             " left out of the full run. The targets of issue 12: (search + critical) / nano-astar <= 0.2, total / "
              "nano-astar <= 0.5, total p90 <= 50 ms.", ""]
     table, office = pipeline_table(ctx, nano)
     lines += [table, landmark_line(office)]
