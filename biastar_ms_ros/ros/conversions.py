@@ -439,9 +439,9 @@ def subsample_cells(cells: np.ndarray, max_count: int) -> np.ndarray:
 
 __all__ = [
     "MAX_MAP_TILT_RAD", "MIN_QUATERNION_NORM", "MapError", "PoseError", "check_frame",
-    "delete_all_marker", "float32_to_decimal",
-    "grid_map_to_occupancy_grid", "headings_along", "make_path", "make_trajectory_msg",
-    "map_origin_tilt_rad", "normalized_quaternion", "ns_to_time", "occupancy_grid_to_grid_map", "path_to_array",
+    "delete_all_marker", "float32_to_decimal", "grid_map_to_occupancy_grid", "headings_along",
+    "make_path", "make_trajectory_msg", "map_origin_tilt_rad", "normalized_quaternion",
+    "ns_to_time", "occupancy_grid_to_grid_map", "path_to_array",
     "points_marker", "pose_to_xyyaw", "quaternion_from_yaw", "seconds_to_duration",
     "stamp_key", "stamped_pose_to_xyyaw", "subsample_cells", "time_to_ns",
     "validate_occupancy_grid", "xyyaw_to_pose",
