@@ -383,3 +383,23 @@ def test_occupied_is_the_threshold_rule_on_every_value():
         for unknown in (True, False):
             expected = (data >= threshold) | (unknown & (data < 0))
             assert np.array_equal(g.occupied(threshold, unknown), expected), (threshold, unknown)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_min_clearance_is_the_minimum_of_the_full_distance_transform(seed):
+    rng = np.random.default_rng(seed)
+    h, w = int(rng.integers(1, 60)), int(rng.integers(1, 60))
+    density = [0.0, 0.001, 0.01, 0.1, 0.5][seed]
+    data = np.where(rng.random((h, w)) < density, 100, 0).astype(np.int8)
+    g = make_grid(data, 0.05, (-1.0, 2.0, 0.3))
+    full = inflate(g, 0.0).distance_m  # the full-map transform
+    for n in (1, 3, 40, 400):
+        rc = rng.uniform(0, 1, (n, 2)) * [h, w]
+        pts = g.grid_to_world(rc)
+        cells, inside = g.world_to_cells(pts)
+        expected = np.where(inside, full[cells[:, 0], cells[:, 1]], 0.0).min()
+        got = inflate(g, 0.0).min_clearance_m(pts)
+        assert got == expected or (math.isinf(got) and math.isinf(expected)), (n, got, expected)
+    outside = g.grid_to_world(np.array([[-1.0, -1.0], [0.5, 0.5]]))
+    assert inflate(g, 0.0).min_clearance_m(outside) == 0.0
+    assert inflate(g, 0.0).min_clearance_m(np.zeros((0, 2))) == math.inf

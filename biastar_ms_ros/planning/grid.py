@@ -346,6 +346,21 @@ class InflatedGrid:
         out[inside] = d
         return out
 
+    def min_clearance_m(self, xy: np.ndarray) -> float:
+        """``clearance_m(xy).min()`` (metres; ``inf`` for no points), without computing the
+        clearance of every point: a compiled ring search around each point's cell, bounded by
+        the smallest distance found so far (the planner's ``min_clearance_m`` metric)."""
+        cells, inside = self.grid.world_to_cells(xy)
+        if len(cells) == 0:
+            return math.inf
+        if not inside.all():
+            return 0.0
+        if self._distance_m is not None:
+            return float(self._distance_m[cells[:, 0], cells[:, 1]].min())
+        unique = np.unique(cells, axis=0)
+        d2 = _min_obstacle_d2_kernel(_c_bool(self.occupied), np.ascontiguousarray(unique))
+        return math.inf if d2 < 0 else math.sqrt(d2) * self.grid.resolution
+
     def nearest_free(self, cell: tuple[int, int], max_distance_m: float,
                      label: int | None = None) -> tuple[int, int] | None:
         """Nearest free cell (by centre distance) within ``max_distance_m``.
@@ -418,6 +433,47 @@ def _points_free_kernel(blocked, xy, ox, oy, cs, sn, res, tol_cells, out):
             out[i] = not blocked[int(r), int(c)]
         else:
             out[i] = False
+
+
+@njit(cache=True, nogil=True)
+def _min_obstacle_d2_kernel(occupied, cells):
+    """Smallest squared distance (cells^2) from a centre of ``cells`` (K, 2), inside the grid,
+    to an obstacle centre of ``occupied``, or -1 if the map has no obstacle. Rings of Chebyshev
+    radius k = 1, 2, ... around each cell are scanned while k^2 < the best found (a cell in
+    ring k is at least k away), so after the first cell the work per cell is about the
+    square of the smallest clearance. Contract: occupied C-contiguous bool (H, W)."""
+    h, w = occupied.shape
+    best = -1
+    for q in range(cells.shape[0]):
+        r0, c0 = cells[q, 0], cells[q, 1]
+        if occupied[r0, c0]:
+            return 0
+        k = 1
+        while best < 0 or k * k < best:
+            if r0 - k < 0 and c0 - k < 0 and r0 + k >= h and c0 + k >= w:
+                if best < 0:
+                    return -1  # the whole map scanned from this cell: no obstacle at all
+                break
+            for dc in range(-k, k + 1):
+                c = c0 + dc
+                if c < 0 or c >= w:
+                    continue
+                for r in (r0 - k, r0 + k):
+                    if 0 <= r < h and occupied[r, c]:
+                        d2 = k * k + dc * dc
+                        if best < 0 or d2 < best:
+                            best = d2
+            for dr in range(-k + 1, k):
+                r = r0 + dr
+                if r < 0 or r >= h:
+                    continue
+                for c in (c0 - k, c0 + k):
+                    if 0 <= c < w and occupied[r, c]:
+                        d2 = k * k + dr * dr
+                        if best < 0 or d2 < best:
+                            best = d2
+            k += 1
+    return best
 
 
 #: Side (cells) of the tiles :func:`local_clearance_cells` groups query cells into, and the

@@ -460,11 +460,10 @@ def stage3_metrics(traj: Trajectory, sm: SmoothResult, inflated: InflatedGrid, l
                    critical_length_m: float) -> dict[str, Any]:
     """The metrics of stage 3, the same for every smoother: duration (s) and its ratio to
     the trapezoid bound critical length / v_max + v_max / a_max, length (m), maxima,
-    max curvature (1/m), min clearance (m, exact: ``inflated.clearance_m`` of the samples),
+    max curvature (1/m), min clearance (m, exact: ``inflated.min_clearance_m`` of the samples),
     integrated squared jerk and snap, QP solves, fallback."""
     m = trajectory_metrics(traj, polynomial=sm.polynomial)
     pts = traj.positions()
-    clearance = inflated.clearance_m(pts) if len(pts) else np.zeros(0)
     bound = critical_length_m / limits.max_velocity + limits.max_velocity / limits.max_acceleration
     duration = float(m.get("duration", traj.duration_s))
     return dict(
@@ -476,7 +475,7 @@ def stage3_metrics(traj: Trajectory, sm: SmoothResult, inflated: InflatedGrid, l
         max_curvature=float(m.get("max_curvature", 0.0)),
         integrated_jerk_sq=float(m.get("integrated_jerk_sq", 0.0)),
         integrated_snap_sq=float(m.get("integrated_snap_sq", 0.0)),
-        min_clearance_m=float(clearance.min()) if len(clearance) else float("inf"),
+        min_clearance_m=inflated.min_clearance_m(pts),
         collision_fixes=int(sm.collision_fixes), smoother_fallback=sm.fallback,
         smoother_solves=int(sm.iterations), collision_free=bool(sm.collision_free))
 
