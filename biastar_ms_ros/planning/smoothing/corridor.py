@@ -56,7 +56,7 @@ MAX_PIECES = 400
 MAX_BOXES = 200
 
 #: OSQP settings of the corridor QP (over the backend's defaults).
-CORRIDOR_OSQP = {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iter": 8000, "polishing": True,
+CORRIDOR_OSQP = {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 8000, "polishing": True,
                  "polish_refine_iter": 10, "warm_starting": True, "verbose": False}
 
 
