@@ -352,11 +352,14 @@ def test_new_goal_preempts_running_plan(setup, monkeypatch):
 
 
 def test_max_planning_time_gives_timeout(setup):
+    # 1500 x 1500 serpentine: plain A* expands about 2 million cells, far more than any
+    # machine does in 10 ms, so the limit decides, not the machine's speed. The generous
+    # result timeout covers a first plan that still has to load compiled kernels.
     node, h = setup(algorithm="astar", robot_radius=0.0, max_planning_time=0.01)
-    grid = serpentine_map()
+    grid = serpentine_map(1500)
     h.send_map(grid)
     h.send_start(*cell_xy(grid, 1, 1))
-    d = h.goal_result(*cell_xy(grid, grid.height - 2, 1), timeout_s=10.0)
+    d = h.goal_result(*cell_xy(grid, grid.height - 2, 1), timeout_s=60.0)
     assert d.message == "timeout" and d.level == DiagnosticStatus.ERROR
     assert not h.got["smoothed"]
 
