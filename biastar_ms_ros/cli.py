@@ -33,6 +33,7 @@ from .planning.grid import GridMap
 from .planning.planner import (ALGORITHMS, CRITICAL_METHODS, HEURISTIC_TARGETS, HEURISTICS,
                                SMOOTHERS, SMOOTHING_RANGES, STOP_RULES, PlanResult, Planner,
                                PlannerConfig, result_to_dict)
+from .planning.warmup import ensure_warm
 
 
 class CliError(Exception):
@@ -244,6 +245,7 @@ def run(argv: Sequence[str] | None = None, out=None, err=None) -> int:
     grid, movingai = _load(args.map, args.max_map_cells)
     cfg = _config(args, movingai)
     planner = Planner(cfg)
+    ensure_warm()  # compile / load the kernels first: stage times never include compilation
     units = "cells" if movingai else "m"
     include_traj = not args.no_trajectory
 

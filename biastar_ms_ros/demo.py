@@ -187,6 +187,10 @@ def main(argv: list[str] | None = None) -> int:
     from biastar_ms_ros.ros.entry import set_switch_interval
 
     set_switch_interval()  # the entry point's job, as in the planner's main()
+    from biastar_ms_ros.planning.warmup import ensure_warm
+
+    seconds, _ = ensure_warm()  # before the planner node says ready, as its main() does
+    print(f"compiled kernels ready in {seconds:.2f} s", file=sys.stderr)
     return run(args.map, args.out, args.start, args.goal, args.timeout, params)
 
 

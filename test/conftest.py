@@ -29,8 +29,8 @@ def compiled_kernels() -> float:
     """Compile (or load from numba's cache) every kernel once before the first test, as the
     node and the CLI do before they say ready: otherwise the first plan of a cold run (a
     fresh clone, the NUMBA_BOUNDSCHECK pass) spends its time limit compiling."""
-    from biastar_ms_ros.planning.warmup import warm_up
-    return warm_up()
+    from biastar_ms_ros.planning.warmup import ensure_warm
+    return ensure_warm()[0]
 
 
 @pytest.fixture(scope="session")

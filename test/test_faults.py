@@ -291,6 +291,9 @@ def test_two_sigints_during_shutdown_print_no_traceback(executable):
             if ready in line:
                 break
         assert any(ready in x for x in lines), "".join(lines)
+        # Issue 12: the kernels are compiled or loaded before the node says it is ready.
+        warm = [i for i, x in enumerate(lines) if "compiled kernels ready in" in x]
+        assert warm and warm[0] < len(lines) - 1, "".join(lines)
         proc.send_signal(signal.SIGINT)
         time.sleep(0.05)
         proc.send_signal(signal.SIGINT)

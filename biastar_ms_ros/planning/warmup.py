@@ -14,7 +14,9 @@ import time
 
 import numpy as np
 
-__all__ = ["warm_up"]
+__all__ = ["ensure_warm", "warm_up"]
+
+_WARM_S: float | None = None  # seconds the first warm_up() of this process took
 
 
 def _warm_grid():
@@ -54,3 +56,14 @@ def warm_up() -> float:
     except Exception:  # noqa: BLE001
         pass
     return time.perf_counter() - t0
+
+
+def ensure_warm() -> tuple[float, bool]:
+    """:func:`warm_up` once per process: returns (seconds the warm-up took, whether this
+    call ran it).  Entry points (the nodes' ``main()``, the CLI, the demo) call it before
+    they report "ready"; later calls in the same process cost nothing."""
+    global _WARM_S
+    if _WARM_S is not None:
+        return _WARM_S, False
+    _WARM_S = warm_up()
+    return _WARM_S, True

@@ -8,6 +8,7 @@ from typing import Callable
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -34,14 +35,16 @@ def run_node(argv: list[str] | None, make_node: Callable[[], Node],
              make_executor: Callable[[], Executor], prog: str,
              expected_errors: tuple[type[BaseException], ...] = (ValueError,),
              until: Callable[[Node, Executor], int] | None = None,
-             switch_interval_s: float | None = None) -> int:
+             switch_interval_s: float | None = None, warm: bool = False) -> int:
     """Init rclpy with ``argv``, spin ``make_node()`` on ``make_executor()`` until shutdown
     (or run ``until(node, executor)``, which returns the exit code), then clean up.
 
     Ctrl-C and external shutdown end it quietly (code 0); an ``expected_errors``
     exception (bad parameters, a missing map file) prints one line and returns 1.
     ``switch_interval_s``: the process's GIL switch interval (see
-    :func:`set_switch_interval`); None leaves it alone.
+    :func:`set_switch_interval`); None leaves it alone. ``warm``: compile or load every
+    compiled kernel (:func:`~biastar_ms_ros.planning.warmup.ensure_warm`) before the node is
+    made, so the node's "ready" line comes after it and no plan pays for compilation.
     """
     argv = sys.argv if argv is None else list(argv)
     if switch_interval_s is not None:
@@ -57,6 +60,12 @@ def run_node(argv: list[str] | None, make_node: Callable[[], Node],
     code = 0
     try:
         executor = make_executor()  # first: an interrupt in the node's set-up finds it whole
+        if warm:
+            from biastar_ms_ros.planning.warmup import ensure_warm
+
+            seconds, _ = ensure_warm()
+            get_logger(prog).info(
+                f"compiled kernels ready in {seconds:.2f} s (numba cache: docs/performance.md)")
         node = make_node()
         executor.add_node(node)
         if until is None:

@@ -149,7 +149,8 @@ def main(args: list[str] | None = None) -> int:
         "lifecycle_manager with bond_timeout: 0.0). Parameters: see config/planner.yaml"
     ).parse_args(remove_ros_args(args=argv)[1:])
     return run_node(argv, ManagedPlannerNode, make_executor, "managed_planner",
-                    (ValueError, ParameterException), switch_interval_s=GIL_SWITCH_INTERVAL_S)
+                    (ValueError, ParameterException), switch_interval_s=GIL_SWITCH_INTERVAL_S,
+                    warm=True)
 
 
 __all__ = ["ManagedPlannerNode", "main"]

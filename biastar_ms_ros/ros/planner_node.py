@@ -690,7 +690,8 @@ def main(args: list[str] | None = None) -> int:
         "config/planner.yaml; e.g. --ros-args --params-file config/planner.yaml "
         "-p robot_radius:=0.2").parse_args(remove_ros_args(args=argv)[1:])
     return run_node(argv, PlannerNode, make_executor, "planner",
-                    (ValueError, ParameterException), switch_interval_s=GIL_SWITCH_INTERVAL_S)
+                    (ValueError, ParameterException), switch_interval_s=GIL_SWITCH_INTERVAL_S,
+                    warm=True)
 
 
 __all__ = ["LATCHED_QOS", "POSE_QOS", "PlanRequest", "PlannerNode", "PlannerWiring",
