@@ -135,6 +135,13 @@ def run_case(case: Case, sample_period_s: float = 0.1) -> list[dict[str, Any]]:
         sm = smooth_safe(case.critical, lim, inflated.points_free, 0.5 * res, method=method,
                          inflated=inflated, sample_period_s=sample_period_s)
         ms = (time.perf_counter() - t0) * 1e3
+        if sm.status != "ok":  # e.g. more control points than the smoother takes: a row
+            nan = math.nan     # that counts as not smooth, never hidden
+            rows.append(dict(group=case.group, map=case.name, method=method, ms=ms,
+                             fallback=sm.status, free=False, limits_ok=False, at_rest=False,
+                             duration=nan, ratio=nan, curvature=nan, curvature_m=nan, snap=nan,
+                             boxes=0, cells=case.cells, sm=sm))
+            continue
         m = trajectory_metrics(sm.trajectory, polynomial=sm.polynomial)
         tr = sm.trajectory
         dense_free = bool(inflated.points_free(dense_positions(sm, 0.25 * res)).all())
@@ -206,7 +213,7 @@ def boxes_figure(path: Path, rows: list[dict[str, Any]], cases_: list[Case]) -> 
     picks = [c for c in cases_ if c.group == "ros"][:2] + [c for c in cases_ if c.group == "thin_l"]
     fig, axes = plt.subplots(1, len(picks), figsize=(5.5 * len(picks), 5.0), squeeze=False)
     for ax, case in zip(axes[0], picks):
-        rs = {r["method"]: r for r in rows if r["map"] == case.name and r["sm"].trajectory is not None
+        rs = {r["method"]: r for r in rows if r["map"] == case.name and r["sm"].status == "ok"
               and np.array_equal(r["sm"].trajectory.positions()[0], case.critical[0])}
         grid = case.inflated.grid
         lo = case.critical.min(axis=0) - 0.6
