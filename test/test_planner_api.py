@@ -157,7 +157,7 @@ def test_negative_tolerance_in_the_config_is_rejected_at_construction():
         Planner(PlannerConfig(tolerance_m=-1.0))
 
 
-@pytest.mark.parametrize("weight", [math.inf, math.nan, 0.5])
+@pytest.mark.parametrize("weight", [math.inf, math.nan, 0.5, 1e300, 1e6 * (1 + 1e-9)])
 def test_weight_out_of_range_is_rejected_at_construction(weight):
     with pytest.raises(ValueError, match="weight must be a finite number >= 1"):
         Planner(PlannerConfig(weight=weight, heuristic="weighted"))

@@ -115,16 +115,20 @@ TARGETS: tuple[str, ...] = ("current", "end")
 STOP_RULES: tuple[str, ...] = ("paper", "exact")
 #: Largest number of landmarks (differential heuristic) a search grid sets up.
 MAX_LANDMARKS = 64
+#: Largest constant weight w of ``heuristic='weighted'``: above ~1e6 w * h dominates g for
+#: any map (pure greedy search), and w near 1e300 overflows the keys (w * h = inf).
+MAX_WEIGHT = 1e6
 
 
 def weight_error(weight: object) -> str:
     """Why ``weight`` (the constant w of ``heuristic='weighted'``, f = g + w h) is not valid,
-    or "" when it is: a finite number >= 1 (w < 1 would deflate h, for which no search here
-    is meant; w = 1 is plain A*)."""
+    or "" when it is: a finite number in [1, MAX_WEIGHT] (w < 1 would deflate h, for which no
+    search here is meant; w = 1 is plain A*)."""
+    msg = f"weight must be a finite number >= 1 and <= {MAX_WEIGHT:g}, got {weight!r}"
     if isinstance(weight, bool) or not isinstance(weight, (int, float, np.integer, np.floating)):
-        return f"weight must be a finite number >= 1, got {weight!r}"
-    if not (math.isfinite(float(weight)) and float(weight) >= 1.0):
-        return f"weight must be a finite number >= 1, got {weight!r}"
+        return msg
+    if not (math.isfinite(float(weight)) and 1.0 <= float(weight) <= MAX_WEIGHT):
+        return msg
     return ""
 
 
