@@ -26,6 +26,7 @@ from biastar_ms_ros.planning.search import (
     search,
 )
 from biastar_ms_ros.planning.search.search_grid import KEEP_ALL
+from biastar_ms_ros.planning.search.budget import FIRST_CHUNK
 
 SQRT2 = math.sqrt(2.0)
 
@@ -262,10 +263,24 @@ def test_buffers_are_reset_between_searches() -> None:
         assert np.array_equal(r1.path, r2.path)
         assert r1.expanded == r2.expanded
         if k % 5 == 0:  # an interrupted search must leave clean buffers too
+            # The flag says stop from its second poll on: the first poll is before any
+            # expansion, the second after FIRST_CHUNK expansions. So a search that needs
+            # more than that is cancelled, one that needs fewer ends as it did above.
             polls = []
-            r = search(sg, a, b, algorithm=algorithm,
+            r = search(sg, a, b, algorithm=algorithm, stop_rule="exact" if k % 2 else "paper",
                        cancel=lambda: bool(polls.append(1)) or len(polls) > 1)
-            assert r.status in ("cancelled", "ok", "no_path")
+            want = "cancelled" if r1.expanded > FIRST_CHUNK else r1.status
+            assert r.status == want, (r.status, r1.status, r1.expanded)
+    # A real mid-search interruption: corner to corner, A* needs about 2000 expansions.
+    a, b = tuple(free[0]), tuple(free[-1])
+    full = search(sg, a, b, algorithm="astar")
+    assert full.status == "ok" and full.expanded > FIRST_CHUNK
+    polls = []
+    r = search(sg, a, b, algorithm="astar",
+               cancel=lambda: bool(polls.append(1)) or len(polls) > 1)
+    assert r.status == "cancelled" and len(polls) == 2
+    again = search(sg, a, b, algorithm="astar")
+    assert (again.expanded, again.path.tolist()) == (full.expanded, full.path.tolist())
     assert sg._pool and all(not ws.g.any() for ws in sg._pool)
 
 
