@@ -19,7 +19,6 @@ import numpy as np
 import pytest
 
 from biastar_ms_ros.planning import visibility as vis
-from biastar_ms_ros.planning.grid import step_allowed
 from biastar_ms_ros.planning.visibility import line_of_sight, segment_cells, visible_from
 
 MOVES = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if dr or dc]
@@ -224,7 +223,9 @@ def test_every_legal_step_is_visible_and_every_corner_cut_is_not():
                 b = (r + dr, c + dc)
                 if not (0 <= b[0] < 30 and 0 <= b[1] < 30) or blocked[b]:
                     continue
-                allowed = step_allowed(blocked, (r, c), b)
+                # The movement rule written out (not grid.step_allowed): a straight step to a
+                # free cell is legal; a diagonal one also needs both side cells free.
+                allowed = not (dr and dc) or not (blocked[r + dr, c] or blocked[r, c + dc])
                 assert line_of_sight(blocked, (r, c), b) == allowed, ((r, c), b)
                 legal += allowed
                 corner_cuts += not allowed
