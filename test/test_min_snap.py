@@ -533,12 +533,28 @@ def test_straightish_polyline_is_faster_than_stop_and_turn():
     assert old.duration_s > 1.3 * stop
 
 
+def _limit_factors_oracle(coeffs: np.ndarray, durations: np.ndarray, limits: Limits) -> np.ndarray:
+    """Per-segment factor f_i = max(v_peak / v_max, sqrt(a_peak / a_max)), computed with
+    numpy's own polynomial derivatives on the 17-point tau grid the refinement samples
+    (the segment alone meets both limits with its time times f_i: v scales with 1/f,
+    a with 1/f^2), independent of the module's derivative tables."""
+    from numpy.polynomial import polynomial as P
+    tau = np.linspace(0.0, 1.0, 17)
+    out = []
+    for c, t in zip(coeffs, durations):
+        v = np.stack([P.polyval(tau, P.polyder(c[:, d], 1)) for d in (0, 1)], axis=1) / t
+        a = np.stack([P.polyval(tau, P.polyder(c[:, d], 2)) for d in (0, 1)], axis=1) / t ** 2
+        out.append(max(np.hypot(*v.T).max() / limits.max_velocity,
+                       np.sqrt(np.hypot(*a.T).max() / limits.max_acceleration)))
+    return np.array(out)
+
+
 def test_refinement_stretches_only_violating_segments():
     pts = _knots(ZIGZAG)
     t0 = allocate_segment_times(pts, LIM)
     c0 = banded_.solve_coefficients_banded(pts, t0)
-    t0 = t0 * np.median(ta_.segment_limit_factors(c0, t0, LIM))  # same shape, half violate
-    f0 = ta_.segment_limit_factors(c0, t0, LIM)
+    t0 = t0 * np.median(_limit_factors_oracle(c0, t0, LIM))  # same shape, half violate
+    f0 = _limit_factors_oracle(c0, t0, LIM)
     assert np.any(f0 > 1.0) and np.any(f0 < 1.0)  # a meaningful start
     t1, accepted = ta_.refine_segment_times(pts, t0, LIM, iterations=1, max_ratio=None)
     assert accepted == 1
@@ -556,7 +572,12 @@ def test_refinement_stretches_only_violating_segments():
 def test_refined_trajectory_respects_limits_exactly():
     for pts in (ZIGZAG, _random_walk(12, seed=8), DEGENERATE["long_and_short"]):
         poly = minimum_snap(pts, LIM)
-        assert poly.info["refine_iterations"] >= 0
+        unrefined = minimum_snap(pts, LIM, refine_iterations=0)
+        assert unrefined.info["refine_iterations"] == 0
+        # each of these knot sets has segments the first allocation gets wrong: refining
+        # the segment times shortens the limit-scaled trajectory
+        assert poly.info["refine_iterations"] >= 1
+        assert poly.duration_s < 0.95 * unrefined.duration_s
         v_ratio = poly.max_speed() / LIM.max_velocity
         a_ratio = poly.max_acceleration() / LIM.max_acceleration
         assert max(v_ratio, a_ratio) == pytest.approx(1.0, abs=1e-9)
