@@ -36,6 +36,10 @@ _POOL_MAX = 2
 
 # The 8 moves (d_row, d_col) in the order of grid.MOVES.
 _MOVES: tuple[tuple[int, int], ...] = tuple((dr, dc) for dr, dc, _cost in MOVES)
+# _BIT[dr + 1, dc + 1]: the move-byte bit of move (dr, dc) (0 at the centre, no move).
+_BIT = np.zeros((3, 3), dtype=np.uint8)
+for _k, (_dr, _dc) in enumerate(_MOVES):
+    _BIT[_dr + 1, _dc + 1] = 1 << _k
 
 
 def keep_masks() -> np.ndarray:
@@ -167,7 +171,7 @@ class SearchGrid:
         if (h + 2) * (w + 2) > _MAX_SIZE:
             raise ValueError(f"grid of {h} x {w} cells is too large for the search "
                              f"(at most {_MAX_SIZE} padded cells)")
-        b = np.array(blocked, dtype=bool, copy=True)
+        b = np.array(blocked, dtype=np.bool_, copy=True, order="C")
         b.setflags(write=False)
         self.height = int(h)
         self.width = int(w)
@@ -189,15 +193,13 @@ class SearchGrid:
                     or np.issubdtype(c.dtype, np.complexfloating):
                 raise ValueError(f"cost must be a real (H, W) = {b.shape} array of multipliers, "
                                  f"got {c.dtype} {c.shape}")
-            c = np.array(c, dtype=np.float64, copy=True)
-            free = ~b
-            if not np.isfinite(c[free]).all() or (c[free] < 1.0).any():
+            c = np.ascontiguousarray(c, dtype=np.float64)
+            m = np.empty((h + 2, w + 2), dtype=np.float64)
+            if not _fill_multipliers(b, c, m):
                 raise ValueError("cost multipliers must be finite and >= 1 on free cells")
-            c[b] = 1.0  # never read: blocked cells have no moves
-            c.setflags(write=False)
-            self.cost = c
-            m = np.ones((h + 2, w + 2), dtype=np.float64)
-            m[1:-1, 1:-1] = c
+            inner = m[1:-1, 1:-1]
+            inner.setflags(write=False)
+            self.cost = inner  # a read-only view of mult: the multipliers, 1.0 on blocked cells
             self.mult = m.reshape(-1)
             self.keep_table = KEEP_ALL
         self._pool: list[Workspace] = []
@@ -217,23 +219,12 @@ class SearchGrid:
 
     @staticmethod
     def _move_bits(b: np.ndarray) -> np.ndarray:
-        """Legal-move byte per padded cell (0 on the border and on blocked cells)."""
+        """Legal-move byte per padded cell (0 on the border and on blocked cells); ``b`` a
+        C-contiguous bool (H, W) array (see :func:`_move_bits_kernel`)."""
         h, w = b.shape
-        free = np.zeros((h + 2, w + 2), dtype=bool)
-        free[1:-1, 1:-1] = ~b
-
-        def shifted(dr: int, dc: int) -> np.ndarray:
-            return free[1 + dr:h + 1 + dr, 1 + dc:w + 1 + dc]
-
-        centre = free[1:-1, 1:-1]
-        bits = np.zeros((h + 2, w + 2), dtype=np.uint8)
-        inner = bits[1:-1, 1:-1]
-        for k, (dr, dc) in enumerate(_MOVES):
-            legal = centre & shifted(dr, dc)
-            if dr and dc:  # diagonal: no corner cutting, both side cells must be free
-                legal &= shifted(dr, 0) & shifted(0, dc)
-            inner |= legal.astype(np.uint8) << np.uint8(k)
-        return bits.reshape(-1)
+        bits = np.empty((h + 2) * (w + 2), dtype=np.uint8)
+        _move_bits_kernel(b, _BIT, bits, np.empty((3, w + 2), dtype=np.bool_))
+        return bits
 
     # -- index helpers -----------------------------------------------------------------------
     def index(self, row: int, col: int) -> int:
@@ -289,6 +280,92 @@ class SearchGrid:
         ws.reset()
         if len(self._pool) < _POOL_MAX:
             self._pool.append(ws)
+
+
+@njit(cache=True, nogil=True)
+def _move_bits_kernel(blocked, bit, bits, row_buf):
+    """Write the legal-move byte of every padded cell into ``bits`` (uint8, size
+    (H + 2) * (W + 2), flat padded index): the move (dr, dc) is legal from a cell when both
+    cells are inside the map and free, and for a diagonal both side cells are free too (no
+    corner cutting); its bit is ``bit[dr + 1, dc + 1]`` (uint8 (3, 3), 1 << k for move k,
+    0 at the centre).  0 on the border and on blocked cells.
+
+    Contract (checked by the caller, not here): ``blocked`` is a C-contiguous bool (H, W)
+    array with H, W >= 1, ``bit`` uint8 (3, 3), ``bits`` has exactly (H + 2) * (W + 2)
+    elements and ``row_buf`` is bool (3, W + 2) (scratch: three padded rows of free cells).
+    One pass over the map, no map-sized temporaries.
+    """
+    h, w = blocked.shape
+    wp = w + 2
+    for c in range(wp):
+        bits[c] = 0
+        bits[(h + 1) * wp + c] = 0
+        row_buf[0, c] = False
+        row_buf[1, c] = False
+        row_buf[2, c] = False
+    for c in range(w):
+        row_buf[1, c + 1] = not blocked[0, c]
+    for r in range(h):
+        up = row_buf[r % 3]  # row r - 1 (all False above the map)
+        cur = row_buf[(r + 1) % 3]  # row r
+        dn = row_buf[(r + 2) % 3]  # row r + 1 (all False below the map)
+        if r + 1 < h:
+            for c in range(w):
+                dn[c + 1] = not blocked[r + 1, c]
+        else:
+            for c in range(wp):
+                dn[c] = False
+        base = (r + 1) * wp
+        bits[base] = 0
+        bits[base + w + 1] = 0
+        for p in range(1, w + 1):  # padded column
+            v = 0
+            if cur[p]:
+                n, s, we, e = up[p], dn[p], cur[p - 1], cur[p + 1]
+                if n:
+                    v |= bit[0, 1]
+                    if we and up[p - 1]:
+                        v |= bit[0, 0]
+                    if e and up[p + 1]:
+                        v |= bit[0, 2]
+                if s:
+                    v |= bit[2, 1]
+                    if we and dn[p - 1]:
+                        v |= bit[2, 0]
+                    if e and dn[p + 1]:
+                        v |= bit[2, 2]
+                if we:
+                    v |= bit[1, 0]
+                if e:
+                    v |= bit[1, 2]
+            bits[base + p] = v
+
+
+@njit(cache=True, nogil=True)
+def _fill_multipliers(blocked, cost, mult):
+    """Write the padded multipliers into ``mult`` (float64 (H + 2, W + 2)): ``cost[r, c]`` at
+    free cells, 1.0 at blocked cells and on the border.  Returns False (``mult`` partly
+    written) as soon as a free cell's multiplier is not finite or < 1.
+
+    Contract (checked by the caller): ``blocked`` bool and ``cost`` float64 C-contiguous of
+    the same shape (H, W), ``mult`` of shape (H + 2, W + 2).
+    """
+    h, w = blocked.shape
+    for c in range(w + 2):
+        mult[0, c] = 1.0
+        mult[h + 1, c] = 1.0
+    for r in range(h):
+        mult[r + 1, 0] = 1.0
+        mult[r + 1, w + 1] = 1.0
+        for c in range(w):
+            if blocked[r, c]:
+                mult[r + 1, c + 1] = 1.0
+            else:
+                m = cost[r, c]
+                if not (m >= 1.0 and m < np.inf):  # False for NaN too
+                    return False
+                mult[r + 1, c + 1] = m
+    return True
 
 
 @njit(cache=True, nogil=True, inline="always")
