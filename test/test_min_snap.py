@@ -48,9 +48,28 @@ def _random_walk(n: int, seed: int = 0, step: float = 1.0) -> np.ndarray:
 
 
 def _knots(points: np.ndarray, limits: Limits = LIM) -> np.ndarray:
-    """The control points minimum_snap uses by default: cleaned, long segments split."""
-    cleaned = traj_.remove_duplicate_points(points, min_snap_.MIN_SEGMENT_LENGTH_M)
-    return min_snap_.split_long_segments(cleaned, min_snap_.auto_segment_length(cleaned, limits))
+    """The control points minimum_snap uses by default, by the documented rule written out
+    here (not the module's own helpers): consecutive points closer than
+    MIN_SEGMENT_LENGTH_M merged (start and goal kept), then every segment longer than
+    L = max(v_max^2 / a_max, path length / MAX_SPLIT_SEGMENTS) cut into ceil(d / L) equal
+    pieces."""
+    eps = min_snap_.MIN_SEGMENT_LENGTH_M
+    pts = [tuple(map(float, p)) for p in np.asarray(points, dtype=float)]
+    kept = [pts[0]]
+    for p in pts[1:]:
+        if math.dist(p, kept[-1]) > eps:
+            kept.append(p)
+    if len(kept) > 1 and kept[-1] != pts[-1] and math.dist(pts[-1], kept[-1]) <= eps:
+        kept[-1] = pts[-1]
+    total = sum(math.dist(a, b) for a, b in zip(kept, kept[1:]))
+    piece = max(limits.max_velocity ** 2 / limits.max_acceleration,
+                total / min_snap_.MAX_SPLIT_SEGMENTS)
+    out = []
+    for a, b in zip(kept, kept[1:]):
+        n = max(1, math.ceil(math.dist(a, b) / piece - 1e-9))
+        out += [(a[0] + k / n * (b[0] - a[0]), a[1] + k / n * (b[1] - a[1])) for k in range(n)]
+    out.append(kept[-1])
+    return np.array(out, dtype=float).reshape(-1, 2)
 
 
 def _assert_contains_in_order(knots: np.ndarray, points: np.ndarray) -> None:
