@@ -614,8 +614,7 @@ def free_labels(blocked: np.ndarray, out: np.ndarray | None = None) -> np.ndarra
         out = np.empty((h, w), dtype=np.int32)
     elif out.shape != (h, w) or out.dtype != np.int32 or not out.flags.c_contiguous:
         raise ValueError("out must be a C-contiguous int32 array of the grid's shape")
-    # a cell opens a provisional label only if its left neighbour is blocked (or it is in
-    # column 0), so there are at most #blocked + H + 1 of them
+    # a provisional label per run of free cells at most: <= ceil(W / 2) per row
     parent = np.empty(min(h * w, (h * w + h) // 2) + 2, dtype=np.int32)
     _label_kernel(blocked, out, parent)
     return out
@@ -631,35 +630,47 @@ def _find(parent, x):
 
 @njit(cache=True, nogil=True)
 def _label_kernel(blocked, out, parent):
-    """Two-pass 4-connected labelling (see free_labels). Provisional labels grow in raster
-    order and a union keeps the smaller root, so a component's root is the label of its first
+    """Two-pass 4-connected labelling (see free_labels), run by run: each run of free cells
+    in a row takes one provisional label, new when no labelled cell is above it, else the
+    smallest root among those above (the others are united with it). Provisional labels
+    grow in raster order and a union keeps the smaller root, so a component's root is the label of its first
     cell and roots numbered in increasing order give scipy's numbering. Contract: blocked bool
     (H, W), out int32 (H, W), parent int32 with room for every provisional label + 1."""
     h, w = blocked.shape
     nxt = 1
     for r in range(h):
-        for c in range(w):
+        c = 0
+        while c < w:
             if blocked[r, c]:
                 out[r, c] = 0
+                c += 1
                 continue
-            up = out[r - 1, c] if r > 0 else 0
-            left = out[r, c - 1] if c > 0 else 0
-            if up == 0 and left == 0:
+            start = c  # a run of free cells [start, c) in row r: one label
+            while c < w and not blocked[r, c]:
+                c += 1
+            lab = 0
+            if r > 0:
+                prev = 0
+                for x in range(start, c):
+                    u = out[r - 1, x]
+                    if u == 0 or u == prev:
+                        continue
+                    prev = u
+                    a = _find(parent, u)
+                    if lab == 0:
+                        lab = a
+                    elif a != lab:
+                        if a < lab:
+                            parent[lab] = a
+                            lab = a
+                        else:
+                            parent[a] = lab
+            if lab == 0:
                 parent[nxt] = nxt
-                out[r, c] = nxt
+                lab = nxt
                 nxt += 1
-            elif up == 0:
-                out[r, c] = left
-            elif left == 0:
-                out[r, c] = up
-            else:
-                a = _find(parent, up)
-                b = _find(parent, left)
-                if a < b:
-                    parent[b] = a
-                elif b < a:
-                    parent[a] = b
-                out[r, c] = min(a, b)
+            for x in range(start, c):
+                out[r, x] = lab
     # parent[k] <= k: flattening in increasing order resolves every root, and roots in
     # increasing order are the components in the raster order of their first cells
     count = 0

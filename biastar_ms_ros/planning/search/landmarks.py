@@ -14,8 +14,8 @@ from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 from numba import njit
-from scipy import ndimage
 
+from ..grid import free_labels
 from .budget import CONTINUE, EXHAUSTED, GROW, cancel_fn, run_chunked
 from .search_grid import move_cost
 
@@ -230,13 +230,12 @@ def select_landmarks(sg: "SearchGrid", k: int, have: np.ndarray, deadline: float
     have = np.asarray(have, dtype=np.float64)
     if have.ndim != 2 or (len(have) and have.shape[1] != sg.size):
         raise ValueError("landmark table of the wrong shape")
-    free = sg.bits != 0  # cells with at least one legal move (the movement graph's nodes)
-    if not free.any():
+    isolated = sg.bits == 0  # cells with no legal move: not nodes of the movement graph
+    if isolated.all():
         return np.zeros((k, sg.size), dtype=np.float64)
-    # Components of the movement graph = 4-connected components of those cells (a diagonal
-    # move needs both side cells free, so it never joins two 4-components).
-    labels, _n = ndimage.label(free.reshape(sg.height + 2, sg.padded_width))
-    labels = labels.reshape(-1)
+    # Components of the movement graph = 4-connected components of the other cells (a
+    # diagonal move needs both side cells free, so it never joins two 4-components).
+    labels = free_labels(isolated.reshape(sg.height + 2, sg.padded_width)).reshape(-1)
     counts = np.bincount(labels)
     counts[0] = 0
     in_largest = np.ascontiguousarray(labels == int(counts.argmax()))
