@@ -98,17 +98,15 @@ def inflate_to_costmap(grid: GridMap, inscribed_radius_m: float,
 class CostLayers:
     """The blocked mask and the edge-cost multiplier of one costmap (``(H, W)`` arrays).
 
-    ``blocked`` (bool), ``multiplier`` (float64, >= 1; 1 on blocked cells), ``labels``
-    (int32, a buffer the caller fills with the connected components) and ``free`` (a bool
-    scratch buffer) are owned by this object and rewritten in place by :func:`cost_layers`
-    when it is passed as ``reuse``.
+    ``blocked`` (bool), ``multiplier`` (float64, >= 1; 1 on blocked cells) and ``labels``
+    (int32, a buffer the caller fills with the connected components) are owned by this
+    object and rewritten in place by :func:`cost_layers` when it is passed as ``reuse``.
     """
 
     def __init__(self, shape: tuple[int, int]) -> None:
         self.blocked = np.empty(shape, np.bool_)
         self.multiplier = np.empty(shape, np.float64)
         self.labels = np.empty(shape, np.int32)
-        self.free = np.empty(shape, np.bool_)  # scratch: ~blocked, for the labelling
 
     @property
     def shape(self) -> tuple[int, int]:

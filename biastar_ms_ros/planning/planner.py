@@ -16,12 +16,12 @@ from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Callable, Sequence
 
 import numpy as np
-from scipy import ndimage
 
 from . import critical_nodes as cn
 from . import search as srch
 from .costmap import CostLayers, cost_layers
-from .grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap, InflatedGrid, cell_path_length, inflate
+from .grid import (DEFAULT_OCCUPIED_THRESHOLD, GridMap, InflatedGrid, cell_path_length,
+                   free_labels, inflate)
 from .metrics import trajectory_metrics
 from .smoothing.safe import SMOOTHERS, Interrupted, SmoothingOptions, SmoothResult, smooth_safe
 from .trajectory import Limits, Trajectory
@@ -227,7 +227,7 @@ class Planner:
         if errors:
             raise ValueError("invalid planner configuration: " + "; ".join(errors))
         self._entry: _Prepared | None = None
-        self._spare: CostLayers | None = None  # costmap buffers no plan uses: reused
+        self._spare: _Prepared | None = None  # a replaced map no plan uses: its buffers reused
         self._lock = threading.Lock()
 
     # ------------------------------------------------------------------ maps
@@ -237,10 +237,11 @@ class Planner:
         valid while ``grid`` is this planner's map or a plan runs on it."""
         return self._prepared(grid).inflated
 
-    def _prepared(self, grid: GridMap) -> "_Prepared":
+    def _prepared(self, grid: GridMap, acquire: bool = False) -> "_Prepared":
         """The cached preparation of ``grid`` (inflated grid, search grid, cost), read under
         one lock so a map swapped in by another thread never pairs one map's grid with
-        another's."""
+        another's; ``acquire``: count a user of it under that same lock (so another thread
+        replacing the map meanwhile never recycles its buffers)."""
         c = self.config
         # A GridMap is immutable (read-only data, frozen fields), so the map's identity is its
         # content; the identity check below keeps a recycled id() from matching.
@@ -249,9 +250,12 @@ class Planner:
             entry = self._entry
             if entry is None or entry.key != key or entry.inflated.grid is not grid:
                 spare, self._spare = self._spare, None
-                if entry is not None and entry.users == 0 and entry.layers is not None:
-                    spare = entry.layers  # the old map's buffers: nobody plans on them
+                if entry is not None and entry.users == 0:
+                    spare = entry  # the old map's buffers: nobody plans on them
+                    self._entry = None  # consumed by the build below, even if it fails
                 self._entry = _build(grid, c, key, reuse=spare)
+            if acquire:
+                self._entry.users += 1
             return self._entry
 
     def check_endpoints(self, grid: GridMap, start: Sequence[float], goal: Sequence[float],
@@ -278,19 +282,17 @@ class Planner:
         """The preparation a plan uses, marked in use until :meth:`_release` (its buffers are
         not recycled meanwhile: a plan finishes on the grid it started with)."""
         if config_matches(self.config, cfg):
-            entry = self._prepared(grid)
-        else:  # a per-call configuration with other map settings: not cached
-            entry = _build(grid, cfg, None)
-        with self._lock:
+            return self._prepared(grid, acquire=True)
+        entry = _build(grid, cfg, None)  # a per-call configuration with other map settings
+        with self._lock:  # not cached, never recycled
             entry.users += 1
         return entry
 
     def _release(self, entry: "_Prepared") -> None:
         with self._lock:
             entry.users -= 1
-            if entry.users == 0 and entry is not self._entry and entry.layers is not None \
-                    and entry.key is not None:
-                self._spare = entry.layers
+            if entry.users == 0 and entry is not self._entry and entry.key is not None:
+                self._spare = entry
 
     # ------------------------------------------------------------------ plan
     def plan(self, grid: GridMap, start: Sequence[float], goal: Sequence[float],
@@ -498,7 +500,8 @@ def config_matches(a: PlannerConfig, b: PlannerConfig) -> bool:
 class _Prepared:
     """One map prepared for planning: the blocked cells (``inflated``), the search grid,
     the per-cell cost multiplier (costmap mode, else None) and the buffers behind them
-    (``layers``, reusable once ``users`` is 0 and the map was replaced)."""
+    (``layers``; they and the search grid's are recycled once ``users`` is 0 and the map
+    was replaced)."""
 
     key: tuple | None
     inflated: InflatedGrid
@@ -509,24 +512,26 @@ class _Prepared:
 
 
 def _build(grid: GridMap, c: PlannerConfig, key: tuple | None,
-           reuse: CostLayers | None = None) -> _Prepared:
-    """Prepare ``grid`` for configuration ``c`` (``reuse``: costmap buffers of a replaced
-    map of any size; used when the size matches)."""
+           reuse: _Prepared | None = None) -> _Prepared:
+    """Prepare ``grid`` for configuration ``c`` (``reuse``: the preparation of a replaced
+    map of any size that no plan uses and none will: its costmap layers and search-grid
+    buffers are overwritten when the size matches)."""
+    old_sgrid = None if reuse is None else reuse.sgrid
     if c.map_kind == "costmap":
         layers = cost_layers(grid, c.lethal_cost, float(c.cost_weight),
-                             c.unknown_is_obstacle, reuse=reuse)
-        np.logical_not(layers.blocked, out=layers.free)
-        ndimage.label(layers.free, output=layers.labels)  # 4-connectivity, as inflate()
+                             c.unknown_is_obstacle,
+                             reuse=None if reuse is None else reuse.layers)
+        free_labels(layers.blocked, out=layers.labels)  # 4-connectivity, as inflate()
         inflated = InflatedGrid(grid=grid, radius_m=0.0, occupied=layers.blocked,
                                 blocked=layers.blocked, labels=layers.labels,
                                 occupied_threshold=c.lethal_cost,
                                 unknown_is_obstacle=c.unknown_is_obstacle)
         cost = layers.multiplier
-        sgrid = srch.SearchGrid.from_blocked(layers.blocked, cost=cost)
+        sgrid = srch.SearchGrid.from_blocked(layers.blocked, cost=cost, reuse=old_sgrid)
     else:
         layers, cost = None, None
         inflated = inflate(grid, c.robot_radius_m, c.occupied_threshold, c.unknown_is_obstacle)
-        sgrid = srch.SearchGrid.from_blocked(inflated.blocked)
+        sgrid = srch.SearchGrid.from_blocked(inflated.blocked, reuse=old_sgrid)
     landmarks = c.resolved().landmarks
     if landmarks:  # per-map set-up, not per goal: K Dijkstra passes, cached
         sgrid.landmark_distances(landmarks)

@@ -157,13 +157,20 @@ class SearchGrid:
     Thread safety: read-only during searches except for a small pool of
     :class:`Workspace` buffers taken and returned through atomic list operations; concurrent
     searches on one instance are safe (each takes its own).
+
+    Recycling: ``SearchGrid(blocked, cost, reuse=old)`` overwrites the arrays of ``old`` (a
+    grid of the same shape) instead of allocating (the blocked copy, the move bytes, the
+    multipliers when both have a cost, the pooled workspaces).  The caller guarantees that
+    no search runs on ``old`` then or later; ``old`` is marked retired and a search started
+    on it raises RuntimeError.
     """
 
     __slots__ = ("height", "width", "padded_width", "size", "blocked", "bits", "offsets",
                  "d_rows", "d_cols", "steps", "keep_table", "cost", "mult", "_pool",
-                 "_landmarks", "_lm_lock")
+                 "_landmarks", "_lm_lock", "_retired")
 
-    def __init__(self, blocked: np.ndarray, cost: np.ndarray | None = None) -> None:
+    def __init__(self, blocked: np.ndarray, cost: np.ndarray | None = None,
+                 reuse: "SearchGrid | None" = None) -> None:
         blocked = np.asarray(blocked)
         if blocked.ndim != 2 or blocked.shape[0] < 1 or blocked.shape[1] < 1:
             raise ValueError(f"blocked must be a non-empty 2-D array, got shape {blocked.shape}")
@@ -171,14 +178,23 @@ class SearchGrid:
         if (h + 2) * (w + 2) > _MAX_SIZE:
             raise ValueError(f"grid of {h} x {w} cells is too large for the search "
                              f"(at most {_MAX_SIZE} padded cells)")
-        b = np.array(blocked, dtype=np.bool_, copy=True, order="C")
+        if reuse is not None and (reuse.height, reuse.width) != (h, w):
+            reuse = None  # another shape: nothing to recycle
+        if reuse is not None:
+            reuse._retired = True  # its arrays are overwritten from here on
+            b = reuse.blocked
+            b.setflags(write=True)  # owned by ``reuse`` (a copy made by a constructor)
+            np.copyto(b, blocked, casting="unsafe")
+        else:
+            b = np.array(blocked, dtype=np.bool_, copy=True, order="C")
         b.setflags(write=False)
+        self._retired = False
         self.height = int(h)
         self.width = int(w)
         self.padded_width = wp = int(w + 2)
         self.size = int((h + 2) * (w + 2))
         self.blocked = b
-        self.bits = self._move_bits(b)
+        self.bits = self._move_bits(b, None if reuse is None else reuse.bits)
         self.d_rows = np.array([dr for dr, _dc in _MOVES], dtype=np.int64)
         self.d_cols = np.array([dc for _dr, dc in _MOVES], dtype=np.int64)
         self.offsets = self.d_rows * wp + self.d_cols
@@ -194,7 +210,10 @@ class SearchGrid:
                 raise ValueError(f"cost must be a real (H, W) = {b.shape} array of multipliers, "
                                  f"got {c.dtype} {c.shape}")
             c = np.ascontiguousarray(c, dtype=np.float64)
-            m = np.empty((h + 2, w + 2), dtype=np.float64)
+            if reuse is not None and reuse.cost is not None:
+                m = reuse.mult.reshape(h + 2, w + 2)
+            else:
+                m = np.empty((h + 2, w + 2), dtype=np.float64)
             if not _fill_multipliers(b, c, m):
                 raise ValueError("cost multipliers must be finite and >= 1 on free cells")
             inner = m[1:-1, 1:-1]
@@ -202,15 +221,20 @@ class SearchGrid:
             self.cost = inner  # a read-only view of mult: the multipliers, 1.0 on blocked cells
             self.mult = m.reshape(-1)
             self.keep_table = KEEP_ALL
-        self._pool: list[Workspace] = []
+        # workspaces of ``reuse``: the same size, every g back at 0 when released
+        self._pool: list[Workspace] = [] if reuse is None else reuse._pool
+        if reuse is not None:
+            reuse._pool = []
         self._landmarks = np.zeros((0, 1), dtype=np.float64)
         self._lm_lock = threading.Lock()
 
     @classmethod
-    def from_blocked(cls, blocked: np.ndarray, cost: np.ndarray | None = None) -> "SearchGrid":
+    def from_blocked(cls, blocked: np.ndarray, cost: np.ndarray | None = None,
+                     reuse: "SearchGrid | None" = None) -> "SearchGrid":
         """Build from a bool (H, W) array, True = not traversable, and optional (H, W)
-        traversal cost multipliers >= 1 (see the module notes)."""
-        return cls(blocked, cost)
+        traversal cost multipliers >= 1 (see the module notes); ``reuse``: a grid no search
+        uses any more, whose buffers are recycled (see the class notes)."""
+        return cls(blocked, cost, reuse)
 
     @property
     def has_cost(self) -> bool:
@@ -218,11 +242,15 @@ class SearchGrid:
         return self.cost is not None
 
     @staticmethod
-    def _move_bits(b: np.ndarray) -> np.ndarray:
+    def _move_bits(b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Legal-move byte per padded cell (0 on the border and on blocked cells); ``b`` a
-        C-contiguous bool (H, W) array (see :func:`_move_bits_kernel`)."""
+        C-contiguous bool (H, W) array (see :func:`_move_bits_kernel`); ``out``: a uint8
+        buffer of (H + 2) * (W + 2) elements to fill, else a new one."""
         h, w = b.shape
-        bits = np.empty((h + 2) * (w + 2), dtype=np.uint8)
+        bits = out if out is not None else np.empty((h + 2) * (w + 2), dtype=np.uint8)
+        if bits.shape != ((h + 2) * (w + 2),) or bits.dtype != np.uint8 \
+                or not bits.flags.c_contiguous:
+            raise ValueError("move-byte buffer of the wrong size or type")
         _move_bits_kernel(b, _BIT, bits, np.empty((3, w + 2), dtype=np.bool_))
         return bits
 
@@ -268,7 +296,11 @@ class SearchGrid:
 
     # -- workspace pool ------------------------------------------------------------------------
     def _acquire(self) -> Workspace:
-        """A workspace with every g at 0 = not reached (from the pool, else new)."""
+        """A workspace with every g at 0 = not reached (from the pool, else new).  Raises
+        RuntimeError on a retired grid (its buffers were recycled by a newer one)."""
+        if self._retired:
+            raise RuntimeError("this SearchGrid was recycled for another map (reuse=): "
+                               "searching it would read that map")
         try:
             return self._pool.pop()
         except IndexError:
