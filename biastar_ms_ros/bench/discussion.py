@@ -65,8 +65,12 @@ stop-and-turn (the rest of the `min snap used` column). With a
 real protection radius (the ROS maps, 0.2 m) smoothing worked on every query of this run.
 The peers use exactly our movement rule (checked on small grids that tell the rules
 apart) and return the same lengths as our A* on every pair, which cross-checks our A*.
-nano-astar (C++) is several times faster than our pure-Python A* and still faster than
-our optimized BiA*; python-pathfinding (pure Python, resets every node per query) is
+With the search loops compiled (numba), our A* is as fast as nano-astar (C++) on the maze,
+where both expand every corridor, and 1.3-4 x slower elsewhere (section Speed: mostly the
+Euclidean heuristic, which expands more than nano-astar's octile one, and a fixed cost per
+call of a few tens of microseconds that dominates the smallest maps); the paper's optimized
+BiA* beats nano-astar's optimal A* on 4 of the 6 Moving AI maps (medians of the long
+queries; not on arena and lak303d) because it expands a fraction of the nodes. python-pathfinding (pure Python, resets every node per query) is
 several times slower.
 
 **Caveats.** Timings come from a shared two-core machine while other jobs ran; compare

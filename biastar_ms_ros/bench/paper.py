@@ -255,7 +255,7 @@ def _body(ctx, sizes, algos, recs, smoothing, figs, repeats) -> str:
         "radius one cell, start near the corner (0, 0), goal near the opposite corner. Every "
         "plan is one `Planner.plan` call (search -> critical nodes -> smoothing) with the "
         "planner's defaults otherwise; search time is the median of "
-        f"{repeats} runs of the search stage (pure Python, so compare ratios, not the paper's "
+        f"{repeats} runs of the search stage (numba-compiled loops on a shared machine, so compare ratios, not the paper's "
         "MATLAB milliseconds).",
         "",
         "### Search (Fig. 4)",
