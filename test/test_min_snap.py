@@ -440,15 +440,14 @@ def test_plain_minimum_snap_cuts_the_corner_and_the_loop_fixes_it():
     assert not np.all(is_free(xy))  # the test is meaningful: plain min-snap collides
     res = smooth_safe(pts, LIM, is_free, RES / 2, **NO_SPLIT)
     assert res.status == "ok" and res.method == "minimum_snap"
-    if res.fallback == "stop_and_turn":
-        assert res.polynomial is None and "stop-and-turn" in res.message
-    else:
-        assert res.collision_fixes > 0 and res.collision_free and res.polynomial is not None
-        assert res.control_points.shape[0] == pts.shape[0] + res.collision_fixes
-        dense = res.polynomial.evaluate(np.linspace(0.0, res.polynomial.duration_s, 50001))
-        assert np.all(is_free(dense))  # independent, much denser check
-        assert np.all(is_free(res.trajectory.positions()))
-        assert res.trajectory.speeds().max() <= LIM.max_velocity * (1 + 1e-6)
+    # the midpoint repair fixes this corner without any fallback (two inserted midpoints)
+    assert res.fallback is None
+    assert res.collision_fixes > 0 and res.collision_free and res.polynomial is not None
+    assert res.control_points.shape[0] == pts.shape[0] + res.collision_fixes
+    dense = res.polynomial.evaluate(np.linspace(0.0, res.polynomial.duration_s, 50001))
+    assert np.all(is_free(dense))  # independent, much denser check
+    assert np.all(is_free(res.trajectory.positions()))
+    assert res.trajectory.speeds().max() <= LIM.max_velocity * (1 + 1e-6)
 
 
 def test_collision_loop_without_budget_falls_back_to_stop_and_turn():
