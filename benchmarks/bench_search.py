@@ -16,10 +16,13 @@ subprocess (``resource.getrusage``; target < 1 GiB).
 ``--target1`` (issue 12, target 1): plain A* against nano-astar (a C++ A*, a peer from
 requirements-bench.txt) in the same run on the same grids: per shared Moving AI map, the
 median time over the long queries (top decile by optimal length), each query timed as the
-best of 3 for both, lengths checked identical.  nano-astar runs twice: with its octile
-heuristic (the peer as the report runs it; fewer expansions than our Euclidean h, which is
-the paper's) and with its Euclidean one (the same expansions as ours, so the ratio is the
-time per expansion).  Target: ours / nano-astar octile <= 1.25 on every map.
+best of 3, every length checked equal to ours Euclidean (1e-6) and to the .scen optimum
+(printed to 3 decimals or more: 1e-4 relative).  Both run with both base
+heuristics: ours with ``distance='euclidean'`` (the paper's h, the default) and
+``distance='octile'``, nano-astar with its octile heuristic (the peer as the report runs it)
+and its Euclidean one (the same expansions as our Euclidean A*, so that ratio is the time
+per expansion).  Target: ours / nano-astar octile <= 1.25 on every map (ours octile is the
+like-for-like row; ns/exp is ours octile's time per expansion).
 
     python benchmarks/bench_search.py            # full run, a few minutes on 2 cores
     python benchmarks/bench_search.py --quick    # about a minute
@@ -274,11 +277,15 @@ def target1(repeats: int = 3) -> None:
     from biastar_ms_ros.planning import map_io
     from biastar_ms_ros.planning.warmup import warm_up
     print(f"warm-up {warm_up():.2f} s; nano-astar {getattr(nano_astar, '__version__', '?')}")
-    head = (f"{'map':16s} {'queries':>7s} {'ours ms':>8s} {'octile ms':>9s} {'euclid ms':>9s} "
-            f"{'/octile':>7s} {'/euclid':>7s} {'exp ours':>8s} {'ns/exp':>7s}")
+    head = (f"{'map':16s} {'queries':>7s} {'eu ms':>7s} {'oct ms':>7s} {'nano oct':>8s} "
+            f"{'nano eu':>8s} {'eu/noct':>7s} {'oct/noct':>8s} {'eu/neu':>6s} {'exp eu':>7s} "
+            f"{'exp oct':>7s} {'ns/exp':>6s}")
     print(head)
     print("-" * len(head))
-    worst = 0.0
+    worst = [0.0, 0.0]
+    # (column, who, distance): ours Euclidean (the paper's h), ours octile, nano-astar both
+    runs = ((0, "ours", "euclidean"), (1, "ours", "octile"),
+            (2, "nano", "octile"), (3, "nano", "euclidean"))
     for path in sorted(MOVINGAI.glob("*.map")):
         grid = map_io.load_movingai_map(path)
         scen = map_io.load_movingai_scen(str(path) + ".scen")
@@ -288,27 +295,36 @@ def target1(repeats: int = 3) -> None:
         long = sorted(scen, key=lambda s: s.optimal)[-max(1, len(scen) // 10):]
         rows = []
         for s in long:
-            best = [math.inf] * 3
+            best = [math.inf] * 4
+            expanded = [0, 0]
             for _ in range(repeats):
-                t = time.perf_counter()
-                r = search(sg, s.start_cell, s.goal_cell, algorithm="astar")
-                best[0] = min(best[0], time.perf_counter() - t)
-                for j, h in ((1, "octile"), (2, "euclidean")):
+                for j, who, d in runs:
                     t = time.perf_counter()
-                    p = nano_astar.astar(u8, s.start_cell, s.goal_cell, heuristic=h,
-                                         diagonal=True)
+                    if who == "ours":
+                        r = search(sg, s.start_cell, s.goal_cell, algorithm="astar", distance=d)
+                        length = r.length_cells
+                        expanded[j] = r.expanded
+                    else:
+                        p = nano_astar.astar(u8, s.start_cell, s.goal_cell, heuristic=d,
+                                             diagonal=True)
+                        length = math.inf if p is None else p[1]
                     best[j] = min(best[j], time.perf_counter() - t)
-                    if p is None or abs(p[1] - r.length_cells) > 1e-6 * max(1.0, p[1]):
-                        raise SystemExit(f"length differs on {path.stem} {s}: {r.length_cells} "
-                                         f"vs nano-astar {h} {p and p[1]}")
-            rows.append((*best, r.expanded))
+                    ref = length if j == 0 else ref  # ours Euclidean: the others must match it
+                    if abs(length - ref) > 1e-6 * max(1.0, ref) \
+                            or abs(length - s.optimal) > 1e-4 * max(1.0, s.optimal):
+                        raise SystemExit(f"length differs on {path.stem} {s}: {who} {d} "
+                                         f"{length} vs ours Euclidean {ref} and the .scen "
+                                         f"optimum {s.optimal}")
+            rows.append((*best, *expanded))
         a = np.array(rows)
         med = np.median(a, axis=0)
-        worst = max(worst, med[0] / med[1])
-        print(f"{path.stem:16s} {len(rows):7d} {med[0] * 1e3:8.3f} {med[1] * 1e3:9.3f} "
-              f"{med[2] * 1e3:9.3f} {med[0] / med[1]:7.2f} {med[0] / med[2]:7.2f} "
-              f"{med[3]:8.0f} {a[:, 0].sum() / a[:, 3].sum() * 1e9:7.0f}", flush=True)
-    print(f"worst ours / nano-astar octile: {worst:.2f} (target <= 1.25); lengths identical")
+        worst = [max(worst[0], med[0] / med[2]), max(worst[1], med[1] / med[2])]
+        print(f"{path.stem:16s} {len(rows):7d} {med[0] * 1e3:7.2f} {med[1] * 1e3:7.2f} "
+              f"{med[2] * 1e3:8.2f} {med[3] * 1e3:8.2f} {med[0] / med[2]:7.2f} "
+              f"{med[1] / med[2]:8.2f} {med[0] / med[3]:6.2f} {med[4]:7.0f} {med[5]:7.0f} "
+              f"{a[:, 1].sum() / a[:, 5].sum() * 1e9:6.0f}", flush=True)
+    print(f"worst ours / nano-astar octile: Euclidean {worst[0]:.2f}, octile {worst[1]:.2f} "
+          "(target <= 1.25); lengths identical, equal to the .scen optima")
 
 
 def main(argv: list[str] | None = None) -> int:

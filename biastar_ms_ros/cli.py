@@ -30,7 +30,8 @@ import numpy as np
 
 from .planning import map_io
 from .planning.grid import GridMap
-from .planning.planner import (ALGORITHMS, CRITICAL_METHODS, HEURISTIC_TARGETS, HEURISTICS,
+from .planning.planner import (ALGORITHMS, CRITICAL_METHODS, DISTANCES, HEURISTIC_TARGETS,
+                               HEURISTICS,
                                SMOOTHERS, SMOOTHING_RANGES, STOP_RULES, PlanResult, Planner,
                                PlannerConfig, result_to_dict)
 from .planning.warmup import ensure_warm
@@ -60,6 +61,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--heuristic-target", default="auto", choices=HEURISTIC_TARGETS)
     p.add_argument("--weight", type=float, default=1.5, help="weight of --heuristic weighted")
     p.add_argument("--stop-rule", default="paper", choices=STOP_RULES)
+    p.add_argument("--distance", default="euclidean", choices=DISTANCES,
+                   help="base heuristic: euclidean (the paper's) or octile (tighter)")
     p.add_argument("--critical-method", default="paper", choices=CRITICAL_METHODS)
     p.add_argument("--robot-radius", type=float, default=None,
                    help="protection radius, metres (default 0.2; 0 on Moving AI maps)")
@@ -205,7 +208,8 @@ def _config(args: argparse.Namespace, movingai: bool) -> PlannerConfig:
     radius = args.robot_radius if args.robot_radius is not None else (0.0 if movingai else 0.2)
     cfg = PlannerConfig(algorithm=args.algorithm, heuristic=args.heuristic,
                         heuristic_target=args.heuristic_target, weight=args.weight,
-                        stop_rule=args.stop_rule, critical_method=args.critical_method,
+                        stop_rule=args.stop_rule, distance=args.distance,
+                        critical_method=args.critical_method,
                         robot_radius_m=radius, tolerance_m=args.tolerance,
                         smoother=args.smoother, extra_control_points=args.extra_control_points,
                         max_velocity=args.max_velocity, max_acceleration=args.max_acceleration,

@@ -31,6 +31,7 @@ ALGORITHMS = srch.ALGORITHMS + ("balanced",)
 HEURISTICS = ("auto",) + srch.HEURISTICS
 HEURISTIC_TARGETS = ("auto",) + srch.TARGETS
 STOP_RULES = srch.STOP_RULES
+DISTANCES = srch.DISTANCES
 CRITICAL_METHODS = ("paper", "paper_literal", "farthest", "fixed_point", "theta", "none")
 QP_SOLVERS = ("osqp", "kkt")
 #: ``occupancy``: threshold + inflation by the robot radius; ``costmap``: a Nav2 costmap
@@ -75,7 +76,9 @@ class PlannerConfig:
     node, eq. 5 and 7) or ``end`` (toward T / S). ``landmarks``: 0 = Euclidean
     h; K > 0 = the differential heuristic over K landmarks (exact distances,
     computed once per inflated map: K Dijkstra passes, 8 bytes per cell and
-    landmark), see :func:`~.search.search`.
+    landmark), see :func:`~.search.search`. ``distance``: the base h, ``euclidean``
+    (the paper's, default) or ``octile`` (exact on an empty 8-connected grid, tighter,
+    still admissible: fewer expansions, same optimal A* lengths).
     ``map_kind``: ``occupancy`` (cells >= ``occupied_threshold`` are obstacles, inflated
     by ``robot_radius_m``) or ``costmap`` (the map is a Nav2 costmap: no inflation; cells
     >= ``lethal_cost`` are blocked; a move of length L between cells u and v costs
@@ -89,6 +92,7 @@ class PlannerConfig:
     weight: float = 1.5
     stop_rule: str = "paper"
     landmarks: int = 0
+    distance: str = "euclidean"
     robot_radius_m: float = 0.2
     tolerance_m: float = 0.0
     occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD
@@ -110,7 +114,7 @@ class PlannerConfig:
         """Problems with this configuration (empty when it is valid)."""
         errors = []
         choices = dict(algorithm=ALGORITHMS, heuristic=HEURISTICS,
-                       heuristic_target=HEURISTIC_TARGETS, stop_rule=STOP_RULES,
+                       heuristic_target=HEURISTIC_TARGETS, stop_rule=STOP_RULES, distance=DISTANCES,
                        critical_method=CRITICAL_METHODS, smoother=SMOOTHERS,
                        qp_solver=QP_SOLVERS, map_kind=MAP_KINDS)
         for name, allowed in choices.items():
@@ -357,7 +361,8 @@ class Planner:
                            weight=cfg.weight,
                            target=None if cfg.heuristic_target == "auto" else cfg.heuristic_target,
                            stop_rule=cfg.stop_rule, time_limit_s=remaining, cancel=cancel,
-                           labels=inflated.labels, landmarks=cfg.landmarks)
+                           labels=inflated.labels, landmarks=cfg.landmarks,
+                           distance=cfg.distance)
         res.times_ms["search"] = (time.perf_counter() - t) * 1e3
         res.expanded_mask = sres.expanded_mask
         res.metrics.update(expanded=int(sres.expanded), expanded_forward=int(sres.expanded_forward),
@@ -622,5 +627,5 @@ def result_to_dict(result: PlanResult, grid: GridMap | None = None,
     return out
 
 
-__all__ = ["ALGORITHMS", "BALANCED_PRESET", "HEURISTICS", "PlanResult", "Planner",
+__all__ = ["ALGORITHMS", "BALANCED_PRESET", "DISTANCES", "HEURISTICS", "PlanResult", "Planner",
            "PlannerConfig", "STATUSES", "asdict", "result_to_dict"]

@@ -27,7 +27,8 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from biastar_ms_ros.planning.planner import (ALGORITHMS, CRITICAL_METHODS, HEURISTIC_TARGETS,
+from biastar_ms_ros.planning.planner import (ALGORITHMS, CRITICAL_METHODS, DISTANCES,
+                                             HEURISTIC_TARGETS,
                                              HEURISTICS, MAP_KINDS, QP_SOLVERS, SMOOTHERS,
                                              SMOOTHING_RANGES, STOP_RULES, PlannerConfig)
 
@@ -115,6 +116,9 @@ def _table() -> tuple[ParamSpec, ...]:
         P("landmarks", d.landmarks, "0 = Euclidean heuristic; K > 0 = differential heuristic "
           "over K landmarks (computed once per map; 'balanced' uses 4)", field="landmarks",
           int_range=(0, 64)),
+        P("distance", d.distance, "base heuristic distance: euclidean (the paper's) or octile "
+          "(exact on an empty grid, tighter, still admissible)", field="distance",
+          choices=DISTANCES),
         P("tolerance", d.tolerance_m, "an occupied start/goal may move to the nearest free cell "
           "within this distance, metres (goal_pose requests)", field="tolerance_m",
           float_range=(0.0, 100.0)),

@@ -51,7 +51,11 @@ Algorithms (``algorithm=``):
   the Euclidean distance in cells to the CURRENT node of the opposite search (the node it
   expanded most recently, eq. 5 and 7); ``target='end'`` gives the front-to-end variant.
 
-Base heuristic (``landmarks=``): the Euclidean distance in cells by default.  With
+Base heuristic (``distance=``, ``landmarks=``): the Euclidean distance in cells by default
+(the paper's h).  ``distance='octile'`` takes ``max(|dr|, |dc|) + (sqrt 2 - 1) min(|dr|, |dc|)``
+instead: the exact distance on an obstacle-free grid under the movement rule, so it is never
+below the Euclidean one, still a lower bound and consistent (A* stays optimal); it is honoured
+by every algorithm (for ``target='current'`` too).  With
 ``landmarks=K > 0`` it is the differential ("landmark", ALT) heuristic
 ``h(v, t) = max(euclid(v, t), max_L |d(L, v) - d(L, t)|)`` over K landmark cells L whose
 exact grid distances d(L, .) are computed once per :class:`SearchGrid` (see
@@ -91,6 +95,7 @@ import numpy as np
 
 __all__ = [
     "ALGORITHMS",
+    "DISTANCES",
     "HEURISTICS",
     "HEURISTIC_ALIASES",
     "MAX_LANDMARKS",
@@ -111,6 +116,8 @@ ALGORITHMS: tuple[str, ...] = ("astar", "bidirectional", "optimized")
 HEURISTICS: tuple[str, ...] = ("exp", "weighted", "normalized_exp", "euclidean")
 #: Other spellings :func:`search` accepts for ``heuristic='euclidean'`` (f = g + h).
 HEURISTIC_ALIASES: dict[str, str] = {"none": "euclidean", "plain": "euclidean"}
+#: Base heuristics (``distance=``): the distance in cells the keys weight (paper: Euclidean).
+DISTANCES: tuple[str, ...] = ("euclidean", "octile")
 TARGETS: tuple[str, ...] = ("current", "end")
 STOP_RULES: tuple[str, ...] = ("paper", "exact")
 #: Largest number of landmarks (differential heuristic) a search grid sets up.
@@ -145,7 +152,7 @@ from ..grid import cell_path_length  # noqa: E402  (after the names: keys.py imp
 from .astar import run_astar  # noqa: E402
 from .bidirectional import run_bidirectional  # noqa: E402
 from .budget import EXHAUSTED, FOUND, cancel_fn  # noqa: E402
-from .keys import KeyRule  # noqa: E402
+from .keys import DIST_EUCLIDEAN, DIST_OCTILE, KeyRule  # noqa: E402
 from .landmarks import SetupInterrupted, landmarks_memory_error  # noqa: E402
 from .search_grid import SQRT2, SearchGrid, Workspace, walk_back  # noqa: E402
 
@@ -225,6 +232,7 @@ def search(
     cancel: Callable[[], bool] | threading.Event | None = None,
     labels: np.ndarray | None = None,
     landmarks: int = 0,
+    distance: str = "euclidean",
 ) -> SearchResult:
     """Plan a cell path from ``start`` to ``goal`` (both (row, col)) on ``sgrid``.
 
@@ -256,6 +264,9 @@ def search(
             heuristic over K
             landmarks (see the module docstring; the first call on a ``sgrid`` pays for K
             Dijkstra passes over the map, later calls reuse them).
+        distance: base distance in cells, one of :data:`DISTANCES`: 'euclidean' (default, the
+            paper's) or 'octile' (tighter, exact on an empty grid; see the module docstring).
+            With landmarks it is the first term of the maximum.
 
     Returns:
         :class:`SearchResult`.  start == goal returns a one-node path immediately.
@@ -284,6 +295,9 @@ def search(
     if stop_rule not in STOP_RULES:
         return fail("invalid_input",
                     f"unknown stop_rule {stop_rule!r}; expected one of {STOP_RULES}")
+    if distance not in DISTANCES:
+        return fail("invalid_input",
+                    f"unknown distance {distance!r}; expected one of {DISTANCES}")
     problem = weight_error(weight) or landmarks_error(landmarks)
     if problem:
         return fail("invalid_input", problem)
@@ -321,7 +335,10 @@ def search(
         if ls != lt or ls == 0:
             return fail("no_path", "start and goal are in different connected components")
 
-    h0 = math.hypot(s_cell[0] - t_cell[0], s_cell[1] - t_cell[1])
+    dist = DISTANCES.index(distance)  # the code of keys.DIST_EUCLIDEAN / DIST_OCTILE
+    dr, dc = abs(s_cell[0] - t_cell[0]), abs(s_cell[1] - t_cell[1])
+    h0 = math.hypot(dr, dc) if dist == DIST_EUCLIDEAN \
+        else max(dr, dc) + (SQRT2 - 1.0) * min(dr, dc)  # start-goal distance (normalized_exp)
     rule = KeyRule.make(heuristic, weight, h0)
     deadline = None if time_limit_s is None else t0 + max(0.0, float(time_limit_s))
     bidir = algorithm != "astar"
@@ -339,7 +356,7 @@ def search(
     res = _run(sgrid, sgrid.index(*s_cell), sgrid.index(*t_cell), rule, bidir,
                current=bidir and target == "current",
                exact=bidir and stop_rule == "exact",
-               deadline=deadline, cancel_fn=poll, lm=lm)
+               deadline=deadline, cancel_fn=poll, lm=lm, dist=dist)
     res.elapsed_s = time.perf_counter() - t0
     return res
 
@@ -347,7 +364,7 @@ def search(
 
 def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bool,
          exact: bool, deadline: float | None,
-         cancel_fn: Callable[[], bool] | None, lm: np.ndarray) -> SearchResult:
+         cancel_fn: Callable[[], bool] | None, lm: np.ndarray, dist: int) -> SearchResult:
     """Take workspaces, run the A* or bidirectional loop, build the result, reset."""
     ws_f = sg._acquire()
     ws_b = sg._acquire() if bidir else None
@@ -357,12 +374,13 @@ def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bo
             assert ws_b is not None
             kind, w, scale = rule.codes(quantised=True)
             code, status, message, meet = run_bidirectional(
-                sg, ws_f, ws_b, s, t, kind, w, scale, current, exact, lm, deadline, cancel_fn)
+                sg, ws_f, ws_b, s, t, kind, w, scale, current, exact, lm, deadline, cancel_fn,
+                dist)
         else:
             # the exact double f on the hot path (linear key, Euclidean h), else quantised
             kind, w, scale = rule.codes(quantised=bool(lm.shape[0]))
             code, status, message = run_astar(sg, ws_f, s, t, kind, w, scale, lm, deadline,
-                                              cancel_fn)
+                                              cancel_fn, dist)
             meet = t
         finished = True
         if code == FOUND:
@@ -406,6 +424,7 @@ def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bo
 
 
 _NO_LANDMARKS = np.zeros((0, 1), dtype=np.float64)
+assert DISTANCES.index("euclidean") == DIST_EUCLIDEAN and DISTANCES.index("octile") == DIST_OCTILE
 
 
 def _walk(sg: SearchGrid, ws: Workspace, node: int, root: int) -> tuple[np.ndarray, int]:

@@ -13,7 +13,6 @@ node's latest when its ``g_at_push`` equals ``g[v]`` (older ones are skipped).
 """
 from __future__ import annotations
 
-import math
 from typing import Callable
 
 import numpy as np
@@ -21,15 +20,15 @@ from numba import njit
 
 from .budget import CONTINUE, EXHAUSTED, FOUND, GROW, run_chunked
 from .heap import heap_pop, heap_push
-from .keys import heap_key
+from .keys import DIST_EUCLIDEAN, DIST_OCTILE, cell_distance, heap_key
 from .search_grid import SearchGrid, Workspace, move_cost
 
-__all__ = ["astar_chunk", "run_astar"]
+__all__ = ["astar_chunk", "check_distance", "run_astar"]
 
 
 @njit(cache=True, nogil=True)
 def astar_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost, lm,
-                target, t_row, t_col, wp, kind, w, scale,
+                target, t_row, t_col, wp, kind, w, scale, dist,
                 g, hk, hp, hg, closed, state, stop_at):
     """Run A* until ``state[2]`` (expansions) reaches ``stop_at``; ``state`` = [heap size,
     closed count, expansions] in and out.  Returns :data:`~.budget.CONTINUE`, ``FOUND``
@@ -81,9 +80,8 @@ def astar_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
                     if w == 0.0 and n_lm == 0:
                         h = 0.0
                     else:
-                        x = ur + d_rows[k] - t_row
-                        y = uc + d_cols[k] - t_col
-                        h = math.sqrt(x * x + y * y)
+                        h = cell_distance(dist, ur + d_rows[k] - t_row,
+                                          uc + d_cols[k] - t_col)
                         for j in range(n_lm):
                             d = abs(lm[j, v] - lm[j, target])
                             if d > h:
@@ -122,16 +120,18 @@ def check_workspace(sg: SearchGrid, ws: Workspace, lm: np.ndarray) -> None:
 
 def run_astar(sg: SearchGrid, ws: Workspace, s: int, t: int, kind: int, w: float,
               scale: float, lm: np.ndarray, deadline: float | None,
-              cancel: Callable[[], bool] | None) -> tuple[int, str, str]:
+              cancel: Callable[[], bool] | None, dist: int = DIST_EUCLIDEAN
+              ) -> tuple[int, str, str]:
     """A* from flat index ``s`` to ``t`` (``t = -1``: no target, Dijkstra with ``w = 0``
     and no landmarks) in workspace ``ws`` (all g at 0 = not reached on entry; the caller resets it).
 
     Contract checked here: ``s`` (and ``t`` unless -1) is an in-map index of a free cell,
     the arrays match the grid (:func:`check_workspace`), ``t = -1`` only without
-    landmarks and with ``w = 0``.  Returns (code, status, message) of
+    landmarks and with ``w = 0``, ``dist`` a base distance code of :mod:`.keys`.  Returns (code, status, message) of
     :func:`~.budget.run_chunked`.
     """
     check_workspace(sg, ws, lm)
+    check_distance(dist)
     for name, i in (("start", s), ("target", t)):
         if i == -1 and name == "target":
             if lm.shape[0] or w != 0.0:
@@ -146,7 +146,7 @@ def run_astar(sg: SearchGrid, ws: Workspace, s: int, t: int, kind: int, w: float
     has_cost = sg.has_cost
     args = (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, sg.keep_table, sg.mult,
             has_cost, lm, int(t), int(t_row), int(t_col), int(sg.padded_width), int(kind),
-            float(w), float(scale))
+            float(w), float(scale), int(dist))
 
     def chunk(stop_at: int) -> int:
         code = astar_chunk(*args, ws.g, ws.hk, ws.hp, ws.hg, ws.closed, state,
@@ -159,6 +159,12 @@ def run_astar(sg: SearchGrid, ws: Workspace, s: int, t: int, kind: int, w: float
         check_workspace(sg, ws, lm)
 
     return run_chunked(chunk, grow, lambda: ws.n, deadline, cancel)
+
+
+def check_distance(dist: int) -> None:
+    """Raise ValueError unless ``dist`` is a base distance code of :mod:`.keys`."""
+    if dist not in (DIST_EUCLIDEAN, DIST_OCTILE):
+        raise ValueError(f"unknown base distance code {dist!r}")
 
 
 def _free(sg: SearchGrid, i: int) -> bool:

@@ -14,16 +14,15 @@ only on strict improvement, and closed nodes stay closed (see the package notes)
 """
 from __future__ import annotations
 
-import math
 from typing import Callable
 
 import numpy as np
 from numba import njit
 
-from .astar import check_workspace
+from .astar import check_distance, check_workspace
 from .budget import CONTINUE, EXHAUSTED, FOUND, GROW, run_chunked
 from .heap import heap_pop, heap_push
-from .keys import heap_key, key_of_cost
+from .keys import DIST_EUCLIDEAN, cell_distance, heap_key, key_of_cost
 from .search_grid import SearchGrid, Workspace, move_cost
 
 __all__ = ["bidir_chunk", "run_bidirectional"]
@@ -50,7 +49,7 @@ def _drop_stale(g, hk, hp, hg, size):
 
 @njit(cache=True, nogil=True)
 def _side_step(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost, lm, wp,
-               kind, w, scale, exact, g, hk, hp, hg, closed, size, nc, og,
+               kind, w, scale, dist, exact, g, hk, hp, hg, closed, size, nc, og,
                tgt_row, tgt_col, mu, mu_key, meet):
     """One expansion of one side (``g`` its buffer, ``og`` the other side's); returns
     (outcome, u, size, nc, mu, mu_key, meet)."""
@@ -89,9 +88,7 @@ def _side_step(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost,
             gv = g[v]
             if gv == 0.0 or ng < gv:
                 g[v] = ng
-                x = ur + d_rows[k] - tgt_row
-                y = uc + d_cols[k] - tgt_col
-                h = math.sqrt(x * x + y * y)
+                h = cell_distance(dist, ur + d_rows[k] - tgt_row, uc + d_cols[k] - tgt_col)
                 for j in range(n_lm):  # differential heuristic (landmarks=K)
                     d = abs(lm[j, v] - lm[j, ti])
                     if d > h:
@@ -110,7 +107,7 @@ def _side_step(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost,
 
 @njit(cache=True, nogil=True)
 def bidir_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost, lm, wp,
-                kind, w, scale, current, exact,
+                kind, w, scale, dist, current, exact,
                 g0, hk0, hp0, hg0, cl0, g1, hk1, hp1, hg1, cl1,
                 ist, fst, stop_at):
     """Run the bidirectional loop until ``ist[12]`` (total expansions) reaches ``stop_at``.
@@ -146,7 +143,7 @@ def bidir_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
                 break
             out, u, size0, nc0, mu, mu_key, meet = _side_step(
                 bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost, lm, wp,
-                kind, w, scale, exact, g0, hk0, hp0, hg0, cl0, size0, nc0, g1,
+                kind, w, scale, dist, exact, g0, hk0, hp0, hg0, cl0, size0, nc0, g1,
                 t0r, t0c, mu, mu_key, meet)
         else:
             if size1 + 8 > hk1.shape[0] or nc1 >= cl1.shape[0]:
@@ -154,7 +151,7 @@ def bidir_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
                 break
             out, u, size1, nc1, mu, mu_key, meet = _side_step(
                 bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost, lm, wp,
-                kind, w, scale, exact, g1, hk1, hp1, hg1, cl1, size1, nc1, g0,
+                kind, w, scale, dist, exact, g1, hk1, hp1, hg1, cl1, size1, nc1, g0,
                 t1r, t1c, mu, mu_key, meet)
         if out == _EMPTY:  # this side exhausted its component (paper rule: never met)
             code = EXHAUSTED
@@ -186,16 +183,19 @@ def bidir_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
 def run_bidirectional(sg: SearchGrid, ws_f: Workspace, ws_b: Workspace, s: int, t: int,
                       kind: int, w: float, scale: float, current: bool, exact: bool,
                       lm: np.ndarray, deadline: float | None,
-                      cancel: Callable[[], bool] | None) -> tuple[int, str, str, int]:
+                      cancel: Callable[[], bool] | None, dist: int = DIST_EUCLIDEAN
+                      ) -> tuple[int, str, str, int]:
     """Bidirectional search between flat indices ``s`` and ``t`` (distinct free in-map
     cells, checked here with the arrays: :func:`~.astar.check_workspace`) in two workspaces
-    with every g at 0 = not reached (the caller resets them).  ``kind``: a quantised key code.
+    with every g at 0 = not reached (the caller resets them).  ``kind``: a quantised key code;
+    ``dist``: the base distance code of :mod:`.keys` (Euclidean or octile).
 
     Returns (code, status, message, meeting index or -1) of :func:`~.budget.run_chunked`.
     """
     from .astar import _free
     for ws in (ws_f, ws_b):
         check_workspace(sg, ws, lm)
+    check_distance(dist)
     for name, i in (("start", s), ("goal", t)):
         if not (0 <= i < sg.size and _free(sg, i)):
             raise ValueError(f"{name} index {i} is not a free cell of the grid")
@@ -208,7 +208,7 @@ def run_bidirectional(sg: SearchGrid, ws_f: Workspace, ws_b: Workspace, s: int, 
     ist = np.array([1, 1, 0, 0, 0, 0, 0, -1, tr, tc, sr, sc, 0], dtype=np.int64)
     fst = np.array([np.inf, np.inf], dtype=np.float64)
     args = (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, sg.keep_table, sg.mult,
-            sg.has_cost, lm, int(sg.padded_width), int(kind), float(w), float(scale),
+            sg.has_cost, lm, int(sg.padded_width), int(kind), float(w), float(scale), int(dist),
             bool(current), bool(exact))
 
     def chunk(stop_at: int) -> int:

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-__all__ = ["KIND_EXACT", "KIND_EXP", "KIND_LINEAR", "KeyRule", "heap_key", "key_of_cost"]
+__all__ = ["DIST_EUCLIDEAN", "DIST_OCTILE", "KIND_EXACT", "KIND_EXP", "KIND_LINEAR", "KeyRule",
+           "cell_distance", "heap_key", "key_of_cost"]
 
 _INF = math.inf
 # exp(709.78) overflows a double; above this exponent the g term is far below one ulp.
@@ -27,6 +28,14 @@ KIND_EXACT = 0
 KIND_LINEAR = 1
 #: floor(log(g + h * exp(h * scale)) * 2^32), overflow-free (see :class:`KeyRule`).
 KIND_EXP = 2
+
+# Base distance codes of the compiled loops (:func:`cell_distance`), in the order of
+# ``search.DISTANCES``.
+#: sqrt(dr^2 + dc^2), the paper's h.
+DIST_EUCLIDEAN = 0
+#: max(|dr|, |dc|) + (sqrt 2 - 1) min(|dr|, |dc|): the exact distance on an empty grid.
+DIST_OCTILE = 1
+_SQRT2_M1 = math.sqrt(2.0) - 1.0
 
 
 @dataclass(frozen=True)
@@ -103,6 +112,22 @@ class KeyRule:
         from . import HEURISTICS
         raise ValueError(f"unknown heuristic {heuristic!r}; expected one of {HEURISTICS}")
 
+
+
+@njit(cache=True, nogil=True)
+def cell_distance(dist: int, dr: float, dc: float) -> float:
+    """Base heuristic (cells) of a cell offset (``dr``, ``dc``) under distance code ``dist``:
+    :data:`DIST_EUCLIDEAN` or :data:`DIST_OCTILE`.  Both are lower bounds on the grid distance
+    under the movement rule (straight 1, diagonal sqrt 2, no corner cutting; and on a cost grid,
+    whose multipliers are >= 1) and consistent (|h(u) - h(v)| <= step(u, v)); octile is the
+    tighter, exact on an obstacle-free grid."""
+    if dist == DIST_OCTILE:
+        a = abs(dr)
+        b = abs(dc)
+        if a < b:
+            return b + _SQRT2_M1 * a
+        return a + _SQRT2_M1 * b
+    return math.sqrt(dr * dr + dc * dc)
 
 
 @njit(cache=True, nogil=True)
