@@ -35,7 +35,7 @@ KIND_EXP = 2
 DIST_EUCLIDEAN = 0
 #: max(|dr|, |dc|) + (sqrt 2 - 1) min(|dr|, |dc|): the exact distance on an empty grid.
 DIST_OCTILE = 1
-_SQRT2_M1 = math.sqrt(2.0) - 1.0
+_TWO_M_SQRT2 = 2.0 - math.sqrt(2.0)
 
 
 @dataclass(frozen=True)
@@ -121,12 +121,10 @@ def cell_distance(dist: int, dr: float, dc: float) -> float:
     under the movement rule (straight 1, diagonal sqrt 2, no corner cutting; and on a cost grid,
     whose multipliers are >= 1) and consistent (|h(u) - h(v)| <= step(u, v)); octile is the
     tighter, exact on an obstacle-free grid."""
-    if dist == DIST_OCTILE:
+    if dist == DIST_OCTILE:  # a + b - (2 - sqrt 2) min(a, b), written without a branch
         a = abs(dr)
         b = abs(dc)
-        if a < b:
-            return b + _SQRT2_M1 * a
-        return a + _SQRT2_M1 * b
+        return a + b - _TWO_M_SQRT2 * min(a, b)
     return math.sqrt(dr * dr + dc * dc)
 
 
