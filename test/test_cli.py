@@ -205,6 +205,21 @@ def test_scen_on_a_real_map_against_the_scen_optimum(capsys, shared_maps, algori
         assert line["critical_length"] <= line["raw_length"] + 1e-9
 
 
+def test_distance_option_reaches_the_search(capsys, shared_maps):
+    """--distance octile: A* still returns the .scen optima, with fewer expansions in all
+    than the default (Euclidean) on the same scenarios."""
+    movingai = shared_maps / "movingai"
+    argv = [str(movingai / "arena.map"), "--scen", str(movingai / "arena.map.scen"),
+            "--first", "60", "--algorithm", "astar", "--smoother", "none"]
+    runs = {d: run_json(capsys, argv + ["--distance", d]) for d in ("euclidean", "octile")}
+    for line in runs["octile"]:
+        assert line["status"] == "ok"
+        assert line["raw_length"] == pytest.approx(line["optimal"], abs=1e-4)
+    expanded = {d: sum(line["metrics"]["expanded"] for line in lines)
+                for d, lines in runs.items()}
+    assert expanded["octile"] < expanded["euclidean"], expanded
+
+
 def test_scen_declaring_another_map_size_warns(capsys, split_map):
     scen = write_scen(split_map, size=(4000, 3000))
     code = cli.main([str(split_map), "--scen", str(scen), "--json", "--no-trajectory"])
