@@ -94,3 +94,32 @@ def test_reuse_of_another_shape_allocates() -> None:
     new = SearchGrid(np.zeros((6, 5), bool), reuse=old)
     assert new.bits is not old.bits
     assert search(old, (0, 0), (4, 4)).status == "ok"  # not retired
+
+
+def test_occupancy_mode_recycles_only_grids_no_plan_uses() -> None:
+    """In occupancy mode too, a map arriving during a plan leaves the plan on its grid, and
+    the recycled search grids of later maps plan those maps."""
+    from biastar_ms_ros.planning.grid import GridMap
+    from biastar_ms_ros.planning.planner import Planner, PlannerConfig
+    from test_costmap import serpentine
+
+    planner = Planner(PlannerConfig(map_kind="occupancy", robot_radius_m=0.0,
+                                    algorithm="astar", critical_method="none",
+                                    smoother="none"))
+    a = serpentine(160)
+    walled = np.array(a.data)
+    walled[:, 80] = 100  # a wall across every corridor: no path
+    start, goal = a.cell_to_world(1, 1), a.cell_to_world(158, 1)
+    seen = []
+
+    def cancel_hook() -> bool:  # polled while the search runs on A
+        if not seen:
+            seen.append(planner.prepare(GridMap(width=160, height=160, resolution=0.05,
+                                                data=walled)))
+        return False
+
+    res = planner.plan(a, start, goal, cancel=cancel_hook)
+    assert seen and res.status == "ok"
+    for data, status in ((walled, "no_path"), (np.array(a.data), "ok"), (walled, "no_path")):
+        grid = GridMap(width=160, height=160, resolution=0.05, data=data)
+        assert planner.plan(grid, start, goal).status == status
