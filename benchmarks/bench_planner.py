@@ -99,16 +99,10 @@ def pipeline_targets(args: argparse.Namespace) -> None:
 
 def landmark_target() -> None:
     """Target 3: the balanced preset's landmark set-up on a 1500 x 1500 map."""
-    from biastar_ms_ros.planning.search import SearchGrid
+    from biastar_ms_ros.bench.speed import landmark_setup_times
     from biastar_ms_ros.planning.grid import inflate
     grid = office_map(1500)
-    inflated = inflate(grid, 0.2)
-    times = []
-    for _ in range(3):
-        sg = SearchGrid.from_blocked(inflated.blocked)
-        t = time.perf_counter()
-        sg.landmark_distances(4)
-        times.append(time.perf_counter() - t)
+    times = landmark_setup_times(inflate(grid, 0.2).blocked, 3)
     t = time.perf_counter()
     Planner(PlannerConfig(algorithm="balanced")).prepare(grid)
     prep = time.perf_counter() - t

@@ -192,16 +192,23 @@ def pipeline_table(ctx: BenchContext, nano: Any) -> tuple[str, GridMap | None]:
     return table, office
 
 
+def landmark_setup_times(blocked: np.ndarray, repeats: int, landmarks: int = 4) -> list[float]:
+    """Seconds of ``SearchGrid.landmark_distances(landmarks)`` (the balanced preset's per-map
+    set-up) on a fresh SearchGrid of ``blocked``, ``repeats`` times."""
+    times = []
+    for _ in range(repeats):
+        sg = SearchGrid.from_blocked(blocked)
+        t = time.perf_counter()
+        sg.landmark_distances(landmarks)
+        times.append(time.perf_counter() - t)
+    return times
+
+
 def landmark_line(office: GridMap | None) -> str:
     if office is None:
         return ""
     inflated = inflate(office, 0.2)
-    times = []
-    for _ in range(2):
-        sg = SearchGrid.from_blocked(inflated.blocked)
-        t = time.perf_counter()
-        sg.landmark_distances(4)
-        times.append(time.perf_counter() - t)
+    times = landmark_setup_times(inflated.blocked, 2)
     return (f"`balanced` preset, landmark set-up on the 1500 x 1500 office map (4 landmarks, "
             f"5 compiled Dijkstras over {int((~inflated.blocked).sum())} free cells): "
             f"best of 2 **{min(times):.2f} s**.\n")
