@@ -41,6 +41,7 @@ from typing import Callable, Optional
 import numpy as np
 import scipy.sparse as sp
 
+from ..grid import cell_path_length
 from ..trajectory import Limits
 from .corridor_boxes import CorridorError, corridor_boxes
 from .osqp_backend import QpBackend, default_backend
@@ -435,7 +436,7 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
         raise CorridorFailure(f"the corridor has {boxes.shape[0]} boxes, more than {MAX_BOXES} "
                               "for one QP (a long winding path)")
     joints = _box_junctions(boxes, rc[-1])
-    total_cells = float(np.hypot(*np.diff(np.vstack((rc[:1], joints)), axis=0).T).sum())
+    total_cells = cell_path_length(np.vstack((rc[:1], joints)))
     piece_m = options.piece_length_m
     if piece_m == "auto":
         piece_m = max(limits.max_velocity ** 2 / limits.max_acceleration, 4.0 * res)

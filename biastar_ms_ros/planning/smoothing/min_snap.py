@@ -19,6 +19,7 @@ from typing import Optional
 
 import numpy as np
 
+from ..grid import cell_path_length
 from ..trajectory import Limits, as_points, remove_duplicate_points
 from .osqp_backend import QpBackend
 from .polynomial import PiecewisePolynomial
@@ -74,7 +75,7 @@ def auto_segment_length(points: np.ndarray, limits: Limits) -> float:
     """Piece length (m) for :func:`split_long_segments` when ``'auto'``: v_max^2 / a_max
     (0.25 m at 0.5 m/s, 1 m/s^2 -- a piece then lasts about as long as a speed ramp),
     but never shorter than path length / ``MAX_SPLIT_SEGMENTS`` (bounds the QP size)."""
-    length = float(np.sum(np.hypot(*np.diff(as_points(points), axis=0).T)))
+    length = cell_path_length(as_points(points))
     return max(limits.max_velocity ** 2 / limits.max_acceleration, length / MAX_SPLIT_SEGMENTS)
 
 
