@@ -472,16 +472,16 @@ def stage3_metrics(traj: Trajectory, sm: SmoothResult, inflated: InflatedGrid, l
     m = trajectory_metrics(traj, polynomial=sm.polynomial)
     pts = traj.positions()
     bound = critical_length_m / limits.max_velocity + limits.max_velocity / limits.max_acceleration
-    duration = float(m.get("duration", traj.duration_s))
+    duration = float(m["duration"])
     return dict(
-        smoothed_length_m=float(m.get("length", cell_path_length(pts))),
+        smoothed_length_m=float(m["length"]),
         duration_s=duration,
         duration_ratio=duration / bound if critical_length_m > 0 else 1.0,
-        max_speed=float(m.get("max_speed", 0.0)),
-        max_acceleration=float(m.get("max_acceleration", 0.0)),
-        max_curvature=float(m.get("max_curvature", 0.0)),
-        integrated_jerk_sq=float(m.get("integrated_jerk_sq", 0.0)),
-        integrated_snap_sq=float(m.get("integrated_snap_sq", 0.0)),
+        max_speed=float(m["max_speed"]),
+        max_acceleration=float(m["max_acceleration"]),
+        max_curvature=float(m["max_curvature"]),
+        integrated_jerk_sq=float(m["integrated_jerk_sq"]),
+        integrated_snap_sq=float(m["integrated_snap_sq"]),
         min_clearance_m=inflated.min_clearance_m(pts),
         collision_fixes=int(sm.collision_fixes), smoother_fallback=sm.fallback,
         smoother_solves=int(sm.iterations), collision_free=bool(sm.collision_free))
