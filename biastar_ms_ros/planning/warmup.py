@@ -48,6 +48,11 @@ def warm_up() -> float:
             pl.Planner(pl.PlannerConfig(robot_radius_m=0.05, **kw)).plan(grid, start, goal)
         except Exception:  # noqa: BLE001 - warm-up must not take the caller down
             pass
+    try:  # stage 2 with a cost grid too (its own warm-up covers the cost-mode kernels)
+        from . import critical_nodes
+        critical_nodes.warm_up()
+    except Exception:  # noqa: BLE001
+        pass
     try:  # a cost grid and the landmark Dijkstras through the search itself
         blocked = np.asarray(grid.data) != 0
         sg = SearchGrid(blocked, cost=np.full(blocked.shape, 2.0))
