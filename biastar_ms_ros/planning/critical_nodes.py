@@ -49,8 +49,8 @@ from numba import njit
 from .grid import cell_path_length
 from .interrupt import Interrupted, StopFn, check_stop
 from .string_pulling import theta_pull
-from .visibility import (_weighted_length_kernel, as_blocked, as_cells, as_cost, cells_inside,
-                         walk)
+from .visibility import (COST_RTOL, _weighted_length_kernel, as_blocked, as_cells, as_cost,
+                         cells_inside, walk)
 
 __all__ = ["METHODS", "CriticalStats", "Interrupted", "StopFn", "count_turns", "critical_nodes",
            "critical_stats", "theta_pull"]
@@ -60,9 +60,6 @@ METHODS = ("paper", "paper_literal", "farthest", "fixed_point", "theta")
 #: Work units (cells examined by the walks) a kernel call may spend before it returns to poll
 #: ``should_stop``: a few hundred microseconds of compiled work.
 WORK_BUDGET = 250_000
-#: Relative tolerance of the weighted-length comparison (float noise of two sums of the same
-#: terms); a shortcut within it counts as "not above" the path part it replaces.
-COST_RTOL = 1e-9
 
 
 def count_turns(path: np.ndarray, tol: float = 1e-9) -> int:

@@ -15,8 +15,8 @@ import numpy as np
 from numba import njit
 
 from .interrupt import StopFn, check_stop
-from .visibility import (_weighted_length_kernel, as_blocked, as_cells, as_cost, cells_inside,
-                         walk)
+from .visibility import (COST_RTOL, _weighted_length_kernel, as_blocked, as_cells, as_cost,
+                         cells_inside, walk)
 
 Cell = tuple[int, int]
 #: ``ok(old, new)``: whether the polyline ``new`` may replace ``old`` (same end points) under a
@@ -41,7 +41,7 @@ def _cost_check(cost: np.ndarray | None) -> CostCheck:
 
     def ok(old: list[Cell], new: list[Cell]) -> bool:
         ref = wlen(old)
-        return wlen(new) <= ref + 1e-9 * max(1.0, ref)
+        return wlen(new) <= ref + COST_RTOL * max(1.0, ref)
 
     return ok
 

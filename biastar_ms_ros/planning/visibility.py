@@ -254,6 +254,12 @@ def visible_from(blocked: np.ndarray, anchor: Cell, targets: np.ndarray) -> np.n
     return out
 
 
+#: Relative tolerance of a weighted-length comparison (float noise of two sums of the same
+#: terms): a shortcut of weighted length w may replace a path part of weighted length ``ref``
+#: when ``w <= ref + COST_RTOL * max(1, ref)`` (critical node retention and string pulling).
+COST_RTOL = 1e-9
+
+
 def as_cost(cost: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """A cost multiplier grid as C-contiguous float64 of ``shape``, every value finite and >= 1.
 
