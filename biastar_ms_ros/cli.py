@@ -34,6 +34,7 @@ from .planning.planner import (ALGORITHMS, CRITICAL_METHODS, DISTANCES, HEURISTI
                                HEURISTICS,
                                SMOOTHERS, SMOOTHING_RANGES, STOP_RULES, PlanResult, Planner,
                                PlannerConfig, result_to_dict)
+from .planning.search import MAX_WEIGHT
 from .planning.warmup import ensure_warm
 
 
@@ -86,10 +87,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 #: Ranges of the numeric options (argparse reads them as floats; these keep them out of the
-#: values that overflow downstream: --weight 1e300, --max-velocity 1e300). The smoothing
-#: options take the planner's own ranges (``planner.SMOOTHING_RANGES``).
+#: values that overflow downstream: --weight 1e300, --max-velocity 1e300). The weight and
+#: the smoothing options take the planner's own ranges (``search.MAX_WEIGHT``,
+#: ``planner.SMOOTHING_RANGES``).
 OPTION_RANGES: dict[str, tuple[float, float]] = {
-    "weight": (1.0, 1e6), "tolerance": (0.0, 1e9), "robot_radius": (0.0, 1e3),
+    "weight": (1.0, MAX_WEIGHT), "tolerance": (0.0, 1e9), "robot_radius": (0.0, 1e3),
     "time_limit": (1e-9, 1e6),
     "max_velocity": SMOOTHING_RANGES["max_velocity"],
     "max_acceleration": SMOOTHING_RANGES["max_acceleration"],
