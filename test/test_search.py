@@ -17,12 +17,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from biastar_ms_ros.planning import map_io
+from biastar_ms_ros.planning.grid import cell_path_length
 from biastar_ms_ros.planning.search import (
     HEURISTICS,
     KeyRule,
     SearchGrid,
     SearchResult,
-    path_length_cells,
     search,
 )
 from biastar_ms_ros.planning.search.search_grid import KEEP_ALL
@@ -474,7 +474,7 @@ def test_paper_rule_meets_at_node_closed_by_both() -> None:
         assert res.expanded_forward > 0 and res.expanded_backward > 0
         # the path is the forward half to m joined with the backward half from m
         k = [tuple(c) for c in res.path].index(m)
-        assert path_length_cells(res.path[: k + 1]) + path_length_cells(res.path[k:]) == \
+        assert cell_path_length(res.path[: k + 1]) + cell_path_length(res.path[k:]) == \
             pytest.approx(res.length_cells)
 
 

@@ -104,7 +104,6 @@ __all__ = [
     "KeyRule",
     "SearchGrid",
     "SearchResult",
-    "path_length_cells",
     "landmarks_error",
     "search",
     "weight_error",
@@ -148,8 +147,7 @@ def landmarks_error(landmarks: object) -> str:
     return ""
 
 
-from ..grid import cell_path_length  # noqa: E402  (after the names: keys.py imports them)
-from .astar import run_astar  # noqa: E402
+from .astar import run_astar  # noqa: E402  (after the names: keys.py imports them)
 from .bidirectional import run_bidirectional  # noqa: E402
 from .budget import EXHAUSTED, FOUND, cancel_fn  # noqa: E402
 from .keys import DIST_EUCLIDEAN, DIST_OCTILE, KeyRule  # noqa: E402
@@ -197,13 +195,6 @@ class SearchResult:
     @property
     def ok(self) -> bool:
         return self.status == "ok"
-
-
-def path_length_cells(path: np.ndarray) -> float:
-    """Length in cells of an (N, 2) cell path: sum of Euclidean step lengths (1 or sqrt(2)).
-    The same function as :func:`~biastar_ms_ros.planning.grid.cell_path_length`."""
-    return cell_path_length(path)
-
 
 
 def _as_cell(x: object) -> tuple[int, int] | None:

@@ -12,19 +12,16 @@ sees the same edges.  Without it every move costs its step length.
 """
 from __future__ import annotations
 
-import math
 import threading
 
 import numpy as np
 from numba import njit
 
-from ..grid import MOVES
+from ..grid import MOVES, SQRT2
 from .heap import new_heap
 
 __all__ = ["SearchGrid", "Workspace", "keep_masks", "walk_back"]
 
-SQRT2 = math.sqrt(2.0)
-_INF = math.inf
 # g of a search root: the smallest positive double, so that a closed root (negated g) is
 # negative like every other closed node, while root_g + cost == cost exactly.
 _ROOT_G = 5e-324
