@@ -29,9 +29,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from scipy import ndimage
 
-from .grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap
+from .grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap, _distance_field_cells
 
 #: OccupancyGrid values of a Nav2 costmap.
 FREE, INSCRIBED, LETHAL, UNKNOWN = 0, 99, 100, -1
@@ -81,11 +80,8 @@ def inflate_to_costmap(grid: GridMap, inscribed_radius_m: float,
     if not (math.isfinite(cost_scaling_factor) and cost_scaling_factor > 0.0):
         raise ValueError(f"cost_scaling_factor must be finite and > 0, "
                          f"got {cost_scaling_factor}")
-    obstacle = grid.data >= occupied_threshold
-    if obstacle.any():
-        distance_m = ndimage.distance_transform_edt(~obstacle) * grid.resolution
-    else:
-        distance_m = np.full(obstacle.shape, np.inf)
+    obstacle = grid.occupied(occupied_threshold, unknown_is_obstacle=False)
+    distance_m = _distance_field_cells(obstacle) * grid.resolution
     costs = inflation_costs(distance_m, inscribed_radius_m, inflation_radius_m,
                             cost_scaling_factor)
     unknown = (grid.data < 0) & (costs < INSCRIBED)
