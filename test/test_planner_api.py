@@ -15,6 +15,7 @@ import pytest
 
 from biastar_ms_ros.planning.grid import GridMap
 from biastar_ms_ros.planning.planner import ALGORITHMS, STATUSES, Planner, PlannerConfig
+from biastar_ms_ros.planning.smoothing.osqp_backend import QpBackend, using_backend
 
 
 def grid_of(rows: list[str], resolution: float = 1.0) -> GridMap:
@@ -244,3 +245,64 @@ def test_cache_after_a_map_edit_plans_on_the_new_map():
     # ... and back: the first map is planned on again, with its own (open) cells.
     assert planner.plan(open_map, centre(1, 0), centre(1, 5)).status == "ok"
     assert planner.prepare(open_map).grid is open_map
+
+
+# ===================================================================== the time limit of a QP
+@dataclasses.dataclass
+class TinyTimeLimit(QpBackend):
+    """A backend that records the time limit each OSQP solve is told (what the plan has left)
+    and hands OSQP ``tiny`` seconds instead: as if the deadline were that close, while the
+    plan's own clock (polled between solves) is far from it."""
+
+    told: list = dataclasses.field(default_factory=list)
+    tiny: float = 1e-6
+
+    def solve_time_limit_s(self):
+        left = super().solve_time_limit_s()
+        self.told.append(left)
+        return None if left is None else min(left, self.tiny)
+
+
+def long_corridor(cells: int) -> GridMap:
+    """An empty 3 x ``cells`` map at 5 cm: with ``critical_method='none'`` the QP gets one
+    control point per cell of the middle row."""
+    return GridMap(width=cells, height=3, resolution=0.05, data=np.zeros((3, cells), np.int8))
+
+
+@pytest.mark.parametrize("smoother", ["minimum_snap", "corridor"])
+def test_a_qp_solve_stops_at_the_time_left_and_the_plan_says_timeout(smoother):
+    grid = long_corridor(1500)
+    config = PlannerConfig(robot_radius_m=0.0, critical_method="none", smoother=smoother,
+                           time_limit_s=60.0)
+    start, goal = (0.025, 0.075), (1500 * 0.05 - 0.025, 0.075)
+    with using_backend(TinyTimeLimit()) as backend:
+        res = Planner(config).plan(grid, start, goal)
+    assert res.status == "timeout", res.message
+    assert "during smoothing" in res.message and "OSQP stopped at its time limit" in res.message
+    # The solve was told what was left of the plan's 60 s (not unbounded, not wall time).
+    assert backend.told and all(t is not None and 0.0 < t <= 60.0 for t in backend.told)
+    assert res.trajectory is None and len(res.smoothed) == 0
+
+
+def test_a_qp_with_no_time_left_is_not_started_and_never_falls_back_to_kkt():
+    from biastar_ms_ros.planning.smoothing.osqp_backend import QpTimeLimit
+    from biastar_ms_ros.planning.smoothing.safe import SmoothingOptions, smooth_safe
+    from biastar_ms_ros.planning.trajectory import Limits
+
+    class NoKkt(QpBackend):
+        def solve_kkt(self, problem, points, durations):
+            raise AssertionError("the KKT fallback ran after a time limit")
+
+    pts = np.column_stack((np.arange(400) * 0.05, np.zeros(400)))
+    pts[1::2, 1] = 0.02  # a zigzag: not a trivial QP
+    always_free = lambda xy: np.ones(len(xy), dtype=bool)  # noqa: E731
+    for left in (0.0, -1.0, math.nan):
+        with pytest.raises(QpTimeLimit):
+            smooth_safe(pts, Limits(), always_free, 0.025,
+                        SmoothingOptions(backend=NoKkt(), time_left_s=lambda: left))
+    with pytest.raises(QpTimeLimit):  # 1 microsecond: OSQP itself stops
+        smooth_safe(pts, Limits(), always_free, 0.025,
+                    SmoothingOptions(backend=NoKkt(), time_left_s=lambda: 1e-6))
+    # unbounded, the same input is smoothed (so the raises above are the time limit's)
+    res = smooth_safe(pts, Limits(), always_free, 0.025, SmoothingOptions(backend=NoKkt()))
+    assert res.status == "ok" and res.fallback is None

@@ -23,6 +23,7 @@ from .costmap import CostLayers, cost_layers
 from .grid import (DEFAULT_OCCUPIED_THRESHOLD, GridMap, InflatedGrid, cell_path_length,
                    free_labels, inflate)
 from .metrics import trajectory_metrics
+from .smoothing.osqp_backend import QpTimeLimit
 from .smoothing.safe import SMOOTHERS, Interrupted, SmoothingOptions, SmoothResult, smooth_safe
 from .trajectory import Limits, Trajectory
 
@@ -413,14 +414,17 @@ class Planner:
             return replace(res, status="timeout", message="time limit reached before smoothing")
 
         # Stage 3: smoothing into a timed trajectory (interruptible: cancellation and the
-        # time limit are polled between QP solves).
-        return self._smooth(res, cfg, grid, inflated, start, goal, should_stop, cancel)
+        # time limit are polled between QP solves, and every OSQP solve gets the time left
+        # as its own time limit).
+        return self._smooth(res, cfg, grid, inflated, start, goal, should_stop, cancel,
+                            lambda: deadline - time.perf_counter())
 
     def _smooth(self, res: PlanResult, cfg: PlannerConfig, grid: GridMap, inflated: InflatedGrid,
                 start: Sequence[float], goal: Sequence[float], should_stop: Callable[[], bool],
-                cancel: CancelFlag) -> PlanResult:
+                cancel: CancelFlag, time_left_s: Callable[[], float] | None = None) -> PlanResult:
         """Stage 3: ``res.critical`` -> ``res.trajectory`` (timed), ``res.smoothed`` (the
-        path by arc length, poses at most one cell apart, chords free) and its metrics."""
+        path by arc length, poses at most one cell apart, chords free) and its metrics.
+        ``time_left_s``: seconds left of the plan's budget, each QP solve's time limit."""
         t = time.perf_counter()
         start_yaw = float(start[2]) if len(start) > 2 else 0.0
         goal_yaw = float(goal[2]) if len(goal) > 2 else None
@@ -428,15 +432,17 @@ class Planner:
         options = SmoothingOptions(method=cfg.smoother, max_insertions=cfg.max_collision_fixes,
                                    extra_control_points=cfg.extra_control_points,
                                    solver=cfg.qp_solver, sample_period_s=cfg.sample_period_s,
-                                   should_stop=should_stop)
+                                   should_stop=should_stop, time_left_s=time_left_s)
         try:
             sm = smooth_safe(res.critical, limits, inflated.points_free, 0.5 * grid.resolution,
                              options, inflated=inflated)
-        except Interrupted:
+        except (Interrupted, QpTimeLimit) as exc:
             res.times_ms["smooth"] = (time.perf_counter() - t) * 1e3
             if _cancelled(cancel):
                 return replace(res, status="cancelled", message="cancelled during smoothing")
-            return replace(res, status="timeout", message="time limit reached during smoothing")
+            detail = f" ({exc})" if isinstance(exc, QpTimeLimit) else ""
+            return replace(res, status="timeout",
+                           message=f"time limit reached during smoothing{detail}")
         res.times_ms["smooth"] = (time.perf_counter() - t) * 1e3
         if sm.status != "ok":
             return replace(res, status="invalid_input", message=f"smoothing: {sm.message}")

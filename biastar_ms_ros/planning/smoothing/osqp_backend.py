@@ -13,14 +13,22 @@
 * :meth:`QpBackend.solve_kkt`: the KKT system [[2H, A^T], [A, 0]] [c; lambda] = [0; b]
   solved with a sparse LU (scipy ``splu``), both axes as two right-hand sides of one
   factorisation.  No dense inverse anywhere.
+
+Time budget: a backend bound to a clock (:meth:`QpBackend.bounded`, ``time_left_s``: seconds
+left for the plan) hands every OSQP solve -- minimum snap's and the general QPs of
+:meth:`QpBackend.open_qp` (the corridor's) -- what is left as OSQP's ``time_limit``
+(:meth:`QpBackend.solve_time_limit_s`), so one long solve stops at the plan's deadline.  A
+solve stopped that way (or with nothing left before it starts) raises :class:`QpTimeLimit`:
+never a fallback to the (unbounded) KKT solve, never an unchecked iterate.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 from dataclasses import dataclass, field
-from typing import Iterator, Optional
+from typing import Callable, Iterator, Optional
 
 import numpy as np
 import scipy.sparse as sp
@@ -50,6 +58,17 @@ def _osqp_module():
     except Exception as exc:  # pragma: no cover - depends on the installation
         raise MinSnapError(f"osqp not available: {exc}") from exc
     return osqp
+
+
+class QpTimeLimit(RuntimeError):
+    """A QP solve ran out of the time it was given (OSQP's ``time_limit``, or none left before
+    it started).  Not a :class:`MinSnapError`: the smoothers do not fall back on it; the
+    planner maps it to ``timeout`` (or ``cancelled``)."""
+
+
+#: The shortest ``time_limit`` handed to OSQP (seconds): it rejects 0 (which would also mean
+#: "no limit" in 0.6) and prints on stdout for values <= 0.
+MIN_OSQP_TIME_LIMIT_S = 1e-6
 
 
 @functools.lru_cache(maxsize=1)
@@ -123,6 +142,18 @@ def _osqp_reset_rho(solver, rho: float) -> None:
         pass
 
 
+def _osqp_timed_out(res) -> bool:
+    """Whether OSQP stopped at its ``time_limit`` (status 'run time limit reached'; status
+    value 8 in osqp 1.x, -6 in 0.6)."""
+    return "time limit" in str(getattr(res.info, "status", "")).lower()
+
+
+def _osqp_set_time_limit(solver, seconds: float) -> None:
+    """OSQP's ``time_limit`` for the next solve (seconds, > 0; it includes the set-up or update
+    time since the last solve)."""
+    solver.update_settings(time_limit=float(seconds))
+
+
 def _osqp_status(res) -> tuple[bool, str]:
     info = res.info
     status = str(getattr(info, "status", "unknown"))
@@ -147,9 +178,28 @@ class QpBackend:
     Attributes:
         osqp_defaults: OSQP settings before the per-problem overrides (osqp 1.x names;
             translated for 0.6).
+        time_left_s: None (no limit), or a callable returning the seconds left for the
+            caller's work (the planner's deadline minus now); see :meth:`bounded`.
     """
 
     osqp_defaults: dict = field(default_factory=lambda: dict(DEFAULT_OSQP_SETTINGS))
+    time_left_s: Optional[Callable[[], float]] = None
+
+    def bounded(self, time_left_s: Optional[Callable[[], float]]) -> "QpBackend":
+        """A copy of this backend (same class and settings) whose OSQP solves stop when
+        ``time_left_s()`` (seconds) runs out; None: unbounded."""
+        return dataclasses.replace(self, time_left_s=time_left_s)
+
+    def solve_time_limit_s(self) -> Optional[float]:
+        """The ``time_limit`` (seconds) of the OSQP solve about to run: what ``time_left_s``
+        says (at least :data:`MIN_OSQP_TIME_LIMIT_S`), None when unbounded.  Raises
+        :class:`QpTimeLimit` when nothing is left (the solve is not started)."""
+        if self.time_left_s is None:
+            return None
+        left = float(self.time_left_s())
+        if not left > 0.0:  # also NaN
+            raise QpTimeLimit("time limit reached before a QP solve")
+        return max(left, MIN_OSQP_TIME_LIMIT_S)
 
     def solve_kkt(self, problem: MinimumSnapSolver, points: np.ndarray, durations: np.ndarray) -> np.ndarray:
         """Exact solve of the KKT system (sparse LU, both axes at once) -> (S, 8, 2)."""
@@ -181,8 +231,12 @@ class QpBackend:
         try:
             if problem._osqp is None:
                 solver = _new_osqp(osqp)
+                settings = osqp_settings(problem.user_osqp_settings, legacy, self.osqp_defaults)
+                limit = self.solve_time_limit_s()  # before the set-up: OSQP counts it too
+                if limit is not None:
+                    settings["time_limit"] = limit
                 solver.setup(problem._p_triu, np.zeros(problem.num_vars), a, b[:, 0], b[:, 0].copy(),
-                             **osqp_settings(problem.user_osqp_settings, legacy, self.osqp_defaults))
+                             **settings)
                 problem._osqp = solver
                 problem.osqp_setups += 1
             else:
@@ -197,16 +251,22 @@ class QpBackend:
                     problem._osqp.update(l=b[:, 1].copy(), u=b[:, 1].copy())
                 if axis == 1 or problem.osqp_updates:
                     _osqp_reset_rho(problem._osqp, rho)
+                    limit = self.solve_time_limit_s()
+                    if limit is not None:
+                        _osqp_set_time_limit(problem._osqp, limit)
                 res = _osqp_solve_call(problem._osqp)
                 ok, status = _osqp_status(res)
                 statuses.append(status)
+                if not ok and _osqp_timed_out(res):
+                    raise QpTimeLimit(f"OSQP stopped at its time limit (axis {'xy'[axis]}, "
+                                      f"status '{status}')")
                 if not ok:
                     raise MinSnapError(f"OSQP status '{status}' (axis {'xy'[axis]})")
                 x = np.asarray(res.x, dtype=float)
                 if x.shape != (problem.num_vars,) or not np.isfinite(x).all():
                     raise MinSnapError("OSQP returned no finite solution")
                 z[:, axis] = x
-        except MinSnapError:
+        except (MinSnapError, QpTimeLimit):
             raise
         except Exception as exc:
             problem._osqp = None
@@ -222,7 +282,8 @@ class QpBackend:
         OSQP and kept for warm-started re-solves (:class:`OsqpProblem`).  Raises
         :class:`MinSnapError` if OSQP is unavailable or rejects the data."""
         return OsqpProblem(p_triu, q, a, lower, upper,
-                           dict(self.osqp_defaults, **(overrides or {})))
+                           dict(self.osqp_defaults, **(overrides or {})),
+                           time_limit_s=self.solve_time_limit_s)
 
 
 class OsqpProblem:
@@ -230,16 +291,25 @@ class OsqpProblem:
 
     ``update(px=..., ax=..., lower=..., upper=...)`` changes the data (same sparsity: the
     ``data`` arrays of matrices built the same way); ``solve()`` returns
-    (ok, status, x).  Works with osqp 0.6 and 1.x.
+    (ok, status, x).  Works with osqp 0.6 and 1.x.  ``time_limit_s``: called before every
+    solve (:meth:`QpBackend.solve_time_limit_s`), its value is OSQP's ``time_limit``;
+    a solve stopped by it raises :class:`QpTimeLimit`.
     """
 
-    def __init__(self, p_triu, q, a, lower, upper, settings: dict):
+    def __init__(self, p_triu, q, a, lower, upper, settings: dict,
+                 time_limit_s: Optional[Callable[[], Optional[float]]] = None):
         osqp = _osqp_module()
         legacy = _osqp_legacy(osqp)
         self.solves = 0
+        self._time_limit_s = time_limit_s
+        self._fresh = True  # set up, not solved yet: the set-up carries the time limit
+        settings = osqp_settings(settings, legacy)
+        limit = None if time_limit_s is None else time_limit_s()
+        if limit is not None:
+            settings["time_limit"] = limit
         try:
             self._solver = _new_osqp(osqp)
-            self._solver.setup(p_triu, q, a, lower, upper, **osqp_settings(settings, legacy))
+            self._solver.setup(p_triu, q, a, lower, upper, **settings)
         except Exception as exc:  # noqa: BLE001 - OSQP's own validation errors
             raise MinSnapError(f"OSQP setup failed: {exc}") from exc
 
@@ -267,13 +337,22 @@ class OsqpProblem:
             raise MinSnapError(f"OSQP update failed: {exc}") from exc
 
     def solve(self) -> tuple[bool, str, Optional[np.ndarray]]:
-        """(solved, OSQP status, x or None)."""
+        """(solved, OSQP status, x or None); raises :class:`QpTimeLimit` when the time limit
+        stopped it (or nothing was left)."""
+        limit = None
+        if self._time_limit_s is not None and not self._fresh:
+            limit = self._time_limit_s()
+        self._fresh = False
         self.solves += 1
         try:
+            if limit is not None:
+                _osqp_set_time_limit(self._solver, limit)
             res = _osqp_solve_call(self._solver)
         except Exception as exc:  # noqa: BLE001
             return False, f"OSQP error: {exc}", None
         ok, status = _osqp_status(res)
+        if not ok and _osqp_timed_out(res):
+            raise QpTimeLimit(f"OSQP stopped at its time limit (status '{status}')")
         x = getattr(res, "x", None)
         if ok and (x is None or not np.isfinite(np.asarray(x, dtype=float)).all()):
             return False, "OSQP returned no finite solution", None

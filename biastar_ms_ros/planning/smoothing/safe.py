@@ -35,7 +35,7 @@ from .bezier import bezier_samples_by_spacing, bezier_trajectory
 from .corridor import Corridor, CorridorFailure, CorridorOptions, corridor_trajectory
 from .min_snap import (MIN_SEGMENT_LENGTH_M, _resolve_segment_length, add_extra_control_points,
                        minimum_snap, rest_to_rest_segment, split_long_segments)
-from .osqp_backend import QpBackend
+from .osqp_backend import QpBackend, default_backend
 from .polynomial import PiecewisePolynomial
 from .qp import MinSnapError
 from .stop_and_turn import stop_and_turn_trajectory
@@ -91,6 +91,10 @@ class SmoothingOptions:
             loop, of the stops and of the corridor); True raises :class:`Interrupted`.
         path_spacing_m: largest arc length between the poses of ``SmoothResult.path``
             (metres; None = 2 * max_spacing_m, one cell).
+        time_left_s: None, or a callable returning the seconds left (the plan's deadline
+            minus now): every OSQP solve gets it as its time limit
+            (:meth:`~.osqp_backend.QpBackend.bounded`) and one stopped by it raises
+            :class:`~.osqp_backend.QpTimeLimit`.
     """
 
     method: str = "minimum_snap"
@@ -108,6 +112,7 @@ class SmoothingOptions:
     corridor: CorridorOptions = CorridorOptions()
     should_stop: Optional[Callable[[], bool]] = None
     path_spacing_m: Optional[float] = None
+    time_left_s: Optional[Callable[[], float]] = None
 
     def min_snap_kwargs(self) -> dict:
         """The keyword arguments of :func:`~.min_snap.minimum_snap` these options set
@@ -551,6 +556,8 @@ def smooth_safe(
     if not (max_spacing_m > 0.0 and np.isfinite(max_spacing_m)):
         raise ValueError(f"max_spacing_m must be finite and > 0, got {max_spacing_m!r}")
     opt = replace(opt, merge_eps_m=min(MIN_SEGMENT_LENGTH_M, MERGE_FRACTION * max_spacing_m))
+    if opt.time_left_s is not None:  # every QP solve of this call stops at the deadline
+        opt = replace(opt, backend=(opt.backend or default_backend()).bounded(opt.time_left_s))
 
     def invalid(message: str) -> SmoothResult:
         return SmoothResult(trajectory=_empty_trajectory(), polynomial=None,
