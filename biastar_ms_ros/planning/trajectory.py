@@ -26,6 +26,7 @@ from typing import Optional
 import numpy as np
 
 from .grid import cell_path_length
+from .polyline import split_polyline
 
 #: Speeds (m/s) at or below this are treated as "at rest" for the heading.
 SPEED_EPS = 1e-6
@@ -255,21 +256,16 @@ path_length = cell_path_length  # one polyline length for every stage (grid.py)
 def densify_polyline(points: np.ndarray, max_spacing_m: float) -> np.ndarray:
     """Points along the polyline, every vertex included, consecutive spacing <= max_spacing_m.
 
-    Returns an (M, 2) array in metres; used to collision-check a polyline.
+    ``points`` (K, 2) metres; returns an (M, 2) array in metres (every segment cut into the
+    fewest equal pieces, :func:`~.polyline.split_polyline`); used to collision-check a
+    polyline. Raises ``ValueError`` unless ``max_spacing_m`` is finite and > 0.
     """
     if not (max_spacing_m > 0.0 and math.isfinite(max_spacing_m)):
         raise ValueError("max_spacing_m must be finite and > 0")
     pts = as_points(points)
     if pts.shape[0] == 1:
         return pts.copy()
-    seg = np.diff(pts, axis=0)
-    lengths = np.hypot(seg[:, 0], seg[:, 1])
-    n_int = np.maximum(1, np.ceil(lengths / max_spacing_m).astype(int))
-    seg_idx = np.repeat(np.arange(seg.shape[0]), n_int)
-    starts = np.concatenate(([0], np.cumsum(n_int)[:-1]))
-    frac = (np.arange(seg_idx.shape[0]) - starts[seg_idx]) / n_int[seg_idx]
-    out = pts[seg_idx] + frac[:, None] * seg[seg_idx]
-    return np.vstack((out, pts[-1:]))
+    return split_polyline(pts, max_spacing_m)[0]
 
 
 #: Most samples one trajectory may have (:func:`sample_times` raises
@@ -314,30 +310,3 @@ def time_step_for_spacing(max_speed_mps: float, max_spacing_m: float, max_dt_s: 
     if max_speed_mps <= 0.0 or not math.isfinite(max_speed_mps):
         return float(max_dt_s)
     return float(min(max_dt_s, max_spacing_m / max_speed_mps))
-
-
-
-
-
-
-
-
-
-
-# --------------------------------------------------------------------------------------
-# Stop-and-turn
-# --------------------------------------------------------------------------------------
-
-
-
-
-# --------------------------------------------------------------------------------------
-# Speed profile along a curve (used by the Bezier baseline)
-# --------------------------------------------------------------------------------------
-
-
-# --------------------------------------------------------------------------------------
-# Metrics
-# --------------------------------------------------------------------------------------
-
-

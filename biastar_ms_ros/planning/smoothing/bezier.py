@@ -22,6 +22,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.special import gammaln
 
+from ..polyline import cumulative_arc_length
 from ..trajectory import Limits, Trajectory, as_points, remove_duplicate_points, sample_times
 from .time_allocation import curvature_limited_speed_profile
 
@@ -227,7 +228,7 @@ def bezier_trajectory(
 
     u = np.linspace(0.0, 1.0, m)
     pos = bezier_evaluate(ctrl, u, 0)
-    s = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(pos, axis=0).T))))
+    s = cumulative_arc_length(pos)
     if s[-1] <= 0.0:
         return Trajectory.at_rest(ctrl[0])
     kappa = _curvature(bezier_evaluate(ctrl, u, 1), bezier_evaluate(ctrl, u, 2))

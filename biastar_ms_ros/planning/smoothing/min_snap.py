@@ -20,6 +20,7 @@ from typing import Optional
 import numpy as np
 
 from ..grid import cell_path_length
+from ..polyline import split_polyline
 from ..trajectory import Limits, as_points, remove_duplicate_points
 from .osqp_backend import QpBackend
 from .polynomial import PiecewisePolynomial
@@ -57,14 +58,7 @@ def split_long_segments(points: np.ndarray, max_length_m: float) -> np.ndarray:
     pts = as_points(points)
     if pts.shape[0] < 2 or not (max_length_m > 0.0 and math.isfinite(max_length_m)):
         return pts.copy()
-    seg = np.diff(pts, axis=0)
-    n = np.maximum(1, np.ceil(np.hypot(seg[:, 0], seg[:, 1]) / max_length_m - 1e-9)).astype(np.int64)
-    idx = np.repeat(np.arange(seg.shape[0]), n)
-    starts = np.concatenate(([0], np.cumsum(n)[:-1]))
-    frac = (np.arange(idx.shape[0]) - starts[idx]) / n[idx]
-    out = pts[idx] + frac[:, None] * seg[idx]
-    out[starts] = pts[:-1]  # originals bit-exact
-    return np.vstack((out, pts[-1:]))
+    return split_polyline(pts, max_length_m, count_slack=1e-9)[0]
 
 
 #: Auto splitting never makes more than this many pieces out of one path.

@@ -29,6 +29,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from ..polyline import cumulative_arc_length
 from ..trajectory import (MAX_SAMPLES, Limits, SampleCountError, Trajectory, as_points,
                           densify_polyline, remove_duplicate_points)
 from .bezier import bezier_samples_by_spacing, bezier_trajectory
@@ -501,9 +502,7 @@ def arc_length_path(result: SmoothResult, is_free: Callable[[np.ndarray], np.nda
 def _times_by_arc_length(path: np.ndarray, traj_pos: np.ndarray, traj_t: np.ndarray) -> np.ndarray:
     """Times (s) of path points (P, 2) by their arc length along the path, interpolated in
     the arc length of the trajectory samples (both from start to goal); non-decreasing."""
-    def arc(p: np.ndarray) -> np.ndarray:
-        return np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))))
-    s_path, s_traj = arc(path), arc(traj_pos)
+    s_path, s_traj = cumulative_arc_length(path), cumulative_arc_length(traj_pos)
     if s_traj[-1] > 0 and s_path[-1] > 0:
         s_path = s_path * (s_traj[-1] / s_path[-1])
     keep = np.concatenate(([True], np.diff(s_traj) > 0))
