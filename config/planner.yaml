@@ -23,7 +23,7 @@ planner:
     algorithm: optimized              # astar | bidirectional | optimized (the paper) | balanced
     heuristic: auto                   # auto (per algorithm, as in the paper) | exp (e^h * h) | weighted | normalized_exp | euclidean
     heuristic_target: auto            # auto (optimized: current, bidirectional: end) | current (paper) | end
-    weight: 1.5                       # weight of the 'weighted' heuristic (>= 1)
+    weight: 1.5                       # weight of the 'weighted' heuristic, 1 .. 1e6 (search.MAX_WEIGHT)
     landmarks: 0                      # 0 = Euclidean h; K > 0 = landmark (differential) h, once per map
     stop_rule: paper                  # paper | exact
     distance: euclidean               # base h: euclidean (the paper) | octile (exact on an empty grid, tighter)

@@ -22,6 +22,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from biastar_ms_ros.planning.grid import GridMap, inflate
 from biastar_ms_ros.planning.planner import Planner
+from biastar_ms_ros.planning.search import MAX_WEIGHT
 from biastar_ms_ros.ros import conversions as conv
 from biastar_ms_ros.ros.planner_node import PlannerNode
 from biastar_ms_ros.ros.qos import LATCHED_QOS, POSE_QOS
@@ -451,12 +452,15 @@ def test_parameter_validation_and_rebuild(setup):
     h.send_map(grid)
     bad = [("robot_radius", -0.1), ("algorithm", "dijkstra"), ("max_velocity", 0.0),
            ("smoother", "spline"), ("start", [1.0]), ("start", "here"),
-           ("occupied_threshold", 0)]
+           ("occupied_threshold", 0), ("weight", 0.5), ("weight", 2 * MAX_WEIGHT)]
     for name, value in bad:
         res = node.set_parameters([Parameter(name, value=value)])[0]
         assert not res.successful, (name, value)
     assert not node.set_parameters([Parameter("map_topic", value="other")])[0].successful
     assert node.get_parameter("robot_radius").value == RADIUS
+    # The node takes every weight the API takes (search.MAX_WEIGHT), not only up to 100.
+    assert node.set_parameters([Parameter("weight", value=MAX_WEIGHT)])[0].successful
+    assert node.set_parameters([Parameter("weight", value=1.5)])[0].successful
 
     # Accepted changes rebuild the planner: a 0.45 m radius closes the 0.7 m gap between
     # the inner wall and the border (and blocks the start next to the border).
@@ -521,6 +525,37 @@ def test_map_publisher_and_goal_sender_with_the_bundled_map(rclpy_context, execu
     res = map_node.set_parameters([Parameter("yaml_filename", value="/nonexistent/map.yaml")])
     assert not res[0].successful and "not found" in res[0].reason
     assert np.array_equal(map_node.grid.data, grid.data)
+
+
+def test_map_publisher_max_cells_caps_the_map_size(rclpy_context, executor, tmp_path):
+    """max_cells (default map_io.MAX_MAP_CELLS, as the CLI's --max-map-cells) refuses a map
+    declaring more cells: at start-up with MapLoadError, at run time by rejecting the change."""
+    from biastar_ms_ros.planning.map_io import MAX_MAP_CELLS, MapLoadError
+    from biastar_ms_ros.planning.paper_maps import demo_scenario
+    from biastar_ms_ros.ros.map_publisher import MapPublisher
+
+    grid, _, _ = demo_scenario()
+    cells = grid.width * grid.height
+    with pytest.raises(MapLoadError, match="more than the maximum"):
+        MapPublisher(context=rclpy_context,
+                     parameter_overrides=[Parameter("max_cells", value=cells - 1)])
+    node = MapPublisher(context=rclpy_context,
+                        parameter_overrides=[Parameter("max_cells", value=cells)])
+    executor.add_node(node)
+    assert np.array_equal(node.grid.data, grid.data)
+    # A map one column wider than the cap is refused at run time; the old map stays.
+    (tmp_path / "wide.pgm").write_bytes(
+        f"P5 {grid.width + 1} {grid.height} 255\n".encode() + bytes(cells + grid.height))
+    (tmp_path / "wide.yaml").write_text("image: wide.pgm\nresolution: 0.1\n"
+                                        "origin: [0.0, 0.0, 0.0]\nnegate: 0\n"
+                                        "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    res = node.set_parameters([Parameter("yaml_filename", value=str(tmp_path / "wide.yaml"))])
+    assert not res[0].successful and "more than the maximum" in res[0].reason
+    assert np.array_equal(node.grid.data, grid.data)
+    default = MapPublisher(context=rclpy_context, node_name="map_publisher_default")
+    executor.add_node(default)
+    assert default.get_parameter("max_cells").value == MAX_MAP_CELLS
+    assert not default.set_parameters([Parameter("max_cells", value=1)])[0].successful  # read-only
 
 
 def test_goal_sender_arguments():

@@ -35,10 +35,6 @@ from visualization_msgs.msg import Marker
 
 from biastar_ms_ros.planning.grid import GridMap
 
-#: Kept for callers: quaternions are now rejected only when every component is 0 (a
-#: quaternion is scaled by its largest component, so any non-zero length is usable).
-MIN_QUATERNION_NORM = 0.0
-
 #: Largest roll / pitch of a map origin (radians) still taken as a pure yaw.
 MAX_MAP_TILT_RAD = 1e-6
 
@@ -438,7 +434,7 @@ def subsample_cells(cells: np.ndarray, max_count: int) -> np.ndarray:
 
 
 __all__ = [
-    "MAX_MAP_TILT_RAD", "MIN_QUATERNION_NORM", "MapError", "PoseError", "check_frame",
+    "MAX_MAP_TILT_RAD", "MapError", "PoseError", "check_frame",
     "delete_all_marker", "float32_to_decimal", "grid_map_to_occupancy_grid", "headings_along",
     "make_path", "make_trajectory_msg", "map_origin_tilt_rad", "normalized_quaternion",
     "ns_to_time", "occupancy_grid_to_grid_map", "path_to_array",

@@ -1,6 +1,7 @@
 """The one ``main()`` shape of this package's nodes (ros2/examples style)."""
 from __future__ import annotations
 
+import argparse
 import signal
 import sys
 import threading
@@ -11,6 +12,7 @@ from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import remove_ros_args
 
 #: GIL switch interval (s) the planner's entry points set for their process, so the planning
 #: thread (CPU-bound Python and numba) does not starve the executor threads: with CPython's
@@ -88,3 +90,16 @@ def run_node(argv: list[str] | None, make_node: Callable[[], Node],
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def run_main(args: list[str] | None, prog: str, description: str,
+             make_node: Callable[[], Node], make_executor: Callable[[], Executor],
+             expected_errors: tuple[type[BaseException], ...] = (ValueError,),
+             **run_kwargs) -> int:
+    """The ``main()`` of a node that takes ROS arguments only: ``--help`` prints
+    ``description`` (any other non-ROS argument is an argparse error, exit 2), then
+    :func:`run_node` with ``args`` (default ``sys.argv``) and ``run_kwargs``."""
+    argv = sys.argv if args is None else list(args)
+    argparse.ArgumentParser(prog=prog, description=description).parse_args(
+        remove_ros_args(args=argv)[1:])
+    return run_node(argv, make_node, make_executor, prog, expected_errors, **run_kwargs)

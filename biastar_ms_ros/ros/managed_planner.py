@@ -28,17 +28,14 @@ There is no bond here: with Nav2's ``lifecycle_manager`` set ``bond_timeout: 0.0
 """
 from __future__ import annotations
 
-import argparse
-import sys
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from lifecycle_msgs.srv import ChangeState
 from rclpy.exceptions import ParameterException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
-from rclpy.utilities import remove_ros_args
 
-from biastar_ms_ros.ros.entry import GIL_SWITCH_INTERVAL_S, run_node
+from biastar_ms_ros.ros.entry import GIL_SWITCH_INTERVAL_S, run_main
 from biastar_ms_ros.ros.parameters import declare_parameters
 from biastar_ms_ros.ros.planner_node import (PlannerAccessors, PlannerWiring, checked_config,
                                              make_executor)
@@ -142,13 +139,10 @@ class ManagedPlannerNode(PlannerAccessors, LifecycleNode):
 
 def main(args: list[str] | None = None) -> int:
     """``ros2 run biastar_ms_ros managed_planner [--ros-args ...]``."""
-    argv = sys.argv if args is None else list(args)
-    argparse.ArgumentParser(
-        prog="managed_planner", description="BiA*-MS global planner as a managed (lifecycle) "
-        "node: starts unconfigured; drive it with planner/change_state (e.g. Nav2's "
-        "lifecycle_manager with bond_timeout: 0.0). Parameters: see config/planner.yaml"
-    ).parse_args(remove_ros_args(args=argv)[1:])
-    return run_node(argv, ManagedPlannerNode, make_executor, "managed_planner",
+    return run_main(args, "managed_planner", "BiA*-MS global planner as a managed (lifecycle) "
+                    "node: starts unconfigured; drive it with planner/change_state (e.g. Nav2's "
+                    "lifecycle_manager with bond_timeout: 0.0). Parameters: see "
+                    "config/planner.yaml", ManagedPlannerNode, make_executor,
                     (ValueError, ParameterException), switch_interval_s=GIL_SWITCH_INTERVAL_S,
                     warm=True)
 

@@ -13,29 +13,31 @@ With ``costmap: true`` it publishes the Nav2-style costmap of the loaded map ins
 (:func:`~biastar_ms_ros.planning.costmap.inflate_to_costmap`: ``inscribed_radius``,
 ``inflation_radius``, ``cost_scaling_factor``, as Nav2's inflation layer), for the
 planner's ``map_kind: costmap`` without Nav2 (read-only parameters).
+
+``max_cells`` (read-only, default :data:`~biastar_ms_ros.planning.map_io.MAX_MAP_CELLS` =
+10^8) caps the size a map image declares, checked before it is decoded, as the CLI's
+``--max-map-cells``: a larger map is refused (at start-up: one error line, exit 1; at run
+time: the change is rejected and the old map stays); raise it for a real map that large.
 """
 from __future__ import annotations
 
-import argparse
-import sys
 from pathlib import Path
 from typing import Any
 
 from nav_msgs.msg import OccupancyGrid
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.utilities import remove_ros_args
 
 from biastar_ms_ros.planning.costmap import (DEFAULT_COST_SCALING_FACTOR,
                                              DEFAULT_INFLATION_RADIUS_M, inflate_to_costmap)
 from biastar_ms_ros.planning.grid import GridMap
-from biastar_ms_ros.planning.map_io import MapLoadError, load_map_server_yaml
+from biastar_ms_ros.planning.map_io import MAX_MAP_CELLS, MapLoadError, load_map_server_yaml
 from biastar_ms_ros.planning.paper_maps import DEMO_MAP_YAML
 from biastar_ms_ros.ros.conversions import grid_map_to_occupancy_grid
 from biastar_ms_ros.ros.qos import LATCHED_QOS
-from biastar_ms_ros.ros.entry import run_node
+from biastar_ms_ros.ros.entry import run_main
 
 
 def resolve_map_path(yaml_filename: str) -> Path:
@@ -65,6 +67,10 @@ class MapPublisher(Node):
                                ParameterDescriptor(description="costmap: m", **ro))
         self.declare_parameter("cost_scaling_factor", DEFAULT_COST_SCALING_FACTOR,
                                ParameterDescriptor(description="costmap: 1/m", **ro))
+        self.declare_parameter("max_cells", MAX_MAP_CELLS, ParameterDescriptor(
+            description="refuse a map image declaring more cells than this (width x height; "
+                        "checked before decoding; the CLI's --max-map-cells)",
+            integer_range=[IntegerRange(from_value=1, to_value=2 ** 63 - 1, step=1)], **ro))
         self._pub = self.create_publisher(OccupancyGrid, self.get_parameter("topic").value,
                                           LATCHED_QOS)
         self.grid: GridMap | None = None
@@ -75,7 +81,7 @@ class MapPublisher(Node):
 
     def _load_and_publish(self, yaml_filename: str) -> None:
         path = resolve_map_path(yaml_filename)
-        grid = load_map_server_yaml(path)
+        grid = load_map_server_yaml(path, max_cells=int(self.get_parameter("max_cells").value))
         if self.get_parameter("costmap").value:
             value = lambda name: float(self.get_parameter(name).value)  # noqa: E731
             grid = inflate_to_costmap(grid, value("inscribed_radius"), value("inflation_radius"),
@@ -104,13 +110,9 @@ class MapPublisher(Node):
 
 def main(args: list[str] | None = None) -> int:
     """``ros2 run biastar_ms_ros map_publisher --ros-args -p yaml_filename:=<map.yaml>``."""
-    argv = sys.argv if args is None else list(args)
-    argparse.ArgumentParser(
-        prog="map_publisher", description="Publish a map_server YAML map, latched, on 'map'. "
-        "--ros-args -p yaml_filename:=<map.yaml> (default: the bundled demo map)"
-    ).parse_args(remove_ros_args(args=argv)[1:])
-    return run_node(argv, MapPublisher, SingleThreadedExecutor, "map_publisher",
-                    (MapLoadError, OSError, ValueError))
+    return run_main(args, "map_publisher", "Publish a map_server YAML map, latched, on 'map'. "
+                    "--ros-args -p yaml_filename:=<map.yaml> (default: the bundled demo map)",
+                    MapPublisher, SingleThreadedExecutor, (MapLoadError, OSError, ValueError))
 
 
 if __name__ == "__main__":

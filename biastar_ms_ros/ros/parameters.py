@@ -31,6 +31,7 @@ from biastar_ms_ros.planning.planner import (ALGORITHMS, CRITICAL_METHODS, DISTA
                                              HEURISTIC_TARGETS,
                                              HEURISTICS, MAP_KINDS, QP_SOLVERS, SMOOTHERS,
                                              SMOOTHING_RANGES, STOP_RULES, PlannerConfig)
+from biastar_ms_ros.planning.search import MAX_WEIGHT
 
 
 @dataclass(frozen=True)
@@ -109,8 +110,8 @@ def _table() -> tuple[ParamSpec, ...]:
         P("heuristic_target", d.heuristic_target,
           "heuristic aims at the other search's current node or at its end",
           field="heuristic_target", choices=HEURISTIC_TARGETS),
-        P("weight", d.weight, "weight of the 'weighted' heuristic (>= 1)", field="weight",
-          float_range=(1.0, 100.0)),
+        P("weight", d.weight, "weight of the 'weighted' heuristic, in [1, MAX_WEIGHT = 1e6] "
+          "(the API's and the CLI's range)", field="weight", float_range=(1.0, MAX_WEIGHT)),
         P("stop_rule", d.stop_rule, "bidirectional stop rule", field="stop_rule",
           choices=STOP_RULES),
         P("landmarks", d.landmarks, "0 = Euclidean heuristic; K > 0 = differential heuristic "

@@ -40,9 +40,7 @@ The process-wide GIL switch interval is set by :func:`main`, not by the node.
 """
 from __future__ import annotations
 
-import argparse
 import math
-import sys
 import threading
 import time
 from dataclasses import replace
@@ -58,14 +56,13 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.utilities import remove_ros_args
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from biastar_ms_ros.planning.grid import GridMap
 from biastar_ms_ros.planning.planner import PlannerConfig, PlanResult, Planner, config_matches
 from biastar_ms_ros.ros import conversions as conv
-from biastar_ms_ros.ros.entry import GIL_SWITCH_INTERVAL_S, run_node
+from biastar_ms_ros.ros.entry import GIL_SWITCH_INTERVAL_S, run_main
 from biastar_ms_ros.ros.parameters import (ParameterGuard, declare_parameters,
                                            describe_change, parameter_table,
                                            parameter_values, parse_start_parameter, problems,
@@ -684,12 +681,9 @@ def make_executor() -> MultiThreadedExecutor:
 
 def main(args: list[str] | None = None) -> int:
     """``ros2 run biastar_ms_ros planner [--ros-args ...]``."""
-    argv = sys.argv if args is None else list(args)
-    argparse.ArgumentParser(
-        prog="planner", description="BiA*-MS global planner node. Parameters: see "
-        "config/planner.yaml; e.g. --ros-args --params-file config/planner.yaml "
-        "-p robot_radius:=0.2").parse_args(remove_ros_args(args=argv)[1:])
-    return run_node(argv, PlannerNode, make_executor, "planner",
+    return run_main(args, "planner", "BiA*-MS global planner node. Parameters: see "
+                    "config/planner.yaml; e.g. --ros-args --params-file config/planner.yaml "
+                    "-p robot_radius:=0.2", PlannerNode, make_executor,
                     (ValueError, ParameterException), switch_interval_s=GIL_SWITCH_INTERVAL_S,
                     warm=True)
 

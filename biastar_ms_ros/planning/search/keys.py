@@ -84,7 +84,11 @@ class KeyRule:
         return e + math.log(h)
 
     def key_of_cost(self, f: float) -> float:
-        """Map a plain cost value ``f`` (cells) into the key domain (identity or log)."""
+        """Map a plain cost value ``f`` (cells) into the key domain (identity or log).
+
+        The unquantised Python model of the compiled :func:`key_of_cost` (the searches
+        use that one), as :meth:`key` is of :func:`heap_key`; kept for the tests that
+        pin the key domain (test_search.py)."""
         if self.kind == "linear":
             return f
         if f == _INF:
