@@ -306,3 +306,73 @@ def test_a_qp_with_no_time_left_is_not_started_and_never_falls_back_to_kkt():
     # unbounded, the same input is smoothed (so the raises above are the time limit's)
     res = smooth_safe(pts, Limits(), always_free, 0.025, SmoothingOptions(backend=NoKkt()))
     assert res.status == "ok" and res.fallback is None
+
+
+# ===================================================================== landmark set-up
+def blocks_grid(size: int = 200, seed: int = 3) -> GridMap:
+    """A size x size map at 5 cm with 40 random 6 x 6 obstacle blocks and a free start
+    corner (row 0..9, col 0..9) and goal corner."""
+    rng = np.random.default_rng(seed)
+    data = np.zeros((size, size), np.int8)
+    for r, c in rng.integers(10, size - 16, size=(40, 2)):
+        data[r:r + 6, c:c + 6] = 100
+    return GridMap(width=size, height=size, resolution=0.05, data=data)
+
+
+class PollCounter:
+    """A cancel flag that fires on its ``n``-th poll (and after)."""
+
+    def __init__(self, n: int) -> None:
+        self.n, self.calls = n, 0
+
+    def __call__(self) -> bool:
+        self.calls += 1
+        return self.calls >= self.n
+
+
+def test_an_interrupted_landmark_set_up_is_resumed_to_the_same_table():
+    from biastar_ms_ros.planning.search import SearchGrid, SetupInterrupted
+    blocked = np.asarray(blocks_grid().data) != 0
+    fresh = SearchGrid(blocked).landmark_distances(8).copy()
+    sg = SearchGrid(blocked)
+    progress = []
+    for _attempt in range(20):  # ~7 polls per Dijkstra here: 12 polls finish at least one
+        try:
+            table = sg.landmark_distances(8, cancel=PollCounter(12))
+            break
+        except SetupInterrupted as exc:
+            assert exc.status == "cancelled" and "landmark set-up" in str(exc)
+            assert f"{exc.done} of 8 landmarks ready" in str(exc)
+            assert exc.done == sg.landmarks_ready
+            assert not progress or exc.done > progress[-1]  # resumed, never restarted
+            progress.append(exc.done)
+    else:
+        pytest.fail(f"the set-up made no progress: {progress}")
+    assert len(progress) > 3  # interrupted several times, each time resumed
+    assert np.array_equal(table, fresh)  # the same placement and distances as in one go
+    assert all(not ws.g.any() for ws in sg._pool)  # buffers reset after each interruption
+
+
+def test_the_landmark_set_up_runs_within_the_plan_and_the_next_plan_resumes_it():
+    grid = blocks_grid()
+    planner = Planner(PlannerConfig(robot_radius_m=0.0, landmarks=8, smoother="none"))
+    planner.prepare(grid)  # a map's arrival: no landmark set-up (it would not be bounded)
+    start, goal = (0.1, 0.1), (9.9, 9.9)
+    res = planner.plan(grid, start, goal, cancel=lambda: True)
+    assert res.status == "cancelled", res.message
+    assert res.message.startswith("landmark set-up: cancelled with 0 of 8 landmarks ready")
+    res = planner.plan(grid, start, goal, cancel=PollCounter(20))
+    assert res.status == "cancelled" and "landmark set-up" in res.message
+    done = int(res.message.split(" with ")[1].split(" of ")[0])
+    assert 0 < done < 8, res.message
+    res = dataclasses.replace(planner.config, time_limit_s=1e-4)  # past before the set-up
+    res = planner.plan(grid, start, goal, config=res)
+    assert res.status == "timeout", res.message
+    assert res.message.startswith(f"landmark set-up: time limit reached with {done} of 8")
+    res = planner.plan(grid, start, goal)
+    assert res.status == "ok", res.message
+    assert "landmarks" in res.times_ms  # this plan finished the set-up ...
+    again = planner.plan(grid, start, goal)
+    assert again.status == "ok" and "landmarks" not in again.times_ms  # ... once per map
+    fresh = Planner(PlannerConfig(robot_radius_m=0.0, landmarks=8, smoother="none"))
+    assert np.array_equal(fresh.plan(grid, start, goal).raw_cells, res.raw_cells)

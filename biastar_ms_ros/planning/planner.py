@@ -352,9 +352,14 @@ class Planner:
             return replace(res, status=status, message=msg)
         res.start_cell, res.goal_cell = s, g
 
+        deadline = t0 + cfg.time_limit_s  # the whole plan's budget (every stage)
+        if cfg.landmarks:
+            stop = _landmark_setup(res, sgrid, cfg.landmarks, deadline, cancel)
+            if stop is not None:
+                return stop
+
         # Stage 1: search.
         t = time.perf_counter()
-        deadline = t0 + cfg.time_limit_s  # the whole plan's budget (search + critical nodes)
         remaining = deadline - t
         if remaining <= 0:
             return replace(res, status="timeout", message="time limit reached before the search")
@@ -543,10 +548,30 @@ def _build(grid: GridMap, c: PlannerConfig, key: tuple | None,
         layers, cost = None, None
         inflated = inflate(grid, c.robot_radius_m, c.occupied_threshold, c.unknown_is_obstacle)
         sgrid = srch.SearchGrid.from_blocked(inflated.blocked, reuse=old_sgrid)
-    landmarks = c.resolved().landmarks
-    if landmarks:  # per-map set-up, not per goal: K Dijkstra passes, cached
-        sgrid.landmark_distances(landmarks)
+    # The landmarks (K Dijkstra passes, per map) are set up by the first plan, within its
+    # time limit (Planner._landmarks), not here: a map's arrival never blocks on them.
     return _Prepared(key=key, inflated=inflated, sgrid=sgrid, cost=cost, layers=layers)
+
+
+def _landmark_setup(res: PlanResult, sgrid: Any, k: int, deadline: float,
+                    cancel: CancelFlag) -> PlanResult | None:
+    """The map's K landmark tables (the first plans on a map pay for them, within their
+    ``deadline``, ``time.perf_counter`` seconds; ``res.times_ms['landmarks']``): None when
+    ready, else the failed result: ``timeout`` / ``cancelled`` naming the landmark set-up
+    (the landmarks finished are kept: the next plan resumes there), ``invalid_input`` above
+    the memory cap."""
+    t = time.perf_counter()
+    ready = sgrid.landmarks_ready
+    try:
+        sgrid.landmark_distances(k, deadline=deadline, cancel=cancel)
+    except srch.SetupInterrupted as exc:
+        res.times_ms["landmarks"] = (time.perf_counter() - t) * 1e3
+        return replace(res, status=exc.status, message=str(exc))
+    except ValueError as exc:
+        return replace(res, status="invalid_input", message=str(exc))
+    if ready < k:
+        res.times_ms["landmarks"] = (time.perf_counter() - t) * 1e3
+    return None
 
 
 def _cancelled(cancel: CancelFlag) -> bool:

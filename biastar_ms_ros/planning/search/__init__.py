@@ -151,7 +151,7 @@ from .astar import run_astar  # noqa: E402  (after the names: keys.py imports th
 from .bidirectional import run_bidirectional  # noqa: E402
 from .budget import EXHAUSTED, FOUND, cancel_fn  # noqa: E402
 from .keys import DIST_EUCLIDEAN, DIST_OCTILE, KeyRule  # noqa: E402
-from .landmarks import SetupInterrupted, landmarks_memory_error  # noqa: E402
+from .landmarks import SetupInterrupted  # noqa: E402
 from .search_grid import SQRT2, SearchGrid, Workspace, walk_back  # noqa: E402
 
 _INF = math.inf
@@ -334,13 +334,12 @@ def search(
     deadline = None if time_limit_s is None else t0 + max(0.0, float(time_limit_s))
     bidir = algorithm != "astar"
     if landmarks:
-        problem = landmarks_memory_error(landmarks, sgrid.size)
-        if problem:
-            return fail("invalid_input", problem)
         try:  # the first search with K landmarks on this grid pays for their set-up
             lm = sgrid.landmark_distances(landmarks, deadline=deadline, cancel=poll)
         except SetupInterrupted as exc:
             return fail(exc.status, str(exc))
+        except ValueError as exc:  # above the memory cap (checked before any set-up)
+            return fail("invalid_input", str(exc))
     else:
         lm = _NO_LANDMARKS
 

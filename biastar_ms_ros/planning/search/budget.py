@@ -9,10 +9,11 @@ one stopped.
 """
 from __future__ import annotations
 
+import threading
 import time
 from typing import Callable
 
-__all__ = ["FIRST_CHUNK", "MAX_CHUNK", "cancel_fn", "interrupted", "run_chunked",
+__all__ = ["FIRST_CHUNK", "MAX_CHUNK", "acquire_within", "cancel_fn", "interrupted", "run_chunked",
            "CONTINUE", "FOUND", "EXHAUSTED", "GROW"]
 
 #: Expansions before the second poll.
@@ -72,3 +73,23 @@ def run_chunked(chunk: Callable[[int], int], grow: Callable[[], None],
             code = chunk(stop_at)
         if code != CONTINUE:
             return code, "", ""
+
+
+#: Longest wait (seconds) between two polls of the cancel flag in :func:`acquire_within`.
+LOCK_POLL_S = 0.05
+
+
+def acquire_within(lock: threading.Lock, deadline: float | None,
+                   cancel: Callable[[], bool] | None) -> tuple[str, str] | None:
+    """Acquire ``lock``, waiting at most until ``deadline`` and polling ``cancel`` every
+    :data:`LOCK_POLL_S`; None once held (the caller releases it), else (status, message) as
+    :func:`interrupted` (the lock not taken)."""
+    if lock.acquire(blocking=False):  # free: no poll (the holder's work polls its own)
+        return None
+    while True:
+        stop = interrupted(0, deadline, cancel)
+        if stop:
+            return stop[0], "time limit reached" if stop[0] == "timeout" else "cancelled"
+        wait = LOCK_POLL_S if deadline is None else min(LOCK_POLL_S, deadline - time.perf_counter())
+        if lock.acquire(timeout=max(wait, 0.0)):
+            return None

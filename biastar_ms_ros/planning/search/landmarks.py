@@ -5,25 +5,30 @@ inequality), so the maximum is admissible and consistent too.  Set up once per
 :class:`~.search_grid.SearchGrid` (:meth:`~.search_grid.SearchGrid.landmark_distances`):
 one compiled Dijkstra per landmark (plus one to seed the placement), 8 bytes per padded
 cell and landmark, capped at :data:`LANDMARK_MEMORY_CAP_BYTES`.
+
+The set-up is bounded by the caller's deadline and cancel flag: polled inside every Dijkstra
+(the compiled loop returns every few thousand expansions, :mod:`.budget`) and between them.
+Interrupted, it keeps every landmark finished so far and the next call resumes from there
+(the farthest-point placement depends only on the landmarks before, so a resumed set-up is
+the same table as an uninterrupted one); the Dijkstra that was cut short starts over.
 """
 from __future__ import annotations
 
 import math
-import time
 from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 from numba import njit
 
 from ..grid import free_labels
-from .budget import CONTINUE, EXHAUSTED, GROW, cancel_fn, run_chunked
+from .budget import CONTINUE, EXHAUSTED, GROW, cancel_fn, interrupted, run_chunked
 from .search_grid import move_cost
 
 if TYPE_CHECKING:
     from .search_grid import SearchGrid
 
-__all__ = ["LANDMARK_MEMORY_CAP_BYTES", "SetupInterrupted", "landmarks_memory_error",
-           "select_landmarks"]
+__all__ = ["LANDMARK_MEMORY_CAP_BYTES", "SetupInterrupted", "extend_landmarks",
+           "landmarks_memory_error"]
 
 #: Largest landmark table a search grid builds: K x padded cells x 8 bytes.
 LANDMARK_MEMORY_CAP_BYTES = 256 * 2 ** 20
@@ -31,11 +36,15 @@ LANDMARK_MEMORY_CAP_BYTES = 256 * 2 ** 20
 
 class SetupInterrupted(Exception):
     """The landmark set-up ran out of time or was cancelled (``status``: 'timeout' or
-    'cancelled'); the landmarks finished before it are kept."""
+    'cancelled'); ``done``: the landmarks finished before it (kept: the next set-up resumes
+    there)."""
 
-    def __init__(self, status: str, message: str) -> None:
+    def __init__(self, status: str, message: str, done: int = 0,
+                 first_landmark: int | None = None) -> None:
         super().__init__(message)
         self.status = status
+        self.done = int(done)
+        self.first_landmark = first_landmark  # flat index, once the seed pass found it
 
 
 def landmarks_memory_error(k: int, size: int) -> str:
@@ -214,42 +223,63 @@ def _distances(sg: "SearchGrid", source: int, deadline: float | None,
         sg._release(ws)
 
 
-def select_landmarks(sg: "SearchGrid", k: int, have: np.ndarray, deadline: float | None = None,
-                     cancel: object = None) -> np.ndarray:
-    """The table of ``have`` extended to ``k`` landmarks: float64 (k, size), 0.0 where a
-    landmark cannot reach.
+def extend_landmarks(sg: "SearchGrid", table: np.ndarray, done: int,
+                     deadline: float | None = None, cancel: object = None,
+                     first_landmark: int | None = None) -> int | None:
+    """Fill rows ``done ..`` of ``table`` (float64 (K, size), C-contiguous; rows ``< done``
+    hold finished landmarks) with the distances of the next landmarks, 0.0 where a landmark
+    cannot reach.
 
     Placement: farthest-point selection inside the largest connected component of the
     movement graph (the first landmark is the cell farthest from the component's first cell
     in flat order, each next one maximises the distance to the nearest chosen one; the
     first of equal candidates in flat order), so in other components the differential term
     is 0 and the heuristic is plain Euclidean there.  ``deadline`` (``time.perf_counter``
-    seconds) and ``cancel`` stop it (:class:`SetupInterrupted`; nothing is kept then).
+    seconds) and ``cancel`` stop it: :class:`SetupInterrupted` with ``done`` = the rows
+    finished (final; a later call with that ``done`` resumes and gives the same table) and
+    ``first_landmark`` = the first landmark's flat index once the seed pass found it (pass it
+    back to skip that pass).  Returns the first landmark's flat index (None: no movement
+    graph).
     """
     poll = cancel_fn(cancel)
-    have = np.asarray(have, dtype=np.float64)
-    if have.ndim != 2 or (len(have) and have.shape[1] != sg.size):
+    k = table.shape[0] if table.ndim == 2 else -1
+    if k < 0 or table.shape[1] != sg.size or table.dtype != np.float64 \
+            or not table.flags.c_contiguous or not 0 <= done <= k:
         raise ValueError("landmark table of the wrong shape")
+    if done == k:
+        return first_landmark
     isolated = sg.bits == 0  # cells with no legal move: not nodes of the movement graph
     if isolated.all():
-        return np.zeros((k, sg.size), dtype=np.float64)
+        table[done:] = 0.0
+        return None
     # Components of the movement graph = 4-connected components of the other cells (a
     # diagonal move needs both side cells free, so it never joins two 4-components).
     labels = free_labels(isolated.reshape(sg.height + 2, sg.padded_width)).reshape(-1)
     counts = np.bincount(labels)
     counts[0] = 0
     in_largest = np.ascontiguousarray(labels == int(counts.argmax()))
-    out = np.empty((k, sg.size), dtype=np.float64)
-    out[:len(have)] = have
     nearest = np.empty(sg.size, dtype=np.float64)
-    if len(have):
-        nearest[:] = have.min(axis=0)
-        nxt = int(np.where(in_largest & np.isfinite(nearest), nearest, -1.0).argmax())
-    else:  # seed: farthest from the largest component's first cell
-        scratch = np.empty(sg.size, dtype=np.float64)
-        nxt = _distances(sg, int(np.flatnonzero(in_largest)[0]), deadline, poll, scratch,
-                         nearest, in_largest, True)
-    for i in range(len(have), k):
-        nxt = _distances(sg, nxt, deadline, poll, out[i], nearest, in_largest,
-                         not len(have) and i == 0)
-    return out
+    i = done
+    try:
+        if done:  # resume: the nearest-landmark distance of the finished ones
+            np.min(table[:done], axis=0, out=nearest)
+            nxt = int(np.where(in_largest & np.isfinite(nearest), nearest, -1.0).argmax())
+        elif first_landmark is not None:  # resume after the seed pass
+            nxt = int(first_landmark)
+        else:  # seed: farthest from the largest component's first cell
+            scratch = np.empty(sg.size, dtype=np.float64)
+            nxt = _distances(sg, int(np.flatnonzero(in_largest)[0]), deadline, poll, scratch,
+                             nearest, in_largest, True)
+            first_landmark = nxt
+        for i in range(done, k):
+            if poll is not None or deadline is not None:  # between Dijkstras too
+                stop = interrupted(0, deadline, poll)
+                if stop:
+                    raise SetupInterrupted(stop[0], f"landmark set-up: {stop[0]}")
+            nxt = _distances(sg, nxt, deadline, poll, table[i], nearest, in_largest, i == 0)
+    except SetupInterrupted as exc:
+        what = "time limit reached" if exc.status == "timeout" else "cancelled"
+        raise SetupInterrupted(exc.status, f"landmark set-up: {what} with {i} of {k} landmarks "
+                               "ready (kept: the next plan on this map resumes there)",
+                               done=i, first_landmark=first_landmark) from None
+    return first_landmark
