@@ -11,6 +11,7 @@ from biastar_ms_ros.planning.planner import SMOOTHERS, Planner, PlannerConfig
 from biastar_ms_ros.planning.smoothing import corridor as corr
 from biastar_ms_ros.planning.smoothing.corridor_boxes import CorridorError, corridor_boxes
 from biastar_ms_ros.planning.smoothing.osqp_backend import QpBackend
+from biastar_ms_ros.planning.smoothing.polynomial import _bernstein_matrix
 from biastar_ms_ros.planning.smoothing.qp import MinSnapError
 from biastar_ms_ros.planning.smoothing.safe import smooth_safe
 from biastar_ms_ros.planning.trajectory import Limits, densify_polyline
@@ -138,3 +139,63 @@ def test_failed_corridor_falls_back_to_minimum_snap_and_says_why():
     assert "forced: no QP solver" in r.message and r.method == "corridor"
     none = smooth_safe(pts, LIM, inflated.points_free, RES / 2, method="corridor")  # no grid
     assert none.fallback == "minimum_snap" and "needs the inflated grid" in none.message
+
+
+def _straight_case():
+    grid = room()
+    inflated = inflate(grid, 0.1)
+    pts = np.array([grid.cell_to_world(50, 8), grid.cell_to_world(50, 72)])
+    return grid, inflated, pts
+
+
+def test_retimed_straight_line_is_near_the_trapezoid_bound():
+    """A straight 3.2 m line: the time-optimal rest-to-rest motion is the trapezoid
+    L / v + v / a (closed form); the retimed corridor trajectory is C3, so it may only
+    lose the smoothing width at the ends, and it beats the QP's own timing."""
+    grid, inflated, pts = _straight_case()
+    length = float(np.hypot(*(pts[1] - pts[0])))
+    bound = length / 0.5 + 0.5 / 0.5
+    fast = corr.corridor_trajectory(pts, inflated, LIM)
+    slow = corr.corridor_trajectory(pts, inflated, LIM, corr.CorridorOptions(retime=False))
+    assert "retimed" in fast.message and "piece(s), time scale" in fast.message, fast.message
+    poly = fast.polynomial
+    assert bound <= poly.duration_s <= 1.05 * bound
+    assert poly.duration_s < slow.polynomial.duration_s
+    assert poly.max_speed() <= 0.5 * (1 + 1e-9) and poly.max_acceleration() <= 0.5 * (1 + 1e-9)
+    ends = poly.evaluate(np.array([0.0, poly.duration_s]))
+    assert np.allclose(ends, pts, atol=1e-9)
+    for order in (1, 2, 3):  # at rest at both ends: v, a and jerk zero
+        d = poly.evaluate(np.array([0.0, poly.duration_s]), derivative=order)
+        assert np.allclose(d, 0.0, atol=1e-6), order
+
+
+def test_retimed_corridor_is_c3_and_inside_its_boxes():
+    grid = room()
+    inflated = inflate(grid, 0.1)
+    pts = np.array([grid.cell_to_world(50, 10), grid.cell_to_world(50, 50),
+                    grid.cell_to_world(5, 50), grid.cell_to_world(5, 70)])
+    res = corr.corridor_trajectory(pts, inflated, LIM)
+    poly, c = res.polynomial, res.corridor
+    assert c.piece_box.shape[0] == poly.num_segments
+    knots = poly.knot_times[1:-1]
+    for order in range(4):  # continuity of p, v, a, j at every junction
+        left = poly.evaluate(knots - 1e-9, derivative=order)
+        right = poly.evaluate(knots + 1e-9, derivative=order)
+        scale = max(1.0, float(np.abs(left).max()))
+        assert np.abs(left - right).max() <= 1e-4 * scale, order
+    ctrl = np.matmul(np.asarray(_bernstein_matrix(7)), poly.coefficients)
+    for i in range(poly.num_segments):  # the control points (hull) inside the piece's box
+        assert _in_box_rc(grid.world_to_grid(ctrl[i]), c.boxes[c.piece_box[i]]).all(), i
+    assert poly.max_speed() <= 0.5 * (1 + 1e-9) and poly.max_acceleration() <= 0.5 * (1 + 1e-9)
+
+
+def test_thin_l_corridor_is_not_slower_than_stop_and_turn():
+    from biastar_ms_ros.bench.smoothing import thin_l_case
+
+    case = thin_l_case()
+    r = smooth_safe(case.critical, case.limits, case.inflated.points_free,
+                    0.5 * case.inflated.grid.resolution, method="corridor", inflated=case.inflated)
+    stop = smooth_safe(case.critical, case.limits, case.inflated.points_free,
+                       0.5 * case.inflated.grid.resolution, method="none")
+    assert r.fallback is None and r.collision_free, r.message
+    assert r.trajectory.duration_s <= stop.trajectory.duration_s

@@ -45,6 +45,7 @@ from ..trajectory import Limits
 from .corridor_boxes import CorridorError, corridor_boxes
 from .corridor_pieces import box_junctions, drop_empty_pieces, merge_boxes, piece_polyline
 from .corridor_qp import _B2P, CorridorQp
+from .corridor_retime import retime_curve
 from .corridor_timing import path_trapezoid_times
 from .osqp_backend import QpBackend, default_backend
 from .polynomial import PiecewisePolynomial
@@ -86,6 +87,8 @@ class CorridorOptions:
             them; the refinement stretches what the limits need), or 'profile' (cornering
             speeds at the vertices, :func:`~.time_allocation.allocate_segment_times`).
         refine_iterations: time refinement steps after the first feasible solve.
+        retime: refit the curve to its time-optimal traversal (step 5).
+        ramp_fraction: the retiming's smoothing width, as a fraction of v_max / a_max.
         max_infeasible_retries: times the QP may be re-solved with 1.5 x longer times.
     """
 
@@ -98,6 +101,8 @@ class CorridorOptions:
     intersection_weight: float = 0.0
     time_allocation: str = "path"
     refine_iterations: int = 3
+    retime: bool = True
+    ramp_fraction: float = 0.1
     max_infeasible_retries: int = 3
 
 
@@ -107,8 +112,9 @@ class Corridor:
 
     Attributes:
         boxes: (B, 4) inclusive cell ranges (r0, r1, c0, c1).
-        piece_box: (M,) the box of every Bezier piece.
-        path_rc: (M + 1, 2) the polyline the pieces follow (row_f, col_f), start to goal.
+        piece_box: (N,) the box of every piece of the returned polynomial.
+        path_rc: (M + 1, 2) the polyline the QP's M pieces follow (row_f, col_f), start to
+            goal (the retiming may cut each into several pieces of the same box).
     """
 
     boxes: np.ndarray
@@ -245,8 +251,23 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
     poly = _to_world(ctrl, tn * tm, origin, grid, points_world)
     k = limit_time_scale(poly, limits, allow_speedup=True)
     poly = poly.time_scaled(k)
+    retimed = "off"
+    if options.retime:
+        stop_check()
+        rt = retime_curve(ctrl, lo, hi, limits.max_velocity / res, limits.max_acceleration / res,
+                          options.ramp_fraction * limits.max_velocity / limits.max_acceleration,
+                          tol=0.5 * mg)
+        retimed = "failed (a retimed piece leaves its box)"
+        if rt is not None:
+            cand = _to_world(rt.ctrl, rt.durations, origin, grid, points_world)
+            k2 = limit_time_scale(cand, limits, allow_speedup=True)
+            retimed = f"slower ({k2 * cand.duration_s:.4g} s)"
+            if k2 * cand.duration_s < poly.duration_s:
+                poly, k = cand.time_scaled(k2), k2
+                corridor = Corridor(boxes=boxes, piece_box=piece_box[rt.piece], path_rc=path)
+                retimed = f"{rt.durations.shape[0]} piece(s)"
     msg = (f"corridor: {boxes.shape[0]} box(es), {m} piece(s), {qp.solves} QP solve(s), "
-           f"{accepted} refinement step(s) kept, time scale {k:.4g}")
+           f"{accepted} refinement step(s) kept, retimed {retimed}, time scale {k:.4g}")
     poly.message = msg
     return CorridorResult(polynomial=poly, corridor=corridor, solves=qp.solves,
                           refine_accepted=accepted, time_scale=k, message=msg)

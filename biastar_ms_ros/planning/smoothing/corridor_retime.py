@@ -1,0 +1,360 @@
+"""Retiming of the corridor curve: its time-optimal traversal as C3 degree-7 pieces.
+
+The corridor QP fixes the SHAPE; its piece times only steer it.  Here the same curve is
+traversed as fast as the limits allow and refitted as a piecewise polynomial in time:
+
+1. Stations: every piece of the curve sampled at ``samples`` equal steps of its
+   parameter; arc length between stations (trapezoid rule), curvature at each.
+2. Speed (:func:`_topp_speeds`, compiled): the classic forward / backward pass of
+   time-optimal path parametrisation (TOPP) on the stations: speed <= v_max, centripetal
+   kappa v^2 <= a_max, tangential acceleration within the rest of the budget
+   sqrt(a_max^2 - (kappa v^2)^2); at rest at both ends.
+3. The time law s(t) (exact between stations: constant tangential acceleration) on a
+   uniform grid, smoothed by a cubic B-spline kernel of width ``ramp_s``: its
+   bang-bang accelerations become continuous and the ends start and stop with zero
+   acceleration and jerk; the trajectory x(t) = C(u(s(t))) on the grid (arc length
+   inverted by Newton steps on a Gauss-Legendre s(u)).
+4. Pieces: degree-7 Hermite interpolation (p, v, a, j at both ends from a local
+   least-squares quartic in time, so C3); each curve piece is cut into 2, 4, ... 2^k
+   retimed pieces until the Bezier control points of every retimed piece lie inside the
+   box of its curve piece (the convex hull property then keeps it collision free, as for
+   the QP's own pieces) and its sampled peaks are within ``fit_tol`` of the limits.
+
+Units: cells (x = column, y = row, as the QP) and seconds; the caller scales the result to
+the exact limits (one global factor, about 1 here).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+from numba import njit
+
+from .polynomial import DEGREE, N_COEF, _bernstein_matrix, _derivative_basis
+
+#: power-basis (ascending, tau) -> Bezier control points of a degree-7 piece.
+_P2B = np.asarray(_bernstein_matrix(DEGREE))
+
+
+@njit(cache=True)
+def _topp_speeds(ds, kappa, vmax, amax):
+    """Fastest speeds at the stations of a sampled curve (the module's step 2).
+
+    ds (N-1,) distances between stations, kappa (N,) curvature; vmax, amax the limits
+    (consistent units).  Returns (N,) speeds, 0 at both ends.
+    The caller checks the shapes.
+    """
+    n = kappa.shape[0]
+    v = np.empty(n)
+    for i in range(n):
+        k = abs(kappa[i])
+        c = vmax
+        if k * vmax * vmax > amax:
+            c = math.sqrt(amax / k)
+        v[i] = c
+    v[0] = 0.0
+    v[n - 1] = 0.0
+    for i in range(n - 1):  # forward: reachable from the start
+        lat = abs(kappa[i]) * v[i] * v[i]
+        at = math.sqrt(max(amax * amax - lat * lat, 0.0))
+        w = math.sqrt(v[i] * v[i] + 2.0 * at * ds[i])
+        if w < v[i + 1]:
+            v[i + 1] = w
+    for i in range(n - 1, 0, -1):  # backward: can still stop at the goal
+        lat = abs(kappa[i]) * v[i] * v[i]
+        at = math.sqrt(max(amax * amax - lat * lat, 0.0))
+        w = math.sqrt(v[i] * v[i] + 2.0 * at * ds[i - 1])
+        if w < v[i - 1]:
+            v[i - 1] = w
+    return v
+
+
+@dataclass
+class Retimed:
+    """The retimed trajectory: Bezier control points (N, 8, 2) cells, durations (N,) s,
+    the curve piece (box) of every retimed piece (N,), the TOPP duration (s)."""
+
+    ctrl: np.ndarray
+    durations: np.ndarray
+    piece: np.ndarray
+    topp_duration_s: float
+
+
+def _hermite_matrix() -> np.ndarray:
+    """(8, 8) M with power coefficients c = M @ (p0, v0, a0, j0, p1, v1, a1, j1) of a
+    degree-7 piece on tau in [0, 1] (derivatives with respect to tau)."""
+    rows = []
+    for end in (0.0, 1.0):
+        for r in range(4):
+            row = np.zeros(N_COEF)
+            for j in range(r, N_COEF):
+                f = math.factorial(j) / math.factorial(j - r)
+                row[j] = f * (end ** (j - r) if j - r > 0 else 1.0)
+            rows.append(row)
+    a = np.array(rows)  # (p0, v0, a0, j0, p1, ...) = a @ c
+    return np.linalg.inv(a)
+
+
+_HERMITE = _hermite_matrix()
+
+
+def _fit_derivatives(tg: np.ndarray, xg: np.ndarray, tc: np.ndarray, half: int) -> np.ndarray:
+    """(C, 4, 2): position, velocity, acceleration, jerk at the times ``tc`` (C,) from a
+    least-squares quartic in (t - tc) through the 2 half + 1 nearest samples of the
+    uniform grid (tg (G,), xg (G, 2); G > 2 half + 1)."""
+    g = tg.shape[0]
+    dt = (tg[-1] - tg[0]) / (g - 1)
+    w = 2 * half + 1
+    i0 = np.clip(np.rint((tc - tg[0]) / dt).astype(np.int64) - half, 0, g - w)
+    idx = i0[:, None] + np.arange(w)[None, :]
+    scale = half * dt
+    u = (tg[idx] - tc[:, None]) / scale
+    vand = u[..., None] ** np.arange(5)[None, None, :]  # (C, W, 5)
+    lhs = np.einsum("nwi,nwj->nij", vand, vand) + 1e-12 * np.eye(5)[None]
+    rhs = np.einsum("nwi,nwd->nid", vand, xg[idx])
+    coef = np.linalg.solve(lhs, rhs)  # (C, 5, 2): u^0..u^4
+    out = np.empty((tc.shape[0], 4, 2))
+    out[:, 0] = coef[:, 0]
+    for r, fac in ((1, 1.0), (2, 2.0), (3, 6.0)):
+        out[:, r] = coef[:, r] * fac / scale ** r
+    return out
+
+
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
+
+
+def _gl_arc(cp: np.ndarray, tau0: np.ndarray, tau1: np.ndarray) -> np.ndarray:
+    """Arc length of power-basis pieces cp (G, 8, 2) from tau0 to tau1 (G,), 5-node
+    Gauss-Legendre."""
+    nodes = tau0[:, None] + 0.5 * (tau1 - tau0)[:, None] * (_GL_X[None, :] + 1.0)
+    d1 = np.einsum("gqj,gjd->gqd", _power_derivative_rows(nodes.ravel(), 1).reshape(
+        nodes.shape + (N_COEF,)), cp)
+    return 0.5 * (tau1 - tau0) * (np.hypot(d1[..., 0], d1[..., 1]) * _GL_W[None, :]).sum(axis=1)
+
+
+def _stations(c: np.ndarray, samples: int) -> tuple[np.ndarray, ...]:
+    """Stations along a curve of M power-basis pieces c (M, 8, 2): (u (N,) the parameter
+    piece index + tau, s (N,) arc length by the trapezoid rule, ds (N - 1,) the steps
+    (exact even where s rounds them away), kappa (N,) curvature,
+    junction (M + 1,) the station index of every piece boundary).  ``samples`` equal
+    steps of tau per piece; the end pieces (where the curve leaves / reaches rest and s
+    grows like tau^4) also get nodes at (j / samples)^4 from their rest end."""
+    m = c.shape[0]
+    uni = np.linspace(0.0, 1.0, samples + 1)
+    fine = np.unique(np.concatenate((uni, uni ** 4)))
+    taus = []
+    for i in range(m):
+        if m == 1:
+            taus.append(np.unique(np.concatenate((fine, 1.0 - fine))))
+        elif i == 0:
+            taus.append(fine)
+        elif i == m - 1:
+            taus.append(np.unique(1.0 - fine))
+        else:
+            taus.append(uni)
+    counts = np.array([t_.shape[0] for t_ in taus])
+    tau = np.concatenate(taus)
+    owner = np.repeat(np.arange(m), counts)
+    cp = c[owner]  # (N', 8, 2)
+    d1 = np.einsum("gj,gjd->gd", _power_derivative_rows(tau, 1), cp)
+    d2 = np.einsum("gj,gjd->gd", _power_derivative_rows(tau, 2), cp)
+    speed = np.hypot(d1[:, 0], d1[:, 1])
+    cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+    # near the rest ends the parametrisation degenerates (speed ~ tau^3): no curvature
+    # limit where the parameter speed is below 1e-3 of its piece's largest (the speed of
+    # the traversal is ~0 there anyway)
+    ref = np.zeros(m)
+    np.maximum.at(ref, owner, speed)
+    ok = speed > 1e-3 * ref[owner]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        kappa = np.where(ok, np.abs(cross) / np.maximum(speed, 1e-300) ** 3, 0.0)
+    # arc length inside each piece, then the piece ends merged (tau = 1 of piece i is
+    # tau = 0 of piece i + 1)
+    same = owner[1:] == owner[:-1]
+    dsl = _gl_arc(cp[:-1], tau[:-1], np.where(same, tau[1:], tau[:-1]))
+    dsl = np.where(same, dsl, 0.0)
+    s_all = np.concatenate(([0.0], np.cumsum(dsl)))
+    last = np.cumsum(counts) - 1  # index of every piece's tau = 1
+    keep = np.ones(tau.shape[0], dtype=bool)
+    keep[last[:-1]] = False  # drop tau = 1 of pieces 0..M-2 (the next piece's tau = 0)
+    kap = kappa.copy()
+    kap[last[:-1] + 1] = np.maximum(kappa[last[:-1] + 1], kappa[last[:-1]])
+    u = (owner + tau)[keep]
+    junction = np.concatenate((np.cumsum(np.concatenate(([0], counts[:-1] - 1))), [keep.sum() - 1]))
+    rank = np.cumsum(keep) - 1
+    ds = np.bincount(rank[:-1], weights=dsl, minlength=int(keep.sum()) - 1)[:int(keep.sum()) - 1]
+    return u, s_all[keep], ds, kap[keep], junction
+
+
+def _power_derivative_rows(tau: np.ndarray, order: int) -> np.ndarray:
+    """(G, 8) rows with d^order / dtau^order of tau^j at the given tau."""
+    j = np.arange(N_COEF)
+    fac = np.array([math.factorial(q) / math.factorial(q - order) if q >= order else 0.0
+                    for q in j])
+    return fac[None, :] * tau[:, None] ** np.maximum(j - order, 0)[None, :]
+
+
+
+
+@njit(cache=True)
+def _invert_kernel(c, u_st, s_st, target, gl_x, gl_w, newton, out):
+    """Compiled body of :func:`_invert_arc_length` (the caller checks the shapes)."""
+    n_st = s_st.shape[0]
+    m = c.shape[0]
+    j = 0
+    for g in range(target.shape[0]):
+        tg = target[g]
+        while j < n_st - 2 and s_st[j + 1] <= tg:  # targets are non-decreasing
+            j += 1
+        u0 = u_st[j]
+        piece = min(int(math.floor(u0 + 1e-12)), m - 1)
+        tau0 = u0 - piece
+        tau1 = min(u_st[j + 1] - piece, 1.0)
+        span = s_st[j + 1] - s_st[j]
+        frac = (tg - s_st[j]) / span if span > 0.0 else 0.0
+        tau = tau0 + min(max(frac, 0.0), 1.0) * (tau1 - tau0)
+        for _ in range(newton):
+            integral = 0.0
+            half = 0.5 * (tau - tau0)
+            for q in range(gl_x.shape[0]):
+                x = tau0 + half * (gl_x[q] + 1.0)
+                dx = 0.0
+                dy = 0.0
+                for k in range(c.shape[1] - 1, 0, -1):
+                    dx = dx * x + k * c[piece, k, 0]
+                    dy = dy * x + k * c[piece, k, 1]
+                integral += gl_w[q] * math.sqrt(dx * dx + dy * dy)
+            integral *= half
+            dx = 0.0
+            dy = 0.0
+            for k in range(c.shape[1] - 1, 0, -1):
+                dx = dx * tau + k * c[piece, k, 0]
+                dy = dy * tau + k * c[piece, k, 1]
+            speed = max(math.sqrt(dx * dx + dy * dy), 1e-12)
+            err = s_st[j] + integral - tg
+            tau = min(max(tau - err / speed, tau0), tau1)
+        out[g] = piece + tau
+
+
+def _invert_arc_length(c: np.ndarray, u_st: np.ndarray, s_st: np.ndarray,
+                       target: np.ndarray, newton: int = 4) -> np.ndarray:
+    """Curve parameters u (piece index + tau) at the non-decreasing arc lengths
+    ``target``: linear interpolation between the stations (u_st, s_st), then Newton steps
+    on s(u) = s_station + the Gauss-Legendre integral of |C'| from the station (smooth in
+    the target, unlike the interpolation, whose kinks would show as acceleration
+    spikes).  c (M, 8, 2) power-basis pieces."""
+    out = np.empty(target.shape[0])
+    _invert_kernel(np.ascontiguousarray(c, dtype=np.float64), np.ascontiguousarray(u_st),
+                   np.ascontiguousarray(s_st), np.ascontiguousarray(target, dtype=np.float64),
+                   _GL_X, _GL_W, int(newton), out)
+    return out
+
+
+def _cubic_bspline(x: np.ndarray) -> np.ndarray:
+    """The cubic B-spline kernel on [-2, 2] (C2, integral 1)."""
+    a = np.abs(x)
+    return np.where(a < 1.0, 2.0 / 3.0 - a * a + 0.5 * a ** 3,
+                    np.where(a < 2.0, (2.0 - a) ** 3 / 6.0, 0.0))
+
+
+def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, amax: float,
+                 ramp_s: float, samples: int = 16, max_level: int = 4,
+                 tol: float = 1e-9, fit_tol: float = 0.01,
+                 max_grid: int = 200_000) -> Optional[Retimed]:
+    """The time-optimal traversal of a Bezier curve as C3 degree-7 pieces (module doc).
+
+    Args:
+        ctrl: (M, 8, 2) Bezier control points of the curve pieces (cells), C3 with zero
+            derivatives at both ends (the QP's solution; its times do not matter).
+        lo, hi: (M, 2) the box of every curve piece (cells): the retimed pieces' control
+            points must stay inside (up to ``tol``).
+        vmax, amax: limits in cells/s and cells/s^2; ramp_s: width of the smoothing kernel
+            of the time law (s, > 0): the time an acceleration change takes.
+        samples: stations per curve piece.
+        max_level: a curve piece is cut into at most 2^max_level retimed pieces.
+        max_grid: most samples of the time law (longer: None).
+        fit_tol: a curve piece is also cut finer (up to max_level) while one of its retimed
+            pieces exceeds a limit by more than this fraction (sampled peaks).
+
+    Returns :class:`Retimed`, or None when some piece cannot be kept inside its box at the
+    finest level or the curve is degenerate (the caller keeps the QP's own timing).
+    """
+    c = np.matmul(np.linalg.inv(_P2B), ctrl)  # (M, 8, 2) power basis in tau
+    m = c.shape[0]
+    u_st, s, ds, kap, junction = _stations(c, int(samples))
+    x = np.stack((ctrl[0, 0], ctrl[-1, -1]))
+    total = float(s[-1])
+    if not (total > 0.0 and np.isfinite(total)):
+        return None
+    v = _topp_speeds(np.ascontiguousarray(ds), np.ascontiguousarray(kap), float(vmax),
+                     float(amax))
+    vs = v[:-1] + v[1:]
+    if not (vs > 0.0).all():
+        return None
+    t = np.concatenate(([0.0], np.cumsum(2.0 * ds / vs)))
+    # the time law s(t) smoothed by a cubic B-spline of width ``ramp_s`` (consistent
+    # derivatives: the bang-bang accelerations become continuous, the ends at rest)
+    dt = ramp_s / 16.0
+    n = max(int(math.ceil(t[-1] / dt)), 8)
+    if n > max_grid:
+        return None
+    tg = np.linspace(0.0, t[-1], n + 1)
+    dt = tg[1] - tg[0]
+    # s(t) exactly between stations: constant tangential acceleration there
+    seg_i = np.clip(np.searchsorted(t, tg, side="right") - 1, 0, ds.shape[0] - 1)
+    acc_i = (v[1:] ** 2 - v[:-1] ** 2) / (2.0 * np.maximum(ds, 1e-300))
+    dtau = tg - t[seg_i]
+    sg = np.minimum(s[seg_i] + v[seg_i] * dtau + 0.5 * acc_i[seg_i] * dtau * dtau, s[seg_i + 1])
+    half = 8
+    kern = _cubic_bspline(np.linspace(-2.0, 2.0, 2 * half + 1))
+    kern /= kern.sum()
+    ss = np.convolve(np.concatenate((np.zeros(2 * half), sg, np.full(2 * half, total))), kern,
+                     mode="valid")
+    ss = np.maximum.accumulate(np.clip(ss, 0.0, total))
+    tt = np.arange(ss.shape[0]) * dt  # the new time of ss (starts at rest)
+    u = _invert_arc_length(c, u_st, s, ss)
+    pc = np.clip(np.floor(u).astype(np.int64), 0, m - 1)
+    tl = u - pc
+    xg = np.einsum("gj,gjd->gd", tl[:, None] ** np.arange(N_COEF)[None, :], c[pc])
+    t_junction = np.interp(s[junction], ss, tt)  # (M + 1,) when the curve's junctions are passed
+    t_junction[0], t_junction[-1] = 0.0, tt[-1]
+    level = np.ones(m, dtype=np.int64)  # pieces per curve piece = 2^level
+    lo_t, hi_t = lo - tol, hi + tol
+    while True:
+        n_sub = 1 << level
+        piece = np.repeat(np.arange(m), n_sub)
+        start = np.concatenate(([0], np.cumsum(n_sub)[:-1]))
+        frac = (np.arange(piece.shape[0]) - start[piece]) / n_sub[piece]
+        t0 = t_junction[piece] + frac * (t_junction[piece + 1] - t_junction[piece])
+        bounds = np.concatenate((t0, [tt[-1]]))
+        h = np.diff(bounds)
+        if not (h > 0).all():
+            return None
+        der = _fit_derivatives(tt, xg, bounds, 4)
+        der[0, 0], der[-1, 0] = x[0], x[1]
+        der[0, 1:] = 0.0
+        der[-1, 1:] = 0.0
+        powers = h[:, None] ** np.arange(4)[None, :]  # scale d/dt -> d/dtau
+        e0 = der[:-1] * powers[:, :, None]
+        e1 = der[1:] * powers[:, :, None]
+        coef = np.matmul(_HERMITE[None], np.concatenate((e0, e1), axis=1))  # (N, 8, 2)
+        bez = np.matmul(_P2B[None], coef)
+        inside = ((bez >= lo_t[piece][:, None, :]) & (bez <= hi_t[piece][:, None, :])).all(axis=(1, 2))
+        vel = np.matmul(_derivative_basis(9, 1)[None], coef)
+        acc = np.matmul(_derivative_basis(9, 2)[None], coef)
+        over = ((np.hypot(vel[..., 0], vel[..., 1]).max(axis=1) / h > vmax * (1.0 + fit_tol))
+                | (np.hypot(acc[..., 0], acc[..., 1]).max(axis=1) / h ** 2 > amax * (1.0 + fit_tol)))
+        bad = np.unique(piece[~inside])
+        if (level[bad] >= max_level).any():
+            return None
+        loose = np.unique(piece[over])
+        loose = loose[level[loose] < max_level]
+        if bad.size == 0 and loose.size == 0:
+            bez[0, :4] = ctrl[0, 0]
+            bez[-1, 4:] = ctrl[-1, -1]
+            return Retimed(ctrl=bez, durations=h, piece=piece, topp_duration_s=float(t[-1]))
+        level[bad] += 1
+        level[loose] += 1
