@@ -199,3 +199,45 @@ def test_thin_l_corridor_is_not_slower_than_stop_and_turn():
                        0.5 * case.inflated.grid.resolution, method="none")
     assert r.fallback is None and r.collision_free, r.message
     assert r.trajectory.duration_s <= stop.trajectory.duration_s
+
+
+def comb_maze(walls: int = 110):
+    """A comb of ``walls`` one-cell walls, alternately open at the top and at the bottom
+    (3-cell gaps), 12 rows high, 5 cm cells, and the serpentine polyline through it (cell
+    coordinates row_f, col_f): a long winding corridor of > 200 boxes."""
+    height, width = 12, 4 * walls + 4
+    data = np.zeros((height, width), dtype=np.int8)
+    pts = [(1.5, 0.5)]
+    for k in range(walls):
+        col = 4 * k + 2
+        if k % 2 == 0:
+            data[3:, col] = 100
+            row, nxt = 1.5, 10.5
+        else:
+            data[:9, col] = 100
+            row, nxt = 10.5, 1.5
+        pts.append((row, col + 2.5))
+        pts.append((nxt, col + 2.5) if k < walls - 1 else (row, col + 2.5 + 1.0))
+    return GridMap(width=width, height=height, resolution=RES, data=data), np.array(pts)
+
+
+def test_long_winding_maze_is_smoothed_in_windows_without_fallback():
+    grid, pts_rc = comb_maze()
+    inflated = inflate(grid, 0.0)
+    pts = grid.grid_to_world(pts_rc)
+    r = smooth_safe(pts, LIM, inflated.points_free, RES / 2, method="corridor", inflated=inflated)
+    assert r.fallback is None and r.collision_free, r.message
+    assert r.corridor.boxes.shape[0] > 200 and "windows" in r.message, r.message
+    poly = r.polynomial
+    # independent dense check: samples every quarter cell or closer (|v| <= 0.5 m/s), all
+    # in free cells
+    n = int(np.ceil(0.5 * poly.duration_s / (RES / 4))) + 2
+    xy = poly.evaluate(np.linspace(0.0, poly.duration_s, n))
+    cells = np.floor(grid.world_to_grid(xy)).astype(int)
+    assert not inflated.blocked[cells[:, 0], cells[:, 1]].any()
+    assert poly.max_speed() <= 0.5 * (1 + 1e-6) and poly.max_acceleration() <= 0.5 * (1 + 1e-6)
+    ends = np.array([0.0, poly.duration_s])
+    assert np.allclose(poly.evaluate(ends), pts[[0, -1]], atol=1e-9)
+    assert np.allclose(poly.evaluate(ends, derivative=1), 0.0, atol=1e-9)
+    stop = smooth_safe(pts, LIM, inflated.points_free, RES / 2, method="none")
+    assert poly.duration_s <= stop.trajectory.duration_s

@@ -47,17 +47,19 @@ from .corridor_pieces import box_junctions, drop_empty_pieces, merge_boxes, piec
 from .corridor_qp import _B2P, CorridorQp
 from .corridor_retime import retime_curve
 from .corridor_timing import path_trapezoid_times
+from .corridor_windows import WindowFailure, solve_windows
 from .osqp_backend import QpBackend, default_backend
 from .polynomial import PiecewisePolynomial
 from .qp import MinSnapError
 from .time_allocation import (allocate_segment_times, limit_neighbour_ratio, limit_time_scale,
                               segment_limit_factors)
 
-#: Most Bezier pieces of one corridor problem (16 variables each); longer paths get longer
-#: pieces (see :func:`_piece_polyline`).
-MAX_PIECES = 400
+#: Most Bezier pieces of one corridor (16 variables each); longer paths get longer pieces
+#: (see :func:`~.corridor_pieces.piece_polyline`).  Above ``CorridorOptions.window_pieces``
+#: the QP is solved in windows (:mod:`.corridor_windows`).
+MAX_PIECES = 20000
 #: Most boxes of one corridor (after merging); more -> :class:`CorridorFailure`.
-MAX_BOXES = 200
+MAX_BOXES = 20000
 
 
 class CorridorFailure(RuntimeError):
@@ -90,6 +92,9 @@ class CorridorOptions:
         retime: refit the curve to its time-optimal traversal (step 5).
         ramp_fraction: the retiming's smoothing width, as a fraction of v_max / a_max.
         max_infeasible_retries: times the QP may be re-solved with 1.5 x longer times.
+        window_pieces: corridors of more pieces are solved in overlapping windows of this
+            many pieces (:mod:`.corridor_windows`; no ratio refinement there: the
+            retiming sets the times).
     """
 
     max_growth_cells: int = 16
@@ -104,6 +109,7 @@ class CorridorOptions:
     retime: bool = True
     ramp_fraction: float = 0.1
     max_infeasible_retries: int = 3
+    window_pieces: int = 60
 
 
 @dataclass
@@ -182,7 +188,6 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
     piece_cells = max(float(piece_m) / res, total_cells / MAX_PIECES, 1e-9)
     path, piece_box = piece_polyline(joints, rc[0], np.arange(boxes.shape[0]), piece_cells)
     path, piece_box = drop_empty_pieces(path, piece_box, 1e-6)
-    corridor = Corridor(boxes=boxes, piece_box=piece_box, path_rc=path)
     m = piece_box.shape[0]
     # QP coordinates: x = column, y = row (the grid frame), cells relative to the start
     origin = path[0, ::-1].copy()
@@ -204,14 +209,27 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
     # the pull keeps the progress along a box's stretch even (the split points); the
     # junctions between boxes are free in the boxes' intersection
     weights = np.where(piece_box[1:] == piece_box[:-1], 1.0, options.intersection_weight)
-    qp = CorridorQp(lo, hi, start, goal, vb, ab, backend, junction_weight=options.junction_weight,
-                    velocity_edges=options.velocity_edges,
-                    acceleration_edges=options.acceleration_edges, seeds=seeds,
-                    seed_weights=weights)
+    qp_options = dict(junction_weight=options.junction_weight,
+                      velocity_edges=options.velocity_edges,
+                      acceleration_edges=options.acceleration_edges)
 
     def stop_check() -> None:
         if should_stop is not None and should_stop():
             raise CorridorFailure("stopped (time limit or cancel) during the corridor QP")
+
+    if m > max(int(options.window_pieces), 2):
+        try:
+            ctrl, solves = solve_windows(lo, hi, start, goal, tn, seeds, weights, vb, ab, backend,
+                                         options.window_pieces, qp_options, stop_check)
+        except (WindowFailure, MinSnapError) as exc:
+            raise CorridorFailure(f"windowed corridor QP failed: {exc}") from exc
+        return _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid, points_world,
+                       limits, options, stop_check, solves, 0, f"{m} piece(s) in windows of "
+                       f"{options.window_pieces}")
+    qp = CorridorQp(lo, hi, start, goal, vb, ab, backend, junction_weight=options.junction_weight,
+                    velocity_edges=options.velocity_edges,
+                    acceleration_edges=options.acceleration_edges, seeds=seeds,
+                    seed_weights=weights)
 
     def factors(ctrl_cells: np.ndarray, tn_: np.ndarray) -> np.ndarray:
         """Per-piece limit factors (sampled peaks, physical units)."""
@@ -248,6 +266,17 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
             gamma *= 0.5
     except MinSnapError as exc:
         raise CorridorFailure(f"corridor QP solver failed: {exc}") from exc
+    return _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid, points_world,
+                   limits, options, stop_check, qp.solves, accepted, f"{m} piece(s)")
+
+
+def _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid, points_world,
+            limits: Limits, options: CorridorOptions, stop_check, solves: int, accepted: int,
+            what: str) -> CorridorResult:
+    """The QP's curve (cells) -> the result: timed by the QP's times and one exact limit
+    scale, or retimed (:mod:`.corridor_retime`) when that is faster."""
+    res = float(grid.resolution)
+    corridor = Corridor(boxes=boxes, piece_box=piece_box, path_rc=path)
     poly = _to_world(ctrl, tn * tm, origin, grid, points_world)
     k = limit_time_scale(poly, limits, allow_speedup=True)
     poly = poly.time_scaled(k)
@@ -256,7 +285,7 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
         stop_check()
         rt = retime_curve(ctrl, lo, hi, limits.max_velocity / res, limits.max_acceleration / res,
                           options.ramp_fraction * limits.max_velocity / limits.max_acceleration,
-                          tol=0.5 * mg)
+                          tol=0.5 * float(options.margin_cells))
         retimed = "failed (a retimed piece leaves its box)"
         if rt is not None:
             cand = _to_world(rt.ctrl, rt.durations, origin, grid, points_world)
@@ -266,10 +295,10 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
                 poly, k = cand.time_scaled(k2), k2
                 corridor = Corridor(boxes=boxes, piece_box=piece_box[rt.piece], path_rc=path)
                 retimed = f"{rt.durations.shape[0]} piece(s)"
-    msg = (f"corridor: {boxes.shape[0]} box(es), {m} piece(s), {qp.solves} QP solve(s), "
+    msg = (f"corridor: {boxes.shape[0]} box(es), {what}, {solves} QP solve(s), "
            f"{accepted} refinement step(s) kept, retimed {retimed}, time scale {k:.4g}")
     poly.message = msg
-    return CorridorResult(polynomial=poly, corridor=corridor, solves=qp.solves,
+    return CorridorResult(polynomial=poly, corridor=corridor, solves=solves,
                           refine_accepted=accepted, time_scale=k, message=msg)
 
 

@@ -23,7 +23,7 @@ from .osqp_backend import QpBackend
 from .polynomial import DEGREE, N_COEF, _bernstein_matrix
 
 #: OSQP settings of the corridor QP (over the backend's defaults).
-CORRIDOR_OSQP = {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 8000, "polishing": True,
+CORRIDOR_OSQP = {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iter": 8000, "polishing": True,
                  "polish_refine_iter": 10, "warm_starting": True, "verbose": False}
 
 def _bezier_snap_gram() -> np.ndarray:
@@ -53,6 +53,22 @@ def _polygon_normals(edges: int) -> np.ndarray:
     return np.column_stack((np.cos(ang), np.sin(ang)))
 
 
+def _block_diagonal(blk: sp.csc_matrix, count: int) -> sp.csc_matrix:
+    """``count`` copies of the square CSC block on the diagonal (what
+    ``scipy.sparse.block_diag`` gives, built directly from the block's arrays)."""
+    n, nnz = blk.shape[0], blk.nnz
+    b = np.arange(count)
+    indices = (blk.indices[None, :] + n * b[:, None]).ravel()
+    indptr = np.concatenate(((blk.indptr[:-1][None, :] + nnz * b[:, None]).ravel(), [nnz * count]))
+    return sp.csc_matrix((np.tile(blk.data, count), indices, indptr), shape=(n * count, n * count))
+
+
+def _four(p: np.ndarray) -> np.ndarray:
+    """(4, 2) control points: a (2,) point repeated (at rest) or the given (4, 2)."""
+    p = np.asarray(p, dtype=float)
+    return np.repeat(p.reshape(1, 2), 4, axis=0) if p.shape == (2,) else p.reshape(4, 2).copy()
+
+
 class CorridorQp:
     """The corridor QP of M pieces for given normalised times; re-solved warm-started.
 
@@ -62,7 +78,9 @@ class CorridorQp:
     Args:
         lo, hi: (M, 2) per piece, the box of its control points (x, y cells, margin
             already applied).
-        start, goal: (2,) the fixed end points (cells); the ends are at rest.
+        start, goal: (2,) the fixed end points (cells), at rest; or (4, 2) the first /
+            last four control points (a given position, velocity, acceleration and jerk:
+            the boundary of a window, :mod:`.corridor_windows`); goal None = a free end.
         vb, ab: the velocity / acceleration limits in cells per normalised time unit.
         backend: the QP backend (its ``open_qp``).
         junction_weight: weight of the pull of the junctions toward ``seeds`` (relative to
@@ -70,7 +88,8 @@ class CorridorQp:
         velocity_edges, acceleration_edges: sides of the limit polygons (0 = no rows).
     """
 
-    def __init__(self, lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.ndarray,
+    def __init__(self, lo: np.ndarray, hi: np.ndarray, start: np.ndarray,
+                 goal: Optional[np.ndarray],
                  vb: float, ab: float, backend: QpBackend, junction_weight: float = 1e-3,
                  velocity_edges: int = 0, acceleration_edges: int = 0,
                  seeds: Optional[np.ndarray] = None, seed_weights: Optional[np.ndarray] = None):
@@ -90,10 +109,11 @@ class CorridorQp:
         # bounds of every control point (box shrunk by the margin), ends fixed
         blo = np.repeat(lo, N_COEF, axis=0)  # (8M, 2)
         bhi = np.repeat(hi, N_COEF, axis=0)
-        for axis in (0, 1):
-            blo[:4, axis] = bhi[:4, axis] = start[axis]
-            blo[-4:, axis] = bhi[-4:, axis] = goal[axis]
-        self.start, self.goal = np.asarray(start, float), np.asarray(goal, float)
+        self.start = _four(start)
+        self.goal = None if goal is None else _four(goal)
+        blo[:4] = bhi[:4] = self.start
+        if self.goal is not None:
+            blo[-4:] = bhi[-4:] = self.goal
         self.box_lo = np.concatenate((blo[:, 0], blo[:, 1]))
         self.box_hi = np.concatenate((bhi[:, 0], bhi[:, 1]))
         self._build_structure()
@@ -159,7 +179,7 @@ class CorridorQp:
         # cost: block diagonal, one Gram block per piece and axis, weight T_i^-7
         # (a diagonal entry on every variable keeps one pattern for the junction pull)
         blk = sp.csc_matrix(_GRAM_TRIU + 1e-300 * np.eye(N_COEF))
-        self._p_pattern = sp.block_diag([blk] * (2 * m), format="csc")
+        self._p_pattern = _block_diagonal(blk, 2 * m)
         self._p_piece = np.repeat(np.tile(np.arange(m), 2), blk.nnz)  # block order = column order
         jv = np.concatenate([self.var(np.arange(m - 1), DEGREE, axis) for axis in (0, 1)])
         self._junction_vars = jv
@@ -220,7 +240,8 @@ class CorridorQp:
         # ADMM holds the equalities to its tolerance: make the ends exactly at rest and the
         # junctions exactly continuous in position (a shift of ~1e-5 cells, inside the margin)
         ctrl[0, :4] = self.start
-        ctrl[-1, 4:] = self.goal
+        if self.goal is not None:
+            ctrl[-1, 4:] = self.goal
         mid = 0.5 * (ctrl[:-1, -1] + ctrl[1:, 0])
         ctrl[:-1, -1] = ctrl[1:, 0] = mid
         return True, status, ctrl

@@ -275,7 +275,8 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
             of the time law (s, > 0): the time an acceleration change takes.
         samples: stations per curve piece.
         max_level: a curve piece is cut into at most 2^max_level retimed pieces.
-        max_grid: most samples of the time law (longer: None).
+        max_grid: most samples of the time law (a longer trajectory gets a wider
+            smoothing kernel than ``ramp_s``).
         fit_tol: a curve piece is also cut finer (up to max_level) while one of its retimed
             pieces exceeds a limit by more than this fraction (sampled peaks).
 
@@ -297,10 +298,8 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
     t = np.concatenate(([0.0], np.cumsum(2.0 * ds / vs)))
     # the time law s(t) smoothed by a cubic B-spline of width ``ramp_s`` (consistent
     # derivatives: the bang-bang accelerations become continuous, the ends at rest)
-    dt = ramp_s / 16.0
+    dt = max(ramp_s / 16.0, t[-1] / max_grid)  # long trajectories: a wider kernel
     n = max(int(math.ceil(t[-1] / dt)), 8)
-    if n > max_grid:
-        return None
     tg = np.linspace(0.0, t[-1], n + 1)
     dt = tg[1] - tg[0]
     # s(t) exactly between stations: constant tangential acceleration there
