@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import array
 import math
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
@@ -31,6 +31,7 @@ from geometry_msgs.msg import (Point, Pose, PoseStamped, Quaternion, Transform, 
 from nav_msgs.msg import OccupancyGrid, Path
 from std_msgs.msg import ColorRGBA, Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+from rclpy.serialization import deserialize_message, serialize_message
 from visualization_msgs.msg import Marker
 
 from biastar_ms_ros.planning.grid import GridMap
@@ -290,6 +291,22 @@ def headings_along(points: np.ndarray, goal_yaw: float | None = None,
     return yaw
 
 
+def _path_pose_arrays(points: np.ndarray, yaw: np.ndarray | None, goal_yaw: float | None
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(pts (N, >=2), sin(yaw / 2), cos(yaw / 2))`` of the poses of :func:`make_path`."""
+    pts = np.asarray(points, dtype=float)
+    pts = pts.reshape(-1, pts.shape[-1] if pts.ndim == 2 and pts.size else 2)
+    if yaw is None and pts.shape[1] >= 3:
+        yaw = pts[:, 2]
+    if yaw is None:
+        yaw = headings_along(pts[:, :2], goal_yaw)
+    yaw = np.asarray(yaw, dtype=float).copy()
+    if goal_yaw is not None and len(yaw):
+        yaw[-1] = float(goal_yaw)
+    half = 0.5 * yaw
+    return pts, np.sin(half), np.cos(half)
+
+
 def make_path(points: np.ndarray, frame_id: str, stamp: Time,
               yaw: np.ndarray | None = None, goal_yaw: float | None = None,
               times_s: np.ndarray | None = None) -> Path:
@@ -302,22 +319,15 @@ def make_path(points: np.ndarray, frame_id: str, stamp: Time,
         goal_yaw: yaw of the last pose (overrides ``yaw[-1]``) when given.
         times_s: per-point seconds after ``stamp``; each pose is stamped
             ``stamp + times_s[i]`` (the smoothed path's timing).
+
+    The node publishes :func:`serialize_path` of the same arguments (the same message,
+    built without a Python object per field); this is the reference.
     """
-    pts = np.asarray(points, dtype=float)
-    pts = pts.reshape(-1, pts.shape[-1] if pts.ndim == 2 and pts.size else 2)
-    if yaw is None and pts.shape[1] >= 3:
-        yaw = pts[:, 2]
-    if yaw is None:
-        yaw = headings_along(pts[:, :2], goal_yaw)
-    yaw = np.asarray(yaw, dtype=float).copy()
-    if goal_yaw is not None and len(yaw):
-        yaw[-1] = float(goal_yaw)
+    pts, sz, cz = _path_pose_arrays(points, yaw, goal_yaw)
     path = Path()
     path.header.frame_id = frame_id
     path.header.stamp = stamp
     base_ns = time_to_ns(stamp)
-    half = 0.5 * yaw
-    sz, cz = np.sin(half), np.cos(half)
     poses = []
     for i in range(len(pts)):
         ps = PoseStamped()
@@ -343,6 +353,21 @@ def path_to_array(path: Path) -> np.ndarray:
     return out
 
 
+def _trajectory_arrays(traj, yaw: np.ndarray | None) -> dict[str, np.ndarray]:
+    """Per-sample arrays of :func:`make_trajectory_msg`: ``t``, ``x``, ``y``, ``vx``, ``vy``,
+    ``ax``, ``ay``, ``omega`` (heading rate, rad/s), ``sz``, ``cz`` (yaw quaternion)."""
+    t = np.asarray(traj.t, dtype=float)
+    vx, vy = np.asarray(traj.vx, float), np.asarray(traj.vy, float)
+    ax, ay = np.asarray(traj.ax, float), np.asarray(traj.ay, float)
+    yaw = np.asarray(traj.heading if yaw is None else yaw, dtype=float)
+    speed2 = vx * vx + vy * vy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        omega = np.where(speed2 > 1e-12, (vx * ay - vy * ax) / speed2, 0.0)
+    half = 0.5 * yaw
+    return dict(t=t, x=np.asarray(traj.x, float), y=np.asarray(traj.y, float), vx=vx, vy=vy,
+                ax=ax, ay=ay, omega=omega, sz=np.sin(half), cz=np.cos(half))
+
+
 def make_trajectory_msg(traj, frame_id: str, stamp: Time, joint_name: str = "base_link",
                         yaw: np.ndarray | None = None) -> MultiDOFJointTrajectory:
     """A one-joint ``trajectory_msgs/MultiDOFJointTrajectory`` of a planner trajectory.
@@ -357,37 +382,256 @@ def make_trajectory_msg(traj, frame_id: str, stamp: Time, joint_name: str = "bas
     Each point holds one transform (translation x, y and the yaw quaternion),
     one velocity and one acceleration ``Twist`` (linear x, y in the map frame;
     ``angular.z`` of the velocity is the heading rate ``(vx*ay - vy*ax) / |v|^2``,
-    0 where the robot is at rest).
+    0 where the robot is at rest). The node publishes :func:`serialize_trajectory` of
+    the same arguments; this is the reference.
     """
     msg = MultiDOFJointTrajectory()
     msg.header.frame_id = frame_id
     msg.header.stamp = stamp
     msg.joint_names = [joint_name]
-    t = np.asarray(traj.t, dtype=float)
-    if len(t) == 0:
+    if len(traj.t) == 0:
         return msg
-    vx, vy = np.asarray(traj.vx, float), np.asarray(traj.vy, float)
-    ax, ay = np.asarray(traj.ax, float), np.asarray(traj.ay, float)
-    yaw = np.asarray(traj.heading if yaw is None else yaw, dtype=float)
-    speed2 = vx * vx + vy * vy
-    with np.errstate(divide="ignore", invalid="ignore"):
-        omega = np.where(speed2 > 1e-12, (vx * ay - vy * ax) / speed2, 0.0)
-    half = 0.5 * yaw
-    sz, cz = np.sin(half), np.cos(half)
+    a = _trajectory_arrays(traj, yaw)
+    t, sz, cz = a["t"], a["sz"], a["cz"]
     t0 = float(t[0])
     points = []
     for i in range(len(t)):
         p = MultiDOFJointTrajectoryPoint()
-        p.transforms = [Transform(translation=Vector3(x=float(traj.x[i]), y=float(traj.y[i]),
+        p.transforms = [Transform(translation=Vector3(x=float(a["x"][i]), y=float(a["y"][i]),
                                                       z=0.0),
                                   rotation=Quaternion(z=float(sz[i]), w=float(cz[i])))]
-        p.velocities = [Twist(linear=Vector3(x=float(vx[i]), y=float(vy[i])),
-                              angular=Vector3(z=float(omega[i])))]
-        p.accelerations = [Twist(linear=Vector3(x=float(ax[i]), y=float(ay[i])))]
+        p.velocities = [Twist(linear=Vector3(x=float(a["vx"][i]), y=float(a["vy"][i])),
+                              angular=Vector3(z=float(a["omega"][i])))]
+        p.accelerations = [Twist(linear=Vector3(x=float(a["ax"][i]), y=float(a["ay"][i])))]
         p.time_from_start = seconds_to_duration(float(t[i]) - t0)
         points.append(p)
     msg.points = points
     return msg
+
+
+# =============================================================================
+# Serialized paths and trajectories (what the node publishes)
+# =============================================================================
+# Building a Path of N poses as Python objects costs ~10 us per pose (six message objects,
+# a checked setter per field), and publishing it converts every field back (docs/
+# performance.md). The node instead writes the serialized message with numpy: CDR
+# (little-endian, XCDR1: every primitive aligned to its size, offsets counted after the
+# 4-byte encapsulation header), one structured-array row per pose. Whether this RMW
+# serializes that way is checked once per process (:func:`fast_serialization_available`)
+# by deserializing a few such messages; if not, the node publishes the message objects.
+
+_CDR_LE_HEADER = b"\x00\x01\x00\x00"
+_INT32_MIN, _INT32_MAX = -2 ** 31, 2 ** 31 - 1
+_F8, _U4, _I4 = "<f8", "<u4", "<i4"
+_POSE_FIELDS = (("x", _F8), ("y", _F8), ("z", _F8),
+                ("qx", _F8), ("qy", _F8), ("qz", _F8), ("qw", _F8))
+_TRAJ_POINT_FIELDS = (
+    ("n_transforms", _U4), ("tx", _F8), ("ty", _F8), ("tz", _F8),
+    ("qx", _F8), ("qy", _F8), ("qz", _F8), ("qw", _F8),
+    ("n_velocities", _U4), ("vx", _F8), ("vy", _F8), ("vz", _F8),
+    ("wx", _F8), ("wy", _F8), ("wz", _F8),
+    ("n_accelerations", _U4), ("ax", _F8), ("ay", _F8), ("az", _F8),
+    ("alx", _F8), ("aly", _F8), ("alz", _F8),
+    ("sec", _I4), ("nanosec", _U4))
+
+
+class _Unserializable(ValueError):
+    """A value the fast writer does not encode (the reference builder handles it)."""
+
+
+def _cdr_string(text: str) -> bytes:
+    return text.encode("utf-8") + b"\x00"
+
+
+def _record_dtype(fields: Sequence[tuple[str, str]], start: int) -> np.dtype:
+    """The structured dtype of one CDR record starting at payload offset ``start``: each
+    field at a multiple of its size (strings and bytes: 1), no padding after the last."""
+    names, formats, offsets = [], [], []
+    pos = start
+    for name, fmt in fields:
+        dt = np.dtype(fmt)
+        align = dt.itemsize if dt.kind in "iuf" else 1
+        pos += -pos % align
+        names.append(name)
+        formats.append(dt)
+        offsets.append(pos - start)
+        pos += dt.itemsize
+    return np.dtype({"names": names, "formats": formats, "offsets": offsets,
+                     "itemsize": pos - start})
+
+
+class _CdrWriter:
+    """Appends CDR fields; ``pos`` is the payload offset (after the encapsulation header)."""
+
+    def __init__(self) -> None:
+        self._parts = [_CDR_LE_HEADER]
+        self.pos = 0
+
+    def _raw(self, data: bytes) -> None:
+        self._parts.append(data)
+        self.pos += len(data)
+
+    def _align(self, n: int) -> None:
+        if self.pos % n:
+            self._raw(bytes(-self.pos % n))
+
+    def u32(self, value: int) -> None:
+        self._align(4)
+        self._raw(int(value).to_bytes(4, "little", signed=False))
+
+    def i32(self, value: int) -> None:
+        self._align(4)
+        self._raw(int(value).to_bytes(4, "little", signed=True))
+
+    def string(self, text: str) -> None:
+        data = _cdr_string(text)
+        self.u32(len(data))
+        self._raw(data)
+
+    def records(self, fields: Sequence[tuple[str, str]], count: int,
+                columns: dict[str, Any]) -> None:
+        """``count`` records of ``fields``; ``columns`` maps a field to a scalar or an array
+        of ``count`` values (unnamed fields stay 0). Records are laid out from ``pos``: all
+        rows of one layout at once (a record whose size is a multiple of 8 leaves the next
+        one at the same alignment)."""
+        i = 0
+        while i < count:
+            dt = _record_dtype(fields, self.pos)
+            n = count - i if dt.itemsize % 8 == 0 else 1
+            rows = np.zeros(n, dtype=dt)
+            for name, col in columns.items():
+                rows[name] = col if np.ndim(col) == 0 else col[i:i + n]
+            self._raw(rows.tobytes())
+            i += n
+
+    def getvalue(self) -> bytes:
+        return b"".join(self._parts)
+
+
+def _split_ns(ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(sec, nanosec)`` of int64 nanoseconds clamped at 0 (as :func:`ns_to_time`);
+    raises :class:`_Unserializable` when a second count does not fit an int32."""
+    ns = np.maximum(ns, 0)
+    sec, nsec = np.divmod(ns, _NS_PER_S)
+    if len(sec) and sec.max() > _INT32_MAX:
+        raise _Unserializable("a stamp beyond the int32 seconds of builtin_interfaces")
+    return sec, nsec
+
+
+def _rounded_ns(seconds: np.ndarray) -> np.ndarray:
+    """``int(round(s * 1e9))`` of every element (half to even, as Python's ``round``)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        scaled = np.asarray(seconds, dtype=float) * _NS_PER_S
+    if not np.isfinite(scaled).all() or (len(scaled) and np.abs(scaled).max() >= 2.0 ** 62):
+        raise _Unserializable("a time that is not finite or too large")
+    return np.rint(scaled).astype(np.int64)
+
+
+def _write_header(w: _CdrWriter, stamp: Time, frame_id: str) -> None:
+    w.i32(stamp.sec)
+    w.u32(stamp.nanosec)
+    w.string(frame_id)
+
+
+def serialize_path(points: np.ndarray, frame_id: str, stamp: Time,
+                   yaw: np.ndarray | None = None, goal_yaw: float | None = None,
+                   times_s: np.ndarray | None = None) -> bytes:
+    """The serialized ``nav_msgs/Path`` of :func:`make_path` with the same arguments, for
+    ``Publisher.publish`` (check :func:`fast_serialization_available` first). Values the
+    writer does not encode (a stamp past 2038 + 68 years, non-finite times) go through
+    :func:`make_path` and rclpy's serializer, with its errors."""
+    try:
+        pts, sz, cz = _path_pose_arrays(points, yaw, goal_yaw)
+        n = len(pts)
+        if times_s is None:
+            sec, nsec = int(stamp.sec), int(stamp.nanosec)
+        else:
+            offsets = _rounded_ns(np.asarray(times_s, dtype=float)[:n])
+            if len(offsets) != n:
+                raise _Unserializable("fewer times than points")
+            sec, nsec = _split_ns(time_to_ns(stamp) + offsets)
+        frame = _cdr_string(frame_id)
+        w = _CdrWriter()
+        _write_header(w, stamp, frame_id)
+        w.u32(n)
+        w.records((("sec", _I4), ("nanosec", _U4), ("frame_len", _U4),
+                   ("frame", f"S{len(frame)}")) + _POSE_FIELDS, n,
+                  dict(sec=sec, nanosec=nsec, frame_len=len(frame), frame=frame,
+                       x=pts[:, 0], y=pts[:, 1], qz=sz, qw=cz))
+        return w.getvalue()
+    except _Unserializable:
+        return serialize_message(make_path(points, frame_id, stamp, yaw, goal_yaw, times_s))
+
+
+def serialize_trajectory(traj, frame_id: str, stamp: Time, joint_name: str = "base_link",
+                         yaw: np.ndarray | None = None) -> bytes:
+    """The serialized ``MultiDOFJointTrajectory`` of :func:`make_trajectory_msg` with the
+    same arguments (see :func:`serialize_path`)."""
+    try:
+        w = _CdrWriter()
+        _write_header(w, stamp, frame_id)
+        w.u32(1)
+        w.string(joint_name)
+        n = len(traj.t)
+        w.u32(n)
+        if n:
+            a = _trajectory_arrays(traj, yaw)
+            sec, nsec = _split_ns(_rounded_ns(a["t"] - float(a["t"][0])))
+            w.records(_TRAJ_POINT_FIELDS, n, dict(
+                n_transforms=1, tx=a["x"], ty=a["y"], qz=a["sz"], qw=a["cz"],
+                n_velocities=1, vx=a["vx"], vy=a["vy"], wz=a["omega"],
+                n_accelerations=1, ax=a["ax"], ay=a["ay"], sec=sec, nanosec=nsec))
+        return w.getvalue()
+    except _Unserializable:
+        return serialize_message(make_trajectory_msg(traj, frame_id, stamp, joint_name, yaw))
+
+
+def _self_check() -> bool:
+    """Whether this RMW reads :func:`serialize_path` / :func:`serialize_trajectory` bytes
+    back as the messages :func:`make_path` / :func:`make_trajectory_msg` build (frame and
+    joint names of every length mod 8, so every record alignment occurs)."""
+    from types import SimpleNamespace
+
+    pts = np.array([[0.5, -1.25, 0.3], [1.0, 2.0, -2.9], [1e-3, 7.0, 1.0]])
+    t = np.array([0.0, 0.7, 1.3000000001])
+    traj = SimpleNamespace(t=t + 5.0, x=pts[:, 0], y=pts[:, 1], vx=pts[:, 1], vy=pts[:, 0],
+                           ax=pts[:, 2], ay=-pts[:, 2], heading=pts[:, 2])
+    stamp = Time(sec=1_700_000_000, nanosec=999_999_999)
+    for k in range(1, 10):
+        name = "f" * k
+        for times in (None, t):
+            if deserialize_message(serialize_path(pts, name, stamp, times_s=times), Path) \
+                    != make_path(pts, name, stamp, times_s=times):
+                return False
+        if deserialize_message(serialize_trajectory(traj, name, stamp, "j" * (k + 2)),
+                               MultiDOFJointTrajectory) \
+                != make_trajectory_msg(traj, name, stamp, "j" * (k + 2)):
+            return False
+    return True
+
+
+_FAST_OK: bool | None = None
+
+
+def fast_serialization_available() -> bool:
+    """Whether the node may publish :func:`serialize_path` / :func:`serialize_trajectory`
+    bytes: checked once per process against this RMW's own deserializer (False, and the
+    node publishes message objects, on any mismatch or error)."""
+    global _FAST_OK
+    if _FAST_OK is None:
+        try:
+            _FAST_OK = _self_check()
+        except Exception:  # an RMW that cannot deserialize such bytes at all
+            _FAST_OK = False
+    return _FAST_OK
+
+
+def as_message(msg_or_bytes, msg_type):
+    """``msg_or_bytes`` as a ``msg_type`` message (bytes from :func:`serialize_path` and
+    the like are deserialized; a message is returned as it is)."""
+    if isinstance(msg_or_bytes, bytes):
+        return deserialize_message(msg_or_bytes, msg_type)
+    return msg_or_bytes
 
 
 # =============================================================================
@@ -434,11 +678,12 @@ def subsample_cells(cells: np.ndarray, max_count: int) -> np.ndarray:
 
 
 __all__ = [
-    "MAX_MAP_TILT_RAD", "MapError", "PoseError", "check_frame",
-    "delete_all_marker", "float32_to_decimal", "grid_map_to_occupancy_grid", "headings_along",
+    "MAX_MAP_TILT_RAD", "MapError", "PoseError", "as_message", "check_frame",
+    "delete_all_marker", "fast_serialization_available", "float32_to_decimal", "grid_map_to_occupancy_grid", "headings_along",
     "make_path", "make_trajectory_msg", "map_origin_tilt_rad", "normalized_quaternion",
     "ns_to_time", "occupancy_grid_to_grid_map", "path_to_array",
     "points_marker", "pose_to_xyyaw", "quaternion_from_yaw", "seconds_to_duration",
+    "serialize_path", "serialize_trajectory",
     "stamp_key", "stamped_pose_to_xyyaw", "subsample_cells", "time_to_ns",
     "validate_occupancy_grid", "xyyaw_to_pose",
 ]

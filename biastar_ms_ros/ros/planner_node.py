@@ -129,6 +129,9 @@ class PlannerWiring:
                                     self._report_internal_error, lock=self._lock)
         self._interfaces: list[tuple[Any, Any]] = []
         self.state_label = "unconfigured"  # for the 'inactive' message
+        # Paths and trajectories are published pre-serialized when this RMW reads the
+        # fast writer's bytes (conversions.fast_serialization_available; checked once).
+        self._serialized_outputs = conv.fast_serialization_available()
 
     def configure(self, config: PlannerConfig) -> None:
         """Take a validated configuration (a fresh planner: no map prepared yet)."""
@@ -416,7 +419,7 @@ class PlannerWiring:
                     f"plan_path request {req.id}: no result after {wait_s} s")
                 return response
             if req.smoothed_path is not None:
-                response.plan = req.smoothed_path
+                response.plan = conv.as_message(req.smoothed_path, Path)
             elif req.superseded_by is not None:
                 self._report_superseded_call(req)
         except Exception as exc:
@@ -465,9 +468,9 @@ class PlannerWiring:
                 stale = self._config != cfg or not _same_map(self._grid, grid)
                 newest = self.worker.is_latest(req) and not stale
                 if newest and smoothed is not None:
-                    self._pub_smoothed.publish(smoothed)
-                    req.smoothed_path = smoothed
-                    req.plan_stamp = conv.stamp_key(smoothed.header.stamp)
+                    self._pub_smoothed.publish(smoothed[0])
+                    req.smoothed_path = smoothed[0]
+                    req.plan_stamp = conv.stamp_key(smoothed[1])
                 replan = stale and not req.cancel.is_set() and req.replans < MAX_REPLANS
                 if replan:
                     grid, planner, cfg = self._grid, self._planner, self._config
@@ -481,7 +484,7 @@ class PlannerWiring:
                 f"the map or the parameters changed while planning ({req.replans} re-plans); "
                 "not published"))
         if newest and smoothed is not None:
-            self._publish_companions(req, result, grid, smoothed.header.stamp)
+            self._publish_companions(req, result, grid, smoothed[1])
         if result.ok and not newest:
             result = replace(result, status="cancelled",
                              message="finished but superseded by a newer request; not published")
@@ -491,14 +494,22 @@ class PlannerWiring:
         self._report(req, result)
 
     # ================================================================ outputs
-    def _smoothed_message(self, result: PlanResult) -> Path:
-        """``plan/smoothed``, stamped now; pose ``i`` (the path by arc length) is stamped
-        ``now + t[i]``, when the trajectory passes it."""
+    def _path_out(self, points: np.ndarray, frame: str, stamp, **kwargs) -> Path | bytes:
+        """A path output: :func:`~.conversions.serialize_path` bytes when this RMW reads
+        them, else the :func:`~.conversions.make_path` message (the same content)."""
+        if self._serialized_outputs:
+            return conv.serialize_path(points, frame, stamp, **kwargs)
+        return conv.make_path(points, frame, stamp, **kwargs)
+
+    def _smoothed_message(self, result: PlanResult) -> tuple[Path | bytes, Any]:
+        """``(plan/smoothed, its stamp)``, stamped now; pose ``i`` (the path by arc length)
+        is stamped ``now + t[i]``, when the trajectory passes it. The message is a
+        ``nav_msgs/Path`` or its serialized bytes (see :meth:`_path_out`)."""
         stamp = self.node.get_clock().now().to_msg()
         times = None
         if len(result.smoothed_times_s) == len(result.smoothed) and len(result.smoothed):
             times = result.smoothed_times_s - float(result.smoothed_times_s[0])
-        return conv.make_path(result.smoothed, self.map_frame(), stamp, times_s=times)
+        return self._path_out(result.smoothed, self.map_frame(), stamp, times_s=times), stamp
 
     def _publish_companions(self, req: PlanRequest, result: PlanResult, grid: GridMap,
                             stamp) -> None:
@@ -508,10 +519,12 @@ class PlannerWiring:
         traj = result.trajectory
         if traj is not None:
             yaw = result.smoothed[:, 2] if len(result.smoothed) == len(traj.t) else None
-            self._pub_traj.publish(conv.make_trajectory_msg(
-                traj, frame, stamp, self._str("trajectory_joint_name"), yaw=yaw))
-        self._pub_raw.publish(conv.make_path(result.raw, frame, stamp, goal_yaw=goal_yaw))
-        self._pub_critical.publish(conv.make_path(result.critical, frame, stamp,
+            make = conv.serialize_trajectory if self._serialized_outputs \
+                else conv.make_trajectory_msg
+            self._pub_traj.publish(make(traj, frame, stamp, self._str("trajectory_joint_name"),
+                                        yaw=yaw))
+        self._pub_raw.publish(self._path_out(result.raw, frame, stamp, goal_yaw=goal_yaw))
+        self._pub_critical.publish(self._path_out(result.critical, frame, stamp,
                                                   goal_yaw=goal_yaw))
         self._pub_markers.publish(self._markers(result, grid, frame, stamp))
 

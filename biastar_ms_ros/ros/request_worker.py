@@ -43,7 +43,7 @@ class PlanRequest:
     done: threading.Event = field(default_factory=threading.Event)
     superseded_by: int | None = None
     result: PlanResult | None = None
-    smoothed_path: Any = None  # the published nav_msgs/Path, when there was one
+    smoothed_path: Any = None  # the published nav_msgs/Path (or its serialized bytes), if any
     plan_stamp: str = ""
     replans: int = 0
 
