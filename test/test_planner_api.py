@@ -376,3 +376,61 @@ def test_the_landmark_set_up_runs_within_the_plan_and_the_next_plan_resumes_it()
     assert again.status == "ok" and "landmarks" not in again.times_ms  # ... once per map
     fresh = Planner(PlannerConfig(robot_radius_m=0.0, landmarks=8, smoother="none"))
     assert np.array_equal(fresh.plan(grid, start, goal).raw_cells, res.raw_cells)
+
+
+# ===================================================================== warm-up and the time limit
+def test_the_first_plan_warms_up_before_its_time_limit_starts(caplog):
+    """The warm-up (compiling the kernels: seconds on a cold numba cache) is not counted in
+    the first plan's time limit: a warm-up longer than the limit still gives ``ok``."""
+    import time as _time
+
+    calls = []
+
+    def slow_warm_up() -> tuple[float, bool]:
+        calls.append(_time.perf_counter())
+        _time.sleep(1.5)
+        return 1.5, True
+
+    planner = Planner(PlannerConfig(robot_radius_m=0.0, smoother="none", time_limit_s=1.0),
+                      warm_up=slow_warm_up)
+    with caplog.at_level("INFO", logger="biastar_ms_ros.planning.planner"):
+        res = planner.plan(SPLIT, centre(0, 0), centre(4, 2))
+    assert res.status == "ok", res.message  # the 1.5 s warm-up did not eat the 1 s limit
+    assert res.times_ms["warm_up"] == pytest.approx(1500.0)
+    assert any("compiled kernels ready in 1.50 s" in r.getMessage() for r in caplog.records)
+    again = planner.plan(SPLIT, centre(0, 0), centre(4, 2))
+    assert again.status == "ok" and "warm_up" not in again.times_ms and len(calls) == 1
+
+
+def test_a_warm_up_that_did_nothing_or_failed_is_not_reported():
+    for warm in (lambda: (0.7, False), lambda: 1 / 0):
+        res = Planner(PlannerConfig(robot_radius_m=0.0, smoother="none"),
+                      warm_up=warm).plan(SPLIT, centre(0, 0), centre(4, 2))
+        assert res.status == "ok" and "warm_up" not in res.times_ms
+
+
+def test_a_fresh_process_warms_up_once_outside_the_first_plans_limit():
+    """The real ensure_warm in a process of its own (numba's cache already filled by this
+    suite's session warm-up, so it loads rather than compiles): the first plan reports the
+    warm-up, the warm-up's own plans do not recurse into it, the second plan does not."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path as FsPath
+
+    repo = FsPath(__file__).resolve().parents[1]
+    code = (
+        "import json, numpy as np\n"
+        "from biastar_ms_ros.planning.grid import GridMap\n"
+        "from biastar_ms_ros.planning.planner import Planner, PlannerConfig\n"
+        "g = GridMap(width=20, height=20, resolution=0.05, data=np.zeros((20, 20), np.int8))\n"
+        "p = Planner(PlannerConfig(robot_radius_m=0.0))\n"
+        "a, b = p.plan(g, (0.1, 0.1), (0.9, 0.9)), p.plan(g, (0.1, 0.1), (0.9, 0.5))\n"
+        "print(json.dumps([a.status, a.times_ms, b.status, b.times_ms]))\n")
+    out = subprocess.run([sys.executable, "-c", code], cwd=repo, capture_output=True, text=True,
+                         env=dict(os.environ, PYTHONPATH=str(repo)), timeout=300)
+    assert out.returncode == 0, out.stderr
+    status_a, times_a, status_b, times_b = json.loads(out.stdout.strip().splitlines()[-1])
+    assert status_a == status_b == "ok"
+    assert times_a["warm_up"] > 0 and "warm_up" not in times_b

@@ -9,6 +9,7 @@ pays for the search.
 """
 from __future__ import annotations
 
+import logging
 import math
 import threading
 import time
@@ -26,6 +27,9 @@ from .metrics import trajectory_metrics
 from .smoothing.osqp_backend import QpTimeLimit
 from .smoothing.safe import SMOOTHERS, Interrupted, SmoothingOptions, SmoothResult, smooth_safe
 from .trajectory import Limits, Trajectory
+from .warmup import ensure_warm
+
+_LOG = logging.getLogger(__name__)
 
 # The search's names (one list, in search/__init__.py) plus the planner's preset and 'auto'.
 ALGORITHMS = srch.ALGORITHMS + ("balanced",)
@@ -224,13 +228,24 @@ def _headings(points: np.ndarray, goal_yaw: float, start_yaw: float) -> np.ndarr
 
 
 class Planner:
-    """BiA*-MS: search, critical node retention and smoothing on one map at a time."""
+    """BiA*-MS: search, critical node retention and smoothing on one map at a time.
 
-    def __init__(self, config: PlannerConfig | None = None) -> None:
+    ``warm_up``: called once, by the first :meth:`plan`, BEFORE that plan's time limit starts
+    (the compiled kernels are compiled or loaded from numba's cache there, so
+    ``time_limit_s`` never pays for it); returns (seconds, whether this call did the work),
+    as :func:`~.warmup.ensure_warm` (the default: once per process; None: no warm-up).  A
+    plan that did the work reports it in ``times_ms['warm_up']`` and logs it (INFO, logger
+    ``biastar_ms_ros.planning.planner``).
+    """
+
+    def __init__(self, config: PlannerConfig | None = None,
+                 warm_up: Callable[[], tuple[float, bool]] | None = ensure_warm) -> None:
         self.config = config or PlannerConfig()
         errors = self.config.validate()
         if errors:
             raise ValueError("invalid planner configuration: " + "; ".join(errors))
+        self._warm_up = warm_up  # None once called
+        self._warm_lock = threading.Lock()
         self._entry: _Prepared | None = None
         self._spare: _Prepared | None = None  # a replaced map no plan uses: its buffers reused
         self._lock = threading.Lock()
@@ -304,7 +319,10 @@ class Planner:
              cancel: CancelFlag = None, tolerance_m: float | None = None,
              config: PlannerConfig | None = None) -> PlanResult:
         """Plan from ``start`` to ``goal``, each ``(x, y)`` or ``(x, y, yaw)`` in metres and
-        radians in the map frame. Never raises for bad input: see ``PlanResult.status``."""
+        radians in the map frame. Never raises for bad input: see ``PlanResult.status``.
+        The time limit starts after the warm-up of the first plan (see the class notes);
+        ``times_ms['total']`` is the time from there."""
+        warm_s = self._warm_kernels()
         t0 = time.perf_counter()
         cfg = (config or self.config).resolved()
         entry = None
@@ -319,7 +337,30 @@ class Planner:
             if entry is not None:
                 self._release(entry)
         result.times_ms["total"] = (time.perf_counter() - t0) * 1e3
+        if warm_s is not None:
+            result.times_ms["warm_up"] = warm_s * 1e3
         return result
+
+    def _warm_kernels(self) -> float | None:
+        """Run the warm-up once (the first plan, before its deadline): its seconds when this
+        call did the work, else None.  A failing warm-up is logged and not retried."""
+        if self._warm_up is None:
+            return None
+        with self._warm_lock:  # a concurrent first plan waits here, outside its time limit
+            warm, self._warm_up = self._warm_up, None
+            if warm is None:
+                return None
+            try:
+                seconds, ran = warm()
+            except Exception as exc:  # noqa: BLE001 - the plan reports its own errors
+                _LOG.warning("warm-up of the compiled kernels failed: %s: %s",
+                             type(exc).__name__, exc)
+                return None
+        if not ran:
+            return None
+        _LOG.info("compiled kernels ready in %.2f s (compiled or loaded from numba's cache before "
+                  "this process's first plan; not counted in its time limit)", seconds)
+        return float(seconds)
 
     def _plan(self, grid, entry: "_Prepared | None", start, goal, cancel, tolerance_m,
               cfg: PlannerConfig, t0: float) -> PlanResult:

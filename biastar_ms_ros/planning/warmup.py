@@ -7,9 +7,15 @@ critical node method and smoother of the planner (and the search variants the pl
 not reach by name: the exact stop rule, a cost grid) on a small generated grid, so it covers
 every stage's kernels without knowing them.  The node, the CLI and the demo call it before
 they report "ready".  Where the cache lives: docs/performance.md (NUMBA_CACHE_DIR).
+
+Contract with :class:`~.planner.Planner`: a planner's first plan calls :func:`ensure_warm`
+BEFORE its time limit starts (``time_limit_s`` covers planning, never compiling); the plan
+that ran the warm-up reports it (``times_ms['warm_up']``) and logs it.  Thread safe: one
+thread warms up, others wait for it; the warm-up's own plans do not recurse into it.
 """
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
@@ -17,6 +23,8 @@ import numpy as np
 __all__ = ["ensure_warm", "warm_up"]
 
 _WARM_S: float | None = None  # seconds the first warm_up() of this process took
+_LOCK = threading.RLock()  # held by the thread that warms up (its own plans re-enter)
+_WARMING = False  # True while warm_up() runs (in the thread holding _LOCK)
 
 
 def _warm_grid():
@@ -66,9 +74,18 @@ def warm_up() -> float:
 def ensure_warm() -> tuple[float, bool]:
     """:func:`warm_up` once per process: returns (seconds the warm-up took, whether this
     call ran it).  Entry points (the nodes' ``main()``, the CLI, the demo) call it before
-    they report "ready"; later calls in the same process cost nothing."""
-    global _WARM_S
+    they report "ready", and :meth:`~.planner.Planner.plan` before its time limit starts;
+    later calls in the same process cost nothing.  Another thread's call waits until the
+    warm-up is done; a call from within the warm-up (its plans) returns (0.0, False) at once."""
+    global _WARM_S, _WARMING
     if _WARM_S is not None:
         return _WARM_S, False
-    _WARM_S = warm_up()
-    return _WARM_S, True
+    with _LOCK:
+        if _WARM_S is not None or _WARMING:  # done meanwhile / this thread's own warm-up plans
+            return (_WARM_S or 0.0), False
+        _WARMING = True
+        try:
+            _WARM_S = warm_up()
+        finally:
+            _WARMING = False
+        return _WARM_S, True
