@@ -37,6 +37,16 @@ The process's wall time (with imports and map building) is printed too.
   full-map distance transform for ``min_clearance_m``).
 * ``landmarks_64``: ``landmarks = 64`` on a 1000 x 1000 map with 200 square obstacles,
   corner to corner, limit 5 s (issue: timeout after 19 s, 788 MB).
+* ``landmarks_33_next``: the same map with 33 landmarks (the most the memory cap allows
+  there), limit 1 s, up to 3 plans in one process: the set-up runs in the first plans, within
+  their limit, and a plan that runs out leaves the finished landmarks to the next.
+* ``qp_at_the_cap``: a 3 x 4990 corridor with ``critical_method: none`` (4990 control points,
+  just under the 5000 cap of one minimum snap QP), limit 0.25 s: the OSQP solve is told the
+  time left and stops at the deadline.
+
+``plan s`` is the plan's own time (``times_ms['total']``: from the start of its time limit);
+a fresh process's first plan warms up the compiled kernels before that (``warm s``, not
+counted in the limit; docs/performance.md).
 
 Benchmark numbers depend on the machine's load; run it alone for numbers to compare.
 """
@@ -135,6 +145,17 @@ def landmarks_64() -> dict:
                 config=dict(robot_radius_m=0.0, landmarks=64))
 
 
+def landmarks_next(k: int = 33, plans: int = 3) -> dict:
+    case = landmarks_64()
+    return dict(case, config=dict(case["config"], landmarks=k), plans=plans)
+
+
+def qp_at_the_cap(cells: int = 4990) -> dict:
+    grid = _grid(np.zeros((3, cells), np.int8))
+    return dict(grid=grid, start=_centre(1, 0), goal=_centre(1, cells - 1),
+                config=dict(robot_radius_m=0.0, critical_method="none", smoother="minimum_snap"))
+
+
 #: name -> (time limit s, builder of the grid, start, goal and config).
 CASES: dict[str, tuple[float, Callable[[], dict]]] = {
     "corridor_20x8000": (2.0, lambda: corridor(20, 8000)),
@@ -148,6 +169,8 @@ CASES: dict[str, tuple[float, Callable[[], dict]]] = {
                                          sample_period_s=1e-3)),
     "map_8000x8000": (5.0, map_8000),
     "landmarks_64": (5.0, landmarks_64),
+    "landmarks_33_next": (1.0, landmarks_next),
+    "qp_at_the_cap": (0.25, qp_at_the_cap),
 }
 
 
@@ -161,12 +184,17 @@ def run_case(name: str) -> dict:
     except ValueError as exc:  # a configuration rejected up front is an answer too
         return dict(status="invalid_config", message=str(exc), plan_s=0.0,
                     limit_s=limit_s)
-    t = time.perf_counter()
-    res = planner.plan(case["grid"], case["start"], case["goal"])
-    plan_s = time.perf_counter() - t
-    return dict(status=res.status, message=res.message[:160], plan_s=plan_s,
-                limit_s=planner.config.time_limit_s,
-                stages_ms={k: round(v, 1) for k, v in res.times_ms.items()},
+    rows = []
+    for _ in range(int(case.get("plans", 1))):
+        res = planner.plan(case["grid"], case["start"], case["goal"])
+        rows.append(dict(status=res.status, message=res.message[:160],
+                         plan_s=res.times_ms["total"] / 1e3,
+                         warm_s=res.times_ms.get("warm_up", 0.0) / 1e3,
+                         stages_ms={k: round(v, 1) for k, v in res.times_ms.items()
+                                    if k != "warm_up"}))
+        if res.status == "ok":
+            break
+    return dict(rows[0], limit_s=planner.config.time_limit_s, next=rows[1:],
                 cells=case["grid"].width * case["grid"].height)
 
 
@@ -230,21 +258,27 @@ def main() -> int:
     unknown = [n for n in names if n not in CASES]
     if unknown:
         ap.error(f"unknown case(s) {', '.join(unknown)}; known: {', '.join(CASES)}")
-    header = (f"{'case':22s} {'limit s':>8s} {'plan s':>8s} {'within':>7s} {'proc s':>7s} "
-              f"{'peak MiB':>9s}  status / message")
+    header = (f"{'case':22s} {'limit s':>8s} {'plan s':>8s} {'within':>7s} {'warm s':>7s} "
+              f"{'proc s':>7s} {'peak MiB':>9s}  status / message")
     print(header)
     print("-" * len(header))
-    for name in names:
-        r = supervise(name, args.rss_cap_gib, args.wall_cap_s)
-        limit, plan_s = r["limit_s"], r["plan_s"]
+
+    def line(label: str, limit: float, r: dict, proc: str, peak: str) -> None:
+        plan_s = r["plan_s"]
         within = ("yes" if plan_s <= limit * 1.1 + 0.05 else "NO") if np.isfinite(plan_s) \
             else "-"
         msg = f"{r['status']}" + (f": {r['message']}" if r.get("message") else "")
-        print(f"{name:22s} {limit:8.2f} {plan_s:8.2f} {within:>7s} {r['wall_s']:7.1f} "
-              f"{r['peak_mib']:9.0f}  {msg[:110]}", flush=True)
+        print(f"{label:22s} {limit:8.2f} {plan_s:8.2f} {within:>7s} {r.get('warm_s', 0.0):7.2f} "
+              f"{proc:>7s} {peak:>9s}  {msg[:110]}", flush=True)
         if r.get("stages_ms"):
             stages = ", ".join(f"{k} {v / 1e3:.2f} s" for k, v in r["stages_ms"].items())
             print(f"{'':22s} stages: {stages}", flush=True)
+
+    for name in names:
+        r = supervise(name, args.rss_cap_gib, args.wall_cap_s)
+        line(name, r["limit_s"], r, f"{r['wall_s']:.1f}", f"{r['peak_mib']:.0f}")
+        for i, nxt in enumerate(r.get("next", []), start=2):  # later plans, same process
+            line(f"  plan {i}", r["limit_s"], nxt, "", "")
     return 0
 
 
