@@ -92,6 +92,8 @@ class CorridorOptions:
         retime: refit the curve to its time-optimal traversal (step 5).
         ramp_fraction: the retiming's smoothing width, as a fraction of v_max / a_max.
         max_infeasible_retries: times the QP may be re-solved with 1.5 x longer times.
+        acceleration_weight: weight of int |a|^2 dt next to the snap integral, in units of
+            (a_max / v_max)^4 (1/s^4; at cruise speed |a| = v^2 kappa: rounder curves).
         window_pieces: corridors of more pieces are solved in overlapping windows of this
             many pieces (:mod:`.corridor_windows`; no ratio refinement there: the
             retiming sets the times).
@@ -109,6 +111,7 @@ class CorridorOptions:
     retime: bool = True
     ramp_fraction: float = 0.1
     max_infeasible_retries: int = 3
+    acceleration_weight: float = 1000.0
     window_pieces: int = 60
 
 
@@ -209,7 +212,9 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
     # the pull keeps the progress along a box's stretch even (the split points); the
     # junctions between boxes are free in the boxes' intersection
     weights = np.where(piece_box[1:] == piece_box[:-1], 1.0, options.intersection_weight)
-    qp_options = dict(junction_weight=options.junction_weight,
+    acc_w = (options.acceleration_weight * (limits.max_acceleration / limits.max_velocity) ** 4
+             * (tm / 20.0) ** 2 * tm ** 2)
+    qp_options = dict(junction_weight=options.junction_weight, acceleration_weight=acc_w,
                       velocity_edges=options.velocity_edges,
                       acceleration_edges=options.acceleration_edges)
 
@@ -226,10 +231,9 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
         return _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid, points_world,
                        limits, options, stop_check, solves, 0, f"{m} piece(s) in windows of "
                        f"{options.window_pieces}")
-    qp = CorridorQp(lo, hi, start, goal, vb, ab, backend, junction_weight=options.junction_weight,
-                    velocity_edges=options.velocity_edges,
-                    acceleration_edges=options.acceleration_edges, seeds=seeds,
-                    seed_weights=weights)
+    qp = CorridorQp(lo, hi, start, goal, vb, ab, backend, seeds=seeds, seed_weights=weights,
+                    **qp_options)
+    dropped = 0  # solves of a QP given up (with the acceleration term)
 
     def factors(ctrl_cells: np.ndarray, tn_: np.ndarray) -> np.ndarray:
         """Per-piece limit factors (sampled peaks, physical units)."""
@@ -238,6 +242,12 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
 
     try:
         ok, status, ctrl = qp.solve(tn)
+        if not ok and acc_w > 0.0:  # OSQP sometimes ends 'solved inaccurate' with the term
+            plain = CorridorQp(lo, hi, start, goal, vb, ab, backend, seeds=seeds,
+                               seed_weights=weights, **dict(qp_options, acceleration_weight=0.0))
+            ok, status, ctrl = plain.solve(tn)
+            if ok:
+                dropped, qp = qp.solves, plain
         retries = 0
         while not ok and retries < options.max_infeasible_retries:
             stop_check()
@@ -267,7 +277,7 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
     except MinSnapError as exc:
         raise CorridorFailure(f"corridor QP solver failed: {exc}") from exc
     return _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid, points_world,
-                   limits, options, stop_check, qp.solves, accepted, f"{m} piece(s)")
+                   limits, options, stop_check, qp.solves + dropped, accepted, f"{m} piece(s)")
 
 
 def _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid, points_world,

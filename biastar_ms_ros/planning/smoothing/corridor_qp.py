@@ -38,9 +38,23 @@ def _bezier_snap_gram() -> np.ndarray:
     return d4.T @ g3 @ d4
 
 
-_GRAM = _bezier_snap_gram()
-_GRAM = _GRAM / np.abs(_GRAM).max()
+def _bezier_acceleration_gram() -> np.ndarray:
+    """(8, 8) matrix A with P^T A P = int_0^1 |d^2 B / dtau^2|^2 dtau / 42^2 for one axis
+    of a degree-7 Bezier curve with control points P (8,)."""
+    d2 = np.zeros((6, N_COEF))
+    for m in range(6):
+        d2[m, m:m + 3] = (1.0, -2.0, 1.0)
+    g5 = np.array([[math.comb(5, j) * math.comb(5, k) / (math.comb(10, j + k) * 11.0)
+                    for k in range(6)] for j in range(6)])
+    return d2.T @ g5 @ d2
+
+
+_GRAM_SCALE = np.abs(_bezier_snap_gram()).max()
+_GRAM = _bezier_snap_gram() / _GRAM_SCALE
 _GRAM_TRIU = np.triu(_GRAM)
+#: the acceleration Gram on the same scale (the cost is snap + weight * acceleration)
+_ACC_TRIU = np.triu(_bezier_acceleration_gram() / _GRAM_SCALE)
+_FULL_TRIU = np.triu(np.ones((N_COEF, N_COEF)))
 #: Bezier control points -> ascending power-basis coefficients (degree 7).
 _B2P = np.linalg.inv(_bernstein_matrix(DEGREE))
 
@@ -86,14 +100,19 @@ class CorridorQp:
         junction_weight: weight of the pull of the junctions toward ``seeds`` (relative to
             the snap cost; 0 = pure minimum snap); ``seed_weights`` (M - 1,) per junction.
         velocity_edges, acceleration_edges: sides of the limit polygons (0 = no rows).
+        acceleration_weight: w with the cost sum_i (snap_i + w tn_i^4 acc_i) in the
+            normalised units (w = w_phys (42 / 840)^2 t_m^4 for a physical weight w_phys
+            in s^4 on int |a|^2 dt next to int |snap|^2 dt, t_m the time unit).
     """
 
     def __init__(self, lo: np.ndarray, hi: np.ndarray, start: np.ndarray,
                  goal: Optional[np.ndarray],
                  vb: float, ab: float, backend: QpBackend, junction_weight: float = 1e-3,
                  velocity_edges: int = 0, acceleration_edges: int = 0,
-                 seeds: Optional[np.ndarray] = None, seed_weights: Optional[np.ndarray] = None):
+                 seeds: Optional[np.ndarray] = None, seed_weights: Optional[np.ndarray] = None,
+                 acceleration_weight: float = 0.0):
         m = lo.shape[0]
+        self.acceleration_weight = float(acceleration_weight)
         self.junction_weight = float(junction_weight)
         self.seeds = np.zeros((max(m - 1, 0), 2)) if seeds is None else np.asarray(seeds, float)
         self.seed_weights = (np.ones(max(m - 1, 0)) if seed_weights is None
@@ -178,8 +197,9 @@ class CorridorQp:
         self._a_indptr = np.concatenate(([0], np.cumsum(np.bincount(c, minlength=self.n))))
         # cost: block diagonal, one Gram block per piece and axis, weight T_i^-7
         # (a diagonal entry on every variable keeps one pattern for the junction pull)
-        blk = sp.csc_matrix(_GRAM_TRIU + 1e-300 * np.eye(N_COEF))
+        blk = sp.csc_matrix(_GRAM_TRIU + 1e-300 * _FULL_TRIU)  # the full upper triangle
         self._p_pattern = _block_diagonal(blk, 2 * m)
+        self._acc_data = np.tile(sp.csc_matrix(_ACC_TRIU + 1e-300 * _FULL_TRIU).data, 2 * m)
         self._p_piece = np.repeat(np.tile(np.arange(m), 2), blk.nnz)  # block order = column order
         jv = np.concatenate([self.var(np.arange(m - 1), DEGREE, axis) for axis in (0, 1)])
         self._junction_vars = jv
@@ -206,6 +226,8 @@ class CorridorQp:
         a = sp.csc_matrix((vals[self._perm], self._a_indices, self._a_indptr),
                           shape=(self.num_rows, self.n))
         p = self._p_pattern.copy()
+        if self.acceleration_weight > 0.0:
+            p.data += self.acceleration_weight * tn[self._p_piece] ** 4 * self._acc_data
         q = np.zeros(self.n)
         if self.junction_weight > 0 and self.m > 1:
             jv = self._junction_vars

@@ -25,6 +25,15 @@ class WindowFailure(RuntimeError):
     """A window's QP was not solved (the message says which and why)."""
 
 
+def _attempts(qp_options: dict) -> list[dict]:
+    """The QP settings to try in turn: as given, then without the acceleration term (OSQP
+    ends some windows of narrow boxes 'solved inaccurate' with it)."""
+    out = [qp_options]
+    if qp_options.get("acceleration_weight", 0.0) > 0.0:
+        out.append(dict(qp_options, acceleration_weight=0.0))
+    return out
+
+
 def solve_windows(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.ndarray,
                   tn: np.ndarray, seeds: np.ndarray, seed_weights: np.ndarray, vb: float,
                   ab: float, backend: QpBackend, window: int, qp_options: dict,
@@ -52,10 +61,14 @@ def solve_windows(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.nd
             stop_check()
         b = min(m, a + w)
         last = b == m
-        qp = CorridorQp(lo[a:b], hi[a:b], first, goal if last else None, vb, ab, backend,
-                        seeds=seeds[a:b - 1], seed_weights=seed_weights[a:b - 1], **qp_options)
-        ok, status, ctrl = qp.solve(tn[a:b])
-        solves += qp.solves
+        ok, status = False, ""
+        for opts in _attempts(qp_options):
+            qp = CorridorQp(lo[a:b], hi[a:b], first, goal if last else None, vb, ab, backend,
+                            seeds=seeds[a:b - 1], seed_weights=seed_weights[a:b - 1], **opts)
+            ok, status, ctrl = qp.solve(tn[a:b])
+            solves += qp.solves
+            if ok:
+                break
         if not ok:
             raise WindowFailure(f"window of pieces {a}..{b - 1} of {m} not solved ({status})")
         keep = b - a if last else max(1, (b - a) // 2)
