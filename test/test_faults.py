@@ -304,3 +304,53 @@ def test_two_sigints_during_shutdown_print_no_traceback(executable):
     text = "".join(lines) + out
     assert proc.returncode == 0, text
     assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
+
+
+def test_entry_point_survives_the_executor_destruction_race():
+    """rclpy's executor raises InvalidHandle from spin_once when a callback on another
+    thread destroys interfaces while the wait set is built (ros2/rclpy#1355; seen here as
+    a flake of test_managed_planner's shutdown transition): the entry point spins again
+    instead of dying with a traceback, and still gives up on a handle that stays invalid."""
+    import threading
+
+    import rclpy
+    from rclpy.exceptions import InvalidHandle
+
+    from biastar_ms_ros.ros import entry
+
+    class RacyExecutor:
+        """Raises InvalidHandle ``failures`` times, then ends the run (rclpy shutdown)."""
+
+        def __init__(self, failures: int) -> None:
+            self.failures, self.spins = failures, 0
+
+        def add_node(self, node) -> None:
+            pass
+
+        def spin_once(self, timeout_sec=None) -> None:
+            self.spins += 1
+            if self.spins <= self.failures:
+                raise InvalidHandle("cannot use Destroyable because destruction was requested")
+            rclpy.shutdown()
+
+    def run(failures: int):
+        ex = RacyExecutor(failures)
+        out: dict = {}
+
+        def target():  # not the main thread: run_node leaves pytest's SIGINT handler alone
+            try:
+                out["code"] = entry.run_node(["probe"], lambda: Node("race_probe"), lambda: ex,
+                                             "probe")
+            except BaseException as exc:  # noqa: BLE001 - the outcome under test
+                out["error"] = exc
+
+        t = threading.Thread(target=target)
+        t.start()
+        t.join(30.0)
+        return ex, out
+
+    ex, out = run(3)
+    assert out == {"code": 0} and ex.spins == 4
+    ex, out = run(entry.MAX_INVALID_HANDLE_RETRIES + 1)
+    assert isinstance(out.get("error"), InvalidHandle)
+    assert ex.spins == entry.MAX_INVALID_HANDLE_RETRIES + 1

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from nav_msgs.srv import GetPlan
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -71,7 +73,16 @@ class Harness:
             self.got["diag"].append(st)
 
     def spin(self, predicate, timeout_s: float = 5.0) -> bool:
-        return self.spin_fn(self.executor, predicate, timeout_s)
+        """Spin until ``predicate()`` or ``timeout_s``; an ``InvalidHandle`` from rclpy's
+        executor/destruction race (a lifecycle transition destroying interfaces on another
+        executor thread, see ``entry.spin_once_safely``) only repeats the spin."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                return self.spin_fn(self.executor, predicate,
+                                    max(0.0, deadline - time.monotonic()))
+            except InvalidHandle:
+                continue
 
     def diags(self, component: str = "plan") -> list[DiagnosticStatus]:
         return [d for d in self.got["diag"] if d.name.endswith(f": {component}")]

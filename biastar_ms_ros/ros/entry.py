@@ -8,6 +8,7 @@ import threading
 from typing import Callable
 
 import rclpy
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.logging import get_logger
 from rclpy.node import Node
@@ -24,6 +25,29 @@ GIL_SWITCH_INTERVAL_S = 0.0002
 
 #: Longest wait of one spin_once of a spinning entry point (s): how late a Ctrl-C is seen.
 _SPIN_WAIT_S = 0.1
+#: Consecutive ``InvalidHandle`` errors of spin_once tolerated (see :func:`spin_once_safely`).
+MAX_INVALID_HANDLE_RETRIES = 100
+
+
+def spin_once_safely(executor: Executor, timeout_sec: float) -> None:
+    """``executor.spin_once(timeout_sec)``, tolerating rclpy's executor/destruction race.
+
+    A MultiThreadedExecutor builds its wait set in the spinning thread while callbacks run
+    on others; when a callback destroys publishers or subscriptions (the managed planner's
+    cleanup and shutdown transitions), their QoS event handlers can be destroyed between
+    the executor listing them and adding them to the wait set, and spin_once raises
+    ``InvalidHandle: cannot use Destroyable because destruction was requested``
+    (ros2/rclpy#1355, #1206). The destroyed entities have left the node's lists by then,
+    so the spin is repeated; after :data:`MAX_INVALID_HANDLE_RETRIES` consecutive errors
+    the last one is raised (a handle that stays invalid is another problem).
+    """
+    for attempt in range(MAX_INVALID_HANDLE_RETRIES + 1):
+        try:
+            executor.spin_once(timeout_sec=timeout_sec)
+            return
+        except InvalidHandle:
+            if attempt == MAX_INVALID_HANDLE_RETRIES:
+                raise
 
 
 def set_switch_interval(seconds: float = GIL_SWITCH_INTERVAL_S) -> None:
@@ -72,7 +96,7 @@ def run_node(argv: list[str] | None, make_node: Callable[[], Node],
         executor.add_node(node)
         if until is None:
             while rclpy.ok():
-                executor.spin_once(timeout_sec=_SPIN_WAIT_S)
+                spin_once_safely(executor, _SPIN_WAIT_S)
         else:
             code = until(node, executor)
     except (KeyboardInterrupt, ExternalShutdownException):
