@@ -23,7 +23,7 @@ from .osqp_backend import QpBackend
 from .polynomial import DEGREE, N_COEF, _bernstein_matrix
 
 #: OSQP settings of the corridor QP (over the backend's defaults).
-CORRIDOR_OSQP = {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 8000, "polishing": True,
+CORRIDOR_OSQP = {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iter": 8000, "polishing": True,
                  "polish_refine_iter": 10, "warm_starting": True, "verbose": False}
 
 def _bezier_snap_gram() -> np.ndarray:
@@ -38,9 +38,23 @@ def _bezier_snap_gram() -> np.ndarray:
     return d4.T @ g3 @ d4
 
 
-_GRAM = _bezier_snap_gram()
-_GRAM = _GRAM / np.abs(_GRAM).max()
+def _bezier_acceleration_gram() -> np.ndarray:
+    """(8, 8) matrix A with P^T A P = int_0^1 |d^2 B / dtau^2|^2 dtau / 42^2 for one axis
+    of a degree-7 Bezier curve with control points P (8,)."""
+    d2 = np.zeros((6, N_COEF))
+    for m in range(6):
+        d2[m, m:m + 3] = (1.0, -2.0, 1.0)
+    g5 = np.array([[math.comb(5, j) * math.comb(5, k) / (math.comb(10, j + k) * 11.0)
+                    for k in range(6)] for j in range(6)])
+    return d2.T @ g5 @ d2
+
+
+_GRAM_SCALE = np.abs(_bezier_snap_gram()).max()
+_GRAM = _bezier_snap_gram() / _GRAM_SCALE
 _GRAM_TRIU = np.triu(_GRAM)
+#: the acceleration Gram on the same scale (the cost is snap + weight * acceleration)
+_ACC_TRIU = np.triu(_bezier_acceleration_gram() / _GRAM_SCALE)
+_FULL_TRIU = np.triu(np.ones((N_COEF, N_COEF)))
 #: Bezier control points -> ascending power-basis coefficients (degree 7).
 _B2P = np.linalg.inv(_bernstein_matrix(DEGREE))
 
@@ -53,6 +67,22 @@ def _polygon_normals(edges: int) -> np.ndarray:
     return np.column_stack((np.cos(ang), np.sin(ang)))
 
 
+def _block_diagonal(blk: sp.csc_matrix, count: int) -> sp.csc_matrix:
+    """``count`` copies of the square CSC block on the diagonal (what
+    ``scipy.sparse.block_diag`` gives, built directly from the block's arrays)."""
+    n, nnz = blk.shape[0], blk.nnz
+    b = np.arange(count)
+    indices = (blk.indices[None, :] + n * b[:, None]).ravel()
+    indptr = np.concatenate(((blk.indptr[:-1][None, :] + nnz * b[:, None]).ravel(), [nnz * count]))
+    return sp.csc_matrix((np.tile(blk.data, count), indices, indptr), shape=(n * count, n * count))
+
+
+def _four(p: np.ndarray) -> np.ndarray:
+    """(4, 2) control points: a (2,) point repeated (at rest) or the given (4, 2)."""
+    p = np.asarray(p, dtype=float)
+    return np.repeat(p.reshape(1, 2), 4, axis=0) if p.shape == (2,) else p.reshape(4, 2).copy()
+
+
 class CorridorQp:
     """The corridor QP of M pieces for given normalised times; re-solved warm-started.
 
@@ -62,19 +92,27 @@ class CorridorQp:
     Args:
         lo, hi: (M, 2) per piece, the box of its control points (x, y cells, margin
             already applied).
-        start, goal: (2,) the fixed end points (cells); the ends are at rest.
+        start, goal: (2,) the fixed end points (cells), at rest; or (4, 2) the first /
+            last four control points (a given position, velocity, acceleration and jerk:
+            the boundary of a window, :mod:`.corridor_windows`); goal None = a free end.
         vb, ab: the velocity / acceleration limits in cells per normalised time unit.
         backend: the QP backend (its ``open_qp``).
         junction_weight: weight of the pull of the junctions toward ``seeds`` (relative to
             the snap cost; 0 = pure minimum snap); ``seed_weights`` (M - 1,) per junction.
         velocity_edges, acceleration_edges: sides of the limit polygons (0 = no rows).
+        acceleration_weight: w with the cost sum_i (snap_i + w tn_i^4 acc_i) in the
+            normalised units (w = w_phys (42 / 840)^2 t_m^4 for a physical weight w_phys
+            in s^4 on int |a|^2 dt next to int |snap|^2 dt, t_m the time unit).
     """
 
-    def __init__(self, lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.ndarray,
+    def __init__(self, lo: np.ndarray, hi: np.ndarray, start: np.ndarray,
+                 goal: Optional[np.ndarray],
                  vb: float, ab: float, backend: QpBackend, junction_weight: float = 1e-3,
                  velocity_edges: int = 0, acceleration_edges: int = 0,
-                 seeds: Optional[np.ndarray] = None, seed_weights: Optional[np.ndarray] = None):
+                 seeds: Optional[np.ndarray] = None, seed_weights: Optional[np.ndarray] = None,
+                 acceleration_weight: float = 0.0):
         m = lo.shape[0]
+        self.acceleration_weight = float(acceleration_weight)
         self.junction_weight = float(junction_weight)
         self.seeds = np.zeros((max(m - 1, 0), 2)) if seeds is None else np.asarray(seeds, float)
         self.seed_weights = (np.ones(max(m - 1, 0)) if seed_weights is None
@@ -90,10 +128,11 @@ class CorridorQp:
         # bounds of every control point (box shrunk by the margin), ends fixed
         blo = np.repeat(lo, N_COEF, axis=0)  # (8M, 2)
         bhi = np.repeat(hi, N_COEF, axis=0)
-        for axis in (0, 1):
-            blo[:4, axis] = bhi[:4, axis] = start[axis]
-            blo[-4:, axis] = bhi[-4:, axis] = goal[axis]
-        self.start, self.goal = np.asarray(start, float), np.asarray(goal, float)
+        self.start = _four(start)
+        self.goal = None if goal is None else _four(goal)
+        blo[:4] = bhi[:4] = self.start
+        if self.goal is not None:
+            blo[-4:] = bhi[-4:] = self.goal
         self.box_lo = np.concatenate((blo[:, 0], blo[:, 1]))
         self.box_hi = np.concatenate((bhi[:, 0], bhi[:, 1]))
         self._build_structure()
@@ -158,8 +197,9 @@ class CorridorQp:
         self._a_indptr = np.concatenate(([0], np.cumsum(np.bincount(c, minlength=self.n))))
         # cost: block diagonal, one Gram block per piece and axis, weight T_i^-7
         # (a diagonal entry on every variable keeps one pattern for the junction pull)
-        blk = sp.csc_matrix(_GRAM_TRIU + 1e-300 * np.eye(N_COEF))
-        self._p_pattern = sp.block_diag([blk] * (2 * m), format="csc")
+        blk = sp.csc_matrix(_GRAM_TRIU + 1e-300 * _FULL_TRIU)  # the full upper triangle
+        self._p_pattern = _block_diagonal(blk, 2 * m)
+        self._acc_data = np.tile(sp.csc_matrix(_ACC_TRIU + 1e-300 * _FULL_TRIU).data, 2 * m)
         self._p_piece = np.repeat(np.tile(np.arange(m), 2), blk.nnz)  # block order = column order
         jv = np.concatenate([self.var(np.arange(m - 1), DEGREE, axis) for axis in (0, 1)])
         self._junction_vars = jv
@@ -186,6 +226,8 @@ class CorridorQp:
         a = sp.csc_matrix((vals[self._perm], self._a_indices, self._a_indptr),
                           shape=(self.num_rows, self.n))
         p = self._p_pattern.copy()
+        if self.acceleration_weight > 0.0:
+            p.data += self.acceleration_weight * tn[self._p_piece] ** 4 * self._acc_data
         q = np.zeros(self.n)
         if self.junction_weight > 0 and self.m > 1:
             jv = self._junction_vars
@@ -220,7 +262,8 @@ class CorridorQp:
         # ADMM holds the equalities to its tolerance: make the ends exactly at rest and the
         # junctions exactly continuous in position (a shift of ~1e-5 cells, inside the margin)
         ctrl[0, :4] = self.start
-        ctrl[-1, 4:] = self.goal
+        if self.goal is not None:
+            ctrl[-1, 4:] = self.goal
         mid = 0.5 * (ctrl[:-1, -1] + ctrl[1:, 0])
         ctrl[:-1, -1] = ctrl[1:, 0] = mid
         return True, status, ctrl
