@@ -434,3 +434,42 @@ def test_a_fresh_process_warms_up_once_outside_the_first_plans_limit():
     status_a, times_a, status_b, times_b = json.loads(out.stdout.strip().splitlines()[-1])
     assert status_a == status_b == "ok"
     assert times_a["warm_up"] > 0 and "warm_up" not in times_b
+
+
+# ===================================================================== endpoint checks
+@pytest.mark.parametrize("start, goal, tolerance", [
+    (centre(0, 0), centre(0, 8), 0.0),  # ok -> None
+    (centre(0, 0), (-1.0, 0.5), 0.0),  # goal outside
+    ((9.5, 0.5), (-1.0, 0.5), 0.0),  # both outside: the start first
+    (centre(0, 3), centre(0, 8), 0.0),  # start in the wall
+    (centre(0, 0), centre(4, 4), 0.0),  # goal in the wall
+    (centre(0, 0), centre(0, 8), math.nan),  # tolerance not finite
+    ((math.inf, 0.5), centre(0, 8), 0.0),  # pose not finite
+    (centre(0, 0), centre(0, 1), 0.0),  # same component
+])
+def test_check_endpoints_says_what_the_plan_says(start, goal, tolerance):
+    open_right = grid_of(["...##....", "...##....", "...##....", "...##....", "...##...."])
+    planner = Planner(PlannerConfig(robot_radius_m=0.0, smoother="none"))
+    verdict = planner.check_endpoints(open_right, start, goal, tolerance)
+    res = planner.plan(open_right, start, goal, tolerance_m=tolerance)
+    if res.status in ("ok", "no_path"):  # (no_path is the plan's: (0, 0) -> (0, 8) here)
+        assert verdict is None
+    else:
+        assert verdict == (res.status, res.message)
+
+
+def test_check_endpoints_never_replaces_the_planners_map():
+    """A goal checked against the previous map (the node's map swapped meanwhile) must not
+    re-prepare that map and evict the current one (was: an inflation per goal)."""
+    planner = Planner(PlannerConfig(robot_radius_m=0.0, smoother="none"))
+    old, new = grid_of(["....", "....", "...."]), grid_of(["....", ".#..", "...."])
+    planner.prepare(old)
+    current = planner.prepare(new)
+    assert planner.check_endpoints(old, centre(0, 0), centre(9, 9)) == \
+        ("goal_outside_map", "goal (9.500, 9.500) is outside the map")
+    assert planner.check_endpoints(old, centre(0, 0), centre(1, 1)) is None  # not inflated
+    assert planner.check_endpoints(new, centre(0, 0), centre(1, 1)) == \
+        ("goal_occupied", "goal cell (1, 1) is inside an obstacle or its inflation zone")
+    assert planner.prepare(new) is current  # still the cached preparation
+    fresh = Planner(PlannerConfig(robot_radius_m=0.0, smoother="none"))
+    assert fresh.check_endpoints(new, centre(0, 0), centre(1, 1))[0] == "goal_occupied"

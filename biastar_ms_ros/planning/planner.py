@@ -281,21 +281,30 @@ class Planner:
     def check_endpoints(self, grid: GridMap, start: Sequence[float], goal: Sequence[float],
                         tolerance_m: float = 0.0) -> tuple[str, str] | None:
         """What :meth:`plan` would say about ``start`` and ``goal`` (``(x, y[, yaw])``, metres,
-        map frame) before any search, in its order: ``start_outside_map``,
+        map frame) before any search, as ``(status, message)`` with :meth:`plan`'s words
+        (the same check, :func:`_endpoint_check`), or None when those checks pass:
+        ``invalid_input`` (a pose or the tolerance not finite), ``start_outside_map``,
         ``goal_outside_map``, then, when ``tolerance_m`` is 0 (with a tolerance an occupied
-        end may move), ``start_occupied`` and ``goal_occupied``; as ``(status, message)``
-        with :meth:`plan`'s messages. None when those checks pass. Prepares the map."""
-        cells = []
-        for name, pose in (("start", start), ("goal", goal)):
-            cell = grid.world_to_cell(float(pose[0]), float(pose[1]))
-            if cell is None:
-                return f"{name}_outside_map", _outside_message(name, pose)
-            cells.append(cell)
-        if tolerance_m <= 0:
-            blocked = self.prepare(grid).blocked
-            for name, cell in zip(("start", "goal"), cells):
-                if blocked[cell]:
-                    return f"{name}_occupied", _occupied_message(name, cell)
+        end may move: the plan searches for the nearest free cell), ``start_occupied`` and
+        ``goal_occupied``.  ``no_path`` is left to the plan.  Cheap enough for a callback:
+        it uses this planner's preparation of ``grid`` and never replaces it (a ``grid``
+        other than the planner's current map gets the outside-the-map checks only); only a
+        planner that holds no map yet prepares ``grid`` here."""
+        entry = self._cached(grid)
+        if entry is None and self._entry is None and isinstance(grid, GridMap):
+            entry = self._prepared(grid)
+        exact = isinstance(tolerance_m, (int, float)) and tolerance_m <= 0  # no end may move
+        inflated = entry.inflated if entry is not None and exact else None
+        status, message, _s, _g = _endpoint_check(grid, inflated, start, goal, tolerance_m)
+        return None if status in ("ok", "no_path") else (status, message)
+
+    def _cached(self, grid: GridMap) -> "_Prepared | None":
+        """This planner's current preparation if it is of ``grid`` (never builds one)."""
+        key = (id(grid),) + _prepare_key(self.config)
+        with self._lock:
+            entry = self._entry
+            if entry is not None and entry.key == key and entry.inflated.grid is grid:
+                return entry
         return None
 
     def _acquire(self, grid: GridMap, cfg: "PlannerConfig") -> "_Prepared":
@@ -365,32 +374,12 @@ class Planner:
     def _plan(self, grid, entry: "_Prepared | None", start, goal, cancel, tolerance_m,
               cfg: PlannerConfig, t0: float) -> PlanResult:
         res = PlanResult(status="ok", algorithm=cfg.algorithm)
-        if not isinstance(grid, GridMap):
-            return replace(res, status="invalid_input", message="no map")
-        for name, pose in (("start", start), ("goal", goal)):
-            if not _finite_pose(pose):
-                return replace(res, status="invalid_input",
-                               message=f"{name} pose is not finite: {pose!r}")
-        try:
-            tol = float(cfg.tolerance_m if tolerance_m is None else tolerance_m)
-        except (TypeError, ValueError):
-            tol = math.nan
-        if not math.isfinite(tol) or tol < 0:
-            return replace(res, status="invalid_input",
-                           message=f"tolerance must be finite and >= 0, got {tol}")
-        inflated, sgrid = entry.inflated, entry.sgrid
-
-        cells = {}
-        for name, pose in (("start", start), ("goal", goal)):
-            cell = grid.world_to_cell(float(pose[0]), float(pose[1]))
-            if cell is None:
-                return replace(res, status=f"{name}_outside_map",
-                               message=_outside_message(name, pose))
-            cells[name] = cell
-        s, g = cells["start"], cells["goal"]
-        s, g, status, msg = _resolve_endpoints(inflated, s, g, tol)
+        status, msg, s, g = _endpoint_check(
+            grid, None if entry is None else entry.inflated, start, goal,
+            cfg.tolerance_m if tolerance_m is None else tolerance_m)
         if status != "ok":
             return replace(res, status=status, message=msg)
+        inflated, sgrid = entry.inflated, entry.sgrid
         res.start_cell, res.goal_cell = s, g
 
         deadline = t0 + cfg.time_limit_s  # the whole plan's budget (every stage)
@@ -636,6 +625,41 @@ def _outside_message(name: str, pose: Sequence[float]) -> str:
 
 def _occupied_message(name: str, cell: tuple[int, int]) -> str:
     return f"{name} cell {cell} is inside an obstacle or its inflation zone"
+
+
+def _endpoint_check(grid: Any, inflated: InflatedGrid | None, start: Any, goal: Any,
+                    tolerance_m: Any) -> tuple[str, str, tuple[int, int] | None,
+                                               tuple[int, int] | None]:
+    """The one endpoint check of :meth:`Planner.plan` and :meth:`Planner.check_endpoints`,
+    in this order: a map (``invalid_input: no map``), finite poses (``(x, y[, yaw])``,
+    metres, map frame) and tolerance (metres, finite, >= 0; else ``invalid_input``), both
+    ends inside the map (``start_outside_map``, ``goal_outside_map``), then, given the
+    ``inflated`` grid of ``grid`` (None: stop here), :func:`_resolve_endpoints` (an
+    occupied end moved within the tolerance, ``*_occupied``, ``no_path``).  Returns
+    (status, message, start cell, goal cell) with status ``ok`` when every check ran and
+    passed; the cells ``(row, col)`` are the moved ones, None before they are known."""
+    if not isinstance(grid, GridMap):
+        return "invalid_input", "no map", None, None
+    for name, pose in (("start", start), ("goal", goal)):
+        if not _finite_pose(pose):
+            return "invalid_input", f"{name} pose is not finite: {pose!r}", None, None
+    try:
+        tol = float(tolerance_m)
+    except (TypeError, ValueError):
+        tol = math.nan
+    if not math.isfinite(tol) or tol < 0:
+        return "invalid_input", f"tolerance must be finite and >= 0, got {tol}", None, None
+    cells = []
+    for name, pose in (("start", start), ("goal", goal)):
+        cell = grid.world_to_cell(float(pose[0]), float(pose[1]))
+        if cell is None:
+            return f"{name}_outside_map", _outside_message(name, pose), None, None
+        cells.append(cell)
+    s, g = cells
+    if inflated is None:
+        return "ok", "", s, g
+    s, g, status, msg = _resolve_endpoints(inflated, s, g, tol)
+    return status, msg, s, g
 
 
 def _resolve_endpoints(inflated: InflatedGrid, s: tuple[int, int], g: tuple[int, int],
