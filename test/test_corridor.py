@@ -3,6 +3,8 @@ registry entry in safe.py) and the planner's stage 3 with it (issue 13)."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -120,6 +122,17 @@ def test_every_piece_stays_in_its_box():
     for i in range(poly.num_segments):
         xy = poly.evaluate_segment(np.full(tau.shape, i), tau)
         assert _in_box_rc(grid.world_to_grid(xy), c.boxes[c.piece_box[i]]).all(), i
+    # the retimed pieces: C3 at every junction, control points (hull) in the piece's box
+    assert re.search(r"retimed \d+ piece\(s\)", res.message) and c.piece_box.shape[0] == poly.num_segments
+    knots = poly.knot_times[1:-1]
+    for order in range(4):
+        left = poly.evaluate(knots - 1e-9, derivative=order)
+        right = poly.evaluate(knots + 1e-9, derivative=order)
+        assert np.abs(left - right).max() <= 1e-4 * max(1.0, float(np.abs(left).max())), order
+    ctrl = np.matmul(np.asarray(_bernstein_matrix(7)), poly.coefficients)
+    for i in range(poly.num_segments):
+        assert _in_box_rc(grid.world_to_grid(ctrl[i]), c.boxes[c.piece_box[i]]).all(), i
+    assert poly.max_speed() <= 0.5 * (1 + 1e-9) and poly.max_acceleration() <= 0.5 * (1 + 1e-9)
 
 
 class NoQp(QpBackend):
@@ -157,7 +170,7 @@ def test_retimed_straight_line_is_near_the_trapezoid_bound():
     bound = length / 0.5 + 0.5 / 0.5
     fast = corr.corridor_trajectory(pts, inflated, LIM)
     slow = corr.corridor_trajectory(pts, inflated, LIM, corr.CorridorOptions(retime=False))
-    assert "retimed" in fast.message and "piece(s), time scale" in fast.message, fast.message
+    assert re.search(r"retimed \d+ piece\(s\)", fast.message), fast.message
     poly = fast.polynomial
     assert bound <= poly.duration_s <= 1.05 * bound
     assert poly.duration_s < slow.polynomial.duration_s
@@ -167,26 +180,6 @@ def test_retimed_straight_line_is_near_the_trapezoid_bound():
     for order in (1, 2, 3):  # at rest at both ends: v, a and jerk zero
         d = poly.evaluate(np.array([0.0, poly.duration_s]), derivative=order)
         assert np.allclose(d, 0.0, atol=1e-6), order
-
-
-def test_retimed_corridor_is_c3_and_inside_its_boxes():
-    grid = room()
-    inflated = inflate(grid, 0.1)
-    pts = np.array([grid.cell_to_world(50, 10), grid.cell_to_world(50, 50),
-                    grid.cell_to_world(5, 50), grid.cell_to_world(5, 70)])
-    res = corr.corridor_trajectory(pts, inflated, LIM)
-    poly, c = res.polynomial, res.corridor
-    assert c.piece_box.shape[0] == poly.num_segments
-    knots = poly.knot_times[1:-1]
-    for order in range(4):  # continuity of p, v, a, j at every junction
-        left = poly.evaluate(knots - 1e-9, derivative=order)
-        right = poly.evaluate(knots + 1e-9, derivative=order)
-        scale = max(1.0, float(np.abs(left).max()))
-        assert np.abs(left - right).max() <= 1e-4 * scale, order
-    ctrl = np.matmul(np.asarray(_bernstein_matrix(7)), poly.coefficients)
-    for i in range(poly.num_segments):  # the control points (hull) inside the piece's box
-        assert _in_box_rc(grid.world_to_grid(ctrl[i]), c.boxes[c.piece_box[i]]).all(), i
-    assert poly.max_speed() <= 0.5 * (1 + 1e-9) and poly.max_acceleration() <= 0.5 * (1 + 1e-9)
 
 
 def test_thin_l_corridor_is_not_slower_than_stop_and_turn():

@@ -4,27 +4,31 @@ The safe corridor formulation (Gao, Wu, Lin, Shen 2018; Liu et al. 2017; MINCO /
 Wang et al. 2022), on the inflated grid:
 
 1. Corridor (:mod:`.corridor_boxes`): axis-aligned boxes of free cells along the critical
-   polyline, consecutive boxes sharing at least one cell.  Boxes are split along long
-   stretches into pieces of at most ``piece_length_m`` (several pieces may share a box).
-2. QP: one degree-7 Bezier piece per box, control points P_{i,0..7} (both axes); the
-   paper's objective, the integral of squared snap (eq. 14), here in the Bernstein basis:
-   snap of piece i is 840 / T_i^4 sum_m Delta^4 P_{i,m} b_{m,3}(tau), so
-   J = sum_i 840^2 T_i^-7 (D4 P_i)^T G3 (D4 P_i) with G3 the Gram matrix of the cubic
-   Bernstein basis.  Constraints: C0..C3 continuity at the junctions, which are free
-   inside the intersection of their two boxes (a junction is a control point of both
-   pieces); zero v, a, j at both ends (P_0 = P_1 = P_2 = P_3 = start, likewise the goal);
-   every control point inside its box shrunk by ``margin_cells`` (the convex hull property
-   keeps the whole curve in the box, so the curve is collision free by construction).
-3. Limits by construction: the velocity control points 7 (P_{k+1} - P_k) / T and the
-   acceleration control points 42 Delta^2 P_k / T^2 lie inside regular polygons inscribed
-   in the limit circles (linear inequalities; the hodograph's convex hull then bounds
-   |v| and |a|).  The exact maxima are then computed (real roots) and the times scaled
-   by one factor so one limit is active.
-4. Times: a trapezoidal profile over the piece polyline with cornering speeds
-   (:func:`~.time_allocation.allocate_segment_times`), then ``refine_iterations`` ratio
-   steps: each piece's time is multiplied by its use of the limits (hull maxima over the
-   limits, <= 1), re-solved warm-started, kept while the total time drops.  An infeasible
-   QP gets 1.5 x the times, up to ``max_infeasible_retries`` times.
+   polyline, consecutive boxes sharing at least one cell (:mod:`.corridor_pieces`: merged,
+   then split along long stretches into pieces of at most ``piece_length_m``; several
+   pieces may share a box).
+2. Shape, the QP (:mod:`.corridor_qp`): one degree-7 Bezier piece per piece, the paper's
+   objective (the integral of squared snap, eq. 14, in the Bernstein basis) plus
+   ``acceleration_weight`` times the integral of squared acceleration (at the planned
+   cruise speed |a| = v^2 kappa: rounder curves); C0..C3 continuity at the junctions,
+   which are free inside the intersection of their two boxes; zero v, a, j at both ends;
+   every control point inside its box shrunk by ``margin_cells`` (the convex hull
+   property keeps the whole curve in the box: collision free by construction).  Times:
+   one rest-to-rest trapezoid over the piece polyline, then ``refine_iterations`` ratio
+   steps (each piece's time times its use of the limits, kept while the total drops);
+   they only steer the shape.  More than ``window_pieces`` pieces: solved in overlapping
+   windows (:mod:`.corridor_windows`), cost linear in the path length.
+3. Time (:mod:`.corridor_retime`): the curve traversed as fast as the limits allow
+   (TOPP-style passes, the time law smoothed so it stays C3 and at rest at the ends) and
+   refitted as degree-7 pieces whose control points stay in the boxes; then one exact
+   limit scale (real-root maxima; ~1.00-1.05 after the retiming).  Kept when it is
+   faster than the QP's own timing (which is scaled the same way).
+4. Limits by construction (optional, off by default): the velocity control points
+   7 (P_{k+1} - P_k) / T and the acceleration control points 42 Delta^2 P_k / T^2 inside
+   regular polygons inscribed in the limit circles (``velocity_edges`` /
+   ``acceleration_edges``).  Off because the retiming already holds the limits up to the
+   final exact scale, and the rows cost 25-35 x the solve time for no shorter duration
+   (numbers in docs/performance.md).
 
 Units: the QP works in cells of the grid frame (x along columns, y along rows, relative
 to the start) and normalised times; the returned polynomial is in metres in the map frame
