@@ -41,8 +41,8 @@ The process's wall time (with imports and map building) is printed too.
   there), limit 1 s, up to 3 plans in one process: the set-up runs in the first plans, within
   their limit, and a plan that runs out leaves the finished landmarks to the next.
 * ``qp_at_the_cap``: a 3 x 4990 corridor with ``critical_method: none`` (4990 control points,
-  just under the 5000 cap of one minimum snap QP), limit 0.25 s: the OSQP solve is told the
-  time left and stops at the deadline.
+  just under the 5000 cap of one minimum snap QP), limit 0.2 s: the OSQP solve is told the
+  time left and stops at the deadline (``qp_at_the_cap_2s``: the same with 2 s, ``ok``).
 
 ``plan s`` is the plan's own time (``times_ms['total']``: from the start of its time limit);
 a fresh process's first plan warms up the compiled kernels before that (``warm s``, not
@@ -170,7 +170,8 @@ CASES: dict[str, tuple[float, Callable[[], dict]]] = {
     "map_8000x8000": (5.0, map_8000),
     "landmarks_64": (5.0, landmarks_64),
     "landmarks_33_next": (1.0, landmarks_next),
-    "qp_at_the_cap": (0.25, qp_at_the_cap),
+    "qp_at_the_cap": (0.2, qp_at_the_cap),
+    "qp_at_the_cap_2s": (2.0, qp_at_the_cap),
 }
 
 
