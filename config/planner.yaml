@@ -10,6 +10,7 @@ planner:
     initialpose_topic: initialpose    # geometry_msgs/PoseWithCovarianceStamped (RViz "2D Pose Estimate")
     odom_topic: ""                    # nav_msgs/Odometry start (only if in map_frame); "" = off
     map_frame: map                    # maps / poses in other frames are rejected (no TF); "" = the map's
+    max_map_cells: 100000000          # maps with more cells (width x height) are rejected; = map_publisher's max_cells
 
     # --- map and robot ---
     robot_radius: 0.2                 # protection radius around obstacles, m (>= 0; occupancy mode only)

@@ -489,6 +489,30 @@ def test_parameter_validation_and_rebuild(setup):
     assert h.goal_result(*goal).message == "ok"
 
 
+def test_max_map_cells_rejects_a_larger_map_and_keeps_the_previous(setup):
+    """max_map_cells (default map_io.MAX_MAP_CELLS) rejects a map declaring more cells
+    before it is copied or inflated (map invalid_input, the previous map kept)."""
+    from biastar_ms_ros.planning.map_io import MAX_MAP_CELLS
+
+    grid = room_map()
+    node, h = setup(max_map_cells=grid.width * grid.height)
+    default = PlannerNode(context=node.context, node_name="planner_default")
+    try:
+        assert default.get_parameter("max_map_cells").value == MAX_MAP_CELLS
+    finally:
+        default.destroy_node()
+    h.send_map(grid)
+    assert h.diags("map")[-1].message == "ok"
+    wide = GridMap(width=grid.width + 1, height=grid.height, resolution=RES,
+                   origin_x=grid.origin_x, origin_y=grid.origin_y)
+    h.send_map(wide)
+    d = h.diags("map")[-1]
+    assert d.message == "invalid_input" and kv(d)["kept_previous"] == "true"
+    assert "= 1230 cells, more than max_map_cells = 1200" in kv(d)["message"]
+    assert node.grid.width == grid.width
+    assert not node.set_parameters([Parameter("max_map_cells", value=10 ** 9)])[0].successful
+
+
 def test_declared_parameters_match_config_file():
     import yaml
 

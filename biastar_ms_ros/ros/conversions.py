@@ -168,11 +168,11 @@ def float32_to_decimal(value: float) -> float:
     return float(np.format_float_positional(np.float32(value), unique=True, trim="0"))
 
 
-def validate_occupancy_grid(msg: OccupancyGrid) -> str | None:
+def validate_occupancy_grid(msg: OccupancyGrid, max_cells: int | None = None) -> str | None:
     """Why ``msg`` cannot be used as a map, or None when it is fine.
 
-    Checks: non-empty frame, width and height > 0, ``width * height ==
-    len(data)``, resolution finite and > 0, finite origin and a usable origin
+    Checks: non-empty frame, width and height > 0, at most ``max_cells`` cells (when
+    given: the planner's ``max_map_cells``), ``width * height == len(data)``, resolution finite and > 0, finite origin and a usable origin
     quaternion that is a pure yaw (tilt at most :data:`MAX_MAP_TILT_RAD`), every value in
     -1..100. Vectorised over ``data`` (C speed). Field ranges the planner cannot handle
     (``grid.MIN_RESOLUTION_M`` ...) are :class:`~.grid.GridMap`'s, raised as
@@ -184,6 +184,9 @@ def validate_occupancy_grid(msg: OccupancyGrid) -> str | None:
     w, h = int(info.width), int(info.height)
     if w <= 0 or h <= 0:
         return f"map size {w} x {h} is not positive"
+    if max_cells is not None and w * h > max_cells:
+        return (f"map declares {w} x {h} = {w * h} cells, more than max_map_cells = {max_cells} "
+                "(raise the parameter if this map is real)")
     if w * h != len(msg.data):
         return f"map has {len(msg.data)} cells but width*height = {w}*{h} = {w * h}"
     res = float(info.resolution)
@@ -209,7 +212,7 @@ def validate_occupancy_grid(msg: OccupancyGrid) -> str | None:
     return None
 
 
-def occupancy_grid_to_grid_map(msg: OccupancyGrid) -> GridMap:
+def occupancy_grid_to_grid_map(msg: OccupancyGrid, max_cells: int | None = None) -> GridMap:
     """Convert a validated ``nav_msgs/OccupancyGrid`` to a :class:`GridMap`.
 
     The data is copied once with ``np.frombuffer`` (no per-cell Python loop);
@@ -217,9 +220,10 @@ def occupancy_grid_to_grid_map(msg: OccupancyGrid) -> GridMap:
     the float32 resolution is read with :func:`float32_to_decimal`.
 
     Raises:
-        MapError: when :func:`validate_occupancy_grid` finds a problem.
+        MapError: when :func:`validate_occupancy_grid` finds a problem (``max_cells``: see
+            there).
     """
-    problem = validate_occupancy_grid(msg)
+    problem = validate_occupancy_grid(msg, max_cells)
     if problem is not None:
         raise MapError(problem)
     info = msg.info

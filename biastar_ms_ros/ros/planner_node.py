@@ -268,7 +268,8 @@ class PlannerWiring:
     def _on_map(self, msg: OccupancyGrid) -> None:
         t0 = time.perf_counter()
         try:
-            grid = conv.occupancy_grid_to_grid_map(msg)
+            grid = conv.occupancy_grid_to_grid_map(
+                msg, int(self.node.get_parameter("max_map_cells").value))
             want = self._str("map_frame")
             if want and grid.frame_id != want:
                 raise conv.MapError(f"map frame '{grid.frame_id}' is not map_frame '{want}'")
