@@ -303,6 +303,9 @@ def test_a_qp_with_no_time_left_is_not_started_and_never_falls_back_to_kkt():
     with pytest.raises(QpTimeLimit):  # 1 microsecond: OSQP itself stops
         smooth_safe(pts, Limits(), always_free, 0.025,
                     SmoothingOptions(backend=NoKkt(), time_left_s=lambda: 1e-6))
+    with pytest.raises(QpTimeLimit):  # the exact KKT solve is not started either
+        smooth_safe(pts, Limits(), always_free, 0.025,
+                    SmoothingOptions(solver="kkt", time_left_s=lambda: 0.0))
     # unbounded, the same input is smoothed (so the raises above are the time limit's)
     res = smooth_safe(pts, Limits(), always_free, 0.025, SmoothingOptions(backend=NoKkt()))
     assert res.status == "ok" and res.fallback is None

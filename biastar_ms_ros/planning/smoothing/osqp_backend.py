@@ -202,7 +202,10 @@ class QpBackend:
         return max(left, MIN_OSQP_TIME_LIMIT_S)
 
     def solve_kkt(self, problem: MinimumSnapSolver, points: np.ndarray, durations: np.ndarray) -> np.ndarray:
-        """Exact solve of the KKT system (sparse LU, both axes at once) -> (S, 8, 2)."""
+        """Exact solve of the KKT system (sparse LU, both axes at once) -> (S, 8, 2).  One
+        factorisation, not interruptible (~0.1 s at the control point cap): bounded, it is
+        not started when no time is left (:class:`QpTimeLimit`)."""
+        self.solve_time_limit_s()
         pts = as_points(points)
         a, b, zscale, origin = problem._scaled(pts, durations)
         kkt = sp.bmat([[problem._p_full, a.T], [a, None]], format="csc")

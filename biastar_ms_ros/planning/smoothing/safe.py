@@ -52,8 +52,8 @@ MERGE_FRACTION = 1e-5
 
 
 #: Most control points a QP smoother (minimum snap, corridor) or the Bezier baseline takes
-#: in one plan: the QP's size, its memory and its single solve (which no poll can cut
-#: short) grow with them.  More -> ``invalid_input`` (a raw path without critical nodes on a
+#: in one plan: the QP's size, its memory and its single solve (stopped by OSQP's time
+#: limit when ``time_left_s`` is given, but its set-up is not) grow with them.  More -> ``invalid_input`` (a raw path without critical nodes on a
 #: long maze; stop-and-turn has no such cap).  About 1.4 s for minimum snap at the cap,
 #: 1 s for the Bezier baseline at its own (measured in docs/robustness.md's rows).
 MAX_CONTROL_POINTS = 5000
