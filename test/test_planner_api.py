@@ -339,19 +339,22 @@ def test_an_interrupted_landmark_set_up_is_resumed_to_the_same_table():
     fresh = SearchGrid(blocked).landmark_distances(8).copy()
     sg = SearchGrid(blocked)
     progress = []
-    for _attempt in range(20):  # ~7 polls per Dijkstra here: 12 polls finish at least one
+    # ~7 polls per Dijkstra here (9 of them with the seed pass; the polled chunks double
+    # from 1024 expansions): 5 polls per call (15360 expansions) stop every Dijkstra of the
+    # ~36000 free cells in the middle; it must resume there, or it never finishes.
+    for _attempt in range(200):
         try:
-            table = sg.landmark_distances(8, cancel=PollCounter(12))
+            table = sg.landmark_distances(8, cancel=PollCounter(5))
             break
         except SetupInterrupted as exc:
             assert exc.status == "cancelled" and "landmark set-up" in str(exc)
             assert f"{exc.done} of 8 landmarks ready" in str(exc)
             assert exc.done == sg.landmarks_ready
-            assert not progress or exc.done > progress[-1]  # resumed, never restarted
+            assert not progress or exc.done >= progress[-1]  # finished landmarks are kept
             progress.append(exc.done)
     else:
         pytest.fail(f"the set-up made no progress: {progress}")
-    assert len(progress) > 3  # interrupted several times, each time resumed
+    assert len(progress) > 9  # more interruptions than Dijkstras: resumed mid-Dijkstra
     assert np.array_equal(table, fresh)  # the same placement and distances as in one go
     assert all(not ws.g.any() for ws in sg._pool)  # buffers reset after each interruption
 

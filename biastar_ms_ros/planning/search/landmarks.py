@@ -10,7 +10,10 @@ The set-up is bounded by the caller's deadline and cancel flag: polled inside ev
 (the compiled loop returns every few thousand expansions, :mod:`.budget`) and between them.
 Interrupted, it keeps every landmark finished so far and the next call resumes from there
 (the farthest-point placement depends only on the landmarks before, so a resumed set-up is
-the same table as an uninterrupted one); the Dijkstra that was cut short starts over.
+the same table as an uninterrupted one); the bucket-queue Dijkstra that was cut short is
+kept too (its workspace and buckets, ``SearchGrid._lm_pending``) and resumes where it
+stopped, so any time limit makes progress; the heap Dijkstra of a cost grid with large
+multipliers starts over.
 """
 from __future__ import annotations
 
@@ -131,35 +134,53 @@ def dial_chunk(bits, offsets, steps, keep_table, mult, has_cost, g, bk, bkm, bn,
     return code
 
 
-def _dial_distances(sg: "SearchGrid", ws, source: int, max_cost: float,
-                    deadline: float | None,
-                    cancel: Callable[[], bool] | None) -> tuple[int, str, str]:
-    """Run :func:`dial_chunk` from ``source`` in workspace ``ws``; returns run_chunked's
-    (code, status, message)."""
-    nb = int(math.ceil(max_cost)) + 2
-    bk = np.empty((nb, 4096), dtype=np.int32)
-    bkm = np.empty((nb, 4096), dtype=np.uint8)
-    bn = np.zeros(nb, dtype=np.int64)
-    ws.g[source] = 5e-324  # the search roots' g (see search_grid._ROOT_G)
-    bk[0, 0], bkm[0, 0], bn[0] = source, 255, 1
-    state = np.zeros(2, dtype=np.int64)
-    box = [bk, bkm]
-    if ws.g.shape != (sg.size,) or ws.g.dtype != np.float64 or sg.bits.shape != (sg.size,):
-        raise ValueError("landmark set-up: arrays do not match the grid")
+class _DialRun:
+    """One bucket-queue Dijkstra from ``source`` in workspace ``ws``, resumable: its whole
+    state (g in ``ws``, the buckets ``box`` = [nodes, keep bytes], their fill ``bn``,
+    ``state`` = [current bucket, expansions]) is kept between chunks, and between set-up
+    calls when one was interrupted (``SearchGrid._lm_pending``)."""
 
-    def chunk(stop_at: int) -> int:
-        return dial_chunk(sg.bits, sg.offsets, sg.steps, sg.keep_table, sg.mult, sg.has_cost,
-                          ws.g, box[0], box[1], bn, state, int(stop_at))
+    __slots__ = ("source", "ws", "nb", "box", "bn", "state")
 
-    def grow() -> None:
-        for i, a in enumerate(box):
-            b = np.empty((nb, 2 * a.shape[1]), dtype=a.dtype)
-            b[:, :a.shape[1]] = a
-            box[i] = b
+    def __init__(self, sg: "SearchGrid", ws, source: int, max_cost: float) -> None:
+        if ws.g.shape != (sg.size,) or ws.g.dtype != np.float64 or sg.bits.shape != (sg.size,):
+            raise ValueError("landmark set-up: arrays do not match the grid")
+        self.source, self.ws = int(source), ws
+        self.nb = nb = int(math.ceil(max_cost)) + 2
+        self.box = [np.empty((nb, 4096), dtype=np.int32), np.empty((nb, 4096), dtype=np.uint8)]
+        self.bn = np.zeros(nb, dtype=np.int64)
+        ws.g[source] = 5e-324  # the search roots' g (see search_grid._ROOT_G)
+        self.box[0][0, 0], self.box[1][0, 0], self.bn[0] = source, 255, 1
+        self.state = np.zeros(2, dtype=np.int64)
 
-    code, status, message = run_chunked(chunk, grow, lambda: int(state[1]), deadline, cancel)
-    ws.n = int(state[1])
-    return code, status, message
+    def run(self, sg: "SearchGrid", deadline: float | None,
+            cancel: Callable[[], bool] | None) -> tuple[int, str, str]:
+        """Run :func:`dial_chunk` on from where it stopped; returns run_chunked's
+        (code, status, message)."""
+        box, bn, state, ws = self.box, self.bn, self.state, self.ws
+
+        def chunk(stop_at: int) -> int:
+            return dial_chunk(sg.bits, sg.offsets, sg.steps, sg.keep_table, sg.mult,
+                              sg.has_cost, ws.g, box[0], box[1], bn, state, int(stop_at))
+
+        def grow() -> None:
+            for i, a in enumerate(box):
+                b = np.empty((self.nb, 2 * a.shape[1]), dtype=a.dtype)
+                b[:, :a.shape[1]] = a
+                box[i] = b
+
+        code, status, message = run_chunked(chunk, grow, lambda: int(state[1]), deadline,
+                                            cancel)
+        ws.n = int(state[1])
+        return code, status, message
+
+
+def _drop(sg: "SearchGrid", ws) -> None:
+    """Reset a set-up workspace (the whole component may be touched: a full reset is the
+    cheap one) and give it back to the pool."""
+    ws.g.fill(0.0)
+    ws.size = ws.nc = ws.n = 0
+    sg._release(ws)
 
 
 @njit(cache=True, nogil=True)
@@ -200,27 +221,35 @@ def _distances(sg: "SearchGrid", source: int, deadline: float | None,
     for a, dtype in ((row, np.float64), (nearest, np.float64), (in_largest, np.bool_)):
         if a.shape != (sg.size,) or a.dtype != dtype or not a.flags.c_contiguous:
             raise ValueError("landmark set-up: arrays do not match the grid")
-    ws = sg._acquire()
-    finished = False
+    # A bucket-queue Dijkstra interrupted by an earlier call resumes; any other is dropped.
+    dial, sg._lm_pending = sg._lm_pending, None
+    if dial is not None and dial.source != source:
+        _drop(sg, dial.ws)
+        dial = None
+    ws = sg._acquire() if dial is None else dial.ws
+    kept = False
     try:
         if max_cost <= _DIAL_MAX_COST:
-            code, status, message = _dial_distances(sg, ws, source, max_cost, deadline, cancel)
-        else:
+            dial = dial or _DialRun(sg, ws, source, max_cost)
+            code, status, message = dial.run(sg, deadline, cancel)
+        else:  # the heap loop restarts when interrupted
             code, status, message = run_astar(sg, ws, source, -1, KIND_EXACT, 0.0, 1.0,
                                               np.zeros((0, 1), dtype=np.float64), deadline,
                                               cancel)
         if code == CONTINUE:
+            if dial is not None:  # kept for the next call (the caller holds _lm_lock)
+                sg._lm_pending, kept = dial, True
             raise SetupInterrupted(status, f"landmark set-up: {message}")
         if code == GROW:  # pragma: no cover - run_chunked grows and resumes
             raise RuntimeError("landmark set-up did not finish")
         nxt = int(absorb(ws.g, int(source), row, nearest, in_largest, bool(first)))
-        finished = True
+        ws.size = ws.nc = ws.n = 0
+        sg._release(ws)  # absorb put every g back to 0
+        kept = True
         return nxt
     finally:
-        if not finished:  # the whole component may be touched: a full reset is the cheap one
-            ws.g.fill(0.0)
-        ws.size = ws.nc = ws.n = 0
-        sg._release(ws)
+        if not kept:
+            _drop(sg, ws)
 
 
 def extend_landmarks(sg: "SearchGrid", table: np.ndarray, done: int,

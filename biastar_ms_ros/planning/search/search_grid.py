@@ -164,7 +164,8 @@ class SearchGrid:
 
     __slots__ = ("height", "width", "padded_width", "size", "blocked", "bits", "offsets",
                  "d_rows", "d_cols", "steps", "keep_table", "cost", "mult", "_pool",
-                 "_landmarks", "_lm_table", "_lm_first", "_lm_lock", "_retired")
+                 "_landmarks", "_lm_table", "_lm_first", "_lm_pending", "_lm_lock",
+                 "_retired")
 
     def __init__(self, blocked: np.ndarray, cost: np.ndarray | None = None,
                  reuse: "SearchGrid | None" = None) -> None:
@@ -225,6 +226,7 @@ class SearchGrid:
         self._landmarks = np.zeros((0, 1), dtype=np.float64)  # finished rows of _lm_table
         self._lm_table: np.ndarray | None = None
         self._lm_first: int | None = None  # the first landmark (found by the seed pass)
+        self._lm_pending = None  # an interrupted set-up Dijkstra (landmarks._DialRun)
         self._lm_lock = threading.Lock()
 
     @classmethod
