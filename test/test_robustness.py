@@ -636,3 +636,33 @@ def test_superseded_plan_path_call_is_logged_and_diagnosed(rig, monkeypatch):
     d = rig.h.wait_diags(1, "plan_path")[0]
     assert d.message == "superseded" and d.level == WARN
     assert kv(d)["superseded_by"] == "2"
+
+
+def test_landmark_set_up_of_a_big_map_is_bounded_by_each_plan_and_resumed(setup):  # noqa: F811
+    """Issue 16: the K Dijkstras of the landmark set-up ran when the map arrived, unbounded.
+    Now the plans run them within ``max_planning_time``: the first ones say ``timeout``
+    naming the landmark set-up, each keeps what it finished, and a later goal is planned."""
+    node, h = setup(landmarks=33, max_planning_time=0.2)
+    rig = Rig(node, h)
+    rng = np.random.default_rng(2)
+    data = np.zeros((700, 700), np.int8)  # ~1 s of set-up: 34 Dijkstras over 0.5 M cells
+    for r, c in rng.integers(30, 650, size=(100, 2)):
+        data[r:r + 12, c:c + 12] = 100
+    grid = GridMap(width=700, height=700, resolution=0.05, data=data)
+    assert rig.map_diag(map_msg(grid)).message == "ok"
+    rig.set_start(0.5, 0.5)
+    statuses, messages = [], []
+    for _ in range(60):  # a goal 1.4 m away: once the set-up is done, the plan takes ms
+        d = h.goal_result(1.5, 1.5, timeout_s=10.0)
+        statuses.append(d.message)
+        messages.append(kv(d)["message"])
+        if d.message == "ok":
+            break
+    assert statuses[0] == "timeout" and statuses[-1] == "ok", statuses
+    assert set(statuses[:-1]) == {"timeout"}, statuses
+    assert messages[0].startswith("landmark set-up: time limit reached with "), messages[0]
+    line = rig.log("failed: timeout: landmark set-up: time limit reached with", Log.ERROR)
+    assert "landmarks ready (kept: the next plan on this map resumes there)" in line.msg
+    ready = [int(m.split(" with ")[1].split(" of ")[0]) for m in messages[:-1]
+             if m.startswith("landmark set-up")]  # (a plan may run out just after it)
+    assert ready == sorted(ready), ready  # each plan resumed where the one before stopped

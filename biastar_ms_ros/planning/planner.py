@@ -579,7 +579,7 @@ def _build(grid: GridMap, c: PlannerConfig, key: tuple | None,
         inflated = inflate(grid, c.robot_radius_m, c.occupied_threshold, c.unknown_is_obstacle)
         sgrid = srch.SearchGrid.from_blocked(inflated.blocked, reuse=old_sgrid)
     # The landmarks (K Dijkstra passes, per map) are set up by the first plan, within its
-    # time limit (Planner._landmarks), not here: a map's arrival never blocks on them.
+    # time limit (_landmark_setup), not here: a map's arrival never blocks on them.
     return _Prepared(key=key, inflated=inflated, sgrid=sgrid, cost=cost, layers=layers)
 
 
