@@ -22,8 +22,11 @@ import scipy.sparse as sp
 from .osqp_backend import QpBackend
 from .polynomial import DEGREE, N_COEF, _bernstein_matrix
 
-#: OSQP settings of the corridor QP (over the backend's defaults).
-CORRIDOR_OSQP = {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iter": 8000, "polishing": True,
+#: OSQP settings of the corridor QP (over the backend's defaults).  ADMM to 1e-5 without
+#: polishing: the control points keep ``margin_cells`` (0.02 cells) from the box edges, the
+#: retiming refits the curve C3, and the result is checked exactly (limits) and densely
+#: (collisions); polishing cost ~40 % of the time on the ROS maps for the same durations.
+CORRIDOR_OSQP = {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iter": 8000, "polishing": False,
                  "polish_refine_iter": 10, "warm_starting": True, "verbose": False}
 
 def _bezier_snap_gram() -> np.ndarray:
