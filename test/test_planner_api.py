@@ -303,6 +303,9 @@ def test_a_qp_with_no_time_left_is_not_started_and_never_falls_back_to_kkt():
     with pytest.raises(QpTimeLimit):  # 1 microsecond: OSQP itself stops
         smooth_safe(pts, Limits(), always_free, 0.025,
                     SmoothingOptions(backend=NoKkt(), time_left_s=lambda: 1e-6))
+    with pytest.raises(QpTimeLimit):  # the exact KKT solve is not started either
+        smooth_safe(pts, Limits(), always_free, 0.025,
+                    SmoothingOptions(solver="kkt", time_left_s=lambda: 0.0))
     # unbounded, the same input is smoothed (so the raises above are the time limit's)
     res = smooth_safe(pts, Limits(), always_free, 0.025, SmoothingOptions(backend=NoKkt()))
     assert res.status == "ok" and res.fallback is None
@@ -336,19 +339,22 @@ def test_an_interrupted_landmark_set_up_is_resumed_to_the_same_table():
     fresh = SearchGrid(blocked).landmark_distances(8).copy()
     sg = SearchGrid(blocked)
     progress = []
-    for _attempt in range(20):  # ~7 polls per Dijkstra here: 12 polls finish at least one
+    # ~7 polls per Dijkstra here (9 of them with the seed pass; the polled chunks double
+    # from 1024 expansions): 5 polls per call (15360 expansions) stop every Dijkstra of the
+    # ~36000 free cells in the middle; it must resume there, or it never finishes.
+    for _attempt in range(200):
         try:
-            table = sg.landmark_distances(8, cancel=PollCounter(12))
+            table = sg.landmark_distances(8, cancel=PollCounter(5))
             break
         except SetupInterrupted as exc:
             assert exc.status == "cancelled" and "landmark set-up" in str(exc)
             assert f"{exc.done} of 8 landmarks ready" in str(exc)
             assert exc.done == sg.landmarks_ready
-            assert not progress or exc.done > progress[-1]  # resumed, never restarted
+            assert not progress or exc.done >= progress[-1]  # finished landmarks are kept
             progress.append(exc.done)
     else:
         pytest.fail(f"the set-up made no progress: {progress}")
-    assert len(progress) > 3  # interrupted several times, each time resumed
+    assert len(progress) > 9  # more interruptions than Dijkstras: resumed mid-Dijkstra
     assert np.array_equal(table, fresh)  # the same placement and distances as in one go
     assert all(not ws.g.any() for ws in sg._pool)  # buffers reset after each interruption
 
@@ -434,3 +440,42 @@ def test_a_fresh_process_warms_up_once_outside_the_first_plans_limit():
     status_a, times_a, status_b, times_b = json.loads(out.stdout.strip().splitlines()[-1])
     assert status_a == status_b == "ok"
     assert times_a["warm_up"] > 0 and "warm_up" not in times_b
+
+
+# ===================================================================== endpoint checks
+@pytest.mark.parametrize("start, goal, tolerance", [
+    (centre(0, 0), centre(0, 8), 0.0),  # ok -> None
+    (centre(0, 0), (-1.0, 0.5), 0.0),  # goal outside
+    ((9.5, 0.5), (-1.0, 0.5), 0.0),  # both outside: the start first
+    (centre(0, 3), centre(0, 8), 0.0),  # start in the wall
+    (centre(0, 0), centre(4, 4), 0.0),  # goal in the wall
+    (centre(0, 0), centre(0, 8), math.nan),  # tolerance not finite
+    ((math.inf, 0.5), centre(0, 8), 0.0),  # pose not finite
+    (centre(0, 0), centre(0, 1), 0.0),  # same component
+])
+def test_check_endpoints_says_what_the_plan_says(start, goal, tolerance):
+    open_right = grid_of(["...##....", "...##....", "...##....", "...##....", "...##...."])
+    planner = Planner(PlannerConfig(robot_radius_m=0.0, smoother="none"))
+    verdict = planner.check_endpoints(open_right, start, goal, tolerance)
+    res = planner.plan(open_right, start, goal, tolerance_m=tolerance)
+    if res.status in ("ok", "no_path"):  # (no_path is the plan's: (0, 0) -> (0, 8) here)
+        assert verdict is None
+    else:
+        assert verdict == (res.status, res.message)
+
+
+def test_check_endpoints_never_replaces_the_planners_map():
+    """A goal checked against the previous map (the node's map swapped meanwhile) must not
+    re-prepare that map and evict the current one (was: an inflation per goal)."""
+    planner = Planner(PlannerConfig(robot_radius_m=0.0, smoother="none"))
+    old, new = grid_of(["....", "....", "...."]), grid_of(["....", ".#..", "...."])
+    planner.prepare(old)
+    current = planner.prepare(new)
+    assert planner.check_endpoints(old, centre(0, 0), centre(9, 9)) == \
+        ("goal_outside_map", "goal (9.500, 9.500) is outside the map")
+    assert planner.check_endpoints(old, centre(0, 0), centre(1, 1)) is None  # not inflated
+    assert planner.check_endpoints(new, centre(0, 0), centre(1, 1)) == \
+        ("goal_occupied", "goal cell (1, 1) is inside an obstacle or its inflation zone")
+    assert planner.prepare(new) is current  # still the cached preparation
+    fresh = Planner(PlannerConfig(robot_radius_m=0.0, smoother="none"))
+    assert fresh.check_endpoints(new, centre(0, 0), centre(1, 1))[0] == "goal_occupied"
