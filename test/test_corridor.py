@@ -15,7 +15,7 @@ from biastar_ms_ros.planning.smoothing.corridor_boxes import CorridorError, corr
 from biastar_ms_ros.planning.smoothing.osqp_backend import QpBackend
 from biastar_ms_ros.planning.smoothing.polynomial import _bernstein_matrix
 from biastar_ms_ros.planning.smoothing.qp import MinSnapError
-from biastar_ms_ros.planning.smoothing.safe import smooth_safe
+from biastar_ms_ros.planning.smoothing.safe import Interrupted, smooth_safe
 from biastar_ms_ros.planning.trajectory import Limits, densify_polyline
 
 RES = 0.05
@@ -234,3 +234,36 @@ def test_long_winding_maze_is_smoothed_in_windows_without_fallback():
     assert np.allclose(poly.evaluate(ends, derivative=1), 0.0, atol=1e-9)
     stop = smooth_safe(pts, LIM, inflated.points_free, RES / 2, method="none")
     assert poly.duration_s <= stop.trajectory.duration_s
+
+
+def test_windows_poll_should_stop_before_every_window():
+    grid, pts_rc = comb_maze()
+    inflated = inflate(grid, 0.0)
+    pts = grid.grid_to_world(pts_rc)
+    calls = []
+
+    def stop_after_three() -> bool:
+        calls.append(1)
+        return len(calls) > 3
+
+    with pytest.raises(corr.CorridorFailure, match="stopped"):
+        corr.corridor_trajectory(pts, inflated, LIM, should_stop=stop_after_three)
+    assert len(calls) == 4  # windows 1-3 ran, the 4th poll stopped before its solve
+    with pytest.raises(Interrupted):
+        smooth_safe(pts, LIM, inflated.points_free, RES / 2, method="corridor",
+                    inflated=inflated, should_stop=lambda: True)
+
+
+def test_short_move_is_not_slowed_by_the_retiming_kernel():
+    """A 5 cm move with v_max / a_max = 6.7 s never gets near v_max: its time-optimal
+    rest-to-rest time is 2 sqrt(L / a) (closed form); the smoothing kernel is capped at a
+    tenth of the move, so the trajectory stays within 20 % of it."""
+    grid = room()
+    inflated = inflate(grid, 0.1)
+    pts = np.array([grid.cell_to_world(50, 10), grid.cell_to_world(50, 11)])
+    lim = Limits(2.0, 0.3)
+    r = corr.corridor_trajectory(pts, inflated, lim)
+    bang = 2.0 * np.sqrt(RES / 0.3)
+    assert re.search(r"retimed \d+ piece\(s\)", r.message), r.message
+    assert bang <= r.polynomial.duration_s <= 1.2 * bang
+    assert r.polynomial.max_acceleration() <= 0.3 * (1 + 1e-9)

@@ -263,7 +263,7 @@ def _cubic_bspline(x: np.ndarray) -> np.ndarray:
 def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, amax: float,
                  ramp_s: float, samples: int = 16, max_level: int = 4,
                  tol: float = 1e-9, fit_tol: float = 0.01,
-                 max_grid: int = 200_000) -> Optional[Retimed]:
+                 max_grid: int = 200_000, ramp_share: float = 0.1) -> Optional[Retimed]:
     """The time-optimal traversal of a Bezier curve as C3 degree-7 pieces (module doc).
 
     Args:
@@ -277,6 +277,9 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
         max_level: a curve piece is cut into at most 2^max_level retimed pieces.
         max_grid: most samples of the time law (a longer trajectory gets a wider
             smoothing kernel than ``ramp_s``).
+        ramp_share: the kernel is at most this fraction of the time-optimal duration (a
+            short move that never reaches v_max would otherwise lose most of its time to a
+            kernel scaled by v_max / a_max).
         fit_tol: a curve piece is also cut finer (up to max_level) while one of its retimed
             pieces exceeds a limit by more than this fraction (sampled peaks).
 
@@ -298,6 +301,7 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
     t = np.concatenate(([0.0], np.cumsum(2.0 * ds / vs)))
     # the time law s(t) smoothed by a cubic B-spline of width ``ramp_s`` (consistent
     # derivatives: the bang-bang accelerations become continuous, the ends at rest)
+    ramp_s = min(float(ramp_s), float(ramp_share) * t[-1])  # short moves: a narrower one
     dt = max(ramp_s / 16.0, t[-1] / max_grid)  # long trajectories: a wider kernel
     n = max(int(math.ceil(t[-1] / dt)), 8)
     tg = np.linspace(0.0, t[-1], n + 1)
