@@ -267,3 +267,19 @@ def test_short_move_is_not_slowed_by_the_retiming_kernel():
     assert re.search(r"retimed \d+ piece\(s\)", r.message), r.message
     assert bang <= r.polynomial.duration_s <= 1.2 * bang
     assert r.polynomial.max_acceleration() <= 0.3 * (1 + 1e-9)
+
+
+def test_topp_speeds_match_closed_forms():
+    """The compiled forward / backward passes against closed forms: on a straight line the
+    speed is min(v_max, sqrt(2 a s), sqrt(2 a (L - s))); on an arc of curvature kappa the
+    cruise speed is min(v_max, sqrt(a_max / kappa)), and it is never exceeded."""
+    from biastar_ms_ros.planning.smoothing.corridor_retime import _topp_speeds
+
+    ds = np.full(999, 0.01)
+    s = np.concatenate(([0.0], np.cumsum(ds)))
+    v = _topp_speeds(ds, np.zeros(1000), 1.0, 0.5)
+    want = np.minimum(1.0, np.sqrt(2.0 * 0.5 * np.minimum(s, s[-1] - s)))
+    assert np.allclose(v, want, atol=1e-12)
+    v = _topp_speeds(ds, np.full(1000, 4.0), 1.0, 1.0)
+    assert v.max() <= 0.5 + 1e-12 and abs(v[500] - 0.5) < 1e-3
+    assert v[0] == 0.0 and v[-1] == 0.0
