@@ -185,8 +185,8 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
         raise CorridorFailure(f"no corridor: {exc}") from exc
     boxes = merge_boxes(boxes)
     if boxes.shape[0] > MAX_BOXES:
-        raise CorridorFailure(f"the corridor has {boxes.shape[0]} boxes, more than {MAX_BOXES} "
-                              "for one QP (a long winding path)")
+        raise CorridorFailure(f"the corridor has {boxes.shape[0]} boxes, more than the "
+                              f"{MAX_BOXES} one plan may take (a very long winding path)")
     joints = box_junctions(boxes, rc[-1])
     total_cells = cell_path_length(np.vstack((rc[:1], joints)))
     piece_m = options.piece_length_m
