@@ -4,7 +4,9 @@ The corridor QP fixes the SHAPE; its piece times only steer it.  Here the same c
 traversed as fast as the limits allow and refitted as a piecewise polynomial in time:
 
 1. Stations: every piece of the curve sampled at ``samples`` equal steps of its
-   parameter; arc length between stations (trapezoid rule), curvature at each.
+   parameter (the two end pieces, where the curve leaves / reaches rest, also at
+   (j / samples)^4 from that end); arc length between stations (5-node Gauss-Legendre),
+   curvature at each.
 2. Speed (:func:`_topp_speeds`, compiled): the classic forward / backward pass of
    time-optimal path parametrisation (TOPP) on the stations: speed <= v_max, centripetal
    kappa v^2 <= a_max, tangential acceleration within the rest of the budget
@@ -137,7 +139,7 @@ def _gl_arc(cp: np.ndarray, tau0: np.ndarray, tau1: np.ndarray) -> np.ndarray:
 
 def _stations(c: np.ndarray, samples: int) -> tuple[np.ndarray, ...]:
     """Stations along a curve of M power-basis pieces c (M, 8, 2): (u (N,) the parameter
-    piece index + tau, s (N,) arc length by the trapezoid rule, ds (N - 1,) the steps
+    piece index + tau, s (N,) arc length (Gauss-Legendre per step), ds (N - 1,) the steps
     (exact even where s rounds them away), kappa (N,) curvature,
     junction (M + 1,) the station index of every piece boundary).  ``samples`` equal
     steps of tau per piece; the end pieces (where the curve leaves / reaches rest and s
