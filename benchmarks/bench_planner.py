@@ -37,7 +37,7 @@ sys.path.insert(0, str(REPO))
 
 from biastar_ms_ros.planning.grid import sample_free_pairs  # noqa: E402
 from biastar_ms_ros.planning.map_io import load_map_server_yaml  # noqa: E402
-from biastar_ms_ros.planning.planner import Planner, PlannerConfig  # noqa: E402
+from biastar_ms_ros.planning.planner import QP_SOLVERS, Planner, PlannerConfig  # noqa: E402
 from biastar_ms_ros.planning.warmup import warm_up  # noqa: E402
 from biastar_ms_ros.bench.speed import office_map  # noqa: E402
 
@@ -170,7 +170,8 @@ def main() -> int:
     ap.add_argument("--maps", default="tb3_sandbox,depot")
     ap.add_argument("--algorithms", default="optimized,astar,balanced")
     ap.add_argument("--smoothers", default="minimum_snap")
-    ap.add_argument("--qp-solver", default="osqp", choices=("osqp", "kkt"))
+    ap.add_argument("--qp-solver", default=PlannerConfig.qp_solver, choices=QP_SOLVERS,
+                    help="minimum snap's QP solver (stage table)")
     ap.add_argument("--targets", action="store_true", help="issue 12 targets 2, 3 and 5")
     ap.add_argument("--quick", action="store_true", help="with --targets: the ROS maps only")
     ap.add_argument("--rss-child", type=int, help=argparse.SUPPRESS)

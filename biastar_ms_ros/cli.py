@@ -31,7 +31,7 @@ import numpy as np
 from .planning import map_io
 from .planning.grid import GridMap
 from .planning.planner import (ALGORITHMS, CRITICAL_METHODS, DISTANCES, HEURISTIC_TARGETS,
-                               HEURISTICS,
+                               HEURISTICS, QP_SOLVERS,
                                SMOOTHERS, SMOOTHING_RANGES, STOP_RULES, PlanResult, Planner,
                                PlannerConfig, result_to_dict)
 from .planning.search import MAX_WEIGHT
@@ -70,6 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tolerance", type=float, default=0.0,
                    help="move an occupied start/goal up to this far (metres)")
     p.add_argument("--smoother", default="minimum_snap", choices=SMOOTHERS)
+    p.add_argument("--qp-solver", default=PlannerConfig.qp_solver, choices=QP_SOLVERS,
+                   help="minimum snap's QP solver: banded (exact optimum, default), osqp "
+                        "(the paper's solver, same optimum within its tolerance) or kkt")
     p.add_argument("--extra-control-points", action="store_true",
                    help="add quarter points and midpoints of each critical segment")
     p.add_argument("--max-velocity", type=float, default=0.5, help="m/s")
@@ -214,6 +217,7 @@ def _config(args: argparse.Namespace, movingai: bool) -> PlannerConfig:
                         critical_method=args.critical_method,
                         robot_radius_m=radius, tolerance_m=args.tolerance,
                         smoother=args.smoother, extra_control_points=args.extra_control_points,
+                        qp_solver=args.qp_solver,
                         max_velocity=args.max_velocity, max_acceleration=args.max_acceleration,
                         sample_period_s=args.sample_period, time_limit_s=args.time_limit,
                         unknown_is_obstacle=not args.unknown_is_free)

@@ -34,7 +34,7 @@ planner:
     critical_method: paper            # paper | paper_literal | farthest | fixed_point | theta | none
     smoother: minimum_snap            # minimum_snap (paper) | corridor | bezier | none
     extra_control_points: false       # the paper's quarter and mid points as control points
-    qp_solver: osqp                   # osqp | kkt
+    qp_solver: banded                 # banded (exact optimum, O(S)) | osqp (paper's solver, same optimum within its tolerance) | kkt (exact sparse LU)
     max_velocity: 0.5                 # m/s (0.001..100)
     max_acceleration: 1.0             # m/s^2 (0.001..1000)
     sample_period: 0.1                # s, trajectory sample period (0.001..10)

@@ -208,7 +208,7 @@ def on_polyline(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
 
 def test_osqp_not_converging_falls_back_to_exact_kkt(osqp_not_converging):
     grid, start, goal = room_plan()
-    r = Planner(PlannerConfig(robot_radius_m=0.1)).plan(grid, start, goal)
+    r = Planner(PlannerConfig(robot_radius_m=0.1, qp_solver="osqp")).plan(grid, start, goal)
     assert r.ok and r.smoother_info["fallback"] == "kkt" and r.smoother_info["solver"] == "kkt"
     assert "OSQP failed" in r.smoother_info["message"]
     assert "maximum iterations" in r.smoother_info["message"].lower()
@@ -220,7 +220,8 @@ def test_osqp_not_converging_falls_back_to_exact_kkt(osqp_not_converging):
 
 def test_osqp_and_kkt_failing_fall_back_to_timed_critical_path(osqp_not_converging, kkt_failing):
     grid, start, goal = room_plan()
-    cfg = PlannerConfig(robot_radius_m=0.1, max_velocity=0.4, max_acceleration=0.8)
+    cfg = PlannerConfig(robot_radius_m=0.1, max_velocity=0.4, max_acceleration=0.8,
+                        qp_solver="osqp")
     r = Planner(cfg).plan(grid, start, goal)
     assert r.ok and r.smoother_info["fallback"] == "stop_and_turn"
     assert r.smoother_info["solver"] == "none"
@@ -243,7 +244,7 @@ def test_node_reports_smoother_fallback(request, rclpy_context, executor, spin, 
                                         fallback, solver):
     for name in faults:
         request.getfixturevalue(name)
-    planner, h = start_nodes(rclpy_context, executor, spin, robot_radius=0.1)
+    planner, h = start_nodes(rclpy_context, executor, spin, robot_radius=0.1, qp_solver="osqp")
     logs: list[Log] = []
     h.node.create_subscription(Log, "/rosout", logs.append, QoSProfile(
         depth=1000, reliability=ReliabilityPolicy.RELIABLE,

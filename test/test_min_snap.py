@@ -109,7 +109,7 @@ def test_osqp_and_kkt_agree(points):
     assert np.max(np.abs(po.evaluate(tt) - pk.evaluate(tt))) <= 1e-6 * span
 
 
-@pytest.mark.parametrize("solver", ["osqp", "kkt"])
+@pytest.mark.parametrize("solver", ["banded", "osqp", "kkt"])
 def test_continuity_ends_and_control_points(solver):
     raw = _random_walk(21, seed=1)
     poly = minimum_snap(raw, LIM, solver=solver)
@@ -278,7 +278,7 @@ def test_snap_cost_exact_and_lower_than_stopping_at_every_point():
 
 def test_two_points_is_the_closed_form_septic():
     pts = np.array([[1.0, 2.0], [4.0, 6.0]])
-    for solver in ("osqp", "kkt"):
+    for solver in ("banded", "osqp", "kkt"):
         poly = minimum_snap(pts, LIM, solver=solver, **NO_SPLIT)
         expected = np.outer([0, 0, 0, 0, 35, -84, 70, -20], pts[1] - pts[0])
         expected[0] += pts[0]
@@ -301,14 +301,14 @@ DEGENERATE = {
 
 @pytest.mark.parametrize("split", [False, True], ids=["no_split", "split"])
 @pytest.mark.parametrize("name", sorted(DEGENERATE))
-@pytest.mark.parametrize("solver", ["osqp", "kkt"])
+@pytest.mark.parametrize("solver", ["banded", "osqp", "kkt"])
 def test_degenerate_inputs_are_finite(name, solver, split):
     pts = DEGENERATE[name]
     poly = minimum_snap(pts, LIM, solver=solver, **({} if split else NO_SPLIT))
     traj = poly.sample(0.05)
     for k in ("t", "x", "y", "vx", "vy", "ax", "ay", "jx", "jy", "heading"):
         assert np.all(np.isfinite(getattr(traj, k))), k
-    assert poly.solver_used in ("osqp", "kkt")
+    assert poly.solver_used == solver
     cleaned = traj_.remove_duplicate_points(pts, min_snap_.MIN_SEGMENT_LENGTH_M)
     assert np.allclose(poly.control_points, _knots(pts) if split else cleaned, atol=1e-8)
     assert np.array_equal(traj.positions()[-1], cleaned[-1])
@@ -379,14 +379,65 @@ def test_forced_osqp_failure_falls_back_to_kkt():
     poly = minimum_snap(pts, LIM, solver="osqp", osqp_settings={"max_iter": 1, "polishing": False})
     assert poly.solver_used == "kkt" and "osqp_error" in poly.info and "OSQP failed" in poly.message
     _assert_constraints(poly, _knots(pts))
-    res = smooth_safe(pts, LIM, lambda xy: np.ones(len(xy), bool), 0.05,
+    res = smooth_safe(pts, LIM, lambda xy: np.ones(len(xy), bool), 0.05, solver="osqp",
                       osqp_settings={"max_iter": 1, "polishing": False})
     assert res.solver_used == "kkt" and res.fallback == "kkt" and res.collision_free
     assert res.polynomial is not None and "OSQP failed" in res.message
 
 
+class BandedFailing(QpBackend):
+    """A backend whose banded solve fails (injected)."""
+
+    def solve_banded(self, points, durations):
+        raise MinSnapError("forced banded failure")
+
+
+def test_the_default_solver_is_the_exact_banded_solve():
+    from biastar_ms_ros.planning.planner import PlannerConfig
+    from biastar_ms_ros.planning.smoothing.safe import SmoothingOptions
+
+    assert PlannerConfig().qp_solver == "banded" and SmoothingOptions().solver == "banded"
+    assert min_snap_.QP_SOLVERS[0] == "banded"
+    poly = minimum_snap(ZIGZAG, LIM)
+    assert poly.solver_used == "banded" and "solver=banded" in poly.message
+    # it is the QP's optimum: the exact KKT solve for the same points and times
+    ref, used, _ = solve_coefficients(poly.control_points, poly.durations, "kkt")
+    assert used == "kkt"
+    assert np.max(np.abs(poly.coefficients - ref)) <= 1e-8 * np.max(np.abs(ref))
+    res = smooth_safe(ZIGZAG, LIM, lambda xy: np.ones(len(xy), bool), 0.05)
+    assert res.solver_used == "banded" and res.fallback is None
+
+
+def test_forced_banded_failure_falls_back_to_kkt():
+    poly = minimum_snap(ZIGZAG, LIM, backend=BandedFailing())
+    assert poly.solver_used == "kkt" and "forced banded failure" in poly.info["banded_error"]
+    assert "banded solve failed" in poly.message
+    _assert_constraints(poly, _knots(ZIGZAG))
+    res = smooth_safe(ZIGZAG, LIM, lambda xy: np.ones(len(xy), bool), 0.05,
+                      backend=BandedFailing())
+    assert res.solver_used == "kkt" and res.fallback == "kkt" and res.polynomial is not None
+
+
+def test_unknown_solver_is_refused():
+    with pytest.raises(ValueError, match="unknown solver"):
+        solve_coefficients(ZIGZAG, np.ones(3), "cholesky")
+
+
+def test_banded_solve_is_not_started_without_time_left():
+    t = np.ones(len(ZIGZAG) - 1)
+    backend = QpBackend(time_left_s=lambda: 0.0)
+    with pytest.raises(backend_.QpTimeLimit):
+        solve_coefficients(ZIGZAG, t, "banded", backend=backend)
+    c, used, _ = solve_coefficients(ZIGZAG, t, "banded",
+                                    backend=QpBackend(time_left_s=lambda: 10.0))
+    assert used == "banded" and np.isfinite(c).all()
+
+
 class FailingBackend(QpBackend):
-    """A backend whose OSQP and KKT solves both fail (injected, no monkeypatching)."""
+    """A backend whose banded, OSQP and KKT solves all fail (injected, no monkeypatching)."""
+
+    def solve_banded(self, points, durations):
+        raise MinSnapError("forced failure")
 
     def solve_osqp(self, problem, points, durations):
         raise MinSnapError("forced failure")
@@ -403,8 +454,9 @@ def test_forced_total_solver_failure_falls_back_to_stop_and_turn():
     assert np.array_equal(res.trajectory.positions()[-1], ZIGZAG[-1])
 
 
-def test_cross_check_reports_difference():
-    poly = minimum_snap(ZIGZAG, LIM, solver="osqp", cross_check=True)
+@pytest.mark.parametrize("solver", ["banded", "osqp", "kkt"])
+def test_cross_check_reports_difference(solver):
+    poly = minimum_snap(ZIGZAG, LIM, solver=solver, cross_check=True)
     assert poly.info["cross_check_max_diff"] <= 1e-6 * np.max(np.abs(poly.coefficients))
 
 
@@ -508,7 +560,7 @@ def test_heading_starts_in_the_direction_of_motion():
 
 def test_osqp_failure_then_collision_fallback_keeps_the_solver_note():
     is_free, pts = _l_corridor()
-    res = smooth_safe(pts, LIM, is_free, RES / 2, max_insertions=0,
+    res = smooth_safe(pts, LIM, is_free, RES / 2, max_insertions=0, solver="osqp",
                       osqp_settings={"max_iter": 1, "polishing": False}, **NO_SPLIT)
     assert res.fallback == "stop_and_turn" and "OSQP failed" in res.message
 

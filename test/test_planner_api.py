@@ -273,7 +273,7 @@ def long_corridor(cells: int) -> GridMap:
 def test_a_qp_solve_stops_at_the_time_left_and_the_plan_says_timeout(smoother):
     grid = long_corridor(1500)
     config = PlannerConfig(robot_radius_m=0.0, critical_method="none", smoother=smoother,
-                           time_limit_s=60.0)
+                           time_limit_s=60.0, qp_solver="osqp")
     start, goal = (0.025, 0.075), (1500 * 0.05 - 0.025, 0.075)
     with using_backend(TinyTimeLimit()) as backend:
         res = Planner(config).plan(grid, start, goal)
@@ -296,19 +296,23 @@ def test_a_qp_with_no_time_left_is_not_started_and_never_falls_back_to_kkt():
     pts = np.column_stack((np.arange(400) * 0.05, np.zeros(400)))
     pts[1::2, 1] = 0.02  # a zigzag: not a trivial QP
     always_free = lambda xy: np.ones(len(xy), dtype=bool)  # noqa: E731
-    for left in (0.0, -1.0, math.nan):
-        with pytest.raises(QpTimeLimit):
-            smooth_safe(pts, Limits(), always_free, 0.025,
-                        SmoothingOptions(backend=NoKkt(), time_left_s=lambda: left))
+    for solver in ("banded", "osqp"):  # the default exact solve and OSQP
+        for left in (0.0, -1.0, math.nan):
+            with pytest.raises(QpTimeLimit):
+                smooth_safe(pts, Limits(), always_free, 0.025,
+                            SmoothingOptions(solver=solver, backend=NoKkt(),
+                                             time_left_s=lambda: left))
     with pytest.raises(QpTimeLimit):  # 1 microsecond: OSQP itself stops
         smooth_safe(pts, Limits(), always_free, 0.025,
-                    SmoothingOptions(backend=NoKkt(), time_left_s=lambda: 1e-6))
+                    SmoothingOptions(solver="osqp", backend=NoKkt(), time_left_s=lambda: 1e-6))
     with pytest.raises(QpTimeLimit):  # the exact KKT solve is not started either
         smooth_safe(pts, Limits(), always_free, 0.025,
                     SmoothingOptions(solver="kkt", time_left_s=lambda: 0.0))
     # unbounded, the same input is smoothed (so the raises above are the time limit's)
-    res = smooth_safe(pts, Limits(), always_free, 0.025, SmoothingOptions(backend=NoKkt()))
-    assert res.status == "ok" and res.fallback is None
+    for solver in ("banded", "osqp"):
+        res = smooth_safe(pts, Limits(), always_free, 0.025,
+                          SmoothingOptions(solver=solver, backend=NoKkt()))
+        assert res.status == "ok" and res.fallback is None and res.solver_used == solver
 
 
 # ===================================================================== landmark set-up

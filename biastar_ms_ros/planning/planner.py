@@ -24,6 +24,7 @@ from .costmap import CostLayers, cost_layers
 from .grid import (DEFAULT_OCCUPIED_THRESHOLD, GridMap, InflatedGrid, cell_path_length,
                    free_labels, inflate)
 from .metrics import trajectory_metrics
+from .smoothing.min_snap import QP_SOLVERS as _MIN_SNAP_SOLVERS
 from .smoothing.osqp_backend import QpTimeLimit
 from .smoothing.safe import SMOOTHERS, Interrupted, SmoothingOptions, SmoothResult, smooth_safe
 from .trajectory import Limits, Trajectory
@@ -38,7 +39,7 @@ HEURISTIC_TARGETS = ("auto",) + srch.TARGETS
 STOP_RULES = srch.STOP_RULES
 DISTANCES = srch.DISTANCES
 CRITICAL_METHODS = ("paper", "paper_literal", "farthest", "fixed_point", "theta", "none")
-QP_SOLVERS = ("osqp", "kkt")
+QP_SOLVERS = _MIN_SNAP_SOLVERS  # banded (default, exact) | osqp | kkt
 #: ``occupancy``: threshold + inflation by the robot radius; ``costmap``: a Nav2 costmap
 #: (no inflation of ours; cells >= lethal_cost blocked, the others cost more, see costmap.py).
 MAP_KINDS = ("occupancy", "costmap")
@@ -110,7 +111,7 @@ class PlannerConfig:
     sample_period_s: float = 0.1
     time_limit_s: float = 5.0
     max_collision_fixes: int = 20
-    qp_solver: str = "osqp"
+    qp_solver: str = "banded"
     map_kind: str = "occupancy"
     lethal_cost: int = 99
     cost_weight: float = 2.0

@@ -135,7 +135,10 @@ def _table() -> tuple[ParamSpec, ...]:
         P("extra_control_points", d.extra_control_points,
           "add the paper's quarter and mid points between critical nodes",
           field="extra_control_points"),
-        P("qp_solver", d.qp_solver, "minimum snap QP solver", field="qp_solver",
+        P("qp_solver", d.qp_solver, "minimum snap QP solver: banded (the QP's exact optimum by "
+          "eliminating its equality constraints, O(S), default), osqp (OSQP, the paper's "
+          "solver: the same optimum within its tolerance) or kkt (exact sparse LU of the KKT "
+          "system); banded and osqp fall back to kkt if they fail", field="qp_solver",
           choices=QP_SOLVERS),
         P("max_velocity", d.max_velocity, "maximum speed, m/s", field="max_velocity",
           float_range=rng["max_velocity"]),

@@ -2,8 +2,13 @@
 
 For control points P_0 .. P_S (metres, map frame) build S degree-7 segments that pass
 exactly through every point with v, a, j continuous and zero at both ends, minimising
-the integral of squared snap (eq. 11-18, :mod:`.qp`), solved by the backend
-(:mod:`.osqp_backend`: OSQP -> exact KKT).  Before solving, segments longer than
+the integral of squared snap (eq. 11-18, :mod:`.qp`).  That QP has only equality
+constraints, so its optimum is the solution of a linear system: by default it is solved
+exactly by eliminating the constraints (:mod:`.banded`, a banded Cholesky in O(S);
+``solver='banded'``).  ``solver='osqp'`` solves the QP with OSQP, the paper's tool (the
+same optimum within OSQP's tolerance, ~1e-10 relative after polishing); ``'kkt'`` solves
+the full KKT system with a sparse LU (exact, O(S) memory but slower).  Each falls back to
+``'kkt'`` when it fails (:mod:`.osqp_backend`).  Before solving, segments longer than
 ``max_segment_length_m`` ('auto' = v_max^2 / a_max, at most ``MAX_SPLIT_SEGMENTS``
 pieces per path) are cut into equal pieces on the polyline
 (:func:`split_long_segments`): one septic per long segment cannot cruise and its
@@ -22,7 +27,7 @@ import numpy as np
 from ..grid import cell_path_length
 from ..polyline import split_polyline
 from ..trajectory import Limits, as_points, remove_duplicate_points
-from .osqp_backend import QpBackend
+from .osqp_backend import QpBackend, default_backend
 from .polynomial import PiecewisePolynomial
 from .qp import MinimumSnapSolver, MinSnapError
 from .time_allocation import allocate_segment_times, limit_time_scale, refine_segment_times
@@ -30,6 +35,12 @@ from .time_allocation import allocate_segment_times, limit_time_scale, refine_se
 
 #: Control points closer than this (metres) are merged before solving.
 MIN_SEGMENT_LENGTH_M = 1e-6
+
+#: The solvers of the minimum snap QP (``solver=``; the first is the default):
+#: 'banded' = the exact optimum by elimination (:func:`.banded.solve_coefficients_banded`),
+#: 'osqp' = OSQP (the paper's solver; same optimum within its tolerance),
+#: 'kkt' = the exact KKT system by sparse LU.
+QP_SOLVERS = ("banded", "osqp", "kkt")
 
 
 def add_extra_control_points(points: np.ndarray) -> np.ndarray:
@@ -89,7 +100,7 @@ def _resolve_segment_length(points: np.ndarray, limits: Limits, value) -> Option
 def solve_coefficients(
     points: np.ndarray,
     durations: np.ndarray,
-    solver: str = "osqp",
+    solver: str = "banded",
     osqp_settings: Optional[dict] = None,
     cross_check: bool = False,
     solver_obj: Optional[MinimumSnapSolver] = None,
@@ -100,27 +111,41 @@ def solve_coefficients(
     Args:
         points: (S+1, 2) control points, metres, no consecutive duplicates.
         durations: (S,) segment durations in seconds.
-        solver: 'osqp' (falls back to 'kkt' on failure) or 'kkt'.
+        solver: one of :data:`QP_SOLVERS`: 'banded' (default: the QP's exact optimum by
+            elimination, O(S)), 'osqp' (OSQP, same optimum within its tolerance) or 'kkt'
+            (exact sparse LU of the KKT system); 'banded' and 'osqp' fall back to 'kkt'
+            when they fail (``info['banded_error']`` / ``info['osqp_error']``).
         osqp_settings: OSQP setting overrides (e.g. ``{'max_iter': 1}`` to force failure).
-        cross_check: also solve with the other method and report the max coefficient
-            difference in ``info['cross_check_max_diff']``.
+        cross_check: also solve with another method ('kkt', or 'banded' when 'kkt' was
+            used) and report the max coefficient difference in
+            ``info['cross_check_max_diff']``.
         solver_obj: a :class:`MinimumSnapSolver` with S segments to reuse.
         backend: the solver backend (None: :func:`~.osqp_backend.default_backend`).
 
     Returns (coefficients (S, 8, 2), solver_used, info).  Raises :class:`MinSnapError` if
-    every solver failed.
+    every solver failed, :class:`~.osqp_backend.QpTimeLimit` if the backend's time ran
+    out (before a solve, or inside OSQP).
     """
     pts = as_points(points)
     s = pts.shape[0] - 1
     if s < 1:
         raise MinSnapError("need at least two control points")
-    if solver not in ("osqp", "kkt"):
-        raise ValueError(f"unknown solver {solver!r}")
-    if solver_obj is None or solver_obj.num_segments != s:
-        solver_obj = MinimumSnapSolver(s, osqp_settings, backend)
+    if solver not in QP_SOLVERS:
+        raise ValueError(f"unknown solver {solver!r} (one of {', '.join(QP_SOLVERS)})")
+    if backend is None:
+        backend = default_backend()
     info: dict = {}
     coeffs = None
     used = solver
+    if solver == "banded":
+        try:
+            coeffs = backend.solve_banded(pts, durations)
+        except MinSnapError as exc:
+            info["banded_error"] = str(exc)
+            used = "kkt"
+    if solver != "banded" or coeffs is None:
+        if solver_obj is None or solver_obj.num_segments != s:
+            solver_obj = MinimumSnapSolver(s, osqp_settings, backend)
     if solver == "osqp":
         try:
             coeffs, status = solver_obj.solve_osqp(pts, durations)
@@ -132,8 +157,8 @@ def solve_coefficients(
         coeffs = solver_obj.solve_kkt(pts, durations)
     if cross_check:
         try:
-            other = (solver_obj.solve_kkt(pts, durations) if used == "osqp"
-                     else MinimumSnapSolver(s, osqp_settings, backend).solve_osqp(pts, durations)[0])
+            other = (backend.solve_banded(pts, durations) if used == "kkt"
+                     else MinimumSnapSolver(s, osqp_settings, backend).solve_kkt(pts, durations))
             info["cross_check_max_diff"] = float(np.max(np.abs(other - coeffs)))
         except MinSnapError as exc:
             info["cross_check_error"] = str(exc)
@@ -145,7 +170,7 @@ def minimum_snap(
     limits: Limits = Limits(),
     *,
     extra_control_points: bool = False,
-    solver: str = "osqp",
+    solver: str = "banded",
     time_allocation: str = "profile",
     max_time_ratio: Optional[float] = 5.0,
     durations: Optional[np.ndarray] = None,
@@ -169,8 +194,9 @@ def minimum_snap(
     with the neighbour ratio limit ``max_time_ratio`` (see
     :func:`allocate_segment_times`) refined per segment by ``refine_iterations``
     re-solves (:func:`refine_segment_times`); finally all times are scaled by one
-    factor so the limits hold exactly (see :func:`limit_time_scale`).  ``backend``:
-    the QP solver backend (None: the default).  Raises
+    factor so the limits hold exactly (see :func:`limit_time_scale`).  ``solver``: one of
+    :data:`QP_SOLVERS` (see :func:`solve_coefficients`); ``backend``: the QP solver
+    backend (None: the default).  Raises
     ``ValueError`` for fewer than two distinct points and :class:`MinSnapError` if no
     solver succeeded.
     """
@@ -197,6 +223,8 @@ def minimum_snap(
     msg = [f"solver={used}"]
     if "osqp_error" in info:
         msg.append(f"OSQP failed ({info['osqp_error']}); used exact KKT")
+    if "banded_error" in info:
+        msg.append(f"banded solve failed ({info['banded_error']}); used exact KKT")
     poly = PiecewisePolynomial(coeffs, t, used, "", info, pts)
     k = limit_time_scale(poly, limits, allow_speedup)
     poly = poly.time_scaled(k)

@@ -1,5 +1,8 @@
-"""The solver backend of the minimum snap QP: OSQP, with the exact KKT solve behind it.
+"""The solver backend of the minimum snap QP: the exact banded solve (default), OSQP, and
+the exact KKT solve behind both.
 
+* :meth:`QpBackend.solve_banded`: the QP's exact optimum by eliminating its equality
+  constraints (:func:`~.banded.solve_coefficients_banded`, O(S)), verified like the others.
 * :meth:`QpBackend.solve_osqp`: OSQP on the sparse QP (all constraints l = u).  ADMM runs
   to eps_abs = eps_rel = 1e-6, then polishing solves the reduced KKT system, which for this
   equality-constrained problem gives the solution to ~1e-10 relative (tighter ADMM
@@ -35,6 +38,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..trajectory import as_points
+from .banded import solve_coefficients_banded
 from .qp import MinimumSnapSolver, MinSnapError, _check_solution
 
 #: OSQP settings of every minimum snap solve (osqp 1.x names).
@@ -167,7 +171,8 @@ def _osqp_status(res) -> tuple[bool, str]:
 
 @dataclass
 class QpBackend:
-    """The solvers of the minimum snap QP: OSQP, then the exact KKT solve.
+    """The solvers of the minimum snap QP: the exact banded solve or OSQP, then the exact
+    KKT solve.
 
     A value passed to the smoothers (``SmoothingOptions.backend``; code that builds its
     own planner, like the ROS node, uses :func:`using_backend`) instead of module state,
@@ -200,6 +205,17 @@ class QpBackend:
         if not left > 0.0:  # also NaN
             raise QpTimeLimit("time limit reached before a QP solve")
         return max(left, MIN_OSQP_TIME_LIMIT_S)
+
+    def solve_banded(self, points: np.ndarray, durations: np.ndarray) -> np.ndarray:
+        """The exact optimum by elimination (:func:`~.banded.solve_coefficients_banded`,
+        O(S), a few ms at the control point cap) -> (S, 8, 2); verified against the
+        constraints.  Not interruptible: bounded, it is not started when no time is left
+        (:class:`QpTimeLimit`).  Raises :class:`MinSnapError` when it fails."""
+        self.solve_time_limit_s()
+        pts = as_points(points)
+        coeffs = solve_coefficients_banded(pts, durations)
+        _check_solution(coeffs, durations, pts, "banded")
+        return coeffs
 
     def solve_kkt(self, problem: MinimumSnapSolver, points: np.ndarray, durations: np.ndarray) -> np.ndarray:
         """Exact solve of the KKT system (sparse LU, both axes at once) -> (S, 8, 2).  One

@@ -238,7 +238,7 @@ class PiecewisePolynomial:
             time tau in [0, 1], ascending powers, columns (x, y).
         durations: (S,) segment durations T_i in seconds (> 0).  Trajectory time t runs
             from 0 to sum(durations).
-        solver_used: 'osqp' or 'kkt'.
+        solver_used: 'banded', 'osqp' or 'kkt' (the QP solver), or 'none'.
         message: human-readable notes (solver status, fallbacks, time scale).
         info: extra diagnostics (time_scale, osqp_status, cross_check_max_diff, ...).
         points: optional (S+1, 2) exact control points (metres); when given, samples at

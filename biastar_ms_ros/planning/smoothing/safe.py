@@ -74,7 +74,8 @@ class SmoothingOptions:
         method: a name of :data:`SMOOTHERS` (or ``stop_and_turn``).
         max_insertions: minimum snap: total midpoints the repair loop may insert.
         extra_control_points: add 1/4, 1/2, 3/4 points of every segment first (paper).
-        solver: 'osqp' or 'kkt' (see :func:`~.min_snap.solve_coefficients`).
+        solver: minimum snap's QP solver, 'banded' (exact, default), 'osqp' or 'kkt'
+            (see :func:`~.min_snap.solve_coefficients`).
         sample_period_s: period of the returned trajectory samples (s).
         max_iterations: maximum re-solves of the repair loop.
         time_allocation, max_time_ratio: see
@@ -101,7 +102,7 @@ class SmoothingOptions:
     method: str = "minimum_snap"
     max_insertions: int = 200
     extra_control_points: bool = False
-    solver: str = "osqp"
+    solver: str = "banded"
     sample_period_s: float = 0.05
     max_iterations: int = 20
     time_allocation: str = "profile"
@@ -141,9 +142,9 @@ class SmoothResult:
         polynomial: the minimum-snap polynomial, or None (Bezier / stop-and-turn / 1 point).
         control_points: (K, 2) control points used (metres) including inserted ones.
         collision_fixes: number of midpoints inserted by the collision loop.
-        solver_used: 'osqp' | 'kkt' | 'none'.
+        solver_used: 'banded' | 'osqp' | 'kkt' | 'none'.
         fallback: None | 'minimum_snap' (the corridor failed, see the message) | 'kkt'
-            (OSQP failed, exact KKT used) | 'stops' (the repair loop
+            (the banded solve or OSQP failed, exact KKT used) | 'stops' (the repair loop
             ran out: the robot stops at both ends of the segments that still collided, see
             :func:`_minimum_snap_with_stops`) | 'stop_and_turn'.
         message: human-readable explanation.
