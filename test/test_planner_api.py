@@ -415,10 +415,12 @@ def test_a_warm_up_that_did_nothing_or_failed_is_not_reported():
         assert res.status == "ok" and "warm_up" not in res.times_ms
 
 
-def test_a_fresh_process_warms_up_once_outside_the_first_plans_limit():
+@pytest.mark.parametrize("direct", [False, True], ids=["first_plan", "after_warm_up"])
+def test_a_fresh_process_warms_up_once_outside_the_first_plans_limit(direct):
     """The real ensure_warm in a process of its own (numba's cache already filled by this
     suite's session warm-up, so it loads rather than compiles): the first plan reports the
-    warm-up, the warm-up's own plans do not recurse into it, the second plan does not."""
+    warm-up, the warm-up's own plans do not recurse into it, the second plan does not; after
+    a direct ``warm_up()`` (as the benchmarks call it) no plan warms up again."""
     import json
     import os
     import subprocess
@@ -431,7 +433,8 @@ def test_a_fresh_process_warms_up_once_outside_the_first_plans_limit():
         "from biastar_ms_ros.planning.grid import GridMap\n"
         "from biastar_ms_ros.planning.planner import Planner, PlannerConfig\n"
         "g = GridMap(width=20, height=20, resolution=0.05, data=np.zeros((20, 20), np.int8))\n"
-        "p = Planner(PlannerConfig(robot_radius_m=0.0))\n"
+        + ("from biastar_ms_ros.planning.warmup import warm_up\nwarm_up()\n" if direct else "")
+        + "p = Planner(PlannerConfig(robot_radius_m=0.0))\n"
         "a, b = p.plan(g, (0.1, 0.1), (0.9, 0.9)), p.plan(g, (0.1, 0.1), (0.9, 0.5))\n"
         "print(json.dumps([a.status, a.times_ms, b.status, b.times_ms]))\n")
     out = subprocess.run([sys.executable, "-c", code], cwd=repo, capture_output=True, text=True,
@@ -439,7 +442,8 @@ def test_a_fresh_process_warms_up_once_outside_the_first_plans_limit():
     assert out.returncode == 0, out.stderr
     status_a, times_a, status_b, times_b = json.loads(out.stdout.strip().splitlines()[-1])
     assert status_a == status_b == "ok"
-    assert times_a["warm_up"] > 0 and "warm_up" not in times_b
+    assert "warm_up" not in times_b
+    assert ("warm_up" not in times_a) if direct else (times_a["warm_up"] > 0)
 
 
 # ===================================================================== endpoint checks

@@ -11,7 +11,8 @@ they report "ready".  Where the cache lives: docs/performance.md (NUMBA_CACHE_DI
 Contract with :class:`~.planner.Planner`: a planner's first plan calls :func:`ensure_warm`
 BEFORE its time limit starts (``time_limit_s`` covers planning, never compiling); the plan
 that ran the warm-up reports it (``times_ms['warm_up']``) and logs it.  Thread safe: one
-thread warms up, others wait for it; the warm-up's own plans do not recurse into it.
+thread warms up, others wait for it; the warm-up's own planners have no warm-up of their
+own (``warm_up=None``), and a direct :func:`warm_up` call counts as this process's warm-up.
 """
 from __future__ import annotations
 
@@ -23,8 +24,7 @@ import numpy as np
 __all__ = ["ensure_warm", "warm_up"]
 
 _WARM_S: float | None = None  # seconds the first warm_up() of this process took
-_LOCK = threading.RLock()  # held by the thread that warms up (its own plans re-enter)
-_WARMING = False  # True while warm_up() runs (in the thread holding _LOCK)
+_LOCK = threading.Lock()  # held by the thread that warms up (others wait)
 
 
 def _warm_grid():
@@ -39,8 +39,10 @@ def _warm_grid():
 def warm_up() -> float:
     """Run one small plan per algorithm / critical node method / smoother (and a few search
     variants) so that every kernel is compiled or loaded from the cache; returns the wall
-    time taken in seconds.  Never raises: a failing plan only means a stage was not warmed
-    (the plan it would have slowed down reports its own error)."""
+    time taken in seconds (also kept as this process's warm-up: :func:`ensure_warm` will not
+    run it again).  Never raises: a failing plan only means a stage was not warmed (the plan
+    it would have slowed down reports its own error)."""
+    global _WARM_S
     from . import planner as pl
     from .search import SearchGrid, search
 
@@ -53,7 +55,8 @@ def warm_up() -> float:
     configs += [dict(stop_rule="exact"), dict(qp_solver="kkt")]
     for kw in configs:
         try:
-            pl.Planner(pl.PlannerConfig(robot_radius_m=0.05, **kw)).plan(grid, start, goal)
+            pl.Planner(pl.PlannerConfig(robot_radius_m=0.05, **kw),
+                       warm_up=None).plan(grid, start, goal)
         except Exception:  # noqa: BLE001 - warm-up must not take the caller down
             pass
     try:  # stage 2 with a cost grid too (its own warm-up covers the cost-mode kernels)
@@ -68,7 +71,10 @@ def warm_up() -> float:
             search(sg, (0, 0), (39, 39), **kw)
     except Exception:  # noqa: BLE001
         pass
-    return time.perf_counter() - t0
+    seconds = time.perf_counter() - t0
+    if _WARM_S is None:
+        _WARM_S = seconds
+    return seconds
 
 
 def ensure_warm() -> tuple[float, bool]:
@@ -76,16 +82,10 @@ def ensure_warm() -> tuple[float, bool]:
     call ran it).  Entry points (the nodes' ``main()``, the CLI, the demo) call it before
     they report "ready", and :meth:`~.planner.Planner.plan` before its time limit starts;
     later calls in the same process cost nothing.  Another thread's call waits until the
-    warm-up is done; a call from within the warm-up (its plans) returns (0.0, False) at once."""
-    global _WARM_S, _WARMING
+    warm-up is done."""
     if _WARM_S is not None:
         return _WARM_S, False
     with _LOCK:
-        if _WARM_S is not None or _WARMING:  # done meanwhile / this thread's own warm-up plans
-            return (_WARM_S or 0.0), False
-        _WARMING = True
-        try:
-            _WARM_S = warm_up()
-        finally:
-            _WARMING = False
-        return _WARM_S, True
+        if _WARM_S is not None:  # done meanwhile (another thread, or a direct warm_up())
+            return _WARM_S, False
+        return warm_up(), True
