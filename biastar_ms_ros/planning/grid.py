@@ -347,19 +347,30 @@ class InflatedGrid:
         return out
 
     def min_clearance_m(self, xy: np.ndarray) -> float:
-        """``clearance_m(xy).min()`` (metres; ``inf`` for no points), without computing the
-        clearance of every point: a compiled ring search around each point's cell, bounded by
-        the smallest distance found so far (the planner's ``min_clearance_m`` metric)."""
-        cells, inside = self.grid.world_to_cells(xy)
-        if len(cells) == 0:
+        """``clearance_m(xy).min()`` (metres; ``inf`` for no points or a map without
+        obstacles, 0 when a point is outside the map or on an obstacle), without computing
+        the clearance of every point: one compiled pass (:func:`_min_clearance_d2_kernel`)
+        that searches around each point's cell only between a lower bound carried from the
+        previous point and the smallest distance found so far (the planner's
+        ``min_clearance_m`` metric). Work: at most the map's cells for the first point, then
+        about sqrt(best) x (step + 1) cells per point (best = the smallest squared distance
+        in cells, step = cells between consecutive points)."""
+        pts = _as_points(xy)
+        if len(pts) == 0:
             return math.inf
-        if not inside.all():
-            return 0.0
         if self._distance_m is not None:
+            cells, inside = self.grid.world_to_cells(pts)
+            if not inside.all():
+                return 0.0
             return float(self._distance_m[cells[:, 0], cells[:, 1]].min())
-        unique = np.unique(cells, axis=0)
-        d2 = _min_obstacle_d2_kernel(_c_bool(self.occupied), np.ascontiguousarray(unique))
-        return math.inf if d2 < 0 else math.sqrt(d2) * self.grid.resolution
+        g = self.grid
+        cells = np.empty((len(pts), 2), dtype=np.int64)
+        d2 = _min_clearance_d2_kernel(_c_bool(self.occupied), pts, g.origin_x, g.origin_y,
+                                      g._cos, g._sin, g.resolution,
+                                      BORDER_TOLERANCE_M / g.resolution, cells)
+        if d2 == _OUTSIDE:
+            return 0.0
+        return math.inf if d2 < 0 else math.sqrt(d2) * g.resolution
 
     def nearest_free(self, cell: tuple[int, int], max_distance_m: float,
                      label: int | None = None) -> tuple[int, int] | None:
@@ -435,44 +446,109 @@ def _points_free_kernel(blocked, xy, ox, oy, cs, sn, res, tol_cells, out):
             out[i] = False
 
 
+#: :func:`_min_clearance_d2_kernel`'s result when a point lies outside the map.
+_OUTSIDE = -2
+
+
 @njit(cache=True, nogil=True)
-def _min_obstacle_d2_kernel(occupied, cells):
-    """Smallest squared distance (cells^2) from a centre of ``cells`` (K, 2), inside the grid,
-    to an obstacle centre of ``occupied``, or -1 if the map has no obstacle. Rings of Chebyshev
-    radius k = 1, 2, ... around each cell are scanned while k^2 < the best found (a cell in
-    ring k is at least k away), so after the first cell the work per cell is about the
-    square of the smallest clearance. Contract: occupied C-contiguous bool (H, W)."""
+def _isqrt_below(x):
+    """The largest integer m >= 0 with m * m < x, or -1 when x <= 0 (x an integer)."""
+    if x <= 0:
+        return -1
+    m = int(math.sqrt(x))
+    while m * m >= x:
+        m -= 1
+    while (m + 1) * (m + 1) < x:
+        m += 1
+    return m
+
+
+@njit(cache=True, nogil=True)
+def _ring_min_d2(occupied, r0, c0, k, lo2, best):
+    """Smallest squared distance (cells^2) below ``best`` (-1: none yet, the whole ring) from
+    (r0, c0) to an obstacle of the Chebyshev ring k, over the ring cells whose squared
+    distance is not below ``lo2`` (float; nearer cells are known to hold no obstacle); the
+    result is ``best`` if none is nearer. Contract: occupied C-contiguous bool (H, W)."""
     h, w = occupied.shape
+    kk = k * k
+    m_hi = k if best < 0 else min(k, _isqrt_below(best - kk))
+    m_lo = int(math.sqrt(max(0.0, lo2 - kk)))  # floor: never above the bound (extra work only)
+    for m in range(m_lo, m_hi + 1):  # |dc| = m on the rows r0 -+ k
+        d2 = kk + m * m
+        for dc in (-m, m):
+            c = c0 + dc
+            if 0 <= c < w:
+                for r in (r0 - k, r0 + k):
+                    if 0 <= r < h and occupied[r, c] and (best < 0 or d2 < best):
+                        best = d2
+            if m == 0:
+                break
+    for m in range(m_lo, min(m_hi, k - 1) + 1):  # |dr| = m on the columns c0 -+ k
+        d2 = kk + m * m
+        for dr in (-m, m):
+            r = r0 + dr
+            if 0 <= r < h:
+                for c in (c0 - k, c0 + k):
+                    if 0 <= c < w and occupied[r, c] and (best < 0 or d2 < best):
+                        best = d2
+            if m == 0:
+                break
+    return best
+
+
+@njit(cache=True, nogil=True)
+def _min_clearance_d2_kernel(occupied, xy, ox, oy, cs, sn, res, tol_cells, cells):
+    """Smallest squared distance (cells^2) from the cell centre of a world point of ``xy``
+    (N, 2) to an obstacle centre of ``occupied``; -1 if the map has no obstacle, ``_OUTSIDE``
+    if a point is outside the map (or not finite). The cell of a point is
+    ``GridMap.world_to_cells``'s (same arithmetic as ``_points_free_kernel``).
+
+    Exact: the first point's Chebyshev rings k = 1, 2, ... are scanned while k^2 < best (a
+    cell of ring k is at least k away). After a point, its distance is at least sqrt(best)
+    (every nearer cell was scanned), so the next point, ``step`` away, has none nearer than
+    sqrt(best) - step: only the cells between that and sqrt(best) are scanned (the same
+    cell again is skipped). Contract: occupied C-contiguous bool (H, W), xy float64 (N, 2),
+    cells int64 (N, 2) scratch; the transform is the map's (origin, cos / sin of its yaw,
+    resolution) and ``tol_cells`` its border tolerance in cells."""
+    h, w = occupied.shape
+    n = xy.shape[0]
+    for i in range(n):
+        dx = xy[i, 0] - ox
+        dy = xy[i, 1] - oy
+        gx = (cs * dx + sn * dy) / res
+        gy = (-sn * dx + cs * dy) / res
+        r = math.floor(gy + tol_cells)
+        c = math.floor(gx + tol_cells)
+        if not (r >= 0 and r < h and c >= 0 and c < w):  # also NaN
+            return _OUTSIDE
+        cells[i, 0] = int(r)
+        cells[i, 1] = int(c)
     best = -1
-    for q in range(cells.shape[0]):
-        r0, c0 = cells[q, 0], cells[q, 1]
+    pr = -1
+    pc = -1
+    for i in range(n):
+        r0 = cells[i, 0]
+        c0 = cells[i, 1]
+        if r0 == pr and c0 == pc:
+            continue
         if occupied[r0, c0]:
             return 0
+        lo2 = 0.0
         k = 1
+        if best >= 0:
+            lo = math.sqrt(best) - math.sqrt((r0 - pr) ** 2 + (c0 - pc) ** 2) - 1e-9
+            if lo > 0.0:
+                lo2 = lo * lo
+                k = max(1, int(lo / math.sqrt(2.0)))  # rings nearer than lo hold nothing
         while best < 0 or k * k < best:
             if r0 - k < 0 and c0 - k < 0 and r0 + k >= h and c0 + k >= w:
                 if best < 0:
                     return -1  # the whole map scanned from this cell: no obstacle at all
                 break
-            for dc in range(-k, k + 1):
-                c = c0 + dc
-                if c < 0 or c >= w:
-                    continue
-                for r in (r0 - k, r0 + k):
-                    if 0 <= r < h and occupied[r, c]:
-                        d2 = k * k + dc * dc
-                        if best < 0 or d2 < best:
-                            best = d2
-            for dr in range(-k + 1, k):
-                r = r0 + dr
-                if r < 0 or r >= h:
-                    continue
-                for c in (c0 - k, c0 + k):
-                    if 0 <= c < w and occupied[r, c]:
-                        d2 = k * k + dr * dr
-                        if best < 0 or d2 < best:
-                            best = d2
+            best = _ring_min_d2(occupied, r0, c0, k, lo2, best)
             k += 1
+        pr = r0
+        pc = c0
     return best
 
 
