@@ -584,6 +584,46 @@ def test_banded_solver_matches_kkt():
         _assert_constraints(PiecewisePolynomial(c, t), pts)
     with pytest.raises(MinSnapError):
         banded_.solve_coefficients_banded(ZIGZAG, np.ones(2))
+    t = np.ones(len(ZIGZAG) - 1)
+    for bad_t in (np.where(np.arange(len(t)) == 1, np.nan, t), -t, 0.0 * t):
+        with pytest.raises(MinSnapError):
+            banded_.solve_coefficients_banded(ZIGZAG, bad_t)
+    bad_pts = ZIGZAG.copy()
+    bad_pts[2, 0] = np.inf
+    with pytest.raises(ValueError, match="NaN or inf"):
+        banded_.solve_coefficients_banded(bad_pts, t)
+
+
+@pytest.mark.parametrize("segments", [1, 2, 3, 4, 5, 7, 60, 400])
+def test_compiled_banded_solve_is_the_kkt_optimum(segments):
+    """The compiled banded Cholesky (band edges: 1-5 segments) against the exact sparse KKT
+    solve of the QP, and optimal: moving the free knot derivatives raises the snap cost."""
+    rng = np.random.default_rng(segments)
+    pts = np.cumsum(rng.normal(size=(segments + 1, 2)), axis=0)
+    t = rng.uniform(0.5, 1.5, segments)
+    c = banded_.solve_coefficients_banded(pts, t)
+    ref, used, _ = solve_coefficients(pts, t, "kkt")
+    assert used == "kkt"
+    assert np.max(np.abs(c - ref)) <= 1e-8 * np.max(np.abs(ref))
+    poly = PiecewisePolynomial(c, t)
+    _assert_constraints(poly, pts)
+    if segments > 1:  # a feasible perturbation: a Hermite bump in one interior knot's velocity
+        bump = np.zeros((segments, 8, 2))
+        k = int(rng.integers(1, segments))
+        m = np.zeros((8, 8))
+        for r in range(4):
+            m[r, r] = math.factorial(r)
+            m[4 + r] = [math.perm(j, r) for j in range(8)]
+        d_end = np.zeros((8, 2))
+        d_end[5] = [1e-3 * t[k - 1], 0.0]  # segment k-1 ends with this tau-velocity
+        d_start = np.zeros((8, 2))
+        d_start[1] = [1e-3 * t[k], 0.0]  # segment k starts with the same physical velocity
+        bump[k - 1] = np.linalg.solve(m, d_end)
+        bump[k] = np.linalg.solve(m, d_start)
+        for sign in (1.0, -1.0):
+            moved = PiecewisePolynomial(c + sign * bump, t)
+            _assert_constraints(moved, pts)
+            assert moved.snap_cost() > poly.snap_cost()
 
 
 def test_straightish_polyline_is_faster_than_stop_and_turn():

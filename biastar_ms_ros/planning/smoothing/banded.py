@@ -4,14 +4,16 @@ Every segment is the Hermite septic of its end derivatives (p, v, a, j), so fixi
 positions and the zero end derivatives leaves the velocity, acceleration and jerk at the
 S-1 interior knots as the free unknowns; the snap cost (eq. 14) is a block-tridiagonal
 (3 x 3 blocks) positive definite quadratic in them, solved with a banded Cholesky
-(LAPACK ``pbsv``).  Same optimum as the QP backends (the tests compare them).
+(bandwidth 5) in one compiled pass (:func:`_banded_kernel`).  Same optimum as the QP
+backends (the tests compare them).
 """
 
 from __future__ import annotations
 
-import functools
+import math
 
 import numpy as np
+from numba import njit
 
 from ..trajectory import as_points
 from .polynomial import N_COEF, _falling, cost_matrix
@@ -29,57 +31,12 @@ def _hermite_matrices() -> tuple[np.ndarray, np.ndarray]:
     return m_inv, m_inv.T @ cost_matrix(4) @ m_inv
 
 
-_HERMITE_INV, _HERMITE_COST = _hermite_matrices()
+_HERMITE_INV, _HERMITE_COST = (np.ascontiguousarray(a) for a in _hermite_matrices())
 _F0, _F1, _POS = [1, 2, 3], [5, 6, 7], [0, 4]  # rows of D: start / end (v, a, j), positions
-_K00 = _HERMITE_COST[np.ix_(_F0, _F0)]
-_K11 = _HERMITE_COST[np.ix_(_F1, _F1)]
-_K01 = _HERMITE_COST[np.ix_(_F0, _F1)]
-_K0P = _HERMITE_COST[np.ix_(_F0, _POS)]
-_K1P = _HERMITE_COST[np.ix_(_F1, _POS)]
-_BAND_U = 5  # upper bandwidth of a 3 x 3 block-tridiagonal matrix
-_TRIU3 = np.triu_indices(3)
-_FULL3 = tuple(a.ravel() for a in np.meshgrid(np.arange(3), np.arange(3), indexing="ij"))
-
-
-@functools.lru_cache(maxsize=64)
-def _banded_structure(num_segments: int):
-    """Index tables of :func:`solve_coefficients_banded` for S >= 2 segments (read-only).
-
-    Returns (flat positions in the (u + 1, n) upper-form band of the diagonal-block
-    entries then the coupling-block entries, their flat indices in a 3 x 3 block, the
-    row of H each band entry belongs to clipped at 0, and whether that row exists).
-    """
-    s = int(num_segments)
-    u = _BAND_U
-    n_free = 3 * (s - 1)
-    base = 3 * np.arange(s - 1)
-    rr, cc = _TRIU3
-    rows = [(u + rr - cc)[None, :].repeat(s - 1, axis=0).ravel()]
-    cols = [(base[:, None] + cc[None, :]).ravel()]
-    src_diag = 3 * rr + cc
-    rr, cc = _FULL3
-    src_off = 3 * rr + cc
-    if s > 2:  # coupling of knot k (start of segment k) and knot k+1 (its end)
-        rows.append((u + rr - cc - 3)[None, :].repeat(s - 2, axis=0).ravel())
-        cols.append((base[:-1, None] + 3 + cc[None, :]).ravel())
-    flat = np.concatenate(rows) * n_free + np.concatenate(cols)
-    band_rows = np.arange(n_free)[None, :] - (u - np.arange(u + 1))[:, None]  # row of ab[d, j]
-    valid = band_rows >= 0
-    band_rows = np.clip(band_rows, 0, None)
-    out = (flat, src_diag, src_off, band_rows, valid)
-    for arr in out:
-        arr.setflags(write=False)
-    return out
-
-
-@functools.lru_cache(maxsize=1)
-def _lapack_pbsv():
-    from scipy.linalg import lapack
-
-    return lapack.dpbsv
-
-
-_POWERS_123 = np.arange(1, 4)[None, :]
+_K00, _K11, _K01, _K0P, _K1P = (np.ascontiguousarray(_HERMITE_COST[np.ix_(r, c)])
+                                for r, c in ((_F0, _F0), (_F1, _F1), (_F0, _F1), (_F0, _POS),
+                                             (_F1, _POS)))
+_BAND_U = 5  # bandwidth of a 3 x 3 block-tridiagonal matrix
 
 
 def solve_coefficients_banded(points: np.ndarray, durations: np.ndarray) -> np.ndarray:
@@ -90,7 +47,7 @@ def solve_coefficients_banded(points: np.ndarray, durations: np.ndarray) -> np.n
     jerk at the S-1 interior knots as the free unknowns (continuity then holds by
     construction).  The snap cost is a block-tridiagonal (3 x 3 blocks) positive
     definite quadratic in them; it is Jacobi-equilibrated and solved with a banded
-    Cholesky (``scipy.linalg.solveh_banded``) in O(S).  Same optimum as the KKT / OSQP
+    Cholesky in O(S) (compiled, :func:`_banded_kernel`).  Same optimum as the KKT / OSQP
     solves (the tests compare them); used for the cheap re-solves of the time
     refinement (:func:`refine_segment_times`).
 
@@ -103,60 +60,128 @@ def solve_coefficients_banded(points: np.ndarray, durations: np.ndarray) -> np.n
 def _banded_points(points: np.ndarray) -> tuple:
     """The duration-independent part of :func:`solve_coefficients_banded` for one set of
     control points (the time refinement re-solves the same points several times):
-    (points, origin, points - origin, K1P @ (P_i, P_i+1) of segments 0..S-2,
-    K0P @ (P_i, P_i+1) of segments 1..S-1, Hermite data template with the positions)."""
+    (points (S+1, 2), origin (2,), points - origin as C-contiguous float64).  Raises
+    ``ValueError`` for non-finite points (:func:`~..trajectory.as_points`)."""
     pts = as_points(points)
     origin = pts[0]
-    p = pts - origin
-    pp = np.stack((p[:-1], p[1:]), axis=1)  # (S, 2 positions, 2 axes)
-    d = np.zeros((pts.shape[0] - 1, N_COEF, 2))
-    d[:, 0] = p[:-1]
-    d[:, 4] = p[1:]
-    return pts, origin, p, np.matmul(_K1P, pp[:-1]), np.matmul(_K0P, pp[1:]), d
+    return pts, origin, np.ascontiguousarray(pts - origin, dtype=np.float64)
 
 
 def _solve_banded_prepared(prep: tuple, durations: np.ndarray) -> np.ndarray:
-    pts, origin, p, k1p, k0p, d_template = prep
-    t = np.asarray(durations, dtype=float).reshape(-1)
+    """:func:`solve_coefficients_banded` for ``prep`` = :func:`_banded_points` of the points.
+    Validates the durations (finite, > 0, one per segment) before the compiled kernel."""
+    pts, origin, p = prep
+    t = np.ascontiguousarray(durations, dtype=np.float64).reshape(-1)
     s = t.shape[0]
     if pts.shape[0] != s + 1 or s < 1:
         raise MinSnapError("need len(points) == len(durations) + 1 >= 2")
     if not (t > 0).all() or not np.isfinite(t).all():
         raise MinSnapError("durations must be finite and > 0")
-    tn = t / t.mean()
-    sc = tn[:, None] ** _POWERS_123  # (S, 3): tn, tn^2, tn^3
-    w = tn ** -7.0
-    x = np.zeros((s + 1, 3, 2))  # (v, a, j) per knot in normalised time, ends stay 0
-    if s > 1:
-        n_free = 3 * (s - 1)
-        # per-segment blocks w * diag(sc) K diag(sc) in the (v, a, j) of its two knots
-        wsc = w[:, None, None] * sc[:, :, None]  # (S, 3, 1)
-        outer = wsc * sc[:, None, :]  # (S, 3, 3)
-        # knot k = 1..S-1 collects the end of segment k-1 and the start of segment k
-        diag = outer[:-1] * _K11 + outer[1:] * _K00
-        grad = (wsc[:-1] * k1p + wsc[1:] * k0p).reshape(n_free, 2)
-        scale = 1.0 / np.sqrt(diag.reshape(s - 1, 9)[:, ::4].reshape(-1))  # the diagonals
-        flat, src_diag, src_off, band_rows, valid = _banded_structure(s)
-        ab = np.zeros((_BAND_U + 1, n_free))  # upper form: ab[u + i - j, j] = H[i, j], i <= j
-        vals = diag.reshape(s - 1, 9)[:, src_diag].ravel()
-        if s > 2:  # coupling of knot k (start of segment k) and knot k+1 (its end)
-            vals = np.concatenate((vals, (outer[1:-1] * _K01).reshape(s - 2, 9)[:, src_off].ravel()))
-        ab.reshape(-1)[flat] = vals
-        ab *= scale[None, :] * np.where(valid, scale[band_rows], 0.0)
-        # LAPACK pbsv directly: what scipy.linalg.solveh_banded(lower=False) calls for
-        # a band of more than two rows, without its per-call validation
-        _, sol, info = _lapack_pbsv()(ab, -grad * scale[:, None], lower=0)
-        if info > 0:
-            raise MinSnapError(f"banded solve failed: {info}th leading minor not positive definite")
-        if info < 0:
-            raise MinSnapError(f"banded solve failed: illegal value in {-info}th argument of pbsv")
-        x[1:-1] = (sol * scale[:, None]).reshape(s - 1, 3, 2)
-    d = d_template.copy()
-    sc3 = sc[:, :, None]
-    d[:, 1:4] = sc3 * x[:-1]
-    d[:, 5:8] = sc3 * x[1:]
-    c = np.matmul(_HERMITE_INV, d)
+    c = np.empty((s, N_COEF, 2))
+    info = _banded_kernel(p, t, _K00, _K11, _K01, _K0P, _K1P, _HERMITE_INV, c)
+    if info > 0:
+        raise MinSnapError(f"banded solve failed: {info}th leading minor not positive definite")
     c[:, 0, :] += origin
     if not np.isfinite(c).all():
         raise MinSnapError("banded solve produced non-finite values")
     return c
+
+
+@njit(cache=True, nogil=True)
+def _band_entry(diag, coup, i, j):
+    """H[i, j] (j <= i <= j + 5) of the block-tridiagonal H: diagonal blocks ``diag``
+    (K, 3, 3), coupling blocks ``coup`` (K - 1, 3, 3) = H[block k, block k + 1]."""
+    bi, a = i // 3, i % 3
+    bj, b = j // 3, j % 3
+    if bi == bj:
+        return diag[bi, a, b]
+    if bi == bj + 1:
+        return coup[bj, b, a]  # H[i, j] = H[j, i], j in block bi - 1
+    return 0.0
+
+
+@njit(cache=True, nogil=True)
+def _banded_kernel(p, t, k00, k11, k01, k0p, k1p, hinv, out):
+    """Minimum snap coefficients by elimination (see :func:`solve_coefficients_banded`).
+
+    Contract (checked by :func:`_solve_banded_prepared`): p (S+1, 2) control points minus
+    the first one, t (S,) finite durations > 0 (seconds), both C-contiguous float64; the
+    Hermite tables of this module; out (S, 8, 2) receives the tau-coefficients (relative
+    to the first point).  Returns 0, or i > 0 when the i-th leading minor of the
+    equilibrated system is not positive definite (``out`` undefined then)."""
+    s = t.shape[0]
+    mean = 0.0
+    for i in range(s):
+        mean += t[i]
+    mean /= s
+    sc = np.empty((s, 3))  # tn, tn^2, tn^3 per segment
+    w = np.empty(s)  # tn^-7
+    for i in range(s):
+        tn = t[i] / mean
+        sc[i, 0] = tn
+        sc[i, 1] = tn * tn
+        sc[i, 2] = tn * tn * tn
+        w[i] = 1.0 / (sc[i, 2] * sc[i, 2] * tn)
+    x = np.zeros((s + 1, 3, 2))  # (v, a, j) per knot in normalised time; the ends stay 0
+    if s > 1:
+        kn = s - 1  # free knots 1..S-1 -> block k = knot k + 1
+        n = 3 * kn
+        diag = np.empty((kn, 3, 3))
+        coup = np.empty((max(kn - 1, 1), 3, 3))
+        rhs = np.empty((n, 2))
+        for k in range(kn):
+            e, f = k, k + 1  # segment ending at the knot, segment starting at it
+            for a in range(3):
+                for b in range(3):
+                    diag[k, a, b] = (w[e] * sc[e, a] * sc[e, b] * k11[a, b]
+                                     + w[f] * sc[f, a] * sc[f, b] * k00[a, b])
+                    if k < kn - 1:
+                        coup[k, a, b] = w[f] * sc[f, a] * sc[f, b] * k01[a, b]
+                for ax in range(2):
+                    g = (w[e] * sc[e, a] * (k1p[a, 0] * p[e, ax] + k1p[a, 1] * p[e + 1, ax])
+                         + w[f] * sc[f, a] * (k0p[a, 0] * p[f, ax] + k0p[a, 1] * p[f + 1, ax]))
+                    rhs[3 * k + a, ax] = -g
+        scale = np.empty(n)
+        for i in range(n):
+            scale[i] = 1.0 / math.sqrt(diag[i // 3, i % 3, i % 3])
+        band = 5
+        low = np.zeros((n, band + 1))  # low[i, d] = L[i, i - d] of the Cholesky factor
+        for i in range(n):
+            for j in range(max(0, i - band), i + 1):
+                acc = _band_entry(diag, coup, i, j) * scale[i] * scale[j]
+                for q in range(max(0, i - band), j):
+                    acc -= low[i, i - q] * low[j, j - q]
+                if i == j:
+                    if not acc > 0.0:
+                        return i + 1
+                    low[i, 0] = math.sqrt(acc)
+                else:
+                    low[i, i - j] = acc / low[j, 0]
+        y = np.empty((n, 2))
+        for ax in range(2):
+            for i in range(n):  # L y = scale * rhs
+                acc = rhs[i, ax] * scale[i]
+                for q in range(max(0, i - band), i):
+                    acc -= low[i, i - q] * y[q, ax]
+                y[i, ax] = acc / low[i, 0]
+            for i in range(n - 1, -1, -1):  # L^T z = y
+                acc = y[i, ax]
+                for q in range(i + 1, min(n, i + band + 1)):
+                    acc -= low[q, q - i] * y[q, ax]
+                y[i, ax] = acc / low[i, 0]
+            for i in range(n):
+                x[i // 3 + 1, i % 3, ax] = y[i, ax] * scale[i]
+    d = np.empty(8)
+    for i in range(s):
+        for ax in range(2):
+            d[0] = p[i, ax]
+            d[4] = p[i + 1, ax]
+            for a in range(3):
+                d[1 + a] = sc[i, a] * x[i, a, ax]
+                d[5 + a] = sc[i, a] * x[i + 1, a, ax]
+            for r in range(8):
+                acc = 0.0
+                for q in range(8):
+                    acc += hinv[r, q] * d[q]
+                out[i, r, ax] = acc
+    return 0
