@@ -17,6 +17,10 @@ accepted and at the end (issue 12: <= 400 MiB on a 4000 x 4000 map).
     python benchmarks/bench_node_latency.py [--goals 50] [--seed 0] [--map PATH]
     python benchmarks/bench_node_latency.py --synthetic 1500 --resolution 0.03 --goals 50
     python benchmarks/bench_node_latency.py --synthetic 4000 --resolution 0.05 --goals 10
+    python benchmarks/bench_node_latency.py --synthetic 1500 --message-objects  # the reference
+
+``--message-objects`` makes the node publish message objects instead of the pre-serialized
+bytes (``conversions.fast_serialization_available``), to compare the two in one session.
 """
 from __future__ import annotations
 
@@ -134,7 +138,12 @@ def main(argv=None) -> int:
     ap.add_argument("--synthetic", type=int, default=0, metavar="N",
                     help="a seeded N x N map instead of --map")
     ap.add_argument("--resolution", type=float, default=0.03, help="of --synthetic, m")
+    ap.add_argument("--message-objects", action="store_true",
+                    help="the node publishes message objects (conversions.make_path ...), "
+                         "not the pre-serialized bytes (the reference, for a comparison)")
     args = ap.parse_args(argv)
+    if args.message_objects:
+        conv._FAST_OK = False  # read by the node's wiring when it is made
     if args.synthetic:
         grid = synthetic_map(args.synthetic, args.resolution, args.seed)
         map_name = f"synthetic {args.synthetic} x {args.synthetic} (seed {args.seed})"
@@ -227,7 +236,9 @@ def main(argv=None) -> int:
     rss_end = rss_mib()
     print(f"node latency on {map_name} ({grid.width}x{grid.height}, "
           f"{grid.resolution} m), radius {args.radius} m, algorithm {args.algorithm}, "
-          f"seed {args.seed}: {len(lat)}/{args.goals} goals ok {statuses}")
+          f"seed {args.seed}, outputs as "
+          f"{'message objects' if args.message_objects else 'pre-serialized bytes'}: "
+          f"{len(lat)}/{args.goals} goals ok {statuses}")
     if len(lat):
         print(f"  goal -> plan/smoothed latency ms: median {np.median(lat):.1f}  "
               f"p90 {np.percentile(lat, 90):.1f}  max {lat.max():.1f}  mean {lat.mean():.1f}")
