@@ -6,6 +6,7 @@ what comes back on the output topics and ``/diagnostics``.
 """
 from __future__ import annotations
 
+import gc
 import math
 import threading
 import time
@@ -141,8 +142,31 @@ class Harness:
         return n
 
     def goal_result(self, x, y, yaw=0.0, frame="map", timeout_s=5.0) -> DiagnosticStatus:
+        """The ``plan`` diagnostics of a goal; for a published plan, once every ``plan/*``
+        output of it has arrived too (see :meth:`wait_outputs`)."""
         n = self.send_goal(x, y, yaw, frame)
-        return self.wait_diags(n + 1, "plan", timeout_s)[n]
+        d = self.wait_diags(n + 1, "plan", timeout_s)[n]
+        self.wait_outputs(d, timeout_s)
+        return d
+
+    def wait_outputs(self, d: DiagnosticStatus, timeout_s: float = 5.0) -> None:
+        """Wait until the last message on every ``plan/*`` topic is the plan that ``d``
+        reports (its ``plan_stamp``). The outputs and ``/diagnostics`` are separate topics,
+        delivered in no particular order: reading ``got[...][-1]`` right after the
+        diagnostics could see the previous plan (once the outputs were built fast enough
+        for the diagnostics to overtake them)."""
+        stamp = kv(d).get("plan_stamp")
+        if d.message != "ok" or not stamp:
+            return
+
+        def stamp_of(key: str, msg) -> str:
+            header = msg.markers[-1].header if key == "markers" else msg.header
+            return conv.stamp_key(header.stamp)
+
+        keys = ("raw", "critical", "smoothed", "trajectory", "markers")
+        assert self.spin(lambda: all(self.got[k] and stamp_of(k, self.got[k][-1]) == stamp
+                                     for k in keys), timeout_s), \
+            f"the outputs of plan {stamp} did not all arrive"
 
 
 def kv(status: DiagnosticStatus) -> dict[str, str]:
@@ -151,7 +175,16 @@ def kv(status: DiagnosticStatus) -> dict[str, str]:
 
 @pytest.fixture
 def setup(rclpy_context, executor, spin):
-    """A planner node (radius 0.1 m) and a harness, discovered and ready."""
+    """A planner node (radius 0.1 m) and a harness, discovered and ready.
+
+    The garbage of earlier tests (their destroyed nodes and shut-down contexts, some in
+    reference cycles) is collected first: finalized later, in the middle of this test, it
+    took the node's logger name ``planner`` off ``/rosout`` (rcl keeps one rosout publisher
+    per logger name per process), and every later log line of this node was lost, so
+    test_robustness's ``Rig.log`` waits failed (about 1 in 3 loaded runs of the ROS test
+    files; none in 7 with this collection).
+    """
+    gc.collect()
 
     def make(**params):
         overrides = [Parameter("robot_radius", value=RADIUS)]

@@ -425,7 +425,7 @@ def make_trajectory_msg(traj, frame_id: str, stamp: Time, joint_name: str = "bas
 # by deserializing a few such messages; if not, the node publishes the message objects.
 
 _CDR_LE_HEADER = b"\x00\x01\x00\x00"
-_INT32_MIN, _INT32_MAX = -2 ** 31, 2 ** 31 - 1
+_INT32_MAX = 2 ** 31 - 1
 _F8, _U4, _I4 = "<f8", "<u4", "<i4"
 _POSE_FIELDS = (("x", _F8), ("y", _F8), ("z", _F8),
                 ("qx", _F8), ("qy", _F8), ("qz", _F8), ("qw", _F8))
