@@ -273,7 +273,7 @@ def long_corridor(cells: int) -> GridMap:
 def test_a_qp_solve_stops_at_the_time_left_and_the_plan_says_timeout(smoother):
     grid = long_corridor(1500)
     config = PlannerConfig(robot_radius_m=0.0, critical_method="none", smoother=smoother,
-                           time_limit_s=60.0)
+                           time_limit_s=60.0, qp_solver="osqp")
     start, goal = (0.025, 0.075), (1500 * 0.05 - 0.025, 0.075)
     with using_backend(TinyTimeLimit()) as backend:
         res = Planner(config).plan(grid, start, goal)
@@ -296,16 +296,23 @@ def test_a_qp_with_no_time_left_is_not_started_and_never_falls_back_to_kkt():
     pts = np.column_stack((np.arange(400) * 0.05, np.zeros(400)))
     pts[1::2, 1] = 0.02  # a zigzag: not a trivial QP
     always_free = lambda xy: np.ones(len(xy), dtype=bool)  # noqa: E731
-    for left in (0.0, -1.0, math.nan):
-        with pytest.raises(QpTimeLimit):
-            smooth_safe(pts, Limits(), always_free, 0.025,
-                        SmoothingOptions(backend=NoKkt(), time_left_s=lambda: left))
+    for solver in ("banded", "osqp"):  # the default exact solve and OSQP
+        for left in (0.0, -1.0, math.nan):
+            with pytest.raises(QpTimeLimit):
+                smooth_safe(pts, Limits(), always_free, 0.025,
+                            SmoothingOptions(solver=solver, backend=NoKkt(),
+                                             time_left_s=lambda: left))
     with pytest.raises(QpTimeLimit):  # 1 microsecond: OSQP itself stops
         smooth_safe(pts, Limits(), always_free, 0.025,
-                    SmoothingOptions(backend=NoKkt(), time_left_s=lambda: 1e-6))
+                    SmoothingOptions(solver="osqp", backend=NoKkt(), time_left_s=lambda: 1e-6))
+    with pytest.raises(QpTimeLimit):  # the exact KKT solve is not started either
+        smooth_safe(pts, Limits(), always_free, 0.025,
+                    SmoothingOptions(solver="kkt", time_left_s=lambda: 0.0))
     # unbounded, the same input is smoothed (so the raises above are the time limit's)
-    res = smooth_safe(pts, Limits(), always_free, 0.025, SmoothingOptions(backend=NoKkt()))
-    assert res.status == "ok" and res.fallback is None
+    for solver in ("banded", "osqp"):
+        res = smooth_safe(pts, Limits(), always_free, 0.025,
+                          SmoothingOptions(solver=solver, backend=NoKkt()))
+        assert res.status == "ok" and res.fallback is None and res.solver_used == solver
 
 
 # ===================================================================== landmark set-up
@@ -336,19 +343,22 @@ def test_an_interrupted_landmark_set_up_is_resumed_to_the_same_table():
     fresh = SearchGrid(blocked).landmark_distances(8).copy()
     sg = SearchGrid(blocked)
     progress = []
-    for _attempt in range(20):  # ~7 polls per Dijkstra here: 12 polls finish at least one
+    # ~7 polls per Dijkstra here (9 of them with the seed pass; the polled chunks double
+    # from 1024 expansions): 5 polls per call (15360 expansions) stop every Dijkstra of the
+    # ~36000 free cells in the middle; it must resume there, or it never finishes.
+    for _attempt in range(200):
         try:
-            table = sg.landmark_distances(8, cancel=PollCounter(12))
+            table = sg.landmark_distances(8, cancel=PollCounter(5))
             break
         except SetupInterrupted as exc:
             assert exc.status == "cancelled" and "landmark set-up" in str(exc)
             assert f"{exc.done} of 8 landmarks ready" in str(exc)
             assert exc.done == sg.landmarks_ready
-            assert not progress or exc.done > progress[-1]  # resumed, never restarted
+            assert not progress or exc.done >= progress[-1]  # finished landmarks are kept
             progress.append(exc.done)
     else:
         pytest.fail(f"the set-up made no progress: {progress}")
-    assert len(progress) > 3  # interrupted several times, each time resumed
+    assert len(progress) > 9  # more interruptions than Dijkstras: resumed mid-Dijkstra
     assert np.array_equal(table, fresh)  # the same placement and distances as in one go
     assert all(not ws.g.any() for ws in sg._pool)  # buffers reset after each interruption
 
@@ -409,10 +419,12 @@ def test_a_warm_up_that_did_nothing_or_failed_is_not_reported():
         assert res.status == "ok" and "warm_up" not in res.times_ms
 
 
-def test_a_fresh_process_warms_up_once_outside_the_first_plans_limit():
+@pytest.mark.parametrize("direct", [False, True], ids=["first_plan", "after_warm_up"])
+def test_a_fresh_process_warms_up_once_outside_the_first_plans_limit(direct):
     """The real ensure_warm in a process of its own (numba's cache already filled by this
     suite's session warm-up, so it loads rather than compiles): the first plan reports the
-    warm-up, the warm-up's own plans do not recurse into it, the second plan does not."""
+    warm-up, the warm-up's own plans do not recurse into it, the second plan does not; after
+    a direct ``warm_up()`` (as the benchmarks call it) no plan warms up again."""
     import json
     import os
     import subprocess
@@ -425,7 +437,8 @@ def test_a_fresh_process_warms_up_once_outside_the_first_plans_limit():
         "from biastar_ms_ros.planning.grid import GridMap\n"
         "from biastar_ms_ros.planning.planner import Planner, PlannerConfig\n"
         "g = GridMap(width=20, height=20, resolution=0.05, data=np.zeros((20, 20), np.int8))\n"
-        "p = Planner(PlannerConfig(robot_radius_m=0.0))\n"
+        + ("from biastar_ms_ros.planning.warmup import warm_up\nwarm_up()\n" if direct else "")
+        + "p = Planner(PlannerConfig(robot_radius_m=0.0))\n"
         "a, b = p.plan(g, (0.1, 0.1), (0.9, 0.9)), p.plan(g, (0.1, 0.1), (0.9, 0.5))\n"
         "print(json.dumps([a.status, a.times_ms, b.status, b.times_ms]))\n")
     out = subprocess.run([sys.executable, "-c", code], cwd=repo, capture_output=True, text=True,
@@ -433,7 +446,8 @@ def test_a_fresh_process_warms_up_once_outside_the_first_plans_limit():
     assert out.returncode == 0, out.stderr
     status_a, times_a, status_b, times_b = json.loads(out.stdout.strip().splitlines()[-1])
     assert status_a == status_b == "ok"
-    assert times_a["warm_up"] > 0 and "warm_up" not in times_b
+    assert "warm_up" not in times_b
+    assert ("warm_up" not in times_a) if direct else (times_a["warm_up"] > 0)
 
 
 # ===================================================================== endpoint checks
