@@ -2,7 +2,7 @@
 stop-and-turn on the same critical paths (see :mod:`biastar_ms_ros.bench.smoothing`).
 
 Usage: ``python benchmarks/bench_smoothing.py [--maps ../shared/maps] [--ros-pairs 10]
-[--movingai-per-map 5]``.  Prints the per-group table and the four targets.  Times are
+[--movingai-per-map 5] [--long-only]``.  Prints the per-group table and the four targets.  Times are
 wall clock on a shared machine: compare the smoothers within one run.
 """
 from __future__ import annotations
@@ -23,9 +23,16 @@ def main(argv=None) -> int:
     p.add_argument("--ros-pairs", type=int, default=10)
     p.add_argument("--movingai-per-map", type=int, default=5)
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--long-only", action="store_true",
+                   help="only the Moving AI queries of >= 1024 cells (target 3's long group)")
     a = p.parse_args(argv)
     maps = a.maps if a.maps.is_dir() else None
     cases = bs.cases(maps, a.ros_pairs, a.movingai_per_map, a.seed)
+    if a.long_only:
+        cases = [c for c in cases if c.group == "movingai" and c.cells >= 1024]
+        if not cases:
+            print("no Moving AI query of >= 1024 cells in --maps")
+            return 1
     bs.run_case(cases[0])  # warm-up (numba cache load, OSQP import): not measured
     rows = []
     for i, c in enumerate(cases):

@@ -214,13 +214,16 @@ def comb_maze(walls: int = 110):
     return GridMap(width=width, height=height, resolution=RES, data=data), np.array(pts)
 
 
-def test_long_winding_maze_is_smoothed_in_windows_without_fallback():
+@pytest.mark.parametrize("long_solver, says", [("banded", "one banded interior point solve"),
+                                               ("windows", "windows")])
+def test_long_winding_maze_is_smoothed_without_fallback(long_solver, says):
     grid, pts_rc = comb_maze()
     inflated = inflate(grid, 0.0)
     pts = grid.grid_to_world(pts_rc)
-    r = smooth_safe(pts, LIM, inflated.points_free, RES / 2, method="corridor", inflated=inflated)
+    r = smooth_safe(pts, LIM, inflated.points_free, RES / 2, method="corridor", inflated=inflated,
+                    corridor=corr.CorridorOptions(long_solver=long_solver))
     assert r.fallback is None and r.collision_free, r.message
-    assert r.corridor.boxes.shape[0] > 200 and "windows" in r.message, r.message
+    assert r.corridor.boxes.shape[0] > 200 and says in r.message, r.message
     poly = r.polynomial
     # independent dense check: samples every quarter cell or closer (|v| <= 0.5 m/s), all
     # in free cells
@@ -236,7 +239,10 @@ def test_long_winding_maze_is_smoothed_in_windows_without_fallback():
     assert poly.duration_s <= stop.trajectory.duration_s
 
 
-def test_windows_poll_should_stop_before_every_window():
+@pytest.mark.parametrize("long_solver", ["banded", "windows"])
+def test_long_corridor_polls_should_stop_before_every_unit(long_solver):
+    """The windows poll before every window, the banded solve before every interior point
+    step (both bounded work)."""
     grid, pts_rc = comb_maze()
     inflated = inflate(grid, 0.0)
     pts = grid.grid_to_world(pts_rc)
@@ -247,8 +253,9 @@ def test_windows_poll_should_stop_before_every_window():
         return len(calls) > 3
 
     with pytest.raises(corr.CorridorFailure, match="stopped"):
-        corr.corridor_trajectory(pts, inflated, LIM, should_stop=stop_after_three)
-    assert len(calls) == 4  # windows 1-3 ran, the 4th poll stopped before its solve
+        corr.corridor_trajectory(pts, inflated, LIM, corr.CorridorOptions(long_solver=long_solver),
+                                 should_stop=stop_after_three)
+    assert len(calls) == 4  # units 1-3 ran, the 4th poll stopped before its work
     with pytest.raises(Interrupted):
         smooth_safe(pts, LIM, inflated.points_free, RES / 2, method="corridor",
                     inflated=inflated, should_stop=lambda: True)

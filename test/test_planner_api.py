@@ -278,7 +278,9 @@ def test_a_qp_solve_stops_at_the_time_left_and_the_plan_says_timeout(smoother):
     with using_backend(TinyTimeLimit()) as backend:
         res = Planner(config).plan(grid, start, goal)
     assert res.status == "timeout", res.message
-    assert "during smoothing" in res.message and "OSQP stopped at its time limit" in res.message
+    # the corridor's long paths take the banded solve, bounded by the same budget
+    assert "during smoothing" in res.message and any(
+        f"{who} stopped at its time limit" in res.message for who in ("OSQP", "banded corridor QP"))
     # The solve was told what was left of the plan's 60 s (not unbounded, not wall time).
     assert backend.told and all(t is not None and 0.0 < t <= 60.0 for t in backend.told)
     assert res.trajectory is None and len(res.smoothed) == 0

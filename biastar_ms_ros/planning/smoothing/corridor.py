@@ -16,8 +16,9 @@ Wang et al. 2022), on the inflated grid:
    property keeps the whole curve in the box: collision free by construction).  Times:
    one rest-to-rest trapezoid over the piece polyline, then ``refine_iterations`` ratio
    steps (each piece's time times its use of the limits, kept while the total drops);
-   they only steer the shape.  More than ``window_pieces`` pieces: solved in overlapping
-   windows (:mod:`.corridor_windows`), cost linear in the path length.
+   they only steer the shape.  More than ``window_pieces`` pieces: the whole corridor in
+   one banded interior point solve (:mod:`.corridor_solver`), or OSQP in overlapping
+   windows (:mod:`.corridor_windows`); both cost linear in the path length.
 3. Time (:mod:`.corridor_retime`): the curve traversed as fast as the limits allow
    (TOPP-style passes, the time law smoothed so it stays C3 and at rest at the ends) and
    refitted as degree-7 pieces whose control points stay in the boxes; then one exact
@@ -39,6 +40,7 @@ back to minimum snap and counts it).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Callable, Optional
 
@@ -50,9 +52,10 @@ from .corridor_boxes import CorridorError, corridor_boxes
 from .corridor_pieces import box_junctions, drop_empty_pieces, merge_boxes, piece_polyline
 from .corridor_qp import _B2P, CorridorQp
 from .corridor_retime import retime_curve
+from .corridor_solver import solve_corridor
 from .corridor_timing import path_trapezoid_times
 from .corridor_windows import WindowFailure, solve_windows
-from .osqp_backend import QpBackend, default_backend
+from .osqp_backend import QpBackend, QpTimeLimit, default_backend
 from .polynomial import PiecewisePolynomial
 from .qp import MinSnapError
 from .time_allocation import (allocate_segment_times, limit_neighbour_ratio, limit_time_scale,
@@ -98,9 +101,12 @@ class CorridorOptions:
         max_infeasible_retries: times the QP may be re-solved with 1.5 x longer times.
         acceleration_weight: weight of int |a|^2 dt next to the snap integral, in units of
             (a_max / v_max)^4 (1/s^4; at cruise speed |a| = v^2 kappa: rounder curves).
-        window_pieces: corridors of more pieces are solved in overlapping windows of this
-            many pieces (:mod:`.corridor_windows`; no ratio refinement there: the
-            retiming sets the times).
+        window_pieces: corridors of more pieces get no ratio refinement (the retiming
+            sets the times) and are solved by ``long_solver``.
+        long_solver: 'banded' = the whole corridor in one banded interior point solve
+            (:mod:`.corridor_solver`; without limit polygons only), falling back to the
+            windows when it does not converge (said in the message); 'windows' = OSQP in
+            overlapping windows of ``window_pieces`` pieces (:mod:`.corridor_windows`).
     """
 
     max_growth_cells: int = 16
@@ -117,6 +123,7 @@ class CorridorOptions:
     max_infeasible_retries: int = 3
     acceleration_weight: float = 1000.0
     window_pieces: int = 60
+    long_solver: str = "banded"
 
 
 @dataclass
@@ -227,14 +234,27 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
             raise CorridorFailure("stopped (time limit or cancel) during the corridor QP")
 
     if m > max(int(options.window_pieces), 2):
+        banded = None
+        if (options.long_solver == "banded" and options.velocity_edges == 0
+                and options.acceleration_edges == 0):
+            banded = solve_corridor(lo, hi, start, goal, tn, seeds, weights,
+                                    options.junction_weight, acc_w,
+                                    _budgeted(stop_check, backend.solve_time_limit_s()))
+        if banded is not None:
+            ctrl, steps = banded
+            return _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid,
+                           points_world, limits, options, stop_check, 1, 0,
+                           f"{m} piece(s) in one banded interior point solve ({steps} steps)")
         try:
             ctrl, solves = solve_windows(lo, hi, start, goal, tn, seeds, weights, vb, ab, backend,
                                          options.window_pieces, qp_options, stop_check)
         except (WindowFailure, MinSnapError) as exc:
             raise CorridorFailure(f"windowed corridor QP failed: {exc}") from exc
+        note = ("" if options.long_solver != "banded" else
+                " (the banded solve did not converge)")
         return _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid, points_world,
                        limits, options, stop_check, solves, 0, f"{m} piece(s) in windows of "
-                       f"{options.window_pieces}")
+                       f"{options.window_pieces}{note}")
     qp = CorridorQp(lo, hi, start, goal, vb, ab, backend, seeds=seeds, seed_weights=weights,
                     **qp_options)
     dropped = 0  # solves of a QP given up (with the acceleration term)
@@ -282,6 +302,22 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
         raise CorridorFailure(f"corridor QP solver failed: {exc}") from exc
     return _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid, points_world,
                    limits, options, stop_check, qp.solves + dropped, accepted, f"{m} piece(s)")
+
+
+def _budgeted(stop_check: Callable[[], None], limit_s: Optional[float]) -> Callable[[], None]:
+    """The poll of the banded solve: ``stop_check``, then the backend's time budget for one
+    QP solve (what OSQP would get as its ``time_limit``; None: unbounded) -- past it,
+    :class:`~.osqp_backend.QpTimeLimit` (never a fallback, as for OSQP)."""
+    if limit_s is None:
+        return stop_check
+    deadline = time.perf_counter() + float(limit_s)
+
+    def poll() -> None:
+        stop_check()
+        if time.perf_counter() > deadline:
+            raise QpTimeLimit(f"the banded corridor QP stopped at its time limit ({limit_s:.3g} s)")
+
+    return poll
 
 
 def _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid, points_world,
