@@ -838,23 +838,56 @@ def test_sample_matches_evaluate_for_every_derivative():
     assert traj.jerk_squared_integral == poly.jerk_cost()
 
 
-def test_real_roots_unit_batched_and_degenerate_rows():
-    """Rows with a usable leading coefficient share one eigen-solve; rows whose leading
-    coefficients vanish (lower degree) or that are all zero are handled one by one."""
-    rng = np.random.default_rng(3)
-    roots = rng.uniform(-0.5, 1.5, (4, 5))
-    rows = np.array([np.polynomial.polynomial.polyfromroots(r) for r in roots])  # degree 5
-    low = np.zeros(6)
-    low[:3] = np.polynomial.polynomial.polyfromroots([0.25, 0.75])  # degree 2, lead 0
-    h = np.vstack((rows, low, np.zeros(6)))
-    got = poly_._real_roots_unit(h)
-    assert got.shape == (6, 5)
-    for i, r in enumerate(roots):
-        want = np.sort(r[(r >= 0.0) & (r <= 1.0)])
-        assert np.allclose(np.sort(got[i][~np.isnan(got[i])]), want, atol=1e-9)
-    assert np.allclose(np.sort(got[4][~np.isnan(got[4])]), [0.25, 0.75])
-    assert np.all(np.isnan(got[5]))
-    assert poly_._real_roots_unit(np.ones((3, 1))).shape == (3, 1)
+def _max_norm_oracle(c: np.ndarray) -> np.ndarray:
+    """max over [0, 1] of |p_i| from numpy's polynomial roots of d|p|^2/dtau, one segment at
+    a time (independent of the module's kernel), plus the ends."""
+    from numpy.polynomial import polynomial as P
+    out = []
+    for seg in c:
+        g = sum(P.polymul(seg[:, d], seg[:, d]) for d in range(seg.shape[1]))
+        cand = [0.0, 1.0]
+        h = P.polyder(g)
+        if np.any(h != 0):
+            r = P.polyroots(np.trim_zeros(h, "b"))
+            cand += [x.real for x in r if abs(x.imag) < 1e-7 and 0.0 <= x.real <= 1.0]
+        out.append(math.sqrt(max(0.0, max(P.polyval(np.array(cand), g)))))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 5, 7, 8])
+@pytest.mark.parametrize("scale", [1e-6, 1.0, 1e6])
+def test_max_norm_branch_and_bound_matches_the_roots(n, scale):
+    """The compiled Bernstein branch and bound against the root-based oracle on random
+    polynomials, and never below a dense sampling (it is an attained value that no part of
+    [0, 1] exceeds by more than the tolerance)."""
+    rng = np.random.default_rng(n)
+    c = rng.normal(size=(60, n, 2)) * scale
+    got = max_norm_on_unit_interval(c)
+    want = _max_norm_oracle(c)
+    assert np.allclose(got, want, rtol=1e-12, atol=0.0)
+    tau = np.linspace(0.0, 1.0, 4001)
+    dense = np.sqrt(np.max(np.sum(np.stack([np.polynomial.polynomial.polyval(tau, c[:, :, d].T)
+                                            for d in range(2)]) ** 2, axis=0), axis=1))
+    assert np.all(got >= dense * (1 - 1e-12))
+
+
+def test_max_norm_degenerate_rows_and_bad_input():
+    """Rows whose leading coefficients vanish (lower degree), a double root of the derivative,
+    constants and zeros; a bad shape or non-finite input is refused."""
+    c = np.zeros((5, 8, 2))
+    c[0, :3, 0] = np.polynomial.polynomial.polyfromroots([0.25, 0.75])  # (tau-1/4)(tau-3/4)
+    c[1, 0, 1] = -2.0  # constant
+    c[3, :4, 1] = np.polynomial.polynomial.polyfromroots([0.5, 0.5, 0.5])  # flat at 1/2
+    c[4, 7, 0] = 1.0  # tau^7
+    got = max_norm_on_unit_interval(c)
+    assert np.allclose(got, [3 / 16, 2.0, 0.0, 1 / 8, 1.0], rtol=1e-12, atol=1e-15)
+    assert max_norm_on_unit_interval(np.zeros((0, 8, 2))).shape == (0,)
+    with pytest.raises(ValueError):
+        max_norm_on_unit_interval(np.zeros((3, 8)))
+    bad = np.zeros((1, 8, 2))
+    bad[0, 3, 0] = np.nan
+    with pytest.raises(ValueError):
+        max_norm_on_unit_interval(bad)
 
 
 # ---------------------------------------------------------------------------------------

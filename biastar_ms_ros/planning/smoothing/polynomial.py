@@ -8,7 +8,7 @@ tau = (t - t_i) / T_i in [0, 1]:
 
 Here: the power-basis helpers (derivatives, Horner evaluation, the Bernstein conversion
 and its convex-hull bounds, the cost matrices Q_r with c^T Q_r c = int_0^1 (d^r p /
-dtau^r)^2 dtau, exact maxima of |d^r p| from real roots) and
+dtau^r)^2 dtau, exact maxima of |d^r p| by a compiled Bernstein branch and bound) and
 :class:`PiecewisePolynomial`, the result every polynomial smoother returns (evaluation,
 sampling in time and by arc length, exact maxima, exact jerk and snap integrals).
 """
@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
+from numba import njit
 
 from ..trajectory import Trajectory, sample_times
 
@@ -128,61 +129,6 @@ def _horner(coeffs: np.ndarray, tau: np.ndarray) -> np.ndarray:
     return out
 
 
-def _polyval_rows(coef: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Evaluate scalar polynomials coef (S, m+1) at x (S, K) -> (S, K)."""
-    out = np.repeat(coef[:, -1:], x.shape[1], axis=1)
-    for k in range(coef.shape[1] - 2, -1, -1):
-        out *= x
-        out += coef[:, k:k + 1]
-    return out
-
-
-def _real_roots_unit(h: np.ndarray) -> np.ndarray:
-    """Real roots in [0, 1] of polynomials h (S, m+1) ascending; (S, m) padded with NaN."""
-    s, mp1 = h.shape
-    m = mp1 - 1
-    if m < 1:
-        return np.full((s, 1), np.nan)
-    scale = np.abs(h).max(axis=1)
-    lead = h[:, -1]
-    full = np.abs(lead) > 1e-9 * scale
-    if full.all():  # the usual case: one batched eigen-solve, no masking
-        roots = np.linalg.eigvals(_companion_batch(h[:, :-1] / lead[:, None]))
-    else:
-        roots = np.full((s, m), np.nan, dtype=complex)
-        if full.any():
-            roots[full] = np.linalg.eigvals(_companion_batch(h[full, :-1] / lead[full, None]))
-        for i in np.nonzero((~full) & (scale > 0))[0]:
-            nz = np.nonzero(np.abs(h[i]) > 1e-9 * scale[i])[0]
-            deg = int(nz[-1]) if nz.size else 0
-            if deg >= 1:
-                r = np.polynomial.polynomial.polyroots(h[i, : deg + 1])
-                roots[i, : r.shape[0]] = r
-    re = roots.real
-    # NaN (no root) and +-inf real parts fail the range tests
-    ok = (np.abs(roots.imag) <= 1e-6) & (re >= -1e-9) & (re <= 1.0 + 1e-9)
-    return np.where(ok, np.minimum(np.maximum(re, 0.0), 1.0), np.nan)
-
-
-@functools.lru_cache(maxsize=16)
-def _companion_template(m: int) -> np.ndarray:
-    """(m, m) read-only companion matrix with ones on the subdiagonal, last column 0."""
-    comp = np.zeros((m, m))
-    if m > 1:
-        comp[1:, :-1] = np.eye(m - 1)
-    comp.setflags(write=False)
-    return comp
-
-
-def _companion_batch(a: np.ndarray) -> np.ndarray:
-    """(K, m, m) companion matrices of the monic polynomials with lower coefficients a (K, m)."""
-    m = a.shape[1]
-    comp = np.empty((a.shape[0], m, m))
-    comp[:] = _companion_template(m)
-    comp[:, :, -1] = -a
-    return comp
-
-
 @functools.lru_cache(maxsize=16)
 def _unit_grid(num_points: int) -> np.ndarray:
     grid = np.linspace(0.0, 1.0, num_points)
@@ -190,31 +136,109 @@ def _unit_grid(num_points: int) -> np.ndarray:
     return grid
 
 
+#: Relative tolerance of :func:`max_norm_on_unit_interval` on |p|^2: the branch and bound
+#: stops when no interval's upper bound exceeds the best attained value by more.
+MAX_NORM_REL_TOL = 1e-13
+
+#: Subdivision depth limit of the branch and bound (intervals of 2^-60: rounding level).
+_MAX_NORM_DEPTH = 60
+
+
 def max_norm_on_unit_interval(coeffs: np.ndarray, grid: int = 17) -> np.ndarray:
     """max over tau in [0, 1] of |p_i(tau)| (Euclidean norm over axes) per segment.
 
-    ``coeffs`` (S, n, D) ascending.  Exact up to root accuracy: candidates are the real
-    roots of d|p|^2/dtau (batched companion-matrix eigenvalues) plus a safety grid.
+    ``coeffs`` (S, n, D) ascending power basis, finite.  Exact to a relative
+    :data:`MAX_NORM_REL_TOL` of |p|^2: a value attained on [0, 1] (at a grid point, an
+    end, or a subdivision point), with every part of [0, 1] proven not to exceed it by
+    more, by a branch and bound on the Bernstein coefficients of g = |p|^2 (the convex
+    hull bounds g on each interval; intervals are halved by de Casteljau where the bound
+    is above the best value; compiled, :func:`_max_norm_kernel`).  ``grid`` equally spaced
+    points seed the best value.  Raises ``ValueError`` for a bad shape or non-finite input.
     """
-    s, n, d = coeffs.shape
-    # g = |p|^2: all products p_i . p_j at once, then summed into g[i + j] in the same
-    # order (i ascending) as one product row at a time
-    prod = np.einsum("sid,sjd->sij", coeffs, coeffs)
-    g = np.zeros((s, 2 * n - 1))
-    for i in range(n):
-        g[:, i:i + n] += prod[:, i, :]
-    if g.shape[1] > 1:
-        h = g[:, 1:] * np.arange(1, g.shape[1])[None, :]
-        roots = _real_roots_unit(h)
-        cand = np.empty((s, grid + roots.shape[1]))
-        cand[:, grid:] = roots
-    else:
-        cand = np.empty((s, grid))
-    cand[:, :grid] = _unit_grid(grid)
-    missing = np.isnan(cand)
-    vals = _polyval_rows(g, np.where(missing, 0.0, cand))
-    vals[missing] = -np.inf
-    return np.sqrt(np.maximum(vals.max(axis=1), 0.0))
+    c = np.ascontiguousarray(coeffs, dtype=np.float64)
+    if c.ndim != 3 or c.shape[1] < 1:
+        raise ValueError(f"coefficients must be (S, n, D) with n >= 1, got {c.shape}")
+    if not np.isfinite(c).all():
+        raise ValueError("coefficients must be finite")
+    out = np.empty(c.shape[0])
+    if c.shape[0] == 0:
+        return out
+    m = 2 * (c.shape[1] - 1)
+    _max_norm_kernel(c, _bernstein_matrix(m), _unit_grid(max(2, int(grid))), MAX_NORM_REL_TOL,
+                     _MAX_NORM_DEPTH, out)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _max_norm_kernel(c, bern, grid, rel_tol, max_depth, out):
+    """out[i] = max over [0, 1] of |p_i| (see :func:`max_norm_on_unit_interval`).
+
+    Contract: c (S, n, D) finite float64 C-contiguous; bern the (m+1, m+1) power-to-Bernstein
+    matrix of degree m = 2 (n - 1) (:func:`_bernstein_matrix`); grid (G,) points in [0, 1];
+    out (S,).  Work per segment: O(m^2) per subdivision, at most ``max_depth`` levels."""
+    s, n, dim = c.shape
+    m = 2 * (n - 1)
+    g = np.empty(m + 1)
+    cap = 2 * max_depth + 4
+    stack = np.empty((cap, m + 1))  # Bernstein coefficients of the intervals to look at
+    depth = np.empty(cap, dtype=np.int64)
+    tmp = np.empty(m + 1)
+    left = np.empty(m + 1)
+    for i in range(s):
+        for k in range(m + 1):
+            g[k] = 0.0
+        for a in range(n):
+            for b in range(n):
+                acc = 0.0
+                for d in range(dim):
+                    acc += c[i, a, d] * c[i, b, d]
+                g[a + b] += acc
+        best = 0.0
+        for q in range(grid.shape[0]):
+            x = grid[q]
+            v = g[m]
+            for k in range(m - 1, -1, -1):
+                v = v * x + g[k]
+            if v > best:
+                best = v
+        for k in range(m + 1):
+            acc = 0.0
+            for j in range(k + 1):
+                acc += bern[k, j] * g[j]
+            stack[0, k] = acc
+        depth[0] = 0
+        top = 1
+        for e in (0, m):  # the ends are attained values
+            if stack[0, e] > best:
+                best = stack[0, e]
+        while top > 0:
+            top -= 1
+            lvl = depth[top]
+            ub = stack[top, 0]
+            for k in range(1, m + 1):
+                if stack[top, k] > ub:
+                    ub = stack[top, k]
+            if ub <= best * (1.0 + rel_tol) or lvl >= max_depth or top + 2 > cap:
+                continue
+            # de Casteljau at 1/2: the left half into tmp, the right half in place
+            for k in range(m + 1):
+                tmp[k] = stack[top, k]
+            left[0] = tmp[0]
+            for r in range(1, m + 1):
+                for k in range(m - r + 1):
+                    tmp[k] = 0.5 * (tmp[k] + tmp[k + 1])
+                left[r] = tmp[0]
+            for k in range(m + 1):
+                stack[top, k] = tmp[k]  # tmp[k] now holds the right half's k-th coefficient
+            if left[m] > best:  # the value at the midpoint
+                best = left[m]
+            depth[top] = lvl + 1
+            top += 1
+            for k in range(m + 1):
+                stack[top, k] = left[k]
+            depth[top] = lvl + 1
+            top += 1
+        out[i] = math.sqrt(max(best, 0.0))
 
 
 @functools.lru_cache(maxsize=8)
