@@ -546,6 +546,18 @@ def test_max_map_cells_rejects_a_larger_map_and_keeps_the_previous(setup):
     assert not node.set_parameters([Parameter("max_map_cells", value=10 ** 9)])[0].successful
 
 
+def test_a_planner_that_cannot_start_releases_its_node(rclpy_context, executor):
+    """Invalid start-up parameters raise ValueError, and the node is destroyed at once (its
+    name's /rosout publisher is not held until the exception is collected)."""
+    with pytest.raises(ValueError, match="algorithm must be one of") as refused:
+        PlannerNode(context=rclpy_context, node_name="refused_planner",
+                    parameter_overrides=[Parameter("algorithm", value="dijkstra")])
+    assert refused.value.__traceback__ is not None  # still references the node
+    probe = Node("graph_probe", context=rclpy_context)
+    executor.add_node(probe)
+    assert "refused_planner" not in [n for n, _ in probe.get_node_names_and_namespaces()]
+
+
 def test_declared_parameters_match_config_file():
     import yaml
 
@@ -604,9 +616,15 @@ def test_map_publisher_max_cells_caps_the_map_size(rclpy_context, executor, tmp_
 
     grid, _, _ = demo_scenario()
     cells = grid.width * grid.height
-    with pytest.raises(MapLoadError, match="more than the maximum"):
-        MapPublisher(context=rclpy_context,
+    with pytest.raises(MapLoadError, match="more than the maximum") as refused:
+        MapPublisher(context=rclpy_context, node_name="refused_map_publisher",
                      parameter_overrides=[Parameter("max_cells", value=cells - 1)])
+    # The refused node is gone at once (not when the exception is collected: until then it
+    # would hold its name's /rosout publisher), though the exception still references it.
+    assert refused.value.__traceback__ is not None
+    probe = Node("graph_probe", context=rclpy_context)
+    executor.add_node(probe)
+    assert "refused_map_publisher" not in [n for n, _ in probe.get_node_names_and_namespaces()]
     node = MapPublisher(context=rclpy_context,
                         parameter_overrides=[Parameter("max_cells", value=cells)])
     executor.add_node(node)

@@ -75,8 +75,13 @@ class MapPublisher(Node):
                                           LATCHED_QOS)
         self.grid: GridMap | None = None
         self.map_path: Path | None = None
-        # Raises MapLoadError at start-up: a map publisher without a map is useless.
-        self._load_and_publish(str(self.get_parameter("yaml_filename").value))
+        # Raises MapLoadError at start-up: a map publisher without a map is useless. The
+        # rcl node (and its /rosout publisher, registered per node name) is released first.
+        try:
+            self._load_and_publish(str(self.get_parameter("yaml_filename").value))
+        except BaseException:
+            self.destroy_node()
+            raise
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
     def _load_and_publish(self, yaml_filename: str) -> None:

@@ -675,16 +675,24 @@ class PlannerNode(PlannerAccessors, Node):
 
     def __init__(self, node_name: str = "planner", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        declare_parameters(self)
-        cfg = checked_config(self)
-        self.wiring = PlannerWiring(self)
-        self.wiring.configure(cfg)
-        self.wiring.create_interfaces()
+        self.wiring: PlannerWiring | None = None
+        try:
+            declare_parameters(self)
+            cfg = checked_config(self)
+            self.wiring = PlannerWiring(self)
+            self.wiring.configure(cfg)
+            self.wiring.create_interfaces()
+        except BaseException:
+            # A node that cannot start releases its rcl node (and its /rosout publisher,
+            # registered per node name) now, not whenever the exception is collected.
+            self.destroy_node()
+            raise
         self.wiring.active, self.wiring.state_label = True, "active"
         self.get_logger().info(self.wiring.ready_message())
 
     def destroy_node(self) -> None:
-        self.wiring.shutdown()
+        if self.wiring is not None:
+            self.wiring.shutdown()
         super().destroy_node()
 
 
