@@ -119,14 +119,58 @@ def derivative_coefficients(coeffs: np.ndarray, order: int) -> np.ndarray:
     return coeffs[..., order:, :] * _derivative_factors(int(n), int(order))
 
 
-def _horner(coeffs: np.ndarray, tau: np.ndarray) -> np.ndarray:
-    """Evaluate per-sample polynomials coeffs (N, n, D) at tau (N,) -> (N, D)."""
-    out = coeffs[:, -1, :].copy()
-    tt = tau[:, None]
-    for k in range(coeffs.shape[1] - 2, -1, -1):
-        out *= tt
-        out += coeffs[:, k, :]
+@functools.lru_cache(maxsize=4)
+def _falling_table(n: int) -> np.ndarray:
+    """(n, n) read-only table F[k, r] = k! / (k - r)! (0 for k < r)."""
+    table = np.array([[_falling(k, r) for r in range(n)] for k in range(n)], dtype=np.float64)
+    table.setflags(write=False)
+    return table
+
+
+_NO_DURATIONS = np.zeros(0)
+
+
+def _evaluate(coeffs: np.ndarray, seg: np.ndarray, tau: np.ndarray,
+              durations: Optional[np.ndarray], first: int, count: int) -> np.ndarray:
+    """Derivatives ``first .. first + count - 1`` of segments ``seg`` (N,) at ``tau`` (N,):
+    (N, count, D), per second^r with ``durations`` (S,) seconds, per tau^r with None.
+    Contract for the kernel: 0 <= seg < S (callers clip or check), tau and seg (N,)."""
+    c = np.ascontiguousarray(coeffs, dtype=np.float64)
+    if first < 0 or count < 1:
+        raise ValueError("derivative orders must be >= 0")
+    seg = np.ascontiguousarray(seg, dtype=np.int64)
+    tau = np.ascontiguousarray(tau, dtype=np.float64)
+    out = np.empty((seg.shape[0], count, c.shape[2]))
+    dur = _NO_DURATIONS if durations is None else np.ascontiguousarray(durations, dtype=np.float64)
+    n = c.shape[1]
+    _evaluate_kernel(c, seg, tau, dur, first, _falling_table(max(n, first + count)), out)
     return out
+
+
+@njit(cache=True, nogil=True)
+def _evaluate_kernel(c, seg, tau, dur, first, fall, out):
+    """out[i, q, :] = d^r p_seg[i] / d tau^r at tau[i], r = first + q, divided by dur[seg]^r
+    when ``dur`` is not empty (Horner on the derivative coefficients c[k] * fall[k, r]).
+    Contract: c (S, n, D), seg int64 (N,) in [0, S), tau (N,), dur (S,) or (0,), fall
+    (>= max(n, r + 1), ...) falling factorials, out (N, count, D)."""
+    n = c.shape[1]
+    for i in range(seg.shape[0]):
+        s = seg[i]
+        x = tau[i]
+        for q in range(out.shape[1]):
+            r = first + q
+            scale = 1.0
+            if dur.shape[0] > 0:
+                for _ in range(r):
+                    scale *= dur[s]
+            for d in range(c.shape[2]):
+                if r >= n:
+                    out[i, q, d] = 0.0
+                    continue
+                v = c[s, n - 1, d] * fall[n - 1, r]
+                for k in range(n - 2, r - 1, -1):
+                    v = v * x + c[s, k, d] * fall[k, r]
+                out[i, q, d] = v / scale
 
 
 @functools.lru_cache(maxsize=16)
@@ -337,16 +381,19 @@ class PiecewisePolynomial:
         scalar = np.ndim(t) == 0
         tt = np.atleast_1d(np.asarray(t, dtype=float))
         idx, tau = self._locate(tt)
-        dc = derivative_coefficients(self.coefficients, int(derivative))
-        val = _horner(dc[idx], tau) / (self.durations[idx] ** int(derivative))[:, None]
+        val = _evaluate(self.coefficients, idx, tau, self.durations, int(derivative), 1)[:, 0]
         return val[0] if scalar else val
 
     def evaluate_segment(self, segment: np.ndarray, tau: np.ndarray, derivative: int = 0) -> np.ndarray:
         """Physical derivative on given segments (N,) at normalised times tau (N,) -> (N, 2)."""
-        segment = np.asarray(segment, dtype=int)
-        dc = derivative_coefficients(self.coefficients, int(derivative))
-        return _horner(dc[segment], np.asarray(tau, dtype=float)) / (
-            self.durations[segment] ** int(derivative))[:, None]
+        seg = np.asarray(segment, dtype=np.int64).reshape(-1)
+        seg = np.where(seg < 0, seg + self.num_segments, seg)  # numpy's negative indices
+        if seg.size and not ((seg >= 0).all() and (seg < self.num_segments).all()):
+            raise IndexError(f"segment index out of range 0..{self.num_segments - 1}")
+        tau = np.asarray(tau, dtype=float).reshape(-1)
+        if tau.shape != seg.shape:
+            raise ValueError("segment and tau must have the same length")
+        return _evaluate(self.coefficients, seg, tau, self.durations, int(derivative), 1)[:, 0]
 
     def sample(self, sample_period_s: float) -> Trajectory:
         """Uniform samples every ``sample_period_s`` seconds plus the final time."""
@@ -356,22 +403,7 @@ class PiecewisePolynomial:
         """:meth:`sample` and the segment index (N,) of every sample."""
         t = sample_times(self.duration_s, sample_period_s)
         idx, tau = self._locate(t)
-        # Derivatives 0..3 in one Horner pass: the table holds the derivative
-        # coefficients of every segment padded with leading zeros (0 * tau + c == c,
-        # so the values are the same as four separate evaluations).
-        c = self.coefficients
-        n = c.shape[1]
-        table = np.zeros((n, c.shape[0], 4, c.shape[2]))  # (power, segment, r, axis)
-        for r in range(min(4, n)):
-            table[: n - r, :, r, :] = derivative_coefficients(c, r).transpose(1, 0, 2)
-        per = table[:, idx]  # (n, N, 4, 2)
-        out = per[-1].copy()
-        tt = tau[:, None, None]
-        for k in range(n - 2, -1, -1):
-            out *= tt
-            out += per[k]
-        dur = self.durations[idx]
-        out /= np.stack([dur ** r for r in range(4)], axis=1)[:, :, None]
+        out = _evaluate(self.coefficients, idx, tau, self.durations, 0, 4)  # (N, 4, 2)
         d = [out[:, r, :] for r in range(4)]
         if self.points is not None:
             d[0][0] = self.points[0]
@@ -504,6 +536,7 @@ class PiecewisePolynomial:
         seg = np.repeat(np.arange(self.num_segments), n_int + 1)
         starts = np.concatenate(([0], np.cumsum(n_int + 1)[:-1]))
         tau = (np.arange(seg.shape[0]) - starts[seg]) / n_int[seg]
+        xy = _evaluate(self.coefficients, seg, tau, None, 0, 1)[:, 0]
         if with_parameters:
-            return _horner(self.coefficients[seg], tau), seg, tau
-        return _horner(self.coefficients[seg], tau), seg
+            return xy, seg, tau
+        return xy, seg
