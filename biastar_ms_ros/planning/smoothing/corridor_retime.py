@@ -28,6 +28,7 @@ the exact limits (one global factor, about 1 here).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Optional
@@ -103,25 +104,36 @@ def _hermite_matrix() -> np.ndarray:
 _HERMITE = _hermite_matrix()
 
 
-def _fit_derivatives(tg: np.ndarray, xg: np.ndarray, tc: np.ndarray, half: int) -> np.ndarray:
+def _fit_derivatives(tg: np.ndarray, curve_at, tc: np.ndarray, half: int) -> np.ndarray:
     """(C, 4, 2): position, velocity, acceleration, jerk at the times ``tc`` (C,) from a
-    least-squares quartic in (t - tc) through the 2 half + 1 nearest samples of the
-    uniform grid (tg (G,), xg (G, 2); G > 2 half + 1)."""
+    least-squares quartic through the 2 half + 1 samples of the uniform grid tg (G,)
+    nearest to each (G > 2 half + 1); ``curve_at(idx)`` gives the (len(idx), 2) samples.
+    The window's samples sit at fixed offsets from its middle sample, so the fit is one
+    constant (5, 2 half + 1) matrix; the quartic is then evaluated at tc."""
     g = tg.shape[0]
     dt = (tg[-1] - tg[0]) / (g - 1)
     w = 2 * half + 1
     i0 = np.clip(np.rint((tc - tg[0]) / dt).astype(np.int64) - half, 0, g - w)
     idx = i0[:, None] + np.arange(w)[None, :]
+    coef = np.matmul(_quartic_fit(half)[None], curve_at(idx.ravel()).reshape(-1, w, 2))
     scale = half * dt
-    u = (tg[idx] - tc[:, None]) / scale
-    vand = u[..., None] ** np.arange(5)[None, None, :]  # (C, W, 5)
-    lhs = np.einsum("nwi,nwj->nij", vand, vand) + 1e-12 * np.eye(5)[None]
-    rhs = np.einsum("nwi,nwd->nid", vand, xg[idx])
-    coef = np.linalg.solve(lhs, rhs)  # (C, 5, 2): u^0..u^4
-    out = np.empty((tc.shape[0], 4, 2))
-    out[:, 0] = coef[:, 0]
-    for r, fac in ((1, 1.0), (2, 2.0), (3, 6.0)):
-        out[:, r] = coef[:, r] * fac / scale ** r
+    uc = (tc - tg[i0 + half]) / scale  # tc in the window's variable u = (t - t_mid) / scale
+    out = np.zeros((tc.shape[0], 4, 2))
+    for r in range(4):  # d^r/du^r of sum_j coef_j u^j at uc, then d/dt = d/du / scale
+        for j in range(r, 5):
+            fac = math.factorial(j) / math.factorial(j - r)
+            out[:, r] += fac * (uc ** (j - r))[:, None] * coef[:, j]
+        out[:, r] /= scale ** r
+    return out
+
+
+@functools.lru_cache(maxsize=4)
+def _quartic_fit(half: int) -> np.ndarray:
+    """(5, 2 half + 1) least-squares fit of u^0..u^4 through u_k = (k - half) / half."""
+    u = (np.arange(2 * half + 1) - half) / half
+    vand = u[:, None] ** np.arange(5)[None, :]
+    out = np.linalg.solve(vand.T @ vand + 1e-12 * np.eye(5), vand.T)
+    out.setflags(write=False)
     return out
 
 
@@ -255,6 +267,14 @@ def _invert_arc_length(c: np.ndarray, u_st: np.ndarray, s_st: np.ndarray,
     return out
 
 
+def _horner(cp: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """(G, 2) points of power-basis pieces cp (G, 8, 2) at tau (G,)."""
+    out = cp[:, -1].copy()
+    for k in range(N_COEF - 2, -1, -1):
+        out = out * tau[:, None] + cp[:, k]
+    return out
+
+
 def _cubic_bspline(x: np.ndarray) -> np.ndarray:
     """The cubic B-spline kernel on [-2, 2] (C2, integral 1)."""
     a = np.abs(x)
@@ -320,10 +340,20 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
                      mode="valid")
     ss = np.maximum.accumulate(np.clip(ss, 0.0, total))
     tt = np.arange(ss.shape[0]) * dt  # the new time of ss (starts at rest)
-    u = _invert_arc_length(c, u_st, s, ss)
-    pc = np.clip(np.floor(u).astype(np.int64), 0, m - 1)
-    tl = u - pc
-    xg = np.einsum("gj,gjd->gd", tl[:, None] ** np.arange(N_COEF)[None, :], c[pc])
+    # the curve at the grid times, evaluated only where the fits need it
+    xg = np.full((ss.shape[0], 2), np.nan)
+    want = np.zeros(ss.shape[0], dtype=bool)
+
+    def curve_at(idx: np.ndarray) -> np.ndarray:
+        want[:] = False
+        want[idx] = True
+        miss = np.flatnonzero(want & np.isnan(xg[:, 0]))  # sorted: ss[miss] non-decreasing
+        if miss.size:
+            u = _invert_arc_length(c, u_st, s, ss[miss])
+            pc = np.clip(np.floor(u).astype(np.int64), 0, m - 1)
+            xg[miss] = _horner(c[pc], u - pc)
+        return xg[idx]
+
     t_junction = np.interp(s[junction], ss, tt)  # (M + 1,) when the curve's junctions are passed
     t_junction[0], t_junction[-1] = 0.0, tt[-1]
     level = np.ones(m, dtype=np.int64)  # pieces per curve piece = 2^level
@@ -338,7 +368,7 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
         h = np.diff(bounds)
         if not (h > 0).all():
             return None
-        der = _fit_derivatives(tt, xg, bounds, 4)
+        der = _fit_derivatives(tt, curve_at, bounds, 4)
         der[0, 0], der[-1, 0] = x[0], x[1]
         der[0, 1:] = 0.0
         der[-1, 1:] = 0.0
