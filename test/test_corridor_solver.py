@@ -118,3 +118,43 @@ def test_banded_solver_polls_and_gives_up():
     bad_hi = hi.copy()
     bad_hi[5] = lo[5] - 1.0
     assert solve_corridor(lo, bad_hi, start, goal, tn, seeds, np.ones(19), 1e-3, 0.0) is None
+
+
+def _dense_from_lower(lb: np.ndarray) -> np.ndarray:
+    kl, n = lb.shape[0] - 1, lb.shape[1]
+    k = np.zeros((n, n))
+    for d in range(kl + 1):
+        for j in range(n - d):
+            k[j + d, j] = k[j, j + d] = lb[d, j]
+    return k
+
+
+def test_band_ldl_solves_a_quasi_definite_system_like_a_dense_solve():
+    from biastar_ms_ros.planning.smoothing.corridor_solver import _ldl_factor, _ldl_solve
+
+    rng = np.random.default_rng(3)
+    n, kl = 40, 4
+    kind = np.where(np.arange(n) % 5 == 4, 2, 1)  # every fifth row a multiplier row
+    lb = rng.normal(size=(kl + 1, n))
+    lb[:, kind == 2] *= 0.0  # multiplier rows: no coupling among multipliers below ...
+    for d in range(1, kl + 1):  # ... and a positive definite y block
+        for j in range(n - d):
+            if kind[j] == 2 and kind[j + d] == 2:
+                lb[d, j] = 0.0
+    k = _dense_from_lower(lb)
+    ys = kind != 2
+    k_yy = k[np.ix_(ys, ys)]
+    shift = max(0.0, -np.linalg.eigvalsh(k_yy).min()) + 1.0
+    for i in np.nonzero(ys)[0]:
+        lb[0, i] += shift
+    lb[0, kind == 2] = -1e-3
+    k = _dense_from_lower(lb)
+    b = rng.normal(size=n)
+    w = lb.copy()
+    assert _ldl_factor(w, kind)
+    x = b.copy()
+    _ldl_solve(w, x)
+    assert np.allclose(x, np.linalg.solve(k, b), rtol=1e-8, atol=1e-10)
+    bad = lb.copy()
+    bad[0, 0] = -5.0  # a y pivot of the wrong sign: refused, not a wrong answer
+    assert not _ldl_factor(bad, kind)

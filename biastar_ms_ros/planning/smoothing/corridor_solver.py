@@ -10,8 +10,11 @@ point, the KKT matrix is banded (half bandwidth 10) whatever the number of piece
 
 The bounds are handled by a primal-dual interior point method (Mehrotra's predictor-
 corrector; the iterates stay strictly inside the boxes): each step factors the banded
-KKT matrix plus the barrier diagonal once (LAPACK ``gbtrf``) and solves it twice
-(``gbtrs``), O(M) work.  It converges in 12-20 steps on the corridors seen so far,
+KKT matrix plus the barrier diagonal once and solves it twice, O(M) work.  The matrix
+is symmetric quasi-definite (cost + barrier positive definite on the free points, the
+multiplier block -delta I), so a band LDL^T without pivoting exists in this order
+(Vanderbei 1995); a pivot of the wrong sign stops the solve (None).  Compiled with
+numba (the step, the factorisation, the solves); ``solve_axis`` validates the inputs.  It converges in 12-20 steps on the corridors seen so far,
 so the whole corridor is one solve (no windows); a problem that does not converge in
 ``max_iter`` steps returns None (the caller solves it with OSQP, in windows).
 
@@ -27,7 +30,7 @@ from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
-from scipy.linalg import lapack
+from numba import njit
 
 from .corridor_qp import _ACC_TRIU, _GRAM
 from .polynomial import DEGREE
@@ -120,16 +123,177 @@ def _banded_kkt(tn: np.ndarray, acc_w: float, pull: np.ndarray, delta: float):
     return ab, kl
 
 
-def _band_matvec(ab: np.ndarray, kl: int, x: np.ndarray) -> np.ndarray:
-    """K @ x for the band storage of :func:`_banded_kkt` (K square, kl = ku)."""
+@njit(cache=True)
+def _sym_matvec(lb, x, out):
+    """out = K x for a symmetric band matrix in lower storage lb[d, j] = K[j + d, j]."""
     n = x.shape[0]
-    out = np.zeros(n)
-    for d in range(-kl, kl + 1):  # entry K[i, i + d] at ab[kl - d, i + d]
-        if d >= 0:
-            out[:n - d] += ab[kl - d, d:] * x[d:]
+    kl = lb.shape[0] - 1
+    for j in range(n):
+        out[j] = lb[0, j] * x[j]
+    for j in range(n):
+        for d in range(1, min(kl, n - 1 - j) + 1):
+            v = lb[d, j]
+            out[j + d] += v * x[j]
+            out[j] += v * x[j + d]
+
+
+@njit(cache=True)
+def _ldl_factor(w, kind):
+    """In-place band LDL^T (no pivoting) of a symmetric quasi-definite matrix in lower
+    storage: w[0] becomes D, w[1:] the unit lower factor.  False when a pivot has the
+    wrong sign for its row (> 0 for y rows (kind 0 / 1), < 0 for multiplier rows (2))."""
+    n = w.shape[1]
+    kl = w.shape[0] - 1
+    for j in range(n):
+        dj = w[0, j]
+        if not (dj > 0.0 if kind[j] != 2 else dj < 0.0) or not math.isfinite(dj):
+            return False
+        top = min(kl, n - 1 - j)
+        for p in range(1, top + 1):
+            lp = w[p, j]
+            if lp != 0.0:
+                f = lp / dj
+                for q in range(p, top + 1):
+                    w[q - p, j + p] -= f * w[q, j]
+        for p in range(1, top + 1):
+            w[p, j] /= dj
+    return True
+
+
+@njit(cache=True)
+def _ldl_solve(w, b):
+    """b <- (L D L^T)^-1 b for the factor of :func:`_ldl_factor`."""
+    n = w.shape[1]
+    kl = w.shape[0] - 1
+    for j in range(n):
+        bj = b[j]
+        for p in range(1, min(kl, n - 1 - j) + 1):
+            b[j + p] -= w[p, j] * bj
+    for j in range(n):
+        b[j] /= w[0, j]
+    for j in range(n - 1, -1, -1):
+        acc = b[j]
+        for p in range(1, min(kl, n - 1 - j) + 1):
+            acc -= w[p, j] * b[j + p]
+        b[j] = acc
+
+
+@njit(cache=True)
+def _max_step(v, dv, kind, a):
+    """The largest step <= a keeping v + step dv > 0 on the free y rows (kind 1)."""
+    for i in range(v.shape[0]):
+        if kind[i] == 1 and dv[i] < 0.0:
+            r = -v[i] / dv[i]
+            if r < a:
+                a = r
+    return a
+
+
+@njit(cache=True)
+def _ipm_step(k_full, k_newton, kind, lo, hi, g, delta, x, z_l, z_u, w, tol_mu, tol_d, tol_p):
+    """One Mehrotra predictor-corrector step of the interior point method on the banded
+    KKT system (the module doc); returns 1 converged (x unchanged), 0 stepped, -1 failed.
+
+    k_full: the KKT matrix (lower band); k_newton: the same with the fixed rows and
+    columns replaced by the identity; kind (n,): 0 fixed y, 1 free y, 2 multiplier;
+    lo, hi (n,): the bounds of the free y; g (n,): the linear cost on the y rows;
+    delta: the multiplier regularisation; x (n,): y and multipliers; z_l, z_u (n,): the
+    bound multipliers (> 0 on the free rows); w: work of the shape of k_newton; the
+    tolerances: duality measure, dual and primal residuals.  The caller checks shapes.
+    """
+    n = x.shape[0]
+    kx = np.empty(n)
+    _sym_matvec(k_full, x, kx)
+    nb = 0
+    mu = 0.0
+    rd = 0.0
+    rp = 0.0
+    ymax = 0.0
+    s_l = np.zeros(n)
+    s_u = np.zeros(n)
+    grad = np.zeros(n)
+    for i in range(n):
+        if kind[i] == 1:
+            s_l[i] = x[i] - lo[i]
+            s_u[i] = hi[i] - x[i]
+            grad[i] = kx[i] + g[i]
+            mu += s_l[i] * z_l[i] + s_u[i] * z_u[i]
+            nb += 2
+            rd = max(rd, abs(grad[i] - z_l[i] + z_u[i]))
+            ymax = max(ymax, abs(x[i]))
+        elif kind[i] == 2:
+            grad[i] = kx[i] + delta * x[i]  # the continuity residual E y
+            rp = max(rp, abs(grad[i]))
+    mu /= max(nb, 1)
+    if mu <= tol_mu and rd <= tol_d * (1.0 + ymax) and rp <= tol_p:
+        return 1
+    for d in range(w.shape[0]):
+        for j in range(n):
+            w[d, j] = k_newton[d, j]
+    for i in range(n):
+        if kind[i] == 1:
+            w[0, i] += z_l[i] / s_l[i] + z_u[i] / s_u[i]
+    if not _ldl_factor(w, kind):
+        return -1
+    dx_a = np.zeros(n)
+    dzl_a = np.zeros(n)
+    dzu_a = np.zeros(n)
+    for i in range(n):  # predictor: complementarity target 0
+        if kind[i] == 1:
+            dx_a[i] = -grad[i]
+        elif kind[i] == 2:
+            dx_a[i] = -grad[i]
+    _ldl_solve(w, dx_a)
+    for i in range(n):
+        if kind[i] == 1:
+            dzl_a[i] = (-s_l[i] * z_l[i] - z_l[i] * dx_a[i]) / s_l[i]
+            dzu_a[i] = (-s_u[i] * z_u[i] + z_u[i] * dx_a[i]) / s_u[i]
         else:
-            out[-d:] += ab[kl - d, :n + d] * x[:n + d]
-    return out
+            dx_a[i] = 0.0 if kind[i] == 0 else dx_a[i]
+    neg = -dx_a
+    a = _max_step(s_l, dx_a, kind, 1.0)
+    a = _max_step(s_u, neg, kind, a)
+    a = _max_step(z_l, dzl_a, kind, a)
+    a = _max_step(z_u, dzu_a, kind, a)
+    mu_aff = 0.0
+    for i in range(n):
+        if kind[i] == 1:
+            mu_aff += ((s_l[i] + a * dx_a[i]) * (z_l[i] + a * dzl_a[i])
+                       + (s_u[i] - a * dx_a[i]) * (z_u[i] + a * dzu_a[i]))
+    mu_aff /= max(nb, 1)
+    sigma = (mu_aff / mu) ** 3 if mu > 0.0 else 0.0
+    dx = np.zeros(n)
+    t_l = np.zeros(n)
+    t_u = np.zeros(n)
+    for i in range(n):  # corrector: target sigma mu with the second-order term
+        if kind[i] == 1:
+            t_l[i] = sigma * mu - dx_a[i] * dzl_a[i]
+            t_u[i] = sigma * mu + dx_a[i] * dzu_a[i]
+            dx[i] = -grad[i] + t_l[i] / s_l[i] - t_u[i] / s_u[i]
+        elif kind[i] == 2:
+            dx[i] = -grad[i]
+    _ldl_solve(w, dx)
+    dzl = np.zeros(n)
+    dzu = np.zeros(n)
+    for i in range(n):
+        if kind[i] == 1:
+            dzl[i] = (t_l[i] - s_l[i] * z_l[i] - z_l[i] * dx[i]) / s_l[i]
+            dzu[i] = (t_u[i] - s_u[i] * z_u[i] + z_u[i] * dx[i]) / s_u[i]
+        elif kind[i] == 0:
+            dx[i] = 0.0
+        if not math.isfinite(dx[i]):
+            return -1
+    neg = -dx
+    a = _max_step(s_l, dx, kind, 1.0 / 0.99)
+    a = _max_step(s_u, neg, kind, a)
+    a = _max_step(z_l, dzl, kind, a)
+    a = _max_step(z_u, dzu, kind, a)
+    a = min(1.0, 0.99 * a)
+    for i in range(n):
+        x[i] += a * dx[i]
+        z_l[i] += a * dzl[i]
+        z_u[i] += a * dzu[i]
+    return 0
 
 
 def solve_axis(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: Optional[np.ndarray],
@@ -151,10 +315,15 @@ def solve_axis(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: Optional
         poll: called before every step (O(M) work each; raises to stop).
     """
     m = int(tn.shape[0])
+    lo = np.asarray(lo, dtype=float)
+    hi = np.asarray(hi, dtype=float)
+    if not (lo.shape == hi.shape == tn.shape == (m,) and m >= 1 and np.isfinite(tn).all()
+            and (tn > 0).all() and np.isfinite(lo).all() and np.isfinite(hi).all()):
+        raise ValueError("solve_axis: lo, hi, tn must be finite (M,) arrays, tn > 0")
     ny = DEGREE * m + 1
     pos_y, pos_nu, n, _ = _structure(m)
-    blo = np.concatenate((np.repeat(lo, DEGREE), lo[-1:])).astype(float)
-    bhi = np.concatenate((np.repeat(hi, DEGREE), hi[-1:])).astype(float)
+    blo = np.concatenate((np.repeat(lo, DEGREE), lo[-1:]))
+    bhi = np.concatenate((np.repeat(hi, DEGREE), hi[-1:]))
     blo[DEGREE:-1:DEGREE] = np.maximum(lo[:-1], lo[1:])  # junctions: in both boxes
     bhi[DEGREE:-1:DEGREE] = np.minimum(hi[:-1], hi[1:])
     fixed = np.zeros(ny, dtype=bool)
@@ -162,82 +331,44 @@ def solve_axis(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: Optional
     fixed[:4], y[:4] = True, start
     if goal is not None:
         fixed[-4:], y[-4:] = True, goal
-    if not (bhi[~fixed] - blo[~fixed] > 1e-9).all():
+    if not (bhi[~fixed] - blo[~fixed] > 1e-9).all() or not np.isfinite(y).all():
         return None
     if fixed.all():  # one piece between a fixed start and goal: nothing to solve
         return AxisSolution(y=y, iterations=0)
     scale = float(np.max(tn ** -7.0))
     delta = 1e-12 * scale
     ab, kl = _banded_kkt(tn, acc_w, pull, delta)
-    g = np.zeros(ny)
-    if m > 1:
-        g[DEGREE * np.arange(1, m)] = -pull * seeds
-    free = ~fixed
-    pf = pos_y[free]
+    k_full = np.ascontiguousarray(ab[kl:])  # lower storage: k_full[d, j] = K[j + d, j]
+    kind = np.full(n, 2, dtype=np.int64)
+    kind[pos_y] = np.where(fixed, 0, 1)
+    k_newton = k_full.copy()  # fixed rows and columns -> identity (their steps are 0)
     pfix = pos_y[fixed]
-    band_cols = np.arange(-kl, kl + 1)
-    c = pfix[:, None] + band_cols[None, :]
-    okc = (c >= 0) & (c < n)
-    fix_r, fix_c = (kl + pfix[:, None] - c)[okc], c[okc]
-    base = ab.copy()  # the Newton matrix without the barrier terms: fixed rows identity
-    base[fix_r, fix_c] = 0.0
-    base[kl, pfix] = 1.0
-    lo_f, hi_f = blo[free], bhi[free]
-    z_l = np.full(lo_f.shape[0], scale)
-    z_u = np.full(lo_f.shape[0], scale)
-    nu = np.zeros(m - 1 if m > 1 else 0)
+    k_newton[:, pfix] = 0.0
+    for d in range(1, kl + 1):
+        col = pfix - d
+        ok = col >= 0
+        k_newton[d, col[ok]] = 0.0
+    k_newton[0, pfix] = 1.0
+    lo_n = np.zeros(n)
+    hi_n = np.zeros(n)
+    g = np.zeros(n)
+    lo_n[pos_y], hi_n[pos_y] = blo, bhi
+    if m > 1:
+        g[pos_y[DEGREE * np.arange(1, m)]] = -pull * seeds
     x = np.zeros(n)
     x[pos_y] = y
-    nb = 2 * lo_f.shape[0]
-    work = np.zeros((3 * kl + 1, n), order="F")  # LAPACK's layout: no copy per call
+    z_l = np.where(kind == 1, scale, 0.0)
+    z_u = z_l.copy()
+    w = np.empty_like(k_newton)
     for it in range(1, max_iter + 1):
         if poll is not None:
             poll()
-        kx = _band_matvec(ab, kl, x)
-        yf = x[pf]
-        s_l, s_u = yf - lo_f, hi_f - yf
-        grad = kx[pos_y] + g  # H y + E' nu + g
-        r_d = grad[free] - z_l + z_u
-        r_p = kx[pos_nu.ravel()] + delta * x[pos_nu.ravel()]  # E y
-        mu = float((s_l @ z_l + s_u @ z_u) / nb)
-        if (mu <= tol * scale and np.abs(r_d).max() <= 1e3 * tol * scale * (1.0 + np.abs(yf).max())
-                and (r_p.size == 0 or np.abs(r_p).max() <= 1e-8)):
+        code = _ipm_step(k_full, k_newton, kind, lo_n, hi_n, g, delta, x, z_l, z_u, w,
+                         tol * scale, 1e3 * tol * scale, 1e-8)
+        if code == 1:
             return AxisSolution(y=x[pos_y].copy(), iterations=it)
-        work[kl:] = base
-        work[2 * kl, pf] += z_l / s_l + z_u / s_u
-        lu, piv, info = lapack.dgbtrf(work, kl, kl, overwrite_ab=1)
-        if info != 0:
+        if code < 0:
             return None
-
-        def direction(t_l, t_u):
-            rhs = np.zeros(n)
-            rhs[pf] = -grad[free] + t_l / s_l - t_u / s_u
-            rhs[pos_nu.ravel()] = -r_p
-            d, inf2 = lapack.dgbtrs(lu, kl, kl, rhs, piv)
-            dy = d[pf]
-            return d, dy, (t_l - s_l * z_l - z_l * dy) / s_l, (t_u - s_u * z_u + z_u * dy) / s_u
-
-        def step(dy, dzl, dzu):
-            a = 1.0
-            for v, dv in ((s_l, dy), (s_u, -dy), (z_l, dzl), (z_u, dzu)):
-                neg = dv < 0
-                if neg.any():
-                    a = min(a, float((-v[neg] / dv[neg]).min()))
-            return a
-
-        _, dy_a, dzl_a, dzu_a = direction(np.zeros_like(s_l), np.zeros_like(s_u))
-        a_aff = step(dy_a, dzl_a, dzu_a)
-        mu_aff = float(((s_l + a_aff * dy_a) @ (z_l + a_aff * dzl_a)
-                        + (s_u - a_aff * dy_a) @ (z_u + a_aff * dzu_a)) / nb)
-        sigma = (mu_aff / mu) ** 3 if mu > 0 else 0.0
-        d, dy, dzl, dzu = direction(sigma * mu - dy_a * dzl_a, sigma * mu + dy_a * dzu_a)
-        a = min(1.0, 0.99 * step(dy, dzl, dzu))
-        if not np.isfinite(d).all():
-            return None
-        d[pfix] = 0.0
-        x += a * d
-        z_l += a * dzl
-        z_u += a * dzu
     return None
 
 
