@@ -6,6 +6,7 @@ ROS processes on this one.
 """
 from __future__ import annotations
 
+import gc
 import os
 import time
 from pathlib import Path
@@ -43,10 +44,17 @@ def shared_maps() -> Path:
 
 @pytest.fixture
 def rclpy_context() -> Iterator[object]:
-    """A fresh rclpy context for one test, shut down afterwards."""
+    """A fresh rclpy context for one test, shut down afterwards.
+
+    The garbage of earlier tests (destroyed nodes and shut-down contexts, some in reference
+    cycles) is collected first: finalized later, in the middle of a test, it can take a live
+    node's logger name off ``/rosout`` (rcl keeps one rosout publisher per logger name per
+    process), and the node's later log lines are lost to tests that read ``/rosout``.
+    """
     import rclpy
     from rclpy.context import Context
 
+    gc.collect()
     context = Context()
     rclpy.init(context=context)
     try:

@@ -6,7 +6,6 @@ what comes back on the output topics and ``/diagnostics``.
 """
 from __future__ import annotations
 
-import gc
 import math
 import threading
 import time
@@ -175,16 +174,8 @@ def kv(status: DiagnosticStatus) -> dict[str, str]:
 
 @pytest.fixture
 def setup(rclpy_context, executor, spin):
-    """A planner node (radius 0.1 m) and a harness, discovered and ready.
-
-    The garbage of earlier tests (their destroyed nodes and shut-down contexts, some in
-    reference cycles) is collected first: finalized later, in the middle of this test, it
-    took the node's logger name ``planner`` off ``/rosout`` (rcl keeps one rosout publisher
-    per logger name per process), and every later log line of this node was lost, so
-    test_robustness's ``Rig.log`` waits failed (about 1 in 3 loaded runs of the ROS test
-    files; none in 7 with this collection).
-    """
-    gc.collect()
+    """A planner node (radius 0.1 m) and a harness, discovered and ready (the earlier
+    tests' garbage is collected by ``conftest.rclpy_context``: see there why)."""
 
     def make(**params):
         overrides = [Parameter("robot_radius", value=RADIUS)]
