@@ -965,3 +965,37 @@ def test_too_many_stops_fall_back_to_stop_and_turn():
     is_free, pts = _l_corridor()  # 3 points: the one interior knot would have to be a stop
     res = smooth_safe(pts, LIM, is_free, RES / 2, max_insertions=0, **NO_SPLIT)
     assert res.fallback == "stop_and_turn" and "half of the knots" in res.message
+
+
+def _constraint_errors_oracle(c: np.ndarray, t: np.ndarray, pts: np.ndarray) -> dict:
+    """The violations of :func:`constraint_errors` with numpy's own polynomial derivatives."""
+    from numpy.polynomial import polynomial as P
+    s = len(t)
+    pos = max(np.abs(c[:, 0] - pts[:-1]).max(), np.abs(c.sum(axis=1) - pts[1:]).max())
+    cont, ends, scale = [], [], []
+    grid = np.linspace(0.0, 1.0, 9)
+    for r in (1, 2, 3):
+        der = np.array([[P.polyder(c[i, :, d], r) for d in range(2)] for i in range(s)])
+        at0 = np.array([[P.polyval(0.0, der[i, d]) for d in range(2)] for i in range(s)])
+        at1 = np.array([[P.polyval(1.0, der[i, d]) for d in range(2)] for i in range(s)])
+        at0, at1 = at0 / t[:, None] ** r, at1 / t[:, None] ** r
+        cont.append(np.abs(at1[:-1] - at0[1:]).max() if s > 1 else 0.0)
+        ends.append(max(np.abs(at0[0]).max(), np.abs(at1[-1]).max()))
+        vals = np.array([[P.polyval(grid, der[i, d]) for d in range(2)] for i in range(s)])
+        scale.append((np.hypot(vals[:, 0], vals[:, 1]) / t[:, None] ** r).max())
+    return {"position": pos, "continuity": cont, "ends": ends, "scale": scale}
+
+
+@pytest.mark.parametrize("segments", [1, 2, 9])
+def test_constraint_errors_match_numpy_polynomials(segments):
+    rng = np.random.default_rng(segments)
+    c = rng.normal(size=(segments, 8, 2))
+    t = rng.uniform(0.2, 3.0, segments)
+    pts = rng.normal(size=(segments + 1, 2))
+    got = constraint_errors(c, t, pts)
+    want = _constraint_errors_oracle(c, t, pts)
+    assert got["position"] == pytest.approx(want["position"], rel=1e-12)
+    for key in ("continuity", "ends", "scale"):
+        assert got[key] == pytest.approx(want[key], rel=1e-12, abs=1e-12), key
+    with pytest.raises(ValueError):
+        constraint_errors(c, t[:-1], pts)

@@ -24,13 +24,15 @@ by its backend (:mod:`.osqp_backend`), an object that tests swap.
 from __future__ import annotations
 
 import functools
+import math
 from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 import scipy.sparse as sp
+from numba import njit
 
 from ..trajectory import as_points
-from .polynomial import N_COEF, _derivative_basis, _falling, cost_matrix, derivative_coefficients
+from .polynomial import N_COEF, _falling, _falling_table, cost_matrix
 
 if TYPE_CHECKING:  # pragma: no cover
     from .osqp_backend import QpBackend
@@ -52,29 +54,64 @@ def constraint_errors(coeffs: np.ndarray, durations: np.ndarray, points: np.ndar
         coeffs: (S, 8, 2) tau-coefficients (metres); durations: (S,) seconds;
         points: (S+1, 2) control points (metres).
 
-    Returns a dict with ``position`` (max |p(knot) - P| in m), ``continuity`` (list of the
-    max |jump| of derivative r = 1, 2, 3 at interior knots, SI units), ``ends`` (list of
-    max |d^r p/dt^r| at start and goal, r = 1..3) and ``scale`` (list of the largest
-    |d^r p/dt^r| on a 9-point grid per segment, r = 1..3, for relative tests).
+    Returns a dict with ``position`` (max |p(knot) - P| in m, per axis), ``continuity``
+    (list of the max |jump| of derivative r = 1, 2, 3 at interior knots, per axis, SI
+    units), ``ends`` (list of max |d^r p/dt^r| at start and goal, per axis, r = 1..3) and
+    ``scale`` (list of the largest |d^r p/dt^r| on a 9-point grid per segment, r = 1..3,
+    for relative tests).  One compiled pass (:func:`_constraint_errors_kernel`); the
+    shapes are checked here.
     """
-    c = np.asarray(coeffs, dtype=float)
-    t = np.asarray(durations, dtype=float)
-    pts = np.asarray(points, dtype=float)
-    start = c[:, 0, :]
-    end = c.sum(axis=1)
-    position = float(max(np.abs(start - pts[:-1]).max(), np.abs(end - pts[1:]).max()))
-    cont, ends, scale = [], [], []
-    for r in (1, 2, 3):
-        dc = derivative_coefficients(c, r)
-        tr = t[:, None] ** r
-        d0 = dc[:, 0, :] / tr
-        d1 = dc.sum(axis=1) / tr
-        cont.append(float(np.abs(d1[:-1] - d0[1:]).max()) if t.shape[0] > 1 else 0.0)
-        ends.append(float(max(np.abs(d0[0]).max(), np.abs(d1[-1]).max())))
-        # a scale for relative tests on a 9-point grid, no need for exact maxima
-        vals = np.matmul(_derivative_basis(9, r), c)  # (S, 9, 2)
-        scale.append(float((np.hypot(vals[..., 0], vals[..., 1]) / tr).max()))
-    return {"position": position, "continuity": cont, "ends": ends, "scale": scale}
+    c = np.ascontiguousarray(coeffs, dtype=np.float64)
+    t = np.ascontiguousarray(durations, dtype=np.float64).reshape(-1)
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    s = t.shape[0]
+    if c.shape != (s, N_COEF, 2) or pts.shape != (s + 1, 2) or s < 1:
+        raise ValueError(f"need coefficients (S, {N_COEF}, 2), durations (S,) and points "
+                         f"(S+1, 2), got {c.shape}, {t.shape}, {pts.shape}")
+    out = np.empty(10)
+    _constraint_errors_kernel(c, t, pts, _falling_table(N_COEF), out)
+    return {"position": float(out[0]), "continuity": [float(v) for v in out[1:4]],
+            "ends": [float(v) for v in out[4:7]], "scale": [float(v) for v in out[7:10]]}
+
+
+@njit(cache=True, nogil=True)
+def _constraint_errors_kernel(c, t, pts, fall, out):
+    """out = (position, continuity r = 1..3, ends r = 1..3, scale r = 1..3) of
+    :func:`constraint_errors`.  Contract: c (S, 8, 2), t (S,), pts (S+1, 2) float64, fall
+    (8, 8) falling factorials, out (10,)."""
+    s, n, dim = c.shape
+    for k in range(10):
+        out[k] = 0.0
+    for i in range(s):
+        for d in range(dim):
+            end = 0.0
+            for j in range(n):
+                end += c[i, j, d]
+            out[0] = max(out[0], abs(c[i, 0, d] - pts[i, d]), abs(end - pts[i + 1, d]))
+    for r in range(1, 4):
+        for i in range(s):
+            tr = t[i] ** r
+            for g in range(9):  # the 9-point grid of the scale
+                x = g / 8.0
+                norm2 = 0.0
+                for d in range(dim):
+                    v = c[i, n - 1, d] * fall[n - 1, r]
+                    for k in range(n - 2, r - 1, -1):
+                        v = v * x + c[i, k, d] * fall[k, r]
+                    norm2 += (v / tr) ** 2
+                out[6 + r] = max(out[6 + r], math.sqrt(norm2))
+            for d in range(dim):
+                d1 = 0.0  # d^r p / dt^r at the end of segment i
+                for k in range(r, n):
+                    d1 += c[i, k, d] * fall[k, r]
+                d1 /= tr
+                if i + 1 < s:
+                    d0 = c[i + 1, r, d] * fall[r, r] / t[i + 1] ** r  # start of segment i + 1
+                    out[r] = max(out[r], abs(d1 - d0))
+                else:
+                    out[3 + r] = max(out[3 + r], abs(d1))
+                if i == 0:
+                    out[3 + r] = max(out[3 + r], abs(c[0, r, d] * fall[r, r] / tr))
 
 
 def _check_solution(coeffs: np.ndarray, durations: np.ndarray, points: np.ndarray, who: str) -> None:
