@@ -290,3 +290,19 @@ def test_topp_speeds_match_closed_forms():
     v = _topp_speeds(ds, np.full(1000, 4.0), 1.0, 1.0)
     assert v.max() <= 0.5 + 1e-12 and abs(v[500] - 0.5) < 1e-3
     assert v[0] == 0.0 and v[-1] == 0.0
+
+
+def test_sampled_scale_is_a_lower_bound_of_the_exact_limit_scale():
+    """The retimed curve is compared with the QP's timing through this bound first: it must
+    never exceed the exact (root-found) factor."""
+    from biastar_ms_ros.planning.smoothing.polynomial import PiecewisePolynomial
+    from biastar_ms_ros.planning.smoothing.time_allocation import limit_time_scale
+
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        coef = rng.normal(size=(6, 8, 2))
+        poly = PiecewisePolynomial(coef, rng.uniform(0.5, 2.0, 6), solver_used="osqp")
+        lower = corr._sampled_scale(poly, LIM)
+        exact = limit_time_scale(poly, LIM, allow_speedup=True)
+        assert 0.0 < lower <= exact * (1 + 1e-12)
+        assert lower >= 0.5 * exact  # and not a vacuous one

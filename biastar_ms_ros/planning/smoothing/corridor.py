@@ -327,9 +327,8 @@ def _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid, points_w
     scale, or retimed (:mod:`.corridor_retime`) when that is faster."""
     res = float(grid.resolution)
     corridor = Corridor(boxes=boxes, piece_box=piece_box, path_rc=path)
-    poly = _to_world(ctrl, tn * tm, origin, grid, points_world)
-    k = limit_time_scale(poly, limits, allow_speedup=True)
-    poly = poly.time_scaled(k)
+    qp_poly = _to_world(ctrl, tn * tm, origin, grid, points_world)
+    poly, k, k_qp = None, 1.0, None  # k_qp: the exact scale of the QP's timing, when needed
     retimed = "off"
     if options.retime:
         stop_check()
@@ -340,16 +339,36 @@ def _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid, points_w
         if rt is not None:
             cand = _to_world(rt.ctrl, rt.durations, origin, grid, points_world)
             k2 = limit_time_scale(cand, limits, allow_speedup=True)
-            retimed = f"slower ({k2 * cand.duration_s:.4g} s)"
-            if k2 * cand.duration_s < poly.duration_s:
+            # the QP's timing scaled to the limits takes at least its sampled bound: the
+            # exact (root-found) scale only when that bound does not already lose
+            if k2 * cand.duration_s >= _sampled_scale(qp_poly, limits) * qp_poly.duration_s:
+                k_qp = limit_time_scale(qp_poly, limits, allow_speedup=True)
+            if k_qp is None or k2 * cand.duration_s < k_qp * qp_poly.duration_s:
                 poly, k = cand.time_scaled(k2), k2
                 corridor = Corridor(boxes=boxes, piece_box=piece_box[rt.piece], path_rc=path)
                 retimed = f"{rt.durations.shape[0]} piece(s)"
+            else:
+                retimed = f"slower ({k2 * cand.duration_s:.4g} s)"
+    if poly is None:
+        k = k_qp if k_qp is not None else limit_time_scale(qp_poly, limits, allow_speedup=True)
+        poly = qp_poly.time_scaled(k)
     msg = (f"corridor: {boxes.shape[0]} box(es), {what}, {solves} QP solve(s), "
            f"{accepted} refinement step(s) kept, retimed {retimed}, time scale {k:.4g}")
     poly.message = msg
     return CorridorResult(polynomial=poly, corridor=corridor, solves=solves,
                           refine_accepted=accepted, time_scale=k, message=msg)
+
+
+def _sampled_scale(poly: PiecewisePolynomial, limits: Limits, samples: int = 9) -> float:
+    """A lower bound of :func:`~.time_allocation.limit_time_scale`: the same factor from
+    the speed and acceleration at ``samples`` equal steps of every piece (the true peaks
+    are at least these)."""
+    s = poly.durations.shape[0]
+    seg = np.repeat(np.arange(s), samples)
+    tau = np.tile(np.linspace(0.0, 1.0, samples), s)
+    v = float(np.hypot(*poly.evaluate_segment(seg, tau, 1).T).max())
+    a = float(np.hypot(*poly.evaluate_segment(seg, tau, 2).T).max())
+    return max(v / limits.max_velocity, math.sqrt(a / limits.max_acceleration))
 
 
 def _to_world(ctrl: np.ndarray, durations: np.ndarray, origin: np.ndarray, grid,
