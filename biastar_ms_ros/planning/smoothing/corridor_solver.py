@@ -37,6 +37,8 @@ from .polynomial import DEGREE
 
 _ACC = _ACC_TRIU + np.triu(_ACC_TRIU, 1).T
 _R = (1, 2, 3)  # the continuity orders held by rows (C0: a shared variable)
+#: the initial bound multipliers, relative to the largest snap weight max(tn^-7)
+_Z0 = 1e-2
 
 
 @dataclass
@@ -357,7 +359,7 @@ def solve_axis(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: Optional
         g[pos_y[DEGREE * np.arange(1, m)]] = -pull * seeds
     x = np.zeros(n)
     x[pos_y] = y
-    z_l = np.where(kind == 1, scale, 0.0)
+    z_l = np.where(kind == 1, _Z0 * scale, 0.0)
     z_u = z_l.copy()
     w = np.empty_like(k_newton)
     for it in range(1, max_iter + 1):
