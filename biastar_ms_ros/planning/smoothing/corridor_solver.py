@@ -366,7 +366,7 @@ def solve_axis(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: Optional
         if poll is not None:
             poll()
         code = _ipm_step(k_full, k_newton, kind, lo_n, hi_n, g, delta, x, z_l, z_u, w,
-                         tol * scale, 1e3 * tol * scale, 1e-8)
+                         tol * scale, 1e3 * tol * scale, 1e-10)
         if code == 1:
             return AxisSolution(y=x[pos_y].copy(), iterations=it)
         if code < 0:
