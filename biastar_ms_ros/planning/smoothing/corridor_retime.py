@@ -140,13 +140,43 @@ def _quartic_fit(half: int) -> np.ndarray:
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
 
 
-def _gl_arc(cp: np.ndarray, tau0: np.ndarray, tau1: np.ndarray) -> np.ndarray:
-    """Arc length of power-basis pieces cp (G, 8, 2) from tau0 to tau1 (G,), 5-node
-    Gauss-Legendre."""
-    nodes = tau0[:, None] + 0.5 * (tau1 - tau0)[:, None] * (_GL_X[None, :] + 1.0)
-    d1 = np.einsum("gqj,gjd->gqd", _power_derivative_rows(nodes.ravel(), 1).reshape(
-        nodes.shape + (N_COEF,)), cp)
-    return 0.5 * (tau1 - tau0) * (np.hypot(d1[..., 0], d1[..., 1]) * _GL_W[None, :]).sum(axis=1)
+@njit(cache=True)
+def _station_kernel(c, owner, tau, gl_x, gl_w, speed, cross, dsl):
+    """Compiled body of :func:`_stations`: at every station g (piece owner[g], parameter
+    tau[g]) the parameter speed |C'| and the cross product C' x C''; dsl[g] the arc length
+    to station g + 1 when it is on the same piece (5-node Gauss-Legendre), else 0.
+    c (M, 8, 2) power basis; the caller checks the shapes and owner < M."""
+    n = tau.shape[0]
+    deg = c.shape[1] - 1
+    for g in range(n):
+        p = owner[g]
+        t = tau[g]
+        d1x = 0.0
+        d1y = 0.0
+        d2x = 0.0
+        d2y = 0.0
+        for k in range(deg, 0, -1):
+            d1x = d1x * t + k * c[p, k, 0]
+            d1y = d1y * t + k * c[p, k, 1]
+        for k in range(deg, 1, -1):
+            d2x = d2x * t + k * (k - 1) * c[p, k, 0]
+            d2y = d2y * t + k * (k - 1) * c[p, k, 1]
+        speed[g] = math.sqrt(d1x * d1x + d1y * d1y)
+        cross[g] = d1x * d2y - d1y * d2x
+        dsl[g] = 0.0
+        if g + 1 < n and owner[g + 1] == p:
+            t0 = t
+            half = 0.5 * (tau[g + 1] - t0)
+            acc = 0.0
+            for q in range(gl_x.shape[0]):
+                x = t0 + half * (gl_x[q] + 1.0)
+                dx = 0.0
+                dy = 0.0
+                for k in range(deg, 0, -1):
+                    dx = dx * x + k * c[p, k, 0]
+                    dy = dy * x + k * c[p, k, 1]
+                acc += gl_w[q] * math.sqrt(dx * dx + dy * dy)
+            dsl[g] = half * acc
 
 
 def _stations(c: np.ndarray, samples: int) -> tuple[np.ndarray, ...]:
@@ -170,13 +200,13 @@ def _stations(c: np.ndarray, samples: int) -> tuple[np.ndarray, ...]:
         else:
             taus.append(uni)
     counts = np.array([t_.shape[0] for t_ in taus])
-    tau = np.concatenate(taus)
+    tau = np.ascontiguousarray(np.concatenate(taus))
     owner = np.repeat(np.arange(m), counts)
-    cp = c[owner]  # (N', 8, 2)
-    d1 = np.einsum("gj,gjd->gd", _power_derivative_rows(tau, 1), cp)
-    d2 = np.einsum("gj,gjd->gd", _power_derivative_rows(tau, 2), cp)
-    speed = np.hypot(d1[:, 0], d1[:, 1])
-    cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+    speed = np.empty(tau.shape[0])
+    cross = np.empty(tau.shape[0])
+    dsl = np.empty(tau.shape[0])
+    _station_kernel(np.ascontiguousarray(c, dtype=np.float64), owner, tau, _GL_X, _GL_W,
+                    speed, cross, dsl)
     # near the rest ends the parametrisation degenerates (speed ~ tau^3): no curvature
     # limit where the parameter speed is below 1e-3 of its piece's largest (the speed of
     # the traversal is ~0 there anyway)
@@ -187,9 +217,7 @@ def _stations(c: np.ndarray, samples: int) -> tuple[np.ndarray, ...]:
         kappa = np.where(ok, np.abs(cross) / np.maximum(speed, 1e-300) ** 3, 0.0)
     # arc length inside each piece, then the piece ends merged (tau = 1 of piece i is
     # tau = 0 of piece i + 1)
-    same = owner[1:] == owner[:-1]
-    dsl = _gl_arc(cp[:-1], tau[:-1], np.where(same, tau[1:], tau[:-1]))
-    dsl = np.where(same, dsl, 0.0)
+    dsl = dsl[:-1]  # station g -> g + 1 (0 across a piece boundary)
     s_all = np.concatenate(([0.0], np.cumsum(dsl)))
     last = np.cumsum(counts) - 1  # index of every piece's tau = 1
     keep = np.ones(tau.shape[0], dtype=bool)
@@ -201,16 +229,6 @@ def _stations(c: np.ndarray, samples: int) -> tuple[np.ndarray, ...]:
     rank = np.cumsum(keep) - 1
     ds = np.bincount(rank[:-1], weights=dsl, minlength=int(keep.sum()) - 1)[:int(keep.sum()) - 1]
     return u, s_all[keep], ds, kap[keep], junction
-
-
-def _power_derivative_rows(tau: np.ndarray, order: int) -> np.ndarray:
-    """(G, 8) rows with d^order / dtau^order of tau^j at the given tau."""
-    j = np.arange(N_COEF)
-    fac = np.array([math.factorial(q) / math.factorial(q - order) if q >= order else 0.0
-                    for q in j])
-    return fac[None, :] * tau[:, None] ** np.maximum(j - order, 0)[None, :]
-
-
 
 
 @njit(cache=True)
