@@ -158,3 +158,9 @@ def test_band_ldl_solves_a_quasi_definite_system_like_a_dense_solve():
     bad = lb.copy()
     bad[0, 0] = -5.0  # a y pivot of the wrong sign: refused, not a wrong answer
     assert not _ldl_factor(bad, kind)
+
+
+def test_warm_up_solves_its_problem():
+    from biastar_ms_ros.planning.smoothing import corridor_solver
+
+    corridor_solver.warm_up()  # raises when its three-piece corridor is not solved

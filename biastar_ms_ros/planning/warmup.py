@@ -64,6 +64,11 @@ def warm_up() -> float:
         critical_nodes.warm_up()
     except Exception:  # noqa: BLE001
         pass
+    try:  # the corridor's long-path solver (a plan of the small grid never reaches it)
+        from .smoothing import corridor_solver
+        corridor_solver.warm_up()
+    except Exception:  # noqa: BLE001
+        pass
     try:  # a cost grid and the landmark Dijkstras through the search itself
         blocked = np.asarray(grid.data) != 0
         sg = SearchGrid(blocked, cost=np.full(blocked.shape, 2.0))

@@ -406,3 +406,14 @@ def solve_corridor(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.n
         ys.append(sol.y)
         steps += sol.iterations
     return pieces_from_axes(ys[0], ys[1], m), steps
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the kernels on a three-piece corridor, so that
+    the first long plan does not pay for it (called by :func:`~..warmup.warm_up`)."""
+    lo = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]])
+    hi = np.array([[3.0, 1.0], [3.0, 3.0], [5.0, 3.0]])
+    out = solve_corridor(lo, hi, np.array([0.5, 0.5]), np.array([4.5, 2.5]), np.ones(3),
+                         np.array([[2.5, 0.5], [2.5, 2.5]]), np.ones(2), 1e-3, 0.0)
+    if out is None:
+        raise RuntimeError("the corridor solver's warm-up problem was not solved")
