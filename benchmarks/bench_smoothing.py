@@ -33,7 +33,10 @@ def main(argv=None) -> int:
         if not cases:
             print("no Moving AI query of >= 1024 cells in --maps")
             return 1
-    bs.run_case(cases[0])  # warm-up (numba cache load, OSQP import): not measured
+    from biastar_ms_ros.planning.warmup import warm_up
+
+    warm_up()  # every kernel compiled / loaded (numba cache), OSQP imported: not measured
+    bs.run_case(cases[0])
     rows = []
     for i, c in enumerate(cases):
         rows += bs.run_case(c)
