@@ -37,6 +37,8 @@ from .polynomial import DEGREE
 
 _ACC = _ACC_TRIU + np.triu(_ACC_TRIU, 1).T
 _R = (1, 2, 3)  # the continuity orders held by rows (C0: a shared variable)
+#: the initial bound multipliers, relative to the largest snap weight max(tn^-7)
+_Z0 = 1e-2
 
 
 @dataclass
@@ -357,14 +359,14 @@ def solve_axis(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: Optional
         g[pos_y[DEGREE * np.arange(1, m)]] = -pull * seeds
     x = np.zeros(n)
     x[pos_y] = y
-    z_l = np.where(kind == 1, scale, 0.0)
+    z_l = np.where(kind == 1, _Z0 * scale, 0.0)
     z_u = z_l.copy()
     w = np.empty_like(k_newton)
     for it in range(1, max_iter + 1):
         if poll is not None:
             poll()
         code = _ipm_step(k_full, k_newton, kind, lo_n, hi_n, g, delta, x, z_l, z_u, w,
-                         tol * scale, 1e3 * tol * scale, 1e-8)
+                         tol * scale, 1e3 * tol * scale, 1e-10)
         if code == 1:
             return AxisSolution(y=x[pos_y].copy(), iterations=it)
         if code < 0:
@@ -404,3 +406,14 @@ def solve_corridor(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.n
         ys.append(sol.y)
         steps += sol.iterations
     return pieces_from_axes(ys[0], ys[1], m), steps
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the kernels on a three-piece corridor, so that
+    the first long plan does not pay for it (called by :func:`~..warmup.warm_up`)."""
+    lo = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]])
+    hi = np.array([[3.0, 1.0], [3.0, 3.0], [5.0, 3.0]])
+    out = solve_corridor(lo, hi, np.array([0.5, 0.5]), np.array([4.5, 2.5]), np.ones(3),
+                         np.array([[2.5, 0.5], [2.5, 2.5]]), np.ones(2), 1e-3, 0.0)
+    if out is None:
+        raise RuntimeError("the corridor solver's warm-up problem was not solved")
