@@ -434,16 +434,23 @@ def _points_free_kernel(blocked, xy, ox, oy, cs, sn, res, tol_cells, out):
     cells, as in ``GridMap.world_to_cells``."""
     h, w = blocked.shape
     for i in range(xy.shape[0]):
-        dx = xy[i, 0] - ox
-        dy = xy[i, 1] - oy
-        gx = (cs * dx + sn * dy) / res
-        gy = (-sn * dx + cs * dy) / res
-        r = math.floor(gy + tol_cells)
-        c = math.floor(gx + tol_cells)
-        if r >= 0 and r < h and c >= 0 and c < w:  # False for NaN
-            out[i] = not blocked[int(r), int(c)]
-        else:
-            out[i] = False
+        r, c = _world_cell(xy[i, 0], xy[i, 1], ox, oy, cs, sn, res, tol_cells, h, w)
+        out[i] = r >= 0 and not blocked[r, c]
+
+
+@njit(cache=True, nogil=True)
+def _world_cell(x, y, ox, oy, cs, sn, res, tol_cells, h, w):
+    """(row, col) of the world point (x, y) in an (h, w) grid with the map's transform (see
+    ``_points_free_kernel``), or (-1, -1) outside it or for a non-finite point."""
+    dx = x - ox
+    dy = y - oy
+    gx = (cs * dx + sn * dy) / res
+    gy = (-sn * dx + cs * dy) / res
+    r = math.floor(gy + tol_cells)
+    c = math.floor(gx + tol_cells)
+    if r >= 0 and r < h and c >= 0 and c < w:  # False for NaN
+        return int(r), int(c)
+    return -1, -1
 
 
 #: :func:`_min_clearance_d2_kernel`'s result when a point lies outside the map.
@@ -473,26 +480,17 @@ def _ring_min_d2(occupied, r0, c0, k, lo2, best):
     kk = k * k
     m_hi = k if best < 0 else min(k, _isqrt_below(best - kk))
     m_lo = int(math.sqrt(max(0.0, lo2 - kk)))  # floor: never above the bound (extra work only)
-    for m in range(m_lo, m_hi + 1):  # |dc| = m on the rows r0 -+ k
-        d2 = kk + m * m
-        for dc in (-m, m):
-            c = c0 + dc
-            if 0 <= c < w:
-                for r in (r0 - k, r0 + k):
-                    if 0 <= r < h and occupied[r, c] and (best < 0 or d2 < best):
+    for side in range(2):  # 0: the rows r0 -+ k (|dc| = m), 1: the columns c0 -+ k (|dr| = m)
+        for m in range(m_lo, (m_hi if side == 0 else min(m_hi, k - 1)) + 1):
+            d2 = kk + m * m
+            for along in (-m, m):
+                for across in (-k, k):
+                    r = r0 + (across if side == 0 else along)
+                    c = c0 + (along if side == 0 else across)
+                    if 0 <= r < h and 0 <= c < w and occupied[r, c] and (best < 0 or d2 < best):
                         best = d2
-            if m == 0:
-                break
-    for m in range(m_lo, min(m_hi, k - 1) + 1):  # |dr| = m on the columns c0 -+ k
-        d2 = kk + m * m
-        for dr in (-m, m):
-            r = r0 + dr
-            if 0 <= r < h:
-                for c in (c0 - k, c0 + k):
-                    if 0 <= c < w and occupied[r, c] and (best < 0 or d2 < best):
-                        best = d2
-            if m == 0:
-                break
+                if m == 0:
+                    break
     return best
 
 
@@ -513,16 +511,11 @@ def _min_clearance_d2_kernel(occupied, xy, ox, oy, cs, sn, res, tol_cells, cells
     h, w = occupied.shape
     n = xy.shape[0]
     for i in range(n):
-        dx = xy[i, 0] - ox
-        dy = xy[i, 1] - oy
-        gx = (cs * dx + sn * dy) / res
-        gy = (-sn * dx + cs * dy) / res
-        r = math.floor(gy + tol_cells)
-        c = math.floor(gx + tol_cells)
-        if not (r >= 0 and r < h and c >= 0 and c < w):  # also NaN
+        r, c = _world_cell(xy[i, 0], xy[i, 1], ox, oy, cs, sn, res, tol_cells, h, w)
+        if r < 0:
             return _OUTSIDE
-        cells[i, 0] = int(r)
-        cells[i, 1] = int(c)
+        cells[i, 0] = r
+        cells[i, 1] = c
     best = -1
     pr = -1
     pc = -1
