@@ -3,9 +3,9 @@
 
 Prints wall-clock times (median of ``--repeats`` runs, milliseconds) for
 
-* the QP solve alone (fixed segment times) with OSQP and with the exact sparse KKT
-  system, for 10, 50, 100 and 500 segments (and 2000 = 500 with the paper's extra
-  control points),
+* the QP solve alone (fixed segment times) with the exact banded solve (the default),
+  OSQP and the exact sparse KKT system, for 10, 50, 100 and 500 segments (and 2000 = 500
+  with the paper's extra control points),
 * an OSQP re-solve through a reused :class:`MinimumSnapSolver` (new times, ``update``),
 * the full :func:`minimum_snap` (time allocation + solve + root-found time scaling),
 * sampling with spacing <= half a cell (0.025 m) plus the grid collision test,
@@ -200,6 +200,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--skip-maps", action="store_true", help="skip the real-map table")
     args = ap.parse_args(argv)
     r = max(1, args.repeats)
+    from biastar_ms_ros.planning.warmup import warm_up
+
+    print(f"warm-up (compile or load the kernels): {warm_up():.2f} s")
     try:
         import osqp
 
@@ -208,13 +211,15 @@ def main(argv: list[str] | None = None) -> int:
         print("osqp not installed: OSQP rows fall back to KKT")
 
     print("\n== QP solve only (fixed times, both axes) ==")
-    print(f"{'segments':>8} {'osqp ms':>9} {'kkt ms':>8} {'osqp re-solve ms':>17} {'max |c_osqp - c_kkt| / max|c|':>31}")
+    print(f"{'segments':>8} {'banded ms':>10} {'osqp ms':>9} {'kkt ms':>8} {'osqp re-solve ms':>17} "
+          f"{'max |c_osqp - c_kkt| / max|c|':>31} {'max |c_banded - c_kkt| / max|c|':>33}")
     for segments, extra in ((10, False), (50, False), (100, False), (500, False), (500, True)):
         pts = grid_path(segments, seed=segments)
         if extra:
             pts = add_extra_control_points(pts)
         s = pts.shape[0] - 1
         t = allocate_segment_times(pts, LIM)
+        t_band, (c_b, _, _) = timed(lambda: solve_coefficients(pts, t, "banded"), r)
         t_osqp, (c_o, used, info) = timed(lambda: solve_coefficients(pts, t, "osqp"), r)
         t_kkt, (c_k, _, _) = timed(lambda: solve_coefficients(pts, t, "kkt"), r)
         solver = MinimumSnapSolver(s)
@@ -230,16 +235,18 @@ def main(argv: list[str] | None = None) -> int:
         except Exception as exc:  # noqa: BLE001 - benchmark prints what happened
             re = f"{'failed':>17} ({exc})"
         diff = float(np.max(np.abs(c_o - c_k)) / np.max(np.abs(c_k)))
+        diff_b = float(np.max(np.abs(c_b - c_k)) / np.max(np.abs(c_k)))
         note = "" if used == "osqp" else f"  (OSQP failed -> {used}: {info.get('osqp_error')})"
-        print(f"{s:8d} {t_osqp:9.1f} {t_kkt:8.1f} {re} {diff:31.2e}{note}")
+        print(f"{s:8d} {t_band:10.2f} {t_osqp:9.1f} {t_kkt:8.1f} {re} {diff:31.2e} {diff_b:33.2e}{note}")
 
     print("\n== minimum_snap(): allocation + solve + root-found time scaling ==")
-    print(f"{'segments':>8} {'osqp ms':>9} {'kkt ms':>8}")
+    print(f"{'segments':>8} {'banded ms':>10} {'osqp ms':>9} {'kkt ms':>8}")
     for segments in (10, 50, 100, 500):
         pts = grid_path(segments, seed=segments)
+        t_b, _ = timed(lambda: minimum_snap(pts, LIM, solver="banded"), r)
         t_o, _ = timed(lambda: minimum_snap(pts, LIM, solver="osqp"), r)
         t_k, _ = timed(lambda: minimum_snap(pts, LIM, solver="kkt"), r)
-        print(f"{segments:8d} {t_o:9.1f} {t_k:8.1f}")
+        print(f"{segments:8d} {t_b:10.2f} {t_o:9.1f} {t_k:8.1f}")
 
     print(f"\n== sampling (spacing <= {RES / 2} m) + collision check, and smooth_safe ==")
     print(f"{'segments':>8} {'samples':>8} {'sample ms':>10} {'check ms':>9} {'smooth_safe kkt ms':>19} {'traj 0.1 s ms':>14}")
