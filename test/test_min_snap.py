@@ -999,3 +999,19 @@ def test_constraint_errors_match_numpy_polynomials(segments):
         assert got[key] == pytest.approx(want[key], rel=1e-12, abs=1e-12), key
     with pytest.raises(ValueError):
         constraint_errors(c, t[:-1], pts)
+
+
+@pytest.mark.parametrize("offset", [0.0, 1e4])
+def test_banded_solve_passes_its_check_on_a_long_fine_line(offset):
+    """4990 control points 5 cm apart (the control point cap's case, bench_limits
+    qp_at_the_cap), also far from the origin: each septic is built relative to its own start
+    point, so no coefficient is a difference of two large positions (that cancellation once
+    broke the jerk continuity check here and fell back to KKT)."""
+    pts = np.column_stack((offset + 0.05 * np.arange(4990), np.full(4990, offset + 0.075)))
+    pts[1::2, 1] += 0.01  # not quite straight
+    t = allocate_segment_times(pts, LIM)
+    c, used, info = solve_coefficients(pts, t, "banded")
+    assert used == "banded", info
+    err = constraint_errors(c, t, pts)
+    for r in range(3):
+        assert err["continuity"][r] <= 1e-9 * err["scale"][r]

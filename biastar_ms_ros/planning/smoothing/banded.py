@@ -107,8 +107,9 @@ def _banded_kernel(p, t, k00, k11, k01, k0p, k1p, hinv, out):
 
     Contract (checked by :func:`_solve_banded_prepared`): p (S+1, 2) control points minus
     the first one, t (S,) finite durations > 0 (seconds), both C-contiguous float64; the
-    Hermite tables of this module; out (S, 8, 2) receives the tau-coefficients (relative
-    to the first point).  Returns 0, or i > 0 when the i-th leading minor of the
+    Hermite tables of this module (``k0p``, ``k1p``: rows summing to 0, used through their
+    second column on segment vectors); out (S, 8, 2) receives the tau-coefficients
+    (relative to the first point).  Returns 0, or i > 0 when the i-th leading minor of the
     equilibrated system is not positive definite (``out`` undefined then)."""
     s = t.shape[0]
     mean = 0.0
@@ -138,9 +139,9 @@ def _banded_kernel(p, t, k00, k11, k01, k0p, k1p, hinv, out):
                                      + w[f] * sc[f, a] * sc[f, b] * k00[a, b])
                     if k < kn - 1:
                         coup[k, a, b] = w[f] * sc[f, a] * sc[f, b] * k01[a, b]
-                for ax in range(2):
-                    g = (w[e] * sc[e, a] * (k1p[a, 0] * p[e, ax] + k1p[a, 1] * p[e + 1, ax])
-                         + w[f] * sc[f, a] * (k0p[a, 0] * p[f, ax] + k0p[a, 1] * p[f + 1, ax]))
+                for ax in range(2):  # by segment vectors: K0P, K1P rows sum to 0 (translation)
+                    g = (w[e] * sc[e, a] * k1p[a, 1] * (p[e + 1, ax] - p[e, ax])
+                         + w[f] * sc[f, a] * k0p[a, 1] * (p[f + 1, ax] - p[f, ax]))
                     rhs[3 * k + a, ax] = -g
         scale = np.empty(n)
         for i in range(n):
@@ -175,8 +176,10 @@ def _banded_kernel(p, t, k00, k11, k01, k0p, k1p, hinv, out):
     d = np.empty(8)
     for i in range(s):
         for ax in range(2):
-            d[0] = p[i, ax]
-            d[4] = p[i + 1, ax]
+            # the septic of the segment relative to its start point (exact shift: only c_0
+            # changes), so no coefficient is a difference of two large absolute positions
+            d[0] = 0.0
+            d[4] = p[i + 1, ax] - p[i, ax]
             for a in range(3):
                 d[1 + a] = sc[i, a] * x[i, a, ax]
                 d[5 + a] = sc[i, a] * x[i + 1, a, ax]
@@ -185,4 +188,5 @@ def _banded_kernel(p, t, k00, k11, k01, k0p, k1p, hinv, out):
                 for q in range(8):
                     acc += hinv[r, q] * d[q]
                 out[i, r, ax] = acc
+            out[i, 0, ax] += p[i, ax]
     return 0
