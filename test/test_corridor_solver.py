@@ -150,12 +150,12 @@ def test_band_ldl_solves_a_quasi_definite_system_like_a_dense_solve():
     lb[0, kind == 2] = -1e-3
     k = _dense_from_lower(lb)
     b = rng.normal(size=n)
-    w = lb.copy()
+    w = np.ascontiguousarray(lb.T)  # the kernels' layout: w[j, d] = K[j + d, j]
     assert _ldl_factor(w, kind)
     x = b.copy()
     _ldl_solve(w, x)
     assert np.allclose(x, np.linalg.solve(k, b), rtol=1e-8, atol=1e-10)
-    bad = lb.copy()
+    bad = np.ascontiguousarray(lb.T)
     bad[0, 0] = -5.0  # a y pivot of the wrong sign: refused, not a wrong answer
     assert not _ldl_factor(bad, kind)
 

@@ -127,14 +127,15 @@ def _banded_kkt(tn: np.ndarray, acc_w: float, pull: np.ndarray, delta: float):
 
 @njit(cache=True)
 def _sym_matvec(lb, x, out):
-    """out = K x for a symmetric band matrix in lower storage lb[d, j] = K[j + d, j]."""
+    """out = K x for a symmetric band matrix in lower storage lb[j, d] = K[j + d, j] (one
+    row per column: the factor's inner loops run along memory)."""
     n = x.shape[0]
-    kl = lb.shape[0] - 1
+    kl = lb.shape[1] - 1
     for j in range(n):
-        out[j] = lb[0, j] * x[j]
+        out[j] = lb[j, 0] * x[j]
     for j in range(n):
         for d in range(1, min(kl, n - 1 - j) + 1):
-            v = lb[d, j]
+            v = lb[j, d]
             out[j + d] += v * x[j]
             out[j] += v * x[j + d]
 
@@ -142,41 +143,41 @@ def _sym_matvec(lb, x, out):
 @njit(cache=True)
 def _ldl_factor(w, kind):
     """In-place band LDL^T (no pivoting) of a symmetric quasi-definite matrix in lower
-    storage: w[0] becomes D, w[1:] the unit lower factor.  False when a pivot has the
+    storage (w[j, d] = K[j + d, j]): w[:, 0] becomes D, w[:, 1:] the unit lower factor.  False when a pivot has the
     wrong sign for its row (> 0 for y rows (kind 0 / 1), < 0 for multiplier rows (2))."""
-    n = w.shape[1]
-    kl = w.shape[0] - 1
+    n = w.shape[0]
+    kl = w.shape[1] - 1
     for j in range(n):
-        dj = w[0, j]
+        dj = w[j, 0]
         if not (dj > 0.0 if kind[j] != 2 else dj < 0.0) or not math.isfinite(dj):
             return False
         top = min(kl, n - 1 - j)
         for p in range(1, top + 1):
-            lp = w[p, j]
+            lp = w[j, p]
             if lp != 0.0:
                 f = lp / dj
                 for q in range(p, top + 1):
-                    w[q - p, j + p] -= f * w[q, j]
+                    w[j + p, q - p] -= f * w[j, q]
         for p in range(1, top + 1):
-            w[p, j] /= dj
+            w[j, p] /= dj
     return True
 
 
 @njit(cache=True)
 def _ldl_solve(w, b):
     """b <- (L D L^T)^-1 b for the factor of :func:`_ldl_factor`."""
-    n = w.shape[1]
-    kl = w.shape[0] - 1
+    n = w.shape[0]
+    kl = w.shape[1] - 1
     for j in range(n):
         bj = b[j]
         for p in range(1, min(kl, n - 1 - j) + 1):
-            b[j + p] -= w[p, j] * bj
+            b[j + p] -= w[j, p] * bj
     for j in range(n):
-        b[j] /= w[0, j]
+        b[j] /= w[j, 0]
     for j in range(n - 1, -1, -1):
         acc = b[j]
         for p in range(1, min(kl, n - 1 - j) + 1):
-            acc -= w[p, j] * b[j + p]
+            acc -= w[j, p] * b[j + p]
         b[j] = acc
 
 
@@ -229,12 +230,12 @@ def _ipm_step(k_full, k_newton, kind, lo, hi, g, delta, x, z_l, z_u, w, tol_mu, 
     mu /= max(nb, 1)
     if mu <= tol_mu and rd <= tol_d * (1.0 + ymax) and rp <= tol_p:
         return 1
-    for d in range(w.shape[0]):
-        for j in range(n):
-            w[d, j] = k_newton[d, j]
+    for j in range(n):
+        for d in range(w.shape[1]):
+            w[j, d] = k_newton[j, d]
     for i in range(n):
         if kind[i] == 1:
-            w[0, i] += z_l[i] / s_l[i] + z_u[i] / s_u[i]
+            w[i, 0] += z_l[i] / s_l[i] + z_u[i] / s_u[i]
     if not _ldl_factor(w, kind):
         return -1
     dx_a = np.zeros(n)
@@ -340,17 +341,17 @@ def solve_axis(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: Optional
     scale = float(np.max(tn ** -7.0))
     delta = 1e-12 * scale
     ab, kl = _banded_kkt(tn, acc_w, pull, delta)
-    k_full = np.ascontiguousarray(ab[kl:])  # lower storage: k_full[d, j] = K[j + d, j]
+    k_full = np.ascontiguousarray(ab[kl:].T)  # lower storage: k_full[j, d] = K[j + d, j]
     kind = np.full(n, 2, dtype=np.int64)
     kind[pos_y] = np.where(fixed, 0, 1)
     k_newton = k_full.copy()  # fixed rows and columns -> identity (their steps are 0)
     pfix = pos_y[fixed]
-    k_newton[:, pfix] = 0.0
+    k_newton[pfix, :] = 0.0
     for d in range(1, kl + 1):
         col = pfix - d
         ok = col >= 0
-        k_newton[d, col[ok]] = 0.0
-    k_newton[0, pfix] = 1.0
+        k_newton[col[ok], d] = 0.0
+    k_newton[pfix, 0] = 1.0
     lo_n = np.zeros(n)
     hi_n = np.zeros(n)
     g = np.zeros(n)
