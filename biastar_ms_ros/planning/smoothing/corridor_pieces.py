@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..polyline import split_polyline
+
+
 def merge_boxes(boxes: np.ndarray) -> np.ndarray:
     """Drop every box whose neighbours already overlap (by at least one cell): the chain
     stays connected from the first box to the last, with fewer, larger boxes."""
@@ -34,19 +37,13 @@ def box_junctions(boxes: np.ndarray, goal_rc: np.ndarray) -> np.ndarray:
 
 
 def piece_polyline(joints_rc: np.ndarray, start_rc: np.ndarray, box_of_joint: np.ndarray,
-                    piece_cells: float) -> tuple[np.ndarray, np.ndarray]:
+                   piece_cells: float) -> tuple[np.ndarray, np.ndarray]:
     """Split the box stretches (start -> joints[0] -> joints[1] ...) into pieces no longer
-    than ``piece_cells``; returns (path (M + 1, 2) cells, box index (M,))."""
+    than ``piece_cells`` (a round-off of 1e-9 piece allowed); returns (path (M + 1, 2)
+    cells, box index (M,))."""
     pts = np.vstack((start_rc[None, :], joints_rc))
-    seg = np.diff(pts, axis=0)
-    length = np.hypot(seg[:, 0], seg[:, 1])
-    n = np.maximum(1, np.ceil(length / piece_cells - 1e-9)).astype(np.int64)
-    idx = np.repeat(np.arange(seg.shape[0]), n)
-    starts = np.concatenate(([0], np.cumsum(n)[:-1]))
-    frac = (np.arange(idx.shape[0]) - starts[idx]) / n[idx]
-    path = np.vstack((pts[idx] + frac[:, None] * seg[idx], pts[-1:]))
-    path[starts] = pts[:-1]
-    return path, box_of_joint[idx]
+    path, seg = split_polyline(pts, piece_cells, count_slack=1e-9)
+    return path, box_of_joint[seg]
 
 
 def drop_empty_pieces(path: np.ndarray, piece_box: np.ndarray, eps: float):
