@@ -1015,3 +1015,46 @@ def test_banded_solve_passes_its_check_on_a_long_fine_line(offset):
     err = constraint_errors(c, t, pts)
     for r in range(3):
         assert err["continuity"][r] <= 1e-9 * err["scale"][r]
+
+
+def test_compiled_sampled_peaks_match_the_numpy_reference_and_polyval():
+    from numpy.polynomial import polynomial as P
+    rng = np.random.default_rng(11)
+    tau = np.linspace(0.0, 1.0, poly_.PEAK_GRID)
+    for _ in range(200):
+        s = int(rng.integers(1, 40))
+        c = rng.normal(size=(s, 8, 2)) * 10.0 ** rng.uniform(-3, 3)
+        t = 10.0 ** rng.uniform(-2, 1, s)
+        v_new, a_new = ta_.sampled_segment_peaks(c, t)
+        v_ref, a_ref = ta_._sampled_segment_peaks_reference(c, t)
+        np.testing.assert_allclose(v_new, v_ref, rtol=1e-13, atol=0)
+        np.testing.assert_allclose(a_new, a_ref, rtol=1e-13, atol=0)
+        k = int(rng.integers(s))  # an independent oracle for one segment: polyval on the grid
+        v = np.stack([P.polyval(tau, P.polyder(c[k, :, d], 1)) for d in (0, 1)], axis=1)
+        a = np.stack([P.polyval(tau, P.polyder(c[k, :, d], 2)) for d in (0, 1)], axis=1)
+        assert math.isclose(v_new[k], np.hypot(*v.T).max() / t[k], rel_tol=1e-12)
+        assert math.isclose(a_new[k], np.hypot(*a.T).max() / t[k] ** 2, rel_tol=1e-12)
+    with pytest.raises(ValueError, match="coefficients"):
+        ta_.sampled_segment_peaks(np.zeros((3, 8, 2)), np.ones(2))
+
+
+def test_refinement_returns_the_coefficients_of_its_durations():
+    for pts in (ZIGZAG, _random_walk(12, seed=8)):
+        pts = _knots(pts)
+        t0 = allocate_segment_times(pts, LIM)
+        t, accepted, c = ta_.refine_segment_times(pts, t0, LIM, return_coefficients=True)
+        t_only, accepted_only = ta_.refine_segment_times(pts, t0, LIM)
+        assert np.array_equal(t, t_only) and accepted == accepted_only
+        assert np.array_equal(c, banded_.solve_coefficients_banded(pts, t))
+        # minimum snap reuses them: the same polynomial as a fresh final solve
+        reused, used, _ = solve_coefficients(pts, t, "banded", banded_coefficients=c)
+        fresh, _, _ = solve_coefficients(pts, t, "banded")
+        assert used == "banded" and np.array_equal(reused, fresh)
+    # an overriding backend is always asked (injected failures still fall back)
+    _, used, info = solve_coefficients(pts, t, "banded", backend=BandedFailing(),
+                                       banded_coefficients=c)
+    assert used == "kkt" and "forced banded failure" in info["banded_error"]
+    # and the reused ones go through the same time-limit check
+    with pytest.raises(backend_.QpTimeLimit):
+        solve_coefficients(pts, t, "banded", backend=QpBackend(time_left_s=lambda: 0.0),
+                           banded_coefficients=c)

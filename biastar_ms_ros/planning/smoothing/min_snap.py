@@ -29,7 +29,7 @@ from ..polyline import split_polyline
 from ..trajectory import Limits, as_points, remove_duplicate_points
 from .osqp_backend import QpBackend, default_backend
 from .polynomial import PiecewisePolynomial
-from .qp import MinimumSnapSolver, MinSnapError
+from .qp import MinimumSnapSolver, MinSnapError, _check_solution
 from .time_allocation import allocate_segment_times, limit_time_scale, refine_segment_times
 
 
@@ -105,6 +105,7 @@ def solve_coefficients(
     cross_check: bool = False,
     solver_obj: Optional[MinimumSnapSolver] = None,
     backend: Optional[QpBackend] = None,
+    banded_coefficients: Optional[np.ndarray] = None,
 ) -> tuple[np.ndarray, str, dict]:
     """Solve the minimum-snap QP for fixed durations.
 
@@ -121,6 +122,12 @@ def solve_coefficients(
             ``info['cross_check_max_diff']``.
         solver_obj: a :class:`MinimumSnapSolver` with S segments to reuse.
         backend: the solver backend (None: :func:`~.osqp_backend.default_backend`).
+        banded_coefficients: (S, 8, 2) coefficients already solved by
+            :func:`~.banded.solve_coefficients_banded` for exactly these points and
+            durations (the time refinement's last solve), or None.  With
+            ``solver='banded'`` and the stock :meth:`~.osqp_backend.QpBackend.solve_banded`
+            they are used instead of solving again: the same time-limit check and the
+            same constraint check (:func:`~.qp._check_solution`), so the same result.
 
     Returns (coefficients (S, 8, 2), solver_used, info).  Raises :class:`MinSnapError` if
     every solver failed, :class:`~.osqp_backend.QpTimeLimit` if the backend's time ran
@@ -139,7 +146,12 @@ def solve_coefficients(
     used = solver
     if solver == "banded":
         try:
-            coeffs = backend.solve_banded(pts, durations)
+            if banded_coefficients is not None and _stock_banded(backend):
+                backend.solve_time_limit_s()
+                _check_solution(banded_coefficients, durations, pts, "banded")
+                coeffs = banded_coefficients
+            else:
+                coeffs = backend.solve_banded(pts, durations)
         except MinSnapError as exc:
             info["banded_error"] = str(exc)
             used = "kkt"
@@ -163,6 +175,12 @@ def solve_coefficients(
         except MinSnapError as exc:
             info["cross_check_error"] = str(exc)
     return coeffs, used, info
+
+
+def _stock_banded(backend: QpBackend) -> bool:
+    """True when ``backend`` solves the banded problem with the stock method (a subclass
+    may override it, e.g. to inject a failure: then it is always called)."""
+    return type(backend).solve_banded is QpBackend.solve_banded
 
 
 def minimum_snap(
@@ -209,7 +227,7 @@ def minimum_snap(
     piece = _resolve_segment_length(pts, limits, max_segment_length_m)
     if piece is not None:
         pts = split_long_segments(pts, piece)
-    refined = 0
+    refined, banded = 0, None
     if durations is None:
         t = allocate_segment_times(pts, limits, time_allocation, max_time_ratio)
     else:
@@ -217,8 +235,10 @@ def minimum_snap(
         if t.shape[0] != pts.shape[0] - 1:
             raise ValueError(f"expected {pts.shape[0] - 1} durations, got {t.shape[0]}")
     if durations is None and refine_iterations > 0 and pts.shape[0] > 2:
-        t, refined = refine_segment_times(pts, t, limits, refine_iterations, max_time_ratio)
-    coeffs, used, info = solve_coefficients(pts, t, solver, osqp_settings, cross_check, backend=backend)
+        t, refined, banded = refine_segment_times(pts, t, limits, refine_iterations,
+                                                  max_time_ratio, return_coefficients=True)
+    coeffs, used, info = solve_coefficients(pts, t, solver, osqp_settings, cross_check,
+                                            backend=backend, banded_coefficients=banded)
     info["refine_iterations"] = refined
     msg = [f"solver={used}"]
     if "osqp_error" in info:

@@ -22,10 +22,11 @@ import math
 from typing import Optional
 
 import numpy as np
+from numba import njit
 
 from ..trajectory import Limits, as_points
 from .banded import _banded_points, _solve_banded_prepared
-from .polynomial import PEAK_GRID, PiecewisePolynomial, _derivative_basis
+from .polynomial import N_COEF, PEAK_GRID, PiecewisePolynomial, _derivative_basis
 from .qp import MinSnapError
 
 
@@ -229,7 +230,58 @@ def sampled_segment_peaks(coeffs: np.ndarray, durations: np.ndarray) -> tuple[np
     A cheap (slightly low) estimate of the root-found maxima
     (``PiecewisePolynomial.segment_max_speed`` / ``segment_max_acceleration``), good
     enough to steer the time refinement; the final limit check always uses exact maxima.
+    ``coeffs``: (S, 8, 2) tau-coefficients (metres); ``durations``: (S,) seconds.
+    Validated here, then one compiled pass (:func:`_sampled_peaks_kernel`).
     """
+    c = np.ascontiguousarray(coeffs, dtype=np.float64)
+    t = np.ascontiguousarray(durations, dtype=np.float64).reshape(-1)
+    if c.ndim != 3 or c.shape[1:] != (N_COEF, 2) or c.shape[0] != t.shape[0]:
+        raise ValueError(f"expected (S, {N_COEF}, 2) coefficients and (S,) durations, "
+                         f"got {c.shape} and {t.shape}")
+    vmax, amax = np.empty(t.shape[0]), np.empty(t.shape[0])
+    _sampled_peaks_kernel(c, t, _PEAK_BASIS_V, _PEAK_BASIS_A, vmax, amax)
+    return vmax, amax
+
+
+#: (PEAK_GRID, 8) tau-derivative bases of order 1 and 2 (:func:`_derivative_basis`)
+_PEAK_BASIS_V = np.ascontiguousarray(_derivative_basis(PEAK_GRID, 1))
+_PEAK_BASIS_A = np.ascontiguousarray(_derivative_basis(PEAK_GRID, 2))
+
+
+@njit(cache=True, nogil=True)
+def _sampled_peaks_kernel(c, t, bv, ba, vmax, amax):
+    """Contract (checked by :func:`sampled_segment_peaks`): c (S, 8, 2), t (S,), bv and
+    ba (G, 8) bases, vmax and amax (S,) outputs, all C-contiguous float64.  vmax[s] =
+    sqrt(max_g |bv[g] @ c[s]|^2) / t[s], amax[s] likewise with ba over t[s]^2 (the
+    basis products summed in coefficient order, like the matmul they replace)."""
+    s_count, n = c.shape[0], c.shape[1]
+    g_count = bv.shape[0]
+    for s in range(s_count):
+        bestv = -1.0
+        besta = -1.0
+        for g in range(g_count):
+            vx = 0.0
+            vy = 0.0
+            ax = 0.0
+            ay = 0.0
+            for j in range(n):
+                vx += bv[g, j] * c[s, j, 0]
+                vy += bv[g, j] * c[s, j, 1]
+                ax += ba[g, j] * c[s, j, 0]
+                ay += ba[g, j] * c[s, j, 1]
+            qv = vx * vx + vy * vy
+            qa = ax * ax + ay * ay
+            if qv > bestv or qv != qv:
+                bestv = qv
+            if qa > besta or qa != qa:
+                besta = qa
+        vmax[s] = math.sqrt(bestv) / t[s]
+        amax[s] = math.sqrt(besta) / (t[s] * t[s])
+
+
+def _sampled_segment_peaks_reference(coeffs: np.ndarray,
+                                     durations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The numpy form of :func:`sampled_segment_peaks` (the tests compare the two)."""
     t = np.asarray(durations, dtype=float)
     v = np.matmul(_derivative_basis(PEAK_GRID, 1), coeffs)  # (S, 17, 2) tau derivatives
     a = np.matmul(_derivative_basis(PEAK_GRID, 2), coeffs)
@@ -246,14 +298,15 @@ def segment_limit_factors(coeffs: np.ndarray, durations: np.ndarray, limits: Lim
 
 
 def _refine_objective(points: np.ndarray, t: np.ndarray, limits: Limits,
-                      prep: Optional[tuple] = None) -> tuple[float, np.ndarray]:
-    """(duration after one global limit scale, per-segment factors f) for segment times
-    t (s); ``prep`` = :func:`_banded_points` of ``points`` when already known."""
+                      prep: Optional[tuple] = None) -> tuple[float, np.ndarray, np.ndarray]:
+    """(duration after one global limit scale, per-segment factors f, coefficients
+    (S, 8, 2) of the banded solve) for segment times t (s); ``prep`` =
+    :func:`_banded_points` of ``points`` when already known."""
     c = _solve_banded_prepared(_banded_points(points) if prep is None else prep, t)
     f = segment_limit_factors(c, t, limits)
     if not np.isfinite(f).all() or not (f > 0).all():
         raise MinSnapError("non-finite or zero peaks")
-    return float(t.sum() * f.max()), f
+    return float(t.sum() * f.max()), f, c
 
 
 def refine_segment_times(
@@ -262,7 +315,8 @@ def refine_segment_times(
     limits: Limits,
     iterations: int = 3,
     max_ratio: Optional[float] = 5.0,
-) -> tuple[np.ndarray, int]:
+    return_coefficients: bool = False,
+):
     """Per-segment time scaling: stretch the segments that break the limits, shrink the
     ones that do not use them, re-solve, repeat.
 
@@ -279,29 +333,32 @@ def refine_segment_times(
     maxima, which guarantees the limits.
 
     Args: points (S+1, 2) metres; durations (S,) s; limits.
-    Returns (durations (S,) s, number of accepted steps).
+    Returns (durations (S,) s, number of accepted steps); with ``return_coefficients``
+    also the (S, 8, 2) coefficients of the banded solve
+    (:func:`~.banded.solve_coefficients_banded`) at the returned durations, or None
+    when the first solve failed (the caller then solves itself).
     """
     t = np.asarray(durations, dtype=float).copy()
     try:
         prep = _banded_points(points)
-        best, f = _refine_objective(points, t, limits, prep)
+        best, f, c = _refine_objective(points, t, limits, prep)
     except MinSnapError:
-        return t, 0
+        return (t, 0, None) if return_coefficients else (t, 0)
     gamma, accepted = 1.0, 0
     for _ in range(max(0, int(iterations))):
         trial = t * f ** gamma
         if max_ratio is not None:
             trial = limit_neighbour_ratio(trial, max_ratio)
         try:
-            value, f_trial = _refine_objective(points, trial, limits, prep)
+            value, f_trial, c_trial = _refine_objective(points, trial, limits, prep)
         except MinSnapError:
             break
         if value < best:
-            t, f, best = trial, f_trial, value
+            t, f, best, c = trial, f_trial, value, c_trial
             accepted += 1
         else:
             gamma *= 0.5
-    return t, accepted
+    return (t, accepted, c) if return_coefficients else (t, accepted)
 
 
 def limit_time_scale(poly: PiecewisePolynomial, limits: Limits, allow_speedup: bool = True) -> float:
