@@ -1058,3 +1058,19 @@ def test_refinement_returns_the_coefficients_of_its_durations():
     with pytest.raises(backend_.QpTimeLimit):
         solve_coefficients(pts, t, "banded", backend=QpBackend(time_left_s=lambda: 0.0),
                            banded_coefficients=c)
+
+
+def test_compiled_reachable_speeds_match_the_python_passes():
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        k = int(rng.integers(0, 60))
+        caps = rng.uniform(0.0, 2.0, k) * (rng.uniform(size=k) > 0.2)
+        ds = rng.exponential(0.3, max(k - 1, 0)) * (rng.uniform(size=max(k - 1, 0)) > 0.1)
+        a = float(10.0 ** rng.uniform(-1, 1))
+        new = ta_.reachable_speeds(caps, ds, a)
+        assert np.array_equal(new, ta_._reachable_speeds_reference(caps, ds, a))  # bit for bit
+        if k > 1:  # the contract itself: within the caps, and reachable both ways
+            assert np.all(new <= caps)
+            assert np.all(np.abs(np.diff(new ** 2)) <= 2.0 * a * ds * (1 + 1e-12) + 1e-15)
+    with pytest.raises(ValueError, match="lengths"):
+        ta_.reachable_speeds(np.ones(3), np.ones(3), 1.0)

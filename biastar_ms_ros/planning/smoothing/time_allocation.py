@@ -88,13 +88,43 @@ def cornering_knot_speeds(
     with np.errstate(divide="ignore"):
         lateral = np.sqrt(amax * d / np.maximum(theta, 1e-12))
     v[1:-1] = np.minimum(np.minimum(vmax, lateral), vmax * np.cos(0.5 * theta) ** 2)
-    # the two passes on Python floats (the same double arithmetic as numpy scalars,
-    # without the per-element indexing overhead)
-    vl, ll = v.tolist(), lengths.tolist()
-    for i in range(k - 1):  # forward: reachable from the previous vertex
-        vl[i + 1] = min(vl[i + 1], math.sqrt(vl[i] * vl[i] + 2.0 * amax * ll[i]))
-    for i in range(k - 2, -1, -1):  # backward: can still slow down for the next one
-        vl[i] = min(vl[i], math.sqrt(vl[i + 1] * vl[i + 1] + 2.0 * amax * ll[i]))
+    return reachable_speeds(v, lengths, amax)
+
+
+def reachable_speeds(speed_caps: np.ndarray, lengths_m: np.ndarray, accel: float) -> np.ndarray:
+    """Largest speeds (K,) m/s <= ``speed_caps`` (K,) at K stations with |v_{k+1}^2 -
+    v_k^2| <= 2 ``accel`` ``lengths_m[k]`` (K-1,) metres: one forward pass (reachable from
+    the previous station), one backward pass (can still slow down for the next one).
+    ``accel`` > 0 (m/s^2), lengths >= 0 (the callers' limits and lengths; values are
+    not checked: they cannot make the kernel index out of range).  The shapes are
+    validated here, then compiled (:func:`_reachable_speeds_kernel`).  Returns a new array."""
+    v = np.array(speed_caps, dtype=np.float64).reshape(-1)
+    ds = np.ascontiguousarray(lengths_m, dtype=np.float64).reshape(-1)
+    a = float(accel)
+    if v.shape[0] and ds.shape[0] != v.shape[0] - 1:
+        raise ValueError(f"expected {v.shape[0] - 1} lengths, got {ds.shape[0]}")
+    if v.shape[0] > 1:
+        _reachable_speeds_kernel(v, ds, a)
+    return v
+
+
+@njit(cache=True, nogil=True)
+def _reachable_speeds_kernel(v, ds, a):
+    """In place on v (K,); ds (K-1,), a > 0 (contract checked by :func:`reachable_speeds`)."""
+    k = v.shape[0]
+    for i in range(k - 1):
+        v[i + 1] = min(v[i + 1], math.sqrt(v[i] * v[i] + 2.0 * a * ds[i]))
+    for i in range(k - 2, -1, -1):
+        v[i] = min(v[i], math.sqrt(v[i + 1] * v[i + 1] + 2.0 * a * ds[i]))
+
+
+def _reachable_speeds_reference(v: np.ndarray, ds: np.ndarray, a: float) -> np.ndarray:
+    """The Python form of :func:`reachable_speeds` (the tests compare the two)."""
+    vl, dl = np.asarray(v, dtype=float).tolist(), np.asarray(ds, dtype=float).tolist()
+    for i in range(len(vl) - 1):
+        vl[i + 1] = min(vl[i + 1], math.sqrt(vl[i] * vl[i] + 2.0 * a * dl[i]))
+    for i in range(len(vl) - 2, -1, -1):
+        vl[i] = min(vl[i], math.sqrt(vl[i + 1] * vl[i + 1] + 2.0 * a * dl[i]))
     return np.array(vl, dtype=float)
 
 
@@ -152,12 +182,7 @@ def curvature_limited_speed_profile(
     v = cap.copy()
     v[0] = 0.0
     v[-1] = 0.0
-    vl, dl = v.tolist(), ds.tolist()  # Python floats: same arithmetic, no indexing overhead
-    for i in range(m - 1):  # forward pass
-        vl[i + 1] = min(vl[i + 1], math.sqrt(vl[i] * vl[i] + 2.0 * a_t * dl[i]))
-    for i in range(m - 2, -1, -1):  # backward pass
-        vl[i] = min(vl[i], math.sqrt(vl[i + 1] * vl[i + 1] + 2.0 * a_t * dl[i]))
-    v = np.array(vl, dtype=float).reshape(v.shape)
+    v = reachable_speeds(v, ds, a_t).reshape(v.shape)  # forward / backward pass
     vsum = v[:-1] + v[1:]
     with np.errstate(divide="ignore", invalid="ignore"):
         dt = np.where(vsum > 0.0, 2.0 * ds / np.where(vsum > 0.0, vsum, 1.0), 0.0)
