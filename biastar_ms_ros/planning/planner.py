@@ -220,6 +220,20 @@ def _headings(points: np.ndarray, goal_yaw: float, start_yaw: float) -> np.ndarr
         d = np.diff(points, axis=0)
         seg = np.arctan2(d[:, 1], d[:, 0])
         moving = np.hypot(d[:, 0], d[:, 1]) > 1e-12
+        # index of the last moving segment up to each point (-1: none yet -> start yaw)
+        last = np.maximum.accumulate(np.where(moving, np.arange(n - 1), -1))
+        yaw[:-1] = np.where(last >= 0, seg[np.maximum(last, 0)], float(start_yaw))
+    return yaw
+
+
+def _headings_reference(points: np.ndarray, goal_yaw: float, start_yaw: float) -> np.ndarray:
+    """The loop form of :func:`_headings` (the tests compare the two)."""
+    n = len(points)
+    yaw = np.full(n, float(goal_yaw))
+    if n >= 2:
+        d = np.diff(points, axis=0)
+        seg = np.arctan2(d[:, 1], d[:, 0])
+        moving = np.hypot(d[:, 0], d[:, 1]) > 1e-12
         last = float(start_yaw)
         for i in range(n - 1):
             if moving[i]:
