@@ -1074,3 +1074,26 @@ def test_compiled_reachable_speeds_match_the_python_passes():
             assert np.all(np.abs(np.diff(new ** 2)) <= 2.0 * a * ds * (1 + 1e-12) + 1e-15)
     with pytest.raises(ValueError, match="lengths"):
         ta_.reachable_speeds(np.ones(3), np.ones(3), 1.0)
+
+
+def test_compiled_costs_and_arc_length_match_the_numpy_forms():
+    rng = np.random.default_rng(9)
+    for _ in range(200):
+        s = int(rng.integers(1, 40))
+        c = rng.normal(size=(s, 8, 2)) * 10.0 ** rng.uniform(-2, 2)
+        for order in (3, 4):
+            q = poly_._cost_matrix_cached(order)
+            ref = np.einsum("sjd,jk,skd->s", c, q, c)
+            np.testing.assert_allclose(poly_.segment_quadratic_costs(c, q), ref,
+                                       rtol=1e-11, atol=1e-13 * np.abs(c).max() ** 2)
+        tau, w = poly_._gauss_legendre_unit(16)
+        dc = np.ascontiguousarray(poly_.derivative_coefficients(c, 1))
+        got = PiecewisePolynomial(c, np.ones(s)).arc_length()
+        assert math.isclose(got, poly_._arc_length_reference(dc, tau, w), rel_tol=1e-13)
+    # hand-made: a straight segment p(tau) = (3 tau, 4 tau) has length 5, and its snap is 0
+    line = np.zeros((1, 8, 2))
+    line[0, 1] = (3.0, 4.0)
+    poly = PiecewisePolynomial(line, np.array([2.0]))
+    assert math.isclose(poly.arc_length(), 5.0, rel_tol=1e-14) and poly.snap_cost() == 0.0
+    with pytest.raises(ValueError, match="coefficients"):
+        poly_.segment_quadratic_costs(np.zeros((2, 8, 2)), np.eye(7))

@@ -297,6 +297,66 @@ def _gauss_legendre_unit(nodes: int) -> tuple[np.ndarray, np.ndarray]:
     return tau, half
 
 
+def segment_quadratic_costs(coeffs: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(S,) c_s^T Q c_s summed over both axes, for coefficients (S, n, 2) and a symmetric
+    (n, n) ``q`` (e.g. :func:`cost_matrix`): the duration-free part of the exact jerk /
+    snap integrals.  Shapes validated here, then compiled (:func:`_quadratic_cost_kernel`)."""
+    c = np.ascontiguousarray(coeffs, dtype=np.float64)
+    q = np.ascontiguousarray(q, dtype=np.float64)
+    if c.ndim != 3 or q.shape != (c.shape[1], c.shape[1]):
+        raise ValueError(f"coefficients (S, n, D) and q (n, n) needed, got {c.shape}, {q.shape}")
+    out = np.empty(c.shape[0])
+    _quadratic_cost_kernel(c, q, out)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _quadratic_cost_kernel(c, q, out):
+    """out[s] = sum_d c[s, :, d] @ q @ c[s, :, d]; c (S, n, D), q (n, n), out (S,), all
+    C-contiguous float64 (contract checked by :func:`segment_quadratic_costs`)."""
+    n, dims = c.shape[1], c.shape[2]
+    for s in range(c.shape[0]):
+        acc = 0.0
+        for d in range(dims):
+            for j in range(n):
+                row = 0.0
+                for k in range(n):
+                    row += q[j, k] * c[s, k, d]
+                acc += c[s, j, d] * row
+        out[s] = acc
+
+
+@njit(cache=True, nogil=True)
+def _arc_length_kernel(dc, tau, w):
+    """sum over segments and nodes of w[q] |sum_k dc[s, k] tau[q]^k| (Horner); dc (S, n, 2)
+    with n >= 1, tau and w (Q,), all C-contiguous float64 (checked by
+    :meth:`PiecewisePolynomial.arc_length`)."""
+    n = dc.shape[1]
+    total = 0.0
+    for s in range(dc.shape[0]):
+        seg = 0.0
+        for g in range(tau.shape[0]):
+            vx = dc[s, n - 1, 0]
+            vy = dc[s, n - 1, 1]
+            for k in range(n - 2, -1, -1):
+                vx = vx * tau[g] + dc[s, k, 0]
+                vy = vy * tau[g] + dc[s, k, 1]
+            seg += math.hypot(vx, vy) * w[g]
+        total += seg
+    return total
+
+
+def _arc_length_reference(dc: np.ndarray, tau: np.ndarray, w: np.ndarray) -> float:
+    """The numpy form of :func:`_arc_length_kernel` (the tests compare the two)."""
+    v = np.repeat(dc[:, -1:, :], tau.shape[0], axis=1)
+    tt = tau[None, :, None]
+    for k in range(dc.shape[1] - 2, -1, -1):
+        v *= tt
+        v += dc[:, k:k + 1, :]
+    speed = np.hypot(v[..., 0], v[..., 1])
+    return float((speed @ w).sum())
+
+
 @dataclass
 class PiecewisePolynomial:
     """Piecewise degree-7 trajectory.
@@ -480,8 +540,8 @@ class PiecewisePolynomial:
         cache = self.__dict__.setdefault("_unit_cost_cache", {})
         per = cache.get(order)
         if per is None:
-            q = _cost_matrix_cached(order)
-            per = cache[order] = np.einsum("sjd,jk,skd->s", self.coefficients, q, self.coefficients)
+            per = cache[order] = segment_quadratic_costs(self.coefficients,
+                                                         _cost_matrix_cached(order))
         return float((per * self.durations ** (1 - 2 * order)).sum())
 
     def snap_cost(self) -> float:
@@ -495,15 +555,10 @@ class PiecewisePolynomial:
     def arc_length(self, nodes: int = 16) -> float:
         """Path length (m) by Gauss-Legendre quadrature of the speed on every segment."""
         tau, w = _gauss_legendre_unit(int(nodes))
-        dc = derivative_coefficients(self.coefficients, 1)  # d/dtau
-        # Horner on the (S, nodes, 2) grid by broadcasting (same operations per node)
-        v = np.repeat(dc[:, -1:, :], tau.shape[0], axis=1)
-        tt = tau[None, :, None]
-        for k in range(dc.shape[1] - 2, -1, -1):
-            v *= tt
-            v += dc[:, k:k + 1, :]
-        speed = np.hypot(v[..., 0], v[..., 1])
-        return float((speed @ w).sum())
+        dc = np.ascontiguousarray(derivative_coefficients(self.coefficients, 1))  # d/dtau
+        if dc.shape[1] < 1 or dc.shape[2] != 2:  # pragma: no cover - a constant / not planar
+            return _arc_length_reference(dc, tau, w)
+        return float(_arc_length_kernel(dc, np.ascontiguousarray(tau), np.ascontiguousarray(w)))
 
     def sample_by_spacing(self, max_spacing_m: float, max_samples: float = 5e6,
                           with_parameters: bool = False):
