@@ -226,22 +226,6 @@ def _headings(points: np.ndarray, goal_yaw: float, start_yaw: float) -> np.ndarr
     return yaw
 
 
-def _headings_reference(points: np.ndarray, goal_yaw: float, start_yaw: float) -> np.ndarray:
-    """The loop form of :func:`_headings` (the tests compare the two)."""
-    n = len(points)
-    yaw = np.full(n, float(goal_yaw))
-    if n >= 2:
-        d = np.diff(points, axis=0)
-        seg = np.arctan2(d[:, 1], d[:, 0])
-        moving = np.hypot(d[:, 0], d[:, 1]) > 1e-12
-        last = float(start_yaw)
-        for i in range(n - 1):
-            if moving[i]:
-                last = float(seg[i])
-            yaw[i] = last
-    return yaw
-
-
 class Planner:
     """BiA*-MS: search, critical node retention and smoothing on one map at a time.
 
