@@ -1097,3 +1097,19 @@ def test_compiled_costs_and_arc_length_match_the_numpy_forms():
     assert math.isclose(poly.arc_length(), 5.0, rel_tol=1e-14) and poly.snap_cost() == 0.0
     with pytest.raises(ValueError, match="coefficients"):
         poly_.segment_quadratic_costs(np.zeros((2, 8, 2)), np.eye(7))
+
+
+def test_compiled_wrappers_accept_read_only_arrays():
+    rng = np.random.default_rng(2)
+    c, t = rng.normal(size=(5, 8, 2)), rng.uniform(0.5, 2.0, 5)
+    caps, ds = rng.uniform(0, 1, 6), rng.uniform(0, 1, 5)
+    expected = (ta_.sampled_segment_peaks(c, t), ta_.reachable_speeds(caps, ds, 1.0),
+                poly_.segment_quadratic_costs(c, poly_._cost_matrix_cached(4)))
+    for a in (c, t, caps, ds):
+        a.flags.writeable = False
+    got = (ta_.sampled_segment_peaks(c, t), ta_.reachable_speeds(caps, ds, 1.0),
+           poly_.segment_quadratic_costs(c, poly_._cost_matrix_cached(4)))
+    for e, g in zip(expected, got):
+        for x, y in zip(np.atleast_2d(e), np.atleast_2d(g)):
+            assert np.array_equal(x, y)
+    assert ta_._sampled_peaks_kernel.signatures == ta_._sampled_peaks_kernel.signatures[:1]

@@ -302,6 +302,8 @@ def segment_quadratic_costs(coeffs: np.ndarray, q: np.ndarray) -> np.ndarray:
     (n, n) ``q`` (e.g. :func:`cost_matrix`): the duration-free part of the exact jerk /
     snap integrals.  Shapes validated here, then compiled (:func:`_quadratic_cost_kernel`)."""
     c = np.ascontiguousarray(coeffs, dtype=np.float64)
+    if not c.flags.writeable:  # the kernel is compiled (warmed up) for writable arrays
+        c = c.copy()
     q = np.ascontiguousarray(q, dtype=np.float64)
     if c.ndim != 3 or q.shape != (c.shape[1], c.shape[1]):
         raise ValueError(f"coefficients (S, n, D) and q (n, n) needed, got {c.shape}, {q.shape}")

@@ -99,7 +99,7 @@ def reachable_speeds(speed_caps: np.ndarray, lengths_m: np.ndarray, accel: float
     not checked: they cannot make the kernel index out of range).  The shapes are
     validated here, then compiled (:func:`_reachable_speeds_kernel`).  Returns a new array."""
     v = np.array(speed_caps, dtype=np.float64).reshape(-1)
-    ds = np.ascontiguousarray(lengths_m, dtype=np.float64).reshape(-1)
+    ds = _writable(np.ascontiguousarray(lengths_m, dtype=np.float64).reshape(-1))
     a = float(accel)
     if v.shape[0] and ds.shape[0] != v.shape[0] - 1:
         raise ValueError(f"expected {v.shape[0] - 1} lengths, got {ds.shape[0]}")
@@ -249,6 +249,12 @@ def allocate_segment_times(
     return t if max_ratio is None else limit_neighbour_ratio(t, max_ratio)
 
 
+def _writable(a: np.ndarray) -> np.ndarray:
+    """``a``, copied if read-only: the kernels are compiled (and warmed up) for writable
+    arrays, a read-only one would compile another specialisation at its first call."""
+    return a if a.flags.writeable else a.copy()
+
+
 def sampled_segment_peaks(coeffs: np.ndarray, durations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-segment max speed (m/s) and acceleration (m/s^2) on a 17-point tau grid.
 
@@ -258,8 +264,8 @@ def sampled_segment_peaks(coeffs: np.ndarray, durations: np.ndarray) -> tuple[np
     ``coeffs``: (S, 8, 2) tau-coefficients (metres); ``durations``: (S,) seconds.
     Validated here, then one compiled pass (:func:`_sampled_peaks_kernel`).
     """
-    c = np.ascontiguousarray(coeffs, dtype=np.float64)
-    t = np.ascontiguousarray(durations, dtype=np.float64).reshape(-1)
+    c = _writable(np.ascontiguousarray(coeffs, dtype=np.float64))
+    t = _writable(np.ascontiguousarray(durations, dtype=np.float64).reshape(-1))
     if c.ndim != 3 or c.shape[1:] != (N_COEF, 2) or c.shape[0] != t.shape[0]:
         raise ValueError(f"expected (S, {N_COEF}, 2) coefficients and (S,) durations, "
                          f"got {c.shape} and {t.shape}")
