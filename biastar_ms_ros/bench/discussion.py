@@ -63,6 +63,9 @@ took 1.2-2.2 x the stop-and-turn timing in a trial on random512, which itself st
 every vertex and turns in place in no time) or, in the maze, mostly falls back to
 stop-and-turn (the rest of the `min snap used` column). With a
 real protection radius (the ROS maps, 0.2 m) smoothing worked on every query of this run.
+The `corridor` smoother (not the paper's; section Smoothers) is smooth on every one of those
+plans, the long maze queries included, without any fallback: its Bezier pieces stay in boxes
+of free cells, and its time law is the curve's time-optimal traversal.
 The peers use exactly our movement rule (checked on small grids that tell the rules
 apart) and return the same lengths as our A* on every pair, which cross-checks our A*.
 With the search loops compiled (numba), our A* is as fast as nano-astar (C++) on the maze,
@@ -70,7 +73,7 @@ where both expand every corridor, and 1.3-4 x slower elsewhere (section Speed: m
 Euclidean heuristic, which expands more than nano-astar's octile one, and a fixed cost per
 call of a few tens of microseconds that dominates the smallest maps); the paper's optimized
 BiA* beats nano-astar's optimal A* on 4 of the 6 Moving AI maps (medians of the long
-queries; not on arena and lak303d) because it expands a fraction of the nodes. python-pathfinding (pure Python, resets every node per query) is
+queries; not on arena and lak303d) because it expands a fraction of the nodes. The whole default pipeline (search, critical nodes and the paper's minimum snap, whose equality-constrained QP is solved exactly by the banded elimination) takes about as long as nano-astar's A* alone on the ROS maps at 5 cm and less on the larger grids (section Speed, `total / nano-astar`). python-pathfinding (pure Python, resets every node per query) is
 several times slower.
 
 **Caveats.** Timings come from a shared two-core machine while other jobs ran; compare
