@@ -2,7 +2,8 @@
 
     biastar-plan MAP --start X Y --goal X Y [--algorithm astar|bidirectional|optimized|balanced]
                  [--robot-radius M] [--tolerance M] [--smoother minimum_snap|corridor|bezier|none]
-                 [--max-velocity V] [--max-acceleration A] [--png FILE] [--json]
+                 [--max-velocity V] [--max-acceleration A] [--corridor-ramp-fraction F]
+                 [--png FILE] [--json]
                  [--max-map-cells N]
     biastar-plan MAP --scen FILE [--first N] [--algorithm ...] --json
 
@@ -78,6 +79,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-velocity", type=float, default=0.5, help="m/s")
     p.add_argument("--max-acceleration", type=float, default=1.0, help="m/s^2")
     p.add_argument("--sample-period", type=float, default=0.1, help="trajectory sample period, s")
+    p.add_argument("--corridor-ramp-fraction", type=float,
+                   default=PlannerConfig.corridor_ramp_fraction,
+                   help="--smoother corridor: the retimed time law is smoothed over this "
+                        "fraction of max-velocity / max-acceleration (seconds; unitless "
+                        "fraction, %(default)s); larger = smoother, slightly slower")
     p.add_argument("--time-limit", type=float, default=30.0, help="per plan, s")
     p.add_argument("--unknown-is-free", action="store_true", help="treat unknown cells as free")
     p.add_argument("--png", help="write a figure of the (last) plan to this PNG file")
@@ -99,6 +105,7 @@ OPTION_RANGES: dict[str, tuple[float, float]] = {
     "max_velocity": SMOOTHING_RANGES["max_velocity"],
     "max_acceleration": SMOOTHING_RANGES["max_acceleration"],
     "sample_period": SMOOTHING_RANGES["sample_period_s"],
+    "corridor_ramp_fraction": SMOOTHING_RANGES["corridor_ramp_fraction"],
 }
 
 
@@ -219,7 +226,9 @@ def _config(args: argparse.Namespace, movingai: bool) -> PlannerConfig:
                         smoother=args.smoother, extra_control_points=args.extra_control_points,
                         qp_solver=args.qp_solver,
                         max_velocity=args.max_velocity, max_acceleration=args.max_acceleration,
-                        sample_period_s=args.sample_period, time_limit_s=args.time_limit,
+                        sample_period_s=args.sample_period,
+                        corridor_ramp_fraction=args.corridor_ramp_fraction,
+                        time_limit_s=args.time_limit,
                         unknown_is_obstacle=not args.unknown_is_free)
     errors = cfg.validate()
     if errors:

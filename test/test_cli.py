@@ -251,6 +251,10 @@ BAD_ARGUMENTS = [
     (["--start", "0", "2", "--goal", "1", "1", "--max-acceleration", "nan"],
      "--max-acceleration must be a number in"),
     (["--start", "0", "2", "--goal", "1", "1", "--time-limit", "-1"], "--time-limit must be"),
+    (["--start", "0", "2", "--goal", "1", "1", "--corridor-ramp-fraction", "0"],
+     "--corridor-ramp-fraction must be a number in [0.01, 10], got 0"),
+    (["--start", "0", "2", "--goal", "1", "1", "--corridor-ramp-fraction", "nan"],
+     "--corridor-ramp-fraction must be a number in"),
     (["--start", "0", "2", "--goal", "1", "1", "--weight", "x"], "invalid float value"),
     (["--scen", "s.scen", "--first", "-1"], "--first must be >= 0"),
     (["--start", "0", "2", "--goal", "1", "1", "--max-map-cells", "0"],
@@ -261,9 +265,19 @@ BAD_ARGUMENTS = [
 @pytest.mark.parametrize("args, fragment", BAD_ARGUMENTS, ids=[
     "no_goal", "goal_one_value", "start_nan", "goal_inf", "unknown_algorithm", "unknown_option",
     "tolerance_1e308", "weight_1e300", "max_velocity_1e300", "max_acceleration_nan",
-    "time_limit_negative", "weight_text", "first_negative", "max_map_cells_0"])
+    "time_limit_negative", "ramp_fraction_0", "ramp_fraction_nan", "weight_text",
+    "first_negative", "max_map_cells_0"])
 def test_bad_arguments_exit_2_with_one_line(capsys, split_map, args, fragment):
     assert fragment in run_error(capsys, [str(split_map), *args])
+
+
+def test_corridor_ramp_fraction_flag_reaches_the_config():
+    args = cli.build_parser().parse_args(["m.map", "--smoother", "corridor",
+                                          "--corridor-ramp-fraction", "0.5"])
+    cfg = cli._config(args, movingai=True)
+    assert cfg.smoother == "corridor" and cfg.corridor_ramp_fraction == 0.5
+    default = cli._config(cli.build_parser().parse_args(["m.map"]), movingai=True)
+    assert default.corridor_ramp_fraction == planner_mod.PlannerConfig().corridor_ramp_fraction
 
 
 def test_no_arguments_at_all(capsys):

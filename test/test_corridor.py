@@ -306,3 +306,49 @@ def test_sampled_scale_is_a_lower_bound_of_the_exact_limit_scale():
         exact = limit_time_scale(poly, LIM, allow_speedup=True)
         assert 0.0 < lower <= exact * (1 + 1e-12)
         assert lower >= 0.5 * exact  # and not a vacuous one
+
+
+def test_corridor_ramp_fraction_reaches_the_corridor_options(monkeypatch):
+    """PlannerConfig.corridor_ramp_fraction -> SmoothingOptions.corridor.ramp_fraction
+    (what corridor_trajectory is called with) -> the retiming's kernel width
+    ramp_fraction * v_max / a_max seconds."""
+    from biastar_ms_ros.planning.smoothing import safe
+
+    seen, widths = [], []
+    real_corridor, real_retime = safe.corridor_trajectory, corr.retime_curve
+
+    def spy_corridor(pts, inflated, limits, options, **kw):
+        seen.append(options.ramp_fraction)
+        return real_corridor(pts, inflated, limits, options, **kw)
+
+    def spy_retime(ctrl, lo, hi, vmax, amax, ramp_s, **kw):
+        widths.append(ramp_s)
+        return real_retime(ctrl, lo, hi, vmax, amax, ramp_s, **kw)
+
+    monkeypatch.setattr(safe, "corridor_trajectory", spy_corridor)
+    monkeypatch.setattr(corr, "retime_curve", spy_retime)
+    _grid, _planner, r = _plan("corridor", corridor_ramp_fraction=0.37)
+    assert r.ok and r.smoother_info["fallback"] is None, r.message
+    assert seen == [0.37]
+    assert widths == [pytest.approx(0.37 * 0.5 / 0.5)]
+    assert PlannerConfig().corridor_ramp_fraction == corr.CorridorOptions().ramp_fraction
+
+
+@pytest.mark.parametrize("goal", [(50, 72), (5, 50)], ids=["straight", "l_turn"])
+def test_larger_corridor_ramp_fraction_is_smoother_and_not_faster(goal):
+    """Hand-made cases in the room (a straight 3.2 m line, one L turn): a wider smoothing
+    of the time law gives a lower snap integral and a duration that is not shorter."""
+    grid = room()
+    runs = []
+    for fraction in (0.1, 0.3, 1.0):
+        planner = Planner(PlannerConfig(robot_radius_m=0.1, smoother="corridor",
+                                        max_velocity=0.5, max_acceleration=0.5,
+                                        sample_period_s=0.05, corridor_ramp_fraction=fraction))
+        r = planner.plan(grid, grid.cell_to_world(50, 8 if goal == (50, 72) else 10),
+                         grid.cell_to_world(*goal))
+        assert r.ok and r.smoother_info["fallback"] is None, r.message
+        assert re.search(r"retimed \d+ piece\(s\)", r.smoother_info["message"]), r.message
+        runs.append((r.metrics["integrated_snap_sq"], r.metrics["duration_s"]))
+    snaps, durations = zip(*runs)
+    assert snaps[0] > snaps[1] > snaps[2], runs
+    assert durations[0] <= durations[1] <= durations[2], runs

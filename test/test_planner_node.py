@@ -513,6 +513,36 @@ def test_parameter_validation_and_rebuild(setup):
     assert h.goal_result(*goal).message == "ok"
 
 
+def test_corridor_ramp_fraction_parameter_reaches_the_corridor_options(setup, monkeypatch):
+    """corridor_ramp_fraction: start-up override and run-time change -> node.config ->
+    the CorridorOptions the corridor smoother plans with; out of range is rejected."""
+    from biastar_ms_ros.planning.smoothing import safe
+
+    seen = []
+    real = safe.corridor_trajectory
+
+    def spy(pts, inflated, limits, options, **kw):
+        seen.append(options.ramp_fraction)
+        return real(pts, inflated, limits, options, **kw)
+
+    monkeypatch.setattr(safe, "corridor_trajectory", spy)
+    node, h = setup(smoother="corridor", corridor_ramp_fraction=0.5)
+    assert node.config.corridor_ramp_fraction == 0.5
+    grid = room_map()
+    h.send_map(grid)
+    h.send_start(*cell_xy(grid, 3, 3), 0.0)
+    goal = (*cell_xy(grid, 4, 36), 0.0)
+    assert h.goal_result(*goal).message == "ok"
+    assert seen and seen[-1] == 0.5
+    assert node.set_parameters([Parameter("corridor_ramp_fraction", value=2.0)])[0].successful
+    assert node.config.corridor_ramp_fraction == 2.0
+    assert h.goal_result(*goal).message == "ok"
+    assert seen[-1] == 2.0
+    for bad in (0.0, 100.0):
+        assert not node.set_parameters([Parameter("corridor_ramp_fraction", value=bad)])[0].successful
+    assert node.get_parameter("corridor_ramp_fraction").value == 2.0
+
+
 def test_max_map_cells_rejects_a_larger_map_and_keeps_the_previous(setup):
     """max_map_cells (default map_io.MAX_MAP_CELLS) rejects a map declaring more cells
     before it is copied or inflated (map invalid_input, the previous map kept)."""

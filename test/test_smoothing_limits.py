@@ -57,12 +57,19 @@ def test_cancel_during_smoothing_is_reported_as_cancelled(smoother):
 
 @pytest.mark.parametrize("field, value", [
     ("sample_period_s", 1e-5), ("sample_period_s", 11.0), ("max_velocity", 1e-6),
-    ("max_velocity", 1e300), ("max_acceleration", 1e-9), ("max_acceleration", 1e4)])
+    ("max_velocity", 1e300), ("max_acceleration", 1e-9), ("max_acceleration", 1e4),
+    ("corridor_ramp_fraction", 1e-3), ("corridor_ramp_fraction", 11.0)])
 def test_absurd_smoothing_parameters_are_rejected(field, value):
     errors = PlannerConfig(**{field: value}).validate()
     assert any(e.startswith(f"{field} must be in [") for e in errors), errors
     with pytest.raises(ValueError, match=field):
         Planner(PlannerConfig(**{field: value}))
+
+
+@pytest.mark.parametrize("value", [0.0, -0.5, float("nan"), float("inf")])
+def test_non_positive_or_non_finite_ramp_fraction_is_rejected(value):
+    errors = PlannerConfig(corridor_ramp_fraction=value).validate()
+    assert any(e.startswith("corridor_ramp_fraction must be a finite number > 0") for e in errors), errors
 
 
 def test_sample_count_is_capped_with_a_clear_reason():

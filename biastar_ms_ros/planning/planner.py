@@ -24,6 +24,7 @@ from .costmap import CostLayers, cost_layers
 from .grid import (DEFAULT_OCCUPIED_THRESHOLD, GridMap, InflatedGrid, cell_path_length,
                    free_labels, inflate)
 from .metrics import trajectory_metrics
+from .smoothing.corridor import CorridorOptions
 from .smoothing.min_snap import QP_SOLVERS as _MIN_SNAP_SOLVERS
 from .smoothing.osqp_backend import QpTimeLimit
 from .smoothing.safe import SMOOTHERS, Interrupted, SmoothingOptions, SmoothResult, smooth_safe
@@ -48,7 +49,7 @@ MAP_KINDS = ("occupancy", "costmap")
 #: absurd sample counts (a 10 m path at 1e-6 m/s is 1e7 s) or no longer models a ground
 #: robot; every trajectory is also capped at 1e6 samples (``trajectory.MAX_SAMPLES``).
 SMOOTHING_RANGES = {"sample_period_s": (1e-3, 10.0), "max_velocity": (1e-3, 100.0),
-                    "max_acceleration": (1e-3, 1000.0)}
+                    "max_acceleration": (1e-3, 1000.0), "corridor_ramp_fraction": (0.01, 10.0)}
 
 #: Every status a plan can end with (the CLI's ``status``, the node's diagnostics).
 STATUSES = ("ok", "start_outside_map", "goal_outside_map", "start_occupied", "goal_occupied",
@@ -90,6 +91,11 @@ class PlannerConfig:
     >= ``lethal_cost`` are blocked; a move of length L between cells u and v costs
     ``L * (m[u] + m[v]) / 2`` with ``m = 1 + cost_weight * value / 100``), see
     :mod:`~.costmap`.
+    ``corridor_ramp_fraction`` (unitless, ``smoother: corridor`` only): the width of the
+    smoothing kernel of the retimed time law, ``corridor_ramp_fraction * max_velocity /
+    max_acceleration`` seconds (the time an acceleration change takes; at most a tenth of
+    the move), i.e. :attr:`~.smoothing.corridor.CorridorOptions.ramp_fraction`: larger is
+    smoother (lower snap) and a little slower.
     """
 
     algorithm: str = "optimized"
@@ -109,6 +115,7 @@ class PlannerConfig:
     max_velocity: float = 0.5
     max_acceleration: float = 1.0
     sample_period_s: float = 0.1
+    corridor_ramp_fraction: float = CorridorOptions.ramp_fraction
     time_limit_s: float = 5.0
     max_collision_fixes: int = 20
     qp_solver: str = "banded"
@@ -135,7 +142,8 @@ class PlannerConfig:
                 errors.append(f"{name} must be a finite number {'>=' if allow_zero else '>'} 0, "
                               f"got {v!r}")
 
-        for name in ("max_velocity", "max_acceleration", "sample_period_s", "time_limit_s"):
+        for name in ("max_velocity", "max_acceleration", "sample_period_s", "time_limit_s",
+                     "corridor_ramp_fraction"):
             positive(name)
         for name, (lo, hi) in SMOOTHING_RANGES.items():  # absurd values cost unbounded samples
             v = getattr(self, name)
@@ -466,6 +474,8 @@ class Planner:
         options = SmoothingOptions(method=cfg.smoother, max_insertions=cfg.max_collision_fixes,
                                    extra_control_points=cfg.extra_control_points,
                                    solver=cfg.qp_solver, sample_period_s=cfg.sample_period_s,
+                                   corridor=CorridorOptions(
+                                       ramp_fraction=float(cfg.corridor_ramp_fraction)),
                                    should_stop=should_stop, time_left_s=time_left_s)
         try:
             sm = smooth_safe(res.critical, limits, inflated.points_free, 0.5 * grid.resolution,

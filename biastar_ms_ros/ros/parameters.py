@@ -146,6 +146,12 @@ def _table() -> tuple[ParamSpec, ...]:
           field="max_acceleration", float_range=rng["max_acceleration"]),
         P("sample_period", d.sample_period_s, "trajectory sample period, seconds",
           field="sample_period_s", float_range=rng["sample_period_s"]),
+        P("corridor_ramp_fraction", d.corridor_ramp_fraction, "smoother corridor: smoothing "
+          "width of the retimed time law, unitless, as a fraction of max_velocity / "
+          "max_acceleration: the time law is smoothed over corridor_ramp_fraction * "
+          "max_velocity / max_acceleration seconds (the time an acceleration change takes; "
+          "at most a tenth of the move); larger = smoother (lower snap), slightly slower",
+          field="corridor_ramp_fraction", float_range=rng["corridor_ramp_fraction"]),
         P("max_planning_time", d.time_limit_s,
           "a plan taking longer ends with status 'timeout', seconds (> 0)",
           field="time_limit_s", float_range=(0.0, 3600.0)),
