@@ -352,3 +352,67 @@ def test_larger_corridor_ramp_fraction_is_smoother_and_not_faster(goal):
     snaps, durations = zip(*runs)
     assert snaps[0] > snaps[1] > snaps[2], runs
     assert durations[0] <= durations[1] <= durations[2], runs
+
+
+def test_snap_decreases_monotonically_with_the_ramp_fraction_in_the_room():
+    """The room case (50, 10) -> (8, 70) whose retimed pieces get subdivided shorter than
+    the time-law grid: a wider smoothing must still lower the snap integral at every step
+    (it jumped by 1000 x at 0.7 and 1.0 when the boundary derivatives were local fits),
+    and the duration must not shrink."""
+    grid = room()
+    runs = []
+    for fraction in (0.1, 0.3, 0.5, 0.7, 1.0):
+        planner = Planner(PlannerConfig(robot_radius_m=0.1, smoother="corridor",
+                                        max_velocity=0.5, max_acceleration=0.5,
+                                        sample_period_s=0.05, corridor_ramp_fraction=fraction))
+        r = planner.plan(grid, grid.cell_to_world(50, 10), grid.cell_to_world(8, 70))
+        assert r.ok and r.smoother_info["fallback"] is None, r.message
+        assert re.search(r"retimed \d+ piece\(s\)", r.smoother_info["message"]), r.message
+        runs.append((r.metrics["integrated_snap_sq"], r.metrics["duration_s"]))
+    snaps, durations = zip(*runs)
+    assert all(a > b for a, b in zip(snaps, snaps[1:])), runs
+    assert all(a <= b * (1 + 1e-9) for a, b in zip(durations, durations[1:])), runs
+
+
+def test_time_law_reproduces_linear_samples_and_its_kernel_is_a_partition_of_unity():
+    """Closed forms for the quintic B-spline time law: its kernel sums to 1 over the
+    integer shifts (derivatives sum to 0), and linear samples ss_k = a + b k give
+    S(t) = a + b t / dt, S' = b / dt, S'' = S''' = 0 away from the clamped ends."""
+    from biastar_ms_ros.planning.smoothing.corridor_retime import _bspline5, _time_law
+
+    x = np.linspace(0.0, 1.0, 37)
+    for r in range(4):
+        total = sum(_bspline5(x - k, r) for k in range(-4, 5))
+        assert np.allclose(total, 1.0 if r == 0 else 0.0, atol=1e-9), r
+    dt = 0.05
+    ss = 2.0 + 0.3 * np.arange(200)
+    tc = np.linspace(10 * dt, 180 * dt, 101)
+    law = _time_law(ss, dt, tc)
+    assert np.allclose(law[:, 0], 2.0 + 0.3 * tc / dt, atol=1e-9)
+    assert np.allclose(law[:, 1], 0.3 / dt, atol=1e-7)
+    assert np.allclose(law[:, 2:], 0.0, atol=1e-5)
+
+
+def test_composed_derivatives_on_a_straight_line_are_the_time_law_along_it():
+    """A straight Bezier piece with an uneven parametrisation (control points bunched at
+    the start): x(t) = p0 + e S(t) for the unit direction e whatever the parameter speed,
+    so every derivative is e times the time law's (closed form), the position on the
+    line."""
+    from biastar_ms_ros.planning.smoothing.corridor_retime import (
+        _P2B, _composed_derivatives, _stations, _time_law)
+
+    p0, e, length = np.array([1.0, 2.0]), np.array([0.6, 0.8]), 5.0
+    w = np.array([0.0, 0.02, 0.05, 0.1, 0.3, 0.6, 0.85, 1.0])
+    ctrl = (p0[None] + w[:, None] * length * e[None])[None]
+    c = np.matmul(np.linalg.inv(_P2B), ctrl)
+    u_st, s, _, _, _ = _stations(c, 64)
+    assert s[-1] == pytest.approx(length, rel=1e-9)
+    dt = 0.01
+    tg = np.arange(400) * dt
+    ss = length * (1.0 - np.cos(np.pi * np.clip(tg / tg[-1], 0, 1))) / 2.0
+    tc = np.linspace(0.3, 3.7, 23)
+    der = _composed_derivatives(c, u_st, s, ss, dt, tc)
+    law = _time_law(ss, dt, tc)
+    for r in range(4):
+        want = (p0[None] if r == 0 else 0.0) + law[:, r][:, None] * e[None]
+        assert np.allclose(der[:, r], want, atol=1e-6 * max(1.0, np.abs(want).max())), r

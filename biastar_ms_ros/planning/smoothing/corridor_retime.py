@@ -14,13 +14,15 @@ traversed as fast as the limits allow and refitted as a piecewise polynomial in 
 3. The time law s(t) (exact between stations: constant tangential acceleration) on a
    uniform grid, smoothed by a cubic B-spline kernel of width ``ramp_s``: its
    bang-bang accelerations become continuous and the ends start and stop with zero
-   acceleration and jerk; the trajectory x(t) = C(u(s(t))) on the grid (arc length
-   inverted by Newton steps on a Gauss-Legendre s(u)).
-4. Pieces: degree-7 Hermite interpolation (p, v, a, j at both ends from a local
-   least-squares quartic in time, so C3); each curve piece is cut into 2, 4, ... 2^k
-   retimed pieces until the Bezier control points of every retimed piece lie inside the
-   box of its curve piece (the convex hull property then keeps it collision free, as for
-   the QP's own pieces) and its sampled peaks are within ``fit_tol`` of the limits.
+   acceleration and jerk; S(t) the quintic B-spline (C4) whose coefficients are the
+   smoothed grid samples.
+4. Pieces: degree-7 Hermite interpolation of x(t) = C(u(S(t))) (arc length inverted by
+   Newton steps on a Gauss-Legendre s(u)): p, v, a, j at both ends by the exact chain
+   rule, so the position lies on the curve and adjacent pieces share the boundary state
+   of one smooth function (C3; short pieces stay as smooth as long ones); each curve
+   piece is cut into 2, 4, ... 2^k retimed pieces until the Bezier control points of
+   every retimed piece lie inside the box of its curve piece (the convex hull property
+   then keeps it collision free, as for the QP's own pieces) and its sampled peaks are within ``fit_tol`` of the limits.
 
 Units: cells (x = column, y = row, as the QP) and seconds; the caller scales the result to
 the exact limits (one global factor, about 1 here).
@@ -28,7 +30,6 @@ the exact limits (one global factor, about 1 here).
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 from typing import Optional
@@ -104,40 +105,70 @@ def _hermite_matrix() -> np.ndarray:
 _HERMITE = _hermite_matrix()
 
 
-def _fit_derivatives(tg: np.ndarray, curve_at, tc: np.ndarray, half: int) -> np.ndarray:
-    """(C, 4, 2): position, velocity, acceleration, jerk at the times ``tc`` (C,) from a
-    least-squares quartic through the 2 half + 1 samples of the uniform grid tg (G,)
-    nearest to each (G > 2 half + 1); ``curve_at(idx)`` gives the (len(idx), 2) samples.
-    The window's samples sit at fixed offsets from its middle sample, so the fit is one
-    constant (5, 2 half + 1) matrix; the quartic is then evaluated at tc."""
-    g = tg.shape[0]
-    dt = (tg[-1] - tg[0]) / (g - 1)
-    w = 2 * half + 1
-    i0 = np.clip(np.rint((tc - tg[0]) / dt).astype(np.int64) - half, 0, g - w)
-    idx = i0[:, None] + np.arange(w)[None, :]
-    coef = np.matmul(_quartic_fit(half)[None], curve_at(idx.ravel()).reshape(-1, w, 2))
-    scale = half * dt
-    uc = (tc - tg[i0 + half]) / scale  # tc in the window's variable u = (t - t_mid) / scale
-    out = np.zeros((tc.shape[0], 4, 2))
-    for r in range(4):  # d^r/du^r of sum_j coef_j u^j at uc, then d/dt = d/du / scale
-        for j in range(r, 5):
-            fac = math.factorial(j) / math.factorial(j - r)
-            out[:, r] += fac * (uc ** (j - r))[:, None] * coef[:, j]
-        out[:, r] /= scale ** r
-    return out
-
-
-@functools.lru_cache(maxsize=4)
-def _quartic_fit(half: int) -> np.ndarray:
-    """(5, 2 half + 1) least-squares fit of u^0..u^4 through u_k = (k - half) / half."""
-    u = (np.arange(2 * half + 1) - half) / half
-    vand = u[:, None] ** np.arange(5)[None, :]
-    out = np.linalg.solve(vand.T @ vand + 1e-12 * np.eye(5), vand.T)
-    out.setflags(write=False)
-    return out
-
-
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
+
+def _bspline5(x: np.ndarray, r: int) -> np.ndarray:
+    """The r-th derivative (r <= 4) of the centred cardinal quintic B-spline (support
+    [-3, 3], C4, integral 1) at x."""
+    out = np.zeros_like(x)
+    for k in range(7):
+        out += (-1.0) ** k * math.comb(6, k) * np.maximum(x + 3.0 - k, 0.0) ** (5 - r)
+    return out / math.factorial(5 - r)
+
+
+def _time_law(ss: np.ndarray, dt: float, tc: np.ndarray) -> np.ndarray:
+    """(C, 4) S, S', S'', S''' at the times tc (s) of the C4 time law
+    S(t) = sum_k ss_k B5(t / dt - k): the quintic B-spline whose coefficients are the
+    smoothed grid samples ss (G,) of spacing dt, extended as constants beyond both ends.
+    One function for every piece boundary, so the end derivatives of adjacent retimed
+    pieces come from the same smooth law however short the pieces are."""
+    g = ss.shape[0]
+    base = np.floor(tc / dt).astype(np.int64)
+    out = np.zeros((tc.shape[0], 4))
+    for off in range(-3, 4):
+        k = base + off
+        x = tc / dt - k
+        coef = ss[np.clip(k, 0, g - 1)]
+        for r in range(4):
+            out[:, r] += coef * _bspline5(x, r) / dt ** r
+    return out
+
+
+def _composed_derivatives(c: np.ndarray, u_st: np.ndarray, s_st: np.ndarray, ss: np.ndarray,
+                          dt: float, tc: np.ndarray) -> np.ndarray:
+    """(C, 4, 2): position, velocity, acceleration, jerk of x(t) = C(u(S(t))) at the
+    non-decreasing times tc (s): S the time law (:func:`_time_law`, arc length in cells),
+    u(s) the curve parameter at arc length s (stations u_st, s_st), C the curve (power
+    basis c (M, 8, 2)).  Exact chain rule: the position lies on the curve and the
+    derivatives are those of one C4 function of time."""
+    m = c.shape[0]
+    law = _time_law(ss, dt, tc)
+    total = float(s_st[-1])
+    target = np.maximum.accumulate(np.clip(law[:, 0], 0.0, total))
+    u = _invert_arc_length(c, u_st, s_st, target)
+    pc = np.clip(np.floor(u).astype(np.int64), 0, m - 1)
+    tau = u - pc
+    d = np.zeros((4, tc.shape[0], 2))  # C, C', C'', C''' in the curve parameter
+    for r in range(4):
+        for j in range(r, N_COEF):
+            fac = math.factorial(j) / math.factorial(j - r)
+            d[r] += fac * (tau ** (j - r))[:, None] * c[pc, j]
+    sig = np.maximum(np.hypot(d[1, :, 0], d[1, :, 1]), 1e-12)
+    c1c2 = (d[1] * d[2]).sum(axis=1)
+    sig_u = c1c2 / sig
+    sig_uu = ((d[2] * d[2]).sum(axis=1) + (d[1] * d[3]).sum(axis=1)) / sig - c1c2 ** 2 / sig ** 3
+    s1, s2, s3 = law[:, 1], law[:, 2], law[:, 3]
+    u1 = s1 / sig  # S(t) = phi(u(t)) with phi' = sigma, differentiated three times
+    u2 = (s2 - sig_u * u1 ** 2) / sig
+    u3 = (s3 - sig_uu * u1 ** 3 - 3.0 * sig_u * u1 * u2) / sig
+    out = np.empty((tc.shape[0], 4, 2))
+    out[:, 0] = d[0]
+    out[:, 1] = d[1] * u1[:, None]
+    out[:, 2] = d[2] * (u1 ** 2)[:, None] + d[1] * u2[:, None]
+    out[:, 3] = (d[3] * (u1 ** 3)[:, None] + 3.0 * d[2] * (u1 * u2)[:, None]
+                 + d[1] * u3[:, None])
+    return out
+
 
 
 @njit(cache=True)
@@ -358,20 +389,6 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
                      mode="valid")
     ss = np.maximum.accumulate(np.clip(ss, 0.0, total))
     tt = np.arange(ss.shape[0]) * dt  # the new time of ss (starts at rest)
-    # the curve at the grid times, evaluated only where the fits need it
-    xg = np.full((ss.shape[0], 2), np.nan)
-    want = np.zeros(ss.shape[0], dtype=bool)
-
-    def curve_at(idx: np.ndarray) -> np.ndarray:
-        want[:] = False
-        want[idx] = True
-        miss = np.flatnonzero(want & np.isnan(xg[:, 0]))  # sorted: ss[miss] non-decreasing
-        if miss.size:
-            u = _invert_arc_length(c, u_st, s, ss[miss])
-            pc = np.clip(np.floor(u).astype(np.int64), 0, m - 1)
-            xg[miss] = _horner(c[pc], u - pc)
-        return xg[idx]
-
     t_junction = np.interp(s[junction], ss, tt)  # (M + 1,) when the curve's junctions are passed
     t_junction[0], t_junction[-1] = 0.0, tt[-1]
     level = np.ones(m, dtype=np.int64)  # pieces per curve piece = 2^level
@@ -386,7 +403,7 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
         h = np.diff(bounds)
         if not (h > 0).all():
             return None
-        der = _fit_derivatives(tt, curve_at, bounds, 4)
+        der = _composed_derivatives(c, u_st, s, ss, dt, bounds)
         der[0, 0], der[-1, 0] = x[0], x[1]
         der[0, 1:] = 0.0
         der[-1, 1:] = 0.0
