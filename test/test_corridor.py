@@ -334,21 +334,28 @@ def test_corridor_ramp_fraction_reaches_the_corridor_options(monkeypatch):
     assert PlannerConfig().corridor_ramp_fraction == corr.CorridorOptions().ramp_fraction
 
 
+def _ramp_runs(start, goal, fractions):
+    """(snap integral, duration s) of corridor plans in the room from cell ``start`` to
+    ``goal`` (radius 0.1 m, v = a = 0.5) at every ramp fraction; each plan retimed, no
+    fallback."""
+    grid = room()
+    runs = []
+    for fraction in fractions:
+        planner = Planner(PlannerConfig(robot_radius_m=0.1, smoother="corridor",
+                                        max_velocity=0.5, max_acceleration=0.5,
+                                        sample_period_s=0.05, corridor_ramp_fraction=fraction))
+        r = planner.plan(grid, grid.cell_to_world(*start), grid.cell_to_world(*goal))
+        assert r.ok and r.smoother_info["fallback"] is None, r.message
+        assert re.search(r"retimed \d+ piece\(s\)", r.smoother_info["message"]), r.message
+        runs.append((r.metrics["integrated_snap_sq"], r.metrics["duration_s"]))
+    return runs
+
+
 @pytest.mark.parametrize("goal", [(50, 72), (5, 50)], ids=["straight", "l_turn"])
 def test_larger_corridor_ramp_fraction_is_smoother_and_not_faster(goal):
     """Hand-made cases in the room (a straight 3.2 m line, one L turn): a wider smoothing
     of the time law gives a lower snap integral and a duration that is not shorter."""
-    grid = room()
-    runs = []
-    for fraction in (0.1, 0.3, 1.0):
-        planner = Planner(PlannerConfig(robot_radius_m=0.1, smoother="corridor",
-                                        max_velocity=0.5, max_acceleration=0.5,
-                                        sample_period_s=0.05, corridor_ramp_fraction=fraction))
-        r = planner.plan(grid, grid.cell_to_world(50, 8 if goal == (50, 72) else 10),
-                         grid.cell_to_world(*goal))
-        assert r.ok and r.smoother_info["fallback"] is None, r.message
-        assert re.search(r"retimed \d+ piece\(s\)", r.smoother_info["message"]), r.message
-        runs.append((r.metrics["integrated_snap_sq"], r.metrics["duration_s"]))
+    runs = _ramp_runs((50, 8 if goal == (50, 72) else 10), goal, (0.1, 0.3, 1.0))
     snaps, durations = zip(*runs)
     assert snaps[0] > snaps[1] > snaps[2], runs
     assert durations[0] <= durations[1] <= durations[2], runs
@@ -359,16 +366,7 @@ def test_snap_decreases_monotonically_with_the_ramp_fraction_in_the_room():
     the time-law grid: a wider smoothing must still lower the snap integral at every step
     (it jumped by 1000 x at 0.7 and 1.0 when the boundary derivatives were local fits),
     and the duration must not shrink."""
-    grid = room()
-    runs = []
-    for fraction in (0.1, 0.3, 0.5, 0.7, 1.0):
-        planner = Planner(PlannerConfig(robot_radius_m=0.1, smoother="corridor",
-                                        max_velocity=0.5, max_acceleration=0.5,
-                                        sample_period_s=0.05, corridor_ramp_fraction=fraction))
-        r = planner.plan(grid, grid.cell_to_world(50, 10), grid.cell_to_world(8, 70))
-        assert r.ok and r.smoother_info["fallback"] is None, r.message
-        assert re.search(r"retimed \d+ piece\(s\)", r.smoother_info["message"]), r.message
-        runs.append((r.metrics["integrated_snap_sq"], r.metrics["duration_s"]))
+    runs = _ramp_runs((50, 10), (8, 70), (0.1, 0.3, 0.5, 0.7, 1.0))
     snaps, durations = zip(*runs)
     assert all(a > b for a, b in zip(snaps, snaps[1:])), runs
     assert all(a <= b * (1 + 1e-9) for a, b in zip(durations, durations[1:])), runs
