@@ -38,7 +38,7 @@ planner:
     max_velocity: 0.5                 # m/s (0.001..100)
     max_acceleration: 1.0             # m/s^2 (0.001..1000)
     sample_period: 0.1                # s, trajectory sample period (0.001..10)
-    corridor_ramp_fraction: 0.1       # smoother corridor: time-law smoothing width as a fraction of max_velocity / max_acceleration (0.01..10; larger = lower snap, slower on the cases measured: 0.1 ~1.02 x the time bound on the ROS maps, 1.0 ~1.14 x, snap ~650 x lower)
+    corridor_ramp_fraction: 0.1       # smoother corridor: time-law smoothing width as a fraction of max_velocity / max_acceleration (0.01..10; larger = lower snap, slower: 0.1 is ~1.02 x the time bound on the ROS maps; docs/performance.md has the trade-off)
     max_collision_fixes: 20           # repairs of the smoothed curve before a fallback (0..1000)
     max_planning_time: 5.0            # s; longer plans end with status 'timeout'
 
