@@ -88,11 +88,6 @@ class RequestWorker:
         """Whether the worker thread runs."""
         return self._thread.is_alive()
 
-    def busy(self) -> bool:
-        """Whether a request is running or waiting."""
-        with self.lock:
-            return self._active is not None or self._pending is not None
-
     # ------------------------------------------------------------------ queue
     def submit(self, req: PlanRequest) -> None:
         """Queue ``req`` as the newest request; cancel the running and the waiting one."""

@@ -316,14 +316,6 @@ def _invert_arc_length(c: np.ndarray, u_st: np.ndarray, s_st: np.ndarray,
     return out
 
 
-def _horner(cp: np.ndarray, tau: np.ndarray) -> np.ndarray:
-    """(G, 2) points of power-basis pieces cp (G, 8, 2) at tau (G,)."""
-    out = cp[:, -1].copy()
-    for k in range(N_COEF - 2, -1, -1):
-        out = out * tau[:, None] + cp[:, k]
-    return out
-
-
 def _cubic_bspline(x: np.ndarray) -> np.ndarray:
     """The cubic B-spline kernel on [-2, 2] (C2, integral 1)."""
     a = np.abs(x)

@@ -335,23 +335,13 @@ class OsqpProblem:
     def update(self, px: Optional[np.ndarray] = None, ax: Optional[np.ndarray] = None,
                lower: Optional[np.ndarray] = None, upper: Optional[np.ndarray] = None,
                q: Optional[np.ndarray] = None) -> None:
+        groups = (dict(q=q), dict(Px=px, Ax=ax), dict(l=lower, u=upper))  # one update each
         try:
-            if q is not None:
-                self._solver.update(q=np.asarray(q, dtype=float).copy())
-            if px is not None or ax is not None:
-                kw = {}
-                if px is not None:
-                    kw["Px"] = np.asarray(px, dtype=float).copy()
-                if ax is not None:
-                    kw["Ax"] = np.asarray(ax, dtype=float).copy()
-                self._solver.update(**kw)
-            if lower is not None or upper is not None:
-                kw = {}
-                if lower is not None:
-                    kw["l"] = np.asarray(lower, dtype=float).copy()
-                if upper is not None:
-                    kw["u"] = np.asarray(upper, dtype=float).copy()
-                self._solver.update(**kw)
+            for group in groups:
+                kw = {k: np.asarray(v, dtype=float).copy() for k, v in group.items()
+                      if v is not None}
+                if kw:
+                    self._solver.update(**kw)
         except Exception as exc:  # noqa: BLE001
             raise MinSnapError(f"OSQP update failed: {exc}") from exc
 
