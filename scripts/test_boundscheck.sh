@@ -9,5 +9,6 @@ set -euo pipefail
 boundscheck_cache="$(mktemp -d)"
 trap 'rm -rf "$boundscheck_cache"' EXIT
 NUMBA_BOUNDSCHECK=1 NUMBA_CACHE_DIR="$boundscheck_cache" \
-  bash "$(dirname "${BASH_SOURCE[0]}")/test.sh" -q -p no:cacheprovider test/test_properties.py \
-  test/test_search.py test/test_critical_nodes.py test/test_visibility.py test/test_grid.py "$@"
+  bash "$(dirname "${BASH_SOURCE[0]}")/test.sh" -q -p no:cacheprovider test/planning/test_properties.py \
+  test/planning/search/test_search.py test/planning/test_critical_nodes.py \
+  test/planning/test_visibility.py test/planning/test_grid.py "$@"

@@ -25,7 +25,7 @@ cancel flag set before the call (``cancelled``) or during it (``ok`` or ``cancel
 invalid input (a NaN coordinate, a negative tolerance: ``invalid_input``).
 
 Examples per test: a small, derandomised number in CI; more (random) with
-``BIASTAR_FUZZ_EXAMPLES=2000 bash scripts/test.sh test/test_properties.py``.
+``BIASTAR_FUZZ_EXAMPLES=2000 bash scripts/test.sh test/planning/test_properties.py``.
 """
 from __future__ import annotations
 

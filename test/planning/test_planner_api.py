@@ -433,7 +433,7 @@ def test_a_fresh_process_warms_up_once_outside_the_first_plans_limit(direct):
     import sys
     from pathlib import Path as FsPath
 
-    repo = FsPath(__file__).resolve().parents[1]
+    repo = FsPath(__file__).resolve().parents[2]
     code = (
         "import json, numpy as np\n"
         "from biastar_ms_ros.planning.grid import GridMap\n"

@@ -275,7 +275,7 @@ def test_two_sigints_during_shutdown_print_no_traceback(executable):
     import time
     from pathlib import Path as FsPath
 
-    repo = FsPath(__file__).resolve().parents[1]
+    repo = FsPath(__file__).resolve().parents[2]
     env = dict(os.environ, PYTHONPATH=str(repo), PYTHONUNBUFFERED="1")
     proc = subprocess.Popen([sys.executable, "-m", f"biastar_ms_ros.ros.{executable}"],
                             cwd=repo, env=env, stdout=subprocess.PIPE,

@@ -584,7 +584,7 @@ def test_declared_parameters_match_config_file():
 
     from biastar_ms_ros.ros.parameters import parameter_table
 
-    cfg = yaml.safe_load(open(__import__("pathlib").Path(__file__).resolve().parents[1]
+    cfg = yaml.safe_load(open(__import__("pathlib").Path(__file__).resolve().parents[2]
                               / "config" / "planner.yaml"))
     params = cfg["planner"]["ros__parameters"]
     table = {name: default for name, default, _ in parameter_table()}
