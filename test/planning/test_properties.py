@@ -288,7 +288,13 @@ def assert_trajectory(result, sc, smoother, inflated, smooth) -> None:
     assert np.allclose(path[[0, -1]], pos[[0, -1]], atol=1e-12)
     if len(path) > 1:
         assert np.hypot(*np.diff(path, axis=0).T).max() <= res * (1 + 1e-9)
-        assert on_polyline(path, densify_polyline(pos, 0.05 * res)).max() <= 0.1 * res
+        if smooth.polynomial is not None:  # exact times (elsewhere interpolated in arc length)
+            assert_path_on_trajectory(path, result.smoothed_times_s, tr, sc["v_max"]
+                                      * (1 + LIMIT_TOL[smoother]) + 1e-9)
+        if smoother == "none":  # stop-and-turn moves along the critical polyline itself
+            assert on_polyline(path, result.critical).max() <= 1e-9 * max(1.0, res)
+        else:  # a smooth curve: near the chords between its samples
+            assert on_polyline(path, densify_polyline(pos, 0.05 * res)).max() <= 0.1 * res
         if smoother != "bezier" or result.metrics["collision_free"]:
             assert inflated.points_free(densify_polyline(path, 0.25 * res)).all()
     # At rest on the start and goal cell centres.
@@ -331,6 +337,25 @@ def assert_trajectory(result, sc, smoother, inflated, smooth) -> None:
         assert_min_snap_continuity(smooth.polynomial)
 
 
+def assert_path_on_trajectory(path: np.ndarray, times_s: np.ndarray, tr, v_lim: float) -> None:
+    """Each published pose lies on the trajectory's curve at its time: between the samples
+    k and k + 1 around its time t, it is within ``v_lim * (t - t_k)`` of sample k and within
+    ``v_lim * (t_{k+1} - t)`` of sample k + 1 (the curve cannot travel farther at that speed).
+    Unlike a distance to the chords between samples, this holds at a stop-and-turn corner,
+    where the curve's corner lies between two samples, off their chord."""
+    times_s = np.asarray(times_s, dtype=float)
+    assert times_s.shape == (len(path),)
+    assert (np.diff(times_s) >= -1e-12).all(), "path times go backwards"
+    t, pos = np.asarray(tr.t, dtype=float), tr.positions()
+    assert times_s[0] >= t[0] - 1e-9 and times_s[-1] <= t[-1] + 1e-9
+    k = np.clip(np.searchsorted(t, times_s, side="right") - 1, 0, max(len(t) - 2, 0))
+    k1 = np.minimum(k + 1, len(t) - 1)
+    slack = 1e-9 + 1e-9 * np.abs(pos).max(initial=1.0)
+    before = np.hypot(*(path - pos[k]).T) <= v_lim * np.maximum(times_s - t[k], 0.0) + slack
+    after = np.hypot(*(pos[k1] - path).T) <= v_lim * np.maximum(t[k1] - times_s, 0.0) + slack
+    assert before.all() and after.all(), "a published pose is off the trajectory's curve"
+
+
 def on_polyline(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
     """Distance of each point (N, 2) to a polyline (K, 2), brute force."""
     if len(polyline) == 1:
@@ -370,6 +395,24 @@ def assert_min_snap_continuity(poly) -> None:
         assert steps.max() <= bound * (1 + 1e-3) + 1e-12, f"derivative {r} not continuous"
 
 
+def allowed_statuses(statuses: set[str], sc: dict) -> set[str]:
+    """The statuses a plan may end with, given the oracle's endpoint ``statuses`` (several
+    where a tie moves an end to one of equally near cells) and the scenario's budget: the
+    endpoint checks run before any search, so a failure they predict stays possible, while
+    an ``ok`` outcome becomes ``timeout`` (the 1 ns limit is gone before the search),
+    ``cancelled`` (cancel set before the call) or ``ok`` / ``cancelled`` (set during it)."""
+    failures = statuses - {"ok"}
+    if "ok" not in statuses:
+        return failures
+    if sc["time_limit_s"] < 1e-6:
+        return failures | {"timeout"}
+    if sc["cancel"] == "before":
+        return failures | {"cancelled"}
+    if sc["cancel"] == "during":
+        return failures | {"ok", "cancelled"}
+    return set(statuses)
+
+
 # ============================================================================ the property
 def plan_and_capture(sc: dict, algorithm: str, smoother: str):
     cfg = PlannerConfig(algorithm=algorithm, smoother=smoother, robot_radius_m=sc["radius_m"],
@@ -405,24 +448,76 @@ def plan_and_capture(sc: dict, algorithm: str, smoother: str):
 @FUZZ
 @given(sc=scenarios())
 def test_plan_is_a_documented_failure_or_a_safe_valid_path(sc, algorithm, smoother):
+    assert_plan_property(sc, algorithm, smoother)
+
+
+def _l_corridor_case(tie: bool = False, **overrides) -> dict:
+    """A 6 x 6 map of 1 m cells, free only along row 0 and column 0 (an L); ``tie``: free
+    only at (0, 0) and (0, 2)."""
+    data = np.zeros((6, 6), np.int8)
+    data[1:, 1:] = 100
+    if tie:
+        data[:] = 100
+        data[0, [0, 2]] = 0
+    grid = GridMap(width=6, height=6, resolution=1.0, origin_x=0.0, origin_y=0.0,
+                   origin_yaw=0.0, data=data)
+    sc = dict(grid=grid, radius_m=0.0, unknown_is_obstacle=True, tolerance_m=0.0,
+              invalid=None, time_limit_s=5.0, cancel=None, v_max=0.5, a_max=1.0)
+    sc.update(overrides)
+    for name in ("start", "goal"):
+        xy = grid.cells_to_world([sc[f"{name}_cell"]])[0]
+        sc[name] = (float(xy[0]), float(xy[1]), 0.0)
+    return sc
+
+
+#: Cases the fuzzing found where the property's own oracles were wrong (issue 25 item 7):
+#: a tie moves the occupied start (0, 1) to (0, 0) (the goal (2, 0) then moves within the
+#: 2.3-cell tolerance: ``ok``) or to (0, 2) (too far: ``goal_occupied``), under a 1 ns limit
+#: and a cancel set before the call; a stop-and-turn corner between two samples, 0.15 cells
+#: off their chord (v 0.3 m/s, a 3 m/s^2).
+REGRESSION_CASES = {
+    "tie_1ns_limit": dict(start_cell=(0, 1), goal_cell=(2, 0), tolerance_m=2.3,
+                          time_limit_s=1e-9, tie=True),
+    "tie_cancel_before": dict(start_cell=(0, 1), goal_cell=(2, 0), tolerance_m=2.3,
+                              cancel="before", tie=True),
+    "tie_cancel_during": dict(start_cell=(0, 1), goal_cell=(2, 0), tolerance_m=2.3,
+                              cancel="during", tie=True),
+    "stop_and_turn_corner": dict(start_cell=(2, 0), goal_cell=(0, 1), v_max=0.3, a_max=3.0),
+}
+
+
+@pytest.mark.parametrize("smoother", SMOOTHERS)
+@pytest.mark.parametrize("case", sorted(REGRESSION_CASES))
+def test_property_oracles_on_the_cases_fuzzing_found(case, smoother):
+    sc = _l_corridor_case(**REGRESSION_CASES[case])
+    if "tie" in REGRESSION_CASES[case]:
+        oracle = expected_outcomes(sc, oracle_blocked(sc["grid"], 0.0, True))
+        assert {o[0] for o in oracle} == {"ok", "goal_occupied"}  # the tie is there
+    assert_plan_property(sc, "astar", smoother)
+
+
+def _event(name: str) -> None:
+    try:
+        event(name)
+    except Exception:  # noqa: BLE001 - outside a hypothesis test (the regression cases)
+        pass
+
+
+def assert_plan_property(sc: dict, algorithm: str, smoother: str) -> None:
+    """The property of the module docstring for one scenario."""
     blocked = oracle_blocked(sc["grid"], sc["radius_m"], sc["unknown_is_obstacle"])
     inflated = inflate(sc["grid"], sc["radius_m"], OCCUPIED_THRESHOLD, sc["unknown_is_obstacle"])
     assert np.array_equal(inflated.blocked, blocked)
     result, smooth = plan_and_capture(sc, algorithm, smoother)
     assert result.status in STATUSES
-    event(result.status)
+    _event(result.status)
     outcomes = expected_outcomes(sc, blocked)
     statuses = {o[0] for o in outcomes}
     if sc["invalid"]:
         assert result.status == "invalid_input", result.message
-    elif "ok" in statuses and sc["time_limit_s"] < 1e-6:  # the budget is gone before the search
-        assert result.status == "timeout" and statuses == {"ok"}, result.message
-    elif "ok" in statuses and sc["cancel"] == "before":
-        assert result.status == "cancelled" and statuses == {"ok"}, result.message
-    elif "ok" in statuses and sc["cancel"] == "during":
-        assert result.status in ("ok", "cancelled") and statuses == {"ok"}, result.message
     else:
-        assert result.status in statuses, (result.status, outcomes, result.message)
+        allowed = allowed_statuses(statuses, sc)
+        assert result.status in allowed, (result.status, allowed, outcomes, result.message)
     assert_no_nan(result)
     if not result.ok:
         assert result.message
@@ -433,7 +528,7 @@ def test_plan_is_a_documented_failure_or_a_safe_valid_path(sc, algorithm, smooth
     assert ("ok", result.start_cell, result.goal_cell) in outcomes, (result.start_cell,
                                                                     result.goal_cell, outcomes)
     if result.start_cell != tuple(sc["start_cell"]) or result.goal_cell != tuple(sc["goal_cell"]):
-        event("endpoint moved within the tolerance")
+        _event("endpoint moved within the tolerance")
     assert_raw_path(result, blocked, sc, algorithm, result.start_cell, result.goal_cell)
     assert_critical(result, blocked)
     assert smooth is not None
