@@ -20,9 +20,11 @@ import numpy as np
 
 from . import critical_nodes as cn
 from . import search as srch
+from .budget import Budget, PlanInterrupted
 from .costmap import CostLayers, cost_layers
 from .grid import (DEFAULT_OCCUPIED_THRESHOLD, GridMap, InflatedGrid, cell_path_length,
                    free_labels, inflate)
+from .map_key import map_key
 from .metrics import trajectory_metrics
 from .smoothing.corridor import CorridorOptions
 from .smoothing.min_snap import QP_SOLVERS as _MIN_SNAP_SOLVERS
@@ -253,37 +255,26 @@ class Planner:
             raise ValueError("invalid planner configuration: " + "; ".join(errors))
         self._warm_up = warm_up  # None once called
         self._warm_lock = threading.Lock()
-        self._entry: _Prepared | None = None
-        self._spare: _Prepared | None = None  # a replaced map no plan uses: its buffers reused
-        self._lock = threading.Lock()
+        self._cache = _PreparationCache()
 
     # ------------------------------------------------------------------ maps
     def prepare(self, grid: GridMap) -> InflatedGrid:
-        """Inflate ``grid`` for this configuration (cached per map and settings); in
-        ``costmap`` mode the blocked cells are the lethal ones (no inflation). The result is
-        valid while ``grid`` is this planner's map or a plan runs on it."""
-        return self._prepared(grid).inflated
+        """Prepare ``grid`` for this configuration and make it the planner's current map
+        (a map's arrival): inflation, or in ``costmap`` mode the lethal cells (no inflation)
+        and the cost grid, validated here once; reachability labels; the search grid.  Cached
+        by content (:func:`~.map_key.map_key`), so the same cells republished in a new
+        ``GridMap`` keep their preparation, landmark tables included.  Runs in the caller's
+        thread, unbounded; plans meanwhile keep planning on the previous map.  The result is
+        never recycled or changed while anyone holds it (its ``grid`` is ``grid``)."""
+        entry = self._cache.get(grid, self.config, declare=True)
+        inflated = entry.inflated
+        return inflated if inflated.grid is grid else replace(inflated, grid=grid)
 
-    def _prepared(self, grid: GridMap, acquire: bool = False) -> "_Prepared":
-        """The cached preparation of ``grid`` (inflated grid, search grid, cost), read under
-        one lock so a map swapped in by another thread never pairs one map's grid with
-        another's; ``acquire``: count a user of it under that same lock (so another thread
-        replacing the map meanwhile never recycles its buffers)."""
-        c = self.config
-        # A GridMap is immutable (read-only data, frozen fields), so the map's identity is its
-        # content; the identity check below keeps a recycled id() from matching.
-        key = (id(grid),) + _prepare_key(c)
-        with self._lock:
-            entry = self._entry
-            if entry is None or entry.key != key or entry.inflated.grid is not grid:
-                spare, self._spare = self._spare, None
-                if entry is not None and entry.users == 0:
-                    spare = entry  # the old map's buffers: nobody plans on them
-                    self._entry = None  # consumed by the build below, even if it fails
-                self._entry = _build(grid, c, key, reuse=spare)
-            if acquire:
-                self._entry.users += 1
-            return self._entry
+    def _prepared(self, grid: GridMap, acquire: bool = False,
+                  budget: Budget | None = None) -> "_Prepared":
+        """The preparation of ``grid`` for this configuration (see :class:`_PreparationCache`);
+        ``acquire``: count a user of it; ``budget``: bound the wait (PlanInterrupted)."""
+        return self._cache.get(grid, self.config, acquire=acquire, budget=budget)
 
     def check_endpoints(self, grid: GridMap, start: Sequence[float], goal: Sequence[float],
                         tolerance_m: float = 0.0) -> tuple[str, str] | None:
@@ -297,38 +288,27 @@ class Planner:
         it uses this planner's preparation of ``grid`` and never replaces it (a ``grid``
         other than the planner's current map gets the outside-the-map checks only); only a
         planner that holds no map yet prepares ``grid`` here."""
-        entry = self._cached(grid)
-        if entry is None and self._entry is None and isinstance(grid, GridMap):
+        entry = self._cache.cached(grid, self.config) if isinstance(grid, GridMap) else None
+        if entry is None and self._cache.empty() and isinstance(grid, GridMap):
             entry = self._prepared(grid)
         exact = isinstance(tolerance_m, (int, float)) and tolerance_m <= 0  # no end may move
         inflated = entry.inflated if entry is not None and exact else None
         status, message, _s, _g = _endpoint_check(grid, inflated, start, goal, tolerance_m)
         return None if status in ("ok", "no_path") else (status, message)
 
-    def _cached(self, grid: GridMap) -> "_Prepared | None":
-        """This planner's current preparation if it is of ``grid`` (never builds one)."""
-        key = (id(grid),) + _prepare_key(self.config)
-        with self._lock:
-            entry = self._entry
-            if entry is not None and entry.key == key and entry.inflated.grid is grid:
-                return entry
-        return None
-
-    def _acquire(self, grid: GridMap, cfg: "PlannerConfig") -> "_Prepared":
-        """The preparation a plan uses, marked in use until :meth:`_release` (its buffers are
-        not recycled meanwhile: a plan finishes on the grid it started with)."""
+    def _acquire(self, grid: GridMap, cfg: "PlannerConfig",
+                 budget: Budget | None = None) -> "_Prepared":
+        """The preparation a plan uses, marked in use until :meth:`_release` (a plan finishes
+        on the grid it started with).  Its build, or the wait for a build another thread
+        runs, counts against the plan's ``budget`` (:class:`PlanInterrupted` naming ``map
+        preparation``; the build goes on and the next plan on that map finds it ready)."""
         if config_matches(self.config, cfg):
-            return self._prepared(grid, acquire=True)
-        entry = _build(grid, cfg, None)  # a per-call configuration with other map settings
-        with self._lock:  # not cached, never recycled
-            entry.users += 1
-        return entry
+            return self._prepared(grid, acquire=True, budget=budget)
+        # A per-call configuration with other map settings: built for this plan, not cached.
+        return _PreparationCache.run_build(grid, cfg, None, budget, user=True)
 
     def _release(self, entry: "_Prepared") -> None:
-        with self._lock:
-            entry.users -= 1
-            if entry.users == 0 and entry is not self._entry and entry.key is not None:
-                self._spare = entry
+        self._cache.release(entry)
 
     # ------------------------------------------------------------------ plan
     def plan(self, grid: GridMap, start: Sequence[float], goal: Sequence[float],
@@ -344,8 +324,10 @@ class Planner:
         entry = None
         try:
             if isinstance(grid, GridMap):
-                entry = self._acquire(grid, cfg)
+                entry = self._acquire(grid, cfg, Budget(t0 + cfg.time_limit_s, cancel))
             result = self._plan(grid, entry, start, goal, cancel, tolerance_m, cfg, t0)
+        except PlanInterrupted as exc:  # the map's preparation did not finish in the budget
+            result = PlanResult(status=exc.status, algorithm=cfg.algorithm, message=str(exc))
         except Exception as exc:  # the planner boundary: report, never raise
             result = PlanResult(status="invalid_input", algorithm=cfg.algorithm,
                                 message=f"planning failed: {type(exc).__name__}: {exc}")
@@ -553,10 +535,11 @@ def config_matches(a: PlannerConfig, b: PlannerConfig) -> bool:
 
 @dataclass(eq=False)
 class _Prepared:
-    """One map prepared for planning: the blocked cells (``inflated``), the search grid,
-    the per-cell cost multiplier (costmap mode, else None) and the buffers behind them
-    (``layers``; they and the search grid's are recycled once ``users`` is 0 and the map
-    was replaced)."""
+    """One map prepared for planning: the blocked cells (``inflated``), the search grid
+    (with its landmark tables, filled by the first plans), the per-cell cost multiplier
+    (costmap mode, validated once when built; else None).  Never recycled: its arrays live
+    while a plan or a caller of :meth:`Planner.prepare` holds them.  ``users``: plans
+    running on it."""
 
     key: tuple | None
     inflated: InflatedGrid
@@ -566,27 +549,195 @@ class _Prepared:
     users: int = 0
 
 
-def _build(grid: GridMap, c: PlannerConfig, key: tuple | None,
-           reuse: _Prepared | None = None) -> _Prepared:
-    """Prepare ``grid`` for configuration ``c`` (``reuse``: the preparation of a replaced
-    map of any size that no plan uses and none will: its costmap layers and search-grid
-    buffers are overwritten when the size matches)."""
-    old_sgrid = None if reuse is None else reuse.sgrid
+#: Seconds between two polls of a plan's budget while it waits for a map's preparation.
+PREPARE_POLL_S = 0.005
+
+
+class _Build:
+    """A preparation under way (single flight: every request for the same key waits for it)."""
+
+    def __init__(self, seq: int) -> None:
+        self.seq = seq
+        self.done = threading.Event()
+        self.entry: _Prepared | None = None
+        self.error: BaseException | None = None
+
+
+class _PreparationCache:
+    """The planner's prepared maps, keyed on content (:func:`~.map_key.map_key` plus the
+    settings the preparation depends on), never on the message object.
+
+    Rules (issue 25 item 2, issue 22 target 4):
+
+    * ``current``: the map :meth:`Planner.prepare` declared last (a map's arrival), or,
+      while none is declared, the map the last plan prepared.  ``other``: the map of a plan
+      on another map while one is declared (e.g. a plan on the previous map that started
+      just as the new one arrived): it never evicts the declared map; a new declaration
+      drops it.
+    * A build runs outside the lock: plans on the current map go on planning meanwhile and
+      never wait for another map's build.  One build per key at a time; other requests for
+      that key wait for it.  A plan's wait (and its own build, run on a helper thread) polls
+      its :class:`~.budget.Budget` every :data:`PREPARE_POLL_S` and ends with
+      :class:`~.budget.PlanInterrupted` (stage ``map preparation``); the build goes on and is
+      cached for the next plan.  :meth:`Planner.prepare` builds in the caller's thread.
+    * A build finishing after one requested later was installed is not installed (an older
+      map never evicts a newer one); its requester still gets it.
+    * Nothing is ever recycled: an entry's arrays are freed when no plan and no caller
+      holds them any more (a preparation handed out never changes under its holder).
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._current: _Prepared | None = None
+        self._current_seq = 0
+        self._declared = False
+        self._other: _Prepared | None = None
+        self._builds: dict[tuple, _Build] = {}
+        self._seq = 0
+
+    def empty(self) -> bool:
+        with self._lock:
+            return self._current is None and self._other is None and not self._builds
+
+    def _lookup(self, key: tuple) -> _Prepared | None:
+        for entry in (self._current, self._other):
+            if entry is not None and entry.key == key:
+                return entry
+        return None
+
+    def cached(self, grid: GridMap, c: PlannerConfig) -> _Prepared | None:
+        """The finished preparation of ``grid`` if the cache holds one (never builds)."""
+        key = map_key(grid) + _prepare_key(c)
+        with self._lock:
+            return self._lookup(key)
+
+    def get(self, grid: GridMap, c: PlannerConfig, acquire: bool = False,
+            budget: Budget | None = None, declare: bool = False) -> _Prepared:
+        """The preparation of ``grid`` for ``c``: cached, or built (see the class notes)."""
+        key = map_key(grid) + _prepare_key(c)
+        while True:
+            with self._lock:
+                entry = self._lookup(key)
+                if entry is not None:
+                    if acquire:
+                        entry.users += 1
+                    if declare and entry is not self._current:
+                        self._install(entry, self._seq + 1, declare=True)
+                        self._seq += 1
+                    elif declare:
+                        self._declared, self._other = True, None
+                    return entry
+                build = self._builds.get(key)
+                owner = build is None
+                if owner:
+                    self._seq += 1
+                    build = self._builds[key] = _Build(self._seq)
+            if owner:
+                return self._run(build, grid, c, key, acquire, budget, declare)
+            _wait(build, budget)  # another thread builds this map: wait, then look again
+            if build.error is not None:
+                raise build.error
+
+    def _run(self, build: _Build, grid: GridMap, c: PlannerConfig, key: tuple,
+             acquire: bool, budget: Budget | None, declare: bool) -> _Prepared:
+        def work() -> None:
+            try:
+                entry = _build(grid, c, key)
+            except BaseException as exc:  # noqa: BLE001 - handed to every waiter
+                with self._lock:
+                    build.error = exc
+                    del self._builds[key]
+                build.done.set()
+                return
+            with self._lock:
+                del self._builds[key]
+                if build.seq > self._current_seq or self._current is None:
+                    self._install(entry, build.seq, declare)
+                elif not declare and self._declared:
+                    self._other = entry
+                build.entry = entry
+            build.done.set()
+
+        if budget is None or budget.deadline is None and budget.cancel is None:
+            work()  # prepare(): in the caller's thread
+        else:
+            threading.Thread(target=work, name="biastar-prepare", daemon=True).start()
+            _wait(build, budget)
+        if build.error is not None:
+            raise build.error
+        entry = build.entry
+        if acquire:
+            with self._lock:
+                entry.users += 1
+        return entry
+
+    def _install(self, entry: _Prepared, seq: int, declare: bool) -> None:
+        """Make ``entry`` current or (a plan's map while another is declared) ``other``;
+        under the lock."""
+        if declare or not self._declared:
+            if entry is self._other:
+                self._other = None
+            self._current, self._current_seq = entry, seq
+            self._declared = self._declared or declare
+            if declare:
+                self._other = None
+        else:
+            self._other = entry
+
+    def release(self, entry: _Prepared) -> None:
+        with self._lock:
+            entry.users -= 1
+
+    @staticmethod
+    def run_build(grid: GridMap, c: PlannerConfig, key: tuple | None,
+                  budget: Budget | None, user: bool = False) -> _Prepared:
+        """An uncached build for one plan (a per-call configuration), bounded like a cached
+        one: on a helper thread while the caller polls ``budget``."""
+        build = _Build(0)
+
+        def work() -> None:
+            try:
+                build.entry = _build(grid, c, key)
+            except BaseException as exc:  # noqa: BLE001 - re-raised in the caller
+                build.error = exc
+            build.done.set()
+
+        threading.Thread(target=work, name="biastar-prepare", daemon=True).start()
+        _wait(build, budget)
+        if build.error is not None:
+            raise build.error
+        if user:
+            build.entry.users += 1
+        return build.entry
+
+
+def _wait(build: _Build, budget: Budget | None) -> None:
+    """Wait for ``build``, polling ``budget`` (PlanInterrupted at its end)."""
+    if budget is None:
+        build.done.wait()
+        return
+    while not build.done.wait(PREPARE_POLL_S):
+        budget.check("map preparation", "the preparation goes on; the next plan on this map "
+                                        "uses it")
+
+
+def _build(grid: GridMap, c: PlannerConfig, key: tuple | None) -> _Prepared:
+    """Prepare ``grid`` for configuration ``c`` (new arrays, never shared with another
+    preparation).  In ``costmap`` mode the cost multiplier is built from a validated table
+    (finite, >= 1) and marked so, so no stage checks its cells again."""
     if c.map_kind == "costmap":
-        layers = cost_layers(grid, c.lethal_cost, float(c.cost_weight),
-                             c.unknown_is_obstacle,
-                             reuse=None if reuse is None else reuse.layers)
+        layers = cost_layers(grid, c.lethal_cost, float(c.cost_weight), c.unknown_is_obstacle)
         free_labels(layers.blocked, out=layers.labels)  # 4-connectivity, as inflate()
         inflated = InflatedGrid(grid=grid, radius_m=0.0, occupied=layers.blocked,
                                 blocked=layers.blocked, labels=layers.labels,
                                 occupied_threshold=c.lethal_cost,
                                 unknown_is_obstacle=c.unknown_is_obstacle)
         cost = layers.multiplier
-        sgrid = srch.SearchGrid.from_blocked(layers.blocked, cost=cost, reuse=old_sgrid)
+        sgrid = srch.SearchGrid.from_blocked(layers.blocked, cost=cost)
     else:
         layers, cost = None, None
         inflated = inflate(grid, c.robot_radius_m, c.occupied_threshold, c.unknown_is_obstacle)
-        sgrid = srch.SearchGrid.from_blocked(inflated.blocked, reuse=old_sgrid)
+        sgrid = srch.SearchGrid.from_blocked(inflated.blocked)
     # The landmarks (K Dijkstra passes, per map) are set up by the first plan, within its
     # time limit (_landmark_setup), not here: a map's arrival never blocks on them.
     return _Prepared(key=key, inflated=inflated, sgrid=sgrid, cost=cost, layers=layers)

@@ -187,9 +187,10 @@ def serpentine(size: int, wall_value: int = 100) -> GridMap:
     return GridMap(width=size, height=size, resolution=0.05, data=data)
 
 
-def test_new_map_reuses_buffers_but_a_running_plan_keeps_its_grid():
-    """A new costmap of the same size reuses the buffers of one no plan uses; a plan in
-    progress finishes on the grid it started with."""
+def test_a_new_map_never_recycles_a_preparation_held_by_a_plan_or_a_caller():
+    """A plan in progress finishes on the grid it started with, and the preparations handed
+    out by ``prepare`` keep their cells whatever maps follow (issue 25 item 2: the buffers of
+    ``prepare(B)``'s result were recycled for the next map under its caller)."""
     planner = Planner(PlannerConfig(map_kind="costmap", algorithm="astar",
                                     critical_method="none", smoother="none"))
     a = serpentine(160)
@@ -209,13 +210,17 @@ def test_new_map_reuses_buffers_but_a_running_plan_keeps_its_grid():
     res = planner.plan(a, start, goal, cancel=cancel_hook)
     assert seen, "the search never polled"
     assert res.status == "ok"  # planned on A, although B arrived during the plan
-    assert not np.shares_memory(seen[0].blocked, ia.blocked)  # A's buffers were in use
+    assert not np.shares_memory(seen[0].blocked, ia.blocked)
     assert np.array_equal(ia.blocked, blocked_a)
     assert not blocked_a[tuple(res.raw_cells.T)].any()
-    # No plan runs now: the next map of this size reuses buffers (A's or B's).
-    c = GridMap(width=160, height=160, resolution=0.05, data=np.zeros((160, 160), np.int8))
-    ic = planner.prepare(c)
-    assert any(np.shares_memory(ic.blocked, x.blocked) for x in (ia, seen[0]))
-    assert not ic.blocked.any()
+    blocked_b, free_b = seen[0].blocked.copy(), int((~seen[0].blocked).sum())
+    for _ in range(3):  # later maps of the same size: new arrays, the held ones unchanged
+        c = GridMap(width=160, height=160, resolution=0.05, data=np.zeros((160, 160), np.int8))
+        ic = planner.prepare(c)
+        assert not any(np.shares_memory(ic.blocked, x.blocked) for x in (ia, seen[0]))
+        assert not ic.blocked.any()
+        assert np.array_equal(ia.blocked, blocked_a)
+        assert np.array_equal(seen[0].blocked, blocked_b)
+        assert int((~seen[0].blocked).sum()) == free_b
     b = GridMap(width=160, height=160, resolution=0.05, data=b_data)  # B again, fresh
     assert planner.plan(b, start, goal).status == "no_path"
