@@ -50,7 +50,7 @@ from .grid import cell_path_length
 from .interrupt import Interrupted, StopFn, check_stop
 from .string_pulling import theta_pull
 from .visibility import (COST_RTOL, _weighted_length_kernel, as_blocked, as_cells, as_cost,
-                         cells_inside, walk)
+                         cells_inside, checked_cost, walk)
 
 __all__ = ["METHODS", "CriticalStats", "Interrupted", "StopFn", "count_turns", "critical_nodes",
            "critical_stats", "theta_pull"]
@@ -498,6 +498,8 @@ def warm_up() -> None:
     blocked = np.zeros((4, 4), dtype=bool)
     blocked[1, 2] = True
     path = np.array([[0, 0], [0, 1], [1, 1], [2, 2], [2, 3]], dtype=np.int64)
-    for cost in (None, np.ones((4, 4))):
+    # A plan's cost grid is the read-only checked one of its map's preparation (numba
+    # compiles read-only arrays apart); a caller's own grid is usually writable.
+    for cost in (None, np.ones((4, 4)), checked_cost(np.ones((4, 4)))):
         for method in METHODS:
             critical_nodes(blocked, path, method, cost=cost)

@@ -31,6 +31,7 @@ from .smoothing.min_snap import QP_SOLVERS as _MIN_SNAP_SOLVERS
 from .smoothing.osqp_backend import QpTimeLimit
 from .smoothing.safe import SMOOTHERS, Interrupted, SmoothingOptions, SmoothResult, smooth_safe
 from .trajectory import Limits, Trajectory
+from .visibility import checked_cost
 from .warmup import ensure_warm
 
 _LOG = logging.getLogger(__name__)
@@ -732,7 +733,7 @@ def _build(grid: GridMap, c: PlannerConfig, key: tuple | None) -> _Prepared:
                                 blocked=layers.blocked, labels=layers.labels,
                                 occupied_threshold=c.lethal_cost,
                                 unknown_is_obstacle=c.unknown_is_obstacle)
-        cost = layers.multiplier
+        cost = checked_cost(layers.multiplier)  # once per map: no plan scans it again
         sgrid = srch.SearchGrid.from_blocked(layers.blocked, cost=cost)
     else:
         layers, cost = None, None

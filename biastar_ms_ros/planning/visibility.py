@@ -260,16 +260,43 @@ def visible_from(blocked: np.ndarray, anchor: Cell, targets: np.ndarray) -> np.n
 COST_RTOL = 1e-9
 
 
+class CheckedCost(np.ndarray):
+    """A cost multiplier grid checked once (C-contiguous float64, every value finite and
+    >= 1) by :func:`checked_cost`, read-only: :func:`as_cost` passes it through without a
+    scan (a map's preparation checks its costmap once; no plan scans it again).  Any array
+    derived from it (a view, a slice, arithmetic) is unchecked again.  The owner of the
+    array it views must not write to it."""
+
+    _checked: bool = False
+
+    def __array_finalize__(self, obj: object) -> None:
+        self._checked = False
+
+
+def checked_cost(cost: np.ndarray, shape: tuple[int, int] | None = None) -> CheckedCost:
+    """``cost`` checked as :func:`as_cost` does (ValueError otherwise), once, as a read-only
+    :class:`CheckedCost` view (no copy when ``cost`` is already C-contiguous float64)."""
+    arr = as_cost(cost, np.shape(cost) if shape is None else shape)
+    out = arr.view(CheckedCost)
+    out.flags.writeable = False
+    out._checked = True
+    return out
+
+
 def as_cost(cost: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """A cost multiplier grid as C-contiguous float64 of ``shape``, every value finite and >= 1.
 
     Raises ValueError otherwise (a multiplier below 1 would make shortcuts look cheaper than
-    the search's own edges and break the length bound of critical node retention).
+    the search's own edges and break the length bound of critical node retention).  A
+    :class:`CheckedCost` of ``shape`` is returned as it is, without a scan; anything else is
+    scanned (two reductions, no temporary of the grid's size).
     """
+    if isinstance(cost, CheckedCost) and cost._checked and cost.shape == tuple(shape):
+        return cost
     arr = np.ascontiguousarray(cost, dtype=np.float64)
     if arr.shape != tuple(shape):
         raise ValueError(f"cost must have the grid's shape {tuple(shape)}, got {arr.shape}")
-    if arr.size and not (np.isfinite(arr).all() and arr.min() >= 1.0):
+    if arr.size and not (arr.min() >= 1.0 and math.isfinite(arr.max())):  # NaN fails min
         raise ValueError("cost multipliers must be finite and >= 1")
     return arr
 

@@ -224,3 +224,41 @@ def test_a_new_map_never_recycles_a_preparation_held_by_a_plan_or_a_caller():
         assert int((~seen[0].blocked).sum()) == free_b
     b = GridMap(width=160, height=160, resolution=0.05, data=b_data)  # B again, fresh
     assert planner.plan(b, start, goal).status == "no_path"
+
+
+@pytest.mark.parametrize("critical_method", ["paper", "farthest", "theta"])
+def test_the_cost_grid_is_checked_once_per_map_not_per_plan(monkeypatch, critical_method):
+    """Issue 25 item 4: ``as_cost`` scanned every cell (finite, >= 1) in stage 2 of every
+    plan, twice for ``theta`` (35-70 ms on 8000 x 8000). The preparation checks it once; the
+    plans' stage 2 gets the checked grid and scans nothing."""
+    from biastar_ms_ros.planning import critical_nodes, string_pulling, visibility
+
+    scans = []
+
+    def spy(real):
+        def as_cost(cost, shape):
+            scans.append(not getattr(cost, "_checked", False))  # an unchecked grid: a scan
+            return real(cost, shape)
+        return as_cost
+
+    for module in (critical_nodes, string_pulling):
+        monkeypatch.setattr(module, "as_cost", spy(visibility.as_cost))
+    planner = Planner(PlannerConfig(map_kind="costmap", critical_method=critical_method,
+                                    smoother="none"))
+    grid = serpentine(60, wall_value=100)
+    for _ in range(3):
+        res = planner.plan(grid, grid.cell_to_world(1, 1), grid.cell_to_world(58, 1))
+        assert res.ok, res.message
+    assert scans and not any(scans), scans  # stage 2 ran on the grid, never scanning it
+    # The check itself still refuses what it refused.
+    with pytest.raises(ValueError, match="finite and >= 1"):
+        visibility.as_cost(np.full((2, 2), 0.5), (2, 2))
+    with pytest.raises(ValueError, match="finite and >= 1"):
+        visibility.as_cost(np.array([[1.0, np.nan]]), (1, 2))
+    with pytest.raises(ValueError, match="finite and >= 1"):
+        visibility.checked_cost(np.array([[1.0, np.inf]]))
+    checked = visibility.checked_cost(np.full((2, 2), 2.0))
+    assert visibility.as_cost(checked, (2, 2)) is checked
+    assert not getattr(checked - 1.5, "_checked", False)  # derived arrays are unchecked
+    with pytest.raises(ValueError, match="finite and >= 1"):
+        visibility.as_cost(checked - 1.5, (2, 2))
