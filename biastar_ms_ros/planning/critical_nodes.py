@@ -500,6 +500,7 @@ def warm_up() -> None:
     path = np.array([[0, 0], [0, 1], [1, 1], [2, 2], [2, 3]], dtype=np.int64)
     # A plan's cost grid is the read-only checked one of its map's preparation (numba
     # compiles read-only arrays apart); a caller's own grid is usually writable.
-    for cost in (None, np.ones((4, 4)), checked_cost(np.ones((4, 4)))):
+    # (a strided view: the inner part of the search grid's padded multipliers).
+    for cost in (None, np.ones((4, 4)), checked_cost(np.ones((6, 6))[1:-1, 1:-1])):
         for method in METHODS:
             critical_nodes(blocked, path, method, cost=cost)

@@ -21,7 +21,7 @@ import numpy as np
 from . import critical_nodes as cn
 from . import search as srch
 from .budget import Budget, PlanInterrupted
-from .costmap import CostLayers, cost_layers
+from .costmap import cost_layers
 from .grid import (DEFAULT_OCCUPIED_THRESHOLD, GridMap, InflatedGrid, cell_path_length,
                    free_labels, inflate)
 from .map_key import map_key
@@ -538,15 +538,14 @@ def config_matches(a: PlannerConfig, b: PlannerConfig) -> bool:
 class _Prepared:
     """One map prepared for planning: the blocked cells (``inflated``), the search grid
     (with its landmark tables, filled by the first plans), the per-cell cost multiplier
-    (costmap mode, validated once when built; else None).  Never recycled: its arrays live
-    while a plan or a caller of :meth:`Planner.prepare` holds them.  ``users``: plans
-    running on it."""
+    (costmap mode: a checked view of the search grid's multipliers; else None).  Never
+    recycled: its arrays live while a plan or a caller of :meth:`Planner.prepare` holds
+    them.  ``users``: plans running on it."""
 
     key: tuple | None
     inflated: InflatedGrid
     sgrid: Any
     cost: np.ndarray | None = None
-    layers: CostLayers | None = None
     users: int = 0
 
 
@@ -733,15 +732,17 @@ def _build(grid: GridMap, c: PlannerConfig, key: tuple | None) -> _Prepared:
                                 blocked=layers.blocked, labels=layers.labels,
                                 occupied_threshold=c.lethal_cost,
                                 unknown_is_obstacle=c.unknown_is_obstacle)
-        cost = checked_cost(layers.multiplier)  # once per map: no plan scans it again
-        sgrid = srch.SearchGrid.from_blocked(layers.blocked, cost=cost)
+        sgrid = srch.SearchGrid.from_blocked(layers.blocked, cost=layers.multiplier)
+        # Stage 2 reads the search grid's own multipliers (1 on blocked cells, as the layer):
+        # one float64 copy per map, not two; checked once here, never per plan.
+        cost = checked_cost(sgrid.cost)  # (the layers' multiplier is freed on return)
     else:
-        layers, cost = None, None
+        cost = None
         inflated = inflate(grid, c.robot_radius_m, c.occupied_threshold, c.unknown_is_obstacle)
         sgrid = srch.SearchGrid.from_blocked(inflated.blocked)
     # The landmarks (K Dijkstra passes, per map) are set up by the first plan, within its
     # time limit (_landmark_setup), not here: a map's arrival never blocks on them.
-    return _Prepared(key=key, inflated=inflated, sgrid=sgrid, cost=cost, layers=layers)
+    return _Prepared(key=key, inflated=inflated, sgrid=sgrid, cost=cost)
 
 
 def _landmark_setup(res: PlanResult, sgrid: Any, k: int, deadline: float,

@@ -275,8 +275,14 @@ class CheckedCost(np.ndarray):
 
 def checked_cost(cost: np.ndarray, shape: tuple[int, int] | None = None) -> CheckedCost:
     """``cost`` checked as :func:`as_cost` does (ValueError otherwise), once, as a read-only
-    :class:`CheckedCost` view (no copy when ``cost`` is already C-contiguous float64)."""
-    arr = as_cost(cost, np.shape(cost) if shape is None else shape)
+    :class:`CheckedCost` view: no copy of a float64 grid, strided or not (the planner's is
+    the inner view of the search grid's padded multipliers)."""
+    arr = np.asarray(cost)
+    if arr.dtype != np.float64:
+        arr = np.ascontiguousarray(arr, dtype=np.float64)
+    if shape is not None and arr.shape != tuple(shape):
+        raise ValueError(f"cost must have the grid's shape {tuple(shape)}, got {arr.shape}")
+    _check_multipliers(arr)
     out = arr.view(CheckedCost)
     out.flags.writeable = False
     out._checked = True
@@ -284,7 +290,8 @@ def checked_cost(cost: np.ndarray, shape: tuple[int, int] | None = None) -> Chec
 
 
 def as_cost(cost: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """A cost multiplier grid as C-contiguous float64 of ``shape``, every value finite and >= 1.
+    """A cost multiplier grid as float64 of ``shape``, every value finite and >= 1 (C-contiguous,
+    or the :class:`CheckedCost` given, which may be a strided view).
 
     Raises ValueError otherwise (a multiplier below 1 would make shortcuts look cheaper than
     the search's own edges and break the length bound of critical node retention).  A
@@ -296,9 +303,15 @@ def as_cost(cost: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     arr = np.ascontiguousarray(cost, dtype=np.float64)
     if arr.shape != tuple(shape):
         raise ValueError(f"cost must have the grid's shape {tuple(shape)}, got {arr.shape}")
-    if arr.size and not (arr.min() >= 1.0 and math.isfinite(arr.max())):  # NaN fails min
-        raise ValueError("cost multipliers must be finite and >= 1")
+    _check_multipliers(arr)
     return arr
+
+
+def _check_multipliers(arr: np.ndarray) -> None:
+    """ValueError unless every value is finite and >= 1 (two reductions, no temporary of the
+    grid's size; NaN fails the minimum)."""
+    if arr.size and not (arr.min() >= 1.0 and math.isfinite(arr.max())):
+        raise ValueError("cost multipliers must be finite and >= 1")
 
 
 def weighted_length(cost: np.ndarray, a: Cell, b: Cell) -> float:
