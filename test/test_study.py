@@ -252,13 +252,13 @@ def test_landmark_distances_are_exact_lower_bounds_and_cached(monkeypatch):
     blocked = _random_grid(5)
     blocked[:, 40] = True  # cut off a second component (cols 41..49)
     sg = srch.SearchGrid(blocked)
-    two = sg.landmark_distances(2)
+    two = srch.landmark_distances(sg, 2)
     assert len(dijkstras) == 3  # the seed and two landmarks
-    four = sg.landmark_distances(4)
+    four = srch.landmark_distances(sg, 4)
     assert len(two) == 2 and len(four) == 4
     # extended, not recomputed: two more Dijkstras, the first two tables unchanged
     assert len(dijkstras) == 5 and np.array_equal(four[:2], two)
-    assert np.array_equal(sg.landmark_distances(2), two) and len(dijkstras) == 5
+    assert np.array_equal(srch.landmark_distances(sg, 2), two) and len(dijkstras) == 5
     # Each table holds exact grid distances from its landmark (a cell of the largest
     # component): A* from the landmark to other cells agrees.
     for d in four:
@@ -297,7 +297,7 @@ def test_landmarks_on_a_grid_without_moves():
     blocked = np.ones((4, 4), dtype=bool)
     blocked[1, 1] = False  # one free cell, no legal move anywhere
     sg = srch.SearchGrid(blocked)
-    assert all(not any(d) for d in sg.landmark_distances(2))
+    assert all(not any(d) for d in srch.landmark_distances(sg, 2))
     r = srch.search(sg, (1, 1), (1, 1), landmarks=2)
     assert r.status == "ok" and r.length_cells == 0.0
     assert math.isfinite(srch.search(srch.SearchGrid(np.zeros((3, 3), bool)), (0, 0), (2, 2),

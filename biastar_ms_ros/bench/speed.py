@@ -25,7 +25,7 @@ from scipy import ndimage
 from ..planning import map_io
 from ..planning.grid import GridMap, inflate, sample_free_pairs
 from ..planning.planner import Planner, PlannerConfig
-from ..planning.search import SearchGrid, search
+from ..planning.search import SearchGrid, landmark_distances, search
 from ..planning.warmup import warm_up
 from .common import BenchContext, Section, md_table
 
@@ -193,13 +193,13 @@ def pipeline_table(ctx: BenchContext, nano: Any) -> tuple[str, GridMap | None]:
 
 
 def landmark_setup_times(blocked: np.ndarray, repeats: int, landmarks: int = 4) -> list[float]:
-    """Seconds of ``SearchGrid.landmark_distances(landmarks)`` (the balanced preset's per-map
+    """Seconds of ``landmark_distances(sg, landmarks)`` (the balanced preset's per-map
     set-up) on a fresh SearchGrid of ``blocked``, ``repeats`` times."""
     times = []
     for _ in range(repeats):
         sg = SearchGrid.from_blocked(blocked)
         t = time.perf_counter()
-        sg.landmark_distances(landmarks)
+        landmark_distances(sg, landmarks)
         times.append(time.perf_counter() - t)
     return times
 

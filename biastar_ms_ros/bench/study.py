@@ -210,7 +210,7 @@ def run_scenarios(map_path: str, items: Sequence[tuple], variant_list: Sequence[
     name = Path(map_path).stem
     k = max((int(v.search.get("landmarks", 0) or 0) for v in variant_list), default=0)
     if k:  # once per map, outside the timed searches
-        sg.landmark_distances(k)
+        srch.landmark_distances(sg, k)
     out: list[dict[str, Any]] = []
     for index, start, goal, optimal, is_long in items:
         memo: dict[bytes, dict[str, float]] = {}

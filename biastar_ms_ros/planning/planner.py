@@ -20,6 +20,7 @@ import numpy as np
 
 from . import critical_nodes as cn
 from . import search as srch
+from .budget import Budget, PlanInterrupted
 from .costmap import CostLayers, cost_layers
 from .grid import (DEFAULT_OCCUPIED_THRESHOLD, GridMap, InflatedGrid, cell_path_length,
                    free_labels, inflate)
@@ -33,7 +34,7 @@ from .warmup import ensure_warm
 
 _LOG = logging.getLogger(__name__)
 
-# The search's names (one list, in search/__init__.py) plus the planner's preset and 'auto'.
+# The search's names (one list, in search/options.py) plus the planner's preset and 'auto'.
 ALGORITHMS = srch.ALGORITHMS + ("balanced",)
 HEURISTICS = ("auto",) + srch.HEURISTICS
 HEURISTIC_TARGETS = ("auto",) + srch.TARGETS
@@ -390,8 +391,9 @@ class Planner:
         res.start_cell, res.goal_cell = s, g
 
         deadline = t0 + cfg.time_limit_s  # the whole plan's budget (every stage)
+        budget = Budget(deadline, cancel)
         if cfg.landmarks:
-            stop = _landmark_setup(res, sgrid, cfg.landmarks, deadline, cancel)
+            stop = _landmark_setup(res, sgrid, cfg.landmarks, budget)
             if stop is not None:
                 return stop
 
@@ -405,7 +407,7 @@ class Planner:
                            heuristic=None if cfg.heuristic == "auto" else cfg.heuristic,
                            weight=cfg.weight,
                            target=None if cfg.heuristic_target == "auto" else cfg.heuristic_target,
-                           stop_rule=cfg.stop_rule, time_limit_s=remaining, cancel=cancel,
+                           stop_rule=cfg.stop_rule, budget=budget,
                            labels=inflated.labels, landmarks=cfg.landmarks,
                            distance=cfg.distance)
         res.times_ms["search"] = (time.perf_counter() - t) * 1e3
@@ -592,18 +594,17 @@ def _build(grid: GridMap, c: PlannerConfig, key: tuple | None,
     return _Prepared(key=key, inflated=inflated, sgrid=sgrid, cost=cost, layers=layers)
 
 
-def _landmark_setup(res: PlanResult, sgrid: Any, k: int, deadline: float,
-                    cancel: CancelFlag) -> PlanResult | None:
+def _landmark_setup(res: PlanResult, sgrid: Any, k: int, budget: Budget) -> PlanResult | None:
     """The map's K landmark tables (the first plans on a map pay for them, within their
-    ``deadline``, ``time.perf_counter`` seconds; ``res.times_ms['landmarks']``): None when
+    ``budget``; ``res.times_ms['landmarks']``): None when
     ready, else the failed result: ``timeout`` / ``cancelled`` naming the landmark set-up
     (the landmarks finished are kept: the next plan resumes there), ``invalid_input`` above
     the memory cap."""
     t = time.perf_counter()
-    ready = sgrid.landmarks_ready
+    ready = srch.landmarks_ready(sgrid)
     try:
-        sgrid.landmark_distances(k, deadline=deadline, cancel=cancel)
-    except srch.SetupInterrupted as exc:
+        srch.landmark_distances(sgrid, k, budget)
+    except PlanInterrupted as exc:
         res.times_ms["landmarks"] = (time.perf_counter() - t) * 1e3
         return replace(res, status=exc.status, message=str(exc))
     except ValueError as exc:

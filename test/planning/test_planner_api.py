@@ -340,9 +340,10 @@ class PollCounter:
 
 
 def test_an_interrupted_landmark_set_up_is_resumed_to_the_same_table():
-    from biastar_ms_ros.planning.search import SearchGrid, SetupInterrupted
+    from biastar_ms_ros.planning.budget import Budget, PlanInterrupted
+    from biastar_ms_ros.planning.search import SearchGrid, landmark_distances, landmarks_ready
     blocked = np.asarray(blocks_grid().data) != 0
-    fresh = SearchGrid(blocked).landmark_distances(8).copy()
+    fresh = landmark_distances(SearchGrid(blocked), 8).copy()
     sg = SearchGrid(blocked)
     progress = []
     # ~7 polls per Dijkstra here (9 of them with the seed pass; the polled chunks double
@@ -350,14 +351,15 @@ def test_an_interrupted_landmark_set_up_is_resumed_to_the_same_table():
     # ~36000 free cells in the middle; it must resume there, or it never finishes.
     for _attempt in range(200):
         try:
-            table = sg.landmark_distances(8, cancel=PollCounter(5))
+            table = landmark_distances(sg, 8, Budget(None, PollCounter(5)))
             break
-        except SetupInterrupted as exc:
-            assert exc.status == "cancelled" and "landmark set-up" in str(exc)
-            assert f"{exc.done} of 8 landmarks ready" in str(exc)
-            assert exc.done == sg.landmarks_ready
-            assert not progress or exc.done >= progress[-1]  # finished landmarks are kept
-            progress.append(exc.done)
+        except PlanInterrupted as exc:
+            assert exc.status == "cancelled" and exc.stage == "landmark set-up"
+            done = landmarks_ready(sg)
+            assert str(exc) == (f"cancelled during landmark set-up ({done} of 8 landmarks "
+                                "ready (kept: the next plan on this map resumes there))")
+            assert not progress or done >= progress[-1]  # finished landmarks are kept
+            progress.append(done)
     else:
         pytest.fail(f"the set-up made no progress: {progress}")
     assert len(progress) > 9  # more interruptions than Dijkstras: resumed mid-Dijkstra
@@ -372,15 +374,15 @@ def test_the_landmark_set_up_runs_within_the_plan_and_the_next_plan_resumes_it()
     start, goal = (0.1, 0.1), (9.9, 9.9)
     res = planner.plan(grid, start, goal, cancel=lambda: True)
     assert res.status == "cancelled", res.message
-    assert res.message.startswith("landmark set-up: cancelled with 0 of 8 landmarks ready")
+    assert res.message.startswith("cancelled during landmark set-up (0 of 8 landmarks ready")
     res = planner.plan(grid, start, goal, cancel=PollCounter(20))
-    assert res.status == "cancelled" and "landmark set-up" in res.message
-    done = int(res.message.split(" with ")[1].split(" of ")[0])
+    assert res.status == "cancelled" and "during landmark set-up" in res.message
+    done = int(res.message.split("(")[1].split(" of ")[0])
     assert 0 < done < 8, res.message
     res = dataclasses.replace(planner.config, time_limit_s=1e-4)  # past before the set-up
     res = planner.plan(grid, start, goal, config=res)
     assert res.status == "timeout", res.message
-    assert res.message.startswith(f"landmark set-up: time limit reached with {done} of 8")
+    assert res.message.startswith(f"time limit reached during landmark set-up ({done} of 8")
     res = planner.plan(grid, start, goal)
     assert res.status == "ok", res.message
     assert "landmarks" in res.times_ms  # this plan finished the set-up ...

@@ -664,9 +664,9 @@ def test_landmark_set_up_of_a_big_map_is_bounded_by_each_plan_and_resumed(setup)
             break
     assert statuses[0] == "timeout" and statuses[-1] == "ok", statuses
     assert set(statuses[:-1]) == {"timeout"}, statuses
-    assert messages[0].startswith("landmark set-up: time limit reached with "), messages[0]
-    line = rig.log("failed: timeout: landmark set-up: time limit reached with", Log.ERROR)
+    assert messages[0].startswith("time limit reached during landmark set-up ("), messages[0]
+    line = rig.log("failed: timeout: time limit reached during landmark set-up (", Log.ERROR)
     assert "landmarks ready (kept: the next plan on this map resumes there)" in line.msg
-    ready = [int(m.split(" with ")[1].split(" of ")[0]) for m in messages[:-1]
-             if m.startswith("landmark set-up")]  # (a plan may run out just after it)
+    ready = [int(m.split("(")[1].split(" of ")[0]) for m in messages[:-1]
+             if "during landmark set-up" in m]  # (a plan may run out just after it)
     assert ready == sorted(ready), ready  # each plan resumed where the one before stopped

@@ -13,17 +13,16 @@ node's latest when its ``g_at_push`` equals ``g[v]`` (older ones are skipped).
 """
 from __future__ import annotations
 
-from typing import Callable
-
 import numpy as np
 from numba import njit
 
-from .budget import CONTINUE, EXHAUSTED, FOUND, GROW, run_chunked
+from ..budget import Budget
+from .chunks import CONTINUE, EXHAUSTED, FOUND, GROW, run_chunked
 from .heap import heap_pop, heap_push
 from .keys import DIST_EUCLIDEAN, DIST_OCTILE, cell_distance, heap_key
 from .search_grid import SearchGrid, Workspace, move_cost
 
-__all__ = ["astar_chunk", "check_distance", "run_astar"]
+__all__ = ["astar_chunk", "check_distance", "free_index", "run_astar"]
 
 
 @njit(cache=True, nogil=True)
@@ -31,7 +30,7 @@ def astar_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
                 target, t_row, t_col, wp, kind, w, scale, dist,
                 g, hk, hp, hg, closed, state, stop_at):
     """Run A* until ``state[2]`` (expansions) reaches ``stop_at``; ``state`` = [heap size,
-    closed count, expansions] in and out.  Returns :data:`~.budget.CONTINUE`, ``FOUND``
+    closed count, expansions] in and out.  Returns :data:`~.chunks.CONTINUE`, ``FOUND``
     (target closed), ``EXHAUSTED`` (open list empty) or ``GROW`` (fewer than 8 free heap
     slots or a full closed list, nothing changed).  Indices are not checked: the caller
     validates every array (see :func:`run_astar`)."""
@@ -119,16 +118,16 @@ def check_workspace(sg: SearchGrid, ws: Workspace, lm: np.ndarray) -> None:
 
 
 def run_astar(sg: SearchGrid, ws: Workspace, s: int, t: int, kind: int, w: float,
-              scale: float, lm: np.ndarray, deadline: float | None,
-              cancel: Callable[[], bool] | None, dist: int = DIST_EUCLIDEAN
-              ) -> tuple[int, str, str]:
+              scale: float, lm: np.ndarray, budget: Budget, dist: int = DIST_EUCLIDEAN,
+              stage: str = "search") -> int:
     """A* from flat index ``s`` to ``t`` (``t = -1``: no target, Dijkstra with ``w = 0``
     and no landmarks) in workspace ``ws`` (all g at 0 = not reached on entry; the caller resets it).
 
     Contract checked here: ``s`` (and ``t`` unless -1) is an in-map index of a free cell,
     the arrays match the grid (:func:`check_workspace`), ``t = -1`` only without
-    landmarks and with ``w = 0``, ``dist`` a base distance code of :mod:`.keys`.  Returns (code, status, message) of
-    :func:`~.budget.run_chunked`.
+    landmarks and with ``w = 0``, ``dist`` a base distance code of :mod:`.keys`.  Returns the
+    code of :func:`~.chunks.run_chunked` (FOUND or EXHAUSTED); a spent ``budget`` raises
+    :class:`~biastar_ms_ros.planning.budget.PlanInterrupted` naming ``stage``.
     """
     check_workspace(sg, ws, lm)
     check_distance(dist)
@@ -137,7 +136,7 @@ def run_astar(sg: SearchGrid, ws: Workspace, s: int, t: int, kind: int, w: float
             if lm.shape[0] or w != 0.0:
                 raise ValueError("a search without target takes w = 0 and no landmarks")
             continue
-        if not (0 <= i < sg.size and _free(sg, i)):
+        if not (0 <= i < sg.size and free_index(sg, i)):
             raise ValueError(f"{name} index {i} is not a free cell of the grid")
     t_row, t_col = divmod(t, sg.padded_width) if t >= 0 else (0, 0)
     ws.start(s)
@@ -158,7 +157,7 @@ def run_astar(sg: SearchGrid, ws: Workspace, s: int, t: int, kind: int, w: float
         ws.grow()
         check_workspace(sg, ws, lm)
 
-    return run_chunked(chunk, grow, lambda: ws.n, deadline, cancel)
+    return run_chunked(chunk, grow, lambda: ws.n, budget, stage)
 
 
 def check_distance(dist: int) -> None:
@@ -167,7 +166,7 @@ def check_distance(dist: int) -> None:
         raise ValueError(f"unknown base distance code {dist!r}")
 
 
-def _free(sg: SearchGrid, i: int) -> bool:
+def free_index(sg: SearchGrid, i: int) -> bool:
     """Whether flat index ``i`` is an in-map free cell (a free cell may have no legal move)."""
     r, c = divmod(i, sg.padded_width)
     return 1 <= r <= sg.height and 1 <= c <= sg.width and not sg.blocked[r - 1, c - 1]

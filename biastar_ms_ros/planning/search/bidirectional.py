@@ -14,13 +14,12 @@ only on strict improvement, and closed nodes stay closed (see the package notes)
 """
 from __future__ import annotations
 
-from typing import Callable
-
 import numpy as np
 from numba import njit
 
-from .astar import check_distance, check_workspace
-from .budget import CONTINUE, EXHAUSTED, FOUND, GROW, run_chunked
+from ..budget import Budget
+from .astar import check_distance, check_workspace, free_index
+from .chunks import CONTINUE, EXHAUSTED, FOUND, GROW, run_chunked
 from .heap import heap_pop, heap_push
 from .keys import DIST_EUCLIDEAN, cell_distance, heap_key, key_of_cost
 from .search_grid import SearchGrid, Workspace, move_cost
@@ -115,7 +114,7 @@ def bidir_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
     ``ist`` (int64, in and out): [heap size F, heap size B, closed F, closed B, expansions
     F, expansions B, side to expand, meeting node or -1, forward target row, col, backward
     target row, col, total]; ``fst`` (float64): [mu, quantised key of mu].  Side 0 is
-    forward (``g0`` ...), 1 backward.  Returns :data:`~.budget.CONTINUE`, ``FOUND``
+    forward (``g0`` ...), 1 backward.  Returns :data:`~.chunks.CONTINUE`, ``FOUND``
     (``ist[7]`` is the meeting node), ``EXHAUSTED`` or ``GROW``.  Indices are not checked:
     the caller validates every array (see :func:`run_bidirectional`).
     """
@@ -182,22 +181,21 @@ def bidir_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
 
 def run_bidirectional(sg: SearchGrid, ws_f: Workspace, ws_b: Workspace, s: int, t: int,
                       kind: int, w: float, scale: float, current: bool, exact: bool,
-                      lm: np.ndarray, deadline: float | None,
-                      cancel: Callable[[], bool] | None, dist: int = DIST_EUCLIDEAN
-                      ) -> tuple[int, str, str, int]:
+                      lm: np.ndarray, budget: Budget, dist: int = DIST_EUCLIDEAN
+                      ) -> tuple[int, int]:
     """Bidirectional search between flat indices ``s`` and ``t`` (distinct free in-map
     cells, checked here with the arrays: :func:`~.astar.check_workspace`) in two workspaces
     with every g at 0 = not reached (the caller resets them).  ``kind``: a quantised key code;
     ``dist``: the base distance code of :mod:`.keys` (Euclidean or octile).
 
-    Returns (code, status, message, meeting index or -1) of :func:`~.budget.run_chunked`.
+    Returns (code of :func:`~.chunks.run_chunked`, meeting index or -1); a spent ``budget``
+    raises :class:`~biastar_ms_ros.planning.budget.PlanInterrupted` (stage ``search``).
     """
-    from .astar import _free
     for ws in (ws_f, ws_b):
         check_workspace(sg, ws, lm)
     check_distance(dist)
     for name, i in (("start", s), ("goal", t)):
-        if not (0 <= i < sg.size and _free(sg, i)):
+        if not (0 <= i < sg.size and free_index(sg, i)):
             raise ValueError(f"{name} index {i} is not a free cell of the grid")
     if s == t or ws_f is ws_b or kind not in (1, 2):
         raise ValueError("bidirectional search: distinct ends, two workspaces, a quantised key")
@@ -224,5 +222,5 @@ def run_bidirectional(sg: SearchGrid, ws_f: Workspace, ws_b: Workspace, s: int, 
             ws.grow()
             check_workspace(sg, ws, lm)
 
-    code, status, message = run_chunked(chunk, grow, lambda: int(ist[12]), deadline, cancel)
-    return code, status, message, int(ist[7])
+    code = run_chunked(chunk, grow, lambda: int(ist[12]), budget, "search")
+    return code, int(ist[7])

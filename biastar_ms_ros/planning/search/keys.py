@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .options import DISTANCES, HEURISTICS
+
 __all__ = ["DIST_EUCLIDEAN", "DIST_OCTILE", "KIND_EXACT", "KIND_EXP", "KIND_LINEAR", "KeyRule",
            "cell_distance", "heap_key", "key_of_cost"]
 
@@ -30,12 +32,13 @@ KIND_LINEAR = 1
 KIND_EXP = 2
 
 # Base distance codes of the compiled loops (:func:`cell_distance`), in the order of
-# ``search.DISTANCES``.
+# :data:`~.options.DISTANCES`.
 #: sqrt(dr^2 + dc^2), the paper's h.
 DIST_EUCLIDEAN = 0
 #: max(|dr|, |dc|) + (sqrt 2 - 1) min(|dr|, |dc|): the exact distance on an empty grid.
 DIST_OCTILE = 1
 _TWO_M_SQRT2 = 2.0 - math.sqrt(2.0)
+assert DISTANCES.index("euclidean") == DIST_EUCLIDEAN and DISTANCES.index("octile") == DIST_OCTILE
 
 
 @dataclass(frozen=True)
@@ -113,7 +116,6 @@ class KeyRule:
             return KeyRule("exp", 1.0, 1.0)
         if heuristic == "normalized_exp":
             return KeyRule("exp", 1.0, 1.0 / max(float(h0), 1e-12))
-        from . import HEURISTICS
         raise ValueError(f"unknown heuristic {heuristic!r}; expected one of {HEURISTICS}")
 
 

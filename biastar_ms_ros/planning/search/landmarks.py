@@ -1,53 +1,138 @@
 """The differential ("landmark", ALT) heuristic: exact grid distances from K landmark cells,
 ``h(v, t) = max(euclid(v, t), max_L |d(L, v) - d(L, t)|)`` (cells, or cost units on a cost
 grid).  Each term is a lower bound on the grid distance and consistent (triangle
-inequality), so the maximum is admissible and consistent too.  Set up once per
-:class:`~.search_grid.SearchGrid` (:meth:`~.search_grid.SearchGrid.landmark_distances`):
-one compiled Dijkstra per landmark (plus one to seed the placement), 8 bytes per padded
-cell and landmark, capped at :data:`LANDMARK_MEMORY_CAP_BYTES`.
+inequality), so the maximum is admissible and consistent too.
 
-The set-up is bounded by the caller's deadline and cancel flag: polled inside every Dijkstra
-(the compiled loop returns every few thousand expansions, :mod:`.budget`) and between them.
-Interrupted, it keeps every landmark finished so far and the next call resumes from there
-(the farthest-point placement depends only on the landmarks before, so a resumed set-up is
-the same table as an uninterrupted one); the bucket-queue Dijkstra that was cut short is
-kept too (its workspace and buckets, ``SearchGrid._lm_pending``) and resumes where it
-stopped, so any time limit makes progress; the heap Dijkstra of a cost grid with large
-multipliers starts over.
+This module owns the tables: :func:`landmark_distances` sets them up once per
+:class:`~.search_grid.SearchGrid` (kept in its ``landmarks`` slot, a :class:`LandmarkTables`
+this module fills; the search grid knows nothing else of them): one compiled Dijkstra per
+landmark (plus one to seed the placement), 8 bytes per padded cell and landmark, capped at
+:data:`LANDMARK_MEMORY_CAP_BYTES`.
+
+The set-up is bounded by the plan's :class:`~biastar_ms_ros.planning.budget.Budget`: polled
+inside every Dijkstra (the compiled loop returns every few thousand expansions,
+:mod:`.chunks`) and between them; a spent budget raises
+:class:`~biastar_ms_ros.planning.budget.PlanInterrupted` (stage ``landmark set-up``, detail
+"N of K landmarks ready ...").  Interrupted, it keeps every landmark finished so far and the
+next call resumes from there (the farthest-point placement depends only on the landmarks
+before, so a resumed set-up is the same table as an uninterrupted one); the bucket-queue
+Dijkstra that was cut short is kept too (its workspace and buckets,
+``LandmarkTables.pending``) and resumes where it stopped, so any time limit makes progress;
+the heap Dijkstra of a cost grid with large multipliers starts over.
 """
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Callable
+import threading
 
 import numpy as np
 from numba import njit
 
+from ..budget import UNLIMITED, Budget, PlanInterrupted
 from ..grid import free_labels
-from .budget import CONTINUE, EXHAUSTED, GROW, cancel_fn, interrupted, run_chunked
-from .search_grid import move_cost
+from .astar import run_astar
+from .chunks import CONTINUE, EXHAUSTED, GROW, run_chunked
+from .keys import KIND_EXACT
+from .search_grid import SearchGrid, move_cost
 
-if TYPE_CHECKING:
-    from .search_grid import SearchGrid
-
-__all__ = ["LANDMARK_MEMORY_CAP_BYTES", "SetupInterrupted", "extend_landmarks",
-           "landmarks_memory_error"]
+__all__ = ["LANDMARK_MEMORY_CAP_BYTES", "LandmarkTables", "STAGE", "extend_landmarks",
+           "landmark_distances", "landmarks_memory_error", "landmarks_ready"]
 
 #: Largest landmark table a search grid builds: K x padded cells x 8 bytes.
 LANDMARK_MEMORY_CAP_BYTES = 256 * 2 ** 20
+#: The stage a stopped set-up names.
+STAGE = "landmark set-up"
 
 
-class SetupInterrupted(Exception):
-    """The landmark set-up ran out of time or was cancelled (``status``: 'timeout' or
-    'cancelled'); ``done``: the landmarks finished before it (kept: the next set-up resumes
-    there)."""
+class LandmarkTables:
+    """The landmark state of one search grid (its ``landmarks`` slot): ``rows`` the finished
+    distance tables (float64 (done, size), final once written), ``table`` the buffer they
+    are rows of, ``first`` the first landmark's flat index once the seed pass found it,
+    ``pending`` a bucket-queue Dijkstra an interrupted set-up left to resume, ``lock`` held
+    by the thread that extends the set."""
 
-    def __init__(self, status: str, message: str, done: int = 0,
-                 first_landmark: int | None = None) -> None:
-        super().__init__(message)
-        self.status = status
-        self.done = int(done)
-        self.first_landmark = first_landmark  # flat index, once the seed pass found it
+    __slots__ = ("rows", "table", "first", "pending", "lock")
+
+    def __init__(self) -> None:
+        self.rows = np.zeros((0, 1), dtype=np.float64)
+        self.table: np.ndarray | None = None
+        self.first: int | None = None
+        self.pending: _DialRun | None = None
+        self.lock = threading.Lock()
+
+
+_SLOT_LOCK = threading.Lock()  # fills an empty ``landmarks`` slot once
+
+
+def _tables(sg: SearchGrid) -> LandmarkTables:
+    """``sg``'s landmark state, created on first use."""
+    tables = sg.landmarks
+    if tables is None:
+        with _SLOT_LOCK:
+            if sg.landmarks is None:
+                sg.landmarks = LandmarkTables()
+            tables = sg.landmarks
+    return tables
+
+
+def landmarks_ready(sg: SearchGrid) -> int:
+    """Landmarks of ``sg`` whose distance tables are finished (an interrupted set-up keeps
+    them)."""
+    tables = sg.landmarks
+    return 0 if tables is None else len(tables.rows)
+
+
+def landmark_distances(sg: SearchGrid, k: int, budget: Budget = UNLIMITED) -> np.ndarray:
+    """Exact grid distances (cells, or cost units on a cost grid) from ``k`` landmark cells
+    of ``sg``: float64 (k, size) indexed by flat padded index; 0.0 at cells the landmark
+    cannot reach.  See :func:`extend_landmarks` for the placement.
+
+    Computed the first time and cached; a later call with a larger ``k`` extends the set.
+    Raises ValueError above the memory cap (:func:`landmarks_memory_error`, checked before
+    any work), :class:`~biastar_ms_ros.planning.budget.PlanInterrupted` when ``budget`` is
+    spent, also while another thread's set-up holds the table: the landmarks finished so
+    far are kept and the next call resumes from them.
+    """
+    k = int(k)
+    problem = landmarks_memory_error(k, sg.size)
+    if problem:
+        raise ValueError(problem)
+    tables = _tables(sg)
+    if len(tables.rows) >= k:  # finished rows are final: no lock needed to read them
+        return tables.rows[:k]
+    _acquire_within(tables.lock, budget,
+                    "while waiting for another search's set-up of this map")
+    try:
+        done = len(tables.rows)
+        if done < k:
+            table = tables.table
+            if table is None or table.shape[0] < k:  # room for k rows (untouched: no RSS)
+                table = np.empty((k, sg.size), dtype=np.float64)
+                table[:done] = tables.rows
+                tables.table = table
+                tables.rows = table[:done]
+            extend_landmarks(sg, tables, table[:k], budget)
+        return tables.rows[:k]
+    finally:
+        tables.lock.release()
+
+
+#: Longest wait (seconds) between two polls of the budget in :func:`_acquire_within`.
+LOCK_POLL_S = 0.05
+
+
+def _acquire_within(lock: threading.Lock, budget: Budget, detail: str) -> None:
+    """Acquire ``lock`` (the caller releases it), polling ``budget`` every
+    :data:`LOCK_POLL_S` while another thread holds it: a spent budget raises
+    :class:`~biastar_ms_ros.planning.budget.PlanInterrupted` (``detail``), the lock not
+    taken."""
+    if lock.acquire(blocking=False):  # free: no poll (the holder's work polls its own)
+        return
+    while True:
+        budget.check(STAGE, detail)
+        wait = min(LOCK_POLL_S, budget.time_left())
+        if lock.acquire(timeout=max(wait, 0.0)):
+            return
 
 
 def landmarks_memory_error(k: int, size: int) -> str:
@@ -138,11 +223,11 @@ class _DialRun:
     """One bucket-queue Dijkstra from ``source`` in workspace ``ws``, resumable: its whole
     state (g in ``ws``, the buckets ``box`` = [nodes, keep bytes], their fill ``bn``,
     ``state`` = [current bucket, expansions]) is kept between chunks, and between set-up
-    calls when one was interrupted (``SearchGrid._lm_pending``)."""
+    calls when one was interrupted (``LandmarkTables.pending``)."""
 
     __slots__ = ("source", "ws", "nb", "box", "bn", "state")
 
-    def __init__(self, sg: "SearchGrid", ws, source: int, max_cost: float) -> None:
+    def __init__(self, sg: SearchGrid, ws, source: int, max_cost: float) -> None:
         if ws.g.shape != (sg.size,) or ws.g.dtype != np.float64 or sg.bits.shape != (sg.size,):
             raise ValueError("landmark set-up: arrays do not match the grid")
         self.source, self.ws = int(source), ws
@@ -153,10 +238,9 @@ class _DialRun:
         self.box[0][0, 0], self.box[1][0, 0], self.bn[0] = source, 255, 1
         self.state = np.zeros(2, dtype=np.int64)
 
-    def run(self, sg: "SearchGrid", deadline: float | None,
-            cancel: Callable[[], bool] | None) -> tuple[int, str, str]:
-        """Run :func:`dial_chunk` on from where it stopped; returns run_chunked's
-        (code, status, message)."""
+    def run(self, sg: SearchGrid, budget: Budget) -> int:
+        """Run :func:`dial_chunk` on from where it stopped; returns run_chunked's code (a
+        spent ``budget`` raises, the run's state kept as it is)."""
         box, bn, state, ws = self.box, self.bn, self.state, self.ws
 
         def chunk(stop_at: int) -> int:
@@ -169,13 +253,13 @@ class _DialRun:
                 b[:, :a.shape[1]] = a
                 box[i] = b
 
-        code, status, message = run_chunked(chunk, grow, lambda: int(state[1]), deadline,
-                                            cancel)
-        ws.n = int(state[1])
-        return code, status, message
+        try:
+            return run_chunked(chunk, grow, lambda: int(state[1]), budget, STAGE)
+        finally:
+            ws.n = int(state[1])
 
 
-def _drop(sg: "SearchGrid", ws) -> None:
+def _drop(sg: SearchGrid, ws) -> None:
     """Reset a set-up workspace (the whole component may be touched: a full reset is the
     cheap one) and give it back to the pool."""
     ws.g.fill(0.0)
@@ -207,14 +291,14 @@ def absorb(g, source, row, nearest, in_largest, first):
     return best_i
 
 
-def _distances(sg: "SearchGrid", source: int, deadline: float | None,
-               cancel: Callable[[], bool] | None, row: np.ndarray, nearest: np.ndarray,
-               in_largest: np.ndarray, first: bool) -> int:
+def _distances(sg: SearchGrid, source: int, budget: Budget, tables: LandmarkTables,
+               row: np.ndarray, nearest: np.ndarray, in_largest: np.ndarray,
+               first: bool) -> int:
     """Exact distances from flat index ``source`` (compiled Dijkstra: a bucket queue, or the
     heap loop on a cost grid with large multipliers) folded into ``row`` / ``nearest`` by
-    :func:`absorb`; returns the next landmark's index."""
-    from .astar import run_astar
-    from .keys import KIND_EXACT
+    :func:`absorb`; returns the next landmark's index.  A spent ``budget`` raises
+    :class:`~biastar_ms_ros.planning.budget.PlanInterrupted`; a bucket-queue run is then
+    kept in ``tables.pending`` (the caller holds ``tables.lock``)."""
     max_cost = math.sqrt(2.0) * (float(sg.mult.max()) if sg.has_cost else 1.0)
     if not (0 <= source < sg.size and sg.bits[source]):
         raise ValueError(f"landmark index {source} is not a cell with a legal move")
@@ -222,7 +306,7 @@ def _distances(sg: "SearchGrid", source: int, deadline: float | None,
         if a.shape != (sg.size,) or a.dtype != dtype or not a.flags.c_contiguous:
             raise ValueError("landmark set-up: arrays do not match the grid")
     # A bucket-queue Dijkstra interrupted by an earlier call resumes; any other is dropped.
-    dial, sg._lm_pending = sg._lm_pending, None
+    dial, tables.pending = tables.pending, None
     if dial is not None and dial.source != source:
         _drop(sg, dial.ws)
         dial = None
@@ -231,16 +315,15 @@ def _distances(sg: "SearchGrid", source: int, deadline: float | None,
     try:
         if max_cost <= _DIAL_MAX_COST:
             dial = dial or _DialRun(sg, ws, source, max_cost)
-            code, status, message = dial.run(sg, deadline, cancel)
+            try:
+                code = dial.run(sg, budget)
+            except PlanInterrupted:
+                tables.pending, kept = dial, True  # resumed by the next call
+                raise
         else:  # the heap loop restarts when interrupted
-            code, status, message = run_astar(sg, ws, source, -1, KIND_EXACT, 0.0, 1.0,
-                                              np.zeros((0, 1), dtype=np.float64), deadline,
-                                              cancel)
-        if code == CONTINUE:
-            if dial is not None:  # kept for the next call (the caller holds _lm_lock)
-                sg._lm_pending, kept = dial, True
-            raise SetupInterrupted(status, f"landmark set-up: {message}")
-        if code == GROW:  # pragma: no cover - run_chunked grows and resumes
+            code = run_astar(sg, ws, source, -1, KIND_EXACT, 0.0, 1.0,
+                             np.zeros((0, 1), dtype=np.float64), budget, stage=STAGE)
+        if code != EXHAUSTED:  # pragma: no cover - run_chunked grows and resumes
             raise RuntimeError("landmark set-up did not finish")
         nxt = int(absorb(ws.g, int(source), row, nearest, in_largest, bool(first)))
         ws.size = ws.nc = ws.n = 0
@@ -252,35 +335,35 @@ def _distances(sg: "SearchGrid", source: int, deadline: float | None,
             _drop(sg, ws)
 
 
-def extend_landmarks(sg: "SearchGrid", table: np.ndarray, done: int,
-                     deadline: float | None = None, cancel: object = None,
-                     first_landmark: int | None = None) -> int | None:
-    """Fill rows ``done ..`` of ``table`` (float64 (K, size), C-contiguous; rows ``< done``
-    hold finished landmarks) with the distances of the next landmarks, 0.0 where a landmark
-    cannot reach.
+def extend_landmarks(sg: SearchGrid, tables: LandmarkTables, table: np.ndarray,
+                     budget: Budget = UNLIMITED) -> None:
+    """Fill the rows of ``table`` (float64 (K, size), C-contiguous) after the
+    ``len(tables.rows)`` finished ones with the distances of the next landmarks, 0.0 where a
+    landmark cannot reach; each finished row is published at once (``tables.rows``, final),
+    and ``tables.first`` once the seed pass found the first landmark.  The caller holds
+    ``tables.lock``.
 
     Placement: farthest-point selection inside the largest connected component of the
     movement graph (the first landmark is the cell farthest from the component's first cell
     in flat order, each next one maximises the distance to the nearest chosen one; the
     first of equal candidates in flat order), so in other components the differential term
-    is 0 and the heuristic is plain Euclidean there.  ``deadline`` (``time.perf_counter``
-    seconds) and ``cancel`` stop it: :class:`SetupInterrupted` with ``done`` = the rows
-    finished (final; a later call with that ``done`` resumes and gives the same table) and
-    ``first_landmark`` = the first landmark's flat index once the seed pass found it (pass it
-    back to skip that pass).  Returns the first landmark's flat index (None: no movement
-    graph).
+    is 0 and the heuristic is plain Euclidean there.  A spent ``budget`` raises
+    :class:`~biastar_ms_ros.planning.budget.PlanInterrupted` (stage :data:`STAGE`, detail
+    "N of K landmarks ready ..."); a later call resumes from the published state and gives
+    the same table.
     """
-    poll = cancel_fn(cancel)
     k = table.shape[0] if table.ndim == 2 else -1
+    done = len(tables.rows)
     if k < 0 or table.shape[1] != sg.size or table.dtype != np.float64 \
             or not table.flags.c_contiguous or not 0 <= done <= k:
         raise ValueError("landmark table of the wrong shape")
     if done == k:
-        return first_landmark
+        return
     isolated = sg.bits == 0  # cells with no legal move: not nodes of the movement graph
     if isolated.all():
         table[done:] = 0.0
-        return None
+        tables.rows = table
+        return
     # Components of the movement graph = 4-connected components of the other cells (a
     # diagonal move needs both side cells free, so it never joins two 4-components).
     labels = free_labels(isolated.reshape(sg.height + 2, sg.padded_width)).reshape(-1)
@@ -293,22 +376,18 @@ def extend_landmarks(sg: "SearchGrid", table: np.ndarray, done: int,
         if done:  # resume: the nearest-landmark distance of the finished ones
             np.min(table[:done], axis=0, out=nearest)
             nxt = int(np.where(in_largest & np.isfinite(nearest), nearest, -1.0).argmax())
-        elif first_landmark is not None:  # resume after the seed pass
-            nxt = int(first_landmark)
+        elif tables.first is not None:  # resume after the seed pass
+            nxt = int(tables.first)
         else:  # seed: farthest from the largest component's first cell
             scratch = np.empty(sg.size, dtype=np.float64)
-            nxt = _distances(sg, int(np.flatnonzero(in_largest)[0]), deadline, poll, scratch,
+            nxt = _distances(sg, int(np.flatnonzero(in_largest)[0]), budget, tables, scratch,
                              nearest, in_largest, True)
-            first_landmark = nxt
+            tables.first = nxt
         for i in range(done, k):
-            if poll is not None or deadline is not None:  # between Dijkstras too
-                stop = interrupted(0, deadline, poll)
-                if stop:
-                    raise SetupInterrupted(stop[0], f"landmark set-up: {stop[0]}")
-            nxt = _distances(sg, nxt, deadline, poll, table[i], nearest, in_largest, i == 0)
-    except SetupInterrupted as exc:
-        what = "time limit reached" if exc.status == "timeout" else "cancelled"
-        raise SetupInterrupted(exc.status, f"landmark set-up: {what} with {i} of {k} landmarks "
-                               "ready (kept: the next plan on this map resumes there)",
-                               done=i, first_landmark=first_landmark) from None
-    return first_landmark
+            budget.check(STAGE)  # between Dijkstras too
+            nxt = _distances(sg, nxt, budget, tables, table[i], nearest, in_largest, i == 0)
+            tables.rows = table[:i + 1]
+    except PlanInterrupted as exc:
+        raise PlanInterrupted(exc.status, STAGE,
+                              f"{i} of {k} landmarks ready (kept: the next plan on this map "
+                              "resumes there)") from None

@@ -12,8 +12,6 @@ sees the same edges.  Without it every move costs its step length.
 """
 from __future__ import annotations
 
-import threading
-
 import numpy as np
 from numba import njit
 
@@ -150,6 +148,8 @@ class SearchGrid:
             :data:`KEEP_ALL` on a cost grid).
         cost: read-only float64 (H, W) multipliers, or None (every move costs its step).
         mult: float64 padded multipliers (size,), or a 1-element array when ``cost`` is None.
+        landmarks: the differential heuristic's tables, None until
+            :func:`~.landmarks.landmark_distances` sets them up (that module owns them).
 
     Thread safety: read-only during searches except for a small pool of
     :class:`Workspace` buffers taken and returned through atomic list operations; concurrent
@@ -164,8 +164,7 @@ class SearchGrid:
 
     __slots__ = ("height", "width", "padded_width", "size", "blocked", "bits", "offsets",
                  "d_rows", "d_cols", "steps", "keep_table", "cost", "mult", "_pool",
-                 "_landmarks", "_lm_table", "_lm_first", "_lm_pending", "_lm_lock",
-                 "_retired")
+                 "landmarks", "_retired")
 
     def __init__(self, blocked: np.ndarray, cost: np.ndarray | None = None,
                  reuse: "SearchGrid | None" = None) -> None:
@@ -223,11 +222,9 @@ class SearchGrid:
         self._pool: list[Workspace] = [] if reuse is None else reuse._pool
         if reuse is not None:
             reuse._pool = []
-        self._landmarks = np.zeros((0, 1), dtype=np.float64)  # finished rows of _lm_table
-        self._lm_table: np.ndarray | None = None
-        self._lm_first: int | None = None  # the first landmark (found by the seed pass)
-        self._lm_pending = None  # an interrupted set-up Dijkstra (landmarks._DialRun)
-        self._lm_lock = threading.Lock()
+        # The landmark tables of this grid: None until :mod:`.landmarks` sets them up (a
+        # ``landmarks.LandmarkTables``, owned and filled by that module).
+        self.landmarks: object | None = None
 
     @classmethod
     def from_blocked(cls, blocked: np.ndarray, cost: np.ndarray | None = None,
@@ -272,58 +269,6 @@ class SearchGrid:
         out[:, 0] = a // self.padded_width - 1
         out[:, 1] = a % self.padded_width - 1
         return out
-
-    # -- landmarks (differential heuristic) ---------------------------------------------------
-    def landmark_distances(self, k: int, deadline: float | None = None,
-                           cancel=None) -> np.ndarray:
-        """Exact grid distances (cells, or cost units on a cost grid) from ``k`` landmark
-        cells: float64 (k, size) indexed by flat padded index; 0.0 at cells the landmark cannot
-        reach.  See :func:`~.landmarks.extend_landmarks` for the placement, the memory cap
-        (:func:`~.landmarks.landmarks_memory_error`) and ``deadline`` / ``cancel``
-        (``time.perf_counter`` seconds; a callable or ``threading.Event``).
-
-        Computed the first time and cached; a later call with a larger ``k`` extends the set.
-        Raises ValueError above the memory cap, :class:`~.landmarks.SetupInterrupted` when
-        the deadline passes or ``cancel`` fires, also while another thread's set-up holds the
-        table: the landmarks finished so far are kept and the next call resumes from them.
-        """
-        from .budget import acquire_within, cancel_fn
-        from .landmarks import SetupInterrupted, extend_landmarks, landmarks_memory_error
-        k = int(k)
-        problem = landmarks_memory_error(k, self.size)
-        if problem:
-            raise ValueError(problem)
-        if len(self._landmarks) >= k:  # finished rows are final: no lock needed to read them
-            return self._landmarks[:k]
-        stop = acquire_within(self._lm_lock, deadline, cancel_fn(cancel))
-        if stop:
-            raise SetupInterrupted(stop[0], f"landmark set-up: {stop[1]} while waiting for "
-                                   "another search's set-up of this map",
-                                   done=len(self._landmarks))
-        try:
-            done = len(self._landmarks)
-            if done < k:
-                table = self._lm_table
-                if table is None or table.shape[0] < k:  # room for k rows (untouched: no RSS)
-                    table = np.empty((k, self.size), dtype=np.float64)
-                    table[:done] = self._landmarks
-                    self._lm_table = table
-                try:
-                    self._lm_first = extend_landmarks(self, table[:k], done, deadline, cancel,
-                                                      self._lm_first)
-                except SetupInterrupted as exc:
-                    self._landmarks = table[:exc.done]
-                    self._lm_first = exc.first_landmark
-                    raise
-                self._landmarks = table[:k]
-            return self._landmarks[:k]
-        finally:
-            self._lm_lock.release()
-
-    @property
-    def landmarks_ready(self) -> int:
-        """Landmarks whose distance tables are finished (an interrupted set-up keeps them)."""
-        return len(self._landmarks)
 
     # -- workspace pool ------------------------------------------------------------------------
     def _acquire(self) -> Workspace:

@@ -23,10 +23,12 @@ from biastar_ms_ros.planning.search import (
     KeyRule,
     SearchGrid,
     SearchResult,
+    landmark_distances,
+    landmarks_ready,
     search,
 )
+from biastar_ms_ros.planning.search.chunks import FIRST_CHUNK
 from biastar_ms_ros.planning.search.search_grid import KEEP_ALL
-from biastar_ms_ros.planning.search.budget import FIRST_CHUNK
 
 SQRT2 = math.sqrt(2.0)
 
@@ -605,10 +607,10 @@ def test_landmarks_above_the_memory_cap_are_invalid_input() -> None:
     res = search(sg, (0, 0), (999, 999), landmarks=64)
     assert res.status == "invalid_input"
     assert "landmarks=64" in res.message and "MiB" in res.message and "at most 33" in res.message
-    assert len(sg._landmarks) == 0  # rejected before any set-up
+    assert landmarks_ready(sg) == 0 and sg.landmarks is None  # rejected before any set-up
     assert 33 * 8 * sg.size <= LANDMARK_MEMORY_CAP_BYTES < 34 * 8 * sg.size
     with pytest.raises(ValueError, match="landmarks=64"):
-        sg.landmark_distances(64)
+        landmark_distances(sg, 64)
     grid = GridMap(width=1000, height=1000, resolution=0.05)
     plan = Planner(PlannerConfig(landmarks=64, robot_radius_m=0.0)).plan(grid, (1, 1), (40, 40))
     assert plan.status == "invalid_input" and "landmarks=64" in plan.message
@@ -623,3 +625,29 @@ def test_landmark_setup_honours_the_time_limit_and_cancel() -> None:
     assert all(not ws.g.any() for ws in sg._pool)  # buffers reset after the interruption
     res = search(sg, (0, 0), (599, 599), algorithm="astar", heuristic="none", landmarks=2)
     assert res.status == "ok" and res.length_cells == pytest.approx(599 * SQRT2)
+
+
+def test_a_budget_stops_the_search_and_names_the_stage() -> None:
+    from biastar_ms_ros.planning.budget import Budget
+    blocked = np.zeros((300, 300), bool)
+    blocked[:299, 150] = True  # a wall with a gap at the far end: many expansions
+    sg = SearchGrid.from_blocked(blocked)
+    polls = []
+    budget = Budget(None, lambda: bool(polls.append(1)) or len(polls) > 1)
+    res = search(sg, (0, 0), (0, 299), algorithm="astar", budget=budget)
+    assert res.status == "cancelled" and res.interrupted is not None
+    assert res.interrupted.stage == "search" and res.interrupted.status == "cancelled"
+    assert res.message == str(res.interrupted) == \
+        f"cancelled during search (after {FIRST_CHUNK} expansions)"
+    assert res.expanded == FIRST_CHUNK and res.expanded_mask.sum() == FIRST_CHUNK
+    res = search(sg, (0, 0), (299, 299), budget=Budget(0.0))  # a deadline long past
+    assert res.status == "timeout" and res.interrupted.stage == "search"
+    assert res.message == "time limit reached during search (after 0 expansions)"
+    res = search(sg, (0, 0), (299, 299), landmarks=2, budget=Budget(0.0))
+    assert res.status == "timeout" and res.interrupted.stage == "landmark set-up"
+    ok = search(sg, (0, 0), (299, 299), budget=Budget(None))
+    assert ok.status == "ok" and ok.interrupted is None
+    for bad in (dict(budget=Budget(None), time_limit_s=1.0), dict(budget=1.0), dict(cancel=3),
+                dict(budget=Budget(None), cancel=lambda: False)):
+        res = search(sg, (0, 0), (299, 299), **bad)
+        assert res.status == "invalid_input" and res.message, bad

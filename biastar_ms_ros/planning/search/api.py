@@ -1,0 +1,329 @@
+"""The search stage's entry point: :func:`search` (validate the query, set up the landmarks
+if asked, run one loop, rebuild the path) and its value, :class:`SearchResult`.  The
+algorithms, keys and conventions are described in the package notes (:mod:`.`).
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..budget import Budget, PlanInterrupted
+from .astar import run_astar
+from .bidirectional import run_bidirectional
+from .chunks import EXHAUSTED, FOUND
+from .keys import DIST_EUCLIDEAN, KeyRule
+from .landmarks import landmark_distances
+from .options import (ALGORITHMS, DISTANCES, HEURISTIC_ALIASES, HEURISTICS, STOP_RULES, TARGETS,
+                      landmarks_error, weight_error)
+from .search_grid import SQRT2, SearchGrid, Workspace, walk_back
+
+__all__ = ["SearchResult", "search"]
+
+_INF = math.inf
+
+
+def _empty_path() -> np.ndarray:
+    return np.zeros((0, 2), dtype=np.int64)
+
+
+@dataclass
+class SearchResult:
+    """Outcome of :func:`search`.
+
+    Attributes:
+        status: 'ok', 'no_path', 'timeout', 'cancelled' or 'invalid_input'.
+        path: int (N, 2) array of (row, col), start..goal inclusive; (0, 2) when no path.
+        length_cells: path length in cells (sum of 1 / sqrt(2) steps); inf when no path.
+        expanded: expansions (closed nodes) of both searches together; a node closed by both
+            directions counts twice.
+        expanded_forward, expanded_backward: per direction (backward is 0 for ``astar``).
+        expanded_mask: bool (H, W), True where any search closed the cell.
+        meeting_cell: (row, col) where the half-paths join (bidirectional), else None.
+        message: human-readable detail.
+        elapsed_s: wall time of the search in seconds.
+        cost: path cost: ``length_cells`` without a cost grid, else the sum of
+            ``step * (m[u] + m[v]) / 2`` over the path's moves; inf when no path.
+        interrupted: the budget's stop when status is 'timeout' or 'cancelled' (its stage is
+            ``search`` or ``landmark set-up``; ``message`` is its text), else None.
+    """
+
+    status: str
+    path: np.ndarray = field(default_factory=_empty_path)
+    length_cells: float = _INF
+    expanded: int = 0
+    expanded_forward: int = 0
+    expanded_backward: int = 0
+    expanded_mask: np.ndarray | None = None
+    meeting_cell: tuple[int, int] | None = None
+    message: str = ""
+    elapsed_s: float = 0.0
+    cost: float = _INF
+    interrupted: PlanInterrupted | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+def _as_cell(x: object) -> tuple[int, int] | None:
+    try:
+        r, c = x  # type: ignore[misc]
+        if isinstance(r, (bool, np.bool_)) or isinstance(c, (bool, np.bool_)):
+            return None
+        if int(r) != r or int(c) != c:
+            return None
+        return int(r), int(c)
+    except (TypeError, ValueError):
+        return None
+
+
+
+def search(
+    sgrid: SearchGrid,
+    start: tuple[int, int],
+    goal: tuple[int, int],
+    algorithm: str = "optimized",
+    heuristic: str | None = None,
+    weight: float = 1.0,
+    target: str | None = None,
+    stop_rule: str = "paper",
+    time_limit_s: float | None = None,
+    cancel: Callable[[], bool] | threading.Event | None = None,
+    labels: np.ndarray | None = None,
+    landmarks: int = 0,
+    distance: str = "euclidean",
+    budget: Budget | None = None,
+) -> SearchResult:
+    """Plan a cell path from ``start`` to ``goal`` (both (row, col)) on ``sgrid``.
+
+    Args:
+        sgrid: precomputed :class:`SearchGrid` of the map.
+        start, goal: cells (row, col).  Outside the map or blocked -> status 'invalid_input'
+            (the planner reports the specific reason before calling this).
+        algorithm: 'astar', 'bidirectional' or 'optimized' (default, the paper's).
+        heuristic: key weighting, see :class:`KeyRule`: 'exp' (paper), 'weighted' (constant
+            ``weight``), 'normalized_exp' (h0 = start-goal distance), 'euclidean' (aliases
+            'none', 'plain': f = g + h).  None = the algorithm's default: 'exp' for optimized,
+            'euclidean' for astar and bidirectional.  An explicit value is honoured by every
+            algorithm (e.g. astar + 'weighted' = weighted A*, astar + 'exp' = the paper's
+            weighting in a unidirectional search).
+        weight: w for heuristic='weighted', a finite number >= 1 (:func:`weight_error`).
+        target: heuristic target of the bidirectional searches: 'current' = the opposite
+            search's most recently expanded node (paper eq. 5/7), 'end' = T for forward and S
+            for backward.  None = 'current' for optimized, 'end' for bidirectional.  astar
+            always aims at the goal.
+        stop_rule: 'paper' or 'exact' (see module docstring); ignored by astar, which stops when
+            the goal is expanded.
+        time_limit_s: wall-clock budget in seconds from the call (a convenience: it builds
+            the ``budget``); polled before the first expansion and after every chunk of
+            expansions (:mod:`.chunks`) -> status 'timeout'.
+        cancel: callable returning True, or a threading.Event, polled at the same points ->
+            status 'cancelled' (with ``time_limit_s``, the convenience budget's flag).
+        budget: the plan's :class:`~biastar_ms_ros.planning.budget.Budget` instead of
+            ``time_limit_s`` / ``cancel`` (giving both is 'invalid_input'); a spent budget
+            ends the search with its status and ``interrupted`` set.
+        labels: optional int (H, W) connected-component labels (0 = blocked); different labels
+            of start and goal -> 'no_path' without searching.
+        landmarks: 0 (default) = Euclidean heuristic; K in 1..MAX_LANDMARKS = differential
+            heuristic over K
+            landmarks (see the module docstring; the first call on a ``sgrid`` pays for K
+            Dijkstra passes over the map, later calls reuse them).
+        distance: base distance in cells, one of :data:`DISTANCES`: 'euclidean' (default, the
+            paper's) or 'octile' (tighter, exact on an empty grid; see the module docstring).
+            With landmarks it is the first term of the maximum.
+
+    Returns:
+        :class:`SearchResult`.  start == goal returns a one-node path immediately.
+    """
+    t0 = time.perf_counter()
+
+    def fail(status: str, message: str) -> SearchResult:
+        return SearchResult(status=status, message=message,
+                            expanded_mask=np.zeros((sgrid.height, sgrid.width), dtype=bool),
+                            elapsed_s=time.perf_counter() - t0)
+
+    # ---- parameters ----------------------------------------------------------------------
+    if algorithm not in ALGORITHMS:
+        return fail("invalid_input",
+                    f"unknown algorithm {algorithm!r}; expected one of {ALGORITHMS}")
+    if heuristic is None:
+        heuristic = "exp" if algorithm == "optimized" else "euclidean"
+    heuristic = HEURISTIC_ALIASES.get(heuristic, heuristic)
+    if heuristic not in HEURISTICS:
+        return fail("invalid_input",
+                    f"unknown heuristic {heuristic!r}; expected one of {HEURISTICS}")
+    if target is None:
+        target = "current" if algorithm == "optimized" else "end"
+    if target not in TARGETS:
+        return fail("invalid_input", f"unknown target {target!r}; expected one of {TARGETS}")
+    if stop_rule not in STOP_RULES:
+        return fail("invalid_input",
+                    f"unknown stop_rule {stop_rule!r}; expected one of {STOP_RULES}")
+    if distance not in DISTANCES:
+        return fail("invalid_input",
+                    f"unknown distance {distance!r}; expected one of {DISTANCES}")
+    problem = weight_error(weight) or landmarks_error(landmarks)
+    if problem:
+        return fail("invalid_input", problem)
+    weight = float(weight)
+    if budget is None:
+        try:
+            budget = Budget(None if time_limit_s is None else t0 + max(0.0, float(time_limit_s)),
+                            cancel)
+        except (TypeError, ValueError) as exc:
+            return fail("invalid_input", str(exc))
+    elif time_limit_s is not None or cancel is not None:
+        return fail("invalid_input", "give either budget or time_limit_s / cancel, not both")
+    elif not isinstance(budget, Budget):
+        return fail("invalid_input", f"budget must be a Budget, got {type(budget).__name__}")
+
+    # ---- cells ---------------------------------------------------------------------------
+    s_cell, t_cell = _as_cell(start), _as_cell(goal)
+    for name, cell in (("start", s_cell), ("goal", t_cell)):
+        raw = start if name == "start" else goal
+        if cell is None:
+            return fail("invalid_input", f"{name} must be a (row, col) pair of ints, got {raw!r}")
+        r, c = cell
+        if not (0 <= r < sgrid.height and 0 <= c < sgrid.width):
+            return fail("invalid_input",
+                        f"{name} {cell} is outside the {sgrid.height} x {sgrid.width} grid")
+        if sgrid.blocked[r, c]:
+            return fail("invalid_input", f"{name} {cell} is blocked")
+    assert s_cell is not None and t_cell is not None
+    if s_cell == t_cell:
+        return SearchResult(status="ok", path=np.array([s_cell], dtype=np.int64), length_cells=0.0,
+                            cost=0.0,
+                            expanded_mask=np.zeros((sgrid.height, sgrid.width), dtype=bool),
+                            meeting_cell=s_cell if algorithm != "astar" else None,
+                            message="start == goal", elapsed_s=time.perf_counter() - t0)
+    if labels is not None:
+        lab = np.asarray(labels)
+        if lab.shape != (sgrid.height, sgrid.width):
+            return fail("invalid_input", f"labels shape {lab.shape} != grid shape "
+                                         f"{(sgrid.height, sgrid.width)}")
+        ls, lt = lab[s_cell], lab[t_cell]
+        if ls != lt or ls == 0:
+            return fail("no_path", "start and goal are in different connected components")
+
+    dist = DISTANCES.index(distance)  # the code of keys.DIST_EUCLIDEAN / DIST_OCTILE
+    dr, dc = abs(s_cell[0] - t_cell[0]), abs(s_cell[1] - t_cell[1])
+    h0 = math.hypot(dr, dc) if dist == DIST_EUCLIDEAN \
+        else max(dr, dc) + (SQRT2 - 1.0) * min(dr, dc)  # start-goal distance (normalized_exp)
+    rule = KeyRule.make(heuristic, weight, h0)
+    bidir = algorithm != "astar"
+    if landmarks:
+        try:  # the first search with K landmarks on this grid pays for their set-up
+            lm = landmark_distances(sgrid, landmarks, budget)
+        except PlanInterrupted as exc:
+            res = fail(exc.status, str(exc))
+            res.interrupted = exc
+            return res
+        except ValueError as exc:  # above the memory cap (checked before any set-up)
+            return fail("invalid_input", str(exc))
+    else:
+        lm = _NO_LANDMARKS
+
+    res = _run(sgrid, sgrid.index(*s_cell), sgrid.index(*t_cell), rule, bidir,
+               current=bidir and target == "current",
+               exact=bidir and stop_rule == "exact", budget=budget, lm=lm, dist=dist)
+    res.elapsed_s = time.perf_counter() - t0
+    return res
+
+
+
+def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bool,
+         exact: bool, budget: Budget, lm: np.ndarray, dist: int) -> SearchResult:
+    """Take workspaces, run the A* or bidirectional loop, build the result (a stop by
+    ``budget``: its status, the expansions so far), reset."""
+    ws_f = sg._acquire()
+    ws_b = sg._acquire() if bidir else None
+    finished = False
+    stop: PlanInterrupted | None = None
+    try:
+        try:
+            if bidir:
+                assert ws_b is not None
+                kind, w, scale = rule.codes(quantised=True)
+                code, meet = run_bidirectional(sg, ws_f, ws_b, s, t, kind, w, scale, current,
+                                               exact, lm, budget, dist)
+            else:
+                # the exact double f on the hot path (linear key, Euclidean h), else quantised
+                kind, w, scale = rule.codes(quantised=bool(lm.shape[0]))
+                code = run_astar(sg, ws_f, s, t, kind, w, scale, lm, budget, dist)
+                meet = t
+        except PlanInterrupted as exc:  # the workspaces hold the expansions so far
+            stop = exc
+        finished = True
+        message = ""
+        if stop is not None:
+            status, message = stop.status, str(stop)
+        elif code == FOUND:
+            status = "ok"
+        elif code == EXHAUSTED:
+            status, message = "no_path", "search space exhausted"
+        else:  # pragma: no cover - run_chunked returns FOUND or EXHAUSTED only
+            raise RuntimeError(f"search loop ended with code {code}")
+
+        if status == "ok":
+            fwd, diag_f = _walk(sg, ws_f, meet, s)
+            if ws_b is not None:
+                bwd, diag_b = _walk(sg, ws_b, meet, t)
+                nodes = np.concatenate([fwd[::-1], bwd[1:]])
+            else:
+                nodes, diag_b = fwd[::-1], 0
+            path = sg.cells_of(nodes)
+            diag = diag_f + diag_b
+            length = (len(nodes) - 1 - diag) + diag * SQRT2
+            cost = length if not sg.has_cost else _path_cost(sg, nodes)
+            message = message or f"path of {len(path)} cells, length {length:.4f} cells"
+            meeting_cell = sg.cell(meet) if bidir else None
+        else:
+            path, length, cost, meeting_cell = _empty_path(), _INF, _INF, None
+
+        padded = np.zeros(sg.size, dtype=bool)
+        padded[ws_f.closed_indices()] = True
+        n_f, n_b = ws_f.n, 0
+        if ws_b is not None:
+            padded[ws_b.closed_indices()] = True
+            n_b = ws_b.n
+        mask = padded.reshape(sg.height + 2, sg.padded_width)[1:-1, 1:-1]  # a view, no copy
+        return SearchResult(status=status, path=path, length_cells=length, cost=cost,
+                            expanded=n_f + n_b, expanded_forward=n_f, expanded_backward=n_b,
+                            expanded_mask=mask, meeting_cell=meeting_cell, message=message,
+                            interrupted=stop)
+    finally:
+        # Back to the pool, resetting only what this search wrote.  After an exception
+        # (e.g. KeyboardInterrupt mid-loop) the buffers are simply dropped.
+        if finished:
+            for ws in (ws_f, ws_b):
+                if ws is not None:
+                    sg._release(ws)
+
+
+_NO_LANDMARKS = np.zeros((0, 1), dtype=np.float64)
+
+
+def _walk(sg: SearchGrid, ws: Workspace, node: int, root: int) -> tuple[np.ndarray, int]:
+    """int64 flat indices from ``node`` back to ``root`` over ``ws``'s closed nodes, and the
+    number of diagonal steps among them."""
+    out = np.empty(ws.nc + 2, dtype=np.int64)
+    if not (0 <= node < sg.size and 0 <= root < sg.size and ws.g[node] != 0.0):
+        raise RuntimeError("path reconstruction: the node was not reached")
+    n, diag = walk_back(sg.bits, sg.offsets, sg.steps, sg.mult, sg.has_cost, ws.g,
+                        int(node), int(root), out)
+    if n < 0:  # pragma: no cover - would mean a broken g invariant
+        raise RuntimeError("path reconstruction failed: no predecessor")
+    return out[:n], int(diag)
+
+
+def _path_cost(sg: SearchGrid, nodes: np.ndarray) -> float:
+    """Sum of ``step * (m[u] + m[v]) / 2`` over consecutive flat indices (cost grid)."""
+    m = sg.mult[nodes]
+    diag = np.abs(np.diff(nodes)) % sg.padded_width
+    step = np.where((diag != 0) & (np.abs(np.diff(nodes)) > 1), SQRT2, 1.0)
+    return float(np.sum(step * (0.5 * (m[:-1] + m[1:]))))
