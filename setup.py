@@ -32,7 +32,7 @@ setup(
             "map_publisher = biastar_ms_ros.ros.map_publisher:main",
             "goal_sender = biastar_ms_ros.ros.goal_sender:main",
             "biastar-plan = biastar_ms_ros.cli:main",
-            "biastar-costmap = biastar_ms_ros.planning.costmap:main",
+            "biastar-costmap = biastar_ms_ros.map_tools:costmap_main",
             "biastar-demo = biastar_ms_ros.demo:main",
             "biastar-bench = biastar_ms_ros.bench.__main__:main",
         ],

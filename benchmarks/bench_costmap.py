@@ -32,8 +32,10 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from biastar_ms_ros.planning.costmap import inflate_to_costmap  # noqa: E402
-from biastar_ms_ros.planning.grid import GridMap, inflate, sample_free_pairs  # noqa: E402
-from biastar_ms_ros.planning.map_io import load_map_server_yaml  # noqa: E402
+from biastar_ms_ros.planning.grid import GridMap  # noqa: E402
+from biastar_ms_ros.planning.inflation import inflate  # noqa: E402
+from biastar_ms_ros.bench.sampling import sample_free_pairs  # noqa: E402
+from biastar_ms_ros.io import load_map_server_yaml  # noqa: E402
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig  # noqa: E402
 
 MAPS = Path(os.environ.get("BIASTAR_SHARED_MAPS", REPO.parent / "shared" / "maps")) / "ros"

@@ -38,8 +38,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from biastar_ms_ros.planning.critical_nodes import METHODS, critical_nodes, warm_up  # noqa: E402
-from biastar_ms_ros.planning.grid import cell_path_length  # noqa: E402
-from biastar_ms_ros.planning.map_io import load_movingai_map, load_movingai_scen  # noqa: E402
+from biastar_ms_ros.planning.polyline import path_length  # noqa: E402
+from biastar_ms_ros.io import load_movingai_map, load_movingai_scen  # noqa: E402
 from biastar_ms_ros.planning.search import SearchGrid, search  # noqa: E402
 from biastar_ms_ros.planning.visibility import line_of_sight, visible_from  # noqa: E402
 
@@ -114,8 +114,8 @@ def bench_methods(maps: Path, repeats: int) -> None:
                     out = critical_nodes(blocked, raw, m)
                     times.append(time.perf_counter() - t0)
                 cols.append(f"{1e3 * statistics.median(times):7.2f} {len(out):5d} "
-                            f"{cell_path_length(out) / sc.optimal:5.3f}")
-            print(f"{name:>15} {label:>8} {len(raw):6d} {cell_path_length(raw) / sc.optimal:6.3f} | "
+                            f"{path_length(out) / sc.optimal:5.3f}")
+            print(f"{name:>15} {label:>8} {len(raw):6d} {path_length(raw) / sc.optimal:6.3f} | "
                   + " | ".join(cols), flush=True)
 
 
@@ -125,7 +125,8 @@ LIMIT_CASES = ("plan_empty_20x8000", "plan_corridor_1x20000", "paper_open_L_3000
 
 def run_limit_case(name: str) -> dict:
     """One hostile case in this process; returns status, seconds and peak RSS (MiB)."""
-    from biastar_ms_ros.planning.grid import GridMap, inflate
+    from biastar_ms_ros.planning.grid import GridMap
+    from biastar_ms_ros.planning.inflation import inflate
     from biastar_ms_ros.planning.planner import Planner, PlannerConfig
 
     out: dict = {"case": name}

@@ -113,7 +113,7 @@ def ring_maze(size: int = 1001) -> dict:
 
 
 def tb3(**config) -> dict:
-    from biastar_ms_ros.planning.map_io import load_map_server_yaml
+    from biastar_ms_ros.io import load_map_server_yaml
     grid = load_map_server_yaml(SHARED_MAPS / "ros" / "tb3_sandbox.yaml")
     return dict(grid=grid, start=(-2.0, -0.5), goal=(1.6, 0.0),
                 config=dict(robot_radius_m=0.2, **config))

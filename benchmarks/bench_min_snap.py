@@ -44,7 +44,8 @@ from biastar_ms_ros.planning.smoothing.min_snap import (  # noqa: E402
 from biastar_ms_ros.planning.smoothing.qp import MinimumSnapSolver  # noqa: E402
 from biastar_ms_ros.planning.smoothing.safe import smooth_safe  # noqa: E402
 from biastar_ms_ros.planning.smoothing.time_allocation import allocate_segment_times  # noqa: E402
-from biastar_ms_ros.planning.trajectory import Limits, densify_polyline  # noqa: E402
+from biastar_ms_ros.planning.polyline import densify_polyline  # noqa: E402
+from biastar_ms_ros.planning.trajectory import Limits  # noqa: E402
 
 LIM = Limits(0.5, 1.0)
 RES = 0.05  # m per cell of the synthetic grid
@@ -97,8 +98,8 @@ def free_checker(points: np.ndarray):
 
 def map_cases(pairs: int) -> list[tuple[str, object, list[np.ndarray]]]:
     """(name, inflated grid, critical paths) for the demo map and the ROS maps found."""
-    from biastar_ms_ros.planning.grid import sample_free_pairs
-    from biastar_ms_ros.planning.map_io import load_map_server_yaml
+    from biastar_ms_ros.bench.sampling import sample_free_pairs
+    from biastar_ms_ros.io import load_map_server_yaml
     from biastar_ms_ros.planning.planner import Planner, PlannerConfig
 
     out = []

@@ -50,8 +50,10 @@ from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
-from biastar_ms_ros.planning.grid import GridMap, inflate, sample_free_pairs  # noqa: E402
-from biastar_ms_ros.planning.map_io import load_map_server_yaml  # noqa: E402
+from biastar_ms_ros.planning.grid import GridMap  # noqa: E402
+from biastar_ms_ros.planning.inflation import inflate  # noqa: E402
+from biastar_ms_ros.bench.sampling import sample_free_pairs  # noqa: E402
+from biastar_ms_ros.io import load_map_server_yaml  # noqa: E402
 from biastar_ms_ros.ros import conversions as conv  # noqa: E402
 from biastar_ms_ros.ros.entry import set_switch_interval  # noqa: E402
 from biastar_ms_ros.ros.planner_node import PlannerNode  # noqa: E402

@@ -35,8 +35,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from biastar_ms_ros.planning.grid import sample_free_pairs  # noqa: E402
-from biastar_ms_ros.planning.map_io import load_map_server_yaml  # noqa: E402
+from biastar_ms_ros.bench.sampling import sample_free_pairs  # noqa: E402
+from biastar_ms_ros.io import load_map_server_yaml  # noqa: E402
 from biastar_ms_ros.planning.planner import QP_SOLVERS, Planner, PlannerConfig  # noqa: E402
 from biastar_ms_ros.planning.warmup import warm_up  # noqa: E402
 from biastar_ms_ros.bench.speed import office_map  # noqa: E402
@@ -100,7 +100,7 @@ def pipeline_targets(args: argparse.Namespace) -> None:
 def landmark_target() -> None:
     """Target 3: the balanced preset's landmark set-up on a 1500 x 1500 map."""
     from biastar_ms_ros.bench.speed import landmark_setup_times
-    from biastar_ms_ros.planning.grid import inflate
+    from biastar_ms_ros.planning.inflation import inflate
     grid = office_map(1500)
     times = landmark_setup_times(inflate(grid, 0.2).blocked, 3)
     t = time.perf_counter()

@@ -158,7 +158,7 @@ def movingai_cases(per_map: int) -> list[tuple[str, np.ndarray, list]]:
     if not MOVINGAI.is_dir():
         print(f"(no Moving AI maps at {MOVINGAI}; skipping them)")
         return []
-    from biastar_ms_ros.planning import map_io
+    from biastar_ms_ros import io as map_io
 
     cases = []
     for path in sorted(MOVINGAI.glob("*.map")):
@@ -274,7 +274,7 @@ def target1(repeats: int = 3) -> None:
     except ImportError:
         print("nano-astar not installed (pip install -r requirements-bench.txt)")
         return
-    from biastar_ms_ros.planning import map_io
+    from biastar_ms_ros import io as map_io
     from biastar_ms_ros.planning.warmup import warm_up
     print(f"warm-up {warm_up():.2f} s; nano-astar {getattr(nano_astar, '__version__', '?')}")
     head = (f"{'map':16s} {'queries':>7s} {'eu ms':>7s} {'oct ms':>7s} {'nano oct':>8s} "

@@ -56,8 +56,9 @@ from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
-from biastar_ms_ros.planning.grid import inflate, sample_free_pairs  # noqa: E402
-from biastar_ms_ros.planning.map_io import load_map_server_yaml  # noqa: E402
+from biastar_ms_ros.planning.inflation import inflate  # noqa: E402
+from biastar_ms_ros.bench.sampling import sample_free_pairs  # noqa: E402
+from biastar_ms_ros.io import load_map_server_yaml  # noqa: E402
 from biastar_ms_ros.planning.planner import STATUSES  # noqa: E402
 from biastar_ms_ros.ros import conversions as conv  # noqa: E402
 from biastar_ms_ros.ros.entry import set_switch_interval  # noqa: E402

@@ -29,7 +29,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .planning import map_io
+from . import io as map_io
 from .planning.grid import GridMap
 from .planning.planner import (ALGORITHMS, CRITICAL_METHODS, DISTANCES, HEURISTIC_TARGETS,
                                HEURISTICS, QP_SOLVERS,

@@ -29,8 +29,9 @@ from typing import Sequence  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from biastar_ms_ros.planning.grid import GridMap, inflate  # noqa: E402
-from biastar_ms_ros.planning.paper_maps import DEMO_MAP_YAML, demo_scenario  # noqa: E402
+from biastar_ms_ros.planning.grid import GridMap  # noqa: E402
+from biastar_ms_ros.planning.inflation import inflate  # noqa: E402
+from biastar_ms_ros.io.paper_maps import DEMO_MAP_YAML, demo_scenario  # noqa: E402
 
 
 def plot_demo(grid: GridMap, robot_radius_m: float, outcomes, start, out_png: Path,

@@ -10,7 +10,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .planning.grid import GridMap, InflatedGrid
+from .planning.grid import GridMap
+from .planning.inflation import InflatedGrid
 
 
 def _pyplot():

@@ -11,4 +11,5 @@ trap 'rm -rf "$boundscheck_cache"' EXIT
 NUMBA_BOUNDSCHECK=1 NUMBA_CACHE_DIR="$boundscheck_cache" \
   bash "$(dirname "${BASH_SOURCE[0]}")/test.sh" -q -p no:cacheprovider test/planning/test_properties.py \
   test/planning/search/test_search.py test/planning/test_critical_nodes.py \
-  test/planning/test_visibility.py test/planning/test_grid.py "$@"
+  test/planning/test_visibility.py test/planning/test_grid.py test/planning/test_inflation.py \
+  test/planning/test_labels.py test/planning/test_clearance.py "$@"

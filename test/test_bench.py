@@ -16,8 +16,8 @@ import pytest
 
 from biastar_ms_ros.bench import common, movingai, peers
 from biastar_ms_ros.bench.__main__ import REPORT_ORDER, main, run_bench, write_paper_maps
-from biastar_ms_ros.planning.map_io import Scenario, load_map_server_yaml
-from biastar_ms_ros.planning.paper_maps import DATA_MAPS_DIR, PAPER_SIZES, paper_scenario
+from biastar_ms_ros.io import Scenario, load_map_server_yaml
+from biastar_ms_ros.io.paper_maps import DATA_MAPS_DIR, PAPER_SIZES, paper_scenario
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -18,7 +18,7 @@ import pytest
 from biastar_ms_ros.bench import study
 from biastar_ms_ros.bench.common import BenchContext
 from biastar_ms_ros.planning import search as srch
-from biastar_ms_ros.planning.map_io import Scenario, load_movingai_scen
+from biastar_ms_ros.io import Scenario, load_movingai_scen
 from biastar_ms_ros.planning.planner import BALANCED_PRESET, PlannerConfig
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -78,8 +78,8 @@ def section_modules(only: Sequence[str] | None = None, with_optional: bool = Tru
 
 def write_paper_maps(folder: Path | None = None) -> list[Path]:
     """Write the paper maps as map_server YAML + PGM (``paper_<size>.yaml``)."""
-    from ..planning.map_io import save_map_server_yaml
-    from ..planning.paper_maps import DATA_MAPS_DIR, PAPER_SIZES, paper_scenario
+    from ..io import save_map_server_yaml
+    from ..io.paper_maps import DATA_MAPS_DIR, PAPER_SIZES, paper_scenario
 
     folder = Path(folder) if folder is not None else DATA_MAPS_DIR
     folder.mkdir(parents=True, exist_ok=True)

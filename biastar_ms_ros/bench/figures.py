@@ -14,7 +14,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ..planning.grid import InflatedGrid
+from ..planning.inflation import InflatedGrid
 from ..plotting import _pyplot, draw_plan, known_extent, map_image
 
 DPI = 100

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ..planning import map_io
+from .. import io as map_io
 from ..planning.planner import PlannerConfig
 from . import figures
 from .common import ALGORITHM_LABELS, BenchContext, Section, fmt, md_table, median, pct

@@ -1,6 +1,6 @@
 """The paper's experiment (Zhang & An, Sec. IV, Fig. 4-7) on the seeded paper-style maps.
 
-Maps: :func:`~..planning.paper_maps.paper_scenario` for 40, 60, 80 and 100
+Maps: :func:`~..io.paper_maps.paper_scenario` for 40, 60, 80 and 100
 cells per side (seed = size, resolution 1 m per cell, so metres = cells), the
 same maps that ship as ``biastar_ms_ros/data/maps/paper_<size>.yaml``.
 Protection radius one cell (``robot_radius_m = resolution``), start near
@@ -26,11 +26,11 @@ from typing import Any
 
 import numpy as np
 
-from ..planning.grid import InflatedGrid
+from ..planning.inflation import InflatedGrid
 from ..planning.metrics import trajectory_metrics
 from ..planning.smoothing.min_snap import add_extra_control_points, minimum_snap
 from ..planning.smoothing.qp import MinSnapError
-from ..planning.paper_maps import PAPER_SIZES, paper_scenario
+from ..io.paper_maps import PAPER_SIZES, paper_scenario
 from ..planning.planner import Planner, PlannerConfig, PlanResult
 from ..planning.trajectory import Limits, Trajectory
 from . import figures

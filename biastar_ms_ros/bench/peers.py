@@ -28,7 +28,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..planning.grid import cell_path_length, path_is_valid
+from ..planning.grid import path_is_valid
+from ..planning.polyline import path_length
 from ..planning.planner import Planner, PlannerConfig
 from .common import BenchContext, Section, fmt, md_table, median, pct
 
@@ -136,7 +137,7 @@ def movement_rule_checks(peer: Any) -> list[tuple[str, str, str, bool]]:
     out = []
     for desc, blocked, s, g, expected in _rule_cases():
         path = peer.solve(peer.prepare(blocked), s, g)
-        got = math.inf if path is None else cell_path_length(path.astype(float))
+        got = math.inf if path is None else path_length(path.astype(float))
         ok = (math.isinf(expected) and math.isinf(got)) or abs(got - expected) < 1e-9
         out.append((desc, "no path" if math.isinf(expected) else f"{expected:.3f}",
                     "no path" if math.isinf(got) else f"{got:.3f}", ok))
@@ -164,7 +165,7 @@ def _pairs_from(ctx: BenchContext) -> list[tuple[str, Any, list, PlannerConfig]]
 
 def _pairs_only(mod, ctx: BenchContext):
     """Pairs of a section without planning them (Moving AI subsample / ROS random pairs)."""
-    from ..planning import map_io
+    from .. import io as map_io
     from .scenarios import Pair
     if mod.KEY == "movingai":
         folder = ctx.maps_dir / "movingai" if ctx.maps_dir is not None else None
@@ -259,7 +260,7 @@ def run(ctx: BenchContext) -> list[Section]:
                     path, ms = _timed(lambda p=p: p.solve(prepared[p.name], pair.start,
                                                           pair.goal))
                     exp = p.expanded(prepared[p.name], pair.start, pair.goal)
-                    length = math.inf if path is None else cell_path_length(
+                    length = math.inf if path is None else path_length(
                         path.astype(float)) * grid.resolution
                     stats[p.name].append(dict(
                         map=name, ok_ours=ours.ok, found=path is not None,

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from ..planning import map_io
-from ..planning.grid import InflatedGrid
+from .. import io as map_io
+from ..planning.inflation import InflatedGrid
 from ..planning.planner import Planner, PlannerConfig
 from . import figures
 from .common import ALGORITHM_LABELS, BenchContext, Section, fmt, md_table, pct

@@ -20,13 +20,15 @@ from typing import Any, Optional
 
 import numpy as np
 
-from ..planning import map_io
-from ..planning.grid import GridMap, InflatedGrid
+from .. import io as map_io
+from ..planning.grid import GridMap
+from ..planning.inflation import InflatedGrid
 from ..planning.metrics import trajectory_metrics
 from ..planning.planner import Planner, PlannerConfig
 from ..planning.smoothing.bezier import bezier_evaluate
 from ..planning.smoothing.safe import smooth_safe
-from ..planning.trajectory import Limits, densify_polyline
+from ..planning.polyline import densify_polyline
+from ..planning.trajectory import Limits
 from .common import BenchContext, Section, fmt, md_table, median
 
 KEY = "smoothing"

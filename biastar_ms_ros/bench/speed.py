@@ -22,8 +22,10 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
-from ..planning import map_io
-from ..planning.grid import GridMap, inflate, sample_free_pairs
+from .. import io as map_io
+from ..planning.grid import GridMap
+from ..planning.inflation import inflate
+from .sampling import sample_free_pairs
 from ..planning.planner import Planner, PlannerConfig
 from ..planning.search import SearchGrid, search
 from ..planning.warmup import warm_up

@@ -43,9 +43,9 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..planning import critical_nodes as cn
-from ..planning import map_io
+from .. import io as map_io
 from ..planning import search as srch
-from ..planning.grid import cell_path_length
+from ..planning.polyline import path_length
 from ..planning.planner import BALANCED_PRESET, PlannerConfig
 from .common import (DEFAULT_SHARED_MAPS, BenchContext, Progress, Section, fmt,
                      length_range_label, md_table, median, quantile)
@@ -231,7 +231,7 @@ def run_scenarios(map_path: str, items: Sequence[tuple], variant_list: Sequence[
                         t = time.perf_counter()
                         nodes = cn.critical_nodes(blocked, path, m)
                         crit[f"{m}_ms"] = (time.perf_counter() - t) * 1e3
-                        crit[m] = cell_path_length(nodes)
+                        crit[m] = path_length(nodes)
                     memo[key] = crit
                 rec.update(memo[key])
             else:

@@ -23,14 +23,12 @@ costs ``L * (m[u] + m[v]) / 2`` (like Smac's ``cost_travel_multiplier``).
 """
 from __future__ import annotations
 
-import argparse
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 
-from .grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap, _distance_field_cells
+from .clearance import distance_field_cells
+from .grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap
 
 #: OccupancyGrid values of a Nav2 costmap.
 FREE, INSCRIBED, LETHAL, UNKNOWN = 0, 99, 100, -1
@@ -81,7 +79,7 @@ def inflate_to_costmap(grid: GridMap, inscribed_radius_m: float,
         raise ValueError(f"cost_scaling_factor must be finite and > 0, "
                          f"got {cost_scaling_factor}")
     obstacle = grid.occupied(occupied_threshold, unknown_is_obstacle=False)
-    distance_m = _distance_field_cells(obstacle) * grid.resolution
+    distance_m = distance_field_cells(obstacle) * grid.resolution
     costs = inflation_costs(distance_m, inscribed_radius_m, inflation_radius_m,
                             cost_scaling_factor)
     unknown = (grid.data < 0) & (costs < INSCRIBED)
@@ -140,61 +138,5 @@ def cost_layers(grid: GridMap, lethal_cost: int, cost_weight: float,
     return out
 
 
-def save_costmap_yaml(costmap: GridMap, yaml_path: str | Path) -> Path:
-    """Write a costmap as a map_server map in ``mode: raw`` (pixel = value, 255 = unknown),
-    which :func:`~.map_io.load_map_server_yaml` (and nav2_map_server) read back exactly.
-    Returns the path of the PGM written next to the YAML."""
-    yaml_path = Path(yaml_path)
-    image_path = yaml_path.with_suffix(".pgm")
-    data = np.asarray(costmap.data).reshape(costmap.height, costmap.width)
-    pixels = np.where(data < 0, 255, data).astype(np.uint8)
-    header = (f"P5\n# biastar_ms_ros costmap\n{costmap.width} {costmap.height}\n255\n"
-              .encode("ascii"))
-    image_path.write_bytes(header + np.ascontiguousarray(pixels[::-1]).tobytes())
-    yaml_path.write_text("\n".join([
-        f"image: {image_path.name}", "mode: raw", f"resolution: {costmap.resolution!r}",
-        f"origin: [{costmap.origin_x!r}, {costmap.origin_y!r}, {costmap.origin_yaw!r}]",
-        "negate: 0", "occupied_thresh: 0.65", "free_thresh: 0.196"]) + "\n", encoding="utf-8")
-    return image_path
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``biastar-costmap MAP.yaml OUT.yaml``: a map_server map -> a Nav2-style costmap."""
-    from .map_io import MapLoadError, load_map_server_yaml
-
-    ap = argparse.ArgumentParser(prog="biastar-costmap", description=(
-        "Turn a map_server map into a Nav2-style costmap (inflation layer with exponential "
-        "decay), written as a map_server YAML in raw mode; plan on it with the node's "
-        "map_kind:=costmap"))
-    ap.add_argument("map", help="map_server YAML to read")
-    ap.add_argument("out", help="YAML to write (the PGM goes next to it)")
-    ap.add_argument("--robot-radius", type=float, default=0.2,
-                    help="inscribed radius, m (default 0.2, the node's robot_radius)")
-    ap.add_argument("--inflation-radius", type=float, default=DEFAULT_INFLATION_RADIUS_M,
-                    help=f"m (default {DEFAULT_INFLATION_RADIUS_M}, as nav2_bringup)")
-    ap.add_argument("--cost-scaling-factor", type=float, default=DEFAULT_COST_SCALING_FACTOR,
-                    help=f"1/m (default {DEFAULT_COST_SCALING_FACTOR}, as nav2_bringup)")
-    args = ap.parse_args(argv)
-    try:
-        grid = load_map_server_yaml(args.map)
-        cm = inflate_to_costmap(grid, args.robot_radius, args.inflation_radius,
-                                args.cost_scaling_factor)
-        save_costmap_yaml(cm, args.out)
-    except (MapLoadError, ValueError, OSError) as exc:
-        print(f"biastar-costmap: {exc}", file=sys.stderr)
-        return 2
-    counts = {k: int(np.count_nonzero(v)) for k, v in (
-        ("lethal", cm.data == LETHAL), ("inscribed", cm.data == INSCRIBED),
-        ("cost", (cm.data > 0) & (cm.data < INSCRIBED)), ("unknown", cm.data < 0))}
-    print(f"wrote {args.out}: {cm.width} x {cm.height} cells, " +
-          ", ".join(f"{k} {v}" for k, v in counts.items()))
-    return 0
-
-
 __all__ = ["CostLayers", "DEFAULT_COST_SCALING_FACTOR", "DEFAULT_INFLATION_RADIUS_M",
-           "INSCRIBED", "LETHAL", "cost_layers", "inflate_to_costmap", "inflation_costs",
-           "main", "save_costmap_yaml"]
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+           "INSCRIBED", "LETHAL", "cost_layers", "inflate_to_costmap", "inflation_costs"]

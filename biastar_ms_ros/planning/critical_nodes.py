@@ -2,8 +2,8 @@
 
 All coordinates here are in CELLS of one grid: a cell is ``(row, col)`` (ints), its square covers
 ``[row, row+1] x [col, col+1]`` and its centre is ``(row + 0.5, col + 0.5)``. A cell path is an int
-array ``(N, 2)`` of ``(row, col)``; lengths are in cells (``grid.cell_path_length``). ``blocked`` is
-a bool ``(H, W)`` array, True = not traversable (see ``grid.inflate``). Line of sight is the exact
+array ``(N, 2)`` of ``(row, col)``; lengths are in cells (``polyline.path_length``). ``blocked`` is
+a bool ``(H, W)`` array, True = not traversable (see ``inflation.inflate``). Line of sight is the exact
 supercover test of :mod:`.visibility`. No ROS imports.
 
 Critical node methods (``critical_nodes(..., method=...)``)
@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .grid import cell_path_length
+from .polyline import path_length
 from .interrupt import Interrupted, StopFn, check_stop
 from .string_pulling import theta_pull
 from .visibility import (COST_RTOL, _weighted_length_kernel, as_blocked, as_cells, as_cost,
@@ -101,8 +101,8 @@ def critical_stats(raw: np.ndarray, critical: np.ndarray, method: str = "") -> C
     """Node counts, lengths and turn counts of ``raw`` and ``critical`` paths (N, 2)."""
     raw = np.asarray(raw).reshape(-1, 2)
     critical = np.asarray(critical).reshape(-1, 2)
-    return CriticalStats(method, len(raw), len(critical), cell_path_length(raw),
-                         cell_path_length(critical), count_turns(raw), count_turns(critical))
+    return CriticalStats(method, len(raw), len(critical), path_length(raw),
+                         path_length(critical), count_turns(raw), count_turns(critical))
 
 
 
@@ -438,7 +438,7 @@ def _fixed_point(blocked: np.ndarray, path: np.ndarray, should_stop: StopFn = No
         back = np.ascontiguousarray(back)
         fwd = back[_farthest_indices(blocked, back, should_stop, cost)]
         if len(fwd) >= len(cur):
-            return cur if cell_path_length(cur) <= cell_path_length(fwd) else fwd
+            return cur if path_length(cur) <= path_length(fwd) else fwd
         cur = fwd
 
 

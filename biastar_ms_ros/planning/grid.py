@@ -1,4 +1,4 @@
-"""Grid map model: occupancy classification, world <-> cell transforms, inflation.
+"""Grid map model: occupancy classification, world <-> cell transforms, the movement rule.
 
 Conventions (used by every stage of the planner):
 
@@ -16,6 +16,10 @@ Conventions (used by every stage of the planner):
 * The movement rule lives here (:data:`MOVES`, :func:`step_allowed`):
   8-connected moves of cost 1 (straight) and sqrt(2) (diagonal), with no corner
   cutting: a diagonal move needs both side cells free.
+
+The stages built on the map live next to it: :mod:`.inflation` (the robot's protection
+radius, :class:`~.inflation.InflatedGrid`), :mod:`.clearance` (distances to obstacles),
+:mod:`.labels` (connected free regions); polyline lengths are :mod:`.polyline`'s.
 """
 from __future__ import annotations
 
@@ -24,7 +28,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
-from scipy import ndimage
 
 #: Occupancy value above or at which a known cell counts as an obstacle
 #: (the usual costmap default: 65 %, like map_server's occupied_thresh 0.65).
@@ -74,13 +77,6 @@ def path_is_valid(blocked: np.ndarray, path: np.ndarray) -> bool:
     return all(step_allowed(blocked, tuple(path[i]), tuple(path[i + 1]))
                for i in range(len(path) - 1))
 
-
-def cell_path_length(path: np.ndarray) -> float:
-    """Length of a polyline of cells or points ``(N, 2)``, in the input's units."""
-    path = np.asarray(path, dtype=float).reshape(-1, 2)
-    if len(path) < 2:
-        return 0.0
-    return float(np.hypot(*np.diff(path, axis=0).T).sum())
 
 
 #: Map resolutions the pipeline handles (metres per cell). Finer cells fall below the
@@ -241,6 +237,13 @@ class GridMap:
                           np.clip(rc[:, 1], 0, self.width - 1)], axis=1).astype(np.int64)
         return cells, inside
 
+    def cell_transform(self) -> tuple[float, float, float, float, float, float]:
+        """The transform as the scalars :func:`world_cell` takes: ``(origin_x, origin_y,
+        cos(yaw), sin(yaw), resolution, BORDER_TOLERANCE_M / resolution)`` (metres,
+        metres, -, -, metres per cell, cells)."""
+        return (self.origin_x, self.origin_y, self._cos, self._sin, self.resolution,
+                BORDER_TOLERANCE_M / self.resolution)
+
     def world_to_cell(self, x: float, y: float) -> tuple[int, int] | None:
         """Cell ``(row, col)`` containing the world point, or None outside the map."""
         cells, inside = self.world_to_cells(np.array([[x, y]], dtype=float))
@@ -248,155 +251,6 @@ class GridMap:
             return None
         return int(cells[0, 0]), int(cells[0, 1])
 
-
-def _disk(radius_cells: float) -> np.ndarray:
-    """Footprint of all cell centres within ``radius_cells`` of a cell centre."""
-    limit = _with_tolerance(radius_cells)
-    r = int(math.floor(limit))
-    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
-    return (yy * yy + xx * xx) <= limit * limit
-
-
-def _with_tolerance(radius_cells: float) -> float:
-    """The radius in cells with a relative tolerance of 1e-6: OccupancyGrid carries its
-    resolution as float32 (0.05 arrives as 0.0500000007), which must not drop a ring
-    of inflation when the radius is a whole number of cells."""
-    return radius_cells * (1.0 + 1e-6) + 1e-9
-
-
-@dataclass
-class InflatedGrid:
-    """A map with obstacles inflated by the robot's protection radius.
-
-    Attributes:
-        grid: the source map.
-        radius_m: protection radius, metres.
-        occupied: bool ``(H, W)``, the raw obstacles (unknown included per policy).
-        blocked: bool ``(H, W)``, obstacles plus every cell whose centre lies
-            within ``radius_m`` of an obstacle cell's centre.
-        labels: int32 ``(H, W)``, connected components of the free cells under
-            the movement rule (0 on blocked cells). Without corner cutting a
-            diagonal move needs both side cells free, so 8-connectivity without
-            corner cutting has exactly the components of 4-connectivity.
-        distance_m: (property, computed once on first use and cached) float
-            ``(H, W)``, distance from each cell centre to the nearest obstacle
-            cell centre in metres; 0 on obstacles, ``inf`` when the map has none.
-    """
-
-    grid: GridMap
-    radius_m: float
-    occupied: np.ndarray
-    blocked: np.ndarray
-    labels: np.ndarray
-    occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD
-    unknown_is_obstacle: bool = True
-    _distance_m: np.ndarray | None = field(default=None, repr=False)
-
-    @property
-    def distance_m(self) -> np.ndarray:
-        """Clearance field in metres (exact Euclidean distance transform, cached)."""
-        if self._distance_m is None:
-            self._distance_m = _distance_field_cells(self.occupied) * self.grid.resolution
-        return self._distance_m
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return self.blocked.shape  # type: ignore[return-value]
-
-    @property
-    def free(self) -> np.ndarray:
-        return ~self.blocked
-
-    def reachable(self, a: tuple[int, int], b: tuple[int, int]) -> bool:
-        """Whether free cells ``a`` and ``b`` are connected under the movement rule."""
-        la = self.labels[a[0], a[1]]
-        return bool(la != 0 and la == self.labels[b[0], b[1]])
-
-    def points_free(self, xy: np.ndarray) -> np.ndarray:
-        """World points ``(N, 2)`` metres -> bool ``(N,)``: inside the map and not blocked.
-
-        The cell of a point is :meth:`GridMap.world_to_cells`'s (same arithmetic, with
-        :data:`BORDER_TOLERANCE_M`), computed in one compiled pass; NaN or infinite points are
-        not free.
-        """
-        xy = _as_points(xy)
-        out = np.empty(len(xy), dtype=np.bool_)
-        g = self.grid
-        _points_free_kernel(_c_bool(self.blocked), xy, g.origin_x, g.origin_y, g._cos, g._sin,
-                            g.resolution, BORDER_TOLERANCE_M / g.resolution, out)
-        return out
-
-    def clearance_m(self, xy: np.ndarray) -> np.ndarray:
-        """Distance (metres) from the cell of each world point to the nearest obstacle
-        cell centre; 0 outside the map, ``inf`` on a map without obstacles.
-
-        Exact, and local: the distance field of :attr:`distance_m` is used when it already
-        exists, else a distance transform of windows around the query cells only
-        (:func:`local_clearance_cells`), so a metric on a large map costs about the area
-        around the path, not the map.
-        """
-        cells, inside = self.grid.world_to_cells(xy)
-        out = np.zeros(len(cells))
-        if not inside.any():
-            return out
-        if self._distance_m is not None:
-            d = self._distance_m[cells[inside, 0], cells[inside, 1]]
-        else:
-            d = local_clearance_cells(self.occupied, cells[inside]) * self.grid.resolution
-        out[inside] = d
-        return out
-
-    def min_clearance_m(self, xy: np.ndarray) -> float:
-        """``clearance_m(xy).min()`` (metres; ``inf`` for no points or a map without
-        obstacles, 0 when a point is outside the map or on an obstacle), without computing
-        the clearance of every point: one compiled pass (:func:`_min_clearance_d2_kernel`)
-        that searches around each point's cell only between a lower bound carried from the
-        previous point and the smallest distance found so far (the planner's
-        ``min_clearance_m`` metric). Work: at most the map's cells for the first point, then
-        about sqrt(best) x (step + 1) cells per point (best = the smallest squared distance
-        in cells, step = cells between consecutive points)."""
-        pts = _as_points(xy)
-        if len(pts) == 0:
-            return math.inf
-        if self._distance_m is not None:
-            cells, inside = self.grid.world_to_cells(pts)
-            if not inside.all():
-                return 0.0
-            return float(self._distance_m[cells[:, 0], cells[:, 1]].min())
-        g = self.grid
-        cells = np.empty((len(pts), 2), dtype=np.int64)
-        d2 = _min_clearance_d2_kernel(_c_bool(self.occupied), pts, g.origin_x, g.origin_y,
-                                      g._cos, g._sin, g.resolution,
-                                      BORDER_TOLERANCE_M / g.resolution, cells)
-        if d2 == _OUTSIDE:
-            return 0.0
-        return math.inf if d2 < 0 else math.sqrt(d2) * g.resolution
-
-    def nearest_free(self, cell: tuple[int, int], max_distance_m: float,
-                     label: int | None = None) -> tuple[int, int] | None:
-        """Nearest free cell (by centre distance) within ``max_distance_m``.
-
-        If ``label`` is given only cells of that connected component count, so
-        a moved start or goal stays reachable from the other end.
-        """
-        r0, c0 = cell
-        rad = int(math.ceil(max_distance_m / self.grid.resolution))
-        h, w = self.blocked.shape
-        r_lo, r_hi = max(0, r0 - rad), min(h, r0 + rad + 1)
-        c_lo, c_hi = max(0, c0 - rad), min(w, c0 + rad + 1)
-        if r_lo >= r_hi or c_lo >= c_hi:
-            return None
-        window = self.labels[r_lo:r_hi, c_lo:c_hi]
-        ok = window != 0 if label is None else window == label
-        rr, cc = np.nonzero(ok)
-        if rr.size == 0:
-            return None
-        d2 = (rr + r_lo - r0) ** 2 + (cc + c_lo - c0) ** 2
-        limit = (max_distance_m / self.grid.resolution) ** 2 + 1e-9
-        i = int(np.argmin(d2))
-        if d2[i] > limit:
-            return None
-        return int(rr[i] + r_lo), int(cc[i] + c_lo)
 
 
 @njit(cache=True, nogil=True)
@@ -410,7 +264,7 @@ def _occupied_kernel(data, threshold, unknown_is_obstacle, out):
             out[r, c] = v >= threshold or (unknown_is_obstacle and v < 0)
 
 
-def _as_points(xy: np.ndarray) -> np.ndarray:
+def as_world_points(xy: np.ndarray) -> np.ndarray:
     """World points as C-contiguous float64 (N, 2); ValueError for another shape."""
     arr = np.asarray(xy, dtype=np.float64)
     if arr.size == 0:
@@ -422,26 +276,13 @@ def _as_points(xy: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(arr)
 
 
-def _c_bool(arr: np.ndarray) -> np.ndarray:
-    return np.ascontiguousarray(arr, dtype=np.bool_)
-
-
 @njit(cache=True, nogil=True)
-def _points_free_kernel(blocked, xy, ox, oy, cs, sn, res, tol_cells, out):
-    """out[i] = world point xy[i] lies in a free cell of ``blocked``. Contract: blocked
-    C-contiguous bool (H, W), xy float64 (N, 2), out bool (N,); the transform is the map's
-    (origin, cos / sin of its yaw, resolution) and ``tol_cells`` its border tolerance in
-    cells, as in ``GridMap.world_to_cells``."""
-    h, w = blocked.shape
-    for i in range(xy.shape[0]):
-        r, c = _world_cell(xy[i, 0], xy[i, 1], ox, oy, cs, sn, res, tol_cells, h, w)
-        out[i] = r >= 0 and not blocked[r, c]
-
-
-@njit(cache=True, nogil=True)
-def _world_cell(x, y, ox, oy, cs, sn, res, tol_cells, h, w):
-    """(row, col) of the world point (x, y) in an (h, w) grid with the map's transform (see
-    ``_points_free_kernel``), or (-1, -1) outside it or for a non-finite point."""
+def world_cell(x, y, ox, oy, cs, sn, res, tol_cells, h, w):
+    """(row, col) of the world point (x, y) in an (h, w) grid, or (-1, -1) outside it or for a
+    non-finite point: :meth:`GridMap.world_to_cells`'s half-open rule in compiled form, for
+    kernels that take the map's transform as scalars (origin ``ox, oy`` in metres, ``cs, sn``
+    the cos / sin of its yaw, ``res`` metres per cell, ``tol_cells`` =
+    :data:`BORDER_TOLERANCE_M` / ``res``)."""
     dx = x - ox
     dy = y - oy
     gx = (cs * dx + sn * dy) / res
@@ -452,368 +293,3 @@ def _world_cell(x, y, ox, oy, cs, sn, res, tol_cells, h, w):
         return int(r), int(c)
     return -1, -1
 
-
-#: :func:`_min_clearance_d2_kernel`'s result when a point lies outside the map.
-_OUTSIDE = -2
-
-
-@njit(cache=True, nogil=True)
-def _isqrt_below(x):
-    """The largest integer m >= 0 with m * m < x, or -1 when x <= 0 (x an integer)."""
-    if x <= 0:
-        return -1
-    m = int(math.sqrt(x))
-    while m * m >= x:
-        m -= 1
-    while (m + 1) * (m + 1) < x:
-        m += 1
-    return m
-
-
-@njit(cache=True, nogil=True)
-def _ring_min_d2(occupied, r0, c0, k, lo2, best):
-    """Smallest squared distance (cells^2) below ``best`` (-1: none yet, the whole ring) from
-    (r0, c0) to an obstacle of the Chebyshev ring k, over the ring cells whose squared
-    distance is not below ``lo2`` (float; nearer cells are known to hold no obstacle); the
-    result is ``best`` if none is nearer. Contract: occupied C-contiguous bool (H, W)."""
-    h, w = occupied.shape
-    kk = k * k
-    m_hi = k if best < 0 else min(k, _isqrt_below(best - kk))
-    m_lo = int(math.sqrt(max(0.0, lo2 - kk)))  # floor: never above the bound (extra work only)
-    for side in range(2):  # 0: the rows r0 -+ k (|dc| = m), 1: the columns c0 -+ k (|dr| = m)
-        for m in range(m_lo, (m_hi if side == 0 else min(m_hi, k - 1)) + 1):
-            d2 = kk + m * m
-            for along in (-m, m):
-                for across in (-k, k):
-                    r = r0 + (across if side == 0 else along)
-                    c = c0 + (along if side == 0 else across)
-                    if 0 <= r < h and 0 <= c < w and occupied[r, c] and (best < 0 or d2 < best):
-                        best = d2
-                if m == 0:
-                    break
-    return best
-
-
-@njit(cache=True, nogil=True)
-def _min_clearance_d2_kernel(occupied, xy, ox, oy, cs, sn, res, tol_cells, cells):
-    """Smallest squared distance (cells^2) from the cell centre of a world point of ``xy``
-    (N, 2) to an obstacle centre of ``occupied``; -1 if the map has no obstacle, ``_OUTSIDE``
-    if a point is outside the map (or not finite). The cell of a point is
-    ``GridMap.world_to_cells``'s (same arithmetic as ``_points_free_kernel``).
-
-    Exact: the first point's Chebyshev rings k = 1, 2, ... are scanned while k^2 < best (a
-    cell of ring k is at least k away). After a point, its distance is at least sqrt(best)
-    (every nearer cell was scanned), so the next point, ``step`` away, has none nearer than
-    sqrt(best) - step: only the cells between that and sqrt(best) are scanned (the same
-    cell again is skipped). Contract: occupied C-contiguous bool (H, W), xy float64 (N, 2),
-    cells int64 (N, 2) scratch; the transform is the map's (origin, cos / sin of its yaw,
-    resolution) and ``tol_cells`` its border tolerance in cells."""
-    h, w = occupied.shape
-    n = xy.shape[0]
-    for i in range(n):
-        r, c = _world_cell(xy[i, 0], xy[i, 1], ox, oy, cs, sn, res, tol_cells, h, w)
-        if r < 0:
-            return _OUTSIDE
-        cells[i, 0] = r
-        cells[i, 1] = c
-    best = -1
-    pr = -1
-    pc = -1
-    for i in range(n):
-        r0 = cells[i, 0]
-        c0 = cells[i, 1]
-        if r0 == pr and c0 == pc:
-            continue
-        if occupied[r0, c0]:
-            return 0
-        lo2 = 0.0
-        k = 1
-        if best >= 0:
-            lo = math.sqrt(best) - math.sqrt((r0 - pr) ** 2 + (c0 - pc) ** 2) - 1e-9
-            if lo > 0.0:
-                lo2 = lo * lo
-                k = max(1, int(lo / math.sqrt(2.0)))  # rings nearer than lo hold nothing
-        while best < 0 or k * k < best:
-            if r0 - k < 0 and c0 - k < 0 and r0 + k >= h and c0 + k >= w:
-                if best < 0:
-                    return -1  # the whole map scanned from this cell: no obstacle at all
-                break
-            best = _ring_min_d2(occupied, r0, c0, k, lo2, best)
-            k += 1
-        pr = r0
-        pc = c0
-    return best
-
-
-#: Side (cells) of the tiles :func:`local_clearance_cells` groups query cells into, and the
-#: first margin (cells) of a tile's window.
-_CLEARANCE_TILE = 128
-_CLEARANCE_MARGIN = 16
-
-
-def local_clearance_cells(occupied: np.ndarray, cells: np.ndarray) -> np.ndarray:
-    """Exact distance (cells) from each cell centre of ``cells`` (N, 2), inside the grid, to the
-    nearest obstacle cell centre of ``occupied`` (bool (H, W)); 0 on obstacles, inf without any.
-
-    Equal to the full-map Euclidean distance transform at those cells, at the cost of windows
-    around them: the cells are grouped into tiles of ``_CLEARANCE_TILE``; each tile's window
-    (the tile's cells' bounding box plus a margin, clipped to the map) gets its own distance
-    transform. An obstacle outside the window is farther from a cell than the window's edge,
-    so a distance found that is not above the cell's distance to the nearest edge that is not
-    a map border is the true one; otherwise the margin doubles and the tile is redone.
-    """
-    cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
-    h, w = occupied.shape
-    out = np.empty(len(cells))
-    if len(cells) == 0:
-        return out
-    key = (cells[:, 0] // _CLEARANCE_TILE) * (w // _CLEARANCE_TILE + 1) + cells[:, 1] // _CLEARANCE_TILE
-    order = np.argsort(key, kind="stable")
-    bounds = np.flatnonzero(np.diff(key[order])) + 1
-    for idx in np.split(order, bounds):
-        rc = cells[idx]
-        r_min, c_min = rc.min(axis=0)
-        r_max, c_max = rc.max(axis=0)
-        margin = _CLEARANCE_MARGIN
-        while True:
-            r0, r1 = max(r_min - margin, 0), min(r_max + margin + 1, h)
-            c0, c1 = max(c_min - margin, 0), min(c_max + margin + 1, w)
-            window = occupied[r0:r1, c0:c1]
-            whole = r0 == 0 and c0 == 0 and r1 == h and c1 == w
-            if not window.any():
-                if whole:
-                    out[idx] = np.inf
-                    break
-                margin *= 2
-                continue
-            d = _distance_field_cells(window)[rc[:, 0] - r0, rc[:, 1] - c0]
-            # distance from each cell centre to the nearest cell centre outside the window,
-            # over the window edges that are not map borders
-            edge = np.full(len(rc), np.inf)
-            if r0 > 0:
-                edge = np.minimum(edge, rc[:, 0] - r0 + 1)
-            if r1 < h:
-                edge = np.minimum(edge, r1 - rc[:, 0])
-            if c0 > 0:
-                edge = np.minimum(edge, rc[:, 1] - c0 + 1)
-            if c1 < w:
-                edge = np.minimum(edge, c1 - rc[:, 1])
-            if whole or (d <= edge).all():
-                out[idx] = d
-                break
-            margin *= 2
-    return out
-
-
-def _distance_field_cells(occupied: np.ndarray) -> np.ndarray:
-    """Euclidean distance (cells) from each cell centre to the nearest obstacle centre."""
-    if not occupied.any():
-        return np.full(occupied.shape, np.inf)
-    if occupied.all():
-        return np.zeros(occupied.shape)
-    return ndimage.distance_transform_edt(~occupied)
-
-
-def disk_dilation(occupied: np.ndarray, radius_cells: float) -> np.ndarray:
-    """Binary dilation of ``occupied`` (bool (H, W)) by the disk footprint :func:`_disk` of
-    ``radius_cells`` (<= 254), cells outside the map counting as free: the same cells as
-    ``scipy.ndimage.binary_dilation(occupied, structure=_disk(radius_cells))``, computed row by
-    row (each disk row is an interval of half-width w(dy)): one pass for each cell's distance to
-    the nearest obstacle in its row, one for the OR over the disk's rows."""
-    disk = _disk(radius_cells)
-    r = disk.shape[0] // 2
-    if r > 254:
-        raise ValueError(f"disk_dilation supports radii up to 254 cells, got {radius_cells}")
-    half = (np.abs(np.arange(-r, r + 1))[None, :] * disk - (~disk)).max(axis=1)  # w(dy), -1 none
-    occ = np.ascontiguousarray(occupied, dtype=np.bool_)
-    near = np.empty(occ.shape, dtype=np.uint8)
-    _row_distance_kernel(occ, r + 1, near)
-    out = np.empty(occ.shape, dtype=np.bool_)
-    _disk_or_kernel(near, half.astype(np.int64), out)
-    return out
-
-
-@njit(cache=True, nogil=True)
-def _row_distance_kernel(occ, cap, near):
-    """near[r, c] = min(cap, |c - c'|) over obstacles (r, c') of the same row (cap if none).
-    Contract: occ C-contiguous bool (H, W), near uint8 (H, W), cap <= 255."""
-    h, w = occ.shape
-    for r in range(h):
-        d = cap
-        for c in range(w):
-            d = 0 if occ[r, c] else min(d + 1, cap)
-            near[r, c] = d
-        d = cap
-        for c in range(w - 1, -1, -1):
-            d = 0 if occ[r, c] else min(d + 1, cap)
-            if d < near[r, c]:
-                near[r, c] = d
-
-
-@njit(cache=True, nogil=True)
-def _disk_or_kernel(near, half, out):
-    """out[r, c] = any over dy of near[r + dy, c] <= half[dy + R] (rows inside the map), where
-    half (2R + 1,) holds the disk's half-width per row (-1: empty row). Contract: near uint8
-    (H, W), out bool (H, W)."""
-    h, w = near.shape
-    rr = half.shape[0] // 2
-    for r in range(h):
-        for c in range(w):
-            out[r, c] = False
-        for k in range(half.shape[0]):
-            q = r + k - rr
-            if q < 0 or q >= h or half[k] < 0:
-                continue
-            lim = half[k]
-            for c in range(w):
-                if near[q, c] <= lim:
-                    out[r, c] = True
-
-
-def free_labels(blocked: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """int32 (H, W) labels of the 4-connected components of the free cells of ``blocked`` (bool
-    (H, W)), 0 on blocked cells, numbered 1, 2, ... in the raster order of each component's first
-    cell: the same array as ``scipy.ndimage.label(~blocked)`` (4-connectivity), by a compiled
-    two-pass union-find. ``out``: an int32 (H, W) C-contiguous array to fill (a reused buffer)."""
-    blocked = np.ascontiguousarray(blocked, dtype=np.bool_)
-    if blocked.ndim != 2:
-        raise ValueError(f"blocked must be a 2-D grid, got shape {blocked.shape}")
-    h, w = blocked.shape
-    if out is None:
-        out = np.empty((h, w), dtype=np.int32)
-    elif out.shape != (h, w) or out.dtype != np.int32 or not out.flags.c_contiguous:
-        raise ValueError("out must be a C-contiguous int32 array of the grid's shape")
-    # a provisional label per run of free cells at most: <= ceil(W / 2) per row
-    parent = np.empty(min(h * w, (h * w + h) // 2) + 2, dtype=np.int32)
-    _label_kernel(blocked, out, parent)
-    return out
-
-
-@njit(cache=True, nogil=True)
-def _find(parent, x):
-    while parent[x] != x:
-        parent[x] = parent[parent[x]]  # path halving
-        x = parent[x]
-    return x
-
-
-@njit(cache=True, nogil=True)
-def _label_kernel(blocked, out, parent):
-    """Two-pass 4-connected labelling (see free_labels), run by run: each run of free cells
-    in a row takes one provisional label, new when no labelled cell is above it, else the
-    smallest root among those above (the others are united with it). Provisional labels
-    grow in raster order and a union keeps the smaller root, so a component's root is the label of its first
-    cell and roots numbered in increasing order give scipy's numbering. Contract: blocked bool
-    (H, W), out int32 (H, W), parent int32 with room for every provisional label + 1."""
-    h, w = blocked.shape
-    nxt = 1
-    for r in range(h):
-        c = 0
-        while c < w:
-            if blocked[r, c]:
-                out[r, c] = 0
-                c += 1
-                continue
-            start = c  # a run of free cells [start, c) in row r: one label
-            while c < w and not blocked[r, c]:
-                c += 1
-            lab = 0
-            if r > 0:
-                prev = 0
-                for x in range(start, c):
-                    u = out[r - 1, x]
-                    if u == 0 or u == prev:
-                        continue
-                    prev = u
-                    a = _find(parent, u)
-                    if lab == 0:
-                        lab = a
-                    elif a != lab:
-                        if a < lab:
-                            parent[lab] = a
-                            lab = a
-                        else:
-                            parent[a] = lab
-            if lab == 0:
-                parent[nxt] = nxt
-                lab = nxt
-                nxt += 1
-            for x in range(start, c):
-                out[r, x] = lab
-    # parent[k] <= k: flattening in increasing order resolves every root, and roots in
-    # increasing order are the components in the raster order of their first cells
-    count = 0
-    for k in range(1, nxt):
-        p = parent[k]
-        if p == k:
-            count += 1
-            parent[k] = count
-        else:
-            parent[k] = parent[p]  # p < k: already the final label of its root
-    for r in range(h):
-        for c in range(w):
-            v = out[r, c]
-            if v:
-                out[r, c] = parent[v]
-    return count
-
-
-#: Up to this radius (cells) a disk dilation is faster than a distance transform.
-_DILATION_MAX_RADIUS_CELLS = 10.0
-
-
-def inflate(grid: GridMap, radius_m: float,
-            occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD,
-            unknown_is_obstacle: bool = True) -> InflatedGrid:
-    """Inflate the obstacles of ``grid`` by ``radius_m`` (metres, >= 0).
-
-    A cell is blocked when its centre lies within ``radius_m`` of the centre of
-    an obstacle cell (Euclidean disk). Small radii use a binary dilation with a
-    disk (:func:`disk_dilation`, compiled); large ones the exact Euclidean distance
-    transform, which is then kept as the clearance field. Reachability labels
-    use 4-connectivity, which equals 8-connectivity without corner cutting (see
-    :class:`InflatedGrid`).
-    """
-    radius_m = float(radius_m)
-    if not math.isfinite(radius_m) or radius_m < 0.0:
-        raise ValueError(f"protection radius must be finite and >= 0, got {radius_m}")
-    occupied = grid.occupied(occupied_threshold, unknown_is_obstacle)
-    radius_cells = radius_m / grid.resolution
-    distance_m = None
-    if _with_tolerance(radius_cells) < 1.0 or not occupied.any():
-        blocked = occupied.copy()  # no neighbour centre is closer than 1 cell
-    elif radius_cells <= _DILATION_MAX_RADIUS_CELLS:
-        blocked = disk_dilation(occupied, radius_cells)
-    else:
-        distance_m = _distance_field_cells(occupied) * grid.resolution
-        blocked = distance_m <= _with_tolerance(radius_cells) * grid.resolution
-    labels = free_labels(blocked)
-    return InflatedGrid(grid=grid, radius_m=radius_m, occupied=occupied, blocked=blocked,
-                        labels=labels, occupied_threshold=occupied_threshold,
-                        unknown_is_obstacle=unknown_is_obstacle, _distance_m=distance_m)
-
-
-def sample_free_pairs(inflated: InflatedGrid, n: int, seed: int = 0,
-                      min_distance_m: float = 0.0,
-                      max_tries: int = 100_000) -> list[tuple[tuple[float, float, float],
-                                                               tuple[float, float, float]]]:
-    """``n`` seeded (start, goal) poses ``(x, y, yaw)`` (metres, radians, map frame) at
-    centres of free cells of the largest connected free region, at least
-    ``min_distance_m`` apart: benchmark and test scenarios on maps without a .scen file."""
-    labels = inflated.labels
-    if not (labels > 0).any():
-        return []
-    biggest = int(np.bincount(labels[labels > 0]).argmax())
-    cells = np.argwhere(labels == biggest)
-    rng = np.random.default_rng(seed)
-    pairs = []
-    for _ in range(max_tries):
-        if len(pairs) >= n:
-            break
-        a, b = cells[rng.integers(len(cells), size=2)]
-        sa, sb = inflated.grid.cell_to_world(*a), inflated.grid.cell_to_world(*b)
-        if math.dist(sa, sb) < min_distance_m:
-            continue
-        pairs.append(((*sa, float(rng.uniform(-math.pi, math.pi))),
-                      (*sb, float(rng.uniform(-math.pi, math.pi)))))
-    return pairs

@@ -10,7 +10,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .trajectory import Trajectory, path_length
+from .polyline import path_length
+from .trajectory import Trajectory
 
 
 def _trapz(f: np.ndarray, t: np.ndarray) -> float:

@@ -21,8 +21,10 @@ import numpy as np
 from . import critical_nodes as cn
 from . import search as srch
 from .costmap import CostLayers, cost_layers
-from .grid import (DEFAULT_OCCUPIED_THRESHOLD, GridMap, InflatedGrid, cell_path_length,
-                   free_labels, inflate)
+from .grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap
+from .inflation import InflatedGrid, inflate
+from .labels import free_labels
+from .polyline import headings, path_length
 from .metrics import trajectory_metrics
 from .smoothing.corridor import CorridorOptions
 from .smoothing.min_snap import QP_SOLVERS as _MIN_SNAP_SOLVERS
@@ -218,20 +220,6 @@ def _finite_pose(p: Sequence[float]) -> bool:
         return len(p) >= 2 and all(math.isfinite(float(v)) for v in p)
     except (TypeError, ValueError):
         return False
-
-
-def _headings(points: np.ndarray, goal_yaw: float, start_yaw: float) -> np.ndarray:
-    """Yaw along a polyline ``(N, 2)``: direction to the next point, goal yaw last."""
-    n = len(points)
-    yaw = np.full(n, float(goal_yaw))
-    if n >= 2:
-        d = np.diff(points, axis=0)
-        seg = np.arctan2(d[:, 1], d[:, 0])
-        moving = np.hypot(d[:, 0], d[:, 1]) > 1e-12
-        # index of the last moving segment up to each point (-1: none yet -> start yaw)
-        last = np.maximum.accumulate(np.where(moving, np.arange(n - 1), -1))
-        yaw[:-1] = np.where(last >= 0, seg[np.maximum(last, 0)], float(start_yaw))
-    return yaw
 
 
 class Planner:
@@ -448,7 +436,7 @@ class Planner:
         res.times_ms["critical"] = (time.perf_counter() - t) * 1e3
         res.metrics.update(
             raw_nodes=int(len(raw_cells)), critical_nodes=int(len(crit_cells)),
-            raw_length_m=cell_path_length(res.raw), critical_length_m=cell_path_length(res.critical),
+            raw_length_m=path_length(res.raw), critical_length_m=path_length(res.critical),
             raw_turns=int(cn.count_turns(raw_cells)), critical_turns=int(cn.count_turns(crit_cells)))
         if _cancelled(cancel):
             return replace(res, status="cancelled", message="cancelled after critical nodes")
@@ -495,7 +483,7 @@ class Planner:
         path = sm.path if sm.path is not None else traj.positions()
         if goal_yaw is None:
             goal_yaw = float(traj.heading[-1]) if len(traj.t) else start_yaw
-        res.smoothed = (np.column_stack([path, _headings(path, goal_yaw, start_yaw)])
+        res.smoothed = (np.column_stack([path, headings(path, goal_yaw, start_yaw)])
                         if len(path) else np.zeros((0, 3)))
         res.smoothed_times_s = (np.asarray(sm.path_times_s, dtype=float)
                                 if sm.path_times_s is not None else np.asarray(traj.t, float))

@@ -1,18 +1,37 @@
-"""Polyline primitives shared by the trajectory helpers and the smoothers.
+"""Polyline helpers, the one home of each: every stage imports them from here.
 
 A polyline is a float ``(K, 2)`` array of vertices. The functions here are unit-agnostic:
-lengths are in the units of the points (metres in the map frame, or cells), and every
-length argument must be in those same units.
+lengths are in the units of the points (metres in the map frame, or cells for a cell path
+``(row, col)``), and every length argument must be in those same units; yaw is in radians,
+counter-clockwise from +x of the points' frame.
 
+* :func:`path_length` -- the one polyline length (cell paths in cells, world paths in m).
 * :func:`cumulative_arc_length` -- arc length from the first vertex to each vertex.
 * :func:`split_polyline` -- cut every segment into the fewest equal pieces no longer than
   a given length, originals kept bit-exact (collision checks, minimum-snap pieces,
-  corridor pieces).
+  corridor pieces); :func:`densify_polyline` -- its vertices, validated.
+* :func:`as_points`, :func:`remove_duplicate_points`, :func:`merge_collinear_points` --
+  validation and clean-up of a smoother's input.
+* :func:`headings` -- the one yaw-along-a-path rule (planner results and ROS paths).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+#: Consecutive points closer than this (metres) are treated as duplicates.
+DUPLICATE_EPS_M = 1e-9
+
+
+def path_length(path: np.ndarray) -> float:
+    """Length of a polyline of cells or points ``(N, 2)``, in the input's units (0 for
+    fewer than two vertices)."""
+    path = np.asarray(path, dtype=float).reshape(-1, 2)
+    if len(path) < 2:
+        return 0.0
+    return float(np.hypot(*np.diff(path, axis=0).T).sum())
 
 
 def cumulative_arc_length(points: np.ndarray) -> np.ndarray:
@@ -63,4 +82,111 @@ def split_polyline(points: np.ndarray, max_piece_length: float,
     return np.vstack((out, pts[-1:])), idx
 
 
-__all__ = ["cumulative_arc_length", "split_polyline"]
+def as_points(points: np.ndarray) -> np.ndarray:
+    """Validate and return ``points`` as a float (K, 2) array (metres).
+
+    Raises ``ValueError`` for a wrong shape, no points, or non-finite values.
+    """
+    arr = np.asarray(points, dtype=float)
+    if arr.ndim == 1 and arr.shape[0] == 2:
+        arr = arr.reshape(1, 2)
+    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] == 0:
+        raise ValueError(f"points must have shape (K, 2) with K >= 1, got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError("points contain NaN or inf")
+    return arr
+
+
+def remove_duplicate_points(points: np.ndarray, eps_m: float = DUPLICATE_EPS_M) -> np.ndarray:
+    """Drop consecutive points closer than ``eps_m`` metres to the previously kept one.
+
+    The first point is always kept and the last input point is always the last output
+    point (it replaces the previously kept point if the two are closer than ``eps_m``,
+    unless that point is the first one), so start and goal are preserved exactly.
+    """
+    pts = as_points(points)
+    if pts.shape[0] > 1 and (np.hypot(*np.diff(pts, axis=0).T) > eps_m).all():
+        return pts.copy()  # fast path: no duplicates at all
+    kept = [pts[0]]
+    for p in pts[1:]:
+        if float(np.hypot(*(p - kept[-1]))) > eps_m:
+            kept.append(p)
+    last = pts[-1]
+    if len(kept) > 1 and not np.array_equal(kept[-1], last):
+        if float(np.hypot(*(last - kept[-1]))) <= eps_m:
+            kept[-1] = last
+    return np.array(kept, dtype=float).reshape(-1, 2)
+
+
+def merge_collinear_points(points: np.ndarray, angle_eps_rad: float = 1e-9) -> np.ndarray:
+    """Remove interior vertices where the polyline goes straight on (turn angle ~ 0).
+
+    Reversals (turn angle ~ pi) are kept because the robot has to stop there.  Input
+    must be free of consecutive duplicates.
+    """
+    pts = as_points(points)
+    if pts.shape[0] < 3:
+        return pts.copy()
+    kept = [pts[0]]
+    for i in range(1, pts.shape[0] - 1):
+        d0 = pts[i] - kept[-1]
+        d1 = pts[i + 1] - pts[i]
+        n0 = float(np.hypot(*d0))
+        n1 = float(np.hypot(*d1))
+        if n0 == 0.0 or n1 == 0.0:
+            continue
+        cross = (d0[0] * d1[1] - d0[1] * d1[0]) / (n0 * n1)
+        dot = (d0[0] * d1[0] + d0[1] * d1[1]) / (n0 * n1)
+        if abs(cross) <= angle_eps_rad and dot > 0.0:
+            continue
+        kept.append(pts[i])
+    kept.append(pts[-1])
+    return np.array(kept, dtype=float)
+
+
+
+
+def densify_polyline(points: np.ndarray, max_spacing_m: float) -> np.ndarray:
+    """Points along the polyline, every vertex included, consecutive spacing <= max_spacing_m.
+
+    ``points`` (K, 2) metres; returns an (M, 2) array in metres (every segment cut into the
+    fewest equal pieces, :func:`~.polyline.split_polyline`); used to collision-check a
+    polyline. Raises ``ValueError`` unless ``max_spacing_m`` is finite and > 0.
+    """
+    if not (max_spacing_m > 0.0 and math.isfinite(max_spacing_m)):
+        raise ValueError("max_spacing_m must be finite and > 0")
+    pts = as_points(points)
+    if pts.shape[0] == 1:
+        return pts.copy()
+    return split_polyline(pts, max_spacing_m)[0]
+
+
+def headings(points: np.ndarray, goal_yaw: float | None = None,
+             start_yaw: float = 0.0) -> np.ndarray:
+    """Yaw (rad) at each vertex of a polyline ``(N, 2)``: the direction of the segment to
+    the next vertex; a zero-length segment (shorter than 1e-12) keeps the direction of the
+    last moving one, and before the first moving segment the yaw is ``start_yaw`` (the
+    robot turns where it starts to move). The last vertex gets ``goal_yaw``, or when None
+    the last moving segment's direction (``start_yaw`` if none moves).
+
+    Returns:
+        ``(N,)`` float array (empty for N = 0).
+    """
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    n = len(pts)
+    yaw = np.full(n, float(start_yaw) if goal_yaw is None else float(goal_yaw))
+    if n >= 2:
+        d = np.diff(pts, axis=0)
+        seg = np.arctan2(d[:, 1], d[:, 0])
+        moving = np.hypot(d[:, 0], d[:, 1]) > 1e-12
+        # index of the last moving segment up to each point (-1: none yet -> start yaw)
+        last = np.maximum.accumulate(np.where(moving, np.arange(n - 1), -1))
+        yaw[:-1] = np.where(last >= 0, seg[np.maximum(last, 0)], float(start_yaw))
+        if goal_yaw is None:
+            yaw[-1] = yaw[-2]
+    return yaw
+
+
+__all__ = ["DUPLICATE_EPS_M", "as_points", "cumulative_arc_length", "densify_polyline",
+           "headings", "merge_collinear_points", "path_length", "remove_duplicate_points",
+           "split_polyline"]

@@ -9,9 +9,10 @@ Contents
 * :class:`Limits` -- maximum speed and maximum acceleration magnitude.
 * :class:`Trajectory` -- uniformly sampled trajectory (t, position, velocity,
   acceleration, jerk, heading).
-* Polyline and sampling helpers: :func:`as_points`, :func:`remove_duplicate_points`,
-  :func:`merge_collinear_points`, :func:`densify_polyline`, :func:`path_length`,
-  :func:`sample_times`, :func:`time_step_for_spacing`.
+* Sampling helpers: :func:`sample_times`, :func:`time_step_for_spacing`.
+
+Polyline helpers (validation, duplicates, lengths, densification, headings) are in
+:mod:`.polyline`.
 
 The smoothers and their time parametrisations are in :mod:`.smoothing`, the metrics of a
 trajectory in :mod:`.metrics`.
@@ -25,14 +26,9 @@ from typing import Optional
 
 import numpy as np
 
-from .grid import cell_path_length
-from .polyline import split_polyline
 
 #: Speeds (m/s) at or below this are treated as "at rest" for the heading.
 SPEED_EPS = 1e-6
-
-#: Consecutive points closer than this (metres) are treated as duplicates.
-DUPLICATE_EPS_M = 1e-9
 
 
 # --------------------------------------------------------------------------------------
@@ -186,88 +182,8 @@ class Trajectory:
 
 
 # --------------------------------------------------------------------------------------
-# Small geometric / sampling helpers
+# Sampling helpers
 # --------------------------------------------------------------------------------------
-def as_points(points: np.ndarray) -> np.ndarray:
-    """Validate and return ``points`` as a float (K, 2) array (metres).
-
-    Raises ``ValueError`` for a wrong shape, no points, or non-finite values.
-    """
-    arr = np.asarray(points, dtype=float)
-    if arr.ndim == 1 and arr.shape[0] == 2:
-        arr = arr.reshape(1, 2)
-    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] == 0:
-        raise ValueError(f"points must have shape (K, 2) with K >= 1, got {arr.shape}")
-    if not np.isfinite(arr).all():
-        raise ValueError("points contain NaN or inf")
-    return arr
-
-
-def remove_duplicate_points(points: np.ndarray, eps_m: float = DUPLICATE_EPS_M) -> np.ndarray:
-    """Drop consecutive points closer than ``eps_m`` metres to the previously kept one.
-
-    The first point is always kept and the last input point is always the last output
-    point (it replaces the previously kept point if the two are closer than ``eps_m``,
-    unless that point is the first one), so start and goal are preserved exactly.
-    """
-    pts = as_points(points)
-    if pts.shape[0] > 1 and (np.hypot(*np.diff(pts, axis=0).T) > eps_m).all():
-        return pts.copy()  # fast path: no duplicates at all
-    kept = [pts[0]]
-    for p in pts[1:]:
-        if float(np.hypot(*(p - kept[-1]))) > eps_m:
-            kept.append(p)
-    last = pts[-1]
-    if len(kept) > 1 and not np.array_equal(kept[-1], last):
-        if float(np.hypot(*(last - kept[-1]))) <= eps_m:
-            kept[-1] = last
-    return np.array(kept, dtype=float).reshape(-1, 2)
-
-
-def merge_collinear_points(points: np.ndarray, angle_eps_rad: float = 1e-9) -> np.ndarray:
-    """Remove interior vertices where the polyline goes straight on (turn angle ~ 0).
-
-    Reversals (turn angle ~ pi) are kept because the robot has to stop there.  Input
-    must be free of consecutive duplicates.
-    """
-    pts = as_points(points)
-    if pts.shape[0] < 3:
-        return pts.copy()
-    kept = [pts[0]]
-    for i in range(1, pts.shape[0] - 1):
-        d0 = pts[i] - kept[-1]
-        d1 = pts[i + 1] - pts[i]
-        n0 = float(np.hypot(*d0))
-        n1 = float(np.hypot(*d1))
-        if n0 == 0.0 or n1 == 0.0:
-            continue
-        cross = (d0[0] * d1[1] - d0[1] * d1[0]) / (n0 * n1)
-        dot = (d0[0] * d1[0] + d0[1] * d1[1]) / (n0 * n1)
-        if abs(cross) <= angle_eps_rad and dot > 0.0:
-            continue
-        kept.append(pts[i])
-    kept.append(pts[-1])
-    return np.array(kept, dtype=float)
-
-
-path_length = cell_path_length  # one polyline length for every stage (grid.py)
-
-
-def densify_polyline(points: np.ndarray, max_spacing_m: float) -> np.ndarray:
-    """Points along the polyline, every vertex included, consecutive spacing <= max_spacing_m.
-
-    ``points`` (K, 2) metres; returns an (M, 2) array in metres (every segment cut into the
-    fewest equal pieces, :func:`~.polyline.split_polyline`); used to collision-check a
-    polyline. Raises ``ValueError`` unless ``max_spacing_m`` is finite and > 0.
-    """
-    if not (max_spacing_m > 0.0 and math.isfinite(max_spacing_m)):
-        raise ValueError("max_spacing_m must be finite and > 0")
-    pts = as_points(points)
-    if pts.shape[0] == 1:
-        return pts.copy()
-    return split_polyline(pts, max_spacing_m)[0]
-
-
 #: Most samples one trajectory may have (:func:`sample_times` raises
 #: :class:`SampleCountError` beyond it: memory stays bounded on absurd limits or periods).
 MAX_SAMPLES = 1_000_000

@@ -2,7 +2,7 @@
 
 All coordinates here are in CELLS of one grid: a cell is ``(row, col)`` (ints), its square covers
 ``[row, row+1] x [col, col+1]`` and its centre is ``(row + 0.5, col + 0.5)``. ``blocked`` is a
-bool ``(H, W)`` array, True = not traversable (see ``grid.inflate``). No ROS imports.
+bool ``(H, W)`` array, True = not traversable (see ``inflation.inflate``). No ROS imports.
 
 :func:`line_of_sight` tests the straight segment between two CELL CENTRES. It is free only if every
 cell whose CLOSED square the segment meets is free: cells it passes through, cells it touches at a

@@ -35,6 +35,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from visualization_msgs.msg import Marker
 
 from biastar_ms_ros.planning.grid import GridMap
+from biastar_ms_ros.planning.polyline import headings
 
 #: Largest roll / pitch of a map origin (radians) still taken as a pure yaw.
 MAX_MAP_TILT_RAD = 1e-6
@@ -267,34 +268,6 @@ def grid_map_to_occupancy_grid(grid: GridMap, stamp: Time | None = None,
 # =============================================================================
 # Paths and trajectories
 # =============================================================================
-def headings_along(points: np.ndarray, goal_yaw: float | None = None,
-                   start_yaw: float = 0.0) -> np.ndarray:
-    """Yaw (rad) of each point of a polyline ``(N, 2)``: the direction to the next
-    point; the last point gets ``goal_yaw`` (or the last segment's direction
-    when None). Zero-length segments keep the previous direction (``start_yaw``
-    before the first real segment)."""
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    n = len(pts)
-    if n == 0:
-        return np.zeros(0)
-    yaw = np.full(n, float(start_yaw))
-    if n >= 2:
-        d = np.diff(pts, axis=0)
-        seg = np.arctan2(d[:, 1], d[:, 0])
-        moving = np.hypot(d[:, 0], d[:, 1]) > 1e-12
-        if moving.any():
-            # Forward-fill the last moving segment's direction over zero-length ones.
-            idx = np.where(moving, np.arange(n - 1), -1)
-            idx = np.maximum.accumulate(idx)
-            first = int(np.argmax(moving))
-            idx[:first] = first  # before the first move: look ahead to it
-            yaw[:-1] = seg[idx]
-            yaw[-1] = seg[idx[-1]]
-    if goal_yaw is not None:
-        yaw[-1] = float(goal_yaw)
-    return yaw
-
-
 def _path_pose_arrays(points: np.ndarray, yaw: np.ndarray | None, goal_yaw: float | None
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(pts (N, >=2), sin(yaw / 2), cos(yaw / 2))`` of the poses of :func:`make_path`."""
@@ -303,7 +276,7 @@ def _path_pose_arrays(points: np.ndarray, yaw: np.ndarray | None, goal_yaw: floa
     if yaw is None and pts.shape[1] >= 3:
         yaw = pts[:, 2]
     if yaw is None:
-        yaw = headings_along(pts[:, :2], goal_yaw)
+        yaw = headings(pts[:, :2], goal_yaw)
     yaw = np.asarray(yaw, dtype=float).copy()
     if goal_yaw is not None and len(yaw):
         yaw[-1] = float(goal_yaw)
@@ -319,7 +292,8 @@ def make_path(points: np.ndarray, frame_id: str, stamp: Time,
     Args:
         points: ``(N, 2)`` or ``(N, 3)`` (a third column is taken as yaw).
         frame_id, stamp: header of the path and of every pose.
-        yaw: per-point yaw; default :func:`headings_along` with ``goal_yaw``.
+        yaw: per-point yaw; default :func:`~biastar_ms_ros.planning.polyline.headings`
+            with ``goal_yaw``.
         goal_yaw: yaw of the last pose (overrides ``yaw[-1]``) when given.
         times_s: per-point seconds after ``stamp``; each pose is stamped
             ``stamp + times_s[i]`` (the smoothed path's timing).
@@ -683,7 +657,7 @@ def subsample_cells(cells: np.ndarray, max_count: int) -> np.ndarray:
 
 __all__ = [
     "MAX_MAP_TILT_RAD", "MapError", "PoseError", "as_message", "check_frame",
-    "delete_all_marker", "fast_serialization_available", "float32_to_decimal", "grid_map_to_occupancy_grid", "headings_along",
+    "delete_all_marker", "fast_serialization_available", "float32_to_decimal", "grid_map_to_occupancy_grid",
     "make_path", "make_trajectory_msg", "map_origin_tilt_rad", "normalized_quaternion",
     "ns_to_time", "occupancy_grid_to_grid_map", "path_to_array",
     "points_marker", "pose_to_xyyaw", "quaternion_from_yaw", "seconds_to_duration",

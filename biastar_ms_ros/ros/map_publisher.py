@@ -14,7 +14,7 @@ With ``costmap: true`` it publishes the Nav2-style costmap of the loaded map ins
 ``inflation_radius``, ``cost_scaling_factor``, as Nav2's inflation layer), for the
 planner's ``map_kind: costmap`` without Nav2 (read-only parameters).
 
-``max_cells`` (read-only, default :data:`~biastar_ms_ros.planning.map_io.MAX_MAP_CELLS` =
+``max_cells`` (read-only, default :data:`~biastar_ms_ros.io.MAX_MAP_CELLS` =
 10^8) caps the size a map image declares, checked before it is decoded, as the CLI's
 ``--max-map-cells``: a larger map is refused (at start-up: one error line, exit 1; at run
 time: the change is rejected and the old map stays); raise it for a real map that large.
@@ -33,8 +33,8 @@ from rclpy.parameter import Parameter
 from biastar_ms_ros.planning.costmap import (DEFAULT_COST_SCALING_FACTOR,
                                              DEFAULT_INFLATION_RADIUS_M, inflate_to_costmap)
 from biastar_ms_ros.planning.grid import GridMap
-from biastar_ms_ros.planning.map_io import MAX_MAP_CELLS, MapLoadError, load_map_server_yaml
-from biastar_ms_ros.planning.paper_maps import DEMO_MAP_YAML
+from biastar_ms_ros.io import MAX_MAP_CELLS, MapLoadError, load_map_server_yaml
+from biastar_ms_ros.io.paper_maps import DEMO_MAP_YAML
 from biastar_ms_ros.ros.conversions import grid_map_to_occupancy_grid
 from biastar_ms_ros.ros.qos import LATCHED_QOS
 from biastar_ms_ros.ros.entry import run_main

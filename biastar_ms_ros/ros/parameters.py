@@ -31,7 +31,7 @@ from biastar_ms_ros.planning.planner import (ALGORITHMS, CRITICAL_METHODS, DISTA
                                              HEURISTIC_TARGETS,
                                              HEURISTICS, MAP_KINDS, QP_SOLVERS, SMOOTHERS,
                                              SMOOTHING_RANGES, STOP_RULES, PlannerConfig)
-from biastar_ms_ros.planning.map_io import MAX_MAP_CELLS
+from biastar_ms_ros.io import MAX_MAP_CELLS
 from biastar_ms_ros.planning.search import MAX_WEIGHT
 
 
@@ -88,7 +88,7 @@ def _table() -> tuple[ParamSpec, ...]:
         P("map_frame", "map", "frame of maps, poses and outputs; a map or pose in another frame "
           "is rejected. Empty = the frame of the received map", read_only=True),
         P("max_map_cells", MAX_MAP_CELLS, "a map with more cells (width x height) is rejected "
-          "before it is copied (default map_io.MAX_MAP_CELLS = 1e8, as map_publisher's max_cells "
+          "before it is copied (default io.MAX_MAP_CELLS = 1e8, as map_publisher's max_cells "
           "and biastar-plan --max-map-cells); raise it for a real map that large",
           read_only=True, int_range=(1, 2 ** 63 - 1)),
         # --- map and robot ---

@@ -1,4 +1,4 @@
-"""Tests of the map loaders (biastar_ms_ros.planning.map_io).
+"""Tests of the map loaders (biastar_ms_ros.io: images, map_server, movingai).
 
 Expected values for the real maps are computed here independently of the
 loader (PGM bytes read with numpy and thresholded by the nav2 formula, Moving AI
@@ -18,7 +18,7 @@ import pytest
 import yaml
 
 from biastar_ms_ros.planning.grid import GridMap
-from biastar_ms_ros.planning.map_io import (
+from biastar_ms_ros.io import (
     MAX_MAP_CELLS,
     MapLoadError,
     Scenario,

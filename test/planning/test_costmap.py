@@ -1,4 +1,5 @@
-"""Costmaps: the Nav2-style inflation tool, the cost layers and the planner's costmap mode.
+"""Costmaps: the Nav2-style inflation, the cost layers and the planner's costmap mode (the
+``biastar-costmap`` tool is tested in test/test_map_tools.py).
 
 Oracles: the inflation layer's formula evaluated cell by cell with ``math`` (no numpy
 distance transform), and a plain Dijkstra over the 8-connected, no-corner-cutting moves
@@ -14,7 +15,6 @@ import pytest
 
 from biastar_ms_ros.planning import costmap as cm
 from biastar_ms_ros.planning.grid import GridMap
-from biastar_ms_ros.planning.map_io import load_map_server_yaml
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig
 
 
@@ -86,22 +86,6 @@ def test_cost_layers_and_buffer_reuse():
             cm.cost_layers(grid, cost_weight=1.0, **bad)
     with pytest.raises(ValueError, match="cost_weight"):
         cm.cost_layers(grid, 99, float("inf"))
-
-
-def test_costmap_yaml_round_trip_and_console_script(tmp_path, capsys):
-    from biastar_ms_ros.planning.paper_maps import DEMO_MAP_YAML
-
-    out = tmp_path / "demo_costmap.yaml"
-    assert cm.main([str(DEMO_MAP_YAML), str(out), "--robot-radius", "0.15"]) == 0
-    assert "lethal" in capsys.readouterr().out
-    want = cm.inflate_to_costmap(load_map_server_yaml(DEMO_MAP_YAML), 0.15)
-    got = load_map_server_yaml(out)
-    assert np.array_equal(got.data, want.data)
-    assert (got.resolution, got.origin_x, got.origin_y) == \
-        (want.resolution, want.origin_x, want.origin_y)
-    assert cm.main([str(tmp_path / "missing.yaml"), str(out)]) == 2
-    assert cm.main([str(DEMO_MAP_YAML), str(out), "--inflation-radius", "0.01"]) == 2
-    assert "below the inscribed radius" in capsys.readouterr().err
 
 
 def dijkstra_cost(blocked: np.ndarray, mult: np.ndarray, s, g) -> float:

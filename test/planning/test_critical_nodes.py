@@ -23,7 +23,8 @@ from biastar_ms_ros.planning.critical_nodes import (
     critical_nodes,
     critical_stats,
 )
-from biastar_ms_ros.planning.grid import GridMap, cell_path_length
+from biastar_ms_ros.planning.grid import GridMap
+from biastar_ms_ros.planning.polyline import path_length
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig
 from biastar_ms_ros.planning.string_pulling import theta_pull
 from biastar_ms_ros.planning.visibility import line_of_sight, visible_from, weighted_length
@@ -159,7 +160,7 @@ def assert_valid_output(blocked, path, out, method, checker=dense_free):
     assert tuple(out[0]) == tuple(path[0]) and tuple(out[-1]) == tuple(path[-1])
     for a, b in zip(out[:-1], out[1:]):
         assert checker(blocked, tuple(a), tuple(b)), (method, tuple(a), tuple(b))
-    assert cell_path_length(out) <= cell_path_length(path) + 1e-9
+    assert path_length(out) <= path_length(path) + 1e-9
     if method in SUBSEQUENCE_METHODS:
         assert is_subsequence(out, path)
     h, w = blocked.shape
@@ -171,10 +172,10 @@ def assert_valid_output(blocked, path, out, method, checker=dense_free):
 # Metrics
 # ------------------------------------------------------------------------------------------
 def test_path_length_and_turns():
-    assert cell_path_length(np.zeros((0, 2))) == 0.0
-    assert cell_path_length(np.array([[3, 4]])) == 0.0
-    assert cell_path_length(np.array([[0, 0], [3, 4], [3, 5]])) == pytest.approx(6.0)
-    assert cell_path_length(np.array([[0.0, 0.0], [0.3, 0.4]])) == pytest.approx(0.5)
+    assert path_length(np.zeros((0, 2))) == 0.0
+    assert path_length(np.array([[3, 4]])) == 0.0
+    assert path_length(np.array([[0, 0], [3, 4], [3, 5]])) == pytest.approx(6.0)
+    assert path_length(np.array([[0.0, 0.0], [0.3, 0.4]])) == pytest.approx(0.5)
     straight = np.array([[0, 0], [0, 1], [0, 2], [0, 3]])
     assert count_turns(straight) == 0
     assert count_turns(np.array([[0, 0], [0, 1], [0, 1], [0, 2]])) == 0  # repeats ignored
@@ -254,7 +255,7 @@ def test_paper_keeps_the_turning_point_only():
     assert out.tolist() == [[6, 5], [1, 5], [1, 1]]
     lit = critical_nodes(blocked, path, "paper_literal")
     assert lit.tolist() == [[6, 5], [1, 5], [1, 4], [1, 1]]
-    assert cell_path_length(out) <= cell_path_length(lit)
+    assert path_length(out) <= path_length(lit)
 
 
 def test_farthest_finds_a_node_visible_again_after_a_blocked_stretch():
@@ -268,7 +269,7 @@ def test_farthest_finds_a_node_visible_again_after_a_blocked_stretch():
     far = critical_nodes(blocked, path, "farthest")
     assert far.tolist() == [[2, 0], [2, 8]]
     assert len(paper) > 2
-    assert cell_path_length(far) < cell_path_length(paper)
+    assert path_length(far) < path_length(paper)
 
 
 def test_theta_leaves_the_raw_path_to_hug_the_obstacle():
@@ -285,8 +286,8 @@ def test_theta_leaves_the_raw_path_to_hug_the_obstacle():
     assert any(tuple(p) not in on_path for p in th.tolist())
     # it reaches the any-angle optimum over cell centres (brute force over all free centres)
     best = visibility_graph_optimum(blocked, (4, 0), (4, 8))
-    assert cell_path_length(th) == pytest.approx(best, abs=1e-9)
-    assert cell_path_length(th) < cell_path_length(fp) - 1.0
+    assert path_length(th) == pytest.approx(best, abs=1e-9)
+    assert path_length(th) < path_length(fp) - 1.0
 
 
 def visibility_graph_optimum(blocked: np.ndarray, start, goal) -> float:
@@ -343,7 +344,7 @@ def test_all_methods_on_random_grids(case):
         far = critical_nodes(blocked, path, "farthest")
         assert far.tolist() == path[naive_farthest(blocked, path)].tolist()
         th = critical_nodes(blocked, path, "theta")
-        assert cell_path_length(th) <= cell_path_length(critical_nodes(blocked, path, "farthest")) + 1e-9
+        assert path_length(th) <= path_length(critical_nodes(blocked, path, "farthest")) + 1e-9
 
 
 def test_farthest_is_exact_on_larger_grids():
@@ -553,16 +554,16 @@ def test_real_moving_ai_paths(shared_maps, name):
         start, goal = (int(s[5]), int(s[4])), (int(s[7]), int(s[6]))
         path, dist = dijkstra_path(blocked, start, goal)
         assert dist == pytest.approx(float(s[8]), abs=1e-3)  # same movement rule as Moving AI
-        assert cell_path_length(path) == pytest.approx(dist, abs=1e-6)
+        assert path_length(path) == pytest.approx(dist, abs=1e-6)
         wiggly, _ = dijkstra_path(blocked, start, goal, weight)
-        assert cell_path_length(wiggly) > dist + 1.0
+        assert path_length(wiggly) > dist + 1.0
         for raw in (path, wiggly):
             outs = {m: critical_nodes(blocked, raw, m) for m in METHODS}
             for method, out in outs.items():
                 assert_valid_output(blocked, raw, out, method, checker=exact_free)
-            assert cell_path_length(outs["theta"]) <= cell_path_length(outs["farthest"]) + 1e-9
+            assert path_length(outs["theta"]) <= path_length(outs["farthest"]) + 1e-9
         # any-angle beats the 8-connected optimum on these long scenarios
-        assert cell_path_length(critical_nodes(blocked, path, "theta")) < dist
+        assert path_length(critical_nodes(blocked, path, "theta")) < dist
 
 
 @pytest.mark.parametrize("name", ["maze512-1-0", "ht_chantry", "random512-10-0"])
@@ -582,8 +583,9 @@ def test_real_map_paths_match_the_naive_references(shared_maps, name):
 
 
 def test_ros_map_paths_match_the_naive_references(shared_maps):
-    from biastar_ms_ros.planning.grid import inflate, sample_free_pairs
-    from biastar_ms_ros.planning.map_io import load_map_server_yaml
+    from biastar_ms_ros.planning.inflation import inflate
+    from biastar_ms_ros.bench.sampling import sample_free_pairs
+    from biastar_ms_ros.io import load_map_server_yaml
 
     grid = load_map_server_yaml(shared_maps / "ros" / "tb3_sandbox.yaml")
     inflated = inflate(grid, 0.2)

@@ -1,4 +1,5 @@
-"""Map model: classification, world <-> cell transforms, inflation, reachability."""
+"""Map model: classification, world <-> cell transforms, the movement rule and the
+reachability it gives (inflation, clearance and labels have their own test files)."""
 from __future__ import annotations
 
 import dataclasses
@@ -12,10 +13,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from biastar_ms_ros.planning.grid import (MAX_ABS_ORIGIN_M, MAX_RESOLUTION_M, MIN_RESOLUTION_M,
-                                          GridMap, cell_path_length, inflate, path_is_valid,
-                                          step_allowed)
-
+from biastar_ms_ros.planning.grid import GridMap, MAX_ABS_ORIGIN_M, MAX_RESOLUTION_M, MIN_RESOLUTION_M, path_is_valid, step_allowed
+from biastar_ms_ros.planning.inflation import inflate
 
 def make_grid(data, resolution=1.0, origin=(0.0, 0.0, 0.0)) -> GridMap:
     data = np.asarray(data, dtype=np.int8)
@@ -107,48 +106,6 @@ def test_rotated_origin_round_trip():
     assert g.world_to_cell(2.0 + 0.95, 3.0 + 0.05) is None
 
 
-def brute_inflate(occ: np.ndarray, radius_cells: float) -> np.ndarray:
-    out = np.zeros_like(occ)
-    obs = np.argwhere(occ)
-    for r in range(occ.shape[0]):
-        for c in range(occ.shape[1]):
-            if len(obs) and (((obs - [r, c]) ** 2).sum(1) <= radius_cells ** 2 + 1e-9).any():
-                out[r, c] = True
-    return out
-
-
-@pytest.mark.parametrize("radius_m", [0.0, 0.05, 0.1, 0.15, 0.2, 0.35, 0.8])
-def test_inflation_is_the_euclidean_disk(radius_m):
-    rng = np.random.default_rng(7)
-    data = np.where(rng.random((25, 30)) < 0.04, 100, 0)
-    data[3, 4] = -1
-    g = make_grid(data, resolution=0.05)
-    ig = inflate(g, radius_m)
-    assert (ig.blocked == brute_inflate(g.occupied(), radius_m / 0.05)).all()
-    # The distance field agrees with the blocked mask.
-    assert ((ig.distance_m <= radius_m + 1e-12) == ig.blocked).all()
-
-
-def test_unknown_policy_controls_inflation():
-    data = np.zeros((5, 5), np.int8)
-    data[2, 2] = -1
-    assert inflate(make_grid(data), 1.0).blocked.sum() == 5
-    assert inflate(make_grid(data), 1.0, unknown_is_obstacle=False).blocked.sum() == 0
-
-
-def test_invalid_radius():
-    g = make_grid(np.zeros((2, 2)))
-    for bad in (-0.1, float("nan"), float("inf")):
-        with pytest.raises(ValueError, match="radius"):
-            inflate(g, bad)
-
-
-def test_no_obstacle_map_has_infinite_clearance():
-    ig = inflate(make_grid(np.zeros((3, 3))), 0.5)
-    assert not ig.blocked.any() and np.isinf(ig.distance_m).all()
-    assert ig.labels.max() == 1
-
-
 def test_step_rule_forbids_corner_cutting():
     blocked = np.zeros((3, 3), bool)
     blocked[0, 1] = True
@@ -159,7 +116,6 @@ def test_step_rule_forbids_corner_cutting():
     assert not step_allowed(blocked, (0, 0), (-1, 0))  # outside
     assert path_is_valid(blocked, np.array([[0, 0], [1, 0], [2, 1], [2, 2]]))
     assert not path_is_valid(blocked, np.array([[0, 0], [1, 1]]))
-    assert cell_path_length(np.array([[0, 0], [1, 0], [2, 1]])) == pytest.approx(1 + math.sqrt(2))
 
 
 def legal_move(blocked: np.ndarray, a, b) -> bool:
@@ -215,21 +171,9 @@ def test_labels_match_8_connected_no_corner_cut_reachability(seed, density):
         assert ig.reachable(a, cell) == (cell in comp)
 
 
-def test_points_free_and_nearest_free():
-    data = np.zeros((10, 10), np.int8)
-    data[:, 5] = 100
-    g = make_grid(data, resolution=0.1)
-    ig = inflate(g, 0.1)  # columns 4..6 blocked
-    assert ig.points_free(np.array([[0.05, 0.05], [0.55, 0.05], [-0.1, 0.0]])).tolist() == \
-        [True, False, False]
-    assert ig.nearest_free((5, 5), 0.1) is None
-    assert ig.nearest_free((5, 5), 0.2) in {(5, 3), (5, 7)}
-    right = ig.labels[5, 8]
-    assert ig.nearest_free((5, 5), 0.2, label=right) == (5, 7)
-    assert ig.nearest_free((5, 4), 0.15, label=right) is None
-
-
 # ============================================================ half-open cells, decimal borders
+
+
 def _dec(v) -> Decimal:
     return Decimal(repr(float(v)))
 
@@ -272,110 +216,6 @@ def test_huge_and_non_finite_points_are_outside_without_warnings():
             assert g.world_to_cell(x, y) is None
 
 
-# ============================================================ compiled collision check, clearance
-@pytest.mark.parametrize("resolution, origin", [(0.05, (-12.35, -10.0, 0.0)), (0.1, (2.0, 3.0, 1.0)),
-                                                (0.03, (0.0, 0.0, -2.5)), (1.0, (0.0, 0.0, 0.0))])
-def test_points_free_is_world_to_cells_and_blocked(resolution, origin):
-    # The compiled check against the definition: the cell world_to_cells gives, inside and free;
-    # decimal borders, points just off them, far outside and non-finite points included.
-    rng = np.random.default_rng(2)
-    data = np.where(rng.random((40, 30)) < 0.3, 100, 0).astype(np.int8)
-    g = make_grid(data, resolution, origin)
-    ig = inflate(g, 0.0)
-    k = np.arange(-2, 33)
-    borders = g.grid_to_world(np.stack([np.repeat(np.arange(-2, 43), len(k)),
-                                        np.tile(k, 45)], axis=1))
-    pts = np.vstack([borders, borders + 1e-9, borders - 1e-9,
-                     g.grid_to_world(rng.uniform(-3, 43, (3000, 2))),
-                     [[np.nan, 0.0], [0.0, np.inf], [-np.inf, np.nan], [1e308, -1e308]]])
-    cells, inside = g.world_to_cells(pts)
-    expected = inside & ~ig.blocked[cells[:, 0], cells[:, 1]]
-    assert ig.points_free(pts).tolist() == expected.tolist()
-    assert expected.any() and (~expected).any()
-    assert ig.points_free(np.zeros((0, 2))).shape == (0,)
-    with pytest.raises(ValueError):
-        ig.points_free(np.zeros((3, 3)))
-
-
-@pytest.mark.parametrize("seed", range(6))
-def test_local_clearance_equals_the_full_distance_transform(seed, monkeypatch):
-    from scipy import ndimage
-
-    from biastar_ms_ros.planning import grid as grid_mod
-
-    # small tiles and margins, so windows grow and tiles meet on these small maps
-    monkeypatch.setattr(grid_mod, "_CLEARANCE_TILE", 5)
-    monkeypatch.setattr(grid_mod, "_CLEARANCE_MARGIN", 1)
-    rng = np.random.default_rng(seed)
-    h, w = int(rng.integers(1, 50)), int(rng.integers(1, 50))
-    density = [0.0005, 0.01, 0.1, 0.5, 1.0, 0.002][seed]
-    occ = rng.random((h, w)) < density
-    if seed == 5:
-        occ[:] = False
-        occ[h - 1, w - 1] = True  # one far obstacle: windows grow up to the whole map
-    cells = np.argwhere(np.ones((h, w), dtype=bool))
-    got = grid_mod.local_clearance_cells(occ, cells).reshape(h, w)
-    if not occ.any():
-        assert np.isinf(got).all()
-    else:
-        assert np.array_equal(got, ndimage.distance_transform_edt(~occ))
-    some = cells[rng.integers(len(cells), size=7)]  # a few scattered cells
-    assert np.array_equal(grid_mod.local_clearance_cells(occ, some), got[some[:, 0], some[:, 1]])
-
-
-def test_clearance_m_is_local_and_matches_distance_m():
-    rng = np.random.default_rng(4)
-    data = np.where(rng.random((60, 80)) < 0.02, 100, 0).astype(np.int8)
-    g = make_grid(data, 0.05, (-1.0, 2.0, 0.3))
-    pts = g.grid_to_world(rng.uniform(-2, 82, (500, 2)))
-    local = inflate(g, 0.1)
-    got = local.clearance_m(pts)
-    assert local._distance_m is None  # the full field was not computed
-    full = inflate(g, 0.1).distance_m  # the full-map transform, as before
-    cells, inside = g.world_to_cells(pts)
-    assert np.array_equal(got, np.where(inside, full[cells[:, 0], cells[:, 1]], 0.0))
-    assert inside.any() and (~inside).any()
-
-
-@pytest.mark.parametrize("seed", range(4))
-def test_disk_dilation_equals_scipy_binary_dilation(seed):
-    from scipy import ndimage
-
-    from biastar_ms_ros.planning import grid as grid_mod
-
-    rng = np.random.default_rng(seed)
-    for radius in (1.0, 1.5, 2.0, 2.9999999, 3.0, 4.0, 4.2, 7.5, 10.0, 40.0):
-        h, w = int(rng.integers(1, 70)), int(rng.integers(1, 70))
-        occ = rng.random((h, w)) < [0.001, 0.02, 0.2, 0.6][seed]
-        expected = ndimage.binary_dilation(occ, structure=grid_mod._disk(radius))
-        assert np.array_equal(grid_mod.disk_dilation(occ, radius), expected), (radius, h, w)
-
-
-@pytest.mark.parametrize("density", [0.0, 0.2, 0.4, 0.5, 0.6, 1.0])
-def test_free_labels_equal_scipy_label(density):
-    from scipy import ndimage
-
-    from biastar_ms_ros.planning.grid import free_labels
-
-    rng = np.random.default_rng(int(density * 10))
-    for h, w in ((1, 1), (1, 40), (40, 1), (37, 53), (64, 64)):
-        blocked = rng.random((h, w)) < density
-        expected, _ = ndimage.label(~blocked)
-        got = free_labels(blocked)
-        assert got.dtype == np.int32 and np.array_equal(got, expected), (h, w)
-    checker = (np.indices((30, 31)).sum(axis=0) % 2).astype(bool)  # most labels possible
-    for b in (checker, ~checker):
-        assert np.array_equal(free_labels(b), ndimage.label(~b)[0])
-    spiral = np.ones((25, 25), dtype=bool)  # one long winding component, many unions
-    spiral[1:-1:2, 1:-1] = False
-    spiral[2:-1:4, -2] = spiral[4:-1:4, 1] = False
-    assert np.array_equal(free_labels(spiral), ndimage.label(~spiral)[0])
-    buf = np.full((64, 64), 7, dtype=np.int32)
-    blocked = rng.random((64, 64)) < 0.5
-    assert free_labels(blocked, out=buf) is buf
-    assert np.array_equal(buf, ndimage.label(~blocked)[0])
-
-
 def test_occupied_is_the_threshold_rule_on_every_value():
     data = np.tile(np.arange(-1, 101, dtype=np.int8), (3, 1))
     g = make_grid(data)
@@ -383,23 +223,3 @@ def test_occupied_is_the_threshold_rule_on_every_value():
         for unknown in (True, False):
             expected = (data >= threshold) | (unknown & (data < 0))
             assert np.array_equal(g.occupied(threshold, unknown), expected), (threshold, unknown)
-
-
-@pytest.mark.parametrize("seed", range(5))
-def test_min_clearance_is_the_minimum_of_the_full_distance_transform(seed):
-    rng = np.random.default_rng(seed)
-    h, w = int(rng.integers(1, 60)), int(rng.integers(1, 60))
-    density = [0.0, 0.001, 0.01, 0.1, 0.5][seed]
-    data = np.where(rng.random((h, w)) < density, 100, 0).astype(np.int8)
-    g = make_grid(data, 0.05, (-1.0, 2.0, 0.3))
-    full = inflate(g, 0.0).distance_m  # the full-map transform
-    for n in (1, 3, 40, 400):
-        rc = rng.uniform(0, 1, (n, 2)) * [h, w]
-        pts = g.grid_to_world(rc)
-        cells, inside = g.world_to_cells(pts)
-        expected = np.where(inside, full[cells[:, 0], cells[:, 1]], 0.0).min()
-        got = inflate(g, 0.0).min_clearance_m(pts)
-        assert got == expected or (math.isinf(got) and math.isinf(expected)), (n, got, expected)
-    outside = g.grid_to_world(np.array([[-1.0, -1.0], [0.5, 0.5]]))
-    assert inflate(g, 0.0).min_clearance_m(outside) == 0.0
-    assert inflate(g, 0.0).min_clearance_m(np.zeros((0, 2))) == math.inf

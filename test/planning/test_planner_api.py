@@ -489,34 +489,3 @@ def test_check_endpoints_never_replaces_the_planners_map():
     assert planner.prepare(new) is current  # still the cached preparation
     fresh = Planner(PlannerConfig(robot_radius_m=0.0, smoother="none"))
     assert fresh.check_endpoints(new, centre(0, 0), centre(1, 1))[0] == "goal_occupied"
-
-
-def _headings_loop(points: np.ndarray, goal_yaw: float, start_yaw: float) -> np.ndarray:
-    """The loop form planner._headings replaced (yaw to the next point, held at rest)."""
-    n = len(points)
-    yaw = np.full(n, float(goal_yaw))
-    if n >= 2:
-        d = np.diff(points, axis=0)
-        seg = np.arctan2(d[:, 1], d[:, 0])
-        moving = np.hypot(d[:, 0], d[:, 1]) > 1e-12
-        last = float(start_yaw)
-        for i in range(n - 1):
-            if moving[i]:
-                last = float(seg[i])
-            yaw[i] = last
-    return yaw
-
-
-def test_vectorised_headings_match_the_loop():
-    from biastar_ms_ros.planning import planner as planner_mod
-    rng = np.random.default_rng(3)
-    for _ in range(300):
-        n = int(rng.integers(0, 30))
-        pts = np.cumsum(rng.normal(size=(n, 2)) * (rng.uniform(size=(n, 1)) > 0.3), axis=0)
-        gy, sy = rng.uniform(-np.pi, np.pi, 2)
-        new = planner_mod._headings(pts, gy, sy)
-        assert np.array_equal(new, _headings_loop(pts, gy, sy))
-    # a hand-made case: at rest first (start yaw), then east, a pause (held), then north
-    pts = np.array([[0, 0], [0, 0], [1, 0], [1, 0], [1, 1]], dtype=float)
-    np.testing.assert_array_equal(planner_mod._headings(pts, 0.5, -1.0),
-                                  [-1.0, 0.0, 0.0, np.pi / 2, 0.5])

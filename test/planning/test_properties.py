@@ -43,11 +43,13 @@ from hypothesis.extra.numpy import arrays
 from scipy import ndimage
 
 from biastar_ms_ros.planning import planner as planner_mod
-from biastar_ms_ros.planning.grid import SQRT2, GridMap, inflate
+from biastar_ms_ros.planning.grid import GridMap, SQRT2
+from biastar_ms_ros.planning.inflation import inflate
 from biastar_ms_ros.planning.planner import ALGORITHMS, SMOOTHERS, STATUSES, Planner, PlannerConfig
 from biastar_ms_ros.planning.smoothing.bezier import bezier_evaluate, bezier_samples_by_spacing
 from biastar_ms_ros.planning.smoothing.safe import smooth_safe
-from biastar_ms_ros.planning.trajectory import Limits, densify_polyline
+from biastar_ms_ros.planning.polyline import densify_polyline
+from biastar_ms_ros.planning.trajectory import Limits
 from biastar_ms_ros.planning.visibility import line_of_sight
 
 FUZZ_EXAMPLES = int(os.environ.get("BIASTAR_FUZZ_EXAMPLES", "0") or 0)

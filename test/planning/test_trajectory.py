@@ -1,4 +1,5 @@
-"""Tests for biastar_ms_ros.planning.trajectory (limits, sampling, stop-and-turn, metrics)."""
+"""Tests for biastar_ms_ros.planning.trajectory (limits, sampling, stop-and-turn, metrics);
+the polyline helpers' are in test_polyline.py."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 
 from biastar_ms_ros.planning.metrics import trajectory_metrics
-from biastar_ms_ros.planning.polyline import cumulative_arc_length, split_polyline
+from biastar_ms_ros.planning.polyline import densify_polyline
 from biastar_ms_ros.planning.smoothing.stop_and_turn import stop_and_turn_trajectory
 from biastar_ms_ros.planning.smoothing.time_allocation import (
     cornering_knot_speeds,
@@ -17,17 +18,7 @@ from biastar_ms_ros.planning.smoothing.time_allocation import (
     rest_to_rest_time,
     turn_angles,
 )
-from biastar_ms_ros.planning.trajectory import (
-    Limits,
-    Trajectory,
-    densify_polyline,
-    heading_from_velocity,
-    merge_collinear_points,
-    path_length,
-    remove_duplicate_points,
-    sample_times,
-    time_step_for_spacing,
-)
+from biastar_ms_ros.planning.trajectory import Limits, Trajectory, heading_from_velocity, sample_times, time_step_for_spacing
 
 LIM = Limits(max_velocity=0.5, max_acceleration=1.0)
 
@@ -64,75 +55,6 @@ def test_time_step_for_spacing():
     assert time_step_for_spacing(0.5, 0.025) == pytest.approx(0.05)
     assert time_step_for_spacing(0.0, 0.025, max_dt_s=0.3) == 0.3
     assert 0.5 * time_step_for_spacing(0.5, 0.01) <= 0.01 + 1e-15
-
-
-def test_densify_polyline_spacing_and_vertices():
-    pts = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.33]])
-    d = densify_polyline(pts, 0.1)
-    steps = np.hypot(*np.diff(d, axis=0).T)
-    assert np.all(steps <= 0.1 + 1e-12)
-    for p in pts:
-        assert np.min(np.hypot(*(d - p).T)) < 1e-12
-    assert path_length(d) == pytest.approx(path_length(pts))
-
-
-def _split_by_hand(pts, max_len, slack=0.0):
-    """Oracle: the pieces segment by segment with a Python loop."""
-    out, seg_of = [], []
-    for i in range(len(pts) - 1):
-        a, b = pts[i], pts[i + 1]
-        n = max(1, math.ceil(math.hypot(*(b - a)) / max_len - slack))
-        for k in range(n):
-            out.append(a if k == 0 else a + (k / n) * (b - a))
-            seg_of.append(i)
-    out.append(pts[-1])
-    return np.array(out), np.array(seg_of)
-
-
-def test_split_polyline_against_a_loop_and_keeps_vertices_exact():
-    rng = np.random.default_rng(7)
-    pts = np.cumsum(rng.uniform(-1.3, 1.3, (40, 2)), axis=0)
-    pts[5] = pts[4]  # a zero-length segment stays one piece
-    for max_len in (0.05, 0.3, 1.0, 10.0):
-        got, seg = split_polyline(pts, max_len)
-        want, want_seg = _split_by_hand(pts, max_len)
-        assert np.allclose(got, want, atol=1e-12, rtol=0)
-        assert np.array_equal(seg, want_seg)
-        starts = np.flatnonzero(np.diff(np.concatenate(([-1], seg))))
-        assert np.array_equal(got[starts], pts[:-1]) and np.array_equal(got[-1], pts[-1])
-        assert np.hypot(*np.diff(got, axis=0).T).max() <= max_len * (1 + 1e-12)
-
-
-def test_split_polyline_count_slack_keeps_a_round_off_longer_segment_whole():
-    pts = np.array([[0.0, 0.0], [1.0 + 1e-12, 0.0]])
-    assert split_polyline(pts, 0.25)[0].shape == (6, 2)  # 4.000000000004 -> 5 pieces
-    assert split_polyline(pts, 0.25, count_slack=1e-9)[0].shape == (5, 2)
-
-
-def test_cumulative_arc_length_against_a_loop():
-    rng = np.random.default_rng(3)
-    pts = rng.uniform(-5, 5, (25, 2))
-    want = [0.0]
-    for a, b in zip(pts[:-1], pts[1:]):
-        want.append(want[-1] + math.hypot(*(b - a)))
-    assert np.allclose(cumulative_arc_length(pts), want, rtol=1e-14, atol=0)
-    assert np.array_equal(cumulative_arc_length(pts[:1]), [0.0])
-    assert cumulative_arc_length(np.zeros((0, 2))).shape == (0,)
-
-
-def test_remove_duplicates_keeps_start_and_goal_exactly():
-    pts = np.array([[0, 0], [0, 0], [1, 0], [1, 0], [2, 0], [2 + 1e-12, 0]], float)
-    out = remove_duplicate_points(pts)
-    assert out.shape == (3, 2)
-    assert np.array_equal(out[0], pts[0]) and np.array_equal(out[-1], pts[-1])
-    single = remove_duplicate_points(np.array([[3.0, 4.0], [3.0, 4.0]]))
-    assert single.shape == (1, 2)
-
-
-def test_merge_collinear_keeps_turns_and_reversals():
-    pts = np.array([[0, 0], [1, 0], [2, 0], [2, 1], [2, 0.5]], float)
-    out = merge_collinear_points(pts)
-    assert np.array_equal(out, np.array([[0, 0], [2, 0], [2, 1], [2, 0.5]], float))
 
 
 def test_heading_holds_when_at_rest_and_uses_first_motion():

@@ -13,6 +13,7 @@ from std_msgs.msg import Header
 from visualization_msgs.msg import Marker
 
 from biastar_ms_ros.planning.grid import GridMap
+from biastar_ms_ros.planning.polyline import headings
 from biastar_ms_ros.ros import conversions as conv
 
 
@@ -216,16 +217,18 @@ def test_map_conversion_is_vectorised_on_a_big_map():
 
 
 # ============================================================================ paths
-def test_headings_along():
-    pts = np.array([[0, 0], [1, 0], [1, 0], [1, 1], [0, 1]], float)
-    yaw = conv.headings_along(pts, goal_yaw=0.25)
-    assert yaw == pytest.approx([0.0, 0.0, math.pi / 2, math.pi, 0.25])  # duplicate keeps 0
-    # Leading duplicates look ahead; without goal yaw the last keeps the last segment's.
-    yaw = conv.headings_along(np.array([[0, 0], [0, 0], [0, 1]], float))
-    assert yaw == pytest.approx([math.pi / 2] * 3)
-    assert conv.headings_along(np.array([[2.0, 2.0]]), None, start_yaw=1.0) == \
-        pytest.approx([1.0])
-    assert len(conv.headings_along(np.zeros((0, 2)))) == 0
+def test_make_path_yaw_is_the_one_headings_rule():
+    """Without a yaw, make_path uses planning.polyline.headings (the planner's rule, the one
+    the golden plans pin): start yaw 0 until the path moves, then the next segment's
+    direction, held over zero-length segments; the last pose keeps the last segment's
+    direction without a goal yaw. (ros/conversions.headings_along, which looked ahead to the
+    first move, was removed.)"""
+    pts = np.array([[0, 0], [0, 0], [0, 1], [0, 1], [1, 1]], float)
+    arr = conv.path_to_array(conv.make_path(pts, "map", Time(sec=1)))
+    assert arr[:, 2] == pytest.approx(headings(pts))
+    assert arr[:, 2] == pytest.approx([0.0, math.pi / 2, math.pi / 2, 0.0, 0.0])
+    arr = conv.path_to_array(conv.make_path(pts, "map", Time(sec=1), goal_yaw=0.25))
+    assert arr[-1, 2] == pytest.approx(0.25)
 
 
 def test_make_path_frames_orientations_and_stamps():

@@ -25,9 +25,10 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from biastar_ms_ros.planning.grid import GridMap, inflate
-from biastar_ms_ros.planning.map_io import save_map_server_yaml
-from biastar_ms_ros.planning.paper_maps import demo_scenario
+from biastar_ms_ros.planning.grid import GridMap
+from biastar_ms_ros.planning.inflation import inflate
+from biastar_ms_ros.io import save_map_server_yaml
+from biastar_ms_ros.io.paper_maps import demo_scenario
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig
 from biastar_ms_ros.planning.smoothing.osqp_backend import QpBackend, default_backend, using_backend
 from biastar_ms_ros.planning.smoothing.qp import MinSnapError

@@ -22,7 +22,8 @@ from rclpy.parameter import Parameter
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
-from biastar_ms_ros.planning.grid import GridMap, inflate
+from biastar_ms_ros.planning.grid import GridMap
+from biastar_ms_ros.planning.inflation import inflate
 from biastar_ms_ros.planning.planner import Planner
 from biastar_ms_ros.planning.search import MAX_WEIGHT
 from biastar_ms_ros.ros import conversions as conv
@@ -544,9 +545,9 @@ def test_corridor_ramp_fraction_parameter_reaches_the_corridor_options(setup, mo
 
 
 def test_max_map_cells_rejects_a_larger_map_and_keeps_the_previous(setup):
-    """max_map_cells (default map_io.MAX_MAP_CELLS) rejects a map declaring more cells
+    """max_map_cells (default io.MAX_MAP_CELLS) rejects a map declaring more cells
     before it is copied or inflated (map invalid_input, the previous map kept)."""
-    from biastar_ms_ros.planning.map_io import MAX_MAP_CELLS
+    from biastar_ms_ros.io import MAX_MAP_CELLS
 
     grid = room_map()
     node, h = setup(max_map_cells=grid.width * grid.height)
@@ -597,7 +598,7 @@ def test_declared_parameters_match_config_file():
 
 # ============================================================================ companions
 def test_map_publisher_and_goal_sender_with_the_bundled_map(rclpy_context, executor, spin):
-    from biastar_ms_ros.planning.paper_maps import demo_scenario
+    from biastar_ms_ros.io.paper_maps import demo_scenario
     from biastar_ms_ros.ros.goal_sender import GoalSender
     from biastar_ms_ros.ros.map_publisher import MapPublisher
 
@@ -629,10 +630,10 @@ def test_map_publisher_and_goal_sender_with_the_bundled_map(rclpy_context, execu
 
 
 def test_map_publisher_max_cells_caps_the_map_size(rclpy_context, executor, tmp_path):
-    """max_cells (default map_io.MAX_MAP_CELLS, as the CLI's --max-map-cells) refuses a map
+    """max_cells (default io.MAX_MAP_CELLS, as the CLI's --max-map-cells) refuses a map
     declaring more cells: at start-up with MapLoadError, at run time by rejecting the change."""
-    from biastar_ms_ros.planning.map_io import MAX_MAP_CELLS, MapLoadError
-    from biastar_ms_ros.planning.paper_maps import demo_scenario
+    from biastar_ms_ros.io import MAX_MAP_CELLS, MapLoadError
+    from biastar_ms_ros.io.paper_maps import demo_scenario
     from biastar_ms_ros.ros.map_publisher import MapPublisher
 
     grid, _, _ = demo_scenario()
@@ -674,7 +675,7 @@ def test_goal_sender_arguments():
 
 def test_demo_runs_and_writes_png(tmp_path):
     from biastar_ms_ros import demo
-    from biastar_ms_ros.planning.paper_maps import DEMO_MAP_YAML
+    from biastar_ms_ros.io.paper_maps import DEMO_MAP_YAML
 
     out = tmp_path / "demo.png"
     assert demo.main(["--out", str(out)]) == 0
@@ -688,7 +689,7 @@ def test_costmap_mode_with_the_map_publishers_costmap(rclpy_context, executor, s
     """map_publisher costmap:=true publishes the Nav2-style costmap of the bundled map; the
     planner in map_kind costmap plans on it without inflation of its own."""
     from biastar_ms_ros.planning.costmap import inflate_to_costmap
-    from biastar_ms_ros.planning.paper_maps import demo_scenario
+    from biastar_ms_ros.io.paper_maps import demo_scenario
     from biastar_ms_ros.ros.map_publisher import MapPublisher
 
     grid, start, goal = demo_scenario()

@@ -22,7 +22,8 @@ from rcl_interfaces.msg import Log
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from biastar_ms_ros.planning.grid import GridMap, inflate
+from biastar_ms_ros.planning.grid import GridMap
+from biastar_ms_ros.planning.inflation import inflate
 from biastar_ms_ros.planning.planner import Planner
 from biastar_ms_ros.ros import conversions as conv
 from test_planner_node import RADIUS, Harness, assert_path_ok, cell_xy, kv, room_map

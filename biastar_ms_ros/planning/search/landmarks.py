@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 from numba import njit
 
-from ..grid import free_labels
+from ..labels import free_labels
 from .budget import CONTINUE, EXHAUSTED, GROW, cancel_fn, interrupted, run_chunked
 from .search_grid import move_cost
 

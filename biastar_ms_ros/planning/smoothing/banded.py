@@ -16,7 +16,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..trajectory import as_points
+from ..polyline import as_points
 from .polynomial import N_COEF, _falling, cost_matrix
 from .qp import MinSnapError
 
@@ -62,7 +62,7 @@ def _banded_points(points: np.ndarray) -> tuple:
     """The duration-independent part of :func:`solve_coefficients_banded` for one set of
     control points (the time refinement re-solves the same points several times):
     (points (S+1, 2), origin (2,), points - origin as C-contiguous float64).  Raises
-    ``ValueError`` for non-finite points (:func:`~..trajectory.as_points`)."""
+    ``ValueError`` for non-finite points (:func:`~..polyline.as_points`)."""
     pts = as_points(points)
     origin = pts[0]
     return pts, origin, np.ascontiguousarray(pts - origin, dtype=np.float64)

@@ -23,7 +23,8 @@ import scipy.sparse as sp
 from scipy.special import gammaln
 
 from ..polyline import cumulative_arc_length
-from ..trajectory import Limits, Trajectory, as_points, remove_duplicate_points, sample_times
+from ..polyline import as_points, remove_duplicate_points
+from ..trajectory import Limits, Trajectory, sample_times
 from .time_allocation import curvature_limited_speed_profile
 
 #: Maximum number of Bernstein matrix entries evaluated at once (memory bound).

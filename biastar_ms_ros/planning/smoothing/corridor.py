@@ -46,7 +46,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from ..grid import cell_path_length
+from ..polyline import path_length
 from ..trajectory import Limits
 from .corridor_boxes import CorridorError, corridor_boxes
 from .corridor_pieces import box_junctions, drop_empty_pieces, merge_boxes, piece_polyline
@@ -172,7 +172,7 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
     Args:
         points_world: (K >= 2, 2) polyline (metres, map frame), e.g. the critical nodes;
             free under the supercover rule on ``inflated.blocked``.
-        inflated: the :class:`~biastar_ms_ros.planning.grid.InflatedGrid` the polyline is
+        inflated: the :class:`~biastar_ms_ros.planning.inflation.InflatedGrid` the polyline is
             free in.
         limits: kinematic limits (m/s, m/s^2).
         options: :class:`CorridorOptions`; backend: the QP backend (None: the default).
@@ -195,7 +195,7 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
         raise CorridorFailure(f"the corridor has {boxes.shape[0]} boxes, more than the "
                               f"{MAX_BOXES} one plan may take (a very long winding path)")
     joints = box_junctions(boxes, rc[-1])
-    total_cells = cell_path_length(np.vstack((rc[:1], joints)))
+    total_cells = path_length(np.vstack((rc[:1], joints)))
     piece_m = options.piece_length_m
     if piece_m == "auto":
         piece_m = max(limits.max_velocity ** 2 / limits.max_acceleration, 4.0 * res)

@@ -24,9 +24,10 @@ from typing import Optional
 
 import numpy as np
 
-from ..grid import cell_path_length
+from ..polyline import path_length
 from ..polyline import split_polyline
-from ..trajectory import Limits, as_points, remove_duplicate_points
+from ..polyline import as_points, remove_duplicate_points
+from ..trajectory import Limits
 from .osqp_backend import QpBackend, default_backend
 from .polynomial import PiecewisePolynomial
 from .qp import MinimumSnapSolver, MinSnapError, _check_solution
@@ -80,7 +81,7 @@ def auto_segment_length(points: np.ndarray, limits: Limits) -> float:
     """Piece length (m) for :func:`split_long_segments` when ``'auto'``: v_max^2 / a_max
     (0.25 m at 0.5 m/s, 1 m/s^2 -- a piece then lasts about as long as a speed ramp),
     but never shorter than path length / ``MAX_SPLIT_SEGMENTS`` (bounds the QP size)."""
-    length = cell_path_length(as_points(points))
+    length = path_length(as_points(points))
     return max(limits.max_velocity ** 2 / limits.max_acceleration, length / MAX_SPLIT_SEGMENTS)
 
 

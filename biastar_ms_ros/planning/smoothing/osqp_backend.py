@@ -37,7 +37,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ..trajectory import as_points
+from ..polyline import as_points
 from .banded import solve_coefficients_banded
 from .qp import MinimumSnapSolver, MinSnapError, _check_solution
 

@@ -31,7 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 from numba import njit
 
-from ..trajectory import as_points
+from ..polyline import as_points
 from .polynomial import N_COEF, _falling, _falling_table, cost_matrix
 
 if TYPE_CHECKING:  # pragma: no cover

@@ -30,8 +30,8 @@ from typing import Callable, Optional
 import numpy as np
 
 from ..polyline import cumulative_arc_length
-from ..trajectory import (MAX_SAMPLES, Limits, SampleCountError, Trajectory, as_points,
-                          densify_polyline, remove_duplicate_points)
+from ..polyline import as_points, densify_polyline, remove_duplicate_points
+from ..trajectory import MAX_SAMPLES, Limits, SampleCountError, Trajectory
 from .bezier import bezier_samples_by_spacing, bezier_trajectory
 from .corridor import Corridor, CorridorFailure, CorridorOptions, corridor_trajectory
 from .min_snap import (MIN_SEGMENT_LENGTH_M, _resolve_segment_length, add_extra_control_points,
@@ -537,7 +537,7 @@ def smooth_safe(
         max_spacing_m: maximum distance between collision-check samples (pass half a cell).
         options: the smoother and its settings (:class:`SmoothingOptions`); ``overrides``
             replace single fields of it (``method='bezier'``, ...).
-        inflated: the :class:`~biastar_ms_ros.planning.grid.InflatedGrid` ``is_free`` comes
+        inflated: the :class:`~biastar_ms_ros.planning.inflation.InflatedGrid` ``is_free`` comes
             from (the ``corridor`` smoother builds its boxes in it; without it, it falls
             back to minimum snap).
 

@@ -10,8 +10,8 @@ import math
 
 import numpy as np
 
-from ..trajectory import (Limits, Trajectory, merge_collinear_points, remove_duplicate_points,
-                          sample_times)
+from ..polyline import merge_collinear_points, remove_duplicate_points
+from ..trajectory import Limits, Trajectory, sample_times
 from .time_allocation import rest_to_rest_time
 
 

@@ -24,7 +24,8 @@ from typing import Optional
 import numpy as np
 from numba import njit
 
-from ..trajectory import Limits, as_points
+from ..polyline import as_points
+from ..trajectory import Limits
 from .banded import _banded_points, _solve_banded_prepared
 from .polynomial import N_COEF, PEAK_GRID, PiecewisePolynomial, _derivative_basis
 from .qp import MinSnapError

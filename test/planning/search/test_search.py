@@ -16,8 +16,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from biastar_ms_ros.planning import map_io
-from biastar_ms_ros.planning.grid import cell_path_length
+from biastar_ms_ros import io as map_io
+from biastar_ms_ros.planning.polyline import path_length
 from biastar_ms_ros.planning.search import (
     HEURISTICS,
     KeyRule,
@@ -474,7 +474,7 @@ def test_paper_rule_meets_at_node_closed_by_both() -> None:
         assert res.expanded_forward > 0 and res.expanded_backward > 0
         # the path is the forward half to m joined with the backward half from m
         k = [tuple(c) for c in res.path].index(m)
-        assert cell_path_length(res.path[: k + 1]) + cell_path_length(res.path[k:]) == \
+        assert path_length(res.path[: k + 1]) + path_length(res.path[k:]) == \
             pytest.approx(res.length_cells)
 
 

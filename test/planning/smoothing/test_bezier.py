@@ -17,7 +17,8 @@ from biastar_ms_ros.planning.smoothing.bezier import (
 from biastar_ms_ros.planning.metrics import trajectory_metrics
 from biastar_ms_ros.planning.smoothing.min_snap import add_extra_control_points
 from biastar_ms_ros.planning.smoothing.safe import smooth_safe
-from biastar_ms_ros.planning.trajectory import Limits, path_length
+from biastar_ms_ros.planning.polyline import path_length
+from biastar_ms_ros.planning.trajectory import Limits
 
 LIM = Limits(max_velocity=0.5, max_acceleration=1.0)
 

@@ -11,8 +11,8 @@ import scipy.linalg
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from biastar_ms_ros.planning import trajectory as traj_
 from biastar_ms_ros.planning.metrics import trajectory_metrics
+from biastar_ms_ros.planning.polyline import densify_polyline, remove_duplicate_points
 from biastar_ms_ros.planning.smoothing import banded as banded_
 from biastar_ms_ros.planning.smoothing import min_snap as min_snap_
 from biastar_ms_ros.planning.smoothing import osqp_backend as backend_
@@ -34,7 +34,7 @@ from biastar_ms_ros.planning.smoothing.qp import (
 from biastar_ms_ros.planning.smoothing.safe import smooth_safe
 from biastar_ms_ros.planning.smoothing.stop_and_turn import stop_and_turn_trajectory
 from biastar_ms_ros.planning.smoothing.time_allocation import allocate_segment_times
-from biastar_ms_ros.planning.trajectory import Limits, densify_polyline
+from biastar_ms_ros.planning.trajectory import Limits
 
 LIM = Limits(max_velocity=0.5, max_acceleration=1.0)
 #: The old pipeline: no splitting of long segments (keeps the knots == the input points).
@@ -309,7 +309,7 @@ def test_degenerate_inputs_are_finite(name, solver, split):
     for k in ("t", "x", "y", "vx", "vy", "ax", "ay", "jx", "jy", "heading"):
         assert np.all(np.isfinite(getattr(traj, k))), k
     assert poly.solver_used == solver
-    cleaned = traj_.remove_duplicate_points(pts, min_snap_.MIN_SEGMENT_LENGTH_M)
+    cleaned = remove_duplicate_points(pts, min_snap_.MIN_SEGMENT_LENGTH_M)
     assert np.allclose(poly.control_points, _knots(pts) if split else cleaned, atol=1e-8)
     assert np.array_equal(traj.positions()[-1], cleaned[-1])
     assert traj.speeds().max() <= LIM.max_velocity * (1 + 1e-6)
@@ -340,7 +340,7 @@ def test_invalid_input_is_a_status_not_an_exception():
 @given(st.lists(st.tuples(st.floats(-20, 20), st.floats(-20, 20)), min_size=2, max_size=12))
 def test_random_polylines_give_finite_constrained_trajectories(raw):
     pts = np.array(raw, dtype=float)
-    cleaned = traj_.remove_duplicate_points(pts, min_snap_.MIN_SEGMENT_LENGTH_M)
+    cleaned = remove_duplicate_points(pts, min_snap_.MIN_SEGMENT_LENGTH_M)
     if cleaned.shape[0] < 2:
         with pytest.raises(ValueError):
             minimum_snap(pts, LIM, solver="kkt")

@@ -6,11 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from biastar_ms_ros.planning.grid import GridMap, inflate
-from biastar_ms_ros.planning.paper_maps import demo_scenario
+from biastar_ms_ros.planning.grid import GridMap
+from biastar_ms_ros.planning.inflation import inflate
+from biastar_ms_ros.io.paper_maps import demo_scenario
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig
 from biastar_ms_ros.planning.smoothing.safe import Interrupted, smooth_safe
-from biastar_ms_ros.planning.trajectory import MAX_SAMPLES, Limits, densify_polyline
+from biastar_ms_ros.planning.polyline import densify_polyline
+from biastar_ms_ros.planning.trajectory import Limits, MAX_SAMPLES
 
 ZIGZAG = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [2.0, 1.5], [3.0, 0.0], [4.5, 0.2]])
 

@@ -8,7 +8,8 @@ import re
 import numpy as np
 import pytest
 
-from biastar_ms_ros.planning.grid import GridMap, inflate
+from biastar_ms_ros.planning.grid import GridMap
+from biastar_ms_ros.planning.inflation import inflate
 from biastar_ms_ros.planning.planner import SMOOTHERS, Planner, PlannerConfig
 from biastar_ms_ros.planning.smoothing import corridor as corr
 from biastar_ms_ros.planning.smoothing.corridor_boxes import CorridorError, corridor_boxes
@@ -16,7 +17,8 @@ from biastar_ms_ros.planning.smoothing.osqp_backend import QpBackend
 from biastar_ms_ros.planning.smoothing.polynomial import _bernstein_matrix
 from biastar_ms_ros.planning.smoothing.qp import MinSnapError
 from biastar_ms_ros.planning.smoothing.safe import Interrupted, smooth_safe
-from biastar_ms_ros.planning.trajectory import Limits, densify_polyline
+from biastar_ms_ros.planning.polyline import densify_polyline
+from biastar_ms_ros.planning.trajectory import Limits
 
 RES = 0.05
 LIM = Limits(0.5, 0.5)

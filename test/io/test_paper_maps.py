@@ -4,9 +4,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from biastar_ms_ros.planning.grid import inflate
-from biastar_ms_ros.planning.map_io import load_map_server_yaml
-from biastar_ms_ros.planning.paper_maps import (DEMO_CLEARANCE_CELLS, DEMO_MAP_YAML, PAPER_SIZES,
+from biastar_ms_ros.planning.inflation import inflate
+from biastar_ms_ros.io import load_map_server_yaml
+from biastar_ms_ros.io.paper_maps import (DEMO_CLEARANCE_CELLS, DEMO_MAP_YAML, PAPER_SIZES,
                                                 demo_map, demo_scenario, paper_endpoints,
                                                 paper_scenario, paper_style_map)
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig

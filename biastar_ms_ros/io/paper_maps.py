@@ -8,7 +8,7 @@ near the opposite one. Their exact maps are not published, so
 ``(size_cells, seed, ...)`` always gives the same map, on every platform
 (``numpy.random.default_rng``, PCG64).
 
-Conventions: ``GridMap`` (see :mod:`.grid`), row 0 at the origin (lowest y),
+Conventions: ``GridMap`` (see :mod:`biastar_ms_ros.planning.grid`), row 0 at the origin (lowest y),
 occupancy 100 for obstacles and 0 for free cells (no unknown cells). The start
 is near cell ``(0, 0)`` (bottom-left in the map frame), the goal near
 ``(size-1, size-1)`` (top-right). With the default ``resolution=1.0`` a cell is
@@ -17,17 +17,19 @@ of one cell is then ``robot_radius_m = resolution``.
 
 Regenerate the bundled demo map (``biastar_ms_ros/data/maps/demo.yaml`` + ``.pgm``)::
 
-    python -m biastar_ms_ros.planning.paper_maps --write-demo
+    python -m biastar_ms_ros.map_tools write-demo
 """
 from __future__ import annotations
 
-import argparse
 import math
 from pathlib import Path
 
 import numpy as np
 
-from .grid import GridMap, inflate
+from biastar_ms_ros.planning.grid import GridMap
+from biastar_ms_ros.planning.inflation import inflate
+
+from .map_server import save_map_server_yaml
 
 #: The map sizes (cells per side) of the paper's experiments.
 PAPER_SIZES: tuple[int, ...] = (40, 60, 80, 100)
@@ -170,26 +172,8 @@ def demo_scenario() -> tuple[GridMap, tuple[float, float, float], tuple[float, f
 
 def write_demo_map(folder: str | Path = DATA_MAPS_DIR) -> Path:
     """Write the demo map as ``demo.yaml`` + ``demo.pgm`` (map_server format) into ``folder``."""
-    from .map_io import save_map_server_yaml
-
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     yaml_path = folder / "demo.yaml"
     save_map_server_yaml(demo_map(), yaml_path)
     return yaml_path
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--write-demo", metavar="DIR", nargs="?", const=str(DATA_MAPS_DIR),
-                        help=f"write demo.yaml + demo.pgm (default folder {DATA_MAPS_DIR})")
-    args = parser.parse_args(argv)
-    if args.write_demo:
-        print(write_demo_map(args.write_demo))
-        return 0
-    parser.print_help()
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

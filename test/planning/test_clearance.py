@@ -1,14 +1,18 @@
-"""The planner's ``min_clearance_m`` metric (``InflatedGrid.min_clearance_m``, a compiled pruned
-ring search) against two independent oracles: brute force over every obstacle centre, and
-``InflatedGrid.clearance_m`` (windowed distance transforms, scipy)."""
+"""Clearance (planning/clearance.py). The planner's ``min_clearance_m`` metric
+(``InflatedGrid.min_clearance_m``, a compiled pruned ring search) against two independent
+oracles: brute force over every obstacle centre, and ``InflatedGrid.clearance_m`` (windowed
+distance transforms, scipy); the windowed transform against the full one."""
 from __future__ import annotations
 
 import math
 
 import numpy as np
 import pytest
+from scipy import ndimage
 
-from biastar_ms_ros.planning.grid import GridMap, inflate
+from biastar_ms_ros.planning import clearance
+from biastar_ms_ros.planning.grid import GridMap
+from biastar_ms_ros.planning.inflation import inflate
 
 
 def make_grid(data, resolution, origin=(0.0, 0.0, 0.0)) -> GridMap:
@@ -107,3 +111,59 @@ def test_min_clearance_special_cases():
     before = both.min_clearance_m(np.vstack((far, on + 0.07)))
     _ = both.distance_m
     assert both.min_clearance_m(np.vstack((far, on + 0.07))) == before
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_local_clearance_equals_the_full_distance_transform(seed, monkeypatch):
+    # small tiles and margins, so windows grow and tiles meet on these small maps
+    monkeypatch.setattr(clearance, "_CLEARANCE_TILE", 5)
+    monkeypatch.setattr(clearance, "_CLEARANCE_MARGIN", 1)
+    rng = np.random.default_rng(seed)
+    h, w = int(rng.integers(1, 50)), int(rng.integers(1, 50))
+    density = [0.0005, 0.01, 0.1, 0.5, 1.0, 0.002][seed]
+    occ = rng.random((h, w)) < density
+    if seed == 5:
+        occ[:] = False
+        occ[h - 1, w - 1] = True  # one far obstacle: windows grow up to the whole map
+    cells = np.argwhere(np.ones((h, w), dtype=bool))
+    got = clearance.local_clearance_cells(occ, cells).reshape(h, w)
+    if not occ.any():
+        assert np.isinf(got).all()
+    else:
+        assert np.array_equal(got, ndimage.distance_transform_edt(~occ))
+    some = cells[rng.integers(len(cells), size=7)]  # a few scattered cells
+    assert np.array_equal(clearance.local_clearance_cells(occ, some), got[some[:, 0], some[:, 1]])
+
+
+def test_clearance_m_is_local_and_matches_distance_m():
+    rng = np.random.default_rng(4)
+    data = np.where(rng.random((60, 80)) < 0.02, 100, 0).astype(np.int8)
+    g = make_grid(data, 0.05, (-1.0, 2.0, 0.3))
+    pts = g.grid_to_world(rng.uniform(-2, 82, (500, 2)))
+    local = inflate(g, 0.1)
+    got = local.clearance_m(pts)
+    assert local._distance_m is None  # the full field was not computed
+    full = inflate(g, 0.1).distance_m  # the full-map transform, as before
+    cells, inside = g.world_to_cells(pts)
+    assert np.array_equal(got, np.where(inside, full[cells[:, 0], cells[:, 1]], 0.0))
+    assert inside.any() and (~inside).any()
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_min_clearance_is_the_minimum_of_the_full_distance_transform(seed):
+    rng = np.random.default_rng(seed)
+    h, w = int(rng.integers(1, 60)), int(rng.integers(1, 60))
+    density = [0.0, 0.001, 0.01, 0.1, 0.5][seed]
+    data = np.where(rng.random((h, w)) < density, 100, 0).astype(np.int8)
+    g = make_grid(data, 0.05, (-1.0, 2.0, 0.3))
+    full = inflate(g, 0.0).distance_m  # the full-map transform
+    for n in (1, 3, 40, 400):
+        rc = rng.uniform(0, 1, (n, 2)) * [h, w]
+        pts = g.grid_to_world(rc)
+        cells, inside = g.world_to_cells(pts)
+        expected = np.where(inside, full[cells[:, 0], cells[:, 1]], 0.0).min()
+        got = inflate(g, 0.0).min_clearance_m(pts)
+        assert got == expected or (math.isinf(got) and math.isinf(expected)), (n, got, expected)
+    outside = g.grid_to_world(np.array([[-1.0, -1.0], [0.5, 0.5]]))
+    assert inflate(g, 0.0).min_clearance_m(outside) == 0.0
+    assert inflate(g, 0.0).min_clearance_m(np.zeros((0, 2))) == math.inf
