@@ -24,7 +24,6 @@ setup(
     maintainer_email="dev@biastar-ms-ros.invalid",
     description="BiA*-MS global planner: optimized bidirectional A*, critical nodes, minimum snap.",
     license="Apache-2.0",
-    tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "planner = biastar_ms_ros.ros.planner_node:main",

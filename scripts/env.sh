@@ -1,6 +1,8 @@
 # Sourced by scripts/demo.sh and scripts/test.sh: creates ./.venv (ignored by git) on first
 # use, installs the pinned requirements into it when they change and this package (editable)
-# once, activates it, and keeps DDS traffic on loopback.
+# once, builds the Nav2 interfaces (interfaces/, when their definitions change), activates it,
+# and keeps DDS traffic on loopback. pip's output goes to .venv/pip.log and the interface
+# build's to .venv/interfaces-build.log; each is shown only when its step fails.
 set -euo pipefail
 REPO_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="$REPO_ROOT/.venv"
@@ -30,12 +32,23 @@ if [ ! -x "$VENV/bin/python" ]; then
   "$PYTHON_BIN" -m venv "$VENV"
   echo "$BASE_ID" > "$VENV/.base-python"
 fi
+PIP_LOG="$VENV/pip.log"
+# pip, quietly: its output to $PIP_LOG, shown (the tail) only when it fails.
+pip_logged() {
+  echo "\$ pip $*" >>"$PIP_LOG"
+  if ! "$VENV/bin/python" -m pip --disable-pip-version-check "$@" >>"$PIP_LOG" 2>&1; then
+    tail -n 60 "$PIP_LOG" >&2
+    echo "[biastar] pip $* failed; full output: $PIP_LOG" >&2
+    return 1
+  fi
+}
 stamp="$VENV/.requirements.sha256"
 want="$(cat "${REQ_FILES[@]}" | sha256sum | cut -d' ' -f1)"
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "[biastar] installing pinned requirements (first run takes about a minute)" >&2
-  "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --upgrade pip >&2
-  "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r "$REPO_ROOT/requirements-dev.txt" >&2
+  : >"$PIP_LOG"
+  pip_logged install --upgrade pip
+  pip_logged install -r "$REPO_ROOT/requirements-dev.txt"
   echo "$want" > "$stamp"
 fi
 # The package itself, editable (the console scripts README names: planner, map_publisher,
@@ -47,9 +60,16 @@ editable_stamp="$VENV/.editable-root"
 if [ ! -L "$VENV" ] && { [ "$(cat "$editable_stamp" 2>/dev/null)" != "$REPO_ROOT" ] \
     || [ ! -x "$VENV/bin/biastar-plan" ]; }; then
   echo "[biastar] installing biastar_ms_ros (editable) from $REPO_ROOT" >&2
-  "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps \
-    -e "$REPO_ROOT" >&2
+  pip_logged install --no-deps -e "$REPO_ROOT"
   echo "$REPO_ROOT" > "$editable_stamp"
+fi
+# The Nav2 interfaces (nav2_msgs, tf2_msgs; PyPI has neither): built into the venv from
+# interfaces/ when their definitions or build tools change, not at all where a sourced ROS
+# install has them, skipped with one line where no C compiler or Python headers are found.
+# A failed build is reported (with its log) and the rest goes on without the Nav2 interface.
+if [ -f "$REPO_ROOT/interfaces/build.py" ]; then
+  "$VENV/bin/python" "$REPO_ROOT/interfaces/build.py" \
+    || echo "[biastar] going on without the Nav2 interfaces" >&2
 fi
 # shellcheck disable=SC1091
 source "$VENV/bin/activate"

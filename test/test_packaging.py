@@ -22,7 +22,8 @@ def test_package_xml_declares_the_dependencies():
     assert root.findtext("name") == PKG
     exec_deps = {e.text for e in root.findall("exec_depend")}
     for dep in ("rclpy", "nav_msgs", "geometry_msgs", "trajectory_msgs", "visualization_msgs",
-                "std_msgs", "python3-numpy", "python3-scipy", "python3-osqp-pip"):
+                "std_msgs", "python3-numpy", "python3-scipy", "python3-osqp-pip", "nav2_msgs",
+                "tf2_ros", "tf2_msgs"):
         assert dep in exec_deps, dep
     assert "python3-pytest" in {e.text for e in root.findall("test_depend")}
     assert root.find("export/build_type").text == "ament_python"
@@ -34,7 +35,7 @@ def test_package_xml_declares_the_dependencies():
 #: commit 8468e88c (2026-08-22). python3-osqp-pip is not there: our rosdep file defines it.
 ROS_PACKAGES = {"rclpy", "std_msgs", "nav_msgs", "geometry_msgs", "trajectory_msgs",
                 "visualization_msgs", "diagnostic_msgs", "builtin_interfaces", "lifecycle_msgs",
-                "ament_index_python", "launch", "launch_ros"}
+                "ament_index_python", "launch", "launch_ros", "nav2_msgs", "tf2_ros", "tf2_msgs"}
 UPSTREAM_ROSDEP_KEYS = {"python3-numpy", "python3-scipy", "python3-yaml", "python3-numba",
                         "python3-matplotlib", "python3-pytest", "python3-hypothesis"}
 
