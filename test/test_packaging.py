@@ -103,7 +103,8 @@ def test_share_directory_is_found_and_executable_runs_from_install(colcon_instal
         "python3*/site-packages/biastar_ms_ros/data/maps/demo.yaml"))
     proc = subprocess.run([str(exe), str(demo_map), "--start", "0.3", "0.3", "--goal", "1.7",
                            "1.7", "--json", "--no-trajectory", "--robot-radius", "0.05"],
-                          env=env, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+                          env=env, cwd=tmp_path, capture_output=True, text=True,
+                          timeout=600)  # a bound, not a timing: numba compiles afresh here
     assert proc.returncode == 0, proc.stderr
     assert '"status": "ok"' in proc.stdout, proc.stdout
 
