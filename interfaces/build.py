@@ -12,8 +12,9 @@ What it does, in order:
 2. Without a C and a C++ compiler (``$CC`` / ``$CXX``, else ``cc`` / ``c++``) or the Python
    headers (``Python.h`` in sysconfig's include directory) it says so in one line and stops
    with exit code 0: the planner runs without its Nav2 interface.
-3. The stamp ``.venv/.interfaces.sha256`` covers the definitions, this file, the pinned build
-   tools (``requirements-interfaces.txt``) and the interpreter. When it matches and every package
+3. The stamp ``.venv/.interfaces.sha256`` covers the definitions, ``BUILD_RECIPE``, the pinned
+   build tools (``requirements-interfaces.txt``) and the interpreter, not the checkout's path
+   (worktrees share one venv). When it matches and every package
    is installed, nothing is done (about 50 ms).
 4. Otherwise: installs the pinned build tools (and CMake / Ninja from their wheels,
    ``requirements-buildtools.txt``, where they are not on PATH), points the include paths that
@@ -51,6 +52,8 @@ REPO = HERE.parent
 PACKAGES = ("nav2_msgs", "tf2_msgs")
 REQUIREMENTS = REPO / "requirements-interfaces.txt"
 BUILD_TOOLS = REPO / "requirements-buildtools.txt"
+#: Bump when a change of this file changes what gets installed (part of the stamp).
+BUILD_RECIPE = "1"
 #: Oldest CMake on PATH that is used; an older one is replaced by the pinned wheel.
 MIN_CMAKE = (3, 20)
 #: The wheels' build machine (manylinux image): its include paths end up in exported targets.
@@ -107,10 +110,11 @@ class Builder:
         return None
 
     def digest(self, packages: list[str]) -> str:
+        """Of what the installed interfaces depend on. Nothing of the checkout's location:
+        worktrees that share one venv must agree, or each would rebuild after the other."""
         h = hashlib.sha256()
-        h.update(f"{sys.executable} {sys.version}\n".encode())
-        for path in [Path(__file__).resolve(), REQUIREMENTS]:
-            h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+        h.update(f"{BUILD_RECIPE} {os.path.realpath(sys.executable)} {sys.version}\n".encode())
+        h.update(REQUIREMENTS.read_bytes() + b"\0")
         for pkg in packages:
             for path in sorted(p for p in (HERE / pkg).rglob("*") if p.is_file()):
                 h.update(str(path.relative_to(HERE)).encode() + b"\0" + path.read_bytes() + b"\0")
@@ -165,18 +169,13 @@ class Builder:
                 changed += 1
         return changed
 
-    def uninstall_previous(self, pkg: str) -> None:
-        """Removes what the last build of ``pkg`` installed (a definition may have gone)."""
-        manifest = self.build_root / pkg / "install_manifest.txt"
-        if manifest.is_file():
-            for line in manifest.read_text().splitlines():
-                p = Path(line)
-                if line and self.venv in p.parents and (p.is_file() or p.is_symlink()):
-                    p.unlink()
-        shutil.rmtree(self.build_root / pkg, ignore_errors=True)
-
     def build_one(self, pkg: str, env: dict[str, str], jobs: int) -> None:
+        """A fresh build tree; the install overwrites the previous one in place (the package
+        stays importable meanwhile), then removes what only the previous one had."""
         build = self.build_root / pkg
+        manifest = build / "install_manifest.txt"
+        previous = set(manifest.read_text().splitlines()) if manifest.is_file() else set()
+        shutil.rmtree(build, ignore_errors=True)
         extra = shlex.split(os.environ.get("BIASTAR_INTERFACES_CMAKE_ARGS", ""))
         self.run(["cmake", "-S", str(HERE / pkg), "-B", str(build), "-G", "Ninja",
                   f"-DCMAKE_INSTALL_PREFIX={self.venv}", f"-DCMAKE_PREFIX_PATH={self.venv}",
@@ -185,6 +184,10 @@ class Builder:
         self.run(["cmake", "--build", str(build), "-j", str(jobs)], env,
                  what=f"cmake build of {pkg}")
         self.run(["cmake", "--install", str(build)], env, what=f"cmake install of {pkg}")
+        for line in previous - set(manifest.read_text().splitlines()):
+            path = Path(line)
+            if line and self.venv in path.parents and (path.is_file() or path.is_symlink()):
+                path.unlink()
 
     def build(self, packages: list[str]) -> None:
         self.pip_install(REQUIREMENTS)
@@ -197,8 +200,6 @@ class Builder:
         env["AMENT_PREFIX_PATH"] = os.pathsep.join(prefixes)
         env["CMAKE_PREFIX_PATH"] = os.pathsep.join(prefixes)
         env.pop("PYTHONPATH", None)  # the generators must not see the checkout's modules
-        for pkg in packages:
-            self.uninstall_previous(pkg)
         # Both packages at once: most of a build is serial (CMake configure, one code generator
         # after the other), so two side by side fill the cores better than one after the other.
         jobs = os.cpu_count() or 1
