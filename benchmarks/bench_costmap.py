@@ -14,7 +14,18 @@ scaling factor 3.0, lethal_cost 99, cost_weight 2.0): per mode the median over p
 the median and of the minimum clearance along the smoothed path (distance to the nearest
 obstacle of the map_server map, metres), the smoothed length and the planning time.
 
-    python benchmarks/bench_costmap.py [accept|compare|all] [--pairs 30] [--repeat 20]
+Part 3 (``targets``): issue 22's targets 1 and 2, through
+:mod:`biastar_ms_ros.bench.costmaps` (the ``costmaps`` section of docs/results.md): every
+configuration (astar, optimized, balanced, bounded, auto) in both modes on the ROS maps
+and a seeded 1674 x 1006 warehouse at 3 cm; cost / A*'s optimum, expansions / A*'s,
+clearance, time; then the target table (exit status 1 when one is missed).
+
+Part 4 (``tails``): issue 22's target 3 in occupancy mode, through
+:mod:`biastar_ms_ros.bench.study` (A*, balanced, bounded on the long half of every shared
+Moving AI map): critical (theta) length / A* + theta's, median and worst, and expansions /
+A*'s, against 1 %, 5 % and 10 %.
+
+    python benchmarks/bench_costmap.py [accept|compare|targets|tails|all] [--pairs 30] [--repeat 20]
 """
 from __future__ import annotations
 
@@ -136,21 +147,54 @@ def compare(n_pairs: int, seed: int, algorithm: str) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("part", nargs="?", default="all", choices=("accept", "compare", "all"))
+    ap.add_argument("part", nargs="?", default="all",
+                    choices=("accept", "compare", "targets", "tails", "all"))
     ap.add_argument("--pairs", type=int, default=30)
     ap.add_argument("--repeat", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--algorithm", action="append",
                     help="compare with this algorithm (repeatable; default: astar, optimized, "
-                         "balanced)")
+                         "balanced, bounded, auto)")
     args = ap.parse_args(argv)
     code = 0
     if args.part in ("accept", "all"):
         accept(args.repeat, args.seed)
     if args.part in ("compare", "all"):
-        for algorithm in args.algorithm or ["astar", "optimized", "balanced"]:
+        for algorithm in args.algorithm or ["astar", "optimized", "balanced", "bounded", "auto"]:
             code |= compare(args.pairs, args.seed, algorithm)
+    if args.part in ("targets", "all"):
+        code |= print_targets(args.pairs, args.seed)
+    if args.part in ("tails", "all"):
+        code |= print_tails()
     return code
+
+
+def print_targets(n_pairs: int, seed: int) -> int:
+    """Targets 1 and 2 (costmap mode): the tables of the costmaps section, then the checks."""
+    from biastar_ms_ros.bench import costmaps
+
+    t = time.perf_counter()
+    runs = costmaps.run_all(MAPS.parent, n_pairs=n_pairs, seed=seed, progress=True)
+    print(costmaps.body(runs, elapsed_s=time.perf_counter() - t))
+    missed = [(r.name, what) for r in runs for what, met, _ in costmaps.targets(r) if not met]
+    print("\nall targets met" if not missed else
+          "\nmissed: " + "; ".join(f"{n}: {w}" for n, w in missed))
+    return 1 if missed else 0
+
+
+def print_tails() -> int:
+    """Target 3 (occupancy mode): the study's tail table for A*, balanced and bounded."""
+    from biastar_ms_ros.bench import study
+
+    folder = MAPS.parent / "movingai"
+    vl = [v for v in study.variants() if v.key in ("astar", "balanced", "bounded")]
+    result = study.run_study(folder, variant_list=vl, progress=False)
+    print(study.tails_table(result))
+    missed = [f"{r['map']} {r['variant']}" for r in study.tails(result)
+              if r["variant"] == "bounded" and not r["meets"]]
+    print("target 3 met by bounded on every map" if not missed else
+          "target 3 missed by: " + ", ".join(missed))
+    return 1 if missed else 0
 
 
 if __name__ == "__main__":

@@ -302,3 +302,59 @@ def test_landmarks_on_a_grid_without_moves():
     assert r.status == "ok" and r.length_cells == 0.0
     assert math.isfinite(srch.search(srch.SearchGrid(np.zeros((3, 3), bool)), (0, 0), (2, 2),
                                      landmarks=1).length_cells)
+
+
+# ------------------------------------------------------------------------------------------
+# Issue 22: the tails against A* + theta, the bounded preset, the costmap mode
+# ------------------------------------------------------------------------------------------
+def test_tails_rows_are_the_records_against_astar_theta(quick):
+    rows = study.tails(quick)
+    assert {r["variant"] for r in rows} >= {"balanced", "bounded"}
+    astar = {(r["map"], r["scenario"]): r for r in quick.records if r["variant"] == "astar"}
+    for row in rows:
+        recs = [r for r in quick.records if r["variant"] == row["variant"] and r["long"]
+                and r["map"] == row["map"] and r["status"] == "ok"]
+        ratios = [r["theta"] / astar[(r["map"], r["scenario"])]["theta"] for r in recs]
+        assert row["median"] == pytest.approx(np.median(ratios))
+        assert row["worst"] == pytest.approx(max(ratios))
+        assert row["meets"] == (row["median"] <= study.TAIL_MEDIAN
+                                and row["worst"] <= study.TAIL_WORST
+                                and row["expansions"] <= study.TAIL_EXPANSIONS)
+        # the floor: A*'s path cells over A*'s expansions
+        ref = [r for r in quick.records if r["variant"] == "astar" and r["long"]
+               and r["map"] == row["map"]]
+        assert row["floor"] == pytest.approx(np.median([r["nodes"] / r["expanded"]
+                                                        for r in ref]))
+    assert "theta / A*+theta (worst)" in study.tails_table(quick)
+
+
+def test_bounded_variant_is_the_planner_preset_and_keeps_its_raw_bound(quick):
+    from biastar_ms_ros.planning.planner import BOUNDED_PRESET
+
+    v = next(x for x in quick.variants if x.key == "bounded")
+    assert v.search["algorithm"] == BOUNDED_PRESET["algorithm"]
+    assert v.search["weight"] == BOUNDED_PRESET["weight"]
+    assert v.search["landmarks"] == BOUNDED_PRESET["landmarks"]
+    for r in quick.records:
+        if r["variant"] == "bounded":
+            assert r["status"] == "ok"
+            # the .scen optimum is printed to 8 digits
+            assert r["raw"] <= BOUNDED_PRESET["weight"] * r["optimal"] * (1 + 1e-7)
+
+
+def test_costmap_mode_records_and_table(shared_maps):
+    vl = [v for v in study.variants() if v.key in ("astar", "paper", "bounded")]
+    recs = study.run_costmap_study(shared_maps, quick=True, variant_list=vl)
+    maps = {r["map"] for r in recs}
+    assert len(maps) == 2  # one ROS map and the small warehouse
+    for (_m, _p), rs in _by(recs, "map", "pair").items():
+        assert [r["variant"] for r in rs] == ["astar", "paper", "bounded"]
+        a = rs[0]
+        assert a["cost_ratio"] == 1.0 and a["exp_ratio"] == 1.0
+        for r in rs:
+            assert r["status"] == "ok"
+            assert r["cost_ratio"] >= 1.0 - 1e-9  # A* is cost-optimal on the cost grid
+            assert r["theta_cost"] <= r["cost"] * (1 + 1e-9)  # theta never costs more
+        assert rs[2]["cost_ratio"] <= 1.05 * (1 + 1e-9)  # bounded's proved bound
+    table = study.costmap_table(recs, vl)
+    assert table.count("\n") == len(vl) + 2 and "`bounded`" in table  # header, rule, rows

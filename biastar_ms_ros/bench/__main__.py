@@ -46,7 +46,7 @@ from .common import (DEFAULT_SHARED_MAPS, REPO_ROOT, BenchContext, Section, asse
 #: Built-in sections, in run order (the summary is built after them).
 BUILTIN_SECTIONS = ("paper", "movingai", "rosmaps", "peers")
 #: Modules of this package that are included when present (``run(ctx)``, ``KEY``, ``TITLE``).
-OPTIONAL_SECTIONS = ("study", "smoothing", "speed")
+OPTIONAL_SECTIONS = ("study", "costmaps", "smoothing", "speed")
 #: Order of the sections in the report.
 REPORT_ORDER = ("summary",) + BUILTIN_SECTIONS + OPTIONAL_SECTIONS + ("discussion",)
 

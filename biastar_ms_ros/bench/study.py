@@ -22,8 +22,15 @@ expansions on the same scenario (A* = optimal Euclidean A*), raw length / optima
 length / optimal per method, search and critical node time (ms). Tables report medians of these
 per-scenario values.
 
-The ``balanced`` variant is whatever :data:`biastar_ms_ros.planning.planner.BALANCED_PRESET`
-says (read from the planner, so the study always measures the shipped preset). The planner has
+Tails (issue 22, target 3): per map, the critical (theta) length over A* + theta's on the
+same scenario, median and worst, against :data:`TAIL_MEDIAN` / :data:`TAIL_WORST` /
+:data:`TAIL_EXPANSIONS` (:func:`tails`).  Costmap mode (:func:`run_costmap_study`): the same
+variants on the Nav2-style costmaps of the shared ROS maps and a seeded warehouse at 3 cm,
+cost / optimum, theta cost / A* + theta's and expansions / A*'s, so that the costmap presets
+are chosen by measurement too.
+
+The ``balanced`` and ``bounded`` variants are what
+:data:`~biastar_ms_ros.planning.planner.BALANCED_PRESET` and ``BOUNDED_PRESET`` say (read from the planner, so the study always measures the shipped preset). The planner has
 no way yet to pass ``landmarks`` to the search; while the preset lacks it, the variant
 ``balanced_lm`` measures :data:`PROPOSED_PRESET`, the preset this study recommends once
 ``PlannerConfig`` has a ``landmarks`` field.
@@ -46,7 +53,7 @@ from ..planning import critical_nodes as cn
 from .. import io as map_io
 from ..planning import search as srch
 from ..planning.polyline import path_length
-from ..planning.planner import BALANCED_PRESET, PlannerConfig
+from ..planning.planner import BALANCED_PRESET, BOUNDED_PRESET, PlannerConfig
 from .common import (DEFAULT_SHARED_MAPS, BenchContext, Progress, Section, fmt,
                      length_range_label, md_table, median, quantile)
 
@@ -70,6 +77,9 @@ CRITICAL_METHODS = ("paper", "theta")
 #: The trade-off objective on the long half of every map.
 OBJECTIVE_CRITICAL = 1.00  # median critical length / optimal <=
 OBJECTIVE_EXPANSIONS = 0.20  # median expansions / A*'s <=
+#: Issue 22's target 3 (the tails): critical (theta) length / A* + theta's, on the long half
+#: of every map: median <=, worst <=; and median expansions / A*'s <=.
+TAIL_MEDIAN, TAIL_WORST, TAIL_EXPANSIONS = 1.01, 1.05, 0.10
 #: The preset this study recommends once the planner passes ``landmarks`` to the search:
 #: the paper's bidirectional loop aiming at the other side's current node (eq. 5/7), the
 #: constant weight 1.5 instead of e^h, the differential heuristic over 4 landmarks, and the
@@ -109,7 +119,8 @@ def preset_variant(key: str, label: str, preset: dict[str, Any]) -> Variant:
                   weight=float(get("weight")),
                   target=None if target == "auto" else target,
                   stop_rule=get("stop_rule"),
-                  landmarks=int(preset.get("landmarks", getattr(base, "landmarks", 0)) or 0))
+                  landmarks=int(preset.get("landmarks", getattr(base, "landmarks", 0)) or 0),
+                  distance=get("distance"))
     return Variant(key, label, kwargs, get("critical_method"))
 
 
@@ -138,6 +149,8 @@ def variants() -> list[Variant]:
     balanced = preset_variant("balanced", "balanced (BALANCED_PRESET)",
                               dict(BALANCED_PRESET))
     out.append(balanced)
+    out.append(preset_variant("bounded", "bounded (BOUNDED_PRESET: weighted A*, w=1.05, "
+                                         "8 landmarks, octile)", dict(BOUNDED_PRESET)))
     proposed = preset_variant("balanced_lm", "proposed: w=1.5, current, 4 landmarks",
                               PROPOSED_PRESET)
     if proposed.search != balanced.search or proposed.critical != balanced.critical:
@@ -221,7 +234,8 @@ def run_scenarios(map_path: str, items: Sequence[tuple], variant_list: Sequence[
             rec: dict[str, Any] = dict(map=name, scenario=index, optimal=optimal, long=is_long,
                                        range=range_index(optimal), variant=v.key,
                                        status=res.status, expanded=int(res.expanded),
-                                       raw=float(res.length_cells), search_ms=search_ms)
+                                       raw=float(res.length_cells), search_ms=search_ms,
+                                       nodes=int(len(res.path)))
             if res.status == "ok":
                 path = np.asarray(res.path, dtype=np.int64)
                 key = path.tobytes()
@@ -268,6 +282,8 @@ class StudyResult:
     jobs: int
     elapsed_s: float
     medians: dict[str, float] = field(default_factory=dict)  # map -> median optimal length
+    #: costmap-mode records (:func:`run_costmap_study`), empty when not run
+    costmap: list[dict[str, Any]] = field(default_factory=list)
 
 
 def map_files(folder: Path) -> list[tuple[Path, Path]]:
@@ -288,6 +304,10 @@ def add_ratios(records: list[dict[str, Any]]) -> None:
         r["exp_ratio"] = (r["expanded"] / a["expanded"]
                           if ok and a is not None and a["status"] == "ok" and a["expanded"] > 0
                           else math.nan)
+        # critical (theta) length over A* + theta's on the same scenario (the tails)
+        r["theta_vs_astar"] = (r["theta"] / a["theta"]
+                               if ok and a is not None and a["status"] == "ok" and a["theta"] > 0
+                               else math.nan)
 
 
 def default_jobs() -> int:
@@ -354,6 +374,106 @@ def run_study(maps_dir: Path, quick: bool = False, n_long: int | None = None,
 
 
 # ------------------------------------------------------------------------------------------
+# Costmap mode
+# ------------------------------------------------------------------------------------------
+#: Seeded pairs per map of the costmap mode (``quick``: fewer).
+COSTMAP_PAIRS, QUICK_COSTMAP_PAIRS = 20, 3
+
+
+def _polyline_cost(cost: np.ndarray, nodes: np.ndarray) -> float:
+    """Weighted length (cells x multiplier) of a cell polyline on a cost grid."""
+    from ..planning.visibility import weighted_length
+
+    return float(sum(weighted_length(cost, tuple(a), tuple(b))
+                     for a, b in zip(nodes[:-1], nodes[1:])))
+
+
+def run_costmap_study(maps_dir: Path | None, quick: bool = False,
+                      variant_list: Sequence[Variant] | None = None, seed: int = 0,
+                      n_pairs: int | None = None) -> list[dict[str, Any]]:
+    """The variants in costmap mode: on the Nav2-style costmap of every map of
+    :func:`.costmaps.default_maps` (the shared ROS maps and the seeded warehouse at 3 cm;
+    inscribed 0.2 m, inflation 0.55 m, scaling 3, ``lethal_cost`` 99, ``cost_weight`` 2),
+    seeded pairs, the grid search on the cost grid (the landmarks are exact costmap
+    distances) and the cost-aware ``theta`` critical nodes.  One record per (map, pair,
+    variant): ``cost`` (raw weighted cost), ``theta_cost`` (weighted length of the critical
+    polyline), ``expanded``, ``search_ms``; with ``cost_ratio`` (over A*'s, the optimum),
+    ``theta_ratio`` (over A* + theta's) and ``exp_ratio`` (over A*'s)."""
+    from ..planning.costmap import cost_layers, inflate_to_costmap
+    from ..planning.inflation import inflate
+    from ..planning.labels import free_labels
+    from .sampling import sample_free_pairs
+    from .costmaps import RADIUS_M, default_maps
+
+    vlist = list(variant_list) if variant_list is not None else variants()
+    n = n_pairs or (QUICK_COSTMAP_PAIRS if quick else COSTMAP_PAIRS)
+    records: list[dict[str, Any]] = []
+    for name, grid, mind in default_maps(maps_dir, quick):
+        layers = cost_layers(inflate_to_costmap(grid, RADIUS_M), 99, 2.0, True)
+        sg = srch.SearchGrid(layers.blocked, cost=layers.multiplier)
+        labels = free_labels(layers.blocked)
+        k = max((int(v.search.get("landmarks", 0) or 0) for v in vlist), default=0)
+        if k:
+            srch.landmark_distances(sg, k)
+        pairs = sample_free_pairs(inflate(grid, RADIUS_M), n, seed, min_distance_m=mind)
+        for i, (a, b) in enumerate(pairs):
+            s, g = grid.world_to_cell(*a[:2]), grid.world_to_cell(*b[:2])
+            if s is None or g is None or layers.blocked[s] or layers.blocked[g]:
+                continue
+            memo: dict[bytes, float] = {}
+            for v in vlist:
+                t = time.perf_counter()
+                res = srch.search(sg, s, g, time_limit_s=TIME_LIMIT_S, labels=labels, **v.search)
+                rec: dict[str, Any] = dict(map=name, pair=i, variant=v.key, status=res.status,
+                                           expanded=int(res.expanded), cost=float(res.cost),
+                                           search_ms=(time.perf_counter() - t) * 1e3,
+                                           theta_cost=math.nan)
+                if res.ok:
+                    path = np.asarray(res.path, dtype=np.int64)
+                    key = path.tobytes()
+                    if key not in memo:
+                        crit = cn.critical_nodes(layers.blocked, path, "theta",
+                                                 cost=layers.multiplier)
+                        memo[key] = _polyline_cost(layers.multiplier, crit)
+                    rec["theta_cost"] = memo[key]
+                records.append(rec)
+    ref = {(r["map"], r["pair"]): r for r in records if r["variant"] == "astar"}
+    for r in records:
+        a = ref.get((r["map"], r["pair"]))
+        ok = r["status"] == "ok" and a is not None and a["status"] == "ok"
+        r["cost_ratio"] = r["cost"] / a["cost"] if ok and a["cost"] > 0 else math.nan
+        r["theta_ratio"] = r["theta_cost"] / a["theta_cost"] if ok and a["theta_cost"] > 0 \
+            else math.nan
+        r["exp_ratio"] = r["expanded"] / a["expanded"] if ok and a["expanded"] > 0 else math.nan
+    return records
+
+
+def costmap_table(records: Sequence[dict[str, Any]], variant_list: Sequence[Variant]) -> str:
+    """Markdown: per variant, pooled over the costmap maps: raw cost / optimal (median,
+    worst), theta critical cost / A* + theta's (median, worst), expansions / A*'s, search
+    time; then the per-map medians of cost ratio and expansions."""
+    maps = list(dict.fromkeys(r["map"] for r in records))
+    rows = []
+    for v in variant_list:
+        rs = [r for r in records if r["variant"] == v.key and math.isfinite(r["cost_ratio"])]
+        if not rs:
+            continue
+        per_map = [f"{fmt(median(r['cost_ratio'] for r in rs if r['map'] == m), 3)} · "
+                   f"{fmt(median(r['exp_ratio'] for r in rs if r['map'] == m), 3)}"
+                   for m in maps]
+        rows.append([f"`{v.key}`", len(rs), fmt(median(r["cost_ratio"] for r in rs), 4),
+                     fmt(max(r["cost_ratio"] for r in rs), 4),
+                     fmt(median(r["theta_ratio"] for r in rs), 4),
+                     fmt(max(r["theta_ratio"] for r in rs), 4),
+                     fmt(median(r["exp_ratio"] for r in rs), 3),
+                     fmt(median(r["search_ms"] for r in rs), 1)] + per_map)
+    return md_table(["variant", "n", "cost / opt", "cost / opt (worst)",
+                     "theta / A*+theta", "theta / A*+theta (worst)", "expansions / A*",
+                     "search ms"] + [f"{m}: cost · expansions" for m in maps], rows,
+                    ["l"] + ["r"] * (7 + len(maps)))
+
+
+# ------------------------------------------------------------------------------------------
 # Summaries
 # ------------------------------------------------------------------------------------------
 def summary(records: Sequence[dict[str, Any]]) -> dict[str, float]:
@@ -414,6 +534,46 @@ def objective_table(result: StudyResult) -> str:
                     "yes" if o["meets"] else "**no**"]
         rows.append(row)
     return md_table(headers, rows, ["l"] + ["r"] * (len(headers) - 1))
+
+
+def tails(result: StudyResult) -> list[dict[str, Any]]:
+    """Per map and variant (not A*), on the long half: critical (theta) length / A* +
+    theta's, median and worst, median expansions / A*'s, the worst scenario and whether
+    target 3 holds (:data:`TAIL_MEDIAN`, :data:`TAIL_WORST`, :data:`TAIL_EXPANSIONS`)."""
+    rows = []
+    for v in result.variants:
+        if v.key == "astar":
+            continue
+        for name in result.maps:
+            recs = [r for r in select_records(result, v.key, name, long=True)
+                    if r["status"] == "ok" and math.isfinite(r["theta_vs_astar"])]
+            if not recs:
+                continue
+            worst = max(recs, key=lambda r: r["theta_vs_astar"])
+            med = median(r["theta_vs_astar"] for r in recs)
+            exp = median(r["exp_ratio"] for r in recs)
+            ref = [r for r in select_records(result, "astar", name, long=True)
+                   if r["status"] == "ok" and r["expanded"] > 0]
+            floor = median(r["nodes"] / r["expanded"] for r in ref)
+            rows.append(dict(map=name, variant=v.key, n=len(recs), median=med, floor=floor,
+                             worst=worst["theta_vs_astar"], worst_scenario=worst["scenario"],
+                             worst_raw=worst["raw_ratio"], expansions=exp,
+                             meets=bool(med <= TAIL_MEDIAN and worst["theta_vs_astar"]
+                                        <= TAIL_WORST and exp <= TAIL_EXPANSIONS)))
+    return rows
+
+
+def tails_table(result: StudyResult, keys: Sequence[str] = ("balanced", "bounded")) -> str:
+    """Markdown: :func:`tails` for the presets ``keys``."""
+    rows = [[r["map"], f"`{r['variant']}`", r["n"], fmt(r["median"], 4), fmt(r["worst"], 4),
+             f"#{r['worst_scenario']} (raw / opt {fmt(r['worst_raw'], 3)})",
+             fmt(r["expansions"], 3), fmt(r["floor"], 3), "yes" if r["meets"] else "**no**"]
+            for r in tails(result) if r["variant"] in keys]
+    return md_table(["map", "preset", "n", "theta / A*+theta (median)",
+                     "theta / A*+theta (worst)", "worst scenario", "expansions / A*",
+                     "path cells / A*'s expansions",
+                     f"target 3 (<= {TAIL_MEDIAN:g}, <= {TAIL_WORST:g}, <= "
+                     f"{TAIL_EXPANSIONS:.0%})"], rows, ["l", "l"] + ["r"] * 7)
 
 
 def tradeoff_table(result: StudyResult, long: bool | None = True, map_name: str | None = None
@@ -569,6 +729,20 @@ def body(result: StudyResult, figure: Path | None = None, ctx: BenchContext | No
         objective_table(result),
         verdict_text(result),
         "",
+        "### Tails: critical (theta) length against A* + theta, long half of every map",
+        "",
+        "Issue 22's target 3: median <= 1 % and worst <= 5 % longer than A* + `theta` on the "
+        "same scenario, at <= 10 % of A*'s expansions (median). `bounded` has a proved bound "
+        "on its RAW path (<= 1.05 x the optimal 8-connected length, weighted A* with a "
+        "consistent heuristic); after the any-angle `theta` pass no bound against A* + "
+        "`theta` holds (the pass shortens two different raw paths by different amounts), so "
+        "the worst case is shown. A search that closes every cell of its path expands at "
+        "least the path's cells: `path cells / A*'s expansions` (A*'s path, median) is that "
+        "floor, and where it is above 10 % (short open queries) the expansion target cannot "
+        "be met by any such search.",
+        "",
+        tails_table(result),
+        "",
         f"### Trade-off, long half ({n_long} scenarios, all maps pooled)",
         "",
         tradeoff_table(result, long=True),
@@ -586,6 +760,21 @@ def body(result: StudyResult, figure: Path | None = None, ctx: BenchContext | No
         "",
         range_table(result),
     ]
+    if result.costmap:
+        maps = list(dict.fromkeys(r["map"] for r in result.costmap))
+        parts += [
+            "### Costmap mode (the variants on the Nav2-style costmaps)",
+            "",
+            f"Maps: {', '.join(maps)}, as costmaps (inscribed 0.2 m, inflation 0.55 m, "
+            "scaling 3, `lethal_cost` 99, `cost_weight` 2), seeded pairs (2 m apart on the "
+            "ROS maps, 10 m on the warehouse); the grid search on the cost grid and the "
+            "cost-aware `theta` critical nodes. `cost / opt` = raw weighted cost over A*'s "
+            "(the optimum), `theta / A*+theta` = weighted length of the critical polyline "
+            "over A* + theta's, `expansions / A*` as above; the per-map columns give the "
+            "medians of the cost ratio and of the expansions ratio.",
+            "",
+            costmap_table(result.costmap, result.variants),
+        ]
     return "\n".join(parts)
 
 
@@ -596,6 +785,8 @@ def run(ctx: BenchContext) -> list[Section]:
         return [Section(KEY, TITLE, f"Not run: the Moving AI maps were not found "
                                     f"(looked in `{folder}`).\n")]
     result = run_study(folder, quick=ctx.quick, progress=ctx.progress)
+    result.costmap = run_costmap_study(ctx.maps_dir, quick=ctx.quick, variant_list=result.variants,
+                                       seed=ctx.seed)
     ctx.data[KEY] = result
     fig = tradeoff_figure(result, ctx.figure("study_tradeoff.png"))
     return [Section(KEY, TITLE, body(result, fig, ctx), [fig])]
@@ -617,6 +808,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=int, default=None,
                    help="worker processes (default: cores, at most 2; 1 in quick mode)")
     p.add_argument("--plot", type=Path, default=None, help="also write the figure here (PNG)")
+    p.add_argument("--no-costmap", action="store_true",
+                   help="skip the costmap mode (the variants on the ROS maps' costmaps and "
+                        "the seeded warehouse)")
     p.add_argument("--no-progress", action="store_true", help="no progress on stderr")
     return p
 
@@ -628,6 +822,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     result = run_study(args.maps, quick=args.quick, n_long=args.long, per_range=args.per_range,
                        jobs=args.jobs, progress=not args.no_progress)
+    if not args.no_costmap:
+        result.costmap = run_costmap_study(args.maps.parent, quick=args.quick,
+                                           variant_list=result.variants)
     if args.plot is not None:
         tradeoff_figure(result, args.plot)
     print(body(result, args.plot))
@@ -639,4 +836,5 @@ if __name__ == "__main__":
 
 
 __all__ = ["CRITICAL_METHODS", "KEY", "PROPOSED_PRESET", "StudyResult", "TITLE", "Variant",
-           "main", "objective", "run", "run_study", "select", "variants"]
+           "costmap_table", "main", "objective", "run", "run_costmap_study", "run_study",
+           "select", "tails", "tails_table", "variants"]

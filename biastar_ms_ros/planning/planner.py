@@ -36,8 +36,8 @@ from .warmup import ensure_warm
 
 _LOG = logging.getLogger(__name__)
 
-# The search's names (one list, in search/options.py) plus the planner's preset and 'auto'.
-ALGORITHMS = srch.ALGORITHMS + ("balanced",)
+# The search's names (one list, in search/options.py) plus the planner's presets and 'auto'.
+ALGORITHMS = srch.ALGORITHMS + ("balanced", "bounded", "auto")
 HEURISTICS = ("auto",) + srch.HEURISTICS
 HEURISTIC_TARGETS = ("auto",) + srch.TARGETS
 STOP_RULES = srch.STOP_RULES
@@ -69,13 +69,76 @@ STATUSES = ("ok", "start_outside_map", "goal_outside_map", "start_occupied", "go
 BALANCED_PRESET = dict(algorithm="optimized", heuristic="weighted", weight=1.5,
                        heuristic_target="current", landmarks=4, critical_method="theta")
 
+#: The ``bounded`` preset: weighted A* (unidirectional, f = g + w h, w = 1.05) on the
+#: differential heuristic over 8 landmarks (exact distances of the map's own move costs,
+#: so on a costmap they know the costs) with the octile base distance and the any-angle
+#: ``theta`` critical nodes.
+#: Bound: h = max(octile, landmark terms) is consistent (every term is, and the
+#: multipliers are >= 1), weighted A* with a consistent h that never reopens a closed node
+#: returns a raw path whose cost (length in occupancy mode, weighted cost in costmap mode)
+#: is <= w x the optimum (up to the 2^-32 key quantum; test/planning/search/test_bounded.py
+#: checks it against an independent Dijkstra).  ``theta`` never makes the path longer
+#: (costlier on a costmap) than the raw one, so the critical path is bounded by the same
+#: w x the 8-connected optimum; relative to A* + ``theta`` no bound holds (the any-angle
+#: pass may shorten the two raw paths by different amounts: docs/results.md shows the worst
+#: case).  The landmark count is capped by the memory the map allows (at least 1 landmark
+#: then, see :func:`effective_landmarks`); the bound does not depend on it.  Its per-map
+#: set-up is K Dijkstra passes (docs/results.md, section costmaps).  The cost-aware
+#: configuration of costmap mode and the short-path preset of occupancy mode.
+BOUNDED_PRESET = dict(algorithm="astar", heuristic="weighted", weight=1.05, landmarks=8,
+                      distance="octile", critical_method="theta")
+#: What ``algorithm: auto`` (the default) is in costmap mode: weighted A* with w = 1.2 on
+#: the plain Euclidean h (cost <= 1.2 x the optimal weighted cost, same argument as
+#: :data:`BOUNDED_PRESET`), no per-map set-up, so a costmap republished every second costs
+#: nothing to prepare; the paper's e^h * h key is close to greedy and ignores the costs.
+#: In occupancy mode ``auto`` is the paper's ``optimized`` (unchanged).
+COSTMAP_DEFAULT = dict(algorithm="astar", heuristic="weighted", weight=1.2)
+#: The presets by name (``algorithm=`` values that stand for several settings).
+PRESETS: dict[str, dict[str, Any]] = {"balanced": BALANCED_PRESET, "bounded": BOUNDED_PRESET}
+
+
+def effective_landmarks(cfg: "PlannerConfig", size: int) -> int:
+    """The landmark count a plan with the resolved ``cfg`` uses on a search grid of ``size``
+    padded cells: ``cfg.landmarks``, except for a preset that asks for more than the memory
+    cap allows there (:func:`~.search.landmarks.landmarks_memory_error`): then as many as
+    fit, at least 1 (an explicit ``landmarks`` above the cap stays an ``invalid_input``)."""
+    k = int(cfg.landmarks)
+    if not getattr(cfg, "_fit_landmarks", False) or k == 0:
+        return k
+    from .search.landmarks import LANDMARK_MEMORY_CAP_BYTES
+    return max(1, min(k, LANDMARK_MEMORY_CAP_BYTES // (8 * int(size))))
+
+
+def describe_algorithm(cfg: "PlannerConfig") -> str:
+    """The configured algorithm in words, for the log line: what ``auto`` and a preset
+    stand for in this ``map_kind``."""
+    name = cfg.algorithm
+    r = cfg.resolved()
+    what = f"{r.algorithm}"
+    if r.heuristic == "weighted":
+        what += f", weighted h (w = {r.weight:g}: cost <= {r.weight:g} x optimal)" \
+            if r.algorithm == "astar" else f", weighted h (w = {r.weight:g})"
+    if r.landmarks:
+        what += f", {r.landmarks} landmarks"
+    if r.distance != "euclidean":
+        what += f", {r.distance} h"
+    if r.critical_method != "paper":
+        what += f", {r.critical_method} critical nodes"
+    if name == "auto":
+        return (f"auto ({what} on this {cfg.map_kind} map; auto = the paper's optimized on "
+                "occupancy maps, cost-aware weighted A* on costmaps)")
+    return name if name == r.algorithm and name not in PRESETS else f"{name} ({what})"
+
 
 @dataclass
 class PlannerConfig:
     """Parameters of one planner (units in the names: metres, seconds).
 
-    ``algorithm``: ``astar`` | ``bidirectional`` | ``optimized`` (the paper's,
-    default) | ``balanced`` (a preset, see :data:`BALANCED_PRESET`).
+    ``algorithm``: ``auto`` (default: the paper's ``optimized`` in occupancy mode,
+    :data:`COSTMAP_DEFAULT` in costmap mode) | ``astar`` | ``bidirectional`` |
+    ``optimized`` (the paper's) | ``balanced`` | ``bounded`` (presets, see
+    :data:`BALANCED_PRESET`, :data:`BOUNDED_PRESET`; a preset's settings replace the
+    fields it names).
     ``heuristic``: weighting of h: ``auto`` (each algorithm as in the paper:
     plain Euclidean h for ``astar`` and ``bidirectional``, ``e^h * h`` for
     ``optimized``), ``exp`` (the paper's ``e^h * h``), ``weighted``
@@ -101,7 +164,7 @@ class PlannerConfig:
     smoother (lower snap) and a little slower.
     """
 
-    algorithm: str = "optimized"
+    algorithm: str = "auto"
     heuristic: str = "auto"
     heuristic_target: str = "auto"
     weight: float = 1.5
@@ -171,10 +234,19 @@ class PlannerConfig:
         return errors
 
     def resolved(self) -> "PlannerConfig":
-        """The configuration with a preset (``balanced``) expanded into its settings."""
-        if self.algorithm == "balanced":
-            return replace(self, **BALANCED_PRESET)
-        return self
+        """The configuration with ``auto`` and a preset (:data:`PRESETS`) expanded into
+        their settings (``auto``: ``optimized`` in occupancy mode, :data:`COSTMAP_DEFAULT`
+        in costmap mode)."""
+        if self.algorithm == "auto":
+            if self.map_kind == "costmap":
+                return replace(self, **COSTMAP_DEFAULT)
+            return replace(self, algorithm="optimized")
+        preset = PRESETS.get(self.algorithm)
+        if preset is None:
+            return self
+        out = replace(self, **preset)
+        out._fit_landmarks = True  # type: ignore[attr-defined]  # see effective_landmarks
+        return out
 
 
 @dataclass
@@ -380,8 +452,9 @@ class Planner:
 
         deadline = t0 + cfg.time_limit_s  # the whole plan's budget (every stage)
         budget = Budget(deadline, cancel)
-        if cfg.landmarks:
-            stop = _landmark_setup(res, sgrid, cfg.landmarks, budget)
+        landmarks = effective_landmarks(cfg, sgrid.size)
+        if landmarks:
+            stop = _landmark_setup(res, sgrid, landmarks, budget)
             if stop is not None:
                 return stop
 
@@ -396,7 +469,7 @@ class Planner:
                            weight=cfg.weight,
                            target=None if cfg.heuristic_target == "auto" else cfg.heuristic_target,
                            stop_rule=cfg.stop_rule, budget=budget,
-                           labels=inflated.labels, landmarks=cfg.landmarks,
+                           labels=inflated.labels, landmarks=landmarks,
                            distance=cfg.distance)
         res.times_ms["search"] = (time.perf_counter() - t) * 1e3
         res.expanded_mask = sres.expanded_mask
@@ -726,5 +799,6 @@ def result_to_dict(result: PlanResult, grid: GridMap | None = None,
     return out
 
 
-__all__ = ["ALGORITHMS", "BALANCED_PRESET", "DISTANCES", "HEURISTICS", "PlanResult", "Planner",
-           "PlannerConfig", "STATUSES", "asdict", "result_to_dict"]
+__all__ = ["ALGORITHMS", "BALANCED_PRESET", "BOUNDED_PRESET", "COSTMAP_DEFAULT", "DISTANCES",
+           "HEURISTICS", "PRESETS", "PlanResult", "Planner", "PlannerConfig", "STATUSES", "asdict",
+           "describe_algorithm", "effective_landmarks", "result_to_dict"]

@@ -60,7 +60,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from biastar_ms_ros.planning.grid import GridMap
-from biastar_ms_ros.planning.planner import PlannerConfig, PlanResult, Planner, config_matches
+from biastar_ms_ros.planning.planner import (PlannerConfig, PlanResult, Planner, config_matches,
+                                             describe_algorithm)
 from biastar_ms_ros.ros import conversions as conv
 from biastar_ms_ros.ros.entry import GIL_SWITCH_INTERVAL_S, run_main
 from biastar_ms_ros.ros.parameters import (ParameterGuard, declare_parameters,
@@ -217,7 +218,7 @@ class PlannerWiring:
     def ready_message(self) -> str:
         p, cfg = self._str, self.config
         return (f"BiA*-MS planner ready: map on '{p('map_topic')}', goals on "
-                f"'{p('goal_topic')}', algorithm {cfg.algorithm}, robot radius "
+                f"'{p('goal_topic')}', algorithm {describe_algorithm(cfg)}, robot radius "
                 f"{cfg.robot_radius_m} m")
 
     def shutdown(self) -> None:
