@@ -6,7 +6,7 @@ Prints wall-clock times (median of ``--repeats`` runs, milliseconds) for
 * the QP solve alone (fixed segment times) with the exact banded solve (the default),
   OSQP and the exact sparse KKT system, for 10, 50, 100 and 500 segments (and 2000 = 500
   with the paper's extra control points),
-* an OSQP re-solve through a reused :class:`MinimumSnapSolver` (new times, ``update``),
+* an OSQP re-solve through a reused :class:`MinimumSnapProblem` (new times, ``update``),
 * the full :func:`minimum_snap` (time allocation + solve + root-found time scaling),
 * sampling with spacing <= half a cell (0.025 m) plus the grid collision test,
 * :func:`smooth_safe` end to end, and the Bezier baseline curve / trajectory,
@@ -36,14 +36,15 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from biastar_ms_ros.planning.smoothing.bezier import bezier_curve, bezier_trajectory  # noqa: E402
-from biastar_ms_ros.planning.smoothing.min_snap import (  # noqa: E402
+from biastar_ms_ros.planning.smoothing import smooth_safe  # noqa: E402
+from biastar_ms_ros.planning.smoothing.backend import default_backend  # noqa: E402
+from biastar_ms_ros.planning.smoothing.min_snap.problem import MinimumSnapProblem  # noqa: E402
+from biastar_ms_ros.planning.smoothing.min_snap.solve import (  # noqa: E402
     add_extra_control_points,
     minimum_snap,
     solve_coefficients,
 )
-from biastar_ms_ros.planning.smoothing.qp import MinimumSnapSolver  # noqa: E402
-from biastar_ms_ros.planning.smoothing.safe import smooth_safe  # noqa: E402
-from biastar_ms_ros.planning.smoothing.time_allocation import allocate_segment_times  # noqa: E402
+from biastar_ms_ros.planning.smoothing.min_snap.time_allocation import allocate_segment_times  # noqa: E402
 from biastar_ms_ros.planning.trajectory import Limits, densify_polyline  # noqa: E402
 
 LIM = Limits(0.5, 1.0)
@@ -156,7 +157,7 @@ def stage_table(pairs: int, repeats: int) -> None:
     """Per-plan cost of stage 3 on the real maps, planner settings (0.1 s samples)."""
     from biastar_ms_ros.planning.metrics import trajectory_metrics
     from biastar_ms_ros.planning.smoothing.polynomial import PiecewisePolynomial
-    from biastar_ms_ros.planning.smoothing.time_allocation import limit_time_scale, refine_segment_times
+    from biastar_ms_ros.planning.smoothing.min_snap.time_allocation import limit_time_scale, refine_segment_times
 
     cols = ("smooth+metrics", "smooth_safe", "metrics", "allocate", "refine", "qp solve",
             "limit scale", "sample")
@@ -222,12 +223,12 @@ def main(argv: list[str] | None = None) -> int:
         t_band, (c_b, _, _) = timed(lambda: solve_coefficients(pts, t, "banded"), r)
         t_osqp, (c_o, used, info) = timed(lambda: solve_coefficients(pts, t, "osqp"), r)
         t_kkt, (c_k, _, _) = timed(lambda: solve_coefficients(pts, t, "kkt"), r)
-        solver = MinimumSnapSolver(s)
-        solver.solve_osqp(pts, t)
+        problem, backend = MinimumSnapProblem(s), default_backend()
+        backend.solve_osqp(problem, pts, t)
         t2 = t * np.linspace(0.8, 1.25, s)
 
         def resolve():
-            return solver.solve_osqp(pts, t2)
+            return backend.solve_osqp(problem, pts, t2)
 
         try:
             t_re, _ = timed(resolve, r)

@@ -14,7 +14,7 @@ cell (0, 0), goal near the opposite corner.
   before / after.
 * Fig. 7: over the critical nodes of the optimized BiA* path plus their
   quarter points and midpoints (``extra_control_points=True``): minimum snap
-  as solved (:func:`~..planning.smoothing.min_snap.minimum_snap`, no collision repair),
+  as solved (:func:`~..planning.smoothing.min_snap.solve.minimum_snap`, no collision repair),
   minimum snap with the planner's collision repair loop (``smooth_safe``),
   and the paper's global Bézier curve, whose collisions are only reported.
 """
@@ -28,8 +28,8 @@ import numpy as np
 
 from ..planning.grid import InflatedGrid
 from ..planning.metrics import trajectory_metrics
-from ..planning.smoothing.min_snap import add_extra_control_points, minimum_snap
-from ..planning.smoothing.qp import MinSnapError
+from ..planning.smoothing.errors import MinSnapError
+from ..planning.smoothing.min_snap.solve import add_extra_control_points, minimum_snap
 from ..planning.paper_maps import PAPER_SIZES, paper_scenario
 from ..planning.planner import Planner, PlannerConfig, PlanResult
 from ..planning.trajectory import Limits, Trajectory

@@ -25,7 +25,7 @@ from ..planning.grid import GridMap, InflatedGrid
 from ..planning.metrics import trajectory_metrics
 from ..planning.planner import Planner, PlannerConfig
 from ..planning.smoothing.bezier import bezier_evaluate
-from ..planning.smoothing.safe import smooth_safe
+from ..planning.smoothing import smooth_safe
 from ..planning.trajectory import Limits, densify_polyline
 from .common import BenchContext, Section, fmt, md_table, median
 

@@ -24,10 +24,10 @@ from .costmap import CostLayers, cost_layers
 from .grid import (DEFAULT_OCCUPIED_THRESHOLD, GridMap, InflatedGrid, cell_path_length,
                    free_labels, inflate)
 from .metrics import trajectory_metrics
+from .smoothing import SMOOTHERS, SmoothingOptions, SmoothResult, smooth_safe
 from .smoothing.corridor import CorridorOptions
-from .smoothing.min_snap import QP_SOLVERS as _MIN_SNAP_SOLVERS
-from .smoothing.osqp_backend import QpTimeLimit
-from .smoothing.safe import SMOOTHERS, Interrupted, SmoothingOptions, SmoothResult, smooth_safe
+from .smoothing.errors import Interrupted, QpTimeLimit
+from .smoothing.min_snap.solvers import QP_SOLVERS as _MIN_SNAP_SOLVERS
 from .trajectory import Limits, Trajectory
 from .warmup import ensure_warm
 
@@ -94,7 +94,7 @@ class PlannerConfig:
     ``corridor_ramp_fraction`` (unitless, ``smoother: corridor`` only): the width of the
     smoothing kernel of the retimed time law, ``corridor_ramp_fraction * max_velocity /
     max_acceleration`` seconds (the time an acceleration change takes; at most a tenth of
-    the move), i.e. :attr:`~.smoothing.corridor.CorridorOptions.ramp_fraction`: larger is
+    the move), i.e. :attr:`~.smoothing.corridor.options.CorridorOptions.ramp_fraction`: larger is
     smoother (lower snap) and a little slower.
     """
 

@@ -65,8 +65,8 @@ def warm_up() -> float:
     except Exception:  # noqa: BLE001
         pass
     try:  # the corridor's long-path solver (a plan of the small grid never reaches it)
-        from .smoothing import corridor_solver
-        corridor_solver.warm_up()
+        from .smoothing import warm_up as smoothing_warm_up
+        smoothing_warm_up()
     except Exception:  # noqa: BLE001
         pass
     try:  # a cost grid and the landmark Dijkstras through the search itself

@@ -15,7 +15,7 @@ import pytest
 
 from biastar_ms_ros.planning.grid import GridMap
 from biastar_ms_ros.planning.planner import ALGORITHMS, STATUSES, Planner, PlannerConfig
-from biastar_ms_ros.planning.smoothing.osqp_backend import QpBackend, using_backend
+from biastar_ms_ros.planning.smoothing.backend import QpBackend, using_backend
 
 
 def grid_of(rows: list[str], resolution: float = 1.0) -> GridMap:
@@ -287,8 +287,8 @@ def test_a_qp_solve_stops_at_the_time_left_and_the_plan_says_timeout(smoother):
 
 
 def test_a_qp_with_no_time_left_is_not_started_and_never_falls_back_to_kkt():
-    from biastar_ms_ros.planning.smoothing.osqp_backend import QpTimeLimit
-    from biastar_ms_ros.planning.smoothing.safe import SmoothingOptions, smooth_safe
+    from biastar_ms_ros.planning.smoothing import SmoothingOptions, smooth_safe
+    from biastar_ms_ros.planning.smoothing.errors import QpTimeLimit
     from biastar_ms_ros.planning.trajectory import Limits
 
     class NoKkt(QpBackend):

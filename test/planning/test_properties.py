@@ -46,7 +46,7 @@ from biastar_ms_ros.planning import planner as planner_mod
 from biastar_ms_ros.planning.grid import SQRT2, GridMap, inflate
 from biastar_ms_ros.planning.planner import ALGORITHMS, SMOOTHERS, STATUSES, Planner, PlannerConfig
 from biastar_ms_ros.planning.smoothing.bezier import bezier_evaluate, bezier_samples_by_spacing
-from biastar_ms_ros.planning.smoothing.safe import smooth_safe
+from biastar_ms_ros.planning.smoothing import smooth_safe
 from biastar_ms_ros.planning.trajectory import Limits, densify_polyline
 from biastar_ms_ros.planning.visibility import line_of_sight
 

@@ -10,7 +10,7 @@ import pytest
 from biastar_ms_ros.planning.metrics import trajectory_metrics
 from biastar_ms_ros.planning.polyline import cumulative_arc_length, split_polyline
 from biastar_ms_ros.planning.smoothing.stop_and_turn import stop_and_turn_trajectory
-from biastar_ms_ros.planning.smoothing.time_allocation import (
+from biastar_ms_ros.planning.smoothing.min_snap.time_allocation import (
     cornering_knot_speeds,
     curvature_limited_speed_profile,
     profile_segment_times,

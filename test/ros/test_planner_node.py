@@ -516,16 +516,16 @@ def test_parameter_validation_and_rebuild(setup):
 def test_corridor_ramp_fraction_parameter_reaches_the_corridor_options(setup, monkeypatch):
     """corridor_ramp_fraction: start-up override and run-time change -> node.config ->
     the CorridorOptions the corridor smoother plans with; out of range is rejected."""
-    from biastar_ms_ros.planning.smoothing import safe
+    from biastar_ms_ros.planning.smoothing.corridor import smoother as corridor_smoother
 
     seen = []
-    real = safe.corridor_trajectory
+    real = corridor_smoother.corridor_trajectory
 
     def spy(pts, inflated, limits, options, **kw):
         seen.append(options.ramp_fraction)
         return real(pts, inflated, limits, options, **kw)
 
-    monkeypatch.setattr(safe, "corridor_trajectory", spy)
+    monkeypatch.setattr(corridor_smoother, "corridor_trajectory", spy)
     node, h = setup(smoother="corridor", corridor_ramp_fraction=0.5)
     assert node.config.corridor_ramp_fraction == 0.5
     grid = room_map()

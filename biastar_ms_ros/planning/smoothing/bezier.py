@@ -17,6 +17,7 @@ repairs collisions; :func:`biastar_ms_ros.planning.smoothing.safe.smooth_safe` w
 from __future__ import annotations
 
 import math
+from typing import ClassVar, Optional
 
 import numpy as np
 import scipy.sparse as sp
@@ -24,7 +25,8 @@ from scipy.special import gammaln
 
 from ..polyline import cumulative_arc_length
 from ..trajectory import Limits, Trajectory, as_points, remove_duplicate_points, sample_times
-from .time_allocation import curvature_limited_speed_profile
+from .base import SmoothInput, SmoothResult
+from .min_snap.time_allocation import curvature_limited_speed_profile
 
 #: Maximum number of Bernstein matrix entries evaluated at once (memory bound).
 _CHUNK_ENTRIES = 2_000_000
@@ -266,3 +268,27 @@ def _curvature(d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         k = np.where(speed > 1e-12, cross / np.maximum(speed, 1e-12) ** 3, 0.0)
     return np.nan_to_num(k, nan=0.0, posinf=0.0, neginf=0.0)
+
+
+#: The Bezier baseline's cap on control points (one global curve: its cost grows faster
+#: than linearly; about 1 s at the cap, docs/robustness.md).
+MAX_BEZIER_CONTROL_POINTS = 1000
+
+
+class BezierSmoother:
+    """The paper's baseline (eq. 19): one global Bezier curve over the control points;
+    collisions are reported (``collision_free=False``), never repaired."""
+
+    name: ClassVar[str] = "bezier"
+    aliases: ClassVar[tuple[str, ...]] = ()
+    listed_name: ClassVar[str] = "bezier"
+    max_control_points: ClassVar[Optional[int]] = MAX_BEZIER_CONTROL_POINTS
+
+    def smooth(self, inp: SmoothInput) -> SmoothResult:
+        ctrl, opt = inp.ctrl, inp.options
+        traj = bezier_trajectory(ctrl, inp.limits, opt.sample_period_s)
+        check = inp.check(bezier_samples_by_spacing(ctrl, inp.max_spacing_m), traj)
+        msg = ("Bezier baseline: collision free" if check.ok else
+               f"Bezier baseline: {check.blocked} of {check.size} samples collide (not repaired)")
+        return inp.result(traj, ctrl, msg, collision_free=check.ok, iterations=1)
+

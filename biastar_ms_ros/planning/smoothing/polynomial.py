@@ -24,54 +24,11 @@ import numpy as np
 from numba import njit
 
 from ..trajectory import Trajectory, sample_times
-
-
-DEGREE = 7
-
-
-N_COEF = DEGREE + 1
+from .bernstein import N_COEF, derivative_basis, falling, falling_table, power_to_bernstein
 
 
 #: Grid size of the sampled peak estimate used by the time refinement.
 PEAK_GRID = 17
-
-
-def _falling(j: int, r: int) -> float:
-    """j! / (j - r)!  (0 if j < r): coefficient of tau^(j-r) in d^r/dtau^r tau^j."""
-    if j < r:
-        return 0.0
-    out = 1.0
-    for k in range(j - r + 1, j + 1):
-        out *= k
-    return out
-
-
-@functools.lru_cache(maxsize=16)
-def _derivative_basis(num_points: int, order: int) -> np.ndarray:
-    """(G, 8) matrix B with (B @ c)[g] = d^order p / dtau^order at tau_g = g / (G - 1).
-
-    ``np.matmul(B, coeffs)`` evaluates (S, 8, D) coefficients on the grid -> (S, G, D).
-    """
-    tau = np.linspace(0.0, 1.0, num_points)
-    out = np.zeros((num_points, N_COEF))
-    for j in range(order, N_COEF):
-        out[:, j] = _falling(j, order) * tau ** (j - order)
-    out.setflags(write=False)
-    return out
-
-
-@functools.lru_cache(maxsize=16)
-def _bernstein_matrix(degree: int) -> np.ndarray:
-    """(n+1, n+1) matrix M with Bernstein coefficients b = M @ a of the power-basis
-    coefficients a (ascending) of a degree-n polynomial on [0, 1]: b_k = sum_{j<=k}
-    C(k, j) / C(n, j) a_j."""
-    n = int(degree)
-    m = np.zeros((n + 1, n + 1))
-    for k in range(n + 1):
-        for j in range(k + 1):
-            m[k, j] = math.comb(k, j) / math.comb(n, j)
-    m.setflags(write=False)
-    return m
 
 
 def norm_upper_bound_on_unit_interval(coeffs: np.ndarray) -> np.ndarray:
@@ -81,7 +38,7 @@ def norm_upper_bound_on_unit_interval(coeffs: np.ndarray) -> np.ndarray:
     convex, so the largest control-point norm bounds it (typically within ~10-30 %).
     ``coeffs`` (S, n, D) ascending power basis.
     """
-    b = np.matmul(_bernstein_matrix(coeffs.shape[1] - 1), coeffs)
+    b = np.matmul(power_to_bernstein(coeffs.shape[1] - 1), coeffs)
     return np.sqrt((b * b).sum(axis=2).max(axis=1))
 
 
@@ -91,7 +48,7 @@ def _cost_matrix_cached(order: int) -> np.ndarray:
     q = np.zeros((N_COEF, N_COEF))
     for j in range(order, N_COEF):
         for k in range(order, N_COEF):
-            q[j, k] = _falling(j, order) * _falling(k, order) / (j + k - 2 * order + 1)
+            q[j, k] = falling(j, order) * falling(k, order) / (j + k - 2 * order + 1)
     q.setflags(write=False)
     return q
 
@@ -104,7 +61,7 @@ def cost_matrix(order: int) -> np.ndarray:
 @functools.lru_cache(maxsize=64)
 def _derivative_factors(n: int, order: int) -> np.ndarray:
     """(n - order, 1) read-only column of j! / (j - order)! for j = order .. n - 1."""
-    fac = np.array([_falling(j, order) for j in range(order, n)])[:, None]
+    fac = np.array([falling(j, order) for j in range(order, n)])[:, None]
     fac.setflags(write=False)
     return fac
 
@@ -117,14 +74,6 @@ def derivative_coefficients(coeffs: np.ndarray, order: int) -> np.ndarray:
     if order >= n:
         return np.zeros(coeffs.shape[:-2] + (1, coeffs.shape[-1]))
     return coeffs[..., order:, :] * _derivative_factors(int(n), int(order))
-
-
-@functools.lru_cache(maxsize=4)
-def _falling_table(n: int) -> np.ndarray:
-    """(n, n) read-only table F[k, r] = k! / (k - r)! (0 for k < r)."""
-    table = np.array([[_falling(k, r) for r in range(n)] for k in range(n)], dtype=np.float64)
-    table.setflags(write=False)
-    return table
 
 
 _NO_DURATIONS = np.zeros(0)
@@ -143,7 +92,7 @@ def _evaluate(coeffs: np.ndarray, seg: np.ndarray, tau: np.ndarray,
     out = np.empty((seg.shape[0], count, c.shape[2]))
     dur = _NO_DURATIONS if durations is None else np.ascontiguousarray(durations, dtype=np.float64)
     n = c.shape[1]
-    _evaluate_kernel(c, seg, tau, dur, first, _falling_table(max(n, first + count)), out)
+    _evaluate_kernel(c, seg, tau, dur, first, falling_table(max(n, first + count)), out)
     return out
 
 
@@ -208,7 +157,7 @@ def max_norm_on_unit_interval(coeffs: np.ndarray, grid: int = 17) -> np.ndarray:
     if c.shape[0] == 0:
         return out
     m = 2 * (c.shape[1] - 1)
-    _max_norm_kernel(c, _bernstein_matrix(m), _unit_grid(max(2, int(grid))), MAX_NORM_REL_TOL,
+    _max_norm_kernel(c, power_to_bernstein(m), _unit_grid(max(2, int(grid))), MAX_NORM_REL_TOL,
                      _MAX_NORM_DEPTH, out)
     return out
 
@@ -218,7 +167,7 @@ def _max_norm_kernel(c, bern, grid, rel_tol, max_depth, out):
     """out[i] = max over [0, 1] of |p_i| (see :func:`max_norm_on_unit_interval`).
 
     Contract: c (S, n, D) finite float64 C-contiguous; bern the (m+1, m+1) power-to-Bernstein
-    matrix of degree m = 2 (n - 1) (:func:`_bernstein_matrix`); grid (G,) points in [0, 1];
+    matrix of degree m = 2 (n - 1) (:func:`power_to_bernstein`); grid (G,) points in [0, 1];
     out (S,).  Work per segment: O(m^2) per subdivision, at most ``max_depth`` levels."""
     s, n, dim = c.shape
     m = 2 * (n - 1)
@@ -459,9 +408,9 @@ class PiecewisePolynomial:
 
     def sample(self, sample_period_s: float) -> Trajectory:
         """Uniform samples every ``sample_period_s`` seconds plus the final time."""
-        return self._sample_located(sample_period_s)[0]
+        return self.sample_located(sample_period_s)[0]
 
-    def _sample_located(self, sample_period_s: float) -> tuple[Trajectory, np.ndarray]:
+    def sample_located(self, sample_period_s: float) -> tuple[Trajectory, np.ndarray]:
         """:meth:`sample` and the segment index (N,) of every sample."""
         t = sample_times(self.duration_s, sample_period_s)
         idx, tau = self._locate(t)
@@ -513,7 +462,7 @@ class PiecewisePolynomial:
         peaks = self.__dict__.setdefault("_unit_peak_cache", {})
         if order not in peaks:
             dc = derivative_coefficients(self.coefficients, order)
-            grid = np.matmul(_derivative_basis(PEAK_GRID, order), self.coefficients)
+            grid = np.matmul(derivative_basis(PEAK_GRID, order), self.coefficients)
             peaks[order] = (dc, np.sqrt((grid * grid).sum(axis=2).max(axis=1)),
                             norm_upper_bound_on_unit_interval(dc),
                             np.full(self.num_segments, np.nan))

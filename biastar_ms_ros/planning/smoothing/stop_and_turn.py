@@ -7,12 +7,14 @@ free whenever the polyline is.  Metres, seconds, map frame.
 from __future__ import annotations
 
 import math
+from typing import ClassVar, Optional
 
 import numpy as np
 
 from ..trajectory import (Limits, Trajectory, merge_collinear_points, remove_duplicate_points,
                           sample_times)
-from .time_allocation import rest_to_rest_time
+from .base import SmoothInput, SmoothResult, all_free
+from .min_snap.time_allocation import rest_to_rest_time
 
 
 def _trapezoid_state(
@@ -83,3 +85,28 @@ def stop_and_turn_trajectory(
     # Heading: direction of the segment being driven (robot rotates at the vertex).
     traj.heading = np.arctan2(dirs[idx, 1], dirs[idx, 0])
     return traj
+
+
+def stop_and_turn_result(inp: SmoothInput, reason: str, fixes: int, iterations: int,
+                         fallback: Optional[str], notes: tuple = ()) -> SmoothResult:
+    """Stop-and-turn along the input polyline, with ``reason`` (and ``notes``) as the message:
+    the smoother ``none`` and the last fallback of minimum snap.  Collision free when the
+    polyline is and every trajectory sample is free."""
+    traj = stop_and_turn_trajectory(inp.pts, inp.limits, inp.options.sample_period_s)
+    msg = "; ".join([reason] + list(notes))
+    free = inp.polyline_free and bool(all_free(inp.is_free, traj.positions()).all())
+    return inp.result(traj, inp.pts, msg, collision_free=free, collision_fixes=fixes,
+                      fallback=fallback, iterations=iterations)
+
+
+class StopAndTurnSmoother:
+    """No smoothing: the polyline timed with stop-and-turn (option name ``none``)."""
+
+    name: ClassVar[str] = "stop_and_turn"
+    aliases: ClassVar[tuple[str, ...]] = ("none",)
+    listed_name: ClassVar[str] = "none"
+    max_control_points: ClassVar[Optional[int]] = None
+
+    def smooth(self, inp: SmoothInput) -> SmoothResult:
+        return stop_and_turn_result(inp, "stop-and-turn along the polyline", 0, 0, None)
+

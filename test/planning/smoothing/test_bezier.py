@@ -15,8 +15,8 @@ from biastar_ms_ros.planning.smoothing.bezier import (
     bezier_trajectory,
 )
 from biastar_ms_ros.planning.metrics import trajectory_metrics
-from biastar_ms_ros.planning.smoothing.min_snap import add_extra_control_points
-from biastar_ms_ros.planning.smoothing.safe import smooth_safe
+from biastar_ms_ros.planning.smoothing.min_snap.solve import add_extra_control_points
+from biastar_ms_ros.planning.smoothing import smooth_safe
 from biastar_ms_ros.planning.trajectory import Limits, path_length
 
 LIM = Limits(max_velocity=0.5, max_acceleration=1.0)

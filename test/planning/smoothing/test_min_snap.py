@@ -13,27 +13,31 @@ from hypothesis import strategies as st
 
 from biastar_ms_ros.planning import trajectory as traj_
 from biastar_ms_ros.planning.metrics import trajectory_metrics
-from biastar_ms_ros.planning.smoothing import banded as banded_
-from biastar_ms_ros.planning.smoothing import min_snap as min_snap_
-from biastar_ms_ros.planning.smoothing import osqp_backend as backend_
+from biastar_ms_ros.planning.smoothing import bernstein as bern_
+from biastar_ms_ros.planning.smoothing import errors as errors_
+from biastar_ms_ros.planning.smoothing import osqp_interface as osqp_
 from biastar_ms_ros.planning.smoothing import polynomial as poly_
-from biastar_ms_ros.planning.smoothing import time_allocation as ta_
-from biastar_ms_ros.planning.smoothing.min_snap import (
+from biastar_ms_ros.planning.smoothing import smooth_safe
+from biastar_ms_ros.planning.smoothing.backend import QpBackend
+from biastar_ms_ros.planning.smoothing.errors import MinSnapError
+from biastar_ms_ros.planning.smoothing.min_snap import solve as min_snap_
+from biastar_ms_ros.planning.smoothing.min_snap import time_allocation as ta_
+from biastar_ms_ros.planning.smoothing.min_snap.problem import (
+    MinimumSnapProblem,
+    constraint_errors,
+    minimum_snap_qp,
+)
+from biastar_ms_ros.planning.smoothing.min_snap.solve import (
     add_extra_control_points,
     minimum_snap,
     solve_coefficients,
 )
-from biastar_ms_ros.planning.smoothing.osqp_backend import QpBackend, osqp_settings
+from biastar_ms_ros.planning.smoothing.min_snap.solvers import QP_SOLVERS
+from biastar_ms_ros.planning.smoothing.min_snap.solvers import banded as banded_
+from biastar_ms_ros.planning.smoothing.min_snap.time_allocation import allocate_segment_times
+from biastar_ms_ros.planning.smoothing.osqp_interface import osqp_settings
 from biastar_ms_ros.planning.smoothing.polynomial import PiecewisePolynomial, max_norm_on_unit_interval
-from biastar_ms_ros.planning.smoothing.qp import (
-    MinimumSnapSolver,
-    MinSnapError,
-    constraint_errors,
-    minimum_snap_qp,
-)
-from biastar_ms_ros.planning.smoothing.safe import smooth_safe
 from biastar_ms_ros.planning.smoothing.stop_and_turn import stop_and_turn_trajectory
-from biastar_ms_ros.planning.smoothing.time_allocation import allocate_segment_times
 from biastar_ms_ros.planning.trajectory import Limits, densify_polyline
 
 LIM = Limits(max_velocity=0.5, max_acceleration=1.0)
@@ -356,13 +360,13 @@ def test_random_polylines_give_finite_constrained_trajectories(raw):
 # ---------------------------------------------------------------------------------------
 def test_solver_object_is_reused_with_update():
     pts = _random_walk(11, seed=7)
-    solver = MinimumSnapSolver(10)
+    problem, backend = MinimumSnapProblem(10), QpBackend()
     t = allocate_segment_times(pts, LIM)
-    c1, _ = solver.solve_osqp(pts, t)
+    c1, _ = backend.solve_osqp(problem, pts, t)
     t2 = t * np.linspace(0.7, 1.4, t.shape[0])  # new time ratios, same sparsity
-    c2, _ = solver.solve_osqp(pts + 0.5, t2)
-    assert solver.osqp_setups == 1 and solver.osqp_updates == 1
-    ref = solver.solve_kkt(pts + 0.5, t2)
+    c2, _ = backend.solve_osqp(problem, pts + 0.5, t2)
+    assert problem.osqp_setups == 1 and problem.osqp_updates == 1
+    ref = backend.solve_kkt(problem, pts + 0.5, t2)
     assert np.max(np.abs(c2 - ref)) <= 1e-6 * np.max(np.abs(ref))
     assert not np.allclose(c1, c2)
 
@@ -394,10 +398,10 @@ class BandedFailing(QpBackend):
 
 def test_the_default_solver_is_the_exact_banded_solve():
     from biastar_ms_ros.planning.planner import PlannerConfig
-    from biastar_ms_ros.planning.smoothing.safe import SmoothingOptions
+    from biastar_ms_ros.planning.smoothing import SmoothingOptions
 
     assert PlannerConfig().qp_solver == "banded" and SmoothingOptions().solver == "banded"
-    assert min_snap_.QP_SOLVERS[0] == "banded"
+    assert QP_SOLVERS[0] == "banded"
     poly = minimum_snap(ZIGZAG, LIM)
     assert poly.solver_used == "banded" and "solver=banded" in poly.message
     # it is the QP's optimum: the exact KKT solve for the same points and times
@@ -426,7 +430,7 @@ def test_unknown_solver_is_refused():
 def test_banded_solve_is_not_started_without_time_left():
     t = np.ones(len(ZIGZAG) - 1)
     backend = QpBackend(time_left_s=lambda: 0.0)
-    with pytest.raises(backend_.QpTimeLimit):
+    with pytest.raises(errors_.QpTimeLimit):
         solve_coefficients(ZIGZAG, t, "banded", backend=backend)
     c, used, _ = solve_coefficients(ZIGZAG, t, "banded",
                                     backend=QpBackend(time_left_s=lambda: 10.0))
@@ -792,7 +796,7 @@ def test_cached_tables_are_not_shared_mutable_state():
     d = poly_.derivative_coefficients(c, 2)
     d[:] = 0.0
     assert np.array_equal(poly_.derivative_coefficients(c, 2)[0, :, 0],
-                          [poly_._falling(j, 2) * 2 * j for j in range(2, 8)])
+                          [bern_.falling(j, 2) * 2 * j for j in range(2, 8)])
     assert poly.arc_length() == pytest.approx(poly.arc_length(16), rel=0)
     tau, w = poly_._gauss_legendre_unit(16)
     assert not tau.flags.writeable and not w.flags.writeable
@@ -803,9 +807,9 @@ def test_osqp_is_created_with_its_own_default_algebra():
     import osqp  # a hard dependency (requirements.txt pins 1.x)
     from osqp import interface
 
-    assert not backend_._osqp_legacy(osqp)
-    assert backend_._osqp_algebra() == interface.default_algebra()
-    assert backend_._new_osqp(osqp).algebra == interface.default_algebra()
+    assert not osqp_.osqp_legacy(osqp)
+    assert osqp_.osqp_algebra() == interface.default_algebra()
+    assert osqp_.new_osqp(osqp).algebra == interface.default_algebra()
 
 
 def test_legacy_osqp_is_created_without_an_algebra():
@@ -820,8 +824,8 @@ def test_legacy_osqp_is_created_without_an_algebra():
             calls.append(kwargs)
             return "solver"
 
-    assert backend_._osqp_legacy(Legacy)
-    assert backend_._new_osqp(Legacy) == "solver" and calls == [{}]
+    assert osqp_.osqp_legacy(Legacy)
+    assert osqp_.new_osqp(Legacy) == "solver" and calls == [{}]
 
 
 def test_sample_matches_evaluate_for_every_derivative():
@@ -1055,7 +1059,7 @@ def test_refinement_returns_the_coefficients_of_its_durations():
                                        banded_coefficients=c)
     assert used == "kkt" and "forced banded failure" in info["banded_error"]
     # and the reused ones go through the same time-limit check
-    with pytest.raises(backend_.QpTimeLimit):
+    with pytest.raises(errors_.QpTimeLimit):
         solve_coefficients(pts, t, "banded", backend=QpBackend(time_left_s=lambda: 0.0),
                            banded_coefficients=c)
 

@@ -9,7 +9,9 @@ import pytest
 from biastar_ms_ros.planning.grid import GridMap, inflate
 from biastar_ms_ros.planning.paper_maps import demo_scenario
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig
-from biastar_ms_ros.planning.smoothing.safe import Interrupted, smooth_safe
+from biastar_ms_ros.planning.smoothing import smooth_safe
+from biastar_ms_ros.planning.smoothing.errors import Interrupted
+from biastar_ms_ros.planning.smoothing.registry import SMOOTHER_CLASSES
 from biastar_ms_ros.planning.trajectory import MAX_SAMPLES, Limits, densify_polyline
 
 ZIGZAG = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [2.0, 1.5], [3.0, 0.0], [4.5, 0.2]])
@@ -82,16 +84,16 @@ def test_sample_count_is_capped_with_a_clear_reason():
         assert "samples" in r.message and f"{MAX_SAMPLES:.0e}" in r.message, r.message
 
 
-@pytest.mark.parametrize("method", ["minimum_snap", "corridor", "bezier"])
-def test_control_point_count_is_capped(method):
-    from biastar_ms_ros.planning.smoothing import safe
-
-    n = (safe.MAX_BEZIER_CONTROL_POINTS if method == "bezier" else safe.MAX_CONTROL_POINTS) + 1
+@pytest.mark.parametrize("cls", [c for c in SMOOTHER_CLASSES if c.max_control_points is not None],
+                         ids=lambda c: c.name)
+def test_control_point_count_is_capped(cls):
+    n = cls.max_control_points + 1
     zigzag = np.column_stack((np.arange(n) * 0.1, 0.1 * (np.arange(n) % 2)))
-    r = smooth_safe(zigzag, Limits(), always_free, 0.025, method=method)
+    r = smooth_safe(zigzag, Limits(), always_free, 0.025, method=cls.name)
     assert r.status == "invalid_input" and f"{n} control points" in r.message
-    ok = smooth_safe(zigzag, Limits(), always_free, 0.025, method="none")  # O(K): no cap
-    assert ok.status == "ok"
+    for uncapped in (c for c in SMOOTHER_CLASSES if c.max_control_points is None):  # O(K)
+        ok = smooth_safe(zigzag, Limits(), always_free, 0.025, method=uncapped.listed_name)
+        assert ok.status == "ok"
 
 
 def test_planner_maps_the_sample_cap_to_invalid_input():

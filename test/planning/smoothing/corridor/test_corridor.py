@@ -10,12 +10,14 @@ import pytest
 
 from biastar_ms_ros.planning.grid import GridMap, inflate
 from biastar_ms_ros.planning.planner import SMOOTHERS, Planner, PlannerConfig
-from biastar_ms_ros.planning.smoothing import corridor as corr
-from biastar_ms_ros.planning.smoothing.corridor_boxes import CorridorError, corridor_boxes
-from biastar_ms_ros.planning.smoothing.osqp_backend import QpBackend
-from biastar_ms_ros.planning.smoothing.polynomial import _bernstein_matrix
-from biastar_ms_ros.planning.smoothing.qp import MinSnapError
-from biastar_ms_ros.planning.smoothing.safe import Interrupted, smooth_safe
+from biastar_ms_ros.planning.smoothing import smooth_safe
+from biastar_ms_ros.planning.smoothing.backend import QpBackend
+from biastar_ms_ros.planning.smoothing.bernstein import POWER_TO_BEZIER
+from biastar_ms_ros.planning.smoothing.corridor import smoother as corr
+from biastar_ms_ros.planning.smoothing.corridor.boxes import corridor_boxes
+from biastar_ms_ros.planning.smoothing.corridor.options import CorridorOptions
+from biastar_ms_ros.planning.smoothing.errors import (CorridorError, CorridorFailure, Interrupted,
+                                                      MinSnapError)
 from biastar_ms_ros.planning.trajectory import Limits, densify_polyline
 
 RES = 0.05
@@ -129,7 +131,7 @@ def test_every_piece_stays_in_its_box():
         left = poly.evaluate(knots - 1e-9, derivative=order)
         right = poly.evaluate(knots + 1e-9, derivative=order)
         assert np.abs(left - right).max() <= 1e-4 * max(1.0, float(np.abs(left).max())), order
-    ctrl = np.matmul(np.asarray(_bernstein_matrix(7)), poly.coefficients)
+    ctrl = np.matmul(POWER_TO_BEZIER, poly.coefficients)
     for i in range(poly.num_segments):
         assert _in_box_rc(grid.world_to_grid(ctrl[i]), c.boxes[c.piece_box[i]]).all(), i
     assert poly.max_speed() <= 0.5 * (1 + 1e-9) and poly.max_acceleration() <= 0.5 * (1 + 1e-9)
@@ -169,7 +171,7 @@ def test_retimed_straight_line_is_near_the_trapezoid_bound():
     length = float(np.hypot(*(pts[1] - pts[0])))
     bound = length / 0.5 + 0.5 / 0.5
     fast = corr.corridor_trajectory(pts, inflated, LIM)
-    slow = corr.corridor_trajectory(pts, inflated, LIM, corr.CorridorOptions(retime=False))
+    slow = corr.corridor_trajectory(pts, inflated, LIM, CorridorOptions(retime=False))
     assert re.search(r"retimed \d+ piece\(s\)", fast.message), fast.message
     poly = fast.polynomial
     assert bound <= poly.duration_s <= 1.05 * bound
@@ -221,7 +223,7 @@ def test_long_winding_maze_is_smoothed_without_fallback(long_solver, says):
     inflated = inflate(grid, 0.0)
     pts = grid.grid_to_world(pts_rc)
     r = smooth_safe(pts, LIM, inflated.points_free, RES / 2, method="corridor", inflated=inflated,
-                    corridor=corr.CorridorOptions(long_solver=long_solver))
+                    corridor=CorridorOptions(long_solver=long_solver))
     assert r.fallback is None and r.collision_free, r.message
     assert r.corridor.boxes.shape[0] > 200 and says in r.message, r.message
     poly = r.polynomial
@@ -252,8 +254,8 @@ def test_long_corridor_polls_should_stop_before_every_unit(long_solver):
         calls.append(1)
         return len(calls) > 3
 
-    with pytest.raises(corr.CorridorFailure, match="stopped"):
-        corr.corridor_trajectory(pts, inflated, LIM, corr.CorridorOptions(long_solver=long_solver),
+    with pytest.raises(CorridorFailure, match="stopped"):
+        corr.corridor_trajectory(pts, inflated, LIM, CorridorOptions(long_solver=long_solver),
                                  should_stop=stop_after_three)
     assert len(calls) == 4  # units 1-3 ran, the 4th poll stopped before its work
     with pytest.raises(Interrupted):
@@ -280,7 +282,7 @@ def test_topp_speeds_match_closed_forms():
     """The compiled forward / backward passes against closed forms: on a straight line the
     speed is min(v_max, sqrt(2 a s), sqrt(2 a (L - s))); on an arc of curvature kappa the
     cruise speed is min(v_max, sqrt(a_max / kappa)), and it is never exceeded."""
-    from biastar_ms_ros.planning.smoothing.corridor_retime import _topp_speeds
+    from biastar_ms_ros.planning.smoothing.corridor.retime import _topp_speeds
 
     ds = np.full(999, 0.01)
     s = np.concatenate(([0.0], np.cumsum(ds)))
@@ -296,13 +298,13 @@ def test_sampled_scale_is_a_lower_bound_of_the_exact_limit_scale():
     """The retimed curve is compared with the QP's timing through this bound first: it must
     never exceed the exact (root-found) factor."""
     from biastar_ms_ros.planning.smoothing.polynomial import PiecewisePolynomial
-    from biastar_ms_ros.planning.smoothing.time_allocation import limit_time_scale
+    from biastar_ms_ros.planning.smoothing.min_snap.time_allocation import limit_time_scale
 
     rng = np.random.default_rng(11)
     for _ in range(5):
         coef = rng.normal(size=(6, 8, 2))
         poly = PiecewisePolynomial(coef, rng.uniform(0.5, 2.0, 6), solver_used="osqp")
-        lower = corr._sampled_scale(poly, LIM)
+        lower = corr.sampled_scale(poly, LIM)
         exact = limit_time_scale(poly, LIM, allow_speedup=True)
         assert 0.0 < lower <= exact * (1 + 1e-12)
         assert lower >= 0.5 * exact  # and not a vacuous one
@@ -312,10 +314,8 @@ def test_corridor_ramp_fraction_reaches_the_corridor_options(monkeypatch):
     """PlannerConfig.corridor_ramp_fraction -> SmoothingOptions.corridor.ramp_fraction
     (what corridor_trajectory is called with) -> the retiming's kernel width
     ramp_fraction * v_max / a_max seconds."""
-    from biastar_ms_ros.planning.smoothing import safe
-
     seen, widths = [], []
-    real_corridor, real_retime = safe.corridor_trajectory, corr.retime_curve
+    real_corridor, real_retime = corr.corridor_trajectory, corr.retime_curve
 
     def spy_corridor(pts, inflated, limits, options, **kw):
         seen.append(options.ramp_fraction)
@@ -325,13 +325,13 @@ def test_corridor_ramp_fraction_reaches_the_corridor_options(monkeypatch):
         widths.append(ramp_s)
         return real_retime(ctrl, lo, hi, vmax, amax, ramp_s, **kw)
 
-    monkeypatch.setattr(safe, "corridor_trajectory", spy_corridor)
+    monkeypatch.setattr(corr, "corridor_trajectory", spy_corridor)
     monkeypatch.setattr(corr, "retime_curve", spy_retime)
     _grid, _planner, r = _plan("corridor", corridor_ramp_fraction=0.37)
     assert r.ok and r.smoother_info["fallback"] is None, r.message
     assert seen == [0.37]
     assert widths == [pytest.approx(0.37 * 0.5 / 0.5)]
-    assert PlannerConfig().corridor_ramp_fraction == corr.CorridorOptions().ramp_fraction
+    assert PlannerConfig().corridor_ramp_fraction == CorridorOptions().ramp_fraction
 
 
 def _ramp_runs(start, goal, fractions):
@@ -376,7 +376,7 @@ def test_time_law_reproduces_linear_samples_and_its_kernel_is_a_partition_of_uni
     """Closed forms for the quintic B-spline time law: its kernel sums to 1 over the
     integer shifts (derivatives sum to 0), and linear samples ss_k = a + b k give
     S(t) = a + b t / dt, S' = b / dt, S'' = S''' = 0 away from the clamped ends."""
-    from biastar_ms_ros.planning.smoothing.corridor_retime import _bspline5, _time_law
+    from biastar_ms_ros.planning.smoothing.corridor.retime import _bspline5, _time_law
 
     x = np.linspace(0.0, 1.0, 37)
     for r in range(4):
@@ -396,13 +396,13 @@ def test_composed_derivatives_on_a_straight_line_are_the_time_law_along_it():
     the start): x(t) = p0 + e S(t) for the unit direction e whatever the parameter speed,
     so every derivative is e times the time law's (closed form), the position on the
     line."""
-    from biastar_ms_ros.planning.smoothing.corridor_retime import (
-        _P2B, _composed_derivatives, _stations, _time_law)
+    from biastar_ms_ros.planning.smoothing.corridor.retime import (
+        POWER_TO_BEZIER, _composed_derivatives, _stations, _time_law)
 
     p0, e, length = np.array([1.0, 2.0]), np.array([0.6, 0.8]), 5.0
     w = np.array([0.0, 0.02, 0.05, 0.1, 0.3, 0.6, 0.85, 1.0])
     ctrl = (p0[None] + w[:, None] * length * e[None])[None]
-    c = np.matmul(np.linalg.inv(_P2B), ctrl)
+    c = np.matmul(np.linalg.inv(POWER_TO_BEZIER), ctrl)
     u_st, s, _, _, _ = _stations(c, 64)
     assert s[-1] == pytest.approx(length, rel=1e-9)
     dt = 0.01

@@ -1,5 +1,5 @@
 """Tests for the banded interior point solver of the corridor QP
-(planning/smoothing/corridor_solver.py): the same optimum as OSQP on the same problem."""
+(planning/smoothing/corridor/solvers/ipm.py): the same optimum as OSQP on the same problem."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from biastar_ms_ros.planning.smoothing.corridor_qp import CorridorQp
-from biastar_ms_ros.planning.smoothing.corridor_solver import solve_corridor
-from biastar_ms_ros.planning.smoothing.osqp_backend import default_backend
+from biastar_ms_ros.planning.smoothing.backend import default_backend
+from biastar_ms_ros.planning.smoothing.corridor.problem import CorridorQp
+from biastar_ms_ros.planning.smoothing.corridor.solvers.ipm import solve_corridor
 
 
 def _objective(qp: CorridorQp, tn: np.ndarray, ctrl: np.ndarray) -> float:
@@ -130,7 +130,7 @@ def _dense_from_lower(lb: np.ndarray) -> np.ndarray:
 
 
 def test_band_ldl_solves_a_quasi_definite_system_like_a_dense_solve():
-    from biastar_ms_ros.planning.smoothing.corridor_solver import _ldl_factor, _ldl_solve
+    from biastar_ms_ros.planning.smoothing.corridor.solvers.ipm import _ldl_factor, _ldl_solve
 
     rng = np.random.default_rng(3)
     n, kl = 40, 4
@@ -161,6 +161,6 @@ def test_band_ldl_solves_a_quasi_definite_system_like_a_dense_solve():
 
 
 def test_warm_up_solves_its_problem():
-    from biastar_ms_ros.planning.smoothing import corridor_solver
+    from biastar_ms_ros.planning.smoothing.corridor.solvers import ipm as corridor_solver
 
     corridor_solver.warm_up()  # raises when its three-piece corridor is not solved

@@ -1,4 +1,5 @@
-"""The exact minimum snap solve by elimination, O(S) (the cheap re-solves).
+"""The banded solver of minimum snap: the exact optimum by elimination, O(S) (the default,
+and the cheap re-solves of the time refinement).
 
 Every segment is the Hermite septic of its end derivatives (p, v, a, j), so fixing the
 positions and the zero end derivatives leaves the velocity, acceleration and jerk at the
@@ -16,9 +17,10 @@ import math
 import numpy as np
 from numba import njit
 
-from ..trajectory import as_points
-from .polynomial import N_COEF, _falling, cost_matrix
-from .qp import MinSnapError
+from ....trajectory import as_points
+from ...bernstein import N_COEF, falling
+from ...errors import MinSnapError
+from ...polynomial import cost_matrix
 
 
 def _hermite_matrices() -> tuple[np.ndarray, np.ndarray]:
@@ -26,8 +28,8 @@ def _hermite_matrices() -> tuple[np.ndarray, np.ndarray]:
     tau = 0 and at tau = 1, and c^T Q_4 c = D^T K D.  M is a constant 8 x 8 matrix."""
     m = np.zeros((N_COEF, N_COEF))
     for r in range(4):
-        m[r, r] = _falling(r, r)
-        m[4 + r, :] = [_falling(j, r) for j in range(N_COEF)]
+        m[r, r] = falling(r, r)
+        m[4 + r, :] = [falling(j, r) for j in range(N_COEF)]
     m_inv = np.linalg.solve(m, np.eye(N_COEF))  # constant 8 x 8, not the problem size
     return m_inv, m_inv.T @ cost_matrix(4) @ m_inv
 
@@ -55,10 +57,10 @@ def solve_coefficients_banded(points: np.ndarray, durations: np.ndarray) -> np.n
     Args: points (S+1, 2) metres without consecutive duplicates; durations (S,) s > 0.
     Returns (S, 8, 2) tau-coefficients.  Raises :class:`MinSnapError` on failure.
     """
-    return _solve_banded_prepared(_banded_points(points), durations)
+    return solve_prepared(prepare_points(points), durations)
 
 
-def _banded_points(points: np.ndarray) -> tuple:
+def prepare_points(points: np.ndarray) -> tuple:
     """The duration-independent part of :func:`solve_coefficients_banded` for one set of
     control points (the time refinement re-solves the same points several times):
     (points (S+1, 2), origin (2,), points - origin as C-contiguous float64).  Raises
@@ -68,8 +70,8 @@ def _banded_points(points: np.ndarray) -> tuple:
     return pts, origin, np.ascontiguousarray(pts - origin, dtype=np.float64)
 
 
-def _solve_banded_prepared(prep: tuple, durations: np.ndarray) -> np.ndarray:
-    """:func:`solve_coefficients_banded` for ``prep`` = :func:`_banded_points` of the points.
+def solve_prepared(prep: tuple, durations: np.ndarray) -> np.ndarray:
+    """:func:`solve_coefficients_banded` for ``prep`` = :func:`prepare_points` of the points.
     Validates the durations (finite, > 0, one per segment) before the compiled kernel."""
     pts, origin, p = prep
     t = np.ascontiguousarray(durations, dtype=np.float64).reshape(-1)
@@ -105,7 +107,7 @@ def _band_entry(diag, coup, i, j):
 def _banded_kernel(p, t, k00, k11, k01, k0p, k1p, hinv, out):
     """Minimum snap coefficients by elimination (see :func:`solve_coefficients_banded`).
 
-    Contract (checked by :func:`_solve_banded_prepared`): p (S+1, 2) control points minus
+    Contract (checked by :func:`solve_prepared`): p (S+1, 2) control points minus
     the first one, t (S,) finite durations > 0 (seconds), both C-contiguous float64; the
     Hermite tables of this module (``k0p``, ``k1p``: rows summing to 0, used through their
     second column on segment vectors); out (S, 8, 2) receives the tau-coefficients

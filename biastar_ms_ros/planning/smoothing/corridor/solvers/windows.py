@@ -2,7 +2,7 @@
 
 One QP over every piece of a long winding corridor (a maze query: 1,300+ boxes) is large
 and its ADMM iterations grow with it.  Here pieces [a, a + W) are solved as one
-:class:`~.corridor_qp.CorridorQp` whose first four control points (position, velocity,
+:class:`~..problem.CorridorQp` whose first four control points (position, velocity,
 acceleration and jerk at piece a) are fixed to the previous window's solution and whose
 end is free (the goal at rest in the last window); the first half of the window is kept
 and the next window starts there.  The pieces keep their times, so the kept pieces join
@@ -16,13 +16,10 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .corridor_qp import CorridorQp
-from .osqp_backend import QpBackend
-from .polynomial import N_COEF
-
-
-class WindowFailure(RuntimeError):
-    """A window's QP was not solved (the message says which and why)."""
+from ...backend import QpBackend
+from ...bernstein import N_COEF
+from ...errors import WindowFailure
+from ..problem import CorridorQp
 
 
 def _attempts(qp_options: dict) -> list[dict]:
@@ -43,10 +40,10 @@ def solve_windows(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.nd
     Args:
         lo, hi: (M, 2) the boxes of the pieces (cells); start, goal: (2,) cells.
         tn: (M,) normalised piece times; seeds (M - 1, 2), seed_weights (M - 1,): the
-            junction pull (see :class:`~.corridor_qp.CorridorQp`).
+            junction pull (see :class:`~..problem.CorridorQp`).
         vb, ab: limits per normalised time unit; backend: the QP backend.
         window: pieces per window (>= 2); qp_options: further keyword arguments of
-            :class:`~.corridor_qp.CorridorQp` (junction_weight, limit polygons).
+            :class:`~..problem.CorridorQp` (junction_weight, limit polygons).
         stop_check: called before every window (raises to stop).
 
     Returns (control points, QP solves).  Raises :class:`WindowFailure`.

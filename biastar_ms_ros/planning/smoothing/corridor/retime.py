@@ -37,10 +37,7 @@ from typing import Optional
 import numpy as np
 from numba import njit
 
-from .polynomial import DEGREE, N_COEF, _bernstein_matrix, _derivative_basis
-
-#: power-basis (ascending, tau) -> Bezier control points of a degree-7 piece.
-_P2B = np.asarray(_bernstein_matrix(DEGREE))
+from ..bernstein import N_COEF, POWER_TO_BEZIER, derivative_basis
 
 
 @njit(cache=True)
@@ -349,7 +346,7 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
     Returns :class:`Retimed`, or None when some piece cannot be kept inside its box at the
     finest level or the curve is degenerate (the caller keeps the QP's own timing).
     """
-    c = np.matmul(np.linalg.inv(_P2B), ctrl)  # (M, 8, 2) power basis in tau
+    c = np.matmul(np.linalg.inv(POWER_TO_BEZIER), ctrl)  # (M, 8, 2) power basis in tau
     m = c.shape[0]
     u_st, s, ds, kap, junction = _stations(c, int(samples))
     x = np.stack((ctrl[0, 0], ctrl[-1, -1]))
@@ -403,10 +400,10 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
         e0 = der[:-1] * powers[:, :, None]
         e1 = der[1:] * powers[:, :, None]
         coef = np.matmul(_HERMITE[None], np.concatenate((e0, e1), axis=1))  # (N, 8, 2)
-        bez = np.matmul(_P2B[None], coef)
+        bez = np.matmul(POWER_TO_BEZIER[None], coef)
         inside = ((bez >= lo_t[piece][:, None, :]) & (bez <= hi_t[piece][:, None, :])).all(axis=(1, 2))
-        vel = np.matmul(_derivative_basis(9, 1)[None], coef)
-        acc = np.matmul(_derivative_basis(9, 2)[None], coef)
+        vel = np.matmul(derivative_basis(9, 1)[None], coef)
+        acc = np.matmul(derivative_basis(9, 2)[None], coef)
         over = ((np.hypot(vel[..., 0], vel[..., 1]).max(axis=1) / h > vmax * (1.0 + fit_tol))
                 | (np.hypot(acc[..., 0], acc[..., 1]).max(axis=1) / h ** 2 > amax * (1.0 + fit_tol)))
         bad = np.unique(piece[~inside])

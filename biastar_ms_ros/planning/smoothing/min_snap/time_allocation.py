@@ -24,10 +24,11 @@ from typing import Optional
 import numpy as np
 from numba import njit
 
-from ..trajectory import Limits, as_points
-from .banded import _banded_points, _solve_banded_prepared
-from .polynomial import N_COEF, PEAK_GRID, PiecewisePolynomial, _derivative_basis
-from .qp import MinSnapError
+from ...trajectory import Limits, as_points
+from ..bernstein import N_COEF, derivative_basis
+from ..errors import MinSnapError
+from ..polynomial import PEAK_GRID, PiecewisePolynomial
+from .solvers.banded import prepare_points, solve_prepared
 
 
 def rest_to_rest_time(length_m: np.ndarray, limits: Limits) -> np.ndarray:
@@ -274,9 +275,9 @@ def sampled_segment_peaks(coeffs: np.ndarray, durations: np.ndarray) -> tuple[np
     return vmax, amax
 
 
-#: (PEAK_GRID, 8) tau-derivative bases of order 1 and 2 (:func:`_derivative_basis`)
-_PEAK_BASIS_V = np.ascontiguousarray(_derivative_basis(PEAK_GRID, 1))
-_PEAK_BASIS_A = np.ascontiguousarray(_derivative_basis(PEAK_GRID, 2))
+#: (PEAK_GRID, 8) tau-derivative bases of order 1 and 2 (:func:`derivative_basis`)
+_PEAK_BASIS_V = np.ascontiguousarray(derivative_basis(PEAK_GRID, 1))
+_PEAK_BASIS_A = np.ascontiguousarray(derivative_basis(PEAK_GRID, 2))
 
 
 @njit(cache=True, nogil=True)
@@ -314,8 +315,8 @@ def _sampled_segment_peaks_reference(coeffs: np.ndarray,
                                      durations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The numpy form of :func:`sampled_segment_peaks` (the tests compare the two)."""
     t = np.asarray(durations, dtype=float)
-    v = np.matmul(_derivative_basis(PEAK_GRID, 1), coeffs)  # (S, 17, 2) tau derivatives
-    a = np.matmul(_derivative_basis(PEAK_GRID, 2), coeffs)
+    v = np.matmul(derivative_basis(PEAK_GRID, 1), coeffs)  # (S, 17, 2) tau derivatives
+    a = np.matmul(derivative_basis(PEAK_GRID, 2), coeffs)
     vmax = np.sqrt((v * v).sum(axis=2).max(axis=1)) / t
     amax = np.sqrt((a * a).sum(axis=2).max(axis=1)) / t ** 2
     return vmax, amax
@@ -332,8 +333,8 @@ def _refine_objective(points: np.ndarray, t: np.ndarray, limits: Limits,
                       prep: Optional[tuple] = None) -> tuple[float, np.ndarray, np.ndarray]:
     """(duration after one global limit scale, per-segment factors f, coefficients
     (S, 8, 2) of the banded solve) for segment times t (s); ``prep`` =
-    :func:`_banded_points` of ``points`` when already known."""
-    c = _solve_banded_prepared(_banded_points(points) if prep is None else prep, t)
+    :func:`prepare_points` of ``points`` when already known."""
+    c = solve_prepared(prepare_points(points) if prep is None else prep, t)
     f = segment_limit_factors(c, t, limits)
     if not np.isfinite(f).all() or not (f > 0).all():
         raise MinSnapError("non-finite or zero peaks")
@@ -371,7 +372,7 @@ def refine_segment_times(
     """
     t = np.asarray(durations, dtype=float).copy()
     try:
-        prep = _banded_points(points)
+        prep = prepare_points(points)
         best, f, c = _refine_objective(points, t, limits, prep)
     except MinSnapError:
         return (t, 0, None) if return_coefficients else (t, 0)

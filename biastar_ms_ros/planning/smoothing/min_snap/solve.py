@@ -2,13 +2,13 @@
 
 For control points P_0 .. P_S (metres, map frame) build S degree-7 segments that pass
 exactly through every point with v, a, j continuous and zero at both ends, minimising
-the integral of squared snap (eq. 11-18, :mod:`.qp`).  That QP has only equality
+the integral of squared snap (eq. 11-18, :mod:`.problem`).  That QP has only equality
 constraints, so its optimum is the solution of a linear system: by default it is solved
-exactly by eliminating the constraints (:mod:`.banded`, a banded Cholesky in O(S);
+exactly by eliminating the constraints (:mod:`.solvers.banded`, a banded Cholesky in O(S);
 ``solver='banded'``).  ``solver='osqp'`` solves the QP with OSQP, the paper's tool (the
 same optimum within OSQP's tolerance, ~1e-10 relative after polishing); ``'kkt'`` solves
 the full KKT system with a sparse LU (exact, O(S) memory but slower).  Each falls back to
-``'kkt'`` when it fails (:mod:`.osqp_backend`).  Before solving, segments longer than
+``'kkt'`` when it fails (:mod:`..backend`).  Before solving, segments longer than
 ``max_segment_length_m`` ('auto' = v_max^2 / a_max, at most ``MAX_SPLIT_SEGMENTS``
 pieces per path) are cut into equal pieces on the polyline
 (:func:`split_long_segments`): one septic per long segment cannot cruise and its
@@ -24,24 +24,19 @@ from typing import Optional
 
 import numpy as np
 
-from ..grid import cell_path_length
-from ..polyline import split_polyline
-from ..trajectory import Limits, as_points, remove_duplicate_points
-from .osqp_backend import QpBackend, default_backend
-from .polynomial import PiecewisePolynomial
-from .qp import MinimumSnapSolver, MinSnapError, _check_solution
+from ...grid import cell_path_length
+from ...polyline import split_polyline
+from ...trajectory import Limits, as_points, remove_duplicate_points
+from ..backend import QpBackend, default_backend
+from ..errors import MinSnapError
+from ..polynomial import PiecewisePolynomial
+from .problem import MinimumSnapProblem, check_solution
+from .solvers import QP_SOLVERS
 from .time_allocation import allocate_segment_times, limit_time_scale, refine_segment_times
 
 
 #: Control points closer than this (metres) are merged before solving.
 MIN_SEGMENT_LENGTH_M = 1e-6
-
-#: The solvers of the minimum snap QP (``solver=``; the first is the default):
-#: 'banded' = the exact optimum by elimination (:func:`.banded.solve_coefficients_banded`),
-#: 'osqp' = OSQP (the paper's solver; same optimum within its tolerance),
-#: 'kkt' = the exact KKT system by sparse LU.
-QP_SOLVERS = ("banded", "osqp", "kkt")
-
 
 def add_extra_control_points(points: np.ndarray) -> np.ndarray:
     """Insert the 1/4, 1/2 and 3/4 points of every segment (paper experiment, sec. IV.C).
@@ -84,7 +79,7 @@ def auto_segment_length(points: np.ndarray, limits: Limits) -> float:
     return max(limits.max_velocity ** 2 / limits.max_acceleration, length / MAX_SPLIT_SEGMENTS)
 
 
-def _resolve_segment_length(points: np.ndarray, limits: Limits, value) -> Optional[float]:
+def resolve_segment_length(points: np.ndarray, limits: Limits, value) -> Optional[float]:
     if value is None:
         return None
     if isinstance(value, str):
@@ -103,7 +98,7 @@ def solve_coefficients(
     solver: str = "banded",
     osqp_settings: Optional[dict] = None,
     cross_check: bool = False,
-    solver_obj: Optional[MinimumSnapSolver] = None,
+    problem: Optional[MinimumSnapProblem] = None,
     backend: Optional[QpBackend] = None,
     banded_coefficients: Optional[np.ndarray] = None,
 ) -> tuple[np.ndarray, str, dict]:
@@ -120,17 +115,17 @@ def solve_coefficients(
         cross_check: also solve with another method ('kkt', or 'banded' when 'kkt' was
             used) and report the max coefficient difference in
             ``info['cross_check_max_diff']``.
-        solver_obj: a :class:`MinimumSnapSolver` with S segments to reuse.
-        backend: the solver backend (None: :func:`~.osqp_backend.default_backend`).
+        problem: a :class:`~.problem.MinimumSnapProblem` with S segments to reuse.
+        backend: the solver backend (None: :func:`~..backend.default_backend`).
         banded_coefficients: (S, 8, 2) coefficients already solved by
-            :func:`~.banded.solve_coefficients_banded` for exactly these points and
+            :func:`~.solvers.banded.solve_coefficients_banded` for exactly these points and
             durations (the time refinement's last solve), or None.  With
-            ``solver='banded'`` and the stock :meth:`~.osqp_backend.QpBackend.solve_banded`
+            ``solver='banded'`` and the stock :meth:`~..backend.QpBackend.solve_banded`
             they are used instead of solving again: the same time-limit check and the
-            same constraint check (:func:`~.qp._check_solution`), so the same result.
+            same constraint check (:func:`~.problem.check_solution`), so the same result.
 
     Returns (coefficients (S, 8, 2), solver_used, info).  Raises :class:`MinSnapError` if
-    every solver failed, :class:`~.osqp_backend.QpTimeLimit` if the backend's time ran
+    every solver failed, :class:`~..errors.QpTimeLimit` if the backend's time ran
     out (before a solve, or inside OSQP).
     """
     pts = as_points(points)
@@ -148,7 +143,7 @@ def solve_coefficients(
         try:
             if banded_coefficients is not None and _stock_banded(backend):
                 backend.solve_time_limit_s()
-                _check_solution(banded_coefficients, durations, pts, "banded")
+                check_solution(banded_coefficients, durations, pts, "banded")
                 coeffs = banded_coefficients
             else:
                 coeffs = backend.solve_banded(pts, durations)
@@ -156,21 +151,21 @@ def solve_coefficients(
             info["banded_error"] = str(exc)
             used = "kkt"
     if solver != "banded" or coeffs is None:
-        if solver_obj is None or solver_obj.num_segments != s:
-            solver_obj = MinimumSnapSolver(s, osqp_settings, backend)
+        if problem is None or problem.num_segments != s:
+            problem = MinimumSnapProblem(s, osqp_settings)
     if solver == "osqp":
         try:
-            coeffs, status = solver_obj.solve_osqp(pts, durations)
+            coeffs, status = backend.solve_osqp(problem, pts, durations)
             info["osqp_status"] = status
         except MinSnapError as exc:
             info["osqp_error"] = str(exc)
             used = "kkt"
     if coeffs is None:
-        coeffs = solver_obj.solve_kkt(pts, durations)
+        coeffs = backend.solve_kkt(problem, pts, durations)
     if cross_check:
         try:
             other = (backend.solve_banded(pts, durations) if used == "kkt"
-                     else MinimumSnapSolver(s, osqp_settings, backend).solve_kkt(pts, durations))
+                     else backend.solve_kkt(MinimumSnapProblem(s, osqp_settings), pts, durations))
             info["cross_check_max_diff"] = float(np.max(np.abs(other - coeffs)))
         except MinSnapError as exc:
             info["cross_check_error"] = str(exc)
@@ -224,7 +219,7 @@ def minimum_snap(
         raise ValueError("minimum_snap needs at least two distinct points")
     if extra_control_points:
         pts = add_extra_control_points(pts)
-    piece = _resolve_segment_length(pts, limits, max_segment_length_m)
+    piece = resolve_segment_length(pts, limits, max_segment_length_m)
     if piece is not None:
         pts = split_long_segments(pts, piece)
     refined, banded = 0, None

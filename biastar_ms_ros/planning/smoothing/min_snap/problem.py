@@ -17,34 +17,29 @@ is the constant block-diagonal Q (normalised to a largest entry of 1); constrain
 equilibrated.  The pattern and P are cached per segment count.  A solution is accepted
 when the physical constraint violations are below ``ACCEPT_TOL`` (relative).
 
-:class:`MinimumSnapSolver` is the problem for a fixed segment count; the solving is done
-by its backend (:mod:`.osqp_backend`), an object that tests swap.
+:class:`MinimumSnapProblem` is the problem for a fixed segment count; the solving is done
+by a solver backend (:mod:`..backend`), an object passed in that tests swap.
 """
 
 from __future__ import annotations
 
 import functools
 import math
-from typing import TYPE_CHECKING, Optional
+from typing import Optional
 
 import numpy as np
 import scipy.sparse as sp
 from numba import njit
 
-from ..trajectory import as_points
-from .polynomial import N_COEF, _falling, _falling_table, cost_matrix
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .osqp_backend import QpBackend
+from ...trajectory import as_points
+from ..bernstein import N_COEF, falling, falling_table
+from ..errors import MinSnapError
+from ..polynomial import cost_matrix
 
 
 #: Relative constraint violation (position vs path span, derivative jumps vs the
 #: largest derivative at the knots) above which a solution is rejected.
 ACCEPT_TOL = 1e-7
-
-
-class MinSnapError(RuntimeError):
-    """Raised when a minimum-snap solve fails (caught by :func:`smooth_safe`)."""
 
 
 def constraint_errors(coeffs: np.ndarray, durations: np.ndarray, points: np.ndarray) -> dict:
@@ -69,7 +64,7 @@ def constraint_errors(coeffs: np.ndarray, durations: np.ndarray, points: np.ndar
         raise ValueError(f"need coefficients (S, {N_COEF}, 2), durations (S,) and points "
                          f"(S+1, 2), got {c.shape}, {t.shape}, {pts.shape}")
     out = np.empty(10)
-    _constraint_errors_kernel(c, t, pts, _falling_table(N_COEF), out)
+    _constraint_errors_kernel(c, t, pts, falling_table(N_COEF), out)
     return {"position": float(out[0]), "continuity": [float(v) for v in out[1:4]],
             "ends": [float(v) for v in out[4:7]], "scale": [float(v) for v in out[7:10]]}
 
@@ -114,7 +109,7 @@ def _constraint_errors_kernel(c, t, pts, fall, out):
                     out[3 + r] = max(out[3 + r], abs(c[0, r, d] * fall[r, r] / tr))
 
 
-def _check_solution(coeffs: np.ndarray, durations: np.ndarray, points: np.ndarray, who: str) -> None:
+def check_solution(coeffs: np.ndarray, durations: np.ndarray, points: np.ndarray, who: str) -> None:
     """Raise :class:`MinSnapError` unless the constraints hold to ``ACCEPT_TOL`` (relative)."""
     if not np.isfinite(coeffs).all():
         raise MinSnapError(f"{who} produced non-finite coefficients")
@@ -133,8 +128,8 @@ def _continuity_template() -> np.ndarray:
     out = []
     for r in (1, 2, 3):
         for j in range(r, N_COEF):
-            out.append((r - 1, j, _falling(j, r), 0, 3.5 - r))
-        out.append((r - 1, N_COEF + r, -_falling(r, r), 1, 3.5 - r))
+            out.append((r - 1, j, falling(j, r), 0, 3.5 - r))
+        out.append((r - 1, N_COEF + r, -falling(r, r), 1, 3.5 - r))
     return np.array(out, dtype=float)
 
 
@@ -160,9 +155,9 @@ def _constraint_entries(num_segments: int):
                          np.repeat(i, N_COEF), np.full(N_COEF * s, 3.5))),  # end positions
     ]
     row = 2 * s
-    parts.append(np.array([(row + r - 1, r, _falling(r, r), 0, 3.5 - r) for r in (1, 2, 3)]))
+    parts.append(np.array([(row + r - 1, r, falling(r, r), 0, 3.5 - r) for r in (1, 2, 3)]))
     row += 3
-    parts.append(np.array([(row + r - 1, N_COEF * (s - 1) + j, _falling(j, r), s - 1, 3.5 - r)
+    parts.append(np.array([(row + r - 1, N_COEF * (s - 1) + j, falling(j, r), s - 1, 3.5 - r)
                            for r in (1, 2, 3) for j in range(r, N_COEF)]))
     row += 3
     if s > 1:
@@ -238,22 +233,27 @@ def minimum_snap_qp(points: np.ndarray, durations: np.ndarray) -> tuple[sp.csr_m
     return h, a, b
 
 
-class MinimumSnapSolver:
-    """Reusable minimum-snap solver for a fixed number of segments.
+class MinimumSnapProblem:
+    """The scaled minimum-snap QP for a fixed number of segments (eq. 18), reused across
+    solves.
 
     The constraint sparsity pattern and the (constant, scaled) cost matrix depend only on
     the number of segments, so repeated solves with new durations or new control points
-    reuse the OSQP object (``update(Ax=..., l=..., u=...)``) instead of setting it up again.
+    reuse the same tables and the OSQP object (``update(Ax=..., l=..., u=...)``) instead of
+    setting it up again.  A solver backend solves it
+    (:meth:`~..backend.QpBackend.solve_kkt`, :meth:`~..backend.QpBackend.solve_osqp`).
 
     Args:
         num_segments: S >= 1.
         osqp_settings: overrides of the OSQP settings (either naming convention).
-        backend: the :class:`~.osqp_backend.QpBackend` that solves it (None: the
-            process default, :func:`~.osqp_backend.default_backend`).
+
+    Attributes:
+        p_full, p_triu: the scaled cost matrix (CSC), full and its upper triangle.
+        osqp: the OSQP object of the last OSQP solve (None before one), kept for warm
+            re-solves; ``osqp_setups`` / ``osqp_updates`` count its set-ups and updates.
     """
 
-    def __init__(self, num_segments: int, osqp_settings: Optional[dict] = None,
-                 backend: Optional["QpBackend"] = None):
+    def __init__(self, num_segments: int, osqp_settings: Optional[dict] = None):
         if num_segments < 1:
             raise ValueError("num_segments must be >= 1")
         self.num_segments = int(num_segments)
@@ -263,18 +263,16 @@ class MinimumSnapSolver:
         n = N_COEF * self.num_segments
         self.num_vars = n
         (self._perm, self._a_indices, self._a_indptr,
-         self._p_full, self._p_triu) = _solver_structure(self.num_segments)
-        if backend is None:
-            from .osqp_backend import default_backend  # (osqp_backend imports this module)
-
-            backend = default_backend()
-        self.backend = backend
-        self._osqp = None  # the backend's OSQP object, kept for warm re-solves
+         self.p_full, self.p_triu) = _solver_structure(self.num_segments)
+        self.osqp = None
         self.osqp_setups = 0
         self.osqp_updates = 0
 
-    # ---- scaled problem --------------------------------------------------------------
-    def _scaled(self, points: np.ndarray, durations: np.ndarray):
+    def scaled(self, points: np.ndarray, durations: np.ndarray):
+        """The scaled constraints for ``points`` (S+1, 2) metres and ``durations`` (S,)
+        seconds: (A (CSC, rows equilibrated), b (rows, 2), zscale (8S,) with c = zscale * z,
+        origin (2,): the first point, subtracted from the positions).  Raises
+        :class:`MinSnapError` for durations that are not finite, > 0, one per segment."""
         t = np.asarray(durations, dtype=float)
         if t.shape != (self.num_segments,) or not (t > 0).all() or not np.isfinite(t).all():
             raise MinSnapError("durations must be finite, > 0 and one per segment")
@@ -294,20 +292,8 @@ class MinimumSnapSolver:
         zscale = np.repeat(tn ** 3.5, N_COEF)  # c = zscale * z
         return a, b, zscale, origin
 
-    def _unscale(self, z: np.ndarray, zscale: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    def unscale(self, z: np.ndarray, zscale: np.ndarray, origin: np.ndarray) -> np.ndarray:
+        """Scaled variables z (8S, 2) -> tau-coefficients (S, 8, 2) metres."""
         c = (z * zscale[:, None]).reshape(self.num_segments, N_COEF, 2)
         c[:, 0, :] += origin
         return c
-
-    # ---- solvers (the backend's) -----------------------------------------------------
-    def solve_kkt(self, points: np.ndarray, durations: np.ndarray) -> np.ndarray:
-        """Exact solve of the KKT system (sparse LU, both axes at once) -> (S, 8, 2)."""
-        return self.backend.solve_kkt(self, points, durations)
-
-    def solve_osqp(self, points: np.ndarray, durations: np.ndarray) -> tuple[np.ndarray, str]:
-        """OSQP solve of both axes (solver object reused) -> ((S, 8, 2), status string).
-
-        Raises :class:`MinSnapError` if OSQP is unavailable, does not report 'solved', or
-        the returned point violates the equality constraints.
-        """
-        return self.backend.solve_osqp(self, points, durations)

@@ -1,4 +1,4 @@
-"""The corridor QP: minimum snap over degree-7 Bezier pieces inside boxes (issue 13).
+"""The corridor QP: minimum snap over degree-7 Bezier pieces inside boxes.
 
 The paper's objective, the integral of squared snap (eq. 14), in the Bernstein basis: the
 snap of piece i is 840 / T_i^4 sum_m Delta^4 P_{i,m} b_{m,3}(tau), so
@@ -19,8 +19,8 @@ from typing import Optional
 import numpy as np
 import scipy.sparse as sp
 
-from .osqp_backend import QpBackend
-from .polynomial import DEGREE, N_COEF, _bernstein_matrix
+from ..backend import QpBackend
+from ..bernstein import DEGREE, N_COEF, bezier_acceleration_gram, bezier_snap_gram
 
 #: OSQP settings of the corridor QP (over the backend's defaults).  ADMM to 1e-5 without
 #: polishing: the control points keep ``margin_cells`` (0.02 cells) from the box edges, the
@@ -29,37 +29,15 @@ from .polynomial import DEGREE, N_COEF, _bernstein_matrix
 CORRIDOR_OSQP = {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iter": 8000, "polishing": False,
                  "polish_refine_iter": 10, "warm_starting": True, "verbose": False}
 
-def _bezier_snap_gram() -> np.ndarray:
-    """(8, 8) matrix G with P^T G P = int_0^1 |d^4 B / dtau^4|^2 dtau / 840^2 for one axis
-    of a degree-7 Bezier curve with control points P (8,)."""
-    d4 = np.zeros((4, N_COEF))
-    for m in range(4):
-        for q in range(5):
-            d4[m, m + q] = (-1) ** (4 - q) * math.comb(4, q)
-    g3 = np.array([[math.comb(3, j) * math.comb(3, k) / (math.comb(6, j + k) * 7.0)
-                    for k in range(4)] for j in range(4)])
-    return d4.T @ g3 @ d4
-
-
-def _bezier_acceleration_gram() -> np.ndarray:
-    """(8, 8) matrix A with P^T A P = int_0^1 |d^2 B / dtau^2|^2 dtau / 42^2 for one axis
-    of a degree-7 Bezier curve with control points P (8,)."""
-    d2 = np.zeros((6, N_COEF))
-    for m in range(6):
-        d2[m, m:m + 3] = (1.0, -2.0, 1.0)
-    g5 = np.array([[math.comb(5, j) * math.comb(5, k) / (math.comb(10, j + k) * 11.0)
-                    for k in range(6)] for j in range(6)])
-    return d2.T @ g5 @ d2
-
-
-_GRAM_SCALE = np.abs(_bezier_snap_gram()).max()
-_GRAM = _bezier_snap_gram() / _GRAM_SCALE
-_GRAM_TRIU = np.triu(_GRAM)
-#: the acceleration Gram on the same scale (the cost is snap + weight * acceleration)
-_ACC_TRIU = np.triu(_bezier_acceleration_gram() / _GRAM_SCALE)
+_GRAM_SCALE = np.abs(bezier_snap_gram()).max()
+#: the snap Gram of one piece and axis normalised to a largest entry of 1 (8, 8): the cost
+#: matrix of every solver of this QP
+SNAP_GRAM = bezier_snap_gram() / _GRAM_SCALE
+_GRAM_TRIU = np.triu(SNAP_GRAM)
+#: the upper triangle of the acceleration Gram on the same scale (the cost is snap +
+#: weight * acceleration)
+ACCELERATION_GRAM_TRIU = np.triu(bezier_acceleration_gram() / _GRAM_SCALE)
 _FULL_TRIU = np.triu(np.ones((N_COEF, N_COEF)))
-#: Bezier control points -> ascending power-basis coefficients (degree 7).
-_B2P = np.linalg.inv(_bernstein_matrix(DEGREE))
 
 
 def _polygon_normals(edges: int) -> np.ndarray:
@@ -97,7 +75,7 @@ class CorridorQp:
             already applied).
         start, goal: (2,) the fixed end points (cells), at rest; or (4, 2) the first /
             last four control points (a given position, velocity, acceleration and jerk:
-            the boundary of a window, :mod:`.corridor_windows`); goal None = a free end.
+            the boundary of a window, :mod:`.solvers.windows`); goal None = a free end.
         vb, ab: the velocity / acceleration limits in cells per normalised time unit.
         backend: the QP backend (its ``open_qp``).
         junction_weight: weight of the pull of the junctions toward ``seeds`` (relative to
@@ -202,7 +180,7 @@ class CorridorQp:
         # (a diagonal entry on every variable keeps one pattern for the junction pull)
         blk = sp.csc_matrix(_GRAM_TRIU + 1e-300 * _FULL_TRIU)  # the full upper triangle
         self._p_pattern = _block_diagonal(blk, 2 * m)
-        self._acc_data = np.tile(sp.csc_matrix(_ACC_TRIU + 1e-300 * _FULL_TRIU).data, 2 * m)
+        self._acc_data = np.tile(sp.csc_matrix(ACCELERATION_GRAM_TRIU + 1e-300 * _FULL_TRIU).data, 2 * m)
         self._p_piece = np.repeat(np.tile(np.arange(m), 2), blk.nnz)  # block order = column order
         jv = np.concatenate([self.var(np.arange(m - 1), DEGREE, axis) for axis in (0, 1)])
         self._junction_vars = jv
@@ -215,7 +193,7 @@ class CorridorQp:
 
     def _column_scale(self, tn: np.ndarray) -> np.ndarray:
         """x = scale * z: piece i's variables scaled by tn_i^3.5, so the snap cost
-        tn_i^-7 P'GP is the constant z'Gz (as in :mod:`.qp`; OSQP needed 10x the
+        tn_i^-7 P'GP is the constant z'Gz (as in :mod:`..min_snap.problem`; OSQP needed 10x the
         iterations on the unscaled weights)."""
         return np.tile(np.repeat(tn ** 3.5, N_COEF), 2)
 

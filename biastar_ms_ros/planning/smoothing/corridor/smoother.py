@@ -3,11 +3,11 @@
 The safe corridor formulation (Gao, Wu, Lin, Shen 2018; Liu et al. 2017; MINCO / GCOPTER,
 Wang et al. 2022), on the inflated grid:
 
-1. Corridor (:mod:`.corridor_boxes`): axis-aligned boxes of free cells along the critical
-   polyline, consecutive boxes sharing at least one cell (:mod:`.corridor_pieces`: merged,
+1. Corridor (:mod:`.boxes`): axis-aligned boxes of free cells along the critical
+   polyline, consecutive boxes sharing at least one cell (:mod:`.pieces`: merged,
    then split along long stretches into pieces of at most ``piece_length_m``; several
    pieces may share a box).
-2. Shape, the QP (:mod:`.corridor_qp`): one degree-7 Bezier piece per piece, the paper's
+2. Shape, the QP (:mod:`.problem`): one degree-7 Bezier piece per piece, the paper's
    objective (the integral of squared snap, eq. 14, in the Bernstein basis) plus
    ``acceleration_weight`` times the integral of squared acceleration (at the planned
    cruise speed |a| = v^2 kappa: rounder curves); C0..C3 continuity at the junctions,
@@ -17,9 +17,9 @@ Wang et al. 2022), on the inflated grid:
    one rest-to-rest trapezoid over the piece polyline, then ``refine_iterations`` ratio
    steps (each piece's time times its use of the limits, kept while the total drops);
    they only steer the shape.  More than ``window_pieces`` pieces: the whole corridor in
-   one banded interior point solve (:mod:`.corridor_solver`), or OSQP in overlapping
-   windows (:mod:`.corridor_windows`); both cost linear in the path length.
-3. Time (:mod:`.corridor_retime`): the curve traversed as fast as the limits allow
+   one banded interior point solve (:mod:`.solvers.ipm`), or OSQP in overlapping
+   windows (:mod:`.solvers.windows`); both cost linear in the path length.
+3. Time (:mod:`.retime`): the curve traversed as fast as the limits allow
    (TOPP-style passes, the time law smoothed so it stays C3 and at rest at the ends) and
    refitted as degree-7 pieces whose control points stay in the boxes; then one exact
    limit scale (real-root maxima; ~1.00-1.05 after the retiming).  Kept when it is
@@ -33,133 +33,37 @@ Wang et al. 2022), on the inflated grid:
 
 Units: the QP works in cells of the grid frame (x along columns, y along rows, relative
 to the start) and normalised times; the returned polynomial is in metres in the map frame
-and seconds.  Failures raise :class:`CorridorFailure` with the reason (the registry falls
-back to minimum snap and counts it).
+and seconds.  Failures raise :class:`~..errors.CorridorFailure` with the reason (the dispatch falls
+back to minimum snap and says so).
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
-from typing import Callable, Optional
+from dataclasses import replace
+from typing import Callable, ClassVar, Optional
 
 import numpy as np
 
-from ..grid import cell_path_length
-from ..trajectory import Limits
-from .corridor_boxes import CorridorError, corridor_boxes
-from .corridor_pieces import box_junctions, drop_empty_pieces, merge_boxes, piece_polyline
-from .corridor_qp import _B2P, CorridorQp
-from .corridor_retime import retime_curve
-from .corridor_solver import solve_corridor
-from .corridor_timing import path_trapezoid_times
-from .corridor_windows import WindowFailure, solve_windows
-from .osqp_backend import QpBackend, QpTimeLimit, default_backend
-from .polynomial import PiecewisePolynomial
-from .qp import MinSnapError
-from .time_allocation import (allocate_segment_times, limit_neighbour_ratio, limit_time_scale,
-                              segment_limit_factors)
-
-#: Most Bezier pieces of one corridor (16 variables each); longer paths get longer pieces
-#: (see :func:`~.corridor_pieces.piece_polyline`).  Above ``CorridorOptions.window_pieces``
-#: the QP is solved in windows (:mod:`.corridor_windows`).
-MAX_PIECES = 20000
-#: Most boxes of one corridor (after merging); more -> :class:`CorridorFailure`.
-MAX_BOXES = 20000
-
-
-class CorridorFailure(RuntimeError):
-    """The corridor smoother could not produce a trajectory (the message says why)."""
-
-
-@dataclass(frozen=True)
-class CorridorOptions:
-    """Settings of the corridor smoother (units in the names).
-
-    Attributes:
-        max_growth_cells: how far a box may grow past its seed per side (cells).
-        margin_cells: control points stay this far inside the boxes (cells; > 0 keeps
-            solver round-off from touching a blocked cell).
-        piece_length_m: longest Bezier piece along the polyline (metres); 'auto' =
-            max(v_max^2 / a_max, 4 cells, path length / MAX_PIECES).
-        velocity_edges, acceleration_edges: sides of the regular polygons inscribed in
-            the velocity / acceleration limit circles (even, >= 4; 0 = no such rows: the
-            limits are then held by the exact check and time scaling alone).
-        junction_weight: weight of the pull of every junction toward its point on the
-            polyline (relative to the snap cost; keeps the pieces' progress even so the
-            curve cruises instead of one rest-to-rest swing; 0 = pure minimum snap).
-        intersection_weight: the same pull (times junction_weight) toward the centre of the
-            intersection of two boxes for the junctions between boxes.
-        time_allocation: 'path' = one rest-to-rest trapezoid over the whole piece polyline
-            (the boxes let the curve round the corners, so no slowing down is planned at
-            them; the refinement stretches what the limits need), or 'profile' (cornering
-            speeds at the vertices, :func:`~.time_allocation.allocate_segment_times`).
-        refine_iterations: time refinement steps after the first feasible solve.
-        retime: refit the curve to its time-optimal traversal (step 5).
-        ramp_fraction: the retiming's smoothing width, as a fraction of v_max / a_max.
-        max_infeasible_retries: times the QP may be re-solved with 1.5 x longer times.
-        acceleration_weight: weight of int |a|^2 dt next to the snap integral, in units of
-            (a_max / v_max)^4 (1/s^4; at cruise speed |a| = v^2 kappa: rounder curves).
-        window_pieces: corridors of more pieces get no ratio refinement (the retiming
-            sets the times) and are solved by ``long_solver``.
-        long_solver: 'banded' = the whole corridor in one banded interior point solve
-            (:mod:`.corridor_solver`; without limit polygons only), falling back to the
-            windows when it does not converge (said in the message); 'windows' = OSQP in
-            overlapping windows of ``window_pieces`` pieces (:mod:`.corridor_windows`).
-    """
-
-    max_growth_cells: int = 16
-    margin_cells: float = 0.02
-    piece_length_m: object = "auto"
-    velocity_edges: int = 0
-    acceleration_edges: int = 0
-    junction_weight: float = 1e-3
-    intersection_weight: float = 0.0
-    time_allocation: str = "path"
-    refine_iterations: int = 3
-    retime: bool = True
-    ramp_fraction: float = 0.1
-    max_infeasible_retries: int = 3
-    acceleration_weight: float = 1000.0
-    window_pieces: int = 60
-    long_solver: str = "banded"
-
-
-@dataclass
-class Corridor:
-    """The boxes of one plan, in cells of the grid frame.
-
-    Attributes:
-        boxes: (B, 4) inclusive cell ranges (r0, r1, c0, c1).
-        piece_box: (N,) the box of every piece of the returned polynomial.
-        path_rc: (M + 1, 2) the polyline the QP's M pieces follow (row_f, col_f), start to
-            goal (the retiming may cut each into several pieces of the same box).
-    """
-
-    boxes: np.ndarray
-    piece_box: np.ndarray
-    path_rc: np.ndarray
-
-    def world_rectangles(self, grid) -> list[np.ndarray]:
-        """The boxes as (4, 2) world corner polygons (metres, map frame), for figures."""
-        out = []
-        for r0, r1, c0, c1 in self.boxes:
-            rc = np.array([[r0, c0], [r0, c1 + 1], [r1 + 1, c1 + 1], [r1 + 1, c0]], dtype=float)
-            out.append(grid.grid_to_world(rc))
-        return out
-
-
-@dataclass
-class CorridorResult:
-    """A corridor trajectory: the polynomial (world frame), its corridor and the QP work."""
-
-    polynomial: PiecewisePolynomial
-    corridor: Corridor
-    solves: int
-    refine_accepted: int
-    time_scale: float
-    message: str
+from ...grid import cell_path_length
+from ...trajectory import Limits
+from ..backend import QpBackend, default_backend
+from ..base import SmoothInput, SmoothResult
+from ..bernstein import BEZIER_TO_POWER
+from ..errors import CorridorError, CorridorFailure, MinSnapError, QpTimeLimit, WindowFailure
+from ..min_snap.repair import MAX_CONTROL_POINTS, MinimumSnapSmoother
+from ..min_snap.time_allocation import (allocate_segment_times, limit_neighbour_ratio,
+                                        limit_time_scale)
+from ..polynomial import PiecewisePolynomial
+from .boxes import corridor_boxes
+from .options import MAX_BOXES, MAX_PIECES, Corridor, CorridorOptions, CorridorResult
+from .pieces import box_junctions, drop_empty_pieces, merge_boxes, piece_polyline
+from .retime import retime_curve
+from .solvers.ipm import solve_corridor
+from .solvers.osqp import solve_short
+from .solvers.windows import solve_windows
+from .timing import path_trapezoid_times
 
 
 # ------------------------------------------------------------------------------ smoother
@@ -244,7 +148,8 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
             ctrl, steps = banded
             return _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid,
                            points_world, limits, options, stop_check, 1, 0,
-                           f"{m} piece(s) in one banded interior point solve ({steps} steps)")
+                           f"{m} piece(s) in one banded interior point solve ({steps} steps)",
+                           "interior_point")
         try:
             ctrl, solves = solve_windows(lo, hi, start, goal, tn, seeds, weights, vb, ab, backend,
                                          options.window_pieces, qp_options, stop_check)
@@ -254,60 +159,19 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
                 " (the banded solve did not converge)")
         return _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid, points_world,
                        limits, options, stop_check, solves, 0, f"{m} piece(s) in windows of "
-                       f"{options.window_pieces}{note}")
-    qp = CorridorQp(lo, hi, start, goal, vb, ab, backend, seeds=seeds, seed_weights=weights,
-                    **qp_options)
-    dropped = 0  # solves of a QP given up (with the acceleration term)
-
-    def factors(ctrl_cells: np.ndarray, tn_: np.ndarray) -> np.ndarray:
-        """Per-piece limit factors (sampled peaks, physical units)."""
-        coef = np.matmul(_B2P, ctrl_cells) * res
-        return segment_limit_factors(coef, tn_ * tm, limits)
-
-    try:
-        ok, status, ctrl = qp.solve(tn)
-        if not ok and acc_w > 0.0:  # OSQP sometimes ends 'solved inaccurate' with the term
-            plain = CorridorQp(lo, hi, start, goal, vb, ab, backend, seeds=seeds,
-                               seed_weights=weights, **dict(qp_options, acceleration_weight=0.0))
-            ok, status, ctrl = plain.solve(tn)
-            if ok:
-                dropped, qp = qp.solves, plain
-        retries = 0
-        while not ok and retries < options.max_infeasible_retries:
-            stop_check()
-            retries += 1
-            tn = tn * 1.5
-            ok, status, ctrl = qp.solve(tn)
-        if not ok:
-            raise CorridorFailure(
-                f"corridor QP not solved ({status}) with {m} piece(s) in {boxes.shape[0]} "
-                f"box(es), times up to {1.5 ** retries:.3g} x the trapezoid profile's "
-                "(a box too thin for the limits?)")
-        accepted, gamma = 0, 1.0
-        f = factors(ctrl, tn)
-        best = float(tn.sum() * f.max())
-        for _ in range(max(0, int(options.refine_iterations))):
-            stop_check()
-            trial = limit_neighbour_ratio(tn * f ** gamma, 5.0)
-            ok2, _st, ctrl2 = qp.solve(trial)
-            if ok2:
-                f2 = factors(ctrl2, trial)
-                value = float(trial.sum() * f2.max())
-                if np.isfinite(value) and value < best:
-                    tn, ctrl, f, best = trial, ctrl2, f2, value
-                    accepted += 1
-                    continue
-            gamma *= 0.5
-    except MinSnapError as exc:
-        raise CorridorFailure(f"corridor QP solver failed: {exc}") from exc
-    return _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid, points_world,
-                   limits, options, stop_check, qp.solves + dropped, accepted, f"{m} piece(s)")
+                       f"{options.window_pieces}{note}", "osqp_windows")
+    short = solve_short(lo, hi, start, goal, tn, tm, res, seeds, weights, vb, ab, qp_options,
+                        limits, backend, options.max_infeasible_retries,
+                        options.refine_iterations, stop_check, boxes.shape[0])
+    return _finish(short.ctrl, short.tn, tm, boxes, piece_box, path, lo, hi, origin, grid,
+                   points_world, limits, options, stop_check, short.solves, short.refine_accepted,
+                   f"{m} piece(s)", "osqp")
 
 
 def _budgeted(stop_check: Callable[[], None], limit_s: Optional[float]) -> Callable[[], None]:
     """The poll of the banded solve: ``stop_check``, then the backend's time budget for one
     QP solve (what OSQP would get as its ``time_limit``; None: unbounded) -- past it,
-    :class:`~.osqp_backend.QpTimeLimit` (never a fallback, as for OSQP)."""
+    :class:`~..errors.QpTimeLimit` (never a fallback, as for OSQP)."""
     if limit_s is None:
         return stop_check
     deadline = time.perf_counter() + float(limit_s)
@@ -322,12 +186,12 @@ def _budgeted(stop_check: Callable[[], None], limit_s: Optional[float]) -> Calla
 
 def _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid, points_world,
             limits: Limits, options: CorridorOptions, stop_check, solves: int, accepted: int,
-            what: str) -> CorridorResult:
+            what: str, solver: str) -> CorridorResult:
     """The QP's curve (cells) -> the result: timed by the QP's times and one exact limit
-    scale, or retimed (:mod:`.corridor_retime`) when that is faster."""
+    scale, or retimed (:mod:`.retime`) when that is faster."""
     res = float(grid.resolution)
     corridor = Corridor(boxes=boxes, piece_box=piece_box, path_rc=path)
-    qp_poly = _to_world(ctrl, tn * tm, origin, grid, points_world)
+    qp_poly = _to_world(ctrl, tn * tm, origin, grid, points_world, solver)
     poly, k, k_qp = None, 1.0, None  # k_qp: the exact scale of the QP's timing, when needed
     retimed = "off"
     if options.retime:
@@ -337,11 +201,11 @@ def _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid, points_w
                           tol=0.5 * float(options.margin_cells))
         retimed = "failed (a retimed piece leaves its box)"
         if rt is not None:
-            cand = _to_world(rt.ctrl, rt.durations, origin, grid, points_world)
+            cand = _to_world(rt.ctrl, rt.durations, origin, grid, points_world, solver)
             k2 = limit_time_scale(cand, limits, allow_speedup=True)
             # the QP's timing scaled to the limits takes at least its sampled bound: the
             # exact (root-found) scale only when that bound does not already lose
-            if k2 * cand.duration_s >= _sampled_scale(qp_poly, limits) * qp_poly.duration_s:
+            if k2 * cand.duration_s >= sampled_scale(qp_poly, limits) * qp_poly.duration_s:
                 k_qp = limit_time_scale(qp_poly, limits, allow_speedup=True)
             if k_qp is None or k2 * cand.duration_s < k_qp * qp_poly.duration_s:
                 poly, k = cand.time_scaled(k2), k2
@@ -356,10 +220,10 @@ def _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid, points_w
            f"{accepted} refinement step(s) kept, retimed {retimed}, time scale {k:.4g}")
     poly.message = msg
     return CorridorResult(polynomial=poly, corridor=corridor, solves=solves,
-                          refine_accepted=accepted, time_scale=k, message=msg)
+                          refine_accepted=accepted, time_scale=k, message=msg, solver=solver)
 
 
-def _sampled_scale(poly: PiecewisePolynomial, limits: Limits, samples: int = 9) -> float:
+def sampled_scale(poly: PiecewisePolynomial, limits: Limits, samples: int = 9) -> float:
     """A lower bound of :func:`~.time_allocation.limit_time_scale`: the same factor from
     the speed and acceleration at ``samples`` equal steps of every piece (the true peaks
     are at least these)."""
@@ -372,12 +236,13 @@ def _sampled_scale(poly: PiecewisePolynomial, limits: Limits, samples: int = 9) 
 
 
 def _to_world(ctrl: np.ndarray, durations: np.ndarray, origin: np.ndarray, grid,
-              points_world: np.ndarray) -> PiecewisePolynomial:
+              points_world: np.ndarray, solver: str) -> PiecewisePolynomial:
     """Control points (M, 8, 2) in cells (x = column, y = row, relative to ``origin``) ->
-    the power-basis polynomial in metres in the map frame."""
+    the power-basis polynomial in metres in the map frame (``solver``: the one that solved
+    the shape, see :data:`~.options.CORRIDOR_SOLVERS`)."""
     res = float(grid.resolution)
     cells = ctrl + origin[None, None, :]
-    coef_g = np.matmul(_B2P, cells) * res  # grid-frame metres (gx, gy), ascending powers
+    coef_g = np.matmul(BEZIER_TO_POWER, cells) * res  # grid-frame metres (gx, gy), ascending powers
     cos, sin = math.cos(grid.origin_yaw), math.sin(grid.origin_yaw)
     coef = np.empty_like(coef_g)
     coef[..., 0] = cos * coef_g[..., 0] - sin * coef_g[..., 1]
@@ -387,4 +252,49 @@ def _to_world(ctrl: np.ndarray, durations: np.ndarray, origin: np.ndarray, grid,
     pw = np.asarray(points_world, dtype=float)
     knots = np.vstack((coef[:, 0, :], coef[-1].sum(axis=0)[None, :]))
     knots[0], knots[-1] = pw[0], pw[-1]
-    return PiecewisePolynomial(coef, durations, solver_used="osqp", points=knots)
+    return PiecewisePolynomial(coef, durations, solver_used=solver, points=knots)
+
+
+class CorridorSmoother:
+    """Corridor minimum snap (:func:`corridor_trajectory`), checked like every curve; minimum
+    snap (``fallback='minimum_snap'``) when the corridor or its QP fails, the message says
+    why."""
+
+    name: ClassVar[str] = "corridor"
+    aliases: ClassVar[tuple[str, ...]] = ()
+    listed_name: ClassVar[str] = "corridor"
+    max_control_points: ClassVar[Optional[int]] = MAX_CONTROL_POINTS
+
+    def smooth(self, inp: SmoothInput) -> SmoothResult:
+        opt = inp.options
+        reason = None
+        if inp.inflated is None:
+            reason = "the corridor smoother needs the inflated grid"
+        else:
+            try:
+                cres = corridor_trajectory(inp.pts, inp.inflated, inp.limits, opt.corridor,
+                                           backend=opt.backend, should_stop=opt.should_stop)
+            except CorridorFailure as exc:
+                opt.poll()  # a stop request is not a corridor failure
+                reason = str(exc)
+            else:
+                poly = cres.polynomial
+                try:
+                    xy, _seg = poly.sample_by_spacing(inp.max_spacing_m)
+                except ValueError as exc:
+                    xy, reason = None, f"corridor curve unusable ({exc})"
+                if xy is not None:
+                    traj = poly.sample(opt.sample_period_s)
+                    check = inp.check(xy, traj)
+                    if check.ok:
+                        return inp.result(traj, inp.pts, cres.message, polynomial=poly,
+                                          solver_used=cres.solver, collision_free=True,
+                                          iterations=cres.solves, corridor=cres.corridor)
+                    reason = (f"corridor trajectory has {check.blocked} of {check.size} samples "
+                              "in blocked cells")
+        res = MinimumSnapSmoother().smooth(inp)
+        return replace(res, fallback="minimum_snap",
+                       message=f"corridor failed ({reason}); fell back to minimum snap"
+                               + (f" (itself with fallback {res.fallback})" if res.fallback else "")
+                               + f": {res.message}")
+

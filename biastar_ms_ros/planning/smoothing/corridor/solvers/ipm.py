@@ -1,6 +1,6 @@
 """A dedicated solver of the corridor QP without limit polygons: banded, interior point.
 
-With the limit polygon rows off (the default), the corridor QP of :mod:`.corridor_qp`
+With the limit polygon rows off (the default), the corridor QP of :mod:`..problem`
 separates by axis: the cost (snap Gram + acceleration term + junction pull), the C1..C3
 continuity equalities and the box bounds of the control points are all per axis.  Per
 axis the variables are the control points with each junction point shared by its two
@@ -18,7 +18,7 @@ numba (the step, the factorisation, the solves); ``solve_axis`` validates the in
 so the whole corridor is one solve (no windows); a problem that does not converge in
 ``max_iter`` steps returns None (the caller solves it with OSQP, in windows).
 
-Units: cells and normalised times, as :class:`~.corridor_qp.CorridorQp` (whose optimum
+Units: cells and normalised times, as :class:`~..problem.CorridorQp` (whose optimum
 this is: the tests compare them).
 """
 
@@ -32,10 +32,10 @@ from typing import Callable, Optional
 import numpy as np
 from numba import njit
 
-from .corridor_qp import _ACC_TRIU, _GRAM
-from .polynomial import DEGREE
+from ...bernstein import DEGREE
+from ..problem import ACCELERATION_GRAM_TRIU, SNAP_GRAM
 
-_ACC = _ACC_TRIU + np.triu(_ACC_TRIU, 1).T
+_ACC = ACCELERATION_GRAM_TRIU + np.triu(ACCELERATION_GRAM_TRIU, 1).T
 _R = (1, 2, 3)  # the continuity orders held by rows (C0: a shared variable)
 #: the initial bound multipliers, relative to the largest snap weight max(tn^-7)
 _Z0 = 1e-2
@@ -109,7 +109,7 @@ def _banded_kkt(tn: np.ndarray, acc_w: float, pull: np.ndarray, delta: float):
     piece = np.arange(m)
     loc = DEGREE * piece[:, None] + np.arange(DEGREE + 1)[None, :]
     pl = pos_y[loc]
-    blocks = (tn[:, None, None] ** -7.0) * _GRAM[None] + acc_w * (tn[:, None, None] ** -3.0) * _ACC[None]
+    blocks = (tn[:, None, None] ** -7.0) * SNAP_GRAM[None] + acc_w * (tn[:, None, None] ** -3.0) * _ACC[None]
     rr = np.repeat(pl, DEGREE + 1, axis=1).ravel()
     cc = np.tile(pl, (1, DEGREE + 1)).ravel()
     np.add.at(flat, (kl + rr - cc) * n + cc, blocks.ravel())
@@ -312,7 +312,7 @@ def solve_axis(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: Optional
             None (a free end).
         tn: (M,) normalised piece times (> 0); seeds (M - 1,) and pull (M - 1,) >= 0: the
             cost 0.5 pull_J (y_J - seed_J)^2 of every junction point.
-        acc_w: the weight of the acceleration Gram (as :class:`~.corridor_qp.CorridorQp`).
+        acc_w: the weight of the acceleration Gram (as :class:`~..problem.CorridorQp`).
         max_iter: interior point steps before giving up; tol: the relative tolerance of
             the duality measure and of the residuals.
         poll: called before every step (O(M) work each; raises to stop).
@@ -387,7 +387,7 @@ def solve_corridor(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.n
                    poll: Optional[Callable[[], None]] = None) -> Optional[tuple[np.ndarray, int]]:
     """The whole corridor QP without limit polygons, both axes (the module doc).
 
-    Args: as :class:`~.corridor_qp.CorridorQp` (lo, hi (M, 2) cells; start, goal (2,) at
+    Args: as :class:`~..problem.CorridorQp` (lo, hi (M, 2) cells; start, goal (2,) at
     rest; tn (M,); seeds (M - 1, 2); seed_weights (M - 1,); the two weights), and
     ``poll`` called before every interior point step.
 
@@ -411,7 +411,7 @@ def solve_corridor(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.n
 
 def warm_up() -> None:
     """Compile (or load from numba's cache) the kernels on a three-piece corridor, so that
-    the first long plan does not pay for it (called by :func:`~..warmup.warm_up`)."""
+    the first long plan does not pay for it (called by :func:`~biastar_ms_ros.planning.warmup.warm_up`)."""
     lo = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]])
     hi = np.array([[3.0, 1.0], [3.0, 3.0], [5.0, 3.0]])
     out = solve_corridor(lo, hi, np.array([0.5, 0.5]), np.array([4.5, 2.5]), np.ones(3),

@@ -1,6 +1,6 @@
 """The pieces of the corridor smoother: box chain -> the polyline the Bezier pieces follow.
 
-Boxes are inclusive cell ranges (r0, r1, c0, c1) (see :mod:`.corridor_boxes`); points are
+Boxes are inclusive cell ranges (r0, r1, c0, c1) (see :mod:`.boxes`); points are
 cell coordinates (row_f, col_f) of the grid frame.
 """
 
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..polyline import split_polyline
+from ...polyline import split_polyline
 
 
 def merge_boxes(boxes: np.ndarray) -> np.ndarray:

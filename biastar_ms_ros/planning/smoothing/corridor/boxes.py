@@ -25,6 +25,8 @@ import math
 import numpy as np
 from numba import njit
 
+from ..errors import CorridorError
+
 #: Most cells one segment of the polyline may cross (bounds the walk; a longer segment is
 #: rejected by :func:`corridor_boxes`).
 MAX_SEGMENT_CELLS = 1 << 22
@@ -162,10 +164,6 @@ def _grow_boxes(blocked, boxes, n, max_growth):
                 else:
                     alive[3] = False
         boxes[i, 0], boxes[i, 1], boxes[i, 2], boxes[i, 3] = r0, r1, c0, c1
-
-
-class CorridorError(ValueError):
-    """The corridor cannot be built (why: the message)."""
 
 
 def corridor_boxes(blocked: np.ndarray, points_rc: np.ndarray,

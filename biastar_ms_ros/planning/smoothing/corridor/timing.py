@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..polyline import cumulative_arc_length
-from ..trajectory import Limits
-from .time_allocation import profile_segment_times
+from ...polyline import cumulative_arc_length
+from ...trajectory import Limits
+from ..min_snap.time_allocation import profile_segment_times
 
 
 def path_trapezoid_times(points: np.ndarray, limits: Limits) -> np.ndarray:

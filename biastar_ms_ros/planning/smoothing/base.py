@@ -1,0 +1,270 @@
+"""The smoother protocol and what every smoother shares: its options, its input, one dense
+collision check of a curve and one result builder.
+
+A smoother (:class:`Smoother`) is a class with a ``name`` (the ``SmoothResult.method`` it
+reports), the other spellings it accepts (``aliases``), the cap on its control points and a
+``smooth(inp)`` method turning the cleaned input (:class:`SmoothInput`: the polyline in
+metres, map frame, without duplicates) into a :class:`SmoothResult`.  The registry
+(:mod:`.registry`) derives the names from the classes; :func:`~.safe.smooth_safe` cleans the
+input, dispatches and samples the path by arc length.
+
+Collision checks: a curve is checked densely (samples at most ``max_spacing_m`` apart, half a
+cell) together with the trajectory samples that are handed out (:func:`check_curve`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, ClassVar, Optional, Protocol
+
+import numpy as np
+
+from ..trajectory import Trajectory
+from .backend import QpBackend
+from .corridor.options import Corridor, CorridorOptions
+from .errors import Interrupted
+from .min_snap.solve import MIN_SEGMENT_LENGTH_M
+from .polynomial import PiecewisePolynomial
+
+
+@dataclass(frozen=True)
+class SmoothingOptions:
+    """Settings of :func:`smooth_safe` (units in the names).
+
+    Attributes:
+        method: a name of :data:`~.registry.SMOOTHERS` (or an alias, e.g. ``stop_and_turn``).
+        max_insertions: minimum snap: total midpoints the repair loop may insert.
+        extra_control_points: add 1/4, 1/2, 3/4 points of every segment first (paper).
+        solver: minimum snap's QP solver, 'banded' (exact, default), 'osqp' or 'kkt'
+            (see :func:`~.min_snap.solve.solve_coefficients`).
+        sample_period_s: period of the returned trajectory samples (s).
+        max_iterations: maximum re-solves of the repair loop.
+        time_allocation, max_time_ratio: see
+            :func:`~.min_snap.time_allocation.allocate_segment_times`.
+        refine_iterations: re-solves of :func:`~.min_snap.time_allocation.refine_segment_times` per
+            minimum snap solve (0 = one global time scale only).
+        max_segment_length_m: minimum snap only: split longer polyline segments into equal
+            pieces first (metres, ``'auto'`` or None; 'auto' here is at least 4 *
+            ``max_spacing_m``, about two cells).  The pieces are on the polyline and are
+            part of ``control_points``.
+        osqp_settings: OSQP overrides (e.g. ``{'max_iter': 1}`` forces a failure).
+        backend: the QP solver backend (None: :func:`~.backend.default_backend`).
+        corridor: the ``corridor`` smoother's settings (:class:`~.corridor.options.CorridorOptions`).
+        should_stop: polled between bounded units of work (every QP solve of the repair
+            loop, of the stops and of the corridor); True raises :class:`Interrupted`.
+        path_spacing_m: largest arc length between the poses of ``SmoothResult.path``
+            (metres; None = 2 * max_spacing_m, one cell).
+        time_left_s: None, or a callable returning the seconds left (the plan's deadline
+            minus now): every OSQP solve gets it as its time limit
+            (:meth:`~.backend.QpBackend.bounded`) and one stopped by it raises
+            :class:`~.errors.QpTimeLimit`.
+    """
+
+    method: str = "minimum_snap"
+    max_insertions: int = 200
+    extra_control_points: bool = False
+    solver: str = "banded"
+    sample_period_s: float = 0.05
+    max_iterations: int = 20
+    time_allocation: str = "profile"
+    osqp_settings: Optional[dict] = None
+    max_time_ratio: Optional[float] = 5.0
+    refine_iterations: int = 3
+    max_segment_length_m: object = "auto"
+    backend: Optional[QpBackend] = None
+    corridor: CorridorOptions = CorridorOptions()
+    should_stop: Optional[Callable[[], bool]] = None
+    path_spacing_m: Optional[float] = None
+    time_left_s: Optional[Callable[[], float]] = None
+
+    def min_snap_kwargs(self) -> dict:
+        """The keyword arguments of :func:`~.min_snap.solve.minimum_snap` these options set
+        (besides the solver and the segment length)."""
+        return dict(time_allocation=self.time_allocation, max_time_ratio=self.max_time_ratio,
+                    osqp_settings=self.osqp_settings, refine_iterations=self.refine_iterations,
+                    backend=self.backend, min_segment_length_m=self.merge_eps_m)
+
+    #: set by :func:`smooth_safe` from the collision-check spacing (metres)
+    merge_eps_m: float = MIN_SEGMENT_LENGTH_M
+
+    def poll(self) -> None:
+        """Raise :class:`Interrupted` if ``should_stop`` says so."""
+        if self.should_stop is not None and self.should_stop():
+            raise Interrupted("stopped during smoothing")
+
+
+@dataclass
+class SmoothResult:
+    """Outcome of :func:`~.safe.smooth_safe` (built by :func:`build_result`).
+
+    Attributes:
+        trajectory: sampled trajectory to execute (always present; 0 samples only for
+            ``status='invalid_input'``).
+        polynomial: the minimum-snap polynomial, or None (Bezier / stop-and-turn / 1 point).
+        control_points: (K, 2) control points used (metres) including inserted ones.
+        collision_fixes: number of midpoints inserted by the collision loop.
+        solver_used: minimum snap's 'banded' | 'osqp' | 'kkt', the corridor's
+            (:data:`~.corridor.options.CORRIDOR_SOLVERS`) 'osqp' | 'interior_point' |
+            'osqp_windows', or 'none' (no QP: Bezier, stop-and-turn, at rest).
+        fallback: None | 'minimum_snap' (the corridor failed, see the message) | 'kkt'
+            (the banded solve or OSQP failed, exact KKT used) | 'stops' (the repair loop
+            ran out: the robot stops at both ends of the segments that still collided, see
+            :func:`~.min_snap.repair.minimum_snap_with_stops`) | 'stop_and_turn'.
+        message: human-readable explanation.
+        collision_free: every dense sample (spacing <= max_spacing_m) and every sample of
+            ``trajectory`` passed ``is_free``.
+        method: 'minimum_snap' | 'corridor' | 'bezier' | 'stop_and_turn'.
+        status: 'ok' or 'invalid_input'.
+        iterations: QP solves performed (the collision loop's, or the corridor's).
+        corridor: the boxes of the ``corridor`` smoother (None for the others).
+        path: (P, 2) the geometric path of ``trajectory`` sampled by ARC LENGTH (metres):
+            consecutive poses at most ``path_spacing_m`` apart along the curve, every
+            chord between them checked free (see :func:`arc_length_path`); None when
+            ``status='invalid_input'``.
+        path_times_s: (P,) seconds: when the trajectory passes each point of ``path``.
+    """
+
+    trajectory: Trajectory
+    polynomial: Optional[PiecewisePolynomial]
+    control_points: np.ndarray
+    collision_fixes: int
+    solver_used: str
+    fallback: Optional[str]
+    message: str
+    collision_free: bool
+    method: str = "minimum_snap"
+    status: str = "ok"
+    iterations: int = 0
+    corridor: Optional[Corridor] = None
+    path: Optional[np.ndarray] = None
+    path_times_s: Optional[np.ndarray] = None
+
+
+def empty_trajectory() -> Trajectory:
+    """A trajectory of 0 samples (the result of invalid input)."""
+    z = np.zeros(0)
+    return Trajectory(z, z, z, z, z, z, z, z, z, z)
+
+
+def all_free(is_free: Callable[[np.ndarray], np.ndarray], xy: np.ndarray) -> np.ndarray:
+    """``is_free`` of points ``xy`` (N, 2) metres as a bool (N,) array."""
+    return np.asarray(is_free(np.asarray(xy, dtype=float).reshape(-1, 2)), dtype=bool).reshape(-1)
+
+
+@dataclass(frozen=True)
+class CurveCheck:
+    """The dense collision check of a curve (:func:`check_curve`).
+
+    Attributes:
+        free: (N,) True where a sample is free: the dense samples first, then the
+            trajectory's.
+        segments: (N,) the segment (piece) of every sample, or None when not given.
+    """
+
+    free: np.ndarray
+    segments: Optional[np.ndarray] = None
+
+    @property
+    def ok(self) -> bool:
+        """Every sample free."""
+        return bool(self.free.all())
+
+    @property
+    def blocked(self) -> int:
+        """The number of samples in blocked cells."""
+        return int(np.count_nonzero(~self.free))
+
+    @property
+    def size(self) -> int:
+        """The number of samples checked."""
+        return int(self.free.shape[0])
+
+    def blocked_segments(self) -> np.ndarray:
+        """The sorted unique segments with a blocked sample (needs ``segments``)."""
+        return np.unique(self.segments[~self.free])
+
+
+def check_curve(is_free: Callable[[np.ndarray], np.ndarray], dense_xy: np.ndarray,
+                trajectory: Trajectory, dense_segments: Optional[np.ndarray] = None,
+                trajectory_segments: Optional[np.ndarray] = None) -> CurveCheck:
+    """THE collision check of a smoothed curve: its dense samples ``dense_xy`` (N, 2) metres
+    (spacing at most ``max_spacing_m``, e.g. from a Bernstein speed bound) and the samples of
+    the ``trajectory`` handed out, in one ``is_free`` query.  With both segment arrays
+    (the piece of every sample) the result can name the colliding segments."""
+    xy = np.vstack((dense_xy, trajectory.positions()))
+    seg = None
+    if dense_segments is not None and trajectory_segments is not None:
+        seg = np.concatenate((dense_segments, trajectory_segments))
+    return CurveCheck(free=all_free(is_free, xy), segments=seg)
+
+
+def build_result(method: str, trajectory: Trajectory, control_points: np.ndarray, message: str,
+                 *, collision_free: bool, polynomial: Optional[PiecewisePolynomial] = None,
+                 solver_used: str = "none", fallback: Optional[str] = None,
+                 collision_fixes: int = 0, iterations: int = 0, status: str = "ok",
+                 corridor: Optional[Corridor] = None, path: Optional[np.ndarray] = None,
+                 path_times_s: Optional[np.ndarray] = None) -> SmoothResult:
+    """THE builder of a :class:`SmoothResult` (every smoother and the dispatch use it)."""
+    return SmoothResult(trajectory=trajectory, polynomial=polynomial,
+                        control_points=control_points, collision_fixes=int(collision_fixes),
+                        solver_used=solver_used, fallback=fallback, message=message,
+                        collision_free=bool(collision_free), method=method, status=status,
+                        iterations=int(iterations), corridor=corridor, path=path,
+                        path_times_s=path_times_s)
+
+
+def invalid_result(method: str, message: str) -> SmoothResult:
+    """``status='invalid_input'``: no trajectory (0 samples), no path."""
+    return build_result(method, empty_trajectory(), np.zeros((0, 2)), message,
+                        collision_free=False, status="invalid_input")
+
+
+@dataclass
+class SmoothInput:
+    """The cleaned input every smoother receives (built by :func:`~.safe.smooth_safe`)."""
+
+    pts: np.ndarray  # (K, 2) polyline without duplicates (metres, map frame)
+    ctrl: np.ndarray  # control points (with the extra quarter points if asked)
+    limits: object  # the kinematic Limits (validated)
+    is_free: Callable[[np.ndarray], np.ndarray]
+    max_spacing_m: float
+    options: SmoothingOptions
+    method: str
+    polyline_free: bool
+    poly_note: str
+    inflated: object = None  # the InflatedGrid (the corridor smoother needs it)
+
+    def result(self, trajectory: Trajectory, control_points: np.ndarray, message: str,
+               **fields) -> SmoothResult:
+        """:func:`build_result` for this input: its method, ``poly_note`` appended to the
+        message (the warning when the input polyline itself is not free)."""
+        return build_result(self.method, trajectory, control_points, message + self.poly_note,
+                            **fields)
+
+    def check(self, dense_xy: np.ndarray, trajectory: Trajectory,
+              dense_segments: Optional[np.ndarray] = None,
+              trajectory_segments: Optional[np.ndarray] = None) -> CurveCheck:
+        """:func:`check_curve` with this input's ``is_free``."""
+        return check_curve(self.is_free, dense_xy, trajectory, dense_segments,
+                           trajectory_segments)
+
+
+class Smoother(Protocol):
+    """A smoother of the registry (:mod:`.registry`).
+
+    Attributes:
+        name: the method it reports (``SmoothResult.method``) and the registry key.
+        aliases: other spellings :func:`~.safe.smooth_safe` accepts for it.
+        listed_name: the spelling in :data:`~.registry.SMOOTHERS` (the planner's, CLI's and
+            node's choices); usually ``name``.
+        max_control_points: most control points it takes in one plan (None: no cap).
+    """
+
+    name: ClassVar[str]
+    aliases: ClassVar[tuple[str, ...]]
+    listed_name: ClassVar[str]
+    max_control_points: ClassVar[Optional[int]]
+
+    def smooth(self, inp: SmoothInput) -> SmoothResult:
+        """The trajectory of ``inp`` (never raises for bad geometry; a plan's stop raises)."""
+        ...
