@@ -20,13 +20,13 @@ import numpy as np
 
 from . import critical_nodes as cn
 from . import search as srch
+from .budget import Budget, PlanInterrupted
 from .costmap import CostLayers, cost_layers
 from .grid import (DEFAULT_OCCUPIED_THRESHOLD, GridMap, InflatedGrid, cell_path_length,
                    free_labels, inflate)
 from .metrics import trajectory_metrics
 from .smoothing import SMOOTHERS, SmoothingOptions, SmoothResult, smooth_safe
 from .smoothing.corridor import CorridorOptions
-from .smoothing.errors import Interrupted, QpTimeLimit
 from .smoothing.min_snap.solvers import QP_SOLVERS as _MIN_SNAP_SOLVERS
 from .trajectory import Limits, Trajectory
 from .warmup import ensure_warm
@@ -458,15 +458,14 @@ class Planner:
         # Stage 3: smoothing into a timed trajectory (interruptible: cancellation and the
         # time limit are polled between QP solves, and every OSQP solve gets the time left
         # as its own time limit).
-        return self._smooth(res, cfg, grid, inflated, start, goal, should_stop, cancel,
-                            lambda: deadline - time.perf_counter())
+        return self._smooth(res, cfg, grid, inflated, start, goal, Budget(deadline, cancel))
 
     def _smooth(self, res: PlanResult, cfg: PlannerConfig, grid: GridMap, inflated: InflatedGrid,
-                start: Sequence[float], goal: Sequence[float], should_stop: Callable[[], bool],
-                cancel: CancelFlag, time_left_s: Callable[[], float] | None = None) -> PlanResult:
+                start: Sequence[float], goal: Sequence[float], budget: Budget) -> PlanResult:
         """Stage 3: ``res.critical`` -> ``res.trajectory`` (timed), ``res.smoothed`` (the
         path by arc length, poses at most one cell apart, chords free) and its metrics.
-        ``time_left_s``: seconds left of the plan's budget, each QP solve's time limit."""
+        ``budget``: the plan's; checked between QP solves, its time left is each OSQP solve's
+        time limit."""
         t = time.perf_counter()
         start_yaw = float(start[2]) if len(start) > 2 else 0.0
         goal_yaw = float(goal[2]) if len(goal) > 2 else None
@@ -476,17 +475,13 @@ class Planner:
                                    solver=cfg.qp_solver, sample_period_s=cfg.sample_period_s,
                                    corridor=CorridorOptions(
                                        ramp_fraction=float(cfg.corridor_ramp_fraction)),
-                                   should_stop=should_stop, time_left_s=time_left_s)
+                                   budget=budget)
         try:
             sm = smooth_safe(res.critical, limits, inflated.points_free, 0.5 * grid.resolution,
                              options, inflated=inflated)
-        except (Interrupted, QpTimeLimit) as exc:
+        except PlanInterrupted as exc:
             res.times_ms["smooth"] = (time.perf_counter() - t) * 1e3
-            if _cancelled(cancel):
-                return replace(res, status="cancelled", message="cancelled during smoothing")
-            detail = f" ({exc})" if isinstance(exc, QpTimeLimit) else ""
-            return replace(res, status="timeout",
-                           message=f"time limit reached during smoothing{detail}")
+            return replace(res, status=exc.status, message=str(exc))
         res.times_ms["smooth"] = (time.perf_counter() - t) * 1e3
         if sm.status != "ok":
             return replace(res, status="invalid_input", message=f"smoothing: {sm.message}")

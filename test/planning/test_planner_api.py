@@ -287,9 +287,19 @@ def test_a_qp_solve_stops_at_the_time_left_and_the_plan_says_timeout(smoother):
 
 
 def test_a_qp_with_no_time_left_is_not_started_and_never_falls_back_to_kkt():
+    from biastar_ms_ros.planning.budget import Budget, PlanInterrupted
     from biastar_ms_ros.planning.smoothing import SmoothingOptions, smooth_safe
-    from biastar_ms_ros.planning.smoothing.errors import QpTimeLimit
     from biastar_ms_ros.planning.trajectory import Limits
+
+    class Left(Budget):
+        """A budget that is never spent by its clock but says ``left`` seconds are left."""
+
+        def __init__(self, left):
+            super().__init__(None, None)
+            self.left = left
+
+        def time_left(self):
+            return self.left
 
     class NoKkt(QpBackend):
         def solve_kkt(self, problem, points, durations):
@@ -300,16 +310,16 @@ def test_a_qp_with_no_time_left_is_not_started_and_never_falls_back_to_kkt():
     always_free = lambda xy: np.ones(len(xy), dtype=bool)  # noqa: E731
     for solver in ("banded", "osqp"):  # the default exact solve and OSQP
         for left in (0.0, -1.0, math.nan):
-            with pytest.raises(QpTimeLimit):
+            with pytest.raises(PlanInterrupted, match="before a QP solve") as exc:
                 smooth_safe(pts, Limits(), always_free, 0.025,
-                            SmoothingOptions(solver=solver, backend=NoKkt(),
-                                             time_left_s=lambda: left))
-    with pytest.raises(QpTimeLimit):  # 1 microsecond: OSQP itself stops
+                            SmoothingOptions(solver=solver, backend=NoKkt(), budget=Left(left)))
+            assert exc.value.status == "timeout" and exc.value.stage == "smoothing"
+    with pytest.raises(PlanInterrupted, match="OSQP stopped at its time limit"):  # OSQP stops
         smooth_safe(pts, Limits(), always_free, 0.025,
-                    SmoothingOptions(solver="osqp", backend=NoKkt(), time_left_s=lambda: 1e-6))
-    with pytest.raises(QpTimeLimit):  # the exact KKT solve is not started either
+                    SmoothingOptions(solver="osqp", backend=NoKkt(), budget=Left(1e-6)))
+    with pytest.raises(PlanInterrupted):  # the exact KKT solve is not started either
         smooth_safe(pts, Limits(), always_free, 0.025,
-                    SmoothingOptions(solver="kkt", time_left_s=lambda: 0.0))
+                    SmoothingOptions(solver="kkt", budget=Left(0.0)))
     # unbounded, the same input is smoothed (so the raises above are the time limit's)
     for solver in ("banded", "osqp"):
         res = smooth_safe(pts, Limits(), always_free, 0.025,

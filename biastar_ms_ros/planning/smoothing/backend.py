@@ -11,25 +11,28 @@ module internals.
 * :meth:`QpBackend.open_qp`: a general OSQP problem kept for warm-started re-solves (the
   corridor's, :class:`~.osqp_interface.OsqpProblem`).
 
-Time budget: a backend bound to a clock (:meth:`QpBackend.bounded`, ``time_left_s``: seconds
-left for the plan) hands every OSQP solve what is left as OSQP's ``time_limit``
-(:meth:`QpBackend.solve_time_limit_s`), so one long solve stops at the plan's deadline.  A
-solve stopped that way (or with nothing left before it starts) raises :class:`QpTimeLimit`:
-never a fallback to the (unbounded) KKT solve, never an unchecked iterate.
+Time budget: a backend bound to the plan's :class:`~biastar_ms_ros.planning.budget.Budget`
+(:meth:`QpBackend.bounded`) hands every OSQP solve ``budget.time_left()`` as OSQP's
+``time_limit`` (:meth:`QpBackend.solve_time_limit_s`), so one long solve stops at the plan's
+deadline.  A solve stopped that way, or one with nothing left before it starts, raises
+:class:`~biastar_ms_ros.planning.budget.PlanInterrupted` (stage ``smoothing``, the detail
+naming the solver; :meth:`QpBackend.interrupted`): never a fallback to the (unbounded) KKT
+solve, never an unchecked iterate.
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
+import math
 from dataclasses import dataclass, field
-from typing import Callable, Iterator, Optional
+from typing import Iterator, Optional
 
 import numpy as np
 import scipy.sparse as sp
 
+from ..budget import UNLIMITED, Budget, PlanInterrupted
 from ..trajectory import as_points
-from .errors import QpTimeLimit
 from .min_snap.problem import MinimumSnapProblem, check_solution
 from .min_snap.solvers.banded import solve_coefficients_banded
 from .min_snap.solvers.kkt import solve_kkt
@@ -51,34 +54,44 @@ class QpBackend:
     Attributes:
         osqp_defaults: OSQP settings before the per-problem overrides (osqp 1.x names;
             translated for 0.6).
-        time_left_s: None (no limit), or a callable returning the seconds left for the
-            caller's work (the planner's deadline minus now); see :meth:`bounded`.
+        budget: None (no limit), or the plan's budget: every solve is told
+            ``budget.time_left()``; see :meth:`bounded`.
     """
 
     osqp_defaults: dict = field(default_factory=lambda: dict(DEFAULT_OSQP_SETTINGS))
-    time_left_s: Optional[Callable[[], float]] = None
+    budget: Optional[Budget] = None
 
-    def bounded(self, time_left_s: Optional[Callable[[], float]]) -> "QpBackend":
-        """A copy of this backend (same class and settings) whose OSQP solves stop when
-        ``time_left_s()`` (seconds) runs out; None: unbounded."""
-        return dataclasses.replace(self, time_left_s=time_left_s)
+    def bounded(self, budget: Optional[Budget]) -> "QpBackend":
+        """A copy of this backend (same class and settings) whose solves stop when
+        ``budget`` is spent (its deadline: OSQP's time limit); None: unbounded."""
+        return dataclasses.replace(self, budget=budget)
+
+    def interrupted(self, detail: str) -> PlanInterrupted:
+        """The :class:`~biastar_ms_ros.planning.budget.PlanInterrupted` of a solve stopped at
+        its time limit (stage ``smoothing``; ``timeout`` unless the budget says
+        ``cancelled``)."""
+        return (self.budget or UNLIMITED).interrupted("smoothing", detail)
 
     def solve_time_limit_s(self) -> Optional[float]:
-        """The ``time_limit`` (seconds) of the OSQP solve about to run: what ``time_left_s``
-        says (at least :data:`MIN_OSQP_TIME_LIMIT_S`), None when unbounded.  Raises
-        :class:`QpTimeLimit` when nothing is left (the solve is not started)."""
-        if self.time_left_s is None:
+        """The ``time_limit`` (seconds) of the solve about to run: ``budget.time_left()`` (at
+        least :data:`MIN_OSQP_TIME_LIMIT_S`), None when unbounded (no budget, or no
+        deadline).  Raises :class:`~biastar_ms_ros.planning.budget.PlanInterrupted` when no
+        time is left (the solve is not started; the cancel flag is the smoothers' own
+        check between solves)."""
+        if self.budget is None:
             return None
-        left = float(self.time_left_s())
+        left = float(self.budget.time_left())
         if not left > 0.0:  # also NaN
-            raise QpTimeLimit("time limit reached before a QP solve")
+            raise self.interrupted("time limit reached before a QP solve")
+        if math.isinf(left):
+            return None
         return max(left, MIN_OSQP_TIME_LIMIT_S)
 
     def solve_banded(self, points: np.ndarray, durations: np.ndarray) -> np.ndarray:
         """The exact optimum by elimination (:func:`~.min_snap.solvers.banded.solve_coefficients_banded`,
         O(S), a few ms at the control point cap) -> (S, 8, 2); verified against the
         constraints.  Not interruptible: bounded, it is not started when no time is left
-        (:class:`QpTimeLimit`).  Raises :class:`MinSnapError` when it fails."""
+        (:class:`~biastar_ms_ros.planning.budget.PlanInterrupted`).  Raises :class:`MinSnapError` when it fails."""
         self.solve_time_limit_s()
         pts = as_points(points)
         coeffs = solve_coefficients_banded(pts, durations)
@@ -88,7 +101,7 @@ class QpBackend:
     def solve_kkt(self, problem: MinimumSnapProblem, points: np.ndarray, durations: np.ndarray) -> np.ndarray:
         """Exact solve of the KKT system (:func:`~.min_snap.solvers.kkt.solve_kkt`) ->
         (S, 8, 2).  Not interruptible (~0.1 s at the control point cap): bounded, it is not
-        started when no time is left (:class:`QpTimeLimit`)."""
+        started when no time is left (:class:`~biastar_ms_ros.planning.budget.PlanInterrupted`)."""
         self.solve_time_limit_s()
         return solve_kkt(problem, points, durations)
 
@@ -100,7 +113,8 @@ class QpBackend:
         Raises :class:`MinSnapError` if OSQP is unavailable, does not report 'solved', or
         the returned point violates the equality constraints.
         """
-        return solve_osqp(problem, points, durations, self.osqp_defaults, self.solve_time_limit_s)
+        return solve_osqp(problem, points, durations, self.osqp_defaults, self.solve_time_limit_s,
+                          self.interrupted)
 
     def open_qp(self, p_triu: sp.csc_matrix, q: np.ndarray, a: sp.csc_matrix, lower: np.ndarray,
                 upper: np.ndarray, overrides: Optional[dict] = None) -> "OsqpProblem":
@@ -109,7 +123,7 @@ class QpBackend:
         :class:`MinSnapError` if OSQP is unavailable or rejects the data."""
         return OsqpProblem(p_triu, q, a, lower, upper,
                            dict(self.osqp_defaults, **(overrides or {})),
-                           time_limit_s=self.solve_time_limit_s)
+                           time_limit_s=self.solve_time_limit_s, interrupted=self.interrupted)
 
 
 _DEFAULT_BACKEND = QpBackend()

@@ -22,9 +22,12 @@ import numpy as np
 from ..trajectory import Trajectory
 from .backend import QpBackend
 from .corridor.options import Corridor, CorridorOptions
-from .errors import Interrupted
+from ..budget import Budget
 from .min_snap.solve import MIN_SEGMENT_LENGTH_M
 from .polynomial import PiecewisePolynomial
+
+#: The stage name of a stop during smoothing (``PlanInterrupted.stage``).
+STAGE = "smoothing"
 
 
 @dataclass(frozen=True)
@@ -50,14 +53,15 @@ class SmoothingOptions:
         osqp_settings: OSQP overrides (e.g. ``{'max_iter': 1}`` forces a failure).
         backend: the QP solver backend (None: :func:`~.backend.default_backend`).
         corridor: the ``corridor`` smoother's settings (:class:`~.corridor.options.CorridorOptions`).
-        should_stop: polled between bounded units of work (every QP solve of the repair
-            loop, of the stops and of the corridor); True raises :class:`Interrupted`.
+        budget: the plan's :class:`~biastar_ms_ros.planning.budget.Budget` (None: none).
+            Checked between bounded units of work (every QP solve of the repair loop, of
+            the stops and of the corridor, every interior point step and window); every
+            OSQP solve is told ``budget.time_left()`` as its time limit
+            (:meth:`~.backend.QpBackend.bounded`).  A spent budget, or a solve stopped at
+            its limit, raises :class:`~biastar_ms_ros.planning.budget.PlanInterrupted`
+            (stage ``smoothing``), never a fallback.
         path_spacing_m: largest arc length between the poses of ``SmoothResult.path``
             (metres; None = 2 * max_spacing_m, one cell).
-        time_left_s: None, or a callable returning the seconds left (the plan's deadline
-            minus now): every OSQP solve gets it as its time limit
-            (:meth:`~.backend.QpBackend.bounded`) and one stopped by it raises
-            :class:`~.errors.QpTimeLimit`.
     """
 
     method: str = "minimum_snap"
@@ -73,9 +77,8 @@ class SmoothingOptions:
     max_segment_length_m: object = "auto"
     backend: Optional[QpBackend] = None
     corridor: CorridorOptions = CorridorOptions()
-    should_stop: Optional[Callable[[], bool]] = None
+    budget: Optional[Budget] = None
     path_spacing_m: Optional[float] = None
-    time_left_s: Optional[Callable[[], float]] = None
 
     def min_snap_kwargs(self) -> dict:
         """The keyword arguments of :func:`~.min_snap.solve.minimum_snap` these options set
@@ -88,9 +91,10 @@ class SmoothingOptions:
     merge_eps_m: float = MIN_SEGMENT_LENGTH_M
 
     def poll(self) -> None:
-        """Raise :class:`Interrupted` if ``should_stop`` says so."""
-        if self.should_stop is not None and self.should_stop():
-            raise Interrupted("stopped during smoothing")
+        """Raise :class:`~biastar_ms_ros.planning.budget.PlanInterrupted` (stage
+        ``smoothing``) when the budget is spent."""
+        if self.budget is not None:
+            self.budget.check(STAGE)
 
 
 @dataclass

@@ -28,14 +28,3 @@ class WindowFailure(SmoothingError):
 
 class CorridorError(ValueError):
     """The corridor's boxes cannot be built from the given polyline (why: the message)."""
-
-
-class QpTimeLimit(RuntimeError):
-    """A QP solve ran out of the time it was given (OSQP's ``time_limit``, or none left before
-    it started).  Not a :class:`MinSnapError`: the smoothers do not fall back on it; the
-    planner maps it to ``timeout`` (or ``cancelled``)."""
-
-
-class Interrupted(RuntimeError):
-    """``should_stop`` returned True during smoothing (the planner maps it to ``timeout``
-    or ``cancelled``)."""

@@ -4,8 +4,8 @@ QP kept for warm-started re-solves (:class:`OsqpProblem`, the corridor's).
 Supports osqp 0.6.x and 1.x (setting names ``polish``/``polishing``,
 ``warm_start``/``warm_starting``; ``solve()`` with or without ``raise_error``; status via
 ``status_val == 1``).  A solve that OSQP stops at its ``time_limit`` (seconds, handed in by the
-caller: what the plan has left) raises :class:`~.errors.QpTimeLimit`, never returns an
-unchecked iterate.
+caller: what the plan has left) raises the caller's
+:class:`~biastar_ms_ros.planning.budget.PlanInterrupted`, never returns an unchecked iterate.
 """
 
 from __future__ import annotations
@@ -15,7 +15,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from .errors import MinSnapError, QpTimeLimit
+from ..budget import UNLIMITED, PlanInterrupted
+from .errors import MinSnapError
 
 #: OSQP settings of every minimum snap solve (osqp 1.x names).
 DEFAULT_OSQP_SETTINGS = {
@@ -146,15 +147,19 @@ class OsqpProblem:
     ``data`` arrays of matrices built the same way); ``solve()`` returns
     (ok, status, x).  Works with osqp 0.6 and 1.x.  ``time_limit_s``: called before every
     solve (:meth:`~.backend.QpBackend.solve_time_limit_s`), its value is OSQP's ``time_limit``;
-    a solve stopped by it raises :class:`QpTimeLimit`.
+    a solve stopped by it raises ``interrupted(detail)`` (a
+    :class:`~biastar_ms_ros.planning.budget.PlanInterrupted`; by default a ``timeout`` of
+    stage ``smoothing``).
     """
 
     def __init__(self, p_triu, q, a, lower, upper, settings: dict,
-                 time_limit_s: Optional[Callable[[], Optional[float]]] = None):
+                 time_limit_s: Optional[Callable[[], Optional[float]]] = None,
+                 interrupted: Optional[Callable[[str], PlanInterrupted]] = None):
         osqp = osqp_module()
         legacy = osqp_legacy(osqp)
         self.solves = 0
         self._time_limit_s = time_limit_s
+        self._interrupted = interrupted or (lambda detail: UNLIMITED.interrupted("smoothing", detail))
         self._fresh = True  # set up, not solved yet: the set-up carries the time limit
         settings = osqp_settings(settings, legacy)
         limit = None if time_limit_s is None else time_limit_s()
@@ -180,7 +185,7 @@ class OsqpProblem:
             raise MinSnapError(f"OSQP update failed: {exc}") from exc
 
     def solve(self) -> tuple[bool, str, Optional[np.ndarray]]:
-        """(solved, OSQP status, x or None); raises :class:`QpTimeLimit` when the time limit
+        """(solved, OSQP status, x or None); raises ``interrupted(...)`` when the time limit
         stopped it (or nothing was left)."""
         limit = None
         if self._time_limit_s is not None and not self._fresh:
@@ -195,7 +200,7 @@ class OsqpProblem:
             return False, f"OSQP error: {exc}", None
         ok, status = solve_status(res)
         if not ok and timed_out(res):
-            raise QpTimeLimit(f"OSQP stopped at its time limit (status '{status}')")
+            raise self._interrupted(f"OSQP stopped at its time limit (status '{status}')")
         x = getattr(res, "x", None)
         if ok and (x is None or not np.isfinite(np.asarray(x, dtype=float)).all()):
             return False, "OSQP returned no finite solution", None

@@ -130,6 +130,8 @@ def smooth_safe(
     ``collision_free`` may be False) or 'stop_and_turn' (alias 'none': no smoothing, the
     polyline timed with stop-and-turn).  Raises ``ValueError`` for an unknown method;
     otherwise never raises for bad geometry: invalid input gives ``status='invalid_input'``.
+    A spent ``options.budget`` (or a QP solve stopped at its time limit) raises
+    :class:`~biastar_ms_ros.planning.budget.PlanInterrupted` (stage ``smoothing``).
     """
     opt = replace(options or SmoothingOptions(), **overrides)
     limits.validate()
@@ -138,8 +140,8 @@ def smooth_safe(
     if not (max_spacing_m > 0.0 and np.isfinite(max_spacing_m)):
         raise ValueError(f"max_spacing_m must be finite and > 0, got {max_spacing_m!r}")
     opt = replace(opt, merge_eps_m=min(MIN_SEGMENT_LENGTH_M, MERGE_FRACTION * max_spacing_m))
-    if opt.time_left_s is not None:  # every QP solve of this call stops at the deadline
-        opt = replace(opt, backend=(opt.backend or default_backend()).bounded(opt.time_left_s))
+    if opt.budget is not None:  # every QP solve of this call stops at the plan's deadline
+        opt = replace(opt, backend=(opt.backend or default_backend()).bounded(opt.budget))
 
     try:
         pts = remove_duplicate_points(as_points(points), opt.merge_eps_m)

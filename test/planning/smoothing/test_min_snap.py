@@ -4,6 +4,7 @@ backend, banded solve and time allocation, and the safety wrapper (smooth_safe).
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -12,9 +13,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from biastar_ms_ros.planning import trajectory as traj_
+from biastar_ms_ros.planning.budget import Budget, PlanInterrupted
 from biastar_ms_ros.planning.metrics import trajectory_metrics
 from biastar_ms_ros.planning.smoothing import bernstein as bern_
-from biastar_ms_ros.planning.smoothing import errors as errors_
 from biastar_ms_ros.planning.smoothing import osqp_interface as osqp_
 from biastar_ms_ros.planning.smoothing import polynomial as poly_
 from biastar_ms_ros.planning.smoothing import smooth_safe
@@ -429,11 +430,11 @@ def test_unknown_solver_is_refused():
 
 def test_banded_solve_is_not_started_without_time_left():
     t = np.ones(len(ZIGZAG) - 1)
-    backend = QpBackend(time_left_s=lambda: 0.0)
-    with pytest.raises(errors_.QpTimeLimit):
+    backend = QpBackend(budget=Budget(time.perf_counter() - 1.0))
+    with pytest.raises(PlanInterrupted, match="before a QP solve"):
         solve_coefficients(ZIGZAG, t, "banded", backend=backend)
     c, used, _ = solve_coefficients(ZIGZAG, t, "banded",
-                                    backend=QpBackend(time_left_s=lambda: 10.0))
+                                    backend=QpBackend(budget=Budget.within(10.0)))
     assert used == "banded" and np.isfinite(c).all()
 
 
@@ -1059,8 +1060,8 @@ def test_refinement_returns_the_coefficients_of_its_durations():
                                        banded_coefficients=c)
     assert used == "kkt" and "forced banded failure" in info["banded_error"]
     # and the reused ones go through the same time-limit check
-    with pytest.raises(errors_.QpTimeLimit):
-        solve_coefficients(pts, t, "banded", backend=QpBackend(time_left_s=lambda: 0.0),
+    with pytest.raises(PlanInterrupted):
+        solve_coefficients(pts, t, "banded", backend=QpBackend(budget=Budget(time.perf_counter() - 1.0)),
                            banded_coefficients=c)
 
 

@@ -10,7 +10,7 @@ from biastar_ms_ros.planning.grid import GridMap, inflate
 from biastar_ms_ros.planning.paper_maps import demo_scenario
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig
 from biastar_ms_ros.planning.smoothing import smooth_safe
-from biastar_ms_ros.planning.smoothing.errors import Interrupted
+from biastar_ms_ros.planning.budget import Budget, PlanInterrupted
 from biastar_ms_ros.planning.smoothing.registry import SMOOTHER_CLASSES
 from biastar_ms_ros.planning.trajectory import MAX_SAMPLES, Limits, densify_polyline
 
@@ -22,16 +22,16 @@ def always_free(xy: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("method", ["minimum_snap", "corridor"])
-def test_smoothing_polls_should_stop(method):
+def test_smoothing_checks_the_budget(method):
     calls = []
 
     def stop() -> bool:
         calls.append(1)
         return True
 
-    with pytest.raises(Interrupted):
-        smooth_safe(ZIGZAG, Limits(), always_free, 0.025, method=method, should_stop=stop)
-    assert calls
+    with pytest.raises(PlanInterrupted) as exc:
+        smooth_safe(ZIGZAG, Limits(), always_free, 0.025, method=method, budget=Budget(None, stop))
+    assert calls and exc.value.status == "cancelled" and exc.value.stage == "smoothing"
 
 
 class CountingCancel:

@@ -51,7 +51,8 @@ from ...trajectory import Limits
 from ..backend import QpBackend, default_backend
 from ..base import SmoothInput, SmoothResult
 from ..bernstein import BEZIER_TO_POWER
-from ..errors import CorridorError, CorridorFailure, MinSnapError, QpTimeLimit, WindowFailure
+from ...budget import Budget
+from ..errors import CorridorError, CorridorFailure, MinSnapError, WindowFailure
 from ..min_snap.repair import MAX_CONTROL_POINTS, MinimumSnapSmoother
 from ..min_snap.time_allocation import (allocate_segment_times, limit_neighbour_ratio,
                                         limit_time_scale)
@@ -70,7 +71,7 @@ from .timing import path_trapezoid_times
 def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
                         options: CorridorOptions = CorridorOptions(),
                         backend: Optional[QpBackend] = None,
-                        should_stop: Optional[Callable[[], bool]] = None) -> CorridorResult:
+                        budget: Optional[Budget] = None) -> CorridorResult:
     """The corridor minimum snap trajectory along a free polyline.
 
     Args:
@@ -80,7 +81,9 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
             free in.
         limits: kinematic limits (m/s, m/s^2).
         options: :class:`CorridorOptions`; backend: the QP backend (None: the default).
-        should_stop: polled between solves; True raises :class:`CorridorFailure` ('stopped').
+        budget: the plan's budget (None: none), checked between solves and before every
+            interior point step and window; spent, it raises
+            :class:`~biastar_ms_ros.planning.budget.PlanInterrupted` (not a corridor failure).
 
     Returns a :class:`CorridorResult` whose polynomial is in metres (map frame) and seconds.
     Raises :class:`CorridorFailure` with the reason (corridor, infeasible QP, solver).
@@ -134,8 +137,8 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
                       acceleration_edges=options.acceleration_edges)
 
     def stop_check() -> None:
-        if should_stop is not None and should_stop():
-            raise CorridorFailure("stopped (time limit or cancel) during the corridor QP")
+        if budget is not None:
+            budget.check("smoothing")
 
     if m > max(int(options.window_pieces), 2):
         banded = None
@@ -143,7 +146,7 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
                 and options.acceleration_edges == 0):
             banded = solve_corridor(lo, hi, start, goal, tn, seeds, weights,
                                     options.junction_weight, acc_w,
-                                    _budgeted(stop_check, backend.solve_time_limit_s()))
+                                    _budgeted(stop_check, backend))
         if banded is not None:
             ctrl, steps = banded
             return _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid,
@@ -168,10 +171,13 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
                    f"{m} piece(s)", "osqp")
 
 
-def _budgeted(stop_check: Callable[[], None], limit_s: Optional[float]) -> Callable[[], None]:
+def _budgeted(stop_check: Callable[[], None], backend: QpBackend) -> Callable[[], None]:
     """The poll of the banded solve: ``stop_check``, then the backend's time budget for one
-    QP solve (what OSQP would get as its ``time_limit``; None: unbounded) -- past it,
-    :class:`~..errors.QpTimeLimit` (never a fallback, as for OSQP)."""
+    QP solve (:meth:`~..backend.QpBackend.solve_time_limit_s`, what OSQP would get as its
+    ``time_limit``; None: unbounded) -- past it, ``backend.interrupted(...)`` (a
+    :class:`~biastar_ms_ros.planning.budget.PlanInterrupted`, never a fallback, as for
+    OSQP)."""
+    limit_s = backend.solve_time_limit_s()
     if limit_s is None:
         return stop_check
     deadline = time.perf_counter() + float(limit_s)
@@ -179,7 +185,8 @@ def _budgeted(stop_check: Callable[[], None], limit_s: Optional[float]) -> Calla
     def poll() -> None:
         stop_check()
         if time.perf_counter() > deadline:
-            raise QpTimeLimit(f"the banded corridor QP stopped at its time limit ({limit_s:.3g} s)")
+            raise backend.interrupted(f"the banded corridor QP stopped at its time limit "
+                                      f"({limit_s:.3g} s)")
 
     return poll
 
@@ -273,9 +280,8 @@ class CorridorSmoother:
         else:
             try:
                 cres = corridor_trajectory(inp.pts, inp.inflated, inp.limits, opt.corridor,
-                                           backend=opt.backend, should_stop=opt.should_stop)
+                                           backend=opt.backend, budget=opt.budget)
             except CorridorFailure as exc:
-                opt.poll()  # a stop request is not a corridor failure
                 reason = str(exc)
             else:
                 poly = cres.polynomial

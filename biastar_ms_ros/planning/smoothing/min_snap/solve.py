@@ -125,7 +125,7 @@ def solve_coefficients(
             same constraint check (:func:`~.problem.check_solution`), so the same result.
 
     Returns (coefficients (S, 8, 2), solver_used, info).  Raises :class:`MinSnapError` if
-    every solver failed, :class:`~..errors.QpTimeLimit` if the backend's time ran
+    every solver failed, :class:`~biastar_ms_ros.planning.budget.PlanInterrupted` if the backend's time ran
     out (before a solve, or inside OSQP).
     """
     pts = as_points(points)

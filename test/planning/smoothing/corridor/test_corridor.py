@@ -16,8 +16,8 @@ from biastar_ms_ros.planning.smoothing.bernstein import POWER_TO_BEZIER
 from biastar_ms_ros.planning.smoothing.corridor import smoother as corr
 from biastar_ms_ros.planning.smoothing.corridor.boxes import corridor_boxes
 from biastar_ms_ros.planning.smoothing.corridor.options import CorridorOptions
-from biastar_ms_ros.planning.smoothing.errors import (CorridorError, CorridorFailure, Interrupted,
-                                                      MinSnapError)
+from biastar_ms_ros.planning.budget import Budget, PlanInterrupted
+from biastar_ms_ros.planning.smoothing.errors import CorridorError, CorridorFailure, MinSnapError
 from biastar_ms_ros.planning.trajectory import Limits, densify_polyline
 
 RES = 0.05
@@ -242,7 +242,7 @@ def test_long_winding_maze_is_smoothed_without_fallback(long_solver, says):
 
 
 @pytest.mark.parametrize("long_solver", ["banded", "windows"])
-def test_long_corridor_polls_should_stop_before_every_unit(long_solver):
+def test_long_corridor_checks_the_budget_before_every_unit(long_solver):
     """The windows poll before every window, the banded solve before every interior point
     step (both bounded work)."""
     grid, pts_rc = comb_maze()
@@ -254,13 +254,14 @@ def test_long_corridor_polls_should_stop_before_every_unit(long_solver):
         calls.append(1)
         return len(calls) > 3
 
-    with pytest.raises(CorridorFailure, match="stopped"):
+    with pytest.raises(PlanInterrupted) as exc:
         corr.corridor_trajectory(pts, inflated, LIM, CorridorOptions(long_solver=long_solver),
-                                 should_stop=stop_after_three)
+                                 budget=Budget(None, stop_after_three))
+    assert exc.value.status == "cancelled" and exc.value.stage == "smoothing"
     assert len(calls) == 4  # units 1-3 ran, the 4th poll stopped before its work
-    with pytest.raises(Interrupted):
+    with pytest.raises(PlanInterrupted):  # a stop is not a corridor failure: no fallback
         smooth_safe(pts, LIM, inflated.points_free, RES / 2, method="corridor",
-                    inflated=inflated, should_stop=lambda: True)
+                    inflated=inflated, budget=Budget(None, lambda: True))
 
 
 def test_short_move_is_not_slowed_by_the_retiming_kernel():

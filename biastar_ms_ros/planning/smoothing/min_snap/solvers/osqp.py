@@ -8,7 +8,8 @@ constraint violations below :data:`~..problem.ACCEPT_TOL`.  The OSQP object is r
 the second axis (only l/u change) and across re-solves with new times or points of the
 same :class:`~..problem.MinimumSnapProblem` (``update(Ax=..., l=..., u=...)``; P is
 constant).  Every solve gets ``time_limit_s()`` (seconds; None: unbounded) as OSQP's
-``time_limit``; one stopped by it raises :class:`~...errors.QpTimeLimit`, never a fallback.
+``time_limit``; one stopped by it raises ``interrupted(detail)`` (the plan's
+:class:`~biastar_ms_ros.planning.budget.PlanInterrupted`), never a fallback.
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ from typing import Callable, Optional
 import numpy as np
 
 from ....trajectory import as_points
-from ...errors import MinSnapError, QpTimeLimit
+from ....budget import PlanInterrupted
+from ...errors import MinSnapError
 from ...osqp_interface import (OSQP_DEFAULT_RHO, new_osqp, osqp_legacy, osqp_module,
                                osqp_settings, reset_rho, set_time_limit, solve_call,
                                solve_status, timed_out)
@@ -26,7 +28,8 @@ from ..problem import MinimumSnapProblem, check_solution
 
 
 def solve_osqp(problem: MinimumSnapProblem, points: np.ndarray, durations: np.ndarray,
-               defaults: dict, time_limit_s: Callable[[], Optional[float]]) -> tuple[np.ndarray, str]:
+               defaults: dict, time_limit_s: Callable[[], Optional[float]],
+               interrupted: Callable[[str], PlanInterrupted]) -> tuple[np.ndarray, str]:
     """OSQP solve of both axes (the problem's OSQP object reused) -> ((S, 8, 2)
     tau-coefficients in metres, status string).
 
@@ -35,9 +38,11 @@ def solve_osqp(problem: MinimumSnapProblem, points: np.ndarray, durations: np.nd
         defaults: OSQP settings under the problem's own overrides (osqp 1.x names).
         time_limit_s: called before the set-up and before every solve: OSQP's
             ``time_limit`` (seconds) or None (unbounded); it raises when nothing is left.
+        interrupted: the exception (detail -> PlanInterrupted) of a solve OSQP stopped at its
+            time limit.
 
     Raises :class:`MinSnapError` if OSQP is unavailable, does not report 'solved', or the
-    returned point violates the equality constraints; :class:`QpTimeLimit` when OSQP
+    returned point violates the equality constraints; ``interrupted(...)`` when OSQP
     stopped at its time limit.
     """
     osqp = osqp_module()
@@ -74,7 +79,7 @@ def solve_osqp(problem: MinimumSnapProblem, points: np.ndarray, durations: np.nd
             ok, status = solve_status(res)
             statuses.append(status)
             if not ok and timed_out(res):
-                raise QpTimeLimit(f"OSQP stopped at its time limit (axis {'xy'[axis]}, "
+                raise interrupted(f"OSQP stopped at its time limit (axis {'xy'[axis]}, "
                                   f"status '{status}')")
             if not ok:
                 raise MinSnapError(f"OSQP status '{status}' (axis {'xy'[axis]})")
@@ -82,7 +87,7 @@ def solve_osqp(problem: MinimumSnapProblem, points: np.ndarray, durations: np.nd
             if x.shape != (problem.num_vars,) or not np.isfinite(x).all():
                 raise MinSnapError("OSQP returned no finite solution")
             z[:, axis] = x
-    except (MinSnapError, QpTimeLimit):
+    except (MinSnapError, PlanInterrupted):
         raise
     except Exception as exc:
         problem.osqp = None
