@@ -459,7 +459,7 @@ class Planner:
         # Stage 3: smoothing into a timed trajectory (interruptible: cancellation and the
         # time limit are polled between QP solves, and every OSQP solve gets the time left
         # as its own time limit).
-        return self._smooth(res, cfg, grid, inflated, start, goal, Budget(deadline, cancel))
+        return self._smooth(res, cfg, grid, inflated, start, goal, budget)
 
     def _smooth(self, res: PlanResult, cfg: PlannerConfig, grid: GridMap, inflated: InflatedGrid,
                 start: Sequence[float], goal: Sequence[float], budget: Budget) -> PlanResult:

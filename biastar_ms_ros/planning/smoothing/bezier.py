@@ -271,7 +271,7 @@ def _curvature(d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
 
 
 #: The Bezier baseline's cap on control points (one global curve: its cost grows faster
-#: than linearly; about 1 s at the cap, docs/robustness.md).
+#: than linearly; the time at the cap: docs/robustness.md).
 MAX_BEZIER_CONTROL_POINTS = 1000
 
 

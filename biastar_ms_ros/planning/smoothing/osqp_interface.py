@@ -52,7 +52,7 @@ def osqp_algebra() -> Optional[str]:
 
     ``osqp.OSQP()`` without ``algebra`` looks the default up on every construction by
     trying to import the 'cuda' and 'mkl' extension modules; failed imports are not
-    cached, so that search of ``sys.path`` cost ~0.5 ms per setup.  Resolved once per
+    cached, so every setup searched ``sys.path`` again.  Resolved once per
     process with osqp's own ``default_algebra()`` (same choice, including the
     ``OSQP_ALGEBRA_BACKEND`` environment variable) and passed explicitly.
     """
@@ -106,10 +106,9 @@ OSQP_DEFAULT_RHO = 0.1
 def reset_rho(solver, rho: float) -> None:
     """Set rho back to its initial value before a re-solve.
 
-    Adaptive rho ends a solve at whatever suited that problem (1e-6 after one axis of a
-    2000-segment problem); starting the other axis or new times from there took 20-30x
-    more iterations.  Best effort: older interfaces without ``update_settings(rho=...)``
-    keep the adapted value.
+    Adaptive rho ends a solve at whatever suited that problem; starting the other axis or
+    new times from there takes many more iterations (docs/decisions.md).  Best effort:
+    older interfaces without ``update_settings(rho=...)`` keep the adapted value.
     """
     try:
         solver.update_settings(rho=float(rho))

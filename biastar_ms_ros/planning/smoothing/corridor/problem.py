@@ -25,7 +25,7 @@ from ..bernstein import DEGREE, N_COEF, bezier_acceleration_gram, bezier_snap_gr
 #: OSQP settings of the corridor QP (over the backend's defaults).  ADMM to 1e-5 without
 #: polishing: the control points keep ``margin_cells`` (0.02 cells) from the box edges, the
 #: retiming refits the curve C3, and the result is checked exactly (limits) and densely
-#: (collisions); polishing cost ~40 % of the time on the ROS maps for the same durations.
+#: (collisions).
 CORRIDOR_OSQP = {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iter": 8000, "polishing": False,
                  "polish_refine_iter": 10, "warm_starting": True, "verbose": False}
 
@@ -193,8 +193,8 @@ class CorridorQp:
 
     def _column_scale(self, tn: np.ndarray) -> np.ndarray:
         """x = scale * z: piece i's variables scaled by tn_i^3.5, so the snap cost
-        tn_i^-7 P'GP is the constant z'Gz (as in :mod:`..min_snap.problem`; OSQP needed 10x the
-        iterations on the unscaled weights)."""
+        tn_i^-7 P'GP is the constant z'Gz (as in :mod:`..min_snap.problem`; it keeps OSQP's
+        iterations low, docs/decisions.md)."""
         return np.tile(np.repeat(tn ** 3.5, N_COEF), 2)
 
     def _matrices(self, tn: np.ndarray):

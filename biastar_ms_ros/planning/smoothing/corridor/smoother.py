@@ -27,9 +27,8 @@ Wang et al. 2022), on the inflated grid:
 4. Limits by construction (optional, off by default): the velocity control points
    7 (P_{k+1} - P_k) / T and the acceleration control points 42 Delta^2 P_k / T^2 inside
    regular polygons inscribed in the limit circles (``velocity_edges`` /
-   ``acceleration_edges``).  Off because the retiming already holds the limits up to the
-   final exact scale, and the rows cost 25-35 x the solve time for no shorter duration
-   (numbers in docs/performance.md).
+   ``acceleration_edges``).  Off: the retiming already holds the limits up to the final
+   exact scale (why: docs/decisions.md).
 
 Units: the QP works in cells of the grid frame (x along columns, y along rows, relative
 to the start) and normalised times; the returned polynomial is in metres in the map frame

@@ -197,9 +197,8 @@ def _solver_structure(num_segments: int):
     perm = np.lexsort((rows, cols))  # CSC data order (by column, then row) -> entry index
     indices = rows[perm]
     indptr = np.concatenate(([0], np.cumsum(np.bincount(cols, minlength=n))))
-    # The cost is normalised to a largest entry of 1 (same minimiser): with the raw
-    # 2 Q_4 (entries up to 2e5) OSQP needed thousands of iterations on 50+ segments
-    # and often ended 'solved inaccurate'; normalised it stops after ~75.
+    # The cost is normalised to a largest entry of 1 (same minimiser; the raw 2 Q_4 has
+    # entries up to 2e5, which OSQP converges on badly: docs/decisions.md).
     q = 2.0 * cost_matrix(4)
     q = q / np.max(np.abs(q))
     p_full = _block_diagonal_csc(q, num_segments)

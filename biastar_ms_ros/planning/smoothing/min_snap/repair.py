@@ -26,8 +26,7 @@ from .solve import minimum_snap, resolve_segment_length, rest_to_rest_segment, s
 #: Most control points a QP smoother (minimum snap, corridor) takes in one plan: the QP's
 #: size, its memory and its single solve (stopped by OSQP's time limit, but its set-up is
 #: not) grow with them.  More -> ``invalid_input`` (a raw path without critical nodes on a
-#: long maze; stop-and-turn has no such cap).  About 1.4 s for minimum snap at the cap
-#: (docs/robustness.md's rows).
+#: long maze; stop-and-turn has no such cap).  The time at the cap: docs/robustness.md.
 MAX_CONTROL_POINTS = 5000
 
 

@@ -223,9 +223,9 @@ def allocate_segment_times(
     (:func:`~biastar_ms_ros.planning.trajectory.cornering_knot_speeds`,
     :func:`~biastar_ms_ros.planning.trajectory.profile_segment_times`).
     ``'trapezoid'``: rest-to-rest trapezoidal profile per segment (see
-    :func:`~biastar_ms_ros.planning.trajectory.rest_to_rest_time`; the old default: it
-    plans a stop at every point, so long segments get relatively too little time and
-    the one global limit scale then slows down every other segment too);
+    :func:`rest_to_rest_time`: it plans a stop at every point, so long segments get
+    relatively too little time and the one global limit scale then slows down every
+    other segment too);
     ``'proportional'``: length / v_max; ``'uniform'``: equal times.  Then, unless
     ``max_ratio`` is None, no segment may be more than ``max_ratio`` times shorter than
     a neighbour (:func:`limit_neighbour_ratio`): a tiny segment next to a long one
@@ -352,8 +352,7 @@ def refine_segment_times(
     """Per-segment time scaling: stretch the segments that break the limits, shrink the
     ones that do not use them, re-solve, repeat.
 
-    A single global scale (the old allocation) slows every segment down as much as the
-    worst one needs.  Here each solve (exact, :func:`solve_coefficients_banded`, a few
+    A single global scale slows every segment down as much as the worst one needs.  Here each solve (exact, :func:`solve_coefficients_banded`, a few
     tenths of a millisecond) gives per-segment factors f_i = max(v_i / v_max,
     sqrt(a_i / a_max)) (:func:`segment_limit_factors`; > 1 = segment i violates) and
     the update is T_i <- T_i * f_i^gamma (then the neighbour ratio limit): violating

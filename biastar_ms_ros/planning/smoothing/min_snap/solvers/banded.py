@@ -6,8 +6,7 @@ positions and the zero end derivatives leaves the velocity, acceleration and jer
 S-1 interior knots as the free unknowns; the snap cost (eq. 14) is a block-tridiagonal
 (3 x 3 blocks) positive definite quadratic in them, solved with a banded Cholesky
 (bandwidth 5) in one compiled pass (:func:`_banded_kernel`).  Same optimum as the QP
-backends up to rounding (the tests compare them; ~1e-9 of the largest coefficient at 500
-segments, docs/performance.md).
+backends up to rounding (the tests compare them; the measured gap: docs/performance.md).
 """
 
 from __future__ import annotations
