@@ -235,7 +235,7 @@ def _max_norm_kernel(c, bern, grid, rel_tol, max_depth, out):
 
 
 @functools.lru_cache(maxsize=8)
-def _gauss_legendre_unit(nodes: int) -> tuple[np.ndarray, np.ndarray]:
+def gauss_legendre_unit(nodes: int) -> tuple[np.ndarray, np.ndarray]:
     """Gauss-Legendre nodes mapped to tau in [0, 1] and the half weights (read-only;
     ``leggauss`` recomputes them with an eigen-solve on every call)."""
     x, w = np.polynomial.legendre.leggauss(nodes)
@@ -295,17 +295,6 @@ def _arc_length_kernel(dc, tau, w):
             seg += math.hypot(vx, vy) * w[g]
         total += seg
     return total
-
-
-def _arc_length_reference(dc: np.ndarray, tau: np.ndarray, w: np.ndarray) -> float:
-    """The numpy form of :func:`_arc_length_kernel` (the tests compare the two)."""
-    v = np.repeat(dc[:, -1:, :], tau.shape[0], axis=1)
-    tt = tau[None, :, None]
-    for k in range(dc.shape[1] - 2, -1, -1):
-        v *= tt
-        v += dc[:, k:k + 1, :]
-    speed = np.hypot(v[..., 0], v[..., 1])
-    return float((speed @ w).sum())
 
 
 @dataclass
@@ -505,10 +494,12 @@ class PiecewisePolynomial:
 
     def arc_length(self, nodes: int = 16) -> float:
         """Path length (m) by Gauss-Legendre quadrature of the speed on every segment."""
-        tau, w = _gauss_legendre_unit(int(nodes))
+        tau, w = gauss_legendre_unit(int(nodes))
         dc = np.ascontiguousarray(derivative_coefficients(self.coefficients, 1))  # d/dtau
         if dc.shape[1] < 1 or dc.shape[2] != 2:  # pragma: no cover - a constant / not planar
-            return _arc_length_reference(dc, tau, w)
+            speed = np.sqrt((np.matmul(np.vander(tau, max(dc.shape[1], 1), increasing=True),
+                                       dc) ** 2).sum(axis=2))
+            return float((speed @ w).sum())
         return float(_arc_length_kernel(dc, np.ascontiguousarray(tau), np.ascontiguousarray(w)))
 
     def sample_by_spacing(self, max_spacing_m: float, max_samples: float = 5e6,

@@ -6,12 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from biastar_ms_ros.planning.grid import GridMap, inflate
 from biastar_ms_ros.planning.paper_maps import demo_scenario
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig
 from biastar_ms_ros.planning.smoothing import smooth_safe
 from biastar_ms_ros.planning.budget import Budget, PlanInterrupted
-from biastar_ms_ros.planning.smoothing.registry import SMOOTHER_CLASSES
+from biastar_ms_ros.planning.smoothing.registry import SMOOTHER_CLASSES, SMOOTHERS
 from biastar_ms_ros.planning.trajectory import MAX_SAMPLES, Limits, densify_polyline
 
 ZIGZAG = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [2.0, 1.5], [3.0, 0.0], [4.5, 0.2]])
@@ -77,7 +76,7 @@ def test_non_positive_or_non_finite_ramp_fraction_is_rejected(value):
 def test_sample_count_is_capped_with_a_clear_reason():
     line = np.array([[0.0, 0.0], [500.0, 0.0]])
     # 500 m at 1e-3 m/s: 5e5 s; every 0.1 s = 5e6 samples > the cap
-    for method in ("minimum_snap", "corridor", "bezier", "none"):
+    for method in SMOOTHERS:
         r = smooth_safe(line, Limits(1e-3, 1e-3), always_free, 0.25, method=method,
                         sample_period_s=0.1)
         assert r.status == "invalid_input", method
@@ -104,7 +103,7 @@ def test_planner_maps_the_sample_cap_to_invalid_input():
     assert r.status == "invalid_input" and "samples" in r.message
 
 
-@pytest.mark.parametrize("smoother", ["minimum_snap", "corridor", "bezier", "none"])
+@pytest.mark.parametrize("smoother", SMOOTHERS)
 @pytest.mark.parametrize("period, v", [(1.0, 0.5), (10.0, 0.5), (0.1, 20.0)])
 def test_published_path_is_sampled_by_arc_length_and_its_chords_are_free(smoother, period, v):
     grid, start, goal = demo_scenario()

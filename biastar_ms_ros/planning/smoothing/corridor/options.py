@@ -25,6 +25,8 @@ MAX_BOXES = 20000
 #: (:mod:`.solvers.ipm`), 'osqp_windows' = OSQP in overlapping windows
 #: (:mod:`.solvers.windows`).
 CORRIDOR_SOLVERS = ("osqp", "interior_point", "osqp_windows")
+#: The choices of ``CorridorOptions.long_solver`` (the first is the default).
+LONG_SOLVERS = ("banded", "windows")
 
 
 @dataclass(frozen=True)

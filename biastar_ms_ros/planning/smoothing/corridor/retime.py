@@ -7,7 +7,7 @@ traversed as fast as the limits allow and refitted as a piecewise polynomial in 
    parameter (the two end pieces, where the curve leaves / reaches rest, also at
    (j / samples)^4 from that end); arc length between stations (5-node Gauss-Legendre),
    curvature at each.
-2. Speed (:func:`_topp_speeds`, compiled): the classic forward / backward pass of
+2. Speed (:func:`topp_speeds`, compiled): the classic forward / backward pass of
    time-optimal path parametrisation (TOPP) on the stations: speed <= v_max, centripetal
    kappa v^2 <= a_max, tangential acceleration within the rest of the budget
    sqrt(a_max^2 - (kappa v^2)^2); at rest at both ends.
@@ -41,7 +41,7 @@ from ..bernstein import N_COEF, POWER_TO_BEZIER, derivative_basis
 
 
 @njit(cache=True)
-def _topp_speeds(ds, kappa, vmax, amax):
+def topp_speeds(ds, kappa, vmax, amax):
     """Fastest speeds at the stations of a sampled curve (the module's step 2).
 
     ds (N-1,) distances between stations, kappa (N,) curvature; vmax, amax the limits
@@ -104,7 +104,7 @@ _HERMITE = _hermite_matrix()
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
 
-def _bspline5(x: np.ndarray, r: int) -> np.ndarray:
+def bspline5(x: np.ndarray, r: int) -> np.ndarray:
     """The r-th derivative (r <= 4) of the centred cardinal quintic B-spline (support
     [-3, 3], C4, integral 1) at x."""
     out = np.zeros_like(x)
@@ -113,7 +113,7 @@ def _bspline5(x: np.ndarray, r: int) -> np.ndarray:
     return out / math.factorial(5 - r)
 
 
-def _time_law(ss: np.ndarray, dt: float, tc: np.ndarray) -> np.ndarray:
+def time_law(ss: np.ndarray, dt: float, tc: np.ndarray) -> np.ndarray:
     """(C, 4) S, S', S'', S''' at the times tc (s) of the C4 time law
     S(t) = sum_k ss_k B5(t / dt - k): the quintic B-spline whose coefficients are the
     smoothed grid samples ss (G,) of spacing dt, extended as constants beyond both ends.
@@ -127,19 +127,19 @@ def _time_law(ss: np.ndarray, dt: float, tc: np.ndarray) -> np.ndarray:
         x = tc / dt - k
         coef = ss[np.clip(k, 0, g - 1)]
         for r in range(4):
-            out[:, r] += coef * _bspline5(x, r) / dt ** r
+            out[:, r] += coef * bspline5(x, r) / dt ** r
     return out
 
 
-def _composed_derivatives(c: np.ndarray, u_st: np.ndarray, s_st: np.ndarray, ss: np.ndarray,
+def composed_derivatives(c: np.ndarray, u_st: np.ndarray, s_st: np.ndarray, ss: np.ndarray,
                           dt: float, tc: np.ndarray) -> np.ndarray:
     """(C, 4, 2): position, velocity, acceleration, jerk of x(t) = C(u(S(t))) at the
-    non-decreasing times tc (s): S the time law (:func:`_time_law`, arc length in cells),
+    non-decreasing times tc (s): S the time law (:func:`time_law`, arc length in cells),
     u(s) the curve parameter at arc length s (stations u_st, s_st), C the curve (power
     basis c (M, 8, 2)).  Exact chain rule: the position lies on the curve and the
     derivatives are those of one C4 function of time."""
     m = c.shape[0]
-    law = _time_law(ss, dt, tc)
+    law = time_law(ss, dt, tc)
     total = float(s_st[-1])
     target = np.maximum.accumulate(np.clip(law[:, 0], 0.0, total))
     u = _invert_arc_length(c, u_st, s_st, target)
@@ -170,7 +170,7 @@ def _composed_derivatives(c: np.ndarray, u_st: np.ndarray, s_st: np.ndarray, ss:
 
 @njit(cache=True)
 def _station_kernel(c, owner, tau, gl_x, gl_w, speed, cross, dsl):
-    """Compiled body of :func:`_stations`: at every station g (piece owner[g], parameter
+    """Compiled body of :func:`stations`: at every station g (piece owner[g], parameter
     tau[g]) the parameter speed |C'| and the cross product C' x C''; dsl[g] the arc length
     to station g + 1 when it is on the same piece (5-node Gauss-Legendre), else 0.
     c (M, 8, 2) power basis; the caller checks the shapes and owner < M."""
@@ -207,7 +207,7 @@ def _station_kernel(c, owner, tau, gl_x, gl_w, speed, cross, dsl):
             dsl[g] = half * acc
 
 
-def _stations(c: np.ndarray, samples: int) -> tuple[np.ndarray, ...]:
+def stations(c: np.ndarray, samples: int) -> tuple[np.ndarray, ...]:
     """Stations along a curve of M power-basis pieces c (M, 8, 2): (u (N,) the parameter
     piece index + tau, s (N,) arc length (Gauss-Legendre per step), ds (N - 1,) the steps
     (exact even where s rounds them away), kappa (N,) curvature,
@@ -348,12 +348,12 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
     """
     c = np.matmul(np.linalg.inv(POWER_TO_BEZIER), ctrl)  # (M, 8, 2) power basis in tau
     m = c.shape[0]
-    u_st, s, ds, kap, junction = _stations(c, int(samples))
+    u_st, s, ds, kap, junction = stations(c, int(samples))
     x = np.stack((ctrl[0, 0], ctrl[-1, -1]))
     total = float(s[-1])
     if not (total > 0.0 and np.isfinite(total)):
         return None
-    v = _topp_speeds(np.ascontiguousarray(ds), np.ascontiguousarray(kap), float(vmax),
+    v = topp_speeds(np.ascontiguousarray(ds), np.ascontiguousarray(kap), float(vmax),
                      float(amax))
     vs = v[:-1] + v[1:]
     if not (vs > 0.0).all():
@@ -392,7 +392,7 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
         h = np.diff(bounds)
         if not (h > 0).all():
             return None
-        der = _composed_derivatives(c, u_st, s, ss, dt, bounds)
+        der = composed_derivatives(c, u_st, s, ss, dt, bounds)
         der[0, 0], der[-1, 0] = x[0], x[1]
         der[0, 1:] = 0.0
         der[-1, 1:] = 0.0

@@ -31,6 +31,11 @@ from ..polynomial import PEAK_GRID, PiecewisePolynomial
 from .solvers.banded import prepare_points, solve_prepared
 
 
+#: The time allocations of :func:`allocate_segment_times` (``method=``; the first is the
+#: default).
+TIME_ALLOCATIONS = ("profile", "trapezoid", "proportional", "uniform")
+
+
 def rest_to_rest_time(length_m: np.ndarray, limits: Limits) -> np.ndarray:
     """Duration (s) of a rest-to-rest trapezoidal speed profile over ``length_m`` metres.
 
@@ -117,16 +122,6 @@ def _reachable_speeds_kernel(v, ds, a):
         v[i + 1] = min(v[i + 1], math.sqrt(v[i] * v[i] + 2.0 * a * ds[i]))
     for i in range(k - 2, -1, -1):
         v[i] = min(v[i], math.sqrt(v[i + 1] * v[i + 1] + 2.0 * a * ds[i]))
-
-
-def _reachable_speeds_reference(v: np.ndarray, ds: np.ndarray, a: float) -> np.ndarray:
-    """The Python form of :func:`reachable_speeds` (the tests compare the two)."""
-    vl, dl = np.asarray(v, dtype=float).tolist(), np.asarray(ds, dtype=float).tolist()
-    for i in range(len(vl) - 1):
-        vl[i + 1] = min(vl[i + 1], math.sqrt(vl[i] * vl[i] + 2.0 * a * dl[i]))
-    for i in range(len(vl) - 2, -1, -1):
-        vl[i] = min(vl[i], math.sqrt(vl[i + 1] * vl[i + 1] + 2.0 * a * dl[i]))
-    return np.array(vl, dtype=float)
 
 
 def profile_segment_times(
@@ -309,17 +304,6 @@ def _sampled_peaks_kernel(c, t, bv, ba, vmax, amax):
                 besta = qa
         vmax[s] = math.sqrt(bestv) / t[s]
         amax[s] = math.sqrt(besta) / (t[s] * t[s])
-
-
-def _sampled_segment_peaks_reference(coeffs: np.ndarray,
-                                     durations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The numpy form of :func:`sampled_segment_peaks` (the tests compare the two)."""
-    t = np.asarray(durations, dtype=float)
-    v = np.matmul(derivative_basis(PEAK_GRID, 1), coeffs)  # (S, 17, 2) tau derivatives
-    a = np.matmul(derivative_basis(PEAK_GRID, 2), coeffs)
-    vmax = np.sqrt((v * v).sum(axis=2).max(axis=1)) / t
-    amax = np.sqrt((a * a).sum(axis=2).max(axis=1)) / t ** 2
-    return vmax, amax
 
 
 def segment_limit_factors(coeffs: np.ndarray, durations: np.ndarray, limits: Limits) -> np.ndarray:

@@ -141,7 +141,7 @@ def _sym_matvec(lb, x, out):
 
 
 @njit(cache=True)
-def _ldl_factor(w, kind):
+def ldl_factor(w, kind):
     """In-place band LDL^T (no pivoting) of a symmetric quasi-definite matrix in lower
     storage (w[j, d] = K[j + d, j]): w[:, 0] becomes D, w[:, 1:] the unit lower factor.  False when a pivot has the
     wrong sign for its row (> 0 for y rows (kind 0 / 1), < 0 for multiplier rows (2))."""
@@ -164,8 +164,8 @@ def _ldl_factor(w, kind):
 
 
 @njit(cache=True)
-def _ldl_solve(w, b):
-    """b <- (L D L^T)^-1 b for the factor of :func:`_ldl_factor`."""
+def ldl_solve(w, b):
+    """b <- (L D L^T)^-1 b for the factor of :func:`ldl_factor`."""
     n = w.shape[0]
     kl = w.shape[1] - 1
     for j in range(n):
@@ -236,7 +236,7 @@ def _ipm_step(k_full, k_newton, kind, lo, hi, g, delta, x, z_l, z_u, w, tol_mu, 
     for i in range(n):
         if kind[i] == 1:
             w[i, 0] += z_l[i] / s_l[i] + z_u[i] / s_u[i]
-    if not _ldl_factor(w, kind):
+    if not ldl_factor(w, kind):
         return -1
     dx_a = np.zeros(n)
     dzl_a = np.zeros(n)
@@ -246,7 +246,7 @@ def _ipm_step(k_full, k_newton, kind, lo, hi, g, delta, x, z_l, z_u, w, tol_mu, 
             dx_a[i] = -grad[i]
         elif kind[i] == 2:
             dx_a[i] = -grad[i]
-    _ldl_solve(w, dx_a)
+    ldl_solve(w, dx_a)
     for i in range(n):
         if kind[i] == 1:
             dzl_a[i] = (-s_l[i] * z_l[i] - z_l[i] * dx_a[i]) / s_l[i]
@@ -275,7 +275,7 @@ def _ipm_step(k_full, k_newton, kind, lo, hi, g, delta, x, z_l, z_u, w, tol_mu, 
             dx[i] = -grad[i] + t_l[i] / s_l[i] - t_u[i] / s_u[i]
         elif kind[i] == 2:
             dx[i] = -grad[i]
-    _ldl_solve(w, dx)
+    ldl_solve(w, dx)
     dzl = np.zeros(n)
     dzu = np.zeros(n)
     for i in range(n):

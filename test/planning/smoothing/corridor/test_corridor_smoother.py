@@ -1,5 +1,6 @@
-"""Tests for the corridor smoother (planning/smoothing/corridor_boxes.py, corridor.py, its
-registry entry in safe.py) and the planner's stage 3 with it (issue 13)."""
+"""The corridor smoother (planning/smoothing/corridor/smoother.py, its registry entry and the
+planner's stage 3 with it): safe by construction, within the limits, the solvers of long
+corridors, the fallback to minimum snap, the budget, the ramp fraction."""
 
 from __future__ import annotations
 
@@ -8,73 +9,17 @@ import re
 import numpy as np
 import pytest
 
+from biastar_ms_ros.planning.budget import Budget, PlanInterrupted
 from biastar_ms_ros.planning.grid import GridMap, inflate
 from biastar_ms_ros.planning.planner import SMOOTHERS, Planner, PlannerConfig
 from biastar_ms_ros.planning.smoothing import smooth_safe
 from biastar_ms_ros.planning.smoothing.backend import QpBackend
 from biastar_ms_ros.planning.smoothing.bernstein import POWER_TO_BEZIER
 from biastar_ms_ros.planning.smoothing.corridor import smoother as corr
-from biastar_ms_ros.planning.smoothing.corridor.boxes import corridor_boxes
-from biastar_ms_ros.planning.smoothing.corridor.options import CorridorOptions
-from biastar_ms_ros.planning.budget import Budget, PlanInterrupted
-from biastar_ms_ros.planning.smoothing.errors import CorridorError, CorridorFailure, MinSnapError
-from biastar_ms_ros.planning.trajectory import Limits, densify_polyline
+from biastar_ms_ros.planning.smoothing.corridor.options import LONG_SOLVERS, CorridorOptions
+from biastar_ms_ros.planning.smoothing.errors import MinSnapError
 
-RES = 0.05
-LIM = Limits(0.5, 0.5)
-
-
-def room(height: int = 60, width: int = 80) -> GridMap:
-    """A walled room with a block in the middle and a pillar (cells, 5 cm)."""
-    data = np.zeros((height, width), dtype=np.int8)
-    data[0, :] = data[-1, :] = data[:, 0] = data[:, -1] = 100
-    data[20:40, 30:45] = 100
-    data[10:14, 60:64] = 100
-    return GridMap(width=width, height=height, resolution=RES, data=data)
-
-
-def _in_box_rc(p: np.ndarray, box: np.ndarray) -> np.ndarray:
-    r0, r1, c0, c1 = box
-    return (p[:, 0] >= r0) & (p[:, 0] <= r1 + 1) & (p[:, 1] >= c0) & (p[:, 1] <= c1 + 1)
-
-
-def test_boxes_are_free_overlap_and_cover_the_polyline():
-    blocked = np.zeros((40, 40), bool)
-    blocked[10:20, 12:30] = True
-    blocked[30:36, 12:20] = True  # beside the diagonal, inside its bounding box
-    pts = np.array([[5.5, 5.5], [5.5, 35.5], [35.5, 35.5], [22.5, 10.5], [35.5, 2.5]])
-    boxes, joints, owner = corridor_boxes(blocked, pts, max_growth_cells=6)
-    for r0, r1, c0, c1 in boxes:  # brute force: every cell of every box free
-        assert not blocked[r0:r1 + 1, c0:c1 + 1].any()
-    for a, b in zip(boxes[:-1], boxes[1:]):  # consecutive boxes share a cell
-        assert max(a[0], b[0]) <= min(a[1], b[1]) and max(a[2], b[2]) <= min(a[3], b[3])
-    # every point of the polyline is in the box of its stretch (start -> joint 0 -> ...)
-    stretch = np.vstack((pts[:1], joints))
-    for i, box in enumerate(boxes):
-        dense = densify_polyline(stretch[i:i + 2], 0.05)
-        assert _in_box_rc(dense, box).all()
-    assert np.allclose(joints[-1], pts[-1]) and list(owner) == sorted(owner)
-    # the diagonal segment (35.5, 35.5) -> (22.5, 10.5) past the block needs several boxes
-    assert np.count_nonzero(owner == 2) >= 2
-
-
-def test_boxes_grow_within_the_cap():
-    blocked = np.zeros((50, 50), bool)
-    boxes, _, _ = corridor_boxes(blocked, np.array([[25.5, 25.5], [25.5, 30.5]]), max_growth_cells=3)
-    assert boxes.tolist() == [[22, 28, 22, 33]]
-
-
-@pytest.mark.parametrize("pts, why", [
-    (np.array([[1.5, 1.5], [15.5, 1.5]]), "blocked cell"),  # crosses the wall
-    (np.array([[1.5, 1.5], [99.5, 1.5]]), "outside"),
-    (np.array([[1.5, 1.5], [np.nan, 1.5]]), "finite"),
-    (np.array([[1.5, 1.5]]), "K >= 2"),
-])
-def test_bad_corridor_input_is_rejected_before_the_kernel(pts, why):
-    blocked = np.zeros((20, 20), bool)
-    blocked[10, :] = True
-    with pytest.raises(CorridorError, match=why):
-        corridor_boxes(blocked, pts)
+from corridor_cases import RES, LIM, room, in_box_rc
 
 
 def _plan(smoother: str, **cfg):
@@ -120,10 +65,11 @@ def test_every_piece_stays_in_its_box():
                     grid.cell_to_world(5, 50), grid.cell_to_world(5, 70)])
     res = corr.corridor_trajectory(pts, inflated, LIM)
     poly, c = res.polynomial, res.corridor
+    assert res.solver == "osqp" and poly.solver_used == "osqp"  # a short corridor: OSQP
     tau = np.linspace(0.0, 1.0, 201)
     for i in range(poly.num_segments):
         xy = poly.evaluate_segment(np.full(tau.shape, i), tau)
-        assert _in_box_rc(grid.world_to_grid(xy), c.boxes[c.piece_box[i]]).all(), i
+        assert in_box_rc(grid.world_to_grid(xy), c.boxes[c.piece_box[i]]).all(), i
     # the retimed pieces: C3 at every junction, control points (hull) in the piece's box
     assert re.search(r"retimed \d+ piece\(s\)", res.message) and c.piece_box.shape[0] == poly.num_segments
     knots = poly.knot_times[1:-1]
@@ -133,7 +79,7 @@ def test_every_piece_stays_in_its_box():
         assert np.abs(left - right).max() <= 1e-4 * max(1.0, float(np.abs(left).max())), order
     ctrl = np.matmul(POWER_TO_BEZIER, poly.coefficients)
     for i in range(poly.num_segments):
-        assert _in_box_rc(grid.world_to_grid(ctrl[i]), c.boxes[c.piece_box[i]]).all(), i
+        assert in_box_rc(grid.world_to_grid(ctrl[i]), c.boxes[c.piece_box[i]]).all(), i
     assert poly.max_speed() <= 0.5 * (1 + 1e-9) and poly.max_acceleration() <= 0.5 * (1 + 1e-9)
 
 
@@ -216,9 +162,10 @@ def comb_maze(walls: int = 110):
     return GridMap(width=width, height=height, resolution=RES, data=data), np.array(pts)
 
 
-@pytest.mark.parametrize("long_solver, says", [("banded", "one banded interior point solve"),
-                                               ("windows", "windows")])
-def test_long_winding_maze_is_smoothed_without_fallback(long_solver, says):
+@pytest.mark.parametrize("long_solver, says, solver", [
+    ("banded", "one banded interior point solve", "interior_point"),
+    ("windows", "windows", "osqp_windows")])
+def test_long_winding_maze_is_smoothed_without_fallback(long_solver, says, solver):
     grid, pts_rc = comb_maze()
     inflated = inflate(grid, 0.0)
     pts = grid.grid_to_world(pts_rc)
@@ -226,6 +173,7 @@ def test_long_winding_maze_is_smoothed_without_fallback(long_solver, says):
                     corridor=CorridorOptions(long_solver=long_solver))
     assert r.fallback is None and r.collision_free, r.message
     assert r.corridor.boxes.shape[0] > 200 and says in r.message, r.message
+    assert r.solver_used == solver and r.polynomial.solver_used == solver  # who did the work
     poly = r.polynomial
     # independent dense check: samples every quarter cell or closer (|v| <= 0.5 m/s), all
     # in free cells
@@ -241,7 +189,7 @@ def test_long_winding_maze_is_smoothed_without_fallback(long_solver, says):
     assert poly.duration_s <= stop.trajectory.duration_s
 
 
-@pytest.mark.parametrize("long_solver", ["banded", "windows"])
+@pytest.mark.parametrize("long_solver", LONG_SOLVERS)
 def test_long_corridor_checks_the_budget_before_every_unit(long_solver):
     """The windows poll before every window, the banded solve before every interior point
     step (both bounded work)."""
@@ -262,37 +210,6 @@ def test_long_corridor_checks_the_budget_before_every_unit(long_solver):
     with pytest.raises(PlanInterrupted):  # a stop is not a corridor failure: no fallback
         smooth_safe(pts, LIM, inflated.points_free, RES / 2, method="corridor",
                     inflated=inflated, budget=Budget(None, lambda: True))
-
-
-def test_short_move_is_not_slowed_by_the_retiming_kernel():
-    """A 5 cm move with v_max / a_max = 6.7 s never gets near v_max: its time-optimal
-    rest-to-rest time is 2 sqrt(L / a) (closed form); the smoothing kernel is capped at a
-    tenth of the move, so the trajectory stays within 20 % of it."""
-    grid = room()
-    inflated = inflate(grid, 0.1)
-    pts = np.array([grid.cell_to_world(50, 10), grid.cell_to_world(50, 11)])
-    lim = Limits(2.0, 0.3)
-    r = corr.corridor_trajectory(pts, inflated, lim)
-    bang = 2.0 * np.sqrt(RES / 0.3)
-    assert re.search(r"retimed \d+ piece\(s\)", r.message), r.message
-    assert bang <= r.polynomial.duration_s <= 1.2 * bang
-    assert r.polynomial.max_acceleration() <= 0.3 * (1 + 1e-9)
-
-
-def test_topp_speeds_match_closed_forms():
-    """The compiled forward / backward passes against closed forms: on a straight line the
-    speed is min(v_max, sqrt(2 a s), sqrt(2 a (L - s))); on an arc of curvature kappa the
-    cruise speed is min(v_max, sqrt(a_max / kappa)), and it is never exceeded."""
-    from biastar_ms_ros.planning.smoothing.corridor.retime import _topp_speeds
-
-    ds = np.full(999, 0.01)
-    s = np.concatenate(([0.0], np.cumsum(ds)))
-    v = _topp_speeds(ds, np.zeros(1000), 1.0, 0.5)
-    want = np.minimum(1.0, np.sqrt(2.0 * 0.5 * np.minimum(s, s[-1] - s)))
-    assert np.allclose(v, want, atol=1e-12)
-    v = _topp_speeds(ds, np.full(1000, 4.0), 1.0, 1.0)
-    assert v.max() <= 0.5 + 1e-12 and abs(v[500] - 0.5) < 1e-3
-    assert v[0] == 0.0 and v[-1] == 0.0
 
 
 def test_sampled_scale_is_a_lower_bound_of_the_exact_limit_scale():
@@ -371,47 +288,3 @@ def test_snap_decreases_monotonically_with_the_ramp_fraction_in_the_room():
     snaps, durations = zip(*runs)
     assert all(a > b for a, b in zip(snaps, snaps[1:])), runs
     assert all(a <= b * (1 + 1e-9) for a, b in zip(durations, durations[1:])), runs
-
-
-def test_time_law_reproduces_linear_samples_and_its_kernel_is_a_partition_of_unity():
-    """Closed forms for the quintic B-spline time law: its kernel sums to 1 over the
-    integer shifts (derivatives sum to 0), and linear samples ss_k = a + b k give
-    S(t) = a + b t / dt, S' = b / dt, S'' = S''' = 0 away from the clamped ends."""
-    from biastar_ms_ros.planning.smoothing.corridor.retime import _bspline5, _time_law
-
-    x = np.linspace(0.0, 1.0, 37)
-    for r in range(4):
-        total = sum(_bspline5(x - k, r) for k in range(-4, 5))
-        assert np.allclose(total, 1.0 if r == 0 else 0.0, atol=1e-9), r
-    dt = 0.05
-    ss = 2.0 + 0.3 * np.arange(200)
-    tc = np.linspace(10 * dt, 180 * dt, 101)
-    law = _time_law(ss, dt, tc)
-    assert np.allclose(law[:, 0], 2.0 + 0.3 * tc / dt, atol=1e-9)
-    assert np.allclose(law[:, 1], 0.3 / dt, atol=1e-7)
-    assert np.allclose(law[:, 2:], 0.0, atol=1e-5)
-
-
-def test_composed_derivatives_on_a_straight_line_are_the_time_law_along_it():
-    """A straight Bezier piece with an uneven parametrisation (control points bunched at
-    the start): x(t) = p0 + e S(t) for the unit direction e whatever the parameter speed,
-    so every derivative is e times the time law's (closed form), the position on the
-    line."""
-    from biastar_ms_ros.planning.smoothing.corridor.retime import (
-        POWER_TO_BEZIER, _composed_derivatives, _stations, _time_law)
-
-    p0, e, length = np.array([1.0, 2.0]), np.array([0.6, 0.8]), 5.0
-    w = np.array([0.0, 0.02, 0.05, 0.1, 0.3, 0.6, 0.85, 1.0])
-    ctrl = (p0[None] + w[:, None] * length * e[None])[None]
-    c = np.matmul(np.linalg.inv(POWER_TO_BEZIER), ctrl)
-    u_st, s, _, _, _ = _stations(c, 64)
-    assert s[-1] == pytest.approx(length, rel=1e-9)
-    dt = 0.01
-    tg = np.arange(400) * dt
-    ss = length * (1.0 - np.cos(np.pi * np.clip(tg / tg[-1], 0, 1))) / 2.0
-    tc = np.linspace(0.3, 3.7, 23)
-    der = _composed_derivatives(c, u_st, s, ss, dt, tc)
-    law = _time_law(ss, dt, tc)
-    for r in range(4):
-        want = (p0[None] if r == 0 else 0.0) + law[:, r][:, None] * e[None]
-        assert np.allclose(der[:, r], want, atol=1e-6 * max(1.0, np.abs(want).max())), r

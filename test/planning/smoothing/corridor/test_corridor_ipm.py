@@ -130,7 +130,7 @@ def _dense_from_lower(lb: np.ndarray) -> np.ndarray:
 
 
 def test_band_ldl_solves_a_quasi_definite_system_like_a_dense_solve():
-    from biastar_ms_ros.planning.smoothing.corridor.solvers.ipm import _ldl_factor, _ldl_solve
+    from biastar_ms_ros.planning.smoothing.corridor.solvers.ipm import ldl_factor, ldl_solve
 
     rng = np.random.default_rng(3)
     n, kl = 40, 4
@@ -151,13 +151,13 @@ def test_band_ldl_solves_a_quasi_definite_system_like_a_dense_solve():
     k = _dense_from_lower(lb)
     b = rng.normal(size=n)
     w = np.ascontiguousarray(lb.T)  # the kernels' layout: w[j, d] = K[j + d, j]
-    assert _ldl_factor(w, kind)
+    assert ldl_factor(w, kind)
     x = b.copy()
-    _ldl_solve(w, x)
+    ldl_solve(w, x)
     assert np.allclose(x, np.linalg.solve(k, b), rtol=1e-8, atol=1e-10)
     bad = np.ascontiguousarray(lb.T)
     bad[0, 0] = -5.0  # a y pivot of the wrong sign: refused, not a wrong answer
-    assert not _ldl_factor(bad, kind)
+    assert not ldl_factor(bad, kind)
 
 
 def test_warm_up_solves_its_problem():

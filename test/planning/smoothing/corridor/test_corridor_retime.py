@@ -1,0 +1,92 @@
+"""The corridor's retiming (planning/smoothing/corridor/retime.py): TOPP speeds, the smoothed
+time law, the exact chain rule of the refitted pieces."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from biastar_ms_ros.planning.grid import inflate
+from biastar_ms_ros.planning.smoothing.bernstein import POWER_TO_BEZIER
+from biastar_ms_ros.planning.smoothing.corridor import smoother as corr
+from biastar_ms_ros.planning.trajectory import Limits
+
+from corridor_cases import RES, room
+
+
+def test_short_move_is_not_slowed_by_the_retiming_kernel():
+    """A 5 cm move with v_max / a_max = 6.7 s never gets near v_max: its time-optimal
+    rest-to-rest time is 2 sqrt(L / a) (closed form); the smoothing kernel is capped at a
+    tenth of the move, so the trajectory stays within 20 % of it."""
+    grid = room()
+    inflated = inflate(grid, 0.1)
+    pts = np.array([grid.cell_to_world(50, 10), grid.cell_to_world(50, 11)])
+    lim = Limits(2.0, 0.3)
+    r = corr.corridor_trajectory(pts, inflated, lim)
+    bang = 2.0 * np.sqrt(RES / 0.3)
+    assert re.search(r"retimed \d+ piece\(s\)", r.message), r.message
+    assert bang <= r.polynomial.duration_s <= 1.2 * bang
+    assert r.polynomial.max_acceleration() <= 0.3 * (1 + 1e-9)
+
+
+def test_topp_speeds_match_closed_forms():
+    """The compiled forward / backward passes against closed forms: on a straight line the
+    speed is min(v_max, sqrt(2 a s), sqrt(2 a (L - s))); on an arc of curvature kappa the
+    cruise speed is min(v_max, sqrt(a_max / kappa)), and it is never exceeded."""
+    from biastar_ms_ros.planning.smoothing.corridor.retime import topp_speeds
+
+    ds = np.full(999, 0.01)
+    s = np.concatenate(([0.0], np.cumsum(ds)))
+    v = topp_speeds(ds, np.zeros(1000), 1.0, 0.5)
+    want = np.minimum(1.0, np.sqrt(2.0 * 0.5 * np.minimum(s, s[-1] - s)))
+    assert np.allclose(v, want, atol=1e-12)
+    v = topp_speeds(ds, np.full(1000, 4.0), 1.0, 1.0)
+    assert v.max() <= 0.5 + 1e-12 and abs(v[500] - 0.5) < 1e-3
+    assert v[0] == 0.0 and v[-1] == 0.0
+
+
+def test_time_law_reproduces_linear_samples_and_its_kernel_is_a_partition_of_unity():
+    """Closed forms for the quintic B-spline time law: its kernel sums to 1 over the
+    integer shifts (derivatives sum to 0), and linear samples ss_k = a + b k give
+    S(t) = a + b t / dt, S' = b / dt, S'' = S''' = 0 away from the clamped ends."""
+    from biastar_ms_ros.planning.smoothing.corridor.retime import bspline5, time_law
+
+    x = np.linspace(0.0, 1.0, 37)
+    for r in range(4):
+        total = sum(bspline5(x - k, r) for k in range(-4, 5))
+        assert np.allclose(total, 1.0 if r == 0 else 0.0, atol=1e-9), r
+    dt = 0.05
+    ss = 2.0 + 0.3 * np.arange(200)
+    tc = np.linspace(10 * dt, 180 * dt, 101)
+    law = time_law(ss, dt, tc)
+    assert np.allclose(law[:, 0], 2.0 + 0.3 * tc / dt, atol=1e-9)
+    assert np.allclose(law[:, 1], 0.3 / dt, atol=1e-7)
+    assert np.allclose(law[:, 2:], 0.0, atol=1e-5)
+
+
+def test_composed_derivatives_on_a_straight_line_are_the_time_law_along_it():
+    """A straight Bezier piece with an uneven parametrisation (control points bunched at
+    the start): x(t) = p0 + e S(t) for the unit direction e whatever the parameter speed,
+    so every derivative is e times the time law's (closed form), the position on the
+    line."""
+    from biastar_ms_ros.planning.smoothing.bernstein import POWER_TO_BEZIER
+    from biastar_ms_ros.planning.smoothing.corridor.retime import (composed_derivatives, stations,
+                                                                   time_law)
+
+    p0, e, length = np.array([1.0, 2.0]), np.array([0.6, 0.8]), 5.0
+    w = np.array([0.0, 0.02, 0.05, 0.1, 0.3, 0.6, 0.85, 1.0])
+    ctrl = (p0[None] + w[:, None] * length * e[None])[None]
+    c = np.matmul(np.linalg.inv(POWER_TO_BEZIER), ctrl)
+    u_st, s, _, _, _ = stations(c, 64)
+    assert s[-1] == pytest.approx(length, rel=1e-9)
+    dt = 0.01
+    tg = np.arange(400) * dt
+    ss = length * (1.0 - np.cos(np.pi * np.clip(tg / tg[-1], 0, 1))) / 2.0
+    tc = np.linspace(0.3, 3.7, 23)
+    der = composed_derivatives(c, u_st, s, ss, dt, tc)
+    law = time_law(ss, dt, tc)
+    for r in range(4):
+        want = (p0[None] if r == 0 else 0.0) + law[:, r][:, None] * e[None]
+        assert np.allclose(der[:, r], want, atol=1e-6 * max(1.0, np.abs(want).max())), r
