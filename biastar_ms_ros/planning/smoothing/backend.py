@@ -32,7 +32,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..budget import UNLIMITED, Budget, PlanInterrupted
-from ..trajectory import as_points
+from ..polyline import as_points
 from .min_snap.problem import MinimumSnapProblem, check_solution
 from .min_snap.solvers.banded import solve_coefficients_banded
 from .min_snap.solvers.kkt import solve_kkt

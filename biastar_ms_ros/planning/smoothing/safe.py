@@ -23,9 +23,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from ..polyline import cumulative_arc_length
-from ..trajectory import (MAX_SAMPLES, Limits, SampleCountError, Trajectory, as_points,
-                          densify_polyline, remove_duplicate_points)
+from ..polyline import as_points, cumulative_arc_length, densify_polyline, remove_duplicate_points
+from ..trajectory import MAX_SAMPLES, Limits, SampleCountError, Trajectory
 from .backend import default_backend
 from .base import (SmoothInput, SmoothingOptions, SmoothResult, all_free, build_result,
                    invalid_result)
@@ -120,7 +119,7 @@ def smooth_safe(
         max_spacing_m: maximum distance between collision-check samples (pass half a cell).
         options: the smoother and its settings (:class:`SmoothingOptions`); ``overrides``
             replace single fields of it (``method='bezier'``, ...).
-        inflated: the :class:`~biastar_ms_ros.planning.grid.InflatedGrid` ``is_free`` comes
+        inflated: the :class:`~biastar_ms_ros.planning.inflation.InflatedGrid` ``is_free`` comes
             from (the ``corridor`` smoother builds its boxes in it; without it, it falls
             back to minimum snap).
 

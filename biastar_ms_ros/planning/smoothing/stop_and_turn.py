@@ -11,8 +11,8 @@ from typing import ClassVar, Optional
 
 import numpy as np
 
-from ..trajectory import (Limits, Trajectory, merge_collinear_points, remove_duplicate_points,
-                          sample_times)
+from ..polyline import merge_collinear_points, remove_duplicate_points
+from ..trajectory import Limits, Trajectory, sample_times
 from .base import SmoothInput, SmoothResult, all_free
 from .min_snap.time_allocation import rest_to_rest_time
 

@@ -31,7 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 from numba import njit
 
-from ...trajectory import as_points
+from ...polyline import as_points
 from ..bernstein import N_COEF, falling, falling_table
 from ..errors import MinSnapError
 from ..polynomial import cost_matrix

@@ -16,7 +16,8 @@ from typing import Callable, ClassVar, Optional
 
 import numpy as np
 
-from ...trajectory import Limits, Trajectory, remove_duplicate_points
+from ...polyline import remove_duplicate_points
+from ...trajectory import Limits, Trajectory
 from ..base import SmoothInput, SmoothResult, all_free
 from ..errors import MinSnapError
 from ..polynomial import PiecewisePolynomial

@@ -24,9 +24,8 @@ from typing import Optional
 
 import numpy as np
 
-from ...grid import cell_path_length
-from ...polyline import split_polyline
-from ...trajectory import Limits, as_points, remove_duplicate_points
+from ...polyline import as_points, path_length, remove_duplicate_points, split_polyline
+from ...trajectory import Limits
 from ..backend import QpBackend, default_backend
 from ..errors import MinSnapError
 from ..polynomial import PiecewisePolynomial
@@ -75,7 +74,7 @@ def auto_segment_length(points: np.ndarray, limits: Limits) -> float:
     """Piece length (m) for :func:`split_long_segments` when ``'auto'``: v_max^2 / a_max
     (0.25 m at 0.5 m/s, 1 m/s^2 -- a piece then lasts about as long as a speed ramp),
     but never shorter than path length / ``MAX_SPLIT_SEGMENTS`` (bounds the QP size)."""
-    length = cell_path_length(as_points(points))
+    length = path_length(as_points(points))
     return max(limits.max_velocity ** 2 / limits.max_acceleration, length / MAX_SPLIT_SEGMENTS)
 
 

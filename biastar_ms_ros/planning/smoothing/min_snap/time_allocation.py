@@ -24,7 +24,8 @@ from typing import Optional
 import numpy as np
 from numba import njit
 
-from ...trajectory import Limits, as_points
+from ...polyline import as_points
+from ...trajectory import Limits
 from ..bernstein import N_COEF, derivative_basis
 from ..errors import MinSnapError
 from ..polynomial import PEAK_GRID, PiecewisePolynomial

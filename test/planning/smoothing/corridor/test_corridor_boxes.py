@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from biastar_ms_ros.planning.polyline import densify_polyline
 from biastar_ms_ros.planning.smoothing.corridor.boxes import corridor_boxes
 from biastar_ms_ros.planning.smoothing.errors import CorridorError
-from biastar_ms_ros.planning.trajectory import densify_polyline
 
 from corridor_cases import in_box_rc
 

@@ -8,7 +8,7 @@ import re
 import numpy as np
 import pytest
 
-from biastar_ms_ros.planning.grid import inflate
+from biastar_ms_ros.planning.inflation import inflate
 from biastar_ms_ros.planning.smoothing.bernstein import POWER_TO_BEZIER
 from biastar_ms_ros.planning.smoothing.corridor import smoother as corr
 from biastar_ms_ros.planning.trajectory import Limits

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from biastar_ms_ros.planning.budget import Budget, PlanInterrupted
-from biastar_ms_ros.planning.grid import GridMap, inflate
+from biastar_ms_ros.planning.grid import GridMap
+from biastar_ms_ros.planning.inflation import inflate
 from biastar_ms_ros.planning.planner import SMOOTHERS, Planner, PlannerConfig
 from biastar_ms_ros.planning.smoothing import smooth_safe
 from biastar_ms_ros.planning.smoothing.backend import QpBackend

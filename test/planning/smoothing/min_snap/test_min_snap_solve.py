@@ -10,8 +10,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from biastar_ms_ros.planning import trajectory as traj_
 from biastar_ms_ros.planning.metrics import trajectory_metrics
+from biastar_ms_ros.planning.polyline import remove_duplicate_points
 from biastar_ms_ros.planning.smoothing import smooth_safe
 from biastar_ms_ros.planning.smoothing.min_snap import solve as min_snap_
 from biastar_ms_ros.planning.smoothing.min_snap.solve import add_extra_control_points, minimum_snap
@@ -44,7 +44,7 @@ def test_degenerate_inputs_are_finite(name, solver, split):
     for k in ("t", "x", "y", "vx", "vy", "ax", "ay", "jx", "jy", "heading"):
         assert np.all(np.isfinite(getattr(traj, k))), k
     assert poly.solver_used == solver
-    cleaned = traj_.remove_duplicate_points(pts, min_snap_.MIN_SEGMENT_LENGTH_M)
+    cleaned = remove_duplicate_points(pts, min_snap_.MIN_SEGMENT_LENGTH_M)
     assert np.allclose(poly.control_points, knots(pts) if split else cleaned, atol=1e-8)
     assert np.array_equal(traj.positions()[-1], cleaned[-1])
     assert traj.speeds().max() <= LIM.max_velocity * (1 + 1e-6)
@@ -75,7 +75,7 @@ def test_invalid_input_is_a_status_not_an_exception():
 @given(st.lists(st.tuples(st.floats(-20, 20), st.floats(-20, 20)), min_size=2, max_size=12))
 def test_random_polylines_give_finite_constrained_trajectories(raw):
     pts = np.array(raw, dtype=float)
-    cleaned = traj_.remove_duplicate_points(pts, min_snap_.MIN_SEGMENT_LENGTH_M)
+    cleaned = remove_duplicate_points(pts, min_snap_.MIN_SEGMENT_LENGTH_M)
     if cleaned.shape[0] < 2:
         with pytest.raises(ValueError):
             minimum_snap(pts, LIM, solver="kkt")

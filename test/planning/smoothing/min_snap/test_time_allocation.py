@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from biastar_ms_ros.planning.polyline import densify_polyline
 from biastar_ms_ros.planning.smoothing import bernstein as bern_
 from biastar_ms_ros.planning.smoothing import polynomial as poly_
 from biastar_ms_ros.planning.smoothing.min_snap import time_allocation as ta_
@@ -17,7 +18,7 @@ from biastar_ms_ros.planning.smoothing.min_snap.solvers import banded as banded_
 from biastar_ms_ros.planning.smoothing.min_snap.time_allocation import allocate_segment_times
 from biastar_ms_ros.planning.smoothing.polynomial import PiecewisePolynomial
 from biastar_ms_ros.planning.smoothing.stop_and_turn import stop_and_turn_trajectory
-from biastar_ms_ros.planning.trajectory import Limits, densify_polyline
+from biastar_ms_ros.planning.trajectory import Limits
 
 from min_snap_cases import DEGENERATE, LIM, NO_SPLIT, ZIGZAG, assert_constraints, knots, random_walk
 

@@ -13,7 +13,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ....trajectory import as_points
+from ....polyline import as_points
 from ...errors import MinSnapError
 from ..problem import MinimumSnapProblem, check_solution
 

@@ -18,7 +18,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from ....trajectory import as_points
+from ....polyline import as_points
 from ....budget import PlanInterrupted
 from ...errors import MinSnapError
 from ...osqp_interface import (OSQP_DEFAULT_RHO, new_osqp, osqp_legacy, osqp_module,
