@@ -26,7 +26,7 @@ from ..planning.inflation import InflatedGrid
 from ..planning.metrics import trajectory_metrics
 from ..planning.planner import Planner, PlannerConfig
 from ..planning.smoothing.bezier import bezier_evaluate
-from ..planning.smoothing.safe import smooth_safe
+from ..planning.smoothing import smooth_safe
 from ..planning.polyline import densify_polyline
 from ..planning.trajectory import Limits
 from .common import BenchContext, Section, fmt, md_table, median

@@ -47,7 +47,7 @@ from biastar_ms_ros.planning.grid import GridMap, SQRT2
 from biastar_ms_ros.planning.inflation import inflate
 from biastar_ms_ros.planning.planner import ALGORITHMS, SMOOTHERS, STATUSES, Planner, PlannerConfig
 from biastar_ms_ros.planning.smoothing.bezier import bezier_evaluate, bezier_samples_by_spacing
-from biastar_ms_ros.planning.smoothing.safe import smooth_safe
+from biastar_ms_ros.planning.smoothing import smooth_safe
 from biastar_ms_ros.planning.polyline import densify_polyline
 from biastar_ms_ros.planning.trajectory import Limits
 from biastar_ms_ros.planning.visibility import line_of_sight
