@@ -41,7 +41,7 @@ RADIUS_M = 0.2
 
 
 def accept(repeat: int, seed: int) -> None:
-    from biastar_ms_ros.ros import conversions as conv
+    from biastar_ms_ros.ros import messages as conv
 
     rng = np.random.default_rng(seed)
     h, w = 1006, 1674

@@ -20,7 +20,7 @@ accepted and at the end (issue 12: <= 400 MiB on a 4000 x 4000 map).
     python benchmarks/bench_node_latency.py --synthetic 1500 --message-objects  # the reference
 
 ``--message-objects`` makes the node publish message objects instead of the pre-serialized
-bytes (``conversions.fast_serialization_available``), to compare the two in one session.
+bytes (``cdr.fast_serialization_available``), to compare the two in one session.
 """
 from __future__ import annotations
 
@@ -52,7 +52,8 @@ from rclpy.parameter import Parameter  # noqa: E402
 
 from biastar_ms_ros.planning.grid import GridMap, inflate, sample_free_pairs  # noqa: E402
 from biastar_ms_ros.planning.map_io import load_map_server_yaml  # noqa: E402
-from biastar_ms_ros.ros import conversions as conv  # noqa: E402
+from biastar_ms_ros.ros import cdr  # noqa: E402
+from biastar_ms_ros.ros import messages as conv  # noqa: E402
 from biastar_ms_ros.ros.entry import set_switch_interval  # noqa: E402
 from biastar_ms_ros.ros.planner_node import PlannerNode  # noqa: E402
 from biastar_ms_ros.ros.qos import LATCHED_QOS, POSE_QOS  # noqa: E402
@@ -139,11 +140,11 @@ def main(argv=None) -> int:
                     help="a seeded N x N map instead of --map")
     ap.add_argument("--resolution", type=float, default=0.03, help="of --synthetic, m")
     ap.add_argument("--message-objects", action="store_true",
-                    help="the node publishes message objects (conversions.make_path ...), "
+                    help="the node publishes message objects (messages.make_path ...), "
                          "not the pre-serialized bytes (the reference, for a comparison)")
     args = ap.parse_args(argv)
     if args.message_objects:
-        conv._FAST_OK = False  # read by the node's wiring when it is made
+        cdr._FAST_OK = False  # read by the node's wiring when it is made
     if args.synthetic:
         grid = synthetic_map(args.synthetic, args.resolution, args.seed)
         map_name = f"synthetic {args.synthetic} x {args.synthetic} (seed {args.seed})"

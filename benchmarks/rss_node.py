@@ -33,7 +33,7 @@ from nav_msgs.msg import OccupancyGrid  # noqa: E402
 from nav_msgs.srv import GetPlan  # noqa: E402
 
 from bench_node_latency import sample_pairs, synthetic_map  # noqa: E402
-from biastar_ms_ros.ros import conversions as conv  # noqa: E402
+from biastar_ms_ros.ros import messages as conv  # noqa: E402
 from biastar_ms_ros.ros.qos import LATCHED_QOS  # noqa: E402
 
 

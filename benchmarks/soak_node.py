@@ -59,7 +59,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E
 from biastar_ms_ros.planning.grid import inflate, sample_free_pairs  # noqa: E402
 from biastar_ms_ros.planning.map_io import load_map_server_yaml  # noqa: E402
 from biastar_ms_ros.planning.planner import STATUSES  # noqa: E402
-from biastar_ms_ros.ros import conversions as conv  # noqa: E402
+from biastar_ms_ros.ros import messages as conv  # noqa: E402
 from biastar_ms_ros.ros.entry import set_switch_interval  # noqa: E402
 from biastar_ms_ros.ros.planner_node import PlannerNode  # noqa: E402
 from biastar_ms_ros.ros.qos import LATCHED_QOS, POSE_QOS  # noqa: E402

@@ -42,7 +42,7 @@ def plot_demo(grid: GridMap, robot_radius_m: float, outcomes, start, out_png: Pa
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from biastar_ms_ros.ros.conversions import path_to_array
+    from biastar_ms_ros.ros.messages import path_to_array
 
     inflated = inflate(grid, robot_radius_m, occupied_threshold, unknown_is_obstacle)
     img = np.zeros(grid.data.shape)  # 0 free, 1 inflation, 2 obstacle, 0.5 unknown

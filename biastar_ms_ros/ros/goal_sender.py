@@ -33,7 +33,7 @@ from rclpy.task import Future
 from rclpy.utilities import remove_ros_args
 from visualization_msgs.msg import MarkerArray
 
-from biastar_ms_ros.ros import conversions as conv
+from biastar_ms_ros.ros import messages as conv
 from biastar_ms_ros.ros.qos import LATCHED_QOS, POSE_QOS
 from biastar_ms_ros.ros.entry import run_node
 

@@ -35,7 +35,7 @@ from biastar_ms_ros.planning.costmap import (DEFAULT_COST_SCALING_FACTOR,
 from biastar_ms_ros.planning.grid import GridMap
 from biastar_ms_ros.planning.map_io import MAX_MAP_CELLS, MapLoadError, load_map_server_yaml
 from biastar_ms_ros.planning.paper_maps import DEMO_MAP_YAML
-from biastar_ms_ros.ros.conversions import grid_map_to_occupancy_grid
+from biastar_ms_ros.ros.messages import grid_map_to_occupancy_grid
 from biastar_ms_ros.ros.qos import LATCHED_QOS
 from biastar_ms_ros.ros.entry import run_main
 

@@ -31,7 +31,7 @@ from biastar_ms_ros.planning.paper_maps import demo_scenario
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig
 from biastar_ms_ros.planning.smoothing.osqp_backend import QpBackend, default_backend, using_backend
 from biastar_ms_ros.planning.smoothing.qp import MinSnapError
-from biastar_ms_ros.ros import conversions as conv
+from biastar_ms_ros.ros import messages as conv
 from biastar_ms_ros.ros.map_publisher import MapPublisher
 from biastar_ms_ros.ros.planner_node import PlannerNode
 from biastar_ms_ros.ros.qos import LATCHED_QOS

@@ -14,7 +14,7 @@ from nav_msgs.srv import GetPlan
 from rcl_interfaces.msg import Log
 from rclpy.parameter import Parameter
 
-from biastar_ms_ros.ros import conversions as conv
+from biastar_ms_ros.ros import messages as conv
 from biastar_ms_ros.ros.managed_planner import ManagedPlannerNode
 from biastar_ms_ros.ros.parameters import PARAMETERS
 from test_planner_node import RADIUS, Harness, assert_path_ok, cell_xy, kv, room_map

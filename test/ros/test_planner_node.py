@@ -25,7 +25,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from biastar_ms_ros.planning.grid import GridMap, inflate
 from biastar_ms_ros.planning.planner import Planner
 from biastar_ms_ros.planning.search import MAX_WEIGHT
-from biastar_ms_ros.ros import conversions as conv
+from biastar_ms_ros.ros import messages as conv
 from biastar_ms_ros.ros.planner_node import PlannerNode
 from biastar_ms_ros.ros.qos import LATCHED_QOS, POSE_QOS
 

@@ -24,7 +24,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from biastar_ms_ros.planning.grid import GridMap, inflate
 from biastar_ms_ros.planning.planner import Planner
-from biastar_ms_ros.ros import conversions as conv
+from biastar_ms_ros.ros import messages as conv
 from test_planner_node import RADIUS, Harness, assert_path_ok, cell_xy, kv, room_map
 from test_planner_node import setup  # noqa: F401  (pytest fixture)
 

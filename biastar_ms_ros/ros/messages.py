@@ -17,29 +17,30 @@ overflow or underflow; the all-zero quaternion, or one that holds NaN/inf, is
 rejected with :class:`PoseError`. Roll and pitch of a goal or start are ignored
 (2D planning); a map origin must be a pure yaw (:data:`MAX_MAP_TILT_RAD`): a
 rolled or pitched origin would be a mirrored or tilted map.
+
+The messages the node publishes are written pre-serialized by :mod:`.cdr`
+(the builders here are its reference); RViz markers are :mod:`.markers`.
 """
 from __future__ import annotations
 
 import array
 import math
-from typing import Any, Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import (Point, Pose, PoseStamped, Quaternion, Transform, Twist,
                                Vector3)
 from nav_msgs.msg import OccupancyGrid, Path
-from std_msgs.msg import ColorRGBA, Header
+from std_msgs.msg import Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
-from rclpy.serialization import deserialize_message, serialize_message
-from visualization_msgs.msg import Marker
 
 from biastar_ms_ros.planning.grid import GridMap
 
 #: Largest roll / pitch of a map origin (radians) still taken as a pure yaw.
 MAX_MAP_TILT_RAD = 1e-6
 
-_NS_PER_S = 1_000_000_000
+#: Nanoseconds per second (builtin_interfaces stamps).
+NS_PER_S = 1_000_000_000
 
 
 class PoseError(ValueError):
@@ -134,19 +135,19 @@ def xyyaw_to_pose(x: float, y: float, yaw: float) -> Pose:
 # =============================================================================
 def time_to_ns(stamp: Time) -> int:
     """Nanoseconds of a ``builtin_interfaces/Time``."""
-    return int(stamp.sec) * _NS_PER_S + int(stamp.nanosec)
+    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
 
 
 def ns_to_time(ns: int) -> Time:
     """``builtin_interfaces/Time`` of a (non-negative) nanosecond count."""
     ns = max(0, int(ns))
-    return Time(sec=ns // _NS_PER_S, nanosec=ns % _NS_PER_S)
+    return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
 
 
 def seconds_to_duration(seconds: float) -> Duration:
     """``builtin_interfaces/Duration`` of a non-negative time in seconds."""
-    ns = max(0, int(round(float(seconds) * _NS_PER_S)))
-    return Duration(sec=ns // _NS_PER_S, nanosec=ns % _NS_PER_S)
+    ns = max(0, int(round(float(seconds) * NS_PER_S)))
+    return Duration(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
 
 
 def stamp_key(stamp: Time) -> str:
@@ -295,7 +296,7 @@ def headings_along(points: np.ndarray, goal_yaw: float | None = None,
     return yaw
 
 
-def _path_pose_arrays(points: np.ndarray, yaw: np.ndarray | None, goal_yaw: float | None
+def path_pose_arrays(points: np.ndarray, yaw: np.ndarray | None, goal_yaw: float | None
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(pts (N, >=2), sin(yaw / 2), cos(yaw / 2))`` of the poses of :func:`make_path`."""
     pts = np.asarray(points, dtype=float)
@@ -324,10 +325,10 @@ def make_path(points: np.ndarray, frame_id: str, stamp: Time,
         times_s: per-point seconds after ``stamp``; each pose is stamped
             ``stamp + times_s[i]`` (the smoothed path's timing).
 
-    The node publishes :func:`serialize_path` of the same arguments (the same message,
+    The node publishes :func:`~.cdr.serialize_path` of the same arguments (the same message,
     built without a Python object per field); this is the reference.
     """
-    pts, sz, cz = _path_pose_arrays(points, yaw, goal_yaw)
+    pts, sz, cz = path_pose_arrays(points, yaw, goal_yaw)
     path = Path()
     path.header.frame_id = frame_id
     path.header.stamp = stamp
@@ -337,7 +338,7 @@ def make_path(points: np.ndarray, frame_id: str, stamp: Time,
         ps = PoseStamped()
         ps.header.frame_id = frame_id
         ps.header.stamp = stamp if times_s is None else ns_to_time(
-            base_ns + int(round(float(times_s[i]) * _NS_PER_S)))
+            base_ns + int(round(float(times_s[i]) * NS_PER_S)))
         ps.pose.position.x = float(pts[i, 0])
         ps.pose.position.y = float(pts[i, 1])
         ps.pose.orientation.z = float(sz[i])
@@ -357,7 +358,7 @@ def path_to_array(path: Path) -> np.ndarray:
     return out
 
 
-def _trajectory_arrays(traj, yaw: np.ndarray | None) -> dict[str, np.ndarray]:
+def trajectory_arrays(traj, yaw: np.ndarray | None) -> dict[str, np.ndarray]:
     """Per-sample arrays of :func:`make_trajectory_msg`: ``t``, ``x``, ``y``, ``vx``, ``vy``,
     ``ax``, ``ay``, ``omega`` (heading rate, rad/s), ``sz``, ``cz`` (yaw quaternion)."""
     t = np.asarray(traj.t, dtype=float)
@@ -386,7 +387,7 @@ def make_trajectory_msg(traj, frame_id: str, stamp: Time, joint_name: str = "bas
     Each point holds one transform (translation x, y and the yaw quaternion),
     one velocity and one acceleration ``Twist`` (linear x, y in the map frame;
     ``angular.z`` of the velocity is the heading rate ``(vx*ay - vy*ax) / |v|^2``,
-    0 where the robot is at rest). The node publishes :func:`serialize_trajectory` of
+    0 where the robot is at rest). The node publishes :func:`~.cdr.serialize_trajectory` of
     the same arguments; this is the reference.
     """
     msg = MultiDOFJointTrajectory()
@@ -395,7 +396,7 @@ def make_trajectory_msg(traj, frame_id: str, stamp: Time, joint_name: str = "bas
     msg.joint_names = [joint_name]
     if len(traj.t) == 0:
         return msg
-    a = _trajectory_arrays(traj, yaw)
+    a = trajectory_arrays(traj, yaw)
     t, sz, cz = a["t"], a["sz"], a["cz"]
     t0 = float(t[0])
     points = []
@@ -413,281 +414,11 @@ def make_trajectory_msg(traj, frame_id: str, stamp: Time, joint_name: str = "bas
     return msg
 
 
-# =============================================================================
-# Serialized paths and trajectories (what the node publishes)
-# =============================================================================
-# Building a Path of N poses as Python objects costs ~10 us per pose (six message objects,
-# a checked setter per field), and publishing it converts every field back (docs/
-# performance.md). The node instead writes the serialized message with numpy: CDR
-# (little-endian, XCDR1: every primitive aligned to its size, offsets counted after the
-# 4-byte encapsulation header), one structured-array row per pose. Whether this RMW
-# serializes that way is checked once per process (:func:`fast_serialization_available`)
-# by deserializing a few such messages; if not, the node publishes the message objects.
-
-_CDR_LE_HEADER = b"\x00\x01\x00\x00"
-_INT32_MAX = 2 ** 31 - 1
-_F8, _U4, _I4 = "<f8", "<u4", "<i4"
-_POSE_FIELDS = (("x", _F8), ("y", _F8), ("z", _F8),
-                ("qx", _F8), ("qy", _F8), ("qz", _F8), ("qw", _F8))
-_TRAJ_POINT_FIELDS = (
-    ("n_transforms", _U4), ("tx", _F8), ("ty", _F8), ("tz", _F8),
-    ("qx", _F8), ("qy", _F8), ("qz", _F8), ("qw", _F8),
-    ("n_velocities", _U4), ("vx", _F8), ("vy", _F8), ("vz", _F8),
-    ("wx", _F8), ("wy", _F8), ("wz", _F8),
-    ("n_accelerations", _U4), ("ax", _F8), ("ay", _F8), ("az", _F8),
-    ("alx", _F8), ("aly", _F8), ("alz", _F8),
-    ("sec", _I4), ("nanosec", _U4))
-
-
-class _Unserializable(ValueError):
-    """A value the fast writer does not encode (the reference builder handles it)."""
-
-
-def _cdr_string(text: str) -> bytes:
-    return text.encode("utf-8") + b"\x00"
-
-
-def _record_dtype(fields: Sequence[tuple[str, str]], start: int) -> np.dtype:
-    """The structured dtype of one CDR record starting at payload offset ``start``: each
-    field at a multiple of its size (strings and bytes: 1), no padding after the last."""
-    names, formats, offsets = [], [], []
-    pos = start
-    for name, fmt in fields:
-        dt = np.dtype(fmt)
-        align = dt.itemsize if dt.kind in "iuf" else 1
-        pos += -pos % align
-        names.append(name)
-        formats.append(dt)
-        offsets.append(pos - start)
-        pos += dt.itemsize
-    return np.dtype({"names": names, "formats": formats, "offsets": offsets,
-                     "itemsize": pos - start})
-
-
-class _CdrWriter:
-    """Appends CDR fields; ``pos`` is the payload offset (after the encapsulation header)."""
-
-    def __init__(self) -> None:
-        self._parts = [_CDR_LE_HEADER]
-        self.pos = 0
-
-    def _raw(self, data: bytes) -> None:
-        self._parts.append(data)
-        self.pos += len(data)
-
-    def _align(self, n: int) -> None:
-        if self.pos % n:
-            self._raw(bytes(-self.pos % n))
-
-    def u32(self, value: int) -> None:
-        self._align(4)
-        self._raw(int(value).to_bytes(4, "little", signed=False))
-
-    def i32(self, value: int) -> None:
-        self._align(4)
-        self._raw(int(value).to_bytes(4, "little", signed=True))
-
-    def string(self, text: str) -> None:
-        data = _cdr_string(text)
-        self.u32(len(data))
-        self._raw(data)
-
-    def records(self, fields: Sequence[tuple[str, str]], count: int,
-                columns: dict[str, Any]) -> None:
-        """``count`` records of ``fields``; ``columns`` maps a field to a scalar or an array
-        of ``count`` values (unnamed fields stay 0). Records are laid out from ``pos``: all
-        rows of one layout at once (a record whose size is a multiple of 8 leaves the next
-        one at the same alignment)."""
-        i = 0
-        while i < count:
-            dt = _record_dtype(fields, self.pos)
-            n = count - i if dt.itemsize % 8 == 0 else 1
-            rows = np.zeros(n, dtype=dt)
-            for name, col in columns.items():
-                rows[name] = col if np.ndim(col) == 0 else col[i:i + n]
-            self._raw(rows.tobytes())
-            i += n
-
-    def getvalue(self) -> bytes:
-        return b"".join(self._parts)
-
-
-def _split_ns(ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(sec, nanosec)`` of int64 nanoseconds clamped at 0 (as :func:`ns_to_time`);
-    raises :class:`_Unserializable` when a second count does not fit an int32."""
-    ns = np.maximum(ns, 0)
-    sec, nsec = np.divmod(ns, _NS_PER_S)
-    if len(sec) and sec.max() > _INT32_MAX:
-        raise _Unserializable("a stamp beyond the int32 seconds of builtin_interfaces")
-    return sec, nsec
-
-
-def _rounded_ns(seconds: np.ndarray) -> np.ndarray:
-    """``int(round(s * 1e9))`` of every element (half to even, as Python's ``round``)."""
-    with np.errstate(over="ignore", invalid="ignore"):
-        scaled = np.asarray(seconds, dtype=float) * _NS_PER_S
-    if not np.isfinite(scaled).all() or (len(scaled) and np.abs(scaled).max() >= 2.0 ** 62):
-        raise _Unserializable("a time that is not finite or too large")
-    return np.rint(scaled).astype(np.int64)
-
-
-def _write_header(w: _CdrWriter, stamp: Time, frame_id: str) -> None:
-    w.i32(stamp.sec)
-    w.u32(stamp.nanosec)
-    w.string(frame_id)
-
-
-def serialize_path(points: np.ndarray, frame_id: str, stamp: Time,
-                   yaw: np.ndarray | None = None, goal_yaw: float | None = None,
-                   times_s: np.ndarray | None = None) -> bytes:
-    """The serialized ``nav_msgs/Path`` of :func:`make_path` with the same arguments, for
-    ``Publisher.publish`` (check :func:`fast_serialization_available` first). Values the
-    writer does not encode (a stamp past 2038 + 68 years, non-finite times) go through
-    :func:`make_path` and rclpy's serializer, with its errors."""
-    try:
-        pts, sz, cz = _path_pose_arrays(points, yaw, goal_yaw)
-        n = len(pts)
-        if times_s is None:
-            sec, nsec = int(stamp.sec), int(stamp.nanosec)
-        else:
-            offsets = _rounded_ns(np.asarray(times_s, dtype=float)[:n])
-            if len(offsets) != n:
-                raise _Unserializable("fewer times than points")
-            sec, nsec = _split_ns(time_to_ns(stamp) + offsets)
-        frame = _cdr_string(frame_id)
-        w = _CdrWriter()
-        _write_header(w, stamp, frame_id)
-        w.u32(n)
-        w.records((("sec", _I4), ("nanosec", _U4), ("frame_len", _U4),
-                   ("frame", f"S{len(frame)}")) + _POSE_FIELDS, n,
-                  dict(sec=sec, nanosec=nsec, frame_len=len(frame), frame=frame,
-                       x=pts[:, 0], y=pts[:, 1], qz=sz, qw=cz))
-        return w.getvalue()
-    except _Unserializable:
-        return serialize_message(make_path(points, frame_id, stamp, yaw, goal_yaw, times_s))
-
-
-def serialize_trajectory(traj, frame_id: str, stamp: Time, joint_name: str = "base_link",
-                         yaw: np.ndarray | None = None) -> bytes:
-    """The serialized ``MultiDOFJointTrajectory`` of :func:`make_trajectory_msg` with the
-    same arguments (see :func:`serialize_path`)."""
-    try:
-        w = _CdrWriter()
-        _write_header(w, stamp, frame_id)
-        w.u32(1)
-        w.string(joint_name)
-        n = len(traj.t)
-        w.u32(n)
-        if n:
-            a = _trajectory_arrays(traj, yaw)
-            sec, nsec = _split_ns(_rounded_ns(a["t"] - float(a["t"][0])))
-            w.records(_TRAJ_POINT_FIELDS, n, dict(
-                n_transforms=1, tx=a["x"], ty=a["y"], qz=a["sz"], qw=a["cz"],
-                n_velocities=1, vx=a["vx"], vy=a["vy"], wz=a["omega"],
-                n_accelerations=1, ax=a["ax"], ay=a["ay"], sec=sec, nanosec=nsec))
-        return w.getvalue()
-    except _Unserializable:
-        return serialize_message(make_trajectory_msg(traj, frame_id, stamp, joint_name, yaw))
-
-
-def _self_check() -> bool:
-    """Whether this RMW reads :func:`serialize_path` / :func:`serialize_trajectory` bytes
-    back as the messages :func:`make_path` / :func:`make_trajectory_msg` build (frame and
-    joint names of every length mod 8, so every record alignment occurs)."""
-    from types import SimpleNamespace
-
-    pts = np.array([[0.5, -1.25, 0.3], [1.0, 2.0, -2.9], [1e-3, 7.0, 1.0]])
-    t = np.array([0.0, 0.7, 1.3000000001])
-    traj = SimpleNamespace(t=t + 5.0, x=pts[:, 0], y=pts[:, 1], vx=pts[:, 1], vy=pts[:, 0],
-                           ax=pts[:, 2], ay=-pts[:, 2], heading=pts[:, 2])
-    stamp = Time(sec=1_700_000_000, nanosec=999_999_999)
-    for k in range(1, 10):
-        name = "f" * k
-        for times in (None, t):
-            if deserialize_message(serialize_path(pts, name, stamp, times_s=times), Path) \
-                    != make_path(pts, name, stamp, times_s=times):
-                return False
-        if deserialize_message(serialize_trajectory(traj, name, stamp, "j" * (k + 2)),
-                               MultiDOFJointTrajectory) \
-                != make_trajectory_msg(traj, name, stamp, "j" * (k + 2)):
-            return False
-    return True
-
-
-_FAST_OK: bool | None = None
-
-
-def fast_serialization_available() -> bool:
-    """Whether the node may publish :func:`serialize_path` / :func:`serialize_trajectory`
-    bytes: checked once per process against this RMW's own deserializer (False, and the
-    node publishes message objects, on any mismatch or error)."""
-    global _FAST_OK
-    if _FAST_OK is None:
-        try:
-            _FAST_OK = _self_check()
-        except Exception:  # an RMW that cannot deserialize such bytes at all
-            _FAST_OK = False
-    return _FAST_OK
-
-
-def as_message(msg_or_bytes, msg_type):
-    """``msg_or_bytes`` as a ``msg_type`` message (bytes from :func:`serialize_path` and
-    the like are deserialized; a message is returned as it is)."""
-    if isinstance(msg_or_bytes, bytes):
-        return deserialize_message(msg_or_bytes, msg_type)
-    return msg_or_bytes
-
-
-# =============================================================================
-# Markers
-# =============================================================================
-def points_marker(points: np.ndarray, frame_id: str, stamp: Time, ns: str, marker_id: int,
-                  marker_type: int, scale: float, rgba: Sequence[float],
-                  z: float = 0.0) -> Marker:
-    """A list marker (``SPHERE_LIST``, ``CUBE_LIST``, ``POINTS``, ``LINE_STRIP``) through
-    ``points`` ``(N, 2)`` metres at height ``z``."""
-    m = Marker()
-    m.header.frame_id = frame_id
-    m.header.stamp = stamp
-    m.ns = ns
-    m.id = int(marker_id)
-    m.type = int(marker_type)
-    m.action = Marker.ADD
-    m.pose.orientation.w = 1.0
-    m.scale.x = m.scale.y = m.scale.z = float(scale)
-    m.color = ColorRGBA(r=float(rgba[0]), g=float(rgba[1]), b=float(rgba[2]), a=float(rgba[3]))
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    m.points = [Point(x=float(x), y=float(y), z=float(z)) for x, y in pts]
-    return m
-
-
-def delete_all_marker(frame_id: str, stamp: Time) -> Marker:
-    """A ``DELETEALL`` marker (clears the previous plan's markers in RViz)."""
-    m = Marker()
-    m.header.frame_id = frame_id
-    m.header.stamp = stamp
-    m.action = Marker.DELETEALL
-    return m
-
-
-def subsample_cells(cells: np.ndarray, max_count: int) -> np.ndarray:
-    """At most ``max_count`` rows of ``cells`` (a uniform stride), order kept."""
-    cells = np.asarray(cells)
-    if max_count <= 0:
-        return cells[:0]
-    if len(cells) <= max_count:
-        return cells
-    stride = int(math.ceil(len(cells) / max_count))
-    return cells[::stride]
-
-
 __all__ = [
-    "MAX_MAP_TILT_RAD", "MapError", "PoseError", "as_message", "check_frame",
-    "delete_all_marker", "fast_serialization_available", "float32_to_decimal", "grid_map_to_occupancy_grid", "headings_along",
-    "make_path", "make_trajectory_msg", "map_origin_tilt_rad", "normalized_quaternion",
-    "ns_to_time", "occupancy_grid_to_grid_map", "path_to_array",
-    "points_marker", "pose_to_xyyaw", "quaternion_from_yaw", "seconds_to_duration",
-    "serialize_path", "serialize_trajectory",
-    "stamp_key", "stamped_pose_to_xyyaw", "subsample_cells", "time_to_ns",
-    "validate_occupancy_grid", "xyyaw_to_pose",
+    "MAX_MAP_TILT_RAD", "MapError", "NS_PER_S", "PoseError", "check_frame",
+    "float32_to_decimal", "grid_map_to_occupancy_grid", "headings_along", "make_path",
+    "make_trajectory_msg", "map_origin_tilt_rad", "normalized_quaternion", "ns_to_time",
+    "occupancy_grid_to_grid_map", "path_pose_arrays", "path_to_array", "pose_to_xyyaw",
+    "quaternion_from_yaw", "seconds_to_duration", "stamp_key", "stamped_pose_to_xyyaw",
+    "time_to_ns", "trajectory_arrays", "validate_occupancy_grid", "xyyaw_to_pose",
 ]
