@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit
 
 from ..budget import UNLIMITED, Budget, PlanInterrupted
-from ..grid import free_labels
+from ..labels import free_labels
 from .astar import run_astar
 from .chunks import CONTINUE, EXHAUSTED, GROW, run_chunked
 from .keys import KIND_EXACT
