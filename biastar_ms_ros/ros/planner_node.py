@@ -37,7 +37,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from biastar_ms_ros.planning.grid import GridMap
-from biastar_ms_ros.planning.planner import PlannerConfig, Planner, config_matches
+from biastar_ms_ros.planning.planner import (PlannerConfig, Planner, config_matches,
+                                             describe_algorithm)
 from biastar_ms_ros.ros.entry import GIL_SWITCH_INTERVAL_S, run_main
 from biastar_ms_ros.ros.inputs import Inputs
 from biastar_ms_ros.ros.outputs import OUTPUT_TOPICS, Outputs
@@ -195,7 +196,7 @@ class PlannerWiring:
     def ready_message(self) -> str:
         p, cfg = self._str, self.config
         return (f"BiA*-MS planner ready: map on '{p('map_topic')}', goals on "
-                f"'{p('goal_topic')}', algorithm {cfg.algorithm}, robot radius "
+                f"'{p('goal_topic')}', algorithm {describe_algorithm(cfg)}, robot radius "
                 f"{cfg.robot_radius_m} m")
 
     # ================================================================ parameters
