@@ -18,11 +18,15 @@ from numba import njit
 
 from ..budget import Budget
 from .chunks import CONTINUE, EXHAUSTED, FOUND, GROW, run_chunked
-from .heap import heap_pop, heap_push
-from .keys import DIST_EUCLIDEAN, DIST_OCTILE, cell_distance, heap_key
+from .heap import flat_pop, flat_push, heap_pop, heap_push
+from .keys import DIST_EUCLIDEAN, DIST_OCTILE, KIND_EXACT, cell_distance, heap_key
 from .search_grid import SearchGrid, Workspace, move_cost
 
-__all__ = ["astar_chunk", "check_distance", "free_index", "run_astar"]
+__all__ = ["astar_chunk", "check_distance", "free_index", "plain_chunk", "run_astar"]
+
+#: LOWEST_BIT[m]: the index of the lowest set bit of the byte m (0 for m = 0), so a loop over
+#: the set bits of a move byte visits them in increasing order, as ``for k in range(8)`` does.
+LOWEST_BIT = np.array([0] + [(m & -m).bit_length() - 1 for m in range(1, 256)], dtype=np.uint8)
 
 
 @njit(cache=True, nogil=True)
@@ -93,6 +97,75 @@ def astar_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
     return code
 
 
+@njit(cache=True, nogil=True)
+def plain_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit,
+                target, t_row, t_col, wp, w, dist, g, hx, closed, state, stop_at):
+    """:func:`astar_chunk` specialised to the hot path: a target, no cost grid, no landmarks,
+    the exact double key ``f = g + w h`` (:data:`~.keys.KIND_EXACT`, w > 0), and the pair heap
+    ``hx`` (:func:`~.heap.flat_push`).  The same pops in the same order, so the same closed
+    list, g and path as :func:`astar_chunk` with those arguments.
+
+    No g_at_push and no stale-entry test: a node is pushed again only when its g strictly
+    drops, and h is a function of the node, so its older entries have larger keys and pop
+    after the latest one, when the node is closed (skipped by the closed test).  The one
+    exception is an older entry whose key is EQUAL (a g drop below the rounding of f): it
+    is expanded in place of the latest (the same node, g and position in the (key, node)
+    order) with its older parent's keep byte.  Both keep bytes prune only relaxations that
+    fail (:func:`~.search_grid.keep_masks`: the margin is 2 - sqrt 2 cells, the g
+    difference below one rounding step of f), so the same relaxations succeed in the same
+    order.  ``state`` and the return codes are :func:`astar_chunk`'s.  Indices are not
+    checked (see :func:`run_astar`)."""
+    size = state[0]
+    nc = state[1]
+    n = state[2]
+    cap = hx.shape[0] // 2
+    ccap = closed.shape[0]
+    code = CONTINUE
+    while True:
+        if n >= stop_at:
+            break
+        if size == 0:
+            code = EXHAUSTED
+            break
+        if size + 8 > cap or nc >= ccap:
+            code = GROW
+            break
+        _key, pf, size = flat_pop(hx, size)
+        p = np.int64(pf)
+        u = p >> 8
+        gu = g[u]
+        if gu < 0.0:  # closed already: an older entry
+            continue
+        ur = u // wp
+        uc = u - ur * wp
+        # 1) close u
+        g[u] = -gu
+        closed[nc] = u
+        nc += 1
+        n += 1
+        if u == target:
+            code = FOUND
+            break
+        # 2) relax the kept legal moves, lowest bit first
+        b = bits[u]
+        m = b & (p & 255)
+        while m:
+            k = lowest_bit[m]
+            m &= m - 1
+            v = u + offsets[k]
+            ng = gu + steps[k]
+            gv = g[v]
+            if gv == 0.0 or ng < gv:  # not reached yet, or a strictly lower g
+                g[v] = ng
+                h = cell_distance(dist, ur + d_rows[k] - t_row, uc + d_cols[k] - t_col)
+                size = flat_push(hx, size, ng + w * h,
+                                 float((np.int64(v) << 8) | keep_table[k, b]))
+    state[0] = size
+    state[1] = nc
+    state[2] = n
+    return code
+
+
 def check_workspace(sg: SearchGrid, ws: Workspace, lm: np.ndarray) -> None:
     """The compiled loops' array contract (raises ValueError): every array 1-D C-contiguous
     of its dtype and length, landmark rows of the grid's size.  The workspace part is checked
@@ -110,7 +183,8 @@ def check_workspace(sg: SearchGrid, ws: Workspace, lm: np.ndarray) -> None:
                              f"({n},), got {a.dtype} {a.shape}")
     if not (len(ws.hk) == len(ws.hp) == len(ws.hg)) or len(ws.closed) < 1 \
             or ws.hk.dtype != np.float64 or ws.hp.dtype != np.int64 or ws.hg.dtype != np.float64 \
-            or ws.closed.dtype != np.int32:
+            or ws.closed.dtype != np.int32 or ws.hx.dtype != np.float64 \
+            or ws.hx.ndim != 1 or len(ws.hx) < 32 or len(ws.hx) % 2:
         raise ValueError("search heap or closed arrays of the wrong length or dtype")
     if sg.keep_table.shape != (8, 256) or sg.keep_table.dtype != np.uint8:
         raise ValueError("keep table must be uint8 (8, 256)")
@@ -139,17 +213,26 @@ def run_astar(sg: SearchGrid, ws: Workspace, s: int, t: int, kind: int, w: float
         if not (0 <= i < sg.size and free_index(sg, i)):
             raise ValueError(f"{name} index {i} is not a free cell of the grid")
     t_row, t_col = divmod(t, sg.padded_width) if t >= 0 else (0, 0)
-    ws.start(s)
+    has_cost = sg.has_cost
+    plain = t >= 0 and not has_cost and not lm.shape[0] and kind == KIND_EXACT and w > 0.0
+    ws.start(s, flat=plain)
     state = np.zeros(3, dtype=np.int64)
     state[0] = 1
-    has_cost = sg.has_cost
-    args = (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, sg.keep_table, sg.mult,
-            has_cost, lm, int(t), int(t_row), int(t_col), int(sg.padded_width), int(kind),
-            float(w), float(scale), int(dist))
+    if plain:  # the hot path: plain or weighted A* on an occupancy grid
+        args = (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, sg.keep_table,
+                LOWEST_BIT, int(t), int(t_row), int(t_col), int(sg.padded_width), float(w),
+                int(dist))
+    else:
+        args = (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, sg.keep_table, sg.mult,
+                has_cost, lm, int(t), int(t_row), int(t_col), int(sg.padded_width), int(kind),
+                float(w), float(scale), int(dist))
 
     def chunk(stop_at: int) -> int:
-        code = astar_chunk(*args, ws.g, ws.hk, ws.hp, ws.hg, ws.closed, state,
-                           int(stop_at))
+        if plain:
+            code = plain_chunk(*args, ws.g, ws.hx, ws.closed, state, int(stop_at))
+        else:
+            code = astar_chunk(*args, ws.g, ws.hk, ws.hp, ws.hg, ws.closed, state,
+                               int(stop_at))
         ws.size, ws.nc, ws.n = int(state[0]), int(state[1]), int(state[2])
         return code
 

@@ -80,33 +80,46 @@ class Workspace:
     """Per-search state of one search side, reused across searches on one map.
 
     ``g`` float64 (size,): cost-so-far, 0 = not reached, NEGATED once closed (closed nodes
-    are final; a root starts at ``_ROOT_G``).  ``heap``: the open list (see :mod:`.heap`),
-    ``closed`` int32: closed nodes in expansion order.  The heap and closed arrays grow on
+    are final; a root starts at ``_ROOT_G``).  ``hk``, ``hp``, ``hg``: the open list (see
+    :mod:`.heap`), or, when ``flat`` is set (the plain A* loop), ``hx``: the pair heap of
+    :func:`~.heap.flat_push`; ``closed`` int32: closed nodes in expansion order.  The heap and closed arrays grow on
     demand (doubling) and keep their size for the next search.  :meth:`reset` puts every
     written g back to 0 in O(nodes touched).  0, not +inf, marks "not reached" so that a
     fresh buffer is calloc'd zero pages: only the pages a search touches take memory.
     """
 
-    __slots__ = ("g", "hk", "hp", "hg", "closed", "size", "nc", "n", "checked")
+    __slots__ = ("g", "hk", "hp", "hg", "hx", "flat", "closed", "size", "nc", "n", "checked")
 
     def __init__(self, size: int) -> None:
         self.g = np.zeros(size, dtype=np.float64)
         self.hk, self.hp, self.hg = new_heap(1024)
+        self.hx = np.empty(2 * 1024, dtype=np.float64)
+        self.flat = False  # the open list is hx (the plain A* loop), not hk / hp / hg
         self.closed = np.empty(1024, dtype=np.int32)
         self.size = 0  # heap entries
         self.nc = 0  # closed nodes
         self.n = 0  # expansions
         self.checked = False  # arrays validated for the kernels since the last change
 
-    def start(self, root: int) -> None:
-        """Open ``root`` (flat index) as the only entry (key 0, every move kept)."""
+    def start(self, root: int, flat: bool = False) -> None:
+        """Open ``root`` (flat index) as the only entry (key 0, every move kept), in the pair
+        heap ``hx`` when ``flat``, else in ``hk`` / ``hp`` / ``hg``."""
         self.g[root] = _ROOT_G
-        self.hk[0], self.hp[0], self.hg[0] = 0.0, root << 8 | 255, _ROOT_G
+        self.flat = flat
+        if flat:
+            self.hx[0], self.hx[1] = 0.0, float(root << 8 | 255)
+        else:
+            self.hk[0], self.hp[0], self.hg[0] = 0.0, root << 8 | 255, _ROOT_G
         self.size, self.nc, self.n = 1, 0, 0
 
     def grow(self) -> None:
-        """Double the heap when fewer than 8 free slots remain, the closed list when full."""
-        if self.size + 8 > len(self.hk):
+        """Double the heap in use when fewer than 8 free slots remain, the closed list when
+        full."""
+        if self.flat and self.size + 8 > len(self.hx) // 2:
+            b = np.empty(2 * len(self.hx), dtype=np.float64)
+            b[:2 * self.size] = self.hx[:2 * self.size]
+            self.hx = b
+        if not self.flat and self.size + 8 > len(self.hk):
             cap = 2 * len(self.hk)
             for name in ("hk", "hp", "hg"):
                 a = getattr(self, name)
@@ -126,9 +139,9 @@ class Workspace:
     def reset(self) -> None:
         """0 at every node this search wrote (closed or in the heap); every node with a
         finite g was pushed, so it is in one of the two lists."""
-        self.g[self.closed[:self.nc]] = 0.0
-        self.g[self.hp[:self.size] >> 8] = 0.0
+        _reset_g(self.g, self.closed, self.nc, self.hp, self.hx, self.size, self.flat)
         self.size = self.nc = self.n = 0
+        self.flat = False
 
 
 class SearchGrid:
@@ -347,6 +360,21 @@ def _move_bits_kernel(blocked, bit, bits, row_buf):
                 if e:
                     v |= bit[1, 2]
             bits[base + p] = v
+
+
+@njit(cache=True, nogil=True)
+def _reset_g(g, closed, nc, hp, hx, size, flat):
+    """0 at the ``nc`` closed nodes and at the nodes of the ``size`` heap entries (of ``hx``
+    when ``flat``, else ``hp``).  Contract (the Workspace's own arrays): nc <= len(closed),
+    size <= the heap's capacity, every listed node < len(g)."""
+    for i in range(nc):
+        g[closed[i]] = 0.0
+    if flat:
+        for i in range(size):
+            g[np.int64(hx[2 * i + 1]) >> 8] = 0.0
+    else:
+        for i in range(size):
+            g[hp[i] >> 8] = 0.0
 
 
 @njit(cache=True, nogil=True)

@@ -1,0 +1,124 @@
+"""The plain A* loop (astar.plain_chunk, the pair heap, no g_at_push) against the general loop
+(astar.astar_chunk) on the same arguments: the same closed nodes in the same order, the same
+g everywhere and the same open entries, on seeded random grids, weighted keys and the shared
+Moving AI maps; and the search() results it backs."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from biastar_ms_ros.planning import map_io
+from biastar_ms_ros.planning.search import SearchGrid, search
+from biastar_ms_ros.planning.search.astar import LOWEST_BIT, astar_chunk, plain_chunk
+from biastar_ms_ros.planning.search.chunks import CONTINUE, EXHAUSTED, FOUND, GROW
+from biastar_ms_ros.planning.search.keys import DIST_EUCLIDEAN, DIST_OCTILE, KIND_EXACT
+from biastar_ms_ros.planning.search.search_grid import Workspace
+
+_NO_LM = np.zeros((0, 1), dtype=np.float64)
+
+
+def _run_both(sg: SearchGrid, s: int, t: int, w: float, dist: int, chunk: int):
+    """Both loops to the end in chunks of ``chunk`` expansions (growing as the driver does);
+    returns ((code, closed, g, open nodes) of the general loop, the same of the plain one)."""
+    out = []
+    tr, tc = divmod(t, sg.padded_width)
+    for plain in (False, True):
+        ws = Workspace(sg.size)
+        ws.start(s, flat=plain)
+        state = np.array([1, 0, 0], dtype=np.int64)
+        code = CONTINUE
+        while code in (CONTINUE, GROW):
+            stop_at = int(state[2]) + chunk
+            while True:
+                if plain:
+                    code = plain_chunk(sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps,
+                                       sg.keep_table, LOWEST_BIT, t, tr, tc, sg.padded_width,
+                                       w, dist, ws.g, ws.hx, ws.closed, state, stop_at)
+                else:
+                    code = astar_chunk(sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps,
+                                       sg.keep_table, sg.mult, False, _NO_LM, t, tr, tc,
+                                       sg.padded_width, KIND_EXACT, w, 1.0, dist, ws.g, ws.hk,
+                                       ws.hp, ws.hg, ws.closed, state, stop_at)
+                ws.size, ws.nc = int(state[0]), int(state[1])
+                if code != GROW:
+                    break
+                ws.grow()
+        heap_nodes = (ws.hx[1:2 * ws.size:2].astype(np.int64) if plain
+                      else ws.hp[:ws.size]) >> 8
+        open_nodes = np.unique(heap_nodes[ws.g[heap_nodes] > 0.0])
+        out.append((code, ws.closed[:ws.nc].copy(), ws.g.copy(), open_nodes))
+        ws.reset()
+        assert not ws.g.any(), "reset left a g behind"
+    return out
+
+
+def _assert_same(a, b) -> None:
+    assert a[0] == b[0]
+    assert np.array_equal(a[1], b[1]), "closed order differs"
+    assert np.array_equal(a[2], b[2]), "g differs"
+    assert np.array_equal(a[3], b[3]), "open nodes differ"
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_plain_loop_is_the_general_loop_on_random_grids(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(5, 60))
+    blocked = rng.random((n, n + int(rng.integers(0, 9)))) < rng.choice([0.0, 0.1, 0.3, 0.45])
+    free = np.argwhere(~blocked)
+    if len(free) < 2:
+        pytest.skip("no two free cells")
+    sg = SearchGrid.from_blocked(blocked)
+    for _ in range(4):
+        a, b = free[rng.integers(len(free), size=2)]
+        s, t = sg.index(*a), sg.index(*b)
+        for w in (1.0, 1.5, 3.0):
+            for dist in (DIST_EUCLIDEAN, DIST_OCTILE):
+                gen, pl = _run_both(sg, s, t, w, dist, chunk=int(rng.integers(1, 50)))
+                assert gen[0] in (FOUND, EXHAUSTED)
+                _assert_same(gen, pl)
+
+
+def test_plain_loop_is_the_general_loop_on_movingai(shared_maps: Path) -> None:
+    folder = shared_maps / "movingai"
+    for name in ("arena", "Berlin_0_256", "ht_chantry", "random512-10-0"):
+        grid = map_io.load_movingai_map(folder / f"{name}.map")
+        scen = map_io.load_movingai_scen(str(folder / f"{name}.map.scen"))
+        sg = SearchGrid.from_blocked(np.asarray(grid.data) != 0)
+        for sc in sorted(scen, key=lambda x: x.optimal)[::max(1, len(scen) // 6)]:
+            s, t = sg.index(*sc.start_cell), sg.index(*sc.goal_cell)
+            for dist in (DIST_EUCLIDEAN, DIST_OCTILE):
+                gen, pl = _run_both(sg, s, t, 1.0, dist, chunk=1 << 15)
+                assert gen[0] == FOUND
+                _assert_same(gen, pl)
+
+
+def test_search_takes_the_plain_loop_and_keeps_its_results() -> None:
+    """search(algorithm='astar') on an occupancy grid runs the pair heap (its workspace is
+    flat while it runs) and returns the optimal length; a cost grid of ones and landmarks
+    take the general loop and give the same path."""
+    rng = np.random.default_rng(3)
+    blocked = rng.random((80, 90)) < 0.25
+    blocked[0, 0] = blocked[79, 89] = False
+    sg = SearchGrid.from_blocked(blocked)
+    seen = []
+    orig = Workspace.start
+
+    def spy(self, root, flat=False):
+        seen.append(flat)
+        orig(self, root, flat)
+
+    Workspace.start = spy
+    try:
+        a = search(sg, (0, 0), (79, 89), algorithm="astar")
+    finally:
+        Workspace.start = orig
+    assert seen == [True]
+    if a.status == "no_path":
+        pytest.skip("seeded grid without a path")
+    b = search(SearchGrid.from_blocked(blocked, cost=np.ones(blocked.shape)), (0, 0), (79, 89),
+               algorithm="astar")
+    assert a.length_cells == pytest.approx(b.length_cells, abs=1e-9)
+    for ws in sg._pool:
+        assert not ws.g.any() and not ws.flat
