@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from biastar_ms_ros.planning import map_io
+from biastar_ms_ros import io as map_io
 from biastar_ms_ros.planning.search import SearchGrid, search
 from biastar_ms_ros.planning.search.astar import LOWEST_BIT, astar_chunk, plain_chunk
 from biastar_ms_ros.planning.search.chunks import CONTINUE, EXHAUSTED, FOUND, GROW
