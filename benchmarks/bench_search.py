@@ -21,8 +21,9 @@ best of 3, every length checked equal to ours Euclidean (1e-6) and to the .scen 
 heuristics: ours with ``distance='euclidean'`` (the paper's h, the default) and
 ``distance='octile'``, nano-astar with its octile heuristic (the peer as the report runs it)
 and its Euclidean one (the same expansions as our Euclidean A*, so that ratio is the time
-per expansion).  Target: ours / nano-astar octile <= 1.25 on every map (ours octile is the
-like-for-like row; ns/exp is ours octile's time per expansion).
+per expansion).  Issue 23's targets: ours octile / nano-astar octile <= 1.0 and ours
+Euclidean <= 1.25 x nano-astar on every map (ns/exp is ours octile's time per expansion).
+``--stride N`` takes every N-th long query (a quicker run), ``--repeats N`` the best of N.
 
     python benchmarks/bench_search.py            # full run, a few minutes on 2 cores
     python benchmarks/bench_search.py --quick    # about a minute
@@ -267,8 +268,9 @@ def print_us_per_expansion(summary: dict[str, list]) -> None:
               f"   ({len(rows)} queries)")
 
 
-def target1(repeats: int = 3) -> None:
-    """Issue 12 target 1: plain A* vs nano-astar on the long Moving AI queries."""
+def target1(repeats: int = 3, stride: int = 1) -> None:
+    """Issue 12 / 23 target 1: plain A* vs nano-astar on the long Moving AI queries (every
+    ``stride``-th of them, by optimal length; 1 = all)."""
     try:
         import nano_astar
     except ImportError:
@@ -292,7 +294,7 @@ def target1(repeats: int = 3) -> None:
         blocked = np.asarray(grid.data) != 0
         sg = SearchGrid.from_blocked(blocked)
         u8 = np.ascontiguousarray(blocked.astype(np.uint8))
-        long = sorted(scen, key=lambda s: s.optimal)[-max(1, len(scen) // 10):]
+        long = sorted(scen, key=lambda s: s.optimal)[-max(1, len(scen) // 10):][::stride]
         rows = []
         for s in long:
             best = [math.inf] * 4
@@ -323,14 +325,18 @@ def target1(repeats: int = 3) -> None:
               f"{med[2] * 1e3:8.2f} {med[3] * 1e3:8.2f} {med[0] / med[2]:7.2f} "
               f"{med[1] / med[2]:8.2f} {med[0] / med[3]:6.2f} {med[4]:7.0f} {med[5]:7.0f} "
               f"{a[:, 1].sum() / a[:, 5].sum() * 1e9:6.0f}", flush=True)
-    print(f"worst ours / nano-astar octile: Euclidean {worst[0]:.2f}, octile {worst[1]:.2f} "
-          "(target <= 1.25); lengths identical, equal to the .scen optima")
+    print(f"worst ours / nano-astar octile: Euclidean {worst[0]:.2f} (target <= 1.25), octile "
+          f"{worst[1]:.2f} (target <= 1.0); lengths identical, equal to the .scen optima")
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer queries, sizes 100 and 500 only")
     ap.add_argument("--target1", action="store_true", help="only issue 12 target 1 (nano-astar)")
+    ap.add_argument("--stride", type=int, default=1,
+                    help="--target1: every N-th long query only (a quicker run; default all)")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="--target1: each query timed as the best of N (default 3)")
     ap.add_argument("--rss-child", metavar="VARIANT", help=argparse.SUPPRESS)
     ap.add_argument("--rss-size", type=int, default=4000, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -338,7 +344,7 @@ def main(argv: list[str] | None = None) -> int:
         rss_child(args.rss_child, args.rss_size)
         return 0
     if args.target1:
-        target1()
+        target1(max(1, args.repeats), max(1, args.stride))
         return 0
 
     t_all = time.perf_counter()

@@ -233,7 +233,7 @@ def run_astar(sg: SearchGrid, ws: Workspace, s: int, t: int, kind: int, w: float
         else:
             code = astar_chunk(*args, ws.g, ws.hk, ws.hp, ws.hg, ws.closed, state,
                                int(stop_at))
-        ws.size, ws.nc, ws.n = int(state[0]), int(state[1]), int(state[2])
+        ws.size, ws.nc, ws.n = state.tolist()
         return code
 
     def grow() -> None:

@@ -213,8 +213,7 @@ def run_bidirectional(sg: SearchGrid, ws_f: Workspace, ws_b: Workspace, s: int, 
         code = bidir_chunk(*args, ws_f.g, ws_f.hk, ws_f.hp, ws_f.hg, ws_f.closed,
                            ws_b.g, ws_b.hk, ws_b.hp, ws_b.hg, ws_b.closed,
                            ist, fst, int(stop_at))
-        ws_f.size, ws_b.size, ws_f.nc, ws_b.nc = (int(x) for x in ist[:4])
-        ws_f.n, ws_b.n = int(ist[4]), int(ist[5])
+        ws_f.size, ws_b.size, ws_f.nc, ws_b.nc, ws_f.n, ws_b.n = ist[:6].tolist()
         return code
 
     def grow() -> None:

@@ -277,10 +277,9 @@ class SearchGrid:
 
     def cells_of(self, idxs) -> np.ndarray:
         """(N, 2) int64 array of (row, col) for flat padded indices."""
-        a = np.asarray(idxs, dtype=np.int64)
+        a = np.ascontiguousarray(idxs, dtype=np.int64).reshape(-1)
         out = np.empty((a.size, 2), dtype=np.int64)
-        out[:, 0] = a // self.padded_width - 1
-        out[:, 1] = a % self.padded_width - 1
+        _cells_kernel(a, self.padded_width, out)
         return out
 
     # -- workspace pool ------------------------------------------------------------------------
@@ -360,6 +359,16 @@ def _move_bits_kernel(blocked, bit, bits, row_buf):
                 if e:
                     v |= bit[1, 2]
             bits[base + p] = v
+
+
+@njit(cache=True, nogil=True)
+def _cells_kernel(a, wp, out):
+    """``out[i]`` = (row, col) of flat padded index ``a[i]`` (padded width ``wp``); ``out``
+    int64 (len(a), 2)."""
+    for i in range(a.shape[0]):
+        r = a[i] // wp
+        out[i, 0] = r - 1
+        out[i, 1] = a[i] - r * wp - 1
 
 
 @njit(cache=True, nogil=True)
