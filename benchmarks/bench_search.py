@@ -23,7 +23,8 @@ heuristics: ours with ``distance='euclidean'`` (the paper's h, the default) and
 and its Euclidean one (the same expansions as our Euclidean A*, so that ratio is the time
 per expansion).  Issue 23's targets: ours octile / nano-astar octile <= 1.0 and ours
 Euclidean <= 1.25 x nano-astar on every map (ns/exp is ours octile's time per expansion).
-``--stride N`` takes every N-th long query (a quicker run), ``--repeats N`` the best of N.
+``--max-queries N`` takes N long queries per map evenly spaced by length (a quicker run),
+``--repeats N`` the best of N, ``--maps`` some maps only.
 
     python benchmarks/bench_search.py            # full run, a few minutes on 2 cores
     python benchmarks/bench_search.py --quick    # about a minute
@@ -268,9 +269,9 @@ def print_us_per_expansion(summary: dict[str, list]) -> None:
               f"   ({len(rows)} queries)")
 
 
-def target1(repeats: int = 3, stride: int = 1) -> None:
-    """Issue 12 / 23 target 1: plain A* vs nano-astar on the long Moving AI queries (every
-    ``stride``-th of them, by optimal length; 1 = all)."""
+def target1(repeats: int = 3, max_queries: int = 0, maps: list[str] | None = None) -> None:
+    """Issue 12 / 23 target 1: plain A* vs nano-astar on the long Moving AI queries (at most
+    ``max_queries`` of them per map, evenly spaced by optimal length; 0 = all)."""
     try:
         import nano_astar
     except ImportError:
@@ -289,12 +290,16 @@ def target1(repeats: int = 3, stride: int = 1) -> None:
     runs = ((0, "ours", "euclidean"), (1, "ours", "octile"),
             (2, "nano", "octile"), (3, "nano", "euclidean"))
     for path in sorted(MOVINGAI.glob("*.map")):
+        if maps and path.stem not in maps:
+            continue
         grid = map_io.load_movingai_map(path)
         scen = map_io.load_movingai_scen(str(path) + ".scen")
         blocked = np.asarray(grid.data) != 0
         sg = SearchGrid.from_blocked(blocked)
         u8 = np.ascontiguousarray(blocked.astype(np.uint8))
-        long = sorted(scen, key=lambda s: s.optimal)[-max(1, len(scen) // 10):][::stride]
+        long = sorted(scen, key=lambda s: s.optimal)[-max(1, len(scen) // 10):]
+        if 0 < max_queries < len(long):
+            long = [long[i] for i in np.linspace(0, len(long) - 1, max_queries).round().astype(int)]
         rows = []
         for s in long:
             best = [math.inf] * 4
@@ -333,8 +338,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer queries, sizes 100 and 500 only")
     ap.add_argument("--target1", action="store_true", help="only issue 12 target 1 (nano-astar)")
-    ap.add_argument("--stride", type=int, default=1,
-                    help="--target1: every N-th long query only (a quicker run; default all)")
+    ap.add_argument("--max-queries", type=int, default=0,
+                    help="--target1: at most N long queries per map, evenly spaced by length "
+                         "(a quicker run; default 0 = all)")
+    ap.add_argument("--maps", nargs="+", metavar="NAME",
+                    help="--target1: only these Moving AI maps (file stems)")
     ap.add_argument("--repeats", type=int, default=3,
                     help="--target1: each query timed as the best of N (default 3)")
     ap.add_argument("--rss-child", metavar="VARIANT", help=argparse.SUPPRESS)
@@ -344,7 +352,7 @@ def main(argv: list[str] | None = None) -> int:
         rss_child(args.rss_child, args.rss_size)
         return 0
     if args.target1:
-        target1(max(1, args.repeats), max(1, args.stride))
+        target1(max(1, args.repeats), max(0, args.max_queries), args.maps)
         return 0
 
     t_all = time.perf_counter()

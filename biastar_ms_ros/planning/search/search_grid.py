@@ -28,6 +28,15 @@ _MAX_SIZE = 2 ** 31 - 1
 # Pooled workspaces kept per SearchGrid (8 bytes per padded cell each; a bidirectional search
 # takes two).
 _POOL_MAX = 2
+# On a grid of at least _BIG_GRID padded cells (g of 32 MiB and more: numpy's zeros are then
+# always fresh mmap'd zero pages) a workspace whose search touched more than
+# _POOL_TOUCHED_MAX cells (closed + open) is dropped instead of pooled: its g pages go back
+# to the OS and the next search faults in only the pages it touches.  Pooled, the resident
+# g would grow to the union of every region the searches ever touched (the node on a
+# 4000 x 4000 map: +220 MiB over 10 long plans).  Costs the page faults again (~0.1-0.2 us
+# per 512 cells touched), less than the reset it replaces.
+_BIG_GRID = 1 << 22
+_POOL_TOUCHED_MAX = 1 << 10
 
 # The 8 moves (d_row, d_col) in the order of grid.MOVES.
 _MOVES: tuple[tuple[int, int], ...] = tuple((dr, dc) for dr, dc, _cost in MOVES)
@@ -296,10 +305,13 @@ class SearchGrid:
 
     def _release(self, ws: Workspace) -> None:
         """Reset what the search wrote and return ``ws`` to the pool (at most ``_POOL_MAX``
-        kept).  Cost O(nodes touched), not O(map)."""
+        kept; on a big grid a search that touched more than ``_POOL_TOUCHED_MAX`` cells
+        drops its workspace instead, giving the memory back).  Cost O(nodes touched), not O(map)."""
+        if len(self._pool) >= _POOL_MAX \
+                or (self.size >= _BIG_GRID and ws.nc + ws.size > _POOL_TOUCHED_MAX):
+            return  # dropped: nothing else holds its arrays
         ws.reset()
-        if len(self._pool) < _POOL_MAX:
-            self._pool.append(ws)
+        self._pool.append(ws)
 
 
 @njit(cache=True, nogil=True)
