@@ -18,7 +18,7 @@ from numba import njit
 
 from ..budget import Budget
 from .chunks import CONTINUE, EXHAUSTED, FOUND, GROW, run_chunked
-from .heap import flat_pop, flat_push, heap_pop, heap_push
+from .heap import flat_pop, flat_sift_up, heap_pop, heap_push
 from .keys import DIST_EUCLIDEAN, DIST_OCTILE, KIND_EXACT, cell_distance, heap_key
 from .search_grid import SearchGrid, Workspace, move_cost
 
@@ -99,22 +99,23 @@ def astar_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
 
 @njit(cache=True, nogil=True)
 def plain_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit,
-                target, t_row, t_col, wp, w, dist, g, hx, closed, state, stop_at):
+                target, t_row, t_col, wp, w, dist, g, hx, pos, closed, state, stop_at):
     """:func:`astar_chunk` specialised to the hot path: a target, no cost grid, no landmarks,
-    the exact double key ``f = g + w h`` (:data:`~.keys.KIND_EXACT`, w > 0), and the pair heap
-    ``hx`` (:func:`~.heap.flat_push`).  The same pops in the same order, so the same closed
-    list, g and path as :func:`astar_chunk` with those arguments.
+    the exact double key ``f = g + w h`` (:data:`~.keys.KIND_EXACT`, w > 0), on the indexed
+    pair heap ``hx`` / ``pos`` (:func:`~.heap.flat_sift_up`).  The same expansions in the
+    same order, so the same closed list, g and path as :func:`astar_chunk` with those
+    arguments.
 
-    No g_at_push and no stale-entry test: a node is pushed again only when its g strictly
-    drops, and h is a function of the node, so its older entries have larger keys and pop
-    after the latest one, when the node is closed (skipped by the closed test).  The one
-    exception is an older entry whose key is EQUAL (a g drop below the rounding of f): it
-    is expanded in place of the latest (the same node, g and position in the (key, node)
-    order) with its older parent's keep byte.  Both keep bytes prune only relaxations that
-    fail (:func:`~.search_grid.keep_masks`: the margin is 2 - sqrt 2 cells, the g
-    difference below one rounding step of f), so the same relaxations succeed in the same
-    order.  ``state`` and the return codes are :func:`astar_chunk`'s.  Indices are not
-    checked (see :func:`run_astar`)."""
+    One heap entry per open node instead of one per g drop: the general loop's older
+    entries of a node have larger keys than its latest one (h is a function of the node,
+    g only drops) and are skipped when popped, so the valid pops are in (key, node) order
+    in both.  A drop of g that leaves the key EQUAL (below the rounding of f) only replaces
+    the entry's keep byte: the node keeps its place in that order; the general loop may
+    pop the older entry first and skip it, or (the same position) expand it.  Both keep
+    bytes prune only relaxations that fail (:func:`~.search_grid.keep_masks`: the margin is
+    2 - sqrt 2 cells, the g difference below one rounding step of f).  ``state`` and the
+    return codes are :func:`astar_chunk`'s.  Indices are not checked (see
+    :func:`run_astar`)."""
     size = state[0]
     nc = state[1]
     n = state[2]
@@ -130,15 +131,13 @@ def plain_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit,
         if size + 8 > cap or nc >= ccap:
             code = GROW
             break
-        _key, pf, size = flat_pop(hx, size)
+        _key, pf, size = flat_pop(hx, pos, size)
         p = np.int64(pf)
         u = p >> 8
         gu = g[u]
-        if gu < 0.0:  # closed already: an older entry
-            continue
         ur = u // wp
         uc = u - ur * wp
-        # 1) close u
+        # 1) close u (every entry is an open node's only one)
         g[u] = -gu
         closed[nc] = u
         nc += 1
@@ -158,8 +157,16 @@ def plain_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit,
             if gv == 0.0 or ng < gv:  # not reached yet, or a strictly lower g
                 g[v] = ng
                 h = cell_distance(dist, ur + d_rows[k] - t_row, uc + d_cols[k] - t_col)
-                size = flat_push(hx, size, ng + w * h,
-                                 float((np.int64(v) << 8) | keep_table[k, b]))
+                key = ng + w * h
+                pv = float((np.int64(v) << 8) | keep_table[k, b])
+                slot = pos[v]
+                if slot == 0:  # not in the heap: a new entry
+                    flat_sift_up(hx, pos, size, key, pv)
+                    size += 1
+                elif key < hx[2 * slot - 2]:  # a lower key: up from its slot
+                    flat_sift_up(hx, pos, slot - 1, key, pv)
+                else:  # the same key: the same place in the (key, node) order
+                    hx[2 * slot - 1] = pv
     state[0] = size
     state[1] = nc
     state[2] = n
@@ -184,7 +191,9 @@ def check_workspace(sg: SearchGrid, ws: Workspace, lm: np.ndarray) -> None:
     if not (len(ws.hk) == len(ws.hp) == len(ws.hg)) or len(ws.closed) < 1 \
             or ws.hk.dtype != np.float64 or ws.hp.dtype != np.int64 or ws.hg.dtype != np.float64 \
             or ws.closed.dtype != np.int32 or ws.hx.dtype != np.float64 \
-            or ws.hx.ndim != 1 or len(ws.hx) < 32 or len(ws.hx) % 2:
+            or ws.hx.ndim != 1 or len(ws.hx) < 32 or len(ws.hx) % 2 \
+            or (ws.pos is not None and (ws.pos.dtype != np.int32 or ws.pos.shape != (sg.size,)
+                                        or not ws.pos.flags.c_contiguous)):
         raise ValueError("search heap or closed arrays of the wrong length or dtype")
     if sg.keep_table.shape != (8, 256) or sg.keep_table.dtype != np.uint8:
         raise ValueError("keep table must be uint8 (8, 256)")
@@ -216,6 +225,8 @@ def run_astar(sg: SearchGrid, ws: Workspace, s: int, t: int, kind: int, w: float
     has_cost = sg.has_cost
     plain = t >= 0 and not has_cost and not lm.shape[0] and kind == KIND_EXACT and w > 0.0
     ws.start(s, flat=plain)
+    if plain:
+        check_workspace(sg, ws, lm)  # the index array is made by the first flat start
     state = np.zeros(3, dtype=np.int64)
     state[0] = 1
     if plain:  # the hot path: plain or weighted A* on an occupancy grid
@@ -229,7 +240,7 @@ def run_astar(sg: SearchGrid, ws: Workspace, s: int, t: int, kind: int, w: float
 
     def chunk(stop_at: int) -> int:
         if plain:
-            code = plain_chunk(*args, ws.g, ws.hx, ws.closed, state, int(stop_at))
+            code = plain_chunk(*args, ws.g, ws.hx, ws.pos, ws.closed, state, int(stop_at))
         else:
             code = astar_chunk(*args, ws.g, ws.hk, ws.hp, ws.hg, ws.closed, state,
                                int(stop_at))

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["flat_pop", "flat_push", "heap_pop", "heap_push", "new_heap"]
+__all__ = ["flat_pop", "flat_sift_up", "heap_pop", "heap_push", "new_heap"]
 
 
 def new_heap(capacity: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -81,40 +81,43 @@ def heap_pop(hk, hp, hg, size):
     return key, p >> 8, g, p & 255, size
 
 
-# -- the pair heap of the plain A* loop ----------------------------------------------------------
+# -- the indexed pair heap of the plain A* loop ----------------------------------------------
 # One float64 array ``hx`` of 2 * capacity: entry i is ``hx[2 i]`` (key) and ``hx[2 i + 1]``
 # (payload ``node << 8 | keep`` as a float64: an integer below 2^39, exact in a double),
-# ordered by (key, payload) like the heap above.  There is no g_at_push: in the plain A* loop
-# (unidirectional, exact double keys ``g + w h`` with h a function of the node) a node's
-# older entries never pop before its latest one (see :func:`~.astar.plain_chunk`).  A key
-# and its payload share a cache line, and the four children of a node span 64 bytes: about
-# a quarter less time per expansion than the three parallel arrays on the Moving AI maps
-# (the same pops in the same order).
+# ordered by (key, payload) like the heap above, and ``pos`` (int32, one per node): the
+# node's slot + 1, 0 when it is not in the heap.  One entry per node (a lower g moves the
+# entry up: :func:`flat_sift_up` from its slot), so no stale entries are pushed or popped
+# (on the open Moving AI maps the lazy heap popped 1.2-1.6 entries per expansion) and the
+# heap holds only the open nodes.  A key and its payload share a cache line, and the four
+# children of a node span 64 bytes.  Callers guarantee capacity and valid slots.
 
 
 @njit(cache=True, nogil=True, inline="always")
-def flat_push(hx, size, key, p):
-    """Insert (``key``, payload ``p``) into the pair heap ``hx``; returns ``size + 1``."""
-    i = size
+def flat_sift_up(hx, pos, i, key, p):
+    """Place (``key``, payload ``p``) at slot ``i`` (a new slot at the end, or the slot of
+    the same node's entry whose key is not smaller) and sift it up, keeping ``pos``."""
     while i > 0:
         q = (i - 1) >> 2
         qk = hx[2 * q]
-        if qk < key or (qk == key and hx[2 * q + 1] < p):
+        qp = hx[2 * q + 1]
+        if qk < key or (qk == key and qp < p):
             break
         hx[2 * i] = qk
-        hx[2 * i + 1] = hx[2 * q + 1]
+        hx[2 * i + 1] = qp
+        pos[np.int64(qp) >> 8] = i + 1
         i = q
     hx[2 * i] = key
     hx[2 * i + 1] = p
-    return size + 1
+    pos[np.int64(p) >> 8] = i + 1
 
 
 @njit(cache=True, nogil=True, inline="always")
-def flat_pop(hx, size):
-    """Remove the smallest entry of the pair heap (``size > 0``); returns (key, payload as a
-    float64, new size)."""
+def flat_pop(hx, pos, size):
+    """Remove the smallest entry (``size > 0``), keeping ``pos`` (0 for the removed node);
+    returns (key, payload as a float64, new size)."""
     key = hx[0]
     p = hx[1]
+    pos[np.int64(p) >> 8] = 0
     size -= 1
     if size > 0:
         lk = hx[2 * size]
@@ -138,7 +141,9 @@ def flat_pop(hx, size):
                 break
             hx[2 * i] = bk
             hx[2 * i + 1] = bp
+            pos[np.int64(bp) >> 8] = i + 1
             i = best
         hx[2 * i] = lk
         hx[2 * i + 1] = lp
+        pos[np.int64(lp) >> 8] = i + 1
     return key, p, size

@@ -90,20 +90,24 @@ class Workspace:
 
     ``g`` float64 (size,): cost-so-far, 0 = not reached, NEGATED once closed (closed nodes
     are final; a root starts at ``_ROOT_G``).  ``hk``, ``hp``, ``hg``: the open list (see
-    :mod:`.heap`), or, when ``flat`` is set (the plain A* loop), ``hx``: the pair heap of
-    :func:`~.heap.flat_push`; ``closed`` int32: closed nodes in expansion order.  The heap and closed arrays grow on
+    :mod:`.heap`), or, when ``flat`` is set (the plain A* loop), ``hx`` and ``pos``: the
+    indexed pair heap of :func:`~.heap.flat_sift_up` (``pos`` int32 (size,), 0 = not in
+    the heap, made by the first flat start); ``closed`` int32: closed nodes in expansion
+    order.  The heap and closed arrays grow on
     demand (doubling) and keep their size for the next search.  :meth:`reset` puts every
     written g back to 0 in O(nodes touched).  0, not +inf, marks "not reached" so that a
     fresh buffer is calloc'd zero pages: only the pages a search touches take memory.
     """
 
-    __slots__ = ("g", "hk", "hp", "hg", "hx", "flat", "closed", "size", "nc", "n", "checked")
+    __slots__ = ("g", "hk", "hp", "hg", "hx", "pos", "flat", "closed", "size", "nc", "n",
+                 "checked")
 
     def __init__(self, size: int) -> None:
         self.g = np.zeros(size, dtype=np.float64)
         self.hk, self.hp, self.hg = new_heap(1024)
         self.hx = np.empty(2 * 1024, dtype=np.float64)
-        self.flat = False  # the open list is hx (the plain A* loop), not hk / hp / hg
+        self.pos: np.ndarray | None = None  # hx's slot + 1 per node, made by a flat start
+        self.flat = False  # the open list is hx / pos (the plain A* loop), not hk / hp / hg
         self.closed = np.empty(1024, dtype=np.int32)
         self.size = 0  # heap entries
         self.nc = 0  # closed nodes
@@ -116,7 +120,11 @@ class Workspace:
         self.g[root] = _ROOT_G
         self.flat = flat
         if flat:
+            if self.pos is None:  # zero pages: only the ones a search touches take memory
+                self.pos = np.zeros(len(self.g), dtype=np.int32)
+                self.checked = False
             self.hx[0], self.hx[1] = 0.0, float(root << 8 | 255)
+            self.pos[root] = 1
         else:
             self.hk[0], self.hp[0], self.hg[0] = 0.0, root << 8 | 255, _ROOT_G
         self.size, self.nc, self.n = 1, 0, 0
@@ -148,7 +156,10 @@ class Workspace:
     def reset(self) -> None:
         """0 at every node this search wrote (closed or in the heap); every node with a
         finite g was pushed, so it is in one of the two lists."""
-        _reset_g(self.g, self.closed, self.nc, self.hp, self.hx, self.size, self.flat)
+        if self.flat:
+            _reset_flat(self.g, self.pos, self.closed, self.nc, self.hx, self.size)
+        else:
+            _reset_g(self.g, self.closed, self.nc, self.hp, self.size)
         self.size = self.nc = self.n = 0
         self.flat = False
 
@@ -384,18 +395,26 @@ def _cells_kernel(a, wp, out):
 
 
 @njit(cache=True, nogil=True)
-def _reset_g(g, closed, nc, hp, hx, size, flat):
-    """0 at the ``nc`` closed nodes and at the nodes of the ``size`` heap entries (of ``hx``
-    when ``flat``, else ``hp``).  Contract (the Workspace's own arrays): nc <= len(closed),
-    size <= the heap's capacity, every listed node < len(g)."""
+def _reset_g(g, closed, nc, hp, size):
+    """0 at the ``nc`` closed nodes and at the nodes of the ``size`` heap entries of ``hp``.
+    Contract (the Workspace's own arrays): nc <= len(closed), size <= len(hp), every
+    listed node < len(g)."""
     for i in range(nc):
         g[closed[i]] = 0.0
-    if flat:
-        for i in range(size):
-            g[np.int64(hx[2 * i + 1]) >> 8] = 0.0
-    else:
-        for i in range(size):
-            g[hp[i] >> 8] = 0.0
+    for i in range(size):
+        g[hp[i] >> 8] = 0.0
+
+
+@njit(cache=True, nogil=True)
+def _reset_flat(g, pos, closed, nc, hx, size):
+    """:func:`_reset_g` for the indexed pair heap: g and ``pos`` back to 0 at its ``size``
+    entries' nodes (closed nodes have ``pos`` 0 already)."""
+    for i in range(nc):
+        g[closed[i]] = 0.0
+    for i in range(size):
+        v = np.int64(hx[2 * i + 1]) >> 8
+        g[v] = 0.0
+        pos[v] = 0
 
 
 @njit(cache=True, nogil=True)

@@ -1,4 +1,4 @@
-"""The plain A* loop (astar.plain_chunk, the pair heap, no g_at_push) against the general loop
+"""The plain A* loop (astar.plain_chunk, the indexed pair heap) against the general loop
 (astar.astar_chunk) on the same arguments: the same closed nodes in the same order, the same
 g everywhere and the same open entries, on seeded random grids, weighted keys and the shared
 Moving AI maps; and the search() results it backs."""
@@ -35,7 +35,8 @@ def _run_both(sg: SearchGrid, s: int, t: int, w: float, dist: int, chunk: int):
                 if plain:
                     code = plain_chunk(sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps,
                                        sg.keep_table, LOWEST_BIT, t, tr, tc, sg.padded_width,
-                                       w, dist, ws.g, ws.hx, ws.closed, state, stop_at)
+                                       w, dist, ws.g, ws.hx, ws.pos, ws.closed, state,
+                                       stop_at)
                 else:
                     code = astar_chunk(sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps,
                                        sg.keep_table, sg.mult, False, _NO_LM, t, tr, tc,
@@ -49,8 +50,14 @@ def _run_both(sg: SearchGrid, s: int, t: int, w: float, dist: int, chunk: int):
                       else ws.hp[:ws.size]) >> 8
         open_nodes = np.unique(heap_nodes[ws.g[heap_nodes] > 0.0])
         out.append((code, ws.closed[:ws.nc].copy(), ws.g.copy(), open_nodes))
+        if plain:  # one entry per open node, each at the slot its index says
+            nodes = ws.hx[1:2 * ws.size:2].astype(np.int64) >> 8
+            assert len(set(nodes.tolist())) == ws.size
+            assert np.array_equal(ws.pos[nodes], np.arange(1, ws.size + 1))
+            assert np.count_nonzero(ws.pos) == ws.size
         ws.reset()
         assert not ws.g.any(), "reset left a g behind"
+        assert ws.pos is None or not ws.pos.any(), "reset left a heap index behind"
     return out
 
 
