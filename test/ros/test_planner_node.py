@@ -26,7 +26,7 @@ from biastar_ms_ros.planning.grid import GridMap
 from biastar_ms_ros.planning.inflation import inflate
 from biastar_ms_ros.planning.planner import Planner
 from biastar_ms_ros.planning.search import MAX_WEIGHT
-from biastar_ms_ros.ros import conversions as conv
+from biastar_ms_ros.ros import messages as conv
 from biastar_ms_ros.ros.planner_node import PlannerNode
 from biastar_ms_ros.ros.qos import LATCHED_QOS, POSE_QOS
 
@@ -517,16 +517,16 @@ def test_parameter_validation_and_rebuild(setup):
 def test_corridor_ramp_fraction_parameter_reaches_the_corridor_options(setup, monkeypatch):
     """corridor_ramp_fraction: start-up override and run-time change -> node.config ->
     the CorridorOptions the corridor smoother plans with; out of range is rejected."""
-    from biastar_ms_ros.planning.smoothing import safe
+    from biastar_ms_ros.planning.smoothing.corridor import smoother as corridor_smoother
 
     seen = []
-    real = safe.corridor_trajectory
+    real = corridor_smoother.corridor_trajectory
 
     def spy(pts, inflated, limits, options, **kw):
         seen.append(options.ramp_fraction)
         return real(pts, inflated, limits, options, **kw)
 
-    monkeypatch.setattr(safe, "corridor_trajectory", spy)
+    monkeypatch.setattr(corridor_smoother, "corridor_trajectory", spy)
     node, h = setup(smoother="corridor", corridor_ramp_fraction=0.5)
     assert node.config.corridor_ramp_fraction == 0.5
     grid = room_map()
