@@ -20,6 +20,7 @@ import numpy as np
 from numba import njit
 from scipy import ndimage
 
+from .budget import Budget
 from .grid import GridMap, as_world_points, world_cell
 
 
@@ -47,16 +48,20 @@ def clearance_m(grid: GridMap, occupied: np.ndarray, xy: np.ndarray,
 
 
 def min_clearance_m(grid: GridMap, occupied: np.ndarray, xy: np.ndarray,
-                    distance_m: np.ndarray | None = None) -> float:
+                    distance_m: np.ndarray | None = None, budget: Budget | None = None) -> float:
     """``clearance_m(grid, occupied, xy).min()`` (metres; ``inf`` for no points or a map
     without obstacles, 0 when a point is outside the map or on an obstacle), without
-    computing the clearance of every point: one compiled pass
+    computing the clearance of every point: a compiled pass
     (:func:`_min_clearance_d2_kernel`) that searches around each point's cell only between a
     lower bound carried from the previous point and the smallest distance found so far (the
-    planner's ``min_clearance_m`` metric); ``distance_m`` as in :func:`clearance_m`. Work: at
-    most the map's cells for the first point, then about sqrt(best) x (step + 1) cells per
-    point (best = the smallest squared distance in cells, step = cells between consecutive
-    points)."""
+    planner's ``min_clearance_m`` metric); ``distance_m`` as in :func:`clearance_m`.
+
+    Work: the rings are clipped to the map (a ring of radius k costs at most
+    ``min(k, H) + min(k, W)`` cells, so an elongated map costs its real neighbourhood, not
+    k^2), at most the map's cells for the first point, then about sqrt(best) x (step + 1)
+    cells per point (best = the smallest squared distance in cells, step = cells between
+    consecutive points).  ``budget``: polled every :data:`CLEARANCE_WORK` cells scanned
+    (:class:`~.budget.PlanInterrupted`, stage ``metrics``)."""
     pts = as_world_points(xy)
     if len(pts) == 0:
         return math.inf
@@ -66,15 +71,37 @@ def min_clearance_m(grid: GridMap, occupied: np.ndarray, xy: np.ndarray,
             return 0.0
         return float(distance_m[cells[:, 0], cells[:, 1]].min())
     cells = np.empty((len(pts), 2), dtype=np.int64)
-    d2 = _min_clearance_d2_kernel(np.ascontiguousarray(occupied, dtype=np.bool_), pts,
-                                  *grid.cell_transform(), cells)
-    if d2 == _OUTSIDE:
+    occ = np.ascontiguousarray(occupied, dtype=np.bool_)
+    if not _world_cells_kernel(pts, *grid.cell_transform(), occ.shape[0], occ.shape[1], cells):
         return 0.0
+    state = np.array([0, 0, -1, -1, -1], dtype=np.int64)  # point, ring, best, previous cell
+    lo2 = np.zeros(1)
+    while True:
+        if budget is not None:
+            budget.check("metrics", "min_clearance_m")
+        d2 = _min_clearance_d2_kernel(occ, cells, state, lo2, CLEARANCE_WORK)
+        if d2 != _MORE:
+            break
     return math.inf if d2 < 0 else math.sqrt(d2) * grid.resolution
 
 
-#: :func:`_min_clearance_d2_kernel`'s result when a point lies outside the map.
-_OUTSIDE = -2
+#: Cells :func:`_min_clearance_d2_kernel` scans between two polls of the budget (~0.1 ms).
+CLEARANCE_WORK = 1 << 16
+#: :func:`_min_clearance_d2_kernel`'s result when its work for this call is done but not the scan.
+_MORE = -3
+
+
+@njit(cache=True, nogil=True)
+def _world_cells_kernel(xy, ox, oy, cs, sn, res, tol_cells, h, w, cells):
+    """The cells of world points ``xy`` (N, 2) into ``cells`` (N, 2) (:func:`~.grid.world_cell`);
+    False as soon as one is outside the map (or not finite)."""
+    for i in range(xy.shape[0]):
+        r, c = world_cell(xy[i, 0], xy[i, 1], ox, oy, cs, sn, res, tol_cells, h, w)
+        if r < 0:
+            return False
+        cells[i, 0] = r
+        cells[i, 1] = c
+    return True
 
 
 @njit(cache=True, nogil=True)
@@ -92,17 +119,32 @@ def _isqrt_below(x):
 
 @njit(cache=True, nogil=True)
 def _ring_min_d2(occupied, r0, c0, k, lo2, best):
-    """Smallest squared distance (cells^2) below ``best`` (-1: none yet, the whole ring) from
-    (r0, c0) to an obstacle of the Chebyshev ring k, over the ring cells whose squared
-    distance is not below ``lo2`` (float; nearer cells are known to hold no obstacle); the
-    result is ``best`` if none is nearer. Contract: occupied C-contiguous bool (H, W)."""
+    """``(best', cells)``: the smallest squared distance (cells^2) below ``best`` (-1: none yet,
+    the whole ring) from (r0, c0) to an obstacle of the Chebyshev ring k, over the ring cells
+    inside the map whose squared distance is not below ``lo2`` (float; nearer cells are known
+    to hold no obstacle), ``best`` if none is nearer; and the number of ring positions
+    visited.  Only the parts of the ring inside the map are visited: a side outside is
+    skipped and the offsets along a side stop at the map's edge.  Contract: occupied
+    C-contiguous bool (H, W), (r0, c0) inside it."""
     h, w = occupied.shape
     kk = k * k
     m_hi = k if best < 0 else min(k, _isqrt_below(best - kk))
     m_lo = int(math.sqrt(max(0.0, lo2 - kk)))  # floor: never above the bound (extra work only)
+    work = 0
     for side in range(2):  # 0: the rows r0 -+ k (|dc| = m), 1: the columns c0 -+ k (|dr| = m)
-        for m in range(m_lo, (m_hi if side == 0 else min(m_hi, k - 1)) + 1):
+        if side == 0:
+            if r0 - k < 0 and r0 + k >= h:
+                continue  # both rows outside the map
+            reach = max(c0, w - 1 - c0)  # |dc| beyond this leaves the map on both sides
+            top = min(m_hi, reach)
+        else:
+            if c0 - k < 0 and c0 + k >= w:
+                continue
+            reach = max(r0, h - 1 - r0)
+            top = min(m_hi, k - 1, reach)
+        for m in range(m_lo, top + 1):
             d2 = kk + m * m
+            work += 1
             for along in (-m, m):
                 for across in (-k, k):
                     r = r0 + (across if side == 0 else along)
@@ -111,59 +153,61 @@ def _ring_min_d2(occupied, r0, c0, k, lo2, best):
                         best = d2
                 if m == 0:
                     break
-    return best
+    return best, work
 
 
 @njit(cache=True, nogil=True)
-def _min_clearance_d2_kernel(occupied, xy, ox, oy, cs, sn, res, tol_cells, cells):
-    """Smallest squared distance (cells^2) from the cell centre of a world point of ``xy``
-    (N, 2) to an obstacle centre of ``occupied``; -1 if the map has no obstacle, ``_OUTSIDE``
-    if a point is outside the map (or not finite). The cell of a point is
-    :func:`~.grid.world_cell`'s (``GridMap.world_to_cells``'s rule).
+def _min_clearance_d2_kernel(occupied, cells, state, lo2_state, max_work):
+    """Smallest squared distance (cells^2) from the cells ``cells`` (N, 2), inside the map, to
+    an obstacle centre of ``occupied``; -1 if the map has no obstacle; :data:`_MORE` when
+    ``max_work`` ring positions were visited and the scan is not done: call again with the
+    same ``state`` (int64 [point, ring, best, previous row, previous col]; ring 0: the point
+    is not started) and ``lo2_state`` (float64 [1]: the point's lower bound) to resume.
 
     Exact: the first point's Chebyshev rings k = 1, 2, ... are scanned while k^2 < best (a
     cell of ring k is at least k away). After a point, its distance is at least sqrt(best)
     (every nearer cell was scanned), so the next point, ``step`` away, has none nearer than
     sqrt(best) - step: only the cells between that and sqrt(best) are scanned (the same
-    cell again is skipped). Contract: occupied C-contiguous bool (H, W), xy float64 (N, 2),
-    cells int64 (N, 2) scratch; the transform is the map's (origin, cos / sin of its yaw,
-    resolution) and ``tol_cells`` its border tolerance in cells."""
+    cell again is skipped). Contract: occupied C-contiguous bool (H, W), cells int64 (N, 2)
+    inside it."""
     h, w = occupied.shape
-    n = xy.shape[0]
-    for i in range(n):
-        r, c = world_cell(xy[i, 0], xy[i, 1], ox, oy, cs, sn, res, tol_cells, h, w)
-        if r < 0:
-            return _OUTSIDE
-        cells[i, 0] = r
-        cells[i, 1] = c
-    best = -1
-    pr = -1
-    pc = -1
-    for i in range(n):
+    n = cells.shape[0]
+    i, k, best, pr, pc = state[0], state[1], state[2], state[3], state[4]
+    lo2 = lo2_state[0]
+    work = 0
+    while i < n:
         r0 = cells[i, 0]
         c0 = cells[i, 1]
-        if r0 == pr and c0 == pc:
-            continue
-        if occupied[r0, c0]:
-            return 0
-        lo2 = 0.0
-        k = 1
-        if best >= 0:
-            lo = math.sqrt(best) - math.sqrt((r0 - pr) ** 2 + (c0 - pc) ** 2) - 1e-9
-            if lo > 0.0:
-                lo2 = lo * lo
-                k = max(1, int(lo / math.sqrt(2.0)))  # rings nearer than lo hold nothing
+        if k == 0:  # a new point
+            if r0 == pr and c0 == pc:
+                i += 1
+                continue
+            if occupied[r0, c0]:
+                return 0
+            lo2 = 0.0
+            k = 1
+            if best >= 0:
+                lo = math.sqrt(best) - math.sqrt((r0 - pr) ** 2 + (c0 - pc) ** 2) - 1e-9
+                if lo > 0.0:
+                    lo2 = lo * lo
+                    k = max(1, int(lo / math.sqrt(2.0)))  # rings nearer than lo hold nothing
         while best < 0 or k * k < best:
             if r0 - k < 0 and c0 - k < 0 and r0 + k >= h and c0 + k >= w:
                 if best < 0:
                     return -1  # the whole map scanned from this cell: no obstacle at all
                 break
-            best = _ring_min_d2(occupied, r0, c0, k, lo2, best)
+            best, done = _ring_min_d2(occupied, r0, c0, k, lo2, best)
             k += 1
+            work += done + 1
+            if work >= max_work:
+                state[0], state[1], state[2], state[3], state[4] = i, k, best, pr, pc
+                lo2_state[0] = lo2
+                return _MORE
         pr = r0
         pc = c0
+        k = 0
+        i += 1
     return best
-
 
 
 #: Side (cells) of the tiles :func:`local_clearance_cells` groups query cells into, and the

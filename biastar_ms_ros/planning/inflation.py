@@ -17,6 +17,7 @@ import numpy as np
 from numba import njit
 
 from . import clearance
+from .budget import Budget
 from .grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap, as_world_points, world_cell
 from .labels import free_labels
 
@@ -106,12 +107,13 @@ class InflatedGrid:
         else distance transforms of windows around the query cells only)."""
         return clearance.clearance_m(self.grid, self.occupied, xy, self._distance_m)
 
-    def min_clearance_m(self, xy: np.ndarray) -> float:
+    def min_clearance_m(self, xy: np.ndarray, budget: Budget | None = None) -> float:
         """``clearance_m(xy).min()`` (metres; ``inf`` for no points or a map without
         obstacles, 0 when a point is outside the map or on an obstacle), without computing
         the clearance of every point (:func:`.clearance.min_clearance_m`, the planner's
-        ``min_clearance_m`` metric)."""
-        return clearance.min_clearance_m(self.grid, self.occupied, xy, self._distance_m)
+        ``min_clearance_m`` metric; ``budget`` polled while it scans)."""
+        return clearance.min_clearance_m(self.grid, self.occupied, xy, self._distance_m,
+                                         budget=budget)
 
     def nearest_free(self, cell: tuple[int, int], max_distance_m: float,
                      label: int | None = None) -> tuple[int, int] | None:

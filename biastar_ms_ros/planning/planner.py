@@ -542,8 +542,13 @@ class Planner:
                                  collision_free=bool(sm.collision_free), message=sm.message,
                                  control_points=int(len(sm.control_points)),
                                  corridor_boxes=int(len(sm.corridor.boxes)) if sm.corridor else 0)
-        res.metrics.update(stage3_metrics(traj, sm, inflated, limits,
-                                          float(res.metrics.get("critical_length_m", 0.0))))
+        try:
+            res.metrics.update(stage3_metrics(traj, sm, inflated, limits,
+                                              float(res.metrics.get("critical_length_m", 0.0)),
+                                              budget))
+        except PlanInterrupted as exc:  # the clearance scan polls the budget too
+            return replace(res, status=exc.status, message=str(exc), trajectory=None,
+                           smoothed=np.zeros((0, 3)), smoothed_times_s=np.zeros(0))
         if not sm.collision_free:
             res.message = (f"{cfg.smoother} trajectory is NOT collision-free "
                            f"({sm.message})")
@@ -553,11 +558,12 @@ class Planner:
 
 
 def stage3_metrics(traj: Trajectory, sm: SmoothResult, inflated: InflatedGrid, limits: Limits,
-                   critical_length_m: float) -> dict[str, Any]:
+                   critical_length_m: float, budget: Budget | None = None) -> dict[str, Any]:
     """The metrics of stage 3, the same for every smoother: duration (s) and its ratio to
     the trapezoid bound critical length / v_max + v_max / a_max, length (m), maxima,
-    max curvature (1/m), min clearance (m, exact: ``inflated.min_clearance_m`` of the samples),
-    integrated squared jerk and snap, QP solves, fallback."""
+    max curvature (1/m), min clearance (m, exact: ``inflated.min_clearance_m`` of the samples,
+    polling ``budget``: :class:`PlanInterrupted`, stage ``metrics``), integrated squared jerk
+    and snap, QP solves, fallback."""
     m = trajectory_metrics(traj, polynomial=sm.polynomial)
     pts = traj.positions()
     bound = critical_length_m / limits.max_velocity + limits.max_velocity / limits.max_acceleration
@@ -571,7 +577,7 @@ def stage3_metrics(traj: Trajectory, sm: SmoothResult, inflated: InflatedGrid, l
         max_curvature=float(m["max_curvature"]),
         integrated_jerk_sq=float(m["integrated_jerk_sq"]),
         integrated_snap_sq=float(m["integrated_snap_sq"]),
-        min_clearance_m=inflated.min_clearance_m(pts),
+        min_clearance_m=inflated.min_clearance_m(pts, budget=budget),
         collision_fixes=int(sm.collision_fixes), smoother_fallback=sm.fallback,
         smoother_solves=int(sm.iterations), collision_free=bool(sm.collision_free))
 
