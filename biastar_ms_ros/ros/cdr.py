@@ -16,8 +16,9 @@ from nav_msgs.msg import Path
 from rclpy.serialization import deserialize_message, serialize_message
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from biastar_ms_ros.ros.messages import (NS_PER_S, make_path, make_trajectory_msg,
-                                         path_pose_arrays, time_to_ns, trajectory_arrays)
+from biastar_ms_ros.ros.messages import (NS_PER_S, StampRangeError, check_stamp, make_path,
+                                         make_trajectory_msg, path_pose_arrays, time_to_ns,
+                                         trajectory_arrays)
 
 # Building a Path of N poses as Python objects costs ~10 us per pose (six message objects,
 # a checked setter per field), and publishing it converts every field back (docs/
@@ -116,12 +117,14 @@ class _CdrWriter:
 
 
 def _split_ns(ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(sec, nanosec)`` of int64 nanoseconds clamped at 0 (as :func:`ns_to_time`);
-    raises :class:`_Unserializable` when a second count does not fit an int32."""
+    """``(sec, nanosec)`` of int64 nanoseconds clamped at 0 (as :func:`ns_to_time`); a second
+    count past int32 raises :class:`~.messages.StampRangeError`, as the reference builders do
+    (rejected, never wrapped)."""
     ns = np.maximum(ns, 0)
     sec, nsec = np.divmod(ns, NS_PER_S)
     if len(sec) and sec.max() > _INT32_MAX:
-        raise _Unserializable("a stamp beyond the int32 seconds of builtin_interfaces")
+        raise StampRangeError(f"stamp {int(sec.max())} s is past builtin_interfaces' int32 "
+                              f"seconds (at most {_INT32_MAX} s, 2038-01-19): rejected")
     return sec, nsec
 
 
@@ -135,6 +138,7 @@ def _rounded_ns(seconds: np.ndarray) -> np.ndarray:
 
 
 def _write_header(w: _CdrWriter, stamp: Time, frame_id: str) -> None:
+    check_stamp(stamp)  # StampRangeError, as make_path
     w.i32(stamp.sec)
     w.u32(stamp.nanosec)
     w.string(frame_id)
@@ -145,8 +149,10 @@ def serialize_path(points: np.ndarray, frame_id: str, stamp: Time,
                    times_s: np.ndarray | None = None) -> bytes:
     """The serialized ``nav_msgs/Path`` of :func:`make_path` with the same arguments, for
     ``Publisher.publish`` (check :func:`fast_serialization_available` first). Values the
-    writer does not encode (a stamp past 2038 + 68 years, non-finite times) go through
-    :func:`make_path` and rclpy's serializer, with its errors."""
+    writer does not encode (non-finite times) go through :func:`make_path` and rclpy's
+    serializer, with its errors. A stamp whose seconds do not fit int32 (past 2038-01-19,
+    the header's or ``stamp + times_s[i]``) raises :class:`~.messages.StampRangeError` here
+    and in :func:`make_path` alike: rejected, never wrapped."""
     try:
         pts, sz, cz = path_pose_arrays(points, yaw, goal_yaw)
         n = len(pts)

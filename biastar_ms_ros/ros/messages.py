@@ -139,15 +139,44 @@ def time_to_ns(stamp: Time) -> int:
     return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
 
 
+#: The largest second count of ``builtin_interfaces/Time`` and ``Duration`` (int32 on the
+#: wire: 2038-01-19T03:14:07Z as a stamp).
+MAX_STAMP_SEC = 2 ** 31 - 1
+
+
+class StampRangeError(ValueError):
+    """A stamp or duration whose seconds do not fit ``builtin_interfaces``' int32: rejected,
+    never wrapped (rclpy's serializer would write 2^31 s as -2^31 s, a stamp in 1901)."""
+
+
+def check_stamp(stamp: Time, what: str = "stamp") -> Time:
+    """``stamp`` when its seconds fit int32 and its nanoseconds are below 1e9, else
+    :class:`StampRangeError` (the one rule of :func:`make_path`, :func:`make_trajectory_msg`
+    and the pre-serialized writers of :mod:`.cdr`)."""
+    sec, nsec = int(stamp.sec), int(stamp.nanosec)
+    if not (-MAX_STAMP_SEC - 1 <= sec <= MAX_STAMP_SEC and 0 <= nsec < NS_PER_S):
+        raise StampRangeError(f"{what} {sec}.{nsec:09d} s is outside builtin_interfaces' "
+                              f"int32 seconds (at most {MAX_STAMP_SEC} s, 2038-01-19): rejected")
+    return stamp
+
+
 def ns_to_time(ns: int) -> Time:
-    """``builtin_interfaces/Time`` of a (non-negative) nanosecond count."""
+    """``builtin_interfaces/Time`` of a nanosecond count (negative: 0);
+    :class:`StampRangeError` past :data:`MAX_STAMP_SEC` seconds."""
     ns = max(0, int(ns))
+    if ns // NS_PER_S > MAX_STAMP_SEC:
+        raise StampRangeError(f"stamp {ns // NS_PER_S} s is past builtin_interfaces' int32 "
+                              f"seconds (at most {MAX_STAMP_SEC} s, 2038-01-19): rejected")
     return Time(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
 
 
 def seconds_to_duration(seconds: float) -> Duration:
-    """``builtin_interfaces/Duration`` of a non-negative time in seconds."""
+    """``builtin_interfaces/Duration`` of a time in seconds (negative: 0);
+    :class:`StampRangeError` past :data:`MAX_STAMP_SEC` seconds."""
     ns = max(0, int(round(float(seconds) * NS_PER_S)))
+    if ns // NS_PER_S > MAX_STAMP_SEC:
+        raise StampRangeError(f"duration {ns // NS_PER_S} s is past builtin_interfaces' int32 "
+                              f"seconds (at most {MAX_STAMP_SEC} s): rejected")
     return Duration(sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
 
 
@@ -305,7 +334,7 @@ def make_path(points: np.ndarray, frame_id: str, stamp: Time,
     pts, sz, cz = path_pose_arrays(points, yaw, goal_yaw)
     path = Path()
     path.header.frame_id = frame_id
-    path.header.stamp = stamp
+    path.header.stamp = check_stamp(stamp)
     base_ns = time_to_ns(stamp)
     poses = []
     for i in range(len(pts)):
@@ -366,7 +395,7 @@ def make_trajectory_msg(traj, frame_id: str, stamp: Time, joint_name: str = "bas
     """
     msg = MultiDOFJointTrajectory()
     msg.header.frame_id = frame_id
-    msg.header.stamp = stamp
+    msg.header.stamp = check_stamp(stamp)
     msg.joint_names = [joint_name]
     if len(traj.t) == 0:
         return msg
@@ -389,7 +418,7 @@ def make_trajectory_msg(traj, frame_id: str, stamp: Time, joint_name: str = "bas
 
 
 __all__ = [
-    "MAX_MAP_TILT_RAD", "MapError", "NS_PER_S", "PoseError", "check_frame",
+    "MAX_MAP_TILT_RAD", "MAX_STAMP_SEC", "StampRangeError", "check_stamp", "MapError", "NS_PER_S", "PoseError", "check_frame",
     "float32_to_decimal", "grid_map_to_occupancy_grid", "make_path",
     "make_trajectory_msg", "map_origin_tilt_rad", "normalized_quaternion", "ns_to_time",
     "occupancy_grid_to_grid_map", "path_pose_arrays", "path_to_array", "pose_to_xyyaw",
