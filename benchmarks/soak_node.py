@@ -11,7 +11,10 @@ the map (a documented failure). Goal ``i`` carries its sequence number in its ya
 Checks (exit status 1 if one fails):
 
 1. the node is alive: its worker thread runs and a ``plan_path`` call afterwards plans;
-2. every goal got exactly one result in ``/diagnostics`` with a documented status:
+2. every goal that reached the node got exactly one result in ``/diagnostics`` with a
+   documented status (the request ids of the results have no gap, and the newest goal has
+   one; older goals may be dropped by the transport before the node takes them: the
+   ``goal_pose`` subscription keeps the last 10, see ``ros/qos.py``; they are counted):
    ``ok`` (then its path was published: ``plan_stamp`` equals the stamp of a received
    ``plan/smoothed``), ``cancelled`` (superseded, ``superseded_by`` names a later request)
    or another failure status (a goal outside the map: always ``goal_outside_map``, decided
@@ -145,6 +148,24 @@ def wait_until(predicate, timeout_s: float, poll_s: float = 0.01) -> bool:
     return predicate()
 
 
+
+def flood_verdict(n_goals: int, results: dict[int, list[dict]]) -> tuple[list[int], list[str]]:
+    """``(lost, failures)`` of a goal flood: ``lost``, the goals without a result (the
+    transport dropped them before the node: a goal that reaches the node gets a request id
+    and a result); ``failures``: a gap in the results' request ids (a goal that reached the
+    node and was never answered) or the newest goal without a result."""
+    lost = [i for i in range(n_goals) if i not in results]
+    ids = sorted({int(r["request_id"]) for i, rs in results.items() if i >= 0 for r in rs
+                  if str(r.get("request_id", "")).lstrip("-").isdigit()})
+    failures = []
+    gaps = sorted(set(range(ids[0], ids[-1] + 1)) - set(ids)) if ids else []
+    if gaps:
+        failures.append(f"{len(gaps)} requests reached the node without a result, "
+                        f"e.g. ids {gaps[:5]}")
+    if n_goals and (n_goals - 1) in lost:
+        failures.append("the newest goal has no result")
+    return lost, failures
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--map", default=str(DEFAULT_MAP))
@@ -261,8 +282,12 @@ def main(argv=None) -> int:
                   f"{np.median(latencies):.1f} ms, p90 {np.percentile(latencies, 90):.1f} ms, "
                   f"max {latencies.max():.1f} ms")
         bad_others = [o for o in others if "map" not in o[0] or o[1] != "ok"]
-        if missing:
-            failures.append(f"{len(missing)} goals without a result, e.g. {missing[:5]}")
+        lost, unanswered = flood_verdict(args.goals, results)
+        if lost:
+            print(f"goals the transport dropped before the node (goal_pose depth "
+                  f"{POSE_QOS.depth}, KEEP_LAST; never reached it, no request id): {len(lost)}, "
+                  f"e.g. {lost[:5]}")
+        failures += unanswered
         if dupes:
             failures.append(f"{len(dupes)} goals with several results, e.g. {dupes[:5]}")
         if unmatched:

@@ -71,6 +71,9 @@ def checked_config(node: Node) -> PlannerConfig:
     return config_from(values)
 
 
+#: Seconds cleanup waits for the cancelled requests and plan_path calls to be answered.
+CLEANUP_WAIT_S = 5.0
+
 class PlannerWiring:
     """What both planner nodes (``planner`` and ``managed_planner``) share: the state
     (:mod:`.state`), the inputs (:mod:`.inputs`), the requests (:mod:`.requests`), the
@@ -133,6 +136,11 @@ class PlannerWiring:
         start and the planner's caches."""
         self.active = False
         self.worker.cancel_all()
+        # Every request and plan_path call is answered before the service goes (issue 25
+        # item 1: a call running during cleanup got no response): a cancelled plan stops
+        # within its cancellation latency.
+        self.worker.wait_idle(CLEANUP_WAIT_S)
+        self.requests.wait_calls(CLEANUP_WAIT_S)
         self.destroy_interfaces()
         self.state.clear()
 

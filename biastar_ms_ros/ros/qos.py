@@ -4,7 +4,9 @@
   transient_local, depth 1, as nav2_map_server publishes ``map``. A subscriber that
   joins late (RViz, a restarted planner) still gets the last message.
 * :data:`POSE_QOS` -- goals and start poses (``goal_pose``, ``initialpose``,
-  ``start_pose``): reliable + volatile, depth 10, what RViz's pose tools publish.
+  ``start_pose``): reliable + volatile, depth 10, what RViz's pose tools publish. Under a
+  flood (more than 10 goals before the node takes them) the oldest queued goals are
+  dropped by the transport, never the newest: the newest goal is always served.
 * :data:`ODOM_QOS` -- odometry: the sensor-data profile (best effort, volatile).
 * :data:`DIAGNOSTICS_DEPTH` -- ``/diagnostics`` (reliable, volatile): deep enough for
   a burst of superseded requests, each of which gets its own message.

@@ -9,6 +9,11 @@ the ``execute`` callable it was given. A new request
 * replaces the one still waiting, which is reported at once through ``drop``
   (status ``cancelled``, "superseded by request N before it started").
 
+Every request is reported exactly once (:meth:`PlanRequest.claim_report`): by the worker,
+through ``drop``, or, when the worker stops (:meth:`RequestWorker.stop`), the waiting one
+through ``stopped``; so a caller waiting on ``done`` (a ``plan_path`` call, a Nav2 goal)
+always gets an answer, within about one cancellation latency of a shutdown.
+
 So at most one request runs and at most one waits. :meth:`is_latest` tells
 ``execute`` whether its request is still the newest, under the same lock the
 node holds while it publishes, so a superseded result is never published.
@@ -46,6 +51,12 @@ class PlanRequest:
     smoothed_path: Any = None  # the published nav_msgs/Path (or its serialized bytes), if any
     plan_stamp: str = ""
     replans: int = 0
+    _claim: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
+
+    def claim_report(self) -> bool:
+        """True exactly once: the caller reports this request (so no request is reported
+        twice, whichever of the worker, a cancellation or a shutdown gets there first)."""
+        return self._claim.acquire(blocking=False)
 
 
 class RequestWorker:
@@ -61,9 +72,11 @@ class RequestWorker:
                  drop: Callable[[PlanRequest, int], None],
                  fail: Callable[[PlanRequest, BaseException], None],
                  lock: threading.Condition | None = None,
-                 name: str = "biastar_planner") -> None:
+                 name: str = "biastar_planner",
+                 stopped: Callable[[PlanRequest], None] | None = None) -> None:
         self.lock = lock if lock is not None else threading.Condition()
         self._execute, self._drop, self._fail = execute, drop, fail
+        self._stopped = stopped
         self._next_id = 0
         self._latest_id = 0
         self._pending: PlanRequest | None = None
@@ -107,24 +120,55 @@ class RequestWorker:
             dropped.cancel.set()
             self._drop(dropped, req.id)
         elif dropped is not None:  # submitted during shutdown
-            dropped.cancel.set()
-            dropped.done.set()
+            self._abandon(dropped)
+
+    def _abandon(self, req: PlanRequest) -> None:
+        """Report a request the worker will never run (stopped): ``stopped(req)``, which
+        must set ``req.done``; without one, or if it fails, ``done`` is set here."""
+        req.cancel.set()
+        try:
+            if self._stopped is not None:
+                self._stopped(req)
+        except Exception:  # noqa: BLE001 - never out of a shutdown
+            pass
+        req.done.set()
 
     def cancel_all(self) -> None:
-        """Cancel the running and the waiting request (e.g. on deactivation)."""
+        """Cancel the running and the waiting request (e.g. on deactivation); the worker
+        still reports both (``cancelled``): see :meth:`wait_idle`."""
         with self.lock:
             for r in (self._active, self._pending):
                 if r is not None:
                     r.cancel.set()
 
+    def wait_idle(self, timeout_s: float = 5.0) -> bool:
+        """Wait until no request runs or waits (each one reported), at most ``timeout_s``
+        seconds (a cancelled plan stops within its cancellation latency); whether it is."""
+        deadline = time.perf_counter() + timeout_s
+        with self.lock:
+            while self._active is not None or self._pending is not None:
+                if not self._thread.is_alive():
+                    return False
+                left = deadline - time.perf_counter()
+                if left <= 0 or self._thread is threading.current_thread():
+                    return False
+                self.lock.wait(min(left, 0.05))
+            return True
+
     def stop(self, timeout_s: float = 5.0) -> None:
-        """Cancel everything and end the thread (waits up to ``timeout_s`` seconds)."""
+        """Cancel everything and end the thread (waits up to ``timeout_s`` seconds; a
+        cancelled plan stops within its cancellation latency, whatever its time limit).
+        The waiting request is reported at once through ``stopped`` (never left without a
+        result); the running one is reported by the worker when its plan stops."""
         with self.lock:
             self._stopping = True
-            for r in (self._active, self._pending):
+            pending, self._pending = self._pending, None
+            for r in (self._active, pending):
                 if r is not None:
                     r.cancel.set()
             self.lock.notify_all()
+        if pending is not None:
+            self._abandon(pending)
         if self._thread is not threading.current_thread():
             self._thread.join(timeout=timeout_s)
 
@@ -148,6 +192,7 @@ class RequestWorker:
             finally:
                 with self.lock:
                     self._active = None
+                    self.lock.notify_all()  # wait_idle
 
 
 __all__ = ["PlanRequest", "RequestWorker"]

@@ -20,6 +20,7 @@ Nav2 action server answers its goal there).
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import replace
 from typing import Any, Callable
@@ -54,8 +55,11 @@ class Requests:
                  outputs: Outputs) -> None:
         self.node, self.state, self.inputs, self.outputs = node, state, inputs, outputs
         self.worker = RequestWorker(self._execute, self._report_dropped,
-                                    self._report_internal_error, lock=state.lock)
+                                    self._report_internal_error, lock=state.lock,
+                                    stopped=self._report_stopped)
         self._done_callbacks: dict[int, Callable[[PlanRequest], None]] = {}
+        self._calls = 0  # plan_path calls in progress (cleanup waits for their answers)
+        self._calls_cv = threading.Condition()
 
     def _str(self, name: str) -> str:
         return str(self.node.get_parameter(name).value)
@@ -154,8 +158,31 @@ class Requests:
         if req is not None:
             self.submit(req)
 
+    def wait_calls(self, timeout_s: float = 5.0) -> bool:
+        """Wait until no ``plan_path`` call is in progress (each answered), at most
+        ``timeout_s`` seconds (cleanup, before the service is destroyed)."""
+        deadline = time.perf_counter() + timeout_s
+        with self._calls_cv:
+            while self._calls:
+                left = deadline - time.perf_counter()
+                if left <= 0:
+                    return False
+                self._calls_cv.wait(left)
+            return True
+
     def on_plan_path(self, request: GetPlan.Request, response: GetPlan.Response
                      ) -> GetPlan.Response:
+        with self._calls_cv:
+            self._calls += 1
+        try:
+            return self._plan_path(request, response)
+        finally:
+            with self._calls_cv:
+                self._calls -= 1
+                self._calls_cv.notify_all()
+
+    def _plan_path(self, request: GetPlan.Request, response: GetPlan.Response
+                   ) -> GetPlan.Response:
         response.plan = Path()
         response.plan.header.frame_id = self.inputs.map_frame()
         response.plan.header.stamp = self.node.get_clock().now().to_msg()
@@ -194,6 +221,10 @@ class Requests:
     def _report_dropped(self, req: PlanRequest, by_id: int) -> None:
         self.report(req, PlanResult(status="cancelled",
                                     message=f"superseded by request {by_id} before it started"))
+
+    def _report_stopped(self, req: PlanRequest) -> None:
+        self.report(req, PlanResult(status="cancelled",
+                                    message="the planner stopped before the request started"))
 
     def _report_internal_error(self, req: PlanRequest, exc: BaseException) -> None:
         self.report(req, PlanResult(status="invalid_input",
@@ -252,7 +283,11 @@ class Requests:
     # ================================================================ reporting
     def report(self, req: PlanRequest, result: PlanResult) -> None:
         """One log line and one diagnostics message for a finished request; then
-        ``req.done`` is set and its ``on_done`` callback (if any) runs."""
+        ``req.done`` is set and its ``on_done`` callback (if any) runs.  Exactly once per
+        request (:meth:`~.request_worker.PlanRequest.claim_report`): a second report of the
+        same request is ignored."""
+        if not req.claim_report():
+            return
         req.result = result
         m, t = result.metrics, result.times_ms
         fallback = result.smoother_info.get("fallback") if result.smoother_info else None
