@@ -35,8 +35,8 @@ needs a weighted length (:func:`.visibility.weighted_length`) not above that of 
 replaces, so no method makes the path weighted-longer.
 
 The passes are compiled kernels (numba) that resume from a small state array: they return to
-Python to poll ``should_stop`` after a bounded amount of work (:data:`WORK_BUDGET`), and their
-memory is linear in the path length. :func:`critical_nodes` validates every input first.
+Python to poll the plan's :class:`~.budget.Budget` after a bounded amount of work
+(:data:`WORK_BUDGET`), and their memory is linear in the path length. :func:`critical_nodes` validates every input first.
 """
 from __future__ import annotations
 
@@ -46,16 +46,21 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .budget import UNLIMITED, Budget
 from .grid import cell_path_length
-from .interrupt import Interrupted, StopFn, check_stop
 from .string_pulling import theta_pull
 from .visibility import (COST_RTOL, _weighted_length_kernel, as_blocked, as_cells, as_cost,
                          cells_inside, walk)
 
-__all__ = ["METHODS", "CriticalStats", "Interrupted", "StopFn", "count_turns", "critical_nodes",
-           "critical_stats", "theta_pull"]
+__all__ = ["CRITICAL_METHODS", "METHODS", "STAGE", "CriticalStats", "count_turns",
+           "critical_nodes", "critical_stats", "theta_pull"]
 
+#: The retention methods of :func:`critical_nodes`.
 METHODS = ("paper", "paper_literal", "farthest", "fixed_point", "theta")
+#: Every ``critical_method`` a plan may name: :data:`METHODS` and ``none`` (keep the raw path).
+CRITICAL_METHODS = METHODS + ("none",)
+#: The stage a stopped pass names.
+STAGE = "critical node retention"
 
 #: Work units (cells examined by the walks) a kernel call may spend before it returns to poll
 #: ``should_stop``: a few hundred microseconds of compiled work.
@@ -386,22 +391,22 @@ def _prefix(cost: np.ndarray | None, path: np.ndarray) -> np.ndarray:
     return out
 
 
-def _run(kernel, args: tuple, n: int, first_j: int, should_stop: StopFn) -> list[int]:
-    """Drive a resumable kernel: poll ``should_stop`` before each call; calls are bounded by
+def _run(kernel, args: tuple, n: int, first_j: int, budget: Budget) -> list[int]:
+    """Drive a resumable kernel: poll ``budget`` before each call; calls are bounded by
     WORK_BUDGET and by an anchor count that doubles from 1 (so a short pass still polls a few
     times, a long one about once per budget). Returns the kept indices."""
     keep = np.zeros(n + 1, dtype=np.int64)
     state = np.array([0, first_j, 1, 0], dtype=np.int64)  # anchor 0, keep[0] = 0
     max_anchors = 1
     while True:
-        check_stop(should_stop)
+        budget.check(STAGE)
         if kernel(*args, keep, state, WORK_BUDGET, max_anchors):
             return keep[:state[2]].tolist()
         max_anchors = min(2 * max_anchors, 1 << 30)
 
 
 def _paper_indices(blocked: np.ndarray, path: np.ndarray, literal: bool,
-                   should_stop: StopFn = None, cost: np.ndarray | None = None) -> list[int]:
+                   budget: Budget = UNLIMITED, cost: np.ndarray | None = None) -> list[int]:
     """Indices of critical nodes by the paper's Steps 1-4.
 
     Step 1 walks from the anchor to the following nodes while anchor->node is free. Step 2/3 say
@@ -415,35 +420,35 @@ def _paper_indices(blocked: np.ndarray, path: np.ndarray, literal: bool,
     """
     args = (blocked, path, literal, cost is not None, _NO_COST if cost is None else cost,
             _prefix(cost, path))
-    return _run(_paper_kernel, args, len(path), 1, should_stop)
+    return _run(_paper_kernel, args, len(path), 1, budget)
 
 
-def _farthest_indices(blocked: np.ndarray, path: np.ndarray, should_stop: StopFn = None,
+def _farthest_indices(blocked: np.ndarray, path: np.ndarray, budget: Budget = UNLIMITED,
                       cost: np.ndarray | None = None) -> list[int]:
     """From each anchor, jump to the farthest later node visible from it (all are tested)."""
     path = np.ascontiguousarray(path)
     steps = np.abs(np.diff(path, axis=0)).max(initial=1)
     args = (blocked, path, cost is not None, _NO_COST if cost is None else cost,
             _prefix(cost, path), max(int(steps), 1), SHADOW_RADII, _CONE_LO, _CONE_HI)
-    return _run(_farthest_kernel, args, len(path), len(path) - 1, should_stop)
+    return _run(_farthest_kernel, args, len(path), len(path) - 1, budget)
 
 
-def _fixed_point(blocked: np.ndarray, path: np.ndarray, should_stop: StopFn = None,
+def _fixed_point(blocked: np.ndarray, path: np.ndarray, budget: Budget = UNLIMITED,
                  cost: np.ndarray | None = None) -> np.ndarray:
     """Alternate forward and backward ``farthest`` passes until no node is dropped."""
-    cur = path[_farthest_indices(blocked, path, should_stop, cost)]
+    cur = path[_farthest_indices(blocked, path, budget, cost)]
     while True:
         back = np.ascontiguousarray(cur[::-1])
-        back = back[_farthest_indices(blocked, back, should_stop, cost)][::-1]
+        back = back[_farthest_indices(blocked, back, budget, cost)][::-1]
         back = np.ascontiguousarray(back)
-        fwd = back[_farthest_indices(blocked, back, should_stop, cost)]
+        fwd = back[_farthest_indices(blocked, back, budget, cost)]
         if len(fwd) >= len(cur):
             return cur if cell_path_length(cur) <= cell_path_length(fwd) else fwd
         cur = fwd
 
 
 def critical_nodes(blocked: np.ndarray, path: np.ndarray, method: str = "paper",
-                   should_stop: StopFn = None, cost: np.ndarray | None = None) -> np.ndarray:
+                   budget: Budget = UNLIMITED, cost: np.ndarray | None = None) -> np.ndarray:
     """Critical nodes of a cell path (paper Sec. III.B and better variants).
 
     ``blocked``: bool (H, W). ``path``: int (N, 2) ``(row, col)`` cells inside the grid, start
@@ -459,10 +464,10 @@ def critical_nodes(blocked: np.ndarray, path: np.ndarray, method: str = "paper",
     replaces (for raw steps, the search's edge cost step_length * (m[u] + m[v]) / 2), so the
     result is never weighted-longer than the input.
 
-    ``should_stop``: optional callable, polled between bounded units of work (at most
-    ``WORK_BUDGET`` cells examined, a few hundred microseconds); when it returns True the pass
-    stops by raising :class:`Interrupted` (the planner's cancellation and time limit). Memory is
-    linear in the path length.
+    ``budget``: the plan's :class:`~.budget.Budget`, polled between bounded units of work (at
+    most ``WORK_BUDGET`` cells examined, a few hundred microseconds); once it is spent the pass
+    stops by raising :class:`~.budget.PlanInterrupted` (stage :data:`STAGE`). Memory is linear
+    in the path length.
 
     Raises ValueError for an unknown method, a path that is not (N, 2) integer cells, a cell
     outside the grid, or a cost grid of another shape or with values below 1.
@@ -481,15 +486,15 @@ def critical_nodes(blocked: np.ndarray, path: np.ndarray, method: str = "paper",
     if cost is not None:
         cost = as_cost(cost, blocked.shape)
     if method == "paper":
-        return path[_paper_indices(blocked, path, False, should_stop, cost)]
+        return path[_paper_indices(blocked, path, False, budget, cost)]
     if method == "paper_literal":
-        return path[_paper_indices(blocked, path, True, should_stop, cost)]
+        return path[_paper_indices(blocked, path, True, budget, cost)]
     if method == "farthest":
-        return path[_farthest_indices(blocked, path, should_stop, cost)]
+        return path[_farthest_indices(blocked, path, budget, cost)]
     if method == "fixed_point":
-        return _fixed_point(blocked, path, should_stop, cost)
-    return theta_pull(blocked, path[_farthest_indices(blocked, path, should_stop, cost)],
-                      should_stop=should_stop, cost=cost)
+        return _fixed_point(blocked, path, budget, cost)
+    return theta_pull(blocked, path[_farthest_indices(blocked, path, budget, cost)],
+                      budget=budget, cost=cost, stage=STAGE)
 
 
 def warm_up() -> None:

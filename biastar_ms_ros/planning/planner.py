@@ -13,8 +13,9 @@ import logging
 import math
 import threading
 import time
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -40,7 +41,7 @@ HEURISTICS = ("auto",) + srch.HEURISTICS
 HEURISTIC_TARGETS = ("auto",) + srch.TARGETS
 STOP_RULES = srch.STOP_RULES
 DISTANCES = srch.DISTANCES
-CRITICAL_METHODS = ("paper", "paper_literal", "farthest", "fixed_point", "theta", "none")
+CRITICAL_METHODS = cn.CRITICAL_METHODS  # the methods of critical_nodes and "none"
 QP_SOLVERS = _MIN_SNAP_SOLVERS  # banded (default, exact) | osqp | kkt
 #: ``occupancy``: threshold + inflation by the robot radius; ``costmap``: a Nav2 costmap
 #: (no inflation of ours; cells >= lethal_cost blocked, the others cost more, see costmap.py).
@@ -381,95 +382,85 @@ class Planner:
 
     def _plan(self, grid, entry: "_Prepared | None", start, goal, cancel, tolerance_m,
               cfg: PlannerConfig, t0: float) -> PlanResult:
+        """Check the ends, then run the stages within ONE budget (``t0 + time_limit_s``,
+        ``cancel``); a spent budget becomes the plan's status here, and only here."""
         res = PlanResult(status="ok", algorithm=cfg.algorithm)
         status, msg, s, g = _endpoint_check(
             grid, None if entry is None else entry.inflated, start, goal,
             cfg.tolerance_m if tolerance_m is None else tolerance_m)
         if status != "ok":
             return replace(res, status=status, message=msg)
-        inflated, sgrid = entry.inflated, entry.sgrid
         res.start_cell, res.goal_cell = s, g
+        budget = Budget(t0 + cfg.time_limit_s, cancel)  # the whole plan's (every stage)
+        try:
+            return self._stages(res, grid, entry, start, goal, cfg, budget)
+        except PlanInterrupted as exc:  # the one mapping of a stop: its status, its message
+            return replace(res, status=exc.status, message=str(exc))
 
-        deadline = t0 + cfg.time_limit_s  # the whole plan's budget (every stage)
-        budget = Budget(deadline, cancel)
+    def _stages(self, res: PlanResult, grid: GridMap, entry: "_Prepared", start: Sequence[float],
+                goal: Sequence[float], cfg: PlannerConfig, budget: Budget) -> PlanResult:
+        """Landmark set-up, search, critical node retention and smoothing on ``res`` (filled
+        in place, so a stop keeps what the stages before it produced); each stage polls
+        ``budget`` and the boundaries between them check it: a spent budget raises
+        :class:`~.budget.PlanInterrupted` naming the stage."""
+        inflated, sgrid = entry.inflated, entry.sgrid
+        s, g = res.start_cell, res.goal_cell
         if cfg.landmarks:
-            stop = _landmark_setup(res, sgrid, cfg.landmarks, budget)
-            if stop is not None:
-                return stop
+            failed = _landmark_setup(res, sgrid, cfg.landmarks, budget)
+            if failed is not None:
+                return failed
 
         # Stage 1: search.
-        t = time.perf_counter()
-        remaining = deadline - t
-        if remaining <= 0:
-            return replace(res, status="timeout", message="time limit reached before the search")
-        algorithm = cfg.algorithm
-        sres = srch.search(sgrid, s, g, algorithm=algorithm,
-                           heuristic=None if cfg.heuristic == "auto" else cfg.heuristic,
-                           weight=cfg.weight,
-                           target=None if cfg.heuristic_target == "auto" else cfg.heuristic_target,
-                           stop_rule=cfg.stop_rule, budget=budget,
-                           labels=inflated.labels, landmarks=cfg.landmarks,
-                           distance=cfg.distance)
-        res.times_ms["search"] = (time.perf_counter() - t) * 1e3
+        budget.check("search", "before it started")
+        with _timed(res.times_ms, "search"):
+            sres = srch.search(
+                sgrid, s, g, algorithm=cfg.algorithm,
+                heuristic=None if cfg.heuristic == "auto" else cfg.heuristic, weight=cfg.weight,
+                target=None if cfg.heuristic_target == "auto" else cfg.heuristic_target,
+                stop_rule=cfg.stop_rule, budget=budget, labels=inflated.labels,
+                landmarks=cfg.landmarks, distance=cfg.distance)
         res.expanded_mask = sres.expanded_mask
         res.metrics.update(expanded=int(sres.expanded), expanded_forward=int(sres.expanded_forward),
                            expanded_backward=int(sres.expanded_backward),
                            raw_cost=float(sres.cost))
+        if sres.interrupted is not None:
+            raise sres.interrupted
         if sres.status != "ok":
             return replace(res, status=sres.status, message=sres.message or sres.status)
         raw_cells = np.asarray(sres.path, dtype=np.int64)
         res.raw_cells = raw_cells
         res.raw = grid.cells_to_world(raw_cells)
 
-        # Stage 2: critical node retention (interruptible: cancellation and the time limit are
-        # polled between bounded units of compiled work and per string-pulling move).
-        t = time.perf_counter()
-
-        def should_stop() -> bool:
-            return _cancelled(cancel) or time.perf_counter() >= deadline
-
-        if cfg.critical_method == "none":
-            crit_cells = raw_cells
-        else:
-            try:
+        # Stage 2: critical node retention (polls the budget between bounded units of
+        # compiled work and per string-pulling move).
+        budget.check(cn.STAGE, "before it started")
+        with _timed(res.times_ms, "critical"):
+            if cfg.critical_method == "none":
+                crit_cells = raw_cells
+            else:
                 # On a costmap a shortcut must not cost more than the path part it replaces.
                 weighted = {} if entry.cost is None else {"cost": entry.cost}
                 crit_cells = np.asarray(cn.critical_nodes(inflated.blocked, raw_cells,
                                                           method=cfg.critical_method,
-                                                          should_stop=should_stop, **weighted),
+                                                          budget=budget, **weighted),
                                         dtype=np.int64)
-            except cn.Interrupted:
-                res.times_ms["critical"] = (time.perf_counter() - t) * 1e3
-                if _cancelled(cancel):
-                    return replace(res, status="cancelled",
-                                   message="cancelled during critical node retention")
-                return replace(res, status="timeout",
-                               message="time limit reached during critical node retention")
-        res.critical_cells = crit_cells
-        res.critical = grid.cells_to_world(crit_cells)
-        res.times_ms["critical"] = (time.perf_counter() - t) * 1e3
+            res.critical_cells = crit_cells
+            res.critical = grid.cells_to_world(crit_cells)
         res.metrics.update(
             raw_nodes=int(len(raw_cells)), critical_nodes=int(len(crit_cells)),
             raw_length_m=cell_path_length(res.raw), critical_length_m=cell_path_length(res.critical),
             raw_turns=int(cn.count_turns(raw_cells)), critical_turns=int(cn.count_turns(crit_cells)))
-        if _cancelled(cancel):
-            return replace(res, status="cancelled", message="cancelled after critical nodes")
-        if time.perf_counter() >= deadline:
-            return replace(res, status="timeout", message="time limit reached before smoothing")
 
-        # Stage 3: smoothing into a timed trajectory (interruptible: cancellation and the
-        # time limit are polled between QP solves, and every OSQP solve gets the time left
-        # as its own time limit).
-        return self._smooth(res, cfg, grid, inflated, start, goal, should_stop, cancel,
-                            lambda: deadline - time.perf_counter())
+        # Stage 3: smoothing into a timed trajectory (polled between QP solves; every QP
+        # solve gets the time left as its own time limit).
+        budget.check("smoothing", "before it started")
+        return self._smooth(res, cfg, grid, inflated, start, goal, budget)
 
     def _smooth(self, res: PlanResult, cfg: PlannerConfig, grid: GridMap, inflated: InflatedGrid,
-                start: Sequence[float], goal: Sequence[float], should_stop: Callable[[], bool],
-                cancel: CancelFlag, time_left_s: Callable[[], float] | None = None) -> PlanResult:
+                start: Sequence[float], goal: Sequence[float], budget: Budget) -> PlanResult:
         """Stage 3: ``res.critical`` -> ``res.trajectory`` (timed), ``res.smoothed`` (the
-        path by arc length, poses at most one cell apart, chords free) and its metrics.
-        ``time_left_s``: seconds left of the plan's budget, each QP solve's time limit."""
-        t = time.perf_counter()
+        path by arc length, poses at most one cell apart, chords free) and its metrics,
+        within ``budget`` (polled between solves; the time left is each QP solve's limit)."""
         start_yaw = float(start[2]) if len(start) > 2 else 0.0
         goal_yaw = float(goal[2]) if len(goal) > 2 else None
         limits = Limits(max_velocity=cfg.max_velocity, max_acceleration=cfg.max_acceleration)
@@ -478,18 +469,14 @@ class Planner:
                                    solver=cfg.qp_solver, sample_period_s=cfg.sample_period_s,
                                    corridor=CorridorOptions(
                                        ramp_fraction=float(cfg.corridor_ramp_fraction)),
-                                   should_stop=should_stop, time_left_s=time_left_s)
-        try:
-            sm = smooth_safe(res.critical, limits, inflated.points_free, 0.5 * grid.resolution,
-                             options, inflated=inflated)
-        except (Interrupted, QpTimeLimit) as exc:
-            res.times_ms["smooth"] = (time.perf_counter() - t) * 1e3
-            if _cancelled(cancel):
-                return replace(res, status="cancelled", message="cancelled during smoothing")
-            detail = f" ({exc})" if isinstance(exc, QpTimeLimit) else ""
-            return replace(res, status="timeout",
-                           message=f"time limit reached during smoothing{detail}")
-        res.times_ms["smooth"] = (time.perf_counter() - t) * 1e3
+                                   should_stop=budget.should_stop, time_left_s=budget.time_left)
+        with _timed(res.times_ms, "smooth"):
+            try:
+                sm = smooth_safe(res.critical, limits, inflated.points_free,
+                                 0.5 * grid.resolution, options, inflated=inflated)
+            except (Interrupted, QpTimeLimit) as exc:  # interim: house-smoothing removes this
+                raise budget.interrupted(
+                    "smoothing", str(exc) if isinstance(exc, QpTimeLimit) else "") from None
         if sm.status != "ok":
             return replace(res, status="invalid_input", message=f"smoothing: {sm.message}")
         traj = sm.trajectory
@@ -596,30 +583,28 @@ def _build(grid: GridMap, c: PlannerConfig, key: tuple | None,
 
 def _landmark_setup(res: PlanResult, sgrid: Any, k: int, budget: Budget) -> PlanResult | None:
     """The map's K landmark tables (the first plans on a map pay for them, within their
-    ``budget``; ``res.times_ms['landmarks']``): None when
-    ready, else the failed result: ``timeout`` / ``cancelled`` naming the landmark set-up
-    (the landmarks finished are kept: the next plan resumes there), ``invalid_input`` above
-    the memory cap."""
-    t = time.perf_counter()
-    ready = srch.landmarks_ready(sgrid)
-    try:
-        srch.landmark_distances(sgrid, k, budget)
-    except PlanInterrupted as exc:
-        res.times_ms["landmarks"] = (time.perf_counter() - t) * 1e3
-        return replace(res, status=exc.status, message=str(exc))
-    except ValueError as exc:
-        return replace(res, status="invalid_input", message=str(exc))
-    if ready < k:
-        res.times_ms["landmarks"] = (time.perf_counter() - t) * 1e3
+    ``budget``; ``res.times_ms['landmarks']``): None when ready, the ``invalid_input`` result
+    above the memory cap; a spent budget raises :class:`~.budget.PlanInterrupted` (stage
+    ``landmark set-up``; the landmarks finished are kept: the next plan resumes there)."""
+    if srch.landmarks_ready(sgrid) >= k:
+        return None
+    with _timed(res.times_ms, "landmarks"):
+        try:
+            srch.landmark_distances(sgrid, k, budget)
+        except ValueError as exc:  # above the memory cap, checked before any work
+            return replace(res, status="invalid_input", message=str(exc))
     return None
 
 
-def _cancelled(cancel: CancelFlag) -> bool:
-    if cancel is None:
-        return False
-    if isinstance(cancel, threading.Event):
-        return cancel.is_set()
-    return bool(cancel())
+@contextmanager
+def _timed(times_ms: dict[str, float], name: str) -> Iterator[None]:
+    """Record the wall time of the block in ``times_ms[name]`` (milliseconds), also when it
+    raises (a stopped stage reports how long it ran)."""
+    t = time.perf_counter()
+    try:
+        yield
+    finally:
+        times_ms[name] = (time.perf_counter() - t) * 1e3
 
 
 def _fmt_m(v: float) -> str:

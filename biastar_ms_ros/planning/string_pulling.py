@@ -14,7 +14,7 @@ from typing import Callable
 import numpy as np
 from numba import njit
 
-from .interrupt import StopFn, check_stop
+from .budget import UNLIMITED, Budget
 from .visibility import (COST_RTOL, _weighted_length_kernel, as_blocked, as_cells, as_cost,
                          cells_inside, walk)
 
@@ -221,7 +221,8 @@ def _pick(blocked: np.ndarray, a: Cell, b: Cell, c: Cell, found: tuple,
 
 
 def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_passes: int = 100,
-               should_stop: StopFn = None, cost: np.ndarray | None = None) -> np.ndarray:
+               budget: Budget = UNLIMITED, cost: np.ndarray | None = None,
+               stage: str = "string pulling") -> np.ndarray:
     """Any-angle string pulling of a polyline of cell centres (cells in, cells out).
 
     ``nodes``: int (K, 2) cells whose consecutive segments are line-of-sight free, e.g. the output
@@ -239,8 +240,9 @@ def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_passes: int = 100,
     * flip b to the other side of an obstacle on a->c (:func:`_flip`).
 
     The best shortening move (shortest a..c) is applied. ``max_passes`` bounds the sweeps.
-    ``should_stop``: see :mod:`.interrupt` (polled before each node is examined);
-    raises :class:`~.interrupt.Interrupted` when it returns True.
+    ``budget``: the plan's :class:`~.budget.Budget`, polled before each node is examined; once
+    it is spent :class:`~.budget.PlanInterrupted` is raised naming ``stage`` (the caller's
+    stage: :func:`~.critical_nodes.critical_nodes` passes its own).
     ``cost``: optional float (H, W) cost multipliers >= 1; a move (or a drop) is then taken only
     if it does not make a..c weighted-longer. Raises ValueError for nodes outside the grid or a
     cost grid of another shape.
@@ -254,23 +256,23 @@ def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_passes: int = 100,
     if len(pts) <= 2:
         return np.array(pts, dtype=np.int64).reshape(-1, 2)
     dirty = [True] * len(pts)
-    budget = 200 * len(pts) + 1000  # moves; each shortens the path, this only guards run time
+    moves_left = 200 * len(pts) + 1000  # each move shortens the path; this guards run time
     for _ in range(max_passes):
         if not any(dirty[1:-1]):
             break
         i = 1
-        while i < len(pts) - 1 and budget > 0:
+        while i < len(pts) - 1 and moves_left > 0:
             if not dirty[i]:
                 i += 1
                 continue
-            check_stop(should_stop)
+            budget.check(stage)
             a, b, c = pts[i - 1], pts[i], pts[i + 1]
             if line_of_sight(blocked, a, c) and (cost_ok is None or cost_ok([a, b, c], [a, c])):
                 del pts[i], dirty[i]
                 dirty[i - 1] = True
                 dirty[i] = True
                 i = max(i - 1, 1)
-                budget -= 1
+                moves_left -= 1
                 continue
             moves = [m for m in (_cut_corner(blocked, a, b, c, cost_ok),
                                  _slide(blocked, a, b, c, cost_ok),
@@ -285,5 +287,5 @@ def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_passes: int = 100,
             dirty[i - 1] = True
             dirty[i + len(new)] = True
             i = max(i - 1, 1)
-            budget -= 1
+            moves_left -= 1
     return np.array(pts, dtype=np.int64)

@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from test_visibility import MOVES, dense_free, exact_free
 
 from biastar_ms_ros.planning import critical_nodes as cn
+from biastar_ms_ros.planning.budget import Budget, PlanInterrupted
 from biastar_ms_ros.planning.critical_nodes import (
     METHODS,
     CriticalStats,
@@ -616,25 +617,37 @@ def serpentine(n_rows: int = 9, width: int = 12) -> tuple[np.ndarray, np.ndarray
 
 
 def assert_stops_at_third_poll(blocked, path, method) -> None:
-    """A should_stop that says stop at its third call interrupts the pass right there."""
+    """A budget whose cancel flag says stop at its third poll interrupts the pass right
+    there, naming the stage."""
     calls = []
 
     def stop_at_third_poll() -> bool:
         calls.append(1)
         return len(calls) >= 3
 
-    with pytest.raises(cn.Interrupted):
-        critical_nodes(blocked, path, method, should_stop=stop_at_third_poll)
+    with pytest.raises(PlanInterrupted) as info:
+        critical_nodes(blocked, path, method, budget=Budget(None, stop_at_third_poll))
     assert len(calls) == 3  # polled repeatedly, and nothing ran on after it said stop
+    assert info.value.status == "cancelled" and info.value.stage == "critical node retention"
+    assert str(info.value) == "cancelled during critical node retention"
 
 
 @pytest.mark.parametrize("method", cn.METHODS)
-def test_should_stop_interrupts_every_method(method):
+def test_a_spent_budget_interrupts_every_method(method):
     blocked, path = serpentine()
     assert_stops_at_third_poll(blocked, path, method)
-    never = critical_nodes(blocked, path, method, should_stop=lambda: False)
+    never = critical_nodes(blocked, path, method, budget=Budget(None, lambda: False))
     assert never.tolist() == critical_nodes(blocked, path, method).tolist()
     assert len(never) > 2
+
+
+def test_string_pulling_called_alone_names_its_own_stage():
+    blocked, path = serpentine()
+    nodes = critical_nodes(blocked, path, "farthest")
+    with pytest.raises(PlanInterrupted) as info:
+        theta_pull(blocked, nodes, budget=Budget(0.0))  # a deadline long past
+    assert info.value.status == "timeout" and info.value.stage == "string pulling"
+    assert str(info.value) == "time limit reached during string pulling"
 
 
 def open_l_path(side: int) -> tuple[np.ndarray, np.ndarray]:
@@ -646,7 +659,7 @@ def open_l_path(side: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 @pytest.mark.parametrize("method", ["paper", "paper_literal"])
-def test_should_stop_is_polled_inside_one_anchor(method):
+def test_the_budget_is_polled_inside_one_anchor(method):
     # Issue 16: the deadline was polled only between anchors, and one anchor can hold all the
     # work (about 1.5e6 cells examined here).
     blocked, path = open_l_path(1000)

@@ -522,3 +522,61 @@ def test_vectorised_headings_match_the_loop():
     pts = np.array([[0, 0], [0, 0], [1, 0], [1, 0], [1, 1]], dtype=float)
     np.testing.assert_array_equal(planner_mod._headings(pts, 0.5, -1.0),
                                   [-1.0, 0.0, 0.0, np.pi / 2, 0.5])
+
+
+# ===================================================================== one budget, one mapping
+@pytest.mark.parametrize("when, message", [
+    ("at once", "cancelled during search (before it started)"),
+    ("landmarks", "cancelled during landmark set-up (0 of 2 landmarks ready (kept: the next "
+                  "plan on this map resumes there))"),
+    ("in search", "cancelled during search (after 0 expansions)"),
+    ("after search", "cancelled during critical node retention (before it started)"),
+    ("in critical", "cancelled during critical node retention"),
+    ("after critical", "cancelled during smoothing (before it started)"),
+    ("in smoothing", "cancelled during smoothing"),
+])
+def test_a_stop_names_the_stage_that_was_running(monkeypatch, when, message):
+    """One budget per plan: wherever its cancel flag fires, the plan ends ``cancelled`` with
+    the stage named, and keeps what the stages before produced."""
+    import biastar_ms_ros.planning.planner as pl
+    flag = threading.Event()
+
+    def set_flag_then(fn):
+        def wrapped(*a, **kw):
+            flag.set()
+            return fn(*a, **kw)
+        return wrapped
+
+    def then_set_flag(fn):
+        def wrapped(*a, **kw):
+            out = fn(*a, **kw)
+            flag.set()
+            return out
+        return wrapped
+
+    if when == "at once":
+        flag.set()
+    elif when == "landmarks":
+        monkeypatch.setattr(pl.srch, "landmark_distances", set_flag_then(pl.srch.landmark_distances))
+    elif when == "in search":
+        monkeypatch.setattr(pl.srch, "search", set_flag_then(pl.srch.search))
+    elif when == "after search":
+        monkeypatch.setattr(pl.srch, "search", then_set_flag(pl.srch.search))
+    elif when == "in critical":
+        monkeypatch.setattr(pl.cn, "critical_nodes", set_flag_then(pl.cn.critical_nodes))
+    elif when == "after critical":
+        monkeypatch.setattr(pl.cn, "critical_nodes", then_set_flag(pl.cn.critical_nodes))
+    else:
+        monkeypatch.setattr(pl, "smooth_safe", set_flag_then(pl.smooth_safe))
+    grid = blocks_grid(60)
+    cfg = PlannerConfig(robot_radius_m=0.0, landmarks=2 if when == "landmarks" else 0)
+    res = Planner(cfg).plan(grid, (0.1, 0.1), (2.9, 2.9), cancel=flag)
+    assert res.status == "cancelled" and res.message == message
+    times, raw, critical = {  # stages timed, search path kept, critical nodes kept
+        "at once": ((), False, False), "landmarks": (("landmarks",), False, False),
+        "in search": (("search",), False, False), "after search": (("search",), True, False),
+        "in critical": (("search", "critical"), True, False),
+        "after critical": (("search", "critical"), True, True),
+        "in smoothing": (("search", "critical", "smooth"), True, True)}[when]
+    assert set(res.times_ms) - {"total", "warm_up"} == set(times)
+    assert (len(res.raw_cells) > 0) == raw and (len(res.critical_cells) > 0) == critical

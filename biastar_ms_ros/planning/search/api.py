@@ -13,6 +13,7 @@ from typing import Callable
 import numpy as np
 
 from ..budget import Budget, PlanInterrupted
+from ..grid import SQRT2
 from .astar import run_astar
 from .bidirectional import run_bidirectional
 from .chunks import EXHAUSTED, FOUND
@@ -20,7 +21,7 @@ from .keys import DIST_EUCLIDEAN, KeyRule
 from .landmarks import landmark_distances
 from .options import (ALGORITHMS, DISTANCES, HEURISTIC_ALIASES, HEURISTICS, STOP_RULES, TARGETS,
                       landmarks_error, weight_error)
-from .search_grid import SQRT2, SearchGrid, Workspace, walk_back
+from .search_grid import SearchGrid, Workspace, walk_back
 
 __all__ = ["SearchResult", "search"]
 

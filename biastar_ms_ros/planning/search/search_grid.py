@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..grid import MOVES, SQRT2
+from ..grid import MOVES
 from .heap import new_heap
 
 __all__ = ["SearchGrid", "Workspace", "keep_masks", "walk_back"]
