@@ -2,80 +2,104 @@
 
 The hot loops are numba ``@njit(cache=True)`` functions: the first call in a process
 compiles them (seconds) or loads them from numba's on-disk cache (a fraction of that).
-:func:`warm_up` pays that once, up front, by running small plans through every algorithm,
-critical node method and smoother of the planner (and the search variants the planner does
-not reach by name: the exact stop rule, a cost grid) on a small generated grid, so it covers
-every stage's kernels without knowing them.  The node, the CLI and the demo call it before
-they report "ready".  Where the cache lives: docs/performance.md (NUMBA_CACHE_DIR).
+:func:`warm_up` pays that once, up front, by calling each stage's own warm-up on a small
+generated map: the map preparation (inflation, labels, the free-point and clearance
+checks), :func:`.search.warm_up`, :func:`.critical_nodes.warm_up` and the smoothing stage
+(every smoother and QP solver on that map's path, the trajectory metrics, the corridor's
+long-path solver).  The node, the CLI and the demo call it before they report "ready".
+Where the cache lives: docs/performance.md (NUMBA_CACHE_DIR).
 
 Contract with :class:`~.planner.Planner`: a planner's first plan calls :func:`ensure_warm`
 BEFORE its time limit starts (``time_limit_s`` covers planning, never compiling); the plan
 that ran the warm-up reports it (``times_ms['warm_up']``) and logs it.  Thread safe: one
-thread warms up, others wait for it; the warm-up's own planners have no warm-up of their
-own (``warm_up=None``), and a direct :func:`warm_up` call counts as this process's warm-up.
+thread warms up, others wait for it; a direct :func:`warm_up` call counts as this
+process's warm-up.  This module builds no planner (the planner imports it).
 """
 from __future__ import annotations
 
+import logging
 import threading
 import time
 
 import numpy as np
 
+from . import critical_nodes, search
+from .grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap, InflatedGrid, inflate
+from .metrics import trajectory_metrics
+from .smoothing import corridor_solver
+from .smoothing.min_snap import QP_SOLVERS
+from .smoothing.safe import SMOOTHERS, SmoothingOptions, smooth_safe
+from .trajectory import Limits
+
 __all__ = ["ensure_warm", "warm_up"]
 
+_LOG = logging.getLogger(__name__)
 _WARM_S: float | None = None  # seconds the first warm_up() of this process took
 _LOCK = threading.Lock()  # held by the thread that warms up (others wait)
 
 
-def _warm_grid():
+def _warm_grid() -> GridMap:
     """A 40 x 40 GridMap at 0.05 m with a wall and a pillar: every stage has work to do."""
-    from .grid import GridMap
     data = np.zeros((40, 40), dtype=np.int8)
     data[8:32, 18:21] = 100  # wall with gaps at both ends
     data[26:30, 6:10] = 100  # pillar
     return GridMap(width=40, height=40, resolution=0.05, data=data)
 
 
-def warm_up() -> float:
-    """Run one small plan per algorithm / critical node method / smoother (and a few search
-    variants) so that every kernel is compiled or loaded from the cache; returns the wall
-    time taken in seconds (also kept as this process's warm-up: :func:`ensure_warm` will not
-    run it again).  Never raises: a failing plan only means a stage was not warmed (the plan
-    it would have slowed down reports its own error)."""
-    global _WARM_S
-    from . import planner as pl
-    from .search import SearchGrid, search
+def _warm_map(grid: GridMap) -> InflatedGrid:
+    """The map preparation's kernels: inflation and labels, world <-> cell, the free-point
+    and clearance checks."""
+    inflated = inflate(grid, 0.05, DEFAULT_OCCUPIED_THRESHOLD, True)
+    pts = np.array([[0.2, 0.2], [1.0, 1.0], [1.8, 1.8]])
+    inflated.points_free(pts)
+    inflated.min_clearance_m(pts)
+    grid.world_to_cell(0.2, 0.2)
+    return inflated
 
+
+def _warm_smoothing(grid: GridMap, inflated: InflatedGrid) -> None:
+    """The smoothing stage's kernels: every smoother (and every minimum snap QP solver) on the
+    warm map's path, the trajectory metrics and the corridor's long-path solver."""
+    # TODO(house-smoothing): call the smoothing package's own warm-up once it has one.
+    sg = search.SearchGrid(inflated.blocked)
+    start, goal = grid.world_to_cell(0.2, 0.2), grid.world_to_cell(1.8, 1.8)
+    found = search.search(sg, start, goal)
+    if not found.ok:
+        raise RuntimeError(f"smoothing warm-up: no path on the warm-up map: {found.message}")
+    points = grid.cells_to_world(critical_nodes.critical_nodes(inflated.blocked, found.path))
+    limits = Limits(max_velocity=0.5, max_acceleration=1.0)
+    runs = [dict(method=m) for m in SMOOTHERS] + [dict(solver=s) for s in QP_SOLVERS]
+    for kw in runs:
+        sm = smooth_safe(points, limits, inflated.points_free, 0.5 * grid.resolution,
+                         SmoothingOptions(sample_period_s=0.1, **kw), inflated=inflated)
+        if sm.trajectory is not None:
+            trajectory_metrics(sm.trajectory, polynomial=sm.polynomial)
+    corridor_solver.warm_up()
+
+
+def _stage(name: str, run, *args):
+    """``run(*args)``, or None (logged, WARNING) when it raised."""
+    try:
+        return run(*args)
+    except Exception as exc:  # noqa: BLE001 - warm-up must not take the caller down
+        _LOG.warning("warm-up of the %s stage failed: %s: %s", name, type(exc).__name__, exc)
+        return None
+
+
+def warm_up() -> float:
+    """Run each stage's warm-up on a small map so that every kernel is compiled or loaded
+    from the cache; returns the wall time taken in seconds (also kept as this process's
+    warm-up: :func:`ensure_warm` will not run it again).  Never raises: a failing stage is
+    logged (WARNING) and only means that stage was not warmed (the plan it would have
+    slowed down reports its own error)."""
+    global _WARM_S
     t0 = time.perf_counter()
     grid = _warm_grid()
-    start, goal = (0.2, 0.2, 0.0), (1.8, 1.8, 0.0)
-    configs = [dict(algorithm=a) for a in pl.ALGORITHMS]
-    configs += [dict(critical_method=m) for m in pl.CRITICAL_METHODS]
-    configs += [dict(smoother=s) for s in pl.SMOOTHERS]
-    configs += [dict(stop_rule="exact"), dict(qp_solver="kkt")]
-    for kw in configs:
-        try:
-            pl.Planner(pl.PlannerConfig(robot_radius_m=0.05, **kw),
-                       warm_up=None).plan(grid, start, goal)
-        except Exception:  # noqa: BLE001 - warm-up must not take the caller down
-            pass
-    try:  # stage 2 with a cost grid too (its own warm-up covers the cost-mode kernels)
-        from . import critical_nodes
-        critical_nodes.warm_up()
-    except Exception:  # noqa: BLE001
-        pass
-    try:  # the corridor's long-path solver (a plan of the small grid never reaches it)
-        from .smoothing import corridor_solver
-        corridor_solver.warm_up()
-    except Exception:  # noqa: BLE001
-        pass
-    try:  # a cost grid and the landmark Dijkstras through the search itself
-        blocked = np.asarray(grid.data) != 0
-        sg = SearchGrid(blocked, cost=np.full(blocked.shape, 2.0))
-        for kw in (dict(algorithm="astar", landmarks=1), dict(algorithm="optimized")):
-            search(sg, (0, 0), (39, 39), **kw)
-    except Exception:  # noqa: BLE001
-        pass
+    inflated = _stage("map preparation", _warm_map, grid)
+    _stage("search", search.warm_up)
+    _stage("critical nodes", critical_nodes.warm_up)
+    if inflated is not None:
+        _stage("smoothing", _warm_smoothing, grid, inflated)
     seconds = time.perf_counter() - t0
     if _WARM_S is None:
         _WARM_S = seconds

@@ -90,7 +90,7 @@ re-exports.
 """
 from __future__ import annotations
 
-from .api import SearchResult, search
+from .api import SearchResult, search, warm_up
 from .keys import KeyRule
 from .landmarks import landmark_distances, landmarks_ready
 from .options import (ALGORITHMS, DISTANCES, HEURISTIC_ALIASES, HEURISTICS, MAX_LANDMARKS,
@@ -113,5 +113,6 @@ __all__ = [
     "landmarks_error",
     "landmarks_ready",
     "search",
+    "warm_up",
     "weight_error",
 ]

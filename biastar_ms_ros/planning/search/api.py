@@ -23,7 +23,7 @@ from .options import (ALGORITHMS, DISTANCES, HEURISTIC_ALIASES, HEURISTICS, STOP
                       landmarks_error, weight_error)
 from .search_grid import SearchGrid, Workspace, walk_back
 
-__all__ = ["SearchResult", "search"]
+__all__ = ["SearchResult", "search", "warm_up"]
 
 _INF = math.inf
 
@@ -328,3 +328,20 @@ def _path_cost(sg: SearchGrid, nodes: np.ndarray) -> float:
     diag = np.abs(np.diff(nodes)) % sg.padded_width
     step = np.where((diag != 0) & (np.abs(np.diff(nodes)) > 1), SQRT2, 1.0)
     return float(np.sum(step * (0.5 * (m[:-1] + m[1:]))))
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel of the search stage on a small grid
+    with a wall: the search-grid set-up with and without a cost grid, both loops (every
+    algorithm, both stop rules, both base distances), the landmark Dijkstras and the path
+    walk, so that no plan pays for it.  Raises whatever a search raises (callers decide)."""
+    blocked = np.zeros((24, 24), dtype=bool)
+    blocked[4:20, 11:13] = True  # a wall with gaps at both ends
+    for cost in (None, np.full(blocked.shape, 2.0)):
+        sg = SearchGrid(blocked, cost=cost)
+        for algorithm in ALGORITHMS:
+            for kw in (dict(), dict(stop_rule="exact"), dict(distance="octile")):
+                res = search(sg, (0, 0), (23, 23), algorithm=algorithm, **kw)
+                if res.status != "ok":
+                    raise RuntimeError(f"search warm-up: {algorithm} {kw}: {res.message}")
+        search(sg, (0, 0), (23, 23), algorithm="astar", landmarks=1)
