@@ -24,7 +24,8 @@ import time
 import numpy as np
 
 from . import critical_nodes, search
-from .grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap, InflatedGrid, inflate
+from .grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap
+from .inflation import InflatedGrid, inflate
 from .metrics import trajectory_metrics
 from .smoothing import corridor_solver
 from .smoothing.min_snap import QP_SOLVERS
