@@ -662,8 +662,8 @@ def open_l_path(side: int) -> tuple[np.ndarray, np.ndarray]:
 
 @pytest.mark.parametrize("method", ["paper", "paper_literal"])
 def test_the_budget_is_polled_inside_one_anchor(method):
-    # Issue 16: the deadline was polled only between anchors, and one anchor can hold all the
-    # work (about 1.5e6 cells examined here).
+    # One anchor can hold all the work (about 1.5e6 cells examined here): the budget is
+    # polled inside it, not only between anchors.
     blocked, path = open_l_path(1000)
     assert_stops_at_third_poll(blocked, path, method)
     assert critical_nodes(blocked, path, method).tolist() == [[0, 0], [999, 999]]
@@ -672,7 +672,7 @@ def test_the_budget_is_polled_inside_one_anchor(method):
 @pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("shape", [(1, 20000), (20, 8000)])
 def test_long_straight_paths_take_memory_linear_in_their_length(method, shape):
-    # Issue 16: a 1 x 20000 corridor asked `paper` for (8192, 8192) int64 arrays (> 5 GB).
+    # Memory linear in the path length, also on one long straight corridor.
     import tracemalloc
 
     h, w = shape

@@ -597,7 +597,7 @@ def test_parent_move_pruning_changes_nothing_in_bidirectional_searches(case) -> 
 
 
 # ---------------------------------------------------------------------------------------------
-# Landmark set-up bounds (issue 16: landmarks=64 on a 1000 x 1000 map took 19 s and 788 MB)
+# Landmark set-up bounds: a memory cap checked before any work, the plan's budget polled
 # ---------------------------------------------------------------------------------------------
 def test_landmarks_above_the_memory_cap_are_invalid_input() -> None:
     from biastar_ms_ros.planning.grid import GridMap
