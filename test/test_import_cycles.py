@@ -19,13 +19,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = "biastar_ms_ros"
 
-#: Known cycles, each the set of modules of one strongly connected part.  Only this one is
-#: allowed, until house-smoothing (issue 20 move 2, smoothing) removes it and this entry.
-KNOWN_CYCLES: set[frozenset[str]] = {
-    frozenset({"biastar_ms_ros.planning.smoothing.qp",
-               "biastar_ms_ros.planning.smoothing.osqp_backend",
-               "biastar_ms_ros.planning.smoothing.banded"}),
-}
+#: Known cycles, each the set of modules of one strongly connected part, with the work that
+#: removes it.  None today.
+KNOWN_CYCLES: set[frozenset[str]] = set()
 
 
 def modules(root: Path = ROOT, package: str = PACKAGE) -> dict[str, tuple[Path, bool]]:

@@ -28,10 +28,9 @@ from .inflation import InflatedGrid, inflate
 from .labels import free_labels
 from .polyline import headings, path_length
 from .metrics import trajectory_metrics
+from .smoothing import SMOOTHERS, SmoothingOptions, SmoothResult, smooth_safe
 from .smoothing.corridor import CorridorOptions
-from .smoothing.min_snap import QP_SOLVERS as _MIN_SNAP_SOLVERS
-from .smoothing.osqp_backend import QpTimeLimit
-from .smoothing.safe import SMOOTHERS, Interrupted, SmoothingOptions, SmoothResult, smooth_safe
+from .smoothing.min_snap.solvers import QP_SOLVERS as _MIN_SNAP_SOLVERS
 from .trajectory import Limits, Trajectory
 from .warmup import ensure_warm
 
@@ -161,7 +160,7 @@ class PlannerConfig:
     ``corridor_ramp_fraction`` (unitless, ``smoother: corridor`` only): the width of the
     smoothing kernel of the retimed time law, ``corridor_ramp_fraction * max_velocity /
     max_acceleration`` seconds (the time an acceleration change takes; at most a tenth of
-    the move), i.e. :attr:`~.smoothing.corridor.CorridorOptions.ramp_fraction`: larger is
+    the move), i.e. :attr:`~.smoothing.corridor.options.CorridorOptions.ramp_fraction`: larger is
     smoother (lower snap) and a little slower.
     """
 
@@ -530,14 +529,10 @@ class Planner:
                                    solver=cfg.qp_solver, sample_period_s=cfg.sample_period_s,
                                    corridor=CorridorOptions(
                                        ramp_fraction=float(cfg.corridor_ramp_fraction)),
-                                   should_stop=budget.should_stop, time_left_s=budget.time_left)
-        with _timed(res.times_ms, "smooth"):
-            try:
-                sm = smooth_safe(res.critical, limits, inflated.points_free,
-                                 0.5 * grid.resolution, options, inflated=inflated)
-            except (Interrupted, QpTimeLimit) as exc:  # interim: house-smoothing removes this
-                raise budget.interrupted(
-                    "smoothing", str(exc) if isinstance(exc, QpTimeLimit) else "") from None
+                                   budget=budget)
+        with _timed(res.times_ms, "smooth"):  # a stop raises PlanInterrupted (stage smoothing)
+            sm = smooth_safe(res.critical, limits, inflated.points_free, 0.5 * grid.resolution,
+                             options, inflated=inflated)
         if sm.status != "ok":
             return replace(res, status="invalid_input", message=f"smoothing: {sm.message}")
         traj = sm.trajectory

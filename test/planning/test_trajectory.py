@@ -11,7 +11,7 @@ import pytest
 from biastar_ms_ros.planning.metrics import trajectory_metrics
 from biastar_ms_ros.planning.polyline import densify_polyline
 from biastar_ms_ros.planning.smoothing.stop_and_turn import stop_and_turn_trajectory
-from biastar_ms_ros.planning.smoothing.time_allocation import (
+from biastar_ms_ros.planning.smoothing.min_snap.time_allocation import (
     cornering_knot_speeds,
     curvature_limited_speed_profile,
     profile_segment_times,
