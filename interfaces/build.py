@@ -12,10 +12,11 @@ What it does, in order:
 2. Without a C and a C++ compiler (``$CC`` / ``$CXX``, else ``cc`` / ``c++``) or the Python
    headers (``Python.h`` in sysconfig's include directory) it says so in one line and stops
    with exit code 0: the planner runs without its Nav2 interface.
-3. The stamp ``.venv/.interfaces.sha256`` covers the definitions, ``BUILD_RECIPE``, the pinned
-   build tools (``requirements-interfaces.txt``) and the interpreter, not the checkout's path
-   (worktrees share one venv). When it matches and every package
-   is installed, nothing is done (about 50 ms).
+3. A package is up to date, and not rebuilt, when its installed definitions (the ``.msg``,
+   ``.srv``, ``.action`` files under ``share/<pkg>/`` and ``package.xml``) are byte-identical to
+   this folder's and ``share/<pkg>/.biastar-build`` records the same recipe (``BUILD_RECIPE``,
+   the interpreter, ``requirements-interfaces.txt``, its ``CMakeLists.txt``). Nothing in it
+   depends on the checkout's path, so worktrees sharing one venv agree (about 50 ms).
 4. Otherwise: installs the pinned build tools (and CMake / Ninja from their wheels,
    ``requirements-buildtools.txt``, where they are not on PATH), points the include paths that
    the ROS wheels' exported CMake targets carry from the machine that built them
@@ -52,8 +53,10 @@ REPO = HERE.parent
 PACKAGES = ("nav2_msgs", "tf2_msgs")
 REQUIREMENTS = REPO / "requirements-interfaces.txt"
 BUILD_TOOLS = REPO / "requirements-buildtools.txt"
-#: Bump when a change of this file changes what gets installed (part of the stamp).
+#: Bump when a change of this file changes what gets installed (part of the recipe).
 BUILD_RECIPE = "1"
+#: The interface definition files: what the up-to-date check compares, installed vs ours.
+_DEFINITION_SUFFIXES = {".msg", ".srv", ".action"}
 #: Oldest CMake on PATH that is used; an older one is replaced by the pinned wheel.
 MIN_CMAKE = (3, 20)
 #: The wheels' build machine (manylinux image): its include paths end up in exported targets.
@@ -75,7 +78,6 @@ class Builder:
         self.venv = venv
         self.python = venv / "bin" / "python"
         self.log_path = venv / "interfaces-build.log"
-        self.stamp_path = venv / ".interfaces.sha256"
         self.status_path = venv / ".interfaces-status"
         self.build_root = venv / "build" / "interfaces"
 
@@ -109,16 +111,36 @@ class Builder:
                     f"apt install python{ver}-dev)")
         return None
 
-    def digest(self, packages: list[str]) -> str:
-        """Of what the installed interfaces depend on. Nothing of the checkout's location:
-        worktrees that share one venv must agree, or each would rebuild after the other."""
+    def recipe(self, pkg: str) -> str:
+        """Digest of how ``pkg`` is built: BUILD_RECIPE, the interpreter, the pinned tools and
+        its CMakeLists.txt. Nothing of the checkout's location: worktrees that share one venv
+        must agree, or each would rebuild after the other."""
         h = hashlib.sha256()
         h.update(f"{BUILD_RECIPE} {os.path.realpath(sys.executable)} {sys.version}\n".encode())
         h.update(REQUIREMENTS.read_bytes() + b"\0")
-        for pkg in packages:
-            for path in sorted(p for p in (HERE / pkg).rglob("*") if p.is_file()):
-                h.update(str(path.relative_to(HERE)).encode() + b"\0" + path.read_bytes() + b"\0")
+        h.update((HERE / pkg / "CMakeLists.txt").read_bytes())
         return h.hexdigest()
+
+    def marker(self, pkg: str) -> Path:
+        """Where a build records its recipe (beside the installed package, outside the install
+        manifest, so a rebuild of the same definitions by another checkout keeps it)."""
+        return self.venv / "share" / pkg / ".biastar-build"
+
+    def up_to_date(self, pkg: str) -> bool:
+        """Installed, built by this recipe, and its installed definitions (``.msg``, ``.srv``,
+        ``.action`` under share/<pkg>/, and package.xml) byte-identical to ours."""
+        if not self.installed(pkg) or not self.marker(pkg).is_file():
+            return False
+        if self.marker(pkg).read_text().strip() != self.recipe(pkg):
+            return False
+        share = self.venv / "share" / pkg
+        ours = {p.relative_to(HERE / pkg) for p in (HERE / pkg).rglob("*")
+                if p.suffix in _DEFINITION_SUFFIXES}
+        theirs = {p.relative_to(share) for p in share.rglob("*")
+                  if p.suffix in _DEFINITION_SUFFIXES}
+        return ours == theirs and all(
+            (share / rel).read_bytes() == (HERE / pkg / rel).read_bytes()
+            for rel in [*ours, Path("package.xml")])
 
     def installed(self, pkg: str) -> bool:
         site = Path(sysconfig.get_paths()["purelib"])
@@ -224,21 +246,19 @@ class Builder:
         self.venv.mkdir(parents=True, exist_ok=True)
         with open(self.venv / ".interfaces.lock", "w") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)
-            want = self.digest(wanted)
-            have = self.stamp_path.read_text().strip() if self.stamp_path.is_file() else ""
-            if have == want and all(self.installed(pkg) for pkg in wanted):
+            stale = [pkg for pkg in wanted if not self.up_to_date(pkg)]
+            if not stale:
                 said = self.status_path.read_text() if self.status_path.is_file() else ""
                 if said.strip() != "built":  # e.g. a run without a compiler came between
                     self.status_path.write_text("built\n")
                 return 0
-            say(f"building the Nav2 interfaces ({', '.join(wanted)}) into {self.venv} "
+            say(f"building the Nav2 interfaces ({', '.join(stale)}) into {self.venv} "
                 f"(about 20 s; log: {self.log_path})")
             self.log_path.write_text(f"interfaces/build.py {time.strftime('%Y-%m-%d %H:%M:%S')}\n")
-            self.stamp_path.unlink(missing_ok=True)
             t0 = time.monotonic()
             try:
-                self.build(wanted)
-                missing = [pkg for pkg in wanted if not self.installed(pkg)]
+                self.build(stale)
+                missing = [pkg for pkg in stale if not self.installed(pkg)]
                 if missing:
                     raise BuildError(f"{', '.join(missing)} not installed after the build")
             except BuildError as exc:
@@ -248,7 +268,8 @@ class Builder:
                 sys.stderr.write("".join(tail))
                 say(f"building the Nav2 interfaces failed: {exc}; full log: {self.log_path}")
                 return 1
-            self.stamp_path.write_text(want + "\n")
+            for pkg in stale:
+                self.marker(pkg).write_text(self.recipe(pkg) + "\n")
             self.status_path.write_text("built\n")
             say(f"Nav2 interfaces built in {time.monotonic() - t0:.0f} s")
         return 0

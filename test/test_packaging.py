@@ -72,6 +72,8 @@ def test_colcon_installs_marker_share_files_and_executables(colcon_install):
     assert (prefix / "share" / PKG / "package.xml").is_file()
     assert (prefix / "share" / PKG / "config" / "planner.yaml").is_file()
     assert (prefix / "share" / PKG / "launch" / "planner.launch.py").is_file()
+    assert (prefix / "share" / PKG / "config" / "nav2_planner_server.yaml").is_file()
+    assert (prefix / "share" / PKG / "launch" / "nav2_planner.launch.py").is_file()
     assert (prefix / "share" / PKG / "rviz" / "biastar.rviz").is_file()
     for script in SCRIPTS:
         exe = prefix / "lib" / PKG / script
@@ -196,3 +198,101 @@ def test_launch_file_description():
     assert args["params_file"].default_value[0].text.endswith("config/planner.yaml")
     executables = {getattr(e, "node_executable", None) for e in desc.entities}
     assert {"map_publisher", "planner", "managed_planner", "rviz2"} <= executables
+
+
+# ============================================================================ Nav2 planner server
+def _launch_calls(path: Path) -> tuple[set[str], list]:
+    import ast
+
+    tree = ast.parse(path.read_text())
+    calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)]
+    declared = {n.args[0].value for n in calls
+                if getattr(n.func, "attr", "") == "DeclareLaunchArgument"}
+    return declared, calls
+
+
+def test_nav2_launch_file_runs_the_managed_node_as_planner_server():
+    """By its AST (no launch import): the lifecycle node is managed_planner named
+    planner_server, with the installed nav2_planner_server.yaml by default."""
+    import ast
+
+    declared, calls = _launch_calls(REPO / "launch" / "nav2_planner.launch.py")
+    assert declared == {"params_file", "namespace", "use_sim_time", "autostart"}
+    nodes = [c for c in calls if getattr(c.func, "attr", "") in ("Node", "LifecycleNode")]
+    assert len(nodes) == 1 and nodes[0].func.attr == "LifecycleNode"
+    kw = {k.arg: k.value for k in nodes[0].keywords}
+    assert ast.literal_eval(kw["name"]) == "planner_server"
+    assert ast.literal_eval(kw["executable"]) == "managed_planner"
+    defaults = {c.args[0].value: c for c in calls
+                if getattr(c.func, "attr", "") == "DeclareLaunchArgument"}
+    default = {k.arg: k.value for k in defaults["params_file"].keywords}["default_value"]
+    assert "nav2_planner_server.yaml" in ast.unparse(default)
+    autostart = {k.arg: k.value for k in defaults["autostart"].keywords}["default_value"]
+    assert ast.literal_eval(autostart) == "false"  # Nav2's lifecycle_manager does it
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+#: Parameters of the Nav2 interface (issue 21), beside the planning ones of parameter_table().
+NAV2_SERVER_PARAMETERS = {"planner_ids", "global_frame", "robot_base_frame",
+                          "transform_tolerance"}
+
+
+def test_nav2_config_is_valid_for_every_planner_id():
+    """config/nav2_planner_server.yaml: top key planner_server, the global costmap as a costmap,
+    GridBased (Nav2's default id) and the paper's pipeline; every key a parameter of the node;
+    each id's overrides on top of the base make a configuration PlannerConfig accepts."""
+    import yaml
+
+    pytest.importorskip("rclpy", reason="the parameter table needs rclpy's descriptors")
+    from biastar_ms_ros.ros.parameters import parameter_table, problems
+
+    cfg = yaml.safe_load((REPO / "config" / "nav2_planner_server.yaml").read_text())
+    assert list(cfg) == ["planner_server"]
+    flat = _flatten(cfg["planner_server"]["ros__parameters"])
+    table = {name: default for name, default, _ in parameter_table()}
+    ids = flat["planner_ids"]
+    assert ids[0] == "GridBased" and len(ids) == len(set(ids)) >= 2
+    assert flat["map_topic"] == "global_costmap/costmap" and flat["map_kind"] == "costmap"
+    assert flat["global_frame"] == "map" and flat["robot_base_frame"] == "base_link"
+    base = {k: v for k, v in flat.items() if "." not in k}
+    assert set(base) <= set(table) | NAV2_SERVER_PARAMETERS, set(base) - set(table)
+    overrides = {i: {k.split(".", 1)[1]: v for k, v in flat.items() if k.startswith(i + ".")}
+                 for i in ids}
+    assert {k.split(".", 1)[0] for k in flat if "." in k} == set(ids)  # no stray sections
+    assert overrides["GridBased"]["algorithm"] == "astar"
+    assert any(o.get("algorithm") == "optimized" and o.get("critical_method") == "paper"
+               for o in overrides.values())  # the paper's pipeline
+    for pid, over in overrides.items():
+        assert set(over) <= set(table), (pid, set(over) - set(table))
+        values = {**table, **{k: v for k, v in base.items() if k in table}, **over}
+        assert problems(values) == [], (pid, problems(values))
+
+
+def test_nav2_launch_file_description():
+    pytest.importorskip("launch_ros", reason="launch_ros is not installed here (no ROS "
+                        "launch packages on this machine); the launch file is checked where "
+                        "it is importable")
+    import importlib.util
+
+    from launch.actions import DeclareLaunchArgument
+    from launch_ros.actions import LifecycleNode
+
+    spec = importlib.util.spec_from_file_location("nav2_planner_launch",
+                                                  REPO / "launch" / "nav2_planner.launch.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    desc = mod.generate_launch_description()
+    args = {a.name: a for a in desc.entities if isinstance(a, DeclareLaunchArgument)}
+    assert set(args) == {"params_file", "namespace", "use_sim_time", "autostart"}
+    assert args["params_file"].default_value[0].text.endswith("config/nav2_planner_server.yaml")
+    nodes = [e for e in desc.entities if isinstance(e, LifecycleNode)]
+    assert len(nodes) == 1 and nodes[0].node_executable == "managed_planner"

@@ -1,0 +1,41 @@
+# Parameters of the BiA*-MS planner running as Nav2's planner server: the managed node named
+# planner_server (launch/nav2_planner.launch.py, or
+#   ros2 run biastar_ms_ros managed_planner --ros-args -r __node:=planner_server \
+#     --params-file <this file>).
+# It serves compute_path_to_pose, compute_path_through_poses and is_path_valid (nav2_msgs) like
+# nav2_planner's planner_server, plans on the global costmap that Nav2's standalone
+# nav2_costmap_2d node publishes (README, "Use it as Nav2's planner server"), takes the start
+# from tf (map <- base_link) and publishes every path on plan. Parameters not set here keep the
+# defaults of config/planner.yaml (units and ranges are documented there).
+planner_server:
+  ros__parameters:
+    # --- input: the global costmap (nav_msgs/OccupancyGrid of Nav2's costmap values) ---
+    map_topic: global_costmap/costmap # /global_costmap/costmap of a nav2_costmap_2d node named global_costmap
+    map_kind: costmap                 # Nav2 costmap: no inflation of ours; cells >= lethal_cost blocked
+    lethal_cost: 99                   # 99 inscribed, 100 lethal (Nav2's 253 / 254 as OccupancyGrid values)
+    cost_weight: 2.0                  # edge cost = length x (1 + cost_weight x value / 100)
+    unknown_is_obstacle: true         # -1 (Nav2's NO_INFORMATION) blocked; false plans through unknown space
+
+    # --- frames and tf (the start when use_start is false; goals in other frames) ---
+    global_frame: map                 # frame of the costmap and of every returned path
+    robot_base_frame: base_link       # the robot's pose: the latest map <- base_link transform
+    transform_tolerance: 0.3          # s: how old that transform may be (nav2_costmap_2d's default)
+
+    # --- planner ids: what a behaviour tree's planner_id selects ---
+    # Each id overrides any planning parameter for the goals that name it (<id>.<parameter>).
+    # Nav2's default behaviour trees ask for GridBased; an empty planner_id with one id selects it.
+    planner_ids: ["GridBased", "BiAStarMS"]
+    GridBased:                        # for costmaps: A* follows the costs (docs/performance.md, costmap vs occupancy)
+      algorithm: astar
+      critical_method: theta
+      smoother: minimum_snap
+    BiAStarMS:                        # the paper's pipeline as published
+      algorithm: optimized
+      critical_method: paper
+      smoother: minimum_snap
+      extra_control_points: false
+
+    # --- limits ---
+    max_planning_time: 5.0            # s; longer plans end with TIMEOUT (207 / 307)
+    max_velocity: 0.5                 # m/s of the timed trajectory on plan/trajectory
+    max_acceleration: 1.0             # m/s^2
