@@ -24,11 +24,17 @@ from typing import Optional
 import numpy as np
 from numba import njit
 
-from ..polyline import as_points
-from ..trajectory import Limits
-from .banded import _banded_points, _solve_banded_prepared
-from .polynomial import N_COEF, PEAK_GRID, PiecewisePolynomial, _derivative_basis
-from .qp import MinSnapError
+from ...polyline import as_points
+from ...trajectory import Limits
+from ..bernstein import N_COEF, derivative_basis
+from ..errors import MinSnapError
+from ..polynomial import PEAK_GRID, PiecewisePolynomial
+from .solvers.banded import prepare_points, solve_prepared
+
+
+#: The time allocations of :func:`allocate_segment_times` (``method=``; the first is the
+#: default).
+TIME_ALLOCATIONS = ("profile", "trapezoid", "proportional", "uniform")
 
 
 def rest_to_rest_time(length_m: np.ndarray, limits: Limits) -> np.ndarray:
@@ -117,16 +123,6 @@ def _reachable_speeds_kernel(v, ds, a):
         v[i + 1] = min(v[i + 1], math.sqrt(v[i] * v[i] + 2.0 * a * ds[i]))
     for i in range(k - 2, -1, -1):
         v[i] = min(v[i], math.sqrt(v[i + 1] * v[i + 1] + 2.0 * a * ds[i]))
-
-
-def _reachable_speeds_reference(v: np.ndarray, ds: np.ndarray, a: float) -> np.ndarray:
-    """The Python form of :func:`reachable_speeds` (the tests compare the two)."""
-    vl, dl = np.asarray(v, dtype=float).tolist(), np.asarray(ds, dtype=float).tolist()
-    for i in range(len(vl) - 1):
-        vl[i + 1] = min(vl[i + 1], math.sqrt(vl[i] * vl[i] + 2.0 * a * dl[i]))
-    for i in range(len(vl) - 2, -1, -1):
-        vl[i] = min(vl[i], math.sqrt(vl[i + 1] * vl[i + 1] + 2.0 * a * dl[i]))
-    return np.array(vl, dtype=float)
 
 
 def profile_segment_times(
@@ -223,9 +219,9 @@ def allocate_segment_times(
     (:func:`~biastar_ms_ros.planning.trajectory.cornering_knot_speeds`,
     :func:`~biastar_ms_ros.planning.trajectory.profile_segment_times`).
     ``'trapezoid'``: rest-to-rest trapezoidal profile per segment (see
-    :func:`~biastar_ms_ros.planning.trajectory.rest_to_rest_time`; the old default: it
-    plans a stop at every point, so long segments get relatively too little time and
-    the one global limit scale then slows down every other segment too);
+    :func:`rest_to_rest_time`: it plans a stop at every point, so long segments get
+    relatively too little time and the one global limit scale then slows down every
+    other segment too);
     ``'proportional'``: length / v_max; ``'uniform'``: equal times.  Then, unless
     ``max_ratio`` is None, no segment may be more than ``max_ratio`` times shorter than
     a neighbour (:func:`limit_neighbour_ratio`): a tiny segment next to a long one
@@ -275,9 +271,9 @@ def sampled_segment_peaks(coeffs: np.ndarray, durations: np.ndarray) -> tuple[np
     return vmax, amax
 
 
-#: (PEAK_GRID, 8) tau-derivative bases of order 1 and 2 (:func:`_derivative_basis`)
-_PEAK_BASIS_V = np.ascontiguousarray(_derivative_basis(PEAK_GRID, 1))
-_PEAK_BASIS_A = np.ascontiguousarray(_derivative_basis(PEAK_GRID, 2))
+#: (PEAK_GRID, 8) tau-derivative bases of order 1 and 2 (:func:`derivative_basis`)
+_PEAK_BASIS_V = np.ascontiguousarray(derivative_basis(PEAK_GRID, 1))
+_PEAK_BASIS_A = np.ascontiguousarray(derivative_basis(PEAK_GRID, 2))
 
 
 @njit(cache=True, nogil=True)
@@ -311,17 +307,6 @@ def _sampled_peaks_kernel(c, t, bv, ba, vmax, amax):
         amax[s] = math.sqrt(besta) / (t[s] * t[s])
 
 
-def _sampled_segment_peaks_reference(coeffs: np.ndarray,
-                                     durations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The numpy form of :func:`sampled_segment_peaks` (the tests compare the two)."""
-    t = np.asarray(durations, dtype=float)
-    v = np.matmul(_derivative_basis(PEAK_GRID, 1), coeffs)  # (S, 17, 2) tau derivatives
-    a = np.matmul(_derivative_basis(PEAK_GRID, 2), coeffs)
-    vmax = np.sqrt((v * v).sum(axis=2).max(axis=1)) / t
-    amax = np.sqrt((a * a).sum(axis=2).max(axis=1)) / t ** 2
-    return vmax, amax
-
-
 def segment_limit_factors(coeffs: np.ndarray, durations: np.ndarray, limits: Limits) -> np.ndarray:
     """(S,) factor f_i = max(v_peak / v_max, sqrt(a_peak / a_max)) per segment (sampled
     peaks): segment i alone would meet the limits with its time times f_i; > 1 = violating."""
@@ -333,8 +318,8 @@ def _refine_objective(points: np.ndarray, t: np.ndarray, limits: Limits,
                       prep: Optional[tuple] = None) -> tuple[float, np.ndarray, np.ndarray]:
     """(duration after one global limit scale, per-segment factors f, coefficients
     (S, 8, 2) of the banded solve) for segment times t (s); ``prep`` =
-    :func:`_banded_points` of ``points`` when already known."""
-    c = _solve_banded_prepared(_banded_points(points) if prep is None else prep, t)
+    :func:`prepare_points` of ``points`` when already known."""
+    c = solve_prepared(prepare_points(points) if prep is None else prep, t)
     f = segment_limit_factors(c, t, limits)
     if not np.isfinite(f).all() or not (f > 0).all():
         raise MinSnapError("non-finite or zero peaks")
@@ -352,8 +337,7 @@ def refine_segment_times(
     """Per-segment time scaling: stretch the segments that break the limits, shrink the
     ones that do not use them, re-solve, repeat.
 
-    A single global scale (the old allocation) slows every segment down as much as the
-    worst one needs.  Here each solve (exact, :func:`solve_coefficients_banded`, a few
+    A single global scale slows every segment down as much as the worst one needs.  Here each solve (exact, :func:`solve_coefficients_banded`, a few
     tenths of a millisecond) gives per-segment factors f_i = max(v_i / v_max,
     sqrt(a_i / a_max)) (:func:`segment_limit_factors`; > 1 = segment i violates) and
     the update is T_i <- T_i * f_i^gamma (then the neighbour ratio limit): violating
@@ -372,7 +356,7 @@ def refine_segment_times(
     """
     t = np.asarray(durations, dtype=float).copy()
     try:
-        prep = _banded_points(points)
+        prep = prepare_points(points)
         best, f, c = _refine_objective(points, t, limits, prep)
     except MinSnapError:
         return (t, 0, None) if return_coefficients else (t, 0)
