@@ -28,6 +28,15 @@ _MAX_SIZE = 2 ** 31 - 1
 # Pooled workspaces kept per SearchGrid (8 bytes per padded cell each; a bidirectional search
 # takes two).
 _POOL_MAX = 2
+# On a grid of at least _BIG_GRID padded cells (g of 32 MiB and more: numpy's zeros are then
+# always fresh mmap'd zero pages) a workspace whose search touched more than
+# _POOL_TOUCHED_MAX cells (closed + open) is dropped instead of pooled: its g pages go back
+# to the OS and the next search faults in only the pages it touches.  Pooled, the resident
+# g would grow to the union of every region the searches ever touched (the node on a
+# 4000 x 4000 map: +220 MiB over 10 long plans).  Costs the page faults again (~0.1-0.2 us
+# per 512 cells touched), less than the reset it replaces.
+_BIG_GRID = 1 << 22
+_POOL_TOUCHED_MAX = 1 << 10
 
 # The 8 moves (d_row, d_col) in the order of grid.MOVES.
 _MOVES: tuple[tuple[int, int], ...] = tuple((dr, dc) for dr, dc, _cost in MOVES)
@@ -80,33 +89,54 @@ class Workspace:
     """Per-search state of one search side, reused across searches on one map.
 
     ``g`` float64 (size,): cost-so-far, 0 = not reached, NEGATED once closed (closed nodes
-    are final; a root starts at ``_ROOT_G``).  ``heap``: the open list (see :mod:`.heap`),
-    ``closed`` int32: closed nodes in expansion order.  The heap and closed arrays grow on
+    are final; a root starts at ``_ROOT_G``).  ``hk``, ``hp``, ``hg``: the open list (see
+    :mod:`.heap`), or, when ``flat`` is set (the plain A* loop), ``hx`` and ``pos``: the
+    indexed pair heap of :func:`~.heap.flat_sift_up` (``pos`` int32 (size,), 0 = not in
+    the heap, made by the first flat start); ``closed`` int32: closed nodes in expansion
+    order.  The heap and closed arrays grow on
     demand (doubling) and keep their size for the next search.  :meth:`reset` puts every
     written g back to 0 in O(nodes touched).  0, not +inf, marks "not reached" so that a
     fresh buffer is calloc'd zero pages: only the pages a search touches take memory.
     """
 
-    __slots__ = ("g", "hk", "hp", "hg", "closed", "size", "nc", "n", "checked")
+    __slots__ = ("g", "hk", "hp", "hg", "hx", "pos", "flat", "closed", "size", "nc", "n",
+                 "checked")
 
     def __init__(self, size: int) -> None:
         self.g = np.zeros(size, dtype=np.float64)
         self.hk, self.hp, self.hg = new_heap(1024)
+        self.hx = np.empty(2 * 1024, dtype=np.float64)
+        self.pos: np.ndarray | None = None  # hx's slot + 1 per node, made by a flat start
+        self.flat = False  # the open list is hx / pos (the plain A* loop), not hk / hp / hg
         self.closed = np.empty(1024, dtype=np.int32)
         self.size = 0  # heap entries
         self.nc = 0  # closed nodes
         self.n = 0  # expansions
         self.checked = False  # arrays validated for the kernels since the last change
 
-    def start(self, root: int) -> None:
-        """Open ``root`` (flat index) as the only entry (key 0, every move kept)."""
+    def start(self, root: int, flat: bool = False) -> None:
+        """Open ``root`` (flat index) as the only entry (key 0, every move kept), in the pair
+        heap ``hx`` when ``flat``, else in ``hk`` / ``hp`` / ``hg``."""
         self.g[root] = _ROOT_G
-        self.hk[0], self.hp[0], self.hg[0] = 0.0, root << 8 | 255, _ROOT_G
+        self.flat = flat
+        if flat:
+            if self.pos is None:  # zero pages: only the ones a search touches take memory
+                self.pos = np.zeros(len(self.g), dtype=np.int32)
+                self.checked = False
+            self.hx[0], self.hx[1] = 0.0, float(root << 8 | 255)
+            self.pos[root] = 1
+        else:
+            self.hk[0], self.hp[0], self.hg[0] = 0.0, root << 8 | 255, _ROOT_G
         self.size, self.nc, self.n = 1, 0, 0
 
     def grow(self) -> None:
-        """Double the heap when fewer than 8 free slots remain, the closed list when full."""
-        if self.size + 8 > len(self.hk):
+        """Double the heap in use when fewer than 8 free slots remain, the closed list when
+        full."""
+        if self.flat and self.size + 8 > len(self.hx) // 2:
+            b = np.empty(2 * len(self.hx), dtype=np.float64)
+            b[:2 * self.size] = self.hx[:2 * self.size]
+            self.hx = b
+        if not self.flat and self.size + 8 > len(self.hk):
             cap = 2 * len(self.hk)
             for name in ("hk", "hp", "hg"):
                 a = getattr(self, name)
@@ -126,9 +156,12 @@ class Workspace:
     def reset(self) -> None:
         """0 at every node this search wrote (closed or in the heap); every node with a
         finite g was pushed, so it is in one of the two lists."""
-        self.g[self.closed[:self.nc]] = 0.0
-        self.g[self.hp[:self.size] >> 8] = 0.0
+        if self.flat:
+            _reset_flat(self.g, self.pos, self.closed, self.nc, self.hx, self.size)
+        else:
+            _reset_g(self.g, self.closed, self.nc, self.hp, self.size)
         self.size = self.nc = self.n = 0
+        self.flat = False
 
 
 class SearchGrid:
@@ -264,10 +297,9 @@ class SearchGrid:
 
     def cells_of(self, idxs) -> np.ndarray:
         """(N, 2) int64 array of (row, col) for flat padded indices."""
-        a = np.asarray(idxs, dtype=np.int64)
+        a = np.ascontiguousarray(idxs, dtype=np.int64).reshape(-1)
         out = np.empty((a.size, 2), dtype=np.int64)
-        out[:, 0] = a // self.padded_width - 1
-        out[:, 1] = a % self.padded_width - 1
+        _cells_kernel(a, self.padded_width, out)
         return out
 
     # -- workspace pool ------------------------------------------------------------------------
@@ -284,10 +316,13 @@ class SearchGrid:
 
     def _release(self, ws: Workspace) -> None:
         """Reset what the search wrote and return ``ws`` to the pool (at most ``_POOL_MAX``
-        kept).  Cost O(nodes touched), not O(map)."""
+        kept; on a big grid a search that touched more than ``_POOL_TOUCHED_MAX`` cells
+        drops its workspace instead, giving the memory back).  Cost O(nodes touched), not O(map)."""
+        if len(self._pool) >= _POOL_MAX \
+                or (self.size >= _BIG_GRID and ws.nc + ws.size > _POOL_TOUCHED_MAX):
+            return  # dropped: nothing else holds its arrays
         ws.reset()
-        if len(self._pool) < _POOL_MAX:
-            self._pool.append(ws)
+        self._pool.append(ws)
 
 
 @njit(cache=True, nogil=True)
@@ -347,6 +382,39 @@ def _move_bits_kernel(blocked, bit, bits, row_buf):
                 if e:
                     v |= bit[1, 2]
             bits[base + p] = v
+
+
+@njit(cache=True, nogil=True)
+def _cells_kernel(a, wp, out):
+    """``out[i]`` = (row, col) of flat padded index ``a[i]`` (padded width ``wp``); ``out``
+    int64 (len(a), 2)."""
+    for i in range(a.shape[0]):
+        r = a[i] // wp
+        out[i, 0] = r - 1
+        out[i, 1] = a[i] - r * wp - 1
+
+
+@njit(cache=True, nogil=True)
+def _reset_g(g, closed, nc, hp, size):
+    """0 at the ``nc`` closed nodes and at the nodes of the ``size`` heap entries of ``hp``.
+    Contract (the Workspace's own arrays): nc <= len(closed), size <= len(hp), every
+    listed node < len(g)."""
+    for i in range(nc):
+        g[closed[i]] = 0.0
+    for i in range(size):
+        g[hp[i] >> 8] = 0.0
+
+
+@njit(cache=True, nogil=True)
+def _reset_flat(g, pos, closed, nc, hx, size):
+    """:func:`_reset_g` for the indexed pair heap: g and ``pos`` back to 0 at its ``size``
+    entries' nodes (closed nodes have ``pos`` 0 already)."""
+    for i in range(nc):
+        g[closed[i]] = 0.0
+    for i in range(size):
+        v = np.int64(hx[2 * i + 1]) >> 8
+        g[v] = 0.0
+        pos[v] = 0
 
 
 @njit(cache=True, nogil=True)
