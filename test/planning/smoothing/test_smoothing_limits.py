@@ -52,10 +52,14 @@ def test_cancel_during_smoothing_is_reported_as_cancelled(smoother):
     planner = Planner(PlannerConfig(smoother=smoother))
     dry = CountingCancel()
     assert planner.plan(grid, start, goal, cancel=dry).ok
-    # the last poll of a plan is in its last stage: cancelling there must stop the smoothing
-    r = planner.plan(grid, start, goal, cancel=CountingCancel(dry.calls))
-    assert r.status == "cancelled" and r.message == "cancelled during smoothing"
-    assert r.trajectory is None and len(r.smoothed) == 0
+    # the last poll of a plan is the clearance metric's (issue 25 item 3: it polls the budget
+    # once per 2^16 cells scanned, once here), the one before it the smoothing's last:
+    # cancelling at either stops the plan there, with no trajectory
+    for fire_at, message in ((dry.calls - 1, "cancelled during smoothing"),
+                             (dry.calls, "cancelled during metrics (min_clearance_m)")):
+        r = planner.plan(grid, start, goal, cancel=CountingCancel(fire_at))
+        assert r.status == "cancelled" and r.message == message, (fire_at, r.message)
+        assert r.trajectory is None and len(r.smoothed) == 0
 
 
 @pytest.mark.parametrize("field, value", [
