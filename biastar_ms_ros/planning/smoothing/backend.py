@@ -10,6 +10,8 @@ module internals.
   the fallback of both.
 * :meth:`QpBackend.open_qp`: a general OSQP problem kept for warm-started re-solves (the
   corridor's, :class:`~.osqp_interface.OsqpProblem`).
+* :meth:`QpBackend.solve_corridor`: the banded interior point solve of a long corridor
+  (:func:`~.corridor.solvers.ipm.solve_corridor`; None when it does not converge).
 
 Time budget: a backend bound to the plan's :class:`~biastar_ms_ros.planning.budget.Budget`
 (:meth:`QpBackend.bounded`) hands every OSQP solve ``budget.time_left()`` as OSQP's
@@ -26,7 +28,7 @@ import contextlib
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Iterator, Optional
+from typing import Callable, Iterator, Optional
 
 import numpy as np
 import scipy.sparse as sp
@@ -37,6 +39,7 @@ from .min_snap.problem import MinimumSnapProblem, check_solution
 from .min_snap.solvers.banded import solve_coefficients_banded
 from .min_snap.solvers.kkt import solve_kkt
 from .min_snap.solvers.osqp import solve_osqp
+from .corridor.solvers.ipm import solve_corridor
 from .osqp_interface import DEFAULT_OSQP_SETTINGS, MIN_OSQP_TIME_LIMIT_S, OsqpProblem
 
 
@@ -115,6 +118,17 @@ class QpBackend:
         """
         return solve_osqp(problem, points, durations, self.osqp_defaults, self.solve_time_limit_s,
                           self.interrupted)
+
+    def solve_corridor(self, lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.ndarray,
+                       tn: np.ndarray, seeds: np.ndarray, seed_weights: np.ndarray,
+                       junction_weight: float, acceleration_weight: float,
+                       poll: Optional[Callable[[], None]] = None) -> Optional[tuple[np.ndarray, int]]:
+        """The whole corridor QP without limit polygons in one banded interior point solve
+        (:func:`~.corridor.solvers.ipm.solve_corridor`, same arguments) -> (control points
+        (M, 8, 2) cells, steps), or None when it does not converge (the corridor then solves
+        it in windows).  ``poll`` is called before every step (the budget)."""
+        return solve_corridor(lo, hi, start, goal, tn, seeds, seed_weights, junction_weight,
+                              acceleration_weight, poll)
 
     def open_qp(self, p_triu: sp.csc_matrix, q: np.ndarray, a: sp.csc_matrix, lower: np.ndarray,
                 upper: np.ndarray, overrides: Optional[dict] = None) -> "OsqpProblem":

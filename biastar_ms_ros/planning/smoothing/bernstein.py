@@ -93,3 +93,12 @@ def bezier_acceleration_gram() -> np.ndarray:
     g5 = np.array([[math.comb(5, j) * math.comb(5, k) / (math.comb(10, j + k) * 11.0)
                     for k in range(6)] for j in range(6)])
     return d2.T @ g5 @ d2
+
+
+_GRAM_SCALE = np.abs(bezier_snap_gram()).max()
+#: The snap Gram of one piece and axis normalised to a largest entry of 1 (8, 8): the cost
+#: matrix of every solver of the corridor QP.
+SNAP_GRAM = bezier_snap_gram() / _GRAM_SCALE
+#: The upper triangle of the acceleration Gram on the same scale (the corridor's cost is
+#: snap + weight * acceleration).
+ACCELERATION_GRAM_TRIU = np.triu(bezier_acceleration_gram() / _GRAM_SCALE)

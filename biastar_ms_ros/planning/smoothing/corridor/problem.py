@@ -20,7 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..backend import QpBackend
-from ..bernstein import DEGREE, N_COEF, bezier_acceleration_gram, bezier_snap_gram
+from ..bernstein import ACCELERATION_GRAM_TRIU, DEGREE, N_COEF, SNAP_GRAM
 
 #: OSQP settings of the corridor QP (over the backend's defaults).  ADMM to 1e-5 without
 #: polishing: the control points keep ``margin_cells`` (0.02 cells) from the box edges, the
@@ -29,14 +29,7 @@ from ..bernstein import DEGREE, N_COEF, bezier_acceleration_gram, bezier_snap_gr
 CORRIDOR_OSQP = {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iter": 8000, "polishing": False,
                  "polish_refine_iter": 10, "warm_starting": True, "verbose": False}
 
-_GRAM_SCALE = np.abs(bezier_snap_gram()).max()
-#: the snap Gram of one piece and axis normalised to a largest entry of 1 (8, 8): the cost
-#: matrix of every solver of this QP
-SNAP_GRAM = bezier_snap_gram() / _GRAM_SCALE
 _GRAM_TRIU = np.triu(SNAP_GRAM)
-#: the upper triangle of the acceleration Gram on the same scale (the cost is snap +
-#: weight * acceleration)
-ACCELERATION_GRAM_TRIU = np.triu(bezier_acceleration_gram() / _GRAM_SCALE)
 _FULL_TRIU = np.triu(np.ones((N_COEF, N_COEF)))
 
 

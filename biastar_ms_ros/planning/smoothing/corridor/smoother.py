@@ -60,7 +60,6 @@ from .boxes import corridor_boxes
 from .options import MAX_BOXES, MAX_PIECES, Corridor, CorridorOptions, CorridorResult
 from .pieces import box_junctions, drop_empty_pieces, merge_boxes, piece_polyline
 from .retime import retime_curve
-from .solvers.ipm import solve_corridor
 from .solvers.osqp import solve_short
 from .solvers.windows import solve_windows
 from .timing import path_trapezoid_times
@@ -143,9 +142,9 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
         banded = None
         if (options.long_solver == "banded" and options.velocity_edges == 0
                 and options.acceleration_edges == 0):
-            banded = solve_corridor(lo, hi, start, goal, tn, seeds, weights,
-                                    options.junction_weight, acc_w,
-                                    _budgeted(stop_check, backend))
+            banded = backend.solve_corridor(lo, hi, start, goal, tn, seeds, weights,
+                                            options.junction_weight, acc_w,
+                                            _budgeted(stop_check, backend))
         if banded is not None:
             ctrl, steps = banded
             return _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid,

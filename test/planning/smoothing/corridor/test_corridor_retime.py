@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from biastar_ms_ros.planning.inflation import inflate
-from biastar_ms_ros.planning.smoothing.bernstein import POWER_TO_BEZIER
+from biastar_ms_ros.planning.smoothing.bernstein import BEZIER_TO_POWER, POWER_TO_BEZIER
 from biastar_ms_ros.planning.smoothing.corridor import smoother as corr
+from biastar_ms_ros.planning.smoothing.corridor.retime import retime_curve
 from biastar_ms_ros.planning.trajectory import Limits
 
 from corridor_cases import RES, room
@@ -90,3 +91,21 @@ def test_composed_derivatives_on_a_straight_line_are_the_time_law_along_it():
     for r in range(4):
         want = (p0[None] if r == 0 else 0.0) + law[:, r][:, None] * e[None]
         assert np.allclose(der[:, r], want, atol=1e-6 * max(1.0, np.abs(want).max())), r
+
+
+@pytest.mark.parametrize("bulge", [12.0, -12.0], ids=["up", "down"])
+def test_retimed_pieces_are_subdivided_until_they_stay_in_the_box(bulge):
+    """A rest-to-rest piece bulging toward its box's edge (the box 0.01 cells around the
+    curve): the Hermite refit of two retimed pieces leaves the box, so the piece is cut into
+    four, whose control points (their convex hull) are inside it."""
+    p0, q, p1 = np.array([0.0, 0.0]), np.array([20.0, bulge]), np.array([40.0, 0.0])
+    ctrl = np.array([[p0, p0, p0, p0, q, p1, p1, p1]])
+    tau = np.linspace(0.0, 1.0, 20001)
+    xy = np.matmul(np.vander(tau, 8, increasing=True),
+                   np.matmul(BEZIER_TO_POWER, ctrl[0]))  # the curve, densely
+    lo, hi = xy.min(axis=0)[None] - 0.01, xy.max(axis=0)[None] + 0.01
+    args = (ctrl, lo, hi, 5.0, 5.0, 0.5)
+    assert retime_curve(*args, max_level=1, fit_tol=1e9, tol=0.0) is None  # two leave it
+    r = retime_curve(*args, fit_tol=1e9, tol=0.0)
+    assert r is not None and r.durations.shape[0] == 4, r
+    assert (r.ctrl >= lo[0]).all() and (r.ctrl <= hi[0]).all()

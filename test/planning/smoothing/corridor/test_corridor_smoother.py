@@ -4,13 +4,13 @@ corridors, the fallback to minimum snap, the budget, the ramp fraction."""
 
 from __future__ import annotations
 
+import dataclasses
 import re
 
 import numpy as np
 import pytest
 
 from biastar_ms_ros.planning.budget import Budget, PlanInterrupted
-from biastar_ms_ros.planning.grid import GridMap
 from biastar_ms_ros.planning.inflation import inflate
 from biastar_ms_ros.planning.planner import SMOOTHERS, Planner, PlannerConfig
 from biastar_ms_ros.planning.smoothing import smooth_safe
@@ -20,7 +20,7 @@ from biastar_ms_ros.planning.smoothing.corridor import smoother as corr
 from biastar_ms_ros.planning.smoothing.corridor.options import LONG_SOLVERS, CorridorOptions
 from biastar_ms_ros.planning.smoothing.errors import MinSnapError
 
-from corridor_cases import RES, LIM, room, in_box_rc
+from corridor_cases import LIM, RES, comb_maze, in_box_rc, room
 
 
 def _plan(smoother: str, **cfg):
@@ -141,26 +141,6 @@ def test_thin_l_corridor_is_not_slower_than_stop_and_turn():
                        0.5 * case.inflated.grid.resolution, method="none")
     assert r.fallback is None and r.collision_free, r.message
     assert r.trajectory.duration_s <= stop.trajectory.duration_s
-
-
-def comb_maze(walls: int = 110):
-    """A comb of ``walls`` one-cell walls, alternately open at the top and at the bottom
-    (3-cell gaps), 12 rows high, 5 cm cells, and the serpentine polyline through it (cell
-    coordinates row_f, col_f): a long winding corridor of > 200 boxes."""
-    height, width = 12, 4 * walls + 4
-    data = np.zeros((height, width), dtype=np.int8)
-    pts = [(1.5, 0.5)]
-    for k in range(walls):
-        col = 4 * k + 2
-        if k % 2 == 0:
-            data[3:, col] = 100
-            row, nxt = 1.5, 10.5
-        else:
-            data[:9, col] = 100
-            row, nxt = 10.5, 1.5
-        pts.append((row, col + 2.5))
-        pts.append((nxt, col + 2.5) if k < walls - 1 else (row, col + 2.5 + 1.0))
-    return GridMap(width=width, height=height, resolution=RES, data=data), np.array(pts)
 
 
 @pytest.mark.parametrize("long_solver, says, solver", [
@@ -289,3 +269,58 @@ def test_snap_decreases_monotonically_with_the_ramp_fraction_in_the_room():
     snaps, durations = zip(*runs)
     assert all(a > b for a, b in zip(snaps, snaps[1:])), runs
     assert all(a <= b * (1 + 1e-9) for a, b in zip(durations, durations[1:])), runs
+
+
+class NoInteriorPoint(QpBackend):
+    """A backend whose banded interior point solve never converges (injected)."""
+
+    def solve_corridor(self, *args, **kwargs):
+        return None
+
+
+def test_a_banded_solve_that_does_not_converge_runs_the_windows_and_says_so():
+    grid, pts_rc = comb_maze()
+    inflated = inflate(grid, 0.0)
+    pts = grid.grid_to_world(pts_rc)
+    r = smooth_safe(pts, LIM, inflated.points_free, RES / 2, method="corridor",
+                    inflated=inflated, backend=NoInteriorPoint())
+    assert r.fallback is None and r.collision_free, r.message
+    assert r.solver_used == "osqp_windows"
+    assert "in windows of 60 (the banded solve did not converge)" in r.message, r.message
+
+
+def test_the_windows_agree_with_the_banded_optimum_on_a_long_corridor():
+    """The same QP shape two ways, timed by the QP's own times (no retiming): the windows'
+    receding horizon (half of every window kept) is within 1 % of the one-solve optimum."""
+    grid, pts_rc = comb_maze()
+    inflated = inflate(grid, 0.0)
+    pts = grid.grid_to_world(pts_rc)
+    out = {}
+    for long_solver in LONG_SOLVERS:
+        res = corr.corridor_trajectory(pts, inflated, LIM, CorridorOptions(long_solver=long_solver,
+                                                                           retime=False))
+        out[res.solver] = res.polynomial
+    banded, windows = out["interior_point"], out["osqp_windows"]
+    assert windows.duration_s == pytest.approx(banded.duration_s, rel=0.01)
+    assert windows.snap_cost() == pytest.approx(banded.snap_cost(), rel=0.05)
+
+
+@pytest.mark.parametrize("ramp_fraction, branch", [(0.1, "retimed"), (1.0, "qp")])
+def test_the_faster_of_the_retimed_and_the_qp_timing_is_kept(ramp_fraction, branch):
+    """Both branches of the timing choice on the thin L: with a narrow smoothing kernel the
+    retimed curve is faster than the QP's own timing and is kept; with a wide one it is
+    slower and the QP's timing (the same curve as with ``retime=False``) is kept."""
+    from biastar_ms_ros.bench.smoothing import thin_l_case
+
+    case = thin_l_case()
+    opts = CorridorOptions(ramp_fraction=ramp_fraction)
+    r = corr.corridor_trajectory(case.critical, case.inflated, case.limits, opts)
+    qp_timed = corr.corridor_trajectory(case.critical, case.inflated, case.limits,
+                                        dataclasses.replace(opts, retime=False)).polynomial
+    if branch == "retimed":
+        assert re.search(r"retimed \d+ piece\(s\)", r.message), r.message
+        assert r.polynomial.duration_s < qp_timed.duration_s
+    else:
+        assert "retimed slower" in r.message, r.message
+        assert r.polynomial.duration_s == qp_timed.duration_s
+        assert np.array_equal(r.polynomial.coefficients, qp_timed.coefficients)

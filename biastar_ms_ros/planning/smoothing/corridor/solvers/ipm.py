@@ -32,8 +32,7 @@ from typing import Callable, Optional
 import numpy as np
 from numba import njit
 
-from ...bernstein import DEGREE
-from ..problem import ACCELERATION_GRAM_TRIU, SNAP_GRAM
+from ...bernstein import ACCELERATION_GRAM_TRIU, DEGREE, SNAP_GRAM
 
 _ACC = ACCELERATION_GRAM_TRIU + np.triu(ACCELERATION_GRAM_TRIU, 1).T
 _R = (1, 2, 3)  # the continuity orders held by rows (C0: a shared variable)
