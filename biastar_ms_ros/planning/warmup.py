@@ -5,8 +5,8 @@ compiles them (seconds) or loads them from numba's on-disk cache (a fraction of 
 :func:`warm_up` pays that once, up front, by calling each stage's own warm-up on a small
 generated map: the map preparation (inflation, labels, the free-point and clearance
 checks), :func:`.search.warm_up`, :func:`.critical_nodes.warm_up` and the smoothing stage
-(every smoother and QP solver on that map's path, the trajectory metrics,
-:func:`.smoothing.warm_up`).  The node, the CLI and the demo call it before they report "ready".
+(:func:`.smoothing.warm_up`: every smoother and QP solver on that map's path, then the
+trajectory metrics on their results).  The node, the CLI and the demo call it before they report "ready".
 Where the cache lives: docs/performance.md (NUMBA_CACHE_DIR).
 
 Contract with :class:`~.planner.Planner`: a planner's first plan calls :func:`ensure_warm`
@@ -27,9 +27,7 @@ from . import critical_nodes, search
 from .grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap
 from .inflation import InflatedGrid, inflate
 from .metrics import trajectory_metrics
-from .smoothing import SMOOTHERS, SmoothingOptions, smooth_safe
 from .smoothing import warm_up as smoothing_warm_up
-from .smoothing.min_snap.solvers import QP_SOLVERS
 from .trajectory import Limits
 
 __all__ = ["ensure_warm", "warm_up"]
@@ -59,24 +57,18 @@ def _warm_map(grid: GridMap) -> InflatedGrid:
 
 
 def _warm_smoothing(grid: GridMap, inflated: InflatedGrid) -> None:
-    """The smoothing stage's kernels: every smoother (and every minimum snap QP solver) on the
-    warm map's path, the trajectory metrics, and :func:`.smoothing.warm_up` (the corridor's
-    long-path solver, which a small map's path does not reach)."""
-    # TODO(house-smoothing): move the smoothers' runs into smoothing.warm_up().
+    """The smoothing stage's kernels (:func:`.smoothing.warm_up`: every smoother and every
+    minimum snap QP solver on the warm map's path, and the corridor's long-path solver) and
+    the trajectory metrics on their results."""
     sg = search.SearchGrid(inflated.blocked)
     start, goal = grid.world_to_cell(0.2, 0.2), grid.world_to_cell(1.8, 1.8)
     found = search.search(sg, start, goal)
     if not found.ok:
         raise RuntimeError(f"smoothing warm-up: no path on the warm-up map: {found.message}")
     points = grid.cells_to_world(critical_nodes.critical_nodes(inflated.blocked, found.path))
-    limits = Limits(max_velocity=0.5, max_acceleration=1.0)
-    runs = [dict(method=m) for m in SMOOTHERS] + [dict(solver=s) for s in QP_SOLVERS]
-    for kw in runs:
-        sm = smooth_safe(points, limits, inflated.points_free, 0.5 * grid.resolution,
-                         SmoothingOptions(sample_period_s=0.1, **kw), inflated=inflated)
+    for sm in smoothing_warm_up(points, inflated, Limits(max_velocity=0.5, max_acceleration=1.0)):
         if sm.trajectory is not None:
             trajectory_metrics(sm.trajectory, polynomial=sm.polynomial)
-    smoothing_warm_up()
 
 
 def _stage(name: str, run, *args):

@@ -31,7 +31,8 @@ from .base import (SmoothInput, SmoothingOptions, SmoothResult, all_free, build_
 from .bezier import bezier_samples_by_spacing
 from .corridor.solvers import ipm
 from .min_snap.solve import MIN_SEGMENT_LENGTH_M, add_extra_control_points
-from .registry import REGISTRY, resolve
+from .min_snap.solvers import QP_SOLVERS
+from .registry import REGISTRY, SMOOTHERS, resolve
 
 #: Tolerances that scale with the map: control points closer than this fraction of the
 #: collision-check spacing (half a cell) are merged (capped at ``MIN_SEGMENT_LENGTH_M``).
@@ -172,9 +173,22 @@ def smooth_safe(
         return invalid_result(method, f"invalid input: {exc}")
 
 
-def warm_up() -> None:
-    """Compile (or load from numba's cache) the kernels a plan of a small grid does not
-    reach: the corridor's long-path interior point solver
-    (:func:`~.corridor.solvers.ipm.warm_up`)."""
+def warm_up(points: Optional[np.ndarray] = None, inflated=None,
+            limits: Optional[Limits] = None) -> list[SmoothResult]:
+    """Compile (or load from numba's cache) the smoothing stage's kernels: with ``points``
+    (K, 2) metres, a free path in ``inflated`` (an
+    :class:`~biastar_ms_ros.planning.inflation.InflatedGrid`), every smoother of the
+    registry and every minimum snap solver on it (samples every 0.1 s, collision checks
+    every half cell); then the corridor's long-path interior point solver
+    (:func:`~.corridor.solvers.ipm.warm_up`), which a small map's path does not reach.
+    Returns the smoothers' results (the caller warms the metrics on them)."""
+    out = []
+    if points is not None and inflated is not None:
+        limits = limits or Limits(max_velocity=0.5, max_acceleration=1.0)
+        spacing = 0.5 * float(inflated.grid.resolution)
+        for kw in [dict(method=m) for m in SMOOTHERS] + [dict(solver=s) for s in QP_SOLVERS]:
+            out.append(smooth_safe(points, limits, inflated.points_free, spacing,
+                                   SmoothingOptions(sample_period_s=0.1, **kw), inflated=inflated))
     ipm.warm_up()
+    return out
 
