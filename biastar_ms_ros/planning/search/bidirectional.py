@@ -20,7 +20,7 @@ from numba import njit
 from ..budget import Budget
 from .astar import check_distance, check_workspace, free_index
 from .chunks import CONTINUE, EXHAUSTED, FOUND, GROW, run_chunked
-from .heap import heap_pop, heap_push
+from .heap import heap_pop, heap_push, indexed_pop, indexed_update
 from .keys import DIST_EUCLIDEAN, cell_distance, heap_key, key_of_cost
 from .search_grid import SearchGrid, Workspace, move_cost
 
@@ -48,17 +48,24 @@ def _drop_stale(g, hk, hp, hg, size):
 
 @njit(cache=True, nogil=True)
 def _side_step(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost, lm, wp,
-               kind, w, scale, dist, exact, g, hk, hp, hg, closed, size, nc, og,
+               kind, w, scale, dist, exact, indexed, g, hk, hp, hg, pos, closed, size, nc, og,
                tgt_row, tgt_col, mu, mu_key, meet):
     """One expansion of one side (``g`` its buffer, ``og`` the other side's); returns
-    (outcome, u, size, nc, mu, mu_key, meet)."""
+    (outcome, u, size, nc, mu, mu_key, meet).  ``indexed``: the open list is the indexed
+    heap (``hk``, ``hp``, ``pos``: one entry per open node, :func:`~.heap.indexed_update`),
+    else the lazy one (``hk``, ``hp``, ``hg``: an entry per push, stale ones skipped)."""
     u = -1
-    while size > 0:
-        _key, x, gp, km, size = heap_pop(hk, hp, hg, size)
-        if g[x] < 0.0 or gp != g[x]:  # closed already, or not its latest entry
-            continue
-        u = x
-        break
+    km = 0
+    if indexed:
+        if size > 0:
+            _key, u, km, size = indexed_pop(hk, hp, pos, size)
+    else:
+        while size > 0:
+            _key, x, gp, km, size = heap_pop(hk, hp, hg, size)
+            if g[x] < 0.0 or gp != g[x]:  # closed already, or not its latest entry
+                continue
+            u = x
+            break
     if u < 0:
         return _EMPTY, u, size, nc, mu, mu_key, meet
     gu = g[u]
@@ -92,8 +99,12 @@ def _side_step(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost,
                     d = abs(lm[j, v] - lm[j, ti])
                     if d > h:
                         h = d
-                size = heap_push(hk, hp, hg, size, heap_key(kind, ng, h, w, scale), v,
-                                 ng, keep_table[k, b])
+                if indexed:
+                    size = indexed_update(hk, hp, pos, size, heap_key(kind, ng, h, w, scale),
+                                          v, keep_table[k, b])
+                else:
+                    size = heap_push(hk, hp, hg, size, heap_key(kind, ng, h, w, scale), v,
+                                     ng, keep_table[k, b])
                 ogv = og[v]  # 0: not reached by the other side, no meeting through v
                 if exact and ogv != 0.0:
                     mm = ng + (-ogv if ogv < 0.0 else ogv)
@@ -106,15 +117,18 @@ def _side_step(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost,
 
 @njit(cache=True, nogil=True)
 def bidir_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost, lm, wp,
-                kind, w, scale, dist, current, exact,
-                g0, hk0, hp0, hg0, cl0, g1, hk1, hp1, hg1, cl1,
+                kind, w, scale, dist, current, exact, indexed,
+                g0, hk0, hp0, hg0, pos0, cl0, g1, hk1, hp1, hg1, pos1, cl1,
                 ist, fst, stop_at):
     """Run the bidirectional loop until ``ist[12]`` (total expansions) reaches ``stop_at``.
 
     ``ist`` (int64, in and out): [heap size F, heap size B, closed F, closed B, expansions
     F, expansions B, side to expand, meeting node or -1, forward target row, col, backward
     target row, col, total]; ``fst`` (float64): [mu, quantised key of mu].  Side 0 is
-    forward (``g0`` ...), 1 backward.  Returns :data:`~.chunks.CONTINUE`, ``FOUND``
+    forward (``g0`` ...), 1 backward.  ``indexed``: the open lists are indexed heaps
+    (``pos0`` / ``pos1``; see :func:`_side_step`), else lazy ones (``hg0`` / ``hg1``): the
+    same expansions in the same order, since the lazy heap's valid entries are the nodes'
+    latest ones and both order by (key, node).  Returns :data:`~.chunks.CONTINUE`, ``FOUND``
     (``ist[7]`` is the meeting node), ``EXHAUSTED`` or ``GROW``.  Indices are not checked:
     the caller validates every array (see :func:`run_bidirectional`).
     """
@@ -128,8 +142,9 @@ def bidir_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
             break
         if exact:
             # Drop stale tops so both min keys are real, then test mu against them.
-            size0 = _drop_stale(g0, hk0, hp0, hg0, size0)
-            size1 = _drop_stale(g1, hk1, hp1, hg1, size1)
+            if not indexed:  # an indexed heap holds no stale entry
+                size0 = _drop_stale(g0, hk0, hp0, hg0, size0)
+                size1 = _drop_stale(g1, hk1, hp1, hg1, size1)
             if size0 == 0 or size1 == 0:
                 code = FOUND if meet >= 0 else EXHAUSTED
                 break
@@ -142,7 +157,8 @@ def bidir_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
                 break
             out, u, size0, nc0, mu, mu_key, meet = _side_step(
                 bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost, lm, wp,
-                kind, w, scale, dist, exact, g0, hk0, hp0, hg0, cl0, size0, nc0, g1,
+                kind, w, scale, dist, exact, indexed, g0, hk0, hp0, hg0, pos0, cl0, size0, nc0,
+                g1,
                 t0r, t0c, mu, mu_key, meet)
         else:
             if size1 + 8 > hk1.shape[0] or nc1 >= cl1.shape[0]:
@@ -150,7 +166,8 @@ def bidir_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
                 break
             out, u, size1, nc1, mu, mu_key, meet = _side_step(
                 bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost, lm, wp,
-                kind, w, scale, dist, exact, g1, hk1, hp1, hg1, cl1, size1, nc1, g0,
+                kind, w, scale, dist, exact, indexed, g1, hk1, hp1, hg1, pos1, cl1, size1, nc1,
+                g0,
                 t1r, t1c, mu, mu_key, meet)
         if out == _EMPTY:  # this side exhausted its component (paper rule: never met)
             code = EXHAUSTED
@@ -201,17 +218,19 @@ def run_bidirectional(sg: SearchGrid, ws_f: Workspace, ws_b: Workspace, s: int, 
         raise ValueError("bidirectional search: distinct ends, two workspaces, a quantised key")
     sr, sc = divmod(s, sg.padded_width)
     tr, tc = divmod(t, sg.padded_width)
-    ws_f.start(s)
-    ws_b.start(t)
+    ws_f.start(s, indexed=True)
+    ws_b.start(t, indexed=True)
+    for ws in (ws_f, ws_b):
+        check_workspace(sg, ws, lm)  # the index arrays are made by the first indexed start
     ist = np.array([1, 1, 0, 0, 0, 0, 0, -1, tr, tc, sr, sc, 0], dtype=np.int64)
     fst = np.array([np.inf, np.inf], dtype=np.float64)
     args = (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, sg.keep_table, sg.mult,
             sg.has_cost, lm, int(sg.padded_width), int(kind), float(w), float(scale), int(dist),
-            bool(current), bool(exact))
+            bool(current), bool(exact), True)
 
     def chunk(stop_at: int) -> int:
-        code = bidir_chunk(*args, ws_f.g, ws_f.hk, ws_f.hp, ws_f.hg, ws_f.closed,
-                           ws_b.g, ws_b.hk, ws_b.hp, ws_b.hg, ws_b.closed,
+        code = bidir_chunk(*args, ws_f.g, ws_f.hk, ws_f.hp, ws_f.hg, ws_f.pos, ws_f.closed,
+                           ws_b.g, ws_b.hk, ws_b.hp, ws_b.hg, ws_b.pos, ws_b.closed,
                            ist, fst, int(stop_at))
         ws_f.size, ws_b.size, ws_f.nc, ws_b.nc, ws_f.n, ws_b.n = ist[:6].tolist()
         return code

@@ -17,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["flat_pop", "flat_sift_up", "heap_pop", "heap_push", "new_heap"]
+__all__ = ["flat_pop", "flat_sift_up", "heap_pop", "heap_push", "indexed_pop", "indexed_update",
+           "new_heap"]
 
 
 def new_heap(capacity: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -147,3 +148,77 @@ def flat_pop(hx, pos, size):
         hx[2 * i + 1] = lp
         pos[np.int64(lp) >> 8] = i + 1
     return key, p, size
+
+
+# -- the indexed heap of the bidirectional loop ----------------------------------------------
+# ``hk`` / ``hp`` as the heap above (key, payload ``node << 8 | keep``), ordered the same way,
+# with ``pos`` (int32 per node: slot + 1, 0 = not in the heap): one entry per open node.  A
+# node's new key may be larger than its old one (the bidirectional keys aim at a moving
+# target), so an update sifts up or down.  No g_at_push is read.
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _indexed_place(hk, hp, pos, i, size, key, p):
+    """Put (``key``, ``p``) at slot ``i`` of a heap of ``size`` entries (``i`` free or the
+    node's own old slot) and restore the order upward or downward, keeping ``pos``."""
+    moved = False
+    while i > 0:
+        q = (i - 1) >> 2
+        qk = hk[q]
+        qp = hp[q]
+        if qk < key or (qk == key and qp < p):
+            break
+        hk[i] = qk
+        hp[i] = qp
+        pos[qp >> 8] = i + 1
+        i = q
+        moved = True
+    if not moved:
+        while True:
+            c = 4 * i + 1
+            if c >= size:
+                break
+            end = c + 4 if c + 4 <= size else size
+            best = c
+            bk = hk[c]
+            bp = hp[c]
+            for j in range(c + 1, end):
+                jk = hk[j]
+                if jk < bk or (jk == bk and hp[j] < bp):
+                    best = j
+                    bk = jk
+                    bp = hp[j]
+            if key < bk or (key == bk and p < bp):
+                break
+            hk[i] = bk
+            hp[i] = bp
+            pos[bp >> 8] = i + 1
+            i = best
+    hk[i] = key
+    hp[i] = p
+    pos[p >> 8] = i + 1
+
+
+@njit(cache=True, nogil=True)
+def indexed_update(hk, hp, pos, size, key, node, keep):
+    """Insert ``node`` with ``key`` (and its keep byte), or give its entry that key and
+    keep byte; returns the new size.  Capacity: ``size < len(hk)`` before an insert."""
+    p = (np.int64(node) << 8) | keep
+    s = pos[node]
+    if s == 0:
+        _indexed_place(hk, hp, pos, size, size + 1, key, p)
+        return size + 1
+    _indexed_place(hk, hp, pos, s - 1, size, key, p)
+    return size
+
+
+@njit(cache=True, nogil=True)
+def indexed_pop(hk, hp, pos, size):
+    """Remove the smallest entry (``size > 0``); returns (key, node, keep, new size)."""
+    key = hk[0]
+    p = hp[0]
+    pos[p >> 8] = 0
+    size -= 1
+    if size > 0:
+        _indexed_place(hk, hp, pos, 0, size, hk[size], hp[size])
+    return key, p >> 8, p & 255, size

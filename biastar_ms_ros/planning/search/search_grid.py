@@ -99,8 +99,8 @@ class Workspace:
     fresh buffer is calloc'd zero pages: only the pages a search touches take memory.
     """
 
-    __slots__ = ("g", "hk", "hp", "hg", "hx", "pos", "flat", "closed", "size", "nc", "n",
-                 "checked")
+    __slots__ = ("g", "hk", "hp", "hg", "hx", "pos", "flat", "indexed", "closed", "size", "nc",
+                 "n", "checked")
 
     def __init__(self, size: int) -> None:
         self.g = np.zeros(size, dtype=np.float64)
@@ -108,23 +108,27 @@ class Workspace:
         self.hx = np.empty(2 * 1024, dtype=np.float64)
         self.pos: np.ndarray | None = None  # hx's slot + 1 per node, made by a flat start
         self.flat = False  # the open list is hx / pos (the plain A* loop), not hk / hp / hg
+        self.indexed = False  # the open list is hk / hp with the index pos (bidirectional)
         self.closed = np.empty(1024, dtype=np.int32)
         self.size = 0  # heap entries
         self.nc = 0  # closed nodes
         self.n = 0  # expansions
         self.checked = False  # arrays validated for the kernels since the last change
 
-    def start(self, root: int, flat: bool = False) -> None:
-        """Open ``root`` (flat index) as the only entry (key 0, every move kept), in the pair
-        heap ``hx`` when ``flat``, else in ``hk`` / ``hp`` / ``hg``."""
+    def start(self, root: int, flat: bool = False, indexed: bool = False) -> None:
+        """Open ``root`` (flat index) as the only entry (key 0, every move kept): in the pair
+        heap ``hx`` / ``pos`` when ``flat``, in ``hk`` / ``hp`` with the index ``pos`` when
+        ``indexed`` (the bidirectional loop), else in ``hk`` / ``hp`` / ``hg``."""
         self.g[root] = _ROOT_G
         self.flat = flat
-        if flat:
+        self.indexed = indexed and not flat
+        if flat or indexed:
             if self.pos is None:  # zero pages: only the ones a search touches take memory
                 self.pos = np.zeros(len(self.g), dtype=np.int32)
                 self.checked = False
-            self.hx[0], self.hx[1] = 0.0, float(root << 8 | 255)
             self.pos[root] = 1
+        if flat:
+            self.hx[0], self.hx[1] = 0.0, float(root << 8 | 255)
         else:
             self.hk[0], self.hp[0], self.hg[0] = 0.0, root << 8 | 255, _ROOT_G
         self.size, self.nc, self.n = 1, 0, 0
@@ -158,10 +162,12 @@ class Workspace:
         finite g was pushed, so it is in one of the two lists."""
         if self.flat:
             _reset_flat(self.g, self.pos, self.closed, self.nc, self.hx, self.size)
+        elif self.indexed:
+            _reset_indexed(self.g, self.pos, self.closed, self.nc, self.hp, self.size)
         else:
             _reset_g(self.g, self.closed, self.nc, self.hp, self.size)
         self.size = self.nc = self.n = 0
-        self.flat = False
+        self.flat = self.indexed = False
 
 
 class SearchGrid:
@@ -413,6 +419,18 @@ def _reset_flat(g, pos, closed, nc, hx, size):
         g[closed[i]] = 0.0
     for i in range(size):
         v = np.int64(hx[2 * i + 1]) >> 8
+        g[v] = 0.0
+        pos[v] = 0
+
+
+@njit(cache=True, nogil=True)
+def _reset_indexed(g, pos, closed, nc, hp, size):
+    """:func:`_reset_g` for the indexed heap: g and ``pos`` back to 0 at its ``size``
+    entries' nodes (closed nodes have ``pos`` 0 already)."""
+    for i in range(nc):
+        g[closed[i]] = 0.0
+    for i in range(size):
+        v = hp[i] >> 8
         g[v] = 0.0
         pos[v] = 0
 

@@ -12,6 +12,7 @@ import pytest
 from biastar_ms_ros import io as map_io
 from biastar_ms_ros.planning.search import SearchGrid, search
 from biastar_ms_ros.planning.search.astar import LOWEST_BIT, astar_chunk, plain_chunk
+from biastar_ms_ros.planning.search.bidirectional import bidir_chunk
 from biastar_ms_ros.planning.search.chunks import CONTINUE, EXHAUSTED, FOUND, GROW
 from biastar_ms_ros.planning.search.keys import DIST_EUCLIDEAN, DIST_OCTILE, KIND_EXACT
 from biastar_ms_ros.planning.search.search_grid import Workspace
@@ -129,3 +130,83 @@ def test_search_takes_the_plain_loop_and_keeps_its_results() -> None:
     assert a.length_cells == pytest.approx(b.length_cells, abs=1e-9)
     for ws in sg._pool:
         assert not ws.g.any() and not ws.flat
+
+
+# -- the bidirectional loop: indexed heaps against the lazy ones --------------------------------
+def _bidir_both(sg: SearchGrid, s: int, t: int, kind: int, w: float, scale: float,
+                current: bool, exact: bool, dist: int, chunk: int):
+    """bidir_chunk to the end with lazy heaps, then with indexed ones; per run (code,
+    meeting node, closed lists, g arrays)."""
+    out = []
+    sr, sc = divmod(s, sg.padded_width)
+    tr, tc = divmod(t, sg.padded_width)
+    for indexed in (False, True):
+        f, b = Workspace(sg.size), Workspace(sg.size)
+        f.start(s, indexed=indexed)
+        b.start(t, indexed=indexed)
+        dummy = np.zeros(1, dtype=np.int32)
+        ist = np.array([1, 1, 0, 0, 0, 0, 0, -1, tr, tc, sr, sc, 0], dtype=np.int64)
+        fst = np.array([np.inf, np.inf])
+        code = CONTINUE
+        while code in (CONTINUE, GROW):
+            stop_at = int(ist[12]) + chunk
+            while True:
+                code = bidir_chunk(sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps,
+                                   sg.keep_table, sg.mult, False, _NO_LM, sg.padded_width,
+                                   kind, w, scale, dist, current, exact, indexed,
+                                   f.g, f.hk, f.hp, f.hg, f.pos if indexed else dummy, f.closed,
+                                   b.g, b.hk, b.hp, b.hg, b.pos if indexed else dummy, b.closed,
+                                   ist, fst, stop_at)
+                f.size, b.size, f.nc, b.nc = (int(x) for x in ist[:4])
+                if code != GROW:
+                    break
+                f.grow()
+                b.grow()
+        out.append((code, int(ist[7]), f.closed[:f.nc].copy(), b.closed[:b.nc].copy(),
+                    f.g.copy(), b.g.copy()))
+        for ws in (f, b):
+            ws.reset()
+            assert not ws.g.any() and (ws.pos is None or not ws.pos.any())
+    return out
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_indexed_bidirectional_loop_is_the_lazy_one(seed: int) -> None:
+    from biastar_ms_ros.planning.search.keys import KIND_EXP, KIND_LINEAR
+    rng = np.random.default_rng(100 + seed)
+    n = int(rng.integers(5, 50))
+    blocked = rng.random((n, n + int(rng.integers(0, 9)))) < rng.choice([0.0, 0.1, 0.3, 0.45])
+    free = np.argwhere(~blocked)
+    if len(free) < 2:
+        pytest.skip("no two free cells")
+    sg = SearchGrid.from_blocked(blocked)
+    for _ in range(3):
+        a, b = free[rng.integers(len(free), size=2)]
+        s, t = sg.index(*a), sg.index(*b)
+        if s == t:
+            continue
+        for kind, w, scale in ((KIND_EXP, 1.0, 1.0), (KIND_EXP, 1.0, 0.05), (KIND_LINEAR, 1.0, 1.0),
+                               (KIND_LINEAR, 1.5, 1.0)):
+            for current in (True, False):
+                for exact in (False, True):
+                    lazy, idx = _bidir_both(sg, s, t, kind, w, scale, current, exact,
+                                            int(rng.integers(0, 2)), int(rng.integers(1, 40)))
+                    assert lazy[0] == idx[0] and lazy[1] == idx[1]
+                    for x, y in zip(lazy[2:], idx[2:]):
+                        assert np.array_equal(x, y)
+
+
+def test_indexed_bidirectional_loop_on_movingai(shared_maps: Path) -> None:
+    from biastar_ms_ros.planning.search.keys import KIND_EXP, KIND_LINEAR
+    folder = shared_maps / "movingai"
+    for name in ("Berlin_0_256", "ht_chantry", "random512-10-0"):
+        grid = map_io.load_movingai_map(folder / f"{name}.map")
+        scen = map_io.load_movingai_scen(str(folder / f"{name}.map.scen"))
+        sg = SearchGrid.from_blocked(np.asarray(grid.data) != 0)
+        for sc in sorted(scen, key=lambda x: x.optimal)[::max(1, len(scen) // 4)]:
+            s, t = sg.index(*sc.start_cell), sg.index(*sc.goal_cell)
+            for kind, current, exact in ((KIND_EXP, True, False), (KIND_LINEAR, False, True)):
+                lazy, idx = _bidir_both(sg, s, t, kind, 1.0, 1.0, current, exact, 0, 1 << 15)
+                assert lazy[0] == idx[0] == FOUND and lazy[1] == idx[1]
+                for x, y in zip(lazy[2:], idx[2:]):
+                    assert np.array_equal(x, y)
