@@ -21,10 +21,13 @@ from ..budget import Budget
 from .astar import check_distance, check_workspace, free_index
 from .chunks import CONTINUE, EXHAUSTED, FOUND, GROW, run_chunked
 from .heap import heap_pop, heap_push, indexed_pop, indexed_update
-from .keys import DIST_EUCLIDEAN, cell_distance, heap_key, key_of_cost
+from .keys import DIST_EUCLIDEAN, KIND_LINEAR, cell_distance, heap_key, key_of_cost
 from .search_grid import SearchGrid, Workspace, move_cost
 
 __all__ = ["bidir_chunk", "run_bidirectional"]
+
+# The index argument of bidir_chunk for lazy heaps (not read).
+_NO_INDEX = np.zeros(1, dtype=np.int32)
 
 # _side_step outcomes
 _EXPANDED = 0
@@ -218,19 +221,26 @@ def run_bidirectional(sg: SearchGrid, ws_f: Workspace, ws_b: Workspace, s: int, 
         raise ValueError("bidirectional search: distinct ends, two workspaces, a quantised key")
     sr, sc = divmod(s, sg.padded_width)
     tr, tc = divmod(t, sg.padded_width)
-    ws_f.start(s, indexed=True)
-    ws_b.start(t, indexed=True)
+    # Indexed heaps for the linear keys (0.66-0.74 x the lazy heap's time on the long Moving
+    # AI queries, exact rule); the lazy ones for the exponential keys, whose near-greedy
+    # searches re-push little (indexed 0.93-1.08 x there): the same expansions either way.
+    indexed = kind == KIND_LINEAR
+    ws_f.start(s, indexed=indexed)
+    ws_b.start(t, indexed=indexed)
     for ws in (ws_f, ws_b):
         check_workspace(sg, ws, lm)  # the index arrays are made by the first indexed start
     ist = np.array([1, 1, 0, 0, 0, 0, 0, -1, tr, tc, sr, sc, 0], dtype=np.int64)
     fst = np.array([np.inf, np.inf], dtype=np.float64)
     args = (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, sg.keep_table, sg.mult,
             sg.has_cost, lm, int(sg.padded_width), int(kind), float(w), float(scale), int(dist),
-            bool(current), bool(exact), True)
+            bool(current), bool(exact), indexed)
+
+    pos_f = ws_f.pos if indexed else _NO_INDEX
+    pos_b = ws_b.pos if indexed else _NO_INDEX
 
     def chunk(stop_at: int) -> int:
-        code = bidir_chunk(*args, ws_f.g, ws_f.hk, ws_f.hp, ws_f.hg, ws_f.pos, ws_f.closed,
-                           ws_b.g, ws_b.hk, ws_b.hp, ws_b.hg, ws_b.pos, ws_b.closed,
+        code = bidir_chunk(*args, ws_f.g, ws_f.hk, ws_f.hp, ws_f.hg, pos_f, ws_f.closed,
+                           ws_b.g, ws_b.hk, ws_b.hp, ws_b.hg, pos_b, ws_b.closed,
                            ist, fst, int(stop_at))
         ws_f.size, ws_b.size, ws_f.nc, ws_b.nc, ws_f.n, ws_b.n = ist[:6].tolist()
         return code
