@@ -25,7 +25,13 @@ Part 4 (``tails``): issue 22's target 3 in occupancy mode, through
 Moving AI map): critical (theta) length / A* + theta's, median and worst, and expansions /
 A*'s, against 1 %, 5 % and 10 %.
 
-    python benchmarks/bench_costmap.py [accept|compare|targets|tails|all] [--pairs 30] [--repeat 20]
+Part 5 (``latency``, not in ``all``): issue 22's target 4 in-process (no node, no DDS): a
+seeded 1500 x 1500 warehouse costmap at 3 cm, ``optimized``, ``auto`` and ``bounded``,
+``--goals`` plans (the first 3 not counted) on one map object, then with the costmap
+"republished" before every goal (a new ``GridMap`` of the same content, as each Nav2
+message is): median / p90 ms of prepare + plan, and the statuses.
+
+    python benchmarks/bench_costmap.py [accept|compare|targets|tails|latency|all] [--pairs 30] [--repeat 20]
 """
 from __future__ import annotations
 
@@ -148,7 +154,8 @@ def compare(n_pairs: int, seed: int, algorithm: str) -> int:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("part", nargs="?", default="all",
-                    choices=("accept", "compare", "targets", "tails", "all"))
+                    choices=("accept", "compare", "targets", "tails", "latency", "all"))
+    ap.add_argument("--goals", type=int, default=13, help="latency: plans per case")
     ap.add_argument("--pairs", type=int, default=30)
     ap.add_argument("--repeat", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
@@ -166,7 +173,40 @@ def main(argv: list[str] | None = None) -> int:
         code |= print_targets(args.pairs, args.seed)
     if args.part in ("tails", "all"):
         code |= print_tails()
+    if args.part == "latency":
+        print_latency(args.goals, args.seed)
     return code
+
+
+def print_latency(goals: int, seed: int) -> None:
+    """Target 4 in-process: prepare + plan on a 1500 x 1500 costmap, same map object and
+    republished (same content, a new object) before each goal."""
+    from dataclasses import replace
+
+    from biastar_ms_ros.bench.costmaps import warehouse_map
+
+    grid = warehouse_map(1500, 1500, seed=seed)
+    costmap = inflate_to_costmap(grid, RADIUS_M)
+    pairs = sample_free_pairs(inflate(grid, RADIUS_M), goals, seed, min_distance_m=1.0)
+    print(f"1500 x 1500 warehouse costmap at 3 cm, {len(pairs)} goals (first 3 not counted), "
+          "ms of prepare + plan (in-process)")
+    for algorithm in ("optimized", "auto", "bounded"):
+        for republish in (False, True):
+            planner = Planner(PlannerConfig(map_kind="costmap", algorithm=algorithm))
+            ms, statuses = [], {}
+            for i, (start, goal) in enumerate(pairs):
+                g = replace(costmap, data=np.array(costmap.data)) if republish else costmap
+                t = time.perf_counter()
+                planner.prepare(g)
+                res = planner.plan(g, start, goal)
+                statuses[res.status] = statuses.get(res.status, 0) + 1
+                if i >= 3:
+                    ms.append((time.perf_counter() - t) * 1e3)
+            ms.sort()
+            p90 = ms[int(0.9 * (len(ms) - 1))] if ms else float("nan")
+            print(f"  {algorithm:<9} {'republished' if republish else 'same map   '} median "
+                  f"{statistics.median(ms) if ms else float('nan'):8.1f}  p90 {p90:8.1f}  "
+                  f"statuses {statuses}")
 
 
 def print_targets(n_pairs: int, seed: int) -> int:

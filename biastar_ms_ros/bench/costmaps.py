@@ -261,7 +261,7 @@ def figure(run: MapRun, path: Path) -> Path | None:
     ax.imshow(img, origin="lower", cmap="Greys", vmin=0, vmax=100, extent=ext,
               interpolation="nearest")
     styles = {"astar": ("A* (cost-optimal)", "tab:blue", "-"),
-              "auto": ("default (auto: weighted A*, w = 1.2)", "tab:green", "--"),
+              "auto": ("default (auto: weighted A*, w = 1.5)", "tab:green", "--"),
               "bounded": ("bounded (w = 1.05, 8 landmarks, octile, theta)", "tab:red", ":"),
               "optimized": ("the paper's optimized", "tab:orange", "-.")}
     for key, (label, color, ls) in styles.items():
@@ -303,6 +303,15 @@ def body(runs: Sequence[MapRun], fig: Path | None = None, ctx: BenchContext | No
         "`test/planning/search/test_bounded.py`). The landmark set-up is paid by an "
         "uncounted first plan (last column). Times were taken on a loaded 2-core machine "
         f"(several jobs at once): compare them within a table only. Run time {elapsed_s:.0f} s.",
+        "",
+        "Why two cost-aware configurations: the default must not depend on a per-map "
+        "set-up, because Nav2 republishes its global costmap every second and landmarks "
+        "are exact distances of one costmap (K Dijkstra passes over the map, see the set-up "
+        "column); weighted A* without landmarks respects the costs (clearance) at a small "
+        "share of A*'s expansions on the larger maps, but on a small map full of inflation "
+        "(tb3_sandbox) the Euclidean h is far below the weighted distance and it expands "
+        "most of what A* does. `bounded` buys the expansions target with the landmarks, "
+        "which know the costs; it suits a static (or rarely changing) global costmap.",
         "",
         "### Targets (issue 22: 1 = the cost-aware configuration, 2 = the default)",
         "",

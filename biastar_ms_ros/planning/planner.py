@@ -28,7 +28,6 @@ from .inflation import InflatedGrid, inflate
 from .labels import free_labels
 from .map_key import map_key
 from .polyline import headings, path_length
-from .search.landmarks import LANDMARK_MEMORY_CAP_BYTES
 from .metrics import trajectory_metrics
 from .smoothing import SMOOTHERS, SmoothingOptions, SmoothResult, smooth_safe
 from .smoothing.corridor import CorridorOptions
@@ -61,11 +60,14 @@ SMOOTHING_RANGES = {"sample_period_s": (1e-3, 10.0), "max_velocity": (1e-3, 100.
 STATUSES = ("ok", "start_outside_map", "goal_outside_map", "start_occupied", "goal_occupied",
             "no_path", "timeout", "cancelled", "invalid_input")
 
-#: The ``balanced`` preset: the paper's optimized bidirectional loop aiming at the other
-#: search's current node (eq. 5/7) with the constant weight 1.5 instead of e^h, the
-#: differential heuristic over 4 landmarks (exact distances, so the keys know about walls)
-#: and the any-angle ``theta`` critical node pass.  Why these: docs/decisions.md (chosen by
-#: ``python -m biastar_ms_ros.bench.study``; its numbers in docs/results.md, section study).
+#: The ``balanced`` preset (weighted bidirectional A* with landmarks and the any-angle
+#: ``theta`` critical nodes), chosen by ``python -m biastar_ms_ros.bench.study``:
+#: the paper's optimized bidirectional loop aiming at the other search's current node
+#: (eq. 5/7), the constant weight 1.5 instead of e^h, the differential heuristic over 4
+#: landmarks (exact distances, so the keys know about walls: no filling of the heuristic
+#: depressions behind lakes and in mazes) and the any-angle ``theta`` critical node pass. On
+#: the long half of every shared Moving AI map: median critical length <= 1.00 x optimal and
+#: median expansions <= 20 % of A*'s (docs/results.md, section study).
 BALANCED_PRESET = dict(algorithm="optimized", heuristic="weighted", weight=1.5,
                        heuristic_target="current", landmarks=4, critical_method="theta")
 
@@ -87,12 +89,12 @@ BALANCED_PRESET = dict(algorithm="optimized", heuristic="weighted", weight=1.5,
 #: configuration of costmap mode and the short-path preset of occupancy mode.
 BOUNDED_PRESET = dict(algorithm="astar", heuristic="weighted", weight=1.05, landmarks=8,
                       distance="octile", critical_method="theta")
-#: What ``algorithm: auto`` (the default) is in costmap mode: weighted A* with w = 1.2 on
-#: the plain Euclidean h (cost <= 1.2 x the optimal weighted cost, same argument as
+#: What ``algorithm: auto`` (the default) is in costmap mode: weighted A* with w = 1.5 on
+#: the plain Euclidean h (cost <= 1.5 x the optimal weighted cost, same argument as
 #: :data:`BOUNDED_PRESET`), no per-map set-up, so a costmap republished every second costs
 #: nothing to prepare; the paper's e^h * h key is close to greedy and ignores the costs.
 #: In occupancy mode ``auto`` is the paper's ``optimized`` (unchanged).
-COSTMAP_DEFAULT = dict(algorithm="astar", heuristic="weighted", weight=1.2)
+COSTMAP_DEFAULT = dict(algorithm="astar", heuristic="weighted", weight=1.5)
 #: The presets by name (``algorithm=`` values that stand for several settings).
 PRESETS: dict[str, dict[str, Any]] = {"balanced": BALANCED_PRESET, "bounded": BOUNDED_PRESET}
 
@@ -105,6 +107,7 @@ def effective_landmarks(cfg: "PlannerConfig", size: int) -> int:
     k = int(cfg.landmarks)
     if not getattr(cfg, "_fit_landmarks", False) or k == 0:
         return k
+    from .search.landmarks import LANDMARK_MEMORY_CAP_BYTES
     return max(1, min(k, LANDMARK_MEMORY_CAP_BYTES // (8 * int(size))))
 
 

@@ -110,7 +110,7 @@ def _table() -> tuple[ParamSpec, ...]:
           "cost_travel_multiplier)", field="cost_weight", float_range=(0.0, 100.0)),
         # --- search ---
         P("algorithm", d.algorithm, "search algorithm; auto (default) depends on map_kind: the "
-          "paper's optimized on occupancy maps, cost-aware weighted A* (w = 1.2, cost <= 1.2 x "
+          "paper's optimized on occupancy maps, cost-aware weighted A* (w = 1.5, cost <= 1.5 x "
           "optimal) on costmaps; bounded = weighted A* (w = 1.05) with 8 landmarks, octile h "
           "and theta critical nodes (cost <= 1.05 x optimal)", field="algorithm", choices=ALGORITHMS),
         P("heuristic", d.heuristic, "heuristic weighting of the bidirectional searches",

@@ -189,13 +189,13 @@ def test_auto_is_the_paper_on_occupancy_maps_and_cost_aware_on_costmaps():
     assert PlannerConfig().algorithm == "auto"
     assert occ == PlannerConfig(algorithm="optimized").resolved()
     cm = PlannerConfig(map_kind="costmap").resolved()
-    assert (cm.algorithm, cm.heuristic, cm.weight, cm.landmarks) == ("astar", "weighted", 1.2, 0)
+    assert (cm.algorithm, cm.heuristic, cm.weight, cm.landmarks) == ("astar", "weighted", 1.5, 0)
     # the paper's configuration stays selectable by name, unchanged, in both modes
     paper = PlannerConfig(map_kind="costmap", algorithm="optimized").resolved()
     assert (paper.algorithm, paper.heuristic) == ("optimized", "auto")
     assert "optimized" in describe_algorithm(PlannerConfig())
     assert "costmap" in describe_algorithm(PlannerConfig(map_kind="costmap"))
-    assert "w = 1.2" in describe_algorithm(PlannerConfig(map_kind="costmap"))
+    assert "w = 1.5" in describe_algorithm(PlannerConfig(map_kind="costmap"))
 
 
 def test_bounded_preset_fits_its_landmarks_to_the_memory_cap():
