@@ -28,6 +28,7 @@ from .inflation import InflatedGrid, inflate
 from .labels import free_labels
 from .map_key import map_key
 from .polyline import headings, path_length
+from .search.landmarks import LANDMARK_MEMORY_CAP_BYTES
 from .metrics import trajectory_metrics
 from .smoothing import SMOOTHERS, SmoothingOptions, SmoothResult, smooth_safe
 from .smoothing.corridor import CorridorOptions
@@ -60,14 +61,11 @@ SMOOTHING_RANGES = {"sample_period_s": (1e-3, 10.0), "max_velocity": (1e-3, 100.
 STATUSES = ("ok", "start_outside_map", "goal_outside_map", "start_occupied", "goal_occupied",
             "no_path", "timeout", "cancelled", "invalid_input")
 
-#: The ``balanced`` preset (weighted bidirectional A* with landmarks and the any-angle
-#: ``theta`` critical nodes), chosen by ``python -m biastar_ms_ros.bench.study``:
-#: the paper's optimized bidirectional loop aiming at the other search's current node
-#: (eq. 5/7), the constant weight 1.5 instead of e^h, the differential heuristic over 4
-#: landmarks (exact distances, so the keys know about walls: no filling of the heuristic
-#: depressions behind lakes and in mazes) and the any-angle ``theta`` critical node pass. On
-#: the long half of every shared Moving AI map: median critical length <= 1.00 x optimal and
-#: median expansions <= 20 % of A*'s (docs/results.md, section study).
+#: The ``balanced`` preset: the paper's optimized bidirectional loop aiming at the other
+#: search's current node (eq. 5/7) with the constant weight 1.5 instead of e^h, the
+#: differential heuristic over 4 landmarks (exact distances, so the keys know about walls)
+#: and the any-angle ``theta`` critical node pass.  Why these: docs/decisions.md (chosen by
+#: ``python -m biastar_ms_ros.bench.study``; its numbers in docs/results.md, section study).
 BALANCED_PRESET = dict(algorithm="optimized", heuristic="weighted", weight=1.5,
                        heuristic_target="current", landmarks=4, critical_method="theta")
 
@@ -107,7 +105,6 @@ def effective_landmarks(cfg: "PlannerConfig", size: int) -> int:
     k = int(cfg.landmarks)
     if not getattr(cfg, "_fit_landmarks", False) or k == 0:
         return k
-    from .search.landmarks import LANDMARK_MEMORY_CAP_BYTES
     return max(1, min(k, LANDMARK_MEMORY_CAP_BYTES // (8 * int(size))))
 
 
