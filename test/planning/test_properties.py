@@ -399,19 +399,21 @@ def assert_min_snap_continuity(poly) -> None:
 
 def allowed_statuses(statuses: set[str], sc: dict) -> set[str]:
     """The statuses a plan may end with, given the oracle's endpoint ``statuses`` (several
-    where a tie moves an end to one of equally near cells) and the scenario's budget: the
-    endpoint checks run before any search, so a failure they predict stays possible, while
-    an ``ok`` outcome becomes ``timeout`` (the 1 ns limit is gone before the search),
-    ``cancelled`` (cancel set before the call) or ``ok`` / ``cancelled`` (set during it)."""
+    where a tie moves an end to one of equally near cells) and the scenario's budget.
+
+    The occupied-endpoint checks need the prepared map, and the map preparation counts
+    against the plan's budget (it polls it while the build runs on a helper thread), so a
+    spent budget may stop a plan before or after those checks: every endpoint failure the
+    oracle predicts stays possible, and so does the budget's status, ``timeout`` (the 1 ns
+    limit), ``cancelled`` (cancel set before the call) or ``cancelled`` / ``ok`` (set during
+    it: ``ok`` only where the oracle allows it)."""
     failures = statuses - {"ok"}
-    if "ok" not in statuses:
-        return failures
     if sc["time_limit_s"] < 1e-6:
         return failures | {"timeout"}
     if sc["cancel"] == "before":
         return failures | {"cancelled"}
     if sc["cancel"] == "during":
-        return failures | {"ok", "cancelled"}
+        return set(statuses) | {"cancelled"}
     return set(statuses)
 
 
