@@ -552,6 +552,84 @@ class Planner:
         return res
 
 
+    # ------------------------------------------------------------------ through poses
+    def plan_through(self, grid: GridMap, start: Sequence[float],
+                     goals: Sequence[Sequence[float]], cancel: CancelFlag = None,
+                     tolerance_m: float | None = None,
+                     config: PlannerConfig | None = None) -> PlanResult:
+        """One plan from ``start`` through every pose of ``goals`` in order (each ``(x, y)``
+        or ``(x, y, yaw)``, metres and radians, map frame): one timed trajectory.
+
+        Each leg is searched and reduced to its critical nodes (stages 1-2, as :meth:`plan`
+        with no smoothing); the legs' critical nodes, joined at the intermediate goals'
+        cells, are smoothed ONCE (stage 3). The intermediate goals are interior waypoints:
+        the trajectory passes their cell centres (minimum snap passes its waypoints; the
+        other smoothers stay within their corridor) with velocity free and continuous, at
+        rest only at the start and the last goal; their headings are ignored. One time
+        limit (``time_limit_s``) covers every leg and the smoothing. A leg that fails ends
+        the plan with that leg's status (``goal_occupied`` for an occupied intermediate
+        goal, ...), a message naming the leg, and ``metrics['failed_leg']`` (1-based).
+        ``tolerance_m`` applies to every leg; a leg starts where the previous one ended.
+        """
+        t0 = time.perf_counter()
+        cfg = (config or self.config).resolved()
+        deadline = t0 + cfg.time_limit_s
+        legs: list[PlanResult] = []
+        here = tuple(float(v) for v in start)
+        n = len(goals)
+        if n == 0:
+            return PlanResult(status="invalid_input", algorithm=cfg.algorithm,
+                              message="no goals to plan through")
+        for i, goal in enumerate(goals):
+            remaining = deadline - time.perf_counter()
+            leg_cfg = replace(cfg, smoother="none", time_limit_s=max(remaining, 1e-9))
+            res = self.plan(grid, here, goal, cancel=cancel, tolerance_m=tolerance_m,
+                            config=leg_cfg) if remaining > 0 else PlanResult(
+                status="timeout", algorithm=cfg.algorithm, message="time limit reached")
+            if not res.ok:
+                g = tuple(float(v) for v in goal)[:2]
+                res.metrics["failed_leg"] = i + 1
+                res.message = (f"leg {i + 1} of {n} (to ({g[0]:.3f}, {g[1]:.3f})): "
+                               f"{res.message or res.status}")
+                res.times_ms["total"] = (time.perf_counter() - t0) * 1e3
+                return res
+            legs.append(res)
+            end = res.critical[-1] if len(res.critical) else here[:2]
+            here = (float(end[0]), float(end[1])) + tuple(float(v) for v in goal)[2:3]
+        # Join the legs: each later leg starts at the previous one's last cell.
+        raw_cells = np.concatenate([legs[0].raw_cells] + [r.raw_cells[1:] for r in legs[1:]])
+        crit_cells = np.concatenate([legs[0].critical_cells]
+                                    + [r.critical_cells[1:] for r in legs[1:]])
+        res = PlanResult(status="ok", algorithm=cfg.algorithm, start_cell=legs[0].start_cell,
+                         goal_cell=legs[-1].goal_cell, raw_cells=raw_cells,
+                         raw=grid.cells_to_world(raw_cells), critical_cells=crit_cells,
+                         critical=grid.cells_to_world(crit_cells))
+        masks = [r.expanded_mask for r in legs if r.expanded_mask is not None]
+        res.expanded_mask = np.logical_or.reduce(masks) if masks else None
+        for k in ("search", "critical"):
+            res.times_ms[k] = float(sum(r.times_ms.get(k, 0.0) for r in legs))
+        res.metrics.update(expanded=int(sum(r.metrics.get("expanded", 0) for r in legs)),
+                           legs=n, raw_nodes=int(len(raw_cells)),
+                           critical_nodes=int(len(crit_cells)),
+                           raw_length_m=path_length(res.raw),
+                           critical_length_m=path_length(res.critical))
+        budget = Budget(deadline, cancel)  # what is left of the plan's budget
+        status = budget.stop_status()
+        if status is not None:
+            res = replace(res, status=status, message=f"{status} before smoothing")
+        else:
+            entry = self._acquire(grid, cfg)
+            try:
+                res = self._smooth(res, cfg, grid, entry.inflated, start, goals[-1], budget)
+            except Exception as exc:  # the planner boundary: report, never raise
+                res = replace(res, status="invalid_input",
+                              message=f"planning failed: {type(exc).__name__}: {exc}")
+            finally:
+                self._release(entry)
+        res.times_ms["total"] = (time.perf_counter() - t0) * 1e3
+        return res
+
+
 def stage3_metrics(traj: Trajectory, sm: SmoothResult, inflated: InflatedGrid, limits: Limits,
                    critical_length_m: float) -> dict[str, Any]:
     """The metrics of stage 3, the same for every smoother: duration (s) and its ratio to

@@ -23,6 +23,7 @@ from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 from rclpy.node import Node
 
+from biastar_ms_ros.planning.grid import GridMap
 from biastar_ms_ros.ros import messages as msgs
 from biastar_ms_ros.ros.parameters import parse_start_parameter
 from biastar_ms_ros.ros.qos import LATCHED_QOS, ODOM_QOS, POSE_QOS
@@ -40,6 +41,9 @@ class Inputs:
     def __init__(self, node: Node, state: PlannerState, diagnose: Diagnose) -> None:
         self.node, self.state, self.diagnose = node, state, diagnose
         self._odom_frames_warned: set[str] = set()
+        #: Called with every accepted map, after the node's planner prepared it (in the map
+        #: callback: e.g. the Nav2 server prepares its planner ids' own planners).
+        self.map_listeners: list[Callable[[GridMap], None]] = []
 
     def _str(self, name: str) -> str:
         return str(self.node.get_parameter(name).value)
@@ -93,6 +97,8 @@ class Inputs:
                 latest = state.planner
             if latest is not planner and latest is not None:  # parameters changed meanwhile
                 latest.prepare(grid)
+            for listener in self.map_listeners:
+                listener(grid)
             ms = (time.perf_counter() - t0) * 1e3
             free = int((~inflated.blocked).sum())
             self.node.get_logger().info(

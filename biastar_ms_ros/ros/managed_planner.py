@@ -85,11 +85,11 @@ class ManagedPlannerNode(PlannerAccessors, LifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         try:
             cfg = checked_config(self)
+            self.wiring.configure(cfg)
         except ValueError as exc:
             self.get_logger().error(f"configure failed: {exc}")
             self._lifecycle("configure", _ERROR, "invalid_input", f"configure failed: {exc}")
             return _FAILURE
-        self.wiring.configure(cfg)
         self.wiring.create_interfaces(self.create_lifecycle_publisher,
                                       self.destroy_lifecycle_publisher)
         self.wiring.state_label = "inactive"
@@ -105,8 +105,8 @@ class ManagedPlannerNode(PlannerAccessors, LifecycleNode):
         return ret
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self.wiring.active, self.wiring.state_label = False, "inactive"
-        self.wiring.worker.cancel_all()
+        self.wiring.state_label = "inactive"
+        self.wiring.deactivate()
         self.get_logger().info("deactivated: not planning")
         self._lifecycle("deactivate", _OK, "ok", "inactive")
         return super().on_deactivate(state)

@@ -41,6 +41,7 @@ from biastar_ms_ros.planning.planner import (PlannerConfig, Planner, config_matc
                                              describe_algorithm)
 from biastar_ms_ros.ros.entry import GIL_SWITCH_INTERVAL_S, run_main
 from biastar_ms_ros.ros.inputs import Inputs
+from biastar_ms_ros.ros.nav2_server import NAV2_MSGS_ERROR, Nav2Server
 from biastar_ms_ros.ros.outputs import OUTPUT_TOPICS, Outputs
 from biastar_ms_ros.ros.parameters import (ParameterGuard, declare_parameters,
                                            describe_change, parameter_table,
@@ -92,6 +93,19 @@ class PlannerWiring:
         self.outputs = Outputs(node)
         self.inputs = Inputs(node, self.state, self.outputs.diagnose)
         self.requests = Requests(node, self.state, self.inputs, self.outputs)
+        # Nav2's planner-server interface (actions, is_path_valid), where nav2_msgs exists.
+        self.nav2: Nav2Server | None = None
+        if NAV2_MSGS_ERROR:
+            node.get_logger().warning(f"the Nav2 interface (compute_path_to_pose, ...) is not "
+                                      f"available: nav2_msgs cannot be imported "
+                                      f"({NAV2_MSGS_ERROR}); run scripts/env.sh")
+        else:
+            try:
+                self.nav2 = Nav2Server(node, self.state, self.inputs, self.requests,
+                                       self.outputs)
+            except ImportError as exc:  # neither tf2_ros nor tf2_msgs
+                node.get_logger().warning(f"the Nav2 interface is not available: no tf "
+                                          f"({exc}); run scripts/env.sh")
         self.guard = ParameterGuard(node, self._reject_parameters, self._apply_config,
                                     enforce=self.configured)
         self._interfaces: list[tuple[Any, Any]] = []
@@ -121,23 +135,45 @@ class PlannerWiring:
         return self.requests.worker
 
     def configure(self, config: PlannerConfig) -> None:
-        """Take a validated configuration (a fresh planner: no map prepared yet)."""
+        """Take a validated configuration (a fresh planner: no map prepared yet) and the
+        Nav2 planner ids' configurations.
+
+        Raises:
+            ValueError: a planner id's overrides are invalid (nothing is configured).
+        """
+        if self.nav2 is not None:
+            from biastar_ms_ros.ros.nav2_params import planner_configs
+            planner_configs(self.node, self.nav2.ids)  # raises before anything changes
         self.state.configure(config)
+        if self.nav2 is not None:
+            self.nav2.configure()
 
     def configured(self) -> bool:
         """Whether :meth:`configure` ran (and :meth:`cleanup` did not since)."""
         return self.state.configured()
 
+    def deactivate(self) -> None:
+        """Stop planning: cancel the requests (each is answered) and wait for the Nav2
+        goals in flight to be answered."""
+        self.active = False
+        self.worker.cancel_all()
+        if self.nav2 is not None:
+            self.nav2.shutdown()
+
     def cleanup(self) -> None:
         """Back to unconfigured: cancel requests, destroy the interfaces, drop the map, the
         start and the planner's caches."""
-        self.active = False
-        self.worker.cancel_all()
+        self.deactivate()
         self.destroy_interfaces()
         self.state.clear()
 
     def shutdown(self) -> None:
-        """Stop the worker (cancels what runs and waits for it)."""
+        """Answer the Nav2 goals in flight, then stop the worker (cancels what runs and
+        waits for it)."""
+        self.active = False
+        if self.nav2 is not None:
+            self.worker.cancel_all()
+            self.nav2.shutdown()
         self.worker.stop()
 
     # ================================================================ accessors
@@ -186,6 +222,8 @@ class PlannerWiring:
         subs += goal_subs
         self._interfaces = [(destroy_publisher, x) for x in pubs] + \
             [(node.destroy_subscription, x) for x in subs] + [(node.destroy_service, service)]
+        if self.nav2 is not None:
+            self._interfaces += self.nav2.create_interfaces(make_publisher, destroy_publisher)
 
     def destroy_interfaces(self) -> None:
         """Destroy what :meth:`create_interfaces` created (the managed node's cleanup)."""

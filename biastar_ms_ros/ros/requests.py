@@ -46,6 +46,11 @@ _OK, _WARN, _ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatu
 #: Times a request is planned again when the map or the parameters change while it runs.
 MAX_REPLANS = 3
 
+#: ``plan(grid, planner, config, request) -> PlanResult``: how the worker plans a request
+#: (default ``planner.plan(grid, req.start, req.goal, ...)``), given the map, the node's
+#: planner and configuration of the moment (called again on a re-plan).
+PlanCall = Callable[[GridMap, Planner, PlannerConfig, PlanRequest], PlanResult]
+
 
 class Requests:
     """The request side of one planner node (see the module docstring)."""
@@ -56,6 +61,7 @@ class Requests:
         self.worker = RequestWorker(self._execute, self._report_dropped,
                                     self._report_internal_error, lock=state.lock)
         self._done_callbacks: dict[int, Callable[[PlanRequest], None]] = {}
+        self._plan_calls: dict[int, PlanCall] = {}
 
     def _str(self, name: str) -> str:
         return str(self.node.get_parameter(name).value)
@@ -71,6 +77,14 @@ class Requests:
         return [sub], service
 
     # ================================================================ preparation
+    def new_id(self, on_done: Callable[[PlanRequest], None] | None = None) -> int:
+        """A fresh request id; ``on_done(request)`` runs once, when that request is
+        reported (:meth:`report`)."""
+        rid = self.worker.new_id()
+        if on_done is not None:
+            self._done_callbacks[rid] = on_done
+        return rid
+
     def prepare(self, source: str, goal_header, goal_pose, start_override=None,
                 tolerance_m: float | None = None,
                 on_done: Callable[[PlanRequest], None] | None = None) -> PlanRequest | None:
@@ -84,9 +98,7 @@ class Requests:
             tolerance_m: goal tolerance (m), default the configuration's.
             on_done: called once with the request when it is reported.
         """
-        rid = self.worker.new_id()
-        if on_done is not None:
-            self._done_callbacks[rid] = on_done
+        rid = self.new_id(on_done)
         frame = self.inputs.map_frame()
         state = self.state
         if not state.active:
@@ -113,9 +125,13 @@ class Requests:
     def checked_request(self, rid: int, source: str,
                         start: tuple[float, float, float] | None,
                         goal: tuple[float, float, float],
-                        tolerance_m: float | None) -> PlanRequest | None:
+                        tolerance_m: float | None, planner: Planner | None = None,
+                        precheck: bool = True, plan: PlanCall | None = None
+                        ) -> PlanRequest | None:
         """The request ``rid`` from ``start`` to ``goal`` (map frame), or None after
-        :meth:`report` when the endpoints are decided now (outside the map, occupied).
+        :meth:`report` when the endpoints are decided now (outside the map, occupied:
+        checked by ``planner``, default the node's, unless ``precheck`` is False).
+        ``plan``: how the worker plans it (:data:`PlanCall`; default ``planner.plan``).
 
         Raises:
             msgs.PoseError: no start, no map yet, or a bad tolerance.
@@ -131,12 +147,15 @@ class Requests:
         if not math.isfinite(tol) or tol < 0:
             raise msgs.PoseError(f"tolerance must be finite and >= 0, got {tol}")
         req = PlanRequest(id=rid, source=source, start=start, goal=goal, tolerance_m=tol)
+        if plan is not None:
+            self._plan_calls[rid] = plan
         # A goal (or start) outside the map or in an obstacle is decided now, before it is
         # queued, so under load it ends with its own status, not 'cancelled' by the next goal.
         with state.lock:
-            grid, planner = state.grid, state.planner
-        verdict = planner.check_endpoints(grid, start, goal, tol) if planner is not None \
-            else None
+            grid = state.grid
+            planner = planner if planner is not None else state.planner
+        verdict = planner.check_endpoints(grid, start, goal, tol) \
+            if planner is not None and precheck else None
         if verdict is not None:
             status, message = verdict
             self.report(req, PlanResult(status=status, message=message + " (on arrival)",
@@ -210,6 +229,8 @@ class Requests:
         while True:
             if req.cancel.is_set():
                 result = PlanResult(status="cancelled", message="cancelled before it started")
+            elif req.id in self._plan_calls:
+                result = self._plan_calls[req.id](grid, planner, cfg, req)
             else:
                 result = planner.plan(grid, req.start, req.goal, cancel=req.cancel,
                                       tolerance_m=req.tolerance_m, config=cfg)
@@ -300,6 +321,7 @@ class Requests:
             log.error(f"{what} failed: {result.status}: {result.message}")
         self.outputs.diagnose("plan", level, result.status, result.message, values)
         req.done.set()
+        self._plan_calls.pop(req.id, None)
         callback = self._done_callbacks.pop(req.id, None)
         if callback is not None:
             try:
@@ -319,4 +341,4 @@ def _same_map(a: GridMap | None, b: GridMap | None) -> bool:
             and np.array_equal(a.data, b.data))
 
 
-__all__ = ["MAX_REPLANS", "Requests"]
+__all__ = ["MAX_REPLANS", "PlanCall", "Requests"]
