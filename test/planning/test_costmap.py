@@ -16,6 +16,7 @@ import pytest
 from biastar_ms_ros.planning import costmap as cm
 from biastar_ms_ros.planning.grid import GridMap
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig
+from map_fixtures import serpentine
 
 
 def nav2_value(d_m: float, inscribed: float, inflation: float, k: float) -> int:
@@ -158,17 +159,6 @@ def test_costmap_mode_blocks_lethal_cells_and_has_no_inflation():
     assert res.status == "no_path"
     res = Planner(PlannerConfig(map_kind="costmap")).plan(grid, grid.cell_to_world(2, 5), goal)
     assert res.status == "start_occupied"
-
-
-def serpentine(size: int, wall_value: int = 100) -> GridMap:
-    data = np.zeros((size, size), np.int8)
-    for i, r in enumerate(range(3, size - 3, 4)):
-        data[r, :] = wall_value
-        if i % 2:
-            data[r, :2] = 0
-        else:
-            data[r, -2:] = 0
-    return GridMap(width=size, height=size, resolution=0.05, data=data)
 
 
 def test_a_new_map_never_recycles_a_preparation_held_by_a_plan_or_a_caller():

@@ -101,7 +101,7 @@ def test_occupancy_mode_recycles_only_grids_no_plan_uses() -> None:
     the recycled search grids of later maps plan those maps."""
     from biastar_ms_ros.planning.grid import GridMap
     from biastar_ms_ros.planning.planner import Planner, PlannerConfig
-    from test_costmap import serpentine
+    from map_fixtures import serpentine
 
     planner = Planner(PlannerConfig(map_kind="occupancy", robot_radius_m=0.0,
                                     algorithm="astar", critical_method="none",
