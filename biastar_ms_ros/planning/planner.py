@@ -28,6 +28,7 @@ from .inflation import InflatedGrid, inflate
 from .labels import free_labels
 from .map_key import map_key
 from .polyline import headings, path_length
+from .search.landmarks import LANDMARK_MEMORY_CAP_BYTES
 from .metrics import trajectory_metrics
 from .smoothing import SMOOTHERS, SmoothingOptions, SmoothResult, smooth_safe
 from .smoothing.corridor import CorridorOptions
@@ -60,14 +61,11 @@ SMOOTHING_RANGES = {"sample_period_s": (1e-3, 10.0), "max_velocity": (1e-3, 100.
 STATUSES = ("ok", "start_outside_map", "goal_outside_map", "start_occupied", "goal_occupied",
             "no_path", "timeout", "cancelled", "invalid_input")
 
-#: The ``balanced`` preset (weighted bidirectional A* with landmarks and the any-angle
-#: ``theta`` critical nodes), chosen by ``python -m biastar_ms_ros.bench.study``:
-#: the paper's optimized bidirectional loop aiming at the other search's current node
-#: (eq. 5/7), the constant weight 1.5 instead of e^h, the differential heuristic over 4
-#: landmarks (exact distances, so the keys know about walls: no filling of the heuristic
-#: depressions behind lakes and in mazes) and the any-angle ``theta`` critical node pass. On
-#: the long half of every shared Moving AI map: median critical length <= 1.00 x optimal and
-#: median expansions <= 20 % of A*'s (docs/results.md, section study).
+#: The ``balanced`` preset: the paper's optimized bidirectional loop aiming at the other
+#: search's current node (eq. 5/7) with the constant weight 1.5 instead of e^h, the
+#: differential heuristic over 4 landmarks (exact distances, so the keys know about walls)
+#: and the any-angle ``theta`` critical node pass.  Why these: docs/decisions.md (chosen by
+#: ``python -m biastar_ms_ros.bench.study``; its numbers in docs/results.md, section study).
 BALANCED_PRESET = dict(algorithm="optimized", heuristic="weighted", weight=1.5,
                        heuristic_target="current", landmarks=4, critical_method="theta")
 
@@ -89,12 +87,12 @@ BALANCED_PRESET = dict(algorithm="optimized", heuristic="weighted", weight=1.5,
 #: configuration of costmap mode and the short-path preset of occupancy mode.
 BOUNDED_PRESET = dict(algorithm="astar", heuristic="weighted", weight=1.05, landmarks=8,
                       distance="octile", critical_method="theta")
-#: What ``algorithm: auto`` (the default) is in costmap mode: weighted A* with w = 1.2 on
-#: the plain Euclidean h (cost <= 1.2 x the optimal weighted cost, same argument as
+#: What ``algorithm: auto`` (the default) is in costmap mode: weighted A* with w = 1.5 on
+#: the plain Euclidean h (cost <= 1.5 x the optimal weighted cost, same argument as
 #: :data:`BOUNDED_PRESET`), no per-map set-up, so a costmap republished every second costs
 #: nothing to prepare; the paper's e^h * h key is close to greedy and ignores the costs.
 #: In occupancy mode ``auto`` is the paper's ``optimized`` (unchanged).
-COSTMAP_DEFAULT = dict(algorithm="astar", heuristic="weighted", weight=1.2)
+COSTMAP_DEFAULT = dict(algorithm="astar", heuristic="weighted", weight=1.5)
 #: The presets by name (``algorithm=`` values that stand for several settings).
 PRESETS: dict[str, dict[str, Any]] = {"balanced": BALANCED_PRESET, "bounded": BOUNDED_PRESET}
 
@@ -107,7 +105,6 @@ def effective_landmarks(cfg: "PlannerConfig", size: int) -> int:
     k = int(cfg.landmarks)
     if not getattr(cfg, "_fit_landmarks", False) or k == 0:
         return k
-    from .search.landmarks import LANDMARK_MEMORY_CAP_BYTES
     return max(1, min(k, LANDMARK_MEMORY_CAP_BYTES // (8 * int(size))))
 
 
@@ -542,6 +539,84 @@ class Planner:
                            f"({sm.message})")
         elif sm.fallback:
             res.message = f"smoother fell back to {sm.fallback}: {sm.message}"
+        return res
+
+
+    # ------------------------------------------------------------------ through poses
+    def plan_through(self, grid: GridMap, start: Sequence[float],
+                     goals: Sequence[Sequence[float]], cancel: CancelFlag = None,
+                     tolerance_m: float | None = None,
+                     config: PlannerConfig | None = None) -> PlanResult:
+        """One plan from ``start`` through every pose of ``goals`` in order (each ``(x, y)``
+        or ``(x, y, yaw)``, metres and radians, map frame): one timed trajectory.
+
+        Each leg is searched and reduced to its critical nodes (stages 1-2, as :meth:`plan`
+        with no smoothing); the legs' critical nodes, joined at the intermediate goals'
+        cells, are smoothed ONCE (stage 3). The intermediate goals are interior waypoints:
+        the trajectory passes their cell centres (minimum snap passes its waypoints; the
+        other smoothers stay within their corridor) with velocity free and continuous, at
+        rest only at the start and the last goal; their headings are ignored. One time
+        limit (``time_limit_s``) covers every leg and the smoothing. A leg that fails ends
+        the plan with that leg's status (``goal_occupied`` for an occupied intermediate
+        goal, ...), a message naming the leg, and ``metrics['failed_leg']`` (1-based).
+        ``tolerance_m`` applies to every leg; a leg starts where the previous one ended.
+        """
+        t0 = time.perf_counter()
+        cfg = (config or self.config).resolved()
+        deadline = t0 + cfg.time_limit_s
+        legs: list[PlanResult] = []
+        here = tuple(float(v) for v in start)
+        n = len(goals)
+        if n == 0:
+            return PlanResult(status="invalid_input", algorithm=cfg.algorithm,
+                              message="no goals to plan through")
+        for i, goal in enumerate(goals):
+            remaining = deadline - time.perf_counter()
+            leg_cfg = replace(cfg, smoother="none", time_limit_s=max(remaining, 1e-9))
+            res = self.plan(grid, here, goal, cancel=cancel, tolerance_m=tolerance_m,
+                            config=leg_cfg) if remaining > 0 else PlanResult(
+                status="timeout", algorithm=cfg.algorithm, message="time limit reached")
+            if not res.ok:
+                g = tuple(float(v) for v in goal)[:2]
+                res.metrics["failed_leg"] = i + 1
+                res.message = (f"leg {i + 1} of {n} (to ({g[0]:.3f}, {g[1]:.3f})): "
+                               f"{res.message or res.status}")
+                res.times_ms["total"] = (time.perf_counter() - t0) * 1e3
+                return res
+            legs.append(res)
+            end = res.critical[-1] if len(res.critical) else here[:2]
+            here = (float(end[0]), float(end[1])) + tuple(float(v) for v in goal)[2:3]
+        # Join the legs: each later leg starts at the previous one's last cell.
+        raw_cells = np.concatenate([legs[0].raw_cells] + [r.raw_cells[1:] for r in legs[1:]])
+        crit_cells = np.concatenate([legs[0].critical_cells]
+                                    + [r.critical_cells[1:] for r in legs[1:]])
+        res = PlanResult(status="ok", algorithm=cfg.algorithm, start_cell=legs[0].start_cell,
+                         goal_cell=legs[-1].goal_cell, raw_cells=raw_cells,
+                         raw=grid.cells_to_world(raw_cells), critical_cells=crit_cells,
+                         critical=grid.cells_to_world(crit_cells))
+        masks = [r.expanded_mask for r in legs if r.expanded_mask is not None]
+        res.expanded_mask = np.logical_or.reduce(masks) if masks else None
+        for k in ("search", "critical"):
+            res.times_ms[k] = float(sum(r.times_ms.get(k, 0.0) for r in legs))
+        res.metrics.update(expanded=int(sum(r.metrics.get("expanded", 0) for r in legs)),
+                           legs=n, raw_nodes=int(len(raw_cells)),
+                           critical_nodes=int(len(crit_cells)),
+                           raw_length_m=path_length(res.raw),
+                           critical_length_m=path_length(res.critical))
+        budget = Budget(deadline, cancel)  # what is left of the plan's budget
+        status = budget.stop_status()
+        if status is not None:
+            res = replace(res, status=status, message=f"{status} before smoothing")
+        else:
+            entry = self._acquire(grid, cfg)
+            try:
+                res = self._smooth(res, cfg, grid, entry.inflated, start, goals[-1], budget)
+            except Exception as exc:  # the planner boundary: report, never raise
+                res = replace(res, status="invalid_input",
+                              message=f"planning failed: {type(exc).__name__}: {exc}")
+            finally:
+                self._release(entry)
+        res.times_ms["total"] = (time.perf_counter() - t0) * 1e3
         return res
 
 
