@@ -24,10 +24,22 @@ planner_server:
     # --- planner ids: what a behaviour tree's planner_id selects ---
     # Each id overrides any planning parameter for the goals that name it (<id>.<parameter>).
     # Nav2's default behaviour trees ask for GridBased; an empty planner_id with one id selects it.
-    planner_ids: ["GridBased", "BiAStarMS"]
-    GridBased:                        # for costmaps: A* follows the costs (docs/performance.md, costmap vs occupancy)
-      algorithm: astar
+    planner_ids: ["GridBased", "Bounded", "BiAStarMS"]
+    # GridBased: the cost-aware configuration for a live global costmap. `auto` on a costmap is
+    # weighted A* (w = 1.5: weighted cost <= 1.5 x the optimum, proved; 1.01 x median in
+    # docs/results.md, section Costmaps) with no per-map set-up, so a costmap that changes
+    # every second costs nothing extra; theta's shortcuts never cost more than the path part
+    # they replace.
+    GridBased:
+      algorithm: auto
       critical_method: theta
+      smoother: minimum_snap
+    # Bounded: weighted A* w = 1.05 over 8 landmarks (cost <= 1.05 x the optimum, at 6-18 % of
+    # A*'s expansions). Its landmark tables are set up once per costmap CONTENT (seconds on a
+    # large map, resumed across plans): use it for a static costmap, not one whose content
+    # changes every update.
+    Bounded:
+      algorithm: bounded
       smoother: minimum_snap
     BiAStarMS:                        # the paper's pipeline as published
       algorithm: optimized

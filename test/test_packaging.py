@@ -268,7 +268,7 @@ def test_nav2_config_is_valid_for_every_planner_id():
     overrides = {i: {k.split(".", 1)[1]: v for k, v in flat.items() if k.startswith(i + ".")}
                  for i in ids}
     assert {k.split(".", 1)[0] for k in flat if "." in k} == set(ids)  # no stray sections
-    assert overrides["GridBased"]["algorithm"] == "astar"
+    assert overrides["GridBased"]["algorithm"] == "auto"  # cost-aware on a costmap, no set-up
     assert any(o.get("algorithm") == "optimized" and o.get("critical_method") == "paper"
                for o in overrides.values())  # the paper's pipeline
     for pid, over in overrides.items():
