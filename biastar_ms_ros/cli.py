@@ -3,9 +3,14 @@
     biastar-plan MAP --start X Y --goal X Y [--algorithm astar|bidirectional|optimized|balanced]
                  [--robot-radius M] [--tolerance M] [--smoother minimum_snap|corridor|bezier|none]
                  [--max-velocity V] [--max-acceleration A] [--corridor-ramp-fraction F]
+                 [--map-kind occupancy|costmap] [--landmarks K] [--time-limit S] ...
                  [--png FILE] [--json]
                  [--max-map-cells N]
     biastar-plan MAP --scen FILE [--first N] [--algorithm ...] --json
+
+Every PlannerConfig field is an option (``biastar-plan --help`` lists them, generated from
+planning/config.py: the node's parameters with ``-`` for ``_``, except ``--time-limit`` for
+max_planning_time), with the configuration's default and range.
 
 MAP is a map_server YAML (coordinates in metres in the map frame) or a Moving AI
 ``.map`` (coordinates are cells: x = column, y = row, as in ``.scen`` files;
@@ -31,11 +36,8 @@ import numpy as np
 
 from . import io as map_io
 from .planning.grid import GridMap
-from .planning.planner import (ALGORITHMS, CRITICAL_METHODS, DISTANCES, HEURISTIC_TARGETS,
-                               HEURISTICS, QP_SOLVERS,
-                               SMOOTHERS, SMOOTHING_RANGES, STOP_RULES, PlanResult, Planner,
-                               PlannerConfig, result_to_dict)
-from .planning.search import MAX_WEIGHT
+from .planning.config import cli_flag, config_fields
+from .planning.planner import PlanResult, Planner, PlannerConfig, result_to_dict
 from .planning.warmup import ensure_warm
 
 
@@ -50,42 +52,38 @@ class _Parser(argparse.ArgumentParser):
         raise CliError(message)
 
 
+def _add_config_options(p: argparse.ArgumentParser) -> None:
+    """One option per PlannerConfig field, generated from its spec (planning/config.py):
+    ``--robot-radius``, ``--sample-period``, ``--landmarks``, ``--map-kind``, ... Every
+    option defaults to None (not given): the configuration's own default then applies."""
+    for f, s in config_fields(PlannerConfig):
+        unit = "" if s.unit == "-" else f", {s.unit}"
+        default = ("0.2; 0 on Moving AI maps" if f.name == "robot_radius_m"
+                   else repr(f.default) if s.kind is not str else f.default)
+        help_text = f"{s.description} ({f.name}{unit}; default {default})"
+        help_text = help_text.replace("%", "%%")
+        if s.kind is bool:
+            p.add_argument(cli_flag(f), dest=f.name, default=None,
+                           action=argparse.BooleanOptionalAction, help=help_text)
+        elif s.kind is str:
+            p.add_argument(cli_flag(f), dest=f.name, default=None, choices=s.choices,
+                           help=help_text)
+        else:
+            p.add_argument(cli_flag(f), dest=f.name, default=None,
+                           type=int if s.kind is int else float, help=help_text)
+    p.add_argument("--unknown-is-free", dest="unknown_is_obstacle", action="store_false",
+                   help="treat unknown cells as free (= --no-unknown-is-obstacle)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="biastar-plan", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("map", help="map_server YAML or Moving AI .map")
     p.add_argument("--start", nargs=2, type=float, metavar=("X", "Y"))
     p.add_argument("--goal", nargs=2, type=float, metavar=("X", "Y"))
     p.add_argument("--scen", help="Moving AI .map.scen file: plan every scenario in it")
     p.add_argument("--first", type=int, help="only the first N scenarios")
-    p.add_argument("--algorithm", default="optimized", choices=ALGORITHMS)
-    p.add_argument("--heuristic", default="auto", choices=HEURISTICS)
-    p.add_argument("--heuristic-target", default="auto", choices=HEURISTIC_TARGETS)
-    p.add_argument("--weight", type=float, default=1.5, help="weight of --heuristic weighted")
-    p.add_argument("--stop-rule", default="paper", choices=STOP_RULES)
-    p.add_argument("--distance", default="euclidean", choices=DISTANCES,
-                   help="base heuristic: euclidean (the paper's) or octile (tighter)")
-    p.add_argument("--critical-method", default="paper", choices=CRITICAL_METHODS)
-    p.add_argument("--robot-radius", type=float, default=None,
-                   help="protection radius, metres (default 0.2; 0 on Moving AI maps)")
-    p.add_argument("--tolerance", type=float, default=0.0,
-                   help="move an occupied start/goal up to this far (metres)")
-    p.add_argument("--smoother", default="minimum_snap", choices=SMOOTHERS)
-    p.add_argument("--qp-solver", default=PlannerConfig.qp_solver, choices=QP_SOLVERS,
-                   help="minimum snap's QP solver: banded (exact optimum, default), osqp "
-                        "(the paper's solver, same optimum within its tolerance) or kkt")
-    p.add_argument("--extra-control-points", action="store_true",
-                   help="add quarter points and midpoints of each critical segment")
-    p.add_argument("--max-velocity", type=float, default=0.5, help="m/s")
-    p.add_argument("--max-acceleration", type=float, default=1.0, help="m/s^2")
-    p.add_argument("--sample-period", type=float, default=0.1, help="trajectory sample period, s")
-    p.add_argument("--corridor-ramp-fraction", type=float,
-                   default=PlannerConfig.corridor_ramp_fraction,
-                   help="--smoother corridor: the retimed time law is smoothed over this "
-                        "fraction of max-velocity / max-acceleration (seconds; unitless "
-                        "fraction, %(default)s); larger = smoother, slightly slower")
-    p.add_argument("--time-limit", type=float, default=30.0, help="per plan, s")
-    p.add_argument("--unknown-is-free", action="store_true", help="treat unknown cells as free")
+    _add_config_options(p)
     p.add_argument("--png", help="write a figure of the (last) plan to this PNG file")
     p.add_argument("--json", action="store_true", help="one JSON object per plan and line")
     p.add_argument("--no-trajectory", action="store_true",
@@ -93,20 +91,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-map-cells", type=int, default=map_io.MAX_MAP_CELLS,
                    help="refuse maps declaring more cells than this (default %(default)s)")
     return p
-
-
-#: Ranges of the numeric options (argparse reads them as floats; these keep them out of the
-#: values that overflow downstream: --weight 1e300, --max-velocity 1e300). The weight and
-#: the smoothing options take the planner's own ranges (``search.MAX_WEIGHT``,
-#: ``planner.SMOOTHING_RANGES``).
-OPTION_RANGES: dict[str, tuple[float, float]] = {
-    "weight": (1.0, MAX_WEIGHT), "tolerance": (0.0, 1e9), "robot_radius": (0.0, 1e3),
-    "time_limit": (1e-9, 1e6),
-    "max_velocity": SMOOTHING_RANGES["max_velocity"],
-    "max_acceleration": SMOOTHING_RANGES["max_acceleration"],
-    "sample_period": SMOOTHING_RANGES["sample_period_s"],
-    "corridor_ramp_fraction": SMOOTHING_RANGES["corridor_ramp_fraction"],
-}
 
 
 def _load(path: str, max_cells: int) -> tuple[GridMap, bool]:
@@ -190,12 +174,20 @@ def _line(result: PlanResult, movingai: bool, include_trajectory: bool) -> dict[
 
 
 def _check_ranges(args: argparse.Namespace) -> None:
-    """One-line errors for options outside :data:`OPTION_RANGES` and for coordinates that
-    are not finite (a finite one far outside the map plans to ``*_outside_map``)."""
-    for name, (lo, hi) in OPTION_RANGES.items():
-        v = getattr(args, name)
-        if v is not None and not (math.isfinite(v) and lo <= v <= hi):
-            raise CliError(f"--{name.replace('_', '-')} must be a number in [{lo:g}, {hi:g}], "
+    """One-line errors for numeric options outside their field's range (planning/config.py:
+    the same range as the API's and the node's) and for coordinates that are not finite (a
+    finite one far outside the map plans to ``*_outside_map``)."""
+    for f, s in config_fields(PlannerConfig):
+        v = getattr(args, f.name)
+        if v is None or s.range is None:
+            continue
+        lo, hi = s.range
+        if s.kind is int and not lo <= v <= hi:
+            raise CliError(f"{cli_flag(f)} must be an integer in {int(lo)}..{int(hi)}, got {v}")
+        if s.kind is float and not (math.isfinite(v) and lo <= v <= hi
+                                    and not (s.min_exclusive and v == lo)):
+            low = "(" if s.min_exclusive else "["
+            raise CliError(f"{cli_flag(f)} must be a number in {low}{lo:g}, {hi:g}], "
                            f"got {v:.6g}")
     for name in ("start", "goal"):
         v = getattr(args, name)
@@ -217,19 +209,13 @@ def _warn_scen_size(scen: str, scenarios: list, grid: GridMap, err) -> None:
 
 
 def _config(args: argparse.Namespace, movingai: bool) -> PlannerConfig:
-    radius = args.robot_radius if args.robot_radius is not None else (0.0 if movingai else 0.2)
-    cfg = PlannerConfig(algorithm=args.algorithm, heuristic=args.heuristic,
-                        heuristic_target=args.heuristic_target, weight=args.weight,
-                        stop_rule=args.stop_rule, distance=args.distance,
-                        critical_method=args.critical_method,
-                        robot_radius_m=radius, tolerance_m=args.tolerance,
-                        smoother=args.smoother, extra_control_points=args.extra_control_points,
-                        qp_solver=args.qp_solver,
-                        max_velocity=args.max_velocity, max_acceleration=args.max_acceleration,
-                        sample_period_s=args.sample_period,
-                        corridor_ramp_fraction=args.corridor_ramp_fraction,
-                        time_limit_s=args.time_limit,
-                        unknown_is_obstacle=not args.unknown_is_free)
+    """The PlannerConfig of the given options (the others keep the configuration's defaults;
+    the robot radius is 0 on a Moving AI map, whose units are cells)."""
+    given = {f.name: getattr(args, f.name) for f, _ in config_fields(PlannerConfig)
+             if getattr(args, f.name) is not None}
+    if movingai:
+        given.setdefault("robot_radius_m", 0.0)
+    cfg = PlannerConfig(**given)
     errors = cfg.validate()
     if errors:
         raise CliError("; ".join(errors))

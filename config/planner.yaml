@@ -13,7 +13,7 @@ planner:
     max_map_cells: 100000000          # maps with more cells (width x height) are rejected; = map_publisher's max_cells
 
     # --- map and robot ---
-    robot_radius: 0.2                 # protection radius around obstacles, m (>= 0; occupancy mode only)
+    robot_radius: 0.2                 # protection radius around obstacles, m (0..1000; occupancy mode only)
     occupied_threshold: 65            # occupancy % counted as obstacle (1..100)
     unknown_is_obstacle: true         # unknown (-1) cells are obstacles
     map_kind: occupancy               # occupancy (threshold + robot_radius inflation) | costmap (a Nav2 costmap, no inflation)
@@ -40,7 +40,7 @@ planner:
     sample_period: 0.1                # s, trajectory sample period (0.001..10)
     corridor_ramp_fraction: 0.1       # smoother corridor: time-law smoothing width as a fraction of max_velocity / max_acceleration (0.01..10; larger = lower snap, slower: 0.1 is ~1.02 x the time bound on the ROS maps; docs/performance.md has the trade-off)
     max_collision_fixes: 20           # repairs of the smoothed curve before a fallback (0..1000)
-    max_planning_time: 5.0            # s; longer plans end with status 'timeout'
+    max_planning_time: 5.0            # s, (0, 1e6]; longer plans end with status 'timeout'
 
     # --- outputs ---
     publish_expanded: false           # expanded search cells in plan/markers

@@ -18,7 +18,8 @@ import pytest
 
 from biastar_ms_ros import cli
 from biastar_ms_ros.planning import planner as planner_mod
-from biastar_ms_ros.planning.planner import Planner
+from biastar_ms_ros.planning.config import cli_flag, config_fields
+from biastar_ms_ros.planning.planner import Planner, PlannerConfig
 
 # A wall two cells thick (columns 3-4) splits the map; row 2 is a free corridor of the left part.
 SPLIT = ["...@@....",
@@ -242,8 +243,8 @@ BAD_ARGUMENTS = [
     (["--start", "0", "2", "--goal", "1", "inf"], "--goal must be finite numbers"),
     (["--start", "0", "2", "--goal", "1", "1", "--algorithm", "dijkstra"], "invalid choice"),
     (["--start", "0", "2", "--goal", "1", "1", "--bogus"], "unrecognized arguments"),
-    (["--start", "0", "2", "--goal", "1", "1", "--tolerance", "1e308"],
-     "--tolerance must be a number in [0, 1e+09], got 1e+308"),
+    (["--start", "0", "2", "--goal", "1", "1", "--tolerance", "inf"],
+     "--tolerance must be a number in [0, 1.79769e+308], got inf"),
     (["--start", "0", "2", "--goal", "1", "1", "--weight", "1e300"],
      "--weight must be a number in [1, 1e+06], got 1e+300"),
     (["--start", "0", "2", "--goal", "1", "1", "--max-velocity", "1e300"],
@@ -259,14 +260,19 @@ BAD_ARGUMENTS = [
     (["--scen", "s.scen", "--first", "-1"], "--first must be >= 0"),
     (["--start", "0", "2", "--goal", "1", "1", "--max-map-cells", "0"],
      "--max-map-cells must be > 0"),
+    (["--start", "0", "2", "--goal", "1", "1", "--landmarks", "99"],
+     "--landmarks must be an integer in 0..64, got 99"),
+    (["--start", "0", "2", "--goal", "1", "1", "--map-kind", "nav2"], "invalid choice"),
+    (["--start", "0", "2", "--goal", "1", "1", "--cost-weight", "-1"],
+     "--cost-weight must be a number in [0, 100], got -1"),
 ]
 
 
 @pytest.mark.parametrize("args, fragment", BAD_ARGUMENTS, ids=[
     "no_goal", "goal_one_value", "start_nan", "goal_inf", "unknown_algorithm", "unknown_option",
-    "tolerance_1e308", "weight_1e300", "max_velocity_1e300", "max_acceleration_nan",
+    "tolerance_inf", "weight_1e300", "max_velocity_1e300", "max_acceleration_nan",
     "time_limit_negative", "ramp_fraction_0", "ramp_fraction_nan", "weight_text",
-    "first_negative", "max_map_cells_0"])
+    "first_negative", "max_map_cells_0", "landmarks_99", "map_kind_unknown", "cost_weight_neg"])
 def test_bad_arguments_exit_2_with_one_line(capsys, split_map, args, fragment):
     assert fragment in run_error(capsys, [str(split_map), *args])
 
@@ -375,3 +381,40 @@ def test_exit_code_is_0_whatever_the_status(split_map, capsys):
     for goal in (("2", "0"), ("8", "2"), ("9", "9")):
         assert cli.main([str(split_map), "--start", "0", "2", "--goal", *goal]) == 0
     capsys.readouterr()
+
+
+# ===================================================================== options from the config
+def test_every_config_field_is_reachable_from_the_command_line():
+    """Each PlannerConfig field has an option generated from its spec (planning/config.py);
+    a valid value other than the default reaches the configuration."""
+    for f, s in config_fields(PlannerConfig):
+        flag = cli_flag(f)
+        if s.kind is bool:
+            argv, want = [flag if not f.default else "--no-" + flag[2:]], not f.default
+        elif s.kind is str:
+            want = next(c for c in s.choices if c != f.default)
+            argv = [flag, want]
+        else:
+            want = s.kind(s.range[1])
+            argv = [flag, str(want)]
+        cfg = cli._config(cli.build_parser().parse_args(["m.yaml", *argv]), movingai=False)
+        assert getattr(cfg, f.name) == want, (flag, want)
+
+
+def test_the_flags_issue_20_found_missing():
+    args = cli.build_parser().parse_args([
+        "m.map", "--landmarks", "4", "--map-kind", "costmap", "--cost-weight", "3.5",
+        "--lethal-cost", "90", "--occupied-threshold", "50", "--max-collision-fixes", "3"])
+    cfg = cli._config(args, movingai=True)
+    assert (cfg.landmarks, cfg.map_kind, cfg.cost_weight, cfg.lethal_cost,
+            cfg.occupied_threshold, cfg.max_collision_fixes) == (4, "costmap", 3.5, 90, 50, 3)
+
+
+def test_cli_defaults_are_the_configurations():
+    """One default per field: the CLI's are PlannerConfig's (its time limit was 30 s, the
+    planner's 5 s), except the robot radius on a Moving AI map (cells: 0)."""
+    parse = cli.build_parser().parse_args
+    assert cli._config(parse(["m.yaml"]), movingai=False) == PlannerConfig()
+    assert cli._config(parse(["m.map"]), movingai=True) == PlannerConfig(robot_radius_m=0.0)
+    assert cli._config(parse(["m.map", "--robot-radius", "1"]), movingai=True).robot_radius_m == 1
+    assert cli._config(parse(["m.yaml", "--unknown-is-free"]), False).unknown_is_obstacle is False

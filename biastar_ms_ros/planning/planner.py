@@ -21,8 +21,10 @@ import numpy as np
 from . import critical_nodes as cn
 from . import search as srch
 from .budget import Budget, PlanInterrupted
+from .config import (ALGORITHMS, CRITICAL_METHODS, DISTANCES, HEURISTIC_TARGETS, HEURISTICS,
+                     MAP_KINDS, STOP_RULES, composed, field_errors, spec)
 from .costmap import CostLayers, cost_layers
-from .grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap
+from .grid import GridMap
 from .inflation import InflatedGrid, inflate
 from .labels import free_labels
 from .polyline import headings, path_length
@@ -36,23 +38,7 @@ from .warmup import ensure_warm
 
 _LOG = logging.getLogger(__name__)
 
-# The search's names (one list, in search/options.py) plus the planner's preset and 'auto'.
-ALGORITHMS = srch.ALGORITHMS + ("balanced",)
-HEURISTICS = ("auto",) + srch.HEURISTICS
-HEURISTIC_TARGETS = ("auto",) + srch.TARGETS
-STOP_RULES = srch.STOP_RULES
-DISTANCES = srch.DISTANCES
-CRITICAL_METHODS = ("paper", "paper_literal", "farthest", "fixed_point", "theta", "none")
 QP_SOLVERS = _MIN_SNAP_SOLVERS  # banded (default, exact) | osqp | kkt
-#: ``occupancy``: threshold + inflation by the robot radius; ``costmap``: a Nav2 costmap
-#: (no inflation of ours; cells >= lethal_cost blocked, the others cost more, see costmap.py).
-MAP_KINDS = ("occupancy", "costmap")
-
-#: Ranges of the smoothing parameters (units in the names): outside them a plan would need
-#: absurd sample counts (a 10 m path at 1e-6 m/s is 1e7 s) or no longer models a ground
-#: robot; every trajectory is also capped at 1e6 samples (``trajectory.MAX_SAMPLES``).
-SMOOTHING_RANGES = {"sample_period_s": (1e-3, 10.0), "max_velocity": (1e-3, 100.0),
-                    "max_acceleration": (1e-3, 1000.0), "corridor_ramp_fraction": (0.01, 10.0)}
 
 #: Every status a plan can end with (the CLI's ``status``, the node's diagnostics).
 STATUSES = ("ok", "start_outside_map", "goal_outside_map", "start_occupied", "goal_occupied",
@@ -70,105 +56,36 @@ BALANCED_PRESET = dict(algorithm="optimized", heuristic="weighted", weight=1.5,
                        heuristic_target="current", landmarks=4, critical_method="theta")
 
 
-@dataclass
+@composed
 class PlannerConfig:
     """Parameters of one planner (units in the names: metres, seconds).
 
-    ``algorithm``: ``astar`` | ``bidirectional`` | ``optimized`` (the paper's,
-    default) | ``balanced`` (a preset, see :data:`BALANCED_PRESET`).
-    ``heuristic``: weighting of h: ``auto`` (each algorithm as in the paper:
-    plain Euclidean h for ``astar`` and ``bidirectional``, ``e^h * h`` for
-    ``optimized``), ``exp`` (the paper's ``e^h * h``), ``weighted``
-    (``weight * h``), ``normalized_exp`` (``e^(h/h0) * h``, h0 = start-goal
-    distance) or ``euclidean`` (plain h). ``heuristic_target`` of the
-    bidirectional searches: ``auto`` (``current`` for ``optimized``, ``end``
-    for ``bidirectional``), ``current`` (toward the other search's current
-    node, eq. 5 and 7) or ``end`` (toward T / S). ``landmarks``: 0 = Euclidean
-    h; K > 0 = the differential heuristic over K landmarks (exact distances,
-    computed once per inflated map: K Dijkstra passes, 8 bytes per cell and
-    landmark), see :func:`~.search.search`. ``distance``: the base h, ``euclidean``
-    (the paper's, default) or ``octile`` (exact on an empty 8-connected grid, tighter,
-    still admissible: fewer expansions, same optimal A* lengths).
-    ``map_kind``: ``occupancy`` (cells >= ``occupied_threshold`` are obstacles, inflated
-    by ``robot_radius_m``) or ``costmap`` (the map is a Nav2 costmap: no inflation; cells
-    >= ``lethal_cost`` are blocked; a move of length L between cells u and v costs
-    ``L * (m[u] + m[v]) / 2`` with ``m = 1 + cost_weight * value / 100``), see
-    :mod:`~.costmap`.
-    ``corridor_ramp_fraction`` (unitless, ``smoother: corridor`` only): the width of the
-    smoothing kernel of the retimed time law, ``corridor_ramp_fraction * max_velocity /
-    max_acceleration`` seconds (the time an acceleration change takes; at most a tenth of
-    the move), i.e. :attr:`~.smoothing.corridor.CorridorOptions.ramp_fraction`: larger is
-    smoother (lower snap) and a little slower.
+    Composed per stage (planning/config.py): the fields are those of
+    :class:`~.config.MapConfig` (``robot_radius_m``, ``occupied_threshold``,
+    ``unknown_is_obstacle``, ``map_kind``, ``lethal_cost``, ``cost_weight``),
+    :class:`~.config.SearchConfig` (``algorithm``, ``heuristic``, ``heuristic_target``,
+    ``weight``, ``stop_rule``, ``landmarks``, ``distance``, ``tolerance_m``),
+    :class:`~.config.CriticalConfig` (``critical_method``) and
+    :class:`~.config.SmoothingConfig` (``smoother``, ``extra_control_points``,
+    ``qp_solver``, ``max_velocity``, ``max_acceleration``, ``sample_period_s``,
+    ``corridor_ramp_fraction``, ``max_collision_fixes``), flat, with their defaults, units,
+    ranges and choices, plus the plan's own ``time_limit_s``. So
+    ``PlannerConfig(algorithm="astar", smoother="corridor")`` and ``dataclasses.replace``
+    work field by field, and ``config.map`` / ``.search`` / ``.critical`` / ``.smoothing``
+    give each stage its part. ``algorithm="balanced"`` is a preset
+    (:data:`BALANCED_PRESET`, expanded by :meth:`resolved`); ``map_kind: costmap`` reads
+    the map as a Nav2 costmap (see :mod:`~.costmap`).
     """
 
-    algorithm: str = "optimized"
-    heuristic: str = "auto"
-    heuristic_target: str = "auto"
-    weight: float = 1.5
-    stop_rule: str = "paper"
-    landmarks: int = 0
-    distance: str = "euclidean"
-    robot_radius_m: float = 0.2
-    tolerance_m: float = 0.0
-    occupied_threshold: int = DEFAULT_OCCUPIED_THRESHOLD
-    unknown_is_obstacle: bool = True
-    critical_method: str = "paper"
-    smoother: str = "minimum_snap"
-    extra_control_points: bool = False
-    max_velocity: float = 0.5
-    max_acceleration: float = 1.0
-    sample_period_s: float = 0.1
-    corridor_ramp_fraction: float = CorridorOptions.ramp_fraction
-    time_limit_s: float = 5.0
-    max_collision_fixes: int = 20
-    qp_solver: str = "banded"
-    map_kind: str = "occupancy"
-    lethal_cost: int = 99
-    cost_weight: float = 2.0
+    time_limit_s: float = spec(5.0, float, "s", "a plan taking longer ends with status "
+                               "'timeout', seconds (> 0)", range=(0.0, 1e6), min_exclusive=True,
+                               param="max_planning_time", flag="--time-limit")
 
     def validate(self) -> list[str]:
-        """Problems with this configuration (empty when it is valid)."""
-        errors = []
-        choices = dict(algorithm=ALGORITHMS, heuristic=HEURISTICS,
-                       heuristic_target=HEURISTIC_TARGETS, stop_rule=STOP_RULES, distance=DISTANCES,
-                       critical_method=CRITICAL_METHODS, smoother=SMOOTHERS,
-                       qp_solver=QP_SOLVERS, map_kind=MAP_KINDS)
-        for name, allowed in choices.items():
-            if getattr(self, name) not in allowed:
-                errors.append(f"{name} must be one of {', '.join(allowed)}, "
-                              f"got {getattr(self, name)!r}")
-
-        def positive(name: str, allow_zero: bool = False) -> None:
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0 \
-                    or (v == 0 and not allow_zero):
-                errors.append(f"{name} must be a finite number {'>=' if allow_zero else '>'} 0, "
-                              f"got {v!r}")
-
-        for name in ("max_velocity", "max_acceleration", "sample_period_s", "time_limit_s",
-                     "corridor_ramp_fraction"):
-            positive(name)
-        for name, (lo, hi) in SMOOTHING_RANGES.items():  # absurd values cost unbounded samples
-            v = getattr(self, name)
-            if isinstance(v, (int, float)) and math.isfinite(v) and v > 0 and not lo <= v <= hi:
-                errors.append(f"{name} must be in [{lo:g}, {hi:g}], got {v!r}")
-        for name in ("robot_radius_m", "tolerance_m"):
-            positive(name, allow_zero=True)
-        errors += [e for e in (srch.weight_error(self.weight),
-                               srch.landmarks_error(self.landmarks)) if e]
-        if not (isinstance(self.occupied_threshold, int) and 1 <= self.occupied_threshold <= 100):
-            errors.append(f"occupied_threshold must be an integer in 1..100, "
-                          f"got {self.occupied_threshold!r}")
-        if not (isinstance(self.max_collision_fixes, int) and 0 <= self.max_collision_fixes <= 1000):
-            errors.append("max_collision_fixes must be an integer in 0..1000")
-        if isinstance(self.lethal_cost, bool) or not (isinstance(self.lethal_cost, int)
-                                                      and 1 <= self.lethal_cost <= 100):
-            errors.append(f"lethal_cost must be an integer in 1..100, got {self.lethal_cost!r}")
-        if not (isinstance(self.cost_weight, (int, float)) and not isinstance(self.cost_weight, bool)
-                and math.isfinite(self.cost_weight) and 0.0 <= self.cost_weight <= 100.0):
-            errors.append(f"cost_weight must be a finite number in [0, 100], "
-                          f"got {self.cost_weight!r}")
-        return errors
+        """Problems with this configuration (empty when it is valid): every field checked
+        against its spec (range, choices, type; the search's own rule for ``weight`` and
+        ``landmarks``)."""
+        return field_errors(self)
 
     def resolved(self) -> "PlannerConfig":
         """The configuration with a preset (``balanced``) expanded into its settings."""
@@ -726,5 +643,6 @@ def result_to_dict(result: PlanResult, grid: GridMap | None = None,
     return out
 
 
-__all__ = ["ALGORITHMS", "BALANCED_PRESET", "DISTANCES", "HEURISTICS", "PlanResult", "Planner",
-           "PlannerConfig", "STATUSES", "asdict", "result_to_dict"]
+__all__ = ["ALGORITHMS", "BALANCED_PRESET", "CRITICAL_METHODS", "DISTANCES", "HEURISTICS",
+           "HEURISTIC_TARGETS", "MAP_KINDS", "QP_SOLVERS", "SMOOTHERS", "STOP_RULES", "PlanResult",
+           "Planner", "PlannerConfig", "STATUSES", "asdict", "result_to_dict"]

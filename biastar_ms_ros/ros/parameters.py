@@ -2,9 +2,10 @@
 
 :data:`PARAMETERS` lists every parameter once: its name, default, description, range
 or choices, whether it is read-only, and the :class:`PlannerConfig` field it sets
-(``field``; None for the node's own settings: topics, frame, outputs). Planning
-defaults are :class:`PlannerConfig`'s, so the two cannot drift; ``config/planner.yaml``
-repeats them for users (a test checks that it does).
+(``field``; None for the node's own settings: topics, frame, outputs). The planning
+parameters are generated from the fields' specs (planning/config.py: one default, one range,
+one description per field, the same the API and the CLI use); ``config/planner.yaml``
+repeats them for users, and :func:`yaml_problems` checks such a file against the table.
 
 :class:`ParameterGuard` installs the three rclpy parameter callbacks on a node:
 
@@ -27,12 +28,9 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from biastar_ms_ros.planning.planner import (ALGORITHMS, CRITICAL_METHODS, DISTANCES,
-                                             HEURISTIC_TARGETS,
-                                             HEURISTICS, MAP_KINDS, QP_SOLVERS, SMOOTHERS,
-                                             SMOOTHING_RANGES, STOP_RULES, PlannerConfig)
 from biastar_ms_ros.io import MAX_MAP_CELLS
-from biastar_ms_ros.planning.search import MAX_WEIGHT
+from biastar_ms_ros.planning.config import config_fields, parameter_name
+from biastar_ms_ros.planning.planner import PlannerConfig
 
 
 @dataclass(frozen=True)
@@ -70,10 +68,22 @@ class ParamSpec:
         return d
 
 
+def _config_parameters() -> list[ParamSpec]:
+    """A parameter per :class:`PlannerConfig` field, from the field's spec: its ROS name,
+    default, description (with the unit), range or choices (planning/config.py)."""
+    out = []
+    for f, s in config_fields(PlannerConfig):
+        unit = "" if s.unit in ("-", "") or s.unit in s.description else f" ({s.unit})"
+        out.append(ParamSpec(
+            parameter_name(f), f.default, s.description + unit, field=f.name,
+            float_range=s.range if s.kind is float else None,
+            int_range=(int(s.range[0]), int(s.range[1])) if s.kind is int else None,
+            choices=s.choices))
+    return out
+
+
 def _table() -> tuple[ParamSpec, ...]:
-    d = PlannerConfig()
     P = ParamSpec
-    rng = SMOOTHING_RANGES  # PlannerConfig.validate's ranges: one rule, also in the descriptors
     return (
         # --- topics and frame (read-only: set at start-up) ---
         P("map_topic", "map", "nav_msgs/OccupancyGrid input (reliable, transient_local)",
@@ -91,73 +101,8 @@ def _table() -> tuple[ParamSpec, ...]:
           "before it is copied (default io.MAX_MAP_CELLS = 1e8, as map_publisher's max_cells "
           "and biastar-plan --max-map-cells); raise it for a real map that large",
           read_only=True, int_range=(1, 2 ** 63 - 1)),
-        # --- map and robot ---
-        P("robot_radius", d.robot_radius_m, "protection radius around obstacles, metres "
-          "(map_kind occupancy; a costmap is already inflated)",
-          field="robot_radius_m", float_range=(0.0, 10.0)),
-        P("occupied_threshold", d.occupied_threshold,
-          "occupancy (percent) at or above which a cell is an obstacle",
-          field="occupied_threshold", int_range=(1, 100)),
-        P("unknown_is_obstacle", d.unknown_is_obstacle, "treat unknown (-1) cells as obstacles",
-          field="unknown_is_obstacle"),
-        P("map_kind", d.map_kind, "occupancy: threshold + inflation by robot_radius; costmap: "
-          "the map is a Nav2 costmap (0 free, 1-98 cost, 99 inscribed, 100 lethal, -1 "
-          "unknown), no inflation of ours", field="map_kind", choices=MAP_KINDS),
-        P("lethal_cost", d.lethal_cost, "costmap mode: cells with this value or more are "
-          "blocked", field="lethal_cost", int_range=(1, 100)),
-        P("cost_weight", d.cost_weight, "costmap mode: a move of length L costs "
-          "L * (1 + cost_weight * value / 100), averaged over its two cells (like Smac's "
-          "cost_travel_multiplier)", field="cost_weight", float_range=(0.0, 100.0)),
-        # --- search ---
-        P("algorithm", d.algorithm, "search algorithm", field="algorithm", choices=ALGORITHMS),
-        P("heuristic", d.heuristic, "heuristic weighting of the bidirectional searches",
-          field="heuristic", choices=HEURISTICS),
-        P("heuristic_target", d.heuristic_target,
-          "heuristic aims at the other search's current node or at its end",
-          field="heuristic_target", choices=HEURISTIC_TARGETS),
-        P("weight", d.weight, "weight of the 'weighted' heuristic, in [1, MAX_WEIGHT = 1e6] "
-          "(the API's and the CLI's range)", field="weight", float_range=(1.0, MAX_WEIGHT)),
-        P("stop_rule", d.stop_rule, "bidirectional stop rule", field="stop_rule",
-          choices=STOP_RULES),
-        P("landmarks", d.landmarks, "0 = Euclidean heuristic; K > 0 = differential heuristic "
-          "over K landmarks (computed once per map; 'balanced' uses 4)", field="landmarks",
-          int_range=(0, 64)),
-        P("distance", d.distance, "base heuristic distance: euclidean (the paper's) or octile "
-          "(exact on an empty grid, tighter, still admissible)", field="distance",
-          choices=DISTANCES),
-        P("tolerance", d.tolerance_m, "an occupied start/goal may move to the nearest free cell "
-          "within this distance, metres (goal_pose requests)", field="tolerance_m",
-          float_range=(0.0, 100.0)),
-        # --- critical nodes and smoothing ---
-        P("critical_method", d.critical_method, "critical node retention method",
-          field="critical_method", choices=CRITICAL_METHODS),
-        P("smoother", d.smoother, "trajectory smoother", field="smoother", choices=SMOOTHERS),
-        P("extra_control_points", d.extra_control_points,
-          "add the paper's quarter and mid points between critical nodes",
-          field="extra_control_points"),
-        P("qp_solver", d.qp_solver, "minimum snap QP solver: banded (the QP's exact optimum by "
-          "eliminating its equality constraints, O(S), default), osqp (OSQP, the paper's "
-          "solver: the same optimum within its tolerance) or kkt (exact sparse LU of the KKT "
-          "system); banded and osqp fall back to kkt if they fail", field="qp_solver",
-          choices=QP_SOLVERS),
-        P("max_velocity", d.max_velocity, "maximum speed, m/s", field="max_velocity",
-          float_range=rng["max_velocity"]),
-        P("max_acceleration", d.max_acceleration, "maximum acceleration, m/s^2",
-          field="max_acceleration", float_range=rng["max_acceleration"]),
-        P("sample_period", d.sample_period_s, "trajectory sample period, seconds",
-          field="sample_period_s", float_range=rng["sample_period_s"]),
-        P("corridor_ramp_fraction", d.corridor_ramp_fraction, "smoother corridor: smoothing "
-          "width of the retimed time law, unitless, as a fraction of max_velocity / "
-          "max_acceleration: the time law is smoothed over corridor_ramp_fraction * "
-          "max_velocity / max_acceleration seconds (the time an acceleration change takes; "
-          "at most a tenth of the move); larger = smoother (lower snap), slightly slower",
-          field="corridor_ramp_fraction", float_range=rng["corridor_ramp_fraction"]),
-        P("max_planning_time", d.time_limit_s,
-          "a plan taking longer ends with status 'timeout', seconds (> 0)",
-          field="time_limit_s", float_range=(0.0, 3600.0)),
-        P("max_collision_fixes", d.max_collision_fixes,
-          "collision repairs of the smoothed trajectory before falling back",
-          field="max_collision_fixes", int_range=(0, 1000)),
+        # --- planning: one parameter per PlannerConfig field (planning/config.py) ---
+        *_config_parameters(),
         # --- outputs ---
         P("publish_expanded", False, "add the search's expanded cells to plan/markers"),
         P("max_expanded_markers", 20000,
@@ -226,6 +171,30 @@ def problems(values: dict[str, Any]) -> list[str]:
         parse_start_parameter(values.get("start"))
     except ValueError as exc:
         found.append(str(exc))
+    return found
+
+
+def yaml_problems(values: dict[str, Any]) -> list[str]:
+    """What is wrong with the ``ros__parameters`` of a params file (``config/planner.yaml``):
+    unknown names, values of the wrong type, values outside a parameter's range or choices,
+    and the configuration's own rule (:func:`problems`). Empty when the file is valid."""
+    specs = {p.name: p for p in PARAMETERS}
+    found = [f"unknown parameter {name!r}" for name in values if name not in specs]
+    for name, value in values.items():
+        p = specs.get(name)
+        if p is None or p.dynamic_typing:
+            continue
+        kind = type(p.default)
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if type(value) is not kind:
+            found.append(f"{name} must be a {kind.__name__}, got {value!r}")
+            continue
+        rng = p.float_range or p.int_range
+        if rng is not None and not (rng[0] <= value <= rng[1]):
+            found.append(f"{name} must lie in [{rng[0]}, {rng[1]}], got {value!r}")
+    if not found:
+        found += problems(values)
     return found
 
 
@@ -301,4 +270,4 @@ class ParameterGuard:
 
 __all__ = ["CONFIG_PARAMS", "PARAMETERS", "ParamSpec", "ParameterGuard", "config_from",
            "declare_parameters", "describe_change", "parameter_table", "parameter_values",
-           "parse_start_parameter", "problems"]
+           "parse_start_parameter", "problems", "yaml_problems"]

@@ -154,7 +154,7 @@ def test_no_map_is_invalid_input(grid):
 
 
 def test_negative_tolerance_in_the_config_is_rejected_at_construction():
-    with pytest.raises(ValueError, match="tolerance_m must be a finite number >= 0"):
+    with pytest.raises(ValueError, match=r"tolerance_m must be in \[0, 1.79769e\+308\], got -1.0"):
         Planner(PlannerConfig(tolerance_m=-1.0))
 
 

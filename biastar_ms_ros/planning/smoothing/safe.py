@@ -100,10 +100,10 @@ class SmoothingOptions:
     """
 
     method: str = "minimum_snap"
-    max_insertions: int = 200
+    max_insertions: int = 20
     extra_control_points: bool = False
     solver: str = "banded"
-    sample_period_s: float = 0.05
+    sample_period_s: float = 0.1
     max_iterations: int = 20
     time_allocation: str = "profile"
     osqp_settings: Optional[dict] = None

@@ -71,7 +71,8 @@ def test_absurd_smoothing_parameters_are_rejected(field, value):
 @pytest.mark.parametrize("value", [0.0, -0.5, float("nan"), float("inf")])
 def test_non_positive_or_non_finite_ramp_fraction_is_rejected(value):
     errors = PlannerConfig(corridor_ramp_fraction=value).validate()
-    assert any(e.startswith("corridor_ramp_fraction must be a finite number > 0") for e in errors), errors
+    # one reason, from the field's spec: "must be in [0.01, 10]" or "must be a finite number"
+    assert len(errors) == 1 and errors[0].startswith("corridor_ramp_fraction must be"), errors
 
 
 def test_sample_count_is_capped_with_a_clear_reason():
