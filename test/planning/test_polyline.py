@@ -120,8 +120,8 @@ def test_vectorised_headings_match_the_loop():
 
 
 def test_headings_without_goal_yaw_and_at_rest():
-    """The one headings rule (was ros/conversions.headings_along, which looked ahead to the
-    first move; it now follows the planner's rule: start yaw until the robot moves)."""
+    """The one headings rule: the start yaw until the path first moves, the last moving
+    segment's direction at the end when no goal yaw is given."""
     pts = np.array([[0, 0], [1, 0], [1, 0], [1, 1], [0, 1]], float)
     assert headings(pts, goal_yaw=0.25) == pytest.approx([0.0, 0.0, math.pi / 2, math.pi, 0.25])
     # leading duplicates keep the start yaw; without goal yaw the last keeps the last segment's

@@ -221,8 +221,7 @@ def test_make_path_yaw_is_the_one_headings_rule():
     """Without a yaw, make_path uses planning.polyline.headings (the planner's rule, the one
     the golden plans pin): start yaw 0 until the path moves, then the next segment's
     direction, held over zero-length segments; the last pose keeps the last segment's
-    direction without a goal yaw. (ros/conversions.headings_along, which looked ahead to the
-    first move, was removed.)"""
+    direction without a goal yaw."""
     pts = np.array([[0, 0], [0, 0], [0, 1], [0, 1], [1, 1]], float)
     arr = conv.path_to_array(conv.make_path(pts, "map", Time(sec=1)))
     assert arr[:, 2] == pytest.approx(headings(pts))
