@@ -36,8 +36,9 @@ from .smoothing.min_snap import QP_SOLVERS
 from .smoothing.safe import SMOOTHERS, SmoothingOptions
 
 # ------------------------------------------------------------------ the vocabularies
-#: The search's names (one list, in planning/search) plus the planner's preset.
-ALGORITHMS: tuple[str, ...] = _srch.ALGORITHMS + ("balanced",)
+#: The search's names (one list, in planning/search) plus the planner's presets
+#: (``planner.PRESETS``) and ``auto`` (``planner.PlannerConfig.resolved``).
+ALGORITHMS: tuple[str, ...] = _srch.ALGORITHMS + ("balanced", "bounded", "auto")
 HEURISTICS: tuple[str, ...] = ("auto",) + _srch.HEURISTICS
 HEURISTIC_TARGETS: tuple[str, ...] = ("auto",) + _srch.TARGETS
 STOP_RULES: tuple[str, ...] = _srch.STOP_RULES
@@ -148,8 +149,12 @@ class SearchConfig:
     landmark).
     """
 
-    algorithm: str = spec("optimized", str, "-", "search algorithm: astar | bidirectional | "
-                          "optimized (the paper's) | balanced (a preset)", choices=ALGORITHMS)
+    algorithm: str = spec(
+        "auto", str, "-", "search algorithm; auto (default) depends on map_kind: the paper's "
+        "optimized on occupancy maps, cost-aware weighted A* (w = 1.2, cost <= 1.2 x optimal) "
+        "on costmaps; bounded = weighted A* (w = 1.05) with 8 landmarks, octile h and theta "
+        "critical nodes (cost <= 1.05 x optimal); balanced = the study's preset",
+        choices=ALGORITHMS)
     heuristic: str = spec("auto", str, "-", "heuristic weighting of the bidirectional "
                           "searches", choices=HEURISTICS)
     heuristic_target: str = spec("auto", str, "-", "heuristic aims at the other search's "

@@ -116,3 +116,11 @@ def test_overrides_by_parameter_or_field_name_validated():
         config_from_overrides({"bogus": 1})
     with pytest.raises(ValueError, match="robot_radius_m must be in .*; algorithm must be one of"):
         config_from_overrides({"algorithm": "dijkstra", "robot_radius": -1.0})
+
+
+def test_the_algorithm_names_beyond_the_search_are_the_planners_presets_and_auto():
+    from biastar_ms_ros.planning import planner, search
+    extra = set(cfgmod.ALGORITHMS) - set(search.ALGORITHMS)
+    assert extra == set(planner.PRESETS) | {"auto"}
+    for name in extra:  # each resolves to a search algorithm
+        assert PlannerConfig(algorithm=name).resolved().algorithm in search.ALGORITHMS
