@@ -31,9 +31,9 @@ from typing import Any, Callable, Iterator, Mapping
 from . import critical_nodes as _cn
 from .search import options as _srch
 from .grid import DEFAULT_OCCUPIED_THRESHOLD
+from .smoothing import SMOOTHERS, SmoothingOptions
 from .smoothing.corridor import CorridorOptions
-from .smoothing.min_snap import QP_SOLVERS
-from .smoothing.safe import SMOOTHERS, SmoothingOptions
+from .smoothing.min_snap.solvers import QP_SOLVERS
 
 # ------------------------------------------------------------------ the vocabularies
 #: The search's names (one list, in planning/search) plus the planner's presets
@@ -188,11 +188,11 @@ _OPTIONS = SmoothingOptions()
 
 @dataclass
 class SmoothingConfig:
-    """Stage 3, the smoother (:func:`~.smoothing.safe.smooth_safe`) and its limits.
+    """Stage 3, the smoother (:func:`~.smoothing.smooth_safe`) and its limits.
 
     Defaults of the smoother's own options (sample period, collision fixes, the corridor's
-    ramp fraction) are those of :class:`~.smoothing.safe.SmoothingOptions` and
-    :class:`~.smoothing.corridor.CorridorOptions`: one default, kept by the stage.
+    ramp fraction) are those of :class:`~.smoothing.base.SmoothingOptions` and
+    :class:`~.smoothing.corridor.options.CorridorOptions`: one default, kept by the stage.
     ``corridor_ramp_fraction`` (``smoother: corridor``): the smoothing width of the retimed
     time law, ``corridor_ramp_fraction * max_velocity / max_acceleration`` seconds (at most a
     tenth of the move): larger is smoother (lower snap) and a little slower.
@@ -227,8 +227,8 @@ class SmoothingConfig:
         return CorridorOptions(ramp_fraction=float(self.corridor_ramp_fraction))
 
     def options(self, **runtime: Any) -> SmoothingOptions:
-        """The :class:`~.smoothing.safe.SmoothingOptions` of these settings; ``runtime``
-        adds the per-plan ones (``should_stop``, ``time_left_s``)."""
+        """The :class:`~.smoothing.base.SmoothingOptions` of these settings; ``runtime``
+        adds the per-plan ones (``budget``)."""
         return SmoothingOptions(method=self.smoother, max_insertions=self.max_collision_fixes,
                                 extra_control_points=self.extra_control_points,
                                 solver=self.qp_solver, sample_period_s=self.sample_period_s,

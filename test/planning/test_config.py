@@ -10,12 +10,13 @@ import pytest
 
 from biastar_ms_ros.planning import config as cfgmod
 from biastar_ms_ros.planning import critical_nodes
+from biastar_ms_ros.planning.budget import Budget
 from biastar_ms_ros.planning.config import (PARTS, CriticalConfig, MapConfig, SearchConfig,
                                             SmoothingConfig, config_fields,
                                             config_from_overrides, parameter_name)
 from biastar_ms_ros.planning.planner import BALANCED_PRESET, PlannerConfig
 from biastar_ms_ros.planning.smoothing.corridor import CorridorOptions
-from biastar_ms_ros.planning.smoothing.safe import SmoothingOptions
+from biastar_ms_ros.planning.smoothing import SmoothingOptions
 
 UNITS = {"m", "s", "m/s", "m/s^2", "%", "cells", "-"}
 
@@ -67,10 +68,10 @@ def test_smoothing_config_builds_the_options_the_planner_uses():
     s = SmoothingConfig(smoother="corridor", max_collision_fixes=7, qp_solver="kkt",
                         sample_period_s=0.2, extra_control_points=True,
                         corridor_ramp_fraction=0.7)
-    stop = lambda: False  # noqa: E731
-    o = s.options(should_stop=stop)
+    budget = Budget()
+    o = s.options(budget=budget)
     assert (o.method, o.max_insertions, o.solver, o.sample_period_s, o.extra_control_points,
-            o.corridor.ramp_fraction, o.should_stop) == ("corridor", 7, "kkt", 0.2, True, 0.7, stop)
+            o.corridor.ramp_fraction, o.budget) == ("corridor", 7, "kkt", 0.2, True, 0.7, budget)
 
 
 def test_critical_methods_come_from_stage_two():

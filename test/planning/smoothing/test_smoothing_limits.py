@@ -6,13 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from biastar_ms_ros.planning.grid import GridMap
-from biastar_ms_ros.planning.inflation import inflate
 from biastar_ms_ros.io.paper_maps import demo_scenario
+from biastar_ms_ros.planning.budget import Budget, PlanInterrupted
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig
-from biastar_ms_ros.planning.smoothing.safe import Interrupted, smooth_safe
 from biastar_ms_ros.planning.polyline import densify_polyline
-from biastar_ms_ros.planning.trajectory import Limits, MAX_SAMPLES
+from biastar_ms_ros.planning.smoothing import smooth_safe
+from biastar_ms_ros.planning.smoothing.registry import SMOOTHER_CLASSES, SMOOTHERS
+from biastar_ms_ros.planning.trajectory import MAX_SAMPLES, Limits
+
 
 ZIGZAG = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [2.0, 1.5], [3.0, 0.0], [4.5, 0.2]])
 
@@ -22,16 +23,16 @@ def always_free(xy: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("method", ["minimum_snap", "corridor"])
-def test_smoothing_polls_should_stop(method):
+def test_smoothing_checks_the_budget(method):
     calls = []
 
     def stop() -> bool:
         calls.append(1)
         return True
 
-    with pytest.raises(Interrupted):
-        smooth_safe(ZIGZAG, Limits(), always_free, 0.025, method=method, should_stop=stop)
-    assert calls
+    with pytest.raises(PlanInterrupted) as exc:
+        smooth_safe(ZIGZAG, Limits(), always_free, 0.025, method=method, budget=Budget(None, stop))
+    assert calls and exc.value.status == "cancelled" and exc.value.stage == "smoothing"
 
 
 class CountingCancel:
@@ -78,23 +79,23 @@ def test_non_positive_or_non_finite_ramp_fraction_is_rejected(value):
 def test_sample_count_is_capped_with_a_clear_reason():
     line = np.array([[0.0, 0.0], [500.0, 0.0]])
     # 500 m at 1e-3 m/s: 5e5 s; every 0.1 s = 5e6 samples > the cap
-    for method in ("minimum_snap", "corridor", "bezier", "none"):
+    for method in SMOOTHERS:
         r = smooth_safe(line, Limits(1e-3, 1e-3), always_free, 0.25, method=method,
                         sample_period_s=0.1)
         assert r.status == "invalid_input", method
         assert "samples" in r.message and f"{MAX_SAMPLES:.0e}" in r.message, r.message
 
 
-@pytest.mark.parametrize("method", ["minimum_snap", "corridor", "bezier"])
-def test_control_point_count_is_capped(method):
-    from biastar_ms_ros.planning.smoothing import safe
-
-    n = (safe.MAX_BEZIER_CONTROL_POINTS if method == "bezier" else safe.MAX_CONTROL_POINTS) + 1
+@pytest.mark.parametrize("cls", [c for c in SMOOTHER_CLASSES if c.max_control_points is not None],
+                         ids=lambda c: c.name)
+def test_control_point_count_is_capped(cls):
+    n = cls.max_control_points + 1
     zigzag = np.column_stack((np.arange(n) * 0.1, 0.1 * (np.arange(n) % 2)))
-    r = smooth_safe(zigzag, Limits(), always_free, 0.025, method=method)
+    r = smooth_safe(zigzag, Limits(), always_free, 0.025, method=cls.name)
     assert r.status == "invalid_input" and f"{n} control points" in r.message
-    ok = smooth_safe(zigzag, Limits(), always_free, 0.025, method="none")  # O(K): no cap
-    assert ok.status == "ok"
+    for uncapped in (c for c in SMOOTHER_CLASSES if c.max_control_points is None):  # O(K)
+        ok = smooth_safe(zigzag, Limits(), always_free, 0.025, method=uncapped.listed_name)
+        assert ok.status == "ok"
 
 
 def test_planner_maps_the_sample_cap_to_invalid_input():
@@ -105,7 +106,7 @@ def test_planner_maps_the_sample_cap_to_invalid_input():
     assert r.status == "invalid_input" and "samples" in r.message
 
 
-@pytest.mark.parametrize("smoother", ["minimum_snap", "corridor", "bezier", "none"])
+@pytest.mark.parametrize("smoother", SMOOTHERS)
 @pytest.mark.parametrize("period, v", [(1.0, 0.5), (10.0, 0.5), (0.1, 20.0)])
 def test_published_path_is_sampled_by_arc_length_and_its_chords_are_free(smoother, period, v):
     grid, start, goal = demo_scenario()
