@@ -43,8 +43,8 @@ HEURISTICS: tuple[str, ...] = ("auto",) + _srch.HEURISTICS
 HEURISTIC_TARGETS: tuple[str, ...] = ("auto",) + _srch.TARGETS
 STOP_RULES: tuple[str, ...] = _srch.STOP_RULES
 DISTANCES: tuple[str, ...] = _srch.DISTANCES
-#: Stage 2's methods (critical_nodes.METHODS) and ``none`` (keep every raw node).
-CRITICAL_METHODS: tuple[str, ...] = getattr(_cn, "CRITICAL_METHODS", _cn.METHODS + ("none",))
+#: Stage 2's methods and ``none`` (keep every raw node), as critical_nodes names them.
+CRITICAL_METHODS: tuple[str, ...] = _cn.CRITICAL_METHODS
 #: ``occupancy``: threshold + inflation by the robot radius; ``costmap``: a Nav2 costmap
 #: (no inflation of ours; cells >= lethal_cost blocked, the others cost more, see costmap.py).
 MAP_KINDS: tuple[str, ...] = ("occupancy", "costmap")
