@@ -10,7 +10,8 @@ ROS parameter name and CLI flag. From those specs come
 * the ROS parameter table (``ros/parameters.py``: name, default, range, description);
 * the CLI flags (``cli.py``: every field reachable);
 * the YAML check (``config/planner.yaml`` against the table);
-* the per-planner-id overrides of a Nav2 planner server (:func:`config_from_overrides`).
+* the per-planner-id overrides of a Nav2 planner server (:func:`apply_overrides`,
+  ``planner.config_from_overrides``).
 
 :func:`composed` builds the flat ``PlannerConfig`` (planning/planner.py) from the parts: its
 fields are the parts' fields, flat and in that order, so ``PlannerConfig(algorithm=...,
@@ -290,23 +291,19 @@ def cli_flag(f: dataclasses.Field) -> str:
     return s.flag or "--" + (s.param or f.name).replace("_", "-")
 
 
-def config_from_overrides(overrides: Mapping[str, Any], base: Any = None,
-                          config_cls: type | None = None) -> Any:
-    """A validated configuration: ``base`` (default: the defaults of ``config_cls``, the
-    planner's ``PlannerConfig``) with the flat ``overrides`` applied. Keys are parameter
-    names (``robot_radius``, ``sample_period``, ``max_planning_time``) or field names
-    (``robot_radius_m``); a Nav2 planner server passes the ``<planner id>.<name>`` values
-    with the prefix stripped.
+def apply_overrides(base: Any, overrides: Mapping[str, Any]) -> Any:
+    """A validated copy of the configuration ``base`` with the flat ``overrides`` applied.
+    Keys are parameter names (``robot_radius``, ``sample_period``, ``max_planning_time``) or
+    field names (``robot_radius_m``); a Nav2 planner server passes the ``<planner id>.<name>``
+    values with the prefix stripped (``planner.config_from_overrides`` starts from the
+    defaults).
 
     Raises:
         ValueError: an unknown key, or values the configuration refuses (every reason,
             joined by "; ").
     """
-    if config_cls is None:
-        from .planner import PlannerConfig as config_cls  # the planner imports this module
-    base = config_cls() if base is None else base
     by_name: dict[str, str] = {}
-    for f, _ in config_fields(config_cls):
+    for f, _ in config_fields(type(base)):
         by_name[f.name] = f.name
         by_name[parameter_name(f)] = f.name
     unknown = sorted(k for k in overrides if k not in by_name)
@@ -323,5 +320,5 @@ def config_from_overrides(overrides: Mapping[str, Any], base: Any = None,
 __all__ = ["ALGORITHMS", "CRITICAL_METHODS", "CriticalConfig", "DISTANCES", "FieldSpec",
            "HEURISTICS", "HEURISTIC_TARGETS", "MAP_KINDS", "MapConfig", "PARTS",
            "STOP_RULES", "SearchConfig", "SmoothingConfig", "cli_flag", "composed",
-           "config_fields", "config_from_overrides", "field_errors", "field_spec",
+           "apply_overrides", "config_fields", "field_errors", "field_spec",
            "parameter_name", "spec"]

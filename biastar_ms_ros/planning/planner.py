@@ -23,7 +23,7 @@ from . import critical_nodes as cn
 from . import search as srch
 from .budget import Budget, PlanInterrupted
 from .config import (ALGORITHMS, CRITICAL_METHODS, DISTANCES, HEURISTIC_TARGETS, HEURISTICS,
-                     MAP_KINDS, STOP_RULES, composed, field_errors, spec)
+                     MAP_KINDS, STOP_RULES, apply_overrides, composed, field_errors, spec)
 from .costmap import cost_layers
 from .grid import GridMap
 from .inflation import InflatedGrid, inflate
@@ -164,6 +164,15 @@ class PlannerConfig:
         out = replace(self, **preset)
         out._fit_landmarks = True  # type: ignore[attr-defined]  # see effective_landmarks
         return out
+
+
+def config_from_overrides(overrides: dict[str, Any],
+                          base: PlannerConfig | None = None) -> PlannerConfig:
+    """A validated :class:`PlannerConfig`: ``base`` (default: the defaults) with the flat
+    ``overrides`` (parameter or field names, e.g. a Nav2 planner id's ``<id>.<name>``
+    values with the prefix stripped) applied; ValueError naming every unknown key or
+    refused value (:func:`~.config.apply_overrides`)."""
+    return apply_overrides(PlannerConfig() if base is None else base, overrides)
 
 
 @dataclass
@@ -849,5 +858,5 @@ def result_to_dict(result: PlanResult, grid: GridMap | None = None,
 __all__ = ["ALGORITHMS", "BALANCED_PRESET", "BOUNDED_PRESET", "COSTMAP_DEFAULT",
            "CRITICAL_METHODS", "DISTANCES", "HEURISTICS", "HEURISTIC_TARGETS", "MAP_KINDS",
            "PRESETS", "QP_SOLVERS", "SMOOTHERS", "STOP_RULES", "PlanResult", "Planner",
-           "PlannerConfig", "STATUSES", "asdict", "describe_algorithm", "effective_landmarks",
-           "result_to_dict"]
+           "PlannerConfig", "STATUSES", "asdict", "config_from_overrides",
+           "describe_algorithm", "effective_landmarks", "result_to_dict"]

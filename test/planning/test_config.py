@@ -12,9 +12,8 @@ from biastar_ms_ros.planning import config as cfgmod
 from biastar_ms_ros.planning import critical_nodes
 from biastar_ms_ros.planning.budget import Budget
 from biastar_ms_ros.planning.config import (PARTS, CriticalConfig, MapConfig, SearchConfig,
-                                            SmoothingConfig, config_fields,
-                                            config_from_overrides, parameter_name)
-from biastar_ms_ros.planning.planner import BALANCED_PRESET, PlannerConfig
+                                            SmoothingConfig, config_fields, parameter_name)
+from biastar_ms_ros.planning.planner import BALANCED_PRESET, PlannerConfig, config_from_overrides
 from biastar_ms_ros.planning.smoothing.corridor import CorridorOptions
 from biastar_ms_ros.planning.smoothing import SmoothingOptions
 
