@@ -152,7 +152,7 @@ class SearchConfig:
 
     algorithm: str = spec(
         "auto", str, "-", "search algorithm; auto (default) depends on map_kind: the paper's "
-        "optimized on occupancy maps, cost-aware weighted A* (w = 1.2, cost <= 1.2 x optimal) "
+        "optimized on occupancy maps, cost-aware weighted A* (w = 1.5, cost <= 1.5 x optimal) "
         "on costmaps; bounded = weighted A* (w = 1.05) with 8 landmarks, octile h and theta "
         "critical nodes (cost <= 1.05 x optimal); balanced = the study's preset",
         choices=ALGORITHMS)
