@@ -408,10 +408,13 @@ def allowed_statuses(statuses: set[str], sc: dict) -> set[str]:
     limit), ``cancelled`` (cancel set before the call) or ``cancelled`` / ``ok`` (set during
     it: ``ok`` only where the oracle allows it)."""
     failures = statuses - {"ok"}
-    if sc["time_limit_s"] < 1e-6:
-        return failures | {"timeout"}
+    stops = set()  # a 1 ns limit AND a cancel flag: either (the budget says 'cancelled', a
+    if sc["time_limit_s"] < 1e-6:  # stage's own deadline check may come first)
+        stops.add("timeout")
     if sc["cancel"] == "before":
-        return failures | {"cancelled"}
+        stops.add("cancelled")
+    if stops:
+        return failures | stops
     if sc["cancel"] == "during":
         return set(statuses) | {"cancelled"}
     return set(statuses)
@@ -487,6 +490,10 @@ REGRESSION_CASES = {
     "tie_cancel_during": dict(start_cell=(0, 1), goal_cell=(2, 0), tolerance_m=2.3,
                               cancel="during", tie=True),
     "stop_and_turn_corner": dict(start_cell=(2, 0), goal_cell=(0, 1), v_max=0.3, a_max=3.0),
+    # found by the 2000-example run: a 1 ns limit AND cancel before the call ('balanced'
+    # said 'cancelled' in its landmark set-up where the oracle allowed only 'timeout')
+    "1ns_limit_and_cancel_before": dict(start_cell=(0, 0), goal_cell=(0, 0),
+                                        time_limit_s=1e-9, cancel="before"),
 }
 
 
@@ -498,6 +505,8 @@ def test_property_oracles_on_the_cases_fuzzing_found(case, smoother):
         oracle = expected_outcomes(sc, oracle_blocked(sc["grid"], 0.0, True))
         assert {o[0] for o in oracle} == {"ok", "goal_occupied"}  # the tie is there
     assert_plan_property(sc, "astar", smoother)
+    if case == "1ns_limit_and_cancel_before":
+        assert_plan_property(sc, "balanced", smoother)
 
 
 def _event(name: str) -> None:
