@@ -14,17 +14,25 @@ from __future__ import annotations
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
 
+
+def _reliable(depth: int, durability: DurabilityPolicy) -> QoSProfile:
+    """Reliable, keep-last ``depth`` with ``durability``."""
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+
+
 #: Reliable + transient_local, depth 1: a late subscriber still gets the last message.
-LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED_QOS = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
 #: Goals and start poses (RViz publishes reliable, volatile).
-POSE_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+POSE_QOS = _reliable(10, DurabilityPolicy.VOLATILE)
+#: ``/tf`` as tf2_ros's listener subscribes it: reliable + volatile, depth 100.
+TF_QOS = _reliable(100, DurabilityPolicy.VOLATILE)
+#: ``/tf_static``: reliable + transient_local, depth 100 (a listener that starts late still
+#: gets every static transform).
+TF_STATIC_QOS = _reliable(100, DurabilityPolicy.TRANSIENT_LOCAL)
 #: Odometry (sensor data: best effort).
 ODOM_QOS = qos_profile_sensor_data
 #: Depth of the ``/diagnostics`` publisher.
 DIAGNOSTICS_DEPTH = 100
 
-__all__ = ["DIAGNOSTICS_DEPTH", "LATCHED_QOS", "ODOM_QOS", "POSE_QOS"]
+__all__ = ["DIAGNOSTICS_DEPTH", "LATCHED_QOS", "ODOM_QOS", "POSE_QOS", "TF_QOS", "TF_STATIC_QOS"]

@@ -444,15 +444,9 @@ def tf_qos():
     """``(dynamic, static)`` QoS of the tf topics, as tf2_ros's listener uses them: /tf
     reliable + volatile, depth 100; /tf_static reliable + transient_local, depth 100 (a
     listener that starts late still gets every static transform)."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from .qos import TF_QOS, TF_STATIC_QOS  # rclpy: imported only when wiring a node
 
-    dynamic = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
-    static = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    return dynamic, static
+    return TF_QOS, TF_STATIC_QOS
 
 
 class TfListener:

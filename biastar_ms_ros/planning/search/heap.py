@@ -47,6 +47,23 @@ def heap_push(hk, hp, hg, size, key, node, g, keep):
     return size + 1
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _min_child(hk, hp, c, size):
+    """The smallest of the (up to) four children ``c .. c + 3`` of a 4-ary heap over
+    ``(hk, hp)`` (key, then node code, as every heap here orders): (index, key, code)."""
+    end = c + 4 if c + 4 <= size else size
+    best = c
+    bk = hk[c]
+    bp = hp[c]
+    for j in range(c + 1, end):
+        jk = hk[j]
+        if jk < bk or (jk == bk and hp[j] < bp):
+            best = j
+            bk = jk
+            bp = hp[j]
+    return best, bk, bp
+
+
 @njit(cache=True, nogil=True)
 def heap_pop(hk, hp, hg, size):
     """Remove the smallest entry (``size > 0``); returns (key, node, g_at_push, keep,
@@ -60,16 +77,7 @@ def heap_pop(hk, hp, hg, size):
             c = 4 * i + 1
             if c >= size:
                 break
-            end = c + 4 if c + 4 <= size else size
-            best = c
-            bk = hk[c]
-            bp = hp[c]
-            for j in range(c + 1, end):
-                jk = hk[j]
-                if jk < bk or (jk == bk and hp[j] < bp):
-                    best = j
-                    bk = jk
-                    bp = hp[j]
+            best, bk, bp = _min_child(hk, hp, c, size)
             if lk < bk or (lk == bk and lp < bp):
                 break
             hk[i] = bk
@@ -94,6 +102,14 @@ def heap_pop(hk, hp, hg, size):
 
 
 @njit(cache=True, nogil=True, inline="always")
+def _flat_set(hx, pos, i, key, p):
+    """Store (``key``, payload ``p``) in slot ``i`` of the flat heap and record the slot."""
+    hx[2 * i] = key
+    hx[2 * i + 1] = p
+    pos[np.int64(p) >> 8] = i + 1
+
+
+@njit(cache=True, nogil=True, inline="always")
 def flat_sift_up(hx, pos, i, key, p):
     """Place (``key``, payload ``p``) at slot ``i`` (a new slot at the end, or the slot of
     the same node's entry whose key is not smaller) and sift it up, keeping ``pos``."""
@@ -103,13 +119,9 @@ def flat_sift_up(hx, pos, i, key, p):
         qp = hx[2 * q + 1]
         if qk < key or (qk == key and qp < p):
             break
-        hx[2 * i] = qk
-        hx[2 * i + 1] = qp
-        pos[np.int64(qp) >> 8] = i + 1
+        _flat_set(hx, pos, i, qk, qp)
         i = q
-    hx[2 * i] = key
-    hx[2 * i + 1] = p
-    pos[np.int64(p) >> 8] = i + 1
+    _flat_set(hx, pos, i, key, p)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -140,13 +152,9 @@ def flat_pop(hx, pos, size):
                     bp = hx[2 * j + 1]
             if lk < bk or (lk == bk and lp < bp):
                 break
-            hx[2 * i] = bk
-            hx[2 * i + 1] = bp
-            pos[np.int64(bp) >> 8] = i + 1
+            _flat_set(hx, pos, i, bk, bp)
             i = best
-        hx[2 * i] = lk
-        hx[2 * i + 1] = lp
-        pos[np.int64(lp) >> 8] = i + 1
+        _flat_set(hx, pos, i, lk, lp)
     return key, p, size
 
 
@@ -178,16 +186,7 @@ def _indexed_place(hk, hp, pos, i, size, key, p):
             c = 4 * i + 1
             if c >= size:
                 break
-            end = c + 4 if c + 4 <= size else size
-            best = c
-            bk = hk[c]
-            bp = hp[c]
-            for j in range(c + 1, end):
-                jk = hk[j]
-                if jk < bk or (jk == bk and hp[j] < bp):
-                    best = j
-                    bk = jk
-                    bp = hp[j]
+            best, bk, bp = _min_child(hk, hp, c, size)
             if key < bk or (key == bk and p < bp):
                 break
             hk[i] = bk
