@@ -72,6 +72,9 @@ def checked_config(node: Node) -> PlannerConfig:
     return config_from(values)
 
 
+#: Seconds cleanup waits for the cancelled requests and plan_path calls to be answered.
+CLEANUP_WAIT_S = 5.0
+
 class PlannerWiring:
     """What both planner nodes (``planner`` and ``managed_planner``) share: the state
     (:mod:`.state`), the inputs (:mod:`.inputs`), the requests (:mod:`.requests`), the
@@ -164,6 +167,11 @@ class PlannerWiring:
         """Back to unconfigured: cancel requests, destroy the interfaces, drop the map, the
         start and the planner's caches."""
         self.deactivate()
+        # Every request and plan_path call is answered before the service goes (issue 25
+        # item 1: a call running during cleanup got no response): a cancelled plan stops
+        # within its cancellation latency.
+        self.worker.wait_idle(CLEANUP_WAIT_S)
+        self.requests.wait_calls(CLEANUP_WAIT_S)
         self.destroy_interfaces()
         self.state.clear()
 
