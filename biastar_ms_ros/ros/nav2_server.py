@@ -49,6 +49,7 @@ import numpy as np
 from nav_msgs.msg import Path
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.task import Future
 
@@ -103,6 +104,24 @@ def error_code(result_type: Any, status: str) -> int:
     name = ERROR_NAMES.get(status, "UNKNOWN")
     return int(getattr(result_type, name, result_type.UNKNOWN))
 
+
+
+class _ActionServer(ActionServer):
+    """rclpy's ActionServer, safe to destroy while another executor thread builds its wait set.
+
+    rclpy's executor skips a waitable whose handle it cannot enter (destroyed between its
+    snapshot of the node's waitables and the wait set), but still calls its
+    ``add_to_wait_set``, which then fails with "action server pointer is invalid" (seen when
+    a lifecycle transition destroys the servers while a MultiThreadedExecutor spins). Here a
+    destroyed server adds nothing; a live one is held while it is added.
+    """
+
+    def add_to_wait_set(self, wait_set: Any) -> None:
+        try:
+            with self._handle:  # InvalidHandle once destroyed
+                super().add_to_wait_set(wait_set)
+        except InvalidHandle:
+            return
 
 class _Refused(Exception):
     """A goal that ends before planning: ``status`` (a key of :data:`ERROR_NAMES` or
@@ -224,11 +243,11 @@ class Nav2Server:
         node = self.node
         self._pub_plan = make_publisher(Path, "plan", LATCHED_QOS)
         group = ReentrantCallbackGroup()
-        to_pose = ActionServer(node, ComputePathToPose, "compute_path_to_pose",
+        to_pose = _ActionServer(node, ComputePathToPose, "compute_path_to_pose",
                                execute_callback=self._execute_to_pose,
                                goal_callback=self._accept_goal,
                                cancel_callback=self._cancel_goal, callback_group=group)
-        through = ActionServer(node, ComputePathThroughPoses, "compute_path_through_poses",
+        through = _ActionServer(node, ComputePathThroughPoses, "compute_path_through_poses",
                                execute_callback=self._execute_through_poses,
                                goal_callback=self._accept_goal,
                                cancel_callback=self._cancel_goal, callback_group=group)
