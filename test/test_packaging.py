@@ -252,7 +252,6 @@ def test_nav2_config_is_valid_for_every_planner_id():
     each id's overrides on top of the base make a configuration PlannerConfig accepts."""
     import yaml
 
-    pytest.importorskip("rclpy", reason="the parameter table needs rclpy's descriptors")
     from biastar_ms_ros.ros.parameters import parameter_table, problems
 
     cfg = yaml.safe_load((REPO / "config" / "nav2_planner_server.yaml").read_text())

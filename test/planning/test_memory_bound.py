@@ -69,11 +69,7 @@ print(json.dumps(dict(status=res.status, before=before, prepared=prepared,
 
 
 def _measure(kind: str) -> dict:
-    try:
-        with open("/proc/self/clear_refs", "w") as f:
-            f.write("5")
-    except OSError as exc:
-        pytest.skip(f"cannot reset VmHWM through /proc/self/clear_refs: {exc}")
+    # The child is a fresh process: its VmHWM is this plan's peak, nothing to reset here.
     env = dict(os.environ, PYTHONPATH=str(REPO))
     out = subprocess.run([sys.executable, "-c", CHILD, kind, str(SIDE)], capture_output=True,
                          text=True, env=env, cwd=REPO, timeout=600)

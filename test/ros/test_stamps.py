@@ -19,11 +19,7 @@ POINTS = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.5]])
 
 def _time(sec: int, nanosec: int = 0) -> Time:
     t = Time()
-    t.sec, t.nanosec = 0, nanosec
-    try:
-        t.sec = sec
-    except AssertionError:  # rclpy checks the int32 range only under assertions
-        pytest.skip("this rclpy refuses a Time past int32 itself")
+    t.sec, t.nanosec = sec, nanosec  # rclpy's Time takes a value past int32 (it wraps on the wire)
     return t
 
 

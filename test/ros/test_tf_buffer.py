@@ -256,7 +256,6 @@ class _FakeTf2Buffer:
 
 
 def test_tf2_ros_adapter_gives_the_same_answers_and_errors_as_the_own_buffer():
-    pytest.importorskip("geometry_msgs.msg")
     clock = Clock(10.0)
     buf, _ = _tree(clock)
     buf.set_transform("odom", "base_link", 9.0, (3.0, -1.0, 0.1), _quat(yaw=1.0))

@@ -74,9 +74,8 @@ def test_plain_loop_is_the_general_loop_on_random_grids(seed: int) -> None:
     rng = np.random.default_rng(seed)
     n = int(rng.integers(5, 60))
     blocked = rng.random((n, n + int(rng.integers(0, 9)))) < rng.choice([0.0, 0.1, 0.3, 0.45])
+    blocked[0, 0] = blocked[-1, -1] = False  # at least two free cells
     free = np.argwhere(~blocked)
-    if len(free) < 2:
-        pytest.skip("no two free cells")
     sg = SearchGrid.from_blocked(blocked)
     for _ in range(4):
         a, b = free[rng.integers(len(free), size=2)]
@@ -123,8 +122,7 @@ def test_search_takes_the_plain_loop_and_keeps_its_results() -> None:
     finally:
         Workspace.start = orig
     assert seen == [True]
-    if a.status == "no_path":
-        pytest.skip("seeded grid without a path")
+    assert a.status == "ok", a.message  # the seeded grid has a path
     b = search(SearchGrid.from_blocked(blocked, cost=np.ones(blocked.shape)), (0, 0), (79, 89),
                algorithm="astar")
     assert a.length_cells == pytest.approx(b.length_cells, abs=1e-9)
@@ -176,9 +174,8 @@ def test_indexed_bidirectional_loop_is_the_lazy_one(seed: int) -> None:
     rng = np.random.default_rng(100 + seed)
     n = int(rng.integers(5, 50))
     blocked = rng.random((n, n + int(rng.integers(0, 9)))) < rng.choice([0.0, 0.1, 0.3, 0.45])
+    blocked[0, 0] = blocked[-1, -1] = False  # at least two free cells
     free = np.argwhere(~blocked)
-    if len(free) < 2:
-        pytest.skip("no two free cells")
     sg = SearchGrid.from_blocked(blocked)
     for _ in range(3):
         a, b = free[rng.integers(len(free), size=2)]

@@ -10,7 +10,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from biastar_ms_ros.planning.search import SearchGrid, search
 from biastar_ms_ros.planning.search import search_grid as sgm
@@ -40,7 +39,6 @@ print(json.dumps(rss))
 """
 
 
-@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="needs Linux /proc")
 def test_searches_over_a_big_grid_keep_no_resident_union_of_regions() -> None:
     repo = Path(__file__).resolve().parents[3]
     out = subprocess.run([sys.executable, "-c", _CHILD], cwd=repo, capture_output=True,
