@@ -410,7 +410,8 @@ def run_costmap_study(maps_dir: Path | None, quick: bool = False,
     records: list[dict[str, Any]] = []
     for name, grid, mind in default_maps(maps_dir, quick):
         layers = cost_layers(inflate_to_costmap(grid, RADIUS_M), 99, 2.0, True)
-        sg = srch.SearchGrid(layers.blocked, cost=layers.multiplier)
+        sg = srch.SearchGrid(layers.blocked, cost=layers.coded)
+        mult = layers.multiplier  # the float64 grid, made once per map
         labels = free_labels(layers.blocked)
         k = max((int(v.search.get("landmarks", 0) or 0) for v in vlist), default=0)
         if k:
@@ -433,8 +434,8 @@ def run_costmap_study(maps_dir: Path | None, quick: bool = False,
                     key = path.tobytes()
                     if key not in memo:
                         crit = cn.critical_nodes(layers.blocked, path, "theta",
-                                                 cost=layers.multiplier)
-                        memo[key] = _polyline_cost(layers.multiplier, crit)
+                                                 cost=mult)
+                        memo[key] = _polyline_cost(mult, crit)
                     rec["theta_cost"] = memo[key]
                 records.append(rec)
     ref = {(r["map"], r["pair"]): r for r in records if r["variant"] == "astar"}

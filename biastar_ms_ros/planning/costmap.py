@@ -29,6 +29,7 @@ import numpy as np
 
 from .clearance import distance_field_cells
 from .grid import DEFAULT_OCCUPIED_THRESHOLD, GridMap
+from .multipliers import TABLE_SIZE, Coded
 
 #: OccupancyGrid values of a Nav2 costmap.
 FREE, INSCRIBED, LETHAL, UNKNOWN = 0, 99, 100, -1
@@ -92,25 +93,41 @@ def inflate_to_costmap(grid: GridMap, inscribed_radius_m: float,
 class CostLayers:
     """The blocked mask and the edge-cost multiplier of one costmap (``(H, W)`` arrays).
 
-    ``blocked`` (bool), ``multiplier`` (float64, >= 1; 1 on blocked cells) and ``labels``
-    (int32, a buffer the caller fills with the connected components) are owned by this
-    object and rewritten in place by :func:`cost_layers` when it is passed as ``reuse``.
+    ``blocked`` (bool) and ``labels`` (int32, a buffer the caller fills with the connected
+    components) are owned by this object and rewritten in place by :func:`cost_layers` when
+    it is passed as ``reuse``.  The multiplier is kept coded, 0 bytes per cell of its own:
+    :attr:`coded` is ``table[codes]`` with ``codes`` the costmap's own cells (a read-only
+    uint8 view of the map's int8 data) and ``table`` float64 (256,), >= 1, 1.0 on blocked
+    and unknown values; :attr:`multiplier` makes the float64 (H, W) grid from them.
     """
 
     def __init__(self, shape: tuple[int, int]) -> None:
         self.blocked = np.empty(shape, np.bool_)
-        self.multiplier = np.empty(shape, np.float64)
         self.labels = np.empty(shape, np.int32)
+        self.codes: np.ndarray = np.zeros(shape, np.uint8)
+        self.table: np.ndarray = np.ones(TABLE_SIZE)
 
     @property
     def shape(self) -> tuple[int, int]:
         return self.blocked.shape  # type: ignore[return-value]
 
+    @property
+    def coded(self) -> Coded:
+        """The multipliers as a :class:`~.multipliers.Coded` grid (no copy)."""
+        return Coded(self.codes, self.table)
+
+    @property
+    def multiplier(self) -> np.ndarray:
+        """A new float64 (H, W) array of the multipliers (>= 1; 1 on blocked cells): 8 B per
+        cell, for callers that want the float grid (the planner reads :attr:`coded`)."""
+        return self.table[self.codes]
+
 
 def cost_layers(grid: GridMap, lethal_cost: int, cost_weight: float,
                 unknown_is_obstacle: bool = True, reuse: CostLayers | None = None
                 ) -> CostLayers:
-    """Blocked mask and multiplier ``m = 1 + cost_weight * value / 100`` of a costmap.
+    """Blocked mask and multiplier ``m = 1 + cost_weight * value / 100`` of a costmap (coded:
+    the table of the 256 byte values, indexed by the map's own cells).
 
     ``reuse``: layers of a map of the same size whose arrays may be overwritten (no
     allocation then); otherwise new ones are made.
@@ -134,7 +151,10 @@ def cost_layers(grid: GridMap, lethal_cost: int, cost_weight: float,
     mult_table = np.where(blocked_table | unknown, 1.0, 1.0 + cost_weight * values / 100.0)
     codes = grid.data.view(np.uint8)
     np.take(blocked_table, codes, out=out.blocked, mode="clip")  # codes are 0..255: in range
-    np.take(mult_table, codes, out=out.multiplier, mode="clip")
+    out.codes = codes if not codes.flags.writeable else codes.copy()
+    out.codes.setflags(write=False)
+    out.table = mult_table.astype(np.float64)
+    out.table.setflags(write=False)
     return out
 
 

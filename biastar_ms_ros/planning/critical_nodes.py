@@ -47,6 +47,7 @@ import numpy as np
 from numba import njit
 
 from .budget import UNLIMITED, Budget
+from .multipliers import TABLE_SIZE, Coded
 from .polyline import path_length
 from .string_pulling import theta_pull
 from .visibility import (COST_RTOL, _weighted_length_kernel, as_blocked, as_cells, as_cost,
@@ -503,9 +504,14 @@ def warm_up() -> None:
     blocked = np.zeros((4, 4), dtype=bool)
     blocked[1, 2] = True
     path = np.array([[0, 0], [0, 1], [1, 1], [2, 2], [2, 3]], dtype=np.int64)
-    # A plan's cost grid is the read-only checked one of its map's preparation (numba
-    # compiles read-only arrays apart); a caller's own grid is usually writable.
-    # (a strided view: the inner part of the search grid's padded multipliers).
-    for cost in (None, np.ones((4, 4)), checked_cost(np.ones((6, 6))[1:-1, 1:-1])):
+    # A plan's cost grid is its map's preparation's: the search grid's coded multipliers
+    # (``SearchGrid.cost``: a read-only strided (H, W) view of its padded codes and a
+    # read-only table; numba compiles read-only arrays apart); a caller's own float grid is
+    # usually writable.
+    codes = np.zeros((6, 6), dtype=np.uint8)[1:-1, 1:-1]
+    table = np.ones(TABLE_SIZE)
+    codes.setflags(write=False)
+    table.setflags(write=False)
+    for cost in (None, np.ones((4, 4)), checked_cost(Coded(codes, table))):
         for method in METHODS:
             critical_nodes(blocked, path, method, cost=cost)

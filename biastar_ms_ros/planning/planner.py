@@ -772,8 +772,8 @@ def _wait(build: _Build, budget: Budget | None) -> None:
 
 def _build(grid: GridMap, c: PlannerConfig, key: tuple | None) -> _Prepared:
     """Prepare ``grid`` for configuration ``c`` (new arrays, never shared with another
-    preparation).  In ``costmap`` mode the cost multiplier is built from a validated table
-    (finite, >= 1) and marked so, so no stage checks its cells again."""
+    preparation).  In ``costmap`` mode the cost multiplier is coded (the map's cells index a
+    256-entry table, finite, >= 1, checked once): no stage checks its cells."""
     if c.map_kind == "costmap":
         layers = cost_layers(grid, c.lethal_cost, float(c.cost_weight), c.unknown_is_obstacle)
         free_labels(layers.blocked, out=layers.labels)  # 4-connectivity, as inflate()
@@ -781,10 +781,10 @@ def _build(grid: GridMap, c: PlannerConfig, key: tuple | None) -> _Prepared:
                                 blocked=layers.blocked, labels=layers.labels,
                                 occupied_threshold=c.lethal_cost,
                                 unknown_is_obstacle=c.unknown_is_obstacle)
-        sgrid = srch.SearchGrid.from_blocked(layers.blocked, cost=layers.multiplier)
-        # Stage 2 reads the search grid's own multipliers (1 on blocked cells, as the layer):
-        # one float64 copy per map, not two; checked once here, never per plan.
-        cost = checked_cost(sgrid.cost)  # (the layers' multiplier is freed on return)
+        sgrid = srch.SearchGrid.from_blocked(layers.blocked, cost=layers.coded)
+        # Stage 2 reads the search grid's own coded multipliers (1 B per padded cell and the
+        # 256-entry table, 1 on blocked cells as the layer): no float64 grid anywhere.
+        cost = checked_cost(sgrid.cost)
     else:
         cost = None
         inflated = inflate(grid, c.robot_radius_m, c.occupied_threshold, c.unknown_is_obstacle)

@@ -29,6 +29,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .multipliers import Coded, check_coded, cost_at, is_coded
+
 Cell = tuple[int, int]
 
 
@@ -140,7 +142,8 @@ def _visible_from_kernel(blocked: np.ndarray, r0: int, c0: int, targets: np.ndar
 def _weighted_length_kernel(cost: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> float:
     """Integral of ``cost`` along the segment between the centres (r0, c0) and (r1, c1), cells.
 
-    Contract: ``cost`` C-contiguous float64 (H, W); both endpoints inside it. The segment is cut
+    Contract: ``cost`` float64 (H, W) or a :class:`~.multipliers.Coded` of uint8 (H, W)
+    codes (read through :func:`~.multipliers.cost_at`); both endpoints inside it. The segment is cut
     at every grid line it crosses; each piece lies in one cell (a piece's midpoint decides which),
     and contributes its length times that cell's cost. Cells touched only at a vertex hold a
     piece of length zero and contribute nothing.
@@ -176,7 +179,7 @@ def _weighted_length_kernel(cost: np.ndarray, r0: int, c0: int, r1: int, c1: int
         tm = 0.5 * (t_prev + t)
         rr = int(math.floor(r0 + 0.5 + tm * dr))
         cc = int(math.floor(c0 + 0.5 + tm * dc))
-        total += (t - t_prev) * length * cost[rr, cc]
+        total += (t - t_prev) * length * cost_at(cost, rr, cc)
         t_prev = t
         if t >= 1.0:
             break
@@ -273,10 +276,14 @@ class CheckedCost(np.ndarray):
         self._checked = False
 
 
-def checked_cost(cost: np.ndarray, shape: tuple[int, int] | None = None) -> CheckedCost:
+def checked_cost(cost: "np.ndarray | Coded", shape: tuple[int, int] | None = None
+                 ) -> "CheckedCost | Coded":
     """``cost`` checked as :func:`as_cost` does (ValueError otherwise), once, as a read-only
-    :class:`CheckedCost` view: no copy of a float64 grid, strided or not (the planner's is
-    the inner view of the search grid's padded multipliers)."""
+    :class:`CheckedCost` view: no copy of a float64 grid, strided or not.  A
+    :class:`~.multipliers.Coded` grid (the planner's: the search grid's codes and table) is
+    returned as it is, its table checked (O(256): every code indexes it)."""
+    if is_coded(cost):
+        return check_coded(cost, shape)
     arr = np.asarray(cost)
     if arr.dtype != np.float64:
         arr = np.ascontiguousarray(arr, dtype=np.float64)
@@ -289,9 +296,10 @@ def checked_cost(cost: np.ndarray, shape: tuple[int, int] | None = None) -> Chec
     return out
 
 
-def as_cost(cost: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+def as_cost(cost: "np.ndarray | Coded", shape: tuple[int, int]) -> "np.ndarray | Coded":
     """A cost multiplier grid as float64 of ``shape``, every value finite and >= 1 (C-contiguous,
-    or the :class:`CheckedCost` given, which may be a strided view).
+    or the :class:`CheckedCost` given, which may be a strided view), or a
+    :class:`~.multipliers.Coded` grid of ``shape`` (its table checked, O(256)).
 
     Raises ValueError otherwise (a multiplier below 1 would make shortcuts look cheaper than
     the search's own edges and break the length bound of critical node retention).  A
@@ -300,6 +308,8 @@ def as_cost(cost: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """
     if isinstance(cost, CheckedCost) and cost._checked and cost.shape == tuple(shape):
         return cost
+    if is_coded(cost):
+        return check_coded(cost, shape)
     arr = np.ascontiguousarray(cost, dtype=np.float64)
     if arr.shape != tuple(shape):
         raise ValueError(f"cost must have the grid's shape {tuple(shape)}, got {arr.shape}")
@@ -317,15 +327,17 @@ def _check_multipliers(arr: np.ndarray) -> None:
 def weighted_length(cost: np.ndarray, a: Cell, b: Cell) -> float:
     """Weighted length (cells) of the segment between the centres of ``a`` and ``b``.
 
-    ``cost``: float (H, W) per-cell multipliers m >= 1. The weighted length is the integral of m
+    ``cost``: float (H, W) per-cell multipliers m >= 1 (or a :class:`~.multipliers.Coded`
+    grid). The weighted length is the integral of m
     along the segment: the length of the segment inside each cell of its supercover times m of
     that cell (cells touched only at a grid vertex contain none of its length). With m = 1
     everywhere it is the Euclidean length. For one 8-connected step it is
     ``step_length * (m[a] + m[b]) / 2``, the search's edge cost. Raises ValueError for an
     endpoint outside the grid.
     """
-    cost = as_cost(cost, np.shape(cost))
+    cost = as_cost(cost, cost.codes.shape if is_coded(cost) else np.shape(cost))
     r0, c0, r1, c1 = int(a[0]), int(a[1]), int(b[0]), int(b[1])
-    if not (_inside(cost.shape, r0, c0) and _inside(cost.shape, r1, c1)):
-        raise ValueError(f"segment {a} -> {b} leaves the grid {cost.shape}")
+    shape = cost.codes.shape if is_coded(cost) else cost.shape
+    if not (_inside(shape, r0, c0) and _inside(shape, r1, c1)):
+        raise ValueError(f"segment {a} -> {b} leaves the grid {shape}")
     return float(_weighted_length_kernel(cost, r0, c0, r1, c1))

@@ -204,17 +204,24 @@ def test_a_new_map_never_recycles_a_preparation_held_by_a_plan_or_a_caller():
 def test_the_cost_grid_is_checked_once_per_map_not_per_plan(monkeypatch, critical_method):
     """Issue 25 item 4: ``as_cost`` scanned every cell (finite, >= 1) in stage 2 of every
     plan, twice for ``theta`` (35-70 ms on 8000 x 8000). The preparation checks it once; the
-    plans' stage 2 gets the checked grid and scans nothing."""
+    plans' stage 2 gets the checked grid and scans nothing (since issue 25 item 6 a coded
+    grid: its 256-entry table is checked, never its cells)."""
     from biastar_ms_ros.planning import critical_nodes, string_pulling, visibility
 
-    scans = []
+    calls, scans = [], []
 
     def spy(real):
         def as_cost(cost, shape):
-            scans.append(not getattr(cost, "_checked", False))  # an unchecked grid: a scan
+            calls.append(shape)
             return real(cost, shape)
         return as_cost
 
+    def scan(arr):  # visibility's per-cell check of a float grid
+        scans.append(arr.shape)
+        return real_scan(arr)
+
+    real_scan = visibility._check_multipliers
+    monkeypatch.setattr(visibility, "_check_multipliers", scan)
     for module in (critical_nodes, string_pulling):
         monkeypatch.setattr(module, "as_cost", spy(visibility.as_cost))
     planner = Planner(PlannerConfig(map_kind="costmap", critical_method=critical_method,
@@ -223,7 +230,7 @@ def test_the_cost_grid_is_checked_once_per_map_not_per_plan(monkeypatch, critica
     for _ in range(3):
         res = planner.plan(grid, grid.cell_to_world(1, 1), grid.cell_to_world(58, 1))
         assert res.ok, res.message
-    assert scans and not any(scans), scans  # stage 2 ran on the grid, never scanning it
+    assert calls and not scans, scans  # stage 2 ran on the grid, never scanning it
     # The check itself still refuses what it refused.
     with pytest.raises(ValueError, match="finite and >= 1"):
         visibility.as_cost(np.full((2, 2), 0.5), (2, 2))

@@ -21,6 +21,7 @@ from .keys import DIST_EUCLIDEAN, KeyRule
 from .landmarks import landmark_distances
 from .options import (ALGORITHMS, DISTANCES, HEURISTIC_ALIASES, HEURISTICS, STOP_RULES, TARGETS,
                       landmarks_error, weight_error)
+from ..multipliers import TABLE_SIZE, Coded
 from .search_grid import SearchGrid, Workspace, walk_back
 
 __all__ = ["SearchResult", "search", "warm_up"]
@@ -324,7 +325,7 @@ def _walk(sg: SearchGrid, ws: Workspace, node: int, root: int) -> tuple[np.ndarr
 
 def _path_cost(sg: SearchGrid, nodes: np.ndarray) -> float:
     """Sum of ``step * (m[u] + m[v]) / 2`` over consecutive flat indices (cost grid)."""
-    m = sg.mult[nodes]
+    m = sg.multipliers_at(nodes)
     diag = np.abs(np.diff(nodes)) % sg.padded_width
     step = np.where((diag != 0) & (np.abs(np.diff(nodes)) > 1), SQRT2, 1.0)
     return float(np.sum(step * (0.5 * (m[:-1] + m[1:]))))
@@ -337,6 +338,14 @@ def warm_up() -> None:
     walk, so that no plan pays for it.  Raises whatever a search raises (callers decide)."""
     blocked = np.zeros((24, 24), dtype=bool)
     blocked[4:20, 11:13] = True  # a wall with gaps at both ends
+    # A costmap's multipliers come coded from its own read-only cells (the planner's
+    # ``CostLayers.coded``), a caller's float grid is coded by value: the same coded layout
+    # for the loops (and without a cost grid), so only the set-up differs.
+    codes = np.full(blocked.shape, 1, dtype=np.uint8)
+    codes.setflags(write=False)
+    table = np.ones(TABLE_SIZE)
+    table[1] = 2.0
+    SearchGrid(blocked, cost=Coded(codes, table))
     for cost in (None, np.full(blocked.shape, 2.0)):
         sg = SearchGrid(blocked, cost=cost)
         for algorithm in ALGORITHMS:

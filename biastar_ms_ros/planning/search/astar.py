@@ -20,7 +20,8 @@ from ..budget import Budget
 from .chunks import CONTINUE, EXHAUSTED, FOUND, GROW, run_chunked
 from .heap import flat_pop, flat_sift_up, heap_pop, heap_push
 from .keys import DIST_EUCLIDEAN, DIST_OCTILE, KIND_EXACT, cell_distance, heap_key
-from .search_grid import SearchGrid, Workspace, move_cost
+from ..multipliers import mult_at
+from .search_grid import SearchGrid, Workspace, check_mult, move_cost
 
 __all__ = ["astar_chunk", "check_distance", "free_index", "plain_chunk", "run_astar"]
 
@@ -71,7 +72,7 @@ def astar_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
         m = b & km
         ur = u // wp
         uc = u - ur * wp
-        mu = mult[u] if has_cost else 1.0
+        mu = mult_at(mult, u) if has_cost else 1.0
         for k in range(8):
             if m & (1 << k):
                 v = u + offsets[k]
@@ -183,8 +184,8 @@ def check_workspace(sg: SearchGrid, ws: Workspace, lm: np.ndarray) -> None:
                          f"got {lm.dtype} {lm.shape}")
     if ws.checked:
         return
-    for name, a, dtype, n in (("bits", sg.bits, np.uint8, sg.size), ("g", ws.g, np.float64, sg.size),
-                              ("mult", sg.mult, np.float64, sg.size if sg.has_cost else 1)):
+    check_mult(sg)
+    for name, a, dtype, n in (("bits", sg.bits, np.uint8, sg.size), ("g", ws.g, np.float64, sg.size)):
         if a.dtype != dtype or a.ndim != 1 or a.shape[0] != n or not a.flags.c_contiguous:
             raise ValueError(f"search array {name}: expected C-contiguous {np.dtype(dtype)} "
                              f"({n},), got {a.dtype} {a.shape}")

@@ -22,6 +22,7 @@ from .astar import check_distance, check_workspace, free_index
 from .chunks import CONTINUE, EXHAUSTED, FOUND, GROW, run_chunked
 from .heap import heap_pop, heap_push, indexed_pop, indexed_update
 from .keys import DIST_EUCLIDEAN, KIND_LINEAR, cell_distance, heap_key, key_of_cost
+from ..multipliers import mult_at
 from .search_grid import SearchGrid, Workspace, move_cost
 
 __all__ = ["bidir_chunk", "run_bidirectional"]
@@ -87,7 +88,7 @@ def _side_step(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost,
     uc = u - ur * wp
     ti = tgt_row * wp + tgt_col
     n_lm = lm.shape[0]
-    mu_u = mult[u] if has_cost else 1.0
+    mu_u = mult_at(mult, u) if has_cost else 1.0
     for k in range(8):
         if m & (1 << k):
             v = u + offsets[k]

@@ -33,6 +33,7 @@ from ..labels import free_labels
 from .astar import run_astar
 from .chunks import CONTINUE, EXHAUSTED, GROW, run_chunked
 from .keys import KIND_EXACT
+from ..multipliers import mult_at
 from .search_grid import SearchGrid, move_cost
 
 __all__ = ["LANDMARK_MEMORY_CAP_BYTES", "LandmarkTables", "STAGE", "extend_landmarks",
@@ -202,7 +203,7 @@ def dial_chunk(bits, offsets, steps, keep_table, mult, has_cost, g, bk, bkm, bn,
         n += 1
         bu = bits[u]
         m = bu & bkm[slot, i]
-        mu = mult[u] if has_cost else 1.0
+        mu = mult_at(mult, u) if has_cost else 1.0
         for k in range(8):
             if m & (1 << k):
                 v = u + offsets[k]
@@ -299,7 +300,7 @@ def _distances(sg: SearchGrid, source: int, budget: Budget, tables: LandmarkTabl
     :func:`absorb`; returns the next landmark's index.  A spent ``budget`` raises
     :class:`~biastar_ms_ros.planning.budget.PlanInterrupted`; a bucket-queue run is then
     kept in ``tables.pending`` (the caller holds ``tables.lock``)."""
-    max_cost = math.sqrt(2.0) * (float(sg.mult.max()) if sg.has_cost else 1.0)
+    max_cost = math.sqrt(2.0) * sg.max_mult
     if not (0 <= source < sg.size and sg.bits[source]):
         raise ValueError(f"landmark index {source} is not a cell with a legal move")
     for a, dtype in ((row, np.float64), (nearest, np.float64), (in_largest, np.bool_)):

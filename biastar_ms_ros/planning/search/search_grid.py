@@ -8,7 +8,11 @@ k of a cell's move byte says move k is legal from it.
 
 Optional traversal cost: ``cost`` (H, W) of multipliers m >= 1; the cost of a move u -> v is
 ``step * (m[u] + m[v]) / 2`` (step = 1 or sqrt 2, in cells), symmetric, so the backward search
-sees the same edges.  Without it every move costs its step length.
+sees the same edges.  Without it every move costs its step length.  The multipliers are kept
+coded (:class:`~..multipliers.Coded`: 1 byte per padded cell into a 256-entry float64 table,
+the same float64 values bit for bit) when the free cells hold at most 256 distinct values (a
+costmap always does), else as float64 (8 bytes per padded cell); the loops read them through
+:func:`~..multipliers.mult_at`.
 """
 from __future__ import annotations
 
@@ -16,9 +20,10 @@ import numpy as np
 from numba import njit
 
 from ..grid import MOVES
+from ..multipliers import TABLE_SIZE, Coded, check_coded, encode, is_coded, mult_at
 from .heap import new_heap
 
-__all__ = ["SearchGrid", "Workspace", "keep_masks", "walk_back"]
+__all__ = ["SearchGrid", "Workspace", "check_mult", "keep_masks", "walk_back"]
 
 # g of a search root: the smallest positive double, so that a closed root (negated g) is
 # negative like every other closed node, while root_g + cost == cost exactly.
@@ -185,8 +190,14 @@ class SearchGrid:
         steps: float64 (8,): step length of each move (1 or sqrt 2 cells).
         keep_table: uint8 (8, 256): the parent-move pruning table (:func:`keep_masks`;
             :data:`KEEP_ALL` on a cost grid).
-        cost: read-only float64 (H, W) multipliers, or None (every move costs its step).
-        mult: float64 padded multipliers (size,), or a 1-element array when ``cost`` is None.
+        cost: the multipliers as stage 2 reads them, read-only, 1.0 on blocked cells: a
+            :class:`~..multipliers.Coded` of uint8 (H, W) codes (a view of ``mult``'s) and
+            its table, or a float64 (H, W) view of ``mult``; None without a cost grid (every
+            move costs its step).
+        mult: the padded multipliers the loops read (:func:`~..multipliers.mult_at`): a
+            :class:`~..multipliers.Coded` of uint8 (size,) codes, or float64 (size,); a
+            coded dummy of one cell when ``cost`` is None (never read then).
+        max_mult: the largest multiplier of a free cell, 1.0 without a cost grid.
         landmarks: the differential heuristic's tables, None until
             :func:`~.landmarks.landmark_distances` sets them up (that module owns them).
 
@@ -196,17 +207,17 @@ class SearchGrid:
 
     Recycling: ``SearchGrid(blocked, cost, reuse=old)`` overwrites the arrays of ``old`` (a
     grid of the same shape) instead of allocating (the blocked copy, the move bytes, the
-    multipliers when both have a cost, the pooled workspaces).  The caller guarantees that
+    multipliers when both have them in the same layout, the pooled workspaces).  The caller guarantees that
     no search runs on ``old`` then or later; ``old`` is marked retired and a search started
     on it raises RuntimeError.
     """
 
     __slots__ = ("height", "width", "padded_width", "size", "blocked", "bits", "offsets",
-                 "d_rows", "d_cols", "steps", "keep_table", "cost", "mult", "_pool",
-                 "landmarks", "_retired")
+                 "d_rows", "d_cols", "steps", "keep_table", "cost", "mult", "max_mult",
+                 "_pool", "landmarks", "_retired")
 
-    def __init__(self, blocked: np.ndarray, cost: np.ndarray | None = None,
-                 reuse: "SearchGrid | None" = None) -> None:
+    def __init__(self, blocked: np.ndarray, cost: "np.ndarray | Coded | None" = None,
+                 reuse: "SearchGrid | None" = None, *, coded: bool = True) -> None:
         blocked = np.asarray(blocked)
         if blocked.ndim != 2 or blocked.shape[0] < 1 or blocked.shape[1] < 1:
             raise ValueError(f"blocked must be a non-empty 2-D array, got shape {blocked.shape}")
@@ -237,25 +248,11 @@ class SearchGrid:
         self.steps = np.array([c for _dr, _dc, c in MOVES], dtype=np.float64)
         if cost is None:
             self.cost = None
-            self.mult = np.ones(1, dtype=np.float64)
+            self.mult = Coded(np.zeros(1, dtype=np.uint8), np.ones(TABLE_SIZE))
+            self.max_mult = 1.0
             self.keep_table = KEEP
         else:
-            c = np.asarray(cost)
-            if c.shape != b.shape or not np.issubdtype(c.dtype, np.number) \
-                    or np.issubdtype(c.dtype, np.complexfloating):
-                raise ValueError(f"cost must be a real (H, W) = {b.shape} array of multipliers, "
-                                 f"got {c.dtype} {c.shape}")
-            c = np.ascontiguousarray(c, dtype=np.float64)
-            if reuse is not None and reuse.cost is not None:
-                m = reuse.mult.reshape(h + 2, w + 2)
-            else:
-                m = np.empty((h + 2, w + 2), dtype=np.float64)
-            if not _fill_multipliers(b, c, m):
-                raise ValueError("cost multipliers must be finite and >= 1 on free cells")
-            inner = m[1:-1, 1:-1]
-            inner.setflags(write=False)
-            self.cost = inner  # a read-only view of mult: the multipliers, 1.0 on blocked cells
-            self.mult = m.reshape(-1)
+            self.mult, self.cost, self.max_mult = _multipliers(b, cost, reuse, coded)
             self.keep_table = KEEP_ALL
         # workspaces of ``reuse``: the same size, every g back at 0 when released
         self._pool: list[Workspace] = [] if reuse is None else reuse._pool
@@ -266,17 +263,37 @@ class SearchGrid:
         self.landmarks: object | None = None
 
     @classmethod
-    def from_blocked(cls, blocked: np.ndarray, cost: np.ndarray | None = None,
-                     reuse: "SearchGrid | None" = None) -> "SearchGrid":
-        """Build from a bool (H, W) array, True = not traversable, and optional (H, W)
-        traversal cost multipliers >= 1 (see the module notes); ``reuse``: a grid no search
-        uses any more, whose buffers are recycled (see the class notes)."""
-        return cls(blocked, cost, reuse)
+    def from_blocked(cls, blocked: np.ndarray, cost: "np.ndarray | Coded | None" = None,
+                     reuse: "SearchGrid | None" = None, *, coded: bool = True
+                     ) -> "SearchGrid":
+        """Build from a bool (H, W) array, True = not traversable, and optional traversal
+        cost multipliers >= 1: a real (H, W) array, or a :class:`~..multipliers.Coded` of
+        uint8 (H, W) codes and a float64 (256,) table with an entry 1.0 (a costmap's
+        :attr:`~..costmap.CostLayers.coded`: no float grid is made).  A float grid is coded
+        when its free cells hold at most 256 distinct values (1 B per padded cell instead
+        of 8, the same values); ``coded=False`` keeps it float64.  ``reuse``: a grid no
+        search uses any more, whose buffers are recycled (see the class notes)."""
+        return cls(blocked, cost, reuse, coded=coded)
 
     @property
     def has_cost(self) -> bool:
         """Whether moves cost more than their step length (a cost grid was given)."""
         return self.cost is not None
+
+    def multipliers_at(self, idxs: np.ndarray) -> np.ndarray:
+        """float64 multipliers at flat padded indices ``idxs`` (1.0 without a cost grid)."""
+        if not self.has_cost:
+            return np.ones(np.shape(idxs))
+        m = self.mult
+        return m.table[m.codes[idxs]] if is_coded(m) else m[idxs]
+
+    def multiplier_grid(self) -> np.ndarray | None:
+        """A new float64 (H, W) array of the multipliers (1.0 on blocked cells), or None
+        without a cost grid (8 B per cell: for inspection and tests, not the planner)."""
+        c = self.cost
+        if c is None:
+            return None
+        return c.table[c.codes] if is_coded(c) else np.array(c)
 
     @staticmethod
     def _move_bits(b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
@@ -329,6 +346,100 @@ class SearchGrid:
             return  # dropped: nothing else holds its arrays
         ws.reset()
         self._pool.append(ws)
+
+
+def _multipliers(b: np.ndarray, cost, reuse: "SearchGrid | None", coded: bool):
+    """(mult, cost, max_mult) of :class:`SearchGrid` for the blocked copy ``b`` and the
+    caller's ``cost`` (a real (H, W) array or a :class:`~..multipliers.Coded`); ``reuse``'s
+    buffer is recycled when it holds the same layout.  Raises ValueError for a free cell
+    whose multiplier is not finite or < 1, a cost grid of another shape, or a coded table
+    without an entry 1.0."""
+    h, w = b.shape
+    old = None if reuse is None or reuse.cost is None else reuse.mult
+    if is_coded(cost):
+        check_coded(cost, b.shape)
+        table = np.array(cost.table, dtype=np.float64)  # 2 KiB: the grid's own
+        ones = np.flatnonzero(table == 1.0)
+        if not len(ones):
+            raise ValueError("coded multipliers: the table needs an entry 1.0 (the "
+                             "multiplier of blocked cells)")
+        out = old.codes.reshape(h + 2, w + 2) if is_coded(old) else \
+            np.empty((h + 2, w + 2), dtype=np.uint8)
+        used = np.zeros(TABLE_SIZE, dtype=np.bool_)
+        _fill_codes(b, cost.codes, int(ones[0]), out, used)
+        if not (table[used].min(initial=1.0) >= 1.0):  # unreachable: check_coded did
+            raise ValueError("cost multipliers must be finite and >= 1 on free cells")
+        return _coded_result(out, table, float(table[used].max(initial=1.0)))
+    c = np.asarray(cost)
+    if c.shape != b.shape or not np.issubdtype(c.dtype, np.number) \
+            or np.issubdtype(c.dtype, np.complexfloating):
+        raise ValueError(f"cost must be a real (H, W) = {b.shape} array of multipliers, "
+                         f"got {c.dtype} {c.shape}")
+    c = np.ascontiguousarray(c, dtype=np.float64)
+    if coded:
+        out = old.codes.reshape(h + 2, w + 2) if is_coded(old) else \
+            np.empty((h + 2, w + 2), dtype=np.uint8)
+        table = encode(c, b, out)  # ValueError for an invalid free cell
+        if table is not None:
+            return _coded_result(out, table, float(table.max()))
+    m = old.reshape(h + 2, w + 2) if old is not None and not is_coded(old) else \
+        np.empty((h + 2, w + 2), dtype=np.float64)
+    if not _fill_multipliers(b, c, m):
+        raise ValueError("cost multipliers must be finite and >= 1 on free cells")
+    inner = m[1:-1, 1:-1]
+    inner.setflags(write=False)
+    return m.reshape(-1), inner, float(m.max())
+
+
+def _coded_result(out: np.ndarray, table: np.ndarray, max_mult: float):
+    """(mult, cost, max_mult) of a coded grid: the flat padded codes for the loops, a
+    read-only inner (H, W) view of them and a read-only view of the table for stage 2."""
+    inner = out[1:-1, 1:-1]
+    inner.setflags(write=False)
+    ro_table = table.view()
+    ro_table.setflags(write=False)
+    return Coded(out.reshape(-1), table), Coded(inner, ro_table), max_mult
+
+
+def check_mult(sg: "SearchGrid") -> None:
+    """The loops' contract on ``sg.mult`` (ValueError otherwise): C-contiguous 1-D uint8
+    codes of ``sg.size`` cells (1 without a cost grid) and a C-contiguous float64 (256,)
+    table, or C-contiguous float64 of ``sg.size`` cells."""
+    m, n = sg.mult, sg.size if sg.has_cost else 1
+    if is_coded(m):
+        c, t = m.codes, m.table
+        if c.dtype != np.uint8 or c.ndim != 1 or c.shape[0] != n or not c.flags.c_contiguous \
+                or t.dtype != np.float64 or t.shape != (TABLE_SIZE,) or not t.flags.c_contiguous:
+            raise ValueError(f"search multipliers: expected C-contiguous uint8 ({n},) codes "
+                             f"and float64 ({TABLE_SIZE},) table, got {c.dtype} {c.shape}, "
+                             f"{t.dtype} {t.shape}")
+    elif m.dtype != np.float64 or m.ndim != 1 or m.shape[0] != sg.size or not sg.has_cost \
+            or not m.flags.c_contiguous:
+        raise ValueError(f"search multipliers: expected C-contiguous float64 ({sg.size},), "
+                         f"got {m.dtype} {m.shape}")
+
+
+@njit(cache=True, nogil=True)
+def _fill_codes(blocked, codes, one, out, used):
+    """Write the padded codes into ``out`` (uint8 (H + 2, W + 2)): ``codes[r, c]`` at free
+    cells, ``one`` (a code whose table entry is 1.0) at blocked cells and on the border;
+    ``used[k]`` set for every code of a free cell.  Contract (checked by the caller):
+    ``blocked`` bool and ``codes`` uint8 of the same shape (H, W) (any strides), ``out`` of
+    shape (H + 2, W + 2), ``used`` bool (256,)."""
+    h, w = blocked.shape
+    for c in range(w + 2):
+        out[0, c] = one
+        out[h + 1, c] = one
+    for r in range(h):
+        out[r + 1, 0] = one
+        out[r + 1, w + 1] = one
+        for c in range(w):
+            if blocked[r, c]:
+                out[r + 1, c + 1] = one
+            else:
+                k = codes[r, c]
+                out[r + 1, c + 1] = k
+                used[k] = True
 
 
 @njit(cache=True, nogil=True)
@@ -467,9 +578,10 @@ def move_cost(steps, mult, has_cost, k, m_from, v):
     """Cost of move ``k`` into cell ``v`` from a cell of multiplier ``m_from``: the step
     length (1 or sqrt 2 cells), times the mean multiplier of the two cells on a cost grid
     (``(m_from + mult[v]) / 2``, in that order in every loop and in the walk-back, so that
-    the bit-exact predecessor test holds).  ``mult`` is not read without a cost grid."""
+    the bit-exact predecessor test holds; ``mult`` float64 or coded, read through
+    :func:`~..multipliers.mult_at`).  ``mult`` is not read without a cost grid."""
     if has_cost:
-        return steps[k] * (0.5 * (m_from + mult[v]))
+        return steps[k] * (0.5 * (m_from + mult_at(mult, v)))
     return steps[k]
 
 
@@ -500,7 +612,7 @@ def walk_back(bits, offsets, steps, mult, has_cost, g, node, root, out):
         if pk >= 0 and b & (1 << pk):
             w = v + offsets[pk]
             gw = g[w]
-            cost = move_cost(steps, mult, has_cost, pk, mult[w] if has_cost else 1.0, v)
+            cost = move_cost(steps, mult, has_cost, pk, mult_at(mult, w) if has_cost else 1.0, v)
             if gw < 0.0 and cost - gw == gv:
                 found = pk
         if found < 0:
@@ -508,7 +620,7 @@ def walk_back(bits, offsets, steps, mult, has_cost, g, node, root, out):
                 if b & (1 << k):
                     w = v + offsets[k]
                     gw = g[w]
-                    cost = move_cost(steps, mult, has_cost, k, mult[w] if has_cost else 1.0, v)
+                    cost = move_cost(steps, mult, has_cost, k, mult_at(mult, w) if has_cost else 1.0, v)
                     if gw < 0.0 and cost - gw == gv:
                         found = k
                         break

@@ -53,9 +53,10 @@ def test_bad_multipliers_rejected() -> None:
         cost[0, 2] = bad
         with pytest.raises(ValueError, match="finite and >= 1"):
             SearchGrid(blocked, cost=cost)
-    cost = np.full((3, 4), 2.0)
-    cost[1, 1] = math.nan  # on a blocked cell: never read, accepted, stored as 1
-    assert SearchGrid(blocked, cost=cost).cost[1, 1] == 1.0
+    for coded in (True, False):
+        cost = np.full((3, 4), 2.0)
+        cost[1, 1] = math.nan  # on a blocked cell: never read, accepted, stored as 1
+        assert SearchGrid(blocked, cost=cost, coded=coded).multiplier_grid()[1, 1] == 1.0
 
 
 @pytest.mark.parametrize("with_cost", [False, True])
