@@ -60,8 +60,10 @@ def colcon_install(tmp_path_factory) -> Path:
     shutil.copytree(REPO, src, ignore=shutil.ignore_patterns(
         ".git", ".venv", "build", "install", "log", "out", "__pycache__", "*.egg-info",
         ".pytest_cache", ".hypothesis", "docs"))
+    # Timeouts here are bounds on a hang, not timings: two suites on two loaded cores make a
+    # build, an import or a fresh numba compile several times slower than on a quiet machine.
     proc = subprocess.run([colcon, "build", "--base-paths", "src"], cwd=ws, capture_output=True,
-                          text=True, timeout=300)
+                          text=True, timeout=1200)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return ws / "install"
 
@@ -94,7 +96,7 @@ def test_share_directory_is_found_and_executable_runs_from_install(colcon_instal
     code = ("from ament_index_python.packages import get_package_share_directory as g;"
             "import biastar_ms_ros; print(g('biastar_ms_ros')); print(biastar_ms_ros.__file__)")
     proc = subprocess.run([sys.executable, "-c", code], env=env, cwd=tmp_path,
-                          capture_output=True, text=True, timeout=60)
+                          capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     share, module = proc.stdout.split()
     assert Path(share) == colcon_install / PKG / "share" / PKG
@@ -106,13 +108,13 @@ def test_share_directory_is_found_and_executable_runs_from_install(colcon_instal
     proc = subprocess.run([str(exe), str(demo_map), "--start", "0.3", "0.3", "--goal", "1.7",
                            "1.7", "--json", "--no-trajectory", "--robot-radius", "0.05"],
                           env=env, cwd=tmp_path, capture_output=True, text=True,
-                          timeout=600)  # a bound, not a timing: numba compiles afresh here
+                          timeout=1800)  # a bound, not a timing: numba compiles afresh here
     assert proc.returncode == 0, proc.stderr
     assert '"status": "ok"' in proc.stdout, proc.stdout
 
     exe = colcon_install / PKG / "lib" / PKG / "planner"
     proc = subprocess.run([str(exe), "--help"], env=env, cwd=tmp_path, capture_output=True,
-                          text=True, timeout=60)
+                          text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 

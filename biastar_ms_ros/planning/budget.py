@@ -7,7 +7,7 @@ retention, smoothing and its QP solves, metrics) takes the plan's ``Budget``, po
 limit of a solver call it cannot poll itself. A spent budget raises :class:`PlanInterrupted`
 with the status (``timeout`` or ``cancelled``) and the stage that stopped; the planner turns
 that into the plan's status and message in one place. No ROS imports; times are seconds of
-``time.perf_counter``.
+:data:`clock` (``time.perf_counter``).
 """
 from __future__ import annotations
 
@@ -16,7 +16,17 @@ import threading
 import time
 from typing import Callable
 
-__all__ = ["Budget", "PlanInterrupted", "CancelFlag", "UNLIMITED"]
+__all__ = ["Budget", "PlanInterrupted", "CancelFlag", "UNLIMITED", "clock", "now"]
+
+#: The clock every deadline is on (seconds; ``time.perf_counter``). Tests substitute a fake
+#: one (``monkeypatch.setattr(budget, "clock", fake)``) to move a plan's time by events
+#: instead of sleeping; nothing else changes it.
+clock: Callable[[], float] = time.perf_counter
+
+
+def now() -> float:
+    """Seconds on :data:`clock`: a plan's start, its deadline and its time left use it."""
+    return clock()
 
 #: A cancel flag: None (never), a ``threading.Event`` or a callable returning True to stop.
 CancelFlag = Callable[[], bool] | threading.Event | None
@@ -53,7 +63,7 @@ def _poll_fn(cancel: CancelFlag) -> Callable[[], bool] | None:
 
 
 class Budget:
-    """A plan's deadline (``time.perf_counter`` seconds, None: none) and cancel flag.
+    """A plan's deadline (seconds of :data:`clock`, None: none) and cancel flag.
 
     Cheap to poll (one clock read and one flag read). Cancellation wins over the deadline
     when both hold, so a cancelled plan says ``cancelled``.
@@ -63,7 +73,7 @@ class Budget:
 
     def __init__(self, deadline: float | None = None, cancel: CancelFlag = None) -> None:
         if deadline is not None and not isinstance(deadline, (int, float)):
-            raise TypeError("deadline must be a number (time.perf_counter seconds) or None")
+            raise TypeError("deadline must be a number (seconds of budget.clock) or None")
         self.deadline = None if deadline is None or math.isinf(deadline) else float(deadline)
         self._cancel = cancel
         self._poll = _poll_fn(cancel)
@@ -73,7 +83,7 @@ class Budget:
         """A budget of ``seconds`` from now (None: no time limit)."""
         if seconds is None:
             return cls(None, cancel)
-        return cls(time.perf_counter() + float(seconds), cancel)
+        return cls(clock() + float(seconds), cancel)
 
     @property
     def cancel(self) -> CancelFlag:
@@ -86,7 +96,7 @@ class Budget:
 
     def expired(self) -> bool:
         """True once the deadline has passed."""
-        return self.deadline is not None and time.perf_counter() >= self.deadline
+        return self.deadline is not None and clock() >= self.deadline
 
     def stop_status(self) -> str | None:
         """``cancelled``, ``timeout`` or None (go on)."""
@@ -110,7 +120,7 @@ class Budget:
         """Seconds until the deadline (``inf`` without one; <= 0 once passed)."""
         if self.deadline is None:
             return math.inf
-        return self.deadline - time.perf_counter()
+        return self.deadline - clock()
 
     def interrupted(self, stage: str, detail: str = "") -> PlanInterrupted:
         """The :class:`PlanInterrupted` a stop now would raise (``timeout`` when the budget is

@@ -21,7 +21,7 @@ import numpy as np
 
 from . import critical_nodes as cn
 from . import search as srch
-from .budget import Budget, PlanInterrupted
+from .budget import Budget, PlanInterrupted, now
 from .config import (ALGORITHMS, CRITICAL_METHODS, DISTANCES, HEURISTIC_TARGETS, HEURISTICS,
                      MAP_KINDS, STOP_RULES, apply_overrides, composed, field_errors, spec)
 from .costmap import cost_layers
@@ -301,7 +301,7 @@ class Planner:
         The time limit starts after the warm-up of the first plan (see the class notes);
         ``times_ms['total']`` is the time from there."""
         warm_s = self._warm_kernels()
-        t0 = time.perf_counter()
+        t0 = now()  # the budget's clock
         cfg = (config or self.config).resolved()
         entry = None
         try:
@@ -316,7 +316,7 @@ class Planner:
         finally:
             if entry is not None:
                 self._release(entry)
-        result.times_ms["total"] = (time.perf_counter() - t0) * 1e3
+        result.times_ms["total"] = (now() - t0) * 1e3
         if warm_s is not None:
             result.times_ms["warm_up"] = warm_s * 1e3
         return result
@@ -485,7 +485,7 @@ class Planner:
         goal, ...), a message naming the leg, and ``metrics['failed_leg']`` (1-based).
         ``tolerance_m`` applies to every leg; a leg starts where the previous one ended.
         """
-        t0 = time.perf_counter()
+        t0 = now()  # the budget's clock
         cfg = (config or self.config).resolved()
         deadline = t0 + cfg.time_limit_s
         legs: list[PlanResult] = []
@@ -495,7 +495,7 @@ class Planner:
             return PlanResult(status="invalid_input", algorithm=cfg.algorithm,
                               message="no goals to plan through")
         for i, goal in enumerate(goals):
-            remaining = deadline - time.perf_counter()
+            remaining = deadline - now()
             leg_cfg = replace(cfg, smoother="none", time_limit_s=max(remaining, 1e-9))
             res = self.plan(grid, here, goal, cancel=cancel, tolerance_m=tolerance_m,
                             config=leg_cfg) if remaining > 0 else PlanResult(
@@ -505,7 +505,7 @@ class Planner:
                 res.metrics["failed_leg"] = i + 1
                 res.message = (f"leg {i + 1} of {n} (to ({g[0]:.3f}, {g[1]:.3f})): "
                                f"{res.message or res.status}")
-                res.times_ms["total"] = (time.perf_counter() - t0) * 1e3
+                res.times_ms["total"] = (now() - t0) * 1e3
                 return res
             legs.append(res)
             end = res.critical[-1] if len(res.critical) else here[:2]
@@ -540,7 +540,7 @@ class Planner:
                               message=f"planning failed: {type(exc).__name__}: {exc}")
             finally:
                 self._release(entry)
-        res.times_ms["total"] = (time.perf_counter() - t0) * 1e3
+        res.times_ms["total"] = (now() - t0) * 1e3
         return res
 
 

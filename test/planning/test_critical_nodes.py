@@ -6,13 +6,13 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 from collections import deque
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from fake_clock import fake_clock
 from test_visibility import MOVES, dense_free, exact_free
 
 from biastar_ms_ros.planning import critical_nodes as cn
@@ -718,13 +718,16 @@ def test_planner_cancel_reaches_the_critical_node_stage(monkeypatch, method):
 
 
 def test_planner_time_limit_covers_the_critical_node_stage(monkeypatch):
+    """The plan's clock jumps past its limit as stage 2 starts (a fake clock, no sleep: the
+    earlier stages never see the limit, however loaded the machine)."""
     grid, start, goal = _serpentine_grid()
     planner = Planner(PlannerConfig(robot_radius_m=0.0, critical_method="theta",
-                                    time_limit_s=0.5))
+                                    time_limit_s=60.0))
     original = cn.critical_nodes
+    clock = fake_clock(monkeypatch)
 
     def slow_start(*args, **kwargs):
-        time.sleep(0.6)  # the budget runs out inside stage 2
+        clock.advance(3600.0)  # the budget runs out inside stage 2
         return original(*args, **kwargs)
 
     monkeypatch.setattr(cn, "critical_nodes", slow_start)

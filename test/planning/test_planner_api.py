@@ -12,7 +12,9 @@ import threading
 
 import numpy as np
 import pytest
+from fake_clock import fake_clock
 
+from biastar_ms_ros.planning import search as search_pkg
 from biastar_ms_ros.planning.grid import GridMap
 from biastar_ms_ros.planning.planner import ALGORITHMS, STATUSES, Planner, PlannerConfig
 from biastar_ms_ros.planning.smoothing.backend import QpBackend, using_backend
@@ -377,7 +379,7 @@ def test_an_interrupted_landmark_set_up_is_resumed_to_the_same_table():
     assert all(not ws.g.any() for ws in sg._pool)  # buffers reset after each interruption
 
 
-def test_the_landmark_set_up_runs_within_the_plan_and_the_next_plan_resumes_it():
+def test_the_landmark_set_up_runs_within_the_plan_and_the_next_plan_resumes_it(monkeypatch):
     grid = blocks_grid()
     planner = Planner(PlannerConfig(robot_radius_m=0.0, landmarks=8, smoother="none"))
     planner.prepare(grid)  # a map's arrival: no landmark set-up (it would not be bounded)
@@ -389,9 +391,17 @@ def test_the_landmark_set_up_runs_within_the_plan_and_the_next_plan_resumes_it()
     assert res.status == "cancelled" and "during landmark set-up" in res.message
     done = int(res.message.split("(")[1].split(" of ")[0])
     assert 0 < done < 8, res.message
-    res = dataclasses.replace(planner.config, time_limit_s=1e-4)  # past before the set-up
-    res = planner.plan(grid, start, goal, config=res)
+    clock = fake_clock(monkeypatch)
+    real_setup = search_pkg.landmark_distances
+
+    def late_setup(*args, **kwargs):  # the plan's clock is past its limit as the set-up starts
+        clock.advance(3600.0)
+        return real_setup(*args, **kwargs)
+
+    monkeypatch.setattr(search_pkg, "landmark_distances", late_setup)
+    res = planner.plan(grid, start, goal)
     assert res.status == "timeout", res.message
+    monkeypatch.setattr(search_pkg, "landmark_distances", real_setup)
     assert res.message.startswith(f"time limit reached during landmark set-up ({done} of 8")
     res = planner.plan(grid, start, goal)
     assert res.status == "ok", res.message
@@ -403,23 +413,24 @@ def test_the_landmark_set_up_runs_within_the_plan_and_the_next_plan_resumes_it()
 
 
 # ===================================================================== warm-up and the time limit
-def test_the_first_plan_warms_up_before_its_time_limit_starts(caplog):
+def test_the_first_plan_warms_up_before_its_time_limit_starts(caplog, monkeypatch):
     """The warm-up (compiling the kernels: seconds on a cold numba cache) is not counted in
-    the first plan's time limit: a warm-up longer than the limit still gives ``ok``."""
-    import time as _time
-
+    the first plan's time limit: a warm-up longer than the limit still gives ``ok``. The
+    warm-up moves the plan's clock by an hour (a fake clock: no sleep, no timing)."""
     calls = []
+    clock = fake_clock(monkeypatch)
 
     def slow_warm_up() -> tuple[float, bool]:
-        calls.append(_time.perf_counter())
-        _time.sleep(1.5)
+        calls.append(clock())
+        clock.advance(3600.0)
         return 1.5, True
 
-    planner = Planner(PlannerConfig(robot_radius_m=0.0, smoother="none", time_limit_s=1.0),
+    planner = Planner(PlannerConfig(robot_radius_m=0.0, smoother="none", time_limit_s=60.0),
                       warm_up=slow_warm_up)
     with caplog.at_level("INFO", logger="biastar_ms_ros.planning.planner"):
         res = planner.plan(SPLIT, centre(0, 0), centre(4, 2))
-    assert res.status == "ok", res.message  # the 1.5 s warm-up did not eat the 1 s limit
+    assert res.status == "ok", res.message  # the hour of warm-up did not eat the 60 s limit
+    assert res.times_ms["total"] < 60e3  # the plan's time starts after the warm-up
     assert res.times_ms["warm_up"] == pytest.approx(1500.0)
     assert any("compiled kernels ready in 1.50 s" in r.getMessage() for r in caplog.records)
     again = planner.plan(SPLIT, centre(0, 0), centre(4, 2))

@@ -6,8 +6,8 @@ the tests assert what happens while a build runs, never how long it takes.
 """
 from __future__ import annotations
 
+import dataclasses
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -38,15 +38,20 @@ class HeldBuild:
     def __init__(self, monkeypatch, grid: GridMap) -> None:
         self.key = map_key(grid)
         self.started, self.go = threading.Event(), threading.Event()
+        self.finished = threading.Event()  # a held build returned
         self.calls = 0
         real = planner_mod._build
 
         def build(g, *args, **kwargs):
-            if map_key(g) == self.key:
-                self.calls += 1
-                self.started.set()
-                assert self.go.wait(30.0), "the held build was never released"
-            return real(g, *args, **kwargs)
+            if map_key(g) != self.key:
+                return real(g, *args, **kwargs)
+            self.calls += 1
+            self.started.set()
+            assert self.go.wait(30.0), "the held build was never released"
+            try:
+                return real(g, *args, **kwargs)
+            finally:
+                self.finished.set()
 
         monkeypatch.setattr(planner_mod, "_build", build)
 
@@ -126,21 +131,18 @@ def test_a_plan_waiting_for_its_maps_preparation_keeps_its_budget(monkeypatch):
     planner = Planner(PlannerConfig(time_limit_s=0.2, **CFG))
     a = open_map()
     held = HeldBuild(monkeypatch, a)
-    t0 = time.perf_counter()
     res = planner.plan(a, a.cell_to_world(1, 1), a.cell_to_world(1, 38))
     assert res.status == "timeout" and "map preparation" in res.message, res.message
-    assert time.perf_counter() - t0 < 10.0  # it returned while the build was still held
+    assert held.started.is_set() and not held.finished.is_set()  # returned while held
     cancel = threading.Event()
     cancel.set()
     res = planner.plan(a, a.cell_to_world(1, 1), a.cell_to_world(1, 38), cancel=cancel)
     assert res.status == "cancelled" and "map preparation" in res.message, res.message
     held.release()
-    for _ in range(200):
-        if planner._cache.cached(a, planner.config) is not None:
-            break
-        time.sleep(0.01)
-    assert planner.plan(a, a.cell_to_world(1, 1), a.cell_to_world(1, 38)).ok
-    assert held.calls == 1  # one build, shared by the three plans
+    # A plan with time to wait joins the build under way (or finds it cached): no sleep.
+    patient = dataclasses.replace(planner.config, time_limit_s=60.0)
+    assert planner.plan(a, a.cell_to_world(1, 1), a.cell_to_world(1, 38), config=patient).ok
+    assert held.finished.is_set() and held.calls == 1  # one build, shared by the three plans
 
 
 def test_a_plan_on_a_superseded_map_never_evicts_the_newer_one(monkeypatch):

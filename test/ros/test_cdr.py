@@ -2,6 +2,7 @@
 as the reference builders' messages (no DDS, no executor)."""
 from __future__ import annotations
 
+import math
 from types import SimpleNamespace
 
 import numpy as np
@@ -85,3 +86,39 @@ def test_serialized_fast_path_falls_back_to_the_reference():
     msg = msgs.make_path(pts, "map", Time(sec=3))
     assert cdr.as_message(msg, Path) is msg
     assert cdr.as_message(serialize_message(msg), Path) == msg
+
+
+def test_serialized_trajectory_falls_back_to_the_reference():
+    """The trajectory's writer falls back like the path's: times it does not encode (NaN,
+    infinite, or an offset past 2^62 ns) go through make_trajectory_msg and rclpy's
+    serializer, with the same message (times running back more than 146 years clamp at
+    0) or the same error (NaN: ValueError, inf: OverflowError, 5e9 s: StampRangeError)."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    def outcome(make):
+        try:
+            return deserialize_message(make(), MultiDOFJointTrajectory)
+        except Exception as exc:  # noqa: BLE001 - the error type is the outcome
+            return type(exc)
+
+    stamp = Time(sec=7, nanosec=5)
+    cases = {"back_5e9_s": [5e9, 1.0, 0.0], "nan": [0.0, np.nan, 2.0],
+             "inf": [0.0, 1.0, np.inf], "forward_5e9_s": [0.0, 1.0, 5e9]}
+    got = {}
+    for name, t in cases.items():
+        traj = SimpleNamespace(t=np.array(t), x=np.array([0.0, 1.0, 2.0]), y=np.zeros(3),
+                               vx=np.array([0.0, 0.5, 0.0]), vy=np.zeros(3), ax=np.zeros(3),
+                               ay=np.zeros(3), heading=np.zeros(3))
+        yaw = np.array([0.1, 0.2, 0.3])  # not the heading: the fallback passes every argument
+        ref = outcome(lambda: serialize_message(msgs.make_trajectory_msg(traj, "map", stamp,
+                                                                         "base", yaw)))
+        got[name] = outcome(lambda: cdr.serialize_trajectory(traj, "map", stamp, "base", yaw))
+        assert got[name] == ref, name
+    back = got["back_5e9_s"]  # a message: every point after the first at 0 s
+    assert isinstance(back, MultiDOFJointTrajectory) and len(back.points) == 3
+    assert back.joint_names == ["base"] and back.points[1].transforms[0].translation.x == 1.0
+    assert [p.time_from_start.sec for p in back.points] == [0, 0, 0]
+    assert back.points[2].transforms[0].rotation.z == pytest.approx(math.sin(0.15))
+    assert got["nan"] is ValueError and got["inf"] is OverflowError
+    assert got["forward_5e9_s"] is msgs.StampRangeError

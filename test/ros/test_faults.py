@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import replace
 
 import numpy as np
@@ -265,46 +266,162 @@ def test_node_reports_smoother_fallback(request, rclpy_context, executor, spin, 
 
 
 # ============================================================================ Ctrl-C
+_SIGINT_BIT = 1 << (2 - 1)  # SIGINT (2) in /proc/<pid>/status's SigIgn mask
+
+
+class _Child:
+    """A Python child process whose output a thread collects, so that the test waits for
+    its lines (or its state) and never for a length of time."""
+
+    def __init__(self, args: list[str], **kwargs) -> None:
+        import os
+        import subprocess
+        import sys
+        from pathlib import Path as FsPath
+
+        repo = FsPath(__file__).resolve().parents[2]
+        env = dict(os.environ, PYTHONPATH=str(repo), PYTHONUNBUFFERED="1",
+                   PYTHONFAULTHANDLER="1")  # SIGABRT on a hang: every thread's stack
+        self.proc = subprocess.Popen([sys.executable, *args], cwd=repo, env=env,
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                     text=True, **kwargs)
+        self.lines: list[str] = []
+        self._ended = False
+        self._cv = threading.Condition()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            with self._cv:
+                self.lines.append(line)
+                self._cv.notify_all()
+        with self._cv:
+            self._ended = True
+            self._cv.notify_all()
+
+    def text(self) -> str:
+        with self._cv:
+            return "".join(self.lines)
+
+    def wait_line(self, text: str, timeout_s: float = 120.0) -> bool:
+        """Wait until a line contains ``text`` (False: the output ended first, or no such
+        line within ``timeout_s``, a bound on a hang)."""
+        def seen() -> bool:
+            return any(text in x for x in self.lines)
+        with self._cv:
+            self._cv.wait_for(lambda: seen() or self._ended, timeout_s)
+            return seen()
+
+    def ignores_sigint(self) -> bool:
+        try:
+            with open(f"/proc/{self.proc.pid}/status") as f:
+                mask = next(x for x in f if x.startswith("SigIgn:")).split()[1]
+        except (OSError, StopIteration):
+            return False
+        return bool(int(mask, 16) & _SIGINT_BIT)
+
+    def finish(self, timeout_s: float = 60.0) -> int:
+        """The exit code; a hang dumps every thread's stack (faulthandler) into the output,
+        then fails the test with it."""
+        import signal
+        import subprocess
+        try:
+            code = self.proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.send_signal(signal.SIGABRT)
+            try:
+                self.proc.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+            self._reader.join(10.0)
+            pytest.fail(f"no exit {timeout_s} s after the signals:\n{self.text()}")
+        self._reader.join(10.0)
+        return code
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+
+
 @pytest.mark.parametrize("executable", ["planner_node", "managed_planner"])
 def test_two_sigints_during_shutdown_print_no_traceback(executable):
-    """Issue 16: Ctrl-C twice (the second while the node winds down) ends the process with
-    code 0 and without a KeyboardInterrupt traceback."""
-    import os
+    """Issue 16: Ctrl-C twice ends the process with code 0 and without a KeyboardInterrupt
+    traceback. The second is sent once the first has been taken (the process ignores SIGINT
+    while it winds down: /proc's SigIgn), or after the process ended: no gap in time is
+    assumed. A hang fails with every thread's stack."""
     import signal
-    import subprocess
-    import sys
-    import time
-    from pathlib import Path as FsPath
 
-    repo = FsPath(__file__).resolve().parents[2]
-    env = dict(os.environ, PYTHONPATH=str(repo), PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen([sys.executable, "-m", f"biastar_ms_ros.ros.{executable}"],
-                            cwd=repo, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
-    lines = []
+    child = _Child(["-m", f"biastar_ms_ros.ros.{executable}"])
     try:
         ready = "planner ready" if executable == "planner_node" else "(unconfigured)"
-        deadline = time.monotonic() + 60.0
-        while time.monotonic() < deadline:
-            line = proc.stdout.readline()
-            if not line:
-                break
-            lines.append(line)
-            if ready in line:
-                break
-        assert any(ready in x for x in lines), "".join(lines)
+        assert child.wait_line(ready), child.text()
         # Issue 12: the kernels are compiled or loaded before the node says it is ready.
+        lines = child.text().splitlines()
         warm = [i for i, x in enumerate(lines) if "compiled kernels ready in" in x]
-        assert warm and warm[0] < len(lines) - 1, "".join(lines)
-        proc.send_signal(signal.SIGINT)
-        time.sleep(0.05)
-        proc.send_signal(signal.SIGINT)
-        out, _ = proc.communicate(timeout=30)
+        assert warm and warm[0] < len(lines) - 1, "\n".join(lines)
+        child.proc.send_signal(signal.SIGINT)
+        poll = threading.Event()  # never set: its wait is the poll interval of a state
+        for _ in range(60_000):  # a bound on a hang (~60 s), not a timing
+            if child.proc.poll() is not None or child.ignores_sigint():
+                break
+            poll.wait(0.001)
+        child.proc.send_signal(signal.SIGINT)  # no-op once the process has ended
+        code = child.finish()
     finally:
-        if proc.poll() is None:
-            proc.kill()
-    text = "".join(lines) + out
-    assert proc.returncode == 0, text
+        child.kill()
+    text = child.text()
+    assert code == 0, text
+    assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
+
+
+_PROBE = """
+import sys
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from biastar_ms_ros.ros import entry
+
+class Probe(Node):
+    def __init__(self):
+        super().__init__("sigint_probe")
+        self.ready = self.create_timer(0.0, self.spinning)
+
+    def spinning(self):  # in the spin loop: a SIGINT from here on ends the spin
+        self.ready.cancel()
+        print("probe spinning", flush=True)
+
+    def destroy_node(self):
+        print("winding down", flush=True)
+        sys.stdin.readline()  # held here until the test has sent its second SIGINT
+        print("wound down", flush=True)
+        super().destroy_node()
+
+sys.exit(entry.run_node(["probe"], Probe, SingleThreadedExecutor, "probe"))
+"""
+
+
+def test_a_sigint_during_the_wind_down_is_ignored():
+    """The entry point's wind-down (the node destroyed, rclpy shut down) ignores Ctrl-C:
+    a probe node holds its destroy_node until the test has sent the second SIGINT (events,
+    not a time gap); the process still ends with code 0 and no traceback."""
+    import signal
+    import subprocess
+
+    child = _Child(["-c", _PROBE], stdin=subprocess.PIPE)
+    try:
+        assert child.wait_line("probe spinning"), child.text()
+        child.proc.send_signal(signal.SIGINT)
+        assert child.wait_line("winding down", 60.0), child.text()
+        assert child.ignores_sigint()
+        child.proc.send_signal(signal.SIGINT)
+        child.proc.stdin.write("go\n")
+        child.proc.stdin.flush()
+        code = child.finish()
+    finally:
+        child.kill()
+    text = child.text()
+    assert code == 0 and "wound down" in text, text
     assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
 
 

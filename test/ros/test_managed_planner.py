@@ -6,6 +6,8 @@ while active; a goal or ``plan_path`` call in another state gets ``inactive``.
 """
 from __future__ import annotations
 
+import threading
+
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from lifecycle_msgs.msg import Transition
@@ -14,8 +16,10 @@ from nav_msgs.srv import GetPlan
 from rcl_interfaces.msg import Log
 from rclpy.parameter import Parameter
 
+from biastar_ms_ros.planning.planner import Planner
 from biastar_ms_ros.ros import messages as conv
 from biastar_ms_ros.ros.managed_planner import ManagedPlannerNode
+from biastar_ms_ros.ros.outputs import Outputs
 from biastar_ms_ros.ros.parameters import PARAMETERS
 from test_planner_node import RADIUS, Harness, assert_path_ok, cell_xy, kv, room_map
 from test_robustness import ROSOUT_QOS
@@ -196,3 +200,122 @@ def test_managed_planner_has_the_planners_parameters_topics_and_service(managed)
            "srv": {absolute(s.srv_name) for s in node.services}}
     for k in want:
         assert want[k] <= got[k], (k, got[k])
+
+
+# ============================================================== deactivation during a plan
+def _active_with_map(managed):
+    """A managed planner configured and active, with the room map and a start."""
+    node, h, lc = managed()
+    grid = room_map()
+    start, goal = (*cell_xy(grid, 3, 3), 0.0), (*cell_xy(grid, 25, 35), 0.5)
+    assert lc.change(T.TRANSITION_CONFIGURE)
+    h.wait_matched(node)
+    h.send_map(grid)
+    h.send_start(*start)
+    assert lc.change(T.TRANSITION_ACTIVATE)
+    return node, h, lc, start, goal
+
+
+def _record_publishing(monkeypatch) -> list[str]:
+    """Every plan/* publication the node attempts (a deactivated lifecycle publisher would
+    drop it silently: the attempt is what must not happen)."""
+    calls: list[str] = []
+    real_smoothed, real_companions = Outputs.publish_smoothed, Outputs.publish_companions
+
+    def smoothed(self, *args, **kwargs):
+        calls.append("smoothed")
+        return real_smoothed(self, *args, **kwargs)
+
+    def companions(self, *args, **kwargs):
+        calls.append("companions")
+        return real_companions(self, *args, **kwargs)
+
+    monkeypatch.setattr(Outputs, "publish_smoothed", smoothed)
+    monkeypatch.setattr(Outputs, "publish_companions", companions)
+    return calls
+
+
+def _hold(monkeypatch, cls, name: str, before: bool) -> tuple[threading.Event, threading.Event]:
+    """Make ``cls.name`` wait for ``release`` (set by the test; at most 30 s) before or after
+    running; ``entered`` is set when it waits. Event-driven: no sleeps, no timing."""
+    entered, release = threading.Event(), threading.Event()
+    real = getattr(cls, name)
+
+    def held(self, *args, **kwargs):
+        if before:
+            entered.set()
+            release.wait(30.0)
+            return real(self, *args, **kwargs)
+        out = real(self, *args, **kwargs)
+        entered.set()
+        release.wait(30.0)
+        return out
+
+    monkeypatch.setattr(cls, name, held)
+    return entered, release
+
+
+def _request(h: Harness, source: str, start, goal):
+    """A goal_pose goal or a plan_path call; returns (number of plan diagnostics before,
+    the call's future or None)."""
+    if source == "goal_pose":
+        return h.send_goal(*goal), None
+    n = len(h.diags())
+    req = GetPlan.Request()
+    req.start.header.frame_id = req.goal.header.frame_id = "map"
+    req.start.pose = conv.xyyaw_to_pose(*start)
+    req.goal.pose = conv.xyyaw_to_pose(*goal)
+    return n, h.client.call_async(req)
+
+
+def _deactivate_while_held(h, lc, entered, release, source, n, fut):
+    """Deactivate while the plan is held, then let it go; the request's plan diagnostics
+    (and the plan_path response) once it is answered."""
+    assert h.spin(entered.is_set, 10.0), "the plan never started"
+    assert lc.change(T.TRANSITION_DEACTIVATE)  # returns once the requests are cancelled
+    assert lc.state() == "inactive"
+    release.set()
+    d = h.wait_diags(n + 1, timeout_s=30.0)[n]
+    if fut is not None:
+        assert h.spin(fut.done, 30.0), "plan_path got no answer"
+        assert len(fut.result().plan.poses) == 0, "a path was returned after deactivation"
+    return d
+
+
+@pytest.mark.parametrize("source", ["goal_pose", "plan_path"])
+def test_deactivation_during_a_held_plan_cancels_it_and_nothing_is_published(managed,
+                                                                              monkeypatch,
+                                                                              source):
+    """Issue 24: ``deactivate`` cancels the plan in progress (the topic goal and the
+    plan_path call alike, as the Nav2 goals): the plan, held in its start until the
+    deactivation is done, then runs with its cancel flag set and ends ``cancelled``; the
+    node attempts no plan/* publication, plan_path returns an empty path."""
+    node, h, lc, start, goal = _active_with_map(managed)
+    calls = _record_publishing(monkeypatch)
+    n_pub = len(h.got["smoothed"])
+    entered, release = _hold(monkeypatch, Planner, "plan", before=True)
+    n, fut = _request(h, source, start, goal)
+    d = _deactivate_while_held(h, lc, entered, release, source, n, fut)
+    assert d.message == "cancelled", kv(d)
+    assert kv(d)["source"] == source and "cancelled during" in kv(d)["message"], kv(d)
+    assert calls == [] and len(h.got["smoothed"]) == n_pub
+    expect_inactive(h, goal, "inactive")
+    assert calls == []
+
+
+@pytest.mark.parametrize("source", ["goal_pose", "plan_path"])
+def test_a_plan_finished_as_the_node_is_deactivated_is_not_published(managed, monkeypatch,
+                                                                     source):
+    """The narrow race (issue 24): the plan ended ``ok`` and its path message is built when
+    the deactivation cancels it, before the publish. The check made under the lock before
+    publishing (``RequestWorker.is_latest``) must see the cancel flag: the request is still
+    the newest one, so only the flag tells. Forced by holding the worker right after the
+    message is built until the deactivation is done."""
+    node, h, lc, start, goal = _active_with_map(managed)
+    calls = _record_publishing(monkeypatch)
+    n_pub = len(h.got["smoothed"])
+    entered, release = _hold(monkeypatch, Outputs, "smoothed_message", before=False)
+    n, fut = _request(h, source, start, goal)
+    d = _deactivate_while_held(h, lc, entered, release, source, n, fut)
+    assert d.message == "cancelled" and "not published" in kv(d)["message"], kv(d)
+    assert calls == [] and len(h.got["smoothed"]) == n_pub

@@ -7,7 +7,6 @@ launch_testing.
 from __future__ import annotations
 
 import math
-import threading
 import time
 
 import numpy as np
@@ -36,7 +35,7 @@ from biastar_ms_ros.ros.nav2_server import ERROR_NAMES, MAX_VIAPOINTS  # noqa: E
 from biastar_ms_ros.ros.planner_node import PlannerNode  # noqa: E402
 from biastar_ms_ros.ros.qos import LATCHED_QOS  # noqa: E402
 from test_planner_node import RADIUS, RES, Harness, cell_xy, room_map  # noqa: E402
-from test_robustness import hold_first_plan  # noqa: E402
+from test_robustness import hold_first_plan_until_cancelled  # noqa: E402
 
 ToPose = nav2_action.ComputePathToPose
 Through = nav2_action.ComputePathThroughPoses
@@ -336,13 +335,12 @@ def test_planner_ids_with_overrides(nav2):
 # ============================================================================ preemption, cancel
 def test_new_goal_preempts_the_running_one(nav2, monkeypatch):
     node, h, c = nav2()
-    entered, release = hold_first_plan(monkeypatch, 10.0)
+    entered = hold_first_plan_until_cancelled(monkeypatch)  # until the second goal's arrival
     first = c.send(c.to_pose, ToPose.Goal(goal=pose_stamped(*GOAL), start=pose_stamped(*START),
                                           use_start=True))
-    assert h.spin(entered.is_set, 5.0)
+    assert h.spin(entered.is_set, 10.0)
     second = c.send(c.to_pose, ToPose.Goal(goal=pose_stamped(2.2, 0.4),
                                            start=pose_stamped(*START), use_start=True))
-    release.set()
     s1, r1 = c.result(first)
     s2, r2 = c.result(second)
     assert s1 == GoalStatus.STATUS_ABORTED and "superseded" in r1.error_msg
@@ -353,13 +351,12 @@ def test_new_goal_preempts_the_running_one(nav2, monkeypatch):
 
 def test_cancel_ends_the_goal_canceled(nav2, monkeypatch):
     node, h, c = nav2()
-    entered, release = hold_first_plan(monkeypatch, 10.0)
+    entered = hold_first_plan_until_cancelled(monkeypatch)  # until the cancel request
     handle = c.send(c.to_pose, ToPose.Goal(goal=pose_stamped(*GOAL), start=pose_stamped(*START),
                                            use_start=True))
-    assert h.spin(entered.is_set, 5.0)
+    assert h.spin(entered.is_set, 10.0)
     fut = handle.cancel_goal_async()
-    assert h.spin(fut.done, 5.0)
-    release.set()
+    assert h.spin(fut.done, 10.0)
     status, res = c.result(handle)
     assert status == GoalStatus.STATUS_CANCELED
     status, res = c.plan_to(pose_stamped(*GOAL), pose_stamped(*START))
@@ -394,11 +391,10 @@ def test_deactivation_answers_the_running_goal(nav2, monkeypatch):
     h.send_map(room_map())
     c = Nav2Client(h)
     assert life.change(Transition.TRANSITION_ACTIVATE)
-    entered, release = hold_first_plan(monkeypatch, 3.0)
+    entered = hold_first_plan_until_cancelled(monkeypatch)  # only the deactivation ends it
     handle = c.send(c.to_pose, ToPose.Goal(goal=pose_stamped(*GOAL), start=pose_stamped(*START),
                                            use_start=True))
-    assert h.spin(entered.is_set, 5.0)
-    threading.Timer(0.2, release.set).start()
+    assert h.spin(entered.is_set, 10.0)
     assert life.change(Transition.TRANSITION_DEACTIVATE)
     status, res = c.result(handle)
     assert status == GoalStatus.STATUS_ABORTED

@@ -98,3 +98,21 @@ def test_a_request_is_reported_once_whoever_reports_it():
                       tolerance_m=0.0)
     assert req.claim_report() and not req.claim_report()
     assert isinstance(PlanResult(status="ok"), PlanResult)
+
+
+def test_a_cancelled_request_is_no_longer_the_latest_though_no_newer_one_came():
+    """``is_latest`` (what the node checks under the lock before it publishes) is False once
+    the request's cancel flag is set by ``cancel_all`` (a deactivation), although it is
+    still the newest request: a plan that finished just then is not published."""
+    rec = Recorder()
+    worker = rec.worker()
+    req = _req(worker)
+    worker.submit(req)
+    assert rec.running.wait(5.0)
+    with worker.lock:
+        assert worker.is_latest(req)
+    worker.cancel_all()
+    with worker.lock:
+        assert not worker.is_latest(req) and worker._latest_id == req.id
+    assert req.done.wait(5.0) and rec.reports == [(req.id, "cancelled")]
+    worker.stop()

@@ -26,6 +26,7 @@ from biastar_ms_ros.planning.grid import GridMap
 from biastar_ms_ros.planning.inflation import inflate
 from biastar_ms_ros.planning.planner import Planner
 from biastar_ms_ros.ros import messages as conv
+from fake_clock import fake_clock
 from test_planner_node import RADIUS, Harness, assert_path_ok, cell_xy, kv, room_map
 from test_planner_node import setup  # noqa: F401  (pytest fixture)
 
@@ -120,6 +121,23 @@ def hold_first_plan(monkeypatch, timeout_s: float) -> tuple[threading.Event, thr
 
     monkeypatch.setattr(Planner, "plan", held_first_plan)
     return entered, release
+
+
+def hold_first_plan_until_cancelled(monkeypatch, timeout_s: float = 30.0) -> threading.Event:
+    """Make the node's first plan wait (up to ``timeout_s``) until its request is cancelled
+    (its ``cancel`` event), then plan (and so end ``cancelled``); the returned event is set
+    when it starts waiting. A long search that only a cancellation ends, with no timer."""
+    entered = threading.Event()
+    real_plan = Planner.plan
+
+    def held_first_plan(self, grid, *args, **kwargs):
+        if not entered.is_set():
+            entered.set()
+            kwargs["cancel"].wait(timeout_s)
+        return real_plan(self, grid, *args, **kwargs)
+
+    monkeypatch.setattr(Planner, "plan", held_first_plan)
+    return entered
 
 
 @pytest.fixture
@@ -425,7 +443,7 @@ def test_bad_plan_path_request(rig, start, tolerance, text):
 def test_map_replaced_while_a_plan_runs(rig, monkeypatch):
     """A plan that started on map A finishes after map B arrived: the result computed on A
     is not published; the request is planned again on B and that plan is published."""
-    entered, release = hold_first_plan(monkeypatch, 5.0)
+    entered, release = hold_first_plan(monkeypatch, 30.0)
     n = rig.h.send_goal(*rig.goal)
     assert rig.h.spin(entered.is_set)
     # Map B: the gap of the inner wall moves from the top (rows >= 22) to the bottom.
@@ -455,7 +473,7 @@ def test_map_replaced_while_a_plan_runs(rig, monkeypatch):
 
 
 def test_same_map_republished_while_a_plan_runs_does_not_replan(rig, monkeypatch):
-    entered, release = hold_first_plan(monkeypatch, 5.0)
+    entered, release = hold_first_plan(monkeypatch, 30.0)
     n = rig.h.send_goal(*rig.goal)
     assert rig.h.spin(entered.is_set)
     rig.h.send_map(rig.grid)  # a periodic map server: same content, new message
@@ -564,7 +582,7 @@ def test_bad_goal_under_load_is_rejected_on_arrival(rig, monkeypatch):
     """While a plan runs, a goal outside the map and one in a wall end goal_outside_map /
     goal_occupied at once (checked in the callback, before queueing), with their own log
     lines, and do not cancel the running plan."""
-    entered, release = hold_first_plan(monkeypatch, 10.0)
+    entered, release = hold_first_plan(monkeypatch, 30.0)
     n = rig.h.send_goal(*rig.goal)
     assert rig.h.spin(entered.is_set)
     d = rig.post_goal(5.0, 5.0)  # arrives while the first plan is held
@@ -596,7 +614,7 @@ def test_concurrent_plan_path_calls_do_not_starve_the_executor(rig, monkeypatch)
     timing). Afterwards every GetPlan call gets its own plan."""
     from rcl_interfaces.srv import SetParameters
 
-    entered, release = hold_first_plan(monkeypatch, 20.0)
+    entered, release = hold_first_plan(monkeypatch, 30.0)
     h = rig.h
     events: list[str] = []
     n = h.send_goal(*rig.goal)
@@ -627,7 +645,7 @@ def test_concurrent_plan_path_calls_do_not_starve_the_executor(rig, monkeypatch)
 def test_superseded_plan_path_call_is_logged_and_diagnosed(rig, monkeypatch):
     """A plan_path call superseded by a newer goal returns an empty path; the node says
     'superseded' (log line + plan_path diagnostics), not a failure."""
-    entered, release = hold_first_plan(monkeypatch, 10.0)
+    entered, release = hold_first_plan(monkeypatch, 30.0)
     fut = rig.h.client.call_async(_get_plan_request(rig.start, rig.goal))
     assert rig.h.spin(entered.is_set)
     rig.h.send_goal(*rig.goal)  # supersedes the call
@@ -643,11 +661,15 @@ def test_superseded_plan_path_call_is_logged_and_diagnosed(rig, monkeypatch):
     assert kv(d)["superseded_by"] == "2"
 
 
-def test_landmark_set_up_of_a_big_map_is_bounded_by_each_plan_and_resumed(setup):  # noqa: F811
+def test_landmark_set_up_of_a_big_map_is_bounded_by_each_plan_and_resumed(setup,  # noqa: F811
+                                                                          monkeypatch):
     """Issue 16: the K Dijkstras of the landmark set-up ran when the map arrived, unbounded.
     Now the plans run them within ``max_planning_time``: the first ones say ``timeout``
-    naming the landmark set-up, each keeps what it finished, and a later goal is planned."""
-    node, h = setup(landmarks=33, max_planning_time=0.2)
+    naming the landmark set-up, each keeps what it finished, and a later goal is planned.
+    The plans' clock is a fake one that moves 1 s at every read (each budget poll), with a
+    limit of 100 s: a plan gets about 100 polls (~5 of the 34 Dijkstras), however fast or
+    loaded the machine is; the plan after the set-up needs about 10."""
+    node, h = setup(landmarks=33, max_planning_time=100.0)
     rig = Rig(node, h)
     rng = np.random.default_rng(2)
     data = np.zeros((700, 700), np.int8)  # ~1 s of set-up: 34 Dijkstras over 0.5 M cells
@@ -656,6 +678,7 @@ def test_landmark_set_up_of_a_big_map_is_bounded_by_each_plan_and_resumed(setup)
     grid = GridMap(width=700, height=700, resolution=0.05, data=data)
     assert rig.map_diag(map_msg(grid)).message == "ok"
     rig.set_start(0.5, 0.5)
+    fake_clock(monkeypatch, per_read=1.0)
     statuses, messages = [], []
     for _ in range(60):  # a goal 1.4 m away: once the set-up is done, the plan takes ms
         d = h.goal_result(1.5, 1.5, timeout_s=10.0)

@@ -27,7 +27,8 @@ from biastar_ms_ros.planning.search import (
     landmarks_ready,
     search,
 )
-from biastar_ms_ros.planning.search.chunks import FIRST_CHUNK
+from biastar_ms_ros.planning.budget import Budget
+from biastar_ms_ros.planning.search.chunks import FIRST_CHUNK, MAX_CHUNK
 from biastar_ms_ros.planning.search.search_grid import KEEP_ALL
 
 SQRT2 = math.sqrt(2.0)
@@ -651,3 +652,35 @@ def test_a_budget_stops_the_search_and_names_the_stage() -> None:
                 dict(budget=Budget(None), cancel=lambda: False)):
         res = search(sg, (0, 0), (299, 299), **bad)
         assert res.status == "invalid_input" and res.message, bad
+
+
+@pytest.mark.parametrize("algorithm", ["astar", "bidirectional", "optimized"])
+def test_a_stop_overshoots_by_at_most_one_capped_chunk_of_expansions(algorithm) -> None:
+    """A cancel set right after poll k - 1 stops the search at poll k: the expansions in
+    between (the stop's overshoot, counted in work, not in wall time) are at most
+    ``MAX_CHUNK`` = 2^15 (a few ms at the loops' speed), however long the search has run:
+    the chunks double from FIRST_CHUNK and are then capped. A serpentine of ~110k
+    expansions, stopped at every poll in turn (the search is deterministic)."""
+    n = 450
+    blocked = np.zeros((n, n), bool)
+    for r in range(2, n - 1, 3):  # a wall every third row, its gap at alternating ends
+        blocked[r, :] = True
+        blocked[r, n - 2 if (r // 3) % 2 == 0 else 1] = False
+    sg = SearchGrid.from_blocked(blocked)
+    full = search(sg, (0, 0), (n - 1, n - 1), algorithm=algorithm)
+    assert full.status == "ok" and full.expanded > 3 << 15
+    stops = []  # expansions at the stop of the search cancelled on its k-th poll
+    for k in range(1, 200):
+        polls = []
+        res = search(sg, (0, 0), (n - 1, n - 1), algorithm=algorithm,
+                     budget=Budget(None, lambda: bool(polls.append(1)) or len(polls) >= k))
+        if res.status == "ok":  # no poll k: the search ended first
+            assert res.expanded == full.expanded and len(polls) == k - 1
+            break
+        assert res.status == "cancelled" and len(polls) == k, res.message
+        assert res.message == f"cancelled during search (after {res.expanded} expansions)"
+        stops.append(res.expanded)
+    assert stops[0] == 0 and len(stops) >= 8, stops
+    overshoots = np.diff(stops + [full.expanded])  # the last: the end came before a poll
+    assert (overshoots > 0).all(), stops
+    assert overshoots.max() <= 1 << 15 and overshoots.max() <= MAX_CHUNK, stops
