@@ -23,11 +23,39 @@ from .keys import DIST_EUCLIDEAN, DIST_OCTILE, KIND_EXACT, cell_distance, heap_k
 from ..multipliers import mult_at
 from .search_grid import SearchGrid, Workspace, check_mult, move_cost
 
-__all__ = ["astar_chunk", "check_distance", "free_index", "plain_chunk", "run_astar"]
+__all__ = ["astar_chunk", "check_distance", "close", "free_index", "plain_chunk", "run_astar",
+           "stop_code"]
 
 #: LOWEST_BIT[m]: the index of the lowest set bit of the byte m (0 for m = 0), so a loop over
 #: the set bits of a move byte visits them in increasing order, as ``for k in range(8)`` does.
 LOWEST_BIT = np.array([0] + [(m & -m).bit_length() - 1 for m in range(1, 256)], dtype=np.uint8)
+
+#: :func:`stop_code`'s "go on": none of the loops' return codes.
+GO = -1
+
+
+@njit(cache=True, nogil=True, inline="always")
+def stop_code(n, stop_at, size, cap, nc, ccap):
+    """Why a loop stops before its next expansion (``n`` expansions so far, ``size`` of
+    ``cap`` heap entries, ``nc`` of ``ccap`` closed): :data:`~.chunks.CONTINUE` (``stop_at``
+    reached), ``EXHAUSTED`` (open list empty) or ``GROW`` (fewer than 8 free heap slots or
+    a full closed list), else :data:`GO`."""
+    if n >= stop_at:
+        return CONTINUE
+    if size == 0:
+        return EXHAUSTED
+    if size + 8 > cap or nc >= ccap:
+        return GROW
+    return GO
+
+
+@njit(cache=True, nogil=True, inline="always")
+def close(g, closed, nc, u, gu):
+    """Close ``u`` (cost-so-far ``gu``): its g negated, recorded after the ``nc`` nodes
+    closed before it; returns the new closed count."""
+    g[u] = -gu
+    closed[nc] = u
+    return nc + 1
 
 
 @njit(cache=True, nogil=True)
@@ -45,24 +73,16 @@ def astar_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
     cap = hk.shape[0]
     ccap = closed.shape[0]
     n_lm = lm.shape[0]
-    code = CONTINUE
     while True:
-        if n >= stop_at:
-            break
-        if size == 0:
-            code = EXHAUSTED
-            break
-        if size + 8 > cap or nc >= ccap:
-            code = GROW
+        code = stop_code(n, stop_at, size, cap, nc, ccap)
+        if code != GO:
             break
         _key, u, gp, km, size = heap_pop(hk, hp, hg, size)
         gu = g[u]
         if gu < 0.0 or gp != gu:  # closed already, or not its latest entry
             continue
         # 1) close u
-        g[u] = -gu
-        closed[nc] = u
-        nc += 1
+        nc = close(g, closed, nc, u, gu)
         n += 1
         if u == target:
             code = FOUND
@@ -122,15 +142,9 @@ def plain_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit,
     n = state[2]
     cap = hx.shape[0] // 2
     ccap = closed.shape[0]
-    code = CONTINUE
     while True:
-        if n >= stop_at:
-            break
-        if size == 0:
-            code = EXHAUSTED
-            break
-        if size + 8 > cap or nc >= ccap:
-            code = GROW
+        code = stop_code(n, stop_at, size, cap, nc, ccap)
+        if code != GO:
             break
         _key, pf, size = flat_pop(hx, pos, size)
         p = np.int64(pf)
@@ -139,9 +153,7 @@ def plain_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit,
         ur = u // wp
         uc = u - ur * wp
         # 1) close u (every entry is an open node's only one)
-        g[u] = -gu
-        closed[nc] = u
-        nc += 1
+        nc = close(g, closed, nc, u, gu)
         n += 1
         if u == target:
             code = FOUND

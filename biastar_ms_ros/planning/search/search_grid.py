@@ -165,12 +165,11 @@ class Workspace:
     def reset(self) -> None:
         """0 at every node this search wrote (closed or in the heap); every node with a
         finite g was pushed, so it is in one of the two lists."""
-        if self.flat:
-            _reset_flat(self.g, self.pos, self.closed, self.nc, self.hx, self.size)
-        elif self.indexed:
-            _reset_indexed(self.g, self.pos, self.closed, self.nc, self.hp, self.size)
+        if self.flat:  # the pair heap: payloads at the odd places of hx
+            _reset_g(self.g, self.pos, self.closed, self.nc, self.hx[1::2], self.size)
         else:
-            _reset_g(self.g, self.closed, self.nc, self.hp, self.size)
+            _reset_g(self.g, self.pos if self.indexed else _NO_POS, self.closed, self.nc,
+                     self.hp, self.size)
         self.size = self.nc = self.n = 0
         self.flat = self.indexed = False
 
@@ -442,6 +441,22 @@ def _fill_codes(blocked, codes, one, out, used):
                 used[k] = True
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _row_move_bits(row_bit, row, p, we, e):
+    """The bits (``row_bit``: a row of ``bit``) of the moves from padded column ``p`` into
+    the next row up or down (``row``: its free cells): straight when ``row[p]`` is free, the
+    diagonals also need the side cell of the own row free (``we`` west, ``e`` east) and the
+    diagonal cell (no corner cutting)."""
+    if not row[p]:
+        return 0
+    v = np.int64(row_bit[1])
+    if we and row[p - 1]:
+        v |= row_bit[0]
+    if e and row[p + 1]:
+        v |= row_bit[2]
+    return v
+
+
 @njit(cache=True, nogil=True)
 def _move_bits_kernel(blocked, bit, bits, row_buf):
     """Write the legal-move byte of every padded cell into ``bits`` (uint8, size
@@ -481,19 +496,8 @@ def _move_bits_kernel(blocked, bit, bits, row_buf):
         for p in range(1, w + 1):  # padded column
             v = 0
             if cur[p]:
-                n, s, we, e = up[p], dn[p], cur[p - 1], cur[p + 1]
-                if n:
-                    v |= bit[0, 1]
-                    if we and up[p - 1]:
-                        v |= bit[0, 0]
-                    if e and up[p + 1]:
-                        v |= bit[0, 2]
-                if s:
-                    v |= bit[2, 1]
-                    if we and dn[p - 1]:
-                        v |= bit[2, 0]
-                    if e and dn[p + 1]:
-                        v |= bit[2, 2]
+                we, e = cur[p - 1], cur[p + 1]
+                v |= _row_move_bits(bit[0], up, p, we, e) | _row_move_bits(bit[2], dn, p, we, e)
                 if we:
                     v |= bit[1, 0]
                 if e:
@@ -511,39 +515,24 @@ def _cells_kernel(a, wp, out):
         out[i, 1] = a[i] - r * wp - 1
 
 
-@njit(cache=True, nogil=True)
-def _reset_g(g, closed, nc, hp, size):
-    """0 at the ``nc`` closed nodes and at the nodes of the ``size`` heap entries of ``hp``.
-    Contract (the Workspace's own arrays): nc <= len(closed), size <= len(hp), every
-    listed node < len(g)."""
-    for i in range(nc):
-        g[closed[i]] = 0.0
-    for i in range(size):
-        g[hp[i] >> 8] = 0.0
+#: :func:`_reset_g`'s ``pos`` for a heap without one (the lazy heap).
+_NO_POS = np.zeros(0, dtype=np.int32)
 
 
 @njit(cache=True, nogil=True)
-def _reset_flat(g, pos, closed, nc, hx, size):
-    """:func:`_reset_g` for the indexed pair heap: g and ``pos`` back to 0 at its ``size``
-    entries' nodes (closed nodes have ``pos`` 0 already)."""
+def _reset_g(g, pos, closed, nc, payloads, size):
+    """0 in ``g`` at the ``nc`` closed nodes and at the nodes of the first ``size`` heap
+    ``payloads`` (``node << 8 | keep``, int64 or as float64), and in ``pos`` at those
+    entries' nodes unless ``pos`` is empty (closed nodes have ``pos`` 0 already).
+    Contract (the Workspace's own arrays): nc <= len(closed), size <= len(payloads), every
+    listed node < len(g) and, with ``pos``, < len(pos)."""
     for i in range(nc):
         g[closed[i]] = 0.0
     for i in range(size):
-        v = np.int64(hx[2 * i + 1]) >> 8
+        v = np.int64(payloads[i]) >> 8
         g[v] = 0.0
-        pos[v] = 0
-
-
-@njit(cache=True, nogil=True)
-def _reset_indexed(g, pos, closed, nc, hp, size):
-    """:func:`_reset_g` for the indexed heap: g and ``pos`` back to 0 at its ``size``
-    entries' nodes (closed nodes have ``pos`` 0 already)."""
-    for i in range(nc):
-        g[closed[i]] = 0.0
-    for i in range(size):
-        v = hp[i] >> 8
-        g[v] = 0.0
-        pos[v] = 0
+        if pos.shape[0]:
+            pos[v] = 0
 
 
 @njit(cache=True, nogil=True)
