@@ -117,7 +117,7 @@ def critical_stats(raw: np.ndarray, critical: np.ndarray, method: str = "") -> C
 # Shadow cut-off of the farthest search: when the blocked cells near an anchor cast shadows over
 # every direction, no node beyond that box can be visible from it.
 # ----------------------------------------------------------------------------------------------
-#: Box radii (cells, Chebyshev) tried in turn around each anchor (see _farthest_kernel).
+#: Box radii (cells, Chebyshev) tried in turn around each anchor (see _farthest_step).
 SHADOW_RADII = np.array([3, 8, 20, 48], dtype=np.int64)
 #: Gaps narrower than this (radians) in a union of cones are float noise of touching cones, not
 #: real openings: two distinct directions from a cell centre to cell corners on grids up to ~10^4
@@ -240,79 +240,56 @@ def _same_step_end(path, a):
     return e
 
 
-@njit(cache=True, nogil=True)
-def _paper_kernel(blocked, path, literal, use_cost, cost, prefix, keep, state, budget,
-                  max_anchors):
-    """The paper's Steps 1-4 (see _paper_indices). state = [anchor, next j, kept, 0].
+#: A step's "the call's work budget is spent" (the kernel saves its state and returns).
+_PAUSED = -2
 
-    Invariant: every node after the anchor and before ``next j`` passes the shortcut test. On a
+
+@njit(cache=True, nogil=True)
+def _paper_step(blocked, path, use_cost, cost, prefix, anchor, j, work, budget):
+    """The paper's Steps 1-3 from ``anchor`` (see _paper_indices): the first node from ``j``
+    on whose shortcut fails, or -1 when the goal passes (Step 4); returns (that node, j), or
+    (_PAUSED, j) once ``work`` reaches ``budget``.
+
+    Invariant: every node after the anchor and before ``j`` passes the shortcut test. On a
     run of nodes along one ray from the anchor the test is monotone (a segment's supercover
     contains that of any part of it; along a straight run the shortcut and the path part have the
     same weighted length), so that run is searched by doubling and bisection; the rest one node
     at a time, as the paper walks.
     """
     n = path.shape[0]
-    anchor, j, nk = state[0], state[1], state[2]
-    work = np.zeros(1, dtype=np.int64)
-    anchors = 0
-    while anchor < n - 1:
-        if work[0] >= budget or anchors >= max_anchors:
-            state[0], state[1], state[2] = anchor, j, nk
-            return False
-        ray_end = _same_step_end(path, anchor)
-        found = -1
-        if j <= ray_end:
-            step = 1
-            while j <= ray_end:
-                k = min(j + step - 1, ray_end)
-                if _shortcut_ok(blocked, path, use_cost, cost, prefix, anchor, k, work):
-                    j = k + 1
-                    step *= 2
-                    continue
-                hi = k  # fails; the first failure lies in j..k
-                while j < hi:
-                    mid = (j + hi) // 2
-                    if _shortcut_ok(blocked, path, use_cost, cost, prefix, anchor, mid, work):
-                        j = mid + 1
-                    else:
-                        hi = mid
-                found = hi
-                break
-        while found < 0 and j < n:
-            if _shortcut_ok(blocked, path, use_cost, cost, prefix, anchor, j, work):
-                j += 1
-            else:
-                found = j
-            if found < 0 and work[0] >= budget:
-                state[0], state[1], state[2] = anchor, j, nk
-                return False
-        if found < 0:  # the goal passes from the anchor (Step 4)
-            break
-        prev = found - 1
-        if prev == anchor:  # raw step itself not free (illegal input): keep it as it is
-            prev = found
-        keep[nk] = prev
-        nk += 1
-        if literal and prev != found and found != n - 1:
-            keep[nk] = found
-            nk += 1
-            prev = found
-        anchor = prev
-        j = anchor + 1
-        anchors += 1
-    if keep[nk - 1] != n - 1:
-        keep[nk] = n - 1
-        nk += 1
-    state[0], state[1], state[2] = anchor, j, nk
-    return True
+    ray_end = _same_step_end(path, anchor)
+    if j <= ray_end:
+        step = 1
+        while j <= ray_end:
+            k = min(j + step - 1, ray_end)
+            if _shortcut_ok(blocked, path, use_cost, cost, prefix, anchor, k, work):
+                j = k + 1
+                step *= 2
+                continue
+            hi = k  # fails; the first failure lies in j..k
+            while j < hi:
+                mid = (j + hi) // 2
+                if _shortcut_ok(blocked, path, use_cost, cost, prefix, anchor, mid, work):
+                    j = mid + 1
+                else:
+                    hi = mid
+            return hi, j
+    while j < n:
+        if not _shortcut_ok(blocked, path, use_cost, cost, prefix, anchor, j, work):
+            return j, j
+        j += 1
+        if work[0] >= budget:
+            return _PAUSED, j
+    return -1, j
 
 
 @njit(cache=True, nogil=True)
-def _farthest_kernel(blocked, path, use_cost, cost, prefix, max_step, radii, cone_lo, cone_hi,
-                     keep, state, budget, max_anchors):
-    """From each anchor the largest later index whose shortcut passes (all are tested, from the
-    far end: visibility is not monotone along a path). state = [anchor, next j, kept, 0];
-    invariant: every node after ``next j`` fails the test from the anchor.
+def _farthest_step(blocked, path, use_cost, cost, prefix, max_step, radii, cone_lo, cone_hi,
+                   anchor, j, work, budget):
+    """The largest index from ``j`` down whose shortcut from ``anchor`` passes (all are
+    tested, from the far end: visibility is not monotone along a path), or -1; returns (that
+    index, j), or (_PAUSED, j) once ``work`` reaches ``budget``.  Invariant: every node after
+    ``j`` fails the test from the anchor.
 
     Nodes beyond the anchor's shadow bound (:func:`_closed_radius` for the radii in turn) are
     skipped without a walk; ``max_step`` (the largest Chebyshev step of the path, >= 1) lets the
@@ -321,6 +298,42 @@ def _farthest_kernel(blocked, path, use_cost, cost, prefix, max_step, radii, con
     more than its box, so the cut-off costs little on open maps and saves most of the scan in
     mazes.
     """
+    r0, c0 = path[anchor, 0], path[anchor, 1]
+    bound = -1
+    q = 0  # next radius to try
+    start = work[0]
+    walks = 0
+    while j > anchor:
+        if bound < 0 and q < radii.shape[0] and walks >= 4:
+            side = 2 * radii[q] + 1
+            # try it when the scan still ahead is likely to cost more than the box
+            if (j - anchor) * (work[0] - start) >= walks * side * side:
+                if _closed_radius(blocked, r0, c0, radii[q], cone_lo, cone_hi, work):
+                    bound = radii[q]
+                q += 1
+        if bound >= 0:
+            d = max(abs(path[j, 0] - r0), abs(path[j, 1] - c0))
+            if d > bound:
+                j -= (d - bound + max_step - 1) // max_step
+                work[0] += 1
+                continue
+        walks += 1
+        if _shortcut_ok(blocked, path, use_cost, cost, prefix, anchor, j, work):
+            return j, j
+        j -= 1
+        if work[0] >= budget:
+            return _PAUSED, j
+    return -1, j
+
+
+@njit(cache=True, nogil=True)
+def _anchor_kernel(farthest, literal, blocked, path, use_cost, cost, prefix, max_step, radii,
+                   cone_lo, cone_hi, keep, state, budget, max_anchors):
+    """One pass from anchor to anchor, resumable: the next node kept after an anchor is the
+    turning point of :func:`_paper_step` (``farthest`` False; with ``literal`` the node after it
+    too) or :func:`_farthest_step`'s node (True; ``max_step`` .. ``cone_hi`` are read only
+    then), which becomes the next anchor. state = [anchor, next j, kept, 0]; ``j`` starts at
+    the anchor's next node for the paper's walk, at the goal for the farthest scan."""
     n = path.shape[0]
     anchor, j, nk = state[0], state[1], state[2]
     work = np.zeros(1, dtype=np.int64)
@@ -329,41 +342,36 @@ def _farthest_kernel(blocked, path, use_cost, cost, prefix, max_step, radii, con
         if work[0] >= budget or anchors >= max_anchors:
             state[0], state[1], state[2] = anchor, j, nk
             return False
-        r0, c0 = path[anchor, 0], path[anchor, 1]
-        bound = -1
-        q = 0  # next radius to try
-        start = work[0]
-        walks = 0
-        nxt = -1
-        while j > anchor:
-            if bound < 0 and q < radii.shape[0] and walks >= 4:
-                side = 2 * radii[q] + 1
-                # try it when the scan still ahead is likely to cost more than the box
-                if (j - anchor) * (work[0] - start) >= walks * side * side:
-                    if _closed_radius(blocked, r0, c0, radii[q], cone_lo, cone_hi, work):
-                        bound = radii[q]
-                    q += 1
-            if bound >= 0:
-                d = max(abs(path[j, 0] - r0), abs(path[j, 1] - c0))
-                if d > bound:
-                    j -= (d - bound + max_step - 1) // max_step
-                    work[0] += 1
-                    continue
-            walks += 1
-            if _shortcut_ok(blocked, path, use_cost, cost, prefix, anchor, j, work):
-                nxt = j
+        if farthest:
+            nxt, j = _farthest_step(blocked, path, use_cost, cost, prefix, max_step, radii,
+                                    cone_lo, cone_hi, anchor, j, work, budget)
+        else:
+            nxt, j = _paper_step(blocked, path, use_cost, cost, prefix, anchor, j, work, budget)
+        if nxt == _PAUSED:
+            state[0], state[1], state[2] = anchor, j, nk
+            return False
+        if farthest:
+            if nxt < 0:  # no later node passes: the raw step is not free (illegal input)
+                nxt = anchor + 1
+        else:
+            if nxt < 0:  # the goal passes from the anchor (Step 4)
                 break
-            j -= 1
-            if work[0] >= budget:
-                state[0], state[1], state[2] = anchor, j, nk
-                return False
-        if nxt < 0:  # no later node passes: the raw step is not free (illegal input), keep it
-            nxt = anchor + 1
+            found = nxt
+            nxt = found - 1  # the previous node
+            if nxt == anchor:  # raw step itself not free (illegal input): keep it as it is
+                nxt = found
+            if literal and nxt != found and found != n - 1:
+                keep[nk] = nxt
+                nk += 1
+                nxt = found
         keep[nk] = nxt
         nk += 1
         anchor = nxt
-        j = n - 1
+        j = n - 1 if farthest else anchor + 1
         anchors += 1
+    if keep[nk - 1] != n - 1:  # the paper's walk stopped before the goal (Step 4)
+        keep[nk] = n - 1
+        nk += 1
     state[0], state[1], state[2] = anchor, j, nk
     return True
 
@@ -419,9 +427,9 @@ def _paper_indices(blocked: np.ndarray, path: np.ndarray, literal: bool,
     kept only as ``paper_literal``. With ``cost``, "free" also requires the segment's weighted
     length not above that of the path part it replaces.
     """
-    args = (blocked, path, literal, cost is not None, _NO_COST if cost is None else cost,
-            _prefix(cost, path))
-    return _run(_paper_kernel, args, len(path), 1, budget)
+    args = (False, literal, blocked, path, cost is not None, _NO_COST if cost is None else cost,
+            _prefix(cost, path), 1, SHADOW_RADII, _CONE_LO, _CONE_HI)
+    return _run(_anchor_kernel, args, len(path), 1, budget)
 
 
 def _farthest_indices(blocked: np.ndarray, path: np.ndarray, budget: Budget = UNLIMITED,
@@ -429,9 +437,9 @@ def _farthest_indices(blocked: np.ndarray, path: np.ndarray, budget: Budget = UN
     """From each anchor, jump to the farthest later node visible from it (all are tested)."""
     path = np.ascontiguousarray(path)
     steps = np.abs(np.diff(path, axis=0)).max(initial=1)
-    args = (blocked, path, cost is not None, _NO_COST if cost is None else cost,
+    args = (True, False, blocked, path, cost is not None, _NO_COST if cost is None else cost,
             _prefix(cost, path), max(int(steps), 1), SHADOW_RADII, _CONE_LO, _CONE_HI)
-    return _run(_farthest_kernel, args, len(path), len(path) - 1, budget)
+    return _run(_anchor_kernel, args, len(path), len(path) - 1, budget)
 
 
 def _fixed_point(blocked: np.ndarray, path: np.ndarray, budget: Budget = UNLIMITED,
