@@ -50,12 +50,13 @@ def stop_code(n, stop_at, size, cap, nc, ccap):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def close(g, closed, nc, u, gu):
-    """Close ``u`` (cost-so-far ``gu``): its g negated, recorded after the ``nc`` nodes
-    closed before it; returns the new closed count."""
+def close(g, closed, nc, n, u, gu):
+    """Close ``u`` (cost-so-far ``gu``), the A* loops' expansion: its g negated, recorded
+    after the ``nc`` nodes closed before it; returns the new closed count and expansion
+    count (``n + 1``)."""
     g[u] = -gu
     closed[nc] = u
-    return nc + 1
+    return nc + 1, n + 1
 
 
 @njit(cache=True, nogil=True)
@@ -82,8 +83,7 @@ def astar_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
         if gu < 0.0 or gp != gu:  # closed already, or not its latest entry
             continue
         # 1) close u
-        nc = close(g, closed, nc, u, gu)
-        n += 1
+        nc, n = close(g, closed, nc, n, u, gu)
         if u == target:
             code = FOUND
             break
@@ -153,8 +153,7 @@ def plain_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit,
         ur = u // wp
         uc = u - ur * wp
         # 1) close u (every entry is an open node's only one)
-        nc = close(g, closed, nc, u, gu)
-        n += 1
+        nc, n = close(g, closed, nc, n, u, gu)
         if u == target:
             code = FOUND
             break
