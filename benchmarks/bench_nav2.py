@@ -1,13 +1,22 @@
 """Nav2 interface latency: ``compute_path_to_pose`` goal sent -> result received, and the
 ``is_path_valid`` check.
 
-Runs the planner node and a client node in one process (MultiThreadedExecutor spinning in
-a background thread; goals and results go through DDS on loopback). The map is a seeded
+Runs the planner node and a client node in one process, each on its own executor (the
+node's entry-point MultiThreadedExecutor; a SingleThreadedExecutor for the client, as
+Nav2's nodes have their own), each spinning in a background thread; goals and results go
+through DDS on loopback. The map is a seeded
 warehouse-size costmap, 1674 x 1006 cells at 3 cm (50 x 30 m: rack rows with aisles,
 inflated as Nav2's costmap does, :func:`inflate_to_costmap`), planned in ``costmap`` mode.
 For N seeded start/goal pairs at least ``--min-distance`` (default 10 m) apart, the client
 sends ``ComputePathToPose`` (``use_start: true``, planner id ``GridBased``) and times the
-result. Prints median / p90 / max (issue 21: p90 <= 60 ms).
+result. Prints median / p90 / max (issue 21: p90 <= 60 ms) of goal sent -> result
+received (as Python objects, rclpy's conversion of the ~1000-pose path included) and ->
+result taken off the wire (before that conversion: what a C++ client such as Nav2's
+behaviour tree sees, give or take its own ~0.1 ms deserialization), and the breakdown
+between the hand-off points the node stamps
+(:attr:`~biastar_ms_ros.ros.nav2_server.Nav2Server.timings`, :data:`SEGMENTS`). The
+client sends each goal and requests its result from its executor's thread and is woken
+by the result (no polling).
 
 ``is_path_valid``: a 1000-pose path (a returned path resampled to 1000 poses) checked (a)
 inside the node's service callback, called directly (the node's own work: reading the
@@ -42,7 +51,7 @@ import rclpy  # noqa: E402
 from nav_msgs.msg import OccupancyGrid, Path as PathMsg  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
 from rclpy.context import Context  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
@@ -53,7 +62,7 @@ from biastar_ms_ros.planning.planner import Planner, PlannerConfig  # noqa: E402
 from biastar_ms_ros.ros import messages as conv  # noqa: E402
 from biastar_ms_ros.ros.entry import set_switch_interval  # noqa: E402
 from biastar_ms_ros.ros.path_validity import invalid_poses  # noqa: E402
-from biastar_ms_ros.ros.planner_node import PlannerNode  # noqa: E402
+from biastar_ms_ros.ros.planner_node import PlannerNode, make_executor  # noqa: E402
 from biastar_ms_ros.ros.qos import LATCHED_QOS  # noqa: E402
 
 try:
@@ -89,12 +98,68 @@ def warehouse(seed: int) -> GridMap:
     return inflate_to_costmap(GridMap(width=W, height=H, resolution=RES, data=data), RADIUS_M)
 
 
+class _TimedActionClient(ActionClient):
+    """rclpy's ActionClient as Nav2's C++ clients use theirs: :meth:`send` sends a goal from
+    the client's own executor thread (``goal_sent`` stamped just before) and the result is
+    requested as soon as the goal response arrives, in that thread too (rclpy registers a
+    pending request only after sending it: from another thread, a fast response can be
+    dropped as unexpected). Stamps (``time.perf_counter()``): ``take`` / ``taken`` before
+    and after rclpy takes the result response and converts it to Python objects,
+    ``received`` once its future is done; :attr:`answered` is set then (the bench waits on
+    it, no polling)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.stamps: dict[str, float] = {}
+        self.answered = threading.Event()
+        self.goal_future = self.result_future = None
+        self._goal = None
+
+    def send(self, executor, goal) -> None:
+        """Send ``goal`` from ``executor``'s thread (the one spinning this client)."""
+        self.answered.clear()
+        self.stamps.clear()
+        self.goal_future = self.result_future = None
+        self._goal = goal
+        executor.create_task(self._send)
+
+    def _send(self) -> None:
+        self.stamps["goal_sent"] = time.perf_counter()
+        self.goal_future = self.send_goal_async(self._goal)
+
+    def take_data(self):
+        t0 = time.perf_counter()
+        data = super().take_data()
+        if "result" in data:
+            self.stamps.update(take=t0, taken=time.perf_counter())
+        return data
+
+    async def execute(self, taken_data):
+        await super().execute(taken_data)
+        if "goal" in taken_data and self.goal_future is not None and self.goal_future.done():
+            handle = self.goal_future.result()
+            if handle.accepted:
+                self.result_future = handle.get_result_async()
+            else:
+                self.answered.set()
+        if "result" in taken_data:
+            self.stamps["received"] = time.perf_counter()
+            self.answered.set()
+
+
 class Client(Node):
     def __init__(self, context):
         super().__init__("nav2_bench", context=context)
         self.map_pub = self.create_publisher(OccupancyGrid, "map", LATCHED_QOS)
-        self.action = ActionClient(self, ComputePathToPose, "compute_path_to_pose")
+        self.action = _TimedActionClient(self, ComputePathToPose, "compute_path_to_pose")
         self.valid = self.create_client(IsPathValid, "is_path_valid")
+
+
+def wait_future(future, timeout_s: float) -> bool:
+    """Wait (without polling) until ``future`` is done, at most ``timeout_s`` seconds."""
+    event = threading.Event()
+    future.add_done_callback(lambda _f: event.set())
+    return event.wait(timeout_s) or future.done()
 
 
 def wait(future_or_pred, timeout_s: float) -> bool:
@@ -111,6 +176,49 @@ def stats(values) -> str:
     a = np.asarray(values, float)
     return (f"median {np.median(a):.2f}  p90 {np.percentile(a, 90):.2f}  max {a.max():.2f}"
             f"  (n {len(a)})")
+
+
+#: The hand-off points of one goal, in order (perf_counter stamps: the bench client's and
+#: the node's, :attr:`~biastar_ms_ros.ros.nav2_server.Nav2Server.timings`), with what the
+#: segment that ends there holds.
+SEGMENTS = (
+    ("goal_sent", "client: send_goal_async"),
+    ("execute", "goal request in, accepted, goal response, execute task started"),
+    ("queued", "request checked (start, tf, endpoints) and queued"),
+    ("started", "worker thread picked it up"),
+    ("planned", "planning (Planner.plan)"),
+    ("published", "plan/smoothed built and published"),
+    ("reported", "log line and /diagnostics"),
+    ("resumed", "report -> the goal's execute coroutine resumed"),
+    ("result_path", "result path as a nav_msgs/Path object"),
+    ("plan_published", "planning_time, plan published"),
+    ("answered", "goal succeeded (status published)"),
+    ("sent", "rclpy: result future, get_result response sent"),
+    ("take", "transport + the client's executor wake-up"),
+    ("taken", "client: rclpy converts the result to Python objects"),
+    ("received", "client: result future done"),
+)
+
+
+def breakdown(records: list[dict[str, float]]) -> None:
+    """Median / p90 (ms) of each segment between consecutive hand-off points."""
+    if not records:
+        return
+    print("  breakdown, ms between consecutive points (median / p90 over "
+          f"{len(records)} goals):")
+    prev = SEGMENTS[0][0]
+    for point, what in SEGMENTS[1:]:
+        d = [(r[point] - r[prev]) * 1e3 for r in records if point in r and prev in r]
+        if d:
+            print(f"    {point:<12} {np.median(d):7.2f} / {np.percentile(d, 90):7.2f}  {what}")
+            prev = point
+    total = [(r["received"] - r["goal_sent"]) * 1e3 for r in records if "received" in r]
+    print(f"    {'total':<12} {np.median(total):7.2f} / {np.percentile(total, 90):7.2f}")
+    late = [(r["companions"] - r["reported"]) * 1e3 for r in records
+            if "companions" in r and "reported" in r]
+    if late:
+        print(f"    plan/raw, critical, trajectory, markers published after the report: "
+              f"{np.median(late):.2f} / {np.percentile(late, 90):.2f} ms")
 
 
 def resampled(path: PathMsg, n: int) -> PathMsg:
@@ -143,12 +251,15 @@ def main(argv=None) -> int:
         Parameter("algorithm", value=args.algorithm)])
     node.get_logger().set_level(rclpy.logging.LoggingSeverity.WARN)
     client = Client(context)
-    executor = MultiThreadedExecutor(num_threads=4, context=context)
-    executor.add_node(node)
-    executor.add_node(client)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
-    spinner.start()
-    latencies, planning, statuses, paths = [], [], {}, []
+    # The node spins as its entry point spins it (make_executor: a MultiThreadedExecutor
+    # of EXECUTOR_THREADS); the client, as Nav2's nodes, on an executor of its own.
+    executors = [make_executor(context), SingleThreadedExecutor(context=context)]
+    executors[0].add_node(node)
+    executors[1].add_node(client)
+    spinners = [threading.Thread(target=e.spin, daemon=True) for e in executors]
+    for t in spinners:
+        t.start()
+    latencies, planning, statuses, paths, stamps, poses, wire = [], [], {}, [], [], [], []
     try:
         if not wait(lambda: client.action.server_is_ready() and client.valid.service_is_ready()
                     and client.map_pub.get_subscription_count() > 0, 10.0):
@@ -162,17 +273,14 @@ def main(argv=None) -> int:
             g = ComputePathToPose.Goal(use_start=True, planner_id="GridBased")
             g.start.header.frame_id = g.goal.header.frame_id = "map"
             g.start.pose, g.goal.pose = conv.xyyaw_to_pose(*start), conv.xyyaw_to_pose(*goal)
-            t0 = time.perf_counter()
-            fut = client.action.send_goal_async(g)
-            if not wait(fut, 30.0) or not fut.result().accepted:
-                print(f"goal {i}: not accepted")
+            action = client.action
+            action.send(executors[-1], g)
+            if not action.answered.wait(60.0) or action.result_future is None \
+                    or not action.result_future.done():
+                print(f"goal {i}: not accepted or no result")
                 continue
-            res_fut = fut.result().get_result_async()
-            if not wait(res_fut, 60.0):
-                print(f"goal {i}: no result")
-                continue
-            t1 = time.perf_counter()
-            res = res_fut.result().result
+            t0, t1 = action.stamps["goal_sent"], action.stamps["received"]
+            res = action.result_future.result().result
             key = "ok" if res.error_code == 0 and res.path.poses else str(res.error_code)
             if i < args.warmup:
                 continue
@@ -181,17 +289,28 @@ def main(argv=None) -> int:
                 print(f"goal {i}: error {res.error_code}: {res.error_msg}")
                 continue
             latencies.append((t1 - t0) * 1e3)
+            wire.append((action.stamps["take"] - t0) * 1e3)
+            server = node.wiring.nav2.timings[-1] if node.wiring.nav2.timings else {}
+            if server.get("execute", 0.0) >= t0:
+                stamps.append(dict(server, **action.stamps))
             planning.append(res.planning_time.sec * 1e3 + res.planning_time.nanosec / 1e6)
             paths.append(res.path)
+            poses.append(len(res.path.poses))
         print(f"compute_path_to_pose on a warehouse costmap {W} x {H} at {RES} m (seed "
               f"{args.seed}), goals >= {args.min_distance} m apart, algorithm "
               f"{args.algorithm}, costmap mode: {len(latencies)}/{args.goals} ok {statuses}")
         if latencies:
             lat = np.array(latencies)
             print(f"  goal sent -> result received ms: {stats(lat)}")
+            print("    (as Python objects: rclpy's conversion of the path included)")
+            print(f"  goal sent -> result taken ms:    {stats(wire)}")
+            print("    (off the wire, before rclpy converts it: what a C++ client sees)")
             print(f"  result.planning_time ms:         {stats(planning)}")
-            print(f"  target p90 <= 60 ms: "
-                  f"{'met' if np.percentile(lat, 90) <= 60 else 'NOT met'}")
+            for what, values in (("received", lat), ("taken", wire)):
+                print(f"  target p90 <= 60 ms, {what}: "
+                      f"{'met' if np.percentile(values, 90) <= 60 else 'NOT met'}")
+            print(f"  result path poses:               {stats(poses)}")
+            breakdown(stamps)
 
         # ------------------------------------------------------------ is_path_valid
         if paths:
@@ -211,7 +330,7 @@ def main(argv=None) -> int:
                 core.append((time.perf_counter() - t0) * 1e3)
                 t0 = time.perf_counter()
                 fut = client.valid.call_async(req)
-                if wait(fut, 10.0):
+                if wait_future(fut, 10.0):
                     rtt.append((time.perf_counter() - t0) * 1e3)
             print(f"is_path_valid, 1000 poses on {W} x {H}:")
             print(f"  the node's callback ms:          {stats(cb)}; target <= 5 ms: "
@@ -235,8 +354,10 @@ def main(argv=None) -> int:
                 print(f"  rclpy's own conversion of a 10^5-pose request: serialize "
                       f"{(t1 - t0) * 1e3:.0f} ms, deserialize {(t2 - t1) * 1e3:.0f} ms")
     finally:
-        executor.shutdown(timeout_sec=2.0)
-        spinner.join(timeout=5.0)
+        for e in executors:
+            e.shutdown(timeout_sec=2.0)
+        for t in spinners:
+            t.join(timeout=5.0)
         node.destroy_node()
         client.destroy_node()
         rclpy.try_shutdown(context=context)

@@ -250,8 +250,9 @@ def main(argv=None) -> int:
         print(f"  node overhead ms (latency - planner): median {np.median(lat - pm):.1f}  "
               f"p90 {np.percentile(lat - pm, 90):.1f}")
         im = np.array(internal_ms)
-        print(f"  inside the node, goal callback -> every output and diagnostics published, "
-              f"ms: median {np.median(im):.1f}  p90 {np.percentile(im, 90):.1f}")
+        print(f"  inside the node, goal callback -> plan/smoothed and diagnostics published "
+              f"(the other outputs follow), ms: median {np.median(im):.1f}  "
+              f"p90 {np.percentile(im, 90):.1f}")
         print("  stage medians ms: " + ", ".join(f"{k} {np.nanmedian(v):.1f}"
                                                  for k, v in stages.items()))
         print(f"  target median < 100 ms: {'met' if np.median(lat) < 100 else 'NOT met'}")

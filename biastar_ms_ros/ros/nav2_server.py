@@ -39,6 +39,7 @@ the node deactivates or shuts down are cancelled and answered (aborted) first.
 from __future__ import annotations
 
 import array
+import collections
 import math
 import threading
 import time
@@ -49,14 +50,13 @@ import numpy as np
 from nav_msgs.msg import Path
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
-from rclpy.task import Future
+from rclpy.task import Future, Task
 
 from biastar_ms_ros.planning.grid import GridMap
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig, PlanResult, config_matches
-from biastar_ms_ros.ros import cdr
 from biastar_ms_ros.ros import messages as msgs
+from biastar_ms_ros.ros.action_server import PromptActionServer, resume
 from biastar_ms_ros.ros.inputs import Inputs
 from biastar_ms_ros.ros.nav2_params import declare_nav2_parameters, planner_configs
 from biastar_ms_ros.ros.outputs import Outputs
@@ -106,23 +106,6 @@ def error_code(result_type: Any, status: str) -> int:
 
 
 
-class _ActionServer(ActionServer):
-    """rclpy's ActionServer, safe to destroy while another executor thread builds its wait set.
-
-    rclpy's executor skips a waitable whose handle it cannot enter (destroyed between its
-    snapshot of the node's waitables and the wait set), but still calls its
-    ``add_to_wait_set``, which then fails with "action server pointer is invalid" (seen when
-    a lifecycle transition destroys the servers while a MultiThreadedExecutor spins). Here a
-    destroyed server adds nothing; a live one is held while it is added.
-    """
-
-    def add_to_wait_set(self, wait_set: Any) -> None:
-        try:
-            with self._handle:  # InvalidHandle once destroyed
-                super().add_to_wait_set(wait_set)
-        except InvalidHandle:
-            return
-
 class _Refused(Exception):
     """A goal that ends before planning: ``status`` (a key of :data:`ERROR_NAMES` or
     ``invalid_input``) and a one-line message."""
@@ -164,6 +147,15 @@ class Nav2Server:
         self._configs_base: PlannerConfig | None = None
         self._planners: dict[str, Planner] = {}
         self._pub_plan = None
+        #: The latest goals' hand-off times (``time.perf_counter()`` s): each goal's
+        #: request's :attr:`~.request_worker.PlanRequest.stamps`, with ``execute`` (the
+        #: execute callback started), ``resumed`` (it resumed after the report),
+        #: ``result_path``, ``plan_published``, ``answered`` (the goal's state set) and
+        #: ``sent`` (rclpy sent the result); for the latency breakdown
+        #: (``benchmarks/bench_nav2.py``).
+        self.timings: collections.deque[dict[str, float]] = collections.deque(maxlen=64)
+        self._unsent: dict[int, dict[str, float]] = {}
+        self._tasks: dict[bytes, Task] = {}  # goal uuid -> its execute task, while it runs
         inputs.map_listeners.append(self._prepare_planners)
 
     # ================================================================ parameters
@@ -243,14 +235,17 @@ class Nav2Server:
         node = self.node
         self._pub_plan = make_publisher(Path, "plan", LATCHED_QOS)
         group = ReentrantCallbackGroup()
-        to_pose = _ActionServer(node, ComputePathToPose, "compute_path_to_pose",
-                               execute_callback=self._execute_to_pose,
-                               goal_callback=self._accept_goal,
-                               cancel_callback=self._cancel_goal, callback_group=group)
-        through = _ActionServer(node, ComputePathThroughPoses, "compute_path_through_poses",
-                               execute_callback=self._execute_through_poses,
-                               goal_callback=self._accept_goal,
-                               cancel_callback=self._cancel_goal, callback_group=group)
+        to_pose = PromptActionServer(node, ComputePathToPose, "compute_path_to_pose",
+                                     execute_callback=self._execute_to_pose,
+                                     goal_callback=self._accept_goal,
+                                     cancel_callback=self._cancel_goal, callback_group=group)
+        through = PromptActionServer(node, ComputePathThroughPoses,
+                                     "compute_path_through_poses",
+                                     execute_callback=self._execute_through_poses,
+                                     goal_callback=self._accept_goal,
+                                     cancel_callback=self._cancel_goal, callback_group=group)
+        for server in (to_pose, through):
+            server.on_result_sent, server.on_execute_task = self._result_sent, self._task_of
         service = node.create_service(IsPathValid, "is_path_valid", self._on_is_path_valid,
                                       callback_group=MutuallyExclusiveCallbackGroup())
         return [(destroy_publisher, self._pub_plan), (self._destroy_action, to_pose),
@@ -303,16 +298,17 @@ class Nav2Server:
     async def _execute(self, handle: Any, result_type: Any, source: str,
                        build: Callable[[int], PlanRequest | None]) -> Any:
         """Queue the goal's request, wait (without holding an executor thread) for its
-        report, and answer the goal from it."""
+        report, and answer the goal from it (the reporting thread resumes this coroutine:
+        :meth:`_resume`)."""
         received = self.node.get_clock().now()
-        done = Future(executor=self.node.executor)
-        done.add_done_callback(lambda _f: None)  # set_result then wakes the executor
+        t_execute = time.perf_counter()
+        done = Future(executor=self.node.executor)  # completed by _resume
         key = bytes(handle.goal_id.uuid)
         g = _Goal(handle=handle, done=done)
         with self._lock:
             self._goals[key] = g
         try:
-            rid = self.requests.new_id(on_done=done.set_result)
+            rid = self.requests.new_id(on_done=lambda r: self._resume(key, done, r))
             try:
                 req = build(rid)
             except _Refused as exc:
@@ -329,7 +325,12 @@ class Nav2Server:
                     req.cancel.set()
                 self.requests.submit(req)
             finished: PlanRequest = await done
-            return self._answer(handle, result_type, finished, received)
+            t_resumed = time.perf_counter()
+            out = self._answer(handle, result_type, finished, received)
+            finished.stamps.update(execute=t_execute, resumed=t_resumed,
+                                   answered=time.perf_counter())
+            self._record(out, finished.stamps)
+            return out
         except Exception as exc:  # never out of the executor: answer the goal
             self.node.get_logger().error(f"{source}: {type(exc).__name__}: {exc}")
             out = result_type()
@@ -340,7 +341,43 @@ class Nav2Server:
         finally:
             with self._lock:
                 self._goals.pop(key, None)
+                self._tasks.pop(key, None)
             g.answered.set()
+
+    def _task_of(self, key: bytes, task: Task) -> None:
+        """A goal's execute task (:class:`~.action_server.PromptActionServer`), kept while
+        it runs (finished ones go: the executor may have run one before it got here)."""
+        with self._lock:
+            self._tasks = {k: t for k, t in self._tasks.items() if not t.done()}
+            if not task.done():
+                self._tasks[key] = task
+
+    def _resume(self, key: bytes, done: Future, req: PlanRequest) -> None:
+        """A goal's request was reported (on the worker thread, or wherever it ended):
+        complete ``done`` and resume the goal's execute task right here, so the goal is
+        answered and its result sent without waiting for an executor wake-up and a thread
+        hand-off (after ``done``, the task runs to its end without another ``await``). A
+        Task never runs twice at once: when another thread holds it (the executor resumes
+        pending tasks on every wake-up, or this is the task itself refusing its goal), the
+        call does nothing and the executor is woken to resume it."""
+        done.set_result(req)
+        with self._lock:
+            task = self._tasks.get(key)
+        resume(task, self.node.executor)
+
+    def _record(self, result: Any, stamps: dict[str, float]) -> None:
+        """Keep a goal's hand-off times (:attr:`timings`); ``sent`` follows."""
+        with self._lock:
+            self.timings.append(stamps)
+            self._unsent[id(result)] = stamps
+            while len(self._unsent) > self.timings.maxlen:  # results never requested
+                self._unsent.pop(next(iter(self._unsent)))
+
+    def _result_sent(self, result: Any) -> None:
+        with self._lock:
+            stamps = self._unsent.pop(id(result), None)
+        if stamps is not None:
+            stamps["sent"] = time.perf_counter()
 
     def _report_refused(self, rid: int, source: str, status: str, message: str) -> None:
         self.requests.report(PlanRequest(id=rid, source=source, start=_NAN3, goal=_NAN3,
@@ -352,14 +389,17 @@ class Nav2Server:
         out = result_type()
         result = req.result if req.result is not None else PlanResult(
             status="invalid_input", message="the request ended without a result")
-        if result.ok and req.smoothed_path is not None:
-            out.path = cdr.as_message(req.smoothed_path, Path)
+        path = self.requests.smoothed_object(req) if result.ok else None
+        if path is not None:
+            out.path = path
+            req.stamp("result_path")
             out.planning_time = (self.node.get_clock().now() - received).to_msg()
             try:
                 if self._pub_plan is not None:
                     self._pub_plan.publish(req.smoothed_path)
             except Exception as exc:  # e.g. destroyed meanwhile: the goal is still answered
                 self.node.get_logger().debug(f"plan not published: {exc}")
+            req.stamp("plan_published")
             handle.succeed()
             return out
         if result.status == "cancelled" and handle.is_cancel_requested:

@@ -26,6 +26,7 @@ from biastar_ms_ros.planning.grid import GridMap
 from biastar_ms_ros.planning.planner import PlanResult
 from biastar_ms_ros.ros import cdr, markers
 from biastar_ms_ros.ros import messages as msgs
+from biastar_ms_ros.ros.path_objects import path_message
 from biastar_ms_ros.ros.qos import DIAGNOSTICS_DEPTH, LATCHED_QOS
 
 #: The fixed output topics (relative names; latched): what RViz shows (rviz/biastar.rviz).
@@ -71,10 +72,13 @@ class Outputs:
         is stamped ``now + t[i]``, when the trajectory passes it. The message is a
         ``nav_msgs/Path`` or its serialized bytes (see :meth:`path_out`)."""
         stamp = self.node.get_clock().now().to_msg()
-        times = None
-        if len(result.smoothed_times_s) == len(result.smoothed) and len(result.smoothed):
-            times = result.smoothed_times_s - float(result.smoothed_times_s[0])
-        return self.path_out(result.smoothed, frame, stamp, times_s=times), stamp
+        return self.path_out(result.smoothed, frame, stamp, times_s=_pose_times(result)), stamp
+
+    def smoothed_object(self, result: PlanResult, frame: str, stamp) -> Path:
+        """The ``nav_msgs/Path`` object of :meth:`smoothed_message` stamped ``stamp`` (the
+        same message; built by :func:`~.path_objects.path_message`), for an action result
+        or a service response."""
+        return path_message(result.smoothed, frame, stamp, times_s=_pose_times(result))
 
     def publish_smoothed(self, message: Path | bytes) -> None:
         """Publish ``plan/smoothed`` (a message of :meth:`smoothed_message`)."""
@@ -135,6 +139,14 @@ class Outputs:
             self._pub_diag.publish(arr)
         except Exception as exc:  # e.g. during shutdown
             self.node.get_logger().debug(f"diagnostics not published: {exc}")
+
+
+def _pose_times(result: PlanResult) -> np.ndarray | None:
+    """Seconds after the stamp at which the trajectory passes each smoothed pose (None
+    when the times do not match the poses)."""
+    if len(result.smoothed_times_s) == len(result.smoothed) and len(result.smoothed):
+        return result.smoothed_times_s - float(result.smoothed_times_s[0])
+    return None
 
 
 def _fmt(v: Any) -> str:

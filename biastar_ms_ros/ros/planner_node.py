@@ -337,9 +337,10 @@ class PlannerNode(PlannerAccessors, Node):
         super().destroy_node()
 
 
-def make_executor() -> MultiThreadedExecutor:
-    """The entry points' executor (:data:`EXECUTOR_THREADS` threads)."""
-    return MultiThreadedExecutor(num_threads=EXECUTOR_THREADS)
+def make_executor(context: Any = None) -> MultiThreadedExecutor:
+    """The entry points' executor (:data:`EXECUTOR_THREADS` threads; ``context``: rclpy's
+    default context when None)."""
+    return MultiThreadedExecutor(num_threads=EXECUTOR_THREADS, context=context)
 
 
 def main(args: list[str] | None = None) -> int:

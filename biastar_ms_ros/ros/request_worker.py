@@ -36,6 +36,10 @@ class PlanRequest:
     ``start`` / ``goal`` are ``(x, y, yaw)`` in metres and radians, map frame;
     ``received`` is ``time.perf_counter()`` when the request arrived (seconds).
     ``done`` is set once the request has its ``result`` (published or not).
+    ``stamps``: ``time.perf_counter()`` (s) where it passed the hand-off points
+    (:meth:`stamp`: ``queued``, ``started`` on the worker, ``planned``, ``published``
+    (``plan/smoothed``), ``reported``, ``companions`` (published after the report)), for
+    the latency breakdown (docs/performance.md).
     """
 
     id: int
@@ -49,9 +53,15 @@ class PlanRequest:
     superseded_by: int | None = None
     result: PlanResult | None = None
     smoothed_path: Any = None  # the published nav_msgs/Path (or its serialized bytes), if any
+    smoothed_header: tuple[str, Any] | None = None  # its (frame_id, stamp)
     plan_stamp: str = ""
     replans: int = 0
+    stamps: dict[str, float] = field(default_factory=dict, repr=False, compare=False)
     _claim: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
+
+    def stamp(self, point: str) -> None:
+        """Record ``time.perf_counter()`` at ``point`` (the first time only)."""
+        self.stamps.setdefault(point, time.perf_counter())
 
     def claim_report(self) -> bool:
         """True exactly once: the caller reports this request (so no request is reported
@@ -109,6 +119,7 @@ class RequestWorker:
                 dropped, req = req, None
             else:
                 self._latest_id = req.id
+                req.stamp("queued")
                 dropped = self._pending
                 if self._active is not None:
                     self._active.superseded_by = req.id
@@ -181,6 +192,7 @@ class RequestWorker:
                     return
                 req, self._pending = self._pending, None
                 self._active = req
+            req.stamp("started")
             try:
                 self._execute(req)
             except Exception as exc:  # the worker must survive anything

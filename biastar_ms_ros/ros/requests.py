@@ -15,7 +15,9 @@ thread; a newer request cancels it. Only the newest request's result is publishe
 one planned on a map or settings replaced meanwhile is planned again (at most
 :data:`MAX_REPLANS` times). Every request ends in :meth:`Requests.report`: one log line,
 one ``/diagnostics`` message, ``req.done`` set and then its ``on_done`` callback (the
-Nav2 action server answers its goal there).
+Nav2 action server answers its goal there, in the same thread). A published plan's
+``plan/smoothed`` goes out before the report, its companions (``plan/raw``,
+``plan/critical``, ``plan/trajectory``, ``plan/markers``, the same stamp) right after it.
 """
 from __future__ import annotations
 
@@ -220,12 +222,24 @@ class Requests:
                     f"plan_path request {req.id}: no result after {wait_s} s")
                 return response
             if req.smoothed_path is not None:
-                response.plan = cdr.as_message(req.smoothed_path, Path)
+                response.plan = self.smoothed_object(req)
             elif req.superseded_by is not None:
                 self._report_superseded_call(req)
         except Exception as exc:
             self.node.get_logger().error(f"plan_path failed: {type(exc).__name__}: {exc}")
         return response
+
+    def smoothed_object(self, req: PlanRequest) -> Path | None:
+        """The ``plan/smoothed`` message ``req`` published, as a ``nav_msgs/Path`` object
+        (for a service response or an action result; None when it published none). Built
+        from its result (:meth:`~.outputs.Outputs.smoothed_object`), not by deserializing
+        the published bytes: the same message, ~10x faster."""
+        if req.smoothed_path is None or req.result is None:
+            return None
+        if not isinstance(req.smoothed_path, bytes) or req.smoothed_header is None:
+            return cdr.as_message(req.smoothed_path, Path)
+        frame, stamp = req.smoothed_header
+        return self.outputs.smoothed_object(req.result, frame, stamp)
 
     def _report_superseded_call(self, req: PlanRequest) -> None:
         """A plan_path call whose request was superseded (by a goal, or cancelled by a
@@ -265,9 +279,12 @@ class Requests:
             else:
                 result = planner.plan(grid, req.start, req.goal, cancel=req.cancel,
                                       tolerance_m=req.tolerance_m, config=cfg)
+            req.stamp("planned")
             # The smoothed path (the product) is built and published first; its companions
-            # (raw, critical, trajectory, markers) follow with the same stamp.
-            smoothed = out.smoothed_message(result, self.inputs.map_frame()) \
+            # (raw, critical, trajectory, markers) follow with the same stamp once the
+            # request is reported (a Nav2 goal or a plan_path call is answered first).
+            frame = self.inputs.map_frame()
+            smoothed = out.smoothed_message(result, frame) \
                 if result.ok and not req.cancel.is_set() else None
             with state.lock:  # check and publish atomically w.r.t. submit and on_map
                 # A result computed on a map or settings replaced meanwhile is never
@@ -277,7 +294,9 @@ class Requests:
                 if newest and smoothed is not None:
                     out.publish_smoothed(smoothed[0])
                     req.smoothed_path = smoothed[0]
+                    req.smoothed_header = (frame, smoothed[1])
                     req.plan_stamp = msgs.stamp_key(smoothed[1])
+                    req.stamp("published")
                 replan = stale and not req.cancel.is_set() and req.replans < MAX_REPLANS
                 if replan:
                     grid, planner, cfg = state.grid, state.planner, state.config
@@ -290,9 +309,7 @@ class Requests:
             result = replace(result, status="cancelled", message=(
                 f"the map or the parameters changed while planning ({req.replans} re-plans); "
                 "not published"))
-        if newest and smoothed is not None:
-            out.publish_companions(result, grid, self.inputs.map_frame(), smoothed[1],
-                                   req.goal[2])
+        companions = newest and smoothed is not None
         if result.ok and not newest:
             result = replace(result, status="cancelled",
                              message="finished but superseded by a newer request; not published")
@@ -300,6 +317,14 @@ class Requests:
             result = replace(result, message=f"{result.message} (superseded by request "
                                              f"{req.superseded_by})")
         self.report(req, result)
+        if companions:  # after the answer: a caller waits for plan/smoothed, not for these
+            try:
+                out.publish_companions(result, grid, frame, smoothed[1], req.goal[2])
+            except Exception as exc:  # the request is answered; say what is missing
+                self.node.get_logger().error(
+                    f"plan {req.id}: publishing plan/raw, plan/critical, plan/trajectory and "
+                    f"plan/markers failed: {type(exc).__name__}: {exc}")
+            req.stamp("companions")
 
     # ================================================================ reporting
     def report(self, req: PlanRequest, result: PlanResult) -> None:
@@ -355,6 +380,7 @@ class Requests:
             level = _ERROR
             log.error(f"{what} failed: {result.status}: {result.message}")
         self.outputs.diagnose("plan", level, result.status, result.message, values)
+        req.stamp("reported")
         req.done.set()
         self._plan_calls.pop(req.id, None)
         callback = self._done_callbacks.pop(req.id, None)

@@ -366,6 +366,85 @@ def test_cancel_ends_the_goal_canceled(nav2, monkeypatch):
     assert status == GoalStatus.STATUS_SUCCEEDED
 
 
+# ============================================================================ hand-offs
+def test_goal_hand_offs_wait_for_no_executor_wake_up(nav2, monkeypatch):
+    """The thread that accepts a goal starts its execute callback before it returns (the
+    request is queued then, not at a later executor wake-up); the planning thread answers
+    the goal and sends its result (no executor wake-up between the plan and the answer);
+    a preempted goal and a refused one are answered as before. The node records each
+    goal's hand-off times."""
+    from biastar_ms_ros.ros.action_server import PromptActionServer
+    from biastar_ms_ros.ros.nav2_server import Nav2Server
+
+    threads: dict[str, list[str]] = {"built": [], "planned": [], "answered": [], "sent": []}
+    on_return: list[tuple[int, str]] = []
+
+    def recording(name, real):
+        def wrapper(*args, **kwargs):
+            threads[name].append(threading.current_thread().name)
+            return real(*args, **kwargs)
+        return wrapper
+
+    monkeypatch.setattr(Nav2Server, "_to_pose_request",
+                        recording("built", Nav2Server._to_pose_request))
+    monkeypatch.setattr(Nav2Server, "_answer", recording("answered", Nav2Server._answer))
+    monkeypatch.setattr(Nav2Server, "_result_sent", recording("sent", Nav2Server._result_sent))
+    real_notify = PromptActionServer.notify_execute
+
+    def notify(self, goal_handle, execute_callback):
+        before = len(threads["built"])
+        real_notify(self, goal_handle, execute_callback)
+        on_return.append((len(threads["built"]) - before, threading.current_thread().name))
+
+    monkeypatch.setattr(PromptActionServer, "notify_execute", notify)
+    requested = []  # get_result requests the server took
+    real_get = PromptActionServer._execute_get_result_request
+
+    async def get_result(self, request):
+        requested.append(1)
+        return await real_get(self, request)
+
+    monkeypatch.setattr(PromptActionServer, "_execute_get_result_request", get_result)
+    entered, release = hold_first_plan(monkeypatch, 10.0)
+    monkeypatch.setattr(Planner, "plan", recording("planned", Planner.plan))
+    node, h, c = nav2()
+
+    # As Nav2's clients: the result is requested as soon as the goal is accepted.
+    first = c.send(c.to_pose, ToPose.Goal(goal=pose_stamped(*GOAL), start=pose_stamped(*START),
+                                          use_start=True))
+    f1 = first.get_result_async()
+    assert h.spin(entered.is_set, 5.0)
+    second = c.send(c.to_pose, ToPose.Goal(goal=pose_stamped(2.2, 0.4),
+                                           start=pose_stamped(*START), use_start=True))
+    f2 = second.get_result_async()
+    assert h.spin(lambda: len(requested) == 2, 5.0)  # both wait for their results
+    release.set()  # the first plan (superseded) ends, then the second one plans
+    assert h.spin(lambda: f1.done() and f2.done(), 15.0)
+    (s1, r1), (s2, r2) = [(f.result().status, f.result().result) for f in (f1, f2)]
+    assert s1 == GoalStatus.STATUS_ABORTED and "superseded" in r1.error_msg
+    assert s2 == GoalStatus.STATUS_SUCCEEDED, r2.error_msg
+    s3, r3 = c.plan_to(pose_stamped(*GOAL), pose_stamped(*START), planner_id="nope")
+    assert s3 == GoalStatus.STATUS_ABORTED and r3.error_code == ToPose.Result.INVALID_PLANNER
+
+    assert [n for n, _ in on_return] == [1, 1, 1]  # each built before notify_execute returned
+    assert threads["built"] == [t for _, t in on_return]
+    worker = threads["planned"][0]
+    assert set(threads["planned"]) == {worker} and len(threads["planned"]) == 2
+    # The planned goals are answered and their results sent by the planning thread; the
+    # refused one by the thread that accepted it.
+    assert threads["answered"] == [worker, worker, on_return[2][1]]
+    assert threads["sent"][:2] == [worker, worker]  # requested before: sent at once
+    timings = list(node.wiring.nav2.timings)
+    assert len(timings) == 3
+    points = ("execute", "queued", "started", "planned", "published", "reported", "resumed",
+              "result_path", "plan_published", "answered", "sent")
+    done = timings[1]  # the second goal: planned and published
+    assert [p for p in points if p in done] == list(points)
+    assert [done[p] for p in points] == sorted(done[p] for p in points)
+    assert h.spin(lambda: "companions" in done, 5.0)  # published after the answer
+    assert done["companions"] >= done["reported"]
+
+
 def test_managed_node_serves_only_while_active(nav2):
     node, h, _ = nav2(node_type=ManagedPlannerNode)
     from test_managed_planner import Lifecycle

@@ -671,3 +671,36 @@ def test_landmark_set_up_of_a_big_map_is_bounded_by_each_plan_and_resumed(setup)
     ready = [int(m.split("(")[1].split(" of ")[0]) for m in messages[:-1]
              if "during landmark set-up" in m]  # (a plan may run out just after it)
     assert ready == sorted(ready), ready  # each plan resumed where the one before stopped
+
+
+def test_companions_that_fail_to_publish_leave_the_answer(rig, monkeypatch):
+    """plan/raw, plan/critical, plan/trajectory and plan/markers go out after the request is
+    answered; when publishing them fails, the plan_path call still returns its path (the
+    plan/smoothed message, field for field), the diagnostics say ok, one log line names
+    the topics, and the next plan publishes all of them."""
+    from biastar_ms_ros.ros.outputs import Outputs
+
+    real = Outputs.publish_companions
+    calls = []
+
+    def broken_once(self, *args, **kwargs):
+        calls.append(1)
+        if len(calls) == 1:
+            raise RuntimeError("publisher gone")
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(Outputs, "publish_companions", broken_once)
+    h = rig.h
+    fut = h.client.call_async(_get_plan_request(rig.start, rig.goal))
+    assert h.spin(fut.done, 10.0)
+    plan = fut.result().plan
+    assert_path_ok(plan, rig.start, rig.goal, rig.grid)
+    assert h.spin(lambda: h.got["smoothed"] and h.got["smoothed"][-1] == plan)
+    assert h.wait_diags(1)[0].message == "ok"
+    line = rig.log("publishing plan/raw, plan/critical, plan/trajectory and plan/markers "
+                   "failed", Log.ERROR)
+    assert "publisher gone" in line.msg
+    assert not h.got["raw"] and not h.got["markers"]
+    d = h.goal_result(*rig.goal)  # waits for every plan/* output of this plan
+    assert d.message == "ok" and len(calls) == 2
+    h.wait_outputs(d)
