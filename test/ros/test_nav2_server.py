@@ -7,6 +7,7 @@ launch_testing.
 from __future__ import annotations
 
 import math
+import threading
 import time
 
 import numpy as np
@@ -35,7 +36,7 @@ from biastar_ms_ros.ros.nav2_server import ERROR_NAMES, MAX_VIAPOINTS  # noqa: E
 from biastar_ms_ros.ros.planner_node import PlannerNode  # noqa: E402
 from biastar_ms_ros.ros.qos import LATCHED_QOS  # noqa: E402
 from test_planner_node import RADIUS, RES, Harness, cell_xy, room_map  # noqa: E402
-from test_robustness import hold_first_plan_until_cancelled  # noqa: E402
+from test_robustness import hold_first_plan, hold_first_plan_until_cancelled  # noqa: E402
 
 ToPose = nav2_action.ComputePathToPose
 Through = nav2_action.ComputePathThroughPoses
