@@ -51,7 +51,7 @@ import rclpy  # noqa: E402
 from nav_msgs.msg import OccupancyGrid, Path as PathMsg  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
 from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
@@ -62,7 +62,7 @@ from biastar_ms_ros.planning.planner import Planner, PlannerConfig  # noqa: E402
 from biastar_ms_ros.ros import messages as conv  # noqa: E402
 from biastar_ms_ros.ros.entry import set_switch_interval  # noqa: E402
 from biastar_ms_ros.ros.path_validity import invalid_poses  # noqa: E402
-from biastar_ms_ros.ros.planner_node import PlannerNode, make_executor  # noqa: E402
+from biastar_ms_ros.ros.planner_node import EXECUTOR_THREADS, PlannerNode  # noqa: E402
 from biastar_ms_ros.ros.qos import LATCHED_QOS  # noqa: E402
 
 try:
@@ -251,9 +251,10 @@ def main(argv=None) -> int:
         Parameter("algorithm", value=args.algorithm)])
     node.get_logger().set_level(rclpy.logging.LoggingSeverity.WARN)
     client = Client(context)
-    # The node spins as its entry point spins it (make_executor: a MultiThreadedExecutor
-    # of EXECUTOR_THREADS); the client, as Nav2's nodes, on an executor of its own.
-    executors = [make_executor(context), SingleThreadedExecutor(context=context)]
+    # The node spins as its entry point spins it (a MultiThreadedExecutor of
+    # EXECUTOR_THREADS, make_executor); the client, as Nav2's nodes, on one of its own.
+    executors = [MultiThreadedExecutor(num_threads=EXECUTOR_THREADS, context=context),
+                 SingleThreadedExecutor(context=context)]
     executors[0].add_node(node)
     executors[1].add_node(client)
     spinners = [threading.Thread(target=e.spin, daemon=True) for e in executors]
@@ -290,7 +291,8 @@ def main(argv=None) -> int:
                 continue
             latencies.append((t1 - t0) * 1e3)
             wire.append((action.stamps["take"] - t0) * 1e3)
-            server = node.wiring.nav2.timings[-1] if node.wiring.nav2.timings else {}
+            timings = getattr(node.wiring.nav2, "timings", None)  # (a node without them)
+            server = timings[-1] if timings else {}
             if server.get("execute", 0.0) >= t0:
                 stamps.append(dict(server, **action.stamps))
             planning.append(res.planning_time.sec * 1e3 + res.planning_time.nanosec / 1e6)
