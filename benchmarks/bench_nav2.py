@@ -217,8 +217,8 @@ def breakdown(records: list[dict[str, float]]) -> None:
     late = [(r["companions"] - r["reported"]) * 1e3 for r in records
             if "companions" in r and "reported" in r]
     if late:
-        print(f"    plan/raw, critical, trajectory, markers published after the report: "
-              f"{np.median(late):.2f} / {np.percentile(late, 90):.2f} ms")
+        print(f"    plan/raw, critical, trajectory, markers done, after the report (the "
+              f"answer first): {np.median(late):.2f} / {np.percentile(late, 90):.2f} ms")
 
 
 def resampled(path: PathMsg, n: int) -> PathMsg:
