@@ -329,17 +329,27 @@ def test_tails_rows_are_the_records_against_astar_theta(quick):
 
 
 def test_bounded_variant_is_the_planner_preset_and_keeps_its_raw_bound(quick):
-    from biastar_ms_ros.planning.planner import BOUNDED_PRESET
+    from biastar_ms_ros.planning.planner import BOUNDED_OCCUPANCY_PRESET, BOUNDED_PRESET
 
     v = next(x for x in quick.variants if x.key == "bounded")
-    assert v.search["algorithm"] == BOUNDED_PRESET["algorithm"]
-    assert v.search["weight"] == BOUNDED_PRESET["weight"]
-    assert v.search["landmarks"] == BOUNDED_PRESET["landmarks"]
+    # occupancy mode: jump point search, optimal; costmap mode: the weighted A* preset
+    assert v.search["algorithm"] == BOUNDED_OCCUPANCY_PRESET["algorithm"] == "jps"
+    assert v.search["landmarks"] == 0
+    assert v.costmap["algorithm"] == BOUNDED_PRESET["algorithm"]
+    assert v.costmap["weight"] == BOUNDED_PRESET["weight"]
+    assert v.costmap["landmarks"] == BOUNDED_PRESET["landmarks"]
+    wa = next(x for x in quick.variants if x.key == "bounded_wa")
+    assert wa.search == v.costmap and wa.occupancy_only
+    astar = {(r["map"], r["scenario"]): r["raw"] for r in quick.records
+             if r["variant"] == "astar"}
     for r in quick.records:
         if r["variant"] == "bounded":
+            assert r["status"] == "ok" and r["scanned"] > 0
+            assert r["raw"] == pytest.approx(astar[(r["map"], r["scenario"])], abs=1e-9)
+        if r["variant"] == "bounded_wa":
             assert r["status"] == "ok"
-            # the .scen optimum is printed to 8 digits
             assert r["raw"] <= BOUNDED_PRESET["weight"] * r["optimal"] * (1 + 1e-7)
+    assert "cells scanned / A*'s expansions" in study.tails_table(quick)
 
 
 def test_costmap_mode_records_and_table(shared_maps):

@@ -53,7 +53,8 @@ from ..planning import critical_nodes as cn
 from .. import io as map_io
 from ..planning import search as srch
 from ..planning.polyline import path_length
-from ..planning.planner import BALANCED_PRESET, BOUNDED_PRESET, PlannerConfig
+from ..planning.planner import (BALANCED_PRESET, BOUNDED_OCCUPANCY_PRESET, BOUNDED_PRESET,
+                                PlannerConfig)
 from .common import (DEFAULT_SHARED_MAPS, BenchContext, Progress, Section, fmt,
                      length_range_label, md_table, median, quantile)
 
@@ -100,12 +101,21 @@ class Variant:
             (``algorithm``, ``heuristic``, ``weight``, ``target``, ``stop_rule``, ``landmarks``).
         critical: the critical node method this variant is meant with (``balanced``: the
             preset's); the study still measures both :data:`CRITICAL_METHODS` for every variant.
+        costmap: the search keyword arguments in costmap mode when they differ (a preset
+            that resolves by ``map_kind``: ``bounded``), else None (``search`` in both).
+        occupancy_only: left out of the costmap mode (it would repeat another variant there).
     """
 
     key: str
     label: str
     search: dict[str, Any]
     critical: str = "theta"
+    costmap: dict[str, Any] | None = None
+    occupancy_only: bool = False
+
+    def search_in(self, costmap: bool) -> dict[str, Any]:
+        """The search keyword arguments in costmap (True) or occupancy mode."""
+        return self.costmap if costmap and self.costmap is not None else self.search
 
 
 def preset_variant(key: str, label: str, preset: dict[str, Any]) -> Variant:
@@ -149,8 +159,16 @@ def variants() -> list[Variant]:
     balanced = preset_variant("balanced", "balanced (BALANCED_PRESET)",
                               dict(BALANCED_PRESET))
     out.append(balanced)
-    out.append(preset_variant("bounded", "bounded (BOUNDED_PRESET: weighted A*, w=1.05, "
-                                         "8 landmarks, octile)", dict(BOUNDED_PRESET)))
+    bounded = preset_variant("bounded", "bounded (occupancy: BOUNDED_OCCUPANCY_PRESET, jump "
+                                        "point search, octile; costmap: BOUNDED_PRESET)",
+                             dict(BOUNDED_OCCUPANCY_PRESET))
+    costmap = preset_variant("bounded", "", dict(BOUNDED_PRESET))
+    out.append(Variant(bounded.key, bounded.label, bounded.search, bounded.critical,
+                       costmap=costmap.search))
+    # the costmap resolution in occupancy mode too: the occupancy preset before JPS
+    wa = preset_variant("bounded_wa", "BOUNDED_PRESET in occupancy mode (weighted A*, w=1.05, "
+                                      "8 landmarks, octile)", dict(BOUNDED_PRESET))
+    out.append(Variant(wa.key, wa.label, wa.search, wa.critical, occupancy_only=True))
     proposed = preset_variant("balanced_lm", "proposed: w=1.5, current, 4 landmarks",
                               PROPOSED_PRESET)
     if proposed.search != balanced.search or proposed.critical != balanced.critical:
@@ -235,7 +253,7 @@ def run_scenarios(map_path: str, items: Sequence[tuple], variant_list: Sequence[
                                        range=range_index(optimal), variant=v.key,
                                        status=res.status, expanded=int(res.expanded),
                                        raw=float(res.length_cells), search_ms=search_ms,
-                                       nodes=int(len(res.path)))
+                                       nodes=int(len(res.path)), scanned=int(res.scanned))
             if res.status == "ok":
                 path = np.asarray(res.path, dtype=np.int64)
                 key = path.tobytes()
@@ -412,7 +430,7 @@ def run_costmap_study(maps_dir: Path | None, quick: bool = False,
         layers = cost_layers(inflate_to_costmap(grid, RADIUS_M), 99, 2.0, True)
         sg = srch.SearchGrid(layers.blocked, cost=layers.multiplier)
         labels = free_labels(layers.blocked)
-        k = max((int(v.search.get("landmarks", 0) or 0) for v in vlist), default=0)
+        k = max((int(v.search_in(True).get("landmarks", 0) or 0) for v in vlist), default=0)
         if k:
             srch.landmark_distances(sg, k)
         pairs = sample_free_pairs(inflate(grid, RADIUS_M), n, seed, min_distance_m=mind)
@@ -422,8 +440,11 @@ def run_costmap_study(maps_dir: Path | None, quick: bool = False,
                 continue
             memo: dict[bytes, float] = {}
             for v in vlist:
+                if v.occupancy_only:
+                    continue
                 t = time.perf_counter()
-                res = srch.search(sg, s, g, time_limit_s=TIME_LIMIT_S, labels=labels, **v.search)
+                res = srch.search(sg, s, g, time_limit_s=TIME_LIMIT_S, labels=labels,
+                                  **v.search_in(True))
                 rec: dict[str, Any] = dict(map=name, pair=i, variant=v.key, status=res.status,
                                            expanded=int(res.expanded), cost=float(res.cost),
                                            search_ms=(time.perf_counter() - t) * 1e3,
@@ -555,7 +576,11 @@ def tails(result: StudyResult) -> list[dict[str, Any]]:
             ref = [r for r in select_records(result, "astar", name, long=True)
                    if r["status"] == "ok" and r["expanded"] > 0]
             floor = median(r["nodes"] / r["expanded"] for r in ref)
+            a_exp = {r["scenario"]: r["expanded"] for r in ref}
+            scans = [r["scanned"] / a_exp[r["scenario"]] for r in recs
+                     if r.get("scanned") and r["scenario"] in a_exp]
             rows.append(dict(map=name, variant=v.key, n=len(recs), median=med, floor=floor,
+                             scanned=median(scans) if scans else math.nan,
                              worst=worst["theta_vs_astar"], worst_scenario=worst["scenario"],
                              worst_raw=worst["raw_ratio"], expansions=exp,
                              meets=bool(med <= TAIL_MEDIAN and worst["theta_vs_astar"]
@@ -563,17 +588,19 @@ def tails(result: StudyResult) -> list[dict[str, Any]]:
     return rows
 
 
-def tails_table(result: StudyResult, keys: Sequence[str] = ("balanced", "bounded")) -> str:
-    """Markdown: :func:`tails` for the presets ``keys``."""
+def tails_table(result: StudyResult,
+                keys: Sequence[str] = ("balanced", "bounded_wa", "bounded")) -> str:
+    """Markdown: :func:`tails` for the presets ``keys`` (in that order)."""
     rows = [[r["map"], f"`{r['variant']}`", r["n"], fmt(r["median"], 4), fmt(r["worst"], 4),
              f"#{r['worst_scenario']} (raw / opt {fmt(r['worst_raw'], 3)})",
-             fmt(r["expansions"], 3), fmt(r["floor"], 3), "yes" if r["meets"] else "**no**"]
-            for r in tails(result) if r["variant"] in keys]
+             fmt(r["expansions"], 3), fmt(r["scanned"], 3) if math.isfinite(r["scanned"])
+             else "-", fmt(r["floor"], 3), "yes" if r["meets"] else "**no**"]
+            for k in keys for r in tails(result) if r["variant"] == k]
     return md_table(["map", "preset", "n", "theta / A*+theta (median)",
                      "theta / A*+theta (worst)", "worst scenario", "expansions / A*",
-                     "path cells / A*'s expansions",
+                     "cells scanned / A*'s expansions", "path cells / A*'s expansions",
                      f"target 3 (<= {TAIL_MEDIAN:g}, <= {TAIL_WORST:g}, <= "
-                     f"{TAIL_EXPANSIONS:.0%})"], rows, ["l", "l"] + ["r"] * 7)
+                     f"{TAIL_EXPANSIONS:.0%})"], rows, ["l", "l"] + ["r"] * 8)
 
 
 def tradeoff_table(result: StudyResult, long: bool | None = True, map_name: str | None = None
@@ -679,10 +706,12 @@ def tradeoff_figure(result: StudyResult, path: Path) -> Path:
 def _variant_list_md(result: StudyResult) -> str:
     lines = []
     for v in result.variants:
-        kw = ", ".join(f"{k}={v.search[k]!r}" for k in sorted(v.search)
-                       if v.search[k] is not None)
-        lines.append(f"- `{v.key}`: {v.label} -- `search({kw})`, meant with `{v.critical}` "
-                     "critical nodes")
+        def kwargs(d: dict[str, Any]) -> str:
+            return ", ".join(f"{k}={d[k]!r}" for k in sorted(d) if d[k] is not None)
+
+        more = "" if v.costmap is None else f" (costmap mode: `search({kwargs(v.costmap)})`)"
+        lines.append(f"- `{v.key}`: {v.label} -- `search({kwargs(v.search)})`{more}, meant "
+                     f"with `{v.critical}` critical nodes")
     return "\n".join(lines)
 
 
@@ -732,14 +761,19 @@ def body(result: StudyResult, figure: Path | None = None, ctx: BenchContext | No
         "### Tails: critical (theta) length against A* + theta, long half of every map",
         "",
         "Issue 22's target 3: median <= 1 % and worst <= 5 % longer than A* + `theta` on the "
-        "same scenario, at <= 10 % of A*'s expansions (median). `bounded` has a proved bound "
-        "on its RAW path (<= 1.05 x the optimal 8-connected length, weighted A* with a "
-        "consistent heuristic); after the any-angle `theta` pass no bound against A* + "
-        "`theta` holds (the pass shortens two different raw paths by different amounts), so "
-        "the worst case is shown. A search that closes every cell of its path expands at "
-        "least the path's cells: `path cells / A*'s expansions` (A*'s path, median) is that "
-        "floor, and where it is above 10 % (short open queries) the expansion target cannot "
-        "be met by any such search.",
+        "same scenario, at <= 10 % of A*'s expansions (median). `bounded` in occupancy mode "
+        "is jump point search with the octile h: its RAW path is optimal (bound 1.0, A*'s "
+        "length); `bounded_wa` is the costmap resolution (weighted A*, w = 1.05 over 8 "
+        "landmarks: raw <= 1.05 x optimal), which was the occupancy preset before. After the "
+        "any-angle `theta` pass no bound against A* + `theta` holds (the pass shortens two "
+        "different raw paths by different amounts), so the worst case is shown. A search "
+        "that closes every cell of its path expands at least the path's cells: `path cells / "
+        "A*'s expansions` (A*'s path, median) is that floor for A*-like searches; where it is "
+        "above 10 % (short open queries) only a search that skips cells can meet the "
+        "expansion target. JPS's `expansions` are the jump points it closes; the work of its "
+        "scans is the column `cells scanned / A*'s expansions` (cell visits of the jump "
+        "scans, a cell visited by two scans counted twice, over A*'s expansions: not the "
+        "same unit, each visit is a byte test, each expansion a heap pop and 8 relaxations).",
         "",
         tails_table(result),
         "",

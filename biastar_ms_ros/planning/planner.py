@@ -55,24 +55,33 @@ STATUSES = ("ok", "start_outside_map", "goal_outside_map", "start_occupied", "go
 BALANCED_PRESET = dict(algorithm="optimized", heuristic="weighted", weight=1.5,
                        heuristic_target="current", landmarks=4, critical_method="theta")
 
-#: The ``bounded`` preset: weighted A* (unidirectional, f = g + w h, w = 1.05) on the
-#: differential heuristic over 8 landmarks (exact distances of the map's own move costs,
-#: so on a costmap they know the costs) with the octile base distance and the any-angle
+#: The ``bounded`` preset in COSTMAP mode: weighted A* (unidirectional, f = g + w h,
+#: w = 1.05) on the differential heuristic over 8 landmarks (exact distances of the map's
+#: own move costs, so they know the costs) with the octile base distance and the any-angle
 #: ``theta`` critical nodes.
 #: Bound: h = max(octile, landmark terms) is consistent (every term is, and the
 #: multipliers are >= 1), weighted A* with a consistent h that never reopens a closed node
-#: returns a raw path whose cost (length in occupancy mode, weighted cost in costmap mode)
-#: is <= w x the optimum (up to the 2^-32 key quantum; test/planning/search/test_bounded.py
-#: checks it against an independent Dijkstra).  ``theta`` never makes the path longer
-#: (costlier on a costmap) than the raw one, so the critical path is bounded by the same
-#: w x the 8-connected optimum; relative to A* + ``theta`` no bound holds (the any-angle
-#: pass may shorten the two raw paths by different amounts: docs/results.md shows the worst
-#: case).  The landmark count is capped by the memory the map allows (at least 1 landmark
-#: then, see :func:`effective_landmarks`); the bound does not depend on it.  Its per-map
-#: set-up is K Dijkstra passes (docs/results.md, section costmaps).  The cost-aware
-#: configuration of costmap mode and the short-path preset of occupancy mode.
+#: returns a raw path whose weighted cost is <= w x the optimum (up to the 2^-32 key
+#: quantum; test/planning/search/test_bounded.py checks it against an independent
+#: Dijkstra).  ``theta`` never makes the path costlier than the raw one, so the critical
+#: path is bounded by the same w x the 8-connected optimum; relative to A* + ``theta`` no
+#: bound holds (the any-angle pass may shorten the two raw paths by different amounts:
+#: docs/results.md shows the worst case).  The landmark count is capped by the memory the
+#: map allows (at least 1 landmark then, see :func:`effective_landmarks`); the bound does
+#: not depend on it.  Its per-map set-up is K Dijkstra passes (docs/results.md, section
+#: costmaps).  The cost-aware configuration of costmap mode.
 BOUNDED_PRESET = dict(algorithm="astar", heuristic="weighted", weight=1.05, landmarks=8,
                       distance="octile", critical_method="theta")
+#: The ``bounded`` preset in OCCUPANCY mode, the short-path preset: jump point search
+#: (:mod:`~.search.jps`, uniform costs only) with the octile h and the ``theta`` critical
+#: nodes.  Bound: the raw path is OPTIMAL (its length is A*'s, bound 1.0; JPS is A* over
+#: the jump points with a consistent h, test/planning/search/test_jps.py checks it against
+#: an independent Dijkstra), and ``theta`` never makes it longer, so the critical path is
+#: <= the 8-connected optimum.  Relative to A* + ``theta`` no bound holds (two optimal raw
+#: paths of different shapes are shortened by different amounts: docs/results.md, study,
+#: shows the worst case).  No per-map set-up.
+BOUNDED_OCCUPANCY_PRESET = dict(algorithm="jps", heuristic="auto", distance="octile",
+                                landmarks=0, critical_method="theta")
 #: What ``algorithm: auto`` (the default) is in costmap mode: weighted A* with w = 1.5 on
 #: the plain Euclidean h (cost <= 1.5 x the optimal weighted cost, same argument as
 #: :data:`BOUNDED_PRESET`), no per-map set-up, so a costmap republished every second costs
@@ -81,6 +90,8 @@ BOUNDED_PRESET = dict(algorithm="astar", heuristic="weighted", weight=1.05, land
 COSTMAP_DEFAULT = dict(algorithm="astar", heuristic="weighted", weight=1.5)
 #: The presets by name (``algorithm=`` values that stand for several settings).
 PRESETS: dict[str, dict[str, Any]] = {"balanced": BALANCED_PRESET, "bounded": BOUNDED_PRESET}
+#: The presets whose settings differ in occupancy mode (they replace :data:`PRESETS`' there).
+OCCUPANCY_PRESETS: dict[str, dict[str, Any]] = {"bounded": BOUNDED_OCCUPANCY_PRESET}
 
 
 def effective_landmarks(cfg: "PlannerConfig", size: int) -> int:
@@ -99,7 +110,7 @@ def describe_algorithm(cfg: "PlannerConfig") -> str:
     stand for in this ``map_kind``."""
     name = cfg.algorithm
     r = cfg.resolved()
-    what = f"{r.algorithm}"
+    what = "jump point search (optimal)" if r.algorithm == "jps" else f"{r.algorithm}"
     if r.heuristic == "weighted":
         what += f", weighted h (w = {r.weight:g}: cost <= {r.weight:g} x optimal)" \
             if r.algorithm == "astar" else f", weighted h (w = {r.weight:g})"
@@ -133,7 +144,7 @@ class PlannerConfig:
     work field by field, and ``config.map`` / ``.search`` / ``.critical`` / ``.smoothing``
     give each stage its part. ``algorithm``: ``auto`` (default: the paper's ``optimized``
     in occupancy mode, :data:`COSTMAP_DEFAULT` in costmap mode) or a preset (``balanced``,
-    ``bounded``: :data:`PRESETS`), expanded by :meth:`resolved`; ``map_kind: costmap``
+    ``bounded``: :data:`PRESETS`, :data:`OCCUPANCY_PRESETS`), expanded by :meth:`resolved`; ``map_kind: costmap``
     reads the map as a Nav2 costmap (see :mod:`~.costmap`).
     """
 
@@ -148,14 +159,16 @@ class PlannerConfig:
         return field_errors(self)
 
     def resolved(self) -> "PlannerConfig":
-        """The configuration with ``auto`` and a preset (:data:`PRESETS`) expanded into
-        their settings (``auto``: ``optimized`` in occupancy mode, :data:`COSTMAP_DEFAULT`
+        """The configuration with ``auto`` and a preset (:data:`PRESETS`; in occupancy mode
+        :data:`OCCUPANCY_PRESETS` first) expanded into their settings (``auto``: ``optimized`` in occupancy mode, :data:`COSTMAP_DEFAULT`
         in costmap mode)."""
         if self.algorithm == "auto":
             if self.map_kind == "costmap":
                 return replace(self, **COSTMAP_DEFAULT)
             return replace(self, algorithm="optimized")
         preset = PRESETS.get(self.algorithm)
+        if self.map_kind != "costmap":
+            preset = OCCUPANCY_PRESETS.get(self.algorithm, preset)
         if preset is None:
             return self
         out = replace(self, **preset)
@@ -936,7 +949,8 @@ def result_to_dict(result: PlanResult, grid: GridMap | None = None,
     return out
 
 
-__all__ = ["ALGORITHMS", "BALANCED_PRESET", "BOUNDED_PRESET", "COSTMAP_DEFAULT",
+__all__ = ["ALGORITHMS", "BALANCED_PRESET", "BOUNDED_OCCUPANCY_PRESET", "BOUNDED_PRESET",
+           "COSTMAP_DEFAULT", "OCCUPANCY_PRESETS",
            "CRITICAL_METHODS", "DISTANCES", "HEURISTICS", "HEURISTIC_TARGETS", "MAP_KINDS",
            "PRESETS", "QP_SOLVERS", "SMOOTHERS", "STOP_RULES", "PlanResult", "Planner",
            "PlannerConfig", "STATUSES", "asdict", "config_from_overrides",

@@ -1,4 +1,5 @@
-"""Grid search stage of BiA*-MS: A*, bidirectional A* and the paper's optimized bidirectional A*.
+"""Grid search stage of BiA*-MS: A*, bidirectional A*, the paper's optimized bidirectional A*
+and jump point search.
 
 Everything here works in CELL units on a boolean ``blocked`` grid of shape (H, W) indexed
 ``[row, col]`` (True = not traversable).  There is no notion of metres or frames in this module.
@@ -53,6 +54,10 @@ Algorithms (``algorithm=``):
 * ``optimized`` (default): the paper's Algorithm 1 with eq. 9-10, f = g + e^h * h, where h is
   the Euclidean distance in cells to the CURRENT node of the opposite search (the node it
   expanded most recently, eq. 5 and 7); ``target='end'`` gives the front-to-end variant.
+* ``jps``: jump point search (Harabor & Grastien 2011) with the pruning rules of the
+  no-corner-cutting movement rule (:mod:`.jps`): optimal like A* with ``heuristic='none'``,
+  it closes only jump points (``expanded``) and reports the cell visits of its scans apart
+  (``SearchResult.scanned``).  Uniform costs only: on a cost grid it is 'invalid_input'.
 
 Base heuristic (``distance=``, ``landmarks=``): the Euclidean distance in cells by default
 (the paper's h).  ``distance='octile'`` takes ``max(|dr|, |dc|) + (sqrt 2 - 1) min(|dr|, |dc|)``
@@ -96,7 +101,8 @@ from .api import SearchResult, search, warm_up
 from .keys import KeyRule
 from .landmarks import landmark_distances, landmarks_ready
 from .options import (ALGORITHMS, DISTANCES, HEURISTIC_ALIASES, HEURISTICS, MAX_LANDMARKS,
-                      MAX_WEIGHT, STOP_RULES, TARGETS, landmarks_error, weight_error)
+                      MAX_WEIGHT, STOP_RULES, TARGETS, UNIFORM_COST_ALGORITHMS, landmarks_error,
+                      weight_error)
 from .search_grid import SearchGrid
 
 __all__ = [
@@ -108,6 +114,7 @@ __all__ = [
     "MAX_WEIGHT",
     "TARGETS",
     "STOP_RULES",
+    "UNIFORM_COST_ALGORITHMS",
     "KeyRule",
     "SearchGrid",
     "SearchResult",

@@ -17,10 +17,11 @@ from ..grid import SQRT2
 from .astar import run_astar
 from .bidirectional import run_bidirectional
 from .chunks import EXHAUSTED, FOUND
+from .jps import run_jps
 from .keys import DIST_EUCLIDEAN, KeyRule
 from .landmarks import landmark_distances
 from .options import (ALGORITHMS, DISTANCES, HEURISTIC_ALIASES, HEURISTICS, STOP_RULES, TARGETS,
-                      landmarks_error, weight_error)
+                      UNIFORM_COST_ALGORITHMS, landmarks_error, weight_error)
 from .search_grid import SearchGrid, Workspace, walk_back
 
 __all__ = ["SearchResult", "search", "warm_up"]
@@ -51,6 +52,8 @@ class SearchResult:
             ``step * (m[u] + m[v]) / 2`` over the path's moves; inf when no path.
         interrupted: the budget's stop when status is 'timeout' or 'cancelled' (its stage is
             ``search`` or ``landmark set-up``; ``message`` is its text), else None.
+        scanned: ``jps`` only (0 for the others): cell visits of its jump scans (its
+            ``expanded`` counts the jump points closed, not the cells it looked at).
     """
 
     status: str
@@ -65,6 +68,7 @@ class SearchResult:
     elapsed_s: float = 0.0
     cost: float = _INF
     interrupted: PlanInterrupted | None = None
+    scanned: int = 0
 
     @property
     def ok(self) -> bool:
@@ -106,7 +110,10 @@ def search(
         sgrid: precomputed :class:`SearchGrid` of the map.
         start, goal: cells (row, col).  Outside the map or blocked -> status 'invalid_input'
             (the planner reports the specific reason before calling this).
-        algorithm: 'astar', 'bidirectional' or 'optimized' (default, the paper's).
+        algorithm: 'astar', 'bidirectional', 'optimized' (default, the paper's) or 'jps'
+            (jump point search, :mod:`.jps`: optimal with the linear key, occupancy grids
+            only; ``heuristic`` 'euclidean' or 'weighted', no landmarks, ``distance`` as
+            given; other settings are 'invalid_input').
         heuristic: key weighting, see :class:`KeyRule`: 'exp' (paper), 'weighted' (constant
             ``weight``), 'normalized_exp' (h0 = start-goal distance), 'euclidean' (aliases
             'none', 'plain': f = g + h).  None = the algorithm's default: 'exp' for optimized,
@@ -169,6 +176,8 @@ def search(
         return fail("invalid_input",
                     f"unknown distance {distance!r}; expected one of {DISTANCES}")
     problem = weight_error(weight) or landmarks_error(landmarks)
+    if not problem and algorithm in UNIFORM_COST_ALGORITHMS:
+        problem = _uniform_cost_error(sgrid, algorithm, heuristic, landmarks)
     if problem:
         return fail("invalid_input", problem)
     weight = float(weight)
@@ -200,7 +209,8 @@ def search(
         return SearchResult(status="ok", path=np.array([s_cell], dtype=np.int64), length_cells=0.0,
                             cost=0.0,
                             expanded_mask=np.zeros((sgrid.height, sgrid.width), dtype=bool),
-                            meeting_cell=s_cell if algorithm != "astar" else None,
+                            meeting_cell=s_cell if algorithm not in ("astar",) + UNIFORM_COST_ALGORITHMS
+                            else None,
                             message="start == goal", elapsed_s=time.perf_counter() - t0)
     if labels is not None:
         lab = np.asarray(labels)
@@ -229,6 +239,11 @@ def search(
     else:
         lm = _NO_LANDMARKS
 
+    if algorithm in UNIFORM_COST_ALGORITHMS:
+        res = _run_jps(sgrid, sgrid.index(*s_cell), sgrid.index(*t_cell), rule.weight, dist,
+                       budget)
+        res.elapsed_s = time.perf_counter() - t0
+        return res
     res = _run(sgrid, sgrid.index(*s_cell), sgrid.index(*t_cell), rule, bidir,
                current=bidir and target == "current",
                exact=bidir and stop_rule == "exact", budget=budget, lm=lm, dist=dist)
@@ -309,6 +324,50 @@ def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bo
 _NO_LANDMARKS = np.zeros((0, 1), dtype=np.float64)
 
 
+def _uniform_cost_error(sg: SearchGrid, algorithm: str, heuristic: str, landmarks: int) -> str:
+    """Why ``algorithm`` (one of UNIFORM_COST_ALGORITHMS) cannot run with these settings, or
+    ""."""
+    if sg.has_cost:
+        return (f"algorithm {algorithm!r} needs uniform move costs: not on a cost grid "
+                "(costmap mode); use astar, e.g. the 'bounded' preset")
+    if heuristic not in ("euclidean", "weighted"):
+        return f"algorithm {algorithm!r} takes heuristic 'euclidean' or 'weighted', got {heuristic!r}"
+    if landmarks:
+        return f"algorithm {algorithm!r} takes no landmarks, got {landmarks}"
+    return ""
+
+
+def _run_jps(sg: SearchGrid, s: int, t: int, w: float, dist: int, budget: Budget) -> SearchResult:
+    """Jump point search (:func:`~.jps.run_jps`) in a pooled workspace, as a result (a stop
+    by ``budget``: its status, the jump points closed so far)."""
+    ws = sg._acquire()
+    finished = False
+    try:
+        out = run_jps(sg, ws, s, t, w, dist, budget)
+        finished = True
+        padded = np.zeros(sg.size, dtype=bool)
+        padded[out.closed] = True
+        mask = padded.reshape(sg.height + 2, sg.padded_width)[1:-1, 1:-1]
+        res = SearchResult(status="ok", expanded=out.expanded, expanded_forward=out.expanded,
+                           expanded_mask=mask, scanned=out.scanned, interrupted=out.stop)
+        if out.stop is not None:
+            res.status, res.message = out.stop.status, str(out.stop)
+        elif out.code == EXHAUSTED:
+            res.status, res.message = "no_path", "search space exhausted"
+        else:
+            nodes = out.nodes
+            res.path = sg.cells_of(nodes)
+            step = np.abs(np.diff(nodes))
+            diag = int(np.count_nonzero((step != 1) & (step != sg.padded_width)))
+            res.length_cells = res.cost = (len(nodes) - 1 - diag) + diag * SQRT2
+            res.message = (f"path of {len(nodes)} cells, length {res.length_cells:.4f} cells "
+                           f"({out.expanded} jump points, {out.scanned} cells scanned)")
+        return res
+    finally:
+        if finished:  # after an exception mid-loop the buffers are simply dropped
+            sg._release(ws)
+
+
 def _walk(sg: SearchGrid, ws: Workspace, node: int, root: int) -> tuple[np.ndarray, int]:
     """int64 flat indices from ``node`` back to ``root`` over ``ws``'s closed nodes, and the
     number of diagonal steps among them."""
@@ -340,6 +399,8 @@ def warm_up() -> None:
     for cost in (None, np.full(blocked.shape, 2.0)):
         sg = SearchGrid(blocked, cost=cost)
         for algorithm in ALGORITHMS:
+            if cost is not None and algorithm in UNIFORM_COST_ALGORITHMS:
+                continue
             for kw in (dict(), dict(stop_rule="exact"), dict(distance="octile")):
                 res = search(sg, (0, 0), (23, 23), algorithm=algorithm, **kw)
                 if res.status != "ok":

@@ -12,10 +12,15 @@ import math
 import numpy as np
 
 __all__ = ["ALGORITHMS", "DISTANCES", "HEURISTICS", "HEURISTIC_ALIASES", "MAX_LANDMARKS",
-           "MAX_WEIGHT", "STOP_RULES", "TARGETS", "landmarks_error", "weight_error"]
+           "MAX_WEIGHT", "STOP_RULES", "TARGETS", "UNIFORM_COST_ALGORITHMS", "landmarks_error",
+           "weight_error"]
 
-#: Search loops (``algorithm=``): forward A*, bidirectional A*, the paper's optimized one.
-ALGORITHMS: tuple[str, ...] = ("astar", "bidirectional", "optimized")
+#: Search loops (``algorithm=``): forward A*, bidirectional A*, the paper's optimized one,
+#: jump point search (:mod:`.jps`: optimal, occupancy grids only).
+ALGORITHMS: tuple[str, ...] = ("astar", "bidirectional", "optimized", "jps")
+#: The algorithms of :data:`ALGORITHMS` that need uniform move costs (no cost grid), and
+#: take only the linear keys (``heuristic`` 'euclidean' or 'weighted') and no landmarks.
+UNIFORM_COST_ALGORITHMS: tuple[str, ...] = ALGORITHMS[3:]
 #: Key weightings (``heuristic=``), see :class:`~.keys.KeyRule`.
 HEURISTICS: tuple[str, ...] = ("exp", "weighted", "normalized_exp", "euclidean")
 #: Other spellings :func:`~.api.search` accepts for ``heuristic='euclidean'`` (f = g + h).

@@ -201,7 +201,7 @@ def test_auto_is_the_paper_on_occupancy_maps_and_cost_aware_on_costmaps():
 def test_bounded_preset_fits_its_landmarks_to_the_memory_cap():
     from biastar_ms_ros.planning.search.landmarks import LANDMARK_MEMORY_CAP_BYTES
 
-    cfg = PlannerConfig(algorithm="bounded").resolved()
+    cfg = PlannerConfig(algorithm="bounded", map_kind="costmap").resolved()
     assert cfg.landmarks == 8 and cfg.critical_method == "theta"
     assert effective_landmarks(cfg, 1000) == 8
     big = LANDMARK_MEMORY_CAP_BYTES // (8 * 3)  # room for 3 landmarks
