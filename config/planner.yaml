@@ -21,7 +21,7 @@ planner:
     cost_weight: 2.0                  # costmap: edge cost = length x (1 + cost_weight x value / 100)
 
     # --- search (stage 1) ---
-    algorithm: auto                   # auto: optimized (the paper) on occupancy maps, weighted A* w=1.5 on costmaps | astar | bidirectional | optimized | jps | balanced | bounded (occupancy: JPS + theta; costmap: w=1.05 A*, 8 landmarks, octile, theta)
+    algorithm: auto                   # auto: optimized (the paper) on occupancy maps, weighted A* w=1.5 on costmaps | astar | bidirectional | optimized | jps | balanced | bounded (occupancy: JPS, 8 landmarks, octile, theta; costmap: w=1.05 A*, 8 landmarks, octile, theta)
     heuristic: auto                   # auto (per algorithm, as in the paper) | exp (e^h * h) | weighted | normalized_exp | euclidean
     heuristic_target: auto            # auto (optimized: current, bidirectional: end) | current (paper) | end
     weight: 1.5                       # weight of the 'weighted' heuristic, 1 .. 1e6 (search.MAX_WEIGHT)

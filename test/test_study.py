@@ -334,7 +334,7 @@ def test_bounded_variant_is_the_planner_preset_and_keeps_its_raw_bound(quick):
     v = next(x for x in quick.variants if x.key == "bounded")
     # occupancy mode: jump point search, optimal; costmap mode: the weighted A* preset
     assert v.search["algorithm"] == BOUNDED_OCCUPANCY_PRESET["algorithm"] == "jps"
-    assert v.search["landmarks"] == 0
+    assert v.search["landmarks"] == BOUNDED_OCCUPANCY_PRESET["landmarks"] == 8
     assert v.costmap["algorithm"] == BOUNDED_PRESET["algorithm"]
     assert v.costmap["weight"] == BOUNDED_PRESET["weight"]
     assert v.costmap["landmarks"] == BOUNDED_PRESET["landmarks"]

@@ -160,7 +160,8 @@ def variants() -> list[Variant]:
                               dict(BALANCED_PRESET))
     out.append(balanced)
     bounded = preset_variant("bounded", "bounded (occupancy: BOUNDED_OCCUPANCY_PRESET, jump "
-                                        "point search, octile; costmap: BOUNDED_PRESET)",
+                                        "point search, 8 landmarks, octile; costmap: "
+                                        "BOUNDED_PRESET)",
                              dict(BOUNDED_OCCUPANCY_PRESET))
     costmap = preset_variant("bounded", "", dict(BOUNDED_PRESET))
     out.append(Variant(bounded.key, bounded.label, bounded.search, bounded.critical,
@@ -762,8 +763,8 @@ def body(result: StudyResult, figure: Path | None = None, ctx: BenchContext | No
         "",
         "Issue 22's target 3: median <= 1 % and worst <= 5 % longer than A* + `theta` on the "
         "same scenario, at <= 10 % of A*'s expansions (median). `bounded` in occupancy mode "
-        "is jump point search with the octile h: its RAW path is optimal (bound 1.0, A*'s "
-        "length); `bounded_wa` is the costmap resolution (weighted A*, w = 1.05 over 8 "
+        "is jump point search over 8 landmarks (octile base h): its RAW path is optimal "
+        "(bound 1.0, A*'s length); `bounded_wa` is the costmap resolution (weighted A*, w = 1.05 over 8 "
         "landmarks: raw <= 1.05 x optimal), which was the occupancy preset before. After the "
         "any-angle `theta` pass no bound against A* + `theta` holds (the pass shortens two "
         "different raw paths by different amounts), so the worst case is shown. A search "

@@ -153,8 +153,8 @@ class SearchConfig:
     algorithm: str = spec(
         "auto", str, "-", "search algorithm; auto (default) depends on map_kind: the paper's "
         "optimized on occupancy maps, cost-aware weighted A* (w = 1.5, cost <= 1.5 x optimal) "
-        "on costmaps; bounded = on occupancy maps jump point search (optimal) with octile h and "
-        "theta critical nodes, on costmaps weighted A* (w = 1.05) with 8 landmarks, octile h "
+        "on costmaps; bounded = on occupancy maps jump point search (optimal) with 8 landmarks, "
+        "octile h and theta critical nodes, on costmaps weighted A* (w = 1.05) with 8 landmarks, octile h "
         "and theta critical nodes (cost <= 1.05 x optimal); balanced = the study's preset; "
         "jps = jump point search (optimal, occupancy maps only)",
         choices=ALGORITHMS)

@@ -73,15 +73,17 @@ BALANCED_PRESET = dict(algorithm="optimized", heuristic="weighted", weight=1.5,
 BOUNDED_PRESET = dict(algorithm="astar", heuristic="weighted", weight=1.05, landmarks=8,
                       distance="octile", critical_method="theta")
 #: The ``bounded`` preset in OCCUPANCY mode, the short-path preset: jump point search
-#: (:mod:`~.search.jps`, uniform costs only) with the octile h and the ``theta`` critical
-#: nodes.  Bound: the raw path is OPTIMAL (its length is A*'s, bound 1.0; JPS is A* over
-#: the jump points with a consistent h, test/planning/search/test_jps.py checks it against
-#: an independent Dijkstra), and ``theta`` never makes it longer, so the critical path is
-#: <= the 8-connected optimum.  Relative to A* + ``theta`` no bound holds (two optimal raw
-#: paths of different shapes are shortened by different amounts: docs/results.md, study,
-#: shows the worst case).  No per-map set-up.
+#: (:mod:`~.search.jps`, uniform costs only) on the differential heuristic over 8 landmarks
+#: with the octile base distance, and the ``theta`` critical nodes.  Bound: the raw path is
+#: OPTIMAL (its length is A*'s, bound 1.0: JPS is A* over the jump points, and h =
+#: max(octile, landmark terms) is consistent; test/planning/search/test_jps.py checks it
+#: against an independent Dijkstra), and ``theta`` never makes it longer, so the critical
+#: path is <= the 8-connected optimum.  Relative to A* + ``theta`` no bound holds (two
+#: optimal raw paths of different shapes are shortened by different amounts:
+#: docs/results.md, section study, shows the worst case).  The landmarks are fitted to the
+#: memory cap as in :data:`BOUNDED_PRESET` (same per-map set-up).
 BOUNDED_OCCUPANCY_PRESET = dict(algorithm="jps", heuristic="auto", distance="octile",
-                                landmarks=0, critical_method="theta")
+                                landmarks=8, critical_method="theta")
 #: What ``algorithm: auto`` (the default) is in costmap mode: weighted A* with w = 1.5 on
 #: the plain Euclidean h (cost <= 1.5 x the optimal weighted cost, same argument as
 #: :data:`BOUNDED_PRESET`), no per-map set-up, so a costmap republished every second costs

@@ -112,8 +112,8 @@ def search(
             (the planner reports the specific reason before calling this).
         algorithm: 'astar', 'bidirectional', 'optimized' (default, the paper's) or 'jps'
             (jump point search, :mod:`.jps`: optimal with the linear key, occupancy grids
-            only; ``heuristic`` 'euclidean' or 'weighted', no landmarks, ``distance`` as
-            given; other settings are 'invalid_input').
+            only; ``heuristic`` 'euclidean' or 'weighted', ``landmarks`` and ``distance``
+            as for astar; other settings are 'invalid_input').
         heuristic: key weighting, see :class:`KeyRule`: 'exp' (paper), 'weighted' (constant
             ``weight``), 'normalized_exp' (h0 = start-goal distance), 'euclidean' (aliases
             'none', 'plain': f = g + h).  None = the algorithm's default: 'exp' for optimized,
@@ -177,7 +177,7 @@ def search(
                     f"unknown distance {distance!r}; expected one of {DISTANCES}")
     problem = weight_error(weight) or landmarks_error(landmarks)
     if not problem and algorithm in UNIFORM_COST_ALGORITHMS:
-        problem = _uniform_cost_error(sgrid, algorithm, heuristic, landmarks)
+        problem = _uniform_cost_error(sgrid, algorithm, heuristic)
     if problem:
         return fail("invalid_input", problem)
     weight = float(weight)
@@ -241,7 +241,7 @@ def search(
 
     if algorithm in UNIFORM_COST_ALGORITHMS:
         res = _run_jps(sgrid, sgrid.index(*s_cell), sgrid.index(*t_cell), rule.weight, dist,
-                       budget)
+                       budget, lm)
         res.elapsed_s = time.perf_counter() - t0
         return res
     res = _run(sgrid, sgrid.index(*s_cell), sgrid.index(*t_cell), rule, bidir,
@@ -324,7 +324,7 @@ def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bo
 _NO_LANDMARKS = np.zeros((0, 1), dtype=np.float64)
 
 
-def _uniform_cost_error(sg: SearchGrid, algorithm: str, heuristic: str, landmarks: int) -> str:
+def _uniform_cost_error(sg: SearchGrid, algorithm: str, heuristic: str) -> str:
     """Why ``algorithm`` (one of UNIFORM_COST_ALGORITHMS) cannot run with these settings, or
     ""."""
     if sg.has_cost:
@@ -332,18 +332,17 @@ def _uniform_cost_error(sg: SearchGrid, algorithm: str, heuristic: str, landmark
                 "(costmap mode); use astar, e.g. the 'bounded' preset")
     if heuristic not in ("euclidean", "weighted"):
         return f"algorithm {algorithm!r} takes heuristic 'euclidean' or 'weighted', got {heuristic!r}"
-    if landmarks:
-        return f"algorithm {algorithm!r} takes no landmarks, got {landmarks}"
     return ""
 
 
-def _run_jps(sg: SearchGrid, s: int, t: int, w: float, dist: int, budget: Budget) -> SearchResult:
+def _run_jps(sg: SearchGrid, s: int, t: int, w: float, dist: int, budget: Budget,
+             lm: np.ndarray) -> SearchResult:
     """Jump point search (:func:`~.jps.run_jps`) in a pooled workspace, as a result (a stop
     by ``budget``: its status, the jump points closed so far)."""
     ws = sg._acquire()
     finished = False
     try:
-        out = run_jps(sg, ws, s, t, w, dist, budget)
+        out = run_jps(sg, ws, s, t, w, dist, budget, lm)
         finished = True
         padded = np.zeros(sg.size, dtype=bool)
         padded[out.closed] = True

@@ -27,7 +27,8 @@ scan along a or b finds a jump point (y is then the jump point); none where the 
 diagonal move is illegal.  This is the search of the canonical (diagonal-first) optimal
 paths: A* over the jump points, edge costs the straight/diagonal line lengths, with the
 octile or Euclidean distance (consistent on those edges: a metric, and a line's cost is at
-least its endpoints' distance) -- so closed nodes are final and the path is optimal (cost
+least its endpoints' distance), optionally raised to the differential (landmark) bound of
+:mod:`.landmarks` (exact grid distances: consistent too) -- so closed nodes are final and the path is optimal (cost
 exactly A*'s optimum: a sum of j * step terms; test/planning/search/test_jps.py checks it
 against an independent Dijkstra).  With ``w > 1`` (f = g + w h) the usual weighted-A*
 bound, cost <= w x optimal, holds on the same graph.
@@ -115,7 +116,7 @@ def _successors(bits, offsets, u, a):
 
 
 @njit(cache=True, nogil=True)
-def jps_chunk(bits, offsets, d_rows, d_cols, steps, target, t_row, t_col, wp, w, dist,
+def jps_chunk(bits, offsets, d_rows, d_cols, steps, lm, target, t_row, t_col, wp, w, dist,
               scan_max, g, hk, hp, hg, closed, dirs, state, stop_at):
     """Run JPS until ``state[3]`` (cell visits of the scans) reaches ``stop_at``.
 
@@ -178,8 +179,8 @@ def jps_chunk(bits, offsets, d_rows, d_cols, steps, target, t_row, t_col, wp, w,
                 y, jj = _straight_scan(bits, offsets[kk], kk, PERP[kk], u, target, scan_max)
                 scanned += jj
                 if y >= 0:
-                    size = _relax(g, hk, hp, hg, size, y, gu + jj * steps[kk], kk, d_rows,
-                                  d_cols, wp, t_row, t_col, w, dist)
+                    size = _relax(g, hk, hp, hg, size, y, gu + jj * steps[kk], kk, lm, target,
+                                  wp, t_row, t_col, w, dist)
                 continue
             k = kk
             z = u
@@ -201,7 +202,7 @@ def jps_chunk(bits, offsets, d_rows, d_cols, steps, target, t_row, t_col, wp, w,
                     found = True
                     break
         if found:
-            size = _relax(g, hk, hp, hg, size, z, gu + j * steps[k], k, d_rows, d_cols, wp,
+            size = _relax(g, hk, hp, hg, size, z, gu + j * steps[k], k, lm, target, wp,
                           t_row, t_col, w, dist)
             k = -1
     state[0] = size
@@ -217,14 +218,19 @@ def jps_chunk(bits, offsets, d_rows, d_cols, steps, target, t_row, t_col, wp, w,
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _relax(g, hk, hp, hg, size, y, ng, k, d_rows, d_cols, wp, t_row, t_col, w, dist):
+def _relax(g, hk, hp, hg, size, y, ng, k, lm, target, wp, t_row, t_col, w, dist):
     """Give jump point ``y`` the cost ``ng`` (arrival direction ``k``) if it is not closed
-    and that is strictly lower than its g; returns the heap size."""
+    and that is strictly lower than its g; returns the heap size.  h: the base distance to
+    the target, raised to the differential (landmark) bound over the rows of ``lm``."""
     gy = g[y]
     if gy == 0.0 or ng < gy:  # a closed y (negative g) never passes
         g[y] = ng
         yr = y // wp
         h = cell_distance(dist, yr - t_row, y - yr * wp - t_col)
+        for i in range(lm.shape[0]):
+            d = abs(lm[i, y] - lm[i, target])
+            if d > h:
+                h = d
         size = heap_push(hk, hp, hg, size, ng + w * h, y, ng, k)
     return size
 
@@ -304,11 +310,13 @@ def _check(sg: SearchGrid, ws: Workspace, dirs: np.ndarray) -> None:
 
 
 def run_jps(sg: SearchGrid, ws: Workspace, s: int, t: int, w: float, dist: int,
-            budget: Budget, stage: str = "search") -> JpsOutcome:
+            budget: Budget, lm: np.ndarray | None = None, stage: str = "search") -> JpsOutcome:
     """JPS from flat index ``s`` to ``t`` in workspace ``ws`` (every g at 0 on entry; the
     caller resets it after), f = g + ``w`` h (``w`` >= 1; 1 = optimal) with base distance
-    code ``dist``.  Contract checked here: an occupancy grid (no cost), ``s`` and ``t``
-    in-map free cells, the arrays of the grid.  A spent ``budget`` ends it with
+    code ``dist``, raised to the differential heuristic over the rows of ``lm`` (float64
+    (K, size) exact distances of K landmarks, :mod:`.landmarks`; None or K = 0: none; still
+    consistent, so still optimal).  Contract checked here: an occupancy grid (no cost),
+    ``s`` and ``t`` in-map free cells, the arrays of the grid.  A spent ``budget`` ends it with
     ``stop`` set (the workspace holds the expansions so far)."""
     if sg.has_cost:
         raise ValueError("jump point search needs uniform move costs (no cost grid)")
@@ -318,6 +326,12 @@ def run_jps(sg: SearchGrid, ws: Workspace, s: int, t: int, w: float, dist: int,
     for name, i in (("start", s), ("target", t)):
         if not (0 <= i < sg.size and free_index(sg, i)):
             raise ValueError(f"{name} index {i} is not a free cell of the grid")
+    if lm is None:
+        lm = np.zeros((0, 1), dtype=np.float64)
+    if lm.dtype != np.float64 or lm.ndim != 2 or not lm.flags.c_contiguous \
+            or (lm.shape[0] and lm.shape[1] != sg.size):
+        raise ValueError(f"landmark table: expected C-contiguous float64 (K, {sg.size}), "
+                         f"got {lm.dtype} {lm.shape}")
     ws.start(s)
     dirs = np.empty(len(ws.closed), dtype=np.uint8)
     _check(sg, ws, dirs)
@@ -327,7 +341,7 @@ def run_jps(sg: SearchGrid, ws: Workspace, s: int, t: int, w: float, dist: int,
     state[6] = -1
     t_row, t_col = divmod(t, sg.padded_width)
     scan_max = max(sg.height, sg.width) + 2
-    args = (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, int(t), int(t_row),
+    args = (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, lm, int(t), int(t_row),
             int(t_col), int(sg.padded_width), float(w), int(dist), int(scan_max))
 
     def chunk(stop_at: int) -> int:

@@ -19,7 +19,7 @@ __all__ = ["ALGORITHMS", "DISTANCES", "HEURISTICS", "HEURISTIC_ALIASES", "MAX_LA
 #: jump point search (:mod:`.jps`: optimal, occupancy grids only).
 ALGORITHMS: tuple[str, ...] = ("astar", "bidirectional", "optimized", "jps")
 #: The algorithms of :data:`ALGORITHMS` that need uniform move costs (no cost grid), and
-#: take only the linear keys (``heuristic`` 'euclidean' or 'weighted') and no landmarks.
+#: take only the linear keys (``heuristic`` 'euclidean' or 'weighted').
 UNIFORM_COST_ALGORITHMS: tuple[str, ...] = ALGORITHMS[3:]
 #: Key weightings (``heuristic=``), see :class:`~.keys.KeyRule`.
 HEURISTICS: tuple[str, ...] = ("exp", "weighted", "normalized_exp", "euclidean")

@@ -116,8 +116,8 @@ def test_jps_length_equals_the_oracle_optimum_on_random_maps(seed):
         dist = dijkstra(blocked, s)
         for _ in range(5):
             g = tuple(int(x) for x in free[rng.integers(len(free))])
-            for distance in ("octile", "euclidean"):
-                res = srch.search(sg, s, g, algorithm="jps", distance=distance)
+            for distance, k in (("octile", 0), ("euclidean", 0), ("octile", 3)):
+                res = srch.search(sg, s, g, algorithm="jps", distance=distance, landmarks=k)
                 if not math.isfinite(dist[g]):
                     assert res.status == "no_path", res.message
                     assert len(res.path) == 0 and res.length_cells == math.inf
@@ -227,7 +227,7 @@ def test_jps_resumes_exactly_after_every_unit_of_work(monkeypatch):
 @pytest.mark.parametrize("weight", [1.5, 3.0])
 def test_weighted_jps_keeps_the_weighted_a_star_bound(weight):
     checked = 0
-    for rng, blocked in maps(11, 30):
+    for i, (rng, blocked) in enumerate(maps(11, 30)):
         free = np.argwhere(~blocked)
         if len(free) < 2:
             continue
@@ -236,7 +236,8 @@ def test_weighted_jps_keeps_the_weighted_a_star_bound(weight):
         if not math.isfinite(opt):
             continue
         res = srch.search(srch.SearchGrid(blocked), s, g, algorithm="jps",
-                          heuristic="weighted", weight=weight, distance="octile")
+                          heuristic="weighted", weight=weight, distance="octile",
+                          landmarks=4 * (i % 2))
         assert res.ok
         length = path_length(blocked, res.path, s, g)
         assert opt - 1e-9 <= length <= weight * opt + 1e-9
@@ -244,14 +245,12 @@ def test_weighted_jps_keeps_the_weighted_a_star_bound(weight):
     assert checked >= 15
 
 
-def test_jps_refuses_cost_grids_landmarks_and_exponential_keys():
+def test_jps_refuses_cost_grids_and_exponential_keys():
     blocked = np.zeros((8, 8), dtype=bool)
     costly = srch.SearchGrid(blocked, cost=np.full((8, 8), 2.0))
     res = srch.search(costly, (0, 0), (7, 7), algorithm="jps")
     assert res.status == "invalid_input" and "uniform move costs" in res.message
     sg = srch.SearchGrid(blocked)
-    assert srch.search(sg, (0, 0), (7, 7), algorithm="jps", landmarks=2).status == \
-        "invalid_input"
     assert srch.search(sg, (0, 0), (7, 7), algorithm="jps", heuristic="exp").status == \
         "invalid_input"
     assert "jps" in srch.ALGORITHMS
@@ -260,7 +259,7 @@ def test_jps_refuses_cost_grids_landmarks_and_exponential_keys():
 def test_bounded_is_jps_in_occupancy_mode_and_weighted_a_star_on_costmaps():
     occ = PlannerConfig(algorithm="bounded").resolved()
     assert (occ.algorithm, occ.distance, occ.landmarks, occ.critical_method) == \
-        ("jps", "octile", 0, "theta")
+        ("jps", "octile", 8, "theta")
     assert BOUNDED_OCCUPANCY_PRESET["algorithm"] == "jps"
     cm = PlannerConfig(algorithm="bounded", map_kind="costmap").resolved()
     assert (cm.algorithm, cm.heuristic, cm.weight, cm.landmarks) == \
@@ -289,4 +288,6 @@ def test_planner_bounded_occupancy_plan_is_optimal_and_theta_never_longer():
     assert path_length(blocked, res.raw_cells, (0, 0), (39, 49)) == \
         pytest.approx(dist[39, 49], abs=1e-9)
     assert res.metrics["critical_length_m"] <= res.metrics["raw_length_m"] + 1e-9
-    assert "landmarks" not in res.times_ms  # no per-map set-up
+    assert "landmarks" in res.times_ms  # the per-map set-up, paid by the first plan
+    again = planner.plan(grid, s, g)
+    assert np.array_equal(again.raw_cells, res.raw_cells) and "landmarks" not in again.times_ms
