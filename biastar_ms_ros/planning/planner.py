@@ -82,8 +82,8 @@ BOUNDED_PRESET = dict(algorithm="astar", heuristic="weighted", weight=1.05, land
 #: optimal raw paths of different shapes are shortened by different amounts:
 #: docs/results.md, section study, shows the worst case).  The landmarks are fitted to the
 #: memory cap as in :data:`BOUNDED_PRESET` (same per-map set-up).
-BOUNDED_OCCUPANCY_PRESET = dict(algorithm="jps", heuristic="auto", distance="octile",
-                                landmarks=8, critical_method="theta")
+BOUNDED_OCCUPANCY_PRESET = dict(algorithm="jps", heuristic="auto", weight=1.0,
+                                distance="octile", landmarks=8, critical_method="theta")
 #: What ``algorithm: auto`` (the default) is in costmap mode: weighted A* with w = 1.5 on
 #: the plain Euclidean h (cost <= 1.5 x the optimal weighted cost, same argument as
 #: :data:`BOUNDED_PRESET`), no per-map set-up, so a costmap republished every second costs
