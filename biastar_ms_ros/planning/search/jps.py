@@ -28,9 +28,9 @@ diagonal move is illegal.  This is the search of the canonical (diagonal-first) 
 paths: A* over the jump points, edge costs the straight/diagonal line lengths, with the
 octile or Euclidean distance (consistent on those edges: a metric, and a line's cost is at
 least its endpoints' distance), optionally raised to the differential (landmark) bound of
-:mod:`.landmarks` (exact grid distances: consistent too) -- so closed nodes are final and the path is optimal (cost
-exactly A*'s optimum: a sum of j * step terms; test/planning/search/test_jps.py checks it
-against an independent Dijkstra).  With ``w > 1`` (f = g + w h) the usual weighted-A*
+:mod:`.landmarks` (exact grid distances: consistent too) -- so closed nodes are final
+and the path is optimal (cost exactly A*'s optimum: a sum of j * step terms;
+test/planning/search/test_jps.py checks it against an independent Dijkstra).  With ``w > 1`` (f = g + w h) the usual weighted-A*
 bound, cost <= w x optimal, holds on the same graph.
 
 State (package notes): ``g[v]`` cost-so-far at jump points only, 0 = not reached, NEGATED
