@@ -36,7 +36,8 @@ from ..io import load_map_server_yaml
 from ..planning.grid import GridMap
 from ..planning.inflation import inflate
 from .sampling import sample_free_pairs
-from ..planning.planner import BOUNDED_PRESET, COSTMAP_DEFAULT, Planner, PlannerConfig
+from ..planning.planner import (BOUNDED_OCCUPANCY_PRESET, BOUNDED_PRESET, COSTMAP_DEFAULT,
+                                Planner, PlannerConfig)
 from .common import BenchContext, Section, fmt, md_table, median
 
 KEY = "costmaps"
@@ -262,7 +263,8 @@ def figure(run: MapRun, path: Path) -> Path | None:
               interpolation="nearest")
     styles = {"astar": ("A* (cost-optimal)", "tab:blue", "-"),
               "auto": ("default (auto: weighted A*, w = 1.5)", "tab:green", "--"),
-              "bounded": ("bounded (w = 1.05, 8 landmarks, octile, theta)", "tab:red", ":"),
+              "bounded": ("bounded (costmap: w = 1.05, 8 landmarks, octile, theta)", "tab:red",
+                          ":"),
               "optimized": ("the paper's optimized", "tab:orange", "-.")}
     for key, (label, color, ls) in styles.items():
         if key in case:
@@ -298,9 +300,11 @@ def body(runs: Sequence[MapRun], fig: Path | None = None, ctx: BenchContext | No
         "`optimized` in occupancy mode and weighted A* "
         f"(w = {COSTMAP_DEFAULT['weight']}, no set-up) in costmap mode; `bounded` is "
         f"weighted A* (w = {BOUNDED_PRESET['weight']}) over {BOUNDED_PRESET['landmarks']} "
-        "landmarks (octile base h) with the `theta` critical nodes: raw cost <= w x optimal in both modes "
-        "(the bound and its oracle test: `planning/planner.py`, "
-        "`test/planning/search/test_bounded.py`). The landmark set-up is paid by an "
+        "landmarks (octile base h) with the `theta` critical nodes in costmap mode (raw cost "
+        "<= w x optimal) and jump point search over "
+        f"{BOUNDED_OCCUPANCY_PRESET['landmarks']} landmarks with `theta` in occupancy mode "
+        "(raw path optimal; the bounds and their oracle tests: `planning/planner.py`, "
+        "`test/planning/search/test_bounded.py`, `test_jps.py`). The landmark set-up is paid by an "
         "uncounted first plan (last column). Times were taken on a loaded 2-core machine "
         f"(several jobs at once): compare them within a table only. Run time {elapsed_s:.0f} s.",
         "",
