@@ -6,6 +6,11 @@
   takes the start from the latest ``global_frame`` <- ``robot_base_frame`` transform.
 * ``transform_tolerance`` (s, default 0.3, Nav2's costmap default): how old the robot's
   latest transform may be, and how far from a pose's stamp a transform may be.
+* ``action_server_result_timeout`` (s, default 10, planner_server's; read-only): how long
+  the actions keep a finished goal's result for a late ``get_result`` request (then the
+  answer is status UNKNOWN). Every kept goal is in each goal-status message the actions
+  publish, three per goal: rclpy's own default, 900 s, lets that array grow to hundreds of
+  goals under a behaviour tree that replans every second.
 * ``planner_ids`` (default ``["GridBased"]``, Nav2's default id; read-only): the ids a
   goal's ``planner_id`` may name. Each id takes overrides of any planning parameter as
   ``<id>.<parameter>`` (``GridBased.algorithm: balanced``, ``GridBased.map_kind:
@@ -38,6 +43,9 @@ NAV2_PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec("transform_tolerance", 0.3, "s: the robot's latest transform may be this old; "
               "a pose's transform may be this far from its stamp",
               float_range=(0.0, 3600.0)),
+    ParamSpec("action_server_result_timeout", 10.0, "s: how long a finished goal's result "
+              "is kept for a late get_result request (planner_server's default)",
+              float_range=(0.001, 86400.0), read_only=True),
     ParamSpec("planner_ids", [DEFAULT_PLANNER_ID], "planner ids a goal's planner_id may "
               "name; each takes '<id>.<parameter>' overrides of the planning parameters",
               read_only=True),

@@ -235,15 +235,18 @@ class Nav2Server:
         node = self.node
         self._pub_plan = make_publisher(Path, "plan", LATCHED_QOS)
         group = ReentrantCallbackGroup()
+        keep_s = float(self._param("action_server_result_timeout"))
         to_pose = PromptActionServer(node, ComputePathToPose, "compute_path_to_pose",
                                      execute_callback=self._execute_to_pose,
                                      goal_callback=self._accept_goal,
-                                     cancel_callback=self._cancel_goal, callback_group=group)
+                                     cancel_callback=self._cancel_goal, callback_group=group,
+                                     result_timeout=keep_s)
         through = PromptActionServer(node, ComputePathThroughPoses,
                                      "compute_path_through_poses",
                                      execute_callback=self._execute_through_poses,
                                      goal_callback=self._accept_goal,
-                                     cancel_callback=self._cancel_goal, callback_group=group)
+                                     cancel_callback=self._cancel_goal, callback_group=group,
+                                     result_timeout=keep_s)
         for server in (to_pose, through):
             server.on_result_sent, server.on_execute_task = self._result_sent, self._task_of
         service = node.create_service(IsPathValid, "is_path_valid", self._on_is_path_valid,

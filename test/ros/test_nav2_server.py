@@ -443,6 +443,27 @@ def test_goal_hand_offs_wait_for_no_executor_wake_up(nav2, monkeypatch):
     assert done["companions"] >= done["reported"]
 
 
+def test_finished_results_are_kept_for_action_server_result_timeout(nav2):
+    """As planner_server: a finished goal's result is kept for action_server_result_timeout
+    (default 10 s, read-only) for a late get_result request, then dropped (status UNKNOWN),
+    so the goal-status array published at every goal holds only the recent goals."""
+    node, h, c = nav2(action_server_result_timeout=0.5)
+    handle = c.send(c.to_pose, ToPose.Goal(goal=pose_stamped(*GOAL), start=pose_stamped(*START),
+                                           use_start=True))
+    status, res = c.result(handle)
+    assert status == GoalStatus.STATUS_SUCCEEDED, res.error_msg
+    assert c.result(handle)[0] == GoalStatus.STATUS_SUCCEEDED  # asked again: still kept
+
+    def expired() -> bool:
+        h.spin(lambda: False, 0.2)
+        return c.result(handle)[0] == GoalStatus.STATUS_UNKNOWN
+
+    assert any(expired() for _ in range(50)), "the result was never dropped"
+    from biastar_ms_ros.ros.nav2_params import NAV2_PARAMETERS
+    spec = next(p for p in NAV2_PARAMETERS if p.name == "action_server_result_timeout")
+    assert spec.default == 10.0 and spec.read_only
+
+
 def test_managed_node_serves_only_while_active(nav2):
     node, h, _ = nav2(node_type=ManagedPlannerNode)
     from test_managed_planner import Lifecycle
