@@ -4,8 +4,10 @@
 Starts ``planner`` (``python -m biastar_ms_ros.ros.planner_node``) as its own process,
 publishes a seeded synthetic map (``bench_node_latency.synthetic_map``) latched on ``map``,
 waits for the map's diagnostics, then sends ``--plans`` ``plan_path`` requests (start and
-goal in the request, seeded free pairs) and prints the node process's ``VmRSS`` after the
-map and after the plans, and its peak ``VmHWM``. DDS on loopback only.
+goal in the request, seeded free pairs) and prints the node process's ``VmRSS`` before the
+map, after it and after the plans, and its peak ``VmHWM``, against issue 23's targets (<= 400
+MiB after the plans, <= 200 MiB before the map). Where the fixed part goes:
+``benchmarks/rss_fixed.py``. DDS on loopback only.
 
     python benchmarks/rss_node.py [--size 4000] [--resolution 0.05] [--plans 10]
 """
@@ -97,8 +99,11 @@ def main(argv=None) -> int:
         print(f"planner node process on a {args.size} x {args.size} map at {args.resolution} m "
               f"({args.plans} plan_path calls, {ok} with a path): VmRSS {rss_idle:.0f} MiB "
               f"before the map, {rss_map:.0f} MiB after it, {rss_end:.0f} MiB after the plans; "
-              f"peak VmHWM {peak:.0f} MiB; target <= 400 MiB: "
-              + ("met" if max(rss_end, peak) <= 400 else "NOT met"))
+              f"peak VmHWM {peak:.0f} MiB (the map's preparation); targets (issue 23): "
+              f"<= 400 MiB after the plans "
+              + ("met" if rss_end <= 400 else "NOT met")
+              + ", <= 200 MiB before the map " + ("met" if rss_idle <= 200 else "NOT met")
+              + ", peak <= 400 MiB " + ("met" if peak <= 400 else "NOT met"))
         code = 0
     finally:
         proc.send_signal(2)  # SIGINT: the node's own clean shutdown

@@ -781,14 +781,18 @@ def _build(grid: GridMap, c: PlannerConfig, key: tuple | None) -> _Prepared:
                                 blocked=layers.blocked, labels=layers.labels,
                                 occupied_threshold=c.lethal_cost,
                                 unknown_is_obstacle=c.unknown_is_obstacle)
-        sgrid = srch.SearchGrid.from_blocked(layers.blocked, cost=layers.coded)
+        # the search grid keeps a read-only view of the lethal cells (no stage writes them)
+        sgrid = srch.SearchGrid.from_blocked(layers.blocked, cost=layers.coded,
+                                             share_blocked=True)
         # Stage 2 reads the search grid's own coded multipliers (1 B per padded cell and the
         # 256-entry table, 1 on blocked cells as the layer): no float64 grid anywhere.
         cost = checked_cost(sgrid.cost)
     else:
         cost = None
         inflated = inflate(grid, c.robot_radius_m, c.occupied_threshold, c.unknown_is_obstacle)
-        sgrid = srch.SearchGrid.from_blocked(inflated.blocked)
+        # The search grid keeps a read-only view of the inflated mask (1 B per cell less):
+        # no stage writes a prepared map.
+        sgrid = srch.SearchGrid.from_blocked(inflated.blocked, share_blocked=True)
     # The landmarks (K Dijkstra passes, per map) are set up by the first plan, within its
     # time limit (_landmark_setup), not here: a map's arrival never blocks on them.
     return _Prepared(key=key, inflated=inflated, sgrid=sgrid, cost=cost)

@@ -15,6 +15,8 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
+from .malloc import return_large_blocks_to_os
+
 #: GIL switch interval (s) the planner's entry points set for their process, so the planning
 #: thread (CPU-bound Python and numba) does not starve the executor threads: with CPython's
 #: default 5 ms every executor thread that waits (rcl wait, take, publish) needs up to 5 ms to
@@ -71,7 +73,10 @@ def run_node(argv: list[str] | None, make_node: Callable[[], Node],
     :func:`set_switch_interval`); None leaves it alone. ``warm``: compile or load every
     compiled kernel (:func:`~biastar_ms_ros.planning.warmup.ensure_warm`) before the node is
     made, so the node's "ready" line comes after it and no plan pays for compilation.
+    Large blocks go back to the OS when freed (:func:`~.malloc.return_large_blocks_to_os`:
+    a node holding a map frees map-sized arrays).
     """
+    return_large_blocks_to_os()
     argv = sys.argv if argv is None else list(argv)
     if switch_interval_s is not None:
         set_switch_interval(switch_interval_s)

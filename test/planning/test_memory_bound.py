@@ -3,10 +3,11 @@ subprocess of its own, measured with ``/proc/self/status`` (VmRSS, VmHWM after r
 through ``/proc/self/clear_refs``) on a 2500 x 2500 map, the formula scaled to its cells.
 
 Bytes per padded cell beyond the map's own cells (1 B), from docs/robustness.md ("Memory"),
-the same for both modes: preparation 8 (occupancy: obstacles, inflated cells, search copy
-and move bytes, 1 B each, int32 labels; costmap: the lethal cells, search copy, move bytes
-and the search grid's coded multipliers, 1 B each, int32 labels: the multipliers are one
-uint8 code per cell into a 256-entry float64 table, no float64 grid); a plan at most 25
+the same for both modes: preparation 7 (occupancy: obstacles, inflated cells, which the
+search grid shares, and move bytes, 1 B each, int32 labels; costmap: the lethal cells, shared
+the same way, move bytes and the search grid's coded multipliers, 1 B each, int32 labels:
+the multipliers are one uint8 code per cell into a 256-entry float64 table, no float64
+grid); a plan at most 25
 (per search side 8 of g and 4 of the indexed heap's slot index, two sides; 1 for the
 expanded-cell mask), plus the open list (24 B per entry) and the closed list and path walk
 (12 B per expansion), small here.
@@ -27,8 +28,8 @@ CELLS = SIDE * SIDE
 MIB = 2 ** 20
 #: bytes per cell (docs/robustness.md): kept by a prepared map, and its plan's peak above it;
 #: a costmap holds the occupancy bound (issue 25 item 6: it kept 15 B/cell, 23 while building).
-PREPARED_B = {"occupancy": 8, "costmap": 8}
-PLAN_B = {"occupancy": 8 + 25, "costmap": 8 + 25}
+PREPARED_B = {"occupancy": 7, "costmap": 7}
+PLAN_B = {"occupancy": 7 + 25, "costmap": 7 + 25}
 SLACK = 24 * MIB  # allocator and interpreter noise, lists of the path, the search's heap
 
 CHILD = r"""
@@ -85,7 +86,7 @@ def test_peak_memory_of_a_plan_is_within_the_stated_bound(kind):
     assert m["status"] == "ok"
     kept = m["prepared"] - m["before"]
     # Issue 25 item 6: a prepared costmap kept 23 B/cell (the cost layer's float64 copy and
-    # the search grid's), then 15 (the search grid's padded float64 multipliers); now 8.
+    # the search grid's), then 15 (the search grid's padded float64 multipliers); now 7.
     assert kept <= PREPARED_B[kind] * CELLS + SLACK, f"{kept / CELLS:.1f} B/cell kept"
     peak = m["peak"] - m["prepared"]
     assert peak <= (PLAN_B[kind] - PREPARED_B[kind]) * CELLS + SLACK, \

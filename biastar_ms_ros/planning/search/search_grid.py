@@ -184,7 +184,8 @@ class SearchGrid:
         padded_width: ``width + 2``; flat index of cell (row, col) is
             ``(row + 1) * padded_width + (col + 1)``.
         size: number of padded cells ``(height + 2) * (width + 2)`` (< 2^31).
-        blocked: read-only bool (H, W) copy of the input mask.
+        blocked: read-only bool (H, W) copy of the input mask (a read-only view of it with
+            ``share_blocked``, see :meth:`from_blocked`).
         bits: uint8 (size,): bit k set = move k of grid.MOVES legal from that cell.
         offsets, d_rows, d_cols: int64 (8,): flat index delta, row and column step of each move.
         steps: float64 (8,): step length of each move (1 or sqrt 2 cells).
@@ -214,10 +215,11 @@ class SearchGrid:
 
     __slots__ = ("height", "width", "padded_width", "size", "blocked", "bits", "offsets",
                  "d_rows", "d_cols", "steps", "keep_table", "cost", "mult", "max_mult",
-                 "_pool", "landmarks", "_retired")
+                 "_pool", "landmarks", "_retired", "_owns_blocked")
 
     def __init__(self, blocked: np.ndarray, cost: "np.ndarray | Coded | None" = None,
-                 reuse: "SearchGrid | None" = None, *, coded: bool = True) -> None:
+                 reuse: "SearchGrid | None" = None, *, coded: bool = True,
+                 share_blocked: bool = False) -> None:
         blocked = np.asarray(blocked)
         if blocked.ndim != 2 or blocked.shape[0] < 1 or blocked.shape[1] < 1:
             raise ValueError(f"blocked must be a non-empty 2-D array, got shape {blocked.shape}")
@@ -229,12 +231,19 @@ class SearchGrid:
             reuse = None  # another shape: nothing to recycle
         if reuse is not None:
             reuse._retired = True  # its arrays are overwritten from here on
+        shared = share_blocked and blocked.dtype == np.bool_ and blocked.flags.c_contiguous
+        if shared:
+            b = blocked.view()  # a read-only view of the caller's mask (1 B per cell saved)
+            b.setflags(write=False)
+        elif reuse is not None and reuse._owns_blocked:
             b = reuse.blocked
             b.setflags(write=True)  # owned by ``reuse`` (a copy made by a constructor)
             np.copyto(b, blocked, casting="unsafe")
+            b.setflags(write=False)
         else:
             b = np.array(blocked, dtype=np.bool_, copy=True, order="C")
-        b.setflags(write=False)
+            b.setflags(write=False)
+        self._owns_blocked = not shared
         self._retired = False
         self.height = int(h)
         self.width = int(w)
@@ -264,16 +273,19 @@ class SearchGrid:
 
     @classmethod
     def from_blocked(cls, blocked: np.ndarray, cost: "np.ndarray | Coded | None" = None,
-                     reuse: "SearchGrid | None" = None, *, coded: bool = True
-                     ) -> "SearchGrid":
+                     reuse: "SearchGrid | None" = None, *, coded: bool = True,
+                     share_blocked: bool = False) -> "SearchGrid":
         """Build from a bool (H, W) array, True = not traversable, and optional traversal
         cost multipliers >= 1: a real (H, W) array, or a :class:`~..multipliers.Coded` of
         uint8 (H, W) codes and a float64 (256,) table with an entry 1.0 (a costmap's
         :attr:`~..costmap.CostLayers.coded`: no float grid is made).  A float grid is coded
         when its free cells hold at most 256 distinct values (1 B per padded cell instead
         of 8, the same values); ``coded=False`` keeps it float64.  ``reuse``: a grid no
-        search uses any more, whose buffers are recycled (see the class notes)."""
-        return cls(blocked, cost, reuse, coded=coded)
+        search uses any more, whose buffers are recycled (see the class notes).
+        ``share_blocked``: keep a read-only view of ``blocked`` instead of a copy when it is
+        a C-contiguous bool array (anything else is copied); the caller promises never to
+        write it while this grid lives (the planner's preparation: its inflated mask)."""
+        return cls(blocked, cost, reuse, coded=coded, share_blocked=share_blocked)
 
     @property
     def has_cost(self) -> bool:

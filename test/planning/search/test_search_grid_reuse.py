@@ -124,3 +124,42 @@ def test_occupancy_mode_recycles_only_grids_no_plan_uses() -> None:
     for data, status in ((walled, "no_path"), (np.array(a.data), "ok"), (walled, "no_path")):
         grid = GridMap(width=160, height=160, resolution=0.05, data=data)
         assert planner.plan(grid, start, goal).status == status
+
+
+def test_a_shared_mask_is_kept_not_copied_and_never_written() -> None:
+    """``share_blocked`` (issue 23 target 3: the planner's search grid keeps a view of the
+    inflated mask, 1 B per cell less): a C-contiguous bool mask is kept as a read-only view,
+    anything else is copied; recycling a grid that shares its mask allocates a new one
+    instead of writing it."""
+    rng = np.random.default_rng(11)
+    mask = rng.random((20, 30)) < 0.3
+    mask[0, 0] = mask[-1, -1] = False
+    assert not np.shares_memory(SearchGrid(mask).blocked, mask)  # the default copies
+    strided = np.zeros((20, 60), dtype=bool)[:, ::2]
+    assert not np.shares_memory(SearchGrid(strided, share_blocked=True).blocked, strided)
+    shared = SearchGrid(mask, share_blocked=True)
+    assert np.shares_memory(shared.blocked, mask) and not shared.blocked.flags.writeable
+    assert mask.flags.writeable  # the caller's array keeps its flags (and numba types)
+    assert np.array_equal(shared.bits, SearchGrid(mask).bits)
+    before = mask.copy()
+    again = SearchGrid(np.zeros_like(before), reuse=shared)
+    assert np.array_equal(mask, before)
+    assert not np.shares_memory(again.blocked, mask)
+    assert search(again, (0, 0), (19, 29)).ok
+
+
+def test_the_planners_search_grid_shares_the_inflated_mask() -> None:
+    from biastar_ms_ros.planning.grid import GridMap
+    from biastar_ms_ros.planning.planner import Planner, PlannerConfig
+
+    data = np.zeros((30, 40), dtype=np.int8)
+    data[10:20, 15:18] = 100
+    grid = GridMap(width=40, height=30, resolution=0.05, data=data)
+    for kind in ("occupancy", "costmap"):
+        planner = Planner(PlannerConfig(map_kind=kind, robot_radius_m=0.1, smoother="none"),
+                          warm_up=None)
+        inflated = planner.prepare(grid)
+        sg = planner._prepared(grid).sgrid
+        assert np.shares_memory(sg.blocked, inflated.blocked)
+        res = planner.plan(grid, grid.cell_to_world(1, 1), grid.cell_to_world(28, 38))
+        assert res.ok, res.message
