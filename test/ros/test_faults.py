@@ -269,6 +269,19 @@ def test_node_reports_smoother_fallback(request, rclpy_context, executor, spin, 
 _SIGINT_BIT = 1 << (2 - 1)  # SIGINT (2) in /proc/<pid>/status's SigIgn mask
 
 
+#: Run first in every child: Python's own Ctrl-C handler (KeyboardInterrupt), as in a
+#: terminal. A process started with SIGINT ignored (a suite run in the background from a
+#: script or with nohup: the shell sets SIG_IGN, and children inherit it) keeps it ignored,
+#: and the node would never see these tests' SIGINTs (it timed out exactly so).
+_DEFAULT_SIGINT = "import signal; signal.signal(signal.SIGINT, signal.default_int_handler)"
+
+
+def _module_main(module: str) -> list[str]:
+    """``python -m module`` with Python's default SIGINT handler (see _DEFAULT_SIGINT)."""
+    return ["-c", f"{_DEFAULT_SIGINT}; import runpy; "
+                  f"runpy.run_module({module!r}, run_name='__main__', alter_sys=True)"]
+
+
 class _Child:
     """A Python child process whose output a thread collects, so that the test waits for
     its lines (or its state) and never for a length of time."""
@@ -353,7 +366,7 @@ def test_two_sigints_during_shutdown_print_no_traceback(executable):
     assumed. A hang fails with every thread's stack."""
     import signal
 
-    child = _Child(["-m", f"biastar_ms_ros.ros.{executable}"])
+    child = _Child(_module_main(f"biastar_ms_ros.ros.{executable}"))
     try:
         ready = "planner ready" if executable == "planner_node" else "(unconfigured)"
         assert child.wait_line(ready), child.text()
@@ -376,7 +389,7 @@ def test_two_sigints_during_shutdown_print_no_traceback(executable):
     assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
 
 
-_PROBE = """
+_PROBE = _DEFAULT_SIGINT + """
 import sys
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
