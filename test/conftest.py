@@ -14,10 +14,37 @@ from typing import Callable, Iterator
 
 import pytest
 
+#: Held for the whole run: the lock of this run's ROS domain (see _claim_domain_id).
+_DOMAIN_LOCK: list = []
+
+
+def _claim_domain_id() -> int:
+    """A ROS domain (1..200) no other test run on this machine uses: from ``1 + pid % 200``
+    on, the first whose lock file (``<tmp>/biastar-ros-domain-<id>.lock``, an exclusive
+    ``flock`` held until this process ends, released by the kernel even on a crash) no other
+    run holds. With ``pid % 200`` alone, two suites at once shared a domain about once in ten
+    runs, and their planner nodes answered each other's lifecycle services and maps."""
+    import fcntl
+    import tempfile
+
+    first = os.getpid() % 200
+    for k in range(200):
+        domain = 1 + (first + k) % 200
+        f = open(os.path.join(tempfile.gettempdir(), f"biastar-ros-domain-{domain}.lock"), "a")
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:  # another run holds it
+            f.close()
+            continue
+        _DOMAIN_LOCK.append(f)
+        return domain
+    return 1 + first  # 200 runs at once: share one
+
+
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
-# A per-run domain (1..200): parallel runs on one machine stay apart too.
-os.environ["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 200)
+# A domain of this run's own: parallel runs on one machine stay apart too.
+os.environ["ROS_DOMAIN_ID"] = str(_claim_domain_id())
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
