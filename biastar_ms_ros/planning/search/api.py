@@ -23,6 +23,7 @@ from .landmarks import landmark_distances
 from .options import (ALGORITHMS, DISTANCES, HEURISTIC_ALIASES, HEURISTICS, STOP_RULES, TARGETS,
                       UNIFORM_COST_ALGORITHMS, landmarks_error, weight_error)
 from ..multipliers import TABLE_SIZE, Coded
+from ..pages import lazy_zeros
 from .search_grid import SearchGrid, Workspace, walk_back
 
 __all__ = ["SearchResult", "search", "warm_up"]
@@ -302,7 +303,7 @@ def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bo
         else:
             path, length, cost, meeting_cell = _empty_path(), _INF, _INF, None
 
-        padded = np.zeros(sg.size, dtype=bool)
+        padded = lazy_zeros(sg.size, np.bool_)  # resident where a node was expanded
         padded[ws_f.closed_indices()] = True
         n_f, n_b = ws_f.n, 0
         if ws_b is not None:

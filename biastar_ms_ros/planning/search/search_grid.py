@@ -21,6 +21,7 @@ from numba import njit
 
 from ..grid import MOVES
 from ..multipliers import TABLE_SIZE, Coded, check_coded, encode, is_coded, mult_at
+from ..pages import lazy_zeros
 from .heap import new_heap
 
 __all__ = ["SearchGrid", "Workspace", "check_mult", "keep_masks", "walk_back"]
@@ -108,7 +109,7 @@ class Workspace:
                  "n", "checked")
 
     def __init__(self, size: int) -> None:
-        self.g = np.zeros(size, dtype=np.float64)
+        self.g = lazy_zeros(size, np.float64)  # normal pages: resident where written
         self.hk, self.hp, self.hg = new_heap(1024)
         self.hx = np.empty(2 * 1024, dtype=np.float64)
         self.pos: np.ndarray | None = None  # hx's slot + 1 per node, made by a flat start
@@ -129,7 +130,7 @@ class Workspace:
         self.indexed = indexed and not flat
         if flat or indexed:
             if self.pos is None:  # zero pages: only the ones a search touches take memory
-                self.pos = np.zeros(len(self.g), dtype=np.int32)
+                self.pos = lazy_zeros(len(self.g), np.int32)
                 self.checked = False
             self.pos[root] = 1
         if flat:

@@ -60,3 +60,46 @@ def test_small_grids_pool_their_workspaces() -> None:
     assert r.status == "ok"
     assert len(sg._pool) == 2 and all(not ws.g.any() for ws in sg._pool)
     assert sg.size < sgm._BIG_GRID
+
+
+_BAND_CHILD = r"""
+import json
+import numpy as np
+from biastar_ms_ros.planning.search import SearchGrid, search
+
+def vm(field):
+    for line in open("/proc/self/status"):
+        if line.startswith(field + ":"):
+            return int(line.split()[1]) / 1024.0
+
+n = 3000
+sg = SearchGrid.from_blocked(np.zeros((n, n), dtype=bool))
+search(SearchGrid.from_blocked(np.zeros((40, 40), dtype=bool)), (0, 0), (39, 39))  # warm
+out = {}
+for algorithm in ("optimized", "astar"):
+    base = vm("VmRSS")
+    with open("/proc/self/clear_refs", "w") as f:
+        f.write("5")
+    r = search(sg, (0, 0), (n - 1, n - 1), algorithm=algorithm)
+    assert r.status == "ok", r.status
+    out[algorithm] = [vm("VmHWM") - base, int(r.expanded)]
+    del r
+print(json.dumps(out))
+"""
+
+
+def test_a_search_holds_only_the_pages_it_writes() -> None:
+    """The g, slot index and mask buffers are zeroed normal pages (``pages.lazy_zeros``):
+    a corner-to-corner search on an empty 3000 x 3000 grid (~3000 expansions along the
+    diagonal) holds a band of 4 KiB pages, not the whole 69 MiB g.  With numpy's default
+    (transparent huge pages asked for on arrays of 4 MiB and more) every 2 MiB region the
+    band crosses was resident: about all of g, the slot index and the mask."""
+    repo = Path(__file__).resolve().parents[3]
+    out = subprocess.run([sys.executable, "-c", _BAND_CHILD], cwd=repo, capture_output=True,
+                         text=True, timeout=600, check=False)
+    assert out.returncode == 0, out.stderr[-2000:]
+    peaks = json.loads(out.stdout.strip().splitlines()[-1])
+    g_mib = 3002 ** 2 * 8 / 2 ** 20  # one side's g
+    for algorithm, (peak, expanded) in peaks.items():
+        assert expanded < 10_000, peaks
+        assert peak < 0.6 * g_mib, (algorithm, peaks)  # astar ~0.5: g, slot index, mask bands
