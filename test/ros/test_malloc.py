@@ -8,8 +8,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-from biastar_ms_ros.ros.malloc import MMAP_THRESHOLD_BYTES, return_large_blocks_to_os
-
 REPO = Path(__file__).resolve().parents[2]
 
 # glibc's dynamic threshold: freeing a 24 MiB mmap'd block raises it to 24 MiB, so the 8 MiB
@@ -35,12 +33,8 @@ print(json.dumps(dict(ok=ok, held=rss() - before)))
 """
 
 
-def test_the_threshold_is_set_on_glibc() -> None:
-    assert return_large_blocks_to_os() is True
-    assert MMAP_THRESHOLD_BYTES == 1 << 20
-
-
 def test_freed_map_sized_arrays_leave_the_process() -> None:
+    """In a subprocess of its own: the pytest process keeps glibc's default behaviour."""
     out = subprocess.run([sys.executable, "-c", CHILD], cwd=REPO, capture_output=True,
                          text=True, timeout=120, check=False)
     assert out.returncode == 0, out.stderr[-2000:]
