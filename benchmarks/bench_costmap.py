@@ -26,10 +26,12 @@ Moving AI map): critical (theta) length / A* + theta's, median and worst, and ex
 A*'s, against 1 %, 5 % and 10 %.
 
 Part 5 (``latency``, not in ``all``): issue 22's target 4 in-process (no node, no DDS): a
-seeded 1500 x 1500 warehouse costmap at 3 cm, ``optimized``, ``auto`` and ``bounded``,
-``--goals`` plans (the first 3 not counted) on one map object, then with the costmap
-"republished" before every goal (a new ``GridMap`` of the same content, as each Nav2
-message is): median / p90 ms of prepare + plan, and the statuses.
+seeded 1500 x 1500 warehouse costmap at 3 cm, ``optimized``, ``GridBased`` (``auto`` +
+``theta``) and ``bounded`` (``--algorithm`` picks others: ``auto``), ``--goals`` plans (the
+first 3 not counted) on one map object, then with the costmap "republished" before every
+goal (a new ``GridMap`` of the same content, as each Nav2 message is), then republished
+with a small local change (a 0.6 m lethal block moving to a seeded place): median / p90 ms
+of prepare + plan, and the statuses.
 
     python benchmarks/bench_costmap.py [accept|compare|targets|tails|latency|all] [--pairs 30] [--repeat 20]
 """
@@ -174,13 +176,16 @@ def main(argv: list[str] | None = None) -> int:
     if args.part in ("tails", "all"):
         code |= print_tails()
     if args.part == "latency":
-        print_latency(args.goals, args.seed)
+        print_latency(args.goals, args.seed, args.algorithm)
     return code
 
 
-def print_latency(goals: int, seed: int) -> None:
-    """Target 4 in-process: prepare + plan on a 1500 x 1500 costmap, same map object and
-    republished (same content, a new object) before each goal."""
+def print_latency(goals: int, seed: int, algorithms: list[str] | None = None) -> None:
+    """Target 4 in-process: prepare + plan on a 1500 x 1500 costmap: one map object, the same
+    content republished (a new ``GridMap`` before each goal, as each Nav2 message is), and
+    republished with a small local change (a 0.6 m lethal block at a seeded place, the
+    previous one gone).  ``GridBased`` is ``auto`` with the ``theta`` critical nodes (the Nav2
+    id of config/nav2_planner_server.yaml)."""
     from dataclasses import replace
 
     from biastar_ms_ros.bench.costmaps import warehouse_map
@@ -189,24 +194,54 @@ def print_latency(goals: int, seed: int) -> None:
     costmap = inflate_to_costmap(grid, RADIUS_M)
     pairs = sample_free_pairs(inflate(grid, RADIUS_M), goals, seed, min_distance_m=1.0)
     print(f"1500 x 1500 warehouse costmap at 3 cm, {len(pairs)} goals (first 3 not counted), "
-          "ms of prepare + plan (in-process)")
-    for algorithm in ("optimized", "auto", "bounded"):
-        for republish in (False, True):
-            planner = Planner(PlannerConfig(map_kind="costmap", algorithm=algorithm))
-            ms, statuses = [], {}
+          "ms of prepare + plan (in-process; prepare alone in brackets)")
+    configs = {"optimized": dict(algorithm="optimized"),
+               "GridBased": dict(algorithm="auto", critical_method="theta"),
+               "auto": dict(algorithm="auto"), "bounded": dict(algorithm="bounded")}
+    for name in algorithms or ["optimized", "GridBased", "bounded"]:
+        for case in ("same map", "republished", "changed"):
+            planner = Planner(PlannerConfig(map_kind="costmap", **configs[name]))
+            ms, prep, statuses = [], [], {}
             for i, (start, goal) in enumerate(pairs):
-                g = replace(costmap, data=np.array(costmap.data)) if republish else costmap
+                if case == "same map":
+                    g = costmap
+                elif case == "republished":
+                    g = replace(costmap, data=np.array(costmap.data))
+                else:
+                    g = _changed(costmap, i, seed, [costmap.world_to_cell(*p[:2])
+                                                    for p in (start, goal)])
                 t = time.perf_counter()
                 planner.prepare(g)
+                tp = time.perf_counter()
                 res = planner.plan(g, start, goal)
                 statuses[res.status] = statuses.get(res.status, 0) + 1
                 if i >= 3:
                     ms.append((time.perf_counter() - t) * 1e3)
+                    prep.append((tp - t) * 1e3)
             ms.sort()
             p90 = ms[int(0.9 * (len(ms) - 1))] if ms else float("nan")
-            print(f"  {algorithm:<9} {'republished' if republish else 'same map   '} median "
+            print(f"  {name:<9} {case:<11} median "
                   f"{statistics.median(ms) if ms else float('nan'):8.1f}  p90 {p90:8.1f}  "
-                  f"statuses {statuses}")
+                  f"(prepare median {statistics.median(prep) if prep else float('nan'):6.1f})  "
+                  f"statuses {statuses}", flush=True)
+
+
+def _changed(costmap: GridMap, i: int, seed: int, keep: list) -> GridMap:
+    """``costmap`` with a lethal 0.6 m block at the ``i``-th seeded place clear of the cells
+    in ``keep`` (a new map: the block of the previous call is gone)."""
+    rng = np.random.default_rng((seed, i))
+    side = max(2, int(round(0.6 / costmap.resolution)))
+    data = np.array(costmap.data)
+    for _ in range(100):
+        r = int(rng.integers(1, costmap.height - side - 1))
+        c = int(rng.integers(1, costmap.width - side - 1))
+        if all(not (r - side <= kr < r + 2 * side and c - side <= kc < c + 2 * side)
+               for kr, kc in keep):
+            data[r:r + side, c:c + side] = 100
+            break
+    return GridMap(width=costmap.width, height=costmap.height, resolution=costmap.resolution,
+                   origin_x=costmap.origin_x, origin_y=costmap.origin_y, data=data,
+                   frame_id=costmap.frame_id)
 
 
 def print_targets(n_pairs: int, seed: int) -> int:

@@ -21,6 +21,19 @@ accepted and at the end (issue 12: <= 400 MiB on a 4000 x 4000 map).
 
 ``--message-objects`` makes the node publish message objects instead of the pre-serialized
 bytes (``cdr.fast_serialization_available``), to compare the two in one session.
+
+Costmap mode (issue 22 target 4): ``--map-kind costmap`` publishes the map as a Nav2-style
+costmap (:func:`~biastar_ms_ros.planning.costmap.inflate_to_costmap`, inscribed radius
+``--radius``) and plans in ``map_kind: costmap``; ``--critical-method theta`` with
+``--algorithm auto`` is the Nav2 ``GridBased`` id. ``--republish same`` publishes the costmap
+again (a new message, the same cells) before every goal and waits until the node accepted
+it, as Nav2 republishes its global costmap every second; ``--republish change`` does the same
+with a small local change each time (a 0.6 m lethal block at a seeded place, the previous one
+gone: cost increases there and decreases where the last one was). The node's own time to
+accept each republished map (``prepare_ms`` of its map diagnostics) is printed too.
+
+    python benchmarks/bench_node_latency.py --synthetic 1500 --resolution 0.03 --map-kind costmap \
+        --algorithm auto --critical-method theta --republish change
 """
 from __future__ import annotations
 
@@ -50,6 +63,7 @@ from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
+from biastar_ms_ros.planning.costmap import inflate_to_costmap  # noqa: E402
 from biastar_ms_ros.planning.grid import GridMap  # noqa: E402
 from biastar_ms_ros.planning.inflation import inflate  # noqa: E402
 from biastar_ms_ros.bench.sampling import sample_free_pairs  # noqa: E402
@@ -75,6 +89,24 @@ def synthetic_map(size: int, resolution: float, seed: int) -> GridMap:
         r, c = rng.integers(1, size - h - 1), rng.integers(1, size - w - 1)
         data[r:r + h, c:c + w] = 100
     return GridMap(width=size, height=size, resolution=resolution, data=data)
+
+
+def changed_costmap(costmap: GridMap, i: int, seed: int, keep: list) -> GridMap:
+    """``costmap`` with a lethal block of 0.6 m (at least 2 cells) at the ``i``-th seeded place
+    (clear of the cells in ``keep``, the start and goal of the next plan), as a new map."""
+    rng = np.random.default_rng((seed, i))
+    side = max(2, int(round(0.6 / costmap.resolution)))
+    data = np.array(costmap.data)
+    for _ in range(100):
+        r = int(rng.integers(1, costmap.height - side - 1))
+        c = int(rng.integers(1, costmap.width - side - 1))
+        if all(not (r - side <= kr < r + 2 * side and c - side <= kc < c + 2 * side)
+               for kr, kc in keep):
+            data[r:r + side, c:c + side] = 100
+            break
+    return GridMap(width=costmap.width, height=costmap.height, resolution=costmap.resolution,
+                   origin_x=costmap.origin_x, origin_y=costmap.origin_y, data=data,
+                   frame_id=costmap.frame_id)
 
 
 def rss_mib() -> float:
@@ -141,6 +173,13 @@ def main(argv=None) -> int:
     ap.add_argument("--synthetic", type=int, default=0, metavar="N",
                     help="a seeded N x N map instead of --map")
     ap.add_argument("--resolution", type=float, default=0.03, help="of --synthetic, m")
+    ap.add_argument("--map-kind", default="occupancy", choices=("occupancy", "costmap"),
+                    help="costmap: publish the map as a Nav2-style costmap and plan on it")
+    ap.add_argument("--critical-method", default=None,
+                    help="the node's critical_method (default: its own default)")
+    ap.add_argument("--republish", default="none", choices=("none", "same", "change"),
+                    help="publish the map again before every goal: the same cells, or with a "
+                         "small local change (costmap mode's live global costmap)")
     ap.add_argument("--message-objects", action="store_true",
                     help="the node publishes message objects (messages.make_path ...), "
                          "not the pre-serialized bytes (the reference, for a comparison)")
@@ -158,13 +197,18 @@ def main(argv=None) -> int:
         map_name = Path(args.map).name
     pairs = sample_pairs(grid, args.radius, args.goals + args.warmup, args.seed,
                          args.min_distance)
+    if args.map_kind == "costmap":
+        grid = inflate_to_costmap(grid, args.radius)
 
     set_switch_interval()  # as the planner's entry point does
     context = Context()
     rclpy.init(context=context, args=[])
-    planner = PlannerNode(context=context, parameter_overrides=[
-        Parameter("robot_radius", value=args.radius),
-        Parameter("algorithm", value=args.algorithm)])
+    overrides = [Parameter("robot_radius", value=args.radius),
+                 Parameter("algorithm", value=args.algorithm),
+                 Parameter("map_kind", value=args.map_kind)]
+    if args.critical_method:
+        overrides.append(Parameter("critical_method", value=args.critical_method))
+    planner = PlannerNode(context=context, parameter_overrides=overrides)
     planner.get_logger().set_level(rclpy.logging.LoggingSeverity.WARN)
     bench = Bench(context)
     executor = MultiThreadedExecutor(num_threads=4, context=context)
@@ -174,6 +218,7 @@ def main(argv=None) -> int:
     spinner.start()
     latencies, plan_ms, internal_ms = [], [], []
     stages, statuses = {"search": [], "critical": [], "smooth": []}, {}
+    accept_ms = []
     try:
         ok = bench.wait(lambda: bench.goal_pub.get_subscription_count() > 0
                         and bench.init_pub.get_subscription_count() > 0
@@ -187,6 +232,18 @@ def main(argv=None) -> int:
             return 1
         rss_map = rss_mib()
         for i, (start, goal) in enumerate(pairs):
+            if args.republish != "none":
+                again = grid if args.republish == "same" else changed_costmap(
+                    grid, i, args.seed, [grid.world_to_cell(*p[:2]) for p in (start, goal)])
+                with bench.lock:
+                    n_maps = len(bench.diags)
+                bench.map_pub.publish(conv.grid_map_to_occupancy_grid(again))
+                maps = lambda: [d for d in bench.diags[n_maps:] if d["_name"].endswith(": map")]  # noqa
+                if not bench.wait(lambda: maps(), 60.0):
+                    print(f"goal {i}: republished map not accepted")
+                    continue
+                if i >= args.warmup:
+                    accept_ms.append(float(maps()[0].get("prepare_ms", "nan")))
             msg = PoseWithCovarianceStamped()
             msg.header.frame_id = "map"
             msg.pose.pose = conv.xyyaw_to_pose(*start)
@@ -238,7 +295,9 @@ def main(argv=None) -> int:
     pm = np.array(plan_ms)
     rss_end = rss_mib()
     print(f"node latency on {map_name} ({grid.width}x{grid.height}, "
-          f"{grid.resolution} m), radius {args.radius} m, algorithm {args.algorithm}, "
+          f"{grid.resolution} m, {args.map_kind}), radius {args.radius} m, algorithm "
+          f"{args.algorithm}, critical {args.critical_method or 'default'}, republish "
+          f"{args.republish}, "
           f"seed {args.seed}, outputs as "
           f"{'message objects' if args.message_objects else 'pre-serialized bytes'}: "
           f"{len(lat)}/{args.goals} goals ok {statuses}")
@@ -254,7 +313,12 @@ def main(argv=None) -> int:
               f"ms: median {np.median(im):.1f}  p90 {np.percentile(im, 90):.1f}")
         print("  stage medians ms: " + ", ".join(f"{k} {np.nanmedian(v):.1f}"
                                                  for k, v in stages.items()))
-        print(f"  target median < 100 ms: {'met' if np.median(lat) < 100 else 'NOT met'}")
+        print(f"  target median < 100 ms: {'met' if np.median(lat) < 100 else 'NOT met'}; "
+              f"p90 <= 60 ms: {'met' if np.percentile(lat, 90) <= 60 else 'NOT met'}")
+    if accept_ms:
+        am = np.array(accept_ms)
+        print(f"  republished map accepted by the node (prepare_ms): median {np.median(am):.1f}  "
+              f"p90 {np.percentile(am, 90):.1f}  max {am.max():.1f}")
     print(f"  VmRSS of this process (planner + bench node): {rss_map:.0f} MiB after the map was "
           f"accepted, {rss_end:.0f} MiB at the end")
     return 0 if len(lat) == args.goals else 1

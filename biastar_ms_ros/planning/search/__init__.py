@@ -25,9 +25,9 @@ wrappers validate every array and index before a kernel runs):
   5e-324 + cost == cost).  Closed nodes are recorded in expansion order (for the mask and
   the reset).
 * The open list is an array 4-ary heap (:mod:`.heap`) ordered by (key, flat index): with a
-  slot index per node (one entry per open node, decrease-key) for plain / weighted A* on an
-  occupancy grid (:func:`~.astar.plain_chunk`) and the bidirectional loop's linear keys,
-  with lazy deletion elsewhere (the same expansions either way).  Keys are quantised, ``floor(key * 2^32)`` (in key units: cells for the
+  slot index per node (one entry per open node, decrease-key) for every unidirectional A*
+  with a target (:func:`~.astar.plain_chunk`: occupancy grids, costmaps, landmarks) and the
+  bidirectional loop's linear keys, with lazy deletion elsewhere (the same expansions either way).  Keys are quantised, ``floor(key * 2^32)`` (in key units: cells for the
   linear keys, log-cells for the exponential ones), except on the hot path: unidirectional
   A* with a linear key and the Euclidean heuristic (plain and weighted A*) keeps the exact
   double f.  g stays an exact double everywhere; ties within a quantum are broken by the

@@ -8,8 +8,11 @@ heuristic is the Euclidean distance in cells to the target, raised to the differ
 is Dijkstra's algorithm over everything reachable (the landmark set-up).
 
 State conventions (package notes): ``g[v]`` cost-so-far, 0 = not reached, NEGATED once v
-is closed; closed nodes are final and recorded in expansion order; a heap entry is the
-node's latest when its ``g_at_push`` equals ``g[v]`` (older ones are skipped).
+is closed; closed nodes are final and recorded in expansion order.  Every search with a
+target runs :func:`plain_chunk` (one heap entry per open node, decrease-key); the general
+loop :func:`astar_chunk` (lazy deletion: a heap entry is the node's latest when its
+``g_at_push`` equals ``g[v]``, older ones are skipped) runs the target-less Dijkstra and is
+the reference the tests hold the indexed loop to.
 """
 from __future__ import annotations
 
@@ -19,7 +22,7 @@ from numba import njit
 from ..budget import Budget
 from .chunks import CONTINUE, EXHAUSTED, FOUND, GROW, run_chunked
 from .heap import flat_pop, flat_sift_up, heap_pop, heap_push
-from .keys import DIST_EUCLIDEAN, DIST_OCTILE, KIND_EXACT, cell_distance, heap_key
+from .keys import DIST_EUCLIDEAN, DIST_OCTILE, cell_distance, heap_key
 from .search_grid import SearchGrid, Workspace, move_cost
 
 __all__ = ["astar_chunk", "check_distance", "free_index", "plain_chunk", "run_astar"]
@@ -98,18 +101,20 @@ def astar_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
 
 
 @njit(cache=True, nogil=True)
-def plain_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit,
-                target, t_row, t_col, wp, w, dist, g, hx, pos, closed, state, stop_at):
-    """:func:`astar_chunk` specialised to the hot path: a target, no cost grid, no landmarks,
-    the exact double key ``f = g + w h`` (:data:`~.keys.KIND_EXACT`, w > 0), on the indexed
-    pair heap ``hx`` / ``pos`` (:func:`~.heap.flat_sift_up`).  The same expansions in the
-    same order, so the same closed list, g and path as :func:`astar_chunk` with those
-    arguments.
+def plain_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit, mult, has_cost,
+                lm, target, t_row, t_col, wp, kind, w, scale, dist, g, hx, pos, closed, state,
+                stop_at):
+    """:func:`astar_chunk` with a target on the indexed pair heap ``hx`` / ``pos``
+    (:func:`~.heap.flat_sift_up`): every key code, with or without a cost grid and
+    landmarks (the hot paths: plain or weighted A* on an occupancy grid, weighted A* on a
+    costmap, ``bounded``'s landmark keys).  The same expansions in the same order, so the
+    same closed list, g and path as :func:`astar_chunk` with those arguments.
 
     One heap entry per open node instead of one per g drop: the general loop's older
     entries of a node have larger keys than its latest one (h is a function of the node,
-    g only drops) and are skipped when popped, so the valid pops are in (key, node) order
-    in both.  A drop of g that leaves the key EQUAL (below the rounding of f) only replaces
+    g only drops, every key code is non-decreasing in g) and are skipped when popped, so
+    the valid pops are in (key, node) order in both (on a costmap, weighted A* pushed about
+    twice per expansion there).  A drop of g that leaves the key EQUAL (below the rounding of f) only replaces
     the entry's keep byte: the node keeps its place in that order; the general loop may
     pop the older entry first and skip it, or (the same position) expand it.  Both keep
     bytes prune only relaxations that fail (:func:`~.search_grid.keep_masks`: the margin is
@@ -121,6 +126,7 @@ def plain_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit,
     n = state[2]
     cap = hx.shape[0] // 2
     ccap = closed.shape[0]
+    n_lm = lm.shape[0]
     code = CONTINUE
     while True:
         if n >= stop_at:
@@ -148,16 +154,21 @@ def plain_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit,
         # 2) relax the kept legal moves, lowest bit first
         b = bits[u]
         m = b & (p & 255)
+        mu = mult[u] if has_cost else 1.0
         while m:
             k = lowest_bit[m]
             m &= m - 1
             v = u + offsets[k]
-            ng = gu + steps[k]
+            ng = gu + move_cost(steps, mult, has_cost, k, mu, v)
             gv = g[v]
             if gv == 0.0 or ng < gv:  # not reached yet, or a strictly lower g
                 g[v] = ng
                 h = cell_distance(dist, ur + d_rows[k] - t_row, uc + d_cols[k] - t_col)
-                key = ng + w * h
+                for j in range(n_lm):
+                    d = abs(lm[j, v] - lm[j, target])
+                    if d > h:
+                        h = d
+                key = heap_key(kind, ng, h, w, scale)
                 pv = float((np.int64(v) << 8) | keep_table[k, b])
                 slot = pos[v]
                 if slot == 0:  # not in the heap: a new entry
@@ -223,17 +234,17 @@ def run_astar(sg: SearchGrid, ws: Workspace, s: int, t: int, kind: int, w: float
             raise ValueError(f"{name} index {i} is not a free cell of the grid")
     t_row, t_col = divmod(t, sg.padded_width) if t >= 0 else (0, 0)
     has_cost = sg.has_cost
-    plain = t >= 0 and not has_cost and not lm.shape[0] and kind == KIND_EXACT and w > 0.0
+    plain = t >= 0  # every search with a target: the indexed pair heap
     ws.start(s, flat=plain)
     if plain:
         check_workspace(sg, ws, lm)  # the index array is made by the first flat start
     state = np.zeros(3, dtype=np.int64)
     state[0] = 1
-    if plain:  # the hot path: plain or weighted A* on an occupancy grid
+    if plain:
         args = (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, sg.keep_table,
-                LOWEST_BIT, int(t), int(t_row), int(t_col), int(sg.padded_width), float(w),
-                int(dist))
-    else:
+                LOWEST_BIT, sg.mult, has_cost, lm, int(t), int(t_row), int(t_col),
+                int(sg.padded_width), int(kind), float(w), float(scale), int(dist))
+    else:  # the landmark set-up's heap Dijkstra (no target)
         args = (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, sg.keep_table, sg.mult,
                 has_cost, lm, int(t), int(t_row), int(t_col), int(sg.padded_width), int(kind),
                 float(w), float(scale), int(dist))

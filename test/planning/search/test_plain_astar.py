@@ -20,7 +20,8 @@ from biastar_ms_ros.planning.search.search_grid import Workspace
 _NO_LM = np.zeros((0, 1), dtype=np.float64)
 
 
-def _run_both(sg: SearchGrid, s: int, t: int, w: float, dist: int, chunk: int):
+def _run_both(sg: SearchGrid, s: int, t: int, w: float, dist: int, chunk: int,
+              kind: int = KIND_EXACT, lm: np.ndarray = _NO_LM):
     """Both loops to the end in chunks of ``chunk`` expansions (growing as the driver does);
     returns ((code, closed, g, open nodes) of the general loop, the same of the plain one)."""
     out = []
@@ -35,13 +36,13 @@ def _run_both(sg: SearchGrid, s: int, t: int, w: float, dist: int, chunk: int):
             while True:
                 if plain:
                     code = plain_chunk(sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps,
-                                       sg.keep_table, LOWEST_BIT, t, tr, tc, sg.padded_width,
-                                       w, dist, ws.g, ws.hx, ws.pos, ws.closed, state,
-                                       stop_at)
+                                       sg.keep_table, LOWEST_BIT, sg.mult, sg.has_cost, lm, t,
+                                       tr, tc, sg.padded_width, kind, w, 1.0, dist, ws.g,
+                                       ws.hx, ws.pos, ws.closed, state, stop_at)
                 else:
                     code = astar_chunk(sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps,
-                                       sg.keep_table, sg.mult, False, _NO_LM, t, tr, tc,
-                                       sg.padded_width, KIND_EXACT, w, 1.0, dist, ws.g, ws.hk,
+                                       sg.keep_table, sg.mult, sg.has_cost, lm, t, tr, tc,
+                                       sg.padded_width, kind, w, 1.0, dist, ws.g, ws.hk,
                                        ws.hp, ws.hg, ws.closed, state, stop_at)
                 ws.size, ws.nc = int(state[0]), int(state[1])
                 if code != GROW:
@@ -87,6 +88,34 @@ def test_plain_loop_is_the_general_loop_on_random_grids(seed: int) -> None:
                 _assert_same(gen, pl)
 
 
+@pytest.mark.parametrize("seed", range(30))
+def test_plain_loop_is_the_general_loop_on_costmaps_and_landmarks(seed: int) -> None:
+    """Cost grids (multipliers 1..4, high-cost bands), landmark tables, quantised keys: the
+    indexed loop expands what the lazy one does, in the same order, with the same g."""
+    from biastar_ms_ros.planning.search.keys import KIND_LINEAR
+    from biastar_ms_ros.planning.search.landmarks import landmark_distances
+    rng = np.random.default_rng(500 + seed)
+    n = int(rng.integers(5, 50))
+    shape = (n, n + int(rng.integers(0, 9)))
+    blocked = rng.random(shape) < rng.choice([0.0, 0.1, 0.3])
+    blocked[0, 0] = blocked[-1, -1] = False
+    cost = 1.0 + rng.choice([0.0, 0.5, 3.0], size=shape) * (rng.random(shape) < 0.4)
+    cost[:, shape[1] // 2] = 4.0  # a high-cost band across the map
+    free = np.argwhere(~blocked)
+    for with_cost in (False, True):
+        sg = SearchGrid.from_blocked(blocked, cost=cost if with_cost else None)
+        lm = np.ascontiguousarray(landmark_distances(sg, int(rng.integers(1, 5))))
+        for _ in range(3):
+            a, b = free[rng.integers(len(free), size=2)]
+            s, t = sg.index(*a), sg.index(*b)
+            for kind, table in ((KIND_EXACT, _NO_LM), (KIND_LINEAR, _NO_LM), (KIND_LINEAR, lm)):
+                for w in (1.0, 1.05, 1.5):
+                    gen, pl = _run_both(sg, s, t, w, int(rng.integers(0, 2)),
+                                        int(rng.integers(1, 50)), kind=kind, lm=table)
+                    assert gen[0] in (FOUND, EXHAUSTED)
+                    _assert_same(gen, pl)
+
+
 def test_plain_loop_is_the_general_loop_on_movingai(shared_maps: Path) -> None:
     folder = shared_maps / "movingai"
     for name in ("arena", "Berlin_0_256", "ht_chantry", "random512-10-0"):
@@ -102,9 +131,8 @@ def test_plain_loop_is_the_general_loop_on_movingai(shared_maps: Path) -> None:
 
 
 def test_search_takes_the_plain_loop_and_keeps_its_results() -> None:
-    """search(algorithm='astar') on an occupancy grid runs the pair heap (its workspace is
-    flat while it runs) and returns the optimal length; a cost grid of ones and landmarks
-    take the general loop and give the same path."""
+    """search(algorithm='astar') runs the pair heap (its workspace is flat while it runs)
+    and returns the optimal length, on an occupancy grid and on a cost grid of ones."""
     rng = np.random.default_rng(3)
     blocked = rng.random((80, 90)) < 0.25
     blocked[0, 0] = blocked[79, 89] = False
@@ -123,6 +151,13 @@ def test_search_takes_the_plain_loop_and_keeps_its_results() -> None:
         Workspace.start = orig
     assert seen == [True]
     assert a.status == "ok", a.message  # the seeded grid has a path
+    Workspace.start = spy
+    try:
+        b = search(SearchGrid.from_blocked(blocked, cost=np.ones(blocked.shape)), (0, 0),
+                   (79, 89), algorithm="astar", weight=1.5, heuristic="weighted", landmarks=2)
+    finally:
+        Workspace.start = orig
+    assert seen[1:] == [True]  # the search (the landmark Dijkstras do not start workspaces)
     b = search(SearchGrid.from_blocked(blocked, cost=np.ones(blocked.shape)), (0, 0), (79, 89),
                algorithm="astar")
     assert a.length_cells == pytest.approx(b.length_cells, abs=1e-9)
