@@ -30,7 +30,8 @@ from .inflation import InflatedGrid, inflate
 from .labels import free_labels
 from .map_key import map_key
 from .polyline import headings, path_length
-from .search.landmarks import LANDMARK_MEMORY_CAP_BYTES
+from .search.landmarks import (LANDMARK_MEMORY_CAP_BYTES, borrow_landmarks, envelope,
+                               landmark_source)
 from .metrics import trajectory_metrics
 from .smoothing import SMOOTHERS, SmoothingOptions, SmoothResult, smooth_safe
 from .smoothing.corridor import CorridorOptions
@@ -689,9 +690,12 @@ class _PreparationCache:
 
     def _run(self, build: _Build, grid: GridMap, c: PlannerConfig, key: tuple,
              acquire: bool, budget: Budget | None, declare: bool) -> _Prepared:
+        with self._lock:
+            prev = self._current  # its landmark tables may serve the new map (_build)
+
         def work() -> None:
             try:
-                entry = _build(grid, c, key)
+                entry = _build(grid, c, key, prev)
             except BaseException as exc:  # noqa: BLE001 - handed to every waiter
                 with self._lock:
                     build.error = exc
@@ -770,10 +774,14 @@ def _wait(build: _Build, budget: Budget | None) -> None:
                                         "uses it")
 
 
-def _build(grid: GridMap, c: PlannerConfig, key: tuple | None) -> _Prepared:
+def _build(grid: GridMap, c: PlannerConfig, key: tuple | None,
+           prev: "_Prepared | None" = None) -> _Prepared:
     """Prepare ``grid`` for configuration ``c`` (new arrays, never shared with another
     preparation).  In ``costmap`` mode the cost multiplier is built from a validated table
-    (finite, >= 1) and marked so, so no stage checks its cells again."""
+    (finite, >= 1) and marked so, so no stage checks its cells again.  With landmarks, a
+    map that updates ``prev`` (the planner's current map: same shape, at most
+    :data:`LANDMARK_UPDATE_FRACTION` of the cells changed) shares its landmark tables
+    (:func:`_share_landmarks`)."""
     if c.map_kind == "costmap":
         layers = cost_layers(grid, c.lethal_cost, float(c.cost_weight), c.unknown_is_obstacle)
         free_labels(layers.blocked, out=layers.labels)  # 4-connectivity, as inflate()
@@ -791,7 +799,33 @@ def _build(grid: GridMap, c: PlannerConfig, key: tuple | None) -> _Prepared:
         sgrid = srch.SearchGrid.from_blocked(inflated.blocked)
     # The landmarks (K Dijkstra passes, per map) are set up by the first plan, within its
     # time limit (_landmark_setup), not here: a map's arrival never blocks on them.
+    if prev is not None and effective_landmarks(c.resolved(), sgrid.size):
+        _share_landmarks(prev, grid, sgrid)
     return _Prepared(key=key, inflated=inflated, sgrid=sgrid, cost=cost)
+
+
+#: Largest share of changed cells for which a new map counts as an update of the previous
+#: one and shares its landmark tables (above it, it sets up its own).
+LANDMARK_UPDATE_FRACTION = 0.05
+
+
+def _share_landmarks(prev: "_Prepared", grid: GridMap, sgrid: Any) -> None:
+    """Let ``sgrid`` (the new map ``grid``) use the landmark tables ``prev``'s grid uses,
+    when ``grid`` is an update of ``prev``'s map (same shape, at most
+    :data:`LANDMARK_UPDATE_FRACTION` of the cells changed): directly when no cost went down
+    and no cell became free there (the tables stay admissible and consistent, proof in
+    :mod:`~.search.landmarks`), else through the cell-wise minimum of both metrics
+    (:func:`~.search.landmarks.envelope`, whose tables the next plans set up once; every
+    later map above it shares them).  The bounds of ``bounded`` hold either way."""
+    old = prev.inflated.grid.data
+    new = grid.data
+    if old.shape != new.shape or prev.sgrid.has_cost != sgrid.has_cost:
+        return
+    if np.count_nonzero(old != new) > LANDMARK_UPDATE_FRACTION * new.size:
+        return
+    base = landmark_source(prev.sgrid)
+    if borrow_landmarks(sgrid, base):  # a cost went down: share the envelope's tables
+        borrow_landmarks(sgrid, envelope(base, sgrid))
 
 
 def _landmark_setup(res: PlanResult, sgrid: Any, k: int, budget: Budget) -> PlanResult | None:

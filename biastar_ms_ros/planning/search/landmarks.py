@@ -19,6 +19,24 @@ before, so a resumed set-up is the same table as an uninterrupted one); the buck
 Dijkstra that was cut short is kept too (its workspace and buckets,
 ``LandmarkTables.pending``) and resumes where it stopped, so any time limit makes progress;
 the heap Dijkstra of a cost grid with large multipliers starts over.
+
+Borrowed tables (:func:`borrow_landmarks`): a search grid ``sg`` may use the tables of
+another grid ``base`` of the same shape whose metric is a lower bound of its own: every cell
+free in ``sg`` is free in ``base`` with a multiplier no larger (a costmap republished with
+costs that only went up, new obstacles included).  Proof that the heuristic stays admissible
+and consistent on ``sg``: every legal move of ``sg`` is a legal move of ``base`` (its cells
+and, for a diagonal, its side cells are free there too) and costs at least as much, since
+``step * (m'[u] + m'[v]) / 2 >= step * (m[u] + m[v]) / 2``; so ``d_base(x, y) <= d_sg(x, y)``
+for all cells.  The costs are symmetric, so the triangle inequality in ``base`` gives
+``|d_base(L, v) - d_base(L, t)| <= d_base(v, t) <= d_sg(v, t)`` (admissible), and for a move
+u -> v of ``sg``, ``|d_base(L, u) - d_base(L, v)| <= d_base(u, v) <= c_sg(u, v)`` (consistent:
+each term changes by at most the move's cost, and so does their maximum with the octile or
+Euclidean term).  A landmark that cannot reach ``v`` in ``base`` (table 0) cannot reach it
+in ``sg`` either, and cells connected in ``sg`` are connected in ``base``, so the zero terms
+stay 0 on both ends.  Weighted A* without reopening therefore keeps its bound
+(cost <= w x the optimum of ``sg``).  A grid whose costs went DOWN somewhere borrows from
+the cell-wise minimum of both metrics instead (:func:`envelope`), whose tables are set up
+once and then serve every later map above it.
 """
 from __future__ import annotations
 
@@ -35,8 +53,9 @@ from .chunks import CONTINUE, EXHAUSTED, GROW, run_chunked
 from .keys import KIND_EXACT
 from .search_grid import SearchGrid, move_cost
 
-__all__ = ["LANDMARK_MEMORY_CAP_BYTES", "LandmarkTables", "STAGE", "extend_landmarks",
-           "landmark_distances", "landmarks_memory_error", "landmarks_ready"]
+__all__ = ["LANDMARK_MEMORY_CAP_BYTES", "LandmarkTables", "STAGE", "borrow_landmarks",
+           "envelope", "extend_landmarks", "landmark_distances", "landmark_source",
+           "landmarks_memory_error", "landmarks_ready", "lower_bound_error"]
 
 #: Largest landmark table a search grid builds: K x padded cells x 8 bytes.
 LANDMARK_MEMORY_CAP_BYTES = 256 * 2 ** 20
@@ -64,8 +83,77 @@ class LandmarkTables:
 _SLOT_LOCK = threading.Lock()  # fills an empty ``landmarks`` slot once
 
 
+class _Borrowed:
+    """The ``landmarks`` slot of a grid that uses another grid's tables (``base``, whose
+    metric is a lower bound of its own: :func:`borrow_landmarks`)."""
+
+    __slots__ = ("base",)
+
+    def __init__(self, base: SearchGrid) -> None:
+        self.base = base
+
+
+def landmark_source(sg: SearchGrid) -> SearchGrid:
+    """The grid whose tables ``sg``'s landmark heuristic reads: ``sg`` itself, or the grid
+    it borrows them from."""
+    tables = sg.landmarks
+    return tables.base if isinstance(tables, _Borrowed) else sg
+
+
+def lower_bound_error(base: SearchGrid, sg: SearchGrid) -> str:
+    """Why the metric of ``base`` is not a lower bound of that of ``sg`` (so its landmark
+    tables would not be admissible there), or "": both of the same shape, both with a cost
+    grid or both without, and every cell free in ``sg`` free in ``base`` with a multiplier
+    no larger (see the module notes)."""
+    if (base.height, base.width) != (sg.height, sg.width):
+        return (f"the grids differ in shape: {base.height} x {base.width} and "
+                f"{sg.height} x {sg.width}")
+    if base.has_cost != sg.has_cost:
+        return "one grid has a cost grid and the other has none"
+    free = ~sg.blocked
+    if np.any(free & base.blocked):
+        return "a cell free here is blocked in the base grid"
+    if sg.has_cost and np.any(free & (sg.cost < base.cost)):
+        return "a free cell's multiplier is below the base grid's"
+    return ""
+
+
+def borrow_landmarks(sg: SearchGrid, base: SearchGrid) -> str:
+    """Make ``sg`` use the landmark tables of ``base`` (or of the grid ``base`` borrows
+    from): finished, under way or not yet set up, they are set up on that grid and shared.
+    Returns "" when done, else why not (:func:`lower_bound_error`, or ``sg`` has tables of
+    its own).  The heuristic then stays admissible and consistent on ``sg`` (module
+    notes)."""
+    if sg.landmarks is not None:
+        return "this grid has landmark tables of its own"
+    src = landmark_source(base)
+    problem = lower_bound_error(src, sg)
+    if problem:
+        return problem
+    with _SLOT_LOCK:
+        if sg.landmarks is not None:
+            return "this grid has landmark tables of its own"
+        sg.landmarks = _Borrowed(src)
+    return ""
+
+
+def envelope(a: SearchGrid, b: SearchGrid) -> SearchGrid:
+    """A new grid whose metric is a lower bound of both ``a``'s and ``b``'s (same shape,
+    both with a cost grid or both without): a cell is free where it is free in either, with
+    the smaller of the multipliers it has where it is free."""
+    if (a.height, a.width) != (b.height, b.width) or a.has_cost != b.has_cost:
+        raise ValueError("envelope of grids of different shapes or kinds")
+    blocked = a.blocked & b.blocked
+    if not a.has_cost:
+        return SearchGrid(blocked)
+    cost = np.minimum(np.where(a.blocked, np.inf, a.cost), np.where(b.blocked, np.inf, b.cost))
+    cost[blocked] = 1.0
+    return SearchGrid(blocked, cost=cost)
+
+
 def _tables(sg: SearchGrid) -> LandmarkTables:
-    """``sg``'s landmark state, created on first use."""
+    """``sg``'s landmark state (of the grid it borrows from), created on first use."""
+    sg = landmark_source(sg)
     tables = sg.landmarks
     if tables is None:
         with _SLOT_LOCK:
@@ -77,8 +165,8 @@ def _tables(sg: SearchGrid) -> LandmarkTables:
 
 def landmarks_ready(sg: SearchGrid) -> int:
     """Landmarks of ``sg`` whose distance tables are finished (an interrupted set-up keeps
-    them)."""
-    tables = sg.landmarks
+    them; borrowed ones count)."""
+    tables = landmark_source(sg).landmarks
     return 0 if tables is None else len(tables.rows)
 
 
@@ -91,8 +179,10 @@ def landmark_distances(sg: SearchGrid, k: int, budget: Budget = UNLIMITED) -> np
     Raises ValueError above the memory cap (:func:`landmarks_memory_error`, checked before
     any work), :class:`~biastar_ms_ros.planning.budget.PlanInterrupted` when ``budget`` is
     spent, also while another thread's set-up holds the table: the landmarks finished so
-    far are kept and the next call resumes from them.
+    far are kept and the next call resumes from them.  A grid that borrows its tables
+    (:func:`borrow_landmarks`) gets (and sets up) those of the grid it borrows from.
     """
+    sg = landmark_source(sg)
     k = int(k)
     problem = landmarks_memory_error(k, sg.size)
     if problem:
