@@ -35,15 +35,34 @@ def _cost_check(cost: np.ndarray | None) -> CostCheck:
     if cost is None:
         return None
 
-    def wlen(pts: list[Cell]) -> float:
-        return sum(_weighted_length_kernel(cost, p[0], p[1], q[0], q[1])
-                   for p, q in zip(pts[:-1], pts[1:]))
-
     def ok(old: list[Cell], new: list[Cell]) -> bool:
-        ref = wlen(old)
-        return wlen(new) <= ref + COST_RTOL * max(1.0, ref)
+        return _replace_ok(cost, np.array(old, dtype=np.int64), np.array(new, dtype=np.int64))
 
     return ok
+
+
+@njit(cache=True, nogil=True)
+def _polyline_wlen(cost, pts, limit):
+    """Weighted length (cells) of the polyline ``pts`` (int64 (K, 2) cells) on ``cost``,
+    segment by segment in order; returns as soon as the sum exceeds ``limit`` (then a value
+    above it).  Contract: cells inside ``cost`` (float64 (H, W) C-contiguous)."""
+    total = 0.0
+    for i in range(pts.shape[0] - 1):
+        total += _weighted_length_kernel(cost, pts[i, 0], pts[i, 1], pts[i + 1, 0],
+                                         pts[i + 1, 1])
+        if total > limit:
+            break
+    return total
+
+
+@njit(cache=True, nogil=True)
+def _replace_ok(cost, old, new):
+    """Whether the polyline ``new`` is not weighted-longer than ``old`` (same ends), within
+    :data:`~.visibility.COST_RTOL`: the test every move of :func:`theta_pull` passes on a
+    cost grid."""
+    ref = _polyline_wlen(cost, old, np.inf)
+    limit = ref + COST_RTOL * max(1.0, ref)
+    return _polyline_wlen(cost, new, limit) <= limit
 
 
 def _dist(a: Cell, b: Cell) -> float:
@@ -55,57 +74,98 @@ _NEIGHBOURS = np.array([(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1
 _GAIN = 1e-9  # a move must shorten the path by more than this (cells) to be taken
 
 
-def _cell_at(b: Cell, a: Cell, s: float) -> Cell:
-    """The cell containing the point at fraction ``s`` of the way from centre b to centre a.
-
-    It is one of the cells the segment b->a passes through, so it is free if that segment is.
-    """
-    return (int(math.floor(b[0] + 0.5 + s * (a[0] - b[0]))),
-            int(math.floor(b[1] + 0.5 + s * (a[1] - b[1]))))
-
-
 def _cut_corner(blocked: np.ndarray, a: Cell, b: Cell, c: Cell,
-                cost_ok: CostCheck = None) -> tuple[float, list[Cell]] | None:
+                cost: np.ndarray | None = None) -> tuple[float, list[Cell]] | None:
     """Replace corner ``b`` by ``p`` on segment b->a and ``q`` on b->c with p->q free.
 
     ``p`` and ``q`` are the cells at the same fraction s of both segments; s is bisected for the
     largest cut that keeps a->p, p->q and q->c free. Returns ``(new length of a..c, [p, q])`` for
-    the best shortening cut found (with ``cost_ok``, among cuts it accepts), or None.
+    the best shortening cut found (with ``cost``, among cuts not weighted-longer than a->b->c),
+    or None (:func:`_cut_corner_kernel`).
     """
-    # A tight corner (b touches the obstacle it wraps) cannot be cut: try the smallest cut (about
-    # one cell along the shorter segment) first and give up if even that is blocked.
-    s0 = 1.0 / max(1, min(max(abs(a[0] - b[0]), abs(a[1] - b[1])),
-                          max(abs(c[0] - b[0]), abs(c[1] - b[1]))))
-    if not line_of_sight(blocked, _cell_at(b, a, s0), _cell_at(b, c, s0)):
-        return None
-    base = _dist(a, b) + _dist(b, c)
-    best = None
+    found, length, p0, p1, q0, q1 = _cut_corner_kernel(
+        blocked, cost is not None, _NO_COST if cost is None else cost, a[0], a[1], b[0], b[1],
+        c[0], c[1])
+    return (length, [(p0, p1), (q0, q1)]) if found else None
+
+
+_NO_COST = np.ones((1, 1))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _hyp(r0, c0, r1, c1):
+    """Distance of two cell centres (integer offsets: what math.hypot gives for them)."""
+    return math.sqrt(float((r0 - r1) ** 2 + (c0 - c1) ** 2))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _at(b, a, s):
+    """One coordinate of the cell containing the point at fraction ``s`` of the way from
+    centre ``b`` to centre ``a``: one of the cells the segment b->a passes through, so free
+    if that segment is."""
+    return int(math.floor(b + 0.5 + s * (a - b)))
+
+
+@njit(cache=True, nogil=True)
+def _cut_corner_kernel(blocked, use_cost, cost, a0, a1, b0, b1, c0, c1):
+    """:func:`_cut_corner` compiled: (found, length, p row, p col, q row, q col).
+
+    A tight corner (b touches the obstacle it wraps) cannot be cut: the smallest cut (about
+    one cell along the shorter segment) is tried first, and if even that is blocked there is
+    none.  Then 7 bisection steps on s; with ``use_cost`` a shortening cut is taken only if
+    a->p->q->c is not weighted-longer than a->b->c (:func:`_replace_ok`'s test).  Contract:
+    blocked C-contiguous bool (H, W) and, with ``use_cost``, cost float64 of its shape; a, b,
+    c free cells inside it with free segments a->b, b->c."""
+    s0 = 1.0 / max(1, min(max(abs(a0 - b0), abs(a1 - b1)), max(abs(c0 - b0), abs(c1 - b1))))
+    if walk(blocked, _at(b0, a0, s0), _at(b1, a1, s0), _at(b0, c0, s0), _at(b1, c1, s0)) <= 0:
+        return False, 0.0, 0, 0, 0, 0
+    base = _hyp(a0, a1, b0, b1) + _hyp(b0, b1, c0, c1)
+    found = False
+    best = 0.0
+    bp0 = bp1 = bq0 = bq1 = 0
+    limit = -1.0  # the weighted length a cut may have, computed when first needed
     lo, hi = 0.0, 1.0
     for _ in range(7):
         s = 0.5 * (lo + hi)
-        p, q = _cell_at(b, a, s), _cell_at(b, c, s)
-        if (p != a and q != c and p != b and q != b and line_of_sight(blocked, p, q)
-                and line_of_sight(blocked, a, p) and line_of_sight(blocked, q, c)):
-            length = _dist(a, p) + _dist(p, q) + _dist(q, c)
-            if (length < base - _GAIN and (best is None or length < best[0])
-                    and (cost_ok is None or cost_ok([a, b, c], [a, p, q, c]))):
-                best = (length, [p, q])
+        p0, p1, q0, q1 = _at(b0, a0, s), _at(b1, a1, s), _at(b0, c0, s), _at(b1, c1, s)
+        if (not (p0 == a0 and p1 == a1) and not (q0 == c0 and q1 == c1)
+                and not (p0 == b0 and p1 == b1) and not (q0 == b0 and q1 == b1)
+                and walk(blocked, p0, p1, q0, q1) > 0 and walk(blocked, a0, a1, p0, p1) > 0
+                and walk(blocked, q0, q1, c0, c1) > 0):
+            length = _hyp(a0, a1, p0, p1) + _hyp(p0, p1, q0, q1) + _hyp(q0, q1, c0, c1)
+            if length < base - _GAIN and (not found or length < best):
+                ok = True
+                if use_cost:
+                    if limit < 0.0:
+                        ref = (_weighted_length_kernel(cost, a0, a1, b0, b1)
+                               + _weighted_length_kernel(cost, b0, b1, c0, c1))
+                        limit = ref + COST_RTOL * max(1.0, ref)
+                    w = _weighted_length_kernel(cost, a0, a1, p0, p1)
+                    if w <= limit:
+                        w += _weighted_length_kernel(cost, p0, p1, q0, q1)
+                        if w <= limit:
+                            w += _weighted_length_kernel(cost, q0, q1, c0, c1)
+                    ok = w <= limit
+                if ok:
+                    found = True
+                    best = length
+                    bp0, bp1, bq0, bq1 = p0, p1, q0, q1
             lo = s
         else:
             hi = s
-    return best
+    return found, best, bp0, bp1, bq0, bq1
 
 
 def _slide(blocked: np.ndarray, a: Cell, b: Cell, c: Cell,
-           cost_ok: CostCheck = None) -> tuple[float, list[Cell]] | None:
+           cost: np.ndarray | None = None) -> tuple[float, list[Cell]] | None:
     """Move ``b`` to the free neighbouring cell that shortens a->b->c most (both segments free)."""
     base = _dist(a, b) + _dist(b, c)
     probes = np.array(b, dtype=np.int64) + _NEIGHBOURS
     return _pick(blocked, a, b, c, _best_via_kernel(blocked, a[0], a[1], c[0], c[1], base, probes),
-                 cost_ok)
+                 cost)
 
 
-def _flip(blocked: np.ndarray, a: Cell, b: Cell, c: Cell, cost_ok: CostCheck = None,
+def _flip(blocked: np.ndarray, a: Cell, b: Cell, c: Cell, cost: np.ndarray | None = None,
           reach: int = 8) -> tuple[float, list[Cell]] | None:
     """Move ``b`` to the other side of an obstacle that blocks a->c (a change of homotopy).
 
@@ -117,7 +177,7 @@ def _flip(blocked: np.ndarray, a: Cell, b: Cell, c: Cell, cost_ok: CostCheck = N
     """
     base = _dist(a, b) + _dist(b, c)
     return _pick(blocked, a, b, c, _flip_kernel(blocked, a[0], a[1], c[0], c[1], base, reach),
-                 cost_ok)
+                 cost)
 
 
 @njit(cache=True, nogil=True)
@@ -204,20 +264,39 @@ def _best_via_kernel(blocked, a0, a1, c0, c1, base, probes):
 
 
 def _pick(blocked: np.ndarray, a: Cell, b: Cell, c: Cell, found: tuple,
-          cost_ok: CostCheck) -> tuple[float, list[Cell]] | None:
+          cost: np.ndarray | None) -> tuple[float, list[Cell]] | None:
     """The move from a candidate kernel's ``(lengths, cells, first)``: the first candidate
-    with free segments, or with a cost grid the first from there that ``cost_ok`` accepts."""
+    with free segments, or with a cost grid the first from there whose a->x->c is not
+    weighted-longer than a->b->c (:func:`_pick_kernel`)."""
     lengths, cells, first = found
     if first < 0:
         return None
-    if cost_ok is None:
-        return float(lengths[first]), [(int(cells[first, 0]), int(cells[first, 1]))]
-    for k in range(first, len(lengths)):
-        x = (int(cells[k, 0]), int(cells[k, 1]))
-        if (line_of_sight(blocked, a, x) and line_of_sight(blocked, x, c)
-                and cost_ok([a, b, c], [a, x, c])):
-            return float(lengths[k]), [x]
-    return None
+    if cost is not None:
+        first = _pick_kernel(blocked, cost, a[0], a[1], b[0], b[1], c[0], c[1], cells, first)
+        if first < 0:
+            return None
+    return float(lengths[first]), [(int(cells[first, 0]), int(cells[first, 1]))]
+
+
+@njit(cache=True, nogil=True)
+def _pick_kernel(blocked, cost, a0, a1, b0, b1, c0, c1, cells, first):
+    """The first index from ``first`` on of the candidate ``cells`` (K, 2) whose segments
+    a->x and x->c are free and whose a->x->c is not weighted-longer than a->b->c (the test
+    of :func:`_replace_ok`), or -1.  Contract: as :func:`_cut_corner_kernel`'s."""
+    limit = -1.0
+    for k in range(first, cells.shape[0]):
+        x0, x1 = cells[k, 0], cells[k, 1]
+        if walk(blocked, a0, a1, x0, x1) > 0 and walk(blocked, x0, x1, c0, c1) > 0:
+            if limit < 0.0:
+                ref = (_weighted_length_kernel(cost, a0, a1, b0, b1)
+                       + _weighted_length_kernel(cost, b0, b1, c0, c1))
+                limit = ref + COST_RTOL * max(1.0, ref)
+            w = _weighted_length_kernel(cost, a0, a1, x0, x1)
+            if w <= limit:
+                w += _weighted_length_kernel(cost, x0, x1, c0, c1)
+                if w <= limit:
+                    return k
+    return -1
 
 
 def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_passes: int = 100,
@@ -251,7 +330,8 @@ def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_passes: int = 100,
     nodes = as_cells(np.asarray(nodes).reshape(-1, 2), "nodes")
     if not cells_inside(blocked.shape, nodes).all():
         raise ValueError(f"nodes leave the grid {blocked.shape}")
-    cost_ok = _cost_check(None if cost is None else as_cost(cost, blocked.shape))
+    cost = None if cost is None else as_cost(cost, blocked.shape)
+    cost_ok = _cost_check(cost)
     pts = [(int(r), int(c)) for r, c in nodes]
     if len(pts) <= 2:
         return np.array(pts, dtype=np.int64).reshape(-1, 2)
@@ -274,9 +354,9 @@ def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_passes: int = 100,
                 i = max(i - 1, 1)
                 moves_left -= 1
                 continue
-            moves = [m for m in (_cut_corner(blocked, a, b, c, cost_ok),
-                                 _slide(blocked, a, b, c, cost_ok),
-                                 _flip(blocked, a, b, c, cost_ok)) if m is not None]
+            moves = [m for m in (_cut_corner(blocked, a, b, c, cost),
+                                 _slide(blocked, a, b, c, cost),
+                                 _flip(blocked, a, b, c, cost)) if m is not None]
             if not moves:
                 dirty[i] = False
                 i += 1
