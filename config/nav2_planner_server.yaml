@@ -35,9 +35,10 @@ planner_server:
       critical_method: theta
       smoother: minimum_snap
     # Bounded: weighted A* w = 1.05 over 8 landmarks (cost <= 1.05 x the optimum, at 6-18 % of
-    # A*'s expansions). Its landmark tables are set up once per costmap CONTENT (seconds on a
-    # large map, resumed across plans): use it for a static costmap, not one whose content
-    # changes every update.
+    # A*'s expansions). Its landmark tables (seconds to set up on a large map, resumed across
+    # plans) are kept for a republished costmap: the same content keeps them, a small change
+    # (<= 5 % of the cells) shares them when no cost went down, else sets up the tables of the
+    # cell-wise minimum once (the bound holds either way); a new map sets up its own.
     Bounded:
       algorithm: bounded
       smoother: minimum_snap

@@ -311,7 +311,12 @@ def body(runs: Sequence[MapRun], fig: Path | None = None, ctx: BenchContext | No
         "share of A*'s expansions on the larger maps, but on a small map full of inflation "
         "(tb3_sandbox) the Euclidean h is far below the weighted distance and it expands "
         "most of what A* does. `bounded` buys the expansions target with the landmarks, "
-        "which know the costs; it suits a static (or rarely changing) global costmap.",
+        "which know the costs. A republished costmap keeps them: identical content keeps "
+        "its preparation, and a small change shares the tables of the previous map when no "
+        "cost went down, else those of the cell-wise minimum of both maps, set up once "
+        "(still admissible and consistent, so the w bound holds: proof in "
+        "`planning/search/landmarks.py`, oracle test "
+        "`test/planning/search/test_landmark_borrow.py`).",
         "",
         "### Targets (issue 22: 1 = the cost-aware configuration, 2 = the default)",
         "",
