@@ -21,7 +21,7 @@ import numpy as np
 
 from . import critical_nodes as cn
 from . import search as srch
-from .budget import Budget, PlanInterrupted
+from .budget import Budget, PlanInterrupted, now
 from .config import (ALGORITHMS, CRITICAL_METHODS, DISTANCES, HEURISTIC_TARGETS, HEURISTICS,
                      MAP_KINDS, STOP_RULES, apply_overrides, composed, field_errors, spec)
 from .costmap import cost_layers
@@ -302,7 +302,7 @@ class Planner:
         The time limit starts after the warm-up of the first plan (see the class notes);
         ``times_ms['total']`` is the time from there."""
         warm_s = self._warm_kernels()
-        t0 = time.perf_counter()
+        t0 = now()  # the budget's clock
         cfg = (config or self.config).resolved()
         entry = None
         try:
@@ -317,7 +317,7 @@ class Planner:
         finally:
             if entry is not None:
                 self._release(entry)
-        result.times_ms["total"] = (time.perf_counter() - t0) * 1e3
+        result.times_ms["total"] = (now() - t0) * 1e3
         if warm_s is not None:
             result.times_ms["warm_up"] = warm_s * 1e3
         return result
@@ -486,7 +486,7 @@ class Planner:
         goal, ...), a message naming the leg, and ``metrics['failed_leg']`` (1-based).
         ``tolerance_m`` applies to every leg; a leg starts where the previous one ended.
         """
-        t0 = time.perf_counter()
+        t0 = now()  # the budget's clock
         cfg = (config or self.config).resolved()
         deadline = t0 + cfg.time_limit_s
         legs: list[PlanResult] = []
@@ -496,7 +496,7 @@ class Planner:
             return PlanResult(status="invalid_input", algorithm=cfg.algorithm,
                               message="no goals to plan through")
         for i, goal in enumerate(goals):
-            remaining = deadline - time.perf_counter()
+            remaining = deadline - now()
             leg_cfg = replace(cfg, smoother="none", time_limit_s=max(remaining, 1e-9))
             res = self.plan(grid, here, goal, cancel=cancel, tolerance_m=tolerance_m,
                             config=leg_cfg) if remaining > 0 else PlanResult(
@@ -506,7 +506,7 @@ class Planner:
                 res.metrics["failed_leg"] = i + 1
                 res.message = (f"leg {i + 1} of {n} (to ({g[0]:.3f}, {g[1]:.3f})): "
                                f"{res.message or res.status}")
-                res.times_ms["total"] = (time.perf_counter() - t0) * 1e3
+                res.times_ms["total"] = (now() - t0) * 1e3
                 return res
             legs.append(res)
             end = res.critical[-1] if len(res.critical) else here[:2]
@@ -541,7 +541,7 @@ class Planner:
                               message=f"planning failed: {type(exc).__name__}: {exc}")
             finally:
                 self._release(entry)
-        res.times_ms["total"] = (time.perf_counter() - t0) * 1e3
+        res.times_ms["total"] = (now() - t0) * 1e3
         return res
 
 
@@ -777,9 +777,9 @@ def _wait(build: _Build, budget: Budget | None) -> None:
 def _build(grid: GridMap, c: PlannerConfig, key: tuple | None,
            prev: "_Prepared | None" = None) -> _Prepared:
     """Prepare ``grid`` for configuration ``c`` (new arrays, never shared with another
-    preparation).  In ``costmap`` mode the cost multiplier is built from a validated table
-    (finite, >= 1) and marked so, so no stage checks its cells again.  With landmarks, a
-    map that updates ``prev`` (the planner's current map: same shape, at most
+    preparation).  In ``costmap`` mode the cost multiplier is coded (the map's cells index a
+    256-entry table, finite, >= 1, checked once): no stage checks its cells.  With
+    landmarks, a map that updates ``prev`` (the planner's current map: same shape, at most
     :data:`LANDMARK_UPDATE_FRACTION` of the cells changed) shares its landmark tables
     (:func:`_share_landmarks`)."""
     if c.map_kind == "costmap":
@@ -789,10 +789,10 @@ def _build(grid: GridMap, c: PlannerConfig, key: tuple | None,
                                 blocked=layers.blocked, labels=layers.labels,
                                 occupied_threshold=c.lethal_cost,
                                 unknown_is_obstacle=c.unknown_is_obstacle)
-        sgrid = srch.SearchGrid.from_blocked(layers.blocked, cost=layers.multiplier)
-        # Stage 2 reads the search grid's own multipliers (1 on blocked cells, as the layer):
-        # one float64 copy per map, not two; checked once here, never per plan.
-        cost = checked_cost(sgrid.cost)  # (the layers' multiplier is freed on return)
+        sgrid = srch.SearchGrid.from_blocked(layers.blocked, cost=layers.coded)
+        # Stage 2 reads the search grid's own coded multipliers (1 B per padded cell and the
+        # 256-entry table, 1 on blocked cells as the layer): no float64 grid anywhere.
+        cost = checked_cost(sgrid.cost)
     else:
         cost = None
         inflated = inflate(grid, c.robot_radius_m, c.occupied_threshold, c.unknown_is_obstacle)

@@ -51,6 +51,7 @@ from ..labels import free_labels
 from .astar import run_astar
 from .chunks import CONTINUE, EXHAUSTED, GROW, run_chunked
 from .keys import KIND_EXACT
+from ..multipliers import is_coded, mult_at
 from .search_grid import SearchGrid, move_cost
 
 __all__ = ["LANDMARK_MEMORY_CAP_BYTES", "LandmarkTables", "STAGE", "borrow_landmarks",
@@ -113,9 +114,16 @@ def lower_bound_error(base: SearchGrid, sg: SearchGrid) -> str:
     free = ~sg.blocked
     if np.any(free & base.blocked):
         return "a cell free here is blocked in the base grid"
-    if sg.has_cost and np.any(free & (sg.cost < base.cost)):
+    if sg.has_cost and np.any(free & (_cell_multipliers(sg) < _cell_multipliers(base))):
         return "a free cell's multiplier is below the base grid's"
     return ""
+
+
+def _cell_multipliers(sg: SearchGrid) -> np.ndarray:
+    """The float64 (H, W) multipliers of a grid with a cost grid (a new array when they are
+    coded: ``table[codes]``, the same doubles the loops read)."""
+    c = sg.cost
+    return c.table[c.codes] if is_coded(c) else np.asarray(c)
 
 
 def borrow_landmarks(sg: SearchGrid, base: SearchGrid) -> str:
@@ -146,7 +154,8 @@ def envelope(a: SearchGrid, b: SearchGrid) -> SearchGrid:
     blocked = a.blocked & b.blocked
     if not a.has_cost:
         return SearchGrid(blocked)
-    cost = np.minimum(np.where(a.blocked, np.inf, a.cost), np.where(b.blocked, np.inf, b.cost))
+    cost = np.minimum(np.where(a.blocked, np.inf, _cell_multipliers(a)),
+                      np.where(b.blocked, np.inf, _cell_multipliers(b)))
     cost[blocked] = 1.0
     return SearchGrid(blocked, cost=cost)
 
@@ -292,7 +301,7 @@ def dial_chunk(bits, offsets, steps, keep_table, mult, has_cost, g, bk, bkm, bn,
         n += 1
         bu = bits[u]
         m = bu & bkm[slot, i]
-        mu = mult[u] if has_cost else 1.0
+        mu = mult_at(mult, u) if has_cost else 1.0
         for k in range(8):
             if m & (1 << k):
                 v = u + offsets[k]
@@ -389,7 +398,7 @@ def _distances(sg: SearchGrid, source: int, budget: Budget, tables: LandmarkTabl
     :func:`absorb`; returns the next landmark's index.  A spent ``budget`` raises
     :class:`~biastar_ms_ros.planning.budget.PlanInterrupted`; a bucket-queue run is then
     kept in ``tables.pending`` (the caller holds ``tables.lock``)."""
-    max_cost = math.sqrt(2.0) * (float(sg.mult.max()) if sg.has_cost else 1.0)
+    max_cost = math.sqrt(2.0) * sg.max_mult
     if not (0 <= source < sg.size and sg.bits[source]):
         raise ValueError(f"landmark index {source} is not a cell with a legal move")
     for a, dtype in ((row, np.float64), (nearest, np.float64), (in_largest, np.bool_)):
