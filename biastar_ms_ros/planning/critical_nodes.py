@@ -50,6 +50,7 @@ from .budget import UNLIMITED, Budget
 from .multipliers import TABLE_SIZE, Coded
 from .polyline import path_length
 from .string_pulling import theta_pull
+from .string_pulling import warm_up as string_pulling_warm_up
 from .visibility import (COST_RTOL, _weighted_length_kernel, as_blocked, as_cells, as_cost,
                          cells_inside, checked_cost, walk)
 
@@ -515,3 +516,4 @@ def warm_up() -> None:
     for cost in (None, np.ones((4, 4)), checked_cost(Coded(codes, table))):
         for method in METHODS:
             critical_nodes(blocked, path, method, cost=cost)
+    string_pulling_warm_up()  # theta's moves with every cost layout

@@ -369,3 +369,27 @@ def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_passes: int = 100,
             i = max(i - 1, 1)
             moves_left -= 1
     return np.array(pts, dtype=np.int64)
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the compiled moves with every cost layout a plan
+    passes (none, a caller's float grid, a checked float view, the preparation's checked
+    coded grid): the tiny polylines of :func:`~.critical_nodes.warm_up` do not reach all of
+    them."""
+    from .multipliers import TABLE_SIZE, Coded
+    from .visibility import checked_cost
+
+    blocked = np.zeros((4, 4), dtype=bool)
+    blocked[1, 2] = True
+    pts = np.array([[0, 0], [3, 3]], dtype=np.int64)
+    cells = np.array([[2, 1]], dtype=np.int64)
+    codes = np.zeros((6, 6), dtype=np.uint8)[1:-1, 1:-1]
+    table = np.ones(TABLE_SIZE)
+    codes.setflags(write=False)
+    table.setflags(write=False)
+    _cut_corner_kernel(blocked, False, _NO_COST, 0, 0, 2, 1, 3, 3)
+    for cost in (np.ones((4, 4)), checked_cost(np.ones((4, 4))),
+                 checked_cost(np.ones((6, 6))[1:-1, 1:-1]), checked_cost(Coded(codes, table))):
+        _replace_ok(cost, pts, pts)
+        _cut_corner_kernel(blocked, True, cost, 0, 0, 2, 1, 3, 3)
+        _pick_kernel(blocked, cost, 0, 0, 2, 1, 3, 3, cells, 0)

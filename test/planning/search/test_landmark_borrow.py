@@ -10,6 +10,7 @@ import pytest
 
 from biastar_ms_ros.planning import search as srch
 from biastar_ms_ros.planning.grid import GridMap
+from biastar_ms_ros.planning.multipliers import is_coded
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig
 from biastar_ms_ros.planning.search.landmarks import (borrow_landmarks, envelope,
                                                       landmark_source, lower_bound_error)
@@ -118,7 +119,8 @@ def test_planner_shares_landmarks_across_changed_costmaps() -> None:
         planner.prepare(grid)
         entry = planner._prepared(grid)
         blocked = np.asarray(entry.inflated.blocked)
-        mult = np.asarray(entry.sgrid.cost)
+        c = entry.sgrid.cost  # coded multipliers: table[codes] are the loops' doubles
+        mult = c.table[c.codes] if is_coded(c) else np.asarray(c)
         pick = free_pair(rng, blocked, lambda s: dijkstra(blocked, mult, s))
         assert pick is not None
         s, g, dist = pick
