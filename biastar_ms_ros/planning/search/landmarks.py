@@ -114,15 +114,24 @@ def lower_bound_error(base: SearchGrid, sg: SearchGrid) -> str:
     free = ~sg.blocked
     if np.any(free & base.blocked):
         return "a cell free here is blocked in the base grid"
-    if sg.has_cost and np.any(free & (_cell_multipliers(sg) < _cell_multipliers(base))):
+    if sg.has_cost and np.any(free & _below(sg.cost, base.cost)):
         return "a free cell's multiplier is below the base grid's"
     return ""
 
 
-def _cell_multipliers(sg: SearchGrid) -> np.ndarray:
-    """The float64 (H, W) multipliers of a grid with a cost grid (a new array when they are
-    coded: ``table[codes]``, the same doubles the loops read)."""
-    c = sg.cost
+def _below(a, b) -> np.ndarray:
+    """bool (H, W): where the multiplier of cost grid ``a`` is below that of ``b`` (float
+    (H, W) arrays or coded grids).  Two coded grids of one table are compared through the
+    ranks of its values (uint8 per cell, no float64 grid)."""
+    if is_coded(a) and is_coded(b) and np.array_equal(a.table, b.table):
+        rank = np.unique(a.table, return_inverse=True)[1].astype(np.uint8)  # equal values: equal ranks
+        return rank[a.codes] < rank[b.codes]
+    return _cell_multipliers(a) < _cell_multipliers(b)
+
+
+def _cell_multipliers(c) -> np.ndarray:
+    """The float64 (H, W) multipliers of a cost grid (``SearchGrid.cost``; a new array when
+    they are coded: ``table[codes]``, the same doubles the loops read)."""
     return c.table[c.codes] if is_coded(c) else np.asarray(c)
 
 
@@ -154,8 +163,8 @@ def envelope(a: SearchGrid, b: SearchGrid) -> SearchGrid:
     blocked = a.blocked & b.blocked
     if not a.has_cost:
         return SearchGrid(blocked)
-    cost = np.minimum(np.where(a.blocked, np.inf, _cell_multipliers(a)),
-                      np.where(b.blocked, np.inf, _cell_multipliers(b)))
+    cost = np.minimum(np.where(a.blocked, np.inf, _cell_multipliers(a.cost)),
+                      np.where(b.blocked, np.inf, _cell_multipliers(b.cost)))
     cost[blocked] = 1.0
     return SearchGrid(blocked, cost=cost)
 

@@ -150,6 +150,16 @@ def test_planner_shares_landmarks_across_changed_costmaps() -> None:
     again[45:48, 60:63] = 100
     later = plan_on(again)
     assert not later["setup"] and later["source"] is gone["source"]
+    cheaper = again.copy()
+    r = int(np.flatnonzero(again[:, 31] == 60)[0])
+    cheaper[r, 31] = 0  # one cell of the band cheaper (free before too): below the envelope
+    lower = plan_on(cheaper)
+    assert lower["setup"] and lower["source"] not in (gone["source"], lower["sgrid"])
+    planner = Planner(planner.config, warm_up=None)  # two costmaps of one table (the ranks)
+    assert plan_on(base)["setup"]
+    one_cheaper = base.copy()
+    one_cheaper[int(np.flatnonzero(base[:, 32] == 60)[0]), 32] = 0
+    assert plan_on(one_cheaper)["setup"]  # a cost went down: not the first map's tables
     other = np.zeros((h, w), np.int8)  # a different map (most cells changed): its own tables
     other[:, ::2] = 40
     new = plan_on(other)
