@@ -55,7 +55,7 @@ class PromptActionServer(ActionServer):
     node's waitables and the wait set), but still calls its ``add_to_wait_set``, which then
     fails with "action server pointer is invalid" (seen when a lifecycle transition
     destroys the servers while a MultiThreadedExecutor spins). Here a destroyed server adds
-    nothing; a live one is held while it is added.
+    nothing, is never ready and gives no data; a live one is held while it is used.
     """
 
     #: ``on_execute_task(goal_uuid, task)``: called with each goal's execute task (the
@@ -70,6 +70,27 @@ class PromptActionServer(ActionServer):
                 super().add_to_wait_set(wait_set)
         except InvalidHandle:
             return
+
+    def is_ready(self, wait_set: Any) -> bool:
+        """As rclpy's; a destroyed server is never ready. (rclpy's executor asks every
+        waitable still listed by the node, and ``destroy()`` invalidates the handle before
+        it removes the server from the node: from another thread that gave "action server
+        pointer is invalid" in the executor.)"""
+        try:
+            with self._handle:
+                return super().is_ready(wait_set)
+        except InvalidHandle:
+            self._is_goal_request_ready = self._is_cancel_request_ready = False
+            self._is_result_request_ready = self._is_goal_expired = False
+            return False
+
+    def take_data(self) -> dict:
+        """As rclpy's; nothing from a server destroyed since it was found ready."""
+        try:
+            with self._handle:
+                return super().take_data()
+        except InvalidHandle:
+            return {}
 
     def notify_execute(self, goal_handle: Any, execute_callback: Any) -> None:
         """As rclpy's (the goal's execute task is created on the executor), and the task

@@ -1,87 +1,48 @@
-"""Unit tests of biastar_ms_ros.ros.action_server.resume: a task waiting on a Future is
-resumed in the thread that completes it, or the executor is woken to resume it (rclpy
-Tasks, no DDS)."""
+"""PromptActionServer between ``destroy()``'s two steps: the handle is invalid, the server is
+still listed by its node (rclpy's executor can meet it so from another thread)."""
 from __future__ import annotations
 
-import threading
+import pytest
 
-from rclpy.task import Future, Task
+nav2_action = pytest.importorskip(
+    "nav2_msgs.action", reason="nav2_msgs is not built here (scripts/env.sh builds it)")
 
-from biastar_ms_ros.ros.action_server import resume
+from rclpy.node import Node  # noqa: E402
 
-
-class _Executor:
-    """Counts wake-ups (rclpy's Executor.wake)."""
-
-    def __init__(self) -> None:
-        self.wakes = 0
-
-    def wake(self) -> None:
-        self.wakes += 1
+from biastar_ms_ros.ros.action_server import PromptActionServer  # noqa: E402
 
 
-def _waiting_task(future: Future, log: list) -> Task:
-    async def body():
-        log.append(("waiting", threading.current_thread().name))
-        value = await future
-        log.append(("resumed", threading.current_thread().name, value))
-        return value
-    return Task(body)
+def _half_destroyed(context):
+    """A server whose handle was destroyed, still in its node's waitables."""
+    node = Node("half_destroyed", context=context)
+    server = PromptActionServer(node, nav2_action.ComputePathToPose, "compute_path_to_pose",
+                                execute_callback=lambda goal: None)
+    server._handle.destroy_when_not_in_use()  # destroy()'s first step, not its last
+    assert server in node.waitables
+    return node, server
 
 
-def test_resume_runs_the_waiting_task_in_the_calling_thread():
-    future, log, ex = Future(), [], _Executor()
-    task = _waiting_task(future, log)
-    task()  # runs to its await
-    assert not task.done() and log == [("waiting", threading.current_thread().name)]
-    assert not resume(task, ex) and ex.wakes == 1  # still waiting: the executor is woken
+def test_a_destroyed_server_still_listed_is_never_ready_and_gives_no_data(rclpy_context):
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
-    def complete():
-        future.set_result(42)
-        assert resume(task, ex)
-
-    worker = threading.Thread(target=complete, name="completer")
-    worker.start()
-    worker.join(5.0)
-    assert task.done() and task.result() == 42
-    assert log[-1] == ("resumed", "completer", 42)  # resumed there, not by the executor
-    assert ex.wakes == 1
+    node, server = _half_destroyed(rclpy_context)
+    with rclpy_context.handle:
+        wait_set = _rclpy.WaitSet(0, 1, 0, 0, 0, 0, rclpy_context.handle)
+    server.add_to_wait_set(wait_set)  # adds nothing, raises nothing
+    assert server.is_ready(wait_set) is False  # rclpy's: "action server pointer is invalid"
+    assert server.take_data() == {}
+    node.destroy_node()
 
 
-def test_resume_of_a_task_running_elsewhere_wakes_the_executor():
-    """A task that completes its own future (a goal refused in its execute callback), or
-    one another thread runs at the moment, is not run twice: the executor is woken and
-    resumes it later; without an executor or a task, nothing fails."""
-    future, ex = Future(), _Executor()
-    outcome = {}
+def test_an_executor_spins_past_a_half_destroyed_server(rclpy_context):
+    """What the executor does with every listed waitable, on each spin: no exception."""
+    from rclpy.executors import SingleThreadedExecutor
 
-    async def body():
-        future.set_result("refused")
-        outcome["inline"] = resume(task, ex)  # this task runs: the call does nothing
-        return await future
-
-    task = Task(body)
-    task()
-    assert task.done() and task.result() == "refused"
-    assert outcome["inline"] is False and ex.wakes == 1
-    assert resume(task, ex) and ex.wakes == 1  # done: nothing to do
-    assert not resume(None, ex) and ex.wakes == 2
-    assert not resume(None, None)
-
-    held, release = threading.Event(), threading.Event()
-    other = Future()
-
-    async def slow():
-        held.set()
-        release.wait(5.0)  # another thread holds the task here
-        return await other
-
-    t2 = Task(slow)
-    runner = threading.Thread(target=t2)
-    runner.start()
-    assert held.wait(5.0)
-    other.set_result(1)
-    assert not resume(t2, ex) and ex.wakes == 3  # running elsewhere: woken, not run twice
-    release.set()
-    runner.join(5.0)
-    assert t2.done() and t2.result() == 1
+    node, server = _half_destroyed(rclpy_context)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(node)
+    for _ in range(3):
+        ex.spin_once(timeout_sec=0.01)
+    ex.remove_node(node)
+    node.destroy_node()
+    ex.shutdown(timeout_sec=1.0)
