@@ -20,7 +20,8 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
-__all__ = ["Coded", "TABLE_SIZE", "check_coded", "cost_at", "encode", "is_coded", "mult_at"]
+__all__ = ["Coded", "TABLE_SIZE", "check_coded", "cost_at", "encode", "fill_border", "is_coded",
+           "mult_at"]
 
 #: Entries of a :class:`Coded` table (every uint8 code).
 TABLE_SIZE = 256
@@ -113,6 +114,18 @@ def encode(cost: np.ndarray, blocked: np.ndarray, out: np.ndarray) -> np.ndarray
     return table
 
 
+@njit(cache=True, nogil=True, inline="always")
+def fill_border(a, value):
+    """Set the one-cell border of a padded (H + 2, W + 2) array ``a`` to ``value``."""
+    h2, w2 = a.shape
+    for c in range(w2):
+        a[0, c] = value
+        a[h2 - 1, c] = value
+    for r in range(1, h2 - 1):
+        a[r, 0] = value
+        a[r, w2 - 1] = value
+
+
 @njit(cache=True, nogil=True)
 def _encode_kernel(blocked, cost, cost_bits, out, table, slots):
     """:func:`encode`'s pass: codes in order of first appearance (code 0 is 1.0), found
@@ -124,12 +137,8 @@ def _encode_kernel(blocked, cost, cost_bits, out, table, slots):
     mask = slots.shape[0] - 1
     one = np.uint64(0x3FF0000000000000)  # the bits of 1.0
     n = 1  # code 0 = 1.0
-    for c in range(w + 2):
-        out[0, c] = 0
-        out[h + 1, c] = 0
+    fill_border(out, 0)
     for r in range(h):
-        out[r + 1, 0] = 0
-        out[r + 1, w + 1] = 0
         for c in range(w):
             if blocked[r, c]:
                 out[r + 1, c + 1] = 0

@@ -106,6 +106,24 @@ def _at(b, a, s):
     return int(math.floor(b + 0.5 + s * (a - b)))
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _corner_limit(cost, a0, a1, b0, b1, c0, c1):
+    """The weighted length (cells x multiplier) a replacement of the corner a -> b -> c may
+    have: that of a -> b -> c, plus the relative tolerance ``COST_RTOL``."""
+    ref = (_weighted_length_kernel(cost, a0, a1, b0, b1)
+           + _weighted_length_kernel(cost, b0, b1, c0, c1))
+    return ref + COST_RTOL * max(1.0, ref)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _leg_within(cost, w, limit, r0, c0, r1, c1):
+    """``w`` plus the weighted length of the leg (r0, c0) -> (r1, c1) while ``w`` is within
+    ``limit``; ``w`` itself once it is over (the later legs need not be summed)."""
+    if w <= limit:
+        return w + _weighted_length_kernel(cost, r0, c0, r1, c1)
+    return w
+
+
 @njit(cache=True, nogil=True)
 def _cut_corner_kernel(blocked, use_cost, cost, a0, a1, b0, b1, c0, c1):
     """:func:`_cut_corner` compiled: (found, length, p row, p col, q row, q col).
@@ -137,15 +155,10 @@ def _cut_corner_kernel(blocked, use_cost, cost, a0, a1, b0, b1, c0, c1):
                 ok = True
                 if use_cost:
                     if limit < 0.0:
-                        ref = (_weighted_length_kernel(cost, a0, a1, b0, b1)
-                               + _weighted_length_kernel(cost, b0, b1, c0, c1))
-                        limit = ref + COST_RTOL * max(1.0, ref)
-                    w = _weighted_length_kernel(cost, a0, a1, p0, p1)
-                    if w <= limit:
-                        w += _weighted_length_kernel(cost, p0, p1, q0, q1)
-                        if w <= limit:
-                            w += _weighted_length_kernel(cost, q0, q1, c0, c1)
-                    ok = w <= limit
+                        limit = _corner_limit(cost, a0, a1, b0, b1, c0, c1)
+                    w = _leg_within(cost, 0.0, limit, a0, a1, p0, p1)
+                    w = _leg_within(cost, w, limit, p0, p1, q0, q1)
+                    ok = _leg_within(cost, w, limit, q0, q1, c0, c1) <= limit
                 if ok:
                     found = True
                     best = length
@@ -288,14 +301,10 @@ def _pick_kernel(blocked, cost, a0, a1, b0, b1, c0, c1, cells, first):
         x0, x1 = cells[k, 0], cells[k, 1]
         if walk(blocked, a0, a1, x0, x1) > 0 and walk(blocked, x0, x1, c0, c1) > 0:
             if limit < 0.0:
-                ref = (_weighted_length_kernel(cost, a0, a1, b0, b1)
-                       + _weighted_length_kernel(cost, b0, b1, c0, c1))
-                limit = ref + COST_RTOL * max(1.0, ref)
-            w = _weighted_length_kernel(cost, a0, a1, x0, x1)
-            if w <= limit:
-                w += _weighted_length_kernel(cost, x0, x1, c0, c1)
-                if w <= limit:
-                    return k
+                limit = _corner_limit(cost, a0, a1, b0, b1, c0, c1)
+            w = _leg_within(cost, 0.0, limit, a0, a1, x0, x1)
+            if _leg_within(cost, w, limit, x0, x1, c0, c1) <= limit:
+                return k
     return -1
 
 

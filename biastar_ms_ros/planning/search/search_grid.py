@@ -20,7 +20,8 @@ import numpy as np
 from numba import njit
 
 from ..grid import MOVES
-from ..multipliers import TABLE_SIZE, Coded, check_coded, encode, is_coded, mult_at
+from ..multipliers import (TABLE_SIZE, Coded, check_coded, encode, fill_border, is_coded,
+                           mult_at)
 from ..pages import lazy_zeros
 from .heap import new_heap
 
@@ -558,12 +559,8 @@ def _fill_multipliers(blocked, cost, mult):
     the same shape (H, W), ``mult`` of shape (H + 2, W + 2).
     """
     h, w = blocked.shape
-    for c in range(w + 2):
-        mult[0, c] = 1.0
-        mult[h + 1, c] = 1.0
+    fill_border(mult, 1.0)
     for r in range(h):
-        mult[r + 1, 0] = 1.0
-        mult[r + 1, w + 1] = 1.0
         for c in range(w):
             if blocked[r, c]:
                 mult[r + 1, c + 1] = 1.0
