@@ -322,9 +322,16 @@ class Planner:
         cfg = (config or self.config).resolved()
         entry = None
         try:
-            if isinstance(grid, GridMap):
+            # The request's own checks (map, finite poses and tolerance, ends inside the map)
+            # come before the map's preparation: bad input is answered as such, whatever the
+            # budget, and prepares nothing.
+            status, msg, _s, _g = _endpoint_check(
+                grid, None, start, goal, cfg.tolerance_m if tolerance_m is None else tolerance_m)
+            if status != "ok":
+                result = PlanResult(status=status, algorithm=cfg.algorithm, message=msg)
+            else:
                 entry = self._acquire(grid, cfg, Budget(t0 + cfg.time_limit_s, cancel))
-            result = self._plan(grid, entry, start, goal, cancel, tolerance_m, cfg, t0)
+                result = self._plan(grid, entry, start, goal, cancel, tolerance_m, cfg, t0)
         except PlanInterrupted as exc:  # the map's preparation did not finish in the budget
             result = PlanResult(status=exc.status, algorithm=cfg.algorithm, message=str(exc))
         except Exception as exc:  # the planner boundary: report, never raise

@@ -149,6 +149,29 @@ def test_invalid_input(start, goal, kwargs, fragment):
     assert len(res.raw_cells) == 0 and res.trajectory is None
 
 
+@pytest.mark.parametrize("start, goal, kwargs, status", [
+    ((math.nan, 0.5), (2.5, 2.5), {}, "invalid_input"),
+    ((0.5, 0.5), (2.5, 2.5), dict(tolerance_m=-0.1), "invalid_input"),
+    ((0.5, 0.5), (10.0, 2.5), {}, "goal_outside_map"),
+], ids=["start_nan", "tolerance_negative", "goal_outside"])
+def test_a_bad_request_is_answered_as_such_before_the_map_is_prepared(start, goal, kwargs,
+                                                                       status, monkeypatch):
+    """The request's own checks come first: with cancel already set (or a spent budget) the
+    answer is still the request's fault, never 'cancelled during map preparation' (which a
+    slow preparation gave), and no preparation starts for it."""
+    planner = Planner(PlannerConfig(robot_radius_m=0.0, time_limit_s=1e-9))
+    acquired = []
+    real = planner._acquire
+    monkeypatch.setattr(planner, "_acquire", lambda *a, **k: acquired.append(1) or real(*a, **k))
+    cancel = threading.Event()
+    cancel.set()
+    res = planner.plan(BLOCKS, start, goal, cancel=cancel, **kwargs)
+    assert res.status == status, res.message
+    assert acquired == []
+    ok = planner.plan(BLOCKS, (0.5, 0.5), (2.5, 2.5), cancel=cancel)
+    assert ok.status == "cancelled" and acquired == [1]  # a valid request does prepare
+
+
 @pytest.mark.parametrize("grid", [None, "map.yaml", np.zeros((3, 3))], ids=["none", "str", "array"])
 def test_no_map_is_invalid_input(grid):
     res = Planner().plan(grid, (0.5, 0.5), (1.5, 1.5))
