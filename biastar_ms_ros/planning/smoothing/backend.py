@@ -103,10 +103,20 @@ class QpBackend:
 
     def solve_kkt(self, problem: MinimumSnapProblem, points: np.ndarray, durations: np.ndarray) -> np.ndarray:
         """Exact solve of the KKT system (:func:`~.min_snap.solvers.kkt.solve_kkt`) ->
-        (S, 8, 2).  Not interruptible (~0.1 s at the control point cap): bounded, it is not
-        started when no time is left (:class:`~biastar_ms_ros.planning.budget.PlanInterrupted`)."""
+        (S, 8, 2).  Bounded, it is not started when no time is left, and its one sparse LU
+        (~0.1-0.3 s at the control point cap, not interruptible itself) runs where it can be
+        abandoned: the budget is polled every ``kkt.POLL_INTERVAL_S`` while it runs, and a
+        spent one (deadline or cancel) raises
+        :class:`~biastar_ms_ros.planning.budget.PlanInterrupted` at once."""
         self.solve_time_limit_s()
-        return solve_kkt(problem, points, durations)
+        if self.budget is None:
+            return solve_kkt(problem, points, durations)
+        budget = self.budget
+
+        def poll() -> None:
+            budget.check("smoothing", "the KKT factorisation was abandoned")
+
+        return solve_kkt(problem, points, durations, poll)
 
     def solve_osqp(self, problem: MinimumSnapProblem, points: np.ndarray, durations: np.ndarray) -> tuple[np.ndarray, str]:
         """OSQP solve of both axes (:func:`~.min_snap.solvers.osqp.solve_osqp`, the problem's

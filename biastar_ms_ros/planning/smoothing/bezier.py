@@ -17,7 +17,7 @@ repairs collisions; :func:`biastar_ms_ros.planning.smoothing.safe.smooth_safe` w
 from __future__ import annotations
 
 import math
-from typing import ClassVar, Optional
+from typing import Callable, ClassVar, Optional
 
 import numpy as np
 import scipy.sparse as sp
@@ -28,8 +28,15 @@ from ..trajectory import Limits, Trajectory, sample_times
 from .base import SmoothInput, SmoothResult
 from .min_snap.time_allocation import curvature_limited_speed_profile
 
-#: Maximum number of Bernstein matrix entries evaluated at once (memory bound).
-_CHUNK_ENTRIES = 2_000_000
+#: Maximum number of Bernstein weights evaluated at once: the memory bound of an evaluation
+#: and its unit of work between two polls of the plan's budget (``poll``: a chunk takes
+#: ~10 ms; the curve's evaluations poll before every chunk, so a spent budget stops a
+#: Bezier plan after at most the chunk in progress, whatever the control point and sample
+#: counts).
+CHUNK_ENTRIES = 1 << 18
+
+#: A poll of the plan's budget: raises when it is spent (None: never polled).
+Poll = Optional[Callable[[], None]]
 
 
 def _log_binomials(n: int) -> np.ndarray:
@@ -73,13 +80,15 @@ def _hodograph(points: np.ndarray, order: int) -> np.ndarray:
     return p
 
 
-def bezier_evaluate(points: np.ndarray, u: np.ndarray, derivative: int = 0) -> np.ndarray:
+def bezier_evaluate(points: np.ndarray, u: np.ndarray, derivative: int = 0,
+                    poll: Poll = None) -> np.ndarray:
     """B^(derivative)(u) for control points (K, 2) metres at u (N,) in [0, 1] -> (N, 2).
 
     Derivatives are with respect to u (metres per unit parameter).  For high degrees
     only the Bernstein weights with |i - n u| <= 5 sqrt(n) are summed: by Hoeffding's
     inequality the neglected weights sum to < 2 exp(-50) ~ 4e-22, and 2000 control
-    points stay cheap.
+    points stay cheap.  Evaluated in chunks of at most :data:`CHUNK_ENTRIES` weights;
+    ``poll`` (the budget's, raising when spent) is called before every chunk.
     """
     ctrl = _hodograph(as_points(points), int(derivative))
     u = np.clip(np.asarray(u, dtype=float).reshape(-1), 0.0, 1.0)
@@ -91,8 +100,10 @@ def bezier_evaluate(points: np.ndarray, u: np.ndarray, derivative: int = 0) -> n
     log_binom = _log_binomials(n)
     half = int(math.ceil(5.0 * math.sqrt(n))) + 1  # Hoeffding: tail mass < 2 exp(-50)
     width = min(n + 1, 2 * half + 1)
-    step = max(1, _CHUNK_ENTRIES // width)
+    step = max(1, CHUNK_ENTRIES // width)
     for a in range(0, u.shape[0], step):
+        if poll is not None:
+            poll()
         uc = u[a:a + step]
         start = np.clip(np.round(n * uc).astype(np.int64) - half, 0, n + 1 - width)
         idx = start[:, None] + np.arange(width)[None, :]
@@ -108,7 +119,7 @@ def bezier_evaluate(points: np.ndarray, u: np.ndarray, derivative: int = 0) -> n
     return out
 
 
-def bezier_curve(points: np.ndarray, num_samples: int) -> np.ndarray:
+def bezier_curve(points: np.ndarray, num_samples: int, poll: Poll = None) -> np.ndarray:
     """``num_samples`` points (N, 2) of the global Bezier curve at uniform u in [0, 1].
 
     Endpoints equal the first and last control point exactly.
@@ -117,14 +128,16 @@ def bezier_curve(points: np.ndarray, num_samples: int) -> np.ndarray:
     if num_samples < 1:
         raise ValueError("num_samples must be >= 1")
     u = np.linspace(0.0, 1.0, num_samples) if num_samples > 1 else np.zeros(1)
-    return bezier_evaluate(points, u, 0)
+    return bezier_evaluate(points, u, 0, poll)
 
 
-def bezier_samples_by_spacing(points: np.ndarray, max_spacing_m: float) -> np.ndarray:
+def bezier_samples_by_spacing(points: np.ndarray, max_spacing_m: float,
+                              poll: Poll = None) -> np.ndarray:
     """Curve samples with arc length <= ``max_spacing_m`` between consecutive samples.
 
     Uses the hodograph bound |B'(u)| <= max_i |n (P_{i+1} - P_i)| (convex hull property),
-    so N = ceil(bound / spacing) uniform steps in u suffice.
+    so N = ceil(bound / spacing) uniform steps in u suffice.  ``poll``: as for
+    :func:`bezier_evaluate`.
     """
     if not (max_spacing_m > 0.0 and math.isfinite(max_spacing_m)):
         raise ValueError("max_spacing_m must be finite and > 0")
@@ -133,7 +146,7 @@ def bezier_samples_by_spacing(points: np.ndarray, max_spacing_m: float) -> np.nd
         return ctrl.copy()
     bound = float(np.max(np.hypot(*_hodograph(ctrl, 1).T)))
     n_int = max(1, int(math.ceil(bound / max_spacing_m)))
-    return bezier_curve(ctrl, n_int + 1)
+    return bezier_curve(ctrl, n_int + 1, poll)
 
 
 #: Rest-to-rest septic easing u(tau) = 35 tau^4 - 84 tau^5 + 70 tau^6 - 20 tau^7 (ascending).
@@ -148,10 +161,11 @@ def _ease(tau: np.ndarray, order: int) -> np.ndarray:
     return np.polynomial.polynomial.polyval(np.asarray(tau, dtype=float), c)
 
 
-def _chain(ctrl: np.ndarray, tau: np.ndarray, duration: float, orders: int = 3) -> list[np.ndarray]:
+def _chain(ctrl: np.ndarray, tau: np.ndarray, duration: float, orders: int = 3,
+           poll: Poll = None) -> list[np.ndarray]:
     """Position and time derivatives 1..orders of B(u(t/T)) at tau (N,) -> list of (N, 2)."""
     u = np.clip(_ease(tau, 0), 0.0, 1.0)
-    b = [bezier_evaluate(ctrl, u, r) for r in range(orders + 1)]
+    b = [bezier_evaluate(ctrl, u, r, poll) for r in range(orders + 1)]
     u1, u2, u3 = (_ease(tau, r) / duration ** r for r in (1, 2, 3))
     out = [b[0]]
     if orders >= 1:
@@ -181,6 +195,7 @@ def bezier_trajectory(
     sample_period_s: float = 0.05,
     timing: str = "smooth",
     num_stations: int | None = None,
+    poll: Poll = None,
 ) -> Trajectory:
     """Timed global Bezier curve over control points (K, 2) metres.
 
@@ -198,7 +213,8 @@ def bezier_trajectory(
     depends on the sample period).
 
     Consecutive duplicate control points are removed; one distinct point gives a
-    one-sample trajectory at rest.
+    one-sample trajectory at rest.  ``poll`` (the plan's budget, raising when spent) is
+    called before every chunk of :data:`CHUNK_ENTRIES` Bernstein weights.
     """
     limits.validate()
     if timing not in ("smooth", "speed_profile"):
@@ -211,12 +227,12 @@ def bezier_trajectory(
         h1, h2 = _hodograph(ctrl, 1), _hodograph(ctrl, 2)
 
         def speed1(tau: np.ndarray) -> np.ndarray:  # |dB/dt| for T = 1
-            return bezier_evaluate(h1, _ease(tau, 0)) * _ease(tau, 1)[:, None]
+            return bezier_evaluate(h1, _ease(tau, 0), 0, poll) * _ease(tau, 1)[:, None]
 
         def accel1(tau: np.ndarray) -> np.ndarray:  # |d2B/dt2| for T = 1
             u = _ease(tau, 0)
-            return (bezier_evaluate(h2, u) * (_ease(tau, 1) ** 2)[:, None]
-                    + bezier_evaluate(h1, u) * _ease(tau, 2)[:, None])
+            return (bezier_evaluate(h2, u, 0, poll) * (_ease(tau, 1) ** 2)[:, None]
+                    + bezier_evaluate(h1, u, 0, poll) * _ease(tau, 2)[:, None])
 
         v1 = _max_norm_dense(speed1, m)
         a1 = _max_norm_dense(accel1, m)
@@ -224,16 +240,16 @@ def bezier_trajectory(
         if not (duration > 0.0 and math.isfinite(duration)):
             return Trajectory.at_rest(ctrl[0])
         t = sample_times(duration, sample_period_s)
-        pos, vel, acc, jerk = _chain(ctrl, t / duration, duration, 3)
+        pos, vel, acc, jerk = _chain(ctrl, t / duration, duration, 3, poll)
         pos[0], pos[-1] = ctrl[0], ctrl[-1]
         return Trajectory.from_derivatives(t, pos, vel, acc, jerk)
 
     u = np.linspace(0.0, 1.0, m)
-    pos = bezier_evaluate(ctrl, u, 0)
+    pos = bezier_evaluate(ctrl, u, 0, poll)
     s = cumulative_arc_length(pos)
     if s[-1] <= 0.0:
         return Trajectory.at_rest(ctrl[0])
-    kappa = _curvature(bezier_evaluate(ctrl, u, 1), bezier_evaluate(ctrl, u, 2))
+    kappa = _curvature(bezier_evaluate(ctrl, u, 1, poll), bezier_evaluate(ctrl, u, 2, poll))
     v, a_t, t_st = curvature_limited_speed_profile(s, kappa, limits)
 
     t = sample_times(float(t_st[-1]), sample_period_s)
@@ -244,9 +260,9 @@ def bezier_trajectory(
     v_k[-1] = 0.0
     uk = np.interp(s_k, s, u)
     uk[-1] = 1.0
-    p_k = bezier_evaluate(ctrl, uk, 0)
-    d1 = bezier_evaluate(ctrl, uk, 1)
-    d2 = bezier_evaluate(ctrl, uk, 2)
+    p_k = bezier_evaluate(ctrl, uk, 0, poll)
+    d1 = bezier_evaluate(ctrl, uk, 1, poll)
+    d2 = bezier_evaluate(ctrl, uk, 2, poll)
     norm = np.hypot(d1[:, 0], d1[:, 1])
     tangent = d1 / np.where(norm > 0.0, norm, 1.0)[:, None]
     normal = np.column_stack((-tangent[:, 1], tangent[:, 0]))
@@ -286,8 +302,9 @@ class BezierSmoother:
 
     def smooth(self, inp: SmoothInput) -> SmoothResult:
         ctrl, opt = inp.ctrl, inp.options
-        traj = bezier_trajectory(ctrl, inp.limits, opt.sample_period_s)
-        check = inp.check(bezier_samples_by_spacing(ctrl, inp.max_spacing_m), traj)
+        poll = opt.poll if opt.budget is not None else None
+        traj = bezier_trajectory(ctrl, inp.limits, opt.sample_period_s, poll=poll)
+        check = inp.check(bezier_samples_by_spacing(ctrl, inp.max_spacing_m, poll), traj)
         msg = ("Bezier baseline: collision free" if check.ok else
                f"Bezier baseline: {check.blocked} of {check.size} samples collide (not repaired)")
         return inp.result(traj, ctrl, msg, collision_free=check.ok, iterations=1)

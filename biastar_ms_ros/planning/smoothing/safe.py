@@ -41,7 +41,8 @@ MERGE_FRACTION = 1e-5
 
 def arc_length_path(result: SmoothResult, is_free: Callable[[np.ndarray], np.ndarray],
                     spacing_m: float, check_spacing_m: float,
-                    max_rounds: int = 4) -> tuple[np.ndarray, np.ndarray]:
+                    max_rounds: int = 4,
+                    poll: Optional[Callable[[], None]] = None) -> tuple[np.ndarray, np.ndarray]:
     """The geometric path of ``result`` (P, 2) metres, sampled by arc length, and the time
     (P,) seconds at which the trajectory passes each point.
 
@@ -54,6 +55,8 @@ def arc_length_path(result: SmoothResult, is_free: Callable[[np.ndarray], np.nda
     :data:`~biastar_ms_ros.planning.trajectory.MAX_SAMPLES` points.  Times: exact on a
     polynomial (segment and parameter of every point), else from the arc length along the
     trajectory's samples (stop-and-turn: the same polyline, so exact up to rounding).
+    ``poll`` (the plan's budget, raising when spent) bounds the Bezier curve's sampling
+    (:func:`~.bezier.bezier_samples_by_spacing`).
     """
     traj = result.trajectory
     traj_pos = traj.positions()
@@ -73,7 +76,7 @@ def arc_length_path(result: SmoothResult, is_free: Callable[[np.ndarray], np.nda
             path[0], path[-1] = traj_pos[0], traj_pos[-1]
             times = poly.knot_times[seg] + tau * poly.durations[seg]
         elif result.method == "bezier":
-            path = bezier_samples_by_spacing(result.control_points, step)
+            path = bezier_samples_by_spacing(result.control_points, step, poll)
         else:  # stop-and-turn (or at rest): the polyline, densified
             pts = result.control_points if len(result.control_points) else traj_pos
             path = densify_polyline(pts, step)
@@ -167,7 +170,8 @@ def smooth_safe(
                                               method=method, polyline_free=polyline_free,
                                               poly_note=poly_note, inflated=inflated))
         spacing = 2.0 * max_spacing_m if opt.path_spacing_m is None else float(opt.path_spacing_m)
-        path, times = arc_length_path(result, is_free, spacing, max_spacing_m)
+        path, times = arc_length_path(result, is_free, spacing, max_spacing_m,
+                                      poll=opt.poll if opt.budget is not None else None)
         return replace(result, path=path, path_times_s=times)
     except SampleCountError as exc:
         return invalid_result(method, f"invalid input: {exc}")
