@@ -43,10 +43,21 @@ The process's wall time (with imports and map building) is printed too.
 * ``qp_at_the_cap``: a 3 x 4990 corridor with ``critical_method: none`` (4990 control points,
   just under the 5000 cap of one minimum snap QP), limit 0.2 s: the OSQP solve is told the
   time left and stops at the deadline (``qp_at_the_cap_2s``: the same with 2 s, ``ok``).
+* ``kkt_at_the_cap``: the same corridor with ``qp_solver: kkt``, limit 0.05 s (issue 23
+  target 6: its one sparse LU cannot be polled; it runs where it can be abandoned).
+* ``bezier_at_the_cap``: a 3 x 999 corridor (999 control points, the Bezier cap is 1000),
+  ``smoother: bezier``, limit 0.05 s (issue 23 target 6: polled between chunks of the curve's
+  evaluation).
 
 ``plan s`` is the plan's own time (``times_ms['total']``: from the start of its time limit);
 a fresh process's first plan warms up the compiled kernels before that (``warm s``, not
 counted in the limit; docs/performance.md).
+
+``--prepare N`` (issue 23 target 4) instead times each piece of a map's preparation on the
+N x N map of ``map_8000x8000`` (radius 0.2 m at 5 cm: 4 cells), in-process after the warm-up,
+best and median of ``--repeats``: the content key (SHA-256 of the cells), ``GridMap.occupied``,
+the disk dilation, the labels, the search grid, the whole ``inflate`` and the whole
+preparation of a plan (``Planner.prepare``, a fresh planner each time).
 
 Benchmark numbers depend on the machine's load; run it alone for numbers to compare.
 """
@@ -156,6 +167,10 @@ def qp_at_the_cap(cells: int = 4990) -> dict:
                 config=dict(robot_radius_m=0.0, critical_method="none", smoother="minimum_snap"))
 
 
+def with_config(case: dict, **config) -> dict:
+    return dict(case, config=dict(case["config"], **config))
+
+
 #: name -> (time limit s, builder of the grid, start, goal and config).
 CASES: dict[str, tuple[float, Callable[[], dict]]] = {
     "corridor_20x8000": (2.0, lambda: corridor(20, 8000)),
@@ -172,6 +187,8 @@ CASES: dict[str, tuple[float, Callable[[], dict]]] = {
     "landmarks_33_next": (1.0, landmarks_next),
     "qp_at_the_cap": (0.2, qp_at_the_cap),
     "qp_at_the_cap_2s": (2.0, qp_at_the_cap),
+    "kkt_at_the_cap": (0.05, lambda: with_config(qp_at_the_cap(), qp_solver="kkt")),
+    "bezier_at_the_cap": (0.05, lambda: with_config(qp_at_the_cap(999), smoother="bezier")),
 }
 
 
@@ -243,13 +260,61 @@ def supervise(name: str, rss_cap_gib: float, wall_cap_s: float | None) -> dict:
     return row
 
 
+def prepare_pieces(n: int, repeats: int) -> None:
+    """Time each piece of the preparation of an n x n blocks map (see the module doc)."""
+    from biastar_ms_ros.planning import inflation as infl
+    from biastar_ms_ros.planning.labels import free_labels
+    from biastar_ms_ros.planning.map_key import map_key
+    from biastar_ms_ros.planning.search import SearchGrid
+    from biastar_ms_ros.planning.warmup import warm_up
+    warm_up()
+    data = blocks_map(n, max(1, 400 * n * n // 8000 ** 2), 40, seed=1)
+    radius_m = 0.2
+    grid = _grid(data)
+    occupied = grid.occupied()
+    blocked = infl.disk_dilation(occupied, radius_m / RES)
+
+    def fresh_key() -> tuple:
+        return map_key(_grid(data))  # a new map object: its key is computed again
+
+    pieces: list[tuple[str, Callable[[], object]]] = [
+        ("map_key (SHA-256 of the cells)", fresh_key),
+        ("GridMap.occupied", grid.occupied),
+        ("disk_dilation (4 cells)", lambda: infl.disk_dilation(occupied, radius_m / RES)),
+        ("free_labels", lambda: free_labels(blocked)),
+        ("SearchGrid.from_blocked", lambda: SearchGrid.from_blocked(blocked)),
+        ("inflate (occupied + dilation + labels)", lambda: infl.inflate(grid, radius_m)),
+        ("Planner.prepare (key + inflate + search grid)",
+         lambda: Planner(PlannerConfig(robot_radius_m=radius_m)).prepare(_grid(data))),
+    ]
+    print(f"map preparation pieces, {n} x {n} cells, radius {radius_m} m at {RES} m: best and "
+          f"median of {repeats}, wall s and this thread's CPU s (the load: os.getloadavg "
+          f"{os.getloadavg()[0]:.1f})")
+    print(f"  {'piece':48s} {'wall':>7s} {'median':>7s} {'cpu':>7s} {'median':>7s}")
+    for name, fn in pieces:
+        wall, cpu = [], []
+        for _ in range(repeats):
+            t, c = time.perf_counter(), time.thread_time()
+            fn()
+            cpu.append(time.thread_time() - c)
+            wall.append(time.perf_counter() - t)
+        print(f"  {name:48s} {min(wall):7.3f} {float(np.median(wall)):7.3f} {min(cpu):7.3f} "
+              f"{float(np.median(cpu)):7.3f}", flush=True)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--prepare", type=int, default=0, metavar="N",
+                    help="time the pieces of an N x N map's preparation instead")
+    ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--rss-cap-gib", type=float, default=6.0)
     ap.add_argument("--wall-cap-s", type=float, default=None)
     ap.add_argument("--child", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.prepare:
+        prepare_pieces(args.prepare, args.repeats)
+        return 0
     if args.child:
         row = run_case(args.child)
         row["maxrss_kib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss

@@ -155,60 +155,87 @@ def _points_free_kernel(blocked, xy, ox, oy, cs, sn, res, tol_cells, out):
 
 
 
+#: The largest radius (cells) :func:`disk_dilation` takes (its scratch grows as R^2 W; the
+#: inflation uses it up to ``_DILATION_MAX_RADIUS_CELLS``, a distance transform above).
+MAX_DILATION_RADIUS_CELLS = 32
+
+
 def disk_dilation(occupied: np.ndarray, radius_cells: float) -> np.ndarray:
     """Binary dilation of ``occupied`` (bool (H, W)) by the disk footprint :func:`_disk` of
-    ``radius_cells`` (<= 254), cells outside the map counting as free: the same cells as
-    ``scipy.ndimage.binary_dilation(occupied, structure=_disk(radius_cells))``, computed row by
-    row (each disk row is an interval of half-width w(dy)): one pass for each cell's distance to
-    the nearest obstacle in its row, one for the OR over the disk's rows."""
+    ``radius_cells`` (<= :data:`MAX_DILATION_RADIUS_CELLS`), cells outside the map counting as free: the same cells as
+    ``scipy.ndimage.binary_dilation(occupied, structure=_disk(radius_cells))``.  Each disk row
+    dy is an interval of half-width w(dy), so a cell is blocked when some row r + dy holds an
+    obstacle within w(dy) columns: every input row's horizontal dilations by 0 .. max w are
+    built once into a ring of 2R + 1 rows (:func:`_dilate_kernel`, branch-free byte loops the
+    compiler vectorises), then every output row ORs its 2R + 1 rows (O(R) byte operations per
+    cell, scratch (2R + 1)(R + 1) W bytes)."""
     disk = _disk(radius_cells)
     r = disk.shape[0] // 2
-    if r > 254:
-        raise ValueError(f"disk_dilation supports radii up to 254 cells, got {radius_cells}")
+    if r > MAX_DILATION_RADIUS_CELLS:
+        raise ValueError(f"disk_dilation supports radii up to {MAX_DILATION_RADIUS_CELLS} "
+                         f"cells, got {radius_cells}")
     half = (np.abs(np.arange(-r, r + 1))[None, :] * disk - (~disk)).max(axis=1)  # w(dy), -1 none
     occ = np.ascontiguousarray(occupied, dtype=np.bool_)
-    near = np.empty(occ.shape, dtype=np.uint8)
-    _row_distance_kernel(occ, r + 1, near)
     out = np.empty(occ.shape, dtype=np.bool_)
-    _disk_or_kernel(near, half.astype(np.int64), out)
+    wmax = max(int(half.max()), 0)
+    words = (occ.shape[1] + 7) // 8  # ring rows padded to whole 8-byte words
+    ring = np.zeros((2 * r + 1, wmax + 1, 8 * words), dtype=np.uint8)
+    scratch = np.zeros(occ.shape[1] + 2 * wmax, dtype=np.uint8)
+    acc = np.zeros(8 * words, dtype=np.uint8)
+    _dilate_kernel(occ.view(np.uint8), half.astype(np.int64), out.view(np.uint8), ring,
+                   ring.view(np.uint64), scratch, acc, acc.view(np.uint64))
     return out
 
 
 @njit(cache=True, nogil=True)
-def _row_distance_kernel(occ, cap, near):
-    """near[r, c] = min(cap, |c - c'|) over obstacles (r, c') of the same row (cap if none).
-    Contract: occ C-contiguous bool (H, W), near uint8 (H, W), cap <= 255."""
-    h, w = occ.shape
-    for r in range(h):
-        d = cap
+def _row_dilations(occ, q, ring, slot, scratch):
+    """ring[slot, j, c] = 1 when row ``q`` of ``occ`` has an obstacle within j columns of c
+    (j = 0 .. ring.shape[1] - 1), else 0; ``scratch``: the row with j_max zeros on both sides.
+    Branch-free loops with non-negative indices (vectorised)."""
+    w = occ.shape[1]
+    m = ring.shape[1] - 1
+    row = occ[q]
+    mid = scratch[m:m + w]
+    h0 = ring[slot, 0]
+    for c in range(w):
+        mid[c] = row[c]
+        h0[c] = row[c]
+    for j in range(1, m + 1):
+        prev, cur = ring[slot, j - 1], ring[slot, j]
+        left, right = scratch[m - j:m - j + w], scratch[m + j:m + j + w]
         for c in range(w):
-            d = 0 if occ[r, c] else min(d + 1, cap)
-            near[r, c] = d
-        d = cap
-        for c in range(w - 1, -1, -1):
-            d = 0 if occ[r, c] else min(d + 1, cap)
-            if d < near[r, c]:
-                near[r, c] = d
+            cur[c] = prev[c] | left[c] | right[c]
 
 
 @njit(cache=True, nogil=True)
-def _disk_or_kernel(near, half, out):
-    """out[r, c] = any over dy of near[r + dy, c] <= half[dy + R] (rows inside the map), where
-    half (2R + 1,) holds the disk's half-width per row (-1: empty row). Contract: near uint8
-    (H, W), out bool (H, W)."""
-    h, w = near.shape
-    rr = half.shape[0] // 2
+def _dilate_kernel(occ, half, out, ring, ring64, scratch, acc, acc64):
+    """out[r, c] = 1 when some row r + dy (inside the map) holds an obstacle within
+    half[dy + R] columns of c (half: the disk's half-width per row, -1 for an empty row), else
+    0.  Contract: occ and out C-contiguous uint8 (H, W) with values 0 / 1 (views of bool
+    arrays), half int64 (2R + 1,), ring uint8 (2R + 1, max(half) + 1, 8 * words) zeroed
+    scratch and ring64 its uint64 view, scratch uint8 (W + 2 max(half),) zeroed, acc uint8
+    (8 * words,) and acc64 its uint64 view."""
+    h, w = occ.shape
+    size = half.shape[0]
+    rr = size // 2
+    words = acc64.shape[0]
+    for q in range(min(rr, h)):  # rows 0 .. R - 1; row q + R joins before output row q
+        _row_dilations(occ, q, ring, q % size, scratch)
     for r in range(h):
-        for c in range(w):
-            out[r, c] = False
-        for k in range(half.shape[0]):
+        if r + rr < h:
+            _row_dilations(occ, r + rr, ring, (r + rr) % size, scratch)
+        for i in range(words):
+            acc64[i] = 0
+        for k in range(size):
             q = r + k - rr
             if q < 0 or q >= h or half[k] < 0:
                 continue
-            lim = half[k]
-            for c in range(w):
-                if near[q, c] <= lim:
-                    out[r, c] = True
+            src = ring64[q % size, half[k]]
+            for i in range(words):
+                acc64[i] |= src[i]
+        dst = out[r]
+        for c in range(w):
+            dst[c] = acc[c]
 
 
 

@@ -27,7 +27,8 @@ def free_labels(blocked: np.ndarray, out: np.ndarray | None = None) -> np.ndarra
         raise ValueError("out must be a C-contiguous int32 array of the grid's shape")
     # a provisional label per run of free cells at most: <= ceil(W / 2) per row
     parent = np.empty(min(h * w, (h * w + h) // 2) + 2, dtype=np.int32)
-    _label_kernel(blocked, out, parent)
+    runs = np.empty((2, 3, (w + 1) // 2 + 1), dtype=np.int64)  # two rows of (start, end, label)
+    _label_kernel(blocked.view(np.uint8), out, parent, runs)
     return out
 
 
@@ -40,48 +41,63 @@ def _find(parent, x):
 
 
 @njit(cache=True, nogil=True)
-def _label_kernel(blocked, out, parent):
+def _label_kernel(blocked, out, parent, runs):
     """Two-pass 4-connected labelling (see free_labels), run by run: each run of free cells
-    in a row takes one provisional label, new when no labelled cell is above it, else the
-    smallest root among those above (the others are united with it). Provisional labels
-    grow in raster order and a union keeps the smaller root, so a component's root is the label of its first
-    cell and roots numbered in increasing order give scipy's numbering. Contract: blocked bool
-    (H, W), out int32 (H, W), parent int32 with room for every provisional label + 1."""
+    in a row takes one provisional label, new when no run above it overlaps it, else the
+    smallest root among the runs above that overlap it (the others are united with it).
+    Provisional labels grow in raster order and a union keeps the smaller root, so a
+    component's root is the label of its first cell and roots numbered in increasing order
+    give scipy's numbering; when every provisional label stays a root (nothing was united)
+    the provisional labels are the final ones and the second pass is skipped.  Contract:
+    blocked uint8 (H, W) of 0 / 1 (a bool array's view), out int32 (H, W), parent int32 with
+    room for every provisional label + 1, runs int64 (2, 3, ceil(W / 2) + 1) scratch (the
+    runs of the previous and of the current row)."""
     h, w = blocked.shape
     nxt = 1
+    n_prev = 0
     for r in range(h):
+        prv = runs[(r + 1) % 2]
+        cur = runs[r % 2]
+        row = blocked[r]
+        dst = out[r]
+        n_cur = 0
+        j = 0  # first run of the previous row that may overlap the current run
         c = 0
         while c < w:
-            if blocked[r, c]:
-                out[r, c] = 0
+            if row[c]:
+                dst[c] = 0
                 c += 1
                 continue
             start = c  # a run of free cells [start, c) in row r: one label
-            while c < w and not blocked[r, c]:
+            while c < w and row[c] == 0:
                 c += 1
+            while j < n_prev and prv[1, j] <= start:
+                j += 1
             lab = 0
-            if r > 0:
-                prev = 0
-                for x in range(start, c):
-                    u = out[r - 1, x]
-                    if u == 0 or u == prev:
-                        continue
-                    prev = u
-                    a = _find(parent, u)
-                    if lab == 0:
+            k = j
+            while k < n_prev and prv[0, k] < c:  # the runs above that overlap [start, c)
+                a = _find(parent, prv[2, k])
+                if lab == 0:
+                    lab = a
+                elif a != lab:
+                    if a < lab:
+                        parent[lab] = a
                         lab = a
-                    elif a != lab:
-                        if a < lab:
-                            parent[lab] = a
-                            lab = a
-                        else:
-                            parent[a] = lab
+                    else:
+                        parent[a] = lab
+                k += 1
             if lab == 0:
                 parent[nxt] = nxt
                 lab = nxt
                 nxt += 1
-            for x in range(start, c):
-                out[r, x] = lab
+            run = dst[start:c]
+            for x in range(c - start):
+                run[x] = lab
+            cur[0, n_cur] = start
+            cur[1, n_cur] = c
+            cur[2, n_cur] = lab
+            n_cur += 1
+        n_prev = n_cur
     # parent[k] <= k: flattening in increasing order resolves every root, and roots in
     # increasing order are the components in the raster order of their first cells
     count = 0
@@ -92,11 +108,14 @@ def _label_kernel(blocked, out, parent):
             parent[k] = count
         else:
             parent[k] = parent[p]  # p < k: already the final label of its root
+    if count == nxt - 1:
+        return count  # every provisional label k is root number k: already final
     for r in range(h):
+        dst = out[r]
         for c in range(w):
-            v = out[r, c]
+            v = dst[c]
             if v:
-                out[r, c] = parent[v]
+                dst[c] = parent[v]
     return count
 
 

@@ -100,8 +100,10 @@ def test_points_free_is_world_to_cells_and_blocked(resolution, origin):
 @pytest.mark.parametrize("seed", range(4))
 def test_disk_dilation_equals_scipy_binary_dilation(seed):
     rng = np.random.default_rng(seed)
-    for radius in (1.0, 1.5, 2.0, 2.9999999, 3.0, 4.0, 4.2, 7.5, 10.0, 40.0):
+    for radius in (0.5, 1.0, 1.5, 2.0, 2.9999999, 3.0, 4.0, 4.2, 7.5, 10.0, 32.0):
         h, w = int(rng.integers(1, 70)), int(rng.integers(1, 70))
         occ = rng.random((h, w)) < [0.001, 0.02, 0.2, 0.6][seed]
         expected = ndimage.binary_dilation(occ, structure=inflation._disk(radius))
         assert np.array_equal(inflation.disk_dilation(occ, radius), expected), (radius, h, w)
+    with pytest.raises(ValueError, match="up to 32 cells"):
+        inflation.disk_dilation(np.zeros((3, 3), dtype=bool), 33.0)

@@ -288,7 +288,7 @@ class SearchGrid:
         if bits.shape != ((h + 2) * (w + 2),) or bits.dtype != np.uint8 \
                 or not bits.flags.c_contiguous:
             raise ValueError("move-byte buffer of the wrong size or type")
-        _move_bits_kernel(b, _BIT, bits, np.empty((3, w + 2), dtype=np.bool_))
+        _move_bits_kernel(b.view(np.uint8), _BIT, bits, np.empty((3, w + 2), dtype=np.uint8))
         return bits
 
     # -- index helpers -----------------------------------------------------------------------
@@ -339,55 +339,51 @@ def _move_bits_kernel(blocked, bit, bits, row_buf):
     corner cutting); its bit is ``bit[dr + 1, dc + 1]`` (uint8 (3, 3), 1 << k for move k,
     0 at the centre).  0 on the border and on blocked cells.
 
-    Contract (checked by the caller, not here): ``blocked`` is a C-contiguous bool (H, W)
-    array with H, W >= 1, ``bit`` uint8 (3, 3), ``bits`` has exactly (H + 2) * (W + 2)
-    elements and ``row_buf`` is bool (3, W + 2) (scratch: three padded rows of free cells).
-    One pass over the map, no map-sized temporaries.
+    Contract (checked by the caller, not here): ``blocked`` is a C-contiguous uint8 (H, W)
+    array of 0 / 1 (a bool array's view) with H, W >= 1, ``bit`` uint8 (3, 3), ``bits`` has
+    exactly (H + 2) * (W + 2) elements and ``row_buf`` is uint8 (3, W + 2) (scratch: three
+    padded rows of free cells, 1 = free).  One pass over the map, no map-sized temporaries;
+    the per-row loops are branch-free (vectorised).
     """
     h, w = blocked.shape
     wp = w + 2
+    b00, b01, b02 = bit[0, 0], bit[0, 1], bit[0, 2]
+    b10, b12 = bit[1, 0], bit[1, 2]
+    b20, b21, b22 = bit[2, 0], bit[2, 1], bit[2, 2]
     for c in range(wp):
         bits[c] = 0
         bits[(h + 1) * wp + c] = 0
-        row_buf[0, c] = False
-        row_buf[1, c] = False
-        row_buf[2, c] = False
+        row_buf[0, c] = 0
+        row_buf[1, c] = 0
+        row_buf[2, c] = 0
+    first = blocked[0]
+    inner = row_buf[1, 1:w + 1]
     for c in range(w):
-        row_buf[1, c + 1] = not blocked[0, c]
+        inner[c] = 1 - first[c]
     for r in range(h):
-        up = row_buf[r % 3]  # row r - 1 (all False above the map)
+        up = row_buf[r % 3]  # row r - 1 (all 0 above the map)
         cur = row_buf[(r + 1) % 3]  # row r
-        dn = row_buf[(r + 2) % 3]  # row r + 1 (all False below the map)
+        dn = row_buf[(r + 2) % 3]  # row r + 1 (all 0 below the map)
         if r + 1 < h:
+            nxt = blocked[r + 1]
+            dn_in = dn[1:w + 1]
             for c in range(w):
-                dn[c + 1] = not blocked[r + 1, c]
+                dn_in[c] = 1 - nxt[c]
         else:
             for c in range(wp):
-                dn[c] = False
+                dn[c] = 0
         base = (r + 1) * wp
         bits[base] = 0
         bits[base + w + 1] = 0
-        for p in range(1, w + 1):  # padded column
-            v = 0
-            if cur[p]:
-                n, s, we, e = up[p], dn[p], cur[p - 1], cur[p + 1]
-                if n:
-                    v |= bit[0, 1]
-                    if we and up[p - 1]:
-                        v |= bit[0, 0]
-                    if e and up[p + 1]:
-                        v |= bit[0, 2]
-                if s:
-                    v |= bit[2, 1]
-                    if we and dn[p - 1]:
-                        v |= bit[2, 0]
-                    if e and dn[p + 1]:
-                        v |= bit[2, 2]
-                if we:
-                    v |= bit[1, 0]
-                if e:
-                    v |= bit[1, 2]
-            bits[base + p] = v
+        out = bits[base + 1:base + w + 1]
+        nw, n, ne = up[0:w], up[1:w + 1], up[2:w + 2]
+        we, ce, e = cur[0:w], cur[1:w + 1], cur[2:w + 2]
+        sw, s, se = dn[0:w], dn[1:w + 1], dn[2:w + 2]
+        for c in range(w):  # 0 / 1 flags times the move bits, masked by the cell itself
+            v = (n[c] * b01 | s[c] * b21 | we[c] * b10 | e[c] * b12
+                 | (n[c] & we[c] & nw[c]) * b00 | (n[c] & e[c] & ne[c]) * b02
+                 | (s[c] & we[c] & sw[c]) * b20 | (s[c] & e[c] & se[c]) * b22)
+            out[c] = v * ce[c]
 
 
 @njit(cache=True, nogil=True)
