@@ -202,9 +202,12 @@ def check_workspace(sg: SearchGrid, ws: Workspace, lm: np.ndarray) -> None:
 
 def run_astar(sg: SearchGrid, ws: Workspace, s: int, t: int, kind: int, w: float,
               scale: float, lm: np.ndarray, budget: Budget, dist: int = DIST_EUCLIDEAN,
-              stage: str = "search") -> int:
+              stage: str = "search", resume: bool = False) -> int:
     """A* from flat index ``s`` to ``t`` (``t = -1``: no target, Dijkstra with ``w = 0``
     and no landmarks) in workspace ``ws`` (all g at 0 = not reached on entry; the caller resets it).
+    ``resume``: ``ws`` holds a run of the same ``s``, ``t`` and parameters (not the plain
+    loop) that an earlier call's spent budget stopped: go on from its heap, closed list and
+    expansion count instead of starting over.
 
     Contract checked here: ``s`` (and ``t`` unless -1) is an in-map index of a free cell,
     the arrays match the grid (:func:`check_workspace`), ``t = -1`` only without
@@ -224,11 +227,16 @@ def run_astar(sg: SearchGrid, ws: Workspace, s: int, t: int, kind: int, w: float
     t_row, t_col = divmod(t, sg.padded_width) if t >= 0 else (0, 0)
     has_cost = sg.has_cost
     plain = t >= 0 and not has_cost and not lm.shape[0] and kind == KIND_EXACT and w > 0.0
-    ws.start(s, flat=plain)
-    if plain:
-        check_workspace(sg, ws, lm)  # the index array is made by the first flat start
     state = np.zeros(3, dtype=np.int64)
-    state[0] = 1
+    if resume:
+        if plain or ws.flat or ws.indexed or ws.size < 1:
+            raise ValueError("only a stopped run of the general loop resumes")
+        state[:] = (ws.size, ws.nc, ws.n)
+    else:
+        ws.start(s, flat=plain)
+        if plain:
+            check_workspace(sg, ws, lm)  # the index array is made by the first flat start
+        state[0] = 1
     if plain:  # the hot path: plain or weighted A* on an occupancy grid
         args = (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, sg.keep_table,
                 LOWEST_BIT, int(t), int(t_row), int(t_col), int(sg.padded_width), float(w),

@@ -15,10 +15,11 @@ inside every Dijkstra (the compiled loop returns every few thousand expansions,
 :class:`~biastar_ms_ros.planning.budget.PlanInterrupted` (stage ``landmark set-up``, detail
 "N of K landmarks ready ...").  Interrupted, it keeps every landmark finished so far and the
 next call resumes from there (the farthest-point placement depends only on the landmarks
-before, so a resumed set-up is the same table as an uninterrupted one); the bucket-queue
-Dijkstra that was cut short is kept too (its workspace and buckets,
-``LandmarkTables.pending``) and resumes where it stopped, so any time limit makes progress;
-the heap Dijkstra of a cost grid with large multipliers starts over.
+before, so a resumed set-up is the same table as an uninterrupted one); the Dijkstra that
+was cut short is kept too (``LandmarkTables.pending``: the bucket queue's workspace and
+buckets, or the heap loop's workspace, heap and closed list on a cost grid with large
+multipliers) and resumes where it stopped, so any time limit makes progress and no
+expansion is done twice.
 """
 from __future__ import annotations
 
@@ -48,8 +49,8 @@ class LandmarkTables:
     """The landmark state of one search grid (its ``landmarks`` slot): ``rows`` the finished
     distance tables (float64 (done, size), final once written), ``table`` the buffer they
     are rows of, ``first`` the first landmark's flat index once the seed pass found it,
-    ``pending`` a bucket-queue Dijkstra an interrupted set-up left to resume, ``lock`` held
-    by the thread that extends the set."""
+    ``pending`` a Dijkstra an interrupted set-up left to resume (a :class:`_DialRun` or a
+    :class:`_HeapRun`), ``lock`` held by the thread that extends the set."""
 
     __slots__ = ("rows", "table", "first", "pending", "lock")
 
@@ -57,7 +58,7 @@ class LandmarkTables:
         self.rows = np.zeros((0, 1), dtype=np.float64)
         self.table: np.ndarray | None = None
         self.first: int | None = None
-        self.pending: _DialRun | None = None
+        self.pending: _DialRun | _HeapRun | None = None
         self.lock = threading.Lock()
 
 
@@ -259,6 +260,17 @@ class _DialRun:
             ws.n = int(state[1])
 
 
+class _HeapRun:
+    """A heap-loop Dijkstra from ``source`` (:func:`~.astar.run_astar` without a target) that
+    a spent budget stopped: its whole state is in workspace ``ws`` (g, heap, closed list,
+    counts), so the next call resumes it (``run_astar(..., resume=True)``)."""
+
+    __slots__ = ("source", "ws")
+
+    def __init__(self, source: int, ws) -> None:
+        self.source, self.ws = int(source), ws
+
+
 def _drop(sg: SearchGrid, ws) -> None:
     """Reset a set-up workspace (the whole component may be touched: a full reset is the
     cheap one) and give it back to the pool."""
@@ -297,32 +309,38 @@ def _distances(sg: SearchGrid, source: int, budget: Budget, tables: LandmarkTabl
     """Exact distances from flat index ``source`` (compiled Dijkstra: a bucket queue, or the
     heap loop on a cost grid with large multipliers) folded into ``row`` / ``nearest`` by
     :func:`absorb`; returns the next landmark's index.  A spent ``budget`` raises
-    :class:`~biastar_ms_ros.planning.budget.PlanInterrupted`; a bucket-queue run is then
-    kept in ``tables.pending`` (the caller holds ``tables.lock``)."""
+    :class:`~biastar_ms_ros.planning.budget.PlanInterrupted`; the run is then kept in
+    ``tables.pending`` (the caller holds ``tables.lock``)."""
     max_cost = math.sqrt(2.0) * (float(sg.mult.max()) if sg.has_cost else 1.0)
     if not (0 <= source < sg.size and sg.bits[source]):
         raise ValueError(f"landmark index {source} is not a cell with a legal move")
     for a, dtype in ((row, np.float64), (nearest, np.float64), (in_largest, np.bool_)):
         if a.shape != (sg.size,) or a.dtype != dtype or not a.flags.c_contiguous:
             raise ValueError("landmark set-up: arrays do not match the grid")
-    # A bucket-queue Dijkstra interrupted by an earlier call resumes; any other is dropped.
-    dial, tables.pending = tables.pending, None
-    if dial is not None and dial.source != source:
-        _drop(sg, dial.ws)
-        dial = None
-    ws = sg._acquire() if dial is None else dial.ws
+    # A Dijkstra of this source interrupted by an earlier call resumes; any other is dropped.
+    use_dial = max_cost <= _DIAL_MAX_COST
+    run, tables.pending = tables.pending, None
+    if run is not None and (run.source != source or isinstance(run, _DialRun) != use_dial):
+        _drop(sg, run.ws)
+        run = None
+    ws = sg._acquire() if run is None else run.ws
     kept = False
     try:
-        if max_cost <= _DIAL_MAX_COST:
-            dial = dial or _DialRun(sg, ws, source, max_cost)
+        if use_dial:
+            dial = run or _DialRun(sg, ws, source, max_cost)
             try:
                 code = dial.run(sg, budget)
             except PlanInterrupted:
                 tables.pending, kept = dial, True  # resumed by the next call
                 raise
-        else:  # the heap loop restarts when interrupted
-            code = run_astar(sg, ws, source, -1, KIND_EXACT, 0.0, 1.0,
-                             np.zeros((0, 1), dtype=np.float64), budget, stage=STAGE)
+        else:
+            try:
+                code = run_astar(sg, ws, source, -1, KIND_EXACT, 0.0, 1.0,
+                                 np.zeros((0, 1), dtype=np.float64), budget, stage=STAGE,
+                                 resume=run is not None)
+            except PlanInterrupted:
+                tables.pending, kept = _HeapRun(source, ws), True  # resumed by the next call
+                raise
         if code != EXHAUSTED:  # pragma: no cover - run_chunked grows and resumes
             raise RuntimeError("landmark set-up did not finish")
         nxt = int(absorb(ws.g, int(source), row, nearest, in_largest, bool(first)))
