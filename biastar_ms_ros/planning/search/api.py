@@ -43,7 +43,8 @@ class SearchResult:
         expanded: expansions (closed nodes) of both searches together; a node closed by both
             directions counts twice.
         expanded_forward, expanded_backward: per direction (backward is 0 for ``astar``).
-        expanded_mask: bool (H, W), True where any search closed the cell.
+        expanded_mask: bool (H, W), True where any search closed the cell (a property: built
+            on first read from the closed nodes the result keeps, O(map) then, not per search).
         meeting_cell: (row, col) where the half-paths join (bidirectional), else None.
         message: human-readable detail.
         elapsed_s: wall time of the search in seconds.
@@ -59,7 +60,7 @@ class SearchResult:
     expanded: int = 0
     expanded_forward: int = 0
     expanded_backward: int = 0
-    expanded_mask: np.ndarray | None = None
+    _mask: "np.ndarray | _ClosedCells | None" = field(default=None, repr=False)
     meeting_cell: tuple[int, int] | None = None
     message: str = ""
     elapsed_s: float = 0.0
@@ -69,6 +70,36 @@ class SearchResult:
     @property
     def ok(self) -> bool:
         return self.status == "ok"
+
+    @property
+    def expanded_mask(self) -> np.ndarray | None:
+        """bool (H, W): True where any search closed the cell (built on first read)."""
+        mask = self._mask
+        if isinstance(mask, _ClosedCells):
+            mask = self._mask = mask.mask()
+        return mask
+
+    @expanded_mask.setter
+    def expanded_mask(self, value: np.ndarray | None) -> None:
+        self._mask = value
+
+
+class _ClosedCells:
+    """The closed nodes of a search (copies of the workspaces' closed lists, flat padded
+    indices) and the grid's shape: :attr:`SearchResult.expanded_mask` is built from them
+    when read."""
+
+    __slots__ = ("closed", "height", "width", "size")
+
+    def __init__(self, sg: SearchGrid, closed: list[np.ndarray]) -> None:
+        self.closed = closed
+        self.height, self.width, self.size = sg.height, sg.width, sg.size
+
+    def mask(self) -> np.ndarray:
+        padded = np.zeros(self.size, dtype=bool)
+        for idx in self.closed:
+            padded[idx] = True
+        return padded.reshape(self.height + 2, self.width + 2)[1:-1, 1:-1]  # a view, no copy
 
 
 def _as_cell(x: object) -> tuple[int, int] | None:
@@ -144,8 +175,7 @@ def search(
     t0 = time.perf_counter()
 
     def fail(status: str, message: str) -> SearchResult:
-        return SearchResult(status=status, message=message,
-                            expanded_mask=np.zeros((sgrid.height, sgrid.width), dtype=bool),
+        return SearchResult(status=status, message=message, _mask=_ClosedCells(sgrid, []),
                             elapsed_s=time.perf_counter() - t0)
 
     # ---- parameters ----------------------------------------------------------------------
@@ -198,8 +228,7 @@ def search(
     assert s_cell is not None and t_cell is not None
     if s_cell == t_cell:
         return SearchResult(status="ok", path=np.array([s_cell], dtype=np.int64), length_cells=0.0,
-                            cost=0.0,
-                            expanded_mask=np.zeros((sgrid.height, sgrid.width), dtype=bool),
+                            cost=0.0, _mask=_ClosedCells(sgrid, []),
                             meeting_cell=s_cell if algorithm != "astar" else None,
                             message="start == goal", elapsed_s=time.perf_counter() - t0)
     if labels is not None:
@@ -286,17 +315,15 @@ def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bo
         else:
             path, length, cost, meeting_cell = _empty_path(), _INF, _INF, None
 
-        padded = np.zeros(sg.size, dtype=bool)
-        padded[ws_f.closed_indices()] = True
+        closed = [ws_f.closed_indices().copy()]  # the workspaces are reset on release
         n_f, n_b = ws_f.n, 0
         if ws_b is not None:
-            padded[ws_b.closed_indices()] = True
+            closed.append(ws_b.closed_indices().copy())
             n_b = ws_b.n
-        mask = padded.reshape(sg.height + 2, sg.padded_width)[1:-1, 1:-1]  # a view, no copy
         return SearchResult(status=status, path=path, length_cells=length, cost=cost,
                             expanded=n_f + n_b, expanded_forward=n_f, expanded_backward=n_b,
-                            expanded_mask=mask, meeting_cell=meeting_cell, message=message,
-                            interrupted=stop)
+                            _mask=_ClosedCells(sg, closed), meeting_cell=meeting_cell,
+                            message=message, interrupted=stop)
     finally:
         # Back to the pool, resetting only what this search wrote.  After an exception
         # (e.g. KeyboardInterrupt mid-loop) the buffers are simply dropped.

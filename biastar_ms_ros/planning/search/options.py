@@ -38,12 +38,10 @@ def weight_error(weight: object) -> str:
     """Why ``weight`` (the constant w of ``heuristic='weighted'``, f = g + w h) is not valid,
     or "" when it is: a finite number in [1, MAX_WEIGHT] (w < 1 would deflate h, for which no
     search here is meant; w = 1 is plain A*)."""
-    msg = f"weight must be a finite number >= 1 and <= {MAX_WEIGHT:g}, got {weight!r}"
-    if isinstance(weight, bool) or not isinstance(weight, (int, float, np.integer, np.floating)):
-        return msg
-    if not (math.isfinite(float(weight)) and 1.0 <= float(weight) <= MAX_WEIGHT):
-        return msg
-    return ""
+    if not isinstance(weight, bool) and isinstance(weight, (int, float, np.integer, np.floating)) \
+            and math.isfinite(float(weight)) and 1.0 <= float(weight) <= MAX_WEIGHT:
+        return ""
+    return f"weight must be a finite number >= 1 and <= {MAX_WEIGHT:g}, got {weight!r}"
 
 
 def landmarks_error(landmarks: object) -> str:
