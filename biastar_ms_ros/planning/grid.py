@@ -245,11 +245,22 @@ class GridMap:
                 BORDER_TOLERANCE_M / self.resolution)
 
     def world_to_cell(self, x: float, y: float) -> tuple[int, int] | None:
-        """Cell ``(row, col)`` containing the world point, or None outside the map."""
-        cells, inside = self.world_to_cells(np.array([[x, y]], dtype=float))
-        if not inside[0]:
+        """Cell ``(row, col)`` containing the world point, or None outside the map (or not
+        finite): :meth:`world_to_cells`'s arithmetic on one point, in Python floats (the same
+        IEEE operations in the same order, without the arrays)."""
+        dx = float(x) - self.origin_x
+        dy = float(y) - self.origin_y
+        cs, sn = float(self._cos), float(self._sin)
+        tol = BORDER_TOLERANCE_M / self.resolution
+        try:
+            gx = (cs * dx + sn * dy) / self.resolution
+            gy = (-sn * dx + cs * dy) / self.resolution
+            r, c = math.floor(gy + tol), math.floor(gx + tol)
+        except (OverflowError, ValueError):  # inf or NaN
             return None
-        return int(cells[0, 0]), int(cells[0, 1])
+        if 0 <= r < self.height and 0 <= c < self.width:
+            return r, c
+        return None
 
 
 

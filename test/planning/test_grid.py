@@ -223,3 +223,21 @@ def test_occupied_is_the_threshold_rule_on_every_value():
         for unknown in (True, False):
             expected = (data >= threshold) | (unknown & (data < 0))
             assert np.array_equal(g.occupied(threshold, unknown), expected), (threshold, unknown)
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.3, -2.0])
+def test_world_to_cell_is_world_to_cells_of_one_point(yaw):
+    """The scalar path (the planner's endpoint check) decides every point as the array one,
+    on the borders too (points a rounding away from a cell edge), and None for inf / NaN."""
+    rng = np.random.default_rng(3)
+    grid = GridMap(width=37, height=23, resolution=0.05, origin_x=-1.3, origin_y=0.7,
+                   origin_yaw=yaw)
+    rc = np.vstack((rng.uniform(-2, 40, (400, 2)),  # inside and outside
+                    rng.integers(-1, 40, (300, 2)) + rng.choice([0.0, 1e-12, -1e-12, 1e-9],
+                                                                (300, 2))))  # cell edges
+    pts = grid.grid_to_world(rc)
+    cells, inside = grid.world_to_cells(pts)
+    for (x, y), cell, ok in zip(pts, cells, inside):
+        assert grid.world_to_cell(x, y) == (tuple(int(v) for v in cell) if ok else None)
+    for bad in ((np.inf, 0.0), (0.0, -np.inf), (np.nan, 1.0), (1e308, 1e308)):
+        assert grid.world_to_cell(*bad) is None

@@ -20,6 +20,7 @@ from biastar_ms_ros.planning.smoothing import SmoothingOptions, smooth_safe
 from biastar_ms_ros.planning.smoothing import bezier as bezier_
 from biastar_ms_ros.planning.smoothing.backend import QpBackend
 from biastar_ms_ros.planning.smoothing.min_snap.problem import MinimumSnapProblem
+from biastar_ms_ros.planning.smoothing.min_snap import time_allocation as ta_
 from biastar_ms_ros.planning.smoothing.min_snap.solvers import kkt as kkt_
 from biastar_ms_ros.planning.smoothing.min_snap.time_allocation import allocate_segment_times
 from biastar_ms_ros.planning.trajectory import Limits
@@ -172,3 +173,22 @@ def test_the_bezier_result_does_not_depend_on_the_chunking(monkeypatch):
     for name in ("t", "x", "y", "vx", "vy", "ax", "ay"):
         assert np.array_equal(getattr(ref.trajectory, name), getattr(small.trajectory, name))
     assert np.array_equal(ref.path, small.path)
+
+
+@pytest.mark.parametrize("how", ["timeout", "cancelled"])
+def test_a_budget_spent_during_the_time_refinement_starts_no_further_solve(monkeypatch, how):
+    budget, calls = Switch(), []
+    real = ta_.solve_prepared
+
+    def solve(prep, t):  # the refinement's banded solves: spend the budget in the second
+        calls.append(len(calls))
+        if len(calls) == 2:
+            budget.spend(how)
+        return real(prep, t)
+
+    monkeypatch.setattr(ta_, "solve_prepared", solve)
+    with pytest.raises(PlanInterrupted) as err:
+        smooth_safe(line(400), LIM, always_free, 0.025,
+                    SmoothingOptions(method="minimum_snap", budget=budget))
+    assert err.value.status == how and "time refinement" in str(err.value)
+    assert len(calls) == 2  # the solve in progress was the last

@@ -19,7 +19,7 @@ Also the speed profiles used elsewhere: :func:`rest_to_rest_time` (stop-and-turn
 from __future__ import annotations
 
 import math
-from typing import Optional
+from typing import Callable, Optional
 
 import numpy as np
 from numba import njit
@@ -333,6 +333,7 @@ def refine_segment_times(
     iterations: int = 3,
     max_ratio: Optional[float] = 5.0,
     return_coefficients: bool = False,
+    poll: Optional[Callable[[], object]] = None,
 ):
     """Per-segment time scaling: stretch the segments that break the limits, shrink the
     ones that do not use them, re-solve, repeat.
@@ -348,13 +349,16 @@ def refine_segment_times(
     trial solves.  The caller then applies the global scale with the exact (root-found)
     maxima, which guarantees the limits.
 
-    Args: points (S+1, 2) metres; durations (S,) s; limits.
+    Args: points (S+1, 2) metres; durations (S,) s; limits; ``poll``: called before every
+    solve (the plan's budget: it raises when spent), None: never.
     Returns (durations (S,) s, number of accepted steps); with ``return_coefficients``
     also the (S, 8, 2) coefficients of the banded solve
     (:func:`~.banded.solve_coefficients_banded`) at the returned durations, or None
     when the first solve failed (the caller then solves itself).
     """
     t = np.asarray(durations, dtype=float).copy()
+    if poll is not None:
+        poll()
     try:
         prep = prepare_points(points)
         best, f, c = _refine_objective(points, t, limits, prep)
@@ -362,6 +366,8 @@ def refine_segment_times(
         return (t, 0, None) if return_coefficients else (t, 0)
     gamma, accepted = 1.0, 0
     for _ in range(max(0, int(iterations))):
+        if poll is not None:
+            poll()
         trial = t * f ** gamma
         if max_ratio is not None:
             trial = limit_neighbour_ratio(trial, max_ratio)
