@@ -74,15 +74,31 @@ def count_turns(path: np.ndarray, tol: float = 1e-9) -> int:
     Repeated points are ignored; a turn is any interior vertex where the direction of travel
     changes (including a reversal). ``tol`` is the tolerance on the normalised cross product.
     """
-    p = np.asarray(path, dtype=float).reshape(-1, 2)
-    d = np.diff(p, axis=0)
-    n = np.hypot(d[:, 0], d[:, 1])
-    d = d[n > tol] / n[n > tol, None]
-    if len(d) < 2:
-        return 0
-    cross = d[:-1, 0] * d[1:, 1] - d[:-1, 1] * d[1:, 0]
-    dot = (d[:-1] * d[1:]).sum(axis=1)
-    return int(np.count_nonzero((np.abs(cross) > tol) | (dot < 0)))
+    p = np.ascontiguousarray(path, dtype=np.float64).reshape(-1, 2)
+    return int(_count_turns_kernel(p, float(tol)))
+
+
+@njit(cache=True, nogil=True)
+def _count_turns_kernel(p, tol):
+    """:func:`count_turns` in one pass: the unit directions of the segments longer than
+    ``tol``, a turn where two consecutive ones have |cross| > tol or a negative dot.
+    Contract: p C-contiguous float64 (N, 2)."""
+    count = 0
+    have = False
+    px = 0.0
+    py = 0.0
+    for i in range(p.shape[0] - 1):
+        dx = p[i + 1, 0] - p[i, 0]
+        dy = p[i + 1, 1] - p[i, 1]
+        norm = math.hypot(dx, dy)
+        if not norm > tol:
+            continue
+        ux = dx / norm
+        uy = dy / norm
+        if have and (abs(px * uy - py * ux) > tol or px * ux + py * uy < 0.0):
+            count += 1
+        px, py, have = ux, uy, True
+    return count
 
 
 @dataclass(frozen=True)

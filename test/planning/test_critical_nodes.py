@@ -734,3 +734,29 @@ def test_planner_time_limit_covers_the_critical_node_stage(monkeypatch):
     res = planner.plan(grid, start, goal)
     assert res.status == "timeout"
     assert "critical node" in res.message
+
+
+def test_count_turns_equals_the_vectorised_formula():
+    """The compiled count against the numpy formula it replaced, on random polylines with
+    repeats, tiny noise (directions within the tolerance), reversals and NaN points."""
+    def reference(path, tol=1e-9):
+        p = np.asarray(path, dtype=float).reshape(-1, 2)
+        d = np.diff(p, axis=0)
+        n = np.hypot(d[:, 0], d[:, 1])
+        d = d[n > tol] / n[n > tol, None]
+        if len(d) < 2:
+            return 0
+        cross = d[:-1, 0] * d[1:, 1] - d[:-1, 1] * d[1:, 0]
+        dot = (d[:-1] * d[1:]).sum(axis=1)
+        return int(np.count_nonzero((np.abs(cross) > tol) | (dot < 0)))
+
+    rng = np.random.default_rng(11)
+    for t in range(600):
+        n = int(rng.integers(0, 40))
+        p = np.cumsum(rng.integers(-1, 2, (n, 2)), axis=0).astype(float)
+        if t % 3 == 0:
+            p = p * 0.05 + rng.normal(0.0, 1e-10, p.shape)
+        if t % 7 == 0 and n:
+            p[rng.integers(0, n)] = np.nan
+        for tol in (1e-9, 1e-3):
+            assert count_turns(p, tol) == reference(p, tol), (t, tol)
