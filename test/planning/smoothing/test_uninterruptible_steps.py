@@ -190,5 +190,5 @@ def test_a_budget_spent_during_the_time_refinement_starts_no_further_solve(monke
     with pytest.raises(PlanInterrupted) as err:
         smooth_safe(line(400), LIM, always_free, 0.025,
                     SmoothingOptions(method="minimum_snap", budget=budget))
-    assert err.value.status == how and "time refinement" in str(err.value)
+    assert err.value.status == how and err.value.stage == "smoothing"
     assert len(calls) == 2  # the solve in progress was the last

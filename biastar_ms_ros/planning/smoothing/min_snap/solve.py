@@ -230,8 +230,7 @@ def minimum_snap(
             raise ValueError(f"expected {pts.shape[0] - 1} durations, got {t.shape[0]}")
     if durations is None and refine_iterations > 0 and pts.shape[0] > 2:
         budget = None if backend is None else backend.budget
-        poll = None if budget is None else (
-            lambda: budget.check("smoothing", "during minimum snap's time refinement"))
+        poll = None if budget is None else (lambda: budget.check("smoothing"))
         t, refined, banded = refine_segment_times(pts, t, limits, refine_iterations,
                                                   max_time_ratio, return_coefficients=True,
                                                   poll=poll)
