@@ -18,8 +18,14 @@ and p90 of the total plan time and of each stage, plus median expansions.
 5. peak RSS of a fresh process that builds a planner on a 4000 x 4000 office map and
    plans across it (target <= 400 MiB).
 
+``--depot`` (issue 23 target 2): the default pipeline on ``--pairs`` (default 20) depot
+pairs > 15 m, at 5 cm and resampled to 3 cm, each pair the best of 3 plans and the best of 3
+nano-astar octile A* runs on the same inflated grid and cells; prints the medians and the
+median of the per-pair ratios total / nano-astar (target <= 1.0).
+
     python benchmarks/bench_planner.py [--pairs 50] [--seed 0] [--algorithms optimized,astar]
     python benchmarks/bench_planner.py --targets [--pairs 20]
+    python benchmarks/bench_planner.py --depot [--pairs 20]
 """
 from __future__ import annotations
 
@@ -95,6 +101,37 @@ def pipeline_targets(args: argparse.Namespace) -> None:
           "pairs > 15 m, radius 0.2 m, v = a = 0.5 (medians, ms)")
     print(table)
     print("targets: (search + critical) / nano <= 0.2, total / nano <= 0.5, p90 total <= 50 ms")
+
+
+def depot_ratios(pairs_count: int, seed: int) -> None:
+    """Issue 23 target 2 on depot (see the module doc)."""
+    from biastar_ms_ros.bench import speed
+    nano = speed._nano()
+    if nano is None:
+        print("nano-astar not installed (pip install -r requirements-bench.txt)")
+        return
+    depot = load_map_server_yaml(MAPS / "depot.yaml")
+    print(f"load average {os.getloadavg()[0]:.1f}")
+    for name, grid in (("depot", depot), ("depot at 3 cm", speed.resampled(depot, 0.03))):
+        planner = Planner(PlannerConfig(robot_radius_m=0.2, max_velocity=0.5,
+                                        max_acceleration=0.5))
+        inflated = planner.prepare(grid)
+        u8 = np.ascontiguousarray(inflated.blocked.astype(np.uint8))
+        total, peer, ratio = [], [], []
+        for start, goal in sample_free_pairs(inflated, pairs_count, seed, 15.0):
+            best_plan = best_nano = float("inf")
+            for _ in range(3):
+                r = planner.plan(grid, start, goal)
+                best_plan = min(best_plan, r.times_ms["total"])
+                t = time.perf_counter()
+                nano.astar(u8, r.start_cell, r.goal_cell, heuristic="octile", diagonal=True)
+                best_nano = min(best_nano, (time.perf_counter() - t) * 1e3)
+            total.append(best_plan)
+            peer.append(best_nano)
+            ratio.append(best_plan / best_nano)
+        print(f"{name:14s} pairs {len(total)} total {np.median(total):.3f} ms nano-astar "
+              f"{np.median(peer):.3f} ms median total / nano-astar {np.median(ratio):.3f}",
+              flush=True)
 
 
 def landmark_target() -> None:
@@ -174,12 +211,16 @@ def main() -> int:
                     help="minimum snap's QP solver (stage table)")
     ap.add_argument("--targets", action="store_true", help="issue 12 targets 2, 3 and 5")
     ap.add_argument("--quick", action="store_true", help="with --targets: the ROS maps only")
+    ap.add_argument("--depot", action="store_true", help="issue 23 target 2 on depot only")
     ap.add_argument("--rss-child", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.rss_child:
         rss_child(args.rss_child)
         return 0
     print(f"warm-up (compile or load the kernels): {warm_up():.2f} s")
+    if args.depot:
+        depot_ratios(args.pairs if args.pairs != 50 else 20, args.seed)
+        return 0
     if not args.targets:
         stage_table(args)
         return 0

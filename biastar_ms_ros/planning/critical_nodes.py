@@ -74,7 +74,7 @@ def count_turns(path: np.ndarray, tol: float = 1e-9) -> int:
     Repeated points are ignored; a turn is any interior vertex where the direction of travel
     changes (including a reversal). ``tol`` is the tolerance on the normalised cross product.
     """
-    p = np.ascontiguousarray(path, dtype=np.float64).reshape(-1, 2)
+    p = np.array(path, dtype=np.float64, order="C").reshape(-1, 2)  # writable: one signature
     return int(_count_turns_kernel(p, float(tol)))
 
 
@@ -531,3 +531,4 @@ def warm_up() -> None:
     for cost in (None, np.ones((4, 4)), checked_cost(Coded(codes, table))):
         for method in METHODS:
             critical_nodes(blocked, path, method, cost=cost)
+    count_turns(path)  # the planner's turn metrics
