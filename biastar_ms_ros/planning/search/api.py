@@ -23,6 +23,7 @@ from .landmarks import landmark_distances
 from .options import (ALGORITHMS, DISTANCES, HEURISTIC_ALIASES, HEURISTICS, STOP_RULES, TARGETS,
                       UNIFORM_COST_ALGORITHMS, landmarks_error, weight_error)
 from ..multipliers import TABLE_SIZE, Coded
+from ..pages import lazy_zeros
 from .search_grid import SearchGrid, Workspace, walk_back
 
 __all__ = ["SearchResult", "search", "warm_up"]
@@ -101,7 +102,7 @@ class _ClosedCells:
         self.height, self.width, self.size = sg.height, sg.width, sg.size
 
     def mask(self) -> np.ndarray:
-        padded = np.zeros(self.size, dtype=bool)
+        padded = lazy_zeros(self.size, np.bool_)  # resident where a node was expanded
         for idx in self.closed:
             padded[idx] = True
         return padded.reshape(self.height + 2, self.width + 2)[1:-1, 1:-1]  # a view, no copy
