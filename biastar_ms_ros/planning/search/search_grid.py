@@ -166,12 +166,11 @@ class Workspace:
     def reset(self) -> None:
         """0 at every node this search wrote (closed or in the heap); every node with a
         finite g was pushed, so it is in one of the two lists."""
-        if self.flat:
-            _reset_flat(self.g, self.pos, self.closed, self.nc, self.hx, self.size)
-        elif self.indexed:
-            _reset_indexed(self.g, self.pos, self.closed, self.nc, self.hp, self.size)
+        if self.flat:  # the pair heap: payloads at the odd places of hx
+            _reset_g(self.g, self.pos, self.closed, self.nc, self.hx[1::2], self.size)
         else:
-            _reset_g(self.g, self.closed, self.nc, self.hp, self.size)
+            _reset_g(self.g, self.pos if self.indexed else _NO_POS, self.closed, self.nc,
+                     self.hp, self.size)
         self.size = self.nc = self.n = 0
         self.flat = self.indexed = False
 
@@ -520,39 +519,24 @@ def _cells_kernel(a, wp, out):
         out[i, 1] = a[i] - r * wp - 1
 
 
-@njit(cache=True, nogil=True)
-def _reset_g(g, closed, nc, hp, size):
-    """0 at the ``nc`` closed nodes and at the nodes of the ``size`` heap entries of ``hp``.
-    Contract (the Workspace's own arrays): nc <= len(closed), size <= len(hp), every
-    listed node < len(g)."""
-    for i in range(nc):
-        g[closed[i]] = 0.0
-    for i in range(size):
-        g[hp[i] >> 8] = 0.0
+#: :func:`_reset_g`'s ``pos`` for a heap without one (the lazy heap).
+_NO_POS = np.zeros(0, dtype=np.int32)
 
 
 @njit(cache=True, nogil=True)
-def _reset_flat(g, pos, closed, nc, hx, size):
-    """:func:`_reset_g` for the indexed pair heap: g and ``pos`` back to 0 at its ``size``
-    entries' nodes (closed nodes have ``pos`` 0 already)."""
+def _reset_g(g, pos, closed, nc, payloads, size):
+    """0 in ``g`` at the ``nc`` closed nodes and at the nodes of the first ``size`` heap
+    ``payloads`` (``node << 8 | keep``, int64 or as float64), and in ``pos`` at those
+    entries' nodes unless ``pos`` is empty (closed nodes have ``pos`` 0 already).
+    Contract (the Workspace's own arrays): nc <= len(closed), size <= len(payloads), every
+    listed node < len(g) and, with ``pos``, < len(pos)."""
     for i in range(nc):
         g[closed[i]] = 0.0
     for i in range(size):
-        v = np.int64(hx[2 * i + 1]) >> 8
+        v = np.int64(payloads[i]) >> 8
         g[v] = 0.0
-        pos[v] = 0
-
-
-@njit(cache=True, nogil=True)
-def _reset_indexed(g, pos, closed, nc, hp, size):
-    """:func:`_reset_g` for the indexed heap: g and ``pos`` back to 0 at its ``size``
-    entries' nodes (closed nodes have ``pos`` 0 already)."""
-    for i in range(nc):
-        g[closed[i]] = 0.0
-    for i in range(size):
-        v = hp[i] >> 8
-        g[v] = 0.0
-        pos[v] = 0
+        if pos.shape[0]:
+            pos[v] = 0
 
 
 @njit(cache=True, nogil=True)
