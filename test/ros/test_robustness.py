@@ -465,7 +465,11 @@ def test_map_replaced_while_a_plan_runs(rig, monkeypatch):
     assert [conv.stamp_key(p.header.stamp) for p in rig.h.got["smoothed"]] == [stamp]
     smoothed = conv.path_to_array(rig.h.got["smoothed"][0])[:, :2]
     assert inflate(map_b, RADIUS).points_free(smoothed).all(), "published path crosses map B"
-    rows = map_b.world_to_grid(conv.path_to_array(rig.h.got["raw"][-1])[:, :2])[:, 0]
+    # raw / critical / trajectory follow the answer (plan/smoothed): wait for that plan's raw
+    assert rig.h.spin(lambda: any(conv.stamp_key(p.header.stamp) == stamp
+                                  for p in rig.h.got["raw"]))
+    raw = [p for p in rig.h.got["raw"] if conv.stamp_key(p.header.stamp) == stamp][-1]
+    rows = map_b.world_to_grid(conv.path_to_array(raw)[:, :2])[:, 0]
     assert rows.min() < 8  # through the new gap
     assert values["replans"] == "1", values
     rig.log("re-planning on the current map", Log.INFO)
