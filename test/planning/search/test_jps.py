@@ -1,7 +1,7 @@
 """Jump point search (``algorithm='jps'``): optimal under the movement rule WITHOUT corner
 cutting, checked against an independent oracle.
 
-The oracle is a heapq Dijkstra written from the movement rule here (8-connected, 1 /
+The oracle is test_bounded's heapq Dijkstra, written from the movement rule (8-connected, 1 /
 sqrt 2, a diagonal needs both side cells free), sharing no code with the search.  Maps:
 random densities, narrow one-cell gaps in walls, diagonal squeezes (two blocked cells
 touching at a corner, which a corner-cutting search would slip between), 1 x N and N x 1
@@ -10,7 +10,6 @@ diagonals, its length the sum of its steps.
 """
 from __future__ import annotations
 
-import heapq
 import math
 
 import numpy as np
@@ -22,32 +21,15 @@ from biastar_ms_ros.planning.grid import GridMap
 from biastar_ms_ros.planning.planner import (BOUNDED_OCCUPANCY_PRESET, BOUNDED_PRESET, Planner,
                                              PlannerConfig, describe_algorithm)
 from biastar_ms_ros.planning.search import chunks, jps
+from test_bounded import dijkstra as weighted_dijkstra
 
 SQRT2 = math.sqrt(2.0)
 
 
 def dijkstra(blocked: np.ndarray, s: tuple[int, int]) -> np.ndarray:
-    """Optimal lengths from ``s`` to every cell (inf where unreachable)."""
-    h, w = blocked.shape
-    dist = np.full((h, w), np.inf)
-    dist[s] = 0.0
-    heap = [(0.0, s)]
-    while heap:
-        d, (r, c) = heapq.heappop(heap)
-        if d > dist[r, c]:
-            continue
-        for dr in (-1, 0, 1):
-            for dc in (-1, 0, 1):
-                rr, cc = r + dr, c + dc
-                if (dr, dc) == (0, 0) or not (0 <= rr < h and 0 <= cc < w) or blocked[rr, cc]:
-                    continue
-                if dr and dc and (blocked[r + dr, c] or blocked[r, c + dc]):
-                    continue  # no corner cutting
-                nd = d + (SQRT2 if dr and dc else 1.0)
-                if nd < dist[rr, cc]:
-                    dist[rr, cc] = nd
-                    heapq.heappush(heap, (nd, (rr, cc)))
-    return dist
+    """Optimal lengths from ``s`` to every cell (inf where unreachable): test_bounded's
+    independent Dijkstra with every multiplier 1 (each move costs its step exactly)."""
+    return weighted_dijkstra(blocked, np.ones(blocked.shape), s)
 
 
 def path_length(blocked: np.ndarray, path: np.ndarray, s, g) -> float:
