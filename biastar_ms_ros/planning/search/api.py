@@ -12,19 +12,21 @@ from typing import Callable
 
 import numpy as np
 
-from ..budget import Budget, PlanInterrupted
+from ..budget import UNLIMITED, Budget, PlanInterrupted
 from ..grid import SQRT2
-from .astar import run_astar
+from .astar import check_workspace, plain_chunk
 from .bidirectional import run_bidirectional
-from .chunks import EXHAUSTED, FOUND
+from .chunks import CONTINUE, EXHAUSTED, FIRST_CHUNK, FOUND, GROW, run_chunked
 from .jps import run_jps
 from .keys import DIST_EUCLIDEAN, KeyRule
 from .landmarks import landmark_distances
-from .options import (ALGORITHMS, DISTANCES, HEURISTIC_ALIASES, HEURISTICS, STOP_RULES, TARGETS,
-                      UNIFORM_COST_ALGORITHMS, landmarks_error, weight_error)
+from .options import (ALGORITHMS, DISTANCES, HEURISTIC_ALIASES, HEURISTICS, MAX_LANDMARKS,
+                      MAX_WEIGHT, STOP_RULES, TARGETS, UNIFORM_COST_ALGORITHMS, landmarks_error,
+                      weight_error)
 from ..multipliers import TABLE_SIZE, Coded
 from ..pages import lazy_zeros
-from .search_grid import SearchGrid, Workspace, walk_back
+from .plain_call import plain_args, plain_finish, plain_first
+from .search_grid import _BIG_GRID, _POOL_MAX, _POOL_TOUCHED_MAX, SearchGrid, Workspace, walk_back
 
 __all__ = ["SearchResult", "search", "warm_up"]
 
@@ -109,6 +111,8 @@ class _ClosedCells:
 
 
 def _as_cell(x: object) -> tuple[int, int] | None:
+    if type(x) is tuple and len(x) == 2 and type(x[0]) is int and type(x[1]) is int:
+        return x  # the common case: a pair of Python ints (bool is not of type int)
     try:
         r, c = x  # type: ignore[misc]
         if isinstance(r, (bool, np.bool_)) or isinstance(c, (bool, np.bool_)):
@@ -207,13 +211,19 @@ def search(
     if distance not in DISTANCES:
         return fail("invalid_input",
                     f"unknown distance {distance!r}; expected one of {DISTANCES}")
-    problem = weight_error(weight) or landmarks_error(landmarks)
+    # weight_error / landmarks_error, short-cut for the usual types
+    problem = "" if type(weight) is float and 1.0 <= weight <= MAX_WEIGHT \
+        else weight_error(weight)
+    if not problem and not (type(landmarks) is int and 0 <= landmarks <= MAX_LANDMARKS):
+        problem = landmarks_error(landmarks)
     if not problem and algorithm in UNIFORM_COST_ALGORITHMS:
         problem = _uniform_cost_error(sgrid, algorithm, heuristic)
     if problem:
         return fail("invalid_input", problem)
     weight = float(weight)
-    if budget is None:
+    if budget is None and time_limit_s is None and cancel is None:
+        budget = UNLIMITED  # what Budget(None, None) would be (it holds no state)
+    elif budget is None:
         try:
             budget = Budget(None if time_limit_s is None else t0 + max(0.0, float(time_limit_s)),
                             cancel)
@@ -253,10 +263,12 @@ def search(
             return fail("no_path", "start and goal are in different connected components")
 
     dist = DISTANCES.index(distance)  # the code of keys.DIST_EUCLIDEAN / DIST_OCTILE
-    dr, dc = abs(s_cell[0] - t_cell[0]), abs(s_cell[1] - t_cell[1])
-    h0 = math.hypot(dr, dc) if dist == DIST_EUCLIDEAN \
-        else max(dr, dc) + (SQRT2 - 1.0) * min(dr, dc)  # start-goal distance (normalized_exp)
-    rule = KeyRule.make(heuristic, weight, h0)
+    h0 = 1.0
+    if heuristic == "normalized_exp":  # the only rule that reads the start-goal distance
+        dr, dc = abs(s_cell[0] - t_cell[0]), abs(s_cell[1] - t_cell[1])
+        h0 = math.hypot(dr, dc) if dist == DIST_EUCLIDEAN \
+            else max(dr, dc) + (SQRT2 - 1.0) * min(dr, dc)
+    rule = _EUCLIDEAN_RULE if heuristic == "euclidean" else KeyRule.make(heuristic, weight, h0)
     bidir = algorithm != "astar"
     if landmarks:
         try:  # the first search with K landmarks on this grid pays for their set-up
@@ -275,6 +287,13 @@ def search(
                        budget, lm)
         res.elapsed_s = time.perf_counter() - t0
         return res
+    if not bidir:
+        # the exact double f on the hot path (linear key, Euclidean h), else quantised
+        kind, w, scale = rule.codes(quantised=bool(lm.shape[0]))
+        res = _run_plain(sgrid, sgrid.index(*s_cell), sgrid.index(*t_cell), kind, w, scale,
+                         lm, budget, dist)
+        res.elapsed_s = time.perf_counter() - t0
+        return res
     res = _run(sgrid, sgrid.index(*s_cell), sgrid.index(*t_cell), rule, bidir,
                current=bidir and target == "current",
                exact=bidir and stop_rule == "exact", budget=budget, lm=lm, dist=dist)
@@ -283,9 +302,108 @@ def search(
 
 
 
+#: :func:`~.plain_call.plain_finish`'s ``reset_limit`` when any search is reset (pooled).
+_ALWAYS = 1 << 62
+
+
+def _reset_limit(sg: SearchGrid) -> int:
+    """The touched cells up to which a plain search resets its workspace for the pool: the
+    policy of :meth:`SearchGrid._release` (-1: the pool is full, drop it)."""
+    if len(sg._pool) >= _POOL_MAX:
+        return -1
+    return _POOL_TOUCHED_MAX if sg.size >= _BIG_GRID else _ALWAYS
+
+
+def _run_plain(sg: SearchGrid, s: int, t: int, kind: int, w: float, scale: float,
+               lm: np.ndarray, budget: Budget, dist: int) -> SearchResult:
+    """Unidirectional A* from flat index ``s`` to ``t`` (both validated free cells) in a
+    pooled workspace: :func:`~.plain_call.plain_first` (start, first chunk and, when the
+    search ended there, path, closed copy and reset in one compiled call), then chunk by
+    chunk with ``budget`` polled between them (:func:`~.chunks.run_chunked`) and
+    :func:`~.plain_call.plain_finish`.  The same loop, polls, result and pool policy as
+    :func:`~.astar.run_astar` with ``search()``'s walk-back and
+    :meth:`SearchGrid._release`."""
+    ws = sg._acquire()
+    if ws.pos is None:  # zero pages: only the ones a search touches take memory
+        ws.pos = lazy_zeros(len(ws.g), np.int32)
+        ws.checked = False
+    if not ws.checked or lm is not _NO_LANDMARKS:
+        check_workspace(sg, ws, lm)
+    if lm is _NO_LANDMARKS:
+        args = sg.plain_args
+        if args is None:
+            args = sg.plain_args = plain_args(sg, lm)
+    else:
+        args = plain_args(sg, lm)
+    wp = sg.padded_width
+    t_row, t_col = divmod(t, wp)
+    w, scale = float(w), float(scale)
+    state = ws.state
+    try:
+        if budget is not UNLIMITED:  # (it never stops)
+            budget.check("search", "after 0 expansions")
+    except PlanInterrupted as exc:  # the workspace is untouched: back to the pool
+        sg._release(ws)
+        return SearchResult(status=exc.status, message=str(exc), interrupted=exc,
+                            _mask=_ClosedCells(sg, [np.empty(0, dtype=np.int32)]))
+    code, path, diag, closed, reset = plain_first(
+        *args, t, t_row, t_col, wp, kind, w, scale, dist, ws.g, ws.hx, ws.pos, ws.closed,
+        state, s, FIRST_CHUNK, _reset_limit(sg))
+    stop: PlanInterrupted | None = None
+    if code != FOUND and code != EXHAUSTED:  # a long search: go on chunk by chunk
+        ws.flat = True
+        ws.size, ws.nc, ws.n = state.tolist()
+
+        def chunk(stop_at: int) -> int:
+            c = plain_chunk(*args, t, t_row, t_col, wp, kind, w, scale, dist, ws.g, ws.hx,
+                            ws.pos, ws.closed, state, stop_at)
+            ws.size, ws.nc, ws.n = state.tolist()
+            return c
+
+        def grow() -> None:
+            ws.grow()
+            check_workspace(sg, ws, lm)
+
+        try:
+            while code == GROW:
+                grow()
+                code = chunk(FIRST_CHUNK)
+            if code == CONTINUE:
+                code = run_chunked(chunk, grow, lambda: ws.n, budget, "search",
+                                   2 * FIRST_CHUNK)
+        except PlanInterrupted as exc:  # the workspace holds the expansions so far
+            stop = exc
+        path, diag, closed, reset = plain_finish(
+            sg.bits, sg.offsets, sg.steps, sg.mult, sg.has_cost, wp, ws.g, ws.hx, ws.pos,
+            ws.closed, state, s, t, stop is None and code == FOUND, _reset_limit(sg))
+        if reset:
+            ws.size = ws.nc = ws.n = 0
+            ws.flat = False
+    if reset:  # every g and pos entry back at 0 (else dropped, see SearchGrid._release)
+        sg._pool.append(ws)
+    n = len(closed)  # the plain loop closes a node on every expansion
+    if stop is not None:
+        status, message = stop.status, str(stop)
+    elif code == FOUND:
+        if diag < 0:  # pragma: no cover - would mean a broken g invariant
+            raise RuntimeError("path reconstruction failed: no predecessor")
+        length = (len(path) - 1 - diag) + diag * SQRT2
+        cost = length if not sg.has_cost else \
+            _path_cost(sg, (path[:, 0] + 1) * wp + (path[:, 1] + 1))  # the flat indices
+        return SearchResult(status="ok", path=path, length_cells=length, cost=cost,
+                            expanded=n, expanded_forward=n, _mask=_ClosedCells(sg, [closed]),
+                            message=f"path of {len(path)} cells, length {length:.4f} cells")
+    elif code == EXHAUSTED:
+        status, message = "no_path", "search space exhausted"
+    else:  # pragma: no cover - run_chunked returns FOUND or EXHAUSTED only
+        raise RuntimeError(f"search loop ended with code {code}")
+    return SearchResult(status=status, expanded=n, expanded_forward=n,
+                        _mask=_ClosedCells(sg, [closed]), message=message, interrupted=stop)
+
+
 def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bool,
          exact: bool, budget: Budget, lm: np.ndarray, dist: int) -> SearchResult:
-    """Take workspaces, run the A* or bidirectional loop, build the result (a stop by
+    """Take workspaces, run the bidirectional loop, build the result (a stop by
     ``budget``: its status, the expansions so far), reset."""
     ws_f = sg._acquire()
     ws_b = sg._acquire() if bidir else None
@@ -293,16 +411,10 @@ def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bo
     stop: PlanInterrupted | None = None
     try:
         try:
-            if bidir:
-                assert ws_b is not None
-                kind, w, scale = rule.codes(quantised=True)
-                code, meet = run_bidirectional(sg, ws_f, ws_b, s, t, kind, w, scale, current,
-                                               exact, lm, budget, dist)
-            else:
-                # the exact double f on the hot path (linear key, Euclidean h), else quantised
-                kind, w, scale = rule.codes(quantised=bool(lm.shape[0]))
-                code = run_astar(sg, ws_f, s, t, kind, w, scale, lm, budget, dist)
-                meet = t
+            assert ws_b is not None
+            kind, w, scale = rule.codes(quantised=True)
+            code, meet = run_bidirectional(sg, ws_f, ws_b, s, t, kind, w, scale, current,
+                                           exact, lm, budget, dist)
         except PlanInterrupted as exc:  # the workspaces hold the expansions so far
             stop = exc
         finished = True
@@ -351,6 +463,8 @@ def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bo
 
 
 _NO_LANDMARKS = np.zeros((0, 1), dtype=np.float64)
+#: KeyRule.make("euclidean") (a frozen dataclass: made once).
+_EUCLIDEAN_RULE = KeyRule.make("euclidean")
 
 
 def _uniform_cost_error(sg: SearchGrid, algorithm: str, heuristic: str) -> str:
@@ -443,3 +557,12 @@ def warm_up() -> None:
                 if res.status != "ok":
                     raise RuntimeError(f"search warm-up: {algorithm} {kw}: {res.message}")
         search(sg, (0, 0), (23, 23), algorithm="astar", landmarks=1)
+    # A search beyond the first chunk: the plain loop's chunk-by-chunk continuation and
+    # its separate finish (search/plain_call.py) are called from Python there.
+    walled = np.zeros((64, 64), dtype=bool)
+    walled[:63, 32] = True  # open at the bottom row only
+    for cost in (None, np.full(walled.shape, 2.0)):
+        res = search(SearchGrid(walled, cost=cost), (0, 0), (0, 63), algorithm="astar")
+        if res.status != "ok" or res.expanded <= FIRST_CHUNK:
+            raise RuntimeError(f"search warm-up: the long astar query: {res.message}, "
+                               f"{res.expanded} expansions")

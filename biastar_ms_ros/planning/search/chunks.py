@@ -28,15 +28,17 @@ GROW = 3  # the heap or the closed list needs more room: grow, then resume
 
 
 def run_chunked(chunk: Callable[[int], int], grow: Callable[[], None],
-                expansions: Callable[[], int], budget: Budget, stage: str) -> int:
+                expansions: Callable[[], int], budget: Budget, stage: str,
+                size: int = FIRST_CHUNK) -> int:
     """Drive a compiled loop: ``chunk(stop_at)`` runs until ``expansions() == stop_at`` or it
-    returns another code; ``grow()`` makes room after :data:`GROW`.
+    returns another code; ``grow()`` makes room after :data:`GROW`.  ``size``: the first
+    chunk's expansions (a caller that ran the first :data:`FIRST_CHUNK` itself goes on with
+    ``2 * FIRST_CHUNK``, the schedule's next).
 
     Returns :data:`FOUND` or :data:`EXHAUSTED` when the loop ended.  A spent ``budget``
     raises :class:`~biastar_ms_ros.planning.budget.PlanInterrupted` naming ``stage`` (detail:
     the expansions so far); the loop's arrays hold its state at that point.
     """
-    size = FIRST_CHUNK
     while True:
         n = expansions()
         budget.check(stage, f"after {n} expansions")

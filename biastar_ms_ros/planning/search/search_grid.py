@@ -107,7 +107,7 @@ class Workspace:
     """
 
     __slots__ = ("g", "hk", "hp", "hg", "hx", "pos", "flat", "indexed", "closed", "size", "nc",
-                 "n", "checked")
+                 "n", "checked", "state")
 
     def __init__(self, size: int) -> None:
         self.g = lazy_zeros(size, np.float64)  # normal pages: resident where written
@@ -121,6 +121,7 @@ class Workspace:
         self.nc = 0  # closed nodes
         self.n = 0  # expansions
         self.checked = False  # arrays validated for the kernels since the last change
+        self.state = np.zeros(3, dtype=np.int64)  # the plain loop's [size, nc, n] in and out
 
     def start(self, root: int, flat: bool = False, indexed: bool = False) -> None:
         """Open ``root`` (flat index) as the only entry (key 0, every move kept): in the pair
@@ -216,7 +217,7 @@ class SearchGrid:
 
     __slots__ = ("height", "width", "padded_width", "size", "blocked", "bits", "offsets",
                  "d_rows", "d_cols", "steps", "keep_table", "cost", "mult", "max_mult",
-                 "_pool", "landmarks", "_retired", "_owns_blocked")
+                 "_pool", "landmarks", "_retired", "_owns_blocked", "plain_args")
 
     def __init__(self, blocked: np.ndarray, cost: "np.ndarray | Coded | None" = None,
                  reuse: "SearchGrid | None" = None, *, coded: bool = True,
@@ -271,6 +272,9 @@ class SearchGrid:
         # The landmark tables of this grid: None until :mod:`.landmarks` sets them up (a
         # ``landmarks.LandmarkTables``, owned and filled by that module).
         self.landmarks: object | None = None
+        # The plain A* call's grid arguments without landmarks (a tuple of the arrays above,
+        # made by ``search()`` on first use; :func:`~.plain_call.plain_args`).
+        self.plain_args: tuple | None = None
 
     @classmethod
     def from_blocked(cls, blocked: np.ndarray, cost: "np.ndarray | Coded | None" = None,

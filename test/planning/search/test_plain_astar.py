@@ -130,39 +130,34 @@ def test_plain_loop_is_the_general_loop_on_movingai(shared_maps: Path) -> None:
                 _assert_same(gen, pl)
 
 
-def test_search_takes_the_plain_loop_and_keeps_its_results() -> None:
-    """search(algorithm='astar') runs the pair heap (its workspace is flat while it runs)
-    and returns the optimal length, on an occupancy grid and on a cost grid of ones."""
+def test_search_takes_the_plain_loop_and_keeps_its_results(monkeypatch) -> None:
+    """search(algorithm='astar') runs the pair heap (through plain_call.plain_first) and
+    returns the optimal length, on an occupancy grid and on a cost grid of ones; the pooled
+    workspaces come back at rest."""
+    from biastar_ms_ros.planning.search import api
     rng = np.random.default_rng(3)
     blocked = rng.random((80, 90)) < 0.25
     blocked[0, 0] = blocked[79, 89] = False
     sg = SearchGrid.from_blocked(blocked)
     seen = []
-    orig = Workspace.start
+    orig = api.plain_first
 
-    def spy(self, root, flat=False):
-        seen.append(flat)
-        orig(self, root, flat)
+    def spy(*args):
+        seen.append(args[-3])  # the root
+        return orig(*args)
 
-    Workspace.start = spy
-    try:
-        a = search(sg, (0, 0), (79, 89), algorithm="astar")
-    finally:
-        Workspace.start = orig
-    assert seen == [True]
+    monkeypatch.setattr(api, "plain_first", spy)
+    a = search(sg, (0, 0), (79, 89), algorithm="astar")
+    assert seen == [sg.index(0, 0)]
     assert a.status == "ok", a.message  # the seeded grid has a path
-    Workspace.start = spy
-    try:
-        b = search(SearchGrid.from_blocked(blocked, cost=np.ones(blocked.shape)), (0, 0),
-                   (79, 89), algorithm="astar", weight=1.5, heuristic="weighted", landmarks=2)
-    finally:
-        Workspace.start = orig
-    assert seen[1:] == [True]  # the search (the landmark Dijkstras do not start workspaces)
+    b = search(SearchGrid.from_blocked(blocked, cost=np.ones(blocked.shape)), (0, 0),
+               (79, 89), algorithm="astar", weight=1.5, heuristic="weighted", landmarks=2)
+    assert seen[1:] == [sg.index(0, 0)]  # the search (the landmark Dijkstras do not use it)
     b = search(SearchGrid.from_blocked(blocked, cost=np.ones(blocked.shape)), (0, 0), (79, 89),
                algorithm="astar")
     assert a.length_cells == pytest.approx(b.length_cells, abs=1e-9)
     for ws in sg._pool:
-        assert not ws.g.any() and not ws.flat
+        assert not ws.g.any() and not ws.flat and not ws.pos.any()
 
 
 # -- the bidirectional loop: indexed heaps against the lazy ones --------------------------------
