@@ -23,9 +23,17 @@ pairs > 15 m, at 5 cm and resampled to 3 cm, each pair the best of 3 plans and t
 nano-astar octile A* runs on the same inflated grid and cells; prints the medians and the
 median of the per-pair ratios total / nano-astar (target <= 1.0).
 
+``--movingai`` (issue 23 target 2 on the Moving AI maps): the default pipeline (radius 0:
+the .scen cells as they are, v = a = 0.5) on at most ``--max-queries`` (default 24) long
+queries of every shared Moving AI map (top decile by optimal length, evenly spaced), each
+the best of 3 plans and the best of 3 nano-astar octile A* runs on the same grid and cells;
+prints the medians and the medians of the per-query ratios search stage / nano-astar and
+total / nano-astar (target <= 1.0), with the load average.
+
     python benchmarks/bench_planner.py [--pairs 50] [--seed 0] [--algorithms optimized,astar]
     python benchmarks/bench_planner.py --targets [--pairs 20]
     python benchmarks/bench_planner.py --depot [--pairs 20]
+    python benchmarks/bench_planner.py --movingai [--max-queries 24] [--maps-only arena,...]
 """
 from __future__ import annotations
 
@@ -134,6 +142,52 @@ def depot_ratios(pairs_count: int, seed: int) -> None:
               flush=True)
 
 
+def movingai_ratios(max_queries: int, only: list[str] | None) -> None:
+    """Issue 23 target 2 on the Moving AI maps (see the module doc)."""
+    from biastar_ms_ros.bench import speed
+    from biastar_ms_ros.io import load_movingai_map, load_movingai_scen
+    nano = speed._nano()
+    if nano is None:
+        print("nano-astar not installed (pip install -r requirements-bench.txt)")
+        return
+    folder = MAPS.parent / "movingai"
+    print(f"load average {os.getloadavg()[0]:.1f}")
+    print(f"{'map':16s} {'queries':>7s} {'search ms':>9s} {'total ms':>9s} {'nano ms':>8s} "
+          f"{'search / nano':>13s} {'total / nano':>12s}")
+    for path in sorted(folder.glob("*.map")):
+        if only and path.stem not in only:
+            continue
+        grid = load_movingai_map(path)
+        scen = load_movingai_scen(str(path) + ".scen")
+        planner = Planner(PlannerConfig(robot_radius_m=0.0, max_velocity=0.5,
+                                        max_acceleration=0.5))
+        u8 = np.ascontiguousarray(planner.prepare(grid).blocked.astype(np.uint8))
+        long = sorted(scen, key=lambda q: q.optimal)[-max(1, len(scen) // 10):]
+        if 0 < max_queries < len(long):
+            long = [long[i] for i in np.linspace(0, len(long) - 1, max_queries).round().astype(int)]
+        search, total, peer, ratio, s_ratio = [], [], [], [], []
+        for q in long:
+            start, goal = grid.cell_to_world(*q.start_cell), grid.cell_to_world(*q.goal_cell)
+            best_plan = best_search = best_nano = float("inf")
+            for _ in range(3):
+                r = planner.plan(grid, start, goal)
+                if not r.ok:
+                    raise SystemExit(f"{path.stem} {q}: {r.status} {r.message}")
+                best_plan = min(best_plan, r.times_ms["total"])
+                best_search = min(best_search, r.times_ms["search"])
+                t = time.perf_counter()
+                nano.astar(u8, q.start_cell, q.goal_cell, heuristic="octile", diagonal=True)
+                best_nano = min(best_nano, (time.perf_counter() - t) * 1e3)
+            search.append(best_search)
+            total.append(best_plan)
+            peer.append(best_nano)
+            ratio.append(best_plan / best_nano)
+            s_ratio.append(best_search / best_nano)
+        print(f"{path.stem:16s} {len(total):7d} {np.median(search):9.3f} {np.median(total):9.3f} "
+              f"{np.median(peer):8.3f} {np.median(s_ratio):13.3f} {np.median(ratio):12.3f}",
+              flush=True)
+
+
 def landmark_target() -> None:
     """Target 3: the balanced preset's landmark set-up on a 1500 x 1500 map."""
     from biastar_ms_ros.bench.speed import landmark_setup_times
@@ -212,6 +266,12 @@ def main() -> int:
     ap.add_argument("--targets", action="store_true", help="issue 12 targets 2, 3 and 5")
     ap.add_argument("--quick", action="store_true", help="with --targets: the ROS maps only")
     ap.add_argument("--depot", action="store_true", help="issue 23 target 2 on depot only")
+    ap.add_argument("--movingai", action="store_true",
+                    help="issue 23 target 2 on the Moving AI maps only")
+    ap.add_argument("--max-queries", type=int, default=24,
+                    help="--movingai: at most N long queries per map (0 = all)")
+    ap.add_argument("--maps-only", default="",
+                    help="--movingai: only these Moving AI maps (comma-separated file stems)")
     ap.add_argument("--rss-child", type=int, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.rss_child:
@@ -220,6 +280,10 @@ def main() -> int:
     print(f"warm-up (compile or load the kernels): {warm_up():.2f} s")
     if args.depot:
         depot_ratios(args.pairs if args.pairs != 50 else 20, args.seed)
+        return 0
+    if args.movingai:
+        movingai_ratios(max(0, args.max_queries),
+                        [m for m in args.maps_only.split(",") if m] or None)
         return 0
     if not args.targets:
         stage_table(args)

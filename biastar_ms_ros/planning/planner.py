@@ -325,13 +325,14 @@ class Planner:
             # The request's own checks (map, finite poses and tolerance, ends inside the map)
             # come before the map's preparation: bad input is answered as such, whatever the
             # budget, and prepares nothing.
-            status, msg, _s, _g = _endpoint_check(
-                grid, None, start, goal, cfg.tolerance_m if tolerance_m is None else tolerance_m)
+            tol = cfg.tolerance_m if tolerance_m is None else tolerance_m
+            status, msg, s, g = _endpoint_check(grid, None, start, goal, tol)
             if status != "ok":
                 result = PlanResult(status=status, algorithm=cfg.algorithm, message=msg)
             else:
-                entry = self._acquire(grid, cfg, Budget(t0 + cfg.time_limit_s, cancel))
-                result = self._plan(grid, entry, start, goal, cancel, tolerance_m, cfg, t0)
+                budget = Budget(t0 + cfg.time_limit_s, cancel)  # the whole plan's (every stage)
+                entry = self._acquire(grid, cfg, budget)
+                result = self._plan(grid, entry, start, goal, s, g, float(tol), cfg, budget)
         except PlanInterrupted as exc:  # the map's preparation did not finish in the budget
             result = PlanResult(status=exc.status, algorithm=cfg.algorithm, message=str(exc))
         except Exception as exc:  # the planner boundary: report, never raise
@@ -366,18 +367,19 @@ class Planner:
                   "this process's first plan; not counted in its time limit)", seconds)
         return float(seconds)
 
-    def _plan(self, grid, entry: "_Prepared | None", start, goal, cancel, tolerance_m,
-              cfg: PlannerConfig, t0: float) -> PlanResult:
-        """Check the ends, then run the stages within ONE budget (``t0 + time_limit_s``,
-        ``cancel``); a spent budget becomes the plan's status here, and only here."""
+    def _plan(self, grid, entry: "_Prepared", start, goal, s: tuple[int, int],
+              g: tuple[int, int], tol_m: float, cfg: PlannerConfig,
+              budget: Budget) -> PlanResult:
+        """Resolve the end cells ``s`` and ``g`` (those of ``start`` and ``goal``, which
+        passed :func:`_endpoint_check`'s checks up to the map's preparation) on the
+        prepared map (:func:`_resolve_endpoints`, tolerance ``tol_m``), then run the stages
+        within ONE ``budget`` (the plan's: ``t0 + time_limit_s``, ``cancel``); a spent
+        budget becomes the plan's status here, and only here."""
         res = PlanResult(status="ok", algorithm=cfg.algorithm)
-        status, msg, s, g = _endpoint_check(
-            grid, None if entry is None else entry.inflated, start, goal,
-            cfg.tolerance_m if tolerance_m is None else tolerance_m)
+        s, g, status, msg = _resolve_endpoints(entry.inflated, s, g, tol_m)
         if status != "ok":
             return replace(res, status=status, message=msg)
         res.start_cell, res.goal_cell = s, g
-        budget = Budget(t0 + cfg.time_limit_s, cancel)  # the whole plan's (every stage)
         try:
             return self._stages(res, grid, entry, start, goal, cfg, budget)
         except PlanInterrupted as exc:  # the one mapping of a stop: its status, its message
@@ -593,13 +595,26 @@ def stage3_metrics(traj: Trajectory, sm: SmoothResult, inflated: InflatedGrid, l
         smoother_solves=int(sm.iterations), collision_free=bool(sm.collision_free))
 
 
+def _resolved_landmarks(c: PlannerConfig) -> int:
+    """``c.resolved().landmarks`` without building the resolved configuration (the same
+    lookup as :meth:`PlannerConfig.resolved`)."""
+    if c.algorithm == "auto":
+        settings = COSTMAP_DEFAULT if c.map_kind == "costmap" else {}
+    else:
+        preset = PRESETS.get(c.algorithm)
+        if c.map_kind != "costmap":
+            preset = OCCUPANCY_PRESETS.get(c.algorithm, preset)
+        settings = preset or {}
+    return settings.get("landmarks", c.landmarks)
+
+
 def _prepare_key(c: PlannerConfig) -> tuple:
     """The settings a map's preparation depends on."""
     if c.map_kind == "costmap":
         return ("costmap", c.lethal_cost, float(c.cost_weight), c.unknown_is_obstacle,
-                c.resolved().landmarks)
+                _resolved_landmarks(c))
     return ("occupancy", c.robot_radius_m, c.occupied_threshold, c.unknown_is_obstacle,
-            c.resolved().landmarks)
+            _resolved_landmarks(c))
 
 
 def config_matches(a: PlannerConfig, b: PlannerConfig) -> bool:

@@ -593,3 +593,15 @@ def test_a_stop_names_the_stage_that_was_running(monkeypatch, when, message):
         "in smoothing": (("search", "critical", "smooth"), True, True)}[when]
     assert set(res.times_ms) - {"total", "warm_up"} == set(times)
     assert (len(res.raw_cells) > 0) == raw and (len(res.critical_cells) > 0) == critical
+
+
+@pytest.mark.parametrize("map_kind", ["occupancy", "costmap"])
+@pytest.mark.parametrize("landmarks", [0, 3])
+def test_prepare_key_reads_the_resolved_landmarks(map_kind, landmarks) -> None:
+    """The preparation key's landmark count (read without resolving the configuration) is
+    ``resolved().landmarks`` for every algorithm, preset and map kind."""
+    from biastar_ms_ros.planning.config import ALGORITHMS
+    from biastar_ms_ros.planning.planner import _resolved_landmarks
+    for algorithm in ALGORITHMS:
+        cfg = PlannerConfig(algorithm=algorithm, map_kind=map_kind, landmarks=landmarks)
+        assert _resolved_landmarks(cfg) == cfg.resolved().landmarks, algorithm
