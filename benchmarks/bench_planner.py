@@ -21,14 +21,15 @@ and p90 of the total plan time and of each stage, plus median expansions.
 ``--depot`` (issue 23 target 2): the default pipeline on ``--pairs`` (default 20) depot
 pairs > 15 m, at 5 cm and resampled to 3 cm, each pair the best of 3 plans and the best of 3
 nano-astar octile A* runs on the same inflated grid and cells; prints the medians and the
-median of the per-pair ratios total / nano-astar (target <= 1.0).
+median of the per-pair ratios total / nano-astar (target <= 1.0; also in thread time).
 
 ``--movingai`` (issue 23 target 2 on the Moving AI maps): the default pipeline (radius 0:
 the .scen cells as they are, v = a = 0.5) on at most ``--max-queries`` (default 24) long
 queries of every shared Moving AI map (top decile by optimal length, evenly spaced), each
 the best of 3 plans and the best of 3 nano-astar octile A* runs on the same grid and cells;
 prints the medians and the medians of the per-query ratios search stage / nano-astar and
-total / nano-astar (target <= 1.0), with the load average.
+total / nano-astar (target <= 1.0; also in thread time, which the machine's load inflates
+less), with the load average.
 
     python benchmarks/bench_planner.py [--pairs 50] [--seed 0] [--algorithms optimized,astar]
     python benchmarks/bench_planner.py --targets [--pairs 20]
@@ -125,21 +126,25 @@ def depot_ratios(pairs_count: int, seed: int) -> None:
                                         max_acceleration=0.5))
         inflated = planner.prepare(grid)
         u8 = np.ascontiguousarray(inflated.blocked.astype(np.uint8))
-        total, peer, ratio = [], [], []
+        total, peer, ratio, cpu_ratio = [], [], [], []
         for start, goal in sample_free_pairs(inflated, pairs_count, seed, 15.0):
-            best_plan = best_nano = float("inf")
+            best_plan = best_nano = cpu_plan = cpu_nano = float("inf")
             for _ in range(3):
+                c = time.thread_time()
                 r = planner.plan(grid, start, goal)
+                cpu_plan = min(cpu_plan, time.thread_time() - c)
                 best_plan = min(best_plan, r.times_ms["total"])
-                t = time.perf_counter()
+                t, c = time.perf_counter(), time.thread_time()
                 nano.astar(u8, r.start_cell, r.goal_cell, heuristic="octile", diagonal=True)
+                cpu_nano = min(cpu_nano, time.thread_time() - c)
                 best_nano = min(best_nano, (time.perf_counter() - t) * 1e3)
             total.append(best_plan)
             peer.append(best_nano)
             ratio.append(best_plan / best_nano)
+            cpu_ratio.append(cpu_plan / cpu_nano)
         print(f"{name:14s} pairs {len(total)} total {np.median(total):.3f} ms nano-astar "
-              f"{np.median(peer):.3f} ms median total / nano-astar {np.median(ratio):.3f}",
-              flush=True)
+              f"{np.median(peer):.3f} ms median total / nano-astar {np.median(ratio):.3f} "
+              f"(thread time: {np.median(cpu_ratio):.3f})", flush=True)
 
 
 def movingai_ratios(max_queries: int, only: list[str] | None) -> None:
@@ -153,39 +158,43 @@ def movingai_ratios(max_queries: int, only: list[str] | None) -> None:
     folder = MAPS.parent / "movingai"
     print(f"load average {os.getloadavg()[0]:.1f}")
     print(f"{'map':16s} {'queries':>7s} {'search ms':>9s} {'total ms':>9s} {'nano ms':>8s} "
-          f"{'search / nano':>13s} {'total / nano':>12s}")
+          f"{'search / nano':>13s} {'total / nano':>12s} {'thread time':>11s}")
     for path in sorted(folder.glob("*.map")):
         if only and path.stem not in only:
             continue
         grid = load_movingai_map(path)
         scen = load_movingai_scen(str(path) + ".scen")
         planner = Planner(PlannerConfig(robot_radius_m=0.0, max_velocity=0.5,
-                                        max_acceleration=0.5))
+                                        max_acceleration=0.5, time_limit_s=600.0))
         u8 = np.ascontiguousarray(planner.prepare(grid).blocked.astype(np.uint8))
         long = sorted(scen, key=lambda q: q.optimal)[-max(1, len(scen) // 10):]
         if 0 < max_queries < len(long):
             long = [long[i] for i in np.linspace(0, len(long) - 1, max_queries).round().astype(int)]
-        search, total, peer, ratio, s_ratio = [], [], [], [], []
+        search, total, peer, ratio, s_ratio, cpu_ratio = [], [], [], [], [], []
         for q in long:
             start, goal = grid.cell_to_world(*q.start_cell), grid.cell_to_world(*q.goal_cell)
-            best_plan = best_search = best_nano = float("inf")
+            best_plan = best_search = best_nano = cpu_plan = cpu_nano = float("inf")
             for _ in range(3):
+                c = time.thread_time()
                 r = planner.plan(grid, start, goal)
+                cpu_plan = min(cpu_plan, time.thread_time() - c)
                 if not r.ok:
                     raise SystemExit(f"{path.stem} {q}: {r.status} {r.message}")
                 best_plan = min(best_plan, r.times_ms["total"])
                 best_search = min(best_search, r.times_ms["search"])
-                t = time.perf_counter()
+                t, c = time.perf_counter(), time.thread_time()
                 nano.astar(u8, q.start_cell, q.goal_cell, heuristic="octile", diagonal=True)
+                cpu_nano = min(cpu_nano, time.thread_time() - c)
                 best_nano = min(best_nano, (time.perf_counter() - t) * 1e3)
             search.append(best_search)
             total.append(best_plan)
             peer.append(best_nano)
             ratio.append(best_plan / best_nano)
             s_ratio.append(best_search / best_nano)
+            cpu_ratio.append(cpu_plan / cpu_nano)
         print(f"{path.stem:16s} {len(total):7d} {np.median(search):9.3f} {np.median(total):9.3f} "
-              f"{np.median(peer):8.3f} {np.median(s_ratio):13.3f} {np.median(ratio):12.3f}",
-              flush=True)
+              f"{np.median(peer):8.3f} {np.median(s_ratio):13.3f} {np.median(ratio):12.3f} "
+              f"{np.median(cpu_ratio):11.3f}", flush=True)
 
 
 def landmark_target() -> None:

@@ -15,10 +15,11 @@ import numpy as np
 from ..budget import UNLIMITED, Budget, PlanInterrupted
 from ..grid import SQRT2
 from .astar import check_workspace, plain_chunk
-from .bidirectional import run_bidirectional
+from .bidir_call import bidir_finish, bidir_first
+from .bidirectional import _NO_INDEX, bidir_chunk
 from .chunks import CONTINUE, EXHAUSTED, FIRST_CHUNK, FOUND, GROW, run_chunked
 from .jps import run_jps
-from .keys import DIST_EUCLIDEAN, KeyRule
+from .keys import DIST_EUCLIDEAN, KIND_LINEAR, KeyRule
 from .landmarks import landmark_distances
 from .options import (ALGORITHMS, DISTANCES, HEURISTIC_ALIASES, HEURISTICS, MAX_LANDMARKS,
                       MAX_WEIGHT, STOP_RULES, TARGETS, UNIFORM_COST_ALGORITHMS, landmarks_error,
@@ -26,7 +27,7 @@ from .options import (ALGORITHMS, DISTANCES, HEURISTIC_ALIASES, HEURISTICS, MAX_
 from ..multipliers import TABLE_SIZE, Coded
 from ..pages import lazy_zeros
 from .plain_call import plain_args, plain_finish, plain_first
-from .search_grid import _BIG_GRID, _POOL_MAX, _POOL_TOUCHED_MAX, SearchGrid, Workspace, walk_back
+from .search_grid import _BIG_GRID, _POOL_MAX, _POOL_TOUCHED_MAX, SearchGrid
 
 __all__ = ["SearchResult", "search", "warm_up"]
 
@@ -294,9 +295,9 @@ def search(
                          lm, budget, dist)
         res.elapsed_s = time.perf_counter() - t0
         return res
-    res = _run(sgrid, sgrid.index(*s_cell), sgrid.index(*t_cell), rule, bidir,
-               current=bidir and target == "current",
-               exact=bidir and stop_rule == "exact", budget=budget, lm=lm, dist=dist)
+    kind, w, scale = rule.codes(quantised=True)
+    res = _run_bidir(sgrid, sgrid.index(*s_cell), sgrid.index(*t_cell), kind, w, scale,
+                     target == "current", stop_rule == "exact", lm, budget, dist)
     res.elapsed_s = time.perf_counter() - t0
     return res
 
@@ -401,65 +402,105 @@ def _run_plain(sg: SearchGrid, s: int, t: int, kind: int, w: float, scale: float
                         _mask=_ClosedCells(sg, [closed]), message=message, interrupted=stop)
 
 
-def _run(sg: SearchGrid, s: int, t: int, rule: KeyRule, bidir: bool, current: bool,
-         exact: bool, budget: Budget, lm: np.ndarray, dist: int) -> SearchResult:
-    """Take workspaces, run the bidirectional loop, build the result (a stop by
-    ``budget``: its status, the expansions so far), reset."""
+def _run_bidir(sg: SearchGrid, s: int, t: int, kind: int, w: float, scale: float,
+               current: bool, exact: bool, lm: np.ndarray, budget: Budget,
+               dist: int) -> SearchResult:
+    """Bidirectional search between flat indices ``s`` and ``t`` (distinct validated free
+    cells; ``kind`` a quantised key code) in two pooled workspaces:
+    :func:`~.bidir_call.bidir_first` (both starts, first chunk and, when the search ended
+    there, the joined path, closed copies and resets in one compiled call), then chunk by
+    chunk with ``budget`` polled between them (:func:`~.chunks.run_chunked`) and
+    :func:`~.bidir_call.bidir_finish`.  The same loop, polls, result and pool policy as
+    :func:`~.bidirectional.run_bidirectional` with ``search()``'s walk-back and
+    :meth:`SearchGrid._release`."""
+    # Indexed heaps for the linear keys, lazy ones for the exponential keys (the same
+    # expansions either way; see run_bidirectional).
+    indexed = kind == KIND_LINEAR
     ws_f = sg._acquire()
-    ws_b = sg._acquire() if bidir else None
-    finished = False
-    stop: PlanInterrupted | None = None
+    ws_b = sg._acquire()
+    for ws in (ws_f, ws_b):
+        if indexed and ws.pos is None:  # zero pages: only the ones a search touches
+            ws.pos = lazy_zeros(len(ws.g), np.int32)
+            ws.checked = False
+        if not ws.checked or lm is not _NO_LANDMARKS:
+            check_workspace(sg, ws, lm)
     try:
+        if budget is not UNLIMITED:  # (it never stops)
+            budget.check("search", "after 0 expansions")
+    except PlanInterrupted as exc:  # the workspaces are untouched: back to the pool
+        sg._release(ws_f)
+        sg._release(ws_b)
+        return SearchResult(status=exc.status, message=str(exc), interrupted=exc,
+                            _mask=_ClosedCells(sg, [np.empty(0, dtype=np.int32)] * 2))
+    wp = sg.padded_width
+    args = (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, sg.keep_table, sg.mult,
+            sg.has_cost, lm, wp, kind, float(w), float(scale), dist, current, exact, indexed)
+    pos_f = ws_f.pos if indexed else _NO_INDEX
+    pos_b = ws_b.pos if indexed else _NO_INDEX
+    ist = np.empty(13, dtype=np.int64)
+    fst = np.empty(2, dtype=np.float64)
+    code, path, diag, cl_f, cl_b, reset_f, reset_b = bidir_first(
+        *args, ws_f.g, ws_f.hk, ws_f.hp, ws_f.hg, pos_f, ws_f.closed,
+        ws_b.g, ws_b.hk, ws_b.hp, ws_b.hg, pos_b, ws_b.closed, ist, fst, s, t, FIRST_CHUNK,
+        _reset_limit(sg))
+    stop: PlanInterrupted | None = None
+    if code != FOUND and code != EXHAUSTED:  # a long search: go on chunk by chunk
+        for ws in (ws_f, ws_b):
+            ws.flat, ws.indexed = False, indexed
+        ws_f.size, ws_b.size, ws_f.nc, ws_b.nc, ws_f.n, ws_b.n = ist[:6].tolist()
+
+        def chunk(stop_at: int) -> int:
+            c = bidir_chunk(*args, ws_f.g, ws_f.hk, ws_f.hp, ws_f.hg, pos_f, ws_f.closed,
+                            ws_b.g, ws_b.hk, ws_b.hp, ws_b.hg, pos_b, ws_b.closed,
+                            ist, fst, stop_at)
+            ws_f.size, ws_b.size, ws_f.nc, ws_b.nc, ws_f.n, ws_b.n = ist[:6].tolist()
+            return c
+
+        def grow() -> None:
+            for ws in (ws_f, ws_b):
+                ws.grow()
+                check_workspace(sg, ws, lm)
+
         try:
-            assert ws_b is not None
-            kind, w, scale = rule.codes(quantised=True)
-            code, meet = run_bidirectional(sg, ws_f, ws_b, s, t, kind, w, scale, current,
-                                           exact, lm, budget, dist)
+            while code == GROW:
+                grow()
+                code = chunk(FIRST_CHUNK)
+            if code == CONTINUE:
+                code = run_chunked(chunk, grow, lambda: int(ist[12]), budget, "search",
+                                   2 * FIRST_CHUNK)
         except PlanInterrupted as exc:  # the workspaces hold the expansions so far
             stop = exc
-        finished = True
-        message = ""
-        if stop is not None:
-            status, message = stop.status, str(stop)
-        elif code == FOUND:
-            status = "ok"
-        elif code == EXHAUSTED:
-            status, message = "no_path", "search space exhausted"
-        else:  # pragma: no cover - run_chunked returns FOUND or EXHAUSTED only
-            raise RuntimeError(f"search loop ended with code {code}")
-
-        if status == "ok":
-            fwd, diag_f = _walk(sg, ws_f, meet, s)
-            if ws_b is not None:
-                bwd, diag_b = _walk(sg, ws_b, meet, t)
-                nodes = np.concatenate([fwd[::-1], bwd[1:]])
-            else:
-                nodes, diag_b = fwd[::-1], 0
-            path = sg.cells_of(nodes)
-            diag = diag_f + diag_b
-            length = (len(nodes) - 1 - diag) + diag * SQRT2
-            cost = length if not sg.has_cost else _path_cost(sg, nodes)
-            message = message or f"path of {len(path)} cells, length {length:.4f} cells"
-            meeting_cell = sg.cell(meet) if bidir else None
-        else:
-            path, length, cost, meeting_cell = _empty_path(), _INF, _INF, None
-
-        closed = [ws_f.closed_indices().copy()]  # the workspaces are reset on release
-        n_f, n_b = ws_f.n, 0
-        if ws_b is not None:
-            closed.append(ws_b.closed_indices().copy())
-            n_b = ws_b.n
-        return SearchResult(status=status, path=path, length_cells=length, cost=cost,
+        path, diag, cl_f, cl_b, reset_f, reset_b = bidir_finish(
+            sg.bits, sg.offsets, sg.steps, sg.mult, sg.has_cost, wp, indexed,
+            ws_f.g, ws_f.hp, pos_f, ws_f.closed, ws_b.g, ws_b.hp, pos_b, ws_b.closed, ist,
+            s, t, stop is None and code == FOUND, _reset_limit(sg))
+        for ws, done in ((ws_f, reset_f), (ws_b, reset_b)):
+            if done:
+                ws.size = ws.nc = ws.n = 0
+                ws.flat = ws.indexed = False
+    for ws, done in ((ws_f, reset_f), (ws_b, reset_b)):
+        if done and len(sg._pool) < _POOL_MAX:  # at rest (else dropped, see _release)
+            sg._pool.append(ws)
+    n_f, n_b = int(ist[4]), int(ist[5])
+    mask = _ClosedCells(sg, [cl_f, cl_b])
+    if stop is not None:
+        status, message = stop.status, str(stop)
+    elif code == FOUND:
+        if diag < 0:  # pragma: no cover - would mean a broken g invariant
+            raise RuntimeError("path reconstruction failed: no predecessor")
+        length = (len(path) - 1 - diag) + diag * SQRT2
+        cost = length if not sg.has_cost else \
+            _path_cost(sg, (path[:, 0] + 1) * wp + (path[:, 1] + 1))  # the flat indices
+        return SearchResult(status="ok", path=path, length_cells=length, cost=cost,
                             expanded=n_f + n_b, expanded_forward=n_f, expanded_backward=n_b,
-                            _mask=_ClosedCells(sg, closed), meeting_cell=meeting_cell,
-                            message=message, interrupted=stop)
-    finally:
-        # Back to the pool, resetting only what this search wrote.  After an exception
-        # (e.g. KeyboardInterrupt mid-loop) the buffers are simply dropped.
-        if finished:
-            for ws in (ws_f, ws_b):
-                if ws is not None:
-                    sg._release(ws)
+                            _mask=mask, meeting_cell=sg.cell(int(ist[7])),
+                            message=f"path of {len(path)} cells, length {length:.4f} cells")
+    elif code == EXHAUSTED:
+        status, message = "no_path", "search space exhausted"
+    else:  # pragma: no cover - run_chunked returns FOUND or EXHAUSTED only
+        raise RuntimeError(f"search loop ended with code {code}")
+    return SearchResult(status=status, expanded=n_f + n_b, expanded_forward=n_f,
+                        expanded_backward=n_b, _mask=mask, message=message, interrupted=stop)
 
 
 _NO_LANDMARKS = np.zeros((0, 1), dtype=np.float64)
@@ -511,19 +552,6 @@ def _run_jps(sg: SearchGrid, s: int, t: int, w: float, dist: int, budget: Budget
             sg._release(ws)
 
 
-def _walk(sg: SearchGrid, ws: Workspace, node: int, root: int) -> tuple[np.ndarray, int]:
-    """int64 flat indices from ``node`` back to ``root`` over ``ws``'s closed nodes, and the
-    number of diagonal steps among them."""
-    out = np.empty(ws.nc + 2, dtype=np.int64)
-    if not (0 <= node < sg.size and 0 <= root < sg.size and ws.g[node] != 0.0):
-        raise RuntimeError("path reconstruction: the node was not reached")
-    n, diag = walk_back(sg.bits, sg.offsets, sg.steps, sg.mult, sg.has_cost, ws.g,
-                        int(node), int(root), out)
-    if n < 0:  # pragma: no cover - would mean a broken g invariant
-        raise RuntimeError("path reconstruction failed: no predecessor")
-    return out[:n], int(diag)
-
-
 def _path_cost(sg: SearchGrid, nodes: np.ndarray) -> float:
     """Sum of ``step * (m[u] + m[v]) / 2`` over consecutive flat indices (cost grid)."""
     m = sg.multipliers_at(nodes)
@@ -557,12 +585,14 @@ def warm_up() -> None:
                 if res.status != "ok":
                     raise RuntimeError(f"search warm-up: {algorithm} {kw}: {res.message}")
         search(sg, (0, 0), (23, 23), algorithm="astar", landmarks=1)
-    # A search beyond the first chunk: the plain loop's chunk-by-chunk continuation and
-    # its separate finish (search/plain_call.py) are called from Python there.
-    walled = np.zeros((64, 64), dtype=bool)
-    walled[:63, 32] = True  # open at the bottom row only
+    # Searches beyond the first chunk: the loops' chunk-by-chunk continuation and the
+    # separate finish (search/plain_call.py, bidir_call.py) are called from Python there.
+    walled = np.zeros((120, 120), dtype=bool)
+    walled[:119, 60] = True  # open at the bottom row only
     for cost in (None, np.full(walled.shape, 2.0)):
-        res = search(SearchGrid(walled, cost=cost), (0, 0), (0, 63), algorithm="astar")
-        if res.status != "ok" or res.expanded <= FIRST_CHUNK:
-            raise RuntimeError(f"search warm-up: the long astar query: {res.message}, "
-                               f"{res.expanded} expansions")
+        sg = SearchGrid(walled, cost=cost)
+        for algorithm in ("astar", "bidirectional", "optimized"):
+            res = search(sg, (0, 0), (0, 119), algorithm=algorithm)
+            if res.status != "ok" or res.expanded <= FIRST_CHUNK:
+                raise RuntimeError(f"search warm-up: the long {algorithm} query: "
+                                   f"{res.message}, {res.expanded} expansions")

@@ -1,9 +1,10 @@
-"""search(algorithm='astar')'s compiled call sequence (search/plain_call.py: start, first
-chunk, walk-back, cells and reset in one call; longer searches chunk by chunk) against the
-general driver it replaced (astar.run_astar with the Python walk-back, cells_of and
-Workspace.reset): the same status, path, length, cost, expansions and closed cells, on
-seeded random grids with and without a cost grid, short and long searches; a budget spent
-between chunks; the pool policy; and the public API's input errors on the fast checks."""
+"""search()'s compiled call sequences (search/plain_call.py for astar, search/bidir_call.py
+for the bidirectional algorithms: start, first chunk, walk-back, cells and reset in one
+call; longer searches chunk by chunk) against the drivers they replaced (astar.run_astar /
+bidirectional.run_bidirectional with the Python walk-back, cells_of and Workspace.reset):
+the same status, path, length, cost, expansions, meeting cell and closed cells, on seeded
+random grids with and without a cost grid, short and long searches; a budget spent between
+chunks; the pool policy; and the public API's input errors on the fast checks."""
 from __future__ import annotations
 
 import math
@@ -16,11 +17,23 @@ from biastar_ms_ros.planning.grid import SQRT2
 from biastar_ms_ros.planning.search import SearchGrid, search
 from biastar_ms_ros.planning.search import api, search_grid
 from biastar_ms_ros.planning.search.astar import run_astar
+from biastar_ms_ros.planning.search.bidirectional import run_bidirectional
 from biastar_ms_ros.planning.search.chunks import FIRST_CHUNK, FOUND
 from biastar_ms_ros.planning.search.keys import DIST_EUCLIDEAN, DIST_OCTILE, KeyRule
-from biastar_ms_ros.planning.search.search_grid import Workspace
+from biastar_ms_ros.planning.search.search_grid import Workspace, walk_back
 
 _NO_LM = np.zeros((0, 1), dtype=np.float64)
+
+
+def _walk(sg: SearchGrid, ws: Workspace, node: int, root: int) -> tuple[np.ndarray, int]:
+    """Flat indices from ``node`` back to ``root`` over ``ws``'s g, and the diagonal steps
+    (the walk-back of search() before the compiled call sequence)."""
+    out = np.empty(ws.nc + 2, dtype=np.int64)
+    assert ws.g[node] != 0.0
+    n, diag = walk_back(sg.bits, sg.offsets, sg.steps, sg.mult, sg.has_cost, ws.g,
+                        int(node), int(root), out)
+    assert n > 0
+    return out[:n], int(diag)
 
 
 def _reference(sg: SearchGrid, start, goal, heuristic: str, weight: float, dist: int):
@@ -32,7 +45,7 @@ def _reference(sg: SearchGrid, start, goal, heuristic: str, weight: float, dist:
     closed = ws.closed_indices().copy()
     if code != FOUND:
         return "no_path", np.zeros((0, 2), dtype=np.int64), math.inf, math.inf, closed
-    fwd, diag = api._walk(sg, ws, t, s)
+    fwd, diag = _walk(sg, ws, t, s)
     nodes = fwd[::-1]
     length = (len(nodes) - 1 - diag) + diag * SQRT2
     cost = length if not sg.has_cost else api._path_cost(sg, nodes)
@@ -81,6 +94,7 @@ def test_search_equals_the_general_driver(seed: int, cost: bool) -> None:
                 res.expanded_mask, mask.reshape(sg.height + 2, -1)[1:-1, 1:-1])
             long_seen += len(closed) > FIRST_CHUNK
     assert long_seen > 0  # the chunk-by-chunk continuation ran
+    assert len(sg._pool) == 1  # the one workspace came back
     for ws in sg._pool:  # back at rest
         assert not ws.g.any() and not ws.pos.any() and not ws.flat
         assert ws.size == ws.nc == ws.n == 0
@@ -183,3 +197,92 @@ def test_numpy_and_int_inputs_take_the_same_path() -> None:
     for r in (a, b):
         assert r.status == "ok"
         np.testing.assert_array_equal(r.path, c.path)
+
+
+def _bidir_reference(sg: SearchGrid, start, goal, algorithm: str, stop_rule: str, dist: int):
+    """run_bidirectional in fresh workspaces with search()'s defaults for ``algorithm``, the
+    Python walk-backs joined at the meeting node."""
+    heuristic, current = ("exp", True) if algorithm == "optimized" else ("euclidean", False)
+    kind, w, scale = KeyRule.make(heuristic).codes(quantised=True)
+    f, b = Workspace(sg.size), Workspace(sg.size)
+    s, t = sg.index(*start), sg.index(*goal)
+    code, meet = run_bidirectional(sg, f, b, s, t, kind, w, scale, current,
+                                   stop_rule == "exact", _NO_LM, Budget(), dist)
+    closed = (f.closed_indices().copy(), b.closed_indices().copy())
+    counts = (f.n, b.n)
+    if code != FOUND:
+        return "no_path", np.zeros((0, 2), dtype=np.int64), math.inf, math.inf, None, \
+            closed, counts
+    fwd, diag_f = _walk(sg, f, meet, s)
+    bwd, diag_b = _walk(sg, b, meet, t)
+    nodes = np.concatenate([fwd[::-1], bwd[1:]])
+    diag = diag_f + diag_b
+    length = (len(nodes) - 1 - diag) + diag * SQRT2
+    cost = length if not sg.has_cost else api._path_cost(sg, nodes)
+    return "ok", sg.cells_of(nodes), length, cost, sg.cell(meet), closed, counts
+
+
+@pytest.mark.parametrize("cost", [False, True])
+@pytest.mark.parametrize("seed", [0, 2])
+def test_bidirectional_search_equals_the_general_driver(seed: int, cost: bool) -> None:
+    """optimized (exponential key: lazy heaps) and bidirectional (linear key: indexed
+    heaps), both stop rules, both base distances; random pairs, some beyond FIRST_CHUNK."""
+    sg = _grid(seed, density=0.3 if seed != 2 else 0.05, cost=cost)
+    rng = np.random.default_rng(200 + seed)
+    free = np.argwhere(~sg.blocked)
+    long_seen = 0
+    for i in range(16):
+        a, b = free[rng.integers(len(free), size=2)]
+        start, goal = (int(a[0]), int(a[1])), (int(b[0]), int(b[1]))
+        if i < 2:
+            start, goal = (0, 0), (sg.height - 1, sg.width - 1)
+        if start == goal:
+            continue
+        for algorithm in ("optimized", "bidirectional"):
+            for stop_rule in ("paper", "exact"):
+                for dist, name in ((DIST_EUCLIDEAN, "euclidean"), (DIST_OCTILE, "octile")):
+                    res = search(sg, start, goal, algorithm=algorithm, stop_rule=stop_rule,
+                                 distance=name)
+                    status, path, length, cost_ref, meet, closed, counts = _bidir_reference(
+                        sg, start, goal, algorithm, stop_rule, dist)
+                    assert res.status == status, res.message
+                    np.testing.assert_array_equal(res.path, path)
+                    assert res.length_cells == length and res.cost == cost_ref
+                    assert res.meeting_cell == meet
+                    assert (res.expanded_forward, res.expanded_backward) == counts
+                    assert res.expanded == sum(counts)
+                    mask = np.zeros(sg.size, dtype=bool)
+                    mask[np.concatenate(closed)] = True
+                    np.testing.assert_array_equal(
+                        res.expanded_mask, mask.reshape(sg.height + 2, -1)[1:-1, 1:-1])
+                    long_seen += sum(counts) > FIRST_CHUNK
+    assert long_seen > 0
+    assert len(sg._pool) == 2  # both workspaces came back
+    for ws in sg._pool:
+        assert not ws.g.any() and not ws.flat and not ws.indexed
+        assert ws.pos is None or not ws.pos.any()
+        assert ws.size == ws.nc == ws.n == 0
+
+
+@pytest.mark.parametrize("algorithm", ["optimized", "bidirectional"])
+def test_a_budget_spent_between_bidirectional_chunks(algorithm: str) -> None:
+    """Cancelled at the second poll: its status after FIRST_CHUNK total expansions, no path
+    and no meeting cell, both workspaces back at rest; unbudgeted the same query is ok."""
+    sg = _walled()
+    full = search(sg, (0, 0), (0, 119), algorithm=algorithm, stop_rule="exact")
+    assert full.status == "ok" and full.expanded > FIRST_CHUNK
+    polls = []
+
+    def cancel() -> bool:
+        polls.append(1)
+        return len(polls) > 1
+
+    res = search(sg, (0, 0), (0, 119), algorithm=algorithm, stop_rule="exact", cancel=cancel)
+    assert res.status == "cancelled" and res.interrupted.stage == "search"
+    assert res.expanded == FIRST_CHUNK and len(res.path) == 0 and res.meeting_cell is None
+    assert f"after {FIRST_CHUNK} expansions" in res.message
+    for ws in sg._pool:
+        assert not ws.g.any() and (ws.pos is None or not ws.pos.any())
+    again = search(sg, (0, 0), (0, 119), algorithm=algorithm, stop_rule="exact")
+    np.testing.assert_array_equal(again.path, full.path)
+    assert again.expanded == full.expanded
