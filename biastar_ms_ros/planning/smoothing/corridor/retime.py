@@ -22,7 +22,12 @@ traversed as fast as the limits allow and refitted as a piecewise polynomial in 
    of one smooth function (C3; short pieces stay as smooth as long ones); each curve
    piece is cut into 2, 4, ... 2^k retimed pieces until the Bezier control points of
    every retimed piece lie inside the box of its curve piece (the convex hull property
-   then keeps it collision free, as for the QP's own pieces) and its sampled peaks are within ``fit_tol`` of the limits.
+   then keeps it collision free, as for the QP's own pieces) and its sampled peaks are within ``fit_tol`` of the limits;
+   each round refits only the curve pieces whose level changed (the other boundary times
+   are the same numbers, k / n = 2k / 2n, so their states and fits are kept).
+
+Steps 3 and 4's sample loops (the grid law, its convolution, the B-spline sums, the arc
+length inversion) are compiled with numba.
 
 Units: cells (x = column, y = row, as the QP) and seconds; the caller scales the result to
 the exact limits (one global factor, about 1 here).
@@ -131,6 +136,29 @@ def time_law(ss: np.ndarray, dt: float, tc: np.ndarray) -> np.ndarray:
     return out
 
 
+@njit(cache=True)
+def _time_law_kernel(ss, dt, tc, out):
+    """Compiled :func:`time_law` (the same sums, term by term): out (C, 4) gets S, S',
+    S'', S''' at the times tc added.  The caller checks the shapes (out zeroed, ss
+    non-empty)."""
+    g = ss.shape[0]
+    binom = (1.0, 6.0, 15.0, 20.0, 15.0, 6.0, 1.0)
+    fact = (120.0, 24.0, 6.0, 2.0)  # (5 - r)!
+    for c in range(tc.shape[0]):
+        base = math.floor(tc[c] / dt)
+        for off in range(-3, 4):
+            k = base + off
+            x = tc[c] / dt - k
+            coef = ss[min(max(int(k), 0), g - 1)]
+            for r in range(4):
+                acc = 0.0
+                for q in range(7):
+                    y = x + 3.0 - q
+                    if y > 0.0:
+                        acc += (-1.0 if q % 2 else 1.0) * binom[q] * y ** (5 - r)
+                out[c, r] += coef * (acc / fact[r]) / dt ** r
+
+
 def composed_derivatives(c: np.ndarray, u_st: np.ndarray, s_st: np.ndarray, ss: np.ndarray,
                           dt: float, tc: np.ndarray) -> np.ndarray:
     """(C, 4, 2): position, velocity, acceleration, jerk of x(t) = C(u(S(t))) at the
@@ -139,7 +167,10 @@ def composed_derivatives(c: np.ndarray, u_st: np.ndarray, s_st: np.ndarray, ss: 
     basis c (M, 8, 2)).  Exact chain rule: the position lies on the curve and the
     derivatives are those of one C4 function of time."""
     m = c.shape[0]
-    law = time_law(ss, dt, tc)
+    law = np.zeros((tc.shape[0], 4))
+    if tc.shape[0]:
+        _time_law_kernel(np.ascontiguousarray(ss, dtype=np.float64), float(dt),
+                         np.ascontiguousarray(tc, dtype=np.float64), law)
     total = float(s_st[-1])
     target = np.maximum.accumulate(np.clip(law[:, 0], 0.0, total))
     u = _invert_arc_length(c, u_st, s_st, target)
@@ -313,6 +344,42 @@ def _invert_arc_length(c: np.ndarray, u_st: np.ndarray, s_st: np.ndarray,
     return out
 
 
+@njit(cache=True)
+def _smoothed_law(t, s, v, ds, tg, kern, total, out):
+    """Compiled step 3 of the module doc: the time law s(t) at the grid times tg (exact
+    between stations: constant tangential acceleration; stations at times t, arc lengths
+    s, speeds v, steps ds), padded with len(kern) - 1 samples at rest on both ends,
+    convolved with the (symmetric) kernel ('valid'), clipped to [0, total] and made
+    non-decreasing.  out: (len(tg) + len(kern) - 1,).  The caller
+    checks the shapes."""
+    n = tg.shape[0]
+    nk = kern.shape[0]
+    pad = nk - 1
+    sg = np.empty(n + 2 * pad)
+    for i in range(pad):
+        sg[i] = 0.0
+        sg[pad + n + i] = total
+    j = 0
+    last = ds.shape[0] - 1
+    for i in range(n):
+        x = tg[i]
+        while j < t.shape[0] - 1 and t[j + 1] <= x:  # searchsorted(t, x, 'right') - 1
+            j += 1
+        seg = min(j, last)
+        acc = (v[seg + 1] ** 2 - v[seg] ** 2) / (2.0 * max(ds[seg], 1e-300))
+        d = x - t[seg]
+        sg[pad + i] = min(s[seg] + v[seg] * d + 0.5 * acc * d * d, s[seg + 1])
+    run = 0.0
+    for i in range(out.shape[0]):
+        acc = 0.0
+        for q in range(nk):
+            acc += sg[i + q] * kern[nk - 1 - q]
+        acc = min(max(acc, 0.0), total)
+        if i == 0 or acc > run:
+            run = acc
+        out[i] = run
+
+
 def _cubic_bspline(x: np.ndarray) -> np.ndarray:
     """The cubic B-spline kernel on [-2, 2] (C2, integral 1)."""
     a = np.abs(x)
@@ -323,7 +390,8 @@ def _cubic_bspline(x: np.ndarray) -> np.ndarray:
 def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, amax: float,
                  ramp_s: float, samples: int = 16, max_level: int = 4,
                  tol: float = 1e-9, fit_tol: float = 0.01,
-                 max_grid: int = 200_000, ramp_share: float = 0.1) -> Optional[Retimed]:
+                 max_grid: int = 200_000, ramp_share: float = 0.1,
+                 incremental: bool = True) -> Optional[Retimed]:
     """The time-optimal traversal of a Bezier curve as C3 degree-7 pieces (module doc).
 
     Args:
@@ -342,6 +410,9 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
             kernel scaled by v_max / a_max).
         fit_tol: a curve piece is also cut finer (up to max_level) while one of its retimed
             pieces exceeds a limit by more than this fraction (sampled peaks).
+        incremental: refit at each level only the curve pieces whose level changed (their
+            other boundaries and fits are kept; the same result); False refits every
+            piece at every level (the reference the tests compare with).
 
     Returns :class:`Retimed`, or None when some piece cannot be kept inside its box at the
     finest level or the curve is degenerate (the caller keeps the QP's own timing).
@@ -366,46 +437,70 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
     n = max(int(math.ceil(t[-1] / dt)), 8)
     tg = np.linspace(0.0, t[-1], n + 1)
     dt = tg[1] - tg[0]
-    # s(t) exactly between stations: constant tangential acceleration there
-    seg_i = np.clip(np.searchsorted(t, tg, side="right") - 1, 0, ds.shape[0] - 1)
-    acc_i = (v[1:] ** 2 - v[:-1] ** 2) / (2.0 * np.maximum(ds, 1e-300))
-    dtau = tg - t[seg_i]
-    sg = np.minimum(s[seg_i] + v[seg_i] * dtau + 0.5 * acc_i[seg_i] * dtau * dtau, s[seg_i + 1])
     half = 8
     kern = _cubic_bspline(np.linspace(-2.0, 2.0, 2 * half + 1))
     kern /= kern.sum()
-    ss = np.convolve(np.concatenate((np.zeros(2 * half), sg, np.full(2 * half, total))), kern,
-                     mode="valid")
-    ss = np.maximum.accumulate(np.clip(ss, 0.0, total))
+    ss = np.empty(n + 1 + 2 * half)  # the 'valid' convolution of the padded samples
+    _smoothed_law(t, s, v, np.ascontiguousarray(ds), tg, kern, total, ss)
     tt = np.arange(ss.shape[0]) * dt  # the new time of ss (starts at rest)
     t_junction = np.interp(s[junction], ss, tt)  # (M + 1,) when the curve's junctions are passed
     t_junction[0], t_junction[-1] = 0.0, tt[-1]
     level = np.ones(m, dtype=np.int64)  # pieces per curve piece = 2^level
     lo_t, hi_t = lo - tol, hi + tol
+    bez = over = inside = der = None
+    changed = np.ones(m, dtype=bool)  # curve pieces whose level changed (all at first)
+    old_start = old_n = None
     while True:
         n_sub = 1 << level
         piece = np.repeat(np.arange(m), n_sub)
         start = np.concatenate(([0], np.cumsum(n_sub)[:-1]))
-        frac = (np.arange(piece.shape[0]) - start[piece]) / n_sub[piece]
+        local = np.arange(piece.shape[0]) - start[piece]
+        frac = local / n_sub[piece]
         t0 = t_junction[piece] + frac * (t_junction[piece + 1] - t_junction[piece])
         bounds = np.concatenate((t0, [tt[-1]]))
         h = np.diff(bounds)
         if not (h > 0).all():
             return None
-        der = composed_derivatives(c, u_st, s, ss, dt, bounds)
+        # only the pieces of curve pieces whose level changed are refitted: the other
+        # boundaries (the same times: k / n == 2k / 2n exactly) and fits are kept
+        redo = changed[piece]  # (N,) retimed pieces to fit
+        if der is None:
+            der = composed_derivatives(c, u_st, s, ss, dt, bounds)
+            bez, inside, over = (np.empty((piece.shape[0], N_COEF, 2)),
+                                 np.empty(piece.shape[0], dtype=bool),
+                                 np.empty(piece.shape[0], dtype=bool))
+        else:
+            ratio = (n_sub // old_n)[piece]  # 1, 2 or 4 (a piece both bad and loose)
+            keep_b = np.append(local % ratio == 0, True)  # boundaries known before
+            old_b = np.append(old_start[piece] + local // ratio, der.shape[0] - 1)
+            nd = np.empty((bounds.shape[0], 4, 2))
+            nd[keep_b] = der[old_b[keep_b]]
+            nd[~keep_b] = composed_derivatives(c, u_st, s, ss, dt, bounds[~keep_b])
+            der = nd
+            old_q = old_start[piece] + local
+            nb, ni, no = (np.empty((piece.shape[0], N_COEF, 2)),
+                          np.empty(piece.shape[0], dtype=bool),
+                          np.empty(piece.shape[0], dtype=bool))
+            nb[~redo], ni[~redo], no[~redo] = bez[old_q[~redo]], inside[old_q[~redo]], over[old_q[~redo]]
+            bez, inside, over = nb, ni, no
         der[0, 0], der[-1, 0] = x[0], x[1]
         der[0, 1:] = 0.0
         der[-1, 1:] = 0.0
-        powers = h[:, None] ** np.arange(4)[None, :]  # scale d/dt -> d/dtau
-        e0 = der[:-1] * powers[:, :, None]
-        e1 = der[1:] * powers[:, :, None]
-        coef = np.matmul(_HERMITE[None], np.concatenate((e0, e1), axis=1))  # (N, 8, 2)
-        bez = np.matmul(POWER_TO_BEZIER[None], coef)
-        inside = ((bez >= lo_t[piece][:, None, :]) & (bez <= hi_t[piece][:, None, :])).all(axis=(1, 2))
+        q = np.nonzero(redo)[0]
+        hq = h[q]
+        powers = hq[:, None] ** np.arange(4)[None, :]  # scale d/dt -> d/dtau
+        e0 = der[q] * powers[:, :, None]
+        e1 = der[q + 1] * powers[:, :, None]
+        coef = np.matmul(_HERMITE[None], np.concatenate((e0, e1), axis=1))  # (Q, 8, 2)
+        bq = np.matmul(POWER_TO_BEZIER[None], coef)
+        bez[q] = bq
+        pq = piece[q]
+        inside[q] = ((bq >= lo_t[pq][:, None, :]) & (bq <= hi_t[pq][:, None, :])).all(axis=(1, 2))
         vel = np.matmul(derivative_basis(9, 1)[None], coef)
         acc = np.matmul(derivative_basis(9, 2)[None], coef)
-        over = ((np.hypot(vel[..., 0], vel[..., 1]).max(axis=1) / h > vmax * (1.0 + fit_tol))
-                | (np.hypot(acc[..., 0], acc[..., 1]).max(axis=1) / h ** 2 > amax * (1.0 + fit_tol)))
+        over[q] = ((np.hypot(vel[..., 0], vel[..., 1]).max(axis=1) / hq > vmax * (1.0 + fit_tol))
+                   | (np.hypot(acc[..., 0], acc[..., 1]).max(axis=1) / hq ** 2
+                      > amax * (1.0 + fit_tol)))
         bad = np.unique(piece[~inside])
         if (level[bad] >= max_level).any():
             return None
@@ -415,5 +510,9 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
             bez[0, :4] = ctrl[0, 0]
             bez[-1, 4:] = ctrl[-1, -1]
             return Retimed(ctrl=bez, durations=h, piece=piece, topp_duration_s=float(t[-1]))
+        old_start, old_n = start, n_sub
         level[bad] += 1
         level[loose] += 1
+        changed = (1 << level) != old_n
+        if not incremental:
+            changed[:], der = True, None

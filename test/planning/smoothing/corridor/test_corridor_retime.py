@@ -109,3 +109,111 @@ def test_retimed_pieces_are_subdivided_until_they_stay_in_the_box(bulge):
     r = retime_curve(*args, fit_tol=1e9, tol=0.0)
     assert r is not None and r.durations.shape[0] == 4, r
     assert (r.ctrl >= lo[0]).all() and (r.ctrl <= hi[0]).all()
+
+
+def test_compiled_time_law_matches_the_numpy_sums():
+    """The compiled time law that composed_derivatives uses against :func:`time_law`'s
+    numpy sums (the reference) on random monotone samples, including times beyond both
+    ends (clamped coefficients)."""
+    from biastar_ms_ros.planning.smoothing.corridor.retime import _time_law_kernel, time_law
+
+    rng = np.random.default_rng(11)
+    ss = np.cumsum(rng.uniform(0.0, 1.0, 400))
+    dt = 0.0173
+    tc = np.sort(rng.uniform(-5 * dt, 405 * dt, 700))
+    want = time_law(ss, dt, tc)
+    got = np.zeros_like(want)
+    _time_law_kernel(ss, dt, tc, got)
+    scale = np.abs(want).max(axis=0)
+    # the sums cancel terms up to 20 * 6^5 (rounding ~1e-10 of the scale, either way)
+    assert (np.abs(got - want).max(axis=0) <= 1e-9 * scale).all(), np.abs(got - want).max(axis=0)
+
+
+def test_compiled_smoothed_law_matches_the_numpy_steps():
+    """The compiled grid law (exact between stations, padded, kernel-smoothed, clipped,
+    non-decreasing) against the same steps in numpy."""
+    from biastar_ms_ros.planning.smoothing.corridor.retime import _cubic_bspline, _smoothed_law
+
+    rng = np.random.default_rng(5)
+    ds = rng.uniform(0.01, 0.2, 300)
+    s = np.concatenate(([0.0], np.cumsum(ds)))
+    v = np.concatenate(([0.0], rng.uniform(0.2, 1.0, 299), [0.0]))
+    t = np.concatenate(([0.0], np.cumsum(2.0 * ds / (v[:-1] + v[1:]))))
+    tg = np.linspace(0.0, t[-1], 2001)
+    kern = _cubic_bspline(np.linspace(-2.0, 2.0, 17))
+    kern /= kern.sum()
+    total = float(s[-1])
+    seg = np.clip(np.searchsorted(t, tg, side="right") - 1, 0, ds.shape[0] - 1)
+    acc = (v[1:] ** 2 - v[:-1] ** 2) / (2.0 * ds)
+    d = tg - t[seg]
+    sg = np.minimum(s[seg] + v[seg] * d + 0.5 * acc[seg] * d * d, s[seg + 1])
+    want = np.convolve(np.concatenate((np.zeros(16), sg, np.full(16, total))), kern, mode="valid")
+    want = np.maximum.accumulate(np.clip(want, 0.0, total))
+    got = np.empty(tg.shape[0] + 16)
+    _smoothed_law(t, s, v, ds, tg, kern, total, got)
+    assert got.shape == want.shape and np.abs(got - want).max() <= 1e-12 * total
+
+
+def _retime_args_of(plan):
+    """The arguments the corridor passes to retime_curve while ``plan()`` runs (spied)."""
+    got = {}
+    real = corr.retime_curve
+
+    def spy(*a, **k):
+        got["args"] = (a, k)
+        return real(*a, **k)
+
+    corr.retime_curve = spy
+    try:
+        plan()
+    finally:
+        corr.retime_curve = real
+    return got["args"]
+
+
+def _two_bulges():
+    """Two rest-to-rest-like pieces bulging toward the edges of boxes 0.01 cells around
+    them, v = a = 5 cells: cut to 64 and 32 retimed pieces (max_level 6), some levels
+    raised twice in one round (out of the box and over a limit)."""
+    p0, p1 = np.array([0.0, 0.0]), np.array([40.0, 0.0])
+    ctrl = np.array([[p0, p0, p0, p0, [20.0, 6.0], [38.0, 0.0], [39.0, 0.0], p1],
+                     [p1, [41.0, 0.0], [42.0, 0.0], p1, p1 + [10.0, 6.0], p1 + [20.0, 0.0],
+                      p1 + [20.0, 0.0], p1 + [20.0, 0.0]]])
+    basis = np.vander(np.linspace(0.0, 1.0, 20001), 8, increasing=True)
+    xy = [np.matmul(basis, np.matmul(BEZIER_TO_POWER, c)) for c in ctrl]
+    lo = np.array([q.min(axis=0) - 0.01 for q in xy])
+    hi = np.array([q.max(axis=0) + 0.01 for q in xy])
+    return (ctrl, lo, hi, 5.0, 5.0, 0.5), dict(fit_tol=0.01, tol=0.0, max_level=6)
+
+
+@pytest.mark.parametrize("which", ["comb", "room", "two_bulges"])
+def test_incremental_refit_equals_refitting_every_piece(which):
+    """Refitting only the curve pieces whose level changed gives the pieces, durations and
+    control points of refitting all of them at every level (the reference), on a long
+    corridor where some pieces are cut finer and others not."""
+    from corridor_cases import comb_maze
+
+    from biastar_ms_ros.planning.planner import Planner, PlannerConfig
+
+    if which == "two_bulges":
+        a, k = _two_bulges()
+    elif which == "comb":
+        grid, pts_rc = comb_maze(30)
+        inflated = inflate(grid, 0.0)
+        a, k = _retime_args_of(lambda: corr.corridor_trajectory(
+            grid.grid_to_world(pts_rc), inflated, Limits(0.5, 0.5)))
+    else:  # the room case whose pieces get cut into 16 at ramp fraction 0.7
+        grid = room()
+        planner = Planner(PlannerConfig(robot_radius_m=0.1, smoother="corridor",
+                                        max_velocity=0.5, max_acceleration=0.5,
+                                        corridor_ramp_fraction=0.7))
+        a, k = _retime_args_of(lambda: planner.plan(grid, grid.cell_to_world(50, 10),
+                                                    grid.cell_to_world(8, 70)))
+    fast = retime_curve(*a, **k)
+    full = retime_curve(*a, **dict(k, incremental=False))
+    assert fast is not None and full is not None
+    counts = np.bincount(full.piece)
+    assert counts.min() < counts.max(), counts  # levels differ between curve pieces
+    assert np.array_equal(fast.piece, full.piece)
+    assert np.array_equal(fast.durations, full.durations)
+    assert np.abs(fast.ctrl - full.ctrl).max() <= 1e-12 * max(1.0, np.abs(full.ctrl).max())
