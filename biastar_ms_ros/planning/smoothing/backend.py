@@ -11,7 +11,7 @@ module internals.
 * :meth:`QpBackend.open_qp`: a general OSQP problem kept for warm-started re-solves (the
   corridor's, :class:`~.osqp_interface.OsqpProblem`).
 * :meth:`QpBackend.solve_corridor`: the banded interior point solve of a long corridor
-  (:func:`~.corridor.solvers.ipm.solve_corridor`; None when it does not converge).
+  (:func:`~.corridor.solvers.knots.solve_corridor`; None when it does not converge).
 
 Time budget: a backend bound to the plan's :class:`~biastar_ms_ros.planning.budget.Budget`
 (:meth:`QpBackend.bounded`) hands every OSQP solve ``budget.time_left()`` as OSQP's
@@ -39,7 +39,7 @@ from .min_snap.problem import MinimumSnapProblem, check_solution
 from .min_snap.solvers.banded import solve_coefficients_banded
 from .min_snap.solvers.kkt import solve_kkt
 from .min_snap.solvers.osqp import solve_osqp
-from .corridor.solvers.ipm import solve_corridor
+from .corridor.solvers.knots import solve_corridor
 from .osqp_interface import DEFAULT_OSQP_SETTINGS, MIN_OSQP_TIME_LIMIT_S, OsqpProblem
 
 
@@ -134,7 +134,7 @@ class QpBackend:
                        junction_weight: float, acceleration_weight: float,
                        poll: Optional[Callable[[], None]] = None) -> Optional[tuple[np.ndarray, int]]:
         """The whole corridor QP without limit polygons in one banded interior point solve
-        (:func:`~.corridor.solvers.ipm.solve_corridor`, same arguments) -> (control points
+        (:func:`~.corridor.solvers.knots.solve_corridor`, same arguments) -> (control points
         (M, 8, 2) cells, steps), or None when it does not converge (the corridor then solves
         it in windows).  ``poll`` is called before every step (the budget)."""
         return solve_corridor(lo, hi, start, goal, tn, seeds, seed_weights, junction_weight,

@@ -29,7 +29,7 @@ from .backend import default_backend
 from .base import (SmoothInput, SmoothingOptions, SmoothResult, all_free, build_result,
                    invalid_result)
 from .bezier import bezier_samples_by_spacing
-from .corridor.solvers import ipm
+from .corridor.solvers import knots
 from .min_snap.solve import MIN_SEGMENT_LENGTH_M, add_extra_control_points
 from .min_snap.solvers import QP_SOLVERS
 from .registry import REGISTRY, SMOOTHERS, resolve
@@ -184,7 +184,7 @@ def warm_up(points: Optional[np.ndarray] = None, inflated=None,
     :class:`~biastar_ms_ros.planning.inflation.InflatedGrid`), every smoother of the
     registry and every minimum snap solver on it (samples every 0.1 s, collision checks
     every half cell); then the corridor's long-path interior point solver
-    (:func:`~.corridor.solvers.ipm.warm_up`), which a small map's path does not reach.
+    (:func:`~.corridor.solvers.knots.warm_up`), which a small map's path does not reach.
     Returns the smoothers' results (the caller warms the metrics on them)."""
     out = []
     if points is not None and inflated is not None:
@@ -193,6 +193,6 @@ def warm_up(points: Optional[np.ndarray] = None, inflated=None,
         for kw in [dict(method=m) for m in SMOOTHERS] + [dict(solver=s) for s in QP_SOLVERS]:
             out.append(smooth_safe(points, limits, inflated.points_free, spacing,
                                    SmoothingOptions(sample_period_s=0.1, **kw), inflated=inflated))
-    ipm.warm_up()
+    knots.warm_up()
     return out
 

@@ -22,7 +22,7 @@ MAX_BOXES = 20000
 #: The solvers of the corridor QP (``CorridorResult.solver``, ``SmoothResult.solver_used``):
 #: 'osqp' = OSQP on the whole QP (up to ``window_pieces`` pieces, :mod:`.solvers.osqp`),
 #: 'interior_point' = the banded interior point solve of the whole corridor
-#: (:mod:`.solvers.ipm`), 'osqp_windows' = OSQP in overlapping windows
+#: (:mod:`.solvers.knots`), 'osqp_windows' = OSQP in overlapping windows
 #: (:mod:`.solvers.windows`).
 CORRIDOR_SOLVERS = ("osqp", "interior_point", "osqp_windows")
 #: The choices of ``CorridorOptions.long_solver`` (the first is the default).
@@ -60,7 +60,7 @@ class CorridorOptions:
         window_pieces: corridors of more pieces get no ratio refinement (the retiming
             sets the times) and are solved by ``long_solver``.
         long_solver: 'banded' = the whole corridor in one banded interior point solve
-            (:mod:`.solvers.ipm`; without limit polygons only), falling back to the
+            (:mod:`.solvers.knots`; without limit polygons only), falling back to the
             windows when it does not converge (said in the message); 'windows' = OSQP in
             overlapping windows of ``window_pieces`` pieces (:mod:`.solvers.windows`).
     """

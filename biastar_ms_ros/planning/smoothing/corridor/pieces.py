@@ -7,6 +7,7 @@ cell coordinates (row_f, col_f) of the grid frame.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from ...polyline import split_polyline
 
@@ -14,14 +15,26 @@ from ...polyline import split_polyline
 def merge_boxes(boxes: np.ndarray) -> np.ndarray:
     """Drop every box whose neighbours already overlap (by at least one cell): the chain
     stays connected from the first box to the last, with fewer, larger boxes."""
-    out: list[np.ndarray] = []
-    for b in np.asarray(boxes):
-        while len(out) >= 2 and _overlap(out[-2], b):
-            out.pop()
-        out.append(b)
-    return np.array(out, dtype=np.int64).reshape(-1, 4)
+    b = np.ascontiguousarray(np.asarray(boxes), dtype=np.int64).reshape(-1, 4)
+    out = np.empty_like(b)
+    return out[:_merge_kernel(b, out)].copy()
 
 
+@njit(cache=True)
+def _merge_kernel(boxes, out):
+    """Compiled body of :func:`merge_boxes`: the kept boxes into out (a stack); returns
+    their count.  The caller checks the shapes ((B, 4) int64 both)."""
+    k = 0
+    for i in range(boxes.shape[0]):
+        while k >= 2 and _overlap(out[k - 2], boxes[i]):
+            k -= 1
+        for c in range(4):
+            out[k, c] = boxes[i, c]
+        k += 1
+    return k
+
+
+@njit(cache=True)
 def _overlap(a: np.ndarray, b: np.ndarray) -> bool:
     """Whether two inclusive cell ranges share at least one cell."""
     return max(a[0], b[0]) <= min(a[1], b[1]) and max(a[2], b[2]) <= min(a[3], b[3])

@@ -17,7 +17,7 @@ Wang et al. 2022), on the inflated grid:
    one rest-to-rest trapezoid over the piece polyline, then ``refine_iterations`` ratio
    steps (each piece's time times its use of the limits, kept while the total drops);
    they only steer the shape.  More than ``window_pieces`` pieces: the whole corridor in
-   one banded interior point solve (:mod:`.solvers.ipm`), or OSQP in overlapping
+   one banded interior point solve (:mod:`.solvers.knots`), or OSQP in overlapping
    windows (:mod:`.solvers.windows`); both cost linear in the path length.
 3. Time (:mod:`.retime`): the curve traversed as fast as the limits allow
    (TOPP-style passes, the time law smoothed so it stays C3 and at rest at the ends) and

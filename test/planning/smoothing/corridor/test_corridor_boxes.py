@@ -50,3 +50,30 @@ def test_bad_corridor_input_is_rejected_before_the_kernel(pts, why):
     blocked[10, :] = True
     with pytest.raises(CorridorError, match=why):
         corridor_boxes(blocked, pts)
+
+
+def _merge_reference(boxes):
+    """merge_boxes' rule in plain Python: drop a box while its two neighbours overlap."""
+    def overlap(a, b):
+        return max(a[0], b[0]) <= min(a[1], b[1]) and max(a[2], b[2]) <= min(a[3], b[3])
+
+    out = []
+    for b in boxes:
+        while len(out) >= 2 and overlap(out[-2], b):
+            out.pop()
+        out.append(tuple(int(v) for v in b))
+    return np.array(out, dtype=np.int64).reshape(-1, 4)
+
+
+def test_compiled_merge_keeps_the_boxes_of_the_plain_rule():
+    from biastar_ms_ros.planning.smoothing.corridor.pieces import merge_boxes
+
+    rng = np.random.default_rng(9)
+    for trial in range(30):
+        n = int(rng.integers(0, 60))
+        r0 = np.cumsum(rng.integers(-2, 3, n))
+        c0 = np.cumsum(rng.integers(-2, 3, n))
+        boxes = np.column_stack((r0, r0 + rng.integers(0, 4, n), c0, c0 + rng.integers(0, 4, n)))
+        got = merge_boxes(boxes)
+        want = _merge_reference(boxes)
+        assert got.dtype == np.int64 and np.array_equal(got, want), trial

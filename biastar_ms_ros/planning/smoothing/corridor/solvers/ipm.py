@@ -1,5 +1,9 @@
 """A dedicated solver of the corridor QP without limit polygons: banded, interior point.
 
+The corridor now solves this QP in Hermite knot variables (:mod:`.knots`: no continuity
+rows, an SPD band of half width 7); this formulation through the KKT system stays as
+the reference the tests compare the knot solver with.
+
 With the limit polygon rows off (the default), the corridor QP of :mod:`..problem`
 separates by axis: the cost (snap Gram + acceleration term + junction pull), the C1..C3
 continuity equalities and the box bounds of the control points are all per axis.  Per
