@@ -174,29 +174,45 @@ def composed_derivatives(c: np.ndarray, u_st: np.ndarray, s_st: np.ndarray, ss: 
     total = float(s_st[-1])
     target = np.maximum.accumulate(np.clip(law[:, 0], 0.0, total))
     u = _invert_arc_length(c, u_st, s_st, target)
-    pc = np.clip(np.floor(u).astype(np.int64), 0, m - 1)
-    tau = u - pc
-    d = np.zeros((4, tc.shape[0], 2))  # C, C', C'', C''' in the curve parameter
-    for r in range(4):
-        for j in range(r, N_COEF):
-            fac = math.factorial(j) / math.factorial(j - r)
-            d[r] += fac * (tau ** (j - r))[:, None] * c[pc, j]
-    sig = np.maximum(np.hypot(d[1, :, 0], d[1, :, 1]), 1e-12)
-    c1c2 = (d[1] * d[2]).sum(axis=1)
-    sig_u = c1c2 / sig
-    sig_uu = ((d[2] * d[2]).sum(axis=1) + (d[1] * d[3]).sum(axis=1)) / sig - c1c2 ** 2 / sig ** 3
-    s1, s2, s3 = law[:, 1], law[:, 2], law[:, 3]
-    u1 = s1 / sig  # S(t) = phi(u(t)) with phi' = sigma, differentiated three times
-    u2 = (s2 - sig_u * u1 ** 2) / sig
-    u3 = (s3 - sig_uu * u1 ** 3 - 3.0 * sig_u * u1 * u2) / sig
     out = np.empty((tc.shape[0], 4, 2))
-    out[:, 0] = d[0]
-    out[:, 1] = d[1] * u1[:, None]
-    out[:, 2] = d[2] * (u1 ** 2)[:, None] + d[1] * u2[:, None]
-    out[:, 3] = (d[3] * (u1 ** 3)[:, None] + 3.0 * d[2] * (u1 * u2)[:, None]
-                 + d[1] * u3[:, None])
+    _chain_kernel(np.ascontiguousarray(c, dtype=np.float64), u, law, out)
     return out
 
+
+@njit(cache=True)
+def _chain_kernel(c, u, law, out):
+    """Compiled chain rule of :func:`composed_derivatives`: out[g] (4, 2) the position and
+    its first three time derivatives of x(t) = C(u(S(t))) from the curve parameter u[g]
+    (piece index + tau) and the time law's S and its derivatives law[g] (4,) (c (M, 8, 2)
+    power basis; the caller checks the shapes)."""
+    m = c.shape[0]
+    d = np.zeros((4, 2))  # C and its parameter derivatives
+    for g in range(u.shape[0]):
+        pc = min(max(int(math.floor(u[g])), 0), m - 1)
+        tau = u[g] - pc
+        for r in range(4):
+            d[r, 0] = 0.0
+            d[r, 1] = 0.0
+            for j in range(r, 8):
+                fac = 1.0
+                for q in range(j - r + 1, j + 1):
+                    fac *= q
+                tp = tau ** (j - r)
+                d[r, 0] += fac * tp * c[pc, j, 0]
+                d[r, 1] += fac * tp * c[pc, j, 1]
+        sig = max(math.hypot(d[1, 0], d[1, 1]), 1e-12)
+        c1c2 = d[1, 0] * d[2, 0] + d[1, 1] * d[2, 1]
+        sig_u = c1c2 / sig
+        sig_uu = (((d[2, 0] * d[2, 0] + d[2, 1] * d[2, 1]) + (d[1, 0] * d[3, 0] + d[1, 1] * d[3, 1]))
+                  / sig - c1c2 ** 2 / sig ** 3)
+        u1 = law[g, 1] / sig  # S(t) = phi(u(t)) with phi' = sigma, differentiated three times
+        u2 = (law[g, 2] - sig_u * u1 ** 2) / sig
+        u3 = (law[g, 3] - sig_uu * u1 ** 3 - 3.0 * sig_u * u1 * u2) / sig
+        for k in range(2):
+            out[g, 0, k] = d[0, k]
+            out[g, 1, k] = d[1, k] * u1
+            out[g, 2, k] = d[2, k] * (u1 ** 2) + d[1, k] * u2
+            out[g, 3, k] = d[3, k] * (u1 ** 3) + 3.0 * d[2, k] * (u1 * u2) + d[1, k] * u3
 
 
 @njit(cache=True)
