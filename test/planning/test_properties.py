@@ -42,6 +42,8 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy import ndimage
 
+from chord_oracle import oracle_world_chords_free
+
 from biastar_ms_ros.planning import planner as planner_mod
 from biastar_ms_ros.planning.grid import GridMap, SQRT2
 from biastar_ms_ros.planning.inflation import inflate
@@ -61,8 +63,9 @@ settings.register_profile("biastar-fuzz", max_examples=max(FUZZ_EXAMPLES, 1), **
 FUZZ = settings(settings.get_profile("biastar-fuzz" if FUZZ_EXAMPLES else "biastar-ci"))
 
 OCCUPIED_THRESHOLD = 65
-#: The spacing (cells) at which the planner checks curves and the published path's chords
-#: (``Planner`` passes half a cell to ``smooth_safe``).
+#: The spacing (cells) at which the planner samples curves for its collision checks
+#: (``Planner`` passes half a cell to ``smooth_safe``); the chords between samples are
+#: checked exactly (planning/segments.py; here by test/chord_oracle.py).
 CHORD_CHECK_CELLS = 0.5
 #: Relative tolerance of the kinematic limits (exact maxima for minimum snap / stop-and-turn,
 #: dense-grid maxima for the Bezier timing).
@@ -301,10 +304,11 @@ def assert_trajectory(result, sc, smoother, inflated, smooth) -> None:
         else:  # a smooth curve: near the chords between its samples
             assert on_polyline(path, densify_polyline(pos, 0.05 * res)).max() <= 0.1 * res
         if smoother != "bezier" or result.metrics["collision_free"]:
-            # The chords as the planner's contract checks them: every CHORD_CHECK_CELLS (its
-            # collision checks sample every half cell; between samples a chord may graze an
-            # obstacle cell's corner: 34 um at radius 0 in chord_grazing_a_corner below).
-            assert inflated.points_free(densify_polyline(path, CHORD_CHECK_CELLS * res)).all()
+            # Every chord exactly free (no blocked cell's closed square touched; the
+            # independent rational oracle): a controller drawing it stays out of obstacles
+            # (sampled every half cell, a chord grazed a corner by 34 um: the case below).
+            chords = oracle_world_chords_free(inflated.blocked, grid, path)
+            assert chords.all(), f"published chords {np.nonzero(~chords)[0]} touch a blocked cell"
     # At rest on the start and goal cell centres.
     assert np.allclose(pos[0], grid.cells_to_world([result.start_cell])[0], atol=1e-9)
     assert np.allclose(pos[-1], grid.cells_to_world([result.goal_cell])[0], atol=1e-9)
@@ -330,10 +334,13 @@ def assert_trajectory(result, sc, smoother, inflated, smooth) -> None:
         if not free.all():
             assert flag is False, "Bezier samples collide but the result says collision free"
             assert "NOT collision-free" in result.message and "collide" in result.message
-        if flag is False:
+        if flag is False:  # a blocked sample, or a blocked chord of the checked or published
             dense = bezier_evaluate(smooth.control_points, np.linspace(0.0, 1.0, 20001))
             found = ~inflated.points_free(np.vstack((dense, pos)))
-            assert found.any(), "flag says collision but none found"
+            checked = bezier_samples_by_spacing(smooth.control_points, CHORD_CHECK_CELLS * res)
+            blocked_chords = (not oracle_world_chords_free(inflated.blocked, grid, checked).all()
+                              or not oracle_world_chords_free(inflated.blocked, grid, path).all())
+            assert found.any() or blocked_chords, "flag says collision but none found"
     else:
         assert flag is True and free.all(), "smoothed trajectory enters a blocked cell"
     # Continuity: position and velocity Lipschitz on the samples (|dp| <= v dt, |dv| <= a dt).
@@ -515,20 +522,52 @@ def test_property_oracles_on_the_cases_fuzzing_found(case, smoother):
         assert_plan_property(sc, "balanced", smoother)
 
 
-def test_property_on_a_chord_grazing_an_obstacle_corner():
-    """Found by a 500-example run: the Bezier baseline's published path passes 34 um inside
-    the corner of the one occupied cell (5, 5) between two half-cell check samples (radius
-    0); within the planner's contract (chords checked every half cell), which the property
-    checks."""
+def _grazing_corner_case() -> dict:
+    """A 500-example run's find: the Bezier baseline's path, sampled every half cell, passes
+    34 um inside the corner of the one occupied cell (5, 5) between two samples (radius 0)."""
     data = np.zeros((10, 13), np.int8)
     data[5, 5] = 65
     grid = GridMap(width=13, height=10, resolution=0.05, origin_x=0.0, origin_y=0.0,
                    origin_yaw=0.0, data=data)
-    sc = dict(grid=grid, radius_m=0.0, unknown_is_obstacle=False, start=(0.025, 0.475, 0.0),
-              goal=(0.525, 0.075, 0.0), start_cell=(9, 0), goal_cell=(1, 10), tolerance_m=0.0,
-              invalid=None, time_limit_s=5.0, cancel=None, v_max=0.3, a_max=0.5)
+    return dict(grid=grid, radius_m=0.0, unknown_is_obstacle=False, start=(0.025, 0.475, 0.0),
+                goal=(0.525, 0.075, 0.0), start_cell=(9, 0), goal_cell=(1, 10), tolerance_m=0.0,
+                invalid=None, time_limit_s=5.0, cancel=None, v_max=0.3, a_max=0.5)
+
+
+def test_property_on_a_chord_grazing_an_obstacle_corner():
+    """The grazing case under the property (every published chord exactly free)."""
+    sc = _grazing_corner_case()
     for smoother in SMOOTHERS:
         assert_plan_property(sc, "bidirectional", smoother)
+
+
+@pytest.mark.parametrize("path_cells", [1.0, 2.0, 4.0])
+@pytest.mark.parametrize("smoother", SMOOTHERS)
+def test_published_chords_are_exactly_free_where_sampled_checks_pass(smoother, path_cells):
+    """The grazing case's critical nodes smoothed with poses up to 1, 2, 4 cells apart: every
+    published chord is exactly free (the oracle), and so is the check that found the graze:
+    the same curve at the same spacing, its chords checked every half cell as before, has a
+    chord through the obstacle's corner for the Bezier baseline at one cell (so a sampled
+    check in smooth_safe fails this test)."""
+    sc = _grazing_corner_case()
+    grid = sc["grid"]
+    res = grid.resolution
+    inflated = inflate(grid, 0.0, OCCUPIED_THRESHOLD, False)
+    result, _ = plan_and_capture(sc, "bidirectional", "none")  # its critical nodes
+    lim = Limits(sc["v_max"], sc["a_max"])
+    sm = smooth_safe(result.critical, lim, inflated.points_free, 0.5 * res, method=smoother,
+                     path_spacing_m=path_cells * res, inflated=inflated)
+    chords = oracle_world_chords_free(inflated.blocked, grid, sm.path)
+    if sm.collision_free:
+        assert chords.all(), np.nonzero(~chords)[0]
+    else:  # (the Bezier baseline reports, never repairs)
+        assert smoother == "bezier" and ("collide" in sm.message or "touch" in sm.message)
+    if smoother == "bezier" and path_cells == 1.0:
+        # the graze is real: the sampled check (every half cell) passes a blocked chord
+        sampled = smooth_safe(result.critical, lim, inflated.points_free, 0.5 * res,
+                              method=smoother, path_spacing_m=path_cells * res)  # no grid
+        assert inflated.points_free(densify_polyline(sampled.path, 0.5 * res)).all()
+        assert not oracle_world_chords_free(inflated.blocked, grid, sampled.path).all()
 
 
 def _event(name: str) -> None:

@@ -9,7 +9,11 @@ metres, map frame, without duplicates) into a :class:`SmoothResult`.  The regist
 input, dispatches and samples the path by arc length.
 
 Collision checks: a curve is checked densely (samples at most ``max_spacing_m`` apart, half a
-cell) together with the trajectory samples that are handed out (:func:`check_curve`).
+cell) together with the trajectory samples that are handed out (:func:`check_curve`): every
+sample with ``is_free`` and, with a chord test (``chords_free``, xy (N, 2) -> bool (N - 1,):
+:class:`~biastar_ms_ros.planning.segments.ChordCheck`, exact, when the inflated grid is given),
+every chord between consecutive dense samples, so the dense polyline itself is free.
+Without the grid the chords are sampled every ``max_spacing_m`` (:func:`sampled_chords`).
 """
 
 from __future__ import annotations
@@ -155,6 +159,51 @@ def all_free(is_free: Callable[[np.ndarray], np.ndarray], xy: np.ndarray) -> np.
     return np.asarray(is_free(np.asarray(xy, dtype=float).reshape(-1, 2)), dtype=bool).reshape(-1)
 
 
+#: A chord test: ``f(xy (N, 2) metres) -> bool (N - 1,)``, True where the chord from point i
+#: to point i + 1 touches no blocked cell.
+ChordsFree = Callable[[np.ndarray], np.ndarray]
+
+
+def sampled_chords(is_free: Callable[[np.ndarray], np.ndarray], spacing_m: float) -> ChordsFree:
+    """The chord test without a grid: every chord sampled (its ends included) at most
+    ``spacing_m`` apart and each sample tested with ``is_free`` (not exact: a chord may cut
+    a blocked cell's corner between two samples; the planner passes the grid, and
+    :class:`~biastar_ms_ros.planning.segments.ChordCheck` is exact)."""
+    spacing = float(spacing_m)
+
+    def chords(xy: np.ndarray) -> np.ndarray:
+        pts = np.asarray(xy, dtype=float).reshape(-1, 2)
+        if pts.shape[0] < 2:
+            return np.zeros(0, dtype=bool)
+        lengths = np.hypot(*np.diff(pts, axis=0).T)
+        with np.errstate(invalid="ignore", over="ignore"):
+            pieces = np.ceil(lengths / spacing)
+        if not np.isfinite(pieces).all():
+            return np.zeros(pts.shape[0] - 1, dtype=bool)
+        n = np.maximum(pieces.astype(np.int64), 1) + 1  # samples per chord, both ends
+        owner = np.repeat(np.arange(n.size), n)
+        first = np.concatenate(([0], np.cumsum(n)[:-1]))
+        frac = (np.arange(owner.size) - first[owner]) / (n[owner] - 1)
+        samples = pts[owner] + frac[:, None] * (pts[owner + 1] - pts[owner])
+        return np.logical_and.reduceat(all_free(is_free, samples), first)
+
+    return chords
+
+
+def samples_free(is_free: Callable[[np.ndarray], np.ndarray], chords_free: Optional[ChordsFree],
+                 xy: np.ndarray) -> np.ndarray:
+    """bool (N,): sample i of the polyline ``xy`` (N, 2) metres passes ``is_free`` and, with
+    ``chords_free``, both chords at it (to i - 1 and i + 1) are free: a blocked chord marks
+    both of its ends."""
+    pts = np.asarray(xy, dtype=float).reshape(-1, 2)
+    free = all_free(is_free, pts)
+    if chords_free is not None and pts.shape[0] >= 2:
+        chord = np.asarray(chords_free(pts), dtype=bool).reshape(-1)
+        free[:-1] &= chord
+        free[1:] &= chord
+    return free
+
+
 @dataclass(frozen=True)
 class CurveCheck:
     """The dense collision check of a curve (:func:`check_curve`).
@@ -190,16 +239,25 @@ class CurveCheck:
 
 def check_curve(is_free: Callable[[np.ndarray], np.ndarray], dense_xy: np.ndarray,
                 trajectory: Trajectory, dense_segments: Optional[np.ndarray] = None,
-                trajectory_segments: Optional[np.ndarray] = None) -> CurveCheck:
+                trajectory_segments: Optional[np.ndarray] = None,
+                chords_free: Optional[ChordsFree] = None) -> CurveCheck:
     """THE collision check of a smoothed curve: its dense samples ``dense_xy`` (N, 2) metres
-    (spacing at most ``max_spacing_m``, e.g. from a Bernstein speed bound) and the samples of
-    the ``trajectory`` handed out, in one ``is_free`` query.  With both segment arrays
+    (spacing at most ``max_spacing_m``, e.g. from a Bernstein speed bound, in order along the
+    curve) and the samples of the ``trajectory`` handed out, in one ``is_free`` query; with
+    ``chords_free``, the chords between consecutive dense samples too (a blocked chord
+    marks the samples at both its ends, :func:`samples_free`).  With both segment arrays
     (the piece of every sample) the result can name the colliding segments."""
-    xy = np.vstack((dense_xy, trajectory.positions()))
+    traj_xy = trajectory.positions()
+    free = all_free(is_free, np.vstack((dense_xy, traj_xy)))
+    n = len(dense_xy)
+    if chords_free is not None and n >= 2:
+        chord = np.asarray(chords_free(np.asarray(dense_xy, dtype=float)), dtype=bool).reshape(-1)
+        free[:n - 1] &= chord
+        free[1:n] &= chord
     seg = None
     if dense_segments is not None and trajectory_segments is not None:
         seg = np.concatenate((dense_segments, trajectory_segments))
-    return CurveCheck(free=all_free(is_free, xy), segments=seg)
+    return CurveCheck(free=free, segments=seg)
 
 
 def build_result(method: str, trajectory: Trajectory, control_points: np.ndarray, message: str,
@@ -237,6 +295,8 @@ class SmoothInput:
     polyline_free: bool
     poly_note: str
     inflated: object = None  # the InflatedGrid (the corridor smoother needs it)
+    #: the chord test (exact on ``inflated`` when given, else :func:`sampled_chords`)
+    chords_free: Optional[ChordsFree] = None
 
     def result(self, trajectory: Trajectory, control_points: np.ndarray, message: str,
                **fields) -> SmoothResult:
@@ -248,9 +308,9 @@ class SmoothInput:
     def check(self, dense_xy: np.ndarray, trajectory: Trajectory,
               dense_segments: Optional[np.ndarray] = None,
               trajectory_segments: Optional[np.ndarray] = None) -> CurveCheck:
-        """:func:`check_curve` with this input's ``is_free``."""
+        """:func:`check_curve` with this input's ``is_free`` and chord test."""
         return check_curve(self.is_free, dense_xy, trajectory, dense_segments,
-                           trajectory_segments)
+                           trajectory_segments, self.chords_free)
 
 
 class Smoother(Protocol):

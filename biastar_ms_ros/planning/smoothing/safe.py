@@ -14,6 +14,11 @@ samples its path by arc length (:func:`arc_length_path`):
 * ``stop_and_turn`` (listed as ``none``, :mod:`.stop_and_turn`): no smoothing.
 
 Options of a smoother are one :class:`~.base.SmoothingOptions` value.
+
+Chords: with the inflated grid, every chord this module and the smoothers check (the input
+polyline's, the dense curve samples', the published path's) is tested exactly
+(:class:`~biastar_ms_ros.planning.segments.ChordCheck`: no blocked cell's closed square
+touched, all four cells at a grid vertex); without it, sampled every ``max_spacing_m``.
 """
 
 from __future__ import annotations
@@ -26,32 +31,37 @@ import numpy as np
 from ..polyline import as_points, cumulative_arc_length, densify_polyline, remove_duplicate_points
 from ..trajectory import MAX_SAMPLES, Limits, SampleCountError, Trajectory
 from .backend import default_backend
-from .base import (SmoothInput, SmoothingOptions, SmoothResult, all_free, build_result,
-                   invalid_result)
+from ..segments import ChordCheck
+from .base import (ChordsFree, SmoothInput, SmoothingOptions, SmoothResult, all_free,
+                   build_result, invalid_result, sampled_chords)
 from .bezier import bezier_samples_by_spacing
 from .corridor.solvers import ipm
 from .min_snap.solve import MIN_SEGMENT_LENGTH_M, add_extra_control_points
 from .min_snap.solvers import QP_SOLVERS
 from .registry import REGISTRY, SMOOTHERS, resolve
+from .stop_and_turn import stop_and_turn_result
 
 #: Tolerances that scale with the map: control points closer than this fraction of the
 #: collision-check spacing (half a cell) are merged (capped at ``MIN_SEGMENT_LENGTH_M``).
 MERGE_FRACTION = 1e-5
 
 
-def arc_length_path(result: SmoothResult, is_free: Callable[[np.ndarray], np.ndarray],
-                    spacing_m: float, check_spacing_m: float,
-                    max_rounds: int = 4,
-                    poll: Optional[Callable[[], None]] = None) -> tuple[np.ndarray, np.ndarray]:
-    """The geometric path of ``result`` (P, 2) metres, sampled by arc length, and the time
-    (P,) seconds at which the trajectory passes each point.
+def arc_length_path(result: SmoothResult, chords_free: ChordsFree, spacing_m: float,
+                    max_rounds: int = 4, poll: Optional[Callable[[], None]] = None
+                    ) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The geometric path of ``result`` (P, 2) metres, sampled by arc length, the time
+    (P,) seconds at which the trajectory passes each point, and whether every chord of the
+    path is free.
 
     Consecutive points are at most ``spacing_m`` apart along the curve: the polynomial by
     its Bernstein speed bound (:meth:`~.polynomial.PiecewisePolynomial.sample_by_spacing`),
     the Bezier baseline by its hodograph bound, stop-and-turn is the polyline itself.  A
     controller drawing the chords between consecutive points must stay free too: every
-    chord is checked every ``check_spacing_m``; while one is not, the spacing is halved
-    (at most ``max_rounds`` times).  Raises :class:`SampleCountError` beyond
+    chord is tested with ``chords_free`` (exact on the inflated grid,
+    :class:`~biastar_ms_ros.planning.segments.ChordCheck`); while one is not, the spacing is
+    halved (at most ``max_rounds`` samplings; the flag is False when the last one still has
+    a blocked chord: the caller says so or falls back, never returns it as free).  Raises
+    :class:`SampleCountError` beyond
     :data:`~biastar_ms_ros.planning.trajectory.MAX_SAMPLES` points.  Times: exact on a
     polynomial (segment and parameter of every point), else from the arc length along the
     trajectory's samples (stop-and-turn: the same polyline, so exact up to rounding).
@@ -61,7 +71,7 @@ def arc_length_path(result: SmoothResult, is_free: Callable[[np.ndarray], np.nda
     traj = result.trajectory
     traj_pos = traj.positions()
     step = float(spacing_m)
-    path, times = traj_pos, None
+    path, times, free = traj_pos, None, False
     for _ in range(max(1, int(max_rounds))):
         times = None
         if result.polynomial is not None:
@@ -83,12 +93,13 @@ def arc_length_path(result: SmoothResult, is_free: Callable[[np.ndarray], np.nda
         if path.shape[0] > MAX_SAMPLES:
             raise SampleCountError(f"the path would need {path.shape[0]} poses at {step:.3g} m, "
                                    f"more than the cap of {MAX_SAMPLES:.0e}")
-        if path.shape[0] < 2 or all_free(is_free, densify_polyline(path, check_spacing_m)).all():
+        free = bool(path.shape[0] < 2 or np.asarray(chords_free(path), dtype=bool).all())
+        if free:
             break
         step *= 0.5
     if times is None:
         times = _times_by_arc_length(path, traj_pos, np.asarray(traj.t, dtype=float))
-    return path, times
+    return path, times, free
 
 
 def _times_by_arc_length(path: np.ndarray, traj_pos: np.ndarray, traj_t: np.ndarray) -> np.ndarray:
@@ -125,14 +136,22 @@ def smooth_safe(
             replace single fields of it (``method='bezier'``, ...).
         inflated: the :class:`~biastar_ms_ros.planning.inflation.InflatedGrid` ``is_free`` comes
             from (the ``corridor`` smoother builds its boxes in it; without it, it falls
-            back to minimum snap).
+            back to minimum snap).  With it every chord (input polyline, dense curve
+            samples, published path) is tested exactly against its ``blocked`` cells
+            (:class:`~biastar_ms_ros.planning.segments.ChordCheck`); without it chords are
+            sampled every ``max_spacing_m`` with ``is_free``.
 
     ``method`` 'minimum_snap' (repair loop + fallbacks), 'corridor' (boxes + Bezier control
     points inside them, falls back to minimum snap), 'bezier' (paper baseline: one
     global Bezier curve; collisions are only *reported*, never repaired, so
     ``collision_free`` may be False) or 'stop_and_turn' (alias 'none': no smoothing, the
-    polyline timed with stop-and-turn).  Raises ``ValueError`` for an unknown method;
-    otherwise never raises for bad geometry: invalid input gives ``status='invalid_input'``.
+    polyline timed with stop-and-turn).  ``path`` (the published one) has every chord
+    free when ``collision_free`` is True: when its sampling still has a blocked chord after
+    the halvings of :func:`arc_length_path`, the Bezier baseline reports it
+    (``collision_free=False``), the others fall back to stop-and-turn of the input polyline
+    (``fallback='stop_and_turn'``, the message says why).  Raises ``ValueError`` for an
+    unknown method; otherwise never raises for bad geometry: invalid input gives
+    ``status='invalid_input'``.
     A spent ``options.budget`` (or a QP solve stopped at its time limit) raises
     :class:`~biastar_ms_ros.planning.budget.PlanInterrupted` (stage ``smoothing``).
     """
@@ -150,14 +169,16 @@ def smooth_safe(
         pts = remove_duplicate_points(as_points(points), opt.merge_eps_m)
     except ValueError as exc:
         return invalid_result(method, f"invalid input: {exc}")
+    chords_free = (ChordCheck(inflated) if inflated is not None
+                   else sampled_chords(is_free, max_spacing_m))
     if pts.shape[0] == 1:
-        free = bool(all_free(is_free, pts)[0])
+        free = bool(all_free(is_free, pts)[0]) and bool(chords_free(np.vstack((pts, pts)))[0])
         return build_result(method, Trajectory.at_rest(pts[0]), pts,
                             "start == goal: trajectory at rest", collision_free=free,
                             path=pts.copy(), path_times_s=np.zeros(1))
 
     try:
-        polyline_free = bool(all_free(is_free, densify_polyline(pts, max_spacing_m)).all())
+        polyline_free = bool(all_free(is_free, pts).all()) and bool(chords_free(pts).all())
         poly_note = "" if polyline_free else "; WARNING: the input polyline itself is not collision free"
         ctrl = add_extra_control_points(pts) if opt.extra_control_points else pts
         cap = smoother_.max_control_points
@@ -165,13 +186,27 @@ def smooth_safe(
             return invalid_result(method, f"invalid input: {ctrl.shape[0]} control points, "
                                   f"more than the {cap} the {method} smoother takes in one plan "
                                   "(use critical nodes, or smoother none)")
-        result = smoother_.smooth(SmoothInput(pts=pts, ctrl=ctrl, limits=limits, is_free=is_free,
-                                              max_spacing_m=max_spacing_m, options=opt,
-                                              method=method, polyline_free=polyline_free,
-                                              poly_note=poly_note, inflated=inflated))
+        inp = SmoothInput(pts=pts, ctrl=ctrl, limits=limits, is_free=is_free,
+                          max_spacing_m=max_spacing_m, options=opt, method=method,
+                          polyline_free=polyline_free, poly_note=poly_note, inflated=inflated,
+                          chords_free=chords_free)
+        result = smoother_.smooth(inp)
         spacing = 2.0 * max_spacing_m if opt.path_spacing_m is None else float(opt.path_spacing_m)
-        path, times = arc_length_path(result, is_free, spacing, max_spacing_m,
-                                      poll=opt.poll if opt.budget is not None else None)
+        poll = opt.poll if opt.budget is not None else None
+        path, times, path_free = arc_length_path(result, chords_free, spacing, poll=poll)
+        if not path_free and result.collision_free:
+            note = (f"the published path's chords (poses <= {spacing:.3g} m apart, then "
+                    "halved until 4 samplings) still touch a blocked cell")
+            if method == "bezier":  # reported, never repaired
+                result = replace(result, collision_free=False,
+                                 message=f"Bezier baseline: {note} (not repaired)" + poly_note)
+            else:
+                result = stop_and_turn_result(inp, f"{result.message}; but {note}; fell back "
+                                              "to stop-and-turn", result.collision_fixes,
+                                              result.iterations, "stop_and_turn")
+                path, times, path_free = arc_length_path(result, chords_free, spacing, poll=poll)
+                if not path_free:  # (the polyline's own chords were free: float rounding)
+                    result = replace(result, collision_free=False)
         return replace(result, path=path, path_times_s=times)
     except SampleCountError as exc:
         return invalid_result(method, f"invalid input: {exc}")

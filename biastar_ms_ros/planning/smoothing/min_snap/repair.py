@@ -1,9 +1,10 @@
 """The minimum snap smoother with its collision repair loop (Richter, Bry & Roy 2016).
 
 Sample the curve with spacing <= ``max_spacing_m`` (per segment, using a Bernstein upper
-bound of the speed) and the trajectory handed out, test them with ``is_free``
-(:func:`~..base.check_curve`); for every colliding segment insert the midpoint of its chord
-as a new control point and re-solve.  Bounded by ``max_insertions`` / ``max_iterations``;
+bound of the speed) and the trajectory handed out, test them with ``is_free`` and the chords
+between the curve samples with the input's chord test (:func:`~..base.check_curve`); for
+every colliding segment insert the midpoint of its chord as a new control point and
+re-solve.  Bounded by ``max_insertions`` / ``max_iterations``;
 if still colliding, stop at the colliding segments (:func:`minimum_snap_with_stops`), and if
 that does not clear it, fall back to stop-and-turn of the input polyline and say so.
 Solver fallback chain: the chosen QP solver -> KKT -> stop-and-turn.  Metres, seconds, map
@@ -18,7 +19,7 @@ import numpy as np
 
 from ...polyline import remove_duplicate_points
 from ...trajectory import Limits, Trajectory
-from ..base import SmoothInput, SmoothResult, all_free
+from ..base import ChordsFree, SmoothInput, SmoothResult, all_free, samples_free
 from ..errors import MinSnapError
 from ..polynomial import PiecewisePolynomial
 from ..stop_and_turn import stop_and_turn_result
@@ -42,6 +43,7 @@ def minimum_snap_with_stops(
     options: dict,
     max_stop_fraction: float = 0.5,
     poll: Optional[Callable[[], None]] = None,
+    chords_free: Optional[ChordsFree] = None,
 ) -> Optional[tuple["PiecewisePolynomial", Trajectory, int, int]]:
     """Last resort of the repair loop before stop-and-turn: stop at some knots.
 
@@ -54,6 +56,8 @@ def minimum_snap_with_stops(
     so collisions left in the new curve add stops at their segments, until the curve is free.
 
     ``ctrl``: (K, 2) control points (metres); ``bad``: indices of the colliding segments.
+    The curve samples of every piece are checked with ``is_free`` and, with ``chords_free``,
+    the chords between them (:func:`~..base.samples_free`), as :func:`~..base.check_curve`.
     Returns (polynomial, trajectory, number of interior stops, solves), or None when the
     pieces cannot be solved, the stops cannot clear a collision (e.g. the polyline itself
     collides) or more than ``max_stop_fraction`` of the interior knots would be stops: the
@@ -98,9 +102,14 @@ def minimum_snap_with_stops(
             cache[(a, b)] = (p, np.zeros(0, dtype=int))
             samples.append(xy)
             owners.append(seg + a)
-        if samples:  # one collision query for every new piece
+        if samples:  # one point query for every new piece; chords piece by piece
             seg_all = np.concatenate(owners)
-            hit_all = seg_all[~all_free(is_free, np.vstack(samples))]
+            if chords_free is None:
+                free_all = all_free(is_free, np.vstack(samples))
+            else:
+                free_all = np.concatenate([samples_free(is_free, chords_free, xy)
+                                           for xy in samples])
+            hit_all = seg_all[~free_all]
             for a, b in new:
                 hit = np.unique(hit_all[(hit_all >= a) & (hit_all < b)])
                 if hit.size:
@@ -191,7 +200,7 @@ class MinimumSnapSmoother:
             if budget <= 0 or iteration > opt.max_iterations:
                 with_stops = minimum_snap_with_stops(
                     ctrl, bad, limits, is_free, max_spacing_m, opt.sample_period_s, current,
-                    opt.min_snap_kwargs(), poll=opt.poll)
+                    opt.min_snap_kwargs(), poll=opt.poll, chords_free=inp.chords_free)
                 if with_stops is not None:
                     poly, traj, n_stops, solves = with_stops
                     msg = (f"minimum snap still collided in {bad.size} segment(s) after {fixes} "
