@@ -76,7 +76,9 @@ def long_corridor():
 #: every smoother path that solves a QP: (id, options, case, what the stop message names)
 PATHS = [
     ("minimum_snap-osqp", dict(method="minimum_snap", solver="osqp"), "zigzag", "OSQP"),
-    ("corridor-short-osqp", dict(method="corridor"), "short", "OSQP"),
+    ("corridor-short-osqp", dict(method="corridor", corridor=CorridorOptions(short_solver="osqp")),
+     "short", "OSQP"),
+    ("corridor-short-interior_point", dict(method="corridor"), "short", "banded corridor QP"),
     ("corridor-long-interior_point", dict(method="corridor"), "long", "banded corridor QP"),
     ("corridor-long-windows", dict(method="corridor", corridor=CorridorOptions(long_solver="windows")),
      "long", "OSQP"),

@@ -27,6 +27,8 @@ MAX_BOXES = 20000
 CORRIDOR_SOLVERS = ("osqp", "interior_point", "osqp_windows")
 #: The choices of ``CorridorOptions.long_solver`` (the first is the default).
 LONG_SOLVERS = ("banded", "windows")
+#: The choices of ``CorridorOptions.short_solver`` (the first is the default).
+SHORT_SOLVERS = ("banded", "osqp")
 
 
 @dataclass(frozen=True)
@@ -63,6 +65,10 @@ class CorridorOptions:
             (:mod:`.solvers.knots`; without limit polygons only), falling back to the
             windows when it does not converge (said in the message); 'windows' = OSQP in
             overlapping windows of ``window_pieces`` pieces (:mod:`.solvers.windows`).
+        short_solver: the QP solver of corridors of up to ``window_pieces`` pieces (every
+            solve of :mod:`.solvers.osqp`'s refinement): 'banded' = the banded interior
+            point solve (:mod:`.solvers.knots`; without limit polygons only), OSQP for a
+            solve it does not converge on; 'osqp' = OSQP.
     """
 
     max_growth_cells: int = 16
@@ -80,6 +86,7 @@ class CorridorOptions:
     acceleration_weight: float = 1000.0
     window_pieces: int = 60
     long_solver: str = "banded"
+    short_solver: str = "banded"
 
 
 @dataclass

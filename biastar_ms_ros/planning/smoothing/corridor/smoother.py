@@ -161,12 +161,21 @@ def corridor_trajectory(points_world: np.ndarray, inflated, limits: Limits,
         return _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid, points_world,
                        limits, options, stop_check, solves, 0, f"{m} piece(s) in windows of "
                        f"{options.window_pieces}{note}", "osqp_windows")
+    banded_short = None
+    if (options.short_solver == "banded" and options.velocity_edges == 0
+            and options.acceleration_edges == 0):
+        def banded_short(tn_: np.ndarray) -> Optional[np.ndarray]:
+            out = backend.solve_corridor(lo, hi, start, goal, tn_, seeds, weights,
+                                         options.junction_weight, acc_w,
+                                         _budgeted(stop_check, backend))
+            return None if out is None else out[0]
     short = solve_short(lo, hi, start, goal, tn, tm, res, seeds, weights, vb, ab, qp_options,
                         limits, backend, options.max_infeasible_retries,
-                        options.refine_iterations, stop_check, boxes.shape[0])
+                        options.refine_iterations, stop_check, boxes.shape[0], banded_short)
+    what = f"{m} piece(s)" + (" (banded interior point)" if short.solver == "interior_point" else "")
     return _finish(short.ctrl, short.tn, tm, boxes, piece_box, path, lo, hi, origin, grid,
                    points_world, limits, options, stop_check, short.solves, short.refine_accepted,
-                   f"{m} piece(s)", "osqp")
+                   what, short.solver)
 
 
 def _budgeted(stop_check: Callable[[], None], backend: QpBackend) -> Callable[[], None]:

@@ -66,7 +66,9 @@ def test_every_piece_stays_in_its_box():
                     grid.cell_to_world(5, 50), grid.cell_to_world(5, 70)])
     res = corr.corridor_trajectory(pts, inflated, LIM)
     poly, c = res.polynomial, res.corridor
-    assert res.solver == "osqp" and poly.solver_used == "osqp"  # a short corridor: OSQP
+    # a short corridor: the banded interior point solve (no limit polygons)
+    assert res.solver == "interior_point" and poly.solver_used == "interior_point"
+    assert "piece(s) (banded interior point)" in res.message, res.message
     tau = np.linspace(0.0, 1.0, 201)
     for i in range(poly.num_segments):
         xy = poly.evaluate_segment(np.full(tau.shape, i), tau)
@@ -85,10 +87,14 @@ def test_every_piece_stays_in_its_box():
 
 
 class NoQp(QpBackend):
-    """A backend whose general QPs cannot be set up (minimum snap's solves still work)."""
+    """A backend whose general QPs cannot be set up and whose banded corridor solve never
+    converges (minimum snap's solves still work)."""
 
     def open_qp(self, *args, **kwargs):
         raise MinSnapError("forced: no QP solver (test)")
+
+    def solve_corridor(self, *args, **kwargs):
+        return None
 
 
 def test_failed_corridor_falls_back_to_minimum_snap_and_says_why():
@@ -324,3 +330,22 @@ def test_the_faster_of_the_retimed_and_the_qp_timing_is_kept(ramp_fraction, bran
         assert "retimed slower" in r.message, r.message
         assert r.polynomial.duration_s == qp_timed.duration_s
         assert np.array_equal(r.polynomial.coefficients, qp_timed.coefficients)
+
+
+def test_short_corridor_solvers_agree_and_osqp_takes_a_solve_the_banded_one_gives_up():
+    """The room's short corridor: the banded interior point solve (default) and OSQP
+    (``short_solver='osqp'``) solve the same QPs (OSQP to its 1e-5 tolerance): the same
+    refinement, durations within 1 %; a backend whose banded solve never converges gets
+    every solve from OSQP (solver 'osqp'), no fallback."""
+    grid = room()
+    inflated = inflate(grid, 0.1)
+    pts = np.array([grid.cell_to_world(50, 10), grid.cell_to_world(50, 50),
+                    grid.cell_to_world(5, 50), grid.cell_to_world(5, 70)])
+    banded = corr.corridor_trajectory(pts, inflated, LIM)
+    osqp = corr.corridor_trajectory(pts, inflated, LIM, CorridorOptions(short_solver="osqp"))
+    assert banded.solver == "interior_point" and osqp.solver == "osqp"
+    assert banded.refine_accepted == osqp.refine_accepted
+    assert abs(banded.polynomial.duration_s / osqp.polynomial.duration_s - 1.0) <= 0.01
+    fallback = corr.corridor_trajectory(pts, inflated, LIM, backend=NoInteriorPoint())
+    assert fallback.solver == "osqp" and "(banded interior point)" not in fallback.message
+    assert fallback.polynomial.duration_s == pytest.approx(osqp.polynomial.duration_s, rel=1e-12)

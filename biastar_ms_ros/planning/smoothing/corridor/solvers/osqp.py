@@ -1,7 +1,9 @@
-"""OSQP on the whole corridor QP (corridors of at most ``window_pieces`` pieces).
+"""The whole corridor QP of a short corridor (at most ``window_pieces`` pieces).
 
-The QP of :class:`~..problem.CorridorQp` solved warm-started through the backend's
-``open_qp``: first at the given times (again without the acceleration term when OSQP ends
+The QP of :class:`~..problem.CorridorQp` solved by ``banded`` (the banded interior point
+solve of :mod:`.knots`, when the caller gives it: no limit polygons) or by OSQP,
+warm-started through the backend's ``open_qp`` (every solve ``banded`` does not converge
+on): first at the given times (again without the acceleration term when OSQP ends
 'solved inaccurate' with it), up to ``max_infeasible_retries`` times with 1.5 x longer times
 while infeasible, then ``refine_iterations`` ratio steps (each piece's time times its use of
 the limits, kept while the total drops).  Units: as the QP (cells, normalised times).
@@ -10,7 +12,7 @@ the limits, kept while the total drops).  Units: as the QP (cells, normalised ti
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -31,14 +33,17 @@ class ShortSolution:
     tn: np.ndarray
     solves: int
     refine_accepted: int
+    solver: str = "osqp"
 
 
 def solve_short(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.ndarray,
                 tn: np.ndarray, tm: float, res: float, seeds: np.ndarray,
                 weights: np.ndarray, vb: float, ab: float, qp_options: dict, limits: Limits,
                 backend: QpBackend, max_infeasible_retries: int, refine_iterations: int,
-                stop_check: Callable[[], None], num_boxes: int) -> ShortSolution:
-    """The corridor QP of M pieces with OSQP (the module doc).
+                stop_check: Callable[[], None], num_boxes: int,
+                banded: Optional[Callable[[np.ndarray], Optional[np.ndarray]]] = None
+                ) -> ShortSolution:
+    """The corridor QP of M pieces (the module doc).
 
     Args:
         lo, hi (M, 2), start, goal (2,): as :class:`~..problem.CorridorQp` (cells);
@@ -48,7 +53,11 @@ def solve_short(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.ndar
         ``acceleration_weight`` is dropped once if OSQP ends inaccurate with it); limits:
         the physical limits of the refinement's factors; backend: the QP backend;
         stop_check: called before every re-solve (raises to stop); num_boxes: for the
-        message.
+        message; banded: the QP's solve at normalised times tn (M,) -> control points
+        (M, 8, 2) cells, or None (not converged: OSQP solves it); None = OSQP only.
+
+    ``ShortSolution.solver`` says which solved the returned shape ('interior_point' or
+    'osqp').
 
     Raises :class:`CorridorFailure` when the QP is not solved or its solver fails.
     """
@@ -57,6 +66,16 @@ def solve_short(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.ndar
     qp = CorridorQp(lo, hi, start, goal, vb, ab, backend, seeds=seeds, seed_weights=weights,
                     **qp_options)
     dropped = 0  # solves of a QP given up (with the acceleration term)
+    done = {"banded": 0}  # solves by ``banded``
+
+    def solve(qp_: CorridorQp, tn_: np.ndarray):
+        """(ok, status, control points, the solver that gave them)."""
+        if banded is not None:
+            got = banded(tn_)
+            if got is not None:
+                done["banded"] += 1
+                return True, "solved", got, "interior_point"
+        return (*qp_.solve(tn_), "osqp")
 
     def factors(ctrl_cells: np.ndarray, tn_: np.ndarray) -> np.ndarray:
         """Per-piece limit factors (sampled peaks, physical units)."""
@@ -64,11 +83,11 @@ def solve_short(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.ndar
         return segment_limit_factors(coef, tn_ * tm, limits)
 
     try:
-        ok, status, ctrl = qp.solve(tn)
+        ok, status, ctrl, which = solve(qp, tn)
         if not ok and acc_w > 0.0:  # OSQP sometimes ends 'solved inaccurate' with the term
             plain = CorridorQp(lo, hi, start, goal, vb, ab, backend, seeds=seeds,
                                seed_weights=weights, **dict(qp_options, acceleration_weight=0.0))
-            ok, status, ctrl = plain.solve(tn)
+            ok, status, ctrl, which = solve(plain, tn)
             if ok:
                 dropped, qp = qp.solves, plain
         retries = 0
@@ -76,7 +95,7 @@ def solve_short(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.ndar
             stop_check()
             retries += 1
             tn = tn * 1.5
-            ok, status, ctrl = qp.solve(tn)
+            ok, status, ctrl, which = solve(qp, tn)
         if not ok:
             raise CorridorFailure(
                 f"corridor QP not solved ({status}) with {m} piece(s) in {num_boxes} "
@@ -88,15 +107,16 @@ def solve_short(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.ndar
         for _ in range(max(0, int(refine_iterations))):
             stop_check()
             trial = limit_neighbour_ratio(tn * f ** gamma, 5.0)
-            ok2, _st, ctrl2 = qp.solve(trial)
+            ok2, _st, ctrl2, which2 = solve(qp, trial)
             if ok2:
                 f2 = factors(ctrl2, trial)
                 value = float(trial.sum() * f2.max())
                 if np.isfinite(value) and value < best:
-                    tn, ctrl, f, best = trial, ctrl2, f2, value
+                    tn, ctrl, f, best, which = trial, ctrl2, f2, value, which2
                     accepted += 1
                     continue
             gamma *= 0.5
     except MinSnapError as exc:
         raise CorridorFailure(f"corridor QP solver failed: {exc}") from exc
-    return ShortSolution(ctrl=ctrl, tn=tn, solves=qp.solves + dropped, refine_accepted=accepted)
+    return ShortSolution(ctrl=ctrl, tn=tn, solves=qp.solves + dropped + done["banded"],
+                         refine_accepted=accepted, solver=which)
