@@ -62,7 +62,7 @@ from biastar_ms_ros.ros.nav2_params import declare_nav2_parameters, planner_conf
 from biastar_ms_ros.ros.outputs import Outputs
 from biastar_ms_ros.ros.path_validity import MAX_REPORTED_INDICES, closest_index, invalid_poses
 from biastar_ms_ros.ros.qos import LATCHED_QOS
-from biastar_ms_ros.ros.request_worker import PlanRequest
+from biastar_ms_ros.ros.request_worker import PlanRequest, thread_cpu
 from biastar_ms_ros.ros.requests import Requests
 from biastar_ms_ros.ros.state import PlannerState
 from biastar_ms_ros.ros.tf_buffer import TfError, make_tf_lookup
@@ -154,7 +154,11 @@ class Nav2Server:
         #: ``sent`` (rclpy sent the result); for the latency breakdown
         #: (``benchmarks/bench_nav2.py``).
         self.timings: collections.deque[dict[str, float]] = collections.deque(maxlen=64)
-        self._unsent: dict[int, dict[str, float]] = {}
+        #: The same goals' :attr:`~.request_worker.PlanRequest.cpu` (thread id, thread CPU
+        #: time at each point), in the order of :attr:`timings`.
+        self.cpu_timings: collections.deque[dict[str, tuple[int, float]]] = \
+            collections.deque(maxlen=64)
+        self._unsent: dict[int, PlanRequest] = {}
         self._tasks: dict[bytes, Task] = {}  # goal uuid -> its execute task, while it runs
         inputs.map_listeners.append(self._prepare_planners)
 
@@ -304,7 +308,7 @@ class Nav2Server:
         report, and answer the goal from it (the reporting thread resumes this coroutine:
         :meth:`_resume`)."""
         received = self.node.get_clock().now()
-        t_execute = time.perf_counter()
+        t_execute, cpu_execute = time.perf_counter(), thread_cpu()
         done = Future(executor=self.node.executor)  # completed by _resume
         key = bytes(handle.goal_id.uuid)
         g = _Goal(handle=handle, done=done)
@@ -328,11 +332,12 @@ class Nav2Server:
                     req.cancel.set()
                 self.requests.submit(req)
             finished: PlanRequest = await done
-            t_resumed = time.perf_counter()
+            t_resumed, cpu_resumed = time.perf_counter(), thread_cpu()
             out = self._answer(handle, result_type, finished, received)
-            finished.stamps.update(execute=t_execute, resumed=t_resumed,
-                                   answered=time.perf_counter())
-            self._record(out, finished.stamps)
+            finished.stamp("execute", t_execute, cpu_execute)
+            finished.stamp("resumed", t_resumed, cpu_resumed)
+            finished.stamp("answered")
+            self._record(out, finished)
             return out
         except Exception as exc:  # never out of the executor: answer the goal
             self.node.get_logger().error(f"{source}: {type(exc).__name__}: {exc}")
@@ -368,19 +373,21 @@ class Nav2Server:
             task = self._tasks.get(key)
         resume(task, self.node.executor)
 
-    def _record(self, result: Any, stamps: dict[str, float]) -> None:
-        """Keep a goal's hand-off times (:attr:`timings`); ``sent`` follows."""
+    def _record(self, result: Any, req: PlanRequest) -> None:
+        """Keep a goal's hand-off times (:attr:`timings`, :attr:`cpu_timings`); ``sent``
+        follows."""
         with self._lock:
-            self.timings.append(stamps)
-            self._unsent[id(result)] = stamps
+            self.timings.append(req.stamps)
+            self.cpu_timings.append(req.cpu)
+            self._unsent[id(result)] = req
             while len(self._unsent) > self.timings.maxlen:  # results never requested
                 self._unsent.pop(next(iter(self._unsent)))
 
     def _result_sent(self, result: Any) -> None:
         with self._lock:
-            stamps = self._unsent.pop(id(result), None)
-        if stamps is not None:
-            stamps["sent"] = time.perf_counter()
+            req = self._unsent.pop(id(result), None)
+        if req is not None:
+            req.stamp("sent")
 
     def _report_refused(self, rid: int, source: str, status: str, message: str) -> None:
         self.requests.report(PlanRequest(id=rid, source=source, start=_NAN3, goal=_NAN3,

@@ -29,6 +29,11 @@ from typing import Any, Callable
 from biastar_ms_ros.planning.planner import PlanResult
 
 
+def thread_cpu() -> tuple[int, float]:
+    """``(this thread's id, its CPU time in seconds)``: one end of a segment's CPU time."""
+    return threading.get_ident(), time.thread_time()
+
+
 @dataclass
 class PlanRequest:
     """One planning request (a goal message or a service call).
@@ -39,7 +44,9 @@ class PlanRequest:
     ``stamps``: ``time.perf_counter()`` (s) where it passed the hand-off points
     (:meth:`stamp`: ``queued``, ``started`` on the worker, ``planned``, ``published``
     (``plan/smoothed``), ``reported``, ``companions`` (published after the report)), for
-    the latency breakdown (docs/performance.md).
+    the latency breakdown (docs/performance.md); ``cpu``: at the same points, the stamping
+    thread's id and its CPU time (``time.thread_time()``, s), so a segment whose two ends
+    ran in one thread has a CPU time too (a loaded machine stretches the wall times).
     """
 
     id: int
@@ -57,11 +64,16 @@ class PlanRequest:
     plan_stamp: str = ""
     replans: int = 0
     stamps: dict[str, float] = field(default_factory=dict, repr=False, compare=False)
+    cpu: dict[str, tuple[int, float]] = field(default_factory=dict, repr=False, compare=False)
     _claim: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
 
-    def stamp(self, point: str) -> None:
-        """Record ``time.perf_counter()`` at ``point`` (the first time only)."""
-        self.stamps.setdefault(point, time.perf_counter())
+    def stamp(self, point: str, at: float | None = None,
+              cpu: tuple[int, float] | None = None) -> None:
+        """Record ``time.perf_counter()`` (or ``at``) and :func:`thread_cpu` (or ``cpu``)
+        at ``point``, the first time only."""
+        if point not in self.stamps:
+            self.cpu[point] = thread_cpu() if cpu is None else cpu
+            self.stamps[point] = time.perf_counter() if at is None else at
 
     def claim_report(self) -> bool:
         """True exactly once: the caller reports this request (so no request is reported
@@ -207,4 +219,4 @@ class RequestWorker:
                     self.lock.notify_all()  # wait_idle
 
 
-__all__ = ["PlanRequest", "RequestWorker"]
+__all__ = ["PlanRequest", "RequestWorker", "thread_cpu"]

@@ -27,7 +27,6 @@ import time
 from dataclasses import replace
 from typing import Any, Callable
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
@@ -35,6 +34,7 @@ from nav_msgs.srv import GetPlan
 from rclpy.node import Node
 
 from biastar_ms_ros.planning.grid import GridMap
+from biastar_ms_ros.planning.map_key import same_map
 from biastar_ms_ros.planning.planner import PlannerConfig, PlanResult, Planner
 from biastar_ms_ros.ros import cdr
 from biastar_ms_ros.ros import messages as msgs
@@ -289,7 +289,7 @@ class Requests:
             with state.lock:  # check and publish atomically w.r.t. submit and on_map
                 # A result computed on a map or settings replaced meanwhile is never
                 # published (it may cross the new map's obstacles): plan again on the current.
-                stale = state.config != cfg or not _same_map(state.grid, grid)
+                stale = state.config != cfg or not same_map(state.grid, grid)
                 newest = self.worker.is_latest(req) and not stale
                 if newest and smoothed is not None:
                     out.publish_smoothed(smoothed[0])
@@ -389,17 +389,6 @@ class Requests:
                 callback(req)
             except Exception as exc:  # never out of the worker or a callback
                 log.error(f"{what}: completion callback failed: {type(exc).__name__}: {exc}")
-
-
-def _same_map(a: GridMap | None, b: GridMap | None) -> bool:
-    """Whether two maps are the same object or have the same geometry and cells."""
-    if a is b:
-        return True
-    if a is None or b is None:
-        return False
-    return ((a.width, a.height, a.resolution, a.origin_x, a.origin_y, a.origin_yaw, a.frame_id)
-            == (b.width, b.height, b.resolution, b.origin_x, b.origin_y, b.origin_yaw, b.frame_id)
-            and np.array_equal(a.data, b.data))
 
 
 __all__ = ["MAX_REPLANS", "PlanCall", "Requests"]

@@ -441,6 +441,16 @@ def test_goal_hand_offs_wait_for_no_executor_wake_up(nav2, monkeypatch):
     assert [done[p] for p in points] == sorted(done[p] for p in points)
     assert h.spin(lambda: "companions" in done, 5.0)  # published after the answer
     assert done["companions"] >= done["reported"]
+    # The same points' (thread, thread CPU time): the accepting thread's up to the queue,
+    # the worker's from its start to the result sent, each thread's CPU time not decreasing.
+    cpu = list(node.wiring.nav2.cpu_timings)[1]
+    assert [p for p in points if p in cpu] == list(points)
+    accepting, worker_points = ("execute", "queued"), points[2:]
+    assert len({cpu[p][0] for p in accepting}) == 1
+    assert len({cpu[p][0] for p in worker_points}) == 1
+    assert cpu["execute"][0] != cpu["started"][0]
+    for part in (accepting, worker_points):
+        assert [cpu[p][1] for p in part] == sorted(cpu[p][1] for p in part)
 
 
 def test_finished_results_are_kept_for_action_server_result_timeout(nav2):
