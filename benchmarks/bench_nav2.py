@@ -276,6 +276,25 @@ SEGMENTS = (
 )
 
 
+def thread_cpu_s() -> dict[str, float]:
+    """CPU seconds (user + system) of every thread of this process by name: Python threads
+    by their ``threading`` name, the others (the middleware's) by their kernel name
+    (``/proc/self/task/*/comm``); threads of one name are summed."""
+    names = {t.native_id: t.name for t in threading.enumerate()}
+    tick = os.sysconf("SC_CLK_TCK")
+    out: dict[str, float] = {}
+    for task in Path("/proc/self/task").iterdir():
+        try:
+            stat = (task / "stat").read_text()
+            comm = (task / "comm").read_text().strip()
+        except OSError:  # ended meanwhile
+            continue
+        fields = stat[stat.rindex(")") + 2:].split()
+        name = names.get(int(task.name), comm)
+        out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / tick
+    return out
+
+
 def _ms(values) -> str:
     return (f"{np.median(values):7.2f} / {np.percentile(values, 90):7.2f}" if len(values)
             else f"{'-':>7} / {'-':>7}")
@@ -301,11 +320,13 @@ def breakdown(records: list[tuple[dict[str, float], dict[str, tuple[int, float]]
         prev = point
     total = [(w["received"] - w["goal_sent"]) * 1e3 for w, _c in records if "received" in w]
     print(f"    {'total':<14} {_ms(total)}")
-    late = [(w["companions"] - w["reported"]) * 1e3 for w, _c in records
-            if "companions" in w and "reported" in w]
+    late = [(w["companions"] - w["sent"]) * 1e3 for w, _c in records
+            if "companions" in w and "sent" in w]
+    late_cpu = [(c["companions"][1] - c["sent"][1]) * 1e3 for _w, c in records
+                if "companions" in c and "sent" in c and c["companions"][0] == c["sent"][0]]
     if late:
-        print(f"    plan/raw, critical, trajectory, markers done, after the report (the "
-              f"answer first): {np.median(late):.2f} / {np.percentile(late, 90):.2f} ms")
+        print(f"    {'companions':<14} {_ms(late)}  {_ms(late_cpu)}  after the result is sent: "
+              "plan/raw, critical, trajectory, markers (worker)")
 
 
 #: The parameters a Nav2 user runs the planner with (its ``planner_server`` section).
@@ -412,7 +433,10 @@ def main(argv=None) -> int:
             print("map not accepted")
             return 1
         nav2 = node.wiring.nav2
+        threads0 = thread_cpu_s()
         for i, (start, goal) in enumerate(pairs):
+            if i == args.warmup:
+                threads0 = thread_cpu_s()
             c0 = time.process_time()
             conn.send((tuple(start), tuple(goal)))
             got = conn.recv() if conn.poll(90.0) else None
@@ -438,9 +462,10 @@ def main(argv=None) -> int:
             if server.get("execute", 0.0) >= t0:
                 stamps.append((dict(server, **got["stamps"]), dict(server_cpu, **got["cpu"])))
             planning.append(got["planning_ms"])
-            paths.append(conv.make_path(got["xy"], got["frame"], Time()))
+            paths.append((got["xy"], got["frame"]))  # messages built after the goals
             poses.append(got["poses"])
         load1 = os.getloadavg()
+        threads1 = thread_cpu_s()
         print(f"compute_path_to_pose on a seeded warehouse costmap {W} x {H} at {RES} m (seed "
               f"{args.seed}), goals >= {args.min_distance} m apart, planner id GridBased "
               f"({describe_grid_based(overrides)}; parameters: {args.params or 'defaults'}): "
@@ -465,8 +490,14 @@ def main(argv=None) -> int:
                 print(f"  target p90 <= 60 ms, {what}: p90 {np.percentile(values, 90):.1f} ms "
                       f"{'met' if np.percentile(values, 90) <= 60 else 'NOT met'}")
             breakdown(stamps)
+            per = {k: (v - threads0.get(k, 0.0)) * 1e3 / len(latencies)
+                   for k, v in threads1.items()}
+            top = sorted(per.items(), key=lambda kv: -kv[1])[:8]
+            print("  the node's process, CPU ms per goal by thread (over the counted goals; "
+                  "the kernel's 10 ms ticks): " + ", ".join(f"{k} {v:.1f}" for k, v in top))
 
         # ------------------------------------------------------------ is_path_valid
+        paths = [conv.make_path(xy, frame, Time()) for xy, frame in paths]
         if paths:
             nav2 = node.wiring.nav2
             blocked = Planner(node.config).prepare(node.grid).blocked
