@@ -523,9 +523,11 @@ def critical_nodes(blocked: np.ndarray, path: np.ndarray, method: str = "paper",
                       budget=budget, cost=cost, stage=STAGE)
 
 
-def warm_up() -> None:
+def warm_up(methods: tuple[str, ...] = METHODS) -> None:
     """Compile (or load from numba's cache) every kernel of this stage on a tiny input, with and
-    without a cost grid, so that no plan pays for it. Takes ~0.1-0.3 s with a warm cache."""
+    without a cost grid, so that no plan pays for it. Takes ~0.1-0.3 s with a warm cache.
+    ``methods``: one pipeline's subset (:mod:`~biastar_ms_ros.planning.warmup`); the any-angle
+    moves of ``theta`` are warmed with it."""
     blocked = np.zeros((4, 4), dtype=bool)
     blocked[1, 2] = True
     path = np.array([[0, 0], [0, 1], [1, 1], [2, 2], [2, 3]], dtype=np.int64)
@@ -538,7 +540,8 @@ def warm_up() -> None:
     codes.setflags(write=False)
     table.setflags(write=False)
     for cost in (None, np.ones((4, 4)), checked_cost(Coded(codes, table))):
-        for method in METHODS:
+        for method in methods:
             critical_nodes(blocked, path, method, cost=cost)
-    string_pulling_warm_up()  # theta's moves with every cost layout
+    if "theta" in methods:
+        string_pulling_warm_up()  # theta's moves with every cost layout
     count_turns(path)  # the planner's turn metrics

@@ -238,11 +238,13 @@ def _finite_pose(p: Sequence[float]) -> bool:
 class Planner:
     """BiA*-MS: search, critical node retention and smoothing on one map at a time.
 
-    ``warm_up``: called once, by the first :meth:`plan`, BEFORE that plan's time limit starts
-    (the compiled kernels are compiled or loaded from numba's cache there, so
-    ``time_limit_s`` never pays for it); returns (seconds, whether this call did the work),
-    as :func:`~.warmup.ensure_warm` (the default: once per process; None: no warm-up).  A
-    plan that did the work reports it in ``times_ms['warm_up']`` and logs it (INFO, logger
+    ``warm_up``: called by :meth:`plan` BEFORE the plan's time limit starts (the compiled
+    kernels are compiled or loaded from numba's cache there, so ``time_limit_s`` never pays
+    for it); returns (seconds, whether this call did the work).  The default,
+    :func:`~.warmup.ensure_warm`, is asked with each plan's configuration and warms the
+    kernels of that pipeline the process has not loaded yet (once per pipeline); another
+    callable is called once, without arguments; None: no warm-up.  A plan that did the
+    work reports it in ``times_ms['warm_up']`` and logs it (INFO, logger
     ``biastar_ms_ros.planning.planner``).
     """
 
@@ -317,7 +319,7 @@ class Planner:
         radians in the map frame. Never raises for bad input: see ``PlanResult.status``.
         The time limit starts after the warm-up of the first plan (see the class notes);
         ``times_ms['total']`` is the time from there."""
-        warm_s = self._warm_kernels()
+        warm_s = self._warm_kernels(config or self.config)
         t0 = now()  # the budget's clock
         cfg = (config or self.config).resolved()
         entry = None
@@ -345,9 +347,27 @@ class Planner:
             result.times_ms["warm_up"] = warm_s * 1e3
         return result
 
-    def _warm_kernels(self) -> float | None:
-        """Run the warm-up once (the first plan, before its deadline): its seconds when this
-        call did the work, else None.  A failing warm-up is logged and not retried."""
+    def _warm_kernels(self, config: PlannerConfig) -> float | None:
+        """Run the warm-up (before the plan's deadline): its seconds when this call did the
+        work, else None.  The default (:func:`~.warmup.ensure_warm`) is asked on every plan
+        with the plan's ``config`` (free once that pipeline's kernels are loaded; a pipeline
+        this process has not warmed, e.g. a per-request configuration, is warmed here and
+        logged); another ``warm_up`` callable is called once.  A failing warm-up is logged
+        and not retried."""
+        if self._warm_up is ensure_warm:
+            try:
+                seconds, ran = ensure_warm(config)
+            except Exception as exc:  # noqa: BLE001 - the plan reports its own errors
+                _LOG.warning("warm-up of the compiled kernels failed: %s: %s",
+                             type(exc).__name__, exc)
+                self._warm_up = None
+                return None
+            if not ran:
+                return None
+            _LOG.info("compiled kernels of this plan's pipeline ready in %.2f s (compiled or "
+                      "loaded from numba's cache before the plan; not counted in its time "
+                      "limit)", seconds)
+            return float(seconds)
         if self._warm_up is None:
             return None
         with self._warm_lock:  # a concurrent first plan waits here, outside its time limit

@@ -17,6 +17,22 @@ from rclpy.utilities import remove_ros_args
 
 from .malloc import return_large_blocks_to_os
 
+
+def warm_pipelines(node: Node, configs) -> None:
+    """Compile or load the kernels of the planner configurations ``configs`` (the node's
+    pipeline and its Nav2 planner ids') that this process has not loaded yet
+    (:func:`~biastar_ms_ros.planning.warmup.ensure_warm`), logging it on ``node``'s logger;
+    a node calls it when it takes its configuration, before it says it is ready.  The
+    other pipelines' kernels are loaded by the first plan that uses them (logged by the
+    planner), never inside a plan's time limit."""
+    from biastar_ms_ros.planning.warmup import ensure_warm
+
+    seconds, ran = ensure_warm(list(configs))
+    if ran:
+        node.get_logger().info(
+            f"compiled kernels ready in {seconds:.2f} s (the configured pipeline's; other "
+            f"pipelines load theirs at their first plan; numba cache: docs/performance.md)")
+
 #: GIL switch interval (s) the planner's entry points set for their process, so the planning
 #: thread (CPU-bound Python and numba) does not starve the executor threads: with CPython's
 #: default 5 ms every executor thread that waits (rcl wait, take, publish) needs up to 5 ms to
@@ -72,11 +88,18 @@ def run_node(argv: list[str] | None, make_node: Callable[[], Node],
     ``switch_interval_s``: the process's GIL switch interval (see
     :func:`set_switch_interval`); None leaves it alone. ``warm``: compile or load every
     compiled kernel (:func:`~biastar_ms_ros.planning.warmup.ensure_warm`) before the node is
-    made, so the node's "ready" line comes after it and no plan pays for compilation.
-    Large blocks go back to the OS when freed (:func:`~.malloc.return_large_blocks_to_os`:
-    a node holding a map frees map-sized arrays).
+    made, so the node's "ready" line comes after it and no plan pays for compilation (a node
+    that knows its configuration when it is made warms only its pipeline instead:
+    :func:`warm_pipelines`).  Large blocks go back to the OS when freed
+    (:func:`~.malloc.return_large_blocks_to_os`: a node holding a map frees map-sized
+    arrays), and every warm-up ends by releasing LLVM's code pages
+    (:func:`~biastar_ms_ros.planning.warmup.release_compiler_code_after_warm_up`: a node
+    whose kernels are loaded runs no compiler code).
     """
+    from biastar_ms_ros.planning.warmup import release_compiler_code_after_warm_up
+
     return_large_blocks_to_os()
+    release_compiler_code_after_warm_up()
     argv = sys.argv if argv is None else list(argv)
     if switch_interval_s is not None:
         set_switch_interval(switch_interval_s)

@@ -39,7 +39,7 @@ from rclpy.parameter import Parameter
 from biastar_ms_ros.planning.grid import GridMap
 from biastar_ms_ros.planning.planner import (PlannerConfig, Planner, config_matches,
                                              describe_algorithm)
-from biastar_ms_ros.ros.entry import GIL_SWITCH_INTERVAL_S, run_main
+from biastar_ms_ros.ros.entry import GIL_SWITCH_INTERVAL_S, run_main, warm_pipelines
 from biastar_ms_ros.ros.inputs import Inputs
 from biastar_ms_ros.ros.nav2_server import NAV2_MSGS_ERROR, Nav2Server
 from biastar_ms_ros.ros.outputs import OUTPUT_TOPICS, Outputs
@@ -144,12 +144,15 @@ class PlannerWiring:
         Raises:
             ValueError: a planner id's overrides are invalid (nothing is configured).
         """
+        configs = [config]
         if self.nav2 is not None:
             from biastar_ms_ros.ros.nav2_params import planner_configs
-            planner_configs(self.node, self.nav2.ids)  # raises before anything changes
+            # raises before anything changes
+            configs += planner_configs(self.node, self.nav2.ids).values()
         self.state.configure(config)
         if self.nav2 is not None:
             self.nav2.configure()
+        warm_pipelines(self.node, configs)  # before the node says ready
 
     def configured(self) -> bool:
         """Whether :meth:`configure` ran (and :meth:`cleanup` did not since)."""
@@ -348,8 +351,7 @@ def main(args: list[str] | None = None) -> int:
     return run_main(args, "planner", "BiA*-MS global planner node. Parameters: see "
                     "config/planner.yaml; e.g. --ros-args --params-file config/planner.yaml "
                     "-p robot_radius:=0.2", PlannerNode, make_executor,
-                    (ValueError, ParameterException), switch_interval_s=GIL_SWITCH_INTERVAL_S,
-                    warm=True)
+                    (ValueError, ParameterException), switch_interval_s=GIL_SWITCH_INTERVAL_S)
 
 
 __all__ = ["EXECUTOR_THREADS", "LATCHED_QOS", "MAX_REPLANS", "OUTPUT_TOPICS", "POSE_QOS",

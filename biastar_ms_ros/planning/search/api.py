@@ -418,11 +418,14 @@ def _path_cost(sg: SearchGrid, nodes: np.ndarray) -> float:
     return float(np.sum(step * (0.5 * (m[:-1] + m[1:]))))
 
 
-def warm_up() -> None:
+def warm_up(algorithms: tuple[str, ...] = ALGORITHMS, costs: tuple[bool, ...] = (False, True),
+            landmark_algorithms: tuple[str, ...] = ("astar",)) -> None:
     """Compile (or load from numba's cache) every kernel of the search stage on a small grid
     with a wall: the search-grid set-up with and without a cost grid, both loops (every
     algorithm, both stop rules, both base distances), the landmark Dijkstras and the path
-    walk, so that no plan pays for it.  Raises whatever a search raises (callers decide)."""
+    walk, so that no plan pays for it.  Raises whatever a search raises (callers decide).
+    One pipeline's subset (:mod:`~biastar_ms_ros.planning.warmup`): ``algorithms``, ``costs``
+    (False: no cost grid, True: a cost grid) and the algorithms run with landmarks."""
     blocked = np.zeros((24, 24), dtype=bool)
     blocked[4:20, 11:13] = True  # a wall with gaps at both ends
     # A costmap's multipliers come coded from its own read-only cells (the planner's
@@ -432,14 +435,17 @@ def warm_up() -> None:
     codes.setflags(write=False)
     table = np.ones(TABLE_SIZE)
     table[1] = 2.0
-    SearchGrid(blocked, cost=Coded(codes, table))
-    for cost in (None, np.full(blocked.shape, 2.0)):
+    if True in costs:
+        SearchGrid(blocked, cost=Coded(codes, table))
+    for cost in [np.full(blocked.shape, 2.0) if c else None for c in costs]:
         sg = SearchGrid(blocked, cost=cost)
-        for algorithm in ALGORITHMS:
+        for algorithm in algorithms:
             if cost is not None and algorithm in UNIFORM_COST_ALGORITHMS:
                 continue
             for kw in (dict(), dict(stop_rule="exact"), dict(distance="octile")):
                 res = search(sg, (0, 0), (23, 23), algorithm=algorithm, **kw)
                 if res.status != "ok":
                     raise RuntimeError(f"search warm-up: {algorithm} {kw}: {res.message}")
-        search(sg, (0, 0), (23, 23), algorithm="astar", landmarks=1)
+        for algorithm in landmark_algorithms:
+            if cost is None or algorithm not in UNIFORM_COST_ALGORITHMS:
+                search(sg, (0, 0), (23, 23), algorithm=algorithm, landmarks=1)

@@ -178,21 +178,28 @@ def smooth_safe(
 
 
 def warm_up(points: Optional[np.ndarray] = None, inflated=None,
-            limits: Optional[Limits] = None) -> list[SmoothResult]:
+            limits: Optional[Limits] = None, runs: Optional[list[dict]] = None,
+            long_corridor: bool = True) -> list[SmoothResult]:
     """Compile (or load from numba's cache) the smoothing stage's kernels: with ``points``
     (K, 2) metres, a free path in ``inflated`` (an
     :class:`~biastar_ms_ros.planning.inflation.InflatedGrid`), every smoother of the
     registry and every minimum snap solver on it (samples every 0.1 s, collision checks
     every half cell); then the corridor's long-path interior point solver
     (:func:`~.corridor.solvers.ipm.warm_up`), which a small map's path does not reach.
-    Returns the smoothers' results (the caller warms the metrics on them)."""
+    Returns the smoothers' results (the caller warms the metrics on them).  One pipeline's
+    subset (:mod:`~biastar_ms_ros.planning.warmup`): ``runs``, the
+    :class:`~.base.SmoothingOptions` fields of each smoothing (``method``, ``solver``), and
+    ``long_corridor`` (the interior point solver)."""
     out = []
+    if runs is None:
+        runs = [dict(method=m) for m in SMOOTHERS] + [dict(solver=s) for s in QP_SOLVERS]
     if points is not None and inflated is not None:
         limits = limits or Limits(max_velocity=0.5, max_acceleration=1.0)
         spacing = 0.5 * float(inflated.grid.resolution)
-        for kw in [dict(method=m) for m in SMOOTHERS] + [dict(solver=s) for s in QP_SOLVERS]:
+        for kw in runs:
             out.append(smooth_safe(points, limits, inflated.points_free, spacing,
                                    SmoothingOptions(sample_period_s=0.1, **kw), inflated=inflated))
-    ipm.warm_up()
+    if long_corridor:
+        ipm.warm_up()
     return out
 
