@@ -124,9 +124,10 @@ def test_minimum_snap_with_no_time_left_is_not_started_in_any_solver(solver, ref
 
 @pytest.mark.parametrize("options, case", [p[1:3] for p in PATHS], ids=[p[0] for p in PATHS])
 def test_every_solve_is_told_the_time_actually_left(options, case):
-    """A plan 20 s into its 30 s: each solve is told deadline - now (bracketed by the clock
-    readings around the call), not the plan's whole limit nor a stale value."""
-    deadline = time.perf_counter() + 10.0
+    """Each solve is told deadline - now (bracketed by the clock readings around the call),
+    not the plan's whole limit nor a stale value. The deadline is far (600 s) so that no load
+    makes the plan run out of it: the test is about what each solve is told, not about time."""
+    deadline = time.perf_counter() + 600.0
     backend = Recording()
     res = _smooth(case, options, budget=Budget(deadline), backend=backend)
     assert res.status == "ok" and res.fallback is None, res.message
