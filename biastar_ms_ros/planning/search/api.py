@@ -560,11 +560,14 @@ def _path_cost(sg: SearchGrid, nodes: np.ndarray) -> float:
     return float(np.sum(step * (0.5 * (m[:-1] + m[1:]))))
 
 
-def warm_up() -> None:
+def warm_up(algorithms: tuple[str, ...] = ALGORITHMS, costs: tuple[bool, ...] = (False, True),
+            landmark_algorithms: tuple[str, ...] = ("astar",)) -> None:
     """Compile (or load from numba's cache) every kernel of the search stage on a small grid
     with a wall: the search-grid set-up with and without a cost grid, both loops (every
     algorithm, both stop rules, both base distances), the landmark Dijkstras and the path
-    walk, so that no plan pays for it.  Raises whatever a search raises (callers decide)."""
+    walk, so that no plan pays for it.  Raises whatever a search raises (callers decide).
+    One pipeline's subset (:mod:`~biastar_ms_ros.planning.warmup`): ``algorithms``, ``costs``
+    (False: no cost grid, True: a cost grid) and the algorithms run with landmarks."""
     blocked = np.zeros((24, 24), dtype=bool)
     blocked[4:20, 11:13] = True  # a wall with gaps at both ends
     # A costmap's multipliers come coded from its own read-only cells (the planner's
@@ -574,25 +577,30 @@ def warm_up() -> None:
     codes.setflags(write=False)
     table = np.ones(TABLE_SIZE)
     table[1] = 2.0
-    SearchGrid(blocked, cost=Coded(codes, table))
-    for cost in (None, np.full(blocked.shape, 2.0)):
+    if True in costs:
+        SearchGrid(blocked, cost=Coded(codes, table))
+    for cost in [np.full(blocked.shape, 2.0) if c else None for c in costs]:
         sg = SearchGrid(blocked, cost=cost)
-        for algorithm in ALGORITHMS:
+        for algorithm in algorithms:
             if cost is not None and algorithm in UNIFORM_COST_ALGORITHMS:
                 continue
             for kw in (dict(), dict(stop_rule="exact"), dict(distance="octile")):
                 res = search(sg, (0, 0), (23, 23), algorithm=algorithm, **kw)
                 if res.status != "ok":
                     raise RuntimeError(f"search warm-up: {algorithm} {kw}: {res.message}")
-        search(sg, (0, 0), (23, 23), algorithm="astar", landmarks=1)
+        for algorithm in landmark_algorithms:
+            if cost is None or algorithm not in UNIFORM_COST_ALGORITHMS:
+                search(sg, (0, 0), (23, 23), algorithm=algorithm, landmarks=1)
     # Searches beyond the first chunk: the loops' chunk-by-chunk continuation and the
     # separate finish (search/plain_call.py, bidir_call.py) are called from Python there.
-    walled = np.zeros((120, 120), dtype=bool)
-    walled[:119, 60] = True  # open at the bottom row only
-    for cost in (None, np.full(walled.shape, 2.0)):
-        sg = SearchGrid(walled, cost=cost)
-        for algorithm in ("astar", "bidirectional", "optimized"):
-            res = search(sg, (0, 0), (0, 119), algorithm=algorithm)
-            if res.status != "ok" or res.expanded <= FIRST_CHUNK:
-                raise RuntimeError(f"search warm-up: the long {algorithm} query: "
-                                   f"{res.message}, {res.expanded} expansions")
+    long_algorithms = [a for a in ("astar", "bidirectional", "optimized") if a in algorithms]
+    if long_algorithms:
+        walled = np.zeros((120, 120), dtype=bool)
+        walled[:119, 60] = True  # open at the bottom row only
+        for cost in [np.full(walled.shape, 2.0) if c else None for c in costs]:
+            sg = SearchGrid(walled, cost=cost)
+            for algorithm in long_algorithms:
+                res = search(sg, (0, 0), (0, 119), algorithm=algorithm)
+                if res.status != "ok" or res.expanded <= FIRST_CHUNK:
+                    raise RuntimeError(f"search warm-up: the long {algorithm} query: "
+                                       f"{res.message}, {res.expanded} expansions")
