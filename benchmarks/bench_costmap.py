@@ -53,6 +53,7 @@ sys.path.insert(0, str(REPO))
 from biastar_ms_ros.planning.costmap import inflate_to_costmap  # noqa: E402
 from biastar_ms_ros.planning.grid import GridMap  # noqa: E402
 from biastar_ms_ros.planning.inflation import inflate  # noqa: E402
+from biastar_ms_ros.bench.costmaps import changed_costmap  # noqa: E402
 from biastar_ms_ros.bench.sampling import sample_free_pairs  # noqa: E402
 from biastar_ms_ros.io import load_map_server_yaml  # noqa: E402
 from biastar_ms_ros.planning.planner import Planner, PlannerConfig  # noqa: E402
@@ -208,8 +209,8 @@ def print_latency(goals: int, seed: int, algorithms: list[str] | None = None) ->
                 elif case == "republished":
                     g = replace(costmap, data=np.array(costmap.data))
                 else:
-                    g = _changed(costmap, i, seed, [costmap.world_to_cell(*p[:2])
-                                                    for p in (start, goal)])
+                    g = changed_costmap(costmap, i, seed, [costmap.world_to_cell(*p[:2])
+                                                           for p in (start, goal)])
                 t = time.perf_counter()
                 planner.prepare(g)
                 tp = time.perf_counter()
@@ -224,24 +225,6 @@ def print_latency(goals: int, seed: int, algorithms: list[str] | None = None) ->
                   f"{statistics.median(ms) if ms else float('nan'):8.1f}  p90 {p90:8.1f}  "
                   f"(prepare median {statistics.median(prep) if prep else float('nan'):6.1f})  "
                   f"statuses {statuses}", flush=True)
-
-
-def _changed(costmap: GridMap, i: int, seed: int, keep: list) -> GridMap:
-    """``costmap`` with a lethal 0.6 m block at the ``i``-th seeded place clear of the cells
-    in ``keep`` (a new map: the block of the previous call is gone)."""
-    rng = np.random.default_rng((seed, i))
-    side = max(2, int(round(0.6 / costmap.resolution)))
-    data = np.array(costmap.data)
-    for _ in range(100):
-        r = int(rng.integers(1, costmap.height - side - 1))
-        c = int(rng.integers(1, costmap.width - side - 1))
-        if all(not (r - side <= kr < r + 2 * side and c - side <= kc < c + 2 * side)
-               for kr, kc in keep):
-            data[r:r + side, c:c + side] = 100
-            break
-    return GridMap(width=costmap.width, height=costmap.height, resolution=costmap.resolution,
-                   origin_x=costmap.origin_x, origin_y=costmap.origin_y, data=data,
-                   frame_id=costmap.frame_id)
 
 
 def print_targets(n_pairs: int, seed: int) -> int:

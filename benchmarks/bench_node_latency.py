@@ -66,6 +66,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from biastar_ms_ros.planning.costmap import inflate_to_costmap  # noqa: E402
 from biastar_ms_ros.planning.grid import GridMap  # noqa: E402
 from biastar_ms_ros.planning.inflation import inflate  # noqa: E402
+from biastar_ms_ros.bench.costmaps import changed_costmap  # noqa: E402
 from biastar_ms_ros.bench.sampling import sample_free_pairs  # noqa: E402
 from biastar_ms_ros.io import load_map_server_yaml  # noqa: E402
 from biastar_ms_ros.ros import cdr  # noqa: E402
@@ -89,24 +90,6 @@ def synthetic_map(size: int, resolution: float, seed: int) -> GridMap:
         r, c = rng.integers(1, size - h - 1), rng.integers(1, size - w - 1)
         data[r:r + h, c:c + w] = 100
     return GridMap(width=size, height=size, resolution=resolution, data=data)
-
-
-def changed_costmap(costmap: GridMap, i: int, seed: int, keep: list) -> GridMap:
-    """``costmap`` with a lethal block of 0.6 m (at least 2 cells) at the ``i``-th seeded place
-    (clear of the cells in ``keep``, the start and goal of the next plan), as a new map."""
-    rng = np.random.default_rng((seed, i))
-    side = max(2, int(round(0.6 / costmap.resolution)))
-    data = np.array(costmap.data)
-    for _ in range(100):
-        r = int(rng.integers(1, costmap.height - side - 1))
-        c = int(rng.integers(1, costmap.width - side - 1))
-        if all(not (r - side <= kr < r + 2 * side and c - side <= kc < c + 2 * side)
-               for kr, kc in keep):
-            data[r:r + side, c:c + side] = 100
-            break
-    return GridMap(width=costmap.width, height=costmap.height, resolution=costmap.resolution,
-                   origin_x=costmap.origin_x, origin_y=costmap.origin_y, data=data,
-                   frame_id=costmap.frame_id)
 
 
 def rss_mib() -> float:

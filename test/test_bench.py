@@ -264,3 +264,28 @@ def test_smoothing_section_compares_the_smoothers_on_the_same_paths(quick):
     assert "corridor_boxes" not in sec and "smoothing_corridor.png" in sec
     for n in ("1. smooth", "2. duration", "3. smoothing time", "4. max curvature"):
         assert n in sec
+
+
+def test_changed_costmap_puts_one_seeded_lethal_block_clear_of_the_kept_cells():
+    """The latency benchmarks' live-costmap update: a new map with one lethal block of 0.6 m
+    (20 cells at 3 cm), the same for the same (seed, i), clear of the kept cells, the input
+    untouched."""
+    from biastar_ms_ros.bench.costmaps import changed_costmap
+    from biastar_ms_ros.planning.grid import GridMap
+
+    base = GridMap(width=200, height=120, resolution=0.03, origin_x=-1.0, origin_y=2.0,
+                   data=np.zeros((120, 200), dtype=np.int16), frame_id="map")
+    keep = [(60, 100), (10, 10)]
+    a = changed_costmap(base, 3, 7, keep)
+    assert not np.any(np.asarray(base.data))  # a new map
+    rows, cols = np.nonzero(np.asarray(a.data) == 100)
+    assert len(rows) == 20 * 20
+    assert rows.max() - rows.min() == 19 and cols.max() - cols.min() == 19
+    for kr, kc in keep:  # at least one block side away from each kept cell
+        assert not (rows.min() - 20 <= kr < rows.max() + 21 and cols.min() - 20 <= kc < cols.max() + 21)
+    b = changed_costmap(base, 3, 7, keep)
+    assert np.array_equal(np.asarray(a.data), np.asarray(b.data))
+    c = changed_costmap(base, 4, 7, keep)
+    assert not np.array_equal(np.asarray(a.data), np.asarray(c.data))
+    assert (a.width, a.height, a.resolution, a.origin_x, a.origin_y, a.frame_id) == \
+        (base.width, base.height, base.resolution, base.origin_x, base.origin_y, base.frame_id)

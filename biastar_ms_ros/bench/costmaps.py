@@ -93,6 +93,26 @@ class MapRun:
     figure_case: dict[str, Any] = field(default_factory=dict)
 
 
+def changed_costmap(costmap: GridMap, i: int, seed: int, keep: list) -> GridMap:
+    """``costmap`` with a lethal block of 0.6 m (at least 2 cells) at the ``i``-th seeded place
+    clear of the cells ``(row, col)`` in ``keep`` (e.g. the start and goal of the next plan),
+    as a new map: the block of a previous call is not in it. A live costmap's update, for the
+    latency benchmarks (``benchmarks/bench_costmap.py``, ``benchmarks/bench_node_latency.py``)."""
+    rng = np.random.default_rng((seed, i))
+    side = max(2, int(round(0.6 / costmap.resolution)))
+    data = np.array(costmap.data)
+    for _ in range(100):
+        r = int(rng.integers(1, costmap.height - side - 1))
+        c = int(rng.integers(1, costmap.width - side - 1))
+        if all(not (r - side <= kr < r + 2 * side and c - side <= kc < c + 2 * side)
+               for kr, kc in keep):
+            data[r:r + side, c:c + side] = 100
+            break
+    return GridMap(width=costmap.width, height=costmap.height, resolution=costmap.resolution,
+                   origin_x=costmap.origin_x, origin_y=costmap.origin_y, data=data,
+                   frame_id=costmap.frame_id)
+
+
 def clearance_along(dist_m: np.ndarray, grid: GridMap, pts: np.ndarray) -> np.ndarray:
     """Distance (m) to the nearest obstacle cell centre at each point (0 outside the map)."""
     cells, inside = grid.world_to_cells(pts)
