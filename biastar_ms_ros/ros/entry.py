@@ -42,6 +42,7 @@ GIL_SWITCH_INTERVAL_S = 0.0002
 
 
 #: Longest wait of one spin_once of a spinning entry point (s): how late a Ctrl-C is seen.
+_SHUTDOWN_WAIT_S = 5.0  # s: the executor's shutdown waits at most this for running callbacks
 _SPIN_WAIT_S = 0.1
 #: Consecutive ``InvalidHandle`` errors of spin_once tolerated (see :func:`spin_once_safely`).
 MAX_INVALID_HANDLE_RETRIES = 100
@@ -111,6 +112,7 @@ def run_node(argv: list[str] | None, make_node: Callable[[], Node],
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO if own_sigint
                else SignalHandlerOptions.ALL)
     node = None
+    executor = None
     code = 0
     try:
         executor = make_executor()  # first: an interrupt in the node's set-up finds it whole
@@ -140,6 +142,11 @@ def run_node(argv: list[str] | None, make_node: Callable[[], Node],
             signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None:
             node.destroy_node()
+        if executor is not None:
+            # The executor's thread pool: left to the interpreter's exit, a pool that has run
+            # a callback (any service call, e.g. a lifecycle manager's get_state) kept the
+            # process from exiting after Ctrl-C.
+            executor.shutdown(timeout_sec=_SHUTDOWN_WAIT_S)
         rclpy.try_shutdown()
     return code
 

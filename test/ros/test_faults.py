@@ -389,6 +389,51 @@ def test_two_sigints_during_shutdown_print_no_traceback(executable):
     assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
 
 
+@pytest.mark.parametrize("executable, service", [("planner_node", "get_parameters"),
+                                                 ("managed_planner", "get_parameters"),
+                                                 ("managed_planner", "get_state")])
+def test_ctrl_c_after_a_served_service_call_ends_the_process(executable, service):
+    """A node that has served a service call (its get_parameters; the managed node's
+    get_state, as a lifecycle manager asks it) ends on Ctrl-C with code 0: the entry point
+    shuts the executor's thread pool down (left to the interpreter's exit, the managed
+    planner hung after a get_state). A hang fails with every thread's stack."""
+    import signal
+
+    import rclpy
+    from lifecycle_msgs.srv import GetState
+    from rcl_interfaces.srv import GetParameters
+    from rclpy.executors import SingleThreadedExecutor
+
+    child = _Child(_module_main(f"biastar_ms_ros.ros.{executable}"))
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        ready = "planner ready" if executable == "planner_node" else "(unconfigured)"
+        assert child.wait_line(ready), child.text()
+        node = rclpy.create_node("sigint_client", context=context)
+        if service == "get_state":
+            client = node.create_client(GetState, "/planner/get_state")
+            request = GetState.Request()
+        else:
+            client = node.create_client(GetParameters, "/planner/get_parameters")
+            request = GetParameters.Request(names=["robot_radius"])
+        assert client.wait_for_service(timeout_sec=60.0), child.text()  # a bound on a hang
+        future = client.call_async(request)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        executor.spin_until_future_complete(future, timeout_sec=60.0)
+        assert future.done() and future.result() is not None, child.text()
+        child.proc.send_signal(signal.SIGINT)  # the client stays, as a lifecycle manager does
+        code = child.finish()
+        node.destroy_node()
+    finally:
+        child.kill()
+        rclpy.try_shutdown(context=context)
+    text = child.text()
+    assert code == 0, text
+    assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
+
+
 _PROBE = _DEFAULT_SIGINT + """
 import sys
 from rclpy.executors import SingleThreadedExecutor
@@ -458,6 +503,9 @@ def test_entry_point_survives_the_executor_destruction_race():
 
         def add_node(self, node) -> None:
             pass
+
+        def shutdown(self, timeout_sec=None) -> bool:
+            return True
 
         def spin_once(self, timeout_sec=None) -> None:
             self.spins += 1
