@@ -13,11 +13,9 @@ import sys
 import threading
 from pathlib import Path
 
-import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 
-pytestmark = pytest.mark.skipif(not Path("/proc/self/smaps").exists(), reason="needs /proc")
 
 #: The bound the test holds the node to: issue 23's target.  Measured 160 MiB
 #: (docs/performance.md); the whole warm-up instead of the pipeline's adds ~12 MiB and OSQP,

@@ -388,9 +388,7 @@ def _run_plain(sg: SearchGrid, s: int, t: int, kind: int, w: float, scale: float
     elif code == FOUND:
         if diag < 0:  # pragma: no cover - would mean a broken g invariant
             raise RuntimeError("path reconstruction failed: no predecessor")
-        length = (len(path) - 1 - diag) + diag * SQRT2
-        cost = length if not sg.has_cost else \
-            _path_cost(sg, (path[:, 0] + 1) * wp + (path[:, 1] + 1))  # the flat indices
+        length, cost = _cells_length_and_cost(sg, path, diag, wp)
         return SearchResult(status="ok", path=path, length_cells=length, cost=cost,
                             expanded=n, expanded_forward=n, _mask=_ClosedCells(sg, [closed]),
                             message=f"path of {len(path)} cells, length {length:.4f} cells")
@@ -488,9 +486,7 @@ def _run_bidir(sg: SearchGrid, s: int, t: int, kind: int, w: float, scale: float
     elif code == FOUND:
         if diag < 0:  # pragma: no cover - would mean a broken g invariant
             raise RuntimeError("path reconstruction failed: no predecessor")
-        length = (len(path) - 1 - diag) + diag * SQRT2
-        cost = length if not sg.has_cost else \
-            _path_cost(sg, (path[:, 0] + 1) * wp + (path[:, 1] + 1))  # the flat indices
+        length, cost = _cells_length_and_cost(sg, path, diag, wp)
         return SearchResult(status="ok", path=path, length_cells=length, cost=cost,
                             expanded=n_f + n_b, expanded_forward=n_f, expanded_backward=n_b,
                             _mask=mask, meeting_cell=sg.cell(int(ist[7])),
@@ -550,6 +546,17 @@ def _run_jps(sg: SearchGrid, s: int, t: int, w: float, dist: int, budget: Budget
     finally:
         if finished:  # after an exception mid-loop the buffers are simply dropped
             sg._release(ws)
+
+
+def _cells_length_and_cost(sg: SearchGrid, path: np.ndarray, diag: int,
+                           wp: int) -> tuple[float, float]:
+    """``(length, cost)`` in cells of an 8-connected cell path (``(row, col)`` rows) with
+    ``diag`` diagonal steps, on ``sg`` (padded width ``wp``): the cost is the length without
+    a cost grid, else :func:`_path_cost` of the path's flat padded indices."""
+    length = (len(path) - 1 - diag) + diag * SQRT2
+    if not sg.has_cost:
+        return length, length
+    return length, _path_cost(sg, (path[:, 0] + 1) * wp + (path[:, 1] + 1))
 
 
 def _path_cost(sg: SearchGrid, nodes: np.ndarray) -> float:
