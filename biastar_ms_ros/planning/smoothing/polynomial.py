@@ -171,67 +171,154 @@ def _max_norm_kernel(c, bern, grid, rel_tol, max_depth, out):
     out (S,).  Work per segment: O(m^2) per subdivision, at most ``max_depth`` levels."""
     s, n, dim = c.shape
     m = 2 * (n - 1)
-    g = np.empty(m + 1)
     cap = 2 * max_depth + 4
-    stack = np.empty((cap, m + 1))  # Bernstein coefficients of the intervals to look at
+    g = np.empty(m + 1)
+    stack = np.empty((cap, m + 1))
     depth = np.empty(cap, dtype=np.int64)
     tmp = np.empty(m + 1)
     left = np.empty(m + 1)
     for i in range(s):
-        for k in range(m + 1):
-            g[k] = 0.0
-        for a in range(n):
-            for b in range(n):
-                acc = 0.0
-                for d in range(dim):
-                    acc += c[i, a, d] * c[i, b, d]
-                g[a + b] += acc
-        best = 0.0
-        for q in range(grid.shape[0]):
-            x = grid[q]
-            v = g[m]
-            for k in range(m - 1, -1, -1):
-                v = v * x + g[k]
-            if v > best:
-                best = v
-        for k in range(m + 1):
+        out[i] = math.sqrt(max(_max_norm_one(c, i, bern, grid, rel_tol, max_depth, 0.0,
+                                             g, stack, depth, tmp, left), 0.0))
+
+
+@njit(cache=True, nogil=True)
+def _max_norm_one(c, i, bern, grid, rel_tol, max_depth, floor_sq, g, stack, depth, tmp, left):
+    """The branch and bound of :func:`_max_norm_kernel` on segment i: max over [0, 1] of
+    |p_i|^2, an attained value, exact to ``rel_tol`` when it is >= ``floor_sq`` (intervals
+    whose bound is below max(best, floor_sq) (1 + rel_tol) are dropped: with floor_sq > 0
+    a value below the floor only says the maximum is below it).  Work arrays: g (m+1,),
+    stack (2 max_depth + 4, m+1), depth (same rows,) int64, tmp, left (m+1,)."""
+    n, dim = c.shape[1], c.shape[2]
+    m = 2 * (n - 1)
+    cap = stack.shape[0]
+    for k in range(m + 1):
+        g[k] = 0.0
+    for a in range(n):
+        for b in range(n):
             acc = 0.0
-            for j in range(k + 1):
-                acc += bern[k, j] * g[j]
-            stack[0, k] = acc
-        depth[0] = 0
-        top = 1
-        for e in (0, m):  # the ends are attained values
-            if stack[0, e] > best:
-                best = stack[0, e]
-        while top > 0:
-            top -= 1
-            lvl = depth[top]
-            ub = stack[top, 0]
-            for k in range(1, m + 1):
-                if stack[top, k] > ub:
-                    ub = stack[top, k]
-            if ub <= best * (1.0 + rel_tol) or lvl >= max_depth or top + 2 > cap:
-                continue
-            # de Casteljau at 1/2: the left half into tmp, the right half in place
-            for k in range(m + 1):
-                tmp[k] = stack[top, k]
-            left[0] = tmp[0]
-            for r in range(1, m + 1):
-                for k in range(m - r + 1):
-                    tmp[k] = 0.5 * (tmp[k] + tmp[k + 1])
-                left[r] = tmp[0]
-            for k in range(m + 1):
-                stack[top, k] = tmp[k]  # tmp[k] now holds the right half's k-th coefficient
-            if left[m] > best:  # the value at the midpoint
-                best = left[m]
-            depth[top] = lvl + 1
-            top += 1
-            for k in range(m + 1):
-                stack[top, k] = left[k]
-            depth[top] = lvl + 1
-            top += 1
-        out[i] = math.sqrt(max(best, 0.0))
+            for d in range(dim):
+                acc += c[i, a, d] * c[i, b, d]
+            g[a + b] += acc
+    best = 0.0
+    for q in range(grid.shape[0]):
+        x = grid[q]
+        v = g[m]
+        for k in range(m - 1, -1, -1):
+            v = v * x + g[k]
+        if v > best:
+            best = v
+    for k in range(m + 1):
+        acc = 0.0
+        for j in range(k + 1):
+            acc += bern[k, j] * g[j]
+        stack[0, k] = acc
+    depth[0] = 0
+    top = 1
+    for e in (0, m):  # the ends are attained values
+        if stack[0, e] > best:
+            best = stack[0, e]
+    while top > 0:
+        top -= 1
+        lvl = depth[top]
+        ub = stack[top, 0]
+        for k in range(1, m + 1):
+            if stack[top, k] > ub:
+                ub = stack[top, k]
+        if ub <= max(best, floor_sq) * (1.0 + rel_tol) or lvl >= max_depth or top + 2 > cap:
+            continue
+        # de Casteljau at 1/2: the left half into tmp, the right half in place
+        for k in range(m + 1):
+            tmp[k] = stack[top, k]
+        left[0] = tmp[0]
+        for r in range(1, m + 1):
+            for k in range(m - r + 1):
+                tmp[k] = 0.5 * (tmp[k] + tmp[k + 1])
+            left[r] = tmp[0]
+        for k in range(m + 1):
+            stack[top, k] = tmp[k]  # tmp[k] now holds the right half's k-th coefficient
+        if left[m] > best:  # the value at the midpoint
+            best = left[m]
+        depth[top] = lvl + 1
+        top += 1
+        for k in range(m + 1):
+            stack[top, k] = left[k]
+        depth[top] = lvl + 1
+        top += 1
+    return best
+
+
+@njit(cache=True, nogil=True)
+def _peaks_kernel(dc, basis, bern, sampled, bound):
+    """Per segment of the power-basis polynomials dc (S, n, D): sampled[i] the largest
+    |p_i| at the grid points (basis (G, n): basis[g, k] = tau_g^k) and bound[i] the largest
+    norm of its Bernstein coefficients (bern (n, n) = :func:`power_to_bernstein` (n - 1)),
+    an upper bound of max |p_i| on [0, 1] (the convex hull).  The caller checks the shapes."""
+    s, n, dim = dc.shape
+    for i in range(s):
+        top = 0.0
+        for q in range(basis.shape[0]):
+            acc = 0.0
+            for d in range(dim):
+                v = 0.0
+                for k in range(n):
+                    v += basis[q, k] * dc[i, k, d]
+                acc += v * v
+            if acc > top:
+                top = acc
+        sampled[i] = math.sqrt(top)
+        top = 0.0
+        for k in range(n):
+            acc = 0.0
+            for d in range(dim):
+                v = 0.0
+                for j in range(k + 1):
+                    v += bern[k, j] * dc[i, j, d]
+                acc += v * v
+            if acc > top:
+                top = acc
+        bound[i] = math.sqrt(top)
+
+
+@njit(cache=True, nogil=True)
+def _global_max_search(dc, cand, scale, bound, exact_unit, best, bern, grid, rel_tol, max_depth):
+    """max(best, max over the segments cand (int64, by decreasing bound / scale) of
+    max |p_i| / scale_i) exactly to ``rel_tol``: each segment's branch and bound drops
+    what cannot beat the best value found so far (any segment's); the search stops at the
+    first segment whose bound (bound / scale, hull bound) is below it.  exact_unit (S,):
+    known exact maxima (NaN: unknown), filled where a search was exact (its value at
+    least the floor it was given).  dc (S, n, D) power basis, bern the power-to-Bernstein
+    matrix of degree 2 (n - 1), grid (G,) seed points.  The caller checks the shapes."""
+    n = dc.shape[1]
+    m = 2 * (n - 1)
+    cap = 2 * max_depth + 4
+    g = np.empty(m + 1)
+    stack = np.empty((cap, m + 1))
+    depth = np.empty(cap, dtype=np.int64)
+    tmp = np.empty(m + 1)
+    left = np.empty(m + 1)
+    for q in range(cand.shape[0]):
+        i = cand[q]
+        if bound[i] / scale[i] < best * (1.0 - 1e-9):  # (a tight hull rounds below the samples)
+            break
+        v = exact_unit[i]
+        if math.isnan(v):
+            floor = best * scale[i]
+            v = math.sqrt(max(_max_norm_one(dc, i, bern, grid, rel_tol, max_depth, floor * floor,
+                                            g, stack, depth, tmp, left), 0.0))
+            if v >= floor:
+                exact_unit[i] = v
+        if v / scale[i] > best:
+            best = v / scale[i]
+    return best
+
+
+@functools.lru_cache(maxsize=8)
+def _power_grid(num_points: int, n: int) -> np.ndarray:
+    """(G, n) read-only tau_g^k at G equal steps of [0, 1]."""
+    out = np.ascontiguousarray(np.vander(np.linspace(0.0, 1.0, num_points), n, increasing=True))
+    out.setflags(write=False)
+    return out
 
 
 @functools.lru_cache(maxsize=8)
@@ -436,8 +523,10 @@ class PiecewisePolynomial:
     def _global_max(self, order: int) -> float:
         """max over the trajectory of |d^order p / dt^order| (SI), root-found.
 
-        Exact like ``max(segment_max_...)`` but root-finds only the segments whose
-        Bernstein upper bound reaches the largest sampled value (usually a few).
+        Exact like ``max(segment_max_...)`` (to :data:`MAX_NORM_REL_TOL`) but searches only
+        the segments whose Bernstein upper bound reaches the largest sampled value, by
+        decreasing bound, each branch and bound dropping what cannot beat the best value
+        so far, until the next bound is below it (:func:`_global_max_search`).
         """
         cache = self.__dict__.setdefault("_unit_max_cache", {})
         scale = self.durations ** order
@@ -450,21 +539,21 @@ class PiecewisePolynomial:
         # array and shared with time_scaled() copies like ``_unit_max_cache``.
         peaks = self.__dict__.setdefault("_unit_peak_cache", {})
         if order not in peaks:
-            dc = derivative_coefficients(self.coefficients, order)
-            grid = np.matmul(derivative_basis(PEAK_GRID, order), self.coefficients)
-            peaks[order] = (dc, np.sqrt((grid * grid).sum(axis=2).max(axis=1)),
-                            norm_upper_bound_on_unit_interval(dc),
-                            np.full(self.num_segments, np.nan))
+            dc = np.ascontiguousarray(derivative_coefficients(self.coefficients, order))
+            n = dc.shape[1]
+            sampled_unit, bound_unit = np.empty(self.num_segments), np.empty(self.num_segments)
+            _peaks_kernel(dc, _power_grid(PEAK_GRID, n), power_to_bernstein(n - 1),
+                          sampled_unit, bound_unit)
+            peaks[order] = (dc, sampled_unit, bound_unit, np.full(self.num_segments, np.nan))
         dc, sampled_unit, bound_unit, exact_unit = peaks[order]
-        sampled = sampled_unit / scale
+        scale = np.ascontiguousarray(scale, dtype=np.float64)
+        top = float((sampled_unit / scale).max())
         bound = bound_unit / scale
-        top = sampled.max()
         cand = np.nonzero(bound >= top * (1.0 - 1e-9))[0]  # (a tight hull rounds below the samples)
-        todo = cand[np.isnan(exact_unit[cand])]
-        if todo.size:
-            exact_unit[todo] = max_norm_on_unit_interval(dc[todo])
-        exact = exact_unit[cand] / scale[cand]
-        return float(max(exact.max(), top))
+        cand = np.ascontiguousarray(cand[np.argsort(-bound[cand], kind="stable")], dtype=np.int64)
+        return float(_global_max_search(dc, cand, scale, bound_unit, exact_unit, top,
+                                        power_to_bernstein(2 * (dc.shape[1] - 1)),
+                                        _unit_grid(17), MAX_NORM_REL_TOL, _MAX_NORM_DEPTH))
 
     def max_speed(self) -> float:
         """Maximum speed (m/s) over the whole trajectory (root-found)."""

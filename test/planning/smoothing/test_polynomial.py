@@ -78,6 +78,50 @@ def test_global_maxima_cache_is_shared_with_time_scaled_copies():
         assert scaled.max_acceleration() == pytest.approx(a / k ** 2, rel=1e-12)
 
 
+def _interior_peaks(s: int, order: int, rng, tie: bool) -> np.ndarray:
+    """(s, 8, 2) power-basis segments whose d^order/dtau^order has its largest norm
+    inside (0, 1), off the 17-point seed grid: x^(order) = h (1 - b (tau - t0)^2) plus a
+    small quintic, y^(order) a small cubic; peak heights h within 1e-7 of 1 with ``tie``."""
+    P = np.polynomial.Polynomial
+    out = np.zeros((s, 8, 2))
+    for i in range(s):
+        t0 = rng.uniform(0.1, 0.9)
+        h = 1.0 + (1e-7 if tie else 0.3) * rng.uniform(-1.0, 1.0)
+        qx = h * (1.0 - rng.uniform(0.5, 2.0) * P([-t0, 1.0]) ** 2) + 1e-3 * P(rng.normal(size=6))
+        qy = 0.05 * P([-t0, 1.0]) ** 3
+        for axis, q in ((0, qx), (1, qy)):
+            coef = q.integ(order).coef
+            out[i, :coef.shape[0], axis] = coef
+    return out
+
+
+def test_global_maxima_search_equals_every_segment_root_found():
+    """The search with a shared best value (only what can beat it is refined) gives the
+    maximum of every segment's own root-found maximum where the peaks are inside the
+    segments (off the seed grid), also when hundreds of segments peak within 1e-7 of each
+    other (a retimed curve at its limits) under different durations; a second call (the
+    cached maxima of the segments searched) and a time-scaled copy give the same."""
+    rng = np.random.default_rng(7)
+    for trial in range(24):
+        order = 1 + trial % 2
+        s = int(rng.integers(1, 300))
+        c = _interior_peaks(s, order, rng, tie=trial % 4 >= 2)
+        d = 1.0 + (1e-8 if trial % 4 >= 2 else 0.2) * rng.uniform(-1.0, 1.0, s)
+        poly = PiecewisePolynomial(c, d)
+        get = poly.max_speed if order == 1 else poly.max_acceleration
+        ref = float(np.max(max_norm_on_unit_interval(
+            poly_.derivative_coefficients(c, order)) / d ** order))
+        grid = np.matmul(bern_.derivative_basis(poly_.PEAK_GRID, order), c)
+        top = float((np.hypot(grid[..., 0], grid[..., 1]).max(axis=1) / d ** order).max())
+        assert ref > top * (1.0 + 1e-9)  # the largest value is not on the seed grid
+        assert get() == pytest.approx(ref, rel=1e-12, abs=0.0)
+        assert get() == pytest.approx(ref, rel=1e-12, abs=0.0)  # the cached maxima
+        k = float(rng.uniform(0.3, 3.0))
+        scaled = poly.time_scaled(k)
+        got = scaled.max_speed() if order == 1 else scaled.max_acceleration()
+        assert got == pytest.approx(ref / k ** order, rel=1e-12, abs=0.0)
+
+
 def test_cached_tables_are_not_shared_mutable_state():
     q = poly_.cost_matrix(4)
     q[:] = 0.0  # the caller's copy
