@@ -107,6 +107,65 @@ def _hermite_matrix() -> np.ndarray:
 _HERMITE = _hermite_matrix()
 
 
+#: (9, 8) first / second tau-derivative bases at 9 equal steps (the fit's sampled peaks)
+_VEL_GRID = np.ascontiguousarray(derivative_basis(9, 1))
+_ACC_GRID = np.ascontiguousarray(derivative_basis(9, 2))
+
+
+@njit(cache=True)
+def _fit_kernel(der, h, q, piece, lo_t, hi_t, herm, p2b, vel_grid, acc_grid, vlim, alim,
+                bez, inside, over):
+    """The fits of step 4 for the retimed pieces q (int64): piece i from the boundary states
+    der[i], der[i + 1] (p, v, a, j per second) and its duration h[i] by the Hermite matrix
+    herm (8, 8); bez[i] its Bezier control points (p2b the power-to-Bezier matrix),
+    inside[i] whether they lie in [lo_t, hi_t] of its curve piece piece[i], over[i]
+    whether its sampled speed (vel_grid (G, 8)) exceeds vlim or its sampled acceleration
+    (acc_grid) alim.  The caller checks the shapes."""
+    e = np.empty((8, 2))
+    coef = np.empty((8, 2))
+    for qi in range(q.shape[0]):
+        i = q[qi]
+        hq = h[i]
+        pw = 1.0
+        for r in range(4):  # scale d/dt -> d/dtau
+            for d in range(2):
+                e[r, d] = der[i, r, d] * pw
+                e[4 + r, d] = der[i + 1, r, d] * pw
+            pw *= hq
+        for a in range(8):
+            for d in range(2):
+                acc = 0.0
+                for b in range(8):
+                    acc += herm[a, b] * e[b, d]
+                coef[a, d] = acc
+        pc = piece[i]
+        ok = True
+        for a in range(8):
+            for d in range(2):
+                acc = 0.0
+                for b in range(8):
+                    acc += p2b[a, b] * coef[b, d]
+                bez[i, a, d] = acc
+                if not (acc >= lo_t[pc, d] and acc <= hi_t[pc, d]):
+                    ok = False
+        inside[i] = ok
+        vm = 0.0
+        am = 0.0
+        for g in range(vel_grid.shape[0]):
+            vx = 0.0
+            vy = 0.0
+            ax = 0.0
+            ay = 0.0
+            for b in range(8):
+                vx += vel_grid[g, b] * coef[b, 0]
+                vy += vel_grid[g, b] * coef[b, 1]
+                ax += acc_grid[g, b] * coef[b, 0]
+                ay += acc_grid[g, b] * coef[b, 1]
+            vm = max(vm, math.hypot(vx, vy))
+            am = max(am, math.hypot(ax, ay))
+        over[i] = vm / hq > vlim or am / (hq * hq) > alim
+
+
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
 
 def bspline5(x: np.ndarray, r: int) -> np.ndarray:
@@ -503,20 +562,8 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
         der[0, 1:] = 0.0
         der[-1, 1:] = 0.0
         q = np.nonzero(redo)[0]
-        hq = h[q]
-        powers = hq[:, None] ** np.arange(4)[None, :]  # scale d/dt -> d/dtau
-        e0 = der[q] * powers[:, :, None]
-        e1 = der[q + 1] * powers[:, :, None]
-        coef = np.matmul(_HERMITE[None], np.concatenate((e0, e1), axis=1))  # (Q, 8, 2)
-        bq = np.matmul(POWER_TO_BEZIER[None], coef)
-        bez[q] = bq
-        pq = piece[q]
-        inside[q] = ((bq >= lo_t[pq][:, None, :]) & (bq <= hi_t[pq][:, None, :])).all(axis=(1, 2))
-        vel = np.matmul(derivative_basis(9, 1)[None], coef)
-        acc = np.matmul(derivative_basis(9, 2)[None], coef)
-        over[q] = ((np.hypot(vel[..., 0], vel[..., 1]).max(axis=1) / hq > vmax * (1.0 + fit_tol))
-                   | (np.hypot(acc[..., 0], acc[..., 1]).max(axis=1) / hq ** 2
-                      > amax * (1.0 + fit_tol)))
+        _fit_kernel(der, h, q, piece, lo_t, hi_t, _HERMITE, POWER_TO_BEZIER, _VEL_GRID,
+                    _ACC_GRID, vmax * (1.0 + fit_tol), amax * (1.0 + fit_tol), bez, inside, over)
         bad = np.unique(piece[~inside])
         if (level[bad] >= max_level).any():
             return None

@@ -121,38 +121,56 @@ def _assemble(hp, n_free, band):
 def band_ldl(w):
     """In-place LDL^T of a symmetric positive definite band matrix of half band 7 in lower
     storage (w[j, d] = K[j + d, j], w (n, 8)): w[:, 0] becomes D, w[:, 1:] the unit lower
-    factor.  False when a pivot is not positive and finite (not positive definite)."""
+    factor.  False when a pivot is not positive and finite (not positive definite).
+    (The columns with a full band below them run with constant loop bounds: unrolled.)"""
     n = w.shape[0]
     for j in range(n):
         dj = w[j, 0]
         if not (dj > 0.0) or not math.isfinite(dj):
             return False
-        top = min(7, n - 1 - j)
         inv = 1.0 / dj
-        for p in range(1, top + 1):
-            f = w[j, p] * inv
-            for q in range(p, top + 1):
-                w[j + p, q - p] -= f * w[j, q]
-        for p in range(1, top + 1):
-            w[j, p] *= inv
+        if j + 7 < n:
+            for p in range(1, 8):
+                f = w[j, p] * inv
+                for q in range(p, 8):
+                    w[j + p, q - p] -= f * w[j, q]
+            for p in range(1, 8):
+                w[j, p] *= inv
+        else:
+            top = n - 1 - j
+            for p in range(1, top + 1):
+                f = w[j, p] * inv
+                for q in range(p, top + 1):
+                    w[j + p, q - p] -= f * w[j, q]
+            for p in range(1, top + 1):
+                w[j, p] *= inv
     return True
 
 
 @njit(cache=True)
 def band_ldl_solve(w, b):
-    """b <- (L D L^T)^-1 b for the factor of :func:`band_ldl` (row-oriented sweeps)."""
+    """b <- (L D L^T)^-1 b for the factor of :func:`band_ldl` (L y = b column by column,
+    L^T x = y row by row)."""
     n = w.shape[0]
-    for j in range(n):  # L y = b: y_j = b_j - sum_p L[j, j - p] y_{j - p}
-        acc = b[j]
-        for p in range(1, min(7, j) + 1):
-            acc -= w[j - p, p] * b[j - p]
-        b[j] = acc
+    for j in range(n):  # L y = b: y_j known, subtract L[j + p, j] y_j below it
+        bj = b[j]
+        if j + 7 < n:
+            for p in range(1, 8):
+                b[j + p] -= w[j, p] * bj
+        else:
+            for p in range(1, n - j):
+                b[j + p] -= w[j, p] * bj
     for j in range(n):
         b[j] /= w[j, 0]
     for j in range(n - 1, -1, -1):  # L^T x = y
         acc = b[j]
-        for p in range(1, min(7, n - 1 - j) + 1):
-            acc -= w[j, p] * b[j + p]
+        if j + 7 < n:
+            acc -= (((w[j, 1] * b[j + 1] + w[j, 2] * b[j + 2])
+                     + (w[j, 3] * b[j + 3] + w[j, 4] * b[j + 4]))
+                    + ((w[j, 5] * b[j + 5] + w[j, 6] * b[j + 6]) + w[j, 7] * b[j + 7]))
+        else:
+            for p in range(1, n - j):
+                acc -= w[j, p] * b[j + p]
         b[j] = acc
 
 
@@ -164,19 +182,27 @@ def _band_matvec(lb, x, out):
     for j in range(n):
         out[j] = lb[j, 0] * x[j]
     for j in range(n):
-        for d in range(1, min(kl, n - 1 - j) + 1):
-            v = lb[j, d]
-            out[j + d] += v * x[j]
-            out[j] += v * x[j + d]
+        xj = x[j]
+        acc = out[j]
+        if kl == 7 and j + 7 < n:  # the full band: constant bounds (unrolled)
+            for d in range(1, 8):
+                v = lb[j, d]
+                out[j + d] += v * xj
+                acc += v * x[j + d]
+        else:
+            for d in range(1, min(kl, n - 1 - j) + 1):
+                v = lb[j, d]
+                out[j + d] += v * xj
+                acc += v * x[j + d]
+        out[j] = acc
 
 
 @njit(cache=True)
 def _max_step(v, dv, a):
-    """The largest step <= a keeping v + step dv > 0 (v > 0)."""
-    if dv < 0.0:
-        q = -v / dv
-        if q < a:
-            return q
+    """The largest step <= a keeping v + step dv > 0 (v > 0; the quotient only when it is
+    the smaller)."""
+    if dv < 0.0 and v < -a * dv:
+        return -v / dv
     return a
 
 
@@ -188,19 +214,16 @@ def _knot_step(hb, g, a_blk, lo, hi, x, z_l, z_u, w, tol_mu, tol_d, wk, wr):
     hb (n, 8) the Hessian's lower band; g (n,) the linear cost; a_blk (K, 7, 4), lo, hi
     (K, 7): the rows and bounds (A block diagonal: 7 rows on the 4 variables of each free
     knot); x (n,); z_l, z_u (K, 7) the bound multipliers (> 0); w: work of hb's shape;
-    wk (3, n), wr (6, K, 7) work.  The caller checks the shapes and that l < A x < u."""
+    wk (3, n), wr (7, K, 7) work.  The caller checks the shapes and that l < A x < u."""
     n = x.shape[0]
     kn = a_blk.shape[0]
     grad, dx_a, dx = wk[0], wk[1], wk[2]
-    s_l, s_u, ds_a, dzl_a, dzu_a, ds = wr[0], wr[1], wr[2], wr[3], wr[4], wr[5]
+    s_l, s_u, ds_a, dzl_a, dzu_a, i_l, i_u = wr[0], wr[1], wr[2], wr[3], wr[4], wr[5], wr[6]
     _band_matvec(hb, x, grad)
-    for j in range(n):
-        for d in range(w.shape[1]):
-            w[j, d] = hb[j, d]
     mu = 0.0
     rd = 0.0
     xmax = 0.0
-    for kk in range(kn):  # slacks, duality measure, dual residual, normal matrix
+    for kk in range(kn):  # slacks (and their inverses), duality measure, dual residual
         b = 4 * kk
         r0 = grad[b] + g[b]
         r1 = grad[b + 1] + g[b + 1]
@@ -216,6 +239,8 @@ def _knot_step(hb, g, a_blk, lo, hi, x, z_l, z_u, w, tol_mu, tol_d, wk, wr):
             su = hi[kk, r] - ax
             s_l[kk, r] = sl
             s_u[kk, r] = su
+            i_l[kk, r] = 1.0 / sl
+            i_u[kk, r] = 1.0 / su
             zl = z_l[kk, r]
             zu = z_u[kk, r]
             mu += sl * zl + su * zu
@@ -224,7 +249,26 @@ def _knot_step(hb, g, a_blk, lo, hi, x, z_l, z_u, w, tol_mu, tol_d, wk, wr):
             r1 -= a1 * dz
             r2 -= a2 * dz
             r3 -= a3 * dz
-            dr = zl / sl + zu / su
+        grad[b] += g[b]
+        grad[b + 1] += g[b + 1]
+        grad[b + 2] += g[b + 2]
+        grad[b + 3] += g[b + 3]
+        rd = max(rd, abs(r0), abs(r1), abs(r2), abs(r3))
+        xmax = max(xmax, abs(x[b]))
+    mu /= 14.0 * kn
+    if mu <= tol_mu and rd <= tol_d * (1.0 + xmax):
+        return 1
+    for j in range(n):  # the normal matrix H + A^T (Z_l / S_l + Z_u / S_u) A
+        for d in range(8):
+            w[j, d] = hb[j, d]
+    for kk in range(kn):
+        b = 4 * kk
+        for r in range(7):
+            a0 = a_blk[kk, r, 0]
+            a1 = a_blk[kk, r, 1]
+            a2 = a_blk[kk, r, 2]
+            a3 = a_blk[kk, r, 3]
+            dr = z_l[kk, r] * i_l[kk, r] + z_u[kk, r] * i_u[kk, r]
             w[b, 0] += dr * a0 * a0
             w[b, 1] += dr * a0 * a1
             w[b, 2] += dr * a0 * a2
@@ -235,15 +279,6 @@ def _knot_step(hb, g, a_blk, lo, hi, x, z_l, z_u, w, tol_mu, tol_d, wk, wr):
             w[b + 2, 0] += dr * a2 * a2
             w[b + 2, 1] += dr * a2 * a3
             w[b + 3, 0] += dr * a3 * a3
-        grad[b] += g[b]
-        grad[b + 1] += g[b + 1]
-        grad[b + 2] += g[b + 2]
-        grad[b + 3] += g[b + 3]
-        rd = max(rd, abs(r0), abs(r1), abs(r2), abs(r3))
-        xmax = max(xmax, abs(x[b]))
-    mu /= 14.0 * kn
-    if mu <= tol_mu and rd <= tol_d * (1.0 + xmax):
-        return 1
     if not band_ldl(w):
         return -1
     # predictor: complementarity target 0
@@ -259,8 +294,8 @@ def _knot_step(hb, g, a_blk, lo, hi, x, z_l, z_u, w, tol_mu, tol_d, wk, wr):
             ds_a[kk, r] = d  # ds_l = A dx, ds_u = -A dx
             zl = z_l[kk, r]
             zu = z_u[kk, r]
-            dzl = -zl - zl * d / s_l[kk, r]
-            dzu = -zu + zu * d / s_u[kk, r]
+            dzl = -zl - zl * d * i_l[kk, r]
+            dzu = -zu + zu * d * i_u[kk, r]
             dzl_a[kk, r] = dzl
             dzu_a[kk, r] = dzu
             a = _max_step(s_l[kk, r], d, a)
@@ -289,7 +324,7 @@ def _knot_step(hb, g, a_blk, lo, hi, x, z_l, z_u, w, tol_mu, tol_d, wk, wr):
             t_u = smu + d * dzu_a[kk, r]
             dzl_a[kk, r] = t_l  # kept for the multiplier steps below
             dzu_a[kk, r] = t_u
-            qv = t_l / s_l[kk, r] - t_u / s_u[kk, r]
+            qv = t_l * i_l[kk, r] - t_u * i_u[kk, r]
             q0 += a_blk[kk, r, 0] * qv
             q1 += a_blk[kk, r, 1] * qv
             q2 += a_blk[kk, r, 2] * qv
@@ -312,9 +347,8 @@ def _knot_step(hb, g, a_blk, lo, hi, x, z_l, z_u, w, tol_mu, tol_d, wk, wr):
             su = s_u[kk, r]
             zl = z_l[kk, r]
             zu = z_u[kk, r]
-            dzl = (dzl_a[kk, r] - sl * zl - zl * d) / sl
-            dzu = (dzu_a[kk, r] - su * zu + zu * d) / su
-            ds[kk, r] = d
+            dzl = (dzl_a[kk, r] - sl * zl - zl * d) * i_l[kk, r]
+            dzu = (dzu_a[kk, r] - su * zu + zu * d) * i_u[kk, r]
             dzl_a[kk, r] = dzl
             dzu_a[kk, r] = dzu
             a = _max_step(sl, d, a)
@@ -430,7 +464,7 @@ def solve_axis(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.ndarr
     z_u = z_l.copy()
     w = np.empty_like(sy.hb)
     wk = np.empty((3, n))
-    wr = np.empty((6, kn, 7))
+    wr = np.empty((7, kn, 7))
     for it in range(1, max_iter + 1):
         if poll is not None:
             poll()
