@@ -197,25 +197,47 @@ def time_law(ss: np.ndarray, dt: float, tc: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def _time_law_kernel(ss, dt, tc, out):
-    """Compiled :func:`time_law` (the same sums, term by term): out (C, 4) gets S, S',
-    S'', S''' at the times tc added.  The caller checks the shapes (out zeroed, ss
-    non-empty)."""
+    """Compiled :func:`time_law` (the same terms; the powers y^(5 - r) by products, and
+    the seven offsets summed per derivative before the 1 / ((5 - r)! dt^r) factor): out
+    (C, 4) gets S, S', S'', S''' at the times tc added.  The caller checks the shapes (out
+    zeroed, ss non-empty)."""
     g = ss.shape[0]
-    binom = (1.0, 6.0, 15.0, 20.0, 15.0, 6.0, 1.0)
-    fact = (120.0, 24.0, 6.0, 2.0)  # (5 - r)!
+    binom = (1.0, -6.0, 15.0, -20.0, 15.0, -6.0, 1.0)  # (-1)^q C(6, q)
+    sc1 = 1.0 / (24.0 * dt)  # 1 / ((5 - r)! dt^r)
+    sc2 = 1.0 / (6.0 * dt * dt)
+    sc3 = 1.0 / (2.0 * dt * dt * dt)
     for c in range(tc.shape[0]):
         base = math.floor(tc[c] / dt)
+        o0 = 0.0
+        o1 = 0.0
+        o2 = 0.0
+        o3 = 0.0
         for off in range(-3, 4):
             k = base + off
             x = tc[c] / dt - k
             coef = ss[min(max(int(k), 0), g - 1)]
-            for r in range(4):
-                acc = 0.0
-                for q in range(7):
-                    y = x + 3.0 - q
-                    if y > 0.0:
-                        acc += (-1.0 if q % 2 else 1.0) * binom[q] * y ** (5 - r)
-                out[c, r] += coef * (acc / fact[r]) / dt ** r
+            a0 = 0.0
+            a1 = 0.0
+            a2 = 0.0
+            a3 = 0.0
+            for q in range(7):
+                y = x + 3.0 - q
+                if y > 0.0:
+                    y2 = y * y
+                    y3 = y2 * y
+                    bq = binom[q]
+                    a0 += bq * (y3 * y2)
+                    a1 += bq * (y2 * y2)
+                    a2 += bq * y3
+                    a3 += bq * y2
+            o0 += coef * a0
+            o1 += coef * a1
+            o2 += coef * a2
+            o3 += coef * a3
+        out[c, 0] += o0 / 120.0
+        out[c, 1] += o1 * sc1
+        out[c, 2] += o2 * sc2
+        out[c, 3] += o3 * sc3
 
 
 def composed_derivatives(c: np.ndarray, u_st: np.ndarray, s_st: np.ndarray, ss: np.ndarray,
@@ -323,17 +345,12 @@ def stations(c: np.ndarray, samples: int) -> tuple[np.ndarray, ...]:
     m = c.shape[0]
     uni = np.linspace(0.0, 1.0, samples + 1)
     fine = np.unique(np.concatenate((uni, uni ** 4)))
-    taus = []
-    for i in range(m):
-        if m == 1:
-            taus.append(np.unique(np.concatenate((fine, 1.0 - fine))))
-        elif i == 0:
-            taus.append(fine)
-        elif i == m - 1:
-            taus.append(np.unique(1.0 - fine))
-        else:
-            taus.append(uni)
-    counts = np.array([t_.shape[0] for t_ in taus])
+    if m == 1:
+        taus = [np.unique(np.concatenate((fine, 1.0 - fine)))]
+    else:  # the first, the M - 2 inner pieces (all the same steps), the last
+        taus = [fine, np.tile(uni, m - 2), np.unique(1.0 - fine)]
+    counts = np.full(m, uni.shape[0])
+    counts[0], counts[-1] = taus[0].shape[0], taus[-1].shape[0]
     tau = np.ascontiguousarray(np.concatenate(taus))
     owner = np.repeat(np.arange(m), counts)
     speed = np.empty(tau.shape[0])
@@ -344,8 +361,7 @@ def stations(c: np.ndarray, samples: int) -> tuple[np.ndarray, ...]:
     # near the rest ends the parametrisation degenerates (speed ~ tau^3): no curvature
     # limit where the parameter speed is below 1e-3 of its piece's largest (the speed of
     # the traversal is ~0 there anyway)
-    ref = np.zeros(m)
-    np.maximum.at(ref, owner, speed)
+    ref = np.maximum.reduceat(speed, np.concatenate(([0], np.cumsum(counts)[:-1])))
     ok = speed > 1e-3 * ref[owner]
     with np.errstate(divide="ignore", invalid="ignore"):
         kappa = np.where(ok, np.abs(cross) / np.maximum(speed, 1e-300) ** 3, 0.0)
@@ -424,9 +440,9 @@ def _smoothed_law(t, s, v, ds, tg, kern, total, out):
     """Compiled step 3 of the module doc: the time law s(t) at the grid times tg (exact
     between stations: constant tangential acceleration; stations at times t, arc lengths
     s, speeds v, steps ds), padded with len(kern) - 1 samples at rest on both ends,
-    convolved with the (symmetric) kernel ('valid'), clipped to [0, total] and made
-    non-decreasing.  out: (len(tg) + len(kern) - 1,).  The caller
-    checks the shapes."""
+    convolved with the (symmetric) kernel (valid part; four outputs at a time, each summed
+    in the kernel order), clipped to [0, total] and made non-decreasing.  out:
+    (len(tg) + len(kern) - 1,).  The caller checks the shapes."""
     n = tg.shape[0]
     nk = kern.shape[0]
     pad = nk - 1
@@ -436,20 +452,45 @@ def _smoothed_law(t, s, v, ds, tg, kern, total, out):
         sg[pad + n + i] = total
     j = 0
     last = ds.shape[0] - 1
+    seg = -1
+    acc = 0.0
     for i in range(n):
         x = tg[i]
         while j < t.shape[0] - 1 and t[j + 1] <= x:  # searchsorted(t, x, 'right') - 1
             j += 1
-        seg = min(j, last)
-        acc = (v[seg + 1] ** 2 - v[seg] ** 2) / (2.0 * max(ds[seg], 1e-300))
+        if min(j, last) != seg:  # the tangential acceleration of the station step
+            seg = min(j, last)
+            acc = (v[seg + 1] ** 2 - v[seg] ** 2) / (2.0 * max(ds[seg], 1e-300))
         d = x - t[seg]
         sg[pad + i] = min(s[seg] + v[seg] * d + 0.5 * acc * d * d, s[seg + 1])
-    run = 0.0
-    for i in range(out.shape[0]):
-        acc = 0.0
+    rk = kern[::-1].copy()
+    m = out.shape[0]
+    i = 0
+    while i + 4 <= m:  # four independent sums, each in the same order as one alone
+        c0 = 0.0
+        c1 = 0.0
+        c2 = 0.0
+        c3 = 0.0
         for q in range(nk):
-            acc += sg[i + q] * kern[nk - 1 - q]
-        acc = min(max(acc, 0.0), total)
+            kq = rk[q]
+            c0 += sg[i + q] * kq
+            c1 += sg[i + 1 + q] * kq
+            c2 += sg[i + 2 + q] * kq
+            c3 += sg[i + 3 + q] * kq
+        out[i] = c0
+        out[i + 1] = c1
+        out[i + 2] = c2
+        out[i + 3] = c3
+        i += 4
+    while i < m:
+        c0 = 0.0
+        for q in range(nk):
+            c0 += sg[i + q] * rk[q]
+        out[i] = c0
+        i += 1
+    run = 0.0
+    for i in range(m):
+        acc = min(max(out[i], 0.0), total)
         if i == 0 or acc > run:
             run = acc
         out[i] = run
