@@ -177,3 +177,44 @@ def test_knot_solver_agrees_with_the_kkt_solver_on_a_long_corridor():
     assert f <= f_kkt + 1e-7 * abs(f_kkt), (f, f_kkt)
     assert np.abs(ctrl - ref).max() <= 1e-2
     assert _inside(ctrl, lo, hi) and _continuity_residual(ctrl, tn) <= 1e-6
+
+
+def test_parallel_axes_give_the_sequential_numbers_and_stop_together():
+    """A corridor of PARALLEL_MIN_PIECES pieces or more solves its y axis in the worker
+    thread: the same control points and steps as one axis after the other (bit for bit);
+    a poll that raises in either thread is raised by solve_corridor (and the other axis
+    stops); an axis that does not converge gives None either way."""
+    import threading
+
+    m = knots.PARALLEL_MIN_PIECES + 17
+    rng = np.random.default_rng(21)
+    lo, hi, start, goal, seeds, tn = _staircase(m, rng)
+    w = np.ones(m - 1)
+    threads = set()
+    seq = knots.solve_corridor(lo, hi, start, goal, tn, seeds, w, 1e-3, 100.0, parallel=False)
+    par = knots.solve_corridor(lo, hi, start, goal, tn, seeds, w, 1e-3, 100.0,
+                               poll=lambda: threads.add(threading.current_thread().name))
+    assert seq is not None and par is not None
+    assert np.array_equal(seq[0], par[0]) and seq[1] == par[1]
+    assert len(threads) == 2  # both axes polled, each in its own thread
+
+    class Stop(Exception):
+        pass
+
+    for where in ("corridor-axis", "MainThread"):
+        calls = {"n": 0}
+
+        def poll(where=where):
+            name = threading.current_thread().name
+            calls["n"] += 1
+            if name.startswith(where) and calls["n"] > 6:
+                raise Stop(name)
+
+        with pytest.raises(Stop, match=where):
+            knots.solve_corridor(lo, hi, start, goal, tn, seeds, w, 1e-3, 100.0, poll=poll)
+    bad_hi = hi.copy()
+    bad_hi[m // 2, 1] = lo[m // 2, 1] - 1.0  # the y axis has an empty box
+    assert knots.solve_corridor(lo, bad_hi, start, goal, tn, seeds, w, 1e-3, 100.0) is None
+    bad_hi = hi.copy()
+    bad_hi[m // 2, 0] = lo[m // 2, 0] - 1.0  # the x axis
+    assert knots.solve_corridor(lo, bad_hi, start, goal, tn, seeds, w, 1e-3, 100.0) is None

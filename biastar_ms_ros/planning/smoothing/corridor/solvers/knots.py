@@ -53,6 +53,8 @@ H's band): SPD, half band 7, n = 4 (M - 1), against the quasi-definite KKT matri
 from __future__ import annotations
 
 import math
+import threading
+from concurrent.futures import ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Callable, Optional
 
@@ -68,12 +70,6 @@ _TAYLOR = np.array([[1.0, k / 7.0, math.comb(k, 2) / 42.0, math.comb(k, 3) / 210
                     for k in range(4)])
 _TAYLOR.setflags(write=False)
 _HALF_BAND = 7
-
-
-def _rows(rho: np.ndarray) -> np.ndarray:
-    """(..., 4, 4) rows r(k, rho) for k = 0..3 (the module doc) for every rho (...)."""
-    pw = rho[..., None] ** np.arange(4)  # (..., 4): 1, rho, rho^2, rho^3
-    return _TAYLOR[None] * pw[..., None, :] if rho.ndim == 1 else _TAYLOR * pw[..., None, :]
 
 
 def _state_of(ctrl4: np.ndarray, sigma: float) -> np.ndarray:
@@ -92,12 +88,24 @@ def knot_matrices(tn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     h[0], h[-1] = tn[0], tn[-1]
     h[1:-1] = np.sqrt(tn[:-1] * tn[1:])
     e = np.zeros((m, 8, 8))
-    e[:, :4, :4] = _rows(tn / h[:-1])
-    e[:, 4:, 4:] = _rows(-tn / h[1:])[:, ::-1]  # c7 (k = 0) ... c4 (k = 3)
+    _fill_knot_rows(np.ascontiguousarray(tn, dtype=np.float64), h, _TAYLOR, e)
     return h, e
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
+def _fill_knot_rows(tn, h, taylor, e):
+    """e[i] of :func:`knot_matrices` (zeroed by the caller): the rows r(k, rho) of the
+    module doc, rho = tn_i / h_i for c0..c3 and -tn_i / h_{i+1} for c7..c4."""
+    for i in range(tn.shape[0]):
+        r0 = tn[i] / h[i]
+        r1 = -tn[i] / h[i + 1]
+        for k in range(4):
+            for c in range(4):
+                e[i, k, c] = taylor[k, c] * r0 ** c
+                e[i, 7 - k, 4 + c] = taylor[k, c] * r1 ** c
+
+
+@njit(cache=True, nogil=True)
 def _assemble(hp, n_free, band):
     """band (n, 8) lower storage (band[j, d] = H[j + d, j]) of the free knots' Hessian from
     the piece blocks hp (M, 8, 8) (piece i couples knots i, i + 1; free knot J at 4 (J - 1))."""
@@ -117,7 +125,7 @@ def _assemble(hp, n_free, band):
                     band[ga, gb - ga] += hp[i, a, b]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def band_ldl(w):
     """In-place LDL^T of a symmetric positive definite band matrix of half band 7 in lower
     storage (w[j, d] = K[j + d, j], w (n, 8)): w[:, 0] becomes D, w[:, 1:] the unit lower
@@ -147,7 +155,7 @@ def band_ldl(w):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def band_ldl_solve(w, b):
     """b <- (L D L^T)^-1 b for the factor of :func:`band_ldl` (L y = b column by column,
     L^T x = y row by row)."""
@@ -174,7 +182,7 @@ def band_ldl_solve(w, b):
         b[j] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _band_matvec(lb, x, out):
     """out = H x for H in lower band storage lb[j, d] = H[j + d, j]."""
     n = x.shape[0]
@@ -197,7 +205,7 @@ def _band_matvec(lb, x, out):
         out[j] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _max_step(v, dv, a):
     """The largest step <= a keeping v + step dv > 0 (v > 0; the quotient only when it is
     the smaller)."""
@@ -206,7 +214,7 @@ def _max_step(v, dv, a):
     return a
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _knot_step(hb, g, a_blk, lo, hi, x, z_l, z_u, w, tol_mu, tol_d, wk, wr):
     """One Mehrotra predictor-corrector step on the knot problem (the module doc); returns
     1 converged (x unchanged), 0 stepped, -1 failed (a pivot, a non-finite step).
@@ -365,6 +373,39 @@ def _knot_step(hb, g, a_blk, lo, hi, x, z_l, z_u, w, tol_mu, tol_d, wk, wr):
     return 0
 
 
+_SNAP_GRAM = np.ascontiguousarray(SNAP_GRAM, dtype=np.float64)
+_ACC_GRAM = np.ascontiguousarray(_ACC, dtype=np.float64)
+
+
+@njit(cache=True, nogil=True)
+def _piece_blocks(e, tn, snap, acc, acc_w, hp):
+    """hp[i] = E_i^T Q_i E_i with Q_i = tn_i^-7 snap + acc_w tn_i^-3 acc (the module doc's
+    cost of piece i in its two knots); E_i block diagonal (two 4 x 4 blocks), so Q E
+    sums over the 4 non-zero rows of each column.  The caller checks the shapes."""
+    qe = np.empty((8, 8))
+    qi = np.empty((8, 8))
+    for i in range(e.shape[0]):
+        w7 = tn[i] ** -7.0
+        w3 = acc_w * tn[i] ** -3.0
+        for a in range(8):
+            for b in range(8):
+                qi[a, b] = w7 * snap[a, b] + w3 * acc[a, b]
+        for a in range(8):
+            for b in range(8):
+                r0 = 0 if b < 4 else 4
+                acc_ = 0.0
+                for c in range(r0, r0 + 4):
+                    acc_ += qi[a, c] * e[i, c, b]
+                qe[a, b] = acc_
+        for a in range(8):
+            r0 = 0 if a < 4 else 4
+            for b in range(8):
+                acc_ = 0.0
+                for c in range(r0, r0 + 4):
+                    acc_ += e[i, c, a] * qe[c, b]
+                hp[i, a, b] = acc_
+
+
 @dataclass(frozen=True)
 class KnotSystem:
     """What both axes share (the times, the cost weights): h (M + 1,), E (M, 8, 8), the
@@ -385,8 +426,9 @@ def knot_system(tn: np.ndarray, pull: np.ndarray, acc_w: float) -> KnotSystem:
     (M - 1,) >= 0 and the acceleration weight."""
     m = tn.shape[0]
     h, e = knot_matrices(tn)
-    q = (tn[:, None, None] ** -7.0) * SNAP_GRAM[None] + acc_w * (tn[:, None, None] ** -3.0) * _ACC[None]
-    hp = np.matmul(np.transpose(e, (0, 2, 1)), np.matmul(q, e))
+    hp = np.empty((m, 8, 8))
+    _piece_blocks(e, np.ascontiguousarray(tn, dtype=np.float64), _SNAP_GRAM, _ACC_GRAM,
+                  float(acc_w), hp)
     kn = m - 1
     hb = np.zeros((4 * kn, _HALF_BAND + 1))
     a_blk = np.empty((kn, 7, 4))
@@ -483,14 +525,43 @@ def solve_axis(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.ndarr
     return ctrl, it
 
 
+#: Corridors of more pieces solve their two axes at once (the y axis in a second thread,
+#: :func:`solve_corridor`); below it a thread costs more than it saves.
+PARALLEL_MIN_PIECES = 200
+
+_POOL: Optional[ThreadPoolExecutor] = None
+_POOL_LOCK = threading.Lock()
+
+
+def _axis_pool() -> ThreadPoolExecutor:
+    """The one worker thread of the y axes (created at the first use)."""
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="corridor-axis")
+        return _POOL
+
+
+class _AxisStopped(Exception):
+    """The other axis failed or was interrupted: this one stops at its next step."""
+
+
 def solve_corridor(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.ndarray,
                    tn: np.ndarray, seeds: np.ndarray, seed_weights: np.ndarray,
                    junction_weight: float, acceleration_weight: float,
-                   poll: Optional[Callable[[], None]] = None) -> Optional[tuple[np.ndarray, int]]:
+                   poll: Optional[Callable[[], None]] = None,
+                   parallel: bool = True) -> Optional[tuple[np.ndarray, int]]:
     """The whole corridor QP without limit polygons, both axes, in knot variables (the
     module doc); arguments and result as :func:`.ipm.solve_corridor`: (control points
     (M, 8, 2) cells, interior point steps of both axes), or None when an axis did not
-    converge (the caller solves it another way)."""
+    converge (the caller solves it another way).
+
+    ``parallel`` and at least :data:`PARALLEL_MIN_PIECES` pieces: the y axis runs in a
+    worker thread while this one solves x (the kernels release the GIL; the same numbers
+    as one after the other).  ``poll`` is called before every step of both axes, one call
+    at a time; what it raises in either is raised here, and the other axis stops at its
+    next step without calling it again (the same number of polls as one after the other
+    when the budget stops the solve)."""
     m = int(tn.shape[0])
     tn = np.asarray(tn, dtype=float)
     pull = (float(junction_weight) * float(np.mean(tn ** -7.0)) * np.asarray(seed_weights, float)
@@ -498,16 +569,52 @@ def solve_corridor(lo: np.ndarray, hi: np.ndarray, start: np.ndarray, goal: np.n
     system = None
     if m > 1 and np.isfinite(tn).all() and (tn > 0).all():
         system = knot_system(tn, pull, float(acceleration_weight))
-    out, steps = [], 0
-    for axis in (0, 1):
-        sol = solve_axis(lo[:, axis], hi[:, axis], np.full(4, float(start[axis])),
-                         np.full(4, float(goal[axis])), tn, seeds[:, axis], pull,
-                         float(acceleration_weight), poll=poll, system=system)
-        if sol is None:
-            return None
-        out.append(sol[0])
-        steps += sol[1]
-    return np.stack(out, axis=2), steps
+
+    def axis_solve(axis: int, poll_: Optional[Callable[[], None]]):
+        return solve_axis(lo[:, axis], hi[:, axis], np.full(4, float(start[axis])),
+                          np.full(4, float(goal[axis])), tn, seeds[:, axis], pull,
+                          float(acceleration_weight), poll=poll_, system=system)
+
+    if parallel and m >= PARALLEL_MIN_PIECES:
+        stop = threading.Event()
+        lock = threading.Lock()
+
+        def shared_poll() -> None:  # one poll at a time; after a raise, none
+            with lock:
+                if stop.is_set():
+                    raise _AxisStopped()
+                if poll is not None:
+                    try:
+                        poll()
+                    except BaseException:
+                        stop.set()
+                        raise
+
+        future = _axis_pool().submit(axis_solve, 1, shared_poll)
+        try:
+            first = axis_solve(0, shared_poll)
+        except _AxisStopped:  # the worker's poll raised first: raised below
+            first = None
+        except BaseException:
+            stop.set()
+            wait([future])
+            raise
+        if first is None:
+            stop.set()
+        try:
+            second = future.result()
+        except _AxisStopped:
+            second = None
+        sols = (first, second)
+    else:
+        sols = []
+        for axis in (0, 1):
+            sols.append(axis_solve(axis, poll))
+            if sols[-1] is None:
+                break
+    if any(sol is None for sol in sols):
+        return None
+    return np.stack([sol[0] for sol in sols], axis=2), sols[0][1] + sols[1][1]
 
 
 def warm_up() -> None:
