@@ -14,32 +14,67 @@ executor thread, several milliseconds apiece on the loaded 2-core machine
 :class:`PromptActionServer` takes step 1 at once in the accepting thread
 (:meth:`~PromptActionServer.notify_execute`) and step 3 in the thread that completes the
 goal (:meth:`~PromptActionServer.add_future`); :func:`resume` takes step 2 for the thread
-that completes the Future. The executor still drives every task as rclpy's does, and an
-rclpy Task never runs in two threads at once (a call on a task that runs elsewhere, or is
-done, does nothing), so no goal depends on a shortcut being taken.
+that completes the Future. The execute task is not the executor's: rclpy's executor
+polls each of its pending tasks at every wake-up (a pool thread steps it, to find it still
+waiting), and creating one wakes it once more. An rclpy Task never runs in two threads at
+once (a call on a task that runs elsewhere, or is done, does nothing); where the thread
+that completes the Future finds the task still running elsewhere, the executor drives it
+from then on (:func:`resume`), so no goal waits on a lost race.
+
+The result of a goal that carries its path as CDR arguments (:mod:`.wire`) is sent from
+its CDR bytes (:meth:`PromptActionServer._send_result_response`).
 """
 from __future__ import annotations
 
+import threading
+import time
 from typing import Any, Callable
 
 from rclpy.action import ActionServer
 from rclpy.exceptions import InvalidHandle
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.task import Future, Task
+
+from biastar_ms_ros.ros import wire
+from biastar_ms_ros.ros.request_worker import thread_cpu
+
+RCLError = _rclpy.RCLError
+
+#: Most goals whose arrival stamps are kept until their execute task starts.
+_MAX_ARRIVALS = 64
+
+
+class _OneCycle:
+    """Awaited by :func:`_drive`: the task gives the executor back until its next cycle."""
+
+    def __await__(self):
+        yield
+
+
+async def _drive(task: Task) -> None:
+    """Run ``task`` at every executor cycle until it is done (:func:`resume`'s fallback)."""
+    while True:
+        task()
+        if task.done():
+            return
+        await _OneCycle()
 
 
 def resume(task: Task | None, executor: Any) -> bool:
     """Run (resume) ``task`` in this thread, now; whether it is done after that.
 
-    For a task waiting on a Future this thread just completed. When the task runs in
-    another thread at this moment (or is None), ``executor`` (if any) is woken, so that it
-    resumes the task itself, as it would have without this call.
+    For a goal's execute task (:meth:`PromptActionServer.notify_execute`, a task the
+    executor does not poll) waiting on a Future this thread just completed. When the task
+    is still running in another thread at this moment (it has just reached its ``await``
+    there) and so does not finish here, ``executor`` (if any) runs it from now on, at
+    every cycle until it is done, as rclpy's executor runs its own tasks.
     """
     if task is not None:
         task()
         if task.done():
             return True
-    if executor is not None:
-        executor.wake()
+        if executor is not None:
+            executor.create_task(_drive, task)
     return False
 
 
@@ -58,11 +93,22 @@ class PromptActionServer(ActionServer):
     nothing, is never ready and gives no data; a live one is held while it is used.
     """
 
-    #: ``on_execute_task(goal_uuid, task)``: called with each goal's execute task (the
-    #: rclpy Task running ``execute_callback``) before it first runs.
-    on_execute_task: Callable[[bytes, Task], None] | None = None
+    #: ``on_execute_task(goal_uuid, task, arrival)``: called with each goal's execute task
+    #: (the rclpy Task running ``execute_callback``) before it first runs, and the goal's
+    #: arrival stamps: ``goal_ready`` (an executor's wait set found the goal request),
+    #: ``goal_taken`` (taken and converted to Python, in the thread that handles it),
+    #: ``accepted`` (goal callback, goal response and status sent), each
+    #: ``(time.perf_counter(), thread_cpu())``.
+    on_execute_task: Callable[[bytes, Task, dict[str, tuple[float, tuple[int, float]]]],
+                              None] | None = None
     #: ``on_result_sent(result)``: called with each goal's result once it is sent.
     on_result_sent: Callable[[Any], None] | None = None
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._goal_ready_at: tuple[float, tuple[int, float]] | None = None
+        self._arrivals: dict[bytes, dict[str, tuple[float, tuple[int, float]]]] = {}
+        self._arrivals_lock = threading.Lock()
 
     def add_to_wait_set(self, wait_set: Any) -> None:
         try:
@@ -78,7 +124,10 @@ class PromptActionServer(ActionServer):
         pointer is invalid" in the executor.)"""
         try:
             with self._handle:
-                return super().is_ready(wait_set)
+                ready = super().is_ready(wait_set)
+            if self._is_goal_request_ready and self._goal_ready_at is None:
+                self._goal_ready_at = (time.perf_counter(), thread_cpu())
+            return ready
         except InvalidHandle:
             self._is_goal_request_ready = self._is_cancel_request_ready = False
             self._is_result_request_ready = self._is_goal_expired = False
@@ -88,23 +137,36 @@ class PromptActionServer(ActionServer):
         """As rclpy's; nothing from a server destroyed since it was found ready."""
         try:
             with self._handle:
-                return super().take_data()
+                data = super().take_data()
         except InvalidHandle:
             return {}
+        if "goal" in data:
+            ready, self._goal_ready_at = self._goal_ready_at, None
+            taken = (time.perf_counter(), thread_cpu())
+            arrival = {"goal_ready": ready or taken, "goal_taken": taken}
+            with self._arrivals_lock:
+                self._arrivals[bytes(data["goal"][1].goal_id.uuid)] = arrival
+                while len(self._arrivals) > _MAX_ARRIVALS:  # goals never executed
+                    self._arrivals.pop(next(iter(self._arrivals)))
+        return data
 
     def notify_execute(self, goal_handle: Any, execute_callback: Any) -> None:
-        """As rclpy's (the goal's execute task is created on the executor), and the task
-        also runs at once, in this thread, to its first ``await``: the goal's work starts
-        without waiting for the executor to wake up and hand the task to another thread.
-        The executor resumes it afterwards as any task."""
+        """As rclpy's, but the goal's execute task runs at once, in this thread, to its
+        first ``await``: the goal's work starts without waiting for the executor to wake up
+        and hand the task to another thread. The task is not the executor's (rclpy's
+        executor would wake up for it and then run it in a pool thread at every cycle
+        while it waits): whoever completes what it awaits resumes it (:func:`resume`)."""
         if execute_callback is None:
             execute_callback = self._execute_callback
         if execute_callback is None:
             return
-        task = self._node.executor.create_task(self._execute_goal, execute_callback,
-                                               goal_handle)
+        task = Task(self._execute_goal, (execute_callback, goal_handle))
+        key = bytes(goal_handle.goal_id.uuid)
+        with self._arrivals_lock:
+            arrival = self._arrivals.pop(key, {})
+        arrival["accepted"] = (time.perf_counter(), thread_cpu())
         if self.on_execute_task is not None:
-            self.on_execute_task(bytes(goal_handle.goal_id.uuid), task)
+            self.on_execute_task(key, task, arrival)
         task()
 
     def add_future(self, future: Future) -> None:
@@ -118,9 +180,30 @@ class PromptActionServer(ActionServer):
         super().add_future(future)
 
     def _send_result_response(self, request_header: Any, future: Any) -> None:
-        super()._send_result_response(request_header, future)
+        """As rclpy's; a result carrying its path as :class:`~.wire.PathArgs`
+        (:func:`~.wire.path_result`) goes out as CDR bytes (:func:`~.wire.wire_response`),
+        or, should that fail, with the path as Python objects."""
+        response = future.result()
+        sent = False
+        try:
+            wire_msg = wire.wire_response(response)
+            if wire_msg is not None:
+                self._handle.send_result_response(request_header, wire_msg)
+                sent = True
+        except RCLError:
+            self._logger.warn("Failed to send result response (the client may have gone away)")
+            sent = True
+        except Exception as exc:  # the bytes route failed: send the objects
+            self._logger.warn(f"result sent as Python objects: the CDR route failed "
+                              f"({type(exc).__name__}: {exc})")
+        if not sent:
+            try:
+                wire.with_path_objects(response)
+            except Exception as exc:  # never out of the answer: send it without the path
+                self._logger.error(f"result path not built: {type(exc).__name__}: {exc}")
+            super()._send_result_response(request_header, future)
         if self.on_result_sent is not None:
-            self.on_result_sent(future.result().result)
+            self.on_result_sent(response.result)
 
 
 __all__ = ["PromptActionServer", "resume"]

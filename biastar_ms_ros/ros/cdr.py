@@ -43,7 +43,7 @@ _TRAJ_POINT_FIELDS = (
     ("sec", _I4), ("nanosec", _U4))
 
 
-class _Unserializable(ValueError):
+class Unserializable(ValueError):
     """A value the fast writer does not encode (the reference builder handles it)."""
 
 
@@ -68,7 +68,7 @@ def _record_dtype(fields: Sequence[tuple[str, str]], start: int) -> np.dtype:
                      "itemsize": pos - start})
 
 
-class _CdrWriter:
+class CdrWriter:
     """Appends CDR fields; ``pos`` is the payload offset (after the encapsulation header)."""
 
     def __init__(self) -> None:
@@ -82,6 +82,13 @@ class _CdrWriter:
     def _align(self, n: int) -> None:
         if self.pos % n:
             self._raw(bytes(-self.pos % n))
+
+    def i8(self, value: int) -> None:
+        self._raw(int(value).to_bytes(1, "little", signed=True))
+
+    def u16(self, value: int) -> None:
+        self._align(2)
+        self._raw(int(value).to_bytes(2, "little", signed=False))
 
     def u32(self, value: int) -> None:
         self._align(4)
@@ -133,15 +140,44 @@ def _rounded_ns(seconds: np.ndarray) -> np.ndarray:
     with np.errstate(over="ignore", invalid="ignore"):
         scaled = np.asarray(seconds, dtype=float) * NS_PER_S
     if not np.isfinite(scaled).all() or (len(scaled) and np.abs(scaled).max() >= 2.0 ** 62):
-        raise _Unserializable("a time that is not finite or too large")
+        raise Unserializable("a time that is not finite or too large")
     return np.rint(scaled).astype(np.int64)
 
 
-def _write_header(w: _CdrWriter, stamp: Time, frame_id: str) -> None:
+def _write_header(w: CdrWriter, stamp: Time, frame_id: str) -> None:
     check_stamp(stamp)  # StampRangeError, as make_path
     w.i32(stamp.sec)
     w.u32(stamp.nanosec)
     w.string(frame_id)
+
+
+def write_path(w: CdrWriter, points: np.ndarray, frame_id: str, stamp: Time,
+               yaw: np.ndarray | None = None, goal_yaw: float | None = None,
+               times_s: np.ndarray | None = None) -> None:
+    """Append the ``nav_msgs/Path`` of :func:`make_path` with the same arguments to ``w``,
+    at ``w.pos`` (so a Path inside a larger message, e.g. an action result, is aligned as
+    there).
+
+    Raises:
+        Unserializable: a value this writer does not encode (non-finite times).
+        StampRangeError: as :func:`make_path`.
+    """
+    pts, sz, cz = path_pose_arrays(points, yaw, goal_yaw)
+    n = len(pts)
+    if times_s is None:
+        sec, nsec = int(stamp.sec), int(stamp.nanosec)
+    else:
+        offsets = _rounded_ns(np.asarray(times_s, dtype=float)[:n])
+        if len(offsets) != n:
+            raise Unserializable("fewer times than points")
+        sec, nsec = _split_ns(time_to_ns(stamp) + offsets)
+    frame = _cdr_string(frame_id)
+    _write_header(w, stamp, frame_id)
+    w.u32(n)
+    w.records((("sec", _I4), ("nanosec", _U4), ("frame_len", _U4),
+               ("frame", f"S{len(frame)}")) + _POSE_FIELDS, n,
+              dict(sec=sec, nanosec=nsec, frame_len=len(frame), frame=frame,
+                   x=pts[:, 0], y=pts[:, 1], qz=sz, qw=cz))
 
 
 def serialize_path(points: np.ndarray, frame_id: str, stamp: Time,
@@ -154,25 +190,10 @@ def serialize_path(points: np.ndarray, frame_id: str, stamp: Time,
     the header's or ``stamp + times_s[i]``) raises :class:`~.messages.StampRangeError` here
     and in :func:`make_path` alike: rejected, never wrapped."""
     try:
-        pts, sz, cz = path_pose_arrays(points, yaw, goal_yaw)
-        n = len(pts)
-        if times_s is None:
-            sec, nsec = int(stamp.sec), int(stamp.nanosec)
-        else:
-            offsets = _rounded_ns(np.asarray(times_s, dtype=float)[:n])
-            if len(offsets) != n:
-                raise _Unserializable("fewer times than points")
-            sec, nsec = _split_ns(time_to_ns(stamp) + offsets)
-        frame = _cdr_string(frame_id)
-        w = _CdrWriter()
-        _write_header(w, stamp, frame_id)
-        w.u32(n)
-        w.records((("sec", _I4), ("nanosec", _U4), ("frame_len", _U4),
-                   ("frame", f"S{len(frame)}")) + _POSE_FIELDS, n,
-                  dict(sec=sec, nanosec=nsec, frame_len=len(frame), frame=frame,
-                       x=pts[:, 0], y=pts[:, 1], qz=sz, qw=cz))
+        w = CdrWriter()
+        write_path(w, points, frame_id, stamp, yaw, goal_yaw, times_s)
         return w.getvalue()
-    except _Unserializable:
+    except Unserializable:
         return serialize_message(make_path(points, frame_id, stamp, yaw, goal_yaw, times_s))
 
 
@@ -181,7 +202,7 @@ def serialize_trajectory(traj, frame_id: str, stamp: Time, joint_name: str = "ba
     """The serialized ``MultiDOFJointTrajectory`` of :func:`make_trajectory_msg` with the
     same arguments (see :func:`serialize_path`)."""
     try:
-        w = _CdrWriter()
+        w = CdrWriter()
         _write_header(w, stamp, frame_id)
         w.u32(1)
         w.string(joint_name)
@@ -195,7 +216,7 @@ def serialize_trajectory(traj, frame_id: str, stamp: Time, joint_name: str = "ba
                 n_velocities=1, vx=a["vx"], vy=a["vy"], wz=a["omega"],
                 n_accelerations=1, ax=a["ax"], ay=a["ay"], sec=sec, nanosec=nsec))
         return w.getvalue()
-    except _Unserializable:
+    except Unserializable:
         return serialize_message(make_trajectory_msg(traj, frame_id, stamp, joint_name, yaw))
 
 
@@ -247,5 +268,5 @@ def as_message(msg_or_bytes, msg_type):
     return msg_or_bytes
 
 
-__all__ = ["as_message", "fast_serialization_available", "serialize_path",
-           "serialize_trajectory"]
+__all__ = ["CdrWriter", "Unserializable", "as_message", "fast_serialization_available",
+           "serialize_path", "serialize_trajectory", "write_path"]

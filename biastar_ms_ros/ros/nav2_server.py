@@ -65,6 +65,7 @@ from biastar_ms_ros.ros.qos import LATCHED_QOS
 from biastar_ms_ros.ros.request_worker import PlanRequest, thread_cpu
 from biastar_ms_ros.ros.requests import Requests
 from biastar_ms_ros.ros.state import PlannerState
+from biastar_ms_ros.ros import wire
 from biastar_ms_ros.ros.tf_buffer import TfError, make_tf_lookup
 
 try:  # the pip route builds nav2_msgs into .venv (scripts/env.sh); the apt route has it
@@ -148,7 +149,9 @@ class Nav2Server:
         self._planners: dict[str, Planner] = {}
         self._pub_plan = None
         #: The latest goals' hand-off times (``time.perf_counter()`` s): each goal's
-        #: request's :attr:`~.request_worker.PlanRequest.stamps`, with ``execute`` (the
+        #: request's :attr:`~.request_worker.PlanRequest.stamps`, with the goal's arrival
+        #: (``goal_ready``, ``goal_taken``, ``accepted``:
+        #: :attr:`~.action_server.PromptActionServer.on_execute_task`), ``execute`` (the
         #: execute callback started), ``resumed`` (it resumed after the report),
         #: ``result_path``, ``plan_published``, ``answered`` (the goal's state set) and
         #: ``sent`` (rclpy sent the result); for the latency breakdown
@@ -159,7 +162,9 @@ class Nav2Server:
         self.cpu_timings: collections.deque[dict[str, tuple[int, float]]] = \
             collections.deque(maxlen=64)
         self._unsent: dict[int, PlanRequest] = {}
+        self._wire: dict[Any, bool] = {}  # action Result type -> sent as CDR (:mod:`.wire`)
         self._tasks: dict[bytes, Task] = {}  # goal uuid -> its execute task, while it runs
+        self._arrivals: dict[bytes, dict[str, tuple[float, tuple[int, float]]]] = {}
         inputs.map_listeners.append(self._prepare_planners)
 
     # ================================================================ parameters
@@ -253,6 +258,12 @@ class Nav2Server:
                                      result_timeout=keep_s)
         for server in (to_pose, through):
             server.on_result_sent, server.on_execute_task = self._result_sent, self._task_of
+        # Results sent as CDR bytes where this rclpy and RMW take them (:mod:`.wire`).
+        self._wire = {action.Result: wire.available(action)
+                      for action in (ComputePathToPose, ComputePathThroughPoses)}
+        if not all(self._wire.values()):
+            node.get_logger().info("Nav2 results go through rclpy's message conversion (the "
+                                   "CDR route's check did not pass here)")
         service = node.create_service(IsPathValid, "is_path_valid", self._on_is_path_valid,
                                       callback_group=MutuallyExclusiveCallbackGroup())
         return [(destroy_publisher, self._pub_plan), (self._destroy_action, to_pose),
@@ -334,6 +345,10 @@ class Nav2Server:
             finished: PlanRequest = await done
             t_resumed, cpu_resumed = time.perf_counter(), thread_cpu()
             out = self._answer(handle, result_type, finished, received)
+            with self._lock:
+                arrival = self._arrivals.pop(key, {})
+            for point, (at, cpu) in arrival.items():
+                finished.stamp(point, at, cpu)
             finished.stamp("execute", t_execute, cpu_execute)
             finished.stamp("resumed", t_resumed, cpu_resumed)
             finished.stamp("answered")
@@ -352,13 +367,18 @@ class Nav2Server:
                 self._tasks.pop(key, None)
             g.answered.set()
 
-    def _task_of(self, key: bytes, task: Task) -> None:
+    def _task_of(self, key: bytes, task: Task,
+                 arrival: dict[str, tuple[float, tuple[int, float]]]) -> None:
         """A goal's execute task (:class:`~.action_server.PromptActionServer`), kept while
-        it runs (finished ones go: the executor may have run one before it got here)."""
+        it runs (finished ones go: the executor may have run one before it got here), and
+        its arrival stamps, for :attr:`timings`."""
         with self._lock:
             self._tasks = {k: t for k, t in self._tasks.items() if not t.done()}
             if not task.done():
                 self._tasks[key] = task
+            self._arrivals[key] = arrival
+            while len(self._arrivals) > self.timings.maxlen:
+                self._arrivals.pop(next(iter(self._arrivals)))
 
     def _resume(self, key: bytes, done: Future, req: PlanRequest) -> None:
         """A goal's request was reported (on the worker thread, or wherever it ended):
@@ -396,12 +416,18 @@ class Nav2Server:
 
     def _answer(self, handle: Any, result_type: Any, req: PlanRequest, received) -> Any:
         """The goal's terminal state and result from its request's report."""
-        out = result_type()
         result = req.result if req.result is not None else PlanResult(
             status="invalid_input", message="the request ended without a result")
-        path = self.requests.smoothed_object(req) if result.ok else None
+        path = None
+        if result.ok:
+            args = self.requests.smoothed_args(req) if self._wire.get(result_type) else None
+            if args is not None:  # sent as CDR bytes (:mod:`.wire`), the same message
+                out, path = wire.path_result(result_type, args), args
+            else:
+                out, path = result_type(), self.requests.smoothed_object(req)
+                if path is not None:
+                    out.path = path
         if path is not None:
-            out.path = path
             req.stamp("result_path")
             out.planning_time = (self.node.get_clock().now() - received).to_msg()
             try:
@@ -412,6 +438,7 @@ class Nav2Server:
             req.stamp("plan_published")
             handle.succeed()
             return out
+        out = result_type()
         if result.status == "cancelled" and handle.is_cancel_requested:
             out.error_msg = "canceled by the client"
             handle.canceled()

@@ -28,6 +28,7 @@ from biastar_ms_ros.ros import cdr, markers
 from biastar_ms_ros.ros import messages as msgs
 from biastar_ms_ros.ros.path_objects import path_message
 from biastar_ms_ros.ros.qos import DIAGNOSTICS_DEPTH, LATCHED_QOS
+from biastar_ms_ros.ros.wire import PathArgs
 
 #: The fixed output topics (relative names; latched): what RViz shows (rviz/biastar.rviz).
 OUTPUT_TOPICS = {"raw": "plan/raw", "critical": "plan/critical", "smoothed": "plan/smoothed",
@@ -79,6 +80,11 @@ class Outputs:
         same message; built by :func:`~.path_objects.path_message`), for an action result
         or a service response."""
         return path_message(result.smoothed, frame, stamp, times_s=_pose_times(result))
+
+    def smoothed_args(self, result: PlanResult, frame: str, stamp) -> PathArgs:
+        """:meth:`smoothed_object`'s message as :class:`~.wire.PathArgs` (for an action
+        result sent as CDR bytes, :mod:`.wire`)."""
+        return PathArgs(result.smoothed, frame, stamp, _pose_times(result))
 
     def publish_smoothed(self, message: Path | bytes) -> None:
         """Publish ``plan/smoothed`` (a message of :meth:`smoothed_message`)."""

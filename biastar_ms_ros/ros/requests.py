@@ -43,6 +43,7 @@ from biastar_ms_ros.ros.outputs import Outputs
 from biastar_ms_ros.ros.qos import POSE_QOS
 from biastar_ms_ros.ros.request_worker import PlanRequest, RequestWorker
 from biastar_ms_ros.ros.state import PlannerState
+from biastar_ms_ros.ros.wire import PathArgs
 
 _OK, _WARN, _ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
@@ -240,6 +241,16 @@ class Requests:
             return cdr.as_message(req.smoothed_path, Path)
         frame, stamp = req.smoothed_header
         return self.outputs.smoothed_object(req.result, frame, stamp)
+
+    def smoothed_args(self, req: PlanRequest) -> PathArgs | None:
+        """:meth:`smoothed_object`'s message as :class:`~.wire.PathArgs` (None when it
+        published none, or published a message object: this RMW does not take the fast
+        serialization, :func:`~.cdr.fast_serialization_available`)."""
+        if req.result is None or not isinstance(req.smoothed_path, bytes) \
+                or req.smoothed_header is None:
+            return None
+        frame, stamp = req.smoothed_header
+        return self.outputs.smoothed_args(req.result, frame, stamp)
 
     def _report_superseded_call(self, req: PlanRequest) -> None:
         """A plan_path call whose request was superseded (by a goal, or cancelled by a

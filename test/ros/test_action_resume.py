@@ -1,6 +1,7 @@
 """Unit tests of biastar_ms_ros.ros.action_server.resume (no nav2_msgs needed): a task
-waiting on a Future is resumed in the thread that completes it, or the executor is woken
-to resume it (rclpy Tasks, no DDS)."""
+waiting on a Future is resumed in the thread that completes it, or, when it runs in
+another thread at that moment, handed to the executor, which runs it at every cycle until
+it is done (rclpy Tasks, no DDS)."""
 from __future__ import annotations
 
 import threading
@@ -11,13 +12,19 @@ from biastar_ms_ros.ros.action_server import resume
 
 
 class _Executor:
-    """Counts wake-ups (rclpy's Executor.wake)."""
+    """rclpy's Executor.create_task (a task run at every :meth:`cycle` while pending)."""
 
     def __init__(self) -> None:
-        self.wakes = 0
+        self.tasks: list[Task] = []
 
-    def wake(self) -> None:
-        self.wakes += 1
+    def create_task(self, callback, *args) -> Task:
+        task = Task(callback, args)
+        self.tasks.append(task)
+        return task
+
+    def cycle(self) -> None:
+        for t in self.tasks:
+            t()
 
 
 def _waiting_task(future: Future, log: list) -> Task:
@@ -34,7 +41,6 @@ def test_resume_runs_the_waiting_task_in_the_calling_thread():
     task = _waiting_task(future, log)
     task()  # runs to its await
     assert not task.done() and log == [("waiting", threading.current_thread().name)]
-    assert not resume(task, ex) and ex.wakes == 1  # still waiting: the executor is woken
 
     def complete():
         future.set_result(42)
@@ -45,30 +51,35 @@ def test_resume_runs_the_waiting_task_in_the_calling_thread():
     worker.join(5.0)
     assert task.done() and task.result() == 42
     assert log[-1] == ("resumed", "completer", 42)  # resumed there, not by the executor
-    assert ex.wakes == 1
+    assert ex.tasks == []  # the executor was not involved
 
 
-def test_resume_of_a_task_running_elsewhere_wakes_the_executor():
-    """A task that completes its own future (a goal refused in its execute callback), or
-    one another thread runs at the moment, is not run twice: the executor is woken and
-    resumes it later; without an executor or a task, nothing fails."""
+def test_a_task_that_completes_its_own_future_ends_in_its_own_step():
+    """A goal refused in its execute callback: the future is done before the await, which
+    then does not wait; the inline resume does not run the task twice."""
     future, ex = Future(), _Executor()
     outcome = {}
 
     async def body():
         future.set_result("refused")
-        outcome["inline"] = resume(task, ex)  # this task runs: the call does nothing
+        outcome["inline"] = resume(task, ex)  # this task runs: the call does nothing here
         return await future
 
     task = Task(body)
     task()
-    assert task.done() and task.result() == "refused"
-    assert outcome["inline"] is False and ex.wakes == 1
-    assert resume(task, ex) and ex.wakes == 1  # done: nothing to do
-    assert not resume(None, ex) and ex.wakes == 2
-    assert not resume(None, None)
+    assert task.done() and task.result() == "refused" and outcome["inline"] is False
+    ex.cycle()  # the executor's copy finds it done
+    assert all(t.done() for t in ex.tasks)
+    assert resume(task, ex)  # done: nothing to do
+    assert not resume(None, ex) and not resume(None, None)
 
-    held, release = threading.Event(), threading.Event()
+
+def test_a_task_running_elsewhere_is_driven_by_the_executor_until_done():
+    """The lost race: the thread that completes the future finds the task still running
+    in another thread (about to wait); the task is not run twice, and the executor runs it
+    from then on, so it ends once its future is done (without the hand-over it would wait
+    for ever: nothing else runs it)."""
+    held, release, ex = threading.Event(), threading.Event(), _Executor()
     other = Future()
 
     async def slow():
@@ -76,12 +87,17 @@ def test_resume_of_a_task_running_elsewhere_wakes_the_executor():
         release.wait(5.0)  # another thread holds the task here
         return await other
 
-    t2 = Task(slow)
-    runner = threading.Thread(target=t2)
+    task = Task(slow)
+    runner = threading.Thread(target=task)
     runner.start()
     assert held.wait(5.0)
-    other.set_result(1)
-    assert not resume(t2, ex) and ex.wakes == 3  # running elsewhere: woken, not run twice
+    assert not resume(task, ex) and len(ex.tasks) == 1  # running elsewhere: handed over
     release.set()
     runner.join(5.0)
-    assert t2.done() and t2.result() == 1
+    assert not task.done()  # it waits on `other`, no one else will run it
+    ex.cycle()
+    assert not task.done()
+    other.set_result(1)
+    ex.cycle()
+    assert task.done() and task.result() == 1
+    assert ex.tasks[0].done()

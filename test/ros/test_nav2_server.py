@@ -226,6 +226,61 @@ def test_start_and_goal_in_the_odom_frame_are_transformed(nav2):
     assert math.dist(xy(res.path)[-1], GOAL[:2]) <= RES
 
 
+def _smoothed_like(h, n_poses: int) -> Path:
+    """The latest plan/smoothed message with ``n_poses`` poses."""
+    assert h.spin(lambda: h.got["smoothed"] and len(h.got["smoothed"][-1].poses) == n_poses)
+    return h.got["smoothed"][-1]
+
+
+def test_results_are_plan_smoothed_pose_for_pose_sent_from_cdr(nav2, monkeypatch):
+    """Both actions' results go out from their CDR bytes (:mod:`~biastar_ms_ros.ros.wire`)
+    and are plan/smoothed's message: every pose's position, orientation, stamp and frame,
+    the header. A late get_result of the first goal, after a second goal to elsewhere,
+    gets the first goal's path (nothing shared between results)."""
+    from biastar_ms_ros.ros import wire
+    sent_as_wire = []
+    real = wire.wire_response
+
+    def recording(response):
+        out = real(response)
+        sent_as_wire.append(out is not None)
+        return out
+
+    monkeypatch.setattr(wire, "wire_response", recording)
+    node, h, c = nav2()
+    sent_as_wire.clear()  # the node's check of the route (wire.available) made some
+    handle = c.send(c.to_pose, ToPose.Goal(goal=pose_stamped(*GOAL), start=pose_stamped(*START),
+                                           use_start=True))
+    status, res = c.result(handle)
+    assert status == GoalStatus.STATUS_SUCCEEDED, res.error_msg
+    assert sent_as_wire == [True]
+    assert res.path == _smoothed_like(h, len(res.path.poses))
+    assert len({(p.header.stamp.sec, p.header.stamp.nanosec) for p in res.path.poses}) > 1
+    assert h.spin(lambda: c.plans and c.plans[-1] == res.path)
+
+    goals = [(0.4, 0.55, 0.0), (2.2, 0.4, 0.0)]
+    status2, res2 = c.plan_through([pose_stamped(*g) for g in goals], pose_stamped(*START))
+    assert status2 == GoalStatus.STATUS_SUCCEEDED, res2.error_msg
+    assert sent_as_wire == [True, True]
+    assert res2.path == _smoothed_like(h, len(res2.path.poses))
+    assert res2.path != res.path
+
+    again_status, again = c.result(handle)  # the first goal's result, asked again
+    assert again_status == GoalStatus.STATUS_SUCCEEDED and again == res
+
+
+def test_a_result_whose_cdr_route_fails_is_sent_as_objects(nav2, monkeypatch):
+    """Bytes the RMW cannot read (here: cut short): the struct is not filled, rclpy
+    raises, and the result goes out with its path as Python objects, the same message."""
+    from biastar_ms_ros.ros import wire
+    monkeypatch.setattr(wire, "response_bytes", lambda response, path: b"\x00\x01\x00\x00\x04")
+    node, h, c = nav2()
+    status, res = c.plan_to(pose_stamped(*GOAL), pose_stamped(*START))
+    assert status == GoalStatus.STATUS_SUCCEEDED, res.error_msg
+    assert len(res.path.poses) >= 2
+    assert res.path == _smoothed_like(h, len(res.path.poses))
+
+
 # ============================================================================ through poses
 def test_through_three_poses_one_trajectory_without_stops(nav2):
     node, h, c = nav2()
@@ -365,12 +420,13 @@ def test_cancel_ends_the_goal_canceled(nav2, monkeypatch):
 
 
 # ============================================================================ hand-offs
-def test_goal_hand_offs_wait_for_no_executor_wake_up(nav2, monkeypatch):
+def test_goal_hand_offs_wait_for_no_executor_wake_up(nav2, executor, monkeypatch):
     """The thread that accepts a goal starts its execute callback before it returns (the
     request is queued then, not at a later executor wake-up); the planning thread answers
     the goal and sends its result (no executor wake-up between the plan and the answer);
-    a preempted goal and a refused one are answered as before. The node records each
-    goal's hand-off times."""
+    the execute tasks are not the executor's (it neither wakes up for them nor polls
+    them); a preempted goal and a refused one are answered as before. The node records
+    each goal's hand-off times."""
     from biastar_ms_ros.ros.action_server import PromptActionServer
     from biastar_ms_ros.ros.nav2_server import Nav2Server
 
@@ -405,6 +461,14 @@ def test_goal_hand_offs_wait_for_no_executor_wake_up(nav2, monkeypatch):
     monkeypatch.setattr(PromptActionServer, "_execute_get_result_request", get_result)
     entered, release = hold_first_plan(monkeypatch, 10.0)
     monkeypatch.setattr(Planner, "plan", recording("planned", Planner.plan))
+    created = []  # what the executor is given to run
+    real_create = executor.create_task
+
+    def create_task(callback, *args, **kwargs):
+        created.append(getattr(callback, "__name__", repr(callback)))
+        return real_create(callback, *args, **kwargs)
+
+    monkeypatch.setattr(executor, "create_task", create_task)
     node, h, c = nav2()
 
     # As Nav2's clients: the result is requested as soon as the goal is accepted.
@@ -425,6 +489,7 @@ def test_goal_hand_offs_wait_for_no_executor_wake_up(nav2, monkeypatch):
     assert s3 == GoalStatus.STATUS_ABORTED and r3.error_code == ToPose.Result.INVALID_PLANNER
 
     assert [n for n, _ in on_return] == [1, 1, 1]  # each built before notify_execute returned
+    assert "_execute_goal" not in created
     assert threads["built"] == [t for _, t in on_return]
     worker = threads["planned"][0]
     assert set(threads["planned"]) == {worker} and len(threads["planned"]) == 2
@@ -434,8 +499,9 @@ def test_goal_hand_offs_wait_for_no_executor_wake_up(nav2, monkeypatch):
     assert threads["sent"][:2] == [worker, worker]  # requested before: sent at once
     timings = list(node.wiring.nav2.timings)
     assert len(timings) == 3
-    points = ("execute", "queued", "started", "planned", "published", "reported", "resumed",
-              "result_path", "plan_published", "answered", "sent")
+    points = ("goal_ready", "goal_taken", "accepted", "execute", "queued", "started",
+              "planned", "published", "reported", "resumed", "result_path", "plan_published",
+              "answered", "sent")
     done = timings[1]  # the second goal: planned and published
     assert [p for p in points if p in done] == list(points)
     assert [done[p] for p in points] == sorted(done[p] for p in points)
@@ -445,7 +511,9 @@ def test_goal_hand_offs_wait_for_no_executor_wake_up(nav2, monkeypatch):
     # the worker's from its start to the result sent, each thread's CPU time not decreasing.
     cpu = list(node.wiring.nav2.cpu_timings)[1]
     assert [p for p in points if p in cpu] == list(points)
-    accepting, worker_points = ("execute", "queued"), points[2:]
+    # goal_ready: the executor's waiting thread; from goal_taken on, the thread that
+    # handles the goal request accepts it, starts its execute task and queues it.
+    accepting, worker_points = ("goal_taken", "accepted", "execute", "queued"), points[5:]
     assert len({cpu[p][0] for p in accepting}) == 1
     assert len({cpu[p][0] for p in worker_points}) == 1
     assert cpu["execute"][0] != cpu["started"][0]
