@@ -42,7 +42,7 @@ from typing import Optional
 import numpy as np
 from numba import njit
 
-from ..bernstein import BEZIER_TO_POWER, N_COEF, POWER_TO_BEZIER, derivative_basis
+from ..bernstein import N_COEF, POWER_TO_BEZIER, derivative_basis
 
 
 @njit(cache=True)
@@ -503,14 +503,6 @@ def _cubic_bspline(x: np.ndarray) -> np.ndarray:
                     np.where(a < 2.0, (2.0 - a) ** 3 / 6.0, 0.0))
 
 
-def apply_basis(mat: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """(M, 8, 2) = mat (8, 8) applied to every piece's points (M, 8, 2): one matrix product
-    over all pieces (what np.matmul broadcasts piece by piece)."""
-    m = pts.shape[0]
-    flat = np.ascontiguousarray(np.transpose(pts, (1, 0, 2))).reshape(pts.shape[1], 2 * m)
-    return np.ascontiguousarray(np.transpose((mat @ flat).reshape(mat.shape[0], m, 2), (1, 0, 2)))
-
-
 def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, amax: float,
                  ramp_s: float, samples: int = 16, max_level: int = 4,
                  tol: float = 1e-9, fit_tol: float = 0.01,
@@ -541,7 +533,7 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
     Returns :class:`Retimed`, or None when some piece cannot be kept inside its box at the
     finest level or the curve is degenerate (the caller keeps the QP's own timing).
     """
-    c = apply_basis(BEZIER_TO_POWER, ctrl)  # (M, 8, 2) power basis in tau
+    c = np.matmul(np.linalg.inv(POWER_TO_BEZIER), ctrl)  # (M, 8, 2) power basis in tau
     m = c.shape[0]
     u_st, s, ds, kap, junction = stations(c, int(samples))
     x = np.stack((ctrl[0, 0], ctrl[-1, -1]))

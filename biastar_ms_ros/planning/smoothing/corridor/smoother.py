@@ -59,7 +59,7 @@ from ..polynomial import PiecewisePolynomial
 from .boxes import corridor_boxes
 from .options import MAX_BOXES, MAX_PIECES, Corridor, CorridorOptions, CorridorResult
 from .pieces import box_junctions, drop_empty_pieces, merge_boxes, piece_polyline
-from .retime import apply_basis, retime_curve
+from .retime import retime_curve
 from .solvers.osqp import solve_short
 from .solvers.windows import solve_windows
 from .timing import path_trapezoid_times
@@ -256,7 +256,7 @@ def _to_world(ctrl: np.ndarray, durations: np.ndarray, origin: np.ndarray, grid,
     the shape, see :data:`~.options.CORRIDOR_SOLVERS`)."""
     res = float(grid.resolution)
     cells = ctrl + origin[None, None, :]
-    coef_g = apply_basis(BEZIER_TO_POWER, cells) * res  # grid-frame metres (gx, gy), ascending powers
+    coef_g = np.matmul(BEZIER_TO_POWER, cells) * res  # grid-frame metres (gx, gy), ascending powers
     cos, sin = math.cos(grid.origin_yaw), math.sin(grid.origin_yaw)
     coef = np.empty_like(coef_g)
     coef[..., 0] = cos * coef_g[..., 0] - sin * coef_g[..., 1]
