@@ -61,7 +61,7 @@ from biastar_ms_ros.ros.inputs import Inputs
 from biastar_ms_ros.ros.nav2_params import declare_nav2_parameters, planner_configs
 from biastar_ms_ros.ros.outputs import Outputs
 from biastar_ms_ros.ros.path_validity import MAX_REPORTED_INDICES, closest_index, invalid_poses
-from biastar_ms_ros.ros.qos import LATCHED_QOS
+from biastar_ms_ros.ros.qos import LATCHED_QOS, output_events
 from biastar_ms_ros.ros.request_worker import PlanRequest, thread_cpu
 from biastar_ms_ros.ros.requests import Requests
 from biastar_ms_ros.ros.state import PlannerState
@@ -242,7 +242,7 @@ class Nav2Server:
         """The two actions, ``is_path_valid`` and ``plan``; returns ``(destroy, object)``
         pairs (the actions' destroy answers their goals first)."""
         node = self.node
-        self._pub_plan = make_publisher(Path, "plan", LATCHED_QOS)
+        self._pub_plan = make_publisher(Path, "plan", LATCHED_QOS, event_callbacks=output_events())
         group = ReentrantCallbackGroup()
         keep_s = float(self._param("action_server_result_timeout"))
         to_pose = PromptActionServer(node, ComputePathToPose, "compute_path_to_pose",

@@ -27,7 +27,7 @@ from biastar_ms_ros.planning.planner import PlanResult
 from biastar_ms_ros.ros import cdr, markers
 from biastar_ms_ros.ros import messages as msgs
 from biastar_ms_ros.ros.path_objects import path_message
-from biastar_ms_ros.ros.qos import DIAGNOSTICS_DEPTH, LATCHED_QOS
+from biastar_ms_ros.ros.qos import DIAGNOSTICS_DEPTH, LATCHED_QOS, output_events
 from biastar_ms_ros.ros.wire import PathArgs
 
 #: The fixed output topics (relative names; latched): what RViz shows (rviz/biastar.rviz).
@@ -42,18 +42,23 @@ class Outputs:
         self.node = node
         # Deep enough for a burst of superseded requests: each one gets its diagnostics.
         self._pub_diag = node.create_publisher(DiagnosticArray, "/diagnostics",
-                                               DIAGNOSTICS_DEPTH)
+                                               DIAGNOSTICS_DEPTH,
+                                               event_callbacks=output_events())
         self.serialized = cdr.fast_serialization_available()
 
     def create_publishers(self, make_publisher: Callable[..., Any]) -> list[Any]:
-        """Create the plan topics' publishers with ``make_publisher(type, topic, qos)``;
-        returns them (for the caller to destroy)."""
+        """Create the plan topics' publishers with ``make_publisher(type, topic, qos,
+        event_callbacks=...)`` (:func:`~.qos.output_events`); returns them (for the caller
+        to destroy)."""
         out = OUTPUT_TOPICS
-        self._pub_raw = make_publisher(Path, out["raw"], LATCHED_QOS)
-        self._pub_critical = make_publisher(Path, out["critical"], LATCHED_QOS)
-        self._pub_smoothed = make_publisher(Path, out["smoothed"], LATCHED_QOS)
-        self._pub_traj = make_publisher(MultiDOFJointTrajectory, out["trajectory"], LATCHED_QOS)
-        self._pub_markers = make_publisher(MarkerArray, out["markers"], LATCHED_QOS)
+
+        def make(msg_type, topic):
+            return make_publisher(msg_type, topic, LATCHED_QOS, event_callbacks=output_events())
+        self._pub_raw = make(Path, out["raw"])
+        self._pub_critical = make(Path, out["critical"])
+        self._pub_smoothed = make(Path, out["smoothed"])
+        self._pub_traj = make(MultiDOFJointTrajectory, out["trajectory"])
+        self._pub_markers = make(MarkerArray, out["markers"])
         return [self._pub_raw, self._pub_critical, self._pub_smoothed, self._pub_traj,
                 self._pub_markers]
 

@@ -10,9 +10,11 @@
 * :data:`ODOM_QOS` -- odometry: the sensor-data profile (best effort, volatile).
 * :data:`DIAGNOSTICS_DEPTH` -- ``/diagnostics`` (reliable, volatile): deep enough for
   a burst of superseded requests, each of which gets its own message.
+* :func:`output_events` -- the event callbacks of the node's own publishers: none.
 """
 from __future__ import annotations
 
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
                        qos_profile_sensor_data)
 
@@ -37,4 +39,19 @@ ODOM_QOS = qos_profile_sensor_data
 #: Depth of the ``/diagnostics`` publisher.
 DIAGNOSTICS_DEPTH = 100
 
-__all__ = ["DIAGNOSTICS_DEPTH", "LATCHED_QOS", "ODOM_QOS", "POSE_QOS", "TF_QOS", "TF_STATIC_QOS"]
+
+
+def output_events() -> PublisherEventCallbacks:
+    """The event callbacks of the node's output publishers (``plan/*``, ``plan``,
+    ``/diagnostics``): none. rclpy's defaults (a warning on an incompatible QoS or type)
+    are two waitables per publisher, which the executor polls in Python at every wake-up:
+    for the planner node's 7 output publishers about a third of each executor cycle
+    (docs/performance.md, Nav2 section). The subscriber's side still reports an
+    incompatible QoS (rclpy's and rclcpp's default callbacks, e.g. RViz's); the node's
+    subscriptions keep rclpy's defaults, so a publisher the node cannot hear is logged
+    here."""
+    return PublisherEventCallbacks(use_default_callbacks=False)
+
+
+__all__ = ["DIAGNOSTICS_DEPTH", "LATCHED_QOS", "ODOM_QOS", "POSE_QOS", "TF_QOS", "TF_STATIC_QOS",
+           "output_events"]

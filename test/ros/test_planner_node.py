@@ -16,6 +16,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from nav_msgs.srv import GetPlan
+from rclpy.event_handler import EventHandler
 from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -578,6 +579,21 @@ def test_a_planner_that_cannot_start_releases_its_node(rclpy_context, executor):
     probe = Node("graph_probe", context=rclpy_context)
     executor.add_node(probe)
     assert "refused_planner" not in [n for n, _ in probe.get_node_names_and_namespaces()]
+
+
+def test_output_publishers_add_no_qos_event_waitables(rclpy_context):
+    """The node's own publishers (plan/*, plan, /diagnostics) create no QoS event handlers
+    (each is a waitable the executor polls at every wake-up); its subscriptions keep
+    rclpy's default incompatible-QoS and incompatible-type warnings, two each; two more
+    are rclpy's own /parameter_events publisher's."""
+    node = PlannerNode(context=rclpy_context, node_name="events_probe")
+    try:
+        handlers = sum(isinstance(w, EventHandler) for w in node.waitables)
+        topics = {p.topic_name for p in node.publishers}
+        assert {"/plan/smoothed", "/plan/raw", "/plan", "/diagnostics"} <= topics
+        assert handlers == 2 * len(list(node.subscriptions)) + 2
+    finally:
+        node.destroy_node()
 
 
 def test_declared_parameters_match_config_file():
