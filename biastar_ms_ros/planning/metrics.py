@@ -9,6 +9,7 @@ import math
 from typing import Callable, Optional
 
 import numpy as np
+from numba import njit
 
 from .polyline import path_length
 from .trajectory import Trajectory
@@ -49,29 +50,33 @@ def trajectory_metrics(
     ``mean_clearance`` (m).
     """
     t = np.asarray(traj.t, dtype=float)
-    pos = traj.positions()
-    vel = traj.velocities()
-    acc = traj.accelerations()
-    jerk = traj.jerks()
-    speed = np.hypot(vel[:, 0], vel[:, 1])
-    acc_mag = np.hypot(acc[:, 0], acc[:, 1])
-    jerk_mag2 = jerk[:, 0] ** 2 + jerk[:, 1] ** 2
+    vx, vy, ax, ay, jx, jy = (np.ascontiguousarray(a, dtype=np.float64).reshape(-1)
+                              for a in (traj.vx, traj.vy, traj.ax, traj.ay, traj.jx, traj.jy))
+    n = t.shape[0]
+    if not (vx.shape[0] == vy.shape[0] == ax.shape[0] == ay.shape[0] == jx.shape[0]
+            == jy.shape[0] == n):
+        raise ValueError("trajectory arrays must all have the same length")
+    # one compiled pass for the sampled maxima (the polynomial's exact values replace
+    # speed, acceleration and length below, so those are sampled only without it)
+    speed_max, acc_max, jerk2_max = _sample_maxima_kernel(vx, vy, ax, ay, jx, jy,
+                                                          polynomial is None)
     out: dict = {
         "duration": traj.duration_s,
-        "length": path_length(pos),
-        "max_speed": float(speed.max()) if speed.size else 0.0,
-        "max_acceleration": float(acc_mag.max()) if acc_mag.size else 0.0,
-        "max_jerk": float(np.sqrt(jerk_mag2.max())) if jerk_mag2.size else 0.0,
-        "num_samples": int(t.shape[0]),
+        "length": path_length(traj.positions()) if polynomial is None else 0.0,
+        "max_speed": float(speed_max) if n else 0.0,
+        "max_acceleration": float(acc_max) if n else 0.0,
+        "max_jerk": float(np.sqrt(jerk2_max)) if n else 0.0,
+        "num_samples": int(n),
     }
     exact = traj.jerk_squared_integral is not None and traj.snap_squared_integral is not None
     if exact:
         jerk_int = float(traj.jerk_squared_integral)
         snap_int = float(traj.snap_squared_integral)
     else:
+        jerk_mag2 = jx ** 2 + jy ** 2
         jerk_int = _trapz(jerk_mag2, t)
         if t.shape[0] >= 3 and np.all(np.diff(t) > 0):
-            snap = np.column_stack((np.gradient(jerk[:, 0], t), np.gradient(jerk[:, 1], t)))
+            snap = np.column_stack((np.gradient(jx, t), np.gradient(jy, t)))
             snap_int = _trapz(snap[:, 0] ** 2 + snap[:, 1] ** 2, t)
         else:
             snap_int = 0.0
@@ -86,14 +91,74 @@ def trajectory_metrics(
     out["integrated_snap_sq"] = snap_int
     out["costs_exact"] = bool(exact)
     eps = max(1e-6, 0.05 * out["max_speed"]) if speed_eps is None else float(speed_eps)
-    moving = speed > eps
-    if np.any(moving):
-        cross = np.abs(vel[moving, 0] * acc[moving, 1] - vel[moving, 1] * acc[moving, 0])
-        out["max_curvature"] = float(np.max(cross / speed[moving] ** 3))
-    else:
-        out["max_curvature"] = 0.0
+    curvature = _max_curvature_kernel(vx, vy, ax, ay, eps)
+    out["max_curvature"] = float(curvature) if curvature >= 0.0 or curvature != curvature else 0.0
     if clearance_fn is not None:
-        clearance = np.asarray(clearance_fn(pos), dtype=float).reshape(-1)
+        clearance = np.asarray(clearance_fn(traj.positions()), dtype=float).reshape(-1)
         out["min_clearance"] = float(clearance.min()) if clearance.size else math.nan
         out["mean_clearance"] = float(clearance.mean()) if clearance.size else math.nan
     return out
+
+
+@njit(cache=True, nogil=True)
+def _nan_max(best, v):
+    """max(best, v) where a NaN, once seen, stays (numpy's ``max`` propagates NaN)."""
+    if v > best or v != v or best != best:
+        return v if best == best else best
+    return best
+
+
+@njit(cache=True, nogil=True)
+def _sample_maxima_kernel(vx, vy, ax, ay, jx, jy, speeds):
+    """(max hypot(vx, vy), max hypot(ax, ay), max jx^2 + jy^2) over the samples (-inf for
+    none; NaN when one is NaN, as numpy's ``max``); the first two only when ``speeds``
+    (else -inf).  Contract: six (N,) float64 arrays."""
+    s_best = -math.inf
+    a_best = -math.inf
+    j_best = -math.inf
+    for i in range(vx.shape[0]):
+        if speeds:
+            s_best = _nan_max(s_best, math.hypot(vx[i], vy[i]))
+            a_best = _nan_max(a_best, math.hypot(ax[i], ay[i]))
+        j_best = _nan_max(j_best, jx[i] * jx[i] + jy[i] * jy[i])
+    return s_best, a_best, j_best
+
+
+#: Relative margin of the cheap bounds of the curvature pass (sqrt(x^2 + y^2) is within a
+#: few ulps (~1e-15) of ``hypot``; decisions closer than this use the exact functions).
+_MARGIN = 1e-12
+
+
+@njit(cache=True, nogil=True)
+def _max_curvature_kernel(vx, vy, ax, ay, eps):
+    """max over the samples with speed hypot(vx, vy) > ``eps`` of |vx ay - vy ax| / speed^3
+    (1/m; speed^3 by ``pow`` as numpy's ``**``), -1 when no sample moves, NaN when a value
+    is NaN.  Exactly that value: ``hypot`` and ``pow`` are called only where the cheap
+    sqrt(vx^2 + vy^2) (used in its safe range 1e-300 .. 1e300) cannot decide the speed test
+    or rule the sample out as the maximum by :data:`_MARGIN`.  Contract: four (N,) float64
+    arrays."""
+    best = -1.0
+    lo = eps * (1.0 - _MARGIN) if eps > 0 else eps * (1.0 + _MARGIN)
+    hi = eps * (1.0 + _MARGIN) if eps > 0 else eps * (1.0 - _MARGIN)
+    for i in range(vx.shape[0]):
+        q = vx[i] * vx[i] + vy[i] * vy[i]
+        cheap = q > 1e-300 and q < 1e300  # False for NaN
+        if cheap:
+            r = math.sqrt(q)
+            if r < lo:
+                continue  # not moving
+            if not r > hi:
+                cheap = False
+        if not cheap:
+            speed = math.hypot(vx[i], vy[i])
+            if not speed > eps:
+                continue
+            r = speed
+        cross = abs(vx[i] * ay[i] - vy[i] * ax[i])
+        # a sample whose cheap value is below the best by more than the margin cannot be
+        # the maximum (skipped); the others get the exact value (NaN included)
+        if cross / (r * r * r) < best * (1.0 - _MARGIN):
+            continue
+        speed = math.hypot(vx[i], vy[i])
+        best = _nan_max(best, cross / math.pow(speed, 3.0))
+    return best

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 #: Consecutive points closer than this (metres) are treated as duplicates.
 DUPLICATE_EPS_M = 1e-9
@@ -122,26 +123,42 @@ def merge_collinear_points(points: np.ndarray, angle_eps_rad: float = 1e-9) -> n
     """Remove interior vertices where the polyline goes straight on (turn angle ~ 0).
 
     Reversals (turn angle ~ pi) are kept because the robot has to stop there.  Input
-    must be free of consecutive duplicates.
+    must be free of consecutive duplicates.  Validated here, then one compiled pass
+    (:func:`_merge_collinear_kernel`).
     """
     pts = as_points(points)
     if pts.shape[0] < 3:
         return pts.copy()
-    kept = [pts[0]]
-    for i in range(1, pts.shape[0] - 1):
-        d0 = pts[i] - kept[-1]
-        d1 = pts[i + 1] - pts[i]
-        n0 = float(np.hypot(*d0))
-        n1 = float(np.hypot(*d1))
+    keep = np.zeros(pts.shape[0], dtype=np.bool_)
+    _merge_collinear_kernel(np.ascontiguousarray(pts, dtype=np.float64), float(angle_eps_rad),
+                            keep)
+    return np.asarray(pts[keep], dtype=float)
+
+
+@njit(cache=True, nogil=True)
+def _merge_collinear_kernel(pts, eps, keep):
+    """keep[i]: vertex i stays (the ends always; an interior vertex unless the turn from
+    the last kept vertex through it to the next is within ``eps`` of straight on, or a
+    neighbour coincides with it).  Contract: pts (K, 2) float64, K >= 3, keep (K,) False."""
+    k = pts.shape[0]
+    keep[0] = True
+    last = 0
+    for i in range(1, k - 1):
+        d0x = pts[i, 0] - pts[last, 0]
+        d0y = pts[i, 1] - pts[last, 1]
+        d1x = pts[i + 1, 0] - pts[i, 0]
+        d1y = pts[i + 1, 1] - pts[i, 1]
+        n0 = math.hypot(d0x, d0y)
+        n1 = math.hypot(d1x, d1y)
         if n0 == 0.0 or n1 == 0.0:
             continue
-        cross = (d0[0] * d1[1] - d0[1] * d1[0]) / (n0 * n1)
-        dot = (d0[0] * d1[0] + d0[1] * d1[1]) / (n0 * n1)
-        if abs(cross) <= angle_eps_rad and dot > 0.0:
+        cross = (d0x * d1y - d0y * d1x) / (n0 * n1)
+        dot = (d0x * d1x + d0y * d1y) / (n0 * n1)
+        if abs(cross) <= eps and dot > 0.0:
             continue
-        kept.append(pts[i])
-    kept.append(pts[-1])
-    return np.array(kept, dtype=float)
+        keep[i] = True
+        last = i
+    keep[k - 1] = True
 
 
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
+from numba import njit
 
 
 #: Speeds (m/s) at or below this are treated as "at rest" for the heading.
@@ -66,21 +67,58 @@ def heading_from_velocity(
 
     Where speed <= ``speed_eps`` (m/s) the last heading is held; samples before the first
     movement take the heading of the first movement.  If the robot never moves, every
-    sample gets ``default``.
+    sample gets ``default``.  ``vx``, ``vy``: (N,) m/s.  Validated here, then one compiled
+    pass (:func:`_heading_kernel`: ``hypot`` and ``atan2`` of libm, the functions numpy's
+    ``hypot`` / ``arctan2`` call on this platform).
     """
-    vx = np.asarray(vx, dtype=float)
-    vy = np.asarray(vy, dtype=float)
+    vx = np.ascontiguousarray(vx, dtype=np.float64).reshape(-1)
+    vy = np.ascontiguousarray(vy, dtype=np.float64).reshape(-1)
+    if vx.shape != vy.shape:
+        raise ValueError(f"vx and vy must have the same length, got {vx.shape} and {vy.shape}")
+    out = np.empty(vx.shape[0])
+    _heading_kernel(vx, vy, float(speed_eps), float(default), out)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _moving(vx, vy, lo, hi, eps):
+    """hypot(vx, vy) > eps, exactly: decided by the cheap sqrt(vx^2 + vy^2) (within a few
+    ulps of ``hypot`` in its safe range 1e-300 .. 1e300) when it is outside [lo, hi] (eps
+    widened by 1e-12 relative), else by ``hypot``."""
+    q = vx * vx + vy * vy
+    if q > 1e-300 and q < 1e300:  # False for NaN
+        r = math.sqrt(q)
+        if r > hi:
+            return True
+        if r < lo:
+            return False
+    return math.hypot(vx, vy) > eps
+
+
+@njit(cache=True, nogil=True)
+def _heading_kernel(vx, vy, eps, default, out):
+    """out[i] = atan2(vy[j], vx[j]) for j the last sample <= i with hypot(vx, vy) > eps (the
+    first such sample before it, ``default`` everywhere when there is none).  Contract:
+    vx, vy, out (N,) float64 (shapes checked by :func:`heading_from_velocity`)."""
     n = vx.shape[0]
-    if n == 0:
-        return np.zeros(0)
-    moving = np.hypot(vx, vy) > speed_eps
-    if not np.any(moving):
-        return np.full(n, float(default))
-    raw = np.arctan2(vy, vx)
-    idx = np.where(moving, np.arange(n), -1)
-    idx = np.maximum.accumulate(idx)
-    idx[idx < 0] = int(np.argmax(moving))  # before the first movement
-    return raw[idx]
+    lo = eps * (1.0 - 1e-12) if eps > 0 else eps * (1.0 + 1e-12)
+    hi = eps * (1.0 + 1e-12) if eps > 0 else eps * (1.0 - 1e-12)
+    first = -1
+    for i in range(n):
+        if _moving(vx[i], vy[i], lo, hi, eps):
+            first = i
+            break
+    if first < 0:
+        for i in range(n):
+            out[i] = default
+        return
+    held = math.atan2(vy[first], vx[first])
+    for i in range(first):
+        out[i] = held
+    for i in range(first, n):
+        if _moving(vx[i], vy[i], lo, hi, eps):
+            held = math.atan2(vy[i], vx[i])
+        out[i] = held
 
 
 @dataclass

@@ -233,21 +233,25 @@ class CurveCheck:
         return int(self.free.shape[0])
 
     def blocked_segments(self) -> np.ndarray:
-        """The sorted unique segments with a blocked sample (needs ``segments``)."""
-        return np.unique(self.segments[~self.free])
+        """The sorted unique segments with a blocked sample (needs ``segments``, indices
+        >= 0): ``np.unique`` of them, by counting (linear in the samples and segments)."""
+        hit = np.asarray(self.segments)[~self.free]
+        return np.flatnonzero(np.bincount(hit)) if hit.size else hit.astype(np.int64)
 
 
 def check_curve(is_free: Callable[[np.ndarray], np.ndarray], dense_xy: np.ndarray,
-                trajectory: Trajectory, dense_segments: Optional[np.ndarray] = None,
+                trajectory: "Trajectory | np.ndarray", dense_segments: Optional[np.ndarray] = None,
                 trajectory_segments: Optional[np.ndarray] = None,
                 chords_free: Optional[ChordsFree] = None) -> CurveCheck:
     """THE collision check of a smoothed curve: its dense samples ``dense_xy`` (N, 2) metres
     (spacing at most ``max_spacing_m``, e.g. from a Bernstein speed bound, in order along the
-    curve) and the samples of the ``trajectory`` handed out, in one ``is_free`` query; with
+    curve) and the samples of the ``trajectory`` handed out (a :class:`Trajectory`, or its
+    positions (M, 2) metres), in one ``is_free`` query; with
     ``chords_free``, the chords between consecutive dense samples too (a blocked chord
     marks the samples at both its ends, :func:`samples_free`).  With both segment arrays
     (the piece of every sample) the result can name the colliding segments."""
-    traj_xy = trajectory.positions()
+    traj_xy = (trajectory.positions() if isinstance(trajectory, Trajectory)
+               else np.asarray(trajectory, dtype=float).reshape(-1, 2))
     free = all_free(is_free, np.vstack((dense_xy, traj_xy)))
     n = len(dense_xy)
     if chords_free is not None and n >= 2:
@@ -305,7 +309,7 @@ class SmoothInput:
         return build_result(self.method, trajectory, control_points, message + self.poly_note,
                             **fields)
 
-    def check(self, dense_xy: np.ndarray, trajectory: Trajectory,
+    def check(self, dense_xy: np.ndarray, trajectory: "Trajectory | np.ndarray",
               dense_segments: Optional[np.ndarray] = None,
               trajectory_segments: Optional[np.ndarray] = None) -> CurveCheck:
         """:func:`check_curve` with this input's ``is_free`` and chord test."""

@@ -23,7 +23,7 @@ from typing import Optional
 import numpy as np
 from numba import njit
 
-from ..trajectory import Trajectory, sample_times
+from ..trajectory import Trajectory, heading_from_velocity, sample_times
 from .bernstein import N_COEF, derivative_basis, falling, falling_table, power_to_bernstein
 
 
@@ -120,6 +120,162 @@ def _evaluate_kernel(c, seg, tau, dur, first, fall, out):
                 for k in range(n - 2, r - 1, -1):
                     v = v * x + c[s, k, d] * fall[k, r]
                 out[i, q, d] = v / scale
+
+
+@njit(cache=True, nogil=True)
+def _sample_kernel(c, dur, knots, t, fall, first, rows, seg):
+    """rows[2 r + d, i] = d^r p / dt^r (axis d) at time t[i] (s), seg[i] its segment, for
+    first <= r < rows.shape[0] / 2 (the rows of r < ``first`` are left as they are): the segment and tau of :meth:`PiecewisePolynomial._locate`
+    (t clipped to [0, knots[-1]], the last knot <= t as ``searchsorted(side='right') - 1``
+    clipped to [0, S - 1]: walked on from the previous sample's while the times increase,
+    else by binary search; tau = (t - knot) / T
+    clipped to [0, 1]), each value by :func:`_evaluate_kernel`'s Horner and scale (the same
+    operations in the same order, so the same values; for positions without its exact
+    products by 1; the products c[k] * fall[k, r] and the scales T^r, the same numbers
+    for every sample of a segment, computed once per segment).  Contract: c (S, n, 2), dur (S,)
+    > 0, knots (S + 1,) the cumulative sum of dur from 0, t (N,) finite, fall (>= max(n,
+    count), ...) falling factorials, rows (2 count, N), seg int64 (N,)."""
+    s_count, n = c.shape[0], c.shape[1]
+    count = rows.shape[0] // 2
+    last = knots[s_count]
+    cf = np.zeros((s_count, count, n, 2))  # c[s, k, d] * fall[k, r], r >= 1
+    sc = np.ones((s_count, count))  # dur[s]^r by repeated products, as _evaluate_kernel
+    for s in range(s_count):
+        for r in range(1, count):
+            scale = 1.0
+            for _ in range(r):
+                scale *= dur[s]
+            sc[s, r] = scale
+            for k in range(r, n):
+                for d in range(2):
+                    cf[s, r, k, d] = c[s, k, d] * fall[k, r]
+    s_prev = -1
+    for i in range(t.shape[0]):
+        x = t[i]
+        if x < 0.0:
+            x = 0.0
+        if x > last:
+            x = last
+        if s_prev < 0 or knots[s_prev] > x:
+            lo = 0
+            hi = s_count + 1
+            while lo < hi:  # first knot > x
+                mid = (lo + hi) >> 1
+                if knots[mid] <= x:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            s = lo - 1
+        else:  # sorted times: walk on from the previous sample's knot
+            s = s_prev
+            while s < s_count and knots[s + 1] <= x:
+                s += 1
+        s_prev = s
+        if s < 0:
+            s = 0
+        if s > s_count - 1:
+            s = s_count - 1
+        tau = (x - knots[s]) / dur[s]
+        if tau < 0.0:
+            tau = 0.0
+        if tau > 1.0:
+            tau = 1.0
+        seg[i] = s
+        if first == 0:
+            for d in range(2):  # positions: fall[k, 0] = 1 and scale 1 (exact, skipped)
+                v = c[s, n - 1, d]
+                for k in range(n - 2, -1, -1):
+                    v = v * tau + c[s, k, d]
+                rows[d, i] = v
+        for r in range(max(first, 1), count):
+            for d in range(2):
+                if r >= n:
+                    rows[2 * r + d, i] = 0.0
+                    continue
+                v = cf[s, r, n - 1, d]
+                for k in range(n - 2, r - 1, -1):
+                    v = v * tau + cf[s, r, k, d]
+                rows[2 * r + d, i] = v / sc[s, r]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _horner_tail(cf, s, r, d, tau, top):
+    """sum over k = r .. top of cf[s, r, k, d] tau^(k - r) by Horner from k = top (the
+    loop of :func:`_sample_kernel`; with constant ``r`` and ``top`` the compiler unrolls
+    it: the same operations in the same order)."""
+    v = cf[s, r, top, d]
+    for k in range(top - 1, r - 1, -1):
+        v = v * tau + cf[s, r, k, d]
+    return v
+
+
+@njit(cache=True, nogil=True)
+def _sample_kernel8(c, dur, knots, t, fall, first, rows, seg):
+    """:func:`_sample_kernel` for degree 7 (8 coefficients, every smoother's), its loops of
+    constant length (unrolled by the compiler: about twice as fast), the same operations
+    in the same order (the same values).  Contract: :func:`_sample_kernel`'s, with n = 8
+    and count (rows.shape[0] / 2) <= 4."""
+    s_count = c.shape[0]
+    count = rows.shape[0] // 2
+    last = knots[s_count]
+    cf = np.zeros((s_count, 4, 8, 2))  # c[s, k, d] * fall[k, r], r >= 1
+    sc = np.ones((s_count, 4))  # dur[s]^r by repeated products, as _evaluate_kernel
+    for s in range(s_count):
+        for r in range(1, count):
+            scale = 1.0
+            for _ in range(r):
+                scale *= dur[s]
+            sc[s, r] = scale
+            for k in range(r, 8):
+                for d in range(2):
+                    cf[s, r, k, d] = c[s, k, d] * fall[k, r]
+    s_prev = -1
+    for i in range(t.shape[0]):
+        x = t[i]
+        if x < 0.0:
+            x = 0.0
+        if x > last:
+            x = last
+        if s_prev < 0 or knots[s_prev] > x:
+            lo = 0
+            hi = s_count + 1
+            while lo < hi:  # first knot > x
+                mid = (lo + hi) >> 1
+                if knots[mid] <= x:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            s = lo - 1
+        else:  # sorted times: walk on from the previous sample's knot
+            s = s_prev
+            while s < s_count and knots[s + 1] <= x:
+                s += 1
+        s_prev = s
+        if s < 0:
+            s = 0
+        if s > s_count - 1:
+            s = s_count - 1
+        tau = (x - knots[s]) / dur[s]
+        if tau < 0.0:
+            tau = 0.0
+        if tau > 1.0:
+            tau = 1.0
+        seg[i] = s
+        if first == 0:
+            for d in range(2):  # positions: fall[k, 0] = 1 and scale 1 (exact, skipped)
+                v = c[s, 7, d]
+                for k in range(6, -1, -1):
+                    v = v * tau + c[s, k, d]
+                rows[d, i] = v
+        if count > 1 and first <= 1:
+            for d in range(2):
+                rows[2 + d, i] = _horner_tail(cf, s, 1, d, tau, 7) / sc[s, 1]
+        if count > 2 and first <= 2:
+            for d in range(2):
+                rows[4 + d, i] = _horner_tail(cf, s, 2, d, tau, 7) / sc[s, 2]
+        if count > 3 and first <= 3:
+            for d in range(2):
+                rows[6 + d, i] = _horner_tail(cf, s, 3, d, tau, 7) / sc[s, 3]
 
 
 @functools.lru_cache(maxsize=16)
@@ -399,20 +555,68 @@ class PiecewisePolynomial:
         """Uniform samples every ``sample_period_s`` seconds plus the final time."""
         return self.sample_located(sample_period_s)[0]
 
-    def sample_located(self, sample_period_s: float) -> tuple[Trajectory, np.ndarray]:
-        """:meth:`sample` and the segment index (N,) of every sample."""
+    def sample_located(self, sample_period_s: float,
+                       positions: Optional[np.ndarray] = None) -> tuple[Trajectory, np.ndarray]:
+        """:meth:`sample` and the segment index (N,) of every sample.  ``positions``: the
+        positions :meth:`sample_positions_located` returned for this polynomial and period
+        (then only the derivatives are evaluated; the trajectory is the same).
+
+        One compiled pass (:func:`_sample_kernel`): every sample located (the segment and
+        tau of :meth:`_locate`) and its position, velocity, acceleration and jerk
+        evaluated with :func:`_evaluate_kernel`'s arithmetic (the same values), written
+        straight into the trajectory's arrays."""
         t = sample_times(self.duration_s, sample_period_s)
-        idx, tau = self._locate(t)
-        out = _evaluate(self.coefficients, idx, tau, self.durations, 0, 4)  # (N, 4, 2)
-        d = [out[:, r, :] for r in range(4)]
-        if self.points is not None:
-            d[0][0] = self.points[0]
-            d[0][-1] = self.points[-1]
-        traj = Trajectory.from_derivatives(
-            t, d[0], d[1], d[2], d[3],
+        if positions is None:
+            rows, idx = self._sample_rows(t, 4)
+            if self.points is not None:
+                rows[0:2, 0] = self.points[0]
+                rows[0:2, -1] = self.points[-1]
+        else:
+            pos = np.asarray(positions, dtype=np.float64)
+            if pos.shape != (t.shape[0], 2):
+                raise ValueError(f"positions must be ({t.shape[0]}, 2), got {pos.shape}")
+            rows = np.empty((8, t.shape[0]))
+            rows[0:2] = pos.T
+            rows, idx = self._sample_rows(t, 4, first=1, rows=rows)
+        traj = Trajectory(
+            t=t, x=rows[0], y=rows[1], vx=rows[2], vy=rows[3], ax=rows[4], ay=rows[5],
+            jx=rows[6], jy=rows[7], heading=heading_from_velocity(rows[2], rows[3]),
             jerk_squared_integral=self.jerk_cost(), snap_squared_integral=self.snap_cost(),
         )
         return traj, idx
+
+    def sample_positions_located(self, sample_period_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """The positions (N, 2) metres of :meth:`sample_located`'s trajectory (the same
+        values, endpoints included) and the segment (N,) of every sample, without the
+        derivatives and headings (what a collision check of the samples needs)."""
+        t = sample_times(self.duration_s, sample_period_s)
+        rows, idx = self._sample_rows(t, 1)
+        if self.points is not None:
+            rows[:, 0] = self.points[0]
+            rows[:, -1] = self.points[-1]
+        return rows.T, idx
+
+    def _sample_rows(self, t: np.ndarray, count: int, first: int = 0,
+                     rows: Optional[np.ndarray] = None) -> tuple[np.ndarray, np.ndarray]:
+        """Derivatives ``first`` .. count - 1 (per second^r) at the times ``t`` (N,) seconds
+        (sorted: fastest): rows (2 count, N) (row 2 r + d: derivative r of axis d; into
+        ``rows`` when given, whose rows of r < ``first`` are kept) and the segments (N,)."""
+        c = np.ascontiguousarray(self.coefficients, dtype=np.float64)
+        n = c.shape[1]
+        if c.shape[2] != 2:  # pragma: no cover - the class is planar
+            raise ValueError("sampling needs planar (S, n, 2) coefficients")
+        t = np.ascontiguousarray(t, dtype=np.float64).reshape(-1)
+        if rows is None:
+            rows = np.empty((2 * count, t.shape[0]))
+        elif rows.shape != (2 * count, t.shape[0]) or rows.dtype != np.float64 \
+                or not rows.flags.c_contiguous:
+            raise ValueError(f"rows must be C-contiguous float64 ({2 * count}, {t.shape[0]})")
+        idx = np.empty(t.shape[0], dtype=np.int64)
+        kernel = _sample_kernel8 if n == N_COEF and count <= 4 else _sample_kernel
+        kernel(c, np.ascontiguousarray(self.durations, dtype=np.float64),
+                       np.ascontiguousarray(self.knot_times), t, falling_table(max(n, count)),
+                       int(first), rows, idx)
+        return rows, idx
 
     def _unit_maxima(self, order: int) -> np.ndarray:
         """(S,) max over tau of |d^order p / dtau^order| (root-found).

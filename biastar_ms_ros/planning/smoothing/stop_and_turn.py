@@ -78,13 +78,15 @@ def stop_and_turn_trajectory(
     pos[-1] = pts[-1]
     vel = spd[:, None] * dirs[idx]
     accel = acc[:, None] * dirs[idx]
-    traj = Trajectory.from_derivatives(
-        t, pos, vel, accel, np.zeros_like(pos),
+    zero = np.zeros(t.shape[0])
+    # Heading: direction of the segment being driven (robot rotates at the vertex): one
+    # atan2 per segment, the same values as per sample.
+    return Trajectory(
+        t=t, x=pos[:, 0].copy(), y=pos[:, 1].copy(), vx=vel[:, 0].copy(), vy=vel[:, 1].copy(),
+        ax=accel[:, 0].copy(), ay=accel[:, 1].copy(), jx=zero, jy=zero.copy(),
+        heading=np.arctan2(dirs[:, 1], dirs[:, 0])[idx],
         jerk_squared_integral=math.inf, snap_squared_integral=math.inf,
     )
-    # Heading: direction of the segment being driven (robot rotates at the vertex).
-    traj.heading = np.arctan2(dirs[idx, 1], dirs[idx, 0])
-    return traj
 
 
 def stop_and_turn_result(inp: SmoothInput, reason: str, fixes: int, iterations: int,

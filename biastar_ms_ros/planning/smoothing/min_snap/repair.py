@@ -125,9 +125,10 @@ def minimum_snap_with_stops(
                 points=ctrl,
                 message=f"rest-to-rest minimum snap over {len(pieces)} piece(s)",
                 info=dict(stops=len(knots) - 2))
-            traj, traj_seg = poly.sample_located(sample_period_s)  # handed out: checked too
-            free = all_free(is_free, traj.positions())
+            traj_xy, traj_seg = poly.sample_positions_located(sample_period_s)  # handed out
+            free = all_free(is_free, traj_xy)
             if free.all():
+                traj = poly.sample_located(sample_period_s, positions=traj_xy)[0]
                 return poly, traj, len(knots) - 2, solves
             hit = traj_seg[~free]
         more = (set(hit.tolist()) | set((hit + 1).tolist())) - stops
@@ -186,9 +187,12 @@ class MinimumSnapSmoother:
             except ValueError as exc:
                 return stop_and_turn(f"minimum snap curve unusable ({exc}); fell back to stop-and-turn",
                                      fixes, iteration, "stop_and_turn")
-            traj, traj_seg = poly.sample_located(opt.sample_period_s)  # handed out: checked too
-            check = inp.check(xy, traj, seg, traj_seg)
+            # the samples handed out are checked too: their positions (the trajectory's
+            # own values), the whole trajectory only for the curve that passes
+            traj_xy, traj_seg = poly.sample_positions_located(opt.sample_period_s)
+            check = inp.check(xy, traj_xy, seg, traj_seg)
             if check.ok:
+                traj = poly.sample_located(opt.sample_period_s, positions=traj_xy)[0]
                 msg = f"minimum snap ok after {fixes} insertion(s), {iteration} solve(s); {poly.message}"
                 if notes:
                     msg += "; " + "; ".join(notes)

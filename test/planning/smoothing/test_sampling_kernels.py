@@ -1,0 +1,313 @@
+"""The compiled sampling and metric passes against the numpy computations they replace.
+
+``PiecewisePolynomial.sample_located`` / ``sample_positions_located`` (one compiled pass:
+locate + Horner), ``heading_from_velocity`` and the sampled maxima of
+``trajectory_metrics`` must give the SAME values (bit for bit) as the numpy forms below
+(the code they replaced, kept here as the reference), on random and hostile inputs:
+1-piece trajectories, constant (zero-length) pieces, pieces of 1e-9 s and of 1e6 s,
+times exactly on the knots, unsorted times, NaN velocities, samples at rest.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from biastar_ms_ros.planning.metrics import trajectory_metrics
+from biastar_ms_ros.planning.polyline import path_length
+from biastar_ms_ros.planning.smoothing import polynomial as poly_
+from biastar_ms_ros.planning.smoothing.base import CurveCheck
+from biastar_ms_ros.planning.smoothing.min_snap.solve import minimum_snap
+from biastar_ms_ros.planning.smoothing.min_snap.time_allocation import rest_to_rest_time
+from biastar_ms_ros.planning.smoothing.polynomial import PiecewisePolynomial
+from biastar_ms_ros.planning.trajectory import (Limits, Trajectory, heading_from_velocity,
+                                                sample_times)
+
+
+# ---------------------------------------------------------------- numpy references
+def _heading_reference(vx, vy, speed_eps=1e-6, default=0.0):
+    vx = np.asarray(vx, dtype=float)
+    vy = np.asarray(vy, dtype=float)
+    n = vx.shape[0]
+    if n == 0:
+        return np.zeros(0)
+    moving = np.hypot(vx, vy) > speed_eps
+    if not np.any(moving):
+        return np.full(n, float(default))
+    raw = np.arctan2(vy, vx)
+    idx = np.where(moving, np.arange(n), -1)
+    idx = np.maximum.accumulate(idx)
+    idx[idx < 0] = int(np.argmax(moving))
+    return raw[idx]
+
+
+def _locate_reference(poly, t):
+    knots = poly.knot_times
+    t = np.clip(t, 0.0, knots[-1])
+    idx = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, poly.num_segments - 1)
+    tau = np.clip((t - knots[idx]) / poly.durations[idx], 0.0, 1.0)
+    return idx, tau
+
+
+def _sample_reference(poly, period):
+    """sample_located before the compiled pass: _locate, _evaluate, from_derivatives."""
+    t = sample_times(poly.duration_s, period)
+    idx, tau = _locate_reference(poly, t)
+    out = poly_._evaluate(poly.coefficients, idx, tau, poly.durations, 0, 4)
+    d = [out[:, r, :] for r in range(4)]
+    if poly.points is not None:
+        d[0][0] = poly.points[0]
+        d[0][-1] = poly.points[-1]
+    vel = d[1]
+    traj = Trajectory(t=t, x=d[0][:, 0].copy(), y=d[0][:, 1].copy(), vx=vel[:, 0].copy(),
+                      vy=vel[:, 1].copy(), ax=d[2][:, 0].copy(), ay=d[2][:, 1].copy(),
+                      jx=d[3][:, 0].copy(), jy=d[3][:, 1].copy(),
+                      heading=_heading_reference(vel[:, 0], vel[:, 1]),
+                      jerk_squared_integral=poly.jerk_cost(),
+                      snap_squared_integral=poly.snap_cost())
+    return traj, idx
+
+
+def _metrics_reference(traj, polynomial=None):
+    """The sampled part of trajectory_metrics before the compiled pass."""
+    vel = traj.velocities()
+    acc = traj.accelerations()
+    jerk = traj.jerks()
+    speed = np.hypot(vel[:, 0], vel[:, 1])
+    acc_mag = np.hypot(acc[:, 0], acc[:, 1])
+    jerk_mag2 = jerk[:, 0] ** 2 + jerk[:, 1] ** 2
+    out = {"length": path_length(traj.positions()),
+           "max_speed": float(speed.max()) if speed.size else 0.0,
+           "max_acceleration": float(acc_mag.max()) if acc_mag.size else 0.0,
+           "max_jerk": float(np.sqrt(jerk_mag2.max())) if jerk_mag2.size else 0.0}
+    if polynomial is not None:
+        out["max_speed"] = float(polynomial.max_speed())
+        out["max_acceleration"] = float(polynomial.max_acceleration())
+        out["length"] = float(polynomial.arc_length())
+    eps = max(1e-6, 0.05 * out["max_speed"])
+    moving = speed > eps
+    if np.any(moving):
+        cross = np.abs(vel[moving, 0] * acc[moving, 1] - vel[moving, 1] * acc[moving, 0])
+        out["max_curvature"] = float(np.max(cross / speed[moving] ** 3))
+    else:
+        out["max_curvature"] = 0.0
+    return out
+
+
+# ---------------------------------------------------------------- polynomials
+def _random_poly(rng, segments, dur_lo=0.05, dur_hi=20.0, points=True):
+    c = rng.normal(size=(segments, 8, 2)) * rng.choice([1e-3, 1.0, 50.0], size=(segments, 1, 1))
+    d = np.exp(rng.uniform(math.log(dur_lo), math.log(dur_hi), segments))
+    pts = rng.normal(size=(segments + 1, 2)) if points else None
+    return PiecewisePolynomial(c, d, points=pts)
+
+
+def _hostile_polys():
+    rng = np.random.default_rng(11)
+    one = _random_poly(rng, 1)  # 1 piece
+    const = PiecewisePolynomial(np.concatenate([np.zeros((2, 8, 2)),
+                                                rng.normal(size=(1, 8, 2))]),
+                                np.array([0.7, 1.3, 2.0]))  # constant (zero-length) pieces
+    tiny = PiecewisePolynomial(rng.normal(size=(5, 8, 2)),
+                               np.array([1e-9, 0.5, 1e-9, 1e-9, 0.3]))  # 1e-9 s pieces
+    huge = PiecewisePolynomial(rng.normal(size=(3, 8, 2)), np.array([1e6, 3.0, 2e5]))
+    real = minimum_snap(np.cumsum(rng.uniform(-1, 1, (30, 2)), axis=0),
+                        Limits(max_velocity=0.5, max_acceleration=0.5))
+    rest = PiecewisePolynomial(np.zeros((2, 8, 2)), np.array([1.0, 2.0]))  # never moves
+    return [one, const, tiny, huge, real, rest]
+
+
+def _assert_same_trajectory(a: Trajectory, b: Trajectory) -> None:
+    for f in ("t", "x", "y", "vx", "vy", "ax", "ay", "jx", "jy", "heading"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f), err_msg=f)
+    assert a.jerk_squared_integral == b.jerk_squared_integral
+    assert a.snap_squared_integral == b.snap_squared_integral
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_compiled_sampling_equals_the_numpy_sampling_on_random_polynomials(seed):
+    rng = np.random.default_rng(seed)
+    poly = _random_poly(rng, int(rng.integers(1, 40)), points=bool(seed % 2))
+    for period in (0.1, 0.37, 5.0):
+        traj, idx = poly.sample_located(period)
+        ref, ref_idx = _sample_reference(poly, period)
+        _assert_same_trajectory(traj, ref)
+        np.testing.assert_array_equal(idx, ref_idx)
+        xy, seg = poly.sample_positions_located(period)
+        np.testing.assert_array_equal(xy, ref.positions())
+        np.testing.assert_array_equal(seg, ref_idx)
+        again, again_idx = poly.sample_located(period, positions=xy)  # derivatives only
+        _assert_same_trajectory(again, ref)
+        np.testing.assert_array_equal(again_idx, ref_idx)
+    with pytest.raises(ValueError):
+        poly.sample_located(0.1, positions=np.zeros((3, 2)))
+
+
+@pytest.mark.parametrize("case", range(6))
+def test_compiled_sampling_equals_the_numpy_sampling_on_hostile_polynomials(case):
+    poly = _hostile_polys()[case]
+    periods = (0.1, 1e-3) if poly.duration_s < 10 else (1.5, 1e4)
+    for period in periods:
+        traj, idx = poly.sample_located(period)
+        ref, ref_idx = _sample_reference(poly, period)
+        _assert_same_trajectory(traj, ref)
+        np.testing.assert_array_equal(idx, ref_idx)
+
+
+@pytest.mark.parametrize("case", range(6))
+def test_locating_times_on_the_knots_and_unsorted_times(case):
+    """Times exactly on every knot (searchsorted side='right': the later segment), outside
+    [0, T], repeated and in random order: the compiled pass locates like _locate."""
+    poly = _hostile_polys()[case]
+    knots = poly.knot_times
+    rng = np.random.default_rng(case)
+    t_sorted = np.sort(np.concatenate([knots, knots, [-1.0, knots[-1] * 2.0 + 1.0],
+                                       rng.uniform(0, knots[-1], 50)]))
+    for t in (t_sorted, rng.permutation(t_sorted)):
+        rows, seg = poly._sample_rows(t, 4)
+        idx, tau = _locate_reference(poly, t)
+        np.testing.assert_array_equal(seg, idx)
+        ref = poly_._evaluate(poly.coefficients, idx, tau, poly.durations, 0, 4)
+        for r in range(4):
+            np.testing.assert_array_equal(rows[2 * r:2 * r + 2].T, ref[:, r, :])
+
+
+def test_compiled_heading_equals_numpy_on_rest_nan_and_empty_inputs():
+    rng = np.random.default_rng(3)
+    vx, vy = rng.normal(size=500), rng.normal(size=500)
+    vx[:40] = vy[:40] = 0.0  # at rest first: the first movement's heading
+    vx[200:260] *= 1e-9  # slow (held)
+    vy[300] = np.nan  # NaN speed: not moving, held
+    vx[-30:] = vy[-30:] = 0.0  # at rest at the end
+    # speeds on the threshold (the cheap sqrt cannot decide: hypot does) and beyond the
+    # cheap test's safe range (squares over- or underflowing)
+    for j, f in enumerate((1.0, 1.0 + 1e-16, 1.0 - 1e-16, 1.0 + 3e-13, 1.0 - 3e-13)):
+        vx[100 + j], vy[100 + j] = 0.3 * f * 0.6, 0.3 * f * 0.8
+    vx[110:113] = [1e200, -3e-170, 5e155]
+    vy[110:113] = [2e199, 1e-170, np.inf]
+    for eps in (1e-6, 0.3, 10.0, 0.0, 1e-165, 1e201):
+        np.testing.assert_array_equal(heading_from_velocity(vx, vy, eps),
+                                      _heading_reference(vx, vy, eps))
+    np.testing.assert_array_equal(heading_from_velocity(np.zeros(5), np.zeros(5), default=1.5),
+                                  np.full(5, 1.5))
+    assert heading_from_velocity(np.zeros(0), np.zeros(0)).shape == (0,)
+    with pytest.raises(ValueError):
+        heading_from_velocity(np.zeros(3), np.zeros(4))
+
+
+def _trajectory(rng, n):
+    a = rng.normal(size=(9, n))
+    return Trajectory(t=np.arange(n) * 0.1, x=np.cumsum(a[0]), y=np.cumsum(a[1]), vx=a[2],
+                      vy=a[3], ax=a[4], ay=a[5], jx=a[6], jy=a[7], heading=a[8],
+                      jerk_squared_integral=1.0, snap_squared_integral=2.0)
+
+
+@pytest.mark.parametrize("n", [0, 1, 2, 1000])
+def test_compiled_metrics_equal_the_numpy_metrics(n):
+    rng = np.random.default_rng(n)
+    traj = _trajectory(rng, n)
+    got = trajectory_metrics(traj)
+    ref = _metrics_reference(traj)
+    for k, v in ref.items():
+        assert got[k] == v, k
+    # slow samples (below the curvature's speed threshold), speeds on the threshold and
+    # beyond the cheap test's range, and a trajectory at rest
+    traj.vx[: n // 2] *= 1e-9
+    traj.vy[: n // 2] *= 1e-9
+    got, ref = trajectory_metrics(traj), _metrics_reference(traj)
+    assert got["max_curvature"] == ref["max_curvature"]
+    if n >= 20:
+        eps = max(1e-6, 0.05 * ref["max_speed"])
+        for j, f in enumerate((1.0, 1.0 + 1e-16, 1.0 - 1e-16, 1.0 + 3e-13, 1.0 - 3e-13)):
+            traj.vx[n // 2 + j], traj.vy[n // 2 + j] = eps * f * 0.6, eps * f * 0.8
+            traj.ax[n // 2 + j], traj.ay[n // 2 + j] = 1e3, -2e3  # large curvature there
+        traj.vx[n // 2 + 6:n // 2 + 9] = [1e160, 3e-170, 2e-3]
+        traj.vy[n // 2 + 6:n // 2 + 9] = [1e160, 1e-170, 1e-165]
+        got, ref = trajectory_metrics(traj), _metrics_reference(traj)
+        assert got["max_curvature"] == ref["max_curvature"]
+        assert got["max_speed"] == ref["max_speed"]
+    for f in ("vx", "vy"):
+        getattr(traj, f)[:] = 0.0
+    assert trajectory_metrics(traj)["max_curvature"] == _metrics_reference(traj)["max_curvature"]
+
+
+def test_compiled_metrics_propagate_nan_like_numpy():
+    traj = _trajectory(np.random.default_rng(1), 50)
+    traj.ax[10] = np.nan  # an acceleration NaN: max |a| and the curvature are NaN
+    traj.jy[20] = np.nan
+    got, ref = trajectory_metrics(traj), _metrics_reference(traj)
+    for k in ("max_acceleration", "max_jerk", "max_curvature", "max_speed"):
+        assert (math.isnan(got[k]) and math.isnan(ref[k])) or got[k] == ref[k], k
+    assert math.isnan(got["max_acceleration"]) and math.isnan(got["max_curvature"])
+
+
+def test_metrics_with_the_polynomial_equal_the_numpy_metrics():
+    for poly in _hostile_polys():
+        traj = poly.sample(0.1 if poly.duration_s < 1e4 else 10.0)
+        got = trajectory_metrics(traj, polynomial=poly)
+        ref = _metrics_reference(traj, polynomial=poly)
+        for k, v in ref.items():
+            assert got[k] == v, k
+
+
+def test_blocked_segments_equal_numpy_unique():
+    rng = np.random.default_rng(5)
+    seg = rng.integers(0, 300, 5000)
+    free = rng.random(5000) > 0.01
+    check = CurveCheck(free=free, segments=seg)
+    np.testing.assert_array_equal(check.blocked_segments(), np.unique(seg[~free]))
+    none = CurveCheck(free=np.ones(5, bool), segments=np.arange(5))
+    out = none.blocked_segments()
+    assert out.shape == (0,) and out.dtype == np.unique(np.arange(5)[:0]).dtype
+
+
+def _merge_collinear_reference(pts, angle_eps_rad=1e-9):
+    """polyline.merge_collinear_points before its compiled pass."""
+    if pts.shape[0] < 3:
+        return pts.copy()
+    kept = [pts[0]]
+    for i in range(1, pts.shape[0] - 1):
+        d0 = pts[i] - kept[-1]
+        d1 = pts[i + 1] - pts[i]
+        n0 = float(np.hypot(*d0))
+        n1 = float(np.hypot(*d1))
+        if n0 == 0.0 or n1 == 0.0:
+            continue
+        cross = (d0[0] * d1[1] - d0[1] * d1[0]) / (n0 * n1)
+        dot = (d0[0] * d1[0] + d0[1] * d1[1]) / (n0 * n1)
+        if abs(cross) <= angle_eps_rad and dot > 0.0:
+            continue
+        kept.append(pts[i])
+    kept.append(pts[-1])
+    return np.array(kept, dtype=float)
+
+
+def test_compiled_merge_collinear_equals_the_python_loop():
+    from biastar_ms_ros.planning.polyline import merge_collinear_points
+    rng = np.random.default_rng(2)
+    cells = np.cumsum(rng.integers(-1, 2, (400, 2)), axis=0).astype(float)  # grid moves:
+    cells[50:60] = cells[50]  # straight runs, reversals, repeated points
+    cases = [cells, cells * 0.05 + 3.0, rng.normal(size=(300, 2)),
+             np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [1.0, 0.0], [1.0, 1e-12]]),
+             np.array([[0.0, 0.0], [1.0, 1.0]]), np.array([[0.0, 0.0]])]
+    for pts in cases:
+        for eps in (1e-9, 0.0, 0.2):
+            got = merge_collinear_points(pts, eps)
+            np.testing.assert_array_equal(got, _merge_collinear_reference(pts, eps))
+            assert got.dtype == np.float64
+
+
+def test_stop_and_turn_headings_are_the_driven_segments_atan2():
+    from biastar_ms_ros.planning.smoothing.stop_and_turn import stop_and_turn_trajectory
+    rng = np.random.default_rng(4)
+    pts = np.cumsum(rng.uniform(-2, 2, (40, 2)), axis=0)
+    traj = stop_and_turn_trajectory(pts, Limits(max_velocity=0.5, max_acceleration=0.5), 0.1)
+    seg = np.diff(pts, axis=0)
+    dirs = seg / np.hypot(seg[:, 0], seg[:, 1])[:, None]
+    lim = Limits(max_velocity=0.5, max_acceleration=0.5)
+    knots = np.concatenate(([0.0], np.cumsum(rest_to_rest_time(np.hypot(*seg.T), lim))))
+    idx = np.clip(np.searchsorted(knots, traj.t, side="right") - 1, 0, len(seg) - 1)
+    np.testing.assert_array_equal(traj.heading, np.arctan2(dirs[idx, 1], dirs[idx, 0]))
+    assert not np.shares_memory(traj.jx, traj.jy) and not traj.jx.any()
