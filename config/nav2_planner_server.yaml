@@ -26,12 +26,17 @@ planner_server:
     # Nav2's default behaviour trees ask for GridBased; an empty planner_id with one id selects it.
     planner_ids: ["GridBased", "Bounded", "BiAStarMS"]
     # GridBased: the cost-aware configuration for a live global costmap. `auto` on a costmap is
-    # weighted A* (w = 1.5: weighted cost <= 1.5 x the optimum, proved; 1.01 x median in
-    # docs/results.md, section Costmaps) with no per-map set-up, so a costmap that changes
-    # every second costs nothing extra; theta's shortcuts never cost more than the path part
-    # they replace.
+    # weighted A* (w = 1.5) with no per-map set-up, so a costmap that changes every second
+    # costs nothing extra; `distance: coarse` raises its Euclidean h to a coarse-grid bound
+    # set up per goal in ~0.5 ms (8 x 8-cell blocks, a breadth-first search from the goal's),
+    # which knows the rack rows the Euclidean h does not (docs/performance.md, "Planning on
+    # large live costmaps"). That h is consistent (proof: planning/search/coarse.py), so the
+    # weighted cost is <= 1.5 x the optimum, proved; measured 1.012 x median, 1.093 x worst
+    # on 40 goals of the bench_nav2 costmap. theta's shortcuts never cost more than the path
+    # part they replace.
     GridBased:
       algorithm: auto
+      distance: coarse
       critical_method: theta
       smoother: minimum_snap
     # Bounded: weighted A* w = 1.05 over 8 landmarks (cost <= 1.05 x the optimum, at 6-18 % of

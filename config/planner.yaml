@@ -27,7 +27,7 @@ planner:
     weight: 1.5                       # weight of the 'weighted' heuristic, 1 .. 1e6 (search.MAX_WEIGHT)
     landmarks: 0                      # 0 = Euclidean h; K > 0 = landmark (differential) h, once per map
     stop_rule: paper                  # paper | exact
-    distance: euclidean               # base h: euclidean (the paper) | octile (exact on an empty grid, tighter)
+    distance: euclidean               # base h: euclidean (the paper) | octile (exact on an empty grid, tighter) | coarse (astar only: euclidean raised to a per-goal coarse-grid bound that knows walls; consistent)
     tolerance: 0.0                    # m: an occupied start/goal may move to a free cell this close
 
     # --- critical nodes (stage 2) and smoothing (stage 3) ---

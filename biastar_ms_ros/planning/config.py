@@ -170,8 +170,9 @@ class SearchConfig:
                           "heuristic over K landmarks (computed once per map; 'balanced' uses "
                           "4)", range=(0, _srch.MAX_LANDMARKS), check=_srch.landmarks_error)
     distance: str = spec("euclidean", str, "-", "base heuristic distance: euclidean (the "
-                         "paper's) or octile (exact on an empty grid, tighter, still "
-                         "admissible)", choices=DISTANCES)
+                         "paper's), octile (exact on an empty grid, tighter, still "
+                         "admissible) or coarse (astar only: euclidean raised to a per-goal "
+                         "coarse-grid bound that knows walls, consistent)", choices=DISTANCES)
     tolerance_m: float = spec(0.0, float, "m", "an occupied start/goal may move to the nearest "
                               "free cell within this distance, metres (any finite value: a huge "
                               "one means anywhere on the map)", range=(0.0, sys.float_info.max),

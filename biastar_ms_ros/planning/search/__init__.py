@@ -63,7 +63,12 @@ Base heuristic (``distance=``, ``landmarks=``): the Euclidean distance in cells 
 (the paper's h).  ``distance='octile'`` takes ``max(|dr|, |dc|) + (sqrt 2 - 1) min(|dr|, |dc|)``
 instead: the exact distance on an obstacle-free grid under the movement rule, so it is never
 below the Euclidean one, still a lower bound and consistent (A* stays optimal); it is honoured
-by every algorithm (for ``target='current'`` too).  With
+by every algorithm (for ``target='current'`` too).  ``distance='coarse'`` (``astar`` only,
+:mod:`.coarse`) raises the Euclidean distance to a coarse-grid bound set up per query: the
+breadth-first steps over 8 x 8-cell blocks (passable when any cell is free) to the goal's
+block neighbourhood, times 8 cells, spread within each block so that it stays consistent;
+it knows walls at the block scale (a rack row between start and goal), costs nothing to keep
+(the passable blocks of a map, 4 B per block), and weighted A* keeps its bound w.  With
 ``landmarks=K > 0`` it is the differential ("landmark", ALT) heuristic
 ``h(v, t) = max(euclid(v, t), max_L |d(L, v) - d(L, t)|)`` over K landmark cells L whose
 exact grid distances d(L, .) are computed once per :class:`SearchGrid` (see
@@ -92,8 +97,8 @@ with a new key, only when its g strictly improves; closed nodes are final (never
 
 Layout: :mod:`.options` (the names and validators), :mod:`.api` (:func:`search`,
 :class:`SearchResult`), :mod:`.search_grid`, :mod:`.keys`, :mod:`.heap`, :mod:`.chunks`, the
-loops :mod:`.astar` and :mod:`.bidirectional`, :mod:`.landmarks`.  This module only
-re-exports.
+loops :mod:`.astar` and :mod:`.bidirectional`, :mod:`.landmarks`, :mod:`.coarse`.  This
+module only re-exports.
 """
 from __future__ import annotations
 

@@ -21,7 +21,8 @@ from .chunks import CONTINUE, EXHAUSTED, FIRST_CHUNK, FOUND, GROW, run_chunked
 from .jps import run_jps
 from .keys import DIST_EUCLIDEAN, KIND_LINEAR, KeyRule
 from .landmarks import landmark_distances
-from .options import (ALGORITHMS, DISTANCES, HEURISTIC_ALIASES, HEURISTICS, MAX_LANDMARKS,
+from .coarse import coarse_table
+from .options import (ALGORITHMS, COARSE_ALGORITHMS, DISTANCES, HEURISTIC_ALIASES, HEURISTICS, MAX_LANDMARKS,
                       MAX_WEIGHT, STOP_RULES, TARGETS, UNIFORM_COST_ALGORITHMS, landmarks_error,
                       weight_error)
 from ..multipliers import TABLE_SIZE, Coded
@@ -180,8 +181,11 @@ def search(
             landmarks (see the module docstring; the first call on a ``sgrid`` pays for K
             Dijkstra passes over the map, later calls reuse them).
         distance: base distance in cells, one of :data:`DISTANCES`: 'euclidean' (default, the
-            paper's) or 'octile' (tighter, exact on an empty grid; see the module docstring).
-            With landmarks it is the first term of the maximum.
+            paper's), 'octile' (tighter, exact on an empty grid; see the module docstring) or
+            'coarse' (``astar`` only: the Euclidean distance raised to a coarse-grid bound
+            that knows walls, set up per query in about a millisecond, :mod:`.coarse`;
+            consistent, so weighted A* keeps its bound).  With landmarks it is the first
+            term of the maximum.
 
     Returns:
         :class:`SearchResult`.  start == goal returns a one-node path immediately.
@@ -212,6 +216,9 @@ def search(
     if distance not in DISTANCES:
         return fail("invalid_input",
                     f"unknown distance {distance!r}; expected one of {DISTANCES}")
+    if distance == "coarse" and algorithm not in COARSE_ALGORITHMS:
+        return fail("invalid_input", f"distance 'coarse' is for algorithm "
+                                     f"{' or '.join(COARSE_ALGORITHMS)}, got {algorithm!r}")
     # weight_error / landmarks_error, short-cut for the usual types
     problem = "" if type(weight) is float and 1.0 <= weight <= MAX_WEIGHT \
         else weight_error(weight)
@@ -263,7 +270,9 @@ def search(
         if ls != lt or ls == 0:
             return fail("no_path", "start and goal are in different connected components")
 
-    dist = DISTANCES.index(distance)  # the code of keys.DIST_EUCLIDEAN / DIST_OCTILE
+    # the code of keys.DIST_EUCLIDEAN / DIST_OCTILE ('coarse': Euclidean + the block table)
+    coarse = distance == "coarse"
+    dist = DIST_EUCLIDEAN if coarse else DISTANCES.index(distance)
     h0 = 1.0
     if heuristic == "normalized_exp":  # the only rule that reads the start-goal distance
         dr, dc = abs(s_cell[0] - t_cell[0]), abs(s_cell[1] - t_cell[1])
@@ -282,6 +291,17 @@ def search(
             return fail("invalid_input", str(exc))
     else:
         lm = _NO_LANDMARKS
+    blocks = None
+    if coarse:  # the per-query block table (about a millisecond on a 1674 x 1006 map)
+        try:
+            blocks = coarse_table(sgrid, t_cell, budget)
+        except PlanInterrupted as exc:
+            res = fail(exc.status, str(exc))
+            res.interrupted = exc
+            return res
+        if _block_of(blocks, s_cell) < 0:  # proved: no path (module notes of .coarse)
+            return fail("no_path", "no path: the start's block is not connected to the "
+                                   "goal's at the coarse scale")
 
     if algorithm in UNIFORM_COST_ALGORITHMS:
         res = _run_jps(sgrid, sgrid.index(*s_cell), sgrid.index(*t_cell), rule.weight, dist,
@@ -292,7 +312,7 @@ def search(
         # the exact double f on the hot path (linear key, Euclidean h), else quantised
         kind, w, scale = rule.codes(quantised=bool(lm.shape[0]))
         res = _run_plain(sgrid, sgrid.index(*s_cell), sgrid.index(*t_cell), kind, w, scale,
-                         lm, budget, dist)
+                         lm, budget, dist, blocks)
         res.elapsed_s = time.perf_counter() - t0
         return res
     kind, w, scale = rule.codes(quantised=True)
@@ -316,21 +336,25 @@ def _reset_limit(sg: SearchGrid) -> int:
 
 
 def _run_plain(sg: SearchGrid, s: int, t: int, kind: int, w: float, scale: float,
-               lm: np.ndarray, budget: Budget, dist: int) -> SearchResult:
+               lm: np.ndarray, budget: Budget, dist: int,
+               blocks: tuple | None = None) -> SearchResult:
     """Unidirectional A* from flat index ``s`` to ``t`` (both validated free cells) in a
     pooled workspace: :func:`~.plain_call.plain_first` (start, first chunk and, when the
     search ended there, path, closed copy and reset in one compiled call), then chunk by
     chunk with ``budget`` polled between them (:func:`~.chunks.run_chunked`) and
     :func:`~.plain_call.plain_finish`.  The same loop, polls, result and pool policy as
     :func:`~.astar.run_astar` with ``search()``'s walk-back and
-    :meth:`SearchGrid._release`."""
+    :meth:`SearchGrid._release`.  ``blocks``: the coarse bound's table
+    (:func:`~.coarse.coarse_table`), None = off."""
     ws = sg._acquire()
     if ws.pos is None:  # zero pages: only the ones a search touches take memory
         ws.pos = lazy_zeros(len(ws.g), np.int32)
         ws.checked = False
     if not ws.checked or lm is not _NO_LANDMARKS:
         check_workspace(sg, ws, lm)
-    if lm is _NO_LANDMARKS:
+    if blocks is not None:
+        args = plain_args(sg, lm, blocks)
+    elif lm is _NO_LANDMARKS:
         args = sg.plain_args
         if args is None:
             args = sg.plain_args = plain_args(sg, lm)
@@ -500,6 +524,13 @@ def _run_bidir(sg: SearchGrid, s: int, t: int, kind: int, w: float, scale: float
 
 
 _NO_LANDMARKS = np.zeros((0, 1), dtype=np.float64)
+
+
+def _block_of(blocks: tuple, cell: tuple[int, int]) -> int:
+    """The block table's entry of in-map ``cell`` (:func:`~.coarse.coarse_table`): < 0 for
+    a block the breadth-first search from the goal did not reach."""
+    k, block, cwp = blocks
+    return int(k[(cell[0] // block + 1) * cwp + cell[1] // block + 1])
 #: KeyRule.make("euclidean") (a frozen dataclass: made once).
 _EUCLIDEAN_RULE = KeyRule.make("euclidean")
 
@@ -571,8 +602,9 @@ def warm_up(algorithms: tuple[str, ...] = ALGORITHMS, costs: tuple[bool, ...] = 
             landmark_algorithms: tuple[str, ...] = ("astar",)) -> None:
     """Compile (or load from numba's cache) every kernel of the search stage on a small grid
     with a wall: the search-grid set-up with and without a cost grid, both loops (every
-    algorithm, both stop rules, both base distances), the landmark Dijkstras and the path
-    walk, so that no plan pays for it.  Raises whatever a search raises (callers decide).
+    algorithm, both stop rules, every base distance), the landmark Dijkstras, the coarse
+    bound's set-up and the path walk, so that no plan pays for it.  Raises whatever a search
+    raises (callers decide).
     One pipeline's subset (:mod:`~biastar_ms_ros.planning.warmup`): ``algorithms``, ``costs``
     (False: no cost grid, True: a cost grid) and the algorithms run with landmarks."""
     blocked = np.zeros((24, 24), dtype=bool)
@@ -591,7 +623,8 @@ def warm_up(algorithms: tuple[str, ...] = ALGORITHMS, costs: tuple[bool, ...] = 
         for algorithm in algorithms:
             if cost is not None and algorithm in UNIFORM_COST_ALGORITHMS:
                 continue
-            for kw in (dict(), dict(stop_rule="exact"), dict(distance="octile")):
+            extra = [dict(distance="coarse")] if algorithm in COARSE_ALGORITHMS else []
+            for kw in [dict(), dict(stop_rule="exact"), dict(distance="octile")] + extra:
                 res = search(sg, (0, 0), (23, 23), algorithm=algorithm, **kw)
                 if res.status != "ok":
                     raise RuntimeError(f"search warm-up: {algorithm} {kw}: {res.message}")

@@ -20,6 +20,7 @@ import numpy as np
 from numba import njit
 
 from ..budget import Budget
+from .coarse import coarse_h, no_coarse
 from .chunks import CONTINUE, EXHAUSTED, FOUND, GROW, run_chunked
 from .heap import flat_pop, flat_sift_up, heap_pop, heap_push
 from .keys import DIST_EUCLIDEAN, DIST_OCTILE, cell_distance, heap_key
@@ -123,13 +124,15 @@ def astar_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
 
 @njit(cache=True, nogil=True)
 def plain_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit, mult, has_cost,
-                lm, target, t_row, t_col, wp, kind, w, scale, dist, g, hx, pos, closed, state,
-                stop_at):
+                lm, ck, cb, cwp, target, t_row, t_col, wp, kind, w, scale, dist, g, hx, pos,
+                closed, state, stop_at):
     """:func:`astar_chunk` with a target on the indexed pair heap ``hx`` / ``pos``
     (:func:`~.heap.flat_sift_up`): every key code, with or without a cost grid and
     landmarks (the hot paths: plain or weighted A* on an occupancy grid, weighted A* on a
     costmap, ``bounded``'s landmark keys).  The same expansions in the same order, so the
-    same closed list, g and path as :func:`astar_chunk` with those arguments.
+    same closed list, g and path as :func:`astar_chunk` with those arguments.  ``cb > 0``
+    raises h to the coarse bound of the block table ``ck`` (:func:`~.coarse.coarse_h`;
+    ``cb = 0``: off, the general loop has no such term).
 
     One heap entry per open node instead of one per g drop: the general loop's older
     entries of a node have larger keys than its latest one (h is a function of the node,
@@ -175,7 +178,13 @@ def plain_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit, mu
             gv = g[v]
             if gv == 0.0 or ng < gv:  # not reached yet, or a strictly lower g
                 g[v] = ng
-                h = cell_distance(dist, ur + d_rows[k] - t_row, uc + d_cols[k] - t_col)
+                vr = ur + d_rows[k]
+                vc = uc + d_cols[k]
+                h = cell_distance(dist, vr - t_row, vc - t_col)
+                if cb:  # the coarse bound of the block table ck (block cb, padded width cwp)
+                    hc = coarse_h(ck, cb, cwp, vr - 1, vc - 1)
+                    if hc > h:
+                        h = hc
                 for j in range(n_lm):
                     d = abs(lm[j, v] - lm[j, target])
                     if d > h:
@@ -262,7 +271,7 @@ def run_astar(sg: SearchGrid, ws: Workspace, s: int, t: int, kind: int, w: float
         state[0] = 1
     if plain:
         args = (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, sg.keep_table,
-                LOWEST_BIT, sg.mult, has_cost, lm, int(t), int(t_row), int(t_col),
+                LOWEST_BIT, sg.mult, has_cost, lm, *no_coarse(), int(t), int(t_row), int(t_col),
                 int(sg.padded_width), int(kind), float(w), float(scale), int(dist))
     else:  # the landmark set-up's heap Dijkstra (no target)
         args = (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, sg.keep_table, sg.mult,

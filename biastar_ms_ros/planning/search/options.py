@@ -11,8 +11,8 @@ import math
 
 import numpy as np
 
-__all__ = ["ALGORITHMS", "DISTANCES", "HEURISTICS", "HEURISTIC_ALIASES", "MAX_LANDMARKS",
-           "MAX_WEIGHT", "STOP_RULES", "TARGETS", "UNIFORM_COST_ALGORITHMS", "landmarks_error",
+__all__ = ["ALGORITHMS", "COARSE_ALGORITHMS", "DISTANCES", "HEURISTICS", "HEURISTIC_ALIASES",
+           "MAX_LANDMARKS", "MAX_WEIGHT", "STOP_RULES", "TARGETS", "UNIFORM_COST_ALGORITHMS", "landmarks_error",
            "weight_error"]
 
 #: Search loops (``algorithm=``): forward A*, bidirectional A*, the paper's optimized one,
@@ -26,8 +26,12 @@ HEURISTICS: tuple[str, ...] = ("exp", "weighted", "normalized_exp", "euclidean")
 #: Other spellings :func:`~.api.search` accepts for ``heuristic='euclidean'`` (f = g + h).
 HEURISTIC_ALIASES: dict[str, str] = {"none": "euclidean", "plain": "euclidean"}
 #: Base heuristics (``distance=``): the distance in cells the keys weight (paper: Euclidean).
-#: The order is that of the compiled loops' codes (:data:`~.keys.DIST_EUCLIDEAN`, ...).
-DISTANCES: tuple[str, ...] = ("euclidean", "octile")
+#: The order is that of the compiled loops' codes (:data:`~.keys.DIST_EUCLIDEAN`, ...);
+#: ``coarse`` (:mod:`.coarse`, the Euclidean distance raised to a per-query coarse-grid
+#: bound that knows walls, ``astar`` only) is the Euclidean code plus the block table.
+DISTANCES: tuple[str, ...] = ("euclidean", "octile", "coarse")
+#: The algorithms that take ``distance='coarse'``.
+COARSE_ALGORITHMS: tuple[str, ...] = ("astar",)
 #: Heuristic targets of the bidirectional searches (``target=``).
 TARGETS: tuple[str, ...] = ("current", "end")
 #: Stop rules of the bidirectional searches (``stop_rule=``).

@@ -17,16 +17,18 @@ from numba import njit
 
 from .astar import LOWEST_BIT, plain_chunk
 from .chunks import EXHAUSTED, FOUND
+from .coarse import no_coarse
 from .search_grid import _ROOT_G, _reset_g, walk_back
 
 __all__ = ["plain_args", "plain_finish", "plain_first"]
 
 
-def plain_args(sg, lm: np.ndarray) -> tuple:
+def plain_args(sg, lm: np.ndarray, coarse: tuple | None = None) -> tuple:
     """The grid's leading arguments of :func:`plain_first` / :func:`~.astar.plain_chunk`
-    (move bytes, move table, pruning table, multipliers, landmark table ``lm``)."""
+    (move bytes, move table, pruning table, multipliers, landmark table ``lm``, the coarse
+    bound's (table, block, padded width) of :func:`~.coarse.coarse_table`, None = off)."""
     return (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, sg.keep_table, LOWEST_BIT,
-            sg.mult, sg.has_cost, lm)
+            sg.mult, sg.has_cost, lm) + (no_coarse() if coarse is None else tuple(coarse))
 
 
 @njit(cache=True, nogil=True)
@@ -70,8 +72,8 @@ def plain_finish(bits, offsets, steps, mult, has_cost, wp, g, hx, pos, closed, s
 
 @njit(cache=True, nogil=True)
 def plain_first(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit, mult, has_cost,
-                lm, target, t_row, t_col, wp, kind, w, scale, dist, g, hx, pos, closed, state,
-                s, stop_at, reset_limit):
+                lm, ck, cb, cwp, target, t_row, t_col, wp, kind, w, scale, dist, g, hx, pos,
+                closed, state, s, stop_at, reset_limit):
     """Open ``s`` (the workspace at rest: every g and ``pos`` 0) and run
     :func:`~.astar.plain_chunk` to ``stop_at`` expansions.  Returns (code, then
     :func:`plain_finish`'s four values when the code is FOUND or EXHAUSTED, else empty
@@ -84,8 +86,8 @@ def plain_first(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit, mu
     state[1] = 0
     state[2] = 0
     code = plain_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit, mult,
-                       has_cost, lm, target, t_row, t_col, wp, kind, w, scale, dist, g, hx,
-                       pos, closed, state, stop_at)
+                       has_cost, lm, ck, cb, cwp, target, t_row, t_col, wp, kind, w, scale,
+                       dist, g, hx, pos, closed, state, stop_at)
     if code == FOUND or code == EXHAUSTED:
         path, diag, out_closed, reset = plain_finish(
             bits, offsets, steps, mult, has_cost, wp, g, hx, pos, closed, state, s, target,

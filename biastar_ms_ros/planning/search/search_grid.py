@@ -203,6 +203,8 @@ class SearchGrid:
         max_mult: the largest multiplier of a free cell, 1.0 without a cost grid.
         landmarks: the differential heuristic's tables, None until
             :func:`~.landmarks.landmark_distances` sets them up (that module owns them).
+        coarse: the passable blocks of ``distance='coarse'``, None until
+            :func:`~.coarse.coarse_table` makes them (that module owns them).
 
     Thread safety: read-only during searches except for a small pool of
     :class:`Workspace` buffers taken and returned through atomic list operations; concurrent
@@ -217,7 +219,7 @@ class SearchGrid:
 
     __slots__ = ("height", "width", "padded_width", "size", "blocked", "bits", "offsets",
                  "d_rows", "d_cols", "steps", "keep_table", "cost", "mult", "max_mult",
-                 "_pool", "landmarks", "_retired", "_owns_blocked", "plain_args")
+                 "_pool", "landmarks", "_retired", "_owns_blocked", "plain_args", "coarse")
 
     def __init__(self, blocked: np.ndarray, cost: "np.ndarray | Coded | None" = None,
                  reuse: "SearchGrid | None" = None, *, coded: bool = True,
@@ -275,6 +277,9 @@ class SearchGrid:
         # The plain A* call's grid arguments without landmarks (a tuple of the arrays above,
         # made by ``search()`` on first use; :func:`~.plain_call.plain_args`).
         self.plain_args: tuple | None = None
+        # The coarse bound's passable blocks of this map: None until :mod:`.coarse` makes
+        # them ((block size, int32 table), owned by that module).
+        self.coarse: tuple | None = None
 
     @classmethod
     def from_blocked(cls, blocked: np.ndarray, cost: "np.ndarray | Coded | None" = None,

@@ -31,7 +31,8 @@ def octile(dr: int, dc: int) -> float:
 
 
 def test_distance_names() -> None:
-    assert DISTANCES == ("euclidean", "octile")
+    # 'coarse' (search/coarse.py) is the Euclidean code plus a block table, after the codes
+    assert DISTANCES == ("euclidean", "octile", "coarse")
     assert DISTANCES.index("euclidean") == DIST_EUCLIDEAN
     assert DISTANCES.index("octile") == DIST_OCTILE
 

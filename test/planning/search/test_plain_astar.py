@@ -14,6 +14,7 @@ from biastar_ms_ros.planning.search import SearchGrid, search
 from biastar_ms_ros.planning.search.astar import LOWEST_BIT, astar_chunk, plain_chunk
 from biastar_ms_ros.planning.search.bidirectional import bidir_chunk
 from biastar_ms_ros.planning.search.chunks import CONTINUE, EXHAUSTED, FOUND, GROW
+from biastar_ms_ros.planning.search.coarse import no_coarse
 from biastar_ms_ros.planning.search.keys import DIST_EUCLIDEAN, DIST_OCTILE, KIND_EXACT
 from biastar_ms_ros.planning.search.search_grid import Workspace
 
@@ -36,8 +37,8 @@ def _run_both(sg: SearchGrid, s: int, t: int, w: float, dist: int, chunk: int,
             while True:
                 if plain:
                     code = plain_chunk(sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps,
-                                       sg.keep_table, LOWEST_BIT, sg.mult, sg.has_cost, lm, t,
-                                       tr, tc, sg.padded_width, kind, w, 1.0, dist, ws.g,
+                                       sg.keep_table, LOWEST_BIT, sg.mult, sg.has_cost, lm,
+                                       *no_coarse(), t, tr, tc, sg.padded_width, kind, w, 1.0, dist, ws.g,
                                        ws.hx, ws.pos, ws.closed, state, stop_at)
                 else:
                     code = astar_chunk(sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps,
