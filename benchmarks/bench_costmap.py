@@ -27,13 +27,21 @@ A*'s, against 1 %, 5 % and 10 %.
 
 Part 5 (``latency``, not in ``all``): issue 22's target 4 in-process (no node, no DDS): a
 seeded 1500 x 1500 warehouse costmap at 3 cm, ``optimized``, ``GridBased`` (``auto`` +
-``theta``) and ``bounded`` (``--algorithm`` picks others: ``auto``), ``--goals`` plans (the
+``distance: coarse`` + ``theta``) and ``bounded`` (``--algorithm`` picks others: ``auto``,
+``GridBased_euclidean``), ``--goals`` plans (the
 first 3 not counted) on one map object, then with the costmap "republished" before every
 goal (a new ``GridMap`` of the same content, as each Nav2 message is), then republished
 with a small local change (a 0.6 m lethal block moving to a seeded place): median / p90 ms
 of prepare + plan, and the statuses.
 
-    python benchmarks/bench_costmap.py [accept|compare|targets|tails|latency|all] [--pairs 30] [--repeat 20]
+Part 6 (``heuristics``, not in ``all``): the search's heuristics on the costmap of
+``benchmarks/bench_nav2.py`` (its 20 seeded 10+ m goals, the first 3 not counted) with
+weighted A* (w = 1.5): the Euclidean h (``auto``), ``distance: coarse``, 8 landmarks and
+both; thread CPU ms of ``search()`` (the second of two rounds), expansions, cost / auto's;
+then cost / A*'s optimum over ``--pairs`` seeded goals on that costmap and on the 1500 x 1500
+warehouse of part 5.
+
+    python benchmarks/bench_costmap.py [accept|compare|targets|tails|latency|heuristics|all] [--pairs 30] [--repeat 20]
 """
 from __future__ import annotations
 
@@ -157,7 +165,8 @@ def compare(n_pairs: int, seed: int, algorithm: str) -> int:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("part", nargs="?", default="all",
-                    choices=("accept", "compare", "targets", "tails", "latency", "all"))
+                    choices=("accept", "compare", "targets", "tails", "latency", "heuristics",
+                             "all"))
     ap.add_argument("--goals", type=int, default=13, help="latency: plans per case")
     ap.add_argument("--pairs", type=int, default=30)
     ap.add_argument("--repeat", type=int, default=20)
@@ -178,6 +187,8 @@ def main(argv: list[str] | None = None) -> int:
         code |= print_tails()
     if args.part == "latency":
         print_latency(args.goals, args.seed, args.algorithm)
+    if args.part == "heuristics":
+        print_heuristics(args.pairs, args.seed)
     return code
 
 
@@ -185,8 +196,9 @@ def print_latency(goals: int, seed: int, algorithms: list[str] | None = None) ->
     """Target 4 in-process: prepare + plan on a 1500 x 1500 costmap: one map object, the same
     content republished (a new ``GridMap`` before each goal, as each Nav2 message is), and
     republished with a small local change (a 0.6 m lethal block at a seeded place, the
-    previous one gone).  ``GridBased`` is ``auto`` with the ``theta`` critical nodes (the Nav2
-    id of config/nav2_planner_server.yaml)."""
+    previous one gone).  ``GridBased`` is ``auto`` with the coarse-grid bound and the ``theta``
+    critical nodes (the Nav2 id of config/nav2_planner_server.yaml); ``GridBased_euclidean``
+    the same with the Euclidean h (before the coarse bound)."""
     from dataclasses import replace
 
     from biastar_ms_ros.bench.costmaps import warehouse_map
@@ -197,7 +209,8 @@ def print_latency(goals: int, seed: int, algorithms: list[str] | None = None) ->
     print(f"1500 x 1500 warehouse costmap at 3 cm, {len(pairs)} goals (first 3 not counted), "
           "ms of prepare + plan (in-process; prepare alone in brackets)")
     configs = {"optimized": dict(algorithm="optimized"),
-               "GridBased": dict(algorithm="auto", critical_method="theta"),
+               "GridBased": dict(algorithm="auto", distance="coarse", critical_method="theta"),
+               "GridBased_euclidean": dict(algorithm="auto", critical_method="theta"),
                "auto": dict(algorithm="auto"), "bounded": dict(algorithm="bounded")}
     for name in algorithms or ["optimized", "GridBased", "bounded"]:
         for case in ("same map", "republished", "changed"):
@@ -225,6 +238,81 @@ def print_latency(goals: int, seed: int, algorithms: list[str] | None = None) ->
                   f"{statistics.median(ms) if ms else float('nan'):8.1f}  p90 {p90:8.1f}  "
                   f"(prepare median {statistics.median(prep) if prep else float('nan'):6.1f})  "
                   f"statuses {statuses}", flush=True)
+
+
+#: Part 6's heuristics: search() keywords on top of weighted A* (w = 1.5).
+HEURISTICS = {"euclidean (auto)": dict(), "coarse": dict(distance="coarse"),
+              "8 landmarks": dict(landmarks=8), "coarse + 8 landmarks": dict(distance="coarse",
+                                                                            landmarks=8)}
+
+
+def _prepared(grid: GridMap, radius_m: float) -> tuple:
+    """(search grid, inflated grid) of ``grid`` as the planner prepares it in costmap mode
+    (lethal_cost 99, cost_weight 2)."""
+    planner = Planner(PlannerConfig(map_kind="costmap", robot_radius_m=radius_m,
+                                    cost_weight=2.0, lethal_cost=99))
+    inflated = planner.prepare(grid)
+    return planner._cache._current.sgrid, inflated
+
+
+def print_heuristics(n_pairs: int, seed: int) -> None:
+    """Part 6: the heuristics table, then cost / optimum on two warehouse costmaps."""
+    from biastar_ms_ros.bench.costmaps import warehouse_map
+    from biastar_ms_ros.planning import search as srch
+
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    import bench_nav2  # noqa: E402  (its seeded costmap and goals)
+
+    grid = bench_nav2.warehouse(0)
+    sg, inflated = _prepared(grid, bench_nav2.RADIUS_M)
+    goals = sample_free_pairs(inflated, 23, 0, 10.0)[3:]
+    t = time.thread_time()
+    srch.landmark_distances(sg, 8)
+    print(f"bench_nav2 costmap {grid.width} x {grid.height}, {len(goals)} goals: "
+          f"8 landmark tables set up in {(time.thread_time() - t) * 1e3:.0f} ms CPU")
+    rows: dict[str, list[tuple[float, int, float]]] = {k: [] for k in HEURISTICS}
+    for rnd in range(2):
+        for start, goal in goals:
+            s, g = grid.world_to_cell(*start[:2]), grid.world_to_cell(*goal[:2])
+            for name, kw in HEURISTICS.items():
+                t = time.thread_time()
+                r = srch.search(sg, s, g, algorithm="astar", heuristic="weighted", weight=1.5,
+                                labels=inflated.labels, **kw)
+                if rnd:
+                    rows[name].append(((time.thread_time() - t) * 1e3, r.expanded, r.cost))
+    ref = np.array([c for _, _, c in rows["euclidean (auto)"]])
+    for name, vals in rows.items():
+        a = np.array(vals)
+        print(f"  {name:<21} search CPU ms median {np.median(a[:, 0]):5.1f} p90 "
+              f"{np.percentile(a[:, 0], 90):5.1f} max {a[:, 0].max():5.1f} | expansions median "
+              f"{np.median(a[:, 1]):7.0f} max {a[:, 1].max():7.0f} | cost / auto's median "
+              f"{np.median(a[:, 2] / ref):.4f} max {np.max(a[:, 2] / ref):.4f}")
+    print("  per goal, CPU ms / expansions: " + " | ".join(HEURISTICS))
+    for i in range(len(goals)):
+        print(f"  {i + 3:3d} " + "  ".join(f"{rows[n][i][0]:5.1f} / {rows[n][i][1]:6d}"
+                                           for n in HEURISTICS))
+    cases = [("bench_nav2 costmap", grid, 10.0, bench_nav2.RADIUS_M),
+             ("1500 x 1500 warehouse", inflate_to_costmap(warehouse_map(1500, 1500, seed=seed),
+                                                          RADIUS_M), 1.0, RADIUS_M)]
+    print(f"cost / A*'s optimum (weighted A* w = 1.5), {n_pairs} seeded goals per map:")
+    for name, g, dmin, radius in cases:
+        sg, inflated = (sg, inflated) if g is grid else _prepared(g, radius)
+        ratios: dict[str, list[float]] = {"euclidean": [], "coarse": []}
+        exp: dict[str, list[float]] = {"euclidean": [], "coarse": []}
+        for start, goal in sample_free_pairs(inflated, n_pairs, seed + 1, dmin):
+            s, t = g.world_to_cell(*start[:2]), g.world_to_cell(*goal[:2])
+            opt = srch.search(sg, s, t, algorithm="astar", heuristic="euclidean")
+            if not opt.ok:
+                continue
+            for d in ratios:
+                r = srch.search(sg, s, t, algorithm="astar", heuristic="weighted", weight=1.5,
+                                distance=d)
+                ratios[d].append(r.cost / opt.cost)
+                exp[d].append(r.expanded / opt.expanded)
+        for d in ratios:
+            print(f"  {name:<22} {d:<9} median {np.median(ratios[d]):.4f} worst "
+                  f"{max(ratios[d]):.4f} | expansions / A*'s median {np.median(exp[d]):.3f} "
+                  f"({len(ratios[d])} goals)")
 
 
 def print_targets(n_pairs: int, seed: int) -> int:
