@@ -246,13 +246,13 @@ def check_curve(is_free: Callable[[np.ndarray], np.ndarray], dense_xy: np.ndarra
     """THE collision check of a smoothed curve: its dense samples ``dense_xy`` (N, 2) metres
     (spacing at most ``max_spacing_m``, e.g. from a Bernstein speed bound, in order along the
     curve) and the samples of the ``trajectory`` handed out (a :class:`Trajectory`, or its
-    positions (M, 2) metres), in one ``is_free`` query; with
+    positions (M, 2) metres), each set in one ``is_free`` query (a point test); with
     ``chords_free``, the chords between consecutive dense samples too (a blocked chord
     marks the samples at both its ends, :func:`samples_free`).  With both segment arrays
     (the piece of every sample) the result can name the colliding segments."""
     traj_xy = (trajectory.positions() if isinstance(trajectory, Trajectory)
                else np.asarray(trajectory, dtype=float).reshape(-1, 2))
-    free = all_free(is_free, np.vstack((dense_xy, traj_xy)))
+    free = np.concatenate((all_free(is_free, dense_xy), all_free(is_free, traj_xy)))
     n = len(dense_xy)
     if chords_free is not None and n >= 2:
         chord = np.asarray(chords_free(np.asarray(dense_xy, dtype=float)), dtype=bool).reshape(-1)

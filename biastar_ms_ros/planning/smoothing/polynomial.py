@@ -586,9 +586,9 @@ class PiecewisePolynomial:
         return traj, idx
 
     def sample_positions_located(self, sample_period_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """The positions (N, 2) metres of :meth:`sample_located`'s trajectory (the same
-        values, endpoints included) and the segment (N,) of every sample, without the
-        derivatives and headings (what a collision check of the samples needs)."""
+        """The positions (N, 2) metres (C-contiguous) of :meth:`sample_located`'s trajectory
+        (the same values, endpoints included) and the segment (N,) of every sample, without
+        the derivatives and headings (what a collision check of the samples needs)."""
         t = sample_times(self.duration_s, sample_period_s)
         rows, idx = self._sample_rows(t, 1)
         if self.points is not None:
@@ -606,8 +606,8 @@ class PiecewisePolynomial:
         if c.shape[2] != 2:  # pragma: no cover - the class is planar
             raise ValueError("sampling needs planar (S, n, 2) coefficients")
         t = np.ascontiguousarray(t, dtype=np.float64).reshape(-1)
-        if rows is None:
-            rows = np.empty((2 * count, t.shape[0]))
+        if rows is None:  # positions alone: (N, 2) C-contiguous through the transpose
+            rows = np.empty((t.shape[0], 2)).T if count == 1 else np.empty((2 * count, t.shape[0]))
         elif rows.shape != (2 * count, t.shape[0]) or rows.dtype != np.float64 \
                 or not rows.flags.c_contiguous:
             raise ValueError(f"rows must be C-contiguous float64 ({2 * count}, {t.shape[0]})")

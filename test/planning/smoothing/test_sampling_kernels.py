@@ -136,6 +136,7 @@ def test_compiled_sampling_equals_the_numpy_sampling_on_random_polynomials(seed)
         _assert_same_trajectory(traj, ref)
         np.testing.assert_array_equal(idx, ref_idx)
         xy, seg = poly.sample_positions_located(period)
+        assert xy.flags.c_contiguous and xy.shape == (len(ref.t), 2)
         np.testing.assert_array_equal(xy, ref.positions())
         np.testing.assert_array_equal(seg, ref_idx)
         again, again_idx = poly.sample_located(period, positions=xy)  # derivatives only
