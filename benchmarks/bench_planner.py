@@ -35,6 +35,15 @@ less), with the load average.
     python benchmarks/bench_planner.py --targets [--pairs 20]
     python benchmarks/bench_planner.py --depot [--pairs 20]
     python benchmarks/bench_planner.py --movingai [--max-queries 24] [--maps-only arena,...]
+    python benchmarks/bench_planner.py --movingai --parts 3 [--maps-only arena,...]
+
+``--movingai --parts N``: the profile of issue 23 target 2 instead of the ratios: for N of
+the long queries of each map (evenly spaced among the ``--max-queries``), the thread time
+per plan of each part of the pipeline (search, critical nodes, the minimum snap solves and
+their time refinement / limit scale, the sampling, the curve checks, the fallbacks, the
+arc-length path, the metrics, the clearance scan) and of the whole plan, next to
+nano-astar's; each part is timed by wrapping its function for this run (parts nest: a solve
+includes its refinement, a fallback its own solves), best of ``--repeats`` plans.
 """
 from __future__ import annotations
 
@@ -197,6 +206,99 @@ def movingai_ratios(max_queries: int, only: list[str] | None) -> None:
               f"{np.median(cpu_ratio):11.3f}", flush=True)
 
 
+#: (module, attribute, label) of the parts ``--parts`` times (module paths under
+#: biastar_ms_ros.planning; nested parts include their callees).
+PARTS = (
+    ("planner", "srch.search", "search"),
+    ("planner", "cn.critical_nodes", "critical"),
+    ("planner", "smooth_safe", "smooth_safe"),
+    ("smoothing.min_snap.repair", "minimum_snap", "min snap solves"),
+    ("smoothing.min_snap.solve", "refine_segment_times", "  refinement"),
+    ("smoothing.min_snap.solve", "limit_time_scale", "  limit scale"),
+    ("smoothing.min_snap.solve", "allocate_segment_times", "  allocation"),
+    ("smoothing.min_snap.solve", "solve_coefficients", "  final solve"),
+    ("smoothing.polynomial", "PiecewisePolynomial.sample_by_spacing", "dense samples"),
+    ("smoothing.polynomial", "PiecewisePolynomial.sample_positions_located", "check positions"),
+    ("smoothing.polynomial", "PiecewisePolynomial.sample_located", "trajectory"),
+    ("smoothing.base", "SmoothInput.check", "curve check"),
+    ("smoothing.min_snap.repair", "minimum_snap_with_stops", "stops fallback"),
+    ("smoothing.min_snap.repair", "stop_and_turn_result", "stop-and-turn"),
+    ("smoothing.safe", "arc_length_path", "arc-length path"),
+    ("planner", "trajectory_metrics", "metrics"),
+    ("inflation", "InflatedGrid.min_clearance_m", "clearance"),
+)
+
+
+def _wrap_parts(acc: dict[str, float]) -> None:
+    """Wrap every function of :data:`PARTS` to add its thread time (s) to ``acc[label]``."""
+    import functools
+    import importlib
+
+    for module, attr, label in PARTS:
+        owner = importlib.import_module(f"biastar_ms_ros.planning.{module}")
+        *path, name = attr.split(".")
+        for step in path:
+            owner = getattr(owner, step)
+        fn = getattr(owner, name)
+
+        def timed(*a, _fn=fn, _label=label, **k):
+            t = time.thread_time()
+            try:
+                return _fn(*a, **k)
+            finally:
+                acc[_label] = acc.get(_label, 0.0) + time.thread_time() - t
+
+        setattr(owner, name, functools.wraps(fn)(timed))
+
+
+def movingai_parts(count: int, max_queries: int, repeats: int, only: list[str] | None) -> None:
+    """``--movingai --parts``: thread ms per plan of each part (see the module doc)."""
+    from biastar_ms_ros.bench import speed
+    from biastar_ms_ros.io import load_movingai_map, load_movingai_scen
+    nano = speed._nano()
+    acc: dict[str, float] = {}
+    _wrap_parts(acc)
+    folder = MAPS.parent / "movingai"
+    print(f"load average {os.getloadavg()[0]:.1f}; thread ms per plan (best of {repeats})")
+    for path in sorted(folder.glob("*.map")):
+        if only and path.stem not in only:
+            continue
+        grid = load_movingai_map(path)
+        scen = load_movingai_scen(str(path) + ".scen")
+        planner = Planner(PlannerConfig(robot_radius_m=0.0, max_velocity=0.5,
+                                        max_acceleration=0.5, time_limit_s=600.0))
+        u8 = np.ascontiguousarray(planner.prepare(grid).blocked.astype(np.uint8))
+        long = sorted(scen, key=lambda q: q.optimal)[-max(1, len(scen) // 10):]
+        if 0 < max_queries < len(long):
+            long = [long[i] for i in np.linspace(0, len(long) - 1, max_queries).round().astype(int)]
+        for i in np.linspace(0, len(long) - 1, max(1, count)).round().astype(int):
+            q = long[i]
+            start, goal = grid.cell_to_world(*q.start_cell), grid.cell_to_world(*q.goal_cell)
+            planner.plan(grid, start, goal)  # the map's first plan pays no set-up here
+            best, parts = float("inf"), {}
+            for _ in range(max(1, repeats)):
+                acc.clear()
+                c = time.thread_time()
+                r = planner.plan(grid, start, goal)
+                cpu = time.thread_time() - c
+                if cpu < best:
+                    best, parts = cpu, dict(acc)
+            peer = float("nan")
+            if nano is not None:
+                peer = float("inf")
+                for _ in range(max(1, repeats)):
+                    c = time.thread_time()
+                    nano.astar(u8, q.start_cell, q.goal_cell, heuristic="octile", diagonal=True)
+                    peer = min(peer, time.thread_time() - c)
+            samples = len(r.trajectory.t) if r.trajectory is not None else 0
+            print(f"{path.stem} optimal {q.optimal:.0f} m, {len(r.critical)} critical nodes, "
+                  f"{samples} samples, {r.metrics.get('collision_fixes', 0)} fixes, fallback "
+                  f"{r.smoother_info.get('fallback')}: plan {best * 1e3:.2f}, nano-astar "
+                  f"{peer * 1e3:.3f} ({best / peer:.1f} x)")
+            print("   " + ", ".join(f"{k.strip()} {v * 1e3:.2f}" for k, v in parts.items()),
+                  flush=True)
+
+
 def landmark_target() -> None:
     """Target 3: the balanced preset's landmark set-up on a 1500 x 1500 map."""
     from biastar_ms_ros.bench.speed import landmark_setup_times
@@ -279,6 +381,9 @@ def main() -> int:
                     help="issue 23 target 2 on the Moving AI maps only")
     ap.add_argument("--max-queries", type=int, default=24,
                     help="--movingai: at most N long queries per map (0 = all)")
+    ap.add_argument("--parts", type=int, default=0,
+                    help="--movingai: the per-part profile of N long queries per map instead")
+    ap.add_argument("--repeats", type=int, default=3, help="--parts: best of N plans")
     ap.add_argument("--maps-only", default="",
                     help="--movingai: only these Moving AI maps (comma-separated file stems)")
     ap.add_argument("--rss-child", type=int, help=argparse.SUPPRESS)
@@ -289,6 +394,10 @@ def main() -> int:
     print(f"warm-up (compile or load the kernels): {warm_up():.2f} s")
     if args.depot:
         depot_ratios(args.pairs if args.pairs != 50 else 20, args.seed)
+        return 0
+    if args.movingai and args.parts > 0:
+        movingai_parts(args.parts, max(0, args.max_queries), args.repeats,
+                       [m for m in args.maps_only.split(",") if m] or None)
         return 0
     if args.movingai:
         movingai_ratios(max(0, args.max_queries),
