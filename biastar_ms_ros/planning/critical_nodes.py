@@ -52,7 +52,8 @@ from .polyline import path_length
 from .string_pulling import theta_pull
 from .string_pulling import warm_up as string_pulling_warm_up
 from .visibility import (COST_RTOL, _weighted_length_kernel, as_blocked, as_cells, as_cost,
-                         cells_inside, checked_cost, walk)
+                         cells_inside, checked_cost, meets_square, walk_to_block,
+                         weighted_length_within)
 
 __all__ = ["CRITICAL_METHODS", "METHODS", "STAGE", "CriticalStats", "count_turns",
            "critical_nodes", "critical_stats", "theta_pull"]
@@ -229,19 +230,30 @@ def _closed_radius(blocked, r0, c0, radius, cone_lo, cone_hi, work):
 # ``budget`` work units or finished ``max_anchors`` anchors (returns False, state saved).
 # ----------------------------------------------------------------------------------------------
 @njit(cache=True, nogil=True)
-def _shortcut_ok(blocked, path, use_cost, cost, prefix, a, j, work):
+def _shortcut_ok(blocked, path, use_cost, cost, prefix, a, j, work, blocker):
     """Whether the segment path[a] -> path[j] may replace the path part a..j: free, and with a
-    cost grid its weighted length not above that part's. work[0] += the cells examined."""
-    res = walk(blocked, path[a, 0], path[a, 1], path[j, 0], path[j, 1])
+    cost grid its weighted length not above that part's. work[0] += the cells examined.
+
+    ``blocker`` int64 (2,): the blocked cell a failed walk of this pass stopped at (row -1:
+    none yet).  A segment that meets its closed square (:func:`~.visibility.meets_square`,
+    exact) is not free either, so it fails without a walk: the next nodes scanned from an
+    anchor are neighbours, whose segments mostly run into the same obstacle.  The weighted
+    length stops summing once it is over the limit (:func:`weighted_length_within`)."""
+    r0, c0, r1, c1 = path[a, 0], path[a, 1], path[j, 0], path[j, 1]
+    if blocker[0] >= 0 and meets_square(r0, c0, r1, c1, blocker[0], blocker[1]):
+        work[0] += 1
+        return False
+    res, br, bc = walk_to_block(blocked, r0, c0, r1, c1)
     work[0] += abs(res) + 1
     if res < 0:
+        blocker[0], blocker[1] = br, bc
         return False
     if not use_cost:
         return True
-    w = _weighted_length_kernel(cost, path[a, 0], path[a, 1], path[j, 0], path[j, 1])
-    work[0] += abs(path[j, 0] - path[a, 0]) + abs(path[j, 1] - path[a, 1])
+    work[0] += abs(r1 - r0) + abs(c1 - c0)
     ref = prefix[j] - prefix[a]
-    return w <= ref + COST_RTOL * max(1.0, ref)
+    limit = ref + COST_RTOL * max(1.0, ref)
+    return weighted_length_within(cost, r0, c0, r1, c1, limit) <= limit
 
 
 @njit(cache=True, nogil=True)
@@ -262,7 +274,7 @@ _PAUSED = -2
 
 
 @njit(cache=True, nogil=True)
-def _paper_step(blocked, path, use_cost, cost, prefix, anchor, j, work, budget):
+def _paper_step(blocked, path, use_cost, cost, prefix, anchor, j, work, budget, blocker):
     """The paper's Steps 1-3 from ``anchor`` (see _paper_indices): the first node from ``j``
     on whose shortcut fails, or -1 when the goal passes (Step 4); returns (that node, j), or
     (_PAUSED, j) once ``work`` reaches ``budget``.
@@ -279,20 +291,20 @@ def _paper_step(blocked, path, use_cost, cost, prefix, anchor, j, work, budget):
         step = 1
         while j <= ray_end:
             k = min(j + step - 1, ray_end)
-            if _shortcut_ok(blocked, path, use_cost, cost, prefix, anchor, k, work):
+            if _shortcut_ok(blocked, path, use_cost, cost, prefix, anchor, k, work, blocker):
                 j = k + 1
                 step *= 2
                 continue
             hi = k  # fails; the first failure lies in j..k
             while j < hi:
                 mid = (j + hi) // 2
-                if _shortcut_ok(blocked, path, use_cost, cost, prefix, anchor, mid, work):
+                if _shortcut_ok(blocked, path, use_cost, cost, prefix, anchor, mid, work, blocker):
                     j = mid + 1
                 else:
                     hi = mid
             return hi, j
     while j < n:
-        if not _shortcut_ok(blocked, path, use_cost, cost, prefix, anchor, j, work):
+        if not _shortcut_ok(blocked, path, use_cost, cost, prefix, anchor, j, work, blocker):
             return j, j
         j += 1
         if work[0] >= budget:
@@ -302,7 +314,7 @@ def _paper_step(blocked, path, use_cost, cost, prefix, anchor, j, work, budget):
 
 @njit(cache=True, nogil=True)
 def _farthest_step(blocked, path, use_cost, cost, prefix, max_step, radii, cone_lo, cone_hi,
-                   anchor, j, work, budget):
+                   anchor, j, work, budget, blocker):
     """The largest index from ``j`` down whose shortcut from ``anchor`` passes (all are
     tested, from the far end: visibility is not monotone along a path), or -1; returns (that
     index, j), or (_PAUSED, j) once ``work`` reaches ``budget``.  Invariant: every node after
@@ -335,7 +347,7 @@ def _farthest_step(blocked, path, use_cost, cost, prefix, max_step, radii, cone_
                 work[0] += 1
                 continue
         walks += 1
-        if _shortcut_ok(blocked, path, use_cost, cost, prefix, anchor, j, work):
+        if _shortcut_ok(blocked, path, use_cost, cost, prefix, anchor, j, work, blocker):
             return j, j
         j -= 1
         if work[0] >= budget:
@@ -354,6 +366,7 @@ def _anchor_kernel(farthest, literal, blocked, path, use_cost, cost, prefix, max
     n = path.shape[0]
     anchor, j, nk = state[0], state[1], state[2]
     work = np.zeros(1, dtype=np.int64)
+    blocker = np.full(2, -1, dtype=np.int64)  # see _shortcut_ok
     anchors = 0
     while anchor < n - 1:
         if work[0] >= budget or anchors >= max_anchors:
@@ -361,9 +374,10 @@ def _anchor_kernel(farthest, literal, blocked, path, use_cost, cost, prefix, max
             return False
         if farthest:
             nxt, j = _farthest_step(blocked, path, use_cost, cost, prefix, max_step, radii,
-                                    cone_lo, cone_hi, anchor, j, work, budget)
+                                    cone_lo, cone_hi, anchor, j, work, budget, blocker)
         else:
-            nxt, j = _paper_step(blocked, path, use_cost, cost, prefix, anchor, j, work, budget)
+            nxt, j = _paper_step(blocked, path, use_cost, cost, prefix, anchor, j, work, budget,
+                                 blocker)
         if nxt == _PAUSED:
             state[0], state[1], state[2] = anchor, j, nk
             return False

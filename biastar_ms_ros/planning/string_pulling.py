@@ -9,7 +9,6 @@ weighted-longer (:func:`.visibility.weighted_length`). See :func:`theta_pull`. N
 from __future__ import annotations
 
 import math
-from typing import Callable
 
 import numpy as np
 from numba import njit
@@ -18,78 +17,11 @@ from .budget import UNLIMITED, Budget
 from .visibility import (COST_RTOL, _weighted_length_kernel, as_blocked, as_cells, as_cost,
                          cells_inside, walk)
 
-Cell = tuple[int, int]
-#: ``ok(old, new)``: whether the polyline ``new`` may replace ``old`` (same end points) under a
-#: cost grid; None without one.
-CostCheck = Callable[[list[Cell], list[Cell]], bool] | None
-
-
-def line_of_sight(blocked: np.ndarray, a: Cell, b: Cell) -> bool:
-    """Exact line of sight on a grid already validated by :func:`theta_pull` (cells inside it
-    by construction: on free segments or checked by the caller)."""
-    return walk(blocked, a[0], a[1], b[0], b[1]) > 0
-
-
-def _cost_check(cost: np.ndarray | None) -> CostCheck:
-    """The weighted-length test of a move on ``cost`` (validated float64 grid), or None."""
-    if cost is None:
-        return None
-
-    def ok(old: list[Cell], new: list[Cell]) -> bool:
-        return _replace_ok(cost, np.array(old, dtype=np.int64), np.array(new, dtype=np.int64))
-
-    return ok
-
-
-@njit(cache=True, nogil=True)
-def _polyline_wlen(cost, pts, limit):
-    """Weighted length (cells) of the polyline ``pts`` (int64 (K, 2) cells) on ``cost``,
-    segment by segment in order; returns as soon as the sum exceeds ``limit`` (then a value
-    above it).  Contract: cells inside ``cost`` (float64 (H, W) C-contiguous)."""
-    total = 0.0
-    for i in range(pts.shape[0] - 1):
-        total += _weighted_length_kernel(cost, pts[i, 0], pts[i, 1], pts[i + 1, 0],
-                                         pts[i + 1, 1])
-        if total > limit:
-            break
-    return total
-
-
-@njit(cache=True, nogil=True)
-def _replace_ok(cost, old, new):
-    """Whether the polyline ``new`` is not weighted-longer than ``old`` (same ends), within
-    :data:`~.visibility.COST_RTOL`: the test every move of :func:`theta_pull` passes on a
-    cost grid."""
-    ref = _polyline_wlen(cost, old, np.inf)
-    limit = ref + COST_RTOL * max(1.0, ref)
-    return _polyline_wlen(cost, new, limit) <= limit
-
-
-def _dist(a: Cell, b: Cell) -> float:
-    return math.hypot(a[0] - b[0], a[1] - b[1])
-
-
 _NEIGHBOURS = np.array([(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)],
                        dtype=np.int64)
 _GAIN = 1e-9  # a move must shorten the path by more than this (cells) to be taken
-
-
-def _cut_corner(blocked: np.ndarray, a: Cell, b: Cell, c: Cell,
-                cost: np.ndarray | None = None) -> tuple[float, list[Cell]] | None:
-    """Replace corner ``b`` by ``p`` on segment b->a and ``q`` on b->c with p->q free.
-
-    ``p`` and ``q`` are the cells at the same fraction s of both segments; s is bisected for the
-    largest cut that keeps a->p, p->q and q->c free. Returns ``(new length of a..c, [p, q])`` for
-    the best shortening cut found (with ``cost``, among cuts not weighted-longer than a->b->c),
-    or None (:func:`_cut_corner_kernel`).
-    """
-    found, length, p0, p1, q0, q1 = _cut_corner_kernel(
-        blocked, cost is not None, _NO_COST if cost is None else cost, a[0], a[1], b[0], b[1],
-        c[0], c[1])
-    return (length, [(p0, p1), (q0, q1)]) if found else None
-
-
-_NO_COST = np.ones((1, 1))
+_REACH = 8  # cells a flip probes on each side of a blocked run (see _flip_kernel)
+_NO_COST = np.ones((1, 1))  # the cost argument of the kernels without a cost grid (unread)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -126,12 +58,16 @@ def _leg_within(cost, w, limit, r0, c0, r1, c1):
 
 @njit(cache=True, nogil=True)
 def _cut_corner_kernel(blocked, use_cost, cost, a0, a1, b0, b1, c0, c1):
-    """:func:`_cut_corner` compiled: (found, length, p row, p col, q row, q col).
+    """The corner cut of :func:`theta_pull`: replace ``b`` by ``p`` on segment b->a and ``q``
+    on b->c, the cells at the same fraction s of both segments, with p->q free; s is bisected
+    for the largest cut that keeps a->p, p->q and q->c free.  Returns (found, new length of
+    a..c, p row, p col, q row, q col) for the best shortening cut found (with ``use_cost``,
+    among cuts not weighted-longer than a->b->c).
 
     A tight corner (b touches the obstacle it wraps) cannot be cut: the smallest cut (about
     one cell along the shorter segment) is tried first, and if even that is blocked there is
     none.  Then 7 bisection steps on s; with ``use_cost`` a shortening cut is taken only if
-    a->p->q->c is not weighted-longer than a->b->c (:func:`_replace_ok`'s test).  Contract:
+    a->p->q->c is not weighted-longer than a->b->c (:func:`_corner_limit`).  Contract:
     blocked C-contiguous bool (H, W) and, with ``use_cost``, cost float64 of its shape; a, b,
     c free cells inside it with free segments a->b, b->c."""
     s0 = 1.0 / max(1, min(max(abs(a0 - b0), abs(a1 - b1)), max(abs(c0 - b0), abs(c1 - b1))))
@@ -169,33 +105,12 @@ def _cut_corner_kernel(blocked, use_cost, cost, a0, a1, b0, b1, c0, c1):
     return found, best, bp0, bp1, bq0, bq1
 
 
-def _slide(blocked: np.ndarray, a: Cell, b: Cell, c: Cell,
-           cost: np.ndarray | None = None) -> tuple[float, list[Cell]] | None:
-    """Move ``b`` to the free neighbouring cell that shortens a->b->c most (both segments free)."""
-    base = _dist(a, b) + _dist(b, c)
-    probes = np.array(b, dtype=np.int64) + _NEIGHBOURS
-    return _pick(blocked, a, b, c, _best_via_kernel(blocked, a[0], a[1], c[0], c[1], base, probes),
-                 cost)
-
-
-def _flip(blocked: np.ndarray, a: Cell, b: Cell, c: Cell, cost: np.ndarray | None = None,
-          reach: int = 8) -> tuple[float, list[Cell]] | None:
-    """Move ``b`` to the other side of an obstacle that blocks a->c (a change of homotopy).
-
-    Samples a->c twice per cell; for each run of blocked samples, tries free cells 1..``reach``
-    cells from the run's middle, perpendicular to a->c on both sides, and returns the shortest
-    free a->x->c that beats a->b->c as ``(length, [x])`` (or None). This lets the path switch
-    sides of small obstacles, which no continuous pull can do. The probes and the first free
-    candidate are found by :func:`_flip_kernel`.
-    """
-    base = _dist(a, b) + _dist(b, c)
-    return _pick(blocked, a, b, c, _flip_kernel(blocked, a[0], a[1], c[0], c[1], base, reach),
-                 cost)
-
-
 @njit(cache=True, nogil=True)
 def _flip_kernel(blocked, a0, a1, c0, c1, base, reach):
-    """Candidates of :func:`_flip`: (lengths (K,), cells (K, 2), first). The K probe cells that
+    """Candidates of the flip of :func:`theta_pull`, a move of b to the other side of an
+    obstacle that blocks a->c: samples a->c twice per cell; for each run of blocked samples,
+    probes the cells 1..``reach`` cells from the run's middle, perpendicular to a->c on both
+    sides.  Returns (lengths (K,), cells (K, 2), first): the K probe cells that
     are inside the grid, free and make a->x->c shorter than ``base - _GAIN``, sorted by
     (length, row, col); ``first`` is the first whose segments a->x and x->c are both free, or -1.
     Contract: blocked C-contiguous bool (H, W); a and c inside it. Lengths are sums of
@@ -276,26 +191,11 @@ def _best_via_kernel(blocked, a0, a1, c0, c1, base, probes):
     return lengths, cells, -1
 
 
-def _pick(blocked: np.ndarray, a: Cell, b: Cell, c: Cell, found: tuple,
-          cost: np.ndarray | None) -> tuple[float, list[Cell]] | None:
-    """The move from a candidate kernel's ``(lengths, cells, first)``: the first candidate
-    with free segments, or with a cost grid the first from there whose a->x->c is not
-    weighted-longer than a->b->c (:func:`_pick_kernel`)."""
-    lengths, cells, first = found
-    if first < 0:
-        return None
-    if cost is not None:
-        first = _pick_kernel(blocked, cost, a[0], a[1], b[0], b[1], c[0], c[1], cells, first)
-        if first < 0:
-            return None
-    return float(lengths[first]), [(int(cells[first, 0]), int(cells[first, 1]))]
-
-
 @njit(cache=True, nogil=True)
 def _pick_kernel(blocked, cost, a0, a1, b0, b1, c0, c1, cells, first):
     """The first index from ``first`` on of the candidate ``cells`` (K, 2) whose segments
     a->x and x->c are free and whose a->x->c is not weighted-longer than a->b->c (the test
-    of :func:`_replace_ok`), or -1.  Contract: as :func:`_cut_corner_kernel`'s."""
+    of :func:`_corner_limit`), or -1.  Contract: as :func:`_cut_corner_kernel`'s."""
     limit = -1.0
     for k in range(first, cells.shape[0]):
         x0, x1 = cells[k, 0], cells[k, 1]
@@ -306,6 +206,13 @@ def _pick_kernel(blocked, cost, a0, a1, b0, b1, c0, c1, cells, first):
             if _leg_within(cost, w, limit, x0, x1, c0, c1) <= limit:
                 return k
     return -1
+
+
+#: Node examinations a :func:`_theta_kernel` call may do before it returns to poll the
+#: budget: the first call does 1, each next one twice as many, up to this (each examination
+#: is a few compiled walks and weighted lengths: microseconds to a few hundred on big maps).
+MAX_EXAMS = 64
+_DONE, _PAUSED, _FULL = 0, 1, 2  # what a _theta_kernel call ended with
 
 
 def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_passes: int = 100,
@@ -322,15 +229,20 @@ def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_passes: int = 100,
     neighbourhood did not change are not re-examined):
 
     * drop b if a->c is free;
-    * cut the corner: replace b by two points on its neighbouring segments (:func:`_cut_corner`),
-      which pulls the path towards the obstacle corner it wraps;
-    * slide b to a free 8-neighbour (:func:`_slide`), which settles it next to that corner;
-    * flip b to the other side of an obstacle on a->c (:func:`_flip`).
+    * cut the corner: replace b by two points on its neighbouring segments
+      (:func:`_cut_corner_kernel`), which pulls the path towards the obstacle corner it wraps;
+    * slide b to a free 8-neighbour (:func:`_best_via_kernel`), which settles it next to that
+      corner;
+    * flip b to the other side of an obstacle on a->c (:func:`_flip_kernel`): a change of
+      homotopy no continuous pull can make.
 
-    The best shortening move (shortest a..c) is applied. ``max_passes`` bounds the sweeps.
-    ``budget``: the plan's :class:`~.budget.Budget`, polled before each node is examined; once
-    it is spent :class:`~.budget.PlanInterrupted` is raised naming ``stage`` (the caller's
-    stage: :func:`~.critical_nodes.critical_nodes` passes its own).
+    The best shortening move (shortest a..c; on a tie the first of cut, slide, flip) is applied.
+    ``max_passes`` bounds the sweeps; at most ``200 K + 1000`` moves are made. The sweeps run
+    compiled (:func:`_theta_kernel`) on the inputs validated here.
+    ``budget``: the plan's :class:`~.budget.Budget`, polled between bounded runs of the sweeps
+    (at most :data:`MAX_EXAMS` node examinations each); once it is spent
+    :class:`~.budget.PlanInterrupted` is raised naming ``stage`` (the caller's stage:
+    :func:`~.critical_nodes.critical_nodes` passes its own).
     ``cost``: optional float (H, W) cost multipliers >= 1; a move (or a drop) is then taken only
     if it does not make a..c weighted-longer. Raises ValueError for nodes outside the grid or a
     cost grid of another shape.
@@ -340,65 +252,160 @@ def theta_pull(blocked: np.ndarray, nodes: np.ndarray, max_passes: int = 100,
     if not cells_inside(blocked.shape, nodes).all():
         raise ValueError(f"nodes leave the grid {blocked.shape}")
     cost = None if cost is None else as_cost(cost, blocked.shape)
-    cost_ok = _cost_check(cost)
-    pts = [(int(r), int(c)) for r, c in nodes]
-    if len(pts) <= 2:
-        return np.array(pts, dtype=np.int64).reshape(-1, 2)
-    dirty = [True] * len(pts)
-    moves_left = 200 * len(pts) + 1000  # each move shortens the path; this guards run time
-    for _ in range(max_passes):
-        if not any(dirty[1:-1]):
+    n = len(nodes)
+    if n <= 2:
+        return nodes.copy()
+    if not isinstance(max_passes, (int, np.integer)) or isinstance(max_passes, bool):
+        raise TypeError(f"max_passes must be an int, got {type(max_passes).__name__}")
+    cap = _capacity(n)
+    pts = np.zeros((cap, 2), dtype=np.int64)
+    pts[:n] = nodes
+    dirty = np.zeros(cap, dtype=np.bool_)
+    dirty[:n] = True
+    # state: node count, passes started, node index (0: a pass is to start), moves left
+    state = np.array([n, 0, 0, 200 * n + 1000], dtype=np.int64)
+    use_cost = cost is not None
+    grid_cost = _NO_COST if cost is None else cost
+    exams = 1
+    while True:
+        budget.check(stage)
+        done = _theta_kernel(blocked, use_cost, grid_cost, pts, dirty, state, int(max_passes),
+                             exams)
+        if done == _DONE:
+            return pts[:state[0]].copy()
+        if done == _FULL:  # a corner cut needs room for one more node
+            pts = np.concatenate([pts, np.zeros_like(pts)])
+            dirty = np.concatenate([dirty, np.zeros_like(dirty)])
+        else:
+            exams = min(2 * exams, MAX_EXAMS)
+
+
+def _capacity(n: int) -> int:
+    """Nodes the sweeps' arrays hold at first for ``n`` input nodes (they grow when a corner
+    cut needs more: a cut replaces one node by two)."""
+    return 2 * n + 16
+
+
+@njit(cache=True, nogil=True)
+def _theta_kernel(blocked, use_cost, cost, pts, dirty, state, max_passes, max_exams):
+    """The sweeps of :func:`theta_pull`, resumable: ``pts`` int64 (cap, 2) holds the
+    polyline's ``state[0]`` nodes, ``dirty`` bool (cap,) which of them to examine, ``state`` =
+    [nodes, passes started, node index (0 = start a pass), moves left].  Runs until no move
+    is left (returns _DONE), until ``max_exams`` nodes were examined (_PAUSED, before the next
+    examination), or until a corner cut would not fit in ``pts`` (_FULL, before it is
+    examined; the caller grows both arrays).  Contract: blocked C-contiguous bool (H, W),
+    every node inside it, consecutive nodes with free segments; with ``use_cost``, ``cost``
+    float64 (H, W) >= 1 or a checked :class:`~.multipliers.Coded` grid of that shape."""
+    n, passes, i, moves_left = state[0], state[1], state[2], state[3]
+    probes = np.empty((8, 2), dtype=np.int64)
+    exams = 0
+    status = _DONE
+    while True:
+        if moves_left <= 0:
             break
-        i = 1
-        while i < len(pts) - 1 and moves_left > 0:
-            if not dirty[i]:
-                i += 1
-                continue
-            budget.check(stage)
-            a, b, c = pts[i - 1], pts[i], pts[i + 1]
-            if line_of_sight(blocked, a, c) and (cost_ok is None or cost_ok([a, b, c], [a, c])):
-                del pts[i], dirty[i]
-                dirty[i - 1] = True
-                dirty[i] = True
-                i = max(i - 1, 1)
-                moves_left -= 1
-                continue
-            moves = [m for m in (_cut_corner(blocked, a, b, c, cost),
-                                 _slide(blocked, a, b, c, cost),
-                                 _flip(blocked, a, b, c, cost)) if m is not None]
-            if not moves:
-                dirty[i] = False
-                i += 1
-                continue
-            new = min(moves, key=lambda m: m[0])[1]
-            pts[i:i + 1] = new
-            dirty[i:i + 1] = [True] * len(new)
+        if i == 0:  # a new sweep, if a node is still to examine
+            if passes >= max_passes:
+                break
+            any_dirty = False
+            for k in range(1, n - 1):
+                if dirty[k]:
+                    any_dirty = True
+                    break
+            if not any_dirty:
+                break
+            passes += 1
+            i = 1
+        if i >= n - 1:
+            i = 0  # the sweep is over
+            continue
+        if not dirty[i]:
+            i += 1
+            continue
+        if exams >= max_exams:
+            status = _PAUSED
+            break
+        if n + 1 > pts.shape[0]:
+            status = _FULL
+            break
+        exams += 1
+        a0, a1 = pts[i - 1, 0], pts[i - 1, 1]
+        b0, b1 = pts[i, 0], pts[i, 1]
+        c0, c1 = pts[i + 1, 0], pts[i + 1, 1]
+        if walk(blocked, a0, a1, c0, c1) > 0 and (
+                not use_cost or _weighted_length_kernel(cost, a0, a1, c0, c1)
+                <= _corner_limit(cost, a0, a1, b0, b1, c0, c1)):
+            for k in range(i, n - 1):  # drop b
+                pts[k, 0] = pts[k + 1, 0]
+                pts[k, 1] = pts[k + 1, 1]
+                dirty[k] = dirty[k + 1]
+            n -= 1
             dirty[i - 1] = True
-            dirty[i + len(new)] = True
+            dirty[i] = True
             i = max(i - 1, 1)
             moves_left -= 1
-    return np.array(pts, dtype=np.int64)
+            continue
+        # the candidate moves, in the order cut, slide, flip; the first shortest wins
+        kind = -1
+        best = 0.0
+        x0 = x1 = y0 = y1 = 0
+        found, length, p0, p1, q0, q1 = _cut_corner_kernel(blocked, use_cost, cost, a0, a1,
+                                                           b0, b1, c0, c1)
+        if found:
+            kind, best, x0, x1, y0, y1 = 2, length, p0, p1, q0, q1
+        base = _hyp(a0, a1, b0, b1) + _hyp(b0, b1, c0, c1)
+        for k in range(8):
+            probes[k, 0] = b0 + _NEIGHBOURS[k, 0]
+            probes[k, 1] = b1 + _NEIGHBOURS[k, 1]
+        for move in range(2):
+            if move == 0:
+                lengths, cells, first = _best_via_kernel(blocked, a0, a1, c0, c1, base, probes)
+            else:
+                lengths, cells, first = _flip_kernel(blocked, a0, a1, c0, c1, base, _REACH)
+            if first >= 0 and use_cost:
+                first = _pick_kernel(blocked, cost, a0, a1, b0, b1, c0, c1, cells, first)
+            if first >= 0 and (kind < 0 or lengths[first] < best):
+                kind, best, x0, x1 = 1, lengths[first], cells[first, 0], cells[first, 1]
+        if kind < 0:
+            dirty[i] = False
+            i += 1
+            continue
+        if kind == 2:  # b -> p, q: one node more
+            for k in range(n, i + 1, -1):
+                pts[k, 0] = pts[k - 1, 0]
+                pts[k, 1] = pts[k - 1, 1]
+                dirty[k] = dirty[k - 1]
+            n += 1
+            pts[i, 0], pts[i, 1] = x0, x1
+            pts[i + 1, 0], pts[i + 1, 1] = y0, y1
+            dirty[i] = True
+            dirty[i + 1] = True
+            dirty[i + 2] = True
+        else:  # b -> x
+            pts[i, 0], pts[i, 1] = x0, x1
+            dirty[i] = True
+            dirty[i + 1] = True
+        dirty[i - 1] = True
+        i = max(i - 1, 1)
+        moves_left -= 1
+    state[0], state[1], state[2], state[3] = n, passes, i, moves_left
+    return status
 
 
 def warm_up() -> None:
-    """Compile (or load from numba's cache) the compiled moves with every cost layout a plan
-    passes (none, a caller's float grid, a checked float view, the preparation's checked
-    coded grid): the tiny polylines of :func:`~.critical_nodes.warm_up` do not reach all of
-    them."""
+    """Compile (or load from numba's cache) the sweeps with every cost layout a plan passes
+    (none, a caller's float grid, a checked float view, the preparation's checked coded
+    grid), on a tiny polyline that reaches every move."""
     from .multipliers import TABLE_SIZE, Coded
     from .visibility import checked_cost
 
     blocked = np.zeros((4, 4), dtype=bool)
     blocked[1, 2] = True
-    pts = np.array([[0, 0], [3, 3]], dtype=np.int64)
-    cells = np.array([[2, 1]], dtype=np.int64)
+    nodes = np.array([[0, 0], [2, 1], [3, 3]], dtype=np.int64)
     codes = np.zeros((6, 6), dtype=np.uint8)[1:-1, 1:-1]
     table = np.ones(TABLE_SIZE)
     codes.setflags(write=False)
     table.setflags(write=False)
-    _cut_corner_kernel(blocked, False, _NO_COST, 0, 0, 2, 1, 3, 3)
+    theta_pull(blocked, nodes)
     for cost in (np.ones((4, 4)), checked_cost(np.ones((4, 4))),
                  checked_cost(np.ones((6, 6))[1:-1, 1:-1]), checked_cost(Coded(codes, table))):
-        _replace_ok(cost, pts, pts)
-        _cut_corner_kernel(blocked, True, cost, 0, 0, 2, 1, 3, 3)
-        _pick_kernel(blocked, cost, 0, 0, 2, 1, 3, 3, cells, 0)
+        theta_pull(blocked, nodes, cost=cost)

@@ -77,57 +77,109 @@ def _inside(shape: tuple[int, int], r: int, c: int) -> bool:
 # ----------------------------------------------------------------------------------------------
 # Kernels
 # ----------------------------------------------------------------------------------------------
+@njit(cache=True, nogil=True, inline="always")
+def _cell(steep, major, minor):
+    """(row, col) of a cell given by its major and minor coordinates (rows major if steep)."""
+    if steep:
+        return major, minor
+    return minor, major
+
+
+@njit(cache=True, nogil=True)
+def walk_to_block(blocked: np.ndarray, r0: int, c0: int, r1: int,
+                  c1: int) -> tuple[int, int, int]:
+    """:func:`walk`, and where it stopped: ``(k, row, col)`` with ``k`` as :func:`walk` returns
+    it and, when ``k < 0``, (row, col) the blocked cell found (0, 0 when free).
+
+    Contract: ``blocked`` C-contiguous bool (H, W); both endpoints inside it (not checked).
+    The walk goes along the major axis (the one with more grid lines to cross): between two
+    of its crossings the segment crosses at most one line of the other axis, so each step
+    is one major crossing, preceded by that minor crossing if its key is smaller, or joined
+    by it (a grid vertex) if the keys are equal.
+    """
+    if blocked[r0, c0]:
+        return -1, r0, c0
+    nr = abs(r1 - r0)
+    nc = abs(c1 - c0)
+    steep = nr >= nc
+    n_maj, n_min = (nr, nc) if steep else (nc, nr)
+    s_r = 1 if r1 > r0 else -1
+    s_c = 1 if c1 > c0 else -1
+    s_maj, s_min = (s_r, s_c) if steep else (s_c, s_r)
+    maj, mnr = (r0, c0) if steep else (c0, r0)
+    j = 1
+    kj = n_maj  # key of the next minor crossing, (2 j - 1) n_maj
+    k = 1
+    for i in range(1, n_maj + 1):
+        ki = (2 * i - 1) * n_min  # key of the i-th major crossing
+        if j <= n_min and kj < ki:  # the minor crossing comes first
+            mnr += s_min
+            j += 1
+            kj += 2 * n_maj
+            k += 1
+            r, c = _cell(steep, maj, mnr)
+            if blocked[r, c]:
+                return -k, r, c
+        if j <= n_min and kj == ki:  # through a grid vertex: both side cells are touched
+            k += 2
+            r, c = _cell(steep, maj + s_maj, mnr)
+            if blocked[r, c]:
+                return -k, r, c
+            r, c = _cell(steep, maj, mnr + s_min)
+            if blocked[r, c]:
+                return -k, r, c
+            mnr += s_min
+            j += 1
+            kj += 2 * n_maj
+        maj += s_maj
+        k += 1
+        r, c = _cell(steep, maj, mnr)
+        if blocked[r, c]:
+            return -k, r, c
+    return k, 0, 0
+
+
 @njit(cache=True, nogil=True)
 def walk(blocked: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> int:
     """Exact supercover walk from centre (r0, c0) to centre (r1, c1), early exit.
 
     Contract: ``blocked`` C-contiguous bool (H, W); both endpoints inside it (not checked).
     Returns the number k >= 1 of cells examined, positive if the segment is free and negative
-    (-k) at the first blocked cell: the sign is the answer, the magnitude the work done.
+    (-k) at the first blocked cell: the sign is the answer, the magnitude the work done
+    (:func:`walk_to_block`, which also says where).
 
     Crossing parameters are compared as integers: along the segment from centre a to centre b,
     the k-th row line is crossed at t = (2k-1) / (2|dr|) and the m-th column line at
     t = (2m-1) / (2|dc|); multiplying by 2|dr||dc| gives the keys (2k-1)|dc| and (2m-1)|dr|.
     Equal keys mean the segment goes through a grid vertex (all 4 cells around it count).
     """
-    if blocked[r0, c0]:
-        return -1
-    dr = r1 - r0
-    dc = c1 - c0
-    sr = 1 if dr > 0 else -1
-    sc = 1 if dc > 0 else -1
-    nr = abs(dr)
-    nc = abs(dc)
-    key_r = nc  # keys of the first row / column crossing
-    key_c = nr
-    step_r = 2 * nc
-    step_c = 2 * nr
-    r = r0
-    c = c0
-    k = 1
-    while nr > 0 or nc > 0:
-        if nr > 0 and (nc == 0 or key_r < key_c):
-            r += sr
-            key_r += step_r
-            nr -= 1
-        elif nc > 0 and (nr == 0 or key_c < key_r):
-            c += sc
-            key_c += step_c
-            nc -= 1
-        else:  # through a grid vertex: both side cells are touched
-            k += 2
-            if blocked[r + sr, c] or blocked[r, c + sc]:
-                return -k
-            r += sr
-            c += sc
-            key_r += step_r
-            key_c += step_c
-            nr -= 1
-            nc -= 1
-        k += 1
-        if blocked[r, c]:
-            return -k
-    return k
+    return walk_to_block(blocked, r0, c0, r1, c1)[0]
+
+
+@njit(cache=True, nogil=True)
+def meets_square(r0: int, c0: int, r1: int, c1: int, xr: int, xc: int) -> bool:
+    """Whether the segment between the centres of (r0, c0) and (r1, c1) meets the CLOSED
+    square of cell (xr, xc): the supercover's rule, in exact integer arithmetic (doubled
+    coordinates: centres odd, grid lines even).  The segment's bounding box must meet the
+    square and the square's corners must not all lie strictly on one side of its line.  So
+    for a blocked (xr, xc) it returns True only for segments :func:`walk` finds blocked."""
+    ar, ac, br, bc = 2 * r0 + 1, 2 * c0 + 1, 2 * r1 + 1, 2 * c1 + 1
+    lo_r, lo_c = 2 * xr, 2 * xc
+    if (max(ar, br) < lo_r or min(ar, br) > lo_r + 2 or max(ac, bc) < lo_c
+            or min(ac, bc) > lo_c + 2):
+        return False
+    vr, vc = br - ar, bc - ac
+    pos = neg = False
+    for pr in (lo_r, lo_r + 2):
+        for pc in (lo_c, lo_c + 2):
+            side = vr * (pc - ac) - vc * (pr - ar)
+            if side == 0:
+                return True
+            if side > 0:
+                pos = True
+            else:
+                neg = True
+    return pos and neg
 
 
 @njit(cache=True, nogil=True)
@@ -139,14 +191,19 @@ def _visible_from_kernel(blocked: np.ndarray, r0: int, c0: int, targets: np.ndar
 
 
 @njit(cache=True, nogil=True)
-def _weighted_length_kernel(cost: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> float:
-    """Integral of ``cost`` along the segment between the centres (r0, c0) and (r1, c1), cells.
+def weighted_length_within(cost: np.ndarray, r0: int, c0: int, r1: int, c1: int,
+                           limit: float) -> float:
+    """Integral of ``cost`` along the segment between the centres (r0, c0) and (r1, c1), cells,
+    summed piece by piece from (r0, c0): the whole sum, or the first partial sum above
+    ``limit`` (the pieces are >= 0, so the whole sum is above it too).
 
     Contract: ``cost`` float64 (H, W) or a :class:`~.multipliers.Coded` of uint8 (H, W)
     codes (read through :func:`~.multipliers.cost_at`); both endpoints inside it. The segment is cut
-    at every grid line it crosses; each piece lies in one cell (a piece's midpoint decides which),
-    and contributes its length times that cell's cost. Cells touched only at a vertex hold a
-    piece of length zero and contribute nothing.
+    at every grid line it crosses; each piece lies in one cell and contributes its length times
+    that cell's cost (cells touched only at a vertex hold no piece).  The lines are crossed at
+    t = (2k - 1) / (2 n) (n = |dr| or |dc|), merged by their integer keys as in
+    :func:`walk_to_block`; at a vertex both lines are crossed at once (the two quotients are
+    the same float: both are the correctly rounded value of one rational).
     """
     dr = float(r1 - r0)
     dc = float(c1 - c0)
@@ -155,35 +212,49 @@ def _weighted_length_kernel(cost: np.ndarray, r0: int, c0: int, r1: int, c1: int
         return 0.0
     nr = abs(r1 - r0)
     nc = abs(c1 - c0)
-    # crossing parameters t = (2k - 1) / (2 n) of the row and column lines, merged in order
+    steep = nr >= nc
+    n_maj, n_min = (nr, nc) if steep else (nc, nr)
+    s_r = 1 if r1 > r0 else -1
+    s_c = 1 if c1 > c0 else -1
+    s_maj, s_min = (s_r, s_c) if steep else (s_c, s_r)
+    maj, mnr = (r0, c0) if steep else (c0, r0)
+    two_maj = 2.0 * n_maj
+    two_min = 2.0 * max(n_min, 1)
     total = 0.0
     t_prev = 0.0
-    i = 1
     j = 1
-    while True:
-        tr = (2.0 * i - 1.0) / (2.0 * nr) if i <= nr else 2.0
-        tc = (2.0 * j - 1.0) / (2.0 * nc) if j <= nc else 2.0
-        # exact integer comparison of the two crossing parameters
-        if i <= nr and (j > nc or (2 * i - 1) * nc <= (2 * j - 1) * nr):
-            t = tr
-            if j <= nc and (2 * i - 1) * nc == (2 * j - 1) * nr:
-                j += 1  # a vertex: both lines at once
-            i += 1
-        elif j <= nc:
-            t = tc
+    kj = n_maj  # key of the next minor crossing, (2 j - 1) n_maj
+    for i in range(1, n_maj + 1):
+        ki = (2 * i - 1) * n_min
+        if j <= n_min and kj < ki:  # the minor crossing comes first
+            t = (2.0 * j - 1.0) / two_min
+            r, c = _cell(steep, maj, mnr)
+            total += (t - t_prev) * length * cost_at(cost, r, c)
+            if total > limit:
+                return total
+            t_prev = t
+            mnr += s_min
             j += 1
-        else:
-            t = 1.0
-        if t > 1.0:
-            t = 1.0
-        tm = 0.5 * (t_prev + t)
-        rr = int(math.floor(r0 + 0.5 + tm * dr))
-        cc = int(math.floor(c0 + 0.5 + tm * dc))
-        total += (t - t_prev) * length * cost_at(cost, rr, cc)
+            kj += 2 * n_maj
+        t = (2.0 * i - 1.0) / two_maj
+        r, c = _cell(steep, maj, mnr)
+        total += (t - t_prev) * length * cost_at(cost, r, c)
+        if total > limit:
+            return total
         t_prev = t
-        if t >= 1.0:
-            break
-    return total
+        maj += s_maj
+        if j <= n_min and kj == ki:  # a vertex: the minor line at the same t
+            mnr += s_min
+            j += 1
+            kj += 2 * n_maj
+    r, c = _cell(steep, maj, mnr)
+    return total + (1.0 - t_prev) * length * cost_at(cost, r, c)
+
+
+@njit(cache=True, nogil=True)
+def _weighted_length_kernel(cost: np.ndarray, r0: int, c0: int, r1: int, c1: int) -> float:
+    """The whole integral of :func:`weighted_length_within` (cells); same contract."""
+    return weighted_length_within(cost, r0, c0, r1, c1, np.inf)
 
 
 # ----------------------------------------------------------------------------------------------
