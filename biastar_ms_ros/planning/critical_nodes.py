@@ -52,8 +52,7 @@ from .polyline import path_length
 from .string_pulling import theta_pull
 from .string_pulling import warm_up as string_pulling_warm_up
 from .visibility import (COST_RTOL, _weighted_length_kernel, as_blocked, as_cells, as_cost,
-                         cells_inside, checked_cost, meets_square, walk_to_block,
-                         weighted_length_within)
+                         cells_inside, checked_cost, free_within, meets_square, walk_to_block)
 
 __all__ = ["CRITICAL_METHODS", "METHODS", "STAGE", "CriticalStats", "count_turns",
            "critical_nodes", "critical_stats", "theta_pull"]
@@ -237,23 +236,24 @@ def _shortcut_ok(blocked, path, use_cost, cost, prefix, a, j, work, blocker):
     ``blocker`` int64 (2,): the blocked cell a failed walk of this pass stopped at (row -1:
     none yet).  A segment that meets its closed square (:func:`~.visibility.meets_square`,
     exact) is not free either, so it fails without a walk: the next nodes scanned from an
-    anchor are neighbours, whose segments mostly run into the same obstacle.  The weighted
-    length stops summing once it is over the limit (:func:`weighted_length_within`)."""
+    anchor are neighbours, whose segments mostly run into the same obstacle.  With a cost
+    grid the walk also sums the weighted length and stops once it is over the limit
+    (:func:`~.visibility.free_within`)."""
     r0, c0, r1, c1 = path[a, 0], path[a, 1], path[j, 0], path[j, 1]
     if blocker[0] >= 0 and meets_square(r0, c0, r1, c1, blocker[0], blocker[1]):
         work[0] += 1
         return False
-    res, br, bc = walk_to_block(blocked, r0, c0, r1, c1)
-    work[0] += abs(res) + 1
+    if use_cost:  # free and not weighted-longer, in one walk (work: at most its cells)
+        ref = prefix[j] - prefix[a]
+        res, br, bc = free_within(blocked, cost, r0, c0, r1, c1,
+                                  ref + COST_RTOL * max(1.0, ref))
+        work[0] += abs(r1 - r0) + abs(c1 - c0) + 1
+    else:
+        res, br, bc = walk_to_block(blocked, r0, c0, r1, c1)
+        work[0] += abs(res) + 1
     if res < 0:
         blocker[0], blocker[1] = br, bc
-        return False
-    if not use_cost:
-        return True
-    work[0] += abs(r1 - r0) + abs(c1 - c0)
-    ref = prefix[j] - prefix[a]
-    limit = ref + COST_RTOL * max(1.0, ref)
-    return weighted_length_within(cost, r0, c0, r1, c1, limit) <= limit
+    return res > 0
 
 
 @njit(cache=True, nogil=True)

@@ -85,20 +85,29 @@ def _cell(steep, major, minor):
     return minor, major
 
 
-@njit(cache=True, nogil=True)
-def walk_to_block(blocked: np.ndarray, r0: int, c0: int, r1: int,
-                  c1: int) -> tuple[int, int, int]:
-    """:func:`walk`, and where it stopped: ``(k, row, col)`` with ``k`` as :func:`walk` returns
-    it and, when ``k < 0``, (row, col) the blocked cell found (0, 0 when free).
+@njit(cache=True, nogil=True, inline="always")
+def _trace(blocked, check, cost, weigh, r0, c0, r1, c1, limit):
+    """The one walk along a segment between the centres (r0, c0) and (r1, c1) that
+    :func:`walk_to_block` (``check``), :func:`weighted_length_within` (``weigh``) and
+    :func:`free_within` (both) specialise: ``(k, row, col, total)``.
 
-    Contract: ``blocked`` C-contiguous bool (H, W); both endpoints inside it (not checked).
+    ``check``: the supercover's cells are tested on ``blocked`` in order; k counts the cells
+    examined and is ``-k`` at the first blocked one, (row, col).  ``weigh``: ``total`` sums
+    ``cost`` piece by piece (the segment cut at every grid line it crosses, each piece's
+    length times its cell's multiplier) and the walk ends with k = 0 once it is over
+    ``limit`` (the pieces are >= 0: the whole sum is over it too).
+
     The walk goes along the major axis (the one with more grid lines to cross): between two
-    of its crossings the segment crosses at most one line of the other axis, so each step
-    is one major crossing, preceded by that minor crossing if its key is smaller, or joined
-    by it (a grid vertex) if the keys are equal.
+    of its crossings the segment crosses at most one line of the other axis, so each step is
+    one major crossing, preceded by that minor crossing if its key is smaller, or joined by
+    it (a grid vertex: both side cells are touched; both lines are crossed at the same t,
+    the two quotients being the same float, the correctly rounded value of one rational).
+    Keys: the i-th major line is crossed at t = (2i - 1) / (2 n_maj), the j-th minor one at
+    (2j - 1) / (2 n_min); times 2 n_maj n_min they are the integers (2i - 1) n_min and
+    (2j - 1) n_maj.  Contract: both endpoints inside the grids read (not checked).
     """
-    if blocked[r0, c0]:
-        return -1, r0, c0
+    if check and blocked[r0, c0]:
+        return -1, r0, c0, 0.0
     nr = abs(r1 - r0)
     nc = abs(c1 - c0)
     steep = nr >= nc
@@ -107,36 +116,90 @@ def walk_to_block(blocked: np.ndarray, r0: int, c0: int, r1: int,
     s_c = 1 if c1 > c0 else -1
     s_maj, s_min = (s_r, s_c) if steep else (s_c, s_r)
     maj, mnr = (r0, c0) if steep else (c0, r0)
+    dr = float(r1 - r0)
+    dc = float(c1 - c0)
+    length = math.sqrt(dr * dr + dc * dc)
+    two_maj = 2.0 * n_maj
+    two_min = 2.0 * max(n_min, 1)
+    total = 0.0
+    t_prev = 0.0
     j = 1
     kj = n_maj  # key of the next minor crossing, (2 j - 1) n_maj
     k = 1
     for i in range(1, n_maj + 1):
         ki = (2 * i - 1) * n_min  # key of the i-th major crossing
         if j <= n_min and kj < ki:  # the minor crossing comes first
+            if weigh:
+                t = (2.0 * j - 1.0) / two_min
+                r, c = _cell(steep, maj, mnr)
+                total += (t - t_prev) * length * cost_at(cost, r, c)
+                if total > limit:
+                    return 0, 0, 0, total
+                t_prev = t
             mnr += s_min
             j += 1
             kj += 2 * n_maj
             k += 1
+            if check:
+                r, c = _cell(steep, maj, mnr)
+                if blocked[r, c]:
+                    return -k, r, c, total
+        if weigh:
+            t = (2.0 * i - 1.0) / two_maj
             r, c = _cell(steep, maj, mnr)
-            if blocked[r, c]:
-                return -k, r, c
-        if j <= n_min and kj == ki:  # through a grid vertex: both side cells are touched
-            k += 2
-            r, c = _cell(steep, maj + s_maj, mnr)
-            if blocked[r, c]:
-                return -k, r, c
-            r, c = _cell(steep, maj, mnr + s_min)
-            if blocked[r, c]:
-                return -k, r, c
+            total += (t - t_prev) * length * cost_at(cost, r, c)
+            if total > limit:
+                return 0, 0, 0, total
+            t_prev = t
+        if j <= n_min and kj == ki:  # through a grid vertex
+            if check:
+                k += 2
+                r, c = _cell(steep, maj + s_maj, mnr)
+                if blocked[r, c]:
+                    return -k, r, c, total
+                r, c = _cell(steep, maj, mnr + s_min)
+                if blocked[r, c]:
+                    return -k, r, c, total
             mnr += s_min
             j += 1
             kj += 2 * n_maj
         maj += s_maj
         k += 1
+        if check:
+            r, c = _cell(steep, maj, mnr)
+            if blocked[r, c]:
+                return -k, r, c, total
+    if weigh:
         r, c = _cell(steep, maj, mnr)
-        if blocked[r, c]:
-            return -k, r, c
-    return k, 0, 0
+        total += (1.0 - t_prev) * length * cost_at(cost, r, c)
+        if total > limit:
+            return 0, 0, 0, total
+    return k, 0, 0, total
+
+
+_NO_BLOCKED = np.zeros((1, 1), dtype=np.bool_)  # the grids a specialisation of _trace never reads
+_NO_COST = np.ones((1, 1))
+
+
+@njit(cache=True, nogil=True)
+def walk_to_block(blocked: np.ndarray, r0: int, c0: int, r1: int,
+                  c1: int) -> tuple[int, int, int]:
+    """:func:`walk`, and where it stopped: ``(k, row, col)`` with ``k`` as :func:`walk` returns
+    it and, when ``k < 0``, (row, col) the blocked cell found (0, 0 when free).
+    Contract: ``blocked`` C-contiguous bool (H, W); both endpoints inside it (not checked)."""
+    k, r, c, _ = _trace(blocked, True, _NO_COST, False, r0, c0, r1, c1, np.inf)
+    return k, r, c
+
+
+@njit(cache=True, nogil=True)
+def free_within(blocked: np.ndarray, cost: np.ndarray, r0: int, c0: int, r1: int, c1: int,
+                limit: float) -> tuple[int, int, int]:
+    """Whether the segment between the centres (r0, c0) and (r1, c1) is free on ``blocked``
+    AND its weighted length on ``cost`` (:func:`weighted_length_within`) is within
+    ``limit``, in one walk: ``(k, row, col)``, k > 0 yes, k < 0 blocked at (row, col) (met
+    before the sum went over the limit), k = 0 over the limit.  Contract: as both."""
+    k, r, c, _ = _trace(blocked, True, cost, True, r0, c0, r1, c1, limit)
+    return k, r, c
 
 
 @njit(cache=True, nogil=True)
@@ -201,54 +264,9 @@ def weighted_length_within(cost: np.ndarray, r0: int, c0: int, r1: int, c1: int,
     codes (read through :func:`~.multipliers.cost_at`); both endpoints inside it. The segment is cut
     at every grid line it crosses; each piece lies in one cell and contributes its length times
     that cell's cost (cells touched only at a vertex hold no piece).  The lines are crossed at
-    t = (2k - 1) / (2 n) (n = |dr| or |dc|), merged by their integer keys as in
-    :func:`walk_to_block`; at a vertex both lines are crossed at once (the two quotients are
-    the same float: both are the correctly rounded value of one rational).
+    t = (2k - 1) / (2 n) (n = |dr| or |dc|), merged by their integer keys (:func:`_trace`).
     """
-    dr = float(r1 - r0)
-    dc = float(c1 - c0)
-    length = math.sqrt(dr * dr + dc * dc)
-    if length == 0.0:
-        return 0.0
-    nr = abs(r1 - r0)
-    nc = abs(c1 - c0)
-    steep = nr >= nc
-    n_maj, n_min = (nr, nc) if steep else (nc, nr)
-    s_r = 1 if r1 > r0 else -1
-    s_c = 1 if c1 > c0 else -1
-    s_maj, s_min = (s_r, s_c) if steep else (s_c, s_r)
-    maj, mnr = (r0, c0) if steep else (c0, r0)
-    two_maj = 2.0 * n_maj
-    two_min = 2.0 * max(n_min, 1)
-    total = 0.0
-    t_prev = 0.0
-    j = 1
-    kj = n_maj  # key of the next minor crossing, (2 j - 1) n_maj
-    for i in range(1, n_maj + 1):
-        ki = (2 * i - 1) * n_min
-        if j <= n_min and kj < ki:  # the minor crossing comes first
-            t = (2.0 * j - 1.0) / two_min
-            r, c = _cell(steep, maj, mnr)
-            total += (t - t_prev) * length * cost_at(cost, r, c)
-            if total > limit:
-                return total
-            t_prev = t
-            mnr += s_min
-            j += 1
-            kj += 2 * n_maj
-        t = (2.0 * i - 1.0) / two_maj
-        r, c = _cell(steep, maj, mnr)
-        total += (t - t_prev) * length * cost_at(cost, r, c)
-        if total > limit:
-            return total
-        t_prev = t
-        maj += s_maj
-        if j <= n_min and kj == ki:  # a vertex: the minor line at the same t
-            mnr += s_min
-            j += 1
-            kj += 2 * n_maj
-    r, c = _cell(steep, maj, mnr)
-    return total + (1.0 - t_prev) * length * cost_at(cost, r, c)
+    return _trace(_NO_BLOCKED, False, cost, True, r0, c0, r1, c1, limit)[3]
 
 
 @njit(cache=True, nogil=True)

@@ -22,7 +22,7 @@ from biastar_ms_ros.planning.budget import Budget, PlanInterrupted
 from biastar_ms_ros.planning.critical_nodes import critical_nodes
 from biastar_ms_ros.planning.multipliers import TABLE_SIZE, Coded
 from biastar_ms_ros.planning.visibility import (_weighted_length_kernel, checked_cost,
-                                                meets_square, walk, walk_to_block,
+                                                free_within, meets_square, walk, walk_to_block,
                                                 weighted_length_within)
 
 
@@ -129,13 +129,16 @@ def test_one_row_and_one_column_maps():
         assert_same(blocked, line, cost=np.full(shape, 3.0))
 
 
-def test_a_polyline_that_needs_more_room_than_the_first_arrays(monkeypatch):
-    """Corner cuts add nodes: with no spare room at the start, the arrays grow and the result
-    is still the reference's (the growth copies the nodes and their dirty marks)."""
-    blocked, path = random_case(5, 40, 40, 0.2, True)
+@pytest.mark.parametrize("seed", [1, 3, 8, 11])
+def test_a_polyline_that_needs_more_room_than_the_first_arrays(monkeypatch, seed):
+    """Corner cuts add nodes: with room for one node more at the start, the arrays grow in
+    the middle of the sweeps (after some moves) and the result is still the reference's
+    (the growth keeps the nodes and their dirty marks)."""
+    blocked, path = random_case(seed, 40, 40, 0.2, True)
     nodes = critical_nodes(blocked, path, "farthest")
     want = theta_pull_reference(blocked, nodes)
-    monkeypatch.setattr(sp, "_capacity", lambda n: n)
+    assert want.tolist() != nodes.tolist()  # the sweeps do move nodes here
+    monkeypatch.setattr(sp, "_capacity", lambda n: n + 1)
     ends = []
     real = sp._theta_kernel
 
@@ -145,7 +148,7 @@ def test_a_polyline_that_needs_more_room_than_the_first_arrays(monkeypatch):
 
     monkeypatch.setattr(sp, "_theta_kernel", spy)
     assert sp.theta_pull(blocked, nodes).tolist() == want.tolist()
-    assert sp._FULL in ends, "the arrays never grew: the case does not reach the growth"
+    assert sp._FULL in ends[1:], ends  # grown after a first run of moves
 
 
 # ------------------------------------------------------------------------------------------
@@ -295,3 +298,22 @@ def test_the_walk_says_where_it_is_blocked_and_meets_square_is_the_supercover():
         for xr in range(min(r0, r1) - 1, max(r0, r1) + 2):
             for xc in range(min(c0, c1) - 1, max(c0, c1) + 2):
                 assert meets_square(r0, c0, r1, c1, xr, xc) == ((xr, xc) in cover)
+
+
+def test_free_within_is_the_walk_and_the_weighted_length_in_one():
+    rng = np.random.default_rng(13)
+    blocked = rng.random((30, 26)) < 0.06
+    cost = 1.0 + 2.0 * rng.random(blocked.shape)
+    seen = set()
+    for r0, c0, r1, c1 in segments(rng, 30, 26, 3000).tolist():
+        free = walk(blocked, r0, c0, r1, c1) > 0
+        w = _weighted_length_kernel(cost, r0, c0, r1, c1)
+        for limit in (w, w * (1 - 1e-12), 0.5 * w, 1.2 * w):
+            k, br, bc = free_within(blocked, cost, r0, c0, r1, c1, limit)
+            assert (k > 0) == (free and w <= limit)
+            if k < 0:  # blocked: where the walk stops
+                assert walk_to_block(blocked, r0, c0, r1, c1) == (k, br, bc)
+            if k == 0:
+                assert w > limit
+            seen.add(int(np.sign(k)))
+    assert seen == {-1, 0, 1}
