@@ -215,7 +215,8 @@ class PlanResult:
     smoothed: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     smoothed_times_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
     trajectory: Trajectory | None = None
-    expanded_mask: np.ndarray | None = None
+    _mask: "np.ndarray | Callable[[], np.ndarray | None] | None" = field(default=None,
+                                                                         repr=False)
     metrics: dict[str, Any] = field(default_factory=dict)
     times_ms: dict[str, float] = field(default_factory=dict)
     smoother_info: dict[str, Any] = field(default_factory=dict)
@@ -223,6 +224,20 @@ class PlanResult:
     @property
     def ok(self) -> bool:
         return self.status == "ok"
+
+    @property
+    def expanded_mask(self) -> np.ndarray | None:
+        """bool (H, W): True where the search closed the cell, or None.  Built on first read
+        (O(map)) from what the search kept: a plan whose mask nobody reads never builds it."""
+        mask = self._mask
+        if callable(mask):
+            mask = self._mask = mask()
+        return mask
+
+    @expanded_mask.setter
+    def expanded_mask(self, value: "np.ndarray | Callable[[], np.ndarray | None] | None"
+                      ) -> None:
+        self._mask = value
 
 
 CancelFlag = Callable[[], bool] | threading.Event | None
@@ -428,7 +443,7 @@ class Planner:
                 target=None if cfg.heuristic_target == "auto" else cfg.heuristic_target,
                 stop_rule=cfg.stop_rule, budget=budget, labels=inflated.labels,
                 landmarks=landmarks, distance=cfg.distance)
-        res.expanded_mask = sres.expanded_mask
+        res.expanded_mask = lambda: sres.expanded_mask  # built when read (O(map))
         res.metrics.update(expanded=int(sres.expanded), expanded_forward=int(sres.expanded_forward),
                            expanded_backward=int(sres.expanded_backward),
                            raw_cost=float(sres.cost))
@@ -564,8 +579,7 @@ class Planner:
                          goal_cell=legs[-1].goal_cell, raw_cells=raw_cells,
                          raw=grid.cells_to_world(raw_cells), critical_cells=crit_cells,
                          critical=grid.cells_to_world(crit_cells))
-        masks = [r.expanded_mask for r in legs if r.expanded_mask is not None]
-        res.expanded_mask = np.logical_or.reduce(masks) if masks else None
+        res.expanded_mask = lambda: _union_mask(legs)
         for k in ("search", "critical"):
             res.times_ms[k] = float(sum(r.times_ms.get(k, 0.0) for r in legs))
         res.metrics.update(expanded=int(sum(r.metrics.get("expanded", 0) for r in legs)),
@@ -903,6 +917,12 @@ def _landmark_setup(res: PlanResult, sgrid: Any, k: int, budget: Budget) -> Plan
         except ValueError as exc:  # above the memory cap, checked before any work
             return replace(res, status="invalid_input", message=str(exc))
     return None
+
+
+def _union_mask(legs: list[PlanResult]) -> np.ndarray | None:
+    """The cells any leg's search closed (None when no leg has a mask)."""
+    masks = [m for m in (r.expanded_mask for r in legs) if m is not None]
+    return np.logical_or.reduce(masks) if masks else None
 
 
 @contextmanager

@@ -605,3 +605,28 @@ def test_prepare_key_reads_the_resolved_landmarks(map_kind, landmarks) -> None:
     for algorithm in ALGORITHMS:
         cfg = PlannerConfig(algorithm=algorithm, map_kind=map_kind, landmarks=landmarks)
         assert _resolved_landmarks(cfg) == cfg.resolved().landmarks, algorithm
+
+
+def test_the_expansions_mask_is_built_only_when_read(monkeypatch):
+    """The mask is O(map) (issue 21: ~0.5 ms a plan on the 1674 x 1006 costmap): a plan
+    keeps what the search closed and builds the mask on the first read only, for one goal
+    and for a plan through poses (the union of its legs' masks)."""
+    from biastar_ms_ros.planning.search import api
+
+    built = []
+    real = api._ClosedCells.mask
+    monkeypatch.setattr(api._ClosedCells, "mask", lambda self: built.append(1) or real(self))
+    grid = grid_of([".....",
+                    ".###.",
+                    "....."])
+    planner = Planner(PlannerConfig(robot_radius_m=0.0, smoother="none"))
+    res = planner.plan(grid, centre(0, 0), centre(2, 4))
+    through = planner.plan_through(grid, centre(0, 0), [centre(2, 4), centre(0, 4)])
+    assert res.ok and through.ok and built == []  # nothing built by planning
+    mask = res.expanded_mask
+    assert built == [1] and mask.shape == (3, 5) and mask.dtype == bool
+    assert mask[0, 0] and not mask[1, 1:4].any()  # the start was closed, walls never
+    assert res.expanded_mask is mask and built == [1]  # built once
+    union = through.expanded_mask
+    assert len(built) == 3 and union.shape == (3, 5) and union[0, 0] and union[2, 4]
+    assert dataclasses.replace(res, status="timeout").expanded_mask is mask
