@@ -46,16 +46,32 @@ def assert_same(blocked, nodes, cost=None, **kw) -> np.ndarray:
 # ------------------------------------------------------------------------------------------
 # Same cells as the Python loop
 # ------------------------------------------------------------------------------------------
-CASES = [(seed, h, w, d, twisty) for seed in range(12)
+def seeds_with_paths(n: int, h: int, w: int, density: float, twisty: bool,
+                     first: int = 0) -> list[int]:
+    """The first ``n`` seeds from ``first`` on whose :func:`random_case` has a path of at least 3 cells (a
+    seeded goal can land on the start or next to it: such a case checks nothing, so it is
+    not a case; choosing the seeds here keeps every listed case a real one)."""
+    seeds, seed = [], first
+    while len(seeds) < n:
+        _blocked, path = random_case(seed, h, w, density, twisty)
+        if path is not None and len(path) >= 3:
+            seeds.append(seed)
+        seed += 1
+    return seeds
+
+
+CASES = [(seed, h, w, d, twisty)
          for (h, w, d) in ((24, 24, 0.15), (40, 17, 0.3), (9, 60, 0.2))
-         for twisty in (False, True)]
+         for twisty in (False, True)
+         for seed in seeds_with_paths(12, h, w, d, twisty)]
+COST_SEEDS = [s for s in range(100) if seeds_with_paths(1, 30, 30, 0.15, s % 2 == 1,
+                                                        first=s) == [s]][:10]
 
 
 @pytest.mark.parametrize("case", CASES)
 def test_the_compiled_sweeps_give_the_python_loops_cells_on_occupancy_grids(case):
     blocked, path = random_case(*case)
-    if path is None or len(path) < 3:
-        pytest.skip("no path of 3 cells between the seeded ends")
+    assert path is not None and len(path) >= 3  # seeds_with_paths chose it
     # the farthest nodes (what a plan passes) and the raw path itself (every step a node)
     for nodes in (critical_nodes(blocked, path, "farthest"), path):
         assert_same(blocked, nodes)
@@ -75,12 +91,11 @@ def test_the_cases_above_do_move_nodes_off_the_raw_path():
     assert off >= len(CASES) // 3, off
 
 
-@pytest.mark.parametrize("seed", range(10))
+@pytest.mark.parametrize("seed", COST_SEEDS)
 @pytest.mark.parametrize("layout", ["float", "coded", "equal", "ones"])
 def test_the_compiled_sweeps_give_the_python_loops_cells_on_cost_grids(seed, layout):
     blocked, path = random_case(seed, 30, 30, 0.15, seed % 2 == 1)
-    if path is None or len(path) < 3:
-        pytest.skip("no path of 3 cells between the seeded ends")
+    assert path is not None and len(path) >= 3  # COST_SEEDS chose it
     rng = np.random.default_rng(seed)
     cost = {"float": lambda: 1.0 + 3.0 * rng.random(blocked.shape) ** 3,
             "coded": lambda: coded(rng, blocked.shape, 4.0),
