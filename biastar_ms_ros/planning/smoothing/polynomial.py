@@ -122,6 +122,62 @@ def _evaluate_kernel(c, seg, tau, dur, first, fall, out):
                 out[i, q, d] = v / scale
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _segment_tables(c, dur, fall, count, cf, sc):
+    """The per-segment numbers of the sampling kernels, for 1 <= r < ``count``:
+    cf[s, r, k, d] = c[s, k, d] * fall[k, r] (k from r to cf.shape[2] - 1) and
+    sc[s, r] = dur[s]^r by repeated products (as :func:`_evaluate_kernel`).  Contract: cf
+    (S, >= count, n, 2) zeros, sc (S, >= count) ones, n = cf.shape[2] <= c.shape[1]."""
+    n = cf.shape[2]
+    for s in range(c.shape[0]):
+        for r in range(1, count):
+            scale = 1.0
+            for _ in range(r):
+                scale *= dur[s]
+            sc[s, r] = scale
+            for k in range(r, n):
+                for d in range(2):
+                    cf[s, r, k, d] = c[s, k, d] * fall[k, r]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _locate_sample(knots, dur, s_count, last, x, s_prev):
+    """``(segment, the segment before clipping, tau)`` of time ``x`` (s), as
+    :meth:`PiecewisePolynomial._locate`: x clipped to [0, last], the last knot <= x
+    (walked on from ``s_prev``, the previous sample's unclipped segment, while the times
+    increase; else by binary search; ``s_prev`` < 0: none), clipped to [0, S - 1], and
+    tau = (x - knot) / T clipped to [0, 1]."""
+    if x < 0.0:
+        x = 0.0
+    if x > last:
+        x = last
+    if s_prev < 0 or knots[s_prev] > x:
+        lo = 0
+        hi = s_count + 1
+        while lo < hi:  # first knot > x
+            mid = (lo + hi) >> 1
+            if knots[mid] <= x:
+                lo = mid + 1
+            else:
+                hi = mid
+        s = lo - 1
+    else:  # sorted times: walk on from the previous sample's knot
+        s = s_prev
+        while s < s_count and knots[s + 1] <= x:
+            s += 1
+    unclipped = s
+    if s < 0:
+        s = 0
+    if s > s_count - 1:
+        s = s_count - 1
+    tau = (x - knots[s]) / dur[s]
+    if tau < 0.0:
+        tau = 0.0
+    if tau > 1.0:
+        tau = 1.0
+    return s, unclipped, tau
+
+
 @njit(cache=True, nogil=True)
 def _sample_kernel(c, dur, knots, t, fall, first, rows, seg):
     """rows[2 r + d, i] = d^r p / dt^r (axis d) at time t[i] (s), seg[i] its segment, for
@@ -138,48 +194,12 @@ def _sample_kernel(c, dur, knots, t, fall, first, rows, seg):
     s_count, n = c.shape[0], c.shape[1]
     count = rows.shape[0] // 2
     last = knots[s_count]
-    cf = np.zeros((s_count, count, n, 2))  # c[s, k, d] * fall[k, r], r >= 1
-    sc = np.ones((s_count, count))  # dur[s]^r by repeated products, as _evaluate_kernel
-    for s in range(s_count):
-        for r in range(1, count):
-            scale = 1.0
-            for _ in range(r):
-                scale *= dur[s]
-            sc[s, r] = scale
-            for k in range(r, n):
-                for d in range(2):
-                    cf[s, r, k, d] = c[s, k, d] * fall[k, r]
+    cf = np.zeros((s_count, count, n, 2))
+    sc = np.ones((s_count, count))
+    _segment_tables(c, dur, fall, count, cf, sc)
     s_prev = -1
     for i in range(t.shape[0]):
-        x = t[i]
-        if x < 0.0:
-            x = 0.0
-        if x > last:
-            x = last
-        if s_prev < 0 or knots[s_prev] > x:
-            lo = 0
-            hi = s_count + 1
-            while lo < hi:  # first knot > x
-                mid = (lo + hi) >> 1
-                if knots[mid] <= x:
-                    lo = mid + 1
-                else:
-                    hi = mid
-            s = lo - 1
-        else:  # sorted times: walk on from the previous sample's knot
-            s = s_prev
-            while s < s_count and knots[s + 1] <= x:
-                s += 1
-        s_prev = s
-        if s < 0:
-            s = 0
-        if s > s_count - 1:
-            s = s_count - 1
-        tau = (x - knots[s]) / dur[s]
-        if tau < 0.0:
-            tau = 0.0
-        if tau > 1.0:
-            tau = 1.0
+        s, s_prev, tau = _locate_sample(knots, dur, s_count, last, t[i], s_prev)
         seg[i] = s
         if first == 0:
             for d in range(2):  # positions: fall[k, 0] = 1 and scale 1 (exact, skipped)
@@ -218,48 +238,12 @@ def _sample_kernel8(c, dur, knots, t, fall, first, rows, seg):
     s_count = c.shape[0]
     count = rows.shape[0] // 2
     last = knots[s_count]
-    cf = np.zeros((s_count, 4, 8, 2))  # c[s, k, d] * fall[k, r], r >= 1
-    sc = np.ones((s_count, 4))  # dur[s]^r by repeated products, as _evaluate_kernel
-    for s in range(s_count):
-        for r in range(1, count):
-            scale = 1.0
-            for _ in range(r):
-                scale *= dur[s]
-            sc[s, r] = scale
-            for k in range(r, 8):
-                for d in range(2):
-                    cf[s, r, k, d] = c[s, k, d] * fall[k, r]
+    cf = np.zeros((s_count, 4, 8, 2))
+    sc = np.ones((s_count, 4))
+    _segment_tables(c, dur, fall, count, cf, sc)
     s_prev = -1
     for i in range(t.shape[0]):
-        x = t[i]
-        if x < 0.0:
-            x = 0.0
-        if x > last:
-            x = last
-        if s_prev < 0 or knots[s_prev] > x:
-            lo = 0
-            hi = s_count + 1
-            while lo < hi:  # first knot > x
-                mid = (lo + hi) >> 1
-                if knots[mid] <= x:
-                    lo = mid + 1
-                else:
-                    hi = mid
-            s = lo - 1
-        else:  # sorted times: walk on from the previous sample's knot
-            s = s_prev
-            while s < s_count and knots[s + 1] <= x:
-                s += 1
-        s_prev = s
-        if s < 0:
-            s = 0
-        if s > s_count - 1:
-            s = s_count - 1
-        tau = (x - knots[s]) / dur[s]
-        if tau < 0.0:
-            tau = 0.0
-        if tau > 1.0:
-            tau = 1.0
+        s, s_prev, tau = _locate_sample(knots, dur, s_count, last, t[i], s_prev)
         seg[i] = s
         if first == 0:
             for d in range(2):  # positions: fall[k, 0] = 1 and scale 1 (exact, skipped)
