@@ -156,19 +156,13 @@ def depot_ratios(pairs_count: int, seed: int) -> None:
               f"(thread time: {np.median(cpu_ratio):.3f})", flush=True)
 
 
-def movingai_ratios(max_queries: int, only: list[str] | None) -> None:
-    """Issue 23 target 2 on the Moving AI maps (see the module doc)."""
-    from biastar_ms_ros.bench import speed
+def _movingai_long_queries(max_queries: int, only: list[str] | None):
+    """Per shared Moving AI map (in name order, only those named in ``only`` if given):
+    ``(path, grid, planner, blocked as uint8 for nano-astar, long queries)``, the planner
+    with radius 0, v = a = 0.5 and a 600 s limit, the long queries the top decile by optimal
+    length (``max_queries`` > 0: that many of them, evenly spaced)."""
     from biastar_ms_ros.io import load_movingai_map, load_movingai_scen
-    nano = speed._nano()
-    if nano is None:
-        print("nano-astar not installed (pip install -r requirements-bench.txt)")
-        return
-    folder = MAPS.parent / "movingai"
-    print(f"load average {os.getloadavg()[0]:.1f}")
-    print(f"{'map':16s} {'queries':>7s} {'search ms':>9s} {'total ms':>9s} {'nano ms':>8s} "
-          f"{'search / nano':>13s} {'total / nano':>12s} {'thread time':>11s}")
-    for path in sorted(folder.glob("*.map")):
+    for path in sorted((MAPS.parent / "movingai").glob("*.map")):
         if only and path.stem not in only:
             continue
         grid = load_movingai_map(path)
@@ -179,6 +173,20 @@ def movingai_ratios(max_queries: int, only: list[str] | None) -> None:
         long = sorted(scen, key=lambda q: q.optimal)[-max(1, len(scen) // 10):]
         if 0 < max_queries < len(long):
             long = [long[i] for i in np.linspace(0, len(long) - 1, max_queries).round().astype(int)]
+        yield path, grid, planner, u8, long
+
+
+def movingai_ratios(max_queries: int, only: list[str] | None) -> None:
+    """Issue 23 target 2 on the Moving AI maps (see the module doc)."""
+    from biastar_ms_ros.bench import speed
+    nano = speed._nano()
+    if nano is None:
+        print("nano-astar not installed (pip install -r requirements-bench.txt)")
+        return
+    print(f"load average {os.getloadavg()[0]:.1f}")
+    print(f"{'map':16s} {'queries':>7s} {'search ms':>9s} {'total ms':>9s} {'nano ms':>8s} "
+          f"{'search / nano':>13s} {'total / nano':>12s} {'thread time':>11s}")
+    for path, grid, planner, u8, long in _movingai_long_queries(max_queries, only):
         search, total, peer, ratio, s_ratio, cpu_ratio = [], [], [], [], [], []
         for q in long:
             start, goal = grid.cell_to_world(*q.start_cell), grid.cell_to_world(*q.goal_cell)
@@ -254,23 +262,11 @@ def _wrap_parts(acc: dict[str, float]) -> None:
 def movingai_parts(count: int, max_queries: int, repeats: int, only: list[str] | None) -> None:
     """``--movingai --parts``: thread ms per plan of each part (see the module doc)."""
     from biastar_ms_ros.bench import speed
-    from biastar_ms_ros.io import load_movingai_map, load_movingai_scen
     nano = speed._nano()
     acc: dict[str, float] = {}
     _wrap_parts(acc)
-    folder = MAPS.parent / "movingai"
     print(f"load average {os.getloadavg()[0]:.1f}; thread ms per plan (best of {repeats})")
-    for path in sorted(folder.glob("*.map")):
-        if only and path.stem not in only:
-            continue
-        grid = load_movingai_map(path)
-        scen = load_movingai_scen(str(path) + ".scen")
-        planner = Planner(PlannerConfig(robot_radius_m=0.0, max_velocity=0.5,
-                                        max_acceleration=0.5, time_limit_s=600.0))
-        u8 = np.ascontiguousarray(planner.prepare(grid).blocked.astype(np.uint8))
-        long = sorted(scen, key=lambda q: q.optimal)[-max(1, len(scen) // 10):]
-        if 0 < max_queries < len(long):
-            long = [long[i] for i in np.linspace(0, len(long) - 1, max_queries).round().astype(int)]
+    for path, grid, planner, u8, long in _movingai_long_queries(max_queries, only):
         for i in np.linspace(0, len(long) - 1, max(1, count)).round().astype(int):
             q = long[i]
             start, goal = grid.cell_to_world(*q.start_cell), grid.cell_to_world(*q.goal_cell)
