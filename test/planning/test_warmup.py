@@ -5,31 +5,11 @@ not (checked in a fresh process: in this one, other tests have compiled everythi
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
+from dispatcher_probe import SIGNATURES, run_python
 
-REPO = Path(__file__).resolve().parents[2]
-
-PROBE = r'''
-import json, sys
-import numpy as np
-from numba.core.registry import CPUDispatcher
-
-
-def signatures():
-    out = {}
-    for name, mod in list(sys.modules.items()):
-        if name.startswith("biastar_ms_ros") and mod is not None:
-            for value in list(vars(mod).values()):
-                if isinstance(value, CPUDispatcher):
-                    fn = value.py_func
-                    out[f"{fn.__module__}.{fn.__qualname__}"] = len(value.signatures)
-    return out
-
+PROBE = SIGNATURES + r'''
 
 from biastar_ms_ros.planning import warmup
 MUTATION
@@ -57,11 +37,7 @@ print(json.dumps({k: [before.get(k, 0), n] for k, n in after.items() if n > befo
 
 
 def run_probe(mutation: str = "") -> dict:
-    out = subprocess.run([sys.executable, "-c", PROBE.replace("MUTATION", mutation)], cwd=REPO,
-                         capture_output=True, text=True, timeout=600,
-                         env=dict(os.environ, PYTHONPATH=str(REPO)))
-    assert out.returncode == 0, out.stderr
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return json.loads(run_python(PROBE.replace("MUTATION", mutation)))
 
 
 def test_after_the_warm_up_no_plan_compiles_a_kernel():

@@ -6,31 +6,11 @@ and the warm-up loads fewer than the whole warm-up does."""
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
+from dispatcher_probe import SIGNATURES, run_python
 
-REPO = Path(__file__).resolve().parents[2]
-
-PROBE = r'''
-import json, sys
-import numpy as np
-from numba.core.registry import CPUDispatcher
-
-
-def signatures():
-    out = {}
-    for name, mod in list(sys.modules.items()):
-        if name.startswith("biastar_ms_ros") and mod is not None:
-            for value in list(vars(mod).values()):
-                if isinstance(value, CPUDispatcher):
-                    fn = value.py_func
-                    out[f"{fn.__module__}.{fn.__qualname__}"] = len(value.signatures)
-    return out
-
+PROBE = SIGNATURES + r'''
 
 from biastar_ms_ros.planning import planner as pl, warmup
 from biastar_ms_ros.planning.grid import GridMap
@@ -68,21 +48,14 @@ print(sum(len(v.signatures) for mod in list(sys.modules.values()) if mod is not 
 '''
 
 
-def _run(code: str, *args: str) -> str:
-    out = subprocess.run([sys.executable, "-c", code, *args], cwd=REPO, capture_output=True,
-                         text=True, timeout=600, env=dict(os.environ, PYTHONPATH=str(REPO)))
-    assert out.returncode == 0, out.stderr[-3000:]
-    return out.stdout.strip().splitlines()[-1]
-
-
 def run_probe(config: dict, mutation: str = "") -> dict:
-    return json.loads(_run(PROBE.replace("MUTATION", mutation), json.dumps(config)))
+    return json.loads(run_python(PROBE.replace("MUTATION", mutation), json.dumps(config)))
 
 
 @pytest.fixture(scope="module")
 def full_count() -> int:
     """Kernel signatures the whole warm-up loads."""
-    return int(_run(FULL))
+    return int(run_python(FULL))
 
 
 CONFIGS = [
@@ -134,7 +107,7 @@ cfg = pl.PlannerConfig(robot_radius_m=0.0, smoother="corridor", critical_method=
 a, b = p.plan(g, (0.1, 0.1), (0.9, 0.9), config=cfg), p.plan(g, (0.1, 0.1), (0.9, 0.5), config=cfg)
 print(json.dumps([same.times_ms, a.status, a.times_ms, b.times_ms, records]))
 '''
-    same, status, times_a, times_b, records = json.loads(_run(code))
+    same, status, times_a, times_b, records = json.loads(run_python(code))
     assert "warm_up" not in same  # the default pipeline was warmed
     assert status == "ok" and times_a["warm_up"] > 0 and "warm_up" not in times_b
     assert sum("compiled kernels of this plan's pipeline ready" in r for r in records) == 1
@@ -162,7 +135,7 @@ kept = [m for m in code_pages.compiler_mappings() if "w" in m["perms"] or m["pri
 print(json.dumps(dict(first=first, after=after, value=value, back=back, again=again,
                       kept=sum(m["rss_kib"] for m in kept))))
 '''
-    got = json.loads(_run(code))
+    got = json.loads(run_python(code))
     assert got["first"] > 20 and got["after"] < 1.0, got  # tens of MiB released
     assert got["value"] == 30.0
     assert got["back"] > 1.0 and got["again"] > 1.0, got  # mapped back, released again
