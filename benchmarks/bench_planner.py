@@ -229,6 +229,7 @@ PARTS = (
     ("smoothing.polynomial", "PiecewisePolynomial.sample_positions_located", "check positions"),
     ("smoothing.polynomial", "PiecewisePolynomial.sample_located", "trajectory"),
     ("smoothing.base", "SmoothInput.check", "curve check"),
+    ("smoothing.base", "SmoothInput.check_polynomial", "curve check (min snap, with its positions)"),
     ("smoothing.min_snap.repair", "minimum_snap_with_stops", "stops fallback"),
     ("smoothing.min_snap.repair", "stop_and_turn_result", "stop-and-turn"),
     ("smoothing.safe", "arc_length_path", "arc-length path"),

@@ -248,9 +248,27 @@ def sample_times(duration_s: float, sample_period_s: float) -> np.ndarray:
             f"a trajectory of {duration_s:.6g} s sampled every {sample_period_s:.6g} s needs "
             f"{count:.3g} samples, more than the cap of {MAX_SAMPLES:.0e}")
     n = int(math.floor(duration_s / sample_period_s + 1e-9))
-    t = np.arange(n + 1) * sample_period_s
-    t = t[t < duration_s * (1.0 - 1e-12)]
-    return np.append(t, duration_s)
+    out = np.empty(n + 2)
+    m = _sample_times_kernel(n, float(sample_period_s), duration_s, out)
+    return out[:m]
+
+
+@njit(cache=True, nogil=True)
+def _sample_times_kernel(n, period, duration, out):
+    """out[k] = k * period (float64(k) times ``period``, numpy's ``arange(n + 1) * period``)
+    for the k <= n with k * period < duration (1 - 1e-12) (a prefix: the times increase),
+    then ``duration``; returns the count.  One pass instead of numpy's four (arange,
+    product, mask, append).  Contract: n >= 0, out (>= n + 2,) float64."""
+    bound = duration * (1.0 - 1e-12)
+    m = 0
+    for k in range(n + 1):
+        v = float(k) * period
+        if not v < bound:
+            break
+        out[m] = v
+        m += 1
+    out[m] = duration
+    return m + 1
 
 
 def time_step_for_spacing(max_speed_mps: float, max_spacing_m: float, max_dt_s: float = 1.0) -> float:

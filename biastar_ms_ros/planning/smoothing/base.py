@@ -212,10 +212,14 @@ class CurveCheck:
         free: (N,) True where a sample is free: the dense samples first, then the
             trajectory's.
         segments: (N,) the segment (piece) of every sample, or None when not given.
+        positions: (M, 2) metres, the positions of every trajectory sample when they were
+            all computed (:meth:`SmoothInput.check_polynomial` on a curve whose dense
+            samples pass), else None.
     """
 
     free: np.ndarray
     segments: Optional[np.ndarray] = None
+    positions: Optional[np.ndarray] = None
 
     @property
     def ok(self) -> bool:
@@ -315,6 +319,29 @@ class SmoothInput:
         """:func:`check_curve` with this input's ``is_free`` and chord test."""
         return check_curve(self.is_free, dense_xy, trajectory, dense_segments,
                            trajectory_segments, self.chords_free)
+
+    def check_polynomial(self, poly: PiecewisePolynomial, dense_xy: np.ndarray,
+                         dense_segments: np.ndarray, sample_period_s: float) -> CurveCheck:
+        """:meth:`check` of ``poly``: its dense samples ``dense_xy`` (N, 2) metres with their
+        segments (N,), and the trajectory samples every ``sample_period_s`` seconds
+        (:meth:`~.polynomial.PiecewisePolynomial.sample_positions_located`), with the same
+        verdict and the same :meth:`CurveCheck.blocked_segments`: the dense samples first;
+        when one is blocked, the trajectory samples of the segments already rejected are
+        not evaluated (they cannot change the set), and ``positions`` is None; else every
+        trajectory sample is checked and ``positions`` holds them (for
+        :meth:`~.polynomial.PiecewisePolynomial.sample_located`)."""
+        dense_free = samples_free(self.is_free, self.chords_free, dense_xy)
+        positions = None
+        if dense_free.all():
+            traj_xy, traj_seg = poly.sample_positions_located(sample_period_s)
+            positions = traj_xy
+        else:
+            skip = np.zeros(poly.num_segments, dtype=bool)
+            skip[np.asarray(dense_segments)[~dense_free]] = True
+            traj_xy, traj_seg = poly.sample_positions_located(sample_period_s, skip=skip)
+        free = np.concatenate((dense_free, all_free(self.is_free, traj_xy)))
+        return CurveCheck(free=free, segments=np.concatenate((dense_segments, traj_seg)),
+                          positions=positions)
 
 
 class Smoother(Protocol):

@@ -42,6 +42,62 @@ def norm_upper_bound_on_unit_interval(coeffs: np.ndarray) -> np.ndarray:
     return np.sqrt((b * b).sum(axis=2).max(axis=1))
 
 
+@njit(cache=True, nogil=True)
+def _positions_skip_kernel(c, dur, knots, t, skip, out, seg, index):
+    """The positions of the samples at times ``t`` (N,) seconds (sorted) whose segment is
+    not ``skip``-ped, in order: out[m] = p(t[i]) (metres), seg[m] its segment, index[m] = i;
+    returns their count m.  Located as :func:`_sample_kernel` (:func:`_locate_sample`: the
+    last knot <= t, a function of t alone) and evaluated by its position Horner (the same
+    operations in the same order, so the same values); the samples of a skipped segment
+    are jumped over (a binary search for the first time at or after its end knot).
+    Contract: c (S, n, 2), dur (S,) > 0, knots (S + 1,), t (N,) finite and
+    non-decreasing, skip bool (S,), out (N, 2), seg and index int64 (N,)."""
+    s_count, n = c.shape[0], c.shape[1]
+    last = knots[s_count]
+    s_prev = -1
+    m = 0
+    i = 0
+    count = t.shape[0]
+    while i < count:
+        s, s_prev, tau = _locate_sample(knots, dur, s_count, last, t[i], s_prev)
+        if skip[s]:
+            if s_prev >= s_count - 1:
+                break  # the last segment (clipped times included): nothing after it
+            end = knots[s_prev + 1]  # the first later sample at or after the next knot
+            lo = i + 1
+            hi = count
+            while lo < hi:
+                mid = (lo + hi) >> 1
+                if t[mid] < end:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            i = lo
+            continue
+        if n == N_COEF:  # degree 7 (every smoother's): the loop unrolled, same operations
+            for d in range(2):
+                v = c[s, 7, d]
+                v = v * tau + c[s, 6, d]
+                v = v * tau + c[s, 5, d]
+                v = v * tau + c[s, 4, d]
+                v = v * tau + c[s, 3, d]
+                v = v * tau + c[s, 2, d]
+                v = v * tau + c[s, 1, d]
+                v = v * tau + c[s, 0, d]
+                out[m, d] = v
+        else:
+            for d in range(2):
+                v = c[s, n - 1, d]
+                for k in range(n - 2, -1, -1):
+                    v = v * tau + c[s, k, d]
+                out[m, d] = v
+        seg[m] = s
+        index[m] = i
+        m += 1
+        i += 1
+    return m
+
+
 @functools.lru_cache(maxsize=16)
 def _cost_matrix_cached(order: int) -> np.ndarray:
     """Read-only :func:`cost_matrix` (a constant table, built once per order)."""
@@ -656,16 +712,38 @@ class PiecewisePolynomial:
         )
         return traj, idx
 
-    def sample_positions_located(self, sample_period_s: float) -> tuple[np.ndarray, np.ndarray]:
+    def sample_positions_located(self, sample_period_s: float,
+                                 skip: Optional[np.ndarray] = None
+                                 ) -> tuple[np.ndarray, np.ndarray]:
         """The positions (N, 2) metres (C-contiguous) of :meth:`sample_located`'s trajectory
         (the same values, endpoints included) and the segment (N,) of every sample, without
-        the derivatives and headings (what a collision check of the samples needs)."""
+        the derivatives and headings (what a collision check of the samples needs).
+
+        ``skip``: bool (S,), True for segments whose samples are left out: then only the
+        samples of the other segments, in order (the same values and segments as the rows
+        of the full call; a collision check that already rejects a segment need not
+        evaluate its samples).  One compiled pass (:func:`_positions_skip_kernel`)."""
         t = sample_times(self.duration_s, sample_period_s)
-        rows, idx = self._sample_rows(t, 1)
-        if self.points is not None:
-            rows[:, 0] = self.points[0]
-            rows[:, -1] = self.points[-1]
-        return rows.T, idx
+        if skip is None:
+            skip = np.zeros(self.num_segments, dtype=np.bool_)
+        else:
+            skip = np.ascontiguousarray(skip, dtype=np.bool_).reshape(-1)
+            if skip.shape[0] != self.num_segments:
+                raise ValueError(f"skip must be ({self.num_segments},), got {skip.shape}")
+        n = t.shape[0]
+        out, seg, index = np.empty((n, 2)), np.empty(n, np.int64), np.empty(n, np.int64)
+        m = _positions_skip_kernel(np.ascontiguousarray(self.coefficients, dtype=np.float64),
+                                   np.ascontiguousarray(self.durations, dtype=np.float64),
+                                   np.ascontiguousarray(self.knot_times), t, skip, out, seg,
+                                   index)
+        if m < n:
+            out, seg = out[:m], seg[:m]
+        if self.points is not None and m:
+            if index[0] == 0:
+                out[0] = self.points[0]
+            if index[m - 1] == n - 1:
+                out[m - 1] = self.points[-1]
+        return out, seg
 
     def _sample_rows(self, t: np.ndarray, count: int, first: int = 0,
                      rows: Optional[np.ndarray] = None) -> tuple[np.ndarray, np.ndarray]:

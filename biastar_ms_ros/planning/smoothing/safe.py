@@ -234,6 +234,12 @@ def warm_up(points: Optional[np.ndarray] = None, inflated=None,
         for kw in runs:
             out.append(smooth_safe(points, limits, inflated.points_free, spacing,
                                    SmoothingOptions(sample_period_s=0.1, **kw), inflated=inflated))
+        for res in out:  # the check of a rejected curve (a free warm path never has one)
+            if res.polynomial is not None:
+                skip = np.zeros(res.polynomial.num_segments, dtype=bool)
+                skip[0] = True
+                res.polynomial.sample_positions_located(0.1, skip=skip)
+                break
     if long_corridor:
         knots.warm_up()
     return out

@@ -11,6 +11,7 @@ times exactly on the knots, unsorted times, NaN velocities, samples at rest.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -312,3 +313,129 @@ def test_stop_and_turn_headings_are_the_driven_segments_atan2():
     idx = np.clip(np.searchsorted(knots, traj.t, side="right") - 1, 0, len(seg) - 1)
     np.testing.assert_array_equal(traj.heading, np.arctan2(dirs[idx, 1], dirs[idx, 0]))
     assert not np.shares_memory(traj.jx, traj.jy) and not traj.jx.any()
+
+
+# ------------------------------------------------- the check of a rejected curve
+def _skip_masks(rng, segments):
+    masks = [np.zeros(segments, bool), np.ones(segments, bool)]
+    first, last = np.zeros(segments, bool), np.zeros(segments, bool)
+    first[0], last[-1] = True, True
+    masks += [first, last, rng.random(segments) < 0.5]
+    return masks
+
+
+@pytest.mark.parametrize("case", range(12))
+def test_positions_of_the_segments_not_skipped_equal_the_full_rows(case):
+    """sample_positions_located(skip=...) is the full call's rows whose segment is not
+    skipped, bit for bit and in order (endpoints included), on random and hostile
+    polynomials (1 piece, constant pieces, 1e-9 s and 1e6 s pieces) and masks (none, all,
+    the first, the last, random)."""
+    rng = np.random.default_rng(100 + case)
+    poly = (_hostile_polys()[case] if case < 6
+            else _random_poly(rng, int(rng.integers(1, 40)), points=bool(case % 2)))
+    periods = (0.1, 1e-3, 0.37) if poly.duration_s < 10 else (1.5, 1e4)
+    for period in periods:
+        xy, seg = poly.sample_positions_located(period)
+        for skip in _skip_masks(rng, poly.num_segments):
+            got_xy, got_seg = poly.sample_positions_located(period, skip=skip)
+            keep = ~skip[seg]
+            np.testing.assert_array_equal(got_xy, xy[keep])
+            np.testing.assert_array_equal(got_seg, seg[keep])
+            assert got_xy.shape == (int(keep.sum()), 2) and got_seg.dtype == np.int64
+    with pytest.raises(ValueError):
+        poly.sample_positions_located(0.1, skip=np.zeros(poly.num_segments + 1, bool))
+
+
+def _blocking_input(rng, poly, spacing):
+    """A SmoothInput whose is_free blocks a few random discs along the curve, with the
+    exact chord test of a grid around it."""
+    from biastar_ms_ros.planning.grid import GridMap
+    from biastar_ms_ros.planning.inflation import inflate
+    from biastar_ms_ros.planning.segments import ChordCheck
+    from biastar_ms_ros.planning.smoothing.base import SmoothInput, SmoothingOptions
+    xy, _ = poly.sample_by_spacing(spacing)
+    lo = xy.min(axis=0) - 1.0
+    res = 0.1
+    w, h = (np.ceil((xy.max(axis=0) + 1.0 - lo) / res).astype(int) + 1)
+    data = np.zeros((h, w), np.int8)
+    for _ in range(int(rng.integers(0, 4))):  # blocked cells where the curve passes
+        p = xy[rng.integers(0, len(xy))]
+        c, r = ((p - lo) / res).astype(int)
+        data[max(r - 1, 0):r + 2, max(c - 1, 0):c + 2] = 100
+    grid = GridMap(width=int(w), height=int(h), resolution=res, data=data,
+                   origin_x=float(lo[0]), origin_y=float(lo[1]))
+    inflated = inflate(grid, 0.0, 65, True)
+    return SmoothInput(pts=poly.control_points, ctrl=poly.control_points, limits=None,
+                       is_free=inflated.points_free, max_spacing_m=spacing,
+                       options=SmoothingOptions(), method="minimum_snap", polyline_free=True,
+                       poly_note="", inflated=inflated, chords_free=ChordCheck(inflated))
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_the_check_of_a_polynomial_names_the_same_segments_as_the_full_check(seed):
+    """check_polynomial (the trajectory samples of segments the dense samples already
+    reject are not evaluated) gives the verdict and the blocked segments of the full
+    check_curve of every sample, and the full positions when the curve passes."""
+    rng = np.random.default_rng(seed)
+    pts = np.cumsum(rng.uniform(-1.5, 1.5, (int(rng.integers(2, 25)), 2)), axis=0)
+    poly = minimum_snap(pts, Limits(max_velocity=0.5, max_acceleration=0.5))
+    period = (0.1, 0.013, 0.5)[seed % 3]
+    xy, seg = poly.sample_by_spacing(0.05)
+    traj_xy, traj_seg = poly.sample_positions_located(period)
+    # 1. blocked cells of a grid along the curve (the exact chord test);
+    # 2. blocked POINTS: some dense samples, and trajectory samples of other segments
+    #    (found only by the trajectory check) and of the same ones
+    segs = rng.permutation(poly.num_segments)
+    dense_hit, traj_only = segs[:max(1, len(segs) // 4)], segs[len(segs) // 4:][:3]
+    blocked = {tuple(xy[rng.choice(np.flatnonzero(seg == j))]) for j in dense_hit}
+    blocked |= {tuple(traj_xy[rng.choice(np.flatnonzero(traj_seg == j))])
+                for j in np.concatenate((traj_only, dense_hit[:1])) if (traj_seg == j).any()}
+    inputs = [_blocking_input(rng, poly, 0.05),
+              replace(_blocking_input(rng, poly, 0.05), chords_free=None,
+                      is_free=lambda q: np.array([tuple(p) not in blocked for p in q], bool))]
+    for inp in inputs:
+        full = inp.check(xy, traj_xy, seg, traj_seg)
+        got = inp.check_polynomial(poly, xy, seg, period)
+        assert got.ok == full.ok
+        np.testing.assert_array_equal(got.blocked_segments(), full.blocked_segments())
+        if full.ok:
+            np.testing.assert_array_equal(got.positions, traj_xy)
+        else:
+            assert got.positions is None
+    if poly.num_segments > 1 and any((traj_seg == j).any() for j in traj_only):
+        n = len(xy)  # the trajectory check matters: it finds segments the dense one does not
+        assert set(traj_seg[~full.free[n:]].tolist()) - set(seg[~full.free[:n]].tolist())
+
+
+def _sample_times_reference(duration_s, period):
+    """sample_times before its compiled pass (after the same checks)."""
+    if not duration_s > 0.0:
+        return np.zeros(1)
+    n = int(math.floor(duration_s / period + 1e-9))
+    t = np.arange(n + 1) * period
+    t = t[t < duration_s * (1.0 - 1e-12)]
+    return np.append(t, duration_s)
+
+
+def test_compiled_sample_times_equal_the_numpy_times():
+    """The times of sample_times, bit for bit, on random durations and periods and hostile
+    ones: durations that are exact multiples of the period (and 1 ulp either side, or within
+    the 1e-9 and 1e-12 margins), shorter than the period, 1e6 s at 1 s (1e6 samples), zero,
+    1e-300."""
+    rng = np.random.default_rng(8)
+    cases = [(float(d), float(p)) for d, p in zip(np.exp(rng.uniform(-5, 9, 200)),
+                                                   np.exp(rng.uniform(-6, 1, 200)))]
+    for p in (0.1, 0.05, 1.0 / 3.0, 0.37):
+        for k in (1, 2, 7, 10, 1000, 12345):
+            d = k * p
+            cases += [(d, p), (np.nextafter(d, 0.0), p), (np.nextafter(d, np.inf), p),
+                      (d * (1 + 1e-12), p), (d * (1 - 1e-12), p), (d * (1 + 2e-12), p),
+                      (d - 0.5e-9 * p, p), (d + 1e-10 * p, p)]
+    cases += [(0.05, 0.1), (1e6, 1.0), (0.0, 0.1), (1e-300, 0.1), (3.0, 5.0)]
+    for d, p in cases:
+        if d / p > 1e6:
+            continue  # SampleCountError, as before
+        got = sample_times(d, p)
+        ref = _sample_times_reference(d, p)
+        assert got.dtype == np.float64 and got.shape == ref.shape, (d, p)
+        np.testing.assert_array_equal(got, ref, err_msg=f"{d!r} {p!r}")

@@ -188,11 +188,11 @@ class MinimumSnapSmoother:
                 return stop_and_turn(f"minimum snap curve unusable ({exc}); fell back to stop-and-turn",
                                      fixes, iteration, "stop_and_turn")
             # the samples handed out are checked too: their positions (the trajectory's
-            # own values), the whole trajectory only for the curve that passes
-            traj_xy, traj_seg = poly.sample_positions_located(opt.sample_period_s)
-            check = inp.check(xy, traj_xy, seg, traj_seg)
+            # own values; not those of segments the dense samples already reject), the
+            # whole trajectory only for the curve that passes
+            check = inp.check_polynomial(poly, xy, seg, opt.sample_period_s)
             if check.ok:
-                traj = poly.sample_located(opt.sample_period_s, positions=traj_xy)[0]
+                traj = poly.sample_located(opt.sample_period_s, positions=check.positions)[0]
                 msg = f"minimum snap ok after {fixes} insertion(s), {iteration} solve(s); {poly.message}"
                 if notes:
                     msg += "; " + "; ".join(notes)
