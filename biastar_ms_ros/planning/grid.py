@@ -209,8 +209,14 @@ class GridMap:
         return np.stack([x, y], axis=1)
 
     def cells_to_world(self, cells: np.ndarray) -> np.ndarray:
-        """Cells ``(N, 2)`` ``(row, col)`` -> world points of their centres, metres."""
-        return self.grid_to_world(np.asarray(cells, dtype=float).reshape(-1, 2) + 0.5)
+        """Cells ``(N, 2)`` ``(row, col)`` -> world points of their centres, metres (the
+        values of :meth:`grid_to_world` of ``cells + 0.5``: one compiled pass,
+        :func:`_cells_to_world_kernel`)."""
+        rc = np.ascontiguousarray(np.asarray(cells, dtype=float).reshape(-1, 2))
+        out = np.empty(rc.shape)
+        _cells_to_world_kernel(rc, float(self.origin_x), float(self.origin_y),
+                               float(self._cos), float(self._sin), float(self.resolution), out)
+        return out
 
     def cell_to_world(self, row: int, col: int) -> tuple[float, float]:
         """Centre of cell ``(row, col)`` in the map frame, metres."""
@@ -304,3 +310,16 @@ def world_cell(x, y, ox, oy, cs, sn, res, tol_cells, h, w):
         return int(r), int(c)
     return -1, -1
 
+
+
+@njit(cache=True, nogil=True)
+def _cells_to_world_kernel(rc, ox, oy, cs, sn, res, out):
+    """out[i] = the centre of cell rc[i] = (row, col) in the world, metres, with
+    :meth:`GridMap.grid_to_world`'s operations in its order: gx = (col + 0.5) res,
+    gy = (row + 0.5) res, x = ox + cs gx - sn gy, y = oy + sn gx + cs gy (the same values).
+    Contract: rc, out (N, 2) float64."""
+    for i in range(rc.shape[0]):
+        gx = (rc[i, 1] + 0.5) * res
+        gy = (rc[i, 0] + 0.5) * res
+        out[i, 0] = ox + cs * gx - sn * gy
+        out[i, 1] = oy + sn * gx + cs * gy

@@ -50,8 +50,8 @@ def trajectory_metrics(
     ``mean_clearance`` (m).
     """
     t = np.asarray(traj.t, dtype=float)
-    vx, vy, ax, ay, jx, jy = (np.ascontiguousarray(a, dtype=np.float64).reshape(-1)
-                              for a in (traj.vx, traj.vy, traj.ax, traj.ay, traj.jx, traj.jy))
+    vx, vy, ax, ay, jx, jy = [np.ascontiguousarray(a, dtype=np.float64).reshape(-1)
+                              for a in (traj.vx, traj.vy, traj.ax, traj.ay, traj.jx, traj.jy)]
     n = t.shape[0]
     if not (vx.shape[0] == vy.shape[0] == ax.shape[0] == ay.shape[0] == jx.shape[0]
             == jy.shape[0] == n):

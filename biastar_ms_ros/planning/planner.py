@@ -13,9 +13,8 @@ import logging
 import math
 import threading
 import time
-from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any, Callable, Iterator, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -925,15 +924,21 @@ def _union_mask(legs: list[PlanResult]) -> np.ndarray | None:
     return np.logical_or.reduce(masks) if masks else None
 
 
-@contextmanager
-def _timed(times_ms: dict[str, float], name: str) -> Iterator[None]:
-    """Record the wall time of the block in ``times_ms[name]`` (milliseconds), also when it
-    raises (a stopped stage reports how long it ran)."""
-    t = time.perf_counter()
-    try:
-        yield
-    finally:
-        times_ms[name] = (time.perf_counter() - t) * 1e3
+class _timed:
+    """``with _timed(times_ms, name):`` records the wall time of the block in
+    ``times_ms[name]`` (milliseconds), also when it raises (a stopped stage reports how
+    long it ran).  A class, not a generator context manager: a third of the calls."""
+
+    __slots__ = ("times_ms", "name", "t")
+
+    def __init__(self, times_ms: dict[str, float], name: str) -> None:
+        self.times_ms, self.name = times_ms, name
+
+    def __enter__(self) -> None:
+        self.t = time.perf_counter()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.times_ms[self.name] = (time.perf_counter() - self.t) * 1e3
 
 
 def _fmt_m(v: float) -> str:

@@ -189,19 +189,30 @@ def headings(points: np.ndarray, goal_yaw: float | None = None,
     Returns:
         ``(N,)`` float array (empty for N = 0).
     """
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    n = len(pts)
-    yaw = np.full(n, float(start_yaw) if goal_yaw is None else float(goal_yaw))
-    if n >= 2:
-        d = np.diff(pts, axis=0)
-        seg = np.arctan2(d[:, 1], d[:, 0])
-        moving = np.hypot(d[:, 0], d[:, 1]) > 1e-12
-        # index of the last moving segment up to each point (-1: none yet -> start yaw)
-        last = np.maximum.accumulate(np.where(moving, np.arange(n - 1), -1))
-        yaw[:-1] = np.where(last >= 0, seg[np.maximum(last, 0)], float(start_yaw))
-        if goal_yaw is None:
-            yaw[-1] = yaw[-2]
+    pts = np.ascontiguousarray(np.asarray(points, dtype=float).reshape(-1, 2))
+    yaw = np.empty(pts.shape[0])
+    _headings_kernel(pts, float(start_yaw), goal_yaw is None,
+                     0.0 if goal_yaw is None else float(goal_yaw), yaw)
     return yaw
+
+
+@njit(cache=True, nogil=True)
+def _headings_kernel(pts, start_yaw, hold_last, goal_yaw, yaw):
+    """:func:`headings` in one pass: yaw[i] = atan2 of the last segment up to i longer
+    than 1e-12 (``hypot``; libm's ``atan2`` and ``hypot``, the functions numpy's
+    ``arctan2`` / ``hypot`` call on this platform), ``start_yaw`` before the first; the
+    last vertex ``goal_yaw``, or with ``hold_last`` the one before it (``start_yaw`` for a
+    single vertex).  Contract: pts (N, 2) float64, yaw (N,) float64."""
+    n = pts.shape[0]
+    held = start_yaw
+    for i in range(n - 1):
+        dx = pts[i + 1, 0] - pts[i, 0]
+        dy = pts[i + 1, 1] - pts[i, 1]
+        if math.hypot(dx, dy) > 1e-12:
+            held = math.atan2(dy, dx)
+        yaw[i] = held
+    if n >= 1:
+        yaw[n - 1] = (yaw[n - 2] if n >= 2 else start_yaw) if hold_last else goal_yaw
 
 
 __all__ = ["DUPLICATE_EPS_M", "as_points", "cumulative_arc_length", "densify_polyline",

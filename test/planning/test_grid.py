@@ -241,3 +241,24 @@ def test_world_to_cell_is_world_to_cells_of_one_point(yaw):
         assert grid.world_to_cell(x, y) == (tuple(int(v) for v in cell) if ok else None)
     for bad in ((np.inf, 0.0), (0.0, -np.inf), (np.nan, 1.0), (1e308, 1e308)):
         assert grid.world_to_cell(*bad) is None
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.3, -2.0, math.pi])
+def test_compiled_cells_to_world_equals_grid_to_world_of_the_centres(yaw):
+    """cells_to_world (one compiled pass) gives grid_to_world(cells + 0.5), bit for bit:
+    int and float cells, rotated maps, origins at the limits, 0, 1 and 3000 cells, cells
+    outside the map and huge ones."""
+    rng = np.random.default_rng(9)
+    for ox, oy, res in ((-1.3, 0.7, 0.05), (MAX_ABS_ORIGIN_M, -MAX_ABS_ORIGIN_M, 0.031),
+                        (0.0, 0.0, MIN_RESOLUTION_M), (12.5, -3.25, MAX_RESOLUTION_M)):
+        grid = GridMap(width=37, height=23, resolution=res, origin_x=ox, origin_y=oy,
+                       origin_yaw=yaw)
+        for cells in (rng.integers(-5, 40, (3000, 2)), rng.integers(0, 23, (1, 2)),
+                      np.zeros((0, 2), np.int64), rng.uniform(-1e9, 1e9, (50, 2)),
+                      np.array([[0, 0], [22, 36], [2 ** 40, -2 ** 40]])):
+            got = grid.cells_to_world(cells)
+            want = grid.grid_to_world(np.asarray(cells, dtype=float).reshape(-1, 2) + 0.5)
+            assert got.shape == want.shape and got.dtype == np.float64
+            np.testing.assert_array_equal(got, want)
+        assert grid.cell_to_world(3, 4) == tuple(float(v) for v in grid.grid_to_world(
+            np.array([[3.5, 4.5]]))[0])

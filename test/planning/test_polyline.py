@@ -132,3 +132,42 @@ def test_headings_without_goal_yaw_and_at_rest():
     assert headings(np.array([[2.0, 2.0]]), None, start_yaw=1.0) == pytest.approx([1.0])
     assert headings(np.array([[2.0, 2.0]]), -2.0, start_yaw=1.0) == pytest.approx([-2.0])
     assert len(headings(np.zeros((0, 2)))) == 0
+
+
+def _headings_numpy(points, goal_yaw=None, start_yaw=0.0):
+    """headings() before its compiled pass (the vectorised numpy form)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    n = len(pts)
+    yaw = np.full(n, float(start_yaw) if goal_yaw is None else float(goal_yaw))
+    if n >= 2:
+        d = np.diff(pts, axis=0)
+        seg = np.arctan2(d[:, 1], d[:, 0])
+        moving = np.hypot(d[:, 0], d[:, 1]) > 1e-12
+        last = np.maximum.accumulate(np.where(moving, np.arange(n - 1), -1))
+        yaw[:-1] = np.where(last >= 0, seg[np.maximum(last, 0)], float(start_yaw))
+        if goal_yaw is None:
+            yaw[-1] = yaw[-2]
+    return yaw
+
+
+def test_compiled_headings_equal_the_numpy_headings():
+    """Bit for bit on random paths and hostile ones: steps of 1e-12 (a rounding either
+    side), huge and tiny coordinates, NaN and inf vertices, 0, 1 and 2 vertices, with and
+    without a goal yaw."""
+    rng = np.random.default_rng(12)
+    cases = [np.cumsum(rng.normal(size=(int(rng.integers(0, 60)), 2))
+                       * (rng.uniform(size=(1, 1)) > 0.3), axis=0) for _ in range(200)]
+    cases.append(rng.normal(size=(5000, 2)) * 1e300)
+    step = np.array([[0.0, 0.0], [1e-12, 0.0], [1e-12 + 1e-12, 0.0], [np.nextafter(3e-12, 1), 0.0],
+                     [3e-12, 7e-13], [3e-12, 7e-13 + 1e-28]])
+    cases += [step, step * 1e-300, step + 1e6,
+              np.array([[0.0, 0.0], [np.nan, 1.0], [2.0, 2.0], [np.inf, 0.0], [1.0, -np.inf]]),
+              np.zeros((0, 2)), np.array([[1.0, 2.0]]), np.array([[1.0, 2.0], [1.0, 2.0]]),
+              np.array([[1.0, 2.0], [0.0, -3.0]])]
+    for pts in cases:
+        for goal in (None, 0.7, -3.0):
+            for start in (0.0, 2.5):
+                got = headings(pts, goal, start)
+                want = _headings_numpy(pts, goal, start)
+                assert got.shape == want.shape
+                np.testing.assert_array_equal(got, want)

@@ -98,6 +98,62 @@ def _positions_skip_kernel(c, dur, knots, t, skip, out, seg, index):
     return m
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _horner_position(c, s, d, tau):
+    """Position axis ``d`` of segment ``s`` at ``tau``: Horner from the top coefficient
+    (:func:`_evaluate_kernel`'s operations for r = 0: its products by fall[k, 0] = 1 and
+    its division by T^0 = 1 are exact and left out; degree 7 unrolled)."""
+    n = c.shape[1]
+    if n == N_COEF:
+        v = c[s, 7, d]
+        v = v * tau + c[s, 6, d]
+        v = v * tau + c[s, 5, d]
+        v = v * tau + c[s, 4, d]
+        v = v * tau + c[s, 3, d]
+        v = v * tau + c[s, 2, d]
+        v = v * tau + c[s, 1, d]
+        return v * tau + c[s, 0, d]
+    v = c[s, n - 1, d]
+    for k in range(n - 2, -1, -1):
+        v = v * tau + c[s, k, d]
+    return v
+
+
+@njit(cache=True, nogil=True)
+def _spacing_kernel(c, steps, knots, dur, path):
+    """The samples of :meth:`PiecewisePolynomial.sample_by_spacing`: per segment s,
+    n_s = max(1, int(steps[s])) equal steps in tau, both ends included, tau = j / n_s
+    (float64 division of the integers, as numpy's), positions by :func:`_horner_position`.
+    Returns (xy (M, 2), seg (M,) int64, tau (M,)); with ``path`` instead the samples of
+    the path by arc length (:func:`~.safe.arc_length_path`): a knot once (the tau = 0
+    sample of every segment after the first is left out) and ``tau`` replaced by the time
+    knots[s] + tau dur[s] (s).  Contract: c (S, n, 2), steps (S,) finite integral >= 0
+    floats, knots (S + 1,) and dur (S,) when ``path`` (else unused)."""
+    s_count = c.shape[0]
+    n_int = np.empty(s_count, np.int64)
+    total = 0
+    for s in range(s_count):
+        k = np.int64(steps[s])
+        n_int[s] = k if k > 1 else 1
+        total += n_int[s] + 1
+    if path:
+        total -= s_count - 1
+    xy = np.empty((total, 2))
+    seg = np.empty(total, np.int64)
+    tau = np.empty(total)
+    m = 0
+    for s in range(s_count):
+        ns = n_int[s]
+        for j in range(0 if (s == 0 or not path) else 1, ns + 1):
+            x = np.float64(j) / np.float64(ns)
+            xy[m, 0] = _horner_position(c, s, 0, x)
+            xy[m, 1] = _horner_position(c, s, 1, x)
+            seg[m] = s
+            tau[m] = knots[s] + x * dur[s] if path else x
+            m += 1
+    return xy, seg, tau
+
+
 @functools.lru_cache(maxsize=16)
 def _cost_matrix_cached(order: int) -> np.ndarray:
     """Read-only :func:`cost_matrix` (a constant table, built once per order)."""
@@ -857,6 +913,18 @@ class PiecewisePolynomial:
             return float((speed @ w).sum())
         return float(_arc_length_kernel(dc, np.ascontiguousarray(tau), np.ascontiguousarray(w)))
 
+    def _arc_bound(self) -> np.ndarray:
+        """(S,) >= the arc length of each segment (max over tau of |dp/dtau|): the exact
+        maxima when known, else the cheap Bernstein bound (already computed by max_speed()
+        when that ran first)."""
+        cache = self.__dict__.setdefault("_unit_max_cache", {})
+        peaks = self.__dict__.get("_unit_peak_cache", {})
+        if 1 in cache:
+            return cache[1]
+        if 1 in peaks:
+            return peaks[1][2]
+        return norm_upper_bound_on_unit_interval(derivative_coefficients(self.coefficients, 1))
+
     def sample_by_spacing(self, max_spacing_m: float, max_samples: float = 5e6,
                           with_parameters: bool = False):
         """Positions along the curve with arc length <= ``max_spacing_m`` between samples.
@@ -870,25 +938,33 @@ class PiecewisePolynomial:
         """
         if not (max_spacing_m > 0.0 and math.isfinite(max_spacing_m)):
             raise ValueError("max_spacing_m must be finite and > 0")
-        cache = self.__dict__.setdefault("_unit_max_cache", {})
-        peaks = self.__dict__.get("_unit_peak_cache", {})
-        # >= arc length of each segment: exact maxima when known, else the cheap bound
-        # (already computed by max_speed() when that ran first)
-        if 1 in cache:
-            bound = cache[1]
-        elif 1 in peaks:
-            bound = peaks[1][2]
-        else:
-            bound = norm_upper_bound_on_unit_interval(derivative_coefficients(self.coefficients, 1))
-        steps = np.ceil(bound / max_spacing_m)
+        steps = np.ceil(self._arc_bound() / max_spacing_m)
         total = float(steps.sum())
         if not (total <= max_samples):
             raise ValueError(f"sampling at {max_spacing_m} m would need {total:.3g} samples")
-        n_int = np.maximum(1, steps.astype(np.int64))
-        seg = np.repeat(np.arange(self.num_segments), n_int + 1)
-        starts = np.concatenate(([0], np.cumsum(n_int + 1)[:-1]))
-        tau = (np.arange(seg.shape[0]) - starts[seg]) / n_int[seg]
-        xy = _evaluate(self.coefficients, seg, tau, None, 0, 1)[:, 0]
+        xy, seg, tau = _spacing_kernel(np.ascontiguousarray(self.coefficients, dtype=np.float64),
+                                       np.ascontiguousarray(steps, dtype=np.float64),
+                                       _NO_DURATIONS, _NO_DURATIONS, False)
         if with_parameters:
             return xy, seg, tau
         return xy, seg
+
+    def path_by_spacing(self, max_spacing_m: float, max_samples: float = 5e6
+                        ) -> tuple[np.ndarray, np.ndarray]:
+        """The samples of :meth:`sample_by_spacing` with every knot once (the first sample
+        of every segment after the first, at tau = 0, is the last of the one before at
+        tau = 1, up to rounding, and is left out) and their times (s): the knot time plus
+        tau times the duration.  Returns (positions (P, 2) metres, times (P,) s); raises
+        ``ValueError`` as :meth:`sample_by_spacing`."""
+        if not (max_spacing_m > 0.0 and math.isfinite(max_spacing_m)):
+            raise ValueError("max_spacing_m must be finite and > 0")
+        steps = np.ceil(self._arc_bound() / max_spacing_m)
+        total = float(steps.sum())
+        if not (total <= max_samples):
+            raise ValueError(f"sampling at {max_spacing_m} m would need {total:.3g} samples")
+        xy, _seg, times = _spacing_kernel(np.ascontiguousarray(self.coefficients, dtype=np.float64),
+                                          np.ascontiguousarray(steps, dtype=np.float64),
+                                          np.ascontiguousarray(self.knot_times),
+                                          np.ascontiguousarray(self.durations, dtype=np.float64),
+                                          True)
+        return xy, times

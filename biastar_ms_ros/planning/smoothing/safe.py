@@ -28,7 +28,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from ..polyline import as_points, cumulative_arc_length, densify_polyline, remove_duplicate_points
+from ..polyline import (as_points, cumulative_arc_length, densify_polyline, headings,
+                        remove_duplicate_points)
 from ..trajectory import MAX_SAMPLES, Limits, SampleCountError, Trajectory
 from .backend import default_backend
 from ..segments import ChordCheck
@@ -69,22 +70,20 @@ def arc_length_path(result: SmoothResult, chords_free: ChordsFree, spacing_m: fl
     (:func:`~.bezier.bezier_samples_by_spacing`).
     """
     traj = result.trajectory
-    traj_pos = traj.positions()
+    poly = result.polynomial
+    # the trajectory's positions: the polynomial's path needs only its two ends
+    traj_pos = traj.positions() if poly is None else None
     step = float(spacing_m)
     path, times, free = traj_pos, None, False
     for _ in range(max(1, int(max_rounds))):
         times = None
-        if result.polynomial is not None:
-            poly = result.polynomial
-            try:
-                path, seg, tau = poly.sample_by_spacing(step, max_samples=MAX_SAMPLES,
-                                                        with_parameters=True)
+        if poly is not None:
+            try:  # every knot once, not as end and start; times exact (knot + tau T)
+                path, times = poly.path_by_spacing(step, max_samples=MAX_SAMPLES)
             except ValueError as exc:
                 raise SampleCountError(str(exc)) from exc
-            inner = ~((tau == 0.0) & (seg > 0))  # a knot once, not as end and start
-            path, seg, tau = path[inner], seg[inner], tau[inner]
-            path[0], path[-1] = traj_pos[0], traj_pos[-1]
-            times = poly.knot_times[seg] + tau * poly.durations[seg]
+            path[0, 0], path[0, 1] = traj.x[0], traj.y[0]
+            path[-1, 0], path[-1, 1] = traj.x[-1], traj.y[-1]
         elif result.method == "bezier":
             path = bezier_samples_by_spacing(result.control_points, step, poll)
         else:  # stop-and-turn (or at rest): the polyline, densified
@@ -155,15 +154,20 @@ def smooth_safe(
     A spent ``options.budget`` (or a QP solve stopped at its time limit) raises
     :class:`~biastar_ms_ros.planning.budget.PlanInterrupted` (stage ``smoothing``).
     """
-    opt = replace(options or SmoothingOptions(), **overrides)
+    base = options or SmoothingOptions()
+    if overrides:
+        base = replace(base, **overrides)
     limits.validate()
-    method = resolve(opt.method)
+    method = resolve(base.method)
     smoother_ = REGISTRY[method]()
     if not (max_spacing_m > 0.0 and np.isfinite(max_spacing_m)):
         raise ValueError(f"max_spacing_m must be finite and > 0, got {max_spacing_m!r}")
-    opt = replace(opt, merge_eps_m=min(MIN_SEGMENT_LENGTH_M, MERGE_FRACTION * max_spacing_m))
-    if opt.budget is not None:  # every QP solve of this call stops at the plan's deadline
-        opt = replace(opt, backend=(opt.backend or default_backend()).bounded(opt.budget))
+    # one copy of the options: the merge tolerance, and with a budget the bounded backend
+    # (every QP solve of this call stops at the plan's deadline)
+    fields = dict(merge_eps_m=min(MIN_SEGMENT_LENGTH_M, MERGE_FRACTION * max_spacing_m))
+    if base.budget is not None:
+        fields["backend"] = (base.backend or default_backend()).bounded(base.budget)
+    opt = replace(base, **fields)
 
     try:
         pts = remove_duplicate_points(as_points(points), opt.merge_eps_m)
@@ -234,6 +238,8 @@ def warm_up(points: Optional[np.ndarray] = None, inflated=None,
         for kw in runs:
             out.append(smooth_safe(points, limits, inflated.points_free, spacing,
                                    SmoothingOptions(sample_period_s=0.1, **kw), inflated=inflated))
+        if out and out[0].path is not None:  # the published path's yaws (the planner's)
+            headings(out[0].path, 0.0, 0.0)
         for res in out:  # the check of a rejected curve (a free warm path never has one)
             if res.polynomial is not None:
                 skip = np.zeros(res.polynomial.num_segments, dtype=bool)

@@ -439,3 +439,53 @@ def test_compiled_sample_times_equal_the_numpy_times():
         ref = _sample_times_reference(d, p)
         assert got.dtype == np.float64 and got.shape == ref.shape, (d, p)
         np.testing.assert_array_equal(got, ref, err_msg=f"{d!r} {p!r}")
+
+
+def _spacing_reference(poly, spacing, max_samples=5e6):
+    """sample_by_spacing before its compiled pass: (xy, seg, tau)."""
+    bound = poly._arc_bound()
+    steps = np.ceil(bound / spacing)
+    total = float(steps.sum())
+    if not (total <= max_samples):
+        raise ValueError(f"sampling at {spacing} m would need {total:.3g} samples")
+    n_int = np.maximum(1, steps.astype(np.int64))
+    seg = np.repeat(np.arange(poly.num_segments), n_int + 1)
+    starts = np.concatenate(([0], np.cumsum(n_int + 1)[:-1]))
+    tau = (np.arange(seg.shape[0]) - starts[seg]) / n_int[seg]
+    xy = poly_._evaluate(poly.coefficients, seg, tau, None, 0, 1)[:, 0]
+    return xy, seg, tau
+
+
+@pytest.mark.parametrize("case", range(12))
+def test_compiled_spacing_samples_and_path_equal_the_numpy_ones(case):
+    """sample_by_spacing and path_by_spacing (one compiled pass each) against the numpy
+    code they replaced (arc_length_path's: a knot once, times knot + tau T), bit for bit,
+    on hostile (1 piece, constant pieces, 1e-9 s and 1e6 s pieces) and random polynomials,
+    with and without the exact speed maxima known; the sample cap raises as before."""
+    rng = np.random.default_rng(200 + case)
+    poly = (_hostile_polys()[case] if case < 6
+            else _random_poly(rng, int(rng.integers(1, 40)), points=bool(case % 2)))
+    for spacing in (0.5, 0.05, 3.0) + ((1e-3,) if case < 6 else ()):
+        for known in (False, True):
+            if known:
+                poly.max_speed()  # the exact maxima / peaks cached: another bound
+            try:
+                ref = _spacing_reference(poly, spacing)
+            except ValueError:
+                with pytest.raises(ValueError):
+                    poly.sample_by_spacing(spacing)
+                with pytest.raises(ValueError):
+                    poly.path_by_spacing(spacing)
+                continue
+            xy, seg, tau = poly.sample_by_spacing(spacing, with_parameters=True)
+            for got, want in zip((xy, seg, tau), ref):
+                assert got.dtype == want.dtype
+                np.testing.assert_array_equal(got, want)
+            inner = ~((ref[2] == 0.0) & (ref[1] > 0))
+            path, times = poly.path_by_spacing(spacing)
+            np.testing.assert_array_equal(path, ref[0][inner])
+            np.testing.assert_array_equal(
+                times, poly.knot_times[ref[1][inner]] + ref[2][inner] * poly.durations[ref[1][inner]])
+    if poly._arc_bound().sum() > 0:  # (a curve that never moves has 2 samples per piece)
+        with pytest.raises(ValueError):
+            poly.path_by_spacing(1e-12, max_samples=10)
