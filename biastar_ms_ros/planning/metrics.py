@@ -118,10 +118,22 @@ def _sample_maxima_kernel(vx, vy, ax, ay, jx, jy, speeds):
     j_best = -math.inf
     for i in range(vx.shape[0]):
         if speeds:
-            s_best = _nan_max(s_best, math.hypot(vx[i], vy[i]))
-            a_best = _nan_max(a_best, math.hypot(ax[i], ay[i]))
+            s_best = _hypot_max(s_best, vx[i], vy[i])
+            a_best = _hypot_max(a_best, ax[i], ay[i])
         j_best = _nan_max(j_best, jx[i] * jx[i] + jy[i] * jy[i])
     return s_best, a_best, j_best
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _hypot_max(best, x, y):
+    """``_nan_max(best, hypot(x, y))``, exactly, with ``hypot`` called only where the
+    cheap sqrt(x^2 + y^2) (within a few ulps of it in its safe range 1e-300 .. 1e300)
+    cannot rule the value out by :data:`_MARGIN` (NaN and the ends of the range: always
+    ``hypot``)."""
+    q = x * x + y * y
+    if q > 1e-300 and q < 1e300 and math.sqrt(q) < best * (1.0 - _MARGIN):
+        return best  # below the best so far (finite, so no NaN to propagate)
+    return _nan_max(best, math.hypot(x, y))
 
 
 #: Relative margin of the cheap bounds of the curvature pass (sqrt(x^2 + y^2) is within a

@@ -10,42 +10,12 @@ import math
 from typing import ClassVar, Optional
 
 import numpy as np
+from numba import njit
 
 from ..polyline import merge_collinear_points, remove_duplicate_points
 from ..trajectory import Limits, Trajectory, sample_times
 from .base import SmoothInput, SmoothResult, all_free
 from .min_snap.time_allocation import rest_to_rest_time
-
-
-def _trapezoid_state(
-    tau: np.ndarray, length: np.ndarray, limits: Limits
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Distance (m), speed (m/s), acceleration (m/s^2) at local time ``tau`` (s) of a
-    rest-to-rest trapezoid over ``length`` metres (``tau`` and ``length`` same shape)."""
-    v, a = float(limits.max_velocity), float(limits.max_acceleration)
-    v_peak = np.minimum(v, np.sqrt(np.maximum(length, 0.0) * a))
-    t_acc = v_peak / a
-    d_acc = 0.5 * a * t_acc * t_acc
-    t_cruise = np.where(v_peak >= v, np.maximum(length - 2.0 * d_acc, 0.0) / v, 0.0)
-    total = 2.0 * t_acc + t_cruise
-    tau = np.clip(tau, 0.0, total)
-    s = np.empty_like(tau)
-    spd = np.empty_like(tau)
-    acc = np.empty_like(tau)
-    ph1 = tau < t_acc
-    ph2 = (~ph1) & (tau < t_acc + t_cruise)
-    ph3 = ~(ph1 | ph2)
-    s[ph1] = 0.5 * a * tau[ph1] ** 2
-    spd[ph1] = a * tau[ph1]
-    acc[ph1] = a
-    s[ph2] = d_acc[ph2] + v_peak[ph2] * (tau[ph2] - t_acc[ph2])
-    spd[ph2] = v_peak[ph2]
-    acc[ph2] = 0.0
-    rem = total[ph3] - tau[ph3]
-    s[ph3] = length[ph3] - 0.5 * a * rem ** 2
-    spd[ph3] = a * rem
-    acc[ph3] = np.where(rem > 0.0, -a, 0.0)
-    return np.clip(s, 0.0, length), spd, acc
 
 
 def stop_and_turn_trajectory(
@@ -72,21 +42,81 @@ def stop_and_turn_trajectory(
     seg_t = rest_to_rest_time(lengths, limits)
     knots = np.concatenate(([0.0], np.cumsum(seg_t)))
     t = sample_times(float(knots[-1]), sample_period_s)
-    idx = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, lengths.shape[0] - 1)
-    s, spd, acc = _trapezoid_state(t - knots[idx], lengths[idx], limits)
-    pos = pts[idx] + s[:, None] * dirs[idx]
-    pos[-1] = pts[-1]
-    vel = spd[:, None] * dirs[idx]
-    accel = acc[:, None] * dirs[idx]
-    zero = np.zeros(t.shape[0])
     # Heading: direction of the segment being driven (robot rotates at the vertex): one
     # atan2 per segment, the same values as per sample.
+    yaw = np.arctan2(dirs[:, 1], dirs[:, 0])
+    rows = np.empty((7, t.shape[0]))
+    _stop_and_turn_kernel(np.ascontiguousarray(pts), np.ascontiguousarray(dirs), lengths,
+                          knots, yaw, t, float(limits.max_velocity),
+                          float(limits.max_acceleration), rows)
     return Trajectory(
-        t=t, x=pos[:, 0].copy(), y=pos[:, 1].copy(), vx=vel[:, 0].copy(), vy=vel[:, 1].copy(),
-        ax=accel[:, 0].copy(), ay=accel[:, 1].copy(), jx=zero, jy=zero.copy(),
-        heading=np.arctan2(dirs[:, 1], dirs[:, 0])[idx],
+        t=t, x=rows[0], y=rows[1], vx=rows[2], vy=rows[3], ax=rows[4], ay=rows[5],
+        jx=np.zeros(t.shape[0]), jy=np.zeros(t.shape[0]), heading=rows[6],
         jerk_squared_integral=math.inf, snap_squared_integral=math.inf,
     )
+
+
+@njit(cache=True, nogil=True)
+def _stop_and_turn_kernel(pts, dirs, lengths, knots, yaw, t, v, a, rows):
+    """The samples of :func:`stop_and_turn_trajectory` at the sorted times ``t`` (N,) s:
+    rows 0-1 position (m), 2-3 velocity (m/s), 4-5 acceleration (m/s^2), 6 heading (rad) =
+    ``yaw`` of the segment.  Segment j of sample i: the last knot <= t[i] (numpy's
+    ``searchsorted(side='right') - 1``) clipped to [0, S - 1]; then the trapezoid's
+    operations in the order of the numpy code it replaced (the same values: the reference in
+    test_sampling_kernels), the position pts[j] + s dirs[j] and the
+    last sample exactly the last vertex.  Contract: pts (S + 1, 2), dirs (S, 2), lengths,
+    yaw (S,), knots (S + 1,) non-decreasing from 0, t (N,) non-decreasing, rows (7, N)."""
+    s_count = lengths.shape[0]
+    n = t.shape[0]
+    j = 0
+    for i in range(n):
+        x = t[i]
+        while j + 1 <= s_count and knots[j + 1] <= x:
+            j += 1
+        k = j if j < s_count else s_count - 1
+        length = lengths[k]
+        tau = x - knots[k]
+        lp = length if length > 0.0 else 0.0
+        r = math.sqrt(lp * a)
+        v_peak = v if v <= r else r  # np.minimum (no NaN here)
+        t_acc = v_peak / a
+        d_acc = 0.5 * a * t_acc * t_acc
+        t_cruise = 0.0
+        if v_peak >= v:
+            c = length - 2.0 * d_acc
+            t_cruise = (c if c > 0.0 else 0.0) / v
+        total = 2.0 * t_acc + t_cruise
+        if tau < 0.0:
+            tau = 0.0
+        if tau > total:
+            tau = total
+        if tau < t_acc:
+            s = 0.5 * a * (tau * tau)
+            spd = a * tau
+            acc = a
+        elif tau < t_acc + t_cruise:
+            s = d_acc + v_peak * (tau - t_acc)
+            spd = v_peak
+            acc = 0.0
+        else:
+            rem = total - tau
+            s = length - 0.5 * a * (rem * rem)
+            spd = a * rem
+            acc = -a if rem > 0.0 else 0.0
+        if s < 0.0:
+            s = 0.0
+        if s > length:
+            s = length
+        rows[0, i] = pts[k, 0] + s * dirs[k, 0]
+        rows[1, i] = pts[k, 1] + s * dirs[k, 1]
+        rows[2, i] = spd * dirs[k, 0]
+        rows[3, i] = spd * dirs[k, 1]
+        rows[4, i] = acc * dirs[k, 0]
+        rows[5, i] = acc * dirs[k, 1]
+        rows[6, i] = yaw[k]
+    if n:
+        rows[0, n - 1] = pts[s_count, 0]
+        rows[1, n - 1] = pts[s_count, 1]
 
 
 def stop_and_turn_result(inp: SmoothInput, reason: str, fixes: int, iterations: int,

@@ -489,3 +489,128 @@ def test_compiled_spacing_samples_and_path_equal_the_numpy_ones(case):
     if poly._arc_bound().sum() > 0:  # (a curve that never moves has 2 samples per piece)
         with pytest.raises(ValueError):
             poly.path_by_spacing(1e-12, max_samples=10)
+
+
+# ------------------------------------------------------- stop-and-turn, compiled
+def _trapezoid_reference(
+    tau: np.ndarray, length: np.ndarray, limits: Limits
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Distance (m), speed (m/s), acceleration (m/s^2) at local time ``tau`` (s) of a
+    rest-to-rest trapezoid over ``length`` metres (``tau`` and ``length`` same shape)."""
+    v, a = float(limits.max_velocity), float(limits.max_acceleration)
+    v_peak = np.minimum(v, np.sqrt(np.maximum(length, 0.0) * a))
+    t_acc = v_peak / a
+    d_acc = 0.5 * a * t_acc * t_acc
+    t_cruise = np.where(v_peak >= v, np.maximum(length - 2.0 * d_acc, 0.0) / v, 0.0)
+    total = 2.0 * t_acc + t_cruise
+    tau = np.clip(tau, 0.0, total)
+    s = np.empty_like(tau)
+    spd = np.empty_like(tau)
+    acc = np.empty_like(tau)
+    ph1 = tau < t_acc
+    ph2 = (~ph1) & (tau < t_acc + t_cruise)
+    ph3 = ~(ph1 | ph2)
+    s[ph1] = 0.5 * a * tau[ph1] ** 2
+    spd[ph1] = a * tau[ph1]
+    acc[ph1] = a
+    s[ph2] = d_acc[ph2] + v_peak[ph2] * (tau[ph2] - t_acc[ph2])
+    spd[ph2] = v_peak[ph2]
+    acc[ph2] = 0.0
+    rem = total[ph3] - tau[ph3]
+    s[ph3] = length[ph3] - 0.5 * a * rem ** 2
+    spd[ph3] = a * rem
+    acc[ph3] = np.where(rem > 0.0, -a, 0.0)
+    return np.clip(s, 0.0, length), spd, acc
+
+
+
+def _stop_and_turn_reference(points, limits, period):
+    """stop_and_turn_trajectory before its compiled pass (the numpy form)."""
+    from biastar_ms_ros.planning.polyline import merge_collinear_points, remove_duplicate_points
+    pts = merge_collinear_points(remove_duplicate_points(points))
+    if pts.shape[0] < 2:
+        return Trajectory.at_rest(pts[0])
+    seg = np.diff(pts, axis=0)
+    lengths = np.hypot(seg[:, 0], seg[:, 1])
+    dirs = seg / lengths[:, None]
+    knots = np.concatenate(([0.0], np.cumsum(rest_to_rest_time(lengths, limits))))
+    t = sample_times(float(knots[-1]), period)
+    idx = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, lengths.shape[0] - 1)
+    s, spd, acc = _trapezoid_reference(t - knots[idx], lengths[idx], limits)
+    pos = pts[idx] + s[:, None] * dirs[idx]
+    pos[-1] = pts[-1]
+    vel = spd[:, None] * dirs[idx]
+    accel = acc[:, None] * dirs[idx]
+    zero = np.zeros(t.shape[0])
+    return Trajectory(t=t, x=pos[:, 0].copy(), y=pos[:, 1].copy(), vx=vel[:, 0].copy(),
+                      vy=vel[:, 1].copy(), ax=accel[:, 0].copy(), ay=accel[:, 1].copy(),
+                      jx=zero, jy=zero.copy(), heading=np.arctan2(dirs[:, 1], dirs[:, 0])[idx],
+                      jerk_squared_integral=math.inf, snap_squared_integral=math.inf)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_compiled_stop_and_turn_equals_the_numpy_stop_and_turn(seed):
+    """stop_and_turn_trajectory (one compiled pass over the samples) against the numpy
+    code it replaced, bit for bit: random polylines with short (triangular) and long
+    (trapezoid) segments, 2 points, start == goal, collinear runs, segments a rounding
+    longer than v^2 / a, tiny and huge limits and periods (a sample exactly on a knot)."""
+    from biastar_ms_ros.planning.smoothing.stop_and_turn import stop_and_turn_trajectory
+    rng = np.random.default_rng(seed)
+    lim = [Limits(max_velocity=0.5, max_acceleration=0.5), Limits(max_velocity=2.0, max_acceleration=0.1),
+           Limits(max_velocity=1e-3, max_acceleration=1e3), Limits(max_velocity=0.3, max_acceleration=0.3)]
+    polys = [np.cumsum(rng.uniform(-3, 3, (int(rng.integers(2, 60)), 2))
+                       * rng.choice([1e-3, 0.05, 1.0, 20.0], size=(1, 1)), axis=0),
+             np.array([[0.0, 0.0], [1.0, 0.0]]), np.array([[1.0, 2.0], [1.0, 2.0]]),
+             np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [2.0, 1.0]]),
+             np.array([[0.0, 0.0], [0.5, 0.0], [0.5, np.nextafter(0.5, 1.0)]])]
+    for pts in polys:
+        for limits in lim:
+            for period in (0.1, 0.05, 1.0, 0.5):
+                if rest_to_rest_time(np.hypot(*np.diff(pts, axis=0).T), limits).sum() / period > 2e5:
+                    continue
+                got = stop_and_turn_trajectory(pts, limits, period)
+                want = _stop_and_turn_reference(pts, limits, period)
+                _assert_same_trajectory(got, want)
+                assert not np.shares_memory(got.jx, got.jy) and not got.jx.any()
+
+
+def test_sampled_speed_and_acceleration_maxima_equal_numpy_max_of_hypot():
+    """_sample_maxima_kernel's maxima (hypot only where the cheap sqrt cannot rule a
+    sample out) == numpy's max of hypot, bit for bit: near-ties a few ulps apart (where
+    sqrt(x^2 + y^2) and hypot may order them differently), magnitudes at the ends of the
+    cheap range (1e-150, 1e150 and beyond), inf, NaN first / inside / last, all equal."""
+    from biastar_ms_ros.planning.metrics import _sample_maxima_kernel
+    rng = np.random.default_rng(21)
+    cases = []
+    for _ in range(300):
+        n = int(rng.integers(1, 200))
+        x, y = rng.normal(size=n), rng.normal(size=n)
+        k = int(rng.integers(0, n))
+        top = float(np.max(np.hypot(x, y)))
+        for j in range(min(n, 8)):  # near-ties of the maximum, a few ulps apart
+            ang = rng.uniform(0, 2 * np.pi)
+            r = top * (1 + rng.integers(-4, 5) * 2.2e-16)
+            x[(k + j) % n], y[(k + j) % n] = r * np.cos(ang), r * np.sin(ang)
+        scale = rng.choice([1.0, 1e-150, 1e150, 1e-160, 1e160, 1e-300, 1e300])
+        cases.append((x * scale, y * scale))
+    # samples whose hypot beats the best so far while their cheap sqrt only ties it:
+    # found by search among points a rounding around the best's radius
+    a = np.array([1.3, 0.7])
+    h = float(np.hypot(*a))
+    ang = rng.uniform(0, 2 * np.pi, 200000)
+    r = h * (1 + rng.integers(-3, 4, ang.size) * 1.1e-16)
+    px, py = r * np.cos(ang), r * np.sin(ang)
+    hit = np.flatnonzero((np.hypot(px, py) > h) & (np.sqrt(px * px + py * py) <= h))
+    assert hit.size  # such points exist: the margin matters
+    cases.append((np.concatenate(([a[0]], px[hit[:5]])), np.concatenate(([a[1]], py[hit[:5]]))))
+    cases += [(np.array([np.nan, 1.0, 2.0]), np.array([0.0, 0.0, 0.0])),
+              (np.array([1.0, np.nan, 2.0]), np.zeros(3)), (np.array([3.0, 1.0, np.nan]), np.zeros(3)),
+              (np.array([np.inf, 1.0]), np.array([0.0, 1.0])), (np.full(5, 0.3), np.full(5, 0.4)),
+              (np.array([0.0]), np.array([-0.0]))]
+    for x, y in cases:
+        x, y = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(y, dtype=float)
+        z = np.zeros_like(x)
+        s_best, a_best, _ = _sample_maxima_kernel(x, y, y[::-1].copy(), x[::-1].copy(), z, z, True)
+        for got, want in ((s_best, np.max(np.hypot(x, y))),
+                          (a_best, np.max(np.hypot(y[::-1], x[::-1])))):
+            assert (math.isnan(got) and math.isnan(want)) or got == want, (got, want)
