@@ -118,8 +118,12 @@ def _sample_maxima_kernel(vx, vy, ax, ay, jx, jy, speeds):
     j_best = -math.inf
     for i in range(vx.shape[0]):
         if speeds:
-            s_best = _hypot_max(s_best, vx[i], vy[i])
-            a_best = _hypot_max(a_best, ax[i], ay[i])
+            # a sample equal to the one before it (a plateau: stop-and-turn's cruise and
+            # constant acceleration) has its value, already in the maximum
+            if i == 0 or not (vx[i] == vx[i - 1] and vy[i] == vy[i - 1]):
+                s_best = _hypot_max(s_best, vx[i], vy[i])
+            if i == 0 or not (ax[i] == ax[i - 1] and ay[i] == ay[i - 1]):
+                a_best = _hypot_max(a_best, ax[i], ay[i])
         j_best = _nan_max(j_best, jx[i] * jx[i] + jy[i] * jy[i])
     return s_best, a_best, j_best
 

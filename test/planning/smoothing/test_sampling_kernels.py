@@ -606,6 +606,11 @@ def test_sampled_speed_and_acceleration_maxima_equal_numpy_max_of_hypot():
     cases += [(np.array([np.nan, 1.0, 2.0]), np.array([0.0, 0.0, 0.0])),
               (np.array([1.0, np.nan, 2.0]), np.zeros(3)), (np.array([3.0, 1.0, np.nan]), np.zeros(3)),
               (np.array([np.inf, 1.0]), np.array([0.0, 1.0])), (np.full(5, 0.3), np.full(5, 0.4)),
+              # plateaus (stop-and-turn's cruise): equal samples, one axis equal only, NaN
+              (np.repeat(rng.normal(size=30), 7), np.repeat(rng.normal(size=30), 7)),
+              (np.array([1.0, 1.0, 1.0, 1.0]), np.array([0.0, 5.0, 0.0, -6.0])),
+              (np.array([0.0, 2.0, 2.0, 0.0]), np.array([1.0, 1.0, 1.0, 9.0])),
+              (np.array([1.0, np.nan, np.nan, 3.0]), np.array([1.0, 1.0, 1.0, 1.0])),
               (np.array([0.0]), np.array([-0.0]))]
     for x, y in cases:
         x, y = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(y, dtype=float)
