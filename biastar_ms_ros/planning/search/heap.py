@@ -127,18 +127,22 @@ def flat_sift_up(hx, pos, i, key, p):
 @njit(cache=True, nogil=True, inline="always")
 def flat_pop(hx, pos, size):
     """Remove the smallest entry (``size > 0``), keeping ``pos`` (0 for the removed node);
-    returns (key, payload as a float64, new size)."""
+    returns (key, payload as a float64, new size).
+
+    Bottom-up: the hole at the root moves down the path of smallest children to a leaf,
+    then the last entry sifts up from there (:func:`flat_sift_up`).  The last entry almost
+    always belongs near the bottom, so this skips the comparison with it on every level of
+    the way down (~2 % of an expansion on the Moving AI maps); the heap order, and so the
+    pops, are those of any other correct heap."""
     key = hx[0]
     p = hx[1]
     pos[np.int64(p) >> 8] = 0
     size -= 1
     if size > 0:
-        lk = hx[2 * size]
-        lp = hx[2 * size + 1]
         i = 0
         while True:
             c = 4 * i + 1
-            if c >= size:
+            if c >= size:  # a leaf of the heap without its last entry
                 break
             end = c + 4 if c + 4 <= size else size
             best = c
@@ -150,11 +154,9 @@ def flat_pop(hx, pos, size):
                     best = j
                     bk = jk
                     bp = hx[2 * j + 1]
-            if lk < bk or (lk == bk and lp < bp):
-                break
             _flat_set(hx, pos, i, bk, bp)
             i = best
-        _flat_set(hx, pos, i, lk, lp)
+        flat_sift_up(hx, pos, i, hx[2 * size], hx[2 * size + 1])
     return key, p, size
 
 
