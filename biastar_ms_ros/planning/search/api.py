@@ -19,7 +19,7 @@ from .bidir_call import bidir_finish, bidir_first
 from .bidirectional import _NO_INDEX, bidir_chunk
 from .chunks import CONTINUE, EXHAUSTED, FIRST_CHUNK, FOUND, GROW, run_chunked
 from .jps import run_jps
-from .keys import DIST_EUCLIDEAN, KIND_LINEAR, KeyRule
+from .keys import DIST_EUCLIDEAN, DIST_OCTILE, KIND_EXACT, KIND_LINEAR, KeyRule
 from .landmarks import landmark_distances
 from .coarse import coarse_table
 from .options import (ALGORITHMS, COARSE_ALGORITHMS, DISTANCES, HEURISTIC_ALIASES, HEURISTICS, MAX_LANDMARKS,
@@ -27,7 +27,7 @@ from .options import (ALGORITHMS, COARSE_ALGORITHMS, DISTANCES, HEURISTIC_ALIASE
                       weight_error)
 from ..multipliers import TABLE_SIZE, Coded
 from ..pages import lazy_zeros
-from .plain_call import plain_args, plain_finish, plain_first
+from .plain_call import kernel_mult, plain_args, plain_finish, plain_first
 from .search_grid import _BIG_GRID, _POOL_MAX, _POOL_TOUCHED_MAX, SearchGrid
 
 __all__ = ["SearchResult", "search", "warm_up"]
@@ -191,6 +191,17 @@ def search(
         :class:`SearchResult`.  start == goal returns a one-node path immediately.
     """
     t0 = time.perf_counter()
+    if algorithm == "astar" and heuristic is None and target is None and labels is None \
+            and time_limit_s is None and cancel is None and budget is None \
+            and type(weight) is float and weight == 1.0 and type(landmarks) is int \
+            and landmarks == 0 and stop_rule == "paper" \
+            and (distance == "euclidean" or distance == "octile"):
+        # plain A* with every other setting at its default (valid by construction): only
+        # the cells are checked here; anything unusual takes the full checks below
+        res = _plain_defaults(sgrid, start, goal, distance == "octile")
+        if res is not None:
+            res.elapsed_s = time.perf_counter() - t0
+            return res
 
     def fail(status: str, message: str) -> SearchResult:
         return SearchResult(status=status, message=message, _mask=_ClosedCells(sgrid, []),
@@ -323,6 +334,29 @@ def search(
 
 
 
+def _plain_defaults(sg: SearchGrid, start: object, goal: object,
+                    octile: bool) -> SearchResult | None:
+    """:func:`search` of ``algorithm='astar'`` with every setting at its default but the
+    base distance (Euclidean, or octile when ``octile``) when ``start`` and ``goal`` are
+    two distinct free in-map cells given as pairs of Python ints (the planner's and the
+    benchmarks' calls); None otherwise, for the full checks to report.  The same loop and
+    result as the general path (its fixed cost per call without the option checks)."""
+    if type(start) is not tuple or type(goal) is not tuple or len(start) != 2 \
+            or len(goal) != 2 or start == goal:
+        return None
+    (sr, sc), (tr, tc) = start, goal
+    if type(sr) is not int or type(sc) is not int or type(tr) is not int \
+            or type(tc) is not int:
+        return None
+    h, w = sg.height, sg.width
+    if not (0 <= sr < h and 0 <= sc < w and 0 <= tr < h and 0 <= tc < w) \
+            or sg.blocked[sr, sc] or sg.blocked[tr, tc]:
+        return None
+    wp = sg.padded_width
+    return _run_plain(sg, (sr + 1) * wp + sc + 1, (tr + 1) * wp + tc + 1, KIND_EXACT, 1.0, 1.0,
+                      _NO_LANDMARKS, UNLIMITED, DIST_OCTILE if octile else DIST_EUCLIDEAN)
+
+
 #: :func:`~.plain_call.plain_finish`'s ``reset_limit`` when any search is reset (pooled).
 _ALWAYS = 1 << 62
 
@@ -399,8 +433,8 @@ def _run_plain(sg: SearchGrid, s: int, t: int, kind: int, w: float, scale: float
         except PlanInterrupted as exc:  # the workspace holds the expansions so far
             stop = exc
         path, diag, closed, reset = plain_finish(
-            sg.bits, sg.offsets, sg.steps, sg.mult, sg.has_cost, wp, ws.g, ws.hx, ws.pos,
-            ws.closed, state, s, t, stop is None and code == FOUND, _reset_limit(sg))
+            sg.bits, sg.offsets, sg.steps, kernel_mult(sg.mult), sg.has_cost, wp, ws.g, ws.hx,
+            ws.pos, ws.closed, state, s, t, stop is None and code == FOUND, _reset_limit(sg))
         if reset:
             ws.size = ws.nc = ws.n = 0
             ws.flat = False
@@ -455,7 +489,8 @@ def _run_bidir(sg: SearchGrid, s: int, t: int, kind: int, w: float, scale: float
         return SearchResult(status=exc.status, message=str(exc), interrupted=exc,
                             _mask=_ClosedCells(sg, [np.empty(0, dtype=np.int32)] * 2))
     wp = sg.padded_width
-    args = (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, sg.keep_table, sg.mult,
+    mult = kernel_mult(sg.mult)
+    args = (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, sg.keep_table, mult,
             sg.has_cost, lm, wp, kind, float(w), float(scale), dist, current, exact, indexed)
     pos_f = ws_f.pos if indexed else _NO_INDEX
     pos_b = ws_b.pos if indexed else _NO_INDEX
@@ -493,7 +528,7 @@ def _run_bidir(sg: SearchGrid, s: int, t: int, kind: int, w: float, scale: float
         except PlanInterrupted as exc:  # the workspaces hold the expansions so far
             stop = exc
         path, diag, cl_f, cl_b, reset_f, reset_b = bidir_finish(
-            sg.bits, sg.offsets, sg.steps, sg.mult, sg.has_cost, wp, indexed,
+            sg.bits, sg.offsets, sg.steps, mult, sg.has_cost, wp, indexed,
             ws_f.g, ws_f.hp, pos_f, ws_f.closed, ws_b.g, ws_b.hp, pos_b, ws_b.closed, ist,
             s, t, stop is None and code == FOUND, _reset_limit(sg))
         for ws, done in ((ws_f, reset_f), (ws_b, reset_b)):

@@ -18,17 +18,28 @@ from numba import njit
 from .astar import LOWEST_BIT, plain_chunk
 from .chunks import EXHAUSTED, FOUND
 from .coarse import no_coarse
+from ..multipliers import is_coded
 from .search_grid import _ROOT_G, _reset_g, walk_back
 
-__all__ = ["plain_args", "plain_finish", "plain_first"]
+__all__ = ["kernel_mult", "plain_args", "plain_finish", "plain_first"]
 
 
 def plain_args(sg, lm: np.ndarray, coarse: tuple | None = None) -> tuple:
     """The grid's leading arguments of :func:`plain_first` / :func:`~.astar.plain_chunk`
-    (move bytes, move table, pruning table, multipliers, landmark table ``lm``, the coarse
-    bound's (table, block, padded width) of :func:`~.coarse.coarse_table`, None = off)."""
+    (move bytes, move table, pruning table, multipliers as :func:`kernel_mult`, landmark
+    table ``lm``, the coarse bound's (table, block, padded width) of
+    :func:`~.coarse.coarse_table`, None = off)."""
     return (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, sg.keep_table, LOWEST_BIT,
-            sg.mult, sg.has_cost, lm) + (no_coarse() if coarse is None else tuple(coarse))
+            kernel_mult(sg.mult), sg.has_cost, lm) \
+        + (no_coarse() if coarse is None else tuple(coarse))
+
+
+def kernel_mult(mult):
+    """A grid's multipliers as the compiled calls of a search take them: a coded grid's
+    (codes, table) as a plain tuple (read the same way by :func:`~..multipliers.mult_at`;
+    numba's dispatcher types a plain tuple of two arrays in ~0.5 us, the ``Coded`` named
+    tuple in ~1.2 us), a float64 grid as it is."""
+    return (mult.codes, mult.table) if is_coded(mult) else mult
 
 
 @njit(cache=True, nogil=True)
