@@ -113,6 +113,51 @@ _ACC_GRID = np.ascontiguousarray(derivative_basis(9, 2))
 
 
 @njit(cache=True)
+def _fit_one(der, h, i, piece, lo_t, hi_t, herm, p2b, vel_grid, acc_grid, vlim, alim,
+             bez, inside, over, e, coef):
+    """One fit of :func:`_fit_kernel` (retimed piece i; e, coef (8, 2) scratch)."""
+    hq = h[i]
+    pw = 1.0
+    for r in range(4):  # scale d/dt -> d/dtau
+        for d in range(2):
+            e[r, d] = der[i, r, d] * pw
+            e[4 + r, d] = der[i + 1, r, d] * pw
+        pw *= hq
+    for a in range(8):
+        for d in range(2):
+            acc = 0.0
+            for b in range(8):
+                acc += herm[a, b] * e[b, d]
+            coef[a, d] = acc
+    pc = piece[i]
+    ok = True
+    for a in range(8):
+        for d in range(2):
+            acc = 0.0
+            for b in range(8):
+                acc += p2b[a, b] * coef[b, d]
+            bez[i, a, d] = acc
+            if not (acc >= lo_t[pc, d] and acc <= hi_t[pc, d]):
+                ok = False
+    inside[i] = ok
+    vm = 0.0
+    am = 0.0
+    for g in range(vel_grid.shape[0]):
+        vx = 0.0
+        vy = 0.0
+        ax = 0.0
+        ay = 0.0
+        for b in range(8):
+            vx += vel_grid[g, b] * coef[b, 0]
+            vy += vel_grid[g, b] * coef[b, 1]
+            ax += acc_grid[g, b] * coef[b, 0]
+            ay += acc_grid[g, b] * coef[b, 1]
+        vm = max(vm, math.hypot(vx, vy))
+        am = max(am, math.hypot(ax, ay))
+    over[i] = vm / hq > vlim or am / (hq * hq) > alim
+
+
+@njit(cache=True)
 def _fit_kernel(der, h, q, piece, lo_t, hi_t, herm, p2b, vel_grid, acc_grid, vlim, alim,
                 bez, inside, over):
     """The fits of step 4 for the retimed pieces q (int64): piece i from the boundary states
@@ -124,46 +169,8 @@ def _fit_kernel(der, h, q, piece, lo_t, hi_t, herm, p2b, vel_grid, acc_grid, vli
     e = np.empty((8, 2))
     coef = np.empty((8, 2))
     for qi in range(q.shape[0]):
-        i = q[qi]
-        hq = h[i]
-        pw = 1.0
-        for r in range(4):  # scale d/dt -> d/dtau
-            for d in range(2):
-                e[r, d] = der[i, r, d] * pw
-                e[4 + r, d] = der[i + 1, r, d] * pw
-            pw *= hq
-        for a in range(8):
-            for d in range(2):
-                acc = 0.0
-                for b in range(8):
-                    acc += herm[a, b] * e[b, d]
-                coef[a, d] = acc
-        pc = piece[i]
-        ok = True
-        for a in range(8):
-            for d in range(2):
-                acc = 0.0
-                for b in range(8):
-                    acc += p2b[a, b] * coef[b, d]
-                bez[i, a, d] = acc
-                if not (acc >= lo_t[pc, d] and acc <= hi_t[pc, d]):
-                    ok = False
-        inside[i] = ok
-        vm = 0.0
-        am = 0.0
-        for g in range(vel_grid.shape[0]):
-            vx = 0.0
-            vy = 0.0
-            ax = 0.0
-            ay = 0.0
-            for b in range(8):
-                vx += vel_grid[g, b] * coef[b, 0]
-                vy += vel_grid[g, b] * coef[b, 1]
-                ax += acc_grid[g, b] * coef[b, 0]
-                ay += acc_grid[g, b] * coef[b, 1]
-            vm = max(vm, math.hypot(vx, vy))
-            am = max(am, math.hypot(ax, ay))
-        over[i] = vm / hq > vlim or am / (hq * hq) > alim
+        _fit_one(der, h, q[qi], piece, lo_t, hi_t, herm, p2b, vel_grid, acc_grid, vlim, alim,
+                 bez, inside, over, e, coef)
 
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
@@ -196,48 +203,57 @@ def time_law(ss: np.ndarray, dt: float, tc: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _time_law_kernel(ss, dt, tc, out):
-    """Compiled :func:`time_law` (the same terms; the powers y^(5 - r) by products, and
-    the seven offsets summed per derivative before the 1 / ((5 - r)! dt^r) factor): out
-    (C, 4) gets S, S', S'', S''' at the times tc added.  The caller checks the shapes (out
-    zeroed, ss non-empty)."""
+def _law_at(ss, dt, tcv):
+    """The time law and its first three derivatives of :func:`_time_law_kernel` at one
+    time tcv (s)."""
     g = ss.shape[0]
     binom = (1.0, -6.0, 15.0, -20.0, 15.0, -6.0, 1.0)  # (-1)^q C(6, q)
     sc1 = 1.0 / (24.0 * dt)  # 1 / ((5 - r)! dt^r)
     sc2 = 1.0 / (6.0 * dt * dt)
     sc3 = 1.0 / (2.0 * dt * dt * dt)
+    base = math.floor(tcv / dt)
+    o0 = 0.0
+    o1 = 0.0
+    o2 = 0.0
+    o3 = 0.0
+    for off in range(-3, 4):
+        k = base + off
+        x = tcv / dt - k
+        coef = ss[min(max(int(k), 0), g - 1)]
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        for q in range(7):
+            y = x + 3.0 - q
+            if y > 0.0:
+                y2 = y * y
+                y3 = y2 * y
+                bq = binom[q]
+                a0 += bq * (y3 * y2)
+                a1 += bq * (y2 * y2)
+                a2 += bq * y3
+                a3 += bq * y2
+        o0 += coef * a0
+        o1 += coef * a1
+        o2 += coef * a2
+        o3 += coef * a3
+    # 0.0 + ...: what adding to a zeroed output gives (signed zeros too)
+    return 0.0 + o0 / 120.0, 0.0 + o1 * sc1, 0.0 + o2 * sc2, 0.0 + o3 * sc3
+
+
+@njit(cache=True)
+def _time_law_kernel(ss, dt, tc, out):
+    """Compiled :func:`time_law` (the same terms; the powers y^(5 - r) by products, and
+    the seven offsets summed per derivative before the 1 / ((5 - r)! dt^r) factor): out
+    (C, 4) gets S, S', S'', S''' at the times tc added.  The caller checks the shapes (out
+    zeroed, ss non-empty)."""
     for c in range(tc.shape[0]):
-        base = math.floor(tc[c] / dt)
-        o0 = 0.0
-        o1 = 0.0
-        o2 = 0.0
-        o3 = 0.0
-        for off in range(-3, 4):
-            k = base + off
-            x = tc[c] / dt - k
-            coef = ss[min(max(int(k), 0), g - 1)]
-            a0 = 0.0
-            a1 = 0.0
-            a2 = 0.0
-            a3 = 0.0
-            for q in range(7):
-                y = x + 3.0 - q
-                if y > 0.0:
-                    y2 = y * y
-                    y3 = y2 * y
-                    bq = binom[q]
-                    a0 += bq * (y3 * y2)
-                    a1 += bq * (y2 * y2)
-                    a2 += bq * y3
-                    a3 += bq * y2
-            o0 += coef * a0
-            o1 += coef * a1
-            o2 += coef * a2
-            o3 += coef * a3
-        out[c, 0] += o0 / 120.0
-        out[c, 1] += o1 * sc1
-        out[c, 2] += o2 * sc2
-        out[c, 3] += o3 * sc3
+        l0, l1, l2, l3 = _law_at(ss, dt, tc[c])
+        out[c, 0] += l0
+        out[c, 1] += l1
+        out[c, 2] += l2
+        out[c, 3] += l3
 
 
 def composed_derivatives(c: np.ndarray, u_st: np.ndarray, s_st: np.ndarray, ss: np.ndarray,
@@ -261,39 +277,46 @@ def composed_derivatives(c: np.ndarray, u_st: np.ndarray, s_st: np.ndarray, ss: 
 
 
 @njit(cache=True)
+def _chain_one(c, ug, l1, l2, l3, out, g, d):
+    """out[g] (4, 2) of :func:`_chain_kernel` from the curve parameter ug and the time
+    law's first three derivatives l1, l2, l3; d (4, 2) scratch."""
+    m = c.shape[0]
+    pc = min(max(int(math.floor(ug)), 0), m - 1)
+    tau = ug - pc
+    for r in range(4):
+        d[r, 0] = 0.0
+        d[r, 1] = 0.0
+        for j in range(r, 8):
+            fac = 1.0
+            for q in range(j - r + 1, j + 1):
+                fac *= q
+            tp = tau ** (j - r)
+            d[r, 0] += fac * tp * c[pc, j, 0]
+            d[r, 1] += fac * tp * c[pc, j, 1]
+    sig = max(math.hypot(d[1, 0], d[1, 1]), 1e-12)
+    c1c2 = d[1, 0] * d[2, 0] + d[1, 1] * d[2, 1]
+    sig_u = c1c2 / sig
+    sig_uu = (((d[2, 0] * d[2, 0] + d[2, 1] * d[2, 1]) + (d[1, 0] * d[3, 0] + d[1, 1] * d[3, 1]))
+              / sig - c1c2 ** 2 / sig ** 3)
+    u1 = l1 / sig  # S(t) = phi(u(t)) with phi' = sigma, differentiated three times
+    u2 = (l2 - sig_u * u1 ** 2) / sig
+    u3 = (l3 - sig_uu * u1 ** 3 - 3.0 * sig_u * u1 * u2) / sig
+    for k in range(2):
+        out[g, 0, k] = d[0, k]
+        out[g, 1, k] = d[1, k] * u1
+        out[g, 2, k] = d[2, k] * (u1 ** 2) + d[1, k] * u2
+        out[g, 3, k] = d[3, k] * (u1 ** 3) + 3.0 * d[2, k] * (u1 * u2) + d[1, k] * u3
+
+
+@njit(cache=True)
 def _chain_kernel(c, u, law, out):
     """Compiled chain rule of :func:`composed_derivatives`: out[g] (4, 2) the position and
     its first three time derivatives of x(t) = C(u(S(t))) from the curve parameter u[g]
     (piece index + tau) and the time law's S and its derivatives law[g] (4,) (c (M, 8, 2)
     power basis; the caller checks the shapes)."""
-    m = c.shape[0]
     d = np.zeros((4, 2))  # C and its parameter derivatives
     for g in range(u.shape[0]):
-        pc = min(max(int(math.floor(u[g])), 0), m - 1)
-        tau = u[g] - pc
-        for r in range(4):
-            d[r, 0] = 0.0
-            d[r, 1] = 0.0
-            for j in range(r, 8):
-                fac = 1.0
-                for q in range(j - r + 1, j + 1):
-                    fac *= q
-                tp = tau ** (j - r)
-                d[r, 0] += fac * tp * c[pc, j, 0]
-                d[r, 1] += fac * tp * c[pc, j, 1]
-        sig = max(math.hypot(d[1, 0], d[1, 1]), 1e-12)
-        c1c2 = d[1, 0] * d[2, 0] + d[1, 1] * d[2, 1]
-        sig_u = c1c2 / sig
-        sig_uu = (((d[2, 0] * d[2, 0] + d[2, 1] * d[2, 1]) + (d[1, 0] * d[3, 0] + d[1, 1] * d[3, 1]))
-                  / sig - c1c2 ** 2 / sig ** 3)
-        u1 = law[g, 1] / sig  # S(t) = phi(u(t)) with phi' = sigma, differentiated three times
-        u2 = (law[g, 2] - sig_u * u1 ** 2) / sig
-        u3 = (law[g, 3] - sig_uu * u1 ** 3 - 3.0 * sig_u * u1 * u2) / sig
-        for k in range(2):
-            out[g, 0, k] = d[0, k]
-            out[g, 1, k] = d[1, k] * u1
-            out[g, 2, k] = d[2, k] * (u1 ** 2) + d[1, k] * u2
-            out[g, 3, k] = d[3, k] * (u1 ** 3) + 3.0 * d[2, k] * (u1 * u2) + d[1, k] * u3
+        _chain_one(c, u[g], law[g, 1], law[g, 2], law[g, 3], out, g, d)
 
 
 @njit(cache=True)
@@ -382,43 +405,49 @@ def stations(c: np.ndarray, samples: int) -> tuple[np.ndarray, ...]:
 
 
 @njit(cache=True)
-def _invert_kernel(c, u_st, s_st, target, gl_x, gl_w, newton, out):
-    """Compiled body of :func:`_invert_arc_length` (the caller checks the shapes)."""
+def _invert_one(c, u_st, s_st, tg, j, gl_x, gl_w, newton):
+    """The curve parameter at arc length tg of :func:`_invert_kernel`, and the station j
+    it starts from (targets non-decreasing: the search resumes at the previous j)."""
     n_st = s_st.shape[0]
     m = c.shape[0]
-    j = 0
-    for g in range(target.shape[0]):
-        tg = target[g]
-        while j < n_st - 2 and s_st[j + 1] <= tg:  # targets are non-decreasing
-            j += 1
-        u0 = u_st[j]
-        piece = min(int(math.floor(u0 + 1e-12)), m - 1)
-        tau0 = u0 - piece
-        tau1 = min(u_st[j + 1] - piece, 1.0)
-        span = s_st[j + 1] - s_st[j]
-        frac = (tg - s_st[j]) / span if span > 0.0 else 0.0
-        tau = tau0 + min(max(frac, 0.0), 1.0) * (tau1 - tau0)
-        for _ in range(newton):
-            integral = 0.0
-            half = 0.5 * (tau - tau0)
-            for q in range(gl_x.shape[0]):
-                x = tau0 + half * (gl_x[q] + 1.0)
-                dx = 0.0
-                dy = 0.0
-                for k in range(c.shape[1] - 1, 0, -1):
-                    dx = dx * x + k * c[piece, k, 0]
-                    dy = dy * x + k * c[piece, k, 1]
-                integral += gl_w[q] * math.sqrt(dx * dx + dy * dy)
-            integral *= half
+    while j < n_st - 2 and s_st[j + 1] <= tg:
+        j += 1
+    u0 = u_st[j]
+    piece = min(int(math.floor(u0 + 1e-12)), m - 1)
+    tau0 = u0 - piece
+    tau1 = min(u_st[j + 1] - piece, 1.0)
+    span = s_st[j + 1] - s_st[j]
+    frac = (tg - s_st[j]) / span if span > 0.0 else 0.0
+    tau = tau0 + min(max(frac, 0.0), 1.0) * (tau1 - tau0)
+    for _ in range(newton):
+        integral = 0.0
+        half = 0.5 * (tau - tau0)
+        for q in range(gl_x.shape[0]):
+            x = tau0 + half * (gl_x[q] + 1.0)
             dx = 0.0
             dy = 0.0
             for k in range(c.shape[1] - 1, 0, -1):
-                dx = dx * tau + k * c[piece, k, 0]
-                dy = dy * tau + k * c[piece, k, 1]
-            speed = max(math.sqrt(dx * dx + dy * dy), 1e-12)
-            err = s_st[j] + integral - tg
-            tau = min(max(tau - err / speed, tau0), tau1)
-        out[g] = piece + tau
+                dx = dx * x + k * c[piece, k, 0]
+                dy = dy * x + k * c[piece, k, 1]
+            integral += gl_w[q] * math.sqrt(dx * dx + dy * dy)
+        integral *= half
+        dx = 0.0
+        dy = 0.0
+        for k in range(c.shape[1] - 1, 0, -1):
+            dx = dx * tau + k * c[piece, k, 0]
+            dy = dy * tau + k * c[piece, k, 1]
+        speed = max(math.sqrt(dx * dx + dy * dy), 1e-12)
+        err = s_st[j] + integral - tg
+        tau = min(max(tau - err / speed, tau0), tau1)
+    return piece + tau, j
+
+
+@njit(cache=True)
+def _invert_kernel(c, u_st, s_st, target, gl_x, gl_w, newton, out):
+    """Compiled body of :func:`_invert_arc_length` (the caller checks the shapes)."""
+    j = 0
+    for g in range(target.shape[0]):  # targets are non-decreasing
+        out[g], j = _invert_one(c, u_st, s_st, target[g], j, gl_x, gl_w, newton)
 
 
 def _invert_arc_length(c: np.ndarray, u_st: np.ndarray, s_st: np.ndarray,
@@ -436,14 +465,30 @@ def _invert_arc_length(c: np.ndarray, u_st: np.ndarray, s_st: np.ndarray,
 
 
 @njit(cache=True)
-def _smoothed_law(t, s, v, ds, tg, kern, total, out):
+def _linspace_at(i, num, stop, step):
+    """Element i of ``np.linspace(0.0, stop, num)`` (num >= 2), the same number: numpy's
+    i * (stop / (num - 1)) + 0.0 with the end set to ``stop`` (step = stop / (num - 1);
+    a step that underflows to 0 divides first, as numpy does)."""
+    if i == num - 1:
+        return stop
+    if step == 0.0:
+        return (i / (num - 1)) * stop + 0.0
+    return i * step + 0.0
+
+
+@njit(cache=True)
+def _smoothed_law(t, s, v, ds, tg, n_uniform, stop, kern, total, out):
     """Compiled step 3 of the module doc: the time law s(t) at the grid times tg (exact
     between stations: constant tangential acceleration; stations at times t, arc lengths
     s, speeds v, steps ds), padded with len(kern) - 1 samples at rest on both ends,
     convolved with the (symmetric) kernel (valid part; four outputs at a time, each summed
-    in the kernel order), clipped to [0, total] and made non-decreasing.  out:
-    (len(tg) + len(kern) - 1,).  The caller checks the shapes."""
-    n = tg.shape[0]
+    in the kernel order), clipped to [0, total] and made non-decreasing.  tg empty: the
+    grid is ``np.linspace(0.0, stop, n_uniform)`` (n_uniform >= 2; its numbers computed
+    here, :func:`_linspace_at`).  out: (G + len(kern) - 1,) for G grid times.  The caller
+    checks the shapes."""
+    uniform = tg.shape[0] == 0
+    n = n_uniform if uniform else tg.shape[0]
+    step = stop / (n - 1) if uniform else 0.0
     nk = kern.shape[0]
     pad = nk - 1
     sg = np.empty(n + 2 * pad)
@@ -455,7 +500,7 @@ def _smoothed_law(t, s, v, ds, tg, kern, total, out):
     seg = -1
     acc = 0.0
     for i in range(n):
-        x = tg[i]
+        x = _linspace_at(i, n, stop, step) if uniform else tg[i]
         while j < t.shape[0] - 1 and t[j + 1] <= x:  # searchsorted(t, x, 'right') - 1
             j += 1
         if min(j, last) != seg:  # the tangential acceleration of the station step
@@ -503,11 +548,192 @@ def _cubic_bspline(x: np.ndarray) -> np.ndarray:
                     np.where(a < 2.0, (2.0 - a) ** 3 / 6.0, 0.0))
 
 
+@njit(cache=True)
+def _junction_times(x, ss, dt, out):
+    """``np.interp(x, ss, tt)`` for tt = np.arange(len(ss)) * dt (the new time of the
+    samples ss), the same numbers without the (G,) tt: numpy's index search (the last j
+    with ss[j] <= x), its end and exact-hit cases, slope (tt[j+1] - tt[j]) / (ss[j+1] -
+    ss[j]) and its retry from the right end of the step.  ss (G >= 2,) non-decreasing;
+    x (K,) not NaN.  The caller checks the shapes."""
+    g = ss.shape[0]
+    for i in range(x.shape[0]):
+        xv = x[i]
+        if xv > ss[g - 1]:
+            out[i] = (g - 1) * dt
+            continue
+        if xv < ss[0]:
+            out[i] = 0 * dt
+            continue
+        lo = 0
+        hi = g
+        while lo < hi:  # searchsorted(ss, xv, 'right')
+            mid = lo + ((hi - lo) >> 1)
+            if xv >= ss[mid]:
+                lo = mid + 1
+            else:
+                hi = mid
+        j = lo - 1
+        fj = j * dt
+        if j == g - 1 or ss[j] == xv:
+            out[i] = fj
+            continue
+        fj1 = (j + 1) * dt
+        slope = (fj1 - fj) / (ss[j + 1] - ss[j])
+        r = slope * (xv - ss[j]) + fj
+        if math.isnan(r):
+            r = slope * (xv - ss[j + 1]) + fj1
+            if math.isnan(r) and fj == fj1:
+                r = fj
+        out[i] = r
+
+
+@njit(cache=True)
+def _rounds_kernel(c, u_st, s_st, ss, dt, t_junction, t_end, x0, x1, lo_t, hi_t, herm, p2b,
+                   vel_grid, acc_grid, vlim, alim, max_level, incremental, gl_x, gl_w, newton):
+    """Step 4's subdivision rounds in one call (the numpy rounds of
+    :func:`retime_curve` with ``compiled=False``, the same numbers): every curve piece p
+    cut into 2^level[p] retimed pieces between the junction times t_junction (M + 1,),
+    their boundary states by the chain rule (:func:`composed_derivatives`' arithmetic,
+    each round's new boundaries in one pass: their time law, its running maximum, the arc
+    length inversion, the chain rule), the ends set to x0, x1 at rest, the fits
+    (:func:`_fit_one`); a curve piece whose retimed pieces leave its box, or exceed a
+    limit (below ``max_level``), is cut finer; each round keeps the boundaries and fits
+    of the others (``incremental``).
+
+    Returns (status, bez (N, 8, 2), h (N,), piece (N,)): status 0 done, 1 a retimed piece
+    of zero or negative duration, 2 a piece out of its box at ``max_level``.
+    The caller checks the shapes."""
+    m = c.shape[0]
+    total = s_st[s_st.shape[0] - 1]
+    level = np.ones(m, dtype=np.int64)
+    changed = np.ones(m, dtype=np.bool_)
+    old_start = np.zeros(m, dtype=np.int64)
+    old_n = np.ones(m, dtype=np.int64)
+    start = np.zeros(m, dtype=np.int64)
+    bad = np.zeros(m, dtype=np.bool_)
+    loose = np.zeros(m, dtype=np.bool_)
+    der = np.empty((0, 4, 2))
+    bez = np.empty((0, 8, 2))
+    inside = np.empty(0, dtype=np.bool_)
+    over = np.empty(0, dtype=np.bool_)
+    e = np.empty((8, 2))
+    coef = np.empty((8, 2))
+    dsc = np.zeros((4, 2))
+    fresh = True  # no boundary or fit known (the first round, or not incremental)
+    while True:
+        nb = 0
+        for p in range(m):
+            start[p] = nb
+            nb += 1 << level[p]
+        piece = np.empty(nb, dtype=np.int64)
+        bounds = np.empty(nb + 1)
+        for p in range(m):
+            n_sub = 1 << level[p]
+            a = t_junction[p]
+            w = t_junction[p + 1] - a
+            for loc in range(n_sub):
+                piece[start[p] + loc] = p
+                bounds[start[p] + loc] = a + (loc / n_sub) * w
+        bounds[nb] = t_end
+        h = np.empty(nb)
+        for i in range(nb):
+            h[i] = bounds[i + 1] - bounds[i]
+            if not h[i] > 0.0:
+                return 1, bez, h, piece
+        nd = np.empty((nb + 1, 4, 2))
+        new = np.ones(nb + 1, dtype=np.bool_)
+        if not fresh:  # the boundaries known before (the same times: k / n == 2k / 2n)
+            for p in range(m):
+                n_sub = 1 << level[p]
+                ratio = n_sub // old_n[p]
+                for loc in range(n_sub):
+                    if loc % ratio == 0:
+                        i = start[p] + loc
+                        new[i] = False
+                        nd[i] = der[old_start[p] + loc // ratio]
+            new[nb] = False
+            nd[nb] = der[der.shape[0] - 1]
+        run = 0.0
+        first = True
+        jst = 0
+        for i in range(nb + 1):  # the new boundaries, in time order
+            if not new[i]:
+                continue
+            l0, l1, l2, l3 = _law_at(ss, dt, bounds[i])
+            tgt = min(max(l0, 0.0), total)
+            if first or tgt > run:
+                run = tgt
+            first = False
+            ug, jst = _invert_one(c, u_st, s_st, run, jst, gl_x, gl_w, newton)
+            _chain_one(c, ug, l1, l2, l3, nd, i, dsc)
+        for k in range(2):
+            nd[0, 0, k] = x0[k]
+            nd[nb, 0, k] = x1[k]
+            for r in range(1, 4):
+                nd[0, r, k] = 0.0
+                nd[nb, r, k] = 0.0
+        nbz = np.empty((nb, 8, 2))
+        nin = np.empty(nb, dtype=np.bool_)
+        nov = np.empty(nb, dtype=np.bool_)
+        for p in range(m):
+            n_sub = 1 << level[p]
+            for loc in range(n_sub):
+                i = start[p] + loc
+                if fresh or changed[p]:
+                    _fit_one(nd, h, i, piece, lo_t, hi_t, herm, p2b, vel_grid, acc_grid,
+                             vlim, alim, nbz, nin, nov, e, coef)
+                else:
+                    q = old_start[p] + loc
+                    nbz[i] = bez[q]
+                    nin[i] = inside[q]
+                    nov[i] = over[q]
+        der, bez, inside, over = nd, nbz, nin, nov
+        any_bad = False
+        any_loose = False
+        for p in range(m):
+            bad[p] = False
+            loose[p] = False
+        for i in range(nb):
+            if not inside[i]:
+                bad[piece[i]] = True
+            if over[i]:
+                loose[piece[i]] = True
+        for p in range(m):
+            if bad[p]:
+                any_bad = True
+                if level[p] >= max_level:
+                    return 2, bez, h, piece
+        for p in range(m):
+            if loose[p]:
+                if level[p] < max_level:
+                    any_loose = True
+                else:
+                    loose[p] = False
+        if not any_bad and not any_loose:
+            for k in range(2):
+                for r in range(4):
+                    bez[0, r, k] = x0[k]
+                    bez[nb - 1, 4 + r, k] = x1[k]
+            return 0, bez, h, piece
+        for p in range(m):
+            old_start[p] = start[p]
+            old_n[p] = 1 << level[p]
+            if bad[p]:
+                level[p] += 1
+            if loose[p]:
+                level[p] += 1
+            changed[p] = (1 << level[p]) != old_n[p]
+        fresh = not incremental
+
+
+_NO_GRID = np.empty(0)
+
+
 def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, amax: float,
                  ramp_s: float, samples: int = 16, max_level: int = 4,
                  tol: float = 1e-9, fit_tol: float = 0.01,
                  max_grid: int = 200_000, ramp_share: float = 0.1,
-                 incremental: bool = True) -> Optional[Retimed]:
+                 incremental: bool = True, compiled: bool = True) -> Optional[Retimed]:
     """The time-optimal traversal of a Bezier curve as C3 degree-7 pieces (module doc).
 
     Args:
@@ -529,6 +755,9 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
         incremental: refit at each level only the curve pieces whose level changed (their
             other boundaries and fits are kept; the same result); False refits every
             piece at every level (the reference the tests compare with).
+        compiled: the grid's times, the junction times and the subdivision rounds in
+            compiled kernels (:func:`_rounds_kernel`); False: the same steps in numpy
+            (the reference the tests compare with, bit for bit).
 
     Returns :class:`Retimed`, or None when some piece cannot be kept inside its box at the
     finest level or the curve is degenerate (the caller keeps the QP's own timing).
@@ -551,18 +780,37 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
     ramp_s = min(float(ramp_s), float(ramp_share) * t[-1])  # short moves: a narrower one
     dt = max(ramp_s / 16.0, t[-1] / max_grid)  # long trajectories: a wider kernel
     n = max(int(math.ceil(t[-1] / dt)), 8)
-    tg = np.linspace(0.0, t[-1], n + 1)
-    dt = tg[1] - tg[0]
     half = 8
     kern = _cubic_bspline(np.linspace(-2.0, 2.0, 2 * half + 1))
     kern /= kern.sum()
     ss = np.empty(n + 1 + 2 * half)  # the 'valid' convolution of the padded samples
-    _smoothed_law(t, s, v, np.ascontiguousarray(ds), tg, kern, total, ss)
+    lo_t, hi_t = lo - tol, hi + tol
+    vlim, alim = vmax * (1.0 + fit_tol), amax * (1.0 + fit_tol)
+    if compiled:  # the grid np.linspace(0, t[-1], n + 1) and the samples' times computed inside
+        dt = _linspace_at(1, n + 1, float(t[-1]), float(t[-1]) / n)
+        _smoothed_law(t, s, v, np.ascontiguousarray(ds), _NO_GRID, n + 1, float(t[-1]), kern,
+                      total, ss)
+        t_junction = np.empty(m + 1)
+        _junction_times(np.ascontiguousarray(s[junction]), ss, dt, t_junction)
+        t_end = (ss.shape[0] - 1) * dt
+        t_junction[0], t_junction[-1] = 0.0, t_end
+        status, bez, h, piece = _rounds_kernel(
+            np.ascontiguousarray(c, dtype=np.float64), np.ascontiguousarray(u_st),
+            np.ascontiguousarray(s), ss, float(dt), t_junction, float(t_end),
+            np.ascontiguousarray(x[0], dtype=np.float64), np.ascontiguousarray(x[1], dtype=np.float64),
+            np.ascontiguousarray(lo_t, dtype=np.float64), np.ascontiguousarray(hi_t, dtype=np.float64),
+            _HERMITE, POWER_TO_BEZIER, _VEL_GRID, _ACC_GRID, float(vlim), float(alim),
+            int(max_level), bool(incremental), _GL_X, _GL_W, 4)
+        if status != 0:
+            return None
+        return Retimed(ctrl=bez, durations=h, piece=piece, topp_duration_s=float(t[-1]))
+    tg = np.linspace(0.0, t[-1], n + 1)
+    dt = tg[1] - tg[0]
+    _smoothed_law(t, s, v, np.ascontiguousarray(ds), tg, 0, 0.0, kern, total, ss)
     tt = np.arange(ss.shape[0]) * dt  # the new time of ss (starts at rest)
     t_junction = np.interp(s[junction], ss, tt)  # (M + 1,) when the curve's junctions are passed
     t_junction[0], t_junction[-1] = 0.0, tt[-1]
     level = np.ones(m, dtype=np.int64)  # pieces per curve piece = 2^level
-    lo_t, hi_t = lo - tol, hi + tol
     bez = over = inside = der = None
     changed = np.ones(m, dtype=bool)  # curve pieces whose level changed (all at first)
     old_start = old_n = None
@@ -604,7 +852,7 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
         der[-1, 1:] = 0.0
         q = np.nonzero(redo)[0]
         _fit_kernel(der, h, q, piece, lo_t, hi_t, _HERMITE, POWER_TO_BEZIER, _VEL_GRID,
-                    _ACC_GRID, vmax * (1.0 + fit_tol), amax * (1.0 + fit_tol), bez, inside, over)
+                    _ACC_GRID, vlim, alim, bez, inside, over)
         bad = np.unique(piece[~inside])
         if (level[bad] >= max_level).any():
             return None

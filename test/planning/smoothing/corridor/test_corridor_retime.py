@@ -150,8 +150,11 @@ def test_compiled_smoothed_law_matches_the_numpy_steps():
     want = np.convolve(np.concatenate((np.zeros(16), sg, np.full(16, total))), kern, mode="valid")
     want = np.maximum.accumulate(np.clip(want, 0.0, total))
     got = np.empty(tg.shape[0] + 16)
-    _smoothed_law(t, s, v, ds, tg, kern, total, got)
+    _smoothed_law(t, s, v, ds, tg, 0, 0.0, kern, total, got)
     assert got.shape == want.shape and np.abs(got - want).max() <= 1e-12 * total
+    uniform = np.empty(tg.shape[0] + 16)  # the grid's times computed inside: the same numbers
+    _smoothed_law(t, s, v, ds, np.empty(0), tg.shape[0], float(t[-1]), kern, total, uniform)
+    assert np.array_equal(uniform, got)
 
 
 def _retime_args_of(plan):
