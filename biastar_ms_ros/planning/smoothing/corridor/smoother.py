@@ -60,6 +60,7 @@ from .boxes import corridor_boxes
 from .options import MAX_BOXES, MAX_PIECES, Corridor, CorridorOptions, CorridorResult
 from .pieces import box_junctions, drop_empty_pieces, merge_boxes, piece_polyline
 from .retime import retime_curve
+from .sampled import sampled_scale_cells
 from .solvers.osqp import solve_short
 from .solvers.windows import solve_windows
 from .timing import path_trapezoid_times
@@ -205,7 +206,15 @@ def _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid, points_w
     scale, or retimed (:mod:`.retime`) when that is faster."""
     res = float(grid.resolution)
     corridor = Corridor(boxes=boxes, piece_box=piece_box, path_rc=path)
-    qp_poly = _to_world(ctrl, tn * tm, origin, grid, points_world, solver)
+    qp_t = tn * tm
+    qp_duration_s = float(np.asarray(qp_t, dtype=float).sum())  # the QP polynomial's
+    qp_cache: list[PiecewisePolynomial] = []
+
+    def qp_poly() -> PiecewisePolynomial:  # built only when the QP's timing may be kept
+        if not qp_cache:
+            qp_cache.append(_to_world(ctrl, qp_t, origin, grid, points_world, solver))
+        return qp_cache[0]
+
     poly, k, k_qp = None, 1.0, None  # k_qp: the exact scale of the QP's timing, when needed
     retimed = "off"
     if options.retime:
@@ -219,17 +228,17 @@ def _finish(ctrl, tn, tm, boxes, piece_box, path, lo, hi, origin, grid, points_w
             k2 = limit_time_scale(cand, limits, allow_speedup=True)
             # the QP's timing scaled to the limits takes at least its sampled bound: the
             # exact (root-found) scale only when that bound does not already lose
-            if k2 * cand.duration_s >= sampled_scale(qp_poly, limits) * qp_poly.duration_s:
-                k_qp = limit_time_scale(qp_poly, limits, allow_speedup=True)
-            if k_qp is None or k2 * cand.duration_s < k_qp * qp_poly.duration_s:
+            if k2 * cand.duration_s >= sampled_scale_cells(ctrl, qp_t, res, limits) * qp_duration_s:
+                k_qp = limit_time_scale(qp_poly(), limits, allow_speedup=True)
+            if k_qp is None or k2 * cand.duration_s < k_qp * qp_duration_s:
                 poly, k = cand.time_scaled(k2), k2
                 corridor = Corridor(boxes=boxes, piece_box=piece_box[rt.piece], path_rc=path)
                 retimed = f"{rt.durations.shape[0]} piece(s)"
             else:
                 retimed = f"slower ({k2 * cand.duration_s:.4g} s)"
     if poly is None:
-        k = k_qp if k_qp is not None else limit_time_scale(qp_poly, limits, allow_speedup=True)
-        poly = qp_poly.time_scaled(k)
+        k = k_qp if k_qp is not None else limit_time_scale(qp_poly(), limits, allow_speedup=True)
+        poly = qp_poly().time_scaled(k)
     msg = (f"corridor: {boxes.shape[0]} box(es), {what}, {solves} QP solve(s), "
            f"{accepted} refinement step(s) kept, retimed {retimed}, time scale {k:.4g}")
     poly.message = msg
