@@ -178,15 +178,17 @@ def test_the_bezier_result_does_not_depend_on_the_chunking(monkeypatch):
 @pytest.mark.parametrize("how", ["timeout", "cancelled"])
 def test_a_budget_spent_during_the_time_refinement_starts_no_further_solve(monkeypatch, how):
     budget, calls = Switch(), []
-    real = ta_.solve_prepared
 
-    def solve(prep, t):  # the refinement's banded solves: spend the budget in the second
-        calls.append(len(calls))
-        if len(calls) == 2:
-            budget.spend(how)
-        return real(prep, t)
+    def counted(real):
+        def solve(*args):  # the refinement's rounds (one banded solve each): spend the
+            calls.append(len(calls))  # budget in the second
+            if len(calls) == 2:
+                budget.spend(how)
+            return real(*args)
+        return solve
 
-    monkeypatch.setattr(ta_, "solve_prepared", solve)
+    for name in ("refine_objective_kernel", "refine_trial_kernel"):
+        monkeypatch.setattr(ta_, name, counted(getattr(ta_, name)))
     with pytest.raises(PlanInterrupted) as err:
         smooth_safe(line(400), LIM, always_free, 0.025,
                     SmoothingOptions(method="minimum_snap", budget=budget))

@@ -22,14 +22,16 @@ import math
 from typing import Callable, Optional
 
 import numpy as np
-from numba import njit
 
 from ...polyline import as_points
 from ...trajectory import Limits
-from ..bernstein import N_COEF, derivative_basis
-from ..errors import MinSnapError
-from ..polynomial import PEAK_GRID, PiecewisePolynomial
-from .solvers.banded import prepare_points, solve_prepared
+from ..bernstein import N_COEF
+from ..polynomial import PiecewisePolynomial
+from .solvers.banded import prepare_points
+from .timing_kernels import (OK, PEAK_BASIS_A, PEAK_BASIS_V, neighbour_ratio_kernel,
+                             profile_times_kernel, reachable_speeds_kernel,
+                             refine_objective_kernel, refine_trial_kernel,
+                             sampled_peaks_kernel)
 
 
 #: The time allocations of :func:`allocate_segment_times` (``method=``; the first is the
@@ -104,25 +106,15 @@ def reachable_speeds(speed_caps: np.ndarray, lengths_m: np.ndarray, accel: float
     the previous station), one backward pass (can still slow down for the next one).
     ``accel`` > 0 (m/s^2), lengths >= 0 (the callers' limits and lengths; values are
     not checked: they cannot make the kernel index out of range).  The shapes are
-    validated here, then compiled (:func:`_reachable_speeds_kernel`).  Returns a new array."""
+    validated here, then compiled (:func:`~.timing_kernels.reachable_speeds_kernel`).  Returns a new array."""
     v = np.array(speed_caps, dtype=np.float64).reshape(-1)
     ds = _writable(np.ascontiguousarray(lengths_m, dtype=np.float64).reshape(-1))
     a = float(accel)
     if v.shape[0] and ds.shape[0] != v.shape[0] - 1:
         raise ValueError(f"expected {v.shape[0] - 1} lengths, got {ds.shape[0]}")
     if v.shape[0] > 1:
-        _reachable_speeds_kernel(v, ds, a)
+        reachable_speeds_kernel(v, ds, a)
     return v
-
-
-@njit(cache=True, nogil=True)
-def _reachable_speeds_kernel(v, ds, a):
-    """In place on v (K,); ds (K-1,), a > 0 (contract checked by :func:`reachable_speeds`)."""
-    k = v.shape[0]
-    for i in range(k - 1):
-        v[i + 1] = min(v[i + 1], math.sqrt(v[i] * v[i] + 2.0 * a * ds[i]))
-    for i in range(k - 2, -1, -1):
-        v[i] = min(v[i], math.sqrt(v[i + 1] * v[i + 1] + 2.0 * a * ds[i]))
 
 
 def profile_segment_times(
@@ -191,20 +183,16 @@ def curvature_limited_speed_profile(
 def limit_neighbour_ratio(durations: np.ndarray, max_ratio: float) -> np.ndarray:
     """Raise durations (s) so no segment is shorter than its neighbour / ``max_ratio``.
 
-    Equivalent to T_i = max_j T_j / max_ratio^|i - j| (one forward, one backward pass).
-    Only ever lengthens segments.
+    Equivalent to T_i = max_j T_j / max_ratio^|i - j| (one forward, one backward pass in
+    log space: log T_i = max_j (log T_j - |i - j| log r), raised only where that exceeds
+    T_i by more than a relative 1e-12).  Only ever lengthens segments; unchanged when
+    ``max_ratio`` < 1, fewer than 2 durations or one <= 0.  ``durations`` (S,) (flattened);
+    returns a new array.  Compiled (:func:`~.timing_kernels.neighbour_ratio_kernel`).
     """
-    t = np.asarray(durations, dtype=float).copy()
+    t = np.array(durations, dtype=np.float64).reshape(-1)
     r = float(max_ratio)
-    if not (r >= 1.0) or t.shape[0] < 2 or not (t > 0).all():
-        return t
-    # in log space: log T_i = max_j (log T_j - |i - j| log r), two running maxima
-    lr = math.log(r) * np.arange(t.shape[0])
-    lt = np.log(t)
-    fwd = np.maximum.accumulate(lt + lr) - lr
-    bwd = (np.maximum.accumulate((lt - lr)[::-1]) + lr[::-1])[::-1]
-    need = np.exp(np.maximum(fwd, bwd))
-    return np.where(need > t * (1.0 + 1e-12), need, t)
+    neighbour_ratio_kernel(t, r, np.empty(t.shape[0]))
+    return t
 
 
 def allocate_segment_times(
@@ -231,10 +219,17 @@ def allocate_segment_times(
     the shape; the final times are refined and scaled afterwards so the limits hold.
     """
     pts = as_points(points)
+    if method == "profile":  # one compiled pass (the functions above, the same values)
+        limits.validate()
+        s = pts.shape[0] - 1
+        t = np.empty(s)
+        profile_times_kernel(np.ascontiguousarray(pts), float(limits.max_velocity),
+                             float(limits.max_acceleration), 0.5,
+                             1.0 if max_ratio is None else float(max_ratio),
+                             max_ratio is not None, t, np.empty(2 * s + 1))
+        return t
     lengths = np.hypot(*np.diff(pts, axis=0).T)
-    if method == "profile":
-        t = profile_segment_times(lengths, cornering_knot_speeds(pts, limits), limits)
-    elif method == "trapezoid":
+    if method == "trapezoid":
         t = rest_to_rest_time(lengths, limits)
     elif method == "proportional":
         t = lengths / limits.max_velocity
@@ -259,7 +254,7 @@ def sampled_segment_peaks(coeffs: np.ndarray, durations: np.ndarray) -> tuple[np
     (``PiecewisePolynomial.segment_max_speed`` / ``segment_max_acceleration``), good
     enough to steer the time refinement; the final limit check always uses exact maxima.
     ``coeffs``: (S, 8, 2) tau-coefficients (metres); ``durations``: (S,) seconds.
-    Validated here, then one compiled pass (:func:`_sampled_peaks_kernel`).
+    Validated here, then one compiled pass (:func:`~.timing_kernels.sampled_peaks_kernel`).
     """
     c = _writable(np.ascontiguousarray(coeffs, dtype=np.float64))
     t = _writable(np.ascontiguousarray(durations, dtype=np.float64).reshape(-1))
@@ -267,44 +262,8 @@ def sampled_segment_peaks(coeffs: np.ndarray, durations: np.ndarray) -> tuple[np
         raise ValueError(f"expected (S, {N_COEF}, 2) coefficients and (S,) durations, "
                          f"got {c.shape} and {t.shape}")
     vmax, amax = np.empty(t.shape[0]), np.empty(t.shape[0])
-    _sampled_peaks_kernel(c, t, _PEAK_BASIS_V, _PEAK_BASIS_A, vmax, amax)
+    sampled_peaks_kernel(c, t, PEAK_BASIS_V, PEAK_BASIS_A, vmax, amax)
     return vmax, amax
-
-
-#: (PEAK_GRID, 8) tau-derivative bases of order 1 and 2 (:func:`derivative_basis`)
-_PEAK_BASIS_V = np.ascontiguousarray(derivative_basis(PEAK_GRID, 1))
-_PEAK_BASIS_A = np.ascontiguousarray(derivative_basis(PEAK_GRID, 2))
-
-
-@njit(cache=True, nogil=True)
-def _sampled_peaks_kernel(c, t, bv, ba, vmax, amax):
-    """Contract (checked by :func:`sampled_segment_peaks`): c (S, 8, 2), t (S,), bv and
-    ba (G, 8) bases, vmax and amax (S,) outputs, all C-contiguous float64.  vmax[s] =
-    sqrt(max_g |bv[g] @ c[s]|^2) / t[s], amax[s] likewise with ba over t[s]^2 (the
-    basis products summed in coefficient order, like the matmul they replace)."""
-    s_count, n = c.shape[0], c.shape[1]
-    g_count = bv.shape[0]
-    for s in range(s_count):
-        bestv = -1.0
-        besta = -1.0
-        for g in range(g_count):
-            vx = 0.0
-            vy = 0.0
-            ax = 0.0
-            ay = 0.0
-            for j in range(n):
-                vx += bv[g, j] * c[s, j, 0]
-                vy += bv[g, j] * c[s, j, 1]
-                ax += ba[g, j] * c[s, j, 0]
-                ay += ba[g, j] * c[s, j, 1]
-            qv = vx * vx + vy * vy
-            qa = ax * ax + ay * ay
-            if qv > bestv or qv != qv:
-                bestv = qv
-            if qa > besta or qa != qa:
-                besta = qa
-        vmax[s] = math.sqrt(bestv) / t[s]
-        amax[s] = math.sqrt(besta) / (t[s] * t[s])
 
 
 def segment_limit_factors(coeffs: np.ndarray, durations: np.ndarray, limits: Limits) -> np.ndarray:
@@ -312,18 +271,6 @@ def segment_limit_factors(coeffs: np.ndarray, durations: np.ndarray, limits: Lim
     peaks): segment i alone would meet the limits with its time times f_i; > 1 = violating."""
     vpk, apk = sampled_segment_peaks(coeffs, durations)
     return np.maximum(vpk / limits.max_velocity, np.sqrt(apk / limits.max_acceleration))
-
-
-def _refine_objective(points: np.ndarray, t: np.ndarray, limits: Limits,
-                      prep: Optional[tuple] = None) -> tuple[float, np.ndarray, np.ndarray]:
-    """(duration after one global limit scale, per-segment factors f, coefficients
-    (S, 8, 2) of the banded solve) for segment times t (s); ``prep`` =
-    :func:`prepare_points` of ``points`` when already known."""
-    c = solve_prepared(prepare_points(points) if prep is None else prep, t)
-    f = segment_limit_factors(c, t, limits)
-    if not np.isfinite(f).all() or not (f > 0).all():
-        raise MinSnapError("non-finite or zero peaks")
-    return float(t.sum() * f.max()), f, c
 
 
 def refine_segment_times(
@@ -338,9 +285,10 @@ def refine_segment_times(
     """Per-segment time scaling: stretch the segments that break the limits, shrink the
     ones that do not use them, re-solve, repeat.
 
-    A single global scale slows every segment down as much as the worst one needs.  Here each solve (exact, :func:`solve_coefficients_banded`, a few
-    tenths of a millisecond) gives per-segment factors f_i = max(v_i / v_max,
-    sqrt(a_i / a_max)) (:func:`segment_limit_factors`; > 1 = segment i violates) and
+    A single global scale slows every segment down as much as the worst one needs.  Here
+    each solve (exact, :func:`~.banded.solve_coefficients_banded`) gives per-segment
+    factors f_i = max(v_i / v_max, sqrt(a_i / a_max)) (:func:`segment_limit_factors`;
+    > 1 = segment i violates) and
     the update is T_i <- T_i * f_i^gamma (then the neighbour ratio limit): violating
     segments get longer, segments below the limits shorter, a segment exactly at its
     limit keeps its time, so no segment within the limits is ever stretched.  A step is
@@ -349,38 +297,49 @@ def refine_segment_times(
     trial solves.  The caller then applies the global scale with the exact (root-found)
     maxima, which guarantees the limits.
 
-    Args: points (S+1, 2) metres; durations (S,) s; limits; ``poll``: called before every
-    solve (the plan's budget: it raises when spent), None: never.
+    Each round (the solve, its peaks and factors, the objective, the next trial's times) is
+    one compiled call (:func:`~.timing_kernels.refine_objective_kernel`,
+    :func:`~.timing_kernels.refine_trial_kernel`: the operations of the numpy code they
+    replaced, the same values); the points are validated once here.
+
+    Args: points (S+1, 2) metres; durations (S,) s (flattened); limits; ``poll``: called
+    before every solve (the plan's budget: it raises when spent), None: never.
     Returns (durations (S,) s, number of accepted steps); with ``return_coefficients``
     also the (S, 8, 2) coefficients of the banded solve
     (:func:`~.banded.solve_coefficients_banded`) at the returned durations, or None
     when the first solve failed (the caller then solves itself).
     """
-    t = np.asarray(durations, dtype=float).copy()
+    t = np.array(durations, dtype=np.float64).reshape(-1)
     if poll is not None:
         poll()
-    try:
-        prep = prepare_points(points)
-        best, f, c = _refine_objective(points, t, limits, prep)
-    except MinSnapError:
+    pts, origin, p = prepare_points(points)
+    s = t.shape[0]
+    if pts.shape[0] != s + 1 or s < 1:  # (the solve's MinSnapError: no refinement)
         return (t, 0, None) if return_coefficients else (t, 0)
+    origin = np.ascontiguousarray(origin)
+    vlim, alim = float(limits.max_velocity), float(limits.max_acceleration)
+    # the current and the trial solution: (durations, coefficients, sampled peaks, factors)
+    cur = (t, np.empty((s, N_COEF, 2)), np.empty(s), np.empty(s), np.empty(s))
+    nxt = (np.empty(s), np.empty((s, N_COEF, 2)), np.empty(s), np.empty(s), np.empty(s))
+    work = np.empty(s)
+    status, best = refine_objective_kernel(p, origin, cur[0], vlim, alim, *cur[1:])
+    if status != OK:
+        return (t, 0, None) if return_coefficients else (t, 0)
+    ratio = 1.0 if max_ratio is None else float(max_ratio)
     gamma, accepted = 1.0, 0
     for _ in range(max(0, int(iterations))):
         if poll is not None:
             poll()
-        trial = t * f ** gamma
-        if max_ratio is not None:
-            trial = limit_neighbour_ratio(trial, max_ratio)
-        try:
-            value, f_trial, c_trial = _refine_objective(points, trial, limits, prep)
-        except MinSnapError:
+        status, value = refine_trial_kernel(p, origin, cur[0], cur[4], gamma, ratio,
+                                            max_ratio is not None, vlim, alim, *nxt, work)
+        if status != OK:
             break
         if value < best:
-            t, f, best, c = trial, f_trial, value, c_trial
+            cur, nxt, best = nxt, cur, value
             accepted += 1
         else:
             gamma *= 0.5
-    return (t, accepted, c) if return_coefficients else (t, accepted)
+    return (cur[0], accepted, cur[1]) if return_coefficients else (cur[0], accepted)
 
 
 def limit_time_scale(poly: PiecewisePolynomial, limits: Limits, allow_speedup: bool = True) -> float:

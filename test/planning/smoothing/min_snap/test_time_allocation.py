@@ -246,4 +246,5 @@ def test_compiled_wrappers_accept_read_only_arrays():
     for e, g in zip(expected, got):
         for x, y in zip(np.atleast_2d(e), np.atleast_2d(g)):
             assert np.array_equal(x, y)
-    assert ta_._sampled_peaks_kernel.signatures == ta_._sampled_peaks_kernel.signatures[:1]
+    kernel = ta_.sampled_peaks_kernel
+    assert kernel.signatures == kernel.signatures[:1]

@@ -90,19 +90,6 @@ def solve_prepared(prep: tuple, durations: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True, nogil=True)
-def _band_entry(diag, coup, i, j):
-    """H[i, j] (j <= i <= j + 5) of the block-tridiagonal H: diagonal blocks ``diag``
-    (K, 3, 3), coupling blocks ``coup`` (K - 1, 3, 3) = H[block k, block k + 1]."""
-    bi, a = i // 3, i % 3
-    bj, b = j // 3, j % 3
-    if bi == bj:
-        return diag[bi, a, b]
-    if bi == bj + 1:
-        return coup[bj, b, a]  # H[i, j] = H[j, i], j in block bi - 1
-    return 0.0
-
-
-@njit(cache=True, nogil=True)
 def _banded_kernel(p, t, k00, k11, k01, k0p, k1p, hinv, out):
     """Minimum snap coefficients by elimination (see :func:`solve_coefficients_banded`).
 
@@ -111,7 +98,12 @@ def _banded_kernel(p, t, k00, k11, k01, k0p, k1p, hinv, out):
     Hermite tables of this module (``k0p``, ``k1p``: rows summing to 0, used through their
     second column on segment vectors); out (S, 8, 2) receives the tau-coefficients
     (relative to the first point).  Returns 0, or i > 0 when the i-th leading minor of the
-    equilibrated system is not positive definite (``out`` undefined then)."""
+    equilibrated system is not positive definite (``out`` undefined then).
+
+    The system is built block by block straight into its band (``hb[i, d]`` = the
+    equilibrated H[i, i - d]); the Cholesky rows and the two substitutions are written out
+    for the full band (rows >= 5) with both axes in one pass, each sum in the order of
+    the generic loop (q ascending), so the values do not depend on that layout."""
     s = t.shape[0]
     mean = 0.0
     for i in range(s):
@@ -129,30 +121,42 @@ def _banded_kernel(p, t, k00, k11, k01, k0p, k1p, hinv, out):
     if s > 1:
         kn = s - 1  # free knots 1..S-1 -> block k = knot k + 1
         n = 3 * kn
-        diag = np.empty((kn, 3, 3))
-        coup = np.empty((max(kn - 1, 1), 3, 3))
+        band = _BAND_U
+        diag = np.empty((3, 3))  # H[block k, block k]
+        coup = np.empty((3, 3))  # H[block k - 1, block k]
+        hb = np.zeros((n, band + 1))  # hb[i, d] = H[i, i - d] * scale[i] * scale[i - d]
         rhs = np.empty((n, 2))
+        scale = np.empty(n)  # Jacobi equilibration: 1 / sqrt(H[i, i])
         for k in range(kn):
             e, f = k, k + 1  # segment ending at the knot, segment starting at it
             for a in range(3):
                 for b in range(3):
-                    diag[k, a, b] = (w[e] * sc[e, a] * sc[e, b] * k11[a, b]
-                                     + w[f] * sc[f, a] * sc[f, b] * k00[a, b])
-                    if k < kn - 1:
-                        coup[k, a, b] = w[f] * sc[f, a] * sc[f, b] * k01[a, b]
+                    diag[a, b] = (w[e] * sc[e, a] * sc[e, b] * k11[a, b]
+                                  + w[f] * sc[f, a] * sc[f, b] * k00[a, b])
                 for ax in range(2):  # by segment vectors: K0P, K1P rows sum to 0 (translation)
                     g = (w[e] * sc[e, a] * k1p[a, 1] * (p[e + 1, ax] - p[e, ax])
                          + w[f] * sc[f, a] * k0p[a, 1] * (p[f + 1, ax] - p[f, ax]))
                     rhs[3 * k + a, ax] = -g
-        scale = np.empty(n)
-        for i in range(n):
-            scale[i] = 1.0 / math.sqrt(diag[i // 3, i % 3, i % 3])
-        band = 5
+            for a in range(3):
+                scale[3 * k + a] = 1.0 / math.sqrt(diag[a, a])
+            for a in range(3):
+                i = 3 * k + a
+                for b in range(a + 1):  # this block, columns <= i
+                    hb[i, a - b] = diag[a, b] * scale[i] * scale[3 * k + b]
+                if k > 0:  # the previous block: H[i, j] = H[j, i] = coup[b, a]
+                    for b in range(3):
+                        j = 3 * (k - 1) + b
+                        if i - j <= band:
+                            hb[i, i - j] = coup[b, a] * scale[i] * scale[j]
+            if k < kn - 1:
+                for a in range(3):
+                    for b in range(3):
+                        coup[a, b] = w[f] * sc[f, a] * sc[f, b] * k01[a, b]
         low = np.zeros((n, band + 1))  # low[i, d] = L[i, i - d] of the Cholesky factor
-        for i in range(n):
-            for j in range(max(0, i - band), i + 1):
-                acc = _band_entry(diag, coup, i, j) * scale[i] * scale[j]
-                for q in range(max(0, i - band), j):
+        for i in range(min(n, band)):  # the first rows: a partial band
+            for j in range(i + 1):
+                acc = hb[i, i - j]
+                for q in range(j):
                     acc -= low[i, i - q] * low[j, j - q]
                 if i == j:
                     if not acc > 0.0:
@@ -160,20 +164,59 @@ def _banded_kernel(p, t, k00, k11, k01, k0p, k1p, hinv, out):
                     low[i, 0] = math.sqrt(acc)
                 else:
                     low[i, i - j] = acc / low[j, 0]
+        for i in range(band, n):  # the full band (band = 5), q = i - 5 .. j - 1 in order
+            l5 = hb[i, 5] / low[i - 5, 0]
+            l4 = (hb[i, 4] - l5 * low[i - 4, 1]) / low[i - 4, 0]
+            l3 = (hb[i, 3] - l5 * low[i - 3, 2] - l4 * low[i - 3, 1]) / low[i - 3, 0]
+            l2 = (hb[i, 2] - l5 * low[i - 2, 3] - l4 * low[i - 2, 2]
+                  - l3 * low[i - 2, 1]) / low[i - 2, 0]
+            l1 = (hb[i, 1] - l5 * low[i - 1, 4] - l4 * low[i - 1, 3] - l3 * low[i - 1, 2]
+                  - l2 * low[i - 1, 1]) / low[i - 1, 0]
+            acc = hb[i, 0] - l5 * l5 - l4 * l4 - l3 * l3 - l2 * l2 - l1 * l1
+            if not acc > 0.0:
+                return i + 1
+            low[i, 0] = math.sqrt(acc)
+            low[i, 1] = l1
+            low[i, 2] = l2
+            low[i, 3] = l3
+            low[i, 4] = l4
+            low[i, 5] = l5
         y = np.empty((n, 2))
-        for ax in range(2):
-            for i in range(n):  # L y = scale * rhs
-                acc = rhs[i, ax] * scale[i]
-                for q in range(max(0, i - band), i):
-                    acc -= low[i, i - q] * y[q, ax]
-                y[i, ax] = acc / low[i, 0]
-            for i in range(n - 1, -1, -1):  # L^T z = y
-                acc = y[i, ax]
-                for q in range(i + 1, min(n, i + band + 1)):
-                    acc -= low[q, q - i] * y[q, ax]
-                y[i, ax] = acc / low[i, 0]
-            for i in range(n):
-                x[i // 3 + 1, i % 3, ax] = y[i, ax] * scale[i]
+        for i in range(n):  # L y = scale * rhs
+            acc0 = rhs[i, 0] * scale[i]
+            acc1 = rhs[i, 1] * scale[i]
+            if i >= band:
+                acc0 = (acc0 - low[i, 5] * y[i - 5, 0] - low[i, 4] * y[i - 4, 0]
+                        - low[i, 3] * y[i - 3, 0] - low[i, 2] * y[i - 2, 0]
+                        - low[i, 1] * y[i - 1, 0])
+                acc1 = (acc1 - low[i, 5] * y[i - 5, 1] - low[i, 4] * y[i - 4, 1]
+                        - low[i, 3] * y[i - 3, 1] - low[i, 2] * y[i - 2, 1]
+                        - low[i, 1] * y[i - 1, 1])
+            else:
+                for q in range(i):
+                    acc0 -= low[i, i - q] * y[q, 0]
+                    acc1 -= low[i, i - q] * y[q, 1]
+            y[i, 0] = acc0 / low[i, 0]
+            y[i, 1] = acc1 / low[i, 0]
+        for i in range(n - 1, -1, -1):  # L^T z = y
+            acc0 = y[i, 0]
+            acc1 = y[i, 1]
+            if i + band < n:
+                acc0 = (acc0 - low[i + 1, 1] * y[i + 1, 0] - low[i + 2, 2] * y[i + 2, 0]
+                        - low[i + 3, 3] * y[i + 3, 0] - low[i + 4, 4] * y[i + 4, 0]
+                        - low[i + 5, 5] * y[i + 5, 0])
+                acc1 = (acc1 - low[i + 1, 1] * y[i + 1, 1] - low[i + 2, 2] * y[i + 2, 1]
+                        - low[i + 3, 3] * y[i + 3, 1] - low[i + 4, 4] * y[i + 4, 1]
+                        - low[i + 5, 5] * y[i + 5, 1])
+            else:
+                for q in range(i + 1, n):
+                    acc0 -= low[q, q - i] * y[q, 0]
+                    acc1 -= low[q, q - i] * y[q, 1]
+            y[i, 0] = acc0 / low[i, 0]
+            y[i, 1] = acc1 / low[i, 0]
+        for i in range(n):
+            x[i // 3 + 1, i % 3, 0] = y[i, 0] * scale[i]
+            x[i // 3 + 1, i % 3, 1] = y[i, 1] * scale[i]
     d = np.empty(8)
     for i in range(s):
         for ax in range(2):
@@ -185,9 +228,11 @@ def _banded_kernel(p, t, k00, k11, k01, k0p, k1p, hinv, out):
                 d[1 + a] = sc[i, a] * x[i, a, ax]
                 d[5 + a] = sc[i, a] * x[i + 1, a, ax]
             for r in range(8):
-                acc = 0.0
+                acc = 0.0  # (never -0: skipping the exact zeros of hinv changes no bit)
                 for q in range(8):
-                    acc += hinv[r, q] * d[q]
+                    h = hinv[r, q]
+                    if h != 0.0:
+                        acc += h * d[q]
                 out[i, r, ax] = acc
             out[i, 0, ax] += p[i, ax]
     return 0
