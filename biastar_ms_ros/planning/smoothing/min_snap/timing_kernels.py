@@ -14,9 +14,10 @@ same bits (``test_timing_kernels.py`` compares them with that numpy code):
   ``exp`` / ``log`` could differ from libm by an ulp, and so could these kernels' results
   from the numpy code's).
 
-Divisions follow numpy too (``error_model='numpy'``: x / 0 is inf or NaN, not an error) in
-the kernels that replace numpy code; the banded solve and the sampled peaks keep numba's
-default, as before.  Units: metres, seconds, m/s, m/s^2.  Contracts (shapes, finiteness) are
+Divisions follow numpy too (``error_model='numpy'``: x / 0 is inf or NaN, not an error), here
+and in the banded solve they call: a kernel compiled first as another kernel's callee keeps
+that caller's error model for every later call too, so one model for all of them keeps the
+results independent of which one was compiled first.  Units: metres, seconds, m/s, m/s^2.  Contracts (shapes, finiteness) are
 the callers'.
 """
 
@@ -218,7 +219,7 @@ def profile_times_kernel(pts, vmax, amax, turn_fraction, ratio, use_ratio, out, 
         neighbour_ratio_kernel(out, ratio, work[:s])
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def sampled_peaks_kernel(c, t, bv, ba, vmax, amax):
     """Contract (checked by :func:`~.time_allocation.sampled_segment_peaks`): c (S, 8, 2),
     t (S,), bv and ba (G, 8) bases, vmax and amax (S,) outputs, all C-contiguous float64.

@@ -267,13 +267,17 @@ def test_banded_kernel_is_the_generic_band_loop_bit_for_bit(limits):
 
 
 def _banded_outcome(kernel, points, t):
+    """(0, coefficients) of a solve that succeeds, else ('failed', None): not positive
+    definite, non-finite coefficients (what ``solve_prepared`` rejects) or, with the old
+    kernel's numba default error model, ``ZeroDivisionError``."""
     try:
-        return _banded(kernel, points, t)
-    except ZeroDivisionError:  # (durations 1e30 apart: numba's division error, as before)
-        return "ZeroDivisionError", None
+        info, out = _banded(kernel, points, t)
+    except ZeroDivisionError:
+        return "failed", None
+    return (0, out) if info == 0 and np.isfinite(out).all() else ("failed", None)
 
 
-def test_banded_kernel_fails_the_same_way_on_absurd_durations():
+def test_banded_kernel_fails_where_the_old_one_failed_on_absurd_durations():
     rng = np.random.default_rng(8)
     outcomes = set()
     for k in range(300):
@@ -284,8 +288,12 @@ def test_banded_kernel_fails_the_same_way_on_absurd_durations():
         assert info == info_ref, k
         if info == 0:
             assert _same(got, ref), k
-        outcomes.add(info if isinstance(info, str) else min(info, 1))
-    assert outcomes == {0, 1, "ZeroDivisionError"}  # solved, not positive definite, error
+        outcomes.add(info)
+    assert outcomes == {0, "failed"}
+    t = np.ones(5)
+    t[2] = 1e-60  # tn^-7 overflows: a failed minor or non-finite values, never an exception
+    with pytest.raises(MinSnapError):
+        banded_.solve_coefficients_banded(random_walk(6), t)
 
 
 def _refine_cases():
@@ -322,17 +330,14 @@ def test_refinement_with_bad_durations_or_points_is_the_python_loop():
     bad = [t[:-1], np.r_[t[:-1], np.nan], np.r_[t[:-1], np.inf], np.r_[t[:-1], 0.0],
            np.r_[t[:-1], -1.0], np.r_[t[:-1], 1e-300], t * 1e300, t * 1e-300, t[:0]]
     for times in bad:
-        try:
-            ref = _refine_ref(pts, times, LIM)
-        except ZeroDivisionError:  # (1e-300 s next to 1 s: numba's division error, as before)
-            with pytest.raises(ZeroDivisionError):
-                ta_.refine_segment_times(pts, times, LIM)
-            continue
+        ref = _refine_ref(pts, times, LIM)
         got = ta_.refine_segment_times(pts, times, LIM, return_coefficients=True)
         assert _same(got[0], ref[0]) and got[1] == ref[1]
         assert (got[2] is None) == (ref[2] is None)
         if ref[2] is not None:
             assert _same(got[2], ref[2])
+        if times.shape == t.shape and times[-1] == 1e-300:  # no solve: the times unchanged
+            assert got[1] == 0 and got[2] is None and _same(got[0], times)
     with pytest.raises(ValueError):  # non-finite points: as_points' error, as before
         ta_.refine_segment_times(np.array([[0.0, 0.0], [np.nan, 1.0]]), np.ones(1), LIM)
 

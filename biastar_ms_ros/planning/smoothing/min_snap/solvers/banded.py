@@ -89,7 +89,7 @@ def solve_prepared(prep: tuple, durations: np.ndarray) -> np.ndarray:
     return c
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _banded_kernel(p, t, k00, k11, k01, k0p, k1p, hinv, out):
     """Minimum snap coefficients by elimination (see :func:`solve_coefficients_banded`).
 
@@ -98,7 +98,11 @@ def _banded_kernel(p, t, k00, k11, k01, k0p, k1p, hinv, out):
     Hermite tables of this module (``k0p``, ``k1p``: rows summing to 0, used through their
     second column on segment vectors); out (S, 8, 2) receives the tau-coefficients
     (relative to the first point).  Returns 0, or i > 0 when the i-th leading minor of the
-    equilibrated system is not positive definite (``out`` undefined then).
+    equilibrated system is not positive definite (``out`` undefined then).  Divisions are
+    IEEE (``error_model='numpy'``): durations so far apart that tn^7 under- or overflows
+    give inf / NaN, i.e. a failed minor or non-finite coefficients, which the callers
+    reject (with numba's default model it raised ``ZeroDivisionError`` there, or not,
+    depending on which caller compiled it first: a callee keeps its first caller's model).
 
     The system is built block by block straight into its band (``hb[i, d]`` = the
     equilibrated H[i, i - d]); the Cholesky rows and the two substitutions are written out
