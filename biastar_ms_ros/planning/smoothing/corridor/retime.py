@@ -112,10 +112,30 @@ _VEL_GRID = np.ascontiguousarray(derivative_basis(9, 1))
 _ACC_GRID = np.ascontiguousarray(derivative_basis(9, 2))
 
 
+#: Below this squared norm (or with a NaN / inf) the sampled peak takes every sample's hypot.
+_PEAK_TINY = 1e-290
+
+
+@njit(cache=True)
+def _peak_norm(pk, col, m2, every):
+    """max over the rows g of pk (G, 6) of hypot(pk[g, col], pk[g, col + 1]), the same
+    number as over all rows: hypot only where the squared norm (held in the G rows of
+    pk[:, 4 + col // 2]) is within 1e-9 of the largest m2 (every row when ``every``: a
+    NaN or inf seen, or m2 below :data:`_PEAK_TINY`, where the squares lose precision).
+    Each other row's norm is below the largest by more than hypot's rounding."""
+    thr = m2 * (1.0 - 1e-9)
+    out = 0.0
+    for g in range(pk.shape[0]):
+        if every or pk[g, 4 + col // 2] >= thr:
+            out = max(out, math.hypot(pk[g, col], pk[g, col + 1]))
+    return out
+
+
 @njit(cache=True)
 def _fit_one(der, h, i, piece, lo_t, hi_t, herm, p2b, vel_grid, acc_grid, vlim, alim,
-             bez, inside, over, e, coef):
-    """One fit of :func:`_fit_kernel` (retimed piece i; e, coef (8, 2) scratch)."""
+             bez, inside, over, e, coef, pk):
+    """One fit of :func:`_fit_kernel` (retimed piece i; e, coef (8, 2) and pk (G, 6)
+    scratch)."""
     hq = h[i]
     pw = 1.0
     for r in range(4):  # scale d/dt -> d/dtau
@@ -140,8 +160,9 @@ def _fit_one(der, h, i, piece, lo_t, hi_t, herm, p2b, vel_grid, acc_grid, vlim, 
             if not (acc >= lo_t[pc, d] and acc <= hi_t[pc, d]):
                 ok = False
     inside[i] = ok
-    vm = 0.0
-    am = 0.0
+    mv = 0.0
+    ma = 0.0
+    odd = False  # a NaN or inf among the samples
     for g in range(vel_grid.shape[0]):
         vx = 0.0
         vy = 0.0
@@ -152,8 +173,20 @@ def _fit_one(der, h, i, piece, lo_t, hi_t, herm, p2b, vel_grid, acc_grid, vlim, 
             vy += vel_grid[g, b] * coef[b, 1]
             ax += acc_grid[g, b] * coef[b, 0]
             ay += acc_grid[g, b] * coef[b, 1]
-        vm = max(vm, math.hypot(vx, vy))
-        am = max(am, math.hypot(ax, ay))
+        sv = vx * vx + vy * vy
+        sa = ax * ax + ay * ay
+        pk[g, 0] = vx
+        pk[g, 1] = vy
+        pk[g, 2] = ax
+        pk[g, 3] = ay
+        pk[g, 4] = sv
+        pk[g, 5] = sa
+        if not (abs(sv) < math.inf and abs(sa) < math.inf):
+            odd = True
+        mv = max(mv, sv)
+        ma = max(ma, sa)
+    vm = _peak_norm(pk, 0, mv, odd or not mv >= _PEAK_TINY)  # the sampled peaks, as the
+    am = _peak_norm(pk, 2, ma, odd or not ma >= _PEAK_TINY)  # max of every sample's hypot
     over[i] = vm / hq > vlim or am / (hq * hq) > alim
 
 
@@ -168,9 +201,10 @@ def _fit_kernel(der, h, q, piece, lo_t, hi_t, herm, p2b, vel_grid, acc_grid, vli
     (acc_grid) alim.  The caller checks the shapes."""
     e = np.empty((8, 2))
     coef = np.empty((8, 2))
+    pk = np.empty((vel_grid.shape[0], 6))
     for qi in range(q.shape[0]):
         _fit_one(der, h, q[qi], piece, lo_t, hi_t, herm, p2b, vel_grid, acc_grid, vlim, alim,
-                 bez, inside, over, e, coef)
+                 bez, inside, over, e, coef, pk)
 
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
@@ -358,16 +392,108 @@ def _station_kernel(c, owner, tau, gl_x, gl_w, speed, cross, dsl):
             dsl[g] = half * acc
 
 
-def stations(c: np.ndarray, samples: int) -> tuple[np.ndarray, ...]:
+@njit(cache=True)
+def _nan_max(a, b):
+    """``np.maximum(a, b)`` of two floats (NaN if either is)."""
+    if a != a or b != b:
+        return a + b
+    return a if a >= b else b
+
+
+@njit(cache=True, error_model="numpy")
+def _stations_kernel(c, first, inner, last, gl_x, gl_w):
+    """Compiled :func:`stations` (its numpy steps' numbers): the stations of the first
+    piece at the parameters ``first``, of each inner piece at ``inner``, of the last at
+    ``last`` (one piece: ``first``), their parameter speeds, cross products and arc
+    length steps (:func:`_station_kernel`'s loops), the curvature (0 where the parameter
+    speed is below 1e-3 of its piece's largest), the piece ends merged.  Returns
+    (u, s, ds, kappa, junction) as :func:`stations`.  The caller checks the shapes."""
+    m = c.shape[0]
+    counts = np.empty(m, dtype=np.int64)
+    for p in range(m):
+        counts[p] = inner.shape[0]
+    counts[0] = first.shape[0]
+    if m > 1:
+        counts[m - 1] = last.shape[0]
+    n = 0
+    for p in range(m):
+        n += counts[p]
+    tau = np.empty(n)
+    owner = np.empty(n, dtype=np.int64)
+    g = 0
+    for p in range(m):
+        src = first if p == 0 else (last if p == m - 1 else inner)
+        for k in range(src.shape[0]):
+            tau[g] = src[k]
+            owner[g] = p
+            g += 1
+    speed = np.empty(n)
+    cross = np.empty(n)
+    dsl = np.empty(n)
+    _station_kernel(c, owner, tau, gl_x, gl_w, speed, cross, dsl)
+    kappa = np.empty(n)
+    g = 0
+    for p in range(m):
+        ref = speed[g]
+        for k in range(1, counts[p]):
+            ref = _nan_max(ref, speed[g + k])
+        for k in range(counts[p]):
+            sp = speed[g + k]
+            if sp > 1e-3 * ref:
+                kappa[g + k] = abs(cross[g + k]) / math.pow(max(sp, 1e-300), 3.0)
+            else:
+                kappa[g + k] = 0.0
+        g += counts[p]
+    kn = n - (m - 1)  # tau = 1 of pieces 0..M-2 dropped (the next piece's tau = 0)
+    u = np.empty(kn)
+    s = np.empty(kn)
+    kap = np.empty(kn)
+    ds = np.zeros(kn - 1)
+    junction = np.empty(m + 1, dtype=np.int64)
+    g = 0
+    r = 0
+    s_run = 0.0
+    for p in range(m):
+        junction[p] = r
+        for k in range(counts[p]):
+            if k == counts[p] - 1 and p < m - 1:  # dropped: its step (0) is added below
+                if g < n - 1:
+                    ds[r - 1] += dsl[g]
+                s_run += dsl[g]
+                g += 1
+                continue
+            u[r] = owner[g] + tau[g]
+            s[r] = s_run
+            if k == 0 and p > 0:  # the merged end: the larger curvature of the two
+                kap[r] = _nan_max(kappa[g], kappa[g - 1])
+            else:
+                kap[r] = kappa[g]
+            if g < n - 1:
+                ds[r] += dsl[g]
+                s_run += dsl[g]
+            r += 1
+            g += 1
+    junction[m] = kn - 1
+    return u, s, ds, kap, junction
+
+
+def stations(c: np.ndarray, samples: int, compiled: bool = True) -> tuple[np.ndarray, ...]:
     """Stations along a curve of M power-basis pieces c (M, 8, 2): (u (N,) the parameter
     piece index + tau, s (N,) arc length (Gauss-Legendre per step), ds (N - 1,) the steps
     (exact even where s rounds them away), kappa (N,) curvature,
     junction (M + 1,) the station index of every piece boundary).  ``samples`` equal
     steps of tau per piece; the end pieces (where the curve leaves / reaches rest and s
-    grows like tau^4) also get nodes at (j / samples)^4 from their rest end."""
+    grows like tau^4) also get nodes at (j / samples)^4 from their rest end.
+    ``compiled``: the steps after the parameters in one kernel (:func:`_stations_kernel`);
+    False: in numpy (the reference the tests compare with, bit for bit)."""
     m = c.shape[0]
     uni = np.linspace(0.0, 1.0, samples + 1)
     fine = np.unique(np.concatenate((uni, uni ** 4)))
+    if compiled:
+        ends = (np.unique(np.concatenate((fine, 1.0 - fine))),) * 2 if m == 1 else \
+            (fine, np.unique(1.0 - fine))
+        return _stations_kernel(np.ascontiguousarray(c, dtype=np.float64), ends[0], uni,
+                                ends[1], _GL_X, _GL_W)
     if m == 1:
         taus = [np.unique(np.concatenate((fine, 1.0 - fine)))]
     else:  # the first, the M - 2 inner pieces (all the same steps), the last
@@ -618,6 +744,7 @@ def _rounds_kernel(c, u_st, s_st, ss, dt, t_junction, t_end, x0, x1, lo_t, hi_t,
     over = np.empty(0, dtype=np.bool_)
     e = np.empty((8, 2))
     coef = np.empty((8, 2))
+    pk = np.empty((vel_grid.shape[0], 6))
     dsc = np.zeros((4, 2))
     fresh = True  # no boundary or fit known (the first round, or not incremental)
     while True:
@@ -681,7 +808,7 @@ def _rounds_kernel(c, u_st, s_st, ss, dt, t_junction, t_end, x0, x1, lo_t, hi_t,
                 i = start[p] + loc
                 if fresh or changed[p]:
                     _fit_one(nd, h, i, piece, lo_t, hi_t, herm, p2b, vel_grid, acc_grid,
-                             vlim, alim, nbz, nin, nov, e, coef)
+                             vlim, alim, nbz, nin, nov, e, coef, pk)
                 else:
                     q = old_start[p] + loc
                     nbz[i] = bez[q]
@@ -764,7 +891,7 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
     """
     c = np.matmul(np.linalg.inv(POWER_TO_BEZIER), ctrl)  # (M, 8, 2) power basis in tau
     m = c.shape[0]
-    u_st, s, ds, kap, junction = stations(c, int(samples))
+    u_st, s, ds, kap, junction = stations(c, int(samples), compiled)
     x = np.stack((ctrl[0, 0], ctrl[-1, -1]))
     total = float(s[-1])
     if not (total > 0.0 and np.isfinite(total)):

@@ -7,8 +7,11 @@ round, no level left, pieces of zero duration)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+from numba import njit
 
 from biastar_ms_ros.planning.inflation import inflate
 from biastar_ms_ros.planning.smoothing.bernstein import BEZIER_TO_POWER
@@ -153,3 +156,65 @@ def test_linspace_at_equals_np_linspace():
         want = np.linspace(0.0, stop, num)
         got = np.array([_linspace_at(i, num, stop, stop / (num - 1)) for i in range(num)])
         assert np.array_equal(got, want), num
+
+
+def test_stations_compiled_equal_the_numpy_steps():
+    """:func:`stations` compiled against its numpy steps bit for bit: one piece, two, many,
+    pieces of zero length (parameter speed 0: no curvature) and curves at rest at their ends,
+    1-16 samples per piece."""
+    from biastar_ms_ros.planning.smoothing.bernstein import BEZIER_TO_POWER
+    from biastar_ms_ros.planning.smoothing.corridor.retime import stations
+
+    rng = np.random.default_rng(8)
+    curves = [_random_curve(rng, m) for m in (1, 2, 3, 57)]
+    still = _random_curve(rng, 5)
+    still[2] = still[2, 0]  # a piece of zero length inside
+    curves += [still, np.full((1, 8, 2), 3.0), np.full((3, 8, 2), -1.5)]
+    for ctrl in curves:
+        c = np.matmul(BEZIER_TO_POWER, ctrl)
+        for samples in (1, 4, 16):
+            got = stations(c, samples)
+            want = stations(c, samples, compiled=False)
+            assert len(got) == len(want) == 5
+            for g, w in zip(got, want):
+                assert g.dtype == w.dtype and np.array_equal(g, w), (ctrl.shape, samples)
+
+
+@njit(cache=False)
+def _every_hypot(xy):
+    """The loop the fits ran before (compiled: numba's hypot, not CPython's)."""
+    out = 0.0
+    for g in range(xy.shape[0]):
+        out = max(out, math.hypot(xy[g, 0], xy[g, 1]))
+    return out
+
+
+def test_peak_norm_is_the_max_of_every_hypot():
+    """The fits' sampled peak (hypot only near the largest square) against the loop it
+    replaces (``out = max(out, hypot(x, y))`` over every row from 0), bit for bit: near ties (the same radius at many angles,
+    whose squares and hypots round differently), magnitudes whose squares underflow or
+    overflow, a NaN, an inf, all zero."""
+    from biastar_ms_ros.planning.smoothing.corridor.retime import _PEAK_TINY, _peak_norm
+
+    rng = np.random.default_rng(21)
+    cases = []
+    for _ in range(300):
+        r = 10.0 ** rng.uniform(-3, 3)
+        ang = rng.uniform(0, 2 * np.pi, 9)
+        cases.append(np.column_stack((r * np.cos(ang), r * np.sin(ang))))
+    cases += [rng.normal(size=(9, 2)) * s for s in (1e-160, 1e-150, 1e160, 1e200, 0.0)]
+    nan = rng.normal(size=(9, 2))
+    nan[4, 1] = np.nan
+    inf = rng.normal(size=(9, 2))
+    inf[2, 0] = np.inf
+    cases += [nan, inf]
+    for xy in cases:
+        pk = np.zeros((9, 6))
+        pk[:, 0:2] = xy
+        with np.errstate(over="ignore", invalid="ignore"):  # the squares of 1e200: inf
+            pk[:, 4] = xy[:, 0] * xy[:, 0] + xy[:, 1] * xy[:, 1]
+        m2 = max(pk[:, 4].max(), 0.0) if np.isfinite(pk[:, 4]).all() else np.nan
+        every = not (np.isfinite(pk[:, 4]).all() and m2 >= _PEAK_TINY)
+        want = _every_hypot(np.ascontiguousarray(xy))
+        got = _peak_norm(pk, 0, m2 if np.isfinite(m2) else 0.0, every)
+        assert got == want, (xy, got, want)
