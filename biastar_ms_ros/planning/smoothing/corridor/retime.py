@@ -26,8 +26,10 @@ traversed as fast as the limits allow and refitted as a piecewise polynomial in 
    each round refits only the curve pieces whose level changed (the other boundary times
    are the same numbers, k / n = 2k / 2n, so their states and fits are kept).
 
-Steps 3 and 4's sample loops (the grid law, its convolution, the B-spline sums, the arc
-length inversion) are compiled with numba.
+Steps 1, 3 and 4 are compiled with numba: the stations, the grid law and its convolution,
+and the subdivision rounds in one call (the B-spline sums, the arc length inversion, the
+chain rule, the fits, the levels).  ``compiled=False`` runs the same steps in numpy (the
+reference the tests compare with, bit for bit).
 
 Units: cells (x = column, y = row, as the QP) and seconds; the caller scales the result to
 the exact limits (one global factor, about 1 here).
@@ -924,8 +926,10 @@ def retime_curve(ctrl: np.ndarray, lo: np.ndarray, hi: np.ndarray, vmax: float, 
         status, bez, h, piece = _rounds_kernel(
             np.ascontiguousarray(c, dtype=np.float64), np.ascontiguousarray(u_st),
             np.ascontiguousarray(s), ss, float(dt), t_junction, float(t_end),
-            np.ascontiguousarray(x[0], dtype=np.float64), np.ascontiguousarray(x[1], dtype=np.float64),
-            np.ascontiguousarray(lo_t, dtype=np.float64), np.ascontiguousarray(hi_t, dtype=np.float64),
+            np.ascontiguousarray(x[0], dtype=np.float64),
+            np.ascontiguousarray(x[1], dtype=np.float64),
+            np.ascontiguousarray(lo_t, dtype=np.float64),
+            np.ascontiguousarray(hi_t, dtype=np.float64),
             _HERMITE, POWER_TO_BEZIER, _VEL_GRID, _ACC_GRID, float(vlim), float(alim),
             int(max_level), bool(incremental), _GL_X, _GL_W, 4)
         if status != 0:

@@ -25,8 +25,8 @@ def _hodograph_weights(samples: int, order: int) -> np.ndarray:
     n = N_COEF - 1 - order
     tau = np.linspace(0.0, 1.0, int(samples))
     scale = math.factorial(N_COEF - 1) / math.factorial(n)
-    return np.ascontiguousarray(np.stack(
-        [scale * math.comb(n, k) * tau ** k * (1.0 - tau) ** (n - k) for k in range(n + 1)], axis=1))
+    cols = [scale * math.comb(n, k) * tau ** k * (1.0 - tau) ** (n - k) for k in range(n + 1)]
+    return np.ascontiguousarray(np.stack(cols, axis=1))
 
 
 @njit(cache=True)

@@ -191,9 +191,9 @@ def _every_hypot(xy):
 
 def test_peak_norm_is_the_max_of_every_hypot():
     """The fits' sampled peak (hypot only near the largest square) against the loop it
-    replaces (``out = max(out, hypot(x, y))`` over every row from 0), bit for bit: near ties (the same radius at many angles,
-    whose squares and hypots round differently), magnitudes whose squares underflow or
-    overflow, a NaN, an inf, all zero."""
+    replaces (``out = max(out, hypot(x, y))`` over every row from 0), bit for bit: near
+    ties (the same radius at many angles, whose squares and hypots round differently),
+    magnitudes whose squares underflow or overflow, a NaN, an inf, all zero."""
     from biastar_ms_ros.planning.smoothing.corridor.retime import _PEAK_TINY, _peak_norm
 
     rng = np.random.default_rng(21)
