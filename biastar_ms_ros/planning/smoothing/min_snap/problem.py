@@ -64,7 +64,16 @@ def constraint_errors(coeffs: np.ndarray, durations: np.ndarray, points: np.ndar
         raise ValueError(f"need coefficients (S, {N_COEF}, 2), durations (S,) and points "
                          f"(S+1, 2), got {c.shape}, {t.shape}, {pts.shape}")
     out = np.empty(10)
-    _constraint_errors_kernel(c, t, pts, falling_table(N_COEF), out)
+    _constraint_errors_kernel(c, t, pts, _FALLING, out)
+    return _errors_dict(out)
+
+
+#: (8, 8) falling factorials of degree 7 (:func:`~..bernstein.falling_table`, built once).
+_FALLING = falling_table(N_COEF)
+
+
+def _errors_dict(out: np.ndarray) -> dict:
+    """The dict of :func:`constraint_errors` from the kernel's 10 values."""
     return {"position": float(out[0]), "continuity": [float(v) for v in out[1:4]],
             "ends": [float(v) for v in out[4:7]], "scale": [float(v) for v in out[7:10]]}
 
@@ -110,17 +119,55 @@ def _constraint_errors_kernel(c, t, pts, fall, out):
 
 
 def check_solution(coeffs: np.ndarray, durations: np.ndarray, points: np.ndarray, who: str) -> None:
-    """Raise :class:`MinSnapError` unless the constraints hold to ``ACCEPT_TOL`` (relative)."""
+    """Raise :class:`MinSnapError` unless the coefficients are finite and the constraints
+    hold to ``ACCEPT_TOL`` (relative: positions against max(1, the points' span from the
+    first point), derivatives against their largest value on the grid of
+    :func:`constraint_errors`, + 1e-12).  Well-shaped float64 input takes one compiled pass
+    (:func:`_solution_check_kernel`); anything else the numpy checks (the same verdicts and
+    errors: non-finite first, then :func:`constraint_errors`' ``ValueError``)."""
+    c = np.ascontiguousarray(coeffs, dtype=np.float64)
+    t = np.ascontiguousarray(durations, dtype=np.float64).reshape(-1)
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    s = t.shape[0]
+    if c.shape == (s, N_COEF, 2) and pts.shape == (s + 1, 2) and s >= 1:
+        out = np.empty(11)
+        if not _solution_check_kernel(c, t, pts, _FALLING, out):
+            raise MinSnapError(f"{who} produced non-finite coefficients")
+        values = out.tolist()
+        span = max(1.0, values[10])
+        bad = values[0] > ACCEPT_TOL * span
+        for r in range(3):
+            tol = ACCEPT_TOL * values[7 + r] + 1e-12
+            bad |= values[1 + r] > tol or values[4 + r] > tol
+        if bad:
+            raise MinSnapError(f"{who} solution violates the constraints: {_errors_dict(out)}")
+        return
     if not np.isfinite(coeffs).all():
         raise MinSnapError(f"{who} produced non-finite coefficients")
-    err = constraint_errors(coeffs, durations, points)
-    span = max(1.0, float(np.abs(points - points[0]).max()))
-    bad = err["position"] > ACCEPT_TOL * span
-    for r in range(3):
-        tol = ACCEPT_TOL * err["scale"][r] + 1e-12
-        bad |= err["continuity"][r] > tol or err["ends"][r] > tol
-    if bad:
-        raise MinSnapError(f"{who} solution violates the constraints: {err}")
+    constraint_errors(coeffs, durations, points)  # raises ValueError for these shapes
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+@njit(cache=True, nogil=True)
+def _solution_check_kernel(c, t, pts, fall, out):
+    """False when c has a non-finite value; else True with out[0:10] the values of
+    :func:`constraint_errors` (:func:`_constraint_errors_kernel`) and out[10] the largest
+    |pts - pts[0]| (NaN when the points have a NaN, like numpy's max).  Contract: the shapes
+    of :func:`constraint_errors`, C-contiguous float64, out (11,)."""
+    for i in range(c.shape[0]):
+        for j in range(c.shape[1]):
+            for d in range(c.shape[2]):
+                if not math.isfinite(c[i, j, d]):
+                    return False
+    _constraint_errors_kernel(c, t, pts, fall, out[:10])
+    top = abs(pts[0, 0] - pts[0, 0])
+    for i in range(pts.shape[0]):
+        for d in range(pts.shape[1]):
+            v = abs(pts[i, d] - pts[0, d])
+            if not (top >= v or top != top):  # numpy's maximum: NaN wins
+                top = v
+    out[10] = top
+    return True
 
 
 def _continuity_template() -> np.ndarray:
