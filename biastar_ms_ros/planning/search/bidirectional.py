@@ -50,14 +50,17 @@ def _drop_stale(g, hk, hp, hg, size):
     return size
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _side_step(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost, lm, wp,
                kind, w, scale, dist, exact, indexed, g, hk, hp, hg, pos, closed, size, nc, og,
                tgt_row, tgt_col, mu, mu_key, meet):
     """One expansion of one side (``g`` its buffer, ``og`` the other side's); returns
     (outcome, u, size, nc, mu, mu_key, meet).  ``indexed``: the open list is the indexed
     heap (``hk``, ``hp``, ``pos``: one entry per open node, :func:`~.heap.indexed_update`),
-    else the lazy one (``hk``, ``hp``, ``hg``: an entry per push, stale ones skipped)."""
+    else the lazy one (``hk``, ``hp``, ``hg``: an entry per push, stale ones skipped).
+    Inlined into both call sites in :func:`bidir_chunk` (as a call it was passed the
+    fields of ~20 arrays per expansion; inlined, the optimized BiA* took 0.83-0.95 x the
+    time on the long Moving AI queries, the same expansions)."""
     u = -1
     km = 0
     if indexed:
