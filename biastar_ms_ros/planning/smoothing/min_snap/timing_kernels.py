@@ -224,24 +224,36 @@ def sampled_peaks_kernel(c, t, bv, ba, vmax, amax):
     """Contract (checked by :func:`~.time_allocation.sampled_segment_peaks`): c (S, 8, 2),
     t (S,), bv and ba (G, 8) bases, vmax and amax (S,) outputs, all C-contiguous float64.
     vmax[s] = sqrt(max_g |bv[g] @ c[s]|^2) / t[s], amax[s] likewise with ba over t[s]^2 (the
-    basis products summed in coefficient order, like the matmul they replace)."""
+    basis products summed in coefficient order, like the matmul they replace).  The G grid
+    points are accumulated side by side (coefficient j outermost: independent sums the CPU
+    overlaps), each in the same order, then maximised in grid order."""
     s_count, n = c.shape[0], c.shape[1]
     g_count = bv.shape[0]
+    bvt = np.ascontiguousarray(bv.T)
+    bat = np.ascontiguousarray(ba.T)
+    vx = np.empty(g_count)
+    vy = np.empty(g_count)
+    ax = np.empty(g_count)
+    ay = np.empty(g_count)
     for s in range(s_count):
+        for g in range(g_count):
+            vx[g] = 0.0
+            vy[g] = 0.0
+            ax[g] = 0.0
+            ay[g] = 0.0
+        for j in range(n):
+            c0 = c[s, j, 0]
+            c1 = c[s, j, 1]
+            for g in range(g_count):
+                vx[g] += bvt[j, g] * c0
+                vy[g] += bvt[j, g] * c1
+                ax[g] += bat[j, g] * c0
+                ay[g] += bat[j, g] * c1
         bestv = -1.0
         besta = -1.0
         for g in range(g_count):
-            vx = 0.0
-            vy = 0.0
-            ax = 0.0
-            ay = 0.0
-            for j in range(n):
-                vx += bv[g, j] * c[s, j, 0]
-                vy += bv[g, j] * c[s, j, 1]
-                ax += ba[g, j] * c[s, j, 0]
-                ay += ba[g, j] * c[s, j, 1]
-            qv = vx * vx + vy * vy
-            qa = ax * ax + ay * ay
+            qv = vx[g] * vx[g] + vy[g] * vy[g]
+            qa = ax[g] * ax[g] + ay[g] * ay[g]
             if qv > bestv or qv != qv:
                 bestv = qv
             if qa > besta or qa != qa:

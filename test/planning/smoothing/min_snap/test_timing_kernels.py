@@ -363,3 +363,44 @@ def test_a_budget_spent_between_the_solves_stops_the_same_way(stop_at):
             refine(pts, t, LIM, 3, 5.0, poll=poll)
         counts.append(len(calls))
     assert counts == [stop_at, stop_at]
+
+
+@njit(cache=False, error_model="numpy")
+def _sampled_peaks_ref(c, t, bv, ba, vmax, amax):
+    """The sampled peaks kernel before its grid points were accumulated side by side."""
+    for s in range(c.shape[0]):
+        bestv = -1.0
+        besta = -1.0
+        for g in range(bv.shape[0]):
+            vx = 0.0
+            vy = 0.0
+            ax = 0.0
+            ay = 0.0
+            for j in range(c.shape[1]):
+                vx += bv[g, j] * c[s, j, 0]
+                vy += bv[g, j] * c[s, j, 1]
+                ax += ba[g, j] * c[s, j, 0]
+                ay += ba[g, j] * c[s, j, 1]
+            qv = vx * vx + vy * vy
+            qa = ax * ax + ay * ay
+            if qv > bestv or qv != qv:
+                bestv = qv
+            if qa > besta or qa != qa:
+                besta = qa
+        vmax[s] = math.sqrt(bestv) / t[s]
+        amax[s] = math.sqrt(besta) / (t[s] * t[s])
+
+
+def test_sampled_peaks_are_the_grid_by_grid_loop_bit_for_bit():
+    rng = np.random.default_rng(10)
+    for k in range(400):
+        s = int(rng.integers(0, 60))
+        c = rng.normal(size=(s, 8, 2)) * 10.0 ** rng.uniform(-8, 8, (s, 1, 1))
+        t = 10.0 ** rng.uniform(-4, 4, s)
+        if s and k % 7 == 0:  # NaN, inf and zero durations: the same values as before
+            c[rng.integers(s), rng.integers(8), rng.integers(2)] = (np.nan, np.inf)[k % 2]
+            t[rng.integers(s)] = 0.0
+        out = [np.empty(s) for _ in range(4)]
+        tk_.sampled_peaks_kernel(c, t, tk_.PEAK_BASIS_V, tk_.PEAK_BASIS_A, out[0], out[1])
+        _sampled_peaks_ref(c, t, tk_.PEAK_BASIS_V, tk_.PEAK_BASIS_A, out[2], out[3])
+        assert _same(out[0], out[2]) and _same(out[1], out[3]), k
