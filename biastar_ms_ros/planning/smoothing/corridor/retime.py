@@ -609,7 +609,7 @@ def _smoothed_law(t, s, v, ds, tg, n_uniform, stop, kern, total, out):
     """Compiled step 3 of the module doc: the time law s(t) at the grid times tg (exact
     between stations: constant tangential acceleration; stations at times t, arc lengths
     s, speeds v, steps ds), padded with len(kern) - 1 samples at rest on both ends,
-    convolved with the (symmetric) kernel (valid part; four outputs at a time, each summed
+    convolved with the (symmetric) kernel (valid part; eight outputs at a time, each summed
     in the kernel order), clipped to [0, total] and made non-decreasing.  tg empty: the
     grid is ``np.linspace(0.0, stop, n_uniform)`` (n_uniform >= 2; its numbers computed
     here, :func:`_linspace_at`).  out: (G + len(kern) - 1,) for G grid times.  The caller
@@ -639,22 +639,34 @@ def _smoothed_law(t, s, v, ds, tg, n_uniform, stop, kern, total, out):
     rk = kern[::-1].copy()
     m = out.shape[0]
     i = 0
-    while i + 4 <= m:  # four independent sums, each in the same order as one alone
+    while i + 8 <= m:  # eight independent sums, each in the same order as one alone
         c0 = 0.0
         c1 = 0.0
         c2 = 0.0
         c3 = 0.0
+        c4 = 0.0
+        c5 = 0.0
+        c6 = 0.0
+        c7 = 0.0
         for q in range(nk):
             kq = rk[q]
             c0 += sg[i + q] * kq
             c1 += sg[i + 1 + q] * kq
             c2 += sg[i + 2 + q] * kq
             c3 += sg[i + 3 + q] * kq
+            c4 += sg[i + 4 + q] * kq
+            c5 += sg[i + 5 + q] * kq
+            c6 += sg[i + 6 + q] * kq
+            c7 += sg[i + 7 + q] * kq
         out[i] = c0
         out[i + 1] = c1
         out[i + 2] = c2
         out[i + 3] = c3
-        i += 4
+        out[i + 4] = c4
+        out[i + 5] = c5
+        out[i + 6] = c6
+        out[i + 7] = c7
+        i += 8
     while i < m:
         c0 = 0.0
         for q in range(nk):

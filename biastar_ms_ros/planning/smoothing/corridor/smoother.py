@@ -49,7 +49,6 @@ from ...polyline import path_length
 from ...trajectory import Limits
 from ..backend import QpBackend, default_backend
 from ..base import SmoothInput, SmoothResult
-from ..bernstein import BEZIER_TO_POWER
 from ...budget import Budget
 from ..errors import CorridorError, CorridorFailure, MinSnapError, WindowFailure
 from ..min_snap.repair import MAX_CONTROL_POINTS, MinimumSnapSmoother
@@ -61,6 +60,7 @@ from .options import MAX_BOXES, MAX_PIECES, Corridor, CorridorOptions, CorridorR
 from .pieces import box_junctions, drop_empty_pieces, merge_boxes, piece_polyline
 from .retime import retime_curve
 from .sampled import sampled_scale_cells
+from .world import world_coefficients
 from .solvers.osqp import solve_short
 from .solvers.windows import solve_windows
 from .timing import path_trapezoid_times
@@ -263,15 +263,8 @@ def _to_world(ctrl: np.ndarray, durations: np.ndarray, origin: np.ndarray, grid,
     """Control points (M, 8, 2) in cells (x = column, y = row, relative to ``origin``) ->
     the power-basis polynomial in metres in the map frame (``solver``: the one that solved
     the shape, see :data:`~.options.CORRIDOR_SOLVERS`)."""
-    res = float(grid.resolution)
-    cells = ctrl + origin[None, None, :]
-    coef_g = np.matmul(BEZIER_TO_POWER, cells) * res  # grid-frame metres (gx, gy), ascending powers
-    cos, sin = math.cos(grid.origin_yaw), math.sin(grid.origin_yaw)
-    coef = np.empty_like(coef_g)
-    coef[..., 0] = cos * coef_g[..., 0] - sin * coef_g[..., 1]
-    coef[..., 1] = sin * coef_g[..., 0] + cos * coef_g[..., 1]
-    coef[:, 0, 0] += grid.origin_x
-    coef[:, 0, 1] += grid.origin_y
+    coef = world_coefficients(ctrl, origin, float(grid.resolution), grid.origin_x,
+                              grid.origin_y, grid.origin_yaw)
     pw = np.asarray(points_world, dtype=float)
     knots = np.vstack((coef[:, 0, :], coef[-1].sum(axis=0)[None, :]))
     knots[0], knots[-1] = pw[0], pw[-1]

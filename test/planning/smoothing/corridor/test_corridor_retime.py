@@ -152,6 +152,15 @@ def test_compiled_smoothed_law_matches_the_numpy_steps():
     got = np.empty(tg.shape[0] + 16)
     _smoothed_law(t, s, v, ds, tg, 0, 0.0, kern, total, got)
     assert got.shape == want.shape and np.abs(got - want).max() <= 1e-12 * total
+    # each output summed in the kernel's order (eight at a time, each as one alone)
+    padded, rk = np.concatenate((np.zeros(16), sg, np.full(16, total))), kern[::-1]
+    seq = np.empty(got.shape[0])
+    for i in range(seq.shape[0]):
+        c = 0.0
+        for q in range(17):
+            c += float(padded[i + q]) * float(rk[q])
+        seq[i] = c
+    assert np.array_equal(got, np.maximum.accumulate(np.clip(seq, 0.0, total)))
     uniform = np.empty(tg.shape[0] + 16)  # the grid's times computed inside: the same numbers
     _smoothed_law(t, s, v, ds, np.empty(0), tg.shape[0], float(t[-1]), kern, total, uniform)
     assert np.array_equal(uniform, got)
