@@ -53,6 +53,7 @@ from biastar_ms_ros.planning.smoothing import smooth_safe
 from biastar_ms_ros.planning.polyline import densify_polyline
 from biastar_ms_ros.planning.trajectory import Limits
 from biastar_ms_ros.planning.visibility import line_of_sight
+from biastar_ms_ros.planning.warmup import warm_up
 
 FUZZ_EXAMPLES = int(os.environ.get("BIASTAR_FUZZ_EXAMPLES", "0") or 0)
 _COMMON = dict(deadline=None, print_blob=True,
@@ -63,6 +64,18 @@ settings.register_profile("biastar-fuzz", max_examples=max(FUZZ_EXAMPLES, 1), **
 FUZZ = settings(settings.get_profile("biastar-fuzz" if FUZZ_EXAMPLES else "biastar-ci"))
 
 OCCUPIED_THRESHOLD = 65
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _kernels_compiled():
+    """Compile (or load) the kernels of every algorithm x smoother before the first example.
+
+    The scenarios' 5 s limits are for planning. In a process whose numba cache is empty (the
+    bounds-checked pass of scripts/test_boundscheck.sh compiles into a fresh cache), the
+    first plan would compile its kernels inside that limit and end in ``timeout`` on the
+    first example only, which hypothesis reports as flaky. The node warms the same kernels
+    at start-up (planning/warmup.py); test_warmup checks that no plan compiles after it."""
+    warm_up([PlannerConfig(algorithm=a, smoother=s) for a in ALGORITHMS for s in SMOOTHERS])
 #: The spacing (cells) at which the planner samples curves for its collision checks
 #: (``Planner`` passes half a cell to ``smooth_safe``); the chords between samples are
 #: checked exactly (planning/segments.py; here by test/chord_oracle.py).

@@ -38,6 +38,11 @@ _F0, _F1, _POS = [1, 2, 3], [5, 6, 7], [0, 4]  # rows of D: start / end (v, a, j
 _K00, _K11, _K01, _K0P, _K1P = (np.ascontiguousarray(_HERMITE_COST[np.ix_(r, c)])
                                 for r, c in ((_F0, _F0), (_F1, _F1), (_F0, _F1), (_F0, _POS),
                                              (_F1, _POS)))
+# Read-only: they are constants, and the refinement kernels (timing_kernels.py) see them as
+# frozen read-only globals, so a Python call of _banded_kernel with these same arrays has the
+# same numba signature as those kernels' call and no plan compiles a second one.
+for _table in (_HERMITE_INV, _HERMITE_COST, _K00, _K11, _K01, _K0P, _K1P):
+    _table.flags.writeable = False
 _BAND_U = 5  # bandwidth of a 3 x 3 block-tridiagonal matrix
 
 
