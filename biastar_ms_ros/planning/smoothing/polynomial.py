@@ -52,7 +52,7 @@ def _positions_skip_kernel(c, dur, knots, t, skip, out, seg, index):
     are jumped over (a binary search for the first time at or after its end knot).
     Contract: c (S, n, 2), dur (S,) > 0, knots (S + 1,), t (N,) finite and
     non-decreasing, skip bool (S,), out (N, 2), seg and index int64 (N,)."""
-    s_count, n = c.shape[0], c.shape[1]
+    s_count = c.shape[0]
     last = knots[s_count]
     s_prev = -1
     m = 0
@@ -74,23 +74,8 @@ def _positions_skip_kernel(c, dur, knots, t, skip, out, seg, index):
                     hi = mid
             i = lo
             continue
-        if n == N_COEF:  # degree 7 (every smoother's): the loop unrolled, same operations
-            for d in range(2):
-                v = c[s, 7, d]
-                v = v * tau + c[s, 6, d]
-                v = v * tau + c[s, 5, d]
-                v = v * tau + c[s, 4, d]
-                v = v * tau + c[s, 3, d]
-                v = v * tau + c[s, 2, d]
-                v = v * tau + c[s, 1, d]
-                v = v * tau + c[s, 0, d]
-                out[m, d] = v
-        else:
-            for d in range(2):
-                v = c[s, n - 1, d]
-                for k in range(n - 2, -1, -1):
-                    v = v * tau + c[s, k, d]
-                out[m, d] = v
+        out[m, 0] = _horner_position(c, s, 0, tau)
+        out[m, 1] = _horner_position(c, s, 1, tau)
         seg[m] = s
         index[m] = i
         m += 1
