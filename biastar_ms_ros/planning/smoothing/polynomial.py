@@ -490,17 +490,43 @@ def _peaks_kernel(dc, basis, bern, sampled, bound):
     """Per segment of the power-basis polynomials dc (S, n, D): sampled[i] the largest
     |p_i| at the grid points (basis (G, n): basis[g, k] = tau_g^k) and bound[i] the largest
     norm of its Bernstein coefficients (bern (n, n) = :func:`power_to_bernstein` (n - 1)),
-    an upper bound of max |p_i| on [0, 1] (the convex hull).  The caller checks the shapes."""
+    an upper bound of max |p_i| on [0, 1] (the convex hull).  The caller checks the shapes.
+    The G grid values are summed side by side (coefficient k outermost: independent sums
+    the CPU overlaps), each in coefficient order from 0.0, then maximised in grid order:
+    the values of one sum per grid point (test_sampling_kernels)."""
     s, n, dim = dc.shape
+    g_count = basis.shape[0]
+    bt = np.ascontiguousarray(basis.T)
+    w = np.empty((max(dim, 2), g_count))
+    w0, w1 = w[0], w[1]  # (planar: two 1-d rows, which the compiler vectorises)
     for i in range(s):
-        top = 0.0
-        for q in range(basis.shape[0]):
-            acc = 0.0
+        if dim == 2:
+            for q in range(g_count):
+                w0[q] = 0.0
+                w1[q] = 0.0
+            for k in range(n):
+                c0 = dc[i, k, 0]
+                c1 = dc[i, k, 1]
+                for q in range(g_count):
+                    w0[q] += bt[k, q] * c0
+                    w1[q] += bt[k, q] * c1
+        else:
             for d in range(dim):
-                v = 0.0
+                for q in range(g_count):
+                    w[d, q] = 0.0
                 for k in range(n):
-                    v += basis[q, k] * dc[i, k, d]
-                acc += v * v
+                    ck = dc[i, k, d]
+                    for q in range(g_count):
+                        w[d, q] += bt[k, q] * ck
+        top = 0.0
+        for q in range(g_count):
+            acc = 0.0
+            if dim == 2:
+                acc += w0[q] * w0[q]
+                acc += w1[q] * w1[q]
+            else:
+                for d in range(dim):
+                    acc += w[d, q] * w[d, q]
             if acc > top:
                 top = acc
         sampled[i] = math.sqrt(top)
@@ -548,6 +574,72 @@ def _global_max_search(dc, cand, scale, bound, exact_unit, best, bern, grid, rel
         if v / scale[i] > best:
             best = v / scale[i]
     return best
+
+
+def _kernel_array(a: np.ndarray) -> np.ndarray:
+    """``a`` as a writable C-contiguous float64 array (copied only when it is not one): the
+    kernels are compiled (and warmed up) for that layout, another would compile another
+    specialisation at its first call."""
+    if a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable:
+        return a
+    return np.array(a, dtype=np.float64, order="C")
+
+
+@njit(cache=True, nogil=True)
+def _unit_peaks_kernel(c, order, fall, basis, bern, dc, sampled, bound):
+    """dc = d^order p / dtau^order of the power-basis polynomials c (S, N, D), i.e.
+    c[:, order + k] * fall[order + k, order] (the products of :func:`derivative_coefficients`),
+    then :func:`_peaks_kernel` of dc into sampled and bound (S,).  Contract: 1 <= order < N,
+    fall (N, N) falling factorials (:func:`~.bernstein.falling_table`), basis
+    (G, N - order), bern (N - order, N - order), dc (S, N - order, D)."""
+    s, n, dim = dc.shape
+    for i in range(s):
+        for k in range(n):
+            f = fall[order + k, order]
+            for d in range(dim):
+                dc[i, k, d] = c[i, order + k, d] * f
+    _peaks_kernel(dc, basis, bern, sampled, bound)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _global_max_candidates(dur, order, sampled, bound_unit, scale):
+    """The numpy part of ``PiecewisePolynomial._global_max`` in one pass: scale (S,) =
+    dur^order (dur, dur * dur: numpy's ``**`` for 1 and 2; libm ``pow`` above), top = the
+    largest sampled / scale (NaN-propagating like numpy's max; IEEE divisions like numpy's:
+    ``error_model='numpy'``), and the candidates (int64) with bound / scale >= top (1 - 1e-9)
+    by decreasing bound / scale, ties by index (``argsort(kind='stable')``).  Returns (top,
+    candidates) for :func:`_global_max_search`.  Contract: dur, sampled, bound_unit, scale
+    (S,) float64, S >= 1."""
+    s = dur.shape[0]
+    for i in range(s):
+        x = dur[i]
+        if order == 1:
+            scale[i] = x
+        elif order == 2:
+            scale[i] = x * x
+        else:
+            scale[i] = math.pow(x, float(order))
+    top = sampled[0] / scale[0]
+    for i in range(1, s):
+        v = sampled[i] / scale[i]
+        if not (top >= v or top != top):  # numpy's max: NaN wins
+            top = v
+    bound = np.empty(s)
+    thr = top * (1.0 - 1e-9)  # (a tight hull rounds below the samples)
+    count = 0
+    for i in range(s):
+        bound[i] = bound_unit[i] / scale[i]
+        if bound[i] >= thr:
+            count += 1
+    cand = np.empty(count, dtype=np.int64)
+    keys = np.empty(count)
+    q = 0
+    for i in range(s):
+        if bound[i] >= thr:
+            cand[q] = i
+            keys[q] = -bound[i]
+            q += 1
+    return top, cand[np.argsort(keys, kind="mergesort")]
 
 
 @functools.lru_cache(maxsize=8)
@@ -833,34 +925,34 @@ class PiecewisePolynomial:
         Exact like ``max(segment_max_...)`` (to :data:`MAX_NORM_REL_TOL`) but searches only
         the segments whose Bernstein upper bound reaches the largest sampled value, by
         decreasing bound, each branch and bound dropping what cannot beat the best value
-        so far, until the next bound is below it (:func:`_global_max_search`).
+        so far, until the next bound is below it (:func:`_global_max_candidates`,
+        :func:`_global_max_search`).
         """
         cache = self.__dict__.setdefault("_unit_max_cache", {})
-        scale = self.durations ** order
         if order in cache:
-            return float((cache[order] / scale).max())
-        if self.coefficients.shape[1] != N_COEF:  # pragma: no cover - another degree
-            return float(np.max(self._unit_maxima(order) / scale))
+            return float((cache[order] / self.durations ** order).max())
+        if self.coefficients.shape[1] != N_COEF or not 1 <= order < N_COEF:  # pragma: no cover
+            return float(np.max(self._unit_maxima(order) / self.durations ** order))
         # The tau-quantities (sampled peaks, Bernstein bounds, root-found maxima of the
         # segments found so far) do not depend on the durations: kept per coefficient
         # array and shared with time_scaled() copies like ``_unit_max_cache``.
         peaks = self.__dict__.setdefault("_unit_peak_cache", {})
-        if order not in peaks:
-            dc = np.ascontiguousarray(derivative_coefficients(self.coefficients, order))
-            n = dc.shape[1]
-            sampled_unit, bound_unit = np.empty(self.num_segments), np.empty(self.num_segments)
-            _peaks_kernel(dc, _power_grid(PEAK_GRID, n), power_to_bernstein(n - 1),
-                          sampled_unit, bound_unit)
-            peaks[order] = (dc, sampled_unit, bound_unit, np.full(self.num_segments, np.nan))
-        dc, sampled_unit, bound_unit, exact_unit = peaks[order]
-        scale = np.ascontiguousarray(scale, dtype=np.float64)
-        top = float((sampled_unit / scale).max())
-        bound = bound_unit / scale
-        cand = np.nonzero(bound >= top * (1.0 - 1e-9))[0]  # (a tight hull rounds below the samples)
-        cand = np.ascontiguousarray(cand[np.argsort(-bound[cand], kind="stable")], dtype=np.int64)
+        entry = peaks.get(order)
+        n = N_COEF - order
+        if entry is None:
+            s = self.num_segments
+            entry = (np.empty((s, n, self.coefficients.shape[2])), np.empty(s), np.empty(s),
+                     np.full(s, np.nan))
+            _unit_peaks_kernel(_kernel_array(self.coefficients), order, falling_table(N_COEF),
+                               _power_grid(PEAK_GRID, n), power_to_bernstein(n - 1), *entry[:3])
+            peaks[order] = entry
+        dc, sampled_unit, bound_unit, exact_unit = entry
+        scale = np.empty(self.num_segments)
+        top, cand = _global_max_candidates(_kernel_array(self.durations), order, sampled_unit,
+                                           bound_unit, scale)
         return float(_global_max_search(dc, cand, scale, bound_unit, exact_unit, top,
-                                        power_to_bernstein(2 * (dc.shape[1] - 1)),
-                                        _unit_grid(17), MAX_NORM_REL_TOL, _MAX_NORM_DEPTH))
+                                        power_to_bernstein(2 * (n - 1)), _unit_grid(17),
+                                        MAX_NORM_REL_TOL, _MAX_NORM_DEPTH))
 
     def max_speed(self) -> float:
         """Maximum speed (m/s) over the whole trajectory (root-found)."""

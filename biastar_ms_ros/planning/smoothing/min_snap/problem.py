@@ -81,8 +81,14 @@ def _errors_dict(out: np.ndarray) -> dict:
 @njit(cache=True, nogil=True)
 def _constraint_errors_kernel(c, t, pts, fall, out):
     """out = (position, continuity r = 1..3, ends r = 1..3, scale r = 1..3) of
-    :func:`constraint_errors`.  Contract: c (S, 8, 2), t (S,), pts (S+1, 2) float64, fall
-    (8, 8) falling factorials, out (10,)."""
+    :func:`constraint_errors`.  Contract: c (S, 8, 2) (planar: 2 axes), t (S,), pts (S+1, 2)
+    float64, fall (8, 8) falling factorials, out (10,).
+
+    Per segment and order r the products c[k] * fall[k, r] are formed once (the same
+    products as a Horner step forming each) and the 9 grid points are evaluated side by
+    side (one Horner chain each, k descending); every value and every running maximum is
+    updated in the order of the one-point-at-a-time loops this replaced (r outer, then
+    the segments), so the output does not depend on that layout (test_solution_check)."""
     s, n, dim = c.shape
     for k in range(10):
         out[k] = 0.0
@@ -92,22 +98,46 @@ def _constraint_errors_kernel(c, t, pts, fall, out):
             for j in range(n):
                 end += c[i, j, d]
             out[0] = max(out[0], abs(c[i, 0, d] - pts[i, d]), abs(end - pts[i + 1, d]))
-    for r in range(1, 4):
-        for i in range(s):
+    cf = np.empty((n, 2))  # c[i, k, d] * fall[k, r]
+    xs = np.empty(9)
+    for g in range(9):
+        xs[g] = g / 8.0
+    v0 = np.empty(9)  # the grid values of axis 0 and 1 (two 1-d rows: vectorised)
+    v1 = np.empty(9)
+    norm2 = np.empty(9)
+    for i in range(s):
+        for r in range(1, 4):
             tr = t[i] ** r
+            for k in range(r, n):
+                cf[k, 0] = c[i, k, 0] * fall[k, r]
+                cf[k, 1] = c[i, k, 1] * fall[k, r]
+            for g in range(9):
+                v0[g] = cf[n - 1, 0]
+                v1[g] = cf[n - 1, 1]
+            for k in range(n - 2, r - 1, -1):
+                a0 = cf[k, 0]
+                a1 = cf[k, 1]
+                for g in range(9):
+                    v0[g] = v0[g] * xs[g] + a0
+                    v1[g] = v1[g] * xs[g] + a1
             for g in range(9):  # the 9-point grid of the scale
-                x = g / 8.0
-                norm2 = 0.0
-                for d in range(dim):
-                    v = c[i, n - 1, d] * fall[n - 1, r]
-                    for k in range(n - 2, r - 1, -1):
-                        v = v * x + c[i, k, d] * fall[k, r]
-                    norm2 += (v / tr) ** 2
-                out[6 + r] = max(out[6 + r], math.sqrt(norm2))
+                acc = 0.0
+                acc += (v0[g] / tr) ** 2
+                acc += (v1[g] / tr) ** 2
+                norm2[g] = acc
+            # max(out, sqrt(x)) keeps out when sqrt(x) is NaN or not larger, and out never
+            # becomes NaN, so the running max of the 9 square roots is the square root of
+            # the largest non-NaN norm2 (sqrt is monotone and exact): one sqrt, not 9
+            top = -1.0
+            for g in range(9):
+                if norm2[g] > top:
+                    top = norm2[g]
+            if top >= 0.0:
+                out[6 + r] = max(out[6 + r], math.sqrt(top))
             for d in range(dim):
                 d1 = 0.0  # d^r p / dt^r at the end of segment i
                 for k in range(r, n):
-                    d1 += c[i, k, d] * fall[k, r]
+                    d1 += cf[k, d]
                 d1 /= tr
                 if i + 1 < s:
                     d0 = c[i + 1, r, d] * fall[r, r] / t[i + 1] ** r  # start of segment i + 1
