@@ -171,9 +171,11 @@ def _max_curvature_kernel(vx, vy, ax, ay, eps):
                 continue
             r = speed
         cross = abs(vx[i] * ay[i] - vy[i] * ax[i])
-        # a sample whose cheap value is below the best by more than the margin cannot be
-        # the maximum (skipped); the others get the exact value (NaN included)
-        if cross / (r * r * r) < best * (1.0 - _MARGIN):
+        # a sample whose cheap value is at or below the best less the margin cannot raise
+        # it (skipped: with best > 0 its exact value is below the best, with best == 0
+        # it is cross == 0, exactly 0; a straight drive's samples); the others get the
+        # exact value (NaN included)
+        if cross / (r * r * r) <= best * (1.0 - _MARGIN):
             continue
         speed = math.hypot(vx[i], vy[i])
         best = _nan_max(best, cross / math.pow(speed, 3.0))

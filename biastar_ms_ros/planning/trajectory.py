@@ -237,20 +237,56 @@ def sample_times(duration_s: float, sample_period_s: float) -> np.ndarray:
 
     Raises :class:`SampleCountError` if that is more than :data:`MAX_SAMPLES` samples
     (or the duration is not finite)."""
+    n, duration_s = _sample_bound(duration_s, sample_period_s)
+    if n < 0:
+        return np.zeros(1)
+    out = np.empty(n + 2)
+    m = _sample_times_kernel(n, float(sample_period_s), duration_s, out)
+    return out[:m]
+
+
+def _sample_bound(duration_s: float, sample_period_s: float) -> tuple[int, float]:
+    """:func:`sample_times`' checks (the same errors) and its n = floor(duration / period
+    + 1e-9) with the duration as a float; n = -1 for a duration <= 0 (one time, 0)."""
     if not (sample_period_s > 0.0 and math.isfinite(sample_period_s)):
         raise ValueError("sample_period_s must be finite and > 0")
     duration_s = float(duration_s)
     if not (duration_s > 0.0):
-        return np.zeros(1)
+        return -1, duration_s
     count = duration_s / sample_period_s
     if not (count <= MAX_SAMPLES):
         raise SampleCountError(
             f"a trajectory of {duration_s:.6g} s sampled every {sample_period_s:.6g} s needs "
             f"{count:.3g} samples, more than the cap of {MAX_SAMPLES:.0e}")
-    n = int(math.floor(duration_s / sample_period_s + 1e-9))
-    out = np.empty(n + 2)
-    m = _sample_times_kernel(n, float(sample_period_s), duration_s, out)
-    return out[:m]
+    return int(math.floor(duration_s / sample_period_s + 1e-9)), duration_s
+
+
+def sample_time_count(duration_s: float, sample_period_s: float) -> tuple[int, float]:
+    """(N, last): the number of times :func:`sample_times` returns and its last time (s),
+    without building them (the same checks and errors): times k * period (float64(k)
+    times ``sample_period_s``) for k < N - 1, then ``last`` (the duration; 0 for a
+    duration <= 0, N = 1)."""
+    n, duration_s = _sample_bound(duration_s, sample_period_s)
+    if n < 0:
+        return 1, 0.0
+    return int(_sample_count_kernel(n, float(sample_period_s), duration_s)), duration_s
+
+
+@njit(cache=True, nogil=True)
+def _sample_count_kernel(n, period, duration):
+    """The count :func:`_sample_times_kernel` returns, by binary search on k (k * period
+    increases with k, so the times kept are a prefix): the first k <= n with not k *
+    period < duration (1 - 1e-12) (n + 1 when none), plus one for the final time."""
+    bound = duration * (1.0 - 1e-12)
+    lo = 0
+    hi = n + 1
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if float(mid) * period < bound:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo + 1
 
 
 @njit(cache=True, nogil=True)

@@ -29,6 +29,7 @@ from .corridor.options import Corridor, CorridorOptions
 from ..budget import Budget
 from .min_snap.solve import MIN_SEGMENT_LENGTH_M
 from .polynomial import PiecewisePolynomial
+from .sample_check import check_trajectory_samples
 
 #: The stage name of a stop during smoothing (``PlanInterrupted.stage``).
 STAGE = "smoothing"
@@ -215,15 +216,22 @@ class CurveCheck:
         positions: (M, 2) metres, the positions of every trajectory sample when they were
             all computed (:meth:`SmoothInput.check_polynomial` on a curve whose dense
             samples pass), else None.
+        bad: the sorted blocked segments when the check found them itself
+            (:meth:`SmoothInput.check_polynomial`'s compiled check on the inflated grid:
+            then ``free`` and ``segments`` are the dense samples' only, and with ``first``
+            it may hold only the first blocked segments, see there), else None.
     """
 
     free: np.ndarray
     segments: Optional[np.ndarray] = None
     positions: Optional[np.ndarray] = None
+    bad: Optional[np.ndarray] = None
 
     @property
     def ok(self) -> bool:
         """Every sample free."""
+        if self.bad is not None:
+            return bool(self.bad.size == 0)
         return bool(self.free.all())
 
     @property
@@ -239,6 +247,8 @@ class CurveCheck:
     def blocked_segments(self) -> np.ndarray:
         """The sorted unique segments with a blocked sample (needs ``segments``, indices
         >= 0): ``np.unique`` of them, by counting (linear in the samples and segments)."""
+        if self.bad is not None:
+            return self.bad
         hit = np.asarray(self.segments)[~self.free]
         return np.flatnonzero(np.bincount(hit)) if hit.size else hit.astype(np.int64)
 
@@ -321,7 +331,8 @@ class SmoothInput:
                            trajectory_segments, self.chords_free)
 
     def check_polynomial(self, poly: PiecewisePolynomial, dense_xy: np.ndarray,
-                         dense_segments: np.ndarray, sample_period_s: float) -> CurveCheck:
+                         dense_segments: np.ndarray, sample_period_s: float,
+                         first: Optional[int] = None) -> CurveCheck:
         """:meth:`check` of ``poly``: its dense samples ``dense_xy`` (N, 2) metres with their
         segments (N,), and the trajectory samples every ``sample_period_s`` seconds
         (:meth:`~.polynomial.PiecewisePolynomial.sample_positions_located`), with the same
@@ -329,8 +340,26 @@ class SmoothInput:
         when one is blocked, the trajectory samples of the segments already rejected are
         not evaluated (they cannot change the set), and ``positions`` is None; else every
         trajectory sample is checked and ``positions`` holds them (for
-        :meth:`~.polynomial.PiecewisePolynomial.sample_located`)."""
+        :meth:`~.polynomial.PiecewisePolynomial.sample_located`) when all are free.
+
+        ``first`` (>= 1, or None for all): only the first ``first`` blocked segments are
+        needed (the repair loop inserts at most that many midpoints): then
+        ``blocked_segments()[:first]`` is the full check's ``[:first]`` (and ``ok`` the
+        same), the rest may be missing.  On the inflated grid (``is_free`` is
+        ``inflated.points_free``) the trajectory samples are checked in one compiled pass
+        (:func:`~.sample_check.check_trajectory_samples`: the same positions and cells,
+        the rest of a segment's samples left out after its first blocked one, the
+        segments after the first ``first`` blocked ones too); ``bad`` holds the result."""
         dense_free = samples_free(self.is_free, self.chords_free, dense_xy)
+        if self.inflated is not None and self.is_free == self.inflated.points_free:
+            skip = np.zeros(poly.num_segments, dtype=bool)
+            skip[np.asarray(dense_segments)[~dense_free]] = True
+            keep = not skip.any()
+            res = check_trajectory_samples(poly, sample_period_s, self.inflated, skip,
+                                           need=0 if first is None else max(1, int(first)),
+                                           keep=keep)
+            return CurveCheck(free=dense_free, segments=dense_segments,
+                              positions=res.positions, bad=np.flatnonzero(res.bad | skip))
         positions = None
         if dense_free.all():
             traj_xy, traj_seg = poly.sample_positions_located(sample_period_s)

@@ -619,3 +619,28 @@ def test_sampled_speed_and_acceleration_maxima_equal_numpy_max_of_hypot():
         for got, want in ((s_best, np.max(np.hypot(x, y))),
                           (a_best, np.max(np.hypot(y[::-1], x[::-1])))):
             assert (math.isnan(got) and math.isnan(want)) or got == want, (got, want)
+
+
+def test_curvature_of_straight_drives_and_near_ties_equals_numpy():
+    """The curvature pass skips a sample whose cheap value is at or below the best less
+    the margin (a straight drive's samples: cross product exactly 0 once the best is 0):
+    the same maximum as numpy's, bit for bit, on stop-and-turn trajectories, straight
+    drives with curved samples after them, and curvatures a few ulps to 1e-11 above the
+    best so far (they must raise it)."""
+    from biastar_ms_ros.planning.smoothing.stop_and_turn import stop_and_turn_trajectory
+    rng = np.random.default_rng(8)
+    trajs = [stop_and_turn_trajectory(np.cumsum(rng.uniform(-2, 2, (12, 2)), axis=0),
+                                      Limits(max_velocity=0.5, max_acceleration=0.7), 0.05)]
+    n = 400
+    for rel in (0.0, 2.2e-16, 1e-13, 5e-13, 1e-12, 3e-12, 1e-11):
+        traj = _trajectory(rng, n)
+        traj.vx[:], traj.vy[:] = 0.6, 0.8  # a straight drive: cross = 0 exactly
+        traj.ax[:], traj.ay[:] = 0.3, 0.4
+        base = n // 2
+        for j in range(5):  # curved samples, each `rel` above the one before
+            traj.ax[base + 10 * j], traj.ay[base + 10 * j] = 0.0, 2.0 * (1 + rel) ** j
+        trajs.append(traj)
+    for traj in trajs:
+        got, ref = trajectory_metrics(traj), _metrics_reference(traj)
+        assert got["max_curvature"] == ref["max_curvature"]
+    assert trajs[0].vx.size > 100 and trajectory_metrics(trajs[0])["max_curvature"] >= 0.0

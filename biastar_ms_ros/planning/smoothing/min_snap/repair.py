@@ -190,7 +190,10 @@ class MinimumSnapSmoother:
             # the samples handed out are checked too: their positions (the trajectory's
             # own values; not those of segments the dense samples already reject), the
             # whole trajectory only for the curve that passes
-            check = inp.check_polynomial(poly, xy, seg, opt.sample_period_s)
+            budget = opt.max_insertions - fixes
+            final = budget <= 0 or iteration > opt.max_iterations  # then the stops need all
+            check = inp.check_polynomial(poly, xy, seg, opt.sample_period_s,
+                                         first=None if final else budget)
             if check.ok:
                 traj = poly.sample_located(opt.sample_period_s, positions=check.positions)[0]
                 msg = f"minimum snap ok after {fixes} insertion(s), {iteration} solve(s); {poly.message}"
@@ -200,8 +203,7 @@ class MinimumSnapSmoother:
                                   solver_used=current, fallback=fallback, collision_free=True,
                                   iterations=iteration)
             bad = check.blocked_segments()
-            budget = opt.max_insertions - fixes
-            if budget <= 0 or iteration > opt.max_iterations:
+            if final:
                 with_stops = minimum_snap_with_stops(
                     ctrl, bad, limits, is_free, max_spacing_m, opt.sample_period_s, current,
                     opt.min_snap_kwargs(), poll=opt.poll, chords_free=inp.chords_free)
