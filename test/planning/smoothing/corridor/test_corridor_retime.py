@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from biastar_ms_ros.planning.inflation import inflate
-from biastar_ms_ros.planning.smoothing.bernstein import BEZIER_TO_POWER, POWER_TO_BEZIER
+from biastar_ms_ros.planning.smoothing.bernstein import BEZIER_TO_POWER
 from biastar_ms_ros.planning.smoothing.corridor import smoother as corr
 from biastar_ms_ros.planning.smoothing.corridor.retime import retime_curve
 from biastar_ms_ros.planning.trajectory import Limits
 
-from corridor_cases import RES, room
+from corridor_cases import RES, retime_case, room
 
 
 def test_short_move_is_not_slowed_by_the_retiming_kernel():
@@ -166,61 +166,12 @@ def test_compiled_smoothed_law_matches_the_numpy_steps():
     assert np.array_equal(uniform, got)
 
 
-def _retime_args_of(plan):
-    """The arguments the corridor passes to retime_curve while ``plan()`` runs (spied)."""
-    got = {}
-    real = corr.retime_curve
-
-    def spy(*a, **k):
-        got["args"] = (a, k)
-        return real(*a, **k)
-
-    corr.retime_curve = spy
-    try:
-        plan()
-    finally:
-        corr.retime_curve = real
-    return got["args"]
-
-
-def _two_bulges():
-    """Two rest-to-rest-like pieces bulging toward the edges of boxes 0.01 cells around
-    them, v = a = 5 cells: cut to 64 and 32 retimed pieces (max_level 6), some levels
-    raised twice in one round (out of the box and over a limit)."""
-    p0, p1 = np.array([0.0, 0.0]), np.array([40.0, 0.0])
-    ctrl = np.array([[p0, p0, p0, p0, [20.0, 6.0], [38.0, 0.0], [39.0, 0.0], p1],
-                     [p1, [41.0, 0.0], [42.0, 0.0], p1, p1 + [10.0, 6.0], p1 + [20.0, 0.0],
-                      p1 + [20.0, 0.0], p1 + [20.0, 0.0]]])
-    basis = np.vander(np.linspace(0.0, 1.0, 20001), 8, increasing=True)
-    xy = [np.matmul(basis, np.matmul(BEZIER_TO_POWER, c)) for c in ctrl]
-    lo = np.array([q.min(axis=0) - 0.01 for q in xy])
-    hi = np.array([q.max(axis=0) + 0.01 for q in xy])
-    return (ctrl, lo, hi, 5.0, 5.0, 0.5), dict(fit_tol=0.01, tol=0.0, max_level=6)
-
-
 @pytest.mark.parametrize("which", ["comb", "room", "two_bulges"])
 def test_incremental_refit_equals_refitting_every_piece(which):
     """Refitting only the curve pieces whose level changed gives the pieces, durations and
     control points of refitting all of them at every level (the reference), on a long
     corridor where some pieces are cut finer and others not."""
-    from corridor_cases import comb_maze
-
-    from biastar_ms_ros.planning.planner import Planner, PlannerConfig
-
-    if which == "two_bulges":
-        a, k = _two_bulges()
-    elif which == "comb":
-        grid, pts_rc = comb_maze(30)
-        inflated = inflate(grid, 0.0)
-        a, k = _retime_args_of(lambda: corr.corridor_trajectory(
-            grid.grid_to_world(pts_rc), inflated, Limits(0.5, 0.5)))
-    else:  # the room case whose pieces get cut into 16 at ramp fraction 0.7
-        grid = room()
-        planner = Planner(PlannerConfig(robot_radius_m=0.1, smoother="corridor",
-                                        max_velocity=0.5, max_acceleration=0.5,
-                                        corridor_ramp_fraction=0.7))
-        a, k = _retime_args_of(lambda: planner.plan(grid, grid.cell_to_world(50, 10),
-                                                    grid.cell_to_world(8, 70)))
+    a, k = retime_case(which)
     fast = retime_curve(*a, **k)
     full = retime_curve(*a, **dict(k, incremental=False))
     assert fast is not None and full is not None

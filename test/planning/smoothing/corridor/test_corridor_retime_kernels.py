@@ -13,15 +13,11 @@ import numpy as np
 import pytest
 from numba import njit
 
-from biastar_ms_ros.planning.inflation import inflate
 from biastar_ms_ros.planning.smoothing.bernstein import BEZIER_TO_POWER
-from biastar_ms_ros.planning.smoothing.corridor import smoother as corr
 from biastar_ms_ros.planning.smoothing.corridor.retime import (_junction_times, _linspace_at,
                                                                retime_curve)
-from biastar_ms_ros.planning.trajectory import Limits
 
-from corridor_cases import comb_maze, room
-from test_corridor_retime import _retime_args_of, _two_bulges
+from corridor_cases import retime_case
 
 
 def _same(a, b) -> None:
@@ -98,7 +94,7 @@ def test_compiled_rounds_equal_the_numpy_rounds_on_hostile_curves():
     assert _both(args, dict(fit_tol=1e9, tol=0.0)).durations.shape[0] == 4
     for level in (0, 1):
         assert _both(args, dict(fit_tol=1e9, tol=0.0, max_level=level)) is None
-    a, k = _two_bulges()
+    a, k = retime_case("two_bulges")
     r = _both(a, k)
     assert np.bincount(r.piece).max() >= 32  # some level raised twice in a round
     q = np.array([20.0, 5.0])
@@ -115,20 +111,7 @@ def test_compiled_rounds_equal_the_numpy_rounds_on_hostile_curves():
 def test_compiled_rounds_equal_the_numpy_rounds_on_corridor_curves(which):
     """The curves the corridor retimes: a winding comb of > 200 boxes and the room case
     whose pieces get cut into 16 at ramp fraction 0.7."""
-    from biastar_ms_ros.planning.planner import Planner, PlannerConfig
-
-    if which == "comb":
-        grid, pts_rc = comb_maze(30)
-        inflated = inflate(grid, 0.0)
-        a, k = _retime_args_of(lambda: corr.corridor_trajectory(
-            grid.grid_to_world(pts_rc), inflated, Limits(0.5, 0.5)))
-    else:
-        grid = room()
-        planner = Planner(PlannerConfig(robot_radius_m=0.1, smoother="corridor",
-                                        max_velocity=0.5, max_acceleration=0.5,
-                                        corridor_ramp_fraction=0.7))
-        a, k = _retime_args_of(lambda: planner.plan(grid, grid.cell_to_world(50, 10),
-                                                    grid.cell_to_world(8, 70)))
+    a, k = retime_case(which)
     r = _both(a, k)
     counts = np.bincount(r.piece)
     assert counts.min() < counts.max(), counts  # levels differ between curve pieces
