@@ -102,13 +102,26 @@ def test_share_directory_is_found_and_executable_runs_from_install(colcon_instal
     assert Path(share) == colcon_install / PKG / "share" / PKG
     assert str(colcon_install) in module  # imported from the install space, not the source
 
+    # A kernel compiles and runs from the install space (its numba cache goes beside the
+    # installed module, or to numba's user-wide cache where that is read-only).
+    code = ("from biastar_ms_ros.planning.grid import world_cell as f;"
+            "print(f(0.55, 0.25, 0.0, 0.0, 1.0, 0.0, 0.1, 0.0, 10, 10), len(f.signatures))")
+    proc = subprocess.run([sys.executable, "-c", code], env=env, cwd=tmp_path,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["(2,", "5)", "1"], proc.stdout
+
+    # The installed entry point plans on the installed demo map. Its kernels run as Python
+    # (NUMBA_DISABLE_JIT): compiling every kernel of the pipeline afresh for the install
+    # space's copies took 70-140 s of CI, and the same source is compiled and run by the rest
+    # of the suite; what this checks is the console script, the data files and the imports.
     exe = colcon_install / PKG / "lib" / PKG / "biastar-plan"
     demo_map = next((colcon_install / PKG / "lib").glob(
         "python3*/site-packages/biastar_ms_ros/data/maps/demo.yaml"))
     proc = subprocess.run([str(exe), str(demo_map), "--start", "0.3", "0.3", "--goal", "1.7",
                            "1.7", "--json", "--no-trajectory", "--robot-radius", "0.05"],
-                          env=env, cwd=tmp_path, capture_output=True, text=True,
-                          timeout=1800)  # a bound, not a timing: numba compiles afresh here
+                          env=dict(env, NUMBA_DISABLE_JIT="1"), cwd=tmp_path,
+                          capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     assert '"status": "ok"' in proc.stdout, proc.stdout
 
