@@ -11,7 +11,6 @@ from typing import Callable, Optional
 import numpy as np
 from numba import njit
 
-from .polyline import path_length
 from .trajectory import Trajectory
 
 
@@ -62,7 +61,7 @@ def trajectory_metrics(
                                                           polynomial is None)
     out: dict = {
         "duration": traj.duration_s,
-        "length": path_length(traj.positions()) if polynomial is None else 0.0,
+        "length": _polyline_length(traj) if polynomial is None else 0.0,
         "max_speed": float(speed_max) if n else 0.0,
         "max_acceleration": float(acc_max) if n else 0.0,
         "max_jerk": float(np.sqrt(jerk2_max)) if n else 0.0,
@@ -98,6 +97,14 @@ def trajectory_metrics(
         out["min_clearance"] = float(clearance.min()) if clearance.size else math.nan
         out["mean_clearance"] = float(clearance.mean()) if clearance.size else math.nan
     return out
+
+
+def _polyline_length(traj: Trajectory) -> float:
+    """:func:`~.polyline.path_length` of the trajectory's positions (m), from its shared
+    :meth:`~.trajectory.Trajectory.step_lengths` (the same values, summed the same way)."""
+    if len(traj) < 2:
+        return 0.0
+    return float(traj.step_lengths().sum())
 
 
 @njit(cache=True, nogil=True)

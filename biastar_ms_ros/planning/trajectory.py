@@ -202,6 +202,20 @@ class Trajectory:
         """(N, 2) positions (x, y) in metres."""
         return np.column_stack((self.x, self.y))
 
+    def step_lengths(self) -> np.ndarray:
+        """(N - 1,) metres: the length of every chord between consecutive positions,
+        ``np.hypot(*np.diff(positions(), axis=0).T)`` (the values of
+        :func:`~.polyline.path_length` and :func:`~.polyline.cumulative_arc_length`), computed
+        once per trajectory and shared (read-only) by its users (the arc-length path's times
+        and the length metric); the positions must not be modified in place after it."""
+        cached = self.__dict__.get("_step_lengths")
+        if cached is None or cached[0] is not self.x or cached[1] is not self.y:
+            steps = (np.hypot(*np.diff(self.positions(), axis=0).T) if len(self) > 1
+                     else np.zeros(0))
+            steps.setflags(write=False)
+            cached = self.__dict__["_step_lengths"] = (self.x, self.y, steps)
+        return cached[2]
+
     def velocities(self) -> np.ndarray:
         """(N, 2) velocities in m/s."""
         return np.column_stack((self.vx, self.vy))

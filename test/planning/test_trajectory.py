@@ -177,3 +177,39 @@ def test_profile_segment_times():
     pts = np.column_stack((np.linspace(0.0, 3.0, 7), np.zeros(7)))
     t = profile_segment_times(np.hypot(*np.diff(pts, axis=0).T), cornering_knot_speeds(pts, LIM), LIM)
     assert t.sum() == pytest.approx(float(rest_to_rest_time(np.array([3.0]), LIM)[0]))
+
+
+def test_step_lengths_are_numpys_chord_lengths_once_per_trajectory():
+    """Trajectory.step_lengths: np.hypot of the position differences (what path_length
+    and cumulative_arc_length compute), read-only, computed once and shared, recomputed
+    when the position arrays are replaced; the length metric and the arc-length path's
+    times use it with the same values."""
+    from biastar_ms_ros.planning.metrics import trajectory_metrics
+    from biastar_ms_ros.planning.polyline import cumulative_arc_length, path_length
+    from biastar_ms_ros.planning.smoothing.safe import _times_by_arc_length
+    rng = np.random.default_rng(2)
+    for n in (0, 1, 2, 500):
+        p = np.cumsum(rng.normal(size=(n, 2)) * rng.choice([1e-6, 1.0, 1e4], (n, 1)), axis=0)
+        z = np.zeros(n)
+        traj = Trajectory(t=np.arange(n) * 0.1, x=p[:, 0].copy(), y=p[:, 1].copy(), vx=z, vy=z,
+                          ax=z, ay=z, jx=z, jy=z, heading=z)
+        steps = traj.step_lengths()
+        np.testing.assert_array_equal(steps, np.hypot(*np.diff(p, axis=0).T) if n else z[:0])
+        assert steps.shape == (max(n - 1, 0),) and not steps.flags.writeable
+        assert traj.step_lengths() is steps  # once
+        assert trajectory_metrics(traj)["length"] == path_length(p)
+        if n:
+            path = p[:: max(1, n // 7)]
+            s_path, s_traj = cumulative_arc_length(path), cumulative_arc_length(p)
+            if s_traj[-1] > 0 and s_path[-1] > 0:
+                s_path = s_path * (s_traj[-1] / s_path[-1])
+            keep = np.concatenate(([True], np.diff(s_traj) > 0))
+            want = (np.interp(s_path, s_traj[keep], traj.t[keep]) if keep.sum() > 1
+                    else np.zeros(len(path)))
+            want[-1] = traj.t[-1]
+            np.testing.assert_array_equal(_times_by_arc_length(path, traj),
+                                          np.maximum.accumulate(want))
+        if n >= 2:  # new position arrays: new lengths
+            traj.x = traj.x * 2.0
+            np.testing.assert_array_equal(traj.step_lengths(),
+                                          np.hypot(np.diff(traj.x), np.diff(traj.y)))

@@ -315,48 +315,116 @@ def _sample_kernel(c, dur, knots, t, fall, first, rows, seg):
                 rows[2 * r + d, i] = v / sc[s, r]
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _horner_tail(cf, s, r, d, tau, top):
-    """sum over k = r .. top of cf[s, r, k, d] tau^(k - r) by Horner from k = top (the
-    loop of :func:`_sample_kernel`; with constant ``r`` and ``top`` the compiler unrolls
-    it: the same operations in the same order)."""
-    v = cf[s, r, top, d]
-    for k in range(top - 1, r - 1, -1):
-        v = v * tau + cf[s, r, k, d]
-    return v
-
-
 @njit(cache=True, nogil=True)
 def _sample_kernel8(c, dur, knots, t, fall, first, rows, seg):
-    """:func:`_sample_kernel` for degree 7 (8 coefficients, every smoother's), its loops of
-    constant length (unrolled by the compiler: about twice as fast), the same operations
-    in the same order (the same values).  Contract: :func:`_sample_kernel`'s, with n = 8
-    and count (rows.shape[0] / 2) <= 4."""
+    """:func:`_sample_kernel` for degree 7 (8 coefficients, every smoother's), the same
+    values, faster: the samples go by runs of consecutive samples in one segment, each
+    run's first sample located by :func:`_locate_sample` and the later ones of the run
+    (times t with knots[s] <= t < knots[s + 1]: the segment that locating gives, no
+    clipping of t) with its tau = (t - knot) / T clipped to [0, 1]; then every
+    derivative and axis of the run in a loop over its samples with the segment's
+    numbers held (a loop the compiler can vectorise), the same Horner operations in the
+    same order.  Contract: :func:`_sample_kernel`'s, with n = 8 and count
+    (rows.shape[0] / 2) <= 4."""
     s_count = c.shape[0]
     count = rows.shape[0] // 2
+    n_t = t.shape[0]
     last = knots[s_count]
     cf = np.zeros((s_count, 4, 8, 2))
     sc = np.ones((s_count, 4))
     _segment_tables(c, dur, fall, count, cf, sc)
+    taus = np.empty(n_t)
     s_prev = -1
-    for i in range(t.shape[0]):
+    i = 0
+    while i < n_t:
         s, s_prev, tau = _locate_sample(knots, dur, s_count, last, t[i], s_prev)
         seg[i] = s
+        taus[i] = tau
+        j = i + 1
+        if 0 <= s_prev < s_count:
+            lo_t = knots[s_prev]
+            end_t = knots[s_prev + 1]
+            knot = knots[s]
+            t_s = dur[s]
+            while j < n_t and t[j] >= lo_t and t[j] < end_t:
+                x = (t[j] - knot) / t_s
+                if x < 0.0:
+                    x = 0.0
+                if x > 1.0:
+                    x = 1.0
+                taus[j] = x
+                seg[j] = s
+                j += 1
         if first == 0:
             for d in range(2):  # positions: fall[k, 0] = 1 and scale 1 (exact, skipped)
-                v = c[s, 7, d]
-                for k in range(6, -1, -1):
-                    v = v * tau + c[s, k, d]
-                rows[d, i] = v
+                _run_position(c, s, d, taus, i, j, rows)
         if count > 1 and first <= 1:
             for d in range(2):
-                rows[2 + d, i] = _horner_tail(cf, s, 1, d, tau, 7) / sc[s, 1]
+                _run_derivative(cf, sc, s, 1, d, taus, i, j, rows)
         if count > 2 and first <= 2:
             for d in range(2):
-                rows[4 + d, i] = _horner_tail(cf, s, 2, d, tau, 7) / sc[s, 2]
+                _run_derivative(cf, sc, s, 2, d, taus, i, j, rows)
         if count > 3 and first <= 3:
             for d in range(2):
-                rows[6 + d, i] = _horner_tail(cf, s, 3, d, tau, 7) / sc[s, 3]
+                _run_derivative(cf, sc, s, 3, d, taus, i, j, rows)
+        i = j
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _run_position(c, s, d, taus, i, j, rows):
+    """rows[d, q] = position axis ``d`` of segment ``s`` at taus[q], q in [i, j): the
+    degree-7 Horner of :func:`_sample_kernel8` with the coefficients held."""
+    c0, c1, c2, c3 = c[s, 0, d], c[s, 1, d], c[s, 2, d], c[s, 3, d]
+    c4, c5, c6, c7 = c[s, 4, d], c[s, 5, d], c[s, 6, d], c[s, 7, d]
+    for q in range(i, j):
+        x = taus[q]
+        v = c7
+        v = v * x + c6
+        v = v * x + c5
+        v = v * x + c4
+        v = v * x + c3
+        v = v * x + c2
+        v = v * x + c1
+        rows[d, q] = v * x + c0
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _run_derivative(cf, sc, s, r, d, taus, i, j, rows):
+    """rows[2 r + d, q] = derivative ``r`` (1 .. 3) of axis ``d`` of segment ``s`` at
+    taus[q], q in [i, j): :func:`_sample_kernel`'s Horner on cf[s, r, k, d] from k = 7
+    down to r, divided by sc[s, r] (the same operations in the same order), the
+    segment's numbers held (the entries below k = r are loaded but never used)."""
+    c1, c2, c3 = cf[s, r, 1, d], cf[s, r, 2, d], cf[s, r, 3, d]
+    c4, c5, c6, c7 = cf[s, r, 4, d], cf[s, r, 5, d], cf[s, r, 6, d], cf[s, r, 7, d]
+    scale = sc[s, r]
+    row = 2 * r + d
+    if r == 1:
+        for q in range(i, j):
+            x = taus[q]
+            v = c7
+            v = v * x + c6
+            v = v * x + c5
+            v = v * x + c4
+            v = v * x + c3
+            v = v * x + c2
+            rows[row, q] = (v * x + c1) / scale
+    elif r == 2:
+        for q in range(i, j):
+            x = taus[q]
+            v = c7
+            v = v * x + c6
+            v = v * x + c5
+            v = v * x + c4
+            v = v * x + c3
+            rows[row, q] = (v * x + c2) / scale
+    else:
+        for q in range(i, j):
+            x = taus[q]
+            v = c7
+            v = v * x + c6
+            v = v * x + c5
+            v = v * x + c4
+            rows[row, q] = (v * x + c3) / scale
 
 
 @functools.lru_cache(maxsize=16)

@@ -71,10 +71,8 @@ def arc_length_path(result: SmoothResult, chords_free: ChordsFree, spacing_m: fl
     """
     traj = result.trajectory
     poly = result.polynomial
-    # the trajectory's positions: the polynomial's path needs only its two ends
-    traj_pos = traj.positions() if poly is None else None
     step = float(spacing_m)
-    path, times, free = traj_pos, None, False
+    path, times, free = None, None, False
     for _ in range(max(1, int(max_rounds))):
         times = None
         if poly is not None:
@@ -87,7 +85,7 @@ def arc_length_path(result: SmoothResult, chords_free: ChordsFree, spacing_m: fl
         elif result.method == "bezier":
             path = bezier_samples_by_spacing(result.control_points, step, poll)
         else:  # stop-and-turn (or at rest): the polyline, densified
-            pts = result.control_points if len(result.control_points) else traj_pos
+            pts = result.control_points if len(result.control_points) else traj.positions()
             path = densify_polyline(pts, step)
         if path.shape[0] > MAX_SAMPLES:
             raise SampleCountError(f"the path would need {path.shape[0]} poses at {step:.3g} m, "
@@ -97,14 +95,18 @@ def arc_length_path(result: SmoothResult, chords_free: ChordsFree, spacing_m: fl
             break
         step *= 0.5
     if times is None:
-        times = _times_by_arc_length(path, traj_pos, np.asarray(traj.t, dtype=float))
+        times = _times_by_arc_length(path, traj)
     return path, times, free
 
 
-def _times_by_arc_length(path: np.ndarray, traj_pos: np.ndarray, traj_t: np.ndarray) -> np.ndarray:
+def _times_by_arc_length(path: np.ndarray, traj: Trajectory) -> np.ndarray:
     """Times (s) of path points (P, 2) by their arc length along the path, interpolated in
-    the arc length of the trajectory samples (both from start to goal); non-decreasing."""
-    s_path, s_traj = cumulative_arc_length(path), cumulative_arc_length(traj_pos)
+    the arc length of the trajectory samples (both from start to goal; the trajectory's
+    from its shared :meth:`~biastar_ms_ros.planning.trajectory.Trajectory.step_lengths`,
+    :func:`cumulative_arc_length`'s values); non-decreasing."""
+    traj_t = np.asarray(traj.t, dtype=float)
+    s_path = cumulative_arc_length(path)
+    s_traj = np.concatenate(([0.0], np.cumsum(traj.step_lengths()))) if len(traj) else np.zeros(0)
     if s_traj[-1] > 0 and s_path[-1] > 0:
         s_path = s_path * (s_traj[-1] / s_path[-1])
     keep = np.concatenate(([True], np.diff(s_traj) > 0))

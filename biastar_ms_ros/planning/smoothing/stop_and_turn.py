@@ -68,14 +68,14 @@ def _stop_and_turn_kernel(pts, dirs, lengths, knots, yaw, t, v, a, rows):
     yaw (S,), knots (S + 1,) non-decreasing from 0, t (N,) non-decreasing, rows (7, N)."""
     s_count = lengths.shape[0]
     n = t.shape[0]
-    j = 0
-    for i in range(n):
-        x = t[i]
-        while j + 1 <= s_count and knots[j + 1] <= x:
-            j += 1
-        k = j if j < s_count else s_count - 1
+    # the trapezoid of every segment, once (the same operations per segment as per sample)
+    peaks = np.empty(s_count)
+    accs = np.empty(s_count)
+    d_accs = np.empty(s_count)
+    cruises = np.empty(s_count)
+    totals = np.empty(s_count)
+    for k in range(s_count):
         length = lengths[k]
-        tau = x - knots[k]
         lp = length if length > 0.0 else 0.0
         r = math.sqrt(lp * a)
         v_peak = v if v <= r else r  # np.minimum (no NaN here)
@@ -85,7 +85,24 @@ def _stop_and_turn_kernel(pts, dirs, lengths, knots, yaw, t, v, a, rows):
         if v_peak >= v:
             c = length - 2.0 * d_acc
             t_cruise = (c if c > 0.0 else 0.0) / v
-        total = 2.0 * t_acc + t_cruise
+        peaks[k] = v_peak
+        accs[k] = t_acc
+        d_accs[k] = d_acc
+        cruises[k] = t_cruise
+        totals[k] = 2.0 * t_acc + t_cruise
+    j = 0
+    for i in range(n):
+        x = t[i]
+        while j + 1 <= s_count and knots[j + 1] <= x:
+            j += 1
+        k = j if j < s_count else s_count - 1
+        length = lengths[k]
+        tau = x - knots[k]
+        v_peak = peaks[k]
+        t_acc = accs[k]
+        d_acc = d_accs[k]
+        t_cruise = cruises[k]
+        total = totals[k]
         if tau < 0.0:
             tau = 0.0
         if tau > total:
