@@ -11,7 +11,6 @@ from typing import Callable, Optional
 import numpy as np
 from numba import njit
 
-from .polyline import path_length
 from .trajectory import Trajectory
 
 
@@ -62,7 +61,7 @@ def trajectory_metrics(
                                                           polynomial is None)
     out: dict = {
         "duration": traj.duration_s,
-        "length": path_length(traj.positions()) if polynomial is None else 0.0,
+        "length": _polyline_length(traj) if polynomial is None else 0.0,
         "max_speed": float(speed_max) if n else 0.0,
         "max_acceleration": float(acc_max) if n else 0.0,
         "max_jerk": float(np.sqrt(jerk2_max)) if n else 0.0,
@@ -98,6 +97,14 @@ def trajectory_metrics(
         out["min_clearance"] = float(clearance.min()) if clearance.size else math.nan
         out["mean_clearance"] = float(clearance.mean()) if clearance.size else math.nan
     return out
+
+
+def _polyline_length(traj: Trajectory) -> float:
+    """:func:`~.polyline.path_length` of the trajectory's positions (m), from its shared
+    :meth:`~.trajectory.Trajectory.step_lengths` (the same values, summed the same way)."""
+    if len(traj) < 2:
+        return 0.0
+    return float(traj.step_lengths().sum())
 
 
 @njit(cache=True, nogil=True)
@@ -171,9 +178,11 @@ def _max_curvature_kernel(vx, vy, ax, ay, eps):
                 continue
             r = speed
         cross = abs(vx[i] * ay[i] - vy[i] * ax[i])
-        # a sample whose cheap value is below the best by more than the margin cannot be
-        # the maximum (skipped); the others get the exact value (NaN included)
-        if cross / (r * r * r) < best * (1.0 - _MARGIN):
+        # a sample whose cheap value is at or below the best less the margin cannot raise
+        # it (skipped: with best > 0 its exact value is below the best, with best == 0
+        # it is cross == 0, exactly 0; a straight drive's samples); the others get the
+        # exact value (NaN included)
+        if cross / (r * r * r) <= best * (1.0 - _MARGIN):
             continue
         speed = math.hypot(vx[i], vy[i])
         best = _nan_max(best, cross / math.pow(speed, 3.0))
