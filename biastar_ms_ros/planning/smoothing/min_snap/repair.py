@@ -19,9 +19,10 @@ import numpy as np
 
 from ...polyline import remove_duplicate_points
 from ...trajectory import Limits, Trajectory
-from ..base import ChordsFree, SmoothInput, SmoothResult, all_free, samples_free
+from ..base import ChordsFree, SmoothInput, SmoothResult, all_free
 from ..errors import MinSnapError
 from ..polynomial import PiecewisePolynomial
+from ..sample_check import check_trajectory_samples
 from ..stop_and_turn import stop_and_turn_result
 from .solve import minimum_snap, resolve_segment_length, rest_to_rest_segment, split_long_segments
 
@@ -44,6 +45,7 @@ def minimum_snap_with_stops(
     max_stop_fraction: float = 0.5,
     poll: Optional[Callable[[], None]] = None,
     chords_free: Optional[ChordsFree] = None,
+    inflated=None,
 ) -> Optional[tuple["PiecewisePolynomial", Trajectory, int, int]]:
     """Last resort of the repair loop before stop-and-turn: stop at some knots.
 
@@ -57,7 +59,13 @@ def minimum_snap_with_stops(
 
     ``ctrl``: (K, 2) control points (metres); ``bad``: indices of the colliding segments.
     The curve samples of every piece are checked with ``is_free`` and, with ``chords_free``,
-    the chords between them (:func:`~..base.samples_free`), as :func:`~..base.check_curve`.
+    the chords between them (:func:`~..base.samples_free`), as :func:`~..base.check_curve`:
+    the new pieces of a round in one point query and one chord query (the chords between
+    two pieces' samples left out).  ``inflated``: the
+    :class:`~biastar_ms_ros.planning.inflation.InflatedGrid` ``is_free`` is the
+    ``points_free`` of, if so: the trajectory samples of the curve are checked on it in one
+    compiled pass (:func:`~..sample_check.check_trajectory_samples`, the same verdict and
+    segments).
     Returns (polynomial, trajectory, number of interior stops, solves), or None when the
     pieces cannot be solved, the stops cannot clear a collision (e.g. the polyline itself
     collides) or more than ``max_stop_fraction`` of the interior knots would be stops: the
@@ -102,18 +110,22 @@ def minimum_snap_with_stops(
             cache[(a, b)] = (p, np.zeros(0, dtype=int))
             samples.append(xy)
             owners.append(seg + a)
-        if samples:  # one point query for every new piece; chords piece by piece
+        if samples:  # one point query and one chord query for every new piece
             seg_all = np.concatenate(owners)
-            if chords_free is None:
-                free_all = all_free(is_free, np.vstack(samples))
-            else:
-                free_all = np.concatenate([samples_free(is_free, chords_free, xy)
-                                           for xy in samples])
+            xy_all = np.vstack(samples)
+            free_all = all_free(is_free, xy_all)
+            if chords_free is not None and xy_all.shape[0] >= 2:
+                chord = np.asarray(chords_free(xy_all), dtype=bool).reshape(-1)
+                chord[np.cumsum([xy.shape[0] for xy in samples])[:-1] - 1] = True  # joints
+                free_all[:-1] &= chord
+                free_all[1:] &= chord
             hit_all = seg_all[~free_all]
-            for a, b in new:
-                hit = np.unique(hit_all[(hit_all >= a) & (hit_all < b)])
-                if hit.size:
-                    cache[(a, b)] = (cache[(a, b)][0], hit)
+            if hit_all.size:  # sorted unique (np.unique's values), split by piece
+                hit_u = np.flatnonzero(np.bincount(hit_all))
+                for a, b in new:
+                    lo, hi = np.searchsorted(hit_u, (a, b))
+                    if hi > lo:
+                        cache[(a, b)] = (cache[(a, b)][0], hit_u[lo:hi])
         hit = np.concatenate([cache[ab][1] for ab in spans])
         if not hit.size:
             pieces = [cache[ab][0] for ab in spans]
@@ -125,12 +137,18 @@ def minimum_snap_with_stops(
                 points=ctrl,
                 message=f"rest-to-rest minimum snap over {len(pieces)} piece(s)",
                 info=dict(stops=len(knots) - 2))
-            traj_xy, traj_seg = poly.sample_positions_located(sample_period_s)  # handed out
-            free = all_free(is_free, traj_xy)
-            if free.all():
+            if inflated is not None and is_free == inflated.points_free:  # handed out
+                res = check_trajectory_samples(poly, sample_period_s, inflated,
+                                               np.zeros(poly.num_segments, dtype=bool),
+                                               keep=True)
+                traj_xy, hit = res.positions, np.flatnonzero(res.bad)
+            else:
+                traj_xy, traj_seg = poly.sample_positions_located(sample_period_s)
+                free = all_free(is_free, traj_xy)
+                hit = traj_seg[~free]
+            if not hit.size:
                 traj = poly.sample_located(sample_period_s, positions=traj_xy)[0]
                 return poly, traj, len(knots) - 2, solves
-            hit = traj_seg[~free]
         more = (set(hit.tolist()) | set((hit + 1).tolist())) - stops
         if not more:  # a collision the stops cannot clear (the polyline itself collides)
             return None
@@ -206,7 +224,8 @@ class MinimumSnapSmoother:
             if final:
                 with_stops = minimum_snap_with_stops(
                     ctrl, bad, limits, is_free, max_spacing_m, opt.sample_period_s, current,
-                    opt.min_snap_kwargs(), poll=opt.poll, chords_free=inp.chords_free)
+                    opt.min_snap_kwargs(), poll=opt.poll, chords_free=inp.chords_free,
+                    inflated=inp.inflated)
                 if with_stops is not None:
                     poly, traj, n_stops, solves = with_stops
                     msg = (f"minimum snap still collided in {bad.size} segment(s) after {fixes} "
