@@ -14,12 +14,12 @@ import numpy as np
 
 from ..budget import UNLIMITED, Budget, PlanInterrupted
 from ..grid import SQRT2
-from .astar import check_workspace, plain_chunk
+from .astar import LOWEST_BIT, check_workspace, plain_chunk
 from .bidir_call import bidir_finish, bidir_first
-from .bidirectional import _NO_INDEX, bidir_chunk
+from .bidirectional import flat_bidir_chunk
 from .chunks import CONTINUE, EXHAUSTED, FIRST_CHUNK, FOUND, GROW, run_chunked
 from .jps import run_jps
-from .keys import DIST_EUCLIDEAN, DIST_OCTILE, KIND_EXACT, KIND_LINEAR, KeyRule
+from .keys import DIST_EUCLIDEAN, DIST_OCTILE, KIND_EXACT, KeyRule
 from .landmarks import landmark_distances
 from .coarse import coarse_table
 from .options import (ALGORITHMS, COARSE_ALGORITHMS, DISTANCES, HEURISTIC_ALIASES, HEURISTICS, MAX_LANDMARKS,
@@ -462,20 +462,17 @@ def _run_bidir(sg: SearchGrid, s: int, t: int, kind: int, w: float, scale: float
                current: bool, exact: bool, lm: np.ndarray, budget: Budget,
                dist: int) -> SearchResult:
     """Bidirectional search between flat indices ``s`` and ``t`` (distinct validated free
-    cells; ``kind`` a quantised key code) in two pooled workspaces:
+    cells; ``kind`` a quantised key code) in two pooled workspaces on their flat heaps:
     :func:`~.bidir_call.bidir_first` (both starts, first chunk and, when the search ended
     there, the joined path, closed copies and resets in one compiled call), then chunk by
     chunk with ``budget`` polled between them (:func:`~.chunks.run_chunked`) and
-    :func:`~.bidir_call.bidir_finish`.  The same loop, polls, result and pool policy as
-    :func:`~.bidirectional.run_bidirectional` with ``search()``'s walk-back and
+    :func:`~.bidir_call.bidir_finish`.  The same expansions, polls, result and pool policy
+    as :func:`~.bidirectional.run_bidirectional` with ``search()``'s walk-back and
     :meth:`SearchGrid._release`."""
-    # Indexed heaps for the linear keys, lazy ones for the exponential keys (the same
-    # expansions either way; see run_bidirectional).
-    indexed = kind == KIND_LINEAR
     ws_f = sg._acquire()
     ws_b = sg._acquire()
     for ws in (ws_f, ws_b):
-        if indexed and ws.pos is None:  # zero pages: only the ones a search touches
+        if ws.pos is None:  # zero pages: only the ones a search touches
             ws.pos = lazy_zeros(len(ws.g), np.int32)
             ws.checked = False
         if not ws.checked or lm is not _NO_LANDMARKS:
@@ -490,26 +487,22 @@ def _run_bidir(sg: SearchGrid, s: int, t: int, kind: int, w: float, scale: float
                             _mask=_ClosedCells(sg, [np.empty(0, dtype=np.int32)] * 2))
     wp = sg.padded_width
     mult = kernel_mult(sg.mult)
-    args = (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, sg.keep_table, mult,
-            sg.has_cost, lm, wp, kind, float(w), float(scale), dist, current, exact, indexed)
-    pos_f = ws_f.pos if indexed else _NO_INDEX
-    pos_b = ws_b.pos if indexed else _NO_INDEX
+    args = (sg.bits, sg.offsets, sg.d_rows, sg.d_cols, sg.steps, sg.keep_table, LOWEST_BIT,
+            mult, sg.has_cost, lm, wp, kind, float(w), float(scale), dist, current, exact)
     ist = np.empty(13, dtype=np.int64)
     fst = np.empty(2, dtype=np.float64)
     code, path, diag, cl_f, cl_b, reset_f, reset_b = bidir_first(
-        *args, ws_f.g, ws_f.hk, ws_f.hp, ws_f.hg, pos_f, ws_f.closed,
-        ws_b.g, ws_b.hk, ws_b.hp, ws_b.hg, pos_b, ws_b.closed, ist, fst, s, t, FIRST_CHUNK,
-        _reset_limit(sg))
+        *args, ws_f.g, ws_f.hx, ws_f.pos, ws_f.closed, ws_b.g, ws_b.hx, ws_b.pos, ws_b.closed,
+        ist, fst, s, t, FIRST_CHUNK, _reset_limit(sg))
     stop: PlanInterrupted | None = None
     if code != FOUND and code != EXHAUSTED:  # a long search: go on chunk by chunk
         for ws in (ws_f, ws_b):
-            ws.flat, ws.indexed = False, indexed
+            ws.flat, ws.indexed = True, False
         ws_f.size, ws_b.size, ws_f.nc, ws_b.nc, ws_f.n, ws_b.n = ist[:6].tolist()
 
         def chunk(stop_at: int) -> int:
-            c = bidir_chunk(*args, ws_f.g, ws_f.hk, ws_f.hp, ws_f.hg, pos_f, ws_f.closed,
-                            ws_b.g, ws_b.hk, ws_b.hp, ws_b.hg, pos_b, ws_b.closed,
-                            ist, fst, stop_at)
+            c = flat_bidir_chunk(*args, ws_f.g, ws_f.hx, ws_f.pos, ws_f.closed,
+                                 ws_b.g, ws_b.hx, ws_b.pos, ws_b.closed, ist, fst, stop_at)
             ws_f.size, ws_b.size, ws_f.nc, ws_b.nc, ws_f.n, ws_b.n = ist[:6].tolist()
             return c
 
@@ -528,9 +521,9 @@ def _run_bidir(sg: SearchGrid, s: int, t: int, kind: int, w: float, scale: float
         except PlanInterrupted as exc:  # the workspaces hold the expansions so far
             stop = exc
         path, diag, cl_f, cl_b, reset_f, reset_b = bidir_finish(
-            sg.bits, sg.offsets, sg.steps, mult, sg.has_cost, wp, indexed,
-            ws_f.g, ws_f.hp, pos_f, ws_f.closed, ws_b.g, ws_b.hp, pos_b, ws_b.closed, ist,
-            s, t, stop is None and code == FOUND, _reset_limit(sg))
+            sg.bits, sg.offsets, sg.steps, mult, sg.has_cost, wp,
+            ws_f.g, ws_f.hx, ws_f.pos, ws_f.closed, ws_b.g, ws_b.hx, ws_b.pos, ws_b.closed,
+            ist, s, t, stop is None and code == FOUND, _reset_limit(sg))
         for ws, done in ((ws_f, reset_f), (ws_b, reset_b)):
             if done:
                 ws.size = ws.nc = ws.n = 0

@@ -20,12 +20,12 @@ from numba import njit
 from ..budget import Budget
 from .astar import check_distance, check_workspace, free_index
 from .chunks import CONTINUE, EXHAUSTED, FOUND, GROW, run_chunked
-from .heap import heap_pop, heap_push, indexed_pop, indexed_update
+from .heap import flat_pop, flat_update, heap_pop, heap_push, indexed_pop, indexed_update
 from .keys import DIST_EUCLIDEAN, KIND_LINEAR, cell_distance, heap_key, key_of_cost
 from ..multipliers import mult_at
 from .search_grid import SearchGrid, Workspace, move_cost
 
-__all__ = ["bidir_chunk", "run_bidirectional"]
+__all__ = ["bidir_chunk", "flat_bidir_chunk", "run_bidirectional"]
 
 # The index argument of bidir_chunk for lazy heaps (not read).
 _NO_INDEX = np.zeros(1, dtype=np.int32)
@@ -175,6 +175,155 @@ def bidir_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost
                 bits, offsets, d_rows, d_cols, steps, keep_table, mult, has_cost, lm, wp,
                 kind, w, scale, dist, exact, indexed, g1, hk1, hp1, hg1, pos1, cl1, size1, nc1,
                 g0,
+                t1r, t1c, mu, mu_key, meet)
+        if out == _EMPTY:  # this side exhausted its component (paper rule: never met)
+            code = EXHAUSTED
+            break
+        if side == 0:
+            n0 += 1
+        else:
+            n1 += 1
+        total += 1
+        if out == _MET:
+            meet = u
+            code = FOUND
+            break
+        if out == _EXPANDED and current:  # the other side now aims at u (eq. 5 / 7)
+            if side == 0:
+                t1r = u // wp
+                t1c = u - t1r * wp
+            else:
+                t0r = u // wp
+                t0c = u - t0r * wp
+        side ^= 1
+    ist[0], ist[1], ist[2], ist[3] = size0, size1, nc0, nc1
+    ist[4], ist[5], ist[6], ist[7] = n0, n1, side, meet
+    ist[8], ist[9], ist[10], ist[11], ist[12] = t0r, t0c, t1r, t1c, total
+    fst[0], fst[1] = mu, mu_key
+    return code
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _flat_side_step(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit, mult,
+                    has_cost, lm, n_lm, wp, kind, w, scale, dist, exact, g, hx, pos, closed,
+                    size, nc, og, tgt_row, tgt_col, mu, mu_key, meet):
+    """:func:`_side_step` on the flat pair heap ``hx`` / ``pos`` of :mod:`.heap` (one entry
+    per open node, :func:`~.heap.flat_update`), the moves visited lowest set bit first
+    through ``lowest_bit`` (the order of ``for k in range(8)``), the first ``n_lm`` rows of
+    ``lm`` read: the same outcome, g, heap order and meeting bookkeeping.  Inlined (see
+    :func:`_flat_loop`)."""
+    if size == 0:
+        return _EMPTY, -1, size, nc, mu, mu_key, meet
+    _key, pf, size = flat_pop(hx, pos, size)
+    p = np.int64(pf)
+    u = p >> 8
+    gu = g[u]
+    g[u] = -gu
+    closed[nc] = u
+    nc += 1
+    if og[u] < 0.0:  # closed by the other side too
+        if not exact:  # Algorithm 1 lines 7 / 24
+            return _MET, u, size, nc, mu, mu_key, meet
+        return _NIPPED, u, size, nc, mu, mu_key, meet  # exact rule: see _side_step
+    b = bits[u]
+    m = b & (p & 255)
+    ur = u // wp
+    uc = u - ur * wp
+    ti = tgt_row * wp + tgt_col
+    mu_u = mult_at(mult, u) if has_cost else 1.0
+    while m:
+        k = lowest_bit[m]
+        m &= m - 1
+        v = u + offsets[k]
+        ng = gu + move_cost(steps, mult, has_cost, k, mu_u, v)
+        gv = g[v]
+        if gv == 0.0 or ng < gv:  # strict improvement only; closed nodes stay closed
+            g[v] = ng
+            h = cell_distance(dist, ur + d_rows[k] - tgt_row, uc + d_cols[k] - tgt_col)
+            for j in range(n_lm):  # differential heuristic (landmarks=K)
+                d = abs(lm[j, v] - lm[j, ti])
+                if d > h:
+                    h = d
+            size = flat_update(hx, pos, size, v, heap_key(kind, ng, h, w, scale),
+                               float((np.int64(v) << 8) | keep_table[k, b]))
+            if exact:
+                ogv = og[v]  # 0: not reached by the other side, no meeting through v
+                if ogv != 0.0:
+                    mm = ng + (-ogv if ogv < 0.0 else ogv)
+                    if mm < mu:
+                        mu = mm
+                        meet = v
+                        mu_key = key_of_cost(kind, mm)
+    return _EXPANDED, u, size, nc, mu, mu_key, meet
+
+
+@njit(cache=True, nogil=True)
+def flat_bidir_chunk(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit, mult,
+                     has_cost, lm, wp, kind, w, scale, dist, current, exact,
+                     g0, hx0, pos0, cl0, g1, hx1, pos1, cl1, ist, fst, stop_at):
+    """:func:`bidir_chunk` on flat pair heaps (``hx0`` / ``pos0`` forward, ``hx1`` / ``pos1``
+    backward, :mod:`.heap`), every key code, cost grid, landmark table and stop rule: the
+    same expansions in the same order, meeting node, g and closed lists (both heaps order
+    by (key, node) and hold exactly the nodes' latest entries, as the lazy heap's valid
+    ones are), so the same search as :func:`bidir_chunk` with either of its heaps.
+    ``ist``, ``fst`` and the return codes are :func:`bidir_chunk`'s (GROW: fewer than 8
+    free slots in a heap of ``len(hx) // 2``, or a full closed list).  Indices are not
+    checked: the caller validates every array (``search()``).
+
+    On an occupancy grid without landmarks under the paper rule (the default pipeline's
+    search) the loop is compiled a second time with the cost, landmark and exact-rule
+    terms known to be off (fewer live values in the loop, ~5 % less time per expansion on
+    lak303d; the same statements otherwise)."""
+    if not has_cost and lm.shape[0] == 0 and not exact:
+        return _flat_loop(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit, mult,
+                          False, lm, 0, wp, kind, w, scale, dist, current, False,
+                          g0, hx0, pos0, cl0, g1, hx1, pos1, cl1, ist, fst, stop_at)
+    return _flat_loop(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit, mult,
+                      has_cost, lm, lm.shape[0], wp, kind, w, scale, dist, current, exact,
+                      g0, hx0, pos0, cl0, g1, hx1, pos1, cl1, ist, fst, stop_at)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _flat_loop(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit, mult, has_cost,
+               lm, n_lm, wp, kind, w, scale, dist, current, exact,
+               g0, hx0, pos0, cl0, g1, hx1, pos1, cl1, ist, fst, stop_at):
+    """The body of :func:`flat_bidir_chunk` (inlined there twice: ``has_cost`` and
+    ``n_lm`` constants on the hot path).
+
+    Why this loop: on the long Moving AI queries the default search (the exponential key
+    on lazy heaps, :func:`bidir_chunk`) spent most of its ~550 ns per expansion in the
+    three-array heap (1.5 pushes and 1.3 pops per expansion, a quarter of the pops
+    stale)."""
+    size0, size1, nc0, nc1 = ist[0], ist[1], ist[2], ist[3]
+    n0, n1, side, meet = ist[4], ist[5], ist[6], ist[7]
+    t0r, t0c, t1r, t1c, total = ist[8], ist[9], ist[10], ist[11], ist[12]
+    mu, mu_key = fst[0], fst[1]
+    code = CONTINUE
+    while True:
+        if total >= stop_at:
+            break
+        if exact:  # mu against both min keys (a flat heap holds no stale entry)
+            if size0 == 0 or size1 == 0:
+                code = FOUND if meet >= 0 else EXHAUSTED
+                break
+            if mu_key <= hx0[0] or mu_key <= hx1[0]:
+                code = FOUND
+                break
+        if side == 0:
+            if size0 + 8 > hx0.shape[0] // 2 or nc0 >= cl0.shape[0]:
+                code = GROW
+                break
+            out, u, size0, nc0, mu, mu_key, meet = _flat_side_step(
+                bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit, mult, has_cost,
+                lm, n_lm, wp, kind, w, scale, dist, exact, g0, hx0, pos0, cl0, size0, nc0, g1,
+                t0r, t0c, mu, mu_key, meet)
+        else:
+            if size1 + 8 > hx1.shape[0] // 2 or nc1 >= cl1.shape[0]:
+                code = GROW
+                break
+            out, u, size1, nc1, mu, mu_key, meet = _flat_side_step(
+                bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit, mult, has_cost,
+                lm, n_lm, wp, kind, w, scale, dist, exact, g1, hx1, pos1, cl1, size1, nc1, g0,
                 t1r, t1c, mu, mu_key, meet)
         if out == _EMPTY:  # this side exhausted its component (paper rule: never met)
             code = EXHAUSTED

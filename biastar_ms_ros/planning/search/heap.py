@@ -17,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["flat_pop", "flat_sift_up", "heap_pop", "heap_push", "indexed_pop", "indexed_update",
+__all__ = ["flat_pop", "flat_sift_up", "flat_update", "heap_pop", "heap_push", "indexed_pop",
+           "indexed_update",
            "new_heap"]
 
 
@@ -90,7 +91,7 @@ def heap_pop(hk, hp, hg, size):
     return key, p >> 8, g, p & 255, size
 
 
-# -- the indexed pair heap of the plain A* loop ----------------------------------------------
+# -- the indexed pair heap of the plain A* loop and the flat bidirectional loop ---------------
 # One float64 array ``hx`` of 2 * capacity: entry i is ``hx[2 i]`` (key) and ``hx[2 i + 1]``
 # (payload ``node << 8 | keep`` as a float64: an integer below 2^39, exact in a double),
 # ordered by (key, payload) like the heap above, and ``pos`` (int32, one per node): the
@@ -98,7 +99,8 @@ def heap_pop(hk, hp, hg, size):
 # entry up: :func:`flat_sift_up` from its slot), so no stale entries are pushed or popped
 # (on the open Moving AI maps the lazy heap popped 1.2-1.6 entries per expansion) and the
 # heap holds only the open nodes.  A key and its payload share a cache line, and the four
-# children of a node span 64 bytes.  Callers guarantee capacity and valid slots.
+# children of a node span 64 bytes.  The bidirectional loop's keys may also grow
+# (:func:`flat_update` sifts up or down).  Callers guarantee capacity and valid slots.
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -158,6 +160,51 @@ def flat_pop(hx, pos, size):
             i = best
         flat_sift_up(hx, pos, i, hx[2 * size], hx[2 * size + 1])
     return key, p, size
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _flat_sift_down(hx, pos, i, size, key, p):
+    """Place (``key``, payload ``p``) at slot ``i`` of a flat heap of ``size`` entries (the
+    slot of the same node's entry whose key is not larger) and sift it down, keeping
+    ``pos``."""
+    while True:
+        c = 4 * i + 1
+        if c >= size:
+            break
+        end = c + 4 if c + 4 <= size else size
+        best = c
+        bk = hx[2 * c]
+        bp = hx[2 * c + 1]
+        for j in range(c + 1, end):
+            jk = hx[2 * j]
+            if jk < bk or (jk == bk and hx[2 * j + 1] < bp):
+                best = j
+                bk = jk
+                bp = hx[2 * j + 1]
+        if key < bk or (key == bk and p < bp):
+            break
+        _flat_set(hx, pos, i, bk, bp)
+        i = best
+    _flat_set(hx, pos, i, key, p)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def flat_update(hx, pos, size, v, key, p):
+    """Give node ``v`` the entry (``key``, payload ``p``) in the flat heap of ``size``
+    entries: a new entry, or its entry moved up or down to the new place in the (key,
+    payload) order (the bidirectional keys aim at a moving target, so a node's key may
+    grow); returns the new size.  Capacity: ``size`` below the heap's before an insert."""
+    slot = pos[v]
+    if slot == 0:
+        flat_sift_up(hx, pos, size, key, p)
+        return size + 1
+    i = slot - 1
+    old = hx[2 * i]
+    if key < old or (key == old and p < hx[2 * i + 1]):
+        flat_sift_up(hx, pos, i, key, p)
+    else:
+        _flat_sift_down(hx, pos, i, size, key, p)
+    return size
 
 
 # -- the indexed heap of the bidirectional loop ----------------------------------------------

@@ -97,11 +97,11 @@ class Workspace:
 
     ``g`` float64 (size,): cost-so-far, 0 = not reached, NEGATED once closed (closed nodes
     are final; a root starts at ``_ROOT_G``).  ``hk``, ``hp``, ``hg``: the open list (see
-    :mod:`.heap`), or, when ``flat`` is set (the plain A* loop), ``hx`` and ``pos``: the
-    indexed pair heap of :func:`~.heap.flat_sift_up` (``pos`` int32 (size,), 0 = not in
-    the heap, made by the first flat start); ``closed`` int32: closed nodes in expansion
-    order.  The heap and closed arrays grow on
-    demand (doubling) and keep their size for the next search.  :meth:`reset` puts every
+    :mod:`.heap`), or, when ``flat`` is set (the plain A* loop, search()'s bidirectional
+    loop), ``hx`` and ``pos``: the indexed pair heap of :func:`~.heap.flat_sift_up`
+    (``pos`` int32 (size,), 0 = not in the heap, made by the first flat start); ``closed``
+    int32: closed nodes in expansion order.  The heap and closed arrays grow on demand
+    (doubling) and keep their size for the next search.  :meth:`reset` puts every
     written g back to 0 in O(nodes touched).  0, not +inf, marks "not reached" so that a
     fresh buffer is calloc'd zero pages: only the pages a search touches take memory.
     """
@@ -114,7 +114,7 @@ class Workspace:
         self.hk, self.hp, self.hg = new_heap(1024)
         self.hx = np.empty(2 * 1024, dtype=np.float64)
         self.pos: np.ndarray | None = None  # hx's slot + 1 per node, made by a flat start
-        self.flat = False  # the open list is hx / pos (the plain A* loop), not hk / hp / hg
+        self.flat = False  # the open list is hx / pos (the flat loops), not hk / hp / hg
         self.indexed = False  # the open list is hk / hp with the index pos (bidirectional)
         self.closed = np.empty(1024, dtype=np.int32)
         self.size = 0  # heap entries
