@@ -23,6 +23,7 @@ import math
 from typing import Optional
 
 import numpy as np
+from numba import njit
 
 from ...polyline import as_points, path_length, remove_duplicate_points, split_polyline
 from ...trajectory import Limits
@@ -31,11 +32,36 @@ from ..errors import MinSnapError
 from ..polynomial import PiecewisePolynomial
 from .problem import MinimumSnapProblem, check_solution
 from .solvers import QP_SOLVERS
-from .time_allocation import allocate_segment_times, limit_time_scale, refine_segment_times
+from .time_allocation import (allocate_segment_times, limit_time_scale, profile_times,
+                              refine_segment_times)
 
 
 #: Control points closer than this (metres) are merged before solving.
 MIN_SEGMENT_LENGTH_M = 1e-6
+
+
+@njit(cache=True, nogil=True)
+def _all_apart_kernel(p, eps):
+    """True when the K >= 2 points p (K, 2) are each more than ``eps`` (metres) from the
+    next one (``np.hypot`` of the differences > eps: the test of
+    :func:`~biastar_ms_ros.planning.polyline.remove_duplicate_points`' fast path, which
+    then returns a copy), else False (also for a NaN distance or K < 2)."""
+    if p.shape[0] < 2:
+        return False
+    for i in range(p.shape[0] - 1):
+        if not math.hypot(p[i + 1, 0] - p[i, 0], p[i + 1, 1] - p[i, 1]) > eps:
+            return False
+    return True
+
+
+def distinct_points(points: np.ndarray, eps_m: float) -> np.ndarray:
+    """:func:`~biastar_ms_ros.planning.polyline.remove_duplicate_points` (the same new
+    array) with its common case, no duplicates, decided in one compiled pass
+    (:func:`_all_apart_kernel`).  ``points`` (K, 2) metres, validated by ``as_points``."""
+    pts = as_points(points).copy()  # C-contiguous, writable: the kernel's one signature
+    if _all_apart_kernel(pts, float(eps_m)):
+        return pts
+    return remove_duplicate_points(pts, eps_m)
 
 def add_extra_control_points(points: np.ndarray) -> np.ndarray:
     """Insert the 1/4, 1/2 and 3/4 points of every segment (paper experiment, sec. IV.C).
@@ -213,7 +239,7 @@ def minimum_snap(
     solver succeeded.
     """
     limits.validate()
-    pts = remove_duplicate_points(as_points(points), min_segment_length_m)
+    pts = distinct_points(points, min_segment_length_m)
     if pts.shape[0] < 2:
         raise ValueError("minimum_snap needs at least two distinct points")
     if extra_control_points:
@@ -222,7 +248,9 @@ def minimum_snap(
     if piece is not None:
         pts = split_long_segments(pts, piece)
     refined, banded = 0, None
-    if durations is None:
+    if durations is None and time_allocation == "profile":  # (pts and limits validated)
+        t = profile_times(pts, limits, max_time_ratio)
+    elif durations is None:
         t = allocate_segment_times(pts, limits, time_allocation, max_time_ratio)
     else:
         t = np.asarray(durations, dtype=float).reshape(-1)

@@ -221,13 +221,7 @@ def allocate_segment_times(
     pts = as_points(points)
     if method == "profile":  # one compiled pass (the functions above, the same values)
         limits.validate()
-        s = pts.shape[0] - 1
-        t = np.empty(s)
-        profile_times_kernel(np.ascontiguousarray(pts), float(limits.max_velocity),
-                             float(limits.max_acceleration), 0.5,
-                             1.0 if max_ratio is None else float(max_ratio),
-                             max_ratio is not None, t, np.empty(2 * s + 1))
-        return t
+        return profile_times(pts, limits, max_ratio)
     lengths = np.hypot(*np.diff(pts, axis=0).T)
     if method == "trapezoid":
         t = rest_to_rest_time(lengths, limits)
@@ -239,6 +233,19 @@ def allocate_segment_times(
         raise ValueError(f"unknown time allocation {method!r}")
     t = np.maximum(t, 1e-9)
     return t if max_ratio is None else limit_neighbour_ratio(t, max_ratio)
+
+
+def profile_times(points: np.ndarray, limits: Limits, max_ratio: Optional[float] = 5.0) -> np.ndarray:
+    """:func:`allocate_segment_times` ``'profile'`` for points and limits already validated
+    (``as_points`` (S+1, 2) metres, S >= 1; :meth:`Limits.validate`): one compiled pass
+    (:func:`~.timing_kernels.profile_times_kernel`).  Returns (S,) seconds."""
+    s = points.shape[0] - 1
+    t = np.empty(s)
+    profile_times_kernel(np.ascontiguousarray(points), float(limits.max_velocity),
+                         float(limits.max_acceleration), 0.5,
+                         1.0 if max_ratio is None else float(max_ratio),
+                         max_ratio is not None, t, np.empty(2 * s + 1))
+    return t
 
 
 def _writable(a: np.ndarray) -> np.ndarray:

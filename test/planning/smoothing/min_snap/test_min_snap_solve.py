@@ -126,3 +126,41 @@ def test_rest_to_rest_segment_is_the_two_point_minimum_snap():
         active = max(seg.max_speed() / limits.max_velocity,
                      seg.max_acceleration() / limits.max_acceleration)
         assert active == pytest.approx(1.0, rel=1e-9)  # the shortest such duration
+
+
+def _dedup_cases():
+    rng = np.random.default_rng(12)
+    for k in range(60):
+        n = int(rng.integers(1, 40))
+        pts = np.cumsum(rng.normal(size=(n, 2)) * 10.0 ** rng.uniform(-8, 8), axis=0)
+        if k % 3 == 0 and n > 2:  # repeated points
+            pts[int(rng.integers(1, n))] = pts[int(rng.integers(0, n - 1))]
+        yield pts, 1e-6
+    a = np.array([[0.0, 0.0], [0.75, 1.0], [0.75, 1.5], [4.0, 5.0]])  # 1.25, 0.5, 4.85.. apart
+    for eps in (1.25, 0.5, 0.25, 0.0, -1.0, float("nan"), 1e300):
+        yield a, eps  # exactly eps apart is a duplicate; NaN eps: the slow path
+    yield np.array([[1.0, 2.0]]), 1e-6  # one point
+    yield np.array([[1.0, 2.0], [1.0, 2.0]]), 1e-6  # two equal points
+    yield np.array([[-1e308, 0.0], [1e308, 1e308]]), 1e-6  # the difference overflows
+    yield np.asfortranarray(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])), 0.5
+    ro = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    ro.flags.writeable = False
+    yield ro, 0.5
+    yield np.arange(12.0).reshape(3, 4)[:, ::2], 0.1  # a strided view
+
+
+def test_distinct_points_equals_remove_duplicate_points():
+    """minimum_snap's duplicate removal (the no-duplicate case compiled) returns what
+    remove_duplicate_points returns, as a new array, for every input."""
+    for pts, eps in _dedup_cases():
+        with np.errstate(over="ignore"):
+            want = remove_duplicate_points(pts, eps)
+            got = min_snap_.distinct_points(pts, eps)
+        assert got.tobytes() == want.tobytes() and got.shape == want.shape
+        assert not np.shares_memory(got, pts)
+        p = np.array(pts, dtype=float, order="C")
+        with np.errstate(over="ignore", invalid="ignore"):
+            ref = p.shape[0] > 1 and bool((np.hypot(*np.diff(p, axis=0).T) > eps).all())
+        assert min_snap_._all_apart_kernel(p, float(eps)) == ref
+    with pytest.raises(ValueError):
+        min_snap_.distinct_points(np.array([[0.0, np.nan], [1.0, 1.0]]), 1e-6)
