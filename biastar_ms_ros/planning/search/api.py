@@ -27,7 +27,7 @@ from .options import (ALGORITHMS, COARSE_ALGORITHMS, DISTANCES, HEURISTIC_ALIASE
                       weight_error)
 from ..multipliers import TABLE_SIZE, Coded
 from ..pages import lazy_zeros
-from .plain_call import kernel_mult, plain_args, plain_finish, plain_first
+from .plain_call import kernel_mult, occupancy_first, plain_args, plain_finish, plain_first
 from .search_grid import _BIG_GRID, _POOL_MAX, _POOL_TOUCHED_MAX, SearchGrid
 
 __all__ = ["SearchResult", "search", "warm_up"]
@@ -374,7 +374,9 @@ def _run_plain(sg: SearchGrid, s: int, t: int, kind: int, w: float, scale: float
                blocks: tuple | None = None) -> SearchResult:
     """Unidirectional A* from flat index ``s`` to ``t`` (both validated free cells) in a
     pooled workspace: :func:`~.plain_call.plain_first` (start, first chunk and, when the
-    search ended there, path, closed copy and reset in one compiled call), then chunk by
+    search ended there, path, closed copy and reset in one compiled call;
+    :func:`~.plain_call.occupancy_first` with the exact key on an occupancy grid without
+    landmarks or the coarse bound), then chunk by
     chunk with ``budget`` polled between them (:func:`~.chunks.run_chunked`) and
     :func:`~.plain_call.plain_finish`.  The same loop, polls, result and pool policy as
     :func:`~.astar.run_astar` with ``search()``'s walk-back and
@@ -405,9 +407,14 @@ def _run_plain(sg: SearchGrid, s: int, t: int, kind: int, w: float, scale: float
         sg._release(ws)
         return SearchResult(status=exc.status, message=str(exc), interrupted=exc,
                             _mask=_ClosedCells(sg, [np.empty(0, dtype=np.int32)]))
-    code, path, diag, closed, reset = plain_first(
-        *args, t, t_row, t_col, wp, kind, w, scale, dist, ws.g, ws.hx, ws.pos, ws.closed,
-        state, s, FIRST_CHUNK, _reset_limit(sg))
+    if kind == KIND_EXACT and not sg.has_cost and lm is _NO_LANDMARKS and blocks is None:
+        code, path, diag, closed, reset = occupancy_first(
+            sg.bits, sg.offsets, ws.g, ws.hx, ws.pos, ws.closed, state, s, t, wp, w, dist,
+            FIRST_CHUNK, _reset_limit(sg))
+    else:
+        code, path, diag, closed, reset = plain_first(
+            *args, t, t_row, t_col, wp, kind, w, scale, dist, ws.g, ws.hx, ws.pos, ws.closed,
+            state, s, FIRST_CHUNK, _reset_limit(sg))
     stop: PlanInterrupted | None = None
     if code != FOUND and code != EXHAUSTED:  # a long search: go on chunk by chunk
         ws.flat = True

@@ -15,13 +15,22 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .astar import LOWEST_BIT, plain_chunk
+from ..grid import MOVES
+from .astar import LOWEST_BIT, occupancy_chunk, plain_chunk
 from .chunks import EXHAUSTED, FOUND
 from .coarse import no_coarse
 from ..multipliers import is_coded
-from .search_grid import _ROOT_G, _reset_g, walk_back
+from .search_grid import KEEP, _ROOT_G, _reset_g, walk_back
 
-__all__ = ["kernel_mult", "plain_args", "plain_finish", "plain_first"]
+__all__ = ["kernel_mult", "occupancy_first", "plain_args", "plain_finish", "plain_first"]
+
+# The movement tables of every occupancy grid (SearchGrid's d_rows, d_cols, steps and
+# keep_table without a cost grid), compile-time constants of :func:`occupancy_first`.
+_D_ROWS = np.array([dr for dr, _dc, _c in MOVES], dtype=np.int64)
+_D_COLS = np.array([dc for _dr, dc, _c in MOVES], dtype=np.int64)
+_STEPS = np.array([c for _dr, _dc, c in MOVES], dtype=np.float64)
+# walk_back's multipliers on an occupancy grid (never read: has_cost is False).
+_NO_MULT = np.ones(1, dtype=np.float64)
 
 
 def plain_args(sg, lm: np.ndarray, coarse: tuple | None = None) -> tuple:
@@ -102,6 +111,35 @@ def plain_first(bits, offsets, d_rows, d_cols, steps, keep_table, lowest_bit, mu
     if code == FOUND or code == EXHAUSTED:
         path, diag, out_closed, reset = plain_finish(
             bits, offsets, steps, mult, has_cost, wp, g, hx, pos, closed, state, s, target,
+            code == FOUND, reset_limit)
+        return code, path, diag, out_closed, reset
+    return code, np.empty((0, 2), dtype=np.int64), 0, np.empty(0, dtype=np.int32), False
+
+
+@njit(cache=True, nogil=True)
+def occupancy_first(bits, offsets, g, hx, pos, closed, state, s, target, wp, w, dist, stop_at,
+                    reset_limit):
+    """:func:`plain_first` on an occupancy grid with the exact key, neither landmarks nor
+    the coarse bound (``search(algorithm='astar')``'s hot path): the same statements, the
+    movement and pruning tables compile-time constants (an occupancy grid's own, see
+    :class:`~.search_grid.SearchGrid`), so 14 arguments instead of 29 (numba's dispatcher
+    types each on every call: ~2.5 us less per call).  The same return values and
+    workspace state as :func:`plain_first` with those arguments; a search that goes on
+    runs :func:`~.astar.plain_chunk` from ``state``."""
+    g[s] = _ROOT_G
+    pos[s] = 1
+    hx[0] = 0.0
+    hx[1] = float((np.int64(s) << 8) | 255)
+    state[0] = 1
+    state[1] = 0
+    state[2] = 0
+    t_row = target // wp
+    code = occupancy_chunk(bits, offsets, _D_ROWS, _D_COLS, _STEPS, KEEP, LOWEST_BIT, target,
+                           t_row, target - t_row * wp, wp, w, dist, g, hx, pos, closed, state,
+                           stop_at)
+    if code == FOUND or code == EXHAUSTED:
+        path, diag, out_closed, reset = plain_finish(
+            bits, offsets, _STEPS, _NO_MULT, False, wp, g, hx, pos, closed, state, s, target,
             code == FOUND, reset_limit)
         return code, path, diag, out_closed, reset
     return code, np.empty((0, 2), dtype=np.int64), 0, np.empty(0, dtype=np.int32), False

@@ -132,28 +132,35 @@ def test_plain_loop_is_the_general_loop_on_movingai(shared_maps: Path) -> None:
 
 
 def test_search_takes_the_plain_loop_and_keeps_its_results(monkeypatch) -> None:
-    """search(algorithm='astar') runs the pair heap (through plain_call.plain_first) and
-    returns the optimal length, on an occupancy grid and on a cost grid of ones; the pooled
-    workspaces come back at rest."""
+    """search(algorithm='astar') runs the pair heap (through plain_call.occupancy_first on
+    an occupancy grid, plain_call.plain_first on a cost grid) and returns the optimal
+    length, on an occupancy grid and on a cost grid of ones; the pooled workspaces come
+    back at rest."""
     from biastar_ms_ros.planning.search import api
     rng = np.random.default_rng(3)
     blocked = rng.random((80, 90)) < 0.25
     blocked[0, 0] = blocked[79, 89] = False
     sg = SearchGrid.from_blocked(blocked)
     seen = []
-    orig = api.plain_first
+    orig, orig_occ = api.plain_first, api.occupancy_first
 
     def spy(*args):
-        seen.append(args[-3])  # the root
+        seen.append(("plain", args[-3]))  # the root
         return orig(*args)
 
+    def spy_occ(*args):
+        seen.append(("occupancy", args[7]))  # the root
+        return orig_occ(*args)
+
     monkeypatch.setattr(api, "plain_first", spy)
+    monkeypatch.setattr(api, "occupancy_first", spy_occ)
     a = search(sg, (0, 0), (79, 89), algorithm="astar")
-    assert seen == [sg.index(0, 0)]
+    assert seen == [("occupancy", sg.index(0, 0))]
     assert a.status == "ok", a.message  # the seeded grid has a path
     b = search(SearchGrid.from_blocked(blocked, cost=np.ones(blocked.shape)), (0, 0),
                (79, 89), algorithm="astar", weight=1.5, heuristic="weighted", landmarks=2)
-    assert seen[1:] == [sg.index(0, 0)]  # the search (the landmark Dijkstras do not use it)
+    # the search (the landmark Dijkstras do not use it)
+    assert seen[1:] == [("plain", sg.index(0, 0))]
     b = search(SearchGrid.from_blocked(blocked, cost=np.ones(blocked.shape)), (0, 0), (79, 89),
                algorithm="astar")
     assert a.length_cells == pytest.approx(b.length_cells, abs=1e-9)
