@@ -205,13 +205,17 @@ class Trajectory:
     def step_lengths(self) -> np.ndarray:
         """(N - 1,) metres: the length of every chord between consecutive positions,
         ``np.hypot(*np.diff(positions(), axis=0).T)`` (the values of
-        :func:`~.polyline.path_length` and :func:`~.polyline.cumulative_arc_length`), computed
-        once per trajectory and shared (read-only) by its users (the arc-length path's times
-        and the length metric); the positions must not be modified in place after it."""
+        :func:`~.polyline.path_length` and :func:`~.polyline.cumulative_arc_length`; one
+        compiled pass, :func:`_step_lengths_kernel`), computed once per trajectory and
+        shared (read-only) by its users (the arc-length path's times and the length
+        metric); the positions must not be modified in place after it."""
         cached = self.__dict__.get("_step_lengths")
         if cached is None or cached[0] is not self.x or cached[1] is not self.y:
-            steps = (np.hypot(*np.diff(self.positions(), axis=0).T) if len(self) > 1
-                     else np.zeros(0))
+            n = len(self)
+            steps = np.empty(max(n - 1, 0))
+            if n > 1:
+                _step_lengths_kernel(np.ascontiguousarray(self.x, dtype=np.float64),
+                                     np.ascontiguousarray(self.y, dtype=np.float64), steps)
             steps.setflags(write=False)
             cached = self.__dict__["_step_lengths"] = (self.x, self.y, steps)
         return cached[2]
@@ -231,6 +235,25 @@ class Trajectory:
     def speeds(self) -> np.ndarray:
         """(N,) speeds in m/s."""
         return np.hypot(self.vx, self.vy)
+
+
+@njit(cache=True, nogil=True)
+def _step_lengths_kernel(x, y, out):
+    """out[i] = hypot(x[i + 1] - x[i], y[i + 1] - y[i]) (libm's ``hypot``, the function
+    numpy's ``hypot`` calls on this platform: the same values), ``hypot`` called once per
+    run of equal differences (a function of them alone; stop-and-turn's cruise repeats
+    them).  Contract: x, y (N,) float64, out (N - 1,)."""
+    pdx = math.nan
+    pdy = math.nan
+    prev = 0.0
+    for i in range(out.shape[0]):
+        dx = x[i + 1] - x[i]
+        dy = y[i + 1] - y[i]
+        if not (dx == pdx and dy == pdy):  # (NaN: never equal, always hypot)
+            prev = math.hypot(dx, dy)
+            pdx = dx
+            pdy = dy
+        out[i] = prev
 
 
 # --------------------------------------------------------------------------------------

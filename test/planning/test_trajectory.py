@@ -213,3 +213,25 @@ def test_step_lengths_are_numpys_chord_lengths_once_per_trajectory():
             traj.x = traj.x * 2.0
             np.testing.assert_array_equal(traj.step_lengths(),
                                           np.hypot(np.diff(traj.x), np.diff(traj.y)))
+
+
+def test_step_lengths_with_repeated_differences_equal_numpys():
+    """The compiled chord lengths call hypot once per run of equal differences: runs, runs
+    equal in one axis only, signed zeros, NaN and inf, and a stop-and-turn trajectory
+    (its cruise repeats the differences) give numpy's np.hypot of the differences."""
+    from biastar_ms_ros.planning.smoothing.stop_and_turn import stop_and_turn_trajectory
+    rng = np.random.default_rng(9)
+    d = np.repeat(rng.normal(size=(40, 2)), rng.integers(1, 6, 40), axis=0)
+    d[::7, 1] = rng.normal(size=d[::7, 1].shape)  # equal dx, another dy
+    d[5::11, 0] = -d[5::11, 0]
+    d[3:6] = [[0.0, 1.0], [-0.0, 1.0], [0.0, -1.0]]
+    d[20:23] = [[np.nan, 1.0], [np.nan, 1.0], [np.inf, 2.0]]
+    p = np.vstack(([0.0, 0.0], np.cumsum(d, axis=0)))
+    trajs = [Trajectory(t=np.arange(len(p)) * 0.1, x=p[:, 0].copy(), y=p[:, 1].copy(),
+                        vx=p[:, 0], vy=p[:, 0], ax=p[:, 0], ay=p[:, 0], jx=p[:, 0],
+                        jy=p[:, 0], heading=p[:, 0]),
+             stop_and_turn_trajectory(np.cumsum(rng.uniform(-3, 3, (9, 2)), axis=0),
+                                      Limits(max_velocity=0.5, max_acceleration=0.5), 0.05)]
+    for traj in trajs:
+        want = np.hypot(*np.diff(traj.positions(), axis=0).T)
+        np.testing.assert_array_equal(traj.step_lengths(), want)
