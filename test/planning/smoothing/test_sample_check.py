@@ -129,8 +129,13 @@ def test_with_need_the_first_blocked_segments_are_the_full_checks(case):
 def test_sample_time_count_is_the_length_and_the_end_of_sample_times():
     rng = np.random.default_rng(3)
     cases = [(0.0, 0.1), (-1.0, 0.1), (0.3, 0.1), (1.0, 0.1), (1e6, 1.0), (2.5, 0.5),
-             (1e-12, 0.1), (7.0, 7.0)] + [(float(d), float(p)) for d, p in
+             (1e-12, 0.1), (7.0, 7.0),
+             # k * period exactly on the bound duration (1 - 1e-12): that time is left out
+             (2.000000000002, 0.5), (3.000000000003, 0.1), (1.75000000000175, 0.25)
+             ] + [(float(d), float(p)) for d, p in
                                           zip(rng.uniform(0, 50, 40), rng.uniform(1e-3, 2, 40))]
+    f = 1.0 - 1e-12
+    assert any(duration * f in np.arange(200) * period for duration, period in cases[8:11])
     for duration, period in cases:
         t = sample_times(duration, period)
         count, last = sample_time_count(duration, period)
