@@ -39,6 +39,31 @@ def _empty_path() -> np.ndarray:
     return np.zeros((0, 2), dtype=np.int64)
 
 
+class _Message:
+    """:attr:`SearchResult.message` (a data descriptor of the dataclass field, default ""):
+    the text set, or a found path's ``(cells, length)`` pair stored by :func:`search`'s
+    hot path and formatted on first read as "path of N cells, length L cells" (the same
+    text as the general path's, not formatted when nobody reads it)."""
+
+    __slots__ = ()
+
+    def __get__(self, obj: "SearchResult | None", cls: type | None = None) -> str:
+        if obj is None:
+            return ""  # the field's default
+        m = obj.__dict__["_message"]
+        if type(m) is tuple:
+            m = obj.__dict__["_message"] = _path_message(*m)
+        return m
+
+    def __set__(self, obj: "SearchResult", value: "str | tuple[int, float]") -> None:
+        obj.__dict__["_message"] = value
+
+
+def _path_message(cells: int, length: float) -> str:
+    """The message of a found path of ``cells`` cells and ``length`` cells of length."""
+    return f"path of {cells} cells, length {length:.4f} cells"
+
+
 @dataclass
 class SearchResult:
     """Outcome of :func:`search`.
@@ -71,7 +96,7 @@ class SearchResult:
     expanded_backward: int = 0
     _mask: "np.ndarray | _ClosedCells | None" = field(default=None, repr=False)
     meeting_cell: tuple[int, int] | None = None
-    message: str = ""
+    message: str = _Message()  # type: ignore[assignment]  # a str when read
     elapsed_s: float = 0.0
     cost: float = _INF
     interrupted: PlanInterrupted | None = None
@@ -340,7 +365,10 @@ def _plain_defaults(sg: SearchGrid, start: object, goal: object,
     base distance (Euclidean, or octile when ``octile``) when ``start`` and ``goal`` are
     two distinct free in-map cells given as pairs of Python ints (the planner's and the
     benchmarks' calls); None otherwise, for the full checks to report.  The same loop and
-    result as the general path (its fixed cost per call without the option checks)."""
+    result as the general path (its fixed cost per call without the option checks); on an
+    occupancy grid with a pooled workspace, :func:`_run_plain`'s statements inlined up to
+    a path found in the first compiled call, whose result is built without
+    ``SearchResult.__init__`` (the same fields; the message formatted when read)."""
     if type(start) is not tuple or type(goal) is not tuple or len(start) != 2 \
             or len(goal) != 2 or start == goal:
         return None
@@ -353,8 +381,41 @@ def _plain_defaults(sg: SearchGrid, start: object, goal: object,
             or sg.blocked[sr, sc] or sg.blocked[tr, tc]:
         return None
     wp = sg.padded_width
-    return _run_plain(sg, (sr + 1) * wp + sc + 1, (tr + 1) * wp + tc + 1, KIND_EXACT, 1.0, 1.0,
-                      _NO_LANDMARKS, UNLIMITED, DIST_OCTILE if octile else DIST_EUCLIDEAN)
+    s, t = (sr + 1) * wp + sc + 1, (tr + 1) * wp + tc + 1
+    dist = DIST_OCTILE if octile else DIST_EUCLIDEAN
+    pool = sg._pool
+    if sg.has_cost or not pool:
+        return _run_plain(sg, s, t, KIND_EXACT, 1.0, 1.0, _NO_LANDMARKS, UNLIMITED, dist)
+    # _run_plain's statements on this path (an occupancy grid, a pooled workspace, the
+    # unlimited budget), inlined: the same calls, workspace and result
+    ws = sg._acquire()  # (raises on a retired grid)
+    if ws.pos is None or not ws.checked:
+        if ws.pos is None:
+            ws.pos = lazy_zeros(len(ws.g), np.int32)
+            ws.checked = False
+        check_workspace(sg, ws, _NO_LANDMARKS)
+    state = ws.state
+    code, path, diag, closed, reset = occupancy_first(
+        sg.bits, sg.offsets, ws.g, ws.hx, ws.pos, ws.closed, state, s, t, wp, 1.0, dist,
+        FIRST_CHUNK, -1 if len(pool) >= _POOL_MAX
+        else (_POOL_TOUCHED_MAX if sg.size >= _BIG_GRID else _ALWAYS))
+    if code != FOUND or diag < 0:  # the rest of the general path
+        return _plain_tail(sg, ws, state, None, code, path, diag, closed, reset, s, t,
+                           KIND_EXACT, 1.0, 1.0, dist, _NO_LANDMARKS, UNLIMITED)
+    if reset:
+        pool.append(ws)
+    n = len(closed)
+    length = (len(path) - 1 - diag) + diag * SQRT2
+    res = _new(SearchResult)  # SearchResult(status="ok", path=path, ...) without __init__
+    res.__dict__ = {"status": "ok", "path": path, "length_cells": length, "expanded": n,
+                    "expanded_forward": n, "expanded_backward": 0,
+                    "_mask": _ClosedCells(sg, [closed]), "meeting_cell": None,
+                    "_message": (len(path), length), "elapsed_s": 0.0, "cost": length,
+                    "interrupted": None, "scanned": 0}  # the message formatted when read
+    return res
+
+
+_new = object.__new__
 
 
 #: :func:`~.plain_call.plain_finish`'s ``reset_limit`` when any search is reset (pooled).
@@ -415,9 +476,27 @@ def _run_plain(sg: SearchGrid, s: int, t: int, kind: int, w: float, scale: float
         code, path, diag, closed, reset = plain_first(
             *args, t, t_row, t_col, wp, kind, w, scale, dist, ws.g, ws.hx, ws.pos, ws.closed,
             state, s, FIRST_CHUNK, _reset_limit(sg))
+    return _plain_tail(sg, ws, state, args, code, path, diag, closed, reset, s, t, kind, w,
+                       scale, dist, lm, budget)
+
+
+def _plain_tail(sg: SearchGrid, ws, state: np.ndarray, args: tuple | None, code: int,
+                path: np.ndarray, diag: int, closed: np.ndarray, reset: bool, s: int, t: int,
+                kind: int, w: float, scale: float, dist: int, lm: np.ndarray,
+                budget: Budget) -> SearchResult:
+    """The rest of :func:`_run_plain` after the first compiled call returned ``code`` (and,
+    for FOUND / EXHAUSTED, ``path``, ``diag``, ``closed``, ``reset``): the chunks of a long
+    search, the pool, the result.  ``args``: :func:`~.plain_call.plain_args` of the search,
+    None = the grid's own without landmarks or the coarse bound (made here if needed)."""
+    wp = sg.padded_width
     stop: PlanInterrupted | None = None
     if code != FOUND and code != EXHAUSTED:  # a long search: go on chunk by chunk
         ws.flat = True
+        if args is None:
+            args = sg.plain_args
+            if args is None:
+                args = sg.plain_args = plain_args(sg, lm)
+        t_row, t_col = divmod(t, wp)
         ws.size, ws.nc, ws.n = state.tolist()
 
         def chunk(stop_at: int) -> int:
